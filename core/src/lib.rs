@@ -1,0 +1,26 @@
+//! The wheelgrid localisation method, free of I/O.
+//!
+//! A fertilizer applicator without GPS finds its grid cell by counting wheel pulses:
+//! pulses become a distance ([`odometry`]), the distance is corrected for wheel slip
+//! ([`correction`], measured by a run past marker poles in [`calibration`]), the distance
+//! along the pass and the pass count become a cell ([`grid`]), and the cell's prescribed
+//! rate ([`prescription`]) goes to the rate controller. A [`job`] is the state machine that
+//! ties these together: it is fed samples and keys in order and answers what changed.
+//!
+//! Nothing here touches a clock, a socket, a file or a global random generator: time
+//! arrives on the inputs as `t_ms`, randomness as a seed ([`simulate`]). The same inputs
+//! always give the same outputs, which is what lets a job be recomputed from its log.
+//! The bridge wire protocol lives in [`wire`], converted to these types at the edge.
+#![warn(missing_docs)]
+
+pub mod calibration;
+pub mod correction;
+pub mod grid;
+pub mod job;
+pub mod numeric;
+pub mod odometry;
+pub mod prescription;
+pub mod simulate;
+pub mod units;
+pub mod validate;
+pub mod wire;
