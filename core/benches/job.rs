@@ -1,0 +1,100 @@
+//! Throughput of the job state machine: how fast a job is recomputed from its log.
+//!
+//! The input is a ten-hour job at 10 Hz (360,000 samples) of the simulated tractor with
+//! both of the study's sensors, on a 50 x 180-cell field; the target is 5 million samples
+//! a second, which recomputes the whole job in under 100 ms. Run with
+//! `cargo bench -p wheelgrid-core --bench job`.
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use std::hint::black_box;
+use wheelgrid_core::correction::Correction;
+use wheelgrid_core::grid::{FieldGrid, GridSpec};
+use wheelgrid_core::job::{Input, Job, JobConfig, KeyPress, Sample};
+use wheelgrid_core::odometry::{Implement, ImplementSpec, SensorSpec};
+use wheelgrid_core::prescription::Prescription;
+use wheelgrid_core::simulate::{Drive, Emitted, Simulator};
+use wheelgrid_core::units::Direction;
+
+const TEN_HOURS_AT_10_HZ: usize = 360_000;
+
+fn ten_hour_job() -> (JobConfig, Vec<Input>) {
+    let grid = FieldGrid::new(GridSpec {
+        cell_length_m: 10.0,
+        cell_width_m: 3.6,
+        lean_deg: 0.0,
+        cells_along: 50,
+        cells_across: 200,
+    })
+    .expect("valid grid");
+    let implement = Implement::new(&ImplementSpec {
+        working_width_m: 3.6,
+        wheel_diameter_m: 0.62,
+        sensors: vec![
+            SensorSpec {
+                name: "encoder".into(),
+                pulses_per_rev: 360,
+            },
+            SensorSpec {
+                name: "proximity".into(),
+                pulses_per_rev: 30,
+            },
+        ],
+        primary_sensor: "proximity".into(),
+    })
+    .expect("valid implement");
+    let cells: Vec<_> = grid
+        .cells()
+        .map(|c| (c, 100.0 + f64::from((c.m * 7 + c.n * 13) % 90)))
+        .collect();
+    let prescription =
+        Prescription::from_cells(&grid, "kg/ha", 150.0, cells).expect("valid prescription");
+    let drive = Drive {
+        passes: 200,
+        pass_length_m: 495.0,
+        ..Drive::default()
+    };
+    let mut samples = 0;
+    let inputs: Vec<Input> = Simulator::new(&implement, drive)
+        .map(|step| match step.emitted {
+            Emitted::Sample(counts) => Input::Sample(Sample {
+                seq: step.seq,
+                t_ms: step.t_ms,
+                counts,
+            }),
+            Emitted::Key(key) => Input::Key(KeyPress {
+                seq: Some(step.seq),
+                t_ms: step.t_ms,
+                key,
+            }),
+        })
+        .take_while(|i| {
+            samples += usize::from(matches!(i, Input::Sample(_)));
+            samples <= TEN_HOURS_AT_10_HZ
+        })
+        .collect();
+    let config = JobConfig {
+        grid,
+        implement,
+        prescription,
+        corrections: vec![Correction::Coefficient(0.038); 2],
+        start_direction: Direction::Forward,
+    };
+    (config, inputs)
+}
+
+fn recompute(c: &mut Criterion) {
+    let (config, inputs) = ten_hour_job();
+    let mut group = c.benchmark_group("job");
+    group.throughput(Throughput::Elements(inputs.len() as u64));
+    group.sample_size(20);
+    group.bench_function("recompute_10h_10hz", |b| {
+        b.iter(|| {
+            let job = Job::replay(config.clone(), inputs.iter().copied());
+            black_box(job.stays().len())
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, recompute);
+criterion_main!(benches);

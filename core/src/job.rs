@@ -1,0 +1,823 @@
+//! A job: the state machine that turns a bridge's samples and the driver's keys into the
+//! current cell, the target rate and the as-applied record.
+//!
+//! A [`Job`] is fed [`Input`]s in log order and answers the [`Event`]s each one caused.
+//! It owns no clock and does no I/O, so the same inputs always give the same state and the
+//! same record: the server keeps only the log and recomputes a job from it after a
+//! restart, or with another correction when the operator asks.
+//!
+//! The phases follow method.md section 3. A job starts [`Phase::Waiting`] at the
+//! headland, not applying. `pass_start` begins a pass (distance from 0, applying);
+//! `pause` and `resume` stop and restart application within it while distance keeps
+//! counting; `pass_end` closes the pass, flips the direction and starts the turn, whose
+//! distance counts towards no pass. A key that makes no sense in the current phase is
+//! ignored with a warning rather than guessed at: a forgotten `pass_end` must not silently
+//! renumber the passes.
+
+use crate::correction::Correction;
+use crate::grid::FieldGrid;
+use crate::odometry::{Counter, Implement, MAX_SENSORS, Reading, SensorCounts, SensorId};
+use crate::prescription::Prescription;
+use crate::units::{CellIndex, Direction, Key};
+use serde::Serialize;
+use std::collections::VecDeque;
+
+/// The sensor cross-check compares the last this-many metres of the primary sensor.
+pub const DISAGREEMENT_WINDOW_M: f64 = 20.0;
+/// Over the window, a relative difference above this raises the disagreement warning.
+pub const DISAGREEMENT_RAISE: f64 = 0.02;
+/// The warning clears when the difference falls back to this; the gap between the two
+/// keeps a difference hovering at 2 % from raising and clearing on every sample.
+pub const DISAGREEMENT_CLEAR: f64 = 0.015;
+/// Speed is measured over at least this much of the bridge's clock.
+pub const SPEED_WINDOW_MS: u64 = 1_000;
+
+/// Checkpoints of the cross-check are kept this far apart along the primary's distance,
+/// so the window holds a few dozen of them whatever the sample rate.
+const CHECKPOINT_SPACING_M: f64 = 0.5;
+
+/// One sample of a bridge, converted from the wire.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Sample {
+    /// The bridge's sequence number within its boot.
+    pub seq: u64,
+    /// The bridge's clock, ms since boot.
+    pub t_ms: u64,
+    /// Cumulative counts per sensor of the implement.
+    pub counts: SensorCounts,
+}
+
+/// One key press, from the bridge's keypad (with its `seq`) or from a page or the API.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct KeyPress {
+    /// The bridge's sequence number, when the key came from the bridge.
+    pub seq: Option<u64>,
+    /// The bridge's clock when the key was pressed (for office keys, the latest known).
+    pub t_ms: u64,
+    /// Which key.
+    pub key: Key,
+}
+
+/// What a job is fed, in log order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Input {
+    /// The bridge began a new counter epoch: its counts and `seq` restart.
+    Boot,
+    /// Counts at one moment.
+    Sample(Sample),
+    /// A key press.
+    Key(KeyPress),
+}
+
+/// Where the job is in its work.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    /// At the headland before the first pass.
+    Waiting,
+    /// In a pass, applying.
+    Applying,
+    /// In a pass, not applying; distance keeps counting.
+    Paused,
+    /// Between `pass_end` and the next `pass_start`.
+    Turning,
+    /// Finished: inputs are no longer read.
+    Finished,
+}
+
+/// The job's fixed inputs: where, with what, and how distance is corrected.
+#[derive(Debug, Clone)]
+pub struct JobConfig {
+    /// The field's grid.
+    pub grid: FieldGrid,
+    /// The implement and its sensors.
+    pub implement: Implement,
+    /// The rate for every cell.
+    pub prescription: Prescription,
+    /// The correction of each sensor, by [`SensorId`]; a sensor without one is uncorrected.
+    pub corrections: Vec<Correction>,
+    /// The direction of the first pass.
+    pub start_direction: Direction,
+}
+
+impl JobConfig {
+    /// The correction of one sensor.
+    pub fn correction(&self, id: SensorId) -> Correction {
+        self.corrections
+            .get(id.index())
+            .copied()
+            .unwrap_or_default()
+    }
+}
+
+/// Something the operator should know about.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "code", rename_all = "snake_case")]
+pub enum Warning {
+    /// The implement left the field; nothing is applied.
+    OutsideField {
+        /// The pass.
+        pass: u32,
+        /// `m` by the formula.
+        m: i64,
+        /// `n` by the formula.
+        n: i64,
+    },
+    /// Messages between `after` and `next` never arrived; counts are cumulative, so no
+    /// distance is lost, but keys in the gap are.
+    SeqGap {
+        /// The last `seq` seen.
+        after: u64,
+        /// The `seq` that arrived.
+        next: u64,
+    },
+    /// A sensor's count implied an impossible speed; that reading was rejected.
+    ImplausibleCount {
+        /// The sensor.
+        sensor: String,
+        /// The sample.
+        seq: u64,
+        /// The speed it implied, m/s (`null` for infinite).
+        speed_m_s: f64,
+    },
+    /// A sensor's distance differs from the primary's by more than 2 % over 20 m.
+    SensorDisagreement {
+        /// The sensor that disagrees with the primary.
+        sensor: String,
+        /// Its relative difference, `other / primary - 1`.
+        difference: f64,
+    },
+    /// A key that does not fit the job's phase was ignored.
+    KeyIgnored {
+        /// The key.
+        key: Key,
+        /// Why.
+        reason: String,
+    },
+}
+
+impl Warning {
+    /// The warning's code, as in the API.
+    pub fn code(&self) -> &'static str {
+        match self {
+            Warning::OutsideField { .. } => "outside_field",
+            Warning::SeqGap { .. } => "seq_gap",
+            Warning::ImplausibleCount { .. } => "implausible_count",
+            Warning::SensorDisagreement { .. } => "sensor_disagreement",
+            Warning::KeyIgnored { .. } => "key_ignored",
+        }
+    }
+}
+
+/// A warning of one code as the job state shows it: how often it happened, the latest
+/// instance, and whether its condition still holds. A broken sensor on a ten-hour job
+/// gives one entry with a large count, not a third of a million.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct WarningSummary {
+    /// The code of [`WarningSummary::latest`].
+    pub code: &'static str,
+    /// How many times it was raised.
+    pub count: u64,
+    /// Whether the condition holds now (outside the field, sensors disagreeing).
+    pub active: bool,
+    /// The latest instance.
+    pub latest: Warning,
+}
+
+/// One stay in one cell while applying: the as-applied record.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Stay {
+    /// The pass.
+    pub pass: u32,
+    /// The cell along the rows.
+    pub m: u32,
+    /// The cell across the rows.
+    pub n: u32,
+    /// Corrected distance into the pass where the stay began.
+    pub from_m: f64,
+    /// Corrected distance into the pass where it ended.
+    pub to_m: f64,
+    /// Area worked: `(to_m - from_m) d / 10000`.
+    pub area_ha: f64,
+    /// The cell's prescribed rate.
+    pub rate: f64,
+    /// Product applied: `rate * area_ha`.
+    pub amount_kg: f64,
+}
+
+/// What one input changed.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
+pub enum Event {
+    /// A pass began.
+    PassStarted {
+        /// Its number.
+        pass: u32,
+        /// Its direction.
+        direction: Direction,
+    },
+    /// A pass ended at the headland.
+    PassEnded {
+        /// Its number.
+        pass: u32,
+        /// Its corrected length.
+        distance_m: f64,
+    },
+    /// Application paused.
+    Paused,
+    /// Application resumed.
+    Resumed,
+    /// The implement entered a cell while applying.
+    CellEntered {
+        /// The cell.
+        cell: CellIndex,
+        /// Its rate.
+        rate: f64,
+    },
+    /// A stay ended; it is now part of the as-applied record.
+    StayClosed(Stay),
+    /// The target rate sent to the controller changed.
+    RateChanged {
+        /// The new target rate (0 when not applying).
+        rate: f64,
+    },
+    /// The driver pressed `marker`: raw distance of every sensor since the job began.
+    Marker {
+        /// Raw metres per sensor, in [`Implement::sensors`] order.
+        raw_m: Vec<f64>,
+    },
+    /// A warning was raised.
+    Warned(Warning),
+    /// A standing warning's condition ended.
+    Cleared {
+        /// The code of the warning that cleared.
+        code: &'static str,
+    },
+    /// The job finished.
+    Finished,
+}
+
+/// The job's live state, as the API and the rate command show it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct JobState {
+    /// Where the job is in its work.
+    pub phase: Phase,
+    /// The current pass `L` (the next one while waiting or turning).
+    pub pass: u32,
+    /// The direction of that pass.
+    pub direction: Direction,
+    /// Whether product is being metered now: in a pass, not paused, inside the field.
+    pub applying: bool,
+    /// Raw distance of the primary sensor since the pass began, metres.
+    pub raw_distance_m: f64,
+    /// Corrected distance since the pass began (`S`), metres.
+    pub distance_m: f64,
+    /// The current cell along the rows, when inside the field.
+    pub m: Option<u32>,
+    /// The current cell across the rows, when inside the field.
+    pub n: Option<u32>,
+    /// The target rate (0 when not applying).
+    pub rate: f64,
+    /// The rate's unit.
+    pub unit: String,
+    /// Corrected ground speed over the last second, m/s.
+    pub speed_m_s: f64,
+    /// Product flow at that speed and rate, kg/min.
+    pub flow_kg_min: f64,
+    /// Area worked so far, hectares.
+    pub area_ha: f64,
+    /// Product applied so far.
+    pub amount_kg: f64,
+    /// Every warning raised, one entry per code.
+    pub warnings: Vec<WarningSummary>,
+}
+
+/// An open stay: where it began.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct OpenStay {
+    cell: CellIndex,
+    /// `ceil(S / l1)` of the cell.
+    k: i64,
+    from_m: f64,
+    rate: f64,
+}
+
+/// The cross-check of one secondary sensor against the primary.
+#[derive(Debug, Clone, Default)]
+struct CrossCheck {
+    /// `(primary, secondary)` corrected distances since the job began.
+    checkpoints: VecDeque<(f64, f64)>,
+    disagreeing: bool,
+}
+
+/// The job state machine. See the module documentation.
+#[derive(Debug, Clone)]
+pub struct Job {
+    config: JobConfig,
+    phase: Phase,
+    pass: u32,
+    direction: Direction,
+    counters: [Counter; MAX_SENSORS],
+    /// Accepted pulses per sensor since the job began.
+    pulses: [u64; MAX_SENSORS],
+    /// The primary's raw distance since the job began when the current pass began.
+    pass_start_raw_m: f64,
+    last_seq: Option<u64>,
+    last_t_ms: u64,
+    open: Option<OpenStay>,
+    outside: bool,
+    target_rate: f64,
+    /// `(t_ms, corrected primary distance since the job began)`.
+    speed_window: VecDeque<(u64, f64)>,
+    cross_checks: Vec<CrossCheck>,
+    stays: Vec<Stay>,
+    area_ha: f64,
+    amount_kg: f64,
+    warnings: Vec<WarningSummary>,
+}
+
+impl Job {
+    /// A job waiting at the headland for its first `pass_start`.
+    pub fn new(config: JobConfig) -> Job {
+        let sensors = config.implement.sensors().len();
+        Job {
+            phase: Phase::Waiting,
+            pass: 0,
+            direction: config.start_direction,
+            counters: [Counter::new(); MAX_SENSORS],
+            pulses: [0; MAX_SENSORS],
+            pass_start_raw_m: 0.0,
+            last_seq: None,
+            last_t_ms: 0,
+            open: None,
+            outside: false,
+            target_rate: 0.0,
+            speed_window: VecDeque::with_capacity(32),
+            cross_checks: vec![CrossCheck::default(); sensors],
+            stays: Vec::new(),
+            area_ha: 0.0,
+            amount_kg: 0.0,
+            warnings: Vec::new(),
+            config,
+        }
+    }
+
+    /// Feeds every input in order and answers the job they lead to.
+    pub fn replay(config: JobConfig, inputs: impl IntoIterator<Item = Input>) -> Job {
+        let mut job = Job::new(config);
+        for input in inputs {
+            job.feed(input);
+        }
+        job
+    }
+
+    /// The fixed inputs.
+    pub fn config(&self) -> &JobConfig {
+        &self.config
+    }
+
+    /// The phase.
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    /// The as-applied record so far: every closed stay, in order.
+    pub fn stays(&self) -> &[Stay] {
+        &self.stays
+    }
+
+    /// Feeds one input and answers what it changed.
+    pub fn feed(&mut self, input: Input) -> Vec<Event> {
+        let mut events = Vec::new();
+        if self.phase == Phase::Finished {
+            return events;
+        }
+        match input {
+            Input::Boot => {
+                self.counters = [Counter::new_epoch(); MAX_SENSORS];
+                self.last_seq = Some(0);
+                self.last_t_ms = 0;
+                self.speed_window.clear();
+            }
+            Input::Sample(sample) => {
+                if self.accept_seq(Some(sample.seq), &mut events) {
+                    self.sample(&sample, &mut events);
+                }
+            }
+            Input::Key(press) => {
+                if self.accept_seq(press.seq, &mut events) {
+                    self.key(press.key, &mut events);
+                }
+            }
+        }
+        events
+    }
+
+    /// Ends the job: the open stay is closed and later inputs are not read.
+    pub fn finish(&mut self) -> Vec<Event> {
+        let mut events = Vec::new();
+        if self.phase != Phase::Finished {
+            self.close_stay(&mut events);
+            self.set_target(0.0, &mut events);
+            self.phase = Phase::Finished;
+            events.push(Event::Finished);
+        }
+        events
+    }
+
+    /// Whether an input with `seq` is new: a repeat is ignored (the log may be replayed
+    /// over a job that has seen part of it), a gap is warned of.
+    fn accept_seq(&mut self, seq: Option<u64>, events: &mut Vec<Event>) -> bool {
+        let Some(seq) = seq else { return true };
+        match self.last_seq {
+            Some(last) if seq <= last => return false,
+            Some(last) if seq > last + 1 => {
+                self.warn(
+                    Warning::SeqGap {
+                        after: last,
+                        next: seq,
+                    },
+                    false,
+                    events,
+                );
+            }
+            _ => {}
+        }
+        self.last_seq = Some(seq);
+        true
+    }
+
+    fn primary_raw_total_m(&self) -> f64 {
+        let primary = self.config.implement.primary();
+        self.config
+            .implement
+            .raw_distance_m(primary, self.pulses[primary.index()])
+    }
+
+    fn corrected_total_m(&self, id: SensorId) -> f64 {
+        let raw = self
+            .config
+            .implement
+            .raw_distance_m(id, self.pulses[id.index()]);
+        self.config.correction(id).apply(raw)
+    }
+
+    /// The primary's raw distance since the pass began; 0 outside a pass.
+    fn pass_raw_m(&self) -> f64 {
+        match self.phase {
+            Phase::Applying | Phase::Paused => self.primary_raw_total_m() - self.pass_start_raw_m,
+            _ => 0.0,
+        }
+    }
+
+    /// `S`: the corrected distance since the pass began.
+    fn pass_distance_m(&self) -> f64 {
+        let primary = self.config.implement.primary();
+        self.config.correction(primary).apply(self.pass_raw_m())
+    }
+
+    fn sample(&mut self, sample: &Sample, events: &mut Vec<Event>) {
+        self.last_t_ms = self.last_t_ms.max(sample.t_ms);
+        for id in self.config.implement.sensor_ids() {
+            let Some(count) = sample.counts.get(id) else {
+                continue;
+            };
+            let metres_per_pulse = self.config.implement.sensor(id).metres_per_pulse;
+            match self.counters[id.index()].read(count, sample.t_ms, metres_per_pulse) {
+                Reading::Reference => {}
+                Reading::Advanced(pulses) => self.pulses[id.index()] += u64::from(pulses),
+                Reading::Implausible { speed_m_s, .. } => {
+                    let sensor = self.config.implement.sensor(id).name.clone();
+                    let warning = Warning::ImplausibleCount {
+                        sensor,
+                        seq: sample.seq,
+                        speed_m_s,
+                    };
+                    self.warn(warning, false, events);
+                }
+            }
+        }
+        self.measure_speed(sample.t_ms);
+        self.cross_check(events);
+        if self.phase == Phase::Applying {
+            self.advance(events);
+        }
+    }
+
+    fn measure_speed(&mut self, t_ms: u64) {
+        let distance = self.corrected_total_m(self.config.implement.primary());
+        let window = &mut self.speed_window;
+        if window.back().is_some_and(|&(t, _)| t > t_ms) {
+            // A sample from before the newest one (an out-of-order backlog) says nothing
+            // about the speed now.
+            return;
+        }
+        window.push_back((t_ms, distance));
+        while window.len() > 2
+            && window
+                .get(1)
+                .is_some_and(|&(t, _)| t_ms - t >= SPEED_WINDOW_MS)
+        {
+            window.pop_front();
+        }
+    }
+
+    fn speed_m_s(&self) -> f64 {
+        match (self.speed_window.front(), self.speed_window.back()) {
+            (Some(&(t0, d0)), Some(&(t1, d1))) if t1 > t0 => {
+                (d1 - d0) / ((t1 - t0) as f64 / 1000.0)
+            }
+            _ => 0.0,
+        }
+    }
+
+    fn cross_check(&mut self, events: &mut Vec<Event>) {
+        let primary = self.config.implement.primary();
+        let p_now = self.corrected_total_m(primary);
+        for id in self.config.implement.sensor_ids() {
+            if id == primary {
+                continue;
+            }
+            let o_now = self.corrected_total_m(id);
+            let check = &mut self.cross_checks[id.index()];
+            if check
+                .checkpoints
+                .back()
+                .is_none_or(|&(p, _)| p_now - p >= CHECKPOINT_SPACING_M)
+            {
+                check.checkpoints.push_back((p_now, o_now));
+            }
+            while check
+                .checkpoints
+                .get(1)
+                .is_some_and(|&(p, _)| p_now - p >= DISAGREEMENT_WINDOW_M)
+            {
+                check.checkpoints.pop_front();
+            }
+            let Some(&(p0, o0)) = check.checkpoints.front() else {
+                continue;
+            };
+            if p_now - p0 < DISAGREEMENT_WINDOW_M {
+                continue;
+            }
+            let difference = (o_now - o0) / (p_now - p0) - 1.0;
+            if !check.disagreeing && difference.abs() > DISAGREEMENT_RAISE {
+                check.disagreeing = true;
+                let sensor = self.config.implement.sensor(id).name.clone();
+                self.warn(
+                    Warning::SensorDisagreement { sensor, difference },
+                    true,
+                    events,
+                );
+            } else if check.disagreeing && difference.abs() <= DISAGREEMENT_CLEAR {
+                check.disagreeing = false;
+                if !self.cross_checks.iter().any(|c| c.disagreeing) {
+                    self.clear("sensor_disagreement", events);
+                }
+            }
+        }
+    }
+
+    fn key(&mut self, key: Key, events: &mut Vec<Event>) {
+        let ignored = |reason: String| Warning::KeyIgnored { key, reason };
+        match (key, self.phase) {
+            (Key::PassStart, Phase::Waiting | Phase::Turning) => {
+                self.phase = Phase::Applying;
+                self.pass_start_raw_m = self.primary_raw_total_m();
+                events.push(Event::PassStarted {
+                    pass: self.pass,
+                    direction: self.direction,
+                });
+                self.advance(events);
+            }
+            (Key::PassStart, _) => {
+                let reason = format!(
+                    "already in pass {}: press pass_end at the headland first",
+                    self.pass
+                );
+                self.warn(ignored(reason), false, events);
+            }
+            (Key::PassEnd, Phase::Applying | Phase::Paused) => {
+                let distance_m = self.pass_distance_m();
+                self.close_stay(events);
+                self.set_target(0.0, events);
+                self.set_outside(None, events);
+                events.push(Event::PassEnded {
+                    pass: self.pass,
+                    distance_m,
+                });
+                self.pass += 1;
+                self.direction = self.direction.flipped();
+                self.phase = Phase::Turning;
+            }
+            (Key::PassEnd, _) => {
+                self.warn(
+                    ignored("not in a pass: press pass_start first".into()),
+                    false,
+                    events,
+                );
+            }
+            (Key::Pause, Phase::Applying) => {
+                self.close_stay(events);
+                self.set_target(0.0, events);
+                self.phase = Phase::Paused;
+                events.push(Event::Paused);
+            }
+            (Key::Pause, _) => {
+                self.warn(ignored("not applying".into()), false, events);
+            }
+            (Key::Resume, Phase::Paused) => {
+                self.phase = Phase::Applying;
+                events.push(Event::Resumed);
+                self.advance(events);
+            }
+            (Key::Resume, _) => {
+                self.warn(ignored("not paused".into()), false, events);
+            }
+            (Key::Marker, _) => {
+                let raw_m = self
+                    .config
+                    .implement
+                    .sensor_ids()
+                    .map(|id| {
+                        self.config
+                            .implement
+                            .raw_distance_m(id, self.pulses[id.index()])
+                    })
+                    .collect();
+                events.push(Event::Marker { raw_m });
+            }
+        }
+    }
+
+    /// Brings the stays up to the current distance while applying: every cell boundary
+    /// crossed since the last sample closes a stay exactly at the boundary and opens the
+    /// next, so a sample that jumps several cells still enters each of them once. Once a
+    /// pass is outside the field it stays outside: distance only grows along a pass.
+    fn advance(&mut self, events: &mut Vec<Event>) {
+        if self.outside {
+            return;
+        }
+        let s = self.pass_distance_m();
+        let k_now = self.config.grid.cells_into_pass(s);
+        let Some(open) = self.open else {
+            self.enter(k_now, s, events);
+            return;
+        };
+        let mut k = open.k;
+        while k < k_now {
+            let boundary = k as f64 * self.config.grid.cell_length_m();
+            self.close_stay_at(boundary, events);
+            k += 1;
+            if !self.enter(k, boundary, events) {
+                break;
+            }
+        }
+    }
+
+    /// Opens a stay in the `k`-th cell of the pass from `from_m`, or warns that it is
+    /// outside the field. Answers whether it was inside.
+    fn enter(&mut self, k: i64, from_m: f64, events: &mut Vec<Event>) -> bool {
+        let width = self.config.implement.working_width_m();
+        let here = self
+            .config
+            .grid
+            .cell_of_count(self.pass, self.direction, k, width);
+        match here.cell {
+            Some(cell) => {
+                let rate = self.config.prescription.rate(cell).unwrap_or(0.0);
+                self.open = Some(OpenStay {
+                    cell,
+                    k,
+                    from_m,
+                    rate,
+                });
+                events.push(Event::CellEntered { cell, rate });
+                self.set_target(rate, events);
+                true
+            }
+            None => {
+                self.set_outside(Some((here.m, here.n)), events);
+                self.set_target(0.0, events);
+                false
+            }
+        }
+    }
+
+    fn close_stay(&mut self, events: &mut Vec<Event>) {
+        let s = self.pass_distance_m();
+        self.close_stay_at(s, events);
+    }
+
+    fn close_stay_at(&mut self, to_m: f64, events: &mut Vec<Event>) {
+        let Some(open) = self.open.take() else { return };
+        let area_ha =
+            (to_m - open.from_m).max(0.0) * self.config.implement.working_width_m() / 10_000.0;
+        let stay = Stay {
+            pass: self.pass,
+            m: open.cell.m,
+            n: open.cell.n,
+            from_m: open.from_m,
+            to_m,
+            area_ha,
+            rate: open.rate,
+            amount_kg: open.rate * area_ha,
+        };
+        self.area_ha += stay.area_ha;
+        self.amount_kg += stay.amount_kg;
+        self.stays.push(stay);
+        events.push(Event::StayClosed(stay));
+    }
+
+    fn set_target(&mut self, rate: f64, events: &mut Vec<Event>) {
+        if rate != self.target_rate {
+            self.target_rate = rate;
+            events.push(Event::RateChanged { rate });
+        }
+    }
+
+    /// Raises the outside-field warning on leaving the field (`Some(m, n)`) and clears it
+    /// on coming back or ending the pass (`None`).
+    fn set_outside(&mut self, at: Option<(i64, i64)>, events: &mut Vec<Event>) {
+        match at {
+            Some((m, n)) if !self.outside => {
+                self.outside = true;
+                self.warn(
+                    Warning::OutsideField {
+                        pass: self.pass,
+                        m,
+                        n,
+                    },
+                    true,
+                    events,
+                );
+            }
+            None if self.outside => {
+                self.outside = false;
+                self.clear("outside_field", events);
+            }
+            _ => {}
+        }
+    }
+
+    fn warn(&mut self, warning: Warning, standing: bool, events: &mut Vec<Event>) {
+        let code = warning.code();
+        match self.warnings.iter_mut().find(|w| w.code == code) {
+            Some(summary) => {
+                summary.count += 1;
+                summary.active = standing;
+                summary.latest = warning.clone();
+            }
+            None => self.warnings.push(WarningSummary {
+                code,
+                count: 1,
+                active: standing,
+                latest: warning.clone(),
+            }),
+        }
+        events.push(Event::Warned(warning));
+    }
+
+    fn clear(&mut self, code: &'static str, events: &mut Vec<Event>) {
+        if let Some(summary) = self.warnings.iter_mut().find(|w| w.code == code) {
+            summary.active = false;
+        }
+        events.push(Event::Cleared { code });
+    }
+
+    /// The live state.
+    pub fn state(&self) -> JobState {
+        let applying = self.phase == Phase::Applying && self.open.is_some();
+        let cell = self.open.map(|o| o.cell);
+        let speed_m_s = self.speed_m_s();
+        let rate = if applying { self.target_rate } else { 0.0 };
+        let open_area = self.open.map(|o| {
+            (self.pass_distance_m() - o.from_m).max(0.0) * self.config.implement.working_width_m()
+                / 10_000.0
+        });
+        let open_amount = self.open.map(|o| o.rate).unwrap_or(0.0) * open_area.unwrap_or(0.0);
+        JobState {
+            phase: self.phase,
+            pass: self.pass,
+            direction: self.direction,
+            applying,
+            raw_distance_m: self.pass_raw_m(),
+            distance_m: self.pass_distance_m(),
+            m: cell.map(|c| c.m),
+            n: cell.map(|c| c.n),
+            rate,
+            unit: self.config.prescription.unit().to_string(),
+            speed_m_s,
+            flow_kg_min: flow_kg_min(rate, self.config.implement.working_width_m(), speed_m_s),
+            area_ha: self.area_ha + open_area.unwrap_or(0.0),
+            amount_kg: self.amount_kg + open_amount,
+            warnings: self.warnings.clone(),
+        }
+    }
+}
+
+/// The product flow a rate implies: `rate (kg/ha) * d (m) * speed (m/s) * 60 / 10000`
+/// kg/min (method.md section 6).
+pub fn flow_kg_min(rate: f64, working_width_m: f64, speed_m_s: f64) -> f64 {
+    rate * working_width_m * speed_m_s * 60.0 / 10_000.0
+}

@@ -1,0 +1,462 @@
+//! A slip-aware simulated tractor: the messages a bridge on a real implement would send.
+//!
+//! The simulator drives a field pass by pass at a speed that wavers, with a wheel that
+//! slips by a fraction that drifts around its mean, and counts the pulses of every sensor
+//! on that wheel exactly as a bridge's counters would (cumulative, wrapping at 2^32). It
+//! presses `pass_start` and `pass_end` at the headlands and, for a calibration run,
+//! `marker` level with each pole. Each key is preceded by a sample taken at the same moment,
+//! as a bridge that snapshots its counters on a key press does, so the key's position is
+//! exact. It is deterministic for a seed: randomness is a seeded ChaCha generator passed
+//! in, never a global one, so tests and benchmarks replay the same tractor.
+
+use crate::odometry::{Implement, MAX_SENSORS, SensorCounts};
+use crate::units::{Key, PulseCount};
+use crate::wire::{BridgeMessage, Hello, KeyFrame, PROTOCOL_VERSION, SampleFrame};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::collections::{BTreeMap, VecDeque};
+
+/// How the simulated tractor drives.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Drive {
+    /// Number of passes.
+    pub passes: u32,
+    /// Ground length of each pass, metres.
+    pub pass_length_m: f64,
+    /// Ground distance of each headland turn, metres (pulses count, no pass does).
+    pub turn_m: f64,
+    /// Mean ground speed, m/s.
+    pub speed_m_s: f64,
+    /// Each tick's speed varies by up to this fraction either way.
+    pub speed_variation: f64,
+    /// Mean slip: the wheel rolls `1 + slip` metres per metre of ground (the study's
+    /// wheel read about 3.8 % long).
+    pub slip: f64,
+    /// How far the slip drifts from its mean, as a fraction (0.005 for half a percent).
+    pub slip_variation: f64,
+    /// Sample period of the bridge, ms (100 for the study's 10 Hz).
+    pub sample_period_ms: u64,
+    /// Marker poles this far apart along each pass (a calibration run), if any.
+    pub pole_spacing_m: Option<f64>,
+    /// The counters' readings at the start, per sensor (to start near a wrap, say).
+    pub start_counts: [u32; MAX_SENSORS],
+    /// The random seed.
+    pub seed: u64,
+}
+
+impl Default for Drive {
+    fn default() -> Self {
+        Drive {
+            passes: 2,
+            pass_length_m: 280.0,
+            turn_m: 12.0,
+            speed_m_s: 2.5,
+            speed_variation: 0.05,
+            slip: 0.038,
+            slip_variation: 0.003,
+            sample_period_ms: 100,
+            pole_spacing_m: None,
+            start_counts: [0; MAX_SENSORS],
+            seed: 1,
+        }
+    }
+}
+
+/// What the simulated bridge sends next.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Emitted {
+    /// Counts per sensor, in the implement's sensor order.
+    Sample(SensorCounts),
+    /// A key press.
+    Key(Key),
+}
+
+/// One message of the simulated bridge, with the ground truth at that moment.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Step {
+    /// Its `seq`, from 1.
+    pub seq: u64,
+    /// Its `t_ms`.
+    pub t_ms: u64,
+    /// What it is.
+    pub emitted: Emitted,
+    /// The pass being driven (the one just ended, while turning).
+    pub pass: u32,
+    /// True ground distance into the current pass, metres (0 while turning).
+    pub true_distance_m: f64,
+}
+
+impl Step {
+    /// The step as a bridge protocol frame.
+    pub fn to_frame(&self, implement: &Implement) -> BridgeMessage {
+        match self.emitted {
+            Emitted::Sample(counts) => {
+                let counts: BTreeMap<String, u32> = implement
+                    .sensor_ids()
+                    .filter_map(|id| {
+                        counts
+                            .get(id)
+                            .map(|c| (implement.sensor(id).name.clone(), c.0))
+                    })
+                    .collect();
+                BridgeMessage::Sample(SampleFrame {
+                    seq: self.seq,
+                    t_ms: self.t_ms,
+                    counts,
+                })
+            }
+            Emitted::Key(key) => BridgeMessage::Key(KeyFrame {
+                seq: self.seq,
+                t_ms: self.t_ms,
+                key,
+            }),
+        }
+    }
+}
+
+/// The `hello` a simulated bridge opens with.
+pub fn hello(implement: &Implement, boot: &str) -> BridgeMessage {
+    BridgeMessage::Hello(Hello {
+        protocol: PROTOCOL_VERSION,
+        boot: boot.to_string(),
+        sensors: implement.sensors().iter().map(|s| s.name.clone()).collect(),
+    })
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Segment {
+    Pass(u32),
+    Turn(u32),
+    /// The last pass ended: a second standing still, then nothing.
+    Standing(u32),
+    Done,
+}
+
+/// The simulated tractor, an iterator of [`Step`]s.
+#[derive(Debug, Clone)]
+pub struct Simulator {
+    drive: Drive,
+    metres_per_pulse: Vec<f64>,
+    rng: ChaCha8Rng,
+    segment: Segment,
+    /// Ground metres into the current segment.
+    into_segment_m: f64,
+    next_pole: u32,
+    /// Metres the wheel has rolled since the start.
+    wheel_m: f64,
+    slip_now: f64,
+    t_ms: f64,
+    standing_from_ms: f64,
+    seq: u64,
+    queue: VecDeque<Step>,
+}
+
+impl Simulator {
+    /// A tractor with `implement` about to start its first pass.
+    pub fn new(implement: &Implement, drive: Drive) -> Simulator {
+        let mut sim = Simulator {
+            metres_per_pulse: implement
+                .sensors()
+                .iter()
+                .map(|s| s.metres_per_pulse)
+                .collect(),
+            rng: ChaCha8Rng::seed_from_u64(drive.seed),
+            segment: Segment::Pass(0),
+            into_segment_m: 0.0,
+            next_pole: 1,
+            wheel_m: 0.0,
+            slip_now: drive.slip,
+            t_ms: 0.0,
+            standing_from_ms: 0.0,
+            seq: 0,
+            queue: VecDeque::new(),
+            drive,
+        };
+        if sim.drive.passes == 0 {
+            sim.segment = Segment::Done;
+        } else {
+            sim.emit_sample();
+            sim.emit_key(Key::PassStart);
+        }
+        sim
+    }
+
+    fn counts(&self) -> SensorCounts {
+        let mut counts = SensorCounts::default();
+        for (i, mpp) in self.metres_per_pulse.iter().enumerate() {
+            let pulses = (self.wheel_m / mpp).floor() as u64;
+            // Truncating to 32 bits is exactly the wrap of a bridge's counter.
+            counts.0[i] = Some(PulseCount(
+                (u64::from(self.drive.start_counts[i]) + pulses) as u32,
+            ));
+        }
+        counts
+    }
+
+    fn push(&mut self, emitted: Emitted) {
+        self.seq += 1;
+        let (pass, true_distance_m) = match self.segment {
+            Segment::Pass(p) => (p, self.into_segment_m),
+            Segment::Turn(p) | Segment::Standing(p) => (p, 0.0),
+            Segment::Done => (self.drive.passes.saturating_sub(1), 0.0),
+        };
+        self.queue.push_back(Step {
+            seq: self.seq,
+            t_ms: self.t_ms.round() as u64,
+            emitted,
+            pass,
+            true_distance_m,
+        });
+    }
+
+    fn emit_sample(&mut self) {
+        let counts = self.counts();
+        self.push(Emitted::Sample(counts));
+    }
+
+    fn emit_key(&mut self, key: Key) {
+        self.push(Emitted::Key(key));
+    }
+
+    /// Ground metres from here to the next thing that happens in this segment, and what.
+    fn next_mark(&self) -> Option<(f64, Key)> {
+        match self.segment {
+            Segment::Pass(_) => {
+                let end = (self.drive.pass_length_m - self.into_segment_m, Key::PassEnd);
+                let pole = self.drive.pole_spacing_m.map(|b| {
+                    (
+                        f64::from(self.next_pole) * b - self.into_segment_m,
+                        Key::Marker,
+                    )
+                });
+                Some(match pole {
+                    Some(pole) if pole.0 <= end.0 => pole,
+                    _ => end,
+                })
+            }
+            Segment::Turn(_) => Some((self.drive.turn_m - self.into_segment_m, Key::PassStart)),
+            Segment::Standing(_) | Segment::Done => None,
+        }
+    }
+
+    /// Moves the wheel `ground_m` over the ground and the clock on at `speed`.
+    fn roll(&mut self, ground_m: f64, speed: f64) {
+        self.into_segment_m += ground_m;
+        self.wheel_m += ground_m * (1.0 + self.slip_now);
+        if speed > 0.0 {
+            self.t_ms += ground_m / speed * 1000.0;
+        }
+    }
+
+    fn reach(&mut self, key: Key) {
+        self.emit_sample();
+        self.emit_key(key);
+        match (key, self.segment) {
+            (Key::Marker, _) => self.next_pole += 1,
+            (Key::PassEnd, Segment::Pass(p)) => {
+                self.into_segment_m = 0.0;
+                self.next_pole = 1;
+                self.segment = if p + 1 < self.drive.passes {
+                    Segment::Turn(p)
+                } else {
+                    Segment::Standing(p)
+                };
+            }
+            (Key::PassStart, Segment::Turn(p)) => {
+                self.into_segment_m = 0.0;
+                self.segment = Segment::Pass(p + 1);
+            }
+            _ => {}
+        }
+    }
+
+    /// One sample period of driving.
+    fn tick(&mut self) {
+        let period_s = self.drive.sample_period_ms as f64 / 1000.0;
+        let tick_end_ms = self.t_ms + self.drive.sample_period_ms as f64;
+        if let Segment::Standing(_) = self.segment {
+            self.t_ms = tick_end_ms;
+            self.emit_sample();
+            if self.t_ms - self.standing_from_ms >= 1000.0 {
+                self.segment = Segment::Done;
+            }
+            return;
+        }
+        let wobble: f64 = self.rng.random_range(-1.0..=1.0);
+        let speed = self.drive.speed_m_s * (1.0 + self.drive.speed_variation * wobble);
+        // The slip drifts back towards its mean with a random push: a wheel on changing
+        // soil, not white noise.
+        let push: f64 = self.rng.random_range(-1.0..=1.0);
+        let v = self.drive.slip_variation;
+        self.slip_now += 0.1 * (self.drive.slip - self.slip_now) + 0.3 * v * push;
+        self.slip_now = self
+            .slip_now
+            .clamp(self.drive.slip - 3.0 * v, self.drive.slip + 3.0 * v);
+        let mut remaining = speed * period_s;
+        while let Some((to_mark, key)) = self.next_mark() {
+            if to_mark > remaining {
+                break;
+            }
+            self.roll(to_mark.max(0.0), speed);
+            remaining -= to_mark.max(0.0);
+            self.reach(key);
+            if matches!(self.segment, Segment::Standing(_)) {
+                self.standing_from_ms = self.t_ms;
+                return;
+            }
+        }
+        self.roll(remaining, speed);
+        self.t_ms = tick_end_ms.max(self.t_ms);
+        self.emit_sample();
+    }
+}
+
+impl Iterator for Simulator {
+    type Item = Step;
+
+    fn next(&mut self) -> Option<Step> {
+        while self.queue.is_empty() {
+            if self.segment == Segment::Done {
+                return None;
+            }
+            self.tick();
+        }
+        self.queue.pop_front()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::odometry::{ImplementSpec, SensorSpec};
+
+    fn implement() -> Implement {
+        Implement::new(&ImplementSpec {
+            working_width_m: 3.6,
+            wheel_diameter_m: 0.62,
+            sensors: vec![
+                SensorSpec {
+                    name: "encoder".into(),
+                    pulses_per_rev: 360,
+                },
+                SensorSpec {
+                    name: "proximity".into(),
+                    pulses_per_rev: 30,
+                },
+            ],
+            primary_sensor: "encoder".into(),
+        })
+        .expect("valid implement")
+    }
+
+    fn keys(steps: &[Step]) -> Vec<Key> {
+        steps
+            .iter()
+            .filter_map(|s| match s.emitted {
+                Emitted::Key(k) => Some(k),
+                Emitted::Sample(_) => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_same_seed_gives_the_same_tractor() {
+        let a: Vec<Step> = Simulator::new(
+            &implement(),
+            Drive {
+                seed: 4,
+                ..Drive::default()
+            },
+        )
+        .collect();
+        let b: Vec<Step> = Simulator::new(
+            &implement(),
+            Drive {
+                seed: 4,
+                ..Drive::default()
+            },
+        )
+        .collect();
+        let c: Vec<Step> = Simulator::new(
+            &implement(),
+            Drive {
+                seed: 5,
+                ..Drive::default()
+            },
+        )
+        .collect();
+        assert_eq!(a, b);
+        assert_ne!(a, c);
+    }
+
+    #[test]
+    fn seq_counts_every_message_and_time_never_runs_back() {
+        let steps: Vec<Step> = Simulator::new(&implement(), Drive::default()).collect();
+        for (i, s) in steps.iter().enumerate() {
+            assert_eq!(s.seq, i as u64 + 1);
+        }
+        assert!(steps.windows(2).all(|w| w[0].t_ms <= w[1].t_ms));
+        // Samples at 10 Hz: 2 x 292 m at 2.5 m/s is about 234 s.
+        let last = steps.last().expect("steps").t_ms;
+        assert!((225_000..245_000).contains(&last), "{last}");
+    }
+
+    #[test]
+    fn keys_come_at_the_headlands_and_the_poles() {
+        let drive = Drive {
+            passes: 2,
+            pass_length_m: 100.0,
+            pole_spacing_m: Some(25.0),
+            ..Drive::default()
+        };
+        let steps: Vec<Step> = Simulator::new(&implement(), drive).collect();
+        use Key::*;
+        let marker4 = [Marker, Marker, Marker, Marker];
+        let expected: Vec<Key> = [
+            vec![PassStart],
+            marker4.to_vec(),
+            vec![PassEnd, PassStart],
+            marker4.to_vec(),
+            vec![PassEnd],
+        ]
+        .concat();
+        // The fourth pole stands at the pass end: the marker comes first.
+        assert_eq!(keys(&steps), expected);
+        for s in steps.iter().filter(|s| s.emitted == Emitted::Key(Marker)) {
+            let pole_m = (s.true_distance_m / 25.0).round() * 25.0;
+            assert!(
+                (s.true_distance_m - pole_m).abs() < 1e-9,
+                "{}",
+                s.true_distance_m
+            );
+        }
+    }
+
+    #[test]
+    fn counts_follow_the_slipping_wheel() {
+        let imp = implement();
+        let drive = Drive {
+            passes: 1,
+            pass_length_m: 100.0,
+            slip: 0.04,
+            slip_variation: 0.0,
+            ..Drive::default()
+        };
+        let steps: Vec<Step> = Simulator::new(&imp, drive).collect();
+        let counts = steps
+            .iter()
+            .rev()
+            .find_map(|s| match s.emitted {
+                Emitted::Sample(c) => Some(c),
+                Emitted::Key(_) => None,
+            })
+            .expect("a sample");
+        // 100 m of ground is 104 m of wheel: 104 / (pi 0.62 / 360) encoder pulses.
+        let encoder = counts
+            .get(imp.sensor_id("encoder").expect("encoder"))
+            .expect("count")
+            .0;
+        let expected = (104.0 / (std::f64::consts::PI * 0.62 / 360.0)).floor() as u32;
+        assert!(encoder.abs_diff(expected) <= 1, "{encoder} vs {expected}");
+    }
+}

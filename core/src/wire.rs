@@ -1,0 +1,520 @@
+//! The bridge protocol, version 1: the frames bridges and the server exchange.
+//!
+//! This module is the one place the protocol's names and shapes live (restated in
+//! docs/bridge-protocol.md). Both the server and the bridge program use it, and it turns
+//! frames into domain types at the edge: [`parse_bridge_frame`] answers either a message
+//! or the [`FrameError`] the server sends back, with the protocol's error code.
+
+use crate::job::{KeyPress, Sample};
+use crate::odometry::{Implement, SensorCounts};
+use crate::units::{Key, PulseCount};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::fmt;
+
+/// The protocol version this module speaks.
+pub const PROTOCOL_VERSION: u32 = 1;
+
+/// Frames larger than this close the connection with code 1009.
+pub const MAX_FRAME_BYTES: usize = 16 * 1024;
+
+/// Longest `boot` epoch name.
+pub const MAX_BOOT_LEN: usize = 64;
+
+/// A frame from a bridge.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum BridgeMessage {
+    /// The first frame of every connection.
+    Hello(Hello),
+    /// Cumulative counts at one moment.
+    Sample(SampleFrame),
+    /// A key the driver pressed.
+    Key(KeyFrame),
+}
+
+impl BridgeMessage {
+    /// The message's `seq`, if it has one (`hello` has none).
+    pub fn seq(&self) -> Option<u64> {
+        match self {
+            BridgeMessage::Hello(_) => None,
+            BridgeMessage::Sample(s) => Some(s.seq),
+            BridgeMessage::Key(k) => Some(k.seq),
+        }
+    }
+
+    /// The frame as JSON text.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).unwrap_or_else(unreachable_serialisation)
+    }
+}
+
+/// `{"type":"hello","protocol":1,"boot":"2f6c1e0a","sensors":["encoder","proximity"]}`
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Hello {
+    /// The protocol version the bridge speaks.
+    pub protocol: u32,
+    /// The counter epoch: new at each power-up or counter reset, kept across reconnects.
+    pub boot: String,
+    /// The sensors whose counts the bridge sends.
+    #[serde(default)]
+    pub sensors: Vec<String>,
+}
+
+/// `{"type":"sample","seq":1,"t_ms":100,"counts":{"encoder":0,"proximity":0}}`
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SampleFrame {
+    /// One sequence for samples and keys together, from 1 in each boot.
+    pub seq: u64,
+    /// The bridge's monotonic clock, milliseconds since boot.
+    pub t_ms: u64,
+    /// Cumulative count per sensor since boot, wrapping after `u32::MAX`.
+    pub counts: BTreeMap<String, u32>,
+}
+
+/// `{"type":"key","seq":2,"t_ms":180,"key":"pass_start"}`
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct KeyFrame {
+    /// As for samples.
+    pub seq: u64,
+    /// As for samples.
+    pub t_ms: u64,
+    /// Which key.
+    pub key: Key,
+}
+
+/// A frame from the server.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum ServerMessage {
+    /// The answer to `hello`.
+    Welcome {
+        /// The protocol version the server speaks.
+        protocol: u32,
+        /// The device the token belongs to.
+        device_id: i64,
+        /// The highest `seq` of this device and boot stored durably, 0 if none.
+        last_seq: u64,
+    },
+    /// Every message of this boot up to `seq` is stored durably; forget them.
+    Ack {
+        /// The highest acknowledged `seq`.
+        seq: u64,
+    },
+    /// What the rate controller should do now.
+    Command(Command),
+    /// What was wrong with one frame; the connection stays open.
+    Error(FrameError),
+}
+
+impl ServerMessage {
+    /// The frame as JSON text.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).unwrap_or_else(unreachable_serialisation)
+    }
+}
+
+/// `{"type":"command","seq":42,"job_id":7,"applying":true,"m":3,"n":2,"rate":180.0,...}`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Command {
+    /// The message this command answers.
+    pub seq: u64,
+    /// The job the device is attached to.
+    pub job_id: i64,
+    /// Whether the controller should meter product now.
+    pub applying: bool,
+    /// The current cell along the rows, when inside the field.
+    pub m: Option<u32>,
+    /// The current cell across the rows, when inside the field.
+    pub n: Option<u32>,
+    /// The target rate, in `unit`; 0 when not applying.
+    pub rate: f64,
+    /// The rate's unit, `kg/ha` by default.
+    pub unit: String,
+    /// Ground speed, corrected, m/s.
+    pub speed_m_s: f64,
+    /// The product flow the rate implies at this speed, kg/min.
+    pub flow_kg_min: f64,
+}
+
+/// The protocol's error codes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ErrorCode {
+    /// The frame is not a JSON object.
+    BadJson,
+    /// `type` names no message this protocol knows.
+    UnknownType,
+    /// A field is missing, of the wrong type or out of range.
+    BadField,
+    /// The first frame of a connection was not `hello`.
+    NotHello,
+    /// `hello` asked for a protocol version the server does not speak.
+    UnsupportedProtocol,
+    /// `counts` names a sensor the implement does not have.
+    UnknownSensor,
+    /// A count implies an impossible speed; that sensor's reading was rejected.
+    ImplausibleCount,
+}
+
+impl ErrorCode {
+    /// The code as it appears on the wire.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ErrorCode::BadJson => "bad_json",
+            ErrorCode::UnknownType => "unknown_type",
+            ErrorCode::BadField => "bad_field",
+            ErrorCode::NotHello => "not_hello",
+            ErrorCode::UnsupportedProtocol => "unsupported_protocol",
+            ErrorCode::UnknownSensor => "unknown_sensor",
+            ErrorCode::ImplausibleCount => "implausible_count",
+        }
+    }
+}
+
+/// `{"type":"error","seq":43,"code":"implausible_count","message":"..."}`
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, thiserror::Error)]
+pub struct FrameError {
+    /// The frame's `seq`, when it had a readable one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seq: Option<u64>,
+    /// What kind of problem.
+    pub code: ErrorCode,
+    /// The problem in words.
+    pub message: String,
+}
+
+impl fmt::Display for FrameError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.code.as_str(), self.message)
+    }
+}
+
+impl FrameError {
+    /// An error about the frame with `seq`.
+    pub fn new(seq: Option<u64>, code: ErrorCode, message: impl Into<String>) -> FrameError {
+        FrameError {
+            seq,
+            code,
+            message: message.into(),
+        }
+    }
+}
+
+/// Only what is needed to classify a frame before reading it whole.
+#[derive(Deserialize)]
+struct Envelope {
+    #[serde(rename = "type")]
+    kind: Option<serde_json::Value>,
+    seq: Option<serde_json::Value>,
+}
+
+/// Reads one text frame from a bridge, checking every field the protocol constrains.
+///
+/// Unknown extra fields are ignored, as the protocol asks for forward compatibility.
+pub fn parse_bridge_frame(text: &str) -> Result<BridgeMessage, FrameError> {
+    // serde reads a struct from an array too; the protocol says object.
+    if !text.trim_start().starts_with('{')
+        && serde_json::from_str::<serde::de::IgnoredAny>(text).is_ok()
+    {
+        return Err(FrameError::new(
+            None,
+            ErrorCode::BadJson,
+            "a frame must be one JSON object",
+        ));
+    }
+    let envelope: Envelope = serde_json::from_str(text).map_err(|e| {
+        let message = if e.is_data() {
+            "a frame must be one JSON object".to_string()
+        } else {
+            format!("not JSON: {e}")
+        };
+        FrameError::new(None, ErrorCode::BadJson, message)
+    })?;
+    let seq = envelope.seq.as_ref().and_then(serde_json::Value::as_u64);
+    let kind = match &envelope.kind {
+        Some(serde_json::Value::String(kind)) => kind.as_str(),
+        Some(_) => {
+            return Err(FrameError::new(
+                seq,
+                ErrorCode::BadField,
+                "type: must be a string",
+            ));
+        }
+        None => return Err(FrameError::new(seq, ErrorCode::BadField, "type: missing")),
+    };
+    let bad_field =
+        |e: serde_json::Error| FrameError::new(seq, ErrorCode::BadField, strip_position(&e));
+    let message = match kind {
+        "hello" => BridgeMessage::Hello(serde_json::from_str(text).map_err(bad_field)?),
+        "sample" => BridgeMessage::Sample(serde_json::from_str(text).map_err(bad_field)?),
+        "key" => BridgeMessage::Key(serde_json::from_str(text).map_err(bad_field)?),
+        other => {
+            return Err(FrameError::new(
+                seq,
+                ErrorCode::UnknownType,
+                format!("unknown message type '{}'", truncate(other, 40)),
+            ));
+        }
+    };
+    check_ranges(&message)?;
+    Ok(message)
+}
+
+fn check_ranges(message: &BridgeMessage) -> Result<(), FrameError> {
+    let bad = |seq, text: &str| Err(FrameError::new(seq, ErrorCode::BadField, text));
+    match message {
+        BridgeMessage::Hello(h) => {
+            if h.boot.is_empty() || h.boot.chars().count() > MAX_BOOT_LEN {
+                return bad(None, "boot: must be 1 to 64 characters");
+            }
+        }
+        BridgeMessage::Sample(SampleFrame { seq, .. })
+        | BridgeMessage::Key(KeyFrame { seq, .. }) => {
+            if *seq == 0 {
+                return bad(Some(0), "seq: starts at 1");
+            }
+        }
+    }
+    Ok(())
+}
+
+/// serde_json appends "at line 1 column 57" to data errors; a frame is one line, so the
+/// column says nothing a bridge author can use that the message does not.
+fn strip_position(e: &serde_json::Error) -> String {
+    let text = e.to_string();
+    match text.rfind(" at line ") {
+        Some(i) => text[..i].to_string(),
+        None => text,
+    }
+}
+
+fn truncate(s: &str, max: usize) -> &str {
+    match s.char_indices().nth(max) {
+        Some((i, _)) => &s[..i],
+        None => s,
+    }
+}
+
+fn unreachable_serialisation(e: serde_json::Error) -> String {
+    // Every message type serialises: string keys, finite or null numbers. Should one ever
+    // fail, an empty object is a frame the peer rejects rather than a crash.
+    debug_assert!(false, "serialising a protocol message failed: {e}");
+    "{}".to_string()
+}
+
+impl SampleFrame {
+    /// The sample as the job state machine reads it, with counts placed by the implement's
+    /// sensor order. A sensor the implement does not have is `unknown_sensor`.
+    pub fn to_sample(&self, implement: &Implement) -> Result<Sample, FrameError> {
+        let mut counts = SensorCounts::default();
+        for (name, &count) in &self.counts {
+            let id = implement.sensor_id(name).ok_or_else(|| {
+                FrameError::new(
+                    Some(self.seq),
+                    ErrorCode::UnknownSensor,
+                    format!(
+                        "counts: the implement has no sensor '{}'",
+                        truncate(name, 40)
+                    ),
+                )
+            })?;
+            counts.set(id, PulseCount(count));
+        }
+        Ok(Sample {
+            seq: self.seq,
+            t_ms: self.t_ms,
+            counts,
+        })
+    }
+}
+
+impl KeyFrame {
+    /// The key press as the job state machine reads it.
+    pub fn to_key_press(&self) -> KeyPress {
+        KeyPress {
+            seq: Some(self.seq),
+            t_ms: self.t_ms,
+            key: self.key,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn check_err(frame: &str, code: ErrorCode, seq: Option<u64>, fragment: &str) {
+        let err = parse_bridge_frame(frame).expect_err(frame);
+        assert_eq!(err.code, code, "{frame}: {}", err.message);
+        assert_eq!(err.seq, seq, "{frame}");
+        assert!(
+            err.message.contains(fragment),
+            "{frame}: '{}' lacks '{fragment}'",
+            err.message
+        );
+    }
+
+    #[test]
+    fn the_protocol_examples_parse() {
+        let hello = parse_bridge_frame(
+            r#"{"type":"hello","protocol":1,"boot":"2f6c1e0a","sensors":["encoder","proximity"]}"#,
+        )
+        .expect("hello");
+        assert_eq!(
+            hello,
+            BridgeMessage::Hello(Hello {
+                protocol: 1,
+                boot: "2f6c1e0a".into(),
+                sensors: vec!["encoder".into(), "proximity".into()],
+            })
+        );
+        let sample = parse_bridge_frame(
+            r#"{"type":"sample","seq":1,"t_ms":100,"counts":{"encoder":0,"proximity":0}}"#,
+        )
+        .expect("sample");
+        assert_eq!(sample.seq(), Some(1));
+        let key = parse_bridge_frame(r#"{"type":"key","seq":2,"t_ms":180,"key":"pass_start"}"#)
+            .expect("key");
+        assert!(matches!(
+            key,
+            BridgeMessage::Key(KeyFrame {
+                key: Key::PassStart,
+                ..
+            })
+        ));
+    }
+
+    #[test]
+    fn unknown_extra_fields_are_ignored() {
+        let m =
+            parse_bridge_frame(r#"{"type":"key","seq":3,"t_ms":1,"key":"marker","battery":0.8}"#);
+        assert!(m.is_ok());
+    }
+
+    #[test]
+    fn bad_frames_get_their_protocol_code() {
+        check_err("{not json", ErrorCode::BadJson, None, "not JSON");
+        check_err("[1,2]", ErrorCode::BadJson, None, "one JSON object");
+        check_err("42", ErrorCode::BadJson, None, "one JSON object");
+        check_err(
+            r#"{"seq":4}"#,
+            ErrorCode::BadField,
+            Some(4),
+            "type: missing",
+        );
+        check_err(
+            r#"{"type":7}"#,
+            ErrorCode::BadField,
+            None,
+            "type: must be a string",
+        );
+        check_err(
+            r#"{"type":"gps","seq":9}"#,
+            ErrorCode::UnknownType,
+            Some(9),
+            "'gps'",
+        );
+        check_err(
+            r#"{"type":"sample","seq":5,"t_ms":1}"#,
+            ErrorCode::BadField,
+            Some(5),
+            "counts",
+        );
+        check_err(
+            r#"{"type":"sample","seq":5,"t_ms":1,"counts":{"encoder":-1}}"#,
+            ErrorCode::BadField,
+            Some(5),
+            "-1",
+        );
+        check_err(
+            r#"{"type":"sample","seq":5,"t_ms":1,"counts":{"encoder":4294967296}}"#,
+            ErrorCode::BadField,
+            Some(5),
+            "4294967296",
+        );
+        check_err(
+            r#"{"type":"sample","seq":0,"t_ms":1,"counts":{}}"#,
+            ErrorCode::BadField,
+            Some(0),
+            "seq",
+        );
+        check_err(
+            r#"{"type":"key","seq":6,"t_ms":1,"key":"reverse"}"#,
+            ErrorCode::BadField,
+            Some(6),
+            "reverse",
+        );
+        check_err(
+            r#"{"type":"hello","protocol":1,"boot":""}"#,
+            ErrorCode::BadField,
+            None,
+            "boot",
+        );
+        let long = format!(
+            r#"{{"type":"hello","protocol":1,"boot":"{}"}}"#,
+            "b".repeat(65)
+        );
+        check_err(&long, ErrorCode::BadField, None, "boot");
+        check_err(
+            r#"{"type":"hello","boot":"x"}"#,
+            ErrorCode::BadField,
+            None,
+            "protocol",
+        );
+    }
+
+    #[test]
+    fn server_messages_have_the_protocol_shapes() {
+        let welcome = ServerMessage::Welcome {
+            protocol: 1,
+            device_id: 3,
+            last_seq: 41,
+        };
+        assert_eq!(
+            welcome.to_json(),
+            r#"{"type":"welcome","protocol":1,"device_id":3,"last_seq":41}"#
+        );
+        assert_eq!(
+            ServerMessage::Ack { seq: 42 }.to_json(),
+            r#"{"type":"ack","seq":42}"#
+        );
+        let error = ServerMessage::Error(FrameError::new(
+            Some(43),
+            ErrorCode::ImplausibleCount,
+            "too fast",
+        ));
+        assert_eq!(
+            error.to_json(),
+            r#"{"type":"error","seq":43,"code":"implausible_count","message":"too fast"}"#
+        );
+        let command = ServerMessage::Command(Command {
+            seq: 42,
+            job_id: 7,
+            applying: true,
+            m: Some(3),
+            n: Some(2),
+            rate: 180.0,
+            unit: "kg/ha".into(),
+            speed_m_s: 2.71,
+            flow_kg_min: 17.6,
+        });
+        assert_eq!(
+            command.to_json(),
+            r#"{"type":"command","seq":42,"job_id":7,"applying":true,"m":3,"n":2,"rate":180.0,"unit":"kg/ha","speed_m_s":2.71,"flow_kg_min":17.6}"#
+        );
+    }
+
+    #[test]
+    fn bridge_messages_round_trip() {
+        let frames = [
+            r#"{"type":"hello","protocol":1,"boot":"b","sensors":["encoder"]}"#,
+            r#"{"type":"sample","seq":1,"t_ms":100,"counts":{"encoder":4294967295}}"#,
+            r#"{"type":"key","seq":2,"t_ms":180,"key":"pass_end"}"#,
+        ];
+        for frame in frames {
+            let parsed = parse_bridge_frame(frame).expect(frame);
+            assert_eq!(parsed.to_json(), frame);
+        }
+    }
+}
