@@ -70,19 +70,37 @@ impl Origin {
     /// meridional and prime-vertical radii of curvature there. For a field a few
     /// kilometres across the error is a few millimetres, far below the method's own.
     pub fn to_lat_lon(&self, p: LocalPoint) -> LatLon {
-        const A: f64 = 6_378_137.0;
-        const E2: f64 = 6.694_379_990_14e-3;
-        let lat0 = self.lat.to_radians();
+        let (meridional, parallel) = self.radii();
         let (sin_b, cos_b) = self.bearing_deg.to_radians().sin_cos();
         let east = p.x * cos_b + p.y * sin_b;
         let north = -p.x * sin_b + p.y * cos_b;
-        let w = (1.0 - E2 * lat0.sin().powi(2)).sqrt();
-        let meridional = A * (1.0 - E2) / (w * w * w);
-        let prime_vertical = A / w;
         LatLon {
             lat: self.lat + (north / meridional).to_degrees(),
-            lon: self.lon + (east / (prime_vertical * lat0.cos())).to_degrees(),
+            lon: self.lon + (east / parallel).to_degrees(),
         }
+    }
+
+    /// The point of the local frame at a latitude and longitude: the exact inverse of
+    /// [`Origin::to_lat_lon`].
+    pub fn to_local(&self, p: LatLon) -> LocalPoint {
+        let (meridional, parallel) = self.radii();
+        let (sin_b, cos_b) = self.bearing_deg.to_radians().sin_cos();
+        let north = (p.lat - self.lat).to_radians() * meridional;
+        let east = (p.lon - self.lon).to_radians() * parallel;
+        LocalPoint {
+            x: east * cos_b - north * sin_b,
+            y: east * sin_b + north * cos_b,
+        }
+    }
+
+    /// Metres per radian of latitude (the meridional radius of curvature) and of longitude
+    /// (the prime-vertical radius times the cosine of the latitude) at `O`, on WGS 84.
+    fn radii(&self) -> (f64, f64) {
+        const A: f64 = 6_378_137.0;
+        const E2: f64 = 6.694_379_990_14e-3;
+        let lat0 = self.lat.to_radians();
+        let w = (1.0 - E2 * lat0.sin().powi(2)).sqrt();
+        (A * (1.0 - E2) / (w * w * w), A / w * lat0.cos())
     }
 }
 
@@ -207,6 +225,11 @@ impl FieldGrid {
     /// Area of one cell in hectares: a parallelogram `l1` high and `w` wide.
     pub fn cell_area_ha(&self) -> f64 {
         self.spec.cell_length_m * self.column_width_m / 10_000.0
+    }
+
+    /// Area of the whole grid in hectares, `Mmax l1 Nmax w / 10000`.
+    pub fn area_ha(&self) -> f64 {
+        self.row_length_m() * f64::from(self.spec.cells_across) * self.column_width_m / 10_000.0
     }
 
     /// Whether `cell` is one of the field's.

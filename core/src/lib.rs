@@ -20,6 +20,7 @@ pub mod job;
 pub mod numeric;
 pub mod odometry;
 pub mod prescription;
+pub mod prescription_geojson;
 pub mod simulate;
 pub mod units;
 pub mod validate;

@@ -228,7 +228,7 @@ impl Prescription {
             product_unit: self.product_unit().to_string(),
             unit: self.unit.clone(),
             default_rate: self.default_rate,
-            area_ha: cell_area_ha * cells as f64,
+            area_ha: self.grid.area_ha(),
         }
     }
 }

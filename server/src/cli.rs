@@ -1,6 +1,7 @@
 //! The `wheelgrid` command line: its subcommands and their flags.
 
 use crate::calibrate;
+use anyhow::Context as _;
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -18,6 +19,26 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Run the server: the REST API, the bridge endpoint and the pages.
+    ///
+    /// On a first start with no users (and no bootstrap token), an administrator `admin`
+    /// is created and its one-time password printed once; it must be changed at first
+    /// sign-in.
+    Serve(ServeArgs),
+    /// Write a consistent copy of the database to PATH, safely while the server runs.
+    Backup {
+        /// Where to write the copy; must not exist yet.
+        path: PathBuf,
+        /// Where the database is.
+        #[command(flatten)]
+        database: DatabaseArgs,
+    },
+    /// Manage API tokens directly in the database (for automation and lost passwords).
+    Token {
+        /// What to do with tokens.
+        #[command(subcommand)]
+        command: TokenCommand,
+    },
     /// Compute the correction coefficient of a hand-logged run past marker poles.
     ///
     /// FILE is a CSV with a header line: a `pole` (number) or `true_m` (metres) column, an
@@ -32,6 +53,50 @@ pub enum Command {
         /// Random seed of the simulated tractor.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+    },
+}
+
+/// Where the database is.
+#[derive(Debug, clap::Args)]
+pub struct DatabaseArgs {
+    /// SQLite database: `sqlite://PATH` or a path. Created and migrated on start.
+    #[arg(
+        long,
+        env = "WHEELGRID_DATABASE_URL",
+        default_value = "sqlite://wheelgrid.db"
+    )]
+    pub database_url: String,
+}
+
+/// Flags of `wheelgrid serve`.
+#[derive(Debug, clap::Args)]
+pub struct ServeArgs {
+    /// Address to listen on; port 0 picks a free port (the chosen address is printed).
+    #[arg(long, env = "WHEELGRID_LISTEN", default_value = "127.0.0.1:8080")]
+    pub listen: String,
+    /// Where the database is.
+    #[command(flatten)]
+    pub database: DatabaseArgs,
+    /// When set, this token is accepted as an administrator's API token (automation,
+    /// tests). Read from the environment only, so it does not show in process lists.
+    #[arg(skip = std::env::var("WHEELGRID_BOOTSTRAP_TOKEN").ok().filter(|t| !t.is_empty()))]
+    pub bootstrap_token: Option<String>,
+}
+
+/// `wheelgrid token ...`
+#[derive(Debug, Subcommand)]
+pub enum TokenCommand {
+    /// Create an API token for a user and print it (shown this once).
+    Create {
+        /// The user the token acts for.
+        #[arg(long)]
+        user: String,
+        /// What the token is for.
+        #[arg(long, default_value = "command line")]
+        name: String,
+        /// Where the database is.
+        #[command(flatten)]
+        database: DatabaseArgs,
     },
 }
 
@@ -78,6 +143,18 @@ impl From<StatisticArg> for Statistic {
 /// Runs a parsed command line; errors are printed to stderr and give exit code 1.
 pub fn run(cli: Cli) -> ExitCode {
     let result = match cli.command {
+        Command::Serve(args) => runtime().and_then(|rt| rt.block_on(serve(args))),
+        Command::Backup { path, database } => {
+            runtime().and_then(|rt| rt.block_on(backup(&path, &database)))
+        }
+        Command::Token {
+            command:
+                TokenCommand::Create {
+                    user,
+                    name,
+                    database,
+                },
+        } => runtime().and_then(|rt| rt.block_on(create_token(&user, &name, &database))),
         Command::Calibrate(args) => calibrate::run(&args),
         Command::Demo { seed } => crate::demo::run_offline(seed).map(|report| print!("{report}")),
     };
@@ -88,4 +165,64 @@ pub fn run(cli: Cli) -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    Ok(tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?)
+}
+
+fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_env("WHEELGRID_LOG")
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,sqlx=warn,tower_http=warn"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
+async fn serve(args: ServeArgs) -> anyhow::Result<()> {
+    init_logging();
+    let config = crate::ServerConfig {
+        bootstrap_token: args.bootstrap_token,
+    };
+    let (state, first_password) = crate::start(&args.database.database_url, config).await?;
+    let listener = tokio::net::TcpListener::bind(&args.listen)
+        .await
+        .with_context(|| format!("listening on {}", args.listen))?;
+    let address = listener.local_addr()?;
+    if let Some(password) = first_password {
+        println!("created the administrator 'admin' with the one-time password: {password}");
+        println!("(shown this once; it must be changed at first sign-in)");
+    }
+    println!("wheelgrid listening on http://{address}");
+    tracing::info!(%address, database = %args.database.database_url, "serving");
+    crate::serve(listener, state, crate::shutdown_signal()).await
+}
+
+async fn backup(path: &std::path::Path, database: &DatabaseArgs) -> anyhow::Result<()> {
+    if path.exists() {
+        anyhow::bail!(
+            "{} already exists; choose a new file for the backup",
+            path.display()
+        );
+    }
+    let text = path.to_str().context("the backup path must be UTF-8")?;
+    let db = crate::db::Db::open(&database.database_url).await?;
+    db.backup(text).await?;
+    db.close().await;
+    println!("backed up {} to {}", database.database_url, path.display());
+    Ok(())
+}
+
+async fn create_token(user: &str, name: &str, database: &DatabaseArgs) -> anyhow::Result<()> {
+    let db = crate::db::Db::open(&database.database_url).await?;
+    let row = crate::db::users::by_username(&db.read, user)
+        .await?
+        .with_context(|| format!("no user named '{user}'"))?;
+    let (_, token) = crate::api::users::issue_token(&db, row.id, name).await?;
+    db.close().await;
+    println!("{token}");
+    Ok(())
 }

@@ -1,8 +1,121 @@
 //! The wheelgrid server: the imperative shell around `wheelgrid-core`.
 //!
-//! The binary `wheelgrid` only parses its command line ([`cli`]) and calls in here.
+//! [`router`] builds the whole HTTP surface from an [`AppState`]; [`serve`] runs it on a
+//! listener the caller has already bound (tests bind port 0) until a shutdown signal. The
+//! binary `wheelgrid` only parses its command line ([`cli`]) and calls in here.
 #![warn(missing_docs)]
+// The OpenAPI document is one large `json!` literal.
+#![recursion_limit = "256"]
 
+pub mod api;
+pub mod auth;
 pub mod calibrate;
 pub mod cli;
+pub mod db;
 pub mod demo;
+pub mod error;
+pub mod extract;
+pub mod openapi;
+pub mod state;
+
+use axum::Json;
+use axum::Router;
+use axum::extract::State;
+use axum::http::StatusCode;
+use std::future::Future;
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::net::TcpListener;
+use tower_http::timeout::TimeoutLayer;
+use tower_http::trace::TraceLayer;
+
+pub use state::{AppState, ServerConfig};
+
+/// How long one request may take before it is answered 408.
+pub const REQUEST_TIMEOUT: Duration = Duration::from_secs(60);
+
+/// The whole HTTP surface.
+pub fn router(state: AppState) -> Router {
+    Router::new()
+        .merge(api::router(&state))
+        .fallback(api::not_found)
+        .method_not_allowed_fallback(api::method_not_allowed)
+        .layer(axum::extract::DefaultBodyLimit::disable())
+        .layer(TimeoutLayer::with_status_code(
+            StatusCode::REQUEST_TIMEOUT,
+            REQUEST_TIMEOUT,
+        ))
+        .layer(TraceLayer::new_for_http())
+        .with_state(state)
+}
+
+/// `GET /healthz`: 200 once the database answers.
+pub async fn health(
+    State(state): State<AppState>,
+) -> Result<Json<serde_json::Value>, error::AppError> {
+    sqlx::query("SELECT 1").execute(&state.db.read).await?;
+    Ok(Json(serde_json::json!({ "status": "ok" })))
+}
+
+/// Opens the database and makes the state. On a first start with no users and no
+/// bootstrap token, creates an administrator and answers its one-time password.
+pub async fn start(
+    database_url: &str,
+    config: ServerConfig,
+) -> anyhow::Result<(AppState, Option<String>)> {
+    let db = db::Db::open(database_url).await?;
+    db::sessions::delete_expired(&db.write).await?;
+    let first_password =
+        if config.bootstrap_token.is_none() && db::users::count(&db.read).await? == 0 {
+            let password = auth::new_secret("")?.chars().take(16).collect::<String>();
+            let hash = auth::hash_password(password.clone()).await?;
+            db::users::insert(&db.write, "admin", &hash, "admin", true).await?;
+            Some(password)
+        } else {
+            None
+        };
+    Ok((
+        AppState {
+            db,
+            config: Arc::new(config),
+        },
+        first_password,
+    ))
+}
+
+/// Serves until `shutdown` completes, then finishes requests in flight and closes the
+/// database.
+pub async fn serve(
+    listener: TcpListener,
+    state: AppState,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> anyhow::Result<()> {
+    let db = state.db.clone();
+    axum::serve(listener, router(state))
+        .with_graceful_shutdown(shutdown)
+        .await?;
+    db.close().await;
+    Ok(())
+}
+
+/// Completes on Ctrl-C or SIGTERM.
+pub async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        () = ctrl_c => {},
+        () = term => {},
+    }
+}

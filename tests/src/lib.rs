@@ -1,9 +1,17 @@
 //! Helpers for the end-to-end tests in `tests/tests/`: they run the real binaries the
-//! workspace builds and talk to them only as a user or a client would.
+//! workspace builds and talk to them only as a user or a client would — over HTTP on
+//! 127.0.0.1, with a fresh SQLite file in a temporary folder.
 #![warn(missing_docs)]
 
+use reqwest::{Method, StatusCode};
+use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+use tokio::io::{AsyncBufReadExt, BufReader};
+
+/// The bootstrap token every test server accepts as an administrator.
+pub const BOOTSTRAP: &str = "test-bootstrap-token-0123456789";
 
 /// The workspace's root folder.
 pub fn workspace_root() -> PathBuf {
@@ -13,9 +21,12 @@ pub fn workspace_root() -> PathBuf {
         .to_path_buf()
 }
 
-/// The path of one of the workspace's binaries, built by `cargo test --workspace` before
-/// any test runs. When a single test package is run on its own, the binary is built here.
+/// The path of one of the workspace's binaries, up to date: the first call for each
+/// binary in a test process runs `cargo build` for it (a no-op after `cargo test
+/// --workspace`, which built it), so running one test package alone never tests a stale
+/// binary.
 pub fn binary(name: &str) -> PathBuf {
+    static BUILT: std::sync::Mutex<Vec<String>> = std::sync::Mutex::new(Vec::new());
     let exe = std::env::current_exe().expect("the test's own path");
     // target/<profile>/deps/<test> -> target/<profile>/<name>
     let dir = exe
@@ -23,14 +34,19 @@ pub fn binary(name: &str) -> PathBuf {
         .and_then(Path::parent)
         .expect("the test runs from target/<profile>/deps");
     let path = dir.join(format!("{name}{}", std::env::consts::EXE_SUFFIX));
-    if !path.exists() {
+    let mut built = BUILT.lock().unwrap_or_else(|e| e.into_inner());
+    if !built.iter().any(|b| b == name) {
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-        let status = Command::new(cargo)
-            .args(["build", "--bin", name])
-            .current_dir(workspace_root())
-            .status()
-            .expect("cargo runs");
+        let mut command = Command::new(cargo);
+        command
+            .args(["build", "--quiet", "--bin", name])
+            .current_dir(workspace_root());
+        if dir.file_name().is_some_and(|p| p == "release") {
+            command.arg("--release");
+        }
+        let status = command.status().expect("cargo runs");
         assert!(status.success(), "building {name} failed");
+        built.push(name.to_string());
     }
     path
 }
@@ -52,4 +68,243 @@ pub fn stdout(output: &Output) -> String {
 /// Standard error as text.
 pub fn stderr(output: &Output) -> String {
     String::from_utf8_lossy(&output.stderr).into_owned()
+}
+
+/// A running `wheelgrid serve` on 127.0.0.1 with its own database; killed when dropped.
+pub struct Server {
+    child: Option<tokio::process::Child>,
+    /// `http://127.0.0.1:PORT`.
+    pub base: String,
+    /// The temporary folder holding the database.
+    pub dir: tempfile::TempDir,
+    /// The first administrator's one-time password, when the server printed one.
+    pub first_password: Option<String>,
+    bootstrap: bool,
+    /// An HTTP client.
+    pub http: reqwest::Client,
+}
+
+impl Server {
+    /// A fresh server that accepts [`BOOTSTRAP`].
+    pub async fn start() -> Server {
+        Server::start_in(tempfile::tempdir().expect("temp dir"), true).await
+    }
+
+    /// A fresh server without a bootstrap token, which creates the first administrator.
+    pub async fn start_without_bootstrap() -> Server {
+        Server::start_in(tempfile::tempdir().expect("temp dir"), false).await
+    }
+
+    /// A server on the database in `dir` (`dir/wheelgrid.db`), accepting [`BOOTSTRAP`].
+    pub async fn start_on(dir: tempfile::TempDir) -> Server {
+        Server::start_in(dir, true).await
+    }
+
+    /// The database URL of this server.
+    pub fn database_url(&self) -> String {
+        format!(
+            "sqlite://{}",
+            self.dir.path().join("wheelgrid.db").display()
+        )
+    }
+
+    async fn start_in(dir: tempfile::TempDir, bootstrap: bool) -> Server {
+        let database = format!("sqlite://{}", dir.path().join("wheelgrid.db").display());
+        let mut command = tokio::process::Command::new(binary("wheelgrid"));
+        command
+            .arg("serve")
+            .env("WHEELGRID_LISTEN", "127.0.0.1:0")
+            .env("WHEELGRID_DATABASE_URL", &database)
+            .env("WHEELGRID_LOG", "warn")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .kill_on_drop(true);
+        if bootstrap {
+            command.env("WHEELGRID_BOOTSTRAP_TOKEN", BOOTSTRAP);
+        } else {
+            command.env_remove("WHEELGRID_BOOTSTRAP_TOKEN");
+        }
+        let mut child = command.spawn().expect("wheelgrid serve starts");
+        let stdout = child.stdout.take().expect("stdout is piped");
+        let mut lines = BufReader::new(stdout).lines();
+        let mut first_password = None;
+        let base = tokio::time::timeout(Duration::from_secs(30), async {
+            while let Some(line) = lines
+                .next_line()
+                .await
+                .expect("reading the server's output")
+            {
+                if let Some(p) = line.split("one-time password: ").nth(1) {
+                    first_password = Some(p.trim().to_string());
+                }
+                if let Some(url) = line.strip_prefix("wheelgrid listening on ") {
+                    return url.trim().to_string();
+                }
+            }
+            panic!("the server exited before it listened");
+        })
+        .await
+        .expect("the server listens within 30 s");
+        // Keep draining stdout so the server never blocks on a full pipe.
+        tokio::spawn(async move { while let Ok(Some(_)) = lines.next_line().await {} });
+        Server {
+            child: Some(child),
+            base,
+            dir,
+            first_password,
+            bootstrap,
+            http: reqwest::Client::new(),
+        }
+    }
+
+    /// Stops the server (SIGKILL) and starts it again on the same database.
+    pub async fn restart(mut self) -> Server {
+        self.kill().await;
+        let dir = std::mem::replace(&mut self.dir, tempfile::tempdir().expect("temp dir"));
+        Server::start_in(dir, self.bootstrap).await
+    }
+
+    /// Kills the server at once, as a power cut would.
+    pub async fn kill(&mut self) {
+        if let Some(mut child) = self.child.take() {
+            let _ = child.kill().await;
+        }
+    }
+
+    /// A client request with the bootstrap token.
+    pub fn admin(&self, method: Method, path: &str) -> reqwest::RequestBuilder {
+        self.as_token(method, path, BOOTSTRAP)
+    }
+
+    /// A client request with a token.
+    pub fn as_token(&self, method: Method, path: &str, token: &str) -> reqwest::RequestBuilder {
+        self.http
+            .request(method, format!("{}{path}", self.base))
+            .bearer_auth(token)
+    }
+
+    /// A request with no credentials.
+    pub fn anonymous(&self, method: Method, path: &str) -> reqwest::RequestBuilder {
+        self.http.request(method, format!("{}{path}", self.base))
+    }
+
+    /// Makes a user with a role and answers an API token for them.
+    pub async fn user_token(&self, username: &str, role: &str) -> String {
+        let password = "a-long-enough-password";
+        let (status, body) =
+            send(self.admin(Method::POST, "/api/v1/users").json(
+                &serde_json::json!({"username": username, "password": password, "role": role}),
+            ))
+            .await;
+        assert_eq!(status, StatusCode::CREATED, "{body}");
+        // Sign in, change the one-time password, then make a token in the session.
+        let client = reqwest::Client::builder()
+            .cookie_store(true)
+            .build()
+            .expect("client");
+        let (status, session) = send(
+            client
+                .post(format!("{}/api/v1/session", self.base))
+                .json(&serde_json::json!({"username": username, "password": password})),
+        )
+        .await;
+        assert_eq!(status, StatusCode::OK, "{session}");
+        let csrf = session["csrf_token"].as_str().expect("csrf").to_string();
+        let (status, body) = send(
+            client
+                .post(format!("{}/api/v1/session/password", self.base))
+                .header("x-csrf-token", &csrf)
+                .json(&serde_json::json!({"current_password": password, "new_password": "another-long-password"})),
+        )
+        .await;
+        assert_eq!(status, StatusCode::NO_CONTENT, "{body}");
+        let (status, token) = send(
+            client
+                .post(format!("{}/api/v1/tokens", self.base))
+                .header("x-csrf-token", &csrf)
+                .json(&serde_json::json!({"name": "tests"})),
+        )
+        .await;
+        assert_eq!(status, StatusCode::CREATED, "{token}");
+        token["token"].as_str().expect("token").to_string()
+    }
+
+    /// Registers a device and answers `(id, token)`.
+    pub async fn device(&self, name: &str) -> (i64, String) {
+        let (status, body) = send(
+            self.admin(Method::POST, "/api/v1/devices")
+                .json(&serde_json::json!({"name": name})),
+        )
+        .await;
+        assert_eq!(status, StatusCode::CREATED, "{body}");
+        (
+            body["id"].as_i64().expect("id"),
+            body["token"].as_str().expect("token").to_string(),
+        )
+    }
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        if let Some(child) = self.child.as_mut() {
+            let _ = child.start_kill();
+        }
+    }
+}
+
+/// Sends a request and answers the status and the body as JSON (`null` when empty, a
+/// string when not JSON).
+pub async fn send(request: reqwest::RequestBuilder) -> (StatusCode, Value) {
+    let response = request.send().await.expect("the server answers");
+    let status = response.status();
+    let text = response.text().await.expect("a body");
+    let body = if text.is_empty() {
+        Value::Null
+    } else {
+        serde_json::from_str(&text).unwrap_or(Value::String(text))
+    };
+    (status, body)
+}
+
+/// Waits until `f` is true, polling, for at most `limit`.
+pub async fn eventually(limit: Duration, mut f: impl AsyncFnMut() -> bool) -> bool {
+    let start = Instant::now();
+    while start.elapsed() < limit {
+        if f().await {
+            return true;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    false
+}
+
+/// The study's calibration run.
+pub fn paper_run() -> Value {
+    let rows = [
+        (26.12, 26.14),
+        (51.96, 52.02),
+        (77.66, 77.65),
+        (103.80, 103.81),
+        (129.26, 129.24),
+        (155.50, 155.50),
+    ];
+    let readings: Vec<Value> = rows
+        .iter()
+        .enumerate()
+        .map(|(i, (e, p))| serde_json::json!({"pole": i + 1, "raw_m": {"encoder": e, "proximity": p}}))
+        .collect();
+    serde_json::json!({ "readings": readings })
+}
+
+/// The study's implement.
+pub fn paper_implement() -> Value {
+    serde_json::json!({"name":"2BFJ-6","working_width_m":3.6,"wheel_diameter_m":0.62,
+        "sensors":[{"name":"encoder","pulses_per_rev":360},{"name":"proximity","pulses_per_rev":30}],
+        "primary_sensor":"proximity"})
+}
+
+/// api.md's example field.
+pub fn north_12() -> Value {
+    serde_json::json!({"name":"North 12","cell_length_m":40,"cell_width_m":20,"lean_deg":0,
+        "cells_along":7,"cells_across":10,"origin":{"lat":43.83,"lon":125.35,"bearing_deg":12.5}})
 }

@@ -1,0 +1,88 @@
+//! Devices (bridges) and their tokens: `/api/v1/devices`.
+
+use super::fields::check_name;
+use crate::auth::{new_secret, token_hash};
+use crate::db::{self, devices::DeviceRow};
+use crate::error::{AppError, AppResult};
+use crate::extract::{ApiJson, Id};
+use crate::state::AppState;
+use axum::Json;
+use axum::extract::State;
+use axum::http::StatusCode;
+use serde::{Deserialize, Serialize};
+use wheelgrid_core::validate::Checker;
+
+/// A device as clients send it.
+#[derive(Debug, Clone, Deserialize)]
+pub struct DeviceBody {
+    /// What the farm calls it (`cab-pi`).
+    pub name: String,
+}
+
+/// A device as the API answers it; the token only once, when it is made.
+#[derive(Debug, Clone, Serialize)]
+pub struct DeviceView {
+    /// Id.
+    pub id: i64,
+    /// Name.
+    pub name: String,
+    /// The device token, shown this once.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub token: Option<String>,
+    /// Whether its token was revoked.
+    pub revoked: bool,
+    /// Registered, ms since the epoch.
+    pub created_ms: i64,
+    /// Revoked, ms since the epoch.
+    pub revoked_ms: Option<i64>,
+}
+
+impl DeviceView {
+    fn of(row: &DeviceRow, token: Option<String>) -> DeviceView {
+        DeviceView {
+            id: row.id,
+            name: row.name.clone(),
+            token,
+            revoked: row.revoked_ms.is_some(),
+            created_ms: row.created_ms,
+            revoked_ms: row.revoked_ms,
+        }
+    }
+}
+
+/// `POST /api/v1/devices`: the answer holds the device token, the only time it is shown.
+pub async fn create(
+    State(state): State<AppState>,
+    ApiJson(body): ApiJson<DeviceBody>,
+) -> AppResult<(StatusCode, Json<DeviceView>)> {
+    let mut c = Checker::new();
+    check_name(&mut c, "name", &body.name);
+    c.finish(())?;
+    let token = new_secret("wgd_")?;
+    let row = db::devices::insert(&state.db.write, body.name.trim(), &token_hash(&token)).await?;
+    Ok((StatusCode::CREATED, Json(DeviceView::of(&row, Some(token)))))
+}
+
+/// `GET /api/v1/devices`
+pub async fn list(State(state): State<AppState>) -> AppResult<Json<Vec<DeviceView>>> {
+    let rows = db::devices::list(&state.db.read).await?;
+    Ok(Json(rows.iter().map(|r| DeviceView::of(r, None)).collect()))
+}
+
+/// `GET /api/v1/devices/{id}`
+pub async fn get(State(state): State<AppState>, Id(id): Id) -> AppResult<Json<DeviceView>> {
+    let row = db::devices::get(&state.db.read, id)
+        .await?
+        .ok_or_else(|| AppError::not_found("device", id))?;
+    Ok(Json(DeviceView::of(&row, None)))
+}
+
+/// `DELETE /api/v1/devices/{id}`: revokes the token; the device stays listed, revoked, so
+/// its log keeps a name.
+pub async fn revoke(State(state): State<AppState>, Id(id): Id) -> AppResult<StatusCode> {
+    if db::devices::get(&state.db.read, id).await?.is_none() {
+        return Err(AppError::not_found("device", id));
+    }
+    db::devices::revoke(&state.db.write, id).await?;
+    Ok(StatusCode::NO_CONTENT)
+}

@@ -1,0 +1,230 @@
+//! Fields and their grids: `/api/v1/fields`.
+
+use crate::db::{self, fields::FieldRow, fields::NewField};
+use crate::error::{AppError, AppResult};
+use crate::extract::{ApiJson, Id};
+use crate::state::AppState;
+use axum::Json;
+use axum::extract::State;
+use axum::http::StatusCode;
+use serde::{Deserialize, Serialize};
+use wheelgrid_core::grid::{FieldGrid, GridSpec, Origin};
+use wheelgrid_core::validate::{Checker, Invalid};
+
+/// A field as clients send it.
+#[derive(Debug, Clone, Deserialize)]
+pub struct FieldBody {
+    /// What the farm calls it.
+    pub name: String,
+    /// `l1`.
+    pub cell_length_m: f64,
+    /// `l2`.
+    pub cell_width_m: f64,
+    /// `alpha`, 0 when not given.
+    #[serde(default)]
+    pub lean_deg: f64,
+    /// `Mmax`.
+    pub cells_along: u32,
+    /// `Nmax`.
+    pub cells_across: u32,
+    /// Where the grid is on Earth.
+    #[serde(default)]
+    pub origin: Option<Origin>,
+}
+
+/// A field as the API answers it.
+#[derive(Debug, Clone, Serialize)]
+pub struct FieldView {
+    /// Id.
+    pub id: i64,
+    /// Name.
+    pub name: String,
+    /// `l1`.
+    pub cell_length_m: f64,
+    /// `l2`.
+    pub cell_width_m: f64,
+    /// `alpha`.
+    pub lean_deg: f64,
+    /// `Mmax`.
+    pub cells_along: i64,
+    /// `Nmax`.
+    pub cells_across: i64,
+    /// The grid's place on Earth, `null` when not placed.
+    pub origin: Option<Origin>,
+    /// `w = l2 cos(alpha)`, a column's width across the rows.
+    pub column_width_m: f64,
+    /// `Mmax l1`.
+    pub row_length_m: f64,
+    /// One cell's area.
+    pub cell_area_ha: f64,
+    /// The whole grid's area.
+    pub area_ha: f64,
+    /// Whether a prescription is stored.
+    pub has_prescription: bool,
+    /// Created, ms since the epoch.
+    pub created_ms: i64,
+    /// Last changed, ms since the epoch.
+    pub updated_ms: i64,
+}
+
+/// Checks a name field (trimmed, 1 to 100 characters).
+pub fn check_name(c: &mut Checker, field: &str, name: &str) {
+    let n = name.trim().chars().count();
+    if n == 0 || n > 100 {
+        c.problem(field, "must be 1 to 100 characters");
+    }
+}
+
+impl FieldBody {
+    /// Checks everything, naming every bad field, and answers the grid and the row.
+    fn check(&self) -> Result<(FieldGrid, NewField), Invalid> {
+        let mut c = Checker::new();
+        check_name(&mut c, "name", &self.name);
+        let spec = GridSpec {
+            cell_length_m: self.cell_length_m,
+            cell_width_m: self.cell_width_m,
+            lean_deg: self.lean_deg,
+            cells_along: self.cells_along,
+            cells_across: self.cells_across,
+        };
+        let grid = FieldGrid::new(spec);
+        if let Err(Invalid(problems)) = &grid {
+            for p in problems {
+                c.problem(p.field.clone(), p.message.clone());
+            }
+        }
+        if let Some(origin) = &self.origin {
+            origin.check("origin.", &mut c);
+        }
+        let row = NewField {
+            name: self.name.trim().to_string(),
+            cell_length_m: self.cell_length_m,
+            cell_width_m: self.cell_width_m,
+            lean_deg: self.lean_deg,
+            cells_along: i64::from(self.cells_along),
+            cells_across: i64::from(self.cells_across),
+            origin: self.origin.map(|o| (o.lat, o.lon, o.bearing_deg)),
+        };
+        let checked = c.finish(row)?;
+        Ok((grid?, checked))
+    }
+}
+
+impl FieldRow {
+    /// The field's checked grid.
+    pub fn grid(&self) -> AppResult<FieldGrid> {
+        FieldGrid::new(self.spec()).map_err(|e| {
+            AppError::Internal(anyhow::anyhow!(
+                "stored field {} has a bad grid: {e}",
+                self.id
+            ))
+        })
+    }
+
+    fn spec(&self) -> GridSpec {
+        GridSpec {
+            cell_length_m: self.cell_length_m,
+            cell_width_m: self.cell_width_m,
+            lean_deg: self.lean_deg,
+            cells_along: self.cells_along as u32,
+            cells_across: self.cells_across as u32,
+        }
+    }
+
+    /// The field's origin, if it has one.
+    pub fn origin(&self) -> Option<Origin> {
+        match (self.origin_lat, self.origin_lon, self.origin_bearing_deg) {
+            (Some(lat), Some(lon), Some(bearing_deg)) => Some(Origin {
+                lat,
+                lon,
+                bearing_deg,
+            }),
+            _ => None,
+        }
+    }
+
+    fn view(&self) -> AppResult<FieldView> {
+        let grid = self.grid()?;
+        Ok(FieldView {
+            id: self.id,
+            name: self.name.clone(),
+            cell_length_m: self.cell_length_m,
+            cell_width_m: self.cell_width_m,
+            lean_deg: self.lean_deg,
+            cells_along: self.cells_along,
+            cells_across: self.cells_across,
+            origin: self.origin(),
+            column_width_m: grid.column_width_m(),
+            row_length_m: grid.row_length_m(),
+            cell_area_ha: grid.cell_area_ha(),
+            area_ha: grid.area_ha(),
+            has_prescription: self.has_prescription,
+            created_ms: self.created_ms,
+            updated_ms: self.updated_ms,
+        })
+    }
+}
+
+/// One field, or 404.
+pub async fn load(state: &AppState, id: i64) -> AppResult<FieldRow> {
+    db::fields::get(&state.db.read, id)
+        .await?
+        .ok_or_else(|| AppError::not_found("field", id))
+}
+
+/// `POST /api/v1/fields`
+pub async fn create(
+    State(state): State<AppState>,
+    ApiJson(body): ApiJson<FieldBody>,
+) -> AppResult<(StatusCode, Json<FieldView>)> {
+    let (_, row) = body.check()?;
+    let id = db::fields::insert(&state.db.write, &row).await?;
+    Ok((StatusCode::CREATED, Json(load(&state, id).await?.view()?)))
+}
+
+/// `GET /api/v1/fields`
+pub async fn list(State(state): State<AppState>) -> AppResult<Json<Vec<FieldView>>> {
+    let rows = db::fields::list(&state.db.read).await?;
+    Ok(Json(
+        rows.iter().map(FieldRow::view).collect::<AppResult<_>>()?,
+    ))
+}
+
+/// `GET /api/v1/fields/{id}`
+pub async fn get(State(state): State<AppState>, Id(id): Id) -> AppResult<Json<FieldView>> {
+    Ok(Json(load(&state, id).await?.view()?))
+}
+
+/// `PUT /api/v1/fields/{id}`: a grid change that would leave a prescription meaning other
+/// places is a conflict.
+pub async fn update(
+    State(state): State<AppState>,
+    Id(id): Id,
+    ApiJson(body): ApiJson<FieldBody>,
+) -> AppResult<Json<FieldView>> {
+    let existing = load(&state, id).await?;
+    let (grid, row) = body.check()?;
+    if existing.has_prescription && grid.spec() != &existing.spec() {
+        return Err(AppError::Conflict(format!(
+            "field {id} has a prescription for its current grid; changing the grid would move its rates to other \
+             places. Delete the prescription first (DELETE /api/v1/fields/{id}/prescription), then upload one for \
+             the new grid"
+        )));
+    }
+    if !db::fields::update(&state.db.write, id, &row).await? {
+        return Err(AppError::not_found("field", id));
+    }
+    Ok(Json(load(&state, id).await?.view()?))
+}
+
+/// `DELETE /api/v1/fields/{id}`: the field goes with its prescription.
+pub async fn delete(State(state): State<AppState>, Id(id): Id) -> AppResult<StatusCode> {
+    match db::fields::delete(&state.db.write, id).await {
+        Ok(true) => Ok(StatusCode::NO_CONTENT),
+        Ok(false) => Err(AppError::not_found("field", id)),
+        Err(e) if db::is_foreign_key_violation(&e) => Err(AppError::Conflict(format!(
+            "field {id} is still used by a job; finish and delete the job first"
+        ))),
+        Err(e) => Err(e.into()),
+    }
+}

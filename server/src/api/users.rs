@@ -1,0 +1,428 @@
+//! Users, their API tokens, and signing in: `/api/v1/users`, `/api/v1/tokens`,
+//! `/api/v1/session`, `/api/v1/me`.
+
+use super::fields::check_name;
+use crate::auth::{
+    self, MIN_PASSWORD_CHARS, Principal, Role, SESSION_COOKIE, SESSION_LIFETIME_MS, new_secret,
+    token_hash,
+};
+use crate::db::{self, tokens::TokenRow, users::UserRow};
+use crate::error::{AppError, AppResult};
+use crate::extract::{ApiJson, Id};
+use crate::state::AppState;
+use axum::extract::State;
+use axum::http::{HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use axum::{Extension, Json};
+use serde::{Deserialize, Serialize};
+use wheelgrid_core::validate::Checker;
+
+/// A user as the API answers it; never the password hash.
+#[derive(Debug, Clone, Serialize)]
+pub struct UserView {
+    /// Id.
+    pub id: i64,
+    /// Sign-in name.
+    pub username: String,
+    /// `admin`, `operator` or `viewer`.
+    pub role: String,
+    /// Whether they must choose a new password at next sign-in.
+    pub must_change_password: bool,
+    /// Created, ms since the epoch.
+    pub created_ms: i64,
+}
+
+impl From<&UserRow> for UserView {
+    fn from(u: &UserRow) -> UserView {
+        UserView {
+            id: u.id,
+            username: u.username.clone(),
+            role: u.role.clone(),
+            must_change_password: u.must_change_password,
+            created_ms: u.created_ms,
+        }
+    }
+}
+
+/// A new user.
+#[derive(Debug, Clone, Deserialize)]
+pub struct NewUserBody {
+    /// Sign-in name.
+    pub username: String,
+    /// First password; the user must change it at first sign-in.
+    pub password: String,
+    /// Role.
+    pub role: Role,
+}
+
+/// A change to a user.
+#[derive(Debug, Clone, Deserialize)]
+pub struct UserChangeBody {
+    /// A new role.
+    #[serde(default)]
+    pub role: Option<Role>,
+    /// A new one-time password (the user must change it at next sign-in).
+    #[serde(default)]
+    pub password: Option<String>,
+}
+
+fn check_username(c: &mut Checker, username: &str) {
+    let ok = (1..=64).contains(&username.len())
+        && username
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'.' | b'_' | b'-' | b'@'));
+    if !ok {
+        c.problem(
+            "username",
+            "must be 1 to 64 characters of letters, digits, '.', '_', '-' or '@'",
+        );
+    }
+}
+
+/// `GET /api/v1/users`
+pub async fn list(State(state): State<AppState>) -> AppResult<Json<Vec<UserView>>> {
+    Ok(Json(
+        db::users::list(&state.db.read)
+            .await?
+            .iter()
+            .map(UserView::from)
+            .collect(),
+    ))
+}
+
+/// `POST /api/v1/users`
+pub async fn create(
+    State(state): State<AppState>,
+    ApiJson(body): ApiJson<NewUserBody>,
+) -> AppResult<(StatusCode, Json<UserView>)> {
+    let mut c = Checker::new();
+    check_username(&mut c, &body.username);
+    if body.password.chars().count() < MIN_PASSWORD_CHARS {
+        c.problem(
+            "password",
+            format!("must be at least {MIN_PASSWORD_CHARS} characters"),
+        );
+    }
+    c.finish(())?;
+    let hash = auth::hash_password(body.password).await?;
+    match db::users::insert(
+        &state.db.write,
+        &body.username,
+        &hash,
+        body.role.as_str(),
+        true,
+    )
+    .await?
+    {
+        Some(user) => Ok((StatusCode::CREATED, Json(UserView::from(&user)))),
+        None => Err(AppError::Conflict(format!(
+            "there is already a user named '{}'",
+            body.username
+        ))),
+    }
+}
+
+/// `GET /api/v1/users/{id}`
+pub async fn get(State(state): State<AppState>, Id(id): Id) -> AppResult<Json<UserView>> {
+    let user = db::users::get(&state.db.read, id)
+        .await?
+        .ok_or_else(|| AppError::not_found("user", id))?;
+    Ok(Json(UserView::from(&user)))
+}
+
+/// `PUT /api/v1/users/{id}`: a new role and/or a new one-time password.
+pub async fn update(
+    State(state): State<AppState>,
+    Id(id): Id,
+    ApiJson(body): ApiJson<UserChangeBody>,
+) -> AppResult<Json<UserView>> {
+    let user = db::users::get(&state.db.read, id)
+        .await?
+        .ok_or_else(|| AppError::not_found("user", id))?;
+    if let Some(password) = &body.password {
+        auth::check_new_password("password", password)?;
+    }
+    if let Some(role) = body.role {
+        if user.role == "admin"
+            && role != Role::Admin
+            && db::users::count_admins(&state.db.read).await? <= 1
+        {
+            return Err(AppError::Conflict(
+                "this is the last administrator; make another one first".into(),
+            ));
+        }
+        db::users::set_role(&state.db.write, id, role.as_str()).await?;
+    }
+    if let Some(password) = body.password {
+        let hash = auth::hash_password(password).await?;
+        db::users::set_password(&state.db.write, id, &hash, true).await?;
+        db::sessions::delete_others(&state.db.write, id, None).await?;
+    }
+    let user = db::users::get(&state.db.read, id)
+        .await?
+        .ok_or_else(|| AppError::not_found("user", id))?;
+    Ok(Json(UserView::from(&user)))
+}
+
+/// `DELETE /api/v1/users/{id}`: with their tokens and sessions.
+pub async fn delete(
+    State(state): State<AppState>,
+    Extension(me): Extension<Principal>,
+    Id(id): Id,
+) -> AppResult<StatusCode> {
+    let user = db::users::get(&state.db.read, id)
+        .await?
+        .ok_or_else(|| AppError::not_found("user", id))?;
+    if me.user_id == Some(id) {
+        return Err(AppError::Conflict("you cannot delete yourself".into()));
+    }
+    if user.role == "admin" && db::users::count_admins(&state.db.read).await? <= 1 {
+        return Err(AppError::Conflict(
+            "this is the last administrator; make another one first".into(),
+        ));
+    }
+    db::users::delete(&state.db.write, id).await?;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+/// A token as the API answers it; the secret only once, when it is made.
+#[derive(Debug, Clone, Serialize)]
+pub struct TokenView {
+    /// Id.
+    pub id: i64,
+    /// Name.
+    pub name: String,
+    /// The user it acts for.
+    pub user_id: i64,
+    /// The token, shown this once.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub token: Option<String>,
+    /// Whether it was revoked.
+    pub revoked: bool,
+    /// Created, ms since the epoch.
+    pub created_ms: i64,
+}
+
+impl TokenView {
+    fn of(row: &TokenRow, token: Option<String>) -> TokenView {
+        TokenView {
+            id: row.id,
+            name: row.name.clone(),
+            user_id: row.user_id,
+            token,
+            revoked: row.revoked_ms.is_some(),
+            created_ms: row.created_ms,
+        }
+    }
+}
+
+/// A new API token.
+#[derive(Debug, Clone, Deserialize)]
+pub struct NewTokenBody {
+    /// What it is for (`agronomy export`).
+    pub name: String,
+}
+
+fn own_user(me: &Principal) -> AppResult<i64> {
+    me.user_id.ok_or_else(|| {
+        AppError::Conflict(
+            "the bootstrap token belongs to no user; create a user and sign in as them".into(),
+        )
+    })
+}
+
+/// Makes an API token for a user; answers the row and the secret.
+pub async fn issue_token(
+    db: &crate::db::Db,
+    user_id: i64,
+    name: &str,
+) -> anyhow::Result<(TokenRow, String)> {
+    let token = new_secret("wgu_")?;
+    let row = db::tokens::insert(&db.write, user_id, name, &token_hash(&token)).await?;
+    Ok((row, token))
+}
+
+/// `POST /api/v1/tokens`: a token for the caller, with the caller's role.
+pub async fn create_token(
+    State(state): State<AppState>,
+    Extension(me): Extension<Principal>,
+    ApiJson(body): ApiJson<NewTokenBody>,
+) -> AppResult<(StatusCode, Json<TokenView>)> {
+    let user_id = own_user(&me)?;
+    let mut c = Checker::new();
+    check_name(&mut c, "name", &body.name);
+    c.finish(())?;
+    let (row, token) = issue_token(&state.db, user_id, body.name.trim()).await?;
+    Ok((StatusCode::CREATED, Json(TokenView::of(&row, Some(token)))))
+}
+
+/// `GET /api/v1/tokens`: the caller's tokens.
+pub async fn list_tokens(
+    State(state): State<AppState>,
+    Extension(me): Extension<Principal>,
+) -> AppResult<Json<Vec<TokenView>>> {
+    let user_id = own_user(&me)?;
+    let rows = db::tokens::list_for_user(&state.db.read, user_id).await?;
+    Ok(Json(rows.iter().map(|r| TokenView::of(r, None)).collect()))
+}
+
+/// `DELETE /api/v1/tokens/{id}`: one's own token, or anyone's for an administrator.
+pub async fn revoke_token(
+    State(state): State<AppState>,
+    Extension(me): Extension<Principal>,
+    Id(id): Id,
+) -> AppResult<StatusCode> {
+    let row = db::tokens::get(&state.db.read, id)
+        .await?
+        .ok_or_else(|| AppError::not_found("token", id))?;
+    if me.role != Role::Admin && me.user_id != Some(row.user_id) {
+        return Err(AppError::not_found("token", id));
+    }
+    db::tokens::revoke(&state.db.write, id).await?;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+/// Signing in.
+#[derive(Debug, Clone, Deserialize)]
+pub struct LoginBody {
+    /// Sign-in name.
+    pub username: String,
+    /// Password.
+    pub password: String,
+}
+
+/// What signing in answers (the cookie comes in `Set-Cookie`).
+#[derive(Debug, Clone, Serialize)]
+pub struct SessionView {
+    /// The user.
+    pub user: UserView,
+    /// Send this in `X-CSRF-Token` with every request that changes something.
+    pub csrf_token: String,
+    /// When the session ends, ms since the epoch.
+    pub expires_ms: i64,
+    /// Whether a new password must be chosen before anything else.
+    pub must_change_password: bool,
+}
+
+/// The `Set-Cookie` value of a session cookie.
+pub fn session_cookie(secret: &str, max_age_s: i64) -> String {
+    format!("{SESSION_COOKIE}={secret}; Path=/; HttpOnly; SameSite=Strict; Max-Age={max_age_s}")
+}
+
+/// Checks a user's password and starts a session; `None` for a wrong name or password.
+pub async fn sign_in(
+    state: &AppState,
+    username: &str,
+    password: &str,
+) -> AppResult<Option<(String, SessionView)>> {
+    let Some(user) = db::users::by_username(&state.db.read, username).await? else {
+        // Spend the same time as for a real user, so timing does not tell names apart.
+        let _ = auth::hash_password(password.to_string()).await;
+        return Ok(None);
+    };
+    if !auth::verify_password(password.to_string(), user.password_hash.clone()).await? {
+        return Ok(None);
+    }
+    let secret = new_secret("wgs_")?;
+    let csrf = new_secret("")?;
+    db::sessions::insert(
+        &state.db.write,
+        user.id,
+        &token_hash(&secret),
+        &csrf,
+        SESSION_LIFETIME_MS,
+    )
+    .await?;
+    let view = SessionView {
+        user: UserView::from(&user),
+        csrf_token: csrf,
+        expires_ms: db::now_ms() + SESSION_LIFETIME_MS,
+        must_change_password: user.must_change_password,
+    };
+    Ok(Some((secret, view)))
+}
+
+/// `POST /api/v1/session`: sign in; sets the session cookie.
+pub async fn login(
+    State(state): State<AppState>,
+    ApiJson(body): ApiJson<LoginBody>,
+) -> AppResult<Response> {
+    let (secret, view) = sign_in(&state, &body.username, &body.password)
+        .await?
+        .ok_or_else(|| AppError::Unauthorized("wrong username or password".into()))?;
+    let cookie = HeaderValue::from_str(&session_cookie(&secret, SESSION_LIFETIME_MS / 1000))
+        .map_err(anyhow::Error::from)?;
+    Ok(([(header::SET_COOKIE, cookie)], Json(view)).into_response())
+}
+
+/// `DELETE /api/v1/session`: sign out.
+pub async fn logout(
+    State(state): State<AppState>,
+    Extension(me): Extension<Principal>,
+) -> AppResult<Response> {
+    if let Some(session) = &me.session {
+        db::sessions::delete(&state.db.write, session.id).await?;
+    }
+    let cookie = HeaderValue::from_str(&session_cookie("", 0)).map_err(anyhow::Error::from)?;
+    Ok(([(header::SET_COOKIE, cookie)], StatusCode::NO_CONTENT).into_response())
+}
+
+/// A password change.
+#[derive(Debug, Clone, Deserialize)]
+pub struct PasswordBody {
+    /// The password now.
+    pub current_password: String,
+    /// The new one.
+    pub new_password: String,
+}
+
+/// Changes a user's password after checking the current one; ends their other sessions.
+pub async fn change_password(
+    state: &AppState,
+    me: &Principal,
+    body: PasswordBody,
+) -> AppResult<()> {
+    let user_id = own_user(me)?;
+    let user = db::users::get(&state.db.read, user_id)
+        .await?
+        .ok_or_else(|| AppError::not_found("user", user_id))?;
+    if !auth::verify_password(body.current_password.clone(), user.password_hash.clone()).await? {
+        return Err(AppError::invalid_field(
+            "current_password",
+            "is not your current password",
+        ));
+    }
+    auth::check_new_password("new_password", &body.new_password)?;
+    if body.new_password == body.current_password {
+        return Err(AppError::invalid_field(
+            "new_password",
+            "must differ from the current password",
+        ));
+    }
+    let hash = auth::hash_password(body.new_password).await?;
+    db::users::set_password(&state.db.write, user_id, &hash, false).await?;
+    db::sessions::delete_others(&state.db.write, user_id, me.session.as_ref().map(|s| s.id))
+        .await?;
+    Ok(())
+}
+
+/// `POST /api/v1/session/password`
+pub async fn password(
+    State(state): State<AppState>,
+    Extension(me): Extension<Principal>,
+    ApiJson(body): ApiJson<PasswordBody>,
+) -> AppResult<StatusCode> {
+    change_password(&state, &me, body).await?;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+/// `GET /api/v1/me`: who the credential belongs to.
+pub async fn me(Extension(me): Extension<Principal>) -> Json<serde_json::Value> {
+    Json(serde_json::json!({
+        "user_id": me.user_id,
+        "username": me.username,
+        "role": me.role,
+        "must_change_password": me.must_change_password,
+        "via": if me.session.is_some() { "session" } else { "token" },
+    }))
+}

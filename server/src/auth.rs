@@ -1,0 +1,345 @@
+//! Who is asking, and whether they may.
+//!
+//! Three kinds of credential reach the server:
+//!
+//! - an **API token** (`Authorization: Bearer wgu_...`) acts for its user with the user's
+//!   role; `WHEELGRID_BOOTSTRAP_TOKEN`, when set, acts as an administrator;
+//! - a **session cookie** (`wheelgrid_session`, HttpOnly, SameSite=Strict) from signing
+//!   in; every request of a session that changes something must also carry the session's
+//!   CSRF token in `X-CSRF-Token`;
+//! - a **device token** (`wgd_...`) opens the bridge endpoint and nothing else.
+//!
+//! Tokens are 32 random bytes from the operating system; only their SHA-256 is stored,
+//! which is enough for secrets of that strength and lets a lookup be one indexed query.
+//! Passwords, which people choose, are hashed with argon2id.
+
+use crate::db::{self, devices::DeviceRow, users::UserRow};
+use crate::error::{AppError, AppResult};
+use crate::state::AppState;
+use argon2::password_hash::{
+    PasswordHash, PasswordHasher, PasswordVerifier, SaltString, rand_core::OsRng,
+};
+use axum::extract::{Request, State};
+use axum::http::{HeaderMap, Method, header};
+use axum::middleware::Next;
+use axum::response::Response;
+use base64::Engine as _;
+use rand::TryRngCore as _;
+use serde::Serialize;
+use sha2::{Digest, Sha256};
+
+/// The cookie that carries a browser session.
+pub const SESSION_COOKIE: &str = "wheelgrid_session";
+/// The header that carries a session's CSRF token.
+pub const CSRF_HEADER: &str = "x-csrf-token";
+/// How long a session lasts.
+pub const SESSION_LIFETIME_MS: i64 = 12 * 60 * 60 * 1000;
+/// The shortest password accepted.
+pub const MIN_PASSWORD_CHARS: usize = 10;
+
+/// What a user may do. Ordered: each role may do everything the ones below it may.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Role {
+    /// Reads everything, changes nothing.
+    Viewer,
+    /// Also works fields, implements, prescriptions, calibrations and jobs.
+    Operator,
+    /// Also manages users and devices.
+    Admin,
+}
+
+impl Role {
+    /// The name stored and shown.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Role::Viewer => "viewer",
+            Role::Operator => "operator",
+            Role::Admin => "admin",
+        }
+    }
+
+    /// The role of a stored name.
+    pub fn from_name(name: &str) -> Option<Role> {
+        [Role::Viewer, Role::Operator, Role::Admin]
+            .into_iter()
+            .find(|r| r.as_str() == name)
+    }
+}
+
+/// Who a route is for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Access {
+    /// Anyone: `/healthz`, signing in.
+    Public,
+    /// A signed-in user or API token of at least this role.
+    Role(Role),
+    /// Any signed-in user, even one who must still change a one-time password.
+    Anyone,
+    /// A device token (the bridge endpoint).
+    Device,
+}
+
+/// The authenticated caller of a request, put in its extensions by [`authorize`].
+#[derive(Debug, Clone, Serialize)]
+pub struct Principal {
+    /// The user; `None` for the bootstrap token, which belongs to no user.
+    pub user_id: Option<i64>,
+    /// The user's name (`bootstrap` for the bootstrap token).
+    pub username: String,
+    /// What they may do.
+    pub role: Role,
+    /// Whether they signed in with a one-time password not yet changed.
+    pub must_change_password: bool,
+    /// The session, when the credential was the session cookie.
+    #[serde(skip)]
+    pub session: Option<Session>,
+}
+
+/// A browser session behind a request.
+#[derive(Debug, Clone)]
+pub struct Session {
+    /// Its id.
+    pub id: i64,
+    /// Its CSRF token.
+    pub csrf_token: String,
+}
+
+impl Principal {
+    fn of_user(user: &UserRow, session: Option<Session>) -> AppResult<Principal> {
+        let role = Role::from_name(&user.role).ok_or_else(|| {
+            AppError::Internal(anyhow::anyhow!(
+                "user {} has unknown role {}",
+                user.id,
+                user.role
+            ))
+        })?;
+        Ok(Principal {
+            user_id: Some(user.id),
+            username: user.username.clone(),
+            role,
+            must_change_password: user.must_change_password,
+            session,
+        })
+    }
+}
+
+/// A new random secret with a prefix naming its kind (`wgu_`, `wgd_`, `wgs_`).
+pub fn new_secret(prefix: &str) -> anyhow::Result<String> {
+    let mut bytes = [0u8; 32];
+    rand::rngs::OsRng
+        .try_fill_bytes(&mut bytes)
+        .map_err(|e| anyhow::anyhow!("no randomness from the OS: {e}"))?;
+    Ok(format!(
+        "{prefix}{}",
+        base64::engine::general_purpose::URL_SAFE_NO_PAD.encode(bytes)
+    ))
+}
+
+/// The stored form of a token.
+pub fn token_hash(token: &str) -> String {
+    let digest = Sha256::digest(token.as_bytes());
+    digest.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Compares two secrets in time that does not depend on where they differ.
+fn same_secret(a: &str, b: &str) -> bool {
+    a.len() == b.len()
+        && a.bytes()
+            .zip(b.bytes())
+            .fold(0u8, |acc, (x, y)| acc | (x ^ y))
+            == 0
+}
+
+/// Hashes a password with argon2id, on a blocking thread (it takes tens of milliseconds
+/// on purpose).
+pub async fn hash_password(password: String) -> anyhow::Result<String> {
+    tokio::task::spawn_blocking(move || {
+        let salt = SaltString::generate(&mut OsRng);
+        argon2::Argon2::default()
+            .hash_password(password.as_bytes(), &salt)
+            .map(|h| h.to_string())
+            .map_err(|e| anyhow::anyhow!("hashing a password: {e}"))
+    })
+    .await?
+}
+
+/// Checks a password against its stored hash, on a blocking thread.
+pub async fn verify_password(password: String, stored: String) -> anyhow::Result<bool> {
+    tokio::task::spawn_blocking(move || {
+        let parsed = PasswordHash::new(&stored)
+            .map_err(|e| anyhow::anyhow!("a stored password hash: {e}"))?;
+        Ok(argon2::Argon2::default()
+            .verify_password(password.as_bytes(), &parsed)
+            .is_ok())
+    })
+    .await?
+}
+
+/// Checks a new password's strength, naming the field.
+pub fn check_new_password(field: &str, password: &str) -> AppResult<()> {
+    if password.chars().count() < MIN_PASSWORD_CHARS {
+        return Err(AppError::invalid_field(
+            field,
+            format!("must be at least {MIN_PASSWORD_CHARS} characters"),
+        ));
+    }
+    if password.len() > 1024 {
+        return Err(AppError::invalid_field(field, "must be at most 1024 bytes"));
+    }
+    Ok(())
+}
+
+fn bearer(headers: &HeaderMap) -> AppResult<Option<&str>> {
+    let Some(value) = headers.get(header::AUTHORIZATION) else {
+        return Ok(None);
+    };
+    let value = value
+        .to_str()
+        .map_err(|_| AppError::Unauthorized("Authorization header is not text".into()))?;
+    match value.split_once(' ') {
+        Some((scheme, token))
+            if scheme.eq_ignore_ascii_case("bearer") && !token.trim().is_empty() =>
+        {
+            Ok(Some(token.trim()))
+        }
+        _ => Err(AppError::Unauthorized(
+            "Authorization must be 'Bearer <token>'".into(),
+        )),
+    }
+}
+
+/// The value of one cookie.
+pub fn cookie<'a>(headers: &'a HeaderMap, name: &str) -> Option<&'a str> {
+    headers
+        .get_all(header::COOKIE)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .flat_map(|v| v.split(';'))
+        .filter_map(|pair| pair.trim().split_once('='))
+        .find(|(k, _)| *k == name)
+        .map(|(_, v)| v)
+}
+
+/// Who sent these headers: an API token, the bootstrap token, or a session cookie.
+pub async fn authenticate(state: &AppState, headers: &HeaderMap) -> AppResult<Principal> {
+    if let Some(token) = bearer(headers)? {
+        if let Some(bootstrap) = &state.config.bootstrap_token
+            && same_secret(token, bootstrap)
+        {
+            return Ok(Principal {
+                user_id: None,
+                username: "bootstrap".into(),
+                role: Role::Admin,
+                must_change_password: false,
+                session: None,
+            });
+        }
+        let hash = token_hash(token);
+        if let Some(user) = db::tokens::user_for(&state.db.read, &hash).await? {
+            return Principal::of_user(&user, None);
+        }
+        if db::devices::by_token(&state.db.read, &hash)
+            .await?
+            .is_some()
+        {
+            return Err(AppError::Unauthorized(
+                "a device token opens only the bridge endpoint".into(),
+            ));
+        }
+        return Err(AppError::Unauthorized("unknown or revoked token".into()));
+    }
+    if let Some(secret) = cookie(headers, SESSION_COOKIE) {
+        return match db::sessions::find(&state.db.read, &token_hash(secret)).await? {
+            Some(row) => {
+                let session = Session {
+                    id: row.id,
+                    csrf_token: row.csrf_token.clone(),
+                };
+                Principal::of_user(&row.user, Some(session))
+            }
+            None => Err(AppError::Unauthorized(
+                "the session has ended; sign in again".into(),
+            )),
+        };
+    }
+    Err(AppError::Unauthorized(
+        "sign in, or send 'Authorization: Bearer <api token>'".into(),
+    ))
+}
+
+/// The device behind a bridge connection's token; 401 for anything else.
+pub async fn authenticate_device(state: &AppState, headers: &HeaderMap) -> AppResult<DeviceRow> {
+    let token = bearer(headers)?.ok_or_else(|| {
+        AppError::Unauthorized("send 'Authorization: Bearer <device token>'".into())
+    })?;
+    match db::devices::by_token(&state.db.read, &token_hash(token)).await? {
+        Some(device) if device.revoked_ms.is_none() => Ok(device),
+        Some(_) => Err(AppError::Unauthorized(
+            "this device's token was revoked".into(),
+        )),
+        None => Err(AppError::Unauthorized("unknown device token".into())),
+    }
+}
+
+/// Checks a signed-in caller against a route's access rule: role, one-time password, and
+/// the CSRF token of a session's state-changing request.
+pub fn permit(
+    principal: &Principal,
+    access: Access,
+    method: &Method,
+    headers: &HeaderMap,
+) -> AppResult<()> {
+    if let Some(session) = &principal.session
+        && !matches!(*method, Method::GET | Method::HEAD | Method::OPTIONS)
+    {
+        let sent = headers
+            .get(CSRF_HEADER)
+            .and_then(|v| v.to_str().ok())
+            .unwrap_or("");
+        if !same_secret(sent, &session.csrf_token) {
+            return Err(AppError::Forbidden(format!(
+                "a signed-in request that changes something must send the session's CSRF token in {CSRF_HEADER}"
+            )));
+        }
+    }
+    match access {
+        Access::Public | Access::Anyone => Ok(()),
+        Access::Device => Err(AppError::Unauthorized(
+            "this endpoint takes a device token".into(),
+        )),
+        Access::Role(_) if principal.must_change_password => Err(AppError::Forbidden(
+            "change your one-time password first: POST /api/v1/session/password".into(),
+        )),
+        Access::Role(needed) if principal.role < needed => Err(AppError::Forbidden(format!(
+            "this needs the {} role; {} is {}",
+            needed.as_str(),
+            principal.username,
+            principal.role.as_str()
+        ))),
+        Access::Role(_) => Ok(()),
+    }
+}
+
+/// Middleware of every signed-in route: authenticates, checks the route's rule, and puts
+/// the [`Principal`] in the request for the handler.
+pub async fn authorize(
+    state: AppState,
+    access: Access,
+    mut request: Request,
+    next: Next,
+) -> Result<Response, AppError> {
+    let principal = authenticate(&state, request.headers()).await?;
+    permit(&principal, access, request.method(), request.headers())?;
+    request.extensions_mut().insert(principal);
+    Ok(next.run(request).await)
+}
+
+/// Axum's form of [`authorize`] for one rule.
+pub async fn authorize_layer(
+    State((state, access)): State<(AppState, Access)>,
+    request: Request,
+    next: Next,
+) -> Result<Response, AppError> {
+    authorize(state, access, request, next).await
+}

@@ -1,0 +1,131 @@
+//! Calibration and validation setups and their runs past the poles.
+
+use super::now_ms;
+use sqlx::{FromRow, SqlitePool};
+
+/// A calibration row; `sensors` and `coefficients` are JSON.
+#[derive(Debug, Clone, FromRow)]
+pub struct CalibrationRow {
+    /// Id.
+    pub id: i64,
+    /// What the operator called it.
+    pub name: String,
+    /// The implement whose sensors were driven.
+    pub implement_id: i64,
+    /// `b`.
+    pub pole_spacing_m: f64,
+    /// `calibration` or `validation`.
+    pub kind: String,
+    /// JSON array of sensor names.
+    pub sensors: String,
+    /// JSON object of given coefficients (empty for a calibration).
+    pub coefficients: String,
+    /// How many runs it has.
+    pub runs: i64,
+    /// When it was made.
+    pub created_ms: i64,
+}
+
+/// A calibration as written.
+#[derive(Debug, Clone)]
+pub struct NewCalibration {
+    /// Name.
+    pub name: String,
+    /// Implement.
+    pub implement_id: i64,
+    /// `b`.
+    pub pole_spacing_m: f64,
+    /// Kind.
+    pub kind: String,
+    /// JSON array.
+    pub sensors: String,
+    /// JSON object.
+    pub coefficients: String,
+}
+
+/// A run row; `readings` is the JSON of the API's run shape.
+#[derive(Debug, Clone, FromRow)]
+pub struct RunRow {
+    /// Id.
+    pub id: i64,
+    /// JSON `{"readings":[...]}`.
+    pub readings: String,
+    /// `typed` or `live`.
+    pub source: String,
+    /// When it was added.
+    pub created_ms: i64,
+}
+
+const SELECT: &str = "SELECT c.id, c.name, c.implement_id, c.pole_spacing_m, c.kind, c.sensors, c.coefficients, \
+     (SELECT COUNT(*) FROM calibration_runs r WHERE r.calibration_id = c.id) AS runs, c.created_ms \
+     FROM calibrations c";
+
+/// Adds a setup; answers its id.
+pub async fn insert(pool: &SqlitePool, c: &NewCalibration) -> sqlx::Result<i64> {
+    sqlx::query_scalar(
+        "INSERT INTO calibrations (name, implement_id, pole_spacing_m, kind, sensors, coefficients, created_ms) \
+         VALUES ($1, $2, $3, $4, $5, $6, $7) RETURNING id",
+    )
+    .bind(&c.name)
+    .bind(c.implement_id)
+    .bind(c.pole_spacing_m)
+    .bind(&c.kind)
+    .bind(&c.sensors)
+    .bind(&c.coefficients)
+    .bind(now_ms())
+    .fetch_one(pool)
+    .await
+}
+
+/// Every setup, newest first.
+pub async fn list(pool: &SqlitePool) -> sqlx::Result<Vec<CalibrationRow>> {
+    sqlx::query_as(&format!("{SELECT} ORDER BY c.id DESC"))
+        .fetch_all(pool)
+        .await
+}
+
+/// One setup.
+pub async fn get(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<CalibrationRow>> {
+    sqlx::query_as(&format!("{SELECT} WHERE c.id = $1"))
+        .bind(id)
+        .fetch_optional(pool)
+        .await
+}
+
+/// Removes a setup and its runs; answers whether it existed.
+pub async fn delete(pool: &SqlitePool, id: i64) -> sqlx::Result<bool> {
+    let done = sqlx::query("DELETE FROM calibrations WHERE id = $1")
+        .bind(id)
+        .execute(pool)
+        .await?;
+    Ok(done.rows_affected() == 1)
+}
+
+/// Adds a run; answers its id.
+pub async fn insert_run(
+    pool: &SqlitePool,
+    calibration_id: i64,
+    readings: &str,
+    source: &str,
+) -> sqlx::Result<i64> {
+    sqlx::query_scalar(
+        "INSERT INTO calibration_runs (calibration_id, readings, source, created_ms) VALUES ($1, $2, $3, $4) \
+         RETURNING id",
+    )
+    .bind(calibration_id)
+    .bind(readings)
+    .bind(source)
+    .bind(now_ms())
+    .fetch_one(pool)
+    .await
+}
+
+/// A setup's runs, in the order they were added.
+pub async fn runs(pool: &SqlitePool, calibration_id: i64) -> sqlx::Result<Vec<RunRow>> {
+    sqlx::query_as(
+        "SELECT id, readings, source, created_ms FROM calibration_runs WHERE calibration_id = $1 ORDER BY id",
+    )
+    .bind(calibration_id)
+    .fetch_all(pool)
+    .await
+}

@@ -1,0 +1,128 @@
+//! Fields and their grids.
+
+use super::now_ms;
+use sqlx::{FromRow, SqlitePool};
+
+/// A field row.
+#[derive(Debug, Clone, FromRow)]
+pub struct FieldRow {
+    /// Id.
+    pub id: i64,
+    /// What the farm calls it.
+    pub name: String,
+    /// `l1`.
+    pub cell_length_m: f64,
+    /// `l2`.
+    pub cell_width_m: f64,
+    /// `alpha`.
+    pub lean_deg: f64,
+    /// `Mmax`.
+    pub cells_along: i64,
+    /// `Nmax`.
+    pub cells_across: i64,
+    /// Corner `O`, when the field is placed on Earth.
+    pub origin_lat: Option<f64>,
+    /// Corner `O`.
+    pub origin_lon: Option<f64>,
+    /// Bearing of the `y` axis.
+    pub origin_bearing_deg: Option<f64>,
+    /// Whether a prescription is stored.
+    pub has_prescription: bool,
+    /// When it was made.
+    pub created_ms: i64,
+    /// When it last changed.
+    pub updated_ms: i64,
+}
+
+/// A field as written: everything but the id and timestamps.
+#[derive(Debug, Clone)]
+pub struct NewField {
+    /// Name.
+    pub name: String,
+    /// `l1`.
+    pub cell_length_m: f64,
+    /// `l2`.
+    pub cell_width_m: f64,
+    /// `alpha`.
+    pub lean_deg: f64,
+    /// `Mmax`.
+    pub cells_along: i64,
+    /// `Nmax`.
+    pub cells_across: i64,
+    /// `(lat, lon, bearing_deg)`.
+    pub origin: Option<(f64, f64, f64)>,
+}
+
+const SELECT: &str = "SELECT f.id, f.name, f.cell_length_m, f.cell_width_m, f.lean_deg, f.cells_along, \
+     f.cells_across, f.origin_lat, f.origin_lon, f.origin_bearing_deg, \
+     EXISTS (SELECT 1 FROM prescriptions p WHERE p.field_id = f.id) AS has_prescription, \
+     f.created_ms, f.updated_ms FROM fields f";
+
+/// Adds a field; answers its id.
+pub async fn insert(pool: &SqlitePool, f: &NewField) -> sqlx::Result<i64> {
+    let now = now_ms();
+    sqlx::query_scalar(
+        "INSERT INTO fields (name, cell_length_m, cell_width_m, lean_deg, cells_along, cells_across, \
+         origin_lat, origin_lon, origin_bearing_deg, created_ms, updated_ms) \
+         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $10) RETURNING id",
+    )
+    .bind(&f.name)
+    .bind(f.cell_length_m)
+    .bind(f.cell_width_m)
+    .bind(f.lean_deg)
+    .bind(f.cells_along)
+    .bind(f.cells_across)
+    .bind(f.origin.map(|o| o.0))
+    .bind(f.origin.map(|o| o.1))
+    .bind(f.origin.map(|o| o.2))
+    .bind(now)
+    .fetch_one(pool)
+    .await
+}
+
+/// Every field, by name.
+pub async fn list(pool: &SqlitePool) -> sqlx::Result<Vec<FieldRow>> {
+    sqlx::query_as(&format!("{SELECT} ORDER BY f.name, f.id"))
+        .fetch_all(pool)
+        .await
+}
+
+/// One field.
+pub async fn get(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<FieldRow>> {
+    sqlx::query_as(&format!("{SELECT} WHERE f.id = $1"))
+        .bind(id)
+        .fetch_optional(pool)
+        .await
+}
+
+/// Replaces a field's description; answers whether it existed.
+pub async fn update(pool: &SqlitePool, id: i64, f: &NewField) -> sqlx::Result<bool> {
+    let done = sqlx::query(
+        "UPDATE fields SET name = $1, cell_length_m = $2, cell_width_m = $3, lean_deg = $4, \
+         cells_along = $5, cells_across = $6, origin_lat = $7, origin_lon = $8, origin_bearing_deg = $9, \
+         updated_ms = $10 WHERE id = $11",
+    )
+    .bind(&f.name)
+    .bind(f.cell_length_m)
+    .bind(f.cell_width_m)
+    .bind(f.lean_deg)
+    .bind(f.cells_along)
+    .bind(f.cells_across)
+    .bind(f.origin.map(|o| o.0))
+    .bind(f.origin.map(|o| o.1))
+    .bind(f.origin.map(|o| o.2))
+    .bind(now_ms())
+    .bind(id)
+    .execute(pool)
+    .await?;
+    Ok(done.rows_affected() == 1)
+}
+
+/// Removes a field and its prescription; answers whether it existed.
+pub async fn delete(pool: &SqlitePool, id: i64) -> sqlx::Result<bool> {
+    let done = sqlx::query("DELETE FROM fields WHERE id = $1")
+        .bind(id)
+        .execute(pool)
+        .await?;
+    Ok(done.rows_affected() == 1)
+}

@@ -1,0 +1,106 @@
+//! Implements: width, wheel and sensors.
+
+use super::now_ms;
+use sqlx::{FromRow, SqlitePool};
+
+/// An implement row; `sensors` is the JSON array of the API's sensor shape.
+#[derive(Debug, Clone, FromRow)]
+pub struct ImplementRow {
+    /// Id.
+    pub id: i64,
+    /// What the farm calls it.
+    pub name: String,
+    /// `d`.
+    pub working_width_m: f64,
+    /// `D`.
+    pub wheel_diameter_m: f64,
+    /// JSON `[{"name":..,"pulses_per_rev":..}]`.
+    pub sensors: String,
+    /// The sensor that positions the implement.
+    pub primary_sensor: String,
+    /// How many calibration runs refer to it.
+    pub calibrations: i64,
+    /// When it was made.
+    pub created_ms: i64,
+    /// When it last changed.
+    pub updated_ms: i64,
+}
+
+/// An implement as written.
+#[derive(Debug, Clone)]
+pub struct NewImplement {
+    /// Name.
+    pub name: String,
+    /// `d`.
+    pub working_width_m: f64,
+    /// `D`.
+    pub wheel_diameter_m: f64,
+    /// JSON array of sensors.
+    pub sensors: String,
+    /// Primary sensor.
+    pub primary_sensor: String,
+}
+
+const SELECT: &str = "SELECT i.id, i.name, i.working_width_m, i.wheel_diameter_m, i.sensors, i.primary_sensor, \
+     (SELECT COUNT(*) FROM calibrations c WHERE c.implement_id = i.id) AS calibrations, \
+     i.created_ms, i.updated_ms FROM implements i";
+
+/// Adds an implement; answers its id.
+pub async fn insert(pool: &SqlitePool, i: &NewImplement) -> sqlx::Result<i64> {
+    let now = now_ms();
+    sqlx::query_scalar(
+        "INSERT INTO implements (name, working_width_m, wheel_diameter_m, sensors, primary_sensor, created_ms, \
+         updated_ms) VALUES ($1, $2, $3, $4, $5, $6, $6) RETURNING id",
+    )
+    .bind(&i.name)
+    .bind(i.working_width_m)
+    .bind(i.wheel_diameter_m)
+    .bind(&i.sensors)
+    .bind(&i.primary_sensor)
+    .bind(now)
+    .fetch_one(pool)
+    .await
+}
+
+/// Every implement, by name.
+pub async fn list(pool: &SqlitePool) -> sqlx::Result<Vec<ImplementRow>> {
+    sqlx::query_as(&format!("{SELECT} ORDER BY i.name, i.id"))
+        .fetch_all(pool)
+        .await
+}
+
+/// One implement.
+pub async fn get(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<ImplementRow>> {
+    sqlx::query_as(&format!("{SELECT} WHERE i.id = $1"))
+        .bind(id)
+        .fetch_optional(pool)
+        .await
+}
+
+/// Replaces an implement's description; answers whether it existed.
+pub async fn update(pool: &SqlitePool, id: i64, i: &NewImplement) -> sqlx::Result<bool> {
+    let done = sqlx::query(
+        "UPDATE implements SET name = $1, working_width_m = $2, wheel_diameter_m = $3, sensors = $4, \
+         primary_sensor = $5, updated_ms = $6 WHERE id = $7",
+    )
+    .bind(&i.name)
+    .bind(i.working_width_m)
+    .bind(i.wheel_diameter_m)
+    .bind(&i.sensors)
+    .bind(&i.primary_sensor)
+    .bind(now_ms())
+    .bind(id)
+    .execute(pool)
+    .await?;
+    Ok(done.rows_affected() == 1)
+}
+
+/// Removes an implement; answers whether it existed. Fails on a foreign key while
+/// anything refers to it.
+pub async fn delete(pool: &SqlitePool, id: i64) -> sqlx::Result<bool> {
+    let done = sqlx::query("DELETE FROM implements WHERE id = $1")
+        .bind(id)
+        .execute(pool)
+        .await?;
+    Ok(done.rows_affected() == 1)
+}

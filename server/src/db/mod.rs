@@ -1,0 +1,112 @@
+//! The database: the only place SQL lives.
+//!
+//! SQLite through sqlx, in WAL mode with foreign keys on. Writes go through a pool of
+//! exactly one connection — SQLite has one writer at a time anyway, and queueing in the
+//! pool is fairer than `SQLITE_BUSY` retries — while reads use a small pool of read-only
+//! connections that WAL lets run beside the writer. One file per table or aggregate;
+//! queries are checked at run time (`query_as` + `FromRow`), so a fresh clone builds with
+//! no database, and every query is exercised by a test.
+
+pub mod calibrations;
+pub mod devices;
+pub mod fields;
+pub mod implements;
+pub mod prescriptions;
+pub mod sessions;
+pub mod tokens;
+pub mod users;
+
+use anyhow::Context;
+use sqlx::sqlite::{
+    SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous,
+};
+use std::str::FromStr;
+use std::time::Duration;
+
+/// The migrations in `migrations/`, embedded in the binary.
+pub static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../migrations");
+
+/// How many read-only connections serve reads.
+const READ_CONNECTIONS: u32 = 4;
+
+/// The database's two pools.
+#[derive(Debug, Clone)]
+pub struct Db {
+    /// The single writer.
+    pub write: SqlitePool,
+    /// Read-only connections.
+    pub read: SqlitePool,
+}
+
+/// Turns `WHEELGRID_DATABASE_URL` into connection options: `sqlite://path`, `sqlite:path`
+/// or a bare path.
+fn options(url: &str) -> anyhow::Result<SqliteConnectOptions> {
+    let url = if url.starts_with("sqlite:") {
+        url.to_string()
+    } else {
+        format!("sqlite://{url}")
+    };
+    let options =
+        SqliteConnectOptions::from_str(&url).with_context(|| format!("database URL '{url}'"))?;
+    Ok(options
+        .foreign_keys(true)
+        .journal_mode(SqliteJournalMode::Wal)
+        // FULL: a transaction that committed survives a power cut, not only a crash, which
+        // is what an ack to a bridge promises.
+        .synchronous(SqliteSynchronous::Full)
+        .busy_timeout(Duration::from_secs(5)))
+}
+
+impl Db {
+    /// Opens (creating the file if needed) and migrates the database.
+    pub async fn open(url: &str) -> anyhow::Result<Db> {
+        let base = options(url)?;
+        let write = SqlitePoolOptions::new()
+            .max_connections(1)
+            .connect_with(base.clone().create_if_missing(true))
+            .await
+            .with_context(|| format!("opening the database {url}"))?;
+        MIGRATOR
+            .run(&write)
+            .await
+            .context("migrating the database")?;
+        let read = SqlitePoolOptions::new()
+            .max_connections(READ_CONNECTIONS)
+            .connect_with(base.read_only(true))
+            .await
+            .context("opening read connections")?;
+        Ok(Db { write, read })
+    }
+
+    /// A consistent copy of the live database at `path`, taken while it serves.
+    ///
+    /// `VACUUM INTO` reads one snapshot of the database and writes a compact new file; in
+    /// WAL mode writers carry on meanwhile. The target must not exist.
+    pub async fn backup(&self, path: &str) -> anyhow::Result<()> {
+        sqlx::query("VACUUM INTO $1")
+            .bind(path)
+            .execute(&self.read)
+            .await
+            .context("VACUUM INTO")?;
+        Ok(())
+    }
+
+    /// Closes both pools, waiting for queries in flight.
+    pub async fn close(&self) {
+        self.write.close().await;
+        self.read.close().await;
+    }
+}
+
+/// Milliseconds since the Unix epoch: how every timestamp is stored.
+pub fn now_ms() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_millis() as i64)
+        .unwrap_or(0)
+}
+
+/// Whether an error is a foreign-key violation (a row still referenced elsewhere).
+pub fn is_foreign_key_violation(e: &sqlx::Error) -> bool {
+    matches!(e, sqlx::Error::Database(d) if d.message().contains("FOREIGN KEY"))
+}

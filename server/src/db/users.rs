@@ -1,0 +1,122 @@
+//! People who sign in, with their role.
+
+use super::now_ms;
+use sqlx::{FromRow, SqlitePool};
+
+/// A user row.
+#[derive(Debug, Clone, FromRow)]
+pub struct UserRow {
+    /// Id.
+    pub id: i64,
+    /// Unique sign-in name.
+    pub username: String,
+    /// argon2id PHC string.
+    pub password_hash: String,
+    /// `admin`, `operator` or `viewer`.
+    pub role: String,
+    /// Set for a one-time password: the user must choose a new one first.
+    pub must_change_password: bool,
+    /// When it was made.
+    pub created_ms: i64,
+}
+
+const COLUMNS: &str = "id, username, password_hash, role, must_change_password, created_ms";
+
+/// How many users there are.
+pub async fn count(pool: &SqlitePool) -> sqlx::Result<i64> {
+    sqlx::query_scalar("SELECT COUNT(*) FROM users")
+        .fetch_one(pool)
+        .await
+}
+
+/// How many administrators there are.
+pub async fn count_admins(pool: &SqlitePool) -> sqlx::Result<i64> {
+    sqlx::query_scalar("SELECT COUNT(*) FROM users WHERE role = 'admin'")
+        .fetch_one(pool)
+        .await
+}
+
+/// Adds a user; `None` when the name is taken.
+pub async fn insert(
+    pool: &SqlitePool,
+    username: &str,
+    password_hash: &str,
+    role: &str,
+    must_change_password: bool,
+) -> sqlx::Result<Option<UserRow>> {
+    let result = sqlx::query_as::<_, UserRow>(&format!(
+        "INSERT INTO users (username, password_hash, role, must_change_password, created_ms) \
+         VALUES ($1, $2, $3, $4, $5) RETURNING {COLUMNS}"
+    ))
+    .bind(username)
+    .bind(password_hash)
+    .bind(role)
+    .bind(must_change_password)
+    .bind(now_ms())
+    .fetch_one(pool)
+    .await;
+    match result {
+        Ok(row) => Ok(Some(row)),
+        Err(sqlx::Error::Database(e)) if e.is_unique_violation() => Ok(None),
+        Err(e) => Err(e),
+    }
+}
+
+/// One user by id.
+pub async fn get(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<UserRow>> {
+    sqlx::query_as(&format!("SELECT {COLUMNS} FROM users WHERE id = $1"))
+        .bind(id)
+        .fetch_optional(pool)
+        .await
+}
+
+/// One user by name.
+pub async fn by_username(pool: &SqlitePool, username: &str) -> sqlx::Result<Option<UserRow>> {
+    sqlx::query_as(&format!("SELECT {COLUMNS} FROM users WHERE username = $1"))
+        .bind(username)
+        .fetch_optional(pool)
+        .await
+}
+
+/// Every user, by name.
+pub async fn list(pool: &SqlitePool) -> sqlx::Result<Vec<UserRow>> {
+    sqlx::query_as(&format!("SELECT {COLUMNS} FROM users ORDER BY username"))
+        .fetch_all(pool)
+        .await
+}
+
+/// Changes a user's role.
+pub async fn set_role(pool: &SqlitePool, id: i64, role: &str) -> sqlx::Result<bool> {
+    let done = sqlx::query("UPDATE users SET role = $1 WHERE id = $2")
+        .bind(role)
+        .bind(id)
+        .execute(pool)
+        .await?;
+    Ok(done.rows_affected() == 1)
+}
+
+/// Sets a user's password hash and whether it must be changed at next sign-in.
+pub async fn set_password(
+    pool: &SqlitePool,
+    id: i64,
+    password_hash: &str,
+    must_change: bool,
+) -> sqlx::Result<bool> {
+    let done =
+        sqlx::query("UPDATE users SET password_hash = $1, must_change_password = $2 WHERE id = $3")
+            .bind(password_hash)
+            .bind(must_change)
+            .bind(id)
+            .execute(pool)
+            .await?;
+    Ok(done.rows_affected() == 1)
+}
+
+/// Removes a user with their tokens and sessions.
+pub async fn delete(pool: &SqlitePool, id: i64) -> sqlx::Result<bool> {
+    let done = sqlx::query("DELETE FROM users WHERE id = $1")
+        .bind(id)
+        .execute(pool)
+        .await?;
+    Ok(done.rows_affected() == 1)
+}

@@ -1,0 +1,146 @@
+//! One error type for every handler, answered as `{"error":{"code","message","details"}}`.
+//!
+//! Client mistakes carry what went wrong in words the client can act on. Server faults
+//! are logged once with their whole source chain and answered with a bare 500: their
+//! causes (SQL, paths) are not the client's business.
+
+use axum::Json;
+use axum::http::{HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use serde_json::{Value, json};
+use wheelgrid_core::validate::{BadLines, Invalid};
+
+/// Everything a handler can fail with.
+#[derive(Debug, thiserror::Error)]
+pub enum AppError {
+    /// 400: the request is malformed (not JSON, a bad query string).
+    #[error("{0}")]
+    BadRequest(String),
+    /// 401: no credentials, or ones that do not open this route.
+    #[error("{0}")]
+    Unauthorized(String),
+    /// 403: authenticated, but the role does not allow it.
+    #[error("{0}")]
+    Forbidden(String),
+    /// 404: no such thing.
+    #[error("{0}")]
+    NotFound(String),
+    /// 409: it would conflict with what is stored.
+    #[error("{0}")]
+    Conflict(String),
+    /// 413: the body is larger than the route takes.
+    #[error("{0}")]
+    TooLarge(String),
+    /// 415: a body format the route does not take.
+    #[error("{0}")]
+    UnsupportedMediaType(String),
+    /// 422: well-formed but invalid; `details` names each bad field or line.
+    #[error("{message}")]
+    Invalid {
+        /// A summary.
+        message: String,
+        /// One entry per problem.
+        details: Vec<Value>,
+    },
+    /// 500: the server's own fault.
+    #[error(transparent)]
+    Internal(#[from] anyhow::Error),
+}
+
+impl AppError {
+    /// A 404 for a kind of thing and its id.
+    pub fn not_found(what: &str, id: i64) -> AppError {
+        AppError::NotFound(format!("no {what} with id {id}"))
+    }
+
+    /// A 422 naming one field.
+    pub fn invalid_field(field: &str, message: impl Into<String>) -> AppError {
+        let message = message.into();
+        AppError::Invalid {
+            message: format!("{field}: {message}"),
+            details: vec![json!({ "field": field, "message": message })],
+        }
+    }
+
+    fn status_and_code(&self) -> (StatusCode, &'static str) {
+        match self {
+            AppError::BadRequest(_) => (StatusCode::BAD_REQUEST, "bad_request"),
+            AppError::Unauthorized(_) => (StatusCode::UNAUTHORIZED, "unauthorized"),
+            AppError::Forbidden(_) => (StatusCode::FORBIDDEN, "forbidden"),
+            AppError::NotFound(_) => (StatusCode::NOT_FOUND, "not_found"),
+            AppError::Conflict(_) => (StatusCode::CONFLICT, "conflict"),
+            AppError::TooLarge(_) => (StatusCode::PAYLOAD_TOO_LARGE, "too_large"),
+            AppError::UnsupportedMediaType(_) => {
+                (StatusCode::UNSUPPORTED_MEDIA_TYPE, "unsupported_media_type")
+            }
+            AppError::Invalid { .. } => (StatusCode::UNPROCESSABLE_ENTITY, "invalid"),
+            AppError::Internal(_) => (StatusCode::INTERNAL_SERVER_ERROR, "internal"),
+        }
+    }
+}
+
+impl From<sqlx::Error> for AppError {
+    fn from(e: sqlx::Error) -> AppError {
+        AppError::Internal(anyhow::Error::new(e).context("database"))
+    }
+}
+
+impl From<Invalid> for AppError {
+    fn from(e: Invalid) -> AppError {
+        let details =
+            e.0.iter()
+                .map(|p| json!({ "field": p.field, "message": p.message }))
+                .collect();
+        AppError::Invalid {
+            message: e.to_string(),
+            details,
+        }
+    }
+}
+
+impl From<BadLines> for AppError {
+    fn from(e: BadLines) -> AppError {
+        let count = e.0.len();
+        let details =
+            e.0.iter()
+                .map(|p| json!({ "line": p.line, "field": p.field, "message": p.message }))
+                .collect();
+        let message = if count == 1 {
+            "the upload has 1 problem; nothing was stored".to_string()
+        } else {
+            format!("the upload has {count} problems; nothing was stored")
+        };
+        AppError::Invalid { message, details }
+    }
+}
+
+impl IntoResponse for AppError {
+    fn into_response(self) -> Response {
+        let (status, code) = self.status_and_code();
+        let (message, details) = match self {
+            AppError::Internal(e) => {
+                tracing::error!(error = format!("{e:#}"), "internal error");
+                (
+                    "internal server error; the server's log has the cause".to_string(),
+                    Vec::new(),
+                )
+            }
+            AppError::Invalid { message, details } => (message, details),
+            other => (other.to_string(), Vec::new()),
+        };
+        let mut response = (
+            status,
+            Json(json!({ "error": { "code": code, "message": message, "details": details } })),
+        )
+            .into_response();
+        if status == StatusCode::UNAUTHORIZED {
+            response
+                .headers_mut()
+                .insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
+        }
+        response
+    }
+}
+
+/// What handlers answer.
+pub type AppResult<T> = Result<T, AppError>;

@@ -1,0 +1,114 @@
+//! Extractors that answer bad requests in the API's error shape, not axum's plain text.
+
+use crate::error::AppError;
+use axum::body::{Body, Bytes};
+use axum::extract::{FromRequest, FromRequestParts, Path, Query, Request};
+use axum::http::header;
+use axum::http::request::Parts;
+use http_body_util::LengthLimitError;
+use serde::de::DeserializeOwned;
+
+/// The largest JSON body of an ordinary request.
+pub const JSON_LIMIT: usize = 64 * 1024;
+/// The largest upload (prescriptions).
+pub const UPLOAD_LIMIT: usize = 8 * 1024 * 1024;
+
+/// Reads a whole body, refusing more than `limit` bytes with 413.
+pub async fn read_body(body: Body, limit: usize) -> Result<Bytes, AppError> {
+    axum::body::to_bytes(body, limit).await.map_err(|e| {
+        if std::error::Error::source(&e).is_some_and(|s| s.is::<LengthLimitError>()) {
+            AppError::TooLarge(format!("the body is larger than {} KiB", limit / 1024))
+        } else {
+            AppError::BadRequest(format!("reading the body: {e}"))
+        }
+    })
+}
+
+/// A JSON body: 415 when it is not JSON, 413 past [`JSON_LIMIT`], 400 when it does not
+/// parse, and 422 naming the field when it parses but has the wrong shape.
+#[derive(Debug, Clone)]
+pub struct ApiJson<T>(pub T);
+
+impl<T: DeserializeOwned, S: Send + Sync> FromRequest<S> for ApiJson<T> {
+    type Rejection = AppError;
+
+    async fn from_request(request: Request, _state: &S) -> Result<Self, Self::Rejection> {
+        let content_type = request
+            .headers()
+            .get(header::CONTENT_TYPE)
+            .and_then(|v| v.to_str().ok())
+            .unwrap_or("");
+        let essence = content_type.split(';').next().unwrap_or("").trim();
+        if !essence.eq_ignore_ascii_case("application/json") {
+            return Err(AppError::UnsupportedMediaType(format!(
+                "send the body as Content-Type: application/json (got '{content_type}')"
+            )));
+        }
+        let bytes = read_body(request.into_body(), JSON_LIMIT).await?;
+        parse_json(&bytes).map(ApiJson)
+    }
+}
+
+/// Parses JSON text into `T`, as [`ApiJson`] does.
+pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, AppError> {
+    let mut de = serde_json::Deserializer::from_slice(bytes);
+    let value = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+        let inner = e.inner();
+        if inner.is_data() {
+            let path = e.path().to_string();
+            let field = if path == "." {
+                "body".to_string()
+            } else {
+                path
+            };
+            AppError::invalid_field(&field, strip_position(&inner.to_string()))
+        } else {
+            AppError::BadRequest(format!("the body is not valid JSON: {inner}"))
+        }
+    })?;
+    de.end()
+        .map_err(|e| AppError::BadRequest(format!("the body is not valid JSON: {e}")))?;
+    Ok(value)
+}
+
+fn strip_position(text: &str) -> String {
+    match text.rfind(" at line ") {
+        Some(i) => text[..i].to_string(),
+        None => text.to_string(),
+    }
+}
+
+/// The numeric `{id}` of a path, 400 when it is not one.
+#[derive(Debug, Clone, Copy)]
+pub struct Id(pub i64);
+
+impl<S: Send + Sync> FromRequestParts<S> for Id {
+    type Rejection = AppError;
+
+    async fn from_request_parts(parts: &mut Parts, state: &S) -> Result<Self, Self::Rejection> {
+        match Path::<i64>::from_request_parts(parts, state).await {
+            Ok(Path(id)) => Ok(Id(id)),
+            Err(e) => Err(AppError::BadRequest(format!(
+                "the id in the path must be a whole number: {e}"
+            ))),
+        }
+    }
+}
+
+/// A query string, 400 when it does not parse.
+#[derive(Debug, Clone)]
+pub struct ApiQuery<T>(pub T);
+
+impl<T: DeserializeOwned, S: Send + Sync> FromRequestParts<S> for ApiQuery<T> {
+    type Rejection = AppError;
+
+    async fn from_request_parts(parts: &mut Parts, state: &S) -> Result<Self, Self::Rejection> {
+        match Query::<T>::from_request_parts(parts, state).await {
+            Ok(Query(value)) => Ok(ApiQuery(value)),
+            Err(e) => Err(AppError::BadRequest(format!(
+                "the query string: {}",
+                e.body_text()
+            ))),
+        }
+    }
+}

@@ -1,0 +1,221 @@
+//! Prescription uploads: CSV, JSON and GeoJSON; bad uploads list their lines and store
+//! nothing.
+
+use reqwest::{Method, StatusCode};
+use serde_json::{Value, json};
+use wheelgrid_core::grid::{LocalPoint, Origin};
+use wheelgrid_tests::{Server, north_12, send};
+
+async fn field(server: &Server, body: &Value) -> i64 {
+    let (status, field) = send(server.admin(Method::POST, "/api/v1/fields").json(body)).await;
+    assert_eq!(status, StatusCode::CREATED, "{field}");
+    field["id"].as_i64().expect("id")
+}
+
+async fn upload(
+    server: &Server,
+    id: i64,
+    content_type: &str,
+    query: &str,
+    body: &str,
+) -> (StatusCode, Value) {
+    send(
+        server
+            .admin(
+                Method::PUT,
+                &format!("/api/v1/fields/{id}/prescription{query}"),
+            )
+            .header("content-type", content_type)
+            .body(body.to_string()),
+    )
+    .await
+}
+
+#[tokio::test]
+async fn a_bad_upload_lists_its_bad_lines_and_leaves_the_stored_one_unchanged() {
+    let server = Server::start().await;
+    let id = field(&server, &north_12()).await;
+    let (status, answer) = upload(
+        &server,
+        id,
+        "text/csv",
+        "?default_rate=150",
+        "m,n,rate\n1,1,180\n2,1,175\n",
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK, "{answer}");
+    assert_eq!(answer["summary"]["explicit_cells"], 2);
+    let (_, before) =
+        send(server.admin(Method::GET, &format!("/api/v1/fields/{id}/prescription"))).await;
+
+    let bad = "m,n,rate\n1,1,180\n8,1,100\n1,1,120\n2,2,-5\n3,x,100\n4,4,NaN\n";
+    let (status, answer) = upload(&server, id, "text/csv", "", bad).await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{answer}");
+    let lines: Vec<i64> = answer["error"]["details"]
+        .as_array()
+        .expect("details")
+        .iter()
+        .map(|d| d["line"].as_i64().unwrap_or(0))
+        .collect();
+    assert_eq!(lines, [3, 4, 5, 6, 7], "{answer}");
+    let messages = answer["error"]["details"].to_string();
+    assert!(
+        messages.contains("outside") && messages.contains("line 2"),
+        "{messages}"
+    );
+    let (_, after) =
+        send(server.admin(Method::GET, &format!("/api/v1/fields/{id}/prescription"))).await;
+    assert_eq!(before, after, "the stored prescription is unchanged");
+    assert_eq!(after["default_rate"], 150.0);
+}
+
+#[tokio::test]
+async fn csv_and_json_give_the_same_prescription_and_a_summary() {
+    let server = Server::start().await;
+    let small = json!({"name":"Small","cell_length_m":40,"cell_width_m":20,"cells_along":2,"cells_across":3});
+    let a = field(&server, &small).await;
+    let b = field(&server, &small).await;
+    let (status, csv) = upload(
+        &server,
+        a,
+        "text/csv",
+        "?unit=kg/ha&default_rate=100",
+        "m,n,rate\n1,1,180\n2,3,60\n",
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK, "{csv}");
+    let json_body = json!({"unit":"kg/ha","default_rate":100,"cells":[{"m":1,"n":1,"rate":180},{"m":2,"n":3,"rate":60}]});
+    let (status, js) = upload(&server, b, "application/json", "", &json_body.to_string()).await;
+    assert_eq!(status, StatusCode::OK, "{js}");
+    assert_eq!(csv["summary"], js["summary"]);
+    let s = &js["summary"];
+    // Six cells of 0.08 ha: 180 + 60 + 4 x 100 = 640 kg/ha of cells, 51.2 kg in all.
+    assert_eq!(
+        (
+            s["cells"].as_i64(),
+            s["min_rate"].as_f64(),
+            s["max_rate"].as_f64()
+        ),
+        (Some(6), Some(60.0), Some(180.0))
+    );
+    assert!((s["mean_rate"].as_f64().expect("mean") - 640.0 / 6.0).abs() < 1e-9);
+    assert!((s["total_product"].as_f64().expect("total") - 51.2).abs() < 1e-9);
+    let (_, got_a) =
+        send(server.admin(Method::GET, &format!("/api/v1/fields/{a}/prescription"))).await;
+    let (_, got_b) =
+        send(server.admin(Method::GET, &format!("/api/v1/fields/{b}/prescription"))).await;
+    assert_eq!(got_a, got_b);
+    // What GET answers, PUT takes back unchanged.
+    let (status, _) = upload(&server, a, "application/json", "", &got_a.to_string()).await;
+    assert_eq!(status, StatusCode::OK);
+    let response = server
+        .admin(
+            Method::GET,
+            &format!("/api/v1/fields/{a}/prescription?format=csv"),
+        )
+        .send()
+        .await
+        .expect("csv");
+    assert_eq!(
+        response.headers()["content-type"],
+        "text/csv; charset=utf-8"
+    );
+    assert_eq!(
+        response.text().await.expect("text"),
+        "m,n,rate\n1,1,180\n2,3,60\n"
+    );
+    let (status, summary) = send(server.admin(
+        Method::GET,
+        &format!("/api/v1/fields/{a}/prescription/summary"),
+    ))
+    .await;
+    assert_eq!(status, StatusCode::OK);
+    assert_eq!(summary, csv["summary"]);
+}
+
+#[tokio::test]
+async fn files_that_are_not_what_they_claim_are_rejected() {
+    let server = Server::start().await;
+    let id = field(&server, &north_12()).await;
+    let cases = [
+        ("text/csv", r#"{"cells":[]}"#, "looks like JSON"),
+        ("application/json", "m,n,rate\n1,1,100\n", "looks like CSV"),
+        (
+            "application/geo+json",
+            "m,n,rate\n1,1,100\n",
+            "looks like CSV",
+        ),
+        (
+            "application/json",
+            r#"{"cells":[{"m":1,"n":1,"rate":1}],"defualt_rate":5}"#,
+            "defualt_rate",
+        ),
+    ];
+    for (content_type, body, fragment) in cases {
+        let (status, answer) = upload(&server, id, content_type, "", body).await;
+        assert_eq!(
+            status,
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "{content_type} {body}: {answer}"
+        );
+        assert!(
+            answer["error"]["details"].to_string().contains(fragment),
+            "{content_type} {body}: {answer}"
+        );
+    }
+    let (status, _) = upload(&server, id, "application/xml", "", "<cells/>").await;
+    assert_eq!(status, StatusCode::UNSUPPORTED_MEDIA_TYPE);
+    let (status, _) =
+        send(server.admin(Method::GET, &format!("/api/v1/fields/{id}/prescription"))).await;
+    assert_eq!(status, StatusCode::NOT_FOUND, "nothing was stored");
+    // Uploads of a few MiB are taken; beyond the limit, 413.
+    let big = format!("m,n,rate\n{}", "1,1,100\n".repeat(1_200_000));
+    let (status, _) = upload(&server, id, "text/csv", "", &big).await;
+    assert_eq!(status, StatusCode::PAYLOAD_TOO_LARGE);
+}
+
+#[tokio::test]
+async fn geojson_polygons_give_each_cell_the_rate_holding_its_centre() {
+    let server = Server::start().await;
+    let id = field(&server, &north_12()).await;
+    let origin = Origin {
+        lat: 43.83,
+        lon: 125.35,
+        bearing_deg: 12.5,
+    };
+    // One polygon over the first two columns' first three cells (x 0..40, y 0..120).
+    let ring: Vec<Value> = [
+        (0.0, 0.0),
+        (40.0, 0.0),
+        (40.0, 120.0),
+        (0.0, 120.0),
+        (0.0, 0.0),
+    ]
+    .iter()
+    .map(|&(x, y)| {
+        let p = origin.to_lat_lon(LocalPoint { x, y });
+        json!([p.lon, p.lat])
+    })
+    .collect();
+    let doc = json!({"type":"FeatureCollection","features":[
+        {"type":"Feature","properties":{"rate":200},"geometry":{"type":"Polygon","coordinates":[ring]}}]});
+    let (status, answer) = upload(
+        &server,
+        id,
+        "application/geo+json",
+        "?default_rate=140",
+        &doc.to_string(),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK, "{answer}");
+    assert_eq!(answer["source_format"], "geojson");
+    assert_eq!(answer["summary"]["explicit_cells"], 6);
+    assert_eq!(answer["summary"]["max_rate"], 200.0);
+    // A field without an origin cannot take GeoJSON.
+    let mut plain = north_12();
+    plain.as_object_mut().expect("object").remove("origin");
+    let other = field(&server, &plain).await;
+    let (status, answer) =
+        upload(&server, other, "application/geo+json", "", &doc.to_string()).await;
+    assert_eq!(status, StatusCode::CONFLICT, "{answer}");
+}

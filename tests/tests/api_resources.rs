@@ -1,0 +1,350 @@
+//! Fields, implements and devices: every validation rule, conflicts, limits and restarts.
+
+use reqwest::{Method, StatusCode};
+use serde_json::{Value, json};
+use wheelgrid_tests::{Server, north_12, paper_implement, send};
+
+/// `body` with `key` set to `value` (`null` removes it).
+fn with(mut body: Value, key: &str, value: Value) -> Value {
+    let map = body.as_object_mut().expect("an object");
+    if value.is_null() {
+        map.remove(key);
+    } else {
+        map.insert(key.to_string(), value);
+    }
+    body
+}
+
+/// Posts `body` to `path` and asserts a 422 whose details name exactly `fields`.
+async fn check_invalid(server: &Server, path: &str, body: Value, fields: &[&str]) {
+    let (status, answer) = send(server.admin(Method::POST, path).json(&body)).await;
+    assert_eq!(
+        status,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "{body} -> {answer}"
+    );
+    assert_eq!(answer["error"]["code"], "invalid");
+    let named: Vec<&str> = answer["error"]["details"]
+        .as_array()
+        .expect("details")
+        .iter()
+        .map(|d| d["field"].as_str().unwrap_or(""))
+        .collect();
+    assert_eq!(named, fields, "{body} -> {answer}");
+}
+
+#[tokio::test]
+async fn every_field_rule_has_its_case() {
+    let server = Server::start().await;
+    let cases: Vec<(Value, Vec<&str>)> = vec![
+        (with(north_12(), "name", json!("  ")), vec!["name"]),
+        (
+            with(north_12(), "cell_length_m", json!(0)),
+            vec!["cell_length_m"],
+        ),
+        (
+            with(north_12(), "cell_width_m", json!(-3)),
+            vec!["cell_width_m"],
+        ),
+        (with(north_12(), "lean_deg", json!(85)), vec!["lean_deg"]),
+        (
+            with(north_12(), "cells_along", json!(0)),
+            vec!["cells_along"],
+        ),
+        (
+            with(north_12(), "cells_across", json!(20000)),
+            vec!["cells_across"],
+        ),
+        (
+            with(north_12(), "cells_along", json!(-1)),
+            vec!["cells_along"],
+        ),
+        (
+            with(north_12(), "cells_along", json!("seven")),
+            vec!["cells_along"],
+        ),
+        (with(north_12(), "cell_length_m", Value::Null), vec!["body"]),
+        (
+            with(
+                north_12(),
+                "origin",
+                json!({"lat": 95, "lon": 125.35, "bearing_deg": 12.5}),
+            ),
+            vec!["origin.lat"],
+        ),
+        (
+            with(
+                north_12(),
+                "origin",
+                json!({"lat": 43.8, "lon": 200, "bearing_deg": 400}),
+            ),
+            vec!["origin.lon", "origin.bearing_deg"],
+        ),
+        (
+            with(
+                with(north_12(), "cell_length_m", json!(-1)),
+                "name",
+                json!(""),
+            ),
+            vec!["name", "cell_length_m"],
+        ),
+    ];
+    for (body, fields) in cases {
+        check_invalid(&server, "/api/v1/fields", body, &fields).await;
+    }
+    let (status, fields) = send(server.admin(Method::GET, "/api/v1/fields")).await;
+    assert_eq!(
+        (status, fields),
+        (StatusCode::OK, json!([])),
+        "nothing invalid was stored"
+    );
+}
+
+#[tokio::test]
+async fn every_implement_rule_has_its_case() {
+    let server = Server::start().await;
+    let sensors = |list: Value| with(paper_implement(), "sensors", list);
+    let cases: Vec<(Value, Vec<&str>)> = vec![
+        (
+            with(paper_implement(), "working_width_m", json!(0)),
+            vec!["working_width_m"],
+        ),
+        (
+            with(paper_implement(), "working_width_m", json!(100)),
+            vec!["working_width_m"],
+        ),
+        (
+            with(paper_implement(), "wheel_diameter_m", json!(-0.6)),
+            vec!["wheel_diameter_m"],
+        ),
+        (sensors(json!([])), vec!["sensors", "primary_sensor"]),
+        (
+            sensors(
+                json!([{"name": "encoder", "pulses_per_rev": 0}, {"name": "proximity", "pulses_per_rev": 30}]),
+            ),
+            vec!["sensors[0].pulses_per_rev"],
+        ),
+        (
+            sensors(
+                json!([{"name": "proximity", "pulses_per_rev": 360}, {"name": "proximity", "pulses_per_rev": 30}]),
+            ),
+            vec!["sensors[1].name"],
+        ),
+        (
+            sensors(
+                json!([{"name": "Encoder 1", "pulses_per_rev": 360}, {"name": "proximity", "pulses_per_rev": 30}]),
+            ),
+            vec!["sensors[0].name"],
+        ),
+        (
+            with(paper_implement(), "primary_sensor", json!("gps")),
+            vec!["primary_sensor"],
+        ),
+        (
+            with(paper_implement(), "sensors", json!([{"name": "encoder"}])),
+            vec!["sensors[0]"],
+        ),
+    ];
+    for (body, fields) in cases {
+        check_invalid(&server, "/api/v1/implements", body, &fields).await;
+    }
+    check_invalid(&server, "/api/v1/devices", json!({"name": ""}), &["name"]).await;
+    // The first sensor is the primary one when none is named.
+    let (status, made) = send(server.admin(Method::POST, "/api/v1/implements").json(&with(
+        paper_implement(),
+        "primary_sensor",
+        Value::Null,
+    )))
+    .await;
+    assert_eq!(status, StatusCode::CREATED);
+    assert_eq!(made["primary_sensor"], "encoder");
+    let mpp = made["sensors"][1]["metres_per_pulse"]
+        .as_f64()
+        .expect("metres per pulse");
+    assert!((mpp - std::f64::consts::PI * 0.62 / 30.0).abs() < 1e-12);
+}
+
+#[tokio::test]
+async fn malformed_too_large_and_mistyped_bodies_get_their_codes() {
+    let server = Server::start().await;
+    let (status, body) = send(
+        server
+            .admin(Method::POST, "/api/v1/fields")
+            .header("content-type", "application/json")
+            .body("{\"name\": "),
+    )
+    .await;
+    assert_eq!(status, StatusCode::BAD_REQUEST, "{body}");
+    assert_eq!(body["error"]["code"], "bad_request");
+    let (status, _) = send(
+        server
+            .admin(Method::POST, "/api/v1/fields")
+            .header("content-type", "text/plain")
+            .body("name=x"),
+    )
+    .await;
+    assert_eq!(status, StatusCode::UNSUPPORTED_MEDIA_TYPE);
+    let huge = json!({"name": "x".repeat(100_000)});
+    let (status, body) = send(server.admin(Method::POST, "/api/v1/fields").json(&huge)).await;
+    assert_eq!(status, StatusCode::PAYLOAD_TOO_LARGE, "{body}");
+    assert_eq!(body["error"]["code"], "too_large");
+    let (status, body) = send(server.admin(Method::GET, "/api/v1/fields/abc")).await;
+    assert_eq!(status, StatusCode::BAD_REQUEST, "{body}");
+    let (status, body) = send(server.admin(Method::GET, "/api/v1/fields/42")).await;
+    assert_eq!(status, StatusCode::NOT_FOUND);
+    assert_eq!(body["error"]["message"], "no field with id 42");
+}
+
+#[tokio::test]
+async fn a_field_answers_its_grid_and_a_put_replaces_it() {
+    let server = Server::start().await;
+    let (status, field) = send(
+        server
+            .admin(Method::POST, "/api/v1/fields")
+            .json(&north_12()),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{field}");
+    let id = field["id"].as_i64().expect("id");
+    assert_eq!(field["row_length_m"], 280.0);
+    assert_eq!(field["area_ha"], 5.6);
+    assert_eq!(field["origin"]["bearing_deg"], 12.5);
+    let renamed = with(
+        with(north_12(), "name", json!("North 12 east")),
+        "lean_deg",
+        json!(10),
+    );
+    let (status, field) = send(
+        server
+            .admin(Method::PUT, &format!("/api/v1/fields/{id}"))
+            .json(&renamed),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK, "{field}");
+    assert_eq!(field["name"], "North 12 east");
+    assert!(
+        (field["column_width_m"].as_f64().expect("w") - 20.0 * 10f64.to_radians().cos()).abs()
+            < 1e-12
+    );
+    let (status, _) = send(server.admin(Method::DELETE, &format!("/api/v1/fields/{id}"))).await;
+    assert_eq!(status, StatusCode::NO_CONTENT);
+    let (status, _) = send(server.admin(Method::GET, &format!("/api/v1/fields/{id}"))).await;
+    assert_eq!(status, StatusCode::NOT_FOUND);
+}
+
+#[tokio::test]
+async fn changes_that_would_orphan_a_prescription_or_a_calibration_are_conflicts() {
+    let server = Server::start().await;
+    let (_, field) = send(
+        server
+            .admin(Method::POST, "/api/v1/fields")
+            .json(&north_12()),
+    )
+    .await;
+    let id = field["id"].as_i64().expect("id");
+    let (status, _) = send(
+        server
+            .admin(Method::PUT, &format!("/api/v1/fields/{id}/prescription"))
+            .header("content-type", "text/csv")
+            .body("m,n,rate\n1,1,180\n"),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK);
+    // Renaming is fine; regridding is not.
+    let (status, _) = send(
+        server
+            .admin(Method::PUT, &format!("/api/v1/fields/{id}"))
+            .json(&with(north_12(), "name", json!("N12"))),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK);
+    let (status, body) = send(
+        server
+            .admin(Method::PUT, &format!("/api/v1/fields/{id}"))
+            .json(&with(north_12(), "cells_along", json!(8))),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CONFLICT, "{body}");
+    assert!(
+        body["error"]["message"]
+            .as_str()
+            .unwrap_or("")
+            .contains("prescription"),
+        "{body}"
+    );
+
+    let (_, implement) = send(
+        server
+            .admin(Method::POST, "/api/v1/implements")
+            .json(&paper_implement()),
+    )
+    .await;
+    let imp = implement["id"].as_i64().expect("id");
+    let setup =
+        json!({"name": "autumn", "implement_id": imp, "pole_spacing_m": 25, "kind": "calibration"});
+    let (status, _) = send(
+        server
+            .admin(Method::POST, "/api/v1/calibrations")
+            .json(&setup),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED);
+    let (status, body) = send(
+        server
+            .admin(Method::PUT, &format!("/api/v1/implements/{imp}"))
+            .json(&with(paper_implement(), "wheel_diameter_m", json!(0.7))),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CONFLICT, "{body}");
+    let (status, _) = send(
+        server
+            .admin(Method::PUT, &format!("/api/v1/implements/{imp}"))
+            .json(&with(paper_implement(), "name", json!("renamed"))),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK);
+    let (status, body) =
+        send(server.admin(Method::DELETE, &format!("/api/v1/implements/{imp}"))).await;
+    assert_eq!(status, StatusCode::CONFLICT, "{body}");
+}
+
+#[tokio::test]
+async fn data_survives_a_restart() {
+    let server = Server::start().await;
+    let (_, field) = send(
+        server
+            .admin(Method::POST, "/api/v1/fields")
+            .json(&north_12()),
+    )
+    .await;
+    let (_, implement) = send(
+        server
+            .admin(Method::POST, "/api/v1/implements")
+            .json(&paper_implement()),
+    )
+    .await;
+    let (device, _) = server.device("cab-pi").await;
+    let id = field["id"].as_i64().expect("id");
+    let (status, _) = send(server.admin(Method::PUT, &format!("/api/v1/fields/{id}/prescription")).json(&json!({"unit": "kg/ha", "default_rate": 150, "cells": [{"m": 2, "n": 3, "rate": 210}]}))).await;
+    assert_eq!(status, StatusCode::OK);
+    let token = server.user_token("otto", "operator").await;
+    let server = server.restart().await;
+    let (_, fields) = send(server.admin(Method::GET, "/api/v1/fields")).await;
+    assert_eq!(fields[0], with(field, "has_prescription", json!(true)));
+    let (_, implements) = send(server.admin(
+        Method::GET,
+        &format!("/api/v1/implements/{}", implement["id"]),
+    ))
+    .await;
+    assert_eq!(implements, implement);
+    let (_, devices) = send(server.admin(Method::GET, &format!("/api/v1/devices/{device}"))).await;
+    assert_eq!(devices["name"], "cab-pi");
+    let (_, prescription) =
+        send(server.admin(Method::GET, &format!("/api/v1/fields/{id}/prescription"))).await;
+    assert_eq!(
+        prescription,
+        json!({"unit": "kg/ha", "default_rate": 150.0, "cells": [{"m": 2, "n": 3, "rate": 210.0}]})
+    );
+    let (status, _) = send(server.as_token(Method::GET, "/api/v1/fields", &token)).await;
+    assert_eq!(status, StatusCode::OK, "tokens survive too");
+}

@@ -1,0 +1,93 @@
+//! `wheelgrid backup` and `wheelgrid token create`, on a live server's database.
+
+use reqwest::{Method, StatusCode};
+use wheelgrid_tests::{Server, north_12, run, send, stderr, stdout};
+
+#[tokio::test]
+async fn a_backup_of_a_live_database_opens_with_everything_in_it() {
+    let server = Server::start().await;
+    let (status, _) = send(
+        server
+            .admin(Method::POST, "/api/v1/fields")
+            .json(&north_12()),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED);
+    let target = server.dir.path().join("copy.db");
+    let out = run(
+        "wheelgrid",
+        &[
+            "backup",
+            target.to_str().expect("path"),
+            "--database-url",
+            &server.database_url(),
+        ],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stdout(&out).contains("backed up"));
+    // A second backup to the same file is refused rather than overwriting it.
+    let again = run(
+        "wheelgrid",
+        &[
+            "backup",
+            target.to_str().expect("path"),
+            "--database-url",
+            &server.database_url(),
+        ],
+    );
+    assert!(!again.status.success());
+    assert!(
+        stderr(&again).contains("already exists"),
+        "{}",
+        stderr(&again)
+    );
+    // Serve the copy: the field is there.
+    let dir = tempfile::tempdir().expect("dir");
+    std::fs::copy(&target, dir.path().join("wheelgrid.db")).expect("copy");
+    let copy = Server::start_on(dir).await;
+    let (_, fields) = send(copy.admin(Method::GET, "/api/v1/fields")).await;
+    assert_eq!(fields[0]["name"], "North 12");
+}
+
+#[tokio::test]
+async fn token_create_prints_a_working_token_for_a_user() {
+    let server = Server::start().await;
+    let _ = server.user_token("otto", "operator").await;
+    let out = run(
+        "wheelgrid",
+        &[
+            "token",
+            "create",
+            "--user",
+            "otto",
+            "--name",
+            "agronomy",
+            "--database-url",
+            &server.database_url(),
+        ],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let token = stdout(&out).trim().to_string();
+    assert!(token.starts_with("wgu_"), "{token}");
+    let (status, me) = send(server.as_token(Method::GET, "/api/v1/me", &token)).await;
+    assert_eq!(status, StatusCode::OK);
+    assert_eq!(me["username"], "otto");
+    assert_eq!(me["role"], "operator");
+    let out = run(
+        "wheelgrid",
+        &[
+            "token",
+            "create",
+            "--user",
+            "nobody",
+            "--database-url",
+            &server.database_url(),
+        ],
+    );
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains("no user named 'nobody'"),
+        "{}",
+        stderr(&out)
+    );
+}
