@@ -1,32 +1,87 @@
-//! `wheelgrid-bridge`: the program on the implement that streams wheel pulses and keys.
-//!
-//! This first version has the slip-aware simulator as its source and writes the bridge
-//! protocol's frames as JSON lines to standard output, one frame a line, exactly as it
-//! will send them to a server: a log to inspect, to test a server with, or to replay.
+//! `wheelgrid-bridge`: the program on the implement. See `--help` and docs/bridge.md.
 
 use anyhow::{Context, bail};
 use clap::{Parser, Subcommand};
 use std::io::{BufWriter, Write};
+use std::path::PathBuf;
 use std::process::ExitCode;
+use std::time::Duration;
+use tokio::sync::mpsc;
+use wheelgrid_bridge::client::{self, ClientConfig, CommandSink, StdoutJson};
+use wheelgrid_bridge::line::{Reading, command_line};
+use wheelgrid_bridge::source;
+use wheelgrid_bridge::spool::Spool;
 use wheelgrid_core::odometry::{Implement, ImplementSpec, MAX_SENSORS, SensorSpec};
 use wheelgrid_core::simulate::{self, Drive, Simulator};
+use wheelgrid_core::wire::Command;
 
-/// The wheelgrid sensor bridge.
+/// The wheelgrid sensor bridge: streams wheel pulses and driver keys to the server,
+/// buffering through network loss, and passes rate commands to the rate controller.
+///
+/// Rate commands go to standard output as JSON lines, or for `serial` back to the serial
+/// port as `C <applying> <rate> <flow_kg_min> <m> <n>` lines.
 #[derive(Debug, Parser)]
 #[command(name = "wheelgrid-bridge", version, about)]
 struct Cli {
+    /// The server, e.g. http://farm-pc:8080.
+    #[arg(long, global = true, env = "WHEELGRID_SERVER")]
+    server: Option<String>,
+    /// The device token (POST /api/v1/devices shows it once). Prefer the environment
+    /// variable, which does not show in process lists.
+    #[arg(
+        long,
+        global = true,
+        env = "WHEELGRID_DEVICE_TOKEN",
+        hide_env_values = true
+    )]
+    token: Option<String>,
+    /// Folder of the spool: messages not yet acked, kept across restarts. Without it the
+    /// spool is in memory only.
+    #[arg(long, global = true, env = "WHEELGRID_SPOOL")]
+    spool: Option<PathBuf>,
+    /// After the source ends, how long to wait for the server to ack the rest, seconds.
+    #[arg(long, global = true, default_value_t = 60)]
+    drain_timeout: u64,
+    /// The longest wait between reconnection attempts, seconds.
+    #[arg(long, global = true, default_value_t = 30)]
+    max_backoff: u64,
     #[command(subcommand)]
     source: Source,
 }
 
 #[derive(Debug, Subcommand)]
 enum Source {
-    /// Simulate a tractor working a field and print its frames as JSON lines.
-    ///
-    /// The wheel slips by --slip on average, drifting by --slip-variation; every sensor
-    /// on the wheel counts its own pulses. pass_start and pass_end are pressed at the
-    /// headlands, and with --poles a marker at every pole along each pass.
+    /// Simulate a tractor working a field: a slipping wheel with every sensor on it,
+    /// pass_start and pass_end at the headlands, and with --poles a marker at every pole.
     Simulate(SimulateArgs),
+    /// Send a file of frames (as `simulate --print` writes them), paced by their clocks.
+    Replay {
+        /// The file.
+        file: PathBuf,
+        /// Play this many times faster than real time (0: as fast as possible).
+        #[arg(long, default_value_t = 1.0)]
+        speedup: f64,
+        /// Sensor names sent in hello.
+        #[arg(long, default_value = "encoder,proximity", value_delimiter = ',')]
+        sensors: Vec<String>,
+    },
+    /// Read the line protocol from standard input (see docs/bridge.md).
+    Stdin {
+        /// The sensors whose counts each S line holds, in order.
+        #[arg(long, default_value = "encoder,proximity", value_delimiter = ',')]
+        sensors: Vec<String>,
+    },
+    /// Read the line protocol from a serial port and write rate commands back to it.
+    Serial {
+        /// The port, e.g. /dev/ttyUSB0.
+        path: String,
+        /// Baud rate.
+        #[arg(long, default_value_t = 115_200)]
+        baud: u32,
+        /// The sensors whose counts each S line holds, in order.
+        #[arg(long, default_value = "encoder,proximity", value_delimiter = ',')]
+        sensors: Vec<String>,
+    },
 }
 
 #[derive(Debug, clap::Args)]
@@ -68,68 +123,95 @@ struct SimulateArgs {
     /// Random seed: the same seed gives the same tractor.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// The boot epoch name sent in hello.
+    /// Drive this many times faster than real time (0: as fast as the server takes it).
+    #[arg(long, default_value_t = 1.0)]
+    speedup: f64,
+    /// Write the frames as JSON lines to standard output instead of sending them.
+    #[arg(long)]
+    print: bool,
+    /// The boot epoch named in hello with --print.
     #[arg(long, default_value = "sim")]
     boot: String,
 }
 
-fn implement(args: &SimulateArgs) -> anyhow::Result<Implement> {
-    let mut sensors = Vec::new();
-    for s in &args.sensors {
-        let (name, p) = s
-            .split_once(':')
-            .with_context(|| format!("--sensors: '{s}' is not NAME:PULSES_PER_REV"))?;
-        let pulses_per_rev = p
-            .parse()
-            .with_context(|| format!("--sensors: '{p}' is not a whole number"))?;
-        sensors.push(SensorSpec {
-            name: name.to_string(),
-            pulses_per_rev,
-        });
+impl SimulateArgs {
+    fn implement(&self) -> anyhow::Result<Implement> {
+        let mut sensors = Vec::new();
+        for s in &self.sensors {
+            let (name, p) = s
+                .split_once(':')
+                .with_context(|| format!("--sensors: '{s}' is not NAME:PULSES_PER_REV"))?;
+            let pulses_per_rev = p
+                .parse()
+                .with_context(|| format!("--sensors: '{p}' is not a whole number"))?;
+            sensors.push(SensorSpec {
+                name: name.to_string(),
+                pulses_per_rev,
+            });
+        }
+        let primary_sensor = sensors.first().map(|s| s.name.clone()).unwrap_or_default();
+        // The working width changes nothing a bridge sends; any valid one will do.
+        let spec = ImplementSpec {
+            working_width_m: 1.0,
+            wheel_diameter_m: self.wheel_diameter,
+            sensors,
+            primary_sensor,
+        };
+        Implement::new(&spec).map_err(|e| anyhow::anyhow!("{e}"))
     }
-    let primary_sensor = sensors.first().map(|s| s.name.clone()).unwrap_or_default();
-    // The working width does not change what a bridge sends; any valid one will do.
-    let spec = ImplementSpec {
-        working_width_m: 1.0,
-        wheel_diameter_m: args.wheel_diameter,
-        sensors,
-        primary_sensor,
-    };
-    Implement::new(&spec).map_err(|e| anyhow::anyhow!("{e}"))
+
+    fn drive(&self) -> anyhow::Result<Drive> {
+        if !(1..=100).contains(&self.period_ms) {
+            bail!("--period-ms must be between 1 and 100");
+        }
+        for (flag, value) in [("--pass-length", self.pass_length), ("--speed", self.speed)] {
+            if !(value.is_finite() && value > 0.0) {
+                bail!("{flag} must be greater than 0");
+            }
+        }
+        if !(self.turn.is_finite() && self.turn >= 0.0) {
+            bail!("--turn must be 0 or more");
+        }
+        if !(self.slip.abs() < 0.5 && self.slip_variation.abs() < 0.1) {
+            bail!("--slip must be within ±0.5 and --slip-variation within ±0.1");
+        }
+        if self.poles.is_some_and(|b| !(b.is_finite() && b > 0.0)) {
+            bail!("--poles must be greater than 0");
+        }
+        if !(self.speedup.is_finite() && self.speedup >= 0.0) {
+            bail!("--speedup must be 0 or more");
+        }
+        Ok(Drive {
+            passes: self.passes,
+            pass_length_m: self.pass_length,
+            turn_m: self.turn,
+            speed_m_s: self.speed,
+            slip: self.slip,
+            slip_variation: self.slip_variation,
+            sample_period_ms: self.period_ms,
+            pole_spacing_m: self.poles,
+            start_counts: [0; MAX_SENSORS],
+            seed: self.seed,
+            ..Drive::default()
+        })
+    }
 }
 
-fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
-    let implement = implement(args)?;
-    if !(1..=100).contains(&args.period_ms) {
-        bail!("--period-ms must be between 1 and 100");
-    }
-    for (flag, value) in [("--pass-length", args.pass_length), ("--speed", args.speed)] {
-        if !(value.is_finite() && value > 0.0) {
-            bail!("{flag} must be greater than 0");
+/// Writes commands back to a serial port as `C` lines.
+struct SerialSink(Box<dyn serialport::SerialPort>);
+
+impl CommandSink for SerialSink {
+    fn command(&mut self, command: &Command) {
+        let line = format!("{}\n", command_line(command));
+        if let Err(e) = self.0.write_all(line.as_bytes()) {
+            tracing::warn!("writing a command to the serial port: {e}");
         }
     }
-    if !(args.turn.is_finite() && args.turn >= 0.0) {
-        bail!("--turn must be 0 or more");
-    }
-    if !(args.slip.abs() < 0.5 && args.slip_variation.abs() < 0.1) {
-        bail!("--slip must be within ±0.5 and --slip-variation within ±0.1");
-    }
-    if args.poles.is_some_and(|b| !(b.is_finite() && b > 0.0)) {
-        bail!("--poles must be greater than 0");
-    }
-    let drive = Drive {
-        passes: args.passes,
-        pass_length_m: args.pass_length,
-        turn_m: args.turn,
-        speed_m_s: args.speed,
-        slip: args.slip,
-        slip_variation: args.slip_variation,
-        sample_period_ms: args.period_ms,
-        pole_spacing_m: args.poles,
-        start_counts: [0; MAX_SENSORS],
-        seed: args.seed,
-        ..Drive::default()
-    };
+}
+
+fn print_frames(args: &SimulateArgs) -> anyhow::Result<()> {
+    let implement = args.implement()?;
+    let drive = args.drive()?;
     let mut out = BufWriter::new(std::io::stdout().lock());
     writeln!(out, "{}", simulate::hello(&implement, &args.boot).to_json())?;
     for step in Simulator::new(&implement, drive) {
@@ -139,10 +221,136 @@ fn simulate(args: &SimulateArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+async fn stream(cli: Cli) -> anyhow::Result<()> {
+    let server = cli
+        .server
+        .clone()
+        .context("give --server URL (or WHEELGRID_SERVER)")?;
+    let token = cli
+        .token
+        .clone()
+        .context("give the device token: WHEELGRID_DEVICE_TOKEN or --token")?;
+    let mut spool = match &cli.spool {
+        Some(dir) => {
+            Spool::open(dir).with_context(|| format!("opening the spool in {}", dir.display()))?
+        }
+        None => Spool::in_memory(),
+    };
+    let (tx, rx) = mpsc::channel::<Reading>(1024);
+    let mut sink: Box<dyn CommandSink> = Box::new(StdoutJson);
+    let sensors = match cli.source {
+        Source::Simulate(ref args) => {
+            let implement = args.implement()?;
+            let drive = args.drive()?;
+            // The simulated counters start from 0: a new boot epoch.
+            spool.new_boot()?;
+            let speedup = args.speedup;
+            let names = implement.sensors().iter().map(|s| s.name.clone()).collect();
+            tokio::spawn(async move {
+                if let Err(e) = source::simulate(implement, drive, speedup, tx).await {
+                    tracing::error!("simulator: {e:#}");
+                }
+            });
+            names
+        }
+        Source::Replay {
+            ref file,
+            speedup,
+            ref sensors,
+        } => {
+            let text = std::fs::read_to_string(file)
+                .with_context(|| format!("reading {}", file.display()))?;
+            spool.new_boot()?;
+            tokio::spawn(async move {
+                if let Err(e) = source::replay(text, speedup, tx).await {
+                    tracing::error!("replay: {e:#}");
+                }
+            });
+            sensors.clone()
+        }
+        Source::Stdin { ref sensors } => {
+            let (line_tx, line_rx) = mpsc::channel::<String>(1024);
+            tokio::spawn(async move {
+                let stdin = tokio::io::BufReader::new(tokio::io::stdin());
+                if let Err(e) = source::read_lines(stdin, line_tx).await {
+                    tracing::error!("stdin: {e:#}");
+                }
+            });
+            spawn_lines(line_rx, source::sensor_names(sensors), tx)
+        }
+        Source::Serial {
+            ref path,
+            baud,
+            ref sensors,
+        } => {
+            let port = serialport::new(path, baud)
+                .timeout(Duration::from_secs(3600))
+                .open()
+                .with_context(|| format!("opening {path}"))?;
+            let reader = port.try_clone().context("sharing the serial port")?;
+            sink = Box::new(SerialSink(port));
+            let (line_tx, line_rx) = mpsc::channel::<String>(1024);
+            // The serial port is blocking; a thread reads it line by line.
+            std::thread::spawn(move || {
+                use std::io::BufRead;
+                for line in std::io::BufReader::new(reader).lines() {
+                    match line {
+                        Ok(l) => {
+                            if line_tx.blocking_send(l).is_err() {
+                                break;
+                            }
+                        }
+                        Err(e) if e.kind() == std::io::ErrorKind::TimedOut => continue,
+                        Err(e) => {
+                            tracing::error!("serial port: {e}");
+                            break;
+                        }
+                    }
+                }
+            });
+            spawn_lines(line_rx, source::sensor_names(sensors), tx)
+        }
+    };
+    let config = ClientConfig {
+        server,
+        token,
+        sensors,
+        drain_timeout: Duration::from_secs(cli.drain_timeout),
+        max_backoff: Duration::from_secs(cli.max_backoff.max(1)),
+    };
+    client::run(config, spool, rx, sink.as_mut()).await
+}
+
+/// Starts the line-protocol reader; answers the sensor names for hello.
+fn spawn_lines(
+    lines: mpsc::Receiver<String>,
+    sensors: Vec<String>,
+    out: mpsc::Sender<Reading>,
+) -> Vec<String> {
+    let names = sensors.clone();
+    tokio::spawn(async move {
+        if let Err(e) = source::lines(lines, sensors, out).await {
+            tracing::error!("reading lines: {e:#}");
+        }
+    });
+    names
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    let filter = tracing_subscriber::EnvFilter::try_from_env("WHEELGRID_LOG")
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
     let result = match &cli.source {
-        Source::Simulate(args) => simulate(args),
+        Source::Simulate(args) if args.print => print_frames(args),
+        _ => tokio::runtime::Builder::new_multi_thread()
+            .enable_all()
+            .build()
+            .map_err(anyhow::Error::from)
+            .and_then(|rt| rt.block_on(stream(cli))),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

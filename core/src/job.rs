@@ -16,7 +16,7 @@
 
 use crate::correction::Correction;
 use crate::grid::FieldGrid;
-use crate::odometry::{Counter, Implement, MAX_SENSORS, Reading, SensorCounts, SensorId};
+use crate::odometry::{Implement, Odometer, SensorCounts, SensorId};
 use crate::prescription::Prescription;
 use crate::units::{CellIndex, Direction, Key};
 use serde::Serialize;
@@ -317,9 +317,8 @@ pub struct Job {
     phase: Phase,
     pass: u32,
     direction: Direction,
-    counters: [Counter; MAX_SENSORS],
-    /// Accepted pulses per sensor since the job began.
-    pulses: [u64; MAX_SENSORS],
+    /// Every sensor's counter and pulses since the job began.
+    odometer: Odometer,
     /// The primary's raw distance since the job began when the current pass began.
     pass_start_raw_m: f64,
     last_seq: Option<u64>,
@@ -344,8 +343,7 @@ impl Job {
             phase: Phase::Waiting,
             pass: 0,
             direction: config.start_direction,
-            counters: [Counter::new(); MAX_SENSORS],
-            pulses: [0; MAX_SENSORS],
+            odometer: Odometer::new(),
             pass_start_raw_m: 0.0,
             last_seq: None,
             last_t_ms: 0,
@@ -394,7 +392,7 @@ impl Job {
         }
         match input {
             Input::Boot => {
-                self.counters = [Counter::new_epoch(); MAX_SENSORS];
+                self.odometer.new_epoch();
                 self.last_seq = Some(0);
                 self.last_t_ms = 0;
                 self.speed_window.clear();
@@ -448,18 +446,14 @@ impl Job {
     }
 
     fn primary_raw_total_m(&self) -> f64 {
-        let primary = self.config.implement.primary();
-        self.config
-            .implement
-            .raw_distance_m(primary, self.pulses[primary.index()])
+        self.odometer
+            .raw_m(&self.config.implement, self.config.implement.primary())
     }
 
     fn corrected_total_m(&self, id: SensorId) -> f64 {
-        let raw = self
-            .config
-            .implement
-            .raw_distance_m(id, self.pulses[id.index()]);
-        self.config.correction(id).apply(raw)
+        self.config
+            .correction(id)
+            .apply(self.odometer.raw_m(&self.config.implement, id))
     }
 
     /// The primary's raw distance since the pass began; 0 outside a pass.
@@ -478,23 +472,21 @@ impl Job {
 
     fn sample(&mut self, sample: &Sample, events: &mut Vec<Event>) {
         self.last_t_ms = self.last_t_ms.max(sample.t_ms);
+        let implausible = self
+            .odometer
+            .read(&self.config.implement, &sample.counts, sample.t_ms);
         for id in self.config.implement.sensor_ids() {
-            let Some(count) = sample.counts.get(id) else {
-                continue;
-            };
-            let metres_per_pulse = self.config.implement.sensor(id).metres_per_pulse;
-            match self.counters[id.index()].read(count, sample.t_ms, metres_per_pulse) {
-                Reading::Reference => {}
-                Reading::Advanced(pulses) => self.pulses[id.index()] += u64::from(pulses),
-                Reading::Implausible { speed_m_s, .. } => {
-                    let sensor = self.config.implement.sensor(id).name.clone();
-                    let warning = Warning::ImplausibleCount {
+            if let Some(speed_m_s) = implausible[id.index()] {
+                let sensor = self.config.implement.sensor(id).name.clone();
+                self.warn(
+                    Warning::ImplausibleCount {
                         sensor,
                         seq: sample.seq,
                         speed_m_s,
-                    };
-                    self.warn(warning, false, events);
-                }
+                    },
+                    false,
+                    events,
+                );
             }
         }
         self.measure_speed(sample.t_ms);
@@ -642,7 +634,7 @@ impl Job {
                     .map(|id| {
                         self.config
                             .implement
-                            .raw_distance_m(id, self.pulses[id.index()])
+                            .raw_distance_m(id, self.odometer.pulses(id))
                     })
                     .collect();
                 events.push(Event::Marker { raw_m });

@@ -14,6 +14,7 @@
 #![warn(missing_docs)]
 
 pub mod calibration;
+pub mod calibration_live;
 pub mod correction;
 pub mod grid;
 pub mod job;

@@ -290,6 +290,60 @@ impl Counter {
     }
 }
 
+/// Every sensor's counter and the pulses accepted since it started: the distance part of
+/// a job or a live calibration run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Odometer {
+    counters: [Counter; MAX_SENSORS],
+    pulses: [u64; MAX_SENSORS],
+}
+
+impl Odometer {
+    /// An odometer whose counters take their first readings as references.
+    pub fn new() -> Odometer {
+        Odometer::default()
+    }
+
+    /// The bridge began a new counter epoch: every count restarts from 0 at `t_ms = 0`.
+    /// Pulses already accepted stay.
+    pub fn new_epoch(&mut self) {
+        self.counters = [Counter::new_epoch(); MAX_SENSORS];
+    }
+
+    /// Reads one sample's counts; answers, per sensor, the speed of a rejected
+    /// (implausible) reading.
+    pub fn read(
+        &mut self,
+        implement: &Implement,
+        counts: &SensorCounts,
+        t_ms: u64,
+    ) -> [Option<f64>; MAX_SENSORS] {
+        let mut implausible = [None; MAX_SENSORS];
+        for id in implement.sensor_ids() {
+            let Some(count) = counts.get(id) else {
+                continue;
+            };
+            let metres_per_pulse = implement.sensor(id).metres_per_pulse;
+            match self.counters[id.index()].read(count, t_ms, metres_per_pulse) {
+                Reading::Reference => {}
+                Reading::Advanced(pulses) => self.pulses[id.index()] += u64::from(pulses),
+                Reading::Implausible { speed_m_s, .. } => implausible[id.index()] = Some(speed_m_s),
+            }
+        }
+        implausible
+    }
+
+    /// Accepted pulses of one sensor since the odometer started.
+    pub fn pulses(&self, id: SensorId) -> u64 {
+        self.pulses[id.index()]
+    }
+
+    /// Raw distance of one sensor since the odometer started (equation 1).
+    pub fn raw_m(&self, implement: &Implement, id: SensorId) -> f64 {
+        implement.raw_distance_m(id, self.pulses(id))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -15,6 +15,7 @@ pub mod db;
 pub mod demo;
 pub mod error;
 pub mod extract;
+pub mod live;
 pub mod openapi;
 pub mod state;
 
@@ -22,10 +23,12 @@ use axum::Json;
 use axum::Router;
 use axum::extract::State;
 use axum::http::StatusCode;
+use axum::serve::ListenerExt as _;
 use std::future::Future;
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::net::TcpListener;
+use tokio_util::sync::CancellationToken;
 use tower_http::timeout::TimeoutLayer;
 use tower_http::trace::TraceLayer;
 
@@ -57,8 +60,9 @@ pub async fn health(
     Ok(Json(serde_json::json!({ "status": "ok" })))
 }
 
-/// Opens the database and makes the state. On a first start with no users and no
-/// bootstrap token, creates an administrator and answers its one-time password.
+/// Opens the database, rebuilds every running job from the log and starts the log
+/// writer. On a first start with no users and no bootstrap token, also creates an
+/// administrator and answers its one-time password.
 pub async fn start(
     database_url: &str,
     config: ServerConfig,
@@ -74,27 +78,51 @@ pub async fn start(
         } else {
             None
         };
+    let (hub, requests) = live::Hub::new(db.clone(), CancellationToken::new());
+    hub.restore().await?;
+    tokio::spawn(live::engine::run(hub.clone(), requests));
     Ok((
         AppState {
             db,
             config: Arc::new(config),
+            hub,
         },
         first_password,
     ))
 }
 
-/// Serves until `shutdown` completes, then finishes requests in flight and closes the
-/// database.
+/// Serves until `shutdown` completes, then shuts down gracefully: bridges are closed
+/// with 1001 once their queued messages are stored and acked, the log writer drains its
+/// queue, and the database is closed.
 pub async fn serve(
     listener: TcpListener,
     state: AppState,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> anyhow::Result<()> {
-    let db = state.db.clone();
+    let hub = state.hub.clone();
+    let stopping = hub.shutdown.clone();
+    let listener = listener.tap_io(|tcp| {
+        // Acks and commands are small frames a bridge waits for; Nagle would hold them.
+        let _ = tcp.set_nodelay(true);
+    });
     axum::serve(listener, router(state))
-        .with_graceful_shutdown(shutdown)
+        .with_graceful_shutdown(async move {
+            shutdown.await;
+            stopping.cancel();
+        })
         .await?;
-    db.close().await;
+    hub.shutdown.cancel();
+    hub.connections.close();
+    if tokio::time::timeout(Duration::from_secs(10), hub.connections.wait())
+        .await
+        .is_err()
+    {
+        tracing::warn!("bridge connections did not close within 10 s");
+    }
+    if let Err(e) = hub.ask(|reply| live::engine::Request::Stop { reply }).await {
+        tracing::warn!(error = %e, "stopping the log writer");
+    }
+    hub.db.close().await;
     Ok(())
 }
 

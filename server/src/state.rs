@@ -1,6 +1,7 @@
 //! What every handler shares.
 
 use crate::db::Db;
+use crate::live::Hub;
 use std::sync::Arc;
 
 /// Settings fixed at start.
@@ -17,4 +18,6 @@ pub struct AppState {
     pub db: Db,
     /// Settings.
     pub config: Arc<ServerConfig>,
+    /// Everything live: connections, running jobs, the log writer's queue.
+    pub hub: Arc<Hub>,
 }

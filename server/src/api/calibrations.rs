@@ -4,6 +4,7 @@ use super::fields::check_name;
 use crate::db::{self, calibrations::CalibrationRow, calibrations::NewCalibration};
 use crate::error::{AppError, AppResult};
 use crate::extract::{ApiJson, ApiQuery, Id};
+use crate::live::engine::Request;
 use crate::state::AppState;
 use axum::Json;
 use axum::extract::State;
@@ -43,9 +44,28 @@ pub struct CalibrationView {
     pub implement_id: i64,
     /// Created, ms since the epoch.
     pub created_ms: i64,
+    /// The run being recorded live, when a device is attached.
+    pub live: Option<LiveView>,
     /// The results: kind, spacing, runs, and per sensor every pole.
     #[serde(flatten)]
     pub report: CalibrationReport,
+}
+
+/// A run being recorded live.
+#[derive(Debug, Clone, Serialize)]
+pub struct LiveView {
+    /// The device recording it.
+    pub device_id: i64,
+    /// The poles reached so far, with each sensor's raw distance; the results above
+    /// include them as the last run.
+    pub readings: Vec<wheelgrid_core::calibration::PoleReading>,
+}
+
+/// Attaching a device.
+#[derive(Debug, Clone, Deserialize)]
+pub struct AttachBody {
+    /// The device whose `marker` keys record the poles.
+    pub device_id: i64,
 }
 
 /// A setup in a list.
@@ -125,15 +145,28 @@ pub async fn runs(state: &AppState, id: i64) -> AppResult<Vec<Run>> {
 /// The full answer for one setup.
 pub async fn view(state: &AppState, id: i64) -> AppResult<CalibrationView> {
     let row = load(state, id).await?;
+    let mut runs = runs(state, id).await?;
+    let live = state.hub.live_run(id).map(|(device_id, run)| LiveView {
+        device_id,
+        readings: run.readings,
+    });
+    if let Some(live) = &live
+        && !live.readings.is_empty()
+    {
+        runs.push(Run {
+            readings: live.readings.clone(),
+        });
+    }
     let report = row
         .setup()?
-        .report(&runs(state, id).await?)
+        .report(&runs)
         .map_err(|e| corrupt(id, "runs", e))?;
     Ok(CalibrationView {
         id,
         name: row.name,
         implement_id: row.implement_id,
         created_ms: row.created_ms,
+        live,
         report,
     })
 }
@@ -258,4 +291,52 @@ pub async fn capacity(
     Ok(Json(
         row.setup()?.capacity(&runs(&state, id).await?, &query)?,
     ))
+}
+
+/// `POST /api/v1/calibrations/{id}/attach`: each `marker` key from the device records
+/// the next pole for every sensor, from where the device is now (pole 0).
+pub async fn attach(
+    State(state): State<AppState>,
+    Id(id): Id,
+    ApiJson(body): ApiJson<AttachBody>,
+) -> AppResult<Json<CalibrationView>> {
+    load(&state, id).await?;
+    match db::devices::get(&state.db.read, body.device_id).await? {
+        None => {
+            return Err(AppError::invalid_field(
+                "device_id",
+                format!("no device with id {}", body.device_id),
+            ));
+        }
+        Some(d) if d.revoked_ms.is_some() => {
+            return Err(AppError::invalid_field(
+                "device_id",
+                format!("device {} is revoked", body.device_id),
+            ));
+        }
+        Some(_) => {}
+    }
+    let device_id = body.device_id;
+    state
+        .hub
+        .ask(|reply| Request::AttachCalibration {
+            calibration_id: id,
+            device_id,
+            reply,
+        })
+        .await?;
+    Ok(Json(view(&state, id).await?))
+}
+
+/// `POST /api/v1/calibrations/{id}/detach`: ends the live run and stores it.
+pub async fn detach(State(state): State<AppState>, Id(id): Id) -> AppResult<Json<CalibrationView>> {
+    load(&state, id).await?;
+    state
+        .hub
+        .ask(|reply| Request::DetachCalibration {
+            calibration_id: id,
+            reply,
+        })
+        .await?;
+    Ok(Json(view(&state, id).await?))
 }

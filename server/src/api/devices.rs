@@ -5,6 +5,7 @@ use crate::auth::{new_secret, token_hash};
 use crate::db::{self, devices::DeviceRow};
 use crate::error::{AppError, AppResult};
 use crate::extract::{ApiJson, Id};
+use crate::live::{Attached, BridgeStatus, Hub};
 use crate::state::AppState;
 use axum::Json;
 use axum::extract::State;
@@ -35,11 +36,25 @@ pub struct DeviceView {
     pub created_ms: i64,
     /// Revoked, ms since the epoch.
     pub revoked_ms: Option<i64>,
+    /// Its connection now.
+    pub bridge: BridgeStatus,
+    /// What it drives: `{"job": id}` or `{"calibration": id}`, `null` when nothing.
+    pub attached: Option<serde_json::Value>,
 }
 
 impl DeviceView {
-    fn of(row: &DeviceRow, token: Option<String>) -> DeviceView {
+    fn of(state: &AppState, row: &DeviceRow, token: Option<String>) -> DeviceView {
+        let (bridge, attached) = {
+            let live = state.hub.lock();
+            let attached = live.attached.get(&row.id).map(|a| match a {
+                Attached::Job(id) => serde_json::json!({ "job": id }),
+                Attached::Calibration(id) => serde_json::json!({ "calibration": id }),
+            });
+            (Hub::bridge_status(&live, row.id), attached)
+        };
         DeviceView {
+            bridge,
+            attached,
             id: row.id,
             name: row.name.clone(),
             token,
@@ -60,13 +75,20 @@ pub async fn create(
     c.finish(())?;
     let token = new_secret("wgd_")?;
     let row = db::devices::insert(&state.db.write, body.name.trim(), &token_hash(&token)).await?;
-    Ok((StatusCode::CREATED, Json(DeviceView::of(&row, Some(token)))))
+    Ok((
+        StatusCode::CREATED,
+        Json(DeviceView::of(&state, &row, Some(token))),
+    ))
 }
 
 /// `GET /api/v1/devices`
 pub async fn list(State(state): State<AppState>) -> AppResult<Json<Vec<DeviceView>>> {
     let rows = db::devices::list(&state.db.read).await?;
-    Ok(Json(rows.iter().map(|r| DeviceView::of(r, None)).collect()))
+    Ok(Json(
+        rows.iter()
+            .map(|r| DeviceView::of(&state, r, None))
+            .collect(),
+    ))
 }
 
 /// `GET /api/v1/devices/{id}`
@@ -74,7 +96,7 @@ pub async fn get(State(state): State<AppState>, Id(id): Id) -> AppResult<Json<De
     let row = db::devices::get(&state.db.read, id)
         .await?
         .ok_or_else(|| AppError::not_found("device", id))?;
-    Ok(Json(DeviceView::of(&row, None)))
+    Ok(Json(DeviceView::of(&state, &row, None)))
 }
 
 /// `DELETE /api/v1/devices/{id}`: revokes the token; the device stays listed, revoked, so
@@ -84,5 +106,8 @@ pub async fn revoke(State(state): State<AppState>, Id(id): Id) -> AppResult<Stat
         return Err(AppError::not_found("device", id));
     }
     db::devices::revoke(&state.db.write, id).await?;
+    state
+        .hub
+        .close_device(id, 1008, "this device's token was revoked");
     Ok(StatusCode::NO_CONTENT)
 }

@@ -5,10 +5,12 @@
 //! one place: who may call each route (its [`Access`]), and that the published OpenAPI
 //! document lists exactly the routes that exist.
 
+pub mod bridge;
 pub mod calibrations;
 pub mod devices;
 pub mod fields;
 pub mod implements;
+pub mod jobs;
 pub mod prescriptions;
 pub mod users;
 
@@ -132,6 +134,17 @@ pub const ROUTES: &[Route] = &[
     route!(DELETE "/api/v1/calibrations/{id}", WORK, "calibrations", "Remove a setup and its runs", None, 204, None),
     route!(POST "/api/v1/calibrations/{id}/runs", WORK, "calibrations", "Add a run typed in by hand", Some("Run"), 201, Some("Calibration")),
     route!(GET "/api/v1/calibrations/{id}/capacity", VIEW, "calibrations", "The row length the calibration supports for a cell length and tolerance", None, 200, Some("Capacity")),
+    route!(POST "/api/v1/calibrations/{id}/attach", WORK, "calibrations", "Record a run live: each marker key from the device is the next pole", Some("Attach"), 200, Some("Calibration")),
+    route!(POST "/api/v1/calibrations/{id}/detach", WORK, "calibrations", "End the live run and store it", None, 200, Some("Calibration")),
+    route!(GET "/api/v1/bridge", Access::Device, "bridge", "The bridge's WebSocket (protocol 1, docs/bridge-protocol.md)", None, 101, None),
+    route!(GET "/api/v1/jobs", VIEW, "jobs", "List jobs", None, 200, Some("JobListItem[]")),
+    route!(POST "/api/v1/jobs", WORK, "jobs", "Start a job: attaches the device", Some("JobInput"), 201, Some("Job")),
+    route!(GET "/api/v1/jobs/{id}", VIEW, "jobs", "The job's live state", None, 200, Some("Job")),
+    route!(POST "/api/v1/jobs/{id}/keys", WORK, "jobs", "Press a key from the office or a cab page", Some("KeyPress"), 200, Some("Job")),
+    route!(POST "/api/v1/jobs/{id}/finish", WORK, "jobs", "End the job and detach the device", None, 200, Some("Job")),
+    route!(POST "/api/v1/jobs/{id}/recompute", WORK, "jobs", "Recompute the as-applied record from the log with another coefficient or calibration", Some("Recompute"), 200, Some("Job")),
+    route!(GET "/api/v1/jobs/{id}/as-applied", VIEW, "jobs", "Each stay in a cell while applying (?format=csv or geojson)", None, 200, Some("Stay[]")),
+    route!(GET "/api/v1/jobs/{id}/live", VIEW, "jobs", "Server-sent events: the job's state on every change", None, 200, None),
 ];
 
 /// The handler of a route of [`ROUTES`].
@@ -176,6 +189,17 @@ fn handler(route: &Route) -> MethodRouter<AppState> {
         (M::DELETE, "/api/v1/calibrations/{id}") => delete(calibrations::delete),
         (M::POST, "/api/v1/calibrations/{id}/runs") => post(calibrations::add_run),
         (M::GET, "/api/v1/calibrations/{id}/capacity") => get(calibrations::capacity),
+        (M::POST, "/api/v1/calibrations/{id}/attach") => post(calibrations::attach),
+        (M::POST, "/api/v1/calibrations/{id}/detach") => post(calibrations::detach),
+        (M::GET, "/api/v1/bridge") => get(bridge::connect),
+        (M::GET, "/api/v1/jobs") => get(jobs::list),
+        (M::POST, "/api/v1/jobs") => post(jobs::create),
+        (M::GET, "/api/v1/jobs/{id}") => get(jobs::get),
+        (M::POST, "/api/v1/jobs/{id}/keys") => post(jobs::key),
+        (M::POST, "/api/v1/jobs/{id}/finish") => post(jobs::finish),
+        (M::POST, "/api/v1/jobs/{id}/recompute") => post(jobs::recompute),
+        (M::GET, "/api/v1/jobs/{id}/as-applied") => get(jobs::as_applied),
+        (M::GET, "/api/v1/jobs/{id}/live") => get(jobs::live),
         (method, path) => unreachable!(
             "ROUTES lists {} {path} but no handler is wired for it",
             method.as_str()
@@ -188,7 +212,8 @@ pub fn router(state: &AppState) -> Router<AppState> {
     ROUTES.iter().fold(Router::new(), |router, route| {
         let endpoint = handler(route);
         let endpoint = match route.access {
-            Access::Public => endpoint,
+            // The bridge endpoint checks its device token itself, before the upgrade.
+            Access::Public | Access::Device => endpoint,
             access => {
                 endpoint.route_layer(from_fn_with_state((state.clone(), access), authorize_layer))
             }

@@ -129,3 +129,63 @@ pub async fn runs(pool: &SqlitePool, calibration_id: i64) -> sqlx::Result<Vec<Ru
     .fetch_all(pool)
     .await
 }
+
+/// A live recording: which device, from which log entry.
+#[derive(Debug, Clone, FromRow)]
+pub struct LiveRow {
+    /// The calibration.
+    pub calibration_id: i64,
+    /// The device.
+    pub device_id: i64,
+    /// The first log entry of the run.
+    pub first_log_id: i64,
+    /// When it started, ms since the epoch.
+    pub started_ms: i64,
+}
+
+/// Starts recording a run live.
+pub async fn start_live(
+    pool: &SqlitePool,
+    calibration_id: i64,
+    device_id: i64,
+    first_log_id: i64,
+) -> sqlx::Result<()> {
+    sqlx::query("INSERT INTO calibration_live (calibration_id, device_id, first_log_id, started_ms) VALUES ($1, $2, $3, $4)")
+        .bind(calibration_id)
+        .bind(device_id)
+        .bind(first_log_id)
+        .bind(now_ms())
+        .execute(pool)
+        .await?;
+    Ok(())
+}
+
+/// Every live recording.
+pub async fn live(pool: &SqlitePool) -> sqlx::Result<Vec<LiveRow>> {
+    sqlx::query_as("SELECT calibration_id, device_id, first_log_id, started_ms FROM calibration_live ORDER BY calibration_id")
+        .fetch_all(pool)
+        .await
+}
+
+/// Ends a live recording, storing its run (when it reached a pole) in the same
+/// transaction.
+pub async fn finish_live(
+    pool: &SqlitePool,
+    calibration_id: i64,
+    readings: Option<&str>,
+) -> sqlx::Result<()> {
+    let mut tx = pool.begin().await?;
+    if let Some(readings) = readings {
+        sqlx::query("INSERT INTO calibration_runs (calibration_id, readings, source, created_ms) VALUES ($1, $2, 'live', $3)")
+            .bind(calibration_id)
+            .bind(readings)
+            .bind(now_ms())
+            .execute(&mut *tx)
+            .await?;
+    }
+    sqlx::query("DELETE FROM calibration_live WHERE calibration_id = $1")
+        .bind(calibration_id)
+        .execute(&mut *tx)
+        .await?;
+    tx.commit().await
+}

@@ -11,6 +11,8 @@ pub mod calibrations;
 pub mod devices;
 pub mod fields;
 pub mod implements;
+pub mod jobs;
+pub mod log;
 pub mod prescriptions;
 pub mod sessions;
 pub mod tokens;

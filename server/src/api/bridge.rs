@@ -1,0 +1,35 @@
+//! `GET /api/v1/bridge`: the bridge's WebSocket (docs/bridge-protocol.md).
+
+use crate::auth;
+use crate::error::{AppError, AppResult};
+use crate::live::connection;
+use crate::state::AppState;
+use axum::extract::State;
+use axum::extract::ws::WebSocketUpgrade;
+use axum::extract::ws::rejection::WebSocketUpgradeRejection;
+use axum::http::HeaderMap;
+use axum::response::Response;
+use wheelgrid_core::wire::MAX_FRAME_BYTES;
+
+/// The device token is checked before the upgrade, so a bad one gets a plain 401.
+pub async fn connect(
+    State(state): State<AppState>,
+    headers: HeaderMap,
+    upgrade: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
+) -> AppResult<Response> {
+    let device = auth::authenticate_device(&state, &headers).await?;
+    let upgrade =
+        upgrade.map_err(|e| AppError::BadRequest(format!("this endpoint is a WebSocket: {e}")))?;
+    let hub = state.hub.clone();
+    let tracker = hub.connections.clone();
+    Ok(upgrade
+        // Small buffers: at fleet scale, memory per connection is the cost that matters.
+        .read_buffer_size(4 * 1024)
+        .write_buffer_size(4 * 1024)
+        .max_write_buffer_size(256 * 1024)
+        // Frames up to four times the protocol's limit reach the connection, which closes
+        // with 1009 and says why; larger ones are cut off by the WebSocket layer.
+        .max_message_size(4 * MAX_FRAME_BYTES)
+        .max_frame_size(4 * MAX_FRAME_BYTES)
+        .on_upgrade(move |socket| tracker.track_future(connection::run(hub, device, socket))))
+}
