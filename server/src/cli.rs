@@ -47,13 +47,29 @@ pub enum Command {
     /// relative error u_i, corrected distance and remaining error; the coefficient u; the
     /// least-squares scale; and the longest row the calibration supports.
     Calibrate(CalibrateArgs),
-    /// Run the demo: a simulated tractor with slipping wheel works a demo field, corrected
-    /// by the study's calibration, through the same job state machine the server runs.
-    Demo {
-        /// Random seed of the simulated tractor.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-    },
+    /// Run the demo job: the server with a seeded farm, and a simulated tractor working
+    /// the field through a bridge over the real protocol on loopback.
+    Demo(DemoArgs),
+}
+
+/// Flags of `wheelgrid demo`.
+#[derive(Debug, clap::Args)]
+pub struct DemoArgs {
+    /// Address to listen on.
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    pub listen: String,
+    /// The database; a fresh one in a temporary folder when not given.
+    #[arg(long)]
+    pub database_url: Option<String>,
+    /// How many times faster than real time the tractor drives (0: as fast as it can).
+    #[arg(long, default_value_t = 25.0)]
+    pub speedup: f64,
+    /// Random seed of the simulated tractor.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Stop the server when the job is done instead of serving on.
+    #[arg(long)]
+    pub exit: bool,
 }
 
 /// Where the database is.
@@ -156,7 +172,10 @@ pub fn run(cli: Cli) -> ExitCode {
                 },
         } => runtime().and_then(|rt| rt.block_on(create_token(&user, &name, &database))),
         Command::Calibrate(args) => calibrate::run(&args),
-        Command::Demo { seed } => crate::demo::run_offline(seed).map(|report| print!("{report}")),
+        Command::Demo(args) => runtime().and_then(|rt| {
+            init_logging_quiet();
+            rt.block_on(crate::demo::run(args))
+        }),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -176,6 +195,15 @@ fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
 fn init_logging() {
     let filter = tracing_subscriber::EnvFilter::try_from_env("WHEELGRID_LOG")
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,sqlx=warn,tower_http=warn"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
+fn init_logging_quiet() {
+    let filter = tracing_subscriber::EnvFilter::try_from_env("WHEELGRID_LOG")
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)

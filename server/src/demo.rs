@@ -1,39 +1,32 @@
-//! `wheelgrid demo`: a simulated tractor works a demo field through the job state machine.
+//! `wheelgrid demo`: the whole product on one machine.
 //!
-//! The demo field, implement and prescription are the ones a new user would set up first;
-//! the correction comes from the study's own calibration run (examples/). The tractor is
-//! the slip-aware simulator with both of the study's sensors on one wheel, and the job is
-//! exactly the state machine the server runs, fed the frames a bridge would send.
+//! Starts the server on its embedded SQLite, seeds what a farm sets up first — a field
+//! with a prescription, the study's implement, the study's calibration run, a bridge
+//! device and a running job — through the real REST API, then drives the job with the
+//! simulated bridge over the real protocol on loopback: a tractor whose wheel slips
+//! about 3.8 % works the field pass by pass. It prints the address and how to sign in,
+//! follows the job as it goes, and prints the as-applied totals at the end.
 
-use anyhow::Context;
-use std::fmt::Write as _;
-use wheelgrid_core::calibration::{self, Calibration, CalibrationKind, CalibrationSpec};
-use wheelgrid_core::correction::Correction;
-use wheelgrid_core::grid::{FieldGrid, GridSpec};
-use wheelgrid_core::job::{Event, Input, Job, JobConfig, KeyPress, Sample};
+use crate::cli::DemoArgs;
+use anyhow::{Context, bail};
+use serde_json::{Value, json};
+use std::time::Duration;
+use tokio::sync::mpsc;
+use wheelgrid_bridge::client::{ClientConfig, CommandSink};
+use wheelgrid_bridge::spool::Spool;
 use wheelgrid_core::odometry::{Implement, ImplementSpec, SensorSpec};
-use wheelgrid_core::prescription::Prescription;
-use wheelgrid_core::simulate::{Drive, Emitted, Simulator};
-use wheelgrid_core::units::Direction;
+use wheelgrid_core::simulate::Drive;
+use wheelgrid_core::wire::Command;
 
 /// The study's calibration run, built in so the demo runs from anywhere.
 pub const PAPER_RUN_CSV: &str = include_str!("../../examples/paper-calibration.csv");
 
-/// The demo field: 7 cells of 40 m along 280 m rows, 4 columns of 18 m (five passes of
-/// the 3.6 m implement each).
-pub fn demo_grid() -> FieldGrid {
-    FieldGrid::new(GridSpec {
-        cell_length_m: 40.0,
-        cell_width_m: 18.0,
-        lean_deg: 0.0,
-        cells_along: 7,
-        cells_across: 4,
-    })
-    .expect("the demo grid is valid")
-}
+/// Cells along the demo field's 280 m rows.
+const ALONG: u32 = 7;
+/// Columns across the demo field, each five passes of the 3.6 m implement.
+const ACROSS: u32 = 4;
 
-/// The study's implement: a 3.6 m applicator, a 0.62 m wheel, both sensors.
-pub fn demo_implement() -> ImplementSpec {
+fn implement_spec() -> ImplementSpec {
     ImplementSpec {
         working_width_m: 3.6,
         wheel_diameter_m: 0.62,
@@ -51,117 +44,268 @@ pub fn demo_implement() -> ImplementSpec {
     }
 }
 
-/// A prescription that rises towards the far corner, 120 to 210 kg/ha.
-pub fn demo_prescription(grid: &FieldGrid) -> Prescription {
-    let cells: Vec<_> = grid
-        .cells()
-        .map(|c| (c, f64::from(100 + 10 * (c.m + c.n))))
-        .collect();
-    Prescription::from_cells(grid, "kg/ha", 150.0, cells).expect("the demo prescription is valid")
+struct Api {
+    http: reqwest::Client,
+    base: String,
+    token: String,
 }
 
-/// Runs the demo and answers its report.
-pub fn run_offline(seed: u64) -> anyhow::Result<String> {
-    let grid = demo_grid();
-    let implement = Implement::new(&demo_implement()).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let prescription = demo_prescription(&grid);
-    let runs =
-        calibration::parse_runs_csv(PAPER_RUN_CSV, 25.0).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let paper = Calibration::new(CalibrationSpec {
-        kind: CalibrationKind::Calibration,
-        pole_spacing_m: 25.0,
-        sensors: calibration::sensor_names(&runs),
-        coefficients: Default::default(),
-    })
-    .map_err(|e| anyhow::anyhow!("{e}"))?
-    .report(&runs)
-    .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let corrections: Vec<Correction> = implement
-        .sensors()
-        .iter()
-        .map(|s| {
-            paper
-                .sensors
-                .get(&s.name)
-                .and_then(|r| r.correction())
-                .unwrap_or_default()
+impl Api {
+    async fn call(
+        &self,
+        method: reqwest::Method,
+        path: &str,
+        body: Option<Value>,
+    ) -> anyhow::Result<Value> {
+        let mut request = self
+            .http
+            .request(method.clone(), format!("{}{path}", self.base))
+            .bearer_auth(&self.token);
+        if let Some(body) = body {
+            request = request.json(&body);
+        }
+        let response = request
+            .send()
+            .await
+            .with_context(|| format!("{method} {path}"))?;
+        let status = response.status();
+        let text = response.text().await?;
+        if !status.is_success() {
+            bail!("{method} {path}: {status}: {text}");
+        }
+        Ok(if text.is_empty() {
+            Value::Null
+        } else {
+            serde_json::from_str(&text)?
+        })
+    }
+}
+
+/// Counts the commands the simulated rate controller is sent.
+#[derive(Default)]
+struct Controller {
+    commands: u64,
+    applying: u64,
+}
+
+impl CommandSink for Controller {
+    fn command(&mut self, command: &Command) {
+        self.commands += 1;
+        self.applying += u64::from(command.applying);
+    }
+}
+
+/// Runs the demo.
+pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
+    let dir = match &args.database_url {
+        Some(_) => None,
+        None => Some(tempfile_dir()?),
+    };
+    let database_url = match (&args.database_url, &dir) {
+        (Some(url), _) => url.clone(),
+        (None, Some(dir)) => format!("sqlite://{}", dir.join("wheelgrid-demo.db").display()),
+        (None, None) => unreachable!("a folder is made when no URL is given"),
+    };
+    let db = crate::db::Db::open(&database_url).await?;
+    let password = crate::auth::new_secret("")?
+        .chars()
+        .take(12)
+        .collect::<String>();
+    let username = format!("demo-{}", &password[..4].to_ascii_lowercase());
+    let hash = crate::auth::hash_password(password.clone()).await?;
+    crate::db::users::insert(&db.write, &username, &hash, "admin", false)
+        .await?
+        .context("creating the demo user")?;
+    let user = crate::db::users::by_username(&db.read, &username)
+        .await?
+        .context("the demo user")?;
+    let (_, token) = crate::api::users::issue_token(&db, user.id, "demo").await?;
+    db.close().await;
+
+    let (state, _) = crate::start(&database_url, crate::ServerConfig::default()).await?;
+    let listener = tokio::net::TcpListener::bind(&args.listen)
+        .await
+        .with_context(|| format!("listening on {}", args.listen))?;
+    let address = listener.local_addr()?;
+    let base = format!("http://{address}");
+    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+    let server = tokio::spawn(crate::serve(listener, state, async move {
+        tokio::select! {
+            () = crate::shutdown_signal() => {},
+            _ = stop_rx => {},
+        }
+    }));
+    println!("wheelgrid demo listening on {base}");
+    println!("sign in as {username} with the password {password}");
+    println!("database: {database_url}");
+
+    let api = Api {
+        http: reqwest::Client::new(),
+        base: base.clone(),
+        token,
+    };
+    use reqwest::Method;
+    let field = api
+        .call(
+            Method::POST,
+            "/api/v1/fields",
+            Some(json!({"name": "Demo field", "cell_length_m": 40, "cell_width_m": 18, "lean_deg": 0,
+                "cells_along": ALONG, "cells_across": ACROSS, "origin": {"lat": 43.83, "lon": 125.35, "bearing_deg": 12.5}})),
+        )
+        .await?;
+    let field_id = field["id"].as_i64().context("field id")?;
+    // Rates rising towards the far corner, 120 to 210 kg/ha.
+    let cells: Vec<Value> = (1..=ALONG)
+        .flat_map(|m| {
+            (1..=ACROSS).map(move |n| json!({"m": m, "n": n, "rate": 100 + 10 * (m + n)}))
         })
         .collect();
-    let mut out = String::new();
-    let _ = writeln!(
-        out,
-        "wheelgrid demo: a simulated tractor on a 7 x 4-cell field (40 m x 18 m cells)"
-    );
-    for (s, c) in implement.sensors().iter().zip(&corrections) {
-        let _ = writeln!(
-            out,
-            "  {} coefficient from the study's calibration run: {:.4} %",
-            s.name,
-            (1.0 - c.factor()) * 100.0
-        );
+    let summary = api
+        .call(
+            Method::PUT,
+            &format!("/api/v1/fields/{field_id}/prescription"),
+            Some(json!({"unit": "kg/ha", "default_rate": 150, "cells": cells})),
+        )
+        .await?;
+    let implement = api.call(Method::POST, "/api/v1/implements", Some(json!({"name": "2BFJ-6 (the study's)",
+        "working_width_m": 3.6, "wheel_diameter_m": 0.62,
+        "sensors": [{"name": "encoder", "pulses_per_rev": 360}, {"name": "proximity", "pulses_per_rev": 30}],
+        "primary_sensor": "proximity"}))).await?;
+    let implement_id = implement["id"].as_i64().context("implement id")?;
+    let calibration = api
+        .call(
+            Method::POST,
+            "/api/v1/calibrations",
+            Some(
+                json!({"name": "The study's run, poles every 25 m", "implement_id": implement_id,
+                "pole_spacing_m": 25, "kind": "calibration"}),
+            ),
+        )
+        .await?;
+    let calibration_id = calibration["id"].as_i64().context("calibration id")?;
+    let runs = wheelgrid_core::calibration::parse_runs_csv(PAPER_RUN_CSV, 25.0)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    for run in &runs {
+        api.call(
+            Method::POST,
+            &format!("/api/v1/calibrations/{calibration_id}/runs"),
+            Some(serde_json::to_value(run)?),
+        )
+        .await?;
     }
-    let passes = 4 * 5;
+    let device = api
+        .call(
+            Method::POST,
+            "/api/v1/devices",
+            Some(json!({"name": "demo bridge"})),
+        )
+        .await?;
+    let device_id = device["id"].as_i64().context("device id")?;
+    let device_token = device["token"]
+        .as_str()
+        .context("device token")?
+        .to_string();
+    let job = api
+        .call(
+            Method::POST,
+            "/api/v1/jobs",
+            Some(json!({"name": "Demo field, urea", "field_id": field_id, "implement_id": implement_id,
+                "device_id": device_id, "calibration_id": calibration_id, "start_direction": "forward"})),
+        )
+        .await?;
+    let job_id = job["id"].as_i64().context("job id")?;
+    println!(
+        "seeded: field {field_id} ({ALONG} x {ACROSS} cells, {:.1} kg prescribed), implement {implement_id}, \
+         calibration {calibration_id} (u = {:.4} % proximity), device {device_id}, job {job_id}",
+        summary["summary"]["total_product"].as_f64().unwrap_or(0.0),
+        job["coefficients"]["proximity"].as_f64().unwrap_or(0.0) * 100.0
+    );
+    println!("follow it: {base}/api/v1/jobs/{job_id} (live: {base}/api/v1/jobs/{job_id}/live)");
+
+    let sim_implement = Implement::new(&implement_spec()).map_err(|e| anyhow::anyhow!("{e}"))?;
     let drive = Drive {
-        passes,
+        passes: ACROSS * 5,
         pass_length_m: 279.0,
-        seed,
+        seed: args.seed,
         ..Drive::default()
     };
-    let config = JobConfig {
-        grid: grid.clone(),
-        implement: implement.clone(),
-        prescription: prescription.clone(),
-        corrections,
-        start_direction: Direction::Forward,
+    let (tx, rx) = mpsc::channel(1024);
+    let speedup = args.speedup;
+    tokio::spawn(wheelgrid_bridge::source::simulate(
+        sim_implement,
+        drive,
+        speedup,
+        tx,
+    ));
+    let config = ClientConfig {
+        server: base.clone(),
+        token: device_token,
+        sensors: vec!["encoder".into(), "proximity".into()],
+        drain_timeout: Duration::from_secs(60),
+        max_backoff: Duration::from_secs(2),
     };
-    let mut job = Job::new(config);
-    for step in Simulator::new(&implement, drive) {
-        let input = match step.emitted {
-            Emitted::Sample(counts) => Input::Sample(Sample {
-                seq: step.seq,
-                t_ms: step.t_ms,
-                counts,
-            }),
-            Emitted::Key(key) => Input::Key(KeyPress {
-                seq: Some(step.seq),
-                t_ms: step.t_ms,
-                key,
-            }),
-        };
-        for event in job.feed(input) {
-            if let Event::PassEnded { pass, distance_m } = event {
-                let stays: Vec<_> = job.stays().iter().filter(|s| s.pass == pass).collect();
-                let kg: f64 = stays.iter().map(|s| s.amount_kg).sum();
-                let cells: Vec<String> = stays.iter().map(|s| format!("{}", s.m)).collect();
-                let n = stays.first().map(|s| s.n).unwrap_or(0);
-                let _ = writeln!(
-                    out,
-                    "  pass {pass:>2} {:<7} column {n}: cells {:<13} {distance_m:6.1} m corrected ({:5.1} m true), {kg:5.2} kg",
-                    if pass % 2 == 0 { "forward" } else { "reverse" },
-                    cells.join(","),
-                    step.true_distance_m,
-                );
-            }
+    let mut spool = Spool::in_memory();
+    spool.new_boot()?;
+    let bridge = tokio::spawn(async move {
+        let mut controller = Controller::default();
+        let result = wheelgrid_bridge::client::run(config, spool, rx, &mut controller).await;
+        (result, controller)
+    });
+    let mut last_pass = u64::MAX;
+    loop {
+        tokio::time::sleep(Duration::from_millis(250)).await;
+        let state = api
+            .call(Method::GET, &format!("/api/v1/jobs/{job_id}"), None)
+            .await?;
+        let pass = state["pass"].as_u64().unwrap_or(0);
+        if pass != last_pass && state["phase"] == "applying" {
+            last_pass = pass;
+            println!(
+                "  pass {pass:>2} {:<7} column {}: {:.2} ha, {:.1} kg so far",
+                state["direction"].as_str().unwrap_or(""),
+                state["n"].as_u64().unwrap_or(0),
+                state["area_ha"].as_f64().unwrap_or(0.0),
+                state["amount_kg"].as_f64().unwrap_or(0.0)
+            );
+        }
+        if bridge.is_finished() {
+            break;
         }
     }
-    job.finish();
-    let state = job.state();
-    let summary = prescription.summary();
-    let _ = writeln!(
-        out,
-        "worked {:.3} ha of {:.3} ha, {:.1} kg applied ({:.1} kg prescribed for the whole field), {} stays recorded",
-        state.area_ha,
-        summary.area_ha,
-        state.amount_kg,
-        summary.total_product,
-        job.stays().len()
+    let (result, controller) = bridge.await?;
+    result?;
+    let done = api
+        .call(Method::POST, &format!("/api/v1/jobs/{job_id}/finish"), None)
+        .await?;
+    let stays = api
+        .call(
+            Method::GET,
+            &format!("/api/v1/jobs/{job_id}/as-applied"),
+            None,
+        )
+        .await?;
+    println!(
+        "finished: {} stays, {:.3} ha worked, {:.1} kg applied; the controller got {} rate commands",
+        stays.as_array().map_or(0, Vec::len),
+        done["area_ha"].as_f64().unwrap_or(0.0),
+        done["amount_kg"].as_f64().unwrap_or(0.0),
+        controller.commands,
     );
-    if !state.warnings.is_empty() {
-        let _ = writeln!(
-            out,
-            "warnings: {}",
-            serde_json::to_string(&state.warnings).context("warnings")?
-        );
+    let warnings = done["warnings"].as_array().map_or(0, Vec::len);
+    if warnings > 0 {
+        println!("warnings: {}", done["warnings"]);
     }
-    Ok(out)
+    if args.exit {
+        let _ = stop_tx.send(());
+    } else {
+        println!("the server keeps running at {base}; Ctrl-C stops it");
+    }
+    server.await??;
+    Ok(())
+}
+
+fn tempfile_dir() -> anyhow::Result<std::path::PathBuf> {
+    let dir = std::env::temp_dir().join(format!("wheelgrid-demo-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    Ok(dir)
 }

@@ -109,11 +109,15 @@ impl Server {
     }
 
     async fn start_in(dir: tempfile::TempDir, bootstrap: bool) -> Server {
+        Server::start_with(dir, bootstrap, "127.0.0.1:0").await
+    }
+
+    async fn start_with(dir: tempfile::TempDir, bootstrap: bool, listen: &str) -> Server {
         let database = format!("sqlite://{}", dir.path().join("wheelgrid.db").display());
         let mut command = tokio::process::Command::new(binary("wheelgrid"));
         command
             .arg("serve")
-            .env("WHEELGRID_LISTEN", "127.0.0.1:0")
+            .env("WHEELGRID_LISTEN", listen)
             .env("WHEELGRID_DATABASE_URL", &database)
             .env("WHEELGRID_LOG", "warn")
             .stdout(Stdio::piped())
@@ -162,6 +166,24 @@ impl Server {
         self.kill().await;
         let dir = std::mem::replace(&mut self.dir, tempfile::tempdir().expect("temp dir"));
         Server::start_in(dir, self.bootstrap).await
+    }
+
+    /// Sends SIGTERM (a graceful stop) and waits for the server to exit; answers whether
+    /// it exited successfully.
+    pub async fn terminate(&mut self) -> bool {
+        let Some(mut child) = self.child.take() else {
+            return false;
+        };
+        if let Some(pid) = child.id() {
+            let _ = Command::new("kill")
+                .args(["-TERM", &pid.to_string()])
+                .status();
+        }
+        tokio::time::timeout(Duration::from_secs(20), child.wait())
+            .await
+            .ok()
+            .and_then(Result::ok)
+            .is_some_and(|s| s.success())
     }
 
     /// Kills the server at once, as a power cut would.
@@ -307,4 +329,205 @@ pub fn paper_implement() -> Value {
 pub fn north_12() -> Value {
     serde_json::json!({"name":"North 12","cell_length_m":40,"cell_width_m":20,"lean_deg":0,
         "cells_along":7,"cells_across":10,"origin":{"lat":43.83,"lon":125.35,"bearing_deg":12.5}})
+}
+
+/// A WebSocket to the server's bridge endpoint.
+pub type Ws =
+    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
+
+impl Server {
+    /// The bridge endpoint's URL.
+    pub fn bridge_url(&self) -> String {
+        format!(
+            "{}/api/v1/bridge",
+            self.base.replacen("http://", "ws://", 1)
+        )
+    }
+
+    /// Opens the bridge WebSocket with a token; `Err(status)` when refused before the
+    /// upgrade.
+    pub async fn ws(&self, token: Option<&str>) -> Result<Ws, u16> {
+        use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+        let mut request = self.bridge_url().into_client_request().expect("a request");
+        if let Some(token) = token {
+            request.headers_mut().insert(
+                "authorization",
+                format!("Bearer {token}").parse().expect("a header"),
+            );
+        }
+        match tokio_tungstenite::connect_async(request).await {
+            Ok((ws, _)) => Ok(ws),
+            Err(tokio_tungstenite::tungstenite::Error::Http(response)) => {
+                Err(response.status().as_u16())
+            }
+            Err(e) => panic!("connecting: {e}"),
+        }
+    }
+
+    /// Stops the server (SIGKILL) and starts it again on the same database and port.
+    pub async fn restart_same_port(mut self) -> Server {
+        self.kill().await;
+        let listen = self.base.trim_start_matches("http://").to_string();
+        let dir = std::mem::replace(&mut self.dir, tempfile::tempdir().expect("temp dir"));
+        Server::start_with(dir, self.bootstrap, &listen).await
+    }
+
+    /// Sets up a field (7 cells of 40 m along, two columns of the implement's 3.6 m),
+    /// a prescription whose rate names the cell (`100 m + n`), the study's implement, a
+    /// device and a running job with `coefficient`.
+    pub async fn seed_job(&self, coefficient: f64) -> Seeded {
+        let field = serde_json::json!({"name": "Strip", "cell_length_m": 40, "cell_width_m": 3.6, "cells_along": 7,
+            "cells_across": 2, "origin": {"lat": 43.83, "lon": 125.35, "bearing_deg": 12.5}});
+        let (_, field) = send(self.admin(Method::POST, "/api/v1/fields").json(&field)).await;
+        let field_id = field["id"].as_i64().expect("field id");
+        let (status, body) = send(
+            self.admin(
+                Method::PUT,
+                &format!("/api/v1/fields/{field_id}/prescription"),
+            )
+            .json(&prescription()),
+        )
+        .await;
+        assert_eq!(status, StatusCode::OK, "{body}");
+        let (_, implement) = send(
+            self.admin(Method::POST, "/api/v1/implements")
+                .json(&paper_implement()),
+        )
+        .await;
+        let implement_id = implement["id"].as_i64().expect("implement id");
+        let (device_id, device_token) = self.device("cab-pi").await;
+        let job = serde_json::json!({"name": "Strip urea", "field_id": field_id, "implement_id": implement_id,
+            "device_id": device_id, "coefficient": coefficient, "start_direction": "forward"});
+        let (status, job) = send(self.admin(Method::POST, "/api/v1/jobs").json(&job)).await;
+        assert_eq!(status, StatusCode::CREATED, "{job}");
+        Seeded {
+            field_id,
+            implement_id,
+            device_id,
+            device_token,
+            job_id: job["id"].as_i64().expect("job id"),
+        }
+    }
+}
+
+/// What [`Server::seed_job`] made.
+#[derive(Debug, Clone)]
+pub struct Seeded {
+    /// The field.
+    pub field_id: i64,
+    /// The implement.
+    pub implement_id: i64,
+    /// The device.
+    pub device_id: i64,
+    /// Its token.
+    pub device_token: String,
+    /// The running job.
+    pub job_id: i64,
+}
+
+/// The prescription [`Server::seed_job`] uploads: every cell of 7 x 2, rate `100 m + n`.
+pub fn prescription() -> Value {
+    let cells: Vec<Value> = (1..=7)
+        .flat_map(|m| {
+            (1..=2).map(move |n| serde_json::json!({"m": m, "n": n, "rate": 100 * m + n}))
+        })
+        .collect();
+    serde_json::json!({"unit": "kg/ha", "default_rate": 0, "cells": cells})
+}
+
+/// The record the core computes for the simulated drive that [`Server::seed_job`]'s job
+/// receives, to compare the server's against: the same frames through the same method.
+pub fn expected_stays(drive: wheelgrid_core::simulate::Drive, coefficient: f64) -> Vec<Value> {
+    use wheelgrid_core::correction::Correction;
+    use wheelgrid_core::grid::{FieldGrid, GridSpec};
+    use wheelgrid_core::job::{Input, Job, JobConfig, KeyPress, Sample};
+    use wheelgrid_core::odometry::{Implement, ImplementSpec};
+    use wheelgrid_core::simulate::{Emitted, Simulator};
+    let grid = FieldGrid::new(GridSpec {
+        cell_length_m: 40.0,
+        cell_width_m: 3.6,
+        lean_deg: 0.0,
+        cells_along: 7,
+        cells_across: 2,
+    })
+    .expect("grid");
+    let spec: ImplementSpec = serde_json::from_value(paper_implement()).expect("implement");
+    let implement = Implement::new(&spec).expect("implement");
+    let prescription =
+        wheelgrid_core::prescription::parse_json(&grid, prescription().to_string().as_bytes())
+            .expect("prescription");
+    let config = JobConfig {
+        grid,
+        implement: implement.clone(),
+        prescription,
+        corrections: vec![Correction::Coefficient(coefficient); 2],
+        start_direction: wheelgrid_core::units::Direction::Forward,
+    };
+    let inputs = Simulator::new(&implement, drive).map(|s| match s.emitted {
+        Emitted::Sample(counts) => Input::Sample(Sample {
+            seq: s.seq,
+            t_ms: s.t_ms,
+            counts,
+        }),
+        Emitted::Key(key) => Input::Key(KeyPress {
+            seq: Some(s.seq),
+            t_ms: s.t_ms,
+            key,
+        }),
+    });
+    let mut job = Job::replay(config, inputs);
+    job.finish();
+    job.stays()
+        .iter()
+        .map(|s| serde_json::to_value(s).expect("json"))
+        .collect()
+}
+
+/// How many messages the simulated drive sends.
+pub fn message_count(drive: wheelgrid_core::simulate::Drive) -> usize {
+    let spec: wheelgrid_core::odometry::ImplementSpec =
+        serde_json::from_value(paper_implement()).expect("implement");
+    let implement = wheelgrid_core::odometry::Implement::new(&spec).expect("implement");
+    wheelgrid_core::simulate::Simulator::new(&implement, drive).count()
+}
+
+/// Asserts two as-applied records are the same to 1e-9.
+pub fn assert_same_stays(got: &Value, expected: &[Value]) {
+    let got = got.as_array().expect("a list of stays");
+    assert_eq!(got.len(), expected.len(), "stay count: {got:?}");
+    for (i, (g, e)) in got.iter().zip(expected).enumerate() {
+        for key in ["pass", "m", "n"] {
+            assert_eq!(g[key], e[key], "stay {i} {key}: {g} vs {e}");
+        }
+        for key in ["from_m", "to_m", "area_ha", "rate", "amount_kg"] {
+            let (a, b) = (
+                g[key].as_f64().expect("a number"),
+                e[key].as_f64().expect("a number"),
+            );
+            assert!((a - b).abs() <= 1e-9, "stay {i} {key}: {a} vs {b}");
+        }
+    }
+}
+
+/// The default drive of the live tests: two passes of the strip field.
+pub fn strip_drive(seed: u64) -> wheelgrid_core::simulate::Drive {
+    wheelgrid_core::simulate::Drive {
+        passes: 2,
+        pass_length_m: 279.0,
+        seed,
+        ..Default::default()
+    }
+}
+
+/// Runs `wheelgrid-bridge` with arguments; the device token in its environment.
+pub fn bridge_command(token: &str, args: &[&str]) -> tokio::process::Command {
+    let mut command = tokio::process::Command::new(binary("wheelgrid-bridge"));
+    command
+        .args(args)
+        .env("WHEELGRID_DEVICE_TOKEN", token)
+        .env("WHEELGRID_LOG", "warn")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .kill_on_drop(true);
+    command
 }

@@ -42,7 +42,8 @@ async fn every_route_refuses_a_missing_token_a_device_token_and_a_viewer_writing
         ops.len()
     );
     for (method, path, access) in &ops {
-        if access == "public" {
+        // The bridge endpoint takes only device tokens; live_protocol.rs tests it.
+        if access == "public" || access == "device" {
             continue;
         }
         let what = format!("{method} {path}");

@@ -9,6 +9,7 @@ fn the_simulator_prints_a_valid_stream_of_frames() {
         "wheelgrid-bridge",
         &[
             "simulate",
+            "--print",
             "--passes",
             "2",
             "--pass-length",
@@ -59,7 +60,7 @@ fn the_simulator_prints_a_valid_stream_of_frames() {
 fn bad_flags_are_refused_with_the_flag_named() {
     let out = run(
         "wheelgrid-bridge",
-        &["simulate", "--sensors", "encoder=360"],
+        &["simulate", "--print", "--sensors", "encoder=360"],
     );
     assert_eq!(out.status.code(), Some(1));
     assert!(stderr(&out).contains("--sensors"), "{}", stderr(&out));

@@ -40,6 +40,12 @@ pub struct DeviceView {
     pub bridge: BridgeStatus,
     /// What it drives: `{"job": id}` or `{"calibration": id}`, `null` when nothing.
     pub attached: Option<serde_json::Value>,
+    /// How many messages its log holds (in single answers, not lists).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub messages: Option<i64>,
+    /// Its latest warnings, newest first (in single answers, not lists).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub warnings: Option<Vec<crate::db::log::DeviceWarning>>,
 }
 
 impl DeviceView {
@@ -55,6 +61,8 @@ impl DeviceView {
         DeviceView {
             bridge,
             attached,
+            messages: None,
+            warnings: None,
             id: row.id,
             name: row.name.clone(),
             token,
@@ -96,7 +104,10 @@ pub async fn get(State(state): State<AppState>, Id(id): Id) -> AppResult<Json<De
     let row = db::devices::get(&state.db.read, id)
         .await?
         .ok_or_else(|| AppError::not_found("device", id))?;
-    Ok(Json(DeviceView::of(&state, &row, None)))
+    let mut view = DeviceView::of(&state, &row, None);
+    view.messages = Some(db::log::count(&state.db.read, id).await?);
+    view.warnings = Some(db::log::warnings(&state.db.read, id, 20).await?);
+    Ok(Json(view))
 }
 
 /// `DELETE /api/v1/devices/{id}`: revokes the token; the device stays listed, revoked, so

@@ -117,21 +117,24 @@ impl Session {
         self.bad_frames.len() > FLOOD_LIMIT
     }
 
-    fn queue(&mut self, entry: NewEntry, fresh: bool) {
+    /// Queues a message to the engine, in order: the send is awaited here (the engine's
+    /// queue is the backpressure), and only the wait for its commit is left pending.
+    async fn queue(&mut self, entry: NewEntry, fresh: bool) {
         let seq = entry.seq.unwrap_or(0) as u64;
         let (reply, answer) = oneshot::channel();
-        let engine = self.hub.engine().clone();
+        let sent = self
+            .hub
+            .engine()
+            .send(Request::Log {
+                entry,
+                fresh,
+                reply,
+            })
+            .await
+            .is_ok();
         self.pending.push_back(
             async move {
-                if engine
-                    .send(Request::Log {
-                        entry,
-                        fresh,
-                        reply,
-                    })
-                    .await
-                    .is_err()
-                {
+                if !sent {
                     return (seq, None);
                 }
                 (seq, answer.await.ok())
@@ -195,7 +198,7 @@ impl Session {
                         body,
                     };
                     self.note_seq(seq).await;
-                    self.queue(entry, false);
+                    self.queue(entry, false).await;
                 }
                 self.error(e);
                 return self.bad_frame().then_some((1008, "too many bad frames"));
@@ -277,7 +280,7 @@ impl Session {
                     kind: "sample",
                     body,
                 };
-                self.queue(entry, fresh);
+                self.queue(entry, fresh).await;
                 None
             }
             (BridgeMessage::Key(key), Some(boot)) => {
@@ -292,7 +295,7 @@ impl Session {
                     kind: "key",
                     body: key.key.as_str().to_string(),
                 };
-                self.queue(entry, fresh);
+                self.queue(entry, fresh).await;
                 None
             }
         }

@@ -1,0 +1,351 @@
+//! Jobs from the office's side: creating, keys, finishing, the record's formats, the live
+//! feed, live calibration runs, graceful shutdown and `wheelgrid demo`.
+
+use futures_util::{SinkExt, StreamExt};
+use reqwest::{Method, StatusCode};
+use serde_json::{Value, json};
+use std::time::Duration;
+use tokio_tungstenite::tungstenite::Message;
+use wheelgrid_tests::{
+    Server, bridge_command, north_12, paper_implement, run, send, stderr, stdout,
+};
+
+async fn post(server: &Server, path: &str, body: Value) -> (StatusCode, Value) {
+    send(server.admin(Method::POST, path).json(&body)).await
+}
+
+#[tokio::test]
+async fn job_creation_checks_every_field_and_the_devices_availability() {
+    let server = Server::start().await;
+    let seeded = server.seed_job(0.0).await;
+    let base = json!({"name": "J", "field_id": seeded.field_id, "implement_id": seeded.implement_id, "device_id": seeded.device_id});
+    let with = |k: &str, v: Value| {
+        let mut b = base.clone();
+        b[k] = v;
+        b
+    };
+    let cases = [
+        (with("field_id", json!(99)), "field_id"),
+        (with("implement_id", json!(99)), "implement_id"),
+        (with("device_id", json!(99)), "device_id"),
+        (with("coefficient", json!(0.7)), "coefficient"),
+        (with("calibration_id", json!(99)), "calibration_id"),
+        (with("name", json!("")), "name"),
+    ];
+    for (body, field) in cases {
+        let (status, answer) = post(&server, "/api/v1/jobs", body.clone()).await;
+        assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}: {answer}");
+        assert_eq!(
+            answer["error"]["details"][0]["field"], field,
+            "{body}: {answer}"
+        );
+    }
+    // The device already drives a job.
+    let (status, answer) = post(&server, "/api/v1/jobs", base.clone()).await;
+    assert_eq!(status, StatusCode::CONFLICT, "{answer}");
+    assert!(
+        answer["error"]["message"]
+            .as_str()
+            .unwrap_or("")
+            .contains("finish it first")
+    );
+    // A field without a prescription cannot be worked.
+    let (_, bare) = post(&server, "/api/v1/fields", north_12()).await;
+    let (other, _) = server.device("spare").await;
+    let (status, _) = post(&server, "/api/v1/jobs", json!({"name": "J", "field_id": bare["id"], "implement_id": seeded.implement_id, "device_id": other})).await;
+    assert_eq!(status, StatusCode::CONFLICT);
+    // A field with a job is the job's record: it cannot be deleted.
+    let (status, _) = send(server.admin(
+        Method::DELETE,
+        &format!("/api/v1/fields/{}", seeded.field_id),
+    ))
+    .await;
+    assert_eq!(status, StatusCode::CONFLICT);
+}
+
+#[tokio::test]
+async fn office_keys_drive_a_job_and_finishing_detaches_the_device() {
+    let server = Server::start().await;
+    let seeded = server.seed_job(0.0).await;
+    let keys = format!("/api/v1/jobs/{}/keys", seeded.job_id);
+    let (status, job) = post(&server, &keys, json!({"key": "pass_start"})).await;
+    assert_eq!(status, StatusCode::OK, "{job}");
+    assert_eq!(
+        (
+            job["phase"].as_str(),
+            job["applying"].as_bool(),
+            job["m"].as_u64()
+        ),
+        (Some("applying"), Some(true), Some(1))
+    );
+    let (_, job) = post(&server, &keys, json!({"key": "pass_end"})).await;
+    assert_eq!(
+        (job["pass"].as_u64(), job["direction"].as_str()),
+        (Some(1), Some("reverse"))
+    );
+    let (status, answer) = post(&server, &keys, json!({"key": "reverse"})).await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{answer}");
+    // A bridge offline shows in the job's warnings.
+    assert!(
+        job["warnings"].to_string().contains("bridge_offline"),
+        "{job}"
+    );
+    let (status, job) = post(
+        &server,
+        &format!("/api/v1/jobs/{}/finish", seeded.job_id),
+        json!({}),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK);
+    assert_eq!(job["state"], "finished");
+    let (status, _) = post(&server, &keys, json!({"key": "pass_start"})).await;
+    assert_eq!(status, StatusCode::CONFLICT, "a finished job takes no keys");
+    let (_, device) = send(server.admin(
+        Method::GET,
+        &format!("/api/v1/devices/{}", seeded.device_id),
+    ))
+    .await;
+    assert_eq!(device["attached"], Value::Null);
+    // The device is free for a new job.
+    let body = json!({"name": "again", "field_id": seeded.field_id, "implement_id": seeded.implement_id, "device_id": seeded.device_id});
+    let (status, _) = post(&server, "/api/v1/jobs", body).await;
+    assert_eq!(status, StatusCode::CREATED);
+    let (_, list) = send(server.admin(Method::GET, "/api/v1/jobs")).await;
+    assert_eq!(list.as_array().map(Vec::len), Some(2));
+}
+
+#[tokio::test]
+async fn the_record_comes_as_json_csv_and_geojson_and_the_live_feed_streams() {
+    let server = Server::start().await;
+    let seeded = server.seed_job(0.038).await;
+    // A viewer watches the live feed while the tractor drives.
+    let mut feed = server
+        .admin(Method::GET, &format!("/api/v1/jobs/{}/live", seeded.job_id))
+        .send()
+        .await
+        .expect("feed");
+    assert_eq!(feed.headers()["content-type"], "text/event-stream");
+    let args = [
+        "--server",
+        server.base.as_str(),
+        "simulate",
+        "--passes",
+        "2",
+        "--pass-length",
+        "279",
+        "--speedup",
+        "40",
+    ];
+    let bridge = bridge_command(&seeded.device_token, &args)
+        .spawn()
+        .expect("the bridge starts");
+    let driving = tokio::spawn(bridge.wait_with_output());
+    let mut text = String::new();
+    let mut cells = std::collections::BTreeSet::new();
+    while !driving.is_finished() {
+        let Ok(Ok(Some(chunk))) = tokio::time::timeout(Duration::from_secs(2), feed.chunk()).await
+        else {
+            break;
+        };
+        text.push_str(&String::from_utf8_lossy(&chunk));
+        while let Some(end) = text.find("\n\n") {
+            let event: String = text.drain(..end + 2).collect();
+            if let Some(data) = event.lines().find_map(|l| l.strip_prefix("data: "))
+                && let Ok(state) = serde_json::from_str::<Value>(data)
+            {
+                cells.insert((state["pass"].as_u64(), state["m"].as_u64()));
+            }
+            assert!(event.contains("event: state"), "{event}");
+        }
+    }
+    let out = driving.await.expect("joined").expect("output");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        cells.len() > 8,
+        "the feed showed the cells change: {cells:?}"
+    );
+    let (_, job) = post(
+        &server,
+        &format!("/api/v1/jobs/{}/finish", seeded.job_id),
+        json!({}),
+    )
+    .await;
+    let path = format!("/api/v1/jobs/{}/as-applied", seeded.job_id);
+    let (_, stays) = send(server.admin(Method::GET, &path)).await;
+    let stays = stays.as_array().expect("stays").clone();
+    assert_eq!(stays.len(), 14);
+    let total: f64 = stays
+        .iter()
+        .map(|s| s["amount_kg"].as_f64().unwrap_or(0.0))
+        .sum();
+    assert!((total - job["amount_kg"].as_f64().expect("amount")).abs() < 1e-9);
+    let csv = server
+        .admin(Method::GET, &format!("{path}?format=csv"))
+        .send()
+        .await
+        .expect("csv")
+        .text()
+        .await
+        .expect("text");
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines[0], "pass,m,n,from_m,to_m,area_ha,rate,amount_kg");
+    assert_eq!(lines.len(), 15);
+    assert!(
+        lines[1].starts_with("0,1,1,0.000,40.000,0.014400,101,"),
+        "{}",
+        lines[1]
+    );
+    let geo = server
+        .admin(Method::GET, &format!("{path}?format=geojson"))
+        .send()
+        .await
+        .expect("geojson");
+    assert_eq!(geo.headers()["content-type"], "application/geo+json");
+    let geo: Value = geo.json().await.expect("json");
+    assert_eq!(geo["features"].as_array().map(Vec::len), Some(14));
+    assert_eq!(
+        geo["features"][0]["geometry"]["coordinates"][0]
+            .as_array()
+            .map(Vec::len),
+        Some(5)
+    );
+    assert_eq!(geo["features"][0]["properties"]["rate"], 101.0);
+}
+
+#[tokio::test]
+async fn a_calibration_run_recorded_live_from_marker_keys() {
+    let server = Server::start().await;
+    let (_, implement) = post(&server, "/api/v1/implements", paper_implement()).await;
+    let (device, token) = server.device("cab-pi").await;
+    let (_, setup) = post(&server, "/api/v1/calibrations", json!({"name": "live", "implement_id": implement["id"], "pole_spacing_m": 25, "kind": "calibration"})).await;
+    let id = setup["id"].as_i64().expect("id");
+    let (status, live) = post(
+        &server,
+        &format!("/api/v1/calibrations/{id}/attach"),
+        json!({"device_id": device}),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK, "{live}");
+    assert_eq!(live["live"]["device_id"], device);
+    // A tractor slipping exactly 4 % drives past six poles.
+    let args = [
+        "--server",
+        server.base.as_str(),
+        "simulate",
+        "--passes",
+        "1",
+        "--pass-length",
+        "150",
+        "--poles",
+        "25",
+        "--slip",
+        "0.04",
+        "--slip-variation",
+        "0",
+        "--speedup",
+        "0",
+    ];
+    let out = bridge_command(&token, &args).output().await.expect("run");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (_, during) = send(server.admin(Method::GET, &format!("/api/v1/calibrations/{id}"))).await;
+    assert_eq!(
+        during["live"]["readings"].as_array().map(Vec::len),
+        Some(6),
+        "each pole shows as it is reached"
+    );
+    let (status, done) = post(
+        &server,
+        &format!("/api/v1/calibrations/{id}/detach"),
+        json!({}),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK);
+    assert_eq!(done["live"], Value::Null);
+    assert_eq!(done["runs"], 1);
+    for sensor in ["encoder", "proximity"] {
+        let u = done["sensors"][sensor]["coefficient"].as_f64().expect("u");
+        // Raw = true x 1.04, to within one pulse of each sensor.
+        assert!((u - 0.04).abs() < 0.002, "{sensor}: {u}");
+        let poles = done["sensors"][sensor]["poles"].as_array().expect("poles");
+        assert_eq!(poles.len(), 6);
+        assert_eq!(poles[5]["true_m"], 150.0);
+    }
+    let (_, device_view) =
+        send(server.admin(Method::GET, &format!("/api/v1/devices/{device}"))).await;
+    assert_eq!(device_view["attached"], Value::Null);
+}
+
+#[tokio::test]
+async fn sigterm_closes_bridges_with_1001_after_storing_what_they_sent() {
+    let mut server = Server::start().await;
+    let (device, token) = server.device("cab-pi").await;
+    let mut ws = server.ws(Some(&token)).await.expect("connect");
+    ws.send(Message::text(
+        json!({"type": "hello", "protocol": 1, "boot": "b", "sensors": ["encoder"]}).to_string(),
+    ))
+    .await
+    .expect("hello");
+    for seq in 1..=50u64 {
+        let frame =
+            json!({"type": "sample", "seq": seq, "t_ms": seq * 100, "counts": {"encoder": seq}});
+        ws.send(Message::text(frame.to_string()))
+            .await
+            .expect("send");
+    }
+    let mut acked = 0;
+    let stopping = server.terminate();
+    let (exited, close) = tokio::join!(stopping, async {
+        loop {
+            match tokio::time::timeout(Duration::from_secs(20), ws.next()).await {
+                Ok(Some(Ok(Message::Text(t)))) => {
+                    let v: Value = serde_json::from_str(&t).expect("json");
+                    if v["type"] == "ack" {
+                        acked = v["seq"].as_u64().expect("seq");
+                    }
+                }
+                Ok(Some(Ok(Message::Close(frame)))) => break frame.map(|f| u16::from(f.code)),
+                Ok(Some(Ok(_))) => {}
+                _ => break None,
+            }
+        }
+    });
+    assert!(exited, "the server exits cleanly on SIGTERM");
+    assert_eq!(close, Some(1001));
+    let server = server.restart().await;
+    let (_, view) = send(server.admin(Method::GET, &format!("/api/v1/devices/{device}"))).await;
+    assert!(
+        view["messages"].as_u64().unwrap_or(0) >= acked,
+        "every acked message is stored"
+    );
+}
+
+#[test]
+fn the_demo_works_a_whole_field() {
+    let out = run(
+        "wheelgrid",
+        &[
+            "demo",
+            "--listen",
+            "127.0.0.1:0",
+            "--speedup",
+            "0",
+            "--exit",
+        ],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = stdout(&out);
+    assert!(text.contains("sign in as demo-"), "{text}");
+    // Twenty passes of seven cells, the whole 2.016 ha field but the last metre of each pass.
+    assert!(
+        text.contains("finished: 140 stays, 2.005 ha worked"),
+        "{text}"
+    );
+}
