@@ -17,6 +17,8 @@ pub mod error;
 pub mod extract;
 pub mod live;
 pub mod openapi;
+pub mod pages;
+pub mod plot;
 pub mod state;
 
 use axum::Json;
@@ -41,6 +43,7 @@ pub const REQUEST_TIMEOUT: Duration = Duration::from_secs(60);
 pub fn router(state: AppState) -> Router {
     Router::new()
         .merge(api::router(&state))
+        .merge(pages::router(&state))
         .fallback(api::not_found)
         .method_not_allowed_fallback(api::method_not_allowed)
         .layer(axum::extract::DefaultBodyLimit::disable())

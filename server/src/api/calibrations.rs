@@ -126,6 +126,11 @@ impl CalibrationRow {
     }
 }
 
+/// The checked setup of a stored row.
+pub fn setup_of(row: &CalibrationRow) -> AppResult<Calibration> {
+    row.setup()
+}
+
 /// One setup, or 404.
 pub async fn load(state: &AppState, id: i64) -> AppResult<CalibrationRow> {
     db::calibrations::get(&state.db.read, id)

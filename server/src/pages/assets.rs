@@ -1,0 +1,60 @@
+//! The static files of `web/static`, built into the binary so a farm PC or a Pi needs
+//! nothing beside it and nothing comes from the internet.
+
+use axum::extract::Path;
+use axum::http::{StatusCode, header};
+use axum::response::{IntoResponse, Response};
+
+/// Every file: its name, its type, and its bytes.
+const FILES: &[(&str, &str, &str)] = &[
+    (
+        "app.css",
+        "text/css; charset=utf-8",
+        include_str!("../../../web/static/app.css"),
+    ),
+    (
+        "app.js",
+        "text/javascript; charset=utf-8",
+        include_str!("../../../web/static/app.js"),
+    ),
+    (
+        "map.js",
+        "text/javascript; charset=utf-8",
+        include_str!("../../../web/static/map.js"),
+    ),
+    (
+        "field.js",
+        "text/javascript; charset=utf-8",
+        include_str!("../../../web/static/field.js"),
+    ),
+    (
+        "calibration.js",
+        "text/javascript; charset=utf-8",
+        include_str!("../../../web/static/calibration.js"),
+    ),
+    (
+        "job.js",
+        "text/javascript; charset=utf-8",
+        include_str!("../../../web/static/job.js"),
+    ),
+    (
+        "favicon.svg",
+        "image/svg+xml",
+        include_str!("../../../web/static/favicon.svg"),
+    ),
+];
+
+/// `GET /static/{file}`
+pub async fn serve(Path(file): Path<String>) -> Response {
+    match FILES.iter().find(|(name, _, _)| *name == file) {
+        Some((_, kind, body)) => (
+            [
+                (header::CONTENT_TYPE, *kind),
+                (header::CACHE_CONTROL, "no-cache"),
+            ],
+            *body,
+        )
+            .into_response(),
+        None => (StatusCode::NOT_FOUND, "no such file").into_response(),
+    }
+}

@@ -1,0 +1,692 @@
+//! The pages: the farm office's browser and the driver's phone.
+//!
+//! Server-rendered with askama (templates in `web/templates`), with small scripts from
+//! `web/static` for what must change without a reload: the live map, the grid drawing as
+//! one types, uploads and forms, which go through the same REST API as every other
+//! client (the session cookie plus the CSRF token from the page's `<meta name="csrf">`).
+//! Every page needs a signed-in session; a viewer sees everything and the pages offer
+//! them no control that would change anything.
+
+mod assets;
+mod views;
+
+use crate::api::users::{change_password, session_cookie, sign_in};
+use crate::auth::{self, Principal, Role, SESSION_COOKIE, SESSION_LIFETIME_MS, cookie, new_secret};
+use crate::db;
+use crate::error::AppError;
+use crate::plot::{COLOURS, Level, Series, line_plot};
+use crate::state::AppState;
+use askama::Template;
+use axum::extract::{Form, Path, Query, Request, State};
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use axum::middleware::{Next, from_fn_with_state};
+use axum::response::{Html, IntoResponse, Redirect, Response};
+use axum::routing::{get, post};
+use axum::{Extension, Router};
+use serde::Deserialize;
+use views::*;
+use wheelgrid_core::calibration::{CapacityQuery, Statistic};
+
+/// The cookie that carries the sign-in form's CSRF token (double submit: the form holds
+/// the same value).
+const LOGIN_CSRF_COOKIE: &str = "wheelgrid_login_csrf";
+
+/// A page that failed: answered as an HTML page, the cause logged for server faults.
+#[derive(Debug)]
+pub struct PageError(AppError);
+
+impl From<AppError> for PageError {
+    fn from(e: AppError) -> PageError {
+        PageError(e)
+    }
+}
+
+impl From<sqlx::Error> for PageError {
+    fn from(e: sqlx::Error) -> PageError {
+        PageError(e.into())
+    }
+}
+
+impl From<askama::Error> for PageError {
+    fn from(e: askama::Error) -> PageError {
+        PageError(AppError::Internal(anyhow::anyhow!("rendering a page: {e}")))
+    }
+}
+
+impl IntoResponse for PageError {
+    fn into_response(self) -> Response {
+        let (status, message) = match &self.0 {
+            AppError::NotFound(m) => (StatusCode::NOT_FOUND, m.clone()),
+            AppError::Forbidden(m) => (StatusCode::FORBIDDEN, m.clone()),
+            AppError::BadRequest(m) => (StatusCode::BAD_REQUEST, m.clone()),
+            AppError::Conflict(m) => (StatusCode::CONFLICT, m.clone()),
+            AppError::Invalid { message, .. } => {
+                (StatusCode::UNPROCESSABLE_ENTITY, message.clone())
+            }
+            AppError::Unauthorized(_) => return Redirect::to("/login").into_response(),
+            AppError::Internal(e) => {
+                tracing::error!(error = format!("{e:#}"), "page failed");
+                (
+                    StatusCode::INTERNAL_SERVER_ERROR,
+                    "Something went wrong on the server; its log has the cause.".into(),
+                )
+            }
+            other => (StatusCode::BAD_REQUEST, other.to_string()),
+        };
+        let page = ErrorPage {
+            status: status.as_u16(),
+            message,
+        };
+        match page.render() {
+            Ok(html) => (status, Html(html)).into_response(),
+            Err(_) => (status, page.message).into_response(),
+        }
+    }
+}
+
+type PageResult = Result<Response, PageError>;
+
+fn html(page: impl Template) -> PageResult {
+    Ok(Html(page.render()?).into_response())
+}
+
+/// Requires a session for every page; sends anyone else to the sign-in page, and a user
+/// with a one-time password to the password page.
+async fn require_session(
+    State(state): State<AppState>,
+    mut request: Request,
+    next: Next,
+) -> Response {
+    let path = request.uri().path().to_string();
+    let principal = match auth::authenticate(&state, request.headers()).await {
+        Ok(p) if p.session.is_some() => p,
+        _ => {
+            let target = format!("/login?next={}", urlencode(&path));
+            return Redirect::to(&target).into_response();
+        }
+    };
+    if principal.must_change_password && path != "/password" && path != "/logout" {
+        return Redirect::to("/password").into_response();
+    }
+    request.extensions_mut().insert(principal);
+    next.run(request).await
+}
+
+fn urlencode(text: &str) -> String {
+    text.bytes()
+        .map(|b| match b {
+            b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'/' | b'-' | b'_' | b'.' => {
+                (b as char).to_string()
+            }
+            other => format!("%{other:02X}"),
+        })
+        .collect()
+}
+
+/// Only a path on this site, so a crafted link cannot send a signed-in user elsewhere.
+fn safe_next(next: Option<&str>) -> String {
+    match next {
+        Some(n) if n.starts_with('/') && !n.starts_with("//") && !n.contains('\\') => n.to_string(),
+        _ => "/".to_string(),
+    }
+}
+
+fn chrome(p: &Principal, title: impl Into<String>) -> Chrome {
+    Chrome {
+        title: title.into(),
+        username: p.username.clone(),
+        role: p.role.as_str().to_string(),
+        csrf: p
+            .session
+            .as_ref()
+            .map(|s| s.csrf_token.clone())
+            .unwrap_or_default(),
+        can_write: p.role >= Role::Operator,
+        is_admin: p.role == Role::Admin,
+    }
+}
+
+fn check_form_csrf(p: &Principal, sent: &str) -> Result<(), PageError> {
+    match &p.session {
+        Some(s) if s.csrf_token == sent => Ok(()),
+        _ => Err(AppError::Forbidden(
+            "the form's CSRF token is missing or stale; reload the page and try again".into(),
+        )
+        .into()),
+    }
+}
+
+/// The pages' routes.
+pub fn router(state: &AppState) -> Router<AppState> {
+    let signed_in = Router::new()
+        .route("/", get(dashboard))
+        .route("/logout", post(logout))
+        .route("/password", get(password_form).post(password_submit))
+        .route("/fields", get(fields_page))
+        .route("/fields/new", get(field_new))
+        .route("/fields/{id}", get(field_page))
+        .route("/implements", get(implements_page))
+        .route("/devices", get(devices_page))
+        .route("/calibrations", get(calibrations_page))
+        .route("/calibrations/{id}", get(calibration_page))
+        .route("/calibrations/{id}/errors.svg", get(errors_svg))
+        .route("/calibrations/{id}/capacity.svg", get(capacity_svg))
+        .route("/jobs", get(jobs_page))
+        .route("/jobs/{id}", get(job_page))
+        .route("/jobs/{id}/cab", get(cab_page))
+        .route("/jobs/{id}/report", get(report_page))
+        .route_layer(from_fn_with_state(state.clone(), require_session));
+    Router::new()
+        .route("/login", get(login_form).post(login_submit))
+        .route("/static/{*file}", get(assets::serve))
+        .merge(signed_in)
+}
+
+#[derive(Debug, Deserialize)]
+struct NextQuery {
+    next: Option<String>,
+    error: Option<String>,
+}
+
+async fn login_form(Query(q): Query<NextQuery>) -> PageResult {
+    let csrf = new_secret("").map_err(AppError::Internal)?;
+    let page = LoginPage {
+        next: safe_next(q.next.as_deref()),
+        error: q.error.clone(),
+        csrf: csrf.clone(),
+    };
+    let mut response = html(page)?;
+    let cookie =
+        format!("{LOGIN_CSRF_COOKIE}={csrf}; Path=/login; HttpOnly; SameSite=Strict; Max-Age=3600");
+    if let Ok(v) = HeaderValue::from_str(&cookie) {
+        response.headers_mut().append(header::SET_COOKIE, v);
+    }
+    Ok(response)
+}
+
+#[derive(Debug, Deserialize)]
+struct LoginForm {
+    username: String,
+    password: String,
+    csrf: String,
+    next: Option<String>,
+}
+
+async fn login_submit(
+    State(state): State<AppState>,
+    headers: HeaderMap,
+    Form(form): Form<LoginForm>,
+) -> PageResult {
+    let next = safe_next(form.next.as_deref());
+    if cookie(&headers, LOGIN_CSRF_COOKIE) != Some(form.csrf.as_str()) || form.csrf.is_empty() {
+        return Ok(
+            Redirect::to(&format!("/login?next={}&error=expired", urlencode(&next)))
+                .into_response(),
+        );
+    }
+    let Some((secret, view)) = sign_in(&state, &form.username, &form.password).await? else {
+        return Ok(
+            Redirect::to(&format!("/login?next={}&error=wrong", urlencode(&next))).into_response(),
+        );
+    };
+    let target = if view.must_change_password {
+        "/password".to_string()
+    } else {
+        next
+    };
+    let mut response = Redirect::to(&target).into_response();
+    if let Ok(v) = HeaderValue::from_str(&session_cookie(&secret, SESSION_LIFETIME_MS / 1000)) {
+        response.headers_mut().append(header::SET_COOKIE, v);
+    }
+    Ok(response)
+}
+
+#[derive(Debug, Deserialize)]
+struct CsrfForm {
+    csrf: String,
+}
+
+async fn logout(
+    State(state): State<AppState>,
+    Extension(me): Extension<Principal>,
+    Form(form): Form<CsrfForm>,
+) -> PageResult {
+    check_form_csrf(&me, &form.csrf)?;
+    if let Some(s) = &me.session {
+        db::sessions::delete(&state.db.write, s.id).await?;
+    }
+    let mut response = Redirect::to("/login").into_response();
+    if let Ok(v) = HeaderValue::from_str(&format!(
+        "{SESSION_COOKIE}=; Path=/; HttpOnly; SameSite=Strict; Max-Age=0"
+    )) {
+        response.headers_mut().append(header::SET_COOKIE, v);
+    }
+    Ok(response)
+}
+
+async fn password_form(
+    Extension(me): Extension<Principal>,
+    Query(q): Query<NextQuery>,
+) -> PageResult {
+    html(PasswordPage {
+        must: me.must_change_password,
+        error: q.error.clone(),
+        done: false,
+        chrome: chrome(&me, "Change password"),
+    })
+}
+
+#[derive(Debug, Deserialize)]
+struct PasswordForm {
+    csrf: String,
+    current_password: String,
+    new_password: String,
+}
+
+async fn password_submit(
+    State(state): State<AppState>,
+    Extension(me): Extension<Principal>,
+    Form(form): Form<PasswordForm>,
+) -> PageResult {
+    check_form_csrf(&me, &form.csrf)?;
+    let body = crate::api::users::PasswordBody {
+        current_password: form.current_password,
+        new_password: form.new_password,
+    };
+    match change_password(&state, &me, body).await {
+        Ok(()) => {
+            let me = Principal {
+                must_change_password: false,
+                ..me
+            };
+            html(PasswordPage {
+                must: false,
+                error: None,
+                done: true,
+                chrome: chrome(&me, "Change password"),
+            })
+        }
+        Err(AppError::Invalid { message, .. }) => html(PasswordPage {
+            must: me.must_change_password,
+            error: Some(message),
+            done: false,
+            chrome: chrome(&me, "Change password"),
+        }),
+        Err(e) => Err(e.into()),
+    }
+}
+
+async fn dashboard(
+    State(state): State<AppState>,
+    Extension(me): Extension<Principal>,
+) -> PageResult {
+    let fields = db::fields::list(&state.db.read).await?;
+    let implements = db::implements::list(&state.db.read).await?;
+    let devices = device_rows(&state).await?;
+    let jobs = job_rows(&state, true).await?;
+    let calibrations = db::calibrations::list(&state.db.read)
+        .await?
+        .into_iter()
+        .take(5)
+        .map(CalibrationRow::of)
+        .collect();
+    html(Dashboard {
+        chrome: chrome(&me, "Dashboard"),
+        fields: fields.iter().map(FieldRow::of).collect(),
+        implements: implements.iter().map(ImplementRow::of).collect(),
+        devices,
+        jobs,
+        calibrations,
+    })
+}
+
+async fn device_rows(state: &AppState) -> Result<Vec<DeviceRow>, PageError> {
+    let devices = db::devices::list(&state.db.read).await?;
+    Ok(devices
+        .iter()
+        .map(|d| DeviceRow::of(d, state.hub.device_status(d.id)))
+        .collect())
+}
+
+async fn job_rows(state: &AppState, running_only: bool) -> Result<Vec<JobRow>, PageError> {
+    let jobs = db::jobs::list(&state.db.read).await?;
+    Ok(jobs
+        .iter()
+        .filter(|j| !running_only || j.state == "running")
+        .map(JobRow::of)
+        .collect())
+}
+
+async fn fields_page(
+    State(state): State<AppState>,
+    Extension(me): Extension<Principal>,
+) -> PageResult {
+    let fields = db::fields::list(&state.db.read).await?;
+    html(FieldsPage {
+        chrome: chrome(&me, "Fields"),
+        fields: fields.iter().map(FieldRow::of).collect(),
+    })
+}
+
+async fn field_new(Extension(me): Extension<Principal>) -> PageResult {
+    if me.role < Role::Operator {
+        return Err(AppError::Forbidden("a viewer cannot add fields".into()).into());
+    }
+    html(FieldNewPage {
+        chrome: chrome(&me, "New field"),
+    })
+}
+
+async fn field_page(
+    State(state): State<AppState>,
+    Extension(me): Extension<Principal>,
+    Path(id): Path<i64>,
+) -> PageResult {
+    let field = db::fields::get(&state.db.read, id)
+        .await?
+        .ok_or_else(|| AppError::not_found("field", id))?;
+    let data = script_json(&serde_json::json!({
+        "id": field.id,
+        "cell_length_m": field.cell_length_m,
+        "cell_width_m": field.cell_width_m,
+        "lean_deg": field.lean_deg,
+        "cells_along": field.cells_along,
+        "cells_across": field.cells_across,
+        "has_prescription": field.has_prescription,
+    }));
+    html(FieldPage {
+        chrome: chrome(&me, field.name.clone()),
+        field: FieldRow::of(&field),
+        data,
+    })
+}
+
+async fn implements_page(
+    State(state): State<AppState>,
+    Extension(me): Extension<Principal>,
+) -> PageResult {
+    let implements = db::implements::list(&state.db.read).await?;
+    html(ImplementsPage {
+        chrome: chrome(&me, "Implements"),
+        implements: implements.iter().map(ImplementRow::of).collect(),
+    })
+}
+
+async fn devices_page(
+    State(state): State<AppState>,
+    Extension(me): Extension<Principal>,
+) -> PageResult {
+    let devices = device_rows(&state).await?;
+    html(DevicesPage {
+        chrome: chrome(&me, "Devices"),
+        devices,
+    })
+}
+
+async fn calibrations_page(
+    State(state): State<AppState>,
+    Extension(me): Extension<Principal>,
+) -> PageResult {
+    let calibrations = db::calibrations::list(&state.db.read)
+        .await?
+        .into_iter()
+        .map(CalibrationRow::of)
+        .collect();
+    let implements = db::implements::list(&state.db.read).await?;
+    html(CalibrationsPage {
+        chrome: chrome(&me, "Calibration runs"),
+        calibrations,
+        implements: implements.iter().map(ImplementRow::of).collect(),
+    })
+}
+
+async fn calibration_page(
+    State(state): State<AppState>,
+    Extension(me): Extension<Principal>,
+    Path(id): Path<i64>,
+) -> PageResult {
+    let view = crate::api::calibrations::view(&state, id).await?;
+    let devices = device_rows(&state).await?;
+    let data = script_json(&serde_json::json!({
+        "id": id,
+        "sensors": view.report.sensors.keys().collect::<Vec<_>>(),
+        "pole_spacing_m": view.report.pole_spacing_m,
+        "live": view.live.is_some(),
+    }));
+    html(CalibrationPage {
+        chrome: chrome(&me, view.name.clone()),
+        cal: CalibrationDetail::of(&view),
+        devices,
+        data,
+    })
+}
+
+async fn calibration_runs(
+    state: &AppState,
+    id: i64,
+) -> Result<
+    (
+        crate::api::calibrations::CalibrationView,
+        Vec<wheelgrid_core::calibration::Run>,
+    ),
+    PageError,
+> {
+    let view = crate::api::calibrations::view(state, id).await?;
+    let mut runs = crate::api::calibrations::runs(state, id).await?;
+    if let Some(live) = &view.live
+        && !live.readings.is_empty()
+    {
+        runs.push(wheelgrid_core::calibration::Run {
+            readings: live.readings.clone(),
+        });
+    }
+    Ok((view, runs))
+}
+
+fn svg(body: String) -> Response {
+    (
+        [
+            (header::CONTENT_TYPE, "image/svg+xml"),
+            (header::CACHE_CONTROL, "no-store"),
+        ],
+        body,
+    )
+        .into_response()
+}
+
+/// Relative error `u_i` against distance, per sensor.
+async fn errors_svg(State(state): State<AppState>, Path(id): Path<i64>) -> PageResult {
+    let (view, _) = calibration_runs(&state, id).await?;
+    let series: Vec<Series> = view
+        .report
+        .sensors
+        .iter()
+        .zip(COLOURS.iter().cycle())
+        .map(|((name, s), colour)| Series {
+            name: name.clone(),
+            colour,
+            points: s
+                .poles
+                .iter()
+                .map(|p| (p.true_m, p.relative_error * 100.0))
+                .collect(),
+        })
+        .collect();
+    Ok(svg(line_plot(
+        "Relative error against distance",
+        "true distance (m)",
+        "relative error u_i (%)",
+        &series,
+        &[],
+    )))
+}
+
+#[derive(Debug, Deserialize)]
+struct CapacityParams {
+    cell_length_m: Option<f64>,
+    tolerance: Option<f64>,
+    statistic: Option<Statistic>,
+}
+
+/// Remaining error against distance, per sensor, with the tolerance line.
+async fn capacity_svg(
+    State(state): State<AppState>,
+    Path(id): Path<i64>,
+    Query(q): Query<CapacityParams>,
+) -> PageResult {
+    let (_, runs) = calibration_runs(&state, id).await?;
+    let row = crate::api::calibrations::load(&state, id).await?;
+    let query = CapacityQuery {
+        cell_length_m: q.cell_length_m.unwrap_or(40.0),
+        tolerance: q.tolerance.unwrap_or(0.06),
+        statistic: q.statistic.unwrap_or_default(),
+        coefficient: None,
+    };
+    let setup = crate::api::calibrations::setup_of(&row)?;
+    let capacity = setup.capacity(&runs, &query).map_err(AppError::from)?;
+    let series: Vec<Series> = capacity
+        .sensors
+        .iter()
+        .zip(COLOURS.iter().cycle())
+        .map(|((name, s), colour)| Series {
+            name: name.clone(),
+            colour,
+            points: s.errors.iter().map(|e| (e.true_m, e.error_m)).collect(),
+        })
+        .collect();
+    let allowed = query.tolerance * query.cell_length_m;
+    let level = Level {
+        y: allowed,
+        label: format!(
+            "allowed {allowed:.2} m ({:.1} % of {} m)",
+            query.tolerance * 100.0,
+            query.cell_length_m
+        ),
+    };
+    Ok(svg(line_plot(
+        "Remaining error against distance",
+        "true distance (m)",
+        "remaining error (m)",
+        &series,
+        &[level],
+    )))
+}
+
+async fn jobs_page(
+    State(state): State<AppState>,
+    Extension(me): Extension<Principal>,
+) -> PageResult {
+    let jobs = job_rows(&state, false).await?;
+    let fields = db::fields::list(&state.db.read).await?;
+    let implements = db::implements::list(&state.db.read).await?;
+    let devices = device_rows(&state).await?;
+    let calibrations = db::calibrations::list(&state.db.read)
+        .await?
+        .into_iter()
+        .map(CalibrationRow::of)
+        .collect();
+    html(JobsPage {
+        chrome: chrome(&me, "Jobs"),
+        jobs,
+        fields: fields.iter().map(FieldRow::of).collect(),
+        implements: implements.iter().map(ImplementRow::of).collect(),
+        devices,
+        calibrations,
+    })
+}
+
+async fn job_data(state: &AppState, id: i64) -> Result<(db::jobs::JobRow, String), PageError> {
+    let row = crate::api::jobs::load(state, id).await?;
+    let setup: crate::live::replay::JobSetup = serde_json::from_str(&row.setup)
+        .map_err(|e| AppError::Internal(anyhow::anyhow!("job {id} setup: {e}")))?;
+    let grid = wheelgrid_core::grid::FieldGrid::new(setup.grid)
+        .map_err(|e| anyhow::anyhow!("{e}"))
+        .map_err(AppError::Internal)?;
+    let prescription = wheelgrid_core::prescription::parse_json(
+        &grid,
+        serde_json::to_vec(&setup.prescription)
+            .unwrap_or_default()
+            .as_slice(),
+    )
+    .map_err(|e| AppError::Internal(anyhow::anyhow!("job {id} prescription: {e}")))?;
+    let rates: Vec<f64> = grid
+        .cells()
+        .map(|c| prescription.rate(c).unwrap_or(0.0))
+        .collect();
+    // The along-track uncertainty: the calibration's remaining error at each pole.
+    let band = match row.calibration_id {
+        Some(cal) => match crate::api::calibrations::view(state, cal).await {
+            Ok(view) => view
+                .report
+                .sensors
+                .get(&setup.implement.primary_sensor)
+                .map(|s| {
+                    s.poles
+                        .iter()
+                        .map(|p| (p.true_m, p.error_max_m))
+                        .collect::<Vec<_>>()
+                })
+                .unwrap_or_default(),
+            Err(_) => Vec::new(),
+        },
+        None => Vec::new(),
+    };
+    let data = script_json(&serde_json::json!({
+        "id": id,
+        "grid": setup.grid,
+        "column_width_m": grid.column_width_m(),
+        "working_width_m": setup.implement.working_width_m,
+        "start_direction": setup.start_direction,
+        "rates": rates,
+        "unit": prescription.unit(),
+        "band": band,
+    }));
+    Ok((row, data))
+}
+
+async fn job_page(
+    State(state): State<AppState>,
+    Extension(me): Extension<Principal>,
+    Path(id): Path<i64>,
+) -> PageResult {
+    let (row, data) = job_data(&state, id).await?;
+    html(JobPage {
+        chrome: chrome(&me, row.name.clone()),
+        job: JobRow::of(&row),
+        data,
+    })
+}
+
+async fn cab_page(
+    State(state): State<AppState>,
+    Extension(me): Extension<Principal>,
+    Path(id): Path<i64>,
+) -> PageResult {
+    let row = crate::api::jobs::load(&state, id).await?;
+    html(CabPage {
+        chrome: chrome(&me, format!("Cab: {}", row.name)),
+        job: JobRow::of(&row),
+    })
+}
+
+async fn report_page(
+    State(state): State<AppState>,
+    Extension(me): Extension<Principal>,
+    Path(id): Path<i64>,
+) -> PageResult {
+    let (row, data) = job_data(&state, id).await?;
+    let view = state.hub.job_view(&row).await?;
+    let calibrations = db::calibrations::list(&state.db.read)
+        .await?
+        .into_iter()
+        .filter(|c| c.implement_id == row.implement_id)
+        .map(CalibrationRow::of)
+        .collect();
+    html(ReportPage {
+        chrome: chrome(&me, format!("Report: {}", row.name)),
+        job: JobRow::of(&row),
+        totals: Totals::of(&view),
+        calibrations,
+        data,
+    })
+}

@@ -1,0 +1,399 @@
+//! What each page shows, ready to format: the templates only lay it out.
+#![allow(missing_docs)] // Page views are plain data for one template each.
+
+use crate::api::calibrations::CalibrationView;
+use crate::db;
+use crate::live::{BridgeStatus, JobView};
+use askama::Template;
+
+/// JSON for a `<script type="application/json">`, with `<` escaped so no value can end
+/// the script element.
+pub fn script_json(value: &serde_json::Value) -> String {
+    value.to_string().replace('<', "\\u003c")
+}
+
+fn when(ms: Option<i64>) -> String {
+    match ms {
+        None => "never".into(),
+        Some(ms) => {
+            let age = (db::now_ms() - ms).max(0) / 1000;
+            match age {
+                0..=59 => format!("{age} s ago"),
+                60..=3599 => format!("{} min ago", age / 60),
+                3600..=86_399 => format!("{} h ago", age / 3600),
+                _ => format!("{} days ago", age / 86_400),
+            }
+        }
+    }
+}
+
+/// The frame of every page: title, who is signed in, the CSRF token.
+#[derive(Debug, Clone)]
+pub struct Chrome {
+    /// The page's title.
+    pub title: String,
+    /// Who is signed in.
+    pub username: String,
+    /// Their role.
+    pub role: String,
+    /// The session's CSRF token, for forms and scripts.
+    pub csrf: String,
+    /// Whether they may change things (operator or admin).
+    pub can_write: bool,
+    /// Whether they manage users and devices.
+    pub is_admin: bool,
+}
+
+/// A field in a list.
+pub struct FieldRow {
+    pub id: i64,
+    pub name: String,
+    pub grid: String,
+    pub cells: String,
+    pub area: String,
+    pub has_prescription: bool,
+    pub origin: String,
+}
+
+impl FieldRow {
+    pub fn of(f: &db::fields::FieldRow) -> FieldRow {
+        let w = f.cell_width_m * f.lean_deg.to_radians().cos();
+        FieldRow {
+            id: f.id,
+            name: f.name.clone(),
+            grid: format!(
+                "{} x {} cells of {} m x {} m, lean {}°",
+                f.cells_along, f.cells_across, f.cell_length_m, f.cell_width_m, f.lean_deg
+            ),
+            cells: (f.cells_along * f.cells_across).to_string(),
+            area: format!(
+                "{:.2} ha",
+                f.cell_length_m * w * (f.cells_along * f.cells_across) as f64 / 10_000.0
+            ),
+            has_prescription: f.has_prescription,
+            origin: match (f.origin_lat, f.origin_lon, f.origin_bearing_deg) {
+                (Some(lat), Some(lon), Some(b)) => format!("{lat:.5}, {lon:.5}, bearing {b}°"),
+                _ => "not placed on a map".into(),
+            },
+        }
+    }
+}
+
+/// An implement in a list.
+pub struct ImplementRow {
+    pub id: i64,
+    pub name: String,
+    pub width: String,
+    pub wheel: String,
+    pub sensors: String,
+    pub primary: String,
+}
+
+impl ImplementRow {
+    pub fn of(i: &db::implements::ImplementRow) -> ImplementRow {
+        let sensors: Vec<wheelgrid_core::odometry::SensorSpec> =
+            serde_json::from_str(&i.sensors).unwrap_or_default();
+        ImplementRow {
+            id: i.id,
+            name: i.name.clone(),
+            width: format!("{} m", i.working_width_m),
+            wheel: format!("{} m", i.wheel_diameter_m),
+            sensors: sensors
+                .iter()
+                .map(|s| format!("{} ({} pulses/rev)", s.name, s.pulses_per_rev))
+                .collect::<Vec<_>>()
+                .join(", "),
+            primary: i.primary_sensor.clone(),
+        }
+    }
+}
+
+/// A device in a list.
+pub struct DeviceRow {
+    pub id: i64,
+    pub name: String,
+    pub revoked: bool,
+    pub online: bool,
+    pub last_seen: String,
+}
+
+impl DeviceRow {
+    pub fn of(d: &db::devices::DeviceRow, status: BridgeStatus) -> DeviceRow {
+        DeviceRow {
+            id: d.id,
+            name: d.name.clone(),
+            revoked: d.revoked_ms.is_some(),
+            online: status.online,
+            last_seen: when(status.last_seen_ms),
+        }
+    }
+}
+
+/// A job in a list.
+pub struct JobRow {
+    pub id: i64,
+    pub name: String,
+    pub running: bool,
+    pub field_id: i64,
+    pub device_id: i64,
+    pub started: String,
+}
+
+impl JobRow {
+    pub fn of(j: &db::jobs::JobRow) -> JobRow {
+        JobRow {
+            id: j.id,
+            name: j.name.clone(),
+            running: j.state == "running",
+            field_id: j.field_id,
+            device_id: j.device_id,
+            started: when(Some(j.created_ms)),
+        }
+    }
+}
+
+/// A calibration in a list.
+pub struct CalibrationRow {
+    pub id: i64,
+    pub name: String,
+    pub kind: String,
+    pub spacing: String,
+    pub runs: i64,
+    pub implement_id: i64,
+}
+
+impl CalibrationRow {
+    pub fn of(c: db::calibrations::CalibrationRow) -> CalibrationRow {
+        CalibrationRow {
+            id: c.id,
+            name: c.name,
+            kind: c.kind,
+            spacing: format!("{} m", c.pole_spacing_m),
+            runs: c.runs,
+            implement_id: c.implement_id,
+        }
+    }
+}
+
+/// One pole of one sensor, formatted as the study's table.
+pub struct PoleLine {
+    pub pole: u32,
+    pub true_m: String,
+    pub raw_m: String,
+    pub relative_error: String,
+    pub corrected_m: String,
+    pub error_mean_m: String,
+    pub error_max_m: String,
+}
+
+/// One sensor's results.
+pub struct SensorResult {
+    pub name: String,
+    pub coefficient: String,
+    pub least_squares: String,
+    pub poles: Vec<PoleLine>,
+    pub warnings: Vec<String>,
+}
+
+/// A calibration with its results.
+pub struct CalibrationDetail {
+    pub id: i64,
+    pub kind: String,
+    pub spacing: String,
+    pub runs: usize,
+    pub live_device: Option<i64>,
+    pub sensors: Vec<SensorResult>,
+}
+
+impl CalibrationDetail {
+    pub fn of(v: &CalibrationView) -> CalibrationDetail {
+        let sensors = v
+            .report
+            .sensors
+            .iter()
+            .map(|(name, s)| SensorResult {
+                name: name.clone(),
+                coefficient: s
+                    .coefficient
+                    .map_or("not measured yet".into(), |u| format!("{:.4} %", u * 100.0)),
+                least_squares: s
+                    .least_squares_scale
+                    .map_or("—".into(), |k| format!("{k:.6}")),
+                poles: s
+                    .poles
+                    .iter()
+                    .map(|p| PoleLine {
+                        pole: p.pole,
+                        true_m: format!("{:.2}", p.true_m),
+                        raw_m: format!("{:.2}", p.raw_m),
+                        relative_error: format!("{:.4}", p.relative_error * 100.0),
+                        corrected_m: format!("{:.3}", p.corrected_m),
+                        error_mean_m: format!("{:.3}", p.error_mean_m),
+                        error_max_m: format!("{:.3}", p.error_max_m),
+                    })
+                    .collect(),
+                warnings: s.warnings.iter().map(|w| w.message.clone()).collect(),
+            })
+            .collect();
+        CalibrationDetail {
+            id: v.id,
+            kind: serde_json::to_value(v.report.kind)
+                .ok()
+                .and_then(|k| k.as_str().map(String::from))
+                .unwrap_or_default(),
+            spacing: format!("{} m", v.report.pole_spacing_m),
+            runs: v.report.runs,
+            live_device: v.live.as_ref().map(|l| l.device_id),
+            sensors,
+        }
+    }
+}
+
+/// A job's totals for its report.
+pub struct Totals {
+    pub area: String,
+    pub amount: String,
+    pub stays: usize,
+    pub coefficients: String,
+    pub state: String,
+}
+
+impl Totals {
+    pub fn of(v: &JobView) -> Totals {
+        Totals {
+            area: format!("{:.3} ha", v.area_ha),
+            amount: format!("{:.1} kg", v.amount_kg),
+            stays: v.stays,
+            coefficients: v
+                .coefficients
+                .iter()
+                .map(|(s, u)| format!("{s} {:.4} %", u * 100.0))
+                .collect::<Vec<_>>()
+                .join(", "),
+            state: v.state.clone(),
+        }
+    }
+}
+
+#[derive(Template)]
+#[template(path = "error.html")]
+pub struct ErrorPage {
+    pub status: u16,
+    pub message: String,
+}
+
+#[derive(Template)]
+#[template(path = "login.html")]
+pub struct LoginPage {
+    pub next: String,
+    pub error: Option<String>,
+    pub csrf: String,
+}
+
+#[derive(Template)]
+#[template(path = "password.html")]
+pub struct PasswordPage {
+    pub chrome: Chrome,
+    pub must: bool,
+    pub done: bool,
+    pub error: Option<String>,
+}
+
+#[derive(Template)]
+#[template(path = "dashboard.html")]
+pub struct Dashboard {
+    pub chrome: Chrome,
+    pub fields: Vec<FieldRow>,
+    pub implements: Vec<ImplementRow>,
+    pub devices: Vec<DeviceRow>,
+    pub jobs: Vec<JobRow>,
+    pub calibrations: Vec<CalibrationRow>,
+}
+
+#[derive(Template)]
+#[template(path = "fields.html")]
+pub struct FieldsPage {
+    pub chrome: Chrome,
+    pub fields: Vec<FieldRow>,
+}
+
+#[derive(Template)]
+#[template(path = "field_new.html")]
+pub struct FieldNewPage {
+    pub chrome: Chrome,
+}
+
+#[derive(Template)]
+#[template(path = "field.html")]
+pub struct FieldPage {
+    pub chrome: Chrome,
+    pub field: FieldRow,
+    pub data: String,
+}
+
+#[derive(Template)]
+#[template(path = "implements.html")]
+pub struct ImplementsPage {
+    pub chrome: Chrome,
+    pub implements: Vec<ImplementRow>,
+}
+
+#[derive(Template)]
+#[template(path = "devices.html")]
+pub struct DevicesPage {
+    pub chrome: Chrome,
+    pub devices: Vec<DeviceRow>,
+}
+
+#[derive(Template)]
+#[template(path = "calibrations.html")]
+pub struct CalibrationsPage {
+    pub chrome: Chrome,
+    pub calibrations: Vec<CalibrationRow>,
+    pub implements: Vec<ImplementRow>,
+}
+
+#[derive(Template)]
+#[template(path = "calibration.html")]
+pub struct CalibrationPage {
+    pub chrome: Chrome,
+    pub cal: CalibrationDetail,
+    pub devices: Vec<DeviceRow>,
+    pub data: String,
+}
+
+#[derive(Template)]
+#[template(path = "jobs.html")]
+pub struct JobsPage {
+    pub chrome: Chrome,
+    pub jobs: Vec<JobRow>,
+    pub fields: Vec<FieldRow>,
+    pub implements: Vec<ImplementRow>,
+    pub devices: Vec<DeviceRow>,
+    pub calibrations: Vec<CalibrationRow>,
+}
+
+#[derive(Template)]
+#[template(path = "job.html")]
+pub struct JobPage {
+    pub chrome: Chrome,
+    pub job: JobRow,
+    pub data: String,
+}
+
+#[derive(Template)]
+#[template(path = "cab.html")]
+pub struct CabPage {
+    pub chrome: Chrome,
+    pub job: JobRow,
+}
+
+#[derive(Template)]
+#[template(path = "report.html")]
+pub struct ReportPage {
+    pub chrome: Chrome,
+    pub job: JobRow,
+    pub totals: Totals,
+    pub calibrations: Vec<CalibrationRow>,
+    pub data: String,
+}

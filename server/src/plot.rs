@@ -1,0 +1,245 @@
+//! Line plots as SVG, drawn by the server so no page does pixel arithmetic of its own.
+//!
+//! One function, [`line_plot`]: series of points, optional horizontal reference lines
+//! (a tolerance), axis labels, and "nice" ticks. The output is a self-contained SVG
+//! document with a `<title>` and `<desc>` for screen readers.
+
+use std::fmt::Write as _;
+
+/// One line of a plot.
+#[derive(Debug, Clone)]
+pub struct Series {
+    /// Its name in the legend.
+    pub name: String,
+    /// Its colour (CSS).
+    pub colour: &'static str,
+    /// Its points, in x order.
+    pub points: Vec<(f64, f64)>,
+}
+
+/// A horizontal reference line.
+#[derive(Debug, Clone)]
+pub struct Level {
+    /// Where.
+    pub y: f64,
+    /// Its label.
+    pub label: String,
+}
+
+/// The colours series take in order.
+pub const COLOURS: [&str; 4] = ["#1f6fb2", "#c4572a", "#2e8b57", "#7a4fa0"];
+
+const W: f64 = 640.0;
+const H: f64 = 320.0;
+const LEFT: f64 = 64.0;
+const RIGHT: f64 = 16.0;
+const TOP: f64 = 16.0;
+const BOTTOM: f64 = 48.0;
+
+/// Round tick spacing of about `span / 5`.
+fn tick_step(span: f64) -> f64 {
+    if !(span.is_finite() && span > 0.0) {
+        return 1.0;
+    }
+    let raw = span / 5.0;
+    let magnitude = 10f64.powf(raw.log10().floor());
+    let fraction = raw / magnitude;
+    let nice = if fraction <= 1.0 {
+        1.0
+    } else if fraction <= 2.0 {
+        2.0
+    } else if fraction <= 5.0 {
+        5.0
+    } else {
+        10.0
+    };
+    nice * magnitude
+}
+
+fn escape(text: &str) -> String {
+    text.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+fn label(v: f64, step: f64) -> String {
+    let decimals = if step >= 1.0 {
+        0
+    } else {
+        (-step.log10().floor()) as usize
+    };
+    format!("{v:.decimals$}")
+}
+
+/// An SVG line plot of `series` with reference `levels`.
+pub fn line_plot(
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[Series],
+    levels: &[Level],
+) -> String {
+    let xs = series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
+    let ys = series
+        .iter()
+        .flat_map(|s| s.points.iter().map(|p| p.1))
+        .chain(levels.iter().map(|l| l.y));
+    let (x_min, x_max) = xs.fold((0.0f64, f64::MIN), |(lo, hi), x| (lo.min(x), hi.max(x)));
+    let (y_min, y_max) = ys.fold((0.0f64, f64::MIN), |(lo, hi), y| (lo.min(y), hi.max(y)));
+    let x_max = if x_max > x_min { x_max } else { x_min + 1.0 };
+    let y_max = if y_max > y_min {
+        y_max * 1.1
+    } else {
+        y_min + 1.0
+    };
+    let x_step = tick_step(x_max - x_min);
+    let y_step = tick_step(y_max - y_min);
+    let x_hi = (x_max / x_step).ceil() * x_step;
+    let y_hi = (y_max / y_step).ceil() * y_step;
+    let y_lo = (y_min / y_step).floor() * y_step;
+    let px = |x: f64| LEFT + (x - x_min) / (x_hi - x_min) * (W - LEFT - RIGHT);
+    let py = |y: f64| H - BOTTOM - (y - y_lo) / (y_hi - y_lo) * (H - TOP - BOTTOM);
+    let mut svg = String::new();
+    let description: Vec<String> = series
+        .iter()
+        .map(|s| {
+            let pts: Vec<String> = s
+                .points
+                .iter()
+                .map(|(x, y)| format!("{x:.1}: {y:.4}"))
+                .collect();
+            format!("{}: {}", s.name, pts.join(", "))
+        })
+        .collect();
+    let _ = write!(
+        svg,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 {W} {H}" role="img" font-family="sans-serif" font-size="12"><title>{}</title><desc>{}</desc>"#,
+        escape(title),
+        escape(&description.join("; "))
+    );
+    let _ = write!(
+        svg,
+        r##"<rect x="{LEFT}" y="{TOP}" width="{}" height="{}" fill="#fff" stroke="#bbb"/>"##,
+        W - LEFT - RIGHT,
+        H - TOP - BOTTOM
+    );
+    let mut x = (x_min / x_step).ceil() * x_step;
+    while x <= x_hi + x_step * 1e-9 {
+        let _ = write!(
+            svg,
+            r##"<line x1="{0:.1}" y1="{TOP}" x2="{0:.1}" y2="{1:.1}" stroke="#eee"/><text x="{0:.1}" y="{2:.1}" text-anchor="middle">{3}</text>"##,
+            px(x),
+            H - BOTTOM,
+            H - BOTTOM + 16.0,
+            label(x, x_step)
+        );
+        x += x_step;
+    }
+    let mut y = y_lo;
+    while y <= y_hi + y_step * 1e-9 {
+        let _ = write!(
+            svg,
+            r##"<line x1="{LEFT}" y1="{0:.1}" x2="{1:.1}" y2="{0:.1}" stroke="#eee"/><text x="{2:.1}" y="{3:.1}" text-anchor="end">{4}</text>"##,
+            py(y),
+            W - RIGHT,
+            LEFT - 6.0,
+            py(y) + 4.0,
+            label(y, y_step)
+        );
+        y += y_step;
+    }
+    let _ = write!(
+        svg,
+        r#"<text x="{:.1}" y="{:.1}" text-anchor="middle">{}</text><text transform="translate(14 {:.1}) rotate(-90)" text-anchor="middle">{}</text>"#,
+        LEFT + (W - LEFT - RIGHT) / 2.0,
+        H - 8.0,
+        escape(x_label),
+        TOP + (H - TOP - BOTTOM) / 2.0,
+        escape(y_label)
+    );
+    for level in levels {
+        let _ = write!(
+            svg,
+            r##"<line x1="{LEFT}" y1="{0:.1}" x2="{1:.1}" y2="{0:.1}" stroke="#b00" stroke-dasharray="6 4"/><text x="{2:.1}" y="{3:.1}" text-anchor="end" fill="#b00">{4}</text>"##,
+            py(level.y),
+            W - RIGHT,
+            W - RIGHT - 4.0,
+            py(level.y) - 4.0,
+            escape(&level.label)
+        );
+    }
+    for (i, s) in series.iter().enumerate() {
+        let points: Vec<String> = s
+            .points
+            .iter()
+            .map(|&(x, y)| format!("{:.1},{:.1}", px(x), py(y)))
+            .collect();
+        let _ = write!(
+            svg,
+            r#"<polyline fill="none" stroke="{0}" stroke-width="2" points="{1}"/>"#,
+            s.colour,
+            points.join(" ")
+        );
+        for &(x, y) in &s.points {
+            let _ = write!(
+                svg,
+                r#"<circle cx="{:.1}" cy="{:.1}" r="3" fill="{}"/>"#,
+                px(x),
+                py(y),
+                s.colour
+            );
+        }
+        let _ = write!(
+            svg,
+            r#"<rect x="{0:.1}" y="{1:.1}" width="12" height="4" fill="{2}"/><text x="{3:.1}" y="{4:.1}">{5}</text>"#,
+            LEFT + 10.0,
+            TOP + 10.0 + 16.0 * i as f64,
+            s.colour,
+            LEFT + 28.0,
+            TOP + 15.0 + 16.0 * i as f64,
+            escape(&s.name)
+        );
+    }
+    svg.push_str("</svg>");
+    svg
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ticks_are_round_numbers() {
+        for (span, step) in [(150.0, 50.0), (0.05, 0.01), (7.0, 2.0), (1000.0, 200.0)] {
+            assert!(
+                (tick_step(span) - step).abs() < 1e-12,
+                "{span}: {}",
+                tick_step(span)
+            );
+        }
+    }
+
+    #[test]
+    fn a_plot_has_its_series_levels_and_a_text_alternative() {
+        let s = Series {
+            name: "encoder".into(),
+            colour: COLOURS[0],
+            points: vec![(25.0, 0.13), (50.0, 0.02), (75.0, 0.29)],
+        };
+        let svg = line_plot(
+            "Remaining error",
+            "distance (m)",
+            "error (m)",
+            &[s],
+            &[Level {
+                y: 2.4,
+                label: "6 % of 40 m".into(),
+            }],
+        );
+        assert!(svg.starts_with("<svg") && svg.ends_with("</svg>"));
+        assert_eq!(svg.matches("<circle").count(), 3);
+        assert!(svg.contains("stroke-dasharray") && svg.contains("6 % of 40 m"));
+        assert!(svg.contains("<desc>encoder: 25.0: 0.1300"));
+    }
+}

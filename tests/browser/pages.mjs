@@ -1,0 +1,207 @@
+// Browser tests of wheelgrid's pages in headless Chromium (Debian's), driven by
+// playwright-core. Started by tests/tests/browser.rs, which runs the server and seeds
+// what the pages need; see its environment variables below. Prints one line per step
+// and a closing "N passed, N failed" line; exits non-zero on any failure.
+import { chromium } from "playwright-core";
+import { spawn } from "node:child_process";
+import { mkdirSync } from "node:fs";
+import assert from "node:assert/strict";
+
+const env = (name) => {
+  const v = process.env[name];
+  if (!v) throw new Error(`${name} is not set`);
+  return v;
+};
+const BASE = env("WG_BASE");
+const USER = env("WG_USER");
+const PASS = env("WG_PASS");
+const NEW_PASS = "browser-test-password-1";
+const LIVE_JOB = env("WG_LIVE_JOB");
+const CAB_JOB = env("WG_CAB_JOB");
+const BRIDGE = env("WG_BRIDGE");
+const DEVICE_TOKEN = env("WG_DEVICE_TOKEN");
+const SHOTS = process.env.WG_SHOTS || "screenshots";
+mkdirSync(SHOTS, { recursive: true });
+
+const browser = await chromium.launch({
+  executablePath: process.env.WG_CHROMIUM || "/usr/bin/chromium",
+  args: ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
+    "--disable-component-update", "--disable-sync"],
+});
+const context = await browser.newContext({ viewport: { width: 1280, height: 800 } });
+const page = await context.newPage();
+const problems = [];
+page.on("pageerror", (e) => problems.push(`page error: ${e.message}`));
+// Failed requests (a 404 for a field with no prescription yet, the 422 of a bad upload)
+// are answers the pages handle; script errors are what must not happen.
+page.on("console", (m) => { if (m.type() === "error" && !m.text().startsWith("Failed to load resource")) problems.push(`console: ${m.text()}`); });
+
+let passed = 0, failed = 0;
+async function step(name, body) {
+  try {
+    await body();
+    passed++;
+    console.log(`ok - ${name}`);
+  } catch (e) {
+    failed++;
+    console.log(`FAILED - ${name}: ${e.stack || e}`);
+  } finally {
+    await page.screenshot({ path: `${SHOTS}/${String(passed + failed).padStart(2, "0")}-${name.replace(/\W+/g, "-")}.png`, fullPage: true }).catch(() => {});
+  }
+}
+
+await step("signing in, then changing the one-time password", async () => {
+  await page.goto(`${BASE}/`);
+  assert.match(page.url(), /\/login\?next=/);
+  await page.getByLabel("Username").fill(USER);
+  await page.getByLabel("Password").fill("not the password");
+  await page.getByRole("button", { name: "Sign in" }).click();
+  await page.getByText("Wrong username or password").waitFor();
+  await page.getByLabel("Username").fill(USER);
+  await page.getByLabel("Password").fill(PASS);
+  await page.getByRole("button", { name: "Sign in" }).click();
+  await page.waitForURL(/\/password$/);
+  await page.getByText("one-time password").first().waitFor();
+  await page.getByLabel("Current password").fill(PASS);
+  await page.getByLabel("New password").fill(NEW_PASS);
+  await page.getByRole("button", { name: "Change password" }).click();
+  await page.getByText("Your password is changed").waitFor();
+  await page.goto(`${BASE}/`);
+  await page.getByRole("heading", { name: "Dashboard" }).waitFor();
+  await page.getByText("Running jobs").waitFor();
+});
+
+let fieldUrl;
+await step("setting up a field and seeing its drawing as one types", async () => {
+  await page.goto(`${BASE}/fields/new`);
+  const canvas = page.locator("#grid-drawing");
+  await page.getByLabel("Name").fill("Browser field");
+  await page.getByLabel(/Cells along the rows/).fill("7");
+  await page.getByLabel(/Cells across/).fill("4");
+  await page.getByLabel(/Cell width along the start edge/).fill("18");
+  await page.getByLabel(/Lean of the start edge/).fill("10");
+  assert.equal(await canvas.getAttribute("data-cells"), "28");
+  await page.getByText("7 × 4 cells").waitFor();
+  await page.getByLabel(/Cells across/).fill("5");
+  assert.equal(await canvas.getAttribute("data-cells"), "35", "the drawing follows the typing");
+  await page.getByLabel(/Cells across/).fill("4");
+  await page.getByRole("button", { name: "Create field" }).click();
+  await page.waitForURL(/\/fields\/\d+$/);
+  fieldUrl = page.url();
+  await page.getByRole("heading", { name: "Browser field" }).waitFor();
+});
+
+await step("uploading a bad prescription shows every bad line, then a good one a rate map", async () => {
+  await page.goto(fieldUrl);
+  await page.locator('input[type=file]').setInputFiles({ name: "bad.csv", mimeType: "text/csv",
+    buffer: Buffer.from("m,n,rate\n1,1,180\n9,1,100\n1,1,120\n2,2,-5\n") });
+  await page.getByRole("button", { name: "Upload" }).click();
+  const report = page.locator("#report");
+  await report.getByText("nothing was stored").waitFor();
+  const rows = await report.locator("tbody tr").allTextContents();
+  assert.equal(rows.length, 3, rows.join(" | "));
+  assert.match(rows[0], /^3/);
+  assert.match(rows[1], /^4.*line 2/);
+  assert.match(rows[2], /^5.*negative/);
+  await page.locator('input[type=file]').setInputFiles({ name: "good.csv", mimeType: "text/csv",
+    buffer: Buffer.from("m,n,rate\n1,1,180\n2,1,200\n7,4,120\n") });
+  await page.getByLabel(/Rate of cells the file leaves out/).fill("150");
+  await page.getByRole("button", { name: "Upload" }).click();
+  await report.getByText("is stored").waitFor();
+  await page.locator("#legend").getByText("kg/ha").first().waitFor();
+  await page.locator("#summary").getByText("28 cells (3 given)").waitFor();
+});
+
+await step("typing the paper's run into a calibration gives its u", async () => {
+  await page.goto(`${BASE}/calibrations`);
+  await page.getByLabel("Name").fill("The paper's run");
+  await page.getByRole("button", { name: "Create" }).click();
+  await page.waitForURL(/\/calibrations\/\d+$/);
+  const run = [[26.12, 26.14], [51.96, 52.02], [77.66, 77.65], [103.80, 103.81], [129.26, 129.24], [155.50, 155.50]];
+  for (let i = 0; i < run.length; i++) {
+    await page.getByLabel(`encoder raw distance at pole ${i + 1} (m)`).fill(String(run[i][0]));
+    await page.getByLabel(`proximity raw distance at pole ${i + 1} (m)`).fill(String(run[i][1]));
+  }
+  await page.getByRole("button", { name: "Save the run" }).click();
+  await page.locator('output[data-sensor="encoder"]', { hasText: "3.8036 %" }).waitFor();
+  await page.locator('output[data-sensor="proximity"]', { hasText: "3.8337 %" }).waitFor();
+  await page.locator("#capacity-result", { hasText: "encoder: 150 m" }).waitFor();
+  await page.getByLabel("Tolerance (%)").fill("1");
+  await page.locator("#capacity-result", { hasText: "encoder: 100 m" }).waitFor();
+  const plot = await page.locator("#errors-plot").evaluate((img) => img.naturalWidth);
+  assert.ok(plot > 0, "the error plot renders");
+});
+
+await step("the live map follows a simulated job's current cell", async () => {
+  await page.goto(`${BASE}/jobs/${LIVE_JOB}`);
+  await page.locator("#bridge").waitFor();
+  const bridge = spawn(BRIDGE, ["--server", BASE, "simulate", "--passes", "2", "--pass-length", "279", "--speedup", "15"],
+    { env: { ...process.env, WHEELGRID_DEVICE_TOKEN: DEVICE_TOKEN, WHEELGRID_LOG: "warn" }, stdio: ["ignore", "ignore", "inherit"] });
+  try {
+    const seen = new Set();
+    const start = Date.now();
+    while (seen.size < 4 && Date.now() - start < 40000) {
+      const cell = await page.locator("#cell").textContent();
+      if (/^\(\d+, \d+\)$/.test(cell)) seen.add(cell);
+      await page.waitForTimeout(100);
+    }
+    assert.ok(seen.size >= 4, `the cell changed on the map: ${[...seen].join(" ")}`);
+    assert.equal(await page.locator("#bridge").textContent(), "bridge online");
+    const mapped = await page.locator("#live-map").getAttribute("data-cell");
+    assert.match(mapped, /^\d+,\d+$/);
+  } finally {
+    bridge.kill();
+  }
+});
+
+await step("pressing pass end on the cab page changes the pass", async () => {
+  const phone = await browser.newContext({ viewport: { width: 390, height: 844 }, isMobile: true, hasTouch: true });
+  const cab = await phone.newPage();
+  cab.on("pageerror", (e) => problems.push(`cab page error: ${e.message}`));
+  await cab.goto(`${BASE}/login`);
+  await cab.getByLabel("Username").fill(USER);
+  await cab.getByLabel("Password").fill(NEW_PASS);
+  await cab.getByRole("button", { name: "Sign in" }).click();
+  await cab.waitForURL(`${BASE}/`);
+  await cab.goto(`${BASE}/jobs/${CAB_JOB}/cab`);
+  await cab.getByRole("button", { name: "Pass start" }).click();
+  await cab.locator("#pass", { hasText: "0 (forward)" }).waitFor();
+  await cab.locator("#cell", { hasText: "(1, 1)" }).waitFor();
+  await cab.getByRole("button", { name: "Pass end" }).click();
+  await cab.locator("#pass", { hasText: "1 (reverse)" }).waitFor();
+  await cab.screenshot({ path: `${SHOTS}/cab.png`, fullPage: true });
+  await phone.close();
+});
+
+await step("the as-applied report shows totals and downloads", async () => {
+  await page.goto(`${BASE}/jobs/${LIVE_JOB}/report`);
+  await page.getByRole("link", { name: "CSV" }).waitFor();
+  await page.locator("#stays tbody tr").first().waitFor();
+  const area = await page.locator("#total-area").textContent();
+  assert.match(area, /^\d+\.\d{3} ha$/);
+});
+
+await step("a 200 x 200-cell field draws smoothly", async () => {
+  await page.goto(`${BASE}/fields/new`);
+  await page.getByLabel(/Cells along the rows/).fill("200");
+  await page.getByLabel(/Cells across/).fill("200");
+  // Draw it twenty times over, as the live map redraws its base layer at most once.
+  const ms = await page.evaluate(() => {
+    const canvas = document.getElementById("grid-drawing");
+    const grid = { cell_length_m: 10, cell_width_m: 10, lean_deg: 5, cells_along: 200, cells_across: 200 };
+    const rates = Array.from({ length: 40000 }, (_, i) => 100 + (i % 97));
+    const start = performance.now();
+    for (let i = 0; i < 20; i++) wgMap.drawGrid(canvas, grid, rates);
+    return (performance.now() - start) / 20;
+  });
+  assert.equal(await page.locator("#grid-drawing").getAttribute("data-cells"), "40000");
+  console.log(`# drawing a 200 x 200 grid with rates: ${ms.toFixed(1)} ms`);
+});
+
+await step("no page had a script error", async () => {
+  assert.deepEqual(problems, []);
+});
+
+await browser.close();
+console.log(`${passed} passed, ${failed} failed`);
+process.exit(failed ? 1 : 0);

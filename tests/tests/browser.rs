@@ -1,0 +1,83 @@
+//! The pages in a real headless browser: Debian's Chromium driven by Playwright
+//! (`tests/browser/pages.mjs`). `.ci/test` installs both on a fresh machine.
+
+use reqwest::{Method, StatusCode};
+use serde_json::json;
+use std::process::Command;
+use wheelgrid_tests::{Server, binary, north_12, paper_implement, send, workspace_root};
+
+#[tokio::test]
+async fn the_pages_work_in_a_browser() {
+    let browser_dir = workspace_root().join("tests/browser");
+    assert!(
+        browser_dir.join("node_modules/playwright-core").exists()
+            && std::path::Path::new("/usr/bin/chromium").exists(),
+        "the browser tests need Chromium and playwright-core: run `bash .ci/test` (it installs them), \
+         or `apt-get install chromium` and `npm ci --prefix tests/browser`"
+    );
+    let server = Server::start().await;
+    let (status, _) = send(server.admin(Method::POST, "/api/v1/users").json(&json!({
+        "username": "office", "password": "one-time-password-1", "role": "operator"})))
+    .await;
+    assert_eq!(status, StatusCode::CREATED);
+    send(
+        server
+            .admin(Method::POST, "/api/v1/implements")
+            .json(&paper_implement()),
+    )
+    .await;
+    // The live job, streamed by the bridge the browser test starts.
+    let live = server.seed_job(0.038).await;
+    // A second job, driven only from the cab page.
+    let (cab_device, _) = server.device("cab-phone").await;
+    let mut field = north_12();
+    field["name"] = json!("Cab field");
+    let (_, field) = send(server.admin(Method::POST, "/api/v1/fields").json(&field)).await;
+    let field_id = field["id"].as_i64().expect("field");
+    send(
+        server
+            .admin(
+                Method::PUT,
+                &format!("/api/v1/fields/{field_id}/prescription"),
+            )
+            .json(&json!({"default_rate": 150, "cells": []})),
+    )
+    .await;
+    let (status, cab_job) = send(server.admin(Method::POST, "/api/v1/jobs").json(&json!({
+        "name": "Cab job", "field_id": field_id, "implement_id": live.implement_id, "device_id": cab_device}))).await;
+    assert_eq!(status, StatusCode::CREATED, "{cab_job}");
+    let shots = std::env::var("WG_SHOTS")
+        .unwrap_or_else(|_| server.dir.path().join("shots").display().to_string());
+    let output = tokio::task::spawn_blocking({
+        let base = server.base.clone();
+        let bridge = binary("wheelgrid-bridge");
+        let live_job = live.job_id.to_string();
+        let cab_job = cab_job["id"].to_string();
+        move || {
+            Command::new("node")
+                .arg("pages.mjs")
+                .current_dir(browser_dir)
+                .env("WG_BASE", base)
+                .env("WG_USER", "office")
+                .env("WG_PASS", "one-time-password-1")
+                .env("WG_LIVE_JOB", live_job)
+                .env("WG_CAB_JOB", cab_job)
+                .env("WG_BRIDGE", bridge)
+                .env("WG_DEVICE_TOKEN", live.device_token)
+                .env("WG_SHOTS", shots)
+                .output()
+                .expect("node runs")
+        }
+    })
+    .await
+    .expect("joined");
+    let out = String::from_utf8_lossy(&output.stdout);
+    let err = String::from_utf8_lossy(&output.stderr);
+    // The steps' lines and the measured figures, shown with --nocapture.
+    println!("{out}");
+    assert!(
+        output.status.success(),
+        "browser tests failed:\n{out}\n{err}"
+    );
+    assert!(out.contains(" passed, 0 failed"), "{out}");
+}

@@ -1,0 +1,154 @@
+// The pages' shared helpers: API calls with the session's CSRF token, messages, and
+// forms that submit to the REST API (data-api="METHOD /path").
+"use strict";
+
+const wg = (() => {
+  const csrf = () => document.querySelector('meta[name="csrf"]')?.content || "";
+
+  async function api(method, path, body, contentType) {
+    const headers = { "X-CSRF-Token": csrf() };
+    let payload = undefined;
+    if (body !== undefined) {
+      headers["Content-Type"] = contentType || "application/json";
+      payload = contentType ? body : JSON.stringify(body);
+    }
+    const response = await fetch(path, { method, headers, body: payload, credentials: "same-origin" });
+    const text = await response.text();
+    let data = null;
+    try { data = text ? JSON.parse(text) : null; } catch { data = text; }
+    return { ok: response.ok, status: response.status, data };
+  }
+
+  function element(tag, attrs = {}, ...children) {
+    const e = document.createElement(tag);
+    for (const [k, v] of Object.entries(attrs)) {
+      if (k === "class") e.className = v; else if (k === "text") e.textContent = v; else e.setAttribute(k, v);
+    }
+    for (const c of children) e.append(c);
+    return e;
+  }
+
+  function flash(kind, message, details) {
+    const box = document.getElementById("flash");
+    if (!box) return;
+    box.replaceChildren();
+    const p = element("div", { class: kind, role: kind === "error" ? "alert" : "status" }, element("p", { text: message }));
+    if (details && details.length) {
+      const list = element("ul");
+      for (const d of details) {
+        const where = [d.line ? `line ${d.line}` : null, d.field].filter(Boolean).join(", ");
+        list.append(element("li", { text: where ? `${where}: ${d.message}` : d.message }));
+      }
+      p.append(list);
+    }
+    box.append(p);
+  }
+
+  function errorOf(result) {
+    const e = result.data && result.data.error;
+    return e ? { message: e.message, details: e.details || [] } : { message: `The server answered ${result.status}.`, details: [] };
+  }
+
+  // Builds the JSON body of a form: dotted names nest (origin.lat, sensors.0.name),
+  // data-type numbers parse, empty optional fields are left out.
+  function formBody(form) {
+    const body = {};
+    for (const input of form.querySelectorAll("input[name], select[name]")) {
+      if (input.type === "file") continue;
+      let value = input.value.trim();
+      if (value === "") continue;
+      const type = input.dataset.type;
+      if (type === "number") value = Number(value);
+      if (type === "integer") value = parseInt(value, 10);
+      const path = input.name.split(".");
+      let at = body;
+      path.forEach((key, i) => {
+        const last = i === path.length - 1;
+        const nextIsIndex = !last && /^\d+$/.test(path[i + 1]);
+        if (last) at[key] = value;
+        else at = at[key] ??= nextIsIndex ? [] : {};
+      });
+    }
+    if (Array.isArray(body.sensors)) body.sensors = body.sensors.filter((s) => s && s.name);
+    return body;
+  }
+
+  const transforms = {
+    calibration(body) {
+      if (body.coefficients_text) {
+        body.coefficients = {};
+        for (const part of body.coefficients_text.split(",")) {
+          const [name, value] = part.split("=").map((s) => s.trim());
+          if (name) body.coefficients[name] = Number(value) / 100;
+        }
+      }
+      delete body.coefficients_text;
+      return body;
+    },
+    job(body) {
+      if (body.calibration_id === undefined) body.coefficient = Number(body.coefficient_percent || 0) / 100;
+      delete body.coefficient_percent;
+      return body;
+    },
+  };
+
+  function markInvalid(form, details) {
+    for (const i of form.querySelectorAll("[aria-invalid]")) i.removeAttribute("aria-invalid");
+    for (const d of details) {
+      if (!d.field) continue;
+      const name = d.field.replace(/\[(\d+)\]/g, ".$1");
+      const input = form.querySelector(`[name="${CSS.escape(name)}"]`);
+      if (input) input.setAttribute("aria-invalid", "true");
+    }
+  }
+
+  function wireForms() {
+    for (const form of document.querySelectorAll("form[data-api]")) {
+      form.addEventListener("submit", async (event) => {
+        event.preventDefault();
+        const [method, path] = form.dataset.api.split(" ");
+        let body = formBody(form);
+        if (form.dataset.transform) body = transforms[form.dataset.transform](body);
+        const button = form.querySelector("button[type=submit]");
+        if (button) button.disabled = true;
+        const result = await api(method, path, body);
+        if (button) button.disabled = false;
+        if (!result.ok) {
+          const e = errorOf(result);
+          markInvalid(form, e.details);
+          flash("error", e.message, e.details);
+          return;
+        }
+        if (form.hasAttribute("data-show-token")) {
+          document.getElementById("token-value").textContent = result.data.token;
+          document.getElementById("token").hidden = false;
+          form.hidden = true;
+          flash("ok", `Registered ${result.data.name}.`);
+          return;
+        }
+        const then = form.dataset.then;
+        if (then) location.href = then.replace("{id}", result.data && result.data.id);
+        else flash("ok", "Saved.");
+      });
+    }
+    for (const button of document.querySelectorAll("[data-api-click]")) {
+      button.addEventListener("click", async () => {
+        if (button.dataset.confirm && !confirm(button.dataset.confirm)) return;
+        const [method, path] = button.dataset.apiClick.split(" ");
+        const result = await api(method, path);
+        if (!result.ok) { const e = errorOf(result); flash("error", e.message, e.details); return; }
+        if (button.dataset.then) location.href = button.dataset.then;
+      });
+    }
+  }
+
+  function pageData() {
+    const node = document.getElementById("page-data");
+    return node ? JSON.parse(node.textContent) : {};
+  }
+
+  const number = (v, digits = 1) => (v === null || v === undefined || Number.isNaN(v) ? "–" : Number(v).toFixed(digits));
+
+  document.addEventListener("DOMContentLoaded", wireForms);
+  return { api, flash, errorOf, element, pageData, number };
+})();

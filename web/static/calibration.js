@@ -1,0 +1,91 @@
+// The calibration page: typing a run in, recording one live, and the capacity tool.
+"use strict";
+
+document.addEventListener("DOMContentLoaded", () => {
+  const data = wg.pageData();
+  const base = `/api/v1/calibrations/${data.id}`;
+
+  const table = document.querySelector("#run-table tbody");
+  if (table) {
+    const addRow = () => {
+      const pole = table.rows.length + 1;
+      const cells = [wg.element("td", {}, wg.element("input", { type: "number", min: "1", step: "1", value: String(pole), name: "pole", "aria-label": `pole of row ${pole}` }))];
+      for (const s of data.sensors) {
+        cells.push(wg.element("td", {}, wg.element("input", { type: "number", step: "any", min: "0", name: s, "aria-label": `${s} raw distance at pole ${pole} (m)` })));
+      }
+      table.append(wg.element("tr", {}, ...cells));
+    };
+    for (let i = 0; i < 6; i++) addRow();
+    document.getElementById("add-row").addEventListener("click", addRow);
+    document.getElementById("typed-run").addEventListener("submit", async (event) => {
+      event.preventDefault();
+      const readings = [];
+      for (const row of table.rows) {
+        const inputs = [...row.querySelectorAll("input")];
+        const raw_m = {};
+        let filled = false;
+        for (const input of inputs.slice(1)) {
+          if (input.value.trim() !== "") { raw_m[input.name] = Number(input.value); filled = true; }
+        }
+        if (filled) readings.push({ pole: parseInt(inputs[0].value, 10), raw_m });
+      }
+      const result = await wg.api("POST", `${base}/runs`, { readings });
+      if (!result.ok) { const e = wg.errorOf(result); wg.flash("error", e.message, e.details); return; }
+      location.reload();
+    });
+  }
+
+  const capacity = document.getElementById("capacity");
+  const refresh = async () => {
+    const l1 = Number(capacity.elements.cell_length_m.value);
+    const tau = Number(capacity.elements.tolerance_percent.value) / 100;
+    const statistic = capacity.elements.statistic.value;
+    if (!(l1 > 0 && tau > 0 && tau < 1)) return;
+    const q = new URLSearchParams({ cell_length_m: l1, tolerance: tau, statistic });
+    document.getElementById("capacity-plot").src = `/calibrations/${data.id}/capacity.svg?${q}`;
+    const result = await wg.api("GET", `${base}/capacity?${q}`);
+    const out = document.getElementById("capacity-result");
+    if (!result.ok) { out.textContent = wg.errorOf(result).message; return; }
+    const parts = Object.entries(result.data.sensors).map(([s, c]) => `${s}: ${c.max_row_length_m} m`);
+    const allowed = Object.values(result.data.sensors)[0]?.allowed_error_m ?? tau * l1;
+    out.textContent = parts.length ? `Supported row length — ${parts.join(", ")} (allowed error ${allowed.toFixed(2)} m)` : "No readings yet.";
+  };
+  capacity.addEventListener("input", refresh);
+  refresh();
+
+  const attach = document.getElementById("attach");
+  if (attach) {
+    attach.addEventListener("submit", async (event) => {
+      event.preventDefault();
+      const result = await wg.api("POST", `${base}/attach`, { device_id: parseInt(attach.elements.device_id.value, 10) });
+      if (!result.ok) { const e = wg.errorOf(result); wg.flash("error", e.message, e.details); return; }
+      location.reload();
+    });
+  }
+  const detach = document.getElementById("detach");
+  if (detach) {
+    detach.addEventListener("click", async () => {
+      const result = await wg.api("POST", `${base}/detach`);
+      if (!result.ok) { const e = wg.errorOf(result); wg.flash("error", e.message, e.details); return; }
+      location.reload();
+    });
+    const list = document.getElementById("live-poles");
+    let shown = -1;
+    const poll = async () => {
+      const result = await wg.api("GET", base);
+      if (result.ok && result.data.live) {
+        const readings = result.data.live.readings;
+        if (readings.length !== shown) {
+          shown = readings.length;
+          list.replaceChildren(...readings.map((r) => wg.element("li", {
+            text: `pole ${r.pole} at ${r.pole * data.pole_spacing_m} m: ` +
+              Object.entries(r.raw_m).map(([s, v]) => `${s} ${v.toFixed(2)} m`).join(", "),
+          })));
+          document.getElementById("errors-plot").src = `/calibrations/${data.id}/errors.svg?${shown}`;
+        }
+      }
+      setTimeout(poll, 1000);
+    };
+    poll();
+  }
+});

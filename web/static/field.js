@@ -1,0 +1,90 @@
+// The field pages: the grid drawn as one types it, the rate map, prescription uploads.
+"use strict";
+
+document.addEventListener("DOMContentLoaded", () => {
+  const form = document.getElementById("field-form");
+  if (form) {
+    const canvas = document.getElementById("grid-drawing");
+    const caption = document.getElementById("grid-caption");
+    const redraw = () => {
+      const get = (n) => Number(form.elements[n].value);
+      const grid = { cell_length_m: get("cell_length_m"), cell_width_m: get("cell_width_m"), lean_deg: get("lean_deg"),
+        cells_along: Math.floor(get("cells_along")), cells_across: Math.floor(get("cells_across")) };
+      const ok = grid.cell_length_m > 0 && grid.cell_width_m > 0 && Math.abs(grid.lean_deg) <= 80 &&
+        grid.cells_along >= 1 && grid.cells_across >= 1 && grid.cells_along * grid.cells_across <= 1e6;
+      if (!ok) { caption.textContent = "Fill in a valid grid to see it drawn."; return; }
+      wgMap.drawGrid(canvas, grid);
+      const w = grid.cell_width_m * Math.cos(grid.lean_deg * Math.PI / 180);
+      const ha = grid.cell_length_m * w * grid.cells_along * grid.cells_across / 10000;
+      caption.textContent = `${grid.cells_along} × ${grid.cells_across} cells, rows ${grid.cell_length_m * grid.cells_along} m, ` +
+        `columns ${w.toFixed(2)} m wide, ${ha.toFixed(2)} ha. The red line is the start edge from corner O.`;
+    };
+    form.addEventListener("input", redraw);
+    redraw();
+    return;
+  }
+
+  const data = wg.pageData();
+  const canvas = document.getElementById("rate-map");
+  if (!canvas) return;
+  const grid = data;
+
+  async function showPrescription() {
+    const result = await wg.api("GET", `/api/v1/fields/${data.id}/prescription`);
+    if (!result.ok) {
+      wgMap.drawGrid(canvas, grid);
+      document.getElementById("legend").textContent = "No prescription yet: upload one to colour the cells by rate.";
+      return;
+    }
+    const p = result.data;
+    const explicit = new Map(p.cells.map((c) => [`${c.m},${c.n}`, c.rate]));
+    const rates = [];
+    for (let m = 1; m <= grid.cells_along; m++)
+      for (let n = 1; n <= grid.cells_across; n++) rates.push(explicit.get(`${m},${n}`) ?? p.default_rate);
+    wgMap.drawGrid(canvas, grid, rates);
+    wgMap.legend(document.getElementById("legend"), rates, p.unit);
+    const summary = await wg.api("GET", `/api/v1/fields/${data.id}/prescription/summary`);
+    if (summary.ok) {
+      const s = summary.data;
+      document.getElementById("summary").textContent =
+        `${s.cells} cells (${s.explicit_cells} given), ${s.min_rate}–${s.max_rate} ${s.unit}, mean ${s.mean_rate.toFixed(1)}, ` +
+        `${s.total_product.toFixed(1)} ${s.product_unit} for the field`;
+    }
+  }
+
+  const upload = document.getElementById("upload");
+  if (upload) {
+    upload.addEventListener("submit", async (event) => {
+      event.preventDefault();
+      const file = upload.elements.file.files[0];
+      if (!file) return;
+      const text = await file.text();
+      const name = file.name.toLowerCase();
+      const kind = name.endsWith(".geojson") || /"FeatureCollection"|"Feature"/.test(text.slice(0, 2000))
+        ? "application/geo+json" : name.endsWith(".json") ? "application/json" : "text/csv";
+      const q = new URLSearchParams({ unit: upload.elements.unit.value || "kg/ha", default_rate: upload.elements.default_rate.value || "0" });
+      const path = `/api/v1/fields/${data.id}/prescription` + (kind === "application/json" ? "" : `?${q}`);
+      const result = await wg.api("PUT", path, text, kind);
+      const report = document.getElementById("report");
+      report.replaceChildren();
+      if (!result.ok) {
+        const e = wg.errorOf(result);
+        report.append(wg.element("p", { class: "error", role: "alert", text: `${file.name}: ${e.message}` }));
+        const table = wg.element("table", { class: "report-table" });
+        table.append(wg.element("thead", {}, wg.element("tr", {}, wg.element("th", { scope: "col", text: "line" }),
+          wg.element("th", { scope: "col", text: "column" }), wg.element("th", { scope: "col", text: "problem" }))));
+        const body = wg.element("tbody");
+        for (const d of e.details) {
+          body.append(wg.element("tr", {}, wg.element("td", { text: d.line ?? "–" }), wg.element("td", { text: d.field ?? "" }),
+            wg.element("td", { text: d.message })));
+        }
+        table.append(body);
+        report.append(table);
+        return;
+      }
+      report.append(wg.element("p", { class: "ok", role: "status", text: `${file.name} is stored: ${result.data.summary.cells} cells.` }));
+      await showPrescription();
+    });
+  }
+  showPrescription();
+});

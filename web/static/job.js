@@ -1,0 +1,126 @@
+// The job pages: the live map, the cab page, and the as-applied report. All three follow
+// the job through its server-sent event stream.
+"use strict";
+
+document.addEventListener("DOMContentLoaded", () => {
+  const cab = document.querySelector(".cab");
+  const data = cab ? { id: Number(cab.dataset.job) } : wg.pageData();
+  const text = (id, value) => { const e = document.getElementById(id); if (e) e.textContent = value; };
+
+  function interpolate(points, s) {
+    if (!points || !points.length) return null;
+    let prev = [0, 0];
+    for (const p of points) {
+      if (s <= p[0]) return prev[1] + (p[1] - prev[1]) * (s - prev[0]) / (p[0] - prev[0] || 1);
+      prev = p;
+    }
+    // Past the last pole the error grows in proportion to distance.
+    return prev[1] * s / (prev[0] || 1);
+  }
+
+  function showState(state) {
+    const cell = state.m ? `(${state.m}, ${state.n})` : state.phase === "applying" ? "outside the field" : "–";
+    text("cell", cell);
+    text("rate", state.applying ? `${state.rate} ${state.unit}` : "not applying");
+    text("phase", { waiting: "at the headland, waiting", applying: "applying", paused: "paused", turning: "turning", finished: "finished" }[state.phase] || state.phase);
+    text("pass", `${state.pass} (${state.direction})`);
+    text("distance", `${wg.number(state.distance_m)} m`);
+    text("raw", `${wg.number(state.raw_distance_m)} m`);
+    text("speed", `${wg.number(state.speed_m_s, 2)} m/s`);
+    text("flow", `${wg.number(state.flow_kg_min, 2)} kg/min`);
+    text("worked", `${wg.number(state.area_ha, 3)} ha, ${wg.number(state.amount_kg)} kg`);
+    text("bridge", state.bridge.online ? "bridge online" : state.bridge.connected ? "bridge connected, silent" : "bridge offline");
+    const band = interpolate(data.band, state.distance_m);
+    text("band", band === null ? "no calibration" : `± ${band.toFixed(2)} m`);
+    const list = document.getElementById("warnings");
+    if (list) {
+      list.replaceChildren(...state.warnings.map((w) => wg.element("li", {
+        class: w.active ? "active" : "", text: `${w.code.replaceAll("_", " ")}${w.count > 1 ? ` (${w.count}×)` : ""}${w.active ? " — now" : ""}`,
+      })));
+    }
+    document.body.dataset.pass = String(state.pass);
+    document.body.dataset.cell = cell;
+  }
+
+  // The live map: the grid by rate drawn once, the cells worked drawn as they close, and
+  // the implement with its swath and uncertainty band over them.
+  const mapCanvas = document.getElementById("live-map");
+  let drawLive = () => {};
+  if (mapCanvas) {
+    const base = document.createElement("canvas");
+    base.width = mapCanvas.width; base.height = mapCanvas.height;
+    const v = wgMap.drawGrid(base, data.grid, data.rates);
+    wgMap.legend(document.getElementById("legend"), data.rates, data.unit);
+    const worked = document.createElement("canvas");
+    worked.width = mapCanvas.width; worked.height = mapCanvas.height;
+    let stays = 0;
+    let fetching = false;
+    const direction = (pass) => (pass % 2 === 0) === (data.start_direction === "forward") ? "forward" : "reverse";
+    const fetchStays = async () => {
+      fetching = true;
+      const result = await wg.api("GET", `/api/v1/jobs/${data.id}/as-applied`);
+      fetching = false;
+      if (!result.ok) return;
+      const ctx = worked.getContext("2d");
+      ctx.clearRect(0, 0, worked.width, worked.height);
+      for (const s of result.data) {
+        wgMap.fillShape(worked, v, wgMap.swath(v, s.pass, direction(s.pass), s.from_m, s.to_m, data.working_width_m), "rgba(20,30,90,.35)");
+      }
+    };
+    drawLive = (state) => {
+      if (state.stays !== stays && !fetching) { stays = state.stays; fetchStays(); }
+      const ctx = mapCanvas.getContext("2d");
+      ctx.clearRect(0, 0, mapCanvas.width, mapCanvas.height);
+      ctx.drawImage(base, 0, 0);
+      ctx.drawImage(worked, 0, 0);
+      if (state.m) wgMap.fillShape(mapCanvas, v, wgMap.cellCorners(v, state.m, state.n), null, "#e8590c");
+      if (state.phase === "applying" || state.phase === "paused") {
+        const s = state.distance_m;
+        const band = interpolate(data.band, s) || 0;
+        const d = data.working_width_m;
+        wgMap.fillShape(mapCanvas, v, wgMap.swath(v, state.pass, state.direction, Math.max(0, s - band), s + band, d), "rgba(232,89,12,.25)");
+        wgMap.fillShape(mapCanvas, v, wgMap.swath(v, state.pass, state.direction, Math.max(0, s - 0.5), s + 0.5, d), "#e8590c");
+      }
+      mapCanvas.dataset.cell = state.m ? `${state.m},${state.n}` : "";
+    };
+    mapCanvas.getContext("2d").drawImage(base, 0, 0);
+  }
+
+  const reportCanvas = document.getElementById("report-map");
+  if (reportCanvas) {
+    (async () => {
+      const v = wgMap.drawGrid(reportCanvas, data.grid, data.rates);
+      wgMap.legend(document.getElementById("legend"), data.rates, data.unit);
+      const result = await wg.api("GET", `/api/v1/jobs/${data.id}/as-applied`);
+      if (!result.ok) return;
+      const { min, max } = wgMap.rateRange(data.rates);
+      const direction = (pass) => (pass % 2 === 0) === (data.start_direction === "forward") ? "forward" : "reverse";
+      const body = document.querySelector("#stays tbody");
+      for (const s of result.data) {
+        const shape = wgMap.swath(v, s.pass, direction(s.pass), s.from_m, s.to_m, data.working_width_m);
+        wgMap.fillShape(reportCanvas, v, shape, wgMap.colour((s.rate - min) / (max - min || 1)), "rgba(0,0,0,.5)");
+        body.append(wg.element("tr", {}, ...[s.pass, s.m, s.n, s.from_m.toFixed(1), s.to_m.toFixed(1), s.area_ha.toFixed(4), s.rate, s.amount_kg.toFixed(2)]
+          .map((x) => wg.element("td", { text: String(x) }))));
+      }
+    })();
+    return;
+  }
+
+  for (const button of document.querySelectorAll("[data-key]")) {
+    button.addEventListener("click", async () => {
+      const result = await wg.api("POST", `/api/v1/jobs/${data.id}/keys`, { key: button.dataset.key });
+      if (!result.ok) { const e = wg.errorOf(result); wg.flash("error", e.message, e.details); return; }
+      showState(result.data);
+      drawLive(result.data);
+    });
+  }
+
+  const source = new EventSource(`/api/v1/jobs/${data.id}/live`);
+  source.addEventListener("state", (event) => {
+    const state = JSON.parse(event.data);
+    showState(state);
+    drawLive(state);
+    // A finished job changes no more; the stream has ended and must not be reopened.
+    if (state.state === "finished") source.close();
+  });
+});
