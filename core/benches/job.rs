@@ -9,10 +9,10 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
 use wheelgrid_core::correction::Correction;
 use wheelgrid_core::grid::{FieldGrid, GridSpec};
-use wheelgrid_core::job::{Input, Job, JobConfig, KeyPress, Sample};
-use wheelgrid_core::odometry::{Implement, ImplementSpec, SensorSpec};
+use wheelgrid_core::job::{Input, Job, JobConfig};
+use wheelgrid_core::odometry::{Implement, ImplementSpec};
 use wheelgrid_core::prescription::Prescription;
-use wheelgrid_core::simulate::{Drive, Emitted, Simulator};
+use wheelgrid_core::simulate::{Drive, Simulator};
 use wheelgrid_core::units::Direction;
 
 const TEN_HOURS_AT_10_HZ: usize = 360_000;
@@ -26,22 +26,7 @@ fn ten_hour_job() -> (JobConfig, Vec<Input>) {
         cells_across: 200,
     })
     .expect("valid grid");
-    let implement = Implement::new(&ImplementSpec {
-        working_width_m: 3.6,
-        wheel_diameter_m: 0.62,
-        sensors: vec![
-            SensorSpec {
-                name: "encoder".into(),
-                pulses_per_rev: 360,
-            },
-            SensorSpec {
-                name: "proximity".into(),
-                pulses_per_rev: 30,
-            },
-        ],
-        primary_sensor: "proximity".into(),
-    })
-    .expect("valid implement");
+    let implement = Implement::new(&ImplementSpec::study()).expect("valid implement");
     let cells: Vec<_> = grid
         .cells()
         .map(|c| (c, 100.0 + f64::from((c.m * 7 + c.n * 13) % 90)))
@@ -55,18 +40,7 @@ fn ten_hour_job() -> (JobConfig, Vec<Input>) {
     };
     let mut samples = 0;
     let inputs: Vec<Input> = Simulator::new(&implement, drive)
-        .map(|step| match step.emitted {
-            Emitted::Sample(counts) => Input::Sample(Sample {
-                seq: step.seq,
-                t_ms: step.t_ms,
-                counts,
-            }),
-            Emitted::Key(key) => Input::Key(KeyPress {
-                seq: Some(step.seq),
-                t_ms: step.t_ms,
-                key,
-            }),
-        })
+        .map(|step| step.input())
         .take_while(|i| {
             samples += usize::from(matches!(i, Input::Sample(_)));
             samples <= TEN_HOURS_AT_10_HZ

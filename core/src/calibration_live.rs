@@ -92,26 +92,11 @@ impl LiveRun {
 mod tests {
     use super::*;
     use crate::job::{KeyPress, Sample};
-    use crate::odometry::{ImplementSpec, SensorCounts, SensorSpec};
+    use crate::odometry::{ImplementSpec, SensorCounts};
 
     #[test]
     fn each_marker_records_the_next_pole_with_raw_distances_since_the_start() {
-        let implement = Implement::new(&ImplementSpec {
-            working_width_m: 3.6,
-            wheel_diameter_m: 0.62,
-            sensors: vec![
-                SensorSpec {
-                    name: "encoder".into(),
-                    pulses_per_rev: 360,
-                },
-                SensorSpec {
-                    name: "proximity".into(),
-                    pulses_per_rev: 30,
-                },
-            ],
-            primary_sensor: "proximity".into(),
-        })
-        .expect("valid implement");
+        let implement = Implement::new(&ImplementSpec::study()).expect("valid implement");
         let rev = std::f64::consts::PI * 0.62;
         let mut run = LiveRun::new(implement);
         let sample = |seq, t_ms, enc, prox| {

@@ -52,6 +52,29 @@ pub struct ImplementSpec {
     pub primary_sensor: String,
 }
 
+impl ImplementSpec {
+    /// The study's implement: a 3.6 m applicator on a 0.62 m ground wheel carrying a
+    /// 360-line encoder and a 30-pin proximity switch, positioned by the proximity
+    /// switch (which the study recommends as the cheaper of two equally good sensors).
+    pub fn study() -> ImplementSpec {
+        ImplementSpec {
+            working_width_m: 3.6,
+            wheel_diameter_m: 0.62,
+            sensors: vec![
+                SensorSpec {
+                    name: "encoder".into(),
+                    pulses_per_rev: 360,
+                },
+                SensorSpec {
+                    name: "proximity".into(),
+                    pulses_per_rev: 30,
+                },
+            ],
+            primary_sensor: "proximity".into(),
+        }
+    }
+}
+
 /// Names a sensor of one implement by its place in [`Implement::sensors`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
 #[serde(transparent)]
@@ -349,22 +372,7 @@ mod tests {
     use super::*;
 
     fn paper_implement() -> Implement {
-        Implement::new(&ImplementSpec {
-            working_width_m: 3.6,
-            wheel_diameter_m: 0.62,
-            sensors: vec![
-                SensorSpec {
-                    name: "encoder".into(),
-                    pulses_per_rev: 360,
-                },
-                SensorSpec {
-                    name: "proximity".into(),
-                    pulses_per_rev: 30,
-                },
-            ],
-            primary_sensor: "proximity".into(),
-        })
-        .expect("valid implement")
+        Implement::new(&ImplementSpec::study()).expect("valid implement")
     }
 
     #[test]

@@ -9,6 +9,7 @@
 //! exact. It is deterministic for a seed: randomness is a seeded ChaCha generator passed
 //! in, never a global one, so tests and benchmarks replay the same tractor.
 
+use crate::job::{Input, KeyPress, Sample};
 use crate::odometry::{Implement, MAX_SENSORS, SensorCounts};
 use crate::units::{Key, PulseCount};
 use crate::wire::{BridgeMessage, Hello, KeyFrame, PROTOCOL_VERSION, SampleFrame};
@@ -87,6 +88,22 @@ pub struct Step {
 }
 
 impl Step {
+    /// The step as the job state machine reads it, as a server would after the wire.
+    pub fn input(&self) -> Input {
+        match self.emitted {
+            Emitted::Sample(counts) => Input::Sample(Sample {
+                seq: self.seq,
+                t_ms: self.t_ms,
+                counts,
+            }),
+            Emitted::Key(key) => Input::Key(KeyPress {
+                seq: Some(self.seq),
+                t_ms: self.t_ms,
+                key,
+            }),
+        }
+    }
+
     /// The step as a bridge protocol frame.
     pub fn to_frame(&self, implement: &Implement) -> BridgeMessage {
         match self.emitted {
@@ -328,25 +345,10 @@ impl Iterator for Simulator {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::odometry::{ImplementSpec, SensorSpec};
+    use crate::odometry::ImplementSpec;
 
     fn implement() -> Implement {
-        Implement::new(&ImplementSpec {
-            working_width_m: 3.6,
-            wheel_diameter_m: 0.62,
-            sensors: vec![
-                SensorSpec {
-                    name: "encoder".into(),
-                    pulses_per_rev: 360,
-                },
-                SensorSpec {
-                    name: "proximity".into(),
-                    pulses_per_rev: 30,
-                },
-            ],
-            primary_sensor: "encoder".into(),
-        })
-        .expect("valid implement")
+        Implement::new(&ImplementSpec::study()).expect("valid implement")
     }
 
     fn keys(steps: &[Step]) -> Vec<Key> {

@@ -8,7 +8,7 @@ use wheelgrid_core::job::{
 };
 use wheelgrid_core::odometry::{Implement, ImplementSpec, SensorCounts, SensorSpec};
 use wheelgrid_core::prescription::Prescription;
-use wheelgrid_core::simulate::{Drive, Emitted, Simulator, Step};
+use wheelgrid_core::simulate::{Drive, Simulator};
 use wheelgrid_core::units::{CellIndex, Direction, Key};
 
 const TOL: f64 = 1e-9;
@@ -76,24 +76,9 @@ fn checkerboard(grid: &FieldGrid) -> Prescription {
     Prescription::from_cells(grid, "kg/ha", 0.0, cells).expect("valid prescription")
 }
 
-fn input(step: &Step) -> Input {
-    match step.emitted {
-        Emitted::Sample(counts) => Input::Sample(Sample {
-            seq: step.seq,
-            t_ms: step.t_ms,
-            counts,
-        }),
-        Emitted::Key(key) => Input::Key(KeyPress {
-            seq: Some(step.seq),
-            t_ms: step.t_ms,
-            key,
-        }),
-    }
-}
-
 fn drive_inputs(sim_implement: &Implement, drive: Drive) -> Vec<Input> {
     Simulator::new(sim_implement, drive)
-        .map(|s| input(&s))
+        .map(|s| s.input())
         .collect()
 }
 

@@ -14,7 +14,7 @@ use std::time::Duration;
 use tokio::sync::mpsc;
 use wheelgrid_bridge::client::{ClientConfig, CommandSink};
 use wheelgrid_bridge::spool::Spool;
-use wheelgrid_core::odometry::{Implement, ImplementSpec, SensorSpec};
+use wheelgrid_core::odometry::{Implement, ImplementSpec};
 use wheelgrid_core::simulate::Drive;
 use wheelgrid_core::wire::Command;
 
@@ -25,24 +25,6 @@ pub const PAPER_RUN_CSV: &str = include_str!("../../examples/paper-calibration.c
 const ALONG: u32 = 7;
 /// Columns across the demo field, each five passes of the 3.6 m implement.
 const ACROSS: u32 = 4;
-
-fn implement_spec() -> ImplementSpec {
-    ImplementSpec {
-        working_width_m: 3.6,
-        wheel_diameter_m: 0.62,
-        sensors: vec![
-            SensorSpec {
-                name: "encoder".into(),
-                pulses_per_rev: 360,
-            },
-            SensorSpec {
-                name: "proximity".into(),
-                pulses_per_rev: 30,
-            },
-        ],
-        primary_sensor: "proximity".into(),
-    }
-}
 
 struct Api {
     http: reqwest::Client,
@@ -222,7 +204,8 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
     );
     println!("follow it: {base}/api/v1/jobs/{job_id} (live: {base}/api/v1/jobs/{job_id}/live)");
 
-    let sim_implement = Implement::new(&implement_spec()).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let sim_implement =
+        Implement::new(&ImplementSpec::study()).map_err(|e| anyhow::anyhow!("{e}"))?;
     let drive = Drive {
         passes: ACROSS * 5,
         pass_length_m: 279.0,

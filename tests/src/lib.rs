@@ -440,9 +440,9 @@ pub fn prescription() -> Value {
 pub fn expected_stays(drive: wheelgrid_core::simulate::Drive, coefficient: f64) -> Vec<Value> {
     use wheelgrid_core::correction::Correction;
     use wheelgrid_core::grid::{FieldGrid, GridSpec};
-    use wheelgrid_core::job::{Input, Job, JobConfig, KeyPress, Sample};
+    use wheelgrid_core::job::{Job, JobConfig};
     use wheelgrid_core::odometry::{Implement, ImplementSpec};
-    use wheelgrid_core::simulate::{Emitted, Simulator};
+    use wheelgrid_core::simulate::Simulator;
     let grid = FieldGrid::new(GridSpec {
         cell_length_m: 40.0,
         cell_width_m: 3.6,
@@ -463,18 +463,7 @@ pub fn expected_stays(drive: wheelgrid_core::simulate::Drive, coefficient: f64) 
         corrections: vec![Correction::Coefficient(coefficient); 2],
         start_direction: wheelgrid_core::units::Direction::Forward,
     };
-    let inputs = Simulator::new(&implement, drive).map(|s| match s.emitted {
-        Emitted::Sample(counts) => Input::Sample(Sample {
-            seq: s.seq,
-            t_ms: s.t_ms,
-            counts,
-        }),
-        Emitted::Key(key) => Input::Key(KeyPress {
-            seq: Some(s.seq),
-            t_ms: s.t_ms,
-            key,
-        }),
-    });
+    let inputs = Simulator::new(&implement, drive).map(|s| s.input());
     let mut job = Job::replay(config, inputs);
     job.finish();
     job.stays()

@@ -37,6 +37,7 @@ document.addEventListener("DOMContentLoaded", () => {
       return;
     }
     const p = result.data;
+    document.getElementById("download").hidden = false;
     const explicit = new Map(p.cells.map((c) => [`${c.m},${c.n}`, c.rate]));
     const rates = [];
     for (let m = 1; m <= grid.cells_along; m++)
