@@ -243,12 +243,22 @@ pub fn parse_bridge_frame(text: &str) -> Result<BridgeMessage, FrameError> {
         }
         None => return Err(FrameError::new(seq, ErrorCode::BadField, "type: missing")),
     };
-    let bad_field =
-        |e: serde_json::Error| FrameError::new(seq, ErrorCode::BadField, strip_position(&e));
+    // The path of the field that failed, so a bridge author reads "protocol: invalid
+    // type", not only "invalid type".
+    let bad_field = |e: serde_path_to_error::Error<serde_json::Error>| {
+        let path = e.path().to_string();
+        let message = strip_position(e.inner());
+        let text = if path == "." {
+            message
+        } else {
+            format!("{path}: {message}")
+        };
+        FrameError::new(seq, ErrorCode::BadField, text)
+    };
     let message = match kind {
-        "hello" => BridgeMessage::Hello(serde_json::from_str(text).map_err(bad_field)?),
-        "sample" => BridgeMessage::Sample(serde_json::from_str(text).map_err(bad_field)?),
-        "key" => BridgeMessage::Key(serde_json::from_str(text).map_err(bad_field)?),
+        "hello" => BridgeMessage::Hello(read(text).map_err(bad_field)?),
+        "sample" => BridgeMessage::Sample(read(text).map_err(bad_field)?),
+        "key" => BridgeMessage::Key(read(text).map_err(bad_field)?),
         other => {
             return Err(FrameError::new(
                 seq,
@@ -259,6 +269,12 @@ pub fn parse_bridge_frame(text: &str) -> Result<BridgeMessage, FrameError> {
     };
     check_ranges(&message)?;
     Ok(message)
+}
+
+fn read<T: serde::de::DeserializeOwned>(
+    text: &str,
+) -> Result<T, serde_path_to_error::Error<serde_json::Error>> {
+    serde_path_to_error::deserialize(&mut serde_json::Deserializer::from_str(text))
 }
 
 fn check_ranges(message: &BridgeMessage) -> Result<(), FrameError> {

@@ -1,0 +1,246 @@
+//! A catalogue of hand-made bad inputs to every parser of outside input, each with the
+//! clear error it must get: the code or the line and field, and a fragment of the words.
+
+use wheelgrid_core::calibration::parse_runs_csv;
+use wheelgrid_core::grid::{FieldGrid, GridSpec, Origin};
+use wheelgrid_core::prescription::{parse_csv, parse_json};
+use wheelgrid_core::prescription_geojson::parse_geojson;
+use wheelgrid_core::validate::BadLines;
+use wheelgrid_core::wire::{ErrorCode, parse_bridge_frame};
+
+fn grid() -> FieldGrid {
+    FieldGrid::new(GridSpec {
+        cell_length_m: 40.0,
+        cell_width_m: 20.0,
+        lean_deg: 0.0,
+        cells_along: 7,
+        cells_across: 10,
+    })
+    .expect("grid")
+}
+
+fn first(err: &BadLines) -> (Option<u64>, String) {
+    let p = &err.0[0];
+    (
+        p.line,
+        format!("{} {}", p.field.clone().unwrap_or_default(), p.message),
+    )
+}
+
+#[test]
+fn bridge_frames() {
+    use ErrorCode::*;
+    let cases: &[(&str, ErrorCode, &str)] = &[
+        ("", BadJson, "not JSON"),
+        ("{", BadJson, "not JSON"),
+        ("null", BadJson, "one JSON object"),
+        ("\"hello\"", BadJson, "one JSON object"),
+        ("[{\"type\":\"hello\"}]", BadJson, "one JSON object"),
+        ("{}", BadField, "type: missing"),
+        ("{\"type\":null}", BadField, "type: missing"),
+        ("{\"type\":\"HELLO\"}", UnknownType, "HELLO"),
+        ("{\"type\":\"ping\",\"seq\":3}", UnknownType, "ping"),
+        (
+            "{\"type\":\"hello\",\"protocol\":\"1\",\"boot\":\"b\"}",
+            BadField,
+            "protocol",
+        ),
+        ("{\"type\":\"hello\",\"protocol\":1}", BadField, "boot"),
+        (
+            "{\"type\":\"hello\",\"protocol\":1,\"boot\":7}",
+            BadField,
+            "boot",
+        ),
+        (
+            "{\"type\":\"hello\",\"protocol\":1,\"boot\":\"b\",\"sensors\":\"encoder\"}",
+            BadField,
+            "sensors",
+        ),
+        (
+            "{\"type\":\"sample\",\"t_ms\":1,\"counts\":{}}",
+            BadField,
+            "seq",
+        ),
+        (
+            "{\"type\":\"sample\",\"seq\":-1,\"t_ms\":1,\"counts\":{}}",
+            BadField,
+            "-1",
+        ),
+        (
+            "{\"type\":\"sample\",\"seq\":1.5,\"t_ms\":1,\"counts\":{}}",
+            BadField,
+            "1.5",
+        ),
+        (
+            "{\"type\":\"sample\",\"seq\":1,\"counts\":{}}",
+            BadField,
+            "t_ms",
+        ),
+        (
+            "{\"type\":\"sample\",\"seq\":1,\"t_ms\":-5,\"counts\":{}}",
+            BadField,
+            "-5",
+        ),
+        (
+            "{\"type\":\"sample\",\"seq\":1,\"t_ms\":1,\"counts\":[1,2]}",
+            BadField,
+            "map",
+        ),
+        (
+            "{\"type\":\"sample\",\"seq\":1,\"t_ms\":1,\"counts\":{\"encoder\":\"12\"}}",
+            BadField,
+            "12",
+        ),
+        (
+            "{\"type\":\"sample\",\"seq\":1,\"t_ms\":1,\"counts\":{\"encoder\":1.5}}",
+            BadField,
+            "1.5",
+        ),
+        ("{\"type\":\"key\",\"seq\":1,\"t_ms\":1}", BadField, "key"),
+        (
+            "{\"type\":\"key\",\"seq\":1,\"t_ms\":1,\"key\":\"PASS_START\"}",
+            BadField,
+            "PASS_START",
+        ),
+        (
+            "{\"type\":\"key\",\"seq\":1,\"t_ms\":1,\"key\":5}",
+            BadField,
+            "key",
+        ),
+    ];
+    for (frame, code, fragment) in cases {
+        let err = parse_bridge_frame(frame).expect_err(frame);
+        assert_eq!(err.code, *code, "{frame}: {}", err.message);
+        assert!(
+            err.message.contains(fragment),
+            "{frame}: '{}' lacks '{fragment}'",
+            err.message
+        );
+    }
+    assert!(cases.len() >= 24);
+}
+
+#[test]
+fn prescriptions() {
+    let g = grid();
+    let csv: &[(&str, Option<u64>, &str)] = &[
+        ("", None, "empty"),
+        ("m,n,rate\n", None, "no cells"),
+        ("m,n\n1,1\n", Some(1), "rate"),
+        ("m,n,rate,notes\n1,1,100,x\n", Some(1), "notes"),
+        ("1,1,100\n", Some(1), "header"),
+        ("m,n,rate\n0,1,100\n", Some(2), "m"),
+        ("m,n,rate\n1,0,100\n", Some(2), "n"),
+        ("m,n,rate\n8,1,100\n", Some(2), "outside"),
+        ("m,n,rate\n1,11,100\n", Some(2), "outside"),
+        ("m,n,rate\n1.5,1,100\n", Some(2), "1.5"),
+        ("m,n,rate\n1,1,-3\n", Some(2), "negative"),
+        ("m,n,rate\n1,1,inf\n", Some(2), "finite"),
+        ("m,n,rate\n1,1,lots\n", Some(2), "lots"),
+        ("m,n,rate\n1,1\n", Some(2), "columns"),
+        ("m,n,rate\n1,1,100\n1,1,120\n", Some(3), "line 2"),
+    ];
+    for (text, line, fragment) in csv {
+        let err = parse_csv(&g, text.as_bytes(), "kg/ha", 0.0).expect_err(text);
+        let (got_line, message) = first(&err);
+        assert_eq!(got_line, *line, "{text:?}: {message}");
+        assert!(
+            message.contains(fragment),
+            "{text:?}: '{message}' lacks '{fragment}'"
+        );
+    }
+    let json: &[(&str, &str)] = &[
+        ("{", "valid JSON"),
+        ("[]", "object"),
+        ("{\"cells\":{}}", "cells"),
+        ("{\"unit\":\"kg\",\"cells\":[]}", "/ha"),
+        ("{\"default_rate\":-1,\"cells\":[]}", "default_rate"),
+        ("{\"cells\":[{\"m\":1,\"n\":1}]}", "rate"),
+        ("{\"cells\":[{\"m\":\"1\",\"n\":1,\"rate\":1}]}", "m"),
+        ("{\"cells\":[{\"m\":9,\"n\":1,\"rate\":1}]}", "outside"),
+        ("{\"cells\":[],\"extra\":1}", "extra"),
+        ("{\"cells\":[{\"m\":1,\"n\":1,\"rate\":1e400}]}", "finite"),
+    ];
+    for (text, fragment) in json {
+        let err = parse_json(&g, text.as_bytes()).expect_err(text);
+        let (_, message) = first(&err);
+        assert!(
+            message.contains(fragment),
+            "{text}: '{message}' lacks '{fragment}'"
+        );
+    }
+    let origin = Origin {
+        lat: 43.83,
+        lon: 125.35,
+        bearing_deg: 0.0,
+    };
+    let geo: &[(&str, &str)] = &[
+        ("m,n,rate\n", "looks like CSV"),
+        (
+            "{\"type\":\"Point\",\"coordinates\":[1,2]}",
+            "bare geometry",
+        ),
+        (
+            "{\"type\":\"FeatureCollection\",\"features\":[]}",
+            "no features",
+        ),
+        (
+            "{\"type\":\"Feature\",\"properties\":{},\"geometry\":{\"type\":\"Polygon\",\"coordinates\":[[[125.35,43.83],[125.36,43.83],[125.36,43.84],[125.35,43.83]]]}}",
+            "rate",
+        ),
+        (
+            "{\"type\":\"Feature\",\"properties\":{\"rate\":-1},\"geometry\":{\"type\":\"Polygon\",\"coordinates\":[[[125.35,43.83],[125.36,43.83],[125.36,43.84],[125.35,43.83]]]}}",
+            "negative",
+        ),
+        (
+            "{\"type\":\"Feature\",\"properties\":{\"rate\":1},\"geometry\":{\"type\":\"LineString\",\"coordinates\":[[125.35,43.83],[125.36,43.83]]}}",
+            "LineString",
+        ),
+        (
+            "{\"type\":\"Feature\",\"properties\":{\"rate\":1},\"geometry\":{\"type\":\"Polygon\",\"coordinates\":[[[125.35,43.83],[125.36,43.83],[125.35,43.83]]]}}",
+            "four positions",
+        ),
+        (
+            "{\"type\":\"Feature\",\"properties\":{\"rate\":1},\"geometry\":{\"type\":\"Polygon\",\"coordinates\":[[[925.35,43.83],[125.36,43.83],[125.36,43.84],[925.35,43.83]]]}}",
+            "longitude",
+        ),
+        (
+            "{\"type\":\"Feature\",\"properties\":{\"rate\":1},\"geometry\":null}",
+            "polygon",
+        ),
+        ("{\"features\":7}", "not GeoJSON"),
+    ];
+    for (text, fragment) in geo {
+        let err = parse_geojson(&g, &origin, text.as_bytes(), "kg/ha", 0.0).expect_err(text);
+        let (_, message) = first(&err);
+        assert!(
+            err.to_string().contains(fragment) || message.contains(fragment),
+            "{text}: '{err}' lacks '{fragment}'"
+        );
+    }
+    assert!(csv.len() + json.len() + geo.len() >= 35);
+}
+
+#[test]
+fn hand_logged_runs() {
+    let cases: &[(&str, Option<u64>, &str)] = &[
+        ("", None, "empty"),
+        ("true_m\n25\n", Some(1), "sensor"),
+        ("encoder_m\n26.1\n", Some(1), "pole"),
+        ("true_m,encoder_m\n30,31.2\n", Some(2), "multiple"),
+        ("true_m,encoder_m\n25,abc\n", Some(2), "abc"),
+        ("true_m,encoder_m\n25,-1\n", Some(2), "0 or more"),
+        ("pole,encoder_m\n2,52\n1,26\n", Some(3), "must increase"),
+        ("pole,encoder_m\nx,26\n", Some(2), "x"),
+        ("true_m,encoder_m\n25\n", Some(2), "columns"),
+    ];
+    for (text, line, fragment) in cases {
+        let err = parse_runs_csv(text, 25.0).expect_err(text);
+        let (got_line, message) = first(&err);
+        assert_eq!(got_line, *line, "{text:?}: {message}");
+        assert!(
+            message.to_lowercase().contains(fragment),
+            "{text:?}: '{message}' lacks '{fragment}'"
+        );
+    }
+}
