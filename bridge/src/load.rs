@@ -38,6 +38,8 @@ pub struct LoadConfig {
     pub server_pid: Option<u32>,
     /// Also measure the echo and SQLite baselines.
     pub baselines: bool,
+    /// Afterwards, time recomputing the first job from its log.
+    pub recompute: bool,
 }
 
 /// Latencies, in microseconds.
@@ -118,8 +120,8 @@ async fn call(
     Ok(serde_json::from_str(&text)?)
 }
 
-/// Makes the devices and their running jobs; answers the device tokens.
-async fn set_up(config: &LoadConfig) -> anyhow::Result<Vec<String>> {
+/// Makes the devices and their running jobs; answers the device tokens and job ids.
+async fn set_up(config: &LoadConfig) -> anyhow::Result<(Vec<String>, Vec<i64>)> {
     let http = reqwest::Client::new();
     use reqwest::Method;
     let field = call(
@@ -145,6 +147,7 @@ async fn set_up(config: &LoadConfig) -> anyhow::Result<Vec<String>> {
         "primary_sensor": "proximity"})).await?;
     let implement_id = implement["id"].as_i64().context("implement id")?;
     let mut tokens = Vec::with_capacity(config.devices);
+    let mut jobs = Vec::with_capacity(config.devices);
     for i in 0..config.devices {
         let device = call(
             &http,
@@ -155,7 +158,7 @@ async fn set_up(config: &LoadConfig) -> anyhow::Result<Vec<String>> {
         )
         .await?;
         let device_id = device["id"].as_i64().context("device id")?;
-        call(
+        let job = call(
             &http,
             config,
             Method::POST,
@@ -164,9 +167,10 @@ async fn set_up(config: &LoadConfig) -> anyhow::Result<Vec<String>> {
             "implement_id": implement_id, "device_id": device_id, "coefficient": 0.038}),
         )
         .await?;
+        jobs.push(job["id"].as_i64().context("job id")?);
         tokens.push(device["token"].as_str().context("token")?.to_string());
     }
-    Ok(tokens)
+    Ok((tokens, jobs))
 }
 
 type Socket =
@@ -383,22 +387,41 @@ async fn sqlite_baseline(rows: u64, batch: usize) -> anyhow::Result<f64> {
         .await?;
     let start = Instant::now();
     let mut seq = 0i64;
+    let rows_per_statement = 128;
     while (seq as u64) < rows {
         let mut tx = pool.begin().await?;
-        for _ in 0..batch {
-            seq += 1;
-            sqlx::query(
-                "INSERT INTO device_log (device_id, boot, seq, t_ms, kind, body, received_ms) VALUES ($1, $2, $3, $4, 'sample', $5, $6) \
+        for _ in 0..batch / rows_per_statement {
+            let values: Vec<String> = (0..rows_per_statement)
+                .map(|r| {
+                    let b = r * 6;
+                    format!(
+                        "(${}, ${}, ${}, ${}, 'sample', ${}, ${})",
+                        b + 1,
+                        b + 2,
+                        b + 3,
+                        b + 4,
+                        b + 5,
+                        b + 6
+                    )
+                })
+                .collect();
+            let sql = format!(
+                "INSERT INTO device_log (device_id, boot, seq, t_ms, kind, body, received_ms) VALUES {} \
                  ON CONFLICT (device_id, boot, seq) DO NOTHING RETURNING id",
-            )
-            .bind(seq % 100)
-            .bind("load")
-            .bind(seq)
-            .bind(seq * 100)
-            .bind(r#"{"encoder":123456,"proximity":10288}"#)
-            .bind(seq)
-            .fetch_optional(&mut *tx)
-            .await?;
+                values.join(", ")
+            );
+            let mut query = sqlx::query(&sql);
+            for _ in 0..rows_per_statement {
+                seq += 1;
+                query = query
+                    .bind(seq % 100)
+                    .bind("load")
+                    .bind(seq)
+                    .bind(seq * 100)
+                    .bind(r#"{"encoder":123456,"proximity":10288}"#)
+                    .bind(seq);
+            }
+            query.fetch_all(&mut *tx).await?;
         }
         tx.commit().await?;
     }
@@ -410,7 +433,7 @@ async fn sqlite_baseline(rows: u64, batch: usize) -> anyhow::Result<f64> {
 
 /// Runs the load and prints the report.
 pub async fn run(config: LoadConfig) -> anyhow::Result<()> {
-    let tokens = set_up(&config).await?;
+    let (tokens, jobs) = set_up(&config).await?;
     let url = format!(
         "{}/api/v1/bridge",
         config
@@ -434,6 +457,26 @@ pub async fn run(config: LoadConfig) -> anyhow::Result<()> {
             config.devices
         );
     }
+    if config.recompute
+        && let Some(job) = jobs.first()
+    {
+        let http = reqwest::Client::new();
+        let started = Instant::now();
+        call(
+            &http,
+            &config,
+            reqwest::Method::POST,
+            &format!("/api/v1/jobs/{job}/recompute"),
+            json!({"coefficient": 0.0}),
+        )
+        .await?;
+        let elapsed = started.elapsed();
+        let per_bridge = server.acked / config.devices.max(1) as u64;
+        println!(
+            "recompute of job {job} ({per_bridge} messages) through the API: {:.1} ms",
+            elapsed.as_secs_f64() * 1000.0
+        );
+    }
     if config.baselines {
         let echo = echo_server().await?;
         let none: Vec<Option<String>> = vec![None; config.devices];
@@ -446,7 +489,7 @@ pub async fn run(config: LoadConfig) -> anyhow::Result<()> {
             ours / theirs.max(1e-9)
         );
         let raw = sqlite_baseline(server.acked.max(10_000), 1024).await?;
-        println!("sqlite baseline: {raw:.0} rows/s in batches of 1024");
+        println!("sqlite baseline: {raw:.0} rows/s in transactions of 1024 rows, 128 a statement");
         println!(
             "stored rows ratio, wheelgrid / raw sqlite: {:.2}",
             ours / raw.max(1e-9)

@@ -89,6 +89,9 @@ enum Source {
         /// Also run the echo and SQLite baselines.
         #[arg(long)]
         baselines: bool,
+        /// Afterwards, time recomputing the first bridge's job from its log.
+        #[arg(long)]
+        recompute: bool,
     },
     /// Read the line protocol from standard input (see docs/bridge.md).
     Stdin {
@@ -379,6 +382,7 @@ fn main() -> ExitCode {
             admin_token,
             server_pid,
             baselines,
+            recompute,
         } => {
             let config = cli
                 .server
@@ -392,6 +396,7 @@ fn main() -> ExitCode {
                     duration: Duration::from_secs(*duration),
                     server_pid: *server_pid,
                     baselines: *baselines,
+                    recompute: *recompute,
                 });
             config.and_then(|config| {
                 tokio::runtime::Builder::new_multi_thread()

@@ -186,6 +186,11 @@ impl Server {
             .is_some_and(|s| s.success())
     }
 
+    /// The server's process id.
+    pub fn pid(&self) -> Option<u32> {
+        self.child.as_ref().and_then(|c| c.id())
+    }
+
     /// Kills the server at once, as a power cut would.
     pub async fn kill(&mut self) {
         if let Some(mut child) = self.child.take() {

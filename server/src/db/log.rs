@@ -43,8 +43,13 @@ pub struct NewEntry {
 
 const COLUMNS: &str = "id, device_id, boot, seq, t_ms, kind, body, received_ms";
 
-/// Stores a batch in one transaction: one commit (one fsync) for all of it. Answers, per
-/// entry, the stored entry, or `None` for a seq this device and boot already stored.
+/// Rows in one INSERT statement: 7 parameters a row, well inside SQLite's limit, and few
+/// enough statements that the per-statement cost of the driver stops mattering.
+const ROWS_PER_STATEMENT: usize = 128;
+
+/// Stores a batch in one transaction: one commit (one fsync) for all of it, in
+/// multi-row INSERTs. Answers, per entry, the stored entry, or `None` for a seq this
+/// device and boot already stored (or that appears twice in the batch).
 pub async fn insert_batch(
     pool: &SqlitePool,
     entries: &[NewEntry],
@@ -52,21 +57,49 @@ pub async fn insert_batch(
     let mut tx = pool.begin().await?;
     let now = now_ms();
     let mut stored = Vec::with_capacity(entries.len());
-    for e in entries {
-        let row: Option<LogEntry> = sqlx::query_as(&format!(
-            "INSERT INTO device_log (device_id, boot, seq, t_ms, kind, body, received_ms) \
-             VALUES ($1, $2, $3, $4, $5, $6, $7) ON CONFLICT (device_id, boot, seq) DO NOTHING RETURNING {COLUMNS}"
-        ))
-        .bind(e.device_id)
-        .bind(&e.boot)
-        .bind(e.seq)
-        .bind(e.t_ms)
-        .bind(e.kind)
-        .bind(&e.body)
-        .bind(now)
-        .fetch_optional(&mut *tx)
-        .await?;
-        stored.push(row);
+    for chunk in entries.chunks(ROWS_PER_STATEMENT) {
+        let values: Vec<String> = (0..chunk.len())
+            .map(|r| {
+                let b = r * 7;
+                format!(
+                    "(${}, ${}, ${}, ${}, ${}, ${}, ${})",
+                    b + 1,
+                    b + 2,
+                    b + 3,
+                    b + 4,
+                    b + 5,
+                    b + 6,
+                    b + 7
+                )
+            })
+            .collect();
+        let sql = format!(
+            "INSERT INTO device_log (device_id, boot, seq, t_ms, kind, body, received_ms) VALUES {} \
+             ON CONFLICT (device_id, boot, seq) DO NOTHING RETURNING {COLUMNS}",
+            values.join(", ")
+        );
+        let mut query = sqlx::query_as::<_, LogEntry>(&sql);
+        for e in chunk {
+            query = query
+                .bind(e.device_id)
+                .bind(&e.boot)
+                .bind(e.seq)
+                .bind(e.t_ms)
+                .bind(e.kind)
+                .bind(&e.body)
+                .bind(now);
+        }
+        // RETURNING gives the inserted rows in no promised order: match them back by
+        // id order, which follows the VALUES order, and by key.
+        let mut rows = query.fetch_all(&mut *tx).await?;
+        rows.sort_by_key(|r| r.id);
+        let mut rows = rows.into_iter().peekable();
+        for e in chunk {
+            let matches = rows.peek().is_some_and(|r| {
+                r.device_id == e.device_id && r.boot == e.boot && r.seq == e.seq && r.kind == e.kind
+            });
+            stored.push(if matches { rows.next() } else { None });
+        }
     }
     tx.commit().await?;
     Ok(stored)
