@@ -305,11 +305,18 @@ async fn a_job_gets_commands_after_changes_implausible_counts_and_seq_gaps_warn(
     };
     assert_eq!(command["rate"], 201.0);
     assert_eq!(command["seq"], 3);
+    // Speed and flow come to 0.1; the flow is the method's for the speed to within that.
+    let (speed, flow) = (
+        command["speed_m_s"].as_f64().expect("speed"),
+        command["flow_kg_min"].as_f64().expect("flow"),
+    );
     assert!(
-        (command["flow_kg_min"].as_f64().expect("flow")
-            - 201.0 * 3.6 * command["speed_m_s"].as_f64().expect("speed") * 0.006)
-            .abs()
-            < 0.01
+        (flow - 201.0 * 3.6 * speed * 0.006).abs() <= 0.05 + 201.0 * 3.6 * 0.05 * 0.006,
+        "{command}"
+    );
+    assert!(
+        (speed * 10.0 - (speed * 10.0).round()).abs() < 1e-9,
+        "{command}"
     );
     // A glitch: 100,000 proximity pulses in 0.1 s.
     say(&mut ws, sample(4, 16_100, 21 * 360 + 10, 100_000)).await;

@@ -143,36 +143,38 @@ impl Session {
         );
     }
 
-    /// The sensors a sample may name: the attached implement's, else the hello's.
-    fn known_sensors(&self) -> Vec<String> {
+    /// The names in `counts` that are not sensors of the attached implement (or, with
+    /// nothing attached, of the hello).
+    fn unknown_sensors<'a>(
+        &self,
+        names: impl Iterator<Item = &'a String>,
+    ) -> (Vec<String>, String) {
         let state = self.hub.lock();
-        match state.attached.get(&self.device.id) {
-            Some(super::Attached::Job(id)) => state
-                .jobs
-                .get(id)
-                .map(|j| {
-                    j.job
-                        .config()
-                        .implement
-                        .sensors()
-                        .iter()
-                        .map(|s| s.name.clone())
-                        .collect()
-                })
-                .unwrap_or_default(),
-            Some(super::Attached::Calibration(id)) => state
-                .calibrations
-                .get(id)
-                .map(|c| {
-                    c.implement
-                        .sensors()
-                        .iter()
-                        .map(|s| s.name.clone())
-                        .collect()
-                })
-                .unwrap_or_default(),
-            None => self.sensors.clone(),
+        let implement = match state.attached.get(&self.device.id) {
+            Some(super::Attached::Job(id)) => state.jobs.get(id).map(|j| &j.job.config().implement),
+            Some(super::Attached::Calibration(id)) => {
+                state.calibrations.get(id).map(|c| &c.implement)
+            }
+            None => None,
+        };
+        let known = |name: &str| match implement {
+            Some(i) => i.sensor_id(name).is_some(),
+            None => self.sensors.iter().any(|s| s == name),
+        };
+        let unknown: Vec<String> = names.filter(|n| !known(n)).cloned().collect();
+        if unknown.is_empty() {
+            return (unknown, String::new());
         }
+        let list = match implement {
+            Some(i) => i
+                .sensors()
+                .iter()
+                .map(|s| s.name.clone())
+                .collect::<Vec<_>>()
+                .join(", "),
+            None => self.sensors.join(", "),
+        };
+        (unknown, list)
     }
 
     /// Handles one text frame; answers a close code when the connection must end.
@@ -258,14 +260,13 @@ impl Session {
             }
             (BridgeMessage::Sample(sample), Some(boot)) => {
                 let boot = boot.clone();
-                let known = self.known_sensors();
-                for name in sample.counts.keys() {
-                    if !known.iter().any(|k| k == name) && self.warned_sensors.insert(name.clone())
-                    {
+                let (unknown, known) = self.unknown_sensors(sample.counts.keys());
+                for name in unknown {
+                    if self.warned_sensors.insert(name.clone()) {
                         self.error(FrameError::new(
                             Some(sample.seq),
                             ErrorCode::UnknownSensor,
-                            format!("'{name}' is not a sensor of this device's implement ({}); its counts are ignored", known.join(", ")),
+                            format!("'{name}' is not a sensor of this device's implement ({known}); its counts are ignored"),
                         ));
                     }
                 }
@@ -374,23 +375,30 @@ pub async fn run(hub: Arc<Hub>, device: DeviceRow, socket: WebSocket) {
     tracing::info!(device = device.id, conn_id, "bridge connected");
 
     let writer = tokio::spawn(async move {
-        while let Some(item) = out_rx.recv().await {
-            let result = match item {
-                Outbound::Message(m) => {
-                    sink.send(Message::Text(Utf8Bytes::from(m.to_json()))).await
-                }
-                Outbound::Ping => sink.send(Message::Ping(axum::body::Bytes::new())).await,
-                Outbound::Close(code, reason) => {
-                    let _ = sink
-                        .send(Message::Close(Some(CloseFrame {
+        // Everything queued goes out in one write: an ack and the command it comes with
+        // are one syscall, not two.
+        let mut batch = Vec::with_capacity(16);
+        'write: while out_rx.recv_many(&mut batch, 64).await > 0 {
+            for item in batch.drain(..) {
+                let result = match item {
+                    Outbound::Message(m) => {
+                        sink.feed(Message::Text(Utf8Bytes::from(m.to_json()))).await
+                    }
+                    Outbound::Ping => sink.feed(Message::Ping(axum::body::Bytes::new())).await,
+                    Outbound::Close(code, reason) => {
+                        let frame = CloseFrame {
                             code,
                             reason: Utf8Bytes::from_static(reason),
-                        })))
-                        .await;
-                    break;
+                        };
+                        let _ = sink.send(Message::Close(Some(frame))).await;
+                        break 'write;
+                    }
+                };
+                if result.is_err() {
+                    break 'write;
                 }
-            };
-            if result.is_err() {
+            }
+            if sink.flush().await.is_err() {
                 break;
             }
         }

@@ -230,7 +230,11 @@ pub struct JobView {
 }
 
 /// The command a job's state means for the rate controller.
+///
+/// Speed and flow are given to 0.1 (m/s, kg/min): finer is noise to a rate controller,
+/// and it would make every sample a change worth a command.
 pub fn command_of(job_id: i64, seq: u64, state: &JobState) -> Command {
+    let tenth = |v: f64| (v * 10.0).round() / 10.0;
     Command {
         seq,
         job_id,
@@ -239,8 +243,8 @@ pub fn command_of(job_id: i64, seq: u64, state: &JobState) -> Command {
         n: state.n,
         rate: state.rate,
         unit: state.unit.clone(),
-        speed_m_s: (state.speed_m_s * 1000.0).round() / 1000.0,
-        flow_kg_min: (state.flow_kg_min * 1000.0).round() / 1000.0,
+        speed_m_s: tenth(state.speed_m_s),
+        flow_kg_min: tenth(state.flow_kg_min),
     }
 }
 
