@@ -82,10 +82,10 @@ proptest! {
     #[test]
     fn calibration_runs_never_panic(text in ".{0,300}", edits in prop::collection::vec((0usize..100, any::<u8>()), 0..6), cut in 0usize..100, spacing in -10.0f64..100.0) {
         let _ = parse_runs_csv(&text, spacing);
-        if let Ok(text) = String::from_utf8(mutate(RUN_CSV, &edits, cut)) {
-            if let Err(e) = parse_runs_csv(&text, 25.0) {
-                prop_assert!(!e.0.is_empty());
-            }
+                if let Ok(text) = String::from_utf8(mutate(RUN_CSV, &edits, cut))
+            && let Err(e) = parse_runs_csv(&text, 25.0)
+        {
+            prop_assert!(!e.0.is_empty());
         }
     }
 }

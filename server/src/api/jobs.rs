@@ -345,7 +345,7 @@ pub async fn recompute(
 }
 
 fn direction_of(setup: &JobSetup, pass: u32) -> Direction {
-    if pass % 2 == 0 {
+    if pass.is_multiple_of(2) {
         setup.start_direction
     } else {
         setup.start_direction.flipped()
