@@ -21,7 +21,10 @@
 //! Everything here is arithmetic on readings already taken: no I/O, no clock.
 
 use crate::correction::Correction;
-use crate::validate::{BadLines, Checker, Invalid, LineProblem};
+use crate::limits::{
+    MAX_POLE_SPACING_M, MAX_RAW_READING_M, MIN_POLE_SPACING_M, check_cell_size, check_pole_spacing,
+};
+use crate::validate::{BadLines, Checker, Invalid, LineProblem, number};
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -35,7 +38,8 @@ pub const MISSED_POLE_RATIO: f64 = 1.5;
 pub const DOUBLED_POLE_RATIO: f64 = 0.5;
 
 /// Largest size of a coefficient `u`, exclusive. A sensor 50 % off is broken, not slipping,
-/// and at `u = 1` the correction would turn every distance into 0.
+/// and at `u = 1` the correction would turn every distance into 0. One of the contract's
+/// limits (see [`crate::limits`]), kept here with the calibration that measures it.
 pub const MAX_COEFFICIENT: f64 = 0.5;
 
 /// How close, relative to itself, a `true_m` of a CSV file must be to a whole multiple of
@@ -288,12 +292,13 @@ pub struct ErrorPoint {
 impl Calibration {
     /// Checks a calibration description, naming every bad field.
     ///
-    /// A validation needs a coefficient for every sensor and none for an unknown one; a
+    /// The pole spacing must be within [`MIN_POLE_SPACING_M`] to [`MAX_POLE_SPACING_M`]. A
+    /// validation needs a coefficient for every sensor and none for an unknown one; a
     /// calibration takes no coefficients at all, since it measures them and a given one
     /// would be silently ignored.
     pub fn new(spec: CalibrationSpec) -> Result<Calibration, Invalid> {
         let mut c = Checker::new();
-        c.positive("pole_spacing_m", spec.pole_spacing_m);
+        check_pole_spacing(&mut c, "pole_spacing_m", spec.pole_spacing_m);
         if spec.sensors.is_empty() {
             c.problem("sensors", "name at least one sensor");
         }
@@ -367,8 +372,9 @@ impl Calibration {
     /// `readings[2].raw_m.encoder`).
     ///
     /// A run needs at least one reading; poles are numbered from 1 and increase within the
-    /// run; every reading has a finite, non-negative distance from every sensor of the
-    /// calibration and none from another sensor.
+    /// run; every reading has a finite, non-negative distance of at most
+    /// [`MAX_RAW_READING_M`] from every sensor of the calibration and none from another
+    /// sensor.
     pub fn check_run(&self, run: &Run) -> Result<(), Invalid> {
         let mut c = Checker::new();
         self.check_run_into(run, "", &mut c);
@@ -425,6 +431,9 @@ impl Calibration {
                     Some(&raw) if raw < 0.0 => {
                         c.problem(field, format!("must be 0 or more, got {raw}"));
                     }
+                    Some(&raw) if raw > MAX_RAW_READING_M => {
+                        c.problem(field, reading_too_far(raw));
+                    }
                     Some(_) => {}
                 }
             }
@@ -470,10 +479,12 @@ impl Calibration {
     /// where `u` is the query's coefficient if it has one, else the given coefficient of a
     /// validation, else the runs' own. The longest row is the farthest pole `s_j` with
     /// `e(s_k) <= tau l1` for every pole `s_k` up to it. Checks the query and every run
-    /// first, naming every bad field.
+    /// first, naming every bad field; the cell length obeys the same limits as a field's
+    /// ([`crate::limits::MIN_CELL_SIZE_M`] to [`crate::limits::MAX_CELL_SIZE_M`]), since it
+    /// asks about cells a field could have.
     pub fn capacity(&self, runs: &[Run], query: &CapacityQuery) -> Result<CapacityReport, Invalid> {
         let mut c = Checker::new();
-        c.positive("cell_length_m", query.cell_length_m);
+        check_cell_size(&mut c, "cell_length_m", query.cell_length_m);
         if !query.tolerance.is_finite() {
             c.problem(
                 "tolerance",
@@ -654,6 +665,20 @@ impl Calibration {
         }
         warnings
     }
+}
+
+/// The problem with a raw reading beyond [`MAX_RAW_READING_M`].
+fn reading_too_far(raw: f64) -> String {
+    format!(
+        "must be at most {MAX_RAW_READING_M} m (10 km), got {} m",
+        number(raw)
+    )
+}
+
+/// Whether a pole spacing can turn true distances into poles: within the limits that
+/// [`Calibration::new`] checks.
+fn spacing_usable(pole_spacing_m: f64) -> bool {
+    (MIN_POLE_SPACING_M..=MAX_POLE_SPACING_M).contains(&pole_spacing_m)
 }
 
 /// Records a problem unless `u` is a usable coefficient: finite, a fraction smaller than
@@ -977,13 +1002,14 @@ impl Columns {
             );
         }
         let uses_spacing = matches!(columns.pole, Some((_, PoleColumn::TrueDistance)));
-        if uses_spacing && !(pole_spacing_m.is_finite() && pole_spacing_m > 0.0) {
+        if uses_spacing && !spacing_usable(pole_spacing_m) {
             problems.push(LineProblem {
                 line: None,
                 field: Some("pole_spacing_m".to_owned()),
                 message: format!(
-                    "must be a finite number greater than 0 to turn true_m into poles, got \
-                     {pole_spacing_m}"
+                    "must be between {MIN_POLE_SPACING_M} m and {MAX_POLE_SPACING_M} m to turn \
+                     true_m into poles, got {} m",
+                    number(pole_spacing_m)
                 ),
             });
         }
@@ -1069,7 +1095,13 @@ impl Columns {
         let mut raw_m = BTreeMap::new();
         let mut sensors_ok = true;
         for (i, sensor) in &self.sensors {
-            match parse_metres(cell(*i)) {
+            match parse_metres(cell(*i)).and_then(|raw| {
+                if raw > MAX_RAW_READING_M {
+                    Err(reading_too_far(raw))
+                } else {
+                    Ok(raw)
+                }
+            }) {
                 Ok(raw) => {
                     raw_m.insert(sensor.clone(), raw);
                 }
@@ -1103,7 +1135,7 @@ fn parse_metres(cell: &str) -> Result<f64, String> {
 /// The pole at true distance `true_m`: an error message when it is not a pole distance, and
 /// `Err(None)` when the spacing is unusable (reported once for the whole file).
 fn pole_of_distance(true_m: f64, pole_spacing_m: f64) -> Result<u32, Option<String>> {
-    if !(pole_spacing_m.is_finite() && pole_spacing_m > 0.0) {
+    if !spacing_usable(pole_spacing_m) {
         return Err(None);
     }
     let nearest = (true_m / pole_spacing_m).round();
@@ -1631,6 +1663,111 @@ true_m,encoder_m,proximity_m
                 "runs[0].readings[0].raw_m.proximity"
             ]
         );
+    }
+
+    #[test]
+    fn pole_spacings_and_raw_readings_obey_the_contract_limits() {
+        /// The field named and the words, when the case is refused.
+        type Refusal = Option<(&'static str, &'static str)>;
+        // `(pole spacing, raw reading of the encoder at pole 1, expected refusal)`.
+        let cases: [(f64, f64, Refusal); 6] = [
+            (1.0, 10_000.0, None),
+            (1000.0, 0.0, None),
+            (
+                0.5,
+                1.0,
+                Some((
+                    "pole_spacing_m",
+                    "must be between 1 m and 1000 m, got 0.5 m",
+                )),
+            ),
+            (
+                1000.5,
+                1.0,
+                Some((
+                    "pole_spacing_m",
+                    "must be between 1 m and 1000 m, got 1000.5 m",
+                )),
+            ),
+            (
+                25.0,
+                10_000.5,
+                Some((
+                    "readings[0].raw_m.encoder",
+                    "must be at most 10000 m (10 km), got 10000.5 m",
+                )),
+            ),
+            (
+                25.0,
+                1e300,
+                Some((
+                    "readings[0].raw_m.encoder",
+                    "must be at most 10000 m (10 km), got 1e300 m",
+                )),
+            ),
+        ];
+        for (spacing, raw, expected) in cases {
+            let calibration = Calibration::new(CalibrationSpec {
+                kind: CalibrationKind::Calibration,
+                pole_spacing_m: spacing,
+                sensors: vec!["encoder".into()],
+                coefficients: BTreeMap::new(),
+            });
+            let result = calibration.and_then(|c| c.check_run(&encoder_run(&[(1, raw)])));
+            let got = result
+                .err()
+                .map(|Invalid(p)| (p[0].field.clone(), p[0].message.clone()));
+            let expected = expected.map(|(f, m)| (f.to_owned(), m.to_owned()));
+            assert_eq!(got, expected, "spacing {spacing}, raw {raw}");
+        }
+    }
+
+    #[test]
+    fn a_capacity_query_asks_about_cells_a_field_could_have() {
+        let calibration = paper_setup();
+        // `(cell length, expected message)`.
+        let cases = [
+            (0.5, None),
+            (1000.0, None),
+            (0.1, Some("must be between 0.5 m and 1000 m, got 0.1 m")),
+            (
+                1.7e308,
+                Some("must be between 0.5 m and 1000 m, got 1.7e308 m"),
+            ),
+            (f64::INFINITY, Some("must be a finite number, got inf")),
+        ];
+        for (cell_length_m, expected) in cases {
+            let q = query(cell_length_m, 0.06, Statistic::Mean, None);
+            let got = calibration.capacity(&[paper_run()], &q).err();
+            let got = got.map(|Invalid(p)| (p[0].field.clone(), p[0].message.clone()));
+            let expected = expected.map(|m| ("cell_length_m".to_owned(), m.to_owned()));
+            assert_eq!(got, expected, "cell_length_m {cell_length_m}");
+        }
+    }
+
+    #[test]
+    fn a_csv_obeys_the_same_limits_on_its_line() {
+        let err = parse_runs_csv("true_m,encoder_m\n25,26\n50,12000\n", 25.0).unwrap_err();
+        assert_eq!(
+            err.0,
+            [LineProblem {
+                line: Some(3),
+                field: Some("encoder_m".to_owned()),
+                message: "must be at most 10000 m (10 km), got 12000 m".to_owned(),
+            }]
+        );
+        let err = parse_runs_csv("true_m,encoder_m\n25,26\n", 0.5).unwrap_err();
+        assert_eq!(
+            err.0,
+            [LineProblem {
+                line: None,
+                field: Some("pole_spacing_m".to_owned()),
+                message: "must be between 1 m and 1000 m to turn true_m into poles, got 0.5 m"
+                    .to_owned(),
+            }]
+        );
+        // Numbered poles need no spacing, so a bad one does not matter to them.
+        assert!(parse_runs_csv("pole,encoder_m\n1,26\n", 0.5).is_ok());
     }
 
     #[test]

@@ -12,6 +12,7 @@
 //! a cell outside the field is reported as outside, never clamped; quotients within 1e-9 of
 //! a whole number count as that number.
 
+use crate::limits::check_cell_size;
 use crate::numeric::{ceil_tolerant, floor_tolerant};
 use crate::units::{CellIndex, Direction};
 use crate::validate::{Checker, Invalid};
@@ -19,8 +20,8 @@ use serde::{Deserialize, Serialize};
 
 /// Largest number of cells along or across a field.
 pub const MAX_CELLS_PER_SIDE: u32 = 10_000;
-/// Largest number of cells in a field (a 1,000 x 1,000 grid).
-pub const MAX_CELLS: u64 = 1_000_000;
+/// Largest number of cells in a field; the contract's limit, kept in [`crate::limits`].
+pub use crate::limits::MAX_CELLS;
 /// Largest lean of the start edge, in degrees either way; beyond it a cell is a sliver.
 pub const MAX_LEAN_DEG: f64 = 80.0;
 
@@ -155,11 +156,14 @@ pub struct ColumnShare {
 }
 
 impl FieldGrid {
-    /// Checks a grid description, naming every bad field.
+    /// Checks a grid description, naming every bad field: cell sizes within
+    /// [`crate::limits::MIN_CELL_SIZE_M`] to [`crate::limits::MAX_CELL_SIZE_M`], the lean
+    /// within [`MAX_LEAN_DEG`] either way, each side 1 to [`MAX_CELLS_PER_SIDE`] cells and
+    /// at most [`MAX_CELLS`] cells in all.
     pub fn new(spec: GridSpec) -> Result<FieldGrid, Invalid> {
         let mut c = Checker::new();
-        c.positive("cell_length_m", spec.cell_length_m);
-        c.positive("cell_width_m", spec.cell_width_m);
+        check_cell_size(&mut c, "cell_length_m", spec.cell_length_m);
+        check_cell_size(&mut c, "cell_width_m", spec.cell_width_m);
         c.within("lean_deg", spec.lean_deg, -MAX_LEAN_DEG, MAX_LEAN_DEG);
         for (field, count) in [
             ("cells_along", spec.cells_along),
@@ -172,10 +176,15 @@ impl FieldGrid {
                 );
             }
         }
-        if u64::from(spec.cells_along) * u64::from(spec.cells_across) > MAX_CELLS {
+        let cells = u64::from(spec.cells_along) * u64::from(spec.cells_across);
+        if cells > MAX_CELLS {
             c.problem(
                 "cells_across",
-                format!("the field may have at most {MAX_CELLS} cells in all"),
+                format!(
+                    "the field may have at most {MAX_CELLS} cells in all (cells_along times \
+                     cells_across), got {} x {} = {cells}",
+                    spec.cells_along, spec.cells_across
+                ),
             );
         }
         let lean = spec.lean_deg.to_radians();
@@ -543,6 +552,75 @@ mod tests {
                 "cells_across"
             ]
         );
+    }
+
+    #[test]
+    fn the_contract_limits_hold_at_their_edges() {
+        let spec = GridSpec {
+            cell_length_m: 40.0,
+            cell_width_m: 20.0,
+            lean_deg: 0.0,
+            cells_along: 7,
+            cells_across: 10,
+        };
+        // `check(spec, expected problems as (field, message))`.
+        let check = |spec: GridSpec, expected: &[(&str, &str)]| {
+            let got: Vec<(String, String)> = match FieldGrid::new(spec) {
+                Ok(_) => vec![],
+                Err(Invalid(problems)) => {
+                    problems.into_iter().map(|p| (p.field, p.message)).collect()
+                }
+            };
+            let expected: Vec<(String, String)> = expected
+                .iter()
+                .map(|&(f, m)| (f.to_owned(), m.to_owned()))
+                .collect();
+            assert_eq!(got, expected, "{spec:?}");
+        };
+        let sizes = |l1, l2| GridSpec {
+            cell_length_m: l1,
+            cell_width_m: l2,
+            ..spec
+        };
+        check(sizes(0.5, 1000.0), &[]);
+        check(sizes(1000.0, 0.5), &[]);
+        check(
+            sizes(0.4, 1000.5),
+            &[
+                (
+                    "cell_length_m",
+                    "must be between 0.5 m and 1000 m, got 0.4 m",
+                ),
+                (
+                    "cell_width_m",
+                    "must be between 0.5 m and 1000 m, got 1000.5 m",
+                ),
+            ],
+        );
+        check(
+            sizes(1.7e308, 20.0),
+            &[(
+                "cell_length_m",
+                "must be between 0.5 m and 1000 m, got 1.7e308 m",
+            )],
+        );
+        let count = |along, across| GridSpec {
+            cells_along: along,
+            cells_across: across,
+            ..spec
+        };
+        // 2,000 x 2,000 is the largest square field; 1,000 x 4,000 is as many cells.
+        check(count(2000, 2000), &[]);
+        check(count(1000, 4000), &[]);
+        check(
+            count(2001, 2000),
+            &[(
+                "cells_across",
+                "the field may have at most 4000000 cells in all (cells_along times \
+                 cells_across), got 2001 x 2000 = 4002000",
+            )],
+        );
+        assert_eq!(MAX_CELLS, crate::limits::MAX_CELLS);
     }
 
     proptest! {

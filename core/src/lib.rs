@@ -11,6 +11,7 @@
 //! arrives on the inputs as `t_ms`, randomness as a seed ([`simulate`]). The same inputs
 //! always give the same outputs, which is what lets a job be recomputed from its log.
 //! The bridge wire protocol lives in [`wire`], converted to these types at the edge.
+//! The limits every input respects (api.md) are the constants of [`limits`].
 #![warn(missing_docs)]
 
 pub mod calibration;
@@ -18,6 +19,7 @@ pub mod calibration_live;
 pub mod correction;
 pub mod grid;
 pub mod job;
+pub mod limits;
 pub mod numeric;
 pub mod odometry;
 pub mod prescription;

@@ -55,20 +55,47 @@ impl Checker {
     /// Checks that `value` is finite and strictly positive.
     pub fn positive(&mut self, field: &str, value: f64) {
         if !value.is_finite() {
-            self.problem(field, format!("must be a finite number, got {value}"));
+            self.problem(
+                field,
+                format!("must be a finite number, got {}", number(value)),
+            );
         } else if value <= 0.0 {
-            self.problem(field, format!("must be greater than 0, got {value}"));
+            self.problem(
+                field,
+                format!("must be greater than 0, got {}", number(value)),
+            );
         }
     }
 
     /// Checks that `value` is finite and within `min..=max`.
     pub fn within(&mut self, field: &str, value: f64, min: f64, max: f64) {
+        self.within_unit(field, value, min, max, "");
+    }
+
+    /// Checks that `value` is finite and within `min..=max`, saying the range and the value
+    /// in `unit` (`m`); an empty unit says bare numbers.
+    pub fn within_unit(&mut self, field: &str, value: f64, min: f64, max: f64, unit: &str) {
+        let with_unit = |x: f64| {
+            if unit.is_empty() {
+                number(x)
+            } else {
+                format!("{} {unit}", number(x))
+            }
+        };
         if !value.is_finite() {
-            self.problem(field, format!("must be a finite number, got {value}"));
+            self.problem(
+                field,
+                format!("must be a finite number, got {}", number(value)),
+            );
         } else if value < min || value > max {
             self.problem(
                 field,
-                format!("must be between {min} and {max}, got {value}"),
+                format!(
+                    "must be between {} and {}, got {}",
+                    with_unit(min),
+                    with_unit(max),
+                    with_unit(value)
+                ),
             );
         }
     }
@@ -80,6 +107,18 @@ impl Checker {
         } else {
             Err(Invalid(self.problems))
         }
+    }
+}
+
+/// A number as a message quotes it: as Rust writes it, except that a very large or very
+/// small magnitude is written with an exponent (`1.7e308`), since the plain form of such a
+/// number is hundreds of digits that no one can read.
+pub fn number(x: f64) -> String {
+    let magnitude = x.abs();
+    if x.is_finite() && x != 0.0 && !(1e-6..1e15).contains(&magnitude) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
     }
 }
 
@@ -127,5 +166,51 @@ impl BadLines {
             field: None,
             message: message.into(),
         }])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn numbers_are_quoted_readably() {
+        let cases = [
+            (5000.0, "5000"),
+            (0.5, "0.5"),
+            (-3.0, "-3"),
+            (0.0, "0"),
+            (1e308, "1e308"),
+            (1.7e308, "1.7e308"),
+            (-2.5e20, "-2.5e20"),
+            (1e-7, "1e-7"),
+            (123_456_789_012_345.0, "123456789012345"),
+            (f64::INFINITY, "inf"),
+            (f64::NAN, "NaN"),
+        ];
+        for (x, text) in cases {
+            assert_eq!(number(x), text, "{x:?}");
+        }
+    }
+
+    #[test]
+    fn a_range_is_said_with_its_unit_and_the_value_got() {
+        let mut c = Checker::new();
+        c.within_unit("cell_length_m", 1.7e308, 0.5, 1000.0, "m");
+        c.within("tolerance", 2.0, 0.0, 1.0);
+        c.within_unit("pole_spacing_m", f64::NAN, 1.0, 1000.0, "m");
+        c.within_unit("lean_deg", 10.0, -80.0, 80.0, "degrees");
+        let Err(Invalid(problems)) = c.finish(()) else {
+            panic!("three problems expected");
+        };
+        let messages: Vec<_> = problems.iter().map(|p| p.message.as_str()).collect();
+        assert_eq!(
+            messages,
+            [
+                "must be between 0.5 m and 1000 m, got 1.7e308 m",
+                "must be between 0 and 1, got 2",
+                "must be a finite number, got NaN",
+            ]
+        );
     }
 }

@@ -1,7 +1,11 @@
 //! A catalogue of hand-made bad inputs to every parser of outside input, each with the
 //! clear error it must get: the code or the line and field, and a fragment of the words.
 
-use wheelgrid_core::calibration::parse_runs_csv;
+use std::collections::BTreeMap;
+use wheelgrid_core::calibration::{
+    Calibration, CalibrationKind, CalibrationSpec, CapacityQuery, PoleReading, Run, Statistic,
+    parse_runs_csv,
+};
 use wheelgrid_core::grid::{FieldGrid, GridSpec, Origin};
 use wheelgrid_core::prescription::{parse_csv, parse_json};
 use wheelgrid_core::prescription_geojson::parse_geojson;
@@ -241,6 +245,116 @@ fn hand_logged_runs() {
         assert!(
             message.to_lowercase().contains(fragment),
             "{text:?}: '{message}' lacks '{fragment}'"
+        );
+    }
+}
+
+/// The limits of api.md ("Limits every input respects"), each just past its edge: the
+/// field named and a fragment of the words, which say the range and the value got.
+#[test]
+fn limits() {
+    let spec = GridSpec {
+        cell_length_m: 40.0,
+        cell_width_m: 20.0,
+        lean_deg: 0.0,
+        cells_along: 7,
+        cells_across: 10,
+    };
+    let grids: &[(GridSpec, &str, &str)] = &[
+        (
+            GridSpec {
+                cell_length_m: 0.49,
+                ..spec
+            },
+            "cell_length_m",
+            "between 0.5 m and 1000 m, got 0.49 m",
+        ),
+        (
+            GridSpec {
+                cell_length_m: 1.7e308,
+                ..spec
+            },
+            "cell_length_m",
+            "between 0.5 m and 1000 m, got 1.7e308 m",
+        ),
+        (
+            GridSpec {
+                cell_width_m: 1000.01,
+                ..spec
+            },
+            "cell_width_m",
+            "between 0.5 m and 1000 m, got 1000.01 m",
+        ),
+        (
+            GridSpec {
+                cells_along: 2000,
+                cells_across: 2001,
+                ..spec
+            },
+            "cells_across",
+            "at most 4000000 cells in all",
+        ),
+    ];
+    for (spec, field, fragment) in grids {
+        let err = FieldGrid::new(*spec).expect_err(field);
+        assert_eq!(err.0[0].field, *field, "{spec:?}: {err}");
+        assert!(err.0[0].message.contains(fragment), "{spec:?}: {err}");
+    }
+
+    let setup = |spacing: f64| CalibrationSpec {
+        kind: CalibrationKind::Calibration,
+        pole_spacing_m: spacing,
+        sensors: vec!["encoder".into(), "proximity".into()],
+        coefficients: BTreeMap::new(),
+    };
+    for (spacing, fragment) in [
+        (0.99, "between 1 m and 1000 m, got 0.99 m"),
+        (1000.5, "between 1 m and 1000 m, got 1000.5 m"),
+    ] {
+        let err = Calibration::new(setup(spacing)).expect_err("bad spacing");
+        assert_eq!(err.0[0].field, "pole_spacing_m", "{err}");
+        assert!(err.0[0].message.contains(fragment), "{err}");
+    }
+
+    let calibration = Calibration::new(setup(25.0)).expect("setup");
+    let reading = |pole: u32, encoder: f64| PoleReading {
+        pole,
+        raw_m: [("encoder", encoder), ("proximity", 26.0 * f64::from(pole))]
+            .iter()
+            .map(|&(s, v)| (s.to_owned(), v))
+            .collect(),
+    };
+    let run = Run {
+        readings: vec![reading(1, 26.0), reading(2, 52.0), reading(3, 10_000.1)],
+    };
+    let err = calibration
+        .check_run(&run)
+        .expect_err("a reading beyond 10 km");
+    assert_eq!(err.0[0].field, "readings[2].raw_m.encoder", "{err}");
+    assert!(err.0[0].message.contains("at most 10000 m"), "{err}");
+    let err = parse_runs_csv("pole,encoder_m\n1,26\n2,10000.1\n", 25.0).expect_err("10 km");
+    assert_eq!(
+        first(&err),
+        (
+            Some(3),
+            "encoder_m must be at most 10000 m (10 km), got 10000.1 m".into()
+        )
+    );
+
+    for cell_length_m in [0.4, 1.7e308] {
+        let query = CapacityQuery {
+            cell_length_m,
+            tolerance: 0.06,
+            statistic: Statistic::Mean,
+            coefficient: None,
+        };
+        let err = calibration
+            .capacity(&[], &query)
+            .expect_err("bad cell length");
+        assert_eq!(err.0[0].field, "cell_length_m", "{err}");
+        assert!(
+            err.0[0].message.contains("between 0.5 m and 1000 m"),
+            "{err}"
         );
     }
 }
