@@ -10,6 +10,7 @@ use std::hint::black_box;
 use wheelgrid_core::correction::Correction;
 use wheelgrid_core::grid::{FieldGrid, GridSpec};
 use wheelgrid_core::job::{Input, Job, JobConfig};
+use wheelgrid_core::limits::DEFAULT_MAX_RATE;
 use wheelgrid_core::odometry::{Implement, ImplementSpec};
 use wheelgrid_core::prescription::Prescription;
 use wheelgrid_core::simulate::{Drive, Simulator};
@@ -31,8 +32,8 @@ fn ten_hour_job() -> (JobConfig, Vec<Input>) {
         .cells()
         .map(|c| (c, 100.0 + f64::from((c.m * 7 + c.n * 13) % 90)))
         .collect();
-    let prescription =
-        Prescription::from_cells(&grid, "kg/ha", 150.0, cells).expect("valid prescription");
+    let prescription = Prescription::from_cells(&grid, "kg/ha", 150.0, cells, DEFAULT_MAX_RATE)
+        .expect("valid prescription");
     let drive = Drive {
         passes: 200,
         pass_length_m: 495.0,

@@ -18,8 +18,15 @@
 //!   skipped. They still count for line numbers, which are the editor's, header line 1.
 //! - A UTF-8 byte-order mark at the start of either kind of file is ignored.
 //! - `m` and `n` must be written as whole numbers (`1`, not `1.0` or `"1"`) in both formats.
-//! - A rate of `-0` is stored as 0. There is no upper limit on a rate beyond being finite:
-//!   units per hectare vary too much (kg, L, seeds) for one limit to fit them all.
+//! - A rate of `-0` is stored as 0. A rate, the default rate included, must be finite, not
+//!   negative and at most the ceiling `max_rate` every parser and constructor takes as its
+//!   last argument: the server passes its configured ceiling (`WHEELGRID_MAX_RATE`, by
+//!   default [`crate::limits::DEFAULT_MAX_RATE`] per ha) for an upload, and
+//!   `f64::INFINITY`, which means no ceiling, when it reads back a document it stored
+//!   under a ceiling that may since have changed. A rate above the ceiling is refused like
+//!   a negative one, on its line or `cells[i]`. The ceiling is per hectare in whatever
+//!   unit the prescription has: units vary too much (kg, L, seeds) for one limit per unit
+//!   to be known here, so the caller chooses.
 //! - A JSON upload must have `cells`, though the list may be empty: that is a uniform
 //!   prescription, and it is what [`Prescription::uniform`] serialises to. A CSV upload
 //!   with a header and no cells is rejected: its rows were most likely lost on export.
@@ -32,8 +39,9 @@
 //!   list of more cells than the field has stops being read at the first extra cell.
 
 use crate::grid::FieldGrid;
+use crate::limits::above_ceiling;
 use crate::units::CellIndex;
-use crate::validate::{BadLines, LineProblem};
+use crate::validate::{BadLines, LineProblem, number};
 use serde::Serialize;
 use serde::ser::{SerializeStruct, Serializer};
 use std::collections::HashMap;
@@ -58,7 +66,9 @@ const SHOWN_CHARS: usize = 40;
 /// Made only by [`parse_csv`], [`parse_json`], [`Prescription::from_cells`] and
 /// [`Prescription::uniform`]. It keeps a copy of the grid it was checked against, so
 /// [`Prescription::rate`] needs no grid. When a field's grid changes, [`Prescription::fits`]
-/// says so, and the stored form must be checked again with [`parse_json`].
+/// says so, and the stored form must be checked again with [`parse_json`]. The rate
+/// ceiling it was checked under is not kept: a job holds its own
+/// ([`crate::job::JobConfig::max_rate`]) and refuses a cell above it.
 ///
 /// It serialises to the JSON upload shape (`unit`, `default_rate`, and the cells given
 /// explicitly), so what a GET returns a PUT accepts.
@@ -121,22 +131,29 @@ pub struct Summary {
 }
 
 impl Prescription {
-    /// The same rate in every cell of the field.
+    /// The same rate in every cell of the field, at most `max_rate`.
     ///
     /// The rate is checked as a default rate and, like the unit, named so in a problem.
-    pub fn uniform(grid: &FieldGrid, unit: &str, rate: f64) -> Result<Prescription, BadLines> {
-        Prescription::from_cells(grid, unit, rate, [])
+    pub fn uniform(
+        grid: &FieldGrid,
+        unit: &str,
+        rate: f64,
+        max_rate: f64,
+    ) -> Result<Prescription, BadLines> {
+        Prescription::from_cells(grid, unit, rate, [], max_rate)
     }
 
-    /// A prescription from a list of cells, checked as an upload would be: a problem names
-    /// its cell as `cells[i]` by its place in the list, with no line.
+    /// A prescription from a list of cells, checked as an upload would be, every rate at
+    /// most `max_rate` (`f64::INFINITY` for no ceiling): a problem names its cell as
+    /// `cells[i]` by its place in the list, with no line.
     pub fn from_cells(
         grid: &FieldGrid,
         unit: &str,
         default_rate: f64,
         cells: impl IntoIterator<Item = (CellIndex, f64)>,
+        max_rate: f64,
     ) -> Result<Prescription, BadLines> {
-        let mut builder = Builder::new(grid, Source::List);
+        let mut builder = Builder::new(grid, Source::List, max_rate);
         builder.set_unit(None, unit);
         builder.set_default_rate(None, default_rate);
         for (index, (cell, rate)) in cells.into_iter().enumerate() {
@@ -252,7 +269,8 @@ impl Serialize for ExplicitCells<'_> {
     }
 }
 
-/// Reads a CSV upload (`text/csv`): a header `m,n,rate`, then one cell a line.
+/// Reads a CSV upload (`text/csv`): a header `m,n,rate`, then one cell a line, every rate
+/// at most `max_rate` (`f64::INFINITY` for no ceiling).
 ///
 /// CSV has no place for the unit and the default rate, so the caller passes them (from the
 /// request) and they are checked like the file, named `unit` and `default_rate`.
@@ -261,6 +279,7 @@ pub fn parse_csv(
     text: &[u8],
     unit: &str,
     default_rate: f64,
+    max_rate: f64,
 ) -> Result<Prescription, BadLines> {
     let text = upload_text(text)?;
     if looks_like_json(text) {
@@ -268,7 +287,7 @@ pub fn parse_csv(
             "not CSV: this looks like JSON; send it as application/json",
         ));
     }
-    let mut builder = Builder::new(grid, Source::Csv);
+    let mut builder = Builder::new(grid, Source::Csv, max_rate);
     builder.set_unit(None, unit);
     builder.set_default_rate(None, default_rate);
 
@@ -332,8 +351,9 @@ pub fn parse_csv(
 }
 
 /// Reads a JSON upload: `{"unit":"kg/ha","default_rate":150,"cells":[{"m":1,"n":1,"rate":180}]}`,
-/// `unit` defaulting to `kg/ha` and `default_rate` to 0.
-pub fn parse_json(grid: &FieldGrid, text: &[u8]) -> Result<Prescription, BadLines> {
+/// `unit` defaulting to `kg/ha` and `default_rate` to 0, every rate at most `max_rate`
+/// (`f64::INFINITY` for no ceiling, as for a document stored under an earlier ceiling).
+pub fn parse_json(grid: &FieldGrid, text: &[u8], max_rate: f64) -> Result<Prescription, BadLines> {
     let text = upload_text(text)?;
     // serde_json checks the syntax and reports where it breaks; only a file it accepts is
     // walked below, which is what lets the walk be a simple scan.
@@ -360,7 +380,7 @@ pub fn parse_json(grid: &FieldGrid, text: &[u8]) -> Result<Prescription, BadLine
         )));
     };
 
-    let mut builder = Builder::new(grid, Source::Json);
+    let mut builder = Builder::new(grid, Source::Json, max_rate);
     let mut seen: Vec<String> = Vec::new();
     for member in members {
         let line = Some(member.line);
@@ -695,12 +715,18 @@ fn shown(raw: &[u8]) -> String {
     }
 }
 
-/// Why a rate cannot be used, if it cannot.
-fn rate_problem(rate: f64) -> Option<String> {
+/// Why a rate cannot be used under the ceiling `max_rate`, if it cannot.
+fn rate_problem(rate: f64, max_rate: f64) -> Option<String> {
     if !rate.is_finite() {
         Some(format!("must be a finite number, found {rate}"))
     } else if rate < 0.0 {
-        Some(format!("must not be negative, found {rate}"))
+        Some(format!("must not be negative, found {}", number(rate)))
+    } else if above_ceiling(rate, max_rate) {
+        Some(format!(
+            "must be at most {} per ha, found {}",
+            number(max_rate),
+            number(rate)
+        ))
     } else {
         None
     }
@@ -823,6 +849,8 @@ impl Source {
 struct Builder<'g> {
     grid: &'g FieldGrid,
     source: Source,
+    /// The highest rate accepted.
+    max_rate: f64,
     unit: String,
     default_rate: f64,
     /// The rate given for each cell, in [`FieldGrid::cell_offset`] order.
@@ -835,10 +863,11 @@ struct Builder<'g> {
 }
 
 impl<'g> Builder<'g> {
-    fn new(grid: &'g FieldGrid, source: Source) -> Self {
+    fn new(grid: &'g FieldGrid, source: Source, max_rate: f64) -> Self {
         Builder {
             grid,
             source,
+            max_rate,
             unit: DEFAULT_UNIT.to_string(),
             default_rate: 0.0,
             rates: vec![None; grid.cell_count()],
@@ -861,7 +890,7 @@ impl<'g> Builder<'g> {
     }
 
     fn set_default_rate(&mut self, line: Option<u64>, rate: f64) {
-        match rate_problem(rate) {
+        match rate_problem(rate, self.max_rate) {
             Some(message) => self
                 .problems
                 .add(line, Some("default_rate".to_string()), message),
@@ -937,7 +966,7 @@ impl<'g> Builder<'g> {
     }
 
     fn rate(&mut self, at: Origin, rate: f64) -> Option<f64> {
-        match rate_problem(rate) {
+        match rate_problem(rate, self.max_rate) {
             Some(message) => {
                 self.cell_problem(at, "rate", message);
                 None
@@ -1182,7 +1211,11 @@ impl Iterator for Elements<'_> {
 mod tests {
     use super::*;
     use crate::grid::GridSpec;
+    use crate::limits::DEFAULT_MAX_RATE;
     use proptest::prelude::*;
+
+    /// The ceiling of most tests: the contract's default.
+    const MAX: f64 = DEFAULT_MAX_RATE;
 
     /// A grid of 40 m x 20 m cells, 0.08 ha each.
     fn grid(along: u32, across: u32) -> FieldGrid {
@@ -1215,8 +1248,8 @@ mod tests {
     fn check(input: Upload, expected: &[(Option<u64>, &str)]) {
         let g = grid(3, 2);
         let (text, result) = match input {
-            Upload::Csv(text) => (text, parse_csv(&g, text, "kg/ha", 0.0)),
-            Upload::Json(text) => (text, parse_json(&g, text)),
+            Upload::Csv(text) => (text, parse_csv(&g, text, "kg/ha", 0.0, MAX)),
+            Upload::Json(text) => (text, parse_json(&g, text, MAX)),
         };
         let input = String::from_utf8_lossy(text);
         let problems = match result {
@@ -1514,8 +1547,8 @@ mod tests {
         // A header in another order and case, a byte-order mark, quotes, spaces and CRLF.
         let csv = b"\xEF\xBB\xBFRate, M ,n\r\n180,1,1\r\n\"60.5\",3,2\r\n\r\n";
         let json = br#"{"unit":"kg/ha","default_rate":100,"cells":[{"m":1,"n":1,"rate":180},{"rate":60.5,"n":2,"m":3}]}"#;
-        let from_csv = parse_csv(&g, csv, "kg/ha", 100.0).expect("good CSV");
-        let from_json = parse_json(&g, json).expect("good JSON");
+        let from_csv = parse_csv(&g, csv, "kg/ha", 100.0, MAX).expect("good CSV");
+        let from_json = parse_json(&g, json, MAX).expect("good JSON");
         assert_eq!(from_csv, from_json);
         assert_eq!(from_csv.rate(cell(1, 1)), Some(180.0));
         assert_eq!(from_csv.rate(cell(3, 2)), Some(60.5));
@@ -1528,6 +1561,7 @@ mod tests {
         let p = parse_json(
             &g,
             br#"{"default_rate":150,"cells":[{"m":2,"n":2,"rate":90}]}"#,
+            MAX,
         )
         .expect("good");
         assert_eq!(p.unit(), DEFAULT_UNIT);
@@ -1538,10 +1572,10 @@ mod tests {
         assert_eq!(p.rate(cell(4, 1)), None);
         assert_eq!(p.rate(cell(0, 1)), None);
 
-        let p = parse_json(&g, br#"{"cells":[{"m":2,"n":2,"rate":90}]}"#).expect("good");
+        let p = parse_json(&g, br#"{"cells":[{"m":2,"n":2,"rate":90}]}"#, MAX).expect("good");
         assert_eq!(p.default_rate(), 0.0);
         assert_eq!(p.rate(cell(1, 1)), Some(0.0));
-        let p = parse_csv(&g, b"m,n,rate\n2,2,90\n", "kg/ha", 0.0).expect("good");
+        let p = parse_csv(&g, b"m,n,rate\n2,2,90\n", "kg/ha", 0.0, MAX).expect("good");
         assert_eq!(p.rate(cell(1, 2)), Some(0.0));
     }
 
@@ -1550,7 +1584,7 @@ mod tests {
         // 2 along by 3 across, 40 m x 20 m cells: 0.08 ha each, 0.48 ha in all. Rates
         // 180, 100, 100 / 100, 100, 60 sum to 640 kg/ha; times 0.08 ha that is 51.2 kg.
         let g = grid(2, 3);
-        let p = parse_csv(&g, b"m,n,rate\n1,1,180\n2,3,60\n", "kg/ha", 100.0).expect("good");
+        let p = parse_csv(&g, b"m,n,rate\n1,1,180\n2,3,60\n", "kg/ha", 100.0, MAX).expect("good");
         let s = p.summary();
         assert_eq!(s.cells, 6);
         assert_eq!(s.explicit_cells, 2);
@@ -1564,7 +1598,7 @@ mod tests {
         assert_eq!(s.default_rate, 100.0);
 
         // Litres per hectare total in litres; a uniform field is all default.
-        let p = Prescription::uniform(&g, "L/ha", 50.0).expect("good");
+        let p = Prescription::uniform(&g, "L/ha", 50.0, MAX).expect("good");
         let s = p.summary();
         assert_eq!((s.min_rate, s.max_rate, s.explicit_cells), (50.0, 50.0, 0));
         assert!(close(s.total_product, 24.0));
@@ -1575,7 +1609,7 @@ mod tests {
     fn several_errors_are_all_listed_in_line_order() {
         let g = grid(3, 2);
         let csv = b"m,n,rate\n1,1,5\nx,1,5\n1,1,6\n\n4,3,-1\n2,2\n";
-        let BadLines(problems) = parse_csv(&g, csv, "kg", -2.0).expect_err("bad");
+        let BadLines(problems) = parse_csv(&g, csv, "kg", -2.0, MAX).expect_err("bad");
         let lines: Vec<_> = problems.iter().map(|p| p.line).collect();
         assert_eq!(
             lines,
@@ -1607,7 +1641,7 @@ mod tests {
         );
 
         let json = b"{\"unit\":\"kg\",\n\"cells\":[\n{\"m\":1,\"n\":1,\"rate\":5},\n{\"m\":1,\"n\":1,\"rate\":5},\n{\"m\":1,\"n\":9,\"rate\":true}],\n\"default_rate\":-1}";
-        let BadLines(problems) = parse_json(&g, json).expect_err("bad");
+        let BadLines(problems) = parse_json(&g, json, MAX).expect_err("bad");
         let got: Vec<_> = problems
             .iter()
             .map(|p| (p.line, p.field.as_deref()))
@@ -1623,7 +1657,7 @@ mod tests {
             ],
             "{problems:#?}"
         );
-        let BadLines(problems) = parse_json(&g, b"{\n\"unit\":\"kg\"}").expect_err("bad");
+        let BadLines(problems) = parse_json(&g, b"{\n\"unit\":\"kg\"}", MAX).expect_err("bad");
         let got: Vec<_> = problems
             .iter()
             .map(|p| (p.line, p.field.as_deref()))
@@ -1652,7 +1686,7 @@ mod tests {
   "extra": { "nested": ["]", "}", "\"{"] },
   "last": 1
 }"#;
-        let BadLines(problems) = parse_json(&g, json).expect_err("bad");
+        let BadLines(problems) = parse_json(&g, json, MAX).expect_err("bad");
         let got: Vec<_> = problems
             .iter()
             .map(|p| (p.line, p.field.clone().unwrap_or_default()))
@@ -1676,7 +1710,7 @@ mod tests {
         for _ in 0..1500 {
             csv.push_str("x,1,1\n");
         }
-        let BadLines(problems) = parse_csv(&g, csv.as_bytes(), "kg/ha", 0.0).expect_err("bad");
+        let BadLines(problems) = parse_csv(&g, csv.as_bytes(), "kg/ha", 0.0, MAX).expect_err("bad");
         assert_eq!(problems.len(), MAX_PROBLEMS + 1);
         assert_eq!(problems[MAX_PROBLEMS - 1].line, Some(1001));
         let last = &problems[MAX_PROBLEMS];
@@ -1695,7 +1729,7 @@ mod tests {
             json.push_str("{\"m\":1,\"n\":1,\"rate\":1},\n");
         }
         json.push_str("{\"m\":1,\"n\":1,\"rate\":1}]}");
-        let BadLines(problems) = parse_json(&g, json.as_bytes()).expect_err("bad");
+        let BadLines(problems) = parse_json(&g, json.as_bytes(), MAX).expect_err("bad");
         assert_eq!(problems.len(), 1, "{problems:#?}");
         assert_eq!(problems[0].line, Some(3));
         assert!(
@@ -1710,7 +1744,7 @@ mod tests {
         // The parsers answer `Result<Prescription, BadLines>`: on any problem there is no
         // prescription to store, however many lines were good. This only shows it.
         let g = grid(3, 2);
-        let result = parse_csv(&g, b"m,n,rate\n1,1,5\n1,2,5\n2,1,bad\n", "kg/ha", 0.0);
+        let result = parse_csv(&g, b"m,n,rate\n1,1,5\n1,2,5\n2,1,bad\n", "kg/ha", 0.0, MAX);
         assert!(
             matches!(result, Err(BadLines(ref p)) if p.len() == 1),
             "{result:?}"
@@ -1720,26 +1754,31 @@ mod tests {
     #[test]
     fn what_get_returns_put_accepts() {
         let g = grid(3, 2);
-        let p =
-            Prescription::from_cells(&g, "L/ha", 12.5, [(cell(3, 1), 0.25), (cell(1, 2), 40.0)])
-                .expect("good");
+        let p = Prescription::from_cells(
+            &g,
+            "L/ha",
+            12.5,
+            [(cell(3, 1), 0.25), (cell(1, 2), 40.0)],
+            MAX,
+        )
+        .expect("good");
         let json = serde_json::to_string(&p).expect("serialises");
         assert_eq!(
             json,
             r#"{"unit":"L/ha","default_rate":12.5,"cells":[{"m":1,"n":2,"rate":40.0},{"m":3,"n":1,"rate":0.25}]}"#
         );
-        assert_eq!(parse_json(&g, json.as_bytes()), Ok(p.clone()));
+        assert_eq!(parse_json(&g, json.as_bytes(), MAX), Ok(p.clone()));
         assert_eq!(p.to_csv(), "m,n,rate\n1,2,40\n3,1,0.25\n");
         assert_eq!(
-            parse_csv(&g, p.to_csv().as_bytes(), "L/ha", 12.5),
+            parse_csv(&g, p.to_csv().as_bytes(), "L/ha", 12.5, MAX),
             Ok(p.clone())
         );
 
         // A uniform prescription has no cells, and that too reads back.
-        let u = Prescription::uniform(&g, "kg/ha", 150.0).expect("good");
+        let u = Prescription::uniform(&g, "kg/ha", 150.0, MAX).expect("good");
         let json = serde_json::to_string(&u).expect("serialises");
         assert_eq!(json, r#"{"unit":"kg/ha","default_rate":150.0,"cells":[]}"#);
-        assert_eq!(parse_json(&g, json.as_bytes()), Ok(u));
+        assert_eq!(parse_json(&g, json.as_bytes(), MAX), Ok(u));
     }
 
     #[test]
@@ -1755,6 +1794,7 @@ mod tests {
                 (cell(5, 1), 1.0),
                 (cell(2, 2), f64::INFINITY),
             ],
+            MAX,
         )
         .expect_err("bad");
         let got: Vec<_> = problems
@@ -1778,23 +1818,120 @@ mod tests {
     fn units_and_rates_are_normalised_and_checked() {
         let g = grid(3, 2);
         for good in ["kg/ha", "L/ha", "seeds/ha", "kg N/ha", "1234567890123/ha"] {
-            let p = Prescription::uniform(&g, good, 1.0).unwrap_or_else(|e| panic!("{good}: {e}"));
+            let p =
+                Prescription::uniform(&g, good, 1.0, MAX).unwrap_or_else(|e| panic!("{good}: {e}"));
             assert_eq!(p.product_unit(), good.trim_end_matches("/ha"));
         }
         for bad in ["kg/HA", " kg/ha", "kg/ha ", "ha", "kg", "12345678901234/ha"] {
             assert!(
-                Prescription::uniform(&g, bad, 1.0).is_err(),
+                Prescription::uniform(&g, bad, 1.0, MAX).is_err(),
                 "{bad:?} accepted"
             );
         }
-        let p = parse_csv(&g, b"m,n,rate\n1,1,-0\n", "kg/ha", -0.0).expect("good");
+        let p = parse_csv(&g, b"m,n,rate\n1,1,-0\n", "kg/ha", -0.0, MAX).expect("good");
         assert!(p.rate(cell(1, 1)).is_some_and(|r| r.is_sign_positive()));
         assert!(p.default_rate().is_sign_positive());
     }
 
     #[test]
+    fn rates_above_the_ceiling_are_refused_where_they_are_given() {
+        let g = grid(3, 2);
+        /// The line, field and message of one problem.
+        type Seen<'a> = (Option<u64>, &'a str, &'a str);
+        let json = b"{\"default_rate\":7e3,\n\"cells\":[{\"m\":1,\"n\":1,\"rate\":10},\n\
+                     {\"m\":1,\"n\":2,\"rate\":1e308}]}";
+        // `(what, result, expected problems)`.
+        let cases: Vec<(&str, Result<Prescription, BadLines>, Vec<Seen>)> = vec![
+            (
+                "a CSV line",
+                parse_csv(
+                    &g,
+                    b"m,n,rate\n1,1,5000\n1,2,5000.5\n2,1,1e308\n",
+                    "kg/ha",
+                    0.0,
+                    MAX,
+                ),
+                vec![
+                    (Some(3), "rate", "must be at most 5000 per ha, found 5000.5"),
+                    (Some(4), "rate", "must be at most 5000 per ha, found 1e308"),
+                ],
+            ),
+            (
+                "the default rate of a CSV",
+                parse_csv(&g, b"m,n,rate\n1,1,1\n", "kg/ha", 6000.0, MAX),
+                vec![(
+                    None,
+                    "default_rate",
+                    "must be at most 5000 per ha, found 6000",
+                )],
+            ),
+            (
+                "a JSON cell and the default rate",
+                parse_json(&g, json, MAX),
+                vec![
+                    (
+                        Some(1),
+                        "default_rate",
+                        "must be at most 5000 per ha, found 7000",
+                    ),
+                    (
+                        Some(3),
+                        "cells[1].rate",
+                        "must be at most 5000 per ha, found 1e308",
+                    ),
+                ],
+            ),
+            (
+                "a list in code",
+                Prescription::from_cells(&g, "kg/ha", 0.0, [(cell(2, 2), 5001.0)], MAX),
+                vec![(
+                    None,
+                    "cells[0].rate",
+                    "must be at most 5000 per ha, found 5001",
+                )],
+            ),
+            (
+                "a uniform rate under a lower ceiling",
+                Prescription::uniform(&g, "L/ha", 300.0, 250.0),
+                vec![(
+                    None,
+                    "default_rate",
+                    "must be at most 250 per ha, found 300",
+                )],
+            ),
+            (
+                "any rate under a ceiling that is not a number",
+                Prescription::uniform(&g, "kg/ha", 0.0, f64::NAN),
+                vec![(None, "default_rate", "must be at most NaN per ha, found 0")],
+            ),
+        ];
+        for (what, result, expected) in cases {
+            let problems = result.expect_err(what).0;
+            let got: Vec<Seen> = problems
+                .iter()
+                .map(|p| (p.line, p.field.as_deref().unwrap_or(""), p.message.as_str()))
+                .collect();
+            assert_eq!(got, expected, "{what}");
+        }
+        // At the ceiling, and with no ceiling at all, the same rates are good.
+        let p =
+            parse_csv(&g, b"m,n,rate\n1,1,5000\n", "kg/ha", 5000.0, MAX).expect("at the ceiling");
+        assert_eq!(p.rate(cell(1, 1)), Some(5000.0));
+        let p = parse_json(
+            &g,
+            br#"{"default_rate":1e308,"cells":[{"m":1,"n":1,"rate":1e300}]}"#,
+            f64::INFINITY,
+        )
+        .expect("no ceiling");
+        assert_eq!(
+            (p.rate(cell(1, 1)), p.rate(cell(2, 2))),
+            (Some(1e300), Some(1e308))
+        );
+    }
+
+    #[test]
     fn a_prescription_fits_only_its_own_grid() {
-        let p = Prescription::uniform(&grid(3, 2), "kg/ha", 1.0).expect("good");
+        let p = Prescription::uniform(&grid(3, 2), "kg/ha", 1.0, MAX).expect("good");
         assert!(p.fits(&grid(3, 2)));
         assert!(!p.fits(&grid(2, 3)));
         assert_eq!(p.grid(), &grid(3, 2));
@@ -1826,15 +1963,15 @@ mod tests {
         #[test]
         fn random_bytes_never_panic(bytes in prop::collection::vec(any::<u8>(), 0..400)) {
             let g = grid(3, 2);
-            let _ = parse_csv(&g, &bytes, "kg/ha", 0.0);
-            let _ = parse_json(&g, &bytes);
+            let _ = parse_csv(&g, &bytes, "kg/ha", 0.0, MAX);
+            let _ = parse_json(&g, &bytes, MAX);
         }
 
         #[test]
         fn random_near_miss_text_never_panics(text in r#"[mnrate0-9,.\-eE\n\r "{}\[\]:\\a-z]{0,200}"#) {
             let g = grid(3, 2);
-            let _ = parse_csv(&g, text.as_bytes(), "kg/ha", 0.0);
-            let _ = parse_json(&g, text.as_bytes());
+            let _ = parse_csv(&g, text.as_bytes(), "kg/ha", 0.0, MAX);
+            let _ = parse_json(&g, text.as_bytes(), MAX);
         }
 
         /// Valid JSON with one byte changed or cut short: the scan must stay total on
@@ -1845,21 +1982,34 @@ mod tests {
             let mut text = br#"{"unit":"kg/ha", "default_rate":1.5e1, "cells":[{"m":1,"n":2,"rate":3},{"m":2,"n":1,"rate":0}, [], "x\"y"], "z":{"a":[1,{"b":null}]}}"#.to_vec();
             let i = at.index(text.len());
             if cut { text.truncate(i) } else { text[i] = byte }
-            let _ = parse_json(&g, &text);
-            let _ = parse_csv(&g, &text, "kg/ha", 0.0);
+            let _ = parse_json(&g, &text, MAX);
+            let _ = parse_csv(&g, &text, "kg/ha", 0.0, MAX);
         }
 
         #[test]
         fn valid_cell_sets_round_trip_through_csv_and_json((g, cells, default_rate) in cell_sets()) {
-            let p = Prescription::from_cells(&g, "kg/ha", default_rate, cells.iter().copied());
+            // Under the default ceiling a set is good exactly when none of its rates is
+            // above it.
+            let capped = Prescription::from_cells(&g, "kg/ha", default_rate, cells.iter().copied(), MAX);
+            let too_high = cells.iter().filter(|&&(_, rate)| rate > MAX).count();
+            match &capped {
+                Ok(_) => prop_assert_eq!(too_high, 0),
+                Err(BadLines(problems)) => {
+                    prop_assert_eq!(problems.len(), too_high);
+                    prop_assert!(problems.iter().all(|p| p.message.starts_with("must be at most 5000 per ha")));
+                }
+            }
+            // Without a ceiling every finite, non-negative rate is good, and survives a
+            // GET and a PUT in either format.
+            let p = Prescription::from_cells(&g, "kg/ha", default_rate, cells.iter().copied(), f64::INFINITY);
             let p = p.expect("a valid set");
             prop_assert_eq!(p.explicit_cells(), cells.len());
             for &(c, rate) in &cells {
                 prop_assert_eq!(p.rate(c), Some(rate));
             }
             let json = serde_json::to_vec(&p).expect("serialises");
-            prop_assert_eq!(parse_json(&g, &json), Ok(p.clone()));
-            let from_csv = parse_csv(&g, p.to_csv().as_bytes(), "kg/ha", default_rate);
+            prop_assert_eq!(parse_json(&g, &json, f64::INFINITY), Ok(p.clone()));
+            let from_csv = parse_csv(&g, p.to_csv().as_bytes(), "kg/ha", default_rate, f64::INFINITY);
             if cells.is_empty() {
                 prop_assert!(from_csv.is_err(), "a CSV of only a header is rejected");
             } else {

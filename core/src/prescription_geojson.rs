@@ -8,7 +8,8 @@
 //!
 //! - The upload is a `FeatureCollection` (or a single `Feature`); every feature must have a
 //!   `Polygon` or `MultiPolygon` geometry and a finite, non-negative number `rate` in its
-//!   properties. Problems name the feature as `features[i]`.
+//!   properties, at most the ceiling `max_rate` (see [`crate::prescription`]). Problems
+//!   name the feature as `features[i]`.
 //! - A centre on a polygon's edge counts as inside it (a grid drawn along the field's own
 //!   lines puts centres on no edge, but an export may).
 //! - A centre inside two features of different rates is a problem naming both: choosing
@@ -16,9 +17,10 @@
 //! - A cell no polygon holds takes the default rate.
 
 use crate::grid::{FieldGrid, LatLon, LocalPoint, Origin};
+use crate::limits::above_ceiling;
 use crate::prescription::Prescription;
 use crate::units::CellIndex;
-use crate::validate::{BadLines, LineProblem};
+use crate::validate::{BadLines, LineProblem, number};
 use geo::{BoundingRect, Coord, Intersects, LineString, MultiPolygon, Point, Polygon};
 
 /// The most features an upload may hold.
@@ -32,13 +34,15 @@ fn problem(field: String, message: impl Into<String>) -> LineProblem {
     }
 }
 
-/// Reads a GeoJSON prescription for `grid`, placed on Earth by `origin`.
+/// Reads a GeoJSON prescription for `grid`, placed on Earth by `origin`, every rate (the
+/// default rate included) at most `max_rate` (`f64::INFINITY` for no ceiling).
 pub fn parse_geojson(
     grid: &FieldGrid,
     origin: &Origin,
     text: &[u8],
     unit: &str,
     default_rate: f64,
+    max_rate: f64,
 ) -> Result<Prescription, BadLines> {
     let text = std::str::from_utf8(text).map_err(|e| {
         BadLines::whole_file(format!(
@@ -92,11 +96,24 @@ pub fn parse_geojson(
         let rate = feature.properties.as_ref().and_then(|p| p.get("rate"));
         let rate = match rate {
             Some(serde_json::Value::Number(n)) => match n.as_f64() {
-                Some(r) if r.is_finite() && r >= 0.0 => Some(if r == 0.0 { 0.0 } else { r }),
+                Some(r) if r.is_finite() && r >= 0.0 && !above_ceiling(r, max_rate) => {
+                    Some(if r == 0.0 { 0.0 } else { r })
+                }
                 Some(r) if r < 0.0 => {
                     problems.push(problem(
                         format!("features[{i}].properties.rate"),
-                        format!("must not be negative, got {r}"),
+                        format!("must not be negative, got {}", number(r)),
+                    ));
+                    None
+                }
+                Some(r) if r.is_finite() => {
+                    problems.push(problem(
+                        format!("features[{i}].properties.rate"),
+                        format!(
+                            "must be at most {} per ha, got {}",
+                            number(max_rate),
+                            number(r)
+                        ),
                     ));
                     None
                 }
@@ -182,7 +199,7 @@ pub fn parse_geojson(
         .cells()
         .zip(rates)
         .filter_map(|(cell, r)| r.map(|(_, rate)| (cell, rate)));
-    Prescription::from_cells(grid, unit, default_rate, cells)
+    Prescription::from_cells(grid, unit, default_rate, cells, max_rate)
 }
 
 /// A GeoJSON polygon (exterior ring, then holes) in the field's local frame.
@@ -244,6 +261,10 @@ fn cells_under(
 mod tests {
     use super::*;
     use crate::grid::GridSpec;
+    use crate::limits::DEFAULT_MAX_RATE;
+
+    /// The ceiling of most tests: the contract's default.
+    const MAX: f64 = DEFAULT_MAX_RATE;
 
     fn field() -> (FieldGrid, Origin) {
         let grid = FieldGrid::new(GridSpec {
@@ -307,8 +328,8 @@ mod tests {
             "120",
         );
         let text = collection(&[west, south]);
-        let p =
-            parse_geojson(&grid, &origin, text.as_bytes(), "kg/ha", 150.0).expect("valid upload");
+        let p = parse_geojson(&grid, &origin, text.as_bytes(), "kg/ha", 150.0, MAX)
+            .expect("valid upload");
         let rate = |m, n| p.rate(CellIndex { m, n }).expect("inside");
         for m in 1..=4 {
             assert_eq!(rate(m, 1), 180.0);
@@ -327,10 +348,11 @@ mod tests {
         let text = collection(&[
             feature(&good, "-5"),
             feature(&good, r#""high""#),
+            feature(&good, "5000.5"),
             feature(r#"{"type":"Point","coordinates":[125.35,43.83]}"#, "100"),
             format!(r#"{{"type":"Feature","properties":{{}},"geometry":{good}}}"#),
         ]);
-        let err = parse_geojson(&grid, &origin, text.as_bytes(), "kg/ha", 0.0).unwrap_err();
+        let err = parse_geojson(&grid, &origin, text.as_bytes(), "kg/ha", 0.0, MAX).unwrap_err();
         let fields: Vec<_> = err
             .0
             .iter()
@@ -341,11 +363,13 @@ mod tests {
             [
                 "features[0].properties.rate",
                 "features[1].properties.rate",
-                "features[2].geometry",
-                "features[3].properties.rate"
+                "features[2].properties.rate",
+                "features[3].geometry",
+                "features[4].properties.rate"
             ]
         );
-        assert!(err.0[2].message.contains("Point"), "{}", err.0[2].message);
+        assert_eq!(err.0[2].message, "must be at most 5000 per ha, got 5000.5");
+        assert!(err.0[3].message.contains("Point"), "{}", err.0[3].message);
     }
 
     #[test]
@@ -365,13 +389,74 @@ mod tests {
             ),
             "110",
         );
-        let err = parse_geojson(&grid, &origin, collection(&[a, b]).as_bytes(), "kg/ha", 0.0)
-            .unwrap_err();
+        let err = parse_geojson(
+            &grid,
+            &origin,
+            collection(&[a, b]).as_bytes(),
+            "kg/ha",
+            0.0,
+            MAX,
+        )
+        .unwrap_err();
         assert!(
             err.0[0].message.contains("cell (1, 1)"),
             "{}",
             err.0[0].message
         );
+    }
+
+    #[test]
+    fn the_ceiling_holds_for_feature_and_default_rates() {
+        let (grid, origin) = field();
+        let zone = |rate: &str| {
+            let geometry = format!(
+                r#"{{"type":"Polygon","coordinates":{}}}"#,
+                ring(&origin, 0.0, 0.0, 20.0, 40.0)
+            );
+            collection(&[feature(&geometry, rate)])
+        };
+        // `(feature rate, default rate, ceiling, expected (field, message) or None)`.
+        let cases = [
+            ("5000", 5000.0, MAX, None),
+            ("1e300", 1e308, f64::INFINITY, None),
+            (
+                "1e308",
+                0.0,
+                MAX,
+                Some((
+                    "features[0].properties.rate",
+                    "must be at most 5000 per ha, got 1e308",
+                )),
+            ),
+            (
+                "100",
+                5001.0,
+                MAX,
+                Some(("default_rate", "must be at most 5000 per ha, found 5001")),
+            ),
+        ];
+        for (rate, default_rate, max_rate, expected) in cases {
+            let text = zone(rate);
+            let result = parse_geojson(
+                &grid,
+                &origin,
+                text.as_bytes(),
+                "kg/ha",
+                default_rate,
+                max_rate,
+            );
+            let got = result.as_ref().err().map(|e| {
+                (
+                    e.0[0].field.clone().unwrap_or_default(),
+                    e.0[0].message.clone(),
+                )
+            });
+            let expected = expected.map(|(f, m)| (f.to_owned(), m.to_owned()));
+            assert_eq!(got, expected, "rate {rate}, default {default_rate}");
+            if let Ok(p) = result {
+                assert_eq!(p.rate(CellIndex { m: 1, n: 1 }), rate.parse().ok());
+            }
+        }
     }
 
     #[test]
@@ -387,7 +472,8 @@ mod tests {
             ),
         ];
         for (text, fragment) in cases {
-            let err = parse_geojson(&grid, &origin, text.as_bytes(), "kg/ha", 0.0).unwrap_err();
+            let err =
+                parse_geojson(&grid, &origin, text.as_bytes(), "kg/ha", 0.0, MAX).unwrap_err();
             assert!(err.to_string().contains(fragment), "{text}: {err}");
         }
     }

@@ -7,6 +7,7 @@ use wheelgrid_core::calibration::{
     parse_runs_csv,
 };
 use wheelgrid_core::grid::{FieldGrid, GridSpec, Origin};
+use wheelgrid_core::limits::DEFAULT_MAX_RATE;
 use wheelgrid_core::prescription::{parse_csv, parse_json};
 use wheelgrid_core::prescription_geojson::parse_geojson;
 use wheelgrid_core::validate::BadLines;
@@ -143,9 +144,19 @@ fn prescriptions() {
         ("m,n,rate\n1,1,lots\n", Some(2), "lots"),
         ("m,n,rate\n1,1\n", Some(2), "columns"),
         ("m,n,rate\n1,1,100\n1,1,120\n", Some(3), "line 2"),
+        (
+            "m,n,rate\n1,1,5000\n1,2,5000.01\n",
+            Some(3),
+            "at most 5000 per ha, found 5000.01",
+        ),
+        (
+            "m,n,rate\n1,1,1e308\n",
+            Some(2),
+            "at most 5000 per ha, found 1e308",
+        ),
     ];
     for (text, line, fragment) in csv {
-        let err = parse_csv(&g, text.as_bytes(), "kg/ha", 0.0).expect_err(text);
+        let err = parse_csv(&g, text.as_bytes(), "kg/ha", 0.0, DEFAULT_MAX_RATE).expect_err(text);
         let (got_line, message) = first(&err);
         assert_eq!(got_line, *line, "{text:?}: {message}");
         assert!(
@@ -164,9 +175,17 @@ fn prescriptions() {
         ("{\"cells\":[{\"m\":9,\"n\":1,\"rate\":1}]}", "outside"),
         ("{\"cells\":[],\"extra\":1}", "extra"),
         ("{\"cells\":[{\"m\":1,\"n\":1,\"rate\":1e400}]}", "finite"),
+        (
+            "{\"cells\":[{\"m\":1,\"n\":1,\"rate\":1e308}]}",
+            "cells[0].rate must be at most 5000 per ha, found 1e308",
+        ),
+        (
+            "{\"default_rate\":5001,\"cells\":[]}",
+            "default_rate must be at most 5000 per ha, found 5001",
+        ),
     ];
     for (text, fragment) in json {
-        let err = parse_json(&g, text.as_bytes()).expect_err(text);
+        let err = parse_json(&g, text.as_bytes(), DEFAULT_MAX_RATE).expect_err(text);
         let (_, message) = first(&err);
         assert!(
             message.contains(fragment),
@@ -197,6 +216,10 @@ fn prescriptions() {
             "negative",
         ),
         (
+            "{\"type\":\"Feature\",\"properties\":{\"rate\":9000},\"geometry\":{\"type\":\"Polygon\",\"coordinates\":[[[125.35,43.83],[125.36,43.83],[125.36,43.84],[125.35,43.83]]]}}",
+            "features[0].properties.rate must be at most 5000 per ha, got 9000",
+        ),
+        (
             "{\"type\":\"Feature\",\"properties\":{\"rate\":1},\"geometry\":{\"type\":\"LineString\",\"coordinates\":[[125.35,43.83],[125.36,43.83]]}}",
             "LineString",
         ),
@@ -215,7 +238,8 @@ fn prescriptions() {
         ("{\"features\":7}", "not GeoJSON"),
     ];
     for (text, fragment) in geo {
-        let err = parse_geojson(&g, &origin, text.as_bytes(), "kg/ha", 0.0).expect_err(text);
+        let err = parse_geojson(&g, &origin, text.as_bytes(), "kg/ha", 0.0, DEFAULT_MAX_RATE)
+            .expect_err(text);
         let (_, message) = first(&err);
         assert!(
             err.to_string().contains(fragment) || message.contains(fragment),

@@ -7,6 +7,7 @@
 use proptest::prelude::*;
 use wheelgrid_core::calibration::parse_runs_csv;
 use wheelgrid_core::grid::{FieldGrid, GridSpec, Origin};
+use wheelgrid_core::limits::DEFAULT_MAX_RATE;
 use wheelgrid_core::prescription::{parse_csv, parse_json};
 use wheelgrid_core::prescription_geojson::parse_geojson;
 use wheelgrid_core::wire::parse_bridge_frame;
@@ -68,15 +69,15 @@ proptest! {
     #[test]
     fn prescriptions_never_panic(bytes in prop::collection::vec(any::<u8>(), 0..400), edits in prop::collection::vec((0usize..300, any::<u8>()), 0..6), cut in 0usize..300) {
         let g = grid();
-        let _ = parse_csv(&g, &bytes, "kg/ha", 0.0);
-        let _ = parse_json(&g, &bytes);
+        let _ = parse_csv(&g, &bytes, "kg/ha", 0.0, DEFAULT_MAX_RATE);
+        let _ = parse_json(&g, &bytes, DEFAULT_MAX_RATE);
         let origin = Origin { lat: 43.83, lon: 125.35, bearing_deg: 12.5 };
-        let _ = parse_geojson(&g, &origin, &bytes, "kg/ha", 0.0);
+        let _ = parse_geojson(&g, &origin, &bytes, "kg/ha", 0.0, DEFAULT_MAX_RATE);
         let mutated = mutate(GEOJSON, &edits, cut);
-        if let Err(e) = parse_geojson(&g, &origin, &mutated, "kg/ha", 0.0) {
+        if let Err(e) = parse_geojson(&g, &origin, &mutated, "kg/ha", 0.0, DEFAULT_MAX_RATE) {
             prop_assert!(!e.0.is_empty());
         }
-        let _ = parse_csv(&g, &mutate("m,n,rate\n1,1,180\n2,3,150\n", &edits, cut), "kg/ha", 0.0);
+        let _ = parse_csv(&g, &mutate("m,n,rate\n1,1,180\n2,3,150\n", &edits, cut), "kg/ha", 0.0, DEFAULT_MAX_RATE);
     }
 
     #[test]

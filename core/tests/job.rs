@@ -6,6 +6,7 @@ use wheelgrid_core::grid::{FieldGrid, GridSpec};
 use wheelgrid_core::job::{
     Event, Input, Job, JobConfig, KeyPress, Phase, Sample, Stay, Warning, flow_kg_min,
 };
+use wheelgrid_core::limits::DEFAULT_MAX_RATE;
 use wheelgrid_core::odometry::{Implement, ImplementSpec, SensorCounts, SensorSpec};
 use wheelgrid_core::prescription::Prescription;
 use wheelgrid_core::simulate::{Drive, Simulator};
@@ -73,7 +74,8 @@ fn checkerboard(grid: &FieldGrid) -> Prescription {
         .cells()
         .map(|c| (c, f64::from(100 * c.m + c.n)))
         .collect::<Vec<_>>();
-    Prescription::from_cells(grid, "kg/ha", 0.0, cells).expect("valid prescription")
+    Prescription::from_cells(grid, "kg/ha", 0.0, cells, DEFAULT_MAX_RATE)
+        .expect("valid prescription")
 }
 
 fn drive_inputs(sim_implement: &Implement, drive: Drive) -> Vec<Input> {
