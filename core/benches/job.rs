@@ -53,6 +53,7 @@ fn ten_hour_job() -> (JobConfig, Vec<Input>) {
         prescription,
         corrections: vec![Correction::Coefficient(0.038); 2],
         start_direction: Direction::Forward,
+        max_rate: DEFAULT_MAX_RATE,
     };
     (config, inputs)
 }

@@ -13,13 +13,35 @@
 //! distance counts towards no pass. A key that makes no sense in the current phase is
 //! ignored with a warning rather than guessed at: a forgotten `pass_end` must not silently
 //! renumber the passes.
+//!
+//! A job fails closed on a rate it must not meter (api.md: no command ever carries a
+//! non-finite number, and no rate above the ceiling is commanded). When the implement
+//! enters a cell whose prescribed rate is not finite or is above [`JobConfig::max_rate`],
+//! the job does not apply there: the target rate goes to 0, the state says not applying,
+//! nothing of that stretch enters the as-applied record, and the standing warning
+//! [`Warning::RateRefused`] is raised, once per entering of such a cell (the samples
+//! inside it raise nothing more; pausing and resuming there enters it again). The cell is
+//! still tracked as the current one, so its far boundary is found and the next cell is
+//! entered as usual. The warning clears on entering a cell with a good rate, on leaving
+//! the field (the outside warning takes over) and at `pass_end`. A prescription checked
+//! under the same ceiling never has such a cell; the job checks again because its
+//! ceiling and the one a stored prescription was checked under may differ.
+//!
+//! For the same reason [`Job::state`] never carries a non-finite number: should a
+//! distance, the speed, the flow, the area or the amount ever not be finite (an unusable
+//! correction, or totals overflowing under a ceiling of `f64::INFINITY`), it is stated as
+//! 0 and the job as not applying, so the command built from the state stops the
+//! controller. A distance that is not finite locates no cell, so no cell is entered until
+//! it is finite again; and a stay that would carry a non-finite figure is left out of the
+//! record, as a refused stretch is.
 
 use crate::correction::Correction;
 use crate::grid::FieldGrid;
+use crate::limits::above_ceiling;
 use crate::odometry::{Implement, Odometer, SensorCounts, SensorId};
 use crate::prescription::Prescription;
 use crate::units::{CellIndex, Direction, Key};
-use serde::Serialize;
+use serde::{Serialize, Serializer};
 use std::collections::VecDeque;
 
 /// The sensor cross-check compares the last this-many metres of the primary sensor.
@@ -98,6 +120,11 @@ pub struct JobConfig {
     pub corrections: Vec<Correction>,
     /// The direction of the first pass.
     pub start_direction: Direction,
+    /// The highest rate the job meters, per hectare in the prescription's unit: a cell
+    /// whose rate is above it is not applied ([`Warning::RateRefused`]). The server passes
+    /// its `WHEELGRID_MAX_RATE`, [`crate::limits::DEFAULT_MAX_RATE`] unless configured;
+    /// `f64::INFINITY` refuses only non-finite rates, and a NaN refuses every rate.
+    pub max_rate: f64,
 }
 
 impl JobConfig {
@@ -138,6 +165,7 @@ pub enum Warning {
         /// The sample.
         seq: u64,
         /// The speed it implied, m/s (`null` for infinite).
+        #[serde(serialize_with = "finite_or_null")]
         speed_m_s: f64,
     },
     /// A sensor's distance differs from the primary's by more than 2 % over 20 m.
@@ -145,6 +173,7 @@ pub enum Warning {
         /// The sensor that disagrees with the primary.
         sensor: String,
         /// Its relative difference, `other / primary - 1`.
+        #[serde(serialize_with = "finite_or_null")]
         difference: f64,
     },
     /// A key that does not fit the job's phase was ignored.
@@ -154,6 +183,29 @@ pub enum Warning {
         /// Why.
         reason: String,
     },
+    /// The implement entered a cell whose prescribed rate is not finite or is above the
+    /// job's ceiling; nothing is applied in it.
+    RateRefused {
+        /// The pass.
+        pass: u32,
+        /// The cell along the rows.
+        m: u32,
+        /// The cell across the rows.
+        n: u32,
+        /// The prescribed rate that was refused (`null` when it is not finite).
+        #[serde(serialize_with = "finite_or_null")]
+        rate: f64,
+    },
+}
+
+/// Writes a finite number as itself and any other as `null`: JSON has no NaN or infinity,
+/// and a serializer that wrote them as text would answer something no client can read.
+fn finite_or_null<S: Serializer>(value: &f64, serializer: S) -> Result<S::Ok, S::Error> {
+    if value.is_finite() {
+        serializer.serialize_f64(*value)
+    } else {
+        serializer.serialize_none()
+    }
 }
 
 impl Warning {
@@ -165,6 +217,7 @@ impl Warning {
             Warning::ImplausibleCount { .. } => "implausible_count",
             Warning::SensorDisagreement { .. } => "sensor_disagreement",
             Warning::KeyIgnored { .. } => "key_ignored",
+            Warning::RateRefused { .. } => "rate_refused",
         }
     }
 }
@@ -178,7 +231,8 @@ pub struct WarningSummary {
     pub code: &'static str,
     /// How many times it was raised.
     pub count: u64,
-    /// Whether the condition holds now (outside the field, sensors disagreeing).
+    /// Whether the condition holds now (outside the field, sensors disagreeing, in a cell
+    /// whose rate was refused).
     pub active: bool,
     /// The latest instance.
     pub latest: Warning,
@@ -300,6 +354,9 @@ struct OpenStay {
     k: i64,
     from_m: f64,
     rate: f64,
+    /// Whether the cell's rate was refused: the stay is kept only to find the cell's far
+    /// boundary, applies nothing and is not recorded.
+    refused: bool,
 }
 
 /// The cross-check of one secondary sensor against the primary.
@@ -325,6 +382,8 @@ pub struct Job {
     last_t_ms: u64,
     open: Option<OpenStay>,
     outside: bool,
+    /// Whether the rate-refused warning stands.
+    refused: bool,
     target_rate: f64,
     /// `(t_ms, corrected primary distance since the job began)`.
     speed_window: VecDeque<(u64, f64)>,
@@ -349,6 +408,7 @@ impl Job {
             last_t_ms: 0,
             open: None,
             outside: false,
+            refused: false,
             target_rate: 0.0,
             speed_window: VecDeque::with_capacity(32),
             cross_checks: vec![CrossCheck::default(); sensors],
@@ -594,6 +654,7 @@ impl Job {
                 self.close_stay(events);
                 self.set_target(0.0, events);
                 self.set_outside(None, events);
+                self.set_refused(None, events);
                 events.push(Event::PassEnded {
                     pass: self.pass,
                     distance_m,
@@ -651,6 +712,10 @@ impl Job {
             return;
         }
         let s = self.pass_distance_m();
+        if !s.is_finite() {
+            // A distance that is not a number says no cell; see the module documentation.
+            return;
+        }
         let k_now = self.config.grid.cells_into_pass(s);
         let Some(open) = self.open else {
             self.enter(k_now, s, events);
@@ -669,6 +734,10 @@ impl Job {
 
     /// Opens a stay in the `k`-th cell of the pass from `from_m`, or warns that it is
     /// outside the field. Answers whether it was inside.
+    ///
+    /// A cell whose rate is refused (see the module documentation) still gets an open
+    /// stay, marked refused, so that [`Job::advance`] finds its far boundary; it raises
+    /// the warning instead of entering the cell's rate.
     fn enter(&mut self, k: i64, from_m: f64, events: &mut Vec<Event>) -> bool {
         let width = self.config.implement.working_width_m();
         let here = self
@@ -678,17 +747,26 @@ impl Job {
         match here.cell {
             Some(cell) => {
                 let rate = self.config.prescription.rate(cell).unwrap_or(0.0);
+                let refused = !rate.is_finite() || above_ceiling(rate, self.config.max_rate);
                 self.open = Some(OpenStay {
                     cell,
                     k,
                     from_m,
                     rate,
+                    refused,
                 });
-                events.push(Event::CellEntered { cell, rate });
-                self.set_target(rate, events);
+                if refused {
+                    self.set_refused(Some((cell, rate)), events);
+                    self.set_target(0.0, events);
+                } else {
+                    self.set_refused(None, events);
+                    events.push(Event::CellEntered { cell, rate });
+                    self.set_target(rate, events);
+                }
                 true
             }
             None => {
+                self.set_refused(None, events);
                 self.set_outside(Some((here.m, here.n)), events);
                 self.set_target(0.0, events);
                 false
@@ -703,6 +781,10 @@ impl Job {
 
     fn close_stay_at(&mut self, to_m: f64, events: &mut Vec<Event>) {
         let Some(open) = self.open.take() else { return };
+        if open.refused {
+            // Nothing was applied in a refused cell, so nothing of it is recorded.
+            return;
+        }
         let area_ha =
             (to_m - open.from_m).max(0.0) * self.config.implement.working_width_m() / 10_000.0;
         let stay = Stay {
@@ -715,6 +797,18 @@ impl Job {
             rate: open.rate,
             amount_kg: open.rate * area_ha,
         };
+        let figures = [
+            stay.from_m,
+            stay.to_m,
+            stay.area_ha,
+            stay.rate,
+            stay.amount_kg,
+        ];
+        if figures.iter().any(|x| !x.is_finite()) {
+            // The record is answered as JSON, which has no such numbers; see the module
+            // documentation.
+            return;
+        }
         self.area_ha += stay.area_ha;
         self.amount_kg += stay.amount_kg;
         self.stays.push(stay);
@@ -752,6 +846,32 @@ impl Job {
         }
     }
 
+    /// Raises the rate-refused warning on entering a cell whose rate is refused
+    /// (`Some(cell, rate)`, every entering) and clears it on entering a good cell, leaving
+    /// the field or ending the pass (`None`).
+    fn set_refused(&mut self, at: Option<(CellIndex, f64)>, events: &mut Vec<Event>) {
+        match at {
+            Some((cell, rate)) => {
+                self.refused = true;
+                self.warn(
+                    Warning::RateRefused {
+                        pass: self.pass,
+                        m: cell.m,
+                        n: cell.n,
+                        rate,
+                    },
+                    true,
+                    events,
+                );
+            }
+            None if self.refused => {
+                self.refused = false;
+                self.clear("rate_refused", events);
+            }
+            None => {}
+        }
+    }
+
     fn warn(&mut self, warning: Warning, standing: bool, events: &mut Vec<Event>) {
         let code = warning.code();
         match self.warnings.iter_mut().find(|w| w.code == code) {
@@ -778,31 +898,52 @@ impl Job {
     }
 
     /// The live state.
+    ///
+    /// Every number in it is finite: one that would not be is stated as 0, and the job as
+    /// not applying (see the module documentation).
     pub fn state(&self) -> JobState {
-        let applying = self.phase == Phase::Applying && self.open.is_some();
+        // A refused stay is the current cell but applies nothing.
+        let applied = self.open.filter(|o| !o.refused);
         let cell = self.open.map(|o| o.cell);
+        let width = self.config.implement.working_width_m();
+        let raw_distance_m = self.pass_raw_m();
+        let distance_m = self.pass_distance_m();
         let speed_m_s = self.speed_m_s();
-        let rate = if applying { self.target_rate } else { 0.0 };
-        let open_area = self.open.map(|o| {
-            (self.pass_distance_m() - o.from_m).max(0.0) * self.config.implement.working_width_m()
-                / 10_000.0
-        });
-        let open_amount = self.open.map(|o| o.rate).unwrap_or(0.0) * open_area.unwrap_or(0.0);
+        let open_area =
+            applied.map_or(0.0, |o| (distance_m - o.from_m).max(0.0) * width / 10_000.0);
+        let open_amount = applied.map_or(0.0, |o| o.rate) * open_area;
+        let area_ha = self.area_ha + open_area;
+        let amount_kg = self.amount_kg + open_amount;
+        let target = self.target_rate;
+        let flow = flow_kg_min(target, width, speed_m_s);
+        let all_finite = [
+            raw_distance_m,
+            distance_m,
+            speed_m_s,
+            target,
+            flow,
+            area_ha,
+            amount_kg,
+        ]
+        .iter()
+        .all(|x| x.is_finite());
+        let applying = self.phase == Phase::Applying && applied.is_some() && all_finite;
+        let finite = |x: f64| if x.is_finite() { x } else { 0.0 };
         JobState {
             phase: self.phase,
             pass: self.pass,
             direction: self.direction,
             applying,
-            raw_distance_m: self.pass_raw_m(),
-            distance_m: self.pass_distance_m(),
+            raw_distance_m: finite(raw_distance_m),
+            distance_m: finite(distance_m),
             m: cell.map(|c| c.m),
             n: cell.map(|c| c.n),
-            rate,
+            rate: if applying { target } else { 0.0 },
             unit: self.config.prescription.unit().to_string(),
-            speed_m_s,
-            flow_kg_min: flow_kg_min(rate, self.config.implement.working_width_m(), speed_m_s),
-            area_ha: self.area_ha + open_area.unwrap_or(0.0),
-            amount_kg: self.amount_kg + open_amount,
+            speed_m_s: finite(speed_m_s),
+            flow_kg_min: if applying { flow } else { 0.0 },
+            area_ha: finite(area_ha),
+            amount_kg: finite(amount_kg),
             warnings: self.warnings.clone(),
         }
     }

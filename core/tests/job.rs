@@ -64,6 +64,7 @@ fn config(
         prescription,
         corrections: vec![correction; sensors],
         start_direction: start,
+        max_rate: DEFAULT_MAX_RATE,
     }
 }
 
@@ -598,4 +599,427 @@ fn marker_records_every_sensors_raw_distance() {
         }
         other => panic!("expected one marker event, got {other:?}"),
     }
+}
+
+/// A job on a one-column field of 40 m cells whose cell `m` has the rate `rates[m - 1]`
+/// (checked without a ceiling, as a stored prescription is re-read), metering at most
+/// `max_rate`, with the study's sensors on a 3.6 m implement.
+fn ceiling_job(rates: &[f64], max_rate: f64) -> (Job, Implement) {
+    let g = grid(40.0, 3.6, rates.len() as u32, 1);
+    let cells = rates.iter().enumerate().map(|(i, &rate)| {
+        (
+            CellIndex {
+                m: i as u32 + 1,
+                n: 1,
+            },
+            rate,
+        )
+    });
+    let prescription =
+        Prescription::from_cells(&g, "kg/ha", 0.0, cells, f64::INFINITY).expect("finite rates");
+    let imp = paper_implement(3.6);
+    let config = JobConfig {
+        prescription,
+        max_rate,
+        ..config(g, imp.clone(), Correction::NONE, Direction::Forward)
+    };
+    (Job::new(config), imp)
+}
+
+/// One forward pass of `length_m` with no slip and a steady speed.
+fn steady_pass(imp: &Implement, length_m: f64) -> Vec<Input> {
+    drive_inputs(
+        imp,
+        Drive {
+            passes: 1,
+            pass_length_m: length_m,
+            slip: 0.0,
+            slip_variation: 0.0,
+            speed_variation: 0.0,
+            ..Drive::default()
+        },
+    )
+}
+
+fn refused_of(events: &[Event]) -> Vec<(u32, u32, u32, f64)> {
+    events
+        .iter()
+        .filter_map(|e| match e {
+            Event::Warned(Warning::RateRefused { pass, m, n, rate }) => {
+                Some((*pass, *m, *n, *rate))
+            }
+            _ => None,
+        })
+        .collect()
+}
+
+fn cleared_refused(events: &[Event]) -> usize {
+    events
+        .iter()
+        .filter(|e| {
+            matches!(
+                e,
+                Event::Cleared {
+                    code: "rate_refused"
+                }
+            )
+        })
+        .count()
+}
+
+#[test]
+fn a_cell_above_the_ceiling_is_not_applied_and_warns_once_per_entering() {
+    let (mut job, imp) = ceiling_job(&[101.0, 9000.0, 301.0], DEFAULT_MAX_RATE);
+    let mut events = Vec::new();
+    let mut checked_inside = false;
+    for input in steady_pass(&imp, 119.0) {
+        events.extend(job.feed(input));
+        let state = job.state();
+        if (45.0..75.0).contains(&state.distance_m) {
+            // In the refused cell: tracked as the current cell, applying nothing.
+            assert_eq!((state.m, state.n), (Some(2), Some(1)));
+            assert!(!state.applying);
+            assert_eq!((state.rate, state.flow_kg_min), (0.0, 0.0));
+            let summary = state.warnings.iter().find(|w| w.code == "rate_refused");
+            let summary = summary.expect("a standing rate_refused warning");
+            assert!(summary.active && summary.count == 1, "{summary:?}");
+            checked_inside = true;
+        }
+    }
+    assert!(checked_inside);
+    // Raised once, though hundreds of samples fell in the cell, and cleared on entering
+    // the good cell after it.
+    assert_eq!(refused_of(&events), [(0, 2, 1, 9000.0)]);
+    assert_eq!(cleared_refused(&events), 1);
+    let cleared_at = events
+        .iter()
+        .position(|e| {
+            matches!(
+                e,
+                Event::Cleared {
+                    code: "rate_refused"
+                }
+            )
+        })
+        .expect("cleared");
+    assert!(matches!(
+        events[cleared_at + 1],
+        Event::CellEntered {
+            cell: CellIndex { m: 3, n: 1 },
+            rate: 301.0
+        }
+    ));
+    assert!(!events.iter().any(|e| matches!(
+        e,
+        Event::CellEntered {
+            cell: CellIndex { m: 2, .. },
+            ..
+        }
+    )));
+    let commanded: Vec<f64> = events
+        .iter()
+        .filter_map(|e| match e {
+            Event::RateChanged { rate } => Some(*rate),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(commanded, [101.0, 0.0, 301.0, 0.0]);
+    // The record leaves the refused cell out, and the next cell starts at its boundary.
+    let stays: Vec<(u32, f64, f64)> = job
+        .stays()
+        .iter()
+        .map(|s| (s.m, s.from_m, s.rate))
+        .collect();
+    assert_eq!(stays.len(), 2, "{stays:?}");
+    assert_eq!((stays[0].0, stays[0].2), (1, 101.0));
+    assert_eq!((stays[1].0, stays[1].2), (3, 301.0));
+    assert!(close(stays[1].1, 80.0, TOL), "{}", stays[1].1);
+    let state = job.state();
+    let recorded: f64 = job.stays().iter().map(|s| s.area_ha).sum();
+    assert!(close(state.area_ha, recorded, TOL));
+    assert!(state.area_ha < 80.0 * 3.6 / 10_000.0);
+    assert!(
+        !state.warnings.iter().any(|w| w.active),
+        "{:?}",
+        state.warnings
+    );
+}
+
+#[test]
+fn a_refused_warning_clears_when_the_pass_ends_in_the_cell() {
+    let (mut job, imp) = ceiling_job(&[101.0, 9000.0], DEFAULT_MAX_RATE);
+    let inputs = steady_pass(&imp, 60.0);
+    let events = events_of(&mut job, &inputs);
+    assert_eq!(refused_of(&events), [(0, 2, 1, 9000.0)]);
+    let cleared = events.iter().position(|e| {
+        matches!(
+            e,
+            Event::Cleared {
+                code: "rate_refused"
+            }
+        )
+    });
+    let ended = events
+        .iter()
+        .position(|e| matches!(e, Event::PassEnded { .. }));
+    assert!(cleared.is_some() && cleared < ended, "{events:?}");
+    let state = job.state();
+    assert!(state.warnings.iter().all(|w| !w.active));
+    assert_eq!(job.stays().iter().map(|s| s.m).collect::<Vec<_>>(), [1]);
+}
+
+#[test]
+fn refused_cells_in_a_row_raise_one_warning_each() {
+    let (mut job, imp) = ceiling_job(&[9000.0, 1e308, 101.0], DEFAULT_MAX_RATE);
+    let events = events_of(&mut job, &steady_pass(&imp, 119.0));
+    assert_eq!(refused_of(&events), [(0, 1, 1, 9000.0), (0, 2, 1, 1e308)]);
+    // One clear, on entering cell 3: the warning stood through both refused cells.
+    assert_eq!(cleared_refused(&events), 1);
+    let summary = job.state().warnings;
+    assert_eq!(summary.len(), 1);
+    assert_eq!(summary[0].count, 2);
+    let stays = job.stays();
+    assert_eq!(stays.len(), 1);
+    assert_eq!(stays[0].m, 3);
+    assert!(close(stays[0].from_m, 80.0, TOL));
+}
+
+#[test]
+fn leaving_the_field_from_a_refused_cell_clears_the_warning() {
+    let (mut job, imp) = ceiling_job(&[101.0, 9000.0], DEFAULT_MAX_RATE);
+    let events = events_of(&mut job, &steady_pass(&imp, 95.0));
+    let order: Vec<&str> = events
+        .iter()
+        .filter_map(|e| match e {
+            Event::Warned(w) => Some(w.code()),
+            Event::Cleared { code } => Some(code),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(
+        order,
+        [
+            "rate_refused",
+            "rate_refused",
+            "outside_field",
+            "outside_field"
+        ]
+    );
+    let cleared = events.iter().position(|e| {
+        matches!(
+            e,
+            Event::Cleared {
+                code: "rate_refused"
+            }
+        )
+    });
+    let outside = events
+        .iter()
+        .position(|e| matches!(e, Event::Warned(Warning::OutsideField { .. })));
+    assert!(cleared < outside, "{events:?}");
+}
+
+#[test]
+fn the_ceiling_is_the_jobs_own_and_inclusive() {
+    // `(ceiling, the rate recorded in cell 2 or None when refused)`.
+    let cases = [
+        (9000.0, Some(9000.0)),
+        (f64::INFINITY, Some(9000.0)),
+        (8999.99, None),
+        (DEFAULT_MAX_RATE, None),
+    ];
+    for (max_rate, expected) in cases {
+        let (mut job, imp) = ceiling_job(&[101.0, 9000.0, 301.0], max_rate);
+        let events = events_of(&mut job, &steady_pass(&imp, 119.0));
+        let in_cell_2 = job.stays().iter().find(|s| s.m == 2).map(|s| s.rate);
+        assert_eq!(in_cell_2, expected, "ceiling {max_rate}");
+        assert_eq!(refused_of(&events).is_empty(), expected.is_some());
+    }
+}
+
+#[test]
+fn an_unusable_correction_never_reaches_the_state_or_the_record_as_a_non_finite_number() {
+    // A scale of 0 makes every corrected distance infinite or not a number.
+    let g = grid(40.0, 3.6, 3, 1);
+    let imp = paper_implement(3.6);
+    let mut job = Job::new(config(
+        g,
+        imp.clone(),
+        Correction::Scale(0.0),
+        Direction::Forward,
+    ));
+    for input in steady_pass(&imp, 119.0) {
+        job.feed(input);
+        let state = job.state();
+        assert_finite(&state);
+        assert!(!state.applying && state.rate == 0.0, "{state:?}");
+    }
+    assert!(job.stays().is_empty(), "{:?}", job.stays());
+}
+
+#[test]
+fn a_refused_rate_serialises_as_json_without_nan() {
+    let cases = [
+        (f64::NAN, serde_json::Value::Null),
+        (f64::INFINITY, serde_json::Value::Null),
+        (9000.0, serde_json::json!(9000.0)),
+    ];
+    for (rate, expected) in cases {
+        let warning = Warning::RateRefused {
+            pass: 3,
+            m: 2,
+            n: 4,
+            rate,
+        };
+        assert_eq!(warning.code(), "rate_refused");
+        let text = serde_json::to_string(&warning).expect("serialises");
+        assert!(!text.contains("NaN") && !text.contains("inf"), "{text}");
+        let value: serde_json::Value = serde_json::from_str(&text).expect("valid JSON");
+        assert_eq!(
+            value,
+            serde_json::json!({"code": "rate_refused", "pass": 3, "m": 2, "n": 4, "rate": expected})
+        );
+    }
+    let implausible = Warning::ImplausibleCount {
+        sensor: "encoder".into(),
+        seq: 4,
+        speed_m_s: f64::INFINITY,
+    };
+    let value = serde_json::to_value(&implausible).expect("serialises");
+    assert_eq!(value["speed_m_s"], serde_json::Value::Null);
+}
+
+/// Every number of a state is finite, and the rate is 0 unless applying.
+fn assert_finite(state: &wheelgrid_core::job::JobState) {
+    let figures = [
+        ("raw_distance_m", state.raw_distance_m),
+        ("distance_m", state.distance_m),
+        ("rate", state.rate),
+        ("speed_m_s", state.speed_m_s),
+        ("flow_kg_min", state.flow_kg_min),
+        ("area_ha", state.area_ha),
+        ("amount_kg", state.amount_kg),
+    ];
+    for (name, x) in figures {
+        assert!(x.is_finite(), "{name} = {x} in {state:?}");
+    }
+    assert!(state.applying || state.rate == 0.0, "{state:?}");
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(32))]
+
+    /// Whatever rates a prescription checked without a ceiling holds, up to `f64::MAX`,
+    /// and whatever the job's ceiling, no number of the state is ever non-finite, nothing
+    /// above the ceiling is commanded or recorded, and every stay is finite.
+    #[test]
+    fn no_rate_a_prescription_holds_makes_the_job_answer_a_non_finite_number(
+        along in 1u32..6,
+        across in 1u32..3,
+        rates in prop::collection::vec(
+            prop_oneof![
+                0.0f64..6000.0,
+                Just(DEFAULT_MAX_RATE),
+                1e15f64..1e20,
+                1e300f64..f64::MAX,
+                Just(f64::MAX),
+            ],
+            25,
+        ),
+        default_rate in prop_oneof![0.0f64..200.0, Just(f64::MAX)],
+        max_rate in prop_oneof![
+            Just(DEFAULT_MAX_RATE),
+            0.0f64..10_000.0,
+            Just(f64::INFINITY),
+            Just(f64::MAX),
+        ],
+        overrun in 0.0f64..30.0,
+        seed: u64,
+    ) {
+        let g = grid(40.0, 3.6, along, across);
+        let cells: Vec<_> = g.cells().zip(&rates).map(|(c, &r)| (c, r)).collect();
+        let prescription = Prescription::from_cells(&g, "kg/ha", default_rate, cells, f64::INFINITY)
+            .expect("finite, non-negative rates");
+        let imp = paper_implement(3.6);
+        let drive = Drive {
+            passes: across + 1,
+            pass_length_m: g.row_length_m() + overrun,
+            seed,
+            ..Drive::default()
+        };
+        let config = JobConfig {
+            prescription: prescription.clone(),
+            max_rate,
+            ..config(g, imp.clone(), exact(0.038), Direction::Forward)
+        };
+        let mut job = Job::new(config);
+        for input in drive_inputs(&imp, drive) {
+            for event in job.feed(input) {
+                if let Event::RateChanged { rate } = event {
+                    prop_assert!(rate.is_finite() && rate <= max_rate, "commanded {}", rate);
+                }
+            }
+            let state = job.state();
+            for x in [state.raw_distance_m, state.distance_m, state.rate, state.speed_m_s,
+                      state.flow_kg_min, state.area_ha, state.amount_kg] {
+                prop_assert!(x.is_finite(), "{:?}", state);
+            }
+            prop_assert!(state.rate <= max_rate);
+            prop_assert!(state.applying || state.rate == 0.0);
+        }
+        for stay in job.stays() {
+            prop_assert!(stay.rate <= max_rate, "{:?} above {}", stay, max_rate);
+            let cell = CellIndex { m: stay.m, n: stay.n };
+            prop_assert_eq!(prescription.rate(cell), Some(stay.rate));
+            for x in [stay.from_m, stay.to_m, stay.area_ha, stay.rate, stay.amount_kg] {
+                prop_assert!(x.is_finite(), "{:?}", stay);
+            }
+        }
+        let json = serde_json::to_string(&job.state()).expect("serialises");
+        prop_assert!(!json.contains("NaN") && !json.contains("inf"));
+    }
+}
+
+#[test]
+fn pausing_and_resuming_in_a_refused_cell_enters_it_again() {
+    // One sensor of 100 pulses a revolution, so distances can be typed in.
+    let g = grid(40.0, 3.6, 3, 1);
+    let imp = implement(3.6, &[("encoder", 100)], "encoder");
+    let mpp = std::f64::consts::PI * 0.62 / 100.0;
+    let pulses_for = |m: f64| (m / mpp).round() as u32;
+    let cells = [(CellIndex { m: 2, n: 1 }, 9000.0)];
+    let prescription =
+        Prescription::from_cells(&g, "kg/ha", 101.0, cells, f64::INFINITY).expect("finite");
+    let mut job = Job::new(JobConfig {
+        prescription,
+        ..config(g, imp, Correction::NONE, Direction::Forward)
+    });
+    let inputs = [
+        sample(1, 0, &[0]),
+        key(2, 0, Key::PassStart),
+        sample(3, 20_000, &[pulses_for(50.0)]),
+        sample(4, 21_000, &[pulses_for(52.0)]),
+        key(5, 21_000, Key::Pause),
+        sample(6, 22_000, &[pulses_for(54.0)]),
+        key(7, 22_000, Key::Resume),
+        sample(8, 30_000, &[pulses_for(85.0)]),
+    ];
+    let events = events_of(&mut job, &inputs);
+    // Entered at 40 m, and again on resuming at 54 m; the pause itself clears nothing.
+    assert_eq!(refused_of(&events), [(0, 2, 1, 9000.0), (0, 2, 1, 9000.0)]);
+    assert_eq!(cleared_refused(&events), 1);
+    assert!(matches!(
+        events.last(),
+        Some(Event::RateChanged { rate: 101.0 })
+    ));
+    let summary = &job.state().warnings[0];
+    assert_eq!(
+        (summary.code, summary.count, summary.active),
+        ("rate_refused", 2, false)
+    );
+    assert_eq!(
+        job.stays().iter().map(|s| s.m).collect::<Vec<_>>(),
+        [1],
+        "cell 3 is still open"
+    );
 }
