@@ -364,13 +364,28 @@ impl FieldGrid {
         ]
     }
 
-    /// The centre of a cell in the local frame.
+    /// The centre of a cell in the local frame: `x = (n - 0.5) w`,
+    /// `y = x tan(alpha) + (m - 0.5) l1`.
+    ///
+    /// Computed by the formula rather than as the mean of the corners, so that every user
+    /// of a centre (a GeoJSON scanline walks the column lines `x = (n - 0.5) w`) gets the
+    /// same bits for it.
     pub fn cell_centre(&self, cell: CellIndex) -> LocalPoint {
-        let corners = self.cell_polygon(cell);
+        let x = self.column_centre_x(cell.n);
         LocalPoint {
-            x: corners.iter().map(|p| p.x).sum::<f64>() / 4.0,
-            y: corners.iter().map(|p| p.y).sum::<f64>() / 4.0,
+            x,
+            y: x * self.tan_lean + (f64::from(cell.m) - 0.5) * self.spec.cell_length_m,
         }
+    }
+
+    /// `x = (n - 0.5) w`: the line the centres of column `n` lie on.
+    pub fn column_centre_x(&self, n: u32) -> f64 {
+        (f64::from(n) - 0.5) * self.column_width_m
+    }
+
+    /// `tan(alpha)`: how much `y` a cell boundary gains per metre of `x`.
+    pub fn tan_lean(&self) -> f64 {
+        self.tan_lean
     }
 
     /// The corners of a cell on Earth, in the order of [`FieldGrid::cell_polygon`].
@@ -502,6 +517,20 @@ mod tests {
         let below = g.cell_polygon(CellIndex { m: 1, n: 2 });
         assert_eq!(below[3], p[0]);
         assert_eq!(below[2], p[1]);
+    }
+
+    #[test]
+    fn a_centre_is_the_middle_of_its_cell() {
+        let g = grid(40.0, 20.0, 10.0, 3, 2);
+        for cell in g.cells() {
+            let corners = g.cell_polygon(cell);
+            let centre = g.cell_centre(cell);
+            let mean_x = corners.iter().map(|p| p.x).sum::<f64>() / 4.0;
+            let mean_y = corners.iter().map(|p| p.y).sum::<f64>() / 4.0;
+            assert!(close(centre.x, mean_x, 1e-9) && close(centre.y, mean_y, 1e-9));
+            assert_eq!(centre.x, g.column_centre_x(cell.n));
+        }
+        assert!(close(g.tan_lean(), 10f64.to_radians().tan(), 1e-15));
     }
 
     #[test]
