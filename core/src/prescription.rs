@@ -44,7 +44,6 @@ use crate::units::CellIndex;
 use crate::validate::{BadLines, LineProblem, number};
 use serde::Serialize;
 use serde::ser::{SerializeStruct, Serializer};
-use std::collections::HashMap;
 
 /// The unit of a JSON upload that names none.
 pub const DEFAULT_UNIT: &str = "kg/ha";
@@ -856,7 +855,14 @@ struct Builder<'g> {
     /// The rate given for each cell, in [`FieldGrid::cell_offset`] order.
     rates: Vec<Option<f64>>,
     /// Where each cell given so far was first given, to point a repeat back at it.
-    first_seen: HashMap<CellIndex, Origin>,
+    ///
+    /// Its place in the list plus 1 (0 for a cell not given yet), in
+    /// [`FieldGrid::cell_offset`] order: dense rather than a map, since a large upload
+    /// gives most cells and a map costs tens of nanoseconds a cell.
+    first_seen: Vec<u32>,
+    /// The line of each listed cell by its place in the list, where there is one, to
+    /// point a repeat back at it.
+    lines: Vec<Option<u64>>,
     /// How many cells were listed, good or bad.
     listed: usize,
     problems: Problems,
@@ -871,7 +877,8 @@ impl<'g> Builder<'g> {
             unit: DEFAULT_UNIT.to_string(),
             default_rate: 0.0,
             rates: vec![None; grid.cell_count()],
-            first_seen: HashMap::new(),
+            first_seen: vec![0; grid.cell_count()],
+            lines: Vec::new(),
             listed: 0,
             problems: Problems::default(),
         }
@@ -927,7 +934,18 @@ impl<'g> Builder<'g> {
             return;
         };
         let cell = CellIndex { m, n };
-        if let Some(first) = self.first_seen.get(&cell).copied() {
+        let Some(offset) = self.grid.cell_offset(cell) else {
+            return;
+        };
+        let first = match self.first_seen[offset] {
+            0 => None,
+            place => {
+                let index = place as usize - 1;
+                let line = self.lines.get(index).copied().flatten();
+                Some(Origin { index, line })
+            }
+        };
+        if let Some(first) = first {
             let field = match self.source {
                 Source::Csv => None,
                 Source::Json | Source::List => Some(format!("cells[{}]", at.index)),
@@ -939,13 +957,17 @@ impl<'g> Builder<'g> {
             self.problems.add(at.line, field, message);
             return;
         }
-        self.first_seen.insert(cell, at);
-        let slot = self
-            .grid
-            .cell_offset(cell)
-            .and_then(|offset| self.rates.get_mut(offset));
-        if let (Some(slot), Some(rate)) = (slot, rate) {
-            *slot = Some(rate);
+        // The list is never longer than the field has cells (see `admit`), so its places
+        // fit a `u32`.
+        self.first_seen[offset] = u32::try_from(at.index + 1).unwrap_or(u32::MAX);
+        if at.line.is_some() {
+            if self.lines.len() <= at.index {
+                self.lines.resize(at.index + 1, None);
+            }
+            self.lines[at.index] = at.line;
+        }
+        if let Some(rate) = rate {
+            self.rates[offset] = Some(rate);
         }
     }
 
