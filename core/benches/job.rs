@@ -50,7 +50,7 @@ fn ten_hour_job() -> (JobConfig, Vec<Input>) {
     let config = JobConfig {
         grid,
         implement,
-        prescription,
+        prescription: prescription.into(),
         corrections: vec![Correction::Coefficient(0.038); 2],
         start_direction: Direction::Forward,
         max_rate: DEFAULT_MAX_RATE,

@@ -43,6 +43,7 @@ use crate::prescription::Prescription;
 use crate::units::{CellIndex, Direction, Key};
 use serde::{Serialize, Serializer};
 use std::collections::VecDeque;
+use std::sync::Arc;
 
 /// The sensor cross-check compares the last this-many metres of the primary sensor.
 pub const DISAGREEMENT_WINDOW_M: f64 = 20.0;
@@ -114,8 +115,9 @@ pub struct JobConfig {
     pub grid: FieldGrid,
     /// The implement and its sensors.
     pub implement: Implement,
-    /// The rate for every cell.
-    pub prescription: Prescription,
+    /// The rate for every cell; shared, not copied (a 4,000,000-cell field's rates are
+    /// 32 MB).
+    pub prescription: Arc<Prescription>,
     /// The correction of each sensor, by [`SensorId`]; a sensor without one is uncorrected.
     pub corrections: Vec<Correction>,
     /// The direction of the first pass.

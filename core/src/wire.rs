@@ -21,6 +21,16 @@ pub const MAX_FRAME_BYTES: usize = 16 * 1024;
 /// Longest `boot` epoch name.
 pub const MAX_BOOT_LEN: usize = 64;
 
+/// The most sensor names one frame may carry: hello's `sensors`, a sample's `counts`.
+pub const MAX_SENSORS_PER_FRAME: usize = 8;
+
+/// Longest sensor name, in characters.
+pub const MAX_SENSOR_NAME_LEN: usize = 64;
+
+/// The highest `seq` a message may have: seqs stay below 2^63, so every one fits the
+/// signed 64-bit integers databases store.
+pub const MAX_SEQ: u64 = i64::MAX as u64;
+
 /// A frame from a bridge.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "snake_case")]
@@ -56,8 +66,8 @@ pub struct Hello {
     pub protocol: u32,
     /// The counter epoch: new at each power-up or counter reset, kept across reconnects.
     pub boot: String,
-    /// The sensors whose counts the bridge sends.
-    #[serde(default)]
+    /// The sensors whose counts the bridge sends, at most [`MAX_SENSORS_PER_FRAME`].
+    #[serde(default, deserialize_with = "sensor_list")]
     pub sensors: Vec<String>,
 }
 
@@ -68,7 +78,9 @@ pub struct SampleFrame {
     pub seq: u64,
     /// The bridge's monotonic clock, milliseconds since boot.
     pub t_ms: u64,
-    /// Cumulative count per sensor since boot, wrapping after `u32::MAX`.
+    /// Cumulative count per sensor since boot, wrapping after `u32::MAX`; at most
+    /// [`MAX_SENSORS_PER_FRAME`] sensors, each named once.
+    #[serde(deserialize_with = "count_map")]
     pub counts: BTreeMap<String, u32>,
 }
 
@@ -155,6 +167,8 @@ pub enum ErrorCode {
     UnknownSensor,
     /// A count implies an impossible speed; that sensor's reading was rejected.
     ImplausibleCount,
+    /// The server's disk is below its free-space floor: nothing more is stored for now.
+    StorageFull,
 }
 
 impl ErrorCode {
@@ -168,7 +182,76 @@ impl ErrorCode {
             ErrorCode::UnsupportedProtocol => "unsupported_protocol",
             ErrorCode::UnknownSensor => "unknown_sensor",
             ErrorCode::ImplausibleCount => "implausible_count",
+            ErrorCode::StorageFull => "storage_full",
         }
+    }
+}
+
+/// Why the server closes a bridge's connection: the WebSocket close code and the reason
+/// sent with it. A bridge tells them apart with [`Close::of_frame`], never by reading the
+/// reason's words.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Close {
+    /// The server is shutting down, or the connection was silent for 60 s (1001).
+    GoingAway,
+    /// The device's token was revoked (1008): stop, do not reconnect.
+    Revoked,
+    /// More than 100 bad frames in 10 s (1008).
+    BadFrames,
+    /// Frames faster than the server reads a device for 10 s (1008).
+    TooFast,
+    /// A frame over 16 KiB (1009).
+    FrameTooLarge,
+    /// The server could not store a message (1011): reconnect and resend.
+    StoreFailed,
+    /// The server's disk is below its free-space floor (1013): reconnect later and resend.
+    StorageFull,
+    /// A newer connection of this device replaced this one (4000).
+    Replaced,
+}
+
+impl Close {
+    /// The WebSocket close code.
+    pub fn code(self) -> u16 {
+        match self {
+            Close::GoingAway => 1001,
+            Close::Revoked | Close::BadFrames | Close::TooFast => 1008,
+            Close::FrameTooLarge => 1009,
+            Close::StoreFailed => 1011,
+            Close::StorageFull => 1013,
+            Close::Replaced => 4000,
+        }
+    }
+
+    /// The reason sent with the code, in words.
+    pub fn reason(self) -> &'static str {
+        match self {
+            Close::GoingAway => "the server is going away; reconnect",
+            Close::Revoked => "this device's token was revoked",
+            Close::BadFrames => "too many bad frames",
+            Close::TooFast => "frames faster than 1000 a second for 10 s; wait for acks",
+            Close::FrameTooLarge => "a frame may be at most 16 KiB",
+            Close::StoreFailed => "the server could not store a message; resend it",
+            Close::StorageFull => "the server's disk is nearly full; reconnect later and resend",
+            Close::Replaced => "replaced by a newer connection of this device",
+        }
+    }
+
+    /// The reason a close frame from the server gives, when it is one of these.
+    pub fn of_frame(code: u16, reason: &str) -> Option<Close> {
+        const ALL: [Close; 8] = [
+            Close::GoingAway,
+            Close::Revoked,
+            Close::BadFrames,
+            Close::TooFast,
+            Close::FrameTooLarge,
+            Close::StoreFailed,
+            Close::StorageFull,
+            Close::Replaced,
+        ];
+        ALL.into_iter()
+            .find(|c| c.code() == code && c.reason() == reason)
+            .or_else(|| ALL.into_iter().find(|c| c.code() == code && code != 1008))
     }
 }
 
@@ -209,10 +292,64 @@ struct Envelope {
     seq: Option<serde_json::Value>,
 }
 
+/// Every field any message has, read in one pass: the shape of nearly every frame a
+/// bridge sends. Strings are borrowed from the frame where they have no escapes.
+#[derive(Deserialize)]
+struct AnyMessage<'a> {
+    #[serde(rename = "type", borrow)]
+    kind: &'a str,
+    seq: Option<u64>,
+    t_ms: Option<u64>,
+    #[serde(default, deserialize_with = "some_count_map")]
+    counts: Option<BTreeMap<String, u32>>,
+    key: Option<Key>,
+    protocol: Option<u32>,
+    boot: Option<String>,
+    #[serde(default, deserialize_with = "some_sensor_list")]
+    sensors: Option<Vec<String>>,
+}
+
+/// The frame read in one pass, when it is a well-formed message; `None` sends it to the
+/// slower path that finds what is wrong and says so.
+fn parse_fast(text: &str) -> Option<BridgeMessage> {
+    let m: AnyMessage = serde_json::from_str(text).ok()?;
+    match m.kind {
+        "hello" => Some(BridgeMessage::Hello(Hello {
+            protocol: m.protocol?,
+            boot: m.boot?,
+            sensors: m.sensors.unwrap_or_default(),
+        })),
+        "sample" => Some(BridgeMessage::Sample(SampleFrame {
+            seq: m.seq?,
+            t_ms: m.t_ms?,
+            counts: m.counts?,
+        })),
+        "key" => Some(BridgeMessage::Key(KeyFrame {
+            seq: m.seq?,
+            t_ms: m.t_ms?,
+            key: m.key?,
+        })),
+        _ => None,
+    }
+}
+
 /// Reads one text frame from a bridge, checking every field the protocol constrains.
 ///
-/// Unknown extra fields are ignored, as the protocol asks for forward compatibility.
+/// Unknown extra fields are ignored, as the protocol asks for forward compatibility. A
+/// good frame is read once; only a frame that fails is read again, field by field, to
+/// name what is wrong with it.
 pub fn parse_bridge_frame(text: &str) -> Result<BridgeMessage, FrameError> {
+    if text.trim_start().starts_with('{')
+        && let Some(message) = parse_fast(text)
+    {
+        check_ranges(&message)?;
+        return Ok(message);
+    }
+    parse_slow(text)
+}
+
+/// Reads a frame field by field, to say exactly what is wrong with it.
+fn parse_slow(text: &str) -> Result<BridgeMessage, FrameError> {
     // serde reads a struct from an array too; the protocol says object.
     if !text.trim_start().starts_with('{')
         && serde_json::from_str::<serde::de::IgnoredAny>(text).is_ok()
@@ -284,11 +421,25 @@ fn check_ranges(message: &BridgeMessage) -> Result<(), FrameError> {
             if h.boot.is_empty() || h.boot.chars().count() > MAX_BOOT_LEN {
                 return bad(None, "boot: must be 1 to 64 characters");
             }
+            for (i, name) in h.sensors.iter().enumerate() {
+                if name.is_empty() || name.chars().count() > MAX_SENSOR_NAME_LEN {
+                    return bad(None, &format!("sensors[{i}]: must be 1 to 64 characters"));
+                }
+                if h.sensors[..i].contains(name) {
+                    return bad(
+                        None,
+                        &format!("sensors[{i}]: '{}' is named twice", truncate(name, 40)),
+                    );
+                }
+            }
         }
         BridgeMessage::Sample(SampleFrame { seq, .. })
         | BridgeMessage::Key(KeyFrame { seq, .. }) => {
             if *seq == 0 {
                 return bad(Some(0), "seq: starts at 1");
+            }
+            if *seq > MAX_SEQ {
+                return bad(Some(*seq), "seq: must be below 2^63");
             }
         }
     }
@@ -310,6 +461,80 @@ fn truncate(s: &str, max: usize) -> &str {
         Some((i, _)) => &s[..i],
         None => s,
     }
+}
+
+/// Reads `counts`: a map of at most [`MAX_SENSORS_PER_FRAME`] sensors, each named once.
+/// It stops at the first name too many, so a frame stuffed with names costs no more
+/// than a good one.
+fn count_map<'de, D: serde::Deserializer<'de>>(d: D) -> Result<BTreeMap<String, u32>, D::Error> {
+    struct Counts;
+    impl<'de> serde::de::Visitor<'de> for Counts {
+        type Value = BTreeMap<String, u32>;
+        fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+            write!(
+                f,
+                "an object of at most {MAX_SENSORS_PER_FRAME} sensor counts"
+            )
+        }
+        fn visit_map<A: serde::de::MapAccess<'de>>(
+            self,
+            mut map: A,
+        ) -> Result<Self::Value, A::Error> {
+            let mut out = BTreeMap::new();
+            while let Some(name) = map.next_key::<String>()? {
+                if out.len() == MAX_SENSORS_PER_FRAME {
+                    return Err(serde::de::Error::custom(format_args!(
+                        "at most {MAX_SENSORS_PER_FRAME} sensors"
+                    )));
+                }
+                let count: u32 = map.next_value()?;
+                if out.insert(name, count).is_some() {
+                    return Err(serde::de::Error::custom("a sensor is named twice"));
+                }
+            }
+            Ok(out)
+        }
+    }
+    d.deserialize_map(Counts)
+}
+
+fn some_count_map<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> Result<Option<BTreeMap<String, u32>>, D::Error> {
+    count_map(d).map(Some)
+}
+
+/// Reads hello's `sensors`: a list of at most [`MAX_SENSORS_PER_FRAME`] names.
+fn sensor_list<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<String>, D::Error> {
+    struct Names;
+    impl<'de> serde::de::Visitor<'de> for Names {
+        type Value = Vec<String>;
+        fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+            write!(f, "a list of at most {MAX_SENSORS_PER_FRAME} sensor names")
+        }
+        fn visit_seq<A: serde::de::SeqAccess<'de>>(
+            self,
+            mut seq: A,
+        ) -> Result<Self::Value, A::Error> {
+            let mut out = Vec::new();
+            while let Some(name) = seq.next_element::<String>()? {
+                if out.len() == MAX_SENSORS_PER_FRAME {
+                    return Err(serde::de::Error::custom(format_args!(
+                        "at most {MAX_SENSORS_PER_FRAME} sensors"
+                    )));
+                }
+                out.push(name);
+            }
+            Ok(out)
+        }
+    }
+    d.deserialize_seq(Names)
+}
+
+fn some_sensor_list<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> Result<Option<Vec<String>>, D::Error> {
+    sensor_list(d).map(Some)
 }
 
 fn unreachable_serialisation(e: serde_json::Error) -> String {
@@ -478,6 +703,79 @@ mod tests {
             None,
             "protocol",
         );
+    }
+
+    #[test]
+    fn sensor_names_are_bounded_and_seqs_stay_below_2_pow_63() {
+        let names: Vec<String> = (0..9).map(|i| format!("s{i}")).collect();
+        let counts: String = names
+            .iter()
+            .map(|n| format!("\"{n}\":1"))
+            .collect::<Vec<_>>()
+            .join(",");
+        check_err(
+            &format!(r#"{{"type":"sample","seq":7,"t_ms":1,"counts":{{{counts}}}}}"#),
+            ErrorCode::BadField,
+            Some(7),
+            "counts: at most 8 sensors",
+        );
+        check_err(
+            r#"{"type":"sample","seq":7,"t_ms":1,"counts":{"a":1,"a":2}}"#,
+            ErrorCode::BadField,
+            Some(7),
+            "named twice",
+        );
+        check_err(
+            &format!(r#"{{"type":"hello","protocol":1,"boot":"b","sensors":{names:?}}}"#),
+            ErrorCode::BadField,
+            None,
+            "sensors: at most 8 sensors",
+        );
+        check_err(
+            r#"{"type":"hello","protocol":1,"boot":"b","sensors":["a","a"]}"#,
+            ErrorCode::BadField,
+            None,
+            "sensors[1]: 'a' is named twice",
+        );
+        check_err(
+            r#"{"type":"hello","protocol":1,"boot":"b","sensors":[""]}"#,
+            ErrorCode::BadField,
+            None,
+            "sensors[0]",
+        );
+        check_err(
+            r#"{"type":"key","seq":9223372036854775808,"t_ms":1,"key":"pause"}"#,
+            ErrorCode::BadField,
+            Some(1 << 63),
+            "below 2^63",
+        );
+        assert!(
+            parse_bridge_frame(
+                r#"{"type":"key","seq":9223372036854775807,"t_ms":1,"key":"pause"}"#
+            )
+            .is_ok()
+        );
+    }
+
+    #[test]
+    fn the_one_pass_reading_agrees_with_the_careful_one() {
+        let frames = [
+            r#"{"type":"hello","protocol":1,"boot":"b","sensors":["encoder"]}"#,
+            r#"{"type":"hello","protocol":1,"boot":"b"}"#,
+            r#"{"type":"hello","protocol":"1","boot":"b"}"#,
+            r#"{"type":"sample","seq":1,"t_ms":100,"counts":{"encoder":4294967295}}"#,
+            r#"{"type":"sample","seq":1,"t_ms":100,"counts":{"encoder":1},"key":7}"#,
+            r#"{"type":"sample","seq":1,"t_ms":100,"counts":{"enc\u006fder":1}}"#,
+            r#"{"type":"s\u0061mple","seq":1,"t_ms":100,"counts":{}}"#,
+            r#"{"type":"key","seq":2,"t_ms":180,"key":"pass_end","battery":0.8}"#,
+            r#"{"type":"key","seq":2,"seq":3,"t_ms":180,"key":"pass_end"}"#,
+            r#"{"type":"key","seq":0,"t_ms":180,"key":"pass_end"}"#,
+            r#"{"type":"gps","seq":4}"#,
+            r#"["key",2,180,"pass_end"]"#,
+        ];
+        for frame in frames {
+            assert_eq!(parse_bridge_frame(frame), parse_slow(frame), "{frame}");
+        }
     }
 
     #[test]

@@ -61,7 +61,7 @@ fn config(
     JobConfig {
         grid,
         implement,
-        prescription,
+        prescription: prescription.into(),
         corrections: vec![correction; sensors],
         start_direction: start,
         max_rate: DEFAULT_MAX_RATE,
@@ -619,7 +619,7 @@ fn ceiling_job(rates: &[f64], max_rate: f64) -> (Job, Implement) {
         Prescription::from_cells(&g, "kg/ha", 0.0, cells, f64::INFINITY).expect("finite rates");
     let imp = paper_implement(3.6);
     let config = JobConfig {
-        prescription,
+        prescription: prescription.into(),
         max_rate,
         ..config(g, imp.clone(), Correction::NONE, Direction::Forward)
     };
@@ -948,7 +948,7 @@ proptest! {
             ..Drive::default()
         };
         let config = JobConfig {
-            prescription: prescription.clone(),
+            prescription: prescription.clone().into(),
             max_rate,
             ..config(g, imp.clone(), exact(0.038), Direction::Forward)
         };
@@ -991,7 +991,7 @@ fn pausing_and_resuming_in_a_refused_cell_enters_it_again() {
     let prescription =
         Prescription::from_cells(&g, "kg/ha", 101.0, cells, f64::INFINITY).expect("finite");
     let mut job = Job::new(JobConfig {
-        prescription,
+        prescription: prescription.into(),
         ..config(g, imp, Correction::NONE, Direction::Forward)
     });
     let inputs = [

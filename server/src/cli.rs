@@ -97,6 +97,22 @@ pub struct ServeArgs {
     /// tests). Read from the environment only, so it does not show in process lists.
     #[arg(skip = std::env::var("WHEELGRID_BOOTSTRAP_TOKEN").ok().filter(|t| !t.is_empty()))]
     pub bootstrap_token: Option<String>,
+    /// The highest rate a prescription may give, per hectare (in its unit): an upload with
+    /// a higher one is refused, naming the line.
+    #[arg(long, env = "WHEELGRID_MAX_RATE", default_value_t = wheelgrid_core::limits::DEFAULT_MAX_RATE,
+          value_parser = positive_number)]
+    pub max_rate: f64,
+    /// Below this much free space (MB) on the database's disk, bridge messages are refused
+    /// with `storage_full` rather than stored, and the dashboard says so.
+    #[arg(long, env = "WHEELGRID_MIN_FREE_MB", default_value_t = crate::state::DEFAULT_MIN_FREE_MB)]
+    pub min_free_mb: u64,
+}
+
+fn positive_number(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("must be a positive number, got '{text}'")),
+    }
 }
 
 /// `wheelgrid token ...`
@@ -214,6 +230,8 @@ async fn serve(args: ServeArgs) -> anyhow::Result<()> {
     init_logging();
     let config = crate::ServerConfig {
         bootstrap_token: args.bootstrap_token,
+        max_rate: args.max_rate,
+        min_free_mb: args.min_free_mb,
     };
     let (state, first_password) = crate::start(&args.database.database_url, config).await?;
     let listener = tokio::net::TcpListener::bind(&args.listen)

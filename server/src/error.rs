@@ -42,6 +42,9 @@ pub enum AppError {
         /// One entry per problem.
         details: Vec<Value>,
     },
+    /// 503: the server is too busy with other work to take this now; try again.
+    #[error("{0}")]
+    Busy(String),
     /// 500: the server's own fault.
     #[error(transparent)]
     Internal(#[from] anyhow::Error),
@@ -74,6 +77,7 @@ impl AppError {
                 (StatusCode::UNSUPPORTED_MEDIA_TYPE, "unsupported_media_type")
             }
             AppError::Invalid { .. } => (StatusCode::UNPROCESSABLE_ENTITY, "invalid"),
+            AppError::Busy(_) => (StatusCode::SERVICE_UNAVAILABLE, "busy"),
             AppError::Internal(_) => (StatusCode::INTERNAL_SERVER_ERROR, "internal"),
         }
     }
@@ -82,6 +86,12 @@ impl AppError {
 impl From<sqlx::Error> for AppError {
     fn from(e: sqlx::Error) -> AppError {
         AppError::Internal(anyhow::Error::new(e).context("database"))
+    }
+}
+
+impl From<rusqlite::Error> for AppError {
+    fn from(e: rusqlite::Error) -> AppError {
+        AppError::Internal(anyhow::Error::new(e).context("database (log)"))
     }
 }
 
@@ -133,6 +143,11 @@ impl IntoResponse for AppError {
             Json(json!({ "error": { "code": code, "message": message, "details": details } })),
         )
             .into_response();
+        if status == StatusCode::SERVICE_UNAVAILABLE {
+            response
+                .headers_mut()
+                .insert(header::RETRY_AFTER, HeaderValue::from_static("2"));
+        }
         if status == StatusCode::UNAUTHORIZED {
             response
                 .headers_mut()

@@ -9,6 +9,7 @@
 
 pub mod api;
 pub mod auth;
+pub mod cache;
 pub mod calibrate;
 pub mod cli;
 pub mod db;
@@ -16,6 +17,7 @@ pub mod demo;
 pub mod error;
 pub mod extract;
 pub mod live;
+pub mod offload;
 pub mod openapi;
 pub mod pages;
 pub mod plot;
@@ -30,7 +32,6 @@ use std::future::Future;
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::net::TcpListener;
-use tokio_util::sync::CancellationToken;
 use tower_http::timeout::TimeoutLayer;
 use tower_http::trace::TraceLayer;
 
@@ -81,22 +82,49 @@ pub async fn start(
         } else {
             None
         };
-    let (hub, requests) = live::Hub::new(db.clone(), CancellationToken::new());
-    hub.restore().await?;
-    tokio::spawn(live::engine::run(hub.clone(), requests));
-    Ok((
-        AppState {
-            db,
-            config: Arc::new(config),
-            hub,
-        },
-        first_password,
-    ))
+    let (requests, queue) = flume::bounded(live::engine::QUEUE);
+    let hub = Arc::new(live::Hub::new(db.clone(), requests));
+    let state = AppState {
+        db: db.clone(),
+        config: Arc::new(config),
+        hub: hub.clone(),
+        offload: offload::Offload::start()?,
+        prescriptions: Arc::new(cache::PrescriptionCache::default()),
+    };
+    // What the running jobs and live runs are computed with, gathered here (it needs the
+    // office's reads and the prescription cache) before the writer replays their logs.
+    let reader = db::log::LogDb::reader(&db.path)?;
+    let mut jobs = Vec::new();
+    for row in db::jobs::running_now(reader.conn())? {
+        let setup = live::setup_of(&row)?;
+        let prescription = cache::job_prescription(&state, &row, &setup).await?;
+        let config = setup.config(&prescription, state.config.max_rate)?;
+        jobs.push((row, setup, config));
+    }
+    let mut runs = Vec::new();
+    for live in db::calibrations::live_now(reader.conn())? {
+        let implement = live::calibration_implement(&db, live.calibration_id).await?;
+        runs.push((live, implement));
+    }
+    drop(reader);
+    let engine_config = live::engine::EngineConfig {
+        path: db.path.clone(),
+        min_free_bytes: state.config.min_free_mb.saturating_mul(1024 * 1024),
+    };
+    let engine = tokio::task::spawn_blocking(move || {
+        live::engine::Engine::start(hub, engine_config, jobs, runs)
+    })
+    .await??;
+    std::thread::Builder::new()
+        .name("log-writer".into())
+        .spawn(move || engine.run(queue))?;
+    live::engine::checkpoints(db.path.clone(), state.hub.shutdown.clone())?;
+    Ok((state, first_password))
 }
 
 /// Serves until `shutdown` completes, then shuts down gracefully: bridges are closed
-/// with 1001 once their queued messages are stored and acked, the log writer drains its
-/// queue, and the database is closed.
+/// with 1001 once their queued messages are stored and acked, live feeds end, the log
+/// writer drains its queue, and the database is closed.
 pub async fn serve(
     listener: TcpListener,
     state: AppState,
@@ -115,6 +143,7 @@ pub async fn serve(
         })
         .await?;
     hub.shutdown.cancel();
+    hub.close_all();
     hub.connections.close();
     if tokio::time::timeout(Duration::from_secs(10), hub.connections.wait())
         .await

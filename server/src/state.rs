@@ -1,14 +1,35 @@
 //! What every handler shares.
 
+use crate::cache::PrescriptionCache;
 use crate::db::Db;
 use crate::live::Hub;
+use crate::offload::Offload;
 use std::sync::Arc;
+use wheelgrid_core::limits::DEFAULT_MAX_RATE;
+
+/// The free space below which bridge messages are no longer stored, by default.
+pub const DEFAULT_MIN_FREE_MB: u64 = 256;
 
 /// Settings fixed at start.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct ServerConfig {
     /// `WHEELGRID_BOOTSTRAP_TOKEN`: accepted as an administrator's API token.
     pub bootstrap_token: Option<String>,
+    /// `WHEELGRID_MAX_RATE`: the highest rate a prescription may give, per hectare.
+    pub max_rate: f64,
+    /// `WHEELGRID_MIN_FREE_MB`: below this much free space on the database's disk, bridge
+    /// messages are refused (`storage_full`) rather than stored.
+    pub min_free_mb: u64,
+}
+
+impl Default for ServerConfig {
+    fn default() -> Self {
+        ServerConfig {
+            bootstrap_token: None,
+            max_rate: DEFAULT_MAX_RATE,
+            min_free_mb: DEFAULT_MIN_FREE_MB,
+        }
+    }
 }
 
 /// The server's shared state: cheap to clone.
@@ -20,4 +41,8 @@ pub struct AppState {
     pub config: Arc<ServerConfig>,
     /// Everything live: connections, running jobs, the log writer's queue.
     pub hub: Arc<Hub>,
+    /// The threads for office work that costs CPU.
+    pub offload: Offload,
+    /// Prescription versions, parsed.
+    pub prescriptions: Arc<PrescriptionCache>,
 }

@@ -458,15 +458,19 @@ pub fn expected_stays(drive: wheelgrid_core::simulate::Drive, coefficient: f64) 
     .expect("grid");
     let spec: ImplementSpec = serde_json::from_value(paper_implement()).expect("implement");
     let implement = Implement::new(&spec).expect("implement");
-    let prescription =
-        wheelgrid_core::prescription::parse_json(&grid, prescription().to_string().as_bytes())
-            .expect("prescription");
+    let prescription = wheelgrid_core::prescription::parse_json(
+        &grid,
+        prescription().to_string().as_bytes(),
+        f64::INFINITY,
+    )
+    .expect("prescription");
     let config = JobConfig {
         grid,
         implement: implement.clone(),
-        prescription,
+        prescription: prescription.into(),
         corrections: vec![Correction::Coefficient(coefficient); 2],
         start_direction: wheelgrid_core::units::Direction::Forward,
+        max_rate: wheelgrid_core::limits::DEFAULT_MAX_RATE,
     };
     let inputs = Simulator::new(&implement, drive).map(|s| s.input());
     let mut job = Job::replay(config, inputs);

@@ -322,11 +322,13 @@ pub async fn attach(
         Some(_) => {}
     }
     let device_id = body.device_id;
+    let implement = crate::live::calibration_implement(&state.db, id).await?;
     state
         .hub
         .ask(|reply| Request::AttachCalibration {
             calibration_id: id,
             device_id,
+            implement,
             reply,
         })
         .await?;

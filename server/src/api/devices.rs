@@ -5,7 +5,8 @@ use crate::auth::{new_secret, token_hash};
 use crate::db::{self, devices::DeviceRow};
 use crate::error::{AppError, AppResult};
 use crate::extract::{ApiJson, Id};
-use crate::live::{Attached, BridgeStatus, Hub};
+use crate::live::engine::Request;
+use crate::live::{Attached, BridgeStatus};
 use crate::state::AppState;
 use axum::Json;
 use axum::extract::State;
@@ -50,14 +51,11 @@ pub struct DeviceView {
 
 impl DeviceView {
     fn of(state: &AppState, row: &DeviceRow, token: Option<String>) -> DeviceView {
-        let (bridge, attached) = {
-            let live = state.hub.lock();
-            let attached = live.attached.get(&row.id).map(|a| match a {
-                Attached::Job(id) => serde_json::json!({ "job": id }),
-                Attached::Calibration(id) => serde_json::json!({ "calibration": id }),
-            });
-            (Hub::bridge_status(&live, row.id), attached)
-        };
+        let attached = state.hub.attached(row.id).map(|a| match a {
+            Attached::Job(id) => serde_json::json!({ "job": id }),
+            Attached::Calibration(id) => serde_json::json!({ "calibration": id }),
+        });
+        let bridge = state.hub.device_status(row.id);
         DeviceView {
             bridge,
             attached,
@@ -110,15 +108,19 @@ pub async fn get(State(state): State<AppState>, Id(id): Id) -> AppResult<Json<De
     Ok(Json(view))
 }
 
-/// `DELETE /api/v1/devices/{id}`: revokes the token; the device stays listed, revoked, so
-/// its log keeps a name.
+/// `DELETE /api/v1/devices/{id}`: revokes the token and closes the device's connection;
+/// the device stays listed, revoked, so its log keeps a name. The log writer does it, so
+/// nothing the device sends after it is stored, however its connection raced it.
 pub async fn revoke(State(state): State<AppState>, Id(id): Id) -> AppResult<StatusCode> {
-    if db::devices::get(&state.db.read, id).await?.is_none() {
+    let existed = state
+        .hub
+        .ask(|reply| Request::Revoke {
+            device_id: id,
+            reply,
+        })
+        .await?;
+    if !existed {
         return Err(AppError::not_found("device", id));
     }
-    db::devices::revoke(&state.db.write, id).await?;
-    state
-        .hub
-        .close_device(id, 1008, "this device's token was revoked");
     Ok(StatusCode::NO_CONTENT)
 }

@@ -3,26 +3,25 @@
 
 use super::calibrations;
 use super::fields::check_name;
+use crate::auth::{self, Access, Role};
 use crate::db::{self, jobs::JobRow, jobs::NewJob};
 use crate::error::{AppError, AppResult};
 use crate::extract::{ApiJson, ApiQuery, Id};
 use crate::live::engine::Request;
-use crate::live::replay::JobSetup;
-use crate::live::{Hub, JobView};
+use crate::live::replay::{self, JobSetup};
+use crate::live::{self, JobView};
 use crate::state::AppState;
 use axum::Json;
 use axum::extract::State;
-use axum::http::{StatusCode, header};
+use axum::http::{HeaderMap, Method, StatusCode, header};
 use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
-use futures_util::StreamExt as _;
 use futures_util::stream::{self, Stream};
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 use std::collections::BTreeMap;
 use std::convert::Infallible;
-use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 use wheelgrid_core::calibration::MAX_COEFFICIENT;
 use wheelgrid_core::grid::{FieldGrid, LocalPoint};
 use wheelgrid_core::job::Stay;
@@ -77,7 +76,14 @@ pub struct JobListItem {
 pub struct KeyBody {
     /// `pass_start`, `pass_end`, `pause`, `resume` or `marker`.
     pub key: Key,
+    /// The client's id for this press (1 to 64 characters): a press repeated with the
+    /// same id is applied once, so a page on a flaky link may retry until it hears back.
+    #[serde(default)]
+    pub id: Option<String>,
 }
+
+/// The longest press id.
+pub const MAX_PRESS_ID_CHARS: usize = 64;
 
 /// Another correction to recompute with.
 #[derive(Debug, Clone, Deserialize)]
@@ -149,6 +155,14 @@ async fn coefficients(
             let mut out = BTreeMap::new();
             for sensor in sensors {
                 match report.sensors.get(sensor).and_then(|s| s.coefficient) {
+                    Some(u) if !u.is_finite() || u.abs() >= MAX_COEFFICIENT => c.problem(
+                        "calibration_id",
+                        format!(
+                            "calibration {id} gives {sensor} a coefficient of {}, outside ±{MAX_COEFFICIENT}: \
+                             a reading is probably wrong; correct or remove that run",
+                            wheelgrid_core::validate::number(u)
+                        ),
+                    ),
                     Some(u) => {
                         out.insert(sensor.clone(), u);
                     }
@@ -207,7 +221,8 @@ pub async fn create(
     let (Some(field), Some(spec)) = (field, spec) else {
         return Err(AppError::Internal(anyhow::anyhow!("checked above")));
     };
-    let prescription = db::prescriptions::get(&state.db.read, field.id)
+    let grid = field.grid()?;
+    let (version_id, prescription) = crate::cache::current(&state, field.id, &grid)
         .await?
         .ok_or_else(|| {
             AppError::Conflict(format!(
@@ -217,13 +232,13 @@ pub async fn create(
         })?;
     let start_direction = body.start_direction.unwrap_or(Direction::Forward);
     let setup = JobSetup {
-        grid: *field.grid()?.spec(),
+        grid: *grid.spec(),
         origin: field.origin(),
         implement: spec,
-        prescription: serde_json::from_str(&prescription.document).map_err(anyhow::Error::from)?,
         coefficients,
         start_direction,
     };
+    let config = setup.config(&prescription, state.config.max_rate)?;
     let job = NewJob {
         name: body.name.trim().to_string(),
         field_id: field.id,
@@ -233,13 +248,22 @@ pub async fn create(
         coefficient: body.coefficient,
         start_direction: start_direction.as_str().to_string(),
         setup: serde_json::to_string(&setup).map_err(anyhow::Error::from)?,
+        prescription_version_id: version_id,
         first_log_id: 0,
     };
     let row = state
         .hub
-        .ask(|reply| Request::StartJob { job, setup, reply })
+        .ask(|reply| Request::StartJob {
+            job,
+            setup,
+            config: Box::new(config),
+            reply,
+        })
         .await?;
-    Ok((StatusCode::CREATED, Json(state.hub.job_view(&row).await?)))
+    Ok((
+        StatusCode::CREATED,
+        Json(live::job_view(&state, &row).await?),
+    ))
 }
 
 /// `GET /api/v1/jobs`
@@ -264,7 +288,7 @@ pub async fn list(State(state): State<AppState>) -> AppResult<Json<Vec<JobListIt
 /// `GET /api/v1/jobs/{id}`: the live state.
 pub async fn get(State(state): State<AppState>, Id(id): Id) -> AppResult<Json<JobView>> {
     let row = load(&state, id).await?;
-    Ok(Json(state.hub.job_view(&row).await?))
+    Ok(Json(live::job_view(&state, &row).await?))
 }
 
 /// `POST /api/v1/jobs/{id}/keys`
@@ -273,16 +297,25 @@ pub async fn key(
     Id(id): Id,
     ApiJson(body): ApiJson<KeyBody>,
 ) -> AppResult<Json<JobView>> {
+    if let Some(press) = &body.id
+        && (press.is_empty() || press.chars().count() > MAX_PRESS_ID_CHARS)
+    {
+        return Err(AppError::invalid_field(
+            "id",
+            format!("must be 1 to {MAX_PRESS_ID_CHARS} characters"),
+        ));
+    }
     let row = load(&state, id).await?;
     state
         .hub
         .ask(|reply| Request::OfficeKey {
             job_id: id,
             key: body.key,
+            press_id: body.id,
             reply,
         })
         .await?;
-    Ok(Json(state.hub.job_view(&row).await?))
+    Ok(Json(live::job_view(&state, &row).await?))
 }
 
 /// `POST /api/v1/jobs/{id}/finish`: ends the job and detaches the device.
@@ -293,7 +326,7 @@ pub async fn finish(State(state): State<AppState>, Id(id): Id) -> AppResult<Json
         .ask(|reply| Request::FinishJob { job_id: id, reply })
         .await?;
     let row = load(&state, id).await?;
-    Ok(Json(state.hub.job_view(&row).await?))
+    Ok(Json(live::job_view(&state, &row).await?))
 }
 
 /// `POST /api/v1/jobs/{id}/recompute`: the as-applied record recomputed from the
@@ -304,8 +337,7 @@ pub async fn recompute(
     ApiJson(body): ApiJson<RecomputeBody>,
 ) -> AppResult<Json<JobView>> {
     let row = load(&state, id).await?;
-    let mut setup: JobSetup = serde_json::from_str(&row.setup)
-        .map_err(|e| AppError::Internal(anyhow::anyhow!("job {id} setup: {e}")))?;
+    let mut setup = live::setup_of(&row)?;
     let sensors: Vec<String> = setup
         .implement
         .sensors
@@ -330,18 +362,55 @@ pub async fn recompute(
     .await?;
     c.finish(())?;
     let (calibration_id, coefficient) = (body.calibration_id, body.coefficient);
+    let prescription = crate::cache::job_prescription(&state, &row, &setup).await?;
+    let config = setup.config(&prescription, state.config.max_rate)?;
+    // The replay runs on an office thread, to where the running job is now; the log
+    // writer feeds what came since and swaps it in.
+    let last = match state.hub.running_position(id) {
+        Some(position) => Some(position),
+        None => row.last_log_id,
+    };
+    let path = state.db.path.clone();
+    let (device_id, first) = (row.device_id, row.first_log_id);
+    let replayed = state
+        .offload
+        .run(move || {
+            let db = crate::db::log::LogDb::reader(&path)?;
+            replay::replay(&db, config, device_id, first, last)
+        })
+        .await??;
+    let running = row.state == "running";
+    let (replayed, finished) = if running {
+        (Some(Box::new(replayed)), None)
+    } else {
+        (None, Some(replayed))
+    };
+    let kept = setup.clone();
     state
         .hub
         .ask(|reply| Request::Recompute {
             job_id: id,
             setup,
+            replayed,
             calibration_id,
             coefficient,
             reply,
         })
         .await?;
     let row = load(&state, id).await?;
-    Ok(Json(state.hub.job_view(&row).await?))
+    if let Some(mut done) = finished {
+        done.job.finish();
+        let finished = live::FinishedJob {
+            row: row.clone(),
+            setup: kept,
+            state: done.job.state(),
+            stays: done.job.stays().to_vec(),
+        };
+        state
+            .hub
+            .keep_finished(id, Some(std::sync::Arc::new(finished)));
+    }
+    Ok(Json(live::job_view(&state, &row).await?))
 }
 
 fn direction_of(setup: &JobSetup, pass: u32) -> Direction {
@@ -385,92 +454,193 @@ fn swath(grid: &FieldGrid, setup: &JobSetup, stay: &Stay) -> [LocalPoint; 4] {
 }
 
 /// `GET /api/v1/jobs/{id}/as-applied`: every stay in a cell while applying, in order;
-/// `?format=csv`, or `?format=geojson` for a field with an origin.
+/// `?format=csv`, or `?format=geojson` for a field with an origin. Written on an office
+/// thread: a long job's record is large.
 pub async fn as_applied(
     State(state): State<AppState>,
     Id(id): Id,
     ApiQuery(query): ApiQuery<FormatQuery>,
 ) -> AppResult<Response> {
     let row = load(&state, id).await?;
-    let stays = state.hub.stays(&row).await?;
-    match query.format.as_deref() {
-        None | Some("json") => Ok(Json(stays).into_response()),
-        Some("csv") => {
-            let mut csv = String::from("pass,m,n,from_m,to_m,area_ha,rate,amount_kg\n");
-            for s in &stays {
-                csv.push_str(&format!(
-                    "{},{},{},{:.3},{:.3},{:.6},{},{:.4}\n",
-                    s.pass, s.m, s.n, s.from_m, s.to_m, s.area_ha, s.rate, s.amount_kg
-                ));
-            }
-            Ok(([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], csv).into_response())
-        }
-        Some("geojson") => {
-            let setup: JobSetup = serde_json::from_str(&row.setup)
-                .map_err(|e| AppError::Internal(anyhow::anyhow!("job {id} setup: {e}")))?;
-            let origin = setup.origin.ok_or_else(|| {
-                AppError::Conflict(format!(
-                    "job {id}'s field had no origin, so its record cannot be placed on a map"
-                ))
-            })?;
-            let grid = FieldGrid::new(setup.grid).map_err(|e| anyhow::anyhow!("{e}"))?;
-            let features: Vec<Value> = stays
+    let format = query.format.unwrap_or_else(|| "json".into());
+    if !matches!(format.as_str(), "json" | "csv" | "geojson") {
+        return Err(AppError::BadRequest(format!(
+            "format must be json, csv or geojson, not '{format}'"
+        )));
+    }
+    let setup = live::setup_of(&row)?;
+    if format == "geojson" && setup.origin.is_none() {
+        return Err(AppError::Conflict(format!(
+            "job {id}'s field had no origin, so its record cannot be placed on a map"
+        )));
+    }
+    let stays = live::stays(&state, &row).await?;
+    let (content_type, body) = state
+        .offload
+        .run(move || -> AppResult<(&'static str, String)> {
+            Ok(match format.as_str() {
+                "csv" => ("text/csv; charset=utf-8", stays_csv(&stays)),
+                "geojson" => ("application/geo+json", stays_geojson(&setup, &stays)?),
+                _ => (
+                    "application/json",
+                    serde_json::to_string(&stays).map_err(anyhow::Error::from)?,
+                ),
+            })
+        })
+        .await??;
+    Ok(([(header::CONTENT_TYPE, content_type)], body).into_response())
+}
+
+fn stays_csv(stays: &[Stay]) -> String {
+    let mut csv = String::from("pass,m,n,from_m,to_m,area_ha,rate,amount_kg\n");
+    for s in stays {
+        csv.push_str(&format!(
+            "{},{},{},{:.3},{:.3},{:.6},{},{:.4}\n",
+            s.pass, s.m, s.n, s.from_m, s.to_m, s.area_ha, s.rate, s.amount_kg
+        ));
+    }
+    csv
+}
+
+fn stays_geojson(setup: &JobSetup, stays: &[Stay]) -> AppResult<String> {
+    let origin = setup
+        .origin
+        .ok_or_else(|| AppError::Conflict("the job's field had no origin".into()))?;
+    let grid = setup.field_grid()?;
+    let features: Vec<Value> = stays
+        .iter()
+        .map(|s| {
+            let corners = swath(&grid, setup, s);
+            let mut ring: Vec<Value> = corners
                 .iter()
-                .map(|s| {
-                    let corners = swath(&grid, &setup, s);
-                    let mut ring: Vec<Value> = corners
-                        .iter()
-                        .map(|p| {
-                            let q = origin.to_lat_lon(*p);
-                            json!([q.lon, q.lat])
-                        })
-                        .collect();
-                    ring.push(ring[0].clone());
-                    json!({"type": "Feature", "geometry": {"type": "Polygon", "coordinates": [ring]},
-                           "properties": serde_json::to_value(s).unwrap_or(Value::Null)})
+                .map(|p| {
+                    let q = origin.to_lat_lon(*p);
+                    json!([q.lon, q.lat])
                 })
                 .collect();
-            let doc = json!({"type": "FeatureCollection", "features": features});
-            Ok((
-                [(header::CONTENT_TYPE, "application/geo+json")],
-                doc.to_string(),
-            )
-                .into_response())
+            ring.push(ring[0].clone());
+            json!({"type": "Feature", "geometry": {"type": "Polygon", "coordinates": [ring]},
+                   "properties": serde_json::to_value(s).unwrap_or(Value::Null)})
+        })
+        .collect();
+    Ok(json!({"type": "FeatureCollection", "features": features}).to_string())
+}
+
+/// A live feed ends after this long, and the browser reconnects (and is authenticated
+/// again); `EventSource` does that by itself.
+pub const FEED_LIFETIME: Duration = Duration::from_secs(10 * 60);
+/// A live feed re-checks its credential this often, so a revoked token, a signed-out
+/// session or a demoted user stops receiving within it.
+pub const FEED_RECHECK: Duration = Duration::from_secs(2);
+/// A live feed sends the state at least this often, so a page can tell a quiet job from
+/// a lost feed.
+pub const FEED_HEARTBEAT: Duration = Duration::from_secs(1);
+
+/// Where one live feed is.
+struct Feed {
+    state: AppState,
+    headers: HeaderMap,
+    id: i64,
+    changes: Option<tokio::sync::watch::Receiver<u64>>,
+    first: Option<JobView>,
+    opened: Instant,
+    checked: Instant,
+    done: bool,
+}
+
+impl Feed {
+    /// Whether the credential that opened the feed still opens it.
+    async fn still_allowed(&self) -> bool {
+        match auth::authenticate(&self.state, &self.headers).await {
+            Ok(me) => {
+                auth::permit(&me, Access::Role(Role::Viewer), &Method::GET, &self.headers).is_ok()
+            }
+            Err(_) => false,
         }
-        Some(other) => Err(AppError::BadRequest(format!(
-            "format must be json, csv or geojson, not '{other}'"
-        ))),
+    }
+
+    /// The next event, or `None` when the feed ends.
+    async fn next(&mut self) -> Option<Event> {
+        if let Some(first) = self.first.take() {
+            self.done = first.state != "running";
+            return Some(event(&first));
+        }
+        if self.done {
+            return None;
+        }
+        let shutdown = self.state.hub.shutdown.clone();
+        let changed = async {
+            match &mut self.changes {
+                Some(rx) => {
+                    if rx.changed().await.is_err() {
+                        // The job stopped running: one last state, then the end.
+                        self.changes = None;
+                    }
+                }
+                None => std::future::pending().await,
+            }
+        };
+        tokio::select! {
+            () = changed => {}
+            () = tokio::time::sleep(FEED_HEARTBEAT) => {}
+            () = shutdown.cancelled() => return None,
+        }
+        let now = Instant::now();
+        if now.duration_since(self.opened) >= FEED_LIFETIME {
+            return None;
+        }
+        if now.duration_since(self.checked) >= FEED_RECHECK {
+            self.checked = now;
+            if !self.still_allowed().await {
+                self.done = true;
+                return Some(
+                    Event::default()
+                        .event("ended")
+                        .data(r#"{"reason":"unauthorized"}"#),
+                );
+            }
+        }
+        let view = match self.state.hub.running_view(self.id) {
+            Some(view) => view,
+            None => {
+                let row = db::jobs::get(&self.state.db.read, self.id).await.ok()??;
+                let view = live::job_view(&self.state, &row).await.ok()?;
+                self.done = view.state != "running";
+                view
+            }
+        };
+        Some(event(&view))
     }
 }
 
-/// `GET /api/v1/jobs/{id}/live`: server-sent events, one `state` event per change (the
-/// job view), coalesced so a slow viewer skips to the latest and never slows ingest.
+/// `GET /api/v1/jobs/{id}/live`: server-sent events, a `state` event (the job view) on
+/// every change and at least once a second, coalesced so a slow viewer skips to the
+/// latest and never slows ingest. The feed re-checks its credential every two seconds
+/// (an `ended` event, then the end, when it no longer holds) and ends after ten minutes,
+/// when the browser reconnects.
 pub async fn live(
     State(state): State<AppState>,
     Id(id): Id,
+    headers: HeaderMap,
 ) -> AppResult<Sse<impl Stream<Item = Result<Event, Infallible>>>> {
     let row = load(&state, id).await?;
-    let first = state.hub.job_view(&row).await?;
-    let feed = state.hub.subscribe_job(id);
-    let hub: Arc<Hub> = state.hub.clone();
-    let start = stream::once(async move { Ok::<Event, Infallible>(event(&first)) });
-    let updates = stream::unfold((hub, feed), move |(hub, feed)| async move {
-        let mut feed = feed?;
-        feed.changed().await.ok()?;
-        feed.borrow_and_update();
-        let view = hub.running_view(id);
-        let out = match &view {
-            Some(v) => event(v),
-            None => {
-                // The job finished: one last state, then the stream ends.
-                let row = db::jobs::get(&hub.db.read, id).await.ok()??;
-                event(&hub.job_view(&row).await.ok()?)
-            }
-        };
-        Some((Ok::<Event, Infallible>(out), (hub, view.map(|_| feed))))
+    let first = live::job_view(&state, &row).await?;
+    let now = Instant::now();
+    let feed = Feed {
+        changes: state.hub.subscribe_job(id),
+        state,
+        headers,
+        id,
+        first: Some(first),
+        opened: now,
+        checked: now,
+        done: false,
+    };
+    let events = stream::unfold(feed, |mut feed| async move {
+        let event = feed.next().await?;
+        Some((Ok::<Event, Infallible>(event), feed))
     });
-    Ok(Sse::new(start.chain(updates))
-        .keep_alive(KeepAlive::new().interval(Duration::from_secs(15))))
+    Ok(Sse::new(events).keep_alive(KeepAlive::new().interval(Duration::from_secs(15))))
 }
 
 fn event(view: &JobView) -> Event {

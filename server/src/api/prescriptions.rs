@@ -17,6 +17,7 @@ use axum::extract::State;
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 use wheelgrid_core::prescription::{self, DEFAULT_UNIT, Prescription, Summary};
 use wheelgrid_core::prescription_geojson::parse_geojson;
 
@@ -47,20 +48,13 @@ pub struct UploadAnswer {
     pub summary: Summary,
 }
 
-/// The stored prescription of a field, checked again against its current grid.
-pub async fn load(state: &AppState, field_id: i64) -> AppResult<Option<Prescription>> {
+/// The current prescription of a field, parsed (kept parsed by [`crate::cache`]).
+pub async fn load(state: &AppState, field_id: i64) -> AppResult<Option<Arc<Prescription>>> {
     let field = fields::load(state, field_id).await?;
-    let Some(row) = db::prescriptions::get(&state.db.read, field_id).await? else {
-        return Ok(None);
-    };
     let grid = field.grid()?;
-    prescription::parse_json(&grid, row.document.as_bytes())
-        .map(Some)
-        .map_err(|e| {
-            AppError::Internal(anyhow::anyhow!(
-                "stored prescription of field {field_id} no longer parses: {e}"
-            ))
-        })
+    Ok(crate::cache::current(state, field_id, &grid)
+        .await?
+        .map(|(_, p)| p))
 }
 
 fn media_type(headers: &HeaderMap) -> String {
@@ -103,19 +97,35 @@ pub async fn put(
         )));
     }
     let bytes = read_body(body, UPLOAD_LIMIT).await?;
-    let unit = query.unit.as_deref().unwrap_or(DEFAULT_UNIT);
+    let unit = query.unit.unwrap_or_else(|| DEFAULT_UNIT.to_string());
     let default_rate = query.default_rate.unwrap_or(0.0);
-    let parsed = match (format, field.origin()) {
-        ("csv", _) => prescription::parse_csv(&grid, &bytes, unit, default_rate)?,
-        ("geojson", Some(origin)) => parse_geojson(&grid, &origin, &bytes, unit, default_rate)?,
-        _ => prescription::parse_json(&grid, &bytes)?,
-    };
-    let document = serde_json::to_string(&parsed).map_err(anyhow::Error::from)?;
-    db::prescriptions::put(&state.db.write, id, &document, format).await?;
+    let max_rate = state.config.max_rate;
+    let origin = field.origin();
+    // Parsing, placing polygons and writing the document cost CPU in proportion to the
+    // field: an office thread does it.
+    let (parsed, document) = state
+        .offload
+        .run(move || -> AppResult<(Prescription, String)> {
+            let parsed = match (format, origin) {
+                ("csv", _) => {
+                    prescription::parse_csv(&grid, &bytes, &unit, default_rate, max_rate)?
+                }
+                ("geojson", Some(origin)) => {
+                    parse_geojson(&grid, &origin, &bytes, &unit, default_rate, max_rate)?
+                }
+                _ => prescription::parse_json(&grid, &bytes, max_rate)?,
+            };
+            let document = serde_json::to_string(&parsed).map_err(anyhow::Error::from)?;
+            Ok((parsed, document))
+        })
+        .await??;
+    let version = db::prescriptions::put(&state.db.write, id, &document, format).await?;
+    let summary = parsed.summary();
+    crate::cache::keep(&state, version, Arc::new(parsed));
     Ok(Json(UploadAnswer {
         field_id: id,
         source_format: format,
-        summary: parsed.summary(),
+        summary,
     }))
 }
 
@@ -129,17 +139,30 @@ pub async fn get(
     let found = load(&state, id)
         .await?
         .ok_or_else(|| AppError::NotFound(format!("field {id} has no prescription")))?;
-    match query.format.as_deref() {
-        None | Some("json") => Ok(Json(found).into_response()),
-        Some("csv") => Ok((
-            [(header::CONTENT_TYPE, "text/csv; charset=utf-8")],
-            found.to_csv(),
-        )
-            .into_response()),
-        Some(other) => Err(AppError::BadRequest(format!(
-            "format must be json or csv, not '{other}'"
-        ))),
-    }
+    let csv = match query.format.as_deref() {
+        None | Some("json") => false,
+        Some("csv") => true,
+        Some(other) => {
+            return Err(AppError::BadRequest(format!(
+                "format must be json or csv, not '{other}'"
+            )));
+        }
+    };
+    // A million cells are 25 MB of JSON: written on an office thread.
+    let (content_type, body) = state
+        .offload
+        .run(move || -> AppResult<(&'static str, String)> {
+            Ok(if csv {
+                ("text/csv; charset=utf-8", found.to_csv())
+            } else {
+                (
+                    "application/json",
+                    serde_json::to_string(&*found).map_err(anyhow::Error::from)?,
+                )
+            })
+        })
+        .await??;
+    Ok(([(header::CONTENT_TYPE, content_type)], body).into_response())
 }
 
 /// `GET /api/v1/fields/{id}/prescription/summary`
@@ -147,7 +170,7 @@ pub async fn summary(State(state): State<AppState>, Id(id): Id) -> AppResult<Jso
     let found = load(&state, id)
         .await?
         .ok_or_else(|| AppError::NotFound(format!("field {id} has no prescription")))?;
-    Ok(Json(found.summary()))
+    Ok(Json(state.offload.run(move || found.summary()).await?))
 }
 
 /// `DELETE /api/v1/fields/{id}/prescription`

@@ -143,49 +143,53 @@ pub struct LiveRow {
     pub started_ms: i64,
 }
 
-/// Starts recording a run live.
-pub async fn start_live(
-    pool: &SqlitePool,
+/// Starts recording a run live (the log writer's connection).
+pub fn start_live(
+    conn: &rusqlite::Connection,
     calibration_id: i64,
     device_id: i64,
     first_log_id: i64,
-) -> sqlx::Result<()> {
-    sqlx::query("INSERT INTO calibration_live (calibration_id, device_id, first_log_id, started_ms) VALUES ($1, $2, $3, $4)")
-        .bind(calibration_id)
-        .bind(device_id)
-        .bind(first_log_id)
-        .bind(now_ms())
-        .execute(pool)
-        .await?;
+) -> rusqlite::Result<()> {
+    conn.execute(
+        "INSERT INTO calibration_live (calibration_id, device_id, first_log_id, started_ms) VALUES (?1, ?2, ?3, ?4)",
+        rusqlite::params![calibration_id, device_id, first_log_id, now_ms()],
+    )?;
     Ok(())
 }
 
-/// Every live recording.
-pub async fn live(pool: &SqlitePool) -> sqlx::Result<Vec<LiveRow>> {
-    sqlx::query_as("SELECT calibration_id, device_id, first_log_id, started_ms FROM calibration_live ORDER BY calibration_id")
-        .fetch_all(pool)
-        .await
+/// Every live recording (the log writer's connection, at start).
+pub fn live_now(conn: &rusqlite::Connection) -> rusqlite::Result<Vec<LiveRow>> {
+    let mut query = conn.prepare(
+        "SELECT calibration_id, device_id, first_log_id, started_ms FROM calibration_live ORDER BY calibration_id",
+    )?;
+    let rows = query.query_map([], |r| {
+        Ok(LiveRow {
+            calibration_id: r.get(0)?,
+            device_id: r.get(1)?,
+            first_log_id: r.get(2)?,
+            started_ms: r.get(3)?,
+        })
+    })?;
+    rows.collect()
 }
 
 /// Ends a live recording, storing its run (when it reached a pole) in the same
 /// transaction.
-pub async fn finish_live(
-    pool: &SqlitePool,
+pub fn finish_live(
+    conn: &mut rusqlite::Connection,
     calibration_id: i64,
     readings: Option<&str>,
-) -> sqlx::Result<()> {
-    let mut tx = pool.begin().await?;
+) -> rusqlite::Result<()> {
+    let tx = conn.transaction()?;
     if let Some(readings) = readings {
-        sqlx::query("INSERT INTO calibration_runs (calibration_id, readings, source, created_ms) VALUES ($1, $2, 'live', $3)")
-            .bind(calibration_id)
-            .bind(readings)
-            .bind(now_ms())
-            .execute(&mut *tx)
-            .await?;
+        tx.execute(
+            "INSERT INTO calibration_runs (calibration_id, readings, source, created_ms) VALUES (?1, ?2, 'live', ?3)",
+            rusqlite::params![calibration_id, readings, now_ms()],
+        )?;
     }
-    sqlx::query("DELETE FROM calibration_live WHERE calibration_id = $1")
-        .bind(calibration_id)
-        .execute(&mut *tx)
-        .await?;
-    tx.commit().await
+    tx.execute(
+        "DELETE FROM calibration_live WHERE calibration_id = ?1",
+        rusqlite::params![calibration_id],
+    )?;
+    tx.commit()
 }

@@ -55,13 +55,34 @@ pub async fn by_token(pool: &SqlitePool, token_hash: &str) -> sqlx::Result<Optio
     .await
 }
 
-/// Revokes a device's token; answers whether it was live.
-pub async fn revoke(pool: &SqlitePool, id: i64) -> sqlx::Result<bool> {
-    let done =
-        sqlx::query("UPDATE devices SET revoked_ms = $1 WHERE id = $2 AND revoked_ms IS NULL")
-            .bind(now_ms())
-            .bind(id)
-            .execute(pool)
-            .await?;
-    Ok(done.rows_affected() == 1)
+/// Revokes a device's token (the log writer's connection, so that nothing it sends is
+/// stored after). Answers whether it was not revoked before.
+pub fn revoke(conn: &rusqlite::Connection, id: i64) -> rusqlite::Result<bool> {
+    let done = conn.execute(
+        "UPDATE devices SET revoked_ms = ?1 WHERE id = ?2 AND revoked_ms IS NULL",
+        rusqlite::params![now_ms(), id],
+    )?;
+    Ok(done == 1)
+}
+
+/// Whether a device exists (the log writer's connection).
+pub fn exists(conn: &rusqlite::Connection, id: i64) -> rusqlite::Result<bool> {
+    conn.query_row(
+        "SELECT EXISTS (SELECT 1 FROM devices WHERE id = ?1)",
+        rusqlite::params![id],
+        |r| r.get(0),
+    )
+}
+
+/// Whether a device's token is revoked (the log writer's connection).
+pub fn is_revoked(conn: &rusqlite::Connection, id: i64) -> rusqlite::Result<bool> {
+    use rusqlite::OptionalExtension;
+    let revoked: Option<Option<i64>> = conn
+        .query_row(
+            "SELECT revoked_ms FROM devices WHERE id = ?1",
+            rusqlite::params![id],
+            |r| r.get(0),
+        )
+        .optional()?;
+    Ok(!matches!(revoked, Some(None)))
 }

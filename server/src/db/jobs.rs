@@ -1,6 +1,11 @@
 //! Jobs: which device's log, from where to where, computed with what.
+//!
+//! The log writer creates, finishes and recomputes jobs on its own connection
+//! (`rusqlite`, like the log), so a job's row changes in step with the live state; the
+//! office reads them through sqlx.
 
 use super::now_ms;
+use rusqlite::{Connection, OptionalExtension, params};
 use sqlx::{FromRow, SqlitePool};
 
 /// A job row.
@@ -10,25 +15,27 @@ pub struct JobRow {
     pub id: i64,
     /// Name.
     pub name: String,
-    /// The field.
+    /// Field.
     pub field_id: i64,
-    /// The implement.
+    /// Implement.
     pub implement_id: i64,
-    /// The device whose log drives it.
+    /// Device.
     pub device_id: i64,
-    /// The calibration its corrections came from, if any.
+    /// The calibration its coefficients came from.
     pub calibration_id: Option<i64>,
-    /// The coefficient given, when no calibration was.
+    /// The coefficient given instead.
     pub coefficient: Option<f64>,
     /// `forward` or `reverse`.
     pub start_direction: String,
     /// `running` or `finished`.
     pub state: String,
-    /// JSON snapshot of grid, implement, prescription and corrections.
+    /// The JSON of its setup (`live::replay::JobSetup`).
     pub setup: String,
-    /// The first log entry of the job.
+    /// The prescription version it is computed with.
+    pub prescription_version_id: Option<i64>,
+    /// The first log entry it reads.
     pub first_log_id: i64,
-    /// The last log entry of a finished job.
+    /// The last, once finished.
     pub last_log_id: Option<i64>,
     /// Created, ms since the epoch.
     pub created_ms: i64,
@@ -36,7 +43,7 @@ pub struct JobRow {
     pub finished_ms: Option<i64>,
 }
 
-/// A job as written.
+/// A job to create.
 #[derive(Debug, Clone)]
 pub struct NewJob {
     /// Name.
@@ -47,40 +54,109 @@ pub struct NewJob {
     pub implement_id: i64,
     /// Device.
     pub device_id: i64,
-    /// Calibration.
+    /// The calibration its coefficients came from.
     pub calibration_id: Option<i64>,
-    /// Coefficient.
+    /// The coefficient given instead.
     pub coefficient: Option<f64>,
-    /// Direction of the first pass.
+    /// `forward` or `reverse`.
     pub start_direction: String,
-    /// Snapshot.
+    /// Its setup's JSON.
     pub setup: String,
-    /// First log entry.
+    /// The prescription version it is computed with.
+    pub prescription_version_id: i64,
+    /// The first log entry it reads.
     pub first_log_id: i64,
 }
 
 const COLUMNS: &str = "id, name, field_id, implement_id, device_id, calibration_id, coefficient, start_direction, \
-     state, setup, first_log_id, last_log_id, created_ms, finished_ms";
+     state, setup, prescription_version_id, first_log_id, last_log_id, created_ms, finished_ms";
 
-/// Adds a running job; answers it.
-pub async fn insert(pool: &SqlitePool, j: &NewJob) -> sqlx::Result<JobRow> {
-    sqlx::query_as(&format!(
-        "INSERT INTO jobs (name, field_id, implement_id, device_id, calibration_id, coefficient, start_direction, \
-         state, setup, first_log_id, created_ms) VALUES ($1, $2, $3, $4, $5, $6, $7, 'running', $8, $9, $10) \
-         RETURNING {COLUMNS}"
-    ))
-    .bind(&j.name)
-    .bind(j.field_id)
-    .bind(j.implement_id)
-    .bind(j.device_id)
-    .bind(j.calibration_id)
-    .bind(j.coefficient)
-    .bind(&j.start_direction)
-    .bind(&j.setup)
-    .bind(j.first_log_id)
-    .bind(now_ms())
-    .fetch_one(pool)
-    .await
+fn row(r: &rusqlite::Row) -> rusqlite::Result<JobRow> {
+    Ok(JobRow {
+        id: r.get(0)?,
+        name: r.get(1)?,
+        field_id: r.get(2)?,
+        implement_id: r.get(3)?,
+        device_id: r.get(4)?,
+        calibration_id: r.get(5)?,
+        coefficient: r.get(6)?,
+        start_direction: r.get(7)?,
+        state: r.get(8)?,
+        setup: r.get(9)?,
+        prescription_version_id: r.get(10)?,
+        first_log_id: r.get(11)?,
+        last_log_id: r.get(12)?,
+        created_ms: r.get(13)?,
+        finished_ms: r.get(14)?,
+    })
+}
+
+/// Stores a new running job (the log writer's connection).
+pub fn insert(conn: &Connection, j: &NewJob) -> rusqlite::Result<JobRow> {
+    conn.query_row(
+        &format!(
+            "INSERT INTO jobs (name, field_id, implement_id, device_id, calibration_id, coefficient, start_direction, \
+             state, setup, prescription_version_id, first_log_id, created_ms) \
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, 'running', ?8, ?9, ?10, ?11) RETURNING {COLUMNS}"
+        ),
+        params![
+            j.name,
+            j.field_id,
+            j.implement_id,
+            j.device_id,
+            j.calibration_id,
+            j.coefficient,
+            j.start_direction,
+            j.setup,
+            j.prescription_version_id,
+            j.first_log_id,
+            now_ms()
+        ],
+        row,
+    )
+}
+
+/// One job, on the log writer's connection.
+pub fn get_now(conn: &Connection, id: i64) -> rusqlite::Result<Option<JobRow>> {
+    conn.query_row(
+        &format!("SELECT {COLUMNS} FROM jobs WHERE id = ?1"),
+        params![id],
+        row,
+    )
+    .optional()
+}
+
+/// Every running job, on the log writer's connection (at start).
+pub fn running_now(conn: &Connection) -> rusqlite::Result<Vec<JobRow>> {
+    let mut query = conn.prepare(&format!(
+        "SELECT {COLUMNS} FROM jobs WHERE state = 'running' ORDER BY id"
+    ))?;
+    let rows = query.query_map([], row)?;
+    rows.collect()
+}
+
+/// Finishes a job at a log position.
+pub fn finish(conn: &Connection, id: i64, last_log_id: i64) -> rusqlite::Result<()> {
+    conn.execute(
+        "UPDATE jobs SET state = 'finished', last_log_id = ?1, finished_ms = ?2 WHERE id = ?3",
+        params![last_log_id, now_ms(), id],
+    )?;
+    Ok(())
+}
+
+/// Replaces a job's setup and where its coefficients came from (a recomputation).
+pub fn set_setup(
+    conn: &Connection,
+    id: i64,
+    setup: &str,
+    calibration_id: Option<i64>,
+    coefficient: Option<f64>,
+) -> rusqlite::Result<()> {
+    conn.execute(
+        "UPDATE jobs SET setup = ?1, calibration_id = ?2, coefficient = ?3 WHERE id = ?4",
+        params![setup, calibration_id, coefficient, id],
+    )?;
+    Ok(())
 }
 
 /// One job.
@@ -96,44 +172,4 @@ pub async fn list(pool: &SqlitePool) -> sqlx::Result<Vec<JobRow>> {
     sqlx::query_as(&format!("SELECT {COLUMNS} FROM jobs ORDER BY id DESC"))
         .fetch_all(pool)
         .await
-}
-
-/// The running jobs.
-pub async fn running(pool: &SqlitePool) -> sqlx::Result<Vec<JobRow>> {
-    sqlx::query_as(&format!(
-        "SELECT {COLUMNS} FROM jobs WHERE state = 'running' ORDER BY id"
-    ))
-    .fetch_all(pool)
-    .await
-}
-
-/// Finishes a job at log position `last_log_id`.
-pub async fn finish(pool: &SqlitePool, id: i64, last_log_id: i64) -> sqlx::Result<()> {
-    sqlx::query(
-        "UPDATE jobs SET state = 'finished', last_log_id = $1, finished_ms = $2 WHERE id = $3",
-    )
-    .bind(last_log_id)
-    .bind(now_ms())
-    .bind(id)
-    .execute(pool)
-    .await?;
-    Ok(())
-}
-
-/// Replaces a job's corrections (a recompute).
-pub async fn set_setup(
-    pool: &SqlitePool,
-    id: i64,
-    setup: &str,
-    calibration_id: Option<i64>,
-    coefficient: Option<f64>,
-) -> sqlx::Result<()> {
-    sqlx::query("UPDATE jobs SET setup = $1, calibration_id = $2, coefficient = $3 WHERE id = $4")
-        .bind(setup)
-        .bind(calibration_id)
-        .bind(coefficient)
-        .bind(id)
-        .execute(pool)
-        .await?;
-    Ok(())
 }

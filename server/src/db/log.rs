@@ -1,205 +1,473 @@
 //! The device log: every message of every device, the record jobs are computed from.
+//!
+//! The log is the one table on the live path, so it is read and written through
+//! `rusqlite` rather than sqlx: the log writer (`live::engine`) owns a [`LogDb`] on its own
+//! thread and stores each group of messages in one transaction of prepared inserts, and
+//! recomputations stream a job's rows from a read-only connection with [`LogDb::scan`].
+//! Measured on the build machine, sqlx spends about 5 µs decoding a log row (it copies
+//! every value and hands each row across threads) against 0.4 µs here, and a ten-hour job
+//! is 360,000 rows. Both drivers share the one SQLite library, so both see one database.
+//!
+//! A row names its boot by a small integer ([`Boot`]), whose `sensors` say which sensor's
+//! count each of the columns `c0` to `c7` holds, so a sample is stored as integers and
+//! never as text. "Stored once" is the writer's rule, not an index: it stores a bridge
+//! message only when its seq is above the highest its boot has stored
+//! (`live::engine`), which [`LogDb::open_boot`] reads back after a restart.
 
 use super::now_ms;
-use sqlx::{FromRow, SqlitePool};
+use rusqlite::{Connection, OpenFlags, OptionalExtension, params};
+use std::path::Path;
+use std::time::Duration;
+use wheelgrid_core::units::Key;
 
-/// A stored log entry.
-#[derive(Debug, Clone, PartialEq, FromRow)]
-pub struct LogEntry {
-    /// Log position: the order everything is computed in.
-    pub id: i64,
-    /// The device.
-    pub device_id: i64,
-    /// The bridge's boot epoch (for office keys, the device's latest).
-    pub boot: String,
-    /// The bridge's seq; `None` for keys pressed from the office or a page.
-    pub seq: Option<i64>,
-    /// The bridge's clock.
-    pub t_ms: i64,
-    /// `sample`, `key` or `rejected`.
-    pub kind: String,
-    /// The counts object, the key's name, or the error.
-    pub body: String,
-    /// When the server stored it, ms since the epoch.
-    pub received_ms: i64,
+/// How many sensors a boot may name: the count columns of a row.
+pub const SLOTS: usize = 8;
+
+/// A sample's counts, by the slot of its boot's sensors.
+pub type Counts = [Option<u32>; SLOTS];
+
+/// What a log row holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// Cumulative counts at one moment.
+    Sample,
+    /// A key, from the bridge (with a seq) or pressed from the office (without).
+    Key,
+    /// A bridge frame with a seq that failed a check, kept so its ack stays true.
+    Rejected,
 }
 
-/// An entry to store.
+impl Kind {
+    fn code(self) -> i64 {
+        match self {
+            Kind::Sample => 1,
+            Kind::Key => 2,
+            Kind::Rejected => 3,
+        }
+    }
+
+    fn of_code(code: i64) -> Option<Kind> {
+        match code {
+            1 => Some(Kind::Sample),
+            2 => Some(Kind::Key),
+            3 => Some(Kind::Rejected),
+            _ => None,
+        }
+    }
+}
+
+/// A message to store.
 #[derive(Debug, Clone, PartialEq)]
 pub struct NewEntry {
     /// The device.
     pub device_id: i64,
-    /// Boot epoch.
-    pub boot: String,
-    /// Seq, `None` for office keys.
-    pub seq: Option<i64>,
-    /// Bridge clock.
-    pub t_ms: i64,
-    /// `sample`, `key` or `rejected`.
-    pub kind: &'static str,
-    /// Body.
-    pub body: String,
+    /// The boot; `None` for keys pressed from the office.
+    pub boot_id: Option<i64>,
+    /// The bridge's seq; `None` for office keys and for frames whose seq was refused.
+    pub seq: Option<u64>,
+    /// The bridge's clock (for office keys, the latest known).
+    pub t_ms: u64,
+    /// What it is.
+    pub kind: Kind,
+    /// The key, for [`Kind::Key`].
+    pub key: Option<Key>,
+    /// The counts, for [`Kind::Sample`].
+    pub counts: Counts,
+    /// The error of a rejected frame, or the client's id of an office key.
+    pub note: Option<String>,
 }
 
-const COLUMNS: &str = "id, device_id, boot, seq, t_ms, kind, body, received_ms";
+/// A stored message, as jobs read it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Entry {
+    /// Log position: the order everything is computed in.
+    pub id: i64,
+    /// The boot; `None` for office keys.
+    pub boot_id: Option<i64>,
+    /// The bridge's seq.
+    pub seq: Option<u64>,
+    /// The bridge's clock.
+    pub t_ms: u64,
+    /// What it is.
+    pub kind: Kind,
+    /// The key, for [`Kind::Key`].
+    pub key: Option<Key>,
+    /// The counts, for [`Kind::Sample`].
+    pub counts: Counts,
+    /// The client's id of an office key (other notes are not read back).
+    pub press_id: Option<String>,
+}
 
-/// Rows in one INSERT statement: 7 parameters a row, well inside SQLite's limit, and few
-/// enough statements that the per-statement cost of the driver stops mattering.
-const ROWS_PER_STATEMENT: usize = 128;
-
-/// Stores a batch in one transaction: one commit (one fsync) for all of it, in
-/// multi-row INSERTs. Answers, per entry, the stored entry, or `None` for a seq this
-/// device and boot already stored (or that appears twice in the batch).
-pub async fn insert_batch(
-    pool: &SqlitePool,
-    entries: &[NewEntry],
-) -> sqlx::Result<Vec<Option<LogEntry>>> {
-    let mut tx = pool.begin().await?;
-    let now = now_ms();
-    let mut stored = Vec::with_capacity(entries.len());
-    for chunk in entries.chunks(ROWS_PER_STATEMENT) {
-        let values: Vec<String> = (0..chunk.len())
-            .map(|r| {
-                let b = r * 7;
-                format!(
-                    "(${}, ${}, ${}, ${}, ${}, ${}, ${})",
-                    b + 1,
-                    b + 2,
-                    b + 3,
-                    b + 4,
-                    b + 5,
-                    b + 6,
-                    b + 7
-                )
-            })
-            .collect();
-        let sql = format!(
-            "INSERT INTO device_log (device_id, boot, seq, t_ms, kind, body, received_ms) VALUES {} \
-             ON CONFLICT (device_id, boot, seq) DO NOTHING RETURNING {COLUMNS}",
-            values.join(", ")
-        );
-        let mut query = sqlx::query_as::<_, LogEntry>(&sql);
-        for e in chunk {
-            query = query
-                .bind(e.device_id)
-                .bind(&e.boot)
-                .bind(e.seq)
-                .bind(e.t_ms)
-                .bind(e.kind)
-                .bind(&e.body)
-                .bind(now);
+impl Entry {
+    /// The entry a stored [`NewEntry`] became.
+    pub fn stored(id: i64, e: &NewEntry) -> Entry {
+        Entry {
+            id,
+            boot_id: e.boot_id,
+            seq: e.seq,
+            t_ms: e.t_ms,
+            kind: e.kind,
+            key: e.key,
+            counts: e.counts,
+            press_id: match e.kind {
+                Kind::Key if e.seq.is_none() => e.note.clone(),
+                _ => None,
+            },
         }
-        // RETURNING gives the inserted rows in no promised order: match them back by
-        // id order, which follows the VALUES order, and by key.
-        let mut rows = query.fetch_all(&mut *tx).await?;
-        rows.sort_by_key(|r| r.id);
-        let mut rows = rows.into_iter().peekable();
-        for e in chunk {
-            let matches = rows.peek().is_some_and(|r| {
-                r.device_id == e.device_id && r.boot == e.boot && r.seq == e.seq && r.kind == e.kind
+    }
+}
+
+/// A boot epoch of a device, with the sensors its rows' count columns hold.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Boot {
+    /// Its small integer.
+    pub id: i64,
+    /// The device.
+    pub device_id: i64,
+    /// The bridge's name for it.
+    pub name: String,
+    /// Slot `i` holds the count of `sensors[i]`.
+    pub sensors: Vec<String>,
+    /// The highest seq stored for it (0 if none).
+    pub last_seq: u64,
+}
+
+/// A warning about a device, stored with the batch that raised it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct NewWarning {
+    /// The device.
+    pub device_id: i64,
+    /// `seq_gap`.
+    pub code: &'static str,
+    /// What happened.
+    pub message: String,
+}
+
+/// Why [`LogDb::open_boot`] did not open a boot.
+#[derive(Debug, thiserror::Error)]
+pub enum BootError {
+    /// The hello named more sensors than a row has columns for, counting the boot's
+    /// earlier ones.
+    #[error("a boot may name at most {SLOTS} sensors; with this hello it would have {0}")]
+    TooManySensors(usize),
+    /// The database failed.
+    #[error(transparent)]
+    Db(#[from] rusqlite::Error),
+}
+
+/// A connection to the log: read-write for the log writer, read-only for scans.
+#[derive(Debug)]
+pub struct LogDb {
+    conn: Connection,
+}
+
+const INSERT: &str = "INSERT INTO device_log (device_id, boot_id, seq, t_ms, kind, key, \
+     c0, c1, c2, c3, c4, c5, c6, c7, note, received_ms) \
+     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16)";
+
+const SELECT: &str = "SELECT id, boot_id, seq, t_ms, kind, key, c0, c1, c2, c3, c4, c5, c6, c7, \
+     CASE WHEN kind = 2 AND seq IS NULL THEN note END FROM device_log";
+
+fn seq_value(seq: Option<u64>) -> Option<i64> {
+    // The session refuses seqs of 2^63 and above, so every stored one fits.
+    seq.and_then(|s| i64::try_from(s).ok())
+}
+
+impl LogDb {
+    /// The log writer's connection: foreign keys on, `synchronous=FULL` (an ack promises
+    /// the message survives a power cut), and no automatic checkpoints, so a commit never
+    /// pays for copying the WAL back (`checkpoint` does that, off the live path). When
+    /// another connection holds the write lock, it waits in steps of 100 µs, not SQLite's
+    /// default of whole milliseconds.
+    pub fn writer(path: &Path) -> rusqlite::Result<LogDb> {
+        let conn = Connection::open_with_flags(
+            path,
+            OpenFlags::SQLITE_OPEN_READ_WRITE | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+        )?;
+        conn.pragma_update(None, "journal_mode", "wal")?;
+        conn.pragma_update(None, "foreign_keys", true)?;
+        conn.pragma_update(None, "synchronous", "full")?;
+        conn.pragma_update(None, "wal_autocheckpoint", 0)?;
+        conn.busy_handler(Some(|attempt| {
+            std::thread::sleep(Duration::from_micros(100));
+            // About five seconds, as the sqlx pools wait.
+            attempt < 50_000
+        }))?;
+        conn.set_prepared_statement_cache_capacity(32);
+        Ok(LogDb { conn })
+    }
+
+    /// A read-only connection for scans.
+    pub fn reader(path: &Path) -> rusqlite::Result<LogDb> {
+        let conn = Connection::open_with_flags(
+            path,
+            OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+        )?;
+        conn.busy_timeout(Duration::from_secs(5))?;
+        Ok(LogDb { conn })
+    }
+
+    /// A connection that only checkpoints the WAL.
+    pub fn checkpointer(path: &Path) -> rusqlite::Result<LogDb> {
+        let conn = Connection::open_with_flags(
+            path,
+            OpenFlags::SQLITE_OPEN_READ_WRITE | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+        )?;
+        conn.busy_timeout(Duration::from_secs(5))?;
+        // A WAL file larger than this is cut back after a checkpoint.
+        conn.pragma_update(None, "journal_size_limit", 64 * 1024 * 1024)?;
+        Ok(LogDb { conn })
+    }
+
+    /// The connection, for the other tables the log writer keeps (jobs, live runs).
+    pub fn conn(&self) -> &Connection {
+        &self.conn
+    }
+
+    /// The connection, for a transaction.
+    pub fn conn_mut(&mut self) -> &mut Connection {
+        &mut self.conn
+    }
+
+    /// Stores a batch, and the warnings it raised, in one transaction: one fsync for all
+    /// of it. Answers each entry's position.
+    pub fn append(
+        &mut self,
+        entries: &[NewEntry],
+        warnings: &[NewWarning],
+    ) -> rusqlite::Result<Vec<i64>> {
+        let now = now_ms();
+        let tx = self.conn.transaction()?;
+        let mut ids = Vec::with_capacity(entries.len());
+        {
+            let mut insert = tx.prepare_cached(INSERT)?;
+            for e in entries {
+                let c = &e.counts;
+                insert.execute(params![
+                    e.device_id,
+                    e.boot_id,
+                    seq_value(e.seq),
+                    e.t_ms as i64,
+                    e.kind.code(),
+                    e.key.map(Key::as_str),
+                    c[0],
+                    c[1],
+                    c[2],
+                    c[3],
+                    c[4],
+                    c[5],
+                    c[6],
+                    c[7],
+                    e.note,
+                    now
+                ])?;
+                ids.push(tx.last_insert_rowid());
+            }
+            let mut warn = tx.prepare_cached(
+                "INSERT INTO device_warnings (device_id, code, message, at_ms) VALUES (?1, ?2, ?3, ?4)",
+            )?;
+            for w in warnings {
+                warn.execute(params![w.device_id, w.code, w.message, now])?;
+            }
+        }
+        tx.commit()?;
+        Ok(ids)
+    }
+
+    /// Opens a device's boot for a hello: the stored one with the hello's new sensor names
+    /// added after its own, or a new one. Answers it with the highest seq it has stored.
+    pub fn open_boot(
+        &mut self,
+        device_id: i64,
+        name: &str,
+        sensors: &[String],
+    ) -> Result<Boot, BootError> {
+        let found: Option<(i64, String, i64)> = self
+            .conn
+            .query_row(
+                "SELECT id, sensors, last_seq FROM device_boots WHERE device_id = ?1 AND name = ?2",
+                params![device_id, name],
+                |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)),
+            )
+            .optional()?;
+        let Some((id, stored, floor)) = found else {
+            if sensors.len() > SLOTS {
+                return Err(BootError::TooManySensors(sensors.len()));
+            }
+            let text = serde_json::to_string(sensors).unwrap_or_else(|_| "[]".into());
+            self.conn.execute(
+                "INSERT INTO device_boots (device_id, name, sensors, created_ms) VALUES (?1, ?2, ?3, ?4)",
+                params![device_id, name, text, now_ms()],
+            )?;
+            return Ok(Boot {
+                id: self.conn.last_insert_rowid(),
+                device_id,
+                name: name.to_string(),
+                sensors: sensors.to_vec(),
+                last_seq: 0,
             });
-            stored.push(if matches { rows.next() } else { None });
+        };
+        let mut known: Vec<String> = serde_json::from_str(&stored).unwrap_or_default();
+        let before = known.len();
+        for s in sensors {
+            if !known.contains(s) {
+                known.push(s.clone());
+            }
+        }
+        if known.len() > SLOTS {
+            return Err(BootError::TooManySensors(known.len()));
+        }
+        if known.len() != before {
+            let text = serde_json::to_string(&known).unwrap_or_else(|_| "[]".into());
+            self.conn.execute(
+                "UPDATE device_boots SET sensors = ?1 WHERE id = ?2",
+                params![text, id],
+            )?;
+        }
+        // The boot's latest row has its highest seq (seqs are stored rising); the column
+        // is a floor kept when a connection ends, for rows carried over from before.
+        let latest: Option<i64> = self
+            .conn
+            .query_row(
+                "SELECT seq FROM device_log WHERE device_id = ?1 AND boot_id = ?2 AND seq IS NOT NULL \
+                 ORDER BY id DESC LIMIT 1",
+                params![device_id, id],
+                |r| r.get(0),
+            )
+            .optional()?;
+        Ok(Boot {
+            id,
+            device_id,
+            name: name.to_string(),
+            sensors: known,
+            last_seq: latest.unwrap_or(0).max(floor).max(0) as u64,
+        })
+    }
+
+    /// Keeps the highest seq of a boot, when its connection ends.
+    pub fn close_boot(&self, boot_id: i64, last_seq: u64) -> rusqlite::Result<()> {
+        self.conn.execute(
+            "UPDATE device_boots SET last_seq = ?1 WHERE id = ?2 AND last_seq < ?1",
+            params![seq_value(Some(last_seq)), boot_id],
+        )?;
+        Ok(())
+    }
+
+    /// Every boot of a device.
+    pub fn boots(&self, device_id: i64) -> rusqlite::Result<Vec<Boot>> {
+        let mut query = self.conn.prepare_cached(
+            "SELECT id, name, sensors, last_seq FROM device_boots WHERE device_id = ?1 ORDER BY id",
+        )?;
+        let rows = query.query_map(params![device_id], |r| {
+            let sensors: String = r.get(2)?;
+            Ok(Boot {
+                id: r.get(0)?,
+                device_id,
+                name: r.get(1)?,
+                sensors: serde_json::from_str(&sensors).unwrap_or_default(),
+                last_seq: r.get::<_, i64>(3)?.max(0) as u64,
+            })
+        })?;
+        rows.collect()
+    }
+
+    /// Where a job or live run attached now starts: the device's latest sample, whose
+    /// counts become the reference, or just past the end of its log when it has none.
+    pub fn attach_point(&self, device_id: i64) -> rusqlite::Result<i64> {
+        let sample: Option<i64> = self.conn.query_row(
+            "SELECT MAX(id) FROM device_log WHERE device_id = ?1 AND kind = 1",
+            params![device_id],
+            |r| r.get(0),
+        )?;
+        match sample {
+            Some(id) => Ok(id),
+            None => Ok(self.last_id(device_id)? + 1),
         }
     }
-    tx.commit().await?;
-    Ok(stored)
-}
 
-/// The highest seq stored for a device and boot, 0 if none.
-pub async fn last_seq(pool: &SqlitePool, device_id: i64, boot: &str) -> sqlx::Result<i64> {
-    let seq: Option<i64> =
-        sqlx::query_scalar("SELECT MAX(seq) FROM device_log WHERE device_id = $1 AND boot = $2")
-            .bind(device_id)
-            .bind(boot)
-            .fetch_one(pool)
-            .await?;
-    Ok(seq.unwrap_or(0))
-}
-
-/// Where a job or live run attached now should start: the device's latest sample, whose
-/// counts become the reference, or just past the end of its log when it has none.
-pub async fn attach_point(pool: &SqlitePool, device_id: i64) -> sqlx::Result<i64> {
-    let last_sample: Option<i64> = sqlx::query_scalar(
-        "SELECT MAX(id) FROM device_log WHERE device_id = $1 AND kind = 'sample'",
-    )
-    .bind(device_id)
-    .fetch_one(pool)
-    .await?;
-    match last_sample {
-        Some(id) => Ok(id),
-        None => Ok(last_id(pool, device_id).await? + 1),
+    /// The position of a device's latest entry, 0 if none.
+    pub fn last_id(&self, device_id: i64) -> rusqlite::Result<i64> {
+        let id: Option<i64> = self.conn.query_row(
+            "SELECT MAX(id) FROM device_log WHERE device_id = ?1",
+            params![device_id],
+            |r| r.get(0),
+        )?;
+        Ok(id.unwrap_or(0))
     }
-}
 
-/// The position of a device's latest entry, 0 if none.
-pub async fn last_id(pool: &SqlitePool, device_id: i64) -> sqlx::Result<i64> {
-    let id: Option<i64> = sqlx::query_scalar("SELECT MAX(id) FROM device_log WHERE device_id = $1")
-        .bind(device_id)
-        .fetch_one(pool)
-        .await?;
-    Ok(id.unwrap_or(0))
-}
+    /// A device's latest bridge entry: its boot and clock, for keys pressed from the
+    /// office.
+    pub fn latest_clock(&self, device_id: i64) -> rusqlite::Result<Option<(i64, u64)>> {
+        self.conn
+            .query_row(
+                "SELECT boot_id, t_ms FROM device_log WHERE device_id = ?1 AND seq IS NOT NULL \
+                 ORDER BY id DESC LIMIT 1",
+                params![device_id],
+                |r| Ok((r.get(0)?, r.get::<_, i64>(1)?.max(0) as u64)),
+            )
+            .optional()
+    }
 
-/// A device's latest bridge entry's boot and clock, for keys pressed from the office.
-pub async fn latest_bridge_clock(
-    pool: &SqlitePool,
-    device_id: i64,
-) -> sqlx::Result<Option<(String, i64)>> {
-    sqlx::query_as(
-        "SELECT boot, t_ms FROM device_log WHERE device_id = $1 AND seq IS NOT NULL ORDER BY id DESC LIMIT 1",
-    )
-    .bind(device_id)
-    .fetch_optional(pool)
-    .await
-}
+    /// Calls `f` with each of a device's entries from position `first` to `last` (both
+    /// included; to the end when `None`), in order, streaming: memory stays flat however
+    /// long the job.
+    pub fn scan(
+        &self,
+        device_id: i64,
+        first: i64,
+        last: Option<i64>,
+        mut f: impl FnMut(&Entry),
+    ) -> rusqlite::Result<u64> {
+        let mut query = self.conn.prepare_cached(&format!(
+            "{SELECT} WHERE device_id = ?1 AND id >= ?2 AND id <= ?3 ORDER BY id"
+        ))?;
+        let mut rows = query.query(params![device_id, first, last.unwrap_or(i64::MAX)])?;
+        let mut n = 0;
+        while let Some(r) = rows.next()? {
+            let Some(kind) = Kind::of_code(r.get(4)?) else {
+                continue;
+            };
+            let mut counts = [None; SLOTS];
+            if kind == Kind::Sample {
+                for (i, c) in counts.iter_mut().enumerate() {
+                    *c = r.get::<_, Option<i64>>(6 + i)?.map(|v| v as u32);
+                }
+            }
+            let key: Option<String> = r.get(5)?;
+            f(&Entry {
+                id: r.get(0)?,
+                boot_id: r.get(1)?,
+                seq: r.get::<_, Option<i64>>(2)?.map(|s| s.max(0) as u64),
+                t_ms: r.get::<_, i64>(3)?.max(0) as u64,
+                kind,
+                key: key.as_deref().and_then(Key::from_name),
+                counts,
+                press_id: r.get(14)?,
+            });
+            n += 1;
+        }
+        Ok(n)
+    }
 
-/// A device's entries from position `first` to `last` (both included; no end when
-/// `None`), in order.
-pub async fn range(
-    pool: &SqlitePool,
-    device_id: i64,
-    first: i64,
-    last: Option<i64>,
-) -> sqlx::Result<Vec<LogEntry>> {
-    sqlx::query_as(&format!(
-        "SELECT {COLUMNS} FROM device_log WHERE device_id = $1 AND id >= $2 AND id <= $3 ORDER BY id"
-    ))
-    .bind(device_id)
-    .bind(first)
-    .bind(last.unwrap_or(i64::MAX))
-    .fetch_all(pool)
-    .await
+    /// Copies what the WAL holds back into the database, without blocking the writer,
+    /// and keeps the WAL file from growing without end.
+    pub fn checkpoint(&self) -> rusqlite::Result<()> {
+        self.conn
+            .query_row("PRAGMA wal_checkpoint(PASSIVE)", [], |_| Ok(()))?;
+        Ok(())
+    }
 }
 
 /// How many entries a device has.
-pub async fn count(pool: &SqlitePool, device_id: i64) -> sqlx::Result<i64> {
+pub async fn count(pool: &sqlx::SqlitePool, device_id: i64) -> sqlx::Result<i64> {
     sqlx::query_scalar("SELECT COUNT(*) FROM device_log WHERE device_id = $1")
         .bind(device_id)
         .fetch_one(pool)
         .await
 }
 
-/// Records a warning about a device.
-pub async fn warn(
-    pool: &SqlitePool,
-    device_id: i64,
-    code: &str,
-    message: &str,
-) -> sqlx::Result<()> {
-    sqlx::query(
-        "INSERT INTO device_warnings (device_id, code, message, at_ms) VALUES ($1, $2, $3, $4)",
-    )
-    .bind(device_id)
-    .bind(code)
-    .bind(message)
-    .bind(now_ms())
-    .execute(pool)
-    .await?;
-    Ok(())
-}
-
 /// A device warning.
-#[derive(Debug, Clone, FromRow, serde::Serialize)]
+#[derive(Debug, Clone, sqlx::FromRow, serde::Serialize)]
 pub struct DeviceWarning {
     /// `seq_gap`.
     pub code: String,
@@ -211,7 +479,7 @@ pub struct DeviceWarning {
 
 /// A device's latest warnings, newest first.
 pub async fn warnings(
-    pool: &SqlitePool,
+    pool: &sqlx::SqlitePool,
     device_id: i64,
     limit: i64,
 ) -> sqlx::Result<Vec<DeviceWarning>> {

@@ -22,6 +22,7 @@ use anyhow::Context;
 use sqlx::sqlite::{
     SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous,
 };
+use std::path::PathBuf;
 use std::str::FromStr;
 use std::time::Duration;
 
@@ -31,13 +32,15 @@ pub static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../migrations");
 /// How many read-only connections serve reads.
 const READ_CONNECTIONS: u32 = 4;
 
-/// The database's two pools.
+/// The database's two pools, and its file for the log's own connections (`log`).
 #[derive(Debug, Clone)]
 pub struct Db {
-    /// The single writer.
+    /// The single writer of everything but the live tables.
     pub write: SqlitePool,
     /// Read-only connections.
     pub read: SqlitePool,
+    /// The database file.
+    pub path: PathBuf,
 }
 
 /// Turns `WHEELGRID_DATABASE_URL` into connection options: `sqlite://path`, `sqlite:path`
@@ -72,12 +75,13 @@ impl Db {
             .run(&write)
             .await
             .context("migrating the database")?;
+        let path = base.get_filename().to_path_buf();
         let read = SqlitePoolOptions::new()
             .max_connections(READ_CONNECTIONS)
             .connect_with(base.read_only(true))
             .await
             .context("opening read connections")?;
-        Ok(Db { write, read })
+        Ok(Db { write, read, path })
     }
 
     /// A consistent copy of the live database at `path`, taken while it serves.

@@ -1,47 +1,123 @@
-//! The log writer: the one task that stores device messages and changes what is live.
+//! The log writer: the one thread that stores device messages and changes what is live.
 //!
-//! Messages from every connection queue here. The engine takes everything waiting (up to
-//! [`MAX_BATCH`]), stores it in one transaction — one fsync for the lot, so a busy
-//! server commits more per second, not fewer — and then, in commit order, feeds each new
-//! entry to the job or run its device drives. Only then does it answer the connections,
-//! which ack. Attaching, finishing and recomputing are queued here too, between batches,
-//! so the live state is at every moment the log replayed in order.
+//! Messages from every connection queue here. The writer takes everything waiting (up to
+//! [`MAX_BATCH`]), keeps each boot's messages stored once (a seq at or below the highest
+//! its boot has stored is a resend), stores the rest in one transaction — one fsync for
+//! the lot, so a busy server commits more per second, not fewer — and then, in commit
+//! order, feeds each new entry to the job or run its device drives. Only then does it
+//! answer the connections: one ack each, with at most one command per job. Opening
+//! boots, office keys, attaching, finishing, recomputing and revoking are queued here
+//! too, between batches, so the live state is at every moment the log replayed in order.
+//!
+//! It runs on a thread of its own with its own connection to the database, so nothing a
+//! browser or an API client does on the async workers can hold it up. Commands reach a
+//! bridge from here only, through [`Engine::command`] and one [`Throttle`] a job.
 
 use super::replay::{self, JobSetup, LogReader};
-use super::{Attached, FinishedJob, Hub, LiveCalibration, LiveJob, Outbound, apply};
-use crate::db::{self, jobs::JobRow, jobs::NewJob, log::NewEntry};
+use super::session::{BootLeft, BootOpened, BootRefused};
+use super::{
+    Attached, FinishedJob, Hub, Inbox, Link, LiveCalibration, LiveJob, command_of, lock,
+    stop_command,
+};
+use crate::db::log::{BootError, Entry, Kind, LogDb, NewEntry, NewWarning, SLOTS};
+use crate::db::{self, jobs::JobRow, jobs::NewJob};
 use crate::error::{AppError, AppResult};
-use std::sync::Arc;
-use tokio::sync::{mpsc, oneshot, watch};
+use std::collections::{HashMap, HashSet};
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use tokio::sync::{oneshot, watch};
 use wheelgrid_core::calibration_live::LiveRun;
+use wheelgrid_core::job::{Event, JobConfig, Warning};
+use wheelgrid_core::odometry::Implement;
 use wheelgrid_core::units::Key;
-use wheelgrid_core::wire::ServerMessage;
+use wheelgrid_core::wire::{Close, Command, ErrorCode, FrameError, ServerMessage};
 
-/// How many requests may wait for the engine.
+/// How many requests may wait for the writer; a connection waits when it is full.
 pub const QUEUE: usize = 8192;
 /// The most messages stored in one transaction.
 pub const MAX_BATCH: usize = 1024;
+/// A command goes to a running job's bridge at least this often.
+pub const COMMAND_EVERY: Duration = Duration::from_secs(1);
+/// How often the writer looks at the clock when nothing arrives.
+const TICK: Duration = Duration::from_millis(100);
+/// How often the free space of the database's disk is measured.
+const STORAGE_EVERY: Duration = Duration::from_secs(1);
 
-/// What a connection learns about one message it queued.
-#[derive(Debug, Clone)]
-pub struct Stored {
-    /// False when the message's seq was already stored (a resend): it is acked again.
-    pub new: bool,
-    /// What to send the bridge because of it (commands, implausible-count errors).
-    pub out: Vec<ServerMessage>,
+/// What a job's rate controller is sent, and when: after a message that changes the
+/// command (unless the message is from a backlog: the controller hears of the present
+/// only), and the same again at least once a second.
+#[derive(Debug, Default)]
+pub struct Throttle {
+    last: Option<Command>,
+    at: Option<Instant>,
 }
 
-/// A request to the engine.
+impl Throttle {
+    /// The command to send after a change, if it is one.
+    pub fn changed(&mut self, now: Instant, command: Command, fresh: bool) -> Option<Command> {
+        let changed = self.last.as_ref().is_none_or(|last| {
+            Command {
+                seq: command.seq,
+                ..last.clone()
+            } != command
+        });
+        (changed && fresh).then(|| self.sent(now, command))
+    }
+
+    /// The command to send because a second passed without one.
+    pub fn due(&mut self, now: Instant, command: Command) -> Option<Command> {
+        let due = self
+            .at
+            .is_none_or(|at| now.duration_since(at) >= COMMAND_EVERY);
+        due.then(|| self.sent(now, command))
+    }
+
+    fn sent(&mut self, now: Instant, command: Command) -> Command {
+        self.last = Some(command.clone());
+        self.at = Some(now);
+        command
+    }
+}
+
+/// A request to the log writer.
 #[derive(Debug)]
 pub enum Request {
     /// Store one bridge message and feed it on.
     Log {
-        /// The entry.
+        /// The connection it came on.
+        link: Arc<Link>,
+        /// The message.
         entry: NewEntry,
         /// Whether it arrived in time to command the controller (not from a backlog).
         fresh: bool,
-        /// The answer, after the commit.
-        reply: oneshot::Sender<AppResult<Stored>>,
+    },
+    /// Record a warning about a device, with the next batch.
+    Warn {
+        /// The device.
+        device_id: i64,
+        /// `seq_gap`.
+        code: &'static str,
+        /// What happened.
+        message: String,
+    },
+    /// Open a boot for a connection's hello.
+    OpenBoot {
+        /// The connection.
+        link: Arc<Link>,
+        /// The bridge's name for it.
+        name: String,
+        /// The sensors hello named.
+        sensors: Vec<String>,
+        /// The answer.
+        reply: oneshot::Sender<Result<BootOpened, BootRefused>>,
+    },
+    /// A connection ended.
+    Left {
+        /// The connection.
+        link: Arc<Link>,
+        /// What its boot's next connection starts from.
+        left: Option<BootLeft>,
     },
     /// A key pressed from the office or a page for a running job.
     OfficeKey {
@@ -49,8 +125,10 @@ pub enum Request {
         job_id: i64,
         /// The key.
         key: Key,
-        /// The answer.
-        reply: oneshot::Sender<AppResult<()>>,
+        /// The client's id for the press: a press repeated with it is applied once.
+        press_id: Option<String>,
+        /// The answer: whether the press was applied now (false for a repeat).
+        reply: oneshot::Sender<AppResult<bool>>,
     },
     /// Start a job on its device.
     StartJob {
@@ -58,6 +136,8 @@ pub enum Request {
         job: NewJob,
         /// Its setup.
         setup: JobSetup,
+        /// Its checked configuration.
+        config: Box<JobConfig>,
         /// The answer: the stored job.
         reply: oneshot::Sender<AppResult<JobRow>>,
     },
@@ -68,12 +148,14 @@ pub enum Request {
         /// The answer.
         reply: oneshot::Sender<AppResult<()>>,
     },
-    /// Recompute a job from its log with other corrections.
+    /// Recompute a job with other corrections, from a replay done off this thread.
     Recompute {
         /// The job.
         job_id: i64,
         /// The new setup.
         setup: JobSetup,
+        /// For a running job, the job replayed with it up to some position in the log.
+        replayed: Option<Box<replay::Replayed>>,
         /// The calibration the corrections came from.
         calibration_id: Option<i64>,
         /// The coefficient given instead.
@@ -87,6 +169,8 @@ pub enum Request {
         calibration_id: i64,
         /// The device.
         device_id: i64,
+        /// The implement whose sensors it reads.
+        implement: Implement,
         /// The answer.
         reply: oneshot::Sender<AppResult<()>>,
     },
@@ -97,337 +181,877 @@ pub enum Request {
         /// The answer.
         reply: oneshot::Sender<AppResult<()>>,
     },
+    /// Revoke a device's token and close its connection.
+    Revoke {
+        /// The device.
+        device_id: i64,
+        /// The answer: whether it existed.
+        reply: oneshot::Sender<AppResult<bool>>,
+    },
     /// Answer everything queued before this, then stop (graceful shutdown).
     Stop {
-        /// Answered once the engine has stopped taking requests.
+        /// Answered once the writer has stopped taking requests.
         reply: oneshot::Sender<AppResult<()>>,
     },
 }
 
-/// Runs until every sender is gone, then answers what is queued and ends.
-pub async fn run(hub: Arc<Hub>, mut rx: mpsc::Receiver<Request>) {
-    let mut pending: Option<Request> = None;
-    loop {
-        let first = match pending.take() {
-            Some(r) => r,
-            None => match rx.recv().await {
-                Some(r) => r,
-                None => break,
-            },
-        };
-        if let Request::Stop { reply } = first {
-            let _ = reply.send(Ok(()));
-            break;
+/// Settings of the log writer.
+#[derive(Debug, Clone)]
+pub struct EngineConfig {
+    /// The database file.
+    pub path: PathBuf,
+    /// Below this many free bytes on its disk, nothing more is stored.
+    pub min_free_bytes: u64,
+}
+
+/// A boot the writer has opened.
+#[derive(Debug)]
+struct LiveBoot {
+    device_id: i64,
+    sensors: Arc<[String]>,
+    last_seq: u64,
+    min_offset_ms: Option<i64>,
+}
+
+/// What the writer knows of a device.
+#[derive(Debug, Default)]
+struct Device {
+    link: Option<Arc<Link>>,
+    attached: Option<Attached>,
+    /// Its latest bridge entry's boot and clock, for office keys.
+    clock: Option<(Option<i64>, u64)>,
+}
+
+/// The log writer's state. See the module documentation.
+pub struct Engine {
+    hub: Arc<Hub>,
+    db: LogDb,
+    config: EngineConfig,
+    boots: HashMap<i64, LiveBoot>,
+    devices: HashMap<i64, Device>,
+    jobs: HashMap<i64, Arc<Mutex<LiveJob>>>,
+    calibrations: HashMap<i64, Arc<Mutex<LiveCalibration>>>,
+    revoked: HashSet<i64>,
+    warnings: Vec<NewWarning>,
+    storage_checked: Option<Instant>,
+    storage_full: bool,
+}
+
+/// What one batch means for one connection.
+#[derive(Default)]
+struct Answer {
+    committed: u64,
+    errors: Vec<ServerMessage>,
+    close: Option<Close>,
+}
+
+fn answer_of<'a>(answers: &'a mut Vec<(Arc<Link>, Answer)>, link: &Arc<Link>) -> &'a mut Answer {
+    let i = match answers.iter().position(|(l, _)| Arc::ptr_eq(l, link)) {
+        Some(i) => i,
+        None => {
+            answers.push((link.clone(), Answer::default()));
+            answers.len() - 1
         }
-        let Request::Log { .. } = first else {
-            control(&hub, first).await;
-            continue;
+    };
+    &mut answers[i].1
+}
+
+impl Engine {
+    /// The writer over the database at `config.path`, with every running job and live
+    /// run (each with what it is computed with) rebuilt from the log.
+    pub fn start(
+        hub: Arc<Hub>,
+        config: EngineConfig,
+        jobs: Vec<(JobRow, JobSetup, JobConfig)>,
+        runs: Vec<(db::calibrations::LiveRow, Implement)>,
+    ) -> anyhow::Result<Engine> {
+        let db = LogDb::writer(&config.path)?;
+        let mut engine = Engine {
+            hub,
+            db,
+            config,
+            boots: HashMap::new(),
+            devices: HashMap::new(),
+            jobs: HashMap::new(),
+            calibrations: HashMap::new(),
+            revoked: HashSet::new(),
+            warnings: Vec::new(),
+            storage_checked: None,
+            storage_full: false,
         };
-        let mut batch = vec![first];
-        while batch.len() < MAX_BATCH {
-            match rx.try_recv() {
-                Ok(r @ Request::Log { .. }) => batch.push(r),
-                Ok(other) => {
-                    pending = Some(other);
+        for (row, setup, job_config) in jobs {
+            let replayed = replay::replay(
+                &engine.db,
+                job_config,
+                row.device_id,
+                row.first_log_id,
+                None,
+            )?;
+            engine.install_job(row, setup, replayed);
+        }
+        for (live, implement) in runs {
+            engine.install_calibration(
+                live.calibration_id,
+                live.device_id,
+                implement,
+                live.first_log_id,
+            )?;
+        }
+        Ok(engine)
+    }
+
+    /// Runs until every sender is gone or [`Request::Stop`], answering what is queued.
+    pub fn run(mut self, requests: flume::Receiver<Request>) {
+        let mut pending: Option<Request> = None;
+        let mut next_tick = Instant::now() + TICK;
+        loop {
+            let first = match pending.take() {
+                Some(r) => Some(r),
+                None => match requests.recv_deadline(next_tick) {
+                    Ok(r) => Some(r),
+                    Err(flume::RecvTimeoutError::Timeout) => None,
+                    Err(flume::RecvTimeoutError::Disconnected) => break,
+                },
+            };
+            let now = Instant::now();
+            if now >= next_tick {
+                self.tick(now);
+                next_tick = now + TICK;
+            }
+            match first {
+                None => {}
+                Some(Request::Stop { reply }) => {
+                    let _ = reply.send(Ok(()));
                     break;
                 }
-                Err(_) => break,
+                Some(r @ (Request::Log { .. } | Request::Warn { .. })) => {
+                    let mut batch = vec![r];
+                    while batch.len() < MAX_BATCH {
+                        match requests.try_recv() {
+                            Ok(r @ (Request::Log { .. } | Request::Warn { .. })) => batch.push(r),
+                            Ok(other) => {
+                                pending = Some(other);
+                                break;
+                            }
+                            Err(_) => break,
+                        }
+                    }
+                    self.store(batch);
+                }
+                Some(other) => self.control(other),
             }
         }
-        store(&hub, batch).await;
+        tracing::info!("log writer stopped");
     }
-    tracing::info!("log writer stopped");
-}
 
-async fn store(hub: &Hub, batch: Vec<Request>) {
-    let entries: Vec<NewEntry> = batch
-        .iter()
-        .filter_map(|r| match r {
-            Request::Log { entry, .. } => Some(entry.clone()),
-            _ => None,
+    /// Once every [`TICK`]: commands that are due, the disk's free space.
+    fn tick(&mut self, now: Instant) {
+        for (job_id, job) in &self.jobs {
+            let mut live = lock(job);
+            let Some(link) = self
+                .devices
+                .get(&live.row.device_id)
+                .and_then(|d| d.link.clone())
+            else {
+                continue;
+            };
+            let command = command_of(*job_id, live.last_seq, &live.job.state());
+            if let Some(command) = live.throttle.due(now, command) {
+                link.deliver(|inbox| inbox.command = Some(command));
+            }
+        }
+        if !self.warnings.is_empty() {
+            self.store(Vec::new());
+        }
+        self.check_storage(now);
+    }
+
+    /// Whether the disk is below its free-space floor, measured at most once a second.
+    fn check_storage(&mut self, now: Instant) -> bool {
+        if self
+            .storage_checked
+            .is_none_or(|at| now.duration_since(at) >= STORAGE_EVERY)
+        {
+            self.storage_checked = Some(now);
+            let dir = self.config.path.parent().unwrap_or(Path::new("."));
+            let full = match fs4::available_space(dir) {
+                Ok(free) => free < self.config.min_free_bytes,
+                Err(e) => {
+                    tracing::warn!(error = %e, "measuring free disk space");
+                    false
+                }
+            };
+            if full != self.storage_full {
+                if full {
+                    tracing::error!(
+                        floor = self.config.min_free_bytes,
+                        "the database's disk is below its free-space floor: bridge messages are no longer stored"
+                    );
+                } else {
+                    tracing::info!("free disk space is back above the floor: storing again");
+                }
+                self.storage_full = full;
+                self.hub.set_storage_full(full);
+            }
+        }
+        self.storage_full
+    }
+
+    fn store(&mut self, batch: Vec<Request>) {
+        let now = Instant::now();
+        let full = self.check_storage(now);
+        let mut answers: Vec<(Arc<Link>, Answer)> = Vec::new();
+        let mut entries: Vec<NewEntry> = Vec::with_capacity(batch.len());
+        let mut sources: Vec<(Arc<Link>, bool)> = Vec::with_capacity(batch.len());
+        for request in batch {
+            match request {
+                Request::Warn {
+                    device_id,
+                    code,
+                    message,
+                } => self.warnings.push(NewWarning {
+                    device_id,
+                    code,
+                    message,
+                }),
+                Request::Log { link, entry, fresh } => {
+                    if self.revoked.contains(&entry.device_id) {
+                        answer_of(&mut answers, &link).close = Some(Close::Revoked);
+                        continue;
+                    }
+                    if full {
+                        answer_of(&mut answers, &link).close = Some(Close::StorageFull);
+                        continue;
+                    }
+                    if let (Some(seq), Some(boot_id)) = (entry.seq, entry.boot_id) {
+                        let Some(boot) = self.boots.get_mut(&boot_id) else {
+                            // A boot this writer never opened: its connection outlived a
+                            // failed batch. It must reconnect and start from welcome.
+                            answer_of(&mut answers, &link).close = Some(Close::StoreFailed);
+                            continue;
+                        };
+                        if seq <= boot.last_seq {
+                            let answer = answer_of(&mut answers, &link);
+                            answer.committed = answer.committed.max(boot.last_seq);
+                            continue;
+                        }
+                        boot.last_seq = seq;
+                    }
+                    entries.push(entry);
+                    sources.push((link, fresh));
+                }
+                _ => {}
+            }
+        }
+        if entries.is_empty() && self.warnings.is_empty() {
+            deliver(answers);
+            return;
+        }
+        match self.db.append(&entries, &self.warnings) {
+            Ok(ids) => {
+                self.warnings.clear();
+                let mut touched: Vec<(i64, bool)> = Vec::new();
+                for ((entry, id), (link, fresh)) in entries.iter().zip(ids).zip(&sources) {
+                    let answer = answer_of(&mut answers, link);
+                    if let Some(seq) = entry.seq {
+                        answer.committed = answer.committed.max(seq);
+                    }
+                    let stored = Entry::stored(id, entry);
+                    self.apply(
+                        &stored,
+                        entry.device_id,
+                        *fresh,
+                        &mut touched,
+                        &mut answer.errors,
+                    );
+                }
+                self.commands(now, &touched);
+            }
+            Err(e) => {
+                tracing::error!(error = %e, entries = entries.len(), "storing log entries failed");
+                self.warnings.clear();
+                for (entry, (link, _)) in entries.iter().zip(&sources) {
+                    // What the boots remember of this batch is not stored: forget them, so
+                    // the next hello reads the truth back from the database.
+                    if let Some(boot) = entry.boot_id {
+                        self.boots.remove(&boot);
+                    }
+                    answer_of(&mut answers, link).close = Some(Close::StoreFailed);
+                }
+            }
+        }
+        deliver(answers);
+    }
+
+    /// Feeds one stored entry to whatever its device drives.
+    fn apply(
+        &mut self,
+        entry: &Entry,
+        device_id: i64,
+        fresh: bool,
+        touched: &mut Vec<(i64, bool)>,
+        errors: &mut Vec<ServerMessage>,
+    ) {
+        let device = self.devices.entry(device_id).or_default();
+        if entry.seq.is_some() {
+            device.clock = Some((entry.boot_id, entry.t_ms));
+        }
+        match device.attached {
+            Some(Attached::Job(job_id)) => {
+                let Some(job) = self.jobs.get(&job_id) else {
+                    return;
+                };
+                let mut live = lock(job);
+                let live = &mut *live;
+                if let Some(boot) = entry.boot_id
+                    && !live.reader.knows(boot)
+                    && let Some(b) = self.boots.get(&boot)
+                {
+                    let implement = live.job.config().implement.clone();
+                    live.reader.learn(boot, &b.sensors, &implement);
+                }
+                let (job_state, reader) = (&mut live.job, &mut live.reader);
+                reader.read(entry, |input| {
+                    for event in job_state.feed(input) {
+                        if let Event::Warned(Warning::ImplausibleCount {
+                            sensor,
+                            seq,
+                            speed_m_s,
+                        }) = event
+                            && errors.len() < 64
+                        {
+                            errors.push(ServerMessage::Error(FrameError::new(
+                                Some(seq),
+                                ErrorCode::ImplausibleCount,
+                                format!("{sensor}: the count implies {speed_m_s:.0} m/s; that reading was rejected"),
+                            )));
+                        }
+                    }
+                });
+                if let Some(seq) = entry.seq {
+                    live.last_seq = seq;
+                }
+                if let Some(id) = &entry.press_id {
+                    live.press_ids.insert(id.clone());
+                }
+                live.last_id = entry.id;
+                live.feed.send_modify(|v| *v += 1);
+                match touched.iter_mut().find(|(id, _)| *id == job_id) {
+                    Some(t) => t.1 |= fresh,
+                    None => touched.push((job_id, fresh)),
+                }
+            }
+            Some(Attached::Calibration(calibration_id)) => {
+                let Some(run) = self.calibrations.get(&calibration_id) else {
+                    return;
+                };
+                let mut live = lock(run);
+                let live = &mut *live;
+                if let Some(boot) = entry.boot_id
+                    && !live.reader.knows(boot)
+                    && let Some(b) = self.boots.get(&boot)
+                {
+                    live.reader.learn(boot, &b.sensors, &live.implement);
+                }
+                let (run, reader, feed) = (&mut live.run, &mut live.reader, &live.feed);
+                reader.read(entry, |input| {
+                    if run.feed(input).is_some() {
+                        feed.send_modify(|v| *v += 1);
+                    }
+                });
+            }
+            None => {}
+        }
+    }
+
+    /// After a batch, the one command each touched job's controller needs now.
+    fn commands(&self, now: Instant, touched: &[(i64, bool)]) {
+        for &(job_id, fresh) in touched {
+            self.command(now, job_id, fresh);
+        }
+    }
+
+    /// The one way a command reaches a bridge: the job's current command, through its
+    /// throttle, to its device's connection.
+    fn command(&self, now: Instant, job_id: i64, fresh: bool) {
+        let Some(job) = self.jobs.get(&job_id) else {
+            return;
+        };
+        let mut live = lock(job);
+        let Some(link) = self
+            .devices
+            .get(&live.row.device_id)
+            .and_then(|d| d.link.clone())
+        else {
+            return;
+        };
+        let command = command_of(job_id, live.last_seq, &live.job.state());
+        if let Some(command) = live.throttle.changed(now, command, fresh) {
+            link.deliver(|inbox| inbox.command = Some(command));
+        }
+    }
+
+    fn control(&mut self, request: Request) {
+        match request {
+            Request::Log { .. } | Request::Warn { .. } | Request::Stop { .. } => {}
+            Request::OpenBoot {
+                link,
+                name,
+                sensors,
+                reply,
+            } => {
+                let _ = reply.send(self.open_boot(link, &name, &sensors));
+            }
+            Request::Left { link, left } => self.left(&link, left),
+            Request::OfficeKey {
+                job_id,
+                key,
+                press_id,
+                reply,
+            } => {
+                let _ = reply.send(self.office_key(job_id, key, press_id));
+            }
+            Request::StartJob {
+                job,
+                setup,
+                config,
+                reply,
+            } => {
+                let _ = reply.send(self.start_job(job, setup, *config));
+            }
+            Request::FinishJob { job_id, reply } => {
+                let _ = reply.send(self.finish_job(job_id));
+            }
+            Request::Recompute {
+                job_id,
+                setup,
+                replayed,
+                calibration_id,
+                coefficient,
+                reply,
+            } => {
+                let _ = reply.send(self.recompute(
+                    job_id,
+                    setup,
+                    replayed,
+                    calibration_id,
+                    coefficient,
+                ));
+            }
+            Request::AttachCalibration {
+                calibration_id,
+                device_id,
+                implement,
+                reply,
+            } => {
+                let _ = reply.send(self.attach_calibration(calibration_id, device_id, implement));
+            }
+            Request::DetachCalibration {
+                calibration_id,
+                reply,
+            } => {
+                let _ = reply.send(self.detach_calibration(calibration_id));
+            }
+            Request::Revoke { device_id, reply } => {
+                let _ = reply.send(self.revoke(device_id));
+            }
+        }
+    }
+
+    fn open_boot(
+        &mut self,
+        link: Arc<Link>,
+        name: &str,
+        sensors: &[String],
+    ) -> Result<BootOpened, BootRefused> {
+        let device_id = link.device_id;
+        let revoked = self.revoked.contains(&device_id)
+            || db::devices::is_revoked(self.db.conn(), device_id).unwrap_or(true);
+        if revoked {
+            self.revoked.insert(device_id);
+            return Err(BootRefused::Revoked);
+        }
+        if self.check_storage(Instant::now()) {
+            return Err(BootRefused::StorageFull);
+        }
+        let boot = match self.db.open_boot(device_id, name, sensors) {
+            Ok(boot) => boot,
+            Err(BootError::TooManySensors(n)) => {
+                return Err(BootRefused::Bad(format!(
+                    "sensors: this boot would name {n} sensors in all, and a boot names at most {SLOTS}; \
+                     start a new boot to change the sensors"
+                )));
+            }
+            Err(BootError::Db(e)) => {
+                tracing::error!(error = %e, "opening a boot");
+                return Err(BootRefused::Failed);
+            }
+        };
+        let sensors: Arc<[String]> = boot.sensors.into();
+        let min_offset_ms = self.boots.get(&boot.id).and_then(|b| b.min_offset_ms);
+        self.boots.insert(
+            boot.id,
+            LiveBoot {
+                device_id,
+                sensors: sensors.clone(),
+                last_seq: boot.last_seq,
+                min_offset_ms,
+            },
+        );
+        self.devices.entry(device_id).or_default().link = Some(link);
+        Ok(BootOpened {
+            boot_id: boot.id,
+            sensors,
+            last_seq: boot.last_seq,
+            min_offset_ms,
         })
-        .collect();
-    match db::log::insert_batch(&hub.db.write, &entries).await {
-        Ok(stored) => {
-            let mut answers = Vec::with_capacity(stored.len());
+    }
+
+    fn left(&mut self, link: &Arc<Link>, left: Option<BootLeft>) {
+        if let Some(device) = self.devices.get_mut(&link.device_id)
+            && device.link.as_ref().is_some_and(|l| Arc::ptr_eq(l, link))
+        {
+            device.link = None;
+        }
+        if let Some(left) = left
+            && let Some(boot) = self.boots.get_mut(&left.boot_id)
+        {
+            boot.min_offset_ms = left.min_offset_ms;
+            if let Err(e) = self.db.close_boot(left.boot_id, boot.last_seq) {
+                tracing::warn!(error = %e, "keeping a boot's last seq");
+            }
+            // A boot no connection uses is read back from the database when it returns.
+            let device_id = boot.device_id;
+            if self
+                .devices
+                .get(&device_id)
+                .is_none_or(|d| d.link.is_none())
             {
-                let mut state = hub.lock();
-                for (request, row) in batch.iter().zip(&stored) {
-                    let fresh = matches!(request, Request::Log { fresh: true, .. });
-                    answers.push(match row {
-                        Some(entry) => Stored {
-                            new: true,
-                            out: apply(&mut state, entry, fresh),
-                        },
-                        None => Stored {
-                            new: false,
-                            out: Vec::new(),
-                        },
-                    });
-                }
-            }
-            for (request, answer) in batch.into_iter().zip(answers) {
-                if let Request::Log { reply, .. } = request {
-                    let _ = reply.send(Ok(answer));
-                }
-            }
-        }
-        Err(e) => {
-            tracing::error!(error = %e, entries = entries.len(), "storing log entries failed");
-            for request in batch {
-                if let Request::Log { reply, .. } = request {
-                    let _ = reply.send(Err(AppError::Internal(anyhow::anyhow!(
-                        "storing the message failed"
-                    ))));
-                }
+                self.boots
+                    .retain(|_, b| b.device_id != device_id || b.min_offset_ms.is_some());
             }
         }
     }
-}
 
-async fn control(hub: &Hub, request: Request) {
-    match request {
-        Request::Log { .. } | Request::Stop { .. } => {}
-        Request::OfficeKey { job_id, key, reply } => {
-            let _ = reply.send(office_key(hub, job_id, key).await);
+    fn busy(&self, device_id: i64) -> AppResult<()> {
+        match self.devices.get(&device_id).and_then(|d| d.attached) {
+            Some(Attached::Job(id)) => Err(AppError::Conflict(format!(
+                "device {device_id} is driving job {id}; finish it first"
+            ))),
+            Some(Attached::Calibration(id)) => Err(AppError::Conflict(format!(
+                "device {device_id} is recording calibration {id}; detach it first"
+            ))),
+            None => Ok(()),
         }
-        Request::StartJob { job, setup, reply } => {
-            let _ = reply.send(start_job(hub, job, setup).await);
-        }
-        Request::FinishJob { job_id, reply } => {
-            let _ = reply.send(finish_job(hub, job_id).await);
-        }
-        Request::Recompute {
-            job_id,
+    }
+
+    fn attach(
+        &mut self,
+        device_id: i64,
+        attached: Option<Attached>,
+        sensors: Option<Arc<[String]>>,
+    ) {
+        self.devices.entry(device_id).or_default().attached = attached;
+        self.hub.publish_attached(device_id, attached, sensors);
+    }
+
+    fn install_job(&mut self, row: JobRow, setup: JobSetup, replayed: replay::Replayed) {
+        let (job_id, device_id) = (row.id, row.device_id);
+        let sensors: Arc<[String]> = replayed
+            .job
+            .config()
+            .implement
+            .sensors()
+            .iter()
+            .map(|s| s.name.clone())
+            .collect();
+        let live = Arc::new(Mutex::new(LiveJob {
+            row,
             setup,
-            calibration_id,
-            coefficient,
-            reply,
-        } => {
-            let _ = reply.send(recompute(hub, job_id, setup, calibration_id, coefficient).await);
-        }
-        Request::AttachCalibration {
-            calibration_id,
-            device_id,
-            reply,
-        } => {
-            let _ = reply.send(attach_calibration(hub, calibration_id, device_id).await);
-        }
-        Request::DetachCalibration {
-            calibration_id,
-            reply,
-        } => {
-            let _ = reply.send(detach_calibration(hub, calibration_id).await);
-        }
-    }
-}
-
-fn busy(hub: &Hub, device_id: i64) -> AppResult<()> {
-    match hub.lock().attached.get(&device_id) {
-        Some(Attached::Job(id)) => Err(AppError::Conflict(format!(
-            "device {device_id} is driving job {id}; finish it first"
-        ))),
-        Some(Attached::Calibration(id)) => Err(AppError::Conflict(format!(
-            "device {device_id} is recording calibration {id}; detach it first"
-        ))),
-        None => Ok(()),
-    }
-}
-
-async fn start_job(hub: &Hub, mut job: NewJob, setup: JobSetup) -> AppResult<JobRow> {
-    busy(hub, job.device_id)?;
-    let config = setup.config()?;
-    job.first_log_id = db::log::attach_point(&hub.db.write, job.device_id).await?;
-    let row = db::jobs::insert(&hub.db.write, &job).await?;
-    let entries = db::log::range(&hub.db.write, row.device_id, row.first_log_id, None).await?;
-    let (core_job, reader) = replay::replay(config, &entries);
-    let last_seq = entries.iter().rev().find_map(|e| e.seq).unwrap_or(0) as u64;
-    let mut state = hub.lock();
-    state.attached.insert(row.device_id, Attached::Job(row.id));
-    state.jobs.insert(
-        row.id,
-        LiveJob {
-            row: row.clone(),
-            setup,
-            job: core_job,
-            reader,
-            last_command: None,
-            last_command_at: None,
-            last_seq,
+            job: replayed.job,
+            reader: replayed.reader,
+            last_seq: replayed.last_seq,
+            last_id: replayed.last_id,
+            throttle: Throttle::default(),
+            press_ids: replayed.press_ids.into_iter().collect(),
             feed: watch::channel(0).0,
-        },
-    );
-    Ok(row)
-}
-
-async fn office_key(hub: &Hub, job_id: i64, key: Key) -> AppResult<()> {
-    let device_id = match hub.lock().jobs.get(&job_id) {
-        Some(live) => live.row.device_id,
-        None => return Err(AppError::Conflict(format!("job {job_id} is not running"))),
-    };
-    let (boot, t_ms) = db::log::latest_bridge_clock(&hub.db.write, device_id)
-        .await?
-        .unwrap_or_default();
-    let entry = NewEntry {
-        device_id,
-        boot,
-        seq: None,
-        t_ms,
-        kind: "key",
-        body: key.as_str().to_string(),
-    };
-    let stored = db::log::insert_batch(&hub.db.write, &[entry]).await?;
-    let mut state = hub.lock();
-    let out = stored
-        .first()
-        .and_then(Option::as_ref)
-        .map(|e| apply(&mut state, e, true))
-        .unwrap_or_default();
-    if let Some(conn) = state.connections.get(&device_id) {
-        for message in out {
-            let _ = conn.outbound.try_send(Outbound::Message(message));
-        }
+        }));
+        self.jobs.insert(job_id, live.clone());
+        self.hub.publish_job(job_id, Some(live));
+        self.attach(device_id, Some(Attached::Job(job_id)), Some(sensors));
     }
-    Ok(())
-}
 
-async fn finish_job(hub: &Hub, job_id: i64) -> AppResult<()> {
-    let device_id = match hub.lock().jobs.get(&job_id) {
-        Some(live) => live.row.device_id,
-        None => return Err(AppError::Conflict(format!("job {job_id} is not running"))),
-    };
-    let last = db::log::last_id(&hub.db.write, device_id).await?;
-    db::jobs::finish(&hub.db.write, job_id, last).await?;
-    let row = db::jobs::get(&hub.db.write, job_id)
-        .await?
-        .ok_or_else(|| AppError::not_found("job", job_id))?;
-    let mut state = hub.lock();
-    if let Some(mut live) = state.jobs.remove(&job_id) {
+    fn start_job(
+        &mut self,
+        mut job: NewJob,
+        setup: JobSetup,
+        config: JobConfig,
+    ) -> AppResult<JobRow> {
+        self.busy(job.device_id)?;
+        if self.revoked.contains(&job.device_id) {
+            return Err(AppError::invalid_field(
+                "device_id",
+                format!("device {} is revoked", job.device_id),
+            ));
+        }
+        job.first_log_id = self.db.attach_point(job.device_id)?;
+        let row = db::jobs::insert(self.db.conn(), &job)?;
+        let replayed = replay::replay(&self.db, config, row.device_id, row.first_log_id, None)?;
+        self.install_job(row.clone(), setup, replayed);
+        self.command(Instant::now(), row.id, true);
+        Ok(row)
+    }
+
+    fn office_key(&mut self, job_id: i64, key: Key, press_id: Option<String>) -> AppResult<bool> {
+        let Some(job) = self.jobs.get(&job_id) else {
+            return Err(AppError::Conflict(format!("job {job_id} is not running")));
+        };
+        let device_id = {
+            let live = lock(job);
+            if let Some(id) = &press_id
+                && live.press_ids.contains(id)
+            {
+                return Ok(false);
+            }
+            live.row.device_id
+        };
+        if self.storage_full {
+            return Err(AppError::Busy(
+                "the server's disk is below its free-space floor; nothing can be stored".into(),
+            ));
+        }
+        let clock = match self.devices.get(&device_id).and_then(|d| d.clock) {
+            Some(clock) => Some(clock),
+            None => self
+                .db
+                .latest_clock(device_id)?
+                .map(|(boot, t_ms)| (Some(boot), t_ms)),
+        };
+        let (boot_id, t_ms) = clock.unwrap_or((None, 0));
+        let entry = NewEntry {
+            device_id,
+            boot_id,
+            seq: None,
+            t_ms,
+            kind: Kind::Key,
+            key: Some(key),
+            counts: [None; SLOTS],
+            note: press_id,
+        };
+        let ids = self.db.append(std::slice::from_ref(&entry), &[])?;
+        let stored = Entry::stored(ids[0], &entry);
+        let mut touched = Vec::new();
+        let mut errors = Vec::new();
+        // An office key has no seq, so it carries no boot: it must not start an epoch.
+        let stored = Entry {
+            boot_id: None,
+            ..stored
+        };
+        self.apply(&stored, device_id, true, &mut touched, &mut errors);
+        self.commands(Instant::now(), &touched);
+        Ok(true)
+    }
+
+    fn finish_job(&mut self, job_id: i64) -> AppResult<()> {
+        let Some(job) = self.jobs.get(&job_id).cloned() else {
+            return Err(AppError::Conflict(format!("job {job_id} is not running")));
+        };
+        let device_id = lock(&job).row.device_id;
+        let last = self.db.last_id(device_id)?;
+        db::jobs::finish(self.db.conn(), job_id, last)?;
+        let row = db::jobs::get_now(self.db.conn(), job_id)?
+            .ok_or_else(|| AppError::not_found("job", job_id))?;
+        self.jobs.remove(&job_id);
+        self.hub.publish_job(job_id, None);
+        self.attach(device_id, None, None);
+        let mut live = lock(&job);
         live.job.finish();
+        let unit = live.job.state().unit;
         let done = FinishedJob {
             row,
-            setup: live.setup,
+            setup: live.setup.clone(),
             state: live.job.state(),
             stays: live.job.stays().to_vec(),
         };
-        state.finished.insert(job_id, Arc::new(done));
+        self.hub.keep_finished(job_id, Some(Arc::new(done)));
         live.feed.send_modify(|v| *v += 1);
+        // Tell the controller to stop: nothing is attached any more.
+        if let Some(link) = self.devices.get(&device_id).and_then(|d| d.link.clone()) {
+            let stop = stop_command(job_id, live.last_seq, &unit);
+            link.deliver(|inbox| inbox.command = Some(stop));
+        }
+        Ok(())
     }
-    state.attached.remove(&device_id);
-    // Tell the controller to stop: nothing is attached any more.
-    if let Some(conn) = state.connections.get(&device_id) {
-        let stop = wheelgrid_core::wire::Command {
-            seq: 0,
-            job_id,
-            applying: false,
-            m: None,
-            n: None,
-            rate: 0.0,
-            unit: String::new(),
-            speed_m_s: 0.0,
-            flow_kg_min: 0.0,
-        };
-        let _ = conn
-            .outbound
-            .try_send(Outbound::Message(ServerMessage::Command(stop)));
-    }
-    Ok(())
-}
 
-async fn recompute(
-    hub: &Hub,
-    job_id: i64,
-    setup: JobSetup,
-    calibration_id: Option<i64>,
-    coefficient: Option<f64>,
-) -> AppResult<()> {
-    let row = db::jobs::get(&hub.db.write, job_id)
-        .await?
-        .ok_or_else(|| AppError::not_found("job", job_id))?;
-    let config = setup.config()?;
-    let text = serde_json::to_string(&setup).map_err(anyhow::Error::from)?;
-    db::jobs::set_setup(&hub.db.write, job_id, &text, calibration_id, coefficient).await?;
-    let row = JobRow {
-        setup: text,
-        calibration_id,
-        coefficient,
-        ..row
-    };
-    let entries = db::log::range(
-        &hub.db.write,
-        row.device_id,
-        row.first_log_id,
-        row.last_log_id,
-    )
-    .await?;
-    let (job, reader) = replay::replay(config, &entries);
-    let mut state = hub.lock();
-    state.finished.remove(&job_id);
-    if let Some(live) = state.jobs.get_mut(&job_id) {
-        live.job = job;
-        live.reader = reader;
+    fn recompute(
+        &mut self,
+        job_id: i64,
+        setup: JobSetup,
+        replayed: Option<Box<replay::Replayed>>,
+        calibration_id: Option<i64>,
+        coefficient: Option<f64>,
+    ) -> AppResult<()> {
+        let text = serde_json::to_string(&setup).map_err(anyhow::Error::from)?;
+        db::jobs::set_setup(self.db.conn(), job_id, &text, calibration_id, coefficient)?;
+        let row = db::jobs::get_now(self.db.conn(), job_id)?
+            .ok_or_else(|| AppError::not_found("job", job_id))?;
+        self.hub.keep_finished(job_id, None);
+        let (Some(job), Some(mut replayed)) = (self.jobs.get(&job_id).cloned(), replayed) else {
+            return Ok(());
+        };
+        // The replay stopped somewhere; what the log gained since is fed here.
+        let (device_id, from) = (row.device_id, replayed.last_id + 1);
+        let boots = self.db.boots(device_id)?;
+        let implement = replayed.job.config().implement.clone();
+        replayed.reader.learn_all(&boots, &implement);
+        let (job_state, reader) = (&mut replayed.job, &mut replayed.reader);
+        let (mut last_seq, mut last_id) = (replayed.last_seq, replayed.last_id);
+        let mut press_ids = std::mem::take(&mut replayed.press_ids);
+        self.db.scan(device_id, from, None, |entry| {
+            reader.read(entry, |input| {
+                job_state.feed(input);
+            });
+            if let Some(seq) = entry.seq {
+                last_seq = seq;
+            }
+            if let Some(id) = &entry.press_id {
+                press_ids.push(id.clone());
+            }
+            last_id = entry.id;
+        })?;
+        let mut live = lock(&job);
+        live.job = replayed.job;
+        live.reader = replayed.reader;
+        live.last_seq = last_seq;
+        live.last_id = last_id;
+        live.press_ids = press_ids.into_iter().collect();
         live.setup = setup;
         live.row = row;
         live.feed.send_modify(|v| *v += 1);
+        drop(live);
+        self.command(Instant::now(), job_id, true);
+        Ok(())
     }
-    Ok(())
-}
 
-async fn attach_calibration(hub: &Hub, calibration_id: i64, device_id: i64) -> AppResult<()> {
-    busy(hub, device_id)?;
-    if hub.lock().calibrations.contains_key(&calibration_id) {
-        return Err(AppError::Conflict(format!(
-            "calibration {calibration_id} is already recording; detach it first"
-        )));
-    }
-    let implement = hub.calibration_implement(calibration_id).await?;
-    let first = db::log::attach_point(&hub.db.write, device_id).await?;
-    db::calibrations::start_live(&hub.db.write, calibration_id, device_id, first).await?;
-    let entries = db::log::range(&hub.db.write, device_id, first, None).await?;
-    let mut run = LiveRun::new(implement.clone());
-    let mut reader = LogReader::new();
-    for entry in &entries {
-        for input in reader.inputs(entry, &implement) {
-            run.feed(input);
-        }
-    }
-    let mut state = hub.lock();
-    state
-        .attached
-        .insert(device_id, Attached::Calibration(calibration_id));
-    state.calibrations.insert(
-        calibration_id,
-        LiveCalibration {
+    fn install_calibration(
+        &mut self,
+        calibration_id: i64,
+        device_id: i64,
+        implement: Implement,
+        first: i64,
+    ) -> anyhow::Result<()> {
+        let mut run = LiveRun::new(implement.clone());
+        let mut reader = LogReader::new();
+        reader.learn_all(&self.db.boots(device_id)?, &implement);
+        self.db.scan(device_id, first, None, |entry| {
+            reader.read(entry, |input| {
+                run.feed(input);
+            });
+        })?;
+        let sensors: Arc<[String]> = implement.sensors().iter().map(|s| s.name.clone()).collect();
+        let live = Arc::new(Mutex::new(LiveCalibration {
             calibration_id,
             device_id,
             implement,
             run,
             reader,
             feed: watch::channel(0).0,
-        },
-    );
-    Ok(())
-}
+        }));
+        self.calibrations.insert(calibration_id, live.clone());
+        self.hub.publish_calibration(calibration_id, Some(live));
+        self.attach(
+            device_id,
+            Some(Attached::Calibration(calibration_id)),
+            Some(sensors),
+        );
+        Ok(())
+    }
 
-async fn detach_calibration(hub: &Hub, calibration_id: i64) -> AppResult<()> {
-    let run = match hub.lock().calibrations.get(&calibration_id) {
-        Some(live) => live.run.run(),
-        None => {
+    fn attach_calibration(
+        &mut self,
+        calibration_id: i64,
+        device_id: i64,
+        implement: Implement,
+    ) -> AppResult<()> {
+        self.busy(device_id)?;
+        if self.calibrations.contains_key(&calibration_id) {
+            return Err(AppError::Conflict(format!(
+                "calibration {calibration_id} is already recording; detach it first"
+            )));
+        }
+        let first = self.db.attach_point(device_id)?;
+        db::calibrations::start_live(self.db.conn(), calibration_id, device_id, first)?;
+        self.install_calibration(calibration_id, device_id, implement, first)?;
+        Ok(())
+    }
+
+    fn detach_calibration(&mut self, calibration_id: i64) -> AppResult<()> {
+        let Some(live) = self.calibrations.get(&calibration_id).cloned() else {
             return Err(AppError::Conflict(format!(
                 "calibration {calibration_id} is not recording"
             )));
-        }
-    };
-    let readings = if run.readings.is_empty() {
-        None
-    } else {
-        Some(serde_json::to_string(&run).map_err(anyhow::Error::from)?)
-    };
-    db::calibrations::finish_live(&hub.db.write, calibration_id, readings.as_deref()).await?;
-    let mut state = hub.lock();
-    if let Some(live) = state.calibrations.remove(&calibration_id) {
-        state.attached.remove(&live.device_id);
-        live.feed.send_modify(|v| *v += 1);
+        };
+        let (run, device_id) = {
+            let live = lock(&live);
+            (live.run.run(), live.device_id)
+        };
+        let readings = if run.readings.is_empty() {
+            None
+        } else {
+            Some(serde_json::to_string(&run).map_err(anyhow::Error::from)?)
+        };
+        db::calibrations::finish_live(self.db.conn_mut(), calibration_id, readings.as_deref())?;
+        self.calibrations.remove(&calibration_id);
+        self.hub.publish_calibration(calibration_id, None);
+        self.attach(device_id, None, None);
+        lock(&live).feed.send_modify(|v| *v += 1);
+        Ok(())
     }
+
+    fn revoke(&mut self, device_id: i64) -> AppResult<bool> {
+        let existed = db::devices::exists(self.db.conn(), device_id)?;
+        if !existed {
+            return Ok(false);
+        }
+        // Marked first, then written: from this request on, nothing of the device's is
+        // stored, whatever its connection is doing.
+        self.revoked.insert(device_id);
+        self.hub.revoke(device_id);
+        if let Some(link) = self.devices.get_mut(&device_id).and_then(|d| d.link.take()) {
+            link.deliver(|inbox: &mut Inbox| inbox.close = Some(Close::Revoked));
+        }
+        db::devices::revoke(self.db.conn(), device_id)?;
+        Ok(true)
+    }
+}
+
+fn deliver(answers: Vec<(Arc<Link>, Answer)>) {
+    for (link, answer) in answers {
+        link.deliver(|inbox| {
+            inbox.committed = inbox.committed.max(answer.committed);
+            for e in answer.errors {
+                Link::error(inbox, e);
+            }
+            if answer.close.is_some() {
+                inbox.close = answer.close;
+            }
+        });
+    }
+}
+
+/// Copies the WAL back into the database once a second, off the live path: the log
+/// writer's commits never do it themselves.
+pub fn checkpoints(path: PathBuf, stop: tokio_util::sync::CancellationToken) -> anyhow::Result<()> {
+    let db = LogDb::checkpointer(&path)?;
+    std::thread::Builder::new()
+        .name("checkpoint".into())
+        .spawn(move || {
+            while !stop.is_cancelled() {
+                std::thread::sleep(Duration::from_secs(1));
+                if let Err(e) = db.checkpoint() {
+                    tracing::warn!(error = %e, "checkpointing the WAL");
+                }
+            }
+        })?;
     Ok(())
 }

@@ -1,30 +1,41 @@
 //! Live operation: bridges streaming in, jobs and calibration runs computed from the log,
 //! rate commands going back.
 //!
-//! - [`engine`] is the one task that writes the device log. It commits messages in
-//!   groups and, in commit order, feeds each new entry to whatever its device is attached
-//!   to. Attaching, finishing and recomputing go through it too, so the live state is
-//!   always exactly the log replayed in order.
-//! - [`connection`] speaks the bridge protocol on one WebSocket.
-//! - [`replay`] turns log entries into the core's inputs, for the live path and for every
-//!   recomputation alike.
-//! - [`Hub`] holds what is live — connections, attachments, running jobs and runs — for
-//!   the handlers to read.
+//! The path of a frame, in five named steps (ARCHITECTURE.md draws it):
+//!
+//! 1. **Read** — [`connection`] reads a WebSocket frame at the device's read pace and
+//!    hands it to its [`session::Session`].
+//! 2. **Decide** — the session, a pure state machine, parses the frame once and decides:
+//!    answer an error, drop a resend, or queue a message to store.
+//! 3. **Store** — [`engine`], the log writer on its own thread, takes everything queued
+//!    by every connection and stores it in one transaction, keeping each boot's seqs
+//!    stored once.
+//! 4. **Apply** — right after the commit, in commit order, it feeds each new entry to the
+//!    job or calibration run its device drives, then builds at most one command per job
+//!    ([`engine::Throttle`]).
+//! 5. **Answer** — it leaves one ack per connection, with the commands and errors, in the
+//!    connection's [`Link`]; the connection's session turns them into frames and its
+//!    writer sends them in one write.
+//!
+//! [`Hub`] is what the handlers see of this: the connections, what each device drives,
+//! and each running job behind a lock of its own.
 
 pub mod connection;
 pub mod engine;
 pub mod replay;
+pub mod session;
 
-use crate::db::{self, Db, jobs::JobRow, log::LogEntry};
+use crate::db::{Db, jobs::JobRow};
 use crate::error::{AppError, AppResult};
-use replay::{JobSetup, LogReader};
+use crate::state::AppState;
+use replay::JobSetup;
 use serde::Serialize;
 use serde_json::{Value, json};
-use std::collections::{BTreeMap, HashMap};
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Arc, Mutex, MutexGuard};
+use std::collections::{BTreeMap, HashMap, HashSet};
+use std::sync::atomic::{AtomicBool, AtomicI64, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard, OnceLock};
 use std::time::{Duration, Instant};
-use tokio::sync::{mpsc, watch};
+use tokio::sync::{Notify, oneshot, watch};
 use tokio_util::sync::CancellationToken;
 use tokio_util::task::TaskTracker;
 use wheelgrid_core::calibration::Run;
@@ -32,37 +43,15 @@ use wheelgrid_core::calibration_live::LiveRun;
 use wheelgrid_core::grid::ColumnShare;
 use wheelgrid_core::job::{Job, JobState, Phase, Stay};
 use wheelgrid_core::odometry::Implement;
-use wheelgrid_core::wire::{Command, ServerMessage};
+use wheelgrid_core::wire::{Close, Command, ServerMessage};
 
 /// A bridge silent for longer than this is offline.
 pub const OFFLINE_AFTER: Duration = Duration::from_secs(5);
 
-/// What the writer half of a connection sends.
-#[derive(Debug, Clone)]
-pub enum Outbound {
-    /// A protocol message.
-    Message(ServerMessage),
-    /// A WebSocket ping.
-    Ping,
-    /// Close the connection with a code and reason.
-    Close(u16, &'static str),
-}
-
-/// The live connection of one device.
-#[derive(Debug)]
-pub struct ConnInfo {
-    /// Tells this connection apart from the device's next one.
-    pub conn_id: u64,
-    /// To the connection's writer; bounded, never awaited by the engine.
-    pub outbound: mpsc::Sender<Outbound>,
-    /// Cancelled to close the connection (replaced, revoked, shutting down).
-    pub close: CancellationToken,
-    /// Changes (its sender drops) when the connection's task has ended.
-    pub finished: watch::Receiver<()>,
-    /// The boot its hello named.
-    pub boot: Option<String>,
-    /// The sensors its hello named.
-    pub sensors: Vec<String>,
+/// Locks a mutex, carrying on past a panic elsewhere: every section under these locks
+/// leaves its data whole.
+pub(crate) fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 /// What a device's messages drive.
@@ -72,6 +61,128 @@ pub enum Attached {
     Job(i64),
     /// A calibration run being recorded.
     Calibration(i64),
+}
+
+/// What the log writer has for one connection: the highest seq stored, and the frames
+/// to send with its ack. The writer fills it; the connection takes it whole, so a burst
+/// of commits becomes one ack and one command.
+#[derive(Debug, Default)]
+pub struct Inbox {
+    /// Every message of this connection up to here is stored and processed.
+    pub committed: u64,
+    /// Errors about single frames (implausible counts).
+    pub errors: Vec<ServerMessage>,
+    /// The latest command; a newer one replaces one not yet sent.
+    pub command: Option<Command>,
+    /// The writer's reason to close the connection.
+    pub close: Option<Close>,
+}
+
+/// The most errors an inbox holds between two takes.
+const INBOX_ERRORS: usize = 64;
+
+/// The log writer's way back to one connection.
+#[derive(Debug)]
+pub struct Link {
+    /// The connection.
+    pub conn_id: u64,
+    /// Its device.
+    pub device_id: i64,
+    inbox: Mutex<Inbox>,
+    notify: Notify,
+}
+
+impl Link {
+    /// A link for a new connection.
+    pub fn new(conn_id: u64, device_id: i64) -> Link {
+        Link {
+            conn_id,
+            device_id,
+            inbox: Mutex::new(Inbox::default()),
+            notify: Notify::new(),
+        }
+    }
+
+    /// Changes the inbox and wakes the connection.
+    pub fn deliver(&self, f: impl FnOnce(&mut Inbox)) {
+        f(&mut lock(&self.inbox));
+        self.notify.notify_one();
+    }
+
+    /// Adds an error, dropping it when too many wait.
+    pub fn error(inbox: &mut Inbox, message: ServerMessage) {
+        if inbox.errors.len() < INBOX_ERRORS {
+            inbox.errors.push(message);
+        }
+    }
+
+    /// Takes everything delivered.
+    pub fn take(&self) -> Inbox {
+        std::mem::take(&mut lock(&self.inbox))
+    }
+
+    /// Completes when something is delivered (at once if it already was).
+    pub async fn delivered(&self) {
+        self.notify.notified().await;
+    }
+}
+
+/// When a device's bridge was last heard, without a lock on the frame path.
+#[derive(Debug, Default)]
+pub struct Seen {
+    /// Milliseconds since the hub started (monotonic), 0 for never.
+    mono_ms: AtomicU64,
+    /// Milliseconds since the Unix epoch.
+    wall_ms: AtomicI64,
+}
+
+impl Seen {
+    /// A frame arrived now.
+    pub fn touch(&self, mono_ms: u64) {
+        self.mono_ms.store(mono_ms.max(1), Ordering::Relaxed);
+        self.wall_ms.store(crate::db::now_ms(), Ordering::Relaxed);
+    }
+}
+
+/// A connection asked to end, and why.
+#[derive(Debug, Default)]
+pub struct Closer {
+    token: CancellationToken,
+    why: OnceLock<Close>,
+}
+
+impl Closer {
+    /// Asks the connection to close (the first reason given wins).
+    pub fn close(&self, why: Close) {
+        let _ = self.why.set(why);
+        self.token.cancel();
+    }
+
+    /// Completes when the connection is asked to close; answers why.
+    pub async fn closed(&self) -> Close {
+        self.token.cancelled().await;
+        self.why.get().copied().unwrap_or(Close::GoingAway)
+    }
+}
+
+/// A connection as the hub keeps it.
+#[derive(Debug)]
+struct ConnEntry {
+    conn_id: u64,
+    closer: Arc<Closer>,
+}
+
+/// What a new connection gets from the hub.
+#[derive(Debug)]
+pub struct Registered {
+    /// Its id.
+    pub conn_id: u64,
+    /// Asked to close through this.
+    pub closer: Arc<Closer>,
+    /// Its device's last-heard clock.
+    pub seen: Arc<Seen>,
+    /// The attached implement's sensors, as they change.
+    pub implement: watch::Receiver<Option<Arc<[String]>>>,
 }
 
 /// A running job: the core's state machine and where it is in the log.
@@ -84,13 +195,15 @@ pub struct LiveJob {
     /// The state machine.
     pub job: Job,
     /// Where the log reader is.
-    pub reader: LogReader,
-    /// The last command sent, to send the next only on a change.
-    pub last_command: Option<Command>,
-    /// When a command was last sent.
-    pub last_command_at: Option<Instant>,
+    pub reader: replay::LogReader,
     /// The last bridge seq fed.
     pub last_seq: u64,
+    /// The position of the last entry fed.
+    pub last_id: i64,
+    /// When to send the rate controller a command.
+    pub throttle: engine::Throttle,
+    /// Ids of keys pressed from the office, so a retried press is applied once.
+    pub press_ids: HashSet<String>,
     /// Bumped on every change, for live viewers.
     pub feed: watch::Sender<u64>,
 }
@@ -120,40 +233,39 @@ pub struct LiveCalibration {
     /// The run so far.
     pub run: LiveRun,
     /// Where the log reader is.
-    pub reader: LogReader,
+    pub reader: replay::LogReader,
     /// Bumped on every pole, for live viewers.
     pub feed: watch::Sender<u64>,
 }
 
-/// Everything live, behind one lock held only for short, non-async sections.
+/// What the handlers may see of the live side, published by the log writer.
 #[derive(Debug, Default)]
-pub struct HubState {
-    /// Device → its live connection.
-    pub connections: HashMap<i64, ConnInfo>,
-    /// Device → what it drives.
-    pub attached: HashMap<i64, Attached>,
-    /// Running jobs by id.
-    pub jobs: HashMap<i64, LiveJob>,
-    /// Finished jobs computed since start, by id.
-    pub finished: HashMap<i64, Arc<FinishedJob>>,
-    /// Runs being recorded, by calibration id.
-    pub calibrations: HashMap<i64, LiveCalibration>,
-    /// Device → when its last frame arrived (monotonic, and ms since the epoch).
-    pub last_seen: HashMap<i64, (Instant, i64)>,
+struct Shared {
+    connections: HashMap<i64, ConnEntry>,
+    attached: HashMap<i64, Attached>,
+    jobs: HashMap<i64, Arc<Mutex<LiveJob>>>,
+    calibrations: HashMap<i64, Arc<Mutex<LiveCalibration>>>,
+    revoked: HashSet<i64>,
+    seen: HashMap<i64, Arc<Seen>>,
+    implements: HashMap<i64, watch::Sender<Option<Arc<[String]>>>>,
 }
 
-/// The live side of the server, shared by handlers, connections and the engine.
+/// The live side of the server, shared by handlers, connections and the log writer.
 #[derive(Debug)]
 pub struct Hub {
-    /// The database.
+    /// The database (sqlx pools for office reads and writes).
     pub db: Db,
-    engine: mpsc::Sender<engine::Request>,
-    state: Mutex<HubState>,
+    requests: flume::Sender<engine::Request>,
+    shared: Mutex<Shared>,
+    finished: Mutex<HashMap<i64, Arc<FinishedJob>>>,
     /// Cancelled when the server shuts down.
     pub shutdown: CancellationToken,
     /// Every bridge connection's task, to wait for at shutdown.
     pub connections: TaskTracker,
     next_conn: AtomicU64,
+    /// What monotonic times are counted from.
+    pub epoch: Instant,
+    storage_full: AtomicBool,
 }
 
 /// A device's connection status.
@@ -219,169 +331,34 @@ pub struct JobView {
     /// How many stays the as-applied record has.
     pub stays: usize,
     /// Warnings, one per code: `outside_field`, `seq_gap`, `implausible_count`,
-    /// `sensor_disagreement`, `key_ignored`, `bridge_offline`.
+    /// `sensor_disagreement`, `key_ignored`, `rate_refused`, `bridge_offline`.
     pub warnings: Vec<Value>,
     /// The bridge's connection.
     pub bridge: BridgeStatus,
+    /// The last bridge message the state includes.
+    pub seq: u64,
+    /// When the server built this state, ms since the epoch: a page shows a state older
+    /// than 2 s as stale.
+    pub at_ms: i64,
     /// Created, ms since the epoch.
     pub created_ms: i64,
     /// Finished, ms since the epoch.
     pub finished_ms: Option<i64>,
 }
 
-/// The command a job's state means for the rate controller.
-///
-/// Speed and flow are given to 0.1 (m/s, kg/min): finer is noise to a rate controller,
-/// and it would make every sample a change worth a command.
-pub fn command_of(job_id: i64, seq: u64, state: &JobState) -> Command {
-    let tenth = |v: f64| (v * 10.0).round() / 10.0;
-    Command {
-        seq,
-        job_id,
-        applying: state.applying,
-        m: state.m,
-        n: state.n,
-        rate: state.rate,
-        unit: state.unit.clone(),
-        speed_m_s: tenth(state.speed_m_s),
-        flow_kg_min: tenth(state.flow_kg_min),
-    }
-}
-
-impl Hub {
-    /// A hub over `db`, with the receiving end of its engine's queue.
-    pub fn new(db: Db, shutdown: CancellationToken) -> (Arc<Hub>, mpsc::Receiver<engine::Request>) {
-        let (tx, rx) = mpsc::channel(engine::QUEUE);
-        let hub = Hub {
-            db,
-            engine: tx,
-            state: Mutex::new(HubState::default()),
-            shutdown,
-            connections: TaskTracker::new(),
-            next_conn: AtomicU64::new(1),
-        };
-        (Arc::new(hub), rx)
-    }
-
-    /// The live state, locked. Never held across an await.
-    pub fn lock(&self) -> MutexGuard<'_, HubState> {
-        self.state.lock().unwrap_or_else(|e| e.into_inner())
-    }
-
-    /// A new connection id.
-    pub fn next_conn_id(&self) -> u64 {
-        self.next_conn.fetch_add(1, Ordering::Relaxed)
-    }
-
-    /// Sends a request to the engine and waits for its answer.
-    pub async fn ask<T>(
-        &self,
-        make: impl FnOnce(tokio::sync::oneshot::Sender<AppResult<T>>) -> engine::Request,
-    ) -> AppResult<T> {
-        let (tx, rx) = tokio::sync::oneshot::channel();
-        self.engine
-            .send(make(tx))
-            .await
-            .map_err(|_| AppError::Internal(anyhow::anyhow!("the log writer has stopped")))?;
-        rx.await
-            .map_err(|_| AppError::Internal(anyhow::anyhow!("the log writer dropped a request")))?
-    }
-
-    /// The engine's queue, for connections.
-    pub fn engine(&self) -> &mpsc::Sender<engine::Request> {
-        &self.engine
-    }
-
-    /// Rebuilds every running job and live run from the log (after a start).
-    pub async fn restore(&self) -> anyhow::Result<()> {
-        for row in db::jobs::running(&self.db.read).await? {
-            let setup: JobSetup = serde_json::from_str(&row.setup)?;
-            let entries =
-                db::log::range(&self.db.read, row.device_id, row.first_log_id, None).await?;
-            let (job, reader) = replay::replay(setup.config()?, &entries);
-            let last_seq = entries.iter().rev().find_map(|e| e.seq).unwrap_or(0) as u64;
-            let mut state = self.lock();
-            state.attached.insert(row.device_id, Attached::Job(row.id));
-            state.jobs.insert(
-                row.id,
-                LiveJob {
-                    row,
-                    setup,
-                    job,
-                    reader,
-                    last_command: None,
-                    last_command_at: None,
-                    last_seq,
-                    feed: watch::channel(0).0,
-                },
-            );
-        }
-        for live in db::calibrations::live(&self.db.read).await? {
-            let calibration = self.calibration_implement(live.calibration_id).await?;
-            let entries =
-                db::log::range(&self.db.read, live.device_id, live.first_log_id, None).await?;
-            let mut run = LiveRun::new(calibration.clone());
-            let mut reader = LogReader::new();
-            for entry in &entries {
-                for input in reader.inputs(entry, &calibration) {
-                    run.feed(input);
-                }
-            }
-            let mut state = self.lock();
-            state
-                .attached
-                .insert(live.device_id, Attached::Calibration(live.calibration_id));
-            state.calibrations.insert(
-                live.calibration_id,
-                LiveCalibration {
-                    calibration_id: live.calibration_id,
-                    device_id: live.device_id,
-                    implement: calibration,
-                    run,
-                    reader,
-                    feed: watch::channel(0).0,
-                },
-            );
-        }
-        Ok(())
-    }
-
-    /// The implement of a calibration's setup.
-    pub async fn calibration_implement(&self, calibration_id: i64) -> anyhow::Result<Implement> {
-        let row = db::calibrations::get(&self.db.read, calibration_id)
-            .await?
-            .ok_or_else(|| anyhow::anyhow!("no calibration {calibration_id}"))?;
-        let implement = db::implements::get(&self.db.read, row.implement_id)
-            .await?
-            .ok_or_else(|| anyhow::anyhow!("no implement {}", row.implement_id))?;
-        Implement::new(&implement.spec().map_err(|e| anyhow::anyhow!("{e}"))?)
-            .map_err(|e| anyhow::anyhow!("{e}"))
-    }
-
-    /// A device's connection status.
-    pub fn bridge_status(state: &HubState, device_id: i64) -> BridgeStatus {
-        let connected = state.connections.contains_key(&device_id);
-        let seen = state.last_seen.get(&device_id);
-        BridgeStatus {
-            online: connected && seen.is_some_and(|(at, _)| at.elapsed() <= OFFLINE_AFTER),
-            connected,
-            last_seen_ms: seen.map(|(_, ms)| *ms),
-        }
-    }
-
-    /// A device's connection status.
-    pub fn device_status(&self, device_id: i64) -> BridgeStatus {
-        Hub::bridge_status(&self.lock(), device_id)
-    }
-
-    fn view(
+impl JobView {
+    fn of(
         row: &JobRow,
         setup: &JobSetup,
         s: &JobState,
         stays: usize,
-        span: Vec<ColumnShare>,
+        seq: u64,
         bridge: BridgeStatus,
     ) -> JobView {
+        let span = match setup.field_grid() {
+            Ok(grid) => grid.span(s.pass, setup.implement.working_width_m),
+            Err(_) => Vec::new(),
+        };
         let mut warnings: Vec<Value> = s
             .warnings
             .iter()
@@ -420,208 +397,374 @@ impl Hub {
             stays,
             warnings,
             bridge,
+            seq,
+            at_ms: crate::db::now_ms(),
             created_ms: row.created_ms,
             finished_ms: row.finished_ms,
         }
     }
+}
+
+/// The command a job's state means for the rate controller.
+///
+/// Speed and flow are given to 0.1 (m/s, kg/min): finer is noise to a rate controller,
+/// and it would make every sample a change worth a command. A number that is not finite
+/// never goes out: the command then says not to apply.
+pub fn command_of(job_id: i64, seq: u64, state: &JobState) -> Command {
+    let tenth = |v: f64| (v * 10.0).round() / 10.0;
+    let command = Command {
+        seq,
+        job_id,
+        applying: state.applying,
+        m: state.m,
+        n: state.n,
+        rate: state.rate,
+        unit: state.unit.clone(),
+        speed_m_s: tenth(state.speed_m_s),
+        flow_kg_min: tenth(state.flow_kg_min),
+    };
+    if [command.rate, command.speed_m_s, command.flow_kg_min]
+        .iter()
+        .all(|v| v.is_finite())
+    {
+        command
+    } else {
+        stop_command(job_id, seq, &state.unit)
+    }
+}
+
+/// A command to stop metering.
+pub fn stop_command(job_id: i64, seq: u64, unit: &str) -> Command {
+    Command {
+        seq,
+        job_id,
+        applying: false,
+        m: None,
+        n: None,
+        rate: 0.0,
+        unit: unit.to_string(),
+        speed_m_s: 0.0,
+        flow_kg_min: 0.0,
+    }
+}
+
+impl Hub {
+    /// A hub over `db`, with the sending end of its log writer's queue.
+    pub fn new(db: Db, requests: flume::Sender<engine::Request>) -> Hub {
+        Hub {
+            db,
+            requests,
+            shared: Mutex::new(Shared::default()),
+            finished: Mutex::new(HashMap::new()),
+            shutdown: CancellationToken::new(),
+            connections: TaskTracker::new(),
+            next_conn: AtomicU64::new(1),
+            epoch: Instant::now(),
+            storage_full: AtomicBool::new(false),
+        }
+    }
+
+    /// Milliseconds since the hub started.
+    pub fn mono_ms(&self) -> u64 {
+        self.epoch.elapsed().as_millis() as u64
+    }
+
+    /// Sends a request to the log writer and waits for its answer.
+    pub async fn ask<T>(
+        &self,
+        make: impl FnOnce(oneshot::Sender<AppResult<T>>) -> engine::Request,
+    ) -> AppResult<T> {
+        let (tx, rx) = oneshot::channel();
+        self.requests
+            .send_async(make(tx))
+            .await
+            .map_err(|_| AppError::Internal(anyhow::anyhow!("the log writer has stopped")))?;
+        rx.await
+            .map_err(|_| AppError::Internal(anyhow::anyhow!("the log writer dropped a request")))?
+    }
+
+    /// The log writer's queue, for connections.
+    pub fn requests(&self) -> &flume::Sender<engine::Request> {
+        &self.requests
+    }
+
+    /// Registers a device's new connection, asking an older one to close. Refused when
+    /// the device is revoked: registering and revoking take the same lock, so a
+    /// connection that raced a revocation is either refused here or closed by it.
+    pub fn register(&self, device_id: i64) -> Option<Registered> {
+        let mut shared = lock(&self.shared);
+        if shared.revoked.contains(&device_id) {
+            return None;
+        }
+        let conn_id = self.next_conn.fetch_add(1, Ordering::Relaxed);
+        let closer = Arc::new(Closer::default());
+        if let Some(old) = shared.connections.insert(
+            device_id,
+            ConnEntry {
+                conn_id,
+                closer: closer.clone(),
+            },
+        ) {
+            old.closer.close(Close::Replaced);
+        }
+        let seen = shared.seen.entry(device_id).or_default().clone();
+        let implement = shared
+            .implements
+            .entry(device_id)
+            .or_insert_with(|| watch::channel(None).0)
+            .subscribe();
+        Some(Registered {
+            conn_id,
+            closer,
+            seen,
+            implement,
+        })
+    }
+
+    /// Forgets a connection that ended.
+    pub fn unregister(&self, device_id: i64, conn_id: u64) {
+        let mut shared = lock(&self.shared);
+        if shared
+            .connections
+            .get(&device_id)
+            .is_some_and(|c| c.conn_id == conn_id)
+        {
+            shared.connections.remove(&device_id);
+        }
+    }
+
+    /// Marks a device revoked and closes its connection. Nothing it sends is stored
+    /// after this.
+    pub(crate) fn revoke(&self, device_id: i64) {
+        let mut shared = lock(&self.shared);
+        shared.revoked.insert(device_id);
+        if let Some(conn) = shared.connections.get(&device_id) {
+            conn.closer.close(Close::Revoked);
+        }
+    }
+
+    /// Closes every connection (shutting down).
+    pub fn close_all(&self) {
+        for conn in lock(&self.shared).connections.values() {
+            conn.closer.close(Close::GoingAway);
+        }
+    }
+
+    /// Publishes what a device drives, and its implement's sensors for its connection.
+    pub(crate) fn publish_attached(
+        &self,
+        device_id: i64,
+        attached: Option<Attached>,
+        sensors: Option<Arc<[String]>>,
+    ) {
+        let mut shared = lock(&self.shared);
+        match attached {
+            Some(a) => shared.attached.insert(device_id, a),
+            None => shared.attached.remove(&device_id),
+        };
+        shared
+            .implements
+            .entry(device_id)
+            .or_insert_with(|| watch::channel(None).0)
+            .send_replace(sensors);
+    }
+
+    /// Publishes a running job (or, with `None`, that it stopped running).
+    pub(crate) fn publish_job(&self, job_id: i64, job: Option<Arc<Mutex<LiveJob>>>) {
+        let mut shared = lock(&self.shared);
+        match job {
+            Some(j) => shared.jobs.insert(job_id, j),
+            None => shared.jobs.remove(&job_id),
+        };
+    }
+
+    /// Publishes a live run (or, with `None`, that it ended).
+    pub(crate) fn publish_calibration(
+        &self,
+        calibration_id: i64,
+        run: Option<Arc<Mutex<LiveCalibration>>>,
+    ) {
+        let mut shared = lock(&self.shared);
+        match run {
+            Some(r) => shared.calibrations.insert(calibration_id, r),
+            None => shared.calibrations.remove(&calibration_id),
+        };
+    }
+
+    /// Says whether the disk is below its free-space floor.
+    pub(crate) fn set_storage_full(&self, full: bool) {
+        self.storage_full.store(full, Ordering::Relaxed);
+    }
+
+    /// Whether the disk is below its free-space floor, so nothing is stored.
+    pub fn storage_full(&self) -> bool {
+        self.storage_full.load(Ordering::Relaxed)
+    }
+
+    /// What a device drives.
+    pub fn attached(&self, device_id: i64) -> Option<Attached> {
+        lock(&self.shared).attached.get(&device_id).copied()
+    }
+
+    fn status(&self, shared: &Shared, device_id: i64) -> BridgeStatus {
+        let connected = shared.connections.contains_key(&device_id);
+        let seen = shared.seen.get(&device_id);
+        let mono = seen.map_or(0, |s| s.mono_ms.load(Ordering::Relaxed));
+        let wall = seen
+            .map(|s| s.wall_ms.load(Ordering::Relaxed))
+            .filter(|w| *w > 0);
+        BridgeStatus {
+            online: connected
+                && mono > 0
+                && self.mono_ms().saturating_sub(mono) <= OFFLINE_AFTER.as_millis() as u64,
+            connected,
+            last_seen_ms: wall,
+        }
+    }
+
+    /// A device's connection status.
+    pub fn device_status(&self, device_id: i64) -> BridgeStatus {
+        self.status(&lock(&self.shared), device_id)
+    }
+
+    fn live_job(&self, job_id: i64) -> Option<Arc<Mutex<LiveJob>>> {
+        lock(&self.shared).jobs.get(&job_id).cloned()
+    }
 
     /// A running job's view, if it is running.
     pub fn running_view(&self, job_id: i64) -> Option<JobView> {
-        let state = self.lock();
-        let live = state.jobs.get(&job_id)?;
-        let s = live.job.state();
-        let span = live
-            .job
-            .config()
-            .grid
-            .span(s.pass, live.job.config().implement.working_width_m());
-        let bridge = Hub::bridge_status(&state, live.row.device_id);
-        Some(Hub::view(
+        let job = self.live_job(job_id)?;
+        let live = lock(&job);
+        let bridge = self.device_status(live.row.device_id);
+        Some(JobView::of(
             &live.row,
             &live.setup,
-            &s,
+            &live.job.state(),
             live.job.stays().len(),
-            span,
+            live.last_seq,
             bridge,
         ))
     }
 
-    /// A finished job, computed from the log once and kept.
-    pub async fn finished(&self, row: &JobRow) -> AppResult<Arc<FinishedJob>> {
-        if let Some(done) = self.lock().finished.get(&row.id) {
-            return Ok(done.clone());
-        }
-        let setup = setup_of(row)?;
-        let entries = db::log::range(
-            &self.db.read,
-            row.device_id,
-            row.first_log_id,
-            row.last_log_id,
-        )
-        .await?;
-        let config = setup.config()?;
-        let (mut job, _) = replay::replay(config, &entries);
-        job.finish();
-        let done = Arc::new(FinishedJob {
-            row: row.clone(),
-            state: job.state(),
-            stays: job.stays().to_vec(),
-            setup,
-        });
-        self.lock().finished.insert(row.id, done.clone());
-        Ok(done)
+    /// A running job's as-applied record, if it is running.
+    pub fn running_stays(&self, job_id: i64) -> Option<Vec<Stay>> {
+        let job = self.live_job(job_id)?;
+        let stays = lock(&job).job.stays().to_vec();
+        Some(stays)
     }
 
-    /// Any job's view.
-    pub async fn job_view(&self, row: &JobRow) -> AppResult<JobView> {
-        if row.state == "running"
-            && let Some(view) = self.running_view(row.id)
-        {
-            return Ok(view);
-        }
-        let done = self.finished(row).await?;
-        let grid = wheelgrid_core::grid::FieldGrid::new(done.setup.grid)
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
-        let span = grid.span(done.state.pass, done.setup.implement.working_width_m);
-        let bridge = self.device_status(row.device_id);
-        Ok(Hub::view(
-            &done.row,
-            &done.setup,
-            &done.state,
-            done.stays.len(),
-            span,
-            bridge,
-        ))
-    }
-
-    /// Any job's as-applied record.
-    pub async fn stays(&self, row: &JobRow) -> AppResult<Vec<Stay>> {
-        if row.state == "running" {
-            let state = self.lock();
-            if let Some(live) = state.jobs.get(&row.id) {
-                return Ok(live.job.stays().to_vec());
-            }
-        }
-        Ok(self.finished(row).await?.stays.clone())
+    /// A running job's place in the log, for a recomputation to start from.
+    pub fn running_position(&self, job_id: i64) -> Option<i64> {
+        let job = self.live_job(job_id)?;
+        let id = lock(&job).last_id;
+        Some(id)
     }
 
     /// A receiver that changes whenever a running job does.
     pub fn subscribe_job(&self, job_id: i64) -> Option<watch::Receiver<u64>> {
-        self.lock().jobs.get(&job_id).map(|j| j.feed.subscribe())
-    }
-
-    /// A receiver that changes whenever a live run records a pole.
-    pub fn subscribe_calibration(&self, calibration_id: i64) -> Option<watch::Receiver<u64>> {
-        self.lock()
-            .calibrations
-            .get(&calibration_id)
-            .map(|c| c.feed.subscribe())
+        let job = self.live_job(job_id)?;
+        let feed = lock(&job).feed.subscribe();
+        Some(feed)
     }
 
     /// The run being recorded live for a calibration, and its device.
     pub fn live_run(&self, calibration_id: i64) -> Option<(i64, Run)> {
-        self.lock()
+        let run = lock(&self.shared)
             .calibrations
             .get(&calibration_id)
-            .map(|c| (c.device_id, c.run.run()))
+            .cloned()?;
+        let live = lock(&run);
+        Some((live.device_id, live.run.run()))
     }
 
-    /// The command for a device's running job now.
-    pub fn current_command(&self, device_id: i64) -> Option<Command> {
-        let mut state = self.lock();
-        let Some(Attached::Job(job_id)) = state.attached.get(&device_id).copied() else {
-            return None;
+    /// A finished job's record, if it was computed since the server started.
+    pub(crate) fn finished_cached(&self, job_id: i64) -> Option<Arc<FinishedJob>> {
+        lock(&self.finished).get(&job_id).cloned()
+    }
+
+    /// Keeps a finished job's record (or forgets it, with `None`).
+    pub(crate) fn keep_finished(&self, job_id: i64, done: Option<Arc<FinishedJob>>) {
+        let mut finished = lock(&self.finished);
+        match done {
+            Some(d) => finished.insert(job_id, d),
+            None => finished.remove(&job_id),
         };
-        let live = state.jobs.get_mut(&job_id)?;
-        let command = command_of(job_id, live.last_seq, &live.job.state());
-        live.last_command = Some(command.clone());
-        live.last_command_at = Some(Instant::now());
-        Some(command)
-    }
-
-    /// Closes a device's connection, if it has one.
-    pub fn close_device(&self, device_id: i64, code: u16, reason: &'static str) {
-        if let Some(conn) = self.lock().connections.get(&device_id) {
-            let _ = conn.outbound.try_send(Outbound::Close(code, reason));
-            conn.close.cancel();
-        }
-    }
-
-    /// Tells viewers of the job a device drives that something changed (it came or went).
-    pub fn touch_device(&self, device_id: i64) {
-        let state = self.lock();
-        if let Some(Attached::Job(job_id)) = state.attached.get(&device_id)
-            && let Some(live) = state.jobs.get(job_id)
-        {
-            live.feed.send_modify(|v| *v += 1);
-        }
     }
 }
 
-fn setup_of(row: &JobRow) -> AppResult<JobSetup> {
+/// A finished job, computed from the log once (on an office thread) and kept.
+pub async fn finished(state: &AppState, row: &JobRow) -> AppResult<Arc<FinishedJob>> {
+    if let Some(done) = state.hub.finished_cached(row.id) {
+        return Ok(done);
+    }
+    let setup = setup_of(row)?;
+    let prescription = crate::cache::job_prescription(state, row, &setup).await?;
+    let config = setup.config(&prescription, state.config.max_rate)?;
+    let path = state.db.path.clone();
+    let (device_id, first, last) = (row.device_id, row.first_log_id, row.last_log_id);
+    let replayed = state
+        .offload
+        .run(move || {
+            let db = crate::db::log::LogDb::reader(&path)?;
+            replay::replay(&db, config, device_id, first, last)
+        })
+        .await??;
+    let mut job = replayed.job;
+    job.finish();
+    let done = Arc::new(FinishedJob {
+        row: row.clone(),
+        state: job.state(),
+        stays: job.stays().to_vec(),
+        setup,
+    });
+    state.hub.keep_finished(row.id, Some(done.clone()));
+    Ok(done)
+}
+
+/// Any job's view.
+pub async fn job_view(state: &AppState, row: &JobRow) -> AppResult<JobView> {
+    if row.state == "running"
+        && let Some(view) = state.hub.running_view(row.id)
+    {
+        return Ok(view);
+    }
+    let done = finished(state, row).await?;
+    let bridge = state.hub.device_status(row.device_id);
+    let seq = 0;
+    Ok(JobView::of(
+        &done.row,
+        &done.setup,
+        &done.state,
+        done.stays.len(),
+        seq,
+        bridge,
+    ))
+}
+
+/// Any job's as-applied record.
+pub async fn stays(state: &AppState, row: &JobRow) -> AppResult<Vec<Stay>> {
+    if row.state == "running"
+        && let Some(stays) = state.hub.running_stays(row.id)
+    {
+        return Ok(stays);
+    }
+    Ok(finished(state, row).await?.stays.clone())
+}
+
+/// The implement of a calibration's setup.
+pub async fn calibration_implement(db: &Db, calibration_id: i64) -> anyhow::Result<Implement> {
+    let row = crate::db::calibrations::get(&db.read, calibration_id)
+        .await?
+        .ok_or_else(|| anyhow::anyhow!("no calibration {calibration_id}"))?;
+    let implement = crate::db::implements::get(&db.read, row.implement_id)
+        .await?
+        .ok_or_else(|| anyhow::anyhow!("no implement {}", row.implement_id))?;
+    Implement::new(&implement.spec().map_err(|e| anyhow::anyhow!("{e}"))?)
+        .map_err(|e| anyhow::anyhow!("{e}"))
+}
+
+/// A job's setup, from its row.
+pub fn setup_of(row: &JobRow) -> AppResult<JobSetup> {
     serde_json::from_str(&row.setup)
         .map_err(|e| AppError::Internal(anyhow::anyhow!("job {} has a bad setup: {e}", row.id)))
-}
-
-/// One entry fed to whatever its device drives; answers what to send to the device.
-pub fn apply(state: &mut HubState, entry: &LogEntry, fresh: bool) -> Vec<ServerMessage> {
-    let mut out = Vec::new();
-    match state.attached.get(&entry.device_id).copied() {
-        Some(Attached::Job(job_id)) => {
-            let Some(live) = state.jobs.get_mut(&job_id) else {
-                return out;
-            };
-            let inputs = live.reader.inputs(entry, &live.job.config().implement);
-            let mut events = Vec::new();
-            for input in inputs {
-                events.extend(live.job.feed(input));
-            }
-            if let Some(seq) = entry.seq {
-                live.last_seq = seq as u64;
-            }
-            for event in &events {
-                if let wheelgrid_core::job::Event::Warned(
-                    wheelgrid_core::job::Warning::ImplausibleCount {
-                        sensor,
-                        seq,
-                        speed_m_s,
-                    },
-                ) = event
-                {
-                    out.push(ServerMessage::Error(wheelgrid_core::wire::FrameError::new(
-                        Some(*seq),
-                        wheelgrid_core::wire::ErrorCode::ImplausibleCount,
-                        format!("{sensor}: the count implies {speed_m_s:.0} m/s; that reading was rejected"),
-                    )));
-                }
-            }
-            let command = command_of(job_id, live.last_seq, &live.job.state());
-            let changed = live.last_command.as_ref().is_none_or(|last| {
-                Command {
-                    seq: command.seq,
-                    ..last.clone()
-                } != command
-            });
-            // A sample from a backlog is stored and computed, but the controller is only
-            // told about the present.
-            if changed && (fresh || entry.seq.is_none()) {
-                live.last_command = Some(command.clone());
-                live.last_command_at = Some(Instant::now());
-                out.push(ServerMessage::Command(command));
-            }
-            live.feed.send_modify(|v| *v += 1);
-        }
-        Some(Attached::Calibration(calibration_id)) => {
-            let Some(live) = state.calibrations.get_mut(&calibration_id) else {
-                return out;
-            };
-            for input in live.reader.inputs(entry, &live.implement) {
-                if live.run.feed(input).is_some() {
-                    live.feed.send_modify(|v| *v += 1);
-                }
-            }
-        }
-        None => {}
-    }
-    out
 }

@@ -4,24 +4,27 @@
 //! rebuilt from the log after a restart, or recomputed with another correction, is fed
 //! exactly what the live job was fed.
 
-use crate::db::log::LogEntry;
+use crate::db::log::{Boot, Entry, Kind, LogDb, SLOTS};
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
+use std::sync::Arc;
 use wheelgrid_core::correction::Correction;
 use wheelgrid_core::grid::{FieldGrid, GridSpec, Origin};
 use wheelgrid_core::job::{Input, Job, JobConfig, KeyPress, Sample};
-use wheelgrid_core::odometry::{Implement, ImplementSpec, SensorCounts};
-use wheelgrid_core::prescription;
-use wheelgrid_core::units::{Direction, Key, PulseCount};
+use wheelgrid_core::odometry::{Implement, ImplementSpec, SensorCounts, SensorId};
+use wheelgrid_core::prescription::Prescription;
+use wheelgrid_core::units::{Direction, PulseCount};
 
 /// Turns log entries, in order, into inputs for one implement's sensors.
 ///
 /// Boot epochs come from bridge entries only: the first bridge entry a reader sees sets
 /// the epoch without a [`Input::Boot`] (its counts are the reference), and each change
 /// afterwards is a new epoch. Keys pressed from the office carry no epoch of their own.
+/// A boot's count columns become the implement's sensors by name, once per boot.
 #[derive(Debug, Clone, Default)]
 pub struct LogReader {
-    boot: Option<String>,
+    boot: Option<i64>,
+    slots: HashMap<i64, [Option<SensorId>; SLOTS]>,
 }
 
 impl LogReader {
@@ -30,50 +33,75 @@ impl LogReader {
         LogReader::default()
     }
 
-    /// The inputs of one entry (none for a rejected one): at most a boot and the entry.
-    pub fn inputs(&mut self, entry: &LogEntry, implement: &Implement) -> Vec<Input> {
-        let mut inputs = Vec::new();
-        if entry.seq.is_some() {
-            match &self.boot {
-                Some(boot) if *boot != entry.boot => {
-                    inputs.push(Input::Boot);
-                    self.boot = Some(entry.boot.clone());
+    /// Whether the reader knows which sensor each count of a boot is.
+    pub fn knows(&self, boot_id: i64) -> bool {
+        self.slots.contains_key(&boot_id)
+    }
+
+    /// Learns which of the implement's sensors each count of a boot is.
+    pub fn learn(&mut self, boot_id: i64, sensors: &[String], implement: &Implement) {
+        let mut slots = [None; SLOTS];
+        for (slot, name) in slots.iter_mut().zip(sensors) {
+            *slot = implement.sensor_id(name);
+        }
+        self.slots.insert(boot_id, slots);
+    }
+
+    /// Learns every boot of a device.
+    pub fn learn_all(&mut self, boots: &[Boot], implement: &Implement) {
+        for boot in boots {
+            self.learn(boot.id, &boot.sensors, implement);
+        }
+    }
+
+    /// Gives `f` the inputs of one entry (none for a rejected one): at most a boot and
+    /// the entry.
+    pub fn read(&mut self, entry: &Entry, mut f: impl FnMut(Input)) {
+        if entry.seq.is_some()
+            && let Some(boot) = entry.boot_id
+        {
+            match self.boot {
+                Some(current) if current != boot => {
+                    f(Input::Boot);
+                    self.boot = Some(boot);
                 }
-                None => self.boot = Some(entry.boot.clone()),
+                None => self.boot = Some(boot),
                 Some(_) => {}
             }
         }
-        let seq = entry.seq.map(|s| s as u64);
-        let t_ms = entry.t_ms.max(0) as u64;
-        match entry.kind.as_str() {
-            "sample" => {
-                let counts: BTreeMap<String, u32> =
-                    serde_json::from_str(&entry.body).unwrap_or_default();
-                let mut sensor_counts = SensorCounts::default();
-                for (name, count) in counts {
-                    if let Some(id) = implement.sensor_id(&name) {
-                        sensor_counts.set(id, PulseCount(count));
+        match entry.kind {
+            Kind::Sample => {
+                let mut counts = SensorCounts::default();
+                if let Some(slots) = entry.boot_id.and_then(|b| self.slots.get(&b)) {
+                    for (slot, count) in slots.iter().zip(entry.counts) {
+                        if let (Some(id), Some(count)) = (slot, count) {
+                            counts.set(*id, PulseCount(count));
+                        }
                     }
                 }
-                inputs.push(Input::Sample(Sample {
-                    seq: seq.unwrap_or(0),
-                    t_ms,
-                    counts: sensor_counts,
+                f(Input::Sample(Sample {
+                    seq: entry.seq.unwrap_or(0),
+                    t_ms: entry.t_ms,
+                    counts,
                 }));
             }
-            "key" => {
-                if let Some(key) = Key::from_name(&entry.body) {
-                    inputs.push(Input::Key(KeyPress { seq, t_ms, key }));
+            Kind::Key => {
+                if let Some(key) = entry.key {
+                    f(Input::Key(KeyPress {
+                        seq: entry.seq,
+                        t_ms: entry.t_ms,
+                        key,
+                    }));
                 }
             }
-            _ => {}
+            Kind::Rejected => {}
         }
-        inputs
     }
 }
 
 /// What a job is computed with, frozen when it is created (or recomputed), so that later
-/// changes to the field, implement or prescription never change its record.
+/// changes to the field or implement never change its record. The prescription is the
+/// version the job's row names.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct JobSetup {
     /// The field's grid.
@@ -82,8 +110,6 @@ pub struct JobSetup {
     pub origin: Option<Origin>,
     /// The implement.
     pub implement: ImplementSpec,
-    /// The prescription's JSON document.
-    pub prescription: serde_json::Value,
     /// The coefficient `u` of each sensor (equation 4).
     pub coefficients: BTreeMap<String, f64>,
     /// The first pass's direction.
@@ -91,14 +117,23 @@ pub struct JobSetup {
 }
 
 impl JobSetup {
-    /// The checked configuration of the core's job.
-    pub fn config(&self) -> anyhow::Result<JobConfig> {
-        let grid = FieldGrid::new(self.grid).map_err(|e| anyhow::anyhow!("job grid: {e}"))?;
+    /// The checked grid.
+    pub fn field_grid(&self) -> anyhow::Result<FieldGrid> {
+        FieldGrid::new(self.grid).map_err(|e| anyhow::anyhow!("job grid: {e}"))
+    }
+
+    /// The checked configuration of the core's job, with its prescription.
+    pub fn config(
+        &self,
+        prescription: &Arc<Prescription>,
+        max_rate: f64,
+    ) -> anyhow::Result<JobConfig> {
+        let grid = self.field_grid()?;
         let implement =
             Implement::new(&self.implement).map_err(|e| anyhow::anyhow!("job implement: {e}"))?;
-        let document = serde_json::to_vec(&self.prescription)?;
-        let prescription = prescription::parse_json(&grid, &document)
-            .map_err(|e| anyhow::anyhow!("job prescription: {e}"))?;
+        if !prescription.fits(&grid) {
+            anyhow::bail!("the job's prescription does not fit its grid");
+        }
         let corrections = implement
             .sensors()
             .iter()
@@ -109,22 +144,59 @@ impl JobSetup {
         Ok(JobConfig {
             grid,
             implement,
-            prescription,
+            prescription: prescription.clone(),
             corrections,
             start_direction: self.start_direction,
+            max_rate,
         })
     }
 }
 
-/// A job fed every entry of a stretch of log, with the reader positioned after them.
-pub fn replay(config: JobConfig, entries: &[LogEntry]) -> (Job, LogReader) {
+/// A job computed from a stretch of a device's log.
+#[derive(Debug)]
+pub struct Replayed {
+    /// The state machine, fed every entry.
+    pub job: Job,
+    /// The reader, positioned after them.
+    pub reader: LogReader,
+    /// The last bridge seq fed.
+    pub last_seq: u64,
+    /// The position of the last entry fed (`first - 1` when none).
+    pub last_id: i64,
+    /// The ids of keys pressed from the office, so a retried press is applied once.
+    pub press_ids: Vec<String>,
+}
+
+/// A job fed every entry of a device's log from `first` to `last` (to the end when
+/// `None`), streamed from the database.
+pub fn replay(
+    db: &LogDb,
+    config: JobConfig,
+    device_id: i64,
+    first: i64,
+    last: Option<i64>,
+) -> rusqlite::Result<Replayed> {
     let mut reader = LogReader::new();
-    let implement = config.implement.clone();
+    reader.learn_all(&db.boots(device_id)?, &config.implement);
     let mut job = Job::new(config);
-    for entry in entries {
-        for input in reader.inputs(entry, &implement) {
+    let (mut last_seq, mut last_id, mut press_ids) = (0, first - 1, Vec::new());
+    db.scan(device_id, first, last, |entry| {
+        reader.read(entry, |input| {
             job.feed(input);
+        });
+        if let Some(seq) = entry.seq {
+            last_seq = seq;
         }
-    }
-    (job, reader)
+        if let Some(id) = &entry.press_id {
+            press_ids.push(id.clone());
+        }
+        last_id = entry.id;
+    })?;
+    Ok(Replayed {
+        job,
+        reader,
+        last_seq,
+        last_id,
+        press_ids,
+    })
 }

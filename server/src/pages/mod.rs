@@ -595,24 +595,19 @@ async fn jobs_page(
     })
 }
 
-async fn job_data(state: &AppState, id: i64) -> Result<(db::jobs::JobRow, String), PageError> {
-    let row = crate::api::jobs::load(state, id).await?;
-    let setup: crate::live::replay::JobSetup = serde_json::from_str(&row.setup)
-        .map_err(|e| AppError::Internal(anyhow::anyhow!("job {id} setup: {e}")))?;
-    let grid = wheelgrid_core::grid::FieldGrid::new(setup.grid)
-        .map_err(|e| anyhow::anyhow!("{e}"))
-        .map_err(AppError::Internal)?;
-    let prescription = wheelgrid_core::prescription::parse_json(
-        &grid,
-        serde_json::to_vec(&setup.prescription)
-            .unwrap_or_default()
-            .as_slice(),
-    )
-    .map_err(|e| AppError::Internal(anyhow::anyhow!("job {id} prescription: {e}")))?;
-    let rates: Vec<f64> = grid
-        .cells()
-        .map(|c| prescription.rate(c).unwrap_or(0.0))
-        .collect();
+/// What the job pages' scripts draw: the grid, every cell's rate, the uncertainty band.
+/// The rates are one number a cell; on a big field that is megabytes, so the caller
+/// builds it on an office thread with [`job_data_text`].
+struct JobData {
+    id: i64,
+    setup: crate::live::replay::JobSetup,
+    prescription: std::sync::Arc<wheelgrid_core::prescription::Prescription>,
+    band: Vec<(f64, f64)>,
+}
+
+async fn job_data(state: &AppState, row: &db::jobs::JobRow) -> Result<JobData, PageError> {
+    let setup = crate::live::setup_of(row)?;
+    let prescription = crate::cache::job_prescription(state, row, &setup).await?;
     // The along-track uncertainty: the calibration's remaining error at each pole.
     let band = match row.calibration_id {
         Some(cal) => match crate::api::calibrations::view(state, cal).await {
@@ -631,17 +626,30 @@ async fn job_data(state: &AppState, id: i64) -> Result<(db::jobs::JobRow, String
         },
         None => Vec::new(),
     };
-    let data = script_json(&serde_json::json!({
-        "id": id,
-        "grid": setup.grid,
+    Ok(JobData {
+        id: row.id,
+        setup,
+        prescription,
+        band,
+    })
+}
+
+fn job_data_text(d: &JobData) -> String {
+    let grid = d.prescription.grid();
+    let rates: Vec<f64> = grid
+        .cells()
+        .map(|c| d.prescription.rate(c).unwrap_or(0.0))
+        .collect();
+    script_json(&serde_json::json!({
+        "id": d.id,
+        "grid": d.setup.grid,
         "column_width_m": grid.column_width_m(),
-        "working_width_m": setup.implement.working_width_m,
-        "start_direction": setup.start_direction,
+        "working_width_m": d.setup.implement.working_width_m,
+        "start_direction": d.setup.start_direction,
         "rates": rates,
-        "unit": prescription.unit(),
-        "band": band,
-    }));
-    Ok((row, data))
+        "unit": d.prescription.unit(),
+        "band": d.band,
+    }))
 }
 
 async fn job_page(
@@ -649,12 +657,20 @@ async fn job_page(
     Extension(me): Extension<Principal>,
     Path(id): Path<i64>,
 ) -> PageResult {
-    let (row, data) = job_data(&state, id).await?;
-    html(JobPage {
-        chrome: chrome(&me, row.name.clone()),
-        job: JobRow::of(&row),
-        data,
-    })
+    let row = crate::api::jobs::load(&state, id).await?;
+    let data = job_data(&state, &row).await?;
+    let chrome = chrome(&me, row.name.clone());
+    let job = JobRow::of(&row);
+    state
+        .offload
+        .run(move || {
+            html(JobPage {
+                chrome,
+                job,
+                data: job_data_text(&data),
+            })
+        })
+        .await?
 }
 
 async fn cab_page(
@@ -674,19 +690,27 @@ async fn report_page(
     Extension(me): Extension<Principal>,
     Path(id): Path<i64>,
 ) -> PageResult {
-    let (row, data) = job_data(&state, id).await?;
-    let view = state.hub.job_view(&row).await?;
+    let row = crate::api::jobs::load(&state, id).await?;
+    let data = job_data(&state, &row).await?;
+    let view = crate::live::job_view(&state, &row).await?;
     let calibrations = db::calibrations::list(&state.db.read)
         .await?
         .into_iter()
         .filter(|c| c.implement_id == row.implement_id)
         .map(CalibrationRow::of)
         .collect();
-    html(ReportPage {
-        chrome: chrome(&me, format!("Report: {}", row.name)),
-        job: JobRow::of(&row),
-        totals: Totals::of(&view),
-        calibrations,
-        data,
-    })
+    let chrome = chrome(&me, format!("Report: {}", row.name));
+    let job = JobRow::of(&row);
+    state
+        .offload
+        .run(move || {
+            html(ReportPage {
+                chrome,
+                job,
+                totals: Totals::of(&view),
+                calibrations,
+                data: job_data_text(&data),
+            })
+        })
+        .await?
 }
