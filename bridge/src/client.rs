@@ -10,7 +10,54 @@ use tokio::sync::mpsc;
 use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::http::HeaderValue;
-use wheelgrid_core::wire::{BridgeMessage, Command, Hello, PROTOCOL_VERSION, ServerMessage};
+use wheelgrid_core::wire::{BridgeMessage, Close, Command, Hello, PROTOCOL_VERSION, ServerMessage};
+
+/// The most messages sent and not yet acked: a resend after hours offline waits for acks.
+pub const WINDOW: u64 = 256;
+/// The fastest a bridge sends, messages a second: below the 1,000 a second the server
+/// reads a device at, so a long resend is never taken for a flood.
+pub const MAX_RATE: f64 = 800.0;
+
+/// The send pace: a token bucket of [`MAX_RATE`] a second with a short burst.
+#[derive(Debug)]
+struct Pace {
+    tokens: f64,
+    at: tokio::time::Instant,
+}
+
+impl Pace {
+    const BURST: f64 = 64.0;
+
+    fn new() -> Pace {
+        Pace {
+            tokens: Pace::BURST,
+            at: tokio::time::Instant::now(),
+        }
+    }
+
+    fn refill(&mut self) {
+        let now = tokio::time::Instant::now();
+        self.tokens =
+            (self.tokens + now.duration_since(self.at).as_secs_f64() * MAX_RATE).min(Pace::BURST);
+        self.at = now;
+    }
+
+    /// Takes a token if one is there.
+    fn take(&mut self) -> bool {
+        self.refill();
+        if self.tokens >= 1.0 {
+            self.tokens -= 1.0;
+            true
+        } else {
+            false
+        }
+    }
+
+    /// When the next token is there.
+    fn next(&self) -> tokio::time::Instant {
+        self.at + Duration::from_secs_f64(((1.0 - self.tokens) / MAX_RATE).max(0.0))
+    }
+}
 
 /// Where and how to connect.
 #[derive(Debug, Clone)]
@@ -200,39 +247,55 @@ async fn session(
     };
     spool.ack(&boot, last_seq)?;
     tracing::info!(boot, last_seq, pending = spool.pending_len(), "connected");
-    let resend: Vec<String> = spool
-        .pending_of(&boot, last_seq)
-        .map(|p| p.frame.clone())
-        .collect();
-    for frame in resend {
-        socket.send(Message::text(frame)).await?;
-    }
+    // Everything pending of this boot goes out in order, at most WINDOW unacked and at
+    // most MAX_RATE a second, whether it is a resend or new.
+    let (mut sent, mut acked) = (last_seq, last_seq);
+    let mut pace = Pace::new();
     let mut check = tokio::time::interval(Duration::from_millis(200));
     loop {
+        let mut waiting = false;
+        while sent - acked < WINDOW {
+            let Some((seq, frame)) = spool
+                .pending_of(&boot, sent)
+                .next()
+                .map(|p| (p.seq, p.frame.clone()))
+            else {
+                break;
+            };
+            if !pace.take() {
+                waiting = true;
+                break;
+            }
+            socket.send(Message::text(frame)).await?;
+            sent = seq;
+        }
         tokio::select! {
             reading = readings.recv(), if !*source_done => match reading {
                 Some(r) => {
-                    if let Some(p) = spool.push(&r)?
-                        && p.boot == boot
-                    {
-                        socket.send(Message::text(p.frame)).await?;
-                    }
+                    spool.push(&r)?;
                 }
                 None => *source_done = true,
             },
+            () = tokio::time::sleep_until(pace.next()), if waiting => {}
             frame = socket.next() => match frame {
                 Some(Ok(Message::Text(text))) => match serde_json::from_str::<ServerMessage>(&text) {
-                    Ok(ServerMessage::Ack { seq }) => spool.ack(&boot, seq)?,
+                    Ok(ServerMessage::Ack { seq }) => {
+                        acked = acked.max(seq);
+                        sent = sent.max(acked);
+                        spool.ack(&boot, seq)?;
+                    }
                     Ok(ServerMessage::Command(c)) => sink.command(&c),
                     Ok(ServerMessage::Error(e)) => tracing::warn!("the server says: {e}"),
                     Ok(ServerMessage::Welcome { .. }) | Err(_) => {}
                 },
                 Some(Ok(Message::Close(frame))) => {
-                    let reason = frame.map(|f| format!("{} {}", u16::from(f.code), f.reason)).unwrap_or_default();
-                    if reason.starts_with("1008") && reason.contains("revoked") {
-                        return Ok(Ended::Refused(reason));
+                    let (code, reason) = frame
+                        .map(|f| (u16::from(f.code), f.reason.to_string()))
+                        .unwrap_or((1005, String::new()));
+                    if Close::of_frame(code, &reason) == Some(Close::Revoked) {
+                        return Ok(Ended::Refused(format!("{code} {reason}")));
                     }
-                    return Ok(Ended::Reconnect(format!("the server closed: {reason}")));
+                    return Ok(Ended::Reconnect(format!("the server closed: {code} {reason}")));
                 }
                 Some(Ok(_)) => {}
                 Some(Err(e)) => return Err(e.into()),

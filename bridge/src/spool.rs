@@ -44,8 +44,10 @@ pub struct Spool {
     pending: VecDeque<Pending>,
 }
 
+/// A new boot epoch's name: 128 random bits as 32 hex characters, so two boots of one
+/// device never collide (the protocol asks for at least that).
 fn new_boot_name() -> String {
-    let mut bytes = [0u8; 4];
+    let mut bytes = [0u8; 16];
     rand::rng().fill_bytes(&mut bytes);
     bytes.iter().map(|b| format!("{b:02x}")).collect()
 }

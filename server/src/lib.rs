@@ -56,12 +56,16 @@ pub fn router(state: AppState) -> Router {
         .with_state(state)
 }
 
-/// `GET /healthz`: 200 once the database answers.
+/// `GET /healthz`: 200 once the database answers; `storage_full` says whether bridge
+/// messages are being refused for want of disk space.
 pub async fn health(
     State(state): State<AppState>,
 ) -> Result<Json<serde_json::Value>, error::AppError> {
-    sqlx::query("SELECT 1").execute(&state.db.read).await?;
-    Ok(Json(serde_json::json!({ "status": "ok" })))
+    state.db.ping().await?;
+    Ok(Json(serde_json::json!({
+        "status": "ok",
+        "storage_full": state.hub.storage_full(),
+    })))
 }
 
 /// Opens the database, rebuilds every running job from the log and starts the log

@@ -109,12 +109,34 @@ impl Server {
     }
 
     async fn start_in(dir: tempfile::TempDir, bootstrap: bool) -> Server {
-        Server::start_with(dir, bootstrap, "127.0.0.1:0").await
+        Server::start_with(dir, bootstrap, "127.0.0.1:0", &[]).await
     }
 
-    async fn start_with(dir: tempfile::TempDir, bootstrap: bool, listen: &str) -> Server {
+    /// A fresh server with settings from the environment (`WHEELGRID_MAX_RATE`, ...).
+    pub async fn start_with_env(env: &[(&str, &str)]) -> Server {
+        Server::start_with(
+            tempfile::tempdir().expect("temp dir"),
+            true,
+            "127.0.0.1:0",
+            env,
+        )
+        .await
+    }
+
+    /// A server on the database in `dir` with settings from the environment.
+    pub async fn start_on_with_env(dir: tempfile::TempDir, env: &[(&str, &str)]) -> Server {
+        Server::start_with(dir, true, "127.0.0.1:0", env).await
+    }
+
+    async fn start_with(
+        dir: tempfile::TempDir,
+        bootstrap: bool,
+        listen: &str,
+        env: &[(&str, &str)],
+    ) -> Server {
         let database = format!("sqlite://{}", dir.path().join("wheelgrid.db").display());
         let mut command = tokio::process::Command::new(binary("wheelgrid"));
+        command.envs(env.iter().copied());
         command
             .arg("serve")
             .env("WHEELGRID_LISTEN", listen)
@@ -159,6 +181,12 @@ impl Server {
             bootstrap,
             http: reqwest::Client::new(),
         }
+    }
+
+    /// Stops the server (SIGKILL) and hands back its folder, to start another on it.
+    pub async fn stop(mut self) -> tempfile::TempDir {
+        self.kill().await;
+        std::mem::replace(&mut self.dir, tempfile::tempdir().expect("temp dir"))
     }
 
     /// Stops the server (SIGKILL) and starts it again on the same database.
@@ -374,7 +402,7 @@ impl Server {
         self.kill().await;
         let listen = self.base.trim_start_matches("http://").to_string();
         let dir = std::mem::replace(&mut self.dir, tempfile::tempdir().expect("temp dir"));
-        Server::start_with(dir, self.bootstrap, &listen).await
+        Server::start_with(dir, self.bootstrap, &listen, &[]).await
     }
 
     /// Sets up a field (7 cells of 40 m along, two columns of the implement's 3.6 m),
@@ -528,4 +556,81 @@ pub fn bridge_command(token: &str, args: &[&str]) -> tokio::process::Command {
         .stderr(Stdio::piped())
         .kill_on_drop(true);
     command
+}
+
+/// A raw bridge client's words: frames to send and what to wait for.
+pub mod ws {
+    use super::Ws;
+    use futures_util::{SinkExt, StreamExt};
+    use serde_json::{Value, json};
+    use std::time::Duration;
+    use tokio_tungstenite::tungstenite::Message;
+
+    /// Sends one frame.
+    pub async fn say(ws: &mut Ws, frame: Value) {
+        ws.send(Message::text(frame.to_string()))
+            .await
+            .expect("send");
+    }
+
+    /// The next JSON frame from the server (pings skipped), or the close frame's code.
+    pub async fn hear(ws: &mut Ws) -> Result<Value, Option<u16>> {
+        loop {
+            match tokio::time::timeout(Duration::from_secs(10), ws.next())
+                .await
+                .expect("an answer within 10 s")
+            {
+                Some(Ok(Message::Text(t))) => {
+                    return Ok(serde_json::from_str(&t).expect("JSON from the server"));
+                }
+                Some(Ok(Message::Close(frame))) => {
+                    return Err(frame.map(|f| u16::from(f.code)));
+                }
+                Some(Ok(_)) => continue,
+                Some(Err(_)) | None => return Err(None),
+            }
+        }
+    }
+
+    /// The next frame of a type, skipping commands and acks (which may come at any time).
+    pub async fn hear_type(ws: &mut Ws, kind: &str) -> Value {
+        loop {
+            let frame = hear(ws)
+                .await
+                .unwrap_or_else(|code| panic!("closed ({code:?}) while waiting for {kind}"));
+            if frame["type"] == kind {
+                return frame;
+            }
+            assert!(
+                frame["type"] == "command" || frame["type"] == "ack",
+                "expected {kind}, got {frame}"
+            );
+        }
+    }
+
+    /// Frames until the connection closes; answers them and the close code.
+    pub async fn until_closed(ws: &mut Ws) -> (Vec<Value>, Option<u16>) {
+        let mut frames = Vec::new();
+        loop {
+            match hear(ws).await {
+                Ok(frame) => frames.push(frame),
+                Err(code) => return (frames, code),
+            }
+        }
+    }
+
+    /// A hello naming the study's two sensors.
+    pub fn hello(boot: &str) -> Value {
+        json!({"type": "hello", "protocol": 1, "boot": boot, "sensors": ["encoder", "proximity"]})
+    }
+
+    /// A sample of both sensors.
+    pub fn sample(seq: u64, t_ms: u64, encoder: u32, proximity: u32) -> Value {
+        json!({"type": "sample", "seq": seq, "t_ms": t_ms, "counts": {"encoder": encoder, "proximity": proximity}})
+    }
+
+    /// A key.
+    pub fn key(seq: u64, t_ms: u64, key: &str) -> Value {
+        json!({"type": "key", "seq": seq, "t_ms": t_ms, "key": key})
+    }
 }

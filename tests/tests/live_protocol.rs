@@ -1,62 +1,12 @@
 //! The bridge protocol, rule by rule, with a raw WebSocket client.
 
-use futures_util::{SinkExt, StreamExt};
+use futures_util::SinkExt;
 use reqwest::Method;
-use serde_json::{Value, json};
+use serde_json::json;
 use std::time::Duration;
 use tokio_tungstenite::tungstenite::Message;
-use wheelgrid_tests::{Server, Ws, send};
-
-async fn say(ws: &mut Ws, frame: Value) {
-    ws.send(Message::text(frame.to_string()))
-        .await
-        .expect("send");
-}
-
-/// The next JSON frame from the server (pings skipped), or the close frame's code.
-async fn hear(ws: &mut Ws) -> Result<Value, Option<u16>> {
-    loop {
-        match tokio::time::timeout(Duration::from_secs(10), ws.next())
-            .await
-            .expect("an answer within 10 s")
-        {
-            Some(Ok(Message::Text(t))) => {
-                return Ok(serde_json::from_str(&t).expect("JSON from the server"));
-            }
-            Some(Ok(Message::Close(frame))) => return Err(frame.map(|f| u16::from(f.code))),
-            Some(Ok(_)) => continue,
-            Some(Err(_)) | None => return Err(None),
-        }
-    }
-}
-
-/// The next frame of a type, skipping commands and acks (which may come at any time).
-async fn hear_type(ws: &mut Ws, kind: &str) -> Value {
-    loop {
-        let frame = hear(ws)
-            .await
-            .unwrap_or_else(|code| panic!("closed ({code:?}) while waiting for {kind}"));
-        if frame["type"] == kind {
-            return frame;
-        }
-        assert!(
-            frame["type"] == "command" || frame["type"] == "ack",
-            "expected {kind}, got {frame}"
-        );
-    }
-}
-
-fn hello(boot: &str) -> Value {
-    json!({"type": "hello", "protocol": 1, "boot": boot, "sensors": ["encoder", "proximity"]})
-}
-
-fn sample(seq: u64, t_ms: u64, encoder: u32, proximity: u32) -> Value {
-    json!({"type": "sample", "seq": seq, "t_ms": t_ms, "counts": {"encoder": encoder, "proximity": proximity}})
-}
-
-fn key(seq: u64, t_ms: u64, key: &str) -> Value {
-    json!({"type": "key", "seq": seq, "t_ms": t_ms, "key": key})
-}
+use wheelgrid_tests::ws::{hear, hear_type, hello, key, sample, say};
+use wheelgrid_tests::{Server, send};
 
 #[tokio::test]
 async fn the_token_is_checked_before_the_upgrade() {

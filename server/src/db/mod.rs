@@ -97,6 +97,12 @@ impl Db {
         Ok(())
     }
 
+    /// Answers once the database does.
+    pub async fn ping(&self) -> sqlx::Result<()> {
+        sqlx::query("SELECT 1").execute(&self.read).await?;
+        Ok(())
+    }
+
     /// Closes both pools, waiting for queries in flight.
     pub async fn close(&self) {
         self.write.close().await;

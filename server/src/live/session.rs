@@ -21,7 +21,7 @@
 //! - Gaps in the seq are reported as device warnings at most once a second, summed up,
 //!   so a flood of gaps writes a row a second, not a row a frame.
 //! - The read pace is a token bucket of [`READ_RATE`] frames a second with a second of
-//!   burst; a bridge that keeps it empty for [`TOO_FAST_FOR`] is closed.
+//!   burst; a bridge that keeps it (nearly) empty for [`TOO_FAST_FOR`] is closed.
 
 use crate::db::log::{Counts, Kind, NewEntry, SLOTS};
 use std::collections::{HashSet, VecDeque};
@@ -293,13 +293,15 @@ impl Session {
         (self.pace.tokens + elapsed * READ_RATE).min(READ_RATE)
     }
 
-    /// Any frame arrived: it counts for the idle timeout and against the read pace.
+    /// Any frame arrived: it counts for the idle timeout and against the read pace. A
+    /// bridge is at the pace's limit while the bucket holds less than a tenth of a
+    /// second's worth (timers wake a little late, so the bucket is rarely quite empty).
     fn arrived(&mut self, now: Instant) {
         self.last_frame = now;
-        let tokens = self.tokens_at(now) - 1.0;
-        self.pace.tokens = tokens;
+        let tokens = self.tokens_at(now);
+        self.pace.tokens = tokens - 1.0;
         self.pace.at = now;
-        if tokens < 1.0 {
+        if tokens < READ_RATE / 10.0 {
             let since = *self.pace.empty_since.get_or_insert(now);
             if now.duration_since(since) >= TOO_FAST_FOR {
                 self.close(Close::TooFast);

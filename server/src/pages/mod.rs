@@ -332,6 +332,7 @@ async fn dashboard(
         .collect();
     html(Dashboard {
         chrome: chrome(&me, "Dashboard"),
+        storage_full: state.hub.storage_full(),
         fields: fields.iter().map(FieldRow::of).collect(),
         implements: implements.iter().map(ImplementRow::of).collect(),
         devices,

@@ -303,6 +303,8 @@ pub struct PasswordPage {
 #[template(path = "dashboard.html")]
 pub struct Dashboard {
     pub chrome: Chrome,
+    /// The database's disk is below its free-space floor: bridges' messages are refused.
+    pub storage_full: bool,
     pub fields: Vec<FieldRow>,
     pub implements: Vec<ImplementRow>,
     pub devices: Vec<DeviceRow>,
