@@ -1,18 +1,20 @@
 #!/usr/bin/env bash
 # Measures wheelgrid under load against its baselines, with release builds, on loopback.
 # Usage: bash bench/load.sh [DEVICES] [HZ] [SECONDS]   (defaults 1000 10 20)
-# Prints the load tool's report for: DEVICES bridges at HZ; the ingest ceiling (100
-# bridges as fast as acks allow) with the echo and SQLite baselines; and a ten-hour job
-# (360,000 samples from one bridge) recomputed through the API.
+# Prints wheelgrid-load's report for: DEVICES bridges at HZ; the ingest ceiling (200
+# bridges as fast as acks allow) with the echo and storage baselines; bridges at 10 Hz
+# alone and beside heavy office work; and a ten-hour job (360,000 samples) recomputed
+# through the API. Each part runs on a server of its own with a fresh SQLite file.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 devices=${1:-1000}
 hz=${2:-10}
 seconds=${3:-20}
 ulimit -n 65536 2>/dev/null || ulimit -n "$(ulimit -Hn)"
-cargo build --release --locked -p wheelgrid-server -p wheelgrid-bridge
+cargo build --release --locked -p wheelgrid-server -p wheelgrid-bench
 dir=$(mktemp -d)
-token=bench-$(date +%s)
+trap 'rm -rf "$dir"' EXIT
+token=bench-$(date +%s)-0123456789abcdef0123456789
 
 serve() {
   WHEELGRID_BOOTSTRAP_TOKEN=$token WHEELGRID_LISTEN=127.0.0.1:0 WHEELGRID_LOG=warn \
@@ -26,21 +28,27 @@ serve() {
 }
 
 load() {
-  WHEELGRID_TOKEN=$token ./target/release/wheelgrid-bridge --server "$url" load --server-pid "$pid" "$@"
+  WHEELGRID_TOKEN=$token ./target/release/wheelgrid-load --server "$url" --server-pid "$pid" "$@"
+}
+
+stop() {
+  kill "$pid"; wait "$pid" 2>/dev/null || true
 }
 
 echo "== $devices bridges at $hz Hz for $seconds s"
 serve fleet
-load --devices "$devices" --hz "$hz" --duration "$seconds"
-kill "$pid"; wait "$pid" 2>/dev/null || true
+load fleet --devices "$devices" --hz "$hz" --duration "$seconds"
+stop
 
-echo "== ingest ceiling: 100 bridges, as fast as acks allow, with baselines"
+echo "== ingest ceiling: 200 bridges, as fast as acks allow, with baselines"
 serve ceiling
-load --devices 100 --hz 0 --duration 10 --baselines
-kill "$pid"; wait "$pid" 2>/dev/null || true
+load fleet --devices 200 --hz 0 --duration 10 --baselines
+stop
 
-echo "== a ten-hour job: one bridge streams 360,000 samples, then the job is recomputed"
-serve recompute
-load --devices 1 --hz 0 --duration "${RECOMPUTE_SECONDS:-60}" --recompute
-kill "$pid"; wait "$pid" 2>/dev/null || true
-rm -rf "$dir"
+echo "== office work beside bridges at 10 Hz"
+serve office
+load office --bridges "${OFFICE_BRIDGES:-10}" --duration "$seconds"
+stop
+
+echo "== a ten-hour job recomputed through the API"
+./target/release/wheelgrid-load recompute --samples 360000

@@ -5,12 +5,10 @@
 //! - [`line`]: the line protocol a microcontroller prints (serial or stdin);
 //! - [`source`]: the simulator, a recorded file, or a line stream;
 //! - [`spool`]: what is not yet acked, on disk;
-//! - [`client`]: the WebSocket session, resends and reconnects;
-//! - [`load`]: many bridges at once, for measuring a server.
+//! - [`client`]: the WebSocket session, resends and reconnects.
 #![warn(missing_docs)]
 
 pub mod client;
 pub mod line;
-pub mod load;
 pub mod source;
 pub mod spool;

@@ -65,34 +65,6 @@ enum Source {
         #[arg(long, default_value = "encoder,proximity", value_delimiter = ',')]
         sensors: Vec<String>,
     },
-    /// Load a server with many simulated bridges, each attached to a running job, and
-    /// report throughput, ack and command latency, error frames and memory per
-    /// connection; with --baselines, the same against a bare WebSocket echo server and
-    /// raw batched SQLite inserts of the same rows (docs/benchmarks.md).
-    Load {
-        /// How many bridges.
-        #[arg(long, default_value_t = 100)]
-        devices: usize,
-        /// Samples a second per bridge (0: as fast as acks allow, 64 in flight each).
-        #[arg(long, default_value_t = 10.0)]
-        hz: f64,
-        /// Seconds to stream.
-        #[arg(long, default_value_t = 10)]
-        duration: u64,
-        /// An administrator's API token (or the server's bootstrap token), to set up the
-        /// devices and jobs.
-        #[arg(long, env = "WHEELGRID_TOKEN", hide_env_values = true)]
-        admin_token: String,
-        /// The server's process id, to measure its memory per connection.
-        #[arg(long)]
-        server_pid: Option<u32>,
-        /// Also run the echo and SQLite baselines.
-        #[arg(long)]
-        baselines: bool,
-        /// Afterwards, time recomputing the first bridge's job from its log.
-        #[arg(long)]
-        recompute: bool,
-    },
     /// Read the line protocol from standard input (see docs/bridge.md).
     Stdin {
         /// The sensors whose counts each S line holds, in order.
@@ -306,7 +278,6 @@ async fn stream(cli: Cli) -> anyhow::Result<()> {
             });
             spawn_lines(line_rx, source::sensor_names(sensors), tx)
         }
-        Source::Load { .. } => unreachable!("load is run before any stream"),
         Source::Serial {
             ref path,
             baud,
@@ -375,37 +346,6 @@ fn main() -> ExitCode {
         .try_init();
     let result = match &cli.source {
         Source::Simulate(args) if args.print => print_frames(args),
-        Source::Load {
-            devices,
-            hz,
-            duration,
-            admin_token,
-            server_pid,
-            baselines,
-            recompute,
-        } => {
-            let config = cli
-                .server
-                .clone()
-                .context("give --server URL")
-                .map(|server| wheelgrid_bridge::load::LoadConfig {
-                    server,
-                    admin_token: admin_token.clone(),
-                    devices: *devices,
-                    hz: *hz,
-                    duration: Duration::from_secs(*duration),
-                    server_pid: *server_pid,
-                    baselines: *baselines,
-                    recompute: *recompute,
-                });
-            config.and_then(|config| {
-                tokio::runtime::Builder::new_multi_thread()
-                    .enable_all()
-                    .build()
-                    .map_err(anyhow::Error::from)
-                    .and_then(|rt| rt.block_on(wheelgrid_bridge::load::run(config)))
-            })
-        }
         _ => tokio::runtime::Builder::new_multi_thread()
             .enable_all()
             .build()

@@ -1,37 +1,47 @@
-//! `wheelgrid-bridge load` in short form: a few bridges, the baselines, every figure
-//! reported. The real measurements are in docs/benchmarks.md, made with release builds.
+//! `wheelgrid-load` in short form: every part runs and reports every figure. The real
+//! measurements are in docs/benchmarks.md, made with release builds by bench/load.sh.
 
-use wheelgrid_tests::{BOOTSTRAP, Server, bridge_command};
+use std::process::Output;
+use wheelgrid_tests::{BOOTSTRAP, Server, binary};
 
-#[tokio::test]
-async fn the_load_tool_reports_every_figure_with_its_baselines() {
-    let server = Server::start().await;
-    let pid = server.pid().expect("pid").to_string();
-    let args = [
-        "--server",
-        server.base.as_str(),
-        "load",
-        "--devices",
-        "5",
-        "--hz",
-        "20",
-        "--duration",
-        "2",
-        "--server-pid",
-        pid.as_str(),
-        "--baselines",
-        "--recompute",
-    ];
-    let mut command = bridge_command("", &args);
-    command.env("WHEELGRID_TOKEN", BOOTSTRAP);
-    let out = command.output().await.expect("run");
-    let text = String::from_utf8_lossy(&out.stdout);
+async fn load(server: Option<&Server>, args: &[&str]) -> String {
+    let mut command = tokio::process::Command::new(binary("wheelgrid-load"));
+    if let Some(server) = server {
+        command
+            .args(["--server", server.base.as_str()])
+            .env("WHEELGRID_TOKEN", BOOTSTRAP);
+        if let Some(pid) = server.pid() {
+            command.args(["--server-pid", &pid.to_string()]);
+        }
+    }
+    let out: Output = command.args(args).output().await.expect("runs");
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
     assert!(
         out.status.success(),
         "{text}\n{}",
         String::from_utf8_lossy(&out.stderr)
     );
     println!("{text}");
+    text
+}
+
+#[tokio::test]
+async fn the_fleet_run_reports_every_figure_with_its_baselines() {
+    let server = Server::start().await;
+    let text = load(
+        Some(&server),
+        &[
+            "fleet",
+            "--devices",
+            "5",
+            "--hz",
+            "20",
+            "--duration",
+            "2",
+            "--baselines",
+        ],
+    )
+    .await;
     // 5 bridges x 20 Hz x 2 s, all acked, none refused.
     let line = text
         .lines()
@@ -39,6 +49,7 @@ async fn the_load_tool_reports_every_figure_with_its_baselines() {
         .expect("the server's figures");
     assert!(line.starts_with("wheelgrid: 200 sent, 200 acked"), "{line}");
     assert!(line.ends_with("0 error frames"), "{line}");
+    assert!(text.contains("kept up with 100.00 %"), "{text}");
     assert!(
         text.contains("server memory per idle bridge connection"),
         "{text}"
@@ -49,8 +60,42 @@ async fn the_load_tool_reports_every_figure_with_its_baselines() {
         "{text}"
     );
     assert!(
-        text.contains("sqlite baseline:") && text.contains("stored rows ratio"),
+        text.contains("raw prepared inserts") && text.contains("stored rows ratio"),
         "{text}"
     );
-    assert!(text.contains("recompute of job 1 (40 messages)"), "{text}");
+}
+
+#[tokio::test]
+async fn the_office_run_compares_acks_with_and_without_office_work() {
+    let server = Server::start().await;
+    let text = load(
+        Some(&server),
+        &["office", "--bridges", "2", "--duration", "2"],
+    )
+    .await;
+    assert!(text.contains("12000-vertex GeoJSON polygon"), "{text}");
+    assert!(text.contains("1000000 cells"), "{text}");
+    assert!(
+        text.contains("2 bridges at 10 Hz, alone: 40 sent, 40 acked"),
+        "{text}"
+    );
+    assert!(
+        text.contains("2 bridges at 10 Hz, with office work: 40 sent, 40 acked"),
+        "{text}"
+    );
+    assert!(
+        text.contains("ack p99 with office work / without"),
+        "{text}"
+    );
+    assert!(text.contains("live map pages"), "{text}");
+}
+
+#[tokio::test]
+async fn the_recompute_run_times_a_job_through_the_api() {
+    let text = load(None, &["recompute", "--samples", "3000", "--repeats", "3"]).await;
+    assert!(text.contains("recompute of a 3000-sample job"), "{text}");
+    assert!(
+        text.contains("the server's start with the job replayed"),
+        "{text}"
+    );
 }

@@ -1,0 +1,251 @@
+//! Office work against bridges: does anything a browser or an API client asks for delay
+//! a bridge's acks?
+//!
+//! Sets up a 1,000 x 1,000-cell field placed on Earth, uploads a GeoJSON prescription of
+//! one 12,000-vertex polygon to it (a million cells), and starts a job on it. Then
+//! streams bridges at 10 Hz twice for the same time: first alone, then while office
+//! workers loop over the heaviest office requests there are — six viewers opening the
+//! big job's live map page, two opening its report page, one downloading the million-cell
+//! prescription, one uploading the polygon again — and reports the bridges' ack latency
+//! each time.
+
+use crate::api::Api;
+use crate::fleet::{Bridges, Figures};
+use anyhow::Context;
+use reqwest::Method;
+use serde_json::{Value, json};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+use wheelgrid_core::grid::{LocalPoint, Origin};
+
+/// Vertices of the uploaded polygon.
+pub const VERTICES: usize = 12_000;
+
+const ORIGIN: Origin = Origin {
+    lat: 43.83,
+    lon: 125.35,
+    bearing_deg: 12.5,
+};
+
+/// The polygon: a wobbly circle over most of a field `width` by `length` metres.
+fn polygon(width: f64, length: f64) -> String {
+    let (cx, cy) = (width / 2.0, length / 2.0);
+    let r = 0.45 * width.min(length);
+    let mut ring: Vec<Value> = (0..VERTICES)
+        .map(|i| {
+            let a = i as f64 / VERTICES as f64 * std::f64::consts::TAU;
+            let wobble = 1.0 + 0.05 * (a * 37.0).sin();
+            let p = ORIGIN.to_lat_lon(LocalPoint {
+                x: cx + r * wobble * a.cos(),
+                y: cy + r * wobble * a.sin(),
+            });
+            json!([p.lon, p.lat])
+        })
+        .collect();
+    ring.push(ring[0].clone());
+    json!({"type": "FeatureCollection", "features": [{"type": "Feature",
+        "properties": {"rate": 180}, "geometry": {"type": "Polygon", "coordinates": [ring]}}]})
+    .to_string()
+}
+
+/// A signed-in browser: an operator's session cookie.
+async fn browser(api: &Api) -> anyhow::Result<reqwest::Client> {
+    let (user, first, second) = (
+        "office-load",
+        "load-one-time-password",
+        "load-test-password-2",
+    );
+    api.call(
+        Method::POST,
+        "/api/v1/users",
+        json!({"username": user, "password": first, "role": "operator"}),
+    )
+    .await?;
+    let client = reqwest::Client::builder().cookie_store(true).build()?;
+    let session: Value = client
+        .post(format!("{}/api/v1/session", api.base()))
+        .json(&json!({"username": user, "password": first}))
+        .send()
+        .await?
+        .json()
+        .await?;
+    let csrf = session["csrf_token"].as_str().context("csrf token")?;
+    client
+        .post(format!("{}/api/v1/session/password", api.base()))
+        .header("x-csrf-token", csrf)
+        .json(&json!({"current_password": first, "new_password": second}))
+        .send()
+        .await?
+        .error_for_status()?;
+    Ok(client)
+}
+
+/// One office worker's loop; answers the requests it completed and the 503s among them.
+async fn work(
+    until: Instant,
+    done: Arc<AtomicU64>,
+    busy: Arc<AtomicU64>,
+    mut request: impl FnMut() -> reqwest::RequestBuilder,
+) -> anyhow::Result<()> {
+    while Instant::now() < until {
+        let response = request().send().await?;
+        let status = response.status();
+        // Read the whole answer, as a browser would.
+        let _ = response.bytes().await?;
+        if status.as_u16() == 503 {
+            busy.fetch_add(1, Ordering::Relaxed);
+            tokio::time::sleep(Duration::from_millis(200)).await;
+        } else if !status.is_success() {
+            anyhow::bail!("office request failed: {status}");
+        }
+        done.fetch_add(1, Ordering::Relaxed);
+    }
+    Ok(())
+}
+
+/// Runs it and prints the report.
+pub async fn run(api: &Api, bridges: usize, duration: Duration) -> anyhow::Result<()> {
+    let (cells_along, cells_across, l1, l2) = (1_000u32, 1_000u32, 5.0, 3.6);
+    let field = api
+        .call(
+            Method::POST,
+            "/api/v1/fields",
+            json!({"name": "office load", "cell_length_m": l1, "cell_width_m": l2,
+            "cells_along": cells_along, "cells_across": cells_across,
+            "origin": {"lat": ORIGIN.lat, "lon": ORIGIN.lon, "bearing_deg": ORIGIN.bearing_deg}}),
+        )
+        .await?;
+    let field = field["id"].as_i64().context("field id")?;
+    let geojson = polygon(f64::from(cells_across) * l2, f64::from(cells_along) * l1);
+    let upload_path = format!("/api/v1/fields/{field}/prescription?default_rate=150");
+    let started = Instant::now();
+    let answer = api
+        .put_raw(
+            &upload_path,
+            "application/geo+json",
+            geojson.clone().into_bytes(),
+        )
+        .await?;
+    println!(
+        "office setup: a {}-vertex GeoJSON polygon ({:.2} MB) placed on a {cells_along} x {cells_across}-cell field in {:.0} ms: \
+         {} cells, {} under the polygon",
+        VERTICES,
+        geojson.len() as f64 / 1e6,
+        started.elapsed().as_secs_f64() * 1000.0,
+        answer["summary"]["cells"],
+        answer["summary"]["explicit_cells"],
+    );
+    let implement = api.implement().await?;
+    let (device, _) = api.device("office load").await?;
+    let big_job = api.job("office load", field, implement, device).await?;
+    let page = browser(api).await?;
+    let (tokens, _) = api.fleet(bridges).await?;
+    let tokens: Vec<Option<String>> = tokens.into_iter().map(Some).collect();
+    let url = api.bridge_url();
+
+    let mut alone = Bridges::connect(&url, &tokens, "alone")
+        .await?
+        .stream(10.0, duration)
+        .await?;
+
+    let counters: Vec<(&str, Arc<AtomicU64>, Arc<AtomicU64>)> = [
+        "live map pages",
+        "report pages",
+        "prescription downloads",
+        "uploads",
+    ]
+    .into_iter()
+    .map(|name| {
+        (
+            name,
+            Arc::new(AtomicU64::new(0)),
+            Arc::new(AtomicU64::new(0)),
+        )
+    })
+    .collect();
+    let bridges_connected = Bridges::connect(&url, &tokens, "office").await?;
+    let until = Instant::now() + duration;
+    let mut workers = tokio::task::JoinSet::new();
+    let base = api.base().to_string();
+    for i in 0..10 {
+        let (kind, done, busy) = match i {
+            0..6 => &counters[0],
+            6..8 => &counters[1],
+            8 => &counters[2],
+            _ => &counters[3],
+        };
+        let (done, busy) = (done.clone(), busy.clone());
+        let _ = kind;
+        let (page, api, base, upload_path, geojson) = (
+            page.clone(),
+            api.clone(),
+            base.clone(),
+            upload_path.clone(),
+            geojson.clone(),
+        );
+        workers.spawn(async move {
+            match i {
+                0..6 => {
+                    work(until, done, busy, || {
+                        page.get(format!("{base}/jobs/{big_job}"))
+                    })
+                    .await
+                }
+                6..8 => {
+                    work(until, done, busy, || {
+                        page.get(format!("{base}/jobs/{big_job}/report"))
+                    })
+                    .await
+                }
+                8 => {
+                    work(until, done, busy, || {
+                        api.request(Method::GET, &format!("/api/v1/fields/{field}/prescription"))
+                    })
+                    .await
+                }
+                _ => {
+                    work(until, done, busy, || {
+                        api.request(Method::PUT, &upload_path)
+                            .header("content-type", "application/geo+json")
+                            .body(geojson.clone())
+                    })
+                    .await
+                }
+            }
+        });
+    }
+    let mut with: Figures = bridges_connected.stream(10.0, duration).await?;
+    while let Some(done) = workers.join_next().await {
+        done??;
+    }
+    let office: Vec<String> = counters
+        .iter()
+        .map(|(name, done, busy)| {
+            format!(
+                "{} {name} ({} answered 503)",
+                done.load(Ordering::Relaxed),
+                busy.load(Ordering::Relaxed)
+            )
+        })
+        .collect();
+    println!(
+        "office work in {:.0} s: {}",
+        duration.as_secs_f64(),
+        office.join(", ")
+    );
+    let (p99_alone, p99_with) = (alone.ack.quantile(0.99), with.ack.quantile(0.99));
+    println!(
+        "{}",
+        alone.report(&format!("{bridges} bridges at 10 Hz, alone"))
+    );
+    println!(
+        "{}",
+        with.report(&format!("{bridges} bridges at 10 Hz, with office work"))
+    );
+    println!(
+        "ack p99 with office work / without: {p99_with:.2} ms / {p99_alone:.2} ms = {:.2}x",
+        p99_with / p99_alone.max(1e-9)
+    );
+    Ok(())
+}
