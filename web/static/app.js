@@ -5,18 +5,27 @@
 const wg = (() => {
   const csrf = () => document.querySelector('meta[name="csrf"]')?.content || "";
 
-  async function api(method, path, body, contentType) {
+  // Answers { ok, status, data, headers }; rejects only when no answer came (a dropped
+  // link, or `signal` aborted), which callers that retry tell apart from an answer.
+  async function api(method, path, body, contentType, signal) {
     const headers = { "X-CSRF-Token": csrf() };
     let payload = undefined;
     if (body !== undefined) {
       headers["Content-Type"] = contentType || "application/json";
       payload = contentType ? body : JSON.stringify(body);
     }
-    const response = await fetch(path, { method, headers, body: payload, credentials: "same-origin" });
+    const response = await fetch(path, { method, headers, body: payload, credentials: "same-origin", signal });
     const text = await response.text();
     let data = null;
     try { data = text ? JSON.parse(text) : null; } catch { data = text; }
-    return { ok: response.ok, status: response.status, data };
+    return { ok: response.ok, status: response.status, data, headers: response.headers };
+  }
+
+  // A random id of 128 bits. `crypto.randomUUID` exists only in a secure context, and a
+  // farm LAN is plain http, so the fallback is what most cabs will use.
+  function uniqueId() {
+    if (crypto.randomUUID) return crypto.randomUUID();
+    return Array.from(crypto.getRandomValues(new Uint8Array(16)), (b) => b.toString(16).padStart(2, "0")).join("");
   }
 
   function element(tag, attrs = {}, ...children) {
@@ -150,5 +159,5 @@ const wg = (() => {
   const number = (v, digits = 1) => (v === null || v === undefined || Number.isNaN(v) ? "–" : Number(v).toFixed(digits));
 
   document.addEventListener("DOMContentLoaded", wireForms);
-  return { api, flash, errorOf, element, pageData, number };
+  return { api, flash, errorOf, element, pageData, number, uniqueId };
 })();
