@@ -106,6 +106,138 @@ document.addEventListener("DOMContentLoaded", () => {
     return;
   }
 
+  // The feed, judged by this browser's own clock (the server's `at_ms` comes from a
+  // clock that may differ): the server sends the state at least once a second, so more
+  // than two seconds without an event means the link or the server is gone, and the page
+  // must stop looking live. The banner says which, loudly, and the figures are struck.
+  const STALE_MS = 2000;
+  // How long one request may go unanswered before it counts as lost.
+  const ATTEMPT_MS = 5000;
+  const banner = document.getElementById("feed");
+  const figures = document.querySelector(".cab, .live");
+  let lastEvent = null; // performance.now() of the last event
+  let broken = false; // the feed was lost and has not delivered since
+  let unreachable = false; // the last try to reach the server got no answer at all
+  let over = null; // "finished" or "signed-out": the feed is closed for good
+  let source = null;
+  let sourceOpened = performance.now();
+  let reconnects = 0;
+  let shownKind = null;
+
+  function open() {
+    source = new EventSource(`/api/v1/jobs/${data.id}/live`);
+    sourceOpened = performance.now();
+    source.addEventListener("state", (event) => {
+      const state = JSON.parse(event.data);
+      lastEvent = performance.now();
+      broken = false;
+      unreachable = false;
+      reconnects = 0;
+      showState(state);
+      drawLive(state);
+      // A finished job changes no more; the stream has ended and must not be reopened.
+      if (state.state === "finished") end("finished");
+      showFeed();
+    });
+    // The server ends the feed this way when the session that opened it no longer holds.
+    source.addEventListener("ended", (event) => {
+      if (JSON.parse(event.data).reason === "unauthorized") end("signed-out");
+      else lost();
+    });
+    // EventSource retries by itself after a dropped stream but gives up for good on an
+    // HTTP error (a 401 once signed out, a 503), and waits three seconds either way. The
+    // page takes over instead.
+    source.addEventListener("error", lost);
+  }
+
+  function lost() {
+    if (over) return;
+    source.close();
+    broken = true;
+    showFeed();
+    // The first try is at once: the server also ends every feed after ten minutes.
+    later(reconnect, reconnects ? backoff(reconnects) : 0);
+    reconnects++;
+  }
+
+  // Before reopening the feed, ask whether the server is there and still knows this
+  // session, so a signed-out page says so rather than retrying without end.
+  async function reconnect() {
+    if (over) return;
+    let result;
+    try {
+      result = await wg.api("GET", `/api/v1/jobs/${data.id}`, undefined, undefined, AbortSignal.timeout(ATTEMPT_MS));
+    } catch {
+      unreachable = true;
+      showFeed();
+      later(reconnect, backoff(reconnects));
+      reconnects++;
+      return;
+    }
+    unreachable = false;
+    if (result.status === 401) end("signed-out");
+    else open();
+  }
+
+  // The feed's next reconnect, which a returning network brings forward.
+  let reconnectTimer = null;
+  function later(what, ms) {
+    clearTimeout(reconnectTimer);
+    reconnectTimer = setTimeout(() => { reconnectTimer = null; what(); }, ms);
+  }
+
+  function end(why) {
+    over = why;
+    if (source) source.close();
+    showFeed();
+  }
+
+  // A link that drops without a word (out of the Wi-Fi's reach) leaves the stream open
+  // and silent for minutes before the browser notices. Twice the stale time without a
+  // heartbeat is enough to give up on it and reconnect.
+  function watch() {
+    const quiet = performance.now() - Math.max(lastEvent ?? 0, sourceOpened);
+    if (!over && source.readyState !== EventSource.CLOSED && quiet > 2 * STALE_MS) lost();
+    showFeed();
+  }
+
+  // The banner's words change only with its kind, so a screen reader hears "no news"
+  // once; the seconds count in a part it does not read.
+  function showFeed() {
+    const now = performance.now();
+    const since = now - (lastEvent ?? 0);
+    const seconds = since < 60000 ? `${Math.floor(since / 1000)} s` : `${Math.floor(since / 60000)} min`;
+    let kind;
+    if (over) kind = over;
+    else if (unreachable) kind = "unreachable";
+    else if (since > STALE_MS || (broken && lastEvent !== null)) kind = "stale";
+    else if (lastEvent === null) kind = "connecting";
+    else kind = "live";
+    if (kind !== shownKind) {
+      shownKind = kind;
+      const count = wg.element("span", { class: "seconds", "aria-hidden": "true" });
+      const next = encodeURIComponent(location.pathname + location.search);
+      const words = {
+        live: ["Live"],
+        connecting: ["Connecting to the server…"],
+        stale: ["No news from the server", count, " — the figures below are old"],
+        unreachable: ["Cannot reach the server", count, " — the figures below are old"],
+        finished: ["The job is finished — these are its last figures"],
+        "signed-out": ["Signed out — ", wg.element("a", { href: `/login?next=${next}`, text: "sign in again" }), " to follow the job"],
+      }[kind];
+      banner.dataset.kind = kind;
+      banner.replaceChildren(wg.element("span", {}, ...words));
+      if (figures) figures.classList.toggle("stale", kind !== "live" && kind !== "finished");
+    }
+    const count = banner.querySelector(".seconds");
+    if (count) count.textContent = since < 1000 ? "" : ` for ${seconds}`;
+  }
+
+  // 0.5 s doubling to 4 s.
+  function backoff(tries) {
+    return Math.min(4000, 500 * 2 ** (tries - 1));
+  }
+
   for (const button of document.querySelectorAll("[data-key]")) {
     button.addEventListener("click", async () => {
       const result = await wg.api("POST", `/api/v1/jobs/${data.id}/keys`, { key: button.dataset.key });
@@ -115,12 +247,12 @@ document.addEventListener("DOMContentLoaded", () => {
     });
   }
 
-  const source = new EventSource(`/api/v1/jobs/${data.id}/live`);
-  source.addEventListener("state", (event) => {
-    const state = JSON.parse(event.data);
-    showState(state);
-    drawLive(state);
-    // A finished job changes no more; the stream has ended and must not be reopened.
-    if (state.state === "finished") source.close();
-  });
+  // The browser knows when it has lost its network: say so at once, and try again at
+  // once when it is back rather than at the end of a backoff.
+  addEventListener("offline", () => { unreachable = true; showFeed(); });
+  addEventListener("online", () => { if (reconnectTimer) later(reconnect, 0); });
+
+  open();
+  setInterval(watch, 250);
+  showFeed();
 });
