@@ -233,24 +233,127 @@ document.addEventListener("DOMContentLoaded", () => {
     if (count) count.textContent = since < 1000 ? "" : ` for ${seconds}`;
   }
 
-  // 0.5 s doubling to 4 s.
-  function backoff(tries) {
-    return Math.min(4000, 500 * 2 ** (tries - 1));
+  // Each key press gets an id chosen here and keeps it through every retry, so a press
+  // whose answer was lost is applied once: the server answers a repeated id as it
+  // answered the first. Only the first press in the queue is sent; the others wait
+  // behind it, so the server applies keys in the order they were pressed, and a lost
+  // `pass_end` cannot let a later key land on the wrong pass.
+  //
+  // An answer only confirms its press; the display follows the feed alone. The answer's
+  // `seq` counts bridge messages, not office keys, so it cannot be ordered against the
+  // feed's states, and a state shown from it could overwrite a newer one.
+  const presses = [];
+  const pressLine = document.getElementById("press");
+  const cancel = document.getElementById("press-cancel");
+  const buttons = [...document.querySelectorAll("[data-key]")];
+  const label = (key) => buttons.find((b) => b.dataset.key === key).textContent;
+  let outcome = null; // the last press's end: { kind, text }
+  let wake = () => {};
+
+  // 0.5 s doubling to 4 s, or longer when the server asks for it (Retry-After).
+  function backoff(tries, result) {
+    const asked = Number(result && result.headers.get("Retry-After")) * 1000 || 0;
+    return Math.max(asked, Math.min(4000, 500 * 2 ** (tries - 1)));
   }
 
-  for (const button of document.querySelectorAll("[data-key]")) {
-    button.addEventListener("click", async () => {
-      const result = await wg.api("POST", `/api/v1/jobs/${data.id}/keys`, { key: button.dataset.key });
-      if (!result.ok) { const e = wg.errorOf(result); wg.flash("error", e.message, e.details); return; }
-      showState(result.data);
-      drawLive(result.data);
+  // A wait that a returning link cuts short.
+  const nap = (ms) => new Promise((resolve) => {
+    const timer = setTimeout(resolve, ms);
+    wake = () => { clearTimeout(timer); resolve(); };
+  });
+
+  // Whether a failed answer may succeed if the same press is sent again: no answer at
+  // all, a timeout, too many requests, or the server being busy or broken. Any other 4xx
+  // is the server refusing this press, and sending it again would change nothing.
+  const retriable = (result) => !result || result.status === 408 || result.status === 429 || result.status >= 500;
+
+  async function send() {
+    const press = presses[0];
+    if (!press || press.sending) return;
+    press.sending = true;
+    showPresses();
+    while (!press.cancelled) {
+      let result = null;
+      try {
+        result = await wg.api("POST", `/api/v1/jobs/${data.id}/keys`, { key: press.key, id: press.id }, undefined, AbortSignal.timeout(ATTEMPT_MS));
+      } catch {
+        result = null;
+      }
+      if (press.cancelled) return;
+      if (result && result.ok) {
+        presses.shift();
+        outcome = { kind: "ok", text: `${label(press.key)} confirmed — pass ${result.data.pass}` };
+        break;
+      }
+      if (!retriable(result)) {
+        // The presses behind a refused one were pressed expecting it to count; sending
+        // them now could apply them to the wrong pass, so they are dropped with it.
+        const dropped = presses.length - 1;
+        presses.length = 0;
+        const e = wg.errorOf(result);
+        outcome = { kind: "error", text: `${label(press.key)} refused: ${e.message}${dropped ? ` (the ${dropped} queued after it were not sent)` : ""}` };
+        if (result.status === 401) end("signed-out");
+        break;
+      }
+      press.tries++;
+      press.problem = !result ? "cannot reach the server"
+        : result.status === 503 || result.status === 429 ? "the server is busy" : `the server answered ${result.status}`;
+      showPresses();
+      await nap(backoff(press.tries, result));
+    }
+    showPresses();
+    send(); // the next press, if one waits
+  }
+
+  function showPresses() {
+    for (const b of buttons) {
+      const mine = presses.filter((p) => p.key === b.dataset.key);
+      if (!mine.length) delete b.dataset.press;
+      else b.dataset.press = mine[0] === presses[0] ? "sending" : "queued";
+    }
+    if (!pressLine) return;
+    cancel.hidden = presses.length === 0;
+    const head = presses[0];
+    if (!head) {
+      pressLine.className = outcome ? outcome.kind : "";
+      pressLine.textContent = outcome ? outcome.text : "";
+      return;
+    }
+    const doing = head.tries ? `${head.problem}, trying again (${head.tries + 1})…` : "sending…";
+    const waiting = presses.slice(1).map((p) => label(p.key));
+    pressLine.className = head.tries ? "error" : "pending";
+    pressLine.textContent = `${label(head.key)} — ${doing}${waiting.length ? ` Queued: ${waiting.join(", ")}.` : ""}`;
+  }
+
+  for (const button of buttons) {
+    button.addEventListener("click", () => {
+      presses.push({ key: button.dataset.key, id: wg.uniqueId(), tries: 0 });
+      showPresses();
+      send();
+    });
+  }
+
+  // Cancelling stops every waiting press, not only the first: the later ones were
+  // pressed expecting it to count. A press that was sent may still have been applied.
+  if (cancel) {
+    cancel.addEventListener("click", () => {
+      const head = presses[0];
+      for (const p of presses) p.cancelled = true;
+      presses.length = 0;
+      outcome = { kind: "error", text: `${label(head.key)} cancelled: it may have reached the server, check the pass before pressing again` };
+      showPresses();
     });
   }
 
   // The browser knows when it has lost its network: say so at once, and try again at
   // once when it is back rather than at the end of a backoff.
   addEventListener("offline", () => { unreachable = true; showFeed(); });
-  addEventListener("online", () => { if (reconnectTimer) later(reconnect, 0); });
+  addEventListener("online", () => {
+    wake();
+    if (reconnectTimer) later(reconnect, 0);
+  });
+  // Leaving the page would drop the presses still waiting, without a word.
+  addEventListener("beforeunload", (event) => { if (presses.length) event.preventDefault(); });
 
   open();
   setInterval(watch, 250);
