@@ -5,6 +5,7 @@
 import { chromium } from "playwright-core";
 import { spawn } from "node:child_process";
 import { mkdirSync } from "node:fs";
+import net from "node:net";
 import assert from "node:assert/strict";
 
 const env = (name) => {
@@ -154,23 +155,186 @@ await step("the live map follows a simulated job's current cell", async () => {
   }
 });
 
+await step("the live map says its figures are old when it has no feed", async () => {
+  await page.goto(`${BASE}/jobs/${LIVE_JOB}`);
+  await page.locator("#feed", { hasText: /^Live$/ }).waitFor();
+  await page.route("**/live", (route) => route.abort());
+  await page.reload();
+  await page.locator("#feed", { hasText: "No news from the server" }).waitFor({ timeout: 4000 });
+  assert.equal(await page.locator(".live").evaluate((e) => e.classList.contains("stale")), true);
+  await page.screenshot({ path: `${SHOTS}/live-map-stale.png`, fullPage: true });
+  await page.unroute("**/live");
+  await page.locator("#feed", { hasText: /^Live$/ }).waitFor({ timeout: 8000 });
+  assert.equal(await page.locator(".live").evaluate((e) => e.classList.contains("stale")), false);
+});
+
+// The cab page's link to the server, which a step can cut (every connection closed and
+// new ones refused, as when the router is gone) or stall (nothing passes either way, as
+// when the tractor leaves the Wi-Fi's reach; what was sent arrives when it mends).
+// Chromium's own offline mode would not do: it leaves an open event stream flowing.
+const link = await new Promise((resolve) => {
+  const { hostname, port } = new URL(BASE);
+  const pipes = new Set();
+  let mode = "up";
+  const server = net.createServer((client) => {
+    if (mode === "cut") { client.destroy(); return; }
+    const pipe = { client, upstream: net.connect(Number(port), hostname), held: [] };
+    pipes.add(pipe);
+    const forward = (to) => (chunk) => { if (mode === "up") to.write(chunk); else pipe.held.push([to, chunk]); };
+    const close = () => { pipes.delete(pipe); pipe.client.destroy(); pipe.upstream.destroy(); };
+    for (const [from, to] of [[pipe.client, pipe.upstream], [pipe.upstream, pipe.client]]) {
+      from.on("data", forward(to));
+      from.on("close", close);
+      from.on("error", close);
+    }
+  });
+  server.listen(0, "127.0.0.1", () => resolve({
+    url: `http://127.0.0.1:${server.address().port}`,
+    cut() { mode = "cut"; for (const p of pipes) { p.client.destroy(); p.upstream.destroy(); } },
+    stall() { mode = "stalled"; },
+    mend() {
+      mode = "up";
+      for (const p of pipes) { for (const [to, chunk] of p.held) to.write(chunk); p.held = []; }
+    },
+    close() { server.close(); },
+  }));
+});
+
+// The cab page on a phone, in its own context (and session), through the link.
+let phone, cab;
+const cabShot = (name) => cab.screenshot({ path: `${SHOTS}/cab-${name}.png`, fullPage: true });
+// The job's state as the server has it, asked with the cab page's own session.
+const cabJob = () => cab.evaluate(async (id) => (await fetch(`/api/v1/jobs/${id}`)).json(), CAB_JOB);
+// A key applied twice, or out of order, is ignored with this warning: counting it shows
+// that each press was applied once.
+const ignoredKeys = (state) => state.warnings.find((w) => w.code === "key_ignored")?.count ?? 0;
+const isStale = () => cab.locator(".cab").evaluate((e) => e.classList.contains("stale"));
+const keysUrl = "**/api/v1/jobs/*/keys";
+
 await step("pressing pass end on the cab page changes the pass", async () => {
-  const phone = await browser.newContext({ viewport: { width: 390, height: 844 }, isMobile: true, hasTouch: true });
-  const cab = await phone.newPage();
+  phone = await browser.newContext({ viewport: { width: 390, height: 844 }, isMobile: true, hasTouch: true });
+  cab = await phone.newPage();
   cab.on("pageerror", (e) => problems.push(`cab page error: ${e.message}`));
-  await cab.goto(`${BASE}/login`);
+  cab.on("console", (m) => { if (m.type() === "error" && !m.text().startsWith("Failed to load resource")) problems.push(`cab console: ${m.text()}`); });
+  await cab.goto(`${link.url}/login`);
   await cab.getByLabel("Username").fill(USER);
   await cab.getByLabel("Password").fill(NEW_PASS);
   await cab.getByRole("button", { name: "Sign in" }).click();
-  await cab.waitForURL(`${BASE}/`);
-  await cab.goto(`${BASE}/jobs/${CAB_JOB}/cab`);
+  await cab.waitForURL(`${link.url}/`);
+  await cab.goto(`${link.url}/jobs/${CAB_JOB}/cab`);
+  await cab.locator("#feed", { hasText: /^Live$/ }).waitFor();
+  assert.equal(await isStale(), false);
   await cab.getByRole("button", { name: "Pass start" }).click();
   await cab.locator("#pass", { hasText: "0 (forward)" }).waitFor();
   await cab.locator("#cell", { hasText: "(1, 1)" }).waitFor();
+  // A slow link, so the press is seen waiting for its answer.
+  await cab.route(keysUrl, async (route) => { await new Promise((r) => setTimeout(r, 800)); await route.continue(); });
   await cab.getByRole("button", { name: "Pass end" }).click();
+  await cab.locator("#press", { hasText: "Pass end — sending…" }).waitFor();
+  assert.equal(await cab.getByRole("button", { name: "Pass end" }).getAttribute("data-press"), "sending");
+  await cabShot("pending");
+  await cab.locator("#press", { hasText: "Pass end confirmed — pass 1" }).waitFor();
   await cab.locator("#pass", { hasText: "1 (reverse)" }).waitFor();
+  assert.equal(await cab.getByRole("button", { name: "Pass end" }).getAttribute("data-press"), null);
+  await cab.unroute(keysUrl);
   await cab.screenshot({ path: `${SHOTS}/cab.png`, fullPage: true });
+});
+
+await step("cab presses made with the link down wait in order, say so, and count once when it is back", async () => {
+  const before = await cabJob();
+  link.cut();
+  await cab.getByRole("button", { name: "Pass start" }).click();
+  await cab.getByRole("button", { name: "Pass end" }).click();
+  await cab.locator("#press", { hasText: "Pass start — cannot reach the server, trying again" }).waitFor();
+  await cab.locator("#press", { hasText: "Queued: Pass end." }).waitFor();
+  assert.equal(await cab.getByRole("button", { name: "Pass end" }).getAttribute("data-press"), "queued");
+  await cab.locator("#feed", { hasText: "Cannot reach the server" }).waitFor();
+  assert.equal(await isStale(), true, "the figures are marked old");
+  await cabShot("unreachable");
+  link.mend();
+  await cab.locator("#press", { hasText: "Pass end confirmed — pass 2" }).waitFor();
+  await cab.locator("#feed", { hasText: /^Live$/ }).waitFor();
+  assert.equal(await isStale(), false);
+  const after = await cabJob();
+  assert.equal(after.pass, before.pass + 1, "the pass advanced by exactly one");
+  assert.equal(after.phase, "turning");
+  assert.equal(ignoredKeys(after), ignoredKeys(before), "no key was applied twice or out of order");
+});
+
+await step("a cab press whose answer is lost is sent again with its id and applied once", async () => {
+  await cab.getByRole("button", { name: "Pass start" }).click();
+  await cab.locator("#press", { hasText: "Pass start confirmed — pass 2" }).waitFor();
+  const before = await cabJob();
+  const sent = [];
+  await cab.route(keysUrl, async (route) => {
+    sent.push(route.request().postDataJSON());
+    // The first attempt reaches the server, which applies it; its answer never returns.
+    if (sent.length === 1) { await route.fetch(); await route.abort(); } else await route.continue();
+  });
+  await cab.getByRole("button", { name: "Pass end" }).click();
+  await cab.locator("#press", { hasText: "Pass end confirmed — pass 3" }).waitFor();
+  await cab.unroute(keysUrl);
+  assert.equal(sent.length, 2, JSON.stringify(sent));
+  assert.equal(sent[1].id, sent[0].id, "the retry carries the first attempt's id");
+  assert.equal(sent[1].key, "pass_end");
+  const after = await cabJob();
+  assert.equal(after.pass, before.pass + 1, "the pass advanced by exactly one");
+  assert.equal(ignoredKeys(after), ignoredKeys(before), "the server applied the press once");
+});
+
+await step("a cab page whose feed goes silent says its figures are old, then live again", async () => {
+  link.stall();
+  const lost = Date.now();
+  await cab.locator("#feed", { hasText: "No news from the server for 2 s — the figures below are old" }).waitFor({ timeout: 3500 });
+  assert.ok(Date.now() - lost < 3500, `the warning took ${Date.now() - lost} ms`);
+  assert.equal(await isStale(), true, "the figures are marked old");
+  await cab.locator("#feed", { hasText: "No news from the server for 3 s" }).waitFor();
+  await cabShot("stale");
+  link.mend();
+  await cab.locator("#feed", { hasText: /^Live$/ }).waitFor({ timeout: 8000 });
+  assert.equal(await isStale(), false);
+});
+
+await step("the cab keys fit a phone on its side", async () => {
+  await cab.setViewportSize({ width: 844, height: 390 });
+  for (const key of await cab.locator("[data-key]").all()) {
+    const box = await key.boundingBox();
+    assert.ok(box.y >= 0 && box.y + box.height <= 390 && box.x + box.width <= 844, `${await key.textContent()} is at ${JSON.stringify(box)}`);
+  }
+  await cab.screenshot({ path: `${SHOTS}/cab-landscape.png` });
+  await cab.setViewportSize({ width: 390, height: 844 });
+});
+
+await step("a cab page signed out elsewhere stops and says to sign in again", async () => {
+  const other = await phone.newPage();
+  await other.goto(`${link.url}/`);
+  await other.getByRole("button", { name: "Sign out" }).click();
+  await other.waitForURL(/\/login/);
+  await other.close();
+  await cab.locator("#feed", { hasText: "Signed out — sign in again to follow the job" }).waitFor({ timeout: 6000 });
+  const href = await cab.getByRole("link", { name: "sign in again" }).getAttribute("href");
+  assert.equal(href, `/login?next=${encodeURIComponent(`/jobs/${CAB_JOB}/cab`)}`);
+  assert.equal(await isStale(), true, "the figures are marked old");
+  await cabShot("signed-out");
+  await cab.getByRole("link", { name: "sign in again" }).click();
+  await cab.getByLabel("Username").fill(USER);
+  await cab.getByLabel("Password").fill(NEW_PASS);
+  await cab.getByRole("button", { name: "Sign in" }).click();
+  await cab.waitForURL(`${link.url}/jobs/${CAB_JOB}/cab`);
+  await cab.locator("#feed", { hasText: /^Live$/ }).waitFor();
+});
+
+await step("a cab press on a finished job is refused in words, and its figures stand as its last", async () => {
+  const status = await cab.evaluate(async (id) => (await fetch(`/api/v1/jobs/${id}/finish`, {
+    method: "POST", headers: { "X-CSRF-Token": document.querySelector('meta[name="csrf"]').content } })).status, CAB_JOB);
+  assert.equal(status, 200);
+  await cab.locator("#feed", { hasText: "The job is finished" }).waitFor();
+  assert.equal(await isStale(), false, "a finished job's figures are final, not old");
+  await cab.getByRole("button", { name: "Pass start" }).click();
+  await cab.locator("#press", { hasText: /^Pass start refused: .*not running/ }).waitFor();
+  await cabShot("finished");
   await phone.close();
+  link.close();
 });
 
 await step("the as-applied report shows totals and downloads", async () => {
