@@ -106,21 +106,256 @@ document.addEventListener("DOMContentLoaded", () => {
     return;
   }
 
-  for (const button of document.querySelectorAll("[data-key]")) {
-    button.addEventListener("click", async () => {
-      const result = await wg.api("POST", `/api/v1/jobs/${data.id}/keys`, { key: button.dataset.key });
-      if (!result.ok) { const e = wg.errorOf(result); wg.flash("error", e.message, e.details); return; }
-      showState(result.data);
-      drawLive(result.data);
+  // The feed, judged by this browser's own clock (the server's `at_ms` comes from a
+  // clock that may differ): the server sends the state at least once a second, so more
+  // than two seconds without an event means the link or the server is gone, and the page
+  // must stop looking live. The banner says which, loudly, and the figures are struck.
+  const STALE_MS = 2000;
+  // How long one request may go unanswered before it counts as lost.
+  const ATTEMPT_MS = 5000;
+  const banner = document.getElementById("feed");
+  const figures = document.querySelector(".cab, .live");
+  let lastEvent = null; // performance.now() of the last event
+  let broken = false; // the feed was lost and has not delivered since
+  let unreachable = false; // the last try to reach the server got no answer at all
+  let over = null; // "finished" or "signed-out": the feed is closed for good
+  let source = null;
+  let sourceOpened = performance.now();
+  let reconnects = 0;
+  let shownKind = null;
+
+  function open() {
+    source = new EventSource(`/api/v1/jobs/${data.id}/live`);
+    sourceOpened = performance.now();
+    source.addEventListener("state", (event) => {
+      const state = JSON.parse(event.data);
+      lastEvent = performance.now();
+      broken = false;
+      unreachable = false;
+      reconnects = 0;
+      showState(state);
+      drawLive(state);
+      // A finished job changes no more; the stream has ended and must not be reopened.
+      if (state.state === "finished") end("finished");
+      showFeed();
+    });
+    // The server ends the feed this way when the session that opened it no longer holds.
+    source.addEventListener("ended", (event) => {
+      if (JSON.parse(event.data).reason === "unauthorized") end("signed-out");
+      else lost();
+    });
+    // EventSource retries by itself after a dropped stream but gives up for good on an
+    // HTTP error (a 401 once signed out, a 503), and waits three seconds either way. The
+    // page takes over instead.
+    source.addEventListener("error", lost);
+  }
+
+  function lost() {
+    if (over) return;
+    source.close();
+    broken = true;
+    showFeed();
+    // The first try is at once: the server also ends every feed after ten minutes.
+    later(reconnect, reconnects ? backoff(reconnects) : 0);
+    reconnects++;
+  }
+
+  // Before reopening the feed, ask whether the server is there and still knows this
+  // session, so a signed-out page says so rather than retrying without end.
+  async function reconnect() {
+    if (over) return;
+    let result;
+    try {
+      result = await wg.api("GET", `/api/v1/jobs/${data.id}`, undefined, undefined, AbortSignal.timeout(ATTEMPT_MS));
+    } catch {
+      unreachable = true;
+      showFeed();
+      later(reconnect, backoff(reconnects));
+      reconnects++;
+      return;
+    }
+    unreachable = false;
+    if (result.status === 401) end("signed-out");
+    else open();
+  }
+
+  // The feed's next reconnect, which a returning network brings forward.
+  let reconnectTimer = null;
+  function later(what, ms) {
+    clearTimeout(reconnectTimer);
+    reconnectTimer = setTimeout(() => { reconnectTimer = null; what(); }, ms);
+  }
+
+  function end(why) {
+    over = why;
+    if (source) source.close();
+    showFeed();
+  }
+
+  // A link that drops without a word (out of the Wi-Fi's reach) leaves the stream open
+  // and silent for minutes before the browser notices. Twice the stale time without a
+  // heartbeat is enough to give up on it and reconnect.
+  function watch() {
+    const quiet = performance.now() - Math.max(lastEvent ?? 0, sourceOpened);
+    if (!over && source.readyState !== EventSource.CLOSED && quiet > 2 * STALE_MS) lost();
+    showFeed();
+  }
+
+  // The banner's words change only with its kind, so a screen reader hears "no news"
+  // once; the seconds count in a part it does not read.
+  function showFeed() {
+    const now = performance.now();
+    const since = now - (lastEvent ?? 0);
+    const seconds = since < 60000 ? `${Math.floor(since / 1000)} s` : `${Math.floor(since / 60000)} min`;
+    let kind;
+    if (over) kind = over;
+    else if (unreachable) kind = "unreachable";
+    else if (since > STALE_MS || (broken && lastEvent !== null)) kind = "stale";
+    else if (lastEvent === null) kind = "connecting";
+    else kind = "live";
+    if (kind !== shownKind) {
+      shownKind = kind;
+      const count = wg.element("span", { class: "seconds", "aria-hidden": "true" });
+      const next = encodeURIComponent(location.pathname + location.search);
+      const words = {
+        live: ["Live"],
+        connecting: ["Connecting to the server…"],
+        stale: ["No news from the server", count, " — the figures below are old"],
+        unreachable: ["Cannot reach the server", count, " — the figures below are old"],
+        finished: ["The job is finished — these are its last figures"],
+        "signed-out": ["Signed out — ", wg.element("a", { href: `/login?next=${next}`, text: "sign in again" }), " to follow the job"],
+      }[kind];
+      banner.dataset.kind = kind;
+      banner.replaceChildren(wg.element("span", {}, ...words));
+      if (figures) figures.classList.toggle("stale", kind !== "live" && kind !== "finished");
+    }
+    const count = banner.querySelector(".seconds");
+    if (count) count.textContent = since < 1000 ? "" : ` for ${seconds}`;
+  }
+
+  // Each key press gets an id chosen here and keeps it through every retry, so a press
+  // whose answer was lost is applied once: the server answers a repeated id as it
+  // answered the first. Only the first press in the queue is sent; the others wait
+  // behind it, so the server applies keys in the order they were pressed, and a lost
+  // `pass_end` cannot let a later key land on the wrong pass.
+  //
+  // An answer only confirms its press; the display follows the feed alone. The answer's
+  // `seq` counts bridge messages, not office keys, so it cannot be ordered against the
+  // feed's states, and a state shown from it could overwrite a newer one.
+  const presses = [];
+  const pressLine = document.getElementById("press");
+  const cancel = document.getElementById("press-cancel");
+  const buttons = [...document.querySelectorAll("[data-key]")];
+  const label = (key) => buttons.find((b) => b.dataset.key === key).textContent;
+  let outcome = null; // the last press's end: { kind, text }
+  let wake = () => {};
+
+  // 0.5 s doubling to 4 s, or longer when the server asks for it (Retry-After).
+  function backoff(tries, result) {
+    const asked = Number(result && result.headers.get("Retry-After")) * 1000 || 0;
+    return Math.max(asked, Math.min(4000, 500 * 2 ** (tries - 1)));
+  }
+
+  // A wait that a returning link cuts short.
+  const nap = (ms) => new Promise((resolve) => {
+    const timer = setTimeout(resolve, ms);
+    wake = () => { clearTimeout(timer); resolve(); };
+  });
+
+  // Whether a failed answer may succeed if the same press is sent again: no answer at
+  // all, a timeout, too many requests, or the server being busy or broken. Any other 4xx
+  // is the server refusing this press, and sending it again would change nothing.
+  const retriable = (result) => !result || result.status === 408 || result.status === 429 || result.status >= 500;
+
+  async function send() {
+    const press = presses[0];
+    if (!press || press.sending) return;
+    press.sending = true;
+    showPresses();
+    while (!press.cancelled) {
+      let result = null;
+      try {
+        result = await wg.api("POST", `/api/v1/jobs/${data.id}/keys`, { key: press.key, id: press.id }, undefined, AbortSignal.timeout(ATTEMPT_MS));
+      } catch {
+        result = null;
+      }
+      if (press.cancelled) return;
+      if (result && result.ok) {
+        presses.shift();
+        outcome = { kind: "ok", text: `${label(press.key)} confirmed — pass ${result.data.pass}` };
+        break;
+      }
+      if (!retriable(result)) {
+        // The presses behind a refused one were pressed expecting it to count; sending
+        // them now could apply them to the wrong pass, so they are dropped with it.
+        const dropped = presses.length - 1;
+        presses.length = 0;
+        const e = wg.errorOf(result);
+        outcome = { kind: "error", text: `${label(press.key)} refused: ${e.message}${dropped ? ` (the ${dropped} queued after it were not sent)` : ""}` };
+        if (result.status === 401) end("signed-out");
+        break;
+      }
+      press.tries++;
+      press.problem = !result ? "cannot reach the server"
+        : result.status === 503 || result.status === 429 ? "the server is busy" : `the server answered ${result.status}`;
+      showPresses();
+      await nap(backoff(press.tries, result));
+    }
+    showPresses();
+    send(); // the next press, if one waits
+  }
+
+  function showPresses() {
+    for (const b of buttons) {
+      const mine = presses.filter((p) => p.key === b.dataset.key);
+      if (!mine.length) delete b.dataset.press;
+      else b.dataset.press = mine[0] === presses[0] ? "sending" : "queued";
+    }
+    if (!pressLine) return;
+    cancel.hidden = presses.length === 0;
+    const head = presses[0];
+    if (!head) {
+      pressLine.className = outcome ? outcome.kind : "";
+      pressLine.textContent = outcome ? outcome.text : "";
+      return;
+    }
+    const doing = head.tries ? `${head.problem}, trying again (${head.tries + 1})…` : "sending…";
+    const waiting = presses.slice(1).map((p) => label(p.key));
+    pressLine.className = head.tries ? "error" : "pending";
+    pressLine.textContent = `${label(head.key)} — ${doing}${waiting.length ? ` Queued: ${waiting.join(", ")}.` : ""}`;
+  }
+
+  for (const button of buttons) {
+    button.addEventListener("click", () => {
+      presses.push({ key: button.dataset.key, id: wg.uniqueId(), tries: 0 });
+      showPresses();
+      send();
     });
   }
 
-  const source = new EventSource(`/api/v1/jobs/${data.id}/live`);
-  source.addEventListener("state", (event) => {
-    const state = JSON.parse(event.data);
-    showState(state);
-    drawLive(state);
-    // A finished job changes no more; the stream has ended and must not be reopened.
-    if (state.state === "finished") source.close();
+  // Cancelling stops every waiting press, not only the first: the later ones were
+  // pressed expecting it to count. A press that was sent may still have been applied.
+  if (cancel) {
+    cancel.addEventListener("click", () => {
+      const head = presses[0];
+      for (const p of presses) p.cancelled = true;
+      presses.length = 0;
+      outcome = { kind: "error", text: `${label(head.key)} cancelled: it may have reached the server, check the pass before pressing again` };
+      showPresses();
+    });
+  }
+
+  // The browser knows when it has lost its network: say so at once, and try again at
+  // once when it is back rather than at the end of a backoff.
+  addEventListener("offline", () => { unreachable = true; showFeed(); });
+  addEventListener("online", () => {
+    wake();
+    if (reconnectTimer) later(reconnect, 0);
   });
+  // Leaving the page would drop the presses still waiting, without a word.
+  addEventListener("beforeunload", (event) => { if (presses.length) event.preventDefault(); });
+
+  open();
+  setInterval(watch, 250);
+  showFeed();
 });
