@@ -23,6 +23,11 @@ impl Api {
         }
     }
 
+    /// The token.
+    pub fn token(&self) -> &str {
+        &self.token
+    }
+
     /// The server's base URL.
     pub fn base(&self) -> &str {
         &self.base

@@ -49,8 +49,8 @@ fn polygon(width: f64, length: f64) -> String {
     .to_string()
 }
 
-/// A signed-in browser: an operator's session cookie.
-async fn browser(api: &Api) -> anyhow::Result<reqwest::Client> {
+/// A signed-in browser: the cookie jar holding an operator's session.
+async fn browser(api: &Api) -> anyhow::Result<Arc<reqwest::cookie::Jar>> {
     let (user, first, second) = (
         "office-load",
         "load-one-time-password",
@@ -62,7 +62,10 @@ async fn browser(api: &Api) -> anyhow::Result<reqwest::Client> {
         json!({"username": user, "password": first, "role": "operator"}),
     )
     .await?;
-    let client = reqwest::Client::builder().cookie_store(true).build()?;
+    let jar = Arc::new(reqwest::cookie::Jar::default());
+    let client = reqwest::Client::builder()
+        .cookie_provider(jar.clone())
+        .build()?;
     let session: Value = client
         .post(format!("{}/api/v1/session", api.base()))
         .json(&json!({"username": user, "password": first}))
@@ -78,7 +81,7 @@ async fn browser(api: &Api) -> anyhow::Result<reqwest::Client> {
         .send()
         .await?
         .error_for_status()?;
-    Ok(client)
+    Ok(jar)
 }
 
 /// One office worker's loop; answers the requests it completed and the 503s among them.
@@ -166,59 +169,82 @@ pub async fn run(api: &Api, bridges: usize, duration: Duration) -> anyhow::Resul
     .collect();
     let bridges_connected = Bridges::connect(&url, &tokens, "office").await?;
     let until = Instant::now() + duration;
-    let mut workers = tokio::task::JoinSet::new();
+    // The office workers get a runtime of their own, so that reading their big answers
+    // never delays this process's bridges from reading their acks.
     let base = api.base().to_string();
-    for i in 0..10 {
-        let (kind, done, busy) = match i {
-            0..6 => &counters[0],
-            6..8 => &counters[1],
-            8 => &counters[2],
-            _ => &counters[3],
-        };
-        let (done, busy) = (done.clone(), busy.clone());
-        let _ = kind;
-        let (page, api, base, upload_path, geojson) = (
-            page.clone(),
-            api.clone(),
-            base.clone(),
-            upload_path.clone(),
-            geojson.clone(),
-        );
-        workers.spawn(async move {
-            match i {
-                0..6 => {
-                    work(until, done, busy, || {
-                        page.get(format!("{base}/jobs/{big_job}"))
-                    })
-                    .await
-                }
-                6..8 => {
-                    work(until, done, busy, || {
-                        page.get(format!("{base}/jobs/{big_job}/report"))
-                    })
-                    .await
-                }
-                8 => {
-                    work(until, done, busy, || {
-                        api.request(Method::GET, &format!("/api/v1/fields/{field}/prescription"))
-                    })
-                    .await
-                }
-                _ => {
-                    work(until, done, busy, || {
-                        api.request(Method::PUT, &upload_path)
-                            .header("content-type", "application/geo+json")
-                            .body(geojson.clone())
-                    })
-                    .await
-                }
+    let office_api = api.clone();
+    let jobs = counters
+        .iter()
+        .map(|(_, done, busy)| (done.clone(), busy.clone()))
+        .collect::<Vec<_>>();
+    let office = std::thread::spawn(move || -> anyhow::Result<()> {
+        let runtime = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()?;
+        runtime.block_on(async move {
+            let page = reqwest::Client::builder().cookie_provider(page).build()?;
+            let api = Api::new(office_api.base(), office_api.token());
+            let mut workers = tokio::task::JoinSet::new();
+            for i in 0..10usize {
+                let kind = match i {
+                    0..6 => 0,
+                    6..8 => 1,
+                    8 => 2,
+                    _ => 3,
+                };
+                let (done, busy) = jobs[kind].clone();
+                let (page, api, base, upload_path, geojson) = (
+                    page.clone(),
+                    api.clone(),
+                    base.clone(),
+                    upload_path.clone(),
+                    geojson.clone(),
+                );
+                workers.spawn(async move {
+                    match kind {
+                        0 => {
+                            work(until, done, busy, || {
+                                page.get(format!("{base}/jobs/{big_job}"))
+                            })
+                            .await
+                        }
+                        1 => {
+                            work(until, done, busy, || {
+                                page.get(format!("{base}/jobs/{big_job}/report"))
+                            })
+                            .await
+                        }
+                        2 => {
+                            work(until, done, busy, || {
+                                api.request(
+                                    Method::GET,
+                                    &format!("/api/v1/fields/{field}/prescription"),
+                                )
+                            })
+                            .await
+                        }
+                        _ => {
+                            work(until, done, busy, || {
+                                api.request(Method::PUT, &upload_path)
+                                    .header("content-type", "application/geo+json")
+                                    .body(geojson.clone())
+                            })
+                            .await
+                        }
+                    }
+                });
             }
-        });
-    }
+            while let Some(done) = workers.join_next().await {
+                done??;
+            }
+            Ok(())
+        })
+    });
     let mut with: Figures = bridges_connected.stream(10.0, duration).await?;
-    while let Some(done) = workers.join_next().await {
-        done??;
-    }
+    office
+        .join()
+        .map_err(|_| anyhow::anyhow!("the office workers panicked"))??;
     let office: Vec<String> = counters
         .iter()
         .map(|(name, done, busy)| {

@@ -89,7 +89,7 @@ fn bridge_frames() {
         (
             "{\"type\":\"sample\",\"seq\":1,\"t_ms\":1,\"counts\":[1,2]}",
             BadField,
-            "map",
+            "an object of at most 8 sensor counts",
         ),
         (
             "{\"type\":\"sample\",\"seq\":1,\"t_ms\":1,\"counts\":{\"encoder\":\"12\"}}",

@@ -14,7 +14,7 @@ use crate::live::replay::JobSetup;
 use crate::state::AppState;
 use std::sync::{Arc, Mutex};
 use wheelgrid_core::grid::FieldGrid;
-use wheelgrid_core::prescription::{self, Prescription};
+use wheelgrid_core::prescription::Prescription;
 
 /// The most versions kept.
 pub const MAX_ENTRIES: usize = 16;
@@ -73,7 +73,7 @@ pub async fn version(
     // ceiling since does not unmake them (the job refuses such rates as it meters).
     let parsed = state
         .offload
-        .run(move || prescription::parse_json(&grid, row.document.as_bytes(), f64::INFINITY))
+        .run(move || Prescription::from_stored(&grid, row.document.as_bytes()))
         .await?
         .map_err(|e| {
             AppError::Internal(anyhow::anyhow!(

@@ -156,7 +156,13 @@ async fn every_documented_route_exists_and_every_unknown_one_is_a_json_404() {
 async fn health_needs_no_credentials() {
     let server = Server::start().await;
     let (status, body) = send(server.anonymous(Method::GET, "/healthz")).await;
-    assert_eq!((status, body), (StatusCode::OK, json!({"status": "ok"})));
+    assert_eq!(
+        (status, body),
+        (
+            StatusCode::OK,
+            json!({"status": "ok", "storage_full": false})
+        )
+    );
 }
 
 #[tokio::test]

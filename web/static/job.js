@@ -5,6 +5,7 @@
 document.addEventListener("DOMContentLoaded", () => {
   const cab = document.querySelector(".cab");
   const data = cab ? { id: Number(cab.dataset.job) } : wg.pageData();
+  if (data.rate_runs) data.rates = wgMap.expandRuns(data.rate_runs);
   const text = (id, value) => { const e = document.getElementById(id); if (e) e.textContent = value; };
 
   function interpolate(points, s) {

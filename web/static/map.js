@@ -71,6 +71,14 @@ const wgMap = (() => {
     return v;
   }
 
+  // Every cell's rate from runs of equal rates ([[count, rate], ...], row-major by m, then
+  // n): how the job pages are sent a big field's rates, a few kilobytes for a zone map.
+  function expandRuns(runs) {
+    const rates = [];
+    for (const [count, rate] of runs) for (let i = 0; i < count; i++) rates.push(rate);
+    return rates;
+  }
+
   function rateRange(rates) {
     let min = Infinity, max = -Infinity;
     for (const r of rates) { if (r < min) min = r; if (r > max) max = r; }
@@ -104,5 +112,5 @@ const wgMap = (() => {
     if (stroke) { ctx.strokeStyle = stroke; ctx.lineWidth = 3; ctx.stroke(); }
   }
 
-  return { drawGrid, legend, colour, cellCorners, swath, fillShape, view, rateRange };
+  return { drawGrid, legend, colour, cellCorners, swath, fillShape, view, rateRange, expandRuns };
 })();

@@ -115,7 +115,7 @@ pub async fn put(
                 }
                 _ => prescription::parse_json(&grid, &bytes, max_rate)?,
             };
-            let document = serde_json::to_string(&parsed).map_err(anyhow::Error::from)?;
+            let document = parsed.to_stored();
             Ok((parsed, document))
         })
         .await??;

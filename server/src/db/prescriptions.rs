@@ -11,7 +11,8 @@ pub struct VersionRow {
     pub id: i64,
     /// The field it was uploaded for.
     pub field_id: i64,
-    /// Its canonical JSON document (what GET answers).
+    /// Its document in the compact stored form (`Prescription::to_stored`; versions
+    /// carried over from before hold the upload form, which reads back too).
     pub document: String,
     /// `csv`, `json` or `geojson`.
     pub source_format: String,

@@ -22,7 +22,7 @@ use super::{
 use crate::db::log::{BootError, Entry, Kind, LogDb, NewEntry, NewWarning, SLOTS};
 use crate::db::{self, jobs::JobRow, jobs::NewJob};
 use crate::error::{AppError, AppResult};
-use std::collections::{HashMap, HashSet};
+use std::collections::{HashMap, HashSet, VecDeque};
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -39,8 +39,12 @@ pub const QUEUE: usize = 8192;
 pub const MAX_BATCH: usize = 1024;
 /// A command goes to a running job's bridge at least this often.
 pub const COMMAND_EVERY: Duration = Duration::from_secs(1);
+/// Commits start at most this often.
+const COMMIT_EVERY: Duration = Duration::from_millis(2);
 /// How often the writer looks at the clock when nothing arrives.
 const TICK: Duration = Duration::from_millis(100);
+/// A commit slower than this is logged: every bridge's acks wait for it.
+const SLOW_COMMIT: Duration = Duration::from_millis(100);
 /// How often the free space of the database's disk is measured.
 const STORAGE_EVERY: Duration = Duration::from_secs(1);
 
@@ -245,15 +249,40 @@ struct Answer {
     close: Option<Close>,
 }
 
-fn answer_of<'a>(answers: &'a mut Vec<(Arc<Link>, Answer)>, link: &Arc<Link>) -> &'a mut Answer {
-    let i = match answers.iter().position(|(l, _)| Arc::ptr_eq(l, link)) {
-        Some(i) => i,
-        None => {
-            answers.push((link.clone(), Answer::default()));
-            answers.len() - 1
+/// What one batch means for each connection it touched, in the order first touched.
+#[derive(Default)]
+struct Answers {
+    list: Vec<(Arc<Link>, Answer)>,
+    at: HashMap<u64, usize>,
+}
+
+impl Answers {
+    fn of(&mut self, link: &Arc<Link>) -> &mut Answer {
+        let i = *self.at.entry(link.conn_id).or_insert_with(|| {
+            self.list.push((link.clone(), Answer::default()));
+            self.list.len() - 1
+        });
+        &mut self.list[i].1
+    }
+}
+
+/// The jobs a batch changed, each with whether a fresh message changed it.
+#[derive(Default)]
+struct Touched {
+    list: Vec<(i64, bool)>,
+    at: HashMap<i64, usize>,
+}
+
+impl Touched {
+    fn touch(&mut self, job_id: i64, fresh: bool) {
+        match self.at.get(&job_id) {
+            Some(&i) => self.list[i].1 |= fresh,
+            None => {
+                self.at.insert(job_id, self.list.len());
+                self.list.push((job_id, fresh));
+            }
         }
-    };
-    &mut answers[i].1
+    }
 }
 
 impl Engine {
@@ -302,40 +331,51 @@ impl Engine {
 
     /// Runs until every sender is gone or [`Request::Stop`], answering what is queued.
     pub fn run(mut self, requests: flume::Receiver<Request>) {
-        let mut pending: Option<Request> = None;
+        // What was taken off the channel and not yet done, in order.
+        let mut queue: VecDeque<Request> = VecDeque::new();
         let mut next_tick = Instant::now() + TICK;
+        let mut last_commit = Instant::now();
         loop {
-            let first = match pending.take() {
-                Some(r) => Some(r),
-                None => match requests.recv_deadline(next_tick) {
-                    Ok(r) => Some(r),
-                    Err(flume::RecvTimeoutError::Timeout) => None,
+            if queue.is_empty() {
+                match requests.recv_deadline(next_tick) {
+                    Ok(r) => queue.push_back(r),
+                    Err(flume::RecvTimeoutError::Timeout) => {}
                     Err(flume::RecvTimeoutError::Disconnected) => break,
-                },
-            };
+                }
+            }
             let now = Instant::now();
             if now >= next_tick {
                 self.tick(now);
                 next_tick = now + TICK;
             }
-            match first {
+            match queue.pop_front() {
                 None => {}
                 Some(Request::Stop { reply }) => {
                     let _ = reply.send(Ok(()));
                     break;
                 }
                 Some(r @ (Request::Log { .. } | Request::Warn { .. })) => {
-                    let mut batch = vec![r];
-                    while batch.len() < MAX_BATCH {
-                        match requests.try_recv() {
-                            Ok(r @ (Request::Log { .. } | Request::Warn { .. })) => batch.push(r),
-                            Ok(other) => {
-                                pending = Some(other);
-                                break;
-                            }
-                            Err(_) => break,
-                        }
+                    // Commits start at most every COMMIT_EVERY: under load a batch gathers
+                    // what arrives meanwhile (the writer sleeps rather than waking for each
+                    // message, then takes all that waits at once), so the fixed cost of a
+                    // commit is paid a few hundred times a second, not thousands; a message
+                    // after a quiet spell waits for nothing.
+                    let open_until = last_commit + COMMIT_EVERY;
+                    let now = Instant::now();
+                    if now < open_until {
+                        std::thread::sleep(open_until - now);
                     }
+                    queue.extend(requests.drain());
+                    let mut batch = vec![r];
+                    while batch.len() < MAX_BATCH
+                        && matches!(
+                            queue.front(),
+                            Some(Request::Log { .. } | Request::Warn { .. })
+                        )
+                    {
+                        batch.extend(queue.pop_front());
+                    }
+                    last_commit = Instant::now();
                     self.store(batch);
                 }
                 Some(other) => self.control(other),
@@ -400,7 +440,7 @@ impl Engine {
     fn store(&mut self, batch: Vec<Request>) {
         let now = Instant::now();
         let full = self.check_storage(now);
-        let mut answers: Vec<(Arc<Link>, Answer)> = Vec::new();
+        let mut answers = Answers::default();
         let mut entries: Vec<NewEntry> = Vec::with_capacity(batch.len());
         let mut sources: Vec<(Arc<Link>, bool)> = Vec::with_capacity(batch.len());
         for request in batch {
@@ -416,22 +456,22 @@ impl Engine {
                 }),
                 Request::Log { link, entry, fresh } => {
                     if self.revoked.contains(&entry.device_id) {
-                        answer_of(&mut answers, &link).close = Some(Close::Revoked);
+                        answers.of(&link).close = Some(Close::Revoked);
                         continue;
                     }
                     if full {
-                        answer_of(&mut answers, &link).close = Some(Close::StorageFull);
+                        answers.of(&link).close = Some(Close::StorageFull);
                         continue;
                     }
                     if let (Some(seq), Some(boot_id)) = (entry.seq, entry.boot_id) {
                         let Some(boot) = self.boots.get_mut(&boot_id) else {
                             // A boot this writer never opened: its connection outlived a
                             // failed batch. It must reconnect and start from welcome.
-                            answer_of(&mut answers, &link).close = Some(Close::StoreFailed);
+                            answers.of(&link).close = Some(Close::StoreFailed);
                             continue;
                         };
                         if seq <= boot.last_seq {
-                            let answer = answer_of(&mut answers, &link);
+                            let answer = answers.of(&link);
                             answer.committed = answer.committed.max(boot.last_seq);
                             continue;
                         }
@@ -447,12 +487,22 @@ impl Engine {
             deliver(answers);
             return;
         }
-        match self.db.append(&entries, &self.warnings) {
+        let storing = Instant::now();
+        let stored = self.db.append(&entries, &self.warnings);
+        let took = storing.elapsed();
+        if took > SLOW_COMMIT {
+            tracing::warn!(
+                entries = entries.len(),
+                ms = took.as_millis() as u64,
+                "a slow commit of the device log"
+            );
+        }
+        match stored {
             Ok(ids) => {
                 self.warnings.clear();
-                let mut touched: Vec<(i64, bool)> = Vec::new();
+                let mut touched = Touched::default();
                 for ((entry, id), (link, fresh)) in entries.iter().zip(ids).zip(&sources) {
-                    let answer = answer_of(&mut answers, link);
+                    let answer = answers.of(link);
                     if let Some(seq) = entry.seq {
                         answer.committed = answer.committed.max(seq);
                     }
@@ -476,7 +526,7 @@ impl Engine {
                     if let Some(boot) = entry.boot_id {
                         self.boots.remove(&boot);
                     }
-                    answer_of(&mut answers, link).close = Some(Close::StoreFailed);
+                    answers.of(link).close = Some(Close::StoreFailed);
                 }
             }
         }
@@ -489,7 +539,7 @@ impl Engine {
         entry: &Entry,
         device_id: i64,
         fresh: bool,
-        touched: &mut Vec<(i64, bool)>,
+        touched: &mut Touched,
         errors: &mut Vec<ServerMessage>,
     ) {
         let device = self.devices.entry(device_id).or_default();
@@ -535,11 +585,7 @@ impl Engine {
                     live.press_ids.insert(id.clone());
                 }
                 live.last_id = entry.id;
-                live.feed.send_modify(|v| *v += 1);
-                match touched.iter_mut().find(|(id, _)| *id == job_id) {
-                    Some(t) => t.1 |= fresh,
-                    None => touched.push((job_id, fresh)),
-                }
+                touched.touch(job_id, fresh);
             }
             Some(Attached::Calibration(calibration_id)) => {
                 let Some(run) = self.calibrations.get(&calibration_id) else {
@@ -565,19 +611,20 @@ impl Engine {
     }
 
     /// After a batch, the one command each touched job's controller needs now.
-    fn commands(&self, now: Instant, touched: &[(i64, bool)]) {
-        for &(job_id, fresh) in touched {
+    fn commands(&self, now: Instant, touched: &Touched) {
+        for &(job_id, fresh) in &touched.list {
             self.command(now, job_id, fresh);
         }
     }
 
     /// The one way a command reaches a bridge: the job's current command, through its
-    /// throttle, to its device's connection.
+    /// throttle, to its device's connection. Viewers of the job hear of the change too.
     fn command(&self, now: Instant, job_id: i64, fresh: bool) {
         let Some(job) = self.jobs.get(&job_id) else {
             return;
         };
         let mut live = lock(job);
+        live.feed.send_modify(|v| *v += 1);
         let Some(link) = self
             .devices
             .get(&live.row.device_id)
@@ -840,7 +887,7 @@ impl Engine {
         };
         let ids = self.db.append(std::slice::from_ref(&entry), &[])?;
         let stored = Entry::stored(ids[0], &entry);
-        let mut touched = Vec::new();
+        let mut touched = Touched::default();
         let mut errors = Vec::new();
         // An office key has no seq, so it carries no boot: it must not start an epoch.
         let stored = Entry {
@@ -1025,8 +1072,8 @@ impl Engine {
     }
 }
 
-fn deliver(answers: Vec<(Arc<Link>, Answer)>) {
-    for (link, answer) in answers {
+fn deliver(answers: Answers) {
+    for (link, answer) in answers.list {
         link.deliver(|inbox| {
             inbox.committed = inbox.committed.max(answer.committed);
             for e in answer.errors {

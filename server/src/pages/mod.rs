@@ -637,17 +637,23 @@ async fn job_data(state: &AppState, row: &db::jobs::JobRow) -> Result<JobData, P
 
 fn job_data_text(d: &JobData) -> String {
     let grid = d.prescription.grid();
-    let rates: Vec<f64> = grid
-        .cells()
-        .map(|c| d.prescription.rate(c).unwrap_or(0.0))
-        .collect();
+    // Every cell's rate as runs of equal rates (row-major, as the scripts read them): a
+    // zone map of a million cells is kilobytes, not megabytes, on every page view.
+    let mut rate_runs: Vec<(usize, f64)> = Vec::new();
+    for cell in grid.cells() {
+        let rate = d.prescription.rate(cell).unwrap_or(0.0);
+        match rate_runs.last_mut() {
+            Some((count, last)) if *last == rate => *count += 1,
+            _ => rate_runs.push((1, rate)),
+        }
+    }
     script_json(&serde_json::json!({
         "id": d.id,
         "grid": d.setup.grid,
         "column_width_m": grid.column_width_m(),
         "working_width_m": d.setup.implement.working_width_m,
         "start_direction": d.setup.start_direction,
-        "rates": rates,
+        "rate_runs": rate_runs,
         "unit": d.prescription.unit(),
         "band": d.band,
     }))
