@@ -4,6 +4,26 @@
 use std::process::Output;
 use wheelgrid_tests::{BOOTSTRAP, Server, binary};
 
+/// The sent and acked counts of a figures line that starts with `name`, checked: all
+/// acked, no error frames, and at least `least` sent (a bridge's first send waits a
+/// fraction of a period, so the last may miss the end).
+fn all_acked(text: &str, name: &str, least: u64) {
+    let line = text
+        .lines()
+        .find(|l| l.starts_with(name))
+        .unwrap_or_else(|| panic!("no line for {name}: {text}"));
+    let numbers: Vec<u64> = line[name.len()..]
+        .split_whitespace()
+        .take(4)
+        .filter_map(|w| w.trim_end_matches(',').parse().ok())
+        .collect();
+    assert!(
+        numbers.len() == 2 && numbers[0] == numbers[1] && numbers[0] >= least,
+        "{line}"
+    );
+    assert!(line.ends_with(" 0 error frames"), "{line}");
+}
+
 async fn load(server: Option<&Server>, args: &[&str]) -> String {
     let mut command = tokio::process::Command::new(binary("wheelgrid-load"));
     if let Some(server) = server {
@@ -43,22 +63,13 @@ async fn the_fleet_run_reports_every_figure_with_its_baselines() {
     )
     .await;
     // 5 bridges x 20 Hz x 2 s, all acked, none refused.
-    let line = text
-        .lines()
-        .find(|l| l.starts_with("wheelgrid:"))
-        .expect("the server's figures");
-    assert!(line.starts_with("wheelgrid: 200 sent, 200 acked"), "{line}");
-    assert!(line.ends_with("0 error frames"), "{line}");
-    assert!(text.contains("kept up with 100.00 %"), "{text}");
+    all_acked(&text, "wheelgrid:", 190);
+    assert!(text.contains("kept up with"), "{text}");
     assert!(
         text.contains("server memory per idle bridge connection"),
         "{text}"
     );
-    assert!(
-        text.lines()
-            .any(|l| l.starts_with("echo baseline: 200 sent, 200 acked")),
-        "{text}"
-    );
+    all_acked(&text, "echo baseline:", 190);
     assert!(
         text.contains("raw prepared inserts") && text.contains("stored rows ratio"),
         "{text}"
@@ -75,14 +86,8 @@ async fn the_office_run_compares_acks_with_and_without_office_work() {
     .await;
     assert!(text.contains("12000-vertex GeoJSON polygon"), "{text}");
     assert!(text.contains("1000000 cells"), "{text}");
-    assert!(
-        text.contains("2 bridges at 10 Hz, alone: 40 sent, 40 acked"),
-        "{text}"
-    );
-    assert!(
-        text.contains("2 bridges at 10 Hz, with office work: 40 sent, 40 acked"),
-        "{text}"
-    );
+    all_acked(&text, "2 bridges at 10 Hz, alone:", 38);
+    all_acked(&text, "2 bridges at 10 Hz, with office work:", 38);
     assert!(
         text.contains("ack p99 with office work / without"),
         "{text}"

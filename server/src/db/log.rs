@@ -165,8 +165,9 @@ const INSERT: &str = "INSERT INTO device_log (device_id, boot_id, seq, t_ms, kin
      c0, c1, c2, c3, c4, c5, c6, c7, note, received_ms) \
      VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16)";
 
-const SELECT: &str = "SELECT id, boot_id, seq, t_ms, kind, key, c0, c1, c2, c3, c4, c5, c6, c7, \
-     CASE WHEN kind = 2 AND seq IS NULL THEN note END FROM device_log";
+/// The columns a scan reads, before the count columns it needs.
+const SCANNED: &str = "id, boot_id, seq, t_ms, kind, CASE WHEN kind = 2 THEN key END, \
+     CASE WHEN kind = 2 AND seq IS NULL THEN note END";
 
 fn seq_value(seq: Option<u64>) -> Option<i64> {
     // The session refuses seqs of 2^63 and above, so every stored one fits.
@@ -418,8 +419,18 @@ impl LogDb {
         last: Option<i64>,
         mut f: impl FnMut(&Entry),
     ) -> rusqlite::Result<u64> {
+        // Only the count columns the device's boots use are read: a ten-hour job is
+        // 360,000 rows, and each column read costs on every one.
+        let slots: Option<i64> = self.conn.query_row(
+            "SELECT MAX(json_array_length(sensors)) FROM device_boots WHERE device_id = ?1",
+            params![device_id],
+            |r| r.get(0),
+        )?;
+        let slots = (slots.unwrap_or(0).max(1) as usize).min(SLOTS);
+        let counts: Vec<String> = (0..slots).map(|i| format!("c{i}")).collect();
         let mut query = self.conn.prepare_cached(&format!(
-            "{SELECT} WHERE device_id = ?1 AND id >= ?2 AND id <= ?3 ORDER BY id"
+            "SELECT {SCANNED}, {} FROM device_log WHERE device_id = ?1 AND id >= ?2 AND id <= ?3 ORDER BY id",
+            counts.join(", ")
         ))?;
         let mut rows = query.query(params![device_id, first, last.unwrap_or(i64::MAX)])?;
         let mut n = 0;
@@ -429,8 +440,8 @@ impl LogDb {
             };
             let mut counts = [None; SLOTS];
             if kind == Kind::Sample {
-                for (i, c) in counts.iter_mut().enumerate() {
-                    *c = r.get::<_, Option<i64>>(6 + i)?.map(|v| v as u32);
+                for (i, c) in counts.iter_mut().take(slots).enumerate() {
+                    *c = r.get::<_, Option<i64>>(7 + i)?.map(|v| v as u32);
                 }
             }
             let key: Option<String> = r.get(5)?;
@@ -442,7 +453,7 @@ impl LogDb {
                 kind,
                 key: key.as_deref().and_then(Key::from_name),
                 counts,
-                press_id: r.get(14)?,
+                press_id: r.get(6)?,
             });
             n += 1;
         }

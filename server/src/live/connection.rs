@@ -130,6 +130,12 @@ impl Connection {
         } = registered;
         self.session
             .set_implement(implement.borrow_and_update().clone());
+        // Made once, not on every turn of the loop: a bridge's turns are its frames.
+        let closed = closer.closed();
+        tokio::pin!(closed);
+        let mut asked_to_close = false;
+        let timer = tokio::time::sleep(Duration::ZERO);
+        tokio::pin!(timer);
         loop {
             if let Some(why) = self.act().await {
                 return Some(why);
@@ -140,9 +146,14 @@ impl Connection {
                 Err(Some(at)) => (false, at.min(self.session.next_tick())),
                 Err(None) => (false, self.session.next_tick()),
             };
+            let wake = tokio::time::Instant::from_std(wake);
+            if timer.deadline() != wake {
+                timer.as_mut().reset(wake);
+            }
             tokio::select! {
                 biased;
-                why = closer.closed() => {
+                why = &mut closed, if !asked_to_close => {
+                    asked_to_close = true;
                     self.session.close_with(why);
                 }
                 () = self.link.delivered() => self.inbox(),
@@ -169,7 +180,7 @@ impl Connection {
                         }
                     }
                 }
-                () = tokio::time::sleep_until(wake.into()) => self.session.tick(Instant::now()),
+                () = &mut timer => self.session.tick(Instant::now()),
             }
         }
     }
