@@ -159,11 +159,27 @@ pub enum BootError {
 #[derive(Debug)]
 pub struct LogDb {
     conn: Connection,
+    /// `insert_sample(i + 1)`, for each number of count columns.
+    sample_inserts: Vec<String>,
 }
 
-const INSERT: &str = "INSERT INTO device_log (device_id, boot_id, seq, t_ms, kind, key, \
-     c0, c1, c2, c3, c4, c5, c6, c7, note, received_ms) \
-     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16)";
+/// The insert of a key or rejected frame.
+const INSERT_OTHER: &str = "INSERT INTO device_log (device_id, boot_id, seq, t_ms, kind, key, note, \
+     received_ms) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)";
+
+/// The insert of a sample whose counts fill the first `slots` columns: only those are
+/// bound (the rest stay NULL), as a plain program would write it.
+fn insert_sample(slots: usize) -> String {
+    let columns: Vec<String> = (0..slots).map(|i| format!("c{i}")).collect();
+    let values: Vec<String> = (0..slots).map(|i| format!("?{}", i + 6)).collect();
+    format!(
+        "INSERT INTO device_log (device_id, boot_id, seq, t_ms, kind, {}, received_ms) \
+         VALUES (?1, ?2, ?3, ?4, ?5, {}, ?{})",
+        columns.join(", "),
+        values.join(", "),
+        slots + 6
+    )
+}
 
 /// The columns a scan reads, before the count columns it needs.
 const SCANNED: &str = "id, boot_id, seq, t_ms, kind, CASE WHEN kind = 2 THEN key END, \
@@ -175,6 +191,13 @@ fn seq_value(seq: Option<u64>) -> Option<i64> {
 }
 
 impl LogDb {
+    fn of(conn: Connection) -> LogDb {
+        LogDb {
+            conn,
+            sample_inserts: (1..=SLOTS).map(insert_sample).collect(),
+        }
+    }
+
     /// The log writer's connection: foreign keys on, `synchronous=FULL` (an ack promises
     /// the message survives a power cut), and no automatic checkpoints, so a commit never
     /// pays for copying the WAL back (`checkpoint` does that, off the live path). When
@@ -195,7 +218,7 @@ impl LogDb {
             attempt < 50_000
         }))?;
         conn.set_prepared_statement_cache_capacity(32);
-        Ok(LogDb { conn })
+        Ok(LogDb::of(conn))
     }
 
     /// A read-only connection for scans.
@@ -205,7 +228,7 @@ impl LogDb {
             OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX,
         )?;
         conn.busy_timeout(Duration::from_secs(5))?;
-        Ok(LogDb { conn })
+        Ok(LogDb::of(conn))
     }
 
     /// A connection that only checkpoints the WAL.
@@ -217,7 +240,7 @@ impl LogDb {
         conn.busy_timeout(Duration::from_secs(5))?;
         // A WAL file larger than this is cut back after a checkpoint.
         conn.pragma_update(None, "journal_size_limit", 64 * 1024 * 1024)?;
-        Ok(LogDb { conn })
+        Ok(LogDb::of(conn))
     }
 
     /// The connection, for the other tables the log writer keeps (jobs, live runs).
@@ -241,27 +264,53 @@ impl LogDb {
         let tx = self.conn.transaction()?;
         let mut ids = Vec::with_capacity(entries.len());
         {
-            let mut insert = tx.prepare_cached(INSERT)?;
+            let mut statements: [Option<rusqlite::CachedStatement>; SLOTS + 1] = Default::default();
             for e in entries {
-                let c = &e.counts;
-                insert.execute(params![
-                    e.device_id,
-                    e.boot_id,
-                    seq_value(e.seq),
-                    e.t_ms as i64,
-                    e.kind.code(),
-                    e.key.map(Key::as_str),
-                    c[0],
-                    c[1],
-                    c[2],
-                    c[3],
-                    c[4],
-                    c[5],
-                    c[6],
-                    c[7],
-                    e.note,
-                    now
-                ])?;
+                let (head, slots) = (
+                    (
+                        e.device_id,
+                        e.boot_id,
+                        seq_value(e.seq),
+                        e.t_ms as i64,
+                        e.kind.code(),
+                    ),
+                    e.counts
+                        .iter()
+                        .rposition(Option::is_some)
+                        .map_or(1, |i| i + 1),
+                );
+                // Each statement is looked up once a batch, not once a row.
+                let which = if e.kind == Kind::Sample {
+                    slots - 1
+                } else {
+                    SLOTS
+                };
+                if statements[which].is_none() {
+                    let sql = self
+                        .sample_inserts
+                        .get(which)
+                        .map_or(INSERT_OTHER, String::as_str);
+                    statements[which] = Some(tx.prepare_cached(sql)?);
+                }
+                let Some(insert) = statements[which].as_mut() else {
+                    continue;
+                };
+                insert.raw_bind_parameter(1, head.0)?;
+                insert.raw_bind_parameter(2, head.1)?;
+                insert.raw_bind_parameter(3, head.2)?;
+                insert.raw_bind_parameter(4, head.3)?;
+                insert.raw_bind_parameter(5, head.4)?;
+                if e.kind == Kind::Sample {
+                    for (i, count) in e.counts.iter().take(slots).enumerate() {
+                        insert.raw_bind_parameter(6 + i, count)?;
+                    }
+                    insert.raw_bind_parameter(6 + slots, now)?;
+                } else {
+                    insert.raw_bind_parameter(6, e.key.map(Key::as_str))?;
+                    insert.raw_bind_parameter(7, &e.note)?;
+                    insert.raw_bind_parameter(8, now)?;
+                }
+                insert.raw_execute()?;
                 ids.push(tx.last_insert_rowid());
             }
             let mut warn = tx.prepare_cached(
