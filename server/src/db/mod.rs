@@ -59,7 +59,11 @@ fn options(url: &str) -> anyhow::Result<SqliteConnectOptions> {
         // FULL: a transaction that committed survives a power cut, not only a crash, which
         // is what an ack to a bridge promises.
         .synchronous(SqliteSynchronous::Full)
-        .busy_timeout(Duration::from_secs(5)))
+        .busy_timeout(Duration::from_secs(5))
+        // 1 KiB pages for a new database (an existing one keeps its own): a commit writes
+        // every page it touched in full, and the device log's index touches one page per
+        // device in the commit, so smaller pages mean less to write for each message.
+        .page_size(1024))
 }
 
 impl Db {
