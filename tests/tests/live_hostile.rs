@@ -315,16 +315,8 @@ async fn a_feed_ends_when_its_token_is_revoked_or_its_session_signed_out() {
     let (status, _) =
         send(server.as_token(Method::DELETE, &format!("/api/v1/tokens/{id}"), &token)).await;
     assert_eq!(status, StatusCode::NO_CONTENT);
-    let events = feed_events(feed, Duration::from_secs(5)).await;
-    assert_eq!(
-        events.last().map(String::as_str),
-        Some("ended"),
-        "{events:?}"
-    );
-    assert!(
-        events.iter().filter(|e| *e == "state").count() >= 1,
-        "{events:?}"
-    );
+    let events = ended_feed(feed).await;
+    assert!(events.iter().any(|e| e == "state"), "{events:?}");
     // A session, signed out while its feed streams.
     let client = reqwest::Client::builder()
         .cookie_store(true)
@@ -362,12 +354,18 @@ async fn a_feed_ends_when_its_token_is_revoked_or_its_session_signed_out() {
     )
     .await;
     assert_eq!(status, StatusCode::NO_CONTENT);
+    ended_feed(feed).await;
+}
+
+/// The events of a feed that must end within 5 s, with `ended` last.
+async fn ended_feed(feed: reqwest::Response) -> Vec<String> {
     let events = feed_events(feed, Duration::from_secs(5)).await;
     assert_eq!(
         events.last().map(String::as_str),
         Some("ended"),
         "{events:?}"
     );
+    events
 }
 
 #[tokio::test]

@@ -370,15 +370,8 @@ pub async fn recompute(
         Some(position) => Some(position),
         None => row.last_log_id,
     };
-    let path = state.db.path.clone();
-    let (device_id, first) = (row.device_id, row.first_log_id);
-    let replayed = state
-        .offload
-        .run(move || {
-            let db = crate::db::log::LogDb::reader(&path)?;
-            replay::replay(&db, config, device_id, first, last)
-        })
-        .await??;
+    let replayed =
+        replay::replay_offloaded(&state, config, row.device_id, row.first_log_id, last).await?;
     let running = row.state == "running";
     let (replayed, finished) = if running {
         (Some(Box::new(replayed)), None)

@@ -947,31 +947,13 @@ impl Engine {
             return Ok(());
         };
         // The replay stopped somewhere; what the log gained since is fed here.
-        let (device_id, from) = (row.device_id, replayed.last_id + 1);
-        let boots = self.db.boots(device_id)?;
-        let implement = replayed.job.config().implement.clone();
-        replayed.reader.learn_all(&boots, &implement);
-        let (job_state, reader) = (&mut replayed.job, &mut replayed.reader);
-        let (mut last_seq, mut last_id) = (replayed.last_seq, replayed.last_id);
-        let mut press_ids = std::mem::take(&mut replayed.press_ids);
-        self.db.scan(device_id, from, None, |entry| {
-            reader.read(entry, |input| {
-                job_state.feed(input);
-            });
-            if let Some(seq) = entry.seq {
-                last_seq = seq;
-            }
-            if let Some(id) = &entry.press_id {
-                press_ids.push(id.clone());
-            }
-            last_id = entry.id;
-        })?;
+        replayed.feed(&self.db, row.device_id, None)?;
         let mut live = lock(&job);
         live.job = replayed.job;
         live.reader = replayed.reader;
-        live.last_seq = last_seq;
-        live.last_id = last_id;
-        live.press_ids = press_ids.into_iter().collect();
+        live.last_seq = replayed.last_seq;
+        live.last_id = replayed.last_id;
+        live.press_ids = replayed.press_ids.into_iter().collect();
         live.setup = setup;
         live.row = row;
         live.feed.send_modify(|v| *v += 1);

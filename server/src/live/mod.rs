@@ -700,15 +700,8 @@ pub async fn finished(state: &AppState, row: &JobRow) -> AppResult<Arc<FinishedJ
     let setup = setup_of(row)?;
     let prescription = crate::cache::job_prescription(state, row, &setup).await?;
     let config = setup.config(&prescription, state.config.max_rate)?;
-    let path = state.db.path.clone();
     let (device_id, first, last) = (row.device_id, row.first_log_id, row.last_log_id);
-    let replayed = state
-        .offload
-        .run(move || {
-            let db = crate::db::log::LogDb::reader(&path)?;
-            replay::replay(&db, config, device_id, first, last)
-        })
-        .await??;
+    let replayed = replay::replay_offloaded(state, config, device_id, first, last).await?;
     let mut job = replayed.job;
     job.finish();
     let done = Arc::new(FinishedJob {

@@ -4,7 +4,9 @@
 //! rebuilt from the log after a restart, or recomputed with another correction, is fed
 //! exactly what the live job was fed.
 
+use crate::AppState;
 use crate::db::log::{Boot, Entry, Kind, LogDb, SLOTS};
+use crate::error::AppResult;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashMap};
 use std::sync::Arc;
@@ -176,27 +178,62 @@ pub fn replay(
     first: i64,
     last: Option<i64>,
 ) -> rusqlite::Result<Replayed> {
-    let mut reader = LogReader::new();
-    reader.learn_all(&db.boots(device_id)?, &config.implement);
-    let mut job = Job::new(config);
-    let (mut last_seq, mut last_id, mut press_ids) = (0, first - 1, Vec::new());
-    db.scan(device_id, first, last, |entry| {
-        reader.read(entry, |input| {
-            job.feed(input);
-        });
-        if let Some(seq) = entry.seq {
-            last_seq = seq;
-        }
-        if let Some(id) = &entry.press_id {
-            press_ids.push(id.clone());
-        }
-        last_id = entry.id;
-    })?;
-    Ok(Replayed {
-        job,
-        reader,
-        last_seq,
-        last_id,
-        press_ids,
-    })
+    let mut replayed = Replayed {
+        job: Job::new(config),
+        reader: LogReader::new(),
+        last_seq: 0,
+        last_id: first - 1,
+        press_ids: Vec::new(),
+    };
+    replayed.feed(db, device_id, last)?;
+    Ok(replayed)
+}
+
+/// [`replay`] on an office thread, from a read-only connection of its own: a long log
+/// never holds an async worker or the log writer.
+pub async fn replay_offloaded(
+    state: &AppState,
+    config: JobConfig,
+    device_id: i64,
+    first: i64,
+    last: Option<i64>,
+) -> AppResult<Replayed> {
+    let path = state.db.path.clone();
+    state
+        .offload
+        .run(move || {
+            let db = LogDb::reader(&path)?;
+            replay(&db, config, device_id, first, last)
+        })
+        .await?
+        .map_err(Into::into)
+}
+
+impl Replayed {
+    /// Feeds the job every entry after the last one fed, to `last` (to the end when
+    /// `None`); boots opened since are learnt first.
+    pub fn feed(&mut self, db: &LogDb, device_id: i64, last: Option<i64>) -> rusqlite::Result<()> {
+        self.reader
+            .learn_all(&db.boots(device_id)?, &self.job.config().implement);
+        let Replayed {
+            job,
+            reader,
+            last_seq,
+            last_id,
+            press_ids,
+        } = self;
+        db.scan(device_id, *last_id + 1, last, |entry| {
+            reader.read(entry, |input| {
+                job.feed(input);
+            });
+            if let Some(seq) = entry.seq {
+                *last_seq = seq;
+            }
+            if let Some(id) = &entry.press_id {
+                press_ids.push(id.clone());
+            }
+            *last_id = entry.id;
+        })?;
+        Ok(())
+    }
 }
