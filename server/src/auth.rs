@@ -38,8 +38,11 @@ pub const SESSION_LIFETIME_MS: i64 = 12 * 60 * 60 * 1000;
 pub const MIN_PASSWORD_CHARS: usize = 10;
 
 /// What a user may do. Ordered: each role may do everything the ones below it may.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, serde::Deserialize, sqlx::Type,
+)]
 #[serde(rename_all = "snake_case")]
+#[sqlx(rename_all = "snake_case")]
 pub enum Role {
     /// Reads everything, changes nothing.
     Viewer,
@@ -107,13 +110,7 @@ pub struct Session {
 
 impl Principal {
     fn of_user(user: &UserRow, session: Option<Session>) -> AppResult<Principal> {
-        let role = Role::from_name(&user.role).ok_or_else(|| {
-            AppError::Internal(anyhow::anyhow!(
-                "user {} has unknown role {}",
-                user.id,
-                user.role
-            ))
-        })?;
+        let role = user.role;
         Ok(Principal {
             user_id: Some(user.id),
             username: user.username.clone(),

@@ -267,7 +267,7 @@ async fn create_token(user: &str, name: &str, database: &DatabaseArgs) -> anyhow
     let row = crate::db::users::by_username(&db.read, user)
         .await?
         .with_context(|| format!("no user named '{user}'"))?;
-    let (_, token) = crate::api::users::issue_token(&db, row.id, name).await?;
+    let (_, token) = crate::service::users::issue_token(&db, row.id, name).await?;
     db.close().await;
     println!("{token}");
     Ok(())

@@ -95,13 +95,13 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
         .collect::<String>();
     let username = format!("demo-{}", &password[..4].to_ascii_lowercase());
     let hash = crate::auth::hash_password(password.clone()).await?;
-    crate::db::users::insert(&db.write, &username, &hash, "admin", false)
+    crate::db::users::insert(&db.write, &username, &hash, crate::auth::Role::Admin, false)
         .await?
         .context("creating the demo user")?;
     let user = crate::db::users::by_username(&db.read, &username)
         .await?
         .context("the demo user")?;
-    let (_, token) = crate::api::users::issue_token(&db, user.id, "demo").await?;
+    let (_, token) = crate::service::users::issue_token(&db, user.id, "demo").await?;
     db.close().await;
 
     let (state, _) = crate::start(&database_url, crate::ServerConfig::default()).await?;

@@ -89,6 +89,12 @@ impl From<sqlx::Error> for AppError {
     }
 }
 
+impl From<crate::db::Corrupt> for AppError {
+    fn from(e: crate::db::Corrupt) -> AppError {
+        AppError::Internal(anyhow::Error::new(e))
+    }
+}
+
 impl From<rusqlite::Error> for AppError {
     fn from(e: rusqlite::Error) -> AppError {
         AppError::Internal(anyhow::Error::new(e).context("database (log)"))

@@ -21,6 +21,7 @@ pub mod offload;
 pub mod openapi;
 pub mod pages;
 pub mod plot;
+pub mod service;
 pub mod state;
 
 use axum::Json;
@@ -81,7 +82,7 @@ pub async fn start(
         if config.bootstrap_token.is_none() && db::users::count(&db.read).await? == 0 {
             let password = auth::new_secret("")?.chars().take(16).collect::<String>();
             let hash = auth::hash_password(password.clone()).await?;
-            db::users::insert(&db.write, "admin", &hash, "admin", true).await?;
+            db::users::insert(&db.write, "admin", &hash, auth::Role::Admin, true).await?;
             Some(password)
         } else {
             None
@@ -100,7 +101,7 @@ pub async fn start(
     let reader = db::log::LogDb::reader(&db.path)?;
     let mut jobs = Vec::new();
     for row in db::jobs::running_now(reader.conn())? {
-        let setup = live::setup_of(&row)?;
+        let setup = row.setup()?;
         let prescription = cache::job_prescription(&state, &row, &setup).await?;
         let config = setup.config(&prescription, state.config.max_rate)?;
         jobs.push((row, setup, config));

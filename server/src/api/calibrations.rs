@@ -1,65 +1,16 @@
 //! Calibration and validation runs past marker poles: `/api/v1/calibrations`.
 
-use super::fields::check_name;
-use crate::db::{self, calibrations::CalibrationRow, calibrations::NewCalibration};
+use crate::db::{self};
 use crate::error::{AppError, AppResult};
 use crate::extract::{ApiJson, ApiQuery, Id};
 use crate::live::engine::Request;
+use crate::service::calibrations::{self, CalibrationBody, CalibrationView, load, runs, view};
 use crate::state::AppState;
 use axum::Json;
 use axum::extract::State;
 use axum::http::StatusCode;
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
-use wheelgrid_core::calibration::{
-    Calibration, CalibrationKind, CalibrationReport, CalibrationSpec, CapacityQuery,
-    CapacityReport, Run,
-};
-use wheelgrid_core::validate::{Checker, Invalid};
-
-/// A setup as clients send it.
-#[derive(Debug, Clone, Deserialize)]
-pub struct CalibrationBody {
-    /// What the operator calls it.
-    pub name: String,
-    /// The implement whose sensors are driven.
-    pub implement_id: i64,
-    /// `b`.
-    pub pole_spacing_m: f64,
-    /// `calibration` (measure `u`) or `validation` (check given coefficients).
-    pub kind: CalibrationKind,
-    /// For a validation, `u` per sensor.
-    #[serde(default)]
-    pub coefficients: BTreeMap<String, f64>,
-}
-
-/// A setup with its results, as the API answers it.
-#[derive(Debug, Clone, Serialize)]
-pub struct CalibrationView {
-    /// Id.
-    pub id: i64,
-    /// Name.
-    pub name: String,
-    /// Implement.
-    pub implement_id: i64,
-    /// Created, ms since the epoch.
-    pub created_ms: i64,
-    /// The run being recorded live, when a device is attached.
-    pub live: Option<LiveView>,
-    /// The results: kind, spacing, runs, and per sensor every pole.
-    #[serde(flatten)]
-    pub report: CalibrationReport,
-}
-
-/// A run being recorded live.
-#[derive(Debug, Clone, Serialize)]
-pub struct LiveView {
-    /// The device recording it.
-    pub device_id: i64,
-    /// The poles reached so far, with each sensor's raw distance; the results above
-    /// include them as the last run.
-    pub readings: Vec<wheelgrid_core::calibration::PoleReading>,
-}
+use wheelgrid_core::calibration::{CapacityQuery, CapacityReport, Run};
 
 /// Attaching a device.
 #[derive(Debug, Clone, Deserialize)]
@@ -102,132 +53,12 @@ pub struct CapacityParams {
     pub coefficient: Option<f64>,
 }
 
-fn corrupt(id: i64, what: &str, e: impl std::fmt::Display) -> AppError {
-    AppError::Internal(anyhow::anyhow!(
-        "stored calibration {id} has bad {what}: {e}"
-    ))
-}
-
-impl CalibrationRow {
-    fn setup(&self) -> AppResult<Calibration> {
-        let kind = match self.kind.as_str() {
-            "validation" => CalibrationKind::Validation,
-            _ => CalibrationKind::Calibration,
-        };
-        let spec = CalibrationSpec {
-            kind,
-            pole_spacing_m: self.pole_spacing_m,
-            sensors: serde_json::from_str(&self.sensors)
-                .map_err(|e| corrupt(self.id, "sensors", e))?,
-            coefficients: serde_json::from_str(&self.coefficients)
-                .map_err(|e| corrupt(self.id, "coefficients", e))?,
-        };
-        Calibration::new(spec).map_err(|e| corrupt(self.id, "setup", e))
-    }
-}
-
-/// The checked setup of a stored row.
-pub fn setup_of(row: &CalibrationRow) -> AppResult<Calibration> {
-    row.setup()
-}
-
-/// One setup, or 404.
-pub async fn load(state: &AppState, id: i64) -> AppResult<CalibrationRow> {
-    db::calibrations::get(&state.db.read, id)
-        .await?
-        .ok_or_else(|| AppError::not_found("calibration", id))
-}
-
-/// A setup's runs, in order.
-pub async fn runs(state: &AppState, id: i64) -> AppResult<Vec<Run>> {
-    db::calibrations::runs(&state.db.read, id)
-        .await?
-        .iter()
-        .map(|r| serde_json::from_str(&r.readings).map_err(|e| corrupt(id, "run", e)))
-        .collect()
-}
-
-/// The full answer for one setup.
-pub async fn view(state: &AppState, id: i64) -> AppResult<CalibrationView> {
-    let row = load(state, id).await?;
-    let mut runs = runs(state, id).await?;
-    let live = state.hub.live_run(id).map(|(device_id, run)| LiveView {
-        device_id,
-        readings: run.readings,
-    });
-    if let Some(live) = &live
-        && !live.readings.is_empty()
-    {
-        runs.push(Run {
-            readings: live.readings.clone(),
-        });
-    }
-    let report = row
-        .setup()?
-        .report(&runs)
-        .map_err(|e| corrupt(id, "runs", e))?;
-    Ok(CalibrationView {
-        id,
-        name: row.name,
-        implement_id: row.implement_id,
-        created_ms: row.created_ms,
-        live,
-        report,
-    })
-}
-
 /// `POST /api/v1/calibrations`: the sensors are the implement's.
 pub async fn create(
     State(state): State<AppState>,
     ApiJson(body): ApiJson<CalibrationBody>,
 ) -> AppResult<(StatusCode, Json<CalibrationView>)> {
-    let mut c = Checker::new();
-    check_name(&mut c, "name", &body.name);
-    let implement = match db::implements::get(&state.db.read, body.implement_id).await? {
-        Some(row) => Some(row),
-        None => {
-            c.problem(
-                "implement_id",
-                format!("no implement with id {}", body.implement_id),
-            );
-            None
-        }
-    };
-    let sensors: Vec<String> = match &implement {
-        Some(row) => row.spec()?.sensors.into_iter().map(|s| s.name).collect(),
-        None => body.coefficients.keys().cloned().collect(),
-    };
-    let spec = CalibrationSpec {
-        kind: body.kind,
-        pole_spacing_m: body.pole_spacing_m,
-        sensors: sensors.clone(),
-        coefficients: body.coefficients.clone(),
-    };
-    if let Err(Invalid(problems)) = Calibration::new(spec) {
-        for p in problems {
-            // The sensors come from the implement, not the body, so their problems are its;
-            // without an implement there are no sensors to speak of.
-            match (p.field.starts_with("sensors"), &implement) {
-                (true, Some(_)) => c.problem("implement_id", p.message),
-                (true, None) => {}
-                (false, _) => c.problem(p.field, p.message),
-            }
-        }
-    }
-    c.finish(())?;
-    let kind = match body.kind {
-        CalibrationKind::Calibration => "calibration",
-        CalibrationKind::Validation => "validation",
-    };
-    let row = NewCalibration {
-        name: body.name.trim().to_string(),
-        implement_id: body.implement_id,
-        pole_spacing_m: body.pole_spacing_m,
-        kind: kind.to_string(),
-        sensors: serde_json::to_string(&sensors).map_err(anyhow::Error::from)?,
-        coefficients: serde_json::to_string(&body.coefficients).map_err(anyhow::Error::from)?,
-    };
-    let id = db::calibrations::insert(&state.db.write, &row).await?;
+    let id = calibrations::create(&state, body).await?;
     Ok((StatusCode::CREATED, Json(view(&state, id).await?)))
 }
 

@@ -1,12 +1,12 @@
 //! Devices (bridges) and their tokens: `/api/v1/devices`.
 
-use super::fields::check_name;
 use crate::auth::{new_secret, token_hash};
 use crate::db::{self, devices::DeviceRow};
 use crate::error::{AppError, AppResult};
 use crate::extract::{ApiJson, Id};
 use crate::live::engine::Request;
 use crate::live::{Attached, BridgeStatus};
+use crate::service::check_name;
 use crate::state::AppState;
 use axum::Json;
 use axum::extract::State;

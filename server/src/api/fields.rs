@@ -3,6 +3,8 @@
 use crate::db::{self, fields::FieldRow, fields::NewField};
 use crate::error::{AppError, AppResult};
 use crate::extract::{ApiJson, Id};
+use crate::service::check_name;
+use crate::service::fields::load;
 use crate::state::AppState;
 use axum::Json;
 use axum::extract::State;
@@ -67,14 +69,6 @@ pub struct FieldView {
     pub updated_ms: i64,
 }
 
-/// Checks a name field (trimmed, 1 to 100 characters).
-pub fn check_name(c: &mut Checker, field: &str, name: &str) {
-    let n = name.trim().chars().count();
-    if n == 0 || n > 100 {
-        c.problem(field, "must be 1 to 100 characters");
-    }
-}
-
 impl FieldBody {
     /// Checks everything, naming every bad field, and answers the grid and the row.
     fn check(&self) -> Result<(FieldGrid, NewField), Invalid> {
@@ -111,38 +105,6 @@ impl FieldBody {
 }
 
 impl FieldRow {
-    /// The field's checked grid.
-    pub fn grid(&self) -> AppResult<FieldGrid> {
-        FieldGrid::new(self.spec()).map_err(|e| {
-            AppError::Internal(anyhow::anyhow!(
-                "stored field {} has a bad grid: {e}",
-                self.id
-            ))
-        })
-    }
-
-    fn spec(&self) -> GridSpec {
-        GridSpec {
-            cell_length_m: self.cell_length_m,
-            cell_width_m: self.cell_width_m,
-            lean_deg: self.lean_deg,
-            cells_along: self.cells_along as u32,
-            cells_across: self.cells_across as u32,
-        }
-    }
-
-    /// The field's origin, if it has one.
-    pub fn origin(&self) -> Option<Origin> {
-        match (self.origin_lat, self.origin_lon, self.origin_bearing_deg) {
-            (Some(lat), Some(lon), Some(bearing_deg)) => Some(Origin {
-                lat,
-                lon,
-                bearing_deg,
-            }),
-            _ => None,
-        }
-    }
-
     fn view(&self) -> AppResult<FieldView> {
         let grid = self.grid()?;
         Ok(FieldView {
@@ -163,13 +125,6 @@ impl FieldRow {
             updated_ms: self.updated_ms,
         })
     }
-}
-
-/// One field, or 404.
-pub async fn load(state: &AppState, id: i64) -> AppResult<FieldRow> {
-    db::fields::get(&state.db.read, id)
-        .await?
-        .ok_or_else(|| AppError::not_found("field", id))
 }
 
 /// `POST /api/v1/fields`

@@ -1,9 +1,9 @@
 //! Implements: `/api/v1/implements`.
 
-use super::fields::check_name;
 use crate::db::{self, implements::ImplementRow, implements::NewImplement};
 use crate::error::{AppError, AppResult};
 use crate::extract::{ApiJson, Id};
+use crate::service::check_name;
 use crate::state::AppState;
 use axum::Json;
 use axum::extract::State;
@@ -97,32 +97,6 @@ impl ImplementBody {
 }
 
 impl ImplementRow {
-    /// The implement's description.
-    pub fn spec(&self) -> AppResult<ImplementSpec> {
-        let sensors: Vec<SensorSpec> = serde_json::from_str(&self.sensors).map_err(|e| {
-            AppError::Internal(anyhow::anyhow!(
-                "stored implement {} has bad sensors: {e}",
-                self.id
-            ))
-        })?;
-        Ok(ImplementSpec {
-            working_width_m: self.working_width_m,
-            wheel_diameter_m: self.wheel_diameter_m,
-            sensors,
-            primary_sensor: self.primary_sensor.clone(),
-        })
-    }
-
-    /// The checked implement.
-    pub fn implement(&self) -> AppResult<Implement> {
-        Implement::new(&self.spec()?).map_err(|e| {
-            AppError::Internal(anyhow::anyhow!(
-                "stored implement {} is invalid: {e}",
-                self.id
-            ))
-        })
-    }
-
     fn view(&self) -> AppResult<ImplementView> {
         let implement = self.implement()?;
         Ok(ImplementView {

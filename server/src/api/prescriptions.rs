@@ -6,20 +6,19 @@
 //! and either replaces the stored prescription in one statement or is rejected with
 //! every bad line, leaving the stored one as it was.
 
-use super::fields;
 use crate::db;
 use crate::error::{AppError, AppResult};
 use crate::extract::{ApiQuery, Id, UPLOAD_LIMIT, read_body};
+use crate::service::fields;
+use crate::service::prescriptions::{self, Upload, UploadAnswer, load};
 use crate::state::AppState;
 use axum::Json;
 use axum::body::Body;
 use axum::extract::State;
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
-use serde::{Deserialize, Serialize};
-use std::sync::Arc;
-use wheelgrid_core::prescription::{self, DEFAULT_UNIT, Prescription, Summary};
-use wheelgrid_core::prescription_geojson::parse_geojson;
+use serde::Deserialize;
+use wheelgrid_core::prescription::{DEFAULT_UNIT, Summary};
 
 /// Query parameters of an upload whose format carries no unit or default.
 #[derive(Debug, Clone, Deserialize)]
@@ -37,24 +36,16 @@ pub struct DownloadQuery {
     pub format: Option<String>,
 }
 
-/// What a good upload answers.
-#[derive(Debug, Clone, Serialize)]
-pub struct UploadAnswer {
-    /// The field.
-    pub field_id: i64,
-    /// `csv`, `json` or `geojson`.
-    pub source_format: &'static str,
-    /// Cells, minimum, maximum and mean rate, total product.
-    pub summary: Summary,
-}
-
-/// The current prescription of a field, parsed (kept parsed by [`crate::cache`]).
-pub async fn load(state: &AppState, field_id: i64) -> AppResult<Option<Arc<Prescription>>> {
-    let field = fields::load(state, field_id).await?;
-    let grid = field.grid()?;
-    Ok(crate::cache::current(state, field_id, &grid)
-        .await?
-        .map(|(_, p)| p))
+/// The format of an upload, from its media type (415 for any other).
+fn upload_format(headers: &HeaderMap) -> AppResult<&'static str> {
+    match media_type(headers).as_str() {
+        "text/csv" => Ok("csv"),
+        "application/json" => Ok("json"),
+        "application/geo+json" => Ok("geojson"),
+        other => Err(AppError::UnsupportedMediaType(format!(
+            "a prescription is text/csv, application/json or application/geo+json (got '{other}')"
+        ))),
+    }
 }
 
 fn media_type(headers: &HeaderMap) -> String {
@@ -79,54 +70,16 @@ pub async fn put(
     body: Body,
 ) -> AppResult<Json<UploadAnswer>> {
     let field = fields::load(&state, id).await?;
-    let grid = field.grid()?;
-    let format = match media_type(&headers).as_str() {
-        "text/csv" => "csv",
-        "application/json" => "json",
-        "application/geo+json" => "geojson",
-        other => {
-            return Err(AppError::UnsupportedMediaType(format!(
-                "a prescription is text/csv, application/json or application/geo+json (got '{other}')"
-            )));
-        }
-    };
-    if format == "geojson" && field.origin().is_none() {
-        return Err(AppError::Conflict(format!(
-            "field {id} has no origin, so a GeoJSON prescription cannot be placed on it; give the field an origin \
-             (PUT /api/v1/fields/{id}) or upload CSV or JSON"
-        )));
-    }
+    let format = upload_format(&headers)?;
+    prescriptions::check_placeable(&field, format)?;
     let bytes = read_body(body, UPLOAD_LIMIT).await?;
-    let unit = query.unit.unwrap_or_else(|| DEFAULT_UNIT.to_string());
-    let default_rate = query.default_rate.unwrap_or(0.0);
-    let max_rate = state.config.max_rate;
-    let origin = field.origin();
-    // Parsing, placing polygons and writing the document cost CPU in proportion to the
-    // field: an office thread does it.
-    let (parsed, document) = state
-        .offload
-        .run(move || -> AppResult<(Prescription, String)> {
-            let parsed = match (format, origin) {
-                ("csv", _) => {
-                    prescription::parse_csv(&grid, &bytes, &unit, default_rate, max_rate)?
-                }
-                ("geojson", Some(origin)) => {
-                    parse_geojson(&grid, &origin, &bytes, &unit, default_rate, max_rate)?
-                }
-                _ => prescription::parse_json(&grid, &bytes, max_rate)?,
-            };
-            let document = parsed.to_stored();
-            Ok((parsed, document))
-        })
-        .await??;
-    let version = db::prescriptions::put(&state.db.write, id, &document, format).await?;
-    let summary = parsed.summary();
-    crate::cache::keep(&state, version, Arc::new(parsed));
-    Ok(Json(UploadAnswer {
-        field_id: id,
-        source_format: format,
-        summary,
-    }))
+    let upload = Upload {
+        format,
+        unit: query.unit.unwrap_or_else(|| DEFAULT_UNIT.to_string()),
+        default_rate: query.default_rate.unwrap_or(0.0),
+        bytes,
+    };
+    Ok(Json(prescriptions::upload(&state, &field, upload).await?))
 }
 
 /// `GET /api/v1/fields/{id}/prescription`: the JSON upload form (what PUT accepts), or

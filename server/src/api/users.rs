@@ -1,14 +1,14 @@
 //! Users, their API tokens, and signing in: `/api/v1/users`, `/api/v1/tokens`,
 //! `/api/v1/session`, `/api/v1/me`.
 
-use super::fields::check_name;
-use crate::auth::{
-    self, MIN_PASSWORD_CHARS, Principal, Role, SESSION_COOKIE, SESSION_LIFETIME_MS, new_secret,
-    token_hash,
-};
-use crate::db::{self, tokens::TokenRow, users::UserRow};
+use crate::auth::{self, MIN_PASSWORD_CHARS, Principal, Role, SESSION_LIFETIME_MS};
+use crate::db::{self, tokens::TokenRow};
 use crate::error::{AppError, AppResult};
 use crate::extract::{ApiJson, Id};
+use crate::service::check_name;
+use crate::service::users::{
+    PasswordBody, UserView, change_password, issue_token, own_user, session_cookie, sign_in,
+};
 use crate::state::AppState;
 use axum::extract::State;
 use axum::http::{HeaderValue, StatusCode, header};
@@ -16,33 +16,6 @@ use axum::response::{IntoResponse, Response};
 use axum::{Extension, Json};
 use serde::{Deserialize, Serialize};
 use wheelgrid_core::validate::Checker;
-
-/// A user as the API answers it; never the password hash.
-#[derive(Debug, Clone, Serialize)]
-pub struct UserView {
-    /// Id.
-    pub id: i64,
-    /// Sign-in name.
-    pub username: String,
-    /// `admin`, `operator` or `viewer`.
-    pub role: String,
-    /// Whether they must choose a new password at next sign-in.
-    pub must_change_password: bool,
-    /// Created, ms since the epoch.
-    pub created_ms: i64,
-}
-
-impl From<&UserRow> for UserView {
-    fn from(u: &UserRow) -> UserView {
-        UserView {
-            id: u.id,
-            username: u.username.clone(),
-            role: u.role.clone(),
-            must_change_password: u.must_change_password,
-            created_ms: u.created_ms,
-        }
-    }
-}
 
 /// A new user.
 #[derive(Debug, Clone, Deserialize)]
@@ -105,15 +78,7 @@ pub async fn create(
     }
     c.finish(())?;
     let hash = auth::hash_password(body.password).await?;
-    match db::users::insert(
-        &state.db.write,
-        &body.username,
-        &hash,
-        body.role.as_str(),
-        true,
-    )
-    .await?
-    {
+    match db::users::insert(&state.db.write, &body.username, &hash, body.role, true).await? {
         Some(user) => Ok((StatusCode::CREATED, Json(UserView::from(&user)))),
         None => Err(AppError::Conflict(format!(
             "there is already a user named '{}'",
@@ -143,7 +108,7 @@ pub async fn update(
         auth::check_new_password("password", password)?;
     }
     if let Some(role) = body.role {
-        if user.role == "admin"
+        if user.role == Role::Admin
             && role != Role::Admin
             && db::users::count_admins(&state.db.read).await? <= 1
         {
@@ -151,7 +116,7 @@ pub async fn update(
                 "this is the last administrator; make another one first".into(),
             ));
         }
-        db::users::set_role(&state.db.write, id, role.as_str()).await?;
+        db::users::set_role(&state.db.write, id, role).await?;
     }
     if let Some(password) = body.password {
         let hash = auth::hash_password(password).await?;
@@ -176,7 +141,7 @@ pub async fn delete(
     if me.user_id == Some(id) {
         return Err(AppError::Conflict("you cannot delete yourself".into()));
     }
-    if user.role == "admin" && db::users::count_admins(&state.db.read).await? <= 1 {
+    if user.role == Role::Admin && db::users::count_admins(&state.db.read).await? <= 1 {
         return Err(AppError::Conflict(
             "this is the last administrator; make another one first".into(),
         ));
@@ -221,25 +186,6 @@ impl TokenView {
 pub struct NewTokenBody {
     /// What it is for (`agronomy export`).
     pub name: String,
-}
-
-fn own_user(me: &Principal) -> AppResult<i64> {
-    me.user_id.ok_or_else(|| {
-        AppError::Conflict(
-            "the bootstrap token belongs to no user; create a user and sign in as them".into(),
-        )
-    })
-}
-
-/// Makes an API token for a user; answers the row and the secret.
-pub async fn issue_token(
-    db: &crate::db::Db,
-    user_id: i64,
-    name: &str,
-) -> anyhow::Result<(TokenRow, String)> {
-    let token = new_secret("wgu_")?;
-    let row = db::tokens::insert(&db.write, user_id, name, &token_hash(&token)).await?;
-    Ok((row, token))
 }
 
 /// `POST /api/v1/tokens`: a token for the caller, with the caller's role.
@@ -291,57 +237,6 @@ pub struct LoginBody {
     pub password: String,
 }
 
-/// What signing in answers (the cookie comes in `Set-Cookie`).
-#[derive(Debug, Clone, Serialize)]
-pub struct SessionView {
-    /// The user.
-    pub user: UserView,
-    /// Send this in `X-CSRF-Token` with every request that changes something.
-    pub csrf_token: String,
-    /// When the session ends, ms since the epoch.
-    pub expires_ms: i64,
-    /// Whether a new password must be chosen before anything else.
-    pub must_change_password: bool,
-}
-
-/// The `Set-Cookie` value of a session cookie.
-pub fn session_cookie(secret: &str, max_age_s: i64) -> String {
-    format!("{SESSION_COOKIE}={secret}; Path=/; HttpOnly; SameSite=Strict; Max-Age={max_age_s}")
-}
-
-/// Checks a user's password and starts a session; `None` for a wrong name or password.
-pub async fn sign_in(
-    state: &AppState,
-    username: &str,
-    password: &str,
-) -> AppResult<Option<(String, SessionView)>> {
-    let Some(user) = db::users::by_username(&state.db.read, username).await? else {
-        // Spend the same time as for a real user, so timing does not tell names apart.
-        let _ = auth::hash_password(password.to_string()).await;
-        return Ok(None);
-    };
-    if !auth::verify_password(password.to_string(), user.password_hash.clone()).await? {
-        return Ok(None);
-    }
-    let secret = new_secret("wgs_")?;
-    let csrf = new_secret("")?;
-    db::sessions::insert(
-        &state.db.write,
-        user.id,
-        &token_hash(&secret),
-        &csrf,
-        SESSION_LIFETIME_MS,
-    )
-    .await?;
-    let view = SessionView {
-        user: UserView::from(&user),
-        csrf_token: csrf,
-        expires_ms: db::now_ms() + SESSION_LIFETIME_MS,
-        must_change_password: user.must_change_password,
-    };
-    Ok(Some((secret, view)))
-}
-
 /// `POST /api/v1/session`: sign in; sets the session cookie.
 pub async fn login(
     State(state): State<AppState>,
@@ -365,45 +260,6 @@ pub async fn logout(
     }
     let cookie = HeaderValue::from_str(&session_cookie("", 0)).map_err(anyhow::Error::from)?;
     Ok(([(header::SET_COOKIE, cookie)], StatusCode::NO_CONTENT).into_response())
-}
-
-/// A password change.
-#[derive(Debug, Clone, Deserialize)]
-pub struct PasswordBody {
-    /// The password now.
-    pub current_password: String,
-    /// The new one.
-    pub new_password: String,
-}
-
-/// Changes a user's password after checking the current one; ends their other sessions.
-pub async fn change_password(
-    state: &AppState,
-    me: &Principal,
-    body: PasswordBody,
-) -> AppResult<()> {
-    let user_id = own_user(me)?;
-    let user = db::users::get(&state.db.read, user_id)
-        .await?
-        .ok_or_else(|| AppError::not_found("user", user_id))?;
-    if !auth::verify_password(body.current_password.clone(), user.password_hash.clone()).await? {
-        return Err(AppError::invalid_field(
-            "current_password",
-            "is not your current password",
-        ));
-    }
-    auth::check_new_password("new_password", &body.new_password)?;
-    if body.new_password == body.current_password {
-        return Err(AppError::invalid_field(
-            "new_password",
-            "must differ from the current password",
-        ));
-    }
-    let hash = auth::hash_password(body.new_password).await?;
-    db::users::set_password(&state.db.write, user_id, &hash, false).await?;
-    db::sessions::delete_others(&state.db.write, user_id, me.session.as_ref().map(|s| s.id))
-        .await?;
-    Ok(())
 }
 
 /// `POST /api/v1/session/password`

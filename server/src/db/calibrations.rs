@@ -1,7 +1,8 @@
 //! Calibration and validation setups and their runs past the poles.
 
-use super::now_ms;
+use super::{Corrupt, now_ms};
 use sqlx::{FromRow, SqlitePool};
+use wheelgrid_core::calibration::{Calibration, CalibrationKind, CalibrationSpec, Run};
 
 /// A calibration row; `sensors` and `coefficients` are JSON.
 #[derive(Debug, Clone, FromRow)]
@@ -192,4 +193,38 @@ pub fn finish_live(
         rusqlite::params![calibration_id],
     )?;
     tx.commit()
+}
+
+impl CalibrationRow {
+    /// The checked setup.
+    pub fn setup(&self) -> Result<Calibration, Corrupt> {
+        let corrupt = |what: &str, e: &dyn std::fmt::Display| {
+            Corrupt::new("calibration", self.id, format!("{what}: {e}"))
+        };
+        let kind = match self.kind.as_str() {
+            "validation" => CalibrationKind::Validation,
+            _ => CalibrationKind::Calibration,
+        };
+        let spec = CalibrationSpec {
+            kind,
+            pole_spacing_m: self.pole_spacing_m,
+            sensors: serde_json::from_str(&self.sensors).map_err(|e| corrupt("sensors", &e))?,
+            coefficients: serde_json::from_str(&self.coefficients)
+                .map_err(|e| corrupt("coefficients", &e))?,
+        };
+        Calibration::new(spec).map_err(|e| corrupt("setup", &e))
+    }
+}
+
+impl RunRow {
+    /// The run, of the setup `calibration_id`.
+    pub fn run(&self, calibration_id: i64) -> Result<Run, Corrupt> {
+        serde_json::from_str(&self.readings).map_err(|e| {
+            Corrupt::new(
+                "calibration",
+                calibration_id,
+                format!("run {}: {e}", self.id),
+            )
+        })
+    }
 }

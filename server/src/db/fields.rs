@@ -1,7 +1,8 @@
 //! Fields and their grids.
 
-use super::now_ms;
+use super::{Corrupt, now_ms};
 use sqlx::{FromRow, SqlitePool};
+use wheelgrid_core::grid::{FieldGrid, GridSpec, Origin};
 
 /// A field row.
 #[derive(Debug, Clone, FromRow)]
@@ -125,4 +126,34 @@ pub async fn delete(pool: &SqlitePool, id: i64) -> sqlx::Result<bool> {
         .execute(pool)
         .await?;
     Ok(done.rows_affected() == 1)
+}
+
+impl FieldRow {
+    /// The field's checked grid.
+    pub fn grid(&self) -> Result<FieldGrid, Corrupt> {
+        FieldGrid::new(self.spec()).map_err(|e| Corrupt::new("field", self.id, e))
+    }
+
+    /// The field's grid as stored.
+    pub fn spec(&self) -> GridSpec {
+        GridSpec {
+            cell_length_m: self.cell_length_m,
+            cell_width_m: self.cell_width_m,
+            lean_deg: self.lean_deg,
+            cells_along: self.cells_along as u32,
+            cells_across: self.cells_across as u32,
+        }
+    }
+
+    /// The field's origin, if it has one.
+    pub fn origin(&self) -> Option<Origin> {
+        match (self.origin_lat, self.origin_lon, self.origin_bearing_deg) {
+            (Some(lat), Some(lon), Some(bearing_deg)) => Some(Origin {
+                lat,
+                lon,
+                bearing_deg,
+            }),
+            _ => None,
+        }
+    }
 }

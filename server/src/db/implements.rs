@@ -1,7 +1,8 @@
 //! Implements: width, wheel and sensors.
 
-use super::now_ms;
+use super::{Corrupt, now_ms};
 use sqlx::{FromRow, SqlitePool};
+use wheelgrid_core::odometry::{Implement, ImplementSpec, SensorSpec};
 
 /// An implement row; `sensors` is the JSON array of the API's sensor shape.
 #[derive(Debug, Clone, FromRow)]
@@ -103,4 +104,23 @@ pub async fn delete(pool: &SqlitePool, id: i64) -> sqlx::Result<bool> {
         .execute(pool)
         .await?;
     Ok(done.rows_affected() == 1)
+}
+
+impl ImplementRow {
+    /// The implement's description.
+    pub fn spec(&self) -> Result<ImplementSpec, Corrupt> {
+        let sensors: Vec<SensorSpec> = serde_json::from_str(&self.sensors)
+            .map_err(|e| Corrupt::new("implement", self.id, format!("sensors: {e}")))?;
+        Ok(ImplementSpec {
+            working_width_m: self.working_width_m,
+            wheel_diameter_m: self.wheel_diameter_m,
+            sensors,
+            primary_sensor: self.primary_sensor.clone(),
+        })
+    }
+
+    /// The checked implement.
+    pub fn implement(&self) -> Result<Implement, Corrupt> {
+        Implement::new(&self.spec()?).map_err(|e| Corrupt::new("implement", self.id, e))
+    }
 }

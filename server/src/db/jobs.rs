@@ -4,9 +4,50 @@
 //! (`rusqlite`, like the log), so a job's row changes in step with the live state; the
 //! office reads them through sqlx.
 
-use super::now_ms;
+use super::{Corrupt, now_ms};
 use rusqlite::{Connection, OptionalExtension, params};
+use serde::{Deserialize, Serialize};
 use sqlx::{FromRow, SqlitePool};
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use wheelgrid_core::correction::Correction;
+use wheelgrid_core::grid::{FieldGrid, GridSpec, Origin};
+use wheelgrid_core::job::JobConfig;
+use wheelgrid_core::odometry::{Implement, ImplementSpec};
+use wheelgrid_core::prescription::Prescription;
+use wheelgrid_core::units::Direction;
+
+/// Whether a job's device still drives it: stored as `running` or `finished`, and so
+/// named in the API.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, sqlx::Type)]
+#[serde(rename_all = "lowercase")]
+#[sqlx(rename_all = "lowercase")]
+pub enum JobStatus {
+    /// The device's messages drive it.
+    Running,
+    /// Ended; its record no longer changes but by a recompute.
+    Finished,
+}
+
+impl JobStatus {
+    /// The stored name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            JobStatus::Running => "running",
+            JobStatus::Finished => "finished",
+        }
+    }
+}
+
+impl rusqlite::types::FromSql for JobStatus {
+    fn column_result(value: rusqlite::types::ValueRef<'_>) -> rusqlite::types::FromSqlResult<Self> {
+        match value.as_str()? {
+            "running" => Ok(JobStatus::Running),
+            "finished" => Ok(JobStatus::Finished),
+            _ => Err(rusqlite::types::FromSqlError::InvalidType),
+        }
+    }
+}
 
 /// A job row.
 #[derive(Debug, Clone, FromRow)]
@@ -28,7 +69,7 @@ pub struct JobRow {
     /// `forward` or `reverse`.
     pub start_direction: String,
     /// `running` or `finished`.
-    pub state: String,
+    pub state: JobStatus,
     /// The JSON of its setup (`live::replay::JobSetup`).
     pub setup: String,
     /// The prescription version it is computed with.
@@ -172,4 +213,64 @@ pub async fn list(pool: &SqlitePool) -> sqlx::Result<Vec<JobRow>> {
     sqlx::query_as(&format!("SELECT {COLUMNS} FROM jobs ORDER BY id DESC"))
         .fetch_all(pool)
         .await
+}
+
+/// What a job is computed with, frozen when it is created (or recomputed), so that later
+/// changes to the field or implement never change its record. The prescription is the
+/// version the job's row names.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct JobSetup {
+    /// The field's grid.
+    pub grid: GridSpec,
+    /// Where it is on Earth.
+    pub origin: Option<Origin>,
+    /// The implement.
+    pub implement: ImplementSpec,
+    /// The coefficient `u` of each sensor (equation 4).
+    pub coefficients: BTreeMap<String, f64>,
+    /// The first pass's direction.
+    pub start_direction: Direction,
+}
+
+impl JobSetup {
+    /// The checked grid.
+    pub fn field_grid(&self) -> anyhow::Result<FieldGrid> {
+        FieldGrid::new(self.grid).map_err(|e| anyhow::anyhow!("job grid: {e}"))
+    }
+
+    /// The checked configuration of the core's job, with its prescription.
+    pub fn config(
+        &self,
+        prescription: &Arc<Prescription>,
+        max_rate: f64,
+    ) -> anyhow::Result<JobConfig> {
+        let grid = self.field_grid()?;
+        let implement =
+            Implement::new(&self.implement).map_err(|e| anyhow::anyhow!("job implement: {e}"))?;
+        if !prescription.fits(&grid) {
+            anyhow::bail!("the job's prescription does not fit its grid");
+        }
+        let corrections = implement
+            .sensors()
+            .iter()
+            .map(|s| {
+                Correction::Coefficient(self.coefficients.get(&s.name).copied().unwrap_or(0.0))
+            })
+            .collect();
+        Ok(JobConfig {
+            grid,
+            implement,
+            prescription: prescription.clone(),
+            corrections,
+            start_direction: self.start_direction,
+            max_rate,
+        })
+    }
+}
+
+impl JobRow {
+    /// The setup the job was created (or last recomputed) with.
+    pub fn setup(&self) -> Result<JobSetup, Corrupt> {
+        serde_json::from_str(&self.setup).map_err(|e| Corrupt::new("job", self.id, e))
+    }
 }

@@ -26,6 +26,31 @@ use std::path::PathBuf;
 use std::str::FromStr;
 use std::time::Duration;
 
+/// Stored data that fails the checks it passed when it was written: a bug or a damaged
+/// file, never the client's fault (answered 500, the detail logged). The one error of
+/// every conversion from a row to a domain type.
+#[derive(Debug, thiserror::Error)]
+#[error("stored {what} {id} is corrupt: {detail}")]
+pub struct Corrupt {
+    /// What kind of row: `field`, `implement`, `job`, ...
+    pub what: &'static str,
+    /// Its id.
+    pub id: i64,
+    /// What is wrong with it.
+    pub detail: String,
+}
+
+impl Corrupt {
+    /// The row `what` `id` is corrupt because of `detail`.
+    pub fn new(what: &'static str, id: i64, detail: impl std::fmt::Display) -> Corrupt {
+        Corrupt {
+            what,
+            id,
+            detail: detail.to_string(),
+        }
+    }
+}
+
 /// The migrations in `migrations/`, embedded in the binary.
 pub static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../migrations");
 

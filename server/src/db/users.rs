@@ -1,6 +1,7 @@
 //! People who sign in, with their role.
 
 use super::now_ms;
+use crate::auth::Role;
 use sqlx::{FromRow, SqlitePool};
 
 /// A user row.
@@ -12,8 +13,8 @@ pub struct UserRow {
     pub username: String,
     /// argon2id PHC string.
     pub password_hash: String,
-    /// `admin`, `operator` or `viewer`.
-    pub role: String,
+    /// What they may do.
+    pub role: Role,
     /// Set for a one-time password: the user must choose a new one first.
     pub must_change_password: bool,
     /// When it was made.
@@ -41,7 +42,7 @@ pub async fn insert(
     pool: &SqlitePool,
     username: &str,
     password_hash: &str,
-    role: &str,
+    role: Role,
     must_change_password: bool,
 ) -> sqlx::Result<Option<UserRow>> {
     let result = sqlx::query_as::<_, UserRow>(&format!(
@@ -86,7 +87,7 @@ pub async fn list(pool: &SqlitePool) -> sqlx::Result<Vec<UserRow>> {
 }
 
 /// Changes a user's role.
-pub async fn set_role(pool: &SqlitePool, id: i64, role: &str) -> sqlx::Result<bool> {
+pub async fn set_role(pool: &SqlitePool, id: i64, role: Role) -> sqlx::Result<bool> {
     let done = sqlx::query("UPDATE users SET role = $1 WHERE id = $2")
         .bind(role)
         .bind(id)

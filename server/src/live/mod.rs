@@ -25,7 +25,7 @@ pub mod engine;
 pub mod replay;
 pub mod session;
 
-use crate::db::{Db, jobs::JobRow};
+use crate::db::{Db, jobs::JobRow, jobs::JobStatus};
 use crate::error::{AppError, AppResult};
 use crate::state::AppState;
 use replay::JobSetup;
@@ -287,7 +287,7 @@ pub struct JobView {
     /// Name.
     pub name: String,
     /// `running` or `finished`.
-    pub state: String,
+    pub state: JobStatus,
     /// Field.
     pub field_id: i64,
     /// Implement.
@@ -364,7 +364,7 @@ impl JobView {
             .iter()
             .map(|w| serde_json::to_value(w).unwrap_or(Value::Null))
             .collect();
-        if row.state == "running" && !bridge.online {
+        if row.state == JobStatus::Running && !bridge.online {
             warnings.push(json!({
                 "code": "bridge_offline", "count": 1, "active": true,
                 "latest": {"code": "bridge_offline", "last_seen_ms": bridge.last_seen_ms}
@@ -373,7 +373,7 @@ impl JobView {
         JobView {
             id: row.id,
             name: row.name.clone(),
-            state: row.state.clone(),
+            state: row.state,
             field_id: row.field_id,
             implement_id: row.implement_id,
             device_id: row.device_id,
@@ -697,7 +697,7 @@ pub async fn finished(state: &AppState, row: &JobRow) -> AppResult<Arc<FinishedJ
     if let Some(done) = state.hub.finished_cached(row.id) {
         return Ok(done);
     }
-    let setup = setup_of(row)?;
+    let setup = row.setup()?;
     let prescription = crate::cache::job_prescription(state, row, &setup).await?;
     let config = setup.config(&prescription, state.config.max_rate)?;
     let (device_id, first, last) = (row.device_id, row.first_log_id, row.last_log_id);
@@ -716,7 +716,7 @@ pub async fn finished(state: &AppState, row: &JobRow) -> AppResult<Arc<FinishedJ
 
 /// Any job's view.
 pub async fn job_view(state: &AppState, row: &JobRow) -> AppResult<JobView> {
-    if row.state == "running"
+    if row.state == JobStatus::Running
         && let Some(view) = state.hub.running_view(row.id)
     {
         return Ok(view);
@@ -736,7 +736,7 @@ pub async fn job_view(state: &AppState, row: &JobRow) -> AppResult<JobView> {
 
 /// Any job's as-applied record.
 pub async fn stays(state: &AppState, row: &JobRow) -> AppResult<Vec<Stay>> {
-    if row.state == "running"
+    if row.state == JobStatus::Running
         && let Some(stays) = state.hub.running_stays(row.id)
     {
         return Ok(stays);
@@ -752,12 +752,5 @@ pub async fn calibration_implement(db: &Db, calibration_id: i64) -> anyhow::Resu
     let implement = crate::db::implements::get(&db.read, row.implement_id)
         .await?
         .ok_or_else(|| anyhow::anyhow!("no implement {}", row.implement_id))?;
-    Implement::new(&implement.spec().map_err(|e| anyhow::anyhow!("{e}"))?)
-        .map_err(|e| anyhow::anyhow!("{e}"))
-}
-
-/// A job's setup, from its row.
-pub fn setup_of(row: &JobRow) -> AppResult<JobSetup> {
-    serde_json::from_str(&row.setup)
-        .map_err(|e| AppError::Internal(anyhow::anyhow!("job {} has a bad setup: {e}", row.id)))
+    Ok(implement.implement()?)
 }

@@ -5,17 +5,13 @@
 //! exactly what the live job was fed.
 
 use crate::AppState;
+pub use crate::db::jobs::JobSetup;
 use crate::db::log::{Boot, Entry, Kind, LogDb, SLOTS};
 use crate::error::AppResult;
-use serde::{Deserialize, Serialize};
-use std::collections::{BTreeMap, HashMap};
-use std::sync::Arc;
-use wheelgrid_core::correction::Correction;
-use wheelgrid_core::grid::{FieldGrid, GridSpec, Origin};
+use std::collections::HashMap;
 use wheelgrid_core::job::{Input, Job, JobConfig, KeyPress, Sample};
-use wheelgrid_core::odometry::{Implement, ImplementSpec, SensorCounts, SensorId};
-use wheelgrid_core::prescription::Prescription;
-use wheelgrid_core::units::{Direction, PulseCount};
+use wheelgrid_core::odometry::{Implement, SensorCounts, SensorId};
+use wheelgrid_core::units::PulseCount;
 
 /// Turns log entries, in order, into inputs for one implement's sensors.
 ///
@@ -98,59 +94,6 @@ impl LogReader {
             }
             Kind::Rejected => {}
         }
-    }
-}
-
-/// What a job is computed with, frozen when it is created (or recomputed), so that later
-/// changes to the field or implement never change its record. The prescription is the
-/// version the job's row names.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct JobSetup {
-    /// The field's grid.
-    pub grid: GridSpec,
-    /// Where it is on Earth.
-    pub origin: Option<Origin>,
-    /// The implement.
-    pub implement: ImplementSpec,
-    /// The coefficient `u` of each sensor (equation 4).
-    pub coefficients: BTreeMap<String, f64>,
-    /// The first pass's direction.
-    pub start_direction: Direction,
-}
-
-impl JobSetup {
-    /// The checked grid.
-    pub fn field_grid(&self) -> anyhow::Result<FieldGrid> {
-        FieldGrid::new(self.grid).map_err(|e| anyhow::anyhow!("job grid: {e}"))
-    }
-
-    /// The checked configuration of the core's job, with its prescription.
-    pub fn config(
-        &self,
-        prescription: &Arc<Prescription>,
-        max_rate: f64,
-    ) -> anyhow::Result<JobConfig> {
-        let grid = self.field_grid()?;
-        let implement =
-            Implement::new(&self.implement).map_err(|e| anyhow::anyhow!("job implement: {e}"))?;
-        if !prescription.fits(&grid) {
-            anyhow::bail!("the job's prescription does not fit its grid");
-        }
-        let corrections = implement
-            .sensors()
-            .iter()
-            .map(|s| {
-                Correction::Coefficient(self.coefficients.get(&s.name).copied().unwrap_or(0.0))
-            })
-            .collect();
-        Ok(JobConfig {
-            grid,
-            implement,
-            prescription: prescription.clone(),
-            corrections,
-            start_direction: self.start_direction,
-            max_rate,
-        })
     }
 }
 

@@ -10,11 +10,11 @@
 mod assets;
 mod views;
 
-use crate::api::users::{change_password, session_cookie, sign_in};
 use crate::auth::{self, Principal, Role, SESSION_COOKIE, SESSION_LIFETIME_MS, cookie, new_secret};
-use crate::db;
+use crate::db::{self, jobs::JobStatus};
 use crate::error::AppError;
 use crate::plot::{COLOURS, Level, Series, line_plot};
+use crate::service::users::{PasswordBody, change_password, session_cookie, sign_in};
 use crate::state::AppState;
 use askama::Template;
 use axum::extract::{Form, Path, Query, Request, State};
@@ -43,6 +43,12 @@ impl From<AppError> for PageError {
 
 impl From<sqlx::Error> for PageError {
     fn from(e: sqlx::Error) -> PageError {
+        PageError(e.into())
+    }
+}
+
+impl From<crate::db::Corrupt> for PageError {
+    fn from(e: crate::db::Corrupt) -> PageError {
         PageError(e.into())
     }
 }
@@ -289,7 +295,7 @@ async fn password_submit(
     Form(form): Form<PasswordForm>,
 ) -> PageResult {
     check_form_csrf(&me, &form.csrf)?;
-    let body = crate::api::users::PasswordBody {
+    let body = PasswordBody {
         current_password: form.current_password,
         new_password: form.new_password,
     };
@@ -353,7 +359,7 @@ async fn job_rows(state: &AppState, running_only: bool) -> Result<Vec<JobRow>, P
     let jobs = db::jobs::list(&state.db.read).await?;
     Ok(jobs
         .iter()
-        .filter(|j| !running_only || j.state == "running")
+        .filter(|j| !running_only || j.state == JobStatus::Running)
         .map(JobRow::of)
         .collect())
 }
@@ -446,7 +452,7 @@ async fn calibration_page(
     Extension(me): Extension<Principal>,
     Path(id): Path<i64>,
 ) -> PageResult {
-    let view = crate::api::calibrations::view(&state, id).await?;
+    let view = crate::service::calibrations::view(&state, id).await?;
     let devices = device_rows(&state).await?;
     let data = script_json(&serde_json::json!({
         "id": id,
@@ -467,13 +473,13 @@ async fn calibration_runs(
     id: i64,
 ) -> Result<
     (
-        crate::api::calibrations::CalibrationView,
+        crate::service::calibrations::CalibrationView,
         Vec<wheelgrid_core::calibration::Run>,
     ),
     PageError,
 > {
-    let view = crate::api::calibrations::view(state, id).await?;
-    let mut runs = crate::api::calibrations::runs(state, id).await?;
+    let view = crate::service::calibrations::view(state, id).await?;
+    let mut runs = crate::service::calibrations::runs(state, id).await?;
     if let Some(live) = &view.live
         && !live.readings.is_empty()
     {
@@ -536,14 +542,14 @@ async fn capacity_svg(
     Query(q): Query<CapacityParams>,
 ) -> PageResult {
     let (_, runs) = calibration_runs(&state, id).await?;
-    let row = crate::api::calibrations::load(&state, id).await?;
+    let row = crate::service::calibrations::load(&state, id).await?;
     let query = CapacityQuery {
         cell_length_m: q.cell_length_m.unwrap_or(40.0),
         tolerance: q.tolerance.unwrap_or(0.06),
         statistic: q.statistic.unwrap_or_default(),
         coefficient: None,
     };
-    let setup = crate::api::calibrations::setup_of(&row)?;
+    let setup = row.setup()?;
     let capacity = setup.capacity(&runs, &query).map_err(AppError::from)?;
     let series: Vec<Series> = capacity
         .sensors
@@ -607,11 +613,11 @@ struct JobData {
 }
 
 async fn job_data(state: &AppState, row: &db::jobs::JobRow) -> Result<JobData, PageError> {
-    let setup = crate::live::setup_of(row)?;
+    let setup = row.setup()?;
     let prescription = crate::cache::job_prescription(state, row, &setup).await?;
     // The along-track uncertainty: the calibration's remaining error at each pole.
     let band = match row.calibration_id {
-        Some(cal) => match crate::api::calibrations::view(state, cal).await {
+        Some(cal) => match crate::service::calibrations::view(state, cal).await {
             Ok(view) => view
                 .report
                 .sensors
@@ -664,7 +670,7 @@ async fn job_page(
     Extension(me): Extension<Principal>,
     Path(id): Path<i64>,
 ) -> PageResult {
-    let row = crate::api::jobs::load(&state, id).await?;
+    let row = crate::service::jobs::load(&state, id).await?;
     let data = job_data(&state, &row).await?;
     let chrome = chrome(&me, row.name.clone());
     let job = JobRow::of(&row);
@@ -685,7 +691,7 @@ async fn cab_page(
     Extension(me): Extension<Principal>,
     Path(id): Path<i64>,
 ) -> PageResult {
-    let row = crate::api::jobs::load(&state, id).await?;
+    let row = crate::service::jobs::load(&state, id).await?;
     html(CabPage {
         chrome: chrome(&me, format!("Cab: {}", row.name)),
         job: JobRow::of(&row),
@@ -697,7 +703,7 @@ async fn report_page(
     Extension(me): Extension<Principal>,
     Path(id): Path<i64>,
 ) -> PageResult {
-    let row = crate::api::jobs::load(&state, id).await?;
+    let row = crate::service::jobs::load(&state, id).await?;
     let data = job_data(&state, &row).await?;
     let view = crate::live::job_view(&state, &row).await?;
     let calibrations = db::calibrations::list(&state.db.read)

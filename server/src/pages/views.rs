@@ -1,9 +1,9 @@
 //! What each page shows, ready to format: the templates only lay it out.
 #![allow(missing_docs)] // Page views are plain data for one template each.
 
-use crate::api::calibrations::CalibrationView;
-use crate::db;
+use crate::db::{self, jobs::JobStatus};
 use crate::live::{BridgeStatus, JobView};
+use crate::service::calibrations::CalibrationView;
 use askama::Template;
 
 /// JSON for a `<script type="application/json">`, with `<` escaped so no value can end
@@ -144,7 +144,7 @@ impl JobRow {
         JobRow {
             id: j.id,
             name: j.name.clone(),
-            running: j.state == "running",
+            running: j.state == JobStatus::Running,
             field_id: j.field_id,
             device_id: j.device_id,
             started: when(Some(j.created_ms)),
@@ -270,7 +270,7 @@ impl Totals {
                 .map(|(s, u)| format!("{s} {:.4} %", u * 100.0))
                 .collect::<Vec<_>>()
                 .join(", "),
-            state: v.state.clone(),
+            state: v.state.as_str().to_string(),
         }
     }
 }

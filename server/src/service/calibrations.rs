@@ -1,0 +1,154 @@
+//! Calibration and validation setups with their runs: what the API's answers, the
+//! calibration pages and jobs' coefficient policy all read.
+
+use crate::db::{self, Corrupt, calibrations::CalibrationRow, calibrations::NewCalibration};
+use crate::error::{AppError, AppResult};
+use crate::service::check_name;
+use crate::state::AppState;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use wheelgrid_core::calibration::{
+    Calibration, CalibrationKind, CalibrationReport, CalibrationSpec, PoleReading, Run,
+};
+use wheelgrid_core::validate::{Checker, Invalid};
+
+/// A setup as clients send it.
+#[derive(Debug, Clone, Deserialize)]
+pub struct CalibrationBody {
+    /// What the operator calls it.
+    pub name: String,
+    /// The implement whose sensors are driven.
+    pub implement_id: i64,
+    /// `b`.
+    pub pole_spacing_m: f64,
+    /// `calibration` (measure `u`) or `validation` (check given coefficients).
+    pub kind: CalibrationKind,
+    /// For a validation, `u` per sensor.
+    #[serde(default)]
+    pub coefficients: BTreeMap<String, f64>,
+}
+
+/// A setup with its results, as the API answers it.
+#[derive(Debug, Clone, Serialize)]
+pub struct CalibrationView {
+    /// Id.
+    pub id: i64,
+    /// Name.
+    pub name: String,
+    /// Implement.
+    pub implement_id: i64,
+    /// Created, ms since the epoch.
+    pub created_ms: i64,
+    /// The run being recorded live, when a device is attached.
+    pub live: Option<LiveView>,
+    /// The results: kind, spacing, runs, and per sensor every pole.
+    #[serde(flatten)]
+    pub report: CalibrationReport,
+}
+
+/// A run being recorded live.
+#[derive(Debug, Clone, Serialize)]
+pub struct LiveView {
+    /// The device recording it.
+    pub device_id: i64,
+    /// The poles reached so far, with each sensor's raw distance; the results above
+    /// include them as the last run.
+    pub readings: Vec<PoleReading>,
+}
+
+/// One setup, or 404.
+pub async fn load(state: &AppState, id: i64) -> AppResult<CalibrationRow> {
+    db::calibrations::get(&state.db.read, id)
+        .await?
+        .ok_or_else(|| AppError::not_found("calibration", id))
+}
+
+/// A setup's runs, in order.
+pub async fn runs(state: &AppState, id: i64) -> AppResult<Vec<Run>> {
+    db::calibrations::runs(&state.db.read, id)
+        .await?
+        .iter()
+        .map(|r| Ok(r.run(id)?))
+        .collect()
+}
+
+/// The full answer for one setup.
+pub async fn view(state: &AppState, id: i64) -> AppResult<CalibrationView> {
+    let row = load(state, id).await?;
+    let mut runs = runs(state, id).await?;
+    let live = state.hub.live_run(id).map(|(device_id, run)| LiveView {
+        device_id,
+        readings: run.readings,
+    });
+    if let Some(live) = &live
+        && !live.readings.is_empty()
+    {
+        runs.push(Run {
+            readings: live.readings.clone(),
+        });
+    }
+    let report = row
+        .setup()?
+        .report(&runs)
+        .map_err(|e| Corrupt::new("calibration", id, format!("runs: {e}")))?;
+    Ok(CalibrationView {
+        id,
+        name: row.name,
+        implement_id: row.implement_id,
+        created_ms: row.created_ms,
+        live,
+        report,
+    })
+}
+
+/// Adds a setup; its sensors are its implement's. Answers its id.
+pub async fn create(state: &AppState, body: CalibrationBody) -> AppResult<i64> {
+    let mut c = Checker::new();
+    check_name(&mut c, "name", &body.name);
+    let implement = match db::implements::get(&state.db.read, body.implement_id).await? {
+        Some(row) => Some(row),
+        None => {
+            c.problem(
+                "implement_id",
+                format!("no implement with id {}", body.implement_id),
+            );
+            None
+        }
+    };
+    let sensors: Vec<String> = match &implement {
+        Some(row) => row.spec()?.sensors.into_iter().map(|s| s.name).collect(),
+        None => body.coefficients.keys().cloned().collect(),
+    };
+    let spec = CalibrationSpec {
+        kind: body.kind,
+        pole_spacing_m: body.pole_spacing_m,
+        sensors: sensors.clone(),
+        coefficients: body.coefficients.clone(),
+    };
+    if let Err(Invalid(problems)) = Calibration::new(spec) {
+        for p in problems {
+            // The sensors come from the implement, not the body, so their problems are its;
+            // without an implement there are no sensors to speak of.
+            match (p.field.starts_with("sensors"), &implement) {
+                (true, Some(_)) => c.problem("implement_id", p.message),
+                (true, None) => {}
+                (false, _) => c.problem(p.field, p.message),
+            }
+        }
+    }
+    c.finish(())?;
+    let kind = match body.kind {
+        CalibrationKind::Calibration => "calibration",
+        CalibrationKind::Validation => "validation",
+    };
+    let row = NewCalibration {
+        name: body.name.trim().to_string(),
+        implement_id: body.implement_id,
+        pole_spacing_m: body.pole_spacing_m,
+        kind: kind.to_string(),
+        sensors: serde_json::to_string(&sensors).map_err(anyhow::Error::from)?,
+        coefficients: serde_json::to_string(&body.coefficients).map_err(anyhow::Error::from)?,
+    };
+    let id = db::calibrations::insert(&state.db.write, &row).await?;
+    Ok(id)
+}

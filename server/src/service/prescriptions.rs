@@ -1,0 +1,97 @@
+//! A field's prescription: an upload checked whole and stored as a new version, and the
+//! current one, kept parsed by [`crate::cache`].
+
+use crate::db::{self, fields::FieldRow};
+use crate::error::{AppError, AppResult};
+use crate::state::AppState;
+use axum::body::Bytes;
+use serde::Serialize;
+use std::sync::Arc;
+use wheelgrid_core::prescription::{self, Prescription, Summary};
+use wheelgrid_core::prescription_geojson::parse_geojson;
+
+/// What a good upload answers.
+#[derive(Debug, Clone, Serialize)]
+pub struct UploadAnswer {
+    /// The field.
+    pub field_id: i64,
+    /// `csv`, `json` or `geojson`.
+    pub source_format: &'static str,
+    /// Cells, minimum, maximum and mean rate, total product.
+    pub summary: Summary,
+}
+
+/// An upload, as read.
+#[derive(Debug, Clone)]
+pub struct Upload {
+    /// `csv`, `json` or `geojson`.
+    pub format: &'static str,
+    /// The rates' unit, for formats that carry none.
+    pub unit: String,
+    /// The rate of cells the upload leaves out, for formats that carry none.
+    pub default_rate: f64,
+    /// The document.
+    pub bytes: Bytes,
+}
+
+/// Whether an upload in `format` can be placed on `field`: 409 for GeoJSON on a field
+/// with no origin, checked before the body is read.
+pub fn check_placeable(field: &FieldRow, format: &str) -> AppResult<()> {
+    if format == "geojson" && field.origin().is_none() {
+        let id = field.id;
+        return Err(AppError::Conflict(format!(
+            "field {id} has no origin, so a GeoJSON prescription cannot be placed on it; give the field an origin \
+             (PUT /api/v1/fields/{id}) or upload CSV or JSON"
+        )));
+    }
+    Ok(())
+}
+
+/// Checks an upload whole against the field's grid and stores it as the field's new
+/// current version, or rejects it with every bad line and leaves the stored one as it
+/// was. Parsing, placing polygons and writing the document cost CPU in proportion to
+/// the field: an office thread does it.
+pub async fn upload(state: &AppState, field: &FieldRow, upload: Upload) -> AppResult<UploadAnswer> {
+    let grid = field.grid()?;
+    let max_rate = state.config.max_rate;
+    let origin = field.origin();
+    let Upload {
+        format,
+        unit,
+        default_rate,
+        bytes,
+    } = upload;
+    let (parsed, document) = state
+        .offload
+        .run(move || -> AppResult<(Prescription, String)> {
+            let parsed = match (format, origin) {
+                ("csv", _) => {
+                    prescription::parse_csv(&grid, &bytes, &unit, default_rate, max_rate)?
+                }
+                ("geojson", Some(origin)) => {
+                    parse_geojson(&grid, &origin, &bytes, &unit, default_rate, max_rate)?
+                }
+                _ => prescription::parse_json(&grid, &bytes, max_rate)?,
+            };
+            let document = parsed.to_stored();
+            Ok((parsed, document))
+        })
+        .await??;
+    let version = db::prescriptions::put(&state.db.write, field.id, &document, format).await?;
+    let summary = parsed.summary();
+    crate::cache::keep(state, version, Arc::new(parsed));
+    Ok(UploadAnswer {
+        field_id: field.id,
+        source_format: format,
+        summary,
+    })
+}
+
+/// The current prescription of a field, parsed (kept parsed by [`crate::cache`]).
+pub async fn load(state: &AppState, field_id: i64) -> AppResult<Option<Arc<Prescription>>> {
+    let field = crate::service::fields::load(state, field_id).await?;
+    let grid = field.grid()?;
+    Ok(crate::cache::current(state, field_id, &grid)
+        .await?
+        .map(|(_, p)| p))
+}
