@@ -29,13 +29,13 @@ use serde::Serialize;
 use sha2::{Digest, Sha256};
 
 /// The cookie that carries a browser session.
-pub const SESSION_COOKIE: &str = "wheelgrid_session";
+pub(crate) const SESSION_COOKIE: &str = "wheelgrid_session";
 /// The header that carries a session's CSRF token.
-pub const CSRF_HEADER: &str = "x-csrf-token";
+pub(crate) const CSRF_HEADER: &str = "x-csrf-token";
 /// How long a session lasts.
-pub const SESSION_LIFETIME_MS: i64 = 12 * 60 * 60 * 1000;
+pub(crate) const SESSION_LIFETIME_MS: i64 = 12 * 60 * 60 * 1000;
 /// The shortest password accepted.
-pub const MIN_PASSWORD_CHARS: usize = 10;
+pub(crate) const MIN_PASSWORD_CHARS: usize = 10;
 
 /// What a user may do. Ordered: each role may do everything the ones below it may.
 #[derive(
@@ -72,7 +72,7 @@ impl Role {
 
 /// Who a route is for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Access {
+pub(crate) enum Access {
     /// Anyone: `/healthz`, signing in.
     Public,
     /// A signed-in user or API token of at least this role.
@@ -85,7 +85,7 @@ pub enum Access {
 
 /// The authenticated caller of a request, put in its extensions by [`authorize`].
 #[derive(Debug, Clone, Serialize)]
-pub struct Principal {
+pub(crate) struct Principal {
     /// The user; `None` for the bootstrap token, which belongs to no user.
     pub user_id: Option<i64>,
     /// The user's name (`bootstrap` for the bootstrap token).
@@ -101,7 +101,7 @@ pub struct Principal {
 
 /// A browser session behind a request.
 #[derive(Debug, Clone)]
-pub struct Session {
+pub(crate) struct Session {
     /// Its id.
     pub id: i64,
     /// Its CSRF token.
@@ -122,7 +122,7 @@ impl Principal {
 }
 
 /// A new random secret with a prefix naming its kind (`wgu_`, `wgd_`, `wgs_`).
-pub fn new_secret(prefix: &str) -> anyhow::Result<String> {
+pub(crate) fn new_secret(prefix: &str) -> anyhow::Result<String> {
     let mut bytes = [0u8; 32];
     rand::rngs::OsRng
         .try_fill_bytes(&mut bytes)
@@ -134,7 +134,7 @@ pub fn new_secret(prefix: &str) -> anyhow::Result<String> {
 }
 
 /// The stored form of a token.
-pub fn token_hash(token: &str) -> String {
+pub(crate) fn token_hash(token: &str) -> String {
     let digest = Sha256::digest(token.as_bytes());
     digest.iter().map(|b| format!("{b:02x}")).collect()
 }
@@ -150,7 +150,7 @@ fn same_secret(a: &str, b: &str) -> bool {
 
 /// Hashes a password with argon2id, on a blocking thread (it takes tens of milliseconds
 /// on purpose).
-pub async fn hash_password(password: String) -> anyhow::Result<String> {
+pub(crate) async fn hash_password(password: String) -> anyhow::Result<String> {
     tokio::task::spawn_blocking(move || {
         let salt = SaltString::generate(&mut OsRng);
         argon2::Argon2::default()
@@ -162,7 +162,7 @@ pub async fn hash_password(password: String) -> anyhow::Result<String> {
 }
 
 /// Checks a password against its stored hash, on a blocking thread.
-pub async fn verify_password(password: String, stored: String) -> anyhow::Result<bool> {
+pub(crate) async fn verify_password(password: String, stored: String) -> anyhow::Result<bool> {
     tokio::task::spawn_blocking(move || {
         let parsed = PasswordHash::new(&stored)
             .map_err(|e| anyhow::anyhow!("a stored password hash: {e}"))?;
@@ -174,7 +174,7 @@ pub async fn verify_password(password: String, stored: String) -> anyhow::Result
 }
 
 /// Checks a new password's strength, naming the field.
-pub fn check_new_password(field: &str, password: &str) -> AppResult<()> {
+pub(crate) fn check_new_password(field: &str, password: &str) -> AppResult<()> {
     if password.chars().count() < MIN_PASSWORD_CHARS {
         return Err(AppError::invalid_field(
             field,
@@ -207,7 +207,7 @@ fn bearer(headers: &HeaderMap) -> AppResult<Option<&str>> {
 }
 
 /// The value of one cookie.
-pub fn cookie<'a>(headers: &'a HeaderMap, name: &str) -> Option<&'a str> {
+pub(crate) fn cookie<'a>(headers: &'a HeaderMap, name: &str) -> Option<&'a str> {
     headers
         .get_all(header::COOKIE)
         .iter()
@@ -219,7 +219,7 @@ pub fn cookie<'a>(headers: &'a HeaderMap, name: &str) -> Option<&'a str> {
 }
 
 /// Who sent these headers: an API token, the bootstrap token, or a session cookie.
-pub async fn authenticate(state: &AppState, headers: &HeaderMap) -> AppResult<Principal> {
+pub(crate) async fn authenticate(state: &AppState, headers: &HeaderMap) -> AppResult<Principal> {
     if let Some(token) = bearer(headers)? {
         if let Some(bootstrap) = &state.config.bootstrap_token
             && same_secret(token, bootstrap)
@@ -266,7 +266,10 @@ pub async fn authenticate(state: &AppState, headers: &HeaderMap) -> AppResult<Pr
 }
 
 /// The device behind a bridge connection's token; 401 for anything else.
-pub async fn authenticate_device(state: &AppState, headers: &HeaderMap) -> AppResult<DeviceRow> {
+pub(crate) async fn authenticate_device(
+    state: &AppState,
+    headers: &HeaderMap,
+) -> AppResult<DeviceRow> {
     let token = bearer(headers)?.ok_or_else(|| {
         AppError::Unauthorized("send 'Authorization: Bearer <device token>'".into())
     })?;
@@ -281,7 +284,7 @@ pub async fn authenticate_device(state: &AppState, headers: &HeaderMap) -> AppRe
 
 /// Checks a signed-in caller against a route's access rule: role, one-time password, and
 /// the CSRF token of a session's state-changing request.
-pub fn permit(
+pub(crate) fn permit(
     principal: &Principal,
     access: Access,
     method: &Method,
@@ -320,7 +323,7 @@ pub fn permit(
 
 /// Middleware of every signed-in route: authenticates, checks the route's rule, and puts
 /// the [`Principal`] in the request for the handler.
-pub async fn authorize(
+pub(crate) async fn authorize(
     state: AppState,
     access: Access,
     mut request: Request,
@@ -333,7 +336,7 @@ pub async fn authorize(
 }
 
 /// Axum's form of [`authorize`] for one rule.
-pub async fn authorize_layer(
+pub(crate) async fn authorize_layer(
     State((state, access)): State<(AppState, Access)>,
     request: Request,
     next: Next,

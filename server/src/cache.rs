@@ -17,9 +17,9 @@ use wheelgrid_core::grid::FieldGrid;
 use wheelgrid_core::prescription::Prescription;
 
 /// The most versions kept.
-pub const MAX_ENTRIES: usize = 16;
+pub(crate) const MAX_ENTRIES: usize = 16;
 /// The most cells kept, over all versions (about 150 MB).
-pub const MAX_CELLS: usize = 16_000_000;
+pub(crate) const MAX_CELLS: usize = 16_000_000;
 
 /// Parsed prescription versions, most recently used last.
 #[derive(Debug, Default)]
@@ -51,7 +51,7 @@ impl PrescriptionCache {
 }
 
 /// A stored version, parsed and checked against `grid`.
-pub async fn version(
+pub(crate) async fn version(
     state: &AppState,
     version_id: i64,
     grid: &FieldGrid,
@@ -86,7 +86,7 @@ pub async fn version(
 }
 
 /// A field's current prescription and its version, if it has one.
-pub async fn current(
+pub(crate) async fn current(
     state: &AppState,
     field_id: i64,
     grid: &FieldGrid,
@@ -99,12 +99,12 @@ pub async fn current(
 }
 
 /// Keeps a version just stored, so its first use does not parse it again.
-pub fn keep(state: &AppState, version_id: i64, prescription: Arc<Prescription>) {
+pub(crate) fn keep(state: &AppState, version_id: i64, prescription: Arc<Prescription>) {
     state.prescriptions.put(version_id, prescription);
 }
 
 /// The prescription a job is computed with.
-pub async fn job_prescription(
+pub(crate) async fn job_prescription(
     state: &AppState,
     row: &JobRow,
     setup: &JobSetup,

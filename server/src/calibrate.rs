@@ -10,7 +10,7 @@ use wheelgrid_core::calibration::{
 };
 
 /// Reads the file, computes, and prints to stdout.
-pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
+pub(crate) fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
     let text = if args.file.as_os_str() == "-" {
         let mut text = String::new();
         std::io::stdin()
@@ -27,7 +27,7 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<()> {
 }
 
 /// The whole output for one file, as text or JSON.
-pub fn render(name: &str, text: &str, args: &CalibrateArgs) -> anyhow::Result<String> {
+pub(crate) fn render(name: &str, text: &str, args: &CalibrateArgs) -> anyhow::Result<String> {
     let runs = calibration::parse_runs_csv(text, args.spacing)
         .map_err(|bad| anyhow::anyhow!("{name}:\n{bad}"))?;
     let calibration = Calibration::new(CalibrationSpec {

@@ -19,7 +19,7 @@ use wheelgrid_core::simulate::Drive;
 use wheelgrid_core::wire::Command;
 
 /// The study's calibration run, built in so the demo runs from anywhere.
-pub const PAPER_RUN_CSV: &str = include_str!("../../examples/paper-calibration.csv");
+pub(crate) const PAPER_RUN_CSV: &str = include_str!("../../examples/paper-calibration.csv");
 
 /// Cells along the demo field's 280 m rows.
 const ALONG: u32 = 7;
@@ -78,7 +78,7 @@ impl CommandSink for Controller {
 }
 
 /// Runs the demo.
-pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
+pub(crate) async fn run(args: DemoArgs) -> anyhow::Result<()> {
     let dir = match &args.database_url {
         Some(_) => None,
         None => Some(tempfile_dir()?),

@@ -164,4 +164,4 @@ impl IntoResponse for AppError {
 }
 
 /// What handlers answer.
-pub type AppResult<T> = Result<T, AppError>;
+pub(crate) type AppResult<T> = Result<T, AppError>;

@@ -9,12 +9,12 @@ use http_body_util::LengthLimitError;
 use serde::de::DeserializeOwned;
 
 /// The largest JSON body of an ordinary request.
-pub const JSON_LIMIT: usize = 64 * 1024;
+pub(crate) const JSON_LIMIT: usize = 64 * 1024;
 /// The largest upload (prescriptions).
-pub const UPLOAD_LIMIT: usize = 8 * 1024 * 1024;
+pub(crate) const UPLOAD_LIMIT: usize = 8 * 1024 * 1024;
 
 /// Reads a whole body, refusing more than `limit` bytes with 413.
-pub async fn read_body(body: Body, limit: usize) -> Result<Bytes, AppError> {
+pub(crate) async fn read_body(body: Body, limit: usize) -> Result<Bytes, AppError> {
     axum::body::to_bytes(body, limit).await.map_err(|e| {
         if std::error::Error::source(&e).is_some_and(|s| s.is::<LengthLimitError>()) {
             AppError::TooLarge(format!("the body is larger than {} KiB", limit / 1024))
@@ -27,7 +27,7 @@ pub async fn read_body(body: Body, limit: usize) -> Result<Bytes, AppError> {
 /// A JSON body: 415 when it is not JSON, 413 past [`JSON_LIMIT`], 400 when it does not
 /// parse, and 422 naming the field when it parses but has the wrong shape.
 #[derive(Debug, Clone)]
-pub struct ApiJson<T>(pub T);
+pub(crate) struct ApiJson<T>(pub T);
 
 impl<T: DeserializeOwned, S: Send + Sync> FromRequest<S> for ApiJson<T> {
     type Rejection = AppError;
@@ -50,7 +50,7 @@ impl<T: DeserializeOwned, S: Send + Sync> FromRequest<S> for ApiJson<T> {
 }
 
 /// Parses JSON text into `T`, as [`ApiJson`] does.
-pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, AppError> {
+pub(crate) fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, AppError> {
     let mut de = serde_json::Deserializer::from_slice(bytes);
     let value = serde_path_to_error::deserialize(&mut de).map_err(|e| {
         let inner = e.inner();
@@ -80,7 +80,7 @@ fn strip_position(text: &str) -> String {
 
 /// The numeric `{id}` of a path, 400 when it is not one.
 #[derive(Debug, Clone, Copy)]
-pub struct Id(pub i64);
+pub(crate) struct Id(pub i64);
 
 impl<S: Send + Sync> FromRequestParts<S> for Id {
     type Rejection = AppError;
@@ -97,7 +97,7 @@ impl<S: Send + Sync> FromRequestParts<S> for Id {
 
 /// A query string, 400 when it does not parse.
 #[derive(Debug, Clone)]
-pub struct ApiQuery<T>(pub T);
+pub(crate) struct ApiQuery<T>(pub T);
 
 impl<T: DeserializeOwned, S: Send + Sync> FromRequestParts<S> for ApiQuery<T> {
     type Rejection = AppError;

@@ -3,26 +3,26 @@
 //! [`router`] builds the whole HTTP surface from an [`AppState`]; [`serve`] runs it on a
 //! listener the caller has already bound (tests bind port 0) until a shutdown signal. The
 //! binary `wheelgrid` only parses its command line ([`cli`]) and calls in here.
-#![warn(missing_docs)]
+#![warn(missing_docs, unreachable_pub)]
 // The OpenAPI document is one large `json!` literal.
 #![recursion_limit = "256"]
 
-pub mod api;
-pub mod auth;
-pub mod cache;
-pub mod calibrate;
+pub(crate) mod api;
+pub(crate) mod auth;
+pub(crate) mod cache;
+pub(crate) mod calibrate;
 pub mod cli;
 pub mod db;
-pub mod demo;
-pub mod error;
-pub mod extract;
-pub mod live;
-pub mod offload;
-pub mod openapi;
-pub mod pages;
-pub mod plot;
-pub mod service;
-pub mod state;
+pub(crate) mod demo;
+pub(crate) mod error;
+pub(crate) mod extract;
+pub(crate) mod live;
+pub(crate) mod offload;
+pub(crate) mod openapi;
+pub(crate) mod pages;
+pub(crate) mod plot;
+pub(crate) mod service;
+pub(crate) mod state;
 
 use axum::Json;
 use axum::Router;

@@ -16,11 +16,11 @@ use std::time::Duration;
 use tokio::sync::{Semaphore, oneshot};
 
 /// Threads that run office work.
-pub const WORKERS: usize = 2;
+pub(crate) const WORKERS: usize = 2;
 /// Office jobs that may wait for a thread.
-pub const QUEUE: usize = 32;
+pub(crate) const QUEUE: usize = 32;
 /// How long one waits before it is answered 503.
-pub const WAIT: Duration = Duration::from_secs(20);
+pub(crate) const WAIT: Duration = Duration::from_secs(20);
 
 type Work = Box<dyn FnOnce() + Send>;
 

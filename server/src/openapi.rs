@@ -223,7 +223,7 @@ fn schemas() -> Value {
 }
 
 /// The whole document.
-pub fn document() -> Value {
+pub(crate) fn document() -> Value {
     let mut paths = Map::new();
     for route in ROUTES {
         let entry = paths
@@ -253,6 +253,6 @@ pub fn document() -> Value {
 }
 
 /// `GET /api/v1/openapi.json`
-pub async fn serve() -> Json<Value> {
+pub(crate) async fn serve() -> Json<Value> {
     Json(document())
 }

@@ -8,7 +8,7 @@ use std::fmt::Write as _;
 
 /// One line of a plot.
 #[derive(Debug, Clone)]
-pub struct Series {
+pub(crate) struct Series {
     /// Its name in the legend.
     pub name: String,
     /// Its colour (CSS).
@@ -19,7 +19,7 @@ pub struct Series {
 
 /// A horizontal reference line.
 #[derive(Debug, Clone)]
-pub struct Level {
+pub(crate) struct Level {
     /// Where.
     pub y: f64,
     /// Its label.
@@ -27,7 +27,7 @@ pub struct Level {
 }
 
 /// The colours series take in order.
-pub const COLOURS: [&str; 4] = ["#1f6fb2", "#c4572a", "#2e8b57", "#7a4fa0"];
+pub(crate) const COLOURS: [&str; 4] = ["#1f6fb2", "#c4572a", "#2e8b57", "#7a4fa0"];
 
 const W: f64 = 640.0;
 const H: f64 = 320.0;
@@ -73,7 +73,7 @@ fn label(v: f64, step: f64) -> String {
 }
 
 /// An SVG line plot of `series` with reference `levels`.
-pub fn line_plot(
+pub(crate) fn line_plot(
     title: &str,
     x_label: &str,
     y_label: &str,

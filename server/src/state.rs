@@ -8,7 +8,7 @@ use std::sync::Arc;
 use wheelgrid_core::limits::DEFAULT_MAX_RATE;
 
 /// The free space below which bridge messages are no longer stored, by default.
-pub const DEFAULT_MIN_FREE_MB: u64 = 256;
+pub(crate) const DEFAULT_MIN_FREE_MB: u64 = 256;
 
 /// Settings fixed at start.
 #[derive(Debug, Clone)]

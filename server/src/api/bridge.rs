@@ -12,7 +12,7 @@ use axum::response::Response;
 use wheelgrid_core::wire::MAX_FRAME_BYTES;
 
 /// The device token is checked before the upgrade, so a bad one gets a plain 401.
-pub async fn connect(
+pub(crate) async fn connect(
     State(state): State<AppState>,
     headers: HeaderMap,
     upgrade: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,

@@ -14,14 +14,14 @@ use wheelgrid_core::calibration::{CapacityQuery, CapacityReport, Run};
 
 /// Attaching a device.
 #[derive(Debug, Clone, Deserialize)]
-pub struct AttachBody {
+pub(crate) struct AttachBody {
     /// The device whose `marker` keys record the poles.
     pub device_id: i64,
 }
 
 /// A setup in a list.
 #[derive(Debug, Clone, Serialize)]
-pub struct CalibrationSummary {
+pub(crate) struct CalibrationSummary {
     /// Id.
     pub id: i64,
     /// Name.
@@ -40,7 +40,7 @@ pub struct CalibrationSummary {
 
 /// The query of `GET .../capacity`.
 #[derive(Debug, Clone, Deserialize)]
-pub struct CapacityParams {
+pub(crate) struct CapacityParams {
     /// `l1`.
     pub cell_length_m: f64,
     /// `tau`, a fraction.
@@ -54,7 +54,7 @@ pub struct CapacityParams {
 }
 
 /// `POST /api/v1/calibrations`: the sensors are the implement's.
-pub async fn create(
+pub(crate) async fn create(
     State(state): State<AppState>,
     ApiJson(body): ApiJson<CalibrationBody>,
 ) -> AppResult<(StatusCode, Json<CalibrationView>)> {
@@ -63,7 +63,9 @@ pub async fn create(
 }
 
 /// `GET /api/v1/calibrations`
-pub async fn list(State(state): State<AppState>) -> AppResult<Json<Vec<CalibrationSummary>>> {
+pub(crate) async fn list(
+    State(state): State<AppState>,
+) -> AppResult<Json<Vec<CalibrationSummary>>> {
     let rows = db::calibrations::list(&state.db.read).await?;
     Ok(Json(
         rows.into_iter()
@@ -81,12 +83,15 @@ pub async fn list(State(state): State<AppState>) -> AppResult<Json<Vec<Calibrati
 }
 
 /// `GET /api/v1/calibrations/{id}`
-pub async fn get(State(state): State<AppState>, Id(id): Id) -> AppResult<Json<CalibrationView>> {
+pub(crate) async fn get(
+    State(state): State<AppState>,
+    Id(id): Id,
+) -> AppResult<Json<CalibrationView>> {
     Ok(Json(view(&state, id).await?))
 }
 
 /// `DELETE /api/v1/calibrations/{id}`: the setup goes with its runs.
-pub async fn delete(State(state): State<AppState>, Id(id): Id) -> AppResult<StatusCode> {
+pub(crate) async fn delete(State(state): State<AppState>, Id(id): Id) -> AppResult<StatusCode> {
     match db::calibrations::delete(&state.db.write, id).await {
         Ok(true) => Ok(StatusCode::NO_CONTENT),
         Ok(false) => Err(AppError::not_found("calibration", id)),
@@ -99,7 +104,7 @@ pub async fn delete(State(state): State<AppState>, Id(id): Id) -> AppResult<Stat
 
 /// `POST /api/v1/calibrations/{id}/runs`: one run typed in by hand; answers the results
 /// with it.
-pub async fn add_run(
+pub(crate) async fn add_run(
     State(state): State<AppState>,
     Id(id): Id,
     ApiJson(run): ApiJson<Run>,
@@ -112,7 +117,7 @@ pub async fn add_run(
 }
 
 /// `GET /api/v1/calibrations/{id}/capacity?cell_length_m=40&tolerance=0.06`
-pub async fn capacity(
+pub(crate) async fn capacity(
     State(state): State<AppState>,
     Id(id): Id,
     ApiQuery(params): ApiQuery<CapacityParams>,
@@ -131,7 +136,7 @@ pub async fn capacity(
 
 /// `POST /api/v1/calibrations/{id}/attach`: each `marker` key from the device records
 /// the next pole for every sensor, from where the device is now (pole 0).
-pub async fn attach(
+pub(crate) async fn attach(
     State(state): State<AppState>,
     Id(id): Id,
     ApiJson(body): ApiJson<AttachBody>,
@@ -167,7 +172,10 @@ pub async fn attach(
 }
 
 /// `POST /api/v1/calibrations/{id}/detach`: ends the live run and stores it.
-pub async fn detach(State(state): State<AppState>, Id(id): Id) -> AppResult<Json<CalibrationView>> {
+pub(crate) async fn detach(
+    State(state): State<AppState>,
+    Id(id): Id,
+) -> AppResult<Json<CalibrationView>> {
     load(&state, id).await?;
     state
         .hub

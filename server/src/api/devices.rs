@@ -16,14 +16,14 @@ use wheelgrid_core::validate::Checker;
 
 /// A device as clients send it.
 #[derive(Debug, Clone, Deserialize)]
-pub struct DeviceBody {
+pub(crate) struct DeviceBody {
     /// What the farm calls it (`cab-pi`).
     pub name: String,
 }
 
 /// A device as the API answers it; the token only once, when it is made.
 #[derive(Debug, Clone, Serialize)]
-pub struct DeviceView {
+pub(crate) struct DeviceView {
     /// Id.
     pub id: i64,
     /// Name.
@@ -72,7 +72,7 @@ impl DeviceView {
 }
 
 /// `POST /api/v1/devices`: the answer holds the device token, the only time it is shown.
-pub async fn create(
+pub(crate) async fn create(
     State(state): State<AppState>,
     ApiJson(body): ApiJson<DeviceBody>,
 ) -> AppResult<(StatusCode, Json<DeviceView>)> {
@@ -88,7 +88,7 @@ pub async fn create(
 }
 
 /// `GET /api/v1/devices`
-pub async fn list(State(state): State<AppState>) -> AppResult<Json<Vec<DeviceView>>> {
+pub(crate) async fn list(State(state): State<AppState>) -> AppResult<Json<Vec<DeviceView>>> {
     let rows = db::devices::list(&state.db.read).await?;
     Ok(Json(
         rows.iter()
@@ -98,7 +98,7 @@ pub async fn list(State(state): State<AppState>) -> AppResult<Json<Vec<DeviceVie
 }
 
 /// `GET /api/v1/devices/{id}`
-pub async fn get(State(state): State<AppState>, Id(id): Id) -> AppResult<Json<DeviceView>> {
+pub(crate) async fn get(State(state): State<AppState>, Id(id): Id) -> AppResult<Json<DeviceView>> {
     let row = db::devices::get(&state.db.read, id)
         .await?
         .ok_or_else(|| AppError::not_found("device", id))?;
@@ -111,7 +111,7 @@ pub async fn get(State(state): State<AppState>, Id(id): Id) -> AppResult<Json<De
 /// `DELETE /api/v1/devices/{id}`: revokes the token and closes the device's connection;
 /// the device stays listed, revoked, so its log keeps a name. The log writer does it, so
 /// nothing the device sends after it is stored, however its connection raced it.
-pub async fn revoke(State(state): State<AppState>, Id(id): Id) -> AppResult<StatusCode> {
+pub(crate) async fn revoke(State(state): State<AppState>, Id(id): Id) -> AppResult<StatusCode> {
     let existed = state
         .hub
         .ask(|reply| Request::Revoke {

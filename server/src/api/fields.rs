@@ -15,7 +15,7 @@ use wheelgrid_core::validate::{Checker, Invalid};
 
 /// A field as clients send it.
 #[derive(Debug, Clone, Deserialize)]
-pub struct FieldBody {
+pub(crate) struct FieldBody {
     /// What the farm calls it.
     pub name: String,
     /// `l1`.
@@ -36,7 +36,7 @@ pub struct FieldBody {
 
 /// A field as the API answers it.
 #[derive(Debug, Clone, Serialize)]
-pub struct FieldView {
+pub(crate) struct FieldView {
     /// Id.
     pub id: i64,
     /// Name.
@@ -128,7 +128,7 @@ impl FieldRow {
 }
 
 /// `POST /api/v1/fields`
-pub async fn create(
+pub(crate) async fn create(
     State(state): State<AppState>,
     ApiJson(body): ApiJson<FieldBody>,
 ) -> AppResult<(StatusCode, Json<FieldView>)> {
@@ -138,7 +138,7 @@ pub async fn create(
 }
 
 /// `GET /api/v1/fields`
-pub async fn list(State(state): State<AppState>) -> AppResult<Json<Vec<FieldView>>> {
+pub(crate) async fn list(State(state): State<AppState>) -> AppResult<Json<Vec<FieldView>>> {
     let rows = db::fields::list(&state.db.read).await?;
     Ok(Json(
         rows.iter().map(FieldRow::view).collect::<AppResult<_>>()?,
@@ -146,13 +146,13 @@ pub async fn list(State(state): State<AppState>) -> AppResult<Json<Vec<FieldView
 }
 
 /// `GET /api/v1/fields/{id}`
-pub async fn get(State(state): State<AppState>, Id(id): Id) -> AppResult<Json<FieldView>> {
+pub(crate) async fn get(State(state): State<AppState>, Id(id): Id) -> AppResult<Json<FieldView>> {
     Ok(Json(load(&state, id).await?.view()?))
 }
 
 /// `PUT /api/v1/fields/{id}`: a grid change that would leave a prescription meaning other
 /// places is a conflict.
-pub async fn update(
+pub(crate) async fn update(
     State(state): State<AppState>,
     Id(id): Id,
     ApiJson(body): ApiJson<FieldBody>,
@@ -173,7 +173,7 @@ pub async fn update(
 }
 
 /// `DELETE /api/v1/fields/{id}`: the field goes with its prescription.
-pub async fn delete(State(state): State<AppState>, Id(id): Id) -> AppResult<StatusCode> {
+pub(crate) async fn delete(State(state): State<AppState>, Id(id): Id) -> AppResult<StatusCode> {
     match db::fields::delete(&state.db.write, id).await {
         Ok(true) => Ok(StatusCode::NO_CONTENT),
         Ok(false) => Err(AppError::not_found("field", id)),

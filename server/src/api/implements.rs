@@ -14,7 +14,7 @@ use wheelgrid_core::validate::{Checker, Invalid};
 
 /// An implement as clients send it.
 #[derive(Debug, Clone, Deserialize)]
-pub struct ImplementBody {
+pub(crate) struct ImplementBody {
     /// What the farm calls it.
     pub name: String,
     /// `d`.
@@ -30,7 +30,7 @@ pub struct ImplementBody {
 
 /// An implement as the API answers it.
 #[derive(Debug, Clone, Serialize)]
-pub struct ImplementView {
+pub(crate) struct ImplementView {
     /// Id.
     pub id: i64,
     /// Name.
@@ -53,7 +53,7 @@ pub struct ImplementView {
 
 /// A sensor as the API answers it.
 #[derive(Debug, Clone, Serialize)]
-pub struct SensorView {
+pub(crate) struct SensorView {
     /// Name.
     pub name: String,
     /// `P`.
@@ -122,14 +122,14 @@ impl ImplementRow {
 }
 
 /// One implement, or 404.
-pub async fn load(state: &AppState, id: i64) -> AppResult<ImplementRow> {
+pub(crate) async fn load(state: &AppState, id: i64) -> AppResult<ImplementRow> {
     db::implements::get(&state.db.read, id)
         .await?
         .ok_or_else(|| AppError::not_found("implement", id))
 }
 
 /// `POST /api/v1/implements`
-pub async fn create(
+pub(crate) async fn create(
     State(state): State<AppState>,
     ApiJson(body): ApiJson<ImplementBody>,
 ) -> AppResult<(StatusCode, Json<ImplementView>)> {
@@ -139,7 +139,7 @@ pub async fn create(
 }
 
 /// `GET /api/v1/implements`
-pub async fn list(State(state): State<AppState>) -> AppResult<Json<Vec<ImplementView>>> {
+pub(crate) async fn list(State(state): State<AppState>) -> AppResult<Json<Vec<ImplementView>>> {
     let rows = db::implements::list(&state.db.read).await?;
     Ok(Json(
         rows.iter()
@@ -149,13 +149,16 @@ pub async fn list(State(state): State<AppState>) -> AppResult<Json<Vec<Implement
 }
 
 /// `GET /api/v1/implements/{id}`
-pub async fn get(State(state): State<AppState>, Id(id): Id) -> AppResult<Json<ImplementView>> {
+pub(crate) async fn get(
+    State(state): State<AppState>,
+    Id(id): Id,
+) -> AppResult<Json<ImplementView>> {
     Ok(Json(load(&state, id).await?.view()?))
 }
 
 /// `PUT /api/v1/implements/{id}`: changing the wheel or the sensors of an implement whose
 /// calibration runs were measured with them is a conflict; its name and width may change.
-pub async fn update(
+pub(crate) async fn update(
     State(state): State<AppState>,
     Id(id): Id,
     ApiJson(body): ApiJson<ImplementBody>,
@@ -179,7 +182,7 @@ pub async fn update(
 }
 
 /// `DELETE /api/v1/implements/{id}`
-pub async fn delete(State(state): State<AppState>, Id(id): Id) -> AppResult<StatusCode> {
+pub(crate) async fn delete(State(state): State<AppState>, Id(id): Id) -> AppResult<StatusCode> {
     let existing = load(&state, id).await?;
     if existing.calibrations > 0 {
         return Err(AppError::Conflict(format!(

@@ -8,7 +8,7 @@ use crate::extract::{ApiJson, ApiQuery, Id};
 use crate::live::{self, JobView};
 use crate::service::exports::{self, Format};
 use crate::service::jobs::{self, load};
-pub use crate::service::jobs::{JobBody, KeyBody, RecomputeBody};
+pub(crate) use crate::service::jobs::{JobBody, KeyBody, RecomputeBody};
 use crate::state::AppState;
 use axum::Json;
 use axum::extract::State;
@@ -22,7 +22,7 @@ use std::time::{Duration, Instant};
 
 /// A job in a list.
 #[derive(Debug, Clone, Serialize)]
-pub struct JobListItem {
+pub(crate) struct JobListItem {
     /// Id.
     pub id: i64,
     /// Name.
@@ -43,13 +43,13 @@ pub struct JobListItem {
 
 /// `?format=` of the as-applied record.
 #[derive(Debug, Clone, Deserialize)]
-pub struct FormatQuery {
+pub(crate) struct FormatQuery {
     /// `json` (default), `csv` or `geojson`.
     pub format: Option<String>,
 }
 
 /// `POST /api/v1/jobs`: attaches the device.
-pub async fn create(
+pub(crate) async fn create(
     State(state): State<AppState>,
     ApiJson(body): ApiJson<JobBody>,
 ) -> AppResult<(StatusCode, Json<JobView>)> {
@@ -57,7 +57,7 @@ pub async fn create(
 }
 
 /// `GET /api/v1/jobs`
-pub async fn list(State(state): State<AppState>) -> AppResult<Json<Vec<JobListItem>>> {
+pub(crate) async fn list(State(state): State<AppState>) -> AppResult<Json<Vec<JobListItem>>> {
     let rows = db::jobs::list(&state.db.read).await?;
     Ok(Json(
         rows.into_iter()
@@ -76,13 +76,13 @@ pub async fn list(State(state): State<AppState>) -> AppResult<Json<Vec<JobListIt
 }
 
 /// `GET /api/v1/jobs/{id}`: the live state.
-pub async fn get(State(state): State<AppState>, Id(id): Id) -> AppResult<Json<JobView>> {
+pub(crate) async fn get(State(state): State<AppState>, Id(id): Id) -> AppResult<Json<JobView>> {
     let row = load(&state, id).await?;
     Ok(Json(live::job_view(&state, &row).await?))
 }
 
 /// `POST /api/v1/jobs/{id}/keys`
-pub async fn key(
+pub(crate) async fn key(
     State(state): State<AppState>,
     Id(id): Id,
     ApiJson(body): ApiJson<KeyBody>,
@@ -91,13 +91,13 @@ pub async fn key(
 }
 
 /// `POST /api/v1/jobs/{id}/finish`: ends the job and detaches the device.
-pub async fn finish(State(state): State<AppState>, Id(id): Id) -> AppResult<Json<JobView>> {
+pub(crate) async fn finish(State(state): State<AppState>, Id(id): Id) -> AppResult<Json<JobView>> {
     Ok(Json(jobs::finish(&state, id).await?))
 }
 
 /// `POST /api/v1/jobs/{id}/recompute`: the as-applied record recomputed from the
 /// unchanged log with another coefficient or calibration, which the job keeps.
-pub async fn recompute(
+pub(crate) async fn recompute(
     State(state): State<AppState>,
     Id(id): Id,
     ApiJson(body): ApiJson<RecomputeBody>,
@@ -107,7 +107,7 @@ pub async fn recompute(
 
 /// `GET /api/v1/jobs/{id}/as-applied`: every stay in a cell while applying, in order;
 /// `?format=csv`, or `?format=geojson` for a field with an origin.
-pub async fn as_applied(
+pub(crate) async fn as_applied(
     State(state): State<AppState>,
     Id(id): Id,
     ApiQuery(query): ApiQuery<FormatQuery>,
@@ -119,13 +119,13 @@ pub async fn as_applied(
 
 /// A live feed ends after this long, and the browser reconnects (and is authenticated
 /// again); `EventSource` does that by itself.
-pub const FEED_LIFETIME: Duration = Duration::from_secs(10 * 60);
+pub(crate) const FEED_LIFETIME: Duration = Duration::from_secs(10 * 60);
 /// A live feed re-checks its credential this often, so a revoked token, a signed-out
 /// session or a demoted user stops receiving within it.
-pub const FEED_RECHECK: Duration = Duration::from_secs(2);
+pub(crate) const FEED_RECHECK: Duration = Duration::from_secs(2);
 /// A live feed sends the state at least this often, so a page can tell a quiet job from
 /// a lost feed.
-pub const FEED_HEARTBEAT: Duration = Duration::from_secs(1);
+pub(crate) const FEED_HEARTBEAT: Duration = Duration::from_secs(1);
 
 /// Where one live feed is.
 struct Feed {
@@ -209,7 +209,7 @@ impl Feed {
 /// latest and never slows ingest. The feed re-checks its credential every two seconds
 /// (an `ended` event, then the end, when it no longer holds) and ends after ten minutes,
 /// when the browser reconnects.
-pub async fn live(
+pub(crate) async fn live(
     State(state): State<AppState>,
     Id(id): Id,
     headers: HeaderMap,

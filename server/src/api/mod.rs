@@ -5,26 +5,25 @@
 //! one place: who may call each route (its [`Access`]), and that the published OpenAPI
 //! document lists exactly the routes that exist.
 
-pub mod bridge;
-pub mod calibrations;
-pub mod devices;
-pub mod fields;
-pub mod implements;
-pub mod jobs;
-pub mod prescriptions;
-pub mod users;
+pub(crate) mod bridge;
+pub(crate) mod calibrations;
+pub(crate) mod devices;
+pub(crate) mod fields;
+pub(crate) mod implements;
+pub(crate) mod jobs;
+pub(crate) mod prescriptions;
+pub(crate) mod users;
 
 use crate::auth::{Access, Role, authorize_layer};
 use crate::error::AppError;
 use crate::state::AppState;
 use axum::Router;
-use axum::http::Method;
 use axum::middleware::from_fn_with_state;
 use axum::routing::{MethodFilter, MethodRouter, on};
 
 /// One route of the API.
 #[derive(Debug, Clone, Copy)]
-pub struct Route {
+pub(crate) struct Route {
     /// HTTP method.
     pub method: Verb,
     /// Path, with `{id}` for the numeric id.
@@ -43,9 +42,11 @@ pub struct Route {
     pub handler: fn() -> MethodRouter<AppState>,
 }
 
-/// The HTTP methods the API uses.
+/// The HTTP methods the API uses, spelled as a request line spells them, so the route
+/// table reads like one.
+#[allow(clippy::upper_case_acronyms)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Verb {
+pub(crate) enum Verb {
     /// GET
     GET,
     /// POST
@@ -58,7 +59,7 @@ pub enum Verb {
 
 impl Verb {
     /// The method's name.
-    pub fn as_str(self) -> &'static str {
+    pub(crate) fn as_str(self) -> &'static str {
         match self {
             Verb::GET => "GET",
             Verb::POST => "POST",
@@ -68,22 +69,12 @@ impl Verb {
     }
 
     /// The method as axum's router filters it.
-    pub const fn filter(self) -> MethodFilter {
+    pub(crate) const fn filter(self) -> MethodFilter {
         match self {
             Verb::GET => MethodFilter::GET,
             Verb::POST => MethodFilter::POST,
             Verb::PUT => MethodFilter::PUT,
             Verb::DELETE => MethodFilter::DELETE,
-        }
-    }
-
-    /// The method as `http` has it.
-    pub fn method(self) -> Method {
-        match self {
-            Verb::GET => Method::GET,
-            Verb::POST => Method::POST,
-            Verb::PUT => Method::PUT,
-            Verb::DELETE => Method::DELETE,
         }
     }
 }
@@ -108,7 +99,7 @@ macro_rules! route {
 }
 
 /// Every route of the API.
-pub const ROUTES: &[Route] = &[
+pub(crate) const ROUTES: &[Route] = &[
     route!(GET "/healthz" => crate::health, Access::Public, "server", "200 once the database is ready", None, 200, Some("Health")),
     route!(GET "/api/v1/openapi.json" => crate::openapi::serve, Access::Public, "server", "This document", None, 200, None),
     route!(POST "/api/v1/session" => users::login, Access::Public, "users", "Sign in; sets the session cookie", Some("Login"), 200, Some("Session")),
@@ -161,7 +152,7 @@ pub const ROUTES: &[Route] = &[
 ];
 
 /// The API's routes, each behind its access rule.
-pub fn router(state: &AppState) -> Router<AppState> {
+pub(crate) fn router(state: &AppState) -> Router<AppState> {
     ROUTES.iter().fold(Router::new(), |router, route| {
         let endpoint = (route.handler)();
         let endpoint = match route.access {
@@ -176,12 +167,13 @@ pub fn router(state: &AppState) -> Router<AppState> {
 }
 
 /// The answer to a path the API does not have.
-pub async fn not_found() -> AppError {
+pub(crate) async fn not_found() -> AppError {
     AppError::NotFound("no such API route; GET /api/v1/openapi.json lists them".into())
 }
 
 /// The answer to a method a path does not take.
-pub async fn method_not_allowed() -> (axum::http::StatusCode, axum::Json<serde_json::Value>) {
+pub(crate) async fn method_not_allowed() -> (axum::http::StatusCode, axum::Json<serde_json::Value>)
+{
     (
         axum::http::StatusCode::METHOD_NOT_ALLOWED,
         axum::Json(serde_json::json!({"error": {"code": "method_not_allowed",

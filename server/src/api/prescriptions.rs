@@ -22,7 +22,7 @@ use wheelgrid_core::prescription::{DEFAULT_UNIT, Summary};
 
 /// Query parameters of an upload whose format carries no unit or default.
 #[derive(Debug, Clone, Deserialize)]
-pub struct UploadQuery {
+pub(crate) struct UploadQuery {
     /// The rates' unit, `kg/ha` when not given.
     pub unit: Option<String>,
     /// The rate of cells the upload leaves out, 0 when not given.
@@ -31,7 +31,7 @@ pub struct UploadQuery {
 
 /// Query parameters of a download.
 #[derive(Debug, Clone, Deserialize)]
-pub struct DownloadQuery {
+pub(crate) struct DownloadQuery {
     /// `json` (the default) or `csv`.
     pub format: Option<String>,
 }
@@ -62,7 +62,7 @@ fn media_type(headers: &HeaderMap) -> String {
 }
 
 /// `PUT /api/v1/fields/{id}/prescription`
-pub async fn put(
+pub(crate) async fn put(
     State(state): State<AppState>,
     Id(id): Id,
     ApiQuery(query): ApiQuery<UploadQuery>,
@@ -84,7 +84,7 @@ pub async fn put(
 
 /// `GET /api/v1/fields/{id}/prescription`: the JSON upload form (what PUT accepts), or
 /// CSV with `?format=csv`.
-pub async fn get(
+pub(crate) async fn get(
     State(state): State<AppState>,
     Id(id): Id,
     ApiQuery(query): ApiQuery<DownloadQuery>,
@@ -119,7 +119,7 @@ pub async fn get(
 }
 
 /// `GET /api/v1/fields/{id}/prescription/summary`
-pub async fn summary(State(state): State<AppState>, Id(id): Id) -> AppResult<Json<Summary>> {
+pub(crate) async fn summary(State(state): State<AppState>, Id(id): Id) -> AppResult<Json<Summary>> {
     let found = load(&state, id)
         .await?
         .ok_or_else(|| AppError::NotFound(format!("field {id} has no prescription")))?;
@@ -127,7 +127,7 @@ pub async fn summary(State(state): State<AppState>, Id(id): Id) -> AppResult<Jso
 }
 
 /// `DELETE /api/v1/fields/{id}/prescription`
-pub async fn delete(State(state): State<AppState>, Id(id): Id) -> AppResult<StatusCode> {
+pub(crate) async fn delete(State(state): State<AppState>, Id(id): Id) -> AppResult<StatusCode> {
     fields::load(&state, id).await?;
     if db::prescriptions::delete(&state.db.write, id).await? {
         Ok(StatusCode::NO_CONTENT)

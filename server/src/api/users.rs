@@ -19,7 +19,7 @@ use wheelgrid_core::validate::Checker;
 
 /// A new user.
 #[derive(Debug, Clone, Deserialize)]
-pub struct NewUserBody {
+pub(crate) struct NewUserBody {
     /// Sign-in name.
     pub username: String,
     /// First password; the user must change it at first sign-in.
@@ -30,7 +30,7 @@ pub struct NewUserBody {
 
 /// A change to a user.
 #[derive(Debug, Clone, Deserialize)]
-pub struct UserChangeBody {
+pub(crate) struct UserChangeBody {
     /// A new role.
     #[serde(default)]
     pub role: Option<Role>,
@@ -53,7 +53,7 @@ fn check_username(c: &mut Checker, username: &str) {
 }
 
 /// `GET /api/v1/users`
-pub async fn list(State(state): State<AppState>) -> AppResult<Json<Vec<UserView>>> {
+pub(crate) async fn list(State(state): State<AppState>) -> AppResult<Json<Vec<UserView>>> {
     Ok(Json(
         db::users::list(&state.db.read)
             .await?
@@ -64,7 +64,7 @@ pub async fn list(State(state): State<AppState>) -> AppResult<Json<Vec<UserView>
 }
 
 /// `POST /api/v1/users`
-pub async fn create(
+pub(crate) async fn create(
     State(state): State<AppState>,
     ApiJson(body): ApiJson<NewUserBody>,
 ) -> AppResult<(StatusCode, Json<UserView>)> {
@@ -88,7 +88,7 @@ pub async fn create(
 }
 
 /// `GET /api/v1/users/{id}`
-pub async fn get(State(state): State<AppState>, Id(id): Id) -> AppResult<Json<UserView>> {
+pub(crate) async fn get(State(state): State<AppState>, Id(id): Id) -> AppResult<Json<UserView>> {
     let user = db::users::get(&state.db.read, id)
         .await?
         .ok_or_else(|| AppError::not_found("user", id))?;
@@ -96,7 +96,7 @@ pub async fn get(State(state): State<AppState>, Id(id): Id) -> AppResult<Json<Us
 }
 
 /// `PUT /api/v1/users/{id}`: a new role and/or a new one-time password.
-pub async fn update(
+pub(crate) async fn update(
     State(state): State<AppState>,
     Id(id): Id,
     ApiJson(body): ApiJson<UserChangeBody>,
@@ -130,7 +130,7 @@ pub async fn update(
 }
 
 /// `DELETE /api/v1/users/{id}`: with their tokens and sessions.
-pub async fn delete(
+pub(crate) async fn delete(
     State(state): State<AppState>,
     Extension(me): Extension<Principal>,
     Id(id): Id,
@@ -152,7 +152,7 @@ pub async fn delete(
 
 /// A token as the API answers it; the secret only once, when it is made.
 #[derive(Debug, Clone, Serialize)]
-pub struct TokenView {
+pub(crate) struct TokenView {
     /// Id.
     pub id: i64,
     /// Name.
@@ -183,13 +183,13 @@ impl TokenView {
 
 /// A new API token.
 #[derive(Debug, Clone, Deserialize)]
-pub struct NewTokenBody {
+pub(crate) struct NewTokenBody {
     /// What it is for (`agronomy export`).
     pub name: String,
 }
 
 /// `POST /api/v1/tokens`: a token for the caller, with the caller's role.
-pub async fn create_token(
+pub(crate) async fn create_token(
     State(state): State<AppState>,
     Extension(me): Extension<Principal>,
     ApiJson(body): ApiJson<NewTokenBody>,
@@ -203,7 +203,7 @@ pub async fn create_token(
 }
 
 /// `GET /api/v1/tokens`: the caller's tokens.
-pub async fn list_tokens(
+pub(crate) async fn list_tokens(
     State(state): State<AppState>,
     Extension(me): Extension<Principal>,
 ) -> AppResult<Json<Vec<TokenView>>> {
@@ -213,7 +213,7 @@ pub async fn list_tokens(
 }
 
 /// `DELETE /api/v1/tokens/{id}`: one's own token, or anyone's for an administrator.
-pub async fn revoke_token(
+pub(crate) async fn revoke_token(
     State(state): State<AppState>,
     Extension(me): Extension<Principal>,
     Id(id): Id,
@@ -230,7 +230,7 @@ pub async fn revoke_token(
 
 /// Signing in.
 #[derive(Debug, Clone, Deserialize)]
-pub struct LoginBody {
+pub(crate) struct LoginBody {
     /// Sign-in name.
     pub username: String,
     /// Password.
@@ -238,7 +238,7 @@ pub struct LoginBody {
 }
 
 /// `POST /api/v1/session`: sign in; sets the session cookie.
-pub async fn login(
+pub(crate) async fn login(
     State(state): State<AppState>,
     ApiJson(body): ApiJson<LoginBody>,
 ) -> AppResult<Response> {
@@ -251,7 +251,7 @@ pub async fn login(
 }
 
 /// `DELETE /api/v1/session`: sign out.
-pub async fn logout(
+pub(crate) async fn logout(
     State(state): State<AppState>,
     Extension(me): Extension<Principal>,
 ) -> AppResult<Response> {
@@ -263,7 +263,7 @@ pub async fn logout(
 }
 
 /// `POST /api/v1/session/password`
-pub async fn password(
+pub(crate) async fn password(
     State(state): State<AppState>,
     Extension(me): Extension<Principal>,
     ApiJson(body): ApiJson<PasswordBody>,
@@ -273,7 +273,7 @@ pub async fn password(
 }
 
 /// `GET /api/v1/me`: who the credential belongs to.
-pub async fn me(Extension(me): Extension<Principal>) -> Json<serde_json::Value> {
+pub(crate) async fn me(Extension(me): Extension<Principal>) -> Json<serde_json::Value> {
     Json(serde_json::json!({
         "user_id": me.user_id,
         "username": me.username,

@@ -34,7 +34,7 @@ enum Outbound {
 }
 
 /// Serves one bridge until it leaves, is replaced or revoked, or the server stops.
-pub async fn run(hub: Arc<Hub>, device: DeviceRow, socket: WebSocket) {
+pub(crate) async fn run(hub: Arc<Hub>, device: DeviceRow, socket: WebSocket) {
     let Some(registered) = hub.register(device.id) else {
         // Revoked while the upgrade was under way.
         let mut socket = socket;

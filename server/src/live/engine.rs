@@ -34,11 +34,11 @@ use wheelgrid_core::units::Key;
 use wheelgrid_core::wire::{Close, Command, ErrorCode, FrameError, ServerMessage};
 
 /// How many requests may wait for the writer; a connection waits when it is full.
-pub const QUEUE: usize = 8192;
+pub(crate) const QUEUE: usize = 8192;
 /// The most messages stored in one transaction.
-pub const MAX_BATCH: usize = 1024;
+pub(crate) const MAX_BATCH: usize = 1024;
 /// A command goes to a running job's bridge at least this often.
-pub const COMMAND_EVERY: Duration = Duration::from_secs(1);
+pub(crate) const COMMAND_EVERY: Duration = Duration::from_secs(1);
 /// Commits start at most this often.
 const COMMIT_EVERY: Duration = Duration::from_millis(2);
 /// How often the writer looks at the clock when nothing arrives.
@@ -52,14 +52,19 @@ const STORAGE_EVERY: Duration = Duration::from_secs(1);
 /// command (unless the message is from a backlog: the controller hears of the present
 /// only), and the same again at least once a second.
 #[derive(Debug, Default)]
-pub struct Throttle {
+pub(crate) struct Throttle {
     last: Option<Command>,
     at: Option<Instant>,
 }
 
 impl Throttle {
     /// The command to send after a change, if it is one.
-    pub fn changed(&mut self, now: Instant, command: Command, fresh: bool) -> Option<Command> {
+    pub(crate) fn changed(
+        &mut self,
+        now: Instant,
+        command: Command,
+        fresh: bool,
+    ) -> Option<Command> {
         let changed = self.last.as_ref().is_none_or(|last| {
             Command {
                 seq: command.seq,
@@ -70,7 +75,7 @@ impl Throttle {
     }
 
     /// The command to send because a second passed without one.
-    pub fn due(&mut self, now: Instant, command: Command) -> Option<Command> {
+    pub(crate) fn due(&mut self, now: Instant, command: Command) -> Option<Command> {
         let due = self
             .at
             .is_none_or(|at| now.duration_since(at) >= COMMAND_EVERY);
@@ -201,7 +206,7 @@ pub enum Request {
 
 /// Settings of the log writer.
 #[derive(Debug, Clone)]
-pub struct EngineConfig {
+pub(crate) struct EngineConfig {
     /// The database file.
     pub path: PathBuf,
     /// Below this many free bytes on its disk, nothing more is stored.
@@ -227,7 +232,7 @@ struct Device {
 }
 
 /// The log writer's state. See the module documentation.
-pub struct Engine {
+pub(crate) struct Engine {
     hub: Arc<Hub>,
     db: LogDb,
     config: EngineConfig,
@@ -288,7 +293,7 @@ impl Touched {
 impl Engine {
     /// The writer over the database at `config.path`, with every running job and live
     /// run (each with what it is computed with) rebuilt from the log.
-    pub fn start(
+    pub(crate) fn start(
         hub: Arc<Hub>,
         config: EngineConfig,
         jobs: Vec<(JobRow, JobSetup, JobConfig)>,
@@ -330,7 +335,7 @@ impl Engine {
     }
 
     /// Runs until every sender is gone or [`Request::Stop`], answering what is queued.
-    pub fn run(mut self, requests: flume::Receiver<Request>) {
+    pub(crate) fn run(mut self, requests: flume::Receiver<Request>) {
         // What was taken off the channel and not yet done, in order.
         let mut queue: VecDeque<Request> = VecDeque::new();
         let mut next_tick = Instant::now() + TICK;
@@ -979,7 +984,6 @@ impl Engine {
         })?;
         let sensors: Arc<[String]> = implement.sensors().iter().map(|s| s.name.clone()).collect();
         let live = Arc::new(Mutex::new(LiveCalibration {
-            calibration_id,
             device_id,
             implement,
             run,
@@ -1070,7 +1074,10 @@ fn deliver(answers: Answers) {
 
 /// Copies the WAL back into the database once a second, off the live path: the log
 /// writer's commits never do it themselves.
-pub fn checkpoints(path: PathBuf, stop: tokio_util::sync::CancellationToken) -> anyhow::Result<()> {
+pub(crate) fn checkpoints(
+    path: PathBuf,
+    stop: tokio_util::sync::CancellationToken,
+) -> anyhow::Result<()> {
     let db = LogDb::checkpointer(&path)?;
     std::thread::Builder::new()
         .name("checkpoint".into())

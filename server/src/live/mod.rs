@@ -20,10 +20,10 @@
 //! [`Hub`] is what the handlers see of this: the connections, what each device drives,
 //! and each running job behind a lock of its own.
 
-pub mod connection;
-pub mod engine;
-pub mod replay;
-pub mod session;
+pub(crate) mod connection;
+pub(crate) mod engine;
+pub(crate) mod replay;
+pub(crate) mod session;
 
 use crate::db::{Db, jobs::JobRow, jobs::JobStatus};
 use crate::error::{AppError, AppResult};
@@ -46,7 +46,7 @@ use wheelgrid_core::odometry::Implement;
 use wheelgrid_core::wire::{Close, Command, ServerMessage};
 
 /// A bridge silent for longer than this is offline.
-pub const OFFLINE_AFTER: Duration = Duration::from_secs(5);
+pub(crate) const OFFLINE_AFTER: Duration = Duration::from_secs(5);
 
 /// Locks a mutex, carrying on past a panic elsewhere: every section under these locks
 /// leaves its data whole.
@@ -187,7 +187,7 @@ pub struct Registered {
 
 /// A running job: the core's state machine and where it is in the log.
 #[derive(Debug)]
-pub struct LiveJob {
+pub(crate) struct LiveJob {
     /// The stored row.
     pub row: JobRow,
     /// What it is computed with.
@@ -210,7 +210,7 @@ pub struct LiveJob {
 
 /// A finished job's final state and record.
 #[derive(Debug, Clone)]
-pub struct FinishedJob {
+pub(crate) struct FinishedJob {
     /// The stored row.
     pub row: JobRow,
     /// What it was computed with.
@@ -223,9 +223,7 @@ pub struct FinishedJob {
 
 /// A calibration run being recorded live.
 #[derive(Debug)]
-pub struct LiveCalibration {
-    /// The calibration.
-    pub calibration_id: i64,
+pub(crate) struct LiveCalibration {
     /// The device.
     pub device_id: i64,
     /// The implement whose sensors are read.
@@ -410,7 +408,7 @@ impl JobView {
 /// Speed and flow are given to 0.1 (m/s, kg/min): finer is noise to a rate controller,
 /// and it would make every sample a change worth a command. A number that is not finite
 /// never goes out: the command then says not to apply.
-pub fn command_of(job_id: i64, seq: u64, state: &JobState) -> Command {
+pub(crate) fn command_of(job_id: i64, seq: u64, state: &JobState) -> Command {
     let tenth = |v: f64| (v * 10.0).round() / 10.0;
     let command = Command {
         seq,
@@ -434,7 +432,7 @@ pub fn command_of(job_id: i64, seq: u64, state: &JobState) -> Command {
 }
 
 /// A command to stop metering.
-pub fn stop_command(job_id: i64, seq: u64, unit: &str) -> Command {
+pub(crate) fn stop_command(job_id: i64, seq: u64, unit: &str) -> Command {
     Command {
         seq,
         job_id,
@@ -693,7 +691,7 @@ impl Hub {
 }
 
 /// A finished job, computed from the log once (on an office thread) and kept.
-pub async fn finished(state: &AppState, row: &JobRow) -> AppResult<Arc<FinishedJob>> {
+pub(crate) async fn finished(state: &AppState, row: &JobRow) -> AppResult<Arc<FinishedJob>> {
     if let Some(done) = state.hub.finished_cached(row.id) {
         return Ok(done);
     }
@@ -715,7 +713,7 @@ pub async fn finished(state: &AppState, row: &JobRow) -> AppResult<Arc<FinishedJ
 }
 
 /// Any job's view.
-pub async fn job_view(state: &AppState, row: &JobRow) -> AppResult<JobView> {
+pub(crate) async fn job_view(state: &AppState, row: &JobRow) -> AppResult<JobView> {
     if row.state == JobStatus::Running
         && let Some(view) = state.hub.running_view(row.id)
     {
@@ -735,7 +733,7 @@ pub async fn job_view(state: &AppState, row: &JobRow) -> AppResult<JobView> {
 }
 
 /// Any job's as-applied record.
-pub async fn stays(state: &AppState, row: &JobRow) -> AppResult<Vec<Stay>> {
+pub(crate) async fn stays(state: &AppState, row: &JobRow) -> AppResult<Vec<Stay>> {
     if row.state == JobStatus::Running
         && let Some(stays) = state.hub.running_stays(row.id)
     {
@@ -745,7 +743,10 @@ pub async fn stays(state: &AppState, row: &JobRow) -> AppResult<Vec<Stay>> {
 }
 
 /// The implement of a calibration's setup.
-pub async fn calibration_implement(db: &Db, calibration_id: i64) -> anyhow::Result<Implement> {
+pub(crate) async fn calibration_implement(
+    db: &Db,
+    calibration_id: i64,
+) -> anyhow::Result<Implement> {
     let row = crate::db::calibrations::get(&db.read, calibration_id)
         .await?
         .ok_or_else(|| anyhow::anyhow!("no calibration {calibration_id}"))?;

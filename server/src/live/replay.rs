@@ -5,7 +5,7 @@
 //! exactly what the live job was fed.
 
 use crate::AppState;
-pub use crate::db::jobs::JobSetup;
+pub(crate) use crate::db::jobs::JobSetup;
 use crate::db::log::{Boot, Entry, Kind, LogDb, SLOTS};
 use crate::error::AppResult;
 use std::collections::HashMap;
@@ -114,7 +114,7 @@ pub struct Replayed {
 
 /// A job fed every entry of a device's log from `first` to `last` (to the end when
 /// `None`), streamed from the database.
-pub fn replay(
+pub(crate) fn replay(
     db: &LogDb,
     config: JobConfig,
     device_id: i64,
@@ -134,7 +134,7 @@ pub fn replay(
 
 /// [`replay`] on an office thread, from a read-only connection of its own: a long log
 /// never holds an async worker or the log writer.
-pub async fn replay_offloaded(
+pub(crate) async fn replay_offloaded(
     state: &AppState,
     config: JobConfig,
     device_id: i64,

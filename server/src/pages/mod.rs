@@ -33,7 +33,7 @@ const LOGIN_CSRF_COOKIE: &str = "wheelgrid_login_csrf";
 
 /// A page that failed: answered as an HTML page, the cause logged for server faults.
 #[derive(Debug)]
-pub struct PageError(AppError);
+pub(crate) struct PageError(AppError);
 
 impl From<AppError> for PageError {
     fn from(e: AppError) -> PageError {
@@ -163,7 +163,7 @@ fn check_form_csrf(p: &Principal, sent: &str) -> Result<(), PageError> {
 }
 
 /// The pages' routes.
-pub fn router(state: &AppState) -> Router<AppState> {
+pub(crate) fn router(state: &AppState) -> Router<AppState> {
     let signed_in = Router::new()
         .route("/", get(dashboard))
         .route("/logout", post(logout))

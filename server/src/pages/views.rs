@@ -8,7 +8,7 @@ use askama::Template;
 
 /// JSON for a `<script type="application/json">`, with `<` escaped so no value can end
 /// the script element.
-pub fn script_json(value: &serde_json::Value) -> String {
+pub(super) fn script_json(value: &serde_json::Value) -> String {
     value.to_string().replace('<', "\\u003c")
 }
 
@@ -29,7 +29,7 @@ fn when(ms: Option<i64>) -> String {
 
 /// The frame of every page: title, who is signed in, the CSRF token.
 #[derive(Debug, Clone)]
-pub struct Chrome {
+pub(super) struct Chrome {
     /// The page's title.
     pub title: String,
     /// Who is signed in.
@@ -45,7 +45,7 @@ pub struct Chrome {
 }
 
 /// A field in a list.
-pub struct FieldRow {
+pub(super) struct FieldRow {
     pub id: i64,
     pub name: String,
     pub grid: String,
@@ -56,7 +56,7 @@ pub struct FieldRow {
 }
 
 impl FieldRow {
-    pub fn of(f: &db::fields::FieldRow) -> FieldRow {
+    pub(super) fn of(f: &db::fields::FieldRow) -> FieldRow {
         let w = f.cell_width_m * f.lean_deg.to_radians().cos();
         FieldRow {
             id: f.id,
@@ -80,7 +80,7 @@ impl FieldRow {
 }
 
 /// An implement in a list.
-pub struct ImplementRow {
+pub(super) struct ImplementRow {
     pub id: i64,
     pub name: String,
     pub width: String,
@@ -90,7 +90,7 @@ pub struct ImplementRow {
 }
 
 impl ImplementRow {
-    pub fn of(i: &db::implements::ImplementRow) -> ImplementRow {
+    pub(super) fn of(i: &db::implements::ImplementRow) -> ImplementRow {
         let sensors: Vec<wheelgrid_core::odometry::SensorSpec> =
             serde_json::from_str(&i.sensors).unwrap_or_default();
         ImplementRow {
@@ -109,7 +109,7 @@ impl ImplementRow {
 }
 
 /// A device in a list.
-pub struct DeviceRow {
+pub(super) struct DeviceRow {
     pub id: i64,
     pub name: String,
     pub revoked: bool,
@@ -118,7 +118,7 @@ pub struct DeviceRow {
 }
 
 impl DeviceRow {
-    pub fn of(d: &db::devices::DeviceRow, status: BridgeStatus) -> DeviceRow {
+    pub(super) fn of(d: &db::devices::DeviceRow, status: BridgeStatus) -> DeviceRow {
         DeviceRow {
             id: d.id,
             name: d.name.clone(),
@@ -130,7 +130,7 @@ impl DeviceRow {
 }
 
 /// A job in a list.
-pub struct JobRow {
+pub(super) struct JobRow {
     pub id: i64,
     pub name: String,
     pub running: bool,
@@ -140,7 +140,7 @@ pub struct JobRow {
 }
 
 impl JobRow {
-    pub fn of(j: &db::jobs::JobRow) -> JobRow {
+    pub(super) fn of(j: &db::jobs::JobRow) -> JobRow {
         JobRow {
             id: j.id,
             name: j.name.clone(),
@@ -153,7 +153,7 @@ impl JobRow {
 }
 
 /// A calibration in a list.
-pub struct CalibrationRow {
+pub(super) struct CalibrationRow {
     pub id: i64,
     pub name: String,
     pub kind: String,
@@ -163,7 +163,7 @@ pub struct CalibrationRow {
 }
 
 impl CalibrationRow {
-    pub fn of(c: db::calibrations::CalibrationRow) -> CalibrationRow {
+    pub(super) fn of(c: db::calibrations::CalibrationRow) -> CalibrationRow {
         CalibrationRow {
             id: c.id,
             name: c.name,
@@ -176,7 +176,7 @@ impl CalibrationRow {
 }
 
 /// One pole of one sensor, formatted as the study's table.
-pub struct PoleLine {
+pub(super) struct PoleLine {
     pub pole: u32,
     pub true_m: String,
     pub raw_m: String,
@@ -187,7 +187,7 @@ pub struct PoleLine {
 }
 
 /// One sensor's results.
-pub struct SensorResult {
+pub(super) struct SensorResult {
     pub name: String,
     pub coefficient: String,
     pub least_squares: String,
@@ -196,7 +196,7 @@ pub struct SensorResult {
 }
 
 /// A calibration with its results.
-pub struct CalibrationDetail {
+pub(super) struct CalibrationDetail {
     pub id: i64,
     pub kind: String,
     pub spacing: String,
@@ -206,7 +206,7 @@ pub struct CalibrationDetail {
 }
 
 impl CalibrationDetail {
-    pub fn of(v: &CalibrationView) -> CalibrationDetail {
+    pub(super) fn of(v: &CalibrationView) -> CalibrationDetail {
         let sensors = v
             .report
             .sensors
@@ -250,7 +250,7 @@ impl CalibrationDetail {
 }
 
 /// A job's totals for its report.
-pub struct Totals {
+pub(super) struct Totals {
     pub area: String,
     pub amount: String,
     pub stays: usize,
@@ -259,7 +259,7 @@ pub struct Totals {
 }
 
 impl Totals {
-    pub fn of(v: &JobView) -> Totals {
+    pub(super) fn of(v: &JobView) -> Totals {
         Totals {
             area: format!("{:.3} ha", v.area_ha),
             amount: format!("{:.1} kg", v.amount_kg),
@@ -277,14 +277,14 @@ impl Totals {
 
 #[derive(Template)]
 #[template(path = "error.html")]
-pub struct ErrorPage {
+pub(super) struct ErrorPage {
     pub status: u16,
     pub message: String,
 }
 
 #[derive(Template)]
 #[template(path = "login.html")]
-pub struct LoginPage {
+pub(super) struct LoginPage {
     pub next: String,
     pub error: Option<String>,
     pub csrf: String,
@@ -292,7 +292,7 @@ pub struct LoginPage {
 
 #[derive(Template)]
 #[template(path = "password.html")]
-pub struct PasswordPage {
+pub(super) struct PasswordPage {
     pub chrome: Chrome,
     pub must: bool,
     pub done: bool,
@@ -301,7 +301,7 @@ pub struct PasswordPage {
 
 #[derive(Template)]
 #[template(path = "dashboard.html")]
-pub struct Dashboard {
+pub(super) struct Dashboard {
     pub chrome: Chrome,
     /// The database's disk is below its free-space floor: bridges' messages are refused.
     pub storage_full: bool,
@@ -314,20 +314,20 @@ pub struct Dashboard {
 
 #[derive(Template)]
 #[template(path = "fields.html")]
-pub struct FieldsPage {
+pub(super) struct FieldsPage {
     pub chrome: Chrome,
     pub fields: Vec<FieldRow>,
 }
 
 #[derive(Template)]
 #[template(path = "field_new.html")]
-pub struct FieldNewPage {
+pub(super) struct FieldNewPage {
     pub chrome: Chrome,
 }
 
 #[derive(Template)]
 #[template(path = "field.html")]
-pub struct FieldPage {
+pub(super) struct FieldPage {
     pub chrome: Chrome,
     pub field: FieldRow,
     pub data: String,
@@ -335,21 +335,21 @@ pub struct FieldPage {
 
 #[derive(Template)]
 #[template(path = "implements.html")]
-pub struct ImplementsPage {
+pub(super) struct ImplementsPage {
     pub chrome: Chrome,
     pub implements: Vec<ImplementRow>,
 }
 
 #[derive(Template)]
 #[template(path = "devices.html")]
-pub struct DevicesPage {
+pub(super) struct DevicesPage {
     pub chrome: Chrome,
     pub devices: Vec<DeviceRow>,
 }
 
 #[derive(Template)]
 #[template(path = "calibrations.html")]
-pub struct CalibrationsPage {
+pub(super) struct CalibrationsPage {
     pub chrome: Chrome,
     pub calibrations: Vec<CalibrationRow>,
     pub implements: Vec<ImplementRow>,
@@ -357,7 +357,7 @@ pub struct CalibrationsPage {
 
 #[derive(Template)]
 #[template(path = "calibration.html")]
-pub struct CalibrationPage {
+pub(super) struct CalibrationPage {
     pub chrome: Chrome,
     pub cal: CalibrationDetail,
     pub devices: Vec<DeviceRow>,
@@ -366,7 +366,7 @@ pub struct CalibrationPage {
 
 #[derive(Template)]
 #[template(path = "jobs.html")]
-pub struct JobsPage {
+pub(super) struct JobsPage {
     pub chrome: Chrome,
     pub jobs: Vec<JobRow>,
     pub fields: Vec<FieldRow>,
@@ -377,7 +377,7 @@ pub struct JobsPage {
 
 #[derive(Template)]
 #[template(path = "job.html")]
-pub struct JobPage {
+pub(super) struct JobPage {
     pub chrome: Chrome,
     pub job: JobRow,
     pub data: String,
@@ -385,14 +385,14 @@ pub struct JobPage {
 
 #[derive(Template)]
 #[template(path = "cab.html")]
-pub struct CabPage {
+pub(super) struct CabPage {
     pub chrome: Chrome,
     pub job: JobRow,
 }
 
 #[derive(Template)]
 #[template(path = "report.html")]
-pub struct ReportPage {
+pub(super) struct ReportPage {
     pub chrome: Chrome,
     pub job: JobRow,
     pub totals: Totals,

@@ -14,7 +14,7 @@ use wheelgrid_core::validate::{Checker, Invalid};
 
 /// A setup as clients send it.
 #[derive(Debug, Clone, Deserialize)]
-pub struct CalibrationBody {
+pub(crate) struct CalibrationBody {
     /// What the operator calls it.
     pub name: String,
     /// The implement whose sensors are driven.
@@ -30,7 +30,7 @@ pub struct CalibrationBody {
 
 /// A setup with its results, as the API answers it.
 #[derive(Debug, Clone, Serialize)]
-pub struct CalibrationView {
+pub(crate) struct CalibrationView {
     /// Id.
     pub id: i64,
     /// Name.
@@ -48,7 +48,7 @@ pub struct CalibrationView {
 
 /// A run being recorded live.
 #[derive(Debug, Clone, Serialize)]
-pub struct LiveView {
+pub(crate) struct LiveView {
     /// The device recording it.
     pub device_id: i64,
     /// The poles reached so far, with each sensor's raw distance; the results above
@@ -57,14 +57,14 @@ pub struct LiveView {
 }
 
 /// One setup, or 404.
-pub async fn load(state: &AppState, id: i64) -> AppResult<CalibrationRow> {
+pub(crate) async fn load(state: &AppState, id: i64) -> AppResult<CalibrationRow> {
     db::calibrations::get(&state.db.read, id)
         .await?
         .ok_or_else(|| AppError::not_found("calibration", id))
 }
 
 /// A setup's runs, in order.
-pub async fn runs(state: &AppState, id: i64) -> AppResult<Vec<Run>> {
+pub(crate) async fn runs(state: &AppState, id: i64) -> AppResult<Vec<Run>> {
     db::calibrations::runs(&state.db.read, id)
         .await?
         .iter()
@@ -73,7 +73,7 @@ pub async fn runs(state: &AppState, id: i64) -> AppResult<Vec<Run>> {
 }
 
 /// The full answer for one setup.
-pub async fn view(state: &AppState, id: i64) -> AppResult<CalibrationView> {
+pub(crate) async fn view(state: &AppState, id: i64) -> AppResult<CalibrationView> {
     let row = load(state, id).await?;
     let mut runs = runs(state, id).await?;
     let live = state.hub.live_run(id).map(|(device_id, run)| LiveView {
@@ -102,7 +102,7 @@ pub async fn view(state: &AppState, id: i64) -> AppResult<CalibrationView> {
 }
 
 /// Adds a setup; its sensors are its implement's. Answers its id.
-pub async fn create(state: &AppState, body: CalibrationBody) -> AppResult<i64> {
+pub(crate) async fn create(state: &AppState, body: CalibrationBody) -> AppResult<i64> {
     let mut c = Checker::new();
     check_name(&mut c, "name", &body.name);
     let implement = match db::implements::get(&state.db.read, body.implement_id).await? {

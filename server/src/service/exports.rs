@@ -12,7 +12,7 @@ use wheelgrid_core::units::Direction;
 
 /// A format the record can be downloaded in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Format {
+pub(crate) enum Format {
     /// The stays as a JSON array.
     Json,
     /// One line a stay.
@@ -23,7 +23,7 @@ pub enum Format {
 
 impl Format {
     /// The format `?format=` names (JSON when absent).
-    pub fn parse(name: Option<&str>) -> AppResult<Format> {
+    pub(crate) fn parse(name: Option<&str>) -> AppResult<Format> {
         match name.unwrap_or("json") {
             "json" => Ok(Format::Json),
             "csv" => Ok(Format::Csv),
@@ -35,7 +35,7 @@ impl Format {
     }
 
     /// Its media type.
-    pub fn content_type(self) -> &'static str {
+    pub(crate) fn content_type(self) -> &'static str {
         match self {
             Format::Json => "application/json",
             Format::Csv => "text/csv; charset=utf-8",
@@ -46,7 +46,7 @@ impl Format {
 
 /// Job `id`'s as-applied record in `format`: every stay in a cell while applying, in
 /// order.
-pub async fn as_applied(state: &AppState, id: i64, format: Format) -> AppResult<String> {
+pub(crate) async fn as_applied(state: &AppState, id: i64, format: Format) -> AppResult<String> {
     let row = load(state, id).await?;
     let setup = row.setup()?;
     let origin = match (format, setup.origin) {

@@ -5,7 +5,7 @@ use crate::error::{AppError, AppResult};
 use crate::state::AppState;
 
 /// One field, or 404.
-pub async fn load(state: &AppState, id: i64) -> AppResult<FieldRow> {
+pub(crate) async fn load(state: &AppState, id: i64) -> AppResult<FieldRow> {
     db::fields::get(&state.db.read, id)
         .await?
         .ok_or_else(|| AppError::not_found("field", id))

@@ -16,7 +16,7 @@ use wheelgrid_core::validate::Checker;
 
 /// A new job.
 #[derive(Debug, Clone, Deserialize)]
-pub struct JobBody {
+pub(crate) struct JobBody {
     /// Name.
     pub name: String,
     /// The field to work.
@@ -38,7 +38,7 @@ pub struct JobBody {
 
 /// A key pressed from the office or a cab page.
 #[derive(Debug, Clone, Deserialize)]
-pub struct KeyBody {
+pub(crate) struct KeyBody {
     /// `pass_start`, `pass_end`, `pause`, `resume` or `marker`.
     pub key: Key,
     /// The client's id for this press (1 to 64 characters): a press repeated with the
@@ -48,11 +48,11 @@ pub struct KeyBody {
 }
 
 /// The longest press id.
-pub const MAX_PRESS_ID_CHARS: usize = 64;
+pub(crate) const MAX_PRESS_ID_CHARS: usize = 64;
 
 /// Another correction to recompute with.
 #[derive(Debug, Clone, Deserialize)]
-pub struct RecomputeBody {
+pub(crate) struct RecomputeBody {
     /// A coefficient for every sensor.
     #[serde(default)]
     pub coefficient: Option<f64>,
@@ -62,7 +62,7 @@ pub struct RecomputeBody {
 }
 
 /// One job row, or 404.
-pub async fn load(state: &AppState, id: i64) -> AppResult<JobRow> {
+pub(crate) async fn load(state: &AppState, id: i64) -> AppResult<JobRow> {
     db::jobs::get(&state.db.read, id)
         .await?
         .ok_or_else(|| AppError::not_found("job", id))
@@ -138,7 +138,7 @@ async fn coefficients(
 
 /// Starts a job: checks everything the body names (every problem at once), freezes its
 /// setup and attaches the device through the log writer.
-pub async fn start(state: &AppState, body: JobBody) -> AppResult<JobView> {
+pub(crate) async fn start(state: &AppState, body: JobBody) -> AppResult<JobView> {
     let mut c = Checker::new();
     check_name(&mut c, "name", &body.name);
     let field = db::fields::get(&state.db.read, body.field_id).await?;
@@ -221,7 +221,7 @@ pub async fn start(state: &AppState, body: JobBody) -> AppResult<JobView> {
 
 /// Presses a key from the office or a cab page; a press repeated with the same id is
 /// applied once.
-pub async fn press_key(state: &AppState, id: i64, body: KeyBody) -> AppResult<JobView> {
+pub(crate) async fn press_key(state: &AppState, id: i64, body: KeyBody) -> AppResult<JobView> {
     if let Some(press) = &body.id
         && (press.is_empty() || press.chars().count() > MAX_PRESS_ID_CHARS)
     {
@@ -244,7 +244,7 @@ pub async fn press_key(state: &AppState, id: i64, body: KeyBody) -> AppResult<Jo
 }
 
 /// Ends a job and detaches its device.
-pub async fn finish(state: &AppState, id: i64) -> AppResult<JobView> {
+pub(crate) async fn finish(state: &AppState, id: i64) -> AppResult<JobView> {
     load(state, id).await?;
     state
         .hub
@@ -257,7 +257,11 @@ pub async fn finish(state: &AppState, id: i64) -> AppResult<JobView> {
 /// Recomputes a job's as-applied record from its unchanged log with another coefficient
 /// or calibration, which the job keeps. The replay runs on an office thread, up to where
 /// the running job is now; the log writer feeds what came since and swaps it in.
-pub async fn recompute(state: &AppState, id: i64, body: RecomputeBody) -> AppResult<JobView> {
+pub(crate) async fn recompute(
+    state: &AppState,
+    id: i64,
+    body: RecomputeBody,
+) -> AppResult<JobView> {
     let row = load(state, id).await?;
     let mut setup = row.setup()?;
     let sensors: Vec<String> = setup

@@ -3,17 +3,17 @@
 //! are adapters around it: they extract a request, call one function here, and answer.
 //! SQL stays in `db/`, the method in `wheelgrid-core`.
 
-pub mod calibrations;
-pub mod exports;
-pub mod fields;
-pub mod jobs;
-pub mod prescriptions;
-pub mod users;
+pub(crate) mod calibrations;
+pub(crate) mod exports;
+pub(crate) mod fields;
+pub(crate) mod jobs;
+pub(crate) mod prescriptions;
+pub(crate) mod users;
 
 use wheelgrid_core::validate::Checker;
 
 /// Checks a name field (trimmed, 1 to 100 characters).
-pub fn check_name(c: &mut Checker, field: &str, name: &str) {
+pub(crate) fn check_name(c: &mut Checker, field: &str, name: &str) {
     let n = name.trim().chars().count();
     if n == 0 || n > 100 {
         c.problem(field, "must be 1 to 100 characters");

@@ -12,7 +12,7 @@ use wheelgrid_core::prescription_geojson::parse_geojson;
 
 /// What a good upload answers.
 #[derive(Debug, Clone, Serialize)]
-pub struct UploadAnswer {
+pub(crate) struct UploadAnswer {
     /// The field.
     pub field_id: i64,
     /// `csv`, `json` or `geojson`.
@@ -23,7 +23,7 @@ pub struct UploadAnswer {
 
 /// An upload, as read.
 #[derive(Debug, Clone)]
-pub struct Upload {
+pub(crate) struct Upload {
     /// `csv`, `json` or `geojson`.
     pub format: &'static str,
     /// The rates' unit, for formats that carry none.
@@ -36,7 +36,7 @@ pub struct Upload {
 
 /// Whether an upload in `format` can be placed on `field`: 409 for GeoJSON on a field
 /// with no origin, checked before the body is read.
-pub fn check_placeable(field: &FieldRow, format: &str) -> AppResult<()> {
+pub(crate) fn check_placeable(field: &FieldRow, format: &str) -> AppResult<()> {
     if format == "geojson" && field.origin().is_none() {
         let id = field.id;
         return Err(AppError::Conflict(format!(
@@ -51,7 +51,11 @@ pub fn check_placeable(field: &FieldRow, format: &str) -> AppResult<()> {
 /// current version, or rejects it with every bad line and leaves the stored one as it
 /// was. Parsing, placing polygons and writing the document cost CPU in proportion to
 /// the field: an office thread does it.
-pub async fn upload(state: &AppState, field: &FieldRow, upload: Upload) -> AppResult<UploadAnswer> {
+pub(crate) async fn upload(
+    state: &AppState,
+    field: &FieldRow,
+    upload: Upload,
+) -> AppResult<UploadAnswer> {
     let grid = field.grid()?;
     let max_rate = state.config.max_rate;
     let origin = field.origin();
@@ -88,7 +92,7 @@ pub async fn upload(state: &AppState, field: &FieldRow, upload: Upload) -> AppRe
 }
 
 /// The current prescription of a field, parsed (kept parsed by [`crate::cache`]).
-pub async fn load(state: &AppState, field_id: i64) -> AppResult<Option<Arc<Prescription>>> {
+pub(crate) async fn load(state: &AppState, field_id: i64) -> AppResult<Option<Arc<Prescription>>> {
     let field = crate::service::fields::load(state, field_id).await?;
     let grid = field.grid()?;
     Ok(crate::cache::current(state, field_id, &grid)

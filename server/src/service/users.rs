@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 
 /// A user as the API answers it; never the password hash.
 #[derive(Debug, Clone, Serialize)]
-pub struct UserView {
+pub(crate) struct UserView {
     /// Id.
     pub id: i64,
     /// Sign-in name.
@@ -37,7 +37,7 @@ impl From<&UserRow> for UserView {
 }
 
 /// The caller's own user id; the bootstrap token has none.
-pub fn own_user(me: &Principal) -> AppResult<i64> {
+pub(crate) fn own_user(me: &Principal) -> AppResult<i64> {
     me.user_id.ok_or_else(|| {
         AppError::Conflict(
             "the bootstrap token belongs to no user; create a user and sign in as them".into(),
@@ -46,7 +46,7 @@ pub fn own_user(me: &Principal) -> AppResult<i64> {
 }
 
 /// Makes an API token for a user; answers the row and the secret.
-pub async fn issue_token(
+pub(crate) async fn issue_token(
     db: &crate::db::Db,
     user_id: i64,
     name: &str,
@@ -58,7 +58,7 @@ pub async fn issue_token(
 
 /// What signing in answers (the cookie comes in `Set-Cookie`).
 #[derive(Debug, Clone, Serialize)]
-pub struct SessionView {
+pub(crate) struct SessionView {
     /// The user.
     pub user: UserView,
     /// Send this in `X-CSRF-Token` with every request that changes something.
@@ -70,12 +70,12 @@ pub struct SessionView {
 }
 
 /// The `Set-Cookie` value of a session cookie.
-pub fn session_cookie(secret: &str, max_age_s: i64) -> String {
+pub(crate) fn session_cookie(secret: &str, max_age_s: i64) -> String {
     format!("{SESSION_COOKIE}={secret}; Path=/; HttpOnly; SameSite=Strict; Max-Age={max_age_s}")
 }
 
 /// Checks a user's password and starts a session; `None` for a wrong name or password.
-pub async fn sign_in(
+pub(crate) async fn sign_in(
     state: &AppState,
     username: &str,
     password: &str,
@@ -109,7 +109,7 @@ pub async fn sign_in(
 
 /// A password change.
 #[derive(Debug, Clone, Deserialize)]
-pub struct PasswordBody {
+pub(crate) struct PasswordBody {
     /// The password now.
     pub current_password: String,
     /// The new one.
@@ -117,7 +117,7 @@ pub struct PasswordBody {
 }
 
 /// Changes a user's password after checking the current one; ends their other sessions.
-pub async fn change_password(
+pub(crate) async fn change_password(
     state: &AppState,
     me: &Principal,
     body: PasswordBody,
