@@ -21,6 +21,8 @@ pub(crate) mod offload;
 pub(crate) mod openapi;
 pub(crate) mod pages;
 pub(crate) mod plot;
+#[cfg(test)]
+mod router_tests;
 pub(crate) mod service;
 pub(crate) mod state;
 

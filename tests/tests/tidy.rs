@@ -12,15 +12,10 @@ use std::path::Path;
 /// The packages whose sources are checked, relative to the workspace root.
 const PACKAGES: &[&str] = &["core", "server", "bridge", "bench", "tests"];
 
-/// Files outside `server/src/api/` that import `api::` today. A service layer being
-/// written on another branch moves what they use out of `api/`; empty this list when it
-/// lands. The walk fails if a file here no longer imports `api::`, so it only shrinks.
-const API_IMPORT_ALLOWED_FOR_NOW: &[&str] = &[
-    "server/src/cli.rs",
-    "server/src/demo.rs",
-    "server/src/pages/mod.rs",
-    "server/src/pages/views.rs",
-];
+/// Files outside `server/src/api/` that may import `api::` beyond the router and OpenAPI
+/// assembly: none. The walk fails if a file here no longer imports `api::`, so it only
+/// shrinks.
+const API_IMPORT_ALLOWED_FOR_NOW: &[&str] = &[];
 
 /// Files outside `server/src/db/` allowed to hold SQL. The load tool's storage baseline
 /// inserts the server's rows with plain prepared statements on purpose: it measures raw
@@ -392,9 +387,13 @@ fn group_names_api(code: &str, open: usize) -> bool {
 
 /// Rule `api-imports`: handlers are the API's edge, not a library: nothing in the server
 /// outside `server/src/api/` imports `api::`, but the router and the OpenAPI document,
-/// which are built from `api::ROUTES`.
+/// which are built from `api::ROUTES`, and the router's tests, which walk it.
 fn check_api_imports(path: &str, text: &str) -> Vec<Violation> {
-    const ASSEMBLY: &[&str] = &["server/src/lib.rs", "server/src/openapi.rs"];
+    const ASSEMBLY: &[&str] = &[
+        "server/src/lib.rs",
+        "server/src/openapi.rs",
+        "server/src/router_tests.rs",
+    ];
     if !path.starts_with("server/src/") || path.starts_with("server/src/api/") {
         return Vec::new();
     }

@@ -5,14 +5,14 @@
 //! refuses a request without a credential, and that the OpenAPI document lists exactly
 //! the table. The end-to-end tests in `tests/` do the rest against the real binary.
 
+use crate::api::ROUTES;
+use crate::auth::Access;
+use crate::{AppState, ServerConfig};
 use axum::Router;
 use axum::body::Body;
 use axum::http::{Method, Request, StatusCode, header};
 use serde_json::{Value, json};
 use tower::ServiceExt as _;
-use wheelgrid_server::api::ROUTES;
-use wheelgrid_server::auth::Access;
-use wheelgrid_server::{AppState, ServerConfig};
 
 /// A server's state on a fresh database in a temporary folder.
 struct App {
@@ -30,14 +30,12 @@ impl App {
             bootstrap_token: Some("router-test-bootstrap-token".into()),
             ..ServerConfig::default()
         };
-        let (state, _) = wheelgrid_server::start(&url, config)
-            .await
-            .expect("the server starts");
+        let (state, _) = crate::start(&url, config).await.expect("the server starts");
         App { state, _dir: dir }
     }
 
     fn router(&self) -> Router {
-        wheelgrid_server::router(self.state.clone())
+        crate::router(self.state.clone())
     }
 
     /// Answers a request without a body: its status and its body as JSON.
@@ -65,7 +63,7 @@ impl App {
     async fn stop(self) {
         let hub = &self.state.hub;
         hub.shutdown.cancel();
-        hub.ask(|reply| wheelgrid_server::live::engine::Request::Stop { reply })
+        hub.ask(|reply| crate::live::engine::Request::Stop { reply })
             .await
             .expect("the log writer stops");
         hub.db.close().await;
@@ -118,7 +116,12 @@ async fn every_route_but_the_public_ones_refuses_a_request_without_a_credential(
     for route in guarded {
         let path = route.path.replace("{id}", "1");
         let what = format!("{} {path}", route.method.as_str());
-        let (status, body) = app.send(route.method.method(), &path).await;
+        let (status, body) = app
+            .send(
+                Method::from_bytes(route.method.as_str().as_bytes()).expect("a method"),
+                &path,
+            )
+            .await;
         assert_eq!(status, StatusCode::UNAUTHORIZED, "{what}: {body}");
         assert_error(&body, "unauthorized", &what);
     }
