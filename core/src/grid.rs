@@ -27,6 +27,7 @@ pub const MAX_LEAN_DEG: f64 = 80.0;
 
 /// The grid as a user describes it, before it is checked (the API's field shape).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct GridSpec {
     /// `l1`: cell length along the rows, metres.
     pub cell_length_m: f64,
@@ -42,6 +43,7 @@ pub struct GridSpec {
 
 /// Where the grid's corner `O` is on Earth, and which way its `y` axis points.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct Origin {
     /// Latitude of `O`, degrees north.
     pub lat: f64,
@@ -107,6 +109,7 @@ impl Origin {
 
 /// A point of the field's local frame, metres from `O`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct LocalPoint {
     /// Across the rows.
     pub x: f64,
@@ -116,6 +119,7 @@ pub struct LocalPoint {
 
 /// A point on Earth, degrees.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct LatLon {
     /// Degrees north.
     pub lat: f64,
@@ -146,6 +150,7 @@ pub struct Location {
 
 /// One column under the implement and the share of the working width that falls in it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct ColumnShare {
     /// The column, possibly outside `1..=Nmax` when the implement overhangs the field.
     pub n: i64,

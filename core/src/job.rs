@@ -94,6 +94,7 @@ pub enum Input {
 
 /// Where the job is in its work.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum Phase {
     /// At the headland before the first pass.
@@ -141,6 +142,7 @@ impl JobConfig {
 
 /// Something the operator should know about.
 #[derive(Debug, Clone, PartialEq, Serialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(tag = "code", rename_all = "snake_case")]
 pub enum Warning {
     /// The implement left the field; nothing is applied.
@@ -168,6 +170,7 @@ pub enum Warning {
         seq: u64,
         /// The speed it implied, m/s (`null` for infinite).
         #[serde(serialize_with = "finite_or_null")]
+        #[cfg_attr(feature = "schema", schemars(with = "Option<f64>"))]
         speed_m_s: f64,
     },
     /// A sensor's distance differs from the primary's by more than 2 % over 20 m.
@@ -176,6 +179,7 @@ pub enum Warning {
         sensor: String,
         /// Its relative difference, `other / primary - 1`.
         #[serde(serialize_with = "finite_or_null")]
+        #[cfg_attr(feature = "schema", schemars(with = "Option<f64>"))]
         difference: f64,
     },
     /// A key that does not fit the job's phase was ignored.
@@ -196,6 +200,7 @@ pub enum Warning {
         n: u32,
         /// The prescribed rate that was refused (`null` when it is not finite).
         #[serde(serialize_with = "finite_or_null")]
+        #[cfg_attr(feature = "schema", schemars(with = "Option<f64>"))]
         rate: f64,
     },
 }
@@ -228,6 +233,7 @@ impl Warning {
 /// instance, and whether its condition still holds. A broken sensor on a ten-hour job
 /// gives one entry with a large count, not a third of a million.
 #[derive(Debug, Clone, PartialEq, Serialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct WarningSummary {
     /// The code of [`WarningSummary::latest`].
     pub code: &'static str,
@@ -242,6 +248,7 @@ pub struct WarningSummary {
 
 /// One stay in one cell while applying: the as-applied record.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct Stay {
     /// The pass.
     pub pass: u32,

@@ -32,6 +32,7 @@ pub const MAX_PULSES_PER_REV: u32 = 100_000;
 
 /// A sensor as a user describes it.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct SensorSpec {
     /// The name bridges use in `counts` (`encoder`, `proximity`).
     pub name: String,
@@ -41,6 +42,7 @@ pub struct SensorSpec {
 
 /// An implement as a user describes it (the API's implement shape).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct ImplementSpec {
     /// `d`: the working width, metres.
     pub working_width_m: f64,

@@ -42,6 +42,7 @@ impl fmt::Display for CellIndex {
 /// The direction of a pass: forward is away from the start edge (`F = 1`), reverse is back
 /// towards it (`F = 0`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum Direction {
     /// Away from the start edge.
@@ -70,6 +71,7 @@ impl Direction {
 
 /// A key the driver presses (method.md section 3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum Key {
     /// The next pass begins here: distance restarts from 0 and application resumes.

@@ -7,6 +7,7 @@
 use axum::Json;
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
+use serde::Serialize;
 use serde_json::{Value, json};
 use wheelgrid_core::validate::{BadLines, Invalid};
 
@@ -144,11 +145,14 @@ impl IntoResponse for AppError {
             AppError::Invalid { message, details } => (message, details),
             other => (other.to_string(), Vec::new()),
         };
-        let mut response = (
-            status,
-            Json(json!({ "error": { "code": code, "message": message, "details": details } })),
-        )
-            .into_response();
+        let body = ErrorBody {
+            error: ErrorDetail {
+                code,
+                message,
+                details,
+            },
+        };
+        let mut response = (status, Json(body)).into_response();
         if status == StatusCode::SERVICE_UNAVAILABLE {
             response
                 .headers_mut()
@@ -165,3 +169,23 @@ impl IntoResponse for AppError {
 
 /// What handlers answer.
 pub(crate) type AppResult<T> = Result<T, AppError>;
+
+/// Every error the API answers: `{"error":{"code","message","details"}}`.
+#[derive(Debug, Serialize, schemars::JsonSchema)]
+#[schemars(rename = "Error")]
+pub(crate) struct ErrorBody {
+    /// What went wrong.
+    error: ErrorDetail,
+}
+
+/// The inside of an [`ErrorBody`].
+#[derive(Debug, Serialize, schemars::JsonSchema)]
+struct ErrorDetail {
+    /// A stable, machine-readable code: `invalid`, `not_found`, `conflict`, ...
+    code: &'static str,
+    /// The problem in words.
+    message: String,
+    /// For invalid input, one entry per problem: `{field, message}` or
+    /// `{line, field, message}`.
+    details: Vec<Value>,
+}

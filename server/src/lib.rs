@@ -61,14 +61,21 @@ pub fn router(state: AppState) -> Router {
 
 /// `GET /healthz`: 200 once the database answers; `storage_full` says whether bridge
 /// messages are being refused for want of disk space.
-pub async fn health(
-    State(state): State<AppState>,
-) -> Result<Json<serde_json::Value>, error::AppError> {
+pub(crate) async fn health(State(state): State<AppState>) -> Result<Json<Health>, error::AppError> {
     state.db.ping().await?;
-    Ok(Json(serde_json::json!({
-        "status": "ok",
-        "storage_full": state.hub.storage_full(),
-    })))
+    Ok(Json(Health {
+        status: "ok",
+        storage_full: state.hub.storage_full(),
+    }))
+}
+
+/// What `GET /healthz` answers.
+#[derive(Debug, Clone, serde::Serialize, schemars::JsonSchema)]
+pub(crate) struct Health {
+    /// `ok`.
+    status: &'static str,
+    /// Whether bridge messages are refused for want of disk space.
+    storage_full: bool,
 }
 
 /// Opens the database, rebuilds every running job from the log and starts the log

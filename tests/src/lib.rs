@@ -3,6 +3,8 @@
 //! 127.0.0.1, with a fresh SQLite file in a temporary folder.
 #![warn(missing_docs)]
 
+pub mod contract;
+
 use reqwest::{Method, StatusCode};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -309,14 +311,31 @@ impl Drop for Server {
 
 /// Sends a request and answers the status and the body as JSON (`null` when empty, a
 /// string when not JSON).
+///
+/// Every answer is also checked against the server's OpenAPI document
+/// ([`contract::check`]): a status it does not list, or a JSON body that does not fit its
+/// schema, fails the test.
 pub async fn send(request: reqwest::RequestBuilder) -> (StatusCode, Value) {
-    let response = request.send().await.expect("the server answers");
+    let (client, request) = request.build_split();
+    let request = request.expect("a request");
+    let (method, url) = (request.method().clone(), request.url().clone());
+    let response = client.execute(request).await.expect("the server answers");
     let status = response.status();
+    let is_json = response
+        .headers()
+        .get(reqwest::header::CONTENT_TYPE)
+        .is_some_and(|v| v.as_bytes().starts_with(b"application/json"));
     let text = response.text().await.expect("a body");
-    let body = if text.is_empty() {
-        Value::Null
+    let json = if is_json {
+        serde_json::from_str(&text).ok()
     } else {
-        serde_json::from_str(&text).unwrap_or(Value::String(text))
+        None
+    };
+    contract::check(&method, &url, status, json.as_ref()).await;
+    let body = match json {
+        Some(json) => json,
+        None if text.is_empty() => Value::Null,
+        None => serde_json::from_str(&text).unwrap_or(Value::String(text)),
     };
     (status, body)
 }

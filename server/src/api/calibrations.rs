@@ -13,14 +13,16 @@ use serde::{Deserialize, Serialize};
 use wheelgrid_core::calibration::{CapacityQuery, CapacityReport, Run};
 
 /// Attaching a device.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
+#[schemars(rename = "Attach")]
 pub(crate) struct AttachBody {
     /// The device whose `marker` keys record the poles.
     pub device_id: i64,
 }
 
 /// A setup in a list.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+#[schemars(rename = "CalibrationListItem")]
 pub(crate) struct CalibrationSummary {
     /// Id.
     pub id: i64,
@@ -39,7 +41,7 @@ pub(crate) struct CalibrationSummary {
 }
 
 /// The query of `GET .../capacity`.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 pub(crate) struct CapacityParams {
     /// `l1`.
     pub cell_length_m: f64,

@@ -15,14 +15,16 @@ use serde::{Deserialize, Serialize};
 use wheelgrid_core::validate::Checker;
 
 /// A device as clients send it.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
+#[schemars(rename = "NewDevice")]
 pub(crate) struct DeviceBody {
     /// What the farm calls it (`cab-pi`).
     pub name: String,
 }
 
 /// A device as the API answers it; the token only once, when it is made.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+#[schemars(rename = "Device")]
 pub(crate) struct DeviceView {
     /// Id.
     pub id: i64,

@@ -14,7 +14,8 @@ use wheelgrid_core::grid::{FieldGrid, GridSpec, Origin};
 use wheelgrid_core::validate::{Checker, Invalid};
 
 /// A field as clients send it.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
+#[schemars(rename = "FieldInput")]
 pub(crate) struct FieldBody {
     /// What the farm calls it.
     pub name: String,
@@ -35,7 +36,8 @@ pub(crate) struct FieldBody {
 }
 
 /// A field as the API answers it.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+#[schemars(rename = "Field")]
 pub(crate) struct FieldView {
     /// Id.
     pub id: i64,

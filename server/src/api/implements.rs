@@ -13,7 +13,8 @@ use wheelgrid_core::odometry::{Implement, ImplementSpec, SensorSpec};
 use wheelgrid_core::validate::{Checker, Invalid};
 
 /// An implement as clients send it.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
+#[schemars(rename = "ImplementInput")]
 pub(crate) struct ImplementBody {
     /// What the farm calls it.
     pub name: String,
@@ -29,7 +30,8 @@ pub(crate) struct ImplementBody {
 }
 
 /// An implement as the API answers it.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+#[schemars(rename = "Implement")]
 pub(crate) struct ImplementView {
     /// Id.
     pub id: i64,
@@ -52,7 +54,8 @@ pub(crate) struct ImplementView {
 }
 
 /// A sensor as the API answers it.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+#[schemars(rename = "ImplementSensor")]
 pub(crate) struct SensorView {
     /// Name.
     pub name: String,

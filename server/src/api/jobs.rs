@@ -21,7 +21,7 @@ use std::convert::Infallible;
 use std::time::{Duration, Instant};
 
 /// A job in a list.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
 pub(crate) struct JobListItem {
     /// Id.
     pub id: i64,
@@ -42,7 +42,7 @@ pub(crate) struct JobListItem {
 }
 
 /// `?format=` of the as-applied record.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 pub(crate) struct FormatQuery {
     /// `json` (default), `csv` or `geojson`.
     pub format: Option<String>,

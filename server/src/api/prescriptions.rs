@@ -21,7 +21,7 @@ use serde::Deserialize;
 use wheelgrid_core::prescription::{DEFAULT_UNIT, Summary};
 
 /// Query parameters of an upload whose format carries no unit or default.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 pub(crate) struct UploadQuery {
     /// The rates' unit, `kg/ha` when not given.
     pub unit: Option<String>,
@@ -30,7 +30,7 @@ pub(crate) struct UploadQuery {
 }
 
 /// Query parameters of a download.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 pub(crate) struct DownloadQuery {
     /// `json` (the default) or `csv`.
     pub format: Option<String>,

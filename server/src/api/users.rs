@@ -18,7 +18,8 @@ use serde::{Deserialize, Serialize};
 use wheelgrid_core::validate::Checker;
 
 /// A new user.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
+#[schemars(rename = "NewUser")]
 pub(crate) struct NewUserBody {
     /// Sign-in name.
     pub username: String,
@@ -29,7 +30,8 @@ pub(crate) struct NewUserBody {
 }
 
 /// A change to a user.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
+#[schemars(rename = "UserChange")]
 pub(crate) struct UserChangeBody {
     /// A new role.
     #[serde(default)]
@@ -151,7 +153,8 @@ pub(crate) async fn delete(
 }
 
 /// A token as the API answers it; the secret only once, when it is made.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+#[schemars(rename = "Token")]
 pub(crate) struct TokenView {
     /// Id.
     pub id: i64,
@@ -182,7 +185,8 @@ impl TokenView {
 }
 
 /// A new API token.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
+#[schemars(rename = "NewToken")]
 pub(crate) struct NewTokenBody {
     /// What it is for (`agronomy export`).
     pub name: String,
@@ -229,7 +233,8 @@ pub(crate) async fn revoke_token(
 }
 
 /// Signing in.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
+#[schemars(rename = "Login")]
 pub(crate) struct LoginBody {
     /// Sign-in name.
     pub username: String,
@@ -273,12 +278,42 @@ pub(crate) async fn password(
 }
 
 /// `GET /api/v1/me`: who the credential belongs to.
-pub(crate) async fn me(Extension(me): Extension<Principal>) -> Json<serde_json::Value> {
-    Json(serde_json::json!({
-        "user_id": me.user_id,
-        "username": me.username,
-        "role": me.role,
-        "must_change_password": me.must_change_password,
-        "via": if me.session.is_some() { "session" } else { "token" },
-    }))
+pub(crate) async fn me(Extension(me): Extension<Principal>) -> Json<MeView> {
+    Json(MeView {
+        user_id: me.user_id,
+        via: if me.session.is_some() {
+            "session"
+        } else {
+            "token"
+        },
+        username: me.username,
+        role: me.role,
+        must_change_password: me.must_change_password,
+    })
+}
+
+/// Who a credential belongs to.
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+#[schemars(rename = "Me")]
+pub(crate) struct MeView {
+    /// The user; `null` for the bootstrap token.
+    user_id: Option<i64>,
+    /// Their sign-in name.
+    username: String,
+    /// What they may do.
+    role: Role,
+    /// Whether they must choose a new password before anything else.
+    must_change_password: bool,
+    /// `session` (a signed-in browser) or `token` (an API token).
+    #[schemars(with = "Via")]
+    via: &'static str,
+}
+
+/// How a caller is signed in.
+#[derive(schemars::JsonSchema)]
+#[serde(rename_all = "lowercase")]
+#[allow(dead_code)]
+enum Via {
+    Session,
+    Token,
 }

@@ -19,7 +19,9 @@ use wheelgrid_core::units::Direction;
 
 /// Whether a job's device still drives it: stored as `running` or `finished`, and so
 /// named in the API.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, sqlx::Type)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, sqlx::Type, schemars::JsonSchema,
+)]
 #[serde(rename_all = "lowercase")]
 #[sqlx(rename_all = "lowercase")]
 pub enum JobStatus {

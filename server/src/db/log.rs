@@ -527,7 +527,7 @@ pub async fn count(pool: &sqlx::SqlitePool, device_id: i64) -> sqlx::Result<i64>
 }
 
 /// A device warning.
-#[derive(Debug, Clone, sqlx::FromRow, serde::Serialize)]
+#[derive(Debug, Clone, sqlx::FromRow, serde::Serialize, schemars::JsonSchema)]
 pub struct DeviceWarning {
     /// `seq_gap`.
     pub code: String,

@@ -267,7 +267,7 @@ pub struct Hub {
 }
 
 /// A device's connection status.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
 pub struct BridgeStatus {
     /// Whether a connection is open and a frame came within the last 5 s.
     pub online: bool,
@@ -278,7 +278,8 @@ pub struct BridgeStatus {
 }
 
 /// A job as the API answers it: the contract's live state plus what a page needs.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+#[schemars(rename = "Job")]
 pub struct JobView {
     /// Id.
     pub id: i64,

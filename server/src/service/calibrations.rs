@@ -13,7 +13,8 @@ use wheelgrid_core::calibration::{
 use wheelgrid_core::validate::{Checker, Invalid};
 
 /// A setup as clients send it.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
+#[schemars(rename = "CalibrationInput")]
 pub(crate) struct CalibrationBody {
     /// What the operator calls it.
     pub name: String,
@@ -29,7 +30,8 @@ pub(crate) struct CalibrationBody {
 }
 
 /// A setup with its results, as the API answers it.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+#[schemars(rename = "Calibration")]
 pub(crate) struct CalibrationView {
     /// Id.
     pub id: i64,
@@ -47,7 +49,8 @@ pub(crate) struct CalibrationView {
 }
 
 /// A run being recorded live.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+#[schemars(rename = "LiveRun")]
 pub(crate) struct LiveView {
     /// The device recording it.
     pub device_id: i64,

@@ -15,7 +15,8 @@ use wheelgrid_core::units::{Direction, Key};
 use wheelgrid_core::validate::Checker;
 
 /// A new job.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
+#[schemars(rename = "JobInput")]
 pub(crate) struct JobBody {
     /// Name.
     pub name: String,
@@ -37,7 +38,8 @@ pub(crate) struct JobBody {
 }
 
 /// A key pressed from the office or a cab page.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
+#[schemars(rename = "KeyPress")]
 pub(crate) struct KeyBody {
     /// `pass_start`, `pass_end`, `pause`, `resume` or `marker`.
     pub key: Key,
@@ -51,7 +53,8 @@ pub(crate) struct KeyBody {
 pub(crate) const MAX_PRESS_ID_CHARS: usize = 64;
 
 /// Another correction to recompute with.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
+#[schemars(rename = "Recompute")]
 pub(crate) struct RecomputeBody {
     /// A coefficient for every sensor.
     #[serde(default)]

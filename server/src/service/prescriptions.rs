@@ -11,7 +11,8 @@ use wheelgrid_core::prescription::{self, Prescription, Summary};
 use wheelgrid_core::prescription_geojson::parse_geojson;
 
 /// What a good upload answers.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+#[schemars(rename = "PrescriptionAnswer")]
 pub(crate) struct UploadAnswer {
     /// The field.
     pub field_id: i64,

@@ -10,7 +10,8 @@ use crate::state::AppState;
 use serde::{Deserialize, Serialize};
 
 /// A user as the API answers it; never the password hash.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+#[schemars(rename = "User")]
 pub(crate) struct UserView {
     /// Id.
     pub id: i64,
@@ -57,7 +58,8 @@ pub(crate) async fn issue_token(
 }
 
 /// What signing in answers (the cookie comes in `Set-Cookie`).
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+#[schemars(rename = "Session")]
 pub(crate) struct SessionView {
     /// The user.
     pub user: UserView,
@@ -108,7 +110,8 @@ pub(crate) async fn sign_in(
 }
 
 /// A password change.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
+#[schemars(rename = "PasswordChange")]
 pub(crate) struct PasswordBody {
     /// The password now.
     pub current_password: String,
