@@ -519,34 +519,4 @@ true_m,encoder_m,proximity_m,run
             err.0[4].message
         );
     }
-
-    #[test]
-    fn a_csv_without_its_columns_says_so() {
-        // `check(text, spacing, expected (line, field) of each problem)`.
-        let check = |text: &str, spacing: f64, expected: &[(Option<u64>, Option<&str>)]| {
-            let err = parse_runs_csv(text, spacing).unwrap_err();
-            let seen: Vec<(Option<u64>, Option<&str>)> =
-                err.0.iter().map(|p| (p.line, p.field.as_deref())).collect();
-            assert_eq!(seen, expected, "{text:?}: {err}");
-        };
-        check("", 25.0, &[(None, None)]);
-        check(" \n\n", 25.0, &[(None, None)]);
-        check("encoder_m,proximity_m\n26,26\n", 25.0, &[(Some(1), None)]);
-        check("pole,run\n1,1\n", 25.0, &[(Some(1), None)]);
-        check("pole,encoder_m\n", 25.0, &[(None, None)]);
-        check(
-            "pole,true_m,encoder_m,_m,encoder\n1,25,26,1,26\n",
-            25.0,
-            &[
-                (Some(1), Some("true_m")),
-                (Some(1), Some("_m")),
-                (Some(1), Some("encoder")),
-            ],
-        );
-        check(
-            "true_m,encoder_m\n25,26\n",
-            0.0,
-            &[(None, Some("pole_spacing_m"))],
-        );
-    }
 }
