@@ -1,0 +1,656 @@
+//! Prescriptions: the rate to apply in every cell of a field grid.
+//!
+//! Agronomy software exports a prescription either as CSV (a header `m,n,rate`, then one
+//! cell a line) or as JSON
+//! (`{"unit":"kg/ha","default_rate":150,"cells":[{"m":1,"n":1,"rate":180}]}`). This module
+//! checks such an upload against the field's [`FieldGrid`] and answers either a whole,
+//! checked [`Prescription`] or every problem it found, each on the line the user's editor
+//! shows. It never answers part of a prescription: the parsers return
+//! `Result<Prescription, BadLines>`, so a caller that got problems has nothing it could
+//! store by mistake. A cell the upload leaves out takes the default rate (0 when none).
+//!
+//! Decisions the contract leaves open, made here and tested here:
+//!
+//! - CSV header: the three columns `m`, `n` and `rate`, each exactly once, in any order,
+//!   compared case-insensitively after trimming. Any other column is rejected by name, so a
+//!   column the user meant to matter never disappears silently.
+//! - CSV lines that are empty or hold only commas and spaces (spreadsheets write them) are
+//!   skipped. They still count for line numbers, which are the editor's, header line 1.
+//! - A UTF-8 byte-order mark at the start of either kind of file is ignored.
+//! - `m` and `n` must be written as whole numbers (`1`, not `1.0` or `"1"`) in both formats.
+//! - A rate of `-0` is stored as 0. A rate, the default rate included, must be finite, not
+//!   negative and at most the ceiling `max_rate` every parser and constructor takes as its
+//!   last argument: the server passes its configured ceiling (`WHEELGRID_MAX_RATE`, by
+//!   default [`crate::limits::DEFAULT_MAX_RATE`] per ha) for an upload, and
+//!   `f64::INFINITY`, which means no ceiling, when it reads back a document it stored
+//!   under a ceiling that may since have changed. A rate above the ceiling is refused like
+//!   a negative one, on its line or `cells[i]`. The ceiling is per hectare in whatever
+//!   unit the prescription has: units vary too much (kg, L, seeds) for one limit per unit
+//!   to be known here, so the caller chooses.
+//! - A JSON upload must have `cells`, though the list may be empty: that is a uniform
+//!   prescription, and it is what [`Prescription::uniform`] serialises to. A CSV upload
+//!   with a header and no cells is rejected: its rows were most likely lost on export.
+//! - JSON problems about `cells[i]` are reported on the line where that element starts;
+//!   top-level fields on the line of their key. A key repeated within one object is
+//!   rejected, since JSON readers disagree on which copy wins.
+//! - `unit`: at most [`MAX_UNIT_CHARS`] characters, ending in `/ha` after a non-empty
+//!   product unit without spaces at its ends (`kg/ha`, `L/ha`, `kg N/ha`).
+//! - At most [`MAX_PROBLEMS`] problems are listed, then one line counts the rest; and a
+//!   list of more cells than the field has stops being read at the first extra cell.
+//!
+//! The module is split by concern. This file holds the [`Prescription`] type, how it is
+//! made from a list of cells and what it answers. `builder` checks cells one by one
+//! against the grid and `problems` words what is wrong, alike for every format. `csv` and
+//! `json` read the two uploads that list cells (`json` over the scan in `json_scan`,
+//! which keeps the line of each value); `stored` is the compact form a prescription is
+//! kept in, and `summary` the figures a good upload answers.
+
+mod builder;
+mod csv;
+#[cfg(test)]
+mod fixtures;
+mod json;
+mod json_scan;
+mod problems;
+mod stored;
+mod summary;
+
+pub use builder::DEFAULT_UNIT;
+pub use json::parse_json;
+pub use problems::{MAX_PROBLEMS, MAX_UNIT_CHARS};
+// `self::` because the `csv` crate has the same name as the module.
+pub use self::csv::parse_csv;
+pub use summary::Summary;
+
+use crate::grid::FieldGrid;
+use crate::units::CellIndex;
+use crate::validate::BadLines;
+use builder::{Builder, Origin, Source};
+use serde::Serialize;
+
+/// A checked prescription: a rate for every cell of one field grid.
+///
+/// Made only by [`parse_csv`], [`parse_json`], [`Prescription::from_cells`] and
+/// [`Prescription::uniform`]. It keeps a copy of the grid it was checked against, so
+/// [`Prescription::rate`] needs no grid. When a field's grid changes, [`Prescription::fits`]
+/// says so, and the stored form must be checked again with [`parse_json`]. The rate
+/// ceiling it was checked under is not kept: a job holds its own
+/// ([`crate::job::JobConfig::max_rate`]) and refuses a cell above it.
+///
+/// It serialises to the JSON upload shape (`unit`, `default_rate`, and the cells given
+/// explicitly), so what a GET returns a PUT accepts.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prescription {
+    grid: FieldGrid,
+    unit: String,
+    default_rate: f64,
+    /// The rate of every cell, defaults included, in [`FieldGrid::cell_offset`] order.
+    rates: Vec<f64>,
+    /// Whether each cell was given rather than left to the default, in the same order.
+    given: Vec<bool>,
+}
+
+/// One cell given explicitly, in the shape of a JSON upload's `cells` element.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct PrescribedCell {
+    /// Along the rows, from 1.
+    pub m: u32,
+    /// Across the rows, from 1.
+    pub n: u32,
+    /// The rate, in the prescription's unit.
+    pub rate: f64,
+}
+
+impl PrescribedCell {
+    /// The cell this rate is for.
+    pub fn cell(&self) -> CellIndex {
+        CellIndex {
+            m: self.m,
+            n: self.n,
+        }
+    }
+}
+
+impl Prescription {
+    /// The same rate in every cell of the field, at most `max_rate`.
+    ///
+    /// The rate is checked as a default rate and, like the unit, named so in a problem.
+    pub fn uniform(
+        grid: &FieldGrid,
+        unit: &str,
+        rate: f64,
+        max_rate: f64,
+    ) -> Result<Prescription, BadLines> {
+        Prescription::from_cells(grid, unit, rate, [], max_rate)
+    }
+
+    /// A prescription from a list of cells, checked as an upload would be, every rate at
+    /// most `max_rate` (`f64::INFINITY` for no ceiling): a problem names its cell as
+    /// `cells[i]` by its place in the list, with no line.
+    pub fn from_cells(
+        grid: &FieldGrid,
+        unit: &str,
+        default_rate: f64,
+        cells: impl IntoIterator<Item = (CellIndex, f64)>,
+        max_rate: f64,
+    ) -> Result<Prescription, BadLines> {
+        let mut builder = Builder::new(grid, Source::List, max_rate);
+        builder.set_unit(None, unit);
+        builder.set_default_rate(None, default_rate);
+        for (index, (cell, rate)) in cells.into_iter().enumerate() {
+            let at = Origin { index, line: None };
+            if !builder.admit(at) {
+                break;
+            }
+            builder.add(at, Some(cell.m.into()), Some(cell.n.into()), Some(rate));
+        }
+        builder.finish()
+    }
+
+    /// The grid this prescription was checked against.
+    pub fn grid(&self) -> &FieldGrid {
+        &self.grid
+    }
+
+    /// Whether this prescription was checked against exactly `grid`. When it was not (the
+    /// field's cells were resized or renumbered), its rates may mean other places.
+    pub fn fits(&self, grid: &FieldGrid) -> bool {
+        self.grid == *grid
+    }
+
+    /// The unit of the rates (`kg/ha`).
+    pub fn unit(&self) -> &str {
+        &self.unit
+    }
+
+    /// The unit of product, the part of the unit before `/ha` (`kg`).
+    pub fn product_unit(&self) -> &str {
+        self.unit.strip_suffix("/ha").unwrap_or(&self.unit)
+    }
+
+    /// The rate of cells the prescription leaves out.
+    pub fn default_rate(&self) -> f64 {
+        self.default_rate
+    }
+
+    /// The rate to apply in `cell`; `None` when the cell is not one of the field's.
+    pub fn rate(&self, cell: CellIndex) -> Option<f64> {
+        let offset = self.grid.cell_offset(cell)?;
+        self.rates.get(offset).copied()
+    }
+
+    /// The cells given explicitly, in [`FieldGrid::cell_offset`] order.
+    pub fn cells(&self) -> impl Iterator<Item = PrescribedCell> + '_ {
+        self.grid
+            .cells()
+            .zip(self.rates.iter().zip(&self.given))
+            .filter(|(_, (_, given))| **given)
+            .map(|(cell, (rate, _))| PrescribedCell {
+                m: cell.m,
+                n: cell.n,
+                rate: *rate,
+            })
+    }
+
+    /// How many cells are given explicitly.
+    pub fn explicit_cells(&self) -> usize {
+        self.given.iter().filter(|given| **given).count()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::fixtures::{MAX, cell, grid};
+    use super::*;
+    use proptest::prelude::*;
+
+    /// An upload of the bad-input catalogue.
+    enum Upload {
+        Csv(&'static [u8]),
+        Json(&'static [u8]),
+    }
+
+    /// Checks that `input`, on a field 3 cells along by 2 across, is rejected with exactly
+    /// the problems `expected`: each a line and a fragment of `field: message`.
+    fn check(input: Upload, expected: &[(Option<u64>, &str)]) {
+        let g = grid(3, 2);
+        let (text, result) = match input {
+            Upload::Csv(text) => (text, parse_csv(&g, text, "kg/ha", 0.0, MAX)),
+            Upload::Json(text) => (text, parse_json(&g, text, MAX)),
+        };
+        let input = String::from_utf8_lossy(text);
+        let problems = match result {
+            Ok(p) => panic!("accepted {input:?} as {p:?}"),
+            Err(BadLines(problems)) => problems,
+        };
+        let got: Vec<(Option<u64>, String)> = problems
+            .iter()
+            .map(|p| match &p.field {
+                Some(field) => (p.line, format!("{field}: {}", p.message)),
+                None => (p.line, p.message.clone()),
+            })
+            .collect();
+        assert_eq!(got.len(), expected.len(), "{input:?} gave {got:#?}");
+        for ((line, text), (want_line, fragment)) in got.iter().zip(expected) {
+            assert_eq!(line, want_line, "{input:?} gave {got:#?}");
+            assert!(
+                text.contains(fragment),
+                "{input:?}: {text:?} lacks {fragment:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn bad_csv_is_rejected_with_every_line_named() {
+        use Upload::Csv;
+        check(Csv(b""), &[(None, "empty")]);
+        check(Csv(b" \n\r\n "), &[(None, "empty")]);
+        check(
+            Csv(b"m,n,rate\n1,1,\xff\n"),
+            &[(None, "not UTF-8 text (the first bad byte is on line 2)")],
+        );
+        check(Csv(b"\xff\xfem\0,\0n\0"), &[(None, "not UTF-8")]);
+        check(Csv(b"m\0,\0n\0,\0r\0"), &[(None, "UTF-16")]);
+        check(
+            Csv(br#"{"cells":[]}"#),
+            &[(None, "not CSV: this looks like JSON")],
+        );
+        check(Csv(b"m,n,rate\n"), &[(None, "header but no cells")]);
+        check(Csv(b",,\n , ,\n"), &[(None, "no header line")]);
+        check(
+            Csv(b"1,1,180\n2,1,90\n"),
+            &[(Some(1), "must be the header m,n,rate; found `1,1,180`")],
+        );
+        check(
+            Csv(b"m,n,rate,note\n1,1,5,x\n"),
+            &[(Some(1), "unknown column `note`")],
+        );
+        check(Csv(b"m,n,rate,\n"), &[(Some(1), "column 4 has no name")]);
+        check(Csv(b"m,n\n1,1\n"), &[(Some(1), "missing column `rate`")]);
+        check(
+            Csv(b"m,m,rate\n"),
+            &[
+                (Some(1), "column `m` appears twice"),
+                (Some(1), "missing column `n`"),
+            ],
+        );
+        check(
+            Csv(b"m,n,rate\nx,1,5\n"),
+            &[(Some(2), "m: must be a whole number from 1, found `x`")],
+        );
+        check(
+            Csv(b"m,n,rate\n1.0,1,5\n"),
+            &[(Some(2), "m: must be a whole number from 1, found `1.0`")],
+        );
+        check(Csv(b"m,n,rate\n-1,1,5\n"), &[(Some(2), "found `-1`")]);
+        check(
+            Csv(b"m,n,rate\n0,1,5\n"),
+            &[(Some(2), "m: cells are counted from 1")],
+        );
+        check(Csv(b"m,n,rate\n,1,5\n"), &[(Some(2), "m: is empty")]);
+        check(
+            Csv(b"m,n,rate\n4,1,5\n"),
+            &[(Some(2), "m: 4 is outside the field, which is 3 cells along")],
+        );
+        check(
+            Csv(b"m,n,rate\n1,3,5\n"),
+            &[(
+                Some(2),
+                "n: 3 is outside the field, which is 2 cells across",
+            )],
+        );
+        check(
+            Csv(b"m,n,rate\n1,99999999999999999999,5\n"),
+            &[(Some(2), "n: must be a whole number")],
+        );
+        check(
+            Csv(b"m,n,rate\n1,1,-5\n"),
+            &[(Some(2), "rate: must not be negative, found -5")],
+        );
+        check(
+            Csv(b"m,n,rate\n1,1,NaN\n"),
+            &[(Some(2), "rate: must be a finite number, found NaN")],
+        );
+        check(
+            Csv(b"m,n,rate\n1,1,inf\n"),
+            &[(Some(2), "rate: must be a finite number, found inf")],
+        );
+        check(
+            Csv(b"m,n,rate\n1,1,1e400\n"),
+            &[(Some(2), "rate: must be a finite number")],
+        );
+        check(
+            Csv(b"m,n,rate\n1,1,lots\n"),
+            &[(Some(2), "rate: must be a number, found `lots`")],
+        );
+        check(Csv(b"m,n,rate\n1,1,\n"), &[(Some(2), "rate: is empty")]);
+        check(
+            Csv(b"m,n,rate\n1,1\n"),
+            &[(Some(2), "expected 3 columns (m,n,rate), found 2")],
+        );
+        check(Csv(b"m,n,rate\n1,1,180,5\n"), &[(Some(2), "decimal comma")]);
+        check(
+            Csv(b"m,n,rate\n1,2,5\n2,1,5\n1,2,7\n"),
+            &[(
+                Some(4),
+                "cell (1, 2) is repeated: it was first given on line 2",
+            )],
+        );
+        // Blank and comma-only lines are skipped but still counted, as an editor counts.
+        check(
+            Csv(b"m,n,rate\n\n1,1,5\n,,\n\n9,1,5\n"),
+            &[(Some(6), "m: 9 is outside")],
+        );
+        check(
+            Csv(b"m,n,rate\r\n1,1,5\r\n1,x,5\r\n"),
+            &[(Some(3), "n: must be a whole number")],
+        );
+        // A quoted field over two lines: the next record starts on line 4.
+        check(
+            Csv(b"m,n,rate\n\"a\nb\",1,5\n1,1,x\n"),
+            &[(Some(2), "m: must be"), (Some(4), "rate: must be")],
+        );
+        check(
+            Csv(b"m,n,rate\n1,1,1\n1,2,1\n2,1,1\n2,2,1\n3,1,1\n3,2,1\n1,1,1\n1,2,1\n"),
+            &[(
+                Some(8),
+                "more cells than the field has: it has 6 (3 along by 2 across); stopped reading here",
+            )],
+        );
+    }
+
+    #[test]
+    fn bad_json_is_rejected_with_every_path_named() {
+        use Upload::Json;
+        check(Json(b""), &[(None, "empty")]);
+        check(Json(b"\xff{}"), &[(None, "not UTF-8")]);
+        check(
+            Json(b"m,n,rate\n1,1,180\n"),
+            &[(None, "not JSON: this looks like CSV")],
+        );
+        check(
+            Json(b"\"m\",\"n\",\"rate\"\n"),
+            &[(None, "not JSON: this looks like CSV")],
+        );
+        check(
+            Json(b"{\n\"cells\": [\n{\"m\":1 \"n\":1}\n]}"),
+            &[(
+                Some(3),
+                "not valid JSON: expected `,` or `}` at line 3 column 8",
+            )],
+        );
+        check(
+            Json(b"{\"cells\":[]} x"),
+            &[(Some(1), "trailing characters at line 1 column 14")],
+        );
+        check(
+            Json(b"{\"cells\":[{\"m\":1,\"n\":1,\"rate\":1e400}]}"),
+            &[(Some(1), "cells[0].rate: must be a finite number, found inf")],
+        );
+        check(
+            Json(b"[1, 2]"),
+            &[(None, "must be a JSON object like {\"unit\"")],
+        );
+        check(Json(b"{}"), &[(None, "cells: is missing")]);
+        check(
+            Json(b"{\"cells\":[],\n\"defualt_rate\":150}"),
+            &[(
+                Some(2),
+                "defualt_rate: unknown field: the fields are unit, default_rate and cells",
+            )],
+        );
+        check(
+            Json(b"{\"unit\":\"kg\",\"cells\":[]}"),
+            &[(
+                Some(1),
+                "unit: must be a unit per hectare such as kg/ha or L/ha, found `kg`",
+            )],
+        );
+        check(
+            Json(b"{\"unit\":\"/ha\",\"cells\":[]}"),
+            &[(Some(1), "unit: must be a unit per hectare")],
+        );
+        check(
+            Json(b"{\"unit\":\"\",\"cells\":[]}"),
+            &[(Some(1), "unit: must not be empty")],
+        );
+        check(
+            Json(b"{\"unit\":\"kilograms of urea/ha\",\"cells\":[]}"),
+            &[(Some(1), "unit: must be at most 16 characters, found 20")],
+        );
+        check(
+            Json(b"{\"unit\":5,\"cells\":[]}"),
+            &[(
+                Some(1),
+                "unit: must be a string such as \"kg/ha\", found `5`",
+            )],
+        );
+        check(
+            Json(b"{\"default_rate\":-1,\"cells\":[]}"),
+            &[(Some(1), "default_rate: must not be negative, found -1")],
+        );
+        check(
+            Json(b"{\"default_rate\":\"150\",\"cells\":[]}"),
+            &[(Some(1), "default_rate: must be a number, found `\"150\"`")],
+        );
+        check(
+            Json(b"{\"default_rate\":null,\"cells\":[]}"),
+            &[(Some(1), "default_rate: must be a number, found `null`")],
+        );
+        check(
+            Json(b"{\"cells\":[],\"cells\":[]}"),
+            &[(Some(1), "cells: appears twice")],
+        );
+        check(
+            Json(b"{\"cells\":{\"m\":1}}"),
+            &[(Some(1), "cells: must be a list like [{\"m\":1")],
+        );
+        check(
+            Json(b"{\"cells\":[[1,1,180]]}"),
+            &[(
+                Some(1),
+                "cells[0]: must be an object like {\"m\":1,\"n\":1,\"rate\":180}, found `[1,1,180]`",
+            )],
+        );
+        check(
+            Json(b"{\"cells\":[{\"m\":1,\"n\":1}]}"),
+            &[(Some(1), "cells[0].rate: is missing")],
+        );
+        check(
+            Json(b"{\"cells\":[{\"m\":1.5,\"n\":1,\"rate\":2}]}"),
+            &[(
+                Some(1),
+                "cells[0].m: must be a whole number from 1, found `1.5`",
+            )],
+        );
+        check(
+            Json(b"{\"cells\":[{\"m\":\"1\",\"n\":1,\"rate\":2}]}"),
+            &[(
+                Some(1),
+                "cells[0].m: must be a whole number from 1, found `\"1\"`",
+            )],
+        );
+        check(
+            Json(b"{\"cells\":[{\"m\":1,\"n\":1,\"rate\":\"2\"}]}"),
+            &[(Some(1), "cells[0].rate: must be a number, found `\"2\"`")],
+        );
+        check(
+            Json(b"{\"cells\":[{\"m\":1,\"n\":1,\"rat\":2}]}"),
+            &[
+                (Some(1), "cells[0].rat: unknown field"),
+                (Some(1), "cells[0].rate: is missing"),
+            ],
+        );
+        check(
+            Json(b"{\"cells\":[{\"m\":1,\"n\":1,\"rate\":2,\"rate\":3}]}"),
+            &[(Some(1), "cells[0].rate: appears twice in this cell")],
+        );
+        check(
+            Json(b"{\"cells\":[{\"m\":0,\"n\":3,\"rate\":2}]}"),
+            &[
+                (Some(1), "cells[0].m: cells are counted from 1"),
+                (
+                    Some(1),
+                    "cells[0].n: 3 is outside the field, which is 2 cells across",
+                ),
+            ],
+        );
+        check(
+            Json(b"{\"cells\":[\n{\"m\":2,\"n\":1,\"rate\":2},\n{\"m\":2,\"n\":1,\"rate\":3}\n]}"),
+            &[(
+                Some(3),
+                "cells[1]: cell (2, 1) is repeated: it was first given at cells[0] on line 2",
+            )],
+        );
+        check(
+            Json(b"{\"cells\":[{\"m\":1,\"n\":1,\"rate\":-0.5}]}"),
+            &[(Some(1), "cells[0].rate: must not be negative, found -0.5")],
+        );
+    }
+
+    #[test]
+    fn left_out_cells_take_the_default_or_zero() {
+        let g = grid(3, 2);
+        let p = parse_json(
+            &g,
+            br#"{"default_rate":150,"cells":[{"m":2,"n":2,"rate":90}]}"#,
+            MAX,
+        )
+        .expect("good");
+        assert_eq!(p.unit(), DEFAULT_UNIT);
+        assert_eq!(p.rate(cell(2, 2)), Some(90.0));
+        assert_eq!(p.rate(cell(1, 1)), Some(150.0));
+        assert_eq!(p.rate(cell(3, 2)), Some(150.0));
+        // Outside the field there is no rate at all, not the default.
+        assert_eq!(p.rate(cell(4, 1)), None);
+        assert_eq!(p.rate(cell(0, 1)), None);
+
+        let p = parse_json(&g, br#"{"cells":[{"m":2,"n":2,"rate":90}]}"#, MAX).expect("good");
+        assert_eq!(p.default_rate(), 0.0);
+        assert_eq!(p.rate(cell(1, 1)), Some(0.0));
+        let p = parse_csv(&g, b"m,n,rate\n2,2,90\n", "kg/ha", 0.0, MAX).expect("good");
+        assert_eq!(p.rate(cell(1, 2)), Some(0.0));
+    }
+
+    #[test]
+    fn nothing_partial_is_returned_on_error() {
+        // The parsers answer `Result<Prescription, BadLines>`: on any problem there is no
+        // prescription to store, however many lines were good. This only shows it.
+        let g = grid(3, 2);
+        let result = parse_csv(&g, b"m,n,rate\n1,1,5\n1,2,5\n2,1,bad\n", "kg/ha", 0.0, MAX);
+        assert!(
+            matches!(result, Err(BadLines(ref p)) if p.len() == 1),
+            "{result:?}"
+        );
+    }
+
+    #[test]
+    fn a_list_in_code_is_checked_like_an_upload() {
+        let g = grid(3, 2);
+        let BadLines(problems) = Prescription::from_cells(
+            &g,
+            "kg/ha",
+            f64::NAN,
+            [
+                (cell(1, 1), 1.0),
+                (cell(1, 1), 2.0),
+                (cell(5, 1), 1.0),
+                (cell(2, 2), f64::INFINITY),
+            ],
+            MAX,
+        )
+        .expect_err("bad");
+        let got: Vec<_> = problems
+            .iter()
+            .map(|p| (p.line, p.field.clone(), p.message.clone()))
+            .collect();
+        assert_eq!(got.len(), 4, "{got:#?}");
+        assert_eq!(got[0].1.as_deref(), Some("default_rate"));
+        assert_eq!(got[1].1.as_deref(), Some("cells[1]"));
+        assert!(
+            got[1].2.ends_with("first given at cells[0]"),
+            "{}",
+            got[1].2
+        );
+        assert_eq!(got[2].1.as_deref(), Some("cells[2].m"));
+        assert_eq!(got[3].1.as_deref(), Some("cells[3].rate"));
+        assert!(got.iter().all(|p| p.0.is_none()));
+    }
+
+    #[test]
+    fn a_prescription_fits_only_its_own_grid() {
+        let p = Prescription::uniform(&grid(3, 2), "kg/ha", 1.0, MAX).expect("good");
+        assert!(p.fits(&grid(3, 2)));
+        assert!(!p.fits(&grid(2, 3)));
+        assert_eq!(p.grid(), &grid(3, 2));
+    }
+
+    /// A grid and a valid cell list for it, in random order, every cell given at most once.
+    fn cell_sets() -> impl Strategy<Value = (FieldGrid, Vec<(CellIndex, f64)>, f64)> {
+        (1u32..7, 1u32..7).prop_flat_map(|(along, across)| {
+            let g = grid(along, across);
+            let rate = prop_oneof![
+                Just(0.0),
+                0.0f64..1e6,
+                (0u32..5000).prop_map(f64::from),
+                1e-300f64..1e300
+            ];
+            let slots = prop::collection::vec(prop::option::of(rate), g.cell_count());
+            (Just(g), slots, 0.0f64..500.0).prop_flat_map(|(g, slots, default_rate)| {
+                let cells: Vec<_> = g
+                    .cells()
+                    .zip(slots)
+                    .filter_map(|(c, rate)| rate.map(|r| (c, r)))
+                    .collect();
+                (Just(g), Just(cells).prop_shuffle(), Just(default_rate))
+            })
+        })
+    }
+
+    proptest! {
+        #[test]
+        fn random_bytes_never_panic(bytes in prop::collection::vec(any::<u8>(), 0..400)) {
+            let g = grid(3, 2);
+            let _ = parse_csv(&g, &bytes, "kg/ha", 0.0, MAX);
+            let _ = parse_json(&g, &bytes, MAX);
+        }
+
+        #[test]
+        fn random_near_miss_text_never_panics(text in r#"[mnrate0-9,.\-eE\n\r "{}\[\]:\\a-z]{0,200}"#) {
+            let g = grid(3, 2);
+            let _ = parse_csv(&g, text.as_bytes(), "kg/ha", 0.0, MAX);
+            let _ = parse_json(&g, text.as_bytes(), MAX);
+        }
+
+        #[test]
+        fn valid_cell_sets_round_trip_through_csv_and_json((g, cells, default_rate) in cell_sets()) {
+            // Under the default ceiling a set is good exactly when none of its rates is
+            // above it.
+            let capped = Prescription::from_cells(&g, "kg/ha", default_rate, cells.iter().copied(), MAX);
+            let too_high = cells.iter().filter(|&&(_, rate)| rate > MAX).count();
+            match &capped {
+                Ok(_) => prop_assert_eq!(too_high, 0),
+                Err(BadLines(problems)) => {
+                    prop_assert_eq!(problems.len(), too_high);
+                    prop_assert!(problems.iter().all(|p| p.message.starts_with("must be at most 5000 per ha")));
+                }
+            }
+            // Without a ceiling every finite, non-negative rate is good, and survives a
+            // GET and a PUT in either format.
+            let p = Prescription::from_cells(&g, "kg/ha", default_rate, cells.iter().copied(), f64::INFINITY);
+            let p = p.expect("a valid set");
+            prop_assert_eq!(p.explicit_cells(), cells.len());
+            for &(c, rate) in &cells {
+                prop_assert_eq!(p.rate(c), Some(rate));
+            }
+            let json = serde_json::to_vec(&p).expect("serialises");
+            prop_assert_eq!(parse_json(&g, &json, f64::INFINITY), Ok(p.clone()));
+            let from_csv = parse_csv(&g, p.to_csv().as_bytes(), "kg/ha", default_rate, f64::INFINITY);
+            if cells.is_empty() {
+                prop_assert!(from_csv.is_err(), "a CSV of only a header is rejected");
+            } else {
+                prop_assert_eq!(from_csv, Ok(p));
+            }
+        }
+    }
+}
