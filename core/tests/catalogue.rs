@@ -13,13 +13,19 @@ use wheelgrid_core::prescription_geojson::parse_geojson;
 use wheelgrid_core::validate::BadLines;
 use wheelgrid_core::wire::{ErrorCode, parse_bridge_frame};
 
-fn grid() -> FieldGrid {
+// The bad CSV and JSON prescription uploads are a file of their own in this one test
+// binary; a file directly in `tests/` would be a test binary of its own.
+#[path = "catalogue/prescription_uploads.rs"]
+mod prescription_uploads;
+
+/// A field of 40 m x 20 m cells, 0.08 ha each.
+fn grid(cells_along: u32, cells_across: u32) -> FieldGrid {
     FieldGrid::new(GridSpec {
         cell_length_m: 40.0,
         cell_width_m: 20.0,
         lean_deg: 0.0,
-        cells_along: 7,
-        cells_across: 10,
+        cells_along,
+        cells_across,
     })
     .expect("grid")
 }
@@ -127,7 +133,7 @@ fn bridge_frames() {
 
 #[test]
 fn prescriptions() {
-    let g = grid();
+    let g = grid(7, 10);
     let csv: &[(&str, Option<u64>, &str)] = &[
         ("", None, "empty"),
         ("m,n,rate\n", None, "no cells"),
