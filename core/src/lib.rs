@@ -23,7 +23,8 @@ pub mod limits;
 pub mod numeric;
 pub mod odometry;
 pub mod prescription;
-pub mod prescription_geojson;
+// GeoJSON prescriptions live in `prescription::geojson`; their old path keeps working.
+pub use prescription::geojson as prescription_geojson;
 pub mod simulate;
 pub mod units;
 pub mod validate;

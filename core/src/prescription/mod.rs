@@ -42,13 +42,15 @@
 //! made from a list of cells and what it answers. `builder` checks cells one by one
 //! against the grid and `problems` words what is wrong, alike for every format. `csv` and
 //! `json` read the two uploads that list cells (`json` over the scan in `json_scan`,
-//! which keeps the line of each value); `stored` is the compact form a prescription is
-//! kept in, and `summary` the figures a good upload answers.
+//! which keeps the line of each value), and [`geojson`] the upload of polygons; `stored`
+//! is the compact form a prescription is kept in, and `summary` the figures a good upload
+//! answers.
 
 mod builder;
 mod csv;
 #[cfg(test)]
 mod fixtures;
+pub mod geojson;
 mod json;
 mod json_scan;
 mod problems;
