@@ -13,13 +13,19 @@ use wheelgrid_core::prescription_geojson::parse_geojson;
 use wheelgrid_core::validate::BadLines;
 use wheelgrid_core::wire::{ErrorCode, parse_bridge_frame};
 
-fn grid() -> FieldGrid {
+// The bad CSV and JSON prescription uploads are a file of their own in this one test
+// binary; a file directly in `tests/` would be a test binary of its own.
+#[path = "catalogue/prescription_uploads.rs"]
+mod prescription_uploads;
+
+/// A field of 40 m x 20 m cells, 0.08 ha each.
+fn grid(cells_along: u32, cells_across: u32) -> FieldGrid {
     FieldGrid::new(GridSpec {
         cell_length_m: 40.0,
         cell_width_m: 20.0,
         lean_deg: 0.0,
-        cells_along: 7,
-        cells_across: 10,
+        cells_along,
+        cells_across,
     })
     .expect("grid")
 }
@@ -127,7 +133,7 @@ fn bridge_frames() {
 
 #[test]
 fn prescriptions() {
-    let g = grid();
+    let g = grid(7, 10);
     let csv: &[(&str, Option<u64>, &str)] = &[
         ("", None, "empty"),
         ("m,n,rate\n", None, "no cells"),
@@ -271,6 +277,38 @@ fn hand_logged_runs() {
             "{text:?}: '{message}' lacks '{fragment}'"
         );
     }
+}
+
+/// Hand-logged runs whose header lacks a column or names one badly, or that cannot turn
+/// `true_m` into poles: every problem of the file, each with its line and column.
+#[test]
+fn hand_logged_runs_without_their_columns() {
+    // `check(text, spacing, expected (line, field) of each problem)`.
+    let check = |text: &str, spacing: f64, expected: &[(Option<u64>, Option<&str>)]| {
+        let err = parse_runs_csv(text, spacing).unwrap_err();
+        let seen: Vec<(Option<u64>, Option<&str>)> =
+            err.0.iter().map(|p| (p.line, p.field.as_deref())).collect();
+        assert_eq!(seen, expected, "{text:?}: {err}");
+    };
+    check("", 25.0, &[(None, None)]);
+    check(" \n\n", 25.0, &[(None, None)]);
+    check("encoder_m,proximity_m\n26,26\n", 25.0, &[(Some(1), None)]);
+    check("pole,run\n1,1\n", 25.0, &[(Some(1), None)]);
+    check("pole,encoder_m\n", 25.0, &[(None, None)]);
+    check(
+        "pole,true_m,encoder_m,_m,encoder\n1,25,26,1,26\n",
+        25.0,
+        &[
+            (Some(1), Some("true_m")),
+            (Some(1), Some("_m")),
+            (Some(1), Some("encoder")),
+        ],
+    );
+    check(
+        "true_m,encoder_m\n25,26\n",
+        0.0,
+        &[(None, Some("pole_spacing_m"))],
+    );
 }
 
 /// The limits of api.md ("Limits every input respects"), each just past its edge: the
