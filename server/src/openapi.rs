@@ -1,7 +1,7 @@
 //! The OpenAPI 3 document at `/api/v1/openapi.json`, built from [`crate::api::ROUTES`] so
 //! it lists exactly the routes the server has.
 
-use crate::api::{ROUTES, Route, Verb, calibrations, devices, fields, implements, jobs, users};
+use crate::api::{ROUTES, Route, calibrations, devices, fields, implements, jobs, users};
 use crate::auth::Access;
 use crate::service;
 use axum::Json;
@@ -73,25 +73,26 @@ fn operation(route: &Route) -> Value {
     responses.insert(status.to_string(), ok);
     let error = json!({"description": "error", "content": {"application/json": {"schema": schema_ref("Error")}}});
     // Every answer but success is an `Error`: a bad query or body (400), a credential
-    // missing (401) or not enough (403, or a one-time password to change first), an id
-    // that is not there (404), a state that forbids it (409, for anything that changes
-    // something), a body too large (413) or of another media type (415) or that fails
+    // missing or wrong (401) or not enough (403, or a one-time password to change
+    // first), an id that is not there (404), a state that forbids it (409), a body too large (413) or of another media type (415) or that fails
     // its checks (422), a request that took too long (408), office threads too busy
     // (503), a fault of the server's own (500).
     let mut codes = vec!["400", "408", "500", "503"];
     if route.access != Access::Public {
-        codes.extend(["401", "403"]);
+        // 422 also for a query that fails its checks.
+        codes.extend(["401", "403", "409", "422"]);
+    } else if route.body.is_some() {
+        // Signing in: a wrong name or password.
+        codes.push("401");
     }
     if route.path.contains("{id}") {
         codes.push("404");
-    }
-    if route.method != Verb::GET {
-        codes.push("409");
     }
     if route.body.is_some() {
         codes.extend(["413", "415", "422"]);
     }
     codes.sort_unstable();
+    codes.dedup();
     for code in codes {
         responses.insert(code.into(), error.clone());
     }
@@ -182,4 +183,24 @@ pub(crate) fn document() -> Value {
 /// `GET /api/v1/openapi.json`
 pub(crate) async fn serve() -> Json<Value> {
     Json(document())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_schema_a_route_names_is_in_the_document() {
+        let document = document();
+        let schemas = &document["components"]["schemas"];
+        let named = ROUTES
+            .iter()
+            .flat_map(|r| [r.body, r.answer.1])
+            .flatten()
+            .map(|name| name.trim_end_matches("[]"))
+            .filter(|name| *name != "PrescriptionUpload");
+        for name in named.chain(["Error"]) {
+            assert!(schemas.get(name).is_some(), "no schema {name}");
+        }
+    }
 }

@@ -31,6 +31,7 @@ pub const ERROR_SLACK_M: f64 = 1e-9;
 
 /// Which statistic over several runs judges a pole's remaining error.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum Statistic {
     /// The mean over runs of `|corrected - true|`: the typical row.

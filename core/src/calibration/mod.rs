@@ -53,6 +53,7 @@ pub const MAX_COEFFICIENT: f64 = 0.5;
 
 /// Whether a set of runs measures the coefficients or checks given ones.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum CalibrationKind {
     /// The runs measure each sensor's coefficient; corrected distances use the runs' own `u`.
@@ -63,6 +64,7 @@ pub enum CalibrationKind {
 
 /// Every sensor's raw distance when the marker key was pressed at one pole.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct PoleReading {
     /// The pole's number, from 1. Numbers may skip a pole that fell or was not set.
     pub pole: u32,
@@ -72,6 +74,7 @@ pub struct PoleReading {
 
 /// One drive past the poles.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct Run {
     /// The readings in the order they were taken, poles increasing.
     pub readings: Vec<PoleReading>,

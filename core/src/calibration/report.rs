@@ -11,6 +11,7 @@ use std::collections::BTreeMap;
 
 /// The answer to a calibration or validation.
 #[derive(Debug, Clone, PartialEq, Serialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct CalibrationReport {
     /// Calibration or validation.
     pub kind: CalibrationKind,
@@ -30,6 +31,7 @@ pub struct CalibrationReport {
 /// Both estimates are thus computed from the table the report shows, and each pole counts
 /// once however many runs reached it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct SensorReport {
     /// The coefficient `u` the corrected distances use: the runs' own for a calibration,
     /// the given one for a validation. `None` for a calibration without readings, which
@@ -61,6 +63,7 @@ impl SensorReport {
 
 /// One sensor at one pole, over every run that reached it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct PoleReport {
     /// The pole's number.
     pub pole: u32,
@@ -88,6 +91,8 @@ pub struct PoleReport {
 
 /// What a warning is about.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[cfg_attr(feature = "schema", schemars(rename = "CalibrationWarningCode"))]
 #[serde(rename_all = "snake_case")]
 pub enum WarningCode {
     /// A step near two pole distances or more: the marker was probably not pressed at a pole.
@@ -102,6 +107,8 @@ pub enum WarningCode {
 /// A reading or result that looks wrong. Warnings do not stop a report: the operator
 /// decides whether to drive the run again.
 #[derive(Debug, Clone, PartialEq, Serialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[cfg_attr(feature = "schema", schemars(rename = "CalibrationWarning"))]
 pub struct Warning {
     /// What the warning is about.
     pub code: WarningCode,
@@ -115,6 +122,8 @@ pub struct Warning {
 
 /// How long a row the system supports, per sensor.
 #[derive(Debug, Clone, PartialEq, Serialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[cfg_attr(feature = "schema", schemars(rename = "Capacity"))]
 pub struct CapacityReport {
     /// `l1`, metres.
     pub cell_length_m: f64,
@@ -130,6 +139,7 @@ pub struct CapacityReport {
 
 /// How long a row one sensor supports.
 #[derive(Debug, Clone, PartialEq, Serialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct SensorCapacity {
     /// The coefficient the errors were computed with; `None` for a calibration without
     /// readings.
@@ -146,6 +156,7 @@ pub struct SensorCapacity {
 
 /// The remaining error at one pole.
 #[derive(Debug, Clone, PartialEq, Serialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct ErrorPoint {
     /// The pole's number.
     pub pole: u32,

@@ -6,6 +6,8 @@ use serde::Serialize;
 
 /// What a good upload answers: the figures an operator checks before driving out.
 #[derive(Debug, Clone, PartialEq, Serialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[cfg_attr(feature = "schema", schemars(rename = "PrescriptionSummary"))]
 pub struct Summary {
     /// Number of cells in the field.
     pub cells: usize,
