@@ -322,6 +322,7 @@ pub enum Event {
 
 /// The job's live state, as the API and the rate command show it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct JobState {
     /// Where the job is in its work.
     pub phase: Phase,
@@ -351,7 +352,9 @@ pub struct JobState {
     pub area_ha: f64,
     /// Product applied so far.
     pub amount_kg: f64,
-    /// Every warning raised, one entry per code.
+    /// Every warning raised, one entry per code (left out when there are none, so a
+    /// view that gives its own warnings can take these and flatten the rest).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
     pub warnings: Vec<WarningSummary>,
 }
 

@@ -41,7 +41,7 @@ use tokio_util::task::TaskTracker;
 use wheelgrid_core::calibration::Run;
 use wheelgrid_core::calibration_live::LiveRun;
 use wheelgrid_core::grid::ColumnShare;
-use wheelgrid_core::job::{Job, JobState, Phase, Stay};
+use wheelgrid_core::job::{Job, JobState, Stay};
 use wheelgrid_core::odometry::Implement;
 use wheelgrid_core::wire::{Close, Command, ServerMessage};
 
@@ -297,34 +297,10 @@ pub struct JobView {
     pub calibration_id: Option<i64>,
     /// The coefficient `u` applied to each sensor.
     pub coefficients: BTreeMap<String, f64>,
-    /// `waiting`, `applying`, `paused`, `turning` or `finished`.
-    pub phase: Phase,
-    /// The pass `L`.
-    pub pass: u32,
-    /// `forward` or `reverse`.
-    pub direction: wheelgrid_core::units::Direction,
-    /// Whether product is metered now.
-    pub applying: bool,
-    /// Raw distance of the primary sensor in this pass.
-    pub raw_distance_m: f64,
-    /// Corrected distance in this pass, `S`.
-    pub distance_m: f64,
-    /// Current cell, `null` outside the field or not in a pass.
-    pub m: Option<u32>,
-    /// Current cell.
-    pub n: Option<u32>,
-    /// Target rate.
-    pub rate: f64,
-    /// Its unit.
-    pub unit: String,
-    /// Corrected speed, m/s.
-    pub speed_m_s: f64,
-    /// Product flow, kg/min.
-    pub flow_kg_min: f64,
-    /// Area worked.
-    pub area_ha: f64,
-    /// Product applied.
-    pub amount_kg: f64,
+    /// The core's live state: phase, pass, direction, applying, distances, cell, rate,
+    /// speed, flow, area and amount (its warnings are given below, with the server's).
+    #[serde(flatten)]
+    pub work: JobState,
     /// The columns under the implement on this pass and their shares of its width.
     pub span: Vec<ColumnShare>,
     /// How many stays the as-applied record has.
@@ -358,8 +334,8 @@ impl JobView {
             Ok(grid) => grid.span(s.pass, setup.implement.working_width_m),
             Err(_) => Vec::new(),
         };
-        let mut warnings: Vec<Value> = s
-            .warnings
+        let mut work = s.clone();
+        let mut warnings: Vec<Value> = std::mem::take(&mut work.warnings)
             .iter()
             .map(|w| serde_json::to_value(w).unwrap_or(Value::Null))
             .collect();
@@ -378,20 +354,7 @@ impl JobView {
             device_id: row.device_id,
             calibration_id: row.calibration_id,
             coefficients: setup.coefficients.clone(),
-            phase: s.phase,
-            pass: s.pass,
-            direction: s.direction,
-            applying: s.applying,
-            raw_distance_m: s.raw_distance_m,
-            distance_m: s.distance_m,
-            m: s.m,
-            n: s.n,
-            rate: s.rate,
-            unit: s.unit.clone(),
-            speed_m_s: s.speed_m_s,
-            flow_kg_min: s.flow_kg_min,
-            area_ha: s.area_ha,
-            amount_kg: s.amount_kg,
+            work,
             span,
             stays,
             warnings,

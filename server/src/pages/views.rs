@@ -261,8 +261,8 @@ pub(super) struct Totals {
 impl Totals {
     pub(super) fn of(v: &JobView) -> Totals {
         Totals {
-            area: format!("{:.3} ha", v.area_ha),
-            amount: format!("{:.1} kg", v.amount_kg),
+            area: format!("{:.3} ha", v.work.area_ha),
+            amount: format!("{:.1} kg", v.work.amount_kg),
             stays: v.stays,
             coefficients: v
                 .coefficients
