@@ -1,7 +1,7 @@
 //! The OpenAPI 3 document at `/api/v1/openapi.json`, built from [`crate::api::ROUTES`] so
 //! it lists exactly the routes the server has.
 
-use crate::api::{ROUTES, Route, calibrations, devices, fields, implements, jobs, users};
+use crate::api::{ROUTES, Route, calibrations, devices, fields, implements, users};
 use crate::auth::Access;
 use crate::service;
 use axum::Json;
@@ -132,7 +132,7 @@ fn schemas() -> Map<String, Value> {
     generator.subschema_for::<wheelgrid_core::calibration::CapacityReport>();
     generator.subschema_for::<calibrations::AttachBody>();
     generator.subschema_for::<service::jobs::JobBody>();
-    generator.subschema_for::<jobs::JobListItem>();
+    generator.subschema_for::<crate::live::JobListItem>();
     generator.subschema_for::<crate::live::JobView>();
     generator.subschema_for::<service::jobs::KeyBody>();
     generator.subschema_for::<service::jobs::RecomputeBody>();

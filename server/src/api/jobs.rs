@@ -5,7 +5,7 @@ use crate::auth::{self, Access, Role};
 use crate::db::{self, jobs::JobStatus};
 use crate::error::AppResult;
 use crate::extract::{ApiJson, ApiQuery, Id};
-use crate::live::{self, JobView};
+use crate::live::{self, JobListItem, JobView};
 use crate::service::exports::{self, Format};
 use crate::service::jobs::{self, load};
 pub(crate) use crate::service::jobs::{JobBody, KeyBody, RecomputeBody};
@@ -16,30 +16,9 @@ use axum::http::{HeaderMap, Method, StatusCode, header};
 use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
 use futures_util::stream::{self, Stream};
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 use std::convert::Infallible;
 use std::time::{Duration, Instant};
-
-/// A job in a list.
-#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
-pub(crate) struct JobListItem {
-    /// Id.
-    pub id: i64,
-    /// Name.
-    pub name: String,
-    /// `running` or `finished`.
-    pub state: JobStatus,
-    /// Field.
-    pub field_id: i64,
-    /// Implement.
-    pub implement_id: i64,
-    /// Device.
-    pub device_id: i64,
-    /// Created, ms since the epoch.
-    pub created_ms: i64,
-    /// Finished, ms since the epoch.
-    pub finished_ms: Option<i64>,
-}
 
 /// `?format=` of the as-applied record.
 #[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
@@ -59,20 +38,7 @@ pub(crate) async fn create(
 /// `GET /api/v1/jobs`
 pub(crate) async fn list(State(state): State<AppState>) -> AppResult<Json<Vec<JobListItem>>> {
     let rows = db::jobs::list(&state.db.read).await?;
-    Ok(Json(
-        rows.into_iter()
-            .map(|r| JobListItem {
-                id: r.id,
-                name: r.name,
-                state: r.state,
-                field_id: r.field_id,
-                implement_id: r.implement_id,
-                device_id: r.device_id,
-                created_ms: r.created_ms,
-                finished_ms: r.finished_ms,
-            })
-            .collect(),
-    ))
+    Ok(Json(rows.iter().map(JobListItem::from).collect()))
 }
 
 /// `GET /api/v1/jobs/{id}`: the live state.
@@ -153,7 +119,7 @@ impl Feed {
     /// The next event, or `None` when the feed ends.
     async fn next(&mut self) -> Option<Event> {
         if let Some(first) = self.first.take() {
-            self.done = first.state != JobStatus::Running;
+            self.done = first.job.state != JobStatus::Running;
             return Some(event(&first));
         }
         if self.done {
@@ -196,7 +162,7 @@ impl Feed {
             None => {
                 let row = db::jobs::get(&self.state.db.read, self.id).await.ok()??;
                 let view = live::job_view(&self.state, &row).await.ok()?;
-                self.done = view.state != JobStatus::Running;
+                self.done = view.job.state != JobStatus::Running;
                 view
             }
         };

@@ -8,6 +8,7 @@ use crate::extract::{ApiJson, Id};
 use crate::service::check_name;
 use crate::service::users::{
     PasswordBody, UserView, change_password, issue_token, own_user, session_cookie, sign_in,
+    sign_out,
 };
 use crate::state::AppState;
 use axum::extract::State;
@@ -260,9 +261,7 @@ pub(crate) async fn logout(
     State(state): State<AppState>,
     Extension(me): Extension<Principal>,
 ) -> AppResult<Response> {
-    if let Some(session) = &me.session {
-        db::sessions::delete(&state.db.write, session.id).await?;
-    }
+    sign_out(&state, &me).await?;
     let cookie = HeaderValue::from_str(&session_cookie("", 0)).map_err(anyhow::Error::from)?;
     Ok(([(header::SET_COOKIE, cookie)], StatusCode::NO_CONTENT).into_response())
 }

@@ -277,10 +277,9 @@ pub struct BridgeStatus {
     pub last_seen_ms: Option<i64>,
 }
 
-/// A job as the API answers it: the contract's live state plus what a page needs.
+/// A job in a list, and the head of its full view: what it is, not where it is.
 #[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
-#[schemars(rename = "Job")]
-pub struct JobView {
+pub struct JobListItem {
     /// Id.
     pub id: i64,
     /// Name.
@@ -293,6 +292,34 @@ pub struct JobView {
     pub implement_id: i64,
     /// Device.
     pub device_id: i64,
+    /// Created, ms since the epoch.
+    pub created_ms: i64,
+    /// Finished, ms since the epoch.
+    pub finished_ms: Option<i64>,
+}
+
+impl From<&JobRow> for JobListItem {
+    fn from(r: &JobRow) -> JobListItem {
+        JobListItem {
+            id: r.id,
+            name: r.name.clone(),
+            state: r.state,
+            field_id: r.field_id,
+            implement_id: r.implement_id,
+            device_id: r.device_id,
+            created_ms: r.created_ms,
+            finished_ms: r.finished_ms,
+        }
+    }
+}
+
+/// A job as the API answers it: the contract's live state plus what a page needs.
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+#[schemars(rename = "Job")]
+pub struct JobView {
+    /// Id, name, state, field, implement, device, created and finished.
+    #[serde(flatten)]
+    pub job: JobListItem,
     /// The calibration its coefficients came from.
     pub calibration_id: Option<i64>,
     /// The coefficient `u` applied to each sensor.
@@ -315,10 +342,6 @@ pub struct JobView {
     /// When the server built this state, ms since the epoch: a page shows a state older
     /// than 2 s as stale.
     pub at_ms: i64,
-    /// Created, ms since the epoch.
-    pub created_ms: i64,
-    /// Finished, ms since the epoch.
-    pub finished_ms: Option<i64>,
 }
 
 impl JobView {
@@ -346,12 +369,7 @@ impl JobView {
             }));
         }
         JobView {
-            id: row.id,
-            name: row.name.clone(),
-            state: row.state,
-            field_id: row.field_id,
-            implement_id: row.implement_id,
-            device_id: row.device_id,
+            job: JobListItem::from(row),
             calibration_id: row.calibration_id,
             coefficients: setup.coefficients.clone(),
             work,
@@ -361,8 +379,6 @@ impl JobView {
             bridge,
             seq,
             at_ms: crate::db::now_ms(),
-            created_ms: row.created_ms,
-            finished_ms: row.finished_ms,
         }
     }
 }

@@ -10,11 +10,11 @@
 mod assets;
 mod views;
 
-use crate::auth::{self, Principal, Role, SESSION_COOKIE, SESSION_LIFETIME_MS, cookie, new_secret};
+use crate::auth::{self, Principal, Role, SESSION_LIFETIME_MS, cookie, new_secret};
 use crate::db::{self, jobs::JobStatus};
 use crate::error::AppError;
 use crate::plot::{COLOURS, Level, Series, line_plot};
-use crate::service::users::{PasswordBody, change_password, session_cookie, sign_in};
+use crate::service::users::{PasswordBody, change_password, session_cookie, sign_in, sign_out};
 use crate::state::AppState;
 use askama::Template;
 use axum::extract::{Form, Path, Query, Request, State};
@@ -240,11 +240,10 @@ async fn login_submit(
     } else {
         next
     };
-    let mut response = Redirect::to(&target).into_response();
-    if let Ok(v) = HeaderValue::from_str(&session_cookie(&secret, SESSION_LIFETIME_MS / 1000)) {
-        response.headers_mut().append(header::SET_COOKIE, v);
-    }
-    Ok(response)
+    Ok(redirect_with_cookie(
+        &target,
+        &session_cookie(&secret, SESSION_LIFETIME_MS / 1000),
+    ))
 }
 
 #[derive(Debug, Deserialize)]
@@ -258,28 +257,34 @@ async fn logout(
     Form(form): Form<CsrfForm>,
 ) -> PageResult {
     check_form_csrf(&me, &form.csrf)?;
-    if let Some(s) = &me.session {
-        db::sessions::delete(&state.db.write, s.id).await?;
-    }
-    let mut response = Redirect::to("/login").into_response();
-    if let Ok(v) = HeaderValue::from_str(&format!(
-        "{SESSION_COOKIE}=; Path=/; HttpOnly; SameSite=Strict; Max-Age=0"
-    )) {
+    sign_out(&state, &me).await?;
+    Ok(redirect_with_cookie("/login", &session_cookie("", 0)))
+}
+
+/// A redirect to `target` that sets a cookie.
+fn redirect_with_cookie(target: &str, cookie: &str) -> Response {
+    let mut response = Redirect::to(target).into_response();
+    if let Ok(v) = HeaderValue::from_str(cookie) {
         response.headers_mut().append(header::SET_COOKIE, v);
     }
-    Ok(response)
+    response
+}
+
+/// The password page for `me`.
+fn password_page(me: &Principal, error: Option<String>, done: bool) -> PageResult {
+    html(PasswordPage {
+        must: me.must_change_password,
+        error,
+        done,
+        chrome: chrome(me, "Change password"),
+    })
 }
 
 async fn password_form(
     Extension(me): Extension<Principal>,
     Query(q): Query<NextQuery>,
 ) -> PageResult {
-    html(PasswordPage {
-        must: me.must_change_password,
-        error: q.error.clone(),
-        done: false,
-        chrome: chrome(&me, "Change password"),
-    })
+    password_page(&me, q.error.clone(), false)
 }
 
 #[derive(Debug, Deserialize)]
@@ -305,19 +310,9 @@ async fn password_submit(
                 must_change_password: false,
                 ..me
             };
-            html(PasswordPage {
-                must: false,
-                error: None,
-                done: true,
-                chrome: chrome(&me, "Change password"),
-            })
+            password_page(&me, None, true)
         }
-        Err(AppError::Invalid { message, .. }) => html(PasswordPage {
-            must: me.must_change_password,
-            error: Some(message),
-            done: false,
-            chrome: chrome(&me, "Change password"),
-        }),
+        Err(AppError::Invalid { message, .. }) => password_page(&me, Some(message), false),
         Err(e) => Err(e.into()),
     }
 }

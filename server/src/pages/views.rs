@@ -270,7 +270,7 @@ impl Totals {
                 .map(|(s, u)| format!("{s} {:.4} %", u * 100.0))
                 .collect::<Vec<_>>()
                 .join(", "),
-            state: v.state.as_str().to_string(),
+            state: v.job.state.as_str().to_string(),
         }
     }
 }

@@ -148,3 +148,11 @@ pub(crate) async fn change_password(
         .await?;
     Ok(())
 }
+
+/// Ends the caller's session, if they are signed in with one.
+pub(crate) async fn sign_out(state: &AppState, me: &Principal) -> AppResult<()> {
+    if let Some(session) = &me.session {
+        db::sessions::delete(&state.db.write, session.id).await?;
+    }
+    Ok(())
+}
