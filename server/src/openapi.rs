@@ -6,6 +6,7 @@ use crate::auth::Access;
 use crate::service;
 use axum::Json;
 use schemars::generate::SchemaSettings;
+use schemars::{Schema, SchemaGenerator};
 use serde_json::{Map, Value, json};
 
 fn schema_ref(name: &str) -> Value {
@@ -15,6 +16,29 @@ fn schema_ref(name: &str) -> Value {
         }
         None => json!({"$ref": format!("#/components/schemas/{name}")}),
     }
+}
+
+/// The query parameters of a query type, one a property of its schema.
+fn query_parameters(query: fn(&mut SchemaGenerator) -> Schema) -> Vec<Value> {
+    let mut generator = SchemaSettings::draft2020_12()
+        .with(|s| s.inline_subschemas = true)
+        .into_generator();
+    let schema = query(&mut generator).to_value();
+    let required = schema["required"].as_array().cloned().unwrap_or_default();
+    let Some(properties) = schema["properties"].as_object() else {
+        return Vec::new();
+    };
+    properties
+        .iter()
+        .map(|(name, property)| {
+            let mut parameter = json!({"name": name, "in": "query",
+                "required": required.contains(&json!(name)), "schema": property});
+            if let Some(description) = property.get("description") {
+                parameter["description"] = description.clone();
+            }
+            parameter
+        })
+        .collect()
 }
 
 fn operation(route: &Route) -> Value {
@@ -41,11 +65,17 @@ fn operation(route: &Route) -> Value {
     if route.access == Access::Public {
         op.insert("security".into(), json!([]));
     }
+    let mut parameters = Vec::new();
     if route.path.contains("{id}") {
-        op.insert(
-            "parameters".into(),
-            json!([{"name": "id", "in": "path", "required": true, "schema": {"type": "integer"}}]),
+        parameters.push(
+            json!({"name": "id", "in": "path", "required": true, "schema": {"type": "integer"}}),
         );
+    }
+    if let Some(query) = route.query {
+        parameters.extend(query_parameters(query));
+    }
+    if !parameters.is_empty() {
+        op.insert("parameters".into(), Value::Array(parameters));
     }
     if let Some(body) = route.body {
         let content = if body == "PrescriptionUpload" {
@@ -202,5 +232,31 @@ mod tests {
         for name in named.chain(["Error"]) {
             assert!(schemas.get(name).is_some(), "no schema {name}");
         }
+    }
+
+    #[test]
+    fn a_query_is_described_parameter_by_parameter() {
+        let document = document();
+        let parameters =
+            &document["paths"]["/api/v1/calibrations/{id}/capacity"]["get"]["parameters"];
+        let named = |name: &str| {
+            parameters
+                .as_array()
+                .and_then(|all| all.iter().find(|p| p["name"] == name))
+                .cloned()
+                .unwrap_or_else(|| panic!("no parameter {name}: {parameters}"))
+        };
+        assert_eq!(named("id")["in"], "path");
+        assert_eq!(named("cell_length_m")["required"], true);
+        assert_eq!(named("tolerance")["in"], "query");
+        assert_eq!(named("statistic")["required"], false);
+        let statistic = named("statistic")["schema"]["anyOf"][0]["oneOf"].clone();
+        let values: Vec<&Value> = statistic
+            .as_array()
+            .into_iter()
+            .flatten()
+            .map(|v| &v["const"])
+            .collect();
+        assert_eq!(values, [&json!("mean"), &json!("max")]);
     }
 }

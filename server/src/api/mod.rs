@@ -40,6 +40,8 @@ pub(crate) struct Route {
     pub answer: (u16, Option<&'static str>),
     /// The handler, for this method.
     pub handler: fn() -> MethodRouter<AppState>,
+    /// The schema of its query parameters, if it takes any.
+    pub query: Option<fn(&mut schemars::SchemaGenerator) -> schemars::Schema>,
 }
 
 /// The HTTP methods the API uses, spelled as a request line spells them, so the route
@@ -84,7 +86,7 @@ const WORK: Access = Access::Role(Role::Operator);
 const ADMIN: Access = Access::Role(Role::Admin);
 
 macro_rules! route {
-    ($method:ident $path:literal => $handler:path, $access:expr, $tag:literal, $summary:literal, $body:expr, $status:literal, $answer:expr) => {
+    ($method:ident $path:literal => $handler:path, $access:expr, $tag:literal, $summary:literal, $body:expr, $status:literal, $answer:expr $(, query $query:ty)?) => {
         Route {
             method: Verb::$method,
             path: $path,
@@ -94,8 +96,11 @@ macro_rules! route {
             body: $body,
             answer: ($status, $answer),
             handler: || on(Verb::$method.filter(), $handler),
+            query: route!(@query $($query)?),
         }
     };
+    (@query) => { None };
+    (@query $query:ty) => { Some(<$query as schemars::JsonSchema>::json_schema) };
 }
 
 /// Every route of the API.
@@ -119,8 +124,8 @@ pub(crate) const ROUTES: &[Route] = &[
     route!(GET "/api/v1/fields/{id}" => fields::get, VIEW, "fields", "One field", None, 200, Some("Field")),
     route!(PUT "/api/v1/fields/{id}" => fields::update, WORK, "fields", "Replace a field (409 if its grid change would orphan a prescription)", Some("FieldInput"), 200, Some("Field")),
     route!(DELETE "/api/v1/fields/{id}" => fields::delete, WORK, "fields", "Remove a field and its prescription", None, 204, None),
-    route!(PUT "/api/v1/fields/{id}/prescription" => prescriptions::put, WORK, "prescriptions", "Upload a prescription: text/csv, application/json or application/geo+json", Some("PrescriptionUpload"), 200, Some("PrescriptionAnswer")),
-    route!(GET "/api/v1/fields/{id}/prescription" => prescriptions::get, VIEW, "prescriptions", "The prescription in its JSON upload form (?format=csv for CSV)", None, 200, Some("Prescription")),
+    route!(PUT "/api/v1/fields/{id}/prescription" => prescriptions::put, WORK, "prescriptions", "Upload a prescription: text/csv, application/json or application/geo+json", Some("PrescriptionUpload"), 200, Some("PrescriptionAnswer"), query prescriptions::UploadQuery),
+    route!(GET "/api/v1/fields/{id}/prescription" => prescriptions::get, VIEW, "prescriptions", "The prescription in its JSON upload form (?format=csv for CSV)", None, 200, Some("Prescription"), query prescriptions::DownloadQuery),
     route!(GET "/api/v1/fields/{id}/prescription/summary" => prescriptions::summary, VIEW, "prescriptions", "Cells, rates and total product of the prescription", None, 200, Some("PrescriptionSummary")),
     route!(DELETE "/api/v1/fields/{id}/prescription" => prescriptions::delete, WORK, "prescriptions", "Remove the prescription", None, 204, None),
     route!(GET "/api/v1/implements" => implements::list, VIEW, "implements", "List implements", None, 200, Some("Implement[]")),
@@ -137,7 +142,7 @@ pub(crate) const ROUTES: &[Route] = &[
     route!(GET "/api/v1/calibrations/{id}" => calibrations::get, VIEW, "calibrations", "Per-sensor results: every pole, u, least-squares scale, warnings", None, 200, Some("Calibration")),
     route!(DELETE "/api/v1/calibrations/{id}" => calibrations::delete, WORK, "calibrations", "Remove a setup and its runs", None, 204, None),
     route!(POST "/api/v1/calibrations/{id}/runs" => calibrations::add_run, WORK, "calibrations", "Add a run typed in by hand", Some("Run"), 201, Some("Calibration")),
-    route!(GET "/api/v1/calibrations/{id}/capacity" => calibrations::capacity, VIEW, "calibrations", "The row length the calibration supports for a cell length and tolerance", None, 200, Some("Capacity")),
+    route!(GET "/api/v1/calibrations/{id}/capacity" => calibrations::capacity, VIEW, "calibrations", "The row length the calibration supports for a cell length and tolerance", None, 200, Some("Capacity"), query calibrations::CapacityParams),
     route!(POST "/api/v1/calibrations/{id}/attach" => calibrations::attach, WORK, "calibrations", "Record a run live: each marker key from the device is the next pole", Some("Attach"), 200, Some("Calibration")),
     route!(POST "/api/v1/calibrations/{id}/detach" => calibrations::detach, WORK, "calibrations", "End the live run and store it", None, 200, Some("Calibration")),
     route!(GET "/api/v1/bridge" => bridge::connect, Access::Device, "bridge", "The bridge's WebSocket (protocol 1, docs/bridge-protocol.md)", None, 101, None),
@@ -147,7 +152,7 @@ pub(crate) const ROUTES: &[Route] = &[
     route!(POST "/api/v1/jobs/{id}/keys" => jobs::key, WORK, "jobs", "Press a key from the office or a cab page", Some("KeyPress"), 200, Some("Job")),
     route!(POST "/api/v1/jobs/{id}/finish" => jobs::finish, WORK, "jobs", "End the job and detach the device", None, 200, Some("Job")),
     route!(POST "/api/v1/jobs/{id}/recompute" => jobs::recompute, WORK, "jobs", "Recompute the as-applied record from the log with another coefficient or calibration", Some("Recompute"), 200, Some("Job")),
-    route!(GET "/api/v1/jobs/{id}/as-applied" => jobs::as_applied, VIEW, "jobs", "Each stay in a cell while applying (?format=csv or geojson)", None, 200, Some("Stay[]")),
+    route!(GET "/api/v1/jobs/{id}/as-applied" => jobs::as_applied, VIEW, "jobs", "Each stay in a cell while applying (?format=csv or geojson)", None, 200, Some("Stay[]"), query jobs::FormatQuery),
     route!(GET "/api/v1/jobs/{id}/live" => jobs::live, VIEW, "jobs", "Server-sent events: the job's state on every change", None, 200, None),
 ];
 
