@@ -106,12 +106,12 @@ pub(crate) struct Principal {
     pub must_change_password: bool,
     /// The session, when the credential was the session cookie.
     #[serde(skip)]
-    pub session: Option<Session>,
+    pub session: Option<BrowserSession>,
 }
 
 /// A browser session behind a request.
 #[derive(Debug, Clone)]
-pub(crate) struct Session {
+pub(crate) struct BrowserSession {
     /// Its id.
     pub id: i64,
     /// Its CSRF token.
@@ -119,7 +119,7 @@ pub(crate) struct Session {
 }
 
 impl Principal {
-    fn of_user(user: &UserRow, session: Option<Session>) -> AppResult<Principal> {
+    fn of_user(user: &UserRow, session: Option<BrowserSession>) -> AppResult<Principal> {
         let role = user.role;
         Ok(Principal {
             user_id: Some(user.id),
@@ -259,7 +259,7 @@ pub(crate) async fn authenticate(state: &AppState, headers: &HeaderMap) -> AppRe
     if let Some(secret) = cookie(headers, SESSION_COOKIE) {
         return match db::sessions::find(&state.db.read, &token_hash(secret)).await? {
             Some(row) => {
-                let session = Session {
+                let session = BrowserSession {
                     id: row.id,
                     csrf_token: row.csrf_token.clone(),
                 };

@@ -329,33 +329,33 @@ async fn dashboard(
         .await?
         .into_iter()
         .take(5)
-        .map(CalibrationRow::of)
+        .map(CalibrationItem::of)
         .collect();
     html(Dashboard {
         chrome: chrome(&me, "Dashboard"),
         storage_full: state.hub.storage_full(),
-        fields: fields.iter().map(FieldRow::of).collect(),
-        implements: implements.iter().map(ImplementRow::of).collect(),
+        fields: fields.iter().map(FieldItem::of).collect(),
+        implements: implements.iter().map(ImplementItem::of).collect(),
         devices,
         jobs,
         calibrations,
     })
 }
 
-async fn device_rows(state: &AppState) -> Result<Vec<DeviceRow>, PageError> {
+async fn device_rows(state: &AppState) -> Result<Vec<DeviceItem>, PageError> {
     let devices = db::devices::list(&state.db.read).await?;
     Ok(devices
         .iter()
-        .map(|d| DeviceRow::of(d, state.hub.device_status(d.id)))
+        .map(|d| DeviceItem::of(d, state.hub.device_status(d.id)))
         .collect())
 }
 
-async fn job_rows(state: &AppState, running_only: bool) -> Result<Vec<JobRow>, PageError> {
+async fn job_rows(state: &AppState, running_only: bool) -> Result<Vec<JobItem>, PageError> {
     let jobs = db::jobs::list(&state.db.read).await?;
     Ok(jobs
         .iter()
         .filter(|j| !running_only || j.state == JobStatus::Running)
-        .map(JobRow::of)
+        .map(JobItem::of)
         .collect())
 }
 
@@ -366,7 +366,7 @@ async fn fields_page(
     let fields = db::fields::list(&state.db.read).await?;
     html(FieldsPage {
         chrome: chrome(&me, "Fields"),
-        fields: fields.iter().map(FieldRow::of).collect(),
+        fields: fields.iter().map(FieldItem::of).collect(),
     })
 }
 
@@ -398,7 +398,7 @@ async fn field_page(
     }));
     html(FieldPage {
         chrome: chrome(&me, field.name.clone()),
-        field: FieldRow::of(&field),
+        field: FieldItem::of(&field),
         data,
     })
 }
@@ -410,7 +410,7 @@ async fn implements_page(
     let implements = db::implements::list(&state.db.read).await?;
     html(ImplementsPage {
         chrome: chrome(&me, "Implements"),
-        implements: implements.iter().map(ImplementRow::of).collect(),
+        implements: implements.iter().map(ImplementItem::of).collect(),
     })
 }
 
@@ -432,13 +432,13 @@ async fn calibrations_page(
     let calibrations = db::calibrations::list(&state.db.read)
         .await?
         .into_iter()
-        .map(CalibrationRow::of)
+        .map(CalibrationItem::of)
         .collect();
     let implements = db::implements::list(&state.db.read).await?;
     html(CalibrationsPage {
         chrome: chrome(&me, "Calibration runs"),
         calibrations,
-        implements: implements.iter().map(ImplementRow::of).collect(),
+        implements: implements.iter().map(ImplementItem::of).collect(),
     })
 }
 
@@ -524,7 +524,7 @@ async fn errors_svg(State(state): State<AppState>, Path(id): Path<i64>) -> PageR
 }
 
 #[derive(Debug, Deserialize)]
-struct CapacityParams {
+struct CapacityForm {
     cell_length_m: Option<f64>,
     tolerance: Option<f64>,
     statistic: Option<Statistic>,
@@ -534,7 +534,7 @@ struct CapacityParams {
 async fn capacity_svg(
     State(state): State<AppState>,
     Path(id): Path<i64>,
-    Query(q): Query<CapacityParams>,
+    Query(q): Query<CapacityForm>,
 ) -> PageResult {
     let (_, runs) = calibration_runs(&state, id).await?;
     let row = crate::service::calibrations::load(&state, id).await?;
@@ -585,13 +585,13 @@ async fn jobs_page(
     let calibrations = db::calibrations::list(&state.db.read)
         .await?
         .into_iter()
-        .map(CalibrationRow::of)
+        .map(CalibrationItem::of)
         .collect();
     html(JobsPage {
         chrome: chrome(&me, "Jobs"),
         jobs,
-        fields: fields.iter().map(FieldRow::of).collect(),
-        implements: implements.iter().map(ImplementRow::of).collect(),
+        fields: fields.iter().map(FieldItem::of).collect(),
+        implements: implements.iter().map(ImplementItem::of).collect(),
         devices,
         calibrations,
     })
@@ -668,7 +668,7 @@ async fn job_page(
     let row = crate::service::jobs::load(&state, id).await?;
     let data = job_data(&state, &row).await?;
     let chrome = chrome(&me, row.name.clone());
-    let job = JobRow::of(&row);
+    let job = JobItem::of(&row);
     state
         .offload
         .run(move || {
@@ -689,7 +689,7 @@ async fn cab_page(
     let row = crate::service::jobs::load(&state, id).await?;
     html(CabPage {
         chrome: chrome(&me, format!("Cab: {}", row.name)),
-        job: JobRow::of(&row),
+        job: JobItem::of(&row),
     })
 }
 
@@ -705,10 +705,10 @@ async fn report_page(
         .await?
         .into_iter()
         .filter(|c| c.implement_id == row.implement_id)
-        .map(CalibrationRow::of)
+        .map(CalibrationItem::of)
         .collect();
     let chrome = chrome(&me, format!("Report: {}", row.name));
-    let job = JobRow::of(&row);
+    let job = JobItem::of(&row);
     state
         .offload
         .run(move || {

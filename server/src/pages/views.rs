@@ -45,7 +45,7 @@ pub(super) struct Chrome {
 }
 
 /// A field in a list.
-pub(super) struct FieldRow {
+pub(super) struct FieldItem {
     pub id: i64,
     pub name: String,
     pub grid: String,
@@ -55,10 +55,10 @@ pub(super) struct FieldRow {
     pub origin: String,
 }
 
-impl FieldRow {
-    pub(super) fn of(f: &db::fields::FieldRow) -> FieldRow {
+impl FieldItem {
+    pub(super) fn of(f: &db::fields::FieldRow) -> FieldItem {
         let w = f.cell_width_m * f.lean_deg.to_radians().cos();
-        FieldRow {
+        FieldItem {
             id: f.id,
             name: f.name.clone(),
             grid: format!(
@@ -80,7 +80,7 @@ impl FieldRow {
 }
 
 /// An implement in a list.
-pub(super) struct ImplementRow {
+pub(super) struct ImplementItem {
     pub id: i64,
     pub name: String,
     pub width: String,
@@ -89,11 +89,11 @@ pub(super) struct ImplementRow {
     pub primary: String,
 }
 
-impl ImplementRow {
-    pub(super) fn of(i: &db::implements::ImplementRow) -> ImplementRow {
+impl ImplementItem {
+    pub(super) fn of(i: &db::implements::ImplementRow) -> ImplementItem {
         let sensors: Vec<wheelgrid_core::odometry::SensorSpec> =
             serde_json::from_str(&i.sensors).unwrap_or_default();
-        ImplementRow {
+        ImplementItem {
             id: i.id,
             name: i.name.clone(),
             width: format!("{} m", i.working_width_m),
@@ -109,7 +109,7 @@ impl ImplementRow {
 }
 
 /// A device in a list.
-pub(super) struct DeviceRow {
+pub(super) struct DeviceItem {
     pub id: i64,
     pub name: String,
     pub revoked: bool,
@@ -117,9 +117,9 @@ pub(super) struct DeviceRow {
     pub last_seen: String,
 }
 
-impl DeviceRow {
-    pub(super) fn of(d: &db::devices::DeviceRow, status: BridgeStatus) -> DeviceRow {
-        DeviceRow {
+impl DeviceItem {
+    pub(super) fn of(d: &db::devices::DeviceRow, status: BridgeStatus) -> DeviceItem {
+        DeviceItem {
             id: d.id,
             name: d.name.clone(),
             revoked: d.revoked_ms.is_some(),
@@ -130,7 +130,7 @@ impl DeviceRow {
 }
 
 /// A job in a list.
-pub(super) struct JobRow {
+pub(super) struct JobItem {
     pub id: i64,
     pub name: String,
     pub running: bool,
@@ -139,9 +139,9 @@ pub(super) struct JobRow {
     pub started: String,
 }
 
-impl JobRow {
-    pub(super) fn of(j: &db::jobs::JobRow) -> JobRow {
-        JobRow {
+impl JobItem {
+    pub(super) fn of(j: &db::jobs::JobRow) -> JobItem {
+        JobItem {
             id: j.id,
             name: j.name.clone(),
             running: j.state == JobStatus::Running,
@@ -153,7 +153,7 @@ impl JobRow {
 }
 
 /// A calibration in a list.
-pub(super) struct CalibrationRow {
+pub(super) struct CalibrationItem {
     pub id: i64,
     pub name: String,
     pub kind: String,
@@ -162,9 +162,9 @@ pub(super) struct CalibrationRow {
     pub implement_id: i64,
 }
 
-impl CalibrationRow {
-    pub(super) fn of(c: db::calibrations::CalibrationRow) -> CalibrationRow {
-        CalibrationRow {
+impl CalibrationItem {
+    pub(super) fn of(c: db::calibrations::CalibrationRow) -> CalibrationItem {
+        CalibrationItem {
             id: c.id,
             name: c.name,
             kind: c.kind,
@@ -305,18 +305,18 @@ pub(super) struct Dashboard {
     pub chrome: Chrome,
     /// The database's disk is below its free-space floor: bridges' messages are refused.
     pub storage_full: bool,
-    pub fields: Vec<FieldRow>,
-    pub implements: Vec<ImplementRow>,
-    pub devices: Vec<DeviceRow>,
-    pub jobs: Vec<JobRow>,
-    pub calibrations: Vec<CalibrationRow>,
+    pub fields: Vec<FieldItem>,
+    pub implements: Vec<ImplementItem>,
+    pub devices: Vec<DeviceItem>,
+    pub jobs: Vec<JobItem>,
+    pub calibrations: Vec<CalibrationItem>,
 }
 
 #[derive(Template)]
 #[template(path = "fields.html")]
 pub(super) struct FieldsPage {
     pub chrome: Chrome,
-    pub fields: Vec<FieldRow>,
+    pub fields: Vec<FieldItem>,
 }
 
 #[derive(Template)]
@@ -329,7 +329,7 @@ pub(super) struct FieldNewPage {
 #[template(path = "field.html")]
 pub(super) struct FieldPage {
     pub chrome: Chrome,
-    pub field: FieldRow,
+    pub field: FieldItem,
     pub data: String,
 }
 
@@ -337,22 +337,22 @@ pub(super) struct FieldPage {
 #[template(path = "implements.html")]
 pub(super) struct ImplementsPage {
     pub chrome: Chrome,
-    pub implements: Vec<ImplementRow>,
+    pub implements: Vec<ImplementItem>,
 }
 
 #[derive(Template)]
 #[template(path = "devices.html")]
 pub(super) struct DevicesPage {
     pub chrome: Chrome,
-    pub devices: Vec<DeviceRow>,
+    pub devices: Vec<DeviceItem>,
 }
 
 #[derive(Template)]
 #[template(path = "calibrations.html")]
 pub(super) struct CalibrationsPage {
     pub chrome: Chrome,
-    pub calibrations: Vec<CalibrationRow>,
-    pub implements: Vec<ImplementRow>,
+    pub calibrations: Vec<CalibrationItem>,
+    pub implements: Vec<ImplementItem>,
 }
 
 #[derive(Template)]
@@ -360,7 +360,7 @@ pub(super) struct CalibrationsPage {
 pub(super) struct CalibrationPage {
     pub chrome: Chrome,
     pub cal: CalibrationDetail,
-    pub devices: Vec<DeviceRow>,
+    pub devices: Vec<DeviceItem>,
     pub data: String,
 }
 
@@ -368,18 +368,18 @@ pub(super) struct CalibrationPage {
 #[template(path = "jobs.html")]
 pub(super) struct JobsPage {
     pub chrome: Chrome,
-    pub jobs: Vec<JobRow>,
-    pub fields: Vec<FieldRow>,
-    pub implements: Vec<ImplementRow>,
-    pub devices: Vec<DeviceRow>,
-    pub calibrations: Vec<CalibrationRow>,
+    pub jobs: Vec<JobItem>,
+    pub fields: Vec<FieldItem>,
+    pub implements: Vec<ImplementItem>,
+    pub devices: Vec<DeviceItem>,
+    pub calibrations: Vec<CalibrationItem>,
 }
 
 #[derive(Template)]
 #[template(path = "job.html")]
 pub(super) struct JobPage {
     pub chrome: Chrome,
-    pub job: JobRow,
+    pub job: JobItem,
     pub data: String,
 }
 
@@ -387,15 +387,15 @@ pub(super) struct JobPage {
 #[template(path = "cab.html")]
 pub(super) struct CabPage {
     pub chrome: Chrome,
-    pub job: JobRow,
+    pub job: JobItem,
 }
 
 #[derive(Template)]
 #[template(path = "report.html")]
 pub(super) struct ReportPage {
     pub chrome: Chrome,
-    pub job: JobRow,
+    pub job: JobItem,
     pub totals: Totals,
-    pub calibrations: Vec<CalibrationRow>,
+    pub calibrations: Vec<CalibrationItem>,
     pub data: String,
 }
