@@ -7,8 +7,8 @@
 //! [`MAX_ENTRIES`] versions and [`MAX_CELLS`] cells in all, dropping the least recently
 //! used; parsing runs on an office thread.
 
-use crate::db::{self, jobs::JobRow};
-use crate::error::{AppError, AppResult};
+use crate::db::{self, Corrupt, jobs::JobRow};
+use crate::error::AppResult;
 use crate::live::lock;
 use crate::live::replay::JobSetup;
 use crate::state::AppState;
@@ -63,11 +63,7 @@ pub(crate) async fn version(
     }
     let row = db::prescriptions::version(&state.db.read, version_id)
         .await?
-        .ok_or_else(|| {
-            AppError::Internal(anyhow::anyhow!(
-                "prescription version {version_id} is missing"
-            ))
-        })?;
+        .ok_or_else(|| Corrupt::new("prescription version", version_id, "missing"))?;
     let grid = grid.clone();
     // Stored documents were checked against the ceiling when they were uploaded; a lower
     // ceiling since does not unmake them (the job refuses such rates as it meters).
@@ -75,11 +71,7 @@ pub(crate) async fn version(
         .offload
         .run(move || Prescription::from_stored(&grid, row.document.as_bytes()))
         .await?
-        .map_err(|e| {
-            AppError::Internal(anyhow::anyhow!(
-                "stored prescription version {version_id} no longer parses: {e}"
-            ))
-        })?;
+        .map_err(|e| Corrupt::new("prescription version", version_id, e))?;
     let parsed = Arc::new(parsed);
     state.prescriptions.put(version_id, parsed.clone());
     Ok(parsed)
@@ -109,11 +101,8 @@ pub(crate) async fn job_prescription(
     row: &JobRow,
     setup: &JobSetup,
 ) -> AppResult<Arc<Prescription>> {
-    let version_id = row.prescription_version_id.ok_or_else(|| {
-        AppError::Internal(anyhow::anyhow!(
-            "job {} names no prescription version",
-            row.id
-        ))
-    })?;
+    let version_id = row
+        .prescription_version_id
+        .ok_or_else(|| Corrupt::new("job", row.id, "names no prescription version"))?;
     version(state, version_id, &setup.field_grid()?).await
 }
