@@ -5,9 +5,7 @@
 //! frames into domain types at the edge: [`parse_bridge_frame`] answers either a message
 //! or the [`FrameError`] the server sends back, with the protocol's error code.
 
-use crate::job::{KeyPress, Sample};
-use crate::odometry::{Implement, SensorCounts};
-use crate::units::{Key, PulseCount};
+use crate::units::Key;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt;
@@ -542,43 +540,6 @@ fn unreachable_serialisation(e: serde_json::Error) -> String {
     // fail, an empty object is a frame the peer rejects rather than a crash.
     debug_assert!(false, "serialising a protocol message failed: {e}");
     "{}".to_string()
-}
-
-impl SampleFrame {
-    /// The sample as the job state machine reads it, with counts placed by the implement's
-    /// sensor order. A sensor the implement does not have is `unknown_sensor`.
-    pub fn to_sample(&self, implement: &Implement) -> Result<Sample, FrameError> {
-        let mut counts = SensorCounts::default();
-        for (name, &count) in &self.counts {
-            let id = implement.sensor_id(name).ok_or_else(|| {
-                FrameError::new(
-                    Some(self.seq),
-                    ErrorCode::UnknownSensor,
-                    format!(
-                        "counts: the implement has no sensor '{}'",
-                        truncate(name, 40)
-                    ),
-                )
-            })?;
-            counts.set(id, PulseCount(count));
-        }
-        Ok(Sample {
-            seq: self.seq,
-            t_ms: self.t_ms,
-            counts,
-        })
-    }
-}
-
-impl KeyFrame {
-    /// The key press as the job state machine reads it.
-    pub fn to_key_press(&self) -> KeyPress {
-        KeyPress {
-            seq: Some(self.seq),
-            t_ms: self.t_ms,
-            key: self.key,
-        }
-    }
 }
 
 #[cfg(test)]

@@ -4,8 +4,6 @@
 //! listener the caller has already bound (tests bind port 0) until a shutdown signal. The
 //! binary `wheelgrid` only parses its command line ([`cli`]) and calls in here.
 #![warn(missing_docs, unreachable_pub)]
-// The OpenAPI document is one large `json!` literal.
-#![recursion_limit = "256"]
 
 pub(crate) mod api;
 pub(crate) mod auth;

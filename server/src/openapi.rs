@@ -1,4 +1,4 @@
-//! The OpenAPI 3 document at `/api/v1/openapi.json`, built from [`crate::api::ROUTES`] so
+//! The OpenAPI 3.1 document at `/api/v1/openapi.json`, built from [`crate::api::ROUTES`] so
 //! it lists exactly the routes the server has.
 
 use crate::api::{ROUTES, Route, calibrations, devices, fields, implements, users};

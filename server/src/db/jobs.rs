@@ -72,7 +72,7 @@ pub struct JobRow {
     pub start_direction: String,
     /// `running` or `finished`.
     pub state: JobStatus,
-    /// The JSON of its setup (`live::replay::JobSetup`).
+    /// The JSON of its setup ([`JobSetup`]).
     pub setup: String,
     /// The prescription version it is computed with.
     pub prescription_version_id: Option<i64>,

@@ -1,6 +1,7 @@
-//! What the API, the pages, the live side and the command line share: the rules and
-//! steps behind jobs, calibrations, users and sessions, and exports. `api/` and `pages/`
-//! are adapters around it: they extract a request, call one function here, and answer.
+//! What the API, the pages and the command line share: the rules and steps behind jobs,
+//! calibrations, users and sessions, prescriptions and exports. `api/` and `pages/` are
+//! adapters around it: they extract a request, call in here (or `db::`, or the live
+//! side's `Hub`), and answer.
 //! SQL stays in `db/`, the method in `wheelgrid-core`.
 
 pub(crate) mod calibrations;

@@ -66,9 +66,9 @@ pub(crate) async fn upload(
         default_rate,
         bytes,
     } = upload;
-    let (parsed, document) = state
+    let (parsed, document, summary) = state
         .offload
-        .run(move || -> AppResult<(Prescription, String)> {
+        .run(move || -> AppResult<(Prescription, String, Summary)> {
             let parsed = match (format, origin) {
                 ("csv", _) => {
                     prescription::parse_csv(&grid, &bytes, &unit, default_rate, max_rate)?
@@ -79,11 +79,11 @@ pub(crate) async fn upload(
                 _ => prescription::parse_json(&grid, &bytes, max_rate)?,
             };
             let document = parsed.to_stored();
-            Ok((parsed, document))
+            let summary = parsed.summary();
+            Ok((parsed, document, summary))
         })
         .await??;
     let version = db::prescriptions::put(&state.db.write, field.id, &document, format).await?;
-    let summary = parsed.summary();
     crate::cache::keep(state, version, Arc::new(parsed));
     Ok(UploadAnswer {
         field_id: field.id,
