@@ -115,6 +115,55 @@ async fn office_keys_drive_a_job_and_finishing_detaches_the_device() {
 }
 
 #[tokio::test]
+async fn a_new_upload_does_not_change_a_running_job() {
+    let server = Server::start().await;
+    let seeded = server.seed_job(0.0).await;
+    let job_path = format!("/api/v1/jobs/{}", seeded.job_id);
+    let (_, job) = post(
+        &server,
+        &format!("{job_path}/keys"),
+        json!({"key": "pass_start"}),
+    )
+    .await;
+    assert_eq!(
+        (job["m"].as_u64(), job["rate"].as_f64()),
+        (Some(1), Some(101.0)),
+        "{job}"
+    );
+    // The field gets another prescription while the job runs.
+    let every_cell_555 = json!({"unit": "kg/ha", "default_rate": 555, "cells": []});
+    let (status, answer) = send(
+        server
+            .admin(
+                Method::PUT,
+                &format!("/api/v1/fields/{}/prescription", seeded.field_id),
+            )
+            .json(&every_cell_555),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK, "{answer}");
+    assert_eq!(answer["summary"]["max_rate"], 555.0, "{answer}");
+    // The job goes on with the version it started with: live, recomputed, restarted.
+    let (_, job) = send(server.admin(Method::GET, &job_path)).await;
+    assert_eq!(job["rate"].as_f64(), Some(101.0), "{job}");
+    let (status, job) = post(
+        &server,
+        &format!("{job_path}/recompute"),
+        json!({"coefficient": 0.01}),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK, "{job}");
+    assert_eq!(job["rate"].as_f64(), Some(101.0), "{job}");
+    let server = server.restart().await;
+    let (_, job) = send(server.admin(Method::GET, &job_path)).await;
+    assert_eq!(
+        (job["m"].as_u64(), job["rate"].as_f64()),
+        (Some(1), Some(101.0)),
+        "{job}"
+    );
+}
+
+#[tokio::test]
 async fn the_record_comes_as_json_csv_and_geojson_and_the_live_feed_streams() {
     let server = Server::start().await;
     let seeded = server.seed_job(0.038).await;
