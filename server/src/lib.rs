@@ -130,7 +130,7 @@ pub async fn start(
     std::thread::Builder::new()
         .name("log-writer".into())
         .spawn(move || engine.run(queue))?;
-    live::engine::checkpoints(db.path.clone(), state.hub.shutdown.clone())?;
+    live::engine::checkpoints(db.path.clone(), state.hub.shutdown().clone())?;
     Ok((state, first_password))
 }
 
@@ -143,7 +143,7 @@ pub async fn serve(
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> anyhow::Result<()> {
     let hub = state.hub.clone();
-    let stopping = hub.shutdown.clone();
+    let stopping = hub.shutdown().clone();
     let listener = listener.tap_io(|tcp| {
         // Acks and commands are small frames a bridge waits for; Nagle would hold them.
         let _ = tcp.set_nodelay(true);
@@ -154,19 +154,7 @@ pub async fn serve(
             stopping.cancel();
         })
         .await?;
-    hub.shutdown.cancel();
-    hub.close_all();
-    hub.connections.close();
-    if tokio::time::timeout(Duration::from_secs(10), hub.connections.wait())
-        .await
-        .is_err()
-    {
-        tracing::warn!("bridge connections did not close within 10 s");
-    }
-    if let Err(e) = hub.ask(|reply| live::engine::Request::Stop { reply }).await {
-        tracing::warn!(error = %e, "stopping the log writer");
-    }
-    hub.db.close().await;
+    hub.stop().await;
     Ok(())
 }
 

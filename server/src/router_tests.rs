@@ -61,12 +61,7 @@ impl App {
 
     /// Stops the log writer and closes the database, as `serve` does on shutdown.
     async fn stop(self) {
-        let hub = &self.state.hub;
-        hub.shutdown.cancel();
-        hub.ask(|reply| crate::live::engine::Request::Stop { reply })
-            .await
-            .expect("the log writer stops");
-        hub.db.close().await;
+        self.state.hub.stop().await;
     }
 }
 

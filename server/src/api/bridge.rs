@@ -21,7 +21,7 @@ pub(crate) async fn connect(
     let upgrade =
         upgrade.map_err(|e| AppError::BadRequest(format!("this endpoint is a WebSocket: {e}")))?;
     let hub = state.hub.clone();
-    let tracker = hub.connections.clone();
+    let tracker = hub.connections().clone();
     Ok(upgrade
         // Small buffers: at fleet scale, memory per connection is the cost that matters.
         .read_buffer_size(4 * 1024)

@@ -125,7 +125,7 @@ impl Feed {
         if self.done {
             return None;
         }
-        let shutdown = self.state.hub.shutdown.clone();
+        let shutdown = self.state.hub.shutdown().clone();
         let changed = async {
             match &mut self.changes {
                 Some(rx) => {

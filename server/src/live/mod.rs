@@ -252,17 +252,17 @@ struct Shared {
 #[derive(Debug)]
 pub struct Hub {
     /// The database (sqlx pools for office reads and writes).
-    pub db: Db,
+    db: Db,
     requests: flume::Sender<engine::Request>,
     shared: Mutex<Shared>,
     finished: Mutex<HashMap<i64, Arc<FinishedJob>>>,
     /// Cancelled when the server shuts down.
-    pub shutdown: CancellationToken,
+    shutdown: CancellationToken,
     /// Every bridge connection's task, to wait for at shutdown.
-    pub connections: TaskTracker,
+    connections: TaskTracker,
     next_conn: AtomicU64,
     /// What monotonic times are counted from.
-    pub epoch: Instant,
+    epoch: Instant,
     storage_full: AtomicBool,
 }
 
@@ -427,6 +427,35 @@ pub(crate) fn stop_command(job_id: i64, seq: u64, unit: &str) -> Command {
 }
 
 impl Hub {
+    /// Cancelled when the server shuts down: feeds and connections end on it.
+    pub fn shutdown(&self) -> &CancellationToken {
+        &self.shutdown
+    }
+
+    /// Every bridge connection's task.
+    pub fn connections(&self) -> &TaskTracker {
+        &self.connections
+    }
+
+    /// Stops the live side in order: bridges are closed with 1001 once what they sent is
+    /// stored and acked (waiting at most 10 s), the log writer drains its queue and
+    /// stops, and the database is closed.
+    pub async fn stop(&self) {
+        self.shutdown.cancel();
+        self.close_all();
+        self.connections.close();
+        if tokio::time::timeout(Duration::from_secs(10), self.connections.wait())
+            .await
+            .is_err()
+        {
+            tracing::warn!("bridge connections did not close within 10 s");
+        }
+        if let Err(e) = self.ask(|reply| engine::Request::Stop { reply }).await {
+            tracing::warn!(error = %e, "stopping the log writer");
+        }
+        self.db.close().await;
+    }
+
     /// A hub over `db`, with the sending end of its log writer's queue.
     pub fn new(db: Db, requests: flume::Sender<engine::Request>) -> Hub {
         Hub {
