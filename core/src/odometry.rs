@@ -35,8 +35,10 @@ pub const MAX_PULSES_PER_REV: u32 = 100_000;
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct SensorSpec {
     /// The name bridges use in `counts` (`encoder`, `proximity`).
+    #[cfg_attr(feature = "schema", schemars(regex(pattern = r"^[a-z0-9_-]{1,32}$")))]
     pub name: String,
     /// `P`: pulses a wheel revolution (an encoder's line count, a disc's pin count).
+    #[cfg_attr(feature = "schema", schemars(range(min = 1, max = MAX_PULSES_PER_REV)))]
     pub pulses_per_rev: u32,
 }
 

@@ -44,14 +44,17 @@ pub(crate) struct CalibrationSummary {
 #[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 pub(crate) struct CapacityParams {
     /// `l1`.
+    #[schemars(range(min = wheelgrid_core::limits::MIN_CELL_SIZE_M, max = wheelgrid_core::limits::MAX_CELL_SIZE_M))]
     pub cell_length_m: f64,
     /// `tau`, a fraction.
+    #[schemars(extend("exclusiveMinimum" = 0, "exclusiveMaximum" = 1))]
     pub tolerance: f64,
     /// `mean` (default) or `max`.
     #[serde(default)]
     pub statistic: Option<wheelgrid_core::calibration::Statistic>,
     /// A coefficient for every sensor instead of the setup's own.
     #[serde(default)]
+    #[schemars(extend("exclusiveMinimum" = -wheelgrid_core::calibration::MAX_COEFFICIENT, "exclusiveMaximum" = wheelgrid_core::calibration::MAX_COEFFICIENT))]
     pub coefficient: Option<f64>,
 }
 

@@ -19,6 +19,7 @@ use wheelgrid_core::validate::Checker;
 #[schemars(rename = "NewDevice")]
 pub(crate) struct DeviceBody {
     /// What the farm calls it (`cab-pi`).
+    #[schemars(length(min = 1, max = crate::service::MAX_NAME_CHARS))]
     pub name: String,
 }
 

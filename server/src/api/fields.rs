@@ -18,17 +18,23 @@ use wheelgrid_core::validate::{Checker, Invalid};
 #[schemars(rename = "FieldInput")]
 pub(crate) struct FieldBody {
     /// What the farm calls it.
+    #[schemars(length(min = 1, max = crate::service::MAX_NAME_CHARS))]
     pub name: String,
     /// `l1`.
+    #[schemars(range(min = wheelgrid_core::limits::MIN_CELL_SIZE_M, max = wheelgrid_core::limits::MAX_CELL_SIZE_M))]
     pub cell_length_m: f64,
     /// `l2`.
+    #[schemars(range(min = wheelgrid_core::limits::MIN_CELL_SIZE_M, max = wheelgrid_core::limits::MAX_CELL_SIZE_M))]
     pub cell_width_m: f64,
     /// `alpha`, 0 when not given.
     #[serde(default)]
+    #[schemars(range(min = -wheelgrid_core::grid::MAX_LEAN_DEG, max = wheelgrid_core::grid::MAX_LEAN_DEG))]
     pub lean_deg: f64,
     /// `Mmax`.
+    #[schemars(range(min = 1, max = wheelgrid_core::grid::MAX_CELLS_PER_SIDE))]
     pub cells_along: u32,
     /// `Nmax`.
+    #[schemars(range(min = 1, max = wheelgrid_core::grid::MAX_CELLS_PER_SIDE))]
     pub cells_across: u32,
     /// Where the grid is on Earth.
     #[serde(default)]

@@ -17,12 +17,16 @@ use wheelgrid_core::validate::{Checker, Invalid};
 #[schemars(rename = "ImplementInput")]
 pub(crate) struct ImplementBody {
     /// What the farm calls it.
+    #[schemars(length(min = 1, max = crate::service::MAX_NAME_CHARS))]
     pub name: String,
     /// `d`.
+    #[schemars(range(max = wheelgrid_core::odometry::MAX_WORKING_WIDTH_M), extend("exclusiveMinimum" = 0))]
     pub working_width_m: f64,
     /// `D`.
+    #[schemars(range(max = wheelgrid_core::odometry::MAX_WHEEL_DIAMETER_M), extend("exclusiveMinimum" = 0))]
     pub wheel_diameter_m: f64,
     /// The sensors on the wheel.
+    #[schemars(length(min = 1, max = wheelgrid_core::odometry::MAX_SENSORS))]
     pub sensors: Vec<SensorSpec>,
     /// The sensor that positions the implement; the first sensor when not given.
     #[serde(default)]

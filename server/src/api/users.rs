@@ -23,8 +23,10 @@ use wheelgrid_core::validate::Checker;
 #[schemars(rename = "NewUser")]
 pub(crate) struct NewUserBody {
     /// Sign-in name.
+    #[schemars(regex(pattern = r"^[A-Za-z0-9._@-]{1,64}$"))]
     pub username: String,
     /// First password; the user must change it at first sign-in.
+    #[schemars(length(min = crate::auth::MIN_PASSWORD_CHARS))]
     pub password: String,
     /// Role.
     pub role: Role,
@@ -39,6 +41,7 @@ pub(crate) struct UserChangeBody {
     pub role: Option<Role>,
     /// A new one-time password (the user must change it at next sign-in).
     #[serde(default)]
+    #[schemars(length(min = crate::auth::MIN_PASSWORD_CHARS))]
     pub password: Option<String>,
 }
 
@@ -190,6 +193,7 @@ impl TokenView {
 #[schemars(rename = "NewToken")]
 pub(crate) struct NewTokenBody {
     /// What it is for (`agronomy export`).
+    #[schemars(length(min = 1, max = crate::service::MAX_NAME_CHARS))]
     pub name: String,
 }
 

@@ -17,10 +17,12 @@ use wheelgrid_core::validate::{Checker, Invalid};
 #[schemars(rename = "CalibrationInput")]
 pub(crate) struct CalibrationBody {
     /// What the operator calls it.
+    #[schemars(length(min = 1, max = crate::service::MAX_NAME_CHARS))]
     pub name: String,
     /// The implement whose sensors are driven.
     pub implement_id: i64,
     /// `b`.
+    #[schemars(range(min = wheelgrid_core::limits::MIN_POLE_SPACING_M, max = wheelgrid_core::limits::MAX_POLE_SPACING_M))]
     pub pole_spacing_m: f64,
     /// `calibration` (measure `u`) or `validation` (check given coefficients).
     pub kind: CalibrationKind,

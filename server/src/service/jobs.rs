@@ -19,6 +19,7 @@ use wheelgrid_core::validate::Checker;
 #[schemars(rename = "JobInput")]
 pub(crate) struct JobBody {
     /// Name.
+    #[schemars(length(min = 1, max = crate::service::MAX_NAME_CHARS))]
     pub name: String,
     /// The field to work.
     pub field_id: i64,
@@ -28,6 +29,7 @@ pub(crate) struct JobBody {
     pub device_id: i64,
     /// The coefficient `u` for every sensor (0 when neither this nor a calibration is given).
     #[serde(default)]
+    #[schemars(extend("exclusiveMinimum" = -wheelgrid_core::calibration::MAX_COEFFICIENT, "exclusiveMaximum" = wheelgrid_core::calibration::MAX_COEFFICIENT))]
     pub coefficient: Option<f64>,
     /// A calibration whose coefficients to use instead.
     #[serde(default)]
@@ -46,6 +48,7 @@ pub(crate) struct KeyBody {
     /// The client's id for this press (1 to 64 characters): a press repeated with the
     /// same id is applied once, so a page on a flaky link may retry until it hears back.
     #[serde(default)]
+    #[schemars(length(min = 1, max = MAX_PRESS_ID_CHARS))]
     pub id: Option<String>,
 }
 
@@ -58,6 +61,7 @@ pub(crate) const MAX_PRESS_ID_CHARS: usize = 64;
 pub(crate) struct RecomputeBody {
     /// A coefficient for every sensor.
     #[serde(default)]
+    #[schemars(extend("exclusiveMinimum" = -wheelgrid_core::calibration::MAX_COEFFICIENT, "exclusiveMaximum" = wheelgrid_core::calibration::MAX_COEFFICIENT))]
     pub coefficient: Option<f64>,
     /// A calibration whose coefficients to use.
     #[serde(default)]

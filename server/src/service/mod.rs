@@ -13,10 +13,13 @@ pub(crate) mod users;
 
 use wheelgrid_core::validate::Checker;
 
-/// Checks a name field (trimmed, 1 to 100 characters).
+/// The longest name of a field, implement, device, token, calibration or job.
+pub(crate) const MAX_NAME_CHARS: usize = 100;
+
+/// Checks a name field (trimmed, 1 to [`MAX_NAME_CHARS`] characters).
 pub(crate) fn check_name(c: &mut Checker, field: &str, name: &str) {
     let n = name.trim().chars().count();
-    if n == 0 || n > 100 {
-        c.problem(field, "must be 1 to 100 characters");
+    if n == 0 || n > MAX_NAME_CHARS {
+        c.problem(field, format!("must be 1 to {MAX_NAME_CHARS} characters"));
     }
 }

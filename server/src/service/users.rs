@@ -116,6 +116,7 @@ pub(crate) struct PasswordBody {
     /// The password now.
     pub current_password: String,
     /// The new one.
+    #[schemars(length(min = crate::auth::MIN_PASSWORD_CHARS))]
     pub new_password: String,
 }
 
