@@ -16,10 +16,13 @@ static DOCUMENT: OnceCell<Value> = OnceCell::const_new();
 /// Compiled schemas, by `METHOD template status`.
 static VALIDATORS: Mutex<Option<HashMap<String, Arc<jsonschema::Validator>>>> = Mutex::new(None);
 
-/// Checks one answer; panics, naming the route, the status and what does not fit.
+/// Checks one exchange; panics, naming the route, the status and what does not fit. A
+/// JSON request the server took (2xx) must also fit the schema of the operation's
+/// request body: the document may not refuse what the server accepts.
 pub async fn check(
     method: &Method,
     url: &reqwest::Url,
+    request: Option<&Value>,
     status: StatusCode,
     json_body: Option<&Value>,
 ) {
@@ -56,27 +59,24 @@ pub async fn check(
                 .map(|r| r.keys().collect::<Vec<_>>())
         );
     };
+    let taken = operation.pointer("/requestBody/content/application~1json/schema");
+    if let (true, Some(request), Some(schema)) = (status.is_success(), request, taken) {
+        let validator = validator(document, &format!("{verb} {template} request"), schema);
+        let problems = misfits(&validator, request);
+        assert!(
+            problems.is_empty(),
+            "OpenAPI: {method} {template} took a body its request schema refuses:\n{}\nbody: {}",
+            problems.join("\n"),
+            shorten(request)
+        );
+    }
     let (Some(body), Some(schema)) = (
         json_body,
         answer.pointer("/content/application~1json/schema"),
     ) else {
         return;
     };
-    let key = format!("{verb} {template} {code}");
-    let validator = {
-        let mut cache = VALIDATORS.lock().expect("the validators");
-        let cache = cache.get_or_insert_with(HashMap::new);
-        cache
-            .entry(key)
-            .or_insert_with(|| {
-                Arc::new(compile(document, schema).unwrap_or_else(|e| {
-                    panic!(
-                        "OpenAPI: the schema of {method} {template} {status} does not compile: {e}"
-                    )
-                }))
-            })
-            .clone()
-    };
+    let validator = validator(document, &format!("{verb} {template} {code}"), schema);
     let problems = misfits(&validator, body);
     assert!(
         problems.is_empty(),
@@ -84,6 +84,22 @@ pub async fn check(
         problems.join("\n"),
         shorten(body)
     );
+}
+
+/// The compiled `schema`, kept under `key`.
+fn validator(document: &Value, key: &str, schema: &Value) -> Arc<jsonschema::Validator> {
+    let mut cache = VALIDATORS.lock().expect("the validators");
+    let cache = cache.get_or_insert_with(HashMap::new);
+    cache
+        .entry(key.to_string())
+        .or_insert_with(|| {
+            Arc::new(
+                compile(document, schema).unwrap_or_else(|e| {
+                    panic!("OpenAPI: the schema of {key} does not compile: {e}")
+                }),
+            )
+        })
+        .clone()
 }
 
 /// `schema` of `document`, its `$ref`s resolved against the document's components.

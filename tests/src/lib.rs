@@ -319,6 +319,15 @@ pub async fn send(request: reqwest::RequestBuilder) -> (StatusCode, Value) {
     let (client, request) = request.build_split();
     let request = request.expect("a request");
     let (method, url) = (request.method().clone(), request.url().clone());
+    let sent_json = request
+        .headers()
+        .get(reqwest::header::CONTENT_TYPE)
+        .is_some_and(|v| v.as_bytes().starts_with(b"application/json"));
+    let sent: Option<Value> = request
+        .body()
+        .and_then(|b| b.as_bytes())
+        .filter(|_| sent_json)
+        .and_then(|b| serde_json::from_slice(b).ok());
     let response = client.execute(request).await.expect("the server answers");
     let status = response.status();
     let is_json = response
@@ -331,7 +340,7 @@ pub async fn send(request: reqwest::RequestBuilder) -> (StatusCode, Value) {
     } else {
         None
     };
-    contract::check(&method, &url, status, json.as_ref()).await;
+    contract::check(&method, &url, sent.as_ref(), status, json.as_ref()).await;
     let body = match json {
         Some(json) => json,
         None if text.is_empty() => Value::Null,
