@@ -624,6 +624,12 @@ mod tests {
         format!("[[{}]]", points.join(","))
     }
 
+    /// A GeoJSON polygon geometry around the local rectangle `x0..x1, y0..y1`.
+    fn polygon(origin: &Origin, x0: f64, y0: f64, x1: f64, y1: f64) -> String {
+        let coordinates = ring(origin, x0, y0, x1, y1);
+        format!(r#"{{"type":"Polygon","coordinates":{coordinates}}}"#)
+    }
+
     fn feature(geometry: &str, rate: &str) -> String {
         format!(r#"{{"type":"Feature","properties":{{"rate":{rate}}},"geometry":{geometry}}}"#)
     }
@@ -639,20 +645,8 @@ mod tests {
     fn each_cell_takes_the_rate_of_the_polygon_holding_its_centre() {
         let (grid, origin) = field();
         // The western column (x 0..20) at 180, the lower half of the rest at 120.
-        let west = feature(
-            &format!(
-                r#"{{"type":"Polygon","coordinates":{}}}"#,
-                ring(&origin, -1.0, -1.0, 20.0, 161.0)
-            ),
-            "180",
-        );
-        let south = feature(
-            &format!(
-                r#"{{"type":"Polygon","coordinates":{}}}"#,
-                ring(&origin, 20.5, 0.0, 60.0, 80.0)
-            ),
-            "120",
-        );
+        let west = feature(&polygon(&origin, -1.0, -1.0, 20.0, 161.0), "180");
+        let south = feature(&polygon(&origin, 20.5, 0.0, 60.0, 80.0), "120");
         let text = collection(&[west, south]);
         let p = parse_geojson(&grid, &origin, text.as_bytes(), "kg/ha", 150.0, MAX)
             .expect("valid upload");
@@ -667,10 +661,7 @@ mod tests {
     #[test]
     fn bad_features_are_all_named() {
         let (grid, origin) = field();
-        let good = format!(
-            r#"{{"type":"Polygon","coordinates":{}}}"#,
-            ring(&origin, 0.0, 0.0, 10.0, 10.0)
-        );
+        let good = polygon(&origin, 0.0, 0.0, 10.0, 10.0);
         let text = collection(&[
             feature(&good, "-5"),
             feature(&good, r#""high""#),
@@ -701,20 +692,8 @@ mod tests {
     #[test]
     fn overlapping_polygons_of_different_rates_are_refused() {
         let (grid, origin) = field();
-        let a = feature(
-            &format!(
-                r#"{{"type":"Polygon","coordinates":{}}}"#,
-                ring(&origin, 0.0, 0.0, 20.0, 40.0)
-            ),
-            "100",
-        );
-        let b = feature(
-            &format!(
-                r#"{{"type":"Polygon","coordinates":{}}}"#,
-                ring(&origin, 5.0, 5.0, 15.0, 35.0)
-            ),
-            "110",
-        );
+        let a = feature(&polygon(&origin, 0.0, 0.0, 20.0, 40.0), "100");
+        let b = feature(&polygon(&origin, 5.0, 5.0, 15.0, 35.0), "110");
         let err = parse_geojson(
             &grid,
             &origin,
@@ -735,10 +714,7 @@ mod tests {
     fn the_ceiling_holds_for_feature_and_default_rates() {
         let (grid, origin) = field();
         let zone = |rate: &str| {
-            let geometry = format!(
-                r#"{{"type":"Polygon","coordinates":{}}}"#,
-                ring(&origin, 0.0, 0.0, 20.0, 40.0)
-            );
+            let geometry = polygon(&origin, 0.0, 0.0, 20.0, 40.0);
             collection(&[feature(&geometry, rate)])
         };
         // `(feature rate, default rate, ceiling, expected (field, message) or None)`.

@@ -148,6 +148,14 @@ mod tests {
     use super::super::{parse_csv, parse_json};
     use super::*;
 
+    /// Each problem's line and field.
+    fn lines_and_fields(problems: &[LineProblem]) -> Vec<(Option<u64>, Option<&str>)> {
+        problems
+            .iter()
+            .map(|p| (p.line, p.field.as_deref()))
+            .collect()
+    }
+
     #[test]
     fn several_errors_are_all_listed_in_line_order() {
         let g = grid(3, 2);
@@ -185,10 +193,7 @@ mod tests {
 
         let json = b"{\"unit\":\"kg\",\n\"cells\":[\n{\"m\":1,\"n\":1,\"rate\":5},\n{\"m\":1,\"n\":1,\"rate\":5},\n{\"m\":1,\"n\":9,\"rate\":true}],\n\"default_rate\":-1}";
         let BadLines(problems) = parse_json(&g, json, MAX).expect_err("bad");
-        let got: Vec<_> = problems
-            .iter()
-            .map(|p| (p.line, p.field.as_deref()))
-            .collect();
+        let got = lines_and_fields(&problems);
         assert_eq!(
             got,
             [
@@ -201,10 +206,7 @@ mod tests {
             "{problems:#?}"
         );
         let BadLines(problems) = parse_json(&g, b"{\n\"unit\":\"kg\"}", MAX).expect_err("bad");
-        let got: Vec<_> = problems
-            .iter()
-            .map(|p| (p.line, p.field.as_deref()))
-            .collect();
+        let got = lines_and_fields(&problems);
         assert_eq!(
             got,
             [(None, Some("cells")), (Some(2), Some("unit"))],
