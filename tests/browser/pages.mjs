@@ -324,10 +324,18 @@ await step("a cab page signed out elsewhere stops and says to sign in again", as
   await cab.locator("#feed", { hasText: /^Live$/ }).waitFor();
 });
 
-await step("a cab press on a finished job is refused in words, and its figures stand as its last", async () => {
-  const status = await cab.evaluate(async (id) => (await fetch(`/api/v1/jobs/${id}/finish`, {
-    method: "POST", headers: { "X-CSRF-Token": document.querySelector('meta[name="csrf"]').content } })).status, CAB_JOB);
-  assert.equal(status, 200);
+await step("a job is finished from its live map, and then a cab press is refused in words while its figures stand as its last", async () => {
+  await page.goto(`${BASE}/jobs/${CAB_JOB}`);
+  page.once("dialog", (dialog) => dialog.accept());
+  await page.getByRole("button", { name: "Finish job" }).click();
+  await page.waitForURL(`${BASE}/jobs/${CAB_JOB}/report`);
+  await page.goto(`${BASE}/jobs/${CAB_JOB}`);
+  assert.equal(await page.getByRole("button", { name: "Finish job" }).count(), 0, "a finished job offers no Finish");
+  await page.goto(`${BASE}/jobs`);
+  const rowOf = (id) => page.locator("tbody tr", { has: page.locator(`a[href="/jobs/${id}"]`) }).first();
+  assert.match(await rowOf(CAB_JOB).textContent(), /finished/);
+  assert.equal(await rowOf(CAB_JOB).getByRole("button", { name: "Finish" }).count(), 0);
+  assert.equal(await rowOf(LIVE_JOB).getByRole("button", { name: "Finish" }).count(), 1, "a running job can be finished from the list");
   await cab.locator("#feed", { hasText: "The job is finished" }).waitFor();
   assert.equal(await isStale(), false, "a finished job's figures are final, not old");
   await cab.getByRole("button", { name: "Pass start" }).click();

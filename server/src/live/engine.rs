@@ -788,7 +788,7 @@ impl Engine {
     fn busy(&self, device_id: i64) -> AppResult<()> {
         match self.devices.get(&device_id).and_then(|d| d.attached) {
             Some(Attached::Job(id)) => Err(AppError::Conflict(format!(
-                "device {device_id} is driving job {id}; finish it first"
+                "device {device_id} is driving job {id}; finish it first (its Finish button on the Jobs page, or POST /api/v1/jobs/{id}/finish)"
             ))),
             Some(Attached::Calibration(id)) => Err(AppError::Conflict(format!(
                 "device {device_id} is recording calibration {id}; detach it first"
