@@ -133,6 +133,25 @@ await step("typing the paper's run into a calibration gives its u", async () => 
   assert.ok(plot > 0, "the error plot renders");
 });
 
+await step("the job form preselects the implement's latest calibration and asks before starting uncorrected", async () => {
+  await page.goto(`${BASE}/jobs`);
+  const calibration = page.getByLabel("Correction from a calibration");
+  const chosen = await calibration.evaluate((s) => s.options[s.selectedIndex].textContent);
+  assert.match(chosen, /^The paper's run \(implement \d+, 1 run\)$/);
+  assert.equal(await page.locator("#correction-note").isHidden(), true);
+  await calibration.selectOption("");
+  await page.locator("#correction-note", { hasText: "At 0 % the wheel's slip is not corrected" }).waitFor();
+  await page.getByLabel("Name").fill("Uncorrected");
+  let asked = null;
+  page.once("dialog", (dialog) => { asked = dialog.message(); dialog.dismiss(); });
+  await page.getByRole("button", { name: "Start" }).click();
+  assert.match(asked || "", /without any slip correction/);
+  assert.equal(page.url(), `${BASE}/jobs`, "a dismissed start starts nothing");
+  await page.getByLabel("Or a coefficient u (%)").fill("3.8");
+  assert.doesNotMatch(await page.locator("#correction-note").textContent(), /At 0 %/);
+  assert.equal(await page.locator('form[data-api="POST /api/v1/jobs"]').getAttribute("data-confirm"), null, "a coefficient is a correction: no question");
+});
+
 await step("the live map follows a simulated job's current cell", async () => {
   await page.goto(`${BASE}/jobs/${LIVE_JOB}`);
   await page.locator("#bridge").waitFor();

@@ -115,6 +115,7 @@ const wg = (() => {
     for (const form of document.querySelectorAll("form[data-api]")) {
       form.addEventListener("submit", async (event) => {
         event.preventDefault();
+        if (form.dataset.confirm && !confirm(form.dataset.confirm)) return;
         const [method, path] = form.dataset.api.split(" ");
         let body = formBody(form);
         if (form.dataset.transform) body = transforms[form.dataset.transform](body);

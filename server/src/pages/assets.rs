@@ -38,6 +38,11 @@ const FILES: &[(&str, &str, &str)] = &[
         include_str!("../../../web/static/job.js"),
     ),
     (
+        "jobs.js",
+        "text/javascript; charset=utf-8",
+        include_str!("../../../web/static/jobs.js"),
+    ),
+    (
         "favicon.svg",
         "image/svg+xml",
         include_str!("../../../web/static/favicon.svg"),
