@@ -133,13 +133,18 @@ await step("typing the paper's run into a calibration gives its u", async () => 
   assert.ok(plot > 0, "the error plot renders");
 });
 
-await step("the job form preselects the implement's latest calibration and asks before starting uncorrected", async () => {
+await step("the job form preselects the implement's latest calibration, warns of rows longer than it supports, and asks before starting uncorrected", async () => {
   await page.goto(`${BASE}/jobs`);
   const calibration = page.getByLabel("Correction from a calibration");
   const chosen = await calibration.evaluate((s) => s.options[s.selectedIndex].textContent);
   assert.match(chosen, /^The paper's run \(implement \d+, 1 run\)$/);
   assert.equal(await page.locator("#correction-note").isHidden(), true);
+  // The paper's run reached 155 m: 40 m cells stay within 6 % to 150 m, and Strip's rows are 280 m.
+  await page.getByLabel("Field").selectOption({ label: "Strip" });
+  await page.locator("#row-warning", { hasText: "rows are 280 m long" }).waitFor();
+  assert.match(await page.locator("#row-warning").textContent(), /only up to 150 m/);
   await calibration.selectOption("");
+  assert.equal(await page.locator("#row-warning").isHidden(), true, "no calibration, no row length to judge");
   await page.locator("#correction-note", { hasText: "At 0 % the wheel's slip is not corrected" }).waitFor();
   await page.getByLabel("Name").fill("Uncorrected");
   let asked = null;

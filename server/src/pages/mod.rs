@@ -582,19 +582,46 @@ async fn jobs_page(
     let fields = db::fields::list(&state.db.read).await?;
     let implements = db::implements::list(&state.db.read).await?;
     let devices = device_rows(&state).await?;
-    let calibrations = db::calibrations::list(&state.db.read)
-        .await?
-        .into_iter()
-        .map(CalibrationItem::of)
-        .collect();
+    let calibrations = db::calibrations::list(&state.db.read).await?;
+    let data = rows_data(&state, &fields, &calibrations).await?;
     html(JobsPage {
         chrome: chrome(&me, "Jobs"),
         jobs,
         fields: fields.iter().map(FieldItem::of).collect(),
         implements: implements.iter().map(ImplementItem::of).collect(),
         devices,
-        calibrations,
+        calibrations: calibrations.into_iter().map(CalibrationItem::of).collect(),
+        data,
     })
+}
+
+/// What the job form warns from: each field's rows and cells, and how long a row each
+/// calibration supports for that field's cells.
+async fn rows_data(
+    state: &AppState,
+    fields: &[db::fields::FieldRow],
+    calibrations: &[db::calibrations::CalibrationRow],
+) -> Result<String, PageError> {
+    let mut rows = serde_json::Map::new();
+    for f in fields {
+        let grid = f.grid()?;
+        rows.insert(
+            f.id.to_string(),
+            serde_json::json!({"row_m": grid.row_length_m(), "cell_m": grid.spec().cell_length_m}),
+        );
+    }
+    let mut supports = serde_json::Map::new();
+    for c in calibrations.iter().filter(|c| c.kind == "calibration") {
+        let mut by_field = serde_json::Map::new();
+        for f in fields {
+            let cell = f.grid()?.spec().cell_length_m;
+            if let Some(m) = crate::service::calibrations::supported_row_m(state, c, cell).await? {
+                by_field.insert(f.id.to_string(), serde_json::json!(m));
+            }
+        }
+        supports.insert(c.id.to_string(), serde_json::Value::Object(by_field));
+    }
+    Ok(serde_json::json!({"rows": rows, "supports": supports}).to_string())
 }
 
 /// What the job pages' scripts draw: the grid, every cell's rate, the uncertainty band.

@@ -373,6 +373,9 @@ pub(super) struct JobsPage {
     pub implements: Vec<ImplementItem>,
     pub devices: Vec<DeviceItem>,
     pub calibrations: Vec<CalibrationItem>,
+    /// For the form's script: each field's row length and cell length, and the row length
+    /// each calibration supports on each field.
+    pub data: String,
 }
 
 #[derive(Template)]

@@ -8,7 +8,8 @@ use crate::state::AppState;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use wheelgrid_core::calibration::{
-    Calibration, CalibrationKind, CalibrationReport, CalibrationSpec, PoleReading, Run,
+    Calibration, CalibrationKind, CalibrationReport, CalibrationSpec, CapacityQuery, PoleReading,
+    Run, Statistic,
 };
 use wheelgrid_core::validate::{Checker, Invalid};
 
@@ -156,4 +157,36 @@ pub(crate) async fn create(state: &AppState, body: CalibrationBody) -> AppResult
     };
     let id = db::calibrations::insert(&state.db.write, &row).await?;
     Ok(id)
+}
+
+/// The positioning tolerance the job form judges a field's rows by: 6 % of a cell, the
+/// study's.
+pub(crate) const ROW_TOLERANCE: f64 = 0.06;
+
+/// How long a row setup `id` supports for cells `cell_length_m` long at
+/// [`ROW_TOLERANCE`], by its weakest sensor; `None` while it has no run.
+pub(crate) async fn supported_row_m(
+    state: &AppState,
+    row: &CalibrationRow,
+    cell_length_m: f64,
+) -> AppResult<Option<f64>> {
+    let runs = runs(state, row.id).await?;
+    if runs.is_empty() {
+        return Ok(None);
+    }
+    let query = CapacityQuery {
+        cell_length_m,
+        tolerance: ROW_TOLERANCE,
+        statistic: Statistic::default(),
+        coefficient: None,
+    };
+    // Stored runs passed their checks; a question it cannot answer is no answer.
+    let Ok(report) = row.setup()?.capacity(&runs, &query) else {
+        return Ok(None);
+    };
+    Ok(report
+        .sensors
+        .values()
+        .map(|s| s.max_row_length_m)
+        .reduce(f64::min))
 }
