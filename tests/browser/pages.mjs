@@ -394,6 +394,35 @@ await step("a 200 x 200-cell field draws smoothly", async () => {
   console.log(`# drawing a 200 x 200 grid with rates: ${ms.toFixed(1)} ms`);
 });
 
+await step("what may be deleted goes, and what a job's record needs is refused in words", async () => {
+  const accept = () => page.once("dialog", (dialog) => dialog.accept());
+  // Strip carries a job: it stays, and the page says why.
+  await page.goto(`${BASE}/fields`);
+  await page.getByRole("link", { name: "Strip", exact: true }).click();
+  accept();
+  await page.getByRole("button", { name: "Delete field" }).click();
+  await page.locator("#flash .error", { hasText: "still used by a job" }).waitFor();
+  // The field set up in the browser has no job: it goes.
+  await page.goto(`${BASE}/fields`);
+  await page.getByRole("link", { name: "Browser field", exact: true }).click();
+  accept();
+  await page.getByRole("button", { name: "Delete field" }).click();
+  await page.waitForURL(`${BASE}/fields`);
+  assert.equal(await page.getByRole("link", { name: "Browser field", exact: true }).count(), 0);
+  // The implement has jobs and a calibration: it stays.
+  await page.goto(`${BASE}/implements`);
+  accept();
+  await page.getByRole("button", { name: "Delete" }).first().click();
+  await page.locator("#flash .error", { hasText: /implement \d+ (has|is still used)/ }).waitFor();
+  // No job was started with the paper's run: it goes, with its run.
+  await page.goto(`${BASE}/calibrations`);
+  await page.getByRole("link", { name: "The paper's run", exact: true }).click();
+  accept();
+  await page.getByRole("button", { name: "Delete setup" }).click();
+  await page.waitForURL(`${BASE}/calibrations`);
+  assert.equal(await page.getByRole("link", { name: "The paper's run", exact: true }).count(), 0);
+});
+
 await step("no page had a script error", async () => {
   assert.deepEqual(problems, []);
 });
