@@ -17,6 +17,8 @@ const BASE = env("WG_BASE");
 const USER = env("WG_USER");
 const PASS = env("WG_PASS");
 const NEW_PASS = "browser-test-password-1";
+const ADMIN = env("WG_ADMIN");
+const ADMIN_PASS = env("WG_ADMIN_PASS");
 const LIVE_JOB = env("WG_LIVE_JOB");
 const CAB_JOB = env("WG_CAB_JOB");
 const BRIDGE = env("WG_BRIDGE");
@@ -421,6 +423,48 @@ await step("what may be deleted goes, and what a job's record needs is refused i
   await page.getByRole("button", { name: "Delete setup" }).click();
   await page.waitForURL(`${BASE}/calibrations`);
   assert.equal(await page.getByRole("link", { name: "The paper's run", exact: true }).count(), 0);
+});
+
+await step("an administrator adds a driver, changes their role, resets their password and removes them; an operator has no users page", async () => {
+  const response = await page.goto(`${BASE}/users`);
+  assert.equal(response.status(), 403, "an operator is refused the users page");
+  assert.equal(await page.getByRole("link", { name: "Users" }).count(), 0);
+  const office = await browser.newContext({ viewport: { width: 1280, height: 800 } });
+  const admin = await office.newPage();
+  admin.on("pageerror", (e) => problems.push(`admin page error: ${e.message}`));
+  await admin.goto(`${BASE}/login`);
+  await admin.getByLabel("Username").fill(ADMIN);
+  await admin.getByLabel("Password").fill(ADMIN_PASS);
+  await admin.getByRole("button", { name: "Sign in" }).click();
+  await admin.waitForURL(/\/password$/);
+  await admin.getByLabel("Current password").fill(ADMIN_PASS);
+  await admin.getByLabel("New password").fill("chief-browser-password-1");
+  await admin.getByRole("button", { name: "Change password" }).click();
+  await admin.getByText("Your password is changed").waitFor();
+  await admin.getByRole("link", { name: "Users" }).click();
+  await admin.waitForURL(`${BASE}/users`);
+  await admin.getByLabel("Username").fill("driver");
+  await admin.getByLabel("One-time password", { exact: true }).fill("driver-one-time-1");
+  await admin.getByLabel("Role", { exact: true }).selectOption("operator");
+  await admin.getByRole("button", { name: "Add user" }).click();
+  const row = admin.locator("tbody tr", { hasText: "driver" });
+  await row.waitFor();
+  assert.match(await row.textContent(), /one-time, to be changed/);
+  await admin.getByLabel("Role of driver").selectOption("viewer");
+  await row.getByRole("button", { name: "Change role" }).click();
+  await admin.waitForLoadState("load");
+  await admin.waitForFunction(() => [...document.querySelectorAll("tbody tr")].some((r) => r.textContent.includes("driver") && r.querySelector("select").value === "viewer"));
+  await admin.getByLabel("New one-time password for driver").fill("short");
+  await row.getByRole("button", { name: "Set one-time password" }).click();
+  assert.equal(await admin.getByLabel("New one-time password for driver").evaluate((i) => i.validity.valid), false, "too short to send");
+  await admin.getByLabel("New one-time password for driver").fill("driver-one-time-2");
+  await row.getByRole("button", { name: "Set one-time password" }).click();
+  await admin.waitForURL(`${BASE}/users`);
+  admin.once("dialog", (dialog) => dialog.accept());
+  await admin.locator("tbody tr", { hasText: "driver" }).getByRole("button", { name: "Remove" }).click();
+  await admin.locator("tbody tr", { hasText: "driver" }).waitFor({ state: "detached" });
+  await admin.screenshot({ path: `${SHOTS}/users.png`, fullPage: true });
+  await office.close();
 });
 
 await step("no page had a script error", async () => {

@@ -20,6 +20,10 @@ async fn the_pages_work_in_a_browser() {
         "username": "office", "password": "one-time-password-1", "role": "operator"})))
     .await;
     assert_eq!(status, StatusCode::CREATED);
+    let (status, _) = send(server.admin(Method::POST, "/api/v1/users").json(&json!({
+        "username": "chief", "password": "one-time-password-2", "role": "admin"})))
+    .await;
+    assert_eq!(status, StatusCode::CREATED);
     send(
         server
             .admin(Method::POST, "/api/v1/implements")
@@ -60,6 +64,8 @@ async fn the_pages_work_in_a_browser() {
                 .env("WG_BASE", base)
                 .env("WG_USER", "office")
                 .env("WG_PASS", "one-time-password-1")
+                .env("WG_ADMIN", "chief")
+                .env("WG_ADMIN_PASS", "one-time-password-2")
                 .env("WG_LIVE_JOB", live_job)
                 .env("WG_CAB_JOB", cab_job)
                 .env("WG_BRIDGE", bridge)

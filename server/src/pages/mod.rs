@@ -173,6 +173,7 @@ pub(crate) fn router(state: &AppState) -> Router<AppState> {
         .route("/fields/{id}", get(field_page))
         .route("/implements", get(implements_page))
         .route("/devices", get(devices_page))
+        .route("/users", get(users_page))
         .route("/calibrations", get(calibrations_page))
         .route("/calibrations/{id}", get(calibration_page))
         .route("/calibrations/{id}/errors.svg", get(errors_svg))
@@ -422,6 +423,20 @@ async fn devices_page(
     html(DevicesPage {
         chrome: chrome(&me, "Devices"),
         devices,
+    })
+}
+
+async fn users_page(
+    State(state): State<AppState>,
+    Extension(me): Extension<Principal>,
+) -> PageResult {
+    if me.role < Role::Admin {
+        return Err(AppError::Forbidden("only an administrator manages users".into()).into());
+    }
+    let users = db::users::list(&state.db.read).await?;
+    html(UsersPage {
+        chrome: chrome(&me, "Users"),
+        users: users.iter().map(UserItem::of).collect(),
     })
 }
 

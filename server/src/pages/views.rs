@@ -348,6 +348,34 @@ pub(super) struct DevicesPage {
 }
 
 #[derive(Template)]
+#[template(path = "users.html")]
+pub(super) struct UsersPage {
+    pub chrome: Chrome,
+    pub users: Vec<UserItem>,
+}
+
+/// A user in the users table.
+pub(super) struct UserItem {
+    pub id: i64,
+    pub username: String,
+    pub role: &'static str,
+    pub must_change_password: bool,
+    pub added: String,
+}
+
+impl UserItem {
+    pub(super) fn of(u: &db::users::UserRow) -> UserItem {
+        UserItem {
+            id: u.id,
+            username: u.username.clone(),
+            role: u.role.as_str(),
+            must_change_password: u.must_change_password,
+            added: when(Some(u.created_ms)),
+        }
+    }
+}
+
+#[derive(Template)]
 #[template(path = "calibrations.html")]
 pub(super) struct CalibrationsPage {
     pub chrome: Chrome,
