@@ -425,6 +425,30 @@ await step("what may be deleted goes, and what a job's record needs is refused i
   assert.equal(await page.getByRole("link", { name: "The paper's run", exact: true }).count(), 0);
 });
 
+await step("a user makes an API token, shown once, that works until it is revoked", async () => {
+  await page.goto(`${BASE}/`);
+  await page.getByRole("link", { name: "API tokens" }).click();
+  await page.waitForURL(`${BASE}/tokens`);
+  await page.getByLabel("What it is for").fill("agronomy software");
+  await page.getByRole("button", { name: "Make a token" }).click();
+  await page.locator("#token").waitFor();
+  const token = (await page.locator("#token-value").textContent()).trim();
+  assert.match(token, /^wgu_/);
+  const me = (t) => page.evaluate(async (t) => {
+    const r = await fetch("/api/v1/me", { headers: { Authorization: `Bearer ${t}` }, credentials: "omit" });
+    return [r.status, r.ok ? (await r.json()).username : null];
+  }, t);
+  assert.deepEqual(await me(token), [200, USER]);
+  await page.getByRole("link", { name: "Done" }).click();
+  const row = page.locator("tbody tr", { hasText: "agronomy software" });
+  assert.match(await row.textContent(), /in use/);
+  assert.doesNotMatch(await page.content(), new RegExp(token), "the secret is not shown again");
+  page.once("dialog", (dialog) => dialog.accept());
+  await row.getByRole("button", { name: "Revoke" }).click();
+  await page.locator("tbody tr", { hasText: "agronomy software" }).filter({ hasText: "revoked" }).waitFor();
+  assert.equal((await me(token))[0], 401);
+});
+
 await step("an administrator adds a driver, changes their role, resets their password and removes them; an operator has no users page", async () => {
   const response = await page.goto(`${BASE}/users`);
   assert.equal(response.status(), 403, "an operator is refused the users page");

@@ -174,6 +174,7 @@ pub(crate) fn router(state: &AppState) -> Router<AppState> {
         .route("/implements", get(implements_page))
         .route("/devices", get(devices_page))
         .route("/users", get(users_page))
+        .route("/tokens", get(tokens_page))
         .route("/calibrations", get(calibrations_page))
         .route("/calibrations/{id}", get(calibration_page))
         .route("/calibrations/{id}/errors.svg", get(errors_svg))
@@ -437,6 +438,20 @@ async fn users_page(
     html(UsersPage {
         chrome: chrome(&me, "Users"),
         users: users.iter().map(UserItem::of).collect(),
+    })
+}
+
+async fn tokens_page(
+    State(state): State<AppState>,
+    Extension(me): Extension<Principal>,
+) -> PageResult {
+    let tokens = match me.user_id {
+        Some(user_id) => db::tokens::list_for_user(&state.db.read, user_id).await?,
+        None => Vec::new(),
+    };
+    html(TokensPage {
+        chrome: chrome(&me, "API tokens"),
+        tokens: tokens.iter().map(TokenItem::of).collect(),
     })
 }
 

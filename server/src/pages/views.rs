@@ -376,6 +376,32 @@ impl UserItem {
 }
 
 #[derive(Template)]
+#[template(path = "tokens.html")]
+pub(super) struct TokensPage {
+    pub chrome: Chrome,
+    pub tokens: Vec<TokenItem>,
+}
+
+/// One of the caller's API tokens.
+pub(super) struct TokenItem {
+    pub id: i64,
+    pub name: String,
+    pub revoked: bool,
+    pub added: String,
+}
+
+impl TokenItem {
+    pub(super) fn of(t: &db::tokens::TokenRow) -> TokenItem {
+        TokenItem {
+            id: t.id,
+            name: t.name.clone(),
+            revoked: t.revoked_ms.is_some(),
+            added: when(Some(t.created_ms)),
+        }
+    }
+}
+
+#[derive(Template)]
 #[template(path = "calibrations.html")]
 pub(super) struct CalibrationsPage {
     pub chrome: Chrome,
