@@ -88,6 +88,17 @@ async fn csv_and_json_give_the_same_prescription_and_a_summary() {
     let (status, js) = upload(&server, b, "application/json", "", &json_body.to_string()).await;
     assert_eq!(status, StatusCode::OK, "{js}");
     assert_eq!(csv["summary"], js["summary"]);
+    // The same cells as a European spreadsheet saves them.
+    let (status, european) = upload(
+        &server,
+        a,
+        "text/csv",
+        "?unit=kg/ha&default_rate=100",
+        "m;n;rate\r\n1;1;180,0\r\n2;3;60\r\n",
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK, "{european}");
+    assert_eq!(european["summary"], js["summary"]);
     let s = &js["summary"];
     // Six cells of 0.08 ha: 180 + 60 + 4 x 100 = 640 kg/ha of cells, 51.2 kg in all.
     assert_eq!(

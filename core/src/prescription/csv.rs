@@ -24,7 +24,9 @@ impl Prescription {
 }
 
 /// Reads a CSV upload (`text/csv`): a header `m,n,rate`, then one cell a line, every rate
-/// at most `max_rate` (`f64::INFINITY` for no ceiling).
+/// at most `max_rate` (`f64::INFINITY` for no ceiling). A file whose first line has more
+/// semicolons than commas is read as a European spreadsheet writes it: `;` between the
+/// columns and a decimal comma in the rates (`m;n;rate` then `1;1;180,5`).
 ///
 /// CSV has no place for the unit and the default rate, so the caller passes them (from the
 /// request) and they are checked like the file, named `unit` and `default_rate`.
@@ -47,7 +49,10 @@ pub fn parse_csv(
 
     // The header is read as a record like any other so that its line is known, and rows
     // of the wrong length are read too so that they can be reported, not fatal.
+    let separator = separator(text);
+    let decimal_comma = separator == b';';
     let mut reader = csv::ReaderBuilder::new()
+        .delimiter(separator)
         .has_headers(false)
         .flexible(true)
         .trim(csv::Trim::All)
@@ -91,7 +96,13 @@ pub fn parse_csv(
         }
         let m = csv_whole(&mut builder, at, "m", record.get(columns.m));
         let n = csv_whole(&mut builder, at, "n", record.get(columns.n));
-        let rate = csv_number(&mut builder, at, "rate", record.get(columns.rate));
+        let rate = csv_number(
+            &mut builder,
+            at,
+            "rate",
+            record.get(columns.rate),
+            decimal_comma,
+        );
         builder.add(at, m, n, rate);
     }
     if rows == 0 {
@@ -124,14 +135,33 @@ fn csv_whole(builder: &mut Builder, at: Origin, name: &str, text: Option<&str>) 
     }
 }
 
-/// A CSV rate.
-fn csv_number(builder: &mut Builder, at: Origin, name: &str, text: Option<&str>) -> Option<f64> {
+/// The column separator of an upload: `;` when its first line has more semicolons than
+/// commas, else `,`.
+fn separator(text: &str) -> u8 {
+    let first = text.lines().next().unwrap_or_default();
+    if first.matches(';').count() > first.matches(',').count() {
+        b';'
+    } else {
+        b','
+    }
+}
+
+/// A CSV rate; with `decimal_comma`, `180,5` is 180.5 (and `1.234,5`, with a thousands
+/// point, is refused rather than guessed at).
+fn csv_number(
+    builder: &mut Builder,
+    at: Origin,
+    name: &str,
+    text: Option<&str>,
+    decimal_comma: bool,
+) -> Option<f64> {
     let text = text.unwrap_or_default();
     if text.is_empty() {
         builder.cell_problem(at, name, "is empty; give a number".to_string());
         return None;
     }
-    match text.parse::<f64>() {
+    let point = (decimal_comma && !text.contains('.')).then(|| text.replacen(',', ".", 1));
+    match point.as_deref().unwrap_or(text).parse::<f64>() {
         Ok(value) => Some(value),
         Err(_) => {
             let message = format!("must be a number, found `{}`", shown(text.as_bytes()));
@@ -258,5 +288,25 @@ mod tests {
         assert_eq!(from_csv.rate(cell(1, 1)), Some(180.0));
         assert_eq!(from_csv.rate(cell(3, 2)), Some(60.5));
         assert_eq!(from_csv.explicit_cells(), 2);
+    }
+
+    #[test]
+    fn a_european_spreadsheet_is_read_with_semicolons_and_decimal_commas() {
+        let g = grid(3, 2);
+        let european = b"m;n;rate\r\n1;1;180,5\r\n3;2;60\r\n";
+        let p = parse_csv(&g, european, "kg/ha", 100.0, MAX).expect("good CSV");
+        assert_eq!(p.rate(cell(1, 1)), Some(180.5));
+        assert_eq!(p.rate(cell(3, 2)), Some(60.0));
+        // A thousands point beside a decimal comma is not guessed at; a comma file keeps
+        // its points.
+        let BadLines(problems) =
+            parse_csv(&g, b"m;n;rate\n1;1;1.234,5\n", "kg/ha", 100.0, MAX).expect_err("bad");
+        assert_eq!(problems.len(), 1, "{problems:?}");
+        assert_eq!(
+            (problems[0].line, problems[0].field.as_deref()),
+            (Some(2), Some("rate"))
+        );
+        let p = parse_csv(&g, b"m,n,rate\n1,1,180.5\n", "kg/ha", 100.0, MAX).expect("good");
+        assert_eq!(p.rate(cell(1, 1)), Some(180.5));
     }
 }
