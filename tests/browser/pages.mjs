@@ -416,8 +416,10 @@ await step("what may be deleted goes, and what a job's record needs is refused i
   accept();
   await page.getByRole("button", { name: "Delete" }).first().click();
   await page.locator("#flash .error", { hasText: /implement \d+ (has|is still used)/ }).waitFor();
-  // No job was started with the paper's run: it goes, with its run.
+  // No job was started with the paper's run: it goes, with its run. The list shows its u.
   await page.goto(`${BASE}/calibrations`);
+  const listed = page.locator("tbody tr", { hasText: "The paper's run" });
+  assert.match(await listed.textContent(), /encoder 3\.8036 %, proximity 3\.8337 %/);
   await page.getByRole("link", { name: "The paper's run", exact: true }).click();
   accept();
   await page.getByRole("button", { name: "Delete setup" }).click();

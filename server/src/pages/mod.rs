@@ -459,11 +459,11 @@ async fn calibrations_page(
     State(state): State<AppState>,
     Extension(me): Extension<Principal>,
 ) -> PageResult {
-    let calibrations = db::calibrations::list(&state.db.read)
-        .await?
-        .into_iter()
-        .map(CalibrationItem::of)
-        .collect();
+    let mut calibrations = Vec::new();
+    for row in db::calibrations::list(&state.db.read).await? {
+        let view = crate::service::calibrations::view(&state, row.id).await?;
+        calibrations.push(CalibrationItem::of(row).with_coefficients(&view));
+    }
     let implements = db::implements::list(&state.db.read).await?;
     html(CalibrationsPage {
         chrome: chrome(&me, "Calibration runs"),

@@ -160,9 +160,26 @@ pub(super) struct CalibrationItem {
     pub spacing: String,
     pub runs: i64,
     pub implement_id: i64,
+    /// Each sensor's `u`, for the calibrations list (empty elsewhere).
+    pub coefficients: String,
 }
 
 impl CalibrationItem {
+    /// Each sensor's `u` from a setup's results, as the calibrations list shows them.
+    pub(super) fn with_coefficients(mut self, v: &CalibrationView) -> CalibrationItem {
+        let each: Vec<String> = v
+            .report
+            .sensors
+            .iter()
+            .map(|(name, s)| match s.coefficient {
+                Some(u) => format!("{name} {:.4} %", u * 100.0),
+                None => format!("{name}: no run yet"),
+            })
+            .collect();
+        self.coefficients = each.join(", ");
+        self
+    }
+
     pub(super) fn of(c: db::calibrations::CalibrationRow) -> CalibrationItem {
         CalibrationItem {
             id: c.id,
@@ -171,6 +188,7 @@ impl CalibrationItem {
             spacing: format!("{} m", c.pole_spacing_m),
             runs: c.runs,
             implement_id: c.implement_id,
+            coefficients: String::new(),
         }
     }
 }
