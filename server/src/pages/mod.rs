@@ -633,22 +633,24 @@ async fn rows_data(
     calibrations: &[db::calibrations::CalibrationRow],
 ) -> Result<String, PageError> {
     let mut rows = serde_json::Map::new();
+    let mut cells = Vec::new();
     for f in fields {
         let grid = f.grid()?;
+        let cell_m = grid.spec().cell_length_m;
         rows.insert(
             f.id.to_string(),
-            serde_json::json!({"row_m": grid.row_length_m(), "cell_m": grid.spec().cell_length_m}),
+            serde_json::json!({"row_m": grid.row_length_m(), "cell_m": cell_m}),
         );
+        cells.push(cell_m);
     }
     let mut supports = serde_json::Map::new();
     for c in calibrations.iter().filter(|c| c.kind == "calibration") {
-        let mut by_field = serde_json::Map::new();
-        for f in fields {
-            let cell = f.grid()?.spec().cell_length_m;
-            if let Some(m) = crate::service::calibrations::supported_row_m(state, c, cell).await? {
-                by_field.insert(f.id.to_string(), serde_json::json!(m));
-            }
-        }
+        let supported = crate::service::calibrations::supported_rows_m(state, c, &cells).await?;
+        let by_field: serde_json::Map<String, serde_json::Value> = fields
+            .iter()
+            .zip(supported)
+            .filter_map(|(f, m)| Some((f.id.to_string(), serde_json::json!(m?))))
+            .collect();
         supports.insert(c.id.to_string(), serde_json::Value::Object(by_field));
     }
     Ok(serde_json::json!({"rows": rows, "supports": supports}).to_string())

@@ -163,30 +163,35 @@ pub(crate) async fn create(state: &AppState, body: CalibrationBody) -> AppResult
 /// study's.
 pub(crate) const ROW_TOLERANCE: f64 = 0.06;
 
-/// How long a row setup `id` supports for cells `cell_length_m` long at
-/// [`ROW_TOLERANCE`], by its weakest sensor; `None` while it has no run.
-pub(crate) async fn supported_row_m(
+/// How long a row setup `row` supports for cells of each of `cell_lengths_m` at
+/// [`ROW_TOLERANCE`], by its weakest sensor, in the same order; `None` while it has no
+/// run. Its runs are read once for all the lengths.
+pub(crate) async fn supported_rows_m(
     state: &AppState,
     row: &CalibrationRow,
-    cell_length_m: f64,
-) -> AppResult<Option<f64>> {
+    cell_lengths_m: &[f64],
+) -> AppResult<Vec<Option<f64>>> {
     let runs = runs(state, row.id).await?;
-    if runs.is_empty() {
-        return Ok(None);
-    }
-    let query = CapacityQuery {
-        cell_length_m,
-        tolerance: ROW_TOLERANCE,
-        statistic: Statistic::default(),
-        coefficient: None,
-    };
-    // Stored runs passed their checks; a question it cannot answer is no answer.
-    let Ok(report) = row.setup()?.capacity(&runs, &query) else {
-        return Ok(None);
-    };
-    Ok(report
-        .sensors
-        .values()
-        .map(|s| s.max_row_length_m)
-        .reduce(f64::min))
+    let setup = row.setup()?;
+    Ok(cell_lengths_m
+        .iter()
+        .map(|&cell_length_m| {
+            if runs.is_empty() {
+                return None;
+            }
+            let query = CapacityQuery {
+                cell_length_m,
+                tolerance: ROW_TOLERANCE,
+                statistic: Statistic::default(),
+                coefficient: None,
+            };
+            // Stored runs passed their checks; a question it cannot answer is no answer.
+            let report = setup.capacity(&runs, &query).ok()?;
+            report
+                .sensors
+                .values()
+                .map(|s| s.max_row_length_m)
+                .reduce(f64::min)
+        })
+        .collect())
 }
