@@ -95,6 +95,24 @@ impl<S: Send + Sync> FromRequestParts<S> for Id {
     }
 }
 
+/// The two numeric ids of a path such as `/calibrations/{id}/runs/{run}`, 400 when either
+/// is not one.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Ids(pub i64, pub i64);
+
+impl<S: Send + Sync> FromRequestParts<S> for Ids {
+    type Rejection = AppError;
+
+    async fn from_request_parts(parts: &mut Parts, state: &S) -> Result<Self, Self::Rejection> {
+        match Path::<(i64, i64)>::from_request_parts(parts, state).await {
+            Ok(Path((a, b))) => Ok(Ids(a, b)),
+            Err(e) => Err(AppError::BadRequest(format!(
+                "the ids in the path must be whole numbers: {e}"
+            ))),
+        }
+    }
+}
+
 /// A query string, 400 when it does not parse.
 #[derive(Debug, Clone)]
 pub(crate) struct ApiQuery<T>(pub T);

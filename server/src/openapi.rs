@@ -18,6 +18,12 @@ fn schema_ref(name: &str) -> Value {
     }
 }
 
+/// The names of a path's `{parameters}`, in order; every one is a numeric id.
+fn path_parameters(path: &str) -> impl Iterator<Item = &str> {
+    path.split('/')
+        .filter_map(|s| s.strip_prefix('{')?.strip_suffix('}'))
+}
+
 /// The query parameters of a query type, one a property of its schema.
 fn query_parameters(query: fn(&mut SchemaGenerator) -> Schema) -> Vec<Value> {
     let mut generator = SchemaSettings::draft2020_12()
@@ -66,9 +72,9 @@ fn operation(route: &Route) -> Value {
         op.insert("security".into(), json!([]));
     }
     let mut parameters = Vec::new();
-    if route.path.contains("{id}") {
+    for name in path_parameters(route.path) {
         parameters.push(
-            json!({"name": "id", "in": "path", "required": true, "schema": {"type": "integer"}}),
+            json!({"name": name, "in": "path", "required": true, "schema": {"type": "integer"}}),
         );
     }
     if let Some(query) = route.query {

@@ -135,6 +135,27 @@ await step("typing the paper's run into a calibration gives its u", async () => 
   assert.ok(plot > 0, "the error plot renders");
 });
 
+await step("a typed run with a typing error is questioned before it is saved, and can be removed", async () => {
+  const run = [[26.12, 26.14], [5196, 52.02], [77.66, 77.65]];
+  for (let i = 0; i < run.length; i++) {
+    await page.getByLabel(`encoder raw distance at pole ${i + 1} (m)`).fill(String(run[i][0]));
+    await page.getByLabel(`proximity raw distance at pole ${i + 1} (m)`).fill(String(run[i][1]));
+  }
+  await page.getByRole("button", { name: "Save the run" }).click();
+  const check = page.locator("#run-check");
+  await check.getByText("further from the pole than wheel slip explains").waitFor();
+  assert.match(await check.textContent(), /pole 2, encoder: 5,196\.00 m read where the pole is at 50\.00 m/);
+  assert.equal(await page.locator("#runs tbody tr").count(), 1, "nothing is saved before the question is answered");
+  await page.getByRole("button", { name: "Save anyway" }).click();
+  await page.locator("#runs tbody tr.implausible").getByText("a typing error?").waitFor();
+  assert.doesNotMatch(await page.locator('output[data-sensor="encoder"]').textContent(), /^3\.8036 %$/);
+  page.once("dialog", (dialog) => dialog.accept());
+  await page.getByRole("button", { name: "Remove run 2" }).click();
+  await page.locator('output[data-sensor="encoder"]', { hasText: "3.8036 %" }).waitFor();
+  assert.equal(await page.locator("#runs tbody tr").count(), 1);
+  assert.equal(await page.locator("#runs tr.implausible").count(), 0);
+});
+
 await step("the job form preselects the implement's latest calibration, warns of rows longer than it supports, and asks before starting uncorrected", async () => {
   await page.goto(`${BASE}/jobs`);
   const calibration = page.getByLabel("Correction from a calibration");

@@ -244,3 +244,60 @@ async fn bad_setups_runs_and_questions_name_every_field() {
         send(server.admin(Method::DELETE, &format!("/api/v1/calibrations/{id}"))).await;
     assert_eq!(status, StatusCode::NO_CONTENT);
 }
+
+#[tokio::test]
+async fn a_run_with_a_typing_error_shows_as_one_and_can_be_removed() {
+    let server = Server::start().await;
+    let imp = implement(&server).await;
+    let (_, made) = setup(
+        &server,
+        json!({"name":"Typo","implement_id":imp,"pole_spacing_m":25,"kind":"calibration"}),
+    )
+    .await;
+    let id = made["id"].as_i64().expect("id");
+    let runs = format!("/api/v1/calibrations/{id}/runs");
+    send(server.admin(Method::POST, &runs).json(&paper_run())).await;
+    let mut typo = paper_run();
+    typo["readings"][0]["raw_m"]["encoder"] = json!(2612.0);
+    let (status, with_typo) = send(server.admin(Method::POST, &runs).json(&typo)).await;
+    assert_eq!(status, StatusCode::CREATED, "{with_typo}");
+    let list = with_typo["run_list"].as_array().expect("run_list");
+    assert_eq!(list.len(), 2);
+    assert_eq!(list[0]["source"], "typed");
+    assert_eq!(list[0]["poles"], 6);
+    assert!(list[0]["worst_deviation"].as_f64().expect("deviation") < 0.05);
+    let worst = list[1]["worst_deviation"].as_f64().expect("deviation");
+    assert!((worst - (2612.0 - 25.0) / 25.0).abs() < 1e-9, "{worst}");
+    let skewed = with_typo["sensors"]["encoder"]["coefficient"]
+        .as_f64()
+        .expect("u");
+    assert!(skewed > 1.0, "the typo skews u to {skewed}");
+
+    let typo_id = list[1]["id"].as_i64().expect("run id");
+    let (status, without) = send(server.admin(Method::DELETE, &format!("{runs}/{typo_id}"))).await;
+    assert_eq!(status, StatusCode::OK, "{without}");
+    assert_eq!(without["runs"], 1);
+    assert_eq!(without["run_list"].as_array().map(Vec::len), Some(1));
+    let u = without["sensors"]["encoder"]["coefficient"]
+        .as_f64()
+        .expect("u");
+    assert!((u - 0.038036).abs() < 5e-7, "{u}");
+
+    // Once gone, or of another setup, or by a viewer: refused.
+    let (status, gone) = send(server.admin(Method::DELETE, &format!("{runs}/{typo_id}"))).await;
+    assert_eq!(status, StatusCode::NOT_FOUND, "{gone}");
+    assert_eq!(
+        gone["error"]["message"],
+        format!("calibration {id} has no run {typo_id}")
+    );
+    let (status, _) = send(server.admin(Method::DELETE, &format!("{runs}/abc"))).await;
+    assert_eq!(status, StatusCode::BAD_REQUEST);
+    let viewer = server.user_token("looker", "viewer").await;
+    let (status, _) = send(server.as_token(
+        Method::DELETE,
+        &format!("{runs}/{}", list[0]["id"]),
+        &viewer,
+    ))
+    .await;
+    assert_eq!(status, StatusCode::FORBIDDEN);
+}

@@ -157,8 +157,17 @@ const wg = (() => {
     return node ? JSON.parse(node.textContent) : {};
   }
 
-  const number = (v, digits = 1) => (v === null || v === undefined || Number.isNaN(v) ? "–" : Number(v).toFixed(digits));
+  // Numbers as the reader's locale writes them (26.12 or 26,12), with `digits` decimals.
+  const formats = new Map();
+  function number(v, digits = 1) {
+    if (v === null || v === undefined || Number.isNaN(v)) return "–";
+    if (!formats.has(digits)) formats.set(digits, new Intl.NumberFormat(undefined, { minimumFractionDigits: digits, maximumFractionDigits: digits }));
+    return formats.get(digits).format(v);
+  }
+
+  // A number typed as a European keyboard gives it (26,12) or as an English one (26.12).
+  const parseNumber = (text) => Number(String(text).trim().replace(/^(-?\d+),(\d+)$/, "$1.$2"));
 
   document.addEventListener("DOMContentLoaded", wireForms);
-  return { api, flash, errorOf, element, pageData, number, uniqueId };
+  return { api, flash, errorOf, element, pageData, number, parseNumber, uniqueId };
 })();

@@ -17,17 +17,52 @@ document.addEventListener("DOMContentLoaded", () => {
     };
     for (let i = 0; i < 6; i++) addRow();
     document.getElementById("add-row").addEventListener("click", addRow);
-    document.getElementById("typed-run").addEventListener("submit", async (event) => {
-      event.preventDefault();
+    // A reading far from its pole's true distance is a typing error more often than
+    // slip (2612 for 26.12): such readings are listed and the run is saved only when the
+    // button is pressed again with the same figures.
+    const check = document.getElementById("run-check");
+    const save = document.getElementById("save-run");
+    let confirmed = null;
+    const readingsOf = () => {
       const readings = [];
       for (const row of table.rows) {
         const inputs = [...row.querySelectorAll("input")];
         const raw_m = {};
         let filled = false;
         for (const input of inputs.slice(1)) {
-          if (input.value.trim() !== "") { raw_m[input.name] = Number(input.value); filled = true; }
+          if (input.value.trim() !== "") { raw_m[input.name] = wg.parseNumber(input.value); filled = true; }
         }
         if (filled) readings.push({ pole: parseInt(inputs[0].value, 10), raw_m });
+      }
+      return readings;
+    };
+    const implausible = (readings) => readings.flatMap((r) => Object.entries(r.raw_m).flatMap(([sensor, raw]) => {
+      const truth = r.pole * data.pole_spacing_m;
+      const off = Math.abs(raw - truth) / truth;
+      return off > data.plausible_deviation ? [{ pole: r.pole, sensor, raw, truth, off }] : [];
+    }));
+    table.addEventListener("input", () => {
+      confirmed = null;
+      check.hidden = true;
+      save.textContent = "Save the run";
+    });
+    document.getElementById("typed-run").addEventListener("submit", async (event) => {
+      event.preventDefault();
+      const readings = readingsOf();
+      const odd = implausible(readings);
+      const key = JSON.stringify(readings);
+      if (odd.length && confirmed !== key) {
+        confirmed = key;
+        check.replaceChildren(
+          wg.element("p", { text: `${odd.length === 1 ? "This reading is" : "These readings are"} further from the pole than wheel slip explains (more than ${wg.number(data.plausible_deviation * 100, 0)} %). Check for a typing error:` }),
+          wg.element("ul", {}, ...odd.map((o) => wg.element("li", {
+            text: `pole ${o.pole}, ${o.sensor}: ${wg.number(o.raw, 2)} m read where the pole is at ${wg.number(o.truth, 2)} m (${wg.number(o.off * 100, 0)} % off)`,
+          }))),
+          wg.element("p", { text: "Correct it, or press “Save anyway” to keep the run as typed." }),
+        );
+        check.hidden = false;
+        save.textContent = "Save anyway";
+        return;
       }
       const result = await wg.api("POST", `${base}/runs`, { readings });
       if (!result.ok) { const e = wg.errorOf(result); wg.flash("error", e.message, e.details); return; }

@@ -51,6 +51,11 @@ use std::collections::{BTreeMap, BTreeSet};
 /// limits (see [`crate::limits`]), kept here with the calibration that measures it.
 pub const MAX_COEFFICIENT: f64 = 0.5;
 
+/// How far a reading may lie from its pole's true distance, as a fraction of it, before it
+/// looks more like a typing error than slip. Wheel slip is a few percent (the study's u is
+/// under 5 %); a reading 15 % off is checked with the user before it is saved.
+pub const PLAUSIBLE_DEVIATION: f64 = 0.15;
+
 /// Whether a set of runs measures the coefficients or checks given ones.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
@@ -78,6 +83,24 @@ pub struct PoleReading {
 pub struct Run {
     /// The readings in the order they were taken, poles increasing.
     pub readings: Vec<PoleReading>,
+}
+
+impl Run {
+    /// The largest `|raw - true| / true` of any reading of any sensor, with poles every
+    /// `pole_spacing_m`: a few hundredths for a real run, far more for a typing error. 0
+    /// for a run with no readings.
+    pub fn worst_deviation(&self, pole_spacing_m: f64) -> f64 {
+        self.readings
+            .iter()
+            .flat_map(|r| {
+                let true_m = f64::from(r.pole) * pole_spacing_m;
+                r.raw_m
+                    .values()
+                    .map(move |raw| ((raw - true_m) / true_m).abs())
+            })
+            .filter(|d| d.is_finite())
+            .fold(0.0, f64::max)
+    }
 }
 
 /// The sensor names that occur in any reading of `runs`, sorted, each once.
@@ -310,6 +333,18 @@ fn check_coefficient(c: &mut Checker, field: &str, u: f64) {
 mod tests {
     use super::fixtures::{encoder_run, fields, paper_run, paper_setup, reading};
     use super::*;
+
+    #[test]
+    fn a_typing_error_stands_out_of_the_worst_deviation() {
+        let paper = paper_run().worst_deviation(25.0);
+        assert!(paper > 0.0 && paper < PLAUSIBLE_DEVIATION, "{paper}");
+        let mut typo = paper_run();
+        // 26.12 m at the first pole typed as 2612.
+        typo.readings[0].raw_m.insert("encoder".into(), 2612.0);
+        let d = typo.worst_deviation(25.0);
+        assert!((d - (2612.0 - 25.0) / 25.0).abs() < 1e-9, "{d}");
+        assert_eq!(Run { readings: vec![] }.worst_deviation(25.0), 0.0);
+    }
 
     #[test]
     fn check_run_names_every_bad_field() {

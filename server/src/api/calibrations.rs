@@ -2,7 +2,7 @@
 
 use crate::db::{self};
 use crate::error::{AppError, AppResult};
-use crate::extract::{ApiJson, ApiQuery, Id};
+use crate::extract::{ApiJson, ApiQuery, Id, Ids};
 use crate::live::engine::Request;
 use crate::service::calibrations::{self, CalibrationBody, CalibrationView, load, runs, view};
 use crate::state::AppState;
@@ -119,6 +119,22 @@ pub(crate) async fn add_run(
     let readings = serde_json::to_string(&run).map_err(anyhow::Error::from)?;
     db::calibrations::insert_run(&state.db.write, id, &readings, "typed").await?;
     Ok((StatusCode::CREATED, Json(view(&state, id).await?)))
+}
+
+/// `DELETE /api/v1/calibrations/{id}/runs/{run}`: removes one stored run (a typing error,
+/// a run driven wrong); answers the results without it. Jobs keep the coefficients they
+/// were started with.
+pub(crate) async fn delete_run(
+    State(state): State<AppState>,
+    Ids(id, run): Ids,
+) -> AppResult<Json<CalibrationView>> {
+    load(&state, id).await?;
+    if !db::calibrations::delete_run(&state.db.write, id, run).await? {
+        return Err(AppError::NotFound(format!(
+            "calibration {id} has no run {run}"
+        )));
+    }
+    Ok(Json(view(&state, id).await?))
 }
 
 /// `GET /api/v1/calibrations/{id}/capacity?cell_length_m=40&tolerance=0.06`

@@ -142,6 +142,7 @@ pub(crate) const ROUTES: &[Route] = &[
     route!(GET "/api/v1/calibrations/{id}" => calibrations::get, VIEW, "calibrations", "Per-sensor results: every pole, u, least-squares scale, warnings", None, 200, Some("Calibration")),
     route!(DELETE "/api/v1/calibrations/{id}" => calibrations::delete, WORK, "calibrations", "Remove a setup and its runs", None, 204, None),
     route!(POST "/api/v1/calibrations/{id}/runs" => calibrations::add_run, WORK, "calibrations", "Add a run typed in by hand", Some("Run"), 201, Some("Calibration")),
+    route!(DELETE "/api/v1/calibrations/{id}/runs/{run}" => calibrations::delete_run, WORK, "calibrations", "Remove one run (a typing error); jobs keep the coefficients they started with", None, 200, Some("Calibration")),
     route!(GET "/api/v1/calibrations/{id}/capacity" => calibrations::capacity, VIEW, "calibrations", "The row length the calibration supports for a cell length and tolerance", None, 200, Some("Capacity"), query calibrations::CapacityParams),
     route!(POST "/api/v1/calibrations/{id}/attach" => calibrations::attach, WORK, "calibrations", "Record a run live: each marker key from the device is the next pole", Some("Attach"), 200, Some("Calibration")),
     route!(POST "/api/v1/calibrations/{id}/detach" => calibrations::detach, WORK, "calibrations", "End the live run and store it", None, 200, Some("Calibration")),

@@ -102,6 +102,16 @@ pub async fn delete(pool: &SqlitePool, id: i64) -> sqlx::Result<bool> {
     Ok(done.rows_affected() == 1)
 }
 
+/// Removes one run of a setup; answers whether it was there.
+pub async fn delete_run(pool: &SqlitePool, calibration_id: i64, run_id: i64) -> sqlx::Result<bool> {
+    let done = sqlx::query("DELETE FROM calibration_runs WHERE calibration_id = $1 AND id = $2")
+        .bind(calibration_id)
+        .bind(run_id)
+        .execute(pool)
+        .await?;
+    Ok(done.rows_affected() == 1)
+}
+
 /// Adds a run; answers its id.
 pub async fn insert_run(
     pool: &SqlitePool,

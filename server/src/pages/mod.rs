@@ -484,6 +484,7 @@ async fn calibration_page(
         "sensors": view.report.sensors.keys().collect::<Vec<_>>(),
         "pole_spacing_m": view.report.pole_spacing_m,
         "live": view.live.is_some(),
+        "plausible_deviation": wheelgrid_core::calibration::PLAUSIBLE_DEVIATION,
     }));
     html(CalibrationPage {
         chrome: chrome(&me, view.name.clone()),

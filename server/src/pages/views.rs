@@ -5,6 +5,7 @@ use crate::db::{self, jobs::JobStatus};
 use crate::live::{BridgeStatus, JobView};
 use crate::service::calibrations::CalibrationView;
 use askama::Template;
+use wheelgrid_core::calibration::PLAUSIBLE_DEVIATION;
 
 /// JSON for a `<script type="application/json">`, with `<` escaped so no value can end
 /// the script element.
@@ -221,6 +222,19 @@ pub(super) struct CalibrationDetail {
     pub runs: usize,
     pub live_device: Option<i64>,
     pub sensors: Vec<SensorResult>,
+    pub run_list: Vec<RunLine>,
+}
+
+/// One stored run of a calibration.
+pub(super) struct RunLine {
+    pub id: i64,
+    pub number: usize,
+    pub source: String,
+    pub added: String,
+    pub poles: usize,
+    pub worst: String,
+    /// Further from the true distances than slip explains: likely a typing error.
+    pub implausible: bool,
 }
 
 impl CalibrationDetail {
@@ -263,6 +277,24 @@ impl CalibrationDetail {
             runs: v.report.runs,
             live_device: v.live.as_ref().map(|l| l.device_id),
             sensors,
+            run_list: v
+                .run_list
+                .iter()
+                .enumerate()
+                .map(|(i, r)| RunLine {
+                    id: r.id,
+                    number: i + 1,
+                    source: if r.source == "live" {
+                        "live, from marker keys".into()
+                    } else {
+                        "typed in".into()
+                    },
+                    added: when(Some(r.created_ms)),
+                    poles: r.poles,
+                    worst: format!("{:.1} %", r.worst_deviation * 100.0),
+                    implausible: r.worst_deviation > PLAUSIBLE_DEVIATION,
+                })
+                .collect(),
         }
     }
 }

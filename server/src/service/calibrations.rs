@@ -46,9 +46,29 @@ pub(crate) struct CalibrationView {
     pub created_ms: i64,
     /// The run being recorded live, when a device is attached.
     pub live: Option<LiveView>,
+    /// The stored runs, in the order they were added (a run being recorded live is not
+    /// one yet).
+    pub run_list: Vec<RunSummary>,
     /// The results: kind, spacing, runs, and per sensor every pole.
     #[serde(flatten)]
     pub report: CalibrationReport,
+}
+
+/// One stored run, as a setup's answer lists it.
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+#[schemars(rename = "RunSummary")]
+pub(crate) struct RunSummary {
+    /// Id, for `DELETE .../runs/{run}`.
+    pub id: i64,
+    /// `typed` (by hand or CSV) or `live` (marker keys from a device).
+    pub source: String,
+    /// Added, ms since the epoch.
+    pub created_ms: i64,
+    /// How many poles it read.
+    pub poles: usize,
+    /// The largest `|raw - true| / true` of any of its readings, a fraction: a typing
+    /// error (2612 for 26.12) shows here as a deviation no slip explains.
+    pub worst_deviation: f64,
 }
 
 /// A run being recorded live.
@@ -81,7 +101,20 @@ pub(crate) async fn runs(state: &AppState, id: i64) -> AppResult<Vec<Run>> {
 /// The full answer for one setup.
 pub(crate) async fn view(state: &AppState, id: i64) -> AppResult<CalibrationView> {
     let row = load(state, id).await?;
-    let mut runs = runs(state, id).await?;
+    let stored = db::calibrations::runs(&state.db.read, id).await?;
+    let mut runs = Vec::with_capacity(stored.len());
+    let mut run_list = Vec::with_capacity(stored.len());
+    for r in &stored {
+        let run = r.run(id)?;
+        run_list.push(RunSummary {
+            id: r.id,
+            source: r.source.clone(),
+            created_ms: r.created_ms,
+            poles: run.readings.len(),
+            worst_deviation: run.worst_deviation(row.pole_spacing_m),
+        });
+        runs.push(run);
+    }
     let live = state.hub.live_run(id).map(|(device_id, run)| LiveView {
         device_id,
         readings: run.readings,
@@ -103,6 +136,7 @@ pub(crate) async fn view(state: &AppState, id: i64) -> AppResult<CalibrationView
         implement_id: row.implement_id,
         created_ms: row.created_ms,
         live,
+        run_list,
         report,
     })
 }
