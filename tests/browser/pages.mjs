@@ -98,7 +98,7 @@ await step("uploading a bad prescription shows every bad line, then a good one a
   await page.goto(fieldUrl);
   await page.locator('input[type=file]').setInputFiles({ name: "bad.csv", mimeType: "text/csv",
     buffer: Buffer.from("m,n,rate\n1,1,180\n9,1,100\n1,1,120\n2,2,-5\n") });
-  await page.getByRole("button", { name: "Upload" }).click();
+  await page.getByRole("button", { name: "Check the file" }).click();
   const report = page.locator("#report");
   await report.getByText("nothing was stored").waitFor();
   const rows = await report.locator("tbody tr").allTextContents();
@@ -106,12 +106,36 @@ await step("uploading a bad prescription shows every bad line, then a good one a
   assert.match(rows[0], /^3/);
   assert.match(rows[1], /^4.*line 2/);
   assert.match(rows[2], /^5.*negative/);
+  assert.equal(await page.locator("#preview").isHidden(), true, "a bad file has no preview");
+});
+
+await step("a good prescription is previewed with its default called out, and stored only on confirmation", async () => {
   await page.locator('input[type=file]').setInputFiles({ name: "good.csv", mimeType: "text/csv",
     buffer: Buffer.from("m,n,rate\n1,1,180\n2,1,200\n7,4,120\n") });
+  await page.getByRole("button", { name: "Check the file" }).click();
+  const preview = page.locator("#preview");
+  await preview.getByText("Preview of good.csv — not stored yet").waitFor();
+  await page.locator("#preview-default.loud", { hasText: "25 cells the file leaves out get 0 kg/ha: no product at all there" }).waitFor();
+  assert.equal(await page.locator("#download").isHidden(), true, "nothing is stored by a preview");
+  const stored = await page.evaluate(async (id) => (await fetch(`/api/v1/fields/${id}/prescription`)).status, fieldUrl.split("/").pop());
+  assert.equal(stored, 404, "the API has no prescription either");
   await page.getByLabel(/Rate of cells the file leaves out/).fill("150");
-  await page.getByRole("button", { name: "Upload" }).click();
-  await report.getByText("is stored").waitFor();
+  assert.equal(await preview.isHidden(), true, "changing the settings drops the preview of the old ones");
+  await page.getByRole("button", { name: "Check the file" }).click();
+  await page.locator("#preview-default", { hasText: "25 cells the file leaves out get the default 150.0 kg/ha" }).waitFor();
+  assert.equal(await page.locator("#preview-default.loud").count(), 0);
+  assert.match(await page.locator("#preview-summary").textContent(), /3 of 28 cells from the file; rates 120\.0–200\.0 kg\/ha/);
   await page.locator("#legend").getByText("kg/ha").first().waitFor();
+  await page.getByRole("button", { name: "Store this prescription" }).click();
+  await page.locator("#report").getByText("is stored").waitFor();
+  await page.locator("#summary").getByText("28 cells (3 given)").waitFor();
+  assert.equal(await page.locator("#download").isHidden(), false);
+  // A second upload now replaces one, and says so on its button; cancelling keeps the first.
+  await page.locator('input[type=file]').setInputFiles({ name: "other.csv", mimeType: "text/csv",
+    buffer: Buffer.from("m,n,rate\n1,1,90\n") });
+  await page.getByRole("button", { name: "Check the file" }).click();
+  await page.getByRole("button", { name: "Replace the current prescription" }).waitFor();
+  await page.getByRole("button", { name: "Cancel" }).click();
   await page.locator("#summary").getByText("28 cells (3 given)").waitFor();
 });
 

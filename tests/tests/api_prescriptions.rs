@@ -70,6 +70,54 @@ async fn a_bad_upload_lists_its_bad_lines_and_leaves_the_stored_one_unchanged() 
 }
 
 #[tokio::test]
+async fn a_dry_run_answers_the_preview_and_stores_nothing() {
+    let server = Server::start().await;
+    let id = field(&server, &north_12()).await;
+    let (status, first) = upload(&server, id, "text/csv", "", "m,n,rate\n1,1,180\n").await;
+    assert_eq!(status, StatusCode::OK, "{first}");
+    assert_eq!(first["stored"], true);
+    assert!(first.get("rate_runs").is_none(), "{first}");
+    let current = format!("/api/v1/fields/{id}/prescription");
+    let (_, before) = send(server.admin(Method::GET, &current)).await;
+
+    let (status, preview) = upload(
+        &server,
+        id,
+        "text/csv",
+        "?default_rate=150&dry_run=true",
+        "m,n,rate\n1,1,180\n1,2,200\n",
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK, "{preview}");
+    assert_eq!(preview["stored"], false);
+    assert_eq!(preview["summary"]["explicit_cells"], 2);
+    assert_eq!(preview["summary"]["default_rate"], 150.0);
+    // Every cell's rate, row-major: (1,1) 180, (1,2) 200, then the default for the rest.
+    let runs = preview["rate_runs"].as_array().expect("rate_runs");
+    assert_eq!(runs[0], json!([1, 180.0]));
+    assert_eq!(runs[1], json!([1, 200.0]));
+    let cells: u64 = runs.iter().map(|r| r[0].as_u64().expect("count")).sum();
+    assert_eq!(json!(cells), preview["summary"]["cells"]);
+    let (_, after) = send(server.admin(Method::GET, &current)).await;
+    assert_eq!(
+        after, before,
+        "a dry run leaves the stored prescription as it was"
+    );
+
+    // A bad file is refused as without the dry run, line by line.
+    let (status, bad) = upload(
+        &server,
+        id,
+        "text/csv",
+        "?dry_run=true",
+        "m,n,rate\n1,1,-3\n",
+    )
+    .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{bad}");
+    assert_eq!(bad["error"]["details"][0]["line"], 2);
+}
+
+#[tokio::test]
 async fn csv_and_json_give_the_same_prescription_and_a_summary() {
     let server = Server::start().await;
     let small = json!({"name":"Small","cell_length_m":40,"cell_width_m":20,"cells_along":2,"cells_across":3});

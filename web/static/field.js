@@ -48,12 +48,62 @@ document.addEventListener("DOMContentLoaded", () => {
     if (summary.ok) {
       const s = summary.data;
       document.getElementById("summary").textContent =
-        `${s.cells} cells (${s.explicit_cells} given), ${s.min_rate}–${s.max_rate} ${s.unit}, mean ${s.mean_rate.toFixed(1)}, ` +
-        `${s.total_product.toFixed(1)} ${s.product_unit} for the field`;
+        `${s.cells} cells (${s.explicit_cells} given), ${wg.number(s.min_rate)}–${wg.number(s.max_rate)} ${s.unit}, mean ${wg.number(s.mean_rate)}, ` +
+        `${wg.number(s.total_product)} ${s.product_unit} for the field`;
     }
   }
 
+  // An upload is checked first (a dry run) and shown as a preview: the rate map, the
+  // figures, and how many cells take the default. Only "Store" replaces the field's
+  // prescription, with exactly the file and settings that were previewed.
   const upload = document.getElementById("upload");
+  const preview = document.getElementById("preview");
+  const report = document.getElementById("report");
+  let pending = null; // { name, path, text, kind }
+
+  function showErrors(name, e) {
+    report.append(wg.element("p", { class: "error", role: "alert", text: `${name}: ${e.message}` }));
+    const table = wg.element("table", { class: "report-table" });
+    table.append(wg.element("thead", {}, wg.element("tr", {}, wg.element("th", { scope: "col", text: "line" }),
+      wg.element("th", { scope: "col", text: "column" }), wg.element("th", { scope: "col", text: "problem" }))));
+    const body = wg.element("tbody");
+    for (const d of e.details) {
+      body.append(wg.element("tr", {}, wg.element("td", { text: d.line ?? "–" }), wg.element("td", { text: d.field ?? "" }),
+        wg.element("td", { text: d.message })));
+    }
+    table.append(body);
+    report.append(table);
+  }
+
+  function showPreview(answer) {
+    const s = answer.summary;
+    const rates = wgMap.expandRuns(answer.rate_runs);
+    wgMap.drawGrid(canvas, grid, rates);
+    wgMap.legend(document.getElementById("legend"), rates, s.unit);
+    document.getElementById("summary").textContent = "Preview: not stored yet.";
+    document.getElementById("preview-title").textContent = `Preview of ${pending.name} — not stored yet`;
+    const left = s.cells - s.explicit_cells;
+    document.getElementById("preview-summary").textContent =
+      `${s.explicit_cells} of ${s.cells} cells from the file; rates ${wg.number(s.min_rate)}–${wg.number(s.max_rate)} ${s.unit}, ` +
+      `mean ${wg.number(s.mean_rate)}; ${wg.number(s.total_product)} ${s.product_unit} for the field's ${wg.number(s.area_ha, 2)} ha.`;
+    const note = document.getElementById("preview-default");
+    note.className = left && s.default_rate === 0 ? "loud" : "";
+    note.setAttribute("role", left && s.default_rate === 0 ? "alert" : "status");
+    note.textContent = !left ? "The file gives a rate for every cell."
+      : s.default_rate === 0
+        ? `${left} cells the file leaves out get 0 ${s.unit}: no product at all there. If that is not meant, set “Rate of cells the file leaves out” and check the file again.`
+        : `${left} cells the file leaves out get the default ${wg.number(s.default_rate)} ${s.unit}.`;
+    document.getElementById("preview-store").textContent = data.has_prescription ? "Replace the current prescription" : "Store this prescription";
+    preview.hidden = false;
+  }
+
+  function dropPreview() {
+    if (!pending) return;
+    pending = null;
+    preview.hidden = true;
+    showPrescription();
+  }
+
   if (upload) {
     upload.addEventListener("submit", async (event) => {
       event.preventDefault();
@@ -63,27 +113,28 @@ document.addEventListener("DOMContentLoaded", () => {
       const name = file.name.toLowerCase();
       const kind = name.endsWith(".geojson") || /"FeatureCollection"|"Feature"/.test(text.slice(0, 2000))
         ? "application/geo+json" : name.endsWith(".json") ? "application/json" : "text/csv";
-      const q = new URLSearchParams({ unit: upload.elements.unit.value || "kg/ha", default_rate: upload.elements.default_rate.value || "0" });
-      const path = `/api/v1/fields/${data.id}/prescription` + (kind === "application/json" ? "" : `?${q}`);
-      const result = await wg.api("PUT", path, text, kind);
-      const report = document.getElementById("report");
+      const q = new URLSearchParams(kind === "application/json" ? {}
+        : { unit: upload.elements.unit.value || "kg/ha", default_rate: wg.parseNumber(upload.elements.default_rate.value || "0") });
+      const path = `/api/v1/fields/${data.id}/prescription?${q}`;
       report.replaceChildren();
-      if (!result.ok) {
-        const e = wg.errorOf(result);
-        report.append(wg.element("p", { class: "error", role: "alert", text: `${file.name}: ${e.message}` }));
-        const table = wg.element("table", { class: "report-table" });
-        table.append(wg.element("thead", {}, wg.element("tr", {}, wg.element("th", { scope: "col", text: "line" }),
-          wg.element("th", { scope: "col", text: "column" }), wg.element("th", { scope: "col", text: "problem" }))));
-        const body = wg.element("tbody");
-        for (const d of e.details) {
-          body.append(wg.element("tr", {}, wg.element("td", { text: d.line ?? "–" }), wg.element("td", { text: d.field ?? "" }),
-            wg.element("td", { text: d.message })));
-        }
-        table.append(body);
-        report.append(table);
-        return;
-      }
-      report.append(wg.element("p", { class: "ok", role: "status", text: `${file.name} is stored: ${result.data.summary.cells} cells.` }));
+      pending = null;
+      preview.hidden = true;
+      const result = await wg.api("PUT", `${path}${q.size ? "&" : ""}dry_run=true`, text, kind);
+      if (!result.ok) { showErrors(file.name, wg.errorOf(result)); showPrescription(); return; }
+      pending = { name: file.name, path, text, kind };
+      showPreview(result.data);
+    });
+    upload.addEventListener("input", dropPreview);
+    document.getElementById("preview-cancel").addEventListener("click", dropPreview);
+    document.getElementById("preview-store").addEventListener("click", async () => {
+      if (!pending) return;
+      const { name, path, text, kind } = pending;
+      const result = await wg.api("PUT", path, text, kind);
+      pending = null;
+      preview.hidden = true;
+      if (!result.ok) { showErrors(name, wg.errorOf(result)); return; }
+      data.has_prescription = true;
+      report.append(wg.element("p", { class: "ok", role: "status", text: `${name} is stored: ${result.data.summary.cells} cells.` }));
       await showPrescription();
     });
   }

@@ -54,6 +54,21 @@ impl Prescription {
             area_ha: self.grid.area_ha(),
         }
     }
+
+    /// Every cell's rate as runs of equal rates, `(count, rate)`, row-major by `m` then
+    /// `n` as the pages' scripts read them: a zone map of a million cells is a few runs,
+    /// not a million numbers.
+    pub fn rate_runs(&self) -> Vec<(usize, f64)> {
+        let mut runs: Vec<(usize, f64)> = Vec::new();
+        for cell in self.grid.cells() {
+            let rate = self.rate(cell).unwrap_or(0.0);
+            match runs.last_mut() {
+                Some((count, last)) if *last == rate => *count += 1,
+                _ => runs.push((1, rate)),
+            }
+        }
+        runs
+    }
 }
 
 #[cfg(test)]

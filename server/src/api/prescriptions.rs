@@ -27,6 +27,9 @@ pub(crate) struct UploadQuery {
     pub unit: Option<String>,
     /// The rate of cells the upload leaves out, 0 when not given.
     pub default_rate: Option<f64>,
+    /// `true` to check the upload and answer its preview without storing it.
+    #[serde(default)]
+    pub dry_run: bool,
 }
 
 /// Query parameters of a download.
@@ -78,6 +81,7 @@ pub(crate) async fn put(
         unit: query.unit.unwrap_or_else(|| DEFAULT_UNIT.to_string()),
         default_rate: query.default_rate.unwrap_or(0.0),
         bytes,
+        store: !query.dry_run,
     };
     Ok(Json(prescriptions::upload(&state, &field, upload).await?))
 }

@@ -698,16 +698,7 @@ async fn job_data(state: &AppState, row: &db::jobs::JobRow) -> Result<JobData, P
 
 fn job_data_text(d: &JobData) -> String {
     let grid = d.prescription.grid();
-    // Every cell's rate as runs of equal rates (row-major, as the scripts read them): a
-    // zone map of a million cells is kilobytes, not megabytes, on every page view.
-    let mut rate_runs: Vec<(usize, f64)> = Vec::new();
-    for cell in grid.cells() {
-        let rate = d.prescription.rate(cell).unwrap_or(0.0);
-        match rate_runs.last_mut() {
-            Some((count, last)) if *last == rate => *count += 1,
-            _ => rate_runs.push((1, rate)),
-        }
-    }
+    let rate_runs = d.prescription.rate_runs();
     script_json(&serde_json::json!({
         "id": d.id,
         "grid": d.setup.grid,

@@ -20,6 +20,12 @@ pub(crate) struct UploadAnswer {
     pub source_format: &'static str,
     /// Cells, minimum, maximum and mean rate, total product.
     pub summary: Summary,
+    /// Whether it is now the field's prescription (`false` for a dry run).
+    pub stored: bool,
+    /// A dry run's every cell rate, as runs of equal rates `[count, rate]` row-major by
+    /// `m` then `n`: what a preview draws.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rate_runs: Option<Vec<(usize, f64)>>,
 }
 
 /// An upload, as read.
@@ -33,6 +39,8 @@ pub(crate) struct Upload {
     pub default_rate: f64,
     /// The document.
     pub bytes: Bytes,
+    /// Store it (`false`: check it and answer its preview only).
+    pub store: bool,
 }
 
 /// Whether an upload in `format` can be placed on `field`: 409 for GeoJSON on a field
@@ -49,8 +57,8 @@ pub(crate) fn check_placeable(field: &FieldRow, format: &str) -> AppResult<()> {
 }
 
 /// Checks an upload whole against the field's grid and stores it as the field's new
-/// current version, or rejects it with every bad line and leaves the stored one as it
-/// was. Parsing, placing polygons and writing the document cost CPU in proportion to
+/// current version (unless it is a dry run, answered with its rates instead), or rejects
+/// it with every bad line and leaves the stored one as it was. Parsing, placing polygons and writing the document cost CPU in proportion to
 /// the field: an office thread does it.
 pub(crate) async fn upload(
     state: &AppState,
@@ -65,6 +73,7 @@ pub(crate) async fn upload(
         unit,
         default_rate,
         bytes,
+        store,
     } = upload;
     let (parsed, document, summary) = state
         .offload
@@ -83,12 +92,24 @@ pub(crate) async fn upload(
             Ok((parsed, document, summary))
         })
         .await??;
+    if !store {
+        let rate_runs = state.offload.run(move || parsed.rate_runs()).await?;
+        return Ok(UploadAnswer {
+            field_id: field.id,
+            source_format: format,
+            summary,
+            stored: false,
+            rate_runs: Some(rate_runs),
+        });
+    }
     let version = db::prescriptions::put(&state.db.write, field.id, &document, format).await?;
     crate::cache::keep(state, version, Arc::new(parsed));
     Ok(UploadAnswer {
         field_id: field.id,
         source_format: format,
         summary,
+        stored: true,
+        rate_runs: None,
     })
 }
 
