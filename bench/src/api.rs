@@ -75,13 +75,15 @@ impl Api {
         answer(path, request.send().await?).await
     }
 
-    /// The study's implement; answers its id.
+    /// The study's implement; answers its id. Each is named apart (names are unique).
     pub async fn implement(&self) -> anyhow::Result<i64> {
+        static MADE: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+        let made = MADE.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let implement = self
             .call(
                 Method::POST,
                 "/api/v1/implements",
-                json!({"name": "load test", "working_width_m": 3.6,
+                json!({"name": format!("load test {made}"), "working_width_m": 3.6,
                 "wheel_diameter_m": 0.62, "sensors": [{"name": "encoder", "pulses_per_rev": 360},
                 {"name": "proximity", "pulses_per_rev": 30}], "primary_sensor": "proximity"}),
             )

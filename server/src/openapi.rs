@@ -162,6 +162,7 @@ fn schemas() -> Map<String, Value> {
     generator.subschema_for::<devices::DeviceBody>();
     generator.subschema_for::<devices::DeviceView>();
     generator.subschema_for::<service::calibrations::CalibrationBody>();
+    generator.subschema_for::<service::calibrations::RenameBody>();
     generator.subschema_for::<calibrations::CalibrationSummary>();
     generator.subschema_for::<service::calibrations::CalibrationView>();
     generator.subschema_for::<wheelgrid_core::calibration::Run>();
@@ -172,6 +173,7 @@ fn schemas() -> Map<String, Value> {
     generator.subschema_for::<crate::live::JobView>();
     generator.subschema_for::<service::jobs::KeyBody>();
     generator.subschema_for::<service::jobs::RecomputeBody>();
+    generator.subschema_for::<service::jobs::ArchiveBody>();
     generator.subschema_for::<wheelgrid_core::job::Stay>();
     let mut schemas = generator.take_definitions(true);
     // The JSON upload form is read by the prescription parser, not by serde: its shape

@@ -94,6 +94,24 @@ await step("setting up a field and seeing its drawing as one types", async () =>
   await page.getByRole("heading", { name: "Browser field" }).waitFor();
 });
 
+await step("editing a field: a name another field has is refused beside its box, a new one is saved", async () => {
+  await page.getByRole("link", { name: "Edit field" }).click();
+  await page.waitForURL(/\/fields\/\d+\/edit$/);
+  const name = page.getByLabel("Name");
+  assert.equal(await name.inputValue(), "Browser field");
+  assert.equal(await page.getByLabel(/Cells across/).inputValue(), "4", "the form holds the field as it is");
+  await name.fill("strip");
+  await page.getByRole("button", { name: "Save changes" }).click();
+  await page.locator("label:has(input[name=name]) + .field-error", { hasText: "another field is already called “strip”" }).waitFor();
+  assert.equal(await name.getAttribute("aria-invalid"), "true");
+  assert.match(await page.locator("#flash").textContent(), /Name: another field/);
+  assert.doesNotMatch(await page.locator("#flash").textContent(), /name:/, "the label's words, not the field path");
+  await name.fill("Browser field, east");
+  await page.getByRole("button", { name: "Save changes" }).click();
+  await page.waitForURL(fieldUrl);
+  await page.getByRole("heading", { name: "Browser field, east" }).waitFor();
+});
+
 await step("uploading a bad prescription shows every bad line, then a good one a rate map", async () => {
   await page.goto(fieldUrl);
   await page.locator('input[type=file]').setInputFiles({ name: "bad.csv", mimeType: "text/csv",
@@ -424,6 +442,26 @@ await step("the as-applied report shows totals and downloads", async () => {
   assert.match(area, /^\d+\.\d{3} ha$/);
 });
 
+await step("a finished job is archived out of the list and brought back; a device and a calibration are renamed", async () => {
+  await page.goto(`${BASE}/jobs`);
+  await page.getByRole("button", { name: "Archive Cab job" }).click();
+  const archived = page.locator("#archived");
+  await archived.locator("summary", { hasText: "Archived jobs (1)" }).waitFor();
+  assert.equal(await page.locator("table:not(#archived table) a", { hasText: "Cab job" }).count(), 0, "out of the list");
+  await archived.locator("summary").click();
+  await archived.getByRole("button", { name: "Bring back Cab job" }).click();
+  await page.locator("#archived").waitFor({ state: "detached" });
+  await page.getByRole("link", { name: "Cab job", exact: true }).first().waitFor();
+
+  await page.goto(`${BASE}/devices`);
+  assert.equal(await page.getByLabel("Name of device cab-phone").count(), 0, "only an administrator renames devices");
+
+  await page.goto(`${BASE}/implements`);
+  await page.getByRole("link", { name: "2BFJ-6", exact: true }).click();
+  await page.getByRole("button", { name: "Save changes" }).waitFor();
+  assert.match(await page.locator(".notice").textContent(), /calibration setup\(s\) were measured with this wheel/);
+});
+
 await step("a 200 x 200-cell field draws smoothly", async () => {
   await page.goto(`${BASE}/fields/new`);
   await page.getByLabel(/Cells along the rows/).fill("200");
@@ -451,11 +489,11 @@ await step("what may be deleted goes, and what a job's record needs is refused i
   await page.locator("#flash .error", { hasText: "still used by a job" }).waitFor();
   // The field set up in the browser has no job: it goes.
   await page.goto(`${BASE}/fields`);
-  await page.getByRole("link", { name: "Browser field", exact: true }).click();
+  await page.getByRole("link", { name: "Browser field, east", exact: true }).click();
   accept();
   await page.getByRole("button", { name: "Delete field" }).click();
   await page.waitForURL(`${BASE}/fields`);
-  assert.equal(await page.getByRole("link", { name: "Browser field", exact: true }).count(), 0);
+  assert.equal(await page.getByRole("link", { name: "Browser field, east", exact: true }).count(), 0);
   // The implement has jobs and a calibration: it stays.
   await page.goto(`${BASE}/implements`);
   accept();
@@ -535,6 +573,14 @@ await step("an administrator adds a driver, changes their role, resets their pas
   await admin.locator("tbody tr", { hasText: "driver" }).getByRole("button", { name: "Remove" }).click();
   await admin.locator("tbody tr", { hasText: "driver" }).waitFor({ state: "detached" });
   await admin.screenshot({ path: `${SHOTS}/users.png`, fullPage: true });
+  // An administrator renames a device; a name another device has is refused beside it.
+  await admin.goto(`${BASE}/devices`);
+  await admin.getByLabel("Name of device cab-phone").fill("Cab-Pi");
+  await admin.locator("tr", { has: admin.getByLabel("Name of device cab-phone") }).getByRole("button", { name: "Rename" }).click();
+  await admin.locator(".field-error", { hasText: "another device is already called “Cab-Pi”" }).waitFor();
+  await admin.getByLabel("Name of device cab-phone").fill("cab phone, tractor 2");
+  await admin.locator("tr", { has: admin.getByLabel("Name of device cab-phone") }).getByRole("button", { name: "Rename" }).click();
+  await admin.getByLabel("Name of device cab phone, tractor 2").waitFor();
   await office.close();
 });
 

@@ -122,7 +122,9 @@ async fn csv_and_json_give_the_same_prescription_and_a_summary() {
     let server = Server::start().await;
     let small = json!({"name":"Small","cell_length_m":40,"cell_width_m":20,"cells_along":2,"cells_across":3});
     let a = field(&server, &small).await;
-    let b = field(&server, &small).await;
+    let mut twin = small.clone();
+    twin["name"] = json!("Small, too");
+    let b = field(&server, &twin).await;
     let (status, csv) = upload(
         &server,
         a,
@@ -273,6 +275,7 @@ async fn geojson_polygons_give_each_cell_the_rate_holding_its_centre() {
     // A field without an origin cannot take GeoJSON.
     let mut plain = north_12();
     plain.as_object_mut().expect("object").remove("origin");
+    plain["name"] = json!("North 12, unplaced");
     let other = field(&server, &plain).await;
     let (status, answer) =
         upload(&server, other, "application/geo+json", "", &doc.to_string()).await;

@@ -348,3 +348,176 @@ async fn data_survives_a_restart() {
     let (status, _) = send(server.as_token(Method::GET, "/api/v1/fields", &token)).await;
     assert_eq!(status, StatusCode::OK, "tokens survive too");
 }
+
+#[tokio::test]
+async fn names_a_farmer_tells_apart_by_are_unique_and_can_be_changed() {
+    let server = Server::start().await;
+    let seeded = server.seed_job(0.0).await;
+    let taken = |answer: &Value| {
+        let d = &answer["error"]["details"][0];
+        (
+            d["field"].clone(),
+            d["message"].as_str().unwrap_or("").to_string(),
+        )
+    };
+    // A second field called "strip " (case and spaces aside) is refused naming the field.
+    let mut field = north_12();
+    field["name"] = json!("strip ");
+    let (status, answer) = send(server.admin(Method::POST, "/api/v1/fields").json(&field)).await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{answer}");
+    assert_eq!(
+        taken(&answer),
+        (
+            json!("name"),
+            "another field is already called “strip”: give this one a name that tells them apart"
+                .into()
+        )
+    );
+    // Renaming a field to its own name is no clash; to another's is.
+    let mut same = north_12();
+    same["name"] = json!("North 12");
+    let (_, other) = send(server.admin(Method::POST, "/api/v1/fields").json(&same)).await;
+    let other_id = other["id"].as_i64().expect("id");
+    let (status, answer) = send(
+        server
+            .admin(Method::PUT, &format!("/api/v1/fields/{other_id}"))
+            .json(&same),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK, "{answer}");
+    same["name"] = json!("STRIP");
+    let (status, _) = send(
+        server
+            .admin(Method::PUT, &format!("/api/v1/fields/{other_id}"))
+            .json(&same),
+    )
+    .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+
+    let (status, answer) = send(
+        server
+            .admin(Method::POST, "/api/v1/implements")
+            .json(&paper_implement()),
+    )
+    .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{answer}");
+    assert!(
+        taken(&answer)
+            .1
+            .starts_with("another implement is already called")
+    );
+
+    // Devices: a clash is refused, a rename works, and a revoked device's name is free.
+    let (status, answer) = send(
+        server
+            .admin(Method::POST, "/api/v1/devices")
+            .json(&json!({"name": "Cab-Pi"})),
+    )
+    .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{answer}");
+    let device = format!("/api/v1/devices/{}", seeded.device_id);
+    let (status, renamed) = send(
+        server
+            .admin(Method::PUT, &device)
+            .json(&json!({"name": "  tractor 2 "})),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK, "{renamed}");
+    assert_eq!(renamed["name"], "tractor 2");
+    let (status, _) = send(
+        server
+            .admin(Method::POST, "/api/v1/devices")
+            .json(&json!({"name": "cab-pi"})),
+    )
+    .await;
+    assert_eq!(
+        status,
+        StatusCode::CREATED,
+        "the old name is free once renamed"
+    );
+    let (status, _) = send(
+        server
+            .admin(Method::PUT, "/api/v1/devices/9999")
+            .json(&json!({"name": "x"})),
+    )
+    .await;
+    assert_eq!(status, StatusCode::NOT_FOUND);
+
+    // Calibrations: unique on creation and on renaming.
+    let cal = json!({"name": "Autumn", "implement_id": seeded.implement_id, "pole_spacing_m": 25, "kind": "calibration"});
+    let (status, first) = send(
+        server
+            .admin(Method::POST, "/api/v1/calibrations")
+            .json(&cal),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{first}");
+    let (status, _) = send(
+        server
+            .admin(Method::POST, "/api/v1/calibrations")
+            .json(&cal),
+    )
+    .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    let path = format!("/api/v1/calibrations/{}", first["id"]);
+    let (status, renamed) = send(
+        server
+            .admin(Method::PUT, &path)
+            .json(&json!({"name": "Autumn, north headland"})),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK, "{renamed}");
+    assert_eq!(renamed["name"], "Autumn, north headland");
+    let (status, answer) = send(server.admin(Method::PUT, &path).json(&json!({"name": ""}))).await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{answer}");
+}
+
+#[tokio::test]
+async fn a_finished_job_is_archived_and_brought_back_but_a_running_one_is_not() {
+    let server = Server::start().await;
+    let seeded = server.seed_job(0.0).await;
+    let archived = format!("/api/v1/jobs/{}/archived", seeded.job_id);
+    let (status, answer) = send(
+        server
+            .admin(Method::PUT, &archived)
+            .json(&json!({"archived": true})),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CONFLICT, "{answer}");
+    assert!(
+        answer["error"]["message"]
+            .as_str()
+            .is_some_and(|m| m.contains("still running; finish it first")),
+        "{answer}"
+    );
+    send(server.admin(
+        Method::POST,
+        &format!("/api/v1/jobs/{}/finish", seeded.job_id),
+    ))
+    .await;
+    let (status, job) = send(
+        server
+            .admin(Method::PUT, &archived)
+            .json(&json!({"archived": true})),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK, "{job}");
+    assert!(job["archived_ms"].as_i64().is_some(), "{job}");
+    let (_, list) = send(server.admin(Method::GET, "/api/v1/jobs")).await;
+    assert!(list[0]["archived_ms"].as_i64().is_some(), "{list}");
+    // The record stays whole while archived.
+    let (status, _) = send(server.admin(
+        Method::GET,
+        &format!("/api/v1/jobs/{}/as-applied", seeded.job_id),
+    ))
+    .await;
+    assert_eq!(status, StatusCode::OK);
+    let (status, job) = send(
+        server
+            .admin(Method::PUT, &archived)
+            .json(&json!({"archived": false})),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK, "{job}");
+    assert_eq!(job["archived_ms"], Value::Null);
+}

@@ -24,10 +24,13 @@ async fn the_pages_work_in_a_browser() {
         "username": "chief", "password": "one-time-password-2", "role": "admin"})))
     .await;
     assert_eq!(status, StatusCode::CREATED);
+    // The implement the browser calibrates; the live job's is the same kind, named apart.
+    let mut implement = paper_implement();
+    implement["name"] = json!("2BFJ-6 (calibrated here)");
     send(
         server
             .admin(Method::POST, "/api/v1/implements")
-            .json(&paper_implement()),
+            .json(&implement),
     )
     .await;
     // The live job, streamed by the bridge the browser test starts.

@@ -101,14 +101,36 @@ const wg = (() => {
     },
   };
 
+  // The control a problem's field path (`origin.lat`, `sensors[1].name`) is about.
+  function controlOf(form, field) {
+    if (!field) return null;
+    const name = field.replace(/\[(\d+)\]/g, ".$1");
+    return form.querySelector(`[name="${CSS.escape(name)}"]`);
+  }
+
+  // The words a control is labelled with, without its hint.
+  function labelOf(control) {
+    const label = control.closest("label");
+    if (!label) return control.getAttribute("aria-label") || control.name;
+    const words = label.querySelector("span") || label;
+    return [...words.childNodes].filter((n) => n.nodeType === Node.TEXT_NODE).map((n) => n.textContent).join(" ").trim() || control.name;
+  }
+
+  // Each problem is shown under the control it is about, in the API's words without its
+  // field path; the list at the top names the control by its label.
   function markInvalid(form, details) {
     for (const i of form.querySelectorAll("[aria-invalid]")) i.removeAttribute("aria-invalid");
-    for (const d of details) {
-      if (!d.field) continue;
-      const name = d.field.replace(/\[(\d+)\]/g, ".$1");
-      const input = form.querySelector(`[name="${CSS.escape(name)}"]`);
-      if (input) input.setAttribute("aria-invalid", "true");
-    }
+    for (const p of form.querySelectorAll(".field-error")) p.remove();
+    return details.map((d) => {
+      const control = controlOf(form, d.field);
+      if (!control) return d;
+      control.setAttribute("aria-invalid", "true");
+      const id = uniqueId();
+      const note = element("span", { class: "field-error", id, text: d.message });
+      (control.closest("label") || control).after(note);
+      control.setAttribute("aria-describedby", id);
+      return { ...d, field: labelOf(control) };
+    });
   }
 
   function wireForms() {
@@ -125,8 +147,8 @@ const wg = (() => {
         if (button) button.disabled = false;
         if (!result.ok) {
           const e = errorOf(result);
-          markInvalid(form, e.details);
-          flash("error", e.message, e.details);
+          const marked = markInvalid(form, e.details);
+          flash("error", marked.length ? "Not saved: correct what is marked." : e.message, marked);
           return;
         }
         if (form.hasAttribute("data-show-token")) {
@@ -145,7 +167,7 @@ const wg = (() => {
       button.addEventListener("click", async () => {
         if (button.dataset.confirm && !confirm(button.dataset.confirm)) return;
         const [method, path] = button.dataset.apiClick.split(" ");
-        const result = await api(method, path);
+        const result = await api(method, path, button.dataset.body ? JSON.parse(button.dataset.body) : undefined);
         if (!result.ok) { const e = errorOf(result); flash("error", e.message, e.details); return; }
         if (button.dataset.then) location.href = button.dataset.then;
       });

@@ -121,6 +121,16 @@ pub(crate) async fn add_run(
     Ok((StatusCode::CREATED, Json(view(&state, id).await?)))
 }
 
+/// `PUT /api/v1/calibrations/{id}`: a new name.
+pub(crate) async fn rename(
+    State(state): State<AppState>,
+    Id(id): Id,
+    ApiJson(body): ApiJson<calibrations::RenameBody>,
+) -> AppResult<Json<CalibrationView>> {
+    calibrations::rename(&state, id, body).await?;
+    Ok(Json(view(&state, id).await?))
+}
+
 /// `DELETE /api/v1/calibrations/{id}/runs/{run}`: removes one stored run (a typing error,
 /// a run driven wrong); answers the results without it. Jobs keep the coefficients they
 /// were started with.

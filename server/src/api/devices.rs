@@ -6,7 +6,7 @@ use crate::error::{AppError, AppResult};
 use crate::extract::{ApiJson, Id};
 use crate::live::engine::Request;
 use crate::live::{Attached, BridgeStatus};
-use crate::service::check_name;
+use crate::service::{check_name, check_unique_name};
 use crate::state::AppState;
 use axum::Json;
 use axum::extract::State;
@@ -81,6 +81,7 @@ pub(crate) async fn create(
 ) -> AppResult<(StatusCode, Json<DeviceView>)> {
     let mut c = Checker::new();
     check_name(&mut c, "name", &body.name);
+    check_unique_name(&state, &mut c, db::Named::Devices, &body.name, None).await?;
     c.finish(())?;
     let token = new_secret("wgd_")?;
     let row = db::devices::insert(&state.db.write, body.name.trim(), &token_hash(&token)).await?;
@@ -109,6 +110,25 @@ pub(crate) async fn get(State(state): State<AppState>, Id(id): Id) -> AppResult<
     view.messages = Some(db::log::count(&state.db.read, id).await?);
     view.warnings = Some(db::log::warnings(&state.db.read, id, 20).await?);
     Ok(Json(view))
+}
+
+/// `PUT /api/v1/devices/{id}`: renames a device; its token and log stay as they are.
+pub(crate) async fn rename(
+    State(state): State<AppState>,
+    Id(id): Id,
+    ApiJson(body): ApiJson<DeviceBody>,
+) -> AppResult<Json<DeviceView>> {
+    let mut c = Checker::new();
+    check_name(&mut c, "name", &body.name);
+    check_unique_name(&state, &mut c, db::Named::Devices, &body.name, Some(id)).await?;
+    c.finish(())?;
+    if !db::devices::rename(&state.db.write, id, body.name.trim()).await? {
+        return Err(AppError::not_found("device", id));
+    }
+    let row = db::devices::get(&state.db.write, id)
+        .await?
+        .ok_or_else(|| AppError::not_found("device", id))?;
+    Ok(Json(DeviceView::of(&state, &row, None)))
 }
 
 /// `DELETE /api/v1/devices/{id}`: revokes the token and closes the device's connection;

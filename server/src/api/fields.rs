@@ -3,8 +3,8 @@
 use crate::db::{self, fields::FieldRow, fields::NewField};
 use crate::error::{AppError, AppResult};
 use crate::extract::{ApiJson, Id};
-use crate::service::check_name;
 use crate::service::fields::load;
+use crate::service::{check_name, check_unique_name};
 use crate::state::AppState;
 use axum::Json;
 use axum::extract::State;
@@ -79,8 +79,7 @@ pub(crate) struct FieldView {
 
 impl FieldBody {
     /// Checks everything, naming every bad field, and answers the grid and the row.
-    fn check(&self) -> Result<(FieldGrid, NewField), Invalid> {
-        let mut c = Checker::new();
+    fn check(&self, mut c: Checker) -> Result<(FieldGrid, NewField), Invalid> {
         check_name(&mut c, "name", &self.name);
         let spec = GridSpec {
             cell_length_m: self.cell_length_m,
@@ -140,7 +139,7 @@ pub(crate) async fn create(
     State(state): State<AppState>,
     ApiJson(body): ApiJson<FieldBody>,
 ) -> AppResult<(StatusCode, Json<FieldView>)> {
-    let (_, row) = body.check()?;
+    let (_, row) = body.check(unique_name(&state, &body.name, None).await?)?;
     let id = db::fields::insert(&state.db.write, &row).await?;
     Ok((StatusCode::CREATED, Json(load(&state, id).await?.view()?)))
 }
@@ -166,7 +165,7 @@ pub(crate) async fn update(
     ApiJson(body): ApiJson<FieldBody>,
 ) -> AppResult<Json<FieldView>> {
     let existing = load(&state, id).await?;
-    let (grid, row) = body.check()?;
+    let (grid, row) = body.check(unique_name(&state, &body.name, Some(id)).await?)?;
     if existing.has_prescription && grid.spec() != &existing.spec() {
         return Err(AppError::Conflict(format!(
             "field {id} has a prescription for its current grid; changing the grid would move its rates to other \
@@ -190,4 +189,11 @@ pub(crate) async fn delete(State(state): State<AppState>, Id(id): Id) -> AppResu
         ))),
         Err(e) => Err(e.into()),
     }
+}
+
+/// A checker that already holds the problem of a name another field has.
+async fn unique_name(state: &AppState, name: &str, except: Option<i64>) -> AppResult<Checker> {
+    let mut c = Checker::new();
+    check_unique_name(state, &mut c, db::Named::Fields, name, except).await?;
+    Ok(c)
 }

@@ -3,7 +3,7 @@
 use crate::db::{self, implements::ImplementRow, implements::NewImplement};
 use crate::error::{AppError, AppResult};
 use crate::extract::{ApiJson, Id};
-use crate::service::check_name;
+use crate::service::{check_name, check_unique_name};
 use crate::state::AppState;
 use axum::Json;
 use axum::extract::State;
@@ -83,8 +83,7 @@ impl ImplementBody {
         }
     }
 
-    fn check(&self) -> Result<NewImplement, Invalid> {
-        let mut c = Checker::new();
+    fn check(&self, mut c: Checker) -> Result<NewImplement, Invalid> {
         check_name(&mut c, "name", &self.name);
         let spec = self.spec();
         if let Err(Invalid(problems)) = Implement::new(&spec) {
@@ -140,7 +139,7 @@ pub(crate) async fn create(
     State(state): State<AppState>,
     ApiJson(body): ApiJson<ImplementBody>,
 ) -> AppResult<(StatusCode, Json<ImplementView>)> {
-    let row = body.check()?;
+    let row = body.check(unique_name(&state, &body.name, None).await?)?;
     let id = db::implements::insert(&state.db.write, &row).await?;
     Ok((StatusCode::CREATED, Json(load(&state, id).await?.view()?)))
 }
@@ -171,7 +170,7 @@ pub(crate) async fn update(
     ApiJson(body): ApiJson<ImplementBody>,
 ) -> AppResult<Json<ImplementView>> {
     let existing = load(&state, id).await?;
-    let row = body.check()?;
+    let row = body.check(unique_name(&state, &body.name, Some(id)).await?)?;
     let measured_with = existing.spec()?;
     let changes_measurement = row.wheel_diameter_m != existing.wheel_diameter_m
         || row.sensors != serde_json::to_string(&measured_with.sensors).unwrap_or_default();
@@ -205,4 +204,11 @@ pub(crate) async fn delete(State(state): State<AppState>, Id(id): Id) -> AppResu
         ))),
         Err(e) => Err(e.into()),
     }
+}
+
+/// A checker that already holds the problem of a name another implement has.
+async fn unique_name(state: &AppState, name: &str, except: Option<i64>) -> AppResult<Checker> {
+    let mut c = Checker::new();
+    check_unique_name(state, &mut c, db::Named::Implements, name, except).await?;
+    Ok(c)
 }

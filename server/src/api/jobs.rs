@@ -61,6 +61,15 @@ pub(crate) async fn finish(State(state): State<AppState>, Id(id): Id) -> AppResu
     Ok(Json(jobs::finish(&state, id).await?))
 }
 
+/// `PUT /api/v1/jobs/{id}/archived`: archives a finished job or brings it back.
+pub(crate) async fn archive(
+    State(state): State<AppState>,
+    Id(id): Id,
+    ApiJson(body): ApiJson<jobs::ArchiveBody>,
+) -> AppResult<Json<JobView>> {
+    Ok(Json(jobs::archive(&state, id, body).await?))
+}
+
 /// `POST /api/v1/jobs/{id}/recompute`: the as-applied record recomputed from the
 /// unchanged log with another coefficient or calibration, which the job keeps.
 pub(crate) async fn recompute(

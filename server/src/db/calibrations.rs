@@ -93,6 +93,16 @@ pub async fn get(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<CalibrationR
         .await
 }
 
+/// Renames a setup; answers whether it exists.
+pub async fn rename(pool: &SqlitePool, id: i64, name: &str) -> sqlx::Result<bool> {
+    let done = sqlx::query("UPDATE calibrations SET name = $1 WHERE id = $2")
+        .bind(name)
+        .bind(id)
+        .execute(pool)
+        .await?;
+    Ok(done.rows_affected() == 1)
+}
+
 /// Removes a setup and its runs; answers whether it existed.
 pub async fn delete(pool: &SqlitePool, id: i64) -> sqlx::Result<bool> {
     let done = sqlx::query("DELETE FROM calibrations WHERE id = $1")

@@ -30,6 +30,16 @@ pub async fn insert(pool: &SqlitePool, name: &str, token_hash: &str) -> sqlx::Re
     .await
 }
 
+/// Renames a device; answers whether it exists.
+pub async fn rename(pool: &SqlitePool, id: i64, name: &str) -> sqlx::Result<bool> {
+    let done = sqlx::query("UPDATE devices SET name = $1 WHERE id = $2")
+        .bind(name)
+        .bind(id)
+        .execute(pool)
+        .await?;
+    Ok(done.rows_affected() == 1)
+}
+
 /// Every device, revoked ones included, by id.
 pub async fn list(pool: &SqlitePool) -> sqlx::Result<Vec<DeviceRow>> {
     sqlx::query_as(&format!("SELECT {COLUMNS} FROM devices ORDER BY id"))

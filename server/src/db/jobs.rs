@@ -84,6 +84,8 @@ pub struct JobRow {
     pub created_ms: i64,
     /// Finished, ms since the epoch.
     pub finished_ms: Option<i64>,
+    /// Archived (kept, out of the list's way), ms since the epoch.
+    pub archived_ms: Option<i64>,
 }
 
 /// A job to create.
@@ -112,7 +114,7 @@ pub struct NewJob {
 }
 
 const COLUMNS: &str = "id, name, field_id, implement_id, device_id, calibration_id, coefficient, start_direction, \
-     state, setup, prescription_version_id, first_log_id, last_log_id, created_ms, finished_ms";
+     state, setup, prescription_version_id, first_log_id, last_log_id, created_ms, finished_ms, archived_ms";
 
 fn row(r: &rusqlite::Row) -> rusqlite::Result<JobRow> {
     Ok(JobRow {
@@ -131,6 +133,7 @@ fn row(r: &rusqlite::Row) -> rusqlite::Result<JobRow> {
         last_log_id: r.get(12)?,
         created_ms: r.get(13)?,
         finished_ms: r.get(14)?,
+        archived_ms: r.get(15)?,
     })
 }
 
@@ -200,6 +203,21 @@ pub fn set_setup(
         params![setup, calibration_id, coefficient, id],
     )?;
     Ok(())
+}
+
+/// Archives a finished job (`archived`) or brings it back; answers whether a finished
+/// job with that id exists.
+pub async fn set_archived(pool: &SqlitePool, id: i64, archived: bool) -> sqlx::Result<bool> {
+    let done = sqlx::query(
+        "UPDATE jobs SET archived_ms = CASE WHEN $1 THEN COALESCE(archived_ms, $2) ELSE NULL END \
+         WHERE id = $3 AND state = 'finished'",
+    )
+    .bind(archived)
+    .bind(now_ms())
+    .bind(id)
+    .execute(pool)
+    .await?;
+    Ok(done.rows_affected() == 1)
 }
 
 /// One job.

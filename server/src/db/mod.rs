@@ -147,6 +147,42 @@ pub fn now_ms() -> i64 {
         .unwrap_or(0)
 }
 
+/// The tables whose rows a farmer tells apart by name, so no two may share one.
+#[derive(Debug, Clone, Copy)]
+pub enum Named {
+    /// Fields.
+    Fields,
+    /// Implements.
+    Implements,
+    /// Devices whose token is not revoked (a revoked device's name may be used again).
+    Devices,
+    /// Calibration and validation setups.
+    Calibrations,
+}
+
+/// Whether a row of `table` other than `except` is called `name`, ignoring case and
+/// surrounding spaces.
+pub async fn name_taken(
+    pool: &SqlitePool,
+    table: Named,
+    name: &str,
+    except: Option<i64>,
+) -> sqlx::Result<bool> {
+    let (table, only) = match table {
+        Named::Fields => ("fields", ""),
+        Named::Implements => ("implements", ""),
+        Named::Devices => ("devices", " AND revoked_ms IS NULL"),
+        Named::Calibrations => ("calibrations", ""),
+    };
+    sqlx::query_scalar(&format!(
+        "SELECT COUNT(*) > 0 FROM {table} WHERE LOWER(TRIM(name)) = LOWER(TRIM($1)) AND id <> $2{only}"
+    ))
+    .bind(name)
+    .bind(except.unwrap_or(0))
+    .fetch_one(pool)
+    .await
+}
+
 /// Whether an error is a foreign-key violation (a row still referenced elsewhere).
 pub fn is_foreign_key_violation(e: &sqlx::Error) -> bool {
     matches!(e, sqlx::Error::Database(d) if d.message().contains("FOREIGN KEY"))

@@ -296,6 +296,8 @@ pub struct JobListItem {
     pub created_ms: i64,
     /// Finished, ms since the epoch.
     pub finished_ms: Option<i64>,
+    /// Archived (kept whole, out of the list's way), ms since the epoch.
+    pub archived_ms: Option<i64>,
 }
 
 impl From<&JobRow> for JobListItem {
@@ -309,6 +311,7 @@ impl From<&JobRow> for JobListItem {
             device_id: r.device_id,
             created_ms: r.created_ms,
             finished_ms: r.finished_ms,
+            archived_ms: r.archived_ms,
         }
     }
 }
@@ -731,8 +734,13 @@ pub(crate) async fn job_view(state: &AppState, row: &JobRow) -> AppResult<JobVie
     let done = finished(state, row).await?;
     let bridge = state.hub.device_status(row.device_id);
     let seq = 0;
+    // The finished record is kept whole, but archiving changes the row after it.
+    let kept = JobRow {
+        archived_ms: row.archived_ms,
+        ..done.row.clone()
+    };
     Ok(JobView::of(
-        &done.row,
+        &kept,
         &done.setup,
         &done.state,
         done.stays.len(),

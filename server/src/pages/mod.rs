@@ -171,7 +171,9 @@ pub(crate) fn router(state: &AppState) -> Router<AppState> {
         .route("/fields", get(fields_page))
         .route("/fields/new", get(field_new))
         .route("/fields/{id}", get(field_page))
+        .route("/fields/{id}/edit", get(field_edit))
         .route("/implements", get(implements_page))
+        .route("/implements/{id}", get(implement_page))
         .route("/devices", get(devices_page))
         .route("/users", get(users_page))
         .route("/tokens", get(tokens_page))
@@ -354,10 +356,12 @@ async fn device_rows(state: &AppState) -> Result<Vec<DeviceItem>, PageError> {
 
 async fn job_rows(state: &AppState, running_only: bool) -> Result<Vec<JobItem>, PageError> {
     let jobs = db::jobs::list(&state.db.read).await?;
+    let fields = db::fields::list(&state.db.read).await?;
+    let devices = db::devices::list(&state.db.read).await?;
     Ok(jobs
         .iter()
         .filter(|j| !running_only || j.state == JobStatus::Running)
-        .map(JobItem::of)
+        .map(|j| JobItem::of(j).named(&fields, &devices))
         .collect())
 }
 
@@ -378,6 +382,24 @@ async fn field_new(Extension(me): Extension<Principal>) -> PageResult {
     }
     html(FieldNewPage {
         chrome: chrome(&me, "New field"),
+        form: FieldForm::new_field(),
+    })
+}
+
+async fn field_edit(
+    State(state): State<AppState>,
+    Extension(me): Extension<Principal>,
+    Path(id): Path<i64>,
+) -> PageResult {
+    if me.role < Role::Operator {
+        return Err(AppError::Forbidden("a viewer cannot change fields".into()).into());
+    }
+    let field = db::fields::get(&state.db.read, id)
+        .await?
+        .ok_or_else(|| AppError::not_found("field", id))?;
+    html(FieldNewPage {
+        chrome: chrome(&me, format!("Edit {}", field.name)),
+        form: FieldForm::edit(&field),
     })
 }
 
@@ -413,6 +435,23 @@ async fn implements_page(
     html(ImplementsPage {
         chrome: chrome(&me, "Implements"),
         implements: implements.iter().map(ImplementItem::of).collect(),
+        form: ImplementForm::new_implement(),
+    })
+}
+
+async fn implement_page(
+    State(state): State<AppState>,
+    Extension(me): Extension<Principal>,
+    Path(id): Path<i64>,
+) -> PageResult {
+    let implement = db::implements::get(&state.db.read, id)
+        .await?
+        .ok_or_else(|| AppError::not_found("implement", id))?;
+    html(ImplementPage {
+        chrome: chrome(&me, implement.name.clone()),
+        implement: ImplementItem::of(&implement),
+        form: ImplementForm::edit(&implement),
+        calibrations: implement.calibrations,
     })
 }
 
@@ -617,6 +656,7 @@ async fn jobs_page(
     let data = rows_data(&state, &fields, &calibrations).await?;
     html(JobsPage {
         chrome: chrome(&me, "Jobs"),
+        archived: jobs.iter().filter(|j| j.archived).count(),
         jobs,
         fields: fields.iter().map(FieldItem::of).collect(),
         implements: implements.iter().map(ImplementItem::of).collect(),

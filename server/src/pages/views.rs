@@ -135,9 +135,13 @@ pub(super) struct JobItem {
     pub id: i64,
     pub name: String,
     pub running: bool,
+    pub archived: bool,
     pub field_id: i64,
     pub device_id: i64,
     pub started: String,
+    /// The field's and the device's names, where a list knows them.
+    pub field: String,
+    pub device: String,
 }
 
 impl JobItem {
@@ -146,10 +150,28 @@ impl JobItem {
             id: j.id,
             name: j.name.clone(),
             running: j.state == JobStatus::Running,
+            archived: j.archived_ms.is_some(),
             field_id: j.field_id,
             device_id: j.device_id,
             started: when(Some(j.created_ms)),
+            field: format!("field {}", j.field_id),
+            device: format!("device {}", j.device_id),
         }
+    }
+
+    /// With the names of its field and device from those lists.
+    pub(super) fn named(
+        mut self,
+        fields: &[db::fields::FieldRow],
+        devices: &[db::devices::DeviceRow],
+    ) -> JobItem {
+        if let Some(f) = fields.iter().find(|f| f.id == self.field_id) {
+            self.field = f.name.clone();
+        }
+        if let Some(d) = devices.iter().find(|d| d.id == self.device_id) {
+            self.device = d.name.clone();
+        }
+        self
     }
 }
 
@@ -373,6 +395,65 @@ pub(super) struct FieldsPage {
 #[template(path = "field_new.html")]
 pub(super) struct FieldNewPage {
     pub chrome: Chrome,
+    pub form: FieldForm,
+}
+
+/// The field form's values: a new field's suggestions, or a field being edited.
+pub(super) struct FieldForm {
+    /// `POST /api/v1/fields` or `PUT /api/v1/fields/{id}`.
+    pub api: String,
+    pub then: String,
+    pub submit: String,
+    pub name: String,
+    pub cell_length_m: String,
+    pub cell_width_m: String,
+    pub lean_deg: String,
+    pub cells_along: String,
+    pub cells_across: String,
+    pub lat: String,
+    pub lon: String,
+    pub bearing: String,
+    /// The grid cannot change while a prescription is stored for it.
+    pub grid_locked: bool,
+}
+
+impl FieldForm {
+    pub(super) fn new_field() -> FieldForm {
+        FieldForm {
+            api: "POST /api/v1/fields".into(),
+            then: "/fields/{id}".into(),
+            submit: "Create field".into(),
+            name: String::new(),
+            cell_length_m: "40".into(),
+            cell_width_m: "20".into(),
+            lean_deg: "0".into(),
+            cells_along: "7".into(),
+            cells_across: "10".into(),
+            lat: String::new(),
+            lon: String::new(),
+            bearing: String::new(),
+            grid_locked: false,
+        }
+    }
+
+    pub(super) fn edit(f: &db::fields::FieldRow) -> FieldForm {
+        let opt = |v: Option<f64>| v.map(|v| v.to_string()).unwrap_or_default();
+        FieldForm {
+            api: format!("PUT /api/v1/fields/{}", f.id),
+            then: format!("/fields/{}", f.id),
+            submit: "Save changes".into(),
+            name: f.name.clone(),
+            cell_length_m: f.cell_length_m.to_string(),
+            cell_width_m: f.cell_width_m.to_string(),
+            lean_deg: f.lean_deg.to_string(),
+            cells_along: f.cells_along.to_string(),
+            cells_across: f.cells_across.to_string(),
+            lat: opt(f.origin_lat),
+            lon: opt(f.origin_lon),
+            bearing: opt(f.origin_bearing_deg),
+            grid_locked: f.has_prescription,
+        }
+    }
 }
 
 #[derive(Template)]
@@ -388,6 +469,68 @@ pub(super) struct FieldPage {
 pub(super) struct ImplementsPage {
     pub chrome: Chrome,
     pub implements: Vec<ImplementItem>,
+    pub form: ImplementForm,
+}
+
+#[derive(Template)]
+#[template(path = "implement.html")]
+pub(super) struct ImplementPage {
+    pub chrome: Chrome,
+    pub implement: ImplementItem,
+    pub form: ImplementForm,
+    /// Calibrations measured with its wheel and sensors: those cannot change.
+    pub calibrations: i64,
+}
+
+/// The implement form's values: a new implement's suggestions, or one being edited.
+pub(super) struct ImplementForm {
+    pub api: String,
+    pub then: String,
+    pub submit: String,
+    pub name: String,
+    pub width: String,
+    pub wheel: String,
+    /// Two sensor slots: name and pulses per revolution.
+    pub sensors: Vec<(String, String)>,
+    pub primary: String,
+}
+
+impl ImplementForm {
+    pub(super) fn new_implement() -> ImplementForm {
+        ImplementForm {
+            api: "POST /api/v1/implements".into(),
+            then: "/implements".into(),
+            submit: "Add implement".into(),
+            name: String::new(),
+            width: "3.6".into(),
+            wheel: "0.62".into(),
+            sensors: vec![
+                ("encoder".into(), "360".into()),
+                ("proximity".into(), "30".into()),
+            ],
+            primary: "proximity".into(),
+        }
+    }
+
+    pub(super) fn edit(i: &db::implements::ImplementRow) -> ImplementForm {
+        let specs: Vec<wheelgrid_core::odometry::SensorSpec> =
+            serde_json::from_str(&i.sensors).unwrap_or_default();
+        let mut sensors: Vec<(String, String)> = specs
+            .iter()
+            .map(|s| (s.name.clone(), s.pulses_per_rev.to_string()))
+            .collect();
+        sensors.resize(sensors.len().max(2), (String::new(), String::new()));
+        ImplementForm {
+            api: format!("PUT /api/v1/implements/{}", i.id),
+            then: "/implements".into(),
+            submit: "Save changes".into(),
+            name: i.name.clone(),
+            width: i.working_width_m.to_string(),
+            wheel: i.wheel_diameter_m.to_string(),
+            sensors,
+            primary: i.primary_sensor.clone(),
+        }
+    }
 }
 
 #[derive(Template)]
@@ -473,6 +616,8 @@ pub(super) struct CalibrationPage {
 pub(super) struct JobsPage {
     pub chrome: Chrome,
     pub jobs: Vec<JobItem>,
+    /// How many of them are archived.
+    pub archived: usize,
     pub fields: Vec<FieldItem>,
     pub implements: Vec<ImplementItem>,
     pub devices: Vec<DeviceItem>,

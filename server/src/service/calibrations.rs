@@ -3,7 +3,7 @@
 
 use crate::db::{self, Corrupt, calibrations::CalibrationRow, calibrations::NewCalibration};
 use crate::error::{AppError, AppResult};
-use crate::service::check_name;
+use crate::service::{check_name, check_unique_name};
 use crate::state::AppState;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -141,10 +141,32 @@ pub(crate) async fn view(state: &AppState, id: i64) -> AppResult<CalibrationView
     })
 }
 
+/// A new name for a setup (what it measured stays as it is).
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
+#[schemars(rename = "CalibrationChange")]
+pub(crate) struct RenameBody {
+    /// What the operator calls it.
+    #[schemars(length(min = 1, max = crate::service::MAX_NAME_CHARS))]
+    pub name: String,
+}
+
+/// Renames a setup.
+pub(crate) async fn rename(state: &AppState, id: i64, body: RenameBody) -> AppResult<()> {
+    let mut c = Checker::new();
+    check_name(&mut c, "name", &body.name);
+    check_unique_name(state, &mut c, db::Named::Calibrations, &body.name, Some(id)).await?;
+    c.finish(())?;
+    if !db::calibrations::rename(&state.db.write, id, body.name.trim()).await? {
+        return Err(AppError::not_found("calibration", id));
+    }
+    Ok(())
+}
+
 /// Adds a setup; its sensors are its implement's. Answers its id.
 pub(crate) async fn create(state: &AppState, body: CalibrationBody) -> AppResult<i64> {
     let mut c = Checker::new();
     check_name(&mut c, "name", &body.name);
+    check_unique_name(state, &mut c, db::Named::Calibrations, &body.name, None).await?;
     let implement = match db::implements::get(&state.db.read, body.implement_id).await? {
         Some(row) => Some(row),
         None => {

@@ -55,6 +55,29 @@ pub(crate) struct KeyBody {
 /// The longest press id.
 pub(crate) const MAX_PRESS_ID_CHARS: usize = 64;
 
+/// Archiving a job or bringing it back.
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
+#[schemars(rename = "Archive")]
+pub(crate) struct ArchiveBody {
+    /// `true` to archive, `false` to bring it back to the list.
+    pub archived: bool,
+}
+
+/// Archives a finished job or brings it back. A running job is 409: finish it first.
+pub(crate) async fn archive(state: &AppState, id: i64, body: ArchiveBody) -> AppResult<JobView> {
+    let row = load(state, id).await?;
+    if row.state == JobStatus::Running {
+        return Err(AppError::Conflict(format!(
+            "job {id} is still running; finish it first (POST /api/v1/jobs/{id}/finish, or Finish job on its live map)"
+        )));
+    }
+    db::jobs::set_archived(&state.db.write, id, body.archived).await?;
+    let row = db::jobs::get(&state.db.write, id)
+        .await?
+        .ok_or_else(|| AppError::not_found("job", id))?;
+    live::job_view(state, &row).await
+}
+
 /// Another correction to recompute with.
 #[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[schemars(rename = "Recompute")]

@@ -11,6 +11,9 @@ pub(crate) mod jobs;
 pub(crate) mod prescriptions;
 pub(crate) mod users;
 
+use crate::db::{self, Named};
+use crate::error::AppResult;
+use crate::state::AppState;
 use wheelgrid_core::validate::Checker;
 
 /// The longest name of a field, implement, device, token, calibration or job.
@@ -22,4 +25,32 @@ pub(crate) fn check_name(c: &mut Checker, field: &str, name: &str) {
     if n == 0 || n > MAX_NAME_CHARS {
         c.problem(field, format!("must be 1 to {MAX_NAME_CHARS} characters"));
     }
+}
+
+/// Checks that no other row of `table` (than `except`) has the name a farmer will tell
+/// this one apart by, as a problem of the field `name`.
+pub(crate) async fn check_unique_name(
+    state: &AppState,
+    c: &mut Checker,
+    table: Named,
+    name: &str,
+    except: Option<i64>,
+) -> AppResult<()> {
+    // The write pool: a row just added by another request is seen.
+    if !name.trim().is_empty() && db::name_taken(&state.db.write, table, name, except).await? {
+        let what = match table {
+            Named::Fields => "field",
+            Named::Implements => "implement",
+            Named::Devices => "device",
+            Named::Calibrations => "calibration setup",
+        };
+        c.problem(
+            "name",
+            format!(
+                "another {what} is already called “{}”: give this one a name that tells them apart",
+                name.trim()
+            ),
+        );
+    }
+    Ok(())
 }
