@@ -313,9 +313,27 @@ await step("pressing pass end on the cab page changes the pass", async () => {
   await cab.goto(`${link.url}/jobs/${CAB_JOB}/cab`);
   await cab.locator("#feed", { hasText: /^Live$/ }).waitFor();
   assert.equal(await isStale(), false);
-  await cab.getByRole("button", { name: "Pass start" }).click();
+  // At the headland the one large key is Pass start; Pause and Marker do not fit yet.
+  const next = cab.locator("#next-key"), hold = cab.locator("#hold-key");
+  assert.equal(await next.textContent(), "Pass start");
+  assert.equal(await next.isEnabled(), true);
+  assert.equal(await hold.isDisabled(), true, "nothing to pause at the headland");
+  assert.equal(await cab.getByRole("button", { name: "Marker" }).isDisabled(), true);
+  await cab.screenshot({ path: `${SHOTS}/cab-390x844.png` });
+  const place = await next.boundingBox();
+  await next.click();
   await cab.locator("#pass", { hasText: "0 (forward)" }).waitFor();
   await cab.locator("#cell", { hasText: "(1, 1)" }).waitFor();
+  await cab.locator("#press", { hasText: "Pass start confirmed — pass 0" }).waitFor();
+  // In the pass the same key, in the same place, is Pass end; Pause and Resume are one key.
+  await cab.locator("#next-key:enabled", { hasText: "Pass end" }).waitFor();
+  assert.deepEqual(await next.boundingBox(), place, "the key did not move");
+  await hold.click();
+  await cab.locator("#phase", { hasText: "paused" }).waitFor();
+  await cab.locator("#hold-key:enabled", { hasText: "Resume" }).waitFor();
+  await hold.click();
+  await cab.locator("#phase", { hasText: "applying" }).waitFor();
+  await cab.locator("#hold-key:enabled", { hasText: "Pause" }).waitFor();
   // A slow link, so the press is seen waiting for its answer.
   await cab.route(keysUrl, async (route) => { await new Promise((r) => setTimeout(r, 800)); await route.continue(); });
   await cab.getByRole("button", { name: "Pass end" }).click();
@@ -324,7 +342,11 @@ await step("pressing pass end on the cab page changes the pass", async () => {
   await cabShot("pending");
   await cab.locator("#press", { hasText: "Pass end confirmed — pass 1" }).waitFor();
   await cab.locator("#pass", { hasText: "1 (reverse)" }).waitFor();
-  assert.equal(await cab.getByRole("button", { name: "Pass end" }).getAttribute("data-press"), null);
+  await cab.locator("#next-key:enabled", { hasText: "Pass start" }).waitFor();
+  assert.equal(await next.getAttribute("data-press"), null);
+  const fits = await cab.evaluate(() => document.documentElement.scrollHeight <= innerHeight && document.documentElement.scrollWidth <= innerWidth);
+  assert.ok(fits, "the cab page fits a phone held upright without scrolling");
+  assert.match(await cab.locator("#awake").textContent(), /screen/, "the page says whether it keeps the screen on");
   await cab.unroute(keysUrl);
   await cab.screenshot({ path: `${SHOTS}/cab.png`, fullPage: true });
 });
@@ -386,6 +408,8 @@ await step("a cab page whose feed goes silent says its figures are old, then liv
 
 await step("the cab keys fit a phone on its side", async () => {
   await cab.setViewportSize({ width: 844, height: 390 });
+  const fits = await cab.evaluate(() => document.documentElement.scrollHeight <= innerHeight && document.documentElement.scrollWidth <= innerWidth);
+  assert.ok(fits, "no scrolling on its side either");
   for (const key of await cab.locator("[data-key]").all()) {
     const box = await key.boundingBox();
     assert.ok(box.y >= 0 && box.y + box.height <= 390 && box.x + box.width <= 844, `${await key.textContent()} is at ${JSON.stringify(box)}`);
@@ -413,7 +437,7 @@ await step("a cab page signed out elsewhere stops and says to sign in again", as
   await cab.locator("#feed", { hasText: /^Live$/ }).waitFor();
 });
 
-await step("a job is finished from its live map, and then a cab press is refused in words while its figures stand as its last", async () => {
+await step("a job is finished from its live map, and then the cab keys are disabled while its figures stand as its last", async () => {
   await page.goto(`${BASE}/jobs/${CAB_JOB}`);
   page.once("dialog", (dialog) => dialog.accept());
   await page.getByRole("button", { name: "Finish job" }).click();
@@ -427,8 +451,9 @@ await step("a job is finished from its live map, and then a cab press is refused
   assert.equal(await rowOf(LIVE_JOB).getByRole("button", { name: "Finish" }).count(), 1, "a running job can be finished from the list");
   await cab.locator("#feed", { hasText: "The job is finished" }).waitFor();
   assert.equal(await isStale(), false, "a finished job's figures are final, not old");
-  await cab.getByRole("button", { name: "Pass start" }).click();
-  await cab.locator("#press", { hasText: /^Pass start refused: .*not running/ }).waitFor();
+  for (const key of await cab.locator("[data-key]").all()) {
+    assert.equal(await key.isDisabled(), true, `${await key.textContent()} does not fit a finished job`);
+  }
   await cabShot("finished");
   await phone.close();
   link.close();

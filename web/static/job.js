@@ -7,6 +7,9 @@ document.addEventListener("DOMContentLoaded", () => {
   const data = cab ? { id: Number(cab.dataset.job) } : wg.pageData();
   if (data.rate_runs) data.rates = wgMap.expandRuns(data.rate_runs);
   const text = (id, value) => { const e = document.getElementById(id); if (e) e.textContent = value; };
+  // The job's phase as the feed last showed it; the cab keys follow it (see `arrange`).
+  let confirmed = null;
+  let arrange = () => {};
 
   function interpolate(points, s) {
     if (!points || !points.length) return null;
@@ -41,6 +44,8 @@ document.addEventListener("DOMContentLoaded", () => {
     }
     document.body.dataset.pass = String(state.pass);
     document.body.dataset.cell = cell;
+    confirmed = state.state === "finished" ? "finished" : state.phase;
+    arrange();
   }
 
   // The live map: the grid by rate drawn once, the cells worked drawn as they close, and
@@ -120,6 +125,7 @@ document.addEventListener("DOMContentLoaded", () => {
   let broken = false; // the feed was lost and has not delivered since
   let unreachable = false; // the last try to reach the server got no answer at all
   let over = null; // "finished" or "signed-out": the feed is closed for good
+  let wakeLock = null; // the cab page's screen wake lock, while held
   let source = null;
   let sourceOpened = performance.now();
   let reconnects = 0;
@@ -190,6 +196,7 @@ document.addEventListener("DOMContentLoaded", () => {
   function end(why) {
     over = why;
     if (source) source.close();
+    if (wakeLock) wakeLock.release();
     showFeed();
   }
 
@@ -247,9 +254,38 @@ document.addEventListener("DOMContentLoaded", () => {
   const pressLine = document.getElementById("press");
   const cancel = document.getElementById("press-cancel");
   const buttons = [...document.querySelectorAll("[data-key]")];
-  const label = (key) => buttons.find((b) => b.dataset.key === key).textContent;
+  const NAMES = { pass_start: "Pass start", pass_end: "Pass end", pause: "Pause", resume: "Resume", marker: "Marker" };
+  const label = (key) => NAMES[key] || key;
   let outcome = null; // the last press's end: { kind, text }
   let wake = () => {};
+
+  // The keys that fit the phase the job will be in once the presses still waiting are
+  // applied: Pass start at the headland, Pass end during a pass; Pause or Resume; Marker
+  // while a pass runs. Each key keeps its place and only its words change. For a second
+  // after a press every key holds still, so a gloved double tap cannot press the key
+  // that took the first one's place.
+  const AFTER = { pass_start: "applying", pass_end: "turning", pause: "paused", resume: "applying" };
+  const nextKey = document.getElementById("next-key");
+  const holdKey = document.getElementById("hold-key");
+  const HOLD_MS = 1000;
+  let heldUntil = 0;
+  arrange = () => {
+    if (!nextKey) return;
+    if (performance.now() < heldUntil) { for (const b of buttons) b.disabled = true; return; }
+    const phase = presses.reduce((p, press) => AFTER[press.key] && p !== "finished" ? AFTER[press.key] : p, confirmed);
+    const inPass = phase === "applying" || phase === "paused";
+    const set = (button, key, enabled) => {
+      button.dataset.key = key;
+      button.textContent = label(key);
+      button.disabled = !enabled;
+    };
+    set(nextKey, inPass ? "pass_end" : "pass_start", phase !== null && phase !== "finished");
+    set(holdKey, phase === "paused" ? "resume" : "pause", inPass);
+    buttons.find((b) => b.dataset.key === "marker").disabled = !inPass;
+    nextKey.classList.toggle("ending", inPass);
+    showPresses();
+  };
+  const buzz = (pattern) => { if (navigator.vibrate) navigator.vibrate(pattern); };
 
   // 0.5 s doubling to 4 s, or longer when the server asks for it (Retry-After).
   function backoff(tries, result) {
@@ -284,6 +320,7 @@ document.addEventListener("DOMContentLoaded", () => {
       if (result && result.ok) {
         presses.shift();
         outcome = { kind: "ok", text: `${label(press.key)} confirmed — pass ${result.data.pass}` };
+        buzz([30, 60, 30]);
         break;
       }
       if (!retriable(result)) {
@@ -293,6 +330,7 @@ document.addEventListener("DOMContentLoaded", () => {
         presses.length = 0;
         const e = wg.errorOf(result);
         outcome = { kind: "error", text: `${label(press.key)} refused: ${e.message}${dropped ? ` (the ${dropped} queued after it were not sent)` : ""}` };
+        buzz(400);
         if (result.status === 401) end("signed-out");
         break;
       }
@@ -302,7 +340,7 @@ document.addEventListener("DOMContentLoaded", () => {
       showPresses();
       await nap(backoff(press.tries, result));
     }
-    showPresses();
+    arrange();
     send(); // the next press, if one waits
   }
 
@@ -329,7 +367,11 @@ document.addEventListener("DOMContentLoaded", () => {
   for (const button of buttons) {
     button.addEventListener("click", () => {
       presses.push({ key: button.dataset.key, id: wg.uniqueId(), tries: 0 });
+      buzz(40);
+      heldUntil = performance.now() + HOLD_MS;
+      setTimeout(arrange, HOLD_MS + 10);
       showPresses();
+      arrange();
       send();
     });
   }
@@ -342,7 +384,7 @@ document.addEventListener("DOMContentLoaded", () => {
       for (const p of presses) p.cancelled = true;
       presses.length = 0;
       outcome = { kind: "error", text: `${label(head.key)} cancelled: it may have reached the server, check the pass before pressing again` };
-      showPresses();
+      arrange();
     });
   }
 
@@ -355,6 +397,28 @@ document.addEventListener("DOMContentLoaded", () => {
   });
   // Leaving the page would drop the presses still waiting, without a word.
   addEventListener("beforeunload", (event) => { if (presses.length) event.preventDefault(); });
+
+  // The phone must not sleep mid-pass: hold a screen wake lock while the job runs, and
+  // take it again when the page comes back to the front (the browser drops it then).
+  const awake = document.getElementById("awake");
+  async function keepAwake() {
+    if (!awake || over === "finished" || document.visibilityState !== "visible") return;
+    if (!("wakeLock" in navigator)) {
+      awake.textContent = "This browser cannot keep the screen on here (it needs https): set the phone's screen timeout to never for the job.";
+      return;
+    }
+    try {
+      wakeLock = await navigator.wakeLock.request("screen");
+      awake.textContent = "The screen stays on while the job runs.";
+      wakeLock.addEventListener("release", () => { wakeLock = null; });
+    } catch (e) {
+      awake.textContent = `The screen may sleep: ${e.message}`;
+    }
+  }
+  if (awake) {
+    document.addEventListener("visibilitychange", () => { if (!wakeLock) keepAwake(); });
+    keepAwake();
+  }
 
   open();
   setInterval(watch, 250);
