@@ -244,6 +244,37 @@ await step("the live map follows a simulated job's current cell", async () => {
   }
 });
 
+// Pixels of the worked area's blue on a canvas: it is the only blue the maps draw.
+const workedPixels = (canvas) => canvas.evaluate((c) => {
+  const d = c.getContext("2d").getImageData(0, 0, c.width, c.height).data;
+  let blue = 0;
+  for (let i = 0; i < d.length; i += 4) if (d[i + 2] > d[i] + 40 && d[i + 2] > d[i + 1] + 20) blue++;
+  return blue;
+});
+
+await step("the live map fits the field, zooms, numbers its cells and names the cell under the pointer", async () => {
+  const map = page.locator("#live-map");
+  const box = await map.boundingBox();
+  assert.ok(box.height > box.width * 1.4, `a long strip is drawn tall, not in a square: ${JSON.stringify(box)}`);
+  assert.ok(await workedPixels(map) > 0, "the worked area is drawn");
+  assert.equal(await map.getAttribute("data-numbered"), "false", "cells 3.6 m wide are too small to number at the whole field");
+  await page.getByRole("button", { name: "Zoom in" }).click();
+  await page.getByRole("button", { name: "Zoom in" }).click();
+  await page.getByRole("button", { name: "Zoom in" }).click();
+  assert.equal(await map.getAttribute("data-zoom"), "8");
+  assert.equal(await map.getAttribute("data-numbered"), "true", "zoomed in, each cell shows its number");
+  await page.getByRole("button", { name: "Whole field" }).click();
+  assert.equal(await map.getAttribute("data-zoom"), "1");
+  // The first column's bottom cell: just left of the middle (the strip is centred), near the bottom.
+  await map.hover({ position: { x: box.width / 2 - 4, y: box.height - 30 } });
+  const tip = page.locator("#map-tip");
+  await tip.waitFor();
+  assert.match(await tip.textContent(), /^Cell \(1, 1\) · prescribed 101\.0 kg\/ha · applied [\d.,]+ kg\/ha over [\d.,]+ ha$/);
+  await page.locator("#legend").getByText("worked").waitFor();
+  await page.locator("#bearing", { hasText: "the rows bear 12.5° from north" }).waitFor();
+  await page.screenshot({ path: `${SHOTS}/live-map.png`, fullPage: true });
+});
+
 await step("the live map says its figures are old when it has no feed", async () => {
   await page.goto(`${BASE}/jobs/${LIVE_JOB}`);
   await page.locator("#feed", { hasText: /^Live$/ }).waitFor();
@@ -465,6 +496,15 @@ await step("the as-applied report shows totals and downloads", async () => {
   await page.locator("#stays tbody tr").first().waitFor();
   const area = await page.locator("#total-area").textContent();
   assert.match(area, /^\d+\.\d{3} ha$/);
+  // Finished, its live map still shows what was worked (it used to show none).
+  await page.goto(`${BASE}/jobs`);
+  page.once("dialog", (dialog) => dialog.accept());
+  await page.locator("tbody tr", { has: page.locator(`a[href="/jobs/${LIVE_JOB}"]`) }).first().getByRole("button", { name: "Finish" }).click();
+  await page.locator("tbody tr", { has: page.locator(`a[href="/jobs/${LIVE_JOB}"]`) }).first().getByText("finished").waitFor();
+  await page.goto(`${BASE}/jobs/${LIVE_JOB}`);
+  await page.locator("#feed", { hasText: "The job is finished" }).waitFor();
+  await page.waitForFunction(() => Number(document.getElementById("live-map").dataset.worked) > 0);
+  assert.ok(await workedPixels(page.locator("#live-map")) > 0, "a finished job's map shows its worked area");
 });
 
 await step("a finished job is archived out of the list and brought back; a device and a calibration are renamed", async () => {

@@ -28,11 +28,16 @@ document.addEventListener("DOMContentLoaded", () => {
   const canvas = document.getElementById("rate-map");
   if (!canvas) return;
   const grid = data;
+  wgMap.fit(canvas, grid);
+  // What the map shows now (the stored prescription or a preview), for its tooltip.
+  let shown = { view: null, rates: null, unit: "" };
+  const draw = (rates, unit) => { shown = { view: wgMap.drawGrid(canvas, grid, rates, 1, null, data.origin), rates, unit }; };
+  wgMap.tooltip(canvas, document.getElementById("map-tip"), () => shown);
 
   async function showPrescription() {
     const result = await wg.api("GET", `/api/v1/fields/${data.id}/prescription`);
     if (!result.ok) {
-      wgMap.drawGrid(canvas, grid);
+      draw(null, "");
       document.getElementById("legend").textContent = "No prescription yet: upload one to colour the cells by rate.";
       return;
     }
@@ -42,7 +47,7 @@ document.addEventListener("DOMContentLoaded", () => {
     const rates = [];
     for (let m = 1; m <= grid.cells_along; m++)
       for (let n = 1; n <= grid.cells_across; n++) rates.push(explicit.get(`${m},${n}`) ?? p.default_rate);
-    wgMap.drawGrid(canvas, grid, rates);
+    draw(rates, p.unit);
     wgMap.legend(document.getElementById("legend"), rates, p.unit);
     const summary = await wg.api("GET", `/api/v1/fields/${data.id}/prescription/summary`);
     if (summary.ok) {
@@ -78,7 +83,7 @@ document.addEventListener("DOMContentLoaded", () => {
   function showPreview(answer) {
     const s = answer.summary;
     const rates = wgMap.expandRuns(answer.rate_runs);
-    wgMap.drawGrid(canvas, grid, rates);
+    draw(rates, s.unit);
     wgMap.legend(document.getElementById("legend"), rates, s.unit);
     document.getElementById("summary").textContent = "Preview: not stored yet.";
     document.getElementById("preview-title").textContent = `Preview of ${pending.name} — not stored yet`;

@@ -48,66 +48,130 @@ document.addEventListener("DOMContentLoaded", () => {
     arrange();
   }
 
-  // The live map: the grid by rate drawn once, the cells worked drawn as they close, and
-  // the implement with its swath and uncertainty band over them.
+  // The live map: the grid by rate, the cells worked and the implement with its swath and
+  // uncertainty band over them. It fits the field to its panel; + and − zoom, and while
+  // "follow" is on a zoomed view keeps the implement in its middle. The grid is drawn
+  // again only when the view changes (a recentre waits until the implement nears the
+  // edge), so a big field costs one drawing, not one a second.
   const mapCanvas = document.getElementById("live-map");
   let drawLive = () => {};
+  const direction = (pass) => (pass % 2 === 0) === (data.start_direction === "forward") ? "forward" : "reverse";
   if (mapCanvas) {
-    const base = document.createElement("canvas");
-    base.width = mapCanvas.width; base.height = mapCanvas.height;
-    const v = wgMap.drawGrid(base, data.grid, data.rates);
-    wgMap.legend(document.getElementById("legend"), data.rates, data.unit);
-    const worked = document.createElement("canvas");
-    worked.width = mapCanvas.width; worked.height = mapCanvas.height;
-    let stays = 0;
+    wgMap.fit(mapCanvas, data.grid);
+    const layer = () => Object.assign(document.createElement("canvas"), { width: mapCanvas.width, height: mapCanvas.height });
+    const base = layer();
+    const worked = layer();
+    let v = null;
+    let zoom = 1;
+    let center = null;
+    let stays = [];
+    let staysCount = -1;
     let fetching = false;
-    const direction = (pass) => (pass % 2 === 0) === (data.start_direction === "forward") ? "forward" : "reverse";
+    let last = null; // the last state drawn
+    const follow = document.getElementById("follow");
+    const applied = () => wgMap.appliedByCell(stays);
+    wgMap.legend(document.getElementById("legend"), data.rates, data.unit, true);
+    const bearing = document.getElementById("bearing");
+    if (bearing && data.origin) bearing.textContent = `North is up the arrow; the rows bear ${wg.number(data.origin.bearing_deg)}° from north.`;
+
+    const drawWorked = () => {
+      const ctx = worked.getContext("2d");
+      ctx.clearRect(0, 0, worked.width, worked.height);
+      for (const s of stays) {
+        wgMap.fillShape(worked, v, wgMap.swath(v, s.pass, direction(s.pass), s.from_m, s.to_m, data.working_width_m), wgMap.WORKED);
+      }
+      mapCanvas.dataset.worked = String(stays.length);
+    };
+    const redrawBase = () => {
+      v = wgMap.drawGrid(base, data.grid, data.rates, zoom, center, data.origin);
+      mapCanvas.dataset.zoom = String(zoom);
+      mapCanvas.dataset.numbered = base.dataset.numbered;
+      drawWorked();
+    };
     const fetchStays = async () => {
       fetching = true;
       const result = await wg.api("GET", `/api/v1/jobs/${data.id}/as-applied`);
       fetching = false;
       if (!result.ok) return;
-      const ctx = worked.getContext("2d");
-      ctx.clearRect(0, 0, worked.width, worked.height);
-      for (const s of result.data) {
-        wgMap.fillShape(worked, v, wgMap.swath(v, s.pass, direction(s.pass), s.from_m, s.to_m, data.working_width_m), "rgba(20,30,90,.35)");
-      }
+      stays = result.data;
+      drawWorked();
+      paint();
     };
-    drawLive = (state) => {
-      if (state.stays !== stays && !fetching) { stays = state.stays; fetchStays(); }
+    // Where the implement is, in field metres, while a pass runs.
+    const implementAt = (state) => {
+      if (state.phase !== "applying" && state.phase !== "paused") return null;
+      const s = state.distance_m;
+      const y = state.direction === "forward" ? s : v.rows - s;
+      const x = data.working_width_m * (state.pass + 0.5);
+      return { x, y: y + x * v.tan };
+    };
+    const paint = () => {
       const ctx = mapCanvas.getContext("2d");
       ctx.clearRect(0, 0, mapCanvas.width, mapCanvas.height);
       ctx.drawImage(base, 0, 0);
       ctx.drawImage(worked, 0, 0);
-      if (state.m) wgMap.fillShape(mapCanvas, v, wgMap.cellCorners(v, state.m, state.n), null, "#e8590c");
+      const state = last;
+      if (!state) return;
+      if (state.m) wgMap.fillShape(mapCanvas, v, wgMap.cellCorners(v, state.m, state.n), null, wgMap.IMPLEMENT);
       if (state.phase === "applying" || state.phase === "paused") {
         const s = state.distance_m;
         const band = interpolate(data.band, s) || 0;
         const d = data.working_width_m;
-        wgMap.fillShape(mapCanvas, v, wgMap.swath(v, state.pass, state.direction, Math.max(0, s - band), s + band, d), "rgba(232,89,12,.25)");
-        wgMap.fillShape(mapCanvas, v, wgMap.swath(v, state.pass, state.direction, Math.max(0, s - 0.5), s + 0.5, d), "#e8590c");
+        wgMap.fillShape(mapCanvas, v, wgMap.swath(v, state.pass, state.direction, Math.max(0, s - band), s + band, d), "rgba(232,89,12,.3)");
+        // The implement at least 10 pixels long, outlined, whatever the zoom.
+        const half = Math.max(0.5, 5 / v.scale);
+        wgMap.fillShape(mapCanvas, v, wgMap.swath(v, state.pass, state.direction, Math.max(0, s - half), s + half, d), wgMap.IMPLEMENT, "#000", 2);
       }
+    };
+    drawLive = (state) => {
+      last = state;
+      if (state.stays !== staysCount && !fetching) { staysCount = state.stays; fetchStays(); }
+      const at = implementAt(state);
+      if (zoom > 1 && follow && follow.checked && at) {
+        const [a, b] = v.px(at.x, at.y);
+        const margin = 0.25;
+        if (a < mapCanvas.width * margin || a > mapCanvas.width * (1 - margin) || b < mapCanvas.height * margin || b > mapCanvas.height * (1 - margin)) {
+          center = at;
+          redrawBase();
+        }
+      }
+      paint();
       mapCanvas.dataset.cell = state.m ? `${state.m},${state.n}` : "";
     };
-    mapCanvas.getContext("2d").drawImage(base, 0, 0);
+    const zoomTo = (factor) => {
+      zoom = Math.min(64, Math.max(1, zoom * factor));
+      if (zoom === 1) center = null;
+      else center = (last && implementAt(last) && follow && follow.checked) ? implementAt(last) : (center || v.center);
+      redrawBase();
+      paint();
+    };
+    document.getElementById("zoom-in")?.addEventListener("click", () => zoomTo(2));
+    document.getElementById("zoom-out")?.addEventListener("click", () => zoomTo(0.5));
+    document.getElementById("zoom-fit")?.addEventListener("click", () => zoomTo(0));
+    follow?.addEventListener("change", () => { if (follow.checked && last) drawLive(last); });
+    wgMap.tooltip(mapCanvas, document.getElementById("map-tip"), () => ({ view: v, rates: data.rates, unit: data.unit, applied: applied() }));
+    redrawBase();
+    paint();
   }
 
   const reportCanvas = document.getElementById("report-map");
   if (reportCanvas) {
     (async () => {
-      const v = wgMap.drawGrid(reportCanvas, data.grid, data.rates);
+      wgMap.fit(reportCanvas, data.grid);
+      const v = wgMap.drawGrid(reportCanvas, data.grid, data.rates, 1, null, data.origin);
       wgMap.legend(document.getElementById("legend"), data.rates, data.unit);
       const result = await wg.api("GET", `/api/v1/jobs/${data.id}/as-applied`);
       if (!result.ok) return;
       const { min, max } = wgMap.rateRange(data.rates);
-      const direction = (pass) => (pass % 2 === 0) === (data.start_direction === "forward") ? "forward" : "reverse";
       const body = document.querySelector("#stays tbody");
       for (const s of result.data) {
         const shape = wgMap.swath(v, s.pass, direction(s.pass), s.from_m, s.to_m, data.working_width_m);
         wgMap.fillShape(reportCanvas, v, shape, wgMap.colour((s.rate - min) / (max - min || 1)), "rgba(0,0,0,.5)");
-        body.append(wg.element("tr", {}, ...[s.pass, s.m, s.n, s.from_m.toFixed(1), s.to_m.toFixed(1), s.area_ha.toFixed(4), s.rate, s.amount_kg.toFixed(2)]
+        body.append(wg.element("tr", {}, ...[s.pass, s.m, s.n, wg.number(s.from_m), wg.number(s.to_m), wg.number(s.area_ha, 4), wg.number(s.rate), wg.number(s.amount_kg, 2)]
           .map((x) => wg.element("td", { text: String(x) }))));
       }
+      const applied = wgMap.appliedByCell(result.data);
+      wgMap.tooltip(reportCanvas, document.getElementById("map-tip"), () => ({ view: v, rates: data.rates, unit: data.unit, applied }));
     })();
     return;
   }

@@ -7,6 +7,9 @@ const wgMap = (() => {
   // A colour ramp from pale yellow-green (low) to dark green-blue (high), readable in
   // grey for colour-blind users because its lightness falls steadily.
   const RAMP = [[255, 255, 204], [194, 230, 153], [120, 198, 121], [49, 163, 84], [0, 104, 55], [0, 69, 41]];
+  // What is drawn over the rates: the worked area and the implement.
+  const WORKED = "rgba(33,44,140,.55)";
+  const IMPLEMENT = "#e8590c";
 
   function colour(t) {
     if (!(t >= 0)) t = 0;
@@ -18,19 +21,45 @@ const wgMap = (() => {
     return `rgb(${c[0]},${c[1]},${c[2]})`;
   }
 
-  // The view of a grid on a canvas: scale and offsets so the field fits, y pointing up.
-  function view(canvas, grid) {
+  // The field's extent in metres: x across, y along the rows, the start edge leaning.
+  function extent(grid) {
     const alpha = (grid.lean_deg || 0) * Math.PI / 180;
     const w = grid.cell_width_m * Math.cos(alpha);
     const tan = Math.tan(alpha);
     const width = w * grid.cells_across;
     const rows = grid.cell_length_m * grid.cells_along;
-    const yMin = Math.min(0, width * tan);
-    const yMax = rows + Math.max(0, width * tan);
+    return { w, tan, width, rows, yMin: Math.min(0, width * tan), yMax: rows + Math.max(0, width * tan) };
+  }
+
+  // Sizes a canvas to the field's shape (within 1:2 and 3:2 of its width), so the field
+  // fills its panel instead of a square with most of it empty. The canvas keeps its width
+  // in pixels; CSS scales it to the panel.
+  function fit(canvas, grid) {
+    const e = extent(grid);
+    const aspect = Math.min(1.5, Math.max(0.5, (e.yMax - e.yMin) / e.width));
+    canvas.height = Math.round(canvas.width * aspect);
+  }
+
+  // The view of a grid on a canvas: scale and offsets, y pointing up. With no `zoom` the
+  // whole field fits; `zoom` > 1 magnifies around `center` ({x, y} in metres).
+  function view(canvas, grid, zoom = 1, center = null) {
+    const e = extent(grid);
     const pad = 12;
-    const scale = Math.min((canvas.width - 2 * pad) / width, (canvas.height - 2 * pad) / (yMax - yMin));
-    const px = (x, y) => [pad + x * scale, canvas.height - pad - (y - yMin) * scale];
-    return { grid, w, tan, scale, px, rows, width };
+    const fitScale = Math.min((canvas.width - 2 * pad) / e.width, (canvas.height - 2 * pad) / (e.yMax - e.yMin));
+    const scale = fitScale * zoom;
+    const c = center || { x: e.width / 2, y: (e.yMin + e.yMax) / 2 };
+    const px = (x, y) => [canvas.width / 2 + (x - c.x) * scale, canvas.height / 2 - (y - c.y) * scale];
+    const metres = (a, b) => ({ x: c.x + (a - canvas.width / 2) / scale, y: c.y - (b - canvas.height / 2) / scale });
+    return { grid, w: e.w, tan: e.tan, scale, px, metres, rows: e.rows, width: e.width, zoom, center: c, canvas };
+  }
+
+  // The cell under a canvas pixel, or null outside the field.
+  function cellAt(v, a, b) {
+    const { x, y } = v.metres(a, b);
+    const n = Math.floor(x / v.w) + 1;
+    const m = Math.floor((y - x * v.tan) / v.grid.cell_length_m) + 1;
+    if (n < 1 || n > v.grid.cells_across || m < 1 || m > v.grid.cells_along) return null;
+    return { m, n };
   }
 
   function cellCorners(v, m, n) {
@@ -46,20 +75,39 @@ const wgMap = (() => {
     ctx.closePath();
   }
 
-  // Draws every cell, coloured by rate when rates (row-major by m, then n) are given.
-  function drawGrid(canvas, grid, rates) {
+  // Draws every cell, coloured by rate when rates (row-major by m, then n) are given, with
+  // its number "m,n" once cells are large enough to read it. `origin` (the field's place
+  // on Earth) adds a north arrow and the rows' bearing.
+  function drawGrid(canvas, grid, rates, zoom = 1, center = null, origin = null) {
     const ctx = canvas.getContext("2d");
     ctx.clearRect(0, 0, canvas.width, canvas.height);
-    const v = view(canvas, grid);
+    const v = view(canvas, grid, zoom, center);
     const range = rates ? rateRange(rates) : null;
-    const thin = v.scale * Math.min(grid.cell_length_m, v.w) < 6;
+    const cellPx = v.scale * Math.min(grid.cell_length_m, v.w);
+    const thin = cellPx < 6;
+    const numbered = cellPx >= 30;
+    const visible = (corners) => corners.some(([x, y]) => {
+      const [a, b] = v.px(x, y);
+      return a > -cellPx && a < canvas.width + cellPx && b > -cellPx && b < canvas.height + cellPx;
+    });
+    ctx.font = `${Math.min(14, Math.floor(cellPx / 3))}px system-ui, sans-serif`;
+    ctx.textAlign = "center";
+    ctx.textBaseline = "middle";
     for (let m = 1; m <= grid.cells_along; m++) {
       for (let n = 1; n <= grid.cells_across; n++) {
-        path(ctx, v, cellCorners(v, m, n));
+        const corners = cellCorners(v, m, n);
+        if (zoom > 1 && !visible(corners)) continue;
+        path(ctx, v, corners);
         const rate = rates ? rates[(m - 1) * grid.cells_across + (n - 1)] : null;
-        ctx.fillStyle = rates ? colour((rate - range.min) / (range.max - range.min || 1)) : "#eef5ec";
+        const t = rates ? (rate - range.min) / (range.max - range.min || 1) : 0;
+        ctx.fillStyle = rates ? colour(t) : "#eef5ec";
         ctx.fill();
         if (!thin) { ctx.strokeStyle = "rgba(40,60,50,.45)"; ctx.lineWidth = 1; ctx.stroke(); }
+        if (numbered) {
+          const [a, b] = v.px((n - 0.5) * v.w, (n - 0.5) * v.w * v.tan + (m - 0.5) * grid.cell_length_m);
+          ctx.fillStyle = t > 0.55 ? "#fff" : "#1c2321";
+          ctx.fillText(`${m},${n}`, a, b);
+        }
       }
     }
     // The start edge, from O, and O itself.
@@ -67,8 +115,28 @@ const wgMap = (() => {
     const [ex, ey] = v.px(v.width, v.width * v.tan);
     ctx.strokeStyle = "#b00"; ctx.lineWidth = 2; ctx.beginPath(); ctx.moveTo(ox, oy); ctx.lineTo(ex, ey); ctx.stroke();
     ctx.fillStyle = "#b00"; ctx.beginPath(); ctx.arc(ox, oy, 4, 0, 2 * Math.PI); ctx.fill();
+    if (origin) north(ctx, canvas, origin.bearing_deg);
     canvas.dataset.cells = String(grid.cells_along * grid.cells_across);
+    canvas.dataset.numbered = String(numbered);
     return v;
+  }
+
+  // A north arrow in the top right corner. The rows point up the canvas and bear
+  // `bearing` degrees clockwise from north, so north is that far anticlockwise from up.
+  function north(ctx, canvas, bearing) {
+    const r = 14, cx = canvas.width - 30, cy = 34;
+    const turn = -bearing * Math.PI / 180;
+    ctx.save();
+    ctx.fillStyle = "rgba(255,255,255,.85)";
+    ctx.beginPath(); ctx.arc(cx, cy, r + 6, 0, 2 * Math.PI); ctx.fill();
+    ctx.translate(cx, cy);
+    ctx.rotate(turn);
+    ctx.fillStyle = "#1c2321";
+    ctx.beginPath(); ctx.moveTo(0, -r); ctx.lineTo(6, r * 0.6); ctx.lineTo(0, r * 0.25); ctx.lineTo(-6, r * 0.6); ctx.closePath(); ctx.fill();
+    ctx.font = "bold 12px system-ui, sans-serif";
+    ctx.textAlign = "center";
+    ctx.fillText("N", 0, -r - 3);
+    ctx.restore();
   }
 
   // Every cell's rate from runs of equal rates ([[count, rate], ...], row-major by m, then
@@ -85,7 +153,9 @@ const wgMap = (() => {
     return { min, max };
   }
 
-  function legend(node, rates, unit) {
+  // The rate ramp with its ends in the unit, and, on the job pages, what the worked area
+  // and the implement look like.
+  function legend(node, rates, unit, overlays = false) {
     if (!node) return;
     const { min, max } = rateRange(rates);
     const stops = RAMP.map((c, i) => `rgb(${c}) ${(i / (RAMP.length - 1)) * 100}%`).join(",");
@@ -94,8 +164,12 @@ const wgMap = (() => {
     ramp.className = "ramp";
     ramp.style.background = `linear-gradient(to right, ${stops})`;
     ramp.setAttribute("aria-hidden", "true");
-    node.append(`${min} ${unit}`, ramp, `${max} ${unit}`);
-    node.setAttribute("aria-label", `Rates from ${min} to ${max} ${unit}`);
+    node.append(`prescribed ${wg.number(min, 0)} ${unit}`, ramp, `${wg.number(max, 0)} ${unit}`);
+    if (overlays) {
+      const key = (fill, words) => wg.element("span", { class: "key" }, wg.element("span", { class: "swatch", style: `background:${fill}` }), words);
+      node.append(key(WORKED, "worked"), key(IMPLEMENT, "implement"));
+    }
+    node.setAttribute("aria-label", `Prescribed rates from ${min} to ${max} ${unit}`);
   }
 
   // The implement's swath on pass `pass` between corrected distances `from` and `to`.
@@ -105,12 +179,55 @@ const wgMap = (() => {
     return [[x0, x0 * v.tan + a], [x1, x1 * v.tan + a], [x1, x1 * v.tan + b], [x0, x0 * v.tan + b]];
   }
 
-  function fillShape(canvas, v, corners, fill, stroke) {
+  function fillShape(canvas, v, corners, fill, stroke, lineWidth = 3) {
     const ctx = canvas.getContext("2d");
     path(ctx, v, corners);
     if (fill) { ctx.fillStyle = fill; ctx.fill(); }
-    if (stroke) { ctx.strokeStyle = stroke; ctx.lineWidth = 3; ctx.stroke(); }
+    if (stroke) { ctx.strokeStyle = stroke; ctx.lineWidth = lineWidth; ctx.stroke(); }
   }
 
-  return { drawGrid, legend, colour, cellCorners, swath, fillShape, view, rateRange, expandRuns };
+  // What was applied in each cell, from the as-applied stays: "m,n" → { amount, area }.
+  function appliedByCell(stays) {
+    const cells = new Map();
+    for (const s of stays) {
+      const key = `${s.m},${s.n}`;
+      const c = cells.get(key) || { amount: 0, area: 0 };
+      c.amount += s.amount_kg;
+      c.area += s.area_ha;
+      cells.set(key, c);
+    }
+    return cells;
+  }
+
+  // A tooltip over a canvas: the cell under the pointer, its prescribed rate and, where
+  // it is known, what it got. `shown()` answers what the canvas shows now:
+  // { view, rates, unit, applied } (`applied` a Map from `appliedByCell`, or null).
+  function tooltip(canvas, tip, shown) {
+    const show = (event) => {
+      const box = canvas.getBoundingClientRect();
+      const a = (event.clientX - box.left) * canvas.width / box.width;
+      const b = (event.clientY - box.top) * canvas.height / box.height;
+      const { view: v, rates, unit, applied } = shown();
+      const cell = v && cellAt(v, a, b);
+      if (!cell) { tip.hidden = true; delete canvas.dataset.hover; return; }
+      const rate = rates ? rates[(cell.m - 1) * v.grid.cells_across + (cell.n - 1)] : null;
+      const lines = [`Cell (${cell.m}, ${cell.n})`];
+      if (rate !== null && rate !== undefined) lines.push(`prescribed ${wg.number(rate)} ${unit}`);
+      if (applied) {
+        const got = applied.get(`${cell.m},${cell.n}`);
+        lines.push(got && got.area > 0 ? `applied ${wg.number(got.amount / got.area)} ${unit} over ${wg.number(got.area, 3)} ha` : "not worked yet");
+      }
+      tip.textContent = lines.join(" · ");
+      tip.hidden = false;
+      const x = event.clientX - box.left, y = event.clientY - box.top;
+      tip.style.left = `${Math.max(0, Math.min(x + 12, box.width - tip.offsetWidth - 4))}px`;
+      tip.style.top = `${Math.max(0, y - tip.offsetHeight - 10)}px`;
+      canvas.dataset.hover = `${cell.m},${cell.n}`;
+    };
+    canvas.addEventListener("pointermove", show);
+    canvas.addEventListener("pointerdown", show);
+    canvas.addEventListener("pointerleave", () => { tip.hidden = true; });
+  }
+
+  return { drawGrid, legend, colour, cellCorners, swath, fillShape, view, fit, cellAt, rateRange, expandRuns, appliedByCell, tooltip, WORKED, IMPLEMENT };
 })();

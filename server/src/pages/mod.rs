@@ -419,6 +419,7 @@ async fn field_page(
         "cells_along": field.cells_along,
         "cells_across": field.cells_across,
         "has_prescription": field.has_prescription,
+        "origin": field.origin(),
     }));
     html(FieldPage {
         chrome: chrome(&me, field.name.clone()),
@@ -742,6 +743,7 @@ fn job_data_text(d: &JobData) -> String {
     script_json(&serde_json::json!({
         "id": d.id,
         "grid": d.setup.grid,
+        "origin": d.setup.origin,
         "column_width_m": grid.column_width_m(),
         "working_width_m": d.setup.implement.working_width_m,
         "start_direction": d.setup.start_direction,
