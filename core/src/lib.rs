@@ -14,6 +14,7 @@
 //! The limits every input respects (api.md) are the constants of [`limits`].
 #![warn(missing_docs)]
 
+pub mod agronomy;
 pub mod calibration;
 pub mod calibration_live;
 pub mod correction;

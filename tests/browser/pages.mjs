@@ -74,7 +74,7 @@ await step("signing in, then changing the one-time password", async () => {
   await page.getByText("Running jobs").waitFor();
 });
 
-let fieldUrl;
+let fieldUrl, calibrationUrl;
 await step("setting up a field and seeing its drawing as one types", async () => {
   await page.goto(`${BASE}/fields/new`);
   const canvas = page.locator("#grid-drawing");
@@ -162,6 +162,7 @@ await step("typing the paper's run into a calibration gives its u", async () => 
   await page.getByLabel("Name").fill("The paper's run");
   await page.getByRole("button", { name: "Create" }).click();
   await page.waitForURL(/\/calibrations\/\d+$/);
+  calibrationUrl = page.url();
   const run = [[26.12, 26.14], [51.96, 52.02], [77.66, 77.65], [103.80, 103.81], [129.26, 129.24], [155.50, 155.50]];
   for (let i = 0; i < run.length; i++) {
     await page.getByLabel(`encoder raw distance at pole ${i + 1} (m)`).fill(String(run[i][0]));
@@ -196,6 +197,27 @@ await step("a typed run with a typing error is questioned before it is saved, an
   await page.locator('output[data-sensor="encoder"]', { hasText: "3.8036 %" }).waitFor();
   assert.equal(await page.locator("#runs tbody tr").count(), 1);
   assert.equal(await page.locator("#runs tr.implausible").count(), 0);
+});
+
+await step("a validation asks for each sensor's coefficient in its own box", async () => {
+  await page.goto(`${BASE}/calibrations`);
+  const boxes = page.locator("fieldset.coefficients:not([hidden])");
+  assert.equal(await boxes.count(), 0, "a calibration measures u: no boxes");
+  await page.getByLabel("Kind").selectOption("validation");
+  assert.equal(await boxes.count(), 1, "the chosen implement's sensors only");
+  await page.getByLabel("Name").fill("Check at 3.39 %");
+  await boxes.getByLabel(/^encoder/).fill("3.39");
+  // The proximity box left empty: the browser asks for it before anything is sent.
+  await page.getByRole("button", { name: "Create" }).click();
+  assert.equal(await boxes.getByLabel(/^proximity/).evaluate((i) => i.validity.valueMissing), true);
+  await boxes.getByLabel(/^proximity/).fill("3.39");
+  await page.getByRole("button", { name: "Create" }).click();
+  await page.waitForURL(/\/calibrations\/\d+$/);
+  await page.getByText("validation · poles every 25 m").waitFor();
+  const id = page.url().split("/").pop();
+  const setup = await page.evaluate(async (id) => (await fetch(`/api/v1/calibrations/${id}`)).json(), id);
+  assert.equal(setup.sensors.encoder.coefficient, 0.0339);
+  assert.equal(setup.sensors.proximity.coefficient, 0.0339);
 });
 
 await step("the job form preselects the implement's latest calibration, warns of rows longer than it supports, and asks before starting uncorrected", async () => {
@@ -273,6 +295,8 @@ await step("the live map fits the field, zooms, numbers its cells and names the 
   await page.locator("#legend").getByText("worked").waitFor();
   await page.locator("#bearing", { hasText: "the rows bear 12.5° from north" }).waitFor();
   await page.screenshot({ path: `${SHOTS}/live-map.png`, fullPage: true });
+  await page.goto(`${BASE}/`);
+  assert.match(await page.locator(`.progress[data-job="${LIVE_JOB}"]`).textContent(), /^pass \d+, \w+ · \d+ of 14 cells · \d+\.\d{3} ha · \d+\.\d kg$/);
 });
 
 await step("the live map says its figures are old when it has no feed", async () => {
@@ -496,6 +520,15 @@ await step("the as-applied report shows totals and downloads", async () => {
   await page.locator("#stays tbody tr").first().waitFor();
   const area = await page.locator("#total-area").textContent();
   assert.match(area, /^\d+\.\d{3} ha$/);
+  // The agronomic summary: product against the prescription, coverage, the correction.
+  assert.match(await page.locator("#difference").textContent(), /^[+-]\d+\.\d %$/);
+  assert.match(await page.locator("#cells-worked").textContent(), /^\d+ of 14$/);
+  assert.match(await page.locator("#coverage").textContent(), /^\d+\.\d{3} of 0\.202 ha, \d+\.\d %$/);
+  assert.match(await page.locator("#cells-missed").textContent(), /^\d+ due product and never worked: \(\d+, \d+\)/);
+  assert.match(await page.locator("#correction").textContent(), /^a coefficient given by hand \(encoder u = 3\.80 %, proximity u = 3\.80 %\)$/);
+  assert.ok(await page.locator("#cells tbody tr").count() > 0, "cell by cell, prescribed against applied");
+  const saved = await page.evaluate(async (id) => (await fetch(`/api/v1/jobs/${id}/as-applied?format=csv`)).headers.get("content-disposition"), LIVE_JOB);
+  assert.match(saved, /^attachment; filename="Strip_\d{4}-\d{2}-\d{2}_as-applied\.csv"$/);
   // Finished, its live map still shows what was worked (it used to show none).
   await page.goto(`${BASE}/jobs`);
   page.once("dialog", (dialog) => dialog.accept());
@@ -542,6 +575,37 @@ await step("a 200 x 200-cell field draws smoothly", async () => {
   });
   assert.equal(await page.locator("#grid-drawing").getAttribute("data-cells"), "40000");
   console.log(`# drawing a 200 x 200 grid with rates: ${ms.toFixed(1)} ms`);
+});
+
+// Every page at the office's, a tablet's and a phone's size, and the cab page on a phone
+// on its side too: none may scroll sideways.
+const VIEWPORTS = [[1440, 900], [1024, 768], [390, 844]];
+async function everySize(p, name, path, extra = []) {
+  mkdirSync(`${SHOTS}/pages`, { recursive: true });
+  for (const [width, height] of [...VIEWPORTS, ...extra]) {
+    await p.setViewportSize({ width, height });
+    await p.goto(`${BASE}${path}`);
+    await p.waitForTimeout(250);
+    const over = await p.evaluate(() => document.documentElement.scrollWidth - document.documentElement.clientWidth);
+    assert.ok(over <= 0, `${path} at ${width} x ${height} scrolls sideways by ${over} px`);
+    await p.screenshot({ path: `${SHOTS}/pages/${name}-${width}x${height}.png`, fullPage: true });
+  }
+  await p.setViewportSize({ width: 1280, height: 800 });
+}
+
+await step("every page fits the office, a tablet and a phone without scrolling sideways", async () => {
+  const field = new URL(fieldUrl).pathname;
+  const pages = [["dashboard", "/"], ["fields", "/fields"], ["field-new", "/fields/new"], ["field", field],
+    ["field-edit", `${field}/edit`], ["implements", "/implements"], ["devices", "/devices"],
+    ["calibrations", "/calibrations"], ["calibration", new URL(calibrationUrl).pathname], ["jobs", "/jobs"],
+    ["job", `/jobs/${LIVE_JOB}`], ["report", `/jobs/${LIVE_JOB}/report`], ["tokens", "/tokens"], ["password", "/password"]];
+  for (const [name, path] of pages) await everySize(page, name, path);
+  const implement = await page.evaluate(async () => (await (await fetch("/api/v1/implements")).json())[0].id);
+  await everySize(page, "implement", `/implements/${implement}`);
+  await everySize(page, "cab", `/jobs/${LIVE_JOB}/cab`, [[844, 390]]);
+  const signedOut = await browser.newPage();
+  await everySize(signedOut, "login", "/login");
+  await signedOut.close();
 });
 
 await step("what may be deleted goes, and what a job's record needs is refused in words", async () => {
@@ -638,6 +702,7 @@ await step("an administrator adds a driver, changes their role, resets their pas
   await admin.locator("tbody tr", { hasText: "driver" }).getByRole("button", { name: "Remove" }).click();
   await admin.locator("tbody tr", { hasText: "driver" }).waitFor({ state: "detached" });
   await admin.screenshot({ path: `${SHOTS}/users.png`, fullPage: true });
+  await everySize(admin, "users", "/users");
   // An administrator renames a device; a name another device has is refused beside it.
   await admin.goto(`${BASE}/devices`);
   await admin.getByLabel("Name of device cab-phone").fill("Cab-Pi");

@@ -63,7 +63,7 @@ const wg = (() => {
   function formBody(form) {
     const body = {};
     for (const input of form.querySelectorAll("input[name], select[name]")) {
-      if (input.type === "file") continue;
+      if (input.type === "file" || input.disabled) continue;
       let value = input.value.trim();
       if (value === "") continue;
       const type = input.dataset.type;
@@ -83,15 +83,9 @@ const wg = (() => {
   }
 
   const transforms = {
+    // A validation's coefficients are typed in percent, one box a sensor.
     calibration(body) {
-      if (body.coefficients_text) {
-        body.coefficients = {};
-        for (const part of body.coefficients_text.split(",")) {
-          const [name, value] = part.split("=").map((s) => s.trim());
-          if (name) body.coefficients[name] = Number(value) / 100;
-        }
-      }
-      delete body.coefficients_text;
+      if (body.coefficients) for (const name of Object.keys(body.coefficients)) body.coefficients[name] /= 100;
       return body;
     },
     job(body) {
@@ -190,6 +184,22 @@ const wg = (() => {
   // A number typed as a European keyboard gives it (26,12) or as an English one (26.12).
   const parseNumber = (text) => Number(String(text).trim().replace(/^(-?\d+),(\d+)$/, "$1.$2"));
 
-  document.addEventListener("DOMContentLoaded", wireForms);
+  // On a phone a table's rows become cards, each cell led by its column's heading: the
+  // headings are copied onto the cells, also onto rows a page adds later.
+  function labelCells(table) {
+    const heads = [...table.querySelectorAll("thead th")].map((th) => th.textContent.trim());
+    for (const row of table.querySelectorAll("tbody tr")) {
+      [...row.cells].forEach((cell, i) => { if (!cell.dataset.label && heads[i]) cell.dataset.label = heads[i]; });
+    }
+  }
+  function reflowTables() {
+    for (const table of document.querySelectorAll("main table")) {
+      labelCells(table);
+      const body = table.querySelector("tbody");
+      if (body) new MutationObserver(() => labelCells(table)).observe(body, { childList: true });
+    }
+  }
+
+  document.addEventListener("DOMContentLoaded", () => { wireForms(); reflowTables(); });
   return { api, flash, errorOf, element, pageData, number, parseNumber, uniqueId };
 })();

@@ -88,8 +88,22 @@ pub(crate) async fn as_applied(
     ApiQuery(query): ApiQuery<FormatQuery>,
 ) -> AppResult<Response> {
     let format = Format::parse(query.format.as_deref())?;
-    let body = exports::as_applied(&state, id, format).await?;
-    Ok(([(header::CONTENT_TYPE, format.content_type())], body).into_response())
+    let (body, name) = exports::as_applied(&state, id, format).await?;
+    // The JSON opens in the browser, the others save; all under the name.
+    let how = if format == Format::Json {
+        "inline"
+    } else {
+        "attachment"
+    };
+    let disposition = format!("{how}; filename=\"{name}\"");
+    Ok((
+        [
+            (header::CONTENT_TYPE, format.content_type().to_string()),
+            (header::CONTENT_DISPOSITION, disposition),
+        ],
+        body,
+    )
+        .into_response())
 }
 
 /// A live feed ends after this long, and the browser reconnects (and is authenticated

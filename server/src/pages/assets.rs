@@ -33,6 +33,11 @@ const FILES: &[(&str, &str, &str)] = &[
         include_str!("../../../web/static/calibration.js"),
     ),
     (
+        "calibrations.js",
+        "text/javascript; charset=utf-8",
+        include_str!("../../../web/static/calibrations.js"),
+    ),
+    (
         "job.js",
         "text/javascript; charset=utf-8",
         include_str!("../../../web/static/job.js"),

@@ -328,7 +328,10 @@ async fn dashboard(
     let fields = db::fields::list(&state.db.read).await?;
     let implements = db::implements::list(&state.db.read).await?;
     let devices = device_rows(&state).await?;
-    let jobs = job_rows(&state, true).await?;
+    let mut jobs = job_rows(&state, true).await?;
+    for job in &mut jobs {
+        job.progress = progress(&state, job.id).await?;
+    }
     let calibrations = db::calibrations::list(&state.db.read)
         .await?
         .into_iter()
@@ -344,6 +347,30 @@ async fn dashboard(
         jobs,
         calibrations,
     })
+}
+
+/// A running job's progress in a line: its pass and phase, the cells worked of the field's,
+/// the area and the product.
+async fn progress(state: &AppState, id: i64) -> Result<String, PageError> {
+    let row = crate::service::jobs::load(state, id).await?;
+    let grid = row.setup()?.grid;
+    let view = crate::live::job_view(state, &row).await?;
+    let stays = crate::live::stays(state, &row).await?;
+    let cells: std::collections::BTreeSet<(u32, u32)> = stays.iter().map(|s| (s.m, s.n)).collect();
+    let w = &view.work;
+    let phase = serde_json::to_value(w.phase)
+        .ok()
+        .and_then(|v| v.as_str().map(String::from))
+        .unwrap_or_default();
+    Ok(format!(
+        "pass {}, {phase} · {} of {} cells · {:.3} ha · {:.1} {}",
+        w.pass,
+        cells.len(),
+        u64::from(grid.cells_along) * u64::from(grid.cells_across),
+        w.area_ha,
+        w.amount_kg,
+        w.unit.strip_suffix("/ha").unwrap_or(&w.unit),
+    ))
 }
 
 async fn device_rows(state: &AppState) -> Result<Vec<DeviceItem>, PageError> {
@@ -794,8 +821,10 @@ async fn report_page(
     let row = crate::service::jobs::load(&state, id).await?;
     let data = job_data(&state, &row).await?;
     let view = crate::live::job_view(&state, &row).await?;
-    let calibrations = db::calibrations::list(&state.db.read)
-        .await?
+    let stays = crate::live::stays(&state, &row).await?;
+    let all = db::calibrations::list(&state.db.read).await?;
+    let correction = correction_words(&row, &view, &all);
+    let calibrations = all
         .into_iter()
         .filter(|c| c.implement_id == row.implement_id)
         .map(CalibrationItem::of)
@@ -805,13 +834,39 @@ async fn report_page(
     state
         .offload
         .run(move || {
+            let agronomy = wheelgrid_core::agronomy::Agronomy::of(&data.prescription, &stays);
             html(ReportPage {
                 chrome,
                 job,
                 totals: Totals::of(&view),
+                agronomy: AgronomyView::of(&agronomy),
+                correction,
                 calibrations,
                 data: job_data_text(&data),
             })
         })
         .await?
+}
+
+/// The slip correction a job ran with, in words: the calibration by name, or the
+/// coefficient given, or none.
+fn correction_words(
+    row: &db::jobs::JobRow,
+    view: &crate::live::JobView,
+    calibrations: &[db::calibrations::CalibrationRow],
+) -> String {
+    let each = view
+        .coefficients
+        .iter()
+        .map(|(s, u)| format!("{s} u = {:.2} %", u * 100.0))
+        .collect::<Vec<_>>()
+        .join(", ");
+    match (row.calibration_id, row.coefficient) {
+        (Some(id), _) => match calibrations.iter().find(|c| c.id == id) {
+            Some(c) => format!("calibration “{}” ({each})", c.name),
+            None => format!("calibration {id} ({each})"),
+        },
+        (None, Some(u)) if u != 0.0 => format!("a coefficient given by hand ({each})"),
+        _ => "none: the wheel's slip was not corrected (u = 0)".into(),
+    }
 }

@@ -84,6 +84,7 @@ impl FieldItem {
 pub(super) struct ImplementItem {
     pub id: i64,
     pub name: String,
+    pub sensor_names: Vec<String>,
     pub width: String,
     pub wheel: String,
     pub sensors: String,
@@ -97,6 +98,7 @@ impl ImplementItem {
         ImplementItem {
             id: i.id,
             name: i.name.clone(),
+            sensor_names: sensors.iter().map(|s| s.name.clone()).collect(),
             width: format!("{} m", i.working_width_m),
             wheel: format!("{} m", i.wheel_diameter_m),
             sensors: sensors
@@ -142,6 +144,8 @@ pub(super) struct JobItem {
     /// The field's and the device's names, where a list knows them.
     pub field: String,
     pub device: String,
+    /// How far a running job is (the dashboard's), empty elsewhere.
+    pub progress: String,
 }
 
 impl JobItem {
@@ -156,6 +160,7 @@ impl JobItem {
             started: when(Some(j.created_ms)),
             field: format!("field {}", j.field_id),
             device: format!("device {}", j.device_id),
+            progress: String::new(),
         }
     }
 
@@ -321,12 +326,97 @@ impl CalibrationDetail {
     }
 }
 
+/// The agronomic summary on a report, formatted.
+pub(super) struct AgronomyView {
+    pub unit: String,
+    pub product_unit: String,
+    pub prescribed_field: String,
+    pub prescribed_worked: String,
+    pub applied: String,
+    /// Applied against prescribed on the area worked, signed percent.
+    pub difference: String,
+    pub worked_area: String,
+    pub coverage: String,
+    pub cells: String,
+    pub missed_count: usize,
+    /// The first missed cells, "(m, n)".
+    pub missed: String,
+    pub rows: Vec<CellRow>,
+    /// Rows left out of the table (a big field).
+    pub more_rows: usize,
+}
+
+/// One worked cell in the report's table.
+pub(super) struct CellRow {
+    pub m: u32,
+    pub n: u32,
+    pub prescribed: String,
+    pub applied_rate: String,
+    pub difference: String,
+    pub off: bool,
+    pub worked: String,
+    pub applied: String,
+}
+
+/// How many worked cells the report lists, and missed cells it names.
+const REPORT_ROWS: usize = 500;
+const REPORT_MISSED: usize = 30;
+
+/// `(a - b) / b` as a signed percent, or a dash with nothing to compare with.
+fn percent_off(a: f64, b: f64) -> String {
+    if b > 0.0 {
+        format!("{:+.1} %", (a - b) / b * 100.0)
+    } else {
+        "–".into()
+    }
+}
+
+impl AgronomyView {
+    pub(super) fn of(a: &wheelgrid_core::agronomy::Agronomy) -> AgronomyView {
+        let p = &a.product_unit;
+        AgronomyView {
+            unit: a.unit.clone(),
+            product_unit: p.clone(),
+            prescribed_field: format!("{:.1} {p}", a.prescribed_field),
+            prescribed_worked: format!("{:.1} {p}", a.prescribed_worked),
+            applied: format!("{:.1} {p}", a.applied),
+            difference: percent_off(a.applied, a.prescribed_worked),
+            worked_area: format!("{:.3} of {:.3} ha", a.worked_ha, a.field_ha),
+            coverage: format!("{:.1} %", a.coverage() * 100.0),
+            cells: format!("{} of {}", a.cells_worked, a.cells),
+            missed_count: a.missed.len(),
+            missed: a
+                .missed
+                .iter()
+                .take(REPORT_MISSED)
+                .map(|c| c.to_string())
+                .collect::<Vec<_>>()
+                .join(", "),
+            rows: a
+                .worked
+                .iter()
+                .take(REPORT_ROWS)
+                .map(|c| CellRow {
+                    m: c.m,
+                    n: c.n,
+                    prescribed: format!("{:.1}", c.prescribed_rate),
+                    applied_rate: format!("{:.1}", c.applied_rate),
+                    difference: percent_off(c.applied_rate, c.prescribed_rate),
+                    off: c.prescribed_rate > 0.0
+                        && ((c.applied_rate - c.prescribed_rate) / c.prescribed_rate).abs() > 0.1,
+                    worked: format!("{:.4}", c.worked_ha),
+                    applied: format!("{:.2}", c.applied),
+                })
+                .collect(),
+            more_rows: a.worked.len().saturating_sub(REPORT_ROWS),
+        }
+    }
+}
+
 /// A job's totals for its report.
 pub(super) struct Totals {
     pub area: String,
-    pub amount: String,
     pub stays: usize,
-    pub coefficients: String,
     pub state: String,
 }
 
@@ -334,14 +424,7 @@ impl Totals {
     pub(super) fn of(v: &JobView) -> Totals {
         Totals {
             area: format!("{:.3} ha", v.work.area_ha),
-            amount: format!("{:.1} kg", v.work.amount_kg),
             stays: v.stays,
-            coefficients: v
-                .coefficients
-                .iter()
-                .map(|(s, u)| format!("{s} {:.4} %", u * 100.0))
-                .collect::<Vec<_>>()
-                .join(", "),
             state: v.job.state.as_str().to_string(),
         }
     }
@@ -648,6 +731,9 @@ pub(super) struct ReportPage {
     pub chrome: Chrome,
     pub job: JobItem,
     pub totals: Totals,
+    pub agronomy: AgronomyView,
+    /// The correction the job ran with, in words.
+    pub correction: String,
     pub calibrations: Vec<CalibrationItem>,
     pub data: String,
 }

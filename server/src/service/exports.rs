@@ -34,6 +34,15 @@ impl Format {
         }
     }
 
+    /// Its file name extension.
+    pub(crate) fn extension(self) -> &'static str {
+        match self {
+            Format::Json => "json",
+            Format::Csv => "csv",
+            Format::GeoJson => "geojson",
+        }
+    }
+
     /// Its media type.
     pub(crate) fn content_type(self) -> &'static str {
         match self {
@@ -45,9 +54,21 @@ impl Format {
 }
 
 /// Job `id`'s as-applied record in `format`: every stay in a cell while applying, in
-/// order.
-pub(crate) async fn as_applied(state: &AppState, id: i64, format: Format) -> AppResult<String> {
+/// order; and the name to save it under, after the field and the day the job started
+/// (`North-12_2026-04-02_as-applied.csv`).
+pub(crate) async fn as_applied(
+    state: &AppState,
+    id: i64,
+    format: Format,
+) -> AppResult<(String, String)> {
     let row = load(state, id).await?;
+    let field = crate::db::fields::get(&state.db.read, row.field_id).await?;
+    let name = download_name(
+        field.as_ref().map_or("", |f| f.name.as_str()),
+        row.field_id,
+        row.created_ms,
+        &format!("as-applied.{}", format.extension()),
+    );
     let setup = row.setup()?;
     let origin = match (format, setup.origin) {
         (Format::GeoJson, None) => {
@@ -68,6 +89,34 @@ pub(crate) async fn as_applied(state: &AppState, id: i64, format: Format) -> App
             })
         })
         .await?
+        .map(|body| (body, name))
+}
+
+/// A file name from a field's name and a day: `North-12_2026-04-02_<what>`. Only ASCII
+/// letters, digits, `-` and `_` are kept (any other run of characters becomes one `-`), so
+/// the name is safe on every file system and in a `Content-Disposition` header.
+pub(crate) fn download_name(field: &str, field_id: i64, at_ms: i64, what: &str) -> String {
+    let mut slug = String::new();
+    for c in field.chars() {
+        if c.is_ascii_alphanumeric() || c == '_' {
+            slug.push(c);
+        } else if !slug.ends_with('-') && !slug.is_empty() {
+            slug.push('-');
+        }
+    }
+    let slug = slug.trim_end_matches('-');
+    let slug = if slug.is_empty() {
+        format!("field-{field_id}")
+    } else {
+        slug.to_string()
+    };
+    let day = time::OffsetDateTime::from_unix_timestamp(at_ms.div_euclid(1000))
+        .map(|t| {
+            let d = t.date();
+            format!("{:04}-{:02}-{:02}", d.year(), u8::from(d.month()), d.day())
+        })
+        .unwrap_or_else(|_| "undated".into());
+    format!("{slug}_{day}_{what}")
 }
 
 fn stays_csv(stays: &[Stay]) -> anyhow::Result<String> {
@@ -147,4 +196,27 @@ fn swath(grid: &FieldGrid, setup: &JobSetup, stay: &Stay) -> [LocalPoint; 4] {
         ),
     };
     [(x0, y0), (x1, y0), (x1, y1), (x0, y1)].map(|(x, y)| LocalPoint { x, y: x * tan + y })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::download_name;
+
+    #[test]
+    fn download_names_are_the_field_and_the_day_in_safe_characters() {
+        // 2026-04-02 10:00 UTC.
+        let at = 1_775_124_000_000;
+        assert_eq!(
+            download_name("North 12, spring", 3, at, "as-applied.csv"),
+            "North-12-spring_2026-04-02_as-applied.csv"
+        );
+        assert_eq!(
+            download_name("Øst / 7", 3, at, "x.json"),
+            "st-7_2026-04-02_x.json"
+        );
+        assert_eq!(
+            download_name("  ", 9, at, "x.json"),
+            "field-9_2026-04-02_x.json"
+        );
+    }
 }
