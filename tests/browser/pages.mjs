@@ -23,6 +23,7 @@ const LIVE_JOB = env("WG_LIVE_JOB");
 const CAB_JOB = env("WG_CAB_JOB");
 const BRIDGE = env("WG_BRIDGE");
 const DEVICE_TOKEN = env("WG_DEVICE_TOKEN");
+const FREE_DEVICE_TOKEN = env("WG_FREE_DEVICE_TOKEN");
 const SHOTS = process.env.WG_SHOTS || "screenshots";
 mkdirSync(SHOTS, { recursive: true });
 
@@ -72,6 +73,34 @@ await step("signing in, then changing the one-time password", async () => {
   await page.goto(`${BASE}/`);
   await page.getByRole("heading", { name: "Dashboard" }).waitFor();
   await page.getByText("Running jobs").waitFor();
+});
+
+// The administrator's own browser, kept for the season: it adds the driver first.
+let office, admin;
+const DRIVER = "driver", DRIVER_PASS = "driver-season-password-1";
+await step("an administrator adds a user for the driver, with a one-time password", async () => {
+  office = await browser.newContext({ viewport: { width: 1280, height: 800 } });
+  admin = await office.newPage();
+  admin.on("pageerror", (e) => problems.push(`admin page error: ${e.message}`));
+  admin.on("console", (m) => { if (m.type() === "error" && !m.text().startsWith("Failed to load resource")) problems.push(`admin console: ${m.text()}`); });
+  await admin.goto(`${BASE}/login`);
+  await admin.getByLabel("Username").fill(ADMIN);
+  await admin.getByLabel("Password").fill(ADMIN_PASS);
+  await admin.getByRole("button", { name: "Sign in" }).click();
+  await admin.waitForURL(/\/password$/);
+  await admin.getByLabel("Current password").fill(ADMIN_PASS);
+  await admin.getByLabel("New password").fill("chief-browser-password-1");
+  await admin.getByRole("button", { name: "Change password" }).click();
+  await admin.getByText("Your password is changed").waitFor();
+  await admin.getByRole("link", { name: "Users" }).click();
+  await admin.waitForURL(`${BASE}/users`);
+  await admin.getByLabel("Username").fill(DRIVER);
+  await admin.getByLabel("One-time password", { exact: true }).fill("driver-one-time-1");
+  await admin.getByLabel("Role", { exact: true }).selectOption("operator");
+  await admin.getByRole("button", { name: "Add user" }).click();
+  const row = admin.locator("tbody tr", { hasText: DRIVER });
+  await row.waitFor();
+  assert.match(await row.textContent(), /one-time, to be changed/);
 });
 
 let fieldUrl, calibrationUrl;
@@ -227,7 +256,7 @@ await step("the job form preselects the implement's latest calibration, warns of
   assert.match(chosen, /^The paper's run \(implement \d+, 1 run\)$/);
   assert.equal(await page.locator("#correction-note").isHidden(), true);
   // The paper's run reached 155 m: 40 m cells stay within 6 % to 150 m, and Strip's rows are 280 m.
-  await page.getByLabel("Field").selectOption({ label: "Strip" });
+  await page.getByLabel("Field", { exact: true }).selectOption({ label: "Strip" });
   await page.locator("#row-warning", { hasText: "rows are 280 m long" }).waitFor();
   assert.match(await page.locator("#row-warning").textContent(), /only up to 150 m/);
   await calibration.selectOption("");
@@ -239,9 +268,32 @@ await step("the job form preselects the implement's latest calibration, warns of
   await page.getByRole("button", { name: "Start" }).click();
   assert.match(asked || "", /without any slip correction/);
   assert.equal(page.url(), `${BASE}/jobs`, "a dismissed start starts nothing");
-  await page.getByLabel("Or a coefficient u (%)").fill("3.8");
+  await page.getByLabel(/^Or one slip coefficient for every sensor/).fill("3.8");
   assert.doesNotMatch(await page.locator("#correction-note").textContent(), /At 0 %/);
   assert.equal(await page.locator('form[data-api="POST /api/v1/jobs"]').getAttribute("data-confirm"), null, "a coefficient is a correction: no question");
+});
+
+await step("a job started from the form runs with the preselected calibration, driven by the simulated bridge", async () => {
+  await page.goto(`${BASE}/jobs`);
+  await page.getByLabel("Name").fill("Strip, spring urea");
+  await page.getByLabel("Field", { exact: true }).selectOption({ label: "Strip" });
+  await page.locator("#row-warning", { hasText: "rows are 280 m long" }).waitFor();
+  await page.getByLabel("Device", { exact: true }).selectOption({ label: "field-bridge" });
+  assert.match(await page.getByLabel("Correction from a calibration").evaluate((s) => s.options[s.selectedIndex].textContent), /^The paper's run/);
+  await page.getByRole("button", { name: "Start" }).click();
+  await page.waitForURL(/\/jobs\/\d+$/);
+  await page.getByRole("heading", { name: "Strip, spring urea" }).waitFor();
+  const job = await page.evaluate(async (id) => (await fetch(`/api/v1/jobs/${id}`)).json(), page.url().split("/").pop());
+  assert.ok(job.calibration_id > 0, "the job runs with the calibration");
+  assert.ok(Math.abs(job.coefficients.encoder - 0.038036) < 1e-6, JSON.stringify(job.coefficients));
+  const bridge = spawn(BRIDGE, ["--server", BASE, "simulate", "--passes", "1", "--pass-length", "100", "--speedup", "20"],
+    { env: { ...process.env, WHEELGRID_DEVICE_TOKEN: FREE_DEVICE_TOKEN, WHEELGRID_LOG: "warn" }, stdio: ["ignore", "ignore", "inherit"] });
+  try {
+    await page.locator("#cell", { hasText: /^\(2, 1\)$/ }).waitFor({ timeout: 40000 });
+    assert.match(await page.locator("#band").textContent(), /^± \d+\.\d{2} m$/, "the calibration's uncertainty band is shown");
+  } finally {
+    bridge.kill();
+  }
 });
 
 await step("the live map follows a simulated job's current cell", async () => {
@@ -360,11 +412,16 @@ await step("pressing pass end on the cab page changes the pass", async () => {
   cab = await phone.newPage();
   cab.on("pageerror", (e) => problems.push(`cab page error: ${e.message}`));
   cab.on("console", (m) => { if (m.type() === "error" && !m.text().startsWith("Failed to load resource")) problems.push(`cab console: ${m.text()}`); });
+  // The driver's first sign-in, on the phone: the one-time password is changed first.
   await cab.goto(`${link.url}/login`);
-  await cab.getByLabel("Username").fill(USER);
-  await cab.getByLabel("Password").fill(NEW_PASS);
+  await cab.getByLabel("Username").fill(DRIVER);
+  await cab.getByLabel("Password").fill("driver-one-time-1");
   await cab.getByRole("button", { name: "Sign in" }).click();
-  await cab.waitForURL(`${link.url}/`);
+  await cab.waitForURL(`${link.url}/password`);
+  await cab.getByLabel("Current password").fill("driver-one-time-1");
+  await cab.getByLabel("New password").fill(DRIVER_PASS);
+  await cab.getByRole("button", { name: "Change password" }).click();
+  await cab.getByText("Your password is changed").waitFor();
   await cab.goto(`${link.url}/jobs/${CAB_JOB}/cab`);
   await cab.locator("#feed", { hasText: /^Live$/ }).waitFor();
   assert.equal(await isStale(), false);
@@ -374,6 +431,7 @@ await step("pressing pass end on the cab page changes the pass", async () => {
   assert.equal(await next.isEnabled(), true);
   assert.equal(await hold.isDisabled(), true, "nothing to pause at the headland");
   assert.equal(await cab.getByRole("button", { name: "Marker" }).isDisabled(), true);
+  assert.equal(await cab.getByRole("button", { name: "Finish job" }).count(), 1, "the job can be finished from the cab");
   await cab.screenshot({ path: `${SHOTS}/cab-390x844.png` });
   const place = await next.boundingBox();
   await next.click();
@@ -470,6 +528,12 @@ await step("the cab keys fit a phone on its side", async () => {
     assert.ok(box.y >= 0 && box.y + box.height <= 390 && box.x + box.width <= 844, `${await key.textContent()} is at ${JSON.stringify(box)}`);
   }
   await cab.screenshot({ path: `${SHOTS}/cab-landscape.png` });
+  // Keys pressed on its side work as upright.
+  const pass = (await cabJob()).pass;
+  await cab.locator("#next-key:enabled", { hasText: "Pass start" }).click();
+  await cab.locator("#press", { hasText: `Pass start confirmed — pass ${pass}` }).waitFor();
+  await cab.locator("#next-key:enabled", { hasText: "Pass end" }).click();
+  await cab.locator("#press", { hasText: `Pass end confirmed — pass ${pass + 1}` }).waitFor();
   await cab.setViewportSize({ width: 390, height: 844 });
 });
 
@@ -485,8 +549,8 @@ await step("a cab page signed out elsewhere stops and says to sign in again", as
   assert.equal(await isStale(), true, "the figures are marked old");
   await cabShot("signed-out");
   await cab.getByRole("link", { name: "sign in again" }).click();
-  await cab.getByLabel("Username").fill(USER);
-  await cab.getByLabel("Password").fill(NEW_PASS);
+  await cab.getByLabel("Username").fill(DRIVER);
+  await cab.getByLabel("Password").fill(DRIVER_PASS);
   await cab.getByRole("button", { name: "Sign in" }).click();
   await cab.waitForURL(`${link.url}/jobs/${CAB_JOB}/cab`);
   await cab.locator("#feed", { hasText: /^Live$/ }).waitFor();
@@ -620,6 +684,10 @@ await step("what may be deleted goes, and what a job's record needs is refused i
   await page.goto(`${BASE}/fields`);
   await page.getByRole("link", { name: "Browser field, east", exact: true }).click();
   accept();
+  await page.getByRole("button", { name: "Remove the prescription" }).click();
+  await page.locator("#legend", { hasText: "No prescription yet" }).waitFor();
+  assert.equal(await page.locator("#download").isHidden(), true);
+  accept();
   await page.getByRole("button", { name: "Delete field" }).click();
   await page.waitForURL(`${BASE}/fields`);
   assert.equal(await page.getByRole("link", { name: "Browser field, east", exact: true }).count(), 0);
@@ -628,15 +696,21 @@ await step("what may be deleted goes, and what a job's record needs is refused i
   accept();
   await page.getByRole("button", { name: "Delete" }).first().click();
   await page.locator("#flash .error", { hasText: /implement \d+ (has|is still used)/ }).waitFor();
-  // No job was started with the paper's run: it goes, with its run. The list shows its u.
+  // A job ran with the paper's run: it stays, and says so beside the button. The list shows its u.
   await page.goto(`${BASE}/calibrations`);
   const listed = page.locator("tbody tr", { hasText: "The paper's run" });
   assert.match(await listed.textContent(), /encoder 3\.8036 %, proximity 3\.8337 %/);
   await page.getByRole("link", { name: "The paper's run", exact: true }).click();
   accept();
   await page.getByRole("button", { name: "Delete setup" }).click();
+  await page.locator("button:has-text('Delete setup') + .refusal", { hasText: "is used by a job; it stays with the job's record" }).waitFor();
+  // No job ran with the validation: it goes.
+  await page.goto(`${BASE}/calibrations`);
+  await page.getByRole("link", { name: "Check at 3.39 %", exact: true }).click();
+  accept();
+  await page.getByRole("button", { name: "Delete setup" }).click();
   await page.waitForURL(`${BASE}/calibrations`);
-  assert.equal(await page.getByRole("link", { name: "The paper's run", exact: true }).count(), 0);
+  assert.equal(await page.getByRole("link", { name: "Check at 3.39 %", exact: true }).count(), 0);
 });
 
 await step("a user makes an API token, shown once, that works until it is revoked", async () => {
@@ -663,44 +737,32 @@ await step("a user makes an API token, shown once, that works until it is revoke
   assert.equal((await me(token))[0], 401);
 });
 
-await step("an administrator adds a driver, changes their role, resets their password and removes them; an operator has no users page", async () => {
+await step("an administrator adds a helper, changes their role, resets their password and removes them; an operator has no users page", async () => {
   const response = await page.goto(`${BASE}/users`);
   assert.equal(response.status(), 403, "an operator is refused the users page");
   assert.equal(await page.getByRole("link", { name: "Users" }).count(), 0);
-  const office = await browser.newContext({ viewport: { width: 1280, height: 800 } });
-  const admin = await office.newPage();
-  admin.on("pageerror", (e) => problems.push(`admin page error: ${e.message}`));
-  await admin.goto(`${BASE}/login`);
-  await admin.getByLabel("Username").fill(ADMIN);
-  await admin.getByLabel("Password").fill(ADMIN_PASS);
-  await admin.getByRole("button", { name: "Sign in" }).click();
-  await admin.waitForURL(/\/password$/);
-  await admin.getByLabel("Current password").fill(ADMIN_PASS);
-  await admin.getByLabel("New password").fill("chief-browser-password-1");
-  await admin.getByRole("button", { name: "Change password" }).click();
-  await admin.getByText("Your password is changed").waitFor();
-  await admin.getByRole("link", { name: "Users" }).click();
-  await admin.waitForURL(`${BASE}/users`);
-  await admin.getByLabel("Username").fill("driver");
-  await admin.getByLabel("One-time password", { exact: true }).fill("driver-one-time-1");
+  await admin.goto(`${BASE}/users`);
+  await admin.getByLabel("Username").fill("helper");
+  await admin.getByLabel("One-time password", { exact: true }).fill("helper-one-time-1");
   await admin.getByLabel("Role", { exact: true }).selectOption("operator");
   await admin.getByRole("button", { name: "Add user" }).click();
-  const row = admin.locator("tbody tr", { hasText: "driver" });
+  const row = admin.locator("tbody tr", { hasText: "helper" });
   await row.waitFor();
   assert.match(await row.textContent(), /one-time, to be changed/);
-  await admin.getByLabel("Role of driver").selectOption("viewer");
+  await admin.getByLabel("Role of helper").selectOption("viewer");
   await row.getByRole("button", { name: "Change role" }).click();
   await admin.waitForLoadState("load");
-  await admin.waitForFunction(() => [...document.querySelectorAll("tbody tr")].some((r) => r.textContent.includes("driver") && r.querySelector("select").value === "viewer"));
-  await admin.getByLabel("New one-time password for driver").fill("short");
+  await admin.waitForFunction(() => [...document.querySelectorAll("tbody tr")].some((r) => r.textContent.includes("helper") && r.querySelector("select").value === "viewer"));
+  await admin.getByLabel("New one-time password for helper").fill("short");
   await row.getByRole("button", { name: "Set one-time password" }).click();
-  assert.equal(await admin.getByLabel("New one-time password for driver").evaluate((i) => i.validity.valid), false, "too short to send");
-  await admin.getByLabel("New one-time password for driver").fill("driver-one-time-2");
+  assert.equal(await admin.getByLabel("New one-time password for helper").evaluate((i) => i.validity.valid), false, "too short to send");
+  await admin.getByLabel("New one-time password for helper").fill("helper-one-time-2");
   await row.getByRole("button", { name: "Set one-time password" }).click();
   await admin.waitForURL(`${BASE}/users`);
   admin.once("dialog", (dialog) => dialog.accept());
-  await admin.locator("tbody tr", { hasText: "driver" }).getByRole("button", { name: "Remove" }).click();
-  await admin.locator("tbody tr", { hasText: "driver" }).waitFor({ state: "detached" });
+  await admin.locator("tbody tr", { hasText: "helper" }).getByRole("button", { name: "Remove" }).click();
+  await admin.locator("tbody tr", { hasText: "helper" }).waitFor({ state: "detached" });
+  assert.equal(await admin.locator("tbody tr", { hasText: DRIVER }).count(), 1, "the driver stays");
   await admin.screenshot({ path: `${SHOTS}/users.png`, fullPage: true });
   await everySize(admin, "users", "/users");
   // An administrator renames a device; a name another device has is refused beside it.

@@ -53,6 +53,8 @@ async fn the_pages_work_in_a_browser() {
     let (status, cab_job) = send(server.admin(Method::POST, "/api/v1/jobs").json(&json!({
         "name": "Cab job", "field_id": field_id, "implement_id": live.implement_id, "device_id": cab_device}))).await;
     assert_eq!(status, StatusCode::CREATED, "{cab_job}");
+    // A bridge with nothing attached: the browser starts a job on it from the form.
+    let (_, free_token) = server.device("field-bridge").await;
     let shots = std::env::var("WG_SHOTS")
         .unwrap_or_else(|_| server.dir.path().join("shots").display().to_string());
     let output = tokio::task::spawn_blocking({
@@ -73,6 +75,7 @@ async fn the_pages_work_in_a_browser() {
                 .env("WG_CAB_JOB", cab_job)
                 .env("WG_BRIDGE", bridge)
                 .env("WG_DEVICE_TOKEN", live.device_token)
+                .env("WG_FREE_DEVICE_TOKEN", free_token)
                 .env("WG_SHOTS", shots)
                 .output()
                 .expect("node runs")

@@ -161,11 +161,24 @@ const wg = (() => {
       button.addEventListener("click", async () => {
         if (button.dataset.confirm && !confirm(button.dataset.confirm)) return;
         const [method, path] = button.dataset.apiClick.split(" ");
+        button.disabled = true;
         const result = await api(method, path, button.dataset.body ? JSON.parse(button.dataset.body) : undefined);
-        if (!result.ok) { const e = errorOf(result); flash("error", e.message, e.details); return; }
+        button.disabled = false;
+        if (!result.ok) { refusal(button, errorOf(result).message); return; }
         if (button.dataset.then) location.href = button.dataset.then;
       });
     }
+  }
+
+  // Why a button's action was refused, beside the button (a long page's top is out of
+  // sight), and in the page's message area too.
+  function refusal(button, message) {
+    const next = button.nextElementSibling;
+    if (next && next.classList.contains("refusal")) next.remove();
+    const note = element("span", { class: "refusal", role: "alert", text: message });
+    button.after(note);
+    note.scrollIntoView({ block: "nearest" });
+    flash("error", message);
   }
 
   function pageData() {
@@ -201,5 +214,5 @@ const wg = (() => {
   }
 
   document.addEventListener("DOMContentLoaded", () => { wireForms(); reflowTables(); });
-  return { api, flash, errorOf, element, pageData, number, parseNumber, uniqueId };
+  return { api, flash, errorOf, element, pageData, number, parseNumber, refusal, uniqueId };
 })();

@@ -65,7 +65,21 @@ document.addEventListener("DOMContentLoaded", () => {
         return;
       }
       const result = await wg.api("POST", `${base}/runs`, { readings });
-      if (!result.ok) { const e = wg.errorOf(result); wg.flash("error", e.message, e.details); return; }
+      if (!result.ok) {
+        // Beside the table, each problem at its pole and sensor in words.
+        const e = wg.errorOf(result);
+        const where = (field) => {
+          const at = /readings\[(\d+)\](?:\.raw_m\.(\w+)|\.(pole))?/.exec(field || "");
+          if (!at) return "";
+          const reading = readings[Number(at[1])];
+          return `pole ${reading ? reading.pole : Number(at[1]) + 1}${at[2] ? `, ${at[2]}` : ""}: `;
+        };
+        check.replaceChildren(wg.element("p", { text: "Not saved:" }),
+          wg.element("ul", {}, ...e.details.map((d) => wg.element("li", { text: `${where(d.field)}${d.message}` }))));
+        if (!e.details.length) check.replaceChildren(wg.element("p", { text: `Not saved: ${e.message}` }));
+        check.hidden = false;
+        return;
+      }
       location.reload();
     });
   }
