@@ -61,7 +61,7 @@ pub(crate) fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, AppErro
             } else {
                 path
             };
-            AppError::invalid_field(&field, strip_position(&inner.to_string()))
+            AppError::invalid_field(&field, plain_words(&strip_position(&inner.to_string())))
         } else {
             AppError::BadRequest(format!("the body is not valid JSON: {inner}"))
         }
@@ -69,6 +69,55 @@ pub(crate) fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, AppErro
     de.end()
         .map_err(|e| AppError::BadRequest(format!("the body is not valid JSON: {e}")))?;
     Ok(value)
+}
+
+/// serde's words for a value of the wrong shape, as a farmer would say them: "must be a
+/// number (got nothing)" rather than "invalid type: null, expected f64". What it does not
+/// recognise it leaves as it is.
+fn plain_words(message: &str) -> String {
+    let got = |found: &str| match found {
+        "null" => "nothing".to_string(),
+        f => f
+            .replace("integer ", "")
+            .replace("floating point ", "")
+            .replace("boolean ", "")
+            .replace("string ", "the text ")
+            .replace('`', ""),
+    };
+    if let Some(rest) = message.strip_prefix("invalid type: ")
+        && let Some((found, expected)) = rest.split_once(", expected ")
+    {
+        let wanted = match expected {
+            "f64" | "f32" => "a number",
+            "u8" | "u16" | "u32" | "u64" | "usize" => "a whole number of 0 or more",
+            "i8" | "i16" | "i32" | "i64" | "isize" => "a whole number",
+            "a string" => "text",
+            "a boolean" => "true or false",
+            "a sequence" => "a list",
+            e if e.starts_with("struct ") || e == "a map" => "a group of fields",
+            _ => return message.to_string(),
+        };
+        return format!("must be {wanted} (got {})", got(found));
+    }
+    if let Some(rest) = message.strip_prefix("invalid value: ")
+        && let Some((found, expected)) = rest.split_once(", expected ")
+    {
+        let wanted = match expected {
+            "u8" | "u16" | "u32" | "u64" | "usize" => "a whole number of 0 or more",
+            other => other,
+        };
+        return format!("must be {wanted} (got {})", got(found));
+    }
+    if let Some(rest) = message.strip_prefix("missing field `") {
+        return format!("{} is missing", rest.trim_end_matches('`'));
+    }
+    if let Some(rest) = message.strip_prefix("unknown variant `")
+        && let Some((found, expected)) = rest.split_once("`, expected ")
+    {
+        let choices = expected.trim_start_matches("one of ").replace('`', "");
+        return format!("must be one of {choices}, not {found}");
+    }
+    message.to_string()
 }
 
 fn strip_position(text: &str) -> String {
@@ -127,6 +176,44 @@ impl<T: DeserializeOwned, S: Send + Sync> FromRequestParts<S> for ApiQuery<T> {
                 "the query string: {}",
                 e.body_text()
             ))),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::plain_words;
+
+    #[test]
+    fn serde_shape_errors_read_as_plain_words() {
+        for (serde, plain) in [
+            (
+                "invalid type: null, expected f64",
+                "must be a number (got nothing)",
+            ),
+            (
+                "invalid type: string \"abc\", expected u32",
+                "must be a whole number of 0 or more (got the text \"abc\")",
+            ),
+            (
+                "invalid type: integer `5`, expected a string",
+                "must be text (got 5)",
+            ),
+            (
+                "invalid value: integer `-1`, expected u32",
+                "must be a whole number of 0 or more (got -1)",
+            ),
+            ("missing field `name`", "name is missing"),
+            (
+                "unknown variant `sideways`, expected `forward` or `reverse`",
+                "must be one of forward or reverse, not sideways",
+            ),
+            (
+                "unknown field `colour`, expected `name`",
+                "unknown field `colour`, expected `name`",
+            ),
+        ] {
+            assert_eq!(plain_words(serde), plain, "{serde}");
         }
     }
 }

@@ -670,6 +670,18 @@ await step("every page fits the office, a tablet and a phone without scrolling s
   const signedOut = await browser.newPage();
   await everySize(signedOut, "login", "/login");
   await signedOut.close();
+  // A German office reads decimal commas.
+  const german = await browser.newContext({ locale: "de-DE" });
+  const de = await german.newPage();
+  await de.goto(`${BASE}/login`);
+  await de.getByLabel("Username").fill(USER);
+  await de.getByLabel("Password").fill(NEW_PASS);
+  await de.getByRole("button", { name: "Sign in" }).click();
+  await de.waitForURL(`${BASE}/`);
+  await de.goto(calibrationUrl);
+  await de.locator('output[data-sensor="encoder"]', { hasText: "3,8036 %" }).waitFor();
+  assert.equal(await de.locator("table.numbers tbody tr").first().locator("td").nth(2).textContent(), "26,12");
+  await german.close();
 });
 
 await step("what may be deleted goes, and what a job's record needs is refused in words", async () => {

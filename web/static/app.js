@@ -213,6 +213,15 @@ const wg = (() => {
     }
   }
 
-  document.addEventListener("DOMContentLoaded", () => { wireForms(); reflowTables(); });
+  // Figures the server wrote (data-num, with data-digits and data-unit) in the reader's
+  // locale: 3,8036 % in Germany, 3.8036 % in England.
+  function localNumbers() {
+    for (const e of document.querySelectorAll("[data-num]")) {
+      const value = Number(e.dataset.num);
+      if (Number.isFinite(value)) e.textContent = number(value, Number(e.dataset.digits ?? 1)) + (e.dataset.unit ? ` ${e.dataset.unit}` : "");
+    }
+  }
+
+  document.addEventListener("DOMContentLoaded", () => { localNumbers(); wireForms(); reflowTables(); });
   return { api, flash, errorOf, element, pageData, number, parseNumber, refusal, uniqueId };
 })();

@@ -95,9 +95,9 @@ document.addEventListener("DOMContentLoaded", () => {
     const result = await wg.api("GET", `${base}/capacity?${q}`);
     const out = document.getElementById("capacity-result");
     if (!result.ok) { out.textContent = wg.errorOf(result).message; return; }
-    const parts = Object.entries(result.data.sensors).map(([s, c]) => `${s}: ${c.max_row_length_m} m`);
+    const parts = Object.entries(result.data.sensors).map(([s, c]) => `${s}: ${wg.number(c.max_row_length_m, 0)} m`);
     const allowed = Object.values(result.data.sensors)[0]?.allowed_error_m ?? tau * l1;
-    out.textContent = parts.length ? `Supported row length — ${parts.join(", ")} (allowed error ${allowed.toFixed(2)} m)` : "No readings yet.";
+    out.textContent = parts.length ? `Supported row length — ${parts.join(", ")} (allowed error ${wg.number(allowed, 2)} m)` : "No readings yet.";
   };
   capacity.addEventListener("input", refresh);
   refresh();
@@ -128,7 +128,7 @@ document.addEventListener("DOMContentLoaded", () => {
           shown = readings.length;
           list.replaceChildren(...readings.map((r) => wg.element("li", {
             text: `pole ${r.pole} at ${r.pole * data.pole_spacing_m} m: ` +
-              Object.entries(r.raw_m).map(([s, v]) => `${s} ${v.toFixed(2)} m`).join(", "),
+              Object.entries(r.raw_m).map(([s, v]) => `${s} ${wg.number(v, 2)} m`).join(", "),
           })));
           document.getElementById("errors-plot").src = `/calibrations/${data.id}/errors.svg?${shown}`;
         }

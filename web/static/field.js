@@ -17,7 +17,7 @@ document.addEventListener("DOMContentLoaded", () => {
       const w = grid.cell_width_m * Math.cos(grid.lean_deg * Math.PI / 180);
       const ha = grid.cell_length_m * w * grid.cells_along * grid.cells_across / 10000;
       caption.textContent = `${grid.cells_along} × ${grid.cells_across} cells, rows ${grid.cell_length_m * grid.cells_along} m, ` +
-        `columns ${w.toFixed(2)} m wide, ${ha.toFixed(2)} ha. The red line is the start edge from corner O.`;
+        `columns ${wg.number(w, 2)} m wide, ${wg.number(ha, 2)} ha. The red line is the start edge from corner O.`;
     };
     form.addEventListener("input", redraw);
     redraw();

@@ -25,7 +25,7 @@ document.addEventListener("DOMContentLoaded", () => {
   function showState(state) {
     const cell = state.m ? `(${state.m}, ${state.n})` : state.phase === "applying" ? "outside the field" : "–";
     text("cell", cell);
-    text("rate", state.applying ? `${state.rate} ${state.unit}` : "not applying");
+    text("rate", state.applying ? `${wg.number(state.rate)} ${state.unit}` : "not applying");
     text("phase", { waiting: "at the headland, waiting", applying: "applying", paused: "paused", turning: "turning", finished: "finished" }[state.phase] || state.phase);
     text("pass", `${state.pass} (${state.direction})`);
     text("distance", `${wg.number(state.distance_m)} m`);
@@ -35,7 +35,7 @@ document.addEventListener("DOMContentLoaded", () => {
     text("worked", `${wg.number(state.area_ha, 3)} ha, ${wg.number(state.amount_kg)} kg`);
     text("bridge", state.bridge.online ? "bridge online" : state.bridge.connected ? "bridge connected, silent" : "bridge offline");
     const band = interpolate(data.band, state.distance_m);
-    text("band", band === null ? "no calibration" : `± ${band.toFixed(2)} m`);
+    text("band", band === null ? "no calibration" : `± ${wg.number(band, 2)} m`);
     const list = document.getElementById("warnings");
     if (list) {
       list.replaceChildren(...state.warnings.map((w) => wg.element("li", {

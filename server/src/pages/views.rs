@@ -236,6 +236,8 @@ pub(super) struct PoleLine {
 pub(super) struct SensorResult {
     pub name: String,
     pub coefficient: String,
+    /// `u` in percent, for the page to write in the reader's locale.
+    pub u_percent: Option<f64>,
     pub least_squares: String,
     pub poles: Vec<PoleLine>,
     pub warnings: Vec<String>,
@@ -275,6 +277,7 @@ impl CalibrationDetail {
                 coefficient: s
                     .coefficient
                     .map_or("not measured yet".into(), |u| format!("{:.4} %", u * 100.0)),
+                u_percent: s.coefficient.map(|u| u * 100.0),
                 least_squares: s
                     .least_squares_scale
                     .map_or("—".into(), |k| format!("{k:.6}")),
