@@ -201,7 +201,7 @@ await step("typing the paper's run into a calibration gives its u", async () => 
   await page.locator('output[data-sensor="encoder"]', { hasText: "3.8036 %" }).waitFor();
   await page.locator('output[data-sensor="proximity"]', { hasText: "3.8337 %" }).waitFor();
   await page.locator("#capacity-result", { hasText: "encoder: 150 m" }).waitFor();
-  await page.getByLabel("Tolerance (%)").fill("1");
+  await page.getByLabel(/^Tolerance/).fill("1");
   await page.locator("#capacity-result", { hasText: "encoder: 100 m" }).waitFor();
   const plot = await page.locator("#errors-plot").evaluate((img) => img.naturalWidth);
   assert.ok(plot > 0, "the error plot renders");
