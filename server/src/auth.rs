@@ -16,9 +16,8 @@
 use crate::db::{self, devices::DeviceRow, users::UserRow};
 use crate::error::{AppError, AppResult};
 use crate::state::AppState;
-use argon2::password_hash::{
-    PasswordHash, PasswordHasher, PasswordVerifier, SaltString, rand_core::OsRng,
-};
+use argon2::Block;
+use argon2::password_hash::{Output, PasswordHash, SaltString, rand_core::OsRng};
 use axum::extract::{Request, State};
 use axum::http::{HeaderMap, Method, header};
 use axum::middleware::Next;
@@ -158,29 +157,100 @@ fn same_secret(a: &str, b: &str) -> bool {
             == 0
 }
 
-/// Hashes a password with argon2id, on a blocking thread (it takes tens of milliseconds
-/// on purpose).
-pub(crate) async fn hash_password(password: String) -> anyhow::Result<String> {
-    tokio::task::spawn_blocking(move || {
-        let salt = SaltString::generate(&mut OsRng);
-        argon2::Argon2::default()
-            .hash_password(password.as_bytes(), &salt)
-            .map(|h| h.to_string())
-            .map_err(|e| anyhow::anyhow!("hashing a password: {e}"))
-    })
-    .await?
+/// Hashes a password with argon2id, here and now (it takes tens of milliseconds and
+/// 19 MiB on purpose), in `memory`, which it grows to the size it needs and leaves for
+/// the next: a buffer reused, not 19 MiB the allocator may keep once per thread.
+pub(crate) fn hash_password_with(
+    memory: &mut Vec<Block>,
+    password: &str,
+) -> anyhow::Result<String> {
+    let fail = |e: &dyn std::fmt::Display| anyhow::anyhow!("hashing a password: {e}");
+    let argon = argon2::Argon2::default();
+    let salt = SaltString::generate(&mut OsRng);
+    let mut salt_bytes = [0u8; 64];
+    let salt_bytes = salt
+        .as_salt()
+        .decode_b64(&mut salt_bytes)
+        .map_err(|e| fail(&e))?;
+    let params = argon.params().clone();
+    memory.resize(memory.len().max(params.block_count()), Block::default());
+    let output = Output::init_with(
+        params
+            .output_len()
+            .unwrap_or(argon2::Params::DEFAULT_OUTPUT_LEN),
+        |out| {
+            argon
+                .hash_password_into_with_memory(
+                    password.as_bytes(),
+                    salt_bytes,
+                    out,
+                    &mut memory[..params.block_count()],
+                )
+                .map_err(|_| argon2::password_hash::Error::Crypto)
+        },
+    )
+    .map_err(|e| fail(&e))?;
+    let hash = PasswordHash {
+        algorithm: argon2::Algorithm::Argon2id.ident(),
+        version: Some(argon2::Version::V0x13.into()),
+        params: (&params)
+            .try_into()
+            .map_err(|e: argon2::password_hash::Error| fail(&e))?,
+        salt: Some(salt.as_salt()),
+        hash: Some(output),
+    };
+    Ok(hash.to_string())
 }
 
-/// Checks a password against its stored hash, on a blocking thread.
-pub(crate) async fn verify_password(password: String, stored: String) -> anyhow::Result<bool> {
-    tokio::task::spawn_blocking(move || {
-        let parsed = PasswordHash::new(&stored)
-            .map_err(|e| anyhow::anyhow!("a stored password hash: {e}"))?;
-        Ok(argon2::Argon2::default()
-            .verify_password(password.as_bytes(), &parsed)
-            .is_ok())
+/// Checks a password against its stored hash, here and now, in `memory` as
+/// [`hash_password_with`] does.
+pub(crate) fn verify_password_with(
+    memory: &mut Vec<Block>,
+    password: &str,
+    stored: &str,
+) -> anyhow::Result<bool> {
+    let corrupt = |e: &dyn std::fmt::Display| anyhow::anyhow!("a stored password hash: {e}");
+    let parsed = PasswordHash::new(stored).map_err(|e| corrupt(&e))?;
+    let Some(expected) = parsed.hash else {
+        return Err(corrupt(&"it holds no hash"));
+    };
+    let algorithm = argon2::Algorithm::try_from(parsed.algorithm).map_err(|e| corrupt(&e))?;
+    let version = match parsed.version {
+        Some(v) => argon2::Version::try_from(v).map_err(|e| corrupt(&e))?,
+        None => argon2::Version::default(),
+    };
+    let params = argon2::Params::try_from(&parsed).map_err(|e| corrupt(&e))?;
+    let Some(salt) = parsed.salt else {
+        return Err(corrupt(&"it holds no salt"));
+    };
+    let mut salt_bytes = [0u8; 64];
+    let salt_bytes = salt.decode_b64(&mut salt_bytes).map_err(|e| corrupt(&e))?;
+    let argon = argon2::Argon2::new(algorithm, version, params.clone());
+    memory.resize(memory.len().max(params.block_count()), Block::default());
+    let got = Output::init_with(expected.len(), |out| {
+        argon
+            .hash_password_into_with_memory(
+                password.as_bytes(),
+                salt_bytes,
+                out,
+                &mut memory[..params.block_count()],
+            )
+            .map_err(|_| argon2::password_hash::Error::Crypto)
     })
-    .await?
+    .map_err(|e| corrupt(&e))?;
+    // `Output`'s comparison takes the same time wherever the outputs differ.
+    Ok(got == expected)
+}
+
+/// Hashes a password here and now, in memory of its own.
+pub(crate) fn hash_password_now(password: &str) -> anyhow::Result<String> {
+    hash_password_with(&mut Vec::new(), password)
+}
+
+/// Hashes a password on a blocking thread: for the first start and the command line,
+/// where no stranger can call it; requests go through [`crate::guard::Passwords`].
+pub(crate) async fn hash_password(password: String) -> anyhow::Result<String> {
+    tokio::task::spawn_blocking(move || hash_password_now(&password)).await?
 }
 
 /// Checks a new password's strength, naming the field.
@@ -352,4 +422,38 @@ pub(crate) async fn authorize_layer(
     next: Next,
 ) -> Result<Response, AppError> {
     authorize(state, access, request, next).await
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use argon2::password_hash::{PasswordHasher, PasswordVerifier};
+
+    #[test]
+    fn hashes_in_reused_memory_are_argon2ids_own() {
+        let mut memory = Vec::new();
+        // Ours, checked by argon2's own verifier, and in the same memory again.
+        let ours = hash_password_with(&mut memory, "correct horse").expect("hash");
+        assert!(
+            ours.starts_with("$argon2id$v=19$m=19456,t=2,p=1$"),
+            "{ours}"
+        );
+        let parsed = PasswordHash::new(&ours).expect("parses");
+        assert!(
+            argon2::Argon2::default()
+                .verify_password(b"correct horse", &parsed)
+                .is_ok()
+        );
+        assert!(verify_password_with(&mut memory, "correct horse", &ours).expect("verify"));
+        assert!(!verify_password_with(&mut memory, "correct horsf", &ours).expect("verify"));
+        // Argon2's own, as stored before, checked by ours.
+        let salt = SaltString::generate(&mut OsRng);
+        let theirs = argon2::Argon2::default()
+            .hash_password(b"battery staple", &salt)
+            .expect("hash")
+            .to_string();
+        assert!(verify_password_with(&mut memory, "battery staple", &theirs).expect("verify"));
+        assert!(!verify_password_with(&mut memory, "battery stapler", &theirs).expect("verify"));
+        assert!(verify_password_with(&mut memory, "x", "not a hash").is_err());
+    }
 }

@@ -43,6 +43,14 @@ pub enum AppError {
         /// One entry per problem.
         details: Vec<Value>,
     },
+    /// 429: too many wrong guesses; try again after `retry_after_s`.
+    #[error("{message}")]
+    TooManyTries {
+        /// What to do.
+        message: String,
+        /// Seconds to wait (`Retry-After`).
+        retry_after_s: u64,
+    },
     /// 503: the server is too busy with other work to take this now; try again.
     #[error("{0}")]
     Busy(String),
@@ -78,6 +86,7 @@ impl AppError {
                 (StatusCode::UNSUPPORTED_MEDIA_TYPE, "unsupported_media_type")
             }
             AppError::Invalid { .. } => (StatusCode::UNPROCESSABLE_ENTITY, "invalid"),
+            AppError::TooManyTries { .. } => (StatusCode::TOO_MANY_REQUESTS, "too_many_tries"),
             AppError::Busy(_) => (StatusCode::SERVICE_UNAVAILABLE, "busy"),
             AppError::Internal(_) => (StatusCode::INTERNAL_SERVER_ERROR, "internal"),
         }
@@ -134,6 +143,10 @@ impl From<BadLines> for AppError {
 impl IntoResponse for AppError {
     fn into_response(self) -> Response {
         let (status, code) = self.status_and_code();
+        let retry_after = match &self {
+            AppError::TooManyTries { retry_after_s, .. } => Some(*retry_after_s),
+            _ => None,
+        };
         let (message, details) = match self {
             AppError::Internal(e) => {
                 tracing::error!(error = format!("{e:#}"), "internal error");
@@ -157,6 +170,11 @@ impl IntoResponse for AppError {
             response
                 .headers_mut()
                 .insert(header::RETRY_AFTER, HeaderValue::from_static("2"));
+        }
+        if let Some(seconds) = retry_after
+            && let Ok(value) = HeaderValue::from_str(&seconds.to_string())
+        {
+            response.headers_mut().insert(header::RETRY_AFTER, value);
         }
         if status == StatusCode::UNAUTHORIZED {
             response

@@ -14,6 +14,7 @@ pub mod db;
 pub(crate) mod demo;
 pub(crate) mod error;
 pub(crate) mod extract;
+pub(crate) mod guard;
 pub(crate) mod live;
 pub(crate) mod offload;
 pub(crate) mod openapi;
@@ -96,12 +97,15 @@ pub async fn start(
         };
     let (requests, queue) = flume::bounded(live::engine::QUEUE);
     let hub = Arc::new(live::Hub::new(db.clone(), requests));
+    let offload = offload::Offload::start()?;
     let state = AppState {
         db: db.clone(),
         config: Arc::new(config),
         hub: hub.clone(),
-        offload: offload::Offload::start()?,
+        offload: offload.clone(),
         prescriptions: Arc::new(cache::PrescriptionCache::default()),
+        passwords: guard::Passwords::new(offload),
+        throttle: Arc::new(guard::Throttle::default()),
     };
     // What the running jobs and live runs are computed with, gathered here (it needs the
     // office's reads and the prescription cache) before the writer replays their logs.
@@ -148,7 +152,8 @@ pub async fn serve(
         // Acks and commands are small frames a bridge waits for; Nagle would hold them.
         let _ = tcp.set_nodelay(true);
     });
-    axum::serve(listener, router(state))
+    let app = router(state).into_make_service_with_connect_info::<std::net::SocketAddr>();
+    axum::serve(listener, app)
         .with_graceful_shutdown(async move {
             shutdown.await;
             stopping.cancel();

@@ -127,6 +127,10 @@ fn operation(route: &Route) -> Value {
     if route.body.is_some() {
         codes.extend(["413", "415", "422"]);
     }
+    // Routes that check a password: too many wrong ones wait (429, Retry-After).
+    if route.path.starts_with("/api/v1/session") && route.body.is_some() {
+        codes.push("429");
+    }
     codes.sort_unstable();
     codes.dedup();
     for code in codes {

@@ -45,4 +45,8 @@ pub struct AppState {
     pub offload: Offload,
     /// Prescription versions, parsed.
     pub prescriptions: Arc<PrescriptionCache>,
+    /// Password hashing, a few at a time.
+    pub(crate) passwords: crate::guard::Passwords,
+    /// Wrong passwords per address and account.
+    pub(crate) throttle: Arc<crate::guard::Throttle>,
 }

@@ -4,7 +4,7 @@
 use crate::auth::{self, MIN_PASSWORD_CHARS, Principal, Role, SESSION_LIFETIME_MS};
 use crate::db::{self, tokens::TokenRow};
 use crate::error::{AppError, AppResult};
-use crate::extract::{ApiJson, Id};
+use crate::extract::{ApiJson, ClientAddr, Id};
 use crate::service::check_name;
 use crate::service::users::{
     PasswordBody, UserView, change_password, issue_token, own_user, session_cookie, sign_in,
@@ -83,7 +83,7 @@ pub(crate) async fn create(
         );
     }
     c.finish(())?;
-    let hash = auth::hash_password(body.password).await?;
+    let hash = state.passwords.hash(body.password).await?;
     match db::users::insert(&state.db.write, &body.username, &hash, body.role, true).await? {
         Some(user) => Ok((StatusCode::CREATED, Json(UserView::from(&user)))),
         None => Err(AppError::Conflict(format!(
@@ -125,7 +125,7 @@ pub(crate) async fn update(
         db::users::set_role(&state.db.write, id, role).await?;
     }
     if let Some(password) = body.password {
-        let hash = auth::hash_password(password).await?;
+        let hash = state.passwords.hash(password).await?;
         db::users::set_password(&state.db.write, id, &hash, true).await?;
         db::sessions::delete_others(&state.db.write, id, None).await?;
     }
@@ -250,9 +250,10 @@ pub(crate) struct LoginBody {
 /// `POST /api/v1/session`: sign in; sets the session cookie.
 pub(crate) async fn login(
     State(state): State<AppState>,
+    ClientAddr(from): ClientAddr,
     ApiJson(body): ApiJson<LoginBody>,
 ) -> AppResult<Response> {
-    let (secret, view) = sign_in(&state, &body.username, &body.password)
+    let (secret, view) = sign_in(&state, &body.username, &body.password, from)
         .await?
         .ok_or_else(|| AppError::Unauthorized("wrong username or password".into()))?;
     let cookie = HeaderValue::from_str(&session_cookie(&secret, SESSION_LIFETIME_MS / 1000))

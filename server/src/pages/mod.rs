@@ -13,6 +13,7 @@ mod views;
 use crate::auth::{self, Principal, Role, SESSION_LIFETIME_MS, cookie, new_secret};
 use crate::db::{self, jobs::JobStatus};
 use crate::error::AppError;
+use crate::extract::ClientAddr;
 use crate::plot::{COLOURS, Level, Series, line_plot};
 use crate::service::users::{PasswordBody, change_password, session_cookie, sign_in, sign_out};
 use crate::state::AppState;
@@ -224,6 +225,7 @@ struct LoginForm {
 
 async fn login_submit(
     State(state): State<AppState>,
+    ClientAddr(from): ClientAddr,
     headers: HeaderMap,
     Form(form): Form<LoginForm>,
 ) -> PageResult {
@@ -234,7 +236,15 @@ async fn login_submit(
                 .into_response(),
         );
     }
-    let Some((secret, view)) = sign_in(&state, &form.username, &form.password).await? else {
+    let refused = |code: &str| {
+        Redirect::to(&format!("/login?next={}&error={code}", urlencode(&next))).into_response()
+    };
+    let signed_in = match sign_in(&state, &form.username, &form.password, from).await {
+        Err(AppError::TooManyTries { .. }) => return Ok(refused("throttled")),
+        Err(AppError::Busy(_)) => return Ok(refused("busy")),
+        other => other?,
+    };
+    let Some((secret, view)) = signed_in else {
         return Ok(
             Redirect::to(&format!("/login?next={}&error=wrong", urlencode(&next))).into_response(),
         );

@@ -6,8 +6,10 @@ use crate::auth::{
 };
 use crate::db::{self, tokens::TokenRow, users::UserRow};
 use crate::error::{AppError, AppResult};
+use crate::guard::{self, Limit};
 use crate::state::AppState;
 use serde::{Deserialize, Serialize};
+use std::net::IpAddr;
 
 /// A user as the API answers it; never the password hash.
 #[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
@@ -76,19 +78,52 @@ pub(crate) fn session_cookie(secret: &str, max_age_s: i64) -> String {
     format!("{SESSION_COOKIE}={secret}; Path=/; HttpOnly; SameSite=Strict; Max-Age={max_age_s}")
 }
 
+/// The throttle's keys for a sign-in: the address, the account from that address, and the
+/// account from anywhere.
+fn sign_in_keys(username: &str, from: Option<IpAddr>) -> [(String, Limit); 3] {
+    let name = username.trim().to_lowercase();
+    let addr = from.map_or("unknown".to_string(), |a| a.to_string());
+    [
+        (format!("addr:{addr}"), guard::ADDRESS),
+        (format!("user:{name}@{addr}"), guard::ACCOUNT),
+        (format!("user:{name}"), guard::ACCOUNT_ANYWHERE),
+    ]
+}
+
 /// Checks a user's password and starts a session; `None` for a wrong name or password.
+/// Too many wrong guesses from an address or at an account are 429 before any hashing.
 pub(crate) async fn sign_in(
     state: &AppState,
     username: &str,
     password: &str,
+    from: Option<IpAddr>,
 ) -> AppResult<Option<(String, SessionView)>> {
-    let Some(user) = db::users::by_username(&state.db.read, username).await? else {
-        // Spend the same time as for a real user, so timing does not tell names apart.
-        let _ = auth::hash_password(password.to_string()).await;
+    let keys = sign_in_keys(username, from);
+    let names: Vec<String> = keys.iter().map(|(k, _)| k.clone()).collect();
+    state.throttle.check(&names)?;
+    let user = db::users::by_username(&state.db.read, username).await?;
+    let right = match &user {
+        Some(user) => {
+            state
+                .passwords
+                .verify(password.to_string(), user.password_hash.clone())
+                .await?
+        }
+        None => {
+            // Spend the same time as for a real user, so timing does not tell names apart.
+            let _ = state.passwords.hash(password.to_string()).await?;
+            false
+        }
+    };
+    let Some(user) = user.filter(|_| right) else {
+        tracing::warn!(username, from = ?from, "a wrong username or password");
+        for (key, limit) in &keys {
+            state.throttle.failed(key, *limit);
+        }
         return Ok(None);
     };
-    if !auth::verify_password(password.to_string(), user.password_hash.clone()).await? {
-        return Ok(None);
+    for (key, _) in &keys[1..] {
+        state.throttle.succeeded(key);
     }
     let secret = new_secret("wgs_")?;
     let csrf = new_secret("")?;
@@ -130,12 +165,22 @@ pub(crate) async fn change_password(
     let user = db::users::get(&state.db.read, user_id)
         .await?
         .ok_or_else(|| AppError::not_found("user", user_id))?;
-    if !auth::verify_password(body.current_password.clone(), user.password_hash.clone()).await? {
+    // A stolen session must not be a way to guess the password it lacks.
+    let key = format!("change:{user_id}");
+    state.throttle.check(std::slice::from_ref(&key))?;
+    if !state
+        .passwords
+        .verify(body.current_password.clone(), user.password_hash.clone())
+        .await?
+    {
+        tracing::warn!(user_id, "a wrong current password in a password change");
+        state.throttle.failed(&key, guard::ACCOUNT);
         return Err(AppError::invalid_field(
             "current_password",
             "is not your current password",
         ));
     }
+    state.throttle.succeeded(&key);
     auth::check_new_password("new_password", &body.new_password)?;
     if body.new_password == body.current_password {
         return Err(AppError::invalid_field(
@@ -143,7 +188,7 @@ pub(crate) async fn change_password(
             "must differ from the current password",
         ));
     }
-    let hash = auth::hash_password(body.new_password).await?;
+    let hash = state.passwords.hash(body.new_password).await?;
     db::users::set_password(&state.db.write, user_id, &hash, false).await?;
     db::sessions::delete_others(&state.db.write, user_id, me.session.as_ref().map(|s| s.id))
         .await?;

@@ -1,0 +1,148 @@
+//! Attacks a stranger on the farm network could try, each reproduced against the real
+//! server and shown refused (issue 12, OWASP ASVS level 2).
+
+use reqwest::{Method, StatusCode};
+use serde_json::{Value, json};
+use std::time::{Duration, Instant};
+use wheelgrid_tests::{Server, send};
+
+/// Adds a user with a one-time password.
+async fn user(server: &Server, name: &str, password: &str) {
+    let (status, body) = send(
+        server
+            .admin(Method::POST, "/api/v1/users")
+            .json(&json!({"username": name, "password": password, "role": "operator"})),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{body}");
+}
+
+async fn sign_in(server: &Server, name: &str, password: &str) -> (StatusCode, Value, Option<u64>) {
+    let response = server
+        .anonymous(Method::POST, "/api/v1/session")
+        .json(&json!({"username": name, "password": password}))
+        .send()
+        .await
+        .expect("an answer");
+    let retry = response
+        .headers()
+        .get("retry-after")
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.parse().ok());
+    let status = response.status();
+    let body = response.json().await.unwrap_or(Value::Null);
+    (status, body, retry)
+}
+
+/// The server's peak resident memory so far, kB (`VmHWM`).
+fn peak_kb(pid: u32) -> u64 {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).expect("proc status");
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        .expect("VmHWM")
+}
+
+#[tokio::test]
+async fn wrong_guesses_make_the_next_ones_wait_even_with_the_right_password() {
+    let server = Server::start().await;
+    user(&server, "farmer", "the-farmers-password").await;
+    // Five wrong guesses at one account from one address are free, the sixth earns a wait.
+    for guess in 0..6 {
+        let (status, body, _) = sign_in(&server, "farmer", &format!("guess-{guess}")).await;
+        assert_eq!(status, StatusCode::UNAUTHORIZED, "guess {guess}: {body}");
+    }
+    let (status, body, retry) = sign_in(&server, "farmer", "the-farmers-password").await;
+    assert_eq!(status, StatusCode::TOO_MANY_REQUESTS, "{body}");
+    assert_eq!(body["error"]["code"], "too_many_tries");
+    assert_eq!(retry, Some(1), "a 1 s delay");
+    // Another account from the same address is not held up by it.
+    user(&server, "driver", "the-drivers-password").await;
+    let (status, _, _) = sign_in(&server, "driver", "the-drivers-password").await;
+    assert_eq!(status, StatusCode::OK);
+    // Once the wait is over the right password works, and clears the account's count.
+    tokio::time::sleep(Duration::from_millis(1100)).await;
+    let (status, body, _) = sign_in(&server, "farmer", "the-farmers-password").await;
+    assert_eq!(status, StatusCode::OK, "{body}");
+    let (status, _, _) = sign_in(&server, "farmer", "wrong-again").await;
+    assert_eq!(status, StatusCode::UNAUTHORIZED, "the count started again");
+}
+
+#[tokio::test]
+async fn a_stolen_session_cannot_guess_the_password_it_lacks() {
+    let server = Server::start().await;
+    user(&server, "farmer", "the-farmers-password").await;
+    let client = reqwest::Client::builder()
+        .cookie_store(true)
+        .build()
+        .expect("client");
+    let (status, session) = send(
+        client
+            .post(format!("{}/api/v1/session", server.base))
+            .json(&json!({"username": "farmer", "password": "the-farmers-password"})),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK, "{session}");
+    let csrf = session["csrf_token"].as_str().expect("csrf").to_string();
+    let change = |current: &str| {
+        client
+            .post(format!("{}/api/v1/session/password", server.base))
+            .header("x-csrf-token", &csrf)
+            .json(&json!({"current_password": current, "new_password": "a-new-long-password"}))
+    };
+    for guess in 0..6 {
+        let (status, body) = send(change(&format!("guess-{guess}"))).await;
+        assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+    }
+    let (status, body) = send(change("the-farmers-password")).await;
+    assert_eq!(status, StatusCode::TOO_MANY_REQUESTS, "{body}");
+}
+
+#[tokio::test]
+async fn a_sign_in_flood_hashes_a_few_at_a_time_and_health_keeps_answering() {
+    let server = Server::start().await;
+    let pid = server.pid().expect("server pid");
+    let before = peak_kb(pid);
+    // 200 wrong sign-ins at once, each a different name so that no account throttle
+    // steps in: every one would hash a password (19 MiB each) if nothing bounded them.
+    // Unbounded, 64 of them took the server past 6 GB.
+    let flood: Vec<_> = (0..200)
+        .map(|i| {
+            let request = server
+                .anonymous(Method::POST, "/api/v1/session")
+                .json(&json!({"username": format!("nobody-{i}"), "password": "not-a-password"}));
+            tokio::spawn(async move { request.send().await.map(|r| r.status()) })
+        })
+        .collect();
+    let mut slowest = Duration::ZERO;
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_secs(3) {
+        let asked = Instant::now();
+        let health = server
+            .anonymous(Method::GET, "/healthz")
+            .timeout(Duration::from_secs(5))
+            .send()
+            .await
+            .expect("health answers during the flood");
+        assert_eq!(health.status(), StatusCode::OK);
+        slowest = slowest.max(asked.elapsed());
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    let mut answers = std::collections::BTreeMap::new();
+    for request in flood {
+        let status = request.await.expect("task").expect("an answer");
+        *answers.entry(status.as_u16()).or_insert(0) += 1;
+    }
+    let grown_mb = peak_kb(pid).saturating_sub(before) / 1024;
+    println!(
+        "flood of 200: answers {answers:?}; peak memory grew {grown_mb} MB; slowest /healthz {slowest:?}"
+    );
+    // Only wrong passwords (401), a busy server (503) or an address told to wait (429).
+    assert!(
+        answers.keys().all(|s| [401, 429, 503].contains(s)),
+        "{answers:?}"
+    );
+    assert!(grown_mb < 256, "memory stays bounded: grew {grown_mb} MB");
+    assert!(slowest < Duration::from_secs(1), "health took {slowest:?}");
+}
