@@ -30,6 +30,8 @@ pub(crate) struct Level {
 pub(crate) const COLOURS: [&str; 4] = ["#1f6fb2", "#c4572a", "#2e8b57", "#7a4fa0"];
 
 const W: f64 = 640.0;
+/// The most grid lines a plot draws along an axis.
+const MAX_TICKS: u32 = 50;
 const H: f64 = 320.0;
 const LEFT: f64 = 64.0;
 const RIGHT: f64 = 16.0;
@@ -80,11 +82,15 @@ pub(crate) fn line_plot(
     series: &[Series],
     levels: &[Level],
 ) -> String {
-    let xs = series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
+    let xs = series
+        .iter()
+        .flat_map(|s| s.points.iter().map(|p| p.0))
+        .filter(|x| x.is_finite());
     let ys = series
         .iter()
         .flat_map(|s| s.points.iter().map(|p| p.1))
-        .chain(levels.iter().map(|l| l.y));
+        .chain(levels.iter().map(|l| l.y))
+        .filter(|y| y.is_finite());
     let (x_min, x_max) = xs.fold((0.0f64, f64::MIN), |(lo, hi), x| (lo.min(x), hi.max(x)));
     let (y_min, y_max) = ys.fold((0.0f64, f64::MIN), |(lo, hi), y| (lo.min(y), hi.max(y)));
     let x_max = if x_max > x_min { x_max } else { x_min + 1.0 };
@@ -124,8 +130,13 @@ pub(crate) fn line_plot(
         W - LEFT - RIGHT,
         H - TOP - BOTTOM
     );
-    let mut x = (x_min / x_step).ceil() * x_step;
-    while x <= x_hi + x_step * 1e-9 {
+    // At most MAX_TICKS lines each way, whatever the numbers: a step lost in the
+    // rounding of a huge value must not loop for ever.
+    let x_first = (x_min / x_step).ceil() * x_step;
+    for x in (0..=MAX_TICKS)
+        .map(|i| x_first + f64::from(i) * x_step)
+        .take_while(|x| *x <= x_hi + x_step * 1e-9)
+    {
         let _ = write!(
             svg,
             r##"<line x1="{0:.1}" y1="{TOP}" x2="{0:.1}" y2="{1:.1}" stroke="#eee"/><text x="{0:.1}" y="{2:.1}" text-anchor="middle">{3}</text>"##,
@@ -134,10 +145,11 @@ pub(crate) fn line_plot(
             H - BOTTOM + 16.0,
             label(x, x_step)
         );
-        x += x_step;
     }
-    let mut y = y_lo;
-    while y <= y_hi + y_step * 1e-9 {
+    for y in (0..=MAX_TICKS)
+        .map(|i| y_lo + f64::from(i) * y_step)
+        .take_while(|y| *y <= y_hi + y_step * 1e-9)
+    {
         let _ = write!(
             svg,
             r##"<line x1="{LEFT}" y1="{0:.1}" x2="{1:.1}" y2="{0:.1}" stroke="#eee"/><text x="{2:.1}" y="{3:.1}" text-anchor="end">{4}</text>"##,
@@ -147,7 +159,6 @@ pub(crate) fn line_plot(
             py(y) + 4.0,
             label(y, y_step)
         );
-        y += y_step;
     }
     let _ = write!(
         svg,
@@ -208,6 +219,26 @@ pub(crate) fn line_plot(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn huge_and_endless_numbers_draw_a_bounded_plot_at_once() {
+        let s = Series {
+            name: "encoder".into(),
+            colour: COLOURS[0],
+            points: vec![(25.0, 0.1), (1e308, 1.7e308), (f64::INFINITY, f64::NAN)],
+        };
+        let level = Level {
+            y: 0.99 * 1.7e308,
+            label: "allowed".into(),
+        };
+        let svg = line_plot("t", "x", "y", &[s], &[level]);
+        assert!(svg.ends_with("</svg>"));
+        assert!(
+            svg.matches("<line").count() <= 2 * (MAX_TICKS as usize + 1) + 1,
+            "{}",
+            svg.len()
+        );
+    }
 
     #[test]
     fn ticks_are_round_numbers() {

@@ -247,6 +247,21 @@ impl Server {
 
     /// Makes a user with a role and answers an API token for them.
     pub async fn user_token(&self, username: &str, role: &str) -> String {
+        let (client, csrf) = self.signed_in(username, role).await;
+        let (status, token) = send(
+            client
+                .post(format!("{}/api/v1/tokens", self.base))
+                .header("x-csrf-token", &csrf)
+                .json(&serde_json::json!({"name": "tests"})),
+        )
+        .await;
+        assert_eq!(status, StatusCode::CREATED, "{token}");
+        token["token"].as_str().expect("token").to_string()
+    }
+
+    /// Makes a user with a role, signs them in and changes their one-time password:
+    /// answers a client holding the session cookie, and the session's CSRF token.
+    pub async fn signed_in(&self, username: &str, role: &str) -> (reqwest::Client, String) {
         let password = "a-long-enough-password";
         let (status, body) =
             send(self.admin(Method::POST, "/api/v1/users").json(
@@ -254,7 +269,6 @@ impl Server {
             ))
             .await;
         assert_eq!(status, StatusCode::CREATED, "{body}");
-        // Sign in, change the one-time password, then make a token in the session.
         let client = reqwest::Client::builder()
             .cookie_store(true)
             .build()
@@ -275,15 +289,7 @@ impl Server {
         )
         .await;
         assert_eq!(status, StatusCode::NO_CONTENT, "{body}");
-        let (status, token) = send(
-            client
-                .post(format!("{}/api/v1/tokens", self.base))
-                .header("x-csrf-token", &csrf)
-                .json(&serde_json::json!({"name": "tests"})),
-        )
-        .await;
-        assert_eq!(status, StatusCode::CREATED, "{token}");
-        token["token"].as_str().expect("token").to_string()
+        (client, csrf)
     }
 
     /// Registers a device and answers `(id, token)`.

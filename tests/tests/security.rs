@@ -146,3 +146,74 @@ async fn a_sign_in_flood_hashes_a_few_at_a_time_and_health_keeps_answering() {
     assert!(grown_mb < 256, "memory stays bounded: grew {grown_mb} MB");
     assert!(slowest < Duration::from_secs(1), "health took {slowest:?}");
 }
+
+#[tokio::test]
+async fn a_huge_form_is_refused_without_being_read_whole() {
+    let server = Server::start().await;
+    let post = |bytes: usize| {
+        server
+            .anonymous(Method::POST, "/login")
+            .header("content-type", "application/x-www-form-urlencoded")
+            .body(format!("username=a&password={}", "x".repeat(bytes)))
+            .send()
+    };
+    // 100 KiB of form where a name and a password belong: 413.
+    let response = post(100 << 10).await.expect("an answer");
+    assert_eq!(response.status(), StatusCode::PAYLOAD_TOO_LARGE);
+    // 64 MiB: answered 413 and the connection closed long before the body is sent.
+    match post(64 << 20).await {
+        Ok(response) => assert_eq!(response.status(), StatusCode::PAYLOAD_TOO_LARGE),
+        Err(e) => assert!(e.is_request(), "refused mid-body: {e}"),
+    }
+}
+
+#[tokio::test]
+async fn a_plot_asked_for_an_endless_row_answers_at_once() {
+    let server = Server::start().await;
+    let (_, implement) = send(
+        server
+            .admin(Method::POST, "/api/v1/implements")
+            .json(&wheelgrid_tests::paper_implement()),
+    )
+    .await;
+    let (_, cal) = send(server.admin(Method::POST, "/api/v1/calibrations").json(
+        &json!({"name": "c", "implement_id": implement["id"], "pole_spacing_m": 25, "kind": "calibration"}),
+    ))
+    .await;
+    let id = cal["id"].as_i64().expect("id");
+    send(
+        server
+            .admin(Method::POST, &format!("/api/v1/calibrations/{id}/runs"))
+            .json(&wheelgrid_tests::paper_run()),
+    )
+    .await;
+    // A stored reading of 1e308 m is refused, so no page can be made to plot one.
+    let (status, body) = send(
+        server
+            .admin(Method::POST, &format!("/api/v1/calibrations/{id}/runs"))
+            .json(
+                &json!({"readings": [{"pole": 1, "raw_m": {"encoder": 1e308, "proximity": 26.0}}]}),
+            ),
+    )
+    .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+    // The page's plot takes the API's limits: a 1.7e308 m cell is refused, not drawn.
+    let (session, _) = server.signed_in("looker", "viewer").await;
+    let response = session
+        .get(format!(
+            "{}/calibrations/{id}/capacity.svg?cell_length_m=1.7e308&tolerance=0.99",
+            server.base
+        ))
+        .timeout(Duration::from_secs(10))
+        .send()
+        .await
+        .expect("an answer within the timeout");
+    assert_eq!(response.status(), StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(
+        response
+            .text()
+            .await
+            .expect("text")
+            .contains("cell_length_m")
+    );
+}

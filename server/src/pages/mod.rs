@@ -191,7 +191,12 @@ pub(crate) fn router(state: &AppState) -> Router<AppState> {
         .route("/login", get(login_form).post(login_submit))
         .route("/static/{*file}", get(assets::serve))
         .merge(signed_in)
+        // The pages' forms are a name and a password or two: kilobytes, never more.
+        .layer(axum::extract::DefaultBodyLimit::max(FORM_LIMIT))
 }
+
+/// The largest form a page takes.
+pub(crate) const FORM_LIMIT: usize = 16 * 1024;
 
 #[derive(Debug, Deserialize)]
 struct NextQuery {
