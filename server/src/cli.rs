@@ -39,6 +39,12 @@ pub enum Command {
         #[command(subcommand)]
         command: TokenCommand,
     },
+    /// Manage users directly in the database (for when no administrator is left).
+    User {
+        /// What to do with users.
+        #[command(subcommand)]
+        command: UserCommand,
+    },
     /// Compute the correction coefficient of a hand-logged run past marker poles.
     ///
     /// FILE is a CSV with a header line: a `pole` (number) or `true_m` (metres) column, an
@@ -132,6 +138,19 @@ pub enum TokenCommand {
     },
 }
 
+/// `wheelgrid user ...`
+#[derive(Debug, Subcommand)]
+pub enum UserCommand {
+    /// Make a user an administrator (the way back when none is left).
+    Promote {
+        /// The user's name.
+        name: String,
+        /// Where the database is.
+        #[command(flatten)]
+        database: DatabaseArgs,
+    },
+}
+
 /// Flags of `wheelgrid calibrate`.
 #[derive(Debug, clap::Args)]
 pub struct CalibrateArgs {
@@ -187,6 +206,9 @@ pub fn run(cli: Cli) -> ExitCode {
                     database,
                 },
         } => runtime().and_then(|rt| rt.block_on(create_token(&user, &name, &database))),
+        Command::User {
+            command: UserCommand::Promote { name, database },
+        } => runtime().and_then(|rt| rt.block_on(promote(&name, &database))),
         Command::Calibrate(args) => calibrate::run(&args),
         Command::Demo(args) => runtime().and_then(|rt| {
             init_logging_quiet();
@@ -259,6 +281,15 @@ async fn backup(path: &std::path::Path, database: &DatabaseArgs) -> anyhow::Resu
     db.backup(text).await?;
     db.close().await;
     println!("backed up {} to {}", database.database_url, path.display());
+    Ok(())
+}
+
+async fn promote(name: &str, database: &DatabaseArgs) -> anyhow::Result<()> {
+    let db = crate::db::Db::open(&database.database_url).await?;
+    let found = crate::db::users::promote(&db.write, name).await?;
+    db.close().await;
+    anyhow::ensure!(found, "no user named '{name}'");
+    println!("{name} is an administrator");
     Ok(())
 }
 

@@ -91,3 +91,44 @@ async fn token_create_prints_a_working_token_for_a_user() {
         stderr(&out)
     );
 }
+
+#[tokio::test]
+async fn user_promote_makes_an_administrator_again() {
+    let server = Server::start().await;
+    let _ = server.user_token("otto", "viewer").await;
+    let out = run(
+        "wheelgrid",
+        &[
+            "user",
+            "promote",
+            "otto",
+            "--database-url",
+            &server.database_url(),
+        ],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(stdout(&out).trim(), "otto is an administrator");
+    let (_, users) = send(server.admin(Method::GET, "/api/v1/users")).await;
+    let otto = users
+        .as_array()
+        .and_then(|u| u.iter().find(|u| u["username"] == "otto"))
+        .cloned()
+        .expect("otto");
+    assert_eq!(otto["role"], "admin");
+    let out = run(
+        "wheelgrid",
+        &[
+            "user",
+            "promote",
+            "nobody",
+            "--database-url",
+            &server.database_url(),
+        ],
+    );
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains("no user named 'nobody'"),
+        "{}",
+        stderr(&out)
+    );
+}

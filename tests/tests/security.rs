@@ -217,3 +217,47 @@ async fn a_plot_asked_for_an_endless_row_answers_at_once() {
             .contains("cell_length_m")
     );
 }
+
+#[tokio::test]
+async fn two_administrators_demoting_each_other_at_once_leave_one() {
+    for attempt in 0..20 {
+        let server = Server::start().await;
+        let a = server.user_token("ada", "admin").await;
+        let b = server.user_token("bob", "admin").await;
+        let (_, users) = send(server.admin(Method::GET, "/api/v1/users")).await;
+        let id = |name: &str| {
+            users
+                .as_array()
+                .and_then(|u| u.iter().find(|u| u["username"] == name))
+                .and_then(|u| u["id"].as_i64())
+                .expect("id")
+        };
+        let demote = |token: &str, whom: i64| {
+            server
+                .as_token(Method::PUT, &format!("/api/v1/users/{whom}"), token)
+                .json(&json!({"role": "viewer"}))
+                .send()
+        };
+        let (one, other) = tokio::join!(demote(&a, id("bob")), demote(&b, id("ada")));
+        let mut codes = [
+            one.expect("answer").status().as_u16(),
+            other.expect("answer").status().as_u16(),
+        ];
+        codes.sort_unstable();
+        let (_, users) = send(server.admin(Method::GET, "/api/v1/users")).await;
+        let admins = users
+            .as_array()
+            .expect("users")
+            .iter()
+            .filter(|u| u["role"] == "admin")
+            .count();
+        assert_eq!(
+            admins, 1,
+            "try {attempt}: {codes:?} left {admins} administrators"
+        );
+        // One demotion won; the other was the last administrator's, or came from a
+        // user who had just stopped being one.
+        assert_eq!(codes[0], 200, "try {attempt}: {codes:?}");
+        assert!([403, 409].contains(&codes[1]), "try {attempt}: {codes:?}");
+    }
+}

@@ -107,22 +107,16 @@ pub(crate) async fn update(
     Id(id): Id,
     ApiJson(body): ApiJson<UserChangeBody>,
 ) -> AppResult<Json<UserView>> {
-    let user = db::users::get(&state.db.read, id)
+    db::users::get(&state.db.read, id)
         .await?
         .ok_or_else(|| AppError::not_found("user", id))?;
     if let Some(password) = &body.password {
         auth::check_new_password("password", password)?;
     }
-    if let Some(role) = body.role {
-        if user.role == Role::Admin
-            && role != Role::Admin
-            && db::users::count_admins(&state.db.read).await? <= 1
-        {
-            return Err(AppError::Conflict(
-                "this is the last administrator; make another one first".into(),
-            ));
-        }
-        db::users::set_role(&state.db.write, id, role).await?;
+    if let Some(role) = body.role
+        && !db::users::set_role(&state.db.write, id, role).await?
+    {
+        return Err(last_admin_or_gone(&state, id).await);
     }
     if let Some(password) = body.password {
         let hash = state.passwords.hash(password).await?;
@@ -141,19 +135,29 @@ pub(crate) async fn delete(
     Extension(me): Extension<Principal>,
     Id(id): Id,
 ) -> AppResult<StatusCode> {
-    let user = db::users::get(&state.db.read, id)
+    db::users::get(&state.db.read, id)
         .await?
         .ok_or_else(|| AppError::not_found("user", id))?;
     if me.user_id == Some(id) {
         return Err(AppError::Conflict("you cannot delete yourself".into()));
     }
-    if user.role == Role::Admin && db::users::count_admins(&state.db.read).await? <= 1 {
-        return Err(AppError::Conflict(
-            "this is the last administrator; make another one first".into(),
-        ));
+    if !db::users::delete(&state.db.write, id).await? {
+        return Err(last_admin_or_gone(&state, id).await);
     }
-    db::users::delete(&state.db.write, id).await?;
     Ok(StatusCode::NO_CONTENT)
+}
+
+/// Why a role change or removal did nothing: the user is gone (404), or is the last
+/// administrator (409).
+async fn last_admin_or_gone(state: &AppState, id: i64) -> AppError {
+    match db::users::get(&state.db.write, id).await {
+        Ok(Some(_)) => AppError::Conflict(
+            "this is the last administrator; make another one first (or, on the server, `wheelgrid user promote NAME`)"
+                .into(),
+        ),
+        Ok(None) => AppError::not_found("user", id),
+        Err(e) => e.into(),
+    }
 }
 
 /// A token as the API answers it; the secret only once, when it is made.

@@ -30,12 +30,11 @@ pub async fn count(pool: &SqlitePool) -> sqlx::Result<i64> {
         .await
 }
 
-/// How many administrators there are.
-pub async fn count_admins(pool: &SqlitePool) -> sqlx::Result<i64> {
-    sqlx::query_scalar("SELECT COUNT(*) FROM users WHERE role = 'admin'")
-        .fetch_one(pool)
-        .await
-}
+/// What keeps at least one administrator: the row is not an administrator, or another
+/// is. Checked inside the statement that changes the row, so two administrators demoting
+/// each other at once cannot both pass it (the writes are one at a time).
+const ANOTHER_ADMIN_OR_NONE: &str =
+    "(role <> 'admin' OR (SELECT COUNT(*) FROM users WHERE role = 'admin') > 1)";
 
 /// Adds a user; `None` when the name is taken.
 pub async fn insert(
@@ -86,11 +85,24 @@ pub async fn list(pool: &SqlitePool) -> sqlx::Result<Vec<UserRow>> {
         .await
 }
 
-/// Changes a user's role.
+/// Changes a user's role, unless that would leave no administrator; answers whether it
+/// changed (`false`: no such user, or the last administrator).
 pub async fn set_role(pool: &SqlitePool, id: i64, role: Role) -> sqlx::Result<bool> {
-    let done = sqlx::query("UPDATE users SET role = $1 WHERE id = $2")
-        .bind(role)
-        .bind(id)
+    let done = sqlx::query(&format!(
+        "UPDATE users SET role = $1 WHERE id = $2 AND ($1 = 'admin' OR {ANOTHER_ADMIN_OR_NONE})"
+    ))
+    .bind(role)
+    .bind(id)
+    .execute(pool)
+    .await?;
+    Ok(done.rows_affected() == 1)
+}
+
+/// Makes a user an administrator, by name (the command line's way back when none is
+/// left); answers whether the user exists.
+pub async fn promote(pool: &SqlitePool, username: &str) -> sqlx::Result<bool> {
+    let done = sqlx::query("UPDATE users SET role = 'admin' WHERE username = $1")
+        .bind(username)
         .execute(pool)
         .await?;
     Ok(done.rows_affected() == 1)
@@ -113,11 +125,14 @@ pub async fn set_password(
     Ok(done.rows_affected() == 1)
 }
 
-/// Removes a user with their tokens and sessions.
+/// Removes a user with their tokens and sessions, unless they are the last
+/// administrator; answers whether it removed them.
 pub async fn delete(pool: &SqlitePool, id: i64) -> sqlx::Result<bool> {
-    let done = sqlx::query("DELETE FROM users WHERE id = $1")
-        .bind(id)
-        .execute(pool)
-        .await?;
+    let done = sqlx::query(&format!(
+        "DELETE FROM users WHERE id = $1 AND {ANOTHER_ADMIN_OR_NONE}"
+    ))
+    .bind(id)
+    .execute(pool)
+    .await?;
     Ok(done.rows_affected() == 1)
 }
