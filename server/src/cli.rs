@@ -112,6 +112,12 @@ pub struct ServeArgs {
     /// with `storage_full` rather than stored, and the dashboard says so.
     #[arg(long, env = "WHEELGRID_MIN_FREE_MB", default_value_t = crate::state::DEFAULT_MIN_FREE_MB)]
     pub min_free_mb: u64,
+    /// Host names (comma-separated) the server answers to besides its IP addresses,
+    /// `localhost`, the machine's name and the listen address: `farm.example.org` when a
+    /// proxy or DNS gives it one. Requests for any other name are refused (421), which
+    /// stops DNS rebinding.
+    #[arg(long, env = "WHEELGRID_ALLOWED_HOSTS", default_value = "")]
+    pub allowed_hosts: String,
 }
 
 fn positive_number(text: &str) -> Result<f64, String> {
@@ -250,10 +256,21 @@ fn init_logging_quiet() {
 
 async fn serve(args: ServeArgs) -> anyhow::Result<()> {
     init_logging();
+    let listen_host = args
+        .listen
+        .rsplit_once(':')
+        .map_or(args.listen.as_str(), |(h, _)| h)
+        .to_string();
     let config = crate::ServerConfig {
         bootstrap_token: args.bootstrap_token,
         max_rate: args.max_rate,
         min_free_mb: args.min_free_mb,
+        allowed_hosts: crate::edge::AllowedHosts::new(
+            args.allowed_hosts
+                .split(',')
+                .map(str::to_string)
+                .chain([listen_host]),
+        ),
     };
     let (state, first_password) = crate::start(&args.database.database_url, config).await?;
     let listener = tokio::net::TcpListener::bind(&args.listen)

@@ -12,6 +12,7 @@ pub(crate) mod calibrate;
 pub mod cli;
 pub mod db;
 pub(crate) mod demo;
+pub mod edge;
 pub(crate) mod error;
 pub(crate) mod extract;
 pub(crate) mod guard;
@@ -44,6 +45,7 @@ pub const REQUEST_TIMEOUT: Duration = Duration::from_secs(60);
 
 /// The whole HTTP surface.
 pub fn router(state: AppState) -> Router {
+    let hosts = state.config.allowed_hosts.clone();
     Router::new()
         .merge(api::router(&state))
         .merge(pages::router(&state))
@@ -54,9 +56,17 @@ pub fn router(state: AppState) -> Router {
             StatusCode::REQUEST_TIMEOUT,
             REQUEST_TIMEOUT,
         ))
+        .layer(axum::middleware::from_fn(edge::security_headers))
+        .layer(axum::middleware::from_fn_with_state(
+            hosts,
+            edge::check_host,
+        ))
         .layer(TraceLayer::new_for_http())
         .with_state(state)
 }
+
+/// The shortest bootstrap token the server takes: it is an administrator's key.
+pub const MIN_BOOTSTRAP_CHARS: usize = 32;
 
 /// `GET /healthz`: 200 once the database answers; `storage_full` says whether bridge
 /// messages are being refused for want of disk space.
@@ -84,6 +94,15 @@ pub async fn start(
     database_url: &str,
     config: ServerConfig,
 ) -> anyhow::Result<(AppState, Option<String>)> {
+    if let Some(token) = &config.bootstrap_token {
+        anyhow::ensure!(
+            token.chars().count() >= MIN_BOOTSTRAP_CHARS,
+            "WHEELGRID_BOOTSTRAP_TOKEN must be at least {MIN_BOOTSTRAP_CHARS} characters: it is an administrator's key"
+        );
+        tracing::warn!(
+            "WHEELGRID_BOOTSTRAP_TOKEN is set: it acts as an administrator; unset it once users exist"
+        );
+    }
     let db = db::Db::open(database_url).await?;
     db::sessions::delete_expired(&db.write).await?;
     let first_password =

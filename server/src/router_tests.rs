@@ -27,7 +27,7 @@ impl App {
         let url = format!("sqlite://{}", dir.path().join("wheelgrid.db").display());
         // A bootstrap token, so no first administrator (and no password hash) is made.
         let config = ServerConfig {
-            bootstrap_token: Some("router-test-bootstrap-token".into()),
+            bootstrap_token: Some("router-test-bootstrap-token-0123456789".into()),
             ..ServerConfig::default()
         };
         let (state, _) = crate::start(&url, config).await.expect("the server starts");

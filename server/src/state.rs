@@ -20,6 +20,9 @@ pub struct ServerConfig {
     /// `WHEELGRID_MIN_FREE_MB`: below this much free space on the database's disk, bridge
     /// messages are refused (`storage_full`) rather than stored.
     pub min_free_mb: u64,
+    /// The host names requests may carry besides IP addresses (`WHEELGRID_ALLOWED_HOSTS`,
+    /// the listen address's host, the machine's name, `localhost`).
+    pub allowed_hosts: crate::edge::AllowedHosts,
 }
 
 impl Default for ServerConfig {
@@ -28,6 +31,7 @@ impl Default for ServerConfig {
             bootstrap_token: None,
             max_rate: DEFAULT_MAX_RATE,
             min_free_mb: DEFAULT_MIN_FREE_MB,
+            allowed_hosts: crate::edge::AllowedHosts::new([]),
         }
     }
 }

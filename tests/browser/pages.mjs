@@ -769,8 +769,9 @@ await step("an administrator adds a helper, changes their role, resets their pas
   await row.getByRole("button", { name: "Set one-time password" }).click();
   assert.equal(await admin.getByLabel("New one-time password for helper").evaluate((i) => i.validity.valid), false, "too short to send");
   await admin.getByLabel("New one-time password for helper").fill("helper-one-time-2");
-  await row.getByRole("button", { name: "Set one-time password" }).click();
-  await admin.waitForURL(`${BASE}/users`);
+  // The page reloads once the password is set: wait for that, or the Remove below may
+  // be pressed on the page that is going away.
+  await Promise.all([admin.waitForEvent("load"), row.getByRole("button", { name: "Set one-time password" }).click()]);
   admin.once("dialog", (dialog) => dialog.accept());
   await admin.locator("tbody tr", { hasText: "helper" }).getByRole("button", { name: "Remove" }).click();
   await admin.locator("tbody tr", { hasText: "helper" }).waitFor({ state: "detached" });

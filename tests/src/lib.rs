@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 use tokio::io::{AsyncBufReadExt, BufReader};
 
 /// The bootstrap token every test server accepts as an administrator.
-pub const BOOTSTRAP: &str = "test-bootstrap-token-0123456789";
+pub const BOOTSTRAP: &str = "test-bootstrap-token-0123456789abcdef";
 
 /// The workspace's root folder.
 pub fn workspace_root() -> PathBuf {

@@ -261,3 +261,70 @@ async fn two_administrators_demoting_each_other_at_once_leave_one() {
         assert!([403, 409].contains(&codes[1]), "try {attempt}: {codes:?}");
     }
 }
+
+#[tokio::test]
+async fn another_sites_name_is_refused_and_every_answer_carries_the_security_headers() {
+    let server = Server::start().await;
+    // DNS rebinding: a page on evil.example, its name pointed at the farm PC.
+    for path in ["/login", "/api/v1/me", "/healthz"] {
+        let response = server
+            .anonymous(Method::GET, path)
+            .header("host", "evil.example:8080")
+            .send()
+            .await
+            .expect("an answer");
+        assert_eq!(response.status(), StatusCode::MISDIRECTED_REQUEST, "{path}");
+        let body: Value = response.json().await.expect("json");
+        assert_eq!(body["error"]["code"], "misdirected");
+    }
+    // Its address and localhost are this server.
+    for host in ["127.0.0.1", "localhost:1234", "[::1]"] {
+        let response = server
+            .anonymous(Method::GET, "/login")
+            .header("host", host)
+            .send()
+            .await
+            .expect("an answer");
+        assert_eq!(response.status(), StatusCode::OK, "{host}");
+    }
+    for path in ["/login", "/api/v1/me", "/static/app.js"] {
+        let response = server
+            .anonymous(Method::GET, path)
+            .send()
+            .await
+            .expect("answer");
+        let h = response.headers();
+        let csp = h["content-security-policy"].to_str().expect("csp");
+        assert!(
+            csp.contains("script-src 'self'") && csp.contains("frame-ancestors 'none'"),
+            "{path}: {csp}"
+        );
+        assert!(!csp.contains("unsafe-inline"), "{csp}");
+        assert_eq!(h["x-content-type-options"], "nosniff", "{path}");
+        assert_eq!(h["referrer-policy"], "same-origin", "{path}");
+        assert_eq!(h["x-frame-options"], "DENY", "{path}");
+    }
+    let api = server
+        .anonymous(Method::GET, "/api/v1/me")
+        .send()
+        .await
+        .expect("answer");
+    assert_eq!(api.headers()["cache-control"], "no-store");
+}
+
+#[tokio::test]
+async fn a_short_bootstrap_token_stops_the_server_from_starting() {
+    let dir = tempfile::tempdir().expect("dir");
+    let out = std::process::Command::new(wheelgrid_tests::binary("wheelgrid"))
+        .args(["serve", "--listen", "127.0.0.1:0", "--database-url"])
+        .arg(format!("sqlite://{}", dir.path().join("w.db").display()))
+        .env("WHEELGRID_BOOTSTRAP_TOKEN", "x")
+        .output()
+        .expect("runs");
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("WHEELGRID_BOOTSTRAP_TOKEN must be at least 32 characters"),
+        "{err}"
+    );
+}

@@ -166,7 +166,11 @@ const wgMap = (() => {
     ramp.setAttribute("aria-hidden", "true");
     node.append(`prescribed ${wg.number(min, 0)} ${unit}`, ramp, `${wg.number(max, 0)} ${unit}`);
     if (overlays) {
-      const key = (fill, words) => wg.element("span", { class: "key" }, wg.element("span", { class: "swatch", style: `background:${fill}` }), words);
+      const key = (fill, words) => {
+        const swatch = wg.element("span", { class: "swatch" });
+        swatch.style.background = fill; // through the CSSOM: the policy allows no inline style attribute
+        return wg.element("span", { class: "key" }, swatch, words);
+      };
       node.append(key(WORKED, "worked"), key(IMPLEMENT, "implement"));
     }
     node.setAttribute("aria-label", `Prescribed rates from ${min} to ${max} ${unit}`);

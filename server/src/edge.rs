@@ -1,0 +1,160 @@
+//! What every request must be and every answer carries, whatever the route.
+//!
+//! A request must name this server in its `Host`: an IP address (which DNS rebinding
+//! cannot forge: the attacker's page would have to be served from that very address),
+//! `localhost`, the machine's own name, the name it listens on, or one of
+//! `WHEELGRID_ALLOWED_HOSTS`. Any other name is answered 421, so a page on some other
+//! site whose name an attacker points at the farm PC cannot reach the sign-in form. A
+//! request without a `Host` (not a browser's) passes.
+//!
+//! Every answer carries a Content Security Policy with no inline script and no framing,
+//! `nosniff`, a `same-origin` referrer policy, and — unless the route set its own —
+//! `Cache-Control: no-store`, so no signed-in page or API answer is kept by a shared
+//! cache or the browser's history.
+
+use axum::body::Body;
+use axum::extract::{Request, State};
+use axum::http::{HeaderValue, StatusCode, header};
+use axum::middleware::Next;
+use axum::response::{IntoResponse, Response};
+use std::net::IpAddr;
+use std::sync::Arc;
+
+/// The policy of every page: scripts, styles, images and connections from this server
+/// only, no inline script, no plugins, and no other site may frame it.
+pub(crate) const CONTENT_SECURITY_POLICY: &str = "default-src 'self'; script-src 'self'; style-src 'self'; \
+     img-src 'self' data:; connect-src 'self'; object-src 'none'; base-uri 'none'; form-action 'self'; \
+     frame-ancestors 'none'";
+
+/// The names a request's `Host` may carry besides IP addresses.
+#[derive(Debug, Clone, Default)]
+pub struct AllowedHosts {
+    names: Arc<Vec<String>>,
+}
+
+impl AllowedHosts {
+    /// `localhost`, the machine's name (and `NAME.local`), and `extra` (the listen
+    /// address's host, `WHEELGRID_ALLOWED_HOSTS`).
+    pub fn new(extra: impl IntoIterator<Item = String>) -> AllowedHosts {
+        let mut names = vec!["localhost".to_string()];
+        if let Some(machine) = machine_name() {
+            names.push(format!("{machine}.local"));
+            names.push(machine);
+        }
+        names.extend(
+            extra
+                .into_iter()
+                .map(|n| n.trim().trim_end_matches('.').to_lowercase())
+                .filter(|n| !n.is_empty()),
+        );
+        AllowedHosts {
+            names: Arc::new(names),
+        }
+    }
+
+    /// Whether `host` (a `Host` header, maybe with a port) names this server.
+    pub(crate) fn allows(&self, host: &str) -> bool {
+        let name = strip_port(host).trim_end_matches('.').to_lowercase();
+        let bare = name.trim_start_matches('[').trim_end_matches(']');
+        bare.parse::<IpAddr>().is_ok() || self.names.iter().any(|n| *n == name)
+    }
+}
+
+/// `host:port` or `[v6]:port` without its port.
+fn strip_port(host: &str) -> &str {
+    if host.starts_with('[') {
+        return host
+            .split(']')
+            .next()
+            .map_or(host, |h| &host[..h.len() + 1]);
+    }
+    match host.rsplit_once(':') {
+        Some((name, port)) if port.bytes().all(|b| b.is_ascii_digit()) && !name.contains(':') => {
+            name
+        }
+        _ => host,
+    }
+}
+
+/// The machine's own name, as the kernel has it.
+fn machine_name() -> Option<String> {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .or_else(|_| std::fs::read_to_string("/etc/hostname"))
+        .ok()
+        .map(|n| n.trim().to_lowercase())
+        .filter(|n| !n.is_empty())
+}
+
+/// Middleware: 421 for a `Host` that does not name this server.
+pub(crate) async fn check_host(
+    State(allowed): State<AllowedHosts>,
+    request: Request,
+    next: Next,
+) -> Response {
+    let host = request
+        .headers()
+        .get(header::HOST)
+        .and_then(|h| h.to_str().ok())
+        .map(str::to_string)
+        .or_else(|| request.uri().authority().map(|a| a.to_string()));
+    if let Some(host) = host
+        && !allowed.allows(&host)
+    {
+        tracing::warn!(host, "a request for another host name was refused");
+        let body = serde_json::json!({"error": {"code": "misdirected", "message": format!(
+            "this server does not answer to the name '{host}'; add it to WHEELGRID_ALLOWED_HOSTS if it is this server's"
+        ), "details": []}});
+        return (StatusCode::MISDIRECTED_REQUEST, axum::Json(body)).into_response();
+    }
+    next.run(request).await
+}
+
+/// Middleware: the security headers of every answer.
+pub(crate) async fn security_headers(request: Request<Body>, next: Next) -> Response {
+    let mut response = next.run(request).await;
+    let headers = response.headers_mut();
+    let set = |headers: &mut axum::http::HeaderMap, name, value: &'static str| {
+        headers.insert(name, HeaderValue::from_static(value));
+    };
+    set(
+        headers,
+        header::CONTENT_SECURITY_POLICY,
+        CONTENT_SECURITY_POLICY,
+    );
+    set(headers, header::X_CONTENT_TYPE_OPTIONS, "nosniff");
+    set(headers, header::X_FRAME_OPTIONS, "DENY");
+    set(headers, header::REFERRER_POLICY, "same-origin");
+    if !headers.contains_key(header::CACHE_CONTROL) {
+        set(headers, header::CACHE_CONTROL, "no-store");
+    }
+    response
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hosts_are_addresses_or_names_of_this_machine() {
+        let allowed = AllowedHosts::new(["farm-pc.example".to_string()]);
+        for good in [
+            "127.0.0.1:8080",
+            "192.168.1.20",
+            "[::1]:8080",
+            "localhost:8080",
+            "LOCALHOST",
+            "farm-pc.example:8080",
+            "farm-pc.example.",
+        ] {
+            assert!(allowed.allows(good), "{good}");
+        }
+        for bad in [
+            "evil.example",
+            "evil.example:8080",
+            "127.0.0.1.evil.example",
+            "farm-pc.example.evil",
+        ] {
+            assert!(!allowed.allows(bad), "{bad}");
+        }
+    }
+}
