@@ -56,7 +56,7 @@ impl AllowedHosts {
     pub(crate) fn allows(&self, host: &str) -> bool {
         let name = strip_port(host).trim_end_matches('.').to_lowercase();
         let bare = name.trim_start_matches('[').trim_end_matches(']');
-        bare.parse::<IpAddr>().is_ok() || self.names.iter().any(|n| *n == name)
+        bare.parse::<IpAddr>().is_ok() || self.names.contains(&name)
     }
 }
 
