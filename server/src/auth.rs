@@ -149,7 +149,7 @@ pub(crate) fn token_hash(token: &str) -> String {
 }
 
 /// Compares two secrets in time that does not depend on where they differ.
-fn same_secret(a: &str, b: &str) -> bool {
+pub(crate) fn same_secret(a: &str, b: &str) -> bool {
     a.len() == b.len()
         && a.bytes()
             .zip(b.bytes())
@@ -320,11 +320,10 @@ pub(crate) async fn authenticate(state: &AppState, headers: &HeaderMap) -> AppRe
             .await?
             .is_some()
         {
-            return Err(AppError::Unauthorized(
-                "a device token opens only the bridge endpoint".into(),
-            ));
+            // Said only in the log: the answer must not tell a device token from none.
+            tracing::warn!("a device token was sent to a route other than the bridge's");
         }
-        return Err(AppError::Unauthorized("unknown or revoked token".into()));
+        return Err(not_signed_in());
     }
     if let Some(secret) = cookie(headers, SESSION_COOKIE) {
         return match db::sessions::find(&state.db.read, &token_hash(secret)).await? {
@@ -335,14 +334,18 @@ pub(crate) async fn authenticate(state: &AppState, headers: &HeaderMap) -> AppRe
                 };
                 Principal::of_user(&row.user, Some(session))
             }
-            None => Err(AppError::Unauthorized(
-                "the session has ended; sign in again".into(),
-            )),
+            None => Err(not_signed_in()),
         };
     }
-    Err(AppError::Unauthorized(
-        "sign in, or send 'Authorization: Bearer <api token>'".into(),
-    ))
+    Err(not_signed_in())
+}
+
+/// The one answer for every credential missing, unknown, revoked, expired or of the wrong
+/// kind: which it was is for the log, not for a guesser.
+pub(crate) fn not_signed_in() -> AppError {
+    AppError::Unauthorized(
+        "not signed in: sign in, or send 'Authorization: Bearer <api token>'".into(),
+    )
 }
 
 /// The device behind a bridge connection's token; 401 for anything else.

@@ -789,6 +789,19 @@ await step("an administrator adds a helper, changes their role, resets their pas
   await office.close();
 });
 
+await step("a sign-in link crafted to send the user off-site keeps them here", async () => {
+  // Chromium drops a tab from a URL, so /<tab>/evil.example would become //evil.example.
+  const context = await browser.newContext();
+  const p = await context.newPage();
+  await p.goto(`${BASE}/login?next=/%09/evil.example`);
+  await p.getByLabel("Username").fill(USER);
+  await p.getByLabel("Password").fill(NEW_PASS);
+  await p.getByRole("button", { name: "Sign in" }).click();
+  await p.waitForURL(`${BASE}/`);
+  assert.equal(new URL(p.url()).origin, new URL(BASE).origin);
+  await context.close();
+});
+
 await step("no page had a script error", async () => {
   assert.deepEqual(problems, []);
 });

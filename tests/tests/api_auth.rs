@@ -66,11 +66,11 @@ async fn every_route_refuses_a_missing_token_a_device_token_and_a_viewer_writing
             StatusCode::UNAUTHORIZED,
             "{what} with a device token: {body}"
         );
-        assert!(
-            body["error"]["message"]
-                .as_str()
-                .unwrap_or("")
-                .contains("device token"),
+        // The same words as for no token at all: the answer does not tell a device
+        // token from a made-up one.
+        assert_eq!(
+            body["error"]["message"],
+            "not signed in: sign in, or send 'Authorization: Bearer <api token>'",
             "{what}: {body}"
         );
         let (status, _) = send(

@@ -328,3 +328,118 @@ async fn a_short_bootstrap_token_stops_the_server_from_starting() {
         "{err}"
     );
 }
+
+#[tokio::test]
+async fn a_new_password_ends_the_old_ones_tokens_and_a_token_is_not_a_session() {
+    let server = Server::start().await;
+    let (client, csrf) = server.signed_in("farmer", "operator").await;
+    let base = server.base.clone();
+    let token = |client: reqwest::Client, csrf: String| {
+        let base = base.clone();
+        async move {
+            let (status, t) = send(
+                client
+                    .post(format!("{base}/api/v1/tokens"))
+                    .header("x-csrf-token", csrf)
+                    .json(&json!({"name": "script"})),
+            )
+            .await;
+            assert_eq!(status, StatusCode::CREATED, "{t}");
+            t["token"].as_str().expect("token").to_string()
+        }
+    };
+    let first = token(client.clone(), csrf.clone()).await;
+    let me = |t: String| send(server.as_token(Method::GET, "/api/v1/me", &t));
+    assert_eq!(me(first.clone()).await.0, StatusCode::OK);
+    // The farmer changes their password: the token made with the old one stops.
+    let (status, body) = send(
+        client
+            .post(format!("{}/api/v1/session/password", server.base))
+            .header("x-csrf-token", &csrf)
+            .json(&json!({"current_password": "another-long-password", "new_password": "a-third-long-password"})),
+    )
+    .await;
+    assert_eq!(status, StatusCode::NO_CONTENT, "{body}");
+    assert_eq!(me(first).await.0, StatusCode::UNAUTHORIZED);
+    // An administrator resets it: the next token stops too.
+    let second = token(client.clone(), csrf.clone()).await;
+    let (_, users) = send(server.admin(Method::GET, "/api/v1/users")).await;
+    let id = users[0]["id"].as_i64().expect("id");
+    let (status, _) = send(
+        server
+            .admin(Method::PUT, &format!("/api/v1/users/{id}"))
+            .json(&json!({"password": "a-one-time-password"})),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK);
+    assert_eq!(me(second).await.0, StatusCode::UNAUTHORIZED);
+    // Signing out with a token is not signing out: 400, and the token still works.
+    let third = server.user_token("driver", "operator").await;
+    let (status, body) = send(server.as_token(Method::DELETE, "/api/v1/session", &third)).await;
+    assert_eq!(status, StatusCode::BAD_REQUEST, "{body}");
+    assert_eq!(me(third).await.0, StatusCode::OK);
+}
+
+#[tokio::test]
+async fn sign_in_pages_send_nobody_elsewhere_and_reflect_no_text() {
+    let server = Server::start().await;
+    for next in [
+        "/%09/evil.example",
+        "//evil.example",
+        "/\\evil.example",
+        "https://evil.example",
+        "/%0a/evil.example",
+    ] {
+        let page = server
+            .anonymous(Method::GET, &format!("/login?next={next}"))
+            .send()
+            .await
+            .expect("answer")
+            .text()
+            .await
+            .expect("text");
+        assert!(
+            page.contains(r#"name="next" value="/""#),
+            "{next} was kept: {page}"
+        );
+    }
+    let (client, _) = server.signed_in("farmer", "operator").await;
+    let page = client
+        .get(format!(
+            "{}/password?error=%3Cb%3EYour%20farm%20is%20hacked%3C/b%3E",
+            server.base
+        ))
+        .send()
+        .await
+        .expect("answer")
+        .text()
+        .await
+        .expect("text");
+    assert!(!page.contains("hacked"), "the query's text is not shown");
+}
+
+#[cfg(unix)]
+#[tokio::test]
+async fn the_database_its_wal_and_its_backups_are_its_owners_alone() {
+    use std::os::unix::fs::PermissionsExt as _;
+    let server = Server::start().await;
+    server.user_token("farmer", "operator").await;
+    let mode =
+        |p: &std::path::Path| std::fs::metadata(p).expect("exists").permissions().mode() & 0o777;
+    let db = server.dir.path().join("wheelgrid.db");
+    assert_eq!(mode(&db), 0o600, "the database");
+    let wal = server.dir.path().join("wheelgrid.db-wal");
+    assert_eq!(mode(&wal), 0o600, "its WAL");
+    let backup = server.dir.path().join("copy.db");
+    let out = wheelgrid_tests::run(
+        "wheelgrid",
+        &[
+            "backup",
+            backup.to_str().expect("path"),
+            "--database-url",
+            &server.database_url(),
+        ],
+    );
+    assert!(out.status.success(), "{}", wheelgrid_tests::stderr(&out));
+    assert_eq!(mode(&backup), 0o600, "a backup");
+}

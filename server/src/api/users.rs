@@ -122,6 +122,7 @@ pub(crate) async fn update(
         let hash = state.passwords.hash(password).await?;
         db::users::set_password(&state.db.write, id, &hash, true).await?;
         db::sessions::delete_others(&state.db.write, id, None).await?;
+        db::tokens::revoke_all_for(&state.db.write, id).await?;
     }
     let user = db::users::get(&state.db.read, id)
         .await?

@@ -91,10 +91,76 @@ fn options(url: &str) -> anyhow::Result<SqliteConnectOptions> {
         .page_size(1024))
 }
 
+/// `path` with `suffix` added to its file name (`wheelgrid.db-wal`).
+fn suffixed(path: &std::path::Path, suffix: &str) -> std::path::PathBuf {
+    let mut name = path.as_os_str().to_owned();
+    name.push(suffix);
+    name.into()
+}
+
+/// Makes `path` readable and writable by its owner only: creates it so (when `create`
+/// and missing) or changes it (when it exists).
+fn private_file(path: &std::path::Path, create: bool) -> std::io::Result<()> {
+    match std::fs::metadata(path) {
+        Ok(_) => set_private(path),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound && create => std::fs::OpenOptions::new()
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .mode_private()
+            .open(path)
+            .map(|_| ()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(e),
+    }
+}
+
+#[cfg(unix)]
+fn set_private(path: &std::path::Path) -> std::io::Result<()> {
+    use std::os::unix::fs::PermissionsExt as _;
+    std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o600))
+}
+
+#[cfg(not(unix))]
+fn set_private(_: &std::path::Path) -> std::io::Result<()> {
+    Ok(())
+}
+
+/// Opening a file owner-only where the system has modes.
+trait ModePrivate {
+    fn mode_private(&mut self) -> &mut Self;
+}
+
+impl ModePrivate for std::fs::OpenOptions {
+    #[cfg(unix)]
+    fn mode_private(&mut self) -> &mut Self {
+        use std::os::unix::fs::OpenOptionsExt as _;
+        self.mode(0o600)
+    }
+    #[cfg(not(unix))]
+    fn mode_private(&mut self) -> &mut Self {
+        self
+    }
+}
+
 impl Db {
     /// Opens (creating the file if needed) and migrates the database.
     pub async fn open(url: &str) -> anyhow::Result<Db> {
         let base = options(url)?;
+        // Owner-only, before SQLite first opens it: its WAL and shared-memory files take
+        // the database file's mode.
+        let file = base.get_filename().to_path_buf();
+        if file.as_os_str() != ":memory:" {
+            for path in [
+                file.clone(),
+                suffixed(&file, "-wal"),
+                suffixed(&file, "-shm"),
+            ] {
+                private_file(&path, path == file).with_context(|| {
+                    format!("making {} readable by its owner only", path.display())
+                })?;
+            }
+        }
         let write = SqlitePoolOptions::new()
             .max_connections(1)
             .connect_with(base.clone().create_if_missing(true))
@@ -118,6 +184,14 @@ impl Db {
     /// `VACUUM INTO` reads one snapshot of the database and writes a compact new file; in
     /// WAL mode writers carry on meanwhile. The target must not exist.
     pub async fn backup(&self, path: &str) -> anyhow::Result<()> {
+        // An empty owner-only file, which VACUUM INTO fills: a copy is as private as the
+        // database.
+        std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .mode_private()
+            .open(path)
+            .with_context(|| format!("creating the backup {path}"))?;
         sqlx::query("VACUUM INTO $1")
             .bind(path)
             .execute(&self.read)

@@ -78,3 +78,16 @@ pub async fn revoke(pool: &SqlitePool, id: i64) -> sqlx::Result<bool> {
             .await?;
     Ok(done.rows_affected() == 1)
 }
+
+/// Revokes every live token of a user (a new password ends what the old one made);
+/// answers how many.
+pub async fn revoke_all_for(pool: &SqlitePool, user_id: i64) -> sqlx::Result<u64> {
+    let done = sqlx::query(
+        "UPDATE api_tokens SET revoked_ms = $1 WHERE user_id = $2 AND revoked_ms IS NULL",
+    )
+    .bind(now_ms())
+    .bind(user_id)
+    .execute(pool)
+    .await?;
+    Ok(done.rows_affected())
+}

@@ -130,10 +130,19 @@ fn urlencode(text: &str) -> String {
         .collect()
 }
 
-/// Only a path on this site, so a crafted link cannot send a signed-in user elsewhere.
+/// Only a path on this site, so a crafted link cannot send a signed-in user elsewhere: it
+/// starts with one `/`, and holds only the characters of a URL path and query (a tab or a
+/// newline, which browsers drop, could otherwise turn `/<tab>/evil.example` into
+/// `//evil.example`; a backslash is a slash to some).
 fn safe_next(next: Option<&str>) -> String {
+    let fits = |n: &str| {
+        n.starts_with('/')
+            && !n[1..].starts_with(['/', '\\'])
+            && n.len() <= 2048
+            && n.bytes().all(|b| b.is_ascii_graphic() && b != b'\\')
+    };
     match next {
-        Some(n) if n.starts_with('/') && !n.starts_with("//") && !n.contains('\\') => n.to_string(),
+        Some(n) if fits(n) => n.to_string(),
         _ => "/".to_string(),
     }
 }
@@ -155,7 +164,7 @@ fn chrome(p: &Principal, title: impl Into<String>) -> Chrome {
 
 fn check_form_csrf(p: &Principal, sent: &str) -> Result<(), PageError> {
     match &p.session {
-        Some(s) if s.csrf_token == sent => Ok(()),
+        Some(s) if auth::same_secret(&s.csrf_token, sent) => Ok(()),
         _ => Err(AppError::Forbidden(
             "the form's CSRF token is missing or stale; reload the page and try again".into(),
         )
@@ -299,11 +308,8 @@ fn password_page(me: &Principal, error: Option<String>, done: bool) -> PageResul
     })
 }
 
-async fn password_form(
-    Extension(me): Extension<Principal>,
-    Query(q): Query<NextQuery>,
-) -> PageResult {
-    password_page(&me, q.error.clone(), false)
+async fn password_form(Extension(me): Extension<Principal>) -> PageResult {
+    password_page(&me, None, false)
 }
 
 #[derive(Debug, Deserialize)]

@@ -190,15 +190,19 @@ pub(crate) async fn change_password(
     }
     let hash = state.passwords.hash(body.new_password).await?;
     db::users::set_password(&state.db.write, user_id, &hash, false).await?;
+    // Whoever held the old password may have made sessions and tokens with it.
     db::sessions::delete_others(&state.db.write, user_id, me.session.as_ref().map(|s| s.id))
         .await?;
+    db::tokens::revoke_all_for(&state.db.write, user_id).await?;
     Ok(())
 }
 
-/// Ends the caller's session, if they are signed in with one.
+/// Ends the caller's session; a token is not one (400: revoke it instead).
 pub(crate) async fn sign_out(state: &AppState, me: &Principal) -> AppResult<()> {
-    if let Some(session) = &me.session {
-        db::sessions::delete(&state.db.write, session.id).await?;
+    match &me.session {
+        Some(session) => Ok(db::sessions::delete(&state.db.write, session.id).await?),
+        None => Err(AppError::BadRequest(
+            "an API token is not a session: revoke it with DELETE /api/v1/tokens/{id}".into(),
+        )),
     }
-    Ok(())
 }
