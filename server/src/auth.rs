@@ -254,17 +254,38 @@ pub(crate) async fn hash_password(password: String) -> anyhow::Result<String> {
 }
 
 /// Checks a new password's strength, naming the field.
-pub(crate) fn check_new_password(field: &str, password: &str) -> AppResult<()> {
+pub(crate) fn check_new_password(field: &str, password: &str, username: &str) -> AppResult<()> {
+    match password_problem(password, username) {
+        Some(problem) => Err(AppError::invalid_field(field, problem)),
+        None => Ok(()),
+    }
+}
+
+/// The fewest guesses a new password may take, as zxcvbn estimates them offline from its
+/// bundled lists of common passwords, names and words: below it a password is one of the
+/// common ones or close to one (`password123`, `qwertyuiop`, a keyboard walk, a name and a
+/// year).
+pub(crate) const MIN_PASSWORD_GUESSES_LOG10: f64 = 6.0;
+
+/// What is wrong with a new password for `username`, if anything.
+pub(crate) fn password_problem(password: &str, username: &str) -> Option<String> {
     if password.chars().count() < MIN_PASSWORD_CHARS {
-        return Err(AppError::invalid_field(
-            field,
-            format!("must be at least {MIN_PASSWORD_CHARS} characters"),
-        ));
+        return Some(format!("must be at least {MIN_PASSWORD_CHARS} characters"));
     }
     if password.len() > 1024 {
-        return Err(AppError::invalid_field(field, "must be at most 1024 bytes"));
+        return Some("must be at most 1024 bytes".into());
     }
-    Ok(())
+    let name = username.trim().to_lowercase();
+    if !name.is_empty() && password.to_lowercase().contains(&name) {
+        return Some("must not contain the username".into());
+    }
+    if zxcvbn::zxcvbn(password, &[username]).guesses_log10() < MIN_PASSWORD_GUESSES_LOG10 {
+        return Some(
+            "is too easy to guess: it is a common password or close to one; a few unrelated words make a better one"
+                .into(),
+        );
+    }
+    None
 }
 
 fn bearer(headers: &HeaderMap) -> AppResult<Option<&str>> {
@@ -431,6 +452,33 @@ pub(crate) async fn authorize_layer(
 mod tests {
     use super::*;
     use argon2::password_hash::{PasswordHasher, PasswordVerifier};
+
+    #[test]
+    fn common_passwords_and_the_username_are_refused() {
+        for common in [
+            "password123",
+            "qwertyuiop",
+            "1234567890",
+            "iloveyou12",
+            "Password1!",
+            "letmein2024",
+        ] {
+            assert!(password_problem(common, "farmer").is_some(), "{common}");
+        }
+        assert_eq!(
+            password_problem("farmer-north-field", "farmer").as_deref(),
+            Some("must not contain the username")
+        );
+        assert!(password_problem("short", "x").is_some_and(|p| p.starts_with("must be at least")));
+        for good in [
+            "another-long-password",
+            "one-time-password-1",
+            "browser-test-password-1",
+            "tractor oak river 42",
+        ] {
+            assert_eq!(password_problem(good, "farmer"), None, "{good}");
+        }
+    }
 
     #[test]
     fn hashes_in_reused_memory_are_argon2ids_own() {

@@ -77,7 +77,7 @@ await step("signing in, then changing the one-time password", async () => {
 
 // The administrator's own browser, kept for the season: it adds the driver first.
 let office, admin;
-const DRIVER = "driver", DRIVER_PASS = "driver-season-password-1";
+const DRIVER = "driver", DRIVER_PASS = "season-rain-gauge-9";
 await step("an administrator adds a user for the driver, with a one-time password", async () => {
   office = await browser.newContext({ viewport: { width: 1280, height: 800 } });
   admin = await office.newPage();
@@ -89,13 +89,13 @@ await step("an administrator adds a user for the driver, with a one-time passwor
   await admin.getByRole("button", { name: "Sign in" }).click();
   await admin.waitForURL(/\/password$/);
   await admin.getByLabel("Current password").fill(ADMIN_PASS);
-  await admin.getByLabel("New password").fill("chief-browser-password-1");
+  await admin.getByLabel("New password").fill("harvest-moon-ledger-5");
   await admin.getByRole("button", { name: "Change password" }).click();
   await admin.getByText("Your password is changed").waitFor();
   await admin.getByRole("link", { name: "Users" }).click();
   await admin.waitForURL(`${BASE}/users`);
   await admin.getByLabel("Username").fill(DRIVER);
-  await admin.getByLabel("One-time password", { exact: true }).fill("driver-one-time-1");
+  await admin.getByLabel("One-time password", { exact: true }).fill("first-day-barley-1");
   await admin.getByLabel("Role", { exact: true }).selectOption("operator");
   await admin.getByRole("button", { name: "Add user" }).click();
   const row = admin.locator("tbody tr", { hasText: DRIVER });
@@ -415,10 +415,10 @@ await step("pressing pass end on the cab page changes the pass", async () => {
   // The driver's first sign-in, on the phone: the one-time password is changed first.
   await cab.goto(`${link.url}/login`);
   await cab.getByLabel("Username").fill(DRIVER);
-  await cab.getByLabel("Password").fill("driver-one-time-1");
+  await cab.getByLabel("Password").fill("first-day-barley-1");
   await cab.getByRole("button", { name: "Sign in" }).click();
   await cab.waitForURL(`${link.url}/password`);
-  await cab.getByLabel("Current password").fill("driver-one-time-1");
+  await cab.getByLabel("Current password").fill("first-day-barley-1");
   await cab.getByLabel("New password").fill(DRIVER_PASS);
   await cab.getByRole("button", { name: "Change password" }).click();
   await cab.getByText("Your password is changed").waitFor();
@@ -755,7 +755,7 @@ await step("an administrator adds a helper, changes their role, resets their pas
   assert.equal(await page.getByRole("link", { name: "Users" }).count(), 0);
   await admin.goto(`${BASE}/users`);
   await admin.getByLabel("Username").fill("helper");
-  await admin.getByLabel("One-time password", { exact: true }).fill("helper-one-time-1");
+  await admin.getByLabel("One-time password", { exact: true }).fill("spare-key-oak-2");
   await admin.getByLabel("Role", { exact: true }).selectOption("operator");
   await admin.getByRole("button", { name: "Add user" }).click();
   const row = admin.locator("tbody tr", { hasText: "helper" });
@@ -768,7 +768,7 @@ await step("an administrator adds a helper, changes their role, resets their pas
   await admin.getByLabel("New one-time password for helper").fill("short");
   await row.getByRole("button", { name: "Set one-time password" }).click();
   assert.equal(await admin.getByLabel("New one-time password for helper").evaluate((i) => i.validity.valid), false, "too short to send");
-  await admin.getByLabel("New one-time password for helper").fill("helper-one-time-2");
+  await admin.getByLabel("New one-time password for helper").fill("spare-key-elm-3");
   // The page reloads once the password is set: wait for that, or the Remove below may
   // be pressed on the page that is going away.
   await Promise.all([admin.waitForEvent("load"), row.getByRole("button", { name: "Set one-time password" }).click()]);

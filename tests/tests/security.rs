@@ -47,23 +47,23 @@ fn peak_kb(pid: u32) -> u64 {
 #[tokio::test]
 async fn wrong_guesses_make_the_next_ones_wait_even_with_the_right_password() {
     let server = Server::start().await;
-    user(&server, "farmer", "the-farmers-password").await;
+    user(&server, "farmer", "tractor-oak-river-7").await;
     // Five wrong guesses at one account from one address are free, the sixth earns a wait.
     for guess in 0..6 {
         let (status, body, _) = sign_in(&server, "farmer", &format!("guess-{guess}")).await;
         assert_eq!(status, StatusCode::UNAUTHORIZED, "guess {guess}: {body}");
     }
-    let (status, body, retry) = sign_in(&server, "farmer", "the-farmers-password").await;
+    let (status, body, retry) = sign_in(&server, "farmer", "tractor-oak-river-7").await;
     assert_eq!(status, StatusCode::TOO_MANY_REQUESTS, "{body}");
     assert_eq!(body["error"]["code"], "too_many_tries");
     assert_eq!(retry, Some(1), "a 1 s delay");
     // Another account from the same address is not held up by it.
-    user(&server, "driver", "the-drivers-password").await;
-    let (status, _, _) = sign_in(&server, "driver", "the-drivers-password").await;
+    user(&server, "driver", "barley-cloud-lantern-3").await;
+    let (status, _, _) = sign_in(&server, "driver", "barley-cloud-lantern-3").await;
     assert_eq!(status, StatusCode::OK);
     // Once the wait is over the right password works, and clears the account's count.
     tokio::time::sleep(Duration::from_millis(1100)).await;
-    let (status, body, _) = sign_in(&server, "farmer", "the-farmers-password").await;
+    let (status, body, _) = sign_in(&server, "farmer", "tractor-oak-river-7").await;
     assert_eq!(status, StatusCode::OK, "{body}");
     let (status, _, _) = sign_in(&server, "farmer", "wrong-again").await;
     assert_eq!(status, StatusCode::UNAUTHORIZED, "the count started again");
@@ -72,7 +72,7 @@ async fn wrong_guesses_make_the_next_ones_wait_even_with_the_right_password() {
 #[tokio::test]
 async fn a_stolen_session_cannot_guess_the_password_it_lacks() {
     let server = Server::start().await;
-    user(&server, "farmer", "the-farmers-password").await;
+    user(&server, "farmer", "tractor-oak-river-7").await;
     let client = reqwest::Client::builder()
         .cookie_store(true)
         .build()
@@ -80,7 +80,7 @@ async fn a_stolen_session_cannot_guess_the_password_it_lacks() {
     let (status, session) = send(
         client
             .post(format!("{}/api/v1/session", server.base))
-            .json(&json!({"username": "farmer", "password": "the-farmers-password"})),
+            .json(&json!({"username": "farmer", "password": "tractor-oak-river-7"})),
     )
     .await;
     assert_eq!(status, StatusCode::OK, "{session}");
@@ -95,7 +95,7 @@ async fn a_stolen_session_cannot_guess_the_password_it_lacks() {
         let (status, body) = send(change(&format!("guess-{guess}"))).await;
         assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
     }
-    let (status, body) = send(change("the-farmers-password")).await;
+    let (status, body) = send(change("tractor-oak-river-7")).await;
     assert_eq!(status, StatusCode::TOO_MANY_REQUESTS, "{body}");
 }
 
@@ -442,4 +442,33 @@ async fn the_database_its_wal_and_its_backups_are_its_owners_alone() {
     );
     assert!(out.status.success(), "{}", wheelgrid_tests::stderr(&out));
     assert_eq!(mode(&backup), 0o600, "a backup");
+}
+
+#[tokio::test]
+async fn common_passwords_and_the_username_are_refused_as_passwords() {
+    let server = Server::start().await;
+    for (password, problem) in [
+        ("password123", "is too easy to guess"),
+        ("qwertyuiop12", "is too easy to guess"),
+        ("farmer-north-12", "must not contain the username"),
+    ] {
+        let (status, body) = send(
+            server
+                .admin(Method::POST, "/api/v1/users")
+                .json(&json!({"username": "farmer", "password": password, "role": "operator"})),
+        )
+        .await;
+        assert_eq!(
+            status,
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "{password}: {body}"
+        );
+        assert_eq!(body["error"]["details"][0]["field"], "password");
+        assert!(
+            body["error"]["details"][0]["message"]
+                .as_str()
+                .is_some_and(|m| m.starts_with(problem)),
+            "{password}: {body}"
+        );
+    }
 }

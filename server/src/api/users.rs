@@ -1,7 +1,7 @@
 //! Users, their API tokens, and signing in: `/api/v1/users`, `/api/v1/tokens`,
 //! `/api/v1/session`, `/api/v1/me`.
 
-use crate::auth::{self, MIN_PASSWORD_CHARS, Principal, Role, SESSION_LIFETIME_MS};
+use crate::auth::{self, Principal, Role, SESSION_LIFETIME_MS};
 use crate::db::{self, tokens::TokenRow};
 use crate::error::{AppError, AppResult};
 use crate::extract::{ApiJson, ClientAddr, Id};
@@ -76,11 +76,8 @@ pub(crate) async fn create(
 ) -> AppResult<(StatusCode, Json<UserView>)> {
     let mut c = Checker::new();
     check_username(&mut c, &body.username);
-    if body.password.chars().count() < MIN_PASSWORD_CHARS {
-        c.problem(
-            "password",
-            format!("must be at least {MIN_PASSWORD_CHARS} characters"),
-        );
+    if let Some(problem) = auth::password_problem(&body.password, &body.username) {
+        c.problem("password", problem);
     }
     c.finish(())?;
     let hash = state.passwords.hash(body.password).await?;
@@ -107,11 +104,11 @@ pub(crate) async fn update(
     Id(id): Id,
     ApiJson(body): ApiJson<UserChangeBody>,
 ) -> AppResult<Json<UserView>> {
-    db::users::get(&state.db.read, id)
+    let user = db::users::get(&state.db.read, id)
         .await?
         .ok_or_else(|| AppError::not_found("user", id))?;
     if let Some(password) = &body.password {
-        auth::check_new_password("password", password)?;
+        auth::check_new_password("password", password, &user.username)?;
     }
     if let Some(role) = body.role
         && !db::users::set_role(&state.db.write, id, role).await?

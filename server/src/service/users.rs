@@ -181,7 +181,7 @@ pub(crate) async fn change_password(
         ));
     }
     state.throttle.succeeded(&key);
-    auth::check_new_password("new_password", &body.new_password)?;
+    auth::check_new_password("new_password", &body.new_password, &user.username)?;
     if body.new_password == body.current_password {
         return Err(AppError::invalid_field(
             "new_password",
