@@ -30,7 +30,6 @@ use axum::Json;
 use axum::Router;
 use axum::extract::State;
 use axum::http::StatusCode;
-use axum::serve::ListenerExt as _;
 use std::future::Future;
 use std::sync::Arc;
 use std::time::Duration;
@@ -157,27 +156,110 @@ pub async fn start(
     Ok((state, first_password))
 }
 
+/// How long a client may take to send a request's headers, and how long a kept-alive
+/// connection may sit idle: a half-sent request or an idle socket is closed after it, so
+/// a stranger cannot hold the server's sockets.
+pub const HEADER_READ_TIMEOUT: Duration = Duration::from_secs(10);
+/// The most connections served at once, below the file-descriptor limit.
+pub const MAX_CONNECTIONS: usize = 4096;
+/// Descriptors kept back from connections: the database, its WAL, the log writer, the
+/// office threads' files.
+const RESERVED_DESCRIPTORS: u64 = 256;
+/// How long a graceful shutdown waits for connections to finish.
+const SHUTDOWN_GRACE: Duration = Duration::from_secs(20);
+
+/// Raises the soft limit on open files to the hard one, and answers how many connections
+/// fit under it: at most [`MAX_CONNECTIONS`].
+fn connection_cap() -> usize {
+    let limit = rlimit::increase_nofile_limit(u64::MAX).unwrap_or(1024);
+    let room = limit.saturating_sub(RESERVED_DESCRIPTORS).max(64);
+    usize::try_from(room).map_or(MAX_CONNECTIONS, |r| r.min(MAX_CONNECTIONS))
+}
+
 /// Serves until `shutdown` completes, then shuts down gracefully: bridges are closed
 /// with 1001 once their queued messages are stored and acked, live feeds end, the log
 /// writer drains its queue, and the database is closed.
+///
+/// Each connection's request headers must arrive within [`HEADER_READ_TIMEOUT`] (also the
+/// idle limit of a kept-alive connection), and at most [`connection_cap`] connections are
+/// served at once; past that, new ones wait in the listen backlog.
 pub async fn serve(
     listener: TcpListener,
     state: AppState,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> anyhow::Result<()> {
+    use hyper_util::rt::{TokioExecutor, TokioIo, TokioTimer};
+    use hyper_util::server::conn::auto::Builder;
+    use hyper_util::server::graceful::GracefulShutdown;
+    use tower::ServiceExt as _;
+
     let hub = state.hub.clone();
     let stopping = hub.shutdown().clone();
-    let listener = listener.tap_io(|tcp| {
+    let app = router(state);
+    let cap = connection_cap();
+    tracing::info!(connections = cap, "serving");
+    let slots = Arc::new(tokio::sync::Semaphore::new(cap));
+    let graceful = GracefulShutdown::new();
+    let mut builder = Builder::new(TokioExecutor::new());
+    builder
+        .http1()
+        .timer(TokioTimer::new())
+        .header_read_timeout(HEADER_READ_TIMEOUT);
+    builder
+        .http2()
+        .timer(TokioTimer::new())
+        .keep_alive_interval(HEADER_READ_TIMEOUT);
+    let shutdown = std::pin::pin!(shutdown);
+    let mut shutdown = shutdown;
+    loop {
+        let slot = tokio::select! {
+            slot = slots.clone().acquire_owned() => slot?,
+            () = &mut shutdown => break,
+        };
+        let (tcp, peer) = tokio::select! {
+            accepted = listener.accept() => match accepted {
+                Ok(accepted) => accepted,
+                Err(e) => {
+                    // Out of descriptors or the like: wait a moment rather than spin.
+                    tracing::warn!(error = %e, "accepting a connection failed");
+                    tokio::time::sleep(Duration::from_millis(50)).await;
+                    continue;
+                }
+            },
+            () = &mut shutdown => break,
+        };
         // Acks and commands are small frames a bridge waits for; Nagle would hold them.
         let _ = tcp.set_nodelay(true);
-    });
-    let app = router(state).into_make_service_with_connect_info::<std::net::SocketAddr>();
-    axum::serve(listener, app)
-        .with_graceful_shutdown(async move {
-            shutdown.await;
-            stopping.cancel();
-        })
-        .await?;
+        let service = app.clone().map_request(
+            move |mut request: axum::extract::Request<hyper::body::Incoming>| {
+                request
+                    .extensions_mut()
+                    .insert(axum::extract::ConnectInfo(peer));
+                request
+            },
+        );
+        let connection = builder
+            .serve_connection_with_upgrades(
+                TokioIo::new(tcp),
+                hyper_util::service::TowerToHyperService::new(service),
+            )
+            .into_owned();
+        let connection = graceful.watch(connection);
+        tokio::spawn(async move {
+            if let Err(e) = connection.await {
+                tracing::debug!(error = %e, "a connection ended with an error");
+            }
+            drop(slot);
+        });
+    }
+    drop(listener);
+    stopping.cancel();
+    if tokio::time::timeout(SHUTDOWN_GRACE, graceful.shutdown())
+        .await
+        .is_err()
+    {
+        tracing::warn!("connections still open after the shutdown's grace; closing them");
+    }
     hub.stop().await;
     Ok(())
 }

@@ -472,3 +472,56 @@ async fn common_passwords_and_the_username_are_refused_as_passwords() {
         );
     }
 }
+
+#[tokio::test]
+async fn half_sent_requests_are_dropped_and_health_answers_meanwhile() {
+    use tokio::io::{AsyncReadExt as _, AsyncWriteExt as _};
+    let server = Server::start().await;
+    let address = server.base.trim_start_matches("http://").to_string();
+    // 300 requests that never finish their headers, as a slowloris would send them.
+    let mut sockets = Vec::new();
+    for _ in 0..300 {
+        let mut socket = tokio::net::TcpStream::connect(&address)
+            .await
+            .expect("connect");
+        socket
+            .write_all(b"GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Slow: ")
+            .await
+            .expect("write");
+        sockets.push(socket);
+    }
+    let started = Instant::now();
+    let health = server
+        .anonymous(Method::GET, "/healthz")
+        .send()
+        .await
+        .expect("answer");
+    assert_eq!(
+        health.status(),
+        StatusCode::OK,
+        "the server still answers with them open"
+    );
+    // Each is closed by the server once the header timeout is up.
+    let limit = wheelgrid_server::HEADER_READ_TIMEOUT + Duration::from_secs(10);
+    for mut socket in sockets {
+        let mut buf = [0u8; 512];
+        let left = limit.saturating_sub(started.elapsed());
+        let read = tokio::time::timeout(left, socket.read(&mut buf))
+            .await
+            .expect("closed before the limit");
+        // Closed outright, or answered 408 and then closed.
+        if let Ok(n) = read
+            && n > 0
+        {
+            assert!(
+                String::from_utf8_lossy(&buf[..n]).starts_with("HTTP/1.1 408"),
+                "{:?}",
+                &buf[..n]
+            );
+        }
+    }
+    println!(
+        "300 half-sent requests dropped within {:?}",
+        started.elapsed()
+    );
+}
