@@ -248,3 +248,51 @@ mod tests {
         assert!(t.check(&[key]).is_ok());
     }
 }
+
+/// Signs the sign-in form's CSRF tokens with a key only this process knows, so a token a
+/// stranger plants in a farmer's browser (a cookie set from another machine on the LAN)
+/// is refused: the double-submit check alone would take any pair that matches.
+#[derive(Clone)]
+pub(crate) struct LoginSigner {
+    key: Arc<[u8; 32]>,
+}
+
+impl std::fmt::Debug for LoginSigner {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("LoginSigner(..)")
+    }
+}
+
+impl LoginSigner {
+    /// A signer with a fresh random key (forms from before a restart expire).
+    pub(crate) fn new() -> anyhow::Result<LoginSigner> {
+        let mut key = [0u8; 32];
+        rand::TryRngCore::try_fill_bytes(&mut rand::rngs::OsRng, &mut key)
+            .map_err(|e| anyhow::anyhow!("reading random bytes: {e}"))?;
+        Ok(LoginSigner { key: Arc::new(key) })
+    }
+
+    fn mac(&self, nonce: &str) -> String {
+        use hmac::Mac as _;
+        let mut mac = hmac::Hmac::<sha2::Sha256>::new_from_slice(&self.key[..])
+            .expect("HMAC takes a key of any length");
+        mac.update(nonce.as_bytes());
+        mac.finalize()
+            .into_bytes()
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect()
+    }
+
+    /// A token: a nonce and its signature.
+    pub(crate) fn token(&self, nonce: &str) -> String {
+        format!("{nonce}.{}", self.mac(nonce))
+    }
+
+    /// Whether `token` is one this process signed.
+    pub(crate) fn verify(&self, token: &str) -> bool {
+        token.split_once('.').is_some_and(|(nonce, mac)| {
+            !nonce.is_empty() && auth::same_secret(mac, &self.mac(nonce))
+        })
+    }
+}

@@ -124,6 +124,7 @@ pub async fn start(
         prescriptions: Arc::new(cache::PrescriptionCache::default()),
         passwords: guard::Passwords::new(offload),
         throttle: Arc::new(guard::Throttle::default()),
+        login_signer: guard::LoginSigner::new()?,
     };
     // What the running jobs and live runs are computed with, gathered here (it needs the
     // office's reads and the prescription cache) before the writer replays their logs.

@@ -53,4 +53,6 @@ pub struct AppState {
     pub(crate) passwords: crate::guard::Passwords,
     /// Wrong passwords per address and account.
     pub(crate) throttle: Arc<crate::guard::Throttle>,
+    /// Signs the sign-in form's CSRF tokens.
+    pub(crate) login_signer: crate::guard::LoginSigner,
 }

@@ -525,3 +525,83 @@ async fn half_sent_requests_are_dropped_and_health_answers_meanwhile() {
         started.elapsed()
     );
 }
+
+#[tokio::test]
+async fn a_planted_sign_in_token_pair_is_refused() {
+    let server = Server::start().await;
+    user(&server, "farmer", "tractor-oak-river-7").await;
+    let client = reqwest::Client::builder()
+        .redirect(reqwest::redirect::Policy::none())
+        .build()
+        .expect("client");
+    // Login CSRF: a stranger plants a cookie and a matching form field of their own, to
+    // sign the farmer into the stranger's account. The pair matches but is not signed.
+    let response = client
+        .post(format!("{}/login", server.base))
+        .header("cookie", "wheelgrid_login_csrf=planted-nonce")
+        .form(&[
+            ("username", "farmer"),
+            ("password", "tractor-oak-river-7"),
+            ("csrf", "planted-nonce"),
+            ("next", "/"),
+        ])
+        .send()
+        .await
+        .expect("answer");
+    assert_eq!(response.status(), StatusCode::SEE_OTHER);
+    assert!(
+        response.headers()["location"]
+            .to_str()
+            .expect("text")
+            .contains("error=expired"),
+        "{:?}",
+        response.headers()
+    );
+    assert!(
+        !response
+            .headers()
+            .get_all("set-cookie")
+            .iter()
+            .any(|c| c.to_str().unwrap_or("").starts_with("wheelgrid_session=")),
+        "no session is started"
+    );
+    // The form the server itself signed works.
+    let page = client
+        .get(format!("{}/login", server.base))
+        .send()
+        .await
+        .expect("answer");
+    let cookie = page.headers()["set-cookie"]
+        .to_str()
+        .expect("text")
+        .split(';')
+        .next()
+        .expect("pair")
+        .to_string();
+    let html = page.text().await.expect("text");
+    let token = html
+        .split(r#"name="csrf" value=""#)
+        .nth(1)
+        .and_then(|rest| rest.split('"').next())
+        .expect("the form's token")
+        .to_string();
+    assert!(token.contains('.'), "{token}");
+    let response = client
+        .post(format!("{}/login", server.base))
+        .header("cookie", cookie)
+        .form(&[
+            ("username", "farmer"),
+            ("password", "tractor-oak-river-7"),
+            ("csrf", token.as_str()),
+            ("next", "/"),
+        ])
+        .send()
+        .await
+        .expect("answer");
+    assert_eq!(response.status(), StatusCode::SEE_OTHER);
+    assert_eq!(
+        response.headers()["location"],
+        "/password",
+        "signed in, sent to change the one-time password"
+    );
+}

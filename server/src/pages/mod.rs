@@ -213,8 +213,10 @@ struct NextQuery {
     error: Option<String>,
 }
 
-async fn login_form(Query(q): Query<NextQuery>) -> PageResult {
-    let csrf = new_secret("").map_err(AppError::Internal)?;
+async fn login_form(State(state): State<AppState>, Query(q): Query<NextQuery>) -> PageResult {
+    let csrf = state
+        .login_signer
+        .token(&new_secret("").map_err(AppError::Internal)?);
     let page = LoginPage {
         next: safe_next(q.next.as_deref()),
         error: q.error.clone(),
@@ -244,7 +246,10 @@ async fn login_submit(
     Form(form): Form<LoginForm>,
 ) -> PageResult {
     let next = safe_next(form.next.as_deref());
-    if cookie(&headers, LOGIN_CSRF_COOKIE) != Some(form.csrf.as_str()) || form.csrf.is_empty() {
+    let planted = !state.login_signer.verify(&form.csrf);
+    let matches =
+        cookie(&headers, LOGIN_CSRF_COOKIE).is_some_and(|c| auth::same_secret(c, &form.csrf));
+    if planted || !matches {
         return Ok(
             Redirect::to(&format!("/login?next={}&error=expired", urlencode(&next)))
                 .into_response(),
