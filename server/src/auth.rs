@@ -307,6 +307,35 @@ fn bearer(headers: &HeaderMap) -> AppResult<Option<&str>> {
     }
 }
 
+/// A cookie's name as the server sets it: over TLS with the `__Host-` prefix, which a
+/// browser keeps only when it came `Secure`, for the path `/`, from this very host.
+pub(crate) fn cookie_name(config: &crate::state::ServerConfig, base: &str) -> String {
+    if config.behind_tls_proxy {
+        format!("__Host-{base}")
+    } else {
+        base.to_string()
+    }
+}
+
+/// A `Set-Cookie` value: HttpOnly, SameSite=Strict, for the whole site, and `Secure`
+/// over TLS.
+pub(crate) fn set_cookie(
+    config: &crate::state::ServerConfig,
+    base: &str,
+    value: &str,
+    max_age_s: i64,
+) -> String {
+    let secure = if config.behind_tls_proxy {
+        "; Secure"
+    } else {
+        ""
+    };
+    format!(
+        "{}={value}; Path=/; HttpOnly; SameSite=Strict; Max-Age={max_age_s}{secure}",
+        cookie_name(config, base)
+    )
+}
+
 /// The value of one cookie.
 pub(crate) fn cookie<'a>(headers: &'a HeaderMap, name: &str) -> Option<&'a str> {
     headers
@@ -346,7 +375,7 @@ pub(crate) async fn authenticate(state: &AppState, headers: &HeaderMap) -> AppRe
         }
         return Err(not_signed_in());
     }
-    if let Some(secret) = cookie(headers, SESSION_COOKIE) {
+    if let Some(secret) = cookie(headers, &cookie_name(&state.config, SESSION_COOKIE)) {
         return match db::sessions::find(&state.db.read, &token_hash(secret)).await? {
             Some(row) => {
                 let session = BrowserSession {

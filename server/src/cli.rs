@@ -118,6 +118,12 @@ pub struct ServeArgs {
     /// stops DNS rebinding.
     #[arg(long, env = "WHEELGRID_ALLOWED_HOSTS", default_value = "")]
     pub allowed_hosts: String,
+    /// A TLS proxy (Caddy, nginx) in front serves HTTPS and WSS and appends the client's
+    /// address to X-Forwarded-For: cookies become Secure with the __Host- prefix, answers
+    /// carry HSTS, and throttles count the forwarded address. Listen on 127.0.0.1 then, so
+    /// only the proxy reaches the server.
+    #[arg(long, env = "WHEELGRID_BEHIND_TLS_PROXY", value_parser = clap::builder::BoolishValueParser::new())]
+    pub behind_tls_proxy: bool,
 }
 
 fn positive_number(text: &str) -> Result<f64, String> {
@@ -271,6 +277,7 @@ async fn serve(args: ServeArgs) -> anyhow::Result<()> {
                 .map(str::to_string)
                 .chain([listen_host]),
         ),
+        behind_tls_proxy: args.behind_tls_proxy,
     };
     let (state, first_password) = crate::start(&args.database.database_url, config).await?;
     let listener = tokio::net::TcpListener::bind(&args.listen)

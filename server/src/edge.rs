@@ -85,6 +85,18 @@ fn machine_name() -> Option<String> {
         .filter(|n| !n.is_empty())
 }
 
+/// The client's address when a TLS proxy forwards the request: the last entry of
+/// `X-Forwarded-For`, the one the proxy itself appended.
+pub(crate) fn forwarded_for(headers: &axum::http::HeaderMap) -> Option<IpAddr> {
+    headers
+        .get_all("x-forwarded-for")
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .flat_map(|v| v.split(','))
+        .last()
+        .and_then(|a| a.trim().parse().ok())
+}
+
 /// Middleware: 421 for a `Host` that does not name this server.
 pub(crate) async fn check_host(
     State(allowed): State<AllowedHosts>,
@@ -109,10 +121,21 @@ pub(crate) async fn check_host(
     next.run(request).await
 }
 
-/// Middleware: the security headers of every answer.
-pub(crate) async fn security_headers(request: Request<Body>, next: Next) -> Response {
+/// Middleware: the security headers of every answer; `tls` adds HSTS (a year, for the
+/// server's own name only).
+pub(crate) async fn security_headers(
+    State(tls): State<bool>,
+    request: Request<Body>,
+    next: Next,
+) -> Response {
     let mut response = next.run(request).await;
     let headers = response.headers_mut();
+    if tls {
+        headers.insert(
+            header::STRICT_TRANSPORT_SECURITY,
+            HeaderValue::from_static("max-age=31536000"),
+        );
+    }
     let set = |headers: &mut axum::http::HeaderMap, name, value: &'static str| {
         headers.insert(name, HeaderValue::from_static(value));
     };

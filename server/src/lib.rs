@@ -45,6 +45,7 @@ pub const REQUEST_TIMEOUT: Duration = Duration::from_secs(60);
 /// The whole HTTP surface.
 pub fn router(state: AppState) -> Router {
     let hosts = state.config.allowed_hosts.clone();
+    let tls = state.config.behind_tls_proxy;
     Router::new()
         .merge(api::router(&state))
         .merge(pages::router(&state))
@@ -55,7 +56,10 @@ pub fn router(state: AppState) -> Router {
             StatusCode::REQUEST_TIMEOUT,
             REQUEST_TIMEOUT,
         ))
-        .layer(axum::middleware::from_fn(edge::security_headers))
+        .layer(axum::middleware::from_fn_with_state(
+            tls,
+            edge::security_headers,
+        ))
         .layer(axum::middleware::from_fn_with_state(
             hosts,
             edge::check_host,
@@ -196,6 +200,7 @@ pub async fn serve(
 
     let hub = state.hub.clone();
     let stopping = hub.shutdown().clone();
+    let behind_proxy = state.config.behind_tls_proxy;
     let app = router(state);
     let cap = connection_cap();
     tracing::info!(connections = cap, "serving");
@@ -233,9 +238,14 @@ pub async fn serve(
         let _ = tcp.set_nodelay(true);
         let service = app.clone().map_request(
             move |mut request: axum::extract::Request<hyper::body::Incoming>| {
-                request
-                    .extensions_mut()
-                    .insert(axum::extract::ConnectInfo(peer));
+                // Behind a TLS proxy the peer is the proxy; the client is what it forwards.
+                let client = match behind_proxy {
+                    true => edge::forwarded_for(request.headers()).unwrap_or(peer.ip()),
+                    false => peer.ip(),
+                };
+                request.extensions_mut().insert(axum::extract::ConnectInfo(
+                    std::net::SocketAddr::new(client, peer.port()),
+                ));
                 request
             },
         );

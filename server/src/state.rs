@@ -23,6 +23,11 @@ pub struct ServerConfig {
     /// The host names requests may carry besides IP addresses (`WHEELGRID_ALLOWED_HOSTS`,
     /// the listen address's host, the machine's name, `localhost`).
     pub allowed_hosts: crate::edge::AllowedHosts,
+    /// `WHEELGRID_BEHIND_TLS_PROXY`: a proxy in front terminates TLS and appends the
+    /// client's address to `X-Forwarded-For`. Cookies are then `Secure` with the
+    /// `__Host-` prefix, every answer carries HSTS, and throttles count the forwarded
+    /// address.
+    pub behind_tls_proxy: bool,
 }
 
 impl Default for ServerConfig {
@@ -32,6 +37,7 @@ impl Default for ServerConfig {
             max_rate: DEFAULT_MAX_RATE,
             min_free_mb: DEFAULT_MIN_FREE_MB,
             allowed_hosts: crate::edge::AllowedHosts::new([]),
+            behind_tls_proxy: false,
         }
     }
 }

@@ -605,3 +605,75 @@ async fn a_planted_sign_in_token_pair_is_refused() {
         "signed in, sent to change the one-time password"
     );
 }
+
+#[tokio::test]
+async fn behind_a_tls_proxy_cookies_are_secure_host_only_and_the_forwarded_address_is_throttled() {
+    let server = Server::start_with_env(&[("WHEELGRID_BEHIND_TLS_PROXY", "1")]).await;
+    user(&server, "farmer", "tractor-oak-river-7").await;
+    let response = server
+        .anonymous(Method::POST, "/api/v1/session")
+        .header("x-forwarded-for", "10.0.0.9")
+        .json(&json!({"username": "farmer", "password": "tractor-oak-river-7"}))
+        .send()
+        .await
+        .expect("answer");
+    assert_eq!(response.status(), StatusCode::OK);
+    assert_eq!(
+        response.headers()["strict-transport-security"],
+        "max-age=31536000"
+    );
+    let cookie = response.headers()["set-cookie"]
+        .to_str()
+        .expect("text")
+        .to_string();
+    assert!(
+        cookie.starts_with("__Host-wheelgrid_session=wgs_"),
+        "{cookie}"
+    );
+    assert!(
+        cookie.contains("; Path=/") && cookie.ends_with("; Secure"),
+        "{cookie}"
+    );
+    let pair = cookie.split(';').next().expect("pair").to_string();
+    let me = server
+        .anonymous(Method::GET, "/api/v1/me")
+        .header("cookie", pair)
+        .send()
+        .await
+        .expect("answer");
+    assert_eq!(
+        me.status(),
+        StatusCode::OK,
+        "the prefixed cookie is the session"
+    );
+    // Ten wrong guesses from one forwarded address, each at another name: the eleventh
+    // waits; a client at another address does not.
+    let guess = |from: &'static str, name: String| {
+        server
+            .anonymous(Method::POST, "/api/v1/session")
+            .header("x-forwarded-for", format!("203.0.113.7, {from}"))
+            .json(&json!({"username": name, "password": "not-it-at-all"}))
+            .send()
+    };
+    for i in 0..11 {
+        let status = guess("10.0.0.5", format!("name-{i}"))
+            .await
+            .expect("answer")
+            .status();
+        assert_eq!(status, StatusCode::UNAUTHORIZED, "guess {i}");
+    }
+    let status = guess("10.0.0.5", "name-x".into())
+        .await
+        .expect("answer")
+        .status();
+    assert_eq!(status, StatusCode::TOO_MANY_REQUESTS);
+    let status = guess("10.0.0.6", "name-y".into())
+        .await
+        .expect("answer")
+        .status();
+    assert_eq!(
+        status,
+        StatusCode::UNAUTHORIZED,
+        "another address is not held up"
+    );
+}

@@ -258,8 +258,9 @@ pub(crate) async fn login(
     let (secret, view) = sign_in(&state, &body.username, &body.password, from)
         .await?
         .ok_or_else(|| AppError::Unauthorized("wrong username or password".into()))?;
-    let cookie = HeaderValue::from_str(&session_cookie(&secret, SESSION_LIFETIME_MS / 1000))
-        .map_err(anyhow::Error::from)?;
+    let cookie =
+        HeaderValue::from_str(&session_cookie(&state, &secret, SESSION_LIFETIME_MS / 1000))
+            .map_err(anyhow::Error::from)?;
     Ok(([(header::SET_COOKIE, cookie)], Json(view)).into_response())
 }
 
@@ -269,7 +270,8 @@ pub(crate) async fn logout(
     Extension(me): Extension<Principal>,
 ) -> AppResult<Response> {
     sign_out(&state, &me).await?;
-    let cookie = HeaderValue::from_str(&session_cookie("", 0)).map_err(anyhow::Error::from)?;
+    let cookie =
+        HeaderValue::from_str(&session_cookie(&state, "", 0)).map_err(anyhow::Error::from)?;
     Ok(([(header::SET_COOKIE, cookie)], StatusCode::NO_CONTENT).into_response())
 }
 

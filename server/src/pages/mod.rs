@@ -223,8 +223,7 @@ async fn login_form(State(state): State<AppState>, Query(q): Query<NextQuery>) -
         csrf: csrf.clone(),
     };
     let mut response = html(page)?;
-    let cookie =
-        format!("{LOGIN_CSRF_COOKIE}={csrf}; Path=/login; HttpOnly; SameSite=Strict; Max-Age=3600");
+    let cookie = auth::set_cookie(&state.config, LOGIN_CSRF_COOKIE, &csrf, 3600);
     if let Ok(v) = HeaderValue::from_str(&cookie) {
         response.headers_mut().append(header::SET_COOKIE, v);
     }
@@ -247,8 +246,11 @@ async fn login_submit(
 ) -> PageResult {
     let next = safe_next(form.next.as_deref());
     let planted = !state.login_signer.verify(&form.csrf);
-    let matches =
-        cookie(&headers, LOGIN_CSRF_COOKIE).is_some_and(|c| auth::same_secret(c, &form.csrf));
+    let matches = cookie(
+        &headers,
+        &auth::cookie_name(&state.config, LOGIN_CSRF_COOKIE),
+    )
+    .is_some_and(|c| auth::same_secret(c, &form.csrf));
     if planted || !matches {
         return Ok(
             Redirect::to(&format!("/login?next={}&error=expired", urlencode(&next)))
@@ -275,7 +277,7 @@ async fn login_submit(
     };
     Ok(redirect_with_cookie(
         &target,
-        &session_cookie(&secret, SESSION_LIFETIME_MS / 1000),
+        &session_cookie(&state, &secret, SESSION_LIFETIME_MS / 1000),
     ))
 }
 
@@ -291,7 +293,10 @@ async fn logout(
 ) -> PageResult {
     check_form_csrf(&me, &form.csrf)?;
     sign_out(&state, &me).await?;
-    Ok(redirect_with_cookie("/login", &session_cookie("", 0)))
+    Ok(redirect_with_cookie(
+        "/login",
+        &session_cookie(&state, "", 0),
+    ))
 }
 
 /// A redirect to `target` that sets a cookie.

@@ -74,8 +74,8 @@ pub(crate) struct SessionView {
 }
 
 /// The `Set-Cookie` value of a session cookie.
-pub(crate) fn session_cookie(secret: &str, max_age_s: i64) -> String {
-    format!("{SESSION_COOKIE}={secret}; Path=/; HttpOnly; SameSite=Strict; Max-Age={max_age_s}")
+pub(crate) fn session_cookie(state: &AppState, secret: &str, max_age_s: i64) -> String {
+    auth::set_cookie(&state.config, SESSION_COOKIE, secret, max_age_s)
 }
 
 /// The throttle's keys for a sign-in: the address, the account from that address, and the
