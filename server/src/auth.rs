@@ -173,21 +173,14 @@ pub(crate) fn hash_password_with(
         .decode_b64(&mut salt_bytes)
         .map_err(|e| fail(&e))?;
     let params = argon.params().clone();
-    memory.resize(memory.len().max(params.block_count()), Block::default());
-    let output = Output::init_with(
+    let output = raw_hash(
+        &argon,
+        memory,
+        password,
+        salt_bytes,
         params
             .output_len()
             .unwrap_or(argon2::Params::DEFAULT_OUTPUT_LEN),
-        |out| {
-            argon
-                .hash_password_into_with_memory(
-                    password.as_bytes(),
-                    salt_bytes,
-                    out,
-                    &mut memory[..params.block_count()],
-                )
-                .map_err(|_| argon2::password_hash::Error::Crypto)
-        },
     )
     .map_err(|e| fail(&e))?;
     let hash = PasswordHash {
@@ -226,20 +219,28 @@ pub(crate) fn verify_password_with(
     let mut salt_bytes = [0u8; 64];
     let salt_bytes = salt.decode_b64(&mut salt_bytes).map_err(|e| corrupt(&e))?;
     let argon = argon2::Argon2::new(algorithm, version, params.clone());
-    memory.resize(memory.len().max(params.block_count()), Block::default());
-    let got = Output::init_with(expected.len(), |out| {
-        argon
-            .hash_password_into_with_memory(
-                password.as_bytes(),
-                salt_bytes,
-                out,
-                &mut memory[..params.block_count()],
-            )
-            .map_err(|_| argon2::password_hash::Error::Crypto)
-    })
-    .map_err(|e| corrupt(&e))?;
+    let got =
+        raw_hash(&argon, memory, password, salt_bytes, expected.len()).map_err(|e| corrupt(&e))?;
     // `Output`'s comparison takes the same time wherever the outputs differ.
     Ok(got == expected)
+}
+
+/// argon2's output of `len` bytes for a password and salt, worked out in `memory` (grown to
+/// the size the parameters need, and kept for the next).
+fn raw_hash(
+    argon: &argon2::Argon2<'_>,
+    memory: &mut Vec<Block>,
+    password: &str,
+    salt: &[u8],
+    len: usize,
+) -> argon2::password_hash::Result<Output> {
+    let blocks = argon.params().block_count();
+    memory.resize(memory.len().max(blocks), Block::default());
+    Output::init_with(len, |out| {
+        argon
+            .hash_password_into_with_memory(password.as_bytes(), salt, out, &mut memory[..blocks])
+            .map_err(|_| argon2::password_hash::Error::Crypto)
+    })
 }
 
 /// Hashes a password here and now, in memory of its own.

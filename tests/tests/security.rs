@@ -526,6 +526,27 @@ async fn half_sent_requests_are_dropped_and_health_answers_meanwhile() {
     );
 }
 
+/// The sign-in form posted with a CSRF cookie and field.
+async fn post_login(
+    client: &reqwest::Client,
+    server: &Server,
+    cookie: &str,
+    csrf: &str,
+) -> reqwest::Response {
+    client
+        .post(format!("{}/login", server.base))
+        .header("cookie", cookie)
+        .form(&[
+            ("username", "farmer"),
+            ("password", "tractor-oak-river-7"),
+            ("csrf", csrf),
+            ("next", "/"),
+        ])
+        .send()
+        .await
+        .expect("answer")
+}
+
 #[tokio::test]
 async fn a_planted_sign_in_token_pair_is_refused() {
     let server = Server::start().await;
@@ -536,18 +557,13 @@ async fn a_planted_sign_in_token_pair_is_refused() {
         .expect("client");
     // Login CSRF: a stranger plants a cookie and a matching form field of their own, to
     // sign the farmer into the stranger's account. The pair matches but is not signed.
-    let response = client
-        .post(format!("{}/login", server.base))
-        .header("cookie", "wheelgrid_login_csrf=planted-nonce")
-        .form(&[
-            ("username", "farmer"),
-            ("password", "tractor-oak-river-7"),
-            ("csrf", "planted-nonce"),
-            ("next", "/"),
-        ])
-        .send()
-        .await
-        .expect("answer");
+    let response = post_login(
+        &client,
+        &server,
+        "wheelgrid_login_csrf=planted-nonce",
+        "planted-nonce",
+    )
+    .await;
     assert_eq!(response.status(), StatusCode::SEE_OTHER);
     assert!(
         response.headers()["location"]
@@ -586,18 +602,7 @@ async fn a_planted_sign_in_token_pair_is_refused() {
         .expect("the form's token")
         .to_string();
     assert!(token.contains('.'), "{token}");
-    let response = client
-        .post(format!("{}/login", server.base))
-        .header("cookie", cookie)
-        .form(&[
-            ("username", "farmer"),
-            ("password", "tractor-oak-river-7"),
-            ("csrf", token.as_str()),
-            ("next", "/"),
-        ])
-        .send()
-        .await
-        .expect("answer");
+    let response = post_login(&client, &server, &cookie, &token).await;
     assert_eq!(response.status(), StatusCode::SEE_OTHER);
     assert_eq!(
         response.headers()["location"],
