@@ -72,6 +72,10 @@ pub struct ClientConfig {
     pub drain_timeout: Duration,
     /// The longest wait between reconnection attempts.
     pub max_backoff: Duration,
+    /// Whether a plain `ws://` link to another machine is allowed (`--trusted-link`).
+    pub trusted_link: bool,
+    /// How `wss://` links check the server ([`crate::link::tls_config`]).
+    pub tls: std::sync::Arc<rustls::ClientConfig>,
 }
 
 /// Takes each rate command the server sends.
@@ -126,6 +130,7 @@ pub async fn run(
     sink: &mut dyn CommandSink,
 ) -> anyhow::Result<()> {
     let url = bridge_url(&config.server)?;
+    crate::link::check(&url, config.trusted_link)?;
     let mut source_done = false;
     let mut failures: u32 = 0;
     let mut drain_deadline: Option<tokio::time::Instant> = None;
@@ -142,7 +147,7 @@ pub async fn run(
                 spool.pending_len()
             );
         }
-        match connect(&url, &config.token).await {
+        match connect(&url, &config.token, &config.tls).await {
             Ok(socket) => {
                 match session(
                     &config,
@@ -194,7 +199,11 @@ pub async fn run(
     }
 }
 
-async fn connect(url: &str, token: &str) -> anyhow::Result<Socket> {
+async fn connect(
+    url: &str,
+    token: &str,
+    tls: &std::sync::Arc<rustls::ClientConfig>,
+) -> anyhow::Result<Socket> {
     let mut request = url.into_client_request()?;
     request.headers_mut().insert(
         "authorization",
@@ -202,7 +211,12 @@ async fn connect(url: &str, token: &str) -> anyhow::Result<Socket> {
     );
     let (socket, _) = tokio::time::timeout(
         Duration::from_secs(10),
-        tokio_tungstenite::connect_async(request),
+        tokio_tungstenite::connect_async_tls_with_config(
+            request,
+            None,
+            true,
+            Some(tokio_tungstenite::Connector::Rustls(tls.clone())),
+        ),
     )
     .await
     .map_err(|_| anyhow::anyhow!("timed out"))??;

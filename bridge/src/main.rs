@@ -45,6 +45,15 @@ struct Cli {
     /// The longest wait between reconnection attempts, seconds.
     #[arg(long, global = true, default_value_t = 30)]
     max_backoff: u64,
+    /// A PEM certificate (a farm's own CA, or the server's self-signed certificate) trusted
+    /// for https:// servers besides the usual public roots.
+    #[arg(long, global = true, env = "WHEELGRID_CA_CERT", value_name = "PEM")]
+    ca_cert: Option<PathBuf>,
+    /// Allow a plain http:// server on another machine: only for a cable or a network
+    /// only the implement is on, since the token and readings then cross it in clear.
+    #[arg(long, global = true, env = "WHEELGRID_TRUSTED_LINK",
+          value_parser = clap::builder::BoolishValueParser::new())]
+    trusted_link: bool,
     #[command(subcommand)]
     source: Source,
 }
@@ -317,6 +326,8 @@ async fn stream(cli: Cli) -> anyhow::Result<()> {
         sensors,
         drain_timeout: Duration::from_secs(cli.drain_timeout),
         max_backoff: Duration::from_secs(cli.max_backoff.max(1)),
+        trusted_link: cli.trusted_link,
+        tls: wheelgrid_bridge::link::tls_config(cli.ca_cert.as_deref())?,
     };
     client::run(config, spool, rx, sink.as_mut()).await
 }

@@ -115,6 +115,49 @@ pub(crate) struct BrowserSession {
     pub id: i64,
     /// Its CSRF token.
     pub csrf_token: String,
+    /// When it ends unless used again, ms since the epoch.
+    pub idle_until_ms: i64,
+}
+
+/// Counts a request as the user's own use of their session (a page opened, a change
+/// sent): it then lasts the office's idle time after now, or the cab's for the cab page
+/// and its keys. Written at most every [`KEEP_ALIVE_STEP_MS`] (or a quarter of the idle
+/// time), so use costs no write per request. Tokens have no idle time.
+pub(crate) async fn keep_alive(state: &AppState, me: &Principal, cab: bool) -> AppResult<()> {
+    let Some(session) = &me.session else {
+        return Ok(());
+    };
+    let idle = crate::state::duration_ms(match cab {
+        true => state.config.cab_idle,
+        false => state.config.office_idle,
+    });
+    let until = db::now_ms().saturating_add(idle);
+    if session.idle_until_ms < until - KEEP_ALIVE_STEP_MS.min(idle / 4) {
+        db::sessions::keep_until(&state.db.write, session.id, until).await?;
+    }
+    Ok(())
+}
+
+/// The most a session's idle end may lag behind its last use.
+const KEEP_ALIVE_STEP_MS: i64 = 60_000;
+
+/// Whether a request is the cab's: the cab page, or a key pressed on it.
+pub(crate) fn is_cab(method: &Method, path: &str) -> bool {
+    let mut parts = path.trim_end_matches('/').split('/');
+    let job = |id: Option<&str>| id.is_some_and(|id| id.parse::<i64>().is_ok());
+    match (parts.next(), parts.next(), parts.next()) {
+        (Some(""), Some("jobs"), id) if job(id) => {
+            *method == Method::GET && parts.next() == Some("cab") && parts.next().is_none()
+        }
+        (Some(""), Some("api"), Some("v1")) => {
+            parts.next() == Some("jobs")
+                && job(parts.next())
+                && *method == Method::POST
+                && parts.next() == Some("keys")
+                && parts.next().is_none()
+        }
+        _ => false,
+    }
 }
 
 impl Principal {
@@ -128,6 +171,12 @@ impl Principal {
             session,
         })
     }
+}
+
+/// A one-time password the server makes up (the first administrator's, a reset from the
+/// command line): 16 characters of a random secret, 96 bits.
+pub(crate) fn new_one_time_password() -> anyhow::Result<String> {
+    Ok(new_secret("")?.chars().take(16).collect())
 }
 
 /// A new random secret with a prefix naming its kind (`wgu_`, `wgd_`, `wgs_`).
@@ -311,7 +360,7 @@ fn bearer(headers: &HeaderMap) -> AppResult<Option<&str>> {
 /// A cookie's name as the server sets it: over TLS with the `__Host-` prefix, which a
 /// browser keeps only when it came `Secure`, for the path `/`, from this very host.
 pub(crate) fn cookie_name(config: &crate::state::ServerConfig, base: &str) -> String {
-    if config.behind_tls_proxy {
+    if config.https() {
         format!("__Host-{base}")
     } else {
         base.to_string()
@@ -326,11 +375,7 @@ pub(crate) fn set_cookie(
     value: &str,
     max_age_s: i64,
 ) -> String {
-    let secure = if config.behind_tls_proxy {
-        "; Secure"
-    } else {
-        ""
-    };
+    let secure = if config.https() { "; Secure" } else { "" };
     format!(
         "{}={value}; Path=/; HttpOnly; SameSite=Strict; Max-Age={max_age_s}{secure}",
         cookie_name(config, base)
@@ -382,6 +427,7 @@ pub(crate) async fn authenticate(state: &AppState, headers: &HeaderMap) -> AppRe
                 let session = BrowserSession {
                     id: row.id,
                     csrf_token: row.csrf_token.clone(),
+                    idle_until_ms: row.idle_until_ms,
                 };
                 Principal::of_user(&row.user, Some(session))
             }
@@ -465,6 +511,11 @@ pub(crate) async fn authorize(
 ) -> Result<Response, AppError> {
     let principal = authenticate(&state, request.headers()).await?;
     permit(&principal, access, request.method(), request.headers())?;
+    // A change is the user's doing; a read may be a page's poll or feed, which is not.
+    if !matches!(*request.method(), Method::GET | Method::HEAD) {
+        let cab = is_cab(request.method(), request.uri().path());
+        keep_alive(&state, &principal, cab).await?;
+    }
     request.extensions_mut().insert(principal);
     Ok(next.run(request).await)
 }
@@ -482,6 +533,23 @@ pub(crate) async fn authorize_layer(
 mod tests {
     use super::*;
     use argon2::password_hash::{PasswordHasher, PasswordVerifier};
+
+    #[test]
+    fn the_cab_is_its_page_and_its_keys() {
+        assert!(is_cab(&Method::GET, "/jobs/12/cab"));
+        assert!(is_cab(&Method::POST, "/api/v1/jobs/12/keys"));
+        for (method, path) in [
+            (Method::GET, "/jobs/12"),
+            (Method::GET, "/jobs/x/cab"),
+            (Method::GET, "/jobs/12/cab/more"),
+            (Method::POST, "/api/v1/jobs/12/finish"),
+            (Method::GET, "/api/v1/jobs/12/keys"),
+            (Method::POST, "/api/v1/calibrations/3/keys"),
+            (Method::GET, "/"),
+        ] {
+            assert!(!is_cab(&method, path), "{method} {path}");
+        }
+    }
 
     #[test]
     fn common_passwords_and_the_username_are_refused() {

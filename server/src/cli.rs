@@ -124,6 +124,46 @@ pub struct ServeArgs {
     /// only the proxy reaches the server.
     #[arg(long, env = "WHEELGRID_BEHIND_TLS_PROXY", value_parser = clap::builder::BoolishValueParser::new())]
     pub behind_tls_proxy: bool,
+    /// Serve HTTPS and WSS with this PEM certificate chain (leaf first); needs --tls-key.
+    /// Cookies become Secure with the __Host- prefix and answers carry HSTS. Bridges then
+    /// connect with --server https://NAME:PORT (and --ca-cert for a farm's own CA).
+    #[arg(
+        long,
+        env = "WHEELGRID_TLS_CERT",
+        requires = "tls_key",
+        value_name = "PEM"
+    )]
+    pub tls_cert: Option<PathBuf>,
+    /// The PEM private key of --tls-cert.
+    #[arg(
+        long,
+        env = "WHEELGRID_TLS_KEY",
+        requires = "tls_cert",
+        value_name = "PEM"
+    )]
+    pub tls_key: Option<PathBuf>,
+    /// An office session ends after this many minutes without use (a page opened, a form
+    /// sent, a change made; a live map only watching does not count).
+    #[arg(long, env = "WHEELGRID_IDLE_MINUTES", value_name = "MINUTES",
+          default_value_t = crate::state::DEFAULT_OFFICE_IDLE.as_secs_f64() / 60.0,
+          value_parser = positive_number)]
+    pub idle_minutes: f64,
+    /// A session used on a cab page (the page, its keys) lasts this many minutes without
+    /// use instead.
+    #[arg(long, env = "WHEELGRID_CAB_IDLE_MINUTES", value_name = "MINUTES",
+          default_value_t = crate::state::DEFAULT_CAB_IDLE.as_secs_f64() / 60.0,
+          value_parser = positive_number)]
+    pub cab_idle_minutes: f64,
+    /// A one-time password (a new user's, or after a reset) works for this many hours.
+    #[arg(long, env = "WHEELGRID_ONE_TIME_HOURS", value_name = "HOURS",
+          default_value_t = crate::state::DEFAULT_ONE_TIME_PASSWORD.as_secs_f64() / 3600.0,
+          value_parser = positive_number)]
+    pub one_time_hours: f64,
+}
+
+/// A positive number of seconds as a duration; a huge one is as good as forever.
+fn seconds(s: f64) -> std::time::Duration {
+    std::time::Duration::try_from_secs_f64(s).unwrap_or(std::time::Duration::MAX)
 }
 
 fn positive_number(text: &str) -> Result<f64, String> {
@@ -153,6 +193,19 @@ pub enum TokenCommand {
 /// `wheelgrid user ...`
 #[derive(Debug, Subcommand)]
 pub enum UserCommand {
+    /// Give a user a new one-time password and print it (for a forgotten or expired one):
+    /// their sessions end and their API tokens are revoked; it must be changed at sign-in.
+    ResetPassword {
+        /// The user's name.
+        name: String,
+        /// How many hours the one-time password works.
+        #[arg(long, default_value_t = crate::state::DEFAULT_ONE_TIME_PASSWORD.as_secs_f64() / 3600.0,
+              value_parser = positive_number)]
+        hours: f64,
+        /// Where the database is.
+        #[command(flatten)]
+        database: DatabaseArgs,
+    },
     /// Make a user an administrator (the way back when none is left).
     Promote {
         /// The user's name.
@@ -221,6 +274,14 @@ pub fn run(cli: Cli) -> ExitCode {
         Command::User {
             command: UserCommand::Promote { name, database },
         } => runtime().and_then(|rt| rt.block_on(promote(&name, &database))),
+        Command::User {
+            command:
+                UserCommand::ResetPassword {
+                    name,
+                    hours,
+                    database,
+                },
+        } => runtime().and_then(|rt| rt.block_on(reset_password(&name, hours, &database))),
         Command::Calibrate(args) => calibrate::run(&args),
         Command::Demo(args) => runtime().and_then(|rt| {
             init_logging_quiet();
@@ -278,6 +339,22 @@ async fn serve(args: ServeArgs) -> anyhow::Result<()> {
                 .chain([listen_host]),
         ),
         behind_tls_proxy: args.behind_tls_proxy,
+        office_idle: seconds(args.idle_minutes * 60.0),
+        cab_idle: seconds(args.cab_idle_minutes * 60.0),
+        one_time_password: seconds(args.one_time_hours * 3600.0),
+        tls: match (&args.tls_cert, &args.tls_key) {
+            (Some(cert), Some(key)) => Some(crate::tls::load(cert, key)?),
+            _ => None,
+        },
+    };
+    anyhow::ensure!(
+        !(config.tls.is_some() && config.behind_tls_proxy),
+        "give either --tls-cert/--tls-key or --behind-tls-proxy, not both"
+    );
+    let scheme = if config.tls.is_some() {
+        "https"
+    } else {
+        "http"
     };
     let (state, first_password) = crate::start(&args.database.database_url, config).await?;
     let listener = tokio::net::TcpListener::bind(&args.listen)
@@ -288,7 +365,7 @@ async fn serve(args: ServeArgs) -> anyhow::Result<()> {
         println!("created the administrator 'admin' with the one-time password: {password}");
         println!("(shown this once; it must be changed at first sign-in)");
     }
-    println!("wheelgrid listening on http://{address}");
+    println!("wheelgrid listening on {scheme}://{address}");
     tracing::info!(%address, database = %args.database.database_url, "serving");
     crate::serve(listener, state, crate::shutdown_signal()).await
 }
@@ -314,6 +391,24 @@ async fn promote(name: &str, database: &DatabaseArgs) -> anyhow::Result<()> {
     db.close().await;
     anyhow::ensure!(found, "no user named '{name}'");
     println!("{name} is an administrator");
+    Ok(())
+}
+
+async fn reset_password(name: &str, hours: f64, database: &DatabaseArgs) -> anyhow::Result<()> {
+    let db = crate::db::Db::open(&database.database_url).await?;
+    let user = crate::db::users::by_username(&db.read, name)
+        .await?
+        .with_context(|| format!("no user named '{name}'"))?;
+    let password = crate::auth::new_one_time_password()?;
+    let hash = crate::auth::hash_password(password.clone()).await?;
+    let lifetime = crate::state::duration_ms(seconds(hours * 3600.0));
+    let until = crate::db::now_ms().saturating_add(lifetime);
+    crate::service::users::set_one_time_password(&db, user.id, &hash, until).await?;
+    db.close().await;
+    println!("{name}'s one-time password: {password}");
+    println!(
+        "(works for {hours} hours; it must be changed at sign-in; their sessions and tokens ended)"
+    );
     Ok(())
 }
 

@@ -95,7 +95,7 @@ pub(crate) async fn run(args: DemoArgs) -> anyhow::Result<()> {
         .collect::<String>();
     let username = format!("demo-{}", &password[..4].to_ascii_lowercase());
     let hash = crate::auth::hash_password(password.clone()).await?;
-    crate::db::users::insert(&db.write, &username, &hash, crate::auth::Role::Admin, false)
+    crate::db::users::insert(&db.write, &username, &hash, crate::auth::Role::Admin, None)
         .await?
         .context("creating the demo user")?;
     let user = crate::db::users::by_username(&db.read, &username)
@@ -226,6 +226,8 @@ pub(crate) async fn run(args: DemoArgs) -> anyhow::Result<()> {
         sensors: vec!["encoder".into(), "proximity".into()],
         drain_timeout: Duration::from_secs(60),
         max_backoff: Duration::from_secs(2),
+        trusted_link: false,
+        tls: wheelgrid_bridge::link::tls_config(None)?,
     };
     let mut spool = Spool::in_memory();
     spool.new_boot()?;

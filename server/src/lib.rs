@@ -25,6 +25,7 @@ pub(crate) mod plot;
 mod router_tests;
 pub(crate) mod service;
 pub(crate) mod state;
+pub mod tls;
 
 use axum::Json;
 use axum::Router;
@@ -45,7 +46,7 @@ pub const REQUEST_TIMEOUT: Duration = Duration::from_secs(60);
 /// The whole HTTP surface.
 pub fn router(state: AppState) -> Router {
     let hosts = state.config.allowed_hosts.clone();
-    let tls = state.config.behind_tls_proxy;
+    let tls = state.config.https();
     Router::new()
         .merge(api::router(&state))
         .merge(pages::router(&state))
@@ -110,9 +111,10 @@ pub async fn start(
     db::sessions::delete_expired(&db.write).await?;
     let first_password =
         if config.bootstrap_token.is_none() && db::users::count(&db.read).await? == 0 {
-            let password = auth::new_secret("")?.chars().take(16).collect::<String>();
+            let password = auth::new_one_time_password()?;
             let hash = auth::hash_password(password.clone()).await?;
-            db::users::insert(&db.write, "admin", &hash, auth::Role::Admin, true).await?;
+            let until = Some(config.one_time_until_ms());
+            db::users::insert(&db.write, "admin", &hash, auth::Role::Admin, until).await?;
             Some(password)
         } else {
             None
@@ -196,11 +198,17 @@ pub async fn serve(
     use hyper_util::rt::{TokioExecutor, TokioIo, TokioTimer};
     use hyper_util::server::conn::auto::Builder;
     use hyper_util::server::graceful::GracefulShutdown;
+    use tokio_util::either::Either;
     use tower::ServiceExt as _;
 
     let hub = state.hub.clone();
     let stopping = hub.shutdown().clone();
     let behind_proxy = state.config.behind_tls_proxy;
+    let tls = state
+        .config
+        .tls
+        .clone()
+        .map(tokio_rustls::TlsAcceptor::from);
     let app = router(state);
     let cap = connection_cap();
     tracing::info!(connections = cap, "serving");
@@ -215,6 +223,7 @@ pub async fn serve(
         .http2()
         .timer(TokioTimer::new())
         .keep_alive_interval(HEADER_READ_TIMEOUT);
+    let builder = Arc::new(builder);
     let shutdown = std::pin::pin!(shutdown);
     let mut shutdown = shutdown;
     loop {
@@ -249,15 +258,32 @@ pub async fn serve(
                 request
             },
         );
-        let connection = builder
-            .serve_connection_with_upgrades(
-                TokioIo::new(tcp),
-                hyper_util::service::TowerToHyperService::new(service),
-            )
-            .into_owned();
-        let connection = graceful.watch(connection);
+        let builder = builder.clone();
+        let watcher = graceful.watcher();
+        let tls = tls.clone();
+        // The TLS handshake happens here, off the accept loop, within the time the
+        // request headers have: a client that stalls it only holds its own slot.
         tokio::spawn(async move {
-            if let Err(e) = connection.await {
+            let io = match tls {
+                None => Either::Right(tcp),
+                Some(tls) => match tokio::time::timeout(HEADER_READ_TIMEOUT, tls.accept(tcp)).await
+                {
+                    Ok(Ok(stream)) => Either::Left(stream),
+                    Ok(Err(e)) => {
+                        tracing::debug!(error = %e, %peer, "a TLS handshake failed");
+                        return;
+                    }
+                    Err(_) => {
+                        tracing::debug!(%peer, "a TLS handshake timed out");
+                        return;
+                    }
+                },
+            };
+            let connection = builder.serve_connection_with_upgrades(
+                TokioIo::new(io),
+                hyper_util::service::TowerToHyperService::new(service),
+            );
+            if let Err(e) = watcher.watch(connection.into_owned()).await {
                 tracing::debug!(error = %e, "a connection ended with an error");
             }
             drop(slot);

@@ -5,10 +5,19 @@ use crate::db::Db;
 use crate::live::Hub;
 use crate::offload::Offload;
 use std::sync::Arc;
+use std::time::Duration;
 use wheelgrid_core::limits::DEFAULT_MAX_RATE;
 
 /// The free space below which bridge messages are no longer stored, by default.
 pub(crate) const DEFAULT_MIN_FREE_MB: u64 = 256;
+
+/// How long an office session lasts without use, by default.
+pub(crate) const DEFAULT_OFFICE_IDLE: Duration = Duration::from_secs(30 * 60);
+/// How long a cab page's session lasts without use, by default: a morning's work with
+/// the phone in its holder and the keys on the bridge.
+pub(crate) const DEFAULT_CAB_IDLE: Duration = Duration::from_secs(4 * 60 * 60);
+/// How long a one-time password works, by default.
+pub(crate) const DEFAULT_ONE_TIME_PASSWORD: Duration = Duration::from_secs(72 * 60 * 60);
 
 /// Settings fixed at start.
 #[derive(Debug, Clone)]
@@ -28,6 +37,27 @@ pub struct ServerConfig {
     /// `__Host-` prefix, every answer carries HSTS, and throttles count the forwarded
     /// address.
     pub behind_tls_proxy: bool,
+    /// `--tls-cert`/`--tls-key`: the server itself serves HTTPS and WSS. Cookies and HSTS
+    /// are then as behind a TLS proxy; addresses are the peers'.
+    pub tls: Option<Arc<rustls::ServerConfig>>,
+    /// `WHEELGRID_IDLE_MINUTES`: an office session ends after this long without use.
+    pub office_idle: Duration,
+    /// `WHEELGRID_CAB_IDLE_MINUTES`: how long a session used on a cab page lasts without use.
+    pub cab_idle: Duration,
+    /// `WHEELGRID_ONE_TIME_HOURS`: how long a one-time password works.
+    pub one_time_password: Duration,
+}
+
+impl ServerConfig {
+    /// When a one-time password set now stops working, ms since the epoch.
+    pub(crate) fn one_time_until_ms(&self) -> i64 {
+        crate::db::now_ms().saturating_add(duration_ms(self.one_time_password))
+    }
+
+    /// Whether browsers reach the server over HTTPS (its own TLS or a proxy's).
+    pub fn https(&self) -> bool {
+        self.tls.is_some() || self.behind_tls_proxy
+    }
 }
 
 impl Default for ServerConfig {
@@ -38,6 +68,10 @@ impl Default for ServerConfig {
             min_free_mb: DEFAULT_MIN_FREE_MB,
             allowed_hosts: crate::edge::AllowedHosts::new([]),
             behind_tls_proxy: false,
+            tls: None,
+            office_idle: DEFAULT_OFFICE_IDLE,
+            cab_idle: DEFAULT_CAB_IDLE,
+            one_time_password: DEFAULT_ONE_TIME_PASSWORD,
         }
     }
 }
@@ -61,4 +95,9 @@ pub struct AppState {
     pub(crate) throttle: Arc<crate::guard::Throttle>,
     /// Signs the sign-in form's CSRF tokens.
     pub(crate) login_signer: crate::guard::LoginSigner,
+}
+
+/// A duration in whole milliseconds, saturating.
+pub(crate) fn duration_ms(d: Duration) -> i64 {
+    i64::try_from(d.as_millis()).unwrap_or(i64::MAX)
 }

@@ -33,7 +33,13 @@ pub async fn check(
     let origin = url.origin().ascii_serialization();
     let document = DOCUMENT
         .get_or_init(|| async move {
-            reqwest::get(format!("{origin}/api/v1/openapi.json"))
+            // The document only: a server on its own test certificate serves the same one.
+            reqwest::Client::builder()
+                .danger_accept_invalid_certs(true)
+                .build()
+                .expect("client")
+                .get(format!("{origin}/api/v1/openapi.json"))
+                .send()
                 .await
                 .expect("the OpenAPI document")
                 .json::<Value>()

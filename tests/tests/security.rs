@@ -526,6 +526,30 @@ async fn half_sent_requests_are_dropped_and_health_answers_meanwhile() {
     );
 }
 
+/// The sign-in page's CSRF cookie pair and the form's signed token.
+async fn login_form(client: &reqwest::Client, server: &Server) -> (String, String) {
+    let page = client
+        .get(format!("{}/login", server.base))
+        .send()
+        .await
+        .expect("answer");
+    let cookie = page.headers()["set-cookie"]
+        .to_str()
+        .expect("text")
+        .split(';')
+        .next()
+        .expect("pair")
+        .to_string();
+    let html = page.text().await.expect("text");
+    let token = html
+        .split(r#"name="csrf" value=""#)
+        .nth(1)
+        .and_then(|rest| rest.split('"').next())
+        .expect("the form's token")
+        .to_string();
+    (cookie, token)
+}
+
 /// The sign-in form posted with a CSRF cookie and field.
 async fn post_login(
     client: &reqwest::Client,
@@ -582,25 +606,7 @@ async fn a_planted_sign_in_token_pair_is_refused() {
         "no session is started"
     );
     // The form the server itself signed works.
-    let page = client
-        .get(format!("{}/login", server.base))
-        .send()
-        .await
-        .expect("answer");
-    let cookie = page.headers()["set-cookie"]
-        .to_str()
-        .expect("text")
-        .split(';')
-        .next()
-        .expect("pair")
-        .to_string();
-    let html = page.text().await.expect("text");
-    let token = html
-        .split(r#"name="csrf" value=""#)
-        .nth(1)
-        .and_then(|rest| rest.split('"').next())
-        .expect("the form's token")
-        .to_string();
+    let (cookie, token) = login_form(&client, &server).await;
     assert!(token.contains('.'), "{token}");
     let response = post_login(&client, &server, &cookie, &token).await;
     assert_eq!(response.status(), StatusCode::SEE_OTHER);
@@ -681,4 +687,304 @@ async fn behind_a_tls_proxy_cookies_are_secure_host_only_and_the_forwarded_addre
         StatusCode::UNAUTHORIZED,
         "another address is not held up"
     );
+}
+
+/// A self-signed certificate for `localhost` and 127.0.0.1: `(folder, cert, key)` paths.
+fn self_signed() -> (tempfile::TempDir, String, String) {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let made = rcgen::generate_simple_self_signed(vec!["localhost".into(), "127.0.0.1".into()])
+        .expect("a certificate");
+    let cert = dir.path().join("cert.pem");
+    let key = dir.path().join("key.pem");
+    std::fs::write(&cert, made.cert.pem()).expect("write cert");
+    std::fs::write(&key, made.key_pair.serialize_pem()).expect("write key");
+    let path = |p: &std::path::Path| p.to_str().expect("path").to_string();
+    (dir, path(&cert), path(&key))
+}
+
+#[tokio::test]
+async fn with_its_own_certificate_the_server_speaks_only_tls_and_the_bridge_follows() {
+    let (_certs, cert, key) = self_signed();
+    let mut server = Server::start_with_env(&[
+        ("WHEELGRID_TLS_CERT", cert.as_str()),
+        ("WHEELGRID_TLS_KEY", key.as_str()),
+    ])
+    .await;
+    assert!(
+        server.base.starts_with("https://127.0.0.1:"),
+        "{}",
+        server.base
+    );
+    // A client that does not know the certificate is refused: no silent downgrade.
+    let stranger = reqwest::Client::new();
+    assert!(
+        stranger
+            .get(format!("{}/healthz", server.base))
+            .send()
+            .await
+            .is_err()
+    );
+    let root = reqwest::Certificate::from_pem(&std::fs::read(&cert).expect("cert")).expect("pem");
+    server.http = reqwest::Client::builder()
+        .add_root_certificate(root)
+        .build()
+        .expect("client");
+    // Plain HTTP to the same port gets no answer.
+    let plain = server.base.replacen("https://", "http://", 1);
+    assert!(
+        reqwest::get(format!("{plain}/healthz")).await.is_err(),
+        "no plain HTTP beside TLS"
+    );
+    let response = server
+        .anonymous(Method::GET, "/healthz")
+        .send()
+        .await
+        .expect("an answer over TLS");
+    assert_eq!(response.status(), StatusCode::OK);
+    assert_eq!(
+        response.headers()["strict-transport-security"],
+        "max-age=31536000"
+    );
+    user(&server, "farmer", "tractor-oak-river-7").await;
+    let response = server
+        .anonymous(Method::POST, "/api/v1/session")
+        .json(&json!({"username": "farmer", "password": "tractor-oak-river-7"}))
+        .send()
+        .await
+        .expect("answer");
+    assert_eq!(response.status(), StatusCode::OK);
+    let cookie = response.headers()["set-cookie"].to_str().expect("text");
+    assert!(
+        cookie.starts_with("__Host-wheelgrid_session=") && cookie.ends_with("; Secure"),
+        "{cookie}"
+    );
+    // The real bridge streams a pass over WSS, trusting the certificate with --ca-cert,
+    // and hears the rate commands.
+    let seeded = server.seed_job(0.038).await;
+    let args = [
+        "--server",
+        server.base.as_str(),
+        "--ca-cert",
+        cert.as_str(),
+        "simulate",
+        "--passes",
+        "1",
+        "--pass-length",
+        "279",
+        "--speedup",
+        "0",
+    ];
+    let out = wheelgrid_tests::bridge_command(&seeded.device_token, &args)
+        .output()
+        .await
+        .expect("the bridge runs");
+    assert!(out.status.success(), "{}", wheelgrid_tests::stderr(&out));
+    let commands = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .filter(|l| l.contains("\"type\":\"command\""))
+        .count();
+    assert!(commands > 0, "rate commands over WSS");
+    // Without --ca-cert the bridge does not trust the certificate and says why.
+    let mut refused = wheelgrid_tests::bridge_command(&seeded.device_token, &args[..2])
+        .args(["--max-backoff", "1", "--drain-timeout", "2"])
+        .args(&args[4..])
+        .spawn()
+        .expect("the bridge starts");
+    let stderr = refused.stderr.take().expect("stderr");
+    let mut lines = tokio::io::AsyncBufReadExt::lines(tokio::io::BufReader::new(stderr));
+    let said = tokio::time::timeout(Duration::from_secs(20), async {
+        while let Ok(Some(line)) = lines.next_line().await {
+            if line.contains("cannot connect") {
+                return line;
+            }
+        }
+        String::new()
+    })
+    .await
+    .expect("the bridge reports the failed connection");
+    assert!(said.to_lowercase().contains("certificate"), "{said}");
+    refused.kill().await.expect("kill");
+}
+
+#[tokio::test]
+async fn the_bridge_will_not_send_its_token_in_clear_off_this_machine() {
+    let out = wheelgrid_tests::bridge_command(
+        "wgd_not-a-real-token",
+        &[
+            "--server",
+            "http://192.0.2.10:8080",
+            "simulate",
+            "--passes",
+            "1",
+        ],
+    )
+    .output()
+    .await
+    .expect("the bridge runs");
+    assert!(!out.status.success());
+    let said = wheelgrid_tests::stderr(&out);
+    assert!(
+        said.contains("in clear") && said.contains("--trusted-link"),
+        "{said}"
+    );
+}
+
+/// Where a signed-in client's GET of a page ends up (its path and query), redirects
+/// followed.
+async fn lands_on(client: &reqwest::Client, server: &Server, path: &str) -> String {
+    let response = client
+        .get(format!("{}{path}", server.base))
+        .send()
+        .await
+        .expect("answer");
+    let url = response.url();
+    format!(
+        "{}{}",
+        url.path(),
+        url.query().map_or(String::new(), |q| format!("?{q}"))
+    )
+}
+
+#[tokio::test]
+async fn an_unused_office_session_ends_and_the_cab_page_keeps_its_longer() {
+    // Two seconds for the office, eight for the cab: the defaults are 30 min and 4 h.
+    let server = Server::start_with_env(&[
+        ("WHEELGRID_IDLE_MINUTES", "0.0333"),
+        ("WHEELGRID_CAB_IDLE_MINUTES", "0.1333"),
+    ])
+    .await;
+    let seeded = server.seed_job(0.038).await;
+    let (client, _) = server.signed_in("farmer", "operator").await;
+    let me = || async {
+        client
+            .get(format!("{}/api/v1/me", server.base))
+            .send()
+            .await
+            .expect("answer")
+            .status()
+    };
+    // Opening a page every second keeps the session for four seconds, twice its idle time.
+    for _ in 0..4 {
+        tokio::time::sleep(Duration::from_secs(1)).await;
+        assert_eq!(lands_on(&client, &server, "/").await, "/");
+    }
+    // Only reading the API (as a live map's feed and polls do) is not use: it ends.
+    let started = Instant::now();
+    while started.elapsed() < Duration::from_millis(2500) {
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        if me().await == StatusCode::UNAUTHORIZED {
+            break;
+        }
+    }
+    assert_eq!(
+        me().await,
+        StatusCode::UNAUTHORIZED,
+        "ended after 2 s unused"
+    );
+    assert!(
+        started.elapsed() >= Duration::from_millis(400),
+        "not at once: {:?}",
+        started.elapsed()
+    );
+    assert_eq!(
+        lands_on(&client, &server, "/").await,
+        "/login?next=/&error=ended",
+        "the sign-in page says the session ended"
+    );
+    // The cab page's session lasts its own, longer idle time.
+    let (status, _) = send(
+        client
+            .post(format!("{}/api/v1/session", server.base))
+            .json(&json!({"username": "farmer", "password": "another-long-password"})),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK);
+    let cab = format!("/jobs/{}/cab", seeded.job_id);
+    assert_eq!(lands_on(&client, &server, &cab).await, cab);
+    let opened = Instant::now();
+    tokio::time::sleep(Duration::from_secs(4)).await;
+    assert_eq!(me().await, StatusCode::OK, "past the office's idle time");
+    while me().await == StatusCode::OK {
+        assert!(opened.elapsed() < Duration::from_secs(12), "ends at last");
+        tokio::time::sleep(Duration::from_millis(250)).await;
+    }
+    assert!(
+        opened.elapsed() >= Duration::from_secs(7),
+        "about the cab's 8 s: {:?}",
+        opened.elapsed()
+    );
+}
+
+#[tokio::test]
+async fn a_one_time_password_stops_working_and_the_command_line_sets_a_new_one() {
+    let server = Server::start_with_env(&[("WHEELGRID_ONE_TIME_HOURS", "0.0005")]).await;
+    let (status, made) = send(server.admin(Method::POST, "/api/v1/users").json(
+        &json!({"username": "farmer", "password": "tractor-oak-river-7", "role": "operator"}),
+    ))
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{made}");
+    let until = made["one_time_until_ms"].as_i64().expect("an end");
+    let now = made["created_ms"].as_i64().expect("created");
+    assert!(
+        (1700..=1900).contains(&(until - now)),
+        "1.8 s: {}",
+        until - now
+    );
+    tokio::time::sleep(Duration::from_millis(2000)).await;
+    let (status, body, _) = sign_in(&server, "farmer", "tractor-oak-river-7").await;
+    assert_eq!(status, StatusCode::UNAUTHORIZED);
+    assert!(
+        body["error"]["message"]
+            .as_str()
+            .is_some_and(|m| m.contains("one-time password has expired")),
+        "{body}"
+    );
+    // A wrong password is still only wrong: the expiry is told to its holder alone.
+    let (_, body, _) = sign_in(&server, "farmer", "not-the-password").await;
+    assert_eq!(body["error"]["message"], "wrong username or password");
+    // The sign-in page says it in words.
+    let client = reqwest::Client::builder()
+        .redirect(reqwest::redirect::Policy::none())
+        .build()
+        .expect("client");
+    let (cookie, token) = login_form(&client, &server).await;
+    let response = post_login(&client, &server, &cookie, &token).await;
+    let location = response.headers()["location"].to_str().expect("text");
+    assert!(location.ends_with("&error=one-time-expired"), "{location}");
+    let page = client
+        .get(format!("{}{location}", server.base))
+        .send()
+        .await
+        .expect("answer")
+        .text()
+        .await
+        .expect("text");
+    assert!(
+        page.contains("That one-time password has expired"),
+        "{page}"
+    );
+    // An administrator at the farm PC sets a new one from the command line.
+    let database = server.database_url();
+    let out = wheelgrid_tests::run(
+        "wheelgrid",
+        &[
+            "user",
+            "reset-password",
+            "farmer",
+            "--database-url",
+            &database,
+        ],
+    );
+    assert!(out.status.success(), "{}", wheelgrid_tests::stderr(&out));
+    let said = wheelgrid_tests::stdout(&out);
+    let password = said
+        .split("one-time password: ")
+        .nth(1)
+        .and_then(|rest| rest.lines().next())
+        .expect("the new password")
+        .trim()
+        .to_string();
+    let (status, body, _) = sign_in(&server, "farmer", &password).await;
+    assert_eq!(status, StatusCode::OK, "{body}");
+    assert_eq!(body["must_change_password"], true);
 }

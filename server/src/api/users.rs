@@ -7,8 +7,8 @@ use crate::error::{AppError, AppResult};
 use crate::extract::{ApiJson, ClientAddr, Id};
 use crate::service::check_name;
 use crate::service::users::{
-    PasswordBody, UserView, change_password, issue_token, own_user, session_cookie, sign_in,
-    sign_out,
+    ONE_TIME_EXPIRED, PasswordBody, SignIn, UserView, change_password, issue_token, own_user,
+    session_cookie, set_one_time_password, sign_in, sign_out,
 };
 use crate::state::AppState;
 use axum::extract::State;
@@ -81,7 +81,8 @@ pub(crate) async fn create(
     }
     c.finish(())?;
     let hash = state.passwords.hash(body.password).await?;
-    match db::users::insert(&state.db.write, &body.username, &hash, body.role, true).await? {
+    let until = Some(state.config.one_time_until_ms());
+    match db::users::insert(&state.db.write, &body.username, &hash, body.role, until).await? {
         Some(user) => Ok((StatusCode::CREATED, Json(UserView::from(&user)))),
         None => Err(AppError::Conflict(format!(
             "there is already a user named '{}'",
@@ -117,9 +118,8 @@ pub(crate) async fn update(
     }
     if let Some(password) = body.password {
         let hash = state.passwords.hash(password).await?;
-        db::users::set_password(&state.db.write, id, &hash, true).await?;
-        db::sessions::delete_others(&state.db.write, id, None).await?;
-        db::tokens::revoke_all_for(&state.db.write, id).await?;
+        let until = state.config.one_time_until_ms();
+        set_one_time_password(&state.db, id, &hash, until).await?;
     }
     let user = db::users::get(&state.db.read, id)
         .await?
@@ -255,9 +255,11 @@ pub(crate) async fn login(
     ClientAddr(from): ClientAddr,
     ApiJson(body): ApiJson<LoginBody>,
 ) -> AppResult<Response> {
-    let (secret, view) = sign_in(&state, &body.username, &body.password, from)
-        .await?
-        .ok_or_else(|| AppError::Unauthorized("wrong username or password".into()))?;
+    let (secret, view) = match sign_in(&state, &body.username, &body.password, from).await? {
+        SignIn::Started(secret, view) => (secret, view),
+        SignIn::Wrong => return Err(AppError::Unauthorized("wrong username or password".into())),
+        SignIn::OneTimeExpired => return Err(AppError::Unauthorized(ONE_TIME_EXPIRED.into())),
+    };
     let cookie =
         HeaderValue::from_str(&session_cookie(&state, &secret, SESSION_LIFETIME_MS / 1000))
             .map_err(anyhow::Error::from)?;

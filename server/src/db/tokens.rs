@@ -1,7 +1,7 @@
 //! API tokens: a user's credentials for scripts and agronomy software.
 
 use super::now_ms;
-use super::users::UserRow;
+use super::users::{JOINED_COLUMNS, UserRow};
 use sqlx::{FromRow, SqlitePool};
 
 /// A token row, without its secret.
@@ -40,11 +40,10 @@ pub async fn insert(
 
 /// The user of a live token.
 pub async fn user_for(pool: &SqlitePool, token_hash: &str) -> sqlx::Result<Option<UserRow>> {
-    sqlx::query_as(
-        "SELECT u.id, u.username, u.password_hash, u.role, u.must_change_password, u.created_ms \
-         FROM api_tokens t JOIN users u ON u.id = t.user_id \
-         WHERE t.token_hash = $1 AND t.revoked_ms IS NULL",
-    )
+    sqlx::query_as(&format!(
+        "SELECT {JOINED_COLUMNS} FROM api_tokens t JOIN users u ON u.id = t.user_id \
+         WHERE t.token_hash = $1 AND t.revoked_ms IS NULL"
+    ))
     .bind(token_hash)
     .fetch_optional(pool)
     .await

@@ -17,11 +17,25 @@ pub struct UserRow {
     pub role: Role,
     /// Set for a one-time password: the user must choose a new one first.
     pub must_change_password: bool,
+    /// When the one-time password stops working, ms since the epoch.
+    pub one_time_until_ms: Option<i64>,
     /// When it was made.
     pub created_ms: i64,
 }
 
-const COLUMNS: &str = "id, username, password_hash, role, must_change_password, created_ms";
+impl UserRow {
+    /// Whether the password is a one-time one whose time is up.
+    pub fn one_time_expired(&self, now_ms: i64) -> bool {
+        self.must_change_password && self.one_time_until_ms.is_some_and(|until| until <= now_ms)
+    }
+}
+
+const COLUMNS: &str =
+    "id, username, password_hash, role, must_change_password, one_time_until_ms, created_ms";
+
+/// The user's columns as `u.` of a join (sessions, tokens).
+pub(super) const JOINED_COLUMNS: &str = "u.id, u.username, u.password_hash, u.role, \
+     u.must_change_password, u.one_time_until_ms, u.created_ms";
 
 /// How many users there are.
 pub async fn count(pool: &SqlitePool) -> sqlx::Result<i64> {
@@ -36,22 +50,25 @@ pub async fn count(pool: &SqlitePool) -> sqlx::Result<i64> {
 const ANOTHER_ADMIN_OR_NONE: &str =
     "(role <> 'admin' OR (SELECT COUNT(*) FROM users WHERE role = 'admin') > 1)";
 
-/// Adds a user; `None` when the name is taken.
+/// Adds a user; `None` when the name is taken. `one_time_until_ms` makes the password a
+/// one-time one, working until then.
 pub async fn insert(
     pool: &SqlitePool,
     username: &str,
     password_hash: &str,
     role: Role,
-    must_change_password: bool,
+    one_time_until_ms: Option<i64>,
 ) -> sqlx::Result<Option<UserRow>> {
     let result = sqlx::query_as::<_, UserRow>(&format!(
-        "INSERT INTO users (username, password_hash, role, must_change_password, created_ms) \
-         VALUES ($1, $2, $3, $4, $5) RETURNING {COLUMNS}"
+        "INSERT INTO users (username, password_hash, role, must_change_password, \
+                            one_time_until_ms, created_ms) \
+         VALUES ($1, $2, $3, $4, $5, $6) RETURNING {COLUMNS}"
     ))
     .bind(username)
     .bind(password_hash)
     .bind(role)
-    .bind(must_change_password)
+    .bind(one_time_until_ms.is_some())
+    .bind(one_time_until_ms)
     .bind(now_ms())
     .fetch_one(pool)
     .await;
@@ -108,20 +125,24 @@ pub async fn promote(pool: &SqlitePool, username: &str) -> sqlx::Result<bool> {
     Ok(done.rows_affected() == 1)
 }
 
-/// Sets a user's password hash and whether it must be changed at next sign-in.
+/// Sets a user's password hash; with `one_time_until_ms` a one-time password, which must
+/// be changed at next sign-in and works until then.
 pub async fn set_password(
     pool: &SqlitePool,
     id: i64,
     password_hash: &str,
-    must_change: bool,
+    one_time_until_ms: Option<i64>,
 ) -> sqlx::Result<bool> {
-    let done =
-        sqlx::query("UPDATE users SET password_hash = $1, must_change_password = $2 WHERE id = $3")
-            .bind(password_hash)
-            .bind(must_change)
-            .bind(id)
-            .execute(pool)
-            .await?;
+    let done = sqlx::query(
+        "UPDATE users SET password_hash = $1, must_change_password = $2, one_time_until_ms = $3 \
+         WHERE id = $4",
+    )
+    .bind(password_hash)
+    .bind(one_time_until_ms.is_some())
+    .bind(one_time_until_ms)
+    .bind(id)
+    .execute(pool)
+    .await?;
     Ok(done.rows_affected() == 1)
 }
 

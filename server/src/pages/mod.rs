@@ -15,7 +15,9 @@ use crate::db::{self, jobs::JobStatus};
 use crate::error::AppError;
 use crate::extract::ClientAddr;
 use crate::plot::{COLOURS, Level, Series, line_plot};
-use crate::service::users::{PasswordBody, change_password, session_cookie, sign_in, sign_out};
+use crate::service::users::{
+    PasswordBody, SignIn, change_password, session_cookie, sign_in, sign_out,
+};
 use crate::state::AppState;
 use askama::Template;
 use axum::extract::{Form, Path, Query, Request, State};
@@ -108,10 +110,24 @@ async fn require_session(
     let principal = match auth::authenticate(&state, request.headers()).await {
         Ok(p) if p.session.is_some() => p,
         _ => {
-            let target = format!("/login?next={}", urlencode(&path));
+            // A cookie that opens nothing was a session: signed out elsewhere, or unused
+            // for too long. The sign-in page says so.
+            let had = cookie(
+                request.headers(),
+                &auth::cookie_name(&state.config, auth::SESSION_COOKIE),
+            )
+            .is_some_and(|c| !c.is_empty());
+            let ended = if had { "&error=ended" } else { "" };
+            let target = format!("/login?next={}{ended}", urlencode(&path));
             return Redirect::to(&target).into_response();
         }
     };
+    // Opening a page is use; the cab page's keeps the session for the cab's idle time.
+    if let Err(e) =
+        auth::keep_alive(&state, &principal, auth::is_cab(request.method(), &path)).await
+    {
+        return e.into_response();
+    }
     if principal.must_change_password && path != "/password" && path != "/logout" {
         return Redirect::to("/password").into_response();
     }
@@ -260,15 +276,13 @@ async fn login_submit(
     let refused = |code: &str| {
         Redirect::to(&format!("/login?next={}&error={code}", urlencode(&next))).into_response()
     };
-    let signed_in = match sign_in(&state, &form.username, &form.password, from).await {
+    let (secret, view) = match sign_in(&state, &form.username, &form.password, from).await {
+        Ok(SignIn::Started(secret, view)) => (secret, view),
+        Ok(SignIn::Wrong) => return Ok(refused("wrong")),
+        Ok(SignIn::OneTimeExpired) => return Ok(refused("one-time-expired")),
         Err(AppError::TooManyTries { .. }) => return Ok(refused("throttled")),
         Err(AppError::Busy(_)) => return Ok(refused("busy")),
-        other => other?,
-    };
-    let Some((secret, view)) = signed_in else {
-        return Ok(
-            Redirect::to(&format!("/login?next={}&error=wrong", urlencode(&next))).into_response(),
-        );
+        Err(e) => return Err(e.into()),
     };
     let target = if view.must_change_password {
         "/password".to_string()

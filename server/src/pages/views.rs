@@ -638,7 +638,10 @@ pub(super) struct UserItem {
     pub id: i64,
     pub username: String,
     pub role: &'static str,
-    pub must_change_password: bool,
+    /// Whose the password is, in words: the user's, or a one-time one until when.
+    pub password: String,
+    /// A one-time password whose time is up: the row says to set a new one.
+    pub password_expired: bool,
     pub added: String,
 }
 
@@ -648,7 +651,15 @@ impl UserItem {
             id: u.id,
             username: u.username.clone(),
             role: u.role.as_str(),
-            must_change_password: u.must_change_password,
+            password: match (u.must_change_password, u.one_time_until_ms) {
+                (false, _) => "set by the user".into(),
+                (true, _) if u.one_time_expired(db::now_ms()) => {
+                    "one-time, expired: set a new one".into()
+                }
+                (true, Some(until)) => format!("one-time, works until {}", when(Some(until))),
+                (true, None) => "one-time, to be changed".into(),
+            },
+            password_expired: u.one_time_expired(db::now_ms()),
             added: when(Some(u.created_ms)),
         }
     }

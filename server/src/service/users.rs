@@ -23,6 +23,10 @@ pub(crate) struct UserView {
     pub role: Role,
     /// Whether they must choose a new password at next sign-in.
     pub must_change_password: bool,
+    /// When their one-time password stops working, ms since the epoch (absent once they
+    /// chose their own).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub one_time_until_ms: Option<i64>,
     /// Created, ms since the epoch.
     pub created_ms: i64,
 }
@@ -34,6 +38,7 @@ impl From<&UserRow> for UserView {
             username: u.username.clone(),
             role: u.role,
             must_change_password: u.must_change_password,
+            one_time_until_ms: u.one_time_until_ms.filter(|_| u.must_change_password),
             created_ms: u.created_ms,
         }
     }
@@ -57,6 +62,20 @@ pub(crate) async fn issue_token(
     let token = new_secret("wgu_")?;
     let row = db::tokens::insert(&db.write, user_id, name, &token_hash(&token)).await?;
     Ok((row, token))
+}
+
+/// Gives a user a one-time password working until `until_ms`, ending their sessions and
+/// revoking their tokens: whoever held the old one may have made them.
+pub(crate) async fn set_one_time_password(
+    db: &crate::db::Db,
+    user_id: i64,
+    password_hash: &str,
+    until_ms: i64,
+) -> sqlx::Result<()> {
+    db::users::set_password(&db.write, user_id, password_hash, Some(until_ms)).await?;
+    db::sessions::delete_others(&db.write, user_id, None).await?;
+    db::tokens::revoke_all_for(&db.write, user_id).await?;
+    Ok(())
 }
 
 /// What signing in answers (the cookie comes in `Set-Cookie`).
@@ -90,14 +109,29 @@ fn sign_in_keys(username: &str, from: Option<IpAddr>) -> [(String, Limit); 3] {
     ]
 }
 
-/// Checks a user's password and starts a session; `None` for a wrong name or password.
-/// Too many wrong guesses from an address or at an account are 429 before any hashing.
+/// How a sign-in went.
+#[derive(Debug)]
+pub(crate) enum SignIn {
+    /// A session: its secret (the cookie) and what the API answers.
+    Started(String, SessionView),
+    /// A wrong name or password.
+    Wrong,
+    /// The right one-time password, past its time: an administrator must set a new one.
+    OneTimeExpired,
+}
+
+/// What the API answers for an expired one-time password.
+pub(crate) const ONE_TIME_EXPIRED: &str =
+    "this one-time password has expired: ask an administrator to set a new one";
+
+/// Checks a user's password and starts a session. Too many wrong guesses from an address
+/// or at an account are 429 before any hashing.
 pub(crate) async fn sign_in(
     state: &AppState,
     username: &str,
     password: &str,
     from: Option<IpAddr>,
-) -> AppResult<Option<(String, SessionView)>> {
+) -> AppResult<SignIn> {
     let keys = sign_in_keys(username, from);
     let names: Vec<String> = keys.iter().map(|(k, _)| k.clone()).collect();
     state.throttle.check(&names)?;
@@ -120,10 +154,14 @@ pub(crate) async fn sign_in(
         for (key, limit) in &keys {
             state.throttle.failed(key, *limit);
         }
-        return Ok(None);
+        return Ok(SignIn::Wrong);
     };
     for (key, _) in &keys[1..] {
         state.throttle.succeeded(key);
+    }
+    if user.one_time_expired(db::now_ms()) {
+        tracing::warn!(username, "a sign-in with an expired one-time password");
+        return Ok(SignIn::OneTimeExpired);
     }
     let secret = new_secret("wgs_")?;
     let csrf = new_secret("")?;
@@ -133,6 +171,7 @@ pub(crate) async fn sign_in(
         &token_hash(&secret),
         &csrf,
         SESSION_LIFETIME_MS,
+        crate::state::duration_ms(state.config.office_idle),
     )
     .await?;
     let view = SessionView {
@@ -141,7 +180,7 @@ pub(crate) async fn sign_in(
         expires_ms: db::now_ms() + SESSION_LIFETIME_MS,
         must_change_password: user.must_change_password,
     };
-    Ok(Some((secret, view)))
+    Ok(SignIn::Started(secret, view))
 }
 
 /// A password change.
@@ -181,6 +220,12 @@ pub(crate) async fn change_password(
         ));
     }
     state.throttle.succeeded(&key);
+    if user.one_time_expired(db::now_ms()) {
+        return Err(AppError::invalid_field(
+            "current_password",
+            ONE_TIME_EXPIRED,
+        ));
+    }
     auth::check_new_password("new_password", &body.new_password, &user.username)?;
     if body.new_password == body.current_password {
         return Err(AppError::invalid_field(
@@ -189,7 +234,7 @@ pub(crate) async fn change_password(
         ));
     }
     let hash = state.passwords.hash(body.new_password).await?;
-    db::users::set_password(&state.db.write, user_id, &hash, false).await?;
+    db::users::set_password(&state.db.write, user_id, &hash, None).await?;
     // Whoever held the old password may have made sessions and tokens with it.
     db::sessions::delete_others(&state.db.write, user_id, me.session.as_ref().map(|s| s.id))
         .await?;
