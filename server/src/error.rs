@@ -107,6 +107,10 @@ impl From<crate::db::Corrupt> for AppError {
 
 impl From<rusqlite::Error> for AppError {
     fn from(e: rusqlite::Error) -> AppError {
+        if e.sqlite_error_code() == Some(rusqlite::ErrorCode::OperationInterrupted) {
+            // Only an office job past its budget interrupts a statement.
+            return crate::offload::over_budget(crate::offload::BUDGET);
+        }
         AppError::Internal(anyhow::Error::new(e).context("database (log)"))
     }
 }

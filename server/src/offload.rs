@@ -8,6 +8,12 @@
 //! first and the office what is left. At most [`WORKERS`] jobs run at once and at most
 //! [`QUEUE`] wait, each for at most [`WAIT`]; past that the request is answered 503 with
 //! `Retry-After`, never queued without end.
+//!
+//! Each job has [`BUDGET`] to finish. Past it the request is answered 503 at once, and
+//! the job itself is stopped where it can be: every SQL statement an office thread runs
+//! on a log connection is interrupted ([`out_of_time`] is SQLite's progress handler), so
+//! a replay or export over a huge log gives its thread back. Work without SQL is bounded
+//! by the input limits instead (a plot's ticks, an upload's lines).
 
 use crate::error::{AppError, AppResult};
 use std::sync::Arc;
@@ -21,8 +27,24 @@ pub(crate) const WORKERS: usize = 2;
 pub(crate) const QUEUE: usize = 32;
 /// How long one waits before it is answered 503.
 pub(crate) const WAIT: Duration = Duration::from_secs(20);
+/// How long one job may run, well inside the request timeout.
+pub(crate) const BUDGET: Duration = Duration::from_secs(30);
 
-type Work = Box<dyn FnOnce() + Send>;
+type Work = (Duration, Box<dyn FnOnce() + Send>);
+
+thread_local! {
+    /// When the office job on this thread must stop; `None` off the office threads.
+    static DEADLINE: std::cell::Cell<Option<std::time::Instant>> =
+        const { std::cell::Cell::new(None) };
+}
+
+/// Whether the office job running on this thread has used up its [`BUDGET`]; always
+/// `false` elsewhere (the log writer, a start-up replay).
+pub(crate) fn out_of_time() -> bool {
+    DEADLINE
+        .get()
+        .is_some_and(|d| std::time::Instant::now() >= d)
+}
 
 /// The office work threads. Cheap to clone.
 #[derive(Debug, Clone)]
@@ -47,8 +69,10 @@ impl Offload {
                 .name(format!("office-{i}"))
                 .spawn(move || {
                     lower_priority();
-                    while let Ok(job) = queue.recv() {
+                    while let Ok((budget, job)) = queue.recv() {
+                        DEADLINE.set(Some(std::time::Instant::now() + budget));
                         job();
+                        DEADLINE.set(None);
                     }
                 })?;
         }
@@ -62,9 +86,18 @@ impl Offload {
     }
 
     /// Runs `f` on an office thread and answers its result; 503 when too much office
-    /// work is already waiting.
+    /// work is already waiting, or when `f` takes more than its [`BUDGET`].
     pub async fn run<T: Send + 'static>(
         &self,
+        f: impl FnOnce() -> T + Send + 'static,
+    ) -> AppResult<T> {
+        self.run_within(BUDGET, f).await
+    }
+
+    /// [`Offload::run`] with a budget of `budget`.
+    pub(crate) async fn run_within<T: Send + 'static>(
+        &self,
+        budget: Duration,
         f: impl FnOnce() -> T + Send + 'static,
     ) -> AppResult<T> {
         let inner = &self.inner;
@@ -79,15 +112,33 @@ impl Offload {
             _ => return Err(busy()),
         };
         let (tx, rx) = oneshot::channel();
+        let work: Box<dyn FnOnce() + Send> = Box::new(move || {
+            let _ = tx.send(f());
+        });
         inner
             .work
-            .send(Box::new(move || {
-                let _ = tx.send(f());
-            }))
+            .send((budget, work))
             .map_err(|_| AppError::Internal(anyhow::anyhow!("the office threads have stopped")))?;
-        rx.await
-            .map_err(|_| AppError::Internal(anyhow::anyhow!("office work panicked")))
+        match tokio::time::timeout(budget, rx).await {
+            Ok(result) => {
+                result.map_err(|_| AppError::Internal(anyhow::anyhow!("office work panicked")))
+            }
+            Err(_) => Err(over_budget(budget)),
+        }
     }
+}
+
+/// The answer for office work that took longer than its budget.
+pub(crate) fn over_budget(budget: Duration) -> AppError {
+    tracing::warn!(
+        budget_s = budget.as_secs_f64(),
+        "office work ran out of time"
+    );
+    AppError::Busy(format!(
+        "this needs more than the {} s of work the server gives one request: ask for less, \
+         or try again when the server is less busy",
+        budget.as_secs_f64()
+    ))
 }
 
 fn busy() -> AppError {
@@ -111,6 +162,55 @@ fn lower_priority() {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[tokio::test]
+    async fn work_past_its_budget_is_answered_at_once_and_its_queries_stop() {
+        let offload = Offload::start().expect("threads");
+        assert!(!out_of_time(), "no budget off the office threads");
+        // A query that would run for ever (a recursive count without end) is interrupted
+        // by the progress handler once the budget is spent, freeing the thread.
+        let dir = tempfile::tempdir().expect("temp dir");
+        let path = dir.path().join("log.db");
+        drop(rusqlite::Connection::open(&path).expect("create"));
+        let started = std::time::Instant::now();
+        let stopped = offload
+            .run_within(Duration::from_millis(300), move || {
+                let db = crate::db::log::LogDb::reader(&path).expect("reader");
+                db.conn().query_row(
+                    "WITH RECURSIVE n(i) AS (SELECT 1 UNION ALL SELECT i + 1 FROM n) \
+                     SELECT COUNT(*) FROM n",
+                    [],
+                    |r| r.get::<_, i64>(0),
+                )
+            })
+            .await;
+        let waited = started.elapsed();
+        match stopped {
+            Ok(Err(e)) => assert!(interrupted(&e), "{e}"),
+            Err(AppError::Busy(m)) => assert!(m.contains("0.3 s"), "{m}"),
+            other => panic!("neither stopped nor refused: {other:?}"),
+        }
+        assert!(waited < Duration::from_secs(5), "{waited:?}");
+        // Both threads are free again: two jobs run side by side at once.
+        let both = tokio::time::timeout(Duration::from_secs(5), async {
+            tokio::join!(offload.run(|| 1), offload.run(|| 2))
+        });
+        let (a, b) = both.await.expect("a thread is still stuck");
+        assert_eq!((a.expect("a"), b.expect("b")), (1, 2));
+        // Work that is merely slow, without SQL, is answered 503 at its budget.
+        let started = std::time::Instant::now();
+        let slow = offload
+            .run_within(Duration::from_millis(200), || {
+                std::thread::sleep(Duration::from_millis(600))
+            })
+            .await;
+        assert!(matches!(slow, Err(AppError::Busy(_))), "{slow:?}");
+        assert!(started.elapsed() < Duration::from_millis(550));
+    }
+
+    fn interrupted(e: &rusqlite::Error) -> bool {
+        e.sqlite_error_code() == Some(rusqlite::ErrorCode::OperationInterrupted)
+    }
 
     #[tokio::test]
     async fn work_runs_and_too_much_waiting_is_refused() {

@@ -228,6 +228,8 @@ impl LogDb {
             OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX,
         )?;
         conn.busy_timeout(Duration::from_secs(5))?;
+        // On an office thread, a statement past the job's budget is interrupted.
+        conn.progress_handler(10_000, Some(crate::offload::out_of_time));
         Ok(LogDb::of(conn))
     }
 
