@@ -100,7 +100,7 @@ await step("an administrator adds a user for the driver, with a one-time passwor
   await admin.getByRole("button", { name: "Add user" }).click();
   const row = admin.locator("tbody tr", { hasText: DRIVER });
   await row.waitFor();
-  assert.match(await row.textContent(), /one-time, to be changed/);
+  assert.match(await row.textContent(), /one-time, expires in 7[12] h/);
 });
 
 let fieldUrl, calibrationUrl;
@@ -760,7 +760,7 @@ await step("an administrator adds a helper, changes their role, resets their pas
   await admin.getByRole("button", { name: "Add user" }).click();
   const row = admin.locator("tbody tr", { hasText: "helper" });
   await row.waitFor();
-  assert.match(await row.textContent(), /one-time, to be changed/);
+  assert.match(await row.textContent(), /one-time, expires in 7[12] h/);
   await admin.getByLabel("Role of helper").selectOption("viewer");
   await row.getByRole("button", { name: "Change role" }).click();
   await admin.waitForLoadState("load");

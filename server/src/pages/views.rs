@@ -28,6 +28,17 @@ fn when(ms: Option<i64>) -> String {
     }
 }
 
+/// How long until a moment still to come, in words: `in 5 min`, `in 72 h`, `in 4 days`.
+fn from_now(ms: i64) -> String {
+    let left = (ms - db::now_ms()).max(0) / 1000;
+    match left {
+        0..=59 => format!("in {left} s"),
+        60..=3599 => format!("in {} min", left / 60),
+        3600..=259_199 => format!("in {} h", left / 3600),
+        _ => format!("in {} days", left / 86_400),
+    }
+}
+
 /// The frame of every page: title, who is signed in, the CSRF token.
 #[derive(Debug, Clone)]
 pub(super) struct Chrome {
@@ -656,7 +667,7 @@ impl UserItem {
                 (true, _) if u.one_time_expired(db::now_ms()) => {
                     "one-time, expired: set a new one".into()
                 }
-                (true, Some(until)) => format!("one-time, works until {}", when(Some(until))),
+                (true, Some(until)) => format!("one-time, expires {}", from_now(until)),
                 (true, None) => "one-time, to be changed".into(),
             },
             password_expired: u.one_time_expired(db::now_ms()),
