@@ -10,10 +10,11 @@
 //! `Retry-After`, never queued without end.
 //!
 //! Each job has [`BUDGET`] to finish. Past it the request is answered 503 at once, and
-//! the job itself is stopped where it can be: every SQL statement an office thread runs
-//! on a log connection is interrupted ([`out_of_time`] is SQLite's progress handler), so
-//! a replay or export over a huge log gives its thread back. Work without SQL is bounded
-//! by the input limits instead (a plot's ticks, an upload's lines).
+//! the job itself is stopped where it can be: the log connection a replay opens on its
+//! thread interrupts its statements once the budget is spent
+//! ([`crate::db::log::LogDb::reader_for`]), so a replay or export over a huge log gives
+//! its thread back. Work without SQL is bounded by the input limits instead (a plot's
+//! ticks, an upload's lines).
 
 use crate::error::{AppError, AppResult};
 use std::sync::Arc;
@@ -30,21 +31,7 @@ pub(crate) const WAIT: Duration = Duration::from_secs(20);
 /// How long one job may run, well inside the request timeout.
 pub(crate) const BUDGET: Duration = Duration::from_secs(30);
 
-type Work = (Duration, Box<dyn FnOnce() + Send>);
-
-thread_local! {
-    /// When the office job on this thread must stop; `None` off the office threads.
-    static DEADLINE: std::cell::Cell<Option<std::time::Instant>> =
-        const { std::cell::Cell::new(None) };
-}
-
-/// Whether the office job running on this thread has used up its [`BUDGET`]; always
-/// `false` elsewhere (the log writer, a start-up replay).
-pub(crate) fn out_of_time() -> bool {
-    DEADLINE
-        .get()
-        .is_some_and(|d| std::time::Instant::now() >= d)
-}
+type Work = Box<dyn FnOnce() + Send>;
 
 /// The office work threads. Cheap to clone.
 #[derive(Debug, Clone)]
@@ -69,10 +56,8 @@ impl Offload {
                 .name(format!("office-{i}"))
                 .spawn(move || {
                     lower_priority();
-                    while let Ok((budget, job)) = queue.recv() {
-                        DEADLINE.set(Some(std::time::Instant::now() + budget));
+                    while let Ok(job) = queue.recv() {
                         job();
-                        DEADLINE.set(None);
                     }
                 })?;
         }
@@ -117,7 +102,7 @@ impl Offload {
         });
         inner
             .work
-            .send((budget, work))
+            .send(work)
             .map_err(|_| AppError::Internal(anyhow::anyhow!("the office threads have stopped")))?;
         match tokio::time::timeout(budget, rx).await {
             Ok(result) => {
@@ -164,52 +149,19 @@ mod tests {
     use super::*;
 
     #[tokio::test]
-    async fn work_past_its_budget_is_answered_at_once_and_its_queries_stop() {
+    async fn work_past_its_budget_is_answered_at_its_budget() {
         let offload = Offload::start().expect("threads");
-        assert!(!out_of_time(), "no budget off the office threads");
-        // A query that would run for ever (a recursive count without end) is interrupted
-        // by the progress handler once the budget is spent, freeing the thread.
-        let dir = tempfile::tempdir().expect("temp dir");
-        let path = dir.path().join("log.db");
-        drop(rusqlite::Connection::open(&path).expect("create"));
-        let started = std::time::Instant::now();
-        let stopped = offload
-            .run_within(Duration::from_millis(300), move || {
-                let db = crate::db::log::LogDb::reader(&path).expect("reader");
-                db.conn().query_row(
-                    "WITH RECURSIVE n(i) AS (SELECT 1 UNION ALL SELECT i + 1 FROM n) \
-                     SELECT COUNT(*) FROM n",
-                    [],
-                    |r| r.get::<_, i64>(0),
-                )
-            })
-            .await;
-        let waited = started.elapsed();
-        match stopped {
-            Ok(Err(e)) => assert!(interrupted(&e), "{e}"),
-            Err(AppError::Busy(m)) => assert!(m.contains("0.3 s"), "{m}"),
-            other => panic!("neither stopped nor refused: {other:?}"),
-        }
-        assert!(waited < Duration::from_secs(5), "{waited:?}");
-        // Both threads are free again: two jobs run side by side at once.
-        let both = tokio::time::timeout(Duration::from_secs(5), async {
-            tokio::join!(offload.run(|| 1), offload.run(|| 2))
-        });
-        let (a, b) = both.await.expect("a thread is still stuck");
-        assert_eq!((a.expect("a"), b.expect("b")), (1, 2));
-        // Work that is merely slow, without SQL, is answered 503 at its budget.
         let started = std::time::Instant::now();
         let slow = offload
             .run_within(Duration::from_millis(200), || {
                 std::thread::sleep(Duration::from_millis(600))
             })
             .await;
-        assert!(matches!(slow, Err(AppError::Busy(_))), "{slow:?}");
+        assert!(
+            matches!(&slow, Err(AppError::Busy(m)) if m.contains("0.2 s")),
+            "{slow:?}"
+        );
         assert!(started.elapsed() < Duration::from_millis(550));
-    }
-
-    fn interrupted(e: &rusqlite::Error) -> bool {
-        e.sqlite_error_code() == Some(rusqlite::ErrorCode::OperationInterrupted)
     }
 
     #[tokio::test]

@@ -94,6 +94,7 @@ await step("an administrator adds a user for the driver, with a one-time passwor
   await admin.getByText("Your password is changed").waitFor();
   await admin.getByRole("link", { name: "Users" }).click();
   await admin.waitForURL(`${BASE}/users`);
+  await admin.getByText("within 72 hours, and must choose their own first").waitFor();
   await admin.getByLabel("Username").fill(DRIVER);
   await admin.getByLabel("One-time password", { exact: true }).fill("first-day-barley-1");
   await admin.getByLabel("Role", { exact: true }).selectOption("operator");

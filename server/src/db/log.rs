@@ -228,9 +228,18 @@ impl LogDb {
             OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX,
         )?;
         conn.busy_timeout(Duration::from_secs(5))?;
-        // On an office thread, a statement past the job's budget is interrupted.
-        conn.progress_handler(10_000, Some(crate::offload::out_of_time));
         Ok(LogDb::of(conn))
+    }
+
+    /// A read-only connection for office work with a time budget: once `budget` has
+    /// passed since it was opened, its statements are interrupted (SQLite's progress
+    /// handler), failing with `OperationInterrupted`.
+    pub fn reader_for(path: &Path, budget: Duration) -> rusqlite::Result<LogDb> {
+        let db = LogDb::reader(path)?;
+        let deadline = std::time::Instant::now() + budget;
+        db.conn
+            .progress_handler(10_000, Some(move || std::time::Instant::now() >= deadline));
+        Ok(db)
     }
 
     /// A connection that only checkpoints the WAL.
@@ -550,4 +559,48 @@ pub async fn warnings(
         .bind(limit)
         .fetch_all(pool)
         .await
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_office_readers_statements_stop_at_its_budget() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let path = dir.path().join("log.db");
+        drop(Connection::open(&path).expect("create"));
+        // A query without end (a recursive count) is interrupted once the budget is spent.
+        let db = LogDb::reader_for(&path, Duration::from_millis(300)).expect("reader");
+        let started = std::time::Instant::now();
+        let endless = db.conn.query_row(
+            "WITH RECURSIVE n(i) AS (SELECT 1 UNION ALL SELECT i + 1 FROM n) \
+             SELECT COUNT(*) FROM n",
+            [],
+            |r| r.get::<_, i64>(0),
+        );
+        let e = endless.expect_err("interrupted");
+        assert_eq!(
+            e.sqlite_error_code(),
+            Some(rusqlite::ErrorCode::OperationInterrupted)
+        );
+        let took = started.elapsed();
+        assert!(
+            took >= Duration::from_millis(300) && took < Duration::from_secs(5),
+            "{took:?}"
+        );
+        // It reads as the budget's 503, not a server fault.
+        let answer = crate::error::AppError::from(e);
+        assert!(
+            matches!(&answer, crate::error::AppError::Busy(m) if m.contains("30 s")),
+            "{answer:?}"
+        );
+        // A reader without a budget (start-up replays) is not interrupted.
+        let plain = LogDb::reader(&path).expect("reader");
+        let one: i64 = plain
+            .conn
+            .query_row("SELECT 1", [], |r| r.get(0))
+            .expect("runs");
+        assert_eq!(one, 1);
+    }
 }

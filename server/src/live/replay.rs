@@ -145,7 +145,7 @@ pub(crate) async fn replay_offloaded(
     state
         .offload
         .run(move || {
-            let db = LogDb::reader(&path)?;
+            let db = LogDb::reader_for(&path, crate::offload::BUDGET)?;
             replay(&db, config, device_id, first, last)
         })
         .await?

@@ -135,6 +135,17 @@ async fn require_session(
     next.run(request).await
 }
 
+/// A duration in words, in the largest whole unit: `72 hours`, `30 minutes`.
+fn duration_words(d: std::time::Duration) -> String {
+    let s = d.as_secs();
+    let (n, unit) = match s {
+        _ if s >= 3600 && s.is_multiple_of(3600) => (s / 3600, "hour"),
+        _ if s >= 60 && s.is_multiple_of(60) => (s / 60, "minute"),
+        _ => (s, "second"),
+    };
+    format!("{n} {unit}{}", if n == 1 { "" } else { "s" })
+}
+
 fn urlencode(text: &str) -> String {
     text.bytes()
         .map(|b| match b {
@@ -550,6 +561,7 @@ async fn users_page(
     html(UsersPage {
         chrome: chrome(&me, "Users"),
         users: users.iter().map(UserItem::of).collect(),
+        one_time_for: duration_words(state.config.one_time_password),
     })
 }
 

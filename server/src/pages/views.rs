@@ -642,6 +642,8 @@ pub(super) struct DevicesPage {
 pub(super) struct UsersPage {
     pub chrome: Chrome,
     pub users: Vec<UserItem>,
+    /// How long a one-time password works, in words (`72 hours`).
+    pub one_time_for: String,
 }
 
 /// A user in the users table.
