@@ -54,6 +54,7 @@ fn ten_hour_job() -> (JobConfig, Vec<Input>) {
         corrections: vec![Correction::Coefficient(0.038); 2],
         start_direction: Direction::Forward,
         max_rate: DEFAULT_MAX_RATE,
+        accuracy: Default::default(),
     };
     (config, inputs)
 }

@@ -34,6 +34,15 @@ impl Correction {
         }
     }
 
+    /// The correction as a coefficient `u` (the API's `coefficient`): itself, or `k - 1`
+    /// for a scale (`raw = true k`, so `u = (raw - true) / true`).
+    pub fn coefficient(self) -> f64 {
+        match self {
+            Correction::Coefficient(u) => u,
+            Correction::Scale(k) => k - 1.0,
+        }
+    }
+
     /// Whether the correction can be applied: finite, and leaving distances positive.
     pub fn is_usable(self) -> bool {
         let f = self.factor();

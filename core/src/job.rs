@@ -38,6 +38,7 @@
 use crate::correction::Correction;
 use crate::grid::FieldGrid;
 use crate::limits::above_ceiling;
+use crate::numeric::floor_tolerant;
 use crate::odometry::{Implement, Odometer, SensorCounts, SensorId};
 use crate::prescription::Prescription;
 use crate::units::{CellIndex, Direction, Key};
@@ -128,9 +129,44 @@ pub struct JobConfig {
     /// its `WHEELGRID_MAX_RATE`, [`crate::limits::DEFAULT_MAX_RATE`] unless configured;
     /// `f64::INFINITY` refuses only non-finite rates, and a NaN refuses every rate.
     pub max_rate: f64,
+    /// Reference marks and the pass check (field-accuracy.md sections 1 and 2).
+    pub accuracy: Accuracy,
 }
 
+/// What a job knows of the field beyond its grid, to keep a long row in tolerance
+/// (field-accuracy.md sections 1 and 2). The default has no marks and no known residual:
+/// the job then positions exactly as the study does, and only the pass check is added.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Accuracy {
+    /// Known positions along the rows, metres from the start edge, ascending.
+    pub marks_m: Vec<f64>,
+    /// The row length the pass check compares a pass with; the grid's `Mmax l1` when
+    /// `None`.
+    pub row_length_m: Option<f64>,
+    /// The calibration's residual error per metre (a fraction), which `uncertainty_m`
+    /// grows by; 0 when unknown.
+    pub residual_per_m: f64,
+}
+
+/// A marker press re-anchors when a mark is within this many metres, at least.
+pub const CAPTURE_MIN_M: f64 = 10.0;
+/// ... or within this fraction of the corrected distance since the last anchor.
+pub const CAPTURE_FRACTION: f64 = 0.1;
+/// A segment's coefficient is clamped to this size (api.md's limit on coefficients).
+pub const SEGMENT_COEFFICIENT_LIMIT: f64 = 0.5;
+/// The pass check warns when a pass differs from the row by more than this fraction ...
+pub const PASS_LENGTH_FRACTION: f64 = 0.02;
+/// ... and by more than this many metres.
+pub const PASS_LENGTH_MIN_M: f64 = 2.0;
+
 impl JobConfig {
+    /// The row length the pass check uses.
+    pub fn row_length_m(&self) -> f64 {
+        self.accuracy
+            .row_length_m
+            .unwrap_or_else(|| self.grid.row_length_m())
+    }
+
     /// The correction of one sensor.
     pub fn correction(&self, id: SensorId) -> Correction {
         self.corrections
@@ -203,6 +239,33 @@ pub enum Warning {
         #[cfg_attr(feature = "schema", schemars(with = "Option<f64>"))]
         rate: f64,
     },
+    /// A `marker` press in a pass found no mark within the capture window; it was
+    /// ignored.
+    MarkNotFound {
+        /// The pass.
+        pass: u32,
+        /// The nearest mark, metres from the start edge.
+        mark_m: f64,
+        /// How far the job placed the implement from it, metres.
+        distance_m: f64,
+    },
+    /// The along-row uncertainty passed half a cell length (once per pass).
+    PositionUncertain {
+        /// The pass.
+        pass: u32,
+        /// The uncertainty, metres.
+        uncertainty_m: f64,
+    },
+    /// A pass's corrected length differs from the row's by more than `max(2 %, 2 m)`: a
+    /// slipping wheel, a wrong coefficient or a late key.
+    PassLength {
+        /// The pass.
+        pass: u32,
+        /// Its corrected length.
+        distance_m: f64,
+        /// The row's length.
+        row_length_m: f64,
+    },
 }
 
 /// Writes a finite number as itself and any other as `null`: JSON has no NaN or infinity,
@@ -225,6 +288,9 @@ impl Warning {
             Warning::SensorDisagreement { .. } => "sensor_disagreement",
             Warning::KeyIgnored { .. } => "key_ignored",
             Warning::RateRefused { .. } => "rate_refused",
+            Warning::MarkNotFound { .. } => "mark_not_found",
+            Warning::PositionUncertain { .. } => "position_uncertain",
+            Warning::PassLength { .. } => "pass_length",
         }
     }
 }
@@ -309,6 +375,20 @@ pub enum Event {
         /// Raw metres per sensor, in [`Implement::sensors`] order.
         raw_m: Vec<f64>,
     },
+    /// A `marker` press in a pass re-anchored the job at a mark.
+    Anchored {
+        /// The pass.
+        pass: u32,
+        /// The mark, metres from the start edge.
+        mark_m: f64,
+        /// The corrected distance into the pass before (where the job had placed the
+        /// implement) and now (the mark's).
+        from_m: f64,
+        /// The mark's distance into the pass.
+        to_m: f64,
+        /// The coefficient the segment measured, in force from now.
+        coefficient: f64,
+    },
     /// A warning was raised.
     Warned(Warning),
     /// A standing warning's condition ended.
@@ -352,6 +432,13 @@ pub struct JobState {
     pub area_ha: f64,
     /// Product applied so far.
     pub amount_kg: f64,
+    /// Marks the current pass re-anchored at.
+    pub anchors: u32,
+    /// The primary sensor's coefficient in force now (`u`: `S = S_anchor + raw (1 - u)`).
+    pub coefficient: f64,
+    /// The estimated along-row position error now, metres: the residual per metre times
+    /// the distance since the last anchor.
+    pub uncertainty_m: f64,
     /// Every warning raised, one entry per code (left out when there are none, so a
     /// view that gives its own warnings can take these and flatten the rest).
     #[serde(skip_serializing_if = "Vec::is_empty")]
@@ -390,6 +477,19 @@ pub struct Job {
     odometer: Odometer,
     /// The primary's raw distance since the job began when the current pass began.
     pass_start_raw_m: f64,
+    /// The corrected distance into the pass of the last anchor (0 at the pass start).
+    anchor_s: f64,
+    /// The primary's raw distance into the pass at the last anchor.
+    anchor_raw_m: f64,
+    /// How raw metres past the anchor are corrected: the calibration's until a segment
+    /// is measured.
+    correction: Correction,
+    /// What the last measured segment found, which the next pass starts with.
+    carried: Option<Correction>,
+    /// Anchors taken in this pass.
+    anchors: u32,
+    /// Whether this pass has warned `position_uncertain`.
+    uncertain_warned: bool,
     last_seq: Option<u64>,
     last_t_ms: u64,
     open: Option<OpenStay>,
@@ -416,6 +516,12 @@ impl Job {
             direction: config.start_direction,
             odometer: Odometer::new(),
             pass_start_raw_m: 0.0,
+            anchor_s: 0.0,
+            anchor_raw_m: 0.0,
+            correction: config.correction(config.implement.primary()),
+            carried: None,
+            anchors: 0,
+            uncertain_warned: false,
             last_seq: None,
             last_t_ms: 0,
             open: None,
@@ -536,10 +642,30 @@ impl Job {
         }
     }
 
-    /// `S`: the corrected distance since the pass began.
+    /// `S`: the corrected distance since the pass began — the last anchor's, plus the raw
+    /// metres since corrected by the factor in force (without marks: the calibration's,
+    /// from the pass start, as the study has it).
     fn pass_distance_m(&self) -> f64 {
-        let primary = self.config.implement.primary();
-        self.config.correction(primary).apply(self.pass_raw_m())
+        match self.phase {
+            Phase::Applying | Phase::Paused => {
+                self.anchor_s + self.correction.apply(self.pass_raw_m() - self.anchor_raw_m)
+            }
+            _ => 0.0,
+        }
+    }
+
+    /// `uncertainty_m`: the residual per metre times the distance since the last anchor.
+    fn uncertainty_m(&self) -> f64 {
+        let since = (self.pass_distance_m() - self.anchor_s).max(0.0);
+        self.config.accuracy.residual_per_m.abs() * since
+    }
+
+    /// The corrected distance into the current pass of a position along the row.
+    fn pass_distance_of(&self, position_m: f64) -> f64 {
+        match self.direction {
+            Direction::Forward => position_m,
+            Direction::Reverse => self.config.row_length_m() - position_m,
+        }
     }
 
     fn sample(&mut self, sample: &Sample, events: &mut Vec<Event>) {
@@ -565,6 +691,24 @@ impl Job {
         self.cross_check(events);
         if self.phase == Phase::Applying {
             self.advance(events);
+            self.check_uncertainty(events);
+        }
+    }
+
+    /// Warns `position_uncertain`, once a pass, when the uncertainty passes half a cell.
+    fn check_uncertainty(&mut self, events: &mut Vec<Event>) {
+        let uncertainty_m = self.uncertainty_m();
+        if !self.uncertain_warned && uncertainty_m > self.config.grid.cell_length_m() / 2.0 {
+            self.uncertain_warned = true;
+            let pass = self.pass;
+            self.warn(
+                Warning::PositionUncertain {
+                    pass,
+                    uncertainty_m,
+                },
+                false,
+                events,
+            );
         }
     }
 
@@ -648,6 +792,14 @@ impl Job {
             (Key::PassStart, Phase::Waiting | Phase::Turning) => {
                 self.phase = Phase::Applying;
                 self.pass_start_raw_m = self.primary_raw_total_m();
+                self.anchor_s = 0.0;
+                self.anchor_raw_m = 0.0;
+                self.anchors = 0;
+                self.uncertain_warned = false;
+                let primary = self.config.implement.primary();
+                self.correction = self
+                    .carried
+                    .unwrap_or_else(|| self.config.correction(primary));
                 events.push(Event::PassStarted {
                     pass: self.pass,
                     direction: self.direction,
@@ -671,6 +823,7 @@ impl Job {
                     pass: self.pass,
                     distance_m,
                 });
+                self.check_pass_length(distance_m, events);
                 self.pass += 1;
                 self.direction = self.direction.flipped();
                 self.phase = Phase::Turning;
@@ -699,7 +852,10 @@ impl Job {
             (Key::Resume, _) => {
                 self.warn(ignored("not paused".into()), false, events);
             }
-            (Key::Marker, _) => {
+            (Key::Marker, phase) => {
+                if phase == Phase::Applying && !self.config.accuracy.marks_m.is_empty() {
+                    self.anchor(events);
+                }
                 let raw_m = self
                     .config
                     .implement
@@ -712,6 +868,133 @@ impl Job {
                     .collect();
                 events.push(Event::Marker { raw_m });
             }
+        }
+    }
+
+    /// The pass check at `pass_end`: warns `pass_length` when the pass's corrected length
+    /// differs from the row's by more than `max(2 %, 2 m)`.
+    fn check_pass_length(&mut self, distance_m: f64, events: &mut Vec<Event>) {
+        let row_length_m = self.config.row_length_m();
+        let allowed = (PASS_LENGTH_FRACTION * row_length_m).max(PASS_LENGTH_MIN_M);
+        if distance_m.is_finite() && (distance_m - row_length_m).abs() > allowed {
+            let pass = self.pass;
+            self.warn(
+                Warning::PassLength {
+                    pass,
+                    distance_m,
+                    row_length_m,
+                },
+                false,
+                events,
+            );
+        }
+    }
+
+    /// A `marker` press in a pass over a field with marks (field-accuracy.md section 1):
+    /// re-anchors at the nearest mark ahead of the last anchor when it is within the
+    /// capture window, or warns `mark_not_found`.
+    fn anchor(&mut self, events: &mut Vec<Event>) {
+        let s_now = self.pass_distance_m();
+        if !s_now.is_finite() {
+            return;
+        }
+        let since = s_now - self.anchor_s;
+        let window = (CAPTURE_FRACTION * since).max(CAPTURE_MIN_M);
+        let off = |s: f64| (s - s_now).abs();
+        let marks: Vec<(f64, f64)> = self
+            .config
+            .accuracy
+            .marks_m
+            .iter()
+            .map(|&p| (p, self.pass_distance_of(p)))
+            .collect();
+        let nearest = |ahead: bool| {
+            marks
+                .iter()
+                .copied()
+                .filter(|&(_, s)| !ahead || s > self.anchor_s + 1e-9)
+                .min_by(|a, b| off(a.1).total_cmp(&off(b.1)))
+        };
+        let Some((mark_m, s_mark)) = nearest(true).filter(|&(_, s)| off(s) <= window) else {
+            if let Some((mark_m, s)) = nearest(false) {
+                let pass = self.pass;
+                let distance_m = off(s);
+                self.warn(
+                    Warning::MarkNotFound {
+                        pass,
+                        mark_m,
+                        distance_m,
+                    },
+                    false,
+                    events,
+                );
+            }
+            return;
+        };
+        let true_seg = s_mark - self.anchor_s;
+        let raw_seg = self.pass_raw_m() - self.anchor_raw_m;
+        let u_seg = ((raw_seg - true_seg) / true_seg)
+            .clamp(-SEGMENT_COEFFICIENT_LIMIT, SEGMENT_COEFFICIENT_LIMIT);
+        if since > 0.0 {
+            self.rescale_segment(true_seg / since);
+        }
+        self.anchor_s = s_mark;
+        self.anchor_raw_m = self.pass_raw_m();
+        if u_seg.is_finite() {
+            // The exact inverse of what the segment measured (`raw = true (1 + u)`).
+            self.correction = Correction::Scale(1.0 + u_seg);
+            self.carried = Some(self.correction);
+        }
+        self.anchors += 1;
+        events.push(Event::Anchored {
+            pass: self.pass,
+            mark_m,
+            from_m: s_now,
+            to_m: s_mark,
+            coefficient: self.correction.coefficient(),
+        });
+        // The implement is where the mark is: if that is another cell than the one the
+        // job had it in, the stay there ends here and the mark's cell begins. A mark on a
+        // boundary is the start of the cell ahead, which the implement is entering.
+        let k = (floor_tolerant(s_mark / self.config.grid.cell_length_m()) + 1).max(1);
+        match self.open {
+            Some(open) if open.k != k => {
+                self.close_stay_at(s_mark, events);
+                self.enter(k, s_mark, events);
+            }
+            Some(_) => {}
+            None => self.advance(events),
+        }
+    }
+
+    /// Rescales the record of the segment since the last anchor by `ratio` about the
+    /// anchor, so that it ends where the mark is: the rates stay what was commanded, the
+    /// record says where they went.
+    fn rescale_segment(&mut self, ratio: f64) {
+        let anchor = self.anchor_s;
+        let moved = |x: f64| {
+            if x > anchor {
+                anchor + (x - anchor) * ratio
+            } else {
+                x
+            }
+        };
+        let width = self.config.implement.working_width_m();
+        for stay in self.stays.iter_mut().rev() {
+            if stay.pass != self.pass || stay.to_m <= anchor {
+                break;
+            }
+            self.area_ha -= stay.area_ha;
+            self.amount_kg -= stay.amount_kg;
+            stay.from_m = moved(stay.from_m);
+            stay.to_m = moved(stay.to_m);
+            stay.area_ha = (stay.to_m - stay.from_m).max(0.0) * width / 10_000.0;
+            stay.amount_kg = stay.rate * stay.area_ha;
+            self.area_ha += stay.area_ha;
+            self.amount_kg += stay.amount_kg;
+        }
+        if let Some(open) = &mut self.open {
+            open.from_m = moved(open.from_m);
         }
     }
 
@@ -956,6 +1239,9 @@ impl Job {
             flow_kg_min: if applying { flow } else { 0.0 },
             area_ha: finite(area_ha),
             amount_kg: finite(amount_kg),
+            anchors: self.anchors,
+            coefficient: finite(self.correction.coefficient()),
+            uncertainty_m: finite(self.uncertainty_m()),
             warnings: self.warnings.clone(),
         }
     }

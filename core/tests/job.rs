@@ -65,6 +65,7 @@ fn config(
         corrections: vec![correction; sensors],
         start_direction: start,
         max_rate: DEFAULT_MAX_RATE,
+        accuracy: Default::default(),
     }
 }
 
@@ -242,10 +243,11 @@ fn office_keys_drive_the_phases_and_the_pass_count() {
     // pass_end: L rises, F flips, the turn counts towards no pass.
     job.feed(sample(7, 40_000, &[pulses_for(100.0)]));
     let events = job.feed(key(8, 40_000, Key::PassEnd));
-    assert!(matches!(
-        events.last(),
-        Some(Event::PassEnded { pass: 0, .. })
-    ));
+    assert!(
+        events
+            .iter()
+            .any(|e| matches!(e, Event::PassEnded { pass: 0, .. }))
+    );
     job.feed(sample(9, 50_000, &[pulses_for(115.0)]));
     let state = job.state();
     assert_eq!(
@@ -470,8 +472,11 @@ fn sensors_that_disagree_by_more_than_two_percent_over_20_m_warn() {
         Direction::Forward,
     ));
     let events = events_of(&mut job, &drive_inputs(&real, drive));
+    // (The pass ends short of the row, which the pass check says; not this test's matter.)
     assert!(
-        !events.iter().any(|e| matches!(e, Event::Warned(_))),
+        !events
+            .iter()
+            .any(|e| matches!(e, Event::Warned(w) if w.code() != "pass_length")),
         "{events:?}"
     );
 }
@@ -802,7 +807,9 @@ fn leaving_the_field_from_a_refused_cell_clears_the_warning() {
             "rate_refused",
             "rate_refused",
             "outside_field",
-            "outside_field"
+            "outside_field",
+            // The pass runs past the row's end: the pass check says so at pass_end.
+            "pass_length"
         ]
     );
     let cleared = events.iter().position(|e| {

@@ -533,6 +533,7 @@ pub fn expected_stays(drive: wheelgrid_core::simulate::Drive, coefficient: f64) 
         corrections: vec![Correction::Coefficient(coefficient); 2],
         start_direction: wheelgrid_core::units::Direction::Forward,
         max_rate: wheelgrid_core::limits::DEFAULT_MAX_RATE,
+        accuracy: Default::default(),
     };
     let inputs = Simulator::new(&implement, drive).map(|s| s.input());
     let mut job = Job::replay(config, inputs);

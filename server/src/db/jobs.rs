@@ -284,6 +284,7 @@ impl JobSetup {
             corrections,
             start_direction: self.start_direction,
             max_rate,
+            accuracy: wheelgrid_core::job::Accuracy::default(),
         })
     }
 }

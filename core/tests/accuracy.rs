@@ -1,0 +1,381 @@
+//! Reference marks, the segment coefficient and the pass check (field-accuracy.md
+//! sections 1 and 2), driven by hand-made inputs whose ground truth the test knows.
+
+use proptest::prelude::*;
+use wheelgrid_core::correction::Correction;
+use wheelgrid_core::grid::{FieldGrid, GridSpec};
+use wheelgrid_core::job::{Accuracy, Event, Input, Job, JobConfig, KeyPress, Sample, Warning};
+use wheelgrid_core::limits::DEFAULT_MAX_RATE;
+use wheelgrid_core::odometry::{Implement, ImplementSpec, SensorCounts, SensorSpec};
+use wheelgrid_core::prescription::Prescription;
+use wheelgrid_core::units::{Direction, Key};
+
+const CELL_M: f64 = 40.0;
+const WIDTH_M: f64 = 3.6;
+
+/// One encoder of 360 pulses a turn on a 0.62 m wheel.
+fn implement() -> Implement {
+    Implement::new(&ImplementSpec {
+        working_width_m: WIDTH_M,
+        wheel_diameter_m: 0.62,
+        sensors: vec![SensorSpec {
+            name: "encoder".into(),
+            pulses_per_rev: 360,
+        }],
+        primary_sensor: "encoder".into(),
+    })
+    .expect("valid implement")
+}
+
+fn metres_per_pulse() -> f64 {
+    std::f64::consts::PI * 0.62 / 360.0
+}
+
+/// A field of `along` 40 m cells in one column of 3.6 m, the rate naming the cell.
+fn config(along: u32, marks_m: Vec<f64>, correction: Correction, start: Direction) -> JobConfig {
+    let grid = FieldGrid::new(GridSpec {
+        cell_length_m: CELL_M,
+        cell_width_m: WIDTH_M,
+        lean_deg: 0.0,
+        cells_along: along,
+        cells_across: 1,
+    })
+    .expect("valid grid");
+    let cells = grid
+        .cells()
+        .map(|c| (c, f64::from(100 * c.m + c.n)))
+        .collect::<Vec<_>>();
+    let prescription = Prescription::from_cells(&grid, "kg/ha", 0.0, cells, DEFAULT_MAX_RATE)
+        .expect("valid prescription");
+    JobConfig {
+        grid,
+        implement: implement(),
+        prescription: prescription.into(),
+        corrections: vec![correction],
+        start_direction: start,
+        max_rate: DEFAULT_MAX_RATE,
+        accuracy: Accuracy {
+            marks_m,
+            ..Accuracy::default()
+        },
+    }
+}
+
+/// A tractor whose wheel reads `1 + slip` metres for every metre of ground, the slip
+/// changing along the pass as `slip(ground)` says. It keeps the ground truth.
+struct Tractor {
+    seq: u64,
+    t_ms: u64,
+    raw_m: f64,
+    ground_m: f64,
+    inputs: Vec<Input>,
+}
+
+impl Tractor {
+    fn new() -> Tractor {
+        let mut t = Tractor {
+            seq: 0,
+            t_ms: 0,
+            raw_m: 0.0,
+            ground_m: 0.0,
+            inputs: Vec::new(),
+        };
+        t.sample();
+        t
+    }
+
+    fn sample(&mut self) {
+        self.seq += 1;
+        let pulses = (self.raw_m / metres_per_pulse()).round() as u32;
+        self.inputs.push(Input::Sample(Sample {
+            seq: self.seq,
+            t_ms: self.t_ms,
+            counts: SensorCounts::from_slice(&[pulses]),
+        }));
+    }
+
+    fn press(&mut self, key: Key) {
+        self.seq += 1;
+        self.inputs.push(Input::Key(KeyPress {
+            seq: Some(self.seq),
+            t_ms: self.t_ms,
+            key,
+        }));
+    }
+
+    /// Drives `metres` of ground in 0.5 m steps at 2.5 m/s.
+    fn drive(&mut self, metres: f64, slip: impl Fn(f64) -> f64) {
+        let steps = (metres / 0.5).round() as u64;
+        for _ in 0..steps {
+            self.raw_m += 0.5 * (1.0 + slip(self.ground_m));
+            self.ground_m += 0.5;
+            self.t_ms += 200;
+            self.sample();
+        }
+    }
+}
+
+fn feed(job: &mut Job, tractor: &mut Tractor) -> Vec<Event> {
+    tractor.inputs.drain(..).flat_map(|i| job.feed(i)).collect()
+}
+
+fn anchored(events: &[Event]) -> Vec<(f64, f64, f64, f64)> {
+    events
+        .iter()
+        .filter_map(|e| match e {
+            Event::Anchored {
+                mark_m,
+                from_m,
+                to_m,
+                coefficient,
+                ..
+            } => Some((*mark_m, *from_m, *to_m, *coefficient)),
+            _ => None,
+        })
+        .collect()
+}
+
+/// The pulse count rounds the raw distance to 5.4 mm.
+fn near(a: f64, b: f64) -> bool {
+    (a - b).abs() < 0.02
+}
+
+#[test]
+fn a_marker_within_the_window_re_anchors_at_the_mark_and_carries_the_segment_coefficient() {
+    let mut job = Job::new(config(
+        25,
+        vec![200.0, 400.0, 600.0, 800.0],
+        Correction::NONE,
+        Direction::Forward,
+    ));
+    let mut t = Tractor::new();
+    t.press(Key::PassStart);
+    t.drive(200.0, |_| 0.05);
+    feed(&mut job, &mut t);
+    // Uncorrected, 200 m of ground at 5 % slip read 210 m.
+    assert!(near(job.state().distance_m, 210.0), "{:?}", job.state());
+    t.press(Key::Marker);
+    let events = feed(&mut job, &mut t);
+    let [(mark, from, to, u)] = anchored(&events)[..] else {
+        panic!("one anchor: {events:?}");
+    };
+    assert_eq!((mark, to), (200.0, 200.0));
+    assert!(near(from, 210.0) && (u - 0.05).abs() < 1e-3, "{from} {u}");
+    let state = job.state();
+    assert_eq!((state.distance_m, state.anchors), (200.0, 1));
+    assert!((state.coefficient - 0.05).abs() < 1e-3);
+    // The record of the segment ends at the mark, its cells where they went: five
+    // stays from 0 to 200 m, the area what 200 m of a 3.6 m boom cover.
+    let recorded: f64 = job.stays().iter().map(|s| s.to_m - s.from_m).sum();
+    let open = state.area_ha * 10_000.0 / WIDTH_M - recorded;
+    assert!(near(recorded + open, 200.0), "{recorded} + {open}");
+    assert!(job.stays().iter().all(|s| s.to_m <= 200.0 + 1e-9));
+    // The segment's 5 % corrects what follows: the next 200 m at the same slip land on
+    // the next mark.
+    t.drive(200.0, |_| 0.05);
+    feed(&mut job, &mut t);
+    assert!(near(job.state().distance_m, 400.0), "{:?}", job.state());
+    t.press(Key::Marker);
+    let events = feed(&mut job, &mut t);
+    let [(400.0, from, 400.0, _)] = anchored(&events)[..] else {
+        panic!("anchored at 400: {events:?}");
+    };
+    assert!(near(from, 400.0), "{from}");
+    // ... and the next pass starts with it.
+    t.drive(600.0, |_| 0.05);
+    t.press(Key::PassEnd);
+    t.drive(10.0, |_| 0.05);
+    t.press(Key::PassStart);
+    t.drive(100.0, |_| 0.05);
+    feed(&mut job, &mut t);
+    let state = job.state();
+    assert_eq!((state.pass, state.anchors), (1, 0));
+    assert!(near(state.distance_m, 100.0), "{state:?}");
+}
+
+#[test]
+fn a_press_with_no_mark_in_the_window_is_ignored_and_names_the_nearest() {
+    let mut job = Job::new(config(
+        25,
+        vec![200.0, 400.0],
+        Correction::NONE,
+        Direction::Forward,
+    ));
+    let mut t = Tractor::new();
+    t.press(Key::PassStart);
+    t.drive(100.0, |_| 0.05);
+    t.press(Key::Marker);
+    let events = feed(&mut job, &mut t);
+    assert!(anchored(&events).is_empty());
+    let found = events.iter().find_map(|e| match e {
+        Event::Warned(Warning::MarkNotFound {
+            pass,
+            mark_m,
+            distance_m,
+        }) => Some((*pass, *mark_m, *distance_m)),
+        _ => None,
+    });
+    let (0, 200.0, distance) = found.expect("mark_not_found") else {
+        panic!("{found:?}");
+    };
+    assert!(near(distance, 95.0), "{distance}");
+    let state = job.state();
+    assert_eq!(state.anchors, 0);
+    assert!(near(state.distance_m, 105.0));
+}
+
+#[test]
+fn a_reverse_pass_meets_the_marks_from_the_far_end() {
+    let mut job = Job::new(config(
+        25,
+        vec![200.0, 800.0],
+        Correction::NONE,
+        Direction::Reverse,
+    ));
+    let mut t = Tractor::new();
+    t.press(Key::PassStart);
+    t.drive(200.0, |_| 0.04);
+    t.press(Key::Marker);
+    let events = feed(&mut job, &mut t);
+    let [(800.0, from, 200.0, u)] = anchored(&events)[..] else {
+        panic!("the mark at 800 m is 200 m into a reverse pass: {events:?}");
+    };
+    assert!(near(from, 208.0) && (u - 0.04).abs() < 1e-3, "{from} {u}");
+    // 200 m into the reverse pass is cell 20 of 25.
+    assert_eq!(job.state().m, Some(20));
+}
+
+#[test]
+fn a_field_without_marks_positions_as_the_study_does() {
+    let inputs = |press: bool| {
+        let mut t = Tractor::new();
+        t.press(Key::PassStart);
+        t.drive(190.0, |g| 0.03 + 0.01 * (g / 50.0).sin());
+        if press {
+            t.press(Key::Marker);
+        }
+        t.drive(89.0, |_| 0.035);
+        t.press(Key::PassEnd);
+        t.inputs
+    };
+    let config = config(
+        7,
+        vec![],
+        Correction::Coefficient(0.038),
+        Direction::Forward,
+    );
+    let with = Job::replay(config.clone(), inputs(true));
+    let without = Job::replay(config, inputs(false));
+    assert_eq!(with.stays(), without.stays());
+    assert_eq!(with.state().distance_m, without.state().distance_m);
+    assert!((with.state().coefficient - 0.038).abs() < 1e-12);
+}
+
+#[test]
+fn the_pass_check_warns_a_pass_that_differs_from_the_row() {
+    let check = |ground: f64| {
+        let mut t = Tractor::new();
+        t.press(Key::PassStart);
+        t.drive(ground, |_| 0.0);
+        t.press(Key::PassEnd);
+        let job = Job::replay(
+            config(7, vec![], Correction::NONE, Direction::Forward),
+            t.inputs,
+        );
+        job.state()
+            .warnings
+            .iter()
+            .find(|w| w.code == "pass_length")
+            .map(|w| w.latest.clone())
+    };
+    // The row is 280 m: 2 % is 5.6 m.
+    assert_eq!(check(276.0), None);
+    assert_eq!(check(285.0), None);
+    let Some(Warning::PassLength {
+        pass: 0,
+        distance_m,
+        row_length_m: 280.0,
+    }) = check(270.0)
+    else {
+        panic!("a pass 10 m short is warned");
+    };
+    assert!(near(distance_m, 270.0));
+}
+
+#[test]
+fn the_uncertainty_grows_from_the_last_anchor_and_warns_past_half_a_cell() {
+    let mut config = config(25, vec![400.0], Correction::NONE, Direction::Forward);
+    config.accuracy.residual_per_m = 0.05;
+    let mut job = Job::new(config);
+    let mut t = Tractor::new();
+    t.press(Key::PassStart);
+    t.drive(300.0, |_| 0.0);
+    let events = feed(&mut job, &mut t);
+    let warned: Vec<f64> = events
+        .iter()
+        .filter_map(|e| match e {
+            Event::Warned(Warning::PositionUncertain { uncertainty_m, .. }) => Some(*uncertainty_m),
+            _ => None,
+        })
+        .collect();
+    // At 5 % a metre the uncertainty passes half a cell (20 m) 400 m after the anchor (the
+    // pass start); at 300 m it is 15 m.
+    assert!(warned.is_empty(), "{warned:?}");
+    assert!(near(job.state().uncertainty_m, 15.0));
+    t.drive(100.5, |_| 0.0);
+    let events = feed(&mut job, &mut t);
+    assert_eq!(
+        events
+            .iter()
+            .filter(|e| matches!(e, Event::Warned(Warning::PositionUncertain { .. })))
+            .count(),
+        1
+    );
+    // An anchor starts it again from 0.
+    t.press(Key::Marker);
+    feed(&mut job, &mut t);
+    assert_eq!(job.state().uncertainty_m, 0.0);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(32))]
+
+    /// With a mark at every cell boundary, pressed at each, the job is exactly where the
+    /// implement is after every press, whatever the slip of each cell, and the record
+    /// covers exactly the ground the pass did.
+    #[test]
+    fn with_marks_at_every_boundary_the_record_is_exact_whatever_the_slip(
+        slips in proptest::collection::vec(-0.02f64..0.09, 7),
+        reverse in any::<bool>(),
+    ) {
+        let marks: Vec<f64> = (1..7).map(|i| f64::from(i) * CELL_M).collect();
+        let direction = if reverse { Direction::Reverse } else { Direction::Forward };
+        let mut job = Job::new(config(7, marks, Correction::NONE, direction));
+        let mut t = Tractor::new();
+        t.press(Key::PassStart);
+        feed(&mut job, &mut t);
+        for (i, slip) in slips.iter().enumerate().take(6) {
+            t.drive(CELL_M, |_| *slip);
+            t.press(Key::Marker);
+            feed(&mut job, &mut t);
+            let state = job.state();
+            prop_assert_eq!(state.anchors as usize, i + 1);
+            prop_assert!((state.distance_m - t.ground_m).abs() < 1e-9, "{:?}", state);
+        }
+        t.drive(CELL_M - 1.0, |_| slips[6]);
+        t.press(Key::PassEnd);
+        feed(&mut job, &mut t);
+        let covered_to_last_mark: f64 = job
+            .stays()
+            .iter()
+            .map(|s| s.to_m.min(6.0 * CELL_M) - s.from_m.min(6.0 * CELL_M))
+            .sum();
+        prop_assert!((covered_to_last_mark - 6.0 * CELL_M).abs() < 1e-6, "{}", covered_to_last_mark);
+        // Every stay's figures agree with its own length.
+        for s in job.stays() {
+            prop_assert!(s.to_m >= s.from_m);
+            let area = (s.to_m - s.from_m) * WIDTH_M / 10_000.0;
+            prop_assert!((s.area_ha - area).abs() < 1e-12);
+        }
+    }
+}
