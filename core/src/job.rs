@@ -148,6 +148,71 @@ pub struct Accuracy {
     pub residual_per_m: f64,
 }
 
+/// The most reference marks a field may carry.
+pub const MAX_MARKS: usize = 1_000;
+/// Neighbouring marks are at least this far apart.
+pub const MIN_MARK_SPACING_M: f64 = 1.0;
+
+impl Accuracy {
+    /// Checks a field's marks and row length against its grid, naming each bad one
+    /// (`marks_m[3]`, `row_length_m`).
+    pub fn check(
+        marks_m: &[f64],
+        row_length_m: Option<f64>,
+        grid_row_m: f64,
+        cell_m: f64,
+        c: &mut crate::validate::Checker,
+    ) {
+        use crate::validate::number;
+        if let Some(row) = row_length_m
+            && (!row.is_finite() || row <= grid_row_m - cell_m || row > grid_row_m)
+        {
+            c.problem(
+                "row_length_m",
+                format!(
+                    "must be more than {} m and at most {} m (the last cell of the grid holds the row's end), got {}",
+                    number(grid_row_m - cell_m),
+                    number(grid_row_m),
+                    number(row)
+                ),
+            );
+            return;
+        }
+        let row = row_length_m.unwrap_or(grid_row_m);
+        if marks_m.len() > MAX_MARKS {
+            c.problem(
+                "marks_m",
+                format!("at most {MAX_MARKS} marks, got {}", marks_m.len()),
+            );
+            return;
+        }
+        let mut last: Option<f64> = None;
+        for (i, &mark) in marks_m.iter().enumerate() {
+            let field = format!("marks_m[{i}]");
+            if !mark.is_finite() || mark <= 0.0 || mark >= row {
+                c.problem(
+                    field,
+                    format!(
+                        "must be inside the row, between 0 and {} m from the start edge, got {}",
+                        number(row),
+                        number(mark)
+                    ),
+                );
+            } else if let Some(before) = last.filter(|&b| mark < b + MIN_MARK_SPACING_M) {
+                c.problem(
+                    field,
+                    format!(
+                        "must be at least {MIN_MARK_SPACING_M} m past the mark before it ({} m): list the marks in ascending order, each once",
+                        number(before)
+                    ),
+                );
+            } else {
+                last = Some(mark);
+            }
+        }
+    }
+}
+
 /// A marker press re-anchors when a mark is within this many metres, at least.
 pub const CAPTURE_MIN_M: f64 = 10.0;
 /// ... or within this fraction of the corrected distance since the last anchor.
@@ -916,7 +981,8 @@ impl Job {
                 .min_by(|a, b| off(a.1).total_cmp(&off(b.1)))
         };
         let Some((mark_m, s_mark)) = nearest(true).filter(|&(_, s)| off(s) <= window) else {
-            if let Some((mark_m, s)) = nearest(false) {
+            // The mark ahead the driver was likely making for; else the nearest behind.
+            if let Some((mark_m, s)) = nearest(true).or_else(|| nearest(false)) {
                 let pass = self.pass;
                 let distance_m = off(s);
                 self.warn(

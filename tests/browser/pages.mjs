@@ -118,10 +118,22 @@ await step("setting up a field and seeing its drawing as one types", async () =>
   await page.getByLabel(/Cells across/).fill("5");
   assert.equal(await canvas.getAttribute("data-cells"), "35", "the drawing follows the typing");
   await page.getByLabel(/Cells across/).fill("4");
+  // Reference marks, typed in one box: a list out of order is refused under the box,
+  // naming the mark; the drawing shows them as they are typed.
+  const marks = page.getByLabel(/Reference marks/);
+  await marks.fill("150 60");
+  assert.equal(await canvas.getAttribute("data-marks"), "2");
+  await page.getByText("The dashed lines are the 2 reference marks").waitFor();
+  await page.getByRole("button", { name: "Create field" }).click();
+  await page.locator("label:has(input[name=marks_m]) + .field-error", { hasText: "number 2: must be at least 1 m past the mark before it (150 m)" }).waitFor();
+  assert.equal(await marks.getAttribute("aria-invalid"), "true");
+  await marks.fill("60 150");
   await page.getByRole("button", { name: "Create field" }).click();
   await page.waitForURL(/\/fields\/\d+$/);
   fieldUrl = page.url();
   await page.getByRole("heading", { name: "Browser field" }).waitFor();
+  await page.getByText("reference marks at 60, 150 m").waitFor();
+  assert.equal(await page.locator("#rate-map").getAttribute("data-marks"), "2", "the field's map draws its marks");
 });
 
 await step("editing a field: a name another field has is refused beside its box, a new one is saved", async () => {

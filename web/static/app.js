@@ -59,7 +59,8 @@ const wg = (() => {
   }
 
   // Builds the JSON body of a form: dotted names nest (origin.lat, sensors.0.name),
-  // data-type numbers parse, empty optional fields are left out.
+  // data-type numbers parse (and "numbers", a list separated by spaces), empty optional
+  // fields are left out.
   function formBody(form) {
     const body = {};
     for (const input of form.querySelectorAll("input[name], select[name]")) {
@@ -69,6 +70,7 @@ const wg = (() => {
       const type = input.dataset.type;
       if (type === "number") value = Number(value);
       if (type === "integer") value = parseInt(value, 10);
+      if (type === "numbers") value = value.split(/[\s;]+/).filter(Boolean).map(parseNumber);
       const path = input.name.split(".");
       let at = body;
       path.forEach((key, i) => {
@@ -99,7 +101,10 @@ const wg = (() => {
   function controlOf(form, field) {
     if (!field) return null;
     const name = field.replace(/\[(\d+)\]/g, ".$1");
-    return form.querySelector(`[name="${CSS.escape(name)}"]`);
+    // One item of a list typed in one box (`marks_m[2]`) is about that box.
+    const list = field.replace(/\[\d+\]$/, "");
+    return form.querySelector(`[name="${CSS.escape(name)}"]`) ||
+      form.querySelector(`[name="${CSS.escape(list)}"][data-type="numbers"]`);
   }
 
   // The words a control is labelled with, without its hint.
@@ -120,7 +125,8 @@ const wg = (() => {
       if (!control) return d;
       control.setAttribute("aria-invalid", "true");
       const id = uniqueId();
-      const note = element("span", { class: "field-error", id, text: d.message });
+      const item = control.dataset.type === "numbers" && /\[(\d+)\]$/.exec(d.field);
+      const note = element("span", { class: "field-error", id, text: item ? `number ${Number(item[1]) + 1}: ${d.message}` : d.message });
       (control.closest("label") || control).after(note);
       control.setAttribute("aria-describedby", id);
       return { ...d, field: labelOf(control) };

@@ -9,15 +9,17 @@ document.addEventListener("DOMContentLoaded", () => {
     const redraw = () => {
       const get = (n) => Number(form.elements[n].value);
       const grid = { cell_length_m: get("cell_length_m"), cell_width_m: get("cell_width_m"), lean_deg: get("lean_deg"),
-        cells_along: Math.floor(get("cells_along")), cells_across: Math.floor(get("cells_across")) };
+        cells_along: Math.floor(get("cells_along")), cells_across: Math.floor(get("cells_across")),
+        marks_m: form.elements.marks_m.value.split(/[\s;]+/).filter(Boolean).map(wg.parseNumber).filter(Number.isFinite) };
       const ok = grid.cell_length_m > 0 && grid.cell_width_m > 0 && Math.abs(grid.lean_deg) <= 80 &&
         grid.cells_along >= 1 && grid.cells_across >= 1 && grid.cells_along * grid.cells_across <= 1e6;
       if (!ok) { caption.textContent = "Fill in a valid grid to see it drawn."; return; }
       wgMap.drawGrid(canvas, grid);
       const w = grid.cell_width_m * Math.cos(grid.lean_deg * Math.PI / 180);
       const ha = grid.cell_length_m * w * grid.cells_along * grid.cells_across / 10000;
+      const marks = grid.marks_m.length ? ` The dashed lines are the ${grid.marks_m.length} reference marks.` : "";
       caption.textContent = `${grid.cells_along} × ${grid.cells_across} cells, rows ${grid.cell_length_m * grid.cells_along} m, ` +
-        `columns ${wg.number(w, 2)} m wide, ${wg.number(ha, 2)} ha. The red line is the start edge from corner O.`;
+        `columns ${wg.number(w, 2)} m wide, ${wg.number(ha, 2)} ha. The red line is the start edge from corner O.${marks}`;
     };
     form.addEventListener("input", redraw);
     redraw();

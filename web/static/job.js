@@ -22,6 +22,12 @@ document.addEventListener("DOMContentLoaded", () => {
     return prev[1] * s / (prev[0] || 1);
   }
 
+  // The along-row uncertainty now: after a mark, the job's own (it grows from the mark);
+  // before, the calibration's error at this distance.
+  function uncertainty(state) {
+    return state.anchors > 0 ? state.uncertainty_m : interpolate(data.band, state.distance_m);
+  }
+
   function showState(state) {
     const cell = state.m ? `(${state.m}, ${state.n})` : state.phase === "applying" ? "outside the field" : "–";
     text("cell", cell);
@@ -34,8 +40,11 @@ document.addEventListener("DOMContentLoaded", () => {
     text("flow", `${wg.number(state.flow_kg_min, 2)} kg/min`);
     text("worked", `${wg.number(state.area_ha, 3)} ha, ${wg.number(state.amount_kg)} kg`);
     text("bridge", state.bridge.online ? "bridge online" : state.bridge.connected ? "bridge connected, silent" : "bridge offline");
-    const band = interpolate(data.band, state.distance_m);
+    const band = uncertainty(state);
     text("band", band === null ? "no calibration" : `± ${wg.number(band, 2)} m`);
+    if (data.grid?.marks_m?.length) {
+      text("anchors", `${state.anchors} this pass; coefficient now ${wg.number(state.coefficient * 100, 2)} %`);
+    }
     const list = document.getElementById("warnings");
     if (list) {
       list.replaceChildren(...state.warnings.map((w) => wg.element("li", {
@@ -115,7 +124,7 @@ document.addEventListener("DOMContentLoaded", () => {
       if (state.m) wgMap.fillShape(mapCanvas, v, wgMap.cellCorners(v, state.m, state.n), null, wgMap.IMPLEMENT);
       if (state.phase === "applying" || state.phase === "paused") {
         const s = state.distance_m;
-        const band = interpolate(data.band, s) || 0;
+        const band = uncertainty(state) || 0;
         const d = data.working_width_m;
         wgMap.fillShape(mapCanvas, v, wgMap.swath(v, state.pass, state.direction, Math.max(0, s - band), s + band, d), "rgba(232,89,12,.3)");
         // The implement at least 10 pixels long, outlined, whatever the zoom.
@@ -125,7 +134,9 @@ document.addEventListener("DOMContentLoaded", () => {
     };
     drawLive = (state) => {
       last = state;
-      if (state.stays !== staysCount && !fetching) { staysCount = state.stays; fetchStays(); }
+      // A mark rescales the record of its segment without adding a stay: fetch it again.
+      const version = `${state.stays}/${state.pass}/${state.anchors}`;
+      if (version !== staysCount && !fetching) { staysCount = version; fetchStays(); }
       const at = implementAt(state);
       if (zoom > 1 && follow && follow.checked && at) {
         const [a, b] = v.px(at.x, at.y);

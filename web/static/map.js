@@ -10,6 +10,8 @@ const wgMap = (() => {
   // What is drawn over the rates: the worked area and the implement.
   const WORKED = "rgba(33,44,140,.55)";
   const IMPLEMENT = "#e8590c";
+  // The reference marks along the rows.
+  const MARK = "#7b2d8e";
 
   function colour(t) {
     if (!(t >= 0)) t = 0;
@@ -110,6 +112,34 @@ const wgMap = (() => {
         }
       }
     }
+    // Reference marks: dashed lines across the field, parallel to the start edge.
+    const marks = grid.marks_m || [];
+    ctx.save();
+    ctx.setLineDash([7, 5]);
+    ctx.strokeStyle = MARK;
+    ctx.lineWidth = 2;
+    ctx.fillStyle = MARK;
+    ctx.textAlign = "left";
+    ctx.textBaseline = "bottom";
+    ctx.font = "bold 12px system-ui, sans-serif";
+    for (const mark of marks) {
+      const [a0, b0] = v.px(0, mark);
+      const [a1, b1] = v.px(v.width, v.width * v.tan + mark);
+      ctx.beginPath(); ctx.moveTo(a0, b0); ctx.lineTo(a1, b1); ctx.stroke();
+      if (marks.length <= 40) {
+        // The label on a pale halo, readable over any rate's colour.
+        const label = `${wg.number(mark, 0)} m`;
+        ctx.save();
+        ctx.setLineDash([]);
+        ctx.strokeStyle = "rgba(255,255,255,.9)";
+        ctx.lineWidth = 3;
+        ctx.strokeText(label, a0 + 3, b0 - 3);
+        ctx.fillText(label, a0 + 3, b0 - 3);
+        ctx.restore();
+      }
+    }
+    ctx.restore();
+    canvas.dataset.marks = String(marks.length);
     // The start edge, from O, and O itself.
     const [ox, oy] = v.px(0, 0);
     const [ex, ey] = v.px(v.width, v.width * v.tan);

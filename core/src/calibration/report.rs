@@ -59,6 +59,16 @@ impl SensorReport {
     pub fn least_squares_correction(&self) -> Option<Correction> {
         self.least_squares_scale.map(Correction::Scale)
     }
+
+    /// The largest error the coefficient leaves per metre: the worst `|y'_run (1 - u) - y|
+    /// / y` over the poles, which a job's `uncertainty_m` grows by. `None` without readings.
+    pub fn residual_per_m(&self) -> Option<f64> {
+        self.poles
+            .iter()
+            .filter(|p| p.true_m > 0.0 && p.error_max_m.is_finite())
+            .map(|p| p.error_max_m / p.true_m)
+            .reduce(f64::max)
+    }
 }
 
 /// One sensor at one pole, over every run that reached it.

@@ -39,6 +39,16 @@ pub(crate) struct FieldBody {
     /// Where the grid is on Earth.
     #[serde(default)]
     pub origin: Option<Origin>,
+    /// Reference marks along the rows, metres from the start edge, ascending: a pole or a
+    /// crossing track the driver presses `marker` at, which re-anchors the position
+    /// (field-accuracy.md). None when not given.
+    #[serde(default)]
+    #[schemars(length(max = wheelgrid_core::job::MAX_MARKS))]
+    pub marks_m: Vec<f64>,
+    /// The row's true length when it is not `Mmax l1` (its end in the last cell), for the
+    /// pass check.
+    #[serde(default)]
+    pub row_length_m: Option<f64>,
 }
 
 /// A field as the API answers it.
@@ -63,8 +73,10 @@ pub(crate) struct FieldView {
     pub origin: Option<Origin>,
     /// `w = l2 cos(alpha)`, a column's width across the rows.
     pub column_width_m: f64,
-    /// `Mmax l1`.
+    /// The row's length: as given, else `Mmax l1`.
     pub row_length_m: f64,
+    /// Reference marks along the rows, metres from the start edge, ascending.
+    pub marks_m: Vec<f64>,
     /// One cell's area.
     pub cell_area_ha: f64,
     /// The whole grid's area.
@@ -97,6 +109,15 @@ impl FieldBody {
         if let Some(origin) = &self.origin {
             origin.check("origin.", &mut c);
         }
+        if let Ok(grid) = &grid {
+            wheelgrid_core::job::Accuracy::check(
+                &self.marks_m,
+                self.row_length_m,
+                grid.row_length_m(),
+                grid.cell_length_m(),
+                &mut c,
+            );
+        }
         let row = NewField {
             name: self.name.trim().to_string(),
             cell_length_m: self.cell_length_m,
@@ -105,6 +126,8 @@ impl FieldBody {
             cells_along: i64::from(self.cells_along),
             cells_across: i64::from(self.cells_across),
             origin: self.origin.map(|o| (o.lat, o.lon, o.bearing_deg)),
+            marks_m: self.marks_m.clone(),
+            row_length_m: self.row_length_m,
         };
         let checked = c.finish(row)?;
         Ok((grid?, checked))
@@ -124,7 +147,8 @@ impl FieldRow {
             cells_across: self.cells_across,
             origin: self.origin(),
             column_width_m: grid.column_width_m(),
-            row_length_m: grid.row_length_m(),
+            row_length_m: self.row_length_m(),
+            marks_m: self.marks_m()?,
             cell_area_ha: grid.cell_area_ha(),
             area_ha: grid.area_ha(),
             has_prescription: self.has_prescription,

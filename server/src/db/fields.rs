@@ -27,6 +27,11 @@ pub struct FieldRow {
     pub origin_lon: Option<f64>,
     /// Bearing of the `y` axis.
     pub origin_bearing_deg: Option<f64>,
+    /// Reference marks along the rows, a JSON array of metres from the start edge.
+    #[sqlx(rename = "marks_m")]
+    pub marks_json: String,
+    /// The row's length when not `Mmax l1`.
+    pub row_length_m: Option<f64>,
     /// Whether a prescription is stored.
     pub has_prescription: bool,
     /// When it was made.
@@ -52,10 +57,14 @@ pub struct NewField {
     pub cells_across: i64,
     /// `(lat, lon, bearing_deg)`.
     pub origin: Option<(f64, f64, f64)>,
+    /// Reference marks, metres from the start edge, ascending.
+    pub marks_m: Vec<f64>,
+    /// The row's length when not `Mmax l1`.
+    pub row_length_m: Option<f64>,
 }
 
 const SELECT: &str = "SELECT f.id, f.name, f.cell_length_m, f.cell_width_m, f.lean_deg, f.cells_along, \
-     f.cells_across, f.origin_lat, f.origin_lon, f.origin_bearing_deg, \
+     f.cells_across, f.origin_lat, f.origin_lon, f.origin_bearing_deg, f.marks_m, f.row_length_m, \
      EXISTS (SELECT 1 FROM prescriptions p WHERE p.field_id = f.id) AS has_prescription, \
      f.created_ms, f.updated_ms FROM fields f";
 
@@ -64,8 +73,8 @@ pub async fn insert(pool: &SqlitePool, f: &NewField) -> sqlx::Result<i64> {
     let now = now_ms();
     sqlx::query_scalar(
         "INSERT INTO fields (name, cell_length_m, cell_width_m, lean_deg, cells_along, cells_across, \
-         origin_lat, origin_lon, origin_bearing_deg, created_ms, updated_ms) \
-         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $10) RETURNING id",
+         origin_lat, origin_lon, origin_bearing_deg, marks_m, row_length_m, created_ms, updated_ms) \
+         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $12) RETURNING id",
     )
     .bind(&f.name)
     .bind(f.cell_length_m)
@@ -76,6 +85,8 @@ pub async fn insert(pool: &SqlitePool, f: &NewField) -> sqlx::Result<i64> {
     .bind(f.origin.map(|o| o.0))
     .bind(f.origin.map(|o| o.1))
     .bind(f.origin.map(|o| o.2))
+    .bind(marks_json(&f.marks_m))
+    .bind(f.row_length_m)
     .bind(now)
     .fetch_one(pool)
     .await
@@ -101,7 +112,7 @@ pub async fn update(pool: &SqlitePool, id: i64, f: &NewField) -> sqlx::Result<bo
     let done = sqlx::query(
         "UPDATE fields SET name = $1, cell_length_m = $2, cell_width_m = $3, lean_deg = $4, \
          cells_along = $5, cells_across = $6, origin_lat = $7, origin_lon = $8, origin_bearing_deg = $9, \
-         updated_ms = $10 WHERE id = $11",
+         marks_m = $10, row_length_m = $11, updated_ms = $12 WHERE id = $13",
     )
     .bind(&f.name)
     .bind(f.cell_length_m)
@@ -112,6 +123,8 @@ pub async fn update(pool: &SqlitePool, id: i64, f: &NewField) -> sqlx::Result<bo
     .bind(f.origin.map(|o| o.0))
     .bind(f.origin.map(|o| o.1))
     .bind(f.origin.map(|o| o.2))
+    .bind(marks_json(&f.marks_m))
+    .bind(f.row_length_m)
     .bind(now_ms())
     .bind(id)
     .execute(pool)
@@ -128,7 +141,23 @@ pub async fn delete(pool: &SqlitePool, id: i64) -> sqlx::Result<bool> {
     Ok(done.rows_affected() == 1)
 }
 
+/// Marks as stored: a JSON array of numbers.
+fn marks_json(marks_m: &[f64]) -> String {
+    serde_json::to_string(marks_m).unwrap_or_else(|_| "[]".into())
+}
+
 impl FieldRow {
+    /// The field's reference marks, metres from the start edge, ascending.
+    pub fn marks_m(&self) -> Result<Vec<f64>, Corrupt> {
+        serde_json::from_str(&self.marks_json).map_err(|e| Corrupt::new("field", self.id, e))
+    }
+
+    /// The row's length: as given, else `Mmax l1`.
+    pub fn row_length_m(&self) -> f64 {
+        self.row_length_m
+            .unwrap_or(self.cell_length_m * self.cells_along as f64)
+    }
+
     /// The field's checked grid.
     pub fn grid(&self) -> Result<FieldGrid, Corrupt> {
         FieldGrid::new(self.spec()).map_err(|e| Corrupt::new("field", self.id, e))

@@ -250,6 +250,15 @@ pub struct JobSetup {
     pub coefficients: BTreeMap<String, f64>,
     /// The first pass's direction.
     pub start_direction: Direction,
+    /// The field's reference marks when the job started (none for jobs from before).
+    #[serde(default)]
+    pub marks_m: Vec<f64>,
+    /// The field's row length when given.
+    #[serde(default)]
+    pub row_length_m: Option<f64>,
+    /// The calibration's residual error per metre of the primary sensor (0: unknown).
+    #[serde(default)]
+    pub residual_per_m: f64,
 }
 
 impl JobSetup {
@@ -284,7 +293,11 @@ impl JobSetup {
             corrections,
             start_direction: self.start_direction,
             max_rate,
-            accuracy: wheelgrid_core::job::Accuracy::default(),
+            accuracy: wheelgrid_core::job::Accuracy {
+                marks_m: self.marks_m.clone(),
+                row_length_m: self.row_length_m,
+                residual_per_m: self.residual_per_m,
+            },
         })
     }
 }

@@ -503,6 +503,7 @@ async fn field_page(
         "cells_across": field.cells_across,
         "has_prescription": field.has_prescription,
         "origin": field.origin(),
+        "marks_m": field.marks_m()?,
     }));
     html(FieldPage {
         chrome: chrome(&me, field.name.clone()),
@@ -821,12 +822,21 @@ async fn job_data(state: &AppState, row: &db::jobs::JobRow) -> Result<JobData, P
     })
 }
 
+/// A job's grid as the map draws it: its spec with the field's reference marks.
+fn grid_with_marks(setup: &db::jobs::JobSetup) -> serde_json::Value {
+    let mut grid = serde_json::to_value(setup.grid).unwrap_or_default();
+    if let Some(object) = grid.as_object_mut() {
+        object.insert("marks_m".into(), serde_json::json!(setup.marks_m));
+    }
+    grid
+}
+
 fn job_data_text(d: &JobData) -> String {
     let grid = d.prescription.grid();
     let rate_runs = d.prescription.rate_runs();
     script_json(&serde_json::json!({
         "id": d.id,
-        "grid": d.setup.grid,
+        "grid": grid_with_marks(&d.setup),
         "origin": d.setup.origin,
         "column_width_m": grid.column_width_m(),
         "working_width_m": d.setup.implement.working_width_m,

@@ -65,6 +65,8 @@ pub(super) struct FieldItem {
     pub area: String,
     pub has_prescription: bool,
     pub origin: String,
+    /// The reference marks in words.
+    pub marks: String,
 }
 
 impl FieldItem {
@@ -86,6 +88,17 @@ impl FieldItem {
             origin: match (f.origin_lat, f.origin_lon, f.origin_bearing_deg) {
                 (Some(lat), Some(lon), Some(b)) => format!("{lat:.5}, {lon:.5}, bearing {b}°"),
                 _ => "not placed on a map".into(),
+            },
+            marks: match f.marks_m().unwrap_or_default().as_slice() {
+                [] => "no reference marks".into(),
+                marks => format!(
+                    "reference marks at {} m",
+                    marks
+                        .iter()
+                        .map(|m| m.to_string())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
             },
         }
     }
@@ -510,6 +523,10 @@ pub(super) struct FieldForm {
     pub lat: String,
     pub lon: String,
     pub bearing: String,
+    /// Reference marks, metres separated by spaces.
+    pub marks: String,
+    /// The row's length when given.
+    pub row_length: String,
     /// The grid cannot change while a prescription is stored for it.
     pub grid_locked: bool,
 }
@@ -529,6 +546,8 @@ impl FieldForm {
             lat: String::new(),
             lon: String::new(),
             bearing: String::new(),
+            marks: String::new(),
+            row_length: String::new(),
             grid_locked: false,
         }
     }
@@ -548,6 +567,14 @@ impl FieldForm {
             lat: opt(f.origin_lat),
             lon: opt(f.origin_lon),
             bearing: opt(f.origin_bearing_deg),
+            marks: f
+                .marks_m()
+                .unwrap_or_default()
+                .iter()
+                .map(f64::to_string)
+                .collect::<Vec<_>>()
+                .join(" "),
+            row_length: opt(f.row_length_m),
             grid_locked: f.has_prescription,
         }
     }

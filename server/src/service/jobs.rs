@@ -98,22 +98,26 @@ pub(crate) async fn load(state: &AppState, id: i64) -> AppResult<JobRow> {
         .ok_or_else(|| AppError::not_found("job", id))
 }
 
-/// The coefficients a job gets: a calibration's, one for all sensors, or none.
+/// The coefficients a job gets: a calibration's, one for all sensors, or none; and the
+/// residual error per metre of the primary sensor the calibration leaves (0 when not
+/// known), which the job's `uncertainty_m` grows by.
 async fn coefficients(
     state: &AppState,
     c: &mut Checker,
     implement_id: i64,
     sensors: &[String],
+    primary: &str,
     coefficient: Option<f64>,
     calibration_id: Option<i64>,
-) -> AppResult<BTreeMap<String, f64>> {
+) -> AppResult<(BTreeMap<String, f64>, f64)> {
+    let unknown = |map| Ok((map, 0.0));
     match (coefficient, calibration_id) {
         (Some(_), Some(_)) => {
             c.problem(
                 "calibration_id",
                 "give either coefficient or calibration_id, not both",
             );
-            Ok(BTreeMap::new())
+            unknown(BTreeMap::new())
         }
         (Some(u), None) => {
             if !u.is_finite() || u.abs() >= MAX_COEFFICIENT {
@@ -122,12 +126,12 @@ async fn coefficients(
                     format!("must be a fraction within ±{MAX_COEFFICIENT} (0.038 for 3.8 %)"),
                 );
             }
-            Ok(sensors.iter().map(|s| (s.clone(), u)).collect())
+            unknown(sensors.iter().map(|s| (s.clone(), u)).collect())
         }
         (None, Some(id)) => {
             let Some(row) = db::calibrations::get(&state.db.read, id).await? else {
                 c.problem("calibration_id", format!("no calibration with id {id}"));
-                return Ok(BTreeMap::new());
+                return unknown(BTreeMap::new());
             };
             if row.implement_id != implement_id {
                 c.problem(
@@ -137,7 +141,7 @@ async fn coefficients(
                         row.implement_id
                     ),
                 );
-                return Ok(BTreeMap::new());
+                return unknown(BTreeMap::new());
             }
             let report = calibrations::view(state, id).await?.report;
             let mut out = BTreeMap::new();
@@ -160,9 +164,14 @@ async fn coefficients(
                     ),
                 }
             }
-            Ok(out)
+            let residual = report
+                .sensors
+                .get(primary)
+                .and_then(|s| s.residual_per_m())
+                .unwrap_or(0.0);
+            Ok((out, residual))
         }
-        (None, None) => Ok(sensors.iter().map(|s| (s.clone(), 0.0)).collect()),
+        (None, None) => unknown(sensors.iter().map(|s| (s.clone(), 0.0)).collect()),
     }
 }
 
@@ -194,11 +203,16 @@ pub(crate) async fn start(state: &AppState, body: JobBody) -> AppResult<JobView>
         .as_ref()
         .map(|s| s.sensors.iter().map(|s| s.name.clone()).collect())
         .unwrap_or_default();
-    let coefficients = coefficients(
+    let primary = spec
+        .as_ref()
+        .map(|s| s.primary_sensor.clone())
+        .unwrap_or_default();
+    let (coefficients, residual_per_m) = coefficients(
         state,
         &mut c,
         body.implement_id,
         &sensors,
+        &primary,
         body.coefficient,
         body.calibration_id,
     )
@@ -223,6 +237,9 @@ pub(crate) async fn start(state: &AppState, body: JobBody) -> AppResult<JobView>
         implement: spec,
         coefficients,
         start_direction,
+        marks_m: field.marks_m()?,
+        row_length_m: field.row_length_m,
+        residual_per_m,
     };
     let config = setup.config(&prescription, state.config.max_rate)?;
     let job = NewJob {
@@ -307,11 +324,13 @@ pub(crate) async fn recompute(
             "give a coefficient or a calibration_id to recompute with",
         );
     }
-    setup.coefficients = coefficients(
+    let primary = setup.implement.primary_sensor.clone();
+    (setup.coefficients, setup.residual_per_m) = coefficients(
         state,
         &mut c,
         row.implement_id,
         &sensors,
+        &primary,
         body.coefficient,
         body.calibration_id,
     )

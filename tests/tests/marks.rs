@@ -1,0 +1,217 @@
+//! Reference marks on a long row (issue 13, field-accuracy.md sections 1 and 2): the
+//! field takes them, and a job over the real bridge protocol re-anchors at each marker
+//! press, checked against the test's own arithmetic.
+
+use reqwest::{Method, StatusCode};
+use serde_json::{Value, json};
+use wheelgrid_tests::ws::{hear_type, hello, key, sample, say};
+use wheelgrid_tests::{Server, send};
+
+/// 25 cells of 40 m in one column: a 1,000 m row with a mark every 200 m.
+fn long_row(marks: Value) -> Value {
+    json!({"name": "Long row", "cell_length_m": 40, "cell_width_m": 3.6, "cells_along": 25,
+        "cells_across": 1, "marks_m": marks})
+}
+
+fn fields_of(body: &Value) -> Vec<String> {
+    body["error"]["details"]
+        .as_array()
+        .map(|d| {
+            d.iter()
+                .map(|p| p["field"].as_str().unwrap_or("").to_string())
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+#[tokio::test]
+async fn a_field_takes_reference_marks_and_names_each_bad_one() {
+    let server = Server::start().await;
+    let post = |field: Value| send(server.admin(Method::POST, "/api/v1/fields").json(&field));
+    let (status, body) = post(long_row(json!([200, 150, 0, 1000, 400.5]))).await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+    assert_eq!(
+        fields_of(&body),
+        ["marks_m[1]", "marks_m[2]", "marks_m[3]"],
+        "{body}"
+    );
+    assert!(
+        body["error"]["details"][0]["message"]
+            .as_str()
+            .is_some_and(|m| m.contains("ascending")),
+        "{body}"
+    );
+    let mut short = long_row(json!([]));
+    short["row_length_m"] = json!(900);
+    let (status, body) = post(short).await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert_eq!(fields_of(&body), ["row_length_m"], "{body}");
+    let mut field = long_row(json!([200, 400, 600, 800]));
+    field["row_length_m"] = json!(985.5);
+    let (status, made) = post(field).await;
+    assert_eq!(status, StatusCode::CREATED, "{made}");
+    assert_eq!(made["marks_m"], json!([200.0, 400.0, 600.0, 800.0]));
+    assert_eq!(made["row_length_m"], 985.5);
+    // A mark past the given row's end is outside it.
+    let id = made["id"].as_i64().expect("id");
+    let (status, body) = send(
+        server
+            .admin(Method::PUT, &format!("/api/v1/fields/{id}"))
+            .json(
+                &json!({"name": "Long row", "cell_length_m": 40, "cell_width_m": 3.6,
+                "cells_along": 25, "cells_across": 1, "row_length_m": 985.5, "marks_m": [990]}),
+            ),
+    )
+    .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert_eq!(fields_of(&body), ["marks_m[0]"], "{body}");
+}
+
+/// The study's implement positions by its proximity switch: 30 pulses a turn of a
+/// 0.62 m wheel.
+fn metres(pulses: u32) -> f64 {
+    f64::from(pulses) * std::f64::consts::PI * 0.62 / 30.0
+}
+
+fn pulses(raw_m: f64) -> u32 {
+    (raw_m / metres(1)).round() as u32
+}
+
+/// A bridge driving the job: its frames numbered, its wheel slipping 5 %.
+struct Bridge {
+    ws: wheelgrid_tests::Ws,
+    seq: u64,
+    t_ms: u64,
+    raw_m: f64,
+}
+
+impl Bridge {
+    async fn say(&mut self, frame: impl FnOnce(u64, u64) -> Value) {
+        self.seq += 1;
+        let frame = frame(self.seq, self.t_ms);
+        say(&mut self.ws, frame).await;
+    }
+
+    async fn press(&mut self, name: &str) {
+        self.say(|seq, t| key(seq, t, name)).await;
+        self.settle().await;
+    }
+
+    /// Drives `ground_m` of ground: each metre reads 1.05 m, a sample every 10.5 m read.
+    async fn drive(&mut self, ground_m: f64) {
+        for _ in 0..(ground_m / 10.0).round() as u64 {
+            self.raw_m += 10.5;
+            self.t_ms += 4_000;
+            let p = pulses(self.raw_m);
+            self.say(|seq, t| sample(seq, t, p * 12, p)).await;
+        }
+        self.settle().await;
+    }
+
+    /// Waits for the ack of the last frame: everything before it is in the job.
+    async fn settle(&mut self) {
+        while hear_type(&mut self.ws, "ack").await["seq"].as_u64() != Some(self.seq) {}
+    }
+
+    /// The raw metres the server has from the last sample.
+    fn raw_read(&self) -> f64 {
+        metres(pulses(self.raw_m))
+    }
+}
+
+async fn job(server: &Server, id: i64) -> Value {
+    let (status, job) = send(server.admin(Method::GET, &format!("/api/v1/jobs/{id}"))).await;
+    assert_eq!(status, StatusCode::OK);
+    job
+}
+
+fn warning<'a>(job: &'a Value, code: &str) -> &'a Value {
+    job["warnings"]
+        .as_array()
+        .and_then(|w| w.iter().find(|w| w["code"] == code))
+        .unwrap_or_else(|| panic!("{code}: {job}"))
+}
+
+#[tokio::test]
+async fn a_job_re_anchors_at_each_mark_over_the_real_protocol() {
+    let server = Server::start().await;
+    let prescription = json!({"unit": "kg/ha", "default_rate": 150, "cells": []});
+    let seeded = server
+        .seed_job_on(long_row(json!([200, 400, 600, 800])), prescription, 0.0)
+        .await;
+    let id = seeded.job_id;
+    let mut ws = server
+        .ws(Some(&seeded.device_token))
+        .await
+        .expect("connects");
+    say(&mut ws, hello("b1")).await;
+    hear_type(&mut ws, "welcome").await;
+    let mut bridge = Bridge {
+        ws,
+        seq: 0,
+        t_ms: 0,
+        raw_m: 0.0,
+    };
+    bridge.say(|seq, t| sample(seq, t, 0, 0)).await;
+    bridge.press("pass_start").await;
+    bridge.drive(200.0).await;
+    // Uncorrected, the job is where the wheel says: 210 m.
+    let raw_first = bridge.raw_read();
+    let before = job(&server, id).await;
+    assert!(
+        (before["distance_m"].as_f64().unwrap() - raw_first).abs() < 1e-6,
+        "{before}"
+    );
+    bridge.press("marker").await;
+    let at_mark = job(&server, id).await;
+    assert_eq!(at_mark["anchors"], 1, "{at_mark}");
+    assert_eq!(at_mark["distance_m"], 200.0);
+    let u = (raw_first - 200.0) / 200.0;
+    assert!(
+        (at_mark["coefficient"].as_f64().unwrap() - u).abs() < 1e-9,
+        "{at_mark}"
+    );
+    // The record of the first 200 m ends at the mark.
+    let (_, stays) =
+        send(server.admin(Method::GET, &format!("/api/v1/jobs/{id}/as-applied"))).await;
+    let stays = stays.as_array().expect("stays").clone();
+    assert!(!stays.is_empty());
+    assert!(
+        stays
+            .iter()
+            .all(|s| s["to_m"].as_f64().unwrap() <= 200.0 + 1e-9),
+        "{stays:?}"
+    );
+    // Past the mark the segment's coefficient corrects: the next 200 m land within the
+    // rounding of a pulse of the next mark, which then takes it exactly.
+    bridge.drive(200.0).await;
+    let expected = 200.0 + (bridge.raw_read() - raw_first) / (1.0 + u);
+    let near = job(&server, id).await;
+    assert!(
+        (near["distance_m"].as_f64().unwrap() - expected).abs() < 1e-6,
+        "{near} vs {expected}"
+    );
+    assert!((expected - 400.0).abs() < 0.1, "{expected}");
+    bridge.press("marker").await;
+    let second = job(&server, id).await;
+    assert_eq!(
+        (&second["anchors"], &second["distance_m"]),
+        (&json!(2), &json!(400.0))
+    );
+    // A press midway between marks is no mark: it is ignored and says which is nearest.
+    bridge.drive(100.0).await;
+    bridge.press("marker").await;
+    let missed = job(&server, id).await;
+    assert_eq!(missed["anchors"], 2);
+    assert_eq!(
+        warning(&missed, "mark_not_found")["latest"]["mark_m"],
+        600.0
+    );
+    // The pass ends 500 m in, half the row: the pass check says so.
+    bridge.press("pass_end").await;
+    let ended = job(&server, id).await;
+    assert_eq!(
+        warning(&ended, "pass_length")["latest"]["row_length_m"],
+        1000.0
+    );
+}
