@@ -217,6 +217,8 @@ impl Accuracy {
 pub const CAPTURE_MIN_M: f64 = 10.0;
 /// ... or within this fraction of the corrected distance since the last anchor.
 pub const CAPTURE_FRACTION: f64 = 0.1;
+/// A segment shorter than this re-anchors the position but keeps the coefficient in force.
+pub const MIN_SEGMENT_M: f64 = 100.0;
 /// A segment's coefficient is clamped to this size (api.md's limit on coefficients).
 pub const SEGMENT_COEFFICIENT_LIMIT: f64 = 0.5;
 /// The pass check warns when a pass differs from the row by more than this fraction ...
@@ -1006,7 +1008,9 @@ impl Job {
         }
         self.anchor_s = s_mark;
         self.anchor_raw_m = self.pass_raw_m();
-        if u_seg.is_finite() {
+        // A short segment re-anchors but measures nothing: the driver's timing at the two
+        // marks (half a metre either way) would swamp its coefficient.
+        if u_seg.is_finite() && true_seg >= MIN_SEGMENT_M {
             // The exact inverse of what the segment measured (`raw = true (1 + u)`).
             self.correction = Correction::Scale(1.0 + u_seg);
             self.carried = Some(self.correction);

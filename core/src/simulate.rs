@@ -43,6 +43,38 @@ pub struct Drive {
     pub start_counts: [u32; MAX_SENSORS],
     /// The random seed.
     pub seed: u64,
+    /// Slip that varies with the place along the row (changing soil) instead of drifting
+    /// in time, when given (field-accuracy.md section 5).
+    pub slip_field: Option<SlipField>,
+    /// Reference marks along the rows, metres from the start edge: the driver presses
+    /// `marker` level with each, the first pass driving away from the start edge.
+    pub marks_m: Vec<f64>,
+    /// The driver's timing at a mark: each press lands uniformly within this many metres
+    /// of it, either way.
+    pub mark_error_m: f64,
+}
+
+/// Slip as a smooth random function of the place along the row: a sum of sinusoids whose
+/// wavelengths lie around the correlation length, scaled so its standard deviation is
+/// `amplitude / 1.5` (about ±`amplitude` most of the row), their phases drifting a little
+/// from pass to pass.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SlipField {
+    /// How far the slip strays from its mean, as a fraction (0.01 for a percent).
+    pub amplitude: f64,
+    /// The length over which the slip stays alike, metres.
+    pub correlation_m: f64,
+    /// How far each component's phase moves from one pass to the next, radians.
+    pub drift_per_pass: f64,
+}
+
+/// One component of a [`SlipField`].
+#[derive(Debug, Clone, Copy)]
+struct Wave {
+    weight: f64,
+    wavenumber: f64,
+    phase: f64,
+    drift: f64,
 }
 
 impl Default for Drive {
@@ -59,6 +91,9 @@ impl Default for Drive {
             pole_spacing_m: None,
             start_counts: [0; MAX_SENSORS],
             seed: 1,
+            slip_field: None,
+            marks_m: Vec::new(),
+            mark_error_m: 0.0,
         }
     }
 }
@@ -166,6 +201,13 @@ pub struct Simulator {
     standing_from_ms: f64,
     seq: u64,
     queue: VecDeque<Step>,
+    /// The slip field's components (none without a field).
+    waves: Vec<Wave>,
+    /// Where this pass's marker presses fall, ground metres into the pass, ascending.
+    presses_m: VecDeque<f64>,
+    /// Randomness of the field and the presses, apart from the drive's own so that a drive
+    /// without them is the same tractor as before.
+    place_rng: ChaCha8Rng,
 }
 
 impl Simulator {
@@ -187,8 +229,24 @@ impl Simulator {
             standing_from_ms: 0.0,
             seq: 0,
             queue: VecDeque::new(),
+            waves: Vec::new(),
+            presses_m: VecDeque::new(),
+            place_rng: ChaCha8Rng::seed_from_u64(drive.seed ^ 0x5eed_f1e1d),
             drive,
         };
+        if let Some(field) = sim.drive.slip_field {
+            sim.waves = (0..8)
+                .map(|_| Wave {
+                    weight: sim.place_rng.random_range(0.5..1.0),
+                    wavenumber: std::f64::consts::TAU
+                        / (field.correlation_m * sim.place_rng.random_range(0.7..3.0)),
+                    phase: sim.place_rng.random_range(0.0..std::f64::consts::TAU),
+                    drift: field.drift_per_pass * sim.place_rng.random_range(-1.0..1.0),
+                })
+                .collect();
+            sim.slip_now = sim.field_slip(0, 0.0);
+        }
+        sim.plan_presses(0);
         if sim.drive.passes == 0 {
             sim.segment = Segment::Done;
         } else {
@@ -235,6 +293,52 @@ impl Simulator {
         self.push(Emitted::Key(key));
     }
 
+    /// The slip the field gives at ground metres `into_pass_m` into pass `pass`.
+    fn field_slip(&self, pass: u32, into_pass_m: f64) -> f64 {
+        let Some(field) = self.drive.slip_field else {
+            return self.drive.slip;
+        };
+        // Even passes drive away from the start edge, odd ones back towards it.
+        let x = if pass.is_multiple_of(2) {
+            into_pass_m
+        } else {
+            self.drive.pass_length_m - into_pass_m
+        };
+        let norm = (self.waves.iter().map(|w| w.weight * w.weight).sum::<f64>() / 2.0).sqrt();
+        let sum: f64 = self
+            .waves
+            .iter()
+            .map(|w| w.weight * (w.wavenumber * x + w.phase + w.drift * f64::from(pass)).sin())
+            .sum();
+        self.drive.slip + field.amplitude / 1.5 * sum / norm.max(f64::MIN_POSITIVE)
+    }
+
+    /// Where the driver will press `marker` in pass `pass`: level with each mark, off by
+    /// their timing.
+    fn plan_presses(&mut self, pass: u32) {
+        let length = self.drive.pass_length_m;
+        let e = self.drive.mark_error_m;
+        let mut presses: Vec<f64> = Vec::new();
+        for &mark in &self.drive.marks_m {
+            let into = if pass.is_multiple_of(2) {
+                mark
+            } else {
+                length - mark
+            };
+            let off = if e > 0.0 {
+                self.place_rng.random_range(-e..=e)
+            } else {
+                0.0
+            };
+            let at = into + off;
+            if at > 0.0 && at < length {
+                presses.push(at);
+            }
+        }
+        presses.sort_by(f64::total_cmp);
+        self.presses_m = presses.into();
+    }
+
     /// Ground metres from here to the next thing that happens in this segment, and what.
     fn next_mark(&self) -> Option<(f64, Key)> {
         match self.segment {
@@ -246,9 +350,17 @@ impl Simulator {
                         Key::Marker,
                     )
                 });
-                Some(match pole {
+                let press = self
+                    .presses_m
+                    .front()
+                    .map(|&at| (at - self.into_segment_m, Key::Marker));
+                let first = match pole {
                     Some(pole) if pole.0 <= end.0 => pole,
                     _ => end,
+                };
+                Some(match press {
+                    Some(press) if press.0 <= first.0 => press,
+                    _ => first,
                 })
             }
             Segment::Turn(_) => Some((self.drive.turn_m - self.into_segment_m, Key::PassStart)),
@@ -258,6 +370,10 @@ impl Simulator {
 
     /// Moves the wheel `ground_m` over the ground and the clock on at `speed`.
     fn roll(&mut self, ground_m: f64, speed: f64) {
+        if let (Some(_), Segment::Pass(pass)) = (self.drive.slip_field, self.segment) {
+            // The soil under the middle of this stretch.
+            self.slip_now = self.field_slip(pass, self.into_segment_m + ground_m / 2.0);
+        }
         self.into_segment_m += ground_m;
         self.wheel_m += ground_m * (1.0 + self.slip_now);
         if speed > 0.0 {
@@ -269,7 +385,18 @@ impl Simulator {
         self.emit_sample();
         self.emit_key(key);
         match (key, self.segment) {
-            (Key::Marker, _) => self.next_pole += 1,
+            (Key::Marker, _) => {
+                // A press at a mark, or else at a pole.
+                let at_press = self
+                    .presses_m
+                    .front()
+                    .is_some_and(|&at| (at - self.into_segment_m).abs() < 1e-9);
+                if at_press {
+                    self.presses_m.pop_front();
+                } else {
+                    self.next_pole += 1;
+                }
+            }
             (Key::PassEnd, Segment::Pass(p)) => {
                 self.into_segment_m = 0.0;
                 self.next_pole = 1;
@@ -282,6 +409,7 @@ impl Simulator {
             (Key::PassStart, Segment::Turn(p)) => {
                 self.into_segment_m = 0.0;
                 self.segment = Segment::Pass(p + 1);
+                self.plan_presses(p + 1);
             }
             _ => {}
         }
@@ -460,5 +588,54 @@ mod tests {
             .0;
         let expected = (104.0 / (std::f64::consts::PI * 0.62 / 360.0)).floor() as u32;
         assert!(encoder.abs_diff(expected) <= 1, "{encoder} vs {expected}");
+    }
+
+    #[test]
+    fn a_slip_field_varies_along_the_row_and_the_driver_presses_near_each_mark() {
+        let imp = implement();
+        let drive = Drive {
+            passes: 2,
+            pass_length_m: 1000.0,
+            slip_field: Some(SlipField {
+                amplitude: 0.01,
+                correlation_m: 150.0,
+                drift_per_pass: 0.15,
+            }),
+            marks_m: vec![200.0, 400.0, 600.0, 800.0],
+            mark_error_m: 0.5,
+            ..Drive::default()
+        };
+        let sim = Simulator::new(&imp, drive.clone());
+        // The field: around its mean, a few percent at most, and not the same everywhere.
+        let slips: Vec<f64> = (0..=100)
+            .map(|i| sim.field_slip(0, f64::from(i) * 10.0))
+            .collect();
+        let (lo, hi) = slips
+            .iter()
+            .fold((1.0f64, -1.0f64), |(l, h), &x| (l.min(x), h.max(x)));
+        assert!(lo > 0.038 - 0.03 && hi < 0.038 + 0.03, "{lo} {hi}");
+        assert!(hi - lo > 0.005, "it varies: {lo} {hi}");
+        // Neighbouring metres are alike: no white noise. A metre apart the slip differs by
+        // well under a tenth of its range.
+        let step = (0..1000)
+            .map(|i| {
+                (sim.field_slip(0, f64::from(i) + 1.0) - sim.field_slip(0, f64::from(i))).abs()
+            })
+            .fold(0.0f64, f64::max);
+        assert!(step < 0.1 * (hi - lo), "{step} vs {}", hi - lo);
+        let steps: Vec<Step> = sim.collect();
+        let presses: Vec<(u32, f64)> = steps
+            .iter()
+            .filter(|s| s.emitted == Emitted::Key(Key::Marker))
+            .map(|s| (s.pass, s.true_distance_m))
+            .collect();
+        assert_eq!(presses.len(), 8, "four marks a pass");
+        for (pass, at) in presses {
+            let mark = if pass == 0 { at } else { 1000.0 - at };
+            let nearest = (mark / 200.0).round() * 200.0;
+            assert!((mark - nearest).abs() <= 0.5 + 1e-9, "pass {pass}: {at}");
+        }
+        // The same seed, the same field and presses.
+        assert_eq!(steps, Simulator::new(&imp, drive).collect::<Vec<_>>());
     }
 }
