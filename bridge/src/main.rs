@@ -129,6 +129,17 @@ struct SimulateArgs {
     /// Press marker at poles this many metres apart along each pass.
     #[arg(long, value_name = "METRES")]
     poles: Option<f64>,
+    /// Press marker level with these reference marks (metres from the start edge, the
+    /// first pass driving away from it), as a driver would on a field with marks.
+    #[arg(long, value_name = "METRES", value_delimiter = ',')]
+    marks: Vec<f64>,
+    /// The driver's timing at a mark: each press lands within this many metres of it.
+    #[arg(long, value_name = "METRES", default_value_t = 0.3)]
+    mark_error: f64,
+    /// The field's row length, where reverse passes start (the pass length when not
+    /// given), for --marks on passes that end short of the far edge.
+    #[arg(long, value_name = "METRES")]
+    row_length: Option<f64>,
     /// Random seed: the same seed gives the same tractor.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -190,6 +201,18 @@ impl SimulateArgs {
         if !(self.speedup.is_finite() && self.speedup >= 0.0) {
             bail!("--speedup must be 0 or more");
         }
+        if let Some(bad) = self.marks.iter().find(|m| !(m.is_finite() && **m > 0.0)) {
+            bail!("--marks must be distances greater than 0, got {bad}");
+        }
+        if !(self.mark_error.is_finite() && self.mark_error >= 0.0) {
+            bail!("--mark-error must be 0 or more");
+        }
+        if self
+            .row_length
+            .is_some_and(|r| !(r.is_finite() && r >= self.pass_length))
+        {
+            bail!("--row-length must be at least --pass-length");
+        }
         Ok(Drive {
             passes: self.passes,
             pass_length_m: self.pass_length,
@@ -199,6 +222,9 @@ impl SimulateArgs {
             slip_variation: self.slip_variation,
             sample_period_ms: self.period_ms,
             pole_spacing_m: self.poles,
+            marks_m: self.marks.clone(),
+            mark_error_m: self.mark_error,
+            row_length_m: self.row_length,
             start_counts: [0; MAX_SENSORS],
             seed: self.seed,
             ..Drive::default()

@@ -52,6 +52,9 @@ pub struct Drive {
     /// The driver's timing at a mark: each press lands uniformly within this many metres
     /// of it, either way.
     pub mark_error_m: f64,
+    /// The field's row length, where the reverse passes start (the pass length when not
+    /// given): a pass may end short of the far edge, and marks and soil are where they are.
+    pub row_length_m: Option<f64>,
 }
 
 /// Slip as a smooth random function of the place along the row: a sum of sinusoids whose
@@ -94,6 +97,7 @@ impl Default for Drive {
             slip_field: None,
             marks_m: Vec::new(),
             mark_error_m: 0.0,
+            row_length_m: None,
         }
     }
 }
@@ -293,6 +297,11 @@ impl Simulator {
         self.push(Emitted::Key(key));
     }
 
+    /// Where the reverse passes start.
+    fn row_length_m(&self) -> f64 {
+        self.drive.row_length_m.unwrap_or(self.drive.pass_length_m)
+    }
+
     /// The slip the field gives at ground metres `into_pass_m` into pass `pass`.
     fn field_slip(&self, pass: u32, into_pass_m: f64) -> f64 {
         let Some(field) = self.drive.slip_field else {
@@ -302,7 +311,7 @@ impl Simulator {
         let x = if pass.is_multiple_of(2) {
             into_pass_m
         } else {
-            self.drive.pass_length_m - into_pass_m
+            self.row_length_m() - into_pass_m
         };
         let norm = (self.waves.iter().map(|w| w.weight * w.weight).sum::<f64>() / 2.0).sqrt();
         let sum: f64 = self
@@ -317,13 +326,14 @@ impl Simulator {
     /// their timing.
     fn plan_presses(&mut self, pass: u32) {
         let length = self.drive.pass_length_m;
+        let row = self.row_length_m();
         let e = self.drive.mark_error_m;
         let mut presses: Vec<f64> = Vec::new();
         for &mark in &self.drive.marks_m {
             let into = if pass.is_multiple_of(2) {
                 mark
             } else {
-                length - mark
+                row - mark
             };
             let off = if e > 0.0 {
                 self.place_rng.random_range(-e..=e)

@@ -25,6 +25,9 @@ pub(crate) const PAPER_RUN_CSV: &str = include_str!("../../examples/paper-calibr
 const ALONG: u32 = 7;
 /// Columns across the demo field, each five passes of the 3.6 m implement.
 const ACROSS: u32 = 4;
+/// The demo field's reference marks: the driver presses marker level with each, and the
+/// live map shows the job re-anchoring there.
+const MARKS_M: [f64; 2] = [100.0, 200.0];
 
 struct Api {
     http: reqwest::Client,
@@ -131,8 +134,11 @@ pub(crate) async fn run(args: DemoArgs) -> anyhow::Result<()> {
         .call(
             Method::POST,
             "/api/v1/fields",
-            Some(json!({"name": "Demo field", "cell_length_m": 40, "cell_width_m": 18, "lean_deg": 0,
-                "cells_along": ALONG, "cells_across": ACROSS, "origin": {"lat": 43.83, "lon": 125.35, "bearing_deg": 12.5}})),
+            Some(
+                json!({"name": "Demo field", "cell_length_m": 40, "cell_width_m": 18, "lean_deg": 0,
+                "cells_along": ALONG, "cells_across": ACROSS, "marks_m": MARKS_M,
+                "origin": {"lat": 43.83, "lon": 125.35, "bearing_deg": 12.5}}),
+            ),
         )
         .await?;
     let field_id = field["id"].as_i64().context("field id")?;
@@ -210,6 +216,10 @@ pub(crate) async fn run(args: DemoArgs) -> anyhow::Result<()> {
         passes: ACROSS * 5,
         pass_length_m: 279.0,
         seed: args.seed,
+        // The driver presses marker at the field's reference marks, as on a long row.
+        marks_m: MARKS_M.to_vec(),
+        mark_error_m: 0.3,
+        row_length_m: Some(f64::from(ALONG) * 40.0),
         ..Drive::default()
     };
     let (tx, rx) = mpsc::channel(1024);

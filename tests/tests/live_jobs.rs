@@ -392,9 +392,10 @@ fn the_demo_works_a_whole_field() {
     assert!(out.status.success(), "{}", stderr(&out));
     let text = stdout(&out);
     assert!(text.contains("sign in as demo-"), "{text}");
-    // Twenty passes of seven cells, the whole 2.016 ha field but the last metre of each pass.
+    // Twenty passes of seven cells, the whole 2.016 ha field but the last metre of each pass
+    // (2.009 ha of ground), the record re-anchored at the two marks of every pass.
     assert!(
-        text.contains("finished: 140 stays, 2.005 ha worked"),
+        text.contains("finished: 140 stays, 2.010 ha worked"),
         "{text}"
     );
 }
