@@ -5,33 +5,22 @@
 //! default (ring) cipher suites are offered; HTTP/2 and HTTP/1.1 are negotiated by ALPN.
 
 use anyhow::Context as _;
+use rustls::pki_types::PrivateKeyDer;
 use rustls::pki_types::pem::PemObject as _;
-use rustls::pki_types::{CertificateDer, PrivateKeyDer};
 use std::path::Path;
 use std::sync::Arc;
 
 /// The server's TLS settings, from a PEM certificate chain (leaf first) and its PEM
 /// private key (PKCS#8, PKCS#1 or SEC1).
 pub fn load(cert: &Path, key: &Path) -> anyhow::Result<Arc<rustls::ServerConfig>> {
-    let chain = CertificateDer::pem_file_iter(cert)
-        .with_context(|| format!("--tls-cert: reading {}", cert.display()))?
-        .collect::<Result<Vec<_>, _>>()
-        .with_context(|| format!("--tls-cert: {} is not a PEM certificate", cert.display()))?;
-    anyhow::ensure!(
-        !chain.is_empty(),
-        "--tls-cert: {} holds no certificate (expected -----BEGIN CERTIFICATE-----)",
-        cert.display()
-    );
+    let chain = wheelgrid_bridge::link::certificates(cert, "--tls-cert")?;
     let key = PrivateKeyDer::from_pem_file(key).with_context(|| {
         format!(
             "--tls-key: {} holds no PEM private key (expected -----BEGIN PRIVATE KEY-----)",
             key.display()
         )
     })?;
-    // ring rather than aws-lc (which offers the post-quantum hybrid key exchange): it
-    // builds without cmake on a farm PC. X25519, P-256 and P-384 are offered.
-    #[allow(deprecated)]
-    let provider = Arc::new(rustls::crypto::ring::default_provider());
+    let provider = wheelgrid_bridge::link::crypto_provider();
     let mut config = rustls::ServerConfig::builder_with_provider(provider)
         .with_safe_default_protocol_versions()
         .context("TLS protocol versions")?

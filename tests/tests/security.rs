@@ -617,13 +617,13 @@ async fn a_planted_sign_in_token_pair_is_refused() {
     );
 }
 
-#[tokio::test]
-async fn behind_a_tls_proxy_cookies_are_secure_host_only_and_the_forwarded_address_is_throttled() {
-    let server = Server::start_with_env(&[("WHEELGRID_BEHIND_TLS_PROXY", "1")]).await;
-    user(&server, "farmer", "tractor-oak-river-7").await;
+/// Signs `farmer` in over HTTPS (the server's own TLS, or a proxy's) and checks what
+/// that promises: HSTS, and a session cookie kept only from this host and only over TLS,
+/// which then opens the API.
+async fn signs_in_over_tls(server: &Server, forwarded_for: &str) {
     let response = server
         .anonymous(Method::POST, "/api/v1/session")
-        .header("x-forwarded-for", "10.0.0.9")
+        .header("x-forwarded-for", forwarded_for)
         .json(&json!({"username": "farmer", "password": "tractor-oak-river-7"}))
         .send()
         .await
@@ -657,6 +657,13 @@ async fn behind_a_tls_proxy_cookies_are_secure_host_only_and_the_forwarded_addre
         StatusCode::OK,
         "the prefixed cookie is the session"
     );
+}
+
+#[tokio::test]
+async fn behind_a_tls_proxy_cookies_are_secure_host_only_and_the_forwarded_address_is_throttled() {
+    let server = Server::start_with_env(&[("WHEELGRID_BEHIND_TLS_PROXY", "1")]).await;
+    user(&server, "farmer", "tractor-oak-river-7").await;
+    signs_in_over_tls(&server, "10.0.0.9").await;
     // Ten wrong guesses from one forwarded address, each at another name: the eleventh
     // waits; a client at another address does not.
     let guess = |from: &'static str, name: String| {
@@ -735,29 +742,11 @@ async fn with_its_own_certificate_the_server_speaks_only_tls_and_the_bridge_foll
         reqwest::get(format!("{plain}/healthz")).await.is_err(),
         "no plain HTTP beside TLS"
     );
-    let response = server
-        .anonymous(Method::GET, "/healthz")
-        .send()
-        .await
-        .expect("an answer over TLS");
-    assert_eq!(response.status(), StatusCode::OK);
-    assert_eq!(
-        response.headers()["strict-transport-security"],
-        "max-age=31536000"
-    );
+    let health = send(server.anonymous(Method::GET, "/healthz")).await;
+    assert_eq!(health.0, StatusCode::OK, "an answer over TLS");
     user(&server, "farmer", "tractor-oak-river-7").await;
-    let response = server
-        .anonymous(Method::POST, "/api/v1/session")
-        .json(&json!({"username": "farmer", "password": "tractor-oak-river-7"}))
-        .send()
-        .await
-        .expect("answer");
-    assert_eq!(response.status(), StatusCode::OK);
-    let cookie = response.headers()["set-cookie"].to_str().expect("text");
-    assert!(
-        cookie.starts_with("__Host-wheelgrid_session=") && cookie.ends_with("; Secure"),
-        "{cookie}"
-    );
+    // The peer's own address counts (no proxy): a forwarded one is ignored.
+    signs_in_over_tls(&server, "10.0.0.9").await;
     // The real bridge streams a pass over WSS, trusting the certificate with --ca-cert,
     // and hears the rate commands.
     let seeded = server.seed_job(0.038).await;
