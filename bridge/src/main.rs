@@ -172,6 +172,7 @@ impl SimulateArgs {
         let primary_sensor = sensors.first().map(|s| s.name.clone()).unwrap_or_default();
         // The working width changes nothing a bridge sends; any valid one will do.
         let spec = ImplementSpec {
+            metering_delay_s: 0.0,
             working_width_m: 1.0,
             wheel_diameter_m: self.wheel_diameter,
             sensors,

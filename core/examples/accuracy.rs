@@ -10,6 +10,11 @@
 //! messages around the crossing). The single coefficient is measured as the study does:
 //! a 150 m run from the start edge with a pole every 25 m, `u` the mean of the poles'
 //! relative errors.
+//!
+//! A second table measures look-ahead: an implement metering with a 2 s delay, its rate
+//! changing from cell to cell, driven with an exact correction so that the record's
+//! places are true ones; where each new rate landed on the ground against its boundary,
+//! with and without look-ahead.
 
 use wheelgrid_core::correction::Correction;
 use wheelgrid_core::grid::{FieldGrid, GridSpec};
@@ -131,6 +136,7 @@ fn run(
             marks_m: d.marks_m.clone(),
             row_length_m: Some(row_m),
             residual_per_m: 0.0,
+            without_look_ahead: false,
         },
     };
     let mut job = Job::new(config);
@@ -173,6 +179,61 @@ fn run(
     }
 }
 
+/// Where each new rate landed, against its boundary, with a 2 s delay.
+fn landing_errors(look_ahead: bool, seed: u64, out: &mut Vec<f64>) {
+    let mut spec = ImplementSpec::study();
+    spec.metering_delay_s = 2.0;
+    let delayed = Implement::new(&spec).expect("implement");
+    let cells = 25;
+    let grid = FieldGrid::new(GridSpec {
+        cell_length_m: CELL_M,
+        cell_width_m: 3.6,
+        lean_deg: 0.0,
+        cells_along: cells,
+        cells_across: PASSES,
+    })
+    .expect("grid");
+    let rates: Vec<_> = grid
+        .cells()
+        .map(|c| (c, f64::from(100 + 10 * c.m)))
+        .collect();
+    let prescription =
+        Prescription::from_cells(&grid, "kg/ha", 0.0, rates, DEFAULT_MAX_RATE).expect("rates");
+    let drive = Drive {
+        passes: PASSES,
+        pass_length_m: 1000.0,
+        slip: 0.038,
+        slip_variation: 0.0,
+        seed,
+        ..Drive::default()
+    };
+    let config = JobConfig {
+        grid,
+        implement: delayed.clone(),
+        prescription: prescription.into(),
+        corrections: vec![Correction::Scale(1.038); delayed.sensors().len()],
+        start_direction: Direction::Forward,
+        max_rate: DEFAULT_MAX_RATE,
+        accuracy: Accuracy {
+            without_look_ahead: !look_ahead,
+            ..Accuracy::default()
+        },
+    };
+    let job = Job::replay(config, Simulator::new(&delayed, drive).map(|s| s.input()));
+    for w in job.stays().windows(2) {
+        if w[0].pass == w[1].pass && w[0].rate != w[1].rate && w[0].rate > 0.0 {
+            let boundary = (w[1].from_m / CELL_M).round() * CELL_M;
+            out.push((w[1].from_m - boundary).abs());
+        }
+    }
+}
+
+fn quantiles(errors: &mut [f64]) -> (f64, f64, f64) {
+    errors.sort_by(f64::total_cmp);
+    let at = |q: f64| errors[((errors.len() as f64 - 1.0) * q).round() as usize];
+    (at(0.5), at(0.95), at(1.0))
+}
+
 fn main() {
     let implement = Implement::new(&ImplementSpec::study()).expect("the study's implement");
     println!(
@@ -206,5 +267,22 @@ fn main() {
                 tally.passes
             );
         }
+    }
+    println!(
+        "\nWhere each new rate landed on the ground, metres from its boundary: a 2 s metering delay, 2.5 m/s +-5 %, samples at 10 Hz, {SEEDS} seeds x {PASSES} passes of 1,000 m.\n"
+    );
+    println!("| commands | rate changes | p50 | p95 | max |");
+    println!("|---|---:|---:|---:|---:|");
+    for (name, look_ahead) in [
+        ("at the boundary (no look-ahead)", false),
+        ("looking ahead speed x delay", true),
+    ] {
+        let mut errors = Vec::new();
+        for seed in 1..=SEEDS {
+            landing_errors(look_ahead, seed, &mut errors);
+        }
+        let n = errors.len();
+        let (p50, p95, max) = quantiles(&mut errors);
+        println!("| {name} | {n} | {p50:.2} | {p95:.2} | {max:.2} |");
     }
 }

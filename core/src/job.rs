@@ -146,6 +146,10 @@ pub struct Accuracy {
     /// The calibration's residual error per metre (a fraction), which `uncertainty_m`
     /// grows by; 0 when unknown.
     pub residual_per_m: f64,
+    /// Command each cell's rate at its boundary even when the implement meters with a
+    /// delay: what a controller without look-ahead does, for comparison
+    /// (docs/accuracy.md). Off by default: jobs look ahead.
+    pub without_look_ahead: bool,
 }
 
 /// The most reference marks a field may carry.
@@ -557,6 +561,21 @@ pub struct Job {
     anchors: u32,
     /// Whether this pass has warned `position_uncertain`.
     uncertain_warned: bool,
+    /// The metering delay, ms (0: the rate on the ground is the commanded one at once).
+    delay_ms: u64,
+    /// Commanded rates on their way to the ground: when each lands, and the rate.
+    pending: VecDeque<(u64, f64)>,
+    /// The rate landing on the ground now.
+    ground_rate: f64,
+    /// The rate on the ground where the open stay began.
+    stay_ground_rate: f64,
+    /// Where in the open stay the rate on the ground changed, and to what.
+    ground_changes: Vec<(f64, f64)>,
+    /// The last sample of this pass: its clock and the corrected distance then.
+    last_sample: Option<(u64, f64)>,
+    /// The farthest cell of the pass commanded ahead so far: look-ahead never steps back
+    /// to a cell it has left behind when the speed wavers.
+    ahead_k: i64,
     last_seq: Option<u64>,
     last_t_ms: u64,
     open: Option<OpenStay>,
@@ -589,6 +608,13 @@ impl Job {
             carried: None,
             anchors: 0,
             uncertain_warned: false,
+            delay_ms: (config.implement.metering_delay_s() * 1000.0).round() as u64,
+            pending: VecDeque::new(),
+            ground_rate: 0.0,
+            stay_ground_rate: 0.0,
+            ground_changes: Vec::new(),
+            last_sample: None,
+            ahead_k: 0,
             last_seq: None,
             last_t_ms: 0,
             open: None,
@@ -756,10 +782,95 @@ impl Job {
         }
         self.measure_speed(sample.t_ms);
         self.cross_check(events);
+        if self.delayed() {
+            self.reach_ground(sample.t_ms);
+        }
         if self.phase == Phase::Applying {
             self.advance(events);
             self.check_uncertainty(events);
+            if self.delayed() {
+                self.command_ahead(events);
+                self.last_sample = Some((sample.t_ms, self.pass_distance_m()));
+            }
         }
+    }
+
+    /// Whether the implement meters with a delay, so the ground lags the commands.
+    fn delayed(&self) -> bool {
+        self.delay_ms > 0
+    }
+
+    /// Lands the commanded rates whose delay has passed by `t_ms`, each where the
+    /// implement was then (between the last sample and this one).
+    fn reach_ground(&mut self, t_ms: u64) {
+        let s_now = self.pass_distance_m();
+        while let Some(&(lands_ms, rate)) = self.pending.front() {
+            if lands_ms > t_ms {
+                break;
+            }
+            self.pending.pop_front();
+            if rate == self.ground_rate {
+                continue;
+            }
+            self.ground_rate = rate;
+            if self.phase != Phase::Applying {
+                continue;
+            }
+            let at = match self.last_sample {
+                Some((t0, s0)) if t_ms > t0 && lands_ms >= t0 => {
+                    s0 + (s_now - s0) * ((lands_ms - t0) as f64 / (t_ms - t0) as f64)
+                }
+                _ => s_now,
+            };
+            match &self.open {
+                Some(open) => {
+                    let at = at.max(open.from_m);
+                    self.ground_changes.push((at, rate));
+                }
+                None => self.stay_ground_rate = rate,
+            }
+        }
+    }
+
+    /// With a metering delay, commands the rate of the place the implement will be at
+    /// when it lands: `speed x delay` ahead (field-accuracy.md section 3). Ahead of the
+    /// field's end, or of a refused cell, that is 0, so the product stops at the edge.
+    fn command_ahead(&mut self, events: &mut Vec<Event>) {
+        if self.config.accuracy.without_look_ahead {
+            let rate = self.open.filter(|o| !o.refused).map_or(0.0, |o| o.rate);
+            let rate = if self.outside { 0.0 } else { rate };
+            self.set_target(rate, events);
+            return;
+        }
+        // Commands go out only with samples: half a sample period more lead makes the
+        // rate land on the boundary give or take half a sample's travel, not up to a
+        // whole one late.
+        let period_ms = self
+            .last_sample
+            .map_or(0, |(t, _)| self.last_t_ms.saturating_sub(t));
+        let lead_s = (self.delay_ms as f64 + period_ms as f64 / 2.0) / 1000.0;
+        let lead_m = self.speed_m_s().max(0.0) * lead_s;
+        let ahead = self.pass_distance_m() + lead_m;
+        let rate = if self.outside || !ahead.is_finite() {
+            0.0
+        } else {
+            let k = self.config.grid.cells_into_pass(ahead).max(self.ahead_k);
+            self.ahead_k = k;
+            let width = self.config.implement.working_width_m();
+            let here = self
+                .config
+                .grid
+                .cell_of_count(self.pass, self.direction, k, width);
+            match here.cell {
+                Some(cell) => {
+                    let rate = self.config.prescription.rate(cell).unwrap_or(0.0);
+                    let refused = !rate.is_finite() || above_ceiling(rate, self.config.max_rate);
+                    if refused { 0.0 } else { rate }
+                }
+                None => 0.0,
+            }
+        };
+        self.set_target(rate, events);
     }
 
     /// Warns `position_uncertain`, once a pass, when the uncertainty passes half a cell.
@@ -867,11 +978,18 @@ impl Job {
                 self.correction = self
                     .carried
                     .unwrap_or_else(|| self.config.correction(primary));
+                self.last_sample = Some((self.last_t_ms, 0.0));
+                self.ahead_k = 0;
+                self.ground_changes.clear();
+                self.stay_ground_rate = self.ground_rate;
                 events.push(Event::PassStarted {
                     pass: self.pass,
                     direction: self.direction,
                 });
                 self.advance(events);
+                if self.delayed() {
+                    self.command_ahead(events);
+                }
             }
             (Key::PassStart, _) => {
                 let reason = format!(
@@ -915,6 +1033,10 @@ impl Job {
                 self.phase = Phase::Applying;
                 events.push(Event::Resumed);
                 self.advance(events);
+                if self.delayed() {
+                    self.last_sample = Some((self.last_t_ms, self.pass_distance_m()));
+                    self.command_ahead(events);
+                }
             }
             (Key::Resume, _) => {
                 self.warn(ignored("not paused".into()), false, events);
@@ -1008,6 +1130,11 @@ impl Job {
         }
         self.anchor_s = s_mark;
         self.anchor_raw_m = self.pass_raw_m();
+        if let Some((t, _)) = self.last_sample {
+            self.last_sample = Some((t, s_mark));
+        }
+        // The mark may put the implement behind where look-ahead had got to.
+        self.ahead_k = 0;
         // A short segment re-anchors but measures nothing: the driver's timing at the two
         // marks (half a metre either way) would swamp its coefficient.
         if u_seg.is_finite() && true_seg >= MIN_SEGMENT_M {
@@ -1066,6 +1193,9 @@ impl Job {
         if let Some(open) = &mut self.open {
             open.from_m = moved(open.from_m);
         }
+        for (at, _) in &mut self.ground_changes {
+            *at = moved(*at);
+        }
     }
 
     /// Brings the stays up to the current distance while applying: every cell boundary
@@ -1120,13 +1250,21 @@ impl Job {
                     rate,
                     refused,
                 });
+                // With a metering delay the command looks ahead instead
+                // (`command_ahead`): entering a cell is when its rate lands, not when it
+                // is commanded.
+                let now = !self.delayed();
                 if refused {
                     self.set_refused(Some((cell, rate)), events);
-                    self.set_target(0.0, events);
+                    if now {
+                        self.set_target(0.0, events);
+                    }
                 } else {
                     self.set_refused(None, events);
                     events.push(Event::CellEntered { cell, rate });
-                    self.set_target(rate, events);
+                    if now {
+                        self.set_target(rate, events);
+                    }
                 }
                 true
             }
@@ -1146,44 +1284,79 @@ impl Job {
 
     fn close_stay_at(&mut self, to_m: f64, events: &mut Vec<Event>) {
         let Some(open) = self.open.take() else { return };
+        let pieces = self.pieces(&open, to_m);
+        if self.delayed() {
+            // What landed past this stay's end belongs to the next one.
+            self.ground_changes.retain(|&(at, _)| at >= to_m);
+            if let Some(&(_, _, rate)) = pieces.last() {
+                self.stay_ground_rate = rate;
+            }
+        }
         if open.refused {
             // Nothing was applied in a refused cell, so nothing of it is recorded.
             return;
         }
-        let area_ha =
-            (to_m - open.from_m).max(0.0) * self.config.implement.working_width_m() / 10_000.0;
-        let stay = Stay {
-            pass: self.pass,
-            m: open.cell.m,
-            n: open.cell.n,
-            from_m: open.from_m,
-            to_m,
-            area_ha,
-            rate: open.rate,
-            amount_kg: open.rate * area_ha,
-        };
-        let figures = [
-            stay.from_m,
-            stay.to_m,
-            stay.area_ha,
-            stay.rate,
-            stay.amount_kg,
-        ];
-        if figures.iter().any(|x| !x.is_finite()) {
-            // The record is answered as JSON, which has no such numbers; see the module
-            // documentation.
-            return;
+        let width = self.config.implement.working_width_m();
+        for (from_m, to_m, rate) in pieces {
+            if self.delayed() && (rate == 0.0 || to_m <= from_m) {
+                // Nothing reached the ground there yet (or any more).
+                continue;
+            }
+            let area_ha = (to_m - from_m).max(0.0) * width / 10_000.0;
+            let stay = Stay {
+                pass: self.pass,
+                m: open.cell.m,
+                n: open.cell.n,
+                from_m,
+                to_m,
+                area_ha,
+                rate,
+                amount_kg: rate * area_ha,
+            };
+            let figures = [
+                stay.from_m,
+                stay.to_m,
+                stay.area_ha,
+                stay.rate,
+                stay.amount_kg,
+            ];
+            if figures.iter().any(|x| !x.is_finite()) {
+                // The record is answered as JSON, which has no such numbers; see the
+                // module documentation.
+                continue;
+            }
+            self.area_ha += stay.area_ha;
+            self.amount_kg += stay.amount_kg;
+            self.stays.push(stay);
+            events.push(Event::StayClosed(stay));
         }
-        self.area_ha += stay.area_ha;
-        self.amount_kg += stay.amount_kg;
-        self.stays.push(stay);
-        events.push(Event::StayClosed(stay));
+    }
+
+    /// The stretches of an open stay up to `to_m` and the rate on the ground in each:
+    /// without a metering delay one, at the cell's rate; with one, split where the rate
+    /// that landed changed.
+    fn pieces(&self, open: &OpenStay, to_m: f64) -> Vec<(f64, f64, f64)> {
+        if !self.delayed() {
+            return vec![(open.from_m, to_m, open.rate)];
+        }
+        let mut pieces = Vec::new();
+        let (mut from, mut rate) = (open.from_m, self.stay_ground_rate);
+        for &(at, next) in self.ground_changes.iter().filter(|&&(at, _)| at < to_m) {
+            pieces.push((from, at, rate));
+            (from, rate) = (at, next);
+        }
+        pieces.push((from, to_m, rate));
+        pieces
     }
 
     fn set_target(&mut self, rate: f64, events: &mut Vec<Event>) {
         if rate != self.target_rate {
             self.target_rate = rate;
             events.push(Event::RateChanged { rate });
+            if self.delayed() {
+                self.pending
+                    .push_back((self.last_t_ms + self.delay_ms, rate));
+            }
         }
     }
 
@@ -1274,9 +1447,15 @@ impl Job {
         let raw_distance_m = self.pass_raw_m();
         let distance_m = self.pass_distance_m();
         let speed_m_s = self.speed_m_s();
-        let open_area =
-            applied.map_or(0.0, |o| (distance_m - o.from_m).max(0.0) * width / 10_000.0);
-        let open_amount = applied.map_or(0.0, |o| o.rate) * open_area;
+        let (open_area, open_amount) = applied.map_or((0.0, 0.0), |o| {
+            self.pieces(&o, distance_m)
+                .iter()
+                .filter(|&&(_, _, rate)| !self.delayed() || rate != 0.0)
+                .fold((0.0, 0.0), |(area, amount), &(from, to, rate)| {
+                    let a = (to - from).max(0.0) * width / 10_000.0;
+                    (area + a, amount + rate * a)
+                })
+        });
         let area_ha = self.area_ha + open_area;
         let amount_kg = self.amount_kg + open_amount;
         let target = self.target_rate;

@@ -23,6 +23,8 @@ pub const MAX_PLAUSIBLE_SPEED_M_S: f64 = 20.0;
 
 /// The widest implement accepted, metres.
 pub const MAX_WORKING_WIDTH_M: f64 = 60.0;
+/// The longest metering delay an implement may declare, seconds (api.md's limit).
+pub const MAX_METERING_DELAY_S: f64 = 30.0;
 
 /// The largest wheel accepted, metres.
 pub const MAX_WHEEL_DIAMETER_M: f64 = 5.0;
@@ -54,6 +56,12 @@ pub struct ImplementSpec {
     pub sensors: Vec<SensorSpec>,
     /// The sensor whose distance positions the implement; the others cross-check it.
     pub primary_sensor: String,
+    /// The time from a rate command to the new rate on the ground (a spinner disc, an
+    /// air boom), seconds; 0 when not given. Jobs then command each cell's rate this long
+    /// before the implement reaches it (field-accuracy.md section 3).
+    #[serde(default)]
+    #[cfg_attr(feature = "schema", schemars(range(min = 0.0, max = MAX_METERING_DELAY_S)))]
+    pub metering_delay_s: f64,
 }
 
 impl ImplementSpec {
@@ -75,6 +83,7 @@ impl ImplementSpec {
                 },
             ],
             primary_sensor: "proximity".into(),
+            metering_delay_s: 0.0,
         }
     }
 }
@@ -107,6 +116,7 @@ pub struct Sensor {
 pub struct Implement {
     working_width_m: f64,
     wheel_diameter_m: f64,
+    metering_delay_s: f64,
     sensors: Vec<Sensor>,
     primary: SensorId,
 }
@@ -168,10 +178,18 @@ impl Implement {
                 format!("'{}' is not one of the sensors", spec.primary_sensor),
             );
         }
+        c.within_unit(
+            "metering_delay_s",
+            spec.metering_delay_s,
+            0.0,
+            MAX_METERING_DELAY_S,
+            "s",
+        );
         let circumference = std::f64::consts::PI * spec.wheel_diameter_m;
         let implement = Implement {
             working_width_m: spec.working_width_m,
             wheel_diameter_m: spec.wheel_diameter_m,
+            metering_delay_s: spec.metering_delay_s,
             sensors: spec
                 .sensors
                 .iter()
@@ -194,6 +212,11 @@ impl Implement {
     /// `D`, metres.
     pub fn wheel_diameter_m(&self) -> f64 {
         self.wheel_diameter_m
+    }
+
+    /// The time from a rate command to the rate on the ground, seconds.
+    pub fn metering_delay_s(&self) -> f64 {
+        self.metering_delay_s
     }
 
     /// The sensors, indexed by [`SensorId`].
@@ -456,6 +479,7 @@ mod tests {
     #[test]
     fn every_bad_implement_field_is_named() {
         let err = Implement::new(&ImplementSpec {
+            metering_delay_s: 0.0,
             working_width_m: -1.0,
             wheel_diameter_m: 9.0,
             sensors: vec![

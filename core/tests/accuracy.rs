@@ -15,7 +15,13 @@ const WIDTH_M: f64 = 3.6;
 
 /// One encoder of 360 pulses a turn on a 0.62 m wheel.
 fn implement() -> Implement {
+    delayed_implement(0.0)
+}
+
+/// [`implement`] metering with a delay.
+fn delayed_implement(metering_delay_s: f64) -> Implement {
     Implement::new(&ImplementSpec {
+        metering_delay_s,
         working_width_m: WIDTH_M,
         wheel_diameter_m: 0.62,
         sensors: vec![SensorSpec {
@@ -335,6 +341,102 @@ fn the_uncertainty_grows_from_the_last_anchor_and_warns_past_half_a_cell() {
     t.press(Key::Marker);
     feed(&mut job, &mut t);
     assert_eq!(job.state().uncertainty_m, 0.0);
+}
+
+/// Where the rate on the ground became each cell's: the start of the first stay of the
+/// pass carrying that cell's rate (`100 m + 1`), and where the command for it was sent.
+fn rate_changes(look_ahead: bool) -> (Vec<f64>, Vec<f64>) {
+    let mut config = config(7, vec![], Correction::NONE, Direction::Forward);
+    config.implement = delayed_implement(2.0);
+    config.accuracy.without_look_ahead = !look_ahead;
+    let mut job = Job::new(config);
+    let mut t = Tractor::new();
+    t.press(Key::PassStart);
+    t.drive(270.0, |_| 0.0);
+    t.press(Key::PassEnd);
+    let mut commanded = Vec::new();
+    for input in t.inputs.drain(..) {
+        for e in job.feed(input) {
+            if let Event::RateChanged { rate } = e
+                && rate > 150.0
+            {
+                // Where the implement was at the message that decided it.
+                commanded.push((rate, job.state().distance_m));
+            }
+        }
+    }
+    let landed = (2..=7)
+        .map(|m| {
+            let rate = f64::from(100 * m + 1);
+            job.stays()
+                .iter()
+                .find(|s| s.rate == rate)
+                .map_or(f64::NAN, |s| s.from_m)
+        })
+        .collect();
+    let sent = (2..=7)
+        .map(|m| {
+            let rate = f64::from(100 * m + 1);
+            commanded
+                .iter()
+                .find(|c| c.0 == rate)
+                .map_or(f64::NAN, |c| c.1)
+        })
+        .collect();
+    (landed, sent)
+}
+
+#[test]
+fn with_a_two_second_delay_look_ahead_lands_each_rate_at_its_boundary() {
+    // 2.5 m/s for 2 s: each command goes 5 m before the boundary, and lands on it.
+    let (landed, sent) = rate_changes(true);
+    for (i, (at, from)) in landed.iter().zip(&sent).enumerate() {
+        let boundary = 40.0 * (i as f64 + 1.0);
+        assert!(
+            (at - boundary).abs() < 0.5,
+            "cell {}: landed at {at}",
+            i + 2
+        );
+        assert!(
+            (from - (boundary - 5.0)).abs() < 0.5,
+            "cell {}: sent at {from}",
+            i + 2
+        );
+    }
+    // Without it, each rate lands speed x delay past its boundary (and up to a sample's
+    // 0.5 m more: the boundary is seen at the first sample past it).
+    let (late, _) = rate_changes(false);
+    for (i, at) in late.iter().enumerate() {
+        let boundary = 40.0 * (i as f64 + 1.0);
+        let past = at - boundary;
+        assert!(
+            (5.0..=5.6).contains(&past),
+            "cell {}: landed {past} m past",
+            i + 2
+        );
+    }
+}
+
+#[test]
+fn with_a_delay_the_record_is_what_landed_and_the_pass_begins_dry() {
+    let mut config = config(7, vec![], Correction::NONE, Direction::Forward);
+    config.implement = delayed_implement(2.0);
+    let mut t = Tractor::new();
+    t.press(Key::PassStart);
+    t.drive(270.0, |_| 0.0);
+    t.press(Key::PassEnd);
+    let job = Job::replay(config, t.inputs);
+    let stays = job.stays();
+    // The first command lands 2 s in: nothing on the first 5 m.
+    assert!((stays[0].from_m - 5.0).abs() < 0.3, "{:?}", stays[0]);
+    // Stays follow one another without gaps or overlaps to the pass end, each a piece
+    // of one cell at one landed rate, and the totals are their sums.
+    for w in stays.windows(2) {
+        assert!((w[1].from_m - w[0].to_m).abs() < 1e-9, "{w:?}");
+    }
+    assert!((stays.last().expect("stays").to_m - 270.0).abs() < 0.3);
+    let amount: f64 = stays.iter().map(|s| s.amount_kg).sum();
+    assert!((job.state().amount_kg - amount).abs() < 1e-9);
 }
 
 proptest! {

@@ -445,12 +445,18 @@ impl Server {
     pub async fn seed_job(&self, coefficient: f64) -> Seeded {
         let field = serde_json::json!({"name": "Strip", "cell_length_m": 40, "cell_width_m": 3.6, "cells_along": 7,
             "cells_across": 2, "origin": {"lat": 43.83, "lon": 125.35, "bearing_deg": 12.5}});
-        self.seed_job_on(field, prescription(), coefficient).await
+        self.seed_job_on(field, prescription(), paper_implement(), coefficient)
+            .await
     }
 
-    /// A running job of the study's implement on a device, on a field and prescription
-    /// of one's own.
-    pub async fn seed_job_on(&self, field: Value, prescription: Value, coefficient: f64) -> Seeded {
+    /// A running job on a device, with a field, prescription and implement of one's own.
+    pub async fn seed_job_on(
+        &self,
+        field: Value,
+        prescription: Value,
+        implement: Value,
+        coefficient: f64,
+    ) -> Seeded {
         let (status, field) = send(self.admin(Method::POST, "/api/v1/fields").json(&field)).await;
         assert_eq!(status, StatusCode::CREATED, "{field}");
         let field_id = field["id"].as_i64().expect("field id");
@@ -465,7 +471,7 @@ impl Server {
         assert_eq!(status, StatusCode::OK, "{body}");
         let (_, implement) = send(
             self.admin(Method::POST, "/api/v1/implements")
-                .json(&paper_implement()),
+                .json(&implement),
         )
         .await;
         let implement_id = implement["id"].as_i64().expect("implement id");

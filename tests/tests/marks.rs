@@ -1,6 +1,7 @@
-//! Reference marks on a long row (issue 13, field-accuracy.md sections 1 and 2): the
-//! field takes them, and a job over the real bridge protocol re-anchors at each marker
-//! press, checked against the test's own arithmetic.
+//! Field accuracy over the real bridge protocol (issue 13, field-accuracy.md sections 1
+//! to 3): a field takes reference marks and a job re-anchors at each marker press; an
+//! implement with a metering delay gets each cell's rate ahead of its boundary. Each is
+//! checked against the test's own arithmetic.
 
 use reqwest::{Method, StatusCode};
 use serde_json::{Value, json};
@@ -137,7 +138,12 @@ async fn a_job_re_anchors_at_each_mark_over_the_real_protocol() {
     let server = Server::start().await;
     let prescription = json!({"unit": "kg/ha", "default_rate": 150, "cells": []});
     let seeded = server
-        .seed_job_on(long_row(json!([200, 400, 600, 800])), prescription, 0.0)
+        .seed_job_on(
+            long_row(json!([200, 400, 600, 800])),
+            prescription,
+            wheelgrid_tests::paper_implement(),
+            0.0,
+        )
         .await;
     let id = seeded.job_id;
     let mut ws = server
@@ -214,4 +220,74 @@ async fn a_job_re_anchors_at_each_mark_over_the_real_protocol() {
         warning(&ended, "pass_length")["latest"]["row_length_m"],
         1000.0
     );
+}
+
+#[tokio::test]
+async fn an_implement_with_a_delay_gets_each_rate_ahead_and_the_record_says_where_it_landed() {
+    let server = Server::start().await;
+    let mut implement = wheelgrid_tests::paper_implement();
+    implement["metering_delay_s"] = json!(2.0);
+    let field = json!({"name": "Strip", "cell_length_m": 40, "cell_width_m": 3.6,
+        "cells_along": 7, "cells_across": 1});
+    let cells: Vec<Value> = (1..=7)
+        .map(|m| json!({"m": m, "n": 1, "rate": 100 * m + 1}))
+        .collect();
+    let prescription = json!({"unit": "kg/ha", "default_rate": 0, "cells": cells});
+    let seeded = server
+        .seed_job_on(field, prescription, implement, 0.0)
+        .await;
+    let (_, made) = send(server.admin(
+        Method::GET,
+        &format!("/api/v1/implements/{}", seeded.implement_id),
+    ))
+    .await;
+    assert_eq!(made["metering_delay_s"], 2.0);
+    let mut ws = server
+        .ws(Some(&seeded.device_token))
+        .await
+        .expect("connects");
+    say(&mut ws, hello("b1")).await;
+    hear_type(&mut ws, "welcome").await;
+    say(&mut ws, sample(1, 0, 0, 0)).await;
+    say(&mut ws, key(2, 0, "pass_start")).await;
+    // 2.5 m/s without slip, a sample every 0.2 s: the command for cell 2 (201 kg/ha)
+    // must come 5 m before its boundary at 40 m.
+    // A command carries the seq of the last message its state includes: where the
+    // implement was when it was decided.
+    let mut seq = 2;
+    let mut at = std::collections::BTreeMap::new();
+    let mut sent_seq = None;
+    for step in 1..=120u64 {
+        let p = pulses(step as f64 * 0.5);
+        seq += 1;
+        at.insert(seq, metres(p));
+        say(&mut ws, sample(seq, step * 200, p * 12, p)).await;
+        loop {
+            let frame = wheelgrid_tests::ws::hear(&mut ws).await.expect("a frame");
+            if frame["type"] == "command" && frame["rate"] == 201.0 && sent_seq.is_none() {
+                sent_seq = frame["seq"].as_u64();
+            }
+            if frame["type"] == "ack" && frame["seq"] == seq {
+                break;
+            }
+        }
+    }
+    let sent_at = at[&sent_seq.expect("a command for cell 2")];
+    assert!((sent_at - 35.0).abs() <= 0.5, "sent at {sent_at} m");
+    let (_, stays) = send(server.admin(
+        Method::GET,
+        &format!("/api/v1/jobs/{}/as-applied", seeded.job_id),
+    ))
+    .await;
+    let landed = stays
+        .as_array()
+        .expect("stays")
+        .iter()
+        .find(|s| s["rate"] == 201.0)
+        .map(|s| s["from_m"].as_f64().unwrap())
+        .expect("201 kg/ha landed");
+    assert!((landed - 40.0).abs() <= 0.5, "landed at {landed} m");
+    // Nothing landed in the first 5 m: the first command took 2 s to reach the ground.
+    let first = stays[0]["from_m"].as_f64().unwrap();
+    assert!((first - 5.0).abs() <= 0.5, "{first}");
 }

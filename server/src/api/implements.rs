@@ -31,6 +31,11 @@ pub(crate) struct ImplementBody {
     /// The sensor that positions the implement; the first sensor when not given.
     #[serde(default)]
     pub primary_sensor: Option<String>,
+    /// Seconds from a rate command to the rate on the ground (0 to 30; 0 when not
+    /// given): jobs command each cell's rate this long before reaching it.
+    #[serde(default)]
+    #[schemars(range(min = 0.0, max = wheelgrid_core::odometry::MAX_METERING_DELAY_S))]
+    pub metering_delay_s: f64,
 }
 
 /// An implement as the API answers it.
@@ -49,6 +54,8 @@ pub(crate) struct ImplementView {
     pub sensors: Vec<SensorView>,
     /// The positioning sensor.
     pub primary_sensor: String,
+    /// Seconds from a rate command to the rate on the ground.
+    pub metering_delay_s: f64,
     /// How many calibration setups refer to it.
     pub calibrations: i64,
     /// Created, ms since the epoch.
@@ -72,6 +79,7 @@ pub(crate) struct SensorView {
 impl ImplementBody {
     fn spec(&self) -> ImplementSpec {
         ImplementSpec {
+            metering_delay_s: self.metering_delay_s,
             working_width_m: self.working_width_m,
             wheel_diameter_m: self.wheel_diameter_m,
             sensors: self.sensors.clone(),
@@ -98,6 +106,7 @@ impl ImplementBody {
             wheel_diameter_m: spec.wheel_diameter_m,
             sensors,
             primary_sensor: spec.primary_sensor,
+            metering_delay_s: spec.metering_delay_s,
         })
     }
 }
@@ -120,6 +129,7 @@ impl ImplementRow {
                 })
                 .collect(),
             primary_sensor: self.primary_sensor.clone(),
+            metering_delay_s: self.metering_delay_s,
             calibrations: self.calibrations,
             created_ms: self.created_ms,
             updated_ms: self.updated_ms,

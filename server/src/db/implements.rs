@@ -19,6 +19,8 @@ pub struct ImplementRow {
     pub sensors: String,
     /// The sensor that positions the implement.
     pub primary_sensor: String,
+    /// Seconds from a rate command to the rate on the ground.
+    pub metering_delay_s: f64,
     /// How many calibration runs refer to it.
     pub calibrations: i64,
     /// When it was made.
@@ -40,9 +42,11 @@ pub struct NewImplement {
     pub sensors: String,
     /// Primary sensor.
     pub primary_sensor: String,
+    /// Metering delay, seconds.
+    pub metering_delay_s: f64,
 }
 
-const SELECT: &str = "SELECT i.id, i.name, i.working_width_m, i.wheel_diameter_m, i.sensors, i.primary_sensor, \
+const SELECT: &str = "SELECT i.id, i.name, i.working_width_m, i.wheel_diameter_m, i.sensors, i.primary_sensor, i.metering_delay_s, \
      (SELECT COUNT(*) FROM calibrations c WHERE c.implement_id = i.id) AS calibrations, \
      i.created_ms, i.updated_ms FROM implements i";
 
@@ -50,14 +54,15 @@ const SELECT: &str = "SELECT i.id, i.name, i.working_width_m, i.wheel_diameter_m
 pub async fn insert(pool: &SqlitePool, i: &NewImplement) -> sqlx::Result<i64> {
     let now = now_ms();
     sqlx::query_scalar(
-        "INSERT INTO implements (name, working_width_m, wheel_diameter_m, sensors, primary_sensor, created_ms, \
-         updated_ms) VALUES ($1, $2, $3, $4, $5, $6, $6) RETURNING id",
+        "INSERT INTO implements (name, working_width_m, wheel_diameter_m, sensors, primary_sensor, \
+         metering_delay_s, created_ms, updated_ms) VALUES ($1, $2, $3, $4, $5, $6, $7, $7) RETURNING id",
     )
     .bind(&i.name)
     .bind(i.working_width_m)
     .bind(i.wheel_diameter_m)
     .bind(&i.sensors)
     .bind(&i.primary_sensor)
+    .bind(i.metering_delay_s)
     .bind(now)
     .fetch_one(pool)
     .await
@@ -82,13 +87,14 @@ pub async fn get(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<ImplementRow
 pub async fn update(pool: &SqlitePool, id: i64, i: &NewImplement) -> sqlx::Result<bool> {
     let done = sqlx::query(
         "UPDATE implements SET name = $1, working_width_m = $2, wheel_diameter_m = $3, sensors = $4, \
-         primary_sensor = $5, updated_ms = $6 WHERE id = $7",
+         primary_sensor = $5, metering_delay_s = $6, updated_ms = $7 WHERE id = $8",
     )
     .bind(&i.name)
     .bind(i.working_width_m)
     .bind(i.wheel_diameter_m)
     .bind(&i.sensors)
     .bind(&i.primary_sensor)
+    .bind(i.metering_delay_s)
     .bind(now_ms())
     .bind(id)
     .execute(pool)
@@ -112,6 +118,7 @@ impl ImplementRow {
         let sensors: Vec<SensorSpec> = serde_json::from_str(&self.sensors)
             .map_err(|e| Corrupt::new("implement", self.id, format!("sensors: {e}")))?;
         Ok(ImplementSpec {
+            metering_delay_s: self.metering_delay_s,
             working_width_m: self.working_width_m,
             wheel_diameter_m: self.wheel_diameter_m,
             sensors,

@@ -297,6 +297,7 @@ impl JobSetup {
                 marks_m: self.marks_m.clone(),
                 row_length_m: self.row_length_m,
                 residual_per_m: self.residual_per_m,
+                without_look_ahead: false,
             },
         })
     }

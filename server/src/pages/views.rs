@@ -113,6 +113,8 @@ pub(super) struct ImplementItem {
     pub wheel: String,
     pub sensors: String,
     pub primary: String,
+    /// The metering delay in words.
+    pub delay: String,
 }
 
 impl ImplementItem {
@@ -131,6 +133,10 @@ impl ImplementItem {
                 .collect::<Vec<_>>()
                 .join(", "),
             primary: i.primary_sensor.clone(),
+            delay: match i.metering_delay_s {
+                0.0 => "none: meters at once".into(),
+                d => format!("{d} s: each rate is commanded that long ahead"),
+            },
         }
     }
 }
@@ -617,6 +623,8 @@ pub(super) struct ImplementForm {
     /// Two sensor slots: name and pulses per revolution.
     pub sensors: Vec<(String, String)>,
     pub primary: String,
+    /// Seconds from a command to the rate on the ground.
+    pub delay: String,
 }
 
 impl ImplementForm {
@@ -633,6 +641,7 @@ impl ImplementForm {
                 ("proximity".into(), "30".into()),
             ],
             primary: "proximity".into(),
+            delay: "0".into(),
         }
     }
 
@@ -653,6 +662,7 @@ impl ImplementForm {
             wheel: i.wheel_diameter_m.to_string(),
             sensors,
             primary: i.primary_sensor.clone(),
+            delay: i.metering_delay_s.to_string(),
         }
     }
 }
