@@ -875,6 +875,9 @@ impl Job {
 
     /// Warns `position_uncertain`, once a pass, when the uncertainty passes half a cell.
     fn check_uncertainty(&mut self, events: &mut Vec<Event>) {
+        if self.uncertain_warned || self.config.accuracy.residual_per_m == 0.0 {
+            return;
+        }
         let uncertainty_m = self.uncertainty_m();
         if !self.uncertain_warned && uncertainty_m > self.config.grid.cell_length_m() / 2.0 {
             self.uncertain_warned = true;
