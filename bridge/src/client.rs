@@ -177,7 +177,13 @@ pub async fn run(
                 if text.contains("401") {
                     anyhow::bail!("the server refused the device token (401): check --token");
                 }
-                tracing::warn!("cannot connect to {url}: {text}");
+                let hint = if text.contains("CaUsedAsEndEntity") {
+                    " (the server's certificate is marked as an authority: make it with \
+                     basicConstraints CA:FALSE, see docs/security.md)"
+                } else {
+                    ""
+                };
+                tracing::warn!("cannot connect to {url}: {text}{hint}");
             }
         }
         failures += 1;
