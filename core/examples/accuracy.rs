@@ -87,6 +87,18 @@ fn calibrate(implement: &Implement, seed: u64) -> f64 {
     errors.iter().sum::<f64>() / errors.len() as f64
 }
 
+/// A field of 40 m cells, `cells` along, a 3.6 m column for every pass.
+fn field_grid(cells: u32) -> FieldGrid {
+    FieldGrid::new(GridSpec {
+        cell_length_m: CELL_M,
+        cell_width_m: 3.6,
+        lean_deg: 0.0,
+        cells_along: cells,
+        cells_across: PASSES,
+    })
+    .expect("grid")
+}
+
 /// What one way of positioning gives over every pass of every seed.
 #[derive(Default)]
 struct Tally {
@@ -113,14 +125,7 @@ fn run(
     seed: u64,
 ) {
     let cells = (row_m / CELL_M).ceil() as u32;
-    let grid = FieldGrid::new(GridSpec {
-        cell_length_m: CELL_M,
-        cell_width_m: 3.6,
-        lean_deg: 0.0,
-        cells_along: cells,
-        cells_across: PASSES,
-    })
-    .expect("grid");
+    let grid = field_grid(cells);
     let prescription =
         Prescription::from_cells(&grid, "kg/ha", 150.0, Vec::new(), DEFAULT_MAX_RATE)
             .expect("prescription");
@@ -184,15 +189,7 @@ fn landing_errors(look_ahead: bool, seed: u64, out: &mut Vec<f64>) {
     let mut spec = ImplementSpec::study();
     spec.metering_delay_s = 2.0;
     let delayed = Implement::new(&spec).expect("implement");
-    let cells = 25;
-    let grid = FieldGrid::new(GridSpec {
-        cell_length_m: CELL_M,
-        cell_width_m: 3.6,
-        lean_deg: 0.0,
-        cells_along: cells,
-        cells_across: PASSES,
-    })
-    .expect("grid");
+    let grid = field_grid(25);
     let rates: Vec<_> = grid
         .cells()
         .map(|c| (c, f64::from(100 + 10 * c.m)))

@@ -856,17 +856,11 @@ impl Job {
         } else {
             let k = self.config.grid.cells_into_pass(ahead).max(self.ahead_k);
             self.ahead_k = k;
-            let width = self.config.implement.working_width_m();
-            let here = self
-                .config
-                .grid
-                .cell_of_count(self.pass, self.direction, k, width);
-            match here.cell {
-                Some(cell) => {
-                    let rate = self.config.prescription.rate(cell).unwrap_or(0.0);
-                    let refused = !rate.is_finite() || above_ceiling(rate, self.config.max_rate);
-                    if refused { 0.0 } else { rate }
-                }
+            match self.location(k).cell {
+                Some(cell) => match self.rate_of(cell) {
+                    (_, true) => 0.0,
+                    (rate, false) => rate,
+                },
                 None => 0.0,
             }
         };
@@ -1230,6 +1224,24 @@ impl Job {
         }
     }
 
+    /// Where the `k`-th cell of the current pass is.
+    fn location(&self, k: i64) -> crate::grid::Location {
+        let width = self.config.implement.working_width_m();
+        self.config
+            .grid
+            .cell_of_count(self.pass, self.direction, k, width)
+    }
+
+    /// A cell's prescribed rate, and whether the job refuses to meter it (see the module
+    /// documentation).
+    fn rate_of(&self, cell: CellIndex) -> (f64, bool) {
+        let rate = self.config.prescription.rate(cell).unwrap_or(0.0);
+        (
+            rate,
+            !rate.is_finite() || above_ceiling(rate, self.config.max_rate),
+        )
+    }
+
     /// Opens a stay in the `k`-th cell of the pass from `from_m`, or warns that it is
     /// outside the field. Answers whether it was inside.
     ///
@@ -1237,15 +1249,10 @@ impl Job {
     /// stay, marked refused, so that [`Job::advance`] finds its far boundary; it raises
     /// the warning instead of entering the cell's rate.
     fn enter(&mut self, k: i64, from_m: f64, events: &mut Vec<Event>) -> bool {
-        let width = self.config.implement.working_width_m();
-        let here = self
-            .config
-            .grid
-            .cell_of_count(self.pass, self.direction, k, width);
+        let here = self.location(k);
         match here.cell {
             Some(cell) => {
-                let rate = self.config.prescription.rate(cell).unwrap_or(0.0);
-                let refused = !rate.is_finite() || above_ceiling(rate, self.config.max_rate);
+                let (rate, refused) = self.rate_of(cell);
                 self.open = Some(OpenStay {
                     cell,
                     k,

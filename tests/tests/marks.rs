@@ -120,6 +120,17 @@ impl Bridge {
     }
 }
 
+/// The job's bridge, connected and welcomed.
+async fn connect(server: &Server, seeded: &wheelgrid_tests::Seeded) -> wheelgrid_tests::Ws {
+    let mut ws = server
+        .ws(Some(&seeded.device_token))
+        .await
+        .expect("connects");
+    say(&mut ws, hello("b1")).await;
+    hear_type(&mut ws, "welcome").await;
+    ws
+}
+
 async fn job(server: &Server, id: i64) -> Value {
     let (status, job) = send(server.admin(Method::GET, &format!("/api/v1/jobs/{id}"))).await;
     assert_eq!(status, StatusCode::OK);
@@ -146,12 +157,7 @@ async fn a_job_re_anchors_at_each_mark_over_the_real_protocol() {
         )
         .await;
     let id = seeded.job_id;
-    let mut ws = server
-        .ws(Some(&seeded.device_token))
-        .await
-        .expect("connects");
-    say(&mut ws, hello("b1")).await;
-    hear_type(&mut ws, "welcome").await;
+    let ws = connect(&server, &seeded).await;
     let mut bridge = Bridge {
         ws,
         seq: 0,
@@ -242,12 +248,7 @@ async fn an_implement_with_a_delay_gets_each_rate_ahead_and_the_record_says_wher
     ))
     .await;
     assert_eq!(made["metering_delay_s"], 2.0);
-    let mut ws = server
-        .ws(Some(&seeded.device_token))
-        .await
-        .expect("connects");
-    say(&mut ws, hello("b1")).await;
-    hear_type(&mut ws, "welcome").await;
+    let mut ws = connect(&server, &seeded).await;
     say(&mut ws, sample(1, 0, 0, 0)).await;
     say(&mut ws, key(2, 0, "pass_start")).await;
     // 2.5 m/s without slip, a sample every 0.2 s: the command for cell 2 (201 kg/ha)
