@@ -131,6 +131,7 @@ mod tests {
             area_ha,
             rate,
             amount_kg: area_ha * rate,
+            section: None,
         }
     }
 

@@ -302,11 +302,23 @@ impl FieldGrid {
         k: i64,
         working_width_m: f64,
     ) -> Location {
+        let n = self.column_of_pass(pass, working_width_m);
+        self.cell_in_column(direction, k, n)
+    }
+
+    /// The column under a point `x` metres across the field (`ceil(x / w)`; a point on a
+    /// column boundary is in the column to its left, as the outer edge is).
+    pub fn column_at(&self, x: f64) -> i64 {
+        ceil_tolerant(x / self.column_width_m)
+    }
+
+    /// The cell of the `k`-th cell along a pass in `direction`, in column `n` (which may
+    /// lie outside the field).
+    pub fn cell_in_column(&self, direction: Direction, k: i64, n: i64) -> Location {
         let m = match direction {
             Direction::Forward => k,
             Direction::Reverse => i64::from(self.spec.cells_along) - (k - 1),
         };
-        let n = self.column_of_pass(pass, working_width_m);
         let inside = (1..=i64::from(self.spec.cells_along)).contains(&m)
             && (1..=i64::from(self.spec.cells_across)).contains(&n);
         Location {

@@ -403,6 +403,24 @@ pub struct Stay {
     pub rate: f64,
     /// Product applied: `rate * area_ha`.
     pub amount_kg: f64,
+    /// The section (0-based, left to right in the driving direction) when the implement
+    /// has sections: the stay is then that section's, with its width's area and amount.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub section: Option<u32>,
+}
+
+/// One section's part of the live state, and of the rate command.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+pub struct SectionState {
+    /// The cell under the section's centre along the rows, when inside the field.
+    pub m: Option<u32>,
+    /// The cell under the section's centre across the rows, when inside the field.
+    pub n: Option<u32>,
+    /// The section's target rate (0 when not applying).
+    pub rate: f64,
+    /// Whether the section should meter product now.
+    pub applying: bool,
 }
 
 /// What one input changed.
@@ -510,6 +528,9 @@ pub struct JobState {
     /// The estimated along-row position error now, metres: the residual per metre times
     /// the distance since the last anchor.
     pub uncertainty_m: f64,
+    /// Each section's cell and rate, left to right, when the implement has sections.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub sections: Vec<SectionState>,
     /// Every warning raised, one entry per code (left out when there are none, so a
     /// view that gives its own warnings can take these and flatten the rest).
     #[serde(skip_serializing_if = "Vec::is_empty")]
@@ -520,13 +541,140 @@ pub struct JobState {
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct OpenStay {
     cell: CellIndex,
-    /// `ceil(S / l1)` of the cell.
-    k: i64,
     from_m: f64,
     rate: f64,
     /// Whether the cell's rate was refused: the stay is kept only to find the cell's far
     /// boundary, applies nothing and is not recorded.
     refused: bool,
+}
+
+/// One metering channel: the whole implement (channel 0, which the one-channel fields of
+/// a command and the record of an implement without sections follow) or one section.
+#[derive(Debug, Clone)]
+struct Channel {
+    /// The section's index, `None` for the whole implement.
+    section: Option<u32>,
+    /// The centre's distance from the implement's left edge, metres.
+    centre_m: f64,
+    width_m: f64,
+    open: Option<OpenStay>,
+    target_rate: f64,
+    /// Commanded rates on their way to the ground: when each lands, and the rate.
+    pending: VecDeque<(u64, f64)>,
+    /// The rate landing on the ground now.
+    ground_rate: f64,
+    /// The rate on the ground where the open stay began.
+    stay_ground_rate: f64,
+    /// Where in the open stay the rate on the ground changed, and to what.
+    ground_changes: Vec<(f64, f64)>,
+}
+
+impl Channel {
+    fn new(section: Option<u32>, left_m: f64, width_m: f64) -> Channel {
+        Channel {
+            section,
+            centre_m: left_m + width_m / 2.0,
+            width_m,
+            open: None,
+            target_rate: 0.0,
+            pending: VecDeque::new(),
+            ground_rate: 0.0,
+            stay_ground_rate: 0.0,
+            ground_changes: Vec::new(),
+        }
+    }
+
+    /// The whole implement, then a channel for each section.
+    fn of(implement: &Implement) -> Vec<Channel> {
+        let mut channels = vec![Channel::new(None, 0.0, implement.working_width_m())];
+        let mut left_m = 0.0;
+        for (i, &width_m) in implement.sections().iter().enumerate() {
+            channels.push(Channel::new(Some(i as u32), left_m, width_m));
+            left_m += width_m;
+        }
+        channels
+    }
+
+    /// Sets the target rate, and when it lands if the implement meters with a delay;
+    /// answers whether it changed.
+    fn set_target(&mut self, rate: f64, lands_ms: Option<u64>) -> bool {
+        if rate == self.target_rate {
+            return false;
+        }
+        self.target_rate = rate;
+        if let Some(lands_ms) = lands_ms {
+            self.pending.push_back((lands_ms, rate));
+        }
+        true
+    }
+
+    /// Lands the commanded rates whose delay has passed by `t_ms`, each where the
+    /// implement was then: between `last_sample` and `s_now`.
+    fn reach_ground(
+        &mut self,
+        t_ms: u64,
+        s_now: f64,
+        last_sample: Option<(u64, f64)>,
+        applying: bool,
+    ) {
+        while let Some(&(lands_ms, rate)) = self.pending.front() {
+            if lands_ms > t_ms {
+                break;
+            }
+            self.pending.pop_front();
+            if rate == self.ground_rate {
+                continue;
+            }
+            self.ground_rate = rate;
+            if !applying {
+                continue;
+            }
+            let at = match last_sample {
+                Some((t0, s0)) if t_ms > t0 && lands_ms >= t0 => {
+                    s0 + (s_now - s0) * ((lands_ms - t0) as f64 / (t_ms - t0) as f64)
+                }
+                _ => s_now,
+            };
+            match &self.open {
+                Some(open) => {
+                    let at = at.max(open.from_m);
+                    self.ground_changes.push((at, rate));
+                }
+                None => self.stay_ground_rate = rate,
+            }
+        }
+    }
+
+    /// The stretches of an open stay up to `to_m` and the rate on the ground in each:
+    /// without a metering delay one, at the cell's rate; with one, split where the rate
+    /// that landed changed.
+    fn pieces(&self, open: &OpenStay, to_m: f64, delayed: bool) -> Vec<(f64, f64, f64)> {
+        if !delayed {
+            return vec![(open.from_m, to_m, open.rate)];
+        }
+        let mut pieces = Vec::new();
+        let (mut from, mut rate) = (open.from_m, self.stay_ground_rate);
+        for &(at, next) in self.ground_changes.iter().filter(|&&(at, _)| at < to_m) {
+            pieces.push((from, at, rate));
+            (from, rate) = (at, next);
+        }
+        pieces.push((from, to_m, rate));
+        pieces
+    }
+
+    /// The area and amount of the open stay up to `to_m`.
+    fn open_totals(&self, to_m: f64, delayed: bool) -> (f64, f64) {
+        let Some(open) = self.open.filter(|o| !o.refused) else {
+            return (0.0, 0.0);
+        };
+        self.pieces(&open, to_m, delayed)
+            .iter()
+            .filter(|&&(_, _, rate)| !delayed || rate != 0.0)
+            .fold((0.0, 0.0), |(area, amount), &(from, to, rate)| {
+                let a = (to - from).max(0.0) * self.width_m / 10_000.0;
+                (area + a, amount + rate * a)
+            })
+    }
 }
 
 /// The cross-check of one secondary sensor against the primary.
@@ -563,14 +711,10 @@ pub struct Job {
     uncertain_warned: bool,
     /// The metering delay, ms (0: the rate on the ground is the commanded one at once).
     delay_ms: u64,
-    /// Commanded rates on their way to the ground: when each lands, and the rate.
-    pending: VecDeque<(u64, f64)>,
-    /// The rate landing on the ground now.
-    ground_rate: f64,
-    /// The rate on the ground where the open stay began.
-    stay_ground_rate: f64,
-    /// Where in the open stay the rate on the ground changed, and to what.
-    ground_changes: Vec<(f64, f64)>,
+    /// The whole implement, then its sections.
+    channels: Vec<Channel>,
+    /// `ceil(S / l1)` of the cells the open stays are in, while any channel is inside.
+    k: Option<i64>,
     /// The last sample of this pass: its clock and the corrected distance then.
     last_sample: Option<(u64, f64)>,
     /// The farthest cell of the pass commanded ahead so far: look-ahead never steps back
@@ -578,11 +722,9 @@ pub struct Job {
     ahead_k: i64,
     last_seq: Option<u64>,
     last_t_ms: u64,
-    open: Option<OpenStay>,
     outside: bool,
     /// Whether the rate-refused warning stands.
     refused: bool,
-    target_rate: f64,
     /// `(t_ms, corrected primary distance since the job began)`.
     speed_window: VecDeque<(u64, f64)>,
     cross_checks: Vec<CrossCheck>,
@@ -609,18 +751,14 @@ impl Job {
             anchors: 0,
             uncertain_warned: false,
             delay_ms: (config.implement.metering_delay_s() * 1000.0).round() as u64,
-            pending: VecDeque::new(),
-            ground_rate: 0.0,
-            stay_ground_rate: 0.0,
-            ground_changes: Vec::new(),
+            channels: Channel::of(&config.implement),
+            k: None,
             last_sample: None,
             ahead_k: 0,
             last_seq: None,
             last_t_ms: 0,
-            open: None,
             outside: false,
             refused: false,
-            target_rate: 0.0,
             speed_window: VecDeque::with_capacity(32),
             cross_checks: vec![CrossCheck::default(); sensors],
             stays: Vec::new(),
@@ -687,7 +825,7 @@ impl Job {
         let mut events = Vec::new();
         if self.phase != Phase::Finished {
             self.close_stay(&mut events);
-            self.set_target(0.0, &mut events);
+            self.stop(&mut events);
             self.phase = Phase::Finished;
             events.push(Event::Finished);
         }
@@ -804,31 +942,9 @@ impl Job {
     /// implement was then (between the last sample and this one).
     fn reach_ground(&mut self, t_ms: u64) {
         let s_now = self.pass_distance_m();
-        while let Some(&(lands_ms, rate)) = self.pending.front() {
-            if lands_ms > t_ms {
-                break;
-            }
-            self.pending.pop_front();
-            if rate == self.ground_rate {
-                continue;
-            }
-            self.ground_rate = rate;
-            if self.phase != Phase::Applying {
-                continue;
-            }
-            let at = match self.last_sample {
-                Some((t0, s0)) if t_ms > t0 && lands_ms >= t0 => {
-                    s0 + (s_now - s0) * ((lands_ms - t0) as f64 / (t_ms - t0) as f64)
-                }
-                _ => s_now,
-            };
-            match &self.open {
-                Some(open) => {
-                    let at = at.max(open.from_m);
-                    self.ground_changes.push((at, rate));
-                }
-                None => self.stay_ground_rate = rate,
-            }
+        let applying = self.phase == Phase::Applying;
+        for channel in &mut self.channels {
+            channel.reach_ground(t_ms, s_now, self.last_sample, applying);
         }
     }
 
@@ -837,9 +953,15 @@ impl Job {
     /// field's end, or of a refused cell, that is 0, so the product stops at the edge.
     fn command_ahead(&mut self, events: &mut Vec<Event>) {
         if self.config.accuracy.without_look_ahead {
-            let rate = self.open.filter(|o| !o.refused).map_or(0.0, |o| o.rate);
-            let rate = if self.outside { 0.0 } else { rate };
-            self.set_target(rate, events);
+            for ch in 0..self.channels.len() {
+                let open = self.channels[ch].open.filter(|o| !o.refused);
+                let rate = if self.outside {
+                    0.0
+                } else {
+                    open.map_or(0.0, |o| o.rate)
+                };
+                self.set_target(ch, rate, events);
+            }
             return;
         }
         // Commands go out only with samples: half a sample period more lead makes the
@@ -851,20 +973,21 @@ impl Job {
         let lead_s = (self.delay_ms as f64 + period_ms as f64 / 2.0) / 1000.0;
         let lead_m = self.speed_m_s().max(0.0) * lead_s;
         let ahead = self.pass_distance_m() + lead_m;
-        let rate = if self.outside || !ahead.is_finite() {
-            0.0
+        let k = if self.outside || !ahead.is_finite() {
+            None
         } else {
             let k = self.config.grid.cells_into_pass(ahead).max(self.ahead_k);
             self.ahead_k = k;
-            match self.location(k).cell {
-                Some(cell) => match self.rate_of(cell) {
-                    (_, true) => 0.0,
-                    (rate, false) => rate,
-                },
-                None => 0.0,
-            }
+            Some(k)
         };
-        self.set_target(rate, events);
+        for ch in 0..self.channels.len() {
+            let cell = k.and_then(|k| self.location(ch, k).cell);
+            let rate = match cell.map(|cell| self.rate_of(cell)) {
+                Some((rate, false)) => rate,
+                _ => 0.0,
+            };
+            self.set_target(ch, rate, events);
+        }
     }
 
     /// Warns `position_uncertain`, once a pass, when the uncertainty passes half a cell.
@@ -977,8 +1100,10 @@ impl Job {
                     .unwrap_or_else(|| self.config.correction(primary));
                 self.last_sample = Some((self.last_t_ms, 0.0));
                 self.ahead_k = 0;
-                self.ground_changes.clear();
-                self.stay_ground_rate = self.ground_rate;
+                for channel in &mut self.channels {
+                    channel.ground_changes.clear();
+                    channel.stay_ground_rate = channel.ground_rate;
+                }
                 events.push(Event::PassStarted {
                     pass: self.pass,
                     direction: self.direction,
@@ -998,7 +1123,7 @@ impl Job {
             (Key::PassEnd, Phase::Applying | Phase::Paused) => {
                 let distance_m = self.pass_distance_m();
                 self.close_stay(events);
-                self.set_target(0.0, events);
+                self.stop(events);
                 self.set_outside(None, events);
                 self.set_refused(None, events);
                 events.push(Event::PassEnded {
@@ -1019,7 +1144,7 @@ impl Job {
             }
             (Key::Pause, Phase::Applying) => {
                 self.close_stay(events);
-                self.set_target(0.0, events);
+                self.stop(events);
                 self.phase = Phase::Paused;
                 events.push(Event::Paused);
             }
@@ -1151,8 +1276,8 @@ impl Job {
         // job had it in, the stay there ends here and the mark's cell begins. A mark on a
         // boundary is the start of the cell ahead, which the implement is entering.
         let k = (floor_tolerant(s_mark / self.config.grid.cell_length_m()) + 1).max(1);
-        match self.open {
-            Some(open) if open.k != k => {
+        match self.k {
+            Some(open_k) if open_k != k => {
                 self.close_stay_at(s_mark, events);
                 self.enter(k, s_mark, events);
             }
@@ -1173,11 +1298,19 @@ impl Job {
                 x
             }
         };
-        let width = self.config.implement.working_width_m();
+        // Sections' stays of one boundary interleave, so the walk goes back over the
+        // whole pass rather than stopping at the first stay that ended before the anchor.
         for stay in self.stays.iter_mut().rev() {
-            if stay.pass != self.pass || stay.to_m <= anchor {
+            if stay.pass != self.pass {
                 break;
             }
+            if stay.to_m <= anchor {
+                continue;
+            }
+            let width = match stay.section {
+                Some(i) => self.channels[i as usize + 1].width_m,
+                None => self.channels[0].width_m,
+            };
             self.area_ha -= stay.area_ha;
             self.amount_kg -= stay.amount_kg;
             stay.from_m = moved(stay.from_m);
@@ -1187,11 +1320,13 @@ impl Job {
             self.area_ha += stay.area_ha;
             self.amount_kg += stay.amount_kg;
         }
-        if let Some(open) = &mut self.open {
-            open.from_m = moved(open.from_m);
-        }
-        for (at, _) in &mut self.ground_changes {
-            *at = moved(*at);
+        for channel in &mut self.channels {
+            if let Some(open) = &mut channel.open {
+                open.from_m = moved(open.from_m);
+            }
+            for (at, _) in &mut channel.ground_changes {
+                *at = moved(*at);
+            }
         }
     }
 
@@ -1209,11 +1344,10 @@ impl Job {
             return;
         }
         let k_now = self.config.grid.cells_into_pass(s);
-        let Some(open) = self.open else {
+        let Some(mut k) = self.k else {
             self.enter(k_now, s, events);
             return;
         };
-        let mut k = open.k;
         while k < k_now {
             let boundary = k as f64 * self.config.grid.cell_length_m();
             self.close_stay_at(boundary, events);
@@ -1224,12 +1358,25 @@ impl Job {
         }
     }
 
-    /// Where the `k`-th cell of the current pass is.
-    fn location(&self, k: i64) -> crate::grid::Location {
+    /// Where channel `ch` is in the `k`-th cell of the current pass: the whole implement
+    /// in the column under its outer edge (method.md section 2), a section in the column
+    /// under its centre (field-accuracy.md section 4; left to right in the driving
+    /// direction, so from the pass's low `x` forward and from its high `x` in reverse).
+    /// All share the pass's `m`: the study's formula measures `S` from the start edge
+    /// across the implement's whole width.
+    fn location(&self, ch: usize, k: i64) -> crate::grid::Location {
+        let grid = &self.config.grid;
         let width = self.config.implement.working_width_m();
-        self.config
-            .grid
-            .cell_of_count(self.pass, self.direction, k, width)
+        let channel = &self.channels[ch];
+        if channel.section.is_none() {
+            return grid.cell_of_count(self.pass, self.direction, k, width);
+        }
+        let left = width * f64::from(self.pass);
+        let x = match self.direction {
+            Direction::Forward => left + channel.centre_m,
+            Direction::Reverse => left + width - channel.centre_m,
+        };
+        grid.cell_in_column(self.direction, k, grid.column_at(x))
     }
 
     /// A cell's prescribed rate, and whether the job refuses to meter it (see the module
@@ -1242,49 +1389,76 @@ impl Job {
         )
     }
 
-    /// Opens a stay in the `k`-th cell of the pass from `from_m`, or warns that it is
-    /// outside the field. Answers whether it was inside.
+    /// Whether channel `ch`'s stays make the as-applied record: the whole implement's
+    /// when it has no sections, else the sections'.
+    fn records(&self, ch: usize) -> bool {
+        (ch == 0) == (self.channels.len() == 1)
+    }
+
+    /// Opens a stay in the `k`-th cell of the pass from `from_m` for every channel inside
+    /// the field, or warns that the implement is outside it. Answers whether any channel
+    /// was inside.
     ///
     /// A cell whose rate is refused (see the module documentation) still gets an open
     /// stay, marked refused, so that [`Job::advance`] finds its far boundary; it raises
     /// the warning instead of entering the cell's rate.
     fn enter(&mut self, k: i64, from_m: f64, events: &mut Vec<Event>) -> bool {
-        let here = self.location(k);
-        match here.cell {
-            Some(cell) => {
-                let (rate, refused) = self.rate_of(cell);
-                self.open = Some(OpenStay {
-                    cell,
-                    k,
-                    from_m,
-                    rate,
-                    refused,
-                });
-                // With a metering delay the command looks ahead instead
-                // (`command_ahead`): entering a cell is when its rate lands, not when it
-                // is commanded.
-                let now = !self.delayed();
-                if refused {
-                    self.set_refused(Some((cell, rate)), events);
-                    if now {
-                        self.set_target(0.0, events);
-                    }
-                } else {
-                    self.set_refused(None, events);
-                    events.push(Event::CellEntered { cell, rate });
-                    if now {
-                        self.set_target(rate, events);
-                    }
-                }
-                true
+        // With a metering delay the command looks ahead instead (`command_ahead`):
+        // entering a cell is when its rate lands, not when it is commanded.
+        let now = !self.delayed();
+        let mut refused_cells: Vec<(CellIndex, f64)> = Vec::new();
+        // Targets change after the warnings and the entering (the order a single
+        // channel's events always had).
+        let mut targets = Vec::new();
+        let mut inside = false;
+        for ch in 0..self.channels.len() {
+            let Some(cell) = self.location(ch, k).cell else {
+                self.channels[ch].open = None;
+                targets.push((ch, 0.0));
+                continue;
+            };
+            inside = true;
+            let (rate, refused) = self.rate_of(cell);
+            self.channels[ch].open = Some(OpenStay {
+                cell,
+                from_m,
+                rate,
+                refused,
+            });
+            if refused && !refused_cells.iter().any(|&(c, _)| c == cell) {
+                refused_cells.push((cell, rate));
             }
-            None => {
-                self.set_refused(None, events);
-                self.set_outside(Some((here.m, here.n)), events);
-                self.set_target(0.0, events);
-                false
+            if now {
+                targets.push((ch, if refused { 0.0 } else { rate }));
             }
         }
+        if !inside {
+            self.k = None;
+            let here = self.location(0, k);
+            self.set_refused(None, events);
+            self.set_outside(Some((here.m, here.n)), events);
+            for (ch, rate) in targets {
+                self.set_target(ch, rate, events);
+            }
+            return false;
+        }
+        self.k = Some(k);
+        if refused_cells.is_empty() {
+            self.set_refused(None, events);
+        }
+        for (cell, rate) in refused_cells {
+            self.set_refused(Some((cell, rate)), events);
+        }
+        if let Some(open) = self.channels[0].open.filter(|o| !o.refused) {
+            events.push(Event::CellEntered {
+                cell: open.cell,
+                rate: open.rate,
+            });
+        }
+        for (ch, rate) in targets {
+            self.set_target(ch, rate, events);
+        }
+        true
     }
 
     fn close_stay(&mut self, events: &mut Vec<Event>) {
@@ -1293,80 +1467,78 @@ impl Job {
     }
 
     fn close_stay_at(&mut self, to_m: f64, events: &mut Vec<Event>) {
-        let Some(open) = self.open.take() else { return };
-        let pieces = self.pieces(&open, to_m);
-        if self.delayed() {
-            // What landed past this stay's end belongs to the next one.
-            self.ground_changes.retain(|&(at, _)| at >= to_m);
-            if let Some(&(_, _, rate)) = pieces.last() {
-                self.stay_ground_rate = rate;
-            }
-        }
-        if open.refused {
-            // Nothing was applied in a refused cell, so nothing of it is recorded.
+        if self.k.take().is_none() {
             return;
         }
-        let width = self.config.implement.working_width_m();
-        for (from_m, to_m, rate) in pieces {
-            if self.delayed() && (rate == 0.0 || to_m <= from_m) {
-                // Nothing reached the ground there yet (or any more).
+        let delayed = self.delayed();
+        for ch in 0..self.channels.len() {
+            let records = self.records(ch);
+            let channel = &mut self.channels[ch];
+            let Some(open) = channel.open.take() else {
                 continue;
-            }
-            let area_ha = (to_m - from_m).max(0.0) * width / 10_000.0;
-            let stay = Stay {
-                pass: self.pass,
-                m: open.cell.m,
-                n: open.cell.n,
-                from_m,
-                to_m,
-                area_ha,
-                rate,
-                amount_kg: rate * area_ha,
             };
-            let figures = [
-                stay.from_m,
-                stay.to_m,
-                stay.area_ha,
-                stay.rate,
-                stay.amount_kg,
-            ];
-            if figures.iter().any(|x| !x.is_finite()) {
-                // The record is answered as JSON, which has no such numbers; see the
-                // module documentation.
+            let pieces = channel.pieces(&open, to_m, delayed);
+            if delayed {
+                // What landed past this stay's end belongs to the next one.
+                channel.ground_changes.retain(|&(at, _)| at >= to_m);
+                if let Some(&(_, _, rate)) = pieces.last() {
+                    channel.stay_ground_rate = rate;
+                }
+            }
+            if open.refused || !records {
+                // Nothing was applied in a refused cell, so nothing of it is recorded.
                 continue;
             }
-            self.area_ha += stay.area_ha;
-            self.amount_kg += stay.amount_kg;
-            self.stays.push(stay);
-            events.push(Event::StayClosed(stay));
-        }
-    }
-
-    /// The stretches of an open stay up to `to_m` and the rate on the ground in each:
-    /// without a metering delay one, at the cell's rate; with one, split where the rate
-    /// that landed changed.
-    fn pieces(&self, open: &OpenStay, to_m: f64) -> Vec<(f64, f64, f64)> {
-        if !self.delayed() {
-            return vec![(open.from_m, to_m, open.rate)];
-        }
-        let mut pieces = Vec::new();
-        let (mut from, mut rate) = (open.from_m, self.stay_ground_rate);
-        for &(at, next) in self.ground_changes.iter().filter(|&&(at, _)| at < to_m) {
-            pieces.push((from, at, rate));
-            (from, rate) = (at, next);
-        }
-        pieces.push((from, to_m, rate));
-        pieces
-    }
-
-    fn set_target(&mut self, rate: f64, events: &mut Vec<Event>) {
-        if rate != self.target_rate {
-            self.target_rate = rate;
-            events.push(Event::RateChanged { rate });
-            if self.delayed() {
-                self.pending
-                    .push_back((self.last_t_ms + self.delay_ms, rate));
+            let (width, section) = (channel.width_m, channel.section);
+            for (from_m, to_m, rate) in pieces {
+                if delayed && (rate == 0.0 || to_m <= from_m) {
+                    // Nothing reached the ground there yet (or any more).
+                    continue;
+                }
+                let area_ha = (to_m - from_m).max(0.0) * width / 10_000.0;
+                let stay = Stay {
+                    pass: self.pass,
+                    m: open.cell.m,
+                    n: open.cell.n,
+                    from_m,
+                    to_m,
+                    area_ha,
+                    rate,
+                    amount_kg: rate * area_ha,
+                    section,
+                };
+                let figures = [
+                    stay.from_m,
+                    stay.to_m,
+                    stay.area_ha,
+                    stay.rate,
+                    stay.amount_kg,
+                ];
+                if figures.iter().any(|x| !x.is_finite()) {
+                    // The record is answered as JSON, which has no such numbers; see the
+                    // module documentation.
+                    continue;
+                }
+                self.area_ha += stay.area_ha;
+                self.amount_kg += stay.amount_kg;
+                self.stays.push(stay);
+                events.push(Event::StayClosed(stay));
             }
+        }
+    }
+
+    /// Sets channel `ch`'s target rate; the whole implement's change is an event.
+    fn set_target(&mut self, ch: usize, rate: f64, events: &mut Vec<Event>) {
+        let lands_ms = self.delayed().then_some(self.last_t_ms + self.delay_ms);
+        if self.channels[ch].set_target(rate, lands_ms) && ch == 0 {
+            events.push(Event::RateChanged { rate });
+        }
+    }
+
+    /// Stops every channel.
+    fn stop(&mut self, events: &mut Vec<Event>) {
+        for ch in 0..self.channels.len() {
+            self.set_target(ch, 0.0, events);
         }
     }
 
@@ -1451,24 +1623,20 @@ impl Job {
     /// not applying (see the module documentation).
     pub fn state(&self) -> JobState {
         // A refused stay is the current cell but applies nothing.
-        let applied = self.open.filter(|o| !o.refused);
-        let cell = self.open.map(|o| o.cell);
+        let whole = &self.channels[0];
+        let applied = whole.open.filter(|o| !o.refused);
+        let cell = whole.open.map(|o| o.cell);
         let width = self.config.implement.working_width_m();
         let raw_distance_m = self.pass_raw_m();
         let distance_m = self.pass_distance_m();
         let speed_m_s = self.speed_m_s();
-        let (open_area, open_amount) = applied.map_or((0.0, 0.0), |o| {
-            self.pieces(&o, distance_m)
-                .iter()
-                .filter(|&&(_, _, rate)| !self.delayed() || rate != 0.0)
-                .fold((0.0, 0.0), |(area, amount), &(from, to, rate)| {
-                    let a = (to - from).max(0.0) * width / 10_000.0;
-                    (area + a, amount + rate * a)
-                })
-        });
+        let (open_area, open_amount) = (0..self.channels.len())
+            .filter(|&ch| self.records(ch))
+            .map(|ch| self.channels[ch].open_totals(distance_m, self.delayed()))
+            .fold((0.0, 0.0), |(area, amount), (a, b)| (area + a, amount + b));
         let area_ha = self.area_ha + open_area;
         let amount_kg = self.amount_kg + open_amount;
-        let target = self.target_rate;
+        let target = whole.target_rate;
         let flow = flow_kg_min(target, width, speed_m_s);
         let all_finite = [
             raw_distance_m,
@@ -1481,7 +1649,25 @@ impl Job {
         ]
         .iter()
         .all(|x| x.is_finite());
-        let applying = self.phase == Phase::Applying && applied.is_some() && all_finite;
+        let in_pass = self.phase == Phase::Applying && all_finite;
+        let applying = in_pass && applied.is_some();
+        let sections = self.channels[1..]
+            .iter()
+            .map(|channel| {
+                let applying = in_pass && channel.open.is_some_and(|o| !o.refused);
+                let rate = channel.target_rate;
+                SectionState {
+                    m: channel.open.map(|o| o.cell.m),
+                    n: channel.open.map(|o| o.cell.n),
+                    rate: if applying && rate.is_finite() {
+                        rate
+                    } else {
+                        0.0
+                    },
+                    applying,
+                }
+            })
+            .collect();
         let finite = |x: f64| if x.is_finite() { x } else { 0.0 };
         JobState {
             phase: self.phase,
@@ -1501,6 +1687,7 @@ impl Job {
             anchors: self.anchors,
             coefficient: finite(self.correction.coefficient()),
             uncertainty_m: finite(self.uncertainty_m()),
+            sections,
             warnings: self.warnings.clone(),
         }
     }

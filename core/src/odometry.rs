@@ -26,6 +26,12 @@ pub const MAX_WORKING_WIDTH_M: f64 = 60.0;
 /// The longest metering delay an implement may declare, seconds (api.md's limit).
 pub const MAX_METERING_DELAY_S: f64 = 30.0;
 
+/// The most sections an implement may have (a boom with a nozzle valve every half metre
+/// of a 36 m boom needs 72; ISOBUS task controllers handle up to 256).
+pub const MAX_SECTIONS: usize = 128;
+/// How far the sections' widths may sum from the working width, metres.
+const SECTION_SUM_TOLERANCE_M: f64 = 0.001;
+
 /// The largest wheel accepted, metres.
 pub const MAX_WHEEL_DIAMETER_M: f64 = 5.0;
 
@@ -62,6 +68,19 @@ pub struct ImplementSpec {
     #[serde(default)]
     #[cfg_attr(feature = "schema", schemars(range(min = 0.0, max = MAX_METERING_DELAY_S)))]
     pub metering_delay_s: f64,
+    /// The sections of a boom or spreader, left to right in the driving direction,
+    /// their widths summing to `working_width_m`; none when the implement meters as one
+    /// (field-accuracy.md section 4).
+    #[serde(default)]
+    pub sections: Vec<SectionSpec>,
+}
+
+/// One section of an implement, as a user describes it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+pub struct SectionSpec {
+    /// Its width, metres.
+    pub width_m: f64,
 }
 
 impl ImplementSpec {
@@ -84,6 +103,7 @@ impl ImplementSpec {
             ],
             primary_sensor: "proximity".into(),
             metering_delay_s: 0.0,
+            sections: Vec::new(),
         }
     }
 }
@@ -117,6 +137,7 @@ pub struct Implement {
     working_width_m: f64,
     wheel_diameter_m: f64,
     metering_delay_s: f64,
+    sections: Vec<f64>,
     sensors: Vec<Sensor>,
     primary: SensorId,
 }
@@ -126,6 +147,41 @@ fn valid_sensor_name(name: &str) -> bool {
         && name
             .bytes()
             .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_' || b == b'-')
+}
+
+/// Sections: at most [`MAX_SECTIONS`], each wider than 0, together as wide as the
+/// implement.
+fn check_sections(c: &mut Checker, spec: &ImplementSpec) {
+    if spec.sections.is_empty() {
+        return;
+    }
+    if spec.sections.len() > MAX_SECTIONS {
+        c.problem(
+            "sections",
+            format!(
+                "may list at most {MAX_SECTIONS} sections, got {}",
+                spec.sections.len()
+            ),
+        );
+        return;
+    }
+    for (i, section) in spec.sections.iter().enumerate() {
+        c.positive(&format!("sections[{i}].width_m"), section.width_m);
+    }
+    let sum: f64 = spec.sections.iter().map(|s| s.width_m).sum();
+    if sum.is_finite()
+        && spec.working_width_m.is_finite()
+        && (sum - spec.working_width_m).abs() > SECTION_SUM_TOLERANCE_M
+    {
+        c.problem(
+            "sections",
+            format!(
+                "the widths must sum to working_width_m ({} m), got {} m",
+                spec.working_width_m,
+                (sum * 1000.0).round() / 1000.0
+            ),
+        );
+    }
 }
 
 impl Implement {
@@ -185,11 +241,13 @@ impl Implement {
             MAX_METERING_DELAY_S,
             "s",
         );
+        check_sections(&mut c, spec);
         let circumference = std::f64::consts::PI * spec.wheel_diameter_m;
         let implement = Implement {
             working_width_m: spec.working_width_m,
             wheel_diameter_m: spec.wheel_diameter_m,
             metering_delay_s: spec.metering_delay_s,
+            sections: spec.sections.iter().map(|s| s.width_m).collect(),
             sensors: spec
                 .sensors
                 .iter()
@@ -217,6 +275,12 @@ impl Implement {
     /// The time from a rate command to the rate on the ground, seconds.
     pub fn metering_delay_s(&self) -> f64 {
         self.metering_delay_s
+    }
+
+    /// The sections' widths, left to right in the driving direction; empty when the
+    /// implement meters as one.
+    pub fn sections(&self) -> &[f64] {
+        &self.sections
     }
 
     /// The sensors, indexed by [`SensorId`].
@@ -455,6 +519,32 @@ mod tests {
     }
 
     #[test]
+    fn sections_must_be_positive_and_as_wide_as_the_implement() {
+        let with = |widths: &[f64]| ImplementSpec {
+            working_width_m: 12.0,
+            sections: widths
+                .iter()
+                .map(|&width_m| SectionSpec { width_m })
+                .collect(),
+            ..ImplementSpec::study()
+        };
+        let ok = Implement::new(&with(&[4.0, 4.0, 4.0])).expect("valid");
+        assert_eq!(ok.sections(), &[4.0, 4.0, 4.0]);
+        let err = Implement::new(&with(&[4.0, 0.0, 4.0]))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("sections[1].width_m"), "{err}");
+        let err = Implement::new(&with(&[4.0, 4.0])).unwrap_err().to_string();
+        assert!(
+            err.contains("sections") && err.contains("sum to working_width_m (12 m), got 8 m"),
+            "{err}"
+        );
+        let many = vec![12.0 / 200.0; 200];
+        let err = Implement::new(&with(&many)).unwrap_err().to_string();
+        assert!(err.contains("at most 128 sections, got 200"), "{err}");
+    }
+
+    #[test]
     fn plausible_limit_is_twenty_metres_a_second() {
         // 1 cm pulses over one second: 2000 pulses is exactly 20 m/s, 2002 is beyond the
         // one-pulse slack.
@@ -480,6 +570,7 @@ mod tests {
     fn every_bad_implement_field_is_named() {
         let err = Implement::new(&ImplementSpec {
             metering_delay_s: 0.0,
+            sections: Vec::new(),
             working_width_m: -1.0,
             wheel_diameter_m: 9.0,
             sensors: vec![

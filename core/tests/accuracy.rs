@@ -1,12 +1,15 @@
-//! Reference marks, the segment coefficient and the pass check (field-accuracy.md
-//! sections 1 and 2), driven by hand-made inputs whose ground truth the test knows.
+//! Reference marks, the segment coefficient and the pass check, look-ahead and sections
+//! (field-accuracy.md sections 1 to 4), driven by hand-made inputs whose ground truth the
+//! test knows.
 
 use proptest::prelude::*;
 use wheelgrid_core::correction::Correction;
 use wheelgrid_core::grid::{FieldGrid, GridSpec};
-use wheelgrid_core::job::{Accuracy, Event, Input, Job, JobConfig, KeyPress, Sample, Warning};
+use wheelgrid_core::job::{
+    Accuracy, Event, Input, Job, JobConfig, JobState, KeyPress, Sample, Stay, Warning,
+};
 use wheelgrid_core::limits::DEFAULT_MAX_RATE;
-use wheelgrid_core::odometry::{Implement, ImplementSpec, SensorCounts, SensorSpec};
+use wheelgrid_core::odometry::{Implement, ImplementSpec, SectionSpec, SensorCounts, SensorSpec};
 use wheelgrid_core::prescription::Prescription;
 use wheelgrid_core::units::{Direction, Key};
 
@@ -20,9 +23,18 @@ fn implement() -> Implement {
 
 /// [`implement`] metering with a delay.
 fn delayed_implement(metering_delay_s: f64) -> Implement {
+    sectioned_implement(WIDTH_M, &[], metering_delay_s)
+}
+
+/// An implement `width` wide with sections of these widths.
+fn sectioned_implement(width: f64, sections: &[f64], metering_delay_s: f64) -> Implement {
     Implement::new(&ImplementSpec {
         metering_delay_s,
-        working_width_m: WIDTH_M,
+        sections: sections
+            .iter()
+            .map(|&width_m| SectionSpec { width_m })
+            .collect(),
+        working_width_m: width,
         wheel_diameter_m: 0.62,
         sensors: vec![SensorSpec {
             name: "encoder".into(),
@@ -39,12 +51,25 @@ fn metres_per_pulse() -> f64 {
 
 /// A field of `along` 40 m cells in one column of 3.6 m, the rate naming the cell.
 fn config(along: u32, marks_m: Vec<f64>, correction: Correction, start: Direction) -> JobConfig {
+    grid_config(along, 1, WIDTH_M, marks_m, correction, start)
+}
+
+/// A field of `along` by `across` cells 40 m long and `cell_width` wide, the rate
+/// `100 m + n` naming the cell, worked by [`implement`].
+fn grid_config(
+    along: u32,
+    across: u32,
+    cell_width: f64,
+    marks_m: Vec<f64>,
+    correction: Correction,
+    start: Direction,
+) -> JobConfig {
     let grid = FieldGrid::new(GridSpec {
         cell_length_m: CELL_M,
-        cell_width_m: WIDTH_M,
+        cell_width_m: cell_width,
         lean_deg: 0.0,
         cells_along: along,
-        cells_across: 1,
+        cells_across: across,
     })
     .expect("valid grid");
     let cells = grid
@@ -479,5 +504,241 @@ proptest! {
             let area = (s.to_m - s.from_m) * WIDTH_M / 10_000.0;
             prop_assert!((s.area_ha - area).abs() < 1e-12);
         }
+    }
+}
+
+/// A 12 m boom of three 4 m sections over 6 m columns, 3 cells along and `across` wide.
+fn boom_config(across: u32, metering_delay_s: f64) -> JobConfig {
+    let mut config = grid_config(3, across, 6.0, vec![], Correction::NONE, Direction::Forward);
+    config.implement = sectioned_implement(12.0, &[4.0, 4.0, 4.0], metering_delay_s);
+    config
+}
+
+fn section_cells(state: &JobState) -> Vec<(Option<u32>, Option<u32>, f64, bool)> {
+    state
+        .sections
+        .iter()
+        .map(|s| (s.m, s.n, s.rate, s.applying))
+        .collect()
+}
+
+#[test]
+fn each_section_is_commanded_the_cell_under_its_centre_left_to_right() {
+    let mut job = Job::new(boom_config(4, 0.0));
+    let mut t = Tractor::new();
+    t.press(Key::PassStart);
+    t.drive(50.0, |_| 0.0);
+    feed(&mut job, &mut t);
+    // Forward on pass 0 (x 0..12) the centres are at 2, 6 and 10 m: columns 1, 1 (a
+    // centre on a boundary is in the column to its left) and 2. The whole implement
+    // keeps the column under its outer edge.
+    let state = job.state();
+    assert_eq!((state.m, state.n, state.rate), (Some(2), Some(2), 202.0));
+    assert_eq!(
+        section_cells(&state),
+        [
+            (Some(2), Some(1), 201.0, true),
+            (Some(2), Some(1), 201.0, true),
+            (Some(2), Some(2), 202.0, true),
+        ]
+    );
+    t.press(Key::PassEnd);
+    t.press(Key::PassStart);
+    t.drive(10.0, |_| 0.0);
+    feed(&mut job, &mut t);
+    // In reverse on pass 1 (x 12..24) the left section is at the high x: 22, 18, 14 m.
+    assert_eq!(
+        section_cells(&job.state()),
+        [
+            (Some(3), Some(4), 304.0, true),
+            (Some(3), Some(3), 303.0, true),
+            (Some(3), Some(3), 303.0, true),
+        ]
+    );
+    job.finish();
+    // Every stay is one section's, its area that section's width.
+    let of = |section: u32| -> Vec<Stay> {
+        job.stays()
+            .iter()
+            .filter(|s| s.section == Some(section))
+            .copied()
+            .collect()
+    };
+    // The wheel counts in 5.4 mm pulses: stays end within one of where the test drove.
+    let first: Vec<(u32, u32, f64, f64)> =
+        of(0).iter().map(|s| (s.m, s.n, s.from_m, s.to_m)).collect();
+    let expected = [(1, 1, 0.0, 40.0), (2, 1, 40.0, 50.0), (3, 4, 0.0, 10.0)];
+    assert_eq!(first.len(), expected.len(), "{first:?}");
+    for (got, want) in first.iter().zip(expected) {
+        assert_eq!((got.0, got.1), (want.0, want.1), "{first:?}");
+        assert!(
+            (got.2 - want.2).abs() < 0.01 && (got.3 - want.3).abs() < 0.01,
+            "{first:?}"
+        );
+    }
+    for s in job.stays() {
+        assert!(
+            (s.area_ha - (s.to_m - s.from_m) * 4.0 / 10_000.0).abs() < 1e-12,
+            "{s:?}"
+        );
+        assert_eq!(s.rate, f64::from(100 * s.m + s.n));
+    }
+    assert!(job.stays().iter().all(|s| s.section.is_some()));
+    let state = job.state();
+    assert!((state.area_ha - 60.0 * 12.0 / 10_000.0).abs() < 1e-5);
+    let amount = 4.0 / 10_000.0
+        * (40.0 * (101.0 + 101.0 + 102.0)
+            + 10.0 * (201.0 + 201.0 + 202.0)
+            + 10.0 * (304.0 + 303.0 + 303.0));
+    assert!(
+        (state.amount_kg - amount).abs() < 0.01,
+        "{} vs {amount}",
+        state.amount_kg
+    );
+}
+
+#[test]
+fn over_the_field_edge_the_sections_outside_stop_and_the_rest_apply() {
+    // Three columns (18 m): pass 1 in reverse covers x 12..24, so its left section
+    // (centre 22 m) and the outer edge are beyond the field.
+    let drive = |config: JobConfig| {
+        let mut job = Job::new(config);
+        let mut t = Tractor::new();
+        t.press(Key::PassStart);
+        t.drive(120.0, |_| 0.0);
+        t.press(Key::PassEnd);
+        t.press(Key::PassStart);
+        t.drive(20.0, |_| 0.0);
+        feed(&mut job, &mut t);
+        job
+    };
+    let job = drive(boom_config(3, 0.0));
+    let state = job.state();
+    assert!(
+        !state.applying,
+        "the one-channel command stops: its outer edge is outside"
+    );
+    assert_eq!(state.rate, 0.0);
+    assert_eq!(
+        section_cells(&state),
+        [
+            (None, None, 0.0, false),
+            (Some(3), Some(3), 303.0, true),
+            (Some(3), Some(3), 303.0, true),
+        ]
+    );
+    assert!(
+        state.warnings.iter().all(|w| w.code != "outside_field"),
+        "{:?}",
+        state.warnings
+    );
+    let pass_1: Vec<Option<u32>> = job
+        .stays()
+        .iter()
+        .filter(|s| s.pass == 1)
+        .map(|s| s.section)
+        .collect();
+    assert!(
+        pass_1.is_empty(),
+        "the open stays close at the pass end: {pass_1:?}"
+    );
+    assert!((state.area_ha - (120.0 * 12.0 + 20.0 * 8.0) / 10_000.0).abs() < 1e-5);
+    // Without sections the implement is outside as a whole, as the study has it.
+    let mut one = boom_config(3, 0.0);
+    one.implement = sectioned_implement(12.0, &[], 0.0);
+    let state = drive(one).state();
+    assert!(
+        state
+            .warnings
+            .iter()
+            .any(|w| w.code == "outside_field" && w.active)
+    );
+    assert!((state.area_ha - 120.0 * 12.0 / 10_000.0).abs() < 1e-5);
+}
+
+#[test]
+fn with_a_delay_each_section_lands_its_own_rate_at_its_boundary() {
+    // 2.5 m/s with a 2 s delay: each section's rate goes out 5 m early and lands on the
+    // boundary, so every stay starts at a boundary (or 5 m in at the pass start).
+    let mut job = Job::new(boom_config(4, 2.0));
+    let mut t = Tractor::new();
+    t.press(Key::PassStart);
+    t.drive(110.0, |_| 0.0);
+    t.press(Key::PassEnd);
+    feed(&mut job, &mut t);
+    let columns = [1, 1, 2];
+    for (section, n) in columns.into_iter().enumerate() {
+        let stays: Vec<&Stay> = job
+            .stays()
+            .iter()
+            .filter(|s| s.section == Some(section as u32))
+            .collect();
+        for m in 1..=3u32 {
+            let rate = f64::from(100 * m + n);
+            let landed = stays.iter().find(|s| s.rate == rate).map(|s| s.from_m);
+            let boundary = if m == 1 { 5.0 } else { 40.0 * f64::from(m - 1) };
+            assert!(
+                landed.is_some_and(|at| (at - boundary).abs() < 0.5),
+                "section {section}, cell {m}: landed at {landed:?}: {stays:?}"
+            );
+        }
+        // Nothing of a cell's rate lands beyond its cell, bar half a sample's lead.
+        for s in &stays {
+            assert!(
+                s.rate == f64::from(100 * s.m + s.n) || s.to_m - s.from_m < 0.5,
+                "{s:?}"
+            );
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(32))]
+
+    /// One section as wide as the implement, over columns a whole number of implements
+    /// wide (so its centre and its outer edge are in the same column), changes nothing:
+    /// the same commands, the same record (its stays then carry section 0).
+    #[test]
+    fn one_section_changes_nothing(
+        slips in proptest::collection::vec(-0.02f64..0.09, 4),
+        columns_per_pass in 1u32..4,
+        delayed in any::<bool>(),
+        marks in any::<bool>(),
+    ) {
+        let delay = if delayed { 2.0 } else { 0.0 };
+        let marks_m = if marks { vec![80.0, 160.0] } else { vec![] };
+        let cell_width = WIDTH_M * f64::from(columns_per_pass);
+        let run = |sections: &[f64]| {
+            let mut config = grid_config(6, 2, cell_width, marks_m.clone(), Correction::NONE, Direction::Forward);
+            config.implement = sectioned_implement(WIDTH_M, sections, delay);
+            let mut job = Job::new(config);
+            let mut t = Tractor::new();
+            let mut seen = Vec::new();
+            for (pass, slip) in slips.iter().enumerate() {
+                t.press(Key::PassStart);
+                for _ in 0..3 {
+                    t.drive(80.0, |_| *slip);
+                    t.press(Key::Marker);
+                }
+                t.press(Key::PassEnd);
+                for input in t.inputs.drain(..) {
+                    for e in job.feed(input) {
+                        if let Event::RateChanged { rate } = e {
+                            seen.push((pass, rate));
+                        }
+                    }
+                    let s = job.state();
+                    seen.push((pass, s.rate));
+                    seen.push((pass, s.m.map_or(0.0, f64::from) + 0.001 * s.n.map_or(0.0, f64::from)));
+                }
+            }
+            let stays: Vec<Stay> = job.stays().iter().map(|s| Stay { section: None, ..*s }).collect();
+            (seen, stays, job.state().amount_kg)
+        };
+        let (seen, stays, amount) = run(&[]);
+        let (seen_1, stays_1, amount_1) = run(&[WIDTH_M]);
+        prop_assert_eq!(seen, seen_1);
+        prop_assert_eq!(stays, stays_1);
+        prop_assert_eq!(amount, amount_1);
     }
 }

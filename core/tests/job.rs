@@ -32,6 +32,7 @@ fn grid(l1: f64, l2: f64, along: u32, across: u32) -> FieldGrid {
 fn implement(width: f64, sensors: &[(&str, u32)], primary: &str) -> Implement {
     Implement::new(&ImplementSpec {
         metering_delay_s: 0.0,
+        sections: Vec::new(),
         working_width_m: width,
         wheel_diameter_m: 0.62,
         sensors: sensors
