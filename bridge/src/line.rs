@@ -15,8 +15,12 @@
 //! commands on the same port, one a line:
 //!
 //! ```text
-//! C <applying 0|1> <rate> <flow_kg_min> <m|-> <n|->
+//! C <applying 0|1> <rate> <flow_kg_min> <m|-> <n|-> [<applying 0|1>:<rate> ...]
 //! ```
+//!
+//! The fields after `n` are there only for an implement with sections: one a section,
+//! left to right in the driving direction, whether it meters and its rate (`1:180 0:0`).
+//! A controller with one channel reads the first five fields and may ignore the rest.
 
 use std::collections::BTreeMap;
 use wheelgrid_core::units::Key;
@@ -155,19 +159,24 @@ impl LineReader {
 /// A rate command as a line for a microcontroller.
 pub fn command_line(c: &Command) -> String {
     let cell = |v: Option<u32>| v.map(|v| v.to_string()).unwrap_or_else(|| "-".into());
-    format!(
+    let mut line = format!(
         "C {} {} {} {} {}",
         u8::from(c.applying),
         c.rate,
         c.flow_kg_min,
         cell(c.m),
         cell(c.n)
-    )
+    );
+    for section in &c.sections {
+        line.push_str(&format!(" {}:{}", u8::from(section.applying), section.rate));
+    }
+    line
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use wheelgrid_core::job::SectionState;
 
     fn reader() -> LineReader {
         LineReader::new(vec!["encoder".into(), "proximity".into()])
@@ -238,7 +247,26 @@ mod tests {
             unit: "kg/ha".into(),
             speed_m_s: 2.5,
             flow_kg_min: 9.72,
+            sections: Vec::new(),
         };
         assert_eq!(command_line(&c), "C 1 180 9.72 3 -");
+        let section = |applying, rate| SectionState {
+            m: Some(3),
+            n: Some(1),
+            rate,
+            applying,
+        };
+        let sectioned = Command {
+            sections: vec![
+                section(true, 180.0),
+                section(true, 160.5),
+                section(false, 0.0),
+            ],
+            ..c
+        };
+        assert_eq!(
+            command_line(&sectioned),
+            "C 1 180 9.72 3 - 1:180 1:160.5 0:0"
+        );
     }
 }

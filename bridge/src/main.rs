@@ -19,7 +19,8 @@ use wheelgrid_core::wire::Command;
 /// buffering through network loss, and passes rate commands to the rate controller.
 ///
 /// Rate commands go to standard output as JSON lines, or for `serial` back to the serial
-/// port as `C <applying> <rate> <flow_kg_min> <m> <n>` lines.
+/// port as `C <applying> <rate> <flow_kg_min> <m> <n>` lines (and `<applying>:<rate>` a
+/// section after them, for an implement with sections).
 #[derive(Debug, Parser)]
 #[command(name = "wheelgrid-bridge", version, about)]
 struct Cli {
@@ -173,6 +174,7 @@ impl SimulateArgs {
         // The working width changes nothing a bridge sends; any valid one will do.
         let spec = ImplementSpec {
             metering_delay_s: 0.0,
+            sections: Vec::new(),
             working_width_m: 1.0,
             wheel_diameter_m: self.wheel_diameter,
             sensors,

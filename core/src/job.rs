@@ -529,7 +529,7 @@ pub struct JobState {
     /// the distance since the last anchor.
     pub uncertainty_m: f64,
     /// Each section's cell and rate, left to right, when the implement has sections.
-    #[serde(skip_serializing_if = "Vec::is_empty")]
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub sections: Vec<SectionState>,
     /// Every warning raised, one entry per code (left out when there are none, so a
     /// view that gives its own warnings can take these and flatten the rest).

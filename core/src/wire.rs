@@ -5,6 +5,7 @@
 //! frames into domain types at the edge: [`parse_bridge_frame`] answers either a message
 //! or the [`FrameError`] the server sends back, with the protocol's error code.
 
+use crate::job::SectionState;
 use crate::units::Key;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -145,6 +146,11 @@ pub struct Command {
     pub speed_m_s: f64,
     /// The product flow the rate implies at this speed, kg/min.
     pub flow_kg_min: f64,
+    /// Each section's cell, rate and whether it meters, left to right in the driving
+    /// direction, when the implement has sections (field-accuracy.md section 4); the
+    /// fields above are then for a controller with one channel.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub sections: Vec<SectionState>,
 }
 
 /// The protocol's error codes.
@@ -773,10 +779,36 @@ mod tests {
             unit: "kg/ha".into(),
             speed_m_s: 2.71,
             flow_kg_min: 17.6,
+            sections: Vec::new(),
         });
         assert_eq!(
             command.to_json(),
             r#"{"type":"command","seq":42,"job_id":7,"applying":true,"m":3,"n":2,"rate":180.0,"unit":"kg/ha","speed_m_s":2.71,"flow_kg_min":17.6}"#
+        );
+        // With sections, each one's cell, rate and state beside the whole implement's.
+        let ServerMessage::Command(whole) = command else {
+            unreachable!()
+        };
+        let sectioned = ServerMessage::Command(Command {
+            sections: vec![
+                SectionState {
+                    m: Some(3),
+                    n: Some(1),
+                    rate: 160.0,
+                    applying: true,
+                },
+                SectionState {
+                    m: None,
+                    n: None,
+                    rate: 0.0,
+                    applying: false,
+                },
+            ],
+            ..whole
+        });
+        assert_eq!(
+            sectioned.to_json(),
+            r#"{"type":"command","seq":42,"job_id":7,"applying":true,"m":3,"n":2,"rate":180.0,"unit":"kg/ha","speed_m_s":2.71,"flow_kg_min":17.6,"sections":[{"m":3,"n":1,"rate":160.0,"applying":true},{"m":null,"n":null,"rate":0.0,"applying":false}]}"#
         );
     }
 

@@ -1,7 +1,8 @@
 //! Field accuracy over the real bridge protocol (issue 13, field-accuracy.md sections 1
-//! to 3): a field takes reference marks and a job re-anchors at each marker press; an
-//! implement with a metering delay gets each cell's rate ahead of its boundary. Each is
-//! checked against the test's own arithmetic.
+//! to 4): a field takes reference marks and a job re-anchors at each marker press; an
+//! implement with a metering delay gets each cell's rate ahead of its boundary; a boom's
+//! sections each get the rate of the cell under their centre and their own record. Each
+//! is checked against the test's own arithmetic.
 
 use reqwest::{Method, StatusCode};
 use serde_json::{Value, json};
@@ -291,4 +292,224 @@ async fn an_implement_with_a_delay_gets_each_rate_ahead_and_the_record_says_wher
     // Nothing landed in the first 5 m: the first command took 2 s to reach the ground.
     let first = stays[0]["from_m"].as_f64().unwrap();
     assert!((first - 5.0).abs() <= 0.5, "{first}");
+}
+
+/// The test's own geometry for the boom below: 6 m columns, a 12 m boom of three 4 m
+/// sections. Sections count left to right in the driving direction, so forward from the
+/// pass's low `x` and in reverse from its high `x`; each meters the cell under its centre.
+fn section_column(pass: u32, section: u32) -> u32 {
+    let centre_from_left = 4.0 * f64::from(section) + 2.0;
+    let left_edge = 12.0 * f64::from(pass);
+    let x = if pass.is_multiple_of(2) {
+        left_edge + centre_from_left
+    } else {
+        left_edge + 12.0 - centre_from_left
+    };
+    // A centre on a column boundary is in the column to its left (method.md: a
+    // boundary belongs to the lower cell).
+    (x / 6.0 - 1e-9).ceil() as u32
+}
+
+fn boom_rate(m: u32, n: u32) -> f64 {
+    f64::from(100 * m + 10 * n)
+}
+
+#[tokio::test]
+async fn a_boom_with_marks_a_delay_and_three_sections_meters_each_sections_cell_ahead_and_records_it()
+ {
+    let server = Server::start().await;
+    let mut implement = wheelgrid_tests::paper_implement();
+    implement["working_width_m"] = json!(12.0);
+    implement["metering_delay_s"] = json!(2.0);
+    implement["sections"] = json!([{"width_m": 4}, {"width_m": 4}, {"width_m": 4}]);
+    // A 400 m row of ten 40 m cells, four 6 m columns, a mark halfway.
+    let field = json!({"name": "Boom strip", "cell_length_m": 40, "cell_width_m": 6,
+        "cells_along": 10, "cells_across": 4, "marks_m": [200]});
+    let cells: Vec<Value> = (1..=10)
+        .flat_map(|m| (1..=4).map(move |n| json!({"m": m, "n": n, "rate": boom_rate(m, n)})))
+        .collect();
+    let prescription = json!({"unit": "kg/ha", "default_rate": 0, "cells": cells});
+    // The calibration says 3 %; the wheel slips 5 %.
+    let seeded = server
+        .seed_job_on(field, prescription, implement, 0.03)
+        .await;
+    let (_, made) = send(server.admin(
+        Method::GET,
+        &format!("/api/v1/implements/{}", seeded.implement_id),
+    ))
+    .await;
+    assert_eq!(
+        made["sections"],
+        json!([{"width_m": 4.0}, {"width_m": 4.0}, {"width_m": 4.0}])
+    );
+    let mut ws = connect(&server, &seeded).await;
+    let (mut seq, mut t_ms, mut raw_m) = (0u64, 0u64, 0.0f64);
+    // Every command heard, with the ground position of the message it answers.
+    let mut commands: Vec<(u32, f64, Value)> = Vec::new();
+    let mut ground_at = std::collections::BTreeMap::new();
+    seq += 1;
+    say(&mut ws, sample(seq, t_ms, 0, 0)).await;
+    ground_at.insert(seq, 0.0);
+    for pass in 0..2u32 {
+        seq += 1;
+        say(&mut ws, key(seq, t_ms, "pass_start")).await;
+        ground_at.insert(seq, 0.0);
+        // 2.5 m/s over the ground, a sample every 0.2 s, each metre read as 1.05 m.
+        for step in 1..=800u32 {
+            let ground = f64::from(step) * 0.5;
+            raw_m += 0.525;
+            t_ms += 200;
+            seq += 1;
+            let p = pulses(raw_m);
+            say(&mut ws, sample(seq, t_ms, p * 12, p)).await;
+            ground_at.insert(seq, ground);
+            if pass == 0 && step == 400 {
+                seq += 1;
+                say(&mut ws, key(seq, t_ms, "marker")).await;
+                ground_at.insert(seq, ground);
+            }
+            loop {
+                let frame = wheelgrid_tests::ws::hear(&mut ws).await.expect("a frame");
+                if frame["type"] == "command" {
+                    let at = ground_at[&frame["seq"].as_u64().expect("seq")];
+                    commands.push((pass, at, frame));
+                } else if frame["type"] == "ack" && frame["seq"] == seq {
+                    break;
+                }
+            }
+        }
+        seq += 1;
+        say(&mut ws, key(seq, t_ms, "pass_end")).await;
+        while hear_type(&mut ws, "ack").await["seq"].as_u64() != Some(seq) {}
+    }
+    let job = job(&server, seeded.job_id).await;
+    assert_eq!(job["anchors"], 0, "pass 1 met the mark without a press");
+
+    // Commands: each section is commanded the rates of the cells under its centre, in
+    // order, and 0 ahead of the row's end. From the mark on (and all through pass 1,
+    // which starts with the coefficient the mark measured) the job is where the wheel
+    // is, so each rate goes out speed x delay = 5 m before its boundary.
+    for pass in 0..2u32 {
+        for section in 0..3u32 {
+            let n = section_column(pass, section);
+            let mut changes: Vec<(f64, f64)> = Vec::new();
+            for (_, at, frame) in commands.iter().filter(|c| c.0 == pass) {
+                let s = &frame["sections"][section as usize];
+                let rate = if s["applying"] == true {
+                    s["rate"].as_f64().expect("rate")
+                } else {
+                    0.0
+                };
+                if changes.last().is_none_or(|&(r, _)| r != rate) {
+                    changes.push((rate, *at));
+                }
+            }
+            let cells: Vec<u32> = if pass == 0 {
+                (1..=10).collect()
+            } else {
+                (1..=10).rev().collect()
+            };
+            let mut expected: Vec<f64> = cells.iter().map(|&m| boom_rate(m, n)).collect();
+            expected.push(0.0);
+            let rates: Vec<f64> = changes
+                .iter()
+                .map(|c| c.0)
+                .skip_while(|&r| r == 0.0)
+                .collect();
+            assert_eq!(
+                rates, expected,
+                "pass {pass} section {section}: {changes:?}"
+            );
+            for (i, &(_, at)) in changes
+                .iter()
+                .skip_while(|c| c.0 == 0.0)
+                .enumerate()
+                .skip(1)
+            {
+                let boundary = 40.0 * i as f64;
+                if pass == 0 && boundary <= 200.0 {
+                    continue;
+                }
+                assert!(
+                    (at - (boundary - 5.0)).abs() <= 0.6,
+                    "pass {pass} section {section}: the rate for the cell past {boundary} m went out at {at} m"
+                );
+            }
+        }
+    }
+    // Whole-implement fields stay for a one-channel controller: its outer edge's cell.
+    let last_applying = commands
+        .iter()
+        .rev()
+        .find(|c| c.2["applying"] == true)
+        .expect("an applying command");
+    assert!(last_applying.2["n"].as_u64().is_some());
+
+    // The record: each section's stays, in its own cells, with its width's area. The
+    // test's ground truth: product lands 2 s after the pass starts (5 m in) and stops at
+    // the row's end; in between it changes where the job believed the boundary was.
+    // Before the mark that is raw (1 - 0.03) = 1.0185 x the ground, after it the ground
+    // (the mark's segment measured the 5 % slip, and the record of the segment is
+    // rescaled to end at the mark).
+    let (_, stays) = send(server.admin(
+        Method::GET,
+        &format!("/api/v1/jobs/{}/as-applied", seeded.job_id),
+    ))
+    .await;
+    let stays = stays.as_array().expect("stays").clone();
+    let believed = |pass: u32, ground: f64| {
+        if pass == 0 && ground < 200.0 {
+            ground * 1.05 * 0.97
+        } else {
+            ground
+        }
+    };
+    for pass in 0..2u32 {
+        for section in 0..3u32 {
+            let n = section_column(pass, section);
+            let mine: Vec<&Value> = stays
+                .iter()
+                .filter(|s| s["pass"] == pass && s["section"] == section)
+                .collect();
+            assert!(!mine.is_empty(), "pass {pass} section {section}");
+            let mut area = 0.0;
+            let mut amount = 0.0;
+            for s in &mine {
+                assert_eq!(s["n"], n, "{s}");
+                let length = s["to_m"].as_f64().unwrap() - s["from_m"].as_f64().unwrap();
+                let a = s["area_ha"].as_f64().unwrap();
+                assert!((a - length * 4.0 / 10_000.0).abs() < 1e-9, "{s}");
+                area += a;
+                amount += s["amount_kg"].as_f64().unwrap();
+            }
+            // Integrate the ground truth over 0.5 m steps of ground, in field order.
+            let mut expected = 0.0;
+            let mut g = 5.0;
+            while g < 400.0 {
+                let s = believed(pass, g + 0.25);
+                let k = (s / 40.0).ceil().clamp(1.0, 10.0) as u32;
+                let m = if pass == 0 { k } else { 11 - k };
+                expected += boom_rate(m, n) * 0.5 * 4.0 / 10_000.0;
+                g += 0.5;
+            }
+            // The 5 m dry start; then ten boundaries, each within half a metre, where
+            // the rate steps by 100 kg/ha: 0.2 kg at most. (Without look-ahead each
+            // boundary would be 5 m late, 2 kg; one column off, 1.6 kg.)
+            eprintln!(
+                "pass {pass} section {section}: {amount:.3} kg recorded, {expected:.3} kg computed"
+            );
+            assert!(
+                (area - 395.0 * 4.0 / 10_000.0).abs() < 0.0005,
+                "pass {pass} section {section}: {area} ha"
+            );
+            assert!(
+                (amount - expected).abs() < 10.0 * 0.5 * 4.0 / 10_000.0 * 100.0,
+                "pass {pass} section {section}: {amount} kg vs {expected} kg"
+            );
+        }
+    }
+    // Only section stays: the one-channel record is not kept beside them.
+    assert!(stays.iter().all(|s| s["section"].is_u64()));
+    let total: f64 = stays.iter().map(|s| s["amount_kg"].as_f64().unwrap()).sum();
+    assert!((job["amount_kg"].as_f64().unwrap() - total).abs() < 1e-6);
 }

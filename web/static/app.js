@@ -90,6 +90,11 @@ const wg = (() => {
       if (body.coefficients) for (const name of Object.keys(body.coefficients)) body.coefficients[name] /= 100;
       return body;
     },
+    // Sections are typed as their widths, one list in one box.
+    implement(body) {
+      if (body.sections) body.sections = body.sections.map((width_m) => ({ width_m }));
+      return body;
+    },
     job(body) {
       if (body.calibration_id === undefined) body.coefficient = Number(body.coefficient_percent || 0) / 100;
       delete body.coefficient_percent;
@@ -101,8 +106,9 @@ const wg = (() => {
   function controlOf(form, field) {
     if (!field) return null;
     const name = field.replace(/\[(\d+)\]/g, ".$1");
-    // One item of a list typed in one box (`marks_m[2]`) is about that box.
-    const list = field.replace(/\[\d+\]$/, "");
+    // One item of a list typed in one box (`marks_m[2]`, `sections[1].width_m`) is about
+    // that box.
+    const list = field.replace(/\[\d+\](\.\w+)?$/, "");
     return form.querySelector(`[name="${CSS.escape(name)}"]`) ||
       form.querySelector(`[name="${CSS.escape(list)}"][data-type="numbers"]`);
   }
@@ -125,7 +131,7 @@ const wg = (() => {
       if (!control) return d;
       control.setAttribute("aria-invalid", "true");
       const id = uniqueId();
-      const item = control.dataset.type === "numbers" && /\[(\d+)\]$/.exec(d.field);
+      const item = control.dataset.type === "numbers" && /\[(\d+)\](\.\w+)?$/.exec(d.field);
       const note = element("span", { class: "field-error", id, text: item ? `number ${Number(item[1]) + 1}: ${d.message}` : d.message });
       (control.closest("label") || control).after(note);
       control.setAttribute("aria-describedby", id);

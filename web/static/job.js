@@ -42,6 +42,9 @@ document.addEventListener("DOMContentLoaded", () => {
     text("bridge", state.bridge.online ? "bridge online" : state.bridge.connected ? "bridge connected, silent" : "bridge offline");
     const band = uncertainty(state);
     text("band", band === null ? "no calibration" : `± ${wg.number(band, 2)} m`);
+    if (state.sections?.length) {
+      text("sections", state.sections.map((s, i) => `${i + 1}: ${s.applying ? wg.number(s.rate) : "off"}`).join(" · "));
+    }
     if (data.grid?.marks_m?.length) {
       text("anchors", `${state.anchors} this pass; coefficient now ${wg.number(state.coefficient * 100, 2)} %`);
     }
@@ -87,7 +90,8 @@ document.addEventListener("DOMContentLoaded", () => {
       const ctx = worked.getContext("2d");
       ctx.clearRect(0, 0, worked.width, worked.height);
       for (const s of stays) {
-        wgMap.fillShape(worked, v, wgMap.swath(v, s.pass, direction(s.pass), s.from_m, s.to_m, data.working_width_m), wgMap.WORKED);
+        const part = wgMap.sectionPart(data.sections, s.section);
+        wgMap.fillShape(worked, v, wgMap.swath(v, s.pass, direction(s.pass), s.from_m, s.to_m, data.working_width_m, part), wgMap.WORKED);
       }
       mapCanvas.dataset.worked = String(stays.length);
     };
@@ -130,6 +134,13 @@ document.addEventListener("DOMContentLoaded", () => {
         // The implement at least 10 pixels long, outlined, whatever the zoom.
         const half = Math.max(0.5, 5 / v.scale);
         wgMap.fillShape(mapCanvas, v, wgMap.swath(v, state.pass, state.direction, Math.max(0, s - half), s + half, d), wgMap.IMPLEMENT, "#000", 2);
+        // Each section metering or shut, with its own outline.
+        (state.sections || []).forEach((section, i) => {
+          const part = wgMap.sectionPart(data.sections, i);
+          const shape = wgMap.swath(v, state.pass, state.direction, Math.max(0, s - half), s + half, d, part);
+          wgMap.fillShape(mapCanvas, v, shape, section.applying ? wgMap.IMPLEMENT : "#adb5bd", "#000", 1);
+        });
+        mapCanvas.dataset.sections = (state.sections || []).map((x) => (x.applying ? "on" : "off")).join(" ");
       }
     };
     drawLive = (state) => {
@@ -176,9 +187,9 @@ document.addEventListener("DOMContentLoaded", () => {
       const { min, max } = wgMap.rateRange(data.rates);
       const body = document.querySelector("#stays tbody");
       for (const s of result.data) {
-        const shape = wgMap.swath(v, s.pass, direction(s.pass), s.from_m, s.to_m, data.working_width_m);
+        const shape = wgMap.swath(v, s.pass, direction(s.pass), s.from_m, s.to_m, data.working_width_m, wgMap.sectionPart(data.sections, s.section));
         wgMap.fillShape(reportCanvas, v, shape, wgMap.colour((s.rate - min) / (max - min || 1)), "rgba(0,0,0,.5)");
-        body.append(wg.element("tr", {}, ...[s.pass, s.m, s.n, wg.number(s.from_m), wg.number(s.to_m), wg.number(s.area_ha, 4), wg.number(s.rate), wg.number(s.amount_kg, 2)]
+        body.append(wg.element("tr", {}, ...[s.pass, s.m, s.n, wg.number(s.from_m), wg.number(s.to_m), wg.number(s.area_ha, 4), wg.number(s.rate), wg.number(s.amount_kg, 2), s.section === undefined ? "–" : s.section + 1]
           .map((x) => wg.element("td", { text: String(x) }))));
       }
       const applied = wgMap.appliedByCell(result.data);

@@ -206,9 +206,16 @@ const wgMap = (() => {
     node.setAttribute("aria-label", `Prescribed rates from ${min} to ${max} ${unit}`);
   }
 
-  // The implement's swath on pass `pass` between corrected distances `from` and `to`.
-  function swath(v, pass, direction, from, to, width) {
-    const x0 = width * pass, x1 = width * (pass + 1);
+  // The implement's swath on pass `pass` between corrected distances `from` and `to`;
+  // with `part` ([metres from the implement's left edge, width]) one section's of it.
+  // Sections count left to right in the driving direction: from the low x forward, from
+  // the high x in reverse.
+  function swath(v, pass, direction, from, to, width, part) {
+    let x0 = width * pass, x1 = width * (pass + 1);
+    if (part) {
+      const [left, w] = part;
+      [x0, x1] = direction === "forward" ? [x0 + left, x0 + left + w] : [x1 - left - w, x1 - left];
+    }
     const [a, b] = direction === "forward" ? [from, to] : [v.rows - to, v.rows - from];
     return [[x0, x0 * v.tan + a], [x1, x1 * v.tan + a], [x1, x1 * v.tan + b], [x0, x0 * v.tan + b]];
   }
@@ -263,5 +270,11 @@ const wgMap = (() => {
     canvas.addEventListener("pointerleave", () => { tip.hidden = true; });
   }
 
-  return { drawGrid, legend, colour, cellCorners, swath, fillShape, view, fit, cellAt, rateRange, expandRuns, appliedByCell, tooltip, WORKED, IMPLEMENT };
+  // Section `i` of widths `sections` as a swath's part: [metres from the left edge, width].
+  function sectionPart(sections, i) {
+    if (i === undefined || i === null || !sections || !sections[i]) return undefined;
+    return [sections.slice(0, i).reduce((a, b) => a + b, 0), sections[i]];
+  }
+
+  return { drawGrid, legend, colour, cellCorners, swath, sectionPart, fillShape, view, fit, cellAt, rateRange, expandRuns, appliedByCell, tooltip, WORKED, IMPLEMENT };
 })();

@@ -9,7 +9,7 @@ use axum::Json;
 use axum::extract::State;
 use axum::http::StatusCode;
 use serde::{Deserialize, Serialize};
-use wheelgrid_core::odometry::{Implement, ImplementSpec, SensorSpec};
+use wheelgrid_core::odometry::{Implement, ImplementSpec, SectionSpec, SensorSpec};
 use wheelgrid_core::validate::{Checker, Invalid};
 
 /// An implement as clients send it.
@@ -36,6 +36,11 @@ pub(crate) struct ImplementBody {
     #[serde(default)]
     #[schemars(range(min = 0.0, max = wheelgrid_core::odometry::MAX_METERING_DELAY_S))]
     pub metering_delay_s: f64,
+    /// The sections, left to right in the driving direction, their widths summing to
+    /// `working_width_m` (at most 128); none when the implement meters as one.
+    #[serde(default)]
+    #[schemars(length(max = wheelgrid_core::odometry::MAX_SECTIONS))]
+    pub sections: Vec<SectionSpec>,
 }
 
 /// An implement as the API answers it.
@@ -56,6 +61,8 @@ pub(crate) struct ImplementView {
     pub primary_sensor: String,
     /// Seconds from a rate command to the rate on the ground.
     pub metering_delay_s: f64,
+    /// The sections, left to right; empty when it meters as one.
+    pub sections: Vec<SectionSpec>,
     /// How many calibration setups refer to it.
     pub calibrations: i64,
     /// Created, ms since the epoch.
@@ -80,6 +87,7 @@ impl ImplementBody {
     fn spec(&self) -> ImplementSpec {
         ImplementSpec {
             metering_delay_s: self.metering_delay_s,
+            sections: self.sections.clone(),
             working_width_m: self.working_width_m,
             wheel_diameter_m: self.wheel_diameter_m,
             sensors: self.sensors.clone(),
@@ -100,6 +108,7 @@ impl ImplementBody {
             }
         }
         let sensors = serde_json::to_string(&spec.sensors).unwrap_or_else(|_| "[]".into());
+        let sections = serde_json::to_string(&spec.sections).unwrap_or_else(|_| "[]".into());
         c.finish(NewImplement {
             name: self.name.trim().to_string(),
             working_width_m: spec.working_width_m,
@@ -107,6 +116,7 @@ impl ImplementBody {
             sensors,
             primary_sensor: spec.primary_sensor,
             metering_delay_s: spec.metering_delay_s,
+            sections,
         })
     }
 }
@@ -130,6 +140,11 @@ impl ImplementRow {
                 .collect(),
             primary_sensor: self.primary_sensor.clone(),
             metering_delay_s: self.metering_delay_s,
+            sections: implement
+                .sections()
+                .iter()
+                .map(|&width_m| SectionSpec { width_m })
+                .collect(),
             calibrations: self.calibrations,
             created_ms: self.created_ms,
             updated_ms: self.updated_ms,

@@ -21,6 +21,8 @@ pub struct ImplementRow {
     pub primary_sensor: String,
     /// Seconds from a rate command to the rate on the ground.
     pub metering_delay_s: f64,
+    /// JSON `[{"width_m":..}]`, left to right; `[]` when it meters as one.
+    pub sections: String,
     /// How many calibration runs refer to it.
     pub calibrations: i64,
     /// When it was made.
@@ -44,9 +46,11 @@ pub struct NewImplement {
     pub primary_sensor: String,
     /// Metering delay, seconds.
     pub metering_delay_s: f64,
+    /// JSON array of sections.
+    pub sections: String,
 }
 
-const SELECT: &str = "SELECT i.id, i.name, i.working_width_m, i.wheel_diameter_m, i.sensors, i.primary_sensor, i.metering_delay_s, \
+const SELECT: &str = "SELECT i.id, i.name, i.working_width_m, i.wheel_diameter_m, i.sensors, i.primary_sensor, i.metering_delay_s, i.sections, \
      (SELECT COUNT(*) FROM calibrations c WHERE c.implement_id = i.id) AS calibrations, \
      i.created_ms, i.updated_ms FROM implements i";
 
@@ -55,7 +59,8 @@ pub async fn insert(pool: &SqlitePool, i: &NewImplement) -> sqlx::Result<i64> {
     let now = now_ms();
     sqlx::query_scalar(
         "INSERT INTO implements (name, working_width_m, wheel_diameter_m, sensors, primary_sensor, \
-         metering_delay_s, created_ms, updated_ms) VALUES ($1, $2, $3, $4, $5, $6, $7, $7) RETURNING id",
+         metering_delay_s, sections, created_ms, updated_ms) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $8) \
+         RETURNING id",
     )
     .bind(&i.name)
     .bind(i.working_width_m)
@@ -63,6 +68,7 @@ pub async fn insert(pool: &SqlitePool, i: &NewImplement) -> sqlx::Result<i64> {
     .bind(&i.sensors)
     .bind(&i.primary_sensor)
     .bind(i.metering_delay_s)
+    .bind(&i.sections)
     .bind(now)
     .fetch_one(pool)
     .await
@@ -87,7 +93,7 @@ pub async fn get(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<ImplementRow
 pub async fn update(pool: &SqlitePool, id: i64, i: &NewImplement) -> sqlx::Result<bool> {
     let done = sqlx::query(
         "UPDATE implements SET name = $1, working_width_m = $2, wheel_diameter_m = $3, sensors = $4, \
-         primary_sensor = $5, metering_delay_s = $6, updated_ms = $7 WHERE id = $8",
+         primary_sensor = $5, metering_delay_s = $6, sections = $7, updated_ms = $8 WHERE id = $9",
     )
     .bind(&i.name)
     .bind(i.working_width_m)
@@ -95,6 +101,7 @@ pub async fn update(pool: &SqlitePool, id: i64, i: &NewImplement) -> sqlx::Resul
     .bind(&i.sensors)
     .bind(&i.primary_sensor)
     .bind(i.metering_delay_s)
+    .bind(&i.sections)
     .bind(now_ms())
     .bind(id)
     .execute(pool)
@@ -117,8 +124,11 @@ impl ImplementRow {
     pub fn spec(&self) -> Result<ImplementSpec, Corrupt> {
         let sensors: Vec<SensorSpec> = serde_json::from_str(&self.sensors)
             .map_err(|e| Corrupt::new("implement", self.id, format!("sensors: {e}")))?;
+        let sections = serde_json::from_str(&self.sections)
+            .map_err(|e| Corrupt::new("implement", self.id, format!("sections: {e}")))?;
         Ok(ImplementSpec {
             metering_delay_s: self.metering_delay_s,
+            sections,
             working_width_m: self.working_width_m,
             wheel_diameter_m: self.wheel_diameter_m,
             sensors,

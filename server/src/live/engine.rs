@@ -28,7 +28,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tokio::sync::{oneshot, watch};
 use wheelgrid_core::calibration_live::LiveRun;
-use wheelgrid_core::job::{Event, JobConfig, Warning};
+use wheelgrid_core::job::{Event, JobConfig, JobState, Warning};
 use wheelgrid_core::odometry::Implement;
 use wheelgrid_core::units::Key;
 use wheelgrid_core::wire::{Close, Command, ErrorCode, FrameError, ServerMessage};
@@ -918,7 +918,7 @@ impl Engine {
         self.attach(device_id, None, None);
         let mut live = lock(&job);
         live.job.finish();
-        let unit = live.job.state().unit;
+        let JobState { unit, sections, .. } = live.job.state();
         let done = FinishedJob {
             row,
             setup: live.setup.clone(),
@@ -929,7 +929,7 @@ impl Engine {
         live.feed.send_modify(|v| *v += 1);
         // Tell the controller to stop: nothing is attached any more.
         if let Some(link) = self.devices.get(&device_id).and_then(|d| d.link.clone()) {
-            let stop = stop_command(job_id, live.last_seq, &unit);
+            let stop = stop_command(job_id, live.last_seq, &unit, sections.len());
             link.deliver(|inbox| inbox.command = Some(stop));
         }
         Ok(())

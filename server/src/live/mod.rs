@@ -41,7 +41,7 @@ use tokio_util::task::TaskTracker;
 use wheelgrid_core::calibration::Run;
 use wheelgrid_core::calibration_live::LiveRun;
 use wheelgrid_core::grid::ColumnShare;
-use wheelgrid_core::job::{Job, JobState, Stay};
+use wheelgrid_core::job::{Job, JobState, SectionState, Stay};
 use wheelgrid_core::odometry::Implement;
 use wheelgrid_core::wire::{Close, Command, ServerMessage};
 
@@ -403,19 +403,22 @@ pub(crate) fn command_of(job_id: i64, seq: u64, state: &JobState) -> Command {
         unit: state.unit.clone(),
         speed_m_s: tenth(state.speed_m_s),
         flow_kg_min: tenth(state.flow_kg_min),
+        sections: state.sections.clone(),
     };
+    let rates = command.sections.iter().map(|s| s.rate);
     if [command.rate, command.speed_m_s, command.flow_kg_min]
-        .iter()
+        .into_iter()
+        .chain(rates)
         .all(|v| v.is_finite())
     {
         command
     } else {
-        stop_command(job_id, seq, &state.unit)
+        stop_command(job_id, seq, &state.unit, state.sections.len())
     }
 }
 
-/// A command to stop metering.
-pub(crate) fn stop_command(job_id: i64, seq: u64, unit: &str) -> Command {
+/// A command to stop metering, every one of `sections` sections too.
+pub(crate) fn stop_command(job_id: i64, seq: u64, unit: &str, sections: usize) -> Command {
     Command {
         seq,
         job_id,
@@ -426,6 +429,15 @@ pub(crate) fn stop_command(job_id: i64, seq: u64, unit: &str) -> Command {
         unit: unit.to_string(),
         speed_m_s: 0.0,
         flow_kg_min: 0.0,
+        sections: vec![
+            SectionState {
+                m: None,
+                n: None,
+                rate: 0.0,
+                applying: false,
+            };
+            sections
+        ],
     }
 }
 

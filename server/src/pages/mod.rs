@@ -840,6 +840,7 @@ fn job_data_text(d: &JobData) -> String {
         "origin": d.setup.origin,
         "column_width_m": grid.column_width_m(),
         "working_width_m": d.setup.implement.working_width_m,
+        "sections": d.setup.implement.sections.iter().map(|s| s.width_m).collect::<Vec<_>>(),
         "start_direction": d.setup.start_direction,
         "rate_runs": rate_runs,
         "unit": d.prescription.unit(),

@@ -115,6 +115,8 @@ pub(super) struct ImplementItem {
     pub primary: String,
     /// The metering delay in words.
     pub delay: String,
+    /// The sections in words.
+    pub sections: String,
 }
 
 impl ImplementItem {
@@ -137,7 +139,23 @@ impl ImplementItem {
                 0.0 => "none: meters at once".into(),
                 d => format!("{d} s: each rate is commanded that long ahead"),
             },
+            sections: section_words(&i.sections),
         }
+    }
+}
+
+/// An implement's stored sections as widths.
+fn section_widths(sections: &str) -> Vec<String> {
+    let sections: Vec<wheelgrid_core::odometry::SectionSpec> =
+        serde_json::from_str(sections).unwrap_or_default();
+    sections.iter().map(|s| s.width_m.to_string()).collect()
+}
+
+/// An implement's sections in words.
+fn section_words(sections: &str) -> String {
+    match section_widths(sections).as_slice() {
+        [] => "none: meters as one".into(),
+        widths => format!("{}: {} m", widths.len(), widths.join(" + ")),
     }
 }
 
@@ -625,6 +643,8 @@ pub(super) struct ImplementForm {
     pub primary: String,
     /// Seconds from a command to the rate on the ground.
     pub delay: String,
+    /// The sections' widths, separated by spaces.
+    pub sections: String,
 }
 
 impl ImplementForm {
@@ -642,6 +662,7 @@ impl ImplementForm {
             ],
             primary: "proximity".into(),
             delay: "0".into(),
+            sections: String::new(),
         }
     }
 
@@ -663,6 +684,7 @@ impl ImplementForm {
             sensors,
             primary: i.primary_sensor.clone(),
             delay: i.metering_delay_s.to_string(),
+            sections: section_widths(&i.sections).join(" "),
         }
     }
 }

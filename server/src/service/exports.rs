@@ -83,7 +83,7 @@ pub(crate) async fn as_applied(
         .offload
         .run(move || -> AppResult<String> {
             Ok(match (format, origin) {
-                (Format::Csv, _) => stays_csv(&stays)?,
+                (Format::Csv, _) => stays_csv(&stays, !setup.implement.sections.is_empty())?,
                 (Format::GeoJson, Some(origin)) => stays_geojson(&setup, origin, &stays)?,
                 _ => serde_json::to_string(&stays).map_err(anyhow::Error::from)?,
             })
@@ -119,9 +119,11 @@ pub(crate) fn download_name(field: &str, field_id: i64, at_ms: i64, what: &str) 
     format!("{slug}_{day}_{what}")
 }
 
-fn stays_csv(stays: &[Stay]) -> anyhow::Result<String> {
+/// The record as CSV; a `section` column is added when the implement has sections (so
+/// without them the file is what it always was).
+fn stays_csv(stays: &[Stay], sectioned: bool) -> anyhow::Result<String> {
     let mut out = csv::Writer::from_writer(Vec::new());
-    out.write_record([
+    let mut header = vec![
         "pass",
         "m",
         "n",
@@ -130,9 +132,13 @@ fn stays_csv(stays: &[Stay]) -> anyhow::Result<String> {
         "area_ha",
         "rate",
         "amount_kg",
-    ])?;
+    ];
+    if sectioned {
+        header.push("section");
+    }
+    out.write_record(&header)?;
     for s in stays {
-        out.write_record([
+        let mut record = vec![
             s.pass.to_string(),
             s.m.to_string(),
             s.n.to_string(),
@@ -141,7 +147,11 @@ fn stays_csv(stays: &[Stay]) -> anyhow::Result<String> {
             format!("{:.6}", s.area_ha),
             s.rate.to_string(),
             format!("{:.4}", s.amount_kg),
-        ])?;
+        ];
+        if sectioned {
+            record.push(s.section.map_or(String::new(), |i| i.to_string()));
+        }
+        out.write_record(&record)?;
     }
     Ok(String::from_utf8(out.into_inner()?)?)
 }
@@ -178,15 +188,30 @@ fn stays_geojson(setup: &JobSetup, origin: Origin, stays: &[Stay]) -> AppResult<
     Ok(collection.to_string())
 }
 
-/// The ground a stay covered: the implement's swath over the stretch of its pass.
+/// The ground a stay covered: the implement's swath (or its section's) over the stretch
+/// of its pass.
 fn swath(grid: &FieldGrid, setup: &JobSetup, stay: &Stay) -> [LocalPoint; 4] {
     let d = setup.implement.working_width_m;
     let tan = grid.spec().lean_deg.to_radians().tan();
-    let (x0, x1) = (d * f64::from(stay.pass), d * f64::from(stay.pass + 1));
     let direction = if stay.pass.is_multiple_of(2) {
         setup.start_direction
     } else {
         setup.start_direction.flipped()
+    };
+    let left = d * f64::from(stay.pass);
+    let (x0, x1) = match stay.section {
+        None => (left, left + d),
+        Some(i) => {
+            // Sections count left to right in the driving direction: from the low x
+            // forward, from the high x in reverse.
+            let sections = &setup.implement.sections;
+            let before: f64 = sections.iter().take(i as usize).map(|s| s.width_m).sum();
+            let width = sections.get(i as usize).map_or(0.0, |s| s.width_m);
+            match direction {
+                Direction::Forward => (left + before, left + before + width),
+                Direction::Reverse => (left + d - before - width, left + d - before),
+            }
+        }
     };
     let (y0, y1) = match direction {
         Direction::Forward => (stay.from_m, stay.to_m),
