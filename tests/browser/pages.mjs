@@ -24,6 +24,8 @@ const CAB_JOB = env("WG_CAB_JOB");
 const BRIDGE = env("WG_BRIDGE");
 const DEVICE_TOKEN = env("WG_DEVICE_TOKEN");
 const FREE_DEVICE_TOKEN = env("WG_FREE_DEVICE_TOKEN");
+const BOOM_JOB = env("WG_BOOM_JOB");
+const BOOM_TOKEN = env("WG_BOOM_TOKEN");
 const SHOTS = process.env.WG_SHOTS || "screenshots";
 mkdirSync(SHOTS, { recursive: true });
 
@@ -419,6 +421,43 @@ const cabJob = () => cab.evaluate(async (id) => (await fetch(`/api/v1/jobs/${id}
 const ignoredKeys = (state) => state.warnings.find((w) => w.code === "key_ignored")?.count ?? 0;
 const isStale = () => cab.locator(".cab").evaluate((e) => e.classList.contains("stale"));
 const keysUrl = "**/api/v1/jobs/*/keys";
+
+await step("an implement's sections are typed in one box, and a boom's live map shows each section", async () => {
+  await page.goto(`${BASE}/implements`);
+  await page.getByLabel("Name", { exact: true }).fill("Boom 12 m (form)");
+  await page.getByLabel(/Working width/).fill("12");
+  await page.getByLabel(/Ground wheel diameter/).fill("0.62");
+  const widths = page.getByLabel(/Section widths/);
+  await widths.fill("4 4");
+  await page.getByRole("button", { name: "Add implement" }).click();
+  await page.locator("label:has(input[name=sections]) + .field-error", { hasText: "the widths must sum to working_width_m (12 m), got 8 m" }).waitFor();
+  assert.equal(await widths.getAttribute("aria-invalid"), "true");
+  await widths.fill("4 0 8");
+  await page.getByRole("button", { name: "Add implement" }).click();
+  await page.locator("label:has(input[name=sections]) + .field-error", { hasText: /^number 2: / }).waitFor();
+  await widths.fill("4 4 4");
+  await page.getByRole("button", { name: "Add implement" }).click();
+  await page.getByRole("link", { name: "Boom 12 m (form)" }).click();
+  await page.getByText("3: 4 + 4 + 4 m").waitFor();
+
+  await page.goto(`${BASE}/jobs/${BOOM_JOB}`);
+  await page.locator("#bridge").waitFor();
+  // Slow enough that the feed shows the pass under way (at 4x, 100 m take 10 s).
+  const bridge = spawn(BRIDGE, ["--server", BASE, "simulate", "--passes", "1", "--pass-length", "100", "--speedup", "4"],
+    { env: { ...process.env, WHEELGRID_DEVICE_TOKEN: BOOM_TOKEN, WHEELGRID_LOG: "warn" }, stdio: ["ignore", "ignore", "inherit"] });
+  try {
+    // The boom's centres on pass 0 are at 2, 6 and 10 m over 6 m columns: the two left
+    // sections meter column 1's rate, the right one column 2's.
+    await page.locator("#sections", { hasText: /^1: 110\.0 · 2: 110\.0 · 3: 120\.0$/ }).waitFor({ timeout: 40000 });
+    await page.locator("#live-map[data-sections='on on on']").waitFor();
+    // The pass ends at 100 m: its record is the sections'.
+    await page.locator("#pass", { hasText: /^1 / }).waitFor({ timeout: 40000 });
+  } finally {
+    bridge.kill();
+  }
+  const stays = await page.evaluate(async (id) => (await fetch(`/api/v1/jobs/${id}/as-applied`)).json(), BOOM_JOB);
+  assert.ok(stays.length > 0 && stays.every((s) => [0, 1, 2].includes(s.section)), "every stay is a section's");
+});
 
 await step("pressing pass end on the cab page changes the pass", async () => {
   phone = await browser.newContext({ viewport: { width: 390, height: 844 }, isMobile: true, hasTouch: true });

@@ -457,6 +457,19 @@ impl Server {
         implement: Value,
         coefficient: f64,
     ) -> Seeded {
+        self.seed_job_with("cab-pi", field, prescription, implement, coefficient)
+            .await
+    }
+
+    /// [`Server::seed_job_on`] on a device of this name, so one server can run several.
+    pub async fn seed_job_with(
+        &self,
+        device: &str,
+        field: Value,
+        prescription: Value,
+        implement: Value,
+        coefficient: f64,
+    ) -> Seeded {
         let (status, field) = send(self.admin(Method::POST, "/api/v1/fields").json(&field)).await;
         assert_eq!(status, StatusCode::CREATED, "{field}");
         let field_id = field["id"].as_i64().expect("field id");
@@ -475,7 +488,7 @@ impl Server {
         )
         .await;
         let implement_id = implement["id"].as_i64().expect("implement id");
-        let (device_id, device_token) = self.device("cab-pi").await;
+        let (device_id, device_token) = self.device(device).await;
         let job = serde_json::json!({"name": "Strip urea", "field_id": field_id, "implement_id": implement_id,
             "device_id": device_id, "coefficient": coefficient, "start_direction": "forward"});
         let (status, job) = send(self.admin(Method::POST, "/api/v1/jobs").json(&job)).await;

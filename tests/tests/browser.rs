@@ -53,6 +53,25 @@ async fn the_pages_work_in_a_browser() {
     let (status, cab_job) = send(server.admin(Method::POST, "/api/v1/jobs").json(&json!({
         "name": "Cab job", "field_id": field_id, "implement_id": live.implement_id, "device_id": cab_device}))).await;
     assert_eq!(status, StatusCode::CREATED, "{cab_job}");
+    // A boom of three sections over 6 m columns whose rate names the column.
+    let mut boom = paper_implement();
+    boom["name"] = json!("Boom 12 m");
+    boom["working_width_m"] = json!(12);
+    boom["sections"] = json!([{"width_m": 4}, {"width_m": 4}, {"width_m": 4}]);
+    let boom_field = json!({"name": "Boom field", "cell_length_m": 40, "cell_width_m": 6,
+        "cells_along": 7, "cells_across": 4});
+    let cells: Vec<_> = (1..=7)
+        .flat_map(|m| (1..=4).map(move |n| json!({"m": m, "n": n, "rate": 100 + 10 * n})))
+        .collect();
+    let boom_job = server
+        .seed_job_with(
+            "boom-bridge",
+            boom_field,
+            json!({"unit": "kg/ha", "default_rate": 0, "cells": cells}),
+            boom,
+            0.038,
+        )
+        .await;
     // A bridge with nothing attached: the browser starts a job on it from the form.
     let (_, free_token) = server.device("field-bridge").await;
     let shots = std::env::var("WG_SHOTS")
@@ -76,6 +95,8 @@ async fn the_pages_work_in_a_browser() {
                 .env("WG_BRIDGE", bridge)
                 .env("WG_DEVICE_TOKEN", live.device_token)
                 .env("WG_FREE_DEVICE_TOKEN", free_token)
+                .env("WG_BOOM_JOB", boom_job.job_id.to_string())
+                .env("WG_BOOM_TOKEN", boom_job.device_token)
                 .env("WG_SHOTS", shots)
                 .output()
                 .expect("node runs")
