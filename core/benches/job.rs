@@ -11,7 +11,7 @@ use wheelgrid_core::correction::Correction;
 use wheelgrid_core::grid::{FieldGrid, GridSpec};
 use wheelgrid_core::job::{Input, Job, JobConfig};
 use wheelgrid_core::limits::DEFAULT_MAX_RATE;
-use wheelgrid_core::odometry::{Implement, ImplementSpec};
+use wheelgrid_core::odometry::{Implement, ImplementSpec, SectionSpec};
 use wheelgrid_core::prescription::Prescription;
 use wheelgrid_core::simulate::{Drive, Simulator};
 use wheelgrid_core::units::Direction;
@@ -19,6 +19,10 @@ use wheelgrid_core::units::Direction;
 const TEN_HOURS_AT_10_HZ: usize = 360_000;
 
 fn ten_hour_job() -> (JobConfig, Vec<Input>) {
+    ten_hour_job_of(ImplementSpec::study())
+}
+
+fn ten_hour_job_of(spec: ImplementSpec) -> (JobConfig, Vec<Input>) {
     let grid = FieldGrid::new(GridSpec {
         cell_length_m: 10.0,
         cell_width_m: 3.6,
@@ -27,7 +31,7 @@ fn ten_hour_job() -> (JobConfig, Vec<Input>) {
         cells_across: 200,
     })
     .expect("valid grid");
-    let implement = Implement::new(&ImplementSpec::study()).expect("valid implement");
+    let implement = Implement::new(&spec).expect("valid implement");
     let cells: Vec<_> = grid
         .cells()
         .map(|c| (c, 100.0 + f64::from((c.m * 7 + c.n * 13) % 90)))
@@ -65,6 +69,19 @@ fn recompute(c: &mut Criterion) {
     group.throughput(Throughput::Elements(inputs.len() as u64));
     group.sample_size(20);
     group.bench_function("recompute_10h_10hz", |b| {
+        b.iter(|| {
+            let job = Job::replay(config.clone(), inputs.iter().copied());
+            black_box(job.stays().len())
+        })
+    });
+    // The heaviest job: twelve sections, each commanded ahead for a 2 s delay and each
+    // with its own record.
+    let (config, inputs) = ten_hour_job_of(ImplementSpec {
+        metering_delay_s: 2.0,
+        sections: vec![SectionSpec { width_m: 0.3 }; 12],
+        ..ImplementSpec::study()
+    });
+    group.bench_function("recompute_10h_10hz_12_sections_2s_delay", |b| {
         b.iter(|| {
             let job = Job::replay(config.clone(), inputs.iter().copied());
             black_box(job.stays().len())

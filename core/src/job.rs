@@ -567,6 +567,8 @@ struct Channel {
     stay_ground_rate: f64,
     /// Where in the open stay the rate on the ground changed, and to what.
     ground_changes: Vec<(f64, f64)>,
+    /// The rate look-ahead found for the cell it last looked at (`Job::looked_ahead`).
+    ahead_rate: f64,
 }
 
 impl Channel {
@@ -581,6 +583,7 @@ impl Channel {
             ground_rate: 0.0,
             stay_ground_rate: 0.0,
             ground_changes: Vec::new(),
+            ahead_rate: 0.0,
         }
     }
 
@@ -720,6 +723,9 @@ pub struct Job {
     /// The farthest cell of the pass commanded ahead so far: look-ahead never steps back
     /// to a cell it has left behind when the speed wavers.
     ahead_k: i64,
+    /// The pass and cell look-ahead last found the channels' rates for (`None` for
+    /// none: outside), so the next samples in the same cell look nothing up again.
+    looked_ahead: Option<(u32, Option<i64>)>,
     last_seq: Option<u64>,
     last_t_ms: u64,
     outside: bool,
@@ -755,6 +761,7 @@ impl Job {
             k: None,
             last_sample: None,
             ahead_k: 0,
+            looked_ahead: None,
             last_seq: None,
             last_t_ms: 0,
             outside: false,
@@ -980,12 +987,18 @@ impl Job {
             self.ahead_k = k;
             Some(k)
         };
+        if self.looked_ahead != Some((self.pass, k)) {
+            self.looked_ahead = Some((self.pass, k));
+            for ch in 0..self.channels.len() {
+                let cell = k.and_then(|k| self.location(ch, k).cell);
+                self.channels[ch].ahead_rate = match cell.map(|cell| self.rate_of(cell)) {
+                    Some((rate, false)) => rate,
+                    _ => 0.0,
+                };
+            }
+        }
         for ch in 0..self.channels.len() {
-            let cell = k.and_then(|k| self.location(ch, k).cell);
-            let rate = match cell.map(|cell| self.rate_of(cell)) {
-                Some((rate, false)) => rate,
-                _ => 0.0,
-            };
+            let rate = self.channels[ch].ahead_rate;
             self.set_target(ch, rate, events);
         }
     }
