@@ -513,3 +513,67 @@ async fn a_boom_with_marks_a_delay_and_three_sections_meters_each_sections_cell_
     let total: f64 = stays.iter().map(|s| s["amount_kg"].as_f64().unwrap()).sum();
     assert!((job["amount_kg"].as_f64().unwrap() - total).abs() < 1e-6);
 }
+
+#[tokio::test]
+async fn the_real_bridge_hands_each_sections_rate_to_its_command_sink() {
+    let server = Server::start().await;
+    let mut implement = wheelgrid_tests::paper_implement();
+    implement["working_width_m"] = json!(12.0);
+    implement["sections"] = json!([{"width_m": 4}, {"width_m": 4}, {"width_m": 4}]);
+    let field = json!({"name": "Boom strip", "cell_length_m": 40, "cell_width_m": 6,
+        "cells_along": 3, "cells_across": 4});
+    let cells: Vec<Value> = (1..=3)
+        .flat_map(|m| (1..=4).map(move |n| json!({"m": m, "n": n, "rate": boom_rate(m, n)})))
+        .collect();
+    let prescription = json!({"unit": "kg/ha", "default_rate": 0, "cells": cells});
+    let seeded = server
+        .seed_job_on(field, prescription, implement, 0.038)
+        .await;
+    let args = [
+        "--server",
+        server.base.as_str(),
+        "simulate",
+        "--passes",
+        "1",
+        "--pass-length",
+        "60",
+        "--speedup",
+        "0",
+    ];
+    let out = wheelgrid_tests::bridge_command(&seeded.device_token, &args)
+        .output()
+        .await
+        .expect("run");
+    assert!(out.status.success(), "{}", wheelgrid_tests::stderr(&out));
+    // Standard output is the command sink: one JSON command a line, each with the
+    // three sections' cells and rates (the two left sections over column 1, the right
+    // one over column 2 on this first, forward pass).
+    let seen: std::collections::BTreeSet<Vec<(u64, u64, u64)>> = wheelgrid_tests::stdout(&out)
+        .lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter(|c| c["type"] == "command" && c["applying"] == true)
+        .map(|c| {
+            c["sections"]
+                .as_array()
+                .expect("sections")
+                .iter()
+                .map(|s| {
+                    (
+                        s["m"].as_u64().unwrap(),
+                        s["n"].as_u64().unwrap(),
+                        s["rate"].as_f64().unwrap() as u64,
+                    )
+                })
+                .collect()
+        })
+        .collect();
+    let expected: std::collections::BTreeSet<Vec<(u64, u64, u64)>> = (1..=2u32)
+        .map(|m| {
+            [1, 1, 2]
+                .iter()
+                .map(|&n| (u64::from(m), u64::from(n), boom_rate(m, n) as u64))
+                .collect()
+        })
+        .collect();
+    assert_eq!(seen, expected);
+}
