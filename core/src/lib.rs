@@ -15,6 +15,7 @@
 #![warn(missing_docs)]
 
 pub mod agronomy;
+pub mod archive;
 pub mod calibration;
 pub mod calibration_live;
 pub mod correction;

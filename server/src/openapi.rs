@@ -88,7 +88,8 @@ fn operation(route: &Route) -> Value {
             json!({
                 "text/csv": {"schema": {"type": "string", "description": "header m,n,rate then one cell a line"}},
                 "application/json": {"schema": schema_ref("Prescription")},
-                "application/geo+json": {"schema": {"type": "object", "description": "FeatureCollection of polygons with a numeric rate property"}}
+                "application/geo+json": {"schema": {"type": "object", "description": "FeatureCollection of polygons with a numeric rate property"}},
+                "application/zip": {"schema": {"type": "string", "format": "binary", "description": "a zipped Shapefile: one polygon layer (.shp, .shx, .dbf, and .prj when present) in WGS84 longitude/latitude or a WGS84 UTM zone, the rate a numeric attribute (?rate_field=)"}}
             })
         } else {
             json!({"application/json": {"schema": schema_ref(body)}})

@@ -52,10 +52,26 @@ pub const EDGE_TOLERANCE_M: f64 = 1e-9;
 
 /// One feature brought into the local frame: its place in the upload, its polygons and
 /// its rate.
-struct Zone {
-    feature: usize,
-    shape: MultiPolygon<f64>,
-    rate: f64,
+pub(crate) struct Zone {
+    pub feature: usize,
+    pub shape: MultiPolygon<f64>,
+    pub rate: f64,
+}
+
+/// What to do with a cell centre two zones of different rates hold.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Overlap {
+    /// It is a problem naming both (GeoJSON: choosing would be a guess).
+    MustAgree,
+    /// The later zone wins, and the cell is counted (Shapefile, formats.md).
+    LaterWins,
+}
+
+/// Where each zone landed: every cell's rate and zone, and how many cells more than one
+/// zone held.
+pub(crate) struct Placed {
+    pub rates: Vec<Option<(usize, f64)>>,
+    pub overlapped: usize,
 }
 
 fn problem(field: String, message: impl Into<String>) -> LineProblem {
@@ -201,13 +217,13 @@ pub fn parse_geojson(
         return Err(BadLines(problems));
     }
     let mut scan = Scanline::default();
-    let rates = place(grid, &zones, |polygon, hold| {
+    let placed = place(grid, &zones, Overlap::MustAgree, |polygon, hold| {
         scan.cells_held(grid, polygon, hold)
     })
     .map_err(BadLines)?;
     let cells = grid
         .cells()
-        .zip(rates)
+        .zip(placed.rates)
         .filter_map(|(cell, r)| r.map(|(_, rate)| (cell, rate)));
     Prescription::from_cells(grid, unit, default_rate, cells, max_rate)
 }
@@ -217,13 +233,20 @@ pub fn parse_geojson(
 /// once for each cell whose centre `polygon` holds.
 ///
 /// Features are taken in order; a cell already given a different rate by an earlier
-/// feature is a problem naming both, and at most [`MAX_PROBLEMS`] are listed.
-fn place(
+/// feature is, under [`Overlap::MustAgree`], a problem naming both (at most
+/// [`MAX_PROBLEMS`] are listed), and under [`Overlap::LaterWins`] the later rate.
+pub(crate) fn place(
     grid: &FieldGrid,
     zones: &[Zone],
+    overlap: Overlap,
     mut cells_of: impl FnMut(&Polygon<f64>, &mut dyn FnMut(CellIndex)),
-) -> Result<Vec<Option<(usize, f64)>>, Vec<LineProblem>> {
+) -> Result<Placed, Vec<LineProblem>> {
     let mut rates: Vec<Option<(usize, f64)>> = vec![None; grid.cell_count()];
+    let mut overlapped = 0;
+    let mut held_twice = match overlap {
+        Overlap::LaterWins => vec![false; grid.cell_count()],
+        Overlap::MustAgree => Vec::new(),
+    };
     // The last feature that held each cell, plus 1, so that a cell in two parts of one
     // MultiPolygon is counted, and reported, once.
     let mut last_feature: Vec<u32> = vec![0; grid.cell_count()];
@@ -241,6 +264,13 @@ fn place(
                 }
                 last_feature[offset] = stamp;
                 match rates[offset] {
+                    Some(_) if overlap == Overlap::LaterWins => {
+                        if !held_twice[offset] {
+                            held_twice[offset] = true;
+                            overlapped += 1;
+                        }
+                        rates[offset] = Some((i, zone.rate));
+                    }
                     Some((j, other)) if other != zone.rate => {
                         if problems.len() < MAX_PROBLEMS {
                             problems.push(problem(
@@ -260,7 +290,7 @@ fn place(
         }
     }
     if problems.is_empty() {
-        Ok(rates)
+        Ok(Placed { rates, overlapped })
     } else {
         Err(problems)
     }
@@ -269,7 +299,7 @@ fn place(
 /// The scanline's working space, kept between polygons so that an upload of many small
 /// polygons does not allocate for each.
 #[derive(Debug, Default)]
-struct Scanline {
+pub(crate) struct Scanline {
     /// Per column of the polygon's span, the `y` of every crossing of a ring edge.
     crossings: Vec<Vec<f64>>,
     /// Per column of the span, the `y` intervals within [`EDGE_TOLERANCE_M`] of an edge.
@@ -281,7 +311,7 @@ struct Scanline {
 impl Scanline {
     /// Calls `hold` once for every cell of `grid` whose centre `polygon` holds (see the
     /// module documentation), column by column and up each column.
-    fn cells_held(
+    pub(crate) fn cells_held(
         &mut self,
         grid: &FieldGrid,
         polygon: &Polygon<f64>,
@@ -1115,8 +1145,8 @@ mod tests {
                 .map(|(feature, (parts, rate))| Zone { feature, shape: MultiPolygon(parts), rate })
                 .collect();
             let mut scan = Scanline::default();
-            let by_scanline = place(&g, &zones, |p, hold| scan.cells_held(&g, p, hold));
-            let by_oracle = place(&g, &zones, |p, hold| brute_force(&g, p, hold));
+            let by_scanline = place(&g, &zones, Overlap::MustAgree, |p, hold| scan.cells_held(&g, p, hold)).map(|p| p.rates);
+            let by_oracle = place(&g, &zones, Overlap::MustAgree, |p, hold| brute_force(&g, p, hold)).map(|p| p.rates);
             prop_assert_eq!(by_scanline, by_oracle);
         }
     }

@@ -54,6 +54,7 @@ pub mod geojson;
 mod json;
 mod json_scan;
 mod problems;
+pub mod shapefile;
 mod stored;
 mod summary;
 

@@ -124,7 +124,7 @@ pub(crate) const ROUTES: &[Route] = &[
     route!(GET "/api/v1/fields/{id}" => fields::get, VIEW, "fields", "One field", None, 200, Some("Field")),
     route!(PUT "/api/v1/fields/{id}" => fields::update, WORK, "fields", "Replace a field (409 if its grid change would orphan a prescription)", Some("FieldInput"), 200, Some("Field")),
     route!(DELETE "/api/v1/fields/{id}" => fields::delete, WORK, "fields", "Remove a field and its prescription", None, 204, None),
-    route!(PUT "/api/v1/fields/{id}/prescription" => prescriptions::put, WORK, "prescriptions", "Upload a prescription: text/csv, application/json or application/geo+json", Some("PrescriptionUpload"), 200, Some("PrescriptionAnswer"), query prescriptions::UploadQuery),
+    route!(PUT "/api/v1/fields/{id}/prescription" => prescriptions::put, WORK, "prescriptions", "Upload a prescription: text/csv, application/json, application/geo+json or application/zip (a Shapefile)", Some("PrescriptionUpload"), 200, Some("PrescriptionAnswer"), query prescriptions::UploadQuery),
     route!(GET "/api/v1/fields/{id}/prescription" => prescriptions::get, VIEW, "prescriptions", "The prescription in its JSON upload form (?format=csv for CSV)", None, 200, Some("Prescription"), query prescriptions::DownloadQuery),
     route!(GET "/api/v1/fields/{id}/prescription/summary" => prescriptions::summary, VIEW, "prescriptions", "Cells, rates and total product of the prescription", None, 200, Some("PrescriptionSummary")),
     route!(DELETE "/api/v1/fields/{id}/prescription" => prescriptions::delete, WORK, "prescriptions", "Remove the prescription", None, 204, None),

@@ -30,6 +30,9 @@ pub(crate) struct UploadQuery {
     /// `true` to check the upload and answer its preview without storing it.
     #[serde(default)]
     pub dry_run: bool,
+    /// For a Shapefile: the numeric attribute holding the rate (found when not given:
+    /// the only numeric one, or one named like `rate`, `Tgt_Rate`, `target`).
+    pub rate_field: Option<String>,
 }
 
 /// Query parameters of a download.
@@ -45,8 +48,10 @@ fn upload_format(headers: &HeaderMap) -> AppResult<&'static str> {
         "text/csv" => Ok("csv"),
         "application/json" => Ok("json"),
         "application/geo+json" => Ok("geojson"),
+        "application/zip" | "application/x-zip-compressed" => Ok("shapefile"),
         other => Err(AppError::UnsupportedMediaType(format!(
-            "a prescription is text/csv, application/json or application/geo+json (got '{other}')"
+            "a prescription is text/csv, application/json, application/geo+json or \
+             application/zip (a Shapefile) (got '{other}')"
         ))),
     }
 }
@@ -82,6 +87,7 @@ pub(crate) async fn put(
         default_rate: query.default_rate.unwrap_or(0.0),
         bytes,
         store: !query.dry_run,
+        rate_field: query.rate_field,
     };
     Ok(Json(prescriptions::upload(&state, &field, upload).await?))
 }

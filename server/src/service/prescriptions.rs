@@ -7,6 +7,7 @@ use crate::state::AppState;
 use axum::body::Bytes;
 use serde::Serialize;
 use std::sync::Arc;
+use wheelgrid_core::prescription::shapefile::{FormatError, Source, parse_shapefile_zip};
 use wheelgrid_core::prescription::{self, Prescription, Summary};
 use wheelgrid_core::prescription_geojson::parse_geojson;
 
@@ -16,10 +17,15 @@ use wheelgrid_core::prescription_geojson::parse_geojson;
 pub(crate) struct UploadAnswer {
     /// The field.
     pub field_id: i64,
-    /// `csv`, `json` or `geojson`.
+    /// `csv`, `json`, `geojson` or `shapefile`.
     pub source_format: &'static str,
     /// Cells, minimum, maximum and mean rate, total product.
     pub summary: Summary,
+    /// How many cells no zone or line of the upload gave a rate: they take the default.
+    pub cells_from_default: usize,
+    /// For a Shapefile: the layer, the attribute, the coordinates and the overlaps.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub source: Option<Source>,
     /// Whether it is now the field's prescription (`false` for a dry run).
     pub stored: bool,
     /// A dry run's every cell rate, as runs of equal rates `[count, rate]` row-major by
@@ -41,15 +47,22 @@ pub(crate) struct Upload {
     pub bytes: Bytes,
     /// Store it (`false`: check it and answer its preview only).
     pub store: bool,
+    /// The Shapefile attribute holding the rate, when named.
+    pub rate_field: Option<String>,
 }
 
-/// Whether an upload in `format` can be placed on `field`: 409 for GeoJSON on a field
-/// with no origin, checked before the body is read.
+/// Whether an upload in `format` can be placed on `field`: 409 for GeoJSON or a
+/// Shapefile on a field with no origin, checked before the body is read.
 pub(crate) fn check_placeable(field: &FieldRow, format: &str) -> AppResult<()> {
-    if format == "geojson" && field.origin().is_none() {
+    let named = match format {
+        "geojson" => "a GeoJSON",
+        "shapefile" => "a Shapefile",
+        _ => return Ok(()),
+    };
+    if field.origin().is_none() {
         let id = field.id;
         return Err(AppError::Conflict(format!(
-            "field {id} has no origin, so a GeoJSON prescription cannot be placed on it; give the field an origin \
+            "field {id} has no origin, so {named} prescription cannot be placed on it; give the field an origin \
              (PUT /api/v1/fields/{id}) or upload CSV or JSON"
         )));
     }
@@ -74,30 +87,54 @@ pub(crate) async fn upload(
         default_rate,
         bytes,
         store,
+        rate_field,
     } = upload;
-    let (parsed, document, summary) = state
+    let (parsed, document, summary, source) = state
         .offload
-        .run(move || -> AppResult<(Prescription, String, Summary)> {
-            let parsed = match (format, origin) {
-                ("csv", _) => {
-                    prescription::parse_csv(&grid, &bytes, &unit, default_rate, max_rate)?
-                }
-                ("geojson", Some(origin)) => {
-                    parse_geojson(&grid, &origin, &bytes, &unit, default_rate, max_rate)?
-                }
-                _ => prescription::parse_json(&grid, &bytes, max_rate)?,
-            };
-            let document = parsed.to_stored();
-            let summary = parsed.summary();
-            Ok((parsed, document, summary))
-        })
+        .run(
+            move || -> AppResult<(Prescription, String, Summary, Option<Source>)> {
+                let (parsed, source) = match (format, origin) {
+                    ("csv", _) => (
+                        prescription::parse_csv(&grid, &bytes, &unit, default_rate, max_rate)?,
+                        None,
+                    ),
+                    ("geojson", Some(origin)) => (
+                        parse_geojson(&grid, &origin, &bytes, &unit, default_rate, max_rate)?,
+                        None,
+                    ),
+                    ("shapefile", Some(origin)) => {
+                        let read = parse_shapefile_zip(
+                            &grid,
+                            &origin,
+                            &bytes,
+                            rate_field.as_deref(),
+                            &unit,
+                            default_rate,
+                            max_rate,
+                        )
+                        .map_err(|e| match e {
+                            FormatError::TooLarge(m) => AppError::TooLarge(m),
+                            FormatError::Bad(lines) => AppError::from(lines),
+                        })?;
+                        (read.prescription, Some(read.source))
+                    }
+                    _ => (prescription::parse_json(&grid, &bytes, max_rate)?, None),
+                };
+                let document = parsed.to_stored();
+                let summary = parsed.summary();
+                Ok((parsed, document, summary, source))
+            },
+        )
         .await??;
+    let cells_from_default = summary.cells - summary.explicit_cells;
     if !store {
         let rate_runs = state.offload.run(move || parsed.rate_runs()).await?;
         return Ok(UploadAnswer {
             field_id: field.id,
             source_format: format,
             summary,
+            cells_from_default,
+            source,
             stored: false,
             rate_runs: Some(rate_runs),
         });
@@ -108,6 +145,8 @@ pub(crate) async fn upload(
         field_id: field.id,
         source_format: format,
         summary,
+        cells_from_default,
+        source,
         stored: true,
         rate_runs: None,
     })

@@ -1,0 +1,382 @@
+//! Farm-software formats (formats.md) against files written by an independent writer:
+//! Shapefiles made by Python's pyshp (`tests/formats/write_shapefile.py`; `.ci/test`
+//! installs it), uploaded to the real server, the grid checked against the test's own
+//! geometry; and the bad inputs of the spec, each refused with where the problem is and
+//! nothing stored.
+
+use reqwest::{Method, StatusCode};
+use serde_json::{Value, json};
+use std::path::Path;
+use std::time::Instant;
+use wheelgrid_core::grid::{FieldGrid, GridSpec, LocalPoint, Origin};
+use wheelgrid_core::units::CellIndex;
+use wheelgrid_tests::{Server, north_12, send};
+
+/// api.md's example field: 7 x 10 cells of 40 m x 20 m, rows bearing 12.5 degrees, at
+/// 43.83 N 125.35 E: UTM zone 51N.
+fn north_12_grid() -> (FieldGrid, Origin) {
+    let grid = FieldGrid::new(GridSpec {
+        cell_length_m: 40.0,
+        cell_width_m: 20.0,
+        lean_deg: 0.0,
+        cells_along: 7,
+        cells_across: 10,
+    })
+    .expect("grid");
+    let origin = Origin {
+        lat: 43.83,
+        lon: 125.35,
+        bearing_deg: 12.5,
+    };
+    (grid, origin)
+}
+
+const UTM_51N: &str = r#"PROJCS["WGS_1984_UTM_Zone_51N",GEOGCS["GCS_WGS_1984",DATUM["D_WGS_1984",SPHEROID["WGS_1984",6378137.0,298.257223563]],PRIMEM["Greenwich",0.0],UNIT["Degree",0.0174532925199433]],PROJECTION["Transverse_Mercator"],PARAMETER["False_Easting",500000.0],PARAMETER["False_Northing",0.0],PARAMETER["Central_Meridian",123.0],PARAMETER["Scale_Factor",0.9996],PARAMETER["Latitude_Of_Origin",0.0],UNIT["Meter",1.0]]"#;
+
+/// Easting and northing of a point of the field in zone 51N.
+fn utm_of(origin: &Origin, p: LocalPoint) -> [f64; 2] {
+    let q = origin.to_lat_lon(p);
+    let (northing, easting, _) = utm::to_utm_wgs84(q.lat, q.lon, 51);
+    [easting, northing]
+}
+
+/// A square `half` metres either side of `centre`, in the field's frame, as UTM.
+fn square(origin: &Origin, centre: LocalPoint, half: f64) -> Vec<[f64; 2]> {
+    [
+        (-1.0, -1.0),
+        (1.0, -1.0),
+        (1.0, 1.0),
+        (-1.0, 1.0),
+        (-1.0, -1.0),
+    ]
+    .iter()
+    .map(|&(a, b)| {
+        utm_of(
+            origin,
+            LocalPoint {
+                x: centre.x + a * half,
+                y: centre.y + b * half,
+            },
+        )
+    })
+    .collect()
+}
+
+/// A zipped Shapefile written by pyshp from `spec` (see the script).
+fn pyshp(dir: &Path, name: &str, mut spec: Value) -> Vec<u8> {
+    let out = dir.join(format!("{name}.zip"));
+    spec["out"] = json!(out.display().to_string());
+    spec["name"] = json!(name);
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/formats/write_shapefile.py");
+    let mut child = std::process::Command::new("python3")
+        .arg(script)
+        .stdin(std::process::Stdio::piped())
+        .spawn()
+        .expect("python3 runs (the tests need it, with pyshp: .ci/test installs it)");
+    {
+        use std::io::Write;
+        let mut stdin = child.stdin.take().expect("stdin");
+        stdin
+            .write_all(spec.to_string().as_bytes())
+            .expect("spec written");
+    }
+    let status = child.wait().expect("python3 ends");
+    assert!(status.success(), "pyshp wrote no Shapefile");
+    std::fs::read(out).expect("the zip")
+}
+
+/// 65 MiB of zeros deflated into a zip by Python's zipfile (quick, where a debug build
+/// of ours is not).
+fn python_bomb(dir: &Path) -> Vec<u8> {
+    let out = dir.join("bomb.zip");
+    let script = "import sys, zipfile\n\
+        with zipfile.ZipFile(sys.argv[1], 'w', zipfile.ZIP_DEFLATED) as z:\n\
+        \x20   z.writestr('zeros.shp', bytes(65 << 20))\n";
+    let status = std::process::Command::new("python3")
+        .args(["-c", script, &out.display().to_string()])
+        .status()
+        .expect("python3 runs");
+    assert!(status.success());
+    std::fs::read(out).expect("the bomb")
+}
+
+async fn upload(server: &Server, field: i64, zip: Vec<u8>, query: &str) -> (StatusCode, Value) {
+    send(
+        server
+            .admin(
+                Method::PUT,
+                &format!("/api/v1/fields/{field}/prescription{query}"),
+            )
+            .header("content-type", "application/zip")
+            .body(zip),
+    )
+    .await
+}
+
+async fn field_with_origin(server: &Server) -> i64 {
+    let (status, field) = send(
+        server
+            .admin(Method::POST, "/api/v1/fields")
+            .json(&north_12()),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{field}");
+    field["id"].as_i64().expect("id")
+}
+
+fn rate_of(cell: CellIndex) -> f64 {
+    f64::from(100 + 10 * cell.m + cell.n)
+}
+
+#[tokio::test]
+async fn a_utm_shapefile_from_pyshp_lands_every_cell_at_the_rate_at_its_centre() {
+    let server = Server::start().await;
+    let field = field_with_origin(&server).await;
+    let (grid, origin) = north_12_grid();
+    // A 6 m square zone round each cell's centre, its rate naming the cell, but for the
+    // cells of column 10, which no zone covers; then a zone of 55 over the whole first
+    // row, written last: it wins where it overlaps.
+    let mut records: Vec<Value> = grid
+        .cells()
+        .filter(|c| c.n != 10)
+        .map(|c| {
+            json!({"rings": [square(&origin, grid.cell_centre(c), 3.0)],
+                "values": [rate_of(c), c.n]})
+        })
+        .collect();
+    let row_one = [
+        (0.0, 0.0),
+        (200.0, 0.0),
+        (200.0, 40.0),
+        (0.0, 40.0),
+        (0.0, 0.0),
+    ]
+    .iter()
+    .map(|&(x, y)| utm_of(&origin, LocalPoint { x, y }))
+    .collect::<Vec<_>>();
+    records.push(json!({"rings": [row_one], "values": [55.0, 0]}));
+    let zip = pyshp(
+        server.dir.path(),
+        "zones",
+        json!({"folder": "export/", "prj": UTM_51N,
+            "fields": [["Tgt_Rate", "N", 10, 2], ["ZONE", "N", 4, 0]], "records": records}),
+    );
+    let (status, answer) = upload(&server, field, zip, "?default_rate=99").await;
+    assert_eq!(status, StatusCode::OK, "{answer}");
+    assert_eq!(answer["source_format"], "shapefile");
+    assert_eq!(
+        answer["source"],
+        json!({"format": "shapefile", "layer": "export/zones.shp", "attribute": "Tgt_Rate",
+            "coordinates": "UTM zone 51N", "unit": "kg/ha", "overlapping_cells": 9})
+    );
+    assert_eq!(
+        answer["cells_from_default"], 6,
+        "column 10 bar its first-row cell"
+    );
+    let (_, stored) =
+        send(server.admin(Method::GET, &format!("/api/v1/fields/{field}/prescription"))).await;
+    let rates: std::collections::HashMap<(u64, u64), f64> = stored["cells"]
+        .as_array()
+        .expect("cells")
+        .iter()
+        .map(|c| {
+            (
+                (c["m"].as_u64().unwrap(), c["n"].as_u64().unwrap()),
+                c["rate"].as_f64().unwrap(),
+            )
+        })
+        .collect();
+    for cell in grid.cells() {
+        let expected = match (cell.m, cell.n) {
+            (1, _) => 55.0,
+            (_, 10) => 99.0,
+            _ => rate_of(cell),
+        };
+        let got = rates
+            .get(&(u64::from(cell.m), u64::from(cell.n)))
+            .copied()
+            .unwrap_or(stored["default_rate"].as_f64().unwrap());
+        assert_eq!(got, expected, "cell ({}, {})", cell.m, cell.n);
+    }
+}
+
+#[tokio::test]
+async fn a_lon_lat_shapefile_with_a_hole_and_the_rate_named_in_the_query() {
+    let server = Server::start().await;
+    let field = field_with_origin(&server).await;
+    let (grid, origin) = north_12_grid();
+    let lon_lat = |x: f64, y: f64| {
+        let q = origin.to_lat_lon(LocalPoint { x, y });
+        [q.lon, q.lat]
+    };
+    let ring = |x0: f64, y0: f64, x1: f64, y1: f64| {
+        vec![
+            lon_lat(x0, y0),
+            lon_lat(x1, y0),
+            lon_lat(x1, y1),
+            lon_lat(x0, y1),
+            lon_lat(x0, y0),
+        ]
+    };
+    // The whole field at 120, with a hole over cell (4, 5)'s centre.
+    let (hole_x, hole_y) = (90.0, 140.0);
+    let zip = pyshp(
+        server.dir.path(),
+        "field",
+        json!({"prj": null, "fields": [["KG", "N", 8, 1], ["N_KG", "N", 8, 1]],
+            "records": [{"rings": [ring(0.0, 0.0, 200.0, 280.0), ring(hole_x - 5.0, hole_y - 5.0, hole_x + 5.0, hole_y + 5.0)],
+                "values": [120.0, 60.0]}]}),
+    );
+    // Two numeric attributes, neither named like a rate: the upload asks which.
+    let (status, answer) = upload(&server, field, zip.clone(), "").await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{answer}");
+    assert!(answer.to_string().contains("KG, N_KG"), "{answer}");
+    let (status, answer) = upload(&server, field, zip, "?rate_field=n_kg&default_rate=7").await;
+    assert_eq!(status, StatusCode::OK, "{answer}");
+    assert_eq!(answer["source"]["attribute"], "N_KG");
+    assert_eq!(answer["source"]["coordinates"], "WGS84 longitude/latitude");
+    assert_eq!(answer["cells_from_default"], 1);
+    assert_eq!(answer["summary"]["min_rate"], 7.0);
+    assert_eq!(answer["summary"]["max_rate"], 60.0);
+    assert_eq!(grid.cell_count(), 70);
+}
+
+/// A field, and a check that nothing was stored on it.
+async fn nothing_stored(server: &Server, field: i64) {
+    let (status, body) =
+        send(server.admin(Method::GET, &format!("/api/v1/fields/{field}/prescription"))).await;
+    assert_eq!(status, StatusCode::NOT_FOUND, "stored: {body}");
+}
+
+fn message(answer: &Value) -> String {
+    answer.to_string()
+}
+
+#[tokio::test]
+async fn each_bad_shapefile_is_refused_saying_where_and_nothing_is_stored() {
+    let server = Server::start().await;
+    let field = field_with_origin(&server).await;
+    let (grid, origin) = north_12_grid();
+    let dir = server.dir.path();
+    let good = |name: &str, prj: Value| {
+        let records: Vec<Value> = grid
+            .cells()
+            .take(3)
+            .map(|c| json!({"rings": [square(&origin, grid.cell_centre(c), 3.0)], "values": [rate_of(c)]}))
+            .collect();
+        pyshp(
+            dir,
+            name,
+            json!({"prj": prj, "fields": [["RATE", "N", 10, 2]], "records": records}),
+        )
+    };
+    let zip_of = |files: Vec<(&str, Vec<u8>)>| {
+        wheelgrid_core::archive::zip_files(
+            &files
+                .into_iter()
+                .map(|(p, b)| (p.to_string(), b))
+                .collect::<Vec<_>>(),
+        )
+        .expect("zipped")
+    };
+    let entries = |zip: &[u8]| wheelgrid_core::archive::unzip(zip).expect("entries");
+
+    // A bomb: 65 MiB of zeros in a small zip.
+    let bomb = python_bomb(dir);
+    let started = Instant::now();
+    let (status, answer) = upload(&server, field, bomb.clone(), "").await;
+    let took = started.elapsed();
+    assert_eq!(status, StatusCode::PAYLOAD_TOO_LARGE, "{answer}");
+    assert!(message(&answer).contains("more than 64 MiB"), "{answer}");
+    println!(
+        "a {} KiB zip unpacking to 65 MiB: refused in {} ms",
+        bomb.len() >> 10,
+        took.as_millis()
+    );
+    // More than 1,000 entries.
+    let many: Vec<(String, Vec<u8>)> = (0..1001).map(|i| (format!("f{i}"), vec![1])).collect();
+    let many = wheelgrid_core::archive::zip_files(&many).expect("zipped");
+    let (status, answer) = upload(&server, field, many, "").await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(message(&answer).contains("1001 entries"), "{answer}");
+    // A path that leaves the archive.
+    let escape = zip_of(vec![("../../etc/zones.shp", vec![1])]);
+    let (status, answer) = upload(&server, field, escape, "").await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(
+        message(&answer).contains("'../../etc/zones.shp' has a path that leaves"),
+        "{answer}"
+    );
+    // A .shx that disagrees with the .shp on the second record's length.
+    let set = entries(&good("mixed", json!(UTM_51N)));
+    let mut files: Vec<(&str, Vec<u8>)> = set
+        .iter()
+        .map(|e| (e.path.as_str(), e.bytes.clone()))
+        .collect();
+    let shx = files
+        .iter_mut()
+        .find(|f| f.0.ends_with(".shx"))
+        .expect("shx");
+    shx.1[100 + 8 + 7] ^= 0x08;
+    let (status, answer) = upload(&server, field, zip_of(files), "").await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(message(&answer).contains("record 2"), "{answer}");
+    assert!(message(&answer).contains(".shx"), "{answer}");
+    // A projection that is neither WGS84 nor UTM is named.
+    let lambert = r#"PROJCS["RGF93_Lambert_93",GEOGCS["GCS_RGF_1993",DATUM["D_RGF_1993"]]]"#;
+    let (status, answer) = upload(&server, field, good("lambert", json!(lambert)), "").await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(message(&answer).contains("'RGF93_Lambert_93'"), "{answer}");
+    // A record whose rate is above the ceiling, and one left blank, each by number.
+    let records: Vec<Value> = [json!(150.0), json!(1e9), Value::Null]
+        .iter()
+        .zip(grid.cells())
+        .map(|(v, c)| json!({"rings": [square(&origin, grid.cell_centre(c), 3.0)], "values": [v]}))
+        .collect();
+    let zip = pyshp(
+        dir,
+        "rates",
+        json!({"prj": UTM_51N, "fields": [["RATE", "N", 12, 2]], "records": records}),
+    );
+    let (status, answer) = upload(&server, field, zip, "").await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    let fields: Vec<&str> = answer["error"]["details"]
+        .as_array()
+        .expect("details")
+        .iter()
+        .filter_map(|d| d["field"].as_str())
+        .collect();
+    assert_eq!(fields, ["record 2, RATE", "record 3, RATE"], "{answer}");
+    // Two layers in one zip.
+    let mut two: Vec<(&str, Vec<u8>)> = Vec::new();
+    let first = entries(&good("first", json!(UTM_51N)));
+    let second = entries(&good("second", json!(UTM_51N)));
+    two.extend(first.iter().map(|e| (e.path.as_str(), e.bytes.clone())));
+    two.extend(second.iter().map(|e| (e.path.as_str(), e.bytes.clone())));
+    let (status, answer) = upload(&server, field, zip_of(two), "").await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(
+        message(&answer).contains("2 layers (first.shp, second.shp)"),
+        "{answer}"
+    );
+    nothing_stored(&server, field).await;
+    // A field without an origin cannot place one.
+    let mut no_origin = north_12();
+    no_origin["name"] = json!("Nowhere");
+    no_origin.as_object_mut().expect("object").remove("origin");
+    let (_, nowhere) = send(
+        server
+            .admin(Method::POST, "/api/v1/fields")
+            .json(&no_origin),
+    )
+    .await;
+    let (status, answer) = upload(
+        &server,
+        nowhere["id"].as_i64().expect("id"),
+        good("placed", json!(UTM_51N)),
+        "",
+    )
+    .await;
+    assert_eq!(status, StatusCode::CONFLICT);
+    assert!(message(&answer).contains("has no origin"), "{answer}");
+}
