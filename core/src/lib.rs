@@ -16,6 +16,7 @@
 
 pub mod agronomy;
 pub mod archive;
+pub mod as_applied;
 pub mod calibration;
 pub mod calibration_live;
 pub mod correction;

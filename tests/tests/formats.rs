@@ -380,3 +380,105 @@ async fn each_bad_shapefile_is_refused_saying_where_and_nothing_is_stored() {
     assert_eq!(status, StatusCode::CONFLICT);
     assert!(message(&answer).contains("has no origin"), "{answer}");
 }
+
+/// What pyshp reads in a zipped Shapefile (see the script).
+fn pyshp_read(dir: &Path, zip: &[u8]) -> Value {
+    let path = dir.join("read-back.zip");
+    std::fs::write(&path, zip).expect("written");
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/formats/read_shapefile.py");
+    let out = std::process::Command::new("python3")
+        .arg(script)
+        .arg(&path)
+        .output()
+        .expect("python3 runs");
+    assert!(
+        out.status.success(),
+        "pyshp could not read it: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("json")
+}
+
+#[tokio::test]
+async fn the_as_applied_shapefile_opens_in_pyshp_with_the_records_totals() {
+    let server = Server::start().await;
+    let seeded = server.seed_job(0.038).await;
+    let args = [
+        "--server",
+        server.base.as_str(),
+        "simulate",
+        "--passes",
+        "2",
+        "--pass-length",
+        "200",
+        "--speedup",
+        "0",
+    ];
+    let out = wheelgrid_tests::bridge_command(&seeded.device_token, &args)
+        .output()
+        .await
+        .expect("run");
+    assert!(out.status.success(), "{}", wheelgrid_tests::stderr(&out));
+    let (status, _) = send(server.admin(
+        Method::POST,
+        &format!("/api/v1/jobs/{}/finish", seeded.job_id),
+    ))
+    .await;
+    assert_eq!(status, StatusCode::OK);
+    let path = format!("/api/v1/jobs/{}/as-applied", seeded.job_id);
+    let (_, stays) = send(server.admin(Method::GET, &path)).await;
+    let stays = stays.as_array().expect("stays").clone();
+    assert!(stays.len() > 5, "{stays:?}");
+    let sum = |key: &str| stays.iter().map(|s| s[key].as_f64().unwrap()).sum::<f64>();
+    let response = server
+        .admin(Method::GET, &format!("{path}?format=shapefile"))
+        .send()
+        .await
+        .expect("download");
+    assert_eq!(response.status(), StatusCode::OK);
+    assert_eq!(response.headers()["content-type"], "application/zip");
+    let disposition = response.headers()["content-disposition"]
+        .to_str()
+        .expect("text")
+        .to_string();
+    assert!(disposition.ends_with("_as-applied.zip\""), "{disposition}");
+    let zip = response.bytes().await.expect("bytes");
+    let read = pyshp_read(server.dir.path(), &zip);
+    assert_eq!(read["records"], stays.len(), "{read}");
+    assert_eq!(read["shape_types"], json!(["POLYGON"]));
+    assert_eq!(
+        read["fields"],
+        json!([
+            "pass",
+            "m",
+            "n",
+            "rate",
+            "area_ha",
+            "amount_kg",
+            "from_m",
+            "to_m"
+        ])
+    );
+    assert!(
+        read["prj"]
+            .as_str()
+            .unwrap()
+            .starts_with("GEOGCS[\"GCS_WGS_1984\"")
+    );
+    // The totals agree with the JSON record to the .dbf's decimals.
+    let (area, amount) = (sum("area_ha"), sum("amount_kg"));
+    println!(
+        "{} stays: JSON {area:.6} ha {amount:.4} kg; pyshp {} ha {} kg",
+        stays.len(),
+        read["area_ha"],
+        read["amount_kg"]
+    );
+    assert!((read["area_ha"].as_f64().unwrap() - area).abs() < 1e-6 * stays.len() as f64);
+    assert!((read["amount_kg"].as_f64().unwrap() - amount).abs() < 1e-4 * stays.len() as f64);
+    // The polygons lie on the field: near its origin at 43.83 N 125.35 E.
+    let bbox: Vec<f64> = serde_json::from_value(read["bbox"].clone()).expect("bbox");
+    assert!(
+        (bbox[0] - 125.35).abs() < 0.01 && (bbox[1] - 43.83).abs() < 0.01,
+        "{bbox:?}"
+    );
+}

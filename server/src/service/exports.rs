@@ -1,5 +1,6 @@
-//! The as-applied record as a download: JSON, CSV, or GeoJSON with each stay's swath on
-//! the map. Written on an office thread: a long job's record is large.
+//! The as-applied record as a download: JSON, CSV, or GeoJSON or a zipped Shapefile with
+//! each stay's swath on the map. Written on an office thread: a long job's record is
+//! large.
 
 use crate::db::jobs::JobSetup;
 use crate::error::{AppError, AppResult};
@@ -19,6 +20,8 @@ pub(crate) enum Format {
     Csv,
     /// One polygon a stay, for a field with an origin.
     GeoJson,
+    /// A zipped Shapefile of one polygon a stay, for a field with an origin.
+    Shapefile,
 }
 
 impl Format {
@@ -28,8 +31,9 @@ impl Format {
             "json" => Ok(Format::Json),
             "csv" => Ok(Format::Csv),
             "geojson" => Ok(Format::GeoJson),
+            "shapefile" => Ok(Format::Shapefile),
             other => Err(AppError::BadRequest(format!(
-                "format must be json, csv or geojson, not '{other}'"
+                "format must be json, csv, geojson or shapefile, not '{other}'"
             ))),
         }
     }
@@ -40,6 +44,7 @@ impl Format {
             Format::Json => "json",
             Format::Csv => "csv",
             Format::GeoJson => "geojson",
+            Format::Shapefile => "zip",
         }
     }
 
@@ -49,6 +54,7 @@ impl Format {
             Format::Json => "application/json",
             Format::Csv => "text/csv; charset=utf-8",
             Format::GeoJson => "application/geo+json",
+            Format::Shapefile => "application/zip",
         }
     }
 }
@@ -60,7 +66,7 @@ pub(crate) async fn as_applied(
     state: &AppState,
     id: i64,
     format: Format,
-) -> AppResult<(String, String)> {
+) -> AppResult<(Vec<u8>, String)> {
     let row = load(state, id).await?;
     let field = crate::db::fields::get(&state.db.read, row.field_id).await?;
     let name = download_name(
@@ -71,7 +77,7 @@ pub(crate) async fn as_applied(
     );
     let setup = row.setup()?;
     let origin = match (format, setup.origin) {
-        (Format::GeoJson, None) => {
+        (Format::GeoJson | Format::Shapefile, None) => {
             return Err(AppError::Conflict(format!(
                 "job {id}'s field had no origin, so its record cannot be placed on a map"
             )));
@@ -79,13 +85,26 @@ pub(crate) async fn as_applied(
         (_, origin) => origin,
     };
     let stays = live::stays(state, &row).await?;
+    let layer = name.trim_end_matches(".zip").to_string();
     state
         .offload
-        .run(move || -> AppResult<String> {
+        .run(move || -> AppResult<Vec<u8>> {
+            let sectioned = !setup.implement.sections.is_empty();
             Ok(match (format, origin) {
-                (Format::Csv, _) => stays_csv(&stays, !setup.implement.sections.is_empty())?,
-                (Format::GeoJson, Some(origin)) => stays_geojson(&setup, origin, &stays)?,
-                _ => serde_json::to_string(&stays).map_err(anyhow::Error::from)?,
+                (Format::Csv, _) => stays_csv(&stays, sectioned)?.into_bytes(),
+                (Format::GeoJson, Some(origin)) => {
+                    stays_geojson(&setup, origin, &stays)?.into_bytes()
+                }
+                (Format::Shapefile, Some(origin)) => {
+                    let grid = setup.field_grid()?;
+                    let placed: Vec<_> = stays
+                        .iter()
+                        .map(|s| (*s, swath(&grid, &setup, s).map(|p| origin.to_lat_lon(p))))
+                        .collect();
+                    wheelgrid_core::as_applied::shapefile_zip(&layer, &placed, sectioned)
+                        .map_err(anyhow::Error::from)?
+                }
+                _ => serde_json::to_vec(&stays).map_err(anyhow::Error::from)?,
             })
         })
         .await?
