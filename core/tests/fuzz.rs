@@ -1,5 +1,6 @@
 //! Fuzzing every parser of outside input with proptest generators: random text, and
-//! valid inputs with bytes changed, cut short or spliced. No input may panic. CI runs the
+//! valid inputs with bytes changed, cut short or spliced (for a Shapefile, one file of
+//! the set, zipped again). No input may panic. CI runs the
 //! default number of cases; for a long run:
 //!
 //!     PROPTEST_CASES=200000 cargo test --release -p wheelgrid-core --test fuzz
@@ -8,6 +9,7 @@ use proptest::prelude::*;
 use wheelgrid_core::calibration::parse_runs_csv;
 use wheelgrid_core::grid::{FieldGrid, GridSpec, Origin};
 use wheelgrid_core::limits::DEFAULT_MAX_RATE;
+use wheelgrid_core::prescription::shapefile::{FormatError, parse_shapefile_zip};
 use wheelgrid_core::prescription::{parse_csv, parse_json};
 use wheelgrid_core::prescription_geojson::parse_geojson;
 use wheelgrid_core::wire::parse_bridge_frame;
@@ -53,7 +55,70 @@ fn mutate(base: &str, edits: &[(usize, u8)], cut: usize) -> Vec<u8> {
     bytes
 }
 
+/// A good Shapefile set of three zones near the fuzz field's origin, unzipped: the
+/// as-applied writer's polygons with their numeric attributes (`rate` among them).
+fn shapefile_set() -> Vec<(String, Vec<u8>)> {
+    use wheelgrid_core::grid::LatLon;
+    use wheelgrid_core::job::Stay;
+    let corner = |dx: f64, dy: f64| LatLon {
+        lat: 43.83 + dy,
+        lon: 125.35 + dx,
+    };
+    let stays: Vec<(Stay, [LatLon; 4])> = (0..3)
+        .map(|i| {
+            let x = f64::from(i) * 0.0005;
+            let stay = Stay {
+                pass: i,
+                m: 1,
+                n: i + 1,
+                from_m: 0.0,
+                to_m: 40.0,
+                area_ha: 0.08,
+                rate: 150.0,
+                amount_kg: 12.0,
+                section: None,
+            };
+            (
+                stay,
+                [
+                    corner(x, 0.0),
+                    corner(x + 0.0004, 0.0),
+                    corner(x + 0.0004, 0.002),
+                    corner(x, 0.002),
+                ],
+            )
+        })
+        .collect();
+    let zip = wheelgrid_core::as_applied::shapefile_zip("zones", &stays, false).expect("zip");
+    wheelgrid_core::archive::unzip(&zip)
+        .expect("entries")
+        .into_iter()
+        .map(|e| (e.path, e.bytes))
+        .collect()
+}
+
 proptest! {
+    #[test]
+    fn shapefiles_never_panic(file in 0usize..3, edits in prop::collection::vec((0usize..600, any::<u8>()), 1..8), cut in 0usize..2000) {
+        let g = grid();
+        let origin = Origin { lat: 43.83, lon: 125.35, bearing_deg: 12.5 };
+        let mut set = shapefile_set();
+        let bytes = &mut set[file].1;
+        for &(at, b) in &edits {
+            if !bytes.is_empty() {
+                let at = at % bytes.len();
+                bytes[at] = b;
+            }
+        }
+        bytes.truncate(cut.max(1));
+        let zip = wheelgrid_core::archive::zip_files(&set).expect("zip");
+        match parse_shapefile_zip(&g, &origin, &zip, Some("rate"), "kg/ha", 0.0, DEFAULT_MAX_RATE) {
+            Ok(read) => prop_assert!(read.prescription.summary().cells == 70),
+            Err(FormatError::Bad(e)) => prop_assert!(!e.0.is_empty() && e.0.iter().all(|p| !p.message.is_empty())),
+            Err(FormatError::TooLarge(m)) => prop_assert!(!m.is_empty()),
+        }
+    }
+
     #[test]
     fn bridge_frames_never_panic(text in ".{0,300}", which in 0usize..3, edits in prop::collection::vec((0usize..400, any::<u8>()), 0..6), cut in 0usize..400) {
         let _ = parse_bridge_frame(&text);

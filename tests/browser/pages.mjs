@@ -3,8 +3,8 @@
 // what the pages need; see its environment variables below. Prints one line per step
 // and a closing "N passed, N failed" line; exits non-zero on any failure.
 import { chromium } from "playwright-core";
-import { spawn } from "node:child_process";
-import { mkdirSync } from "node:fs";
+import { spawn, spawnSync } from "node:child_process";
+import { mkdirSync, readFileSync } from "node:fs";
 import net from "node:net";
 import assert from "node:assert/strict";
 
@@ -199,6 +199,25 @@ await step("a good prescription is previewed with its default called out, and st
   await page.getByRole("button", { name: "Replace the current prescription" }).waitFor();
   await page.getByRole("button", { name: "Cancel" }).click();
   await page.locator("#summary").getByText("28 cells (3 given)").waitFor();
+});
+
+await step("a zipped Shapefile of zones, written by pyshp, is previewed with where its rates came from", async () => {
+  const fields = await page.evaluate(async () => (await fetch("/api/v1/fields")).json());
+  const strip = fields.find((f) => f.name === "Strip");
+  // One zone well round the whole strip, in longitude and latitude.
+  const ring = [[125.34, 43.82], [125.36, 43.82], [125.36, 43.84], [125.34, 43.84], [125.34, 43.82]];
+  const out = `${SHOTS}/zones.zip`;
+  const wrote = spawnSync("python3", [new URL("../formats/write_shapefile.py", import.meta.url).pathname], {
+    input: JSON.stringify({ out, name: "zones", prj: null, fields: [["Tgt_Rate", "N", 10, 2]], records: [{ rings: [ring], values: [135] }] }),
+  });
+  assert.equal(wrote.status, 0, String(wrote.stderr));
+  await page.goto(`${BASE}/fields/${strip.id}`);
+  await page.locator('input[type=file]').setInputFiles({ name: "zones.zip", mimeType: "application/zip", buffer: readFileSync(out) });
+  await page.getByRole("button", { name: "Check the file" }).click();
+  await page.locator("#preview").getByText("Preview of zones.zip — not stored yet").waitFor();
+  await page.locator("#preview-source", { hasText: "Read from zones.shp: rates from the attribute Tgt_Rate, coordinates in WGS84 longitude/latitude." }).waitFor();
+  assert.match(await page.locator("#preview-summary").textContent(), /14 of 14 cells from the file; rates 135\.0–135\.0 kg\/ha/);
+  await page.getByRole("button", { name: "Cancel" }).click();
 });
 
 await step("typing the paper's run into a calibration gives its u", async () => {

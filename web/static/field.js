@@ -90,6 +90,11 @@ document.addEventListener("DOMContentLoaded", () => {
     document.getElementById("summary").textContent = "Preview: not stored yet.";
     document.getElementById("preview-title").textContent = `Preview of ${pending.name} — not stored yet`;
     const left = s.cells - s.explicit_cells;
+    const from = answer.source;
+    document.getElementById("preview-source").textContent = from
+      ? `Read from ${from.layer}: rates from the attribute ${from.attribute}, coordinates in ${from.coordinates}` +
+        (from.overlapping_cells ? `; ${from.overlapping_cells} cells lie under overlapping zones and take the later zone's rate.` : ".")
+      : "";
     document.getElementById("preview-summary").textContent =
       `${s.explicit_cells} of ${s.cells} cells from the file; rates ${wg.number(s.min_rate)}–${wg.number(s.max_rate)} ${s.unit}, ` +
       `mean ${wg.number(s.mean_rate)}; ${wg.number(s.total_product)} ${s.product_unit} for the field's ${wg.number(s.area_ha, 2)} ha.`;
@@ -116,12 +121,17 @@ document.addEventListener("DOMContentLoaded", () => {
       event.preventDefault();
       const file = upload.elements.file.files[0];
       if (!file) return;
-      const text = await file.text();
       const name = file.name.toLowerCase();
-      const kind = name.endsWith(".geojson") || /"FeatureCollection"|"Feature"/.test(text.slice(0, 2000))
-        ? "application/geo+json" : name.endsWith(".json") ? "application/json" : "text/csv";
+      // A zip (a Shapefile) goes as its bytes; the text formats as text.
+      const zipped = name.endsWith(".zip");
+      const text = zipped ? file : await file.text();
+      const kind = zipped ? "application/zip"
+        : name.endsWith(".geojson") || /"FeatureCollection"|"Feature"/.test(text.slice(0, 2000))
+          ? "application/geo+json" : name.endsWith(".json") ? "application/json" : "text/csv";
       const q = new URLSearchParams(kind === "application/json" ? {}
         : { unit: upload.elements.unit.value || "kg/ha", default_rate: wg.parseNumber(upload.elements.default_rate.value || "0") });
+      const attribute = upload.elements.rate_field.value.trim();
+      if (zipped && attribute) q.set("rate_field", attribute);
       const path = `/api/v1/fields/${data.id}/prescription?${q}`;
       report.replaceChildren();
       pending = null;

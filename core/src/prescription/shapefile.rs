@@ -235,12 +235,21 @@ fn layer_of(entries: &[Entry]) -> Result<Layer<'_>, BadLines> {
 
 fn be_i32(bytes: &[u8], at: usize) -> Option<i32> {
     bytes
-        .get(at..at + 4)
+        .get(at..at.checked_add(4)?)
         .map(|b| i32::from_be_bytes([b[0], b[1], b[2], b[3]]))
 }
 
+fn le_i32(bytes: &[u8], at: usize) -> Option<i32> {
+    bytes
+        .get(at..at.checked_add(4)?)
+        .map(|b| i32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+}
+
 /// Checks that every record the `.shx` indexes is where it says in the `.shp`, with the
-/// length it says: a disagreement means a truncated or mixed-up set.
+/// length it says (a disagreement means a truncated or mixed-up set), and that each
+/// polygon's counts of parts and points fit in its length, [`MAX_VERTICES`] in all: the
+/// reader allocates by those counts, so a record that lies about them is refused
+/// before it is read.
 fn check_index(shp: &[u8], shx: &[u8]) -> Result<(), BadLines> {
     if shx.len() < 100 || !(shx.len() - 100).is_multiple_of(8) {
         return Err(BadLines::whole_file(format!(
@@ -249,6 +258,7 @@ fn check_index(shp: &[u8], shx: &[u8]) -> Result<(), BadLines> {
         )));
     }
     let mut problems = Vec::new();
+    let mut vertices: u64 = 0;
     for (i, at) in (100..shx.len()).step_by(8).enumerate() {
         let record = i + 1;
         let (Some(offset), Some(length)) = (be_i32(shx, at), be_i32(shx, at + 4)) else {
@@ -259,9 +269,56 @@ fn check_index(shp: &[u8], shx: &[u8]) -> Result<(), BadLines> {
             .unwrap_or(usize::MAX)
             .saturating_mul(2);
         let number = be_i32(shp, start);
-        let stored = be_i32(shp, start + 4);
+        let stored = be_i32(shp, start.saturating_add(4));
         match (number, stored) {
-            (Some(_), Some(stored)) if stored == length => {}
+            (Some(_), Some(stored)) if stored == length => {
+                let content = u64::try_from(length).unwrap_or(0) * 2;
+                let at = start.saturating_add(8);
+                // Polygon, PolygonZ, PolygonM: type, box, parts, points, then the arrays.
+                if let (Some(5 | 15 | 25), Some(parts), Some(points)) = (
+                    le_i32(shp, at),
+                    le_i32(shp, at.saturating_add(36)),
+                    le_i32(shp, at.saturating_add(40)),
+                ) {
+                    let (parts, points) = (i64::from(parts), i64::from(points));
+                    let needed = 44 + 4 * parts + 16 * points;
+                    // Each part starts at a point of the record, in order, the first at 0.
+                    let starts_ok = || {
+                        let starts: Vec<Option<i32>> = (0..parts as usize)
+                            .map(|p| le_i32(shp, at.saturating_add(44 + 4 * p)))
+                            .collect();
+                        starts.first().is_none_or(|&s| s == Some(0))
+                            && starts.windows(2).all(|w| w[0] <= w[1])
+                            && starts
+                                .iter()
+                                .all(|s| s.is_some_and(|s| i64::from(s) < points.max(1)))
+                    };
+                    if parts < 0 || points < 0 || needed as u64 > content {
+                        problems.push(problem(
+                            record,
+                            None,
+                            format!(
+                                "says it has {points} points in {parts} parts, more than its \
+                                 {content} bytes hold"
+                            ),
+                        ));
+                    } else if !starts_ok() {
+                        problems.push(problem(
+                            record,
+                            None,
+                            "its parts do not start at its points in order",
+                        ));
+                    } else {
+                        vertices += points as u64;
+                        if vertices > MAX_VERTICES as u64 {
+                            return Err(BadLines::whole_file(format!(
+                                "the layer has more than {MAX_VERTICES} polygon vertices \
+                                 (passed at record {record})"
+                            )));
+                        }
+                    }
+                }
+            }
             (Some(_), Some(stored)) => problems.push(problem(
                 record,
                 None,
