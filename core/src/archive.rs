@@ -108,6 +108,16 @@ pub fn unzip(bytes: &[u8]) -> Result<Vec<Entry>, ArchiveError> {
     Ok(entries)
 }
 
+/// Whether a zip holds a file of this name (any case), read from its directory alone.
+pub fn holds(bytes: &[u8], name: &str) -> bool {
+    zip::ZipArchive::new(Cursor::new(bytes))
+        .map(|a| {
+            a.file_names()
+                .any(|n| n.is_ok_and(|n| n.eq_ignore_ascii_case(name)))
+        })
+        .unwrap_or(false)
+}
+
 /// A zip of `files` (path, bytes), deflated.
 pub fn zip_files(files: &[(String, Vec<u8>)]) -> std::io::Result<Vec<u8>> {
     use std::io::Write;

@@ -482,3 +482,133 @@ async fn the_as_applied_shapefile_opens_in_pyshp_with_the_records_totals() {
         "{bbox:?}"
     );
 }
+
+/// TaskData written by the npm isoxml package from `spec` (see the script).
+fn isoxml_package(dir: &Path, mut spec: Value) -> Vec<u8> {
+    let out = dir.join("task.zip");
+    spec["out"] = json!(out.display().to_string());
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/browser/write_taskdata.mjs");
+    let mut child = std::process::Command::new("node")
+        .arg(script)
+        .stdin(std::process::Stdio::piped())
+        .spawn()
+        .expect("node runs (the tests need it, with isoxml: .ci/test installs it)");
+    {
+        use std::io::Write;
+        let mut stdin = child.stdin.take().expect("stdin");
+        stdin
+            .write_all(spec.to_string().as_bytes())
+            .expect("spec written");
+    }
+    assert!(
+        child.wait().expect("node ends").success(),
+        "isoxml wrote no TaskData"
+    );
+    std::fs::read(out).expect("the zip")
+}
+
+#[tokio::test]
+async fn taskdata_with_a_type_2_grid_in_ddi_6_from_the_isoxml_package_lands_at_each_centre() {
+    let server = Server::start().await;
+    let field = field_with_origin(&server).await;
+    let (grid, origin) = north_12_grid();
+    // One zone a field cell, its polygon the cell's on Earth, its rate naming the cell in
+    // DDI 6's mg/m² (100 mg/m² = 1 kg/ha). The package grids them at its own cell size.
+    let features: Vec<Value> = grid
+        .cells()
+        .map(|c| {
+            let mut ring: Vec<[f64; 2]> = grid
+                .cell_polygon(c)
+                .iter()
+                .map(|p| {
+                    let q = origin.to_lat_lon(*p);
+                    [q.lon, q.lat]
+                })
+                .collect();
+            ring.push(ring[0]);
+            json!({"type": "Feature", "properties": {"rate": rate_of(c) * 100.0},
+                "geometry": {"type": "Polygon", "coordinates": [ring]}})
+        })
+        .collect();
+    let zip = isoxml_package(
+        server.dir.path(),
+        json!({"ddi": "0006", "outOfField": 4000,
+            "zones": {"type": "FeatureCollection", "features": features}}),
+    );
+    let (status, answer) = upload(&server, field, zip, "").await;
+    assert_eq!(status, StatusCode::OK, "{answer}");
+    assert_eq!(answer["source_format"], "isoxml");
+    assert_eq!(answer["source"]["attribute"], "DDI 6");
+    assert_eq!(answer["source"]["unit"], "kg/ha");
+    assert_eq!(
+        answer["summary"]["default_rate"], 40.0,
+        "the out-of-field zone"
+    );
+    let (_, stored) =
+        send(server.admin(Method::GET, &format!("/api/v1/fields/{field}/prescription"))).await;
+    let cells = stored["cells"].as_array().expect("cells");
+    assert_eq!(cells.len(), 70, "{stored}");
+    for c in cells {
+        let cell = CellIndex {
+            m: c["m"].as_u64().unwrap() as u32,
+            n: c["n"].as_u64().unwrap() as u32,
+        };
+        assert_eq!(
+            c["rate"].as_f64().unwrap(),
+            rate_of(cell),
+            "cell ({}, {})",
+            cell.m,
+            cell.n
+        );
+    }
+}
+
+#[tokio::test]
+async fn bad_taskdata_is_refused_saying_where() {
+    let server = Server::start().await;
+    let field = field_with_origin(&server).await;
+    let xml = |body: &str| {
+        send(
+            server
+                .admin(Method::PUT, &format!("/api/v1/fields/{field}/prescription"))
+                .header("content-type", "application/xml")
+                .body(body.to_string()),
+        )
+    };
+    // Entities (a billion laughs starts so) are refused.
+    let (status, answer) = xml(r#"<?xml version="1.0"?><!DOCTYPE x [<!ENTITY a "aaaa">]><ISO11783_TaskData VersionMajor="4">&a;</ISO11783_TaskData>"#).await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(message(&answer).contains("DTD"), "{answer}");
+    let (status, answer) =
+        xml(r#"<ISO11783_TaskData VersionMajor="2"><TSK A="TSK1"/></ISO11783_TaskData>"#).await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(message(&answer).contains("VersionMajor 2"), "{answer}");
+    // A grid whose file is shorter than its size says.
+    let (grid, _) = north_12_grid();
+    assert_eq!(grid.cell_count(), 70);
+    let task = r#"<ISO11783_TaskData VersionMajor="4"><TSK A="TSK1" G="1"><TZN A="1"><PDV A="0006" B="0"/></TZN><GRD A="43.83" B="125.35" C="0.0001" D="0.0001" E="10" F="10" G="GRD00001" I="2" J="1"/></TSK></ISO11783_TaskData>"#;
+    let zip = wheelgrid_core::archive::zip_files(&[
+        ("TASKDATA/TASKDATA.XML".into(), task.as_bytes().to_vec()),
+        ("TASKDATA/GRD00001.bin".into(), vec![0; 396]),
+    ])
+    .expect("zipped");
+    let (status, answer) = upload(&server, field, zip, "").await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(
+        message(&answer).contains("TSK[TSK1]/GRD: a 10 x 10 grid of type 2 needs 400 bytes, its file TASKDATA/GRD00001.bin has 396"),
+        "{answer}"
+    );
+    // A task the file does not have.
+    let zip = wheelgrid_core::archive::zip_files(&[(
+        "TASKDATA/TASKDATA.XML".into(),
+        task.as_bytes().to_vec(),
+    )])
+    .expect("zipped");
+    let (status, answer) = upload(&server, field, zip, "?task=TSK9").await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(
+        message(&answer).contains("?task=TSK9 names no task; the file has TSK1"),
+        "{answer}"
+    );
+    nothing_stored(&server, field).await;
+}

@@ -51,6 +51,7 @@ mod csv;
 #[cfg(test)]
 mod fixtures;
 pub mod geojson;
+pub mod isoxml;
 mod json;
 mod json_scan;
 mod problems;

@@ -33,6 +33,8 @@ pub(crate) struct UploadQuery {
     /// For a Shapefile: the numeric attribute holding the rate (found when not given:
     /// the only numeric one, or one named like `rate`, `Tgt_Rate`, `target`).
     pub rate_field: Option<String>,
+    /// For TaskData: the task to read (`TSK1`), the first when not given.
+    pub task: Option<String>,
 }
 
 /// Query parameters of a download.
@@ -48,10 +50,12 @@ fn upload_format(headers: &HeaderMap) -> AppResult<&'static str> {
         "text/csv" => Ok("csv"),
         "application/json" => Ok("json"),
         "application/geo+json" => Ok("geojson"),
-        "application/zip" | "application/x-zip-compressed" => Ok("shapefile"),
+        "application/zip" | "application/x-zip-compressed" => Ok("zip"),
+        "application/xml" | "text/xml" => Ok("isoxml"),
         other => Err(AppError::UnsupportedMediaType(format!(
-            "a prescription is text/csv, application/json, application/geo+json or \
-             application/zip (a Shapefile) (got '{other}')"
+            "a prescription is text/csv, application/json, application/geo+json, \
+             application/zip (a Shapefile or ISOXML TaskData) or application/xml (a \
+             TASKDATA.XML) (got '{other}')"
         ))),
     }
 }
@@ -88,6 +92,7 @@ pub(crate) async fn put(
         bytes,
         store: !query.dry_run,
         rate_field: query.rate_field,
+        task: query.task,
     };
     Ok(Json(prescriptions::upload(&state, &field, upload).await?))
 }

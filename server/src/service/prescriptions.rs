@@ -7,7 +7,8 @@ use crate::state::AppState;
 use axum::body::Bytes;
 use serde::Serialize;
 use std::sync::Arc;
-use wheelgrid_core::prescription::shapefile::{FormatError, Source, parse_shapefile_zip};
+use wheelgrid_core::prescription::isoxml::parse_taskdata;
+use wheelgrid_core::prescription::shapefile::{FormatError, Read, Source, parse_shapefile_zip};
 use wheelgrid_core::prescription::{self, Prescription, Summary};
 use wheelgrid_core::prescription_geojson::parse_geojson;
 
@@ -49,6 +50,8 @@ pub(crate) struct Upload {
     pub store: bool,
     /// The Shapefile attribute holding the rate, when named.
     pub rate_field: Option<String>,
+    /// The TaskData task to read, when named.
+    pub task: Option<String>,
 }
 
 /// Whether an upload in `format` can be placed on `field`: 409 for GeoJSON or a
@@ -56,7 +59,8 @@ pub(crate) struct Upload {
 pub(crate) fn check_placeable(field: &FieldRow, format: &str) -> AppResult<()> {
     let named = match format {
         "geojson" => "a GeoJSON",
-        "shapefile" => "a Shapefile",
+        "zip" => "a Shapefile or TaskData",
+        "isoxml" => "a TaskData",
         _ => return Ok(()),
     };
     if field.origin().is_none() {
@@ -88,7 +92,24 @@ pub(crate) async fn upload(
         bytes,
         store,
         rate_field,
+        task,
     } = upload;
+    // A zip is a Shapefile unless it holds TaskData.
+    let format = match format {
+        "zip"
+            if wheelgrid_core::archive::holds(&bytes, "TASKDATA/TASKDATA.XML")
+                || wheelgrid_core::archive::holds(&bytes, "TASKDATA.XML") =>
+        {
+            "isoxml"
+        }
+        "zip" => "shapefile",
+        other => other,
+    };
+    let read = |result: Result<Read, FormatError>| match result {
+        Ok(read) => Ok((read.prescription, Some(read.source))),
+        Err(FormatError::TooLarge(m)) => Err(AppError::TooLarge(m)),
+        Err(FormatError::Bad(lines)) => Err(AppError::from(lines)),
+    };
     let (parsed, document, summary, source) = state
         .offload
         .run(
@@ -102,21 +123,25 @@ pub(crate) async fn upload(
                         parse_geojson(&grid, &origin, &bytes, &unit, default_rate, max_rate)?,
                         None,
                     ),
-                    ("shapefile", Some(origin)) => {
-                        let read = parse_shapefile_zip(
+                    ("shapefile", Some(origin)) => read(parse_shapefile_zip(
+                        &grid,
+                        &origin,
+                        &bytes,
+                        rate_field.as_deref(),
+                        &unit,
+                        default_rate,
+                        max_rate,
+                    ))?,
+                    ("isoxml", Some(origin)) => {
+                        let zipped = bytes.starts_with(b"PK");
+                        read(parse_taskdata(
                             &grid,
                             &origin,
                             &bytes,
-                            rate_field.as_deref(),
-                            &unit,
-                            default_rate,
+                            zipped,
+                            task.as_deref(),
                             max_rate,
-                        )
-                        .map_err(|e| match e {
-                            FormatError::TooLarge(m) => AppError::TooLarge(m),
-                            FormatError::Bad(lines) => AppError::from(lines),
-                        })?;
-                        (read.prescription, Some(read.source))
+                        ))?
                     }
                     _ => (prescription::parse_json(&grid, &bytes, max_rate)?, None),
                 };

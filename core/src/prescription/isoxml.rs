@@ -1,0 +1,435 @@
+//! Prescriptions from ISO 11783-10 TaskData (ISOXML, formats.md): `TASKDATA.XML`, zipped
+//! with its binary files or alone, version 3 or 4.
+//!
+//! The task read is the first one, or the one `task` names (`TSK1`). Its rates come from
+//! its grid (`GRD`): type 1 holds a treatment-zone code a cell, type 2 a value a cell for
+//! each process-data variable of the grid's zone; or, without a grid, from its treatment
+//! zones' polygons (`TZN` with `PLN`). Each field cell takes the value at its centre,
+//! brought onto Earth through the field's origin: for a grid, the grid cell the centre
+//! falls in; for zones, the polygon that holds it (placed as GeoJSON is, two zones of
+//! different rates over one centre being a problem). A centre outside the grid or every
+//! zone takes the task's out-of-field zone (`OutOfFieldTreatmentZoneCode`) or its default
+//! zone, else 0: that value is the prescription's `default_rate`.
+//!
+//! The setpoint is the first process-data variable in DDI 6 (mass per area, mg/m²,
+//! read as kg/ha: 1 mg/m² = 0.01 kg/ha), DDI 1 (volume per area, mm³/m², read as l/ha,
+//! the same factor) or DDI 11 (count per area, /m², read as count/ha). XML with a DTD or
+//! entities is refused (roxmltree's default), as is a grid whose size disagrees with its
+//! binary file. Problems name the element (`TSK[TSK1]/GRD`).
+
+use super::geojson::{Overlap, Scanline, Zone, place};
+use super::shapefile::{FormatError, Read, Source};
+use crate::archive::{Entry, unzip};
+use crate::grid::{FieldGrid, LatLon, Origin};
+use crate::limits::above_ceiling;
+use crate::prescription::Prescription;
+use crate::validate::{BadLines, number};
+use geo::{Coord, LineString, MultiPolygon, Polygon};
+use roxmltree::{Document, Node};
+
+/// A setpoint DDI the reader takes: its number, the factor to the unit, the unit.
+const SETPOINTS: [(u16, f64, &str); 3] =
+    [(6, 0.01, "kg/ha"), (1, 0.01, "l/ha"), (11, 1e4, "count/ha")];
+
+fn bad(message: impl Into<String>) -> FormatError {
+    FormatError::Bad(BadLines::whole_file(message.into()))
+}
+
+fn attr<'a>(node: Node<'a, '_>, name: &str) -> Option<&'a str> {
+    node.attribute(name)
+}
+
+fn number_attr(node: Node, name: &str, path: &str) -> Result<f64, FormatError> {
+    attr(node, name)
+        .and_then(|v| v.trim().parse::<f64>().ok())
+        .filter(|v| v.is_finite())
+        .ok_or_else(|| bad(format!("{path}: attribute {name} must be a number")))
+}
+
+/// The setpoint of a treatment zone: its DDI's place among its variables, the factor,
+/// the unit, and the zone's own value converted.
+#[derive(Debug, Clone, Copy)]
+struct Setpoint {
+    index: usize,
+    factor: f64,
+    unit: &'static str,
+    ddi: u16,
+    value: f64,
+}
+
+fn setpoint_of(tzn: Node, path: &str) -> Result<Option<Setpoint>, FormatError> {
+    let variables: Vec<Node> = tzn.children().filter(|c| c.has_tag_name("PDV")).collect();
+    for (index, pdv) in variables.iter().enumerate() {
+        let ddi = attr(*pdv, "A").and_then(|d| u16::from_str_radix(d.trim(), 16).ok());
+        if let Some((ddi, factor, unit)) = SETPOINTS.iter().copied().find(|s| Some(s.0) == ddi) {
+            let value = number_attr(*pdv, "B", &format!("{path}/PDV[{index}]"))? * factor;
+            return Ok(Some(Setpoint {
+                index,
+                factor,
+                unit,
+                ddi,
+                value,
+            }));
+        }
+    }
+    Ok(None)
+}
+
+/// A zone's polygons (`PLN` of `LSG` rings of `PNT`s: C north, D east) in the local frame.
+fn zone_polygons(tzn: Node, origin: &Origin) -> MultiPolygon<f64> {
+    let mut polygons = Vec::new();
+    for pln in tzn.children().filter(|c| c.has_tag_name("PLN")) {
+        let mut rings = Vec::new();
+        for lsg in pln.children().filter(|c| c.has_tag_name("LSG")) {
+            let ring: Vec<Coord<f64>> = lsg
+                .children()
+                .filter(|c| c.has_tag_name("PNT"))
+                .filter_map(|p| {
+                    let lat = attr(p, "C")?.trim().parse::<f64>().ok()?;
+                    let lon = attr(p, "D")?.trim().parse::<f64>().ok()?;
+                    let q = origin.to_local(LatLon { lat, lon });
+                    Some(Coord { x: q.x, y: q.y })
+                })
+                .collect();
+            if ring.len() >= 3 {
+                rings.push(LineString(ring));
+            }
+        }
+        let mut rings = rings.into_iter();
+        if let Some(exterior) = rings.next() {
+            // Every ring by the even-odd rule, as the scanline pairs crossings.
+            polygons.push(Polygon::new(exterior, rings.collect()));
+        }
+    }
+    MultiPolygon(polygons)
+}
+
+/// Reads a TaskData prescription for `grid`, placed on Earth by `origin`: a zip holding
+/// `TASKDATA.XML` (in `TASKDATA/` or at the root) and its binary files when `zipped`,
+/// else the XML alone; every rate at most `max_rate`.
+pub fn parse_taskdata(
+    grid: &FieldGrid,
+    origin: &Origin,
+    bytes: &[u8],
+    zipped: bool,
+    task: Option<&str>,
+    max_rate: f64,
+) -> Result<Read, FormatError> {
+    let entries = if zipped {
+        unzip(bytes)?
+    } else {
+        vec![Entry {
+            path: "TASKDATA.XML".into(),
+            bytes: bytes.to_vec(),
+        }]
+    };
+    let xml_entry = entries
+        .iter()
+        .find(|e| e.path.eq_ignore_ascii_case("TASKDATA/TASKDATA.XML"))
+        .or_else(|| {
+            entries
+                .iter()
+                .find(|e| e.path.eq_ignore_ascii_case("TASKDATA.XML"))
+        })
+        .ok_or_else(|| bad("the zip holds no TASKDATA/TASKDATA.XML"))?;
+    let folder = xml_entry.path.rsplit_once('/').map_or("", |(f, _)| f);
+    let text = std::str::from_utf8(&xml_entry.bytes).map_err(|e| {
+        bad(format!(
+            "TASKDATA.XML is not UTF-8 (at byte {})",
+            e.valid_up_to()
+        ))
+    })?;
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    let doc = Document::parse(text)
+        .map_err(|e| bad(format!("TASKDATA.XML: {e} (a DTD or entities are refused)")))?;
+    let root = doc.root_element();
+    if !root.has_tag_name("ISO11783_TaskData") {
+        return Err(bad(format!(
+            "TASKDATA.XML: the root element is {}, not ISO11783_TaskData",
+            root.tag_name().name()
+        )));
+    }
+    match attr(root, "VersionMajor").map(str::trim) {
+        Some("3" | "4") => {}
+        other => {
+            return Err(bad(format!(
+                "ISO11783_TaskData: VersionMajor {} is not read (3 or 4 is)",
+                other.unwrap_or("missing")
+            )));
+        }
+    }
+    let tasks: Vec<Node> = root.children().filter(|c| c.has_tag_name("TSK")).collect();
+    let tsk = match task {
+        Some(id) => tasks
+            .iter()
+            .find(|t| attr(**t, "A") == Some(id))
+            .copied()
+            .ok_or_else(|| {
+                let ids: Vec<&str> = tasks.iter().filter_map(|t| attr(*t, "A")).collect();
+                bad(format!(
+                    "?task={id} names no task; the file has {}",
+                    if ids.is_empty() {
+                        "none".into()
+                    } else {
+                        ids.join(", ")
+                    }
+                ))
+            })?,
+        None => *tasks
+            .first()
+            .ok_or_else(|| bad("TASKDATA.XML holds no task (TSK)"))?,
+    };
+    let task_id = attr(tsk, "A").unwrap_or("?").to_string();
+    let path = format!("TSK[{task_id}]");
+    let zones: Vec<(u8, Node)> = tsk
+        .children()
+        .filter(|c| c.has_tag_name("TZN"))
+        .filter_map(|z| {
+            attr(z, "A")?
+                .trim()
+                .parse::<u8>()
+                .ok()
+                .map(|code| (code, z))
+        })
+        .collect();
+    let zone = |code: u8| zones.iter().find(|(c, _)| *c == code).map(|(_, z)| *z);
+    let zone_path = |code: u8| format!("{path}/TZN[{code}]");
+    let check_rate = |value: f64, at: &str| -> Result<f64, FormatError> {
+        if value < 0.0 || !value.is_finite() {
+            Err(bad(format!("{at}: the rate {} is negative", number(value))))
+        } else if above_ceiling(value, max_rate) {
+            Err(bad(format!(
+                "{at}: the rate {} is above the ceiling of {} per ha",
+                number(value),
+                number(max_rate)
+            )))
+        } else {
+            Ok(value)
+        }
+    };
+    // The value of centres outside the grid or every zone.
+    let outside_code = ["J", "H"]
+        .iter()
+        .find_map(|a| attr(tsk, a).and_then(|v| v.trim().parse::<u8>().ok()));
+    let default_setpoint = match outside_code {
+        Some(code) => match zone(code) {
+            Some(z) => setpoint_of(z, &zone_path(code))?,
+            None => None,
+        },
+        None => None,
+    };
+    let gridded = tsk.children().find(|c| c.has_tag_name("GRD"));
+    let (prescription, setpoint, layer) = match gridded {
+        Some(grd) => {
+            let at = format!("{path}/GRD");
+            let kind = attr(grd, "I").map(str::trim).unwrap_or("1");
+            let (min_lat, min_lon) = (number_attr(grd, "A", &at)?, number_attr(grd, "B", &at)?);
+            let (d_lat, d_lon) = (number_attr(grd, "C", &at)?, number_attr(grd, "D", &at)?);
+            let columns = number_attr(grd, "E", &at)?;
+            let rows = number_attr(grd, "F", &at)?;
+            if !(d_lat > 0.0
+                && d_lon > 0.0
+                && columns >= 1.0
+                && rows >= 1.0
+                && columns * rows <= 64e6)
+            {
+                return Err(bad(format!(
+                    "{at}: cell sizes must be positive and the grid 1 to 64,000,000 cells"
+                )));
+            }
+            let (columns, rows) = (columns as usize, rows as usize);
+            let file = attr(grd, "G").unwrap_or("").trim();
+            let name = if folder.is_empty() {
+                format!("{file}.bin")
+            } else {
+                format!("{folder}/{file}.bin")
+            };
+            let bin = entries
+                .iter()
+                .find(|e| e.path.eq_ignore_ascii_case(&name))
+                .ok_or_else(|| bad(format!("{at}: its file {name} is not in the zip")))?;
+            let (width, zone_setpoint) = match kind {
+                "1" => (1, None),
+                "2" => {
+                    let code = attr(grd, "J")
+                        .and_then(|v| v.trim().parse::<u8>().ok())
+                        .ok_or_else(|| {
+                            bad(format!(
+                                "{at}: a type 2 grid needs its treatment zone code J"
+                            ))
+                        })?;
+                    let z = zone(code).ok_or_else(|| {
+                        bad(format!(
+                            "{at}: J names treatment zone {code}, which the task does not have"
+                        ))
+                    })?;
+                    let count = z.children().filter(|c| c.has_tag_name("PDV")).count();
+                    let s = setpoint_of(z, &zone_path(code))?.ok_or_else(|| {
+                        bad(format!(
+                            "{}: no process-data variable in DDI 6, 1 or 11",
+                            zone_path(code)
+                        ))
+                    })?;
+                    (4 * count.max(1), Some(s))
+                }
+                other => {
+                    return Err(bad(format!(
+                        "{at}: grid type {other} is not read (1 or 2 is)"
+                    )));
+                }
+            };
+            let expected = columns * rows * width;
+            if bin.bytes.len() != expected {
+                return Err(bad(format!(
+                    "{at}: a {columns} x {rows} grid of type {kind} needs {expected} bytes, its file {name} has {}",
+                    bin.bytes.len()
+                )));
+            }
+            let mut problems = Vec::new();
+            let mut setpoint = zone_setpoint;
+            let mut cells = Vec::new();
+            for cell in grid.cells() {
+                let centre = origin.to_lat_lon(grid.cell_centre(cell));
+                let row = ((centre.lat - min_lat) / d_lat).floor();
+                let column = ((centre.lon - min_lon) / d_lon).floor();
+                if !(row >= 0.0
+                    && column >= 0.0
+                    && (row as usize) < rows
+                    && (column as usize) < columns)
+                {
+                    continue;
+                }
+                let (row, column) = (row as usize, column as usize);
+                let offset = (row * columns + column) * width;
+                let value = match zone_setpoint {
+                    Some(s) => {
+                        let at = offset + 4 * s.index;
+                        let raw = i32::from_le_bytes([
+                            bin.bytes[at],
+                            bin.bytes[at + 1],
+                            bin.bytes[at + 2],
+                            bin.bytes[at + 3],
+                        ]);
+                        f64::from(raw) * s.factor
+                    }
+                    None => {
+                        let code = bin.bytes[offset];
+                        let found = zone(code)
+                            .map(|z| setpoint_of(z, &zone_path(code)))
+                            .transpose()?
+                            .flatten();
+                        match found {
+                            Some(s) => {
+                                setpoint.get_or_insert(s);
+                                s.value
+                            }
+                            None => {
+                                problems.push(format!("{at}: row {row} column {column} names treatment zone {code}, which has no setpoint the task can use"));
+                                continue;
+                            }
+                        }
+                    }
+                };
+                match check_rate(value, &format!("{at} row {row} column {column}")) {
+                    Ok(v) => cells.push((cell, v)),
+                    Err(FormatError::Bad(e)) => problems.extend(e.0.into_iter().map(|p| p.message)),
+                    Err(e) => return Err(e),
+                }
+                if problems.len() >= super::MAX_PROBLEMS {
+                    break;
+                }
+            }
+            if !problems.is_empty() {
+                return Err(FormatError::Bad(BadLines(
+                    problems
+                        .into_iter()
+                        .map(|m| crate::validate::LineProblem {
+                            line: None,
+                            field: None,
+                            message: m,
+                        })
+                        .collect(),
+                )));
+            }
+            let setpoint = setpoint.or(default_setpoint).ok_or_else(|| {
+                bad(format!(
+                    "{path}: no treatment zone has a setpoint in DDI 6, 1 or 11"
+                ))
+            })?;
+            let default_rate = check_rate(
+                default_setpoint.map_or(0.0, |s| s.value),
+                &format!("{path} out-of-field zone"),
+            )?;
+            let p = Prescription::from_cells(grid, setpoint.unit, default_rate, cells, max_rate)?;
+            (p, setpoint, format!("{task_id} grid type {kind}"))
+        }
+        None => {
+            let mut placed_zones = Vec::new();
+            let mut setpoint = None;
+            for (i, (code, z)) in zones.iter().enumerate() {
+                if Some(*code) == outside_code {
+                    continue;
+                }
+                let shape = zone_polygons(*z, origin);
+                if shape.0.is_empty() {
+                    continue;
+                }
+                let s = setpoint_of(*z, &zone_path(*code))?.ok_or_else(|| {
+                    bad(format!(
+                        "{}: no process-data variable in DDI 6, 1 or 11",
+                        zone_path(*code)
+                    ))
+                })?;
+                let rate = check_rate(s.value, &zone_path(*code))?;
+                setpoint.get_or_insert(s);
+                placed_zones.push(Zone {
+                    feature: i,
+                    shape,
+                    rate,
+                });
+            }
+            let setpoint = setpoint.ok_or_else(|| {
+                bad(format!(
+                    "{path} has neither a grid (GRD) nor treatment zones with polygons"
+                ))
+            })?;
+            let mut scan = Scanline::default();
+            let placed = place(grid, &placed_zones, Overlap::MustAgree, |polygon, hold| {
+                scan.cells_held(grid, polygon, hold)
+            })
+            .map_err(|problems| {
+                FormatError::Bad(BadLines(
+                    problems
+                        .into_iter()
+                        .map(|mut p| {
+                            p.message = p.message.replace("features[", "zone [");
+                            p.field = None;
+                            p
+                        })
+                        .collect(),
+                ))
+            })?;
+            let cells = grid
+                .cells()
+                .zip(placed.rates)
+                .filter_map(|(cell, r)| r.map(|(_, rate)| (cell, rate)));
+            let default_rate = check_rate(
+                default_setpoint.map_or(0.0, |s| s.value),
+                &format!("{path} out-of-field zone"),
+            )?;
+            let p = Prescription::from_cells(grid, setpoint.unit, default_rate, cells, max_rate)?;
+            (p, setpoint, format!("{task_id} treatment zones"))
+        }
+    };
+    Ok(Read {
+        prescription,
+        source: Source {
+            format: "isoxml".into(),
+            layer,
+            attribute: format!("DDI {}", setpoint.ddi),
+            coordinates: "WGS84 longitude/latitude".into(),
+            unit: setpoint.unit.into(),
+            overlapping_cells: 0,
+        },
+    })
+}
