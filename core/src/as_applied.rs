@@ -91,3 +91,169 @@ pub fn shapefile_zip(
         (format!("{name}.prj"), WGS84_PRJ.as_bytes().to_vec()),
     ])
 }
+
+/// A finished job as ISO 11783-10 TaskData wants it.
+pub struct TaskRecord<'a> {
+    /// The job's name.
+    pub name: &'a str,
+    /// The field's name.
+    pub field_name: &'a str,
+    /// The field's grid.
+    pub grid: &'a crate::grid::FieldGrid,
+    /// Where the field is on Earth.
+    pub origin: &'a crate::grid::Origin,
+    /// The prescription the job ran with.
+    pub prescription: &'a crate::prescription::Prescription,
+    /// Every stay, with the place on Earth where it ended (the middle of its swath).
+    pub stays: &'a [(Stay, LatLon)],
+    /// When the job ended, ms since the Unix epoch: every time-log record carries it,
+    /// as stays keep no clock of their own.
+    pub finished_ms: i64,
+}
+
+/// The most cells of the prescription grid the TaskData carries: its cells are made
+/// coarser until there are no more.
+const MAX_GRID_CELLS: f64 = 1_000_000.0;
+
+/// A zip of `TASKDATA/TASKDATA.XML` (version 4) holding the job as a completed task: the
+/// partfield and its boundary, the product, the prescription as a type-2 grid in DDI 6
+/// (`GRD00001.bin`), and the record as a time log (`TLG00001.xml` and `.bin`): a record
+/// a stay, at its end, with the actual rate (DDI 7, mg/m²) and the running totals of
+/// product (DDI 81, kg) and area (DDI 116, m²), its position status 6 (estimated: dead
+/// reckoning from the wheel).
+pub fn taskdata_zip(job: &TaskRecord) -> std::io::Result<Vec<u8>> {
+    use std::fmt::Write;
+    let esc = |s: &str| {
+        s.replace('&', "&amp;")
+            .replace('<', "&lt;")
+            .replace('>', "&gt;")
+            .replace('"', "&quot;")
+    };
+    let outline: Vec<LatLon> = job
+        .grid
+        .outline()
+        .iter()
+        .map(|p| job.origin.to_lat_lon(*p))
+        .collect();
+    let mut xml = String::new();
+    let area_m2 = (job.grid.area_ha() * 10_000.0).round();
+    let _ = write!(
+        xml,
+        "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<ISO11783_TaskData VersionMajor=\"4\" \
+         VersionMinor=\"3\" ManagementSoftwareManufacturer=\"wheelgrid\" \
+         ManagementSoftwareVersion=\"{}\" DataTransferOrigin=\"2\">\n",
+        env!("CARGO_PKG_VERSION")
+    );
+    let _ = write!(
+        xml,
+        "  <PFD A=\"PFD1\" C=\"{}\" D=\"{area_m2}\">\n    <PLN A=\"1\">\n      <LSG A=\"1\">\n",
+        esc(job.field_name)
+    );
+    for p in outline.iter().chain(outline.first()) {
+        let _ = writeln!(
+            xml,
+            "        <PNT A=\"2\" C=\"{:.9}\" D=\"{:.9}\"/>",
+            p.lat, p.lon
+        );
+    }
+    xml.push_str("      </LSG>\n    </PLN>\n  </PFD>\n");
+    let _ = writeln!(
+        xml,
+        "  <PDT A=\"PDT1\" B=\"product ({})\"/>",
+        esc(job.prescription.unit())
+    );
+    xml.push_str(
+        "  <DVC A=\"DVC1\" B=\"wheelgrid\" D=\"A00086000B0A0000\" F=\"00000000000000\" \
+         G=\"FF000000006E6C\">\n    <DET A=\"DET1\" B=\"1\" C=\"1\" D=\"implement\" E=\"0\" \
+         F=\"0\"/>\n  </DVC>\n",
+    );
+    // The prescription as a type-2 grid over the field's box on Earth: each grid cell
+    // the rate of the field cell under its centre, 0 outside the field.
+    let (lat0, lat1) = outline
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+            (a.min(p.lat), b.max(p.lat))
+        });
+    let (lon0, lon1) = outline
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+            (a.min(p.lon), b.max(p.lon))
+        });
+    let metres_per_deg_lat = 111_320.0;
+    let metres_per_deg_lon = 111_320.0 * job.origin.lat.to_radians().cos().max(1e-6);
+    let mut cell_m = job.grid.cell_length_m().min(job.grid.column_width_m()) / 2.0;
+    let size = |cell_m: f64| {
+        (
+            (((lon1 - lon0) * metres_per_deg_lon) / cell_m)
+                .ceil()
+                .max(1.0),
+            (((lat1 - lat0) * metres_per_deg_lat) / cell_m)
+                .ceil()
+                .max(1.0),
+        )
+    };
+    while size(cell_m).0 * size(cell_m).1 > MAX_GRID_CELLS {
+        cell_m *= 2.0;
+    }
+    let (columns, rows) = size(cell_m);
+    let (columns, rows) = (columns as usize, rows as usize);
+    let (d_lat, d_lon) = (cell_m / metres_per_deg_lat, cell_m / metres_per_deg_lon);
+    let mut grid_bin = Vec::with_capacity(columns * rows * 4);
+    for row in 0..rows {
+        for column in 0..columns {
+            let centre = LatLon {
+                lat: lat0 + (row as f64 + 0.5) * d_lat,
+                lon: lon0 + (column as f64 + 0.5) * d_lon,
+            };
+            let rate = job
+                .grid
+                .cell_under(job.origin.to_local(centre))
+                .and_then(|cell| job.prescription.rate(cell))
+                .unwrap_or(0.0);
+            // kg/ha to mg/m²: x 100.
+            grid_bin.extend_from_slice(&((rate * 100.0).round() as i32).to_le_bytes());
+        }
+    }
+    let _ = write!(
+        xml,
+        "  <TSK A=\"TSK1\" B=\"{}\" E=\"PFD1\" G=\"4\" J=\"0\">\n    <TZN A=\"0\">\n      \
+         <PDV A=\"0006\" B=\"0\" E=\"PDT1\"/>\n    </TZN>\n    <TZN A=\"1\">\n      <PDV \
+         A=\"0006\" B=\"0\" E=\"PDT1\"/>\n    </TZN>\n    <GRD A=\"{lat0:.9}\" B=\"{lon0:.9}\" \
+         C=\"{d_lat:.12}\" D=\"{d_lon:.12}\" E=\"{columns}\" F=\"{rows}\" G=\"GRD00001\" \
+         H=\"{}\" I=\"2\" J=\"1\"/>\n    <TLG A=\"TLG00001\" C=\"1\"/>\n  </TSK>\n</ISO11783_TaskData>\n",
+        esc(job.name),
+        grid_bin.len()
+    );
+    let header = "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<TIM A=\"\" D=\"4\">\n  <PTN A=\"\" \
+                  B=\"\" D=\"\"/>\n  <DLV A=\"0007\" B=\"\" C=\"DET1\"/>\n  <DLV A=\"0051\" B=\"\" \
+                  C=\"DET1\"/>\n  <DLV A=\"0074\" B=\"\" C=\"DET1\"/>\n</TIM>\n";
+    // The ISO clock: ms since midnight and days since 1980-01-01, UTC.
+    let since_1980_ms = job.finished_ms - 315_532_800_000;
+    let days = since_1980_ms
+        .div_euclid(86_400_000)
+        .clamp(0, i64::from(u16::MAX)) as u16;
+    let ms = since_1980_ms.rem_euclid(86_400_000) as u32;
+    let mut log = Vec::with_capacity(job.stays.len() * 33);
+    let (mut amount_kg, mut area_m2) = (0.0, 0.0);
+    for (stay, at) in job.stays {
+        amount_kg += stay.amount_kg;
+        area_m2 += stay.area_ha * 10_000.0;
+        log.extend_from_slice(&ms.to_le_bytes());
+        log.extend_from_slice(&days.to_le_bytes());
+        log.extend_from_slice(&((at.lat * 1e7).round() as i32).to_le_bytes());
+        log.extend_from_slice(&((at.lon * 1e7).round() as i32).to_le_bytes());
+        // Position status 6, estimated (dead reckoning): from the wheel, not a GNSS fix.
+        log.push(6);
+        log.push(3);
+        for (index, value) in [stay.rate * 100.0, amount_kg, area_m2].iter().enumerate() {
+            log.push(index as u8);
+            log.extend_from_slice(&(value.round() as i32).to_le_bytes());
+        }
+    }
+    zip_files(&[
+        ("TASKDATA/TASKDATA.XML".into(), xml.into_bytes()),
+        ("TASKDATA/GRD00001.bin".into(), grid_bin),
+        ("TASKDATA/TLG00001.xml".into(), header.as_bytes().to_vec()),
+        ("TASKDATA/TLG00001.bin".into(), log),
+    ])
+}

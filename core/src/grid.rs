@@ -353,6 +353,34 @@ impl FieldGrid {
             .collect()
     }
 
+    /// The cell a point of the local frame lies in, if any (a point on a boundary is in
+    /// the cell it begins).
+    pub fn cell_under(&self, p: LocalPoint) -> Option<CellIndex> {
+        let n = floor_tolerant(p.x / self.column_width_m) + 1;
+        let m = floor_tolerant((p.y - p.x * self.tan_lean) / self.spec.cell_length_m) + 1;
+        let cell = CellIndex {
+            m: u32::try_from(m).ok()?,
+            n: u32::try_from(n).ok()?,
+        };
+        self.contains(cell).then_some(cell)
+    }
+
+    /// The field's outline in the local frame, counter-clockwise from `O`.
+    pub fn outline(&self) -> [LocalPoint; 4] {
+        let width = f64::from(self.spec.cells_across) * self.column_width_m;
+        let lean = width * self.tan_lean;
+        let rows = self.row_length_m();
+        [
+            LocalPoint { x: 0.0, y: 0.0 },
+            LocalPoint { x: width, y: lean },
+            LocalPoint {
+                x: width,
+                y: lean + rows,
+            },
+            LocalPoint { x: 0.0, y: rows },
+        ]
+    }
+
     /// The corners of a cell in the local frame, counter-clockwise from the one nearest `O`.
     pub fn cell_polygon(&self, cell: CellIndex) -> [LocalPoint; 4] {
         let w = self.column_width_m;

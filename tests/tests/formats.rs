@@ -612,3 +612,110 @@ async fn bad_taskdata_is_refused_saying_where() {
     );
     nothing_stored(&server, field).await;
 }
+
+#[tokio::test]
+async fn the_as_applied_taskdata_opens_in_the_isoxml_package_with_the_records_totals() {
+    let server = Server::start().await;
+    let seeded = server.seed_job(0.038).await;
+    let args = [
+        "--server",
+        server.base.as_str(),
+        "simulate",
+        "--passes",
+        "2",
+        "--pass-length",
+        "200",
+        "--speedup",
+        "0",
+    ];
+    let out = wheelgrid_tests::bridge_command(&seeded.device_token, &args)
+        .output()
+        .await
+        .expect("run");
+    assert!(out.status.success(), "{}", wheelgrid_tests::stderr(&out));
+    let (status, _) = send(server.admin(
+        Method::POST,
+        &format!("/api/v1/jobs/{}/finish", seeded.job_id),
+    ))
+    .await;
+    assert_eq!(status, StatusCode::OK);
+    let path = format!("/api/v1/jobs/{}/as-applied", seeded.job_id);
+    let (_, stays) = send(server.admin(Method::GET, &path)).await;
+    let stays = stays.as_array().expect("stays").clone();
+    let sum = |key: &str| stays.iter().map(|s| s[key].as_f64().unwrap()).sum::<f64>();
+    let response = server
+        .admin(Method::GET, &format!("{path}?format=isoxml"))
+        .send()
+        .await
+        .expect("download");
+    assert_eq!(response.status(), StatusCode::OK);
+    let zip = response.bytes().await.expect("bytes");
+    let file = server.dir.path().join("taskdata.zip");
+    std::fs::write(&file, &zip).expect("written");
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/browser/read_taskdata.mjs");
+    let out = std::process::Command::new("node")
+        .arg(script)
+        .arg(&file)
+        .output()
+        .expect("node runs");
+    assert!(
+        out.status.success(),
+        "isoxml could not read it: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let read: Value = serde_json::from_slice(&out.stdout).expect("json");
+    println!("isoxml read: {read}");
+    assert_eq!(read["warnings"], json!([]), "{read}");
+    assert_eq!(read["version"], 4);
+    assert_eq!(read["partfield"], "Strip");
+    assert_eq!(read["boundary_points"], 5);
+    assert_eq!(read["grid"]["type"], "2");
+    assert_eq!(read["records"], stays.len());
+    // The totals are whole kilograms and square metres (the DDIs' resolution).
+    let (area_m2, amount_kg) = (sum("area_ha") * 10_000.0, sum("amount_kg"));
+    println!("JSON: {amount_kg:.3} kg over {area_m2:.1} m²");
+    assert!(
+        (read["total_kg"].as_f64().unwrap() - amount_kg).abs() <= 0.5,
+        "{read}"
+    );
+    assert!(
+        (read["total_m2"].as_f64().unwrap() - area_m2).abs() <= 0.5,
+        "{read}"
+    );
+    // The actual rates are the record's, in mg/m².
+    let mut rates: Vec<i64> = stays
+        .iter()
+        .map(|s| (s["rate"].as_f64().unwrap() * 100.0).round() as i64)
+        .collect();
+    rates.sort();
+    rates.dedup();
+    assert_eq!(read["rates"], json!(rates));
+    // And wheelgrid reads its own prescription grid back onto the field.
+    let (_, field) =
+        send(server.admin(Method::GET, &format!("/api/v1/fields/{}", seeded.field_id))).await;
+    assert!(field["origin"].is_object());
+    let (status, answer) = upload(&server, seeded.field_id, zip.to_vec(), "?dry_run=true").await;
+    assert_eq!(status, StatusCode::OK, "{answer}");
+    let (_, current) = send(server.admin(
+        Method::GET,
+        &format!("/api/v1/fields/{}/prescription", seeded.field_id),
+    ))
+    .await;
+    let runs = answer["rate_runs"].as_array().expect("runs");
+    let cells: Vec<f64> = runs
+        .iter()
+        .flat_map(|r| std::iter::repeat_n(r[1].as_f64().unwrap(), r[0].as_u64().unwrap() as usize))
+        .collect();
+    let mut expected = vec![current["default_rate"].as_f64().unwrap(); cells.len()];
+    for c in current["cells"].as_array().expect("cells") {
+        let (m, n) = (
+            c["m"].as_u64().unwrap() as usize,
+            c["n"].as_u64().unwrap() as usize,
+        );
+        expected[(m - 1) * 2 + (n - 1)] = c["rate"].as_f64().unwrap();
+    }
+    assert_eq!(
+        cells, expected,
+        "the prescription round-trips through TaskData"
+    );
+}

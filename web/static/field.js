@@ -125,7 +125,7 @@ document.addEventListener("DOMContentLoaded", () => {
       // A zip (a Shapefile) goes as its bytes; the text formats as text.
       const zipped = name.endsWith(".zip");
       const text = zipped ? file : await file.text();
-      const kind = zipped ? "application/zip"
+      const kind = zipped ? "application/zip" : name.endsWith(".xml") ? "application/xml"
         : name.endsWith(".geojson") || /"FeatureCollection"|"Feature"/.test(text.slice(0, 2000))
           ? "application/geo+json" : name.endsWith(".json") ? "application/json" : "text/csv";
       const q = new URLSearchParams(kind === "application/json" ? {}

@@ -23,7 +23,7 @@ use std::time::{Duration, Instant};
 /// `?format=` of the as-applied record.
 #[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 pub(crate) struct FormatQuery {
-    /// `json` (default), `csv`, `geojson` or `shapefile` (a zip).
+    /// `json` (default), `csv`, `geojson`, `shapefile` or `isoxml` (each a zip).
     pub format: Option<String>,
 }
 

@@ -22,6 +22,8 @@ pub(crate) enum Format {
     GeoJson,
     /// A zipped Shapefile of one polygon a stay, for a field with an origin.
     Shapefile,
+    /// ISO 11783-10 TaskData: the job as a completed task, for a field with an origin.
+    IsoXml,
 }
 
 impl Format {
@@ -32,8 +34,9 @@ impl Format {
             "csv" => Ok(Format::Csv),
             "geojson" => Ok(Format::GeoJson),
             "shapefile" => Ok(Format::Shapefile),
+            "isoxml" => Ok(Format::IsoXml),
             other => Err(AppError::BadRequest(format!(
-                "format must be json, csv, geojson or shapefile, not '{other}'"
+                "format must be json, csv, geojson, shapefile or isoxml, not '{other}'"
             ))),
         }
     }
@@ -45,6 +48,7 @@ impl Format {
             Format::Csv => "csv",
             Format::GeoJson => "geojson",
             Format::Shapefile => "zip",
+            Format::IsoXml => "taskdata.zip",
         }
     }
 
@@ -54,7 +58,7 @@ impl Format {
             Format::Json => "application/json",
             Format::Csv => "text/csv; charset=utf-8",
             Format::GeoJson => "application/geo+json",
-            Format::Shapefile => "application/zip",
+            Format::Shapefile | Format::IsoXml => "application/zip",
         }
     }
 }
@@ -77,7 +81,7 @@ pub(crate) async fn as_applied(
     );
     let setup = row.setup()?;
     let origin = match (format, setup.origin) {
-        (Format::GeoJson | Format::Shapefile, None) => {
+        (Format::GeoJson | Format::Shapefile | Format::IsoXml, None) => {
             return Err(AppError::Conflict(format!(
                 "job {id}'s field had no origin, so its record cannot be placed on a map"
             )));
@@ -86,6 +90,13 @@ pub(crate) async fn as_applied(
     };
     let stays = live::stays(state, &row).await?;
     let layer = name.trim_end_matches(".zip").to_string();
+    let prescription = match format {
+        Format::IsoXml => Some(crate::cache::job_prescription(state, &row, &setup).await?),
+        _ => None,
+    };
+    let field_name = field.map(|f| f.name).unwrap_or_default();
+    let finished_ms = row.finished_ms.unwrap_or_else(crate::db::now_ms);
+    let job_name = row.name.clone();
     state
         .offload
         .run(move || -> AppResult<Vec<u8>> {
@@ -103,6 +114,28 @@ pub(crate) async fn as_applied(
                         .collect();
                     wheelgrid_core::as_applied::shapefile_zip(&layer, &placed, sectioned)
                         .map_err(anyhow::Error::from)?
+                }
+                (Format::IsoXml, Some(origin)) => {
+                    let grid = setup.field_grid()?;
+                    let ends: Vec<_> = stays
+                        .iter()
+                        .map(|s| (*s, origin.to_lat_lon(stay_end(&grid, &setup, s))))
+                        .collect();
+                    let prescription = prescription.ok_or_else(|| {
+                        AppError::Internal(anyhow::anyhow!("the job's prescription was not loaded"))
+                    })?;
+                    wheelgrid_core::as_applied::taskdata_zip(
+                        &wheelgrid_core::as_applied::TaskRecord {
+                            name: &job_name,
+                            field_name: &field_name,
+                            grid: &grid,
+                            origin: &origin,
+                            prescription: &prescription,
+                            stays: &ends,
+                            finished_ms,
+                        },
+                    )
+                    .map_err(anyhow::Error::from)?
                 }
                 _ => serde_json::to_vec(&stays).map_err(anyhow::Error::from)?,
             })
@@ -205,6 +238,17 @@ fn stays_geojson(setup: &JobSetup, origin: Origin, stays: &[Stay]) -> AppResult<
         foreign_members: None,
     };
     Ok(collection.to_string())
+}
+
+/// Where a stay ended: the middle of its swath's far edge.
+fn stay_end(grid: &FieldGrid, setup: &JobSetup, stay: &Stay) -> LocalPoint {
+    let [a, b, c, d] = swath(grid, setup, stay);
+    let forward = (stay.pass.is_multiple_of(2)) == (setup.start_direction == Direction::Forward);
+    let (p, q) = if forward { (c, d) } else { (a, b) };
+    LocalPoint {
+        x: (p.x + q.x) / 2.0,
+        y: (p.y + q.y) / 2.0,
+    }
 }
 
 /// The ground a stay covered: the implement's swath (or its section's) over the stretch
