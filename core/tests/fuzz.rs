@@ -9,6 +9,7 @@ use proptest::prelude::*;
 use wheelgrid_core::calibration::parse_runs_csv;
 use wheelgrid_core::grid::{FieldGrid, GridSpec, Origin};
 use wheelgrid_core::limits::DEFAULT_MAX_RATE;
+use wheelgrid_core::prescription::isoxml::parse_taskdata;
 use wheelgrid_core::prescription::shapefile::{FormatError, parse_shapefile_zip};
 use wheelgrid_core::prescription::{parse_csv, parse_json};
 use wheelgrid_core::prescription_geojson::parse_geojson;
@@ -33,6 +34,8 @@ const FRAMES: [&str; 3] = [
 
 const GEOJSON: &str = r#"{"type":"FeatureCollection","features":[{"type":"Feature","properties":{"rate":180},
  "geometry":{"type":"Polygon","coordinates":[[[125.35,43.83],[125.36,43.83],[125.36,43.84],[125.35,43.84],[125.35,43.83]]]}}]}"#;
+
+const TASKDATA: &str = r#"<ISO11783_TaskData VersionMajor="4"><TSK A="TSK1" J="0"><TZN A="0"><PDV A="0006" B="0"/></TZN><TZN A="1"><PDV A="0006" B="15000"/><PLN A="2"><LSG A="1"><PNT A="2" C="43.82" D="125.34"/><PNT A="2" C="43.82" D="125.36"/><PNT A="2" C="43.84" D="125.36"/><PNT A="2" C="43.82" D="125.34"/></LSG></PLN></TZN></TSK></ISO11783_TaskData>"#;
 
 const RUN_CSV: &str =
     "true_m,encoder_m,proximity_m\n25,26.12,26.14\n50,51.96,52.02\n75,77.66,77.65\n";
@@ -116,6 +119,17 @@ proptest! {
             Ok(read) => prop_assert!(read.prescription.summary().cells == 70),
             Err(FormatError::Bad(e)) => prop_assert!(!e.0.is_empty() && e.0.iter().all(|p| !p.message.is_empty())),
             Err(FormatError::TooLarge(m)) => prop_assert!(!m.is_empty()),
+        }
+    }
+
+    #[test]
+    fn taskdata_never_panics(bytes in prop::collection::vec(any::<u8>(), 0..400), edits in prop::collection::vec((0usize..420, any::<u8>()), 0..6), cut in 0usize..420) {
+        let g = grid();
+        let origin = Origin { lat: 43.83, lon: 125.35, bearing_deg: 12.5 };
+        let _ = parse_taskdata(&g, &origin, &bytes, false, None, DEFAULT_MAX_RATE);
+        let _ = parse_taskdata(&g, &origin, &bytes, true, None, DEFAULT_MAX_RATE);
+        if let Err(FormatError::Bad(e)) = parse_taskdata(&g, &origin, &mutate(TASKDATA, &edits, cut), false, None, DEFAULT_MAX_RATE) {
+            prop_assert!(!e.0.is_empty() && e.0.iter().all(|p| !p.message.is_empty()));
         }
     }
 

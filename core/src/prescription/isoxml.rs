@@ -433,3 +433,115 @@ pub fn parse_taskdata(
         },
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::archive::zip_files;
+    use crate::grid::{GridSpec, LocalPoint};
+    use crate::limits::DEFAULT_MAX_RATE;
+
+    fn field() -> (FieldGrid, Origin) {
+        let grid = FieldGrid::new(GridSpec {
+            cell_length_m: 40.0,
+            cell_width_m: 20.0,
+            lean_deg: 0.0,
+            cells_along: 7,
+            cells_across: 10,
+        })
+        .expect("grid");
+        let origin = Origin {
+            lat: 43.83,
+            lon: 125.35,
+            bearing_deg: 12.5,
+        };
+        (grid, origin)
+    }
+
+    fn read(xml: &str, files: &[(&str, Vec<u8>)]) -> Result<Read, FormatError> {
+        read_under(xml, files, DEFAULT_MAX_RATE)
+    }
+
+    fn read_under(
+        xml: &str,
+        files: &[(&str, Vec<u8>)],
+        max_rate: f64,
+    ) -> Result<Read, FormatError> {
+        let (grid, origin) = field();
+        let mut all = vec![("TASKDATA/TASKDATA.XML".to_string(), xml.as_bytes().to_vec())];
+        all.extend(files.iter().map(|(p, b)| (p.to_string(), b.clone())));
+        let zip = zip_files(&all).expect("zip");
+        parse_taskdata(&grid, &origin, &zip, true, None, max_rate)
+    }
+
+    #[test]
+    fn a_type_1_grid_gives_each_cell_its_zones_rate() {
+        let (grid, origin) = field();
+        // Two grid columns a degree wide, split at the field's middle longitude: zone 1
+        // west of it at 12,000 mg/m² (120 kg/ha), zone 2 east at 18,000.
+        let middle = origin.to_lat_lon(LocalPoint { x: 100.0, y: 140.0 }).lon;
+        let xml = format!(
+            r#"<ISO11783_TaskData VersionMajor="3"><TSK A="TSK1" J="0">
+            <TZN A="0"><PDV A="0006" B="500"/></TZN>
+            <TZN A="1"><PDV A="0006" B="12000"/></TZN>
+            <TZN A="2"><PDV A="0006" B="18000"/></TZN>
+            <GRD A="43.0" B="{}" C="1.0" D="1.0" E="2" F="1" G="GRD00001" I="1"/></TSK></ISO11783_TaskData>"#,
+            middle - 1.0
+        );
+        let read = read(&xml, &[("TASKDATA/GRD00001.bin", vec![1, 2])]).expect("read");
+        assert_eq!(read.source.attribute, "DDI 6");
+        assert_eq!(
+            read.prescription.default_rate(),
+            5.0,
+            "the out-of-field zone"
+        );
+        for cell in grid.cells() {
+            let lon = origin.to_lat_lon(grid.cell_centre(cell)).lon;
+            let expected = if lon < middle { 120.0 } else { 180.0 };
+            assert_eq!(read.prescription.rate(cell), Some(expected), "{cell:?}");
+        }
+    }
+
+    #[test]
+    fn treatment_zone_polygons_in_ddi_1_and_11_are_read_in_their_units() {
+        let (grid, _) = field();
+        let square = |value: &str, ddi: &str| {
+            format!(
+                r#"<ISO11783_TaskData VersionMajor="4"><TSK A="TSK1" J="0">
+                <TZN A="0"><PDV A="{ddi}" B="0"/></TZN>
+                <TZN A="1"><PDV A="{ddi}" B="{value}"/><PLN A="2"><LSG A="1">
+                <PNT A="2" C="43.82" D="125.34"/><PNT A="2" C="43.82" D="125.36"/>
+                <PNT A="2" C="43.84" D="125.36"/><PNT A="2" C="43.84" D="125.34"/>
+                <PNT A="2" C="43.82" D="125.34"/></LSG></PLN></TZN></TSK></ISO11783_TaskData>"#
+            )
+        };
+        let litres = read(&square("20000", "0001"), &[]).expect("read");
+        assert_eq!(litres.prescription.unit(), "l/ha");
+        assert!(
+            grid.cells()
+                .all(|c| litres.prescription.rate(c) == Some(200.0))
+        );
+        // 50,000 seeds a hectare is above the default ceiling (a server sets its own).
+        let seeds = read_under(&square("5", "000B"), &[], f64::INFINITY).expect("read");
+        assert_eq!(seeds.prescription.unit(), "count/ha");
+        assert!(
+            grid.cells()
+                .all(|c| seeds.prescription.rate(c) == Some(50_000.0))
+        );
+    }
+
+    #[test]
+    fn a_rate_above_the_ceiling_names_its_grid_cell() {
+        let xml = r#"<ISO11783_TaskData VersionMajor="4"><TSK A="TSK1"><TZN A="1"><PDV A="0006" B="0"/></TZN>
+            <GRD A="43.0" B="125.0" C="1.0" D="1.0" E="1" F="1" G="GRD00001" I="2" J="1"/></TSK></ISO11783_TaskData>"#;
+        let too_much = (1_000_000i32).to_le_bytes().to_vec();
+        let Err(FormatError::Bad(e)) = read(xml, &[("TASKDATA/GRD00001.bin", too_much)]) else {
+            panic!("refused");
+        };
+        assert!(
+            e.to_string()
+                .contains("TSK[TSK1]/GRD row 0 column 0: the rate 10000 is above the ceiling"),
+            "{e}"
+        );
+    }
+}
