@@ -719,3 +719,44 @@ async fn the_as_applied_taskdata_opens_in_the_isoxml_package_with_the_records_to
         "the prescription round-trips through TaskData"
     );
 }
+
+#[tokio::test]
+async fn a_layer_past_a_million_vertices_is_refused_before_it_is_read() {
+    let server = Server::start().await;
+    let field = field_with_origin(&server).await;
+    // One polygon of 1,000,001 points, packed by hand with Python's struct (the points
+    // are all one place, so the zip is small); the .dbf is never reached.
+    let out = server.dir.path().join("huge.zip");
+    let script = r#"
+import struct, sys, zipfile
+n = 1000001
+content = struct.pack('<i4dii', 5, 0, 0, 1, 1, 1, n) + struct.pack('<i', 0) + struct.pack('<dd', 125.35, 43.83) * n
+record = struct.pack('>ii', 1, len(content) // 2) + content
+shp = struct.pack('>7i', 9994, 0, 0, 0, 0, 0, (100 + len(record)) // 2) + struct.pack('<2i4d4d', 1000, 5, 0, 0, 1, 1, 0, 0, 0, 0) + record
+shx = struct.pack('>7i', 9994, 0, 0, 0, 0, 0, 54) + struct.pack('<2i4d4d', 1000, 5, 0, 0, 1, 1, 0, 0, 0, 0) + struct.pack('>ii', 50, len(content) // 2)
+with zipfile.ZipFile(sys.argv[1], 'w', zipfile.ZIP_DEFLATED) as z:
+    z.writestr('huge.shp', shp)
+    z.writestr('huge.shx', shx)
+    z.writestr('huge.dbf', b'not read')
+"#;
+    let status = std::process::Command::new("python3")
+        .args(["-c", script, &out.display().to_string()])
+        .status()
+        .expect("python3 runs");
+    assert!(status.success());
+    let zip = std::fs::read(out).expect("zip");
+    let started = Instant::now();
+    let (status, answer) = upload(&server, field, zip.clone(), "").await;
+    let took = started.elapsed();
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{answer}");
+    assert!(
+        message(&answer).contains("more than 1000000 polygon vertices (passed at record 1)"),
+        "{answer}"
+    );
+    println!(
+        "a {} KiB zip of 1,000,001 vertices: refused in {} ms",
+        zip.len() >> 10,
+        took.as_millis()
+    );
+    nothing_stored(&server, field).await;
+}
