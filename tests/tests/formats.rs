@@ -68,21 +68,27 @@ fn pyshp(dir: &Path, name: &str, mut spec: Value) -> Vec<u8> {
     spec["out"] = json!(out.display().to_string());
     spec["name"] = json!(name);
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/formats/write_shapefile.py");
-    let mut child = std::process::Command::new("python3")
+    write_with("python3", script, &spec, "pyshp (.ci/test installs it)");
+    std::fs::read(out).expect("the zip")
+}
+
+/// Runs `program script` with `spec` as JSON on its standard input: an outside writer.
+fn write_with(program: &str, script: &str, spec: &Value, what: &str) {
+    use std::io::Write;
+    let mut child = std::process::Command::new(program)
         .arg(script)
         .stdin(std::process::Stdio::piped())
         .spawn()
-        .expect("python3 runs (the tests need it, with pyshp: .ci/test installs it)");
-    {
-        use std::io::Write;
-        let mut stdin = child.stdin.take().expect("stdin");
-        stdin
-            .write_all(spec.to_string().as_bytes())
-            .expect("spec written");
-    }
-    let status = child.wait().expect("python3 ends");
-    assert!(status.success(), "pyshp wrote no Shapefile");
-    std::fs::read(out).expect("the zip")
+        .unwrap_or_else(|e| panic!("{program} runs, with {what}: {e}"));
+    let mut stdin = child.stdin.take().expect("stdin");
+    stdin
+        .write_all(spec.to_string().as_bytes())
+        .expect("spec written");
+    drop(stdin);
+    assert!(
+        child.wait().expect("it ends").success(),
+        "{what} wrote nothing"
+    );
 }
 
 /// 65 MiB of zeros deflated into a zip by Python's zipfile (quick, where a debug build
@@ -381,27 +387,9 @@ async fn each_bad_shapefile_is_refused_saying_where_and_nothing_is_stored() {
     assert!(message(&answer).contains("has no origin"), "{answer}");
 }
 
-/// What pyshp reads in a zipped Shapefile (see the script).
-fn pyshp_read(dir: &Path, zip: &[u8]) -> Value {
-    let path = dir.join("read-back.zip");
-    std::fs::write(&path, zip).expect("written");
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/formats/read_shapefile.py");
-    let out = std::process::Command::new("python3")
-        .arg(script)
-        .arg(&path)
-        .output()
-        .expect("python3 runs");
-    assert!(
-        out.status.success(),
-        "pyshp could not read it: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("json")
-}
-
-#[tokio::test]
-async fn the_as_applied_shapefile_opens_in_pyshp_with_the_records_totals() {
-    let server = Server::start().await;
+/// A job on the Strip field driven two passes by the real bridge's simulator and
+/// finished, with its as-applied record.
+async fn finished_job(server: &Server) -> (wheelgrid_tests::Seeded, Vec<Value>) {
     let seeded = server.seed_job(0.038).await;
     let args = [
         "--server",
@@ -425,9 +413,37 @@ async fn the_as_applied_shapefile_opens_in_pyshp_with_the_records_totals() {
     ))
     .await;
     assert_eq!(status, StatusCode::OK);
+    let (_, stays) = send(server.admin(
+        Method::GET,
+        &format!("/api/v1/jobs/{}/as-applied", seeded.job_id),
+    ))
+    .await;
+    (seeded, stays.as_array().expect("stays").clone())
+}
+
+/// What pyshp reads in a zipped Shapefile (see the script).
+fn pyshp_read(dir: &Path, zip: &[u8]) -> Value {
+    let path = dir.join("read-back.zip");
+    std::fs::write(&path, zip).expect("written");
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/formats/read_shapefile.py");
+    let out = std::process::Command::new("python3")
+        .arg(script)
+        .arg(&path)
+        .output()
+        .expect("python3 runs");
+    assert!(
+        out.status.success(),
+        "pyshp could not read it: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("json")
+}
+
+#[tokio::test]
+async fn the_as_applied_shapefile_opens_in_pyshp_with_the_records_totals() {
+    let server = Server::start().await;
+    let (seeded, stays) = finished_job(&server).await;
     let path = format!("/api/v1/jobs/{}/as-applied", seeded.job_id);
-    let (_, stays) = send(server.admin(Method::GET, &path)).await;
-    let stays = stays.as_array().expect("stays").clone();
     assert!(stays.len() > 5, "{stays:?}");
     let sum = |key: &str| stays.iter().map(|s| s[key].as_f64().unwrap()).sum::<f64>();
     let response = server
@@ -488,21 +504,11 @@ fn isoxml_package(dir: &Path, mut spec: Value) -> Vec<u8> {
     let out = dir.join("task.zip");
     spec["out"] = json!(out.display().to_string());
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/browser/write_taskdata.mjs");
-    let mut child = std::process::Command::new("node")
-        .arg(script)
-        .stdin(std::process::Stdio::piped())
-        .spawn()
-        .expect("node runs (the tests need it, with isoxml: .ci/test installs it)");
-    {
-        use std::io::Write;
-        let mut stdin = child.stdin.take().expect("stdin");
-        stdin
-            .write_all(spec.to_string().as_bytes())
-            .expect("spec written");
-    }
-    assert!(
-        child.wait().expect("node ends").success(),
-        "isoxml wrote no TaskData"
+    write_with(
+        "node",
+        script,
+        &spec,
+        "the npm isoxml package (.ci/test installs it)",
     );
     std::fs::read(out).expect("the zip")
 }
@@ -616,32 +622,8 @@ async fn bad_taskdata_is_refused_saying_where() {
 #[tokio::test]
 async fn the_as_applied_taskdata_opens_in_the_isoxml_package_with_the_records_totals() {
     let server = Server::start().await;
-    let seeded = server.seed_job(0.038).await;
-    let args = [
-        "--server",
-        server.base.as_str(),
-        "simulate",
-        "--passes",
-        "2",
-        "--pass-length",
-        "200",
-        "--speedup",
-        "0",
-    ];
-    let out = wheelgrid_tests::bridge_command(&seeded.device_token, &args)
-        .output()
-        .await
-        .expect("run");
-    assert!(out.status.success(), "{}", wheelgrid_tests::stderr(&out));
-    let (status, _) = send(server.admin(
-        Method::POST,
-        &format!("/api/v1/jobs/{}/finish", seeded.job_id),
-    ))
-    .await;
-    assert_eq!(status, StatusCode::OK);
+    let (seeded, stays) = finished_job(&server).await;
     let path = format!("/api/v1/jobs/{}/as-applied", seeded.job_id);
-    let (_, stays) = send(server.admin(Method::GET, &path)).await;
-    let stays = stays.as_array().expect("stays").clone();
     let sum = |key: &str| stays.iter().map(|s| s[key].as_f64().unwrap()).sum::<f64>();
     let response = server
         .admin(Method::GET, &format!("{path}?format=isoxml"))

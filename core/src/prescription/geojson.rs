@@ -143,36 +143,15 @@ pub fn parse_geojson(
     for (i, feature) in features.iter().enumerate() {
         let rate = feature.properties.as_ref().and_then(|p| p.get("rate"));
         let rate = match rate {
-            Some(serde_json::Value::Number(n)) => match n.as_f64() {
-                Some(r) if r.is_finite() && r >= 0.0 && !above_ceiling(r, max_rate) => {
-                    Some(if r == 0.0 { 0.0 } else { r })
+            Some(serde_json::Value::Number(n)) => {
+                match zone_rate(n.as_f64().unwrap_or(f64::NAN), max_rate) {
+                    Ok(r) => Some(r),
+                    Err(message) => {
+                        problems.push(problem(format!("features[{i}].properties.rate"), message));
+                        None
+                    }
                 }
-                Some(r) if r < 0.0 => {
-                    problems.push(problem(
-                        format!("features[{i}].properties.rate"),
-                        format!("must not be negative, got {}", number(r)),
-                    ));
-                    None
-                }
-                Some(r) if r.is_finite() => {
-                    problems.push(problem(
-                        format!("features[{i}].properties.rate"),
-                        format!(
-                            "must be at most {} per ha, got {}",
-                            number(max_rate),
-                            number(r)
-                        ),
-                    ));
-                    None
-                }
-                _ => {
-                    problems.push(problem(
-                        format!("features[{i}].properties.rate"),
-                        "must be a finite number",
-                    ));
-                    None
-                }
-            },
+            }
             Some(other) => {
                 problems.push(problem(
                     format!("features[{i}].properties.rate"),
@@ -226,6 +205,24 @@ pub fn parse_geojson(
         .zip(placed.rates)
         .filter_map(|(cell, r)| r.map(|(_, rate)| (cell, rate)));
     Prescription::from_cells(grid, unit, default_rate, cells, max_rate)
+}
+
+/// A zone's rate checked: finite, not negative, at most `max_rate` (`-0` read as 0); or
+/// what is wrong with it.
+pub(crate) fn zone_rate(r: f64, max_rate: f64) -> Result<f64, String> {
+    if !r.is_finite() {
+        Err("must be a finite number".into())
+    } else if r < 0.0 {
+        Err(format!("must not be negative, got {}", number(r)))
+    } else if above_ceiling(r, max_rate) {
+        Err(format!(
+            "must be at most {} per ha, got {}",
+            number(max_rate),
+            number(r)
+        ))
+    } else {
+        Ok(if r == 0.0 { 0.0 } else { r })
+    }
 }
 
 /// The rate of every cell, in [`FieldGrid::cell_offset`] order, with the feature it came

@@ -24,12 +24,11 @@
 //! - Problems name the record by its number in the file, from 1 (`record 3`), and the
 //!   attribute (`record 3, Tgt_Rate`).
 
-use super::geojson::{Overlap, Scanline, Zone, place};
+use super::geojson::{Overlap, Scanline, Zone, place, zone_rate};
 use crate::archive::{ArchiveError, Entry, unzip};
 use crate::grid::{FieldGrid, LatLon, LocalPoint, Origin};
-use crate::limits::above_ceiling;
 use crate::prescription::Prescription;
-use crate::validate::{BadLines, LineProblem, number};
+use crate::validate::{BadLines, LineProblem};
 use geo::{Coord, LineString, MultiPolygon, Polygon};
 use serde::Serialize;
 use std::io::Cursor;
@@ -507,31 +506,13 @@ pub fn parse_shapefile_zip(
                 break;
             }
         };
-        let rate = match value_of(fields.get(&attribute)) {
-            Some(r) if r.is_finite() && r >= 0.0 && !above_ceiling(r, max_rate) => {
-                Some(if r == 0.0 { 0.0 } else { r })
-            }
-            Some(r) if r.is_finite() && r < 0.0 => {
-                problems.push(problem(
-                    record,
-                    Some(&attribute),
-                    format!("must not be negative, got {}", number(r)),
-                ));
+        let rate = match value_of(fields.get(&attribute)).map(|r| zone_rate(r, max_rate)) {
+            Some(Ok(r)) => Some(r),
+            Some(Err(message)) => {
+                problems.push(problem(record, Some(&attribute), message));
                 None
             }
-            Some(r) if r.is_finite() => {
-                problems.push(problem(
-                    record,
-                    Some(&attribute),
-                    format!(
-                        "must be at most {} per ha, got {}",
-                        number(max_rate),
-                        number(r)
-                    ),
-                ));
-                None
-            }
-            _ => {
+            None => {
                 problems.push(problem(
                     record,
                     Some(&attribute),
