@@ -224,7 +224,16 @@ async fn files_that_are_not_what_they_claim_are_rejected() {
             "{content_type} {body}: {answer}"
         );
     }
-    let (status, _) = upload(&server, id, "application/xml", "", "<cells/>").await;
+    // XML is TaskData: other XML is named as not being it.
+    let (status, answer) = upload(&server, id, "application/xml", "", "<cells/>").await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(
+        answer
+            .to_string()
+            .contains("the root element is cells, not ISO11783_TaskData"),
+        "{answer}"
+    );
+    let (status, _) = upload(&server, id, "application/pdf", "", "%PDF-1.7").await;
     assert_eq!(status, StatusCode::UNSUPPORTED_MEDIA_TYPE);
     let (status, _) =
         send(server.admin(Method::GET, &format!("/api/v1/fields/{id}/prescription"))).await;
