@@ -195,8 +195,30 @@ pub fn parse_geojson(
     if !problems.is_empty() {
         return Err(BadLines(problems));
     }
+    prescription_of_zones(
+        grid,
+        &zones,
+        Overlap::MustAgree,
+        unit,
+        default_rate,
+        max_rate,
+    )
+    .map(|(p, _)| p)
+}
+
+/// The prescription `zones` give `grid` (each cell the rate of the zone holding its
+/// centre, by the scanline; the others `default_rate`), and how many cells more than
+/// one zone held.
+pub(crate) fn prescription_of_zones(
+    grid: &FieldGrid,
+    zones: &[Zone],
+    overlap: Overlap,
+    unit: &str,
+    default_rate: f64,
+    max_rate: f64,
+) -> Result<(Prescription, usize), BadLines> {
     let mut scan = Scanline::default();
-    let placed = place(grid, &zones, Overlap::MustAgree, |polygon, hold| {
+    let placed = place(grid, zones, overlap, |polygon, hold| {
         scan.cells_held(grid, polygon, hold)
     })
     .map_err(BadLines)?;
@@ -204,7 +226,8 @@ pub fn parse_geojson(
         .cells()
         .zip(placed.rates)
         .filter_map(|(cell, r)| r.map(|(_, rate)| (cell, rate)));
-    Prescription::from_cells(grid, unit, default_rate, cells, max_rate)
+    let prescription = Prescription::from_cells(grid, unit, default_rate, cells, max_rate)?;
+    Ok((prescription, placed.overlapped))
 }
 
 /// A zone's rate checked: finite, not negative, at most `max_rate` (`-0` read as 0); or

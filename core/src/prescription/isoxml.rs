@@ -17,7 +17,7 @@
 //! entities is refused (roxmltree's default), as is a grid whose size disagrees with its
 //! binary file. Problems name the element (`TSK[TSK1]/GRD`).
 
-use super::geojson::{Overlap, Scanline, Zone, place};
+use super::geojson::{Overlap, Zone, prescription_of_zones};
 use super::shapefile::{FormatError, Read, Source};
 use crate::archive::{Entry, unzip};
 use crate::grid::{FieldGrid, LatLon, Origin};
@@ -393,11 +393,20 @@ pub fn parse_taskdata(
                     "{path} has neither a grid (GRD) nor treatment zones with polygons"
                 ))
             })?;
-            let mut scan = Scanline::default();
-            let placed = place(grid, &placed_zones, Overlap::MustAgree, |polygon, hold| {
-                scan.cells_held(grid, polygon, hold)
-            })
-            .map_err(|problems| {
+            let default_rate = check_rate(
+                default_setpoint.map_or(0.0, |s| s.value),
+                &format!("{path} out-of-field zone"),
+            )?;
+            // Overlap problems name zones by their place in the task, not GeoJSON features.
+            let (p, _) = prescription_of_zones(
+                grid,
+                &placed_zones,
+                Overlap::MustAgree,
+                setpoint.unit,
+                default_rate,
+                max_rate,
+            )
+            .map_err(|BadLines(problems)| {
                 FormatError::Bad(BadLines(
                     problems
                         .into_iter()
@@ -409,15 +418,6 @@ pub fn parse_taskdata(
                         .collect(),
                 ))
             })?;
-            let cells = grid
-                .cells()
-                .zip(placed.rates)
-                .filter_map(|(cell, r)| r.map(|(_, rate)| (cell, rate)));
-            let default_rate = check_rate(
-                default_setpoint.map_or(0.0, |s| s.value),
-                &format!("{path} out-of-field zone"),
-            )?;
-            let p = Prescription::from_cells(grid, setpoint.unit, default_rate, cells, max_rate)?;
             (p, setpoint, format!("{task_id} treatment zones"))
         }
     };

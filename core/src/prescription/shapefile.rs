@@ -24,7 +24,7 @@
 //! - Problems name the record by its number in the file, from 1 (`record 3`), and the
 //!   attribute (`record 3, Tgt_Rate`).
 
-use super::geojson::{Overlap, Scanline, Zone, place, zone_rate};
+use super::geojson::{Overlap, Zone, prescription_of_zones, zone_rate};
 use crate::archive::{ArchiveError, Entry, unzip};
 use crate::grid::{FieldGrid, LatLon, LocalPoint, Origin};
 use crate::prescription::Prescription;
@@ -552,16 +552,14 @@ pub fn parse_shapefile_zip(
             "the layer has no records",
         )));
     }
-    let mut scan = Scanline::default();
-    let placed = place(grid, &zones, Overlap::LaterWins, |polygon, hold| {
-        scan.cells_held(grid, polygon, hold)
-    })
-    .map_err(BadLines)?;
-    let cells = grid
-        .cells()
-        .zip(placed.rates)
-        .filter_map(|(cell, r)| r.map(|(_, rate)| (cell, rate)));
-    let prescription = Prescription::from_cells(grid, unit, default_rate, cells, max_rate)?;
+    let (prescription, overlapping_cells) = prescription_of_zones(
+        grid,
+        &zones,
+        Overlap::LaterWins,
+        unit,
+        default_rate,
+        max_rate,
+    )?;
     Ok(Read {
         prescription,
         source: Source {
@@ -570,7 +568,7 @@ pub fn parse_shapefile_zip(
             attribute,
             coordinates: coordinates.describe(),
             unit: unit.to_string(),
-            overlapping_cells: placed.overlapped,
+            overlapping_cells,
         },
     })
 }
