@@ -47,11 +47,9 @@ pub(crate) const MIN_PASSWORD_CHARS: usize = 10;
     Ord,
     Serialize,
     serde::Deserialize,
-    sqlx::Type,
     schemars::JsonSchema,
 )]
 #[serde(rename_all = "snake_case")]
-#[sqlx(rename_all = "snake_case")]
 pub enum Role {
     /// Reads everything, changes nothing.
     Viewer,
@@ -76,6 +74,15 @@ impl Role {
         [Role::Viewer, Role::Operator, Role::Admin]
             .into_iter()
             .find(|r| r.as_str() == name)
+    }
+}
+
+/// How a stored role is read (`#[sqlx(try_from = "String")]`).
+impl TryFrom<String> for Role {
+    type Error = String;
+
+    fn try_from(name: String) -> Result<Role, String> {
+        Role::from_name(&name).ok_or_else(|| format!("unknown role '{name}'"))
     }
 }
 

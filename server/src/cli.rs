@@ -64,8 +64,9 @@ pub struct DemoArgs {
     /// Address to listen on.
     #[arg(long, default_value = "127.0.0.1:8080")]
     pub listen: String,
-    /// The database; a fresh one in a temporary folder when not given.
-    #[arg(long)]
+    /// The database (as `serve` takes it); a fresh SQLite file in a temporary folder when
+    /// not given.
+    #[arg(long, env = "WHEELGRID_DATABASE_URL")]
     pub database_url: Option<String>,
     /// How many times faster than real time the tractor drives (0: as fast as it can).
     #[arg(long, default_value_t = 25.0)]
@@ -81,7 +82,8 @@ pub struct DemoArgs {
 /// Where the database is.
 #[derive(Debug, clap::Args)]
 pub struct DatabaseArgs {
-    /// SQLite database: `sqlite://PATH` or a path. Created and migrated on start.
+    /// The database: `sqlite://PATH` or a path for SQLite (created if missing), or
+    /// `postgres://USER[:PASSWORD]@HOST[:PORT]/DB` for PostgreSQL. Migrated on start.
     #[arg(
         long,
         env = "WHEELGRID_DATABASE_URL",
@@ -366,7 +368,7 @@ async fn serve(args: ServeArgs) -> anyhow::Result<()> {
         println!("(shown this once; it must be changed at first sign-in)");
     }
     println!("wheelgrid listening on {scheme}://{address}");
-    tracing::info!(%address, database = %args.database.database_url, "serving");
+    tracing::info!(%address, database = %crate::db::redacted(&args.database.database_url), "serving");
     crate::serve(listener, state, crate::shutdown_signal()).await
 }
 
@@ -377,11 +379,18 @@ async fn backup(path: &std::path::Path, database: &DatabaseArgs) -> anyhow::Resu
             path.display()
         );
     }
+    if crate::db::is_postgres(&database.database_url) {
+        anyhow::bail!(crate::db::POSTGRES_BACKUP);
+    }
     let text = path.to_str().context("the backup path must be UTF-8")?;
     let db = crate::db::Db::open(&database.database_url).await?;
     db.backup(text).await?;
     db.close().await;
-    println!("backed up {} to {}", database.database_url, path.display());
+    println!(
+        "backed up {} to {}",
+        crate::db::redacted(&database.database_url),
+        path.display()
+    );
     Ok(())
 }
 

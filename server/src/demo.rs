@@ -122,7 +122,7 @@ pub(crate) async fn run(args: DemoArgs) -> anyhow::Result<()> {
     }));
     println!("wheelgrid demo listening on {base}");
     println!("sign in as {username} with the password {password}");
-    println!("database: {database_url}");
+    println!("database: {}", crate::db::redacted(&database_url));
 
     let api = Api {
         http: reqwest::Client::new(),

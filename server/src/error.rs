@@ -107,7 +107,13 @@ impl From<crate::db::Corrupt> for AppError {
 
 impl From<rusqlite::Error> for AppError {
     fn from(e: rusqlite::Error) -> AppError {
-        if e.sqlite_error_code() == Some(rusqlite::ErrorCode::OperationInterrupted) {
+        AppError::from(crate::db::log::LogError::from(e))
+    }
+}
+
+impl From<crate::db::log::LogError> for AppError {
+    fn from(e: crate::db::log::LogError) -> AppError {
+        if e.interrupted() {
             // Only an office job past its budget interrupts a statement.
             return crate::offload::over_budget(crate::offload::BUDGET);
         }

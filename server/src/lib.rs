@@ -108,6 +108,7 @@ pub async fn start(
         );
     }
     let db = db::Db::open(database_url).await?;
+    db.claim_for_server(database_url).await?;
     db::sessions::delete_expired(&db.write).await?;
     let first_password =
         if config.bootstrap_token.is_none() && db::users::count(&db.read).await? == 0 {
@@ -134,22 +135,29 @@ pub async fn start(
     };
     // What the running jobs and live runs are computed with, gathered here (it needs the
     // office's reads and the prescription cache) before the writer replays their logs.
-    let reader = db::log::LogDb::reader(&db.path)?;
+    let log = db.clone();
+    let (running, live_runs) = tokio::task::spawn_blocking(move || {
+        let reader = log.log_reader(None)?;
+        anyhow::Ok((
+            db::jobs::running_now(&reader)?,
+            db::calibrations::live_now(&reader)?,
+        ))
+    })
+    .await??;
     let mut jobs = Vec::new();
-    for row in db::jobs::running_now(reader.conn())? {
+    for row in running {
         let setup = row.setup()?;
         let prescription = cache::job_prescription(&state, &row, &setup).await?;
         let config = setup.config(&prescription, state.config.max_rate)?;
         jobs.push((row, setup, config));
     }
     let mut runs = Vec::new();
-    for live in db::calibrations::live_now(reader.conn())? {
+    for live in live_runs {
         let implement = live::calibration_implement(&db, live.calibration_id).await?;
         runs.push((live, implement));
     }
-    drop(reader);
     let engine_config = live::engine::EngineConfig {
-        path: db.path.clone(),
+        db: db.clone(),
         min_free_bytes: state.config.min_free_mb.saturating_mul(1024 * 1024),
     };
     let engine = tokio::task::spawn_blocking(move || {
@@ -159,7 +167,7 @@ pub async fn start(
     std::thread::Builder::new()
         .name("log-writer".into())
         .spawn(move || engine.run(queue))?;
-    live::engine::checkpoints(db.path.clone(), state.hub.shutdown().clone())?;
+    live::engine::checkpoints(&db, state.hub.shutdown().clone())?;
     Ok((state, first_password))
 }
 

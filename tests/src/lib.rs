@@ -1,6 +1,8 @@
 //! Helpers for the end-to-end tests in `tests/tests/`: they run the real binaries the
 //! workspace builds and talk to them only as a user or a client would — over HTTP on
-//! 127.0.0.1, with a fresh SQLite file in a temporary folder.
+//! 127.0.0.1, with a fresh SQLite file in a temporary folder, or, when
+//! `WHEELGRID_TEST_POSTGRES` names a PostgreSQL server ([`POSTGRES_ENV`]), a fresh
+//! database on it.
 #![warn(missing_docs)]
 
 pub mod contract;
@@ -14,6 +16,122 @@ use tokio::io::{AsyncBufReadExt, BufReader};
 
 /// The bootstrap token every test server accepts as an administrator.
 pub const BOOTSTRAP: &str = "test-bootstrap-token-0123456789abcdef";
+
+/// The environment variable naming the PostgreSQL server the end-to-end tests run on
+/// instead of SQLite (`postgres://user@host:port`, no database: each server a test starts
+/// gets a new database of its own). `.ci/test` sets it for its second run of the suite,
+/// on a throwaway server of `tests/postgres/throwaway.sh`.
+pub const POSTGRES_ENV: &str = "WHEELGRID_TEST_POSTGRES";
+
+/// The PostgreSQL server the tests run on, when they do.
+pub fn postgres_server() -> Option<String> {
+    std::env::var(POSTGRES_ENV)
+        .ok()
+        .filter(|v| !v.is_empty())
+        .map(|v| v.trim_end_matches('/').to_string())
+}
+
+/// A new, empty PostgreSQL database on `server`; answers its URL.
+pub async fn new_postgres_database(server: &str) -> String {
+    use sqlx::Connection as _;
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let name = format!(
+        "wg_{}_{}_{}",
+        std::process::id(),
+        NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.subsec_nanos())
+            .unwrap_or(0)
+    );
+    let mut admin = sqlx::PgConnection::connect(&format!("{server}/postgres"))
+        .await
+        .expect("the test PostgreSQL server answers");
+    sqlx::Executor::execute(&mut admin, format!("CREATE DATABASE {name}").as_str())
+        .await
+        .expect("CREATE DATABASE");
+    format!("{server}/{name}")
+}
+
+/// The database of a server on `dir`: SQLite's `dir/wheelgrid.db`, or on PostgreSQL a
+/// database made for the folder the first time (its URL kept in `dir/database-url`, so a
+/// restart on the folder finds the same one).
+pub async fn database_for(dir: &Path) -> String {
+    let kept = dir.join("database-url");
+    if let Ok(url) = std::fs::read_to_string(&kept) {
+        return url;
+    }
+    let Some(server) = postgres_server() else {
+        return format!("sqlite://{}", dir.join("wheelgrid.db").display());
+    };
+    let url = new_postgres_database(&server).await;
+    std::fs::write(&kept, &url).expect("keeping the database's URL");
+    url
+}
+
+/// A PostgreSQL server for a test that needs one whatever the suite runs on: the one
+/// [`POSTGRES_ENV`] names, or else a throwaway cluster of its own
+/// (`tests/postgres/throwaway.sh`), stopped and removed when this is dropped.
+pub struct Postgres {
+    /// `postgres://user@127.0.0.1:port`, no database.
+    pub url: String,
+    own: Option<tempfile::TempDir>,
+}
+
+impl Postgres {
+    /// The server, started if need be.
+    pub fn start() -> Postgres {
+        if let Some(url) = postgres_server() {
+            return Postgres { url, own: None };
+        }
+        let dir = tempfile::tempdir().expect("temp dir");
+        let out = Command::new("bash")
+            .arg(workspace_root().join("tests/postgres/throwaway.sh"))
+            .arg("start")
+            .arg(dir.path())
+            .output()
+            .expect("bash runs");
+        assert!(
+            out.status.success(),
+            "starting a throwaway PostgreSQL (Debian's postgresql package; .ci/test installs it): {}",
+            stderr(&out)
+        );
+        Postgres {
+            url: stdout(&out).trim().to_string(),
+            own: Some(dir),
+        }
+    }
+
+    /// A new, empty database on it; answers its URL.
+    pub async fn database(&self) -> String {
+        new_postgres_database(&self.url).await
+    }
+}
+
+impl Drop for Postgres {
+    fn drop(&mut self) {
+        if let Some(dir) = &self.own {
+            let _ = Command::new("bash")
+                .arg(workspace_root().join("tests/postgres/throwaway.sh"))
+                .arg("stop")
+                .arg(dir.path())
+                .status();
+        }
+    }
+}
+
+/// `dir`, set so that a server started on it uses the SQLite file `dir/wheelgrid.db`
+/// whatever the suite runs on.
+pub fn sqlite_dir(dir: tempfile::TempDir) -> tempfile::TempDir {
+    let url = format!("sqlite://{}", dir.path().join("wheelgrid.db").display());
+    std::fs::write(dir.path().join("database-url"), url).expect("keeping the database's URL");
+    dir
+}
+
+/// Whether the tests run on PostgreSQL.
+pub fn on_postgres() -> bool {
+    postgres_server().is_some()
+}
 
 /// The workspace's root folder.
 pub fn workspace_root() -> PathBuf {
@@ -77,8 +195,10 @@ pub struct Server {
     child: Option<tokio::process::Child>,
     /// `http://127.0.0.1:PORT`.
     pub base: String,
-    /// The temporary folder holding the database.
+    /// The temporary folder holding the database (on PostgreSQL, its URL).
     pub dir: tempfile::TempDir,
+    /// The database's URL.
+    database: String,
     /// The first administrator's one-time password, when the server printed one.
     pub first_password: Option<String>,
     bootstrap: bool,
@@ -102,12 +222,27 @@ impl Server {
         Server::start_in(dir, true).await
     }
 
+    /// A fresh server on the database at `url` (a new PostgreSQL database, say).
+    pub async fn start_on_database(url: &str) -> Server {
+        let dir = tempfile::tempdir().expect("temp dir");
+        std::fs::write(dir.path().join("database-url"), url).expect("keeping the database's URL");
+        Server::start_in(dir, true).await
+    }
+
+    /// A fresh server on SQLite whatever the suite runs on, for what only SQLite has: its
+    /// file, its WAL, `wheelgrid backup`.
+    pub async fn start_sqlite() -> Server {
+        Server::start_on_sqlite(tempfile::tempdir().expect("temp dir")).await
+    }
+
+    /// A server on the SQLite file `dir/wheelgrid.db`, whatever the suite runs on.
+    pub async fn start_on_sqlite(dir: tempfile::TempDir) -> Server {
+        Server::start_in(sqlite_dir(dir), true).await
+    }
+
     /// The database URL of this server.
     pub fn database_url(&self) -> String {
-        format!(
-            "sqlite://{}",
-            self.dir.path().join("wheelgrid.db").display()
-        )
+        self.database.clone()
     }
 
     async fn start_in(dir: tempfile::TempDir, bootstrap: bool) -> Server {
@@ -136,7 +271,7 @@ impl Server {
         listen: &str,
         env: &[(&str, &str)],
     ) -> Server {
-        let database = format!("sqlite://{}", dir.path().join("wheelgrid.db").display());
+        let database = database_for(dir.path()).await;
         let mut command = tokio::process::Command::new(binary("wheelgrid"));
         command.envs(env.iter().copied());
         command
@@ -179,6 +314,7 @@ impl Server {
             child: Some(child),
             base,
             dir,
+            database,
             first_password,
             bootstrap,
             http: reqwest::Client::new(),

@@ -5,7 +5,8 @@ use wheelgrid_tests::{Server, north_12, run, send, stderr, stdout};
 
 #[tokio::test]
 async fn a_backup_of_a_live_database_opens_with_everything_in_it() {
-    let server = Server::start().await;
+    // SQLite's own backup, on every run of the suite.
+    let server = Server::start_sqlite().await;
     let (status, _) = send(
         server
             .admin(Method::POST, "/api/v1/fields")
@@ -44,9 +45,41 @@ async fn a_backup_of_a_live_database_opens_with_everything_in_it() {
     // Serve the copy: the field is there.
     let dir = tempfile::tempdir().expect("dir");
     std::fs::copy(&target, dir.path().join("wheelgrid.db")).expect("copy");
-    let copy = Server::start_on(dir).await;
+    let copy = Server::start_on_sqlite(dir).await;
     let (_, fields) = send(copy.admin(Method::GET, "/api/v1/fields")).await;
     assert_eq!(fields[0]["name"], "North 12");
+}
+
+#[tokio::test]
+async fn a_backup_of_a_postgresql_database_says_to_use_pg_dump_and_does_nothing_else() {
+    let postgres = wheelgrid_tests::Postgres::start();
+    let url = postgres.database().await;
+    let dir = tempfile::tempdir().expect("dir");
+    let target = dir.path().join("copy.dump");
+    let out = run(
+        "wheelgrid",
+        &[
+            "backup",
+            target.to_str().expect("path"),
+            "--database-url",
+            &url,
+        ],
+    );
+    assert!(!out.status.success(), "{}", stdout(&out));
+    let said = stderr(&out);
+    assert!(said.contains("pg_dump --format=custom"), "{said}");
+    assert!(said.contains("pg_restore"), "{said}");
+    assert!(!target.exists(), "no file is written");
+    // Nothing else: not even the migrations ran on the empty database.
+    use sqlx::Connection as _;
+    let mut conn = sqlx::PgConnection::connect(&url).await.expect("connects");
+    let tables: i64 = sqlx::query_scalar(
+        "SELECT COUNT(*) FROM information_schema.tables WHERE table_schema = 'public'",
+    )
+    .fetch_one(&mut conn)
+    .await
+    .expect("counts");
+    assert_eq!(tables, 0);
 }
 
 #[tokio::test]

@@ -55,6 +55,15 @@ fn env_count(name: &str, default: u64) -> u64 {
         .unwrap_or(default)
 }
 
+/// SQLite's integrity check of the database: `ok`, or what is wrong. `None` on
+/// PostgreSQL, which is not the process killed and keeps its own database whole.
+async fn integrity(database_url: &str) -> Option<String> {
+    if database_url.starts_with("postgres") {
+        return None;
+    }
+    Some(integrity_ok(database_url).await)
+}
+
 async fn integrity_ok(database_url: &str) -> String {
     use sqlx::ConnectOptions;
     let options: sqlx::sqlite::SqliteConnectOptions = database_url.parse().expect("a database url");
@@ -131,11 +140,9 @@ async fn sigkill_at_random_moments_under_load_loses_and_doubles_nothing() {
         tokio::time::sleep(Duration::from_millis(rng.between(200, 1800))).await;
         let url = server.database_url();
         server.kill().await;
-        assert_eq!(
-            integrity_ok(&url).await,
-            "ok",
-            "cycle {cycle}: integrity after SIGKILL"
-        );
+        if let Some(check) = integrity(&url).await {
+            assert_eq!(check, "ok", "cycle {cycle}: integrity after SIGKILL");
+        }
         let started = Instant::now();
         server = server.restart_same_port().await;
         let (status, _) = send(server.anonymous(Method::GET, "/healthz")).await;
@@ -166,7 +173,9 @@ async fn sigkill_at_random_moments_under_load_loses_and_doubles_nothing() {
     check_job(&server, &seeded, 11).await;
     let url = server.database_url();
     server.kill().await;
-    assert_eq!(integrity_ok(&url).await, "ok");
+    if let Some(check) = integrity(&url).await {
+        assert_eq!(check, "ok");
+    }
 }
 
 /// What the faulty link does to one connection next.

@@ -95,9 +95,23 @@ async fn junk_sensor_names_are_refused_and_leave_the_log_its_size() {
     let server = Server::start().await;
     let seeded = server.seed_job(0.0).await;
     let (mut ws, _) = bridge(&server, &seeded.device_token, "junk").await;
-    let db = format!("{}?mode=ro", server.database_url());
+    let url = server.database_url();
+    // The database's size in bytes: SQLite's pages, or PostgreSQL's log tables.
     let pages = || async {
-        let pool = sqlx::SqlitePool::connect(&db).await.expect("open");
+        if url.starts_with("postgres") {
+            let pool = sqlx::PgPool::connect(&url).await.expect("open");
+            let n: i64 = sqlx::query_scalar(
+                "SELECT pg_total_relation_size('device_log') + pg_total_relation_size('device_boots')",
+            )
+            .fetch_one(&pool)
+            .await
+            .expect("relation sizes");
+            pool.close().await;
+            return n;
+        }
+        let pool = sqlx::SqlitePool::connect(&format!("{url}?mode=ro"))
+            .await
+            .expect("open");
         let n: i64 = sqlx::query_scalar("PRAGMA page_count")
             .fetch_one(&pool)
             .await
@@ -202,8 +216,12 @@ async fn a_device_sending_faster_than_it_is_read_for_ten_seconds_is_closed() {
 
 #[tokio::test]
 async fn below_the_free_space_floor_nothing_is_stored_and_the_office_is_told() {
-    // A floor no disk reaches.
-    let server = Server::start_with_env(&[("WHEELGRID_MIN_FREE_MB", "1000000000000")]).await;
+    // A floor no disk reaches, on SQLite's disk (PostgreSQL's is its server's to watch).
+    let server = Server::start_on_with_env(
+        wheelgrid_tests::sqlite_dir(tempfile::tempdir().expect("dir")),
+        &[("WHEELGRID_MIN_FREE_MB", "1000000000000")],
+    )
+    .await;
     let (device, token) = server.device("full").await;
     let mut ws = server.ws(Some(&token)).await.expect("connect");
     say(&mut ws, hello("full")).await;

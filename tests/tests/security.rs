@@ -422,7 +422,8 @@ async fn sign_in_pages_send_nobody_elsewhere_and_reflect_no_text() {
 #[tokio::test]
 async fn the_database_its_wal_and_its_backups_are_its_owners_alone() {
     use std::os::unix::fs::PermissionsExt as _;
-    let server = Server::start().await;
+    // SQLite's file, on every run of the suite (PostgreSQL keeps its own files).
+    let server = Server::start_sqlite().await;
     server.user_token("farmer", "operator").await;
     let mode =
         |p: &std::path::Path| std::fs::metadata(p).expect("exists").permissions().mode() & 0o777;

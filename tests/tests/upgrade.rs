@@ -19,7 +19,7 @@ async fn old_database(dir: &std::path::Path) -> sqlx::SqlitePool {
     let old = tempfile::tempdir().expect("dir");
     for name in ["0001_initial.sql", "0002_device_log_and_jobs.sql"] {
         std::fs::copy(
-            workspace_root().join("migrations").join(name),
+            workspace_root().join("migrations/sqlite").join(name),
             old.path().join(name),
         )
         .expect("copy");
@@ -107,7 +107,7 @@ async fn a_database_of_the_previous_schema_is_carried_over_whole() {
     }
     pool.close().await;
 
-    let server = Server::start_on(dir).await;
+    let server = Server::start_on_sqlite(dir).await;
     let (_, device) = send(server.admin(Method::GET, "/api/v1/devices/1")).await;
     assert_eq!(device["messages"].as_u64(), Some(last_seq), "{device}");
     let (_, job) = send(server.admin(Method::GET, "/api/v1/jobs/1")).await;

@@ -1,7 +1,9 @@
 //! Calibration and validation setups and their runs past the poles.
 
+use super::Pool;
+use super::log::{LogDb, LogResult};
 use super::{Corrupt, now_ms};
-use sqlx::{FromRow, SqlitePool};
+use sqlx::FromRow;
 use wheelgrid_core::calibration::{Calibration, CalibrationKind, CalibrationSpec, Run};
 
 /// A calibration row; `sensors` and `coefficients` are JSON.
@@ -62,7 +64,7 @@ const SELECT: &str = "SELECT c.id, c.name, c.implement_id, c.pole_spacing_m, c.k
      FROM calibrations c";
 
 /// Adds a setup; answers its id.
-pub async fn insert(pool: &SqlitePool, c: &NewCalibration) -> sqlx::Result<i64> {
+pub async fn insert(pool: &Pool, c: &NewCalibration) -> sqlx::Result<i64> {
     sqlx::query_scalar(
         "INSERT INTO calibrations (name, implement_id, pole_spacing_m, kind, sensors, coefficients, created_ms) \
          VALUES ($1, $2, $3, $4, $5, $6, $7) RETURNING id",
@@ -79,14 +81,14 @@ pub async fn insert(pool: &SqlitePool, c: &NewCalibration) -> sqlx::Result<i64> 
 }
 
 /// Every setup, newest first.
-pub async fn list(pool: &SqlitePool) -> sqlx::Result<Vec<CalibrationRow>> {
+pub async fn list(pool: &Pool) -> sqlx::Result<Vec<CalibrationRow>> {
     sqlx::query_as(&format!("{SELECT} ORDER BY c.id DESC"))
         .fetch_all(pool)
         .await
 }
 
 /// One setup.
-pub async fn get(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<CalibrationRow>> {
+pub async fn get(pool: &Pool, id: i64) -> sqlx::Result<Option<CalibrationRow>> {
     sqlx::query_as(&format!("{SELECT} WHERE c.id = $1"))
         .bind(id)
         .fetch_optional(pool)
@@ -94,7 +96,7 @@ pub async fn get(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<CalibrationR
 }
 
 /// Renames a setup; answers whether it exists.
-pub async fn rename(pool: &SqlitePool, id: i64, name: &str) -> sqlx::Result<bool> {
+pub async fn rename(pool: &Pool, id: i64, name: &str) -> sqlx::Result<bool> {
     let done = sqlx::query("UPDATE calibrations SET name = $1 WHERE id = $2")
         .bind(name)
         .bind(id)
@@ -104,7 +106,7 @@ pub async fn rename(pool: &SqlitePool, id: i64, name: &str) -> sqlx::Result<bool
 }
 
 /// Removes a setup and its runs; answers whether it existed.
-pub async fn delete(pool: &SqlitePool, id: i64) -> sqlx::Result<bool> {
+pub async fn delete(pool: &Pool, id: i64) -> sqlx::Result<bool> {
     let done = sqlx::query("DELETE FROM calibrations WHERE id = $1")
         .bind(id)
         .execute(pool)
@@ -113,7 +115,7 @@ pub async fn delete(pool: &SqlitePool, id: i64) -> sqlx::Result<bool> {
 }
 
 /// Removes one run of a setup; answers whether it was there.
-pub async fn delete_run(pool: &SqlitePool, calibration_id: i64, run_id: i64) -> sqlx::Result<bool> {
+pub async fn delete_run(pool: &Pool, calibration_id: i64, run_id: i64) -> sqlx::Result<bool> {
     let done = sqlx::query("DELETE FROM calibration_runs WHERE calibration_id = $1 AND id = $2")
         .bind(calibration_id)
         .bind(run_id)
@@ -124,7 +126,7 @@ pub async fn delete_run(pool: &SqlitePool, calibration_id: i64, run_id: i64) -> 
 
 /// Adds a run; answers its id.
 pub async fn insert_run(
-    pool: &SqlitePool,
+    pool: &Pool,
     calibration_id: i64,
     readings: &str,
     source: &str,
@@ -142,7 +144,7 @@ pub async fn insert_run(
 }
 
 /// A setup's runs, in the order they were added.
-pub async fn runs(pool: &SqlitePool, calibration_id: i64) -> sqlx::Result<Vec<RunRow>> {
+pub async fn runs(pool: &Pool, calibration_id: i64) -> sqlx::Result<Vec<RunRow>> {
     sqlx::query_as(
         "SELECT id, readings, source, created_ms FROM calibration_runs WHERE calibration_id = $1 ORDER BY id",
     )
@@ -166,53 +168,56 @@ pub struct LiveRow {
 
 /// Starts recording a run live (the log writer's connection).
 pub fn start_live(
-    conn: &rusqlite::Connection,
+    db: &LogDb,
     calibration_id: i64,
     device_id: i64,
     first_log_id: i64,
-) -> rusqlite::Result<()> {
-    conn.execute(
-        "INSERT INTO calibration_live (calibration_id, device_id, first_log_id, started_ms) VALUES (?1, ?2, ?3, ?4)",
-        rusqlite::params![calibration_id, device_id, first_log_id, now_ms()],
+) -> LogResult<()> {
+    db.execute(
+        "INSERT INTO calibration_live (calibration_id, device_id, first_log_id, started_ms) VALUES ($1, $2, $3, $4)",
+        &[
+            calibration_id.into(),
+            device_id.into(),
+            first_log_id.into(),
+            now_ms().into(),
+        ],
     )?;
     Ok(())
 }
 
-/// Every live recording (the log writer's connection, at start).
-pub fn live_now(conn: &rusqlite::Connection) -> rusqlite::Result<Vec<LiveRow>> {
-    let mut query = conn.prepare(
+/// Every live recording (a log connection, at start).
+pub fn live_now(db: &LogDb) -> LogResult<Vec<LiveRow>> {
+    db.rows(
         "SELECT calibration_id, device_id, first_log_id, started_ms FROM calibration_live ORDER BY calibration_id",
-    )?;
-    let rows = query.query_map([], |r| {
+        &[],
+    )?
+    .iter()
+    .map(|r| {
         Ok(LiveRow {
-            calibration_id: r.get(0)?,
-            device_id: r.get(1)?,
-            first_log_id: r.get(2)?,
-            started_ms: r.get(3)?,
+            calibration_id: r.int(0)?,
+            device_id: r.int(1)?,
+            first_log_id: r.int(2)?,
+            started_ms: r.int(3)?,
         })
-    })?;
-    rows.collect()
+    })
+    .collect()
 }
 
 /// Ends a live recording, storing its run (when it reached a pole) in the same
 /// transaction.
-pub fn finish_live(
-    conn: &mut rusqlite::Connection,
-    calibration_id: i64,
-    readings: Option<&str>,
-) -> rusqlite::Result<()> {
-    let tx = conn.transaction()?;
+pub fn finish_live(db: &mut LogDb, calibration_id: i64, readings: Option<&str>) -> LogResult<()> {
+    let mut statements = Vec::new();
     if let Some(readings) = readings {
-        tx.execute(
-            "INSERT INTO calibration_runs (calibration_id, readings, source, created_ms) VALUES (?1, ?2, 'live', ?3)",
-            rusqlite::params![calibration_id, readings, now_ms()],
-        )?;
+        statements.push((
+            "INSERT INTO calibration_runs (calibration_id, readings, source, created_ms) VALUES ($1, $2, 'live', $3)",
+            vec![calibration_id.into(), readings.into(), now_ms().into()],
+        ));
     }
-    tx.execute(
-        "DELETE FROM calibration_live WHERE calibration_id = ?1",
-        rusqlite::params![calibration_id],
-    )?;
-    tx.commit()
+    statements.push((
+        "DELETE FROM calibration_live WHERE calibration_id = $1",
+        vec![calibration_id.into()],
+    ));
+    db.in_transaction(&statements)
 }
 
 impl CalibrationRow {

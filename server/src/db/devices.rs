@@ -1,7 +1,9 @@
 //! Bridges and their device tokens.
 
+use super::Pool;
+use super::log::{LogDb, LogResult};
 use super::now_ms;
-use sqlx::{FromRow, SqlitePool};
+use sqlx::FromRow;
 
 /// A device row, without its token.
 #[derive(Debug, Clone, FromRow)]
@@ -19,7 +21,7 @@ pub struct DeviceRow {
 const COLUMNS: &str = "id, name, created_ms, revoked_ms";
 
 /// Registers a device with its token's hash.
-pub async fn insert(pool: &SqlitePool, name: &str, token_hash: &str) -> sqlx::Result<DeviceRow> {
+pub async fn insert(pool: &Pool, name: &str, token_hash: &str) -> sqlx::Result<DeviceRow> {
     sqlx::query_as(&format!(
         "INSERT INTO devices (name, token_hash, created_ms) VALUES ($1, $2, $3) RETURNING {COLUMNS}"
     ))
@@ -31,7 +33,7 @@ pub async fn insert(pool: &SqlitePool, name: &str, token_hash: &str) -> sqlx::Re
 }
 
 /// Renames a device; answers whether it exists.
-pub async fn rename(pool: &SqlitePool, id: i64, name: &str) -> sqlx::Result<bool> {
+pub async fn rename(pool: &Pool, id: i64, name: &str) -> sqlx::Result<bool> {
     let done = sqlx::query("UPDATE devices SET name = $1 WHERE id = $2")
         .bind(name)
         .bind(id)
@@ -41,14 +43,14 @@ pub async fn rename(pool: &SqlitePool, id: i64, name: &str) -> sqlx::Result<bool
 }
 
 /// Every device, revoked ones included, by id.
-pub async fn list(pool: &SqlitePool) -> sqlx::Result<Vec<DeviceRow>> {
+pub async fn list(pool: &Pool) -> sqlx::Result<Vec<DeviceRow>> {
     sqlx::query_as(&format!("SELECT {COLUMNS} FROM devices ORDER BY id"))
         .fetch_all(pool)
         .await
 }
 
 /// One device.
-pub async fn get(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<DeviceRow>> {
+pub async fn get(pool: &Pool, id: i64) -> sqlx::Result<Option<DeviceRow>> {
     sqlx::query_as(&format!("SELECT {COLUMNS} FROM devices WHERE id = $1"))
         .bind(id)
         .fetch_optional(pool)
@@ -56,7 +58,7 @@ pub async fn get(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<DeviceRow>> 
 }
 
 /// The device of a token, live or revoked.
-pub async fn by_token(pool: &SqlitePool, token_hash: &str) -> sqlx::Result<Option<DeviceRow>> {
+pub async fn by_token(pool: &Pool, token_hash: &str) -> sqlx::Result<Option<DeviceRow>> {
     sqlx::query_as(&format!(
         "SELECT {COLUMNS} FROM devices WHERE token_hash = $1"
     ))
@@ -67,32 +69,27 @@ pub async fn by_token(pool: &SqlitePool, token_hash: &str) -> sqlx::Result<Optio
 
 /// Revokes a device's token (the log writer's connection, so that nothing it sends is
 /// stored after). Answers whether it was not revoked before.
-pub fn revoke(conn: &rusqlite::Connection, id: i64) -> rusqlite::Result<bool> {
-    let done = conn.execute(
-        "UPDATE devices SET revoked_ms = ?1 WHERE id = ?2 AND revoked_ms IS NULL",
-        rusqlite::params![now_ms(), id],
+pub fn revoke(db: &LogDb, id: i64) -> LogResult<bool> {
+    let done = db.execute(
+        "UPDATE devices SET revoked_ms = $1 WHERE id = $2 AND revoked_ms IS NULL",
+        &[now_ms().into(), id.into()],
     )?;
     Ok(done == 1)
 }
 
 /// Whether a device exists (the log writer's connection).
-pub fn exists(conn: &rusqlite::Connection, id: i64) -> rusqlite::Result<bool> {
-    conn.query_row(
-        "SELECT EXISTS (SELECT 1 FROM devices WHERE id = ?1)",
-        rusqlite::params![id],
-        |r| r.get(0),
-    )
+pub fn exists(db: &LogDb, id: i64) -> LogResult<bool> {
+    Ok(db
+        .row("SELECT id FROM devices WHERE id = $1", &[id.into()])?
+        .is_some())
 }
 
-/// Whether a device's token is revoked (the log writer's connection).
-pub fn is_revoked(conn: &rusqlite::Connection, id: i64) -> rusqlite::Result<bool> {
-    use rusqlite::OptionalExtension;
-    let revoked: Option<Option<i64>> = conn
-        .query_row(
-            "SELECT revoked_ms FROM devices WHERE id = ?1",
-            rusqlite::params![id],
-            |r| r.get(0),
-        )
-        .optional()?;
-    Ok(!matches!(revoked, Some(None)))
+/// Whether a device's token is revoked, or the device unknown (the log writer's
+/// connection).
+pub fn is_revoked(db: &LogDb, id: i64) -> LogResult<bool> {
+    let revoked = db.row("SELECT revoked_ms FROM devices WHERE id = $1", &[id.into()])?;
+    match revoked {
+        Some(r) => Ok(r.opt_int(0)?.is_some()),
+        None => Ok(true),
+    }
 }

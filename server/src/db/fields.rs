@@ -1,7 +1,8 @@
 //! Fields and their grids.
 
+use super::Pool;
 use super::{Corrupt, now_ms};
-use sqlx::{FromRow, SqlitePool};
+use sqlx::FromRow;
 use wheelgrid_core::grid::{FieldGrid, GridSpec, Origin};
 
 /// A field row.
@@ -33,6 +34,7 @@ pub struct FieldRow {
     /// The row's length when not `Mmax l1`.
     pub row_length_m: Option<f64>,
     /// Whether a prescription is stored.
+    #[sqlx(try_from = "super::Flag")]
     pub has_prescription: bool,
     /// When it was made.
     pub created_ms: i64,
@@ -65,11 +67,11 @@ pub struct NewField {
 
 const SELECT: &str = "SELECT f.id, f.name, f.cell_length_m, f.cell_width_m, f.lean_deg, f.cells_along, \
      f.cells_across, f.origin_lat, f.origin_lon, f.origin_bearing_deg, f.marks_m, f.row_length_m, \
-     EXISTS (SELECT 1 FROM prescriptions p WHERE p.field_id = f.id) AS has_prescription, \
+     CASE WHEN EXISTS (SELECT 1 FROM prescriptions p WHERE p.field_id = f.id) THEN 1 ELSE 0 END AS has_prescription, \
      f.created_ms, f.updated_ms FROM fields f";
 
 /// Adds a field; answers its id.
-pub async fn insert(pool: &SqlitePool, f: &NewField) -> sqlx::Result<i64> {
+pub async fn insert(pool: &Pool, f: &NewField) -> sqlx::Result<i64> {
     let now = now_ms();
     sqlx::query_scalar(
         "INSERT INTO fields (name, cell_length_m, cell_width_m, lean_deg, cells_along, cells_across, \
@@ -93,14 +95,14 @@ pub async fn insert(pool: &SqlitePool, f: &NewField) -> sqlx::Result<i64> {
 }
 
 /// Every field, by name.
-pub async fn list(pool: &SqlitePool) -> sqlx::Result<Vec<FieldRow>> {
+pub async fn list(pool: &Pool) -> sqlx::Result<Vec<FieldRow>> {
     sqlx::query_as(&format!("{SELECT} ORDER BY f.name, f.id"))
         .fetch_all(pool)
         .await
 }
 
 /// One field.
-pub async fn get(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<FieldRow>> {
+pub async fn get(pool: &Pool, id: i64) -> sqlx::Result<Option<FieldRow>> {
     sqlx::query_as(&format!("{SELECT} WHERE f.id = $1"))
         .bind(id)
         .fetch_optional(pool)
@@ -108,7 +110,7 @@ pub async fn get(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<FieldRow>> {
 }
 
 /// Replaces a field's description; answers whether it existed.
-pub async fn update(pool: &SqlitePool, id: i64, f: &NewField) -> sqlx::Result<bool> {
+pub async fn update(pool: &Pool, id: i64, f: &NewField) -> sqlx::Result<bool> {
     let done = sqlx::query(
         "UPDATE fields SET name = $1, cell_length_m = $2, cell_width_m = $3, lean_deg = $4, \
          cells_along = $5, cells_across = $6, origin_lat = $7, origin_lon = $8, origin_bearing_deg = $9, \
@@ -133,7 +135,7 @@ pub async fn update(pool: &SqlitePool, id: i64, f: &NewField) -> sqlx::Result<bo
 }
 
 /// Removes a field and its prescription; answers whether it existed.
-pub async fn delete(pool: &SqlitePool, id: i64) -> sqlx::Result<bool> {
+pub async fn delete(pool: &Pool, id: i64) -> sqlx::Result<bool> {
     let done = sqlx::query("DELETE FROM fields WHERE id = $1")
         .bind(id)
         .execute(pool)

@@ -1,7 +1,8 @@
 //! Implements: width, wheel and sensors.
 
+use super::Pool;
 use super::{Corrupt, now_ms};
-use sqlx::{FromRow, SqlitePool};
+use sqlx::FromRow;
 use wheelgrid_core::odometry::{Implement, ImplementSpec, SensorSpec};
 
 /// An implement row; `sensors` is the JSON array of the API's sensor shape.
@@ -55,7 +56,7 @@ const SELECT: &str = "SELECT i.id, i.name, i.working_width_m, i.wheel_diameter_m
      i.created_ms, i.updated_ms FROM implements i";
 
 /// Adds an implement; answers its id.
-pub async fn insert(pool: &SqlitePool, i: &NewImplement) -> sqlx::Result<i64> {
+pub async fn insert(pool: &Pool, i: &NewImplement) -> sqlx::Result<i64> {
     let now = now_ms();
     sqlx::query_scalar(
         "INSERT INTO implements (name, working_width_m, wheel_diameter_m, sensors, primary_sensor, \
@@ -75,14 +76,14 @@ pub async fn insert(pool: &SqlitePool, i: &NewImplement) -> sqlx::Result<i64> {
 }
 
 /// Every implement, by name.
-pub async fn list(pool: &SqlitePool) -> sqlx::Result<Vec<ImplementRow>> {
+pub async fn list(pool: &Pool) -> sqlx::Result<Vec<ImplementRow>> {
     sqlx::query_as(&format!("{SELECT} ORDER BY i.name, i.id"))
         .fetch_all(pool)
         .await
 }
 
 /// One implement.
-pub async fn get(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<ImplementRow>> {
+pub async fn get(pool: &Pool, id: i64) -> sqlx::Result<Option<ImplementRow>> {
     sqlx::query_as(&format!("{SELECT} WHERE i.id = $1"))
         .bind(id)
         .fetch_optional(pool)
@@ -90,7 +91,7 @@ pub async fn get(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<ImplementRow
 }
 
 /// Replaces an implement's description; answers whether it existed.
-pub async fn update(pool: &SqlitePool, id: i64, i: &NewImplement) -> sqlx::Result<bool> {
+pub async fn update(pool: &Pool, id: i64, i: &NewImplement) -> sqlx::Result<bool> {
     let done = sqlx::query(
         "UPDATE implements SET name = $1, working_width_m = $2, wheel_diameter_m = $3, sensors = $4, \
          primary_sensor = $5, metering_delay_s = $6, sections = $7, updated_ms = $8 WHERE id = $9",
@@ -111,7 +112,7 @@ pub async fn update(pool: &SqlitePool, id: i64, i: &NewImplement) -> sqlx::Resul
 
 /// Removes an implement; answers whether it existed. Fails on a foreign key while
 /// anything refers to it.
-pub async fn delete(pool: &SqlitePool, id: i64) -> sqlx::Result<bool> {
+pub async fn delete(pool: &Pool, id: i64) -> sqlx::Result<bool> {
     let done = sqlx::query("DELETE FROM implements WHERE id = $1")
         .bind(id)
         .execute(pool)

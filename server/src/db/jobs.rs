@@ -1,13 +1,14 @@
 //! Jobs: which device's log, from where to where, computed with what.
 //!
-//! The log writer creates, finishes and recomputes jobs on its own connection
-//! (`rusqlite`, like the log), so a job's row changes in step with the live state; the
-//! office reads them through sqlx.
+//! The log writer creates, finishes and recomputes jobs on its own connection (the
+//! log's, [`LogDb`]), so a job's row changes in step with the live state; the office
+//! reads them through sqlx.
 
+use super::Pool;
+use super::log::{LogDb, LogError, LogResult, Row};
 use super::{Corrupt, now_ms};
-use rusqlite::{Connection, OptionalExtension, params};
 use serde::{Deserialize, Serialize};
-use sqlx::{FromRow, SqlitePool};
+use sqlx::FromRow;
 use std::collections::BTreeMap;
 use std::sync::Arc;
 use wheelgrid_core::correction::Correction;
@@ -19,11 +20,8 @@ use wheelgrid_core::units::Direction;
 
 /// Whether a job's device still drives it: stored as `running` or `finished`, and so
 /// named in the API.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, sqlx::Type, schemars::JsonSchema,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "lowercase")]
-#[sqlx(rename_all = "lowercase")]
 pub enum JobStatus {
     /// The device's messages drive it.
     Running,
@@ -41,13 +39,22 @@ impl JobStatus {
     }
 }
 
-impl rusqlite::types::FromSql for JobStatus {
-    fn column_result(value: rusqlite::types::ValueRef<'_>) -> rusqlite::types::FromSqlResult<Self> {
-        match value.as_str()? {
-            "running" => Ok(JobStatus::Running),
-            "finished" => Ok(JobStatus::Finished),
-            _ => Err(rusqlite::types::FromSqlError::InvalidType),
+impl JobStatus {
+    fn of_name(name: &str) -> Option<JobStatus> {
+        match name {
+            "running" => Some(JobStatus::Running),
+            "finished" => Some(JobStatus::Finished),
+            _ => None,
         }
+    }
+}
+
+/// How a stored state is read (`#[sqlx(try_from = "String")]`).
+impl TryFrom<String> for JobStatus {
+    type Error = String;
+
+    fn try_from(name: String) -> Result<JobStatus, String> {
+        JobStatus::of_name(&name).ok_or_else(|| format!("unknown job state '{name}'"))
     }
 }
 
@@ -71,6 +78,7 @@ pub struct JobRow {
     /// `forward` or `reverse`.
     pub start_direction: String,
     /// `running` or `finished`.
+    #[sqlx(try_from = "String")]
     pub state: JobStatus,
     /// The JSON of its setup ([`JobSetup`]).
     pub setup: String,
@@ -116,98 +124,105 @@ pub struct NewJob {
 const COLUMNS: &str = "id, name, field_id, implement_id, device_id, calibration_id, coefficient, start_direction, \
      state, setup, prescription_version_id, first_log_id, last_log_id, created_ms, finished_ms, archived_ms";
 
-fn row(r: &rusqlite::Row) -> rusqlite::Result<JobRow> {
+fn row(r: &Row) -> LogResult<JobRow> {
     Ok(JobRow {
-        id: r.get(0)?,
-        name: r.get(1)?,
-        field_id: r.get(2)?,
-        implement_id: r.get(3)?,
-        device_id: r.get(4)?,
-        calibration_id: r.get(5)?,
-        coefficient: r.get(6)?,
-        start_direction: r.get(7)?,
-        state: r.get(8)?,
-        setup: r.get(9)?,
-        prescription_version_id: r.get(10)?,
-        first_log_id: r.get(11)?,
-        last_log_id: r.get(12)?,
-        created_ms: r.get(13)?,
-        finished_ms: r.get(14)?,
-        archived_ms: r.get(15)?,
+        id: r.int(0)?,
+        name: r.text(1)?,
+        field_id: r.int(2)?,
+        implement_id: r.int(3)?,
+        device_id: r.int(4)?,
+        calibration_id: r.opt_int(5)?,
+        coefficient: r.opt_real(6)?,
+        start_direction: r.text(7)?,
+        state: JobStatus::of_name(&r.text(8)?).ok_or(LogError::Type(8, "a job state"))?,
+        setup: r.text(9)?,
+        prescription_version_id: r.opt_int(10)?,
+        first_log_id: r.int(11)?,
+        last_log_id: r.opt_int(12)?,
+        created_ms: r.int(13)?,
+        finished_ms: r.opt_int(14)?,
+        archived_ms: r.opt_int(15)?,
     })
 }
 
 /// Stores a new running job (the log writer's connection).
-pub fn insert(conn: &Connection, j: &NewJob) -> rusqlite::Result<JobRow> {
-    conn.query_row(
+pub fn insert(db: &LogDb, j: &NewJob) -> LogResult<JobRow> {
+    let stored = db.row(
         &format!(
             "INSERT INTO jobs (name, field_id, implement_id, device_id, calibration_id, coefficient, start_direction, \
              state, setup, prescription_version_id, first_log_id, created_ms) \
-             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, 'running', ?8, ?9, ?10, ?11) RETURNING {COLUMNS}"
+             VALUES ($1, $2, $3, $4, $5, $6, $7, 'running', $8, $9, $10, $11) RETURNING {COLUMNS}"
         ),
-        params![
-            j.name,
-            j.field_id,
-            j.implement_id,
-            j.device_id,
-            j.calibration_id,
-            j.coefficient,
-            j.start_direction,
-            j.setup,
-            j.prescription_version_id,
-            j.first_log_id,
-            now_ms()
+        &[
+            j.name.as_str().into(),
+            j.field_id.into(),
+            j.implement_id.into(),
+            j.device_id.into(),
+            j.calibration_id.into(),
+            j.coefficient.into(),
+            j.start_direction.as_str().into(),
+            j.setup.as_str().into(),
+            j.prescription_version_id.into(),
+            j.first_log_id.into(),
+            now_ms().into(),
         ],
-        row,
-    )
+    )?;
+    row(&stored.ok_or(LogError::Type(0, "the new job"))?)
 }
 
 /// One job, on the log writer's connection.
-pub fn get_now(conn: &Connection, id: i64) -> rusqlite::Result<Option<JobRow>> {
-    conn.query_row(
-        &format!("SELECT {COLUMNS} FROM jobs WHERE id = ?1"),
-        params![id],
-        row,
-    )
-    .optional()
+pub fn get_now(db: &LogDb, id: i64) -> LogResult<Option<JobRow>> {
+    db.row(
+        &format!("SELECT {COLUMNS} FROM jobs WHERE id = $1"),
+        &[id.into()],
+    )?
+    .map(|r| row(&r))
+    .transpose()
 }
 
-/// Every running job, on the log writer's connection (at start).
-pub fn running_now(conn: &Connection) -> rusqlite::Result<Vec<JobRow>> {
-    let mut query = conn.prepare(&format!(
-        "SELECT {COLUMNS} FROM jobs WHERE state = 'running' ORDER BY id"
-    ))?;
-    let rows = query.query_map([], row)?;
-    rows.collect()
+/// Every running job, on a log connection (at start).
+pub fn running_now(db: &LogDb) -> LogResult<Vec<JobRow>> {
+    db.rows(
+        &format!("SELECT {COLUMNS} FROM jobs WHERE state = 'running' ORDER BY id"),
+        &[],
+    )?
+    .iter()
+    .map(row)
+    .collect()
 }
 
 /// Finishes a job at a log position.
-pub fn finish(conn: &Connection, id: i64, last_log_id: i64) -> rusqlite::Result<()> {
-    conn.execute(
-        "UPDATE jobs SET state = 'finished', last_log_id = ?1, finished_ms = ?2 WHERE id = ?3",
-        params![last_log_id, now_ms(), id],
+pub fn finish(db: &LogDb, id: i64, last_log_id: i64) -> LogResult<()> {
+    db.execute(
+        "UPDATE jobs SET state = 'finished', last_log_id = $1, finished_ms = $2 WHERE id = $3",
+        &[last_log_id.into(), now_ms().into(), id.into()],
     )?;
     Ok(())
 }
 
 /// Replaces a job's setup and where its coefficients came from (a recomputation).
 pub fn set_setup(
-    conn: &Connection,
+    db: &LogDb,
     id: i64,
     setup: &str,
     calibration_id: Option<i64>,
     coefficient: Option<f64>,
-) -> rusqlite::Result<()> {
-    conn.execute(
-        "UPDATE jobs SET setup = ?1, calibration_id = ?2, coefficient = ?3 WHERE id = ?4",
-        params![setup, calibration_id, coefficient, id],
+) -> LogResult<()> {
+    db.execute(
+        "UPDATE jobs SET setup = $1, calibration_id = $2, coefficient = $3 WHERE id = $4",
+        &[
+            setup.into(),
+            calibration_id.into(),
+            coefficient.into(),
+            id.into(),
+        ],
     )?;
     Ok(())
 }
 
 /// Archives a finished job (`archived`) or brings it back; answers whether a finished
 /// job with that id exists.
-pub async fn set_archived(pool: &SqlitePool, id: i64, archived: bool) -> sqlx::Result<bool> {
+pub async fn set_archived(pool: &Pool, id: i64, archived: bool) -> sqlx::Result<bool> {
     let done = sqlx::query(
         "UPDATE jobs SET archived_ms = CASE WHEN $1 THEN COALESCE(archived_ms, $2) ELSE NULL END \
          WHERE id = $3 AND state = 'finished'",
@@ -221,7 +236,7 @@ pub async fn set_archived(pool: &SqlitePool, id: i64, archived: bool) -> sqlx::R
 }
 
 /// One job.
-pub async fn get(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<JobRow>> {
+pub async fn get(pool: &Pool, id: i64) -> sqlx::Result<Option<JobRow>> {
     sqlx::query_as(&format!("SELECT {COLUMNS} FROM jobs WHERE id = $1"))
         .bind(id)
         .fetch_optional(pool)
@@ -229,7 +244,7 @@ pub async fn get(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<JobRow>> {
 }
 
 /// Every job, newest first.
-pub async fn list(pool: &SqlitePool) -> sqlx::Result<Vec<JobRow>> {
+pub async fn list(pool: &Pool) -> sqlx::Result<Vec<JobRow>> {
     sqlx::query_as(&format!("SELECT {COLUMNS} FROM jobs ORDER BY id DESC"))
         .fetch_all(pool)
         .await

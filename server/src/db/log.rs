@@ -15,7 +15,7 @@
 //! (`live::engine`), which [`LogDb::open_boot`] reads back after a restart.
 
 use super::now_ms;
-use rusqlite::{Connection, OpenFlags, OptionalExtension, params};
+use rusqlite::{Connection, OpenFlags, params};
 use std::path::Path;
 use std::time::Duration;
 use wheelgrid_core::units::Key;
@@ -152,15 +152,243 @@ pub enum BootError {
     TooManySensors(usize),
     /// The database failed.
     #[error(transparent)]
-    Db(#[from] rusqlite::Error),
+    Db(#[from] LogError),
+}
+
+/// A failure of the log's connection.
+#[derive(Debug, thiserror::Error)]
+pub enum LogError {
+    /// SQLite failed.
+    #[error(transparent)]
+    Sqlite(#[from] rusqlite::Error),
+    /// PostgreSQL failed.
+    #[error(transparent)]
+    Postgres(#[from] sqlx::Error),
+    /// An office reader's budget ran out ([`LogDb::reader_for`]).
+    #[error("interrupted: the time budget ran out")]
+    Interrupted,
+    /// A column held another type than the statement's reader expected.
+    #[error("log row: column {0} is not {1}")]
+    Type(usize, &'static str),
+}
+
+impl From<rusqlite::types::FromSqlError> for LogError {
+    fn from(e: rusqlite::types::FromSqlError) -> LogError {
+        LogError::Sqlite(e.into())
+    }
+}
+
+impl LogError {
+    /// Whether a statement stopped because its reader's budget ran out.
+    pub fn interrupted(&self) -> bool {
+        match self {
+            LogError::Interrupted => true,
+            LogError::Sqlite(e) => {
+                e.sqlite_error_code() == Some(rusqlite::ErrorCode::OperationInterrupted)
+            }
+            _ => false,
+        }
+    }
+}
+
+/// What the log's connection answers.
+pub type LogResult<T> = Result<T, LogError>;
+
+/// A parameter or column of the log connection's statements, typed even when null (so
+/// PostgreSQL knows a null's type).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Value {
+    /// An integer.
+    Int(Option<i64>),
+    /// A real.
+    Real(Option<f64>),
+    /// Text.
+    Text(Option<String>),
+}
+
+impl From<i64> for Value {
+    fn from(v: i64) -> Value {
+        Value::Int(Some(v))
+    }
+}
+
+impl From<Option<i64>> for Value {
+    fn from(v: Option<i64>) -> Value {
+        Value::Int(v)
+    }
+}
+
+impl From<Option<f64>> for Value {
+    fn from(v: Option<f64>) -> Value {
+        Value::Real(v)
+    }
+}
+
+impl From<&str> for Value {
+    fn from(v: &str) -> Value {
+        Value::Text(Some(v.to_string()))
+    }
+}
+
+impl From<Option<&str>> for Value {
+    fn from(v: Option<&str>) -> Value {
+        Value::Text(v.map(str::to_string))
+    }
+}
+
+/// A row the log's connection read.
+#[derive(Debug, Clone)]
+pub struct Row(Vec<Value>);
+
+impl Row {
+    /// Column `i`, an integer or null.
+    pub fn opt_int(&self, i: usize) -> LogResult<Option<i64>> {
+        match self.0.get(i) {
+            Some(Value::Int(v)) => Ok(*v),
+            Some(Value::Real(None) | Value::Text(None)) => Ok(None),
+            _ => Err(LogError::Type(i, "an integer")),
+        }
+    }
+
+    /// Column `i`, an integer.
+    pub fn int(&self, i: usize) -> LogResult<i64> {
+        self.opt_int(i)?.ok_or(LogError::Type(i, "an integer"))
+    }
+
+    /// Column `i`, a real or null (an integer is widened).
+    pub fn opt_real(&self, i: usize) -> LogResult<Option<f64>> {
+        match self.0.get(i) {
+            Some(Value::Real(v)) => Ok(*v),
+            Some(Value::Int(v)) => Ok(v.map(|v| v as f64)),
+            Some(Value::Text(None)) => Ok(None),
+            _ => Err(LogError::Type(i, "a real")),
+        }
+    }
+
+    /// Column `i`, text or null.
+    pub fn opt_text(&self, i: usize) -> LogResult<Option<String>> {
+        match self.0.get(i) {
+            Some(Value::Text(v)) => Ok(v.clone()),
+            Some(Value::Int(None) | Value::Real(None)) => Ok(None),
+            _ => Err(LogError::Type(i, "text")),
+        }
+    }
+
+    /// Column `i`, text.
+    pub fn text(&self, i: usize) -> LogResult<String> {
+        self.opt_text(i)?.ok_or(LogError::Type(i, "text"))
+    }
 }
 
 /// A connection to the log: read-write for the log writer, read-only for scans.
 #[derive(Debug)]
 pub struct LogDb {
-    conn: Connection,
-    /// `insert_sample(i + 1)`, for each number of count columns.
+    conn: Conn,
+    /// `insert_sample(i + 1)`, for each number of count columns (SQLite).
     sample_inserts: Vec<String>,
+}
+
+/// The database under a [`LogDb`].
+#[derive(Debug)]
+enum Conn {
+    Sqlite(Connection),
+    Postgres(Pg),
+}
+
+/// PostgreSQL for a synchronous thread: the server's pool, driven by its runtime.
+#[derive(Debug)]
+struct Pg {
+    pool: sqlx::PgPool,
+    runtime: tokio::runtime::Handle,
+    /// When an office reader's statements stop.
+    deadline: Option<std::time::Instant>,
+}
+
+impl Pg {
+    /// Runs `work` to its end, or to the reader's deadline.
+    fn run<T>(&self, work: impl std::future::Future<Output = LogResult<T>>) -> LogResult<T> {
+        match self.deadline {
+            None => self.runtime.block_on(work),
+            Some(deadline) => self.runtime.block_on(async {
+                tokio::time::timeout_at(deadline.into(), work)
+                    .await
+                    .unwrap_or(Err(LogError::Interrupted))
+            }),
+        }
+    }
+}
+
+/// `sql` with PostgreSQL's placeholders `$1` written as SQLite's numbered `?1`.
+fn numbered(sql: &str) -> String {
+    let mut out = String::with_capacity(sql.len());
+    let mut chars = sql.chars().peekable();
+    while let Some(c) = chars.next() {
+        if c == '$' && chars.peek().is_some_and(char::is_ascii_digit) {
+            out.push('?');
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+impl rusqlite::ToSql for Value {
+    fn to_sql(&self) -> rusqlite::Result<rusqlite::types::ToSqlOutput<'_>> {
+        match self {
+            Value::Int(v) => v.to_sql(),
+            Value::Real(v) => v.to_sql(),
+            Value::Text(v) => v.to_sql(),
+        }
+    }
+}
+
+fn sqlite_row(r: &rusqlite::Row, columns: usize) -> rusqlite::Result<Row> {
+    use rusqlite::types::ValueRef;
+    let mut values = Vec::with_capacity(columns);
+    for i in 0..columns {
+        values.push(match r.get_ref(i)? {
+            ValueRef::Null => Value::Text(None),
+            ValueRef::Integer(v) => Value::Int(Some(v)),
+            ValueRef::Real(v) => Value::Real(Some(v)),
+            ValueRef::Text(t) | ValueRef::Blob(t) => {
+                Value::Text(Some(String::from_utf8_lossy(t).into_owned()))
+            }
+        });
+    }
+    Ok(Row(values))
+}
+
+fn postgres_row(r: &sqlx::postgres::PgRow) -> LogResult<Row> {
+    use sqlx::{Column as _, Row as _, TypeInfo as _};
+    let mut values = Vec::with_capacity(r.columns().len());
+    for (i, column) in r.columns().iter().enumerate() {
+        values.push(match column.type_info().name() {
+            "INT8" => Value::Int(r.try_get(i)?),
+            "INT4" => Value::Int(r.try_get::<Option<i32>, _>(i)?.map(i64::from)),
+            "INT2" => Value::Int(r.try_get::<Option<i16>, _>(i)?.map(i64::from)),
+            "BOOL" => Value::Int(r.try_get::<Option<bool>, _>(i)?.map(i64::from)),
+            "FLOAT8" => Value::Real(r.try_get(i)?),
+            "FLOAT4" => Value::Real(r.try_get::<Option<f32>, _>(i)?.map(f64::from)),
+            _ => Value::Text(r.try_get(i)?),
+        });
+    }
+    Ok(Row(values))
+}
+
+/// `sql` with `params` bound, for PostgreSQL.
+fn postgres_query<'q>(
+    sql: &'q str,
+    params: &'q [Value],
+) -> sqlx::query::Query<'q, sqlx::Postgres, sqlx::postgres::PgArguments> {
+    let mut query = sqlx::query(sql);
+    for p in params {
+        query = match p {
+            Value::Int(v) => query.bind(*v),
+            Value::Real(v) => query.bind(*v),
+            Value::Text(v) => query.bind(v.as_deref()),
+        };
+    }
+    query
 }
 
 /// The insert of a key or rejected frame.
@@ -181,6 +409,20 @@ fn insert_sample(slots: usize) -> String {
     )
 }
 
+/// A batch of log rows on PostgreSQL: one statement of arrays, one round trip however
+/// many rows. The ids come from one sequence in the order of `u.o`, the rows' order.
+const INSERT_BATCH: &str = "INSERT INTO device_log (device_id, boot_id, seq, t_ms, kind, key, \
+     c0, c1, c2, c3, c4, c5, c6, c7, note, received_ms) \
+     SELECT u.d, u.b, u.s, u.t, u.k, u.key, u.c0, u.c1, u.c2, u.c3, u.c4, u.c5, u.c6, u.c7, u.n, $16 \
+     FROM UNNEST($1::int8[], $2::int8[], $3::int8[], $4::int8[], $5::int8[], $6::text[], \
+     $7::int8[], $8::int8[], $9::int8[], $10::int8[], $11::int8[], $12::int8[], $13::int8[], \
+     $14::int8[], $15::text[]) WITH ORDINALITY \
+     AS u(d, b, s, t, k, key, c0, c1, c2, c3, c4, c5, c6, c7, n, o) ORDER BY u.o RETURNING id";
+
+/// The insert of a device warning.
+const INSERT_WARNING: &str =
+    "INSERT INTO device_warnings (device_id, code, message, at_ms) VALUES ($1, $2, $3, $4)";
+
 /// The columns a scan reads, before the count columns it needs.
 const SCANNED: &str = "id, boot_id, seq, t_ms, kind, CASE WHEN kind = 2 THEN key END, \
      CASE WHEN kind = 2 AND seq IS NULL THEN note END";
@@ -193,8 +435,26 @@ fn seq_value(seq: Option<u64>) -> Option<i64> {
 impl LogDb {
     fn of(conn: Connection) -> LogDb {
         LogDb {
-            conn,
+            conn: Conn::Sqlite(conn),
             sample_inserts: (1..=SLOTS).map(insert_sample).collect(),
+        }
+    }
+
+    /// The log on PostgreSQL, through the server's pool; its statements run on `runtime`
+    /// while the calling thread waits. `budget` limits an office reader, as
+    /// [`LogDb::reader_for`] does on SQLite.
+    pub fn postgres(
+        pool: sqlx::PgPool,
+        runtime: tokio::runtime::Handle,
+        budget: Option<Duration>,
+    ) -> LogDb {
+        LogDb {
+            conn: Conn::Postgres(Pg {
+                pool,
+                runtime,
+                deadline: budget.map(|b| std::time::Instant::now() + b),
+            }),
+            sample_inserts: Vec::new(),
         }
     }
 
@@ -237,8 +497,9 @@ impl LogDb {
     pub fn reader_for(path: &Path, budget: Duration) -> rusqlite::Result<LogDb> {
         let db = LogDb::reader(path)?;
         let deadline = std::time::Instant::now() + budget;
-        db.conn
-            .progress_handler(10_000, Some(move || std::time::Instant::now() >= deadline));
+        if let Conn::Sqlite(conn) = &db.conn {
+            conn.progress_handler(10_000, Some(move || std::time::Instant::now() >= deadline));
+        }
         Ok(db)
     }
 
@@ -254,85 +515,81 @@ impl LogDb {
         Ok(LogDb::of(conn))
     }
 
-    /// The connection, for the other tables the log writer keeps (jobs, live runs).
-    pub fn conn(&self) -> &Connection {
-        &self.conn
+    /// Runs one statement (with `$1` placeholders); answers how many rows it changed.
+    pub fn execute(&self, sql: &str, params: &[Value]) -> LogResult<u64> {
+        match &self.conn {
+            Conn::Sqlite(conn) => {
+                let mut statement = conn.prepare_cached(&numbered(sql))?;
+                Ok(statement.execute(rusqlite::params_from_iter(params))? as u64)
+            }
+            Conn::Postgres(pg) => pg.run(async {
+                Ok(postgres_query(sql, params)
+                    .execute(&pg.pool)
+                    .await?
+                    .rows_affected())
+            }),
+        }
     }
 
-    /// The connection, for a transaction.
-    pub fn conn_mut(&mut self) -> &mut Connection {
-        &mut self.conn
+    /// Every row of a query (with `$1` placeholders).
+    pub fn rows(&self, sql: &str, params: &[Value]) -> LogResult<Vec<Row>> {
+        match &self.conn {
+            Conn::Sqlite(conn) => {
+                let mut statement = conn.prepare_cached(&numbered(sql))?;
+                let columns = statement.column_count();
+                let rows = statement.query_map(rusqlite::params_from_iter(params), |r| {
+                    sqlite_row(r, columns)
+                })?;
+                Ok(rows.collect::<rusqlite::Result<_>>()?)
+            }
+            Conn::Postgres(pg) => pg.run(async {
+                postgres_query(sql, params)
+                    .fetch_all(&pg.pool)
+                    .await?
+                    .iter()
+                    .map(postgres_row)
+                    .collect()
+            }),
+        }
+    }
+
+    /// The first row of a query, if any.
+    pub fn row(&self, sql: &str, params: &[Value]) -> LogResult<Option<Row>> {
+        Ok(self.rows(sql, params)?.into_iter().next())
+    }
+
+    /// Runs `statements` in one transaction: all of them or none.
+    pub fn in_transaction(&mut self, statements: &[(&str, Vec<Value>)]) -> LogResult<()> {
+        match &mut self.conn {
+            Conn::Sqlite(conn) => {
+                let tx = conn.transaction()?;
+                for (sql, params) in statements {
+                    tx.prepare_cached(&numbered(sql))?
+                        .execute(rusqlite::params_from_iter(params))?;
+                }
+                tx.commit()?;
+                Ok(())
+            }
+            Conn::Postgres(pg) => pg.run(async {
+                let mut tx = pg.pool.begin().await?;
+                for (sql, params) in statements {
+                    postgres_query(sql, params).execute(&mut *tx).await?;
+                }
+                tx.commit().await?;
+                Ok(())
+            }),
+        }
     }
 
     /// Stores a batch, and the warnings it raised, in one transaction: one fsync for all
     /// of it. Answers each entry's position.
-    pub fn append(
-        &mut self,
-        entries: &[NewEntry],
-        warnings: &[NewWarning],
-    ) -> rusqlite::Result<Vec<i64>> {
+    pub fn append(&mut self, entries: &[NewEntry], warnings: &[NewWarning]) -> LogResult<Vec<i64>> {
         let now = now_ms();
-        let tx = self.conn.transaction()?;
-        let mut ids = Vec::with_capacity(entries.len());
-        {
-            let mut statements: [Option<rusqlite::CachedStatement>; SLOTS + 1] = Default::default();
-            for e in entries {
-                let (head, slots) = (
-                    (
-                        e.device_id,
-                        e.boot_id,
-                        seq_value(e.seq),
-                        e.t_ms as i64,
-                        e.kind.code(),
-                    ),
-                    e.counts
-                        .iter()
-                        .rposition(Option::is_some)
-                        .map_or(1, |i| i + 1),
-                );
-                // Each statement is looked up once a batch, not once a row.
-                let which = if e.kind == Kind::Sample {
-                    slots - 1
-                } else {
-                    SLOTS
-                };
-                if statements[which].is_none() {
-                    let sql = self
-                        .sample_inserts
-                        .get(which)
-                        .map_or(INSERT_OTHER, String::as_str);
-                    statements[which] = Some(tx.prepare_cached(sql)?);
-                }
-                let Some(insert) = statements[which].as_mut() else {
-                    continue;
-                };
-                insert.raw_bind_parameter(1, head.0)?;
-                insert.raw_bind_parameter(2, head.1)?;
-                insert.raw_bind_parameter(3, head.2)?;
-                insert.raw_bind_parameter(4, head.3)?;
-                insert.raw_bind_parameter(5, head.4)?;
-                if e.kind == Kind::Sample {
-                    for (i, count) in e.counts.iter().take(slots).enumerate() {
-                        insert.raw_bind_parameter(6 + i, count)?;
-                    }
-                    insert.raw_bind_parameter(6 + slots, now)?;
-                } else {
-                    insert.raw_bind_parameter(6, e.key.map(Key::as_str))?;
-                    insert.raw_bind_parameter(7, &e.note)?;
-                    insert.raw_bind_parameter(8, now)?;
-                }
-                insert.raw_execute()?;
-                ids.push(tx.last_insert_rowid());
-            }
-            let mut warn = tx.prepare_cached(
-                "INSERT INTO device_warnings (device_id, code, message, at_ms) VALUES (?1, ?2, ?3, ?4)",
-            )?;
-            for w in warnings {
-                warn.execute(params![w.device_id, w.code, w.message, now])?;
-            }
+        let sample_inserts = &self.sample_inserts;
+        match &mut self.conn {
+            Conn::Sqlite(conn) => Ok(append_sqlite(conn, sample_inserts, entries, warnings, now)?),
+            Conn::Postgres(pg) => pg.run(append_postgres(&pg.pool, entries, warnings, now)),
         }
-        tx.commit()?;
-        Ok(ids)
     }
 
     /// Opens a device's boot for a hello: the stored one with the hello's new sensor names
@@ -343,31 +600,38 @@ impl LogDb {
         name: &str,
         sensors: &[String],
     ) -> Result<Boot, BootError> {
-        let found: Option<(i64, String, i64)> = self
-            .conn
-            .query_row(
-                "SELECT id, sensors, last_seq FROM device_boots WHERE device_id = ?1 AND name = ?2",
-                params![device_id, name],
-                |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)),
-            )
-            .optional()?;
-        let Some((id, stored, floor)) = found else {
+        let found = self.row(
+            "SELECT id, sensors, last_seq FROM device_boots WHERE device_id = $1 AND name = $2",
+            &[device_id.into(), name.into()],
+        )?;
+        let Some(found) = found else {
             if sensors.len() > SLOTS {
                 return Err(BootError::TooManySensors(sensors.len()));
             }
             let text = serde_json::to_string(sensors).unwrap_or_else(|_| "[]".into());
-            self.conn.execute(
-                "INSERT INTO device_boots (device_id, name, sensors, created_ms) VALUES (?1, ?2, ?3, ?4)",
-                params![device_id, name, text, now_ms()],
-            )?;
+            let id = self
+                .row(
+                    "INSERT INTO device_boots (device_id, name, sensors, created_ms) \
+                     VALUES ($1, $2, $3, $4) RETURNING id",
+                    &[
+                        device_id.into(),
+                        name.into(),
+                        text.as_str().into(),
+                        now_ms().into(),
+                    ],
+                )?
+                .map(|r| r.int(0))
+                .transpose()?
+                .ok_or(LogError::Type(0, "a new boot's id"))?;
             return Ok(Boot {
-                id: self.conn.last_insert_rowid(),
+                id,
                 device_id,
                 name: name.to_string(),
                 sensors: sensors.to_vec(),
                 last_seq: 0,
             });
         };
+        let (id, stored, floor) = (found.int(0)?, found.text(1)?, found.int(2)?);
         let mut known: Vec<String> = serde_json::from_str(&stored).unwrap_or_default();
         let before = known.len();
         for s in sensors {
@@ -380,22 +644,21 @@ impl LogDb {
         }
         if known.len() != before {
             let text = serde_json::to_string(&known).unwrap_or_else(|_| "[]".into());
-            self.conn.execute(
-                "UPDATE device_boots SET sensors = ?1 WHERE id = ?2",
-                params![text, id],
+            self.execute(
+                "UPDATE device_boots SET sensors = $1 WHERE id = $2",
+                &[text.as_str().into(), id.into()],
             )?;
         }
         // The boot's latest row has its highest seq (seqs are stored rising); the column
         // is a floor kept when a connection ends, for rows carried over from before.
-        let latest: Option<i64> = self
-            .conn
-            .query_row(
-                "SELECT seq FROM device_log WHERE device_id = ?1 AND boot_id = ?2 AND seq IS NOT NULL \
+        let latest = self
+            .row(
+                "SELECT seq FROM device_log WHERE device_id = $1 AND boot_id = $2 AND seq IS NOT NULL \
                  ORDER BY id DESC LIMIT 1",
-                params![device_id, id],
-                |r| r.get(0),
-            )
-            .optional()?;
+                &[device_id.into(), id.into()],
+            )?
+            .map(|r| r.int(0))
+            .transpose()?;
         Ok(Boot {
             id,
             device_id,
@@ -406,40 +669,44 @@ impl LogDb {
     }
 
     /// Keeps the highest seq of a boot, when its connection ends.
-    pub fn close_boot(&self, boot_id: i64, last_seq: u64) -> rusqlite::Result<()> {
-        self.conn.execute(
-            "UPDATE device_boots SET last_seq = ?1 WHERE id = ?2 AND last_seq < ?1",
-            params![seq_value(Some(last_seq)), boot_id],
+    pub fn close_boot(&self, boot_id: i64, last_seq: u64) -> LogResult<()> {
+        self.execute(
+            "UPDATE device_boots SET last_seq = $1 WHERE id = $2 AND last_seq < $1",
+            &[seq_value(Some(last_seq)).into(), boot_id.into()],
         )?;
         Ok(())
     }
 
     /// Every boot of a device.
-    pub fn boots(&self, device_id: i64) -> rusqlite::Result<Vec<Boot>> {
-        let mut query = self.conn.prepare_cached(
-            "SELECT id, name, sensors, last_seq FROM device_boots WHERE device_id = ?1 ORDER BY id",
-        )?;
-        let rows = query.query_map(params![device_id], |r| {
-            let sensors: String = r.get(2)?;
+    pub fn boots(&self, device_id: i64) -> LogResult<Vec<Boot>> {
+        self.rows(
+            "SELECT id, name, sensors, last_seq FROM device_boots WHERE device_id = $1 ORDER BY id",
+            &[device_id.into()],
+        )?
+        .iter()
+        .map(|r| {
             Ok(Boot {
-                id: r.get(0)?,
+                id: r.int(0)?,
                 device_id,
-                name: r.get(1)?,
-                sensors: serde_json::from_str(&sensors).unwrap_or_default(),
-                last_seq: r.get::<_, i64>(3)?.max(0) as u64,
+                name: r.text(1)?,
+                sensors: serde_json::from_str(&r.text(2)?).unwrap_or_default(),
+                last_seq: r.int(3)?.max(0) as u64,
             })
-        })?;
-        rows.collect()
+        })
+        .collect()
     }
 
     /// Where a job or live run attached now starts: the device's latest sample, whose
     /// counts become the reference, or just past the end of its log when it has none.
-    pub fn attach_point(&self, device_id: i64) -> rusqlite::Result<i64> {
-        let sample: Option<i64> = self.conn.query_row(
-            "SELECT MAX(id) FROM device_log WHERE device_id = ?1 AND kind = 1",
-            params![device_id],
-            |r| r.get(0),
-        )?;
+    pub fn attach_point(&self, device_id: i64) -> LogResult<i64> {
+        let sample = self
+            .row(
+                "SELECT MAX(id) FROM device_log WHERE device_id = $1 AND kind = 1",
+                &[device_id.into()],
+            )?
+            .map(|r| r.opt_int(0))
+            .transpose()?
+            .flatten();
         match sample {
             Some(id) => Ok(id),
             None => Ok(self.last_id(device_id)? + 1),
@@ -447,26 +714,28 @@ impl LogDb {
     }
 
     /// The position of a device's latest entry, 0 if none.
-    pub fn last_id(&self, device_id: i64) -> rusqlite::Result<i64> {
-        let id: Option<i64> = self.conn.query_row(
-            "SELECT MAX(id) FROM device_log WHERE device_id = ?1",
-            params![device_id],
-            |r| r.get(0),
-        )?;
+    pub fn last_id(&self, device_id: i64) -> LogResult<i64> {
+        let id = self
+            .row(
+                "SELECT MAX(id) FROM device_log WHERE device_id = $1",
+                &[device_id.into()],
+            )?
+            .map(|r| r.opt_int(0))
+            .transpose()?
+            .flatten();
         Ok(id.unwrap_or(0))
     }
 
     /// A device's latest bridge entry: its boot and clock, for keys pressed from the
     /// office.
-    pub fn latest_clock(&self, device_id: i64) -> rusqlite::Result<Option<(i64, u64)>> {
-        self.conn
-            .query_row(
-                "SELECT boot_id, t_ms FROM device_log WHERE device_id = ?1 AND seq IS NOT NULL \
-                 ORDER BY id DESC LIMIT 1",
-                params![device_id],
-                |r| Ok((r.get(0)?, r.get::<_, i64>(1)?.max(0) as u64)),
-            )
-            .optional()
+    pub fn latest_clock(&self, device_id: i64) -> LogResult<Option<(i64, u64)>> {
+        self.row(
+            "SELECT boot_id, t_ms FROM device_log WHERE device_id = $1 AND seq IS NOT NULL \
+             ORDER BY id DESC LIMIT 1",
+            &[device_id.into()],
+        )?
+        .map(|r| Ok((r.int(0)?, r.int(1)?.max(0) as u64)))
+        .transpose()
     }
 
     /// Calls `f` with each of a device's entries from position `first` to `last` (both
@@ -477,60 +746,238 @@ impl LogDb {
         device_id: i64,
         first: i64,
         last: Option<i64>,
-        mut f: impl FnMut(&Entry),
-    ) -> rusqlite::Result<u64> {
+        f: impl FnMut(&Entry),
+    ) -> LogResult<u64> {
         // Only the count columns the device's boots use are read: a ten-hour job is
         // 360,000 rows, and each column read costs on every one.
-        let slots: Option<i64> = self.conn.query_row(
-            "SELECT MAX(json_array_length(sensors)) FROM device_boots WHERE device_id = ?1",
-            params![device_id],
-            |r| r.get(0),
-        )?;
-        let slots = (slots.unwrap_or(0).max(1) as usize).min(SLOTS);
+        let slots = self
+            .boots(device_id)?
+            .iter()
+            .map(|b| b.sensors.len())
+            .max()
+            .unwrap_or(0)
+            .clamp(1, SLOTS);
         let counts: Vec<String> = (0..slots).map(|i| format!("c{i}")).collect();
-        let mut query = self.conn.prepare_cached(&format!(
-            "SELECT {SCANNED}, {} FROM device_log WHERE device_id = ?1 AND id >= ?2 AND id <= ?3 ORDER BY id",
+        let sql = format!(
+            "SELECT {SCANNED}, {} FROM device_log WHERE device_id = $1 AND id >= $2 AND id <= $3 ORDER BY id",
             counts.join(", ")
-        ))?;
-        let mut rows = query.query(params![device_id, first, last.unwrap_or(i64::MAX)])?;
-        let mut n = 0;
-        while let Some(r) = rows.next()? {
-            let Some(kind) = Kind::of_code(r.get(4)?) else {
-                continue;
-            };
-            let mut counts = [None; SLOTS];
-            if kind == Kind::Sample {
-                for (i, c) in counts.iter_mut().take(slots).enumerate() {
-                    *c = r.get::<_, Option<i64>>(7 + i)?.map(|v| v as u32);
-                }
-            }
-            let key: Option<String> = r.get(5)?;
-            f(&Entry {
-                id: r.get(0)?,
-                boot_id: r.get(1)?,
-                seq: r.get::<_, Option<i64>>(2)?.map(|s| s.max(0) as u64),
-                t_ms: r.get::<_, i64>(3)?.max(0) as u64,
-                kind,
-                key: key.as_deref().and_then(Key::from_name),
-                counts,
-                press_id: r.get(6)?,
-            });
-            n += 1;
+        );
+        let last = last.unwrap_or(i64::MAX);
+        match &self.conn {
+            Conn::Sqlite(conn) => Ok(scan_sqlite(conn, &sql, slots, (device_id, first, last), f)?),
+            Conn::Postgres(pg) => pg.run(scan_postgres(
+                &pg.pool,
+                &sql,
+                slots,
+                (device_id, first, last),
+                f,
+            )),
         }
-        Ok(n)
     }
 
     /// Copies what the WAL holds back into the database, without blocking the writer,
-    /// and keeps the WAL file from growing without end.
-    pub fn checkpoint(&self) -> rusqlite::Result<()> {
-        self.conn
-            .query_row("PRAGMA wal_checkpoint(PASSIVE)", [], |_| Ok(()))?;
+    /// and keeps the WAL file from growing without end. PostgreSQL does its own.
+    pub fn checkpoint(&self) -> LogResult<()> {
+        if let Conn::Sqlite(conn) = &self.conn {
+            conn.query_row("PRAGMA wal_checkpoint(PASSIVE)", [], |_| Ok(()))?;
+        }
         Ok(())
     }
 }
 
+fn append_sqlite(
+    conn: &mut Connection,
+    sample_inserts: &[String],
+    entries: &[NewEntry],
+    warnings: &[NewWarning],
+    now: i64,
+) -> rusqlite::Result<Vec<i64>> {
+    let tx = conn.transaction()?;
+    let mut ids = Vec::with_capacity(entries.len());
+    {
+        let mut statements: [Option<rusqlite::CachedStatement>; SLOTS + 1] = Default::default();
+        for e in entries {
+            let slots = e
+                .counts
+                .iter()
+                .rposition(Option::is_some)
+                .map_or(1, |i| i + 1);
+            // Each statement is looked up once a batch, not once a row.
+            let which = if e.kind == Kind::Sample {
+                slots - 1
+            } else {
+                SLOTS
+            };
+            if statements[which].is_none() {
+                let sql = sample_inserts
+                    .get(which)
+                    .map_or(INSERT_OTHER, String::as_str);
+                statements[which] = Some(tx.prepare_cached(sql)?);
+            }
+            let Some(insert) = statements[which].as_mut() else {
+                continue;
+            };
+            insert.raw_bind_parameter(1, e.device_id)?;
+            insert.raw_bind_parameter(2, e.boot_id)?;
+            insert.raw_bind_parameter(3, seq_value(e.seq))?;
+            insert.raw_bind_parameter(4, e.t_ms as i64)?;
+            insert.raw_bind_parameter(5, e.kind.code())?;
+            if e.kind == Kind::Sample {
+                for (i, count) in e.counts.iter().take(slots).enumerate() {
+                    insert.raw_bind_parameter(6 + i, count)?;
+                }
+                insert.raw_bind_parameter(6 + slots, now)?;
+            } else {
+                insert.raw_bind_parameter(6, e.key.map(Key::as_str))?;
+                insert.raw_bind_parameter(7, &e.note)?;
+                insert.raw_bind_parameter(8, now)?;
+            }
+            insert.raw_execute()?;
+            ids.push(tx.last_insert_rowid());
+        }
+        let mut warn = tx.prepare_cached(&numbered(INSERT_WARNING))?;
+        for w in warnings {
+            warn.execute(params![w.device_id, w.code, w.message, now])?;
+        }
+    }
+    tx.commit()?;
+    Ok(ids)
+}
+
+async fn append_postgres(
+    pool: &sqlx::PgPool,
+    entries: &[NewEntry],
+    warnings: &[NewWarning],
+    now: i64,
+) -> LogResult<Vec<i64>> {
+    let column = |f: &dyn Fn(&NewEntry) -> Option<i64>| -> Vec<Option<i64>> {
+        entries.iter().map(f).collect()
+    };
+    let count = |slot: usize| column(&|e| e.counts[slot].map(i64::from));
+    let mut tx = pool.begin().await?;
+    let mut ids: Vec<i64> = if entries.is_empty() {
+        Vec::new()
+    } else {
+        sqlx::query_scalar(INSERT_BATCH)
+            .bind(column(&|e| Some(e.device_id)))
+            .bind(column(&|e| e.boot_id))
+            .bind(column(&|e| seq_value(e.seq)))
+            .bind(column(&|e| Some(e.t_ms as i64)))
+            .bind(column(&|e| Some(e.kind.code())))
+            .bind(
+                entries
+                    .iter()
+                    .map(|e| e.key.map(|k| k.as_str().to_string()))
+                    .collect::<Vec<_>>(),
+            )
+            .bind(count(0))
+            .bind(count(1))
+            .bind(count(2))
+            .bind(count(3))
+            .bind(count(4))
+            .bind(count(5))
+            .bind(count(6))
+            .bind(count(7))
+            .bind(entries.iter().map(|e| e.note.clone()).collect::<Vec<_>>())
+            .bind(now)
+            .fetch_all(&mut *tx)
+            .await?
+    };
+    for w in warnings {
+        sqlx::query(INSERT_WARNING)
+            .bind(w.device_id)
+            .bind(w.code)
+            .bind(&w.message)
+            .bind(now)
+            .execute(&mut *tx)
+            .await?;
+    }
+    tx.commit().await?;
+    // One statement draws its ids from the sequence in the order it inserts, which is the
+    // order of the entries.
+    ids.sort_unstable();
+    Ok(ids)
+}
+
+fn scan_sqlite(
+    conn: &Connection,
+    sql: &str,
+    slots: usize,
+    (device_id, first, last): (i64, i64, i64),
+    mut f: impl FnMut(&Entry),
+) -> rusqlite::Result<u64> {
+    let mut query = conn.prepare_cached(&numbered(sql))?;
+    let mut rows = query.query(params![device_id, first, last])?;
+    let mut n = 0;
+    while let Some(r) = rows.next()? {
+        let Some(kind) = Kind::of_code(r.get(4)?) else {
+            continue;
+        };
+        let mut counts = [None; SLOTS];
+        if kind == Kind::Sample {
+            for (i, c) in counts.iter_mut().take(slots).enumerate() {
+                *c = r.get::<_, Option<i64>>(7 + i)?.map(|v| v as u32);
+            }
+        }
+        let key: Option<String> = r.get(5)?;
+        f(&Entry {
+            id: r.get(0)?,
+            boot_id: r.get(1)?,
+            seq: r.get::<_, Option<i64>>(2)?.map(|s| s.max(0) as u64),
+            t_ms: r.get::<_, i64>(3)?.max(0) as u64,
+            kind,
+            key: key.as_deref().and_then(Key::from_name),
+            counts,
+            press_id: r.get(6)?,
+        });
+        n += 1;
+    }
+    Ok(n)
+}
+
+async fn scan_postgres(
+    pool: &sqlx::PgPool,
+    sql: &str,
+    slots: usize,
+    (device_id, first, last): (i64, i64, i64),
+    mut f: impl FnMut(&Entry),
+) -> LogResult<u64> {
+    use futures_util::TryStreamExt as _;
+    use sqlx::Row as _;
+    let mut rows = sqlx::query(sql)
+        .bind(device_id)
+        .bind(first)
+        .bind(last)
+        .fetch(pool);
+    let mut n = 0;
+    while let Some(r) = rows.try_next().await? {
+        let Some(kind) = Kind::of_code(r.try_get(4)?) else {
+            continue;
+        };
+        let mut counts = [None; SLOTS];
+        if kind == Kind::Sample {
+            for (i, c) in counts.iter_mut().take(slots).enumerate() {
+                *c = r.try_get::<Option<i64>, _>(7 + i)?.map(|v| v as u32);
+            }
+        }
+        let key: Option<String> = r.try_get(5)?;
+        f(&Entry {
+            id: r.try_get(0)?,
+            boot_id: r.try_get(1)?,
+            seq: r.try_get::<Option<i64>, _>(2)?.map(|s| s.max(0) as u64),
+            t_ms: r.try_get::<i64, _>(3)?.max(0) as u64,
+            kind,
+            key: key.as_deref().and_then(Key::from_name),
+            counts,
+            press_id: r.try_get(6)?,
+        });
+        n += 1;
+    }
+    Ok(n)
+}
+
 /// How many entries a device has.
-pub async fn count(pool: &sqlx::SqlitePool, device_id: i64) -> sqlx::Result<i64> {
+pub async fn count(pool: &super::Pool, device_id: i64) -> sqlx::Result<i64> {
     sqlx::query_scalar("SELECT COUNT(*) FROM device_log WHERE device_id = $1")
         .bind(device_id)
         .fetch_one(pool)
@@ -550,7 +997,7 @@ pub struct DeviceWarning {
 
 /// A device's latest warnings, newest first.
 pub async fn warnings(
-    pool: &sqlx::SqlitePool,
+    pool: &super::Pool,
     device_id: i64,
     limit: i64,
 ) -> sqlx::Result<Vec<DeviceWarning>> {
@@ -573,7 +1020,10 @@ mod tests {
         // A query without end (a recursive count) is interrupted once the budget is spent.
         let db = LogDb::reader_for(&path, Duration::from_millis(300)).expect("reader");
         let started = std::time::Instant::now();
-        let endless = db.conn.query_row(
+        let Conn::Sqlite(conn) = &db.conn else {
+            unreachable!("a SQLite reader")
+        };
+        let endless = conn.query_row(
             "WITH RECURSIVE n(i) AS (SELECT 1 UNION ALL SELECT i + 1 FROM n) \
              SELECT COUNT(*) FROM n",
             [],
@@ -597,10 +1047,7 @@ mod tests {
         );
         // A reader without a budget (start-up replays) is not interrupted.
         let plain = LogDb::reader(&path).expect("reader");
-        let one: i64 = plain
-            .conn
-            .query_row("SELECT 1", [], |r| r.get(0))
-            .expect("runs");
-        assert_eq!(one, 1);
+        let one = plain.row("SELECT 1", &[]).expect("runs").expect("a row");
+        assert_eq!(one.int(0).expect("an integer"), 1);
     }
 }

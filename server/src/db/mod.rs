@@ -1,11 +1,19 @@
 //! The database: the only place SQL lives.
 //!
-//! SQLite through sqlx, in WAL mode with foreign keys on. Writes go through a pool of
-//! exactly one connection — SQLite has one writer at a time anyway, and queueing in the
-//! pool is fairer than `SQLITE_BUSY` retries — while reads use a small pool of read-only
-//! connections that WAL lets run beside the writer. One file per table or aggregate;
-//! queries are checked at run time (`query_as` + `FromRow`), so a fresh clone builds with
-//! no database, and every query is exercised by a test.
+//! One farm keeps everything in one SQLite file; a fleet runs several servers on one
+//! PostgreSQL database (`docs/deploy.md`). `WHEELGRID_DATABASE_URL` picks: `postgres://`
+//! or `postgresql://` selects PostgreSQL, `sqlite:` or a bare path SQLite. The office's
+//! queries go through sqlx's `Any` driver, so each is written once in SQL both read: `$1`
+//! placeholders, `BIGINT` and `DOUBLE PRECISION` columns, integers 0/1 for flags, text for
+//! JSON documents. Only the migrations differ (`migrations/sqlite`, `migrations/postgres`),
+//! and the device log's few statements on the live path ([`log`]).
+//!
+//! On SQLite, writes go through a pool of exactly one connection — SQLite has one writer
+//! at a time anyway, and queueing in the pool is fairer than `SQLITE_BUSY` retries — while
+//! reads use a small pool of read-only connections that WAL lets run beside the writer.
+//! On PostgreSQL both are one pool. One file per table or aggregate; queries are checked
+//! at run time (`query_as` + `FromRow`), so a fresh clone builds with no database, and
+//! every query is exercised by a test on both databases.
 
 pub mod calibrations;
 pub mod devices;
@@ -19,12 +27,15 @@ pub mod tokens;
 pub mod users;
 
 use anyhow::Context;
-use sqlx::sqlite::{
-    SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous,
-};
+use sqlx::postgres::{PgPool, PgPoolOptions};
+use sqlx::sqlite::SqliteConnectOptions;
+use sqlx::{AnyPool, any::AnyPoolOptions};
 use std::path::PathBuf;
 use std::str::FromStr;
 use std::time::Duration;
+
+/// The pool every office query takes.
+pub type Pool = AnyPool;
 
 /// Stored data that fails the checks it passed when it was written: a bug or a damaged
 /// file, never the client's fault (answered 500, the detail logged). The one error of
@@ -51,26 +62,57 @@ impl Corrupt {
     }
 }
 
-/// The migrations in `migrations/`, embedded in the binary.
-pub static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../migrations");
+/// SQLite's migrations, embedded in the binary.
+pub static SQLITE_MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../migrations/sqlite");
+/// PostgreSQL's migrations, embedded in the binary.
+pub static POSTGRES_MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../migrations/postgres");
 
-/// How many read-only connections serve reads.
+/// How many read-only connections serve reads on SQLite.
 const READ_CONNECTIONS: u32 = 4;
+/// How many connections a server keeps to PostgreSQL, for the office and the log.
+const POSTGRES_CONNECTIONS: u32 = 16;
 
-/// The database's two pools, and its file for the log's own connections (`log`).
+/// The advisory lock a server holds on its PostgreSQL database ("wheelgrd").
+const SERVER_LOCK: i64 = 0x7768_6565_6c67_7264;
+/// How long a starting server waits for that lock.
+const CLAIM_WAIT: Duration = Duration::from_secs(5);
+
+/// Which database a [`Db`] is on.
 #[derive(Debug, Clone)]
-pub struct Db {
-    /// The single writer of everything but the live tables.
-    pub write: SqlitePool,
-    /// Read-only connections.
-    pub read: SqlitePool,
-    /// The database file.
-    pub path: PathBuf,
+pub enum Backend {
+    /// One SQLite file.
+    Sqlite {
+        /// The database file, which the log's own connections open.
+        file: PathBuf,
+    },
+    /// A PostgreSQL database, perhaps shared by several servers.
+    Postgres {
+        /// The native pool the log's statements take.
+        pool: PgPool,
+        /// The runtime that drives it for the log's synchronous threads.
+        runtime: tokio::runtime::Handle,
+    },
 }
 
-/// Turns `WHEELGRID_DATABASE_URL` into connection options: `sqlite://path`, `sqlite:path`
-/// or a bare path.
-fn options(url: &str) -> anyhow::Result<SqliteConnectOptions> {
+/// The database's pools.
+#[derive(Debug, Clone)]
+pub struct Db {
+    /// The writer of everything but the live tables (SQLite: a single connection).
+    pub write: Pool,
+    /// Reads (SQLite: read-only connections).
+    pub read: Pool,
+    /// Which database, with what the log's connections need.
+    pub backend: Backend,
+}
+
+/// Whether `url` names a PostgreSQL database.
+pub fn is_postgres(url: &str) -> bool {
+    url.starts_with("postgres://") || url.starts_with("postgresql://")
+}
+
+/// Turns a SQLite `WHEELGRID_DATABASE_URL` into its URL and file: `sqlite://path`,
+/// `sqlite:path` or a bare path.
+fn sqlite_url(url: &str) -> anyhow::Result<(String, PathBuf)> {
     let url = if url.starts_with("sqlite:") {
         url.to_string()
     } else {
@@ -78,17 +120,33 @@ fn options(url: &str) -> anyhow::Result<SqliteConnectOptions> {
     };
     let options =
         SqliteConnectOptions::from_str(&url).with_context(|| format!("database URL '{url}'"))?;
-    Ok(options
-        .foreign_keys(true)
-        .journal_mode(SqliteJournalMode::Wal)
-        // FULL: a transaction that committed survives a power cut, not only a crash, which
-        // is what an ack to a bridge promises.
-        .synchronous(SqliteSynchronous::Full)
-        .busy_timeout(Duration::from_secs(5))
-        // 1 KiB pages for a new database (an existing one keeps its own): a commit writes
-        // every page it touched in full, and the device log's index touches one page per
-        // device in the commit, so smaller pages mean less to write for each message.
-        .page_size(1024))
+    Ok((url, options.get_filename().to_path_buf()))
+}
+
+/// The settings of every SQLite connection of the pools.
+const SQLITE_PRAGMAS: &str = "PRAGMA foreign_keys = ON; PRAGMA busy_timeout = 5000; \
+     PRAGMA journal_mode = WAL; PRAGMA synchronous = FULL;";
+
+/// `url` with SQLite's open mode: `rwc` creates the file, `ro` opens it read-only.
+fn with_mode(url: &str, mode: &str) -> String {
+    let separator = if url.contains('?') { '&' } else { '?' };
+    format!("{url}{separator}mode={mode}")
+}
+
+/// A SQLite pool of `connections` on `url`, each set up with [`SQLITE_PRAGMAS`]: FULL
+/// sync, because a transaction that committed must survive a power cut, not only a
+/// crash, which is what an ack to a bridge promises.
+async fn sqlite_pool(url: &str, connections: u32, pragmas: &'static str) -> sqlx::Result<Pool> {
+    AnyPoolOptions::new()
+        .max_connections(connections)
+        .after_connect(move |conn, _| {
+            Box::pin(async move {
+                sqlx::Executor::execute(&mut *conn, pragmas).await?;
+                Ok(())
+            })
+        })
+        .connect(url)
+        .await
 }
 
 /// `path` with `suffix` added to its file name (`wheelgrid.db-wal`).
@@ -144,12 +202,17 @@ impl ModePrivate for std::fs::OpenOptions {
 }
 
 impl Db {
-    /// Opens (creating the file if needed) and migrates the database.
+    /// Opens (creating a SQLite file if needed) and migrates the database. Several
+    /// servers may start together on one PostgreSQL database: its migrations run under a
+    /// lock (an advisory lock that sqlx takes), one server at a time.
     pub async fn open(url: &str) -> anyhow::Result<Db> {
-        let base = options(url)?;
+        sqlx::any::install_default_drivers();
+        if is_postgres(url) {
+            return Db::open_postgres(url).await;
+        }
+        let (url, file) = sqlite_url(url)?;
         // Owner-only, before SQLite first opens it: its WAL and shared-memory files take
         // the database file's mode.
-        let file = base.get_filename().to_path_buf();
         if file.as_os_str() != ":memory:" {
             for path in [
                 file.clone(),
@@ -161,22 +224,131 @@ impl Db {
                 })?;
             }
         }
-        let write = SqlitePoolOptions::new()
-            .max_connections(1)
-            .connect_with(base.clone().create_if_missing(true))
+        // 1 KiB pages for a new database (an existing one keeps its own): a commit writes
+        // every page it touched in full, and the device log's index touches one page per
+        // device in the commit, so smaller pages mean less to write for each message.
+        const FIRST: &str = "PRAGMA page_size = 1024; PRAGMA foreign_keys = ON; \
+             PRAGMA busy_timeout = 5000; PRAGMA journal_mode = WAL; PRAGMA synchronous = FULL;";
+        let write = sqlite_pool(&with_mode(&url, "rwc"), 1, FIRST)
             .await
             .with_context(|| format!("opening the database {url}"))?;
-        MIGRATOR
+        SQLITE_MIGRATOR
             .run(&write)
             .await
             .context("migrating the database")?;
-        let path = base.get_filename().to_path_buf();
-        let read = SqlitePoolOptions::new()
-            .max_connections(READ_CONNECTIONS)
-            .connect_with(base.read_only(true))
+        let read = sqlite_pool(&with_mode(&url, "ro"), READ_CONNECTIONS, SQLITE_PRAGMAS)
             .await
             .context("opening read connections")?;
-        Ok(Db { write, read, path })
+        Ok(Db {
+            write,
+            read,
+            backend: Backend::Sqlite { file },
+        })
+    }
+
+    async fn open_postgres(url: &str) -> anyhow::Result<Db> {
+        let shown = redacted(url);
+        let pool = PgPoolOptions::new()
+            .max_connections(POSTGRES_CONNECTIONS)
+            .acquire_timeout(Duration::from_secs(10))
+            .connect(url)
+            .await
+            .with_context(|| format!("opening the database {shown}"))?;
+        POSTGRES_MIGRATOR
+            .run(&pool)
+            .await
+            .context("migrating the database")?;
+        let office = AnyPoolOptions::new()
+            .max_connections(POSTGRES_CONNECTIONS)
+            .acquire_timeout(Duration::from_secs(10))
+            .connect(url)
+            .await
+            .with_context(|| format!("opening the database {shown}"))?;
+        Ok(Db {
+            write: office.clone(),
+            read: office,
+            backend: Backend::Postgres {
+                pool,
+                runtime: tokio::runtime::Handle::current(),
+            },
+        })
+    }
+
+    /// The log writer's connection ([`log::LogDb::writer`]).
+    pub fn log_writer(&self) -> log::LogResult<log::LogDb> {
+        match &self.backend {
+            Backend::Sqlite { file } => Ok(log::LogDb::writer(file)?),
+            Backend::Postgres { pool, runtime } => {
+                Ok(log::LogDb::postgres(pool.clone(), runtime.clone(), None))
+            }
+        }
+    }
+
+    /// A connection for reading the log, optionally with a time budget
+    /// ([`log::LogDb::reader_for`]).
+    pub fn log_reader(&self, budget: Option<Duration>) -> log::LogResult<log::LogDb> {
+        match (&self.backend, budget) {
+            (Backend::Sqlite { file }, None) => Ok(log::LogDb::reader(file)?),
+            (Backend::Sqlite { file }, Some(budget)) => Ok(log::LogDb::reader_for(file, budget)?),
+            (Backend::Postgres { pool, runtime }, budget) => {
+                Ok(log::LogDb::postgres(pool.clone(), runtime.clone(), budget))
+            }
+        }
+    }
+
+    /// Claims the database for this server for as long as it runs: on PostgreSQL a session
+    /// advisory lock on a connection of its own, so a second server started on the same
+    /// database stops with a clear error instead of writing the same devices' logs beside
+    /// the first (several servers at once are not served yet: docs/deploy.md). The lock
+    /// goes with the connection, so a server that dies frees it at once. Nothing on
+    /// SQLite, whose one file has one server by its nature (and the commands beside it).
+    pub async fn claim_for_server(&self, url: &str) -> anyhow::Result<()> {
+        use sqlx::Connection as _;
+        if !matches!(self.backend, Backend::Postgres { .. }) {
+            return Ok(());
+        }
+        let mut conn = sqlx::PgConnection::connect(url)
+            .await
+            .with_context(|| format!("opening the database {}", redacted(url)))?;
+        // A server killed a moment ago may still hold it until PostgreSQL sees its
+        // connection close: try for a few seconds.
+        let until = std::time::Instant::now() + CLAIM_WAIT;
+        let claimed = loop {
+            let claimed: bool = sqlx::query_scalar("SELECT pg_try_advisory_lock($1)")
+                .bind(SERVER_LOCK)
+                .fetch_one(&mut conn)
+                .await
+                .context("claiming the database")?;
+            if claimed || std::time::Instant::now() >= until {
+                break claimed;
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        };
+        anyhow::ensure!(
+            claimed,
+            "another wheelgrid server is serving the database {}: one server at a time serves \
+             a PostgreSQL database for now (docs/deploy.md)",
+            redacted(url)
+        );
+        tokio::spawn(async move {
+            // Holding the connection holds the lock; a ping now and then notices its loss.
+            loop {
+                tokio::time::sleep(Duration::from_secs(10)).await;
+                if let Err(e) = conn.ping().await {
+                    tracing::error!(error = %e, "lost the connection that claims the database");
+                    return;
+                }
+            }
+        });
+        Ok(())
+    }
+
+    /// The SQLite file, when the database is one.
+    pub fn file(&self) -> Option<&std::path::Path> {
+        match &self.backend {
+            Backend::Sqlite { file } => Some(file),
+            Backend::Postgres { .. } => None,
+        }
     }
 
     /// A consistent copy of the live database at `path`, taken while it serves.
@@ -206,10 +378,13 @@ impl Db {
         Ok(())
     }
 
-    /// Closes both pools, waiting for queries in flight.
+    /// Closes the pools, waiting for queries in flight.
     pub async fn close(&self) {
         self.write.close().await;
         self.read.close().await;
+        if let Backend::Postgres { pool, .. } = &self.backend {
+            pool.close().await;
+        }
     }
 }
 
@@ -237,7 +412,7 @@ pub enum Named {
 /// Whether a row of `table` other than `except` is called `name`, ignoring case and
 /// surrounding spaces.
 pub async fn name_taken(
-    pool: &SqlitePool,
+    pool: &Pool,
     table: Named,
     name: &str,
     except: Option<i64>,
@@ -248,16 +423,64 @@ pub async fn name_taken(
         Named::Devices => ("devices", " AND revoked_ms IS NULL"),
         Named::Calibrations => ("calibrations", ""),
     };
-    sqlx::query_scalar(&format!(
-        "SELECT COUNT(*) > 0 FROM {table} WHERE LOWER(TRIM(name)) = LOWER(TRIM($1)) AND id <> $2{only}"
+    let count: i64 = sqlx::query_scalar(&format!(
+        "SELECT COUNT(*) FROM {table} WHERE LOWER(TRIM(name)) = LOWER(TRIM($1)) AND id <> $2{only}"
     ))
     .bind(name)
     .bind(except.unwrap_or(0))
     .fetch_one(pool)
-    .await
+    .await?;
+    Ok(count > 0)
 }
 
 /// Whether an error is a foreign-key violation (a row still referenced elsewhere).
 pub fn is_foreign_key_violation(e: &sqlx::Error) -> bool {
-    matches!(e, sqlx::Error::Database(d) if d.message().contains("FOREIGN KEY"))
+    matches!(e, sqlx::Error::Database(d) if d.is_foreign_key_violation())
+}
+
+/// What `wheelgrid backup` says on PostgreSQL instead of copying: its own tools do it.
+pub const POSTGRES_BACKUP: &str = "the database is PostgreSQL, which wheelgrid does not copy: \
+back it up with PostgreSQL's own tools, for example\n\n    \
+pg_dump --format=custom --file=wheelgrid.dump \"$WHEELGRID_DATABASE_URL\"\n\n\
+and restore it into an empty database with\n\n    \
+pg_restore --dbname=\"$WHEELGRID_DATABASE_URL\" wheelgrid.dump\n\n\
+(or its replication and point-in-time recovery; see docs/deploy.md)";
+
+/// `url` without its password, to show in messages.
+pub fn redacted(url: &str) -> String {
+    match url::Url::parse(url) {
+        Ok(mut parsed) if parsed.password().is_some() => {
+            let _ = parsed.set_password(Some("***"));
+            parsed.to_string()
+        }
+        _ => url.to_string(),
+    }
+}
+
+/// A 0/1 flag column, read as an integer on both databases (sqlx's `Any` reads a `bool`
+/// only from a boolean, which SQLite has none of). Fields take it with
+/// `#[sqlx(try_from = "Flag")]`.
+#[derive(Debug, Clone, Copy)]
+pub struct Flag(bool);
+
+impl From<Flag> for bool {
+    fn from(flag: Flag) -> bool {
+        flag.0
+    }
+}
+
+impl sqlx::Type<sqlx::Any> for Flag {
+    fn type_info() -> sqlx::any::AnyTypeInfo {
+        <i64 as sqlx::Type<sqlx::Any>>::type_info()
+    }
+
+    fn compatible(ty: &sqlx::any::AnyTypeInfo) -> bool {
+        <i64 as sqlx::Type<sqlx::Any>>::compatible(ty)
+    }
+}
+
+impl<'r> sqlx::Decode<'r, sqlx::Any> for Flag {
+    fn decode(value: sqlx::any::AnyValueRef<'r>) -> Result<Flag, sqlx::error::BoxDynError> {
+        Ok(Flag(<i64 as sqlx::Decode<sqlx::Any>>::decode(value)? != 0))
+    }
 }

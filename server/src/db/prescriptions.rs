@@ -1,8 +1,9 @@
 //! Prescriptions: every version ever uploaded, unchanged once written, and which one is
 //! each field's current one. Jobs name the version they were started with.
 
+use super::Pool;
 use super::now_ms;
-use sqlx::{FromRow, SqlitePool};
+use sqlx::FromRow;
 
 /// A stored version.
 #[derive(Debug, Clone, FromRow)]
@@ -32,7 +33,7 @@ pub struct Current {
 /// Stores a new version and makes it the field's current one, in one transaction;
 /// versions no field and no job names any more are removed. Answers its id.
 pub async fn put(
-    pool: &SqlitePool,
+    pool: &Pool,
     field_id: i64,
     document: &str,
     source_format: &str,
@@ -62,7 +63,7 @@ pub async fn put(
 }
 
 async fn forget_unused(
-    tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
+    tx: &mut sqlx::Transaction<'_, sqlx::Any>,
     field_id: i64,
 ) -> sqlx::Result<()> {
     sqlx::query(
@@ -78,7 +79,7 @@ async fn forget_unused(
 }
 
 /// A field's current version.
-pub async fn current(pool: &SqlitePool, field_id: i64) -> sqlx::Result<Option<Current>> {
+pub async fn current(pool: &Pool, field_id: i64) -> sqlx::Result<Option<Current>> {
     sqlx::query_as(
         "SELECT p.version_id, v.uploaded_ms FROM prescriptions p \
          JOIN prescription_versions v ON v.id = p.version_id WHERE p.field_id = $1",
@@ -89,7 +90,7 @@ pub async fn current(pool: &SqlitePool, field_id: i64) -> sqlx::Result<Option<Cu
 }
 
 /// One version, with its document.
-pub async fn version(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<VersionRow>> {
+pub async fn version(pool: &Pool, id: i64) -> sqlx::Result<Option<VersionRow>> {
     sqlx::query_as(
         "SELECT id, field_id, document, source_format, uploaded_ms FROM prescription_versions WHERE id = $1",
     )
@@ -100,7 +101,7 @@ pub async fn version(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<VersionR
 
 /// Removes a field's prescription; versions its jobs name stay. Answers whether it had
 /// one.
-pub async fn delete(pool: &SqlitePool, field_id: i64) -> sqlx::Result<bool> {
+pub async fn delete(pool: &Pool, field_id: i64) -> sqlx::Result<bool> {
     let mut tx = pool.begin().await?;
     let done = sqlx::query("DELETE FROM prescriptions WHERE field_id = $1")
         .bind(field_id)

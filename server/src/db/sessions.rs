@@ -1,8 +1,9 @@
 //! Browser sessions behind the `wheelgrid_session` cookie.
 
+use super::Pool;
 use super::now_ms;
 use super::users::{JOINED_COLUMNS, UserRow};
-use sqlx::{FromRow, SqlitePool};
+use sqlx::FromRow;
 
 /// A live session and its user.
 #[derive(Debug, Clone, FromRow)]
@@ -23,7 +24,7 @@ pub struct SessionRow {
 
 /// Starts a session that ends after `lifetime_ms`, or `idle_ms` after its last use.
 pub async fn insert(
-    pool: &SqlitePool,
+    pool: &Pool,
     user_id: i64,
     token_hash: &str,
     csrf_token: &str,
@@ -46,7 +47,7 @@ pub async fn insert(
 }
 
 /// Keeps a session in use until `until` (never past its end, never sooner than it was).
-pub async fn keep_until(pool: &SqlitePool, id: i64, until: i64) -> sqlx::Result<()> {
+pub async fn keep_until(pool: &Pool, id: i64, until: i64) -> sqlx::Result<()> {
     sqlx::query(
         "UPDATE sessions SET idle_until_ms = CASE WHEN $1 < expires_ms THEN $1 ELSE expires_ms END \
          WHERE id = $2 AND idle_until_ms < $1",
@@ -59,7 +60,7 @@ pub async fn keep_until(pool: &SqlitePool, id: i64, until: i64) -> sqlx::Result<
 }
 
 /// The live session of a cookie.
-pub async fn find(pool: &SqlitePool, token_hash: &str) -> sqlx::Result<Option<SessionRow>> {
+pub async fn find(pool: &Pool, token_hash: &str) -> sqlx::Result<Option<SessionRow>> {
     sqlx::query_as(&format!(
         "SELECT s.id AS session_id, s.csrf_token, s.expires_ms, s.idle_until_ms, {JOINED_COLUMNS} \
          FROM sessions s JOIN users u ON u.id = s.user_id \
@@ -72,7 +73,7 @@ pub async fn find(pool: &SqlitePool, token_hash: &str) -> sqlx::Result<Option<Se
 }
 
 /// Ends one session.
-pub async fn delete(pool: &SqlitePool, id: i64) -> sqlx::Result<()> {
+pub async fn delete(pool: &Pool, id: i64) -> sqlx::Result<()> {
     sqlx::query("DELETE FROM sessions WHERE id = $1")
         .bind(id)
         .execute(pool)
@@ -81,7 +82,7 @@ pub async fn delete(pool: &SqlitePool, id: i64) -> sqlx::Result<()> {
 }
 
 /// Ends every session of a user but `keep` (after a password change elsewhere).
-pub async fn delete_others(pool: &SqlitePool, user_id: i64, keep: Option<i64>) -> sqlx::Result<()> {
+pub async fn delete_others(pool: &Pool, user_id: i64, keep: Option<i64>) -> sqlx::Result<()> {
     sqlx::query("DELETE FROM sessions WHERE user_id = $1 AND id != $2")
         .bind(user_id)
         .bind(keep.unwrap_or(-1))
@@ -91,7 +92,7 @@ pub async fn delete_others(pool: &SqlitePool, user_id: i64, keep: Option<i64>) -
 }
 
 /// Forgets sessions that have ended.
-pub async fn delete_expired(pool: &SqlitePool) -> sqlx::Result<u64> {
+pub async fn delete_expired(pool: &Pool) -> sqlx::Result<u64> {
     let done = sqlx::query("DELETE FROM sessions WHERE expires_ms <= $1 OR idle_until_ms <= $1")
         .bind(now_ms())
         .execute(pool)

@@ -1,8 +1,9 @@
 //! API tokens: a user's credentials for scripts and agronomy software.
 
+use super::Pool;
 use super::now_ms;
 use super::users::{JOINED_COLUMNS, UserRow};
-use sqlx::{FromRow, SqlitePool};
+use sqlx::FromRow;
 
 /// A token row, without its secret.
 #[derive(Debug, Clone, FromRow)]
@@ -21,7 +22,7 @@ pub struct TokenRow {
 
 /// Stores a new token's hash.
 pub async fn insert(
-    pool: &SqlitePool,
+    pool: &Pool,
     user_id: i64,
     name: &str,
     token_hash: &str,
@@ -39,7 +40,7 @@ pub async fn insert(
 }
 
 /// The user of a live token.
-pub async fn user_for(pool: &SqlitePool, token_hash: &str) -> sqlx::Result<Option<UserRow>> {
+pub async fn user_for(pool: &Pool, token_hash: &str) -> sqlx::Result<Option<UserRow>> {
     sqlx::query_as(&format!(
         "SELECT {JOINED_COLUMNS} FROM api_tokens t JOIN users u ON u.id = t.user_id \
          WHERE t.token_hash = $1 AND t.revoked_ms IS NULL"
@@ -50,7 +51,7 @@ pub async fn user_for(pool: &SqlitePool, token_hash: &str) -> sqlx::Result<Optio
 }
 
 /// A user's tokens, newest first.
-pub async fn list_for_user(pool: &SqlitePool, user_id: i64) -> sqlx::Result<Vec<TokenRow>> {
+pub async fn list_for_user(pool: &Pool, user_id: i64) -> sqlx::Result<Vec<TokenRow>> {
     sqlx::query_as(
         "SELECT id, user_id, name, created_ms, revoked_ms FROM api_tokens WHERE user_id = $1 ORDER BY id DESC",
     )
@@ -60,7 +61,7 @@ pub async fn list_for_user(pool: &SqlitePool, user_id: i64) -> sqlx::Result<Vec<
 }
 
 /// One token.
-pub async fn get(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<TokenRow>> {
+pub async fn get(pool: &Pool, id: i64) -> sqlx::Result<Option<TokenRow>> {
     sqlx::query_as("SELECT id, user_id, name, created_ms, revoked_ms FROM api_tokens WHERE id = $1")
         .bind(id)
         .fetch_optional(pool)
@@ -68,7 +69,7 @@ pub async fn get(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<TokenRow>> {
 }
 
 /// Revokes a token; answers whether it was live.
-pub async fn revoke(pool: &SqlitePool, id: i64) -> sqlx::Result<bool> {
+pub async fn revoke(pool: &Pool, id: i64) -> sqlx::Result<bool> {
     let done =
         sqlx::query("UPDATE api_tokens SET revoked_ms = $1 WHERE id = $2 AND revoked_ms IS NULL")
             .bind(now_ms())
@@ -80,7 +81,7 @@ pub async fn revoke(pool: &SqlitePool, id: i64) -> sqlx::Result<bool> {
 
 /// Revokes every live token of a user (a new password ends what the old one made);
 /// answers how many.
-pub async fn revoke_all_for(pool: &SqlitePool, user_id: i64) -> sqlx::Result<u64> {
+pub async fn revoke_all_for(pool: &Pool, user_id: i64) -> sqlx::Result<u64> {
     let done = sqlx::query(
         "UPDATE api_tokens SET revoked_ms = $1 WHERE user_id = $2 AND revoked_ms IS NULL",
     )

@@ -1,8 +1,9 @@
 //! People who sign in, with their role.
 
+use super::Pool;
 use super::now_ms;
 use crate::auth::Role;
-use sqlx::{FromRow, SqlitePool};
+use sqlx::FromRow;
 
 /// A user row.
 #[derive(Debug, Clone, FromRow)]
@@ -14,8 +15,10 @@ pub struct UserRow {
     /// argon2id PHC string.
     pub password_hash: String,
     /// What they may do.
+    #[sqlx(try_from = "String")]
     pub role: Role,
     /// Set for a one-time password: the user must choose a new one first.
+    #[sqlx(try_from = "super::Flag")]
     pub must_change_password: bool,
     /// When the one-time password stops working, ms since the epoch.
     pub one_time_until_ms: Option<i64>,
@@ -38,7 +41,7 @@ pub(super) const JOINED_COLUMNS: &str = "u.id, u.username, u.password_hash, u.ro
      u.must_change_password, u.one_time_until_ms, u.created_ms";
 
 /// How many users there are.
-pub async fn count(pool: &SqlitePool) -> sqlx::Result<i64> {
+pub async fn count(pool: &Pool) -> sqlx::Result<i64> {
     sqlx::query_scalar("SELECT COUNT(*) FROM users")
         .fetch_one(pool)
         .await
@@ -53,7 +56,7 @@ const ANOTHER_ADMIN_OR_NONE: &str =
 /// Adds a user; `None` when the name is taken. `one_time_until_ms` makes the password a
 /// one-time one, working until then.
 pub async fn insert(
-    pool: &SqlitePool,
+    pool: &Pool,
     username: &str,
     password_hash: &str,
     role: Role,
@@ -66,8 +69,8 @@ pub async fn insert(
     ))
     .bind(username)
     .bind(password_hash)
-    .bind(role)
-    .bind(one_time_until_ms.is_some())
+    .bind(role.as_str())
+    .bind(i64::from(one_time_until_ms.is_some()))
     .bind(one_time_until_ms)
     .bind(now_ms())
     .fetch_one(pool)
@@ -80,7 +83,7 @@ pub async fn insert(
 }
 
 /// One user by id.
-pub async fn get(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<UserRow>> {
+pub async fn get(pool: &Pool, id: i64) -> sqlx::Result<Option<UserRow>> {
     sqlx::query_as(&format!("SELECT {COLUMNS} FROM users WHERE id = $1"))
         .bind(id)
         .fetch_optional(pool)
@@ -88,7 +91,7 @@ pub async fn get(pool: &SqlitePool, id: i64) -> sqlx::Result<Option<UserRow>> {
 }
 
 /// One user by name.
-pub async fn by_username(pool: &SqlitePool, username: &str) -> sqlx::Result<Option<UserRow>> {
+pub async fn by_username(pool: &Pool, username: &str) -> sqlx::Result<Option<UserRow>> {
     sqlx::query_as(&format!("SELECT {COLUMNS} FROM users WHERE username = $1"))
         .bind(username)
         .fetch_optional(pool)
@@ -96,7 +99,7 @@ pub async fn by_username(pool: &SqlitePool, username: &str) -> sqlx::Result<Opti
 }
 
 /// Every user, by name.
-pub async fn list(pool: &SqlitePool) -> sqlx::Result<Vec<UserRow>> {
+pub async fn list(pool: &Pool) -> sqlx::Result<Vec<UserRow>> {
     sqlx::query_as(&format!("SELECT {COLUMNS} FROM users ORDER BY username"))
         .fetch_all(pool)
         .await
@@ -104,20 +107,34 @@ pub async fn list(pool: &SqlitePool) -> sqlx::Result<Vec<UserRow>> {
 
 /// Changes a user's role, unless that would leave no administrator; answers whether it
 /// changed (`false`: no such user, or the last administrator).
-pub async fn set_role(pool: &SqlitePool, id: i64, role: Role) -> sqlx::Result<bool> {
+pub async fn set_role(pool: &Pool, id: i64, role: Role) -> sqlx::Result<bool> {
+    let mut tx = lock_administrators(pool).await?;
     let done = sqlx::query(&format!(
         "UPDATE users SET role = $1 WHERE id = $2 AND ($1 = 'admin' OR {ANOTHER_ADMIN_OR_NONE})"
     ))
-    .bind(role)
+    .bind(role.as_str())
     .bind(id)
-    .execute(pool)
+    .execute(&mut *tx)
     .await?;
+    tx.commit().await?;
     Ok(done.rows_affected() == 1)
+}
+
+/// A transaction holding the administrators' rows, so that two demotions or deletions at
+/// once cannot each count the other as the administrator left: on PostgreSQL the second
+/// waits for the first and then sees it (each statement reads anew); on SQLite, whose one
+/// writer already runs them one after the other, it changes nothing.
+async fn lock_administrators(pool: &Pool) -> sqlx::Result<sqlx::Transaction<'static, sqlx::Any>> {
+    let mut tx = pool.begin().await?;
+    sqlx::query("UPDATE users SET role = role WHERE role = 'admin'")
+        .execute(&mut *tx)
+        .await?;
+    Ok(tx)
 }
 
 /// Makes a user an administrator, by name (the command line's way back when none is
 /// left); answers whether the user exists.
-pub async fn promote(pool: &SqlitePool, username: &str) -> sqlx::Result<bool> {
+pub async fn promote(pool: &Pool, username: &str) -> sqlx::Result<bool> {
     let done = sqlx::query("UPDATE users SET role = 'admin' WHERE username = $1")
         .bind(username)
         .execute(pool)
@@ -128,7 +145,7 @@ pub async fn promote(pool: &SqlitePool, username: &str) -> sqlx::Result<bool> {
 /// Sets a user's password hash; with `one_time_until_ms` a one-time password, which must
 /// be changed at next sign-in and works until then.
 pub async fn set_password(
-    pool: &SqlitePool,
+    pool: &Pool,
     id: i64,
     password_hash: &str,
     one_time_until_ms: Option<i64>,
@@ -138,7 +155,7 @@ pub async fn set_password(
          WHERE id = $4",
     )
     .bind(password_hash)
-    .bind(one_time_until_ms.is_some())
+    .bind(i64::from(one_time_until_ms.is_some()))
     .bind(one_time_until_ms)
     .bind(id)
     .execute(pool)
@@ -148,12 +165,14 @@ pub async fn set_password(
 
 /// Removes a user with their tokens and sessions, unless they are the last
 /// administrator; answers whether it removed them.
-pub async fn delete(pool: &SqlitePool, id: i64) -> sqlx::Result<bool> {
+pub async fn delete(pool: &Pool, id: i64) -> sqlx::Result<bool> {
+    let mut tx = lock_administrators(pool).await?;
     let done = sqlx::query(&format!(
         "DELETE FROM users WHERE id = $1 AND {ANOTHER_ADMIN_OR_NONE}"
     ))
     .bind(id)
-    .execute(pool)
+    .execute(&mut *tx)
     .await?;
+    tx.commit().await?;
     Ok(done.rows_affected() == 1)
 }

@@ -23,7 +23,7 @@ use crate::db::log::{BootError, Entry, Kind, LogDb, NewEntry, NewWarning, SLOTS}
 use crate::db::{self, jobs::JobRow, jobs::NewJob};
 use crate::error::{AppError, AppResult};
 use std::collections::{HashMap, HashSet, VecDeque};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tokio::sync::{oneshot, watch};
@@ -207,8 +207,8 @@ pub enum Request {
 /// Settings of the log writer.
 #[derive(Debug, Clone)]
 pub(crate) struct EngineConfig {
-    /// The database file.
-    pub path: PathBuf,
+    /// The database.
+    pub db: crate::db::Db,
     /// Below this many free bytes on its disk, nothing more is stored.
     pub min_free_bytes: u64,
 }
@@ -299,7 +299,7 @@ impl Engine {
         jobs: Vec<(JobRow, JobSetup, JobConfig)>,
         runs: Vec<(db::calibrations::LiveRow, Implement)>,
     ) -> anyhow::Result<Engine> {
-        let db = LogDb::writer(&config.path)?;
+        let db = config.db.log_writer()?;
         let mut engine = Engine {
             hub,
             db,
@@ -418,7 +418,11 @@ impl Engine {
             .is_none_or(|at| now.duration_since(at) >= STORAGE_EVERY)
         {
             self.storage_checked = Some(now);
-            let dir = self.config.path.parent().unwrap_or(Path::new("."));
+            // On PostgreSQL the database's disk is its server's, watched by its own tools.
+            let Some(file) = self.config.db.file() else {
+                return false;
+            };
+            let dir = file.parent().unwrap_or(Path::new("."));
             let full = match fs4::available_space(dir) {
                 Ok(free) => free < self.config.min_free_bytes,
                 Err(e) => {
@@ -718,7 +722,7 @@ impl Engine {
     ) -> Result<BootOpened, BootRefused> {
         let device_id = link.device_id;
         let revoked = self.revoked.contains(&device_id)
-            || db::devices::is_revoked(self.db.conn(), device_id).unwrap_or(true);
+            || db::devices::is_revoked(&self.db, device_id).unwrap_or(true);
         if revoked {
             self.revoked.insert(device_id);
             return Err(BootRefused::Revoked);
@@ -847,7 +851,7 @@ impl Engine {
             ));
         }
         job.first_log_id = self.db.attach_point(job.device_id)?;
-        let row = db::jobs::insert(self.db.conn(), &job)?;
+        let row = db::jobs::insert(&self.db, &job)?;
         let replayed = replay::replay(&self.db, config, row.device_id, row.first_log_id, None)?;
         self.install_job(row.clone(), setup, replayed);
         self.command(Instant::now(), row.id, true);
@@ -910,8 +914,8 @@ impl Engine {
         };
         let device_id = lock(&job).row.device_id;
         let last = self.db.last_id(device_id)?;
-        db::jobs::finish(self.db.conn(), job_id, last)?;
-        let row = db::jobs::get_now(self.db.conn(), job_id)?
+        db::jobs::finish(&self.db, job_id, last)?;
+        let row = db::jobs::get_now(&self.db, job_id)?
             .ok_or_else(|| AppError::not_found("job", job_id))?;
         self.jobs.remove(&job_id);
         self.hub.publish_job(job_id, None);
@@ -944,8 +948,8 @@ impl Engine {
         coefficient: Option<f64>,
     ) -> AppResult<()> {
         let text = serde_json::to_string(&setup).map_err(anyhow::Error::from)?;
-        db::jobs::set_setup(self.db.conn(), job_id, &text, calibration_id, coefficient)?;
-        let row = db::jobs::get_now(self.db.conn(), job_id)?
+        db::jobs::set_setup(&self.db, job_id, &text, calibration_id, coefficient)?;
+        let row = db::jobs::get_now(&self.db, job_id)?
             .ok_or_else(|| AppError::not_found("job", job_id))?;
         self.hub.keep_finished(job_id, None);
         let (Some(job), Some(mut replayed)) = (self.jobs.get(&job_id).cloned(), replayed) else {
@@ -1013,7 +1017,7 @@ impl Engine {
             )));
         }
         let first = self.db.attach_point(device_id)?;
-        db::calibrations::start_live(self.db.conn(), calibration_id, device_id, first)?;
+        db::calibrations::start_live(&self.db, calibration_id, device_id, first)?;
         self.install_calibration(calibration_id, device_id, implement, first)?;
         Ok(())
     }
@@ -1033,7 +1037,7 @@ impl Engine {
         } else {
             Some(serde_json::to_string(&run).map_err(anyhow::Error::from)?)
         };
-        db::calibrations::finish_live(self.db.conn_mut(), calibration_id, readings.as_deref())?;
+        db::calibrations::finish_live(&mut self.db, calibration_id, readings.as_deref())?;
         self.calibrations.remove(&calibration_id);
         self.hub.publish_calibration(calibration_id, None);
         self.attach(device_id, None, None);
@@ -1042,7 +1046,7 @@ impl Engine {
     }
 
     fn revoke(&mut self, device_id: i64) -> AppResult<bool> {
-        let existed = db::devices::exists(self.db.conn(), device_id)?;
+        let existed = db::devices::exists(&self.db, device_id)?;
         if !existed {
             return Ok(false);
         }
@@ -1053,7 +1057,7 @@ impl Engine {
         if let Some(link) = self.devices.get_mut(&device_id).and_then(|d| d.link.take()) {
             link.deliver(|inbox: &mut Inbox| inbox.close = Some(Close::Revoked));
         }
-        db::devices::revoke(self.db.conn(), device_id)?;
+        db::devices::revoke(&self.db, device_id)?;
         Ok(true)
     }
 }
@@ -1075,10 +1079,13 @@ fn deliver(answers: Answers) {
 /// Copies the WAL back into the database once a second, off the live path: the log
 /// writer's commits never do it themselves.
 pub(crate) fn checkpoints(
-    path: PathBuf,
+    db: &crate::db::Db,
     stop: tokio_util::sync::CancellationToken,
 ) -> anyhow::Result<()> {
-    let db = LogDb::checkpointer(&path)?;
+    let Some(file) = db.file() else {
+        return Ok(());
+    };
+    let db = LogDb::checkpointer(file)?;
     std::thread::Builder::new()
         .name("checkpoint".into())
         .spawn(move || {

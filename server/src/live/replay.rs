@@ -6,7 +6,7 @@
 
 use crate::AppState;
 pub(crate) use crate::db::jobs::JobSetup;
-use crate::db::log::{Boot, Entry, Kind, LogDb, SLOTS};
+use crate::db::log::{Boot, Entry, Kind, LogDb, LogResult, SLOTS};
 use crate::error::AppResult;
 use std::collections::HashMap;
 use wheelgrid_core::job::{Input, Job, JobConfig, KeyPress, Sample};
@@ -120,7 +120,7 @@ pub(crate) fn replay(
     device_id: i64,
     first: i64,
     last: Option<i64>,
-) -> rusqlite::Result<Replayed> {
+) -> LogResult<Replayed> {
     let mut replayed = Replayed {
         job: Job::new(config),
         reader: LogReader::new(),
@@ -141,11 +141,11 @@ pub(crate) async fn replay_offloaded(
     first: i64,
     last: Option<i64>,
 ) -> AppResult<Replayed> {
-    let path = state.db.path.clone();
+    let db = state.db.clone();
     state
         .offload
         .run(move || {
-            let db = LogDb::reader_for(&path, crate::offload::BUDGET)?;
+            let db = db.log_reader(Some(crate::offload::BUDGET))?;
             replay(&db, config, device_id, first, last)
         })
         .await?
@@ -155,7 +155,7 @@ pub(crate) async fn replay_offloaded(
 impl Replayed {
     /// Feeds the job every entry after the last one fed, to `last` (to the end when
     /// `None`); boots opened since are learnt first.
-    pub fn feed(&mut self, db: &LogDb, device_id: i64, last: Option<i64>) -> rusqlite::Result<()> {
+    pub fn feed(&mut self, db: &LogDb, device_id: i64, last: Option<i64>) -> LogResult<()> {
         self.reader
             .learn_all(&db.boots(device_id)?, &self.job.config().implement);
         let Replayed {
