@@ -4,7 +4,11 @@
 # Prints wheelgrid-load's report for: DEVICES bridges at HZ; the ingest ceiling (200
 # bridges as fast as acks allow) with the echo and storage baselines; bridges at 10 Hz
 # alone and beside heavy office work; and a ten-hour job (360,000 samples) recomputed
-# through the API. Each part runs on a server of its own with a fresh SQLite file.
+# through the API. Each part runs on a server of its own with a fresh database.
+#
+# WHEELGRID_BENCH_DATABASES="sqlite postgres" runs the first three parts on each in turn,
+# in the same run: PostgreSQL on a throwaway cluster of tests/postgres/throwaway.sh with
+# fsync on, on this machine (so it shares the two cores with the server and the load).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 devices=${1:-1000}
@@ -13,12 +17,29 @@ seconds=${3:-20}
 ulimit -n 65536 2>/dev/null || ulimit -n "$(ulimit -Hn)"
 cargo build --release --locked -p wheelgrid-server -p wheelgrid-bench
 dir=$(mktemp -d)
-trap 'rm -rf "$dir"' EXIT
+pg_dir=$(mktemp -d)
+trap 'bash tests/postgres/throwaway.sh stop "$pg_dir"; rm -rf "$dir"' EXIT
 token=bench-$(date +%s)-0123456789abcdef0123456789
+databases=${WHEELGRID_BENCH_DATABASES:-sqlite}
+case " $databases " in
+  *" postgres "*) pg=$(THROWAWAY_FSYNC=on bash tests/postgres/throwaway.sh start "$pg_dir") ;;
+esac
+
+# The URL of a fresh database called $1 on $database.
+database_url() {
+  if [ "$database" = postgres ]; then
+    psql -q "$pg/postgres" -c "CREATE DATABASE $1" >/dev/null
+    echo "$pg/$1"
+  else
+    echo "sqlite://$dir/$1.db"
+  fi
+}
 
 serve() {
+  local url
+  url=$(database_url "$1")
   WHEELGRID_BOOTSTRAP_TOKEN=$token WHEELGRID_LISTEN=127.0.0.1:0 WHEELGRID_LOG=warn \
-    WHEELGRID_DATABASE_URL="sqlite://$dir/$1.db" ./target/release/wheelgrid serve >"$dir/$1.out" 2>"$dir/$1.err" &
+    WHEELGRID_DATABASE_URL="$url" ./target/release/wheelgrid serve >"$dir/$1.out" 2>"$dir/$1.err" &
   pid=$!
   for _ in $(seq 100); do
     url=$(grep -o 'http://[0-9.:]*' "$dir/$1.out" 2>/dev/null || true)
@@ -35,20 +56,22 @@ stop() {
   kill "$pid"; wait "$pid" 2>/dev/null || true
 }
 
-echo "== $devices bridges at $hz Hz for $seconds s"
-serve fleet
-load fleet --devices "$devices" --hz "$hz" --duration "$seconds"
-stop
+for database in $databases; do
+  echo "== $database: $devices bridges at $hz Hz for $seconds s"
+  serve "fleet_$database"
+  load fleet --devices "$devices" --hz "$hz" --duration "$seconds"
+  stop
 
-echo "== ingest ceiling: 200 bridges, as fast as acks allow, with baselines"
-serve ceiling
-load fleet --devices 200 --hz 0 --duration 10 --baselines
-stop
+  echo "== $database: ingest ceiling: 200 bridges, as fast as acks allow, with baselines"
+  serve "ceiling_$database"
+  load fleet --devices 200 --hz 0 --duration 10 --baselines
+  stop
 
-echo "== office work beside bridges at 10 Hz"
-serve office
-load office --bridges "${OFFICE_BRIDGES:-10}" --duration "$seconds"
-stop
+  echo "== $database: office work beside bridges at 10 Hz"
+  serve "office_$database"
+  load office --bridges "${OFFICE_BRIDGES:-10}" --duration "$seconds"
+  stop
+done
 
 echo "== a ten-hour job recomputed through the API"
 ./target/release/wheelgrid-load recompute --samples 360000

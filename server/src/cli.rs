@@ -144,6 +144,11 @@ pub struct ServeArgs {
         value_name = "PEM"
     )]
     pub tls_key: Option<PathBuf>,
+    /// On PostgreSQL: when another server serves the database, wait for it to stop or
+    /// die and take over (listening only then), instead of giving up after 5 s. A standby
+    /// for failover (docs/deploy.md).
+    #[arg(long, env = "WHEELGRID_STANDBY", value_parser = clap::builder::BoolishValueParser::new())]
+    pub standby: bool,
     /// An office session ends after this many minutes without use (a page opened, a form
     /// sent, a change made; a live map only watching does not count).
     #[arg(long, env = "WHEELGRID_IDLE_MINUTES", value_name = "MINUTES",
@@ -344,6 +349,7 @@ async fn serve(args: ServeArgs) -> anyhow::Result<()> {
         office_idle: seconds(args.idle_minutes * 60.0),
         cab_idle: seconds(args.cab_idle_minutes * 60.0),
         one_time_password: seconds(args.one_time_hours * 3600.0),
+        standby: args.standby,
         tls: match (&args.tls_cert, &args.tls_key) {
             (Some(cert), Some(key)) => Some(crate::tls::load(cert, key)?),
             _ => None,

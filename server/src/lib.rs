@@ -108,7 +108,7 @@ pub async fn start(
         );
     }
     let db = db::Db::open(database_url).await?;
-    db.claim_for_server(database_url).await?;
+    db.claim_for_server(database_url, config.standby).await?;
     db::sessions::delete_expired(&db.write).await?;
     let first_password =
         if config.bootstrap_token.is_none() && db::users::count(&db.read).await? == 0 {

@@ -46,6 +46,9 @@ pub struct ServerConfig {
     pub cab_idle: Duration,
     /// `WHEELGRID_ONE_TIME_HOURS`: how long a one-time password works.
     pub one_time_password: Duration,
+    /// `WHEELGRID_STANDBY`: on PostgreSQL, wait for the server serving the database to
+    /// stop (or die) and then take over, instead of giving up after a few seconds.
+    pub standby: bool,
 }
 
 impl ServerConfig {
@@ -72,6 +75,7 @@ impl Default for ServerConfig {
             office_idle: DEFAULT_OFFICE_IDLE,
             cab_idle: DEFAULT_CAB_IDLE,
             one_time_password: DEFAULT_ONE_TIME_PASSWORD,
+            standby: false,
         }
     }
 }

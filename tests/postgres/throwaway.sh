@@ -9,7 +9,8 @@
 #
 # The tests take the URL from WHEELGRID_TEST_POSTGRES and create a database of their own
 # on it for each server they start. fsync is off: a test kills wheelgrid, never
-# PostgreSQL, and the cluster is thrown away after the run.
+# PostgreSQL, and the cluster is thrown away after the run. THROWAWAY_FSYNC=on keeps it on
+# (bench/load.sh, whose figures must count what a real commit costs).
 set -euo pipefail
 
 bin=$(ls -d /usr/lib/postgresql/*/bin 2>/dev/null | sort -V | tail -1)
@@ -36,7 +37,7 @@ case "${1:-}" in
       --encoding=UTF8 --no-locale --no-sync >"$dir/initdb.log" 2>&1 ||
       { cat "$dir/initdb.log" >&2; exit 1; }
     as_owner "$bin/pg_ctl" --pgdata="$dir/data" --log="$dir/server.log" --wait --silent \
-      -o "-c listen_addresses=127.0.0.1 -p $port -k $dir -c fsync=off -c max_connections=400" \
+      -o "-c listen_addresses=127.0.0.1 -p $port -k $dir -c fsync=${THROWAWAY_FSYNC:-off} -c max_connections=400" \
       start >&2 || { cat "$dir/server.log" >&2; exit 1; }
     echo "postgres://wheelgrid@127.0.0.1:$port"
     ;;

@@ -229,6 +229,15 @@ impl Server {
         Server::start_in(dir, true).await
     }
 
+    /// A standby server on the database at `url` (PostgreSQL), to listen on `listen` once
+    /// it takes over: completes when the server serving the database has stopped and this
+    /// one listens.
+    pub async fn start_standby(url: &str, listen: &str) -> Server {
+        let dir = tempfile::tempdir().expect("temp dir");
+        std::fs::write(dir.path().join("database-url"), url).expect("keeping the database's URL");
+        Server::start_with(dir, true, listen, &[("WHEELGRID_STANDBY", "1")]).await
+    }
+
     /// A fresh server on SQLite whatever the suite runs on, for what only SQLite has: its
     /// file, its WAL, `wheelgrid backup`.
     pub async fn start_sqlite() -> Server {
@@ -291,7 +300,7 @@ impl Server {
         let stdout = child.stdout.take().expect("stdout is piped");
         let mut lines = BufReader::new(stdout).lines();
         let mut first_password = None;
-        let base = tokio::time::timeout(Duration::from_secs(30), async {
+        let base = tokio::time::timeout(Duration::from_secs(90), async {
             while let Some(line) = lines
                 .next_line()
                 .await
@@ -307,7 +316,7 @@ impl Server {
             panic!("the server exited before it listened");
         })
         .await
-        .expect("the server listens within 30 s");
+        .expect("the server listens within 90 s");
         // Keep draining stdout so the server never blocks on a full pipe.
         tokio::spawn(async move { while let Ok(Some(_)) = lines.next_line().await {} });
         Server {
@@ -350,6 +359,12 @@ impl Server {
             .ok()
             .and_then(Result::ok)
             .is_some_and(|s| s.success())
+    }
+
+    /// Waits up to `limit` for the server to exit by itself; answers how it exited.
+    pub async fn exited(&mut self, limit: Duration) -> Option<std::process::ExitStatus> {
+        let child = self.child.as_mut()?;
+        tokio::time::timeout(limit, child.wait()).await.ok()?.ok()
     }
 
     /// The server's process id.

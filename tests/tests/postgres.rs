@@ -141,3 +141,133 @@ async fn a_second_server_on_one_postgresql_database_stops_with_a_clear_error_unt
     let (_, fields) = send(next.admin(Method::GET, "/api/v1/fields")).await;
     assert_eq!(fields[0]["name"], "North 12", "{fields}");
 }
+
+#[tokio::test]
+async fn a_standby_takes_over_a_server_killed_mid_pass_and_the_record_is_a_single_servers() {
+    use wheelgrid_tests::{assert_same_stays, bridge_command, expected_stays, message_count};
+    let postgres = Postgres::start();
+    let url = postgres.database().await;
+    let mut first = Server::start_on_database(&url).await;
+    let seeded = first.seed_job(0.038).await;
+    // The standby waits for the database on the first one's address, as a supervisor
+    // would start it on the same host (or behind the same address).
+    let listen = first.base.trim_start_matches("http://").to_string();
+    let standby = tokio::spawn({
+        let (url, listen) = (url.clone(), listen.clone());
+        async move { Server::start_standby(&url, &listen).await }
+    });
+    let spool = tempfile::tempdir().expect("spool");
+    let seed = 23;
+    let args = [
+        "--server",
+        first.base.as_str(),
+        "--spool",
+        spool.path().to_str().expect("path"),
+        "--max-backoff",
+        "1",
+        "--drain-timeout",
+        "120",
+        "simulate",
+        "--passes",
+        "2",
+        "--pass-length",
+        "279",
+        "--seed",
+        &seed.to_string(),
+        "--speedup",
+        "40",
+    ];
+    let bridge = bridge_command(&seeded.device_token, &args)
+        .spawn()
+        .expect("the bridge starts");
+    let bridge = tokio::spawn(bridge.wait_with_output());
+    // Mid-pass: some of the drive acknowledged, most of it still to come.
+    let job = format!("/api/v1/jobs/{}", seeded.job_id);
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
+    loop {
+        let (_, view) = send(first.admin(Method::GET, &job)).await;
+        if view["raw_distance_m"].as_f64().unwrap_or(0.0) > 60.0 {
+            break;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the job moves: {view}"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    }
+    let killed_at = std::time::Instant::now();
+    first.kill().await;
+    let second = tokio::time::timeout(std::time::Duration::from_secs(60), standby)
+        .await
+        .expect("the standby takes over within a minute")
+        .expect("joined");
+    let took_over = killed_at.elapsed();
+    println!("the standby served after {:.2} s", took_over.as_secs_f64());
+    // The office and the live feed work on the new server while the bridge carries on.
+    let mut live = second
+        .admin(Method::GET, &format!("{job}/live"))
+        .send()
+        .await
+        .expect("the live feed answers");
+    assert!(live.status().is_success());
+    let event = tokio::time::timeout(std::time::Duration::from_secs(20), live.chunk())
+        .await
+        .expect("an event within 20 s")
+        .expect("reads")
+        .expect("a chunk");
+    assert!(
+        String::from_utf8_lossy(&event).contains("data:"),
+        "{event:?}"
+    );
+    let out = tokio::time::timeout(std::time::Duration::from_secs(300), bridge)
+        .await
+        .expect("the bridge finishes")
+        .expect("joined")
+        .expect("exit");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // Nothing acknowledged lost, nothing counted twice, and the record is the one a single
+    // server makes of the drive.
+    let (_, device) = send(second.admin(
+        Method::GET,
+        &format!("/api/v1/devices/{}", seeded.device_id),
+    ))
+    .await;
+    assert_eq!(
+        device["messages"].as_u64(),
+        Some(message_count(wheelgrid_tests::strip_drive(seed)) as u64),
+        "every message exactly once"
+    );
+    let (status, done) = send(second.admin(Method::POST, &format!("{job}/finish"))).await;
+    assert!(status.is_success(), "{done}");
+    let (_, stays) = send(second.admin(Method::GET, &format!("{job}/as-applied"))).await;
+    assert_same_stays(
+        &stays,
+        &expected_stays(wheelgrid_tests::strip_drive(seed), 0.038),
+    );
+}
+
+#[tokio::test]
+async fn a_server_that_loses_its_claim_on_the_database_stops_at_once() {
+    let postgres = Postgres::start();
+    let url = postgres.database().await;
+    let mut server = Server::start_on_database(&url).await;
+    // PostgreSQL ends the session holding the server's advisory lock (a network cut, an
+    // administrator): a standby may now take over, so this server must not go on.
+    let mut conn = sqlx::PgConnection::connect(&url).await.expect("open");
+    let ended: Vec<bool> = sqlx::query_scalar(
+        "SELECT pg_terminate_backend(pid) FROM pg_locks WHERE locktype = 'advisory' AND granted",
+    )
+    .fetch_all(&mut conn)
+    .await
+    .expect("terminates");
+    assert_eq!(ended, [true], "one session holds the claim");
+    let status = server
+        .exited(std::time::Duration::from_secs(10))
+        .await
+        .expect("the server stops within seconds");
+    assert_eq!(status.code(), Some(3), "{status:?}");
+}

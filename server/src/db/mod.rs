@@ -74,6 +74,8 @@ const POSTGRES_CONNECTIONS: u32 = 16;
 
 /// The advisory lock a server holds on its PostgreSQL database ("wheelgrd").
 const SERVER_LOCK: i64 = 0x7768_6565_6c67_7264;
+/// How often a server checks the connection that holds it.
+const CLAIM_PING: Duration = Duration::from_secs(1);
 /// How long a starting server waits for that lock.
 const CLAIM_WAIT: Duration = Duration::from_secs(5);
 
@@ -302,7 +304,9 @@ impl Db {
     /// the first (several servers at once are not served yet: docs/deploy.md). The lock
     /// goes with the connection, so a server that dies frees it at once. Nothing on
     /// SQLite, whose one file has one server by its nature (and the commands beside it).
-    pub async fn claim_for_server(&self, url: &str) -> anyhow::Result<()> {
+    /// A `standby` waits for the lock for as long as it takes: it takes over when the
+    /// server holding it stops or dies.
+    pub async fn claim_for_server(&self, url: &str, standby: bool) -> anyhow::Result<()> {
         use sqlx::Connection as _;
         if !matches!(self.backend, Backend::Postgres { .. }) {
             return Ok(());
@@ -313,14 +317,21 @@ impl Db {
         // A server killed a moment ago may still hold it until PostgreSQL sees its
         // connection close: try for a few seconds.
         let until = std::time::Instant::now() + CLAIM_WAIT;
+        let mut told = false;
         let claimed = loop {
             let claimed: bool = sqlx::query_scalar("SELECT pg_try_advisory_lock($1)")
                 .bind(SERVER_LOCK)
                 .fetch_one(&mut conn)
                 .await
                 .context("claiming the database")?;
-            if claimed || std::time::Instant::now() >= until {
+            if claimed || (!standby && std::time::Instant::now() >= until) {
                 break claimed;
+            }
+            if standby && !told {
+                tracing::info!(
+                    "standby: another server serves the database; taking over when it stops"
+                );
+                told = true;
             }
             tokio::time::sleep(Duration::from_millis(100)).await;
         };
@@ -331,12 +342,14 @@ impl Db {
             redacted(url)
         );
         tokio::spawn(async move {
-            // Holding the connection holds the lock; a ping now and then notices its loss.
+            // Holding the connection holds the lock. Should the connection go, so does the
+            // lock, and a standby may take over: this server stops at once rather than
+            // serve beside it (its supervisor restarts it, as a standby).
             loop {
-                tokio::time::sleep(Duration::from_secs(10)).await;
+                tokio::time::sleep(CLAIM_PING).await;
                 if let Err(e) = conn.ping().await {
-                    tracing::error!(error = %e, "lost the connection that claims the database");
-                    return;
+                    tracing::error!(error = %e, "lost the connection that claims the database: stopping");
+                    std::process::exit(3);
                 }
             }
         });
