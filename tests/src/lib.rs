@@ -757,8 +757,73 @@ pub fn strip_drive(seed: u64) -> wheelgrid_core::simulate::Drive {
     }
 }
 
+/// The bridge's arguments to drive [`strip_drive`]`(seed)` against `server` at `speedup`
+/// times real time, spooling in `spool`, reconnecting within a second and draining for
+/// up to two minutes before it exits.
+pub fn strip_bridge_args(server: &str, spool: &Path, seed: u64, speedup: f64) -> Vec<String> {
+    let spool = spool.to_str().expect("a UTF-8 spool path");
+    let (seed, speedup) = (seed.to_string(), speedup.to_string());
+    [
+        "--server",
+        server,
+        "--spool",
+        spool,
+        "--max-backoff",
+        "1",
+        "--drain-timeout",
+        "120",
+        "simulate",
+        "--passes",
+        "2",
+        "--pass-length",
+        "279",
+        "--seed",
+        &seed,
+        "--speedup",
+        &speedup,
+    ]
+    .map(str::to_string)
+    .to_vec()
+}
+
+/// Waits (up to 5 minutes) for a bridge spawned with [`bridge_command`] to exit, and
+/// checks it exited well.
+pub async fn bridge_finished(bridge: tokio::task::JoinHandle<std::io::Result<Output>>) -> Output {
+    let out = tokio::time::timeout(Duration::from_secs(300), bridge)
+        .await
+        .expect("the bridge finishes")
+        .expect("joined")
+        .expect("exit");
+    assert!(out.status.success(), "{}", stderr(&out));
+    out
+}
+
+/// Checks what a server made of [`strip_drive`]`(seed)` driven over `seeded`'s device
+/// with the coefficient `coefficient`: every message stored exactly once, and, once the
+/// job is finished, the as-applied record the method makes of the drive.
+pub async fn assert_drive_recorded(server: &Server, seeded: &Seeded, seed: u64, coefficient: f64) {
+    let (_, view) = send(server.admin(
+        Method::GET,
+        &format!("/api/v1/devices/{}", seeded.device_id),
+    ))
+    .await;
+    assert_eq!(
+        view["messages"].as_u64(),
+        Some(message_count(strip_drive(seed)) as u64),
+        "every message exactly once"
+    );
+    let job = format!("/api/v1/jobs/{}", seeded.job_id);
+    let (status, body) = send(server.admin(Method::POST, &format!("{job}/finish"))).await;
+    assert!(status.is_success(), "{body}");
+    let (_, stays) = send(server.admin(Method::GET, &format!("{job}/as-applied"))).await;
+    assert_same_stays(&stays, &expected_stays(strip_drive(seed), coefficient));
+}
+
 /// Runs `wheelgrid-bridge` with arguments; the device token in its environment.
-pub fn bridge_command(token: &str, args: &[&str]) -> tokio::process::Command {
+pub fn bridge_command(
+    token: &str,
+    args: &[impl AsRef<std::ffi::OsStr>],
+) -> tokio::process::Command {
     let mut command = tokio::process::Command::new(binary("wheelgrid-bridge"));
     command
         .args(args)

@@ -14,8 +14,7 @@ use std::time::{Duration, Instant};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream};
 use wheelgrid_tests::{
-    Seeded, Server, assert_same_stays, bridge_command, expected_stays, message_count, send,
-    strip_drive,
+    Server, assert_drive_recorded, bridge_command, bridge_finished, send, strip_bridge_args,
 };
 
 /// A small seeded generator (xorshift), so a failing run can be repeated.
@@ -78,31 +77,6 @@ async fn integrity_ok(database_url: &str) -> String {
         .expect("integrity_check")
 }
 
-async fn check_job(server: &Server, seeded: &Seeded, drive_seed: u64) {
-    let (_, view) = send(server.admin(
-        Method::GET,
-        &format!("/api/v1/devices/{}", seeded.device_id),
-    ))
-    .await;
-    assert_eq!(
-        view["messages"].as_u64(),
-        Some(message_count(strip_drive(drive_seed)) as u64),
-        "every message exactly once"
-    );
-    let (status, _) = send(server.admin(
-        Method::POST,
-        &format!("/api/v1/jobs/{}/finish", seeded.job_id),
-    ))
-    .await;
-    assert!(status.is_success());
-    let (_, stays) = send(server.admin(
-        Method::GET,
-        &format!("/api/v1/jobs/{}/as-applied", seeded.job_id),
-    ))
-    .await;
-    assert_same_stays(&stays, &expected_stays(strip_drive(drive_seed), 0.038));
-}
-
 #[tokio::test]
 async fn sigkill_at_random_moments_under_load_loses_and_doubles_nothing() {
     let mut rng = Rng::from_env();
@@ -111,26 +85,8 @@ async fn sigkill_at_random_moments_under_load_loses_and_doubles_nothing() {
     let seeded = server.seed_job(0.038).await;
     let spool = tempfile::tempdir().expect("spool");
     // Long enough to outlast the kills: about 2 s of streaming per cycle.
-    let speedup = (230.0 / (2.0 * cycles as f64 + 4.0)).max(1.0).to_string();
-    let args = [
-        "--server",
-        server.base.as_str(),
-        "--spool",
-        spool.path().to_str().expect("path"),
-        "--max-backoff",
-        "1",
-        "--drain-timeout",
-        "120",
-        "simulate",
-        "--passes",
-        "2",
-        "--pass-length",
-        "279",
-        "--seed",
-        "11",
-        "--speedup",
-        speedup.as_str(),
-    ];
+    let speedup = (230.0 / (2.0 * cycles as f64 + 4.0)).max(1.0);
+    let args = strip_bridge_args(&server.base, spool.path(), 11, speedup);
     let bridge = bridge_command(&seeded.device_token, &args)
         .spawn()
         .expect("the bridge starts");
@@ -160,17 +116,8 @@ async fn sigkill_at_random_moments_under_load_loses_and_doubles_nothing() {
         longest < Duration::from_secs(20),
         "back within seconds: {longest:?}"
     );
-    let out = tokio::time::timeout(Duration::from_secs(300), bridge)
-        .await
-        .expect("the bridge finishes")
-        .expect("joined")
-        .expect("exit");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    check_job(&server, &seeded, 11).await;
+    bridge_finished(bridge).await;
+    assert_drive_recorded(&server, &seeded, 11, 0.038).await;
     let url = server.database_url();
     server.kill().await;
     if let Some(check) = integrity(&url).await {
@@ -247,26 +194,8 @@ async fn a_link_that_drops_stalls_and_cuts_mid_frame_loses_nothing() {
     let seeded = server.seed_job(0.038).await;
     let (url, link) = faulty_link(server.base.trim_start_matches("http://").to_string()).await;
     let spool = tempfile::tempdir().expect("spool");
-    let speedup = (230.0 / (0.6 * faults as f64 + 3.0)).max(1.0).to_string();
-    let args = [
-        "--server",
-        url.as_str(),
-        "--spool",
-        spool.path().to_str().expect("path"),
-        "--max-backoff",
-        "1",
-        "--drain-timeout",
-        "120",
-        "simulate",
-        "--passes",
-        "2",
-        "--pass-length",
-        "279",
-        "--seed",
-        "13",
-        "--speedup",
-        speedup.as_str(),
-    ];
+    let speedup = (230.0 / (0.6 * faults as f64 + 3.0)).max(1.0);
+    let args = strip_bridge_args(&url, spool.path(), 13, speedup);
     let bridge = bridge_command(&seeded.device_token, &args)
         .spawn()
         .expect("the bridge starts");
@@ -293,15 +222,6 @@ async fn a_link_that_drops_stalls_and_cuts_mid_frame_loses_nothing() {
         "faults: {} drops, {} stalls, {} cuts mid-frame",
         counts[0], counts[1], counts[2]
     );
-    let out = tokio::time::timeout(Duration::from_secs(300), bridge)
-        .await
-        .expect("the bridge finishes")
-        .expect("joined")
-        .expect("exit");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    check_job(&server, &seeded, 13).await;
+    bridge_finished(bridge).await;
+    assert_drive_recorded(&server, &seeded, 13, 0.038).await;
 }

@@ -144,7 +144,7 @@ async fn a_second_server_on_one_postgresql_database_stops_with_a_clear_error_unt
 
 #[tokio::test]
 async fn a_standby_takes_over_a_server_killed_mid_pass_and_the_record_is_a_single_servers() {
-    use wheelgrid_tests::{assert_same_stays, bridge_command, expected_stays, message_count};
+    use wheelgrid_tests::{assert_drive_recorded, bridge_command, bridge_finished};
     let postgres = Postgres::start();
     let url = postgres.database().await;
     let mut first = Server::start_on_database(&url).await;
@@ -158,25 +158,7 @@ async fn a_standby_takes_over_a_server_killed_mid_pass_and_the_record_is_a_singl
     });
     let spool = tempfile::tempdir().expect("spool");
     let seed = 23;
-    let args = [
-        "--server",
-        first.base.as_str(),
-        "--spool",
-        spool.path().to_str().expect("path"),
-        "--max-backoff",
-        "1",
-        "--drain-timeout",
-        "120",
-        "simulate",
-        "--passes",
-        "2",
-        "--pass-length",
-        "279",
-        "--seed",
-        &seed.to_string(),
-        "--speedup",
-        "40",
-    ];
+    let args = wheelgrid_tests::strip_bridge_args(&first.base, spool.path(), seed, 40.0);
     let bridge = bridge_command(&seeded.device_token, &args)
         .spawn()
         .expect("the bridge starts");
@@ -219,35 +201,10 @@ async fn a_standby_takes_over_a_server_killed_mid_pass_and_the_record_is_a_singl
         String::from_utf8_lossy(&event).contains("data:"),
         "{event:?}"
     );
-    let out = tokio::time::timeout(std::time::Duration::from_secs(300), bridge)
-        .await
-        .expect("the bridge finishes")
-        .expect("joined")
-        .expect("exit");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    bridge_finished(bridge).await;
     // Nothing acknowledged lost, nothing counted twice, and the record is the one a single
     // server makes of the drive.
-    let (_, device) = send(second.admin(
-        Method::GET,
-        &format!("/api/v1/devices/{}", seeded.device_id),
-    ))
-    .await;
-    assert_eq!(
-        device["messages"].as_u64(),
-        Some(message_count(wheelgrid_tests::strip_drive(seed)) as u64),
-        "every message exactly once"
-    );
-    let (status, done) = send(second.admin(Method::POST, &format!("{job}/finish"))).await;
-    assert!(status.is_success(), "{done}");
-    let (_, stays) = send(second.admin(Method::GET, &format!("{job}/as-applied"))).await;
-    assert_same_stays(
-        &stays,
-        &expected_stays(wheelgrid_tests::strip_drive(seed), 0.038),
-    );
+    assert_drive_recorded(&second, &seeded, seed, 0.038).await;
 }
 
 #[tokio::test]
