@@ -36,10 +36,10 @@ database_url() {
 }
 
 serve() {
-  local url
-  url=$(database_url "$1")
+  local db_url
+  db_url=$(database_url "$1")
   WHEELGRID_BOOTSTRAP_TOKEN=$token WHEELGRID_LISTEN=127.0.0.1:0 WHEELGRID_LOG=warn \
-    WHEELGRID_DATABASE_URL="$url" ./target/release/wheelgrid serve >"$dir/$1.out" 2>"$dir/$1.err" &
+    WHEELGRID_DATABASE_URL="$db_url" ./target/release/wheelgrid serve >"$dir/$1.out" 2>"$dir/$1.err" &
   pid=$!
   for _ in $(seq 100); do
     url=$(grep -o 'http://[0-9.:]*' "$dir/$1.out" 2>/dev/null || true)
