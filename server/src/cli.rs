@@ -65,7 +65,8 @@ pub struct DemoArgs {
     #[arg(long, default_value = "127.0.0.1:8080")]
     pub listen: String,
     /// The database (as `serve` takes it); a fresh SQLite file in a temporary folder when
-    /// not given.
+    /// not given. What the demo makes there (user, field, implement, bridge, job) is named
+    /// with the run's own tag, so it may run again on one database.
     #[arg(long, env = "WHEELGRID_DATABASE_URL")]
     pub database_url: Option<String>,
     /// How many times faster than real time the tractor drives (0: as fast as it can).

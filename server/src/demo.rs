@@ -96,7 +96,8 @@ pub(crate) async fn run(args: DemoArgs) -> anyhow::Result<()> {
         .chars()
         .take(12)
         .collect::<String>();
-    let username = format!("demo-{}", &password[..4].to_ascii_lowercase());
+    let tag = password[..4].to_ascii_lowercase();
+    let username = format!("demo-{tag}");
     let hash = crate::auth::hash_password(password.clone()).await?;
     crate::db::users::insert(&db.write, &username, &hash, crate::auth::Role::Admin, None)
         .await?
@@ -135,7 +136,7 @@ pub(crate) async fn run(args: DemoArgs) -> anyhow::Result<()> {
             Method::POST,
             "/api/v1/fields",
             Some(
-                json!({"name": "Demo field", "cell_length_m": 40, "cell_width_m": 18, "lean_deg": 0,
+                json!({"name": format!("Demo field {tag}"), "cell_length_m": 40, "cell_width_m": 18, "lean_deg": 0,
                 "cells_along": ALONG, "cells_across": ACROSS, "marks_m": MARKS_M,
                 "origin": {"lat": 43.83, "lon": 125.35, "bearing_deg": 12.5}}),
             ),
@@ -155,7 +156,7 @@ pub(crate) async fn run(args: DemoArgs) -> anyhow::Result<()> {
             Some(json!({"unit": "kg/ha", "default_rate": 150, "cells": cells})),
         )
         .await?;
-    let implement = api.call(Method::POST, "/api/v1/implements", Some(json!({"name": "2BFJ-6 (the study's)",
+    let implement = api.call(Method::POST, "/api/v1/implements", Some(json!({"name": format!("2BFJ-6 (the study's) {tag}"),
         "working_width_m": 3.6, "wheel_diameter_m": 0.62,
         "sensors": [{"name": "encoder", "pulses_per_rev": 360}, {"name": "proximity", "pulses_per_rev": 30}],
         "primary_sensor": "proximity"}))).await?;
@@ -165,7 +166,7 @@ pub(crate) async fn run(args: DemoArgs) -> anyhow::Result<()> {
             Method::POST,
             "/api/v1/calibrations",
             Some(
-                json!({"name": "The study's run, poles every 25 m", "implement_id": implement_id,
+                json!({"name": format!("The study's run, poles every 25 m {tag}"), "implement_id": implement_id,
                 "pole_spacing_m": 25, "kind": "calibration"}),
             ),
         )
@@ -185,7 +186,7 @@ pub(crate) async fn run(args: DemoArgs) -> anyhow::Result<()> {
         .call(
             Method::POST,
             "/api/v1/devices",
-            Some(json!({"name": "demo bridge"})),
+            Some(json!({"name": format!("demo bridge {tag}")})),
         )
         .await?;
     let device_id = device["id"].as_i64().context("device id")?;
@@ -197,7 +198,7 @@ pub(crate) async fn run(args: DemoArgs) -> anyhow::Result<()> {
         .call(
             Method::POST,
             "/api/v1/jobs",
-            Some(json!({"name": "Demo field, urea", "field_id": field_id, "implement_id": implement_id,
+            Some(json!({"name": format!("Demo field {tag}, urea"), "field_id": field_id, "implement_id": implement_id,
                 "device_id": device_id, "calibration_id": calibration_id, "start_direction": "forward"})),
         )
         .await?;

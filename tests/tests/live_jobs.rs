@@ -376,26 +376,34 @@ async fn sigterm_closes_bridges_with_1001_after_storing_what_they_sent() {
     );
 }
 
-#[test]
-fn the_demo_works_a_whole_field() {
-    let out = run(
-        "wheelgrid",
-        &[
-            "demo",
-            "--listen",
-            "127.0.0.1:0",
-            "--speedup",
-            "0",
-            "--exit",
-        ],
-    );
-    assert!(out.status.success(), "{}", stderr(&out));
-    let text = stdout(&out);
-    assert!(text.contains("sign in as demo-"), "{text}");
-    // Twenty passes of seven cells, the whole 2.016 ha field but the last metre of each pass
-    // (2.009 ha of ground), the record re-anchored at the two marks of every pass.
-    assert!(
-        text.contains("finished: 140 stays, 2.010 ha worked"),
-        "{text}"
-    );
+#[tokio::test]
+async fn the_demo_works_a_whole_field_and_again_on_the_same_database() {
+    // On the suite's database (a fresh SQLite file, or PostgreSQL database), twice: the
+    // second demo's records are its own.
+    let dir = tempfile::tempdir().expect("dir");
+    let database = wheelgrid_tests::database_for(dir.path()).await;
+    for _ in 0..2 {
+        let out = run(
+            "wheelgrid",
+            &[
+                "demo",
+                "--listen",
+                "127.0.0.1:0",
+                "--speedup",
+                "0",
+                "--exit",
+                "--database-url",
+                &database,
+            ],
+        );
+        assert!(out.status.success(), "{}", stderr(&out));
+        let text = stdout(&out);
+        assert!(text.contains("sign in as demo-"), "{text}");
+        // Twenty passes of seven cells, the whole 2.016 ha field but the last metre of each
+        // pass (2.009 ha of ground), the record re-anchored at the two marks of every pass.
+        assert!(
+            text.contains("finished: 140 stays, 2.010 ha worked"),
+            "{text}"
+        );
+    }
 }

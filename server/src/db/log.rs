@@ -409,9 +409,13 @@ fn insert_sample(slots: usize) -> String {
     )
 }
 
-/// A batch of log rows on PostgreSQL: one statement of arrays, one round trip however
-/// many rows. The ids come from one sequence in the order of `u.o`, the rows' order.
-const INSERT_BATCH: &str = "INSERT INTO device_log (device_id, boot_id, seq, t_ms, kind, key, \
+/// A batch of log rows and the warnings it raised on PostgreSQL: one statement of arrays,
+/// so one round trip and one commit however many rows (a statement is a transaction of
+/// its own; the warnings' insert is a data-modifying `WITH`, which runs whether or not it
+/// is read). The ids come from one sequence in the order of `u.o`, the rows' order.
+const INSERT_BATCH: &str = "WITH warned AS (INSERT INTO device_warnings (device_id, code, message, at_ms) \
+     SELECT w.d, w.c, w.m, $16 FROM UNNEST($17::int8[], $18::text[], $19::text[]) AS w(d, c, m)) \
+     INSERT INTO device_log (device_id, boot_id, seq, t_ms, kind, key, \
      c0, c1, c2, c3, c4, c5, c6, c7, note, received_ms) \
      SELECT u.d, u.b, u.s, u.t, u.k, u.key, u.c0, u.c1, u.c2, u.c3, u.c4, u.c5, u.c6, u.c7, u.n, $16 \
      FROM UNNEST($1::int8[], $2::int8[], $3::int8[], $4::int8[], $5::int8[], $6::text[], \
@@ -854,45 +858,38 @@ async fn append_postgres(
         entries.iter().map(f).collect()
     };
     let count = |slot: usize| column(&|e| e.counts[slot].map(i64::from));
-    let mut tx = pool.begin().await?;
-    let mut ids: Vec<i64> = if entries.is_empty() {
-        Vec::new()
-    } else {
-        sqlx::query_scalar(INSERT_BATCH)
-            .bind(column(&|e| Some(e.device_id)))
-            .bind(column(&|e| e.boot_id))
-            .bind(column(&|e| seq_value(e.seq)))
-            .bind(column(&|e| Some(e.t_ms as i64)))
-            .bind(column(&|e| Some(e.kind.code())))
-            .bind(
-                entries
-                    .iter()
-                    .map(|e| e.key.map(|k| k.as_str().to_string()))
-                    .collect::<Vec<_>>(),
-            )
-            .bind(count(0))
-            .bind(count(1))
-            .bind(count(2))
-            .bind(count(3))
-            .bind(count(4))
-            .bind(count(5))
-            .bind(count(6))
-            .bind(count(7))
-            .bind(entries.iter().map(|e| e.note.clone()).collect::<Vec<_>>())
-            .bind(now)
-            .fetch_all(&mut *tx)
-            .await?
-    };
-    for w in warnings {
-        sqlx::query(INSERT_WARNING)
-            .bind(w.device_id)
-            .bind(w.code)
-            .bind(&w.message)
-            .bind(now)
-            .execute(&mut *tx)
-            .await?;
-    }
-    tx.commit().await?;
+    let mut ids: Vec<i64> = sqlx::query_scalar(INSERT_BATCH)
+        .bind(column(&|e| Some(e.device_id)))
+        .bind(column(&|e| e.boot_id))
+        .bind(column(&|e| seq_value(e.seq)))
+        .bind(column(&|e| Some(e.t_ms as i64)))
+        .bind(column(&|e| Some(e.kind.code())))
+        .bind(
+            entries
+                .iter()
+                .map(|e| e.key.map(|k| k.as_str().to_string()))
+                .collect::<Vec<_>>(),
+        )
+        .bind(count(0))
+        .bind(count(1))
+        .bind(count(2))
+        .bind(count(3))
+        .bind(count(4))
+        .bind(count(5))
+        .bind(count(6))
+        .bind(count(7))
+        .bind(entries.iter().map(|e| e.note.clone()).collect::<Vec<_>>())
+        .bind(now)
+        .bind(warnings.iter().map(|w| w.device_id).collect::<Vec<_>>())
+        .bind(warnings.iter().map(|w| w.code).collect::<Vec<_>>())
+        .bind(
+            warnings
+                .iter()
+                .map(|w| w.message.as_str())
+                .collect::<Vec<_>>(),
+        )
+        .fetch_all(pool)
+        .await?;
     // One statement draws its ids from the sequence in the order it inserts, which is the
     // order of the entries.
     ids.sort_unstable();
