@@ -18,7 +18,7 @@ ulimit -n 65536 2>/dev/null || ulimit -n "$(ulimit -Hn)"
 cargo build --release --locked -p wheelgrid-server -p wheelgrid-bench
 dir=$(mktemp -d)
 pg_dir=$(mktemp -d)
-trap 'bash tests/postgres/throwaway.sh stop "$pg_dir"; rm -rf "$dir"' EXIT
+trap 'if [ -n "${pg:-}" ]; then bash tests/postgres/throwaway.sh stop "$pg_dir"; fi; rm -rf "$dir" "$pg_dir"' EXIT
 token=bench-$(date +%s)-0123456789abcdef0123456789
 databases=${WHEELGRID_BENCH_DATABASES:-sqlite}
 case " $databases " in

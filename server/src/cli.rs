@@ -67,7 +67,7 @@ pub struct DemoArgs {
     /// The database (as `serve` takes it); a fresh SQLite file in a temporary folder when
     /// not given. What the demo makes there (user, field, implement, bridge, job) is named
     /// with the run's own tag, so it may run again on one database.
-    #[arg(long, env = "WHEELGRID_DATABASE_URL")]
+    #[arg(long, env = "WHEELGRID_DATABASE_URL", hide_env_values = true)]
     pub database_url: Option<String>,
     /// How many times faster than real time the tractor drives (0: as fast as it can).
     #[arg(long, default_value_t = 25.0)]
@@ -88,6 +88,7 @@ pub struct DatabaseArgs {
     #[arg(
         long,
         env = "WHEELGRID_DATABASE_URL",
+        hide_env_values = true,
         default_value = "sqlite://wheelgrid.db"
     )]
     pub database_url: String,

@@ -91,7 +91,10 @@ pub(crate) async fn run(args: DemoArgs) -> anyhow::Result<()> {
         (None, Some(dir)) => format!("sqlite://{}", dir.join("wheelgrid-demo.db").display()),
         (None, None) => unreachable!("a folder is made when no URL is given"),
     };
-    let db = crate::db::Db::open(&database_url).await?;
+    // Claimed as a server's first, so a demo never writes into a database another server
+    // is serving.
+    let opening = crate::db::Opening::Server { standby: false };
+    let db = crate::db::Db::open_as(&database_url, opening).await?;
     let password = crate::auth::new_secret("")?
         .chars()
         .take(12)
@@ -106,9 +109,7 @@ pub(crate) async fn run(args: DemoArgs) -> anyhow::Result<()> {
         .await?
         .context("the demo user")?;
     let (_, token) = crate::service::users::issue_token(&db, user.id, "demo").await?;
-    db.close().await;
-
-    let (state, _) = crate::start(&database_url, crate::ServerConfig::default()).await?;
+    let (state, _) = crate::start_on(db, crate::ServerConfig::default()).await?;
     let listener = tokio::net::TcpListener::bind(&args.listen)
         .await
         .with_context(|| format!("listening on {}", args.listen))?;

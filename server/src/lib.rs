@@ -91,11 +91,23 @@ pub(crate) struct Health {
     storage_full: bool,
 }
 
-/// Opens the database, rebuilds every running job from the log and starts the log
-/// writer. On a first start with no users and no bootstrap token, also creates an
-/// administrator and answers its one-time password.
+/// Opens the database (claiming it for this server), rebuilds every running job from the
+/// log and starts the log writer. On a first start with no users and no bootstrap token,
+/// also creates an administrator and answers its one-time password.
 pub async fn start(
     database_url: &str,
+    config: ServerConfig,
+) -> anyhow::Result<(AppState, Option<String>)> {
+    let opening = db::Opening::Server {
+        standby: config.standby,
+    };
+    start_on(db::Db::open_as(database_url, opening).await?, config).await
+}
+
+/// [`start`] on a database this server has opened and claimed already
+/// (`Db::open_as(url, Opening::Server { .. })`).
+pub async fn start_on(
+    db: db::Db,
     config: ServerConfig,
 ) -> anyhow::Result<(AppState, Option<String>)> {
     if let Some(token) = &config.bootstrap_token {
@@ -107,8 +119,6 @@ pub async fn start(
             "WHEELGRID_BOOTSTRAP_TOKEN is set: it acts as an administrator; unset it once users exist"
         );
     }
-    let db = db::Db::open(database_url).await?;
-    db.claim_for_server(database_url, config.standby).await?;
     db::sessions::delete_expired(&db.write).await?;
     let first_password =
         if config.bootstrap_token.is_none() && db::users::count(&db.read).await? == 0 {

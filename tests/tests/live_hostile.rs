@@ -586,3 +586,44 @@ async fn a_stored_rate_above_a_lowered_ceiling_is_not_metered_and_warns() {
     assert_eq!(warning["active"], true, "{state}");
     assert_eq!(warning["latest"]["m"], 2, "{state}");
 }
+
+#[tokio::test]
+async fn messages_stored_but_never_fed_to_the_job_are_fed_before_the_next_hello_is_answered() {
+    let server = Server::start().await;
+    let seeded = server.seed_job(0.0).await;
+    let (mut ws, _) = bridge(&server, &seeded.device_token, "lost").await;
+    say(&mut ws, sample(1, 0, 0, 0)).await;
+    say(&mut ws, key(2, 0, "pass_start")).await;
+    acked(&mut ws, 2).await;
+    drop(ws);
+    // A batch that was stored though its commit was reported failed (PostgreSQL's
+    // connection lost as it answered): its row is in the log, the job was never fed it,
+    // and the bridge, told last_seq 3 at its next hello, will not send it again.
+    sqlx::any::install_default_drivers();
+    let url = server.database_url();
+    let db = sqlx::AnyPool::connect(&url).await.expect("open");
+    let boot: i64 = sqlx::query_scalar("SELECT id FROM device_boots WHERE device_id = $1")
+        .bind(seeded.device_id)
+        .fetch_one(&db)
+        .await
+        .expect("the boot");
+    sqlx::query(
+        "INSERT INTO device_log (device_id, boot_id, seq, t_ms, kind, c0, c1, received_ms) \
+         VALUES ($1, $2, 3, 16000, 1, $3, $4, 0)",
+    )
+    .bind(seeded.device_id)
+    .bind(boot)
+    .bind(i64::from(pulses(41.0, 360)))
+    .bind(i64::from(pulses(41.0, 30)))
+    .execute(&db)
+    .await
+    .expect("a row the job was not fed");
+    db.close().await;
+    assert_eq!(job(&server, &seeded).await["m"], 1, "not fed yet");
+    let (_, last) = bridge(&server, &seeded.device_token, "lost").await;
+    assert_eq!(last, 3);
+    // 41 m: the job is in cell 2, as if the row had been fed when it was stored.
+    let state = job(&server, &seeded).await;
+    assert_eq!(state["m"], 2, "{state}");
+    assert_eq!(state["seq"], 3, "{state}");
+}

@@ -216,7 +216,8 @@ async fn a_server_that_loses_its_claim_on_the_database_stops_at_once() {
     // administrator): a standby may now take over, so this server must not go on.
     let mut conn = sqlx::PgConnection::connect(&url).await.expect("open");
     let ended: Vec<bool> = sqlx::query_scalar(
-        "SELECT pg_terminate_backend(pid) FROM pg_locks WHERE locktype = 'advisory' AND granted",
+        "SELECT pg_terminate_backend(l.pid) FROM pg_locks l JOIN pg_database d ON d.oid = l.database \
+         WHERE l.locktype = 'advisory' AND l.granted AND d.datname = current_database()",
     )
     .fetch_all(&mut conn)
     .await

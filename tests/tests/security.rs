@@ -978,3 +978,24 @@ async fn a_one_time_password_stops_working_and_the_command_line_sets_a_new_one()
     assert_eq!(status, StatusCode::OK, "{body}");
     assert_eq!(body["must_change_password"], true);
 }
+
+#[tokio::test]
+async fn a_second_server_on_one_sqlite_file_stops_with_a_clear_error() {
+    // Two servers writing one file's log would each think they owned its devices.
+    let server = Server::start_sqlite().await;
+    let out = std::process::Command::new(wheelgrid_tests::binary("wheelgrid"))
+        .args(["serve", "--listen", "127.0.0.1:0", "--database-url"])
+        .arg(server.database_url())
+        .env_remove("WHEELGRID_BOOTSTRAP_TOKEN")
+        .output()
+        .expect("runs");
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("another wheelgrid server is serving the database"),
+        "{err}"
+    );
+    // The first serves on.
+    let (status, _) = send(server.admin(Method::GET, "/api/v1/fields")).await;
+    assert_eq!(status, StatusCode::OK);
+}

@@ -164,6 +164,9 @@ pub enum LogError {
     /// PostgreSQL failed.
     #[error(transparent)]
     Postgres(#[from] sqlx::Error),
+    /// This server no longer holds its claim on the database ([`LogDb::fenced`]).
+    #[error("this server no longer holds its claim on the database: nothing was stored")]
+    Fenced,
     /// An office reader's budget ran out ([`LogDb::reader_for`]).
     #[error("interrupted: the time budget ran out")]
     Interrupted,
@@ -302,6 +305,8 @@ struct Pg {
     runtime: tokio::runtime::Handle,
     /// When an office reader's statements stop.
     deadline: Option<std::time::Instant>,
+    /// The backend process holding the server's claim, which every batch checks.
+    fence: Option<i32>,
 }
 
 impl Pg {
@@ -412,16 +417,23 @@ fn insert_sample(slots: usize) -> String {
 /// A batch of log rows and the warnings it raised on PostgreSQL: one statement of arrays,
 /// so one round trip and one commit however many rows (a statement is a transaction of
 /// its own; the warnings' insert is a data-modifying `WITH`, which runs whether or not it
-/// is read). The ids come from one sequence in the order of `u.o`, the rows' order.
-const INSERT_BATCH: &str = "WITH warned AS (INSERT INTO device_warnings (device_id, code, message, at_ms) \
-     SELECT w.d, w.c, w.m, $16 FROM UNNEST($17::int8[], $18::text[], $19::text[]) AS w(d, c, m)) \
+/// is read). Rows go in only while the backend `$20` holds an advisory lock (the server's
+/// claim; NULL for none to check). The ids come from one sequence in the order of `u.o`,
+/// the rows' order: the sort is below the insert in the plan, so each row draws its id
+/// after it.
+const INSERT_BATCH: &str = "WITH claim AS (SELECT 1 WHERE $20::int4 IS NULL OR EXISTS \
+     (SELECT 1 FROM pg_locks WHERE locktype = 'advisory' AND granted AND pid = $20)), \
+     warned AS (INSERT INTO device_warnings (device_id, code, message, at_ms) \
+     SELECT w.d, w.c, w.m, $16 FROM UNNEST($17::int8[], $18::text[], $19::text[]) AS w(d, c, m) \
+     WHERE EXISTS (SELECT 1 FROM claim)) \
      INSERT INTO device_log (device_id, boot_id, seq, t_ms, kind, key, \
      c0, c1, c2, c3, c4, c5, c6, c7, note, received_ms) \
      SELECT u.d, u.b, u.s, u.t, u.k, u.key, u.c0, u.c1, u.c2, u.c3, u.c4, u.c5, u.c6, u.c7, u.n, $16 \
      FROM UNNEST($1::int8[], $2::int8[], $3::int8[], $4::int8[], $5::int8[], $6::text[], \
      $7::int8[], $8::int8[], $9::int8[], $10::int8[], $11::int8[], $12::int8[], $13::int8[], \
      $14::int8[], $15::text[]) WITH ORDINALITY \
-     AS u(d, b, s, t, k, key, c0, c1, c2, c3, c4, c5, c6, c7, n, o) ORDER BY u.o RETURNING id";
+     AS u(d, b, s, t, k, key, c0, c1, c2, c3, c4, c5, c6, c7, n, o) \
+     WHERE EXISTS (SELECT 1 FROM claim) ORDER BY u.o RETURNING id";
 
 /// The insert of a device warning.
 const INSERT_WARNING: &str =
@@ -457,9 +469,20 @@ impl LogDb {
                 pool,
                 runtime,
                 deadline: budget.map(|b| std::time::Instant::now() + b),
+                fence: None,
             }),
             sample_inserts: Vec::new(),
         }
+    }
+
+    /// This connection, storing a batch only while the PostgreSQL backend `claim` holds
+    /// the server's claim on the database: a server that lost it (a standby may serve
+    /// already) stores nothing more, and its bridges are acked nothing more.
+    pub fn fenced(mut self, claim: Option<i32>) -> LogDb {
+        if let Conn::Postgres(pg) = &mut self.conn {
+            pg.fence = claim;
+        }
+        self
     }
 
     /// The log writer's connection: foreign keys on, `synchronous=FULL` (an ack promises
@@ -592,7 +615,9 @@ impl LogDb {
         let sample_inserts = &self.sample_inserts;
         match &mut self.conn {
             Conn::Sqlite(conn) => Ok(append_sqlite(conn, sample_inserts, entries, warnings, now)?),
-            Conn::Postgres(pg) => pg.run(append_postgres(&pg.pool, entries, warnings, now)),
+            Conn::Postgres(pg) => {
+                pg.run(append_postgres(&pg.pool, pg.fence, entries, warnings, now))
+            }
         }
     }
 
@@ -850,6 +875,7 @@ fn append_sqlite(
 
 async fn append_postgres(
     pool: &sqlx::PgPool,
+    fence: Option<i32>,
     entries: &[NewEntry],
     warnings: &[NewWarning],
     now: i64,
@@ -888,8 +914,12 @@ async fn append_postgres(
                 .map(|w| w.message.as_str())
                 .collect::<Vec<_>>(),
         )
+        .bind(fence)
         .fetch_all(pool)
         .await?;
+    if ids.len() != entries.len() {
+        return Err(LogError::Fenced);
+    }
     // One statement draws its ids from the sequence in the order it inserts, which is the
     // order of the entries.
     ids.sort_unstable();

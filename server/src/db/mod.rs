@@ -72,6 +72,130 @@ const READ_CONNECTIONS: u32 = 4;
 /// How many connections a server keeps to PostgreSQL, for the office and the log.
 const POSTGRES_CONNECTIONS: u32 = 16;
 
+/// Who opens a [`Db`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Opening {
+    /// A command beside a server (`token create`, `backup`, ...): no claim.
+    Command,
+    /// A server, which claims the database for as long as it runs; a `standby` waits for
+    /// the claim for as long as it takes.
+    Server {
+        /// Wait for the serving server to stop rather than give up.
+        standby: bool,
+    },
+}
+
+/// What a second server on a claimed database is told.
+fn claimed_elsewhere(shown: &str, what: &str) -> anyhow::Error {
+    anyhow::anyhow!(
+        "another wheelgrid server is serving the database {shown}: one server at a time serves \
+         {what} (docs/deploy.md; --standby waits for it to stop)"
+    )
+}
+
+/// Tries `claim` every 100 ms: for a few seconds (a server killed a moment ago may still
+/// hold it until its end is seen), or for as long as it takes for a `standby`.
+async fn claim_with(
+    standby: bool,
+    mut claim: impl AsyncFnMut() -> anyhow::Result<bool>,
+) -> anyhow::Result<bool> {
+    let until = std::time::Instant::now() + CLAIM_WAIT;
+    let mut told = false;
+    loop {
+        if claim().await? {
+            return Ok(true);
+        }
+        if !standby && std::time::Instant::now() >= until {
+            return Ok(false);
+        }
+        if standby && !told {
+            tracing::info!(
+                "standby: another server serves the database; taking over when it stops"
+            );
+            told = true;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}
+
+/// Claims a SQLite database for this server: an exclusive lock on `FILE-server`, held
+/// as long as the process lives (the system drops it when the process ends, however it
+/// ends), so a second server or demo on the same file stops instead of writing the log
+/// beside this one.
+async fn claim_file(file: &std::path::Path, standby: bool) -> anyhow::Result<()> {
+    let path = suffixed(file, "-server");
+    let lock = std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .mode_private()
+        .open(&path)
+        .with_context(|| format!("opening {}", path.display()))?;
+    let claimed = claim_with(standby, async || {
+        fs4::fs_std::FileExt::try_lock_exclusive(&lock)
+            .with_context(|| format!("locking {}", path.display()))
+    })
+    .await?;
+    if !claimed {
+        return Err(claimed_elsewhere(
+            &file.display().to_string(),
+            "a SQLite file",
+        ));
+    }
+    // Held by the open file for the rest of the process.
+    std::mem::forget(lock);
+    Ok(())
+}
+
+/// Claims a PostgreSQL database for this server: a session advisory lock on a connection
+/// of its own, held for as long as the server runs. A server that dies frees it with its
+/// connection (PostgreSQL probes an idle client every few seconds, so even a machine that
+/// vanished is noticed within about 15 s). Answers the backend process holding it, which
+/// the log writer's batches check ([`log::LogDb::fenced`]): once the claim is gone, no
+/// more rows are stored. Should the connection fail, or not answer within seconds, this
+/// server stops at once (exit code 3): a standby may already serve.
+async fn claim_postgres(url: &str, standby: bool) -> anyhow::Result<i32> {
+    use sqlx::Connection as _;
+    let mut conn = sqlx::PgConnection::connect(url)
+        .await
+        .with_context(|| format!("opening the database {}", redacted(url)))?;
+    sqlx::Executor::execute(
+        &mut conn,
+        "SET tcp_keepalives_idle = 5; SET tcp_keepalives_interval = 2; SET tcp_keepalives_count = 3",
+    )
+    .await
+    .context("setting the claim's keepalives")?;
+    let claimed = claim_with(standby, async || {
+        sqlx::query_scalar("SELECT pg_try_advisory_lock($1)")
+            .bind(SERVER_LOCK)
+            .fetch_one(&mut conn)
+            .await
+            .context("claiming the database")
+    })
+    .await?;
+    if !claimed {
+        return Err(claimed_elsewhere(
+            &redacted(url),
+            "a PostgreSQL database for now",
+        ));
+    }
+    let pid: i32 = sqlx::query_scalar("SELECT pg_backend_pid()")
+        .fetch_one(&mut conn)
+        .await
+        .context("claiming the database")?;
+    tokio::spawn(async move {
+        loop {
+            tokio::time::sleep(CLAIM_PING).await;
+            let alive = tokio::time::timeout(CLAIM_PING * 3, conn.ping()).await;
+            if !matches!(alive, Ok(Ok(()))) {
+                tracing::error!("lost the connection that claims the database: stopping");
+                std::process::exit(3);
+            }
+        }
+    });
+    Ok(pid)
+}
+
 /// The advisory lock a server holds on its PostgreSQL database ("wheelgrd").
 const SERVER_LOCK: i64 = 0x7768_6565_6c67_7264;
 /// How often a server checks the connection that holds it.
@@ -93,6 +217,9 @@ pub enum Backend {
         pool: PgPool,
         /// The runtime that drives it for the log's synchronous threads.
         runtime: tokio::runtime::Handle,
+        /// A server's: the PostgreSQL backend process holding its claim, which the log
+        /// writer's every batch checks (`None` for the commands beside a server).
+        claim: Option<i32>,
     },
 }
 
@@ -208,9 +335,15 @@ impl Db {
     /// servers may start together on one PostgreSQL database: its migrations run under a
     /// lock (an advisory lock that sqlx takes), one server at a time.
     pub async fn open(url: &str) -> anyhow::Result<Db> {
+        Db::open_as(url, Opening::Command).await
+    }
+
+    /// [`Db::open`] for `opening`: a server claims the database ([`Claim`]) before it
+    /// migrates it, so a standby never changes the schema under the server it waits for.
+    pub async fn open_as(url: &str, opening: Opening) -> anyhow::Result<Db> {
         sqlx::any::install_default_drivers();
         if is_postgres(url) {
-            return Db::open_postgres(url).await;
+            return Db::open_postgres(url, opening).await;
         }
         let (url, file) = sqlite_url(url)?;
         // Owner-only, before SQLite first opens it: its WAL and shared-memory files take
@@ -234,6 +367,9 @@ impl Db {
         let write = sqlite_pool(&with_mode(&url, "rwc"), 1, FIRST)
             .await
             .with_context(|| format!("opening the database {url}"))?;
+        if let Opening::Server { standby } = opening {
+            claim_file(&file, standby).await?;
+        }
         SQLITE_MIGRATOR
             .run(&write)
             .await
@@ -248,8 +384,12 @@ impl Db {
         })
     }
 
-    async fn open_postgres(url: &str) -> anyhow::Result<Db> {
+    async fn open_postgres(url: &str, opening: Opening) -> anyhow::Result<Db> {
         let shown = redacted(url);
+        let claim = match opening {
+            Opening::Server { standby } => Some(claim_postgres(url, standby).await?),
+            Opening::Command => None,
+        };
         let pool = PgPoolOptions::new()
             .max_connections(POSTGRES_CONNECTIONS)
             .acquire_timeout(Duration::from_secs(10))
@@ -272,6 +412,7 @@ impl Db {
             backend: Backend::Postgres {
                 pool,
                 runtime: tokio::runtime::Handle::current(),
+                claim,
             },
         })
     }
@@ -280,9 +421,11 @@ impl Db {
     pub fn log_writer(&self) -> log::LogResult<log::LogDb> {
         match &self.backend {
             Backend::Sqlite { file } => Ok(log::LogDb::writer(file)?),
-            Backend::Postgres { pool, runtime } => {
-                Ok(log::LogDb::postgres(pool.clone(), runtime.clone(), None))
-            }
+            Backend::Postgres {
+                pool,
+                runtime,
+                claim,
+            } => Ok(log::LogDb::postgres(pool.clone(), runtime.clone(), None).fenced(*claim)),
         }
     }
 
@@ -292,68 +435,10 @@ impl Db {
         match (&self.backend, budget) {
             (Backend::Sqlite { file }, None) => Ok(log::LogDb::reader(file)?),
             (Backend::Sqlite { file }, Some(budget)) => Ok(log::LogDb::reader_for(file, budget)?),
-            (Backend::Postgres { pool, runtime }, budget) => {
+            (Backend::Postgres { pool, runtime, .. }, budget) => {
                 Ok(log::LogDb::postgres(pool.clone(), runtime.clone(), budget))
             }
         }
-    }
-
-    /// Claims the database for this server for as long as it runs: on PostgreSQL a session
-    /// advisory lock on a connection of its own, so a second server started on the same
-    /// database stops with a clear error instead of writing the same devices' logs beside
-    /// the first (several servers at once are not served yet: docs/deploy.md). The lock
-    /// goes with the connection, so a server that dies frees it at once. Nothing on
-    /// SQLite, whose one file has one server by its nature (and the commands beside it).
-    /// A `standby` waits for the lock for as long as it takes: it takes over when the
-    /// server holding it stops or dies.
-    pub async fn claim_for_server(&self, url: &str, standby: bool) -> anyhow::Result<()> {
-        use sqlx::Connection as _;
-        if !matches!(self.backend, Backend::Postgres { .. }) {
-            return Ok(());
-        }
-        let mut conn = sqlx::PgConnection::connect(url)
-            .await
-            .with_context(|| format!("opening the database {}", redacted(url)))?;
-        // A server killed a moment ago may still hold it until PostgreSQL sees its
-        // connection close: try for a few seconds.
-        let until = std::time::Instant::now() + CLAIM_WAIT;
-        let mut told = false;
-        let claimed = loop {
-            let claimed: bool = sqlx::query_scalar("SELECT pg_try_advisory_lock($1)")
-                .bind(SERVER_LOCK)
-                .fetch_one(&mut conn)
-                .await
-                .context("claiming the database")?;
-            if claimed || (!standby && std::time::Instant::now() >= until) {
-                break claimed;
-            }
-            if standby && !told {
-                tracing::info!(
-                    "standby: another server serves the database; taking over when it stops"
-                );
-                told = true;
-            }
-            tokio::time::sleep(Duration::from_millis(100)).await;
-        };
-        anyhow::ensure!(
-            claimed,
-            "another wheelgrid server is serving the database {}: one server at a time serves \
-             a PostgreSQL database for now (docs/deploy.md)",
-            redacted(url)
-        );
-        tokio::spawn(async move {
-            // Holding the connection holds the lock. Should the connection go, so does the
-            // lock, and a standby may take over: this server stops at once rather than
-            // serve beside it (its supervisor restarts it, as a standby).
-            loop {
-                tokio::time::sleep(CLAIM_PING).await;
-                if let Err(e) = conn.ping().await {
-                    tracing::error!(error = %e, "lost the connection that claims the database: stopping");
-                    std::process::exit(3);
-                }
-            }
-        });
-        Ok(())
     }
 
     /// The SQLite file, when the database is one.
@@ -461,12 +546,46 @@ pg_restore --dbname=\"$WHEELGRID_DATABASE_URL\" wheelgrid.dump\n\n\
 
 /// `url` without its password, to show in messages.
 pub fn redacted(url: &str) -> String {
-    match url::Url::parse(url) {
-        Ok(mut parsed) if parsed.password().is_some() => {
-            let _ = parsed.set_password(Some("***"));
-            parsed.to_string()
-        }
-        _ => url.to_string(),
+    let Ok(mut parsed) = url::Url::parse(url) else {
+        return url.to_string();
+    };
+    if parsed.password().is_some() {
+        let _ = parsed.set_password(Some("***"));
+    }
+    // libpq's URLs may also carry it as a parameter.
+    if parsed.query_pairs().any(|(k, _)| k == "password") {
+        let pairs: Vec<(String, String)> = parsed
+            .query_pairs()
+            .map(|(k, v)| {
+                let v = if k == "password" {
+                    "***".into()
+                } else {
+                    v.into_owned()
+                };
+                (k.into_owned(), v)
+            })
+            .collect();
+        parsed.query_pairs_mut().clear().extend_pairs(pairs);
+    }
+    parsed.to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::redacted;
+
+    #[test]
+    fn a_urls_password_is_never_shown() {
+        assert_eq!(
+            redacted("postgres://wheelgrid:s3cret@db.example:5432/farm"),
+            "postgres://wheelgrid:***@db.example:5432/farm"
+        );
+        assert_eq!(
+            redacted("postgres://wheelgrid@db/farm?sslmode=require&password=s3cret"),
+            "postgres://wheelgrid@db/farm?sslmode=require&password=***"
+        );
+        assert_eq!(redacted("sqlite://wheelgrid.db"), "sqlite://wheelgrid.db");
+        assert_eq!(redacted("/var/lib/wheelgrid.db"), "/var/lib/wheelgrid.db");
     }
 }
 

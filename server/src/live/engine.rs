@@ -754,6 +754,10 @@ impl Engine {
                 min_offset_ms,
             },
         );
+        if let Err(e) = self.catch_up(device_id) {
+            tracing::error!(error = %e, device_id, "reading the device's log back");
+            return Err(BootRefused::Failed);
+        }
         self.devices.entry(device_id).or_default().link = Some(link);
         Ok(BootOpened {
             boot_id: boot.id,
@@ -761,6 +765,44 @@ impl Engine {
             last_seq: boot.last_seq,
             min_offset_ms,
         })
+    }
+
+    /// Feeds the device's running job whatever its log holds past what the job was fed.
+    /// Nothing, normally; but a batch whose commit was reported failed may still have
+    /// been stored (PostgreSQL's connection lost as it answered), and the bridge, told
+    /// its `last_seq` by this hello, will not send those messages again. Done before the
+    /// hello is answered, so before anything new reaches the job.
+    fn catch_up(&mut self, device_id: i64) -> crate::db::log::LogResult<()> {
+        let Some(Attached::Job(job_id)) = self.devices.get(&device_id).and_then(|d| d.attached)
+        else {
+            return Ok(());
+        };
+        let Some(job) = self.jobs.get(&job_id).cloned() else {
+            return Ok(());
+        };
+        let after = lock(&job).last_id;
+        let mut missed = Vec::new();
+        self.db
+            .scan(device_id, after + 1, None, |e| missed.push(e.clone()))?;
+        if missed.is_empty() {
+            return Ok(());
+        }
+        tracing::warn!(
+            job_id,
+            entries = missed.len(),
+            "the log holds messages the job was not fed (a commit reported failed): feeding them"
+        );
+        {
+            let mut live = lock(&job);
+            let implement = live.job.config().implement.clone();
+            live.reader
+                .learn_all(&self.db.boots(device_id)?, &implement);
+        }
+        let (mut touched, mut errors) = (Touched::default(), Vec::new());
+        for entry in &missed {
+            self.apply(entry, device_id, false, &mut touched, &mut errors);
+        }
+        Ok(())
     }
 
     fn left(&mut self, link: &Arc<Link>, left: Option<BootLeft>) {
