@@ -164,9 +164,6 @@ pub enum LogError {
     /// PostgreSQL failed.
     #[error(transparent)]
     Postgres(#[from] sqlx::Error),
-    /// This server no longer holds its claim on the database ([`LogDb::fenced`]).
-    #[error("this server no longer holds its claim on the database: nothing was stored")]
-    Fenced,
     /// An office reader's budget ran out ([`LogDb::reader_for`]).
     #[error("interrupted: the time budget ran out")]
     Interrupted,
@@ -305,11 +302,26 @@ struct Pg {
     runtime: tokio::runtime::Handle,
     /// When an office reader's statements stop.
     deadline: Option<std::time::Instant>,
-    /// The backend process holding the server's claim, which every batch checks.
-    fence: Option<i32>,
+    /// The server's claim, when this is its log writer: every statement goes through the
+    /// connection holding it, so once the claim is lost nothing more is stored.
+    claim: Option<super::ClaimConnection>,
 }
 
 impl Pg {
+    /// Runs `work` on a connection: the claim's for the server's log writer, else one of
+    /// the pool's.
+    fn with<T>(
+        &self,
+        work: impl AsyncFnOnce(&mut sqlx::PgConnection) -> LogResult<T>,
+    ) -> LogResult<T> {
+        self.run(async {
+            match &self.claim {
+                Some(claim) => work(&mut *claim.lock().await).await,
+                None => work(&mut *self.pool.acquire().await?).await,
+            }
+        })
+    }
+
     /// Runs `work` to its end, or to the reader's deadline.
     fn run<T>(&self, work: impl std::future::Future<Output = LogResult<T>>) -> LogResult<T> {
         match self.deadline {
@@ -417,23 +429,17 @@ fn insert_sample(slots: usize) -> String {
 /// A batch of log rows and the warnings it raised on PostgreSQL: one statement of arrays,
 /// so one round trip and one commit however many rows (a statement is a transaction of
 /// its own; the warnings' insert is a data-modifying `WITH`, which runs whether or not it
-/// is read). Rows go in only while the backend `$20` holds an advisory lock (the server's
-/// claim; NULL for none to check). The ids come from one sequence in the order of `u.o`,
-/// the rows' order: the sort is below the insert in the plan, so each row draws its id
-/// after it.
-const INSERT_BATCH: &str = "WITH claim AS (SELECT 1 WHERE $20::int4 IS NULL OR EXISTS \
-     (SELECT 1 FROM pg_locks WHERE locktype = 'advisory' AND granted AND pid = $20)), \
-     warned AS (INSERT INTO device_warnings (device_id, code, message, at_ms) \
-     SELECT w.d, w.c, w.m, $16 FROM UNNEST($17::int8[], $18::text[], $19::text[]) AS w(d, c, m) \
-     WHERE EXISTS (SELECT 1 FROM claim)) \
+/// is read). The ids come from one sequence in the order of `u.o`, the rows' order: the
+/// sort is below the insert in the plan, so each row draws its id after it.
+const INSERT_BATCH: &str = "WITH warned AS (INSERT INTO device_warnings (device_id, code, message, at_ms) \
+     SELECT w.d, w.c, w.m, $16 FROM UNNEST($17::int8[], $18::text[], $19::text[]) AS w(d, c, m)) \
      INSERT INTO device_log (device_id, boot_id, seq, t_ms, kind, key, \
      c0, c1, c2, c3, c4, c5, c6, c7, note, received_ms) \
      SELECT u.d, u.b, u.s, u.t, u.k, u.key, u.c0, u.c1, u.c2, u.c3, u.c4, u.c5, u.c6, u.c7, u.n, $16 \
      FROM UNNEST($1::int8[], $2::int8[], $3::int8[], $4::int8[], $5::int8[], $6::text[], \
      $7::int8[], $8::int8[], $9::int8[], $10::int8[], $11::int8[], $12::int8[], $13::int8[], \
      $14::int8[], $15::text[]) WITH ORDINALITY \
-     AS u(d, b, s, t, k, key, c0, c1, c2, c3, c4, c5, c6, c7, n, o) \
-     WHERE EXISTS (SELECT 1 FROM claim) ORDER BY u.o RETURNING id";
+     AS u(d, b, s, t, k, key, c0, c1, c2, c3, c4, c5, c6, c7, n, o) ORDER BY u.o RETURNING id";
 
 /// The insert of a device warning.
 const INSERT_WARNING: &str =
@@ -469,18 +475,18 @@ impl LogDb {
                 pool,
                 runtime,
                 deadline: budget.map(|b| std::time::Instant::now() + b),
-                fence: None,
+                claim: None,
             }),
             sample_inserts: Vec::new(),
         }
     }
 
-    /// This connection, storing a batch only while the PostgreSQL backend `claim` holds
-    /// the server's claim on the database: a server that lost it (a standby may serve
-    /// already) stores nothing more, and its bridges are acked nothing more.
-    pub fn fenced(mut self, claim: Option<i32>) -> LogDb {
+    /// This log on PostgreSQL through the connection holding the server's `claim`: a
+    /// server that lost its claim (a standby may serve already) has lost that connection
+    /// too, so it stores nothing more, and its bridges are acked nothing more.
+    pub fn through(mut self, claim: Option<super::ClaimConnection>) -> LogDb {
         if let Conn::Postgres(pg) = &mut self.conn {
-            pg.fence = claim;
+            pg.claim = claim;
         }
         self
     }
@@ -549,9 +555,9 @@ impl LogDb {
                 let mut statement = conn.prepare_cached(&numbered(sql))?;
                 Ok(statement.execute(rusqlite::params_from_iter(params))? as u64)
             }
-            Conn::Postgres(pg) => pg.run(async {
+            Conn::Postgres(pg) => pg.with(async |conn| {
                 Ok(postgres_query(sql, params)
-                    .execute(&pg.pool)
+                    .execute(&mut *conn)
                     .await?
                     .rows_affected())
             }),
@@ -569,9 +575,9 @@ impl LogDb {
                 })?;
                 Ok(rows.collect::<rusqlite::Result<_>>()?)
             }
-            Conn::Postgres(pg) => pg.run(async {
+            Conn::Postgres(pg) => pg.with(async |conn| {
                 postgres_query(sql, params)
-                    .fetch_all(&pg.pool)
+                    .fetch_all(&mut *conn)
                     .await?
                     .iter()
                     .map(postgres_row)
@@ -597,8 +603,8 @@ impl LogDb {
                 tx.commit()?;
                 Ok(())
             }
-            Conn::Postgres(pg) => pg.run(async {
-                let mut tx = pg.pool.begin().await?;
+            Conn::Postgres(pg) => pg.with(async |conn| {
+                let mut tx = sqlx::Connection::begin(&mut *conn).await?;
                 for (sql, params) in statements {
                     postgres_query(sql, params).execute(&mut *tx).await?;
                 }
@@ -616,7 +622,7 @@ impl LogDb {
         match &mut self.conn {
             Conn::Sqlite(conn) => Ok(append_sqlite(conn, sample_inserts, entries, warnings, now)?),
             Conn::Postgres(pg) => {
-                pg.run(append_postgres(&pg.pool, pg.fence, entries, warnings, now))
+                pg.with(async |conn| append_postgres(conn, entries, warnings, now).await)
             }
         }
     }
@@ -794,13 +800,9 @@ impl LogDb {
         let last = last.unwrap_or(i64::MAX);
         match &self.conn {
             Conn::Sqlite(conn) => Ok(scan_sqlite(conn, &sql, slots, (device_id, first, last), f)?),
-            Conn::Postgres(pg) => pg.run(scan_postgres(
-                &pg.pool,
-                &sql,
-                slots,
-                (device_id, first, last),
-                f,
-            )),
+            Conn::Postgres(pg) => pg.with(async |conn| {
+                scan_postgres(conn, &sql, slots, (device_id, first, last), f).await
+            }),
         }
     }
 
@@ -874,8 +876,7 @@ fn append_sqlite(
 }
 
 async fn append_postgres(
-    pool: &sqlx::PgPool,
-    fence: Option<i32>,
+    conn: &mut sqlx::PgConnection,
     entries: &[NewEntry],
     warnings: &[NewWarning],
     now: i64,
@@ -914,12 +915,8 @@ async fn append_postgres(
                 .map(|w| w.message.as_str())
                 .collect::<Vec<_>>(),
         )
-        .bind(fence)
-        .fetch_all(pool)
+        .fetch_all(&mut *conn)
         .await?;
-    if ids.len() != entries.len() {
-        return Err(LogError::Fenced);
-    }
     // One statement draws its ids from the sequence in the order it inserts, which is the
     // order of the entries.
     ids.sort_unstable();
@@ -963,7 +960,7 @@ fn scan_sqlite(
 }
 
 async fn scan_postgres(
-    pool: &sqlx::PgPool,
+    conn: &mut sqlx::PgConnection,
     sql: &str,
     slots: usize,
     (device_id, first, last): (i64, i64, i64),
@@ -975,7 +972,7 @@ async fn scan_postgres(
         .bind(device_id)
         .bind(first)
         .bind(last)
-        .fetch(pool);
+        .fetch(&mut *conn);
     let mut n = 0;
     while let Some(r) = rows.try_next().await? {
         let Some(kind) = Kind::of_code(r.try_get(4)?) else {

@@ -32,6 +32,7 @@ use sqlx::sqlite::SqliteConnectOptions;
 use sqlx::{AnyPool, any::AnyPoolOptions};
 use std::path::PathBuf;
 use std::str::FromStr;
+use std::sync::Arc;
 use std::time::Duration;
 
 /// The pool every office query takes.
@@ -119,10 +120,10 @@ async fn claim_with(
 }
 
 /// Claims a SQLite database for this server: an exclusive lock on `FILE-server`, held
-/// as long as the process lives (the system drops it when the process ends, however it
+/// while the answered file is open (the system drops it when the process ends, however it
 /// ends), so a second server or demo on the same file stops instead of writing the log
 /// beside this one.
-async fn claim_file(file: &std::path::Path, standby: bool) -> anyhow::Result<()> {
+async fn claim_file(file: &std::path::Path, standby: bool) -> anyhow::Result<Arc<std::fs::File>> {
     let path = suffixed(file, "-server");
     let lock = std::fs::OpenOptions::new()
         .write(true)
@@ -142,19 +143,20 @@ async fn claim_file(file: &std::path::Path, standby: bool) -> anyhow::Result<()>
             "a SQLite file",
         ));
     }
-    // Held by the open file for the rest of the process.
-    std::mem::forget(lock);
-    Ok(())
+    Ok(Arc::new(lock))
 }
 
+/// The connection holding a server's claim on a PostgreSQL database, through which its
+/// log writer also writes: once the claim is lost, so is the connection, and nothing more
+/// is stored or acknowledged.
+pub type ClaimConnection = Arc<tokio::sync::Mutex<sqlx::PgConnection>>;
+
 /// Claims a PostgreSQL database for this server: a session advisory lock on a connection
-/// of its own, held for as long as the server runs. A server that dies frees it with its
-/// connection (PostgreSQL probes an idle client every few seconds, so even a machine that
-/// vanished is noticed within about 15 s). Answers the backend process holding it, which
-/// the log writer's batches check ([`log::LogDb::fenced`]): once the claim is gone, no
-/// more rows are stored. Should the connection fail, or not answer within seconds, this
-/// server stops at once (exit code 3): a standby may already serve.
-async fn claim_postgres(url: &str, standby: bool) -> anyhow::Result<i32> {
+/// of its own, held while the answered connection lives. A server that dies frees it with
+/// its connection (PostgreSQL probes an idle client every few seconds, so even a machine
+/// that vanished is noticed within about 15 s). Should the connection fail, or not answer
+/// within seconds, this server stops at once (exit code 3): a standby may already serve.
+async fn claim_postgres(url: &str, standby: bool) -> anyhow::Result<ClaimConnection> {
     use sqlx::Connection as _;
     let mut conn = sqlx::PgConnection::connect(url)
         .await
@@ -179,13 +181,20 @@ async fn claim_postgres(url: &str, standby: bool) -> anyhow::Result<i32> {
             "a PostgreSQL database for now",
         ));
     }
-    let pid: i32 = sqlx::query_scalar("SELECT pg_backend_pid()")
-        .fetch_one(&mut conn)
-        .await
-        .context("claiming the database")?;
+    let conn = Arc::new(tokio::sync::Mutex::new(conn));
+    let watched = Arc::downgrade(&conn);
     tokio::spawn(async move {
         loop {
             tokio::time::sleep(CLAIM_PING).await;
+            // Gone with its Db: the claim ends with the server that held it.
+            let Some(conn) = watched.upgrade() else {
+                return;
+            };
+            // Busy with the log writer's statement: in use, so not to be pinged now (a
+            // statement on a lost connection fails by itself, storing nothing).
+            let Ok(mut conn) = conn.try_lock() else {
+                continue;
+            };
             let alive = tokio::time::timeout(CLAIM_PING * 3, conn.ping()).await;
             if !matches!(alive, Ok(Ok(()))) {
                 tracing::error!("lost the connection that claims the database: stopping");
@@ -193,7 +202,7 @@ async fn claim_postgres(url: &str, standby: bool) -> anyhow::Result<i32> {
             }
         }
     });
-    Ok(pid)
+    Ok(conn)
 }
 
 /// The advisory lock a server holds on its PostgreSQL database ("wheelgrd").
@@ -210,6 +219,9 @@ pub enum Backend {
     Sqlite {
         /// The database file, which the log's own connections open.
         file: PathBuf,
+        /// A server's claim: the locked `FILE-server`, unlocked when the last clone of
+        /// the `Db` goes.
+        claim: Option<Arc<std::fs::File>>,
     },
     /// A PostgreSQL database, perhaps shared by several servers.
     Postgres {
@@ -217,9 +229,9 @@ pub enum Backend {
         pool: PgPool,
         /// The runtime that drives it for the log's synchronous threads.
         runtime: tokio::runtime::Handle,
-        /// A server's: the PostgreSQL backend process holding its claim, which the log
-        /// writer's every batch checks (`None` for the commands beside a server).
-        claim: Option<i32>,
+        /// A server's claim, whose connection the log writer writes through (`None` for
+        /// the commands beside a server).
+        claim: Option<ClaimConnection>,
     },
 }
 
@@ -367,9 +379,10 @@ impl Db {
         let write = sqlite_pool(&with_mode(&url, "rwc"), 1, FIRST)
             .await
             .with_context(|| format!("opening the database {url}"))?;
-        if let Opening::Server { standby } = opening {
-            claim_file(&file, standby).await?;
-        }
+        let claim = match opening {
+            Opening::Server { standby } => Some(claim_file(&file, standby).await?),
+            Opening::Command => None,
+        };
         SQLITE_MIGRATOR
             .run(&write)
             .await
@@ -380,7 +393,7 @@ impl Db {
         Ok(Db {
             write,
             read,
-            backend: Backend::Sqlite { file },
+            backend: Backend::Sqlite { file, claim },
         })
     }
 
@@ -420,12 +433,14 @@ impl Db {
     /// The log writer's connection ([`log::LogDb::writer`]).
     pub fn log_writer(&self) -> log::LogResult<log::LogDb> {
         match &self.backend {
-            Backend::Sqlite { file } => Ok(log::LogDb::writer(file)?),
+            Backend::Sqlite { file, .. } => Ok(log::LogDb::writer(file)?),
             Backend::Postgres {
                 pool,
                 runtime,
                 claim,
-            } => Ok(log::LogDb::postgres(pool.clone(), runtime.clone(), None).fenced(*claim)),
+            } => Ok(
+                log::LogDb::postgres(pool.clone(), runtime.clone(), None).through(claim.clone())
+            ),
         }
     }
 
@@ -433,8 +448,10 @@ impl Db {
     /// ([`log::LogDb::reader_for`]).
     pub fn log_reader(&self, budget: Option<Duration>) -> log::LogResult<log::LogDb> {
         match (&self.backend, budget) {
-            (Backend::Sqlite { file }, None) => Ok(log::LogDb::reader(file)?),
-            (Backend::Sqlite { file }, Some(budget)) => Ok(log::LogDb::reader_for(file, budget)?),
+            (Backend::Sqlite { file, .. }, None) => Ok(log::LogDb::reader(file)?),
+            (Backend::Sqlite { file, .. }, Some(budget)) => {
+                Ok(log::LogDb::reader_for(file, budget)?)
+            }
             (Backend::Postgres { pool, runtime, .. }, budget) => {
                 Ok(log::LogDb::postgres(pool.clone(), runtime.clone(), budget))
             }
@@ -444,7 +461,7 @@ impl Db {
     /// The SQLite file, when the database is one.
     pub fn file(&self) -> Option<&std::path::Path> {
         match &self.backend {
-            Backend::Sqlite { file } => Some(file),
+            Backend::Sqlite { file, .. } => Some(file),
             Backend::Postgres { .. } => None,
         }
     }
