@@ -8,8 +8,8 @@ use std::time::Duration;
 use tokio::net::{TcpListener, TcpStream};
 use tokio::task::JoinSet;
 use wheelgrid_tests::{
-    Seeded, Server, assert_same_stays, bridge_command, expected_stays, message_count, send,
-    strip_drive,
+    Seeded, Server, assert_drive_recorded, assert_same_stays, bridge_command, expected_stays,
+    message_count, send, strip_bridge_args, strip_drive,
 };
 
 async fn finish_and_record(server: &Server, seeded: &Seeded) -> Value {
@@ -32,41 +32,15 @@ async fn messages(server: &Server, device: i64) -> i64 {
     view["messages"].as_i64().expect("messages")
 }
 
-fn simulate_args(server_url: &str, spool: &str, speedup: &str) -> Vec<String> {
-    [
-        "--server",
-        server_url,
-        "--spool",
-        spool,
-        "--max-backoff",
-        "1",
-        "simulate",
-        "--passes",
-        "2",
-        "--pass-length",
-        "279",
-        "--seed",
-        "7",
-        "--speedup",
-        speedup,
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect()
-}
-
 #[tokio::test]
 async fn kill_9_the_server_while_a_bridge_streams_and_nothing_is_lost_or_doubled() {
     let server = Server::start().await;
     let seeded = server.seed_job(0.038).await;
     let spool = tempfile::tempdir().expect("spool");
-    let args = simulate_args(&server.base, spool.path().to_str().expect("path"), "40");
-    let mut bridge = bridge_command(
-        &seeded.device_token,
-        &args.iter().map(String::as_str).collect::<Vec<_>>(),
-    )
-    .spawn()
-    .expect("the bridge starts");
+    let args = strip_bridge_args(&server.base, spool.path(), 7, 40.0);
+    let mut bridge = bridge_command(&seeded.device_token, &args)
+        .spawn()
+        .expect("the bridge starts");
     // Twice, mid-stream: kill -9 and start again on the same database and port.
     let mut server = server;
     for _ in 0..2 {
@@ -83,13 +57,7 @@ async fn kill_9_the_server_while_a_bridge_streams_and_nothing_is_lost_or_doubled
         let _ = e.read_to_string(&mut err).await;
     }
     assert!(status.success(), "the bridge drained its spool: {err}");
-    assert_eq!(
-        messages(&server, seeded.device_id).await as usize,
-        message_count(strip_drive(7)),
-        "every message once"
-    );
-    let stays = finish_and_record(&server, &seeded).await;
-    assert_same_stays(&stays, &expected_stays(strip_drive(7), 0.038));
+    assert_drive_recorded(&server, &seeded, 7, 0.038).await;
 }
 
 #[tokio::test]
@@ -207,13 +175,10 @@ async fn cutting_the_link_mid_pass_loses_nothing() {
     let seeded = server.seed_job(0.038).await;
     let link = proxy(&server.base).await;
     let spool = tempfile::tempdir().expect("spool");
-    let args = simulate_args(&link.url, spool.path().to_str().expect("path"), "40");
-    let bridge = bridge_command(
-        &seeded.device_token,
-        &args.iter().map(String::as_str).collect::<Vec<_>>(),
-    )
-    .spawn()
-    .expect("the bridge starts");
+    let args = strip_bridge_args(&link.url, spool.path(), 7, 40.0);
+    let bridge = bridge_command(&seeded.device_token, &args)
+        .spawn()
+        .expect("the bridge starts");
     for i in 1..=3 {
         tokio::time::sleep(Duration::from_millis(1200)).await;
         link.cut.send_replace(i);
@@ -227,12 +192,7 @@ async fn cutting_the_link_mid_pass_loses_nothing() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    assert_eq!(
-        messages(&server, seeded.device_id).await as usize,
-        message_count(strip_drive(7))
-    );
-    let stays = finish_and_record(&server, &seeded).await;
-    assert_same_stays(&stays, &expected_stays(strip_drive(7), 0.038));
+    assert_drive_recorded(&server, &seeded, 7, 0.038).await;
 }
 
 #[tokio::test]
