@@ -786,6 +786,17 @@ pub fn strip_bridge_args(server: &str, spool: &Path, seed: u64, speedup: f64) ->
     .to_vec()
 }
 
+/// Runs `wheelgrid-bridge` with arguments to its end (its stdout captured), and checks it
+/// exited well.
+pub async fn bridge_ran(token: &str, args: &[impl AsRef<std::ffi::OsStr>]) -> Output {
+    let out = bridge_command(token, args)
+        .output()
+        .await
+        .expect("the bridge runs");
+    assert!(out.status.success(), "{}", stderr(&out));
+    out
+}
+
 /// Waits (up to 5 minutes) for a bridge spawned with [`bridge_command`] to exit, and
 /// checks it exited well.
 pub async fn bridge_finished(bridge: tokio::task::JoinHandle<std::io::Result<Output>>) -> Output {

@@ -12,23 +12,13 @@ use wheelgrid_core::grid::{FieldGrid, GridSpec, LocalPoint, Origin};
 use wheelgrid_core::units::CellIndex;
 use wheelgrid_tests::{Server, north_12, send};
 
-/// api.md's example field: 7 x 10 cells of 40 m x 20 m, rows bearing 12.5 degrees, at
-/// 43.83 N 125.35 E: UTM zone 51N.
+/// api.md's example field, [`north_12`] as the server stores it: 7 x 10 cells of 40 m x
+/// 20 m, rows bearing 12.5 degrees, at 43.83 N 125.35 E: UTM zone 51N.
 fn north_12_grid() -> (FieldGrid, Origin) {
-    let grid = FieldGrid::new(GridSpec {
-        cell_length_m: 40.0,
-        cell_width_m: 20.0,
-        lean_deg: 0.0,
-        cells_along: 7,
-        cells_across: 10,
-    })
-    .expect("grid");
-    let origin = Origin {
-        lat: 43.83,
-        lon: 125.35,
-        bearing_deg: 12.5,
-    };
-    (grid, origin)
+    let field = north_12();
+    let spec: GridSpec = serde_json::from_value(field.clone()).expect("a grid");
+    let origin = serde_json::from_value(field["origin"].clone()).expect("an origin");
+    (FieldGrid::new(spec).expect("grid"), origin)
 }
 
 const UTM_51N: &str = r#"PROJCS["WGS_1984_UTM_Zone_51N",GEOGCS["GCS_WGS_1984",DATUM["D_WGS_1984",SPHEROID["WGS_1984",6378137.0,298.257223563]],PRIMEM["Greenwich",0.0],UNIT["Degree",0.0174532925199433]],PROJECTION["Transverse_Mercator"],PARAMETER["False_Easting",500000.0],PARAMETER["False_Northing",0.0],PARAMETER["Central_Meridian",123.0],PARAMETER["Scale_Factor",0.9996],PARAMETER["Latitude_Of_Origin",0.0],UNIT["Meter",1.0]]"#;
@@ -402,11 +392,7 @@ async fn finished_job(server: &Server) -> (wheelgrid_tests::Seeded, Vec<Value>) 
         "--speedup",
         "0",
     ];
-    let out = wheelgrid_tests::bridge_command(&seeded.device_token, &args)
-        .output()
-        .await
-        .expect("run");
-    assert!(out.status.success(), "{}", wheelgrid_tests::stderr(&out));
+    wheelgrid_tests::bridge_ran(&seeded.device_token, &args).await;
     let (status, _) = send(server.admin(
         Method::POST,
         &format!("/api/v1/jobs/{}/finish", seeded.job_id),

@@ -212,15 +212,7 @@ async fn recompute_gives_the_same_record_for_the_same_coefficient_and_another_fo
         "--speedup",
         "0",
     ];
-    let out = bridge_command(&seeded.device_token, &args)
-        .output()
-        .await
-        .expect("run");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    wheelgrid_tests::bridge_ran(&seeded.device_token, &args).await;
     let before = finish_and_record(&server, &seeded).await;
     let path = format!("/api/v1/jobs/{}/recompute", seeded.job_id);
     let record = format!("/api/v1/jobs/{}/as-applied", seeded.job_id);

@@ -298,12 +298,7 @@ async fn a_calibration_run_recorded_live_from_marker_keys() {
         "--speedup",
         "0",
     ];
-    let out = bridge_command(&token, &args).output().await.expect("run");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    wheelgrid_tests::bridge_ran(&token, &args).await;
     let (_, during) = send(server.admin(Method::GET, &format!("/api/v1/calibrations/{id}"))).await;
     assert_eq!(
         during["live"]["readings"].as_array().map(Vec::len),

@@ -540,11 +540,7 @@ async fn the_real_bridge_hands_each_sections_rate_to_its_command_sink() {
         "--speedup",
         "0",
     ];
-    let out = wheelgrid_tests::bridge_command(&seeded.device_token, &args)
-        .output()
-        .await
-        .expect("run");
-    assert!(out.status.success(), "{}", wheelgrid_tests::stderr(&out));
+    let out = wheelgrid_tests::bridge_ran(&seeded.device_token, &args).await;
     // Standard output is the command sink: one JSON command a line, each with the
     // three sections' cells and rates (the two left sections over column 1, the right
     // one over column 2 on this first, forward pass).

@@ -764,11 +764,7 @@ async fn with_its_own_certificate_the_server_speaks_only_tls_and_the_bridge_foll
         "--speedup",
         "0",
     ];
-    let out = wheelgrid_tests::bridge_command(&seeded.device_token, &args)
-        .output()
-        .await
-        .expect("the bridge runs");
-    assert!(out.status.success(), "{}", wheelgrid_tests::stderr(&out));
+    let out = wheelgrid_tests::bridge_ran(&seeded.device_token, &args).await;
     let commands = String::from_utf8_lossy(&out.stdout)
         .lines()
         .filter(|l| l.contains("\"type\":\"command\""))
