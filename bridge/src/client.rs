@@ -62,7 +62,7 @@ impl Pace {
 /// Where and how to connect.
 #[derive(Debug, Clone)]
 pub struct ClientConfig {
-    /// The server's base URL (`http://farm-pc:8080`).
+    /// The server's base URL (`http://farm-pc:8080`), or several of one fleet, comma-separated.
     pub server: String,
     /// The device token.
     pub token: String,
@@ -129,8 +129,16 @@ pub async fn run(
     mut readings: mpsc::Receiver<Reading>,
     sink: &mut dyn CommandSink,
 ) -> anyhow::Result<()> {
-    let url = bridge_url(&config.server)?;
-    crate::link::check(&url, config.trusted_link)?;
+    // Several servers, comma-separated: the next is tried whenever a connection fails.
+    let urls = config
+        .server
+        .split(',')
+        .map(|s| bridge_url(s.trim()))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    for url in &urls {
+        crate::link::check(url, config.trusted_link)?;
+    }
+    let mut at = 0;
     let mut source_done = false;
     let mut failures: u32 = 0;
     let mut drain_deadline: Option<tokio::time::Instant> = None;
@@ -147,7 +155,8 @@ pub async fn run(
                 spool.pending_len()
             );
         }
-        match connect(&url, &config.token, &config.tls).await {
+        let url = &urls[at % urls.len()];
+        match connect(url, &config.token, &config.tls).await {
             Ok(socket) => {
                 match session(
                     &config,
@@ -187,6 +196,7 @@ pub async fn run(
             }
         }
         failures += 1;
+        at += 1;
         // Jittered exponential backoff, spooling whatever the source sends meanwhile.
         let base = Duration::from_millis(200).saturating_mul(2u32.saturating_pow(failures.min(10)));
         let wait = base

@@ -24,7 +24,8 @@ use wheelgrid_core::wire::Command;
 #[derive(Debug, Parser)]
 #[command(name = "wheelgrid-bridge", version, about)]
 struct Cli {
-    /// The server, e.g. http://farm-pc:8080.
+    /// The server, e.g. http://farm-pc:8080; or several servers of one fleet,
+    /// comma-separated, tried in turn whenever a connection fails.
     #[arg(long, global = true, env = "WHEELGRID_SERVER")]
     server: Option<String>,
     /// The device token (POST /api/v1/devices shows it once). Prefer the environment

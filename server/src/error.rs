@@ -60,6 +60,27 @@ pub enum AppError {
 }
 
 impl AppError {
+    /// The error's code, as its response's body gives it.
+    pub fn code(&self) -> &'static str {
+        self.status_and_code().1
+    }
+
+    /// The error another server answered with `code` (office work done there).
+    pub fn from_code(code: &str, message: String, details: Vec<Value>) -> AppError {
+        match code {
+            "bad_request" => AppError::BadRequest(message),
+            "unauthorized" => AppError::Unauthorized(message),
+            "forbidden" => AppError::Forbidden(message),
+            "not_found" => AppError::NotFound(message),
+            "conflict" => AppError::Conflict(message),
+            "too_large" => AppError::TooLarge(message),
+            "unsupported_media_type" => AppError::UnsupportedMediaType(message),
+            "invalid" => AppError::Invalid { message, details },
+            "busy" | "too_many_tries" => AppError::Busy(message),
+            _ => AppError::Internal(anyhow::anyhow!("{message}")),
+        }
+    }
+
     /// A 404 for a kind of thing and its id.
     pub fn not_found(what: &str, id: i64) -> AppError {
         AppError::NotFound(format!("no {what} with id {id}"))

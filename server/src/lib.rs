@@ -15,6 +15,7 @@ pub(crate) mod demo;
 pub mod edge;
 pub(crate) mod error;
 pub(crate) mod extract;
+pub(crate) mod fleet;
 pub(crate) mod guard;
 pub(crate) mod live;
 pub(crate) mod offload;
@@ -138,6 +139,7 @@ pub async fn start_on(
         config: Arc::new(config),
         hub: hub.clone(),
         offload: offload.clone(),
+        fleet: db.postgres().cloned().map(fleet::Fleet::new),
         prescriptions: Arc::new(cache::PrescriptionCache::default()),
         passwords: guard::Passwords::new(offload),
         throttle: Arc::new(guard::Throttle::default()),
@@ -145,27 +147,11 @@ pub async fn start_on(
     };
     // What the running jobs and live runs are computed with, gathered here (it needs the
     // office's reads and the prescription cache) before the writer replays their logs.
-    let log = db.clone();
-    let (running, live_runs) = tokio::task::spawn_blocking(move || {
-        let reader = log.log_reader(None)?;
-        anyhow::Ok((
-            db::jobs::running_now(&reader)?,
-            db::calibrations::live_now(&reader)?,
-        ))
-    })
-    .await??;
-    let mut jobs = Vec::new();
-    for row in running {
-        let setup = row.setup()?;
-        let prescription = cache::job_prescription(&state, &row, &setup).await?;
-        let config = setup.config(&prescription, state.config.max_rate)?;
-        jobs.push((row, setup, config));
-    }
-    let mut runs = Vec::new();
-    for live in live_runs {
-        let implement = live::calibration_implement(&db, live.calibration_id).await?;
-        runs.push((live, implement));
-    }
+    // On a database several servers share, each takes its devices up as it leases them.
+    let (jobs, runs) = match state.fleet {
+        None => live::running_on(&state, None).await?,
+        Some(_) => (Vec::new(), Vec::new()),
+    };
     let engine_config = live::engine::EngineConfig {
         db: db.clone(),
         min_free_bytes: state.config.min_free_mb.saturating_mul(1024 * 1024),
@@ -178,6 +164,7 @@ pub async fn start_on(
         .name("log-writer".into())
         .spawn(move || engine.run(queue))?;
     live::engine::checkpoints(&db, state.hub.shutdown().clone())?;
+    fleet::start(&state);
     Ok((state, first_password))
 }
 

@@ -91,6 +91,8 @@ pub struct AppState {
     pub hub: Arc<Hub>,
     /// The threads for office work that costs CPU.
     pub offload: Offload,
+    /// This server's part among several on one PostgreSQL database (`None` on SQLite).
+    pub(crate) fleet: Option<Arc<crate::fleet::Fleet>>,
     /// Prescription versions, parsed.
     pub prescriptions: Arc<PrescriptionCache>,
     /// Password hashing, a few at a time.

@@ -229,15 +229,6 @@ impl Server {
         Server::start_in(dir, true).await
     }
 
-    /// A standby server on the database at `url` (PostgreSQL), to listen on `listen` once
-    /// it takes over: completes when the server serving the database has stopped and this
-    /// one listens.
-    pub async fn start_standby(url: &str, listen: &str) -> Server {
-        let dir = tempfile::tempdir().expect("temp dir");
-        std::fs::write(dir.path().join("database-url"), url).expect("keeping the database's URL");
-        Server::start_with(dir, true, listen, &[("WHEELGRID_STANDBY", "1")]).await
-    }
-
     /// A fresh server on SQLite whatever the suite runs on, for what only SQLite has: its
     /// file, its WAL, `wheelgrid backup`.
     pub async fn start_sqlite() -> Server {
@@ -813,6 +804,18 @@ pub async fn bridge_finished(bridge: tokio::task::JoinHandle<std::io::Result<Out
 /// with the coefficient `coefficient`: every message stored exactly once, and, once the
 /// job is finished, the as-applied record the method makes of the drive.
 pub async fn assert_drive_recorded(server: &Server, seeded: &Seeded, seed: u64, coefficient: f64) {
+    assert_drive_recorded_with(server, seeded, seed, coefficient, 0).await;
+}
+
+/// [`assert_drive_recorded`] with `office` entries (keys pressed from the office that
+/// leave the record as it is) beside the drive's messages.
+pub async fn assert_drive_recorded_with(
+    server: &Server,
+    seeded: &Seeded,
+    seed: u64,
+    coefficient: f64,
+    office: u64,
+) {
     let (_, view) = send(server.admin(
         Method::GET,
         &format!("/api/v1/devices/{}", seeded.device_id),
@@ -820,7 +823,7 @@ pub async fn assert_drive_recorded(server: &Server, seeded: &Seeded, seed: u64, 
     .await;
     assert_eq!(
         view["messages"].as_u64(),
-        Some(message_count(strip_drive(seed)) as u64),
+        Some(message_count(strip_drive(seed)) as u64 + office),
         "every message exactly once"
     );
     let job = format!("/api/v1/jobs/{}", seeded.job_id);

@@ -1,4 +1,4 @@
-//! What only PostgreSQL has: its schema beside SQLite's, and one server at a time on a
+//! What only PostgreSQL has: its schema beside SQLite's, and several servers on one
 //! database. (Everything else, the whole end-to-end suite, runs on both databases:
 //! `.ci/test` runs it a second time with `WHEELGRID_TEST_POSTGRES` set.)
 //!
@@ -9,7 +9,7 @@
 use reqwest::Method;
 use sqlx::Connection as _;
 use std::collections::BTreeSet;
-use wheelgrid_tests::{BOOTSTRAP, Postgres, Server, binary, send};
+use wheelgrid_tests::{Postgres, Server, send};
 
 /// Every `(table, column)` of a SQLite database, but sqlx's own table.
 async fn sqlite_columns(url: &str) -> BTreeSet<(String, String)> {
@@ -27,14 +27,16 @@ async fn sqlite_columns(url: &str) -> BTreeSet<(String, String)> {
     .collect()
 }
 
-/// Every `(table, column)` of a PostgreSQL database, but sqlx's own table.
+/// Every `(table, column)` of a PostgreSQL database, but sqlx's own table and what only
+/// several servers need (`fleet_`).
 async fn postgres_columns(url: &str) -> BTreeSet<(String, String)> {
     let mut conn = sqlx::PgConnection::connect(url)
         .await
         .expect("open PostgreSQL");
     sqlx::query_as(
         "SELECT table_name::text, column_name::text FROM information_schema.columns \
-         WHERE table_schema = 'public' AND table_name <> '_sqlx_migrations'",
+         WHERE table_schema = 'public' AND table_name <> '_sqlx_migrations' \
+         AND table_name NOT LIKE 'fleet_%'",
     )
     .fetch_all(&mut conn)
     .await
@@ -60,49 +62,15 @@ async fn both_databases_migrate_to_the_same_tables_and_columns() {
 }
 
 #[tokio::test]
-async fn a_second_server_on_one_postgresql_database_stops_with_a_clear_error_until_the_first_dies()
-{
+async fn three_servers_start_together_migrate_once_and_each_serves_the_same_database() {
     let postgres = Postgres::start();
     let url = postgres.database().await;
-    // Three servers started together: the migrations run once, under their lock, and
-    // exactly one server serves.
-    let start = || {
-        std::process::Command::new(binary("wheelgrid"))
-            .args(["serve", "--listen", "127.0.0.1:0"])
-            .env("WHEELGRID_DATABASE_URL", &url)
-            .env("WHEELGRID_BOOTSTRAP_TOKEN", BOOTSTRAP)
-            .env("WHEELGRID_LOG", "warn")
-            .stdout(std::process::Stdio::piped())
-            .stderr(std::process::Stdio::piped())
-            .spawn()
-            .expect("wheelgrid starts")
-    };
-    let mut children: Vec<_> = (0..3).map(|_| start()).collect();
-    // The two that lose wait a few seconds for the lock, then exit.
-    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
-    let mut refused = Vec::new();
-    while refused.len() < 2 && std::time::Instant::now() < deadline {
-        let mut i = 0;
-        while i < children.len() {
-            if children[i].try_wait().expect("waits").is_some() {
-                refused.push(children.remove(i).wait_with_output().expect("output"));
-            } else {
-                i += 1;
-            }
-        }
-        std::thread::sleep(std::time::Duration::from_millis(100));
-    }
-    assert_eq!(refused.len(), 2, "two servers refused");
-    assert_eq!(children.len(), 1, "one serves");
-    for out in &refused {
-        assert!(!out.status.success());
-        let said = String::from_utf8_lossy(&out.stderr);
-        assert!(
-            said.contains("another wheelgrid server is serving the database"),
-            "{said}"
-        );
-        assert!(!said.contains("migrat"), "no migration failed: {said}");
-    }
+    // Started together: the migrations run once, under their lock, and all three serve.
+    let (a, b, c) = tokio::join!(
+        Server::start_on_database(&url),
+        Server::start_on_database(&url),
+        Server::start_on_database(&url)
+    );
     let mut conn = sqlx::PgConnection::connect(&url).await.expect("open");
     let applied: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM _sqlx_migrations")
         .fetch_one(&mut conn)
@@ -116,58 +84,106 @@ async fn a_second_server_on_one_postgresql_database_stops_with_a_clear_error_unt
         })
         .count();
     assert_eq!(applied, files as i64, "each migration applied once");
-    // Killed, the one serving frees the database at once: the next server starts on it
-    // and finds what the first stored.
-    let mut first = children.pop().expect("the serving one");
-    let stdout = first.stdout.take().expect("piped");
-    let base = std::io::BufRead::lines(std::io::BufReader::new(stdout))
-        .map_while(Result::ok)
-        .find_map(|line| {
-            line.strip_prefix("wheelgrid listening on ")
-                .map(str::to_string)
-        })
-        .expect("the serving one says where");
     let (status, _) = send(
-        reqwest::Client::new()
-            .post(format!("{base}/api/v1/fields"))
-            .bearer_auth(BOOTSTRAP)
+        a.admin(Method::POST, "/api/v1/fields")
             .json(&wheelgrid_tests::north_12()),
     )
     .await;
     assert!(status.is_success());
-    first.kill().expect("kill -9");
-    first.wait().expect("exits");
-    let next = Server::start_on_database(&url).await;
-    let (_, fields) = send(next.admin(Method::GET, "/api/v1/fields")).await;
-    assert_eq!(fields[0]["name"], "North 12", "{fields}");
+    for server in [&b, &c] {
+        let (_, fields) = send(server.admin(Method::GET, "/api/v1/fields")).await;
+        assert_eq!(fields[0]["name"], "North 12", "{fields}");
+    }
 }
 
 #[tokio::test]
-async fn a_standby_takes_over_a_server_killed_mid_pass_and_the_record_is_a_single_servers() {
-    use wheelgrid_tests::{assert_drive_recorded, bridge_command, bridge_finished};
+async fn a_device_connecting_to_another_server_closes_its_first_connection_with_4000() {
+    use wheelgrid_tests::ws::{hear, hear_type, hello, sample, say};
     let postgres = Postgres::start();
     let url = postgres.database().await;
-    let mut first = Server::start_on_database(&url).await;
-    let seeded = first.seed_job(0.038).await;
-    // The standby waits for the database on the first one's address, as a supervisor
-    // would start it on the same host (or behind the same address).
-    let listen = first.base.trim_start_matches("http://").to_string();
-    let standby = tokio::spawn({
-        let (url, listen) = (url.clone(), listen.clone());
-        async move { Server::start_standby(&url, &listen).await }
-    });
+    let (a, b) = tokio::join!(
+        Server::start_on_database(&url),
+        Server::start_on_database(&url)
+    );
+    let (_, token) = a.device("cab-pi").await;
+    let mut old = a.ws(Some(&token)).await.expect("connect");
+    say(&mut old, hello("b1")).await;
+    hear_type(&mut old, "welcome").await;
+    say(&mut old, sample(1, 100, 0, 0)).await;
+    hear_type(&mut old, "ack").await;
+    // The same device on the other server: it takes the lease, and the first server
+    // closes its connection once what it acked is stored.
+    let mut new = b.ws(Some(&token)).await.expect("connect");
+    say(&mut new, hello("b1")).await;
+    assert_eq!(hear_type(&mut new, "welcome").await["last_seq"], 1);
+    let code = loop {
+        match hear(&mut old).await {
+            Ok(_) => continue,
+            Err(code) => break code,
+        }
+    };
+    assert_eq!(
+        code,
+        Some(4000),
+        "the old connection is told it was replaced"
+    );
+    say(&mut new, sample(2, 200, 0, 0)).await;
+    assert_eq!(hear_type(&mut new, "ack").await["seq"], 2);
+    // Both servers answer the device's state: connected, on the second.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+    loop {
+        let (_, on_a) = send(a.admin(Method::GET, "/api/v1/devices")).await;
+        if on_a[0]["bridge"]["connected"] == true {
+            break;
+        }
+        assert!(std::time::Instant::now() < deadline, "{on_a}");
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    }
+}
+
+/// Presses `marker` on a job through a server, with a press id; answers the job's view.
+async fn press_marker(server: &Server, job_id: i64, id: &str) -> serde_json::Value {
+    let (status, view) = send(
+        server
+            .admin(Method::POST, &format!("/api/v1/jobs/{job_id}/keys"))
+            .json(&serde_json::json!({"key": "marker", "id": id})),
+    )
+    .await;
+    assert!(status.is_success(), "{view}");
+    view
+}
+
+#[tokio::test]
+async fn three_servers_the_bridges_killed_mid_pass_and_the_record_is_a_single_servers() {
+    use wheelgrid_tests::{assert_drive_recorded_with, bridge_command, bridge_finished};
+    let postgres = Postgres::start();
+    let url = postgres.database().await;
+    let (mut a, b, c) = tokio::join!(
+        Server::start_on_database(&url),
+        Server::start_on_database(&url),
+        Server::start_on_database(&url)
+    );
+    let seeded = a.seed_job(0.038).await;
+    let job = format!("/api/v1/jobs/{}", seeded.job_id);
+    // The bridge knows A, then B: it streams to A, and to B once A is gone.
     let spool = tempfile::tempdir().expect("spool");
     let seed = 23;
-    let args = wheelgrid_tests::strip_bridge_args(&first.base, spool.path(), seed, 40.0);
+    let servers = format!("{},{}", a.base, b.base);
+    let args = wheelgrid_tests::strip_bridge_args(&servers, spool.path(), seed, 40.0);
     let bridge = bridge_command(&seeded.device_token, &args)
         .spawn()
         .expect("the bridge starts");
     let bridge = tokio::spawn(bridge.wait_with_output());
-    // Mid-pass: some of the drive acknowledged, most of it still to come.
-    let job = format!("/api/v1/jobs/{}", seeded.job_id);
+    // The live feed through C, and the job's state through B, while A serves the bridge.
+    let mut live = c
+        .admin(Method::GET, &format!("{job}/live"))
+        .send()
+        .await
+        .expect("the live feed answers");
+    assert!(live.status().is_success());
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
     loop {
-        let (_, view) = send(first.admin(Method::GET, &job)).await;
+        let (_, view) = send(b.admin(Method::GET, &job)).await;
         if view["raw_distance_m"].as_f64().unwrap_or(0.0) > 60.0 {
             break;
         }
@@ -177,34 +193,61 @@ async fn a_standby_takes_over_a_server_killed_mid_pass_and_the_record_is_a_singl
         );
         tokio::time::sleep(std::time::Duration::from_millis(50)).await;
     }
+    // Office keys through B and C reach the job on A: each press once, a retried one
+    // (the same id through another server) not again.
+    press_marker(&b, seeded.job_id, "office-b").await;
+    press_marker(&c, seeded.job_id, "office-c").await;
+    press_marker(&c, seeded.job_id, "office-b").await;
+    let mut events = 0;
+    let mut text = String::new();
+    while events < 3 {
+        let chunk = tokio::time::timeout(std::time::Duration::from_secs(20), live.chunk())
+            .await
+            .expect("an event within 20 s")
+            .expect("reads")
+            .expect("a chunk");
+        text = String::from_utf8_lossy(&chunk).into_owned();
+        events += text.matches("event: state").count();
+    }
+    assert!(text.contains("\"raw_distance_m\""), "{text}");
+    // Mid-pass, A dies.
     let killed_at = std::time::Instant::now();
-    first.kill().await;
-    let second = tokio::time::timeout(std::time::Duration::from_secs(60), standby)
-        .await
-        .expect("the standby takes over within a minute")
-        .expect("joined");
-    let took_over = killed_at.elapsed();
-    println!("the standby served after {:.2} s", took_over.as_secs_f64());
-    // The office and the live feed work on the new server while the bridge carries on.
-    let mut live = second
-        .admin(Method::GET, &format!("{job}/live"))
-        .send()
-        .await
-        .expect("the live feed answers");
-    assert!(live.status().is_success());
-    let event = tokio::time::timeout(std::time::Duration::from_secs(20), live.chunk())
-        .await
-        .expect("an event within 20 s")
-        .expect("reads")
-        .expect("a chunk");
-    assert!(
-        String::from_utf8_lossy(&event).contains("data:"),
-        "{event:?}"
+    a.kill().await;
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    let moved_on = loop {
+        let (_, view) = send(c.admin(Method::GET, &job)).await;
+        if view["bridge"]["connected"] == true && killed_at.elapsed().as_millis() > 100 {
+            let (_, device) = send(b.admin(
+                Method::GET,
+                &format!("/api/v1/devices/{}", seeded.device_id),
+            ))
+            .await;
+            if device["bridge"]["connected"] == true {
+                break killed_at.elapsed();
+            }
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the bridge moves to B: {view}"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    };
+    println!(
+        "the bridge streamed to B {:.2} s after A was killed",
+        moved_on.as_secs_f64()
     );
+    // Office keys now reach the job on B.
+    press_marker(&c, seeded.job_id, "office-c2").await;
     bridge_finished(bridge).await;
-    // Nothing acknowledged lost, nothing counted twice, and the record is the one a single
-    // server makes of the drive.
-    assert_drive_recorded(&second, &seeded, seed, 0.038).await;
+    // Every server answers the same state.
+    let (_, on_b) = send(b.admin(Method::GET, &job)).await;
+    let (_, on_c) = send(c.admin(Method::GET, &job)).await;
+    for key in ["raw_distance_m", "distance_m", "seq", "stays", "amount_kg"] {
+        assert_eq!(on_b[key], on_c[key], "{key}: {on_b} / {on_c}");
+    }
+    // Nothing acknowledged lost, nothing counted twice (the drive and three presses),
+    // and the record is the one a single server makes of the drive.
+    assert_drive_recorded_with(&c, &seeded, seed, 0.038, 3).await;
 }
 
 #[tokio::test]
@@ -212,17 +255,18 @@ async fn a_server_that_loses_its_claim_on_the_database_stops_at_once() {
     let postgres = Postgres::start();
     let url = postgres.database().await;
     let mut server = Server::start_on_database(&url).await;
-    // PostgreSQL ends the session holding the server's advisory lock (a network cut, an
-    // administrator): a standby may now take over, so this server must not go on.
+    // PostgreSQL ends the session holding the server's leases (a network cut, an
+    // administrator): another server may now serve its devices, so this one must not
+    // go on.
     let mut conn = sqlx::PgConnection::connect(&url).await.expect("open");
     let ended: Vec<bool> = sqlx::query_scalar(
-        "SELECT pg_terminate_backend(l.pid) FROM pg_locks l JOIN pg_database d ON d.oid = l.database \
-         WHERE l.locktype = 'advisory' AND l.granted AND d.datname = current_database()",
+        "SELECT pg_terminate_backend(pid) FROM pg_stat_activity \
+         WHERE application_name = 'wheelgrid-log' AND datname = current_database()",
     )
     .fetch_all(&mut conn)
     .await
     .expect("terminates");
-    assert_eq!(ended, [true], "one session holds the claim");
+    assert_eq!(ended, [true], "one session holds the server's leases");
     let status = server
         .exited(std::time::Duration::from_secs(10))
         .await

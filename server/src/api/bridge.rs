@@ -9,7 +9,7 @@ use axum::extract::ws::WebSocketUpgrade;
 use axum::extract::ws::rejection::WebSocketUpgradeRejection;
 use axum::http::HeaderMap;
 use axum::response::Response;
-use wheelgrid_core::wire::MAX_FRAME_BYTES;
+use wheelgrid_core::wire::{Close, MAX_FRAME_BYTES};
 
 /// The device token is checked before the upgrade, so a bad one gets a plain 401.
 pub(crate) async fn connect(
@@ -22,6 +22,17 @@ pub(crate) async fn connect(
         upgrade.map_err(|e| AppError::BadRequest(format!("this endpoint is a WebSocket: {e}")))?;
     let hub = state.hub.clone();
     let tracker = hub.connections().clone();
+    let serve = move |socket| async move {
+        // On a database several servers share, the device's lease comes here first.
+        if let Some(fleet) = state.fleet.clone()
+            && let Err(e) = fleet.take(&state, device.id, true).await
+        {
+            tracing::warn!(error = %e, device = device.id, "taking the device's lease");
+            connection::refuse(socket, Close::StoreFailed).await;
+            return;
+        }
+        connection::run(hub, device, socket).await;
+    };
     Ok(upgrade
         // Small buffers: at fleet scale, memory per connection is the cost that matters.
         .read_buffer_size(4 * 1024)
@@ -31,5 +42,5 @@ pub(crate) async fn connect(
         // with 1009 and says why; larger ones are cut off by the WebSocket layer.
         .max_message_size(4 * MAX_FRAME_BYTES)
         .max_frame_size(4 * MAX_FRAME_BYTES)
-        .on_upgrade(move |socket| tracker.track_future(connection::run(hub, device, socket))))
+        .on_upgrade(move |socket| tracker.track_future(serve(socket))))
 }

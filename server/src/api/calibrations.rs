@@ -3,7 +3,7 @@
 use crate::db::{self};
 use crate::error::{AppError, AppResult};
 use crate::extract::{ApiJson, ApiQuery, Id, Ids};
-use crate::live::engine::Request;
+use crate::fleet::{self, Office};
 use crate::service::calibrations::{self, CalibrationBody, CalibrationView, load, runs, view};
 use crate::state::AppState;
 use axum::Json;
@@ -189,16 +189,11 @@ pub(crate) async fn attach(
         Some(_) => {}
     }
     let device_id = body.device_id;
-    let implement = crate::live::calibration_implement(&state.db, id).await?;
-    state
-        .hub
-        .ask(|reply| Request::AttachCalibration {
-            calibration_id: id,
-            device_id,
-            implement,
-            reply,
-        })
-        .await?;
+    let op = Office::Attach {
+        calibration_id: id,
+        device_id,
+    };
+    fleet::office::<()>(&state, device_id, op).await?;
     Ok(Json(view(&state, id).await?))
 }
 
@@ -208,12 +203,11 @@ pub(crate) async fn detach(
     Id(id): Id,
 ) -> AppResult<Json<CalibrationView>> {
     load(&state, id).await?;
-    state
-        .hub
-        .ask(|reply| Request::DetachCalibration {
-            calibration_id: id,
-            reply,
-        })
-        .await?;
+    // The run's device, or none (the work itself then says it is not recording).
+    let device_id = db::calibrations::live_device(&state.db.read, id)
+        .await?
+        .unwrap_or(0);
+    let op = Office::Detach { calibration_id: id };
+    fleet::office::<()>(&state, device_id, op).await?;
     Ok(Json(view(&state, id).await?))
 }

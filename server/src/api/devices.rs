@@ -4,7 +4,7 @@ use crate::auth::{new_secret, token_hash};
 use crate::db::{self, devices::DeviceRow};
 use crate::error::{AppError, AppResult};
 use crate::extract::{ApiJson, Id};
-use crate::live::engine::Request;
+use crate::fleet::{self, Office};
 use crate::live::{Attached, BridgeStatus};
 use crate::service::{check_name, check_unique_name};
 use crate::state::AppState;
@@ -135,13 +135,7 @@ pub(crate) async fn rename(
 /// the device stays listed, revoked, so its log keeps a name. The log writer does it, so
 /// nothing the device sends after it is stored, however its connection raced it.
 pub(crate) async fn revoke(State(state): State<AppState>, Id(id): Id) -> AppResult<StatusCode> {
-    let existed = state
-        .hub
-        .ask(|reply| Request::Revoke {
-            device_id: id,
-            reply,
-        })
-        .await?;
+    let existed: bool = fleet::office(&state, id, Office::Revoke { device_id: id }).await?;
     if !existed {
         return Err(AppError::not_found("device", id));
     }

@@ -115,6 +115,8 @@ pub(crate) const FEED_RECHECK: Duration = Duration::from_secs(2);
 /// A live feed sends the state at least this often, so a page can tell a quiet job from
 /// a lost feed.
 pub(crate) const FEED_HEARTBEAT: Duration = Duration::from_secs(1);
+/// How often a live feed looks at a job another server runs.
+const REMOTE_POLL: Duration = Duration::from_millis(250);
 
 /// Where one live feed is.
 struct Feed {
@@ -126,6 +128,8 @@ struct Feed {
     opened: Instant,
     checked: Instant,
     done: bool,
+    /// The last state sent (its seq and stays) and when.
+    sent: Option<((u64, usize), Instant)>,
 }
 
 impl Feed {
@@ -149,47 +153,65 @@ impl Feed {
             return None;
         }
         let shutdown = self.state.hub.shutdown().clone();
-        let changed = async {
-            match &mut self.changes {
-                Some(rx) => {
-                    if rx.changed().await.is_err() {
-                        // The job stopped running: one last state, then the end.
-                        self.changes = None;
+        loop {
+            // The job may have come to this server (its device's lease taken here).
+            if self.changes.is_none() {
+                self.changes = self.state.hub.subscribe_job(self.id);
+            }
+            // A job served by another server is looked at here every REMOTE_POLL, and
+            // sent when its log moved on (or a heartbeat is due).
+            let remote = self.changes.is_none() && self.state.fleet.is_some();
+            let changed = async {
+                match &mut self.changes {
+                    Some(rx) => {
+                        if rx.changed().await.is_err() {
+                            // The job stopped running here: one last state, then the end
+                            // (or the feed goes on from the server that runs it now).
+                            self.changes = None;
+                        }
                     }
+                    None if remote => tokio::time::sleep(REMOTE_POLL).await,
+                    None => std::future::pending().await,
                 }
-                None => std::future::pending().await,
+            };
+            tokio::select! {
+                () = changed => {}
+                () = tokio::time::sleep(FEED_HEARTBEAT) => {}
+                () = shutdown.cancelled() => return None,
             }
-        };
-        tokio::select! {
-            () = changed => {}
-            () = tokio::time::sleep(FEED_HEARTBEAT) => {}
-            () = shutdown.cancelled() => return None,
-        }
-        let now = Instant::now();
-        if now.duration_since(self.opened) >= FEED_LIFETIME {
-            return None;
-        }
-        if now.duration_since(self.checked) >= FEED_RECHECK {
-            self.checked = now;
-            if !self.still_allowed().await {
-                self.done = true;
-                return Some(
-                    Event::default()
-                        .event("ended")
-                        .data(r#"{"reason":"unauthorized"}"#),
-                );
+            let now = Instant::now();
+            if now.duration_since(self.opened) >= FEED_LIFETIME {
+                return None;
             }
-        }
-        let view = match self.state.hub.running_view(self.id) {
-            Some(view) => view,
-            None => {
-                let row = db::jobs::get(&self.state.db.read, self.id).await.ok()??;
-                let view = live::job_view(&self.state, &row).await.ok()?;
-                self.done = view.job.state != JobStatus::Running;
-                view
+            if now.duration_since(self.checked) >= FEED_RECHECK {
+                self.checked = now;
+                if !self.still_allowed().await {
+                    self.done = true;
+                    return Some(
+                        Event::default()
+                            .event("ended")
+                            .data(r#"{"reason":"unauthorized"}"#),
+                    );
+                }
             }
-        };
-        Some(event(&view))
+            let view = match self.state.hub.running_view(self.id) {
+                Some(view) => view,
+                None => {
+                    let row = db::jobs::get(&self.state.db.read, self.id).await.ok()??;
+                    let view = live::job_view(&self.state, &row).await.ok()?;
+                    self.done = view.job.state != JobStatus::Running;
+                    view
+                }
+            };
+            let quiet = self.sent.is_some_and(|(last, at)| {
+                last == (view.seq, view.stays) && now.duration_since(at) < FEED_HEARTBEAT
+            });
+            if remote && !self.done && quiet {
+                continue;
+            }
+            self.sent = Some(((view.seq, view.stays), now));
+            return Some(event(&view));
+        }
     }
 }
 
@@ -215,6 +237,7 @@ pub(crate) async fn live(
         opened: now,
         checked: now,
         done: false,
+        sent: None,
     };
     let events = stream::unfold(feed, |mut feed| async move {
         let event = feed.next().await?;

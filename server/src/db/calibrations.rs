@@ -6,6 +6,14 @@ use super::{Corrupt, now_ms};
 use sqlx::FromRow;
 use wheelgrid_core::calibration::{Calibration, CalibrationKind, CalibrationSpec, Run};
 
+/// The device a calibration run is being recorded live from.
+pub async fn live_device(pool: &Pool, calibration_id: i64) -> sqlx::Result<Option<i64>> {
+    sqlx::query_scalar("SELECT device_id FROM calibration_live WHERE calibration_id = $1")
+        .bind(calibration_id)
+        .fetch_optional(pool)
+        .await
+}
+
 /// A calibration row; `sensors` and `coefficients` are JSON.
 #[derive(Debug, Clone, FromRow)]
 pub struct CalibrationRow {
@@ -186,21 +194,26 @@ pub fn start_live(
 }
 
 /// Every live recording (a log connection, at start).
-pub fn live_now(db: &LogDb) -> LogResult<Vec<LiveRow>> {
-    db.rows(
-        "SELECT calibration_id, device_id, first_log_id, started_ms FROM calibration_live ORDER BY calibration_id",
-        &[],
-    )?
-    .iter()
-    .map(|r| {
-        Ok(LiveRow {
-            calibration_id: r.int(0)?,
-            device_id: r.int(1)?,
-            first_log_id: r.int(2)?,
-            started_ms: r.int(3)?,
+pub fn live_now(db: &LogDb, device_id: Option<i64>) -> LogResult<Vec<LiveRow>> {
+    const COLUMNS: &str =
+        "SELECT calibration_id, device_id, first_log_id, started_ms FROM calibration_live";
+    let rows = match device_id {
+        None => db.rows(&format!("{COLUMNS} ORDER BY calibration_id"), &[])?,
+        Some(device_id) => db.rows(
+            &format!("{COLUMNS} WHERE device_id = $1 ORDER BY calibration_id"),
+            &[device_id.into()],
+        )?,
+    };
+    rows.iter()
+        .map(|r| {
+            Ok(LiveRow {
+                calibration_id: r.int(0)?,
+                device_id: r.int(1)?,
+                first_log_id: r.int(2)?,
+                started_ms: r.int(3)?,
+            })
         })
-    })
-    .collect()
+        .collect()
 }
 
 /// Ends a live recording, storing its run (when it reached a pole) in the same

@@ -180,15 +180,21 @@ pub fn get_now(db: &LogDb, id: i64) -> LogResult<Option<JobRow>> {
     .transpose()
 }
 
-/// Every running job, on a log connection (at start).
-pub fn running_now(db: &LogDb) -> LogResult<Vec<JobRow>> {
-    db.rows(
-        &format!("SELECT {COLUMNS} FROM jobs WHERE state = 'running' ORDER BY id"),
-        &[],
-    )?
-    .iter()
-    .map(row)
-    .collect()
+/// The running jobs, of one device or of all, on a log connection.
+pub fn running_now(db: &LogDb, device_id: Option<i64>) -> LogResult<Vec<JobRow>> {
+    let rows = match device_id {
+        None => db.rows(
+            &format!("SELECT {COLUMNS} FROM jobs WHERE state = 'running' ORDER BY id"),
+            &[],
+        )?,
+        Some(device_id) => db.rows(
+            &format!(
+                "SELECT {COLUMNS} FROM jobs WHERE state = 'running' AND device_id = $1 ORDER BY id"
+            ),
+            &[device_id.into()],
+        )?,
+    };
+    rows.iter().map(row).collect()
 }
 
 /// Finishes a job at a log position.

@@ -18,6 +18,7 @@
 pub mod calibrations;
 pub mod devices;
 pub mod fields;
+pub mod fleet;
 pub mod implements;
 pub mod jobs;
 pub mod log;
@@ -151,14 +152,24 @@ async fn claim_file(file: &std::path::Path, standby: bool) -> anyhow::Result<Arc
 /// is stored or acknowledged.
 pub type ClaimConnection = Arc<tokio::sync::Mutex<sqlx::PgConnection>>;
 
-/// Claims a PostgreSQL database for this server: a session advisory lock on a connection
-/// of its own, held while the answered connection lives. A server that dies frees it with
-/// its connection (PostgreSQL probes an idle client every few seconds, so even a machine
-/// that vanished is noticed within about 15 s). Should the connection fail, or not answer
-/// within seconds, this server stops at once (exit code 3): a standby may already serve.
+/// Opens a server's claim connection to a PostgreSQL database: the connection its log
+/// writer writes through and holds its device leases on ([`fleet`]). Several servers
+/// serve one database at once, each its own devices. Should the connection fail, or not
+/// answer within seconds, this server stops at once (exit code 3): its leases are gone,
+/// and another server may already serve its devices. PostgreSQL probes an idle client
+/// every few seconds, so even a machine that vanished frees its leases within about 15 s.
 async fn claim_postgres(url: &str, standby: bool) -> anyhow::Result<ClaimConnection> {
     use sqlx::Connection as _;
-    let mut conn = sqlx::PgConnection::connect(url)
+    anyhow::ensure!(
+        !standby,
+        "--standby is for a SQLite file: on PostgreSQL every server serves at once, so start \
+         another server instead (docs/deploy.md)"
+    );
+    // Named, so an administrator can tell it in pg_stat_activity.
+    let options = sqlx::postgres::PgConnectOptions::from_str(url)
+        .with_context(|| format!("reading the database URL {}", redacted(url)))?
+        .application_name("wheelgrid-log");
+    let mut conn = sqlx::PgConnection::connect_with(&options)
         .await
         .with_context(|| format!("opening the database {}", redacted(url)))?;
     sqlx::Executor::execute(
@@ -167,20 +178,6 @@ async fn claim_postgres(url: &str, standby: bool) -> anyhow::Result<ClaimConnect
     )
     .await
     .context("setting the claim's keepalives")?;
-    let claimed = claim_with(standby, async || {
-        sqlx::query_scalar("SELECT pg_try_advisory_lock($1)")
-            .bind(SERVER_LOCK)
-            .fetch_one(&mut conn)
-            .await
-            .context("claiming the database")
-    })
-    .await?;
-    if !claimed {
-        return Err(claimed_elsewhere(
-            &redacted(url),
-            "a PostgreSQL database for now",
-        ));
-    }
     let conn = Arc::new(tokio::sync::Mutex::new(conn));
     let watched = Arc::downgrade(&conn);
     tokio::spawn(async move {
@@ -205,8 +202,6 @@ async fn claim_postgres(url: &str, standby: bool) -> anyhow::Result<ClaimConnect
     Ok(conn)
 }
 
-/// The advisory lock a server holds on its PostgreSQL database ("wheelgrd").
-const SERVER_LOCK: i64 = 0x7768_6565_6c67_7264;
 /// How often a server checks the connection that holds it.
 const CLAIM_PING: Duration = Duration::from_secs(1);
 /// How long a starting server waits for that lock.
@@ -455,6 +450,14 @@ impl Db {
             (Backend::Postgres { pool, runtime, .. }, budget) => {
                 Ok(log::LogDb::postgres(pool.clone(), runtime.clone(), budget))
             }
+        }
+    }
+
+    /// The native pool, when the database is PostgreSQL.
+    pub fn postgres(&self) -> Option<&PgPool> {
+        match &self.backend {
+            Backend::Postgres { pool, .. } => Some(pool),
+            Backend::Sqlite { .. } => None,
         }
     }
 

@@ -37,10 +37,7 @@ enum Outbound {
 pub(crate) async fn run(hub: Arc<Hub>, device: DeviceRow, socket: WebSocket) {
     let Some(registered) = hub.register(device.id) else {
         // Revoked while the upgrade was under way.
-        let mut socket = socket;
-        let _ = socket
-            .send(Message::Close(Some(close_frame(Close::Revoked))))
-            .await;
+        refuse(socket, Close::Revoked).await;
         return;
     };
     let conn_id = registered.conn_id;
@@ -68,6 +65,11 @@ pub(crate) async fn run(hub: Arc<Hub>, device: DeviceRow, socket: WebSocket) {
     drop(conn);
     let _ = tokio::time::timeout(Duration::from_secs(2), writer).await;
     tracing::info!(device = device.id, conn_id, ?why, "bridge disconnected");
+}
+
+/// Closes a connection before it is served.
+pub(crate) async fn refuse(mut socket: WebSocket, why: Close) {
+    let _ = socket.send(Message::Close(Some(close_frame(why)))).await;
 }
 
 fn close_frame(why: Close) -> CloseFrame {

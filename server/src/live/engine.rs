@@ -197,6 +197,33 @@ pub enum Request {
         /// The answer: whether it existed.
         reply: oneshot::Sender<AppResult<bool>>,
     },
+    /// Take a device's lease, on a database several servers share (`crate::fleet`).
+    Lease {
+        /// The device.
+        device_id: i64,
+        /// The answer: whether this server holds it now (false: another server does).
+        reply: oneshot::Sender<AppResult<bool>>,
+    },
+    /// Take up a device whose lease this server just took: its running job and live
+    /// run, each replayed from the log off this thread (the writer feeds what came since).
+    Adopt {
+        /// The device.
+        device_id: i64,
+        /// Its running job, replayed.
+        jobs: Vec<(JobRow, JobSetup, Box<replay::Replayed>)>,
+        /// Its live calibration run.
+        runs: Vec<(db::calibrations::LiveRow, Implement)>,
+        /// The answer.
+        reply: oneshot::Sender<AppResult<()>>,
+    },
+    /// Give a device up to another server: close its connection, store what it sent,
+    /// forget its job and run, and end its lease.
+    Release {
+        /// The device.
+        device_id: i64,
+        /// The answer.
+        reply: oneshot::Sender<AppResult<()>>,
+    },
     /// Answer everything queued before this, then stop (graceful shutdown).
     Stop {
         /// Answered once the writer has stopped taking requests.
@@ -244,6 +271,10 @@ pub(crate) struct Engine {
     warnings: Vec<NewWarning>,
     storage_checked: Option<Instant>,
     storage_full: bool,
+    /// Whether the database has several servers, each serving the devices it leases.
+    fleet: bool,
+    /// The devices this server leases (with `fleet`).
+    held: HashSet<i64>,
 }
 
 /// What one batch means for one connection.
@@ -312,7 +343,10 @@ impl Engine {
             warnings: Vec::new(),
             storage_checked: None,
             storage_full: false,
+            fleet: false,
+            held: HashSet::new(),
         };
+        engine.fleet = engine.config.db.postgres().is_some();
         for (row, setup, job_config) in jobs {
             let replayed = replay::replay(
                 &engine.db,
@@ -464,6 +498,11 @@ impl Engine {
                     message,
                 }),
                 Request::Log { link, entry, fresh } => {
+                    if !self.serves(entry.device_id) {
+                        // Given up to another server: the bridge resends there.
+                        answers.of(&link).close = Some(Close::Replaced);
+                        continue;
+                    }
                     if self.revoked.contains(&entry.device_id) {
                         answers.of(&link).close = Some(Close::Revoked);
                         continue;
@@ -711,7 +750,104 @@ impl Engine {
             Request::Revoke { device_id, reply } => {
                 let _ = reply.send(self.revoke(device_id));
             }
+            Request::Lease { device_id, reply } => {
+                let _ = reply.send(self.lease(device_id));
+            }
+            Request::Adopt {
+                device_id,
+                jobs,
+                runs,
+                reply,
+            } => {
+                let _ = reply.send(self.adopt(device_id, jobs, runs));
+            }
+            Request::Release { device_id, reply } => {
+                let _ = reply.send(self.release(device_id));
+            }
         }
+    }
+
+    /// Whether this server serves a device: every one on SQLite, the leased ones on a
+    /// database several servers share.
+    fn serves(&self, device_id: i64) -> bool {
+        !self.fleet || self.held.contains(&device_id)
+    }
+
+    fn lease(&mut self, device_id: i64) -> AppResult<bool> {
+        if self.serves(device_id) {
+            return Ok(true);
+        }
+        let taken = db::fleet::try_lease(&self.db, device_id)?;
+        if taken {
+            self.held.insert(device_id);
+        }
+        Ok(taken)
+    }
+
+    fn adopt(
+        &mut self,
+        device_id: i64,
+        jobs: Vec<(JobRow, JobSetup, Box<replay::Replayed>)>,
+        runs: Vec<(db::calibrations::LiveRow, Implement)>,
+    ) -> AppResult<()> {
+        if !self.serves(device_id) {
+            return Err(AppError::Busy(format!(
+                "device {device_id} is served by another server; try again"
+            )));
+        }
+        for (row, setup, mut replayed) in jobs {
+            // The replay stopped somewhere; what the log gained since is fed here.
+            replayed.feed(&self.db, device_id, None)?;
+            self.install_job(row, setup, *replayed);
+        }
+        for (live, implement) in runs {
+            self.install_calibration(live.calibration_id, device_id, implement, live.first_log_id)?;
+        }
+        Ok(())
+    }
+
+    fn release(&mut self, device_id: i64) -> AppResult<()> {
+        if !self.fleet || !self.held.contains(&device_id) {
+            return Ok(());
+        }
+        if let Some(link) = self.devices.get(&device_id).and_then(|d| d.link.clone()) {
+            link.deliver(|inbox| inbox.close = Some(Close::Replaced));
+        }
+        for (&boot_id, boot) in &self.boots {
+            if boot.device_id == device_id
+                && let Err(e) = self.db.close_boot(boot_id, boot.last_seq)
+            {
+                tracing::warn!(error = %e, "keeping a boot's last seq");
+            }
+        }
+        self.boots.retain(|_, b| b.device_id != device_id);
+        let jobs: Vec<i64> = self
+            .jobs
+            .iter()
+            .filter(|(_, j)| lock(j).row.device_id == device_id)
+            .map(|(id, _)| *id)
+            .collect();
+        for job_id in jobs {
+            if let Some(job) = self.jobs.remove(&job_id) {
+                self.hub.publish_job(job_id, None);
+                lock(&job).feed.send_modify(|v| *v += 1);
+            }
+        }
+        let runs: Vec<i64> = self
+            .calibrations
+            .iter()
+            .filter(|(_, r)| lock(r).device_id == device_id)
+            .map(|(id, _)| *id)
+            .collect();
+        for calibration_id in runs {
+            self.calibrations.remove(&calibration_id);
+            self.hub.publish_calibration(calibration_id, None);
+        }
+        self.devices.remove(&device_id);
+        self.hub.publish_attached(device_id, None, None);
+        self.held.remove(&device_id);
+        db::fleet::end_lease(&self.db, device_id)?;
+        Ok(())
     }
 
     fn open_boot(
@@ -721,6 +857,9 @@ impl Engine {
         sensors: &[String],
     ) -> Result<BootOpened, BootRefused> {
         let device_id = link.device_id;
+        if !self.serves(device_id) {
+            return Err(BootRefused::Failed);
+        }
         let revoked = self.revoked.contains(&device_id)
             || db::devices::is_revoked(&self.db, device_id).unwrap_or(true);
         if revoked {
@@ -812,6 +951,7 @@ impl Engine {
             device.link = None;
         }
         if let Some(left) = left
+            && self.serves(link.device_id)
             && let Some(boot) = self.boots.get_mut(&left.boot_id)
         {
             boot.min_offset_ms = left.min_offset_ms;
@@ -828,6 +968,15 @@ impl Engine {
                 self.boots
                     .retain(|_, b| b.device_id != device_id || b.min_offset_ms.is_some());
             }
+        }
+    }
+
+    fn leased(&self, device_id: i64) -> AppResult<()> {
+        match self.serves(device_id) {
+            true => Ok(()),
+            false => Err(AppError::Busy(format!(
+                "device {device_id} is served by another server; try again"
+            ))),
         }
     }
 
@@ -885,6 +1034,7 @@ impl Engine {
         setup: JobSetup,
         config: JobConfig,
     ) -> AppResult<JobRow> {
+        self.leased(job.device_id)?;
         self.busy(job.device_id)?;
         if self.revoked.contains(&job.device_id) {
             return Err(AppError::invalid_field(
@@ -1052,6 +1202,7 @@ impl Engine {
         device_id: i64,
         implement: Implement,
     ) -> AppResult<()> {
+        self.leased(device_id)?;
         self.busy(device_id)?;
         if self.calibrations.contains_key(&calibration_id) {
             return Err(AppError::Conflict(format!(

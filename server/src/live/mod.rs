@@ -25,7 +25,7 @@ pub(crate) mod engine;
 pub(crate) mod replay;
 pub(crate) mod session;
 
-use crate::db::{Db, jobs::JobRow, jobs::JobStatus};
+use crate::db::{Db, fleet::DeviceState, jobs::JobRow, jobs::JobStatus};
 use crate::error::{AppError, AppResult};
 use crate::state::AppState;
 use replay::JobSetup;
@@ -246,6 +246,8 @@ struct Shared {
     revoked: HashSet<i64>,
     seen: HashMap<i64, Arc<Seen>>,
     implements: HashMap<i64, watch::Sender<Option<Arc<[String]>>>>,
+    /// Devices other servers serve, as they last published them (`crate::fleet`).
+    elsewhere: HashMap<i64, DeviceState>,
 }
 
 /// The live side of the server, shared by handlers, connections and the log writer.
@@ -348,7 +350,8 @@ pub struct JobView {
 }
 
 impl JobView {
-    fn of(
+    /// The view of a job's state.
+    pub(crate) fn of(
         row: &JobRow,
         setup: &JobSetup,
         s: &JobState,
@@ -565,6 +568,38 @@ impl Hub {
         }
     }
 
+    /// Closes a device's connection because it connected to another server (4000).
+    pub(crate) fn replace(&self, device_id: i64) {
+        if let Some(conn) = lock(&self.shared).connections.get(&device_id) {
+            conn.closer.close(Close::Replaced);
+        }
+    }
+
+    /// A device this server serves, for the other servers' lists.
+    pub(crate) fn local_state(&self, device_id: i64) -> DeviceState {
+        let shared = lock(&self.shared);
+        let status = self.status_here(&shared, device_id);
+        let attached = shared.attached.get(&device_id).copied();
+        DeviceState {
+            device_id,
+            connected: status.connected,
+            last_seen_ms: status.last_seen_ms,
+            job_id: match attached {
+                Some(Attached::Job(id)) => Some(id),
+                _ => None,
+            },
+            calibration_id: match attached {
+                Some(Attached::Calibration(id)) => Some(id),
+                _ => None,
+            },
+        }
+    }
+
+    /// What the other servers last published of their devices.
+    pub(crate) fn set_elsewhere(&self, devices: Vec<DeviceState>) {
+        lock(&self.shared).elsewhere = devices.into_iter().map(|d| (d.device_id, d)).collect();
+    }
+
     /// Closes every connection (shutting down).
     pub fn close_all(&self) {
         for conn in lock(&self.shared).connections.values() {
@@ -623,12 +658,36 @@ impl Hub {
         self.storage_full.load(Ordering::Relaxed)
     }
 
-    /// What a device drives.
+    /// What a device drives (as its server published it, when another serves it).
     pub fn attached(&self, device_id: i64) -> Option<Attached> {
-        lock(&self.shared).attached.get(&device_id).copied()
+        let shared = lock(&self.shared);
+        if let Some(a) = shared.attached.get(&device_id) {
+            return Some(*a);
+        }
+        let there = shared.elsewhere.get(&device_id)?;
+        match (there.job_id, there.calibration_id) {
+            (Some(job), _) => Some(Attached::Job(job)),
+            (None, Some(run)) => Some(Attached::Calibration(run)),
+            (None, None) => None,
+        }
     }
 
     fn status(&self, shared: &Shared, device_id: i64) -> BridgeStatus {
+        let here = self.status_here(shared, device_id);
+        match shared.elsewhere.get(&device_id) {
+            Some(there) if !here.connected => {
+                let quiet = crate::db::now_ms() - there.last_seen_ms.unwrap_or(0);
+                BridgeStatus {
+                    online: there.connected && quiet <= crate::state::duration_ms(OFFLINE_AFTER),
+                    connected: there.connected,
+                    last_seen_ms: there.last_seen_ms.or(here.last_seen_ms),
+                }
+            }
+            _ => here,
+        }
+    }
+
+    fn status_here(&self, shared: &Shared, device_id: i64) -> BridgeStatus {
         let connected = shared.connections.contains_key(&device_id);
         let seen = shared.seen.get(&device_id);
         let mono = seen.map_or(0, |s| s.mono_ms.load(Ordering::Relaxed));
@@ -716,7 +775,10 @@ impl Hub {
 
 /// A finished job, computed from the log once (on an office thread) and kept.
 pub(crate) async fn finished(state: &AppState, row: &JobRow) -> AppResult<Arc<FinishedJob>> {
-    if let Some(done) = state.hub.finished_cached(row.id) {
+    // Kept while its setup holds: another server may have recomputed it since.
+    if let Some(done) = state.hub.finished_cached(row.id)
+        && done.row.setup == row.setup
+    {
         return Ok(done);
     }
     let setup = row.setup()?;
@@ -738,10 +800,13 @@ pub(crate) async fn finished(state: &AppState, row: &JobRow) -> AppResult<Arc<Fi
 
 /// Any job's view.
 pub(crate) async fn job_view(state: &AppState, row: &JobRow) -> AppResult<JobView> {
-    if row.state == JobStatus::Running
-        && let Some(view) = state.hub.running_view(row.id)
-    {
-        return Ok(view);
+    if row.state == JobStatus::Running {
+        if let Some(view) = state.hub.running_view(row.id) {
+            return Ok(view);
+        }
+        if let Some(fleet) = &state.fleet {
+            return fleet.running_view(state, row).await;
+        }
     }
     let done = finished(state, row).await?;
     let bridge = state.hub.device_status(row.device_id);
@@ -763,12 +828,49 @@ pub(crate) async fn job_view(state: &AppState, row: &JobRow) -> AppResult<JobVie
 
 /// Any job's as-applied record.
 pub(crate) async fn stays(state: &AppState, row: &JobRow) -> AppResult<Vec<Stay>> {
-    if row.state == JobStatus::Running
-        && let Some(stays) = state.hub.running_stays(row.id)
-    {
-        return Ok(stays);
+    if row.state == JobStatus::Running {
+        if let Some(stays) = state.hub.running_stays(row.id) {
+            return Ok(stays);
+        }
+        if let Some(fleet) = &state.fleet {
+            return fleet.running_stays(state, row).await;
+        }
     }
     Ok(finished(state, row).await?.stays.clone())
+}
+
+/// The running jobs (with what each is computed with) and live calibration runs, of one
+/// device or of all: what a log writer takes up when it starts or takes a lease.
+pub(crate) async fn running_on(
+    state: &AppState,
+    device_id: Option<i64>,
+) -> AppResult<(
+    Vec<(JobRow, JobSetup, wheelgrid_core::job::JobConfig)>,
+    Vec<(crate::db::calibrations::LiveRow, Implement)>,
+)> {
+    let log = state.db.clone();
+    let (running, live_runs) = tokio::task::spawn_blocking(move || {
+        let reader = log.log_reader(None)?;
+        crate::db::log::LogResult::Ok((
+            crate::db::jobs::running_now(&reader, device_id)?,
+            crate::db::calibrations::live_now(&reader, device_id)?,
+        ))
+    })
+    .await
+    .map_err(anyhow::Error::from)??;
+    let mut jobs = Vec::new();
+    for row in running {
+        let setup = row.setup()?;
+        let prescription = crate::cache::job_prescription(state, &row, &setup).await?;
+        let config = setup.config(&prescription, state.config.max_rate)?;
+        jobs.push((row, setup, config));
+    }
+    let mut runs = Vec::new();
+    for live in live_runs {
+        let implement = calibration_implement(&state.db, live.calibration_id).await?;
+        runs.push((live, implement));
+    }
+    Ok((jobs, runs))
 }
 
 /// The implement of a calibration's setup.

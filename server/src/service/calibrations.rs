@@ -3,6 +3,7 @@
 
 use crate::db::{self, Corrupt, calibrations::CalibrationRow, calibrations::NewCalibration};
 use crate::error::{AppError, AppResult};
+use crate::live::engine::Request;
 use crate::service::{check_name, check_unique_name};
 use crate::state::AppState;
 use serde::{Deserialize, Serialize};
@@ -250,4 +251,34 @@ pub(crate) async fn supported_rows_m(
                 .reduce(f64::min)
         })
         .collect())
+}
+
+/// Starts recording a calibration run live from a device, on this server, which serves
+/// the device.
+pub(crate) async fn attach_here(
+    state: &AppState,
+    calibration_id: i64,
+    device_id: i64,
+) -> AppResult<()> {
+    let implement = crate::live::calibration_implement(&state.db, calibration_id).await?;
+    state
+        .hub
+        .ask(|reply| Request::AttachCalibration {
+            calibration_id,
+            device_id,
+            implement,
+            reply,
+        })
+        .await
+}
+
+/// Stops recording a live run and stores it, on this server, which serves its device.
+pub(crate) async fn detach_here(state: &AppState, calibration_id: i64) -> AppResult<()> {
+    state
+        .hub
+        .ask(|reply| Request::DetachCalibration {
+            calibration_id,
+            reply,
+        })
+        .await
 }

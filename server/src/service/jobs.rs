@@ -3,19 +3,20 @@
 
 use crate::db::{self, jobs::JobRow, jobs::JobSetup, jobs::JobStatus, jobs::NewJob};
 use crate::error::{AppError, AppResult};
+use crate::fleet::{self, Office};
 use crate::live::engine::Request;
 use crate::live::replay;
 use crate::live::{self, JobView};
 use crate::service::{calibrations, check_name};
 use crate::state::AppState;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use wheelgrid_core::calibration::MAX_COEFFICIENT;
 use wheelgrid_core::units::{Direction, Key};
 use wheelgrid_core::validate::Checker;
 
 /// A new job.
-#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
+#[derive(Debug, Clone, Serialize, Deserialize, schemars::JsonSchema)]
 #[schemars(rename = "JobInput")]
 pub(crate) struct JobBody {
     /// Name.
@@ -40,7 +41,7 @@ pub(crate) struct JobBody {
 }
 
 /// A key pressed from the office or a cab page.
-#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
+#[derive(Debug, Clone, Serialize, Deserialize, schemars::JsonSchema)]
 #[schemars(rename = "KeyPress")]
 pub(crate) struct KeyBody {
     /// `pass_start`, `pass_end`, `pause`, `resume` or `marker`.
@@ -79,7 +80,7 @@ pub(crate) async fn archive(state: &AppState, id: i64, body: ArchiveBody) -> App
 }
 
 /// Another correction to recompute with.
-#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
+#[derive(Debug, Clone, Serialize, Deserialize, schemars::JsonSchema)]
 #[schemars(rename = "Recompute")]
 pub(crate) struct RecomputeBody {
     /// A coefficient for every sensor.
@@ -176,8 +177,15 @@ async fn coefficients(
 }
 
 /// Starts a job: checks everything the body names (every problem at once), freezes its
-/// setup and attaches the device through the log writer.
+/// setup and attaches the device through the log writer of the server serving it.
 pub(crate) async fn start(state: &AppState, body: JobBody) -> AppResult<JobView> {
+    let id: i64 = fleet::office(state, body.device_id, Office::Start { body }).await?;
+    let row = load(state, id).await?;
+    live::job_view(state, &row).await
+}
+
+/// [`start`] on this server, which serves the device; answers the job's id.
+pub(crate) async fn start_here(state: &AppState, body: JobBody) -> AppResult<i64> {
     let mut c = Checker::new();
     check_name(&mut c, "name", &body.name);
     let field = db::fields::get(&state.db.read, body.field_id).await?;
@@ -263,12 +271,21 @@ pub(crate) async fn start(state: &AppState, body: JobBody) -> AppResult<JobView>
             reply,
         })
         .await?;
-    live::job_view(state, &row).await
+    Ok(row.id)
 }
 
 /// Presses a key from the office or a cab page; a press repeated with the same id is
 /// applied once.
 pub(crate) async fn press_key(state: &AppState, id: i64, body: KeyBody) -> AppResult<JobView> {
+    let row = load(state, id).await?;
+    let op = Office::Key { job_id: id, body };
+    fleet::office::<bool>(state, row.device_id, op).await?;
+    live::job_view(state, &load(state, id).await?).await
+}
+
+/// [`press_key`] on this server, which serves the job's device; answers whether the
+/// press was applied now (false for a repeat).
+pub(crate) async fn press_key_here(state: &AppState, id: i64, body: KeyBody) -> AppResult<bool> {
     if let Some(press) = &body.id
         && (press.is_empty() || press.chars().count() > MAX_PRESS_ID_CHARS)
     {
@@ -277,7 +294,7 @@ pub(crate) async fn press_key(state: &AppState, id: i64, body: KeyBody) -> AppRe
             format!("must be 1 to {MAX_PRESS_ID_CHARS} characters"),
         ));
     }
-    let row = load(state, id).await?;
+    load(state, id).await?;
     state
         .hub
         .ask(|reply| Request::OfficeKey {
@@ -286,19 +303,23 @@ pub(crate) async fn press_key(state: &AppState, id: i64, body: KeyBody) -> AppRe
             press_id: body.id,
             reply,
         })
-        .await?;
-    live::job_view(state, &row).await
+        .await
 }
 
 /// Ends a job and detaches its device.
 pub(crate) async fn finish(state: &AppState, id: i64) -> AppResult<JobView> {
+    let row = load(state, id).await?;
+    fleet::office::<()>(state, row.device_id, Office::Finish { job_id: id }).await?;
+    live::job_view(state, &load(state, id).await?).await
+}
+
+/// [`finish`] on this server, which serves the job's device.
+pub(crate) async fn finish_here(state: &AppState, id: i64) -> AppResult<()> {
     load(state, id).await?;
     state
         .hub
         .ask(|reply| Request::FinishJob { job_id: id, reply })
-        .await?;
-    let row = load(state, id).await?;
-    live::job_view(state, &row).await
+        .await
 }
 
 /// Recomputes a job's as-applied record from its unchanged log with another coefficient
@@ -309,6 +330,18 @@ pub(crate) async fn recompute(
     id: i64,
     body: RecomputeBody,
 ) -> AppResult<JobView> {
+    let row = load(state, id).await?;
+    let op = Office::Recompute { job_id: id, body };
+    fleet::office::<()>(state, row.device_id, op).await?;
+    live::job_view(state, &load(state, id).await?).await
+}
+
+/// [`recompute`] on this server, which serves the job's device.
+pub(crate) async fn recompute_here(
+    state: &AppState,
+    id: i64,
+    body: RecomputeBody,
+) -> AppResult<()> {
     let row = load(state, id).await?;
     let mut setup = row.setup()?;
     let sensors: Vec<String> = setup
@@ -378,5 +411,5 @@ pub(crate) async fn recompute(
             .hub
             .keep_finished(id, Some(std::sync::Arc::new(finished)));
     }
-    live::job_view(state, &row).await
+    Ok(())
 }

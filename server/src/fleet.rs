@@ -1,0 +1,662 @@
+//! Several servers on one PostgreSQL database (docs/deploy.md, `../shared/spec/scale.md`).
+//!
+//! Each device is served by exactly one server at a time: the one holding its lease
+//! ([`crate::db::fleet`]), a session lock on the connection its log writer writes
+//! through. That server stores the device's log, runs its job or live calibration run
+//! and sends its commands. What arrives elsewhere meets it like this:
+//!
+//! - **A bridge.** The server it connects to takes the device's lease: it asks the holder
+//!   to give it up (`NOTIFY`), and the holder closes its connection (4000), stores what
+//!   it had queued and unlocks. A holder that does not answer within [`LEASE_EXPIRY`]
+//!   has its database session ended (it then stops itself, exit code 3). PostgreSQL frees
+//!   the leases of a server that died with its connection at once.
+//! - **Office work** (keys, start, finish, recompute, attach, detach, revoke): done here
+//!   when this server holds the device or can take its lease; otherwise handed to the
+//!   holder as a row in `fleet_requests`, which it does and answers ([`office`]).
+//! - **Views and live feeds.** A running job served elsewhere is replayed here from the
+//!   log, which holds everything the job was fed, and fed what the log gains on each
+//!   look: the same state, by construction, as the holder's. Each server publishes its
+//!   devices' connections each second for the others' lists.
+
+use crate::db::{self, fleet::DeviceState, jobs::JobRow};
+use crate::error::{AppError, AppResult};
+use crate::live::engine::Request;
+use crate::live::{self, JobView, lock, replay};
+use crate::service;
+use crate::state::AppState;
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+use serde_json::{Value, json};
+use sqlx::postgres::PgPool;
+use std::collections::{HashMap, HashSet};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use tokio::sync::{Notify, OwnedMutexGuard};
+use wheelgrid_core::job::Stay;
+
+/// How long a server that holds a wanted device may take to give it up before its
+/// database session is ended.
+pub(crate) const LEASE_EXPIRY: Duration = Duration::from_secs(5);
+/// How long a bridge's server tries to take the lease before the bridge is told to retry.
+const TAKE_WAIT: Duration = Duration::from_secs(15);
+/// How long office work handed to another server may take to be answered.
+const ANSWER_WAIT: Duration = Duration::from_secs(30);
+/// How often each server publishes its devices.
+const PUBLISH_EVERY: Duration = Duration::from_secs(1);
+/// What another server published is taken as its bridges' state for this long.
+const PUBLISHED_FOR: Duration = Duration::from_secs(3);
+/// A replica nobody looked at for this long is dropped.
+const REPLICA_IDLE: Duration = Duration::from_secs(60);
+
+/// Office work that changes what a device drives, as handed between servers.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(tag = "op", rename_all = "snake_case")]
+pub(crate) enum Office {
+    /// Start a job (answers its id).
+    Start {
+        /// The request's body.
+        body: service::jobs::JobBody,
+    },
+    /// Press a key for a running job.
+    Key {
+        /// The job.
+        job_id: i64,
+        /// The request's body.
+        body: service::jobs::KeyBody,
+    },
+    /// Finish a running job.
+    Finish {
+        /// The job.
+        job_id: i64,
+    },
+    /// Recompute a job with other corrections.
+    Recompute {
+        /// The job.
+        job_id: i64,
+        /// The request's body.
+        body: service::jobs::RecomputeBody,
+    },
+    /// Record a calibration run live from a device.
+    Attach {
+        /// The calibration.
+        calibration_id: i64,
+        /// The device.
+        device_id: i64,
+    },
+    /// Stop recording a live calibration run.
+    Detach {
+        /// The calibration.
+        calibration_id: i64,
+    },
+    /// Revoke a device (answers whether it existed).
+    Revoke {
+        /// The device.
+        device_id: i64,
+    },
+}
+
+/// What another server answered: the result, or the error it gave, by its code.
+#[derive(Debug, Serialize, Deserialize)]
+enum Answer {
+    Done(Value),
+    Failed {
+        code: String,
+        message: String,
+        details: Vec<Value>,
+    },
+}
+
+/// A job served elsewhere, replayed here from the log.
+#[derive(Debug)]
+struct Replica {
+    row: JobRow,
+    setup: replay::JobSetup,
+    replayed: Option<replay::Replayed>,
+    used: Instant,
+}
+
+/// This server's part in a fleet.
+#[derive(Debug)]
+pub(crate) struct Fleet {
+    /// This server's name in the database's tables.
+    server: String,
+    pool: PgPool,
+    /// Per device: whether this server leases it, behind a lock that taking, giving up
+    /// and office work on the device take in turn.
+    leases: Mutex<HashMap<i64, Arc<tokio::sync::Mutex<bool>>>>,
+    /// The devices leased, for the listener and the publisher.
+    held: Mutex<HashSet<i64>>,
+    /// Office work handed elsewhere, waiting for its answer.
+    waiting: Mutex<HashMap<i64, Arc<Notify>>>,
+    replicas: Mutex<HashMap<i64, Arc<tokio::sync::Mutex<Replica>>>>,
+}
+
+impl Fleet {
+    /// This server's part in the fleet on `pool`.
+    pub(crate) fn new(pool: PgPool) -> Arc<Fleet> {
+        let host = std::env::var("HOSTNAME").unwrap_or_else(|_| "server".into());
+        let server = format!(
+            "{host}-{}-{:08x}",
+            std::process::id(),
+            rand::random::<u32>()
+        );
+        Arc::new(Fleet {
+            server,
+            pool,
+            leases: Mutex::new(HashMap::new()),
+            held: Mutex::new(HashSet::new()),
+            waiting: Mutex::new(HashMap::new()),
+            replicas: Mutex::new(HashMap::new()),
+        })
+    }
+
+    fn lease_lock(&self, device_id: i64) -> Arc<tokio::sync::Mutex<bool>> {
+        lock(&self.leases).entry(device_id).or_default().clone()
+    }
+
+    fn holds(&self, device_id: i64) -> bool {
+        lock(&self.held).contains(&device_id)
+    }
+
+    /// Takes a device's lease, adopting its running job and live run. Without `steal`,
+    /// answers `None` when another server holds it; with it (a bridge connecting here),
+    /// asks that server to give it up and waits. The guard keeps the device this
+    /// server's while it is held.
+    pub(crate) async fn take(
+        &self,
+        state: &AppState,
+        device_id: i64,
+        steal: bool,
+    ) -> AppResult<Option<OwnedMutexGuard<bool>>> {
+        let mut held = self.lease_lock(device_id).lock_owned().await;
+        if *held {
+            return Ok(Some(held));
+        }
+        let started = Instant::now();
+        let mut asked: Option<Instant> = None;
+        let mut ended_holder = false;
+        loop {
+            let taken = state
+                .hub
+                .ask(|reply| Request::Lease { device_id, reply })
+                .await?;
+            if taken {
+                if let Err(e) = adopt(state, device_id).await {
+                    let _ = state
+                        .hub
+                        .ask(|reply| Request::Release { device_id, reply })
+                        .await;
+                    return Err(e);
+                }
+                *held = true;
+                lock(&self.held).insert(device_id);
+                tracing::info!(device_id, "took the device's lease");
+                self.sweep(state, device_id);
+                return Ok(Some(held));
+            }
+            if !steal {
+                return Ok(None);
+            }
+            if asked.is_none_or(|at| at.elapsed() >= Duration::from_secs(1)) {
+                db::fleet::notify(&self.pool, db::fleet::RELEASE, device_id).await?;
+                asked = Some(Instant::now());
+            }
+            if !ended_holder && started.elapsed() >= LEASE_EXPIRY {
+                ended_holder = true;
+                if let Some(pid) = db::fleet::holder(&self.pool, device_id).await? {
+                    tracing::warn!(
+                        device_id,
+                        pid,
+                        "the server holding the device did not give it up: ending its database session"
+                    );
+                    db::fleet::terminate(&self.pool, pid).await?;
+                }
+            }
+            if started.elapsed() >= TAKE_WAIT {
+                return Err(AppError::Busy(format!(
+                    "device {device_id} is served by another server that does not give it up; try again"
+                )));
+            }
+            tokio::time::sleep(Duration::from_millis(25)).await;
+        }
+    }
+
+    /// Gives a device up, because its bridge connected to another server.
+    async fn release(&self, state: &AppState, device_id: i64) {
+        let mut held = self.lease_lock(device_id).lock_owned().await;
+        if !*held {
+            return;
+        }
+        state.hub.replace(device_id);
+        if let Err(e) = state
+            .hub
+            .ask(|reply| Request::Release { device_id, reply })
+            .await
+        {
+            tracing::error!(error = %e, device_id, "giving the device up");
+            return;
+        }
+        *held = false;
+        lock(&self.held).remove(&device_id);
+        tracing::info!(device_id, "gave the device's lease up to another server");
+        if let Err(e) = db::fleet::unpublish(&self.pool, &self.server, device_id).await {
+            tracing::warn!(error = %e, "forgetting a device's published state");
+        }
+    }
+
+    /// Does the office work left for a device while no server held it.
+    fn sweep(&self, state: &AppState, device_id: i64) {
+        let state = state.clone();
+        tokio::spawn(async move {
+            let Some(fleet) = state.fleet.clone() else {
+                return;
+            };
+            match db::fleet::untaken_for(&fleet.pool, device_id).await {
+                Ok(ids) => {
+                    for id in ids {
+                        fleet.serve_request(&state, id).await;
+                    }
+                }
+                Err(e) => tracing::warn!(error = %e, "reading office work left for a device"),
+            }
+        });
+    }
+
+    /// Does a request another server handed over, if this server holds its device.
+    async fn serve_request(&self, state: &AppState, id: i64) {
+        let device_id = match db::fleet::untaken_device(&self.pool, id).await {
+            Ok(Some(device_id)) => device_id,
+            Ok(None) => return,
+            Err(e) => {
+                tracing::warn!(error = %e, "reading an office request");
+                return;
+            }
+        };
+        if !self.holds(device_id) {
+            return;
+        }
+        let held = self.lease_lock(device_id).lock_owned().await;
+        if !*held {
+            return;
+        }
+        let answer = match db::fleet::take(&self.pool, id, &self.server).await {
+            Ok(Some(text)) => match serde_json::from_str::<Office>(&text) {
+                Ok(op) => answer_of(perform(state, op).await),
+                Err(e) => answer_of(Err(AppError::BadRequest(format!(
+                    "a request from another server: {e}"
+                )))),
+            },
+            Ok(None) => return,
+            Err(e) => {
+                tracing::warn!(error = %e, "taking an office request");
+                return;
+            }
+        };
+        drop(held);
+        let text = serde_json::to_string(&answer).unwrap_or_default();
+        if let Err(e) = db::fleet::answer(&self.pool, id, &text).await {
+            tracing::error!(error = %e, "answering an office request");
+            return;
+        }
+        let _ = db::fleet::notify(&self.pool, db::fleet::ANSWER, id).await;
+    }
+
+    /// Hands office work to the server holding the device and waits for its answer;
+    /// does it here should that server go and the lease come free.
+    async fn forward(&self, state: &AppState, device_id: i64, op: Office) -> AppResult<Value> {
+        let text = serde_json::to_string(&op).map_err(anyhow::Error::from)?;
+        let id = db::fleet::ask(&self.pool, device_id, &text).await?;
+        let woken = Arc::new(Notify::new());
+        lock(&self.waiting).insert(id, woken.clone());
+        let result = self.wait(state, device_id, id, op, &woken).await;
+        lock(&self.waiting).remove(&id);
+        if let Err(e) = db::fleet::forget(&self.pool, id).await {
+            tracing::warn!(error = %e, "deleting an answered office request");
+        }
+        result
+    }
+
+    async fn wait(
+        &self,
+        state: &AppState,
+        device_id: i64,
+        id: i64,
+        op: Office,
+        woken: &Notify,
+    ) -> AppResult<Value> {
+        db::fleet::notify(&self.pool, db::fleet::REQUEST, id).await?;
+        let deadline = Instant::now() + ANSWER_WAIT;
+        let mut recheck = Instant::now() + Duration::from_secs(1);
+        loop {
+            tokio::select! {
+                () = woken.notified() => {}
+                () = tokio::time::sleep(Duration::from_millis(200)) => {}
+            }
+            match db::fleet::answer_of(&self.pool, id).await? {
+                Some((_, Some(answer))) => return answered(&answer),
+                Some((None, None)) if Instant::now() >= recheck => {
+                    // Not taken: its holder is gone (the lease may be free now) or missed
+                    // the notification.
+                    recheck = Instant::now() + Duration::from_secs(1);
+                    if let Some(held) = self.take(state, device_id, false).await? {
+                        if db::fleet::take(&self.pool, id, &self.server)
+                            .await?
+                            .is_some()
+                        {
+                            let done = perform(state, op).await;
+                            drop(held);
+                            return done;
+                        }
+                    } else {
+                        db::fleet::notify(&self.pool, db::fleet::REQUEST, id).await?;
+                    }
+                }
+                Some(_) => {}
+                None => {
+                    return Err(AppError::Internal(anyhow::anyhow!(
+                        "office request {id} vanished"
+                    )));
+                }
+            }
+            if Instant::now() >= deadline {
+                return Err(AppError::Busy(format!(
+                    "the server serving device {device_id} did not answer within {} s; try again \
+                     (a key pressed with an id is applied once)",
+                    ANSWER_WAIT.as_secs()
+                )));
+            }
+        }
+    }
+
+    /// The view of a running job served elsewhere, from a replica fed from the log.
+    pub(crate) async fn running_view(&self, state: &AppState, row: &JobRow) -> AppResult<JobView> {
+        let replica = self.replica(state, row).await?;
+        let r = replica.lock().await;
+        let replayed = r
+            .replayed
+            .as_ref()
+            .ok_or_else(|| AppError::Internal(anyhow::anyhow!("a replica lost its job")))?;
+        let bridge = state.hub.device_status(row.device_id);
+        Ok(JobView::of(
+            &r.row,
+            &r.setup,
+            &replayed.job.state(),
+            replayed.job.stays().len(),
+            replayed.last_seq,
+            bridge,
+        ))
+    }
+
+    /// The as-applied record of a running job served elsewhere.
+    pub(crate) async fn running_stays(
+        &self,
+        state: &AppState,
+        row: &JobRow,
+    ) -> AppResult<Vec<Stay>> {
+        let replica = self.replica(state, row).await?;
+        let r = replica.lock().await;
+        Ok(r.replayed
+            .as_ref()
+            .map(|r| r.job.stays().to_vec())
+            .unwrap_or_default())
+    }
+
+    /// A job's replica, fed to the end of its log.
+    async fn replica(
+        &self,
+        state: &AppState,
+        row: &JobRow,
+    ) -> AppResult<Arc<tokio::sync::Mutex<Replica>>> {
+        let replica = {
+            let mut replicas = lock(&self.replicas);
+            replicas.retain(|_, r| {
+                r.try_lock()
+                    .map_or(true, |r| r.used.elapsed() < REPLICA_IDLE)
+            });
+            replicas.get(&row.id).cloned()
+        };
+        let replica = match replica {
+            Some(r) if r.lock().await.row.setup == row.setup => r,
+            _ => {
+                let setup = row.setup()?;
+                let prescription = crate::cache::job_prescription(state, row, &setup).await?;
+                let config = setup.config(&prescription, state.config.max_rate)?;
+                let replayed =
+                    replay::replay_offloaded(state, config, row.device_id, row.first_log_id, None)
+                        .await?;
+                let fresh = Arc::new(tokio::sync::Mutex::new(Replica {
+                    row: row.clone(),
+                    setup,
+                    replayed: Some(replayed),
+                    used: Instant::now(),
+                }));
+                lock(&self.replicas).insert(row.id, fresh.clone());
+                return Ok(fresh);
+            }
+        };
+        {
+            let mut r = replica.lock().await;
+            let Some(mut replayed) = r.replayed.take() else {
+                return Err(AppError::Internal(anyhow::anyhow!(
+                    "a replica lost its job"
+                )));
+            };
+            let db = state.db.clone();
+            let device_id = row.device_id;
+            let fed = state
+                .offload
+                .run(move || {
+                    let fed = db
+                        .log_reader(Some(crate::offload::BUDGET))
+                        .and_then(|db| replayed.feed(&db, device_id, None));
+                    (replayed, fed)
+                })
+                .await?;
+            r.replayed = Some(fed.0);
+            fed.1?;
+            r.row = row.clone();
+            r.used = Instant::now();
+        }
+        Ok(replica)
+    }
+
+    /// Listens for what other servers ask of this one, until the server stops.
+    async fn listen(self: Arc<Fleet>, state: AppState) {
+        let shutdown = state.hub.shutdown().clone();
+        loop {
+            let mut listener = match db::fleet::listen(&self.pool).await {
+                Ok(l) => l,
+                Err(e) => {
+                    tracing::warn!(error = %e, "listening to the other servers");
+                    tokio::select! {
+                        () = tokio::time::sleep(Duration::from_secs(1)) => continue,
+                        () = shutdown.cancelled() => return,
+                    }
+                }
+            };
+            loop {
+                let note = tokio::select! {
+                    note = listener.recv() => note,
+                    () = shutdown.cancelled() => return,
+                };
+                let note = match note {
+                    Ok(n) => n,
+                    Err(e) => {
+                        tracing::warn!(error = %e, "listening to the other servers");
+                        break;
+                    }
+                };
+                let Ok(id) = note.payload().parse::<i64>() else {
+                    continue;
+                };
+                match note.channel() {
+                    db::fleet::RELEASE if self.holds(id) => {
+                        let (fleet, state) = (self.clone(), state.clone());
+                        tokio::spawn(async move { fleet.release(&state, id).await });
+                    }
+                    db::fleet::REQUEST => {
+                        let (fleet, state) = (self.clone(), state.clone());
+                        tokio::spawn(async move { fleet.serve_request(&state, id).await });
+                    }
+                    db::fleet::ANSWER => {
+                        if let Some(woken) = lock(&self.waiting).get(&id) {
+                            woken.notify_one();
+                        }
+                    }
+                    _ => {}
+                }
+            }
+        }
+    }
+
+    /// Publishes this server's devices each second, and reads the others'.
+    async fn publish(self: Arc<Fleet>, state: AppState) {
+        let shutdown = state.hub.shutdown().clone();
+        let mut ticks: u64 = 0;
+        loop {
+            tokio::select! {
+                () = tokio::time::sleep(PUBLISH_EVERY) => {}
+                () = shutdown.cancelled() => return,
+            }
+            let held: Vec<i64> = lock(&self.held).iter().copied().collect();
+            let mine: Vec<DeviceState> = held
+                .into_iter()
+                .map(|device_id| state.hub.local_state(device_id))
+                .collect();
+            if let Err(e) = db::fleet::publish(&self.pool, &self.server, &mine).await {
+                tracing::warn!(error = %e, "publishing this server's devices");
+            }
+            let since = db::now_ms() - crate::state::duration_ms(PUBLISHED_FOR);
+            match db::fleet::others(&self.pool, &self.server, since).await {
+                Ok(others) => state.hub.set_elsewhere(others),
+                Err(e) => tracing::warn!(error = %e, "reading the other servers' devices"),
+            }
+            ticks += 1;
+            if ticks.is_multiple_of(600) {
+                let hour_ago = db::now_ms() - 3_600_000;
+                if let Err(e) = db::fleet::forget_before(&self.pool, hour_ago).await {
+                    tracing::warn!(error = %e, "deleting old office requests");
+                }
+            }
+        }
+    }
+}
+
+/// Starts this server's listener and publisher.
+pub(crate) fn start(state: &AppState) {
+    let Some(fleet) = state.fleet.clone() else {
+        return;
+    };
+    tokio::spawn(fleet.clone().listen(state.clone()));
+    tokio::spawn(fleet.publish(state.clone()));
+}
+
+/// Takes up a device whose lease was just taken: its running job and live run, replayed
+/// here off the log writer's thread.
+async fn adopt(state: &AppState, device_id: i64) -> AppResult<()> {
+    let (jobs, runs) = live::running_on(state, Some(device_id)).await?;
+    let mut replayed = Vec::with_capacity(jobs.len());
+    for (row, setup, config) in jobs {
+        let r = replay::replay_offloaded(state, config, device_id, row.first_log_id, None).await?;
+        replayed.push((row, setup, Box::new(r)));
+    }
+    state
+        .hub
+        .ask(|reply| Request::Adopt {
+            device_id,
+            jobs: replayed,
+            runs,
+            reply,
+        })
+        .await
+}
+
+/// Does office work on a device: here on SQLite, or when this server holds the device
+/// or can take its lease; otherwise by the server that holds it.
+pub(crate) async fn office<T: DeserializeOwned>(
+    state: &AppState,
+    device_id: i64,
+    op: Office,
+) -> AppResult<T> {
+    let done = match &state.fleet {
+        // An unknown device is refused by the work itself, with the field named.
+        Some(fleet) if db::devices::get(&state.db.read, device_id).await?.is_some() => {
+            match fleet.take(state, device_id, false).await? {
+                Some(held) => {
+                    let done = perform(state, op).await;
+                    drop(held);
+                    done
+                }
+                None => fleet.forward(state, device_id, op).await,
+            }
+        }
+        _ => perform(state, op).await,
+    }?;
+    serde_json::from_value(done).map_err(|e| AppError::Internal(e.into()))
+}
+
+/// Does office work here.
+async fn perform(state: &AppState, op: Office) -> AppResult<Value> {
+    use crate::service::{calibrations, jobs};
+    Ok(match op {
+        Office::Start { body } => json!(jobs::start_here(state, body).await?),
+        Office::Key { job_id, body } => json!(jobs::press_key_here(state, job_id, body).await?),
+        Office::Finish { job_id } => json!(jobs::finish_here(state, job_id).await?),
+        Office::Recompute { job_id, body } => {
+            json!(jobs::recompute_here(state, job_id, body).await?)
+        }
+        Office::Attach {
+            calibration_id,
+            device_id,
+        } => json!(calibrations::attach_here(state, calibration_id, device_id).await?),
+        Office::Detach { calibration_id } => {
+            json!(calibrations::detach_here(state, calibration_id).await?)
+        }
+        Office::Revoke { device_id } => {
+            json!(
+                state
+                    .hub
+                    .ask(|reply| Request::Revoke { device_id, reply })
+                    .await?
+            )
+        }
+    })
+}
+
+/// Work done here, as handed back to the server that asked.
+fn answer_of(done: AppResult<Value>) -> Answer {
+    match done {
+        Ok(value) => Answer::Done(value),
+        Err(e) => {
+            let code = e.code().to_string();
+            let (message, details) = match e {
+                AppError::Invalid { message, details } => (message, details),
+                AppError::Internal(e) => {
+                    tracing::error!(error = format!("{e:#}"), "office work for another server");
+                    (
+                        "internal server error on the server serving the device".into(),
+                        Vec::new(),
+                    )
+                }
+                other => (other.to_string(), Vec::new()),
+            };
+            Answer::Failed {
+                code,
+                message,
+                details,
+            }
+        }
+    }
+}
+
+/// Another server's answer, as this server's.
+fn answered(text: &str) -> AppResult<Value> {
+    match serde_json::from_str::<Answer>(text).map_err(anyhow::Error::from)? {
+        Answer::Done(value) => Ok(value),
+        Answer::Failed {
+            code,
+            message,
+            details,
+        } => Err(AppError::from_code(&code, message, details)),
+    }
+}
