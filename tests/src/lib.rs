@@ -278,7 +278,10 @@ impl Server {
             .arg("serve")
             .env("WHEELGRID_LISTEN", listen)
             .env("WHEELGRID_DATABASE_URL", &database)
-            .env("WHEELGRID_LOG", "warn")
+            .env(
+                "WHEELGRID_LOG",
+                std::env::var("WHEELGRID_TEST_SERVER_LOG").unwrap_or("warn".into()),
+            )
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
             .kill_on_drop(true);

@@ -532,6 +532,11 @@ impl Hub {
         ) {
             old.closer.close(Close::Replaced);
         }
+        // Shutting down already: `close_all` may have passed (a connection that took its
+        // device's lease from another server meanwhile comes late).
+        if self.shutdown.is_cancelled() {
+            closer.close(Close::GoingAway);
+        }
         let seen = shared.seen.entry(device_id).or_default().clone();
         let implement = shared
             .implements
