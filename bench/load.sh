@@ -8,7 +8,9 @@
 #
 # WHEELGRID_BENCH_DATABASES="sqlite postgres" runs the first three parts on each in turn,
 # in the same run: PostgreSQL on a throwaway cluster of tests/postgres/throwaway.sh with
-# fsync on, on this machine (so it shares the two cores with the server and the load).
+# fsync on, on this machine (so it shares the two cores with the server and the load);
+# on PostgreSQL it then runs the fleet and the ceiling again on three servers on one
+# database, the bridges spread over them (on the same cores too).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 devices=${1:-1000}
@@ -35,9 +37,11 @@ database_url() {
   fi
 }
 
+# A server on the database $2 (a fresh one called $1 when not given), as $1: its
+# address in $url, its process in $pid.
 serve() {
-  local db_url
-  db_url=$(database_url "$1")
+  local db_url=${2:-}
+  [ -n "$db_url" ] || db_url=$(database_url "$1")
   WHEELGRID_BOOTSTRAP_TOKEN=$token WHEELGRID_LISTEN=127.0.0.1:0 WHEELGRID_LOG=warn \
     WHEELGRID_DATABASE_URL="$db_url" ./target/release/wheelgrid serve >"$dir/$1.out" 2>"$dir/$1.err" &
   pid=$!
@@ -45,6 +49,18 @@ serve() {
     url=$(grep -o 'http://[0-9.:]*' "$dir/$1.out" 2>/dev/null || true)
     [ -n "$url" ] && break
     sleep 0.1
+  done
+}
+
+# Three servers on one fresh PostgreSQL database called $1: their addresses,
+# comma-separated, in $urls, their processes in $pids.
+serve_three() {
+  local db_url
+  db_url=$(database_url "$1")
+  urls=""; pids=""
+  for name in a b c; do
+    serve "$1_$name" "$db_url"
+    urls="${urls:+$urls,}$url"; pids="$pids $pid"
   done
 }
 
@@ -71,6 +87,20 @@ for database in $databases; do
   serve "office_$database"
   load office --bridges "${OFFICE_BRIDGES:-10}" --duration "$seconds"
   stop
+
+  if [ "$database" = postgres ]; then
+    echo "== postgres, three servers: $devices bridges at $hz Hz for $seconds s, spread over them"
+    serve_three three_fleet
+    WHEELGRID_TOKEN=$token ./target/release/wheelgrid-load --server "$urls" \
+      fleet --devices "$devices" --hz "$hz" --duration "$seconds"
+    kill $pids; wait $pids 2>/dev/null || true
+
+    echo "== postgres, three servers: ingest ceiling, 200 bridges spread over them"
+    serve_three three_ceiling
+    WHEELGRID_TOKEN=$token ./target/release/wheelgrid-load --server "$urls" \
+      fleet --devices 200 --hz 0 --duration 10
+    kill $pids; wait $pids 2>/dev/null || true
+  fi
 done
 
 echo "== a ten-hour job recomputed through the API"

@@ -11,6 +11,13 @@ pub struct Api {
     http: reqwest::Client,
     base: String,
     token: String,
+    /// The servers the bridges connect to, when not only `base`.
+    bridges: Vec<String>,
+}
+
+/// The bridge endpoint of a server.
+fn bridge_url(base: &str) -> String {
+    format!("{base}/api/v1/bridge").replacen("http", "ws", 1)
 }
 
 impl Api {
@@ -20,6 +27,7 @@ impl Api {
             http: reqwest::Client::new(),
             base: base.trim_end_matches('/').to_string(),
             token: token.to_string(),
+            bridges: Vec::new(),
         }
     }
 
@@ -35,7 +43,24 @@ impl Api {
 
     /// The bridge endpoint's WebSocket URL.
     pub fn bridge_url(&self) -> String {
-        format!("{}/api/v1/bridge", self.base.replacen("http", "ws", 1))
+        bridge_url(&self.base)
+    }
+
+    /// The bridge endpoints of every server the bridges connect to.
+    pub fn bridge_urls(&self) -> Vec<String> {
+        match self.bridges.is_empty() {
+            true => vec![self.bridge_url()],
+            false => self.bridges.iter().map(|b| bridge_url(b)).collect(),
+        }
+    }
+
+    /// The same, with the bridges spread over `servers` (several on one database).
+    pub fn with_bridges(mut self, servers: &[&str]) -> Api {
+        self.bridges = servers
+            .iter()
+            .map(|s| s.trim_end_matches('/').to_string())
+            .collect();
+        self
     }
 
     /// A request with the token, to finish and send.

@@ -232,8 +232,18 @@ impl Bridges {
         tokens: &[Option<String>],
         boot: &str,
     ) -> anyhow::Result<Bridges> {
+        Bridges::connect_to(&[url.to_string()], tokens, boot).await
+    }
+
+    /// [`Bridges::connect`], bridge `i` to `urls[i % urls.len()]`.
+    pub async fn connect_to(
+        urls: &[String],
+        tokens: &[Option<String>],
+        boot: &str,
+    ) -> anyhow::Result<Bridges> {
         let mut sockets = Vec::with_capacity(tokens.len());
         for (i, token) in tokens.iter().enumerate() {
+            let url = &urls[i % urls.len()];
             sockets.push(
                 connect(url, token.as_deref(), &format!("{boot}-{i}"))
                     .await

@@ -22,7 +22,9 @@ use std::time::Duration;
 #[derive(Debug, Parser)]
 #[command(name = "wheelgrid-load", version, about)]
 struct Cli {
-    /// The server, e.g. http://127.0.0.1:8080 (not needed for `recompute`).
+    /// The server, e.g. http://127.0.0.1:8080 (not needed for `recompute`); or several
+    /// servers on one database, comma-separated: the office talks to the first, and the
+    /// bridges of `fleet` connect to each in turn.
     #[arg(long, global = true, env = "WHEELGRID_SERVER")]
     server: Option<String>,
     /// An administrator's API token (or the server's bootstrap token).
@@ -83,7 +85,8 @@ fn api(cli: &Cli) -> anyhow::Result<api::Api> {
         .admin_token
         .as_deref()
         .ok_or_else(|| anyhow::anyhow!("--admin-token (or WHEELGRID_TOKEN) is needed"))?;
-    Ok(api::Api::new(server, token))
+    let servers: Vec<&str> = server.split(',').map(str::trim).collect();
+    Ok(api::Api::new(servers[0], token).with_bridges(&servers))
 }
 
 async fn fleet_run(
@@ -97,7 +100,7 @@ async fn fleet_run(
     let (tokens, _) = api.fleet(devices).await?;
     let tokens: Vec<Option<String>> = tokens.into_iter().map(Some).collect();
     let before = pid.and_then(fleet::rss_kib);
-    let bridges = fleet::Bridges::connect(&api.bridge_url(), &tokens, "load").await?;
+    let bridges = fleet::Bridges::connect_to(&api.bridge_urls(), &tokens, "load").await?;
     tokio::time::sleep(Duration::from_millis(500)).await;
     let per_connection = match (before, pid.and_then(fleet::rss_kib)) {
         (Some(a), Some(b)) => Some((b as f64 - a as f64) / devices as f64),

@@ -146,9 +146,9 @@ pub struct ServeArgs {
         value_name = "PEM"
     )]
     pub tls_key: Option<PathBuf>,
-    /// On PostgreSQL: when another server serves the database, wait for it to stop or
-    /// die and take over (listening only then), instead of giving up after 5 s. A standby
-    /// for failover (docs/deploy.md).
+    /// On a SQLite file: when another server serves it, wait for that one to stop or die
+    /// and take over (listening only then), instead of giving up after 5 s. On
+    /// PostgreSQL every server serves at once, and this is refused (docs/deploy.md).
     #[arg(long, env = "WHEELGRID_STANDBY", value_parser = clap::builder::BoolishValueParser::new())]
     pub standby: bool,
     /// An office session ends after this many minutes without use (a page opened, a form
