@@ -273,3 +273,67 @@ async fn a_server_that_loses_its_claim_on_the_database_stops_at_once() {
         .expect("the server stops within seconds");
     assert_eq!(status.code(), Some(3), "{status:?}");
 }
+
+#[tokio::test]
+async fn a_calibration_run_recorded_on_one_server_is_attached_seen_and_detached_through_others() {
+    use serde_json::{Value, json};
+    let postgres = Postgres::start();
+    let url = postgres.database().await;
+    let (a, b, c) = tokio::join!(
+        Server::start_on_database(&url),
+        Server::start_on_database(&url),
+        Server::start_on_database(&url)
+    );
+    let post = |server: &Server, path: &str, body: Value| {
+        send(server.admin(Method::POST, path).json(&body))
+    };
+    let (_, implement) = post(&a, "/api/v1/implements", wheelgrid_tests::paper_implement()).await;
+    let (device, token) = a.device("cab-pi").await;
+    let (_, setup) = post(&a, "/api/v1/calibrations", json!({"name": "live", "implement_id": implement["id"], "pole_spacing_m": 25, "kind": "calibration"})).await;
+    let id = setup["id"].as_i64().expect("id");
+    let calibration = format!("/api/v1/calibrations/{id}");
+    // Attached through B (which takes the idle device), recorded by A (where the bridge
+    // connects, taking the device and its live run over), seen and detached through C.
+    let (status, live) = post(
+        &b,
+        &format!("{calibration}/attach"),
+        json!({"device_id": device}),
+    )
+    .await;
+    assert!(status.is_success(), "{live}");
+    assert_eq!(live["live"]["device_id"], device);
+    let args = [
+        "--server",
+        a.base.as_str(),
+        "simulate",
+        "--passes",
+        "1",
+        "--pass-length",
+        "150",
+        "--poles",
+        "25",
+        "--slip",
+        "0.04",
+        "--slip-variation",
+        "0",
+        "--speedup",
+        "0",
+    ];
+    wheelgrid_tests::bridge_ran(&token, &args).await;
+    for server in [&a, &c] {
+        let (_, during) = send(server.admin(Method::GET, &calibration)).await;
+        assert_eq!(
+            during["live"]["readings"].as_array().map(Vec::len),
+            Some(6),
+            "each pole shows on every server: {during}"
+        );
+    }
+    let (status, done) = post(&c, &format!("{calibration}/detach"), json!({})).await;
+    assert!(status.is_success(), "{done}");
+    assert_eq!(done["live"], Value::Null);
+    assert_eq!(done["runs"], 1);
+    for sensor in ["encoder", "proximity"] {
+        let u = done["sensors"][sensor]["coefficient"].as_f64().expect("u");
+        assert!((u - 0.04).abs() < 0.002, "{sensor}: {u}");
+    }
+}

@@ -204,9 +204,9 @@ pub(crate) async fn detach(
 ) -> AppResult<Json<CalibrationView>> {
     load(&state, id).await?;
     // The run's device, or none (the work itself then says it is not recording).
-    let device_id = db::calibrations::live_device(&state.db.read, id)
+    let device_id = db::calibrations::live_of(&state.db.read, id)
         .await?
-        .unwrap_or(0);
+        .map_or(0, |live| live.device_id);
     let op = Office::Detach { calibration_id: id };
     fleet::office::<()>(&state, device_id, op).await?;
     Ok(Json(view(&state, id).await?))

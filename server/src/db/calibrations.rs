@@ -6,12 +6,14 @@ use super::{Corrupt, now_ms};
 use sqlx::FromRow;
 use wheelgrid_core::calibration::{Calibration, CalibrationKind, CalibrationSpec, Run};
 
-/// The device a calibration run is being recorded live from.
-pub async fn live_device(pool: &Pool, calibration_id: i64) -> sqlx::Result<Option<i64>> {
-    sqlx::query_scalar("SELECT device_id FROM calibration_live WHERE calibration_id = $1")
-        .bind(calibration_id)
-        .fetch_optional(pool)
-        .await
+/// The live recording of a calibration run, if one is under way.
+pub async fn live_of(pool: &Pool, calibration_id: i64) -> sqlx::Result<Option<LiveRow>> {
+    sqlx::query_as(
+        "SELECT calibration_id, device_id, first_log_id, started_ms FROM calibration_live WHERE calibration_id = $1",
+    )
+    .bind(calibration_id)
+    .fetch_optional(pool)
+    .await
 }
 
 /// A calibration row; `sensors` and `coefficients` are JSON.

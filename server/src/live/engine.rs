@@ -13,7 +13,7 @@
 //! browser or an API client does on the async workers can hold it up. Commands reach a
 //! bridge from here only, through [`Engine::command`] and one [`Throttle`] a job.
 
-use super::replay::{self, JobSetup, LogReader};
+use super::replay::{self, JobSetup};
 use super::session::{BootLeft, BootOpened, BootRefused};
 use super::{
     Attached, FinishedJob, Hub, Inbox, Link, LiveCalibration, LiveJob, command_of, lock,
@@ -27,7 +27,6 @@ use std::path::Path;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tokio::sync::{oneshot, watch};
-use wheelgrid_core::calibration_live::LiveRun;
 use wheelgrid_core::job::{Event, JobConfig, JobState, Warning};
 use wheelgrid_core::odometry::Implement;
 use wheelgrid_core::units::Key;
@@ -1170,14 +1169,7 @@ impl Engine {
         implement: Implement,
         first: i64,
     ) -> anyhow::Result<()> {
-        let mut run = LiveRun::new(implement.clone());
-        let mut reader = LogReader::new();
-        reader.learn_all(&self.db.boots(device_id)?, &implement);
-        self.db.scan(device_id, first, None, |entry| {
-            reader.read(entry, |input| {
-                run.feed(input);
-            });
-        })?;
+        let (run, reader) = replay::replay_run(&self.db, device_id, &implement, first)?;
         let sensors: Arc<[String]> = implement.sensors().iter().map(|s| s.name.clone()).collect();
         let live = Arc::new(Mutex::new(LiveCalibration {
             device_id,

@@ -878,6 +878,28 @@ pub(crate) async fn running_on(
     Ok((jobs, runs))
 }
 
+/// A calibration run being recorded live (by another server), read back from its
+/// device's log: the device, and the run so far.
+pub(crate) async fn replayed_run(
+    state: &AppState,
+    calibration_id: i64,
+) -> AppResult<Option<(i64, Run)>> {
+    let Some(live) = crate::db::calibrations::live_of(&state.db.read, calibration_id).await? else {
+        return Ok(None);
+    };
+    let implement = calibration_implement(&state.db, calibration_id).await?;
+    let db = state.db.clone();
+    let run = state
+        .offload
+        .run(move || {
+            let db = db.log_reader(Some(crate::offload::BUDGET))?;
+            let (run, _) = replay::replay_run(&db, live.device_id, &implement, live.first_log_id)?;
+            crate::db::log::LogResult::Ok(run.run())
+        })
+        .await??;
+    Ok(Some((live.device_id, run)))
+}
+
 /// The implement of a calibration's setup.
 pub(crate) async fn calibration_implement(
     db: &Db,

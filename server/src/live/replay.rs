@@ -9,6 +9,7 @@ pub(crate) use crate::db::jobs::JobSetup;
 use crate::db::log::{Boot, Entry, Kind, LogDb, LogResult, SLOTS};
 use crate::error::AppResult;
 use std::collections::HashMap;
+use wheelgrid_core::calibration_live::LiveRun;
 use wheelgrid_core::job::{Input, Job, JobConfig, KeyPress, Sample};
 use wheelgrid_core::odometry::{Implement, SensorCounts, SensorId};
 use wheelgrid_core::units::PulseCount;
@@ -150,6 +151,25 @@ pub(crate) async fn replay_offloaded(
         })
         .await?
         .map_err(Into::into)
+}
+
+/// A live calibration run fed every entry of its device's log from `first`, and the
+/// reader positioned after them.
+pub(crate) fn replay_run(
+    db: &LogDb,
+    device_id: i64,
+    implement: &Implement,
+    first: i64,
+) -> LogResult<(LiveRun, LogReader)> {
+    let mut run = LiveRun::new(implement.clone());
+    let mut reader = LogReader::new();
+    reader.learn_all(&db.boots(device_id)?, implement);
+    db.scan(device_id, first, None, |entry| {
+        reader.read(entry, |input| {
+            run.feed(input);
+        });
+    })?;
+    Ok((run, reader))
 }
 
 impl Replayed {

@@ -116,7 +116,13 @@ pub(crate) async fn view(state: &AppState, id: i64) -> AppResult<CalibrationView
         });
         runs.push(run);
     }
-    let live = state.hub.live_run(id).map(|(device_id, run)| LiveView {
+    let live = match state.hub.live_run(id) {
+        Some(here) => Some(here),
+        // Recorded by another server (its device's): read back from the log.
+        None if state.fleet.is_some() => crate::live::replayed_run(state, id).await?,
+        None => None,
+    };
+    let live = live.map(|(device_id, run)| LiveView {
         device_id,
         readings: run.readings,
     });
