@@ -21,6 +21,8 @@ CREATE INDEX fleet_requests_untaken ON fleet_requests (device_id) WHERE taken_by
 CREATE TABLE fleet_devices (
     device_id BIGINT PRIMARY KEY,
     server TEXT NOT NULL,
+    -- The database session holding the server's leases: its row counts while it does.
+    pid BIGINT NOT NULL,
     connected BIGINT NOT NULL,
     last_seen_ms BIGINT,
     job_id BIGINT,

@@ -32,13 +32,15 @@ use std::collections::{HashMap, HashSet};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tokio::sync::{Notify, OwnedMutexGuard};
+use tokio_util::sync::CancellationToken;
 use wheelgrid_core::job::Stay;
 
 /// How long a server that holds a wanted device may take to give it up before its
 /// database session is ended.
 pub(crate) const LEASE_EXPIRY: Duration = Duration::from_secs(5);
-/// How long a bridge's server tries to take the lease before the bridge is told to retry.
-const TAKE_WAIT: Duration = Duration::from_secs(15);
+/// How long a bridge's server tries to take the lease before the bridge is told to retry
+/// (less than the bridge waits for its welcome).
+const TAKE_WAIT: Duration = Duration::from_secs(8);
 /// How long office work handed to another server may take to be answered.
 const ANSWER_WAIT: Duration = Duration::from_secs(30);
 /// How often each server publishes its devices.
@@ -120,7 +122,12 @@ struct Replica {
 pub(crate) struct Fleet {
     /// This server's name in the database's tables.
     server: String,
+    /// The database session of its log writer, which holds its leases.
+    pid: i32,
     pool: PgPool,
+    /// Cancelled once the server has stopped: until then it gives devices up when asked,
+    /// its bridges draining meanwhile.
+    stopped: CancellationToken,
     /// Per device: whether this server leases it, behind a lock that taking, giving up
     /// and office work on the device take in turn.
     leases: Mutex<HashMap<i64, Arc<tokio::sync::Mutex<bool>>>>,
@@ -132,8 +139,8 @@ pub(crate) struct Fleet {
 }
 
 impl Fleet {
-    /// This server's part in the fleet on `pool`.
-    pub(crate) fn new(pool: PgPool) -> Arc<Fleet> {
+    /// This server's part in the fleet on `pool`, its leases held by the session `pid`.
+    pub(crate) fn new(pool: PgPool, pid: i32) -> Arc<Fleet> {
         let host = std::env::var("HOSTNAME").unwrap_or_else(|_| "server".into());
         let server = format!(
             "{host}-{}-{:08x}",
@@ -142,7 +149,9 @@ impl Fleet {
         );
         Arc::new(Fleet {
             server,
+            pid,
             pool,
+            stopped: CancellationToken::new(),
             leases: Mutex::new(HashMap::new()),
             held: Mutex::new(HashSet::new()),
             waiting: Mutex::new(HashMap::new()),
@@ -174,25 +183,33 @@ impl Fleet {
         }
         let started = Instant::now();
         let mut asked: Option<Instant> = None;
-        let mut ended_holder = false;
+        // The server seen holding the device, and since when.
+        let mut holder: Option<(i32, Instant)> = None;
         loop {
-            let taken = state
-                .hub
-                .ask(|reply| Request::Lease { device_id, reply })
-                .await?;
-            if taken {
-                if let Err(e) = adopt(state, device_id).await {
-                    let _ = state
-                        .hub
-                        .ask(|reply| Request::Release { device_id, reply })
-                        .await;
-                    return Err(e);
+            // The log writer is asked only when no other server is seen holding the
+            // device: each ask is a statement on its connection, between bridges' batches.
+            let holding = db::fleet::holder(&self.pool, device_id)
+                .await?
+                .filter(|pid| *pid != self.pid);
+            if holding.is_none() {
+                let taken = state
+                    .hub
+                    .ask(|reply| Request::Lease { device_id, reply })
+                    .await?;
+                if taken {
+                    if let Err(e) = adopt(state, device_id).await {
+                        let _ = state
+                            .hub
+                            .ask(|reply| Request::Release { device_id, reply })
+                            .await;
+                        return Err(e);
+                    }
+                    *held = true;
+                    lock(&self.held).insert(device_id);
+                    tracing::info!(device_id, "took the device's lease");
+                    self.sweep(state, device_id);
+                    return Ok(Some(held));
                 }
-                *held = true;
-                lock(&self.held).insert(device_id);
-                tracing::info!(device_id, "took the device's lease");
-                self.sweep(state, device_id);
-                return Ok(Some(held));
             }
             if !steal {
                 return Ok(None);
@@ -201,15 +218,21 @@ impl Fleet {
                 db::fleet::notify(&self.pool, db::fleet::RELEASE, device_id).await?;
                 asked = Some(Instant::now());
             }
-            if !ended_holder && started.elapsed() >= LEASE_EXPIRY {
-                ended_holder = true;
-                if let Some(pid) = db::fleet::holder(&self.pool, device_id).await? {
-                    tracing::warn!(
-                        device_id,
-                        pid,
-                        "the server holding the device did not give it up: ending its database session"
-                    );
-                    db::fleet::terminate(&self.pool, pid).await?;
+            // A holder gets LEASE_EXPIRY of its own to give the device up.
+            if let Some(pid) = holding {
+                match holder {
+                    Some((seen, since)) if seen == pid => {
+                        if since.elapsed() >= LEASE_EXPIRY {
+                            tracing::warn!(
+                                device_id,
+                                pid,
+                                "the server holding the device did not give it up: ending its database session"
+                            );
+                            db::fleet::terminate(&self.pool, pid).await?;
+                            holder = Some((pid, Instant::now()));
+                        }
+                    }
+                    _ => holder = Some((pid, Instant::now())),
                 }
             }
             if started.elapsed() >= TAKE_WAIT {
@@ -217,7 +240,7 @@ impl Fleet {
                     "device {device_id} is served by another server that does not give it up; try again"
                 )));
             }
-            tokio::time::sleep(Duration::from_millis(25)).await;
+            tokio::time::sleep(Duration::from_millis(50)).await;
         }
     }
 
@@ -279,7 +302,7 @@ impl Fleet {
         if !*held {
             return;
         }
-        let answer = match db::fleet::take(&self.pool, id, &self.server).await {
+        let answer = match db::fleet::take(&self.pool, id, &self.server, fresh_since()).await {
             Ok(Some(text)) => match serde_json::from_str::<Office>(&text) {
                 Ok(op) => answer_of(perform(state, op).await),
                 Err(e) => answer_of(Err(AppError::BadRequest(format!(
@@ -339,7 +362,7 @@ impl Fleet {
                     // the notification.
                     recheck = Instant::now() + Duration::from_secs(1);
                     if let Some(held) = self.take(state, device_id, false).await? {
-                        if db::fleet::take(&self.pool, id, &self.server)
+                        if db::fleet::take(&self.pool, id, &self.server, fresh_since())
                             .await?
                             .is_some()
                         {
@@ -358,7 +381,8 @@ impl Fleet {
                     )));
                 }
             }
-            if Instant::now() >= deadline {
+            // Given up on only while nobody took it: taken, it is being done.
+            if Instant::now() >= deadline && db::fleet::forget_untaken(&self.pool, id).await? {
                 return Err(AppError::Busy(format!(
                     "the server serving device {device_id} did not answer within {} s; try again \
                      (a key pressed with an id is applied once)",
@@ -460,9 +484,14 @@ impl Fleet {
         Ok(replica)
     }
 
-    /// Listens for what other servers ask of this one, until the server stops.
+    /// Stops listening to the other servers (the server has stopped).
+    pub(crate) fn stop(&self) {
+        self.stopped.cancel();
+    }
+
+    /// Listens for what other servers ask of this one, until the server has stopped.
     async fn listen(self: Arc<Fleet>, state: AppState) {
-        let shutdown = state.hub.shutdown().clone();
+        let shutdown = self.stopped.clone();
         loop {
             let mut listener = match db::fleet::listen(&self.pool).await {
                 Ok(l) => l,
@@ -523,7 +552,7 @@ impl Fleet {
                 .into_iter()
                 .map(|device_id| state.hub.local_state(device_id))
                 .collect();
-            if let Err(e) = db::fleet::publish(&self.pool, &self.server, &mine).await {
+            if let Err(e) = db::fleet::publish(&self.pool, &self.server, self.pid, &mine).await {
                 tracing::warn!(error = %e, "publishing this server's devices");
             }
             let since = db::now_ms() - crate::state::duration_ms(PUBLISHED_FOR);
@@ -540,6 +569,11 @@ impl Fleet {
             }
         }
     }
+}
+
+/// Requests older than this are not done any more: their asker has given up on them.
+fn fresh_since() -> i64 {
+    db::now_ms() - crate::state::duration_ms(ANSWER_WAIT)
 }
 
 /// Starts this server's listener and publisher.
@@ -578,17 +612,24 @@ pub(crate) async fn office<T: DeserializeOwned>(
     device_id: i64,
     op: Office,
 ) -> AppResult<T> {
-    let done = match &state.fleet {
+    let done = match state.fleet.clone() {
         // An unknown device is refused by the work itself, with the field named.
         Some(fleet) if db::devices::get(&state.db.read, device_id).await?.is_some() => {
-            match fleet.take(state, device_id, false).await? {
-                Some(held) => {
-                    let done = perform(state, op).await;
-                    drop(held);
-                    done
+            // Done to the end even when the client goes away: a lease half taken, or a
+            // request handed over and never cleared, would outlive it.
+            let state = state.clone();
+            tokio::spawn(async move {
+                match fleet.take(&state, device_id, false).await? {
+                    Some(held) => {
+                        let done = perform(&state, op).await;
+                        drop(held);
+                        done
+                    }
+                    None => fleet.forward(&state, device_id, op).await,
                 }
-                None => fleet.forward(state, device_id, op).await,
-            }
+            })
+            .await
+            .map_err(|e| AppError::Internal(e.into()))?
         }
         _ => perform(state, op).await,
     }?;

@@ -131,6 +131,11 @@ pub async fn start_on(
         } else {
             None
         };
+    let fleet = match (db.postgres(), db.claim_pid().await?) {
+        (Some(pool), Some(pid)) => Some(fleet::Fleet::new(pool.clone(), pid)),
+        (Some(_), None) => anyhow::bail!("a server opens its database with Opening::Server"),
+        (None, _) => None,
+    };
     let (requests, queue) = flume::bounded(live::engine::QUEUE);
     let hub = Arc::new(live::Hub::new(db.clone(), requests));
     let offload = offload::Offload::start()?;
@@ -139,7 +144,7 @@ pub async fn start_on(
         config: Arc::new(config),
         hub: hub.clone(),
         offload: offload.clone(),
-        fleet: db.postgres().cloned().map(fleet::Fleet::new),
+        fleet,
         prescriptions: Arc::new(cache::PrescriptionCache::default()),
         passwords: guard::Passwords::new(offload),
         throttle: Arc::new(guard::Throttle::default()),
@@ -207,6 +212,7 @@ pub async fn serve(
     use tower::ServiceExt as _;
 
     let hub = state.hub.clone();
+    let fleet = state.fleet.clone();
     let stopping = hub.shutdown().clone();
     let behind_proxy = state.config.behind_tls_proxy;
     let tls = state
@@ -303,6 +309,9 @@ pub async fn serve(
         tracing::warn!("connections still open after the shutdown's grace; closing them");
     }
     hub.stop().await;
+    if let Some(fleet) = fleet {
+        fleet.stop();
+    }
     Ok(())
 }
 

@@ -216,7 +216,9 @@ async fn three_servers_the_bridges_killed_mid_pass_and_the_record_is_a_single_se
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
     let moved_on = loop {
         let (_, view) = send(c.admin(Method::GET, &job)).await;
-        if view["bridge"]["connected"] == true && killed_at.elapsed().as_millis() > 100 {
+        // C hears of the bridge only from the server that holds the device now (a dead
+        // server's published state no longer counts), B sees its own connection.
+        if view["bridge"]["connected"] == true {
             let (_, device) = send(b.admin(
                 Method::GET,
                 &format!("/api/v1/devices/{}", seeded.device_id),

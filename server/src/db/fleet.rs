@@ -108,16 +108,39 @@ pub async fn untaken_for(pool: &PgPool, device_id: i64) -> sqlx::Result<Vec<i64>
     .await
 }
 
-/// Takes a request for `server` to do, once: answers the request, or `None` when
-/// another server took it first.
-pub async fn take(pool: &PgPool, id: i64, server: &str) -> sqlx::Result<Option<String>> {
+/// Takes a request made since `since_ms` for `server` to do, once: answers the request,
+/// or `None` when another server took it first (or it is older).
+pub async fn take(
+    pool: &PgPool,
+    id: i64,
+    server: &str,
+    since_ms: i64,
+) -> sqlx::Result<Option<String>> {
     sqlx::query_scalar(
-        "UPDATE fleet_requests SET taken_by = $1 WHERE id = $2 AND taken_by IS NULL RETURNING request",
+        "UPDATE fleet_requests SET taken_by = $1 WHERE id = $2 AND taken_by IS NULL AND created_ms >= $3 \
+         RETURNING request",
     )
     .bind(server)
     .bind(id)
+    .bind(since_ms)
     .fetch_optional(pool)
     .await
+}
+
+/// Deletes a request nobody took; answers whether it did.
+pub async fn forget_untaken(pool: &PgPool, id: i64) -> sqlx::Result<bool> {
+    let done = sqlx::query("DELETE FROM fleet_requests WHERE id = $1 AND taken_by IS NULL")
+        .bind(id)
+        .execute(pool)
+        .await?;
+    Ok(done.rows_affected() == 1)
+}
+
+/// The database session of a connection.
+pub async fn backend_pid(conn: &mut sqlx::PgConnection) -> sqlx::Result<i32> {
+    sqlx::query_scalar("SELECT pg_backend_pid()")
+        .fetch_one(conn)
+        .await
 }
 
 /// Stores a request's answer.
@@ -176,7 +199,12 @@ pub struct DeviceState {
 
 /// Stores what `server` sees of the devices it leases, and forgets its rows of the
 /// devices it no longer does.
-pub async fn publish(pool: &PgPool, server: &str, devices: &[DeviceState]) -> sqlx::Result<()> {
+pub async fn publish(
+    pool: &PgPool,
+    server: &str,
+    pid: i32,
+    devices: &[DeviceState],
+) -> sqlx::Result<()> {
     let ids: Vec<i64> = devices.iter().map(|d| d.device_id).collect();
     let connected: Vec<i64> = devices.iter().map(|d| i64::from(d.connected)).collect();
     let seen: Vec<Option<i64>> = devices.iter().map(|d| d.last_seen_ms).collect();
@@ -189,9 +217,9 @@ pub async fn publish(pool: &PgPool, server: &str, devices: &[DeviceState]) -> sq
         .execute(&mut *tx)
         .await?;
     sqlx::query(
-        "INSERT INTO fleet_devices (device_id, server, connected, last_seen_ms, job_id, calibration_id, at_ms) \
-         SELECT d, $1, c, s, j, r, $7 FROM UNNEST($2::BIGINT[], $3::BIGINT[], $4::BIGINT[], $5::BIGINT[], $6::BIGINT[]) AS t (d, c, s, j, r) \
-         ON CONFLICT (device_id) DO UPDATE SET server = EXCLUDED.server, connected = EXCLUDED.connected, \
+        "INSERT INTO fleet_devices (device_id, server, pid, connected, last_seen_ms, job_id, calibration_id, at_ms) \
+         SELECT d, $1, $8, c, s, j, r, $7 FROM UNNEST($2::BIGINT[], $3::BIGINT[], $4::BIGINT[], $5::BIGINT[], $6::BIGINT[]) AS t (d, c, s, j, r) \
+         ON CONFLICT (device_id) DO UPDATE SET server = EXCLUDED.server, pid = EXCLUDED.pid, connected = EXCLUDED.connected, \
          last_seen_ms = EXCLUDED.last_seen_ms, job_id = EXCLUDED.job_id, \
          calibration_id = EXCLUDED.calibration_id, at_ms = EXCLUDED.at_ms",
     )
@@ -202,19 +230,26 @@ pub async fn publish(pool: &PgPool, server: &str, devices: &[DeviceState]) -> sq
     .bind(&jobs)
     .bind(&runs)
     .bind(super::now_ms())
+    .bind(i64::from(pid))
     .execute(&mut *tx)
     .await?;
     tx.commit().await
 }
 
-/// What the other servers published since `since_ms`.
+/// What the other servers published since `since_ms` of the devices they still lease
+/// (a server that died holds none).
 pub async fn others(pool: &PgPool, server: &str, since_ms: i64) -> sqlx::Result<Vec<DeviceState>> {
     sqlx::query_as(
-        "SELECT device_id, connected <> 0 AS connected, last_seen_ms, job_id, calibration_id \
-         FROM fleet_devices WHERE server <> $1 AND at_ms >= $2",
+        "SELECT f.device_id, f.connected <> 0 AS connected, f.last_seen_ms, f.job_id, f.calibration_id \
+         FROM fleet_devices f JOIN pg_locks l ON l.locktype = 'advisory' AND l.granted \
+         AND l.database = (SELECT oid FROM pg_database WHERE datname = current_database()) \
+         AND l.classid = CAST($3 AS OID) AND l.objid = CAST(f.device_id AS OID) AND l.objsubid = 2 \
+         AND l.pid = f.pid \
+         WHERE f.server <> $1 AND f.at_ms >= $2",
     )
     .bind(server)
     .bind(since_ms)
+    .bind(LEASE_SPACE)
     .fetch_all(pool)
     .await
 }

@@ -453,6 +453,16 @@ impl Db {
         }
     }
 
+    /// The database session of a server's claim connection, on PostgreSQL.
+    pub async fn claim_pid(&self) -> sqlx::Result<Option<i32>> {
+        match &self.backend {
+            Backend::Postgres {
+                claim: Some(claim), ..
+            } => Ok(Some(fleet::backend_pid(&mut *claim.lock().await).await?)),
+            _ => Ok(None),
+        }
+    }
+
     /// The native pool, when the database is PostgreSQL.
     pub fn postgres(&self) -> Option<&PgPool> {
         match &self.backend {

@@ -277,6 +277,14 @@ pub(crate) async fn start_here(state: &AppState, body: JobBody) -> AppResult<i64
 /// Presses a key from the office or a cab page; a press repeated with the same id is
 /// applied once.
 pub(crate) async fn press_key(state: &AppState, id: i64, body: KeyBody) -> AppResult<JobView> {
+    if let Some(press) = &body.id
+        && (press.is_empty() || press.chars().count() > MAX_PRESS_ID_CHARS)
+    {
+        return Err(AppError::invalid_field(
+            "id",
+            format!("must be 1 to {MAX_PRESS_ID_CHARS} characters"),
+        ));
+    }
     let row = load(state, id).await?;
     let op = Office::Key { job_id: id, body };
     fleet::office::<bool>(state, row.device_id, op).await?;
@@ -286,14 +294,6 @@ pub(crate) async fn press_key(state: &AppState, id: i64, body: KeyBody) -> AppRe
 /// [`press_key`] on this server, which serves the job's device; answers whether the
 /// press was applied now (false for a repeat).
 pub(crate) async fn press_key_here(state: &AppState, id: i64, body: KeyBody) -> AppResult<bool> {
-    if let Some(press) = &body.id
-        && (press.is_empty() || press.chars().count() > MAX_PRESS_ID_CHARS)
-    {
-        return Err(AppError::invalid_field(
-            "id",
-            format!("must be 1 to {MAX_PRESS_ID_CHARS} characters"),
-        ));
-    }
     load(state, id).await?;
     state
         .hub
