@@ -836,6 +836,30 @@ pub async fn assert_drive_recorded_with(
     assert_same_stays(&stays, &expected_stays(strip_drive(seed), coefficient));
 }
 
+/// The bridge's arguments for one 150 m calibration pass past six poles, 25 m apart, of
+/// a tractor slipping exactly 4 %, streamed to `server` as fast as it takes them.
+pub fn six_poles_args(server: &str) -> Vec<String> {
+    [
+        "--server",
+        server,
+        "simulate",
+        "--passes",
+        "1",
+        "--pass-length",
+        "150",
+        "--poles",
+        "25",
+        "--slip",
+        "0.04",
+        "--slip-variation",
+        "0",
+        "--speedup",
+        "0",
+    ]
+    .map(String::from)
+    .to_vec()
+}
+
 /// Runs `wheelgrid-bridge` with arguments; the device token in its environment.
 pub fn bridge_command(
     token: &str,
@@ -865,6 +889,15 @@ pub mod ws {
         ws.send(Message::text(frame.to_string()))
             .await
             .expect("send");
+    }
+
+    /// Reads on until the server closes; answers the close frame's code.
+    pub async fn closed(ws: &mut Ws) -> Option<u16> {
+        loop {
+            if let Err(code) = hear(ws).await {
+                return code;
+            }
+        }
     }
 
     /// The next JSON frame from the server (pings skipped), or the close frame's code.

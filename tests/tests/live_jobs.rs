@@ -281,23 +281,7 @@ async fn a_calibration_run_recorded_live_from_marker_keys() {
     assert_eq!(status, StatusCode::OK, "{live}");
     assert_eq!(live["live"]["device_id"], device);
     // A tractor slipping exactly 4 % drives past six poles.
-    let args = [
-        "--server",
-        server.base.as_str(),
-        "simulate",
-        "--passes",
-        "1",
-        "--pass-length",
-        "150",
-        "--poles",
-        "25",
-        "--slip",
-        "0.04",
-        "--slip-variation",
-        "0",
-        "--speedup",
-        "0",
-    ];
+    let args = wheelgrid_tests::six_poles_args(&server.base);
     wheelgrid_tests::bridge_ran(&token, &args).await;
     let (_, during) = send(server.admin(Method::GET, &format!("/api/v1/calibrations/{id}"))).await;
     assert_eq!(

@@ -5,7 +5,7 @@ use reqwest::Method;
 use serde_json::json;
 use std::time::Duration;
 use tokio_tungstenite::tungstenite::Message;
-use wheelgrid_tests::ws::{hear, hear_type, hello, key, sample, say};
+use wheelgrid_tests::ws::{closed, hear, hear_type, hello, key, sample, say};
 use wheelgrid_tests::{Server, send};
 
 #[tokio::test]
@@ -203,14 +203,8 @@ async fn a_new_connection_replaces_the_old_one() {
     let mut new = server.ws(Some(&token)).await.expect("connect");
     say(&mut new, hello("b1")).await;
     assert_eq!(hear_type(&mut new, "welcome").await["last_seq"], 1);
-    let code = loop {
-        match hear(&mut old).await {
-            Ok(_) => continue,
-            Err(code) => break code,
-        }
-    };
     assert_eq!(
-        code,
+        closed(&mut old).await,
         Some(4000),
         "the old connection is told it was replaced"
     );

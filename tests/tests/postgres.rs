@@ -61,16 +61,21 @@ async fn both_databases_migrate_to_the_same_tables_and_columns() {
     );
 }
 
+/// Three servers started together on one database.
+async fn three_servers(url: &str) -> (Server, Server, Server) {
+    tokio::join!(
+        Server::start_on_database(url),
+        Server::start_on_database(url),
+        Server::start_on_database(url)
+    )
+}
+
 #[tokio::test]
 async fn three_servers_start_together_migrate_once_and_each_serves_the_same_database() {
     let postgres = Postgres::start();
     let url = postgres.database().await;
     // Started together: the migrations run once, under their lock, and all three serve.
-    let (a, b, c) = tokio::join!(
-        Server::start_on_database(&url),
-        Server::start_on_database(&url),
-        Server::start_on_database(&url)
-    );
+    let (a, b, c) = three_servers(&url).await;
     let mut conn = sqlx::PgConnection::connect(&url).await.expect("open");
     let applied: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM _sqlx_migrations")
         .fetch_one(&mut conn)
@@ -98,7 +103,7 @@ async fn three_servers_start_together_migrate_once_and_each_serves_the_same_data
 
 #[tokio::test]
 async fn a_device_connecting_to_another_server_closes_its_first_connection_with_4000() {
-    use wheelgrid_tests::ws::{hear, hear_type, hello, sample, say};
+    use wheelgrid_tests::ws::{closed, hear_type, hello, sample, say};
     let postgres = Postgres::start();
     let url = postgres.database().await;
     let (a, b) = tokio::join!(
@@ -116,14 +121,8 @@ async fn a_device_connecting_to_another_server_closes_its_first_connection_with_
     let mut new = b.ws(Some(&token)).await.expect("connect");
     say(&mut new, hello("b1")).await;
     assert_eq!(hear_type(&mut new, "welcome").await["last_seq"], 1);
-    let code = loop {
-        match hear(&mut old).await {
-            Ok(_) => continue,
-            Err(code) => break code,
-        }
-    };
     assert_eq!(
-        code,
+        closed(&mut old).await,
         Some(4000),
         "the old connection is told it was replaced"
     );
@@ -158,11 +157,7 @@ async fn three_servers_the_bridges_killed_mid_pass_and_the_record_is_a_single_se
     use wheelgrid_tests::{assert_drive_recorded_with, bridge_command, bridge_finished};
     let postgres = Postgres::start();
     let url = postgres.database().await;
-    let (mut a, b, c) = tokio::join!(
-        Server::start_on_database(&url),
-        Server::start_on_database(&url),
-        Server::start_on_database(&url)
-    );
+    let (mut a, b, c) = three_servers(&url).await;
     let seeded = a.seed_job(0.038).await;
     let job = format!("/api/v1/jobs/{}", seeded.job_id);
     // The bridge knows A, then B: it streams to A, and to B once A is gone.
@@ -241,15 +236,21 @@ async fn three_servers_the_bridges_killed_mid_pass_and_the_record_is_a_single_se
     // Office keys now reach the job on B.
     press_marker(&c, seeded.job_id, "office-c2").await;
     bridge_finished(bridge).await;
-    // Every server answers the same state.
+    // Every server answers the same state: B its own, C replayed from the log.
     let (_, on_b) = send(b.admin(Method::GET, &job)).await;
     let (_, on_c) = send(c.admin(Method::GET, &job)).await;
-    for key in ["raw_distance_m", "distance_m", "seq", "stays", "amount_kg"] {
-        assert_eq!(on_b[key], on_c[key], "{key}: {on_b} / {on_c}");
-    }
+    let applied = format!("{job}/as-applied");
+    let (_, stays_b) = send(b.admin(Method::GET, &applied)).await;
+    let (_, stays_c) = send(c.admin(Method::GET, &applied)).await;
     // Nothing acknowledged lost, nothing counted twice (the drive and three presses),
     // and the record is the one a single server makes of the drive.
     assert_drive_recorded_with(&c, &seeded, seed, 0.038, 3).await;
+    for key in ["raw_distance_m", "distance_m", "seq", "stays", "amount_kg"] {
+        assert_eq!(
+            on_b[key], on_c[key],
+            "{key}: {on_b} / {on_c}; as-applied on B {stays_b}; on C {stays_c}"
+        );
+    }
 }
 
 #[tokio::test]
@@ -281,11 +282,7 @@ async fn a_calibration_run_recorded_on_one_server_is_attached_seen_and_detached_
     use serde_json::{Value, json};
     let postgres = Postgres::start();
     let url = postgres.database().await;
-    let (a, b, c) = tokio::join!(
-        Server::start_on_database(&url),
-        Server::start_on_database(&url),
-        Server::start_on_database(&url)
-    );
+    let (a, b, c) = three_servers(&url).await;
     let post = |server: &Server, path: &str, body: Value| {
         send(server.admin(Method::POST, path).json(&body))
     };
