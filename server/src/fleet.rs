@@ -47,6 +47,9 @@ const ANSWER_WAIT: Duration = Duration::from_secs(30);
 const PUBLISH_EVERY: Duration = Duration::from_secs(1);
 /// What another server published is taken as its bridges' state for this long.
 const PUBLISHED_FOR: Duration = Duration::from_secs(3);
+/// Log rows received this long ago are taken as settled: none numbered before them is
+/// still to commit.
+const SETTLE: Duration = Duration::from_secs(2);
 /// A replica nobody looked at for this long is dropped.
 const REPLICA_IDLE: Duration = Duration::from_secs(60);
 
@@ -108,14 +111,20 @@ enum Answer {
     },
 }
 
-/// A job served elsewhere, replayed here from the log.
+/// A job served elsewhere, replayed here from the log. The replica keeps the job as the
+/// log was [`SETTLE`] ago and each look feeds a copy the rest: a row is numbered when its
+/// statement runs and seen when it commits, so the newest rows are read again each time
+/// rather than passed by (entries must be fed in their order, once).
 #[derive(Debug)]
 struct Replica {
     row: JobRow,
     setup: replay::JobSetup,
-    replayed: Option<replay::Replayed>,
+    settled: Option<replay::Replayed>,
     used: Instant,
 }
+
+/// A replica, looked at by one view at a time.
+type SharedReplica = Arc<tokio::sync::Mutex<Replica>>;
 
 /// This server's part in a fleet.
 #[derive(Debug)]
@@ -135,7 +144,8 @@ pub(crate) struct Fleet {
     held: Mutex<HashSet<i64>>,
     /// Office work handed elsewhere, waiting for its answer.
     waiting: Mutex<HashMap<i64, Arc<Notify>>>,
-    replicas: Mutex<HashMap<i64, Arc<tokio::sync::Mutex<Replica>>>>,
+    /// Per running job served elsewhere: its device and its replica.
+    replicas: Mutex<HashMap<i64, (i64, SharedReplica)>>,
 }
 
 impl Fleet {
@@ -206,6 +216,7 @@ impl Fleet {
                     }
                     *held = true;
                     lock(&self.held).insert(device_id);
+                    self.forget_replicas(device_id);
                     tracing::info!(device_id, "took the device's lease");
                     self.sweep(state, device_id);
                     return Ok(Some(held));
@@ -244,6 +255,12 @@ impl Fleet {
         }
     }
 
+    /// Drops the replicas of a device's jobs: it is served here now, or was until now,
+    /// and a view of it elsewhere starts again from the log.
+    fn forget_replicas(&self, device_id: i64) {
+        lock(&self.replicas).retain(|_, (device, _)| *device != device_id);
+    }
+
     /// Gives a device up, because its bridge connected to another server.
     async fn release(&self, state: &AppState, device_id: i64) {
         let mut held = self.lease_lock(device_id).lock_owned().await;
@@ -261,6 +278,7 @@ impl Fleet {
         }
         *held = false;
         lock(&self.held).remove(&device_id);
+        self.forget_replicas(device_id);
         tracing::info!(device_id, "gave the device's lease up to another server");
         if let Err(e) = db::fleet::unpublish(&self.pool, &self.server, device_id).await {
             tracing::warn!(error = %e, "forgetting a device's published state");
@@ -392,21 +410,16 @@ impl Fleet {
         }
     }
 
-    /// The view of a running job served elsewhere, from a replica fed from the log.
+    /// The view of a running job served elsewhere, from its replica.
     pub(crate) async fn running_view(&self, state: &AppState, row: &JobRow) -> AppResult<JobView> {
-        let replica = self.replica(state, row).await?;
-        let r = replica.lock().await;
-        let replayed = r
-            .replayed
-            .as_ref()
-            .ok_or_else(|| AppError::Internal(anyhow::anyhow!("a replica lost its job")))?;
+        let (setup, now) = self.replayed(state, row).await?;
         let bridge = state.hub.device_status(row.device_id);
         Ok(JobView::of(
-            &r.row,
-            &r.setup,
-            &replayed.job.state(),
-            replayed.job.stays().len(),
-            replayed.last_seq,
+            row,
+            &setup,
+            &now.job.state(),
+            now.job.stays().len(),
+            now.last_seq,
             bridge,
         ))
     }
@@ -417,71 +430,80 @@ impl Fleet {
         state: &AppState,
         row: &JobRow,
     ) -> AppResult<Vec<Stay>> {
-        let replica = self.replica(state, row).await?;
-        let r = replica.lock().await;
-        Ok(r.replayed
-            .as_ref()
-            .map(|r| r.job.stays().to_vec())
-            .unwrap_or_default())
+        let (_, now) = self.replayed(state, row).await?;
+        Ok(now.job.stays().to_vec())
     }
 
-    /// A job's replica, fed to the end of its log.
-    async fn replica(
+    /// A job served elsewhere, replayed to the end of its log: its settled replica, brought
+    /// up to what settled since, and a copy of it fed the rest.
+    async fn replayed(
         &self,
         state: &AppState,
         row: &JobRow,
-    ) -> AppResult<Arc<tokio::sync::Mutex<Replica>>> {
-        let replica = {
+    ) -> AppResult<(replay::JobSetup, replay::Replayed)> {
+        let kept = {
             let mut replicas = lock(&self.replicas);
-            replicas.retain(|_, r| {
+            replicas.retain(|_, (_, r)| {
                 r.try_lock()
                     .map_or(true, |r| r.used.elapsed() < REPLICA_IDLE)
             });
-            replicas.get(&row.id).cloned()
+            replicas.get(&row.id).map(|(_, r)| r.clone())
         };
-        let replica = match replica {
+        let replica = match kept {
             Some(r) if r.lock().await.row.setup == row.setup => r,
             _ => {
                 let setup = row.setup()?;
                 let prescription = crate::cache::job_prescription(state, row, &setup).await?;
                 let config = setup.config(&prescription, state.config.max_rate)?;
-                let replayed =
-                    replay::replay_offloaded(state, config, row.device_id, row.first_log_id, None)
-                        .await?;
+                let settled = replay::Replayed::new(config, row.first_log_id);
                 let fresh = Arc::new(tokio::sync::Mutex::new(Replica {
                     row: row.clone(),
                     setup,
-                    replayed: Some(replayed),
+                    settled: Some(settled),
                     used: Instant::now(),
                 }));
-                lock(&self.replicas).insert(row.id, fresh.clone());
-                return Ok(fresh);
+                lock(&self.replicas).insert(row.id, (row.device_id, fresh.clone()));
+                fresh
             }
         };
-        {
-            let mut r = replica.lock().await;
-            let Some(mut replayed) = r.replayed.take() else {
-                return Err(AppError::Internal(anyhow::anyhow!(
-                    "a replica lost its job"
-                )));
-            };
-            let db = state.db.clone();
-            let device_id = row.device_id;
-            let fed = state
-                .offload
-                .run(move || {
-                    let fed = db
-                        .log_reader(Some(crate::offload::BUDGET))
-                        .and_then(|db| replayed.feed(&db, device_id, None));
-                    (replayed, fed)
-                })
-                .await?;
-            r.replayed = Some(fed.0);
-            fed.1?;
-            r.row = row.clone();
-            r.used = Instant::now();
-        }
-        Ok(replica)
+        let mut r = replica.lock().await;
+        let Some(settled) = r.settled.take() else {
+            lock(&self.replicas).remove(&row.id);
+            return Err(AppError::Internal(anyhow::anyhow!(
+                "a replica lost its job"
+            )));
+        };
+        let db = state.db.clone();
+        let device_id = row.device_id;
+        let settle_before = db::now_ms() - crate::state::duration_ms(SETTLE);
+        let fed = state
+            .offload
+            .run(move || {
+                let db = db.log_reader(Some(crate::offload::BUDGET))?;
+                let mut settled = settled;
+                if let Some(until) = db::log::settled(&db, device_id, settle_before)? {
+                    settled.feed(&db, device_id, Some(until))?;
+                }
+                let mut now = settled.clone();
+                now.feed(&db, device_id, None)?;
+                db::log::LogResult::Ok((settled, now))
+            })
+            .await;
+        let (settled, now) = match fed {
+            Ok(Ok(fed)) => fed,
+            Ok(Err(e)) => {
+                lock(&self.replicas).remove(&row.id);
+                return Err(e.into());
+            }
+            Err(e) => {
+                lock(&self.replicas).remove(&row.id);
+                return Err(e);
+            }
+        };
+        r.settled = Some(settled);
+        r.row = row.clone();
+        r.used = Instant::now();
+        Ok((r.setup.clone(), now))
     }
 
     /// Stops listening to the other servers (the server has stopped).

@@ -206,28 +206,27 @@ async fn three_servers_the_bridges_killed_mid_pass_and_the_record_is_a_single_se
     }
     assert!(text.contains("\"raw_distance_m\""), "{text}");
     // Mid-pass, A dies.
+    let device = format!("/api/v1/devices/{}", seeded.device_id);
+    let messages = |server: &Server| {
+        let request = server.admin(Method::GET, &device);
+        async move { send(request).await.1["messages"].as_u64().unwrap_or(0) }
+    };
     let killed_at = std::time::Instant::now();
     a.kill().await;
+    // The bridge streams to B once the log grows again (A stores nothing any more) and B
+    // says the bridge is its own.
+    let stored_by_a = messages(&b).await;
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
     let moved_on = loop {
-        let (_, view) = send(c.admin(Method::GET, &job)).await;
-        // C hears of the bridge only from the server that holds the device now (a dead
-        // server's published state no longer counts), B sees its own connection.
-        if view["bridge"]["connected"] == true {
-            let (_, device) = send(b.admin(
-                Method::GET,
-                &format!("/api/v1/devices/{}", seeded.device_id),
-            ))
-            .await;
-            if device["bridge"]["connected"] == true {
-                break killed_at.elapsed();
-            }
+        let (_, on_b) = send(b.admin(Method::GET, &device)).await;
+        if messages(&c).await > stored_by_a && on_b["bridge"]["connected"] == true {
+            break killed_at.elapsed();
         }
         assert!(
             std::time::Instant::now() < deadline,
-            "the bridge moves to B: {view}"
+            "the bridge moves to B: {on_b}"
         );
-        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
     };
     println!(
         "the bridge streamed to B {:.2} s after A was killed",

@@ -1008,6 +1008,16 @@ pub async fn count(pool: &super::Pool, device_id: i64) -> sqlx::Result<i64> {
         .await
 }
 
+/// The newest entry of a device's log received by `before_ms`, on PostgreSQL (several
+/// servers): every entry before it has committed.
+pub fn settled(db: &LogDb, device_id: i64, before_ms: i64) -> LogResult<Option<i64>> {
+    let row = db.row(
+        "SELECT MAX(id) FROM device_log WHERE device_id = $1 AND received_ms <= $2",
+        &[device_id.into(), before_ms.into()],
+    )?;
+    Ok(row.map(|r| r.opt_int(0)).transpose()?.flatten())
+}
+
 /// A device warning.
 #[derive(Debug, Clone, sqlx::FromRow, serde::Serialize, schemars::JsonSchema)]
 pub struct DeviceWarning {

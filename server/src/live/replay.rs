@@ -99,7 +99,7 @@ impl LogReader {
 }
 
 /// A job computed from a stretch of a device's log.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct Replayed {
     /// The state machine, fed every entry.
     pub job: Job,
@@ -122,13 +122,7 @@ pub(crate) fn replay(
     first: i64,
     last: Option<i64>,
 ) -> LogResult<Replayed> {
-    let mut replayed = Replayed {
-        job: Job::new(config),
-        reader: LogReader::new(),
-        last_seq: 0,
-        last_id: first - 1,
-        press_ids: Vec::new(),
-    };
+    let mut replayed = Replayed::new(config, first);
     replayed.feed(db, device_id, last)?;
     Ok(replayed)
 }
@@ -173,6 +167,17 @@ pub(crate) fn replay_run(
 }
 
 impl Replayed {
+    /// A job about to be fed its device's log from `first`.
+    pub fn new(config: JobConfig, first: i64) -> Replayed {
+        Replayed {
+            job: Job::new(config),
+            reader: LogReader::new(),
+            last_seq: 0,
+            last_id: first - 1,
+            press_ids: Vec::new(),
+        }
+    }
+
     /// Feeds the job every entry after the last one fed, to `last` (to the end when
     /// `None`); boots opened since are learnt first.
     pub fn feed(&mut self, db: &LogDb, device_id: i64, last: Option<i64>) -> LogResult<()> {
