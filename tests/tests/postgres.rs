@@ -300,23 +300,7 @@ async fn a_calibration_run_recorded_on_one_server_is_attached_seen_and_detached_
     .await;
     assert!(status.is_success(), "{live}");
     assert_eq!(live["live"]["device_id"], device);
-    let args = [
-        "--server",
-        a.base.as_str(),
-        "simulate",
-        "--passes",
-        "1",
-        "--pass-length",
-        "150",
-        "--poles",
-        "25",
-        "--slip",
-        "0.04",
-        "--slip-variation",
-        "0",
-        "--speedup",
-        "0",
-    ];
+    let args = wheelgrid_tests::six_poles_args(&a.base);
     wheelgrid_tests::bridge_ran(&token, &args).await;
     for server in [&a, &c] {
         let (_, during) = send(server.admin(Method::GET, &calibration)).await;
