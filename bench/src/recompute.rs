@@ -122,6 +122,7 @@ pub async fn run(samples: usize, repeats: usize) -> anyhow::Result<()> {
                         key: None,
                         counts,
                         note: None,
+                        controller: None,
                     }
                 }
                 BridgeMessage::Key(k) => NewEntry {
@@ -133,6 +134,7 @@ pub async fn run(samples: usize, repeats: usize) -> anyhow::Result<()> {
                     key: Some(k.key),
                     counts: [None; SLOTS],
                     note: None,
+                    controller: None,
                 },
                 BridgeMessage::Hello(_) => continue,
             };

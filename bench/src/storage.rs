@@ -50,6 +50,7 @@ fn entry(device_id: i64, boot_id: i64, seq: u64) -> NewEntry {
         key: None,
         counts,
         note: None,
+        controller: None,
     }
 }
 

@@ -1,16 +1,26 @@
 //! The bridge's connection to the server: hello, resend what was not acked, stream,
-//! reconnect with jittered backoff, and hand rate commands to the controller.
+//! reconnect with jittered backoff; and what the server sends back, for the edge (the
+//! job, keys pressed on the cab page, and with protocol 1 the rate commands).
+//!
+//! Nothing here commands the controller: the edge does, on its own thread, so a link
+//! that stalls holds up no command. This task only stores the edge's messages in the
+//! spool and sends them on.
 
-use crate::line::Reading;
+use crate::edge::{FromEdge, ToEdge};
 use crate::spool::Spool;
 use futures_util::{SinkExt, StreamExt};
 use rand::Rng as _;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use tokio::sync::mpsc;
 use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::http::HeaderValue;
-use wheelgrid_core::wire::{BridgeMessage, Close, Command, Hello, PROTOCOL_VERSION, ServerMessage};
+use wheelgrid_core::edge::MAX_JOB_BYTES;
+use wheelgrid_core::wire::{
+    BridgeMessage, Close, Command, ErrorCode, HeldJob, Hello, PROTOCOL_EDGE, PROTOCOL_VERSION,
+    ServerMessage,
+};
 
 /// The most messages sent and not yet acked: a resend after hours offline waits for acks.
 pub const WINDOW: u64 = 256;
@@ -76,9 +86,25 @@ pub struct ClientConfig {
     pub trusted_link: bool,
     /// How `wss://` links check the server ([`crate::link::tls_config`]).
     pub tls: std::sync::Arc<rustls::ClientConfig>,
+    /// The protocol version to speak: 2 runs the job on the implement, 1 takes the rate
+    /// from the server.
+    pub protocol: u32,
+    /// A dead spot the simulator drives through: the link goes silent for a while.
+    pub dip: Option<Dip>,
 }
 
-/// Takes each rate command the server sends.
+/// A dead spot: from `at` after the bridge started, for `length`, open connections stall
+/// (nothing is read or written) and no new one is made; then the stalled one is given up
+/// and the bridge connects again.
+#[derive(Debug, Clone, Copy)]
+pub struct Dip {
+    /// When it begins, after the bridge started.
+    pub at: Duration,
+    /// How long it lasts.
+    pub length: Duration,
+}
+
+/// Takes each rate command for the controller.
 pub trait CommandSink: Send {
     /// A new command for the rate controller.
     fn command(&mut self, command: &Command);
@@ -122,13 +148,58 @@ enum Ended {
     Refused(String),
 }
 
-/// Streams every reading to the server until the source ends and all is acked.
-pub async fn run(
-    config: ClientConfig,
-    mut spool: Spool,
-    mut readings: mpsc::Receiver<Reading>,
-    sink: &mut dyn CommandSink,
-) -> anyhow::Result<()> {
+/// What the link task works with: the spool, the edge's messages, the way back to the
+/// edge, and what job the edge holds (for hello).
+pub struct Link {
+    /// The spool.
+    pub spool: Spool,
+    /// The edge's messages.
+    pub messages: mpsc::UnboundedReceiver<FromEdge>,
+    /// To the edge.
+    pub edge: std::sync::mpsc::Sender<ToEdge>,
+    /// The job the edge holds.
+    pub claim: Arc<Mutex<Option<HeldJob>>>,
+}
+
+/// The dead spot, as instants.
+#[derive(Debug, Clone, Copy)]
+struct DipWindow {
+    from: tokio::time::Instant,
+    until: tokio::time::Instant,
+}
+
+impl DipWindow {
+    fn covers(&self, now: tokio::time::Instant) -> bool {
+        now >= self.from && now < self.until
+    }
+}
+
+/// Takes what the edge hands on: a message into the spool, what to keep, the end.
+fn take(spool: &mut Spool, item: Option<FromEdge>, source_done: &mut bool) -> anyhow::Result<()> {
+    match item {
+        Some(FromEdge::Message(p)) => spool.store(&p),
+        Some(FromEdge::Retain(r)) => spool.retain(r),
+        Some(FromEdge::SourceEnded) | None => {
+            *source_done = true;
+            Ok(())
+        }
+    }
+}
+
+/// Streams every message to the server until the source ends and all is acked.
+pub async fn run(config: ClientConfig, link: Link) -> anyhow::Result<()> {
+    let Link {
+        mut spool,
+        messages: mut readings,
+        edge,
+        claim,
+    } = link;
+    let started = tokio::time::Instant::now();
+    let mut protocol = config.protocol;
+    let dip = config.dip.map(|d| DipWindow {
+        from: started + d.at,
+        until: started + d.at + d.length,
+    });
     // Several servers, comma-separated: the next is tried whenever a connection fails.
     let urls = config
         .server
@@ -155,20 +226,30 @@ pub async fn run(
                 spool.pending_len()
             );
         }
+        if let Some(dip) = dip
+            && dip.covers(tokio::time::Instant::now())
+        {
+            tracing::warn!("in a dead spot: no link until it ends");
+            loop {
+                tokio::select! {
+                    () = tokio::time::sleep_until(dip.until) => break,
+                    item = readings.recv(), if !source_done => take(&mut spool, item, &mut source_done)?,
+                }
+            }
+        }
         let url = &urls[at % urls.len()];
         match connect(url, &config.token, &config.tls).await {
             Ok(socket) => {
-                match session(
-                    &config,
-                    socket,
-                    &mut spool,
-                    &mut readings,
-                    &mut source_done,
-                    sink,
-                    drain_deadline,
-                )
-                .await
-                {
+                let mut ends = Ends {
+                    spool: &mut spool,
+                    readings: &mut readings,
+                    source_done: &mut source_done,
+                    edge: &edge,
+                    claim: &claim,
+                    dip,
+                    protocol: &mut protocol,
+                };
+                match session(&config, socket, &mut ends, drain_deadline).await {
                     Ok(Ended::Drained) => return Ok(()),
                     Ok(Ended::Refused(why)) => {
                         anyhow::bail!("the server refused this device: {why}")
@@ -182,6 +263,7 @@ pub async fn run(
                 }
             }
             Err(e) => {
+                let _ = edge.send(ToEdge::Unreachable);
                 let text = format!("{e:#}");
                 if text.contains("401") {
                     anyhow::bail!("the server refused the device token (401): check --token");
@@ -206,12 +288,30 @@ pub async fn run(
         loop {
             tokio::select! {
                 () = tokio::time::sleep_until(until) => break,
-                reading = readings.recv(), if !source_done => match reading {
-                    Some(r) => { spool.push(&r)?; }
-                    None => source_done = true,
-                },
+                item = readings.recv(), if !source_done => take(&mut spool, item, &mut source_done)?,
             }
         }
+    }
+}
+
+/// What a session works on.
+struct Ends<'a> {
+    spool: &'a mut Spool,
+    readings: &'a mut mpsc::UnboundedReceiver<FromEdge>,
+    source_done: &'a mut bool,
+    edge: &'a std::sync::mpsc::Sender<ToEdge>,
+    claim: &'a Arc<Mutex<Option<HeldJob>>>,
+    dip: Option<DipWindow>,
+    /// The protocol hello asks for: the configured one, or 1 once a server said it
+    /// speaks no other.
+    protocol: &'a mut u32,
+}
+
+/// Completes at `at`, or never.
+async fn sleep_until_some(at: Option<tokio::time::Instant>) {
+    match at {
+        Some(at) => tokio::time::sleep_until(at).await,
+        None => std::future::pending().await,
     }
 }
 
@@ -242,17 +342,28 @@ async fn connect(
 async fn session(
     config: &ClientConfig,
     mut socket: Socket,
-    spool: &mut Spool,
-    readings: &mut mpsc::Receiver<Reading>,
-    source_done: &mut bool,
-    sink: &mut dyn CommandSink,
+    ends: &mut Ends<'_>,
     drain_deadline: Option<tokio::time::Instant>,
 ) -> anyhow::Result<Ended> {
+    let Ends {
+        spool,
+        readings,
+        source_done,
+        edge,
+        claim,
+        dip,
+        protocol,
+    } = ends;
     let boot = spool.next_boot();
+    let job = match **protocol {
+        PROTOCOL_EDGE => claim.lock().unwrap_or_else(|e| e.into_inner()).clone(),
+        _ => None,
+    };
     let hello = BridgeMessage::Hello(Hello {
-        protocol: PROTOCOL_VERSION,
+        protocol: **protocol,
         boot: boot.clone(),
         sensors: config.sensors.clone(),
+        job,
     });
     socket.send(Message::text(hello.to_json())).await?;
     let last_seq = loop {
@@ -261,7 +372,20 @@ async fn session(
             .map_err(|_| anyhow::anyhow!("no welcome within 10 s"))?;
         match frame {
             Some(Ok(Message::Text(text))) => match serde_json::from_str::<ServerMessage>(&text) {
-                Ok(ServerMessage::Welcome { last_seq, .. }) => break last_seq,
+                Ok(ServerMessage::Welcome {
+                    last_seq, protocol, ..
+                }) => {
+                    let _ = edge.send(ToEdge::Protocol(protocol));
+                    break last_seq;
+                }
+                Ok(ServerMessage::Error(e))
+                    if e.code == ErrorCode::UnsupportedProtocol && **protocol == PROTOCOL_EDGE =>
+                {
+                    // A server from before the job on the implement: the rate comes from it.
+                    **protocol = PROTOCOL_VERSION;
+                    let _ = edge.send(ToEdge::Protocol(PROTOCOL_VERSION));
+                    return Ok(Ended::Reconnect(format!("{e}; speaking protocol 1")));
+                }
                 Ok(ServerMessage::Error(e)) => anyhow::bail!("the server refused hello: {e}"),
                 _ => continue,
             },
@@ -282,6 +406,11 @@ async fn session(
     let (mut sent, mut acked) = (last_seq, last_seq);
     let mut pace = Pace::new();
     let mut check = tokio::time::interval(Duration::from_millis(200));
+    // A job comes in binary frames, then a `job` notice naming its length.
+    let mut job_bytes: Vec<u8> = Vec::new();
+    let dip_from = dip
+        .filter(|d| d.from > tokio::time::Instant::now())
+        .map(|d| d.from);
     loop {
         let mut waiting = false;
         while sent - acked < WINDOW {
@@ -300,13 +429,20 @@ async fn session(
             sent = seq;
         }
         tokio::select! {
-            reading = readings.recv(), if !*source_done => match reading {
-                Some(r) => {
-                    spool.push(&r)?;
-                }
-                None => *source_done = true,
-            },
+            item = readings.recv(), if !**source_done => take(spool, item, source_done)?,
             () = tokio::time::sleep_until(pace.next()), if waiting => {}
+            () = sleep_until_some(dip_from) => {
+                let until = dip.map_or_else(tokio::time::Instant::now, |d| d.until);
+                tracing::warn!("in a dead spot: the link is silent until it ends");
+                // Nothing read or written: the connection stalls, as in a field's dip.
+                loop {
+                    tokio::select! {
+                        () = tokio::time::sleep_until(until) => break,
+                        item = readings.recv(), if !**source_done => take(spool, item, source_done)?,
+                    }
+                }
+                return Ok(Ended::Reconnect("out of the dead spot".into()));
+            }
             frame = socket.next() => match frame {
                 Some(Ok(Message::Text(text))) => match serde_json::from_str::<ServerMessage>(&text) {
                     Ok(ServerMessage::Ack { seq }) => {
@@ -314,10 +450,40 @@ async fn session(
                         sent = sent.max(acked);
                         spool.ack(&boot, seq)?;
                     }
-                    Ok(ServerMessage::Command(c)) => sink.command(&c),
+                    Ok(ServerMessage::Command(c)) => {
+                        let _ = edge.send(ToEdge::Command(c));
+                    }
+                    Ok(ServerMessage::Job(notice)) => match notice.bytes {
+                        Some(bytes) if bytes == job_bytes.len() as u64 => {
+                            let _ = edge.send(ToEdge::Job(std::mem::take(&mut job_bytes)));
+                        }
+                        Some(bytes) => {
+                            tracing::warn!(
+                                "a job of {bytes} bytes came as {} bytes: dropped, it is sent again on reconnecting",
+                                job_bytes.len()
+                            );
+                            job_bytes.clear();
+                            return Ok(Ended::Reconnect("a job came cut short".into()));
+                        }
+                        None => {
+                            job_bytes.clear();
+                            let _ = edge.send(ToEdge::Notice(notice));
+                        }
+                    },
+                    Ok(ServerMessage::Press(press)) => {
+                        let _ = edge.send(ToEdge::Press(press));
+                    }
                     Ok(ServerMessage::Error(e)) => tracing::warn!("the server says: {e}"),
                     Ok(ServerMessage::Welcome { .. }) | Err(_) => {}
                 },
+                Some(Ok(Message::Binary(bytes))) => {
+                    if job_bytes.len() + bytes.len() > MAX_JOB_BYTES {
+                        tracing::warn!("a job larger than {} MiB: refused", MAX_JOB_BYTES >> 20);
+                        job_bytes = Vec::new();
+                    } else {
+                        job_bytes.extend_from_slice(&bytes);
+                    }
+                }
                 Some(Ok(Message::Close(frame))) => {
                     let (code, reason) = frame
                         .map(|f| (u16::from(f.code), f.reason.to_string()))
@@ -332,7 +498,7 @@ async fn session(
                 None => return Ok(Ended::Reconnect("the connection ended".into())),
             },
             _ = check.tick() => {
-                if spool.pending_len() == 0 && *source_done {
+                if spool.pending_len() == 0 && **source_done {
                     let _ = socket.close(None).await;
                     return Ok(Ended::Drained);
                 }

@@ -5,18 +5,21 @@ use clap::{Parser, Subcommand};
 use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 use tokio::sync::mpsc;
-use wheelgrid_bridge::client::{self, ClientConfig, CommandSink, StdoutJson};
-use wheelgrid_bridge::line::{Reading, command_line};
+use wheelgrid_bridge::Bridge;
+use wheelgrid_bridge::client::{ClientConfig, CommandSink, Dip, StdoutJson};
+use wheelgrid_bridge::edge::ToEdge;
+use wheelgrid_bridge::line::command_line;
 use wheelgrid_bridge::source;
 use wheelgrid_bridge::spool::Spool;
 use wheelgrid_core::odometry::{Implement, ImplementSpec, MAX_SENSORS, SensorSpec};
 use wheelgrid_core::simulate::{self, Drive, Simulator};
-use wheelgrid_core::wire::Command;
+use wheelgrid_core::wire::{Command, PROTOCOL_EDGE};
 
 /// The wheelgrid sensor bridge: streams wheel pulses and driver keys to the server,
-/// buffering through network loss, and passes rate commands to the rate controller.
+/// buffering through network loss, and commands the rate controller from its own copy of
+/// the job, whatever the link does.
 ///
 /// Rate commands go to standard output as JSON lines, or for `serial` back to the serial
 /// port as `C <applying> <rate> <flow_kg_min> <m> <n>` lines (and `<applying>:<rate>` a
@@ -56,6 +59,15 @@ struct Cli {
     #[arg(long, global = true, env = "WHEELGRID_TRUSTED_LINK",
           value_parser = clap::builder::BoolishValueParser::new())]
     trusted_link: bool,
+    /// The bridge protocol: 2 runs the job on the implement (the rate never waits for
+    /// the link), 1 takes every rate from the server over the link (docs/bridge.md).
+    #[arg(long, global = true, default_value_t = PROTOCOL_EDGE,
+          value_parser = clap::value_parser!(u32).range(1..=2))]
+    protocol: u32,
+    /// Write how long each sample took from being read to its command reaching the
+    /// controller, in microseconds, one a line, to this file (for benchmarks).
+    #[arg(long, global = true, value_name = "FILE")]
+    latency_log: Option<PathBuf>,
     #[command(subcommand)]
     source: Source,
 }
@@ -151,6 +163,14 @@ struct SimulateArgs {
     /// Write the frames as JSON lines to standard output instead of sending them.
     #[arg(long)]
     print: bool,
+    /// Drive through a dead spot: the link goes silent for this many seconds (of the
+    /// drive's clock), open connections stalling and new ones failing, while the rates
+    /// go on.
+    #[arg(long, value_name = "SECONDS")]
+    link_dip: Option<f64>,
+    /// When the dead spot begins, seconds into the drive.
+    #[arg(long, value_name = "SECONDS", default_value_t = 30.0)]
+    link_dip_at: f64,
     /// The boot epoch named in hello with --print.
     #[arg(long, default_value = "sim")]
     boot: String,
@@ -204,6 +224,14 @@ impl SimulateArgs {
         }
         if !(self.speedup.is_finite() && self.speedup >= 0.0) {
             bail!("--speedup must be 0 or more");
+        }
+        for (flag, value) in [
+            ("--link-dip", self.link_dip.unwrap_or(0.0)),
+            ("--link-dip-at", self.link_dip_at),
+        ] {
+            if !(value.is_finite() && (0.0..=86_400.0).contains(&value)) {
+                bail!("{flag} must be between 0 and 86400 seconds");
+            }
         }
         if let Some(bad) = self.marks.iter().find(|m| !(m.is_finite() && **m > 0.0)) {
             bail!("--marks must be distances greater than 0, got {bad}");
@@ -260,6 +288,20 @@ fn print_frames(args: &SimulateArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The dead spot of `--link-dip`, in the bridge's own time.
+fn dip_of(args: &SimulateArgs) -> Option<Dip> {
+    let length = args.link_dip?;
+    let scale = if args.speedup > 0.0 {
+        args.speedup
+    } else {
+        1.0
+    };
+    Some(Dip {
+        at: Duration::from_secs_f64(args.link_dip_at / scale),
+        length: Duration::from_secs_f64(length / scale),
+    })
+}
+
 async fn stream(cli: Cli) -> anyhow::Result<()> {
     let server = cli
         .server
@@ -275,20 +317,29 @@ async fn stream(cli: Cli) -> anyhow::Result<()> {
         }
         None => Spool::in_memory(),
     };
-    let (tx, rx) = mpsc::channel::<Reading>(1024);
+    let (tx, rx) = std::sync::mpsc::channel::<ToEdge>();
     let mut sink: Box<dyn CommandSink> = Box::new(StdoutJson);
+    let mut dip = None;
+    // A simulated or replayed tractor waits at the headland until its bridge knows its
+    // job; a real counter is read as it comes.
+    let (known, waits) = tokio::sync::watch::channel(false);
     let sensors = match cli.source {
         Source::Simulate(ref args) => {
             let implement = args.implement()?;
             let drive = args.drive()?;
+            dip = dip_of(args);
             // The simulated counters start from 0: a new boot epoch.
             spool.new_boot()?;
             let speedup = args.speedup;
             let names = implement.sensors().iter().map(|s| s.name.clone()).collect();
+            let tx = tx.clone();
+            let waits = waits.clone();
             tokio::spawn(async move {
-                if let Err(e) = source::simulate(implement, drive, speedup, tx).await {
+                source::wait_for_job(Some(waits)).await;
+                if let Err(e) = source::simulate(implement, drive, speedup, tx.clone()).await {
                     tracing::error!("simulator: {e:#}");
                 }
+                let _ = tx.send(ToEdge::SourceEnded);
             });
             names
         }
@@ -300,22 +351,26 @@ async fn stream(cli: Cli) -> anyhow::Result<()> {
             let text = std::fs::read_to_string(file)
                 .with_context(|| format!("reading {}", file.display()))?;
             spool.new_boot()?;
+            let tx = tx.clone();
+            let waits = waits.clone();
             tokio::spawn(async move {
-                if let Err(e) = source::replay(text, speedup, tx).await {
+                source::wait_for_job(Some(waits)).await;
+                if let Err(e) = source::replay(text, speedup, tx.clone()).await {
                     tracing::error!("replay: {e:#}");
                 }
+                let _ = tx.send(ToEdge::SourceEnded);
             });
             sensors.clone()
         }
         Source::Stdin { ref sensors } => {
-            let (line_tx, line_rx) = mpsc::channel::<String>(1024);
+            let (line_tx, line_rx) = mpsc::channel::<(String, Instant)>(1024);
             tokio::spawn(async move {
                 let stdin = tokio::io::BufReader::new(tokio::io::stdin());
                 if let Err(e) = source::read_lines(stdin, line_tx).await {
                     tracing::error!("stdin: {e:#}");
                 }
             });
-            spawn_lines(line_rx, source::sensor_names(sensors), tx)
+            spawn_lines(line_rx, source::sensor_names(sensors), tx.clone())
         }
         Source::Serial {
             ref path,
@@ -328,14 +383,14 @@ async fn stream(cli: Cli) -> anyhow::Result<()> {
                 .with_context(|| format!("opening {path}"))?;
             let reader = port.try_clone().context("sharing the serial port")?;
             sink = Box::new(SerialSink(port));
-            let (line_tx, line_rx) = mpsc::channel::<String>(1024);
+            let (line_tx, line_rx) = mpsc::channel::<(String, Instant)>(1024);
             // The serial port is blocking; a thread reads it line by line.
             std::thread::spawn(move || {
                 use std::io::BufRead;
                 for line in std::io::BufReader::new(reader).lines() {
                     match line {
                         Ok(l) => {
-                            if line_tx.blocking_send(l).is_err() {
+                            if line_tx.blocking_send((l, Instant::now())).is_err() {
                                 break;
                             }
                         }
@@ -347,7 +402,7 @@ async fn stream(cli: Cli) -> anyhow::Result<()> {
                     }
                 }
             });
-            spawn_lines(line_rx, source::sensor_names(sensors), tx)
+            spawn_lines(line_rx, source::sensor_names(sensors), tx.clone())
         }
     };
     let config = ClientConfig {
@@ -358,21 +413,34 @@ async fn stream(cli: Cli) -> anyhow::Result<()> {
         max_backoff: Duration::from_secs(cli.max_backoff.max(1)),
         trusted_link: cli.trusted_link,
         tls: wheelgrid_bridge::link::tls_config(cli.ca_cert.as_deref())?,
+        protocol: cli.protocol,
+        dip,
     };
-    client::run(config, spool, rx, sink.as_mut()).await
+    wheelgrid_bridge::run(Bridge {
+        config,
+        spool,
+        dir: cli.spool.clone(),
+        sink,
+        latency_log: cli.latency_log.clone(),
+        to_edge: tx,
+        events: rx,
+        known: Some(known),
+    })
+    .await
 }
 
 /// Starts the line-protocol reader; answers the sensor names for hello.
 fn spawn_lines(
-    lines: mpsc::Receiver<String>,
+    lines: mpsc::Receiver<(String, Instant)>,
     sensors: Vec<String>,
-    out: mpsc::Sender<Reading>,
+    out: source::Out,
 ) -> Vec<String> {
     let names = sensors.clone();
     tokio::spawn(async move {
-        if let Err(e) = source::lines(lines, sensors, out).await {
+        if let Err(e) = source::lines(lines, sensors, out.clone()).await {
             tracing::error!("reading lines: {e:#}");
         }
+        let _ = out.send(ToEdge::SourceEnded);
     });
     names
 }

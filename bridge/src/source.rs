@@ -1,13 +1,29 @@
 //! Where readings come from: the simulator, a recorded file, or a real counter on a
 //! serial port or standard input.
 
+use crate::edge::{Read, ToEdge};
 use crate::line::{LineReader, Reading};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 use tokio::io::{AsyncBufRead, AsyncBufReadExt};
 use tokio::sync::mpsc;
+
+/// Where a source's readings go: the edge. Answers false once nobody listens.
+pub type Out = std::sync::mpsc::Sender<ToEdge>;
+
+fn put(out: &Out, reading: Reading, at: Instant) -> bool {
+    out.send(ToEdge::Reading(Read { reading, at })).is_ok()
+}
 use wheelgrid_core::odometry::Implement;
 use wheelgrid_core::simulate::{Drive, Emitted, Simulator};
 use wheelgrid_core::wire::{BridgeMessage, parse_bridge_frame};
+
+/// Until `known` is set: the simulated tractor waits at the headland until its bridge
+/// knows its job (or that it has none), as a driver waits for the cab page.
+pub async fn wait_for_job(known: Option<tokio::sync::watch::Receiver<bool>>) {
+    if let Some(mut known) = known {
+        let _ = known.wait_for(|k| *k).await;
+    }
+}
 
 /// Sends the simulated tractor's readings, paced by their clock divided by `speedup`
 /// (0 for as fast as the server takes them).
@@ -15,7 +31,7 @@ pub async fn simulate(
     implement: Implement,
     drive: Drive,
     speedup: f64,
-    out: mpsc::Sender<Reading>,
+    out: Out,
 ) -> anyhow::Result<()> {
     let start = tokio::time::Instant::now();
     for step in Simulator::new(&implement, drive) {
@@ -40,7 +56,7 @@ pub async fn simulate(
                 key,
             },
         };
-        if out.send(reading).await.is_err() {
+        if !put(&out, reading, Instant::now()) {
             break;
         }
     }
@@ -49,7 +65,7 @@ pub async fn simulate(
 
 /// Sends the samples and keys of a file of frames (what `simulate --print` writes),
 /// paced like [`simulate`]. A `hello` in the file starts a new boot epoch.
-pub async fn replay(text: String, speedup: f64, out: mpsc::Sender<Reading>) -> anyhow::Result<()> {
+pub async fn replay(text: String, speedup: f64, out: Out) -> anyhow::Result<()> {
     let start = tokio::time::Instant::now();
     let mut base_ms: Option<u64> = None;
     for (i, line) in text.lines().enumerate() {
@@ -59,8 +75,8 @@ pub async fn replay(text: String, speedup: f64, out: mpsc::Sender<Reading>) -> a
         let frame = parse_bridge_frame(line).map_err(|e| anyhow::anyhow!("line {}: {e}", i + 1))?;
         let (t_ms, reading) = match frame {
             BridgeMessage::Hello(_) => {
-                if i > 0 {
-                    out.send(Reading::Reset).await?;
+                if i > 0 && !put(&out, Reading::Reset, Instant::now()) {
+                    break;
                 }
                 base_ms = None;
                 continue;
@@ -86,7 +102,7 @@ pub async fn replay(text: String, speedup: f64, out: mpsc::Sender<Reading>) -> a
                 + Duration::from_secs_f64(t_ms.saturating_sub(base) as f64 / 1000.0 / speedup);
             tokio::time::sleep_until(at).await;
         }
-        if out.send(reading).await.is_err() {
+        if !put(&out, reading, Instant::now()) {
             break;
         }
     }
@@ -97,16 +113,16 @@ pub async fn replay(text: String, speedup: f64, out: mpsc::Sender<Reading>) -> a
 /// line by line into `lines`). A bad line is reported on stderr and skipped: one garbled
 /// line on a noisy serial cable must not stop the tractor.
 pub async fn lines(
-    mut lines: mpsc::Receiver<String>,
+    mut lines: mpsc::Receiver<(String, Instant)>,
     sensors: Vec<String>,
-    out: mpsc::Sender<Reading>,
+    out: Out,
 ) -> anyhow::Result<()> {
     let mut reader = LineReader::new(sensors);
-    while let Some(line) = lines.recv().await {
+    while let Some((line, at)) = lines.recv().await {
         match reader.read(&line) {
             Ok(readings) => {
                 for r in readings {
-                    if out.send(r).await.is_err() {
+                    if !put(&out, r, at) {
                         return Ok(());
                     }
                 }
@@ -120,11 +136,11 @@ pub async fn lines(
 /// Reads an async stream line by line into a channel for [`lines`].
 pub async fn read_lines(
     input: impl AsyncBufRead + Unpin,
-    out: mpsc::Sender<String>,
+    out: mpsc::Sender<(String, Instant)>,
 ) -> anyhow::Result<()> {
     let mut lines = input.lines();
     while let Some(line) = lines.next_line().await? {
-        if out.send(line).await.is_err() {
+        if out.send((line, Instant::now())).await.is_err() {
             break;
         }
     }

@@ -1,21 +1,24 @@
 //! The spool: every message the bridge has not yet seen acked, kept in a file so a
-//! bridge restart or a long network outage loses nothing.
+//! bridge restart or a long network outage loses nothing, and, while the bridge holds a
+//! job, every message since the job frame's last one, which a restarted bridge feeds its
+//! job again.
 //!
 //! Two files in the spool folder. `messages.jsonl` is append-only, one line a message
 //! (its boot, seq and frame), written and synced before the message is sent.
-//! `state.json` holds the current boot epoch, the next seq, and the highest seq acked
-//! per boot; it is replaced atomically (write, sync, rename) on each ack. On start,
-//! messages above their boot's acked seq are pending again. When nothing is pending the
-//! message file is emptied, so it stays small however long the bridge runs.
+//! `state.json` holds the current boot epoch, the next seq, the highest seq acked per
+//! boot and the message the held job's frame ends at; it is replaced atomically (write,
+//! sync, rename) on each ack. On start, messages above their boot's acked seq are
+//! pending again. When nothing is pending and no job is held the message file is
+//! emptied, so it stays small however long the bridge runs; with a job it is cut back to
+//! the messages after the job frame's whenever a new frame comes.
 
-use crate::line::Reading;
 use rand::RngCore as _;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, VecDeque};
 use std::fs::{File, OpenOptions};
 use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
-use wheelgrid_core::wire::{BridgeMessage, KeyFrame, SampleFrame};
+use wheelgrid_core::edge::Position;
 
 /// A message not yet acked.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -33,6 +36,10 @@ struct State {
     boot: String,
     next_seq: u64,
     acked: BTreeMap<String, u64>,
+    /// While a job is held: the message its frame ends at (`None` inside: the frame
+    /// holds none of this bridge's messages, so all are kept).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    retain: Option<Option<Position>>,
 }
 
 /// The spool. In memory only when made with [`Spool::in_memory`].
@@ -46,7 +53,7 @@ pub struct Spool {
 
 /// A new boot epoch's name: 128 random bits as 32 hex characters, so two boots of one
 /// device never collide (the protocol asks for at least that).
-fn new_boot_name() -> String {
+pub fn new_boot_name() -> String {
     let mut bytes = [0u8; 16];
     rand::rng().fill_bytes(&mut bytes);
     bytes.iter().map(|b| format!("{b:02x}")).collect()
@@ -62,6 +69,7 @@ impl Spool {
                 boot: new_boot_name(),
                 next_seq: 1,
                 acked: BTreeMap::new(),
+                retain: None,
             },
             pending: VecDeque::new(),
         }
@@ -82,6 +90,7 @@ impl Spool {
                 boot: new_boot_name(),
                 next_seq: 1,
                 acked: BTreeMap::new(),
+                retain: None,
             },
             Err(e) => return Err(e.into()),
         };
@@ -118,6 +127,11 @@ impl Spool {
         &self.state.boot
     }
 
+    /// The seq the next message of [`Spool::boot`] gets.
+    pub fn next_seq(&self) -> u64 {
+        self.state.next_seq
+    }
+
     /// Starts a new boot epoch: the counters restarted.
     pub fn new_boot(&mut self) -> anyhow::Result<()> {
         self.state.boot = new_boot_name();
@@ -125,41 +139,76 @@ impl Spool {
         self.save_state()
     }
 
-    /// Turns a reading into the next message, stores it, and answers it.
-    pub fn push(&mut self, reading: &Reading) -> anyhow::Result<Option<Pending>> {
-        let seq = self.state.next_seq;
-        let message = match reading {
-            Reading::Reset => {
-                self.new_boot()?;
-                return Ok(None);
-            }
-            Reading::Sample { t_ms, counts } => BridgeMessage::Sample(SampleFrame {
-                seq,
-                t_ms: *t_ms,
-                counts: counts.clone(),
-            }),
-            Reading::Key { t_ms, key } => BridgeMessage::Key(KeyFrame {
-                seq,
-                t_ms: *t_ms,
-                key: *key,
-            }),
-        };
-        let pending = Pending {
-            boot: self.state.boot.clone(),
-            seq,
-            frame: message.to_json(),
-        };
+    /// Stores a message the bridge made (its boot and seq given), and keeps it pending.
+    pub fn store(&mut self, pending: &Pending) -> anyhow::Result<()> {
         if let Some(file) = &mut self.file {
-            let mut line = serde_json::to_string(&pending)?;
+            let mut line = serde_json::to_string(pending)?;
             line.push('\n');
             file.write_all(line.as_bytes())?;
             file.sync_data()?;
         }
-        self.state.next_seq += 1;
+        if pending.boot != self.state.boot {
+            self.state.boot = pending.boot.clone();
+            self.state.next_seq = 1;
+        }
+        self.state.next_seq = self.state.next_seq.max(pending.seq + 1);
         self.pending.push_back(pending.clone());
         // The next seq is only in memory until the next ack writes the state; after a
         // crash it is recovered from the messages themselves (see `open`).
-        Ok(Some(pending))
+        Ok(())
+    }
+
+    /// While a job is held, keeps every message after `after` (all, for `Some(None)`)
+    /// in the file, acked or not, cutting it back to those; with `None`, only pending
+    /// ones.
+    pub fn retain(&mut self, retain: Option<Option<Position>>) -> anyhow::Result<()> {
+        self.state.retain = retain;
+        self.save_state()?;
+        let Some(dir) = self.dir.clone() else {
+            return Ok(());
+        };
+        let path = dir.join("messages.jsonl");
+        let lines = read_lines(&path)?;
+        let kept: Vec<&Pending> = match &self.state.retain {
+            Some(after) => {
+                let from = after_position(&lines, after.as_ref());
+                lines
+                    .iter()
+                    .enumerate()
+                    .filter(|(i, p)| *i >= from || self.is_pending(p))
+                    .map(|(_, p)| p)
+                    .collect()
+            }
+            None => lines.iter().filter(|p| self.is_pending(p)).collect(),
+        };
+        let tmp = dir.join("messages.jsonl.tmp");
+        {
+            let mut f = File::create(&tmp)?;
+            for p in kept {
+                let mut line = serde_json::to_string(p)?;
+                line.push('\n');
+                f.write_all(line.as_bytes())?;
+            }
+            f.sync_all()?;
+        }
+        std::fs::rename(&tmp, &path)?;
+        self.file = Some(OpenOptions::new().append(true).open(&path)?);
+        Ok(())
+    }
+
+    /// The messages kept after the held job's frame, in order (read from the file; none
+    /// for a spool in memory, or without a job).
+    pub fn retained(&self) -> anyhow::Result<Vec<Pending>> {
+        let (Some(dir), Some(after)) = (&self.dir, &self.state.retain) else {
+            return Ok(Vec::new());
+        };
+        let mut lines = read_lines(&dir.join("messages.jsonl"))?;
+        let from = after_position(&lines, after.as_ref());
+        Ok(lines.split_off(from))
+    }
+
+    fn is_pending(&self, p: &Pending) -> bool {
+        p.seq > self.state.acked.get(&p.boot).copied().unwrap_or(0)
     }
 
     /// Everything up to `seq` of `boot` is stored by the server.
@@ -172,12 +221,15 @@ impl Spool {
         self.pending.retain(|p| !(p.boot == boot && p.seq <= seq));
         // Old boots with nothing pending need no entry any more.
         let current = self.state.boot.clone();
+        // (While a job is held, acked messages stay in the file: their boots' acks too.)
         let pending = &self.pending;
+        let holding = self.state.retain.is_some();
         self.state
             .acked
-            .retain(|b, _| *b == current || pending.iter().any(|p| p.boot == *b));
+            .retain(|b, _| holding || *b == current || pending.iter().any(|p| p.boot == *b));
         self.save_state()?;
         if self.pending.is_empty()
+            && self.state.retain.is_none()
             && let Some(file) = &self.file
         {
             file.set_len(0)?;
@@ -233,15 +285,65 @@ impl Spool {
     }
 }
 
+/// Every whole line of a message file, in order (a line cut short by a crash mid-write
+/// was never sent, and is skipped).
+fn read_lines(path: &Path) -> anyhow::Result<Vec<Pending>> {
+    let file = match File::open(path) {
+        Ok(file) => file,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(e.into()),
+    };
+    let mut out = Vec::new();
+    for line in BufReader::new(file).lines() {
+        if let Ok(p) = serde_json::from_str::<Pending>(&line?) {
+            out.push(p);
+        }
+    }
+    Ok(out)
+}
+
+/// Where the messages after `after` begin among `messages` (in the bridge's order): past
+/// the message itself when it is there; else at the first later message of its boot; else
+/// at the start (the boot is older than everything kept: all of it is after).
+pub fn after_position<'a, T>(messages: &'a [T], after: Option<&Position>) -> usize
+where
+    &'a T: Into<(&'a str, u64)>,
+{
+    let Some(after) = after else { return 0 };
+    let named = |m: &'a T| -> (&'a str, u64) { m.into() };
+    if let Some(i) = messages
+        .iter()
+        .position(|m| named(m) == (after.boot.as_str(), after.seq))
+    {
+        return i + 1;
+    }
+    messages
+        .iter()
+        .position(|m| {
+            let (boot, seq) = named(m);
+            boot == after.boot && seq > after.seq
+        })
+        .unwrap_or(0)
+}
+
+impl<'a> From<&'a Pending> for (&'a str, u64) {
+    fn from(p: &'a Pending) -> (&'a str, u64) {
+        (p.boot.as_str(), p.seq)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use wheelgrid_core::units::Key;
 
-    fn sample(t_ms: u64, c: u32) -> Reading {
-        Reading::Sample {
-            t_ms,
-            counts: [("encoder".to_string(), c)].into(),
+    fn message(boot: &str, seq: u64) -> Pending {
+        Pending {
+            boot: boot.to_string(),
+            seq,
+            frame: format!(
+                r#"{{"type":"sample","seq":{seq},"t_ms":{},"counts":{{}}}}"#,
+                seq * 100
+            ),
         }
     }
 
@@ -250,10 +352,10 @@ mod tests {
         let dir = tempfile::tempdir().expect("dir");
         let boot = {
             let mut spool = Spool::open(dir.path()).expect("open");
-            for i in 0..5 {
-                spool.push(&sample(i * 100, i as u32)).expect("push");
-            }
             let boot = spool.boot().to_owned();
+            for seq in 1..=5 {
+                spool.store(&message(&boot, seq)).expect("store");
+            }
             spool.ack(&boot, 3).expect("ack");
             assert_eq!(spool.pending_len(), 2);
             boot
@@ -263,14 +365,8 @@ mod tests {
         let seqs: Vec<u64> = spool.pending_of(&boot, 0).map(|p| p.seq).collect();
         assert_eq!(seqs, [4, 5]);
         // New messages carry on the sequence.
-        let next = spool
-            .push(&Reading::Key {
-                t_ms: 600,
-                key: Key::Marker,
-            })
-            .expect("push")
-            .expect("a message");
-        assert_eq!(next.seq, 6);
+        assert_eq!(spool.next_seq(), 6);
+        spool.store(&message(&boot, 6)).expect("store");
         spool.ack(&boot, 6).expect("ack");
         assert_eq!(spool.pending_len(), 0);
         assert_eq!(
@@ -282,17 +378,79 @@ mod tests {
     }
 
     #[test]
-    fn a_reset_starts_a_new_boot_and_the_old_one_goes_first() {
+    fn a_new_boot_goes_after_the_old_one() {
         let mut spool = Spool::in_memory();
         let first = spool.boot().to_string();
-        spool.push(&sample(0, 1)).expect("push");
-        spool.push(&Reading::Reset).expect("reset");
-        let second = spool.boot().to_string();
-        assert_ne!(first, second);
-        let p = spool.push(&sample(0, 0)).expect("push").expect("message");
-        assert_eq!((p.boot.as_str(), p.seq), (second.as_str(), 1));
+        spool.store(&message(&first, 1)).expect("store");
+        spool.store(&message("b2", 1)).expect("store");
+        assert_eq!((spool.boot(), spool.next_seq()), ("b2", 2));
         assert_eq!(spool.next_boot(), first);
         spool.ack(&first, 1).expect("ack");
-        assert_eq!(spool.next_boot(), second);
+        assert_eq!(spool.next_boot(), "b2");
+    }
+
+    #[test]
+    fn a_held_jobs_messages_are_kept_acked_or_not_and_cut_back_at_a_new_frame() {
+        let dir = tempfile::tempdir().expect("dir");
+        let mut spool = Spool::open(dir.path()).expect("open");
+        let boot = spool.boot().to_owned();
+        for seq in 1..=4 {
+            spool.store(&message(&boot, seq)).expect("store");
+        }
+        // A job whose frame ends at message 2: 3 and 4 are its, acked or not.
+        let after = Position {
+            boot: boot.clone(),
+            seq: 2,
+        };
+        spool.retain(Some(Some(after))).expect("retain");
+        spool.ack(&boot, 4).expect("ack");
+        let kept = |spool: &Spool| -> Vec<u64> {
+            spool
+                .retained()
+                .expect("read")
+                .iter()
+                .map(|p| p.seq)
+                .collect()
+        };
+        assert_eq!(kept(&spool), [3, 4]);
+        // After a restart too, and nothing of them is pending again.
+        let mut spool = Spool::open(dir.path()).expect("reopen");
+        assert_eq!((kept(&spool), spool.pending_len()), (vec![3, 4], 0));
+        // A new boot; a new frame ends at 4 of the first: only the new boot's are kept.
+        spool.store(&message("b2", 1)).expect("store");
+        let after = Position { boot, seq: 4 };
+        spool.retain(Some(Some(after))).expect("retain");
+        assert_eq!(kept(&spool), [1]);
+        // No job: the file is emptied once all is acked.
+        spool.retain(None).expect("no job");
+        spool.ack("b2", 1).expect("ack");
+        assert_eq!(
+            std::fs::metadata(dir.path().join("messages.jsonl"))
+                .expect("file")
+                .len(),
+            0
+        );
+    }
+
+    #[test]
+    fn the_messages_after_a_position_are_found_in_the_bridges_order() {
+        let m = |boot: &str, seq| message(boot, seq);
+        let messages = [m("a", 7), m("a", 8), m("b", 1), m("b", 2)];
+        let at = |boot: &str, seq| {
+            after_position(
+                &messages,
+                Some(&Position {
+                    boot: boot.into(),
+                    seq,
+                }),
+            )
+        };
+        assert_eq!(at("a", 8), 2);
+        assert_eq!(at("b", 1), 3);
+        // Not kept: its boot's later messages, or everything for an older boot.
+        assert_eq!(at("a", 6), 0);
+        assert_eq!(at("a", 7), 1);
+        assert_eq!(at("old", 99), 0);
+        assert_eq!(after_position(&messages, None), 0);
     }
 }

@@ -132,6 +132,7 @@ mod tests {
             rate,
             amount_kg: area_ha * rate,
             section: None,
+            commanded: true,
         }
     }
 

@@ -10,7 +10,8 @@
 //! Nothing here touches a clock, a socket, a file or a global random generator: time
 //! arrives on the inputs as `t_ms`, randomness as a seed ([`simulate`]). The same inputs
 //! always give the same outputs, which is what lets a job be recomputed from its log.
-//! The bridge wire protocol lives in [`wire`], converted to these types at the edge.
+//! The bridge wire protocol lives in [`wire`], converted to these types at the edge; what
+//! a bridge that runs its job itself is sent, and how it reads its own stream, in [`edge`].
 //! The limits every input respects (api.md) are the constants of [`limits`].
 #![warn(missing_docs)]
 
@@ -20,6 +21,7 @@ pub mod as_applied;
 pub mod calibration;
 pub mod calibration_live;
 pub mod correction;
+pub mod edge;
 pub mod grid;
 pub mod job;
 pub mod limits;

@@ -159,12 +159,15 @@ impl Step {
                     seq: self.seq,
                     t_ms: self.t_ms,
                     counts,
+                    controller: None,
                 })
             }
             Emitted::Key(key) => BridgeMessage::Key(KeyFrame {
                 seq: self.seq,
                 t_ms: self.t_ms,
                 key,
+                controller: None,
+                press: None,
             }),
         }
     }
@@ -176,6 +179,7 @@ pub fn hello(implement: &Implement, boot: &str) -> BridgeMessage {
         protocol: PROTOCOL_VERSION,
         boot: boot.to_string(),
         sensors: implement.sensors().iter().map(|s| s.name.clone()).collect(),
+        job: None,
     })
 }
 

@@ -1,18 +1,32 @@
-//! The bridge protocol, version 1: the frames bridges and the server exchange.
+//! The bridge protocol, versions 1 and 2: the frames bridges and the server exchange.
 //!
 //! This module is the one place the protocol's names and shapes live (restated in
 //! docs/bridge-protocol.md). Both the server and the bridge program use it, and it turns
 //! frames into domain types at the edge: [`parse_bridge_frame`] answers either a message
 //! or the [`FrameError`] the server sends back, with the protocol's error code.
+//!
+//! Version 2 (the job on the implement, [`crate::edge`]) adds to version 1: what the
+//! bridge holds in its `hello` ([`HeldJob`]), what it gave the controller on each
+//! message ([`Report`]), a key pressed on the cab page entered by the bridge
+//! ([`KeyFrame::press`]), and from the server the job itself ([`JobNotice`], after the
+//! job's binary frames) and requests to press a key ([`PressRequest`]).
 
-use crate::job::SectionState;
+use crate::job::{Commanded, SectionState};
+use crate::odometry::MAX_SECTIONS;
 use crate::units::Key;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt;
 
-/// The protocol version this module speaks.
+/// The protocol version a bridge that takes its commands from the server speaks.
 pub const PROTOCOL_VERSION: u32 = 1;
+/// The protocol version of a bridge that runs the job itself ([`crate::edge`]).
+pub const PROTOCOL_EDGE: u32 = 2;
+
+/// The longest press id and job revision.
+pub const MAX_ID_LEN: usize = 64;
+/// The longest reason a report gives.
+pub const MAX_REASON_LEN: usize = 200;
 
 /// Frames larger than this close the connection with code 1009.
 pub const MAX_FRAME_BYTES: usize = 16 * 1024;
@@ -68,10 +82,22 @@ pub struct Hello {
     /// The sensors whose counts the bridge sends, at most [`MAX_SENSORS_PER_FRAME`].
     #[serde(default, deserialize_with = "sensor_list")]
     pub sensors: Vec<String>,
+    /// Version 2: the job the bridge holds (on disk), if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub job: Option<HeldJob>,
+}
+
+/// A job a bridge holds: `{"id":7,"revision":"3f2a9c01d4e5b6a7"}`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct HeldJob {
+    /// The job.
+    pub id: i64,
+    /// Its revision, as the server named it.
+    pub revision: String,
 }
 
 /// `{"type":"sample","seq":1,"t_ms":100,"counts":{"encoder":0,"proximity":0}}`
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SampleFrame {
     /// One sequence for samples and keys together, from 1 in each boot.
     pub seq: u64,
@@ -81,17 +107,86 @@ pub struct SampleFrame {
     /// [`MAX_SENSORS_PER_FRAME`] sensors, each named once.
     #[serde(deserialize_with = "count_map")]
     pub counts: BTreeMap<String, u32>,
+    /// Version 2: what the bridge gave the controller as a result of this message.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub controller: Option<Report>,
 }
 
 /// `{"type":"key","seq":2,"t_ms":180,"key":"pass_start"}`
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct KeyFrame {
     /// As for samples.
     pub seq: u64,
-    /// As for samples.
+    /// As for samples; for a key pressed on the cab page, the moment it was pressed.
     pub t_ms: u64,
     /// Which key.
     pub key: Key,
+    /// Version 2: what the bridge gave the controller as a result of this message.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub controller: Option<Report>,
+    /// Version 2: the id of the cab page's press this key enters ([`PressRequest`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub press: Option<String>,
+}
+
+/// What a protocol-2 bridge gave its rate controller as a result of one message: the
+/// command (when it changed, or on the first message of a connection or of a job), or
+/// `"unchanged"` when the controller kept the one it had.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Report {
+    /// The controller kept what it had.
+    Unchanged,
+    /// The controller was given this.
+    Gave(Box<Gave>),
+}
+
+/// A command a bridge gave its controller, with the job that computed it:
+/// `{"job_id":7,"revision":"3f2a9c01d4e5b6a7","applying":true,"m":3,"n":2,"rate":180.0}`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Gave {
+    /// The job whose copy computed it; `null` when the bridge has none.
+    pub job_id: Option<i64>,
+    /// That job's revision.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub revision: Option<String>,
+    /// What to meter.
+    #[serde(flatten)]
+    pub commanded: Commanded,
+    /// Why the bridge is not applying, when it has no job it can run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+}
+
+impl Serialize for Report {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Report::Unchanged => s.serialize_str("unchanged"),
+            Report::Gave(gave) => gave.serialize(s),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for Report {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Report, D::Error> {
+        struct Visit;
+        impl<'de> serde::de::Visitor<'de> for Visit {
+            type Value = Report;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                write!(f, "\"unchanged\" or a command")
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<Report, E> {
+                match v {
+                    "unchanged" => Ok(Report::Unchanged),
+                    other => Err(E::invalid_value(serde::de::Unexpected::Str(other), &self)),
+                }
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(self, map: A) -> Result<Report, A::Error> {
+                let gave = Gave::deserialize(serde::de::value::MapAccessDeserializer::new(map))?;
+                Ok(Report::Gave(Box::new(gave)))
+            }
+        }
+        d.deserialize_any(Visit)
+    }
 }
 
 /// A frame from the server.
@@ -116,6 +211,41 @@ pub enum ServerMessage {
     Command(Command),
     /// What was wrong with one frame; the connection stays open.
     Error(FrameError),
+    /// Version 2: the bridge's job.
+    Job(JobNotice),
+    /// Version 2: a key pressed on the cab page, for the bridge to enter.
+    Press(PressRequest),
+}
+
+/// The bridge's job, in version 2: `{"type":"job","job_id":7,"revision":"3f2a...","bytes":5120}`
+/// after the binary frames that hold it ([`crate::edge::JobFrame`]); without `bytes`, the
+/// job the bridge said it holds is the running one; with `job_id` `null`, the bridge has
+/// none (`reason` says why) and stops applying.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct JobNotice {
+    /// The job, `null` for none.
+    pub job_id: Option<i64>,
+    /// Its revision.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub revision: Option<String>,
+    /// The length of the job the binary frames just sent hold, all together.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bytes: Option<u64>,
+    /// Why there is no job.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+}
+
+/// A key pressed on the cab page, for a version-2 bridge to enter as its next message:
+/// `{"type":"press","press":"c7f3","key":"pass_end","t_ms":41200}`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PressRequest {
+    /// The page's id for the press; the key frame carries it back.
+    pub press: String,
+    /// Which key.
+    pub key: Key,
+    /// The moment it was pressed, in the bridge's clock (of its current boot).
+    pub t_ms: u64,
 }
 
 impl ServerMessage {
@@ -311,6 +441,9 @@ struct AnyMessage<'a> {
     boot: Option<String>,
     #[serde(default, deserialize_with = "some_sensor_list")]
     sensors: Option<Vec<String>>,
+    job: Option<HeldJob>,
+    controller: Option<Report>,
+    press: Option<String>,
 }
 
 /// The frame read in one pass, when it is a well-formed message; `None` sends it to the
@@ -322,16 +455,20 @@ fn parse_fast(text: &str) -> Option<BridgeMessage> {
             protocol: m.protocol?,
             boot: m.boot?,
             sensors: m.sensors.unwrap_or_default(),
+            job: m.job,
         })),
         "sample" => Some(BridgeMessage::Sample(SampleFrame {
             seq: m.seq?,
             t_ms: m.t_ms?,
             counts: m.counts?,
+            controller: m.controller,
         })),
         "key" => Some(BridgeMessage::Key(KeyFrame {
             seq: m.seq?,
             t_ms: m.t_ms?,
             key: m.key?,
+            controller: m.controller,
+            press: m.press,
         })),
         _ => None,
     }
@@ -420,6 +557,43 @@ fn read<T: serde::de::DeserializeOwned>(
 
 fn check_ranges(message: &BridgeMessage) -> Result<(), FrameError> {
     let bad = |seq, text: &str| Err(FrameError::new(seq, ErrorCode::BadField, text));
+    let id_bad = |id: &str| id.is_empty() || id.chars().count() > MAX_ID_LEN;
+    let report = match message {
+        BridgeMessage::Hello(_) => None,
+        BridgeMessage::Sample(s) => s.controller.as_ref().map(|r| (s.seq, r)),
+        BridgeMessage::Key(k) => k.controller.as_ref().map(|r| (k.seq, r)),
+    };
+    if let Some((seq, Report::Gave(gave))) = report {
+        if !gave.commanded.is_finite() {
+            return bad(Some(seq), "controller: every rate must be a finite number");
+        }
+        if gave.commanded.sections.len() > MAX_SECTIONS {
+            return bad(
+                Some(seq),
+                &format!("controller.sections: at most {MAX_SECTIONS}"),
+            );
+        }
+        if gave.revision.as_deref().is_some_and(id_bad) {
+            return bad(Some(seq), "controller.revision: must be 1 to 64 characters");
+        }
+        if gave
+            .reason
+            .as_ref()
+            .is_some_and(|r| r.chars().count() > MAX_REASON_LEN)
+        {
+            return bad(Some(seq), "controller.reason: at most 200 characters");
+        }
+    }
+    if let BridgeMessage::Key(k) = message
+        && k.press.as_deref().is_some_and(id_bad)
+    {
+        return bad(Some(k.seq), "press: must be 1 to 64 characters");
+    }
+    if let BridgeMessage::Hello(h) = message
+        && h.job.as_ref().is_some_and(|j| id_bad(&j.revision))
+    {
+        return bad(None, "job.revision: must be 1 to 64 characters");
+    }
     match message {
         BridgeMessage::Hello(h) => {
             if h.boot.is_empty() || h.boot.chars().count() > MAX_BOOT_LEN {
@@ -575,6 +749,7 @@ mod tests {
                 protocol: 1,
                 boot: "2f6c1e0a".into(),
                 sensors: vec!["encoder".into(), "proximity".into()],
+                job: None,
             })
         );
         let sample = parse_bridge_frame(

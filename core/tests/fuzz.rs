@@ -80,6 +80,7 @@ fn shapefile_set() -> Vec<(String, Vec<u8>)> {
                 rate: 150.0,
                 amount_kg: 12.0,
                 section: None,
+                commanded: true,
             };
             (
                 stay,

@@ -78,6 +78,11 @@ pub struct DemoArgs {
     /// Stop the server when the job is done instead of serving on.
     #[arg(long)]
     pub exit: bool,
+    /// Drive through a dead spot: the bridge's link goes silent for this many seconds of
+    /// the drive's clock, 30 s into it (the second pass), while the bridge goes on
+    /// applying from its own copy of the job; the live map says so.
+    #[arg(long, value_name = "SECONDS")]
+    pub link_dip: Option<f64>,
 }
 
 /// Where the database is.

@@ -10,9 +10,11 @@
 use crate::cli::DemoArgs;
 use anyhow::{Context, bail};
 use serde_json::{Value, json};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
-use tokio::sync::mpsc;
-use wheelgrid_bridge::client::{ClientConfig, CommandSink};
+use wheelgrid_bridge::client::{ClientConfig, CommandSink, Dip};
+use wheelgrid_bridge::edge::ToEdge;
 use wheelgrid_bridge::spool::Spool;
 use wheelgrid_core::odometry::{Implement, ImplementSpec};
 use wheelgrid_core::simulate::Drive;
@@ -66,17 +68,15 @@ impl Api {
     }
 }
 
-/// Counts the commands the simulated rate controller is sent.
-#[derive(Default)]
+/// Counts the commands the simulated rate controller is given.
+#[derive(Default, Clone)]
 struct Controller {
-    commands: u64,
-    applying: u64,
+    commands: Arc<AtomicU64>,
 }
 
 impl CommandSink for Controller {
-    fn command(&mut self, command: &Command) {
-        self.commands += 1;
-        self.applying += u64::from(command.applying);
+    fn command(&mut self, _: &Command) {
+        self.commands.fetch_add(1, Ordering::Relaxed);
     }
 }
 
@@ -224,14 +224,26 @@ pub(crate) async fn run(args: DemoArgs) -> anyhow::Result<()> {
         row_length_m: Some(f64::from(ALONG) * 40.0),
         ..Drive::default()
     };
-    let (tx, rx) = mpsc::channel(1024);
+    let (tx, rx) = std::sync::mpsc::channel();
     let speedup = args.speedup;
-    tokio::spawn(wheelgrid_bridge::source::simulate(
-        sim_implement,
-        drive,
-        speedup,
-        tx,
-    ));
+    let source = tx.clone();
+    let (known, waits) = tokio::sync::watch::channel(false);
+    tokio::spawn(async move {
+        wheelgrid_bridge::source::wait_for_job(Some(waits)).await;
+        let _ =
+            wheelgrid_bridge::source::simulate(sim_implement, drive, speedup, source.clone()).await;
+        let _ = source.send(ToEdge::SourceEnded);
+    });
+    let scale = if speedup > 0.0 { speedup } else { 1.0 };
+    let dip = args.link_dip.map(|seconds| Dip {
+        at: Duration::from_secs_f64(30.0 / scale),
+        length: Duration::from_secs_f64(seconds / scale),
+    });
+    if let Some(seconds) = args.link_dip {
+        println!(
+            "the bridge's link goes silent for {seconds} s, 30 s into the drive; it applies on from its own copy of the job"
+        );
+    }
     let config = ClientConfig {
         server: base.clone(),
         token: device_token,
@@ -240,14 +252,22 @@ pub(crate) async fn run(args: DemoArgs) -> anyhow::Result<()> {
         max_backoff: Duration::from_secs(2),
         trusted_link: false,
         tls: wheelgrid_bridge::link::tls_config(None)?,
+        protocol: wheelgrid_core::wire::PROTOCOL_EDGE,
+        dip,
     };
     let mut spool = Spool::in_memory();
     spool.new_boot()?;
-    let bridge = tokio::spawn(async move {
-        let mut controller = Controller::default();
-        let result = wheelgrid_bridge::client::run(config, spool, rx, &mut controller).await;
-        (result, controller)
-    });
+    let controller = Controller::default();
+    let bridge = tokio::spawn(wheelgrid_bridge::run(wheelgrid_bridge::Bridge {
+        config,
+        spool,
+        dir: None,
+        sink: Box::new(controller.clone()),
+        latency_log: None,
+        to_edge: tx,
+        events: rx,
+        known: Some(known),
+    }));
     let mut last_pass = u64::MAX;
     loop {
         tokio::time::sleep(Duration::from_millis(250)).await;
@@ -269,8 +289,7 @@ pub(crate) async fn run(args: DemoArgs) -> anyhow::Result<()> {
             break;
         }
     }
-    let (result, controller) = bridge.await?;
-    result?;
+    bridge.await??;
     let done = api
         .call(Method::POST, &format!("/api/v1/jobs/{job_id}/finish"), None)
         .await?;
@@ -286,7 +305,7 @@ pub(crate) async fn run(args: DemoArgs) -> anyhow::Result<()> {
         stays.as_array().map_or(0, Vec::len),
         done["area_ha"].as_f64().unwrap_or(0.0),
         done["amount_kg"].as_f64().unwrap_or(0.0),
-        controller.commands,
+        controller.commands.load(Ordering::Relaxed),
     );
     let warnings = done["warnings"].as_array().map_or(0, Vec::len);
     if warnings > 0 {

@@ -126,6 +126,13 @@ impl From<crate::db::Corrupt> for AppError {
     }
 }
 
+impl From<wheelgrid_core::job::setup::SetupError> for AppError {
+    fn from(e: wheelgrid_core::job::setup::SetupError) -> AppError {
+        // A stored setup that no longer makes a job is stored data gone bad.
+        AppError::Internal(anyhow::Error::new(e))
+    }
+}
+
 impl From<rusqlite::Error> for AppError {
     fn from(e: rusqlite::Error) -> AppError {
         AppError::from(crate::db::log::LogError::from(e))

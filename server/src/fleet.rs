@@ -455,7 +455,7 @@ impl Fleet {
                 let setup = row.setup()?;
                 let prescription = crate::cache::job_prescription(state, row, &setup).await?;
                 let config = setup.config(&prescription, state.config.max_rate)?;
-                let settled = replay::Replayed::new(config, row.first_log_id);
+                let settled = replay::Replayed::new(config, row);
                 let fresh = Arc::new(tokio::sync::Mutex::new(Replica {
                     row: row.clone(),
                     setup,
@@ -613,7 +613,7 @@ async fn adopt(state: &AppState, device_id: i64) -> AppResult<()> {
     let (jobs, runs) = live::running_on(state, Some(device_id)).await?;
     let mut replayed = Vec::with_capacity(jobs.len());
     for (row, setup, config) in jobs {
-        let r = replay::replay_offloaded(state, config, device_id, row.first_log_id, None).await?;
+        let r = replay::replay_offloaded(state, config, &row, None).await?;
         replayed.push((row, setup, Box::new(r)));
     }
     state

@@ -676,6 +676,19 @@ pub fn prescription() -> Value {
 /// The record the core computes for the simulated drive that [`Server::seed_job`]'s job
 /// receives, to compare the server's against: the same frames through the same method.
 pub fn expected_stays(drive: wheelgrid_core::simulate::Drive, coefficient: f64) -> Vec<Value> {
+    expected_stays_commanded(drive, coefficient, None)
+}
+
+/// The record of the strip job computed with `coefficient` when the controller was
+/// commanded by a job computed with `commanded_with` (a protocol-2 bridge's copy, as
+/// it ran, before a recompute): the rates the controller had, placed by `coefficient`,
+/// and not commanded where they are not what the job with `coefficient` commands.
+/// `None`: the controller followed the job itself.
+pub fn expected_stays_commanded(
+    drive: wheelgrid_core::simulate::Drive,
+    coefficient: f64,
+    commanded_with: Option<f64>,
+) -> Vec<Value> {
     use wheelgrid_core::correction::Correction;
     use wheelgrid_core::grid::{FieldGrid, GridSpec};
     use wheelgrid_core::job::{Job, JobConfig};
@@ -697,17 +710,30 @@ pub fn expected_stays(drive: wheelgrid_core::simulate::Drive, coefficient: f64) 
         f64::INFINITY,
     )
     .expect("prescription");
-    let config = JobConfig {
-        grid,
+    let config = |coefficient: f64| JobConfig {
+        grid: grid.clone(),
         implement: implement.clone(),
-        prescription: prescription.into(),
+        prescription: std::sync::Arc::new(prescription.clone()),
         corrections: vec![Correction::Coefficient(coefficient); 2],
         start_direction: wheelgrid_core::units::Direction::Forward,
         max_rate: wheelgrid_core::limits::DEFAULT_MAX_RATE,
         accuracy: Default::default(),
     };
-    let inputs = Simulator::new(&implement, drive).map(|s| s.input());
-    let mut job = Job::replay(config, inputs);
+    let mut job = Job::new(config(coefficient));
+    let mut bridge = commanded_with.map(|c| Job::new(config(c)));
+    for step in Simulator::new(&implement, drive) {
+        let control = match &mut bridge {
+            Some(bridge) => {
+                bridge.feed(step.input());
+                wheelgrid_core::job::Control::Reported {
+                    commanded: std::sync::Arc::new(bridge.controller().clone()),
+                    check: false,
+                }
+            }
+            None => wheelgrid_core::job::Control::Followed,
+        };
+        job.feed_with(step.input(), &control);
+    }
     job.finish();
     job.stays()
         .iter()
@@ -728,7 +754,7 @@ pub fn assert_same_stays(got: &Value, expected: &[Value]) {
     let got = got.as_array().expect("a list of stays");
     assert_eq!(got.len(), expected.len(), "stay count: {got:?}");
     for (i, (g, e)) in got.iter().zip(expected).enumerate() {
-        for key in ["pass", "m", "n"] {
+        for key in ["pass", "m", "n", "commanded"] {
             assert_eq!(g[key], e[key], "stay {i} {key}: {g} vs {e}");
         }
         for key in ["from_m", "to_m", "area_ha", "rate", "amount_kg"] {

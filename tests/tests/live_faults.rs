@@ -9,7 +9,7 @@ use tokio::net::{TcpListener, TcpStream};
 use tokio::task::JoinSet;
 use wheelgrid_tests::{
     Seeded, Server, assert_drive_recorded, assert_same_stays, bridge_command, expected_stays,
-    message_count, send, strip_bridge_args, strip_drive,
+    expected_stays_commanded, message_count, send, strip_bridge_args, strip_drive,
 };
 
 async fn finish_and_record(server: &Server, seeded: &Seeded) -> Value {
@@ -195,49 +195,64 @@ async fn cutting_the_link_mid_pass_loses_nothing() {
     assert_drive_recorded(&server, &seeded, 7, 0.038).await;
 }
 
+/// Recomputing with the coefficient the job ran with changes nothing; with another, the
+/// record places what the controller had where the new coefficient puts it. A
+/// protocol-2 bridge reported what it commanded, so where the new coefficient moves a
+/// boundary the record says the controller still had the cell before's rate there, not
+/// commanded; for a protocol-1 bridge the server knows only that its commands reached
+/// the controller, so the recomputed job's own commands are taken as given.
 #[tokio::test]
 async fn recompute_gives_the_same_record_for_the_same_coefficient_and_another_for_another() {
-    let server = Server::start().await;
-    let seeded = server.seed_job(0.038).await;
-    let args = [
-        "--server",
-        server.base.as_str(),
-        "simulate",
-        "--passes",
-        "2",
-        "--pass-length",
-        "279",
-        "--seed",
-        "7",
-        "--speedup",
-        "0",
-    ];
-    wheelgrid_tests::bridge_ran(&seeded.device_token, &args).await;
-    let before = finish_and_record(&server, &seeded).await;
-    let path = format!("/api/v1/jobs/{}/recompute", seeded.job_id);
-    let record = format!("/api/v1/jobs/{}/as-applied", seeded.job_id);
-    let (status, _) = send(
-        server
-            .admin(Method::POST, &path)
-            .json(&serde_json::json!({"coefficient": 0.038})),
-    )
-    .await;
-    assert!(status.is_success());
-    let (_, same) = send(server.admin(Method::GET, &record)).await;
-    assert_eq!(same, before);
-    let (status, job) = send(
-        server
-            .admin(Method::POST, &path)
-            .json(&serde_json::json!({"coefficient": 0.0})),
-    )
-    .await;
-    assert!(status.is_success(), "{job}");
-    assert_eq!(job["coefficients"]["proximity"], 0.0);
-    let (_, other) = send(server.admin(Method::GET, &record)).await;
-    assert_ne!(other, before);
-    assert_same_stays(&other, &expected_stays(strip_drive(7), 0.0));
-    // Recomputing survives a restart: the job keeps its new coefficient.
-    let server = server.restart().await;
-    let (_, after) = send(server.admin(Method::GET, &record)).await;
-    assert_eq!(after, other);
+    for protocol in ["2", "1"] {
+        let server = Server::start().await;
+        let seeded = server.seed_job(0.038).await;
+        let args = [
+            "--server",
+            server.base.as_str(),
+            "--protocol",
+            protocol,
+            "simulate",
+            "--passes",
+            "2",
+            "--pass-length",
+            "279",
+            "--seed",
+            "7",
+            "--speedup",
+            "0",
+        ];
+        wheelgrid_tests::bridge_ran(&seeded.device_token, &args).await;
+        let before = finish_and_record(&server, &seeded).await;
+        assert_same_stays(&before, &expected_stays(strip_drive(7), 0.038));
+        let path = format!("/api/v1/jobs/{}/recompute", seeded.job_id);
+        let record = format!("/api/v1/jobs/{}/as-applied", seeded.job_id);
+        let (status, _) = send(
+            server
+                .admin(Method::POST, &path)
+                .json(&serde_json::json!({"coefficient": 0.038})),
+        )
+        .await;
+        assert!(status.is_success());
+        let (_, same) = send(server.admin(Method::GET, &record)).await;
+        assert_eq!(same, before);
+        let (status, job) = send(
+            server
+                .admin(Method::POST, &path)
+                .json(&serde_json::json!({"coefficient": 0.0})),
+        )
+        .await;
+        assert!(status.is_success(), "{job}");
+        assert_eq!(job["coefficients"]["proximity"], 0.0);
+        let (_, other) = send(server.admin(Method::GET, &record)).await;
+        assert_ne!(other, before);
+        let commanded_with = (protocol == "2").then_some(0.038);
+        let expected = expected_stays_commanded(strip_drive(7), 0.0, commanded_with);
+        assert_same_stays(&other, &expected);
+        let not_commanded = expected.iter().filter(|s| s["commanded"] == false).count();
+        assert_eq!(not_commanded > 0, protocol == "2", "{other}");
+        // Recomputing survives a restart: the job keeps its new coefficient.
+        let server = server.restart().await;
+        let (_, after) = send(server.admin(Method::GET, &record)).await;
+        assert_eq!(after, other);
+    }
 }

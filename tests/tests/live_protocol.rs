@@ -48,7 +48,7 @@ async fn hello_welcome_ack_and_resend_after_last_seq() {
     );
     say(
         &mut ws,
-        json!({"type": "hello", "protocol": 2, "boot": "b1"}),
+        json!({"type": "hello", "protocol": 3, "boot": "b1"}),
     )
     .await;
     assert_eq!(

@@ -20,8 +20,7 @@ pub(crate) async fn connect(
     let device = auth::authenticate_device(&state, &headers).await?;
     let upgrade =
         upgrade.map_err(|e| AppError::BadRequest(format!("this endpoint is a WebSocket: {e}")))?;
-    let hub = state.hub.clone();
-    let tracker = hub.connections().clone();
+    let tracker = state.hub.connections().clone();
     let serve = move |socket| async move {
         // On a database several servers share, the device's lease comes here first.
         if let Some(fleet) = state.fleet.clone()
@@ -31,7 +30,7 @@ pub(crate) async fn connect(
             connection::refuse(socket, Close::StoreFailed).await;
             return;
         }
-        connection::run(hub, device, socket).await;
+        connection::run(state, device, socket).await;
     };
     Ok(upgrade
         // Small buffers: at fleet scale, memory per connection is the cost that matters.

@@ -9,14 +9,6 @@ use super::log::{LogDb, LogError, LogResult, Row};
 use super::{Corrupt, now_ms};
 use serde::{Deserialize, Serialize};
 use sqlx::FromRow;
-use std::collections::BTreeMap;
-use std::sync::Arc;
-use wheelgrid_core::correction::Correction;
-use wheelgrid_core::grid::{FieldGrid, GridSpec, Origin};
-use wheelgrid_core::job::JobConfig;
-use wheelgrid_core::odometry::{Implement, ImplementSpec};
-use wheelgrid_core::prescription::Prescription;
-use wheelgrid_core::units::Direction;
 
 /// Whether a job's device still drives it: stored as `running` or `finished`, and so
 /// named in the API.
@@ -256,75 +248,25 @@ pub async fn list(pool: &Pool) -> sqlx::Result<Vec<JobRow>> {
         .await
 }
 
-/// What a job is computed with, frozen when it is created (or recomputed), so that later
-/// changes to the field or implement never change its record. The prescription is the
-/// version the job's row names.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct JobSetup {
-    /// The field's grid.
-    pub grid: GridSpec,
-    /// Where it is on Earth.
-    pub origin: Option<Origin>,
-    /// The implement.
-    pub implement: ImplementSpec,
-    /// The coefficient `u` of each sensor (equation 4).
-    pub coefficients: BTreeMap<String, f64>,
-    /// The first pass's direction.
-    pub start_direction: Direction,
-    /// The field's reference marks when the job started (none for jobs from before).
-    #[serde(default)]
-    pub marks_m: Vec<f64>,
-    /// The field's row length when given.
-    #[serde(default)]
-    pub row_length_m: Option<f64>,
-    /// The calibration's residual error per metre of the primary sensor (0: unknown).
-    #[serde(default)]
-    pub residual_per_m: f64,
-}
-
-impl JobSetup {
-    /// The checked grid.
-    pub fn field_grid(&self) -> anyhow::Result<FieldGrid> {
-        FieldGrid::new(self.grid).map_err(|e| anyhow::anyhow!("job grid: {e}"))
-    }
-
-    /// The checked configuration of the core's job, with its prescription.
-    pub fn config(
-        &self,
-        prescription: &Arc<Prescription>,
-        max_rate: f64,
-    ) -> anyhow::Result<JobConfig> {
-        let grid = self.field_grid()?;
-        let implement =
-            Implement::new(&self.implement).map_err(|e| anyhow::anyhow!("job implement: {e}"))?;
-        if !prescription.fits(&grid) {
-            anyhow::bail!("the job's prescription does not fit its grid");
-        }
-        let corrections = implement
-            .sensors()
-            .iter()
-            .map(|s| {
-                Correction::Coefficient(self.coefficients.get(&s.name).copied().unwrap_or(0.0))
-            })
-            .collect();
-        Ok(JobConfig {
-            grid,
-            implement,
-            prescription: prescription.clone(),
-            corrections,
-            start_direction: self.start_direction,
-            max_rate,
-            accuracy: wheelgrid_core::job::Accuracy {
-                marks_m: self.marks_m.clone(),
-                row_length_m: self.row_length_m,
-                residual_per_m: self.residual_per_m,
-                without_look_ahead: false,
-            },
-        })
-    }
-}
+/// What a job is computed with (the core's, stored as JSON in the job's row).
+pub use wheelgrid_core::job::JobSetup;
 
 impl JobRow {
+    /// The job's revision, as a protocol-2 bridge is told it and reports it back: it
+    /// changes with whatever the job is computed with (its setup, its prescription
+    /// version, the server's rate ceiling), so every server of a fleet names it alike.
+    pub fn revision(&self, max_rate: f64) -> String {
+        use sha2::Digest as _;
+        let mut hash = sha2::Sha256::new();
+        hash.update(self.setup.as_bytes());
+        hash.update(self.prescription_version_id.unwrap_or(0).to_le_bytes());
+        hash.update(max_rate.to_bits().to_le_bytes());
+        hash.finalize()[..8]
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect()
+    }
+
     /// The setup the job was created (or last recomputed) with.
     pub fn setup(&self) -> Result<JobSetup, Corrupt> {
         serde_json::from_str(&self.setup).map_err(|e| Corrupt::new("job", self.id, e))

@@ -73,8 +73,11 @@ pub struct NewEntry {
     pub key: Option<Key>,
     /// The counts, for [`Kind::Sample`].
     pub counts: Counts,
-    /// The error of a rejected frame, or the client's id of an office key.
+    /// The error of a rejected frame, or the client's id of a key pressed from the office
+    /// or the cab page.
     pub note: Option<String>,
+    /// What the rate controller got as a result of it ([`Entry::controller`]).
+    pub controller: Option<String>,
 }
 
 /// A stored message, as jobs read it.
@@ -94,8 +97,14 @@ pub struct Entry {
     pub key: Option<Key>,
     /// The counts, for [`Kind::Sample`].
     pub counts: Counts,
-    /// The client's id of an office key (other notes are not read back).
+    /// The client's id of a key pressed from the office or the cab page (other notes
+    /// are not read back).
     pub press_id: Option<String>,
+    /// What the rate controller got as a result of it: `None` the command the server
+    /// computed (a protocol-1 message in time, an office key, rows from before this
+    /// column), `held` nothing (a protocol-1 message from a backlog), or what a
+    /// protocol-2 bridge reported: `unchanged` or the command as JSON.
+    pub controller: Option<String>,
 }
 
 impl Entry {
@@ -110,9 +119,10 @@ impl Entry {
             key: e.key,
             counts: e.counts,
             press_id: match e.kind {
-                Kind::Key if e.seq.is_none() => e.note.clone(),
+                Kind::Key => e.note.clone(),
                 _ => None,
             },
+            controller: e.controller.clone(),
         }
     }
 }
@@ -410,7 +420,7 @@ fn postgres_query<'q>(
 
 /// The insert of a key or rejected frame.
 const INSERT_OTHER: &str = "INSERT INTO device_log (device_id, boot_id, seq, t_ms, kind, key, note, \
-     received_ms) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)";
+     controller, received_ms) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)";
 
 /// The insert of a sample whose counts fill the first `slots` columns: only those are
 /// bound (the rest stay NULL), as a plain program would write it.
@@ -418,11 +428,12 @@ fn insert_sample(slots: usize) -> String {
     let columns: Vec<String> = (0..slots).map(|i| format!("c{i}")).collect();
     let values: Vec<String> = (0..slots).map(|i| format!("?{}", i + 6)).collect();
     format!(
-        "INSERT INTO device_log (device_id, boot_id, seq, t_ms, kind, {}, received_ms) \
-         VALUES (?1, ?2, ?3, ?4, ?5, {}, ?{})",
+        "INSERT INTO device_log (device_id, boot_id, seq, t_ms, kind, {}, controller, received_ms) \
+         VALUES (?1, ?2, ?3, ?4, ?5, {}, ?{}, ?{})",
         columns.join(", "),
         values.join(", "),
-        slots + 6
+        slots + 6,
+        slots + 7
     )
 }
 
@@ -434,12 +445,12 @@ fn insert_sample(slots: usize) -> String {
 const INSERT_BATCH: &str = "WITH warned AS (INSERT INTO device_warnings (device_id, code, message, at_ms) \
      SELECT w.d, w.c, w.m, $16 FROM UNNEST($17::int8[], $18::text[], $19::text[]) AS w(d, c, m)) \
      INSERT INTO device_log (device_id, boot_id, seq, t_ms, kind, key, \
-     c0, c1, c2, c3, c4, c5, c6, c7, note, received_ms) \
-     SELECT u.d, u.b, u.s, u.t, u.k, u.key, u.c0, u.c1, u.c2, u.c3, u.c4, u.c5, u.c6, u.c7, u.n, $16 \
+     c0, c1, c2, c3, c4, c5, c6, c7, note, controller, received_ms) \
+     SELECT u.d, u.b, u.s, u.t, u.k, u.key, u.c0, u.c1, u.c2, u.c3, u.c4, u.c5, u.c6, u.c7, u.n, u.g, $16 \
      FROM UNNEST($1::int8[], $2::int8[], $3::int8[], $4::int8[], $5::int8[], $6::text[], \
      $7::int8[], $8::int8[], $9::int8[], $10::int8[], $11::int8[], $12::int8[], $13::int8[], \
-     $14::int8[], $15::text[]) WITH ORDINALITY \
-     AS u(d, b, s, t, k, key, c0, c1, c2, c3, c4, c5, c6, c7, n, o) ORDER BY u.o RETURNING id";
+     $14::int8[], $15::text[], $20::text[]) WITH ORDINALITY \
+     AS u(d, b, s, t, k, key, c0, c1, c2, c3, c4, c5, c6, c7, n, g, o) ORDER BY u.o RETURNING id";
 
 /// The insert of a device warning.
 const INSERT_WARNING: &str =
@@ -447,7 +458,7 @@ const INSERT_WARNING: &str =
 
 /// The columns a scan reads, before the count columns it needs.
 const SCANNED: &str = "id, boot_id, seq, t_ms, kind, CASE WHEN kind = 2 THEN key END, \
-     CASE WHEN kind = 2 AND seq IS NULL THEN note END";
+     CASE WHEN kind = 2 THEN note END, controller";
 
 fn seq_value(seq: Option<u64>) -> Option<i64> {
     // The session refuses seqs of 2^63 and above, so every stored one fits.
@@ -857,11 +868,13 @@ fn append_sqlite(
                 for (i, count) in e.counts.iter().take(slots).enumerate() {
                     insert.raw_bind_parameter(6 + i, count)?;
                 }
-                insert.raw_bind_parameter(6 + slots, now)?;
+                insert.raw_bind_parameter(6 + slots, &e.controller)?;
+                insert.raw_bind_parameter(7 + slots, now)?;
             } else {
                 insert.raw_bind_parameter(6, e.key.map(Key::as_str))?;
                 insert.raw_bind_parameter(7, &e.note)?;
-                insert.raw_bind_parameter(8, now)?;
+                insert.raw_bind_parameter(8, &e.controller)?;
+                insert.raw_bind_parameter(9, now)?;
             }
             insert.raw_execute()?;
             ids.push(tx.last_insert_rowid());
@@ -915,6 +928,12 @@ async fn append_postgres(
                 .map(|w| w.message.as_str())
                 .collect::<Vec<_>>(),
         )
+        .bind(
+            entries
+                .iter()
+                .map(|e| e.controller.clone())
+                .collect::<Vec<_>>(),
+        )
         .fetch_all(&mut *conn)
         .await?;
     // One statement draws its ids from the sequence in the order it inserts, which is the
@@ -940,7 +959,7 @@ fn scan_sqlite(
         let mut counts = [None; SLOTS];
         if kind == Kind::Sample {
             for (i, c) in counts.iter_mut().take(slots).enumerate() {
-                *c = r.get::<_, Option<i64>>(7 + i)?.map(|v| v as u32);
+                *c = r.get::<_, Option<i64>>(8 + i)?.map(|v| v as u32);
             }
         }
         let key: Option<String> = r.get(5)?;
@@ -953,6 +972,7 @@ fn scan_sqlite(
             key: key.as_deref().and_then(Key::from_name),
             counts,
             press_id: r.get(6)?,
+            controller: r.get(7)?,
         });
         n += 1;
     }
@@ -981,7 +1001,7 @@ async fn scan_postgres(
         let mut counts = [None; SLOTS];
         if kind == Kind::Sample {
             for (i, c) in counts.iter_mut().take(slots).enumerate() {
-                *c = r.try_get::<Option<i64>, _>(7 + i)?.map(|v| v as u32);
+                *c = r.try_get::<Option<i64>, _>(8 + i)?.map(|v| v as u32);
             }
         }
         let key: Option<String> = r.try_get(5)?;
@@ -994,10 +1014,27 @@ async fn scan_postgres(
             key: key.as_deref().and_then(Key::from_name),
             counts,
             press_id: r.try_get(6)?,
+            controller: r.try_get(7)?,
         });
         n += 1;
     }
     Ok(n)
+}
+
+/// A device's last message (its boot and seq) before position `before`, if any: where
+/// a job attached there begins in the bridge's stream.
+pub fn last_message_before(
+    db: &LogDb,
+    device_id: i64,
+    before: i64,
+) -> LogResult<Option<(i64, u64)>> {
+    db.row(
+        "SELECT boot_id, seq FROM device_log WHERE device_id = $1 AND id < $2 \
+         AND seq IS NOT NULL ORDER BY id DESC LIMIT 1",
+        &[device_id.into(), before.into()],
+    )?
+    .map(|r| Ok((r.int(0)?, r.int(1)?.max(0) as u64)))
+    .transpose()
 }
 
 /// How many entries a device has.

@@ -10,15 +10,18 @@
 //! waits on a slow socket and an ack and its command are one syscall.
 
 use super::engine::Request;
+use super::job_frame::{self, Offer};
 use super::session::{Action, BootRefused, Session};
 use super::{Hub, Link, Registered};
 use crate::db::devices::DeviceRow;
+use crate::state::AppState;
 use axum::extract::ws::{CloseFrame, Message, Utf8Bytes, WebSocket};
 use futures_util::{SinkExt, StreamExt};
-use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tokio::sync::{mpsc, oneshot};
-use wheelgrid_core::wire::{Close, ServerMessage};
+use wheelgrid_core::wire::{Close, HeldJob, PROTOCOL_EDGE, ServerMessage};
 
 /// The writer's queue; a bridge that does not read falls this far behind, then is closed.
 const OUTBOUND: usize = 256;
@@ -29,12 +32,15 @@ const DRAIN: Duration = Duration::from_secs(5);
 #[derive(Debug)]
 enum Outbound {
     Message(ServerMessage),
+    /// Protocol 2: the bridge's job, or a notice of it.
+    Job(Offer),
     Ping,
     Close(Close),
 }
 
 /// Serves one bridge until it leaves, is replaced or revoked, or the server stops.
-pub(crate) async fn run(hub: Arc<Hub>, device: DeviceRow, socket: WebSocket) {
+pub(crate) async fn run(state: AppState, device: DeviceRow, socket: WebSocket) {
+    let hub = state.hub.clone();
     let Some(registered) = hub.register(device.id) else {
         // Revoked while the upgrade was under way.
         refuse(socket, Close::Revoked).await;
@@ -48,11 +54,13 @@ pub(crate) async fn run(hub: Arc<Hub>, device: DeviceRow, socket: WebSocket) {
     let writer = tokio::spawn(write(sink, out_rx));
     let session = Session::new(device.id, hub.epoch, Instant::now());
     let mut conn = Connection {
+        state: state.clone(),
         hub: hub.clone(),
         link: link.clone(),
         session,
         out,
         queued_seq: 0,
+        edge: None,
     };
     let why = conn.serve(stream, registered).await;
     conn.drain(why).await;
@@ -91,6 +99,26 @@ async fn write(
                 Outbound::Message(m) => {
                     sink.feed(Message::Text(Utf8Bytes::from(m.to_json()))).await
                 }
+                Outbound::Job(offer) => {
+                    let notice = match offer {
+                        Offer::Notice(notice) => notice,
+                        Offer::Job { chunks, notice } => {
+                            let mut sent = Ok(());
+                            for chunk in chunks {
+                                sent = sink.feed(Message::Binary(chunk)).await;
+                                if sent.is_err() {
+                                    break;
+                                }
+                            }
+                            if sent.is_err() {
+                                break 'write;
+                            }
+                            notice
+                        }
+                    };
+                    let text = ServerMessage::Job(notice).to_json();
+                    sink.feed(Message::Text(Utf8Bytes::from(text))).await
+                }
                 Outbound::Ping => sink.feed(Message::Ping(axum::body::Bytes::new())).await,
                 Outbound::Close(why) => {
                     let _ = sink.send(Message::Close(Some(close_frame(why)))).await;
@@ -109,12 +137,51 @@ async fn write(
 }
 
 struct Connection {
+    state: AppState,
     hub: Arc<Hub>,
     link: Arc<Link>,
     session: Session,
     out: mpsc::Sender<Outbound>,
     /// The highest seq queued to the log writer.
     queued_seq: u64,
+    /// Protocol 2: what the bridge holds of its job.
+    edge: Option<Edge>,
+}
+
+/// What a protocol-2 connection knows of its bridge's job.
+#[derive(Debug, Clone, Default)]
+struct Edge {
+    /// The job the bridge holds, as it said or as it was last sent.
+    holds: Arc<Mutex<Option<HeldJob>>>,
+    /// Each offer's number: only the newest is sent.
+    latest: Arc<AtomicU64>,
+}
+
+impl Connection {
+    /// Tells a protocol-2 bridge about its job: builds the offer off this task (the job
+    /// may be megabytes), and sends it unless a newer one was asked for meanwhile.
+    fn offer_job(&self) {
+        let Some(edge) = self.edge.clone() else {
+            return;
+        };
+        let number = edge.latest.fetch_add(1, Ordering::SeqCst) + 1;
+        let (state, out, device_id) = (self.state.clone(), self.out.clone(), self.link.device_id);
+        tokio::spawn(async move {
+            let holds = edge.holds.lock().unwrap_or_else(|e| e.into_inner()).clone();
+            match job_frame::offer(&state, device_id, holds.as_ref()).await {
+                Ok(offer) => {
+                    if edge.latest.load(Ordering::SeqCst) != number {
+                        return;
+                    }
+                    *edge.holds.lock().unwrap_or_else(|e| e.into_inner()) = offer.holds();
+                    let _ = out.send(Outbound::Job(offer)).await;
+                }
+                Err(e) => {
+                    tracing::warn!(error = %e, device_id, "building the bridge's job");
+                }
+            }
+        });
+    }
 }
 
 impl Connection {
@@ -168,7 +235,10 @@ impl Connection {
                     let now = Instant::now();
                     seen.touch(self.hub.mono_ms());
                     match frame {
-                        Some(Ok(Message::Text(text))) => self.session.on_text(now, text.as_str()),
+                        Some(Ok(Message::Text(text))) => {
+                            self.session.on_text(now, text.as_str());
+                            self.link.set_clock_offset_ms(self.session.clock_offset_ms());
+                        }
                         Some(Ok(Message::Binary(_))) => self.session.on_binary(now),
                         Some(Ok(Message::Ping(_) | Message::Pong(_))) => self.session.on_control(now),
                         Some(Ok(Message::Close(_))) | None => return None,
@@ -194,7 +264,11 @@ impl Connection {
         if let Some(command) = inbox.command {
             messages.push(ServerMessage::Command(command));
         }
+        messages.extend(inbox.presses.into_iter().map(ServerMessage::Press));
         self.session.committed(inbox.committed, messages);
+        if inbox.job_changed {
+            self.offer_job();
+        }
         if let Some(why) = inbox.close {
             self.session.close_with(why);
         }
@@ -235,19 +309,33 @@ impl Connection {
                     };
                     let _ = self.hub.requests().send_async(request).await;
                 }
-                Action::OpenBoot { name, sensors } => {
+                Action::OpenBoot {
+                    name,
+                    sensors,
+                    protocol,
+                    job,
+                } => {
                     let (reply, answer) = oneshot::channel();
                     let request = Request::OpenBoot {
                         link: self.link.clone(),
                         name,
                         sensors,
+                        protocol,
                         reply,
                     };
                     let opened = match self.hub.requests().send_async(request).await {
                         Ok(()) => answer.await.unwrap_or(Err(BootRefused::Failed)),
                         Err(_) => Err(BootRefused::Failed),
                     };
+                    let welcomed = opened.is_ok();
                     self.session.boot_opened(opened);
+                    if welcomed && protocol == PROTOCOL_EDGE {
+                        let edge = Edge::default();
+                        *edge.holds.lock().unwrap_or_else(|e| e.into_inner()) = job;
+                        self.edge = Some(edge);
+                        // After the welcome, which the session queued first.
+                        self.offer_job();
+                    }
                 }
                 Action::Close(why) => return Some(why),
             }

@@ -16,7 +16,7 @@
 use super::replay::{self, JobSetup};
 use super::session::{BootLeft, BootOpened, BootRefused};
 use super::{
-    Attached, FinishedJob, Hub, Inbox, Link, LiveCalibration, LiveJob, command_of, lock,
+    Attached, FinishedJob, Hub, Inbox, Link, LiveCalibration, LiveJob, Press, command_of, lock,
     stop_command,
 };
 use crate::db::log::{BootError, Entry, Kind, LogDb, NewEntry, NewWarning, SLOTS};
@@ -27,10 +27,12 @@ use std::path::Path;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tokio::sync::{oneshot, watch};
-use wheelgrid_core::job::{Event, JobConfig, JobState, Warning};
+use wheelgrid_core::job::{Event, Input, JobConfig, JobState, Warning};
 use wheelgrid_core::odometry::Implement;
 use wheelgrid_core::units::Key;
-use wheelgrid_core::wire::{Close, Command, ErrorCode, FrameError, ServerMessage};
+use wheelgrid_core::wire::{
+    Close, Command, ErrorCode, FrameError, PROTOCOL_EDGE, PressRequest, ServerMessage,
+};
 
 /// How many requests may wait for the writer; a connection waits when it is full.
 pub(crate) const QUEUE: usize = 8192;
@@ -117,6 +119,8 @@ pub enum Request {
         name: String,
         /// The sensors hello named.
         sensors: Vec<String>,
+        /// The protocol hello asked for.
+        protocol: u32,
         /// The answer.
         reply: oneshot::Sender<Result<BootOpened, BootRefused>>,
     },
@@ -135,8 +139,11 @@ pub enum Request {
         key: Key,
         /// The client's id for the press: a press repeated with it is applied once.
         press_id: Option<String>,
-        /// The answer: whether the press was applied now (false for a repeat).
-        reply: oneshot::Sender<AppResult<bool>>,
+        /// When it was pressed, ms since the Unix epoch on the server's clock.
+        pressed_at_ms: Option<i64>,
+        /// The answer: what became of the press, once the job has it (for a protocol-2
+        /// bridge, once the bridge's message entering it is stored).
+        reply: oneshot::Sender<AppResult<Press>>,
     },
     /// Start a job on its device.
     StartJob {
@@ -255,6 +262,8 @@ struct Device {
     attached: Option<Attached>,
     /// Its latest bridge entry's boot and clock, for office keys.
     clock: Option<(Option<i64>, u64)>,
+    /// The protocol its latest hello asked for (0 before any).
+    protocol: u32,
 }
 
 /// The log writer's state. See the module documentation.
@@ -274,6 +283,9 @@ pub(crate) struct Engine {
     fleet: bool,
     /// The devices this server leases (with `fleet`).
     held: HashSet<i64>,
+    /// Presses sent to a protocol-2 bridge, by id, each answered once the bridge's
+    /// message entering it is stored and fed.
+    waiting: HashMap<String, Vec<oneshot::Sender<AppResult<Press>>>>,
 }
 
 /// What one batch means for one connection.
@@ -344,16 +356,11 @@ impl Engine {
             storage_full: false,
             fleet: false,
             held: HashSet::new(),
+            waiting: HashMap::new(),
         };
         engine.fleet = engine.config.db.postgres().is_some();
         for (row, setup, job_config) in jobs {
-            let replayed = replay::replay(
-                &engine.db,
-                job_config,
-                row.device_id,
-                row.first_log_id,
-                None,
-            )?;
+            let replayed = replay::replay(&engine.db, job_config, &row, None)?;
             engine.install_job(row, setup, replayed);
         }
         for (live, implement) in runs {
@@ -430,6 +437,7 @@ impl Engine {
                 .devices
                 .get(&live.row.device_id)
                 .and_then(|d| d.link.clone())
+                .filter(|l| l.protocol() != PROTOCOL_EDGE)
             else {
                 continue;
             };
@@ -441,6 +449,11 @@ impl Engine {
         if !self.warnings.is_empty() {
             self.store(Vec::new());
         }
+        // Presses whose page stopped waiting need no answer.
+        self.waiting.retain(|_, waiting| {
+            waiting.retain(|w| !w.is_closed());
+            !waiting.is_empty()
+        });
         self.check_storage(now);
     }
 
@@ -580,7 +593,8 @@ impl Engine {
         deliver(answers);
     }
 
-    /// Feeds one stored entry to whatever its device drives.
+    /// Feeds one stored entry to whatever its device drives; answers what became of a
+    /// key, when it was one a job took (and answers the pages waiting for it).
     fn apply(
         &mut self,
         entry: &Entry,
@@ -588,16 +602,14 @@ impl Engine {
         fresh: bool,
         touched: &mut Touched,
         errors: &mut Vec<ServerMessage>,
-    ) {
+    ) -> Option<Press> {
         let device = self.devices.entry(device_id).or_default();
         if entry.seq.is_some() {
             device.clock = Some((entry.boot_id, entry.t_ms));
         }
         match device.attached {
             Some(Attached::Job(job_id)) => {
-                let Some(job) = self.jobs.get(&job_id) else {
-                    return;
-                };
+                let job = self.jobs.get(&job_id)?;
                 let mut live = lock(job);
                 let live = &mut *live;
                 if let Some(boot) = entry.boot_id
@@ -608,8 +620,13 @@ impl Engine {
                     live.reader.learn(boot, &b.sensors, &implement);
                 }
                 let (job_state, reader) = (&mut live.job, &mut live.reader);
-                reader.read(entry, |input| {
-                    for event in job_state.feed(input) {
+                let mut press = None;
+                reader.read(entry, |input, control| {
+                    let events = job_state.feed_with(input, control);
+                    if let Input::Key(k) = input {
+                        press = Some(Press::of(entry.press_id.clone(), k.key, &events));
+                    }
+                    for event in events {
                         if let Event::Warned(Warning::ImplausibleCount {
                             sensor,
                             seq,
@@ -633,11 +650,18 @@ impl Engine {
                 }
                 live.last_id = entry.id;
                 touched.touch(job_id, fresh);
+                if let Some(press) = &press
+                    && let Some(id) = &press.id
+                    && let Some(waiting) = self.waiting.remove(id)
+                {
+                    for reply in waiting {
+                        let _ = reply.send(Ok(press.clone()));
+                    }
+                }
+                press
             }
             Some(Attached::Calibration(calibration_id)) => {
-                let Some(run) = self.calibrations.get(&calibration_id) else {
-                    return;
-                };
+                let run = self.calibrations.get(&calibration_id)?;
                 let mut live = lock(run);
                 let live = &mut *live;
                 if let Some(boot) = entry.boot_id
@@ -647,13 +671,14 @@ impl Engine {
                     live.reader.learn(boot, &b.sensors, &live.implement);
                 }
                 let (run, reader, feed) = (&mut live.run, &mut live.reader, &live.feed);
-                reader.read(entry, |input| {
+                reader.read(entry, |input, _| {
                     if run.feed(input).is_some() {
                         feed.send_modify(|v| *v += 1);
                     }
                 });
+                None
             }
-            None => {}
+            None => None,
         }
     }
 
@@ -672,10 +697,12 @@ impl Engine {
         };
         let mut live = lock(job);
         live.feed.send_modify(|v| *v += 1);
+        // A protocol-2 bridge commands its controller itself.
         let Some(link) = self
             .devices
             .get(&live.row.device_id)
             .and_then(|d| d.link.clone())
+            .filter(|l| l.protocol() != PROTOCOL_EDGE)
         else {
             return;
         };
@@ -692,19 +719,19 @@ impl Engine {
                 link,
                 name,
                 sensors,
+                protocol,
                 reply,
             } => {
-                let _ = reply.send(self.open_boot(link, &name, &sensors));
+                let _ = reply.send(self.open_boot(link, &name, &sensors, protocol));
             }
             Request::Left { link, left } => self.left(&link, left),
             Request::OfficeKey {
                 job_id,
                 key,
                 press_id,
+                pressed_at_ms,
                 reply,
-            } => {
-                let _ = reply.send(self.office_key(job_id, key, press_id));
-            }
+            } => self.office_key(job_id, key, press_id, pressed_at_ms, reply),
             Request::StartJob {
                 job,
                 setup,
@@ -854,6 +881,7 @@ impl Engine {
         link: Arc<Link>,
         name: &str,
         sensors: &[String],
+        protocol: u32,
     ) -> Result<BootOpened, BootRefused> {
         let device_id = link.device_id;
         if !self.serves(device_id) {
@@ -896,7 +924,10 @@ impl Engine {
             tracing::error!(error = %e, device_id, "reading the device's log back");
             return Err(BootRefused::Failed);
         }
-        self.devices.entry(device_id).or_default().link = Some(link);
+        link.set_protocol(protocol);
+        let device = self.devices.entry(device_id).or_default();
+        device.link = Some(link);
+        device.protocol = protocol;
         Ok(BootOpened {
             boot_id: boot.id,
             sensors,
@@ -1011,7 +1042,9 @@ impl Engine {
             .iter()
             .map(|s| s.name.clone())
             .collect();
+        let revision = row.revision(replayed.job.config().max_rate);
         let live = Arc::new(Mutex::new(LiveJob {
+            revision,
             row,
             setup,
             job: replayed.job,
@@ -1025,6 +1058,17 @@ impl Engine {
         self.jobs.insert(job_id, live.clone());
         self.hub.publish_job(job_id, Some(live));
         self.attach(device_id, Some(Attached::Job(job_id)), Some(sensors));
+        self.job_changed(device_id);
+    }
+
+    /// Tells a protocol-2 bridge's connection that its device's job changed (started,
+    /// finished, recomputed): the connection sends it the job, or says there is none.
+    fn job_changed(&self, device_id: i64) {
+        if let Some(link) = self.devices.get(&device_id).and_then(|d| d.link.clone())
+            && link.protocol() == PROTOCOL_EDGE
+        {
+            link.deliver(|inbox| inbox.job_changed = true);
+        }
     }
 
     fn start_job(
@@ -1043,38 +1087,84 @@ impl Engine {
         }
         job.first_log_id = self.db.attach_point(job.device_id)?;
         let row = db::jobs::insert(&self.db, &job)?;
-        let replayed = replay::replay(&self.db, config, row.device_id, row.first_log_id, None)?;
+        let replayed = replay::replay(&self.db, config, &row, None)?;
         self.install_job(row.clone(), setup, replayed);
         self.command(Instant::now(), row.id, true);
         Ok(row)
     }
 
-    fn office_key(&mut self, job_id: i64, key: Key, press_id: Option<String>) -> AppResult<bool> {
+    /// A key pressed from the office or a cab page. For a protocol-2 bridge it is sent
+    /// to the bridge, which enters it into its stream; the press is answered once that
+    /// message is stored (and fed here). Otherwise it goes into the log now, at the moment
+    /// it was pressed, and is answered at once. Either way a press is placed where the
+    /// implement was when it was pressed, however late it comes.
+    fn office_key(
+        &mut self,
+        job_id: i64,
+        key: Key,
+        press_id: Option<String>,
+        pressed_at_ms: Option<i64>,
+        reply: oneshot::Sender<AppResult<Press>>,
+    ) {
         let Some(job) = self.jobs.get(&job_id) else {
-            return Err(AppError::Conflict(format!("job {job_id} is not running")));
+            let _ = reply.send(Err(AppError::Conflict(format!(
+                "job {job_id} is not running"
+            ))));
+            return;
         };
         let device_id = {
             let live = lock(job);
             if let Some(id) = &press_id
                 && live.press_ids.contains(id)
             {
-                return Ok(false);
+                let _ = reply.send(Ok(Press::repeat(id.clone(), key)));
+                return;
             }
             live.row.device_id
         };
         if self.storage_full {
-            return Err(AppError::Busy(
+            let _ = reply.send(Err(AppError::Busy(
                 "the server's disk is below its free-space floor; nothing can be stored".into(),
-            ));
+            )));
+            return;
         }
-        let clock = match self.devices.get(&device_id).and_then(|d| d.clock) {
-            Some(clock) => Some(clock),
-            None => self
-                .db
-                .latest_clock(device_id)?
-                .map(|(boot, t_ms)| (Some(boot), t_ms)),
+        let t_ms = match self.press_clock(device_id, pressed_at_ms) {
+            Ok(t) => t,
+            Err(e) => {
+                let _ = reply.send(Err(e));
+                return;
+            }
         };
-        let (boot_id, t_ms) = clock.unwrap_or((None, 0));
+        let device = self.devices.get(&device_id);
+        if device.is_some_and(|d| d.protocol == PROTOCOL_EDGE) {
+            let Some(link) = device.and_then(|d| d.link.clone()) else {
+                let _ = reply.send(Err(AppError::Busy(
+                    "the bridge is not connected: the press waits until it is (the bridge's own keys work meanwhile)".into(),
+                )));
+                return;
+            };
+            let id = press_id.unwrap_or_else(|| format!("office-{}", rand_id()));
+            let press = PressRequest {
+                press: id.clone(),
+                key,
+                t_ms: t_ms.1,
+            };
+            link.deliver(|inbox| inbox.presses.push(press));
+            self.waiting.entry(id).or_default().push(reply);
+            return;
+        }
+        let _ = reply.send(self.office_entry(device_id, key, press_id, t_ms));
+    }
+
+    /// A key stored as an office entry of the device's log (a protocol-1 bridge, or none
+    /// connected), fed to the job at once.
+    fn office_entry(
+        &mut self,
+        device_id: i64,
+        key: Key,
+        press_id: Option<String>,
+        (boot_id, t_ms): (Option<i64>, u64),
+    ) -> AppResult<Press> {
         let entry = NewEntry {
             device_id,
             boot_id,
@@ -1083,7 +1173,8 @@ impl Engine {
             kind: Kind::Key,
             key: Some(key),
             counts: [None; SLOTS],
-            note: press_id,
+            note: press_id.clone(),
+            controller: None,
         };
         let ids = self.db.append(std::slice::from_ref(&entry), &[])?;
         let stored = Entry::stored(ids[0], &entry);
@@ -1094,9 +1185,46 @@ impl Engine {
             boot_id: None,
             ..stored
         };
-        self.apply(&stored, device_id, true, &mut touched, &mut errors);
+        let press = self.apply(&stored, device_id, true, &mut touched, &mut errors);
         self.commands(Instant::now(), &touched);
-        Ok(true)
+        press.ok_or_else(|| AppError::Conflict("the device's job is not running here".into()))
+    }
+
+    /// Where a key pressed at `pressed_at_ms` (the server's clock) falls in the device's
+    /// stream: its latest boot, and that boot's clock then (as best the offset between
+    /// the clocks is known; no later than its latest message, no earlier than its start).
+    /// Without a time, the latest message's.
+    fn press_clock(
+        &self,
+        device_id: i64,
+        pressed_at_ms: Option<i64>,
+    ) -> AppResult<(Option<i64>, u64)> {
+        let clock = match self.devices.get(&device_id).and_then(|d| d.clock) {
+            Some(clock) => Some(clock),
+            None => self
+                .db
+                .latest_clock(device_id)?
+                .map(|(boot, t_ms)| (Some(boot), t_ms)),
+        };
+        let (boot_id, latest) = clock.unwrap_or((None, 0));
+        let Some(at) = pressed_at_ms else {
+            return Ok((boot_id, latest));
+        };
+        let link_offset = self
+            .devices
+            .get(&device_id)
+            .and_then(|d| d.link.as_ref())
+            .and_then(|l| l.clock_offset_ms());
+        let offset = link_offset.or_else(|| {
+            boot_id
+                .and_then(|b| self.boots.get(&b))
+                .and_then(|b| b.min_offset_ms)
+        });
+        let Some(offset) = offset else {
+            return Ok((boot_id, latest));
+        };
+        let bridge_ms = (at - self.hub.epoch_wall_ms()) - offset;
+        Ok((boot_id, bridge_ms.clamp(0, latest as i64) as u64))
     }
 
     fn finish_job(&mut self, job_id: i64) -> AppResult<()> {
@@ -1122,10 +1250,15 @@ impl Engine {
         };
         self.hub.keep_finished(job_id, Some(Arc::new(done)));
         live.feed.send_modify(|v| *v += 1);
-        // Tell the controller to stop: nothing is attached any more.
+        // Tell the controller to stop: nothing is attached any more (a protocol-2 bridge
+        // hears that its job ended, and stops itself).
         if let Some(link) = self.devices.get(&device_id).and_then(|d| d.link.clone()) {
-            let stop = stop_command(job_id, live.last_seq, &unit, sections.len());
-            link.deliver(|inbox| inbox.command = Some(stop));
+            if link.protocol() == PROTOCOL_EDGE {
+                link.deliver(|inbox| inbox.job_changed = true);
+            } else {
+                let stop = stop_command(job_id, live.last_seq, &unit, sections.len());
+                link.deliver(|inbox| inbox.command = Some(stop));
+            }
         }
         Ok(())
     }
@@ -1149,16 +1282,19 @@ impl Engine {
         // The replay stopped somewhere; what the log gained since is fed here.
         replayed.feed(&self.db, row.device_id, None)?;
         let mut live = lock(&job);
+        live.revision = row.revision(replayed.job.config().max_rate);
         live.job = replayed.job;
         live.reader = replayed.reader;
         live.last_seq = replayed.last_seq;
         live.last_id = replayed.last_id;
         live.press_ids = replayed.press_ids.into_iter().collect();
         live.setup = setup;
+        let device_id = row.device_id;
         live.row = row;
         live.feed.send_modify(|v| *v += 1);
         drop(live);
         self.command(Instant::now(), job_id, true);
+        self.job_changed(device_id);
         Ok(())
     }
 
@@ -1245,6 +1381,14 @@ impl Engine {
         db::devices::revoke(&self.db, device_id)?;
         Ok(true)
     }
+}
+
+/// A random id for a press made without one.
+fn rand_id() -> String {
+    use rand::RngCore as _;
+    let mut bytes = [0u8; 8];
+    rand::rng().fill_bytes(&mut bytes);
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
 fn deliver(answers: Answers) {

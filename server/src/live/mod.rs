@@ -22,6 +22,7 @@
 
 pub(crate) mod connection;
 pub(crate) mod engine;
+pub(crate) mod job_frame;
 pub(crate) mod replay;
 pub(crate) mod session;
 
@@ -32,7 +33,7 @@ use replay::JobSetup;
 use serde::Serialize;
 use serde_json::{Value, json};
 use std::collections::{BTreeMap, HashMap, HashSet};
-use std::sync::atomic::{AtomicBool, AtomicI64, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI64, AtomicU32, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard, OnceLock};
 use std::time::{Duration, Instant};
 use tokio::sync::{Notify, oneshot, watch};
@@ -41,9 +42,10 @@ use tokio_util::task::TaskTracker;
 use wheelgrid_core::calibration::Run;
 use wheelgrid_core::calibration_live::LiveRun;
 use wheelgrid_core::grid::ColumnShare;
-use wheelgrid_core::job::{Job, JobState, SectionState, Stay};
+use wheelgrid_core::job::{Event, Job, JobState, Stay, Warning};
 use wheelgrid_core::odometry::Implement;
-use wheelgrid_core::wire::{Close, Command, ServerMessage};
+use wheelgrid_core::units::Key;
+use wheelgrid_core::wire::{Close, Command, PressRequest, ServerMessage};
 
 /// A bridge silent for longer than this is offline.
 pub(crate) const OFFLINE_AFTER: Duration = Duration::from_secs(5);
@@ -76,6 +78,10 @@ pub struct Inbox {
     pub command: Option<Command>,
     /// The writer's reason to close the connection.
     pub close: Option<Close>,
+    /// Protocol 2: the device's job changed; tell the bridge.
+    pub job_changed: bool,
+    /// Protocol 2: keys pressed on the cab page, for the bridge to enter.
+    pub presses: Vec<PressRequest>,
 }
 
 /// The most errors an inbox holds between two takes.
@@ -90,6 +96,11 @@ pub struct Link {
     pub device_id: i64,
     inbox: Mutex<Inbox>,
     notify: Notify,
+    /// The protocol its hello asked for (0 before hello).
+    protocol: AtomicU32,
+    /// The session's best offset between the server's clock and the bridge's
+    /// (`i64::MIN`: none yet).
+    offset_ms: AtomicI64,
 }
 
 impl Link {
@@ -100,6 +111,31 @@ impl Link {
             device_id,
             inbox: Mutex::new(Inbox::default()),
             notify: Notify::new(),
+            protocol: AtomicU32::new(0),
+            offset_ms: AtomicI64::new(i64::MIN),
+        }
+    }
+
+    /// The protocol the connection speaks.
+    pub fn protocol(&self) -> u32 {
+        self.protocol.load(Ordering::Relaxed)
+    }
+
+    /// Sets the protocol, when the boot opens.
+    pub fn set_protocol(&self, protocol: u32) {
+        self.protocol.store(protocol, Ordering::Relaxed);
+    }
+
+    /// The best offset seen between the server's clock (ms since the hub's epoch) and the
+    /// bridge's: a moment of the server's is the bridge's clock plus this.
+    pub fn clock_offset_ms(&self) -> Option<i64> {
+        Some(self.offset_ms.load(Ordering::Relaxed)).filter(|o| *o != i64::MIN)
+    }
+
+    /// Keeps the session's offset.
+    pub fn set_clock_offset_ms(&self, offset: Option<i64>) {
+        if let Some(offset) = offset {
+            self.offset_ms.store(offset, Ordering::Relaxed);
         }
     }
 
@@ -190,6 +226,8 @@ pub struct Registered {
 pub(crate) struct LiveJob {
     /// The stored row.
     pub row: JobRow,
+    /// Its revision ([`JobRow::revision`]).
+    pub revision: String,
     /// What it is computed with.
     pub setup: JobSetup,
     /// The state machine.
@@ -206,6 +244,93 @@ pub(crate) struct LiveJob {
     pub press_ids: HashSet<String>,
     /// Bumped on every change, for live viewers.
     pub feed: watch::Sender<u64>,
+}
+
+/// What became of a key pressed from the office or a cab page: the answer of
+/// `POST /api/v1/jobs/{id}/keys` beside the job's state.
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize, schemars::JsonSchema)]
+pub struct Press {
+    /// The press's id, as given (or made for it).
+    pub id: Option<String>,
+    /// The key.
+    pub key: Key,
+    /// `applied` (taken now), `repeat` (a press with this id was taken before; nothing
+    /// more happened) or `ignored` (the job had no use for it: `reason` says why).
+    pub outcome: PressOutcome,
+    /// Why it was ignored.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+    /// How long after it was pressed it reached the job, seconds (0: in time).
+    pub late_s: f64,
+    /// How far the implement had gone on meanwhile, metres: the press was placed back
+    /// that far, where it was made.
+    pub late_m: f64,
+    /// The pass it was placed in, when it was placed late.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pass: Option<u32>,
+    /// Where in that pass, metres.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub distance_m: Option<f64>,
+}
+
+/// See [`Press::outcome`].
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum PressOutcome {
+    /// Taken now.
+    Applied,
+    /// Taken before.
+    Repeat,
+    /// Taken, and of no use to the job.
+    Ignored,
+}
+
+impl Press {
+    /// A press with `id` that was taken before.
+    pub(crate) fn repeat(id: String, key: Key) -> Press {
+        Press {
+            id: Some(id),
+            key,
+            outcome: PressOutcome::Repeat,
+            reason: None,
+            late_s: 0.0,
+            late_m: 0.0,
+            pass: None,
+            distance_m: None,
+        }
+    }
+
+    /// What the events of feeding a key made of it.
+    pub(crate) fn of(id: Option<String>, key: Key, events: &[Event]) -> Press {
+        let mut press = Press {
+            id,
+            key,
+            outcome: PressOutcome::Applied,
+            reason: None,
+            late_s: 0.0,
+            late_m: 0.0,
+            pass: None,
+            distance_m: None,
+        };
+        for event in events {
+            match event {
+                Event::KeyPlaced(late) => {
+                    press.late_s = late.late_ms as f64 / 1000.0;
+                    press.late_m = late.late_m;
+                    press.pass = Some(late.pass);
+                    press.distance_m = Some(late.distance_m);
+                }
+                Event::Warned(Warning::KeyIgnored { reason, .. }) => {
+                    press.outcome = PressOutcome::Ignored;
+                    press.reason = Some(reason.clone());
+                }
+                _ => {}
+            }
+        }
+        press
+    }
 }
 
 /// A finished job's final state and record.
@@ -265,6 +390,8 @@ pub struct Hub {
     next_conn: AtomicU64,
     /// What monotonic times are counted from.
     epoch: Instant,
+    /// The epoch, ms since the Unix epoch.
+    epoch_wall_ms: i64,
     storage_full: AtomicBool,
 }
 
@@ -347,6 +474,9 @@ pub struct JobView {
     /// When the server built this state, ms since the epoch: a page shows a state older
     /// than 2 s as stale.
     pub at_ms: i64,
+    /// In the answer to a key press: what became of it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub press: Option<Press>,
 }
 
 impl JobView {
@@ -385,64 +515,12 @@ impl JobView {
             bridge,
             seq,
             at_ms: crate::db::now_ms(),
+            press: None,
         }
     }
 }
 
-/// The command a job's state means for the rate controller.
-///
-/// Speed and flow are given to 0.1 (m/s, kg/min): finer is noise to a rate controller,
-/// and it would make every sample a change worth a command. A number that is not finite
-/// never goes out: the command then says not to apply.
-pub(crate) fn command_of(job_id: i64, seq: u64, state: &JobState) -> Command {
-    let tenth = |v: f64| (v * 10.0).round() / 10.0;
-    let command = Command {
-        seq,
-        job_id,
-        applying: state.applying,
-        m: state.m,
-        n: state.n,
-        rate: state.rate,
-        unit: state.unit.clone(),
-        speed_m_s: tenth(state.speed_m_s),
-        flow_kg_min: tenth(state.flow_kg_min),
-        sections: state.sections.clone(),
-    };
-    let rates = command.sections.iter().map(|s| s.rate);
-    if [command.rate, command.speed_m_s, command.flow_kg_min]
-        .into_iter()
-        .chain(rates)
-        .all(|v| v.is_finite())
-    {
-        command
-    } else {
-        stop_command(job_id, seq, &state.unit, state.sections.len())
-    }
-}
-
-/// A command to stop metering, every one of `sections` sections too.
-pub(crate) fn stop_command(job_id: i64, seq: u64, unit: &str, sections: usize) -> Command {
-    Command {
-        seq,
-        job_id,
-        applying: false,
-        m: None,
-        n: None,
-        rate: 0.0,
-        unit: unit.to_string(),
-        speed_m_s: 0.0,
-        flow_kg_min: 0.0,
-        sections: vec![
-            SectionState {
-                m: None,
-                n: None,
-                rate: 0.0,
-                applying: false,
-            };
-            sections
-        ],
-    }
-}
+pub(crate) use wheelgrid_core::job::{command_of, stop_command};
 
 impl Hub {
     /// Cancelled when the server shuts down: feeds and connections end on it.
@@ -485,6 +563,7 @@ impl Hub {
             connections: TaskTracker::new(),
             next_conn: AtomicU64::new(1),
             epoch: Instant::now(),
+            epoch_wall_ms: crate::db::now_ms(),
             storage_full: AtomicBool::new(false),
         }
     }
@@ -492,6 +571,11 @@ impl Hub {
     /// Milliseconds since the hub started.
     pub fn mono_ms(&self) -> u64 {
         self.epoch.elapsed().as_millis() as u64
+    }
+
+    /// When the hub started, ms since the Unix epoch.
+    pub fn epoch_wall_ms(&self) -> i64 {
+        self.epoch_wall_ms
     }
 
     /// Sends a request to the log writer and waits for its answer.
@@ -739,6 +823,13 @@ impl Hub {
         Some(stays)
     }
 
+    /// A running job's row, revision and place in the log, for a job frame.
+    pub(crate) fn running_head(&self, job_id: i64) -> Option<(JobRow, String, i64)> {
+        let job = self.live_job(job_id)?;
+        let live = lock(&job);
+        Some((live.row.clone(), live.revision.clone(), live.last_id))
+    }
+
     /// A running job's place in the log, for a recomputation to start from.
     pub fn running_position(&self, job_id: i64) -> Option<i64> {
         let job = self.live_job(job_id)?;
@@ -789,8 +880,7 @@ pub(crate) async fn finished(state: &AppState, row: &JobRow) -> AppResult<Arc<Fi
     let setup = row.setup()?;
     let prescription = crate::cache::job_prescription(state, row, &setup).await?;
     let config = setup.config(&prescription, state.config.max_rate)?;
-    let (device_id, first, last) = (row.device_id, row.first_log_id, row.last_log_id);
-    let replayed = replay::replay_offloaded(state, config, device_id, first, last).await?;
+    let replayed = replay::replay_offloaded(state, config, row, row.last_log_id).await?;
     let mut job = replayed.job;
     job.finish();
     let done = Arc::new(FinishedJob {

@@ -5,14 +5,17 @@
 //! exactly what the live job was fed.
 
 use crate::AppState;
+use crate::db::jobs::JobRow;
 pub(crate) use crate::db::jobs::JobSetup;
 use crate::db::log::{Boot, Entry, Kind, LogDb, LogResult, SLOTS};
 use crate::error::AppResult;
 use std::collections::HashMap;
+use std::sync::Arc;
 use wheelgrid_core::calibration_live::LiveRun;
-use wheelgrid_core::job::{Input, Job, JobConfig, KeyPress, Sample};
+use wheelgrid_core::job::{Commanded, Control, Input, Job, JobConfig, KeyPress, Sample};
 use wheelgrid_core::odometry::{Implement, SensorCounts, SensorId};
 use wheelgrid_core::units::PulseCount;
+use wheelgrid_core::wire::Gave;
 
 /// Turns log entries, in order, into inputs for one implement's sensors.
 ///
@@ -20,16 +23,68 @@ use wheelgrid_core::units::PulseCount;
 /// the epoch without a [`Input::Boot`] (its counts are the reference), and each change
 /// afterwards is a new epoch. Keys pressed from the office carry no epoch of their own.
 /// A boot's count columns become the implement's sensors by name, once per boot.
+///
+/// Each input comes with what the rate controller got ([`Control`], from the entry's
+/// `controller`): a protocol-2 bridge's report of `unchanged` is the last report read,
+/// and a report is checked against the job's own command only when the bridge made it
+/// with this job's revision.
 #[derive(Debug, Clone, Default)]
 pub struct LogReader {
     boot: Option<i64>,
     slots: HashMap<i64, [Option<SensorId>; SLOTS]>,
+    /// The job and revision whose reports are checked.
+    job: Option<(i64, String)>,
+    /// The last report read, and whether it is checked.
+    last: Option<(Arc<Commanded>, bool)>,
 }
 
 impl LogReader {
-    /// A reader at the start of a job or run.
+    /// A reader at the start of a live calibration run.
     pub fn new() -> LogReader {
         LogReader::default()
+    }
+
+    /// A reader at the start of a job, checking the reports made with `revision` of it.
+    pub fn for_job(job_id: i64, revision: String) -> LogReader {
+        LogReader {
+            job: Some((job_id, revision)),
+            ..LogReader::default()
+        }
+    }
+
+    /// The boot whose counts the job reads now.
+    pub fn epoch(&self) -> Option<i64> {
+        self.boot
+    }
+
+    /// What the controller got as a result of `entry`.
+    fn control(&mut self, entry: &Entry) -> Control {
+        match entry.controller.as_deref() {
+            None => Control::Followed,
+            Some("held") => Control::Held,
+            Some("unchanged") => match &self.last {
+                Some((commanded, check)) => Control::Reported {
+                    commanded: commanded.clone(),
+                    check: *check,
+                },
+                None => Control::Followed,
+            },
+            Some(text) => match serde_json::from_str::<Gave>(text) {
+                Ok(gave) => {
+                    let check = match (&self.job, gave.job_id, &gave.revision) {
+                        (Some((id, revision)), Some(job), Some(made)) => {
+                            *id == job && revision == made
+                        }
+                        _ => false,
+                    };
+                    let commanded = Arc::new(gave.commanded);
+                    self.last = Some((commanded.clone(), check));
+                    Control::Reported { commanded, check }
+                }
+                // The session stored only what it read as a report.
+                Err(_) => Control::Followed,
+            },
+        }
     }
 
     /// Whether the reader knows which sensor each count of a boot is.
@@ -53,15 +108,16 @@ impl LogReader {
         }
     }
 
-    /// Gives `f` the inputs of one entry (none for a rejected one): at most a boot and
-    /// the entry.
-    pub fn read(&mut self, entry: &Entry, mut f: impl FnMut(Input)) {
+    /// Gives `f` the inputs of one entry (none for a rejected one), each with what the
+    /// controller got: at most a boot and the entry.
+    pub fn read(&mut self, entry: &Entry, mut f: impl FnMut(Input, &Control)) {
+        let control = self.control(entry);
         if entry.seq.is_some()
             && let Some(boot) = entry.boot_id
         {
             match self.boot {
                 Some(current) if current != boot => {
-                    f(Input::Boot);
+                    f(Input::Boot, &Control::Held);
                     self.boot = Some(boot);
                 }
                 None => self.boot = Some(boot),
@@ -78,19 +134,25 @@ impl LogReader {
                         }
                     }
                 }
-                f(Input::Sample(Sample {
-                    seq: entry.seq.unwrap_or(0),
-                    t_ms: entry.t_ms,
-                    counts,
-                }));
+                f(
+                    Input::Sample(Sample {
+                        seq: entry.seq.unwrap_or(0),
+                        t_ms: entry.t_ms,
+                        counts,
+                    }),
+                    &control,
+                );
             }
             Kind::Key => {
                 if let Some(key) = entry.key {
-                    f(Input::Key(KeyPress {
-                        seq: entry.seq,
-                        t_ms: entry.t_ms,
-                        key,
-                    }));
+                    f(
+                        Input::Key(KeyPress {
+                            seq: entry.seq,
+                            t_ms: entry.t_ms,
+                            key,
+                        }),
+                        &control,
+                    );
                 }
             }
             Kind::Rejected => {}
@@ -113,17 +175,16 @@ pub struct Replayed {
     pub press_ids: Vec<String>,
 }
 
-/// A job fed every entry of a device's log from `first` to `last` (to the end when
+/// A job fed every entry of its device's log from its first to `last` (to the end when
 /// `None`), streamed from the database.
 pub(crate) fn replay(
     db: &LogDb,
     config: JobConfig,
-    device_id: i64,
-    first: i64,
+    row: &JobRow,
     last: Option<i64>,
 ) -> LogResult<Replayed> {
-    let mut replayed = Replayed::new(config, first);
-    replayed.feed(db, device_id, last)?;
+    let mut replayed = Replayed::new(config, row);
+    replayed.feed(db, row.device_id, last)?;
     Ok(replayed)
 }
 
@@ -132,16 +193,16 @@ pub(crate) fn replay(
 pub(crate) async fn replay_offloaded(
     state: &AppState,
     config: JobConfig,
-    device_id: i64,
-    first: i64,
+    row: &JobRow,
     last: Option<i64>,
 ) -> AppResult<Replayed> {
     let db = state.db.clone();
+    let row = row.clone();
     state
         .offload
         .run(move || {
             let db = db.log_reader(Some(crate::offload::BUDGET))?;
-            replay(&db, config, device_id, first, last)
+            replay(&db, config, &row, last)
         })
         .await?
         .map_err(Into::into)
@@ -159,7 +220,7 @@ pub(crate) fn replay_run(
     let mut reader = LogReader::new();
     reader.learn_all(&db.boots(device_id)?, implement);
     db.scan(device_id, first, None, |entry| {
-        reader.read(entry, |input| {
+        reader.read(entry, |input, _| {
             run.feed(input);
         });
     })?;
@@ -167,13 +228,14 @@ pub(crate) fn replay_run(
 }
 
 impl Replayed {
-    /// A job about to be fed its device's log from `first`.
-    pub fn new(config: JobConfig, first: i64) -> Replayed {
+    /// A job about to be fed its device's log from its first entry.
+    pub fn new(config: JobConfig, row: &JobRow) -> Replayed {
+        let revision = row.revision(config.max_rate);
         Replayed {
             job: Job::new(config),
-            reader: LogReader::new(),
+            reader: LogReader::for_job(row.id, revision),
             last_seq: 0,
-            last_id: first - 1,
+            last_id: row.first_log_id - 1,
             press_ids: Vec::new(),
         }
     }
@@ -191,8 +253,8 @@ impl Replayed {
             press_ids,
         } = self;
         db.scan(device_id, *last_id + 1, last, |entry| {
-            reader.read(entry, |input| {
-                job.feed(input);
+            reader.read(entry, |input, control| {
+                job.feed_with(input, control);
             });
             if let Some(seq) = entry.seq {
                 *last_seq = seq;

@@ -28,8 +28,8 @@ use std::collections::{HashSet, VecDeque};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use wheelgrid_core::wire::{
-    BridgeMessage, Close, ErrorCode, FrameError, KeyFrame, MAX_FRAME_BYTES, MAX_SEQ,
-    PROTOCOL_VERSION, SampleFrame, ServerMessage, parse_bridge_frame,
+    BridgeMessage, Close, ErrorCode, FrameError, HeldJob, KeyFrame, MAX_FRAME_BYTES, MAX_SEQ,
+    PROTOCOL_EDGE, PROTOCOL_VERSION, Report, SampleFrame, ServerMessage, parse_bridge_frame,
 };
 
 /// The server pings this often.
@@ -67,6 +67,10 @@ pub(crate) enum Action {
         name: String,
         /// The sensors hello named.
         sensors: Vec<String>,
+        /// The protocol the bridge speaks.
+        protocol: u32,
+        /// Version 2: the job the bridge holds.
+        job: Option<HeldJob>,
     },
     /// Queue a message to the log writer, in this order.
     Store {
@@ -172,6 +176,8 @@ struct Pace {
 #[derive(Debug)]
 pub(crate) struct Session {
     device_id: i64,
+    /// The protocol the bridge's hello asked for.
+    protocol: u32,
     /// What the clock offsets are measured from.
     epoch: Instant,
     stage: Stage,
@@ -193,6 +199,7 @@ impl Session {
     pub(crate) fn new(device_id: i64, epoch: Instant, now: Instant) -> Session {
         Session {
             device_id,
+            protocol: PROTOCOL_VERSION,
             epoch,
             stage: Stage::AwaitingHello,
             boot: None,
@@ -352,22 +359,25 @@ impl Session {
         match (&self.stage, parsed) {
             (Stage::Closed, _) => {}
             (Stage::AwaitingHello, Ok(BridgeMessage::Hello(hello))) => {
-                if hello.protocol != PROTOCOL_VERSION {
+                if !(PROTOCOL_VERSION..=PROTOCOL_EDGE).contains(&hello.protocol) {
                     self.error(
                         None,
                         ErrorCode::UnsupportedProtocol,
                         format!(
-                            "this server speaks protocol {PROTOCOL_VERSION}, not {}",
+                            "this server speaks protocols {PROTOCOL_VERSION} and {PROTOCOL_EDGE}, not {}",
                             hello.protocol
                         ),
                     );
                     self.bad_frame(now);
                     return;
                 }
+                self.protocol = hello.protocol;
                 self.stage = Stage::Opening;
                 self.actions.push_back(Action::OpenBoot {
                     name: hello.boot,
                     sensors: hello.sensors,
+                    protocol: hello.protocol,
+                    job: hello.job.filter(|_| hello.protocol == PROTOCOL_EDGE),
                 });
             }
             (Stage::AwaitingHello, Ok(other)) => {
@@ -463,7 +473,27 @@ impl Session {
             key: None,
             counts: [None; SLOTS],
             note: None,
+            controller: None,
         }
+    }
+
+    /// What the controller got as a result of a message, as stored: for protocol 1,
+    /// nothing new when it came from a backlog (the server's command then reached no
+    /// controller); for protocol 2, what the bridge reports.
+    fn controller(&self, fresh: bool, report: Option<&Report>) -> Option<String> {
+        if self.protocol != PROTOCOL_EDGE {
+            return (!fresh).then(|| "held".to_string());
+        }
+        match report? {
+            Report::Unchanged => Some("unchanged".to_string()),
+            Report::Gave(gave) => serde_json::to_string(gave).ok(),
+        }
+    }
+
+    /// The best offset seen between the server's clock (ms since the hub's epoch) and the
+    /// bridge's, of the open boot: `server - bridge`.
+    pub(crate) fn clock_offset_ms(&self) -> Option<i64> {
+        self.boot.as_ref().and_then(|b| b.min_offset_ms)
     }
 
     fn store_rejected(&mut self, seq: Option<u64>, t_ms: u64, error: &FrameError) {
@@ -521,6 +551,7 @@ impl Session {
         let fresh = self.fresh(now, sample.t_ms);
         let mut entry = self.entry(Some(sample.seq), sample.t_ms, Kind::Sample);
         entry.counts = counts;
+        entry.controller = self.controller(fresh, sample.controller.as_ref());
         self.actions.push_back(Action::Store { entry, fresh });
     }
 
@@ -530,9 +561,16 @@ impl Session {
             Admit::Resend => return,
             Admit::Jump(highest) => return self.jumped(now, key.seq, key.t_ms, highest),
         }
-        let fresh = self.fresh(now, key.t_ms);
+        // A key pressed on the cab page carries the moment it was pressed, behind the
+        // samples after it: it says nothing of the link's delay.
+        let fresh = match key.press {
+            Some(_) => true,
+            None => self.fresh(now, key.t_ms),
+        };
         let mut entry = self.entry(Some(key.seq), key.t_ms, Kind::Key);
         entry.key = Some(key.key);
+        entry.controller = self.controller(fresh, key.controller.as_ref());
+        entry.note = key.press;
         self.actions.push_back(Action::Store { entry, fresh });
     }
 
@@ -561,7 +599,7 @@ impl Session {
             Ok(opened) => {
                 self.stage = Stage::Open;
                 self.send(ServerMessage::Welcome {
-                    protocol: PROTOCOL_VERSION,
+                    protocol: self.protocol,
                     device_id: self.device_id,
                     last_seq: opened.last_seq,
                 });
@@ -742,7 +780,7 @@ mod tests {
         let mut b = Bench::new();
         b.text(&sample(1, 0, 0));
         assert_eq!(errors(&b.actions()), [(ErrorCode::NotHello, Some(1))]);
-        b.text(r#"{"type":"hello","protocol":2,"boot":"b1"}"#);
+        b.text(r#"{"type":"hello","protocol":3,"boot":"b1"}"#);
         assert_eq!(
             errors(&b.actions()),
             [(ErrorCode::UnsupportedProtocol, None)]
@@ -752,7 +790,9 @@ mod tests {
             b.actions(),
             [Action::OpenBoot {
                 name: "b1".into(),
-                sensors: vec!["encoder".into()]
+                sensors: vec!["encoder".into()],
+                protocol: 1,
+                job: None,
             }]
         );
         assert_eq!(

@@ -51,7 +51,19 @@ pub(crate) struct KeyBody {
     #[serde(default)]
     #[schemars(length(min = 1, max = MAX_PRESS_ID_CHARS))]
     pub id: Option<String>,
+    /// When the key was pressed, ms since the Unix epoch on the server's clock (a cab
+    /// page sends its own clock corrected by its measured offset to the server's). A press
+    /// that reaches the job after the implement moved on is placed where the implement
+    /// was then; without it, the press counts where it arrives.
+    #[serde(default)]
+    pub pressed_at_ms: Option<i64>,
 }
+
+/// How long a press sent to a protocol-2 bridge is waited for before the answer says it
+/// is not yet confirmed (the page sends it again, with the same id).
+pub(crate) const PRESS_WAIT: std::time::Duration = std::time::Duration::from_secs(10);
+/// A press may be stamped at most this far ahead of the server's clock (clocks differ).
+const PRESS_AHEAD_MS: i64 = 60_000;
 
 /// The longest press id.
 pub(crate) const MAX_PRESS_ID_CHARS: usize = 64;
@@ -285,25 +297,46 @@ pub(crate) async fn press_key(state: &AppState, id: i64, body: KeyBody) -> AppRe
             format!("must be 1 to {MAX_PRESS_ID_CHARS} characters"),
         ));
     }
+    if let Some(at) = body.pressed_at_ms
+        && (at < 0 || at > crate::db::now_ms() + PRESS_AHEAD_MS)
+    {
+        return Err(AppError::invalid_field(
+            "pressed_at_ms",
+            "must be the moment the key was pressed, ms since the Unix epoch, not ahead of the server's clock",
+        ));
+    }
     let row = load(state, id).await?;
     let op = Office::Key { job_id: id, body };
-    fleet::office::<bool>(state, row.device_id, op).await?;
-    live::job_view(state, &load(state, id).await?).await
+    let press = fleet::office::<live::Press>(state, row.device_id, op).await?;
+    let mut view = live::job_view(state, &load(state, id).await?).await?;
+    view.press = Some(press);
+    Ok(view)
 }
 
-/// [`press_key`] on this server, which serves the job's device; answers whether the
-/// press was applied now (false for a repeat).
-pub(crate) async fn press_key_here(state: &AppState, id: i64, body: KeyBody) -> AppResult<bool> {
+/// [`press_key`] on this server, which serves the job's device; answers what became of
+/// the press once the job has it (for a protocol-2 bridge, once the bridge has entered
+/// it and its message is stored: at most [`PRESS_WAIT`], then 503 and the page sends it
+/// again).
+pub(crate) async fn press_key_here(
+    state: &AppState,
+    id: i64,
+    body: KeyBody,
+) -> AppResult<live::Press> {
     load(state, id).await?;
-    state
-        .hub
-        .ask(|reply| Request::OfficeKey {
-            job_id: id,
-            key: body.key,
-            press_id: body.id,
-            reply,
-        })
-        .await
+    let asked = state.hub.ask(|reply| Request::OfficeKey {
+        job_id: id,
+        key: body.key,
+        press_id: body.id,
+        pressed_at_ms: body.pressed_at_ms,
+        reply,
+    });
+    match tokio::time::timeout(PRESS_WAIT, asked).await {
+        Ok(answer) => answer,
+        Err(_) => Err(AppError::Busy(
+            "the press went to the bridge and is not confirmed yet: send it again with the same id"
+                .into(),
+        )),
+    }
 }
 
 /// Ends a job and detaches its device.
@@ -378,8 +411,13 @@ pub(crate) async fn recompute_here(
         Some(position) => Some(position),
         None => row.last_log_id,
     };
-    let replayed =
-        replay::replay_offloaded(state, config, row.device_id, row.first_log_id, last).await?;
+    // Reports a bridge made with the job as it was are not checked against the job as
+    // it is now: the replay reads them as made with another revision.
+    let recomputed = JobRow {
+        setup: serde_json::to_string(&setup).map_err(anyhow::Error::from)?,
+        ..row.clone()
+    };
+    let replayed = replay::replay_offloaded(state, config, &recomputed, last).await?;
     let running = row.state == JobStatus::Running;
     let (replayed, finished) = if running {
         (Some(Box::new(replayed)), None)

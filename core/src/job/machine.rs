@@ -1,541 +1,28 @@
-//! A job: the state machine that turns a bridge's samples and the driver's keys into the
-//! current cell, the target rate and the as-applied record.
+//! The job's state machine proper: it is fed one input at a time and keeps no memory of
+//! the inputs before. [`super::Job`] wraps it with the short history that lets a key
+//! that arrives late be placed where it was pressed.
 //!
-//! A [`Job`] is fed [`Input`]s in log order and answers the [`Event`]s each one caused.
-//! It owns no clock and does no I/O, so the same inputs always give the same state and the
-//! same record: the server keeps only the log and recomputes a job from it after a
-//! restart, or with another correction when the operator asks.
-//!
-//! The phases follow method.md section 3. A job starts [`Phase::Waiting`] at the
-//! headland, not applying. `pass_start` begins a pass (distance from 0, applying);
-//! `pause` and `resume` stop and restart application within it while distance keeps
-//! counting; `pass_end` closes the pass, flips the direction and starts the turn, whose
-//! distance counts towards no pass. A key that makes no sense in the current phase is
-//! ignored with a warning rather than guessed at: a forgotten `pass_end` must not silently
-//! renumber the passes.
-//!
-//! A job fails closed on a rate it must not meter (api.md: no command ever carries a
-//! non-finite number, and no rate above the ceiling is commanded). When the implement
-//! enters a cell whose prescribed rate is not finite or is above [`JobConfig::max_rate`],
-//! the job does not apply there: the target rate goes to 0, the state says not applying,
-//! nothing of that stretch enters the as-applied record, and the standing warning
-//! [`Warning::RateRefused`] is raised, once per entering of such a cell (the samples
-//! inside it raise nothing more; pausing and resuming there enters it again). The cell is
-//! still tracked as the current one, so its far boundary is found and the next cell is
-//! entered as usual. The warning clears on entering a cell with a good rate, on leaving
-//! the field (the outside warning takes over) and at `pass_end`. A prescription checked
-//! under the same ceiling never has such a cell; the job checks again because its
-//! ceiling and the one a stored prescription was checked under may differ.
-//!
-//! For the same reason [`Job::state`] never carries a non-finite number: should a
-//! distance, the speed, the flow, the area or the amount ever not be finite (an unusable
-//! correction, or totals overflowing under a ceiling of `f64::INFINITY`), it is stated as
-//! 0 and the job as not applying, so the command built from the state stops the
-//! controller. A distance that is not finite locates no cell, so no cell is entered until
-//! it is finite again; and a stay that would carry a non-finite figure is left out of the
-//! record, as a refused stretch is.
+//! Each metering channel keeps two flows of rates: the job's own commands (`ideal`) and
+//! what the rate controller was really given (`real`). They are the same unless the
+//! controller did not get the job's command (a protocol-1 bridge's backlog, a command
+//! that stood while a late key was placed) or was given another (a bridge whose own copy
+//! of the job disagrees). The record follows the real one, and says where it was not
+//! the job's own: a stay's `commanded` is false there.
 
+use super::control::{Commanded, Control};
+use super::{
+    CAPTURE_FRACTION, CAPTURE_MIN_M, CHECKPOINT_SPACING_M, DISAGREEMENT_CLEAR, DISAGREEMENT_RAISE,
+    DISAGREEMENT_WINDOW_M, DIVERGED_EVERY_MS, Event, Input, JobConfig, JobState, MIN_SEGMENT_M,
+    PASS_LENGTH_FRACTION, PASS_LENGTH_MIN_M, Phase, SEGMENT_COEFFICIENT_LIMIT, SPEED_WINDOW_MS,
+    Sample, SectionState, Stay, Warning, WarningSummary, flow_kg_min,
+};
 use crate::correction::Correction;
-use crate::grid::FieldGrid;
 use crate::limits::above_ceiling;
 use crate::numeric::floor_tolerant;
-use crate::odometry::{Implement, Odometer, SensorCounts, SensorId};
-use crate::prescription::Prescription;
+use crate::odometry::{Implement, Odometer, SensorId};
 use crate::units::{CellIndex, Direction, Key};
-use serde::{Serialize, Serializer};
 use std::collections::VecDeque;
 use std::sync::Arc;
-
-/// The sensor cross-check compares the last this-many metres of the primary sensor.
-pub const DISAGREEMENT_WINDOW_M: f64 = 20.0;
-/// Over the window, a relative difference above this raises the disagreement warning.
-pub const DISAGREEMENT_RAISE: f64 = 0.02;
-/// The warning clears when the difference falls back to this; the gap between the two
-/// keeps a difference hovering at 2 % from raising and clearing on every sample.
-pub const DISAGREEMENT_CLEAR: f64 = 0.015;
-/// Speed is measured over at least this much of the bridge's clock.
-pub const SPEED_WINDOW_MS: u64 = 1_000;
-
-/// Checkpoints of the cross-check are kept this far apart along the primary's distance,
-/// so the window holds a few dozen of them whatever the sample rate.
-const CHECKPOINT_SPACING_M: f64 = 0.5;
-
-/// One sample of a bridge, converted from the wire.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Sample {
-    /// The bridge's sequence number within its boot.
-    pub seq: u64,
-    /// The bridge's clock, ms since boot.
-    pub t_ms: u64,
-    /// Cumulative counts per sensor of the implement.
-    pub counts: SensorCounts,
-}
-
-/// One key press, from the bridge's keypad (with its `seq`) or from a page or the API.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct KeyPress {
-    /// The bridge's sequence number, when the key came from the bridge.
-    pub seq: Option<u64>,
-    /// The bridge's clock when the key was pressed (for office keys, the latest known).
-    pub t_ms: u64,
-    /// Which key.
-    pub key: Key,
-}
-
-/// What a job is fed, in log order.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Input {
-    /// The bridge began a new counter epoch: its counts and `seq` restart.
-    Boot,
-    /// Counts at one moment.
-    Sample(Sample),
-    /// A key press.
-    Key(KeyPress),
-}
-
-/// Where the job is in its work.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
-#[serde(rename_all = "snake_case")]
-pub enum Phase {
-    /// At the headland before the first pass.
-    Waiting,
-    /// In a pass, applying.
-    Applying,
-    /// In a pass, not applying; distance keeps counting.
-    Paused,
-    /// Between `pass_end` and the next `pass_start`.
-    Turning,
-    /// Finished: inputs are no longer read.
-    Finished,
-}
-
-/// The job's fixed inputs: where, with what, and how distance is corrected.
-#[derive(Debug, Clone)]
-pub struct JobConfig {
-    /// The field's grid.
-    pub grid: FieldGrid,
-    /// The implement and its sensors.
-    pub implement: Implement,
-    /// The rate for every cell; shared, not copied (a 4,000,000-cell field's rates are
-    /// 32 MB).
-    pub prescription: Arc<Prescription>,
-    /// The correction of each sensor, by [`SensorId`]; a sensor without one is uncorrected.
-    pub corrections: Vec<Correction>,
-    /// The direction of the first pass.
-    pub start_direction: Direction,
-    /// The highest rate the job meters, per hectare in the prescription's unit: a cell
-    /// whose rate is above it is not applied ([`Warning::RateRefused`]). The server passes
-    /// its `WHEELGRID_MAX_RATE`, [`crate::limits::DEFAULT_MAX_RATE`] unless configured;
-    /// `f64::INFINITY` refuses only non-finite rates, and a NaN refuses every rate.
-    pub max_rate: f64,
-    /// Reference marks and the pass check (field-accuracy.md sections 1 and 2).
-    pub accuracy: Accuracy,
-}
-
-/// What a job knows of the field beyond its grid, to keep a long row in tolerance
-/// (field-accuracy.md sections 1 and 2). The default has no marks and no known residual:
-/// the job then positions exactly as the study does, and only the pass check is added.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct Accuracy {
-    /// Known positions along the rows, metres from the start edge, ascending.
-    pub marks_m: Vec<f64>,
-    /// The row length the pass check compares a pass with; the grid's `Mmax l1` when
-    /// `None`.
-    pub row_length_m: Option<f64>,
-    /// The calibration's residual error per metre (a fraction), which `uncertainty_m`
-    /// grows by; 0 when unknown.
-    pub residual_per_m: f64,
-    /// Command each cell's rate at its boundary even when the implement meters with a
-    /// delay: what a controller without look-ahead does, for comparison
-    /// (docs/accuracy.md). Off by default: jobs look ahead.
-    pub without_look_ahead: bool,
-}
-
-/// The most reference marks a field may carry.
-pub const MAX_MARKS: usize = 1_000;
-/// Neighbouring marks are at least this far apart.
-pub const MIN_MARK_SPACING_M: f64 = 1.0;
-
-impl Accuracy {
-    /// Checks a field's marks and row length against its grid, naming each bad one
-    /// (`marks_m[3]`, `row_length_m`).
-    pub fn check(
-        marks_m: &[f64],
-        row_length_m: Option<f64>,
-        grid_row_m: f64,
-        cell_m: f64,
-        c: &mut crate::validate::Checker,
-    ) {
-        use crate::validate::number;
-        if let Some(row) = row_length_m
-            && (!row.is_finite() || row <= grid_row_m - cell_m || row > grid_row_m)
-        {
-            c.problem(
-                "row_length_m",
-                format!(
-                    "must be more than {} m and at most {} m (the last cell of the grid holds the row's end), got {}",
-                    number(grid_row_m - cell_m),
-                    number(grid_row_m),
-                    number(row)
-                ),
-            );
-            return;
-        }
-        let row = row_length_m.unwrap_or(grid_row_m);
-        if marks_m.len() > MAX_MARKS {
-            c.problem(
-                "marks_m",
-                format!("at most {MAX_MARKS} marks, got {}", marks_m.len()),
-            );
-            return;
-        }
-        let mut last: Option<f64> = None;
-        for (i, &mark) in marks_m.iter().enumerate() {
-            let field = format!("marks_m[{i}]");
-            if !mark.is_finite() || mark <= 0.0 || mark >= row {
-                c.problem(
-                    field,
-                    format!(
-                        "must be inside the row, between 0 and {} m from the start edge, got {}",
-                        number(row),
-                        number(mark)
-                    ),
-                );
-            } else if let Some(before) = last.filter(|&b| mark < b + MIN_MARK_SPACING_M) {
-                c.problem(
-                    field,
-                    format!(
-                        "must be at least {MIN_MARK_SPACING_M} m past the mark before it ({} m): list the marks in ascending order, each once",
-                        number(before)
-                    ),
-                );
-            } else {
-                last = Some(mark);
-            }
-        }
-    }
-}
-
-/// A marker press re-anchors when a mark is within this many metres, at least.
-pub const CAPTURE_MIN_M: f64 = 10.0;
-/// ... or within this fraction of the corrected distance since the last anchor.
-pub const CAPTURE_FRACTION: f64 = 0.1;
-/// A segment shorter than this re-anchors the position but keeps the coefficient in force.
-pub const MIN_SEGMENT_M: f64 = 100.0;
-/// A segment's coefficient is clamped to this size (api.md's limit on coefficients).
-pub const SEGMENT_COEFFICIENT_LIMIT: f64 = 0.5;
-/// The pass check warns when a pass differs from the row by more than this fraction ...
-pub const PASS_LENGTH_FRACTION: f64 = 0.02;
-/// ... and by more than this many metres.
-pub const PASS_LENGTH_MIN_M: f64 = 2.0;
-
-impl JobConfig {
-    /// The row length the pass check uses.
-    pub fn row_length_m(&self) -> f64 {
-        self.accuracy
-            .row_length_m
-            .unwrap_or_else(|| self.grid.row_length_m())
-    }
-
-    /// The correction of one sensor.
-    pub fn correction(&self, id: SensorId) -> Correction {
-        self.corrections
-            .get(id.index())
-            .copied()
-            .unwrap_or_default()
-    }
-}
-
-/// Something the operator should know about.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
-#[serde(tag = "code", rename_all = "snake_case")]
-pub enum Warning {
-    /// The implement left the field; nothing is applied.
-    OutsideField {
-        /// The pass.
-        pass: u32,
-        /// `m` by the formula.
-        m: i64,
-        /// `n` by the formula.
-        n: i64,
-    },
-    /// Messages between `after` and `next` never arrived; counts are cumulative, so no
-    /// distance is lost, but keys in the gap are.
-    SeqGap {
-        /// The last `seq` seen.
-        after: u64,
-        /// The `seq` that arrived.
-        next: u64,
-    },
-    /// A sensor's count implied an impossible speed; that reading was rejected.
-    ImplausibleCount {
-        /// The sensor.
-        sensor: String,
-        /// The sample.
-        seq: u64,
-        /// The speed it implied, m/s (`null` for infinite).
-        #[serde(serialize_with = "finite_or_null")]
-        #[cfg_attr(feature = "schema", schemars(with = "Option<f64>"))]
-        speed_m_s: f64,
-    },
-    /// A sensor's distance differs from the primary's by more than 2 % over 20 m.
-    SensorDisagreement {
-        /// The sensor that disagrees with the primary.
-        sensor: String,
-        /// Its relative difference, `other / primary - 1`.
-        #[serde(serialize_with = "finite_or_null")]
-        #[cfg_attr(feature = "schema", schemars(with = "Option<f64>"))]
-        difference: f64,
-    },
-    /// A key that does not fit the job's phase was ignored.
-    KeyIgnored {
-        /// The key.
-        key: Key,
-        /// Why.
-        reason: String,
-    },
-    /// The implement entered a cell whose prescribed rate is not finite or is above the
-    /// job's ceiling; nothing is applied in it.
-    RateRefused {
-        /// The pass.
-        pass: u32,
-        /// The cell along the rows.
-        m: u32,
-        /// The cell across the rows.
-        n: u32,
-        /// The prescribed rate that was refused (`null` when it is not finite).
-        #[serde(serialize_with = "finite_or_null")]
-        #[cfg_attr(feature = "schema", schemars(with = "Option<f64>"))]
-        rate: f64,
-    },
-    /// A `marker` press in a pass found no mark within the capture window; it was
-    /// ignored.
-    MarkNotFound {
-        /// The pass.
-        pass: u32,
-        /// The nearest mark, metres from the start edge.
-        mark_m: f64,
-        /// How far the job placed the implement from it, metres.
-        distance_m: f64,
-    },
-    /// The along-row uncertainty passed half a cell length (once per pass).
-    PositionUncertain {
-        /// The pass.
-        pass: u32,
-        /// The uncertainty, metres.
-        uncertainty_m: f64,
-    },
-    /// A pass's corrected length differs from the row's by more than `max(2 %, 2 m)`: a
-    /// slipping wheel, a wrong coefficient or a late key.
-    PassLength {
-        /// The pass.
-        pass: u32,
-        /// Its corrected length.
-        distance_m: f64,
-        /// The row's length.
-        row_length_m: f64,
-    },
-}
-
-/// Writes a finite number as itself and any other as `null`: JSON has no NaN or infinity,
-/// and a serializer that wrote them as text would answer something no client can read.
-fn finite_or_null<S: Serializer>(value: &f64, serializer: S) -> Result<S::Ok, S::Error> {
-    if value.is_finite() {
-        serializer.serialize_f64(*value)
-    } else {
-        serializer.serialize_none()
-    }
-}
-
-impl Warning {
-    /// The warning's code, as in the API.
-    pub fn code(&self) -> &'static str {
-        match self {
-            Warning::OutsideField { .. } => "outside_field",
-            Warning::SeqGap { .. } => "seq_gap",
-            Warning::ImplausibleCount { .. } => "implausible_count",
-            Warning::SensorDisagreement { .. } => "sensor_disagreement",
-            Warning::KeyIgnored { .. } => "key_ignored",
-            Warning::RateRefused { .. } => "rate_refused",
-            Warning::MarkNotFound { .. } => "mark_not_found",
-            Warning::PositionUncertain { .. } => "position_uncertain",
-            Warning::PassLength { .. } => "pass_length",
-        }
-    }
-}
-
-/// A warning of one code as the job state shows it: how often it happened, the latest
-/// instance, and whether its condition still holds. A broken sensor on a ten-hour job
-/// gives one entry with a large count, not a third of a million.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
-pub struct WarningSummary {
-    /// The code of [`WarningSummary::latest`].
-    pub code: &'static str,
-    /// How many times it was raised.
-    pub count: u64,
-    /// Whether the condition holds now (outside the field, sensors disagreeing, in a cell
-    /// whose rate was refused).
-    pub active: bool,
-    /// The latest instance.
-    pub latest: Warning,
-}
-
-/// One stay in one cell while applying: the as-applied record.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
-pub struct Stay {
-    /// The pass.
-    pub pass: u32,
-    /// The cell along the rows.
-    pub m: u32,
-    /// The cell across the rows.
-    pub n: u32,
-    /// Corrected distance into the pass where the stay began.
-    pub from_m: f64,
-    /// Corrected distance into the pass where it ended.
-    pub to_m: f64,
-    /// Area worked: `(to_m - from_m) d / 10000`.
-    pub area_ha: f64,
-    /// The cell's prescribed rate.
-    pub rate: f64,
-    /// Product applied: `rate * area_ha`.
-    pub amount_kg: f64,
-    /// The section (0-based, left to right in the driving direction) when the implement
-    /// has sections: the stay is then that section's, with its width's area and amount.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub section: Option<u32>,
-}
-
-/// One section's part of the live state, and of the rate command.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
-#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
-pub struct SectionState {
-    /// The cell under the section's centre along the rows, when inside the field.
-    pub m: Option<u32>,
-    /// The cell under the section's centre across the rows, when inside the field.
-    pub n: Option<u32>,
-    /// The section's target rate (0 when not applying).
-    pub rate: f64,
-    /// Whether the section should meter product now.
-    pub applying: bool,
-}
-
-/// What one input changed.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-#[serde(tag = "event", rename_all = "snake_case")]
-pub enum Event {
-    /// A pass began.
-    PassStarted {
-        /// Its number.
-        pass: u32,
-        /// Its direction.
-        direction: Direction,
-    },
-    /// A pass ended at the headland.
-    PassEnded {
-        /// Its number.
-        pass: u32,
-        /// Its corrected length.
-        distance_m: f64,
-    },
-    /// Application paused.
-    Paused,
-    /// Application resumed.
-    Resumed,
-    /// The implement entered a cell while applying.
-    CellEntered {
-        /// The cell.
-        cell: CellIndex,
-        /// Its rate.
-        rate: f64,
-    },
-    /// A stay ended; it is now part of the as-applied record.
-    StayClosed(Stay),
-    /// The target rate sent to the controller changed.
-    RateChanged {
-        /// The new target rate (0 when not applying).
-        rate: f64,
-    },
-    /// The driver pressed `marker`: raw distance of every sensor since the job began.
-    Marker {
-        /// Raw metres per sensor, in [`Implement::sensors`] order.
-        raw_m: Vec<f64>,
-    },
-    /// A `marker` press in a pass re-anchored the job at a mark.
-    Anchored {
-        /// The pass.
-        pass: u32,
-        /// The mark, metres from the start edge.
-        mark_m: f64,
-        /// The corrected distance into the pass before (where the job had placed the
-        /// implement) and now (the mark's).
-        from_m: f64,
-        /// The mark's distance into the pass.
-        to_m: f64,
-        /// The coefficient the segment measured, in force from now.
-        coefficient: f64,
-    },
-    /// A warning was raised.
-    Warned(Warning),
-    /// A standing warning's condition ended.
-    Cleared {
-        /// The code of the warning that cleared.
-        code: &'static str,
-    },
-    /// The job finished.
-    Finished,
-}
-
-/// The job's live state, as the API and the rate command show it.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
-pub struct JobState {
-    /// Where the job is in its work.
-    pub phase: Phase,
-    /// The current pass `L` (the next one while waiting or turning).
-    pub pass: u32,
-    /// The direction of that pass.
-    pub direction: Direction,
-    /// Whether product is being metered now: in a pass, not paused, inside the field.
-    pub applying: bool,
-    /// Raw distance of the primary sensor since the pass began, metres.
-    pub raw_distance_m: f64,
-    /// Corrected distance since the pass began (`S`), metres.
-    pub distance_m: f64,
-    /// The current cell along the rows, when inside the field.
-    pub m: Option<u32>,
-    /// The current cell across the rows, when inside the field.
-    pub n: Option<u32>,
-    /// The target rate (0 when not applying).
-    pub rate: f64,
-    /// The rate's unit.
-    pub unit: String,
-    /// Corrected ground speed over the last second, m/s.
-    pub speed_m_s: f64,
-    /// Product flow at that speed and rate, kg/min.
-    pub flow_kg_min: f64,
-    /// Area worked so far, hectares.
-    pub area_ha: f64,
-    /// Product applied so far.
-    pub amount_kg: f64,
-    /// Marks the current pass re-anchored at.
-    pub anchors: u32,
-    /// The primary sensor's coefficient in force now (`u`: `S = S_anchor + raw (1 - u)`).
-    pub coefficient: f64,
-    /// The estimated along-row position error now, metres: the residual per metre times
-    /// the distance since the last anchor.
-    pub uncertainty_m: f64,
-    /// Each section's cell and rate, left to right, when the implement has sections.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub sections: Vec<SectionState>,
-    /// Every warning raised, one entry per code (left out when there are none, so a
-    /// view that gives its own warnings can take these and flatten the rest).
-    #[serde(skip_serializing_if = "Vec::is_empty")]
-    pub warnings: Vec<WarningSummary>,
-}
 
 /// An open stay: where it began.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -546,6 +33,98 @@ struct OpenStay {
     /// Whether the cell's rate was refused: the stay is kept only to find the cell's far
     /// boundary, applies nothing and is not recorded.
     refused: bool,
+    /// The input that opened it (`Machine::inputs`).
+    opened: u64,
+}
+
+/// A stretch of a stay and what reached the ground there.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Piece {
+    from_m: f64,
+    to_m: f64,
+    rate: f64,
+    /// Whether the rate was the job's own command for this place.
+    commanded: bool,
+}
+
+/// Rates on their way to the ground through a metering delay: one channel's commands,
+/// either the job's own or the controller's.
+#[derive(Debug, Clone, Default)]
+struct Flow {
+    /// The rate commanded now.
+    target: f64,
+    /// Commanded rates on their way to the ground: when each lands, and the rate.
+    pending: VecDeque<(u64, f64)>,
+    /// The rate landing on the ground now.
+    ground: f64,
+    /// The rate on the ground where the open stay began.
+    stay_ground: f64,
+    /// Where in the open stay the rate on the ground changed, and to what.
+    changes: Vec<(f64, f64)>,
+}
+
+impl Flow {
+    /// Sets the target rate, and when it lands if the implement meters with a delay;
+    /// answers whether it changed.
+    fn set(&mut self, rate: f64, lands_ms: Option<u64>) -> bool {
+        if rate == self.target {
+            return false;
+        }
+        self.target = rate;
+        if let Some(lands_ms) = lands_ms {
+            self.pending.push_back((lands_ms, rate));
+        }
+        true
+    }
+
+    /// Lands the commanded rates whose delay has passed by `t_ms`, each where the
+    /// implement was then: between `last_sample` and `s_now`.
+    fn reach_ground(
+        &mut self,
+        open: Option<&OpenStay>,
+        t_ms: u64,
+        s_now: f64,
+        last_sample: Option<(u64, f64)>,
+        applying: bool,
+    ) {
+        while let Some(&(lands_ms, rate)) = self.pending.front() {
+            if lands_ms > t_ms {
+                break;
+            }
+            self.pending.pop_front();
+            if rate == self.ground {
+                continue;
+            }
+            self.ground = rate;
+            if !applying {
+                continue;
+            }
+            let at = match last_sample {
+                Some((t0, s0)) if t_ms > t0 && lands_ms >= t0 => {
+                    s0 + (s_now - s0) * ((lands_ms - t0) as f64 / (t_ms - t0) as f64)
+                }
+                _ => s_now,
+            };
+            match open {
+                Some(open) => self.changes.push((at.max(open.from_m), rate)),
+                None => self.stay_ground = rate,
+            }
+        }
+    }
+
+    /// A pass begins: the open stay's changes are forgotten.
+    fn begin_pass(&mut self) {
+        self.changes.clear();
+        self.stay_ground = self.ground;
+    }
+
+    /// The open stay ends at `to_m`: what landed past it belongs to the next one.
+    fn close_at(&mut self, to_m: f64) {
+        if let Some(&(_, rate)) = self.changes.iter().rfind(|&&(at, _)| at < to_m) {
+            self.stay_ground = rate;
+        }
+        self.changes.retain(|&(at, _)| at >= to_m);
+    }
 }
 
 /// One metering channel: the whole implement (channel 0, which the one-channel fields of
@@ -558,16 +137,19 @@ struct Channel {
     centre_m: f64,
     width_m: f64,
     open: Option<OpenStay>,
-    target_rate: f64,
-    /// Commanded rates on their way to the ground: when each lands, and the rate.
-    pending: VecDeque<(u64, f64)>,
-    /// The rate landing on the ground now.
-    ground_rate: f64,
-    /// The rate on the ground where the open stay began.
-    stay_ground_rate: f64,
-    /// Where in the open stay the rate on the ground changed, and to what.
-    ground_changes: Vec<(f64, f64)>,
-    /// The rate look-ahead found for the cell it last looked at (`Job::looked_ahead`).
+    /// The job's own commands.
+    ideal: Flow,
+    /// The controller's, with a metering delay (without one, `held` says where they
+    /// differ).
+    real: Flow,
+    /// Without a metering delay: the controller's rate when it is not the job's own
+    /// command (0 when it is not metering).
+    held: Option<f64>,
+    /// `held` where the open stay began.
+    stay_held: Option<f64>,
+    /// Where in the open stay `held` changed, and to what.
+    held_changes: Vec<(f64, Option<f64>)>,
+    /// The rate look-ahead found for the cell it last looked at (`Machine::looked_ahead`).
     ahead_rate: f64,
 }
 
@@ -578,11 +160,11 @@ impl Channel {
             centre_m: left_m + width_m / 2.0,
             width_m,
             open: None,
-            target_rate: 0.0,
-            pending: VecDeque::new(),
-            ground_rate: 0.0,
-            stay_ground_rate: 0.0,
-            ground_changes: Vec::new(),
+            ideal: Flow::default(),
+            real: Flow::default(),
+            held: None,
+            stay_held: None,
+            held_changes: Vec::new(),
             ahead_rate: 0.0,
         }
     }
@@ -598,71 +180,84 @@ impl Channel {
         channels
     }
 
-    /// Sets the target rate, and when it lands if the implement meters with a delay;
-    /// answers whether it changed.
-    fn set_target(&mut self, rate: f64, lands_ms: Option<u64>) -> bool {
-        if rate == self.target_rate {
-            return false;
+    /// The stretches of an open stay up to `to_m` that put product down, and the rate in
+    /// each. Without a metering delay that is the cell's rate from the boundary (the
+    /// controller changes at the sample that notices the crossing, a sample's travel
+    /// later, which the record does not split off), or the controller's own rate where
+    /// it was not given the job's. With a delay, the rate that landed, split where it
+    /// changed.
+    fn pieces(&self, open: &OpenStay, to_m: f64, delayed: bool, mut f: impl FnMut(Piece)) {
+        if delayed {
+            return self.delayed_pieces(open, to_m, f);
         }
-        self.target_rate = rate;
-        if let Some(lands_ms) = lands_ms {
-            self.pending.push_back((lands_ms, rate));
+        if self.held_changes.is_empty() && self.stay_held.is_none() {
+            return f(Piece {
+                from_m: open.from_m,
+                to_m,
+                rate: open.rate,
+                commanded: true,
+            });
         }
-        true
+        let mut put = |from_m: f64, to_m: f64, held: Option<f64>| {
+            let (rate, commanded) = match held {
+                None => (open.rate, true),
+                Some(rate) => (rate, false),
+            };
+            // A controller that was not metering put nothing down.
+            if to_m > from_m && (commanded || rate != 0.0) {
+                f(Piece {
+                    from_m,
+                    to_m,
+                    rate,
+                    commanded,
+                });
+            }
+        };
+        let (mut from, mut held) = (open.from_m, self.stay_held);
+        for &(at, next) in self.held_changes.iter().filter(|&&(at, _)| at < to_m) {
+            let at = at.max(from);
+            put(from, at, held);
+            (from, held) = (at, next);
+        }
+        put(from, to_m, held);
     }
 
-    /// Lands the commanded rates whose delay has passed by `t_ms`, each where the
-    /// implement was then: between `last_sample` and `s_now`.
-    fn reach_ground(
-        &mut self,
-        t_ms: u64,
-        s_now: f64,
-        last_sample: Option<(u64, f64)>,
-        applying: bool,
-    ) {
-        while let Some(&(lands_ms, rate)) = self.pending.front() {
-            if lands_ms > t_ms {
+    /// [`Channel::pieces`] with a metering delay: where the controller's rate and the
+    /// job's own landed, each stretch at the controller's.
+    fn delayed_pieces(&self, open: &OpenStay, to_m: f64, mut f: impl FnMut(Piece)) {
+        let (mut ideal, mut real) = (self.ideal.stay_ground, self.real.stay_ground);
+        let mut from = open.from_m;
+        let (mut i, mut r) = (0, 0);
+        let (ideals, reals) = (&self.ideal.changes, &self.real.changes);
+        loop {
+            let next_i = ideals.get(i).map(|c| c.0).filter(|&at| at < to_m);
+            let next_r = reals.get(r).map(|c| c.0).filter(|&at| at < to_m);
+            let at = match (next_i, next_r) {
+                (None, None) => to_m,
+                (Some(a), None) | (None, Some(a)) => a,
+                (Some(a), Some(b)) => a.min(b),
+            };
+            if at > from && real != 0.0 {
+                f(Piece {
+                    from_m: from,
+                    to_m: at,
+                    rate: real,
+                    commanded: real == ideal,
+                });
+            }
+            if at >= to_m && next_i.is_none() && next_r.is_none() {
                 break;
             }
-            self.pending.pop_front();
-            if rate == self.ground_rate {
-                continue;
+            from = from.max(at);
+            while let Some(&(_, rate)) = ideals.get(i).filter(|c| c.0 <= at && c.0 < to_m) {
+                ideal = rate;
+                i += 1;
             }
-            self.ground_rate = rate;
-            if !applying {
-                continue;
-            }
-            let at = match last_sample {
-                Some((t0, s0)) if t_ms > t0 && lands_ms >= t0 => {
-                    s0 + (s_now - s0) * ((lands_ms - t0) as f64 / (t_ms - t0) as f64)
-                }
-                _ => s_now,
-            };
-            match &self.open {
-                Some(open) => {
-                    let at = at.max(open.from_m);
-                    self.ground_changes.push((at, rate));
-                }
-                None => self.stay_ground_rate = rate,
+            while let Some(&(_, rate)) = reals.get(r).filter(|c| c.0 <= at && c.0 < to_m) {
+                real = rate;
+                r += 1;
             }
         }
-    }
-
-    /// The stretches of an open stay up to `to_m` and the rate on the ground in each:
-    /// without a metering delay one, at the cell's rate; with one, split where the rate
-    /// that landed changed.
-    fn pieces(&self, open: &OpenStay, to_m: f64, delayed: bool) -> Vec<(f64, f64, f64)> {
-        if !delayed {
-            return vec![(open.from_m, to_m, open.rate)];
-        }
-        let mut pieces = Vec::new();
-        let (mut from, mut rate) = (open.from_m, self.stay_ground_rate);
-        for &(at, next) in self.ground_changes.iter().filter(|&&(at, _)| at < to_m) {
-            pieces.push((from, at, rate));
-            (from, rate) = (at, next);
-        }
-        pieces.push((from, to_m, rate));
-        pieces
     }
 
     /// The area and amount of the open stay up to `to_m`.
@@ -670,13 +265,13 @@ impl Channel {
         let Some(open) = self.open.filter(|o| !o.refused) else {
             return (0.0, 0.0);
         };
-        self.pieces(&open, to_m, delayed)
-            .iter()
-            .filter(|&&(_, _, rate)| !delayed || rate != 0.0)
-            .fold((0.0, 0.0), |(area, amount), &(from, to, rate)| {
-                let a = (to - from).max(0.0) * self.width_m / 10_000.0;
-                (area + a, amount + rate * a)
-            })
+        let (mut area, mut amount) = (0.0, 0.0);
+        self.pieces(&open, to_m, delayed, |p| {
+            let a = (p.to_m - p.from_m).max(0.0) * self.width_m / 10_000.0;
+            area += a;
+            amount += p.rate * a;
+        });
+        (area, amount)
     }
 }
 
@@ -690,7 +285,7 @@ struct CrossCheck {
 
 /// The job state machine. See the module documentation.
 #[derive(Debug, Clone)]
-pub struct Job {
+pub(super) struct Machine {
     config: JobConfig,
     phase: Phase,
     pass: u32,
@@ -734,17 +329,27 @@ pub struct Job {
     /// `(t_ms, corrected primary distance since the job began)`.
     speed_window: VecDeque<(u64, f64)>,
     cross_checks: Vec<CrossCheck>,
-    stays: Vec<Stay>,
+    pub(super) stays: Vec<Stay>,
     area_ha: f64,
     amount_kg: f64,
     warnings: Vec<WarningSummary>,
+    /// How many inputs were taken: the number of the one being taken.
+    inputs: u64,
+    /// What the rate controller has now.
+    controller: Arc<Commanded>,
+    /// When `command_diverged` was last raised, in the bridge's clock (and boot).
+    diverged_at: Option<(u64, u64)>,
+    /// How many boot epochs began, to tell the clocks of two boots apart.
+    epochs: u64,
 }
 
-impl Job {
+impl Machine {
     /// A job waiting at the headland for its first `pass_start`.
-    pub fn new(config: JobConfig) -> Job {
+    pub(super) fn new(config: JobConfig) -> Machine {
         let sensors = config.implement.sensors().len();
-        Job {
+        let channels = Channel::of(&config.implement);
+        let controller = Arc::new(Commanded::stopped(channels.len() - 1));
+        Machine {
             phase: Phase::Waiting,
             pass: 0,
             direction: config.start_direction,
@@ -757,7 +362,7 @@ impl Job {
             anchors: 0,
             uncertain_warned: false,
             delay_ms: (config.implement.metering_delay_s() * 1000.0).round() as u64,
-            channels: Channel::of(&config.implement),
+            channels,
             k: None,
             last_sample: None,
             ahead_k: 0,
@@ -772,71 +377,206 @@ impl Job {
             area_ha: 0.0,
             amount_kg: 0.0,
             warnings: Vec::new(),
+            inputs: 0,
+            controller,
+            diverged_at: None,
+            epochs: 0,
             config,
         }
     }
 
-    /// Feeds every input in order and answers the job they lead to.
-    pub fn replay(config: JobConfig, inputs: impl IntoIterator<Item = Input>) -> Job {
-        let mut job = Job::new(config);
-        for input in inputs {
-            job.feed(input);
-        }
-        job
-    }
-
     /// The fixed inputs.
-    pub fn config(&self) -> &JobConfig {
+    pub(super) fn config(&self) -> &JobConfig {
         &self.config
     }
 
     /// The phase.
-    pub fn phase(&self) -> Phase {
+    pub(super) fn phase(&self) -> Phase {
         self.phase
     }
 
-    /// The as-applied record so far: every closed stay, in order.
-    pub fn stays(&self) -> &[Stay] {
-        &self.stays
+    /// The bridge's clock at the newest input of the current boot.
+    pub(super) fn last_t_ms(&self) -> u64 {
+        self.last_t_ms
     }
 
-    /// Feeds one input and answers what it changed.
-    pub fn feed(&mut self, input: Input) -> Vec<Event> {
-        let mut events = Vec::new();
+    /// The last seq taken, if any.
+    pub(super) fn last_seq(&self) -> Option<u64> {
+        self.last_seq
+    }
+
+    /// The pass, the corrected distance into it, and the primary's corrected distance
+    /// since the job began.
+    pub(super) fn position(&self) -> (u32, f64, f64) {
+        (
+            self.pass,
+            self.pass_distance_m(),
+            self.corrected_total_m(self.config.implement.primary()),
+        )
+    }
+
+    /// What the rate controller has now.
+    pub(super) fn controller(&self) -> &Arc<Commanded> {
+        &self.controller
+    }
+
+    /// A copy for a checkpoint: everything but the stays of passes before this one,
+    /// which nothing changes any more (`Machine::restore` takes them back).
+    pub(super) fn checkpoint(&mut self) -> (Machine, usize) {
+        let pass = self.pass;
+        let base = self
+            .stays
+            .iter()
+            .rposition(|s| s.pass != pass)
+            .map_or(0, |i| i + 1);
+        let stays = std::mem::take(&mut self.stays);
+        let mut copy = self.clone();
+        copy.stays = stays[base..].to_vec();
+        self.stays = stays;
+        (copy, base)
+    }
+
+    /// A checkpoint's copy made whole again with the first `base` stays of `now`.
+    pub(super) fn restore(mut copy: Machine, base: usize, now: &[Stay]) -> Machine {
+        let tail = std::mem::take(&mut copy.stays);
+        copy.stays = now[..base.min(now.len())].to_vec();
+        copy.stays.extend(tail);
+        copy
+    }
+
+    /// Feeds one input; answers whether it was taken (a repeated seq is not).
+    pub(super) fn feed(&mut self, input: Input, events: &mut Vec<Event>) -> bool {
         if self.phase == Phase::Finished {
-            return events;
+            return false;
         }
         match input {
             Input::Boot => {
+                self.inputs += 1;
+                self.epochs += 1;
                 self.odometer.new_epoch();
                 self.last_seq = Some(0);
                 self.last_t_ms = 0;
                 self.speed_window.clear();
             }
             Input::Sample(sample) => {
-                if self.accept_seq(Some(sample.seq), &mut events) {
-                    self.sample(&sample, &mut events);
+                if !self.accept_seq(Some(sample.seq), events) {
+                    return false;
                 }
+                self.inputs += 1;
+                self.sample(&sample, events);
             }
             Input::Key(press) => {
-                if self.accept_seq(press.seq, &mut events) {
-                    self.key(press.key, &mut events);
+                if !self.accept_seq(press.seq, events) {
+                    return false;
                 }
+                self.inputs += 1;
+                self.key(press.key, events);
             }
         }
-        events
+        true
+    }
+
+    /// Feeds an input without looking at its seq: a sample made up where a late key
+    /// was pressed, or the late key itself, both placed before inputs with lower seqs.
+    pub(super) fn feed_placed(&mut self, input: Input, events: &mut Vec<Event>) {
+        if self.phase == Phase::Finished {
+            return;
+        }
+        self.inputs += 1;
+        match input {
+            Input::Boot => {}
+            Input::Sample(sample) => self.sample(&sample, events),
+            Input::Key(press) => self.key(press.key, events),
+        }
+    }
+
+    /// Warns that a key was not taken, and why.
+    pub(super) fn ignore_key(&mut self, key: Key, reason: String, events: &mut Vec<Event>) {
+        self.warn(Warning::KeyIgnored { key, reason }, false, events);
+    }
+
+    /// Takes a late key's seq where it arrived, after it was placed where it was pressed.
+    pub(super) fn take_seq(&mut self, seq: Option<u64>, events: &mut Vec<Event>) {
+        self.accept_seq(seq, events);
+    }
+
+    /// What the controller was given as a result of the input just taken: the job's own
+    /// command, nothing new, or what a bridge reports it commanded (checked against the
+    /// job's when asked, `command_diverged` at most once a minute). Each channel whose
+    /// controller now has another rate than the job commands is held at it from here
+    /// (from the start of a stay this input opened).
+    pub(super) fn apply_control(&mut self, control: &Control, events: &mut Vec<Event>) {
+        let ideal = self.commanded();
+        let real = match control {
+            Control::Followed => {
+                if *self.controller == ideal {
+                    self.controller.clone()
+                } else {
+                    Arc::new(ideal.clone())
+                }
+            }
+            Control::Held => self.controller.clone(),
+            Control::Reported { commanded, check } => {
+                if *check && **commanded != ideal {
+                    self.diverged(commanded, &ideal, events);
+                }
+                commanded.clone()
+            }
+        };
+        let delayed = self.delayed();
+        let lands_ms = self.last_t_ms + self.delay_ms;
+        let s_now = self.pass_distance_m();
+        let input = self.inputs;
+        for (ch, channel) in self.channels.iter_mut().enumerate() {
+            let want = ideal.channel_value(ch);
+            let got = real.channel_value(ch);
+            let held = (got != want).then_some(got);
+            if delayed {
+                let target = held.unwrap_or(channel.ideal.target);
+                channel.real.set(target, Some(lands_ms));
+                continue;
+            }
+            let opened = channel.open.is_some_and(|o| o.opened == input);
+            if opened {
+                channel.stay_held = held;
+            } else if held != channel.held && channel.open.is_some() {
+                channel.held_changes.push((s_now, held));
+            }
+            channel.held = held;
+        }
+        self.controller = real;
+    }
+
+    /// Raises `command_diverged`, at most once a minute of the bridge's clock.
+    fn diverged(&mut self, bridge: &Commanded, server: &Commanded, events: &mut Vec<Event>) {
+        let now = (self.epochs, self.last_t_ms);
+        if self
+            .diverged_at
+            .is_some_and(|(epoch, t)| epoch == now.0 && now.1 < t + DIVERGED_EVERY_MS)
+        {
+            return;
+        }
+        self.diverged_at = Some(now);
+        let seq = self.last_seq.unwrap_or(0);
+        self.warn(
+            Warning::CommandDiverged {
+                seq,
+                bridge: Box::new(bridge.clone()),
+                server: Box::new(server.clone()),
+            },
+            false,
+            events,
+        );
     }
 
     /// Ends the job: the open stay is closed and later inputs are not read.
-    pub fn finish(&mut self) -> Vec<Event> {
-        let mut events = Vec::new();
+    pub(super) fn finish(&mut self, events: &mut Vec<Event>) {
         if self.phase != Phase::Finished {
-            self.close_stay(&mut events);
-            self.stop(&mut events);
+            self.close_stay(events);
+            self.stop(events);
             self.phase = Phase::Finished;
             events.push(Event::Finished);
         }
-        events
     }
 
     /// Whether an input with `seq` is new: a repeat is ignored (the log may be replayed
@@ -951,7 +691,13 @@ impl Job {
         let s_now = self.pass_distance_m();
         let applying = self.phase == Phase::Applying;
         for channel in &mut self.channels {
-            channel.reach_ground(t_ms, s_now, self.last_sample, applying);
+            let open = channel.open.as_ref();
+            channel
+                .ideal
+                .reach_ground(open, t_ms, s_now, self.last_sample, applying);
+            channel
+                .real
+                .reach_ground(open, t_ms, s_now, self.last_sample, applying);
         }
     }
 
@@ -1114,8 +860,8 @@ impl Job {
                 self.last_sample = Some((self.last_t_ms, 0.0));
                 self.ahead_k = 0;
                 for channel in &mut self.channels {
-                    channel.ground_changes.clear();
-                    channel.stay_ground_rate = channel.ground_rate;
+                    channel.ideal.begin_pass();
+                    channel.real.begin_pass();
                 }
                 events.push(Event::PassStarted {
                     pass: self.pass,
@@ -1337,7 +1083,15 @@ impl Job {
             if let Some(open) = &mut channel.open {
                 open.from_m = moved(open.from_m);
             }
-            for (at, _) in &mut channel.ground_changes {
+            for (at, _) in channel
+                .ideal
+                .changes
+                .iter_mut()
+                .chain(channel.real.changes.iter_mut())
+            {
+                *at = moved(*at);
+            }
+            for (at, _) in &mut channel.held_changes {
                 *at = moved(*at);
             }
         }
@@ -1413,7 +1167,7 @@ impl Job {
     /// was inside.
     ///
     /// A cell whose rate is refused (see the module documentation) still gets an open
-    /// stay, marked refused, so that [`Job::advance`] finds its far boundary; it raises
+    /// stay, marked refused, so that [`Machine::advance`] finds its far boundary; it raises
     /// the warning instead of entering the cell's rate.
     fn enter(&mut self, k: i64, from_m: f64, events: &mut Vec<Event>) -> bool {
         // With a metering delay the command looks ahead instead (`command_ahead`):
@@ -1432,12 +1186,17 @@ impl Job {
             };
             inside = true;
             let (rate, refused) = self.rate_of(cell);
-            self.channels[ch].open = Some(OpenStay {
+            let opened = self.inputs;
+            let channel = &mut self.channels[ch];
+            channel.open = Some(OpenStay {
                 cell,
                 from_m,
                 rate,
                 refused,
+                opened,
             });
+            channel.stay_held = channel.held;
+            channel.held_changes.clear();
             if refused && !refused_cells.iter().any(|&(c, _)| c == cell) {
                 refused_cells.push((cell, rate));
             }
@@ -1490,24 +1249,27 @@ impl Job {
             let Some(open) = channel.open.take() else {
                 continue;
             };
-            let pieces = channel.pieces(&open, to_m, delayed);
+            let mut pieces = Vec::new();
+            channel.pieces(&open, to_m, delayed, |p| pieces.push(p));
             if delayed {
                 // What landed past this stay's end belongs to the next one.
-                channel.ground_changes.retain(|&(at, _)| at >= to_m);
-                if let Some(&(_, _, rate)) = pieces.last() {
-                    channel.stay_ground_rate = rate;
-                }
+                channel.ideal.close_at(to_m);
+                channel.real.close_at(to_m);
             }
+            channel.held_changes.clear();
+            channel.stay_held = channel.held;
             if open.refused || !records {
                 // Nothing was applied in a refused cell, so nothing of it is recorded.
                 continue;
             }
             let (width, section) = (channel.width_m, channel.section);
-            for (from_m, to_m, rate) in pieces {
-                if delayed && (rate == 0.0 || to_m <= from_m) {
-                    // Nothing reached the ground there yet (or any more).
-                    continue;
-                }
+            for Piece {
+                from_m,
+                to_m,
+                rate,
+                commanded,
+            } in pieces
+            {
                 let area_ha = (to_m - from_m).max(0.0) * width / 10_000.0;
                 let stay = Stay {
                     pass: self.pass,
@@ -1519,6 +1281,7 @@ impl Job {
                     rate,
                     amount_kg: rate * area_ha,
                     section,
+                    commanded,
                 };
                 let figures = [
                     stay.from_m,
@@ -1543,7 +1306,7 @@ impl Job {
     /// Sets channel `ch`'s target rate; the whole implement's change is an event.
     fn set_target(&mut self, ch: usize, rate: f64, events: &mut Vec<Event>) {
         let lands_ms = self.delayed().then_some(self.last_t_ms + self.delay_ms);
-        if self.channels[ch].set_target(rate, lands_ms) && ch == 0 {
+        if self.channels[ch].ideal.set(rate, lands_ms) && ch == 0 {
             events.push(Event::RateChanged { rate });
         }
     }
@@ -1630,15 +1393,9 @@ impl Job {
         events.push(Event::Cleared { code });
     }
 
-    /// The live state.
-    ///
-    /// Every number in it is finite: one that would not be is stated as 0, and the job as
-    /// not applying (see the module documentation).
-    pub fn state(&self) -> JobState {
-        // A refused stay is the current cell but applies nothing.
-        let whole = &self.channels[0];
-        let applied = whole.open.filter(|o| !o.refused);
-        let cell = whole.open.map(|o| o.cell);
+    /// The figures the live state and the command are made of, as computed: any may be
+    /// non-finite here ([`Machine::state`] and [`Machine::commanded`] say 0 for those).
+    fn figures(&self) -> Figures {
         let width = self.config.implement.working_width_m();
         let raw_distance_m = self.pass_raw_m();
         let distance_m = self.pass_distance_m();
@@ -1649,7 +1406,7 @@ impl Job {
             .fold((0.0, 0.0), |(area, amount), (a, b)| (area + a, amount + b));
         let area_ha = self.area_ha + open_area;
         let amount_kg = self.amount_kg + open_amount;
-        let target = whole.target_rate;
+        let target = self.channels[0].ideal.target;
         let flow = flow_kg_min(target, width, speed_m_s);
         let all_finite = [
             raw_distance_m,
@@ -1662,13 +1419,34 @@ impl Job {
         ]
         .iter()
         .all(|x| x.is_finite());
-        let in_pass = self.phase == Phase::Applying && all_finite;
-        let applying = in_pass && applied.is_some();
+        Figures {
+            raw_distance_m,
+            distance_m,
+            speed_m_s,
+            target,
+            flow,
+            area_ha,
+            amount_kg,
+            in_pass: self.phase == Phase::Applying && all_finite,
+        }
+    }
+
+    /// What the job commands now: the part of a command that says where and what to
+    /// meter, for the whole implement and each section.
+    pub(super) fn commanded(&self) -> Commanded {
+        self.commanded_of(&self.figures())
+    }
+
+    fn commanded_of(&self, f: &Figures) -> Commanded {
+        // A refused stay is the current cell but applies nothing.
+        let whole = &self.channels[0];
+        let cell = whole.open.map(|o| o.cell);
+        let applying = f.in_pass && whole.open.is_some_and(|o| !o.refused);
         let sections = self.channels[1..]
             .iter()
             .map(|channel| {
-                let applying = in_pass && channel.open.is_some_and(|o| !o.refused);
-                let rate = channel.target_rate;
+                let applying = f.in_pass && channel.open.is_some_and(|o| !o.refused);
+                let rate = channel.ideal.target;
                 SectionState {
                     m: channel.open.map(|o| o.cell.m),
                     n: channel.open.map(|o| o.cell.n),
@@ -1681,33 +1459,59 @@ impl Job {
                 }
             })
             .collect();
+        Commanded {
+            applying,
+            m: cell.map(|c| c.m),
+            n: cell.map(|c| c.n),
+            rate: if applying { f.target } else { 0.0 },
+            sections,
+        }
+    }
+
+    /// The live state.
+    ///
+    /// Every number in it is finite: one that would not be is stated as 0, and the job as
+    /// not applying (see the module documentation).
+    pub(super) fn state(&self) -> JobState {
+        let f = self.figures();
+        let commanded = self.commanded_of(&f);
+        let controller = (*self.controller != commanded).then(|| (*self.controller).clone());
         let finite = |x: f64| if x.is_finite() { x } else { 0.0 };
         JobState {
             phase: self.phase,
             pass: self.pass,
             direction: self.direction,
-            applying,
-            raw_distance_m: finite(raw_distance_m),
-            distance_m: finite(distance_m),
-            m: cell.map(|c| c.m),
-            n: cell.map(|c| c.n),
-            rate: if applying { target } else { 0.0 },
+            applying: commanded.applying,
+            raw_distance_m: finite(f.raw_distance_m),
+            distance_m: finite(f.distance_m),
+            m: commanded.m,
+            n: commanded.n,
+            rate: commanded.rate,
             unit: self.config.prescription.unit().to_string(),
-            speed_m_s: finite(speed_m_s),
-            flow_kg_min: if applying { flow } else { 0.0 },
-            area_ha: finite(area_ha),
-            amount_kg: finite(amount_kg),
+            speed_m_s: finite(f.speed_m_s),
+            flow_kg_min: if commanded.applying { f.flow } else { 0.0 },
+            area_ha: finite(f.area_ha),
+            amount_kg: finite(f.amount_kg),
             anchors: self.anchors,
             coefficient: finite(self.correction.coefficient()),
             uncertainty_m: finite(self.uncertainty_m()),
-            sections,
+            sections: commanded.sections,
+            controller,
+            late_keys: Vec::new(),
             warnings: self.warnings.clone(),
         }
     }
 }
 
-/// The product flow a rate implies: `rate (kg/ha) * d (m) * speed (m/s) * 60 / 10000`
-/// kg/min (method.md section 6).
-pub fn flow_kg_min(rate: f64, working_width_m: f64, speed_m_s: f64) -> f64 {
-    rate * working_width_m * speed_m_s * 60.0 / 10_000.0
+/// See [`Machine::figures`].
+struct Figures {
+    raw_distance_m: f64,
+    distance_m: f64,
+    speed_m_s: f64,
+    target: f64,
+    flow: f64,
+    area_ha: f64,
+    amount_kg: f64,
+    /// In a pass, applying, with every figure finite.
+    in_pass: bool,
 }
