@@ -207,7 +207,9 @@ impl Edge {
                 );
             }
         }
-        if edge.protocol == PROTOCOL_EDGE {
+        // The controller hears at once what it is to do: the job's command (given as the
+        // job was taken up) or, without one, to stop.
+        if edge.protocol == PROTOCOL_EDGE && edge.held.is_none() {
             let seq = edge.next_seq.saturating_sub(1);
             edge.command_now(seq, true);
         }

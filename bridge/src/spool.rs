@@ -36,10 +36,16 @@ struct State {
     boot: String,
     next_seq: u64,
     acked: BTreeMap<String, u64>,
-    /// While a job is held: the message its frame ends at (`None` inside: the frame
-    /// holds none of this bridge's messages, so all are kept).
+    /// While a job is held: what of the file to keep.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    retain: Option<Option<Position>>,
+    retain: Option<Retain>,
+}
+
+/// The messages a held job needs kept: those after the one its frame ends at (all,
+/// when the frame holds none of this bridge's).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+struct Retain {
+    after: Option<Position>,
 }
 
 /// The spool. In memory only when made with [`Spool::in_memory`].
@@ -162,7 +168,7 @@ impl Spool {
     /// in the file, acked or not, cutting it back to those; with `None`, only pending
     /// ones.
     pub fn retain(&mut self, retain: Option<Option<Position>>) -> anyhow::Result<()> {
-        self.state.retain = retain;
+        self.state.retain = retain.map(|after| Retain { after });
         self.save_state()?;
         let Some(dir) = self.dir.clone() else {
             return Ok(());
@@ -170,7 +176,7 @@ impl Spool {
         let path = dir.join("messages.jsonl");
         let lines = read_lines(&path)?;
         let kept: Vec<&Pending> = match &self.state.retain {
-            Some(after) => {
+            Some(Retain { after }) => {
                 let from = after_position(&lines, after.as_ref());
                 lines
                     .iter()
@@ -199,7 +205,7 @@ impl Spool {
     /// The messages kept after the held job's frame, in order (read from the file; none
     /// for a spool in memory, or without a job).
     pub fn retained(&self) -> anyhow::Result<Vec<Pending>> {
-        let (Some(dir), Some(after)) = (&self.dir, &self.state.retain) else {
+        let (Some(dir), Some(Retain { after })) = (&self.dir, &self.state.retain) else {
             return Ok(Vec::new());
         };
         let mut lines = read_lines(&dir.join("messages.jsonl"))?;
@@ -416,6 +422,10 @@ mod tests {
         // After a restart too, and nothing of them is pending again.
         let mut spool = Spool::open(dir.path()).expect("reopen");
         assert_eq!((kept(&spool), spool.pending_len()), (vec![3, 4], 0));
+        // A frame with none of this bridge's messages keeps them all, across a restart.
+        spool.retain(Some(None)).expect("retain all");
+        let spool_again = Spool::open(dir.path()).expect("reopen");
+        assert_eq!(kept(&spool_again), [1, 2, 3, 4]);
         // A new boot; a new frame ends at 4 of the first: only the new boot's are kept.
         spool.store(&message("b2", 1)).expect("store");
         let after = Position { boot, seq: 4 };

@@ -30,7 +30,8 @@ fn io_error(e: impl std::fmt::Display) -> std::io::Error {
 
 /// A zip of `name`.shp, .shx, .dbf and .prj: one polygon a stay, the ground it covered
 /// (`corners`, counter-clockwise on the map), with its `pass`, `m`, `n`, `section` (when
-/// `sectioned`), `rate`, `area_ha`, `amount_kg`, `from_m` and `to_m`.
+/// `sectioned`), `rate`, `area_ha`, `amount_kg`, `from_m`, `to_m` and `commanded` (a
+/// logical: false where the controller had another rate than the job commanded there).
 pub fn shapefile_zip(
     name: &str,
     stays: &[(Stay, [LatLon; 4])],
@@ -51,6 +52,7 @@ pub fn shapefile_zip(
             let field = field.try_into().map_err(io_error)?;
             table = table.add_numeric_field(field, width, decimals);
         }
+        table = table.add_logical_field("commanded".try_into().map_err(io_error)?);
         let mut writer = shapefile::Writer::new(
             shapefile::ShapeWriter::with_shx(&mut shp, &mut shx),
             table.build_with_dest(&mut dbf),
@@ -79,6 +81,10 @@ pub fn shapefile_zip(
             put("amount_kg", stay.amount_kg);
             put("from_m", stay.from_m);
             put("to_m", stay.to_m);
+            record.insert(
+                "commanded".to_string(),
+                FieldValue::Logical(Some(stay.commanded)),
+            );
             writer
                 .write_shape_and_record(&polygon, &record)
                 .map_err(io_error)?;
@@ -118,8 +124,10 @@ const MAX_GRID_CELLS: f64 = 1_000_000.0;
 /// A zip of `TASKDATA/TASKDATA.XML` (version 4) holding the job as a completed task: the
 /// partfield and its boundary, the product, the prescription as a type-2 grid in DDI 6
 /// (`GRD00001.bin`), and the record as a time log (`TLG00001.xml` and `.bin`): a record
-/// a stay, at its end, with the actual rate (DDI 7, mg/m²) and the running totals of
-/// product (DDI 81, kg) and area (DDI 116, m²), its position status 6 (estimated: dead
+/// a stay, at its end, with the actual rate (DDI 7, mg/m²), the running totals of
+/// product (DDI 81, kg) and area (DDI 116, m²), and the prescription control state (DDI
+/// 158: 1 where the rate was the job's command for the place, 0 where the controller
+/// had another, the last it was given), its position status 6 (estimated: dead
 /// reckoning from the wheel).
 pub fn taskdata_zip(job: &TaskRecord) -> std::io::Result<Vec<u8>> {
     use std::fmt::Write;
@@ -226,14 +234,15 @@ pub fn taskdata_zip(job: &TaskRecord) -> std::io::Result<Vec<u8>> {
     );
     let header = "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<TIM A=\"\" D=\"4\">\n  <PTN A=\"\" \
                   B=\"\" D=\"\"/>\n  <DLV A=\"0007\" B=\"\" C=\"DET1\"/>\n  <DLV A=\"0051\" B=\"\" \
-                  C=\"DET1\"/>\n  <DLV A=\"0074\" B=\"\" C=\"DET1\"/>\n</TIM>\n";
+                  C=\"DET1\"/>\n  <DLV A=\"0074\" B=\"\" C=\"DET1\"/>\n  <DLV A=\"009E\" B=\"\" \
+                  C=\"DET1\"/>\n</TIM>\n";
     // The ISO clock: ms since midnight and days since 1980-01-01, UTC.
     let since_1980_ms = job.finished_ms - 315_532_800_000;
     let days = since_1980_ms
         .div_euclid(86_400_000)
         .clamp(0, i64::from(u16::MAX)) as u16;
     let ms = since_1980_ms.rem_euclid(86_400_000) as u32;
-    let mut log = Vec::with_capacity(job.stays.len() * 33);
+    let mut log = Vec::with_capacity(job.stays.len() * 38);
     let (mut amount_kg, mut area_m2) = (0.0, 0.0);
     for (stay, at) in job.stays {
         amount_kg += stay.amount_kg;
@@ -244,8 +253,12 @@ pub fn taskdata_zip(job: &TaskRecord) -> std::io::Result<Vec<u8>> {
         log.extend_from_slice(&((at.lon * 1e7).round() as i32).to_le_bytes());
         // Position status 6, estimated (dead reckoning): from the wheel, not a GNSS fix.
         log.push(6);
-        log.push(3);
-        for (index, value) in [stay.rate * 100.0, amount_kg, area_m2].iter().enumerate() {
+        log.push(4);
+        let control = if stay.commanded { 1.0 } else { 0.0 };
+        for (index, value) in [stay.rate * 100.0, amount_kg, area_m2, control]
+            .iter()
+            .enumerate()
+        {
             log.push(index as u8);
             log.extend_from_slice(&(value.round() as i32).to_le_bytes());
         }

@@ -7,7 +7,8 @@ use wheelgrid_core::correction::Correction;
 use wheelgrid_core::grid::{FieldGrid, GridSpec};
 use wheelgrid_core::job::recorded::{self, Recorded};
 use wheelgrid_core::job::{
-    Accuracy, Commanded, Control, Event, Input, Job, JobConfig, KeyPress, Sample, Stay, Warning,
+    Accuracy, Commanded, Control, Event, Input, Job, JobConfig, JobState, KeyPress, Sample, Stay,
+    Warning,
 };
 use wheelgrid_core::limits::DEFAULT_MAX_RATE;
 use wheelgrid_core::odometry::{Implement, ImplementSpec, SectionSpec, SensorSpec};
@@ -458,10 +459,19 @@ proptest! {
             prop_assert_eq!(bridge.commanded(), server.commanded(), "message {}", i);
         }
         prop_assert_eq!(diverged(&server), 0);
+        // Every message was checked (a late key's is checked where it arrived).
+        let state = server.state();
+        prop_assert_eq!((state.commands_checked, state.commands_diverged), (inputs.len() as u64, 0));
         prop_assert_eq!(bridge.stays(), server.stays());
         let replayed = Job::replay(config, inputs.iter().copied());
         prop_assert_eq!(replayed.stays(), server.stays());
-        prop_assert_eq!(replayed.state(), bridge.state());
+        // The same state, but for the counts of reports checked (a copy fed its own
+        // commands checks none).
+        let unchecked = |job: &Job| JobState {
+            commands_checked: 0,
+            ..job.state()
+        };
+        prop_assert_eq!(unchecked(&replayed), unchecked(&bridge));
     }
 }
 

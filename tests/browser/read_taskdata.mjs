@@ -1,6 +1,7 @@
 // Reads ISO 11783-10 TaskData with the npm isoxml package, an independent reader, for
 // the format tests: prints the task's partfield, grid, time-log records and the last
-// record's running totals (DDI 81 kg, DDI 116 m²), and the package's warnings.
+// record's running totals (DDI 81 kg, DDI 116 m²), the prescription control states (DDI
+// 158) of the records, and the package's warnings.
 import { readFileSync } from "node:fs";
 import { ISOXMLManager } from "isoxml";
 
@@ -22,5 +23,6 @@ console.log(JSON.stringify({
   total_kg: last["0051_DET1"],
   total_m2: last["0074_DET1"],
   rates: [...new Set((parsed?.timeLogs ?? []).map((r) => r.values["0007_DET1"]))].sort((a, b) => a - b),
+  control_states: (parsed?.timeLogs ?? []).map((r) => r.values["009E_DET1"]),
   warnings: manager.getWarnings(),
 }));

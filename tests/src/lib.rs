@@ -6,6 +6,7 @@
 #![warn(missing_docs)]
 
 pub mod contract;
+pub mod relay;
 
 use reqwest::{Method, StatusCode};
 use serde_json::Value;
@@ -689,38 +690,11 @@ pub fn expected_stays_commanded(
     coefficient: f64,
     commanded_with: Option<f64>,
 ) -> Vec<Value> {
-    use wheelgrid_core::correction::Correction;
-    use wheelgrid_core::grid::{FieldGrid, GridSpec};
-    use wheelgrid_core::job::{Job, JobConfig};
-    use wheelgrid_core::odometry::{Implement, ImplementSpec};
+    use wheelgrid_core::job::Job;
     use wheelgrid_core::simulate::Simulator;
-    let grid = FieldGrid::new(GridSpec {
-        cell_length_m: 40.0,
-        cell_width_m: 3.6,
-        lean_deg: 0.0,
-        cells_along: 7,
-        cells_across: 2,
-    })
-    .expect("grid");
-    let spec: ImplementSpec = serde_json::from_value(paper_implement()).expect("implement");
-    let implement = Implement::new(&spec).expect("implement");
-    let prescription = wheelgrid_core::prescription::parse_json(
-        &grid,
-        prescription().to_string().as_bytes(),
-        f64::INFINITY,
-    )
-    .expect("prescription");
-    let config = |coefficient: f64| JobConfig {
-        grid: grid.clone(),
-        implement: implement.clone(),
-        prescription: std::sync::Arc::new(prescription.clone()),
-        corrections: vec![Correction::Coefficient(coefficient); 2],
-        start_direction: wheelgrid_core::units::Direction::Forward,
-        max_rate: wheelgrid_core::limits::DEFAULT_MAX_RATE,
-        accuracy: Default::default(),
-    };
-    let mut job = Job::new(config(coefficient));
-    let mut bridge = commanded_with.map(|c| Job::new(config(c)));
+    let (config, implement) = strip_job(coefficient);
+    let mut job = Job::new(config);
+    let mut bridge = commanded_with.map(|c| Job::new(strip_job(c).0));
     for step in Simulator::new(&implement, drive) {
         let control = match &mut bridge {
             Some(bridge) => {
@@ -739,6 +713,45 @@ pub fn expected_stays_commanded(
         .iter()
         .map(|s| serde_json::to_value(s).expect("json"))
         .collect()
+}
+
+/// The core's configuration of the job [`Server::seed_job`] makes (the strip field, its
+/// prescription, the study's implement, `coefficient` on both sensors), and the implement.
+pub fn strip_job(
+    coefficient: f64,
+) -> (
+    wheelgrid_core::job::JobConfig,
+    wheelgrid_core::odometry::Implement,
+) {
+    use wheelgrid_core::correction::Correction;
+    use wheelgrid_core::grid::{FieldGrid, GridSpec};
+    use wheelgrid_core::odometry::{Implement, ImplementSpec};
+    let grid = FieldGrid::new(GridSpec {
+        cell_length_m: 40.0,
+        cell_width_m: 3.6,
+        lean_deg: 0.0,
+        cells_along: 7,
+        cells_across: 2,
+    })
+    .expect("grid");
+    let spec: ImplementSpec = serde_json::from_value(paper_implement()).expect("implement");
+    let implement = Implement::new(&spec).expect("implement");
+    let prescription = wheelgrid_core::prescription::parse_json(
+        &grid,
+        prescription().to_string().as_bytes(),
+        f64::INFINITY,
+    )
+    .expect("prescription");
+    let config = wheelgrid_core::job::JobConfig {
+        grid,
+        implement: implement.clone(),
+        prescription: std::sync::Arc::new(prescription),
+        corrections: vec![Correction::Coefficient(coefficient); 2],
+        start_direction: wheelgrid_core::units::Direction::Forward,
+        max_rate: wheelgrid_core::limits::DEFAULT_MAX_RATE,
+        accuracy: Default::default(),
+    };
+    (config, implement)
 }
 
 /// How many messages the simulated drive sends.
@@ -884,6 +897,44 @@ pub fn six_poles_args(server: &str) -> Vec<String> {
     ]
     .map(String::from)
     .to_vec()
+}
+
+/// What pyshp, an independent reader, reads of a zipped Shapefile (the format tests'
+/// `formats/read_shapefile.py`): its fields, records, totals, records not commanded.
+pub fn pyshp_read(dir: &Path, zip: &[u8]) -> Value {
+    let path = dir.join("read-back.zip");
+    std::fs::write(&path, zip).expect("written");
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/formats/read_shapefile.py");
+    let out = std::process::Command::new("python3")
+        .arg(script)
+        .arg(&path)
+        .output()
+        .expect("python3 runs");
+    assert!(
+        out.status.success(),
+        "pyshp could not read it: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("json")
+}
+
+/// What the npm isoxml package, an independent reader, reads of TaskData
+/// (`browser/read_taskdata.mjs`): its task, time log, totals and control states.
+pub fn isoxml_read(dir: &Path, zip: &[u8]) -> Value {
+    let file = dir.join("taskdata.zip");
+    std::fs::write(&file, zip).expect("written");
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/browser/read_taskdata.mjs");
+    let out = std::process::Command::new("node")
+        .arg(script)
+        .arg(&file)
+        .output()
+        .expect("node runs");
+    assert!(
+        out.status.success(),
+        "isoxml could not read it: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("json")
 }
 
 /// Runs `wheelgrid-bridge` with arguments; the device token in its environment.

@@ -10,7 +10,7 @@ use std::path::Path;
 use std::time::Instant;
 use wheelgrid_core::grid::{FieldGrid, GridSpec, LocalPoint, Origin};
 use wheelgrid_core::units::CellIndex;
-use wheelgrid_tests::{Server, north_12, send};
+use wheelgrid_tests::{Server, isoxml_read, north_12, pyshp_read, send};
 
 /// api.md's example field, [`north_12`] as the server stores it: 7 x 10 cells of 40 m x
 /// 20 m, rows bearing 12.5 degrees, at 43.83 N 125.35 E: UTM zone 51N.
@@ -408,23 +408,6 @@ async fn finished_job(server: &Server) -> (wheelgrid_tests::Seeded, Vec<Value>) 
 }
 
 /// What pyshp reads in a zipped Shapefile (see the script).
-fn pyshp_read(dir: &Path, zip: &[u8]) -> Value {
-    let path = dir.join("read-back.zip");
-    std::fs::write(&path, zip).expect("written");
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/formats/read_shapefile.py");
-    let out = std::process::Command::new("python3")
-        .arg(script)
-        .arg(&path)
-        .output()
-        .expect("python3 runs");
-    assert!(
-        out.status.success(),
-        "pyshp could not read it: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("json")
-}
-
 #[tokio::test]
 async fn the_as_applied_shapefile_opens_in_pyshp_with_the_records_totals() {
     let server = Server::start().await;
@@ -458,9 +441,11 @@ async fn the_as_applied_shapefile_opens_in_pyshp_with_the_records_totals() {
             "area_ha",
             "amount_kg",
             "from_m",
-            "to_m"
+            "to_m",
+            "commanded"
         ])
     );
+    assert_eq!(read["not_commanded"], 0, "{read}");
     assert!(
         read["prj"]
             .as_str()
@@ -618,20 +603,7 @@ async fn the_as_applied_taskdata_opens_in_the_isoxml_package_with_the_records_to
         .expect("download");
     assert_eq!(response.status(), StatusCode::OK);
     let zip = response.bytes().await.expect("bytes");
-    let file = server.dir.path().join("taskdata.zip");
-    std::fs::write(&file, &zip).expect("written");
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/browser/read_taskdata.mjs");
-    let out = std::process::Command::new("node")
-        .arg(script)
-        .arg(&file)
-        .output()
-        .expect("node runs");
-    assert!(
-        out.status.success(),
-        "isoxml could not read it: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let read: Value = serde_json::from_slice(&out.stdout).expect("json");
+    let read = isoxml_read(server.dir.path(), &zip);
     println!("isoxml read: {read}");
     assert_eq!(read["warnings"], json!([]), "{read}");
     assert_eq!(read["version"], 4);
@@ -658,6 +630,12 @@ async fn the_as_applied_taskdata_opens_in_the_isoxml_package_with_the_records_to
     rates.sort();
     rates.dedup();
     assert_eq!(read["rates"], json!(rates));
+    // Every stay was the job's command (DDI 158, prescription control state, 1).
+    let control: Vec<i64> = stays
+        .iter()
+        .map(|s| i64::from(s["commanded"] == true))
+        .collect();
+    assert_eq!(read["control_states"], json!(control));
     // And wheelgrid reads its own prescription grid back onto the field.
     let (_, field) =
         send(server.admin(Method::GET, &format!("/api/v1/fields/{}", seeded.field_id))).await;

@@ -241,10 +241,13 @@ async fn the_record_comes_as_json_csv_and_geojson_and_the_live_feed_streams() {
         .await
         .expect("text");
     let lines: Vec<&str> = csv.lines().collect();
-    assert_eq!(lines[0], "pass,m,n,from_m,to_m,area_ha,rate,amount_kg");
+    assert_eq!(
+        lines[0],
+        "pass,m,n,from_m,to_m,area_ha,rate,amount_kg,commanded"
+    );
     assert_eq!(lines.len(), 15);
     assert!(
-        lines[1].starts_with("0,1,1,0.000,40.000,0.014400,101,"),
+        lines[1].starts_with("0,1,1,0.000,40.000,0.014400,101,") && lines[1].ends_with(",true"),
         "{}",
         lines[1]
     );

@@ -12,9 +12,9 @@
 use super::control::{Commanded, Control};
 use super::{
     CAPTURE_FRACTION, CAPTURE_MIN_M, CHECKPOINT_SPACING_M, DISAGREEMENT_CLEAR, DISAGREEMENT_RAISE,
-    DISAGREEMENT_WINDOW_M, DIVERGED_EVERY_MS, Event, Input, JobConfig, JobState, MIN_SEGMENT_M,
-    PASS_LENGTH_FRACTION, PASS_LENGTH_MIN_M, Phase, SEGMENT_COEFFICIENT_LIMIT, SPEED_WINDOW_MS,
-    Sample, SectionState, Stay, Warning, WarningSummary, flow_kg_min,
+    DISAGREEMENT_WINDOW_M, Event, Input, JobConfig, JobState, MIN_SEGMENT_M, PASS_LENGTH_FRACTION,
+    PASS_LENGTH_MIN_M, Phase, SEGMENT_COEFFICIENT_LIMIT, SPEED_WINDOW_MS, Sample, SectionState,
+    Stay, Warning, WarningSummary, flow_kg_min,
 };
 use crate::correction::Correction;
 use crate::limits::above_ceiling;
@@ -337,8 +337,7 @@ pub(super) struct Machine {
     inputs: u64,
     /// What the rate controller has now.
     controller: Arc<Commanded>,
-    /// When `command_diverged` was last raised, in the bridge's clock (and boot).
-    diverged_at: Option<(u64, u64)>,
+
     /// How many boot epochs began, to tell the clocks of two boots apart.
     epochs: u64,
 }
@@ -379,7 +378,6 @@ impl Machine {
             warnings: Vec::new(),
             inputs: 0,
             controller,
-            diverged_at: None,
             epochs: 0,
             config,
         }
@@ -501,12 +499,13 @@ impl Machine {
     }
 
     /// What the controller was given as a result of the input just taken: the job's own
-    /// command, nothing new, or what a bridge reports it commanded (checked against the
-    /// job's when asked, `command_diverged` at most once a minute). Each channel whose
+    /// command, nothing new, or what a bridge reports it commanded. Each channel whose
     /// controller now has another rate than the job commands is held at it from here
-    /// (from the start of a stay this input opened).
-    pub(super) fn apply_control(&mut self, control: &Control, events: &mut Vec<Event>) {
+    /// (from the start of a stay this input opened). Answers the check of a report, when
+    /// it asks for one: whether the report differs from the job's own command, and that.
+    pub(super) fn apply_control(&mut self, control: &Control) -> Option<(bool, Commanded)> {
         let ideal = self.commanded();
+        let mut checked = None;
         let real = match control {
             Control::Followed => {
                 if *self.controller == ideal {
@@ -517,8 +516,8 @@ impl Machine {
             }
             Control::Held => self.controller.clone(),
             Control::Reported { commanded, check } => {
-                if *check && **commanded != ideal {
-                    self.diverged(commanded, &ideal, events);
+                if *check {
+                    checked = Some((**commanded != ideal, ideal.clone()));
                 }
                 commanded.clone()
             }
@@ -545,28 +544,12 @@ impl Machine {
             channel.held = held;
         }
         self.controller = real;
+        checked
     }
 
-    /// Raises `command_diverged`, at most once a minute of the bridge's clock.
-    fn diverged(&mut self, bridge: &Commanded, server: &Commanded, events: &mut Vec<Event>) {
-        let now = (self.epochs, self.last_t_ms);
-        if self
-            .diverged_at
-            .is_some_and(|(epoch, t)| epoch == now.0 && now.1 < t + DIVERGED_EVERY_MS)
-        {
-            return;
-        }
-        self.diverged_at = Some(now);
-        let seq = self.last_seq.unwrap_or(0);
-        self.warn(
-            Warning::CommandDiverged {
-                seq,
-                bridge: Box::new(bridge.clone()),
-                server: Box::new(server.clone()),
-            },
-            false,
-            events,
-        );
+    /// How many boot epochs began, and the bridge's clock now: a moment of the stream.
+    pub(super) fn clock(&self) -> (u64, u64) {
+        (self.epochs, self.last_t_ms)
     }
 
     /// Ends the job: the open stay is closed and later inputs are not read.
@@ -1497,6 +1480,8 @@ impl Machine {
             uncertainty_m: finite(self.uncertainty_m()),
             sections: commanded.sections,
             controller,
+            commands_checked: 0,
+            commands_diverged: 0,
             late_keys: Vec::new(),
             warnings: self.warnings.clone(),
         }

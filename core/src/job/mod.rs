@@ -374,6 +374,10 @@ pub enum Warning {
     },
 }
 
+fn is_zero(n: &u64) -> bool {
+    *n == 0
+}
+
 /// Writes a finite number as itself and any other as `null`: JSON has no NaN or infinity,
 /// and a serializer that wrote them as text would answer something no client can read.
 fn finite_or_null<S: Serializer>(value: &f64, serializer: S) -> Result<S::Ok, S::Error> {
@@ -579,6 +583,13 @@ pub struct JobState {
     /// protocol-1 bridge hearing only its backlog, a bridge that disagrees).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub controller: Option<Commanded>,
+    /// How many of a protocol-2 bridge's reports of what it commanded were compared
+    /// with this job's own command for the same message.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub commands_checked: u64,
+    /// How many of them differed (each a bug; warned as `command_diverged`).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub commands_diverged: u64,
     /// The latest keys that reached the job late, each placed where it was pressed.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub late_keys: Vec<LateKey>,

@@ -16,10 +16,17 @@
 //! a boot epoch: the clocks of two boots cannot be compared. Everything here is a
 //! function of the inputs and their order, so every copy of a job fed the same inputs
 //! does the same.
+//!
+//! The check of a bridge's reports lives here too, outside the machine: a report is
+//! checked once, where its message arrives, and going back for a late key must not
+//! forget that one differed.
 
 use super::control::{Commanded, Control, command_of};
 use super::machine::Machine;
-use super::{Event, Input, JobConfig, JobState, KeyPress, LateKey, Phase, Sample, Stay};
+use super::{
+    DIVERGED_EVERY_MS, Event, Input, JobConfig, JobState, KeyPress, LateKey, Phase, Sample, Stay,
+    Warning, WarningSummary,
+};
 use crate::odometry::SensorCounts;
 use crate::units::PulseCount;
 use crate::wire::Command;
@@ -148,6 +155,18 @@ pub struct Job {
     machine: Machine,
     history: History,
     late: VecDeque<LateKey>,
+    reports: Reports,
+}
+
+/// What the check of a bridge's reports found.
+#[derive(Debug, Clone, Default)]
+struct Reports {
+    checked: u64,
+    diverged: u64,
+    /// The `command_diverged` warning, once one was raised.
+    warning: Option<WarningSummary>,
+    /// When it was last raised: a moment of the stream ([`Machine::clock`]).
+    raised_at: Option<(u64, u64)>,
 }
 
 impl Job {
@@ -160,6 +179,7 @@ impl Job {
             machine,
             history,
             late: VecDeque::new(),
+            reports: Reports::default(),
         }
     }
 
@@ -206,6 +226,9 @@ impl Job {
     pub fn state(&self) -> JobState {
         let mut state = self.machine.state();
         state.late_keys = self.late.iter().cloned().collect();
+        state.commands_checked = self.reports.checked;
+        state.commands_diverged = self.reports.diverged;
+        state.warnings.extend(self.reports.warning.clone());
         state
     }
 
@@ -227,7 +250,7 @@ impl Job {
         match input {
             Input::Boot => {
                 if self.machine.feed(Input::Boot, &mut events) {
-                    self.machine.apply_control(&Control::Held, &mut events);
+                    self.machine.apply_control(&Control::Held);
                 }
                 self.history.reset(&mut self.machine);
             }
@@ -272,7 +295,9 @@ impl Job {
         if !taken {
             return;
         }
-        self.machine.apply_control(control, events);
+        if let Some((diverged, own)) = self.machine.apply_control(control) {
+            self.check(diverged, own, events);
+        }
         self.history.steps.push_back(Step {
             fed,
             controller: self.machine.controller().clone(),
@@ -366,6 +391,40 @@ impl Job {
         self.late.push_back(late.clone());
         events.push(Event::KeyPlaced(late));
         self.take(Fed::Arrived(press.seq), control, events);
+    }
+
+    /// Counts a checked report, and warns `command_diverged` for one that differs, at
+    /// most once a minute of the bridge's clock (the count says how many did).
+    fn check(&mut self, diverged: bool, own: super::Commanded, events: &mut Vec<Event>) {
+        self.reports.checked += 1;
+        if !diverged {
+            return;
+        }
+        self.reports.diverged += 1;
+        let now = self.machine.clock();
+        if let Some(w) = &mut self.reports.warning {
+            w.count = self.reports.diverged;
+        }
+        if self
+            .reports
+            .raised_at
+            .is_some_and(|(epoch, t)| epoch == now.0 && now.1 < t + DIVERGED_EVERY_MS)
+        {
+            return;
+        }
+        self.reports.raised_at = Some(now);
+        let warning = Warning::CommandDiverged {
+            seq: self.machine.last_seq().unwrap_or(0),
+            bridge: Box::new(self.machine.controller().as_ref().clone()),
+            server: Box::new(own),
+        };
+        self.reports.warning = Some(WarningSummary {
+            code: warning.code(),
+            count: self.reports.diverged,
+            active: false,
+            latest: warning.clone(),
+        });
+        events.push(Event::Warned(warning));
     }
 
     /// Takes a step again, with what the controller had after it the first time.

@@ -171,8 +171,9 @@ pub(crate) fn download_name(field: &str, field_id: i64, at_ms: i64, what: &str) 
     format!("{slug}_{day}_{what}")
 }
 
-/// The record as CSV; a `section` column is added when the implement has sections (so
-/// without them the file is what it always was).
+/// The record as CSV; a `section` column is added when the implement has sections, and
+/// every file ends with `commanded` (`false` where the controller had another rate than
+/// the job commanded for that place: what it was given last, while none reached it).
 fn stays_csv(stays: &[Stay], sectioned: bool) -> anyhow::Result<String> {
     let mut out = csv::Writer::from_writer(Vec::new());
     let mut header = vec![
@@ -188,6 +189,7 @@ fn stays_csv(stays: &[Stay], sectioned: bool) -> anyhow::Result<String> {
     if sectioned {
         header.push("section");
     }
+    header.push("commanded");
     out.write_record(&header)?;
     for s in stays {
         let mut record = vec![
@@ -203,6 +205,7 @@ fn stays_csv(stays: &[Stay], sectioned: bool) -> anyhow::Result<String> {
         if sectioned {
             record.push(s.section.map_or(String::new(), |i| i.to_string()));
         }
+        record.push(s.commanded.to_string());
         out.write_record(&record)?;
     }
     Ok(String::from_utf8(out.into_inner()?)?)

@@ -1,0 +1,462 @@
+//! A dead spot in the field, as a farm meets it: the real bridge program, fed a tractor's
+//! counter on its standard input in real time (10 Hz, one 280 m pass over 40 m cells whose
+//! rates differ), its link to the server through a relay that goes silent from 30 s to
+//! 70 s of the pass (open connections stall, new ones are refused), or refuses every
+//! connection for a minute, or goes silent while the bridge is killed -9 and started
+//! again in the middle of it.
+//!
+//! What the controller was given is what the bridge writes on its standard output, as it
+//! writes it. For each tenth of a second of the drive, the rate the controller had is
+//! compared with the rate the method commands there (the same drive through the core,
+//! no outage): the metres driven under another rate are counted. And every stay of the
+//! record is compared with what the controller had over its ground.
+//!
+//! A protocol-2 bridge runs the job itself: the dip changes nothing but the server's
+//! view. A protocol-1 bridge (the old behaviour, kept) holds the rate it last heard
+//! through the dip, and its record says so: those stays are not commanded, in every
+//! export. These run in real time (about two minutes each), on SQLite only: they test the
+//! bridge and the record, not the database.
+
+use reqwest::Method;
+use serde_json::Value;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
+use tokio::process::{Child, ChildStdin};
+use tokio::time::Instant;
+use wheelgrid_core::job::Job;
+use wheelgrid_core::simulate::{Drive, Emitted, Simulator, Step};
+use wheelgrid_core::units::Key;
+use wheelgrid_tests::relay::{Link, Relay, until};
+use wheelgrid_tests::{
+    Seeded, Server, bridge_command, isoxml_read, on_postgres, pyshp_read, send, strip_job,
+};
+
+/// When the dead spot begins and ends, seconds into the pass.
+const DIP: (u64, u64) = (30, 70);
+/// How long connections are refused, from 30 s into the pass.
+const REFUSED_S: u64 = 60;
+/// When the bridge is killed in the dip, seconds into the pass.
+const KILL_AT_S: u64 = 50;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Outage {
+    /// Silent from 30 s to 70 s.
+    Silent,
+    /// Every connection closed and refused for a minute from 30 s.
+    Refused,
+    /// Silent from 30 s to 70 s, the bridge killed -9 at 50 s and started again.
+    SilentAndKilled,
+}
+
+/// The tractor: the simulated drive, one pass.
+fn tractor() -> Vec<Step> {
+    let (_, implement) = strip_job(0.038);
+    let drive = Drive {
+        passes: 1,
+        pass_length_m: 279.0,
+        seed: 3,
+        ..Drive::default()
+    };
+    Simulator::new(&implement, drive).collect()
+}
+
+/// A step as the microcontroller prints it (its clock starts a second before the drive).
+fn line(step: &Step) -> String {
+    let t = step.t_ms + 1_000;
+    match step.emitted {
+        Emitted::Sample(counts) => {
+            let c = |i: usize| counts.0[i].map_or(0, |c| c.0);
+            format!("S {t} {} {}\n", c(0), c(1))
+        }
+        Emitted::Key(key) => format!("K {t} {}\n", key.as_str()),
+    }
+}
+
+/// One bridge process: its standard input (the counter), and what it gives the
+/// controller, with when, into `commands`.
+struct Bridge {
+    child: Child,
+    stdin: Option<ChildStdin>,
+}
+
+fn start_bridge(
+    seeded: &Seeded,
+    relay: &Relay,
+    spool: &std::path::Path,
+    protocol: &str,
+    commands: &Arc<Mutex<Vec<(Instant, Value)>>>,
+) -> Bridge {
+    let spool = spool.to_str().expect("path");
+    let args = [
+        "--server",
+        relay.url.as_str(),
+        "--spool",
+        spool,
+        "--max-backoff",
+        "1",
+        "--drain-timeout",
+        "120",
+        "--protocol",
+        protocol,
+        "stdin",
+    ];
+    let mut command = bridge_command(&seeded.device_token, &args);
+    command.stdin(std::process::Stdio::piped());
+    let mut child = command.spawn().expect("the bridge starts");
+    let stdin = child.stdin.take();
+    let stdout = child.stdout.take().expect("stdout");
+    let commands = commands.clone();
+    tokio::spawn(async move {
+        let mut lines = BufReader::new(stdout).lines();
+        while let Ok(Some(line)) = lines.next_line().await {
+            if let Ok(command) = serde_json::from_str::<Value>(&line) {
+                commands
+                    .lock()
+                    .expect("commands")
+                    .push((Instant::now(), command));
+            }
+        }
+    });
+    let stderr = child.stderr.take().expect("stderr");
+    tokio::spawn(async move {
+        let mut lines = BufReader::new(stderr).lines();
+        while let Ok(Some(line)) = lines.next_line().await {
+            eprintln!("bridge: {line}");
+        }
+    });
+    Bridge {
+        child,
+        stdin: Some(stdin.expect("stdin")),
+    }
+}
+
+/// What a drive through the dead spot came to.
+struct Drove {
+    steps: Vec<Step>,
+    /// When the drive began: step `i` happens at `start + t_ms` (its line goes to the
+    /// bridge then, or, while the bridge restarts, as soon as it can read).
+    start: Instant,
+    commands: Vec<(Instant, Value)>,
+    /// When the bridge was killed, if it was.
+    killed: Option<Instant>,
+}
+
+/// Drives the pass through `outage` with a bridge speaking `protocol`, in real time.
+async fn drive(server: &Server, seeded: &Seeded, protocol: &str, outage: Outage) -> Drove {
+    let relay = Relay::start(&server.base).await;
+    let spool = tempfile::tempdir().expect("spool");
+    let commands = Arc::new(Mutex::new(Vec::new()));
+    let mut bridge = start_bridge(seeded, &relay, spool.path(), protocol, &commands);
+    // The driver waits at the headland until the cab says the bridge has the job.
+    let job_id = seeded.job_id;
+    assert!(
+        until(Duration::from_secs(20), || {
+            commands
+                .lock()
+                .expect("commands")
+                .iter()
+                .any(|(_, c)| c["job_id"] == job_id)
+        })
+        .await,
+        "the bridge never had job {job_id}"
+    );
+    let steps = tractor();
+    let pass_start = steps
+        .iter()
+        .find(|s| s.emitted == Emitted::Key(Key::PassStart))
+        .expect("pass start")
+        .t_ms;
+    let at = |s: u64| pass_start + s * 1000;
+    let (from, to, kill) = match outage {
+        Outage::Silent => (at(DIP.0), at(DIP.1), None),
+        Outage::Refused => (at(DIP.0), at(DIP.0 + REFUSED_S), None),
+        Outage::SilentAndKilled => (at(DIP.0), at(DIP.1), Some(at(KILL_AT_S))),
+    };
+    let cut = match outage {
+        Outage::Refused => Link::Down,
+        _ => Link::Silent,
+    };
+    let start = Instant::now();
+    let mut killed = None;
+    for step in &steps {
+        tokio::time::sleep_until(start + Duration::from_millis(step.t_ms)).await;
+        if step.t_ms >= from && step.t_ms < to {
+            relay.set(cut);
+        } else if step.t_ms >= to {
+            relay.set(Link::Open);
+        }
+        if kill.is_some_and(|k| step.t_ms >= k) && killed.is_none() {
+            killed = Some(Instant::now());
+            bridge.child.start_kill().expect("kill -9");
+            let _ = bridge.child.wait().await;
+            bridge = start_bridge(seeded, &relay, spool.path(), protocol, &commands);
+        }
+        let stdin = bridge.stdin.as_mut().expect("stdin");
+        stdin
+            .write_all(line(step).as_bytes())
+            .await
+            .expect("the bridge reads its counter");
+    }
+    relay.set(Link::Open);
+    // The counter stops: the bridge drains its spool and exits.
+    drop(bridge.stdin.take());
+    let status = tokio::time::timeout(Duration::from_secs(180), bridge.child.wait())
+        .await
+        .expect("the bridge drains within 3 minutes")
+        .expect("exit");
+    assert!(status.success(), "the bridge exited with {status}");
+    let commands = commands.lock().expect("commands").clone();
+    Drove {
+        steps,
+        start,
+        commands,
+        killed,
+    }
+}
+
+impl Drove {
+    /// From the kill to the restarted bridge's first command: how long the controller
+    /// heard nothing.
+    fn restart(&self) -> Option<Duration> {
+        let killed = self.killed?;
+        let back = self.commands.iter().find(|(t, _)| *t > killed)?.0;
+        Some(back - killed)
+    }
+}
+
+/// The rate a command meters on the whole implement (0 when it does not meter).
+fn metered(command: &Value) -> f64 {
+    if command["applying"] == true {
+        command["rate"].as_f64().unwrap_or(0.0)
+    } else {
+        0.0
+    }
+}
+
+/// The drive, step by step: the true ground covered until the next step, the pass and
+/// the method's corrected distance at the step (the server's view), what the method
+/// commands there, and what the controller had until the next step.
+struct Tenths {
+    rows: Vec<Tenth>,
+}
+
+struct Tenth {
+    true_m: f64,
+    next_true_m: f64,
+    pass: u32,
+    applying: bool,
+    s_m: f64,
+    next_s_m: f64,
+    method: f64,
+    controller: f64,
+}
+
+fn tenths(drove: &Drove) -> Tenths {
+    let (config, _) = strip_job(0.038);
+    let mut method = Job::new(config);
+    let mut states = Vec::with_capacity(drove.steps.len());
+    for step in &drove.steps {
+        method.feed(step.input());
+        let state = method.state();
+        states.push((
+            state.pass,
+            state.phase == wheelgrid_core::job::Phase::Applying,
+            state.distance_m,
+            method.commanded().channel_value(0),
+        ));
+    }
+    // What the controller had at a moment: the last command it was given by then.
+    let had = |at: Instant| {
+        drove
+            .commands
+            .iter()
+            .rev()
+            .find(|(t, _)| *t <= at)
+            .map_or(0.0, |(_, c)| metered(c))
+    };
+    let mut rows = Vec::new();
+    for i in 0..drove.steps.len().saturating_sub(1) {
+        // Until the next step happens on the drive's clock (while a killed bridge
+        // restarts, the controller keeps what it had).
+        let next = drove.start + Duration::from_millis(drove.steps[i + 1].t_ms);
+        let (pass, applying, s_m, method) = states[i];
+        rows.push(Tenth {
+            true_m: drove.steps[i].true_distance_m,
+            next_true_m: drove.steps[i + 1].true_distance_m,
+            pass,
+            applying,
+            s_m,
+            next_s_m: states[i + 1].2,
+            method,
+            controller: had(next - Duration::from_millis(1)),
+        });
+    }
+    Tenths { rows }
+}
+
+impl Tenths {
+    /// Metres of ground driven under another rate than the method's.
+    fn wrong_m(&self) -> f64 {
+        self.rows
+            .iter()
+            .filter(|r| (r.controller - r.method).abs() > 1e-9)
+            .map(|r| (r.next_true_m - r.true_m).max(0.0))
+            .sum()
+    }
+
+    /// For each stay of the record, the metres of it over which the controller had
+    /// another rate than the stay says.
+    fn claimed_m(&self, stay: &Value) -> f64 {
+        let (pass, from, to, rate) = (
+            stay["pass"].as_u64().expect("pass") as u32,
+            stay["from_m"].as_f64().expect("from"),
+            stay["to_m"].as_f64().expect("to"),
+            stay["rate"].as_f64().expect("rate"),
+        );
+        self.rows
+            .iter()
+            .filter(|r| r.pass == pass && r.applying && (r.controller - rate).abs() > 1e-9)
+            .map(|r| (r.next_s_m.min(to) - r.s_m.max(from)).max(0.0))
+            .sum()
+    }
+}
+
+async fn record(server: &Server, seeded: &Seeded) -> (Value, Vec<Value>) {
+    let job = format!("/api/v1/jobs/{}", seeded.job_id);
+    let (status, view) = send(server.admin(Method::POST, &format!("{job}/finish"))).await;
+    assert!(status.is_success(), "{view}");
+    let (_, stays) = send(server.admin(Method::GET, &format!("{job}/as-applied"))).await;
+    (view, stays.as_array().expect("stays").clone())
+}
+
+fn diverged(view: &Value) -> u64 {
+    view["warnings"]
+        .as_array()
+        .expect("warnings")
+        .iter()
+        .filter(|w| w["code"] == "command_diverged")
+        .map(|w| w["count"].as_u64().unwrap_or(0))
+        .sum()
+}
+
+/// Drives the dead spot with a protocol-2 bridge and checks: the controller had the
+/// method's rate all along (a sample's travel at a boundary aside; with a kill, what the
+/// bridge's restart takes), and no stay claims a rate the controller did not have.
+async fn protocol_2_through(outage: Outage) {
+    if on_postgres() {
+        return;
+    }
+    let server = Server::start().await;
+    let seeded = server.seed_job(0.038).await;
+    let drove = drive(&server, &seeded, "2", outage).await;
+    let tenths = tenths(&drove);
+    let wrong = tenths.wrong_m() + 0.0;
+    let (view, stays) = record(&server, &seeded).await;
+    let claimed: Vec<f64> = stays.iter().map(|s| tenths.claimed_m(s)).collect();
+    let worst = claimed.iter().copied().fold(0.0, f64::max);
+    println!(
+        "{outage:?}, protocol 2: {wrong:.2} m driven under another rate than the method's; \
+         {} stays, the worst claims {worst:.2} m the controller did not have; the controller \
+         heard nothing for {:?} while the bridge restarted",
+        stays.len(),
+        drove.restart()
+    );
+    // A killed bridge is away while it restarts: a boundary crossed then is late by that.
+    let allowed = 0.3 + drove.restart().map_or(0.0, |d| d.as_secs_f64() * 2.75);
+    assert!(wrong <= allowed, "{wrong:.2} m under a wrong rate");
+    assert!(worst <= 0.3 + allowed, "a stay claims {worst:.2} m");
+    assert!(
+        stays.iter().all(|s| s["commanded"] == true),
+        "every stay was commanded"
+    );
+    assert_eq!(diverged(&view), 0, "{view}");
+    assert!(stays.len() >= 7, "{stays:?}");
+}
+
+#[tokio::test]
+async fn a_protocol_2_bridge_meters_the_cells_rates_through_a_40_s_dead_spot() {
+    protocol_2_through(Outage::Silent).await;
+}
+
+#[tokio::test]
+async fn a_protocol_2_bridge_meters_on_through_a_minute_of_refused_connections() {
+    protocol_2_through(Outage::Refused).await;
+}
+
+#[tokio::test]
+async fn a_protocol_2_bridge_killed_and_restarted_in_the_dead_spot_meters_on_from_its_disk() {
+    protocol_2_through(Outage::SilentAndKilled).await;
+}
+
+/// A protocol-1 bridge holds the last rate it heard through the dip: the record says so.
+#[tokio::test]
+async fn a_protocol_1_bridge_in_the_dead_spot_is_recorded_as_not_commanded_in_every_export() {
+    if on_postgres() {
+        return;
+    }
+    let server = Server::start().await;
+    let seeded = server.seed_job(0.038).await;
+    let drove = drive(&server, &seeded, "1", Outage::Silent).await;
+    let tenths = tenths(&drove);
+    let wrong = tenths.wrong_m();
+    let (_, stays) = record(&server, &seeded).await;
+    let claimed: Vec<f64> = stays.iter().map(|s| tenths.claimed_m(s)).collect();
+    let worst = claimed.iter().copied().fold(0.0, f64::max);
+    let held: Vec<&Value> = stays.iter().filter(|s| s["commanded"] == false).collect();
+    println!(
+        "protocol 1: {wrong:.2} m driven under another rate than the method's; {} stays, \
+         {} not commanded; the worst claims {worst:.2} m the controller did not have",
+        stays.len(),
+        held.len()
+    );
+    // The old behaviour: the controller held its rate through the dip.
+    assert!(wrong > 40.0, "{wrong:.2} m");
+    // The record says what it held, and where: no stay claims what did not happen, but
+    // for what the server cannot know of a protocol-1 bridge: a message up to 0.5 s late
+    // is taken as in time (the link's ordinary jitter), and its command reached the
+    // controller that much later (at 2.6 m/s, 1.3 m).
+    assert!(worst <= 1.5, "a stay claims {worst:.2} m");
+    assert!(!held.is_empty(), "{stays:?}");
+    let held_m: f64 = held
+        .iter()
+        .map(|s| s["to_m"].as_f64().unwrap_or(0.0) - s["from_m"].as_f64().unwrap_or(0.0))
+        .sum();
+    assert!(
+        (held_m - wrong * 1.038 * (1.0 - 0.038)).abs() < 12.0,
+        "{held_m:.1} m not commanded against {wrong:.1} m held"
+    );
+    // Every export says so.
+    let path = format!("/api/v1/jobs/{}/as-applied", seeded.job_id);
+    let get = async |format: &str| {
+        server
+            .admin(Method::GET, &format!("{path}?format={format}"))
+            .send()
+            .await
+            .expect("download")
+            .bytes()
+            .await
+            .expect("bytes")
+    };
+    let csv = String::from_utf8(get("csv").await.to_vec()).expect("utf-8");
+    let not_in_csv = csv
+        .lines()
+        .skip(1)
+        .filter(|l| l.ends_with(",false"))
+        .count();
+    assert_eq!(not_in_csv, held.len(), "{csv}");
+    let geojson: Value = serde_json::from_slice(&get("geojson").await).expect("geojson");
+    let not_in_geojson = geojson["features"]
+        .as_array()
+        .expect("features")
+        .iter()
+        .filter(|f| f["properties"]["commanded"] == false)
+        .count();
+    assert_eq!(not_in_geojson, held.len());
+    let shapefile = pyshp_read(server.dir.path(), &get("shapefile").await);
+    assert_eq!(shapefile["not_commanded"], held.len(), "{shapefile}");
+    let taskdata = isoxml_read(server.dir.path(), &get("isoxml").await);
+    let states = taskdata["control_states"].as_array().expect("states");
+    let zeros = states.iter().filter(|s| s.as_i64() == Some(0)).count();
+    assert_eq!(zeros, held.len(), "{taskdata}");
+}
