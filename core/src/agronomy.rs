@@ -51,6 +51,9 @@ pub struct Agronomy {
     pub applied: f64,
     /// Every cell worked, in (m, n) order.
     pub worked: Vec<CellOutcome>,
+    /// The stays whose rate was not the job's command for their place (the controller
+    /// had another: the last it was given), how many, their area and their product.
+    pub not_commanded: (usize, f64, f64),
 }
 
 impl Agronomy {
@@ -62,9 +65,15 @@ impl Agronomy {
         let mut by_cell: Vec<Option<(f64, f64)>> = vec![None; grid.cell_count()];
         let mut prescribed_worked = 0.0;
         let (mut worked_ha, mut applied) = (0.0, 0.0);
+        let mut not_commanded = (0, 0.0, 0.0);
         for s in stays {
             worked_ha += s.area_ha;
             applied += s.amount_kg;
+            if !s.commanded {
+                not_commanded.0 += 1;
+                not_commanded.1 += s.area_ha;
+                not_commanded.2 += s.amount_kg;
+            }
             let cell = CellIndex { m: s.m, n: s.n };
             if let (Some(offset), Some(rate)) = (grid.cell_offset(cell), prescription.rate(cell)) {
                 prescribed_worked += rate * s.area_ha;
@@ -103,6 +112,7 @@ impl Agronomy {
             prescribed_worked,
             applied,
             worked,
+            not_commanded,
         }
     }
 

@@ -26,6 +26,8 @@ const DEVICE_TOKEN = env("WG_DEVICE_TOKEN");
 const FREE_DEVICE_TOKEN = env("WG_FREE_DEVICE_TOKEN");
 const BOOM_JOB = env("WG_BOOM_JOB");
 const BOOM_TOKEN = env("WG_BOOM_TOKEN");
+const DIP_JOB = env("WG_DIP_JOB");
+const DIP_TOKEN = env("WG_DIP_TOKEN");
 const SHOTS = process.env.WG_SHOTS || "screenshots";
 mkdirSync(SHOTS, { recursive: true });
 
@@ -606,6 +608,114 @@ await step("the cab keys fit a phone on its side", async () => {
   await cab.locator("#next-key:enabled", { hasText: "Pass end" }).click();
   await cab.locator("#press", { hasText: `Pass end confirmed — pass ${pass + 1}` }).waitFor();
   await cab.setViewportSize({ width: 390, height: 844 });
+});
+
+await step("cab presses made in a dead spot count where they were pressed, and the page says how late they came", async () => {
+  // The implement's bridge (protocol 2), reading the counter this step prints: 10 Hz, real
+  // time, 2.5 m/s, no slip, on the study's wheel (0.62 m, 360 and 30 pulses a turn).
+  const bridge = spawn(BRIDGE, ["--server", BASE, "--max-backoff", "1", "stdin"],
+    { env: { ...process.env, WHEELGRID_DEVICE_TOKEN: DIP_TOKEN, WHEELGRID_LOG: "warn" }, stdio: ["pipe", "pipe", "inherit"] });
+  let lines = "";
+  let holds = false;
+  bridge.stdout.on("data", (chunk) => {
+    lines += chunk;
+    if (lines.includes(`"job_id":${DIP_JOB}`)) holds = true;
+  });
+  const perMetre = (pulses) => pulses / (Math.PI * 0.62);
+  const SPEED = 2.5, ROW = 80, TURN = 12;
+  // The tractor waits at the headland until its Pass start is confirmed (at `go` s), then
+  // drives: pass 0 from the start edge, a 12 m turn, pass 1 back. `along(t)`: metres
+  // driven at `t` s.
+  let go = Infinity;
+  const along = (t) => Math.min(SPEED * Math.max(0, t - go), 2 * ROW + TURN);
+  const started = Date.now();
+  const now = () => (Date.now() - started) / 1000;
+  const m1 = (x) => x.toFixed(1);
+  let stop = false;
+  const counter = (async () => {
+    for (let tick = 0; !stop; tick++) {
+      const t = tick / 10;
+      const wait = started + t * 1000 - Date.now();
+      if (wait > 0) await new Promise((r) => setTimeout(r, wait));
+      const d = along(t);
+      bridge.stdin.write(`S ${Math.round(t * 1000)} ${Math.floor(d * perMetre(360))} ${Math.floor(d * perMetre(30))}\n`);
+    }
+  })();
+  // Waits until `t` s after the tractor set off.
+  const at = (t) => new Promise((r) => setTimeout(r, Math.max(0, started + (go + t) * 1000 - Date.now())));
+  const dip = await phone.newPage();
+  dip.on("pageerror", (e) => problems.push(`dip cab page error: ${e.message}`));
+  try {
+    await dip.goto(`${link.url}/jobs/${DIP_JOB}/cab`);
+    await dip.locator("#feed", { hasText: /^Live$/ }).waitFor();
+    for (let i = 0; i < 100 && !holds; i++) await new Promise((r) => setTimeout(r, 100));
+    assert.ok(holds, "the bridge holds the job");
+    await dip.getByRole("button", { name: "Pass start" }).click();
+    await dip.locator("#press", { hasText: "Pass start confirmed — pass 0" }).waitFor();
+    go = now();
+    await dip.locator("#bridge", { hasText: "bridge online" }).waitFor();
+    // 13 s on the phone's link goes: from here on the page hears nothing, says so, and
+    // the bridge goes on metering by itself.
+    await at(13);
+    link.cut();
+    // At the row's end (80 m on), Pass end; after the 12 m turn, Pass start: both wait.
+    await at(ROW / SPEED);
+    await dip.getByRole("button", { name: "Pass end" }).click();
+    const pressedEnd = along(now());
+    await at((ROW + TURN) / SPEED);
+    await dip.getByRole("button", { name: "Pass start" }).click();
+    const pressedStart1 = along(now());
+    await dip.locator("#press", { hasText: "Queued: Pass start." }).waitFor();
+    await dip.screenshot({ path: `${SHOTS}/cab-dead-spot-waiting.png` });
+    // 40 s after it went, the link is back: both are sent, in order, with when they were made.
+    await at(53);
+    link.mend();
+    const confirmed = dip.locator("#press", { hasText: /^Pass start confirmed — pass 1; it reached the job \d+ s late, \d+ m on, and counts where you pressed it$/ });
+    await confirmed.waitFor({ timeout: 15000 });
+    const words = await confirmed.textContent();
+    await dip.screenshot({ path: `${SHOTS}/cab-dead-spot-confirmed.png` });
+    const before = along(now());
+    const state = await dip.evaluate(async (id) => (await fetch(`/api/v1/jobs/${id}`)).json(), DIP_JOB);
+    const after = along(now());
+    // Both were placed where they were pressed, within a metre.
+    const [end, start] = ["pass_end", "pass_start"].map((k) => state.late_keys.find((l) => l.key === k));
+    assert.ok(end && start, JSON.stringify(state.late_keys));
+    assert.equal(end.pass, 0);
+    assert.ok(Math.abs(end.distance_m - pressedEnd) <= 1, `pass end placed at ${end.distance_m} m, pressed at ${pressedEnd} m`);
+    assert.equal(start.pass, 1);
+    assert.ok(Math.abs(start.distance_m - (pressedStart1 - ROW - TURN)) <= 1, `pass start placed at ${start.distance_m} m, pressed ${pressedStart1 - ROW - TURN} m into the pass`);
+    assert.match(words, /late/);
+    // The next pass runs on from where its Pass start was made: its distance is the tractor's.
+    assert.equal(state.pass, 1);
+    assert.equal(state.direction, "reverse");
+    assert.ok(state.distance_m >= before - ROW - TURN - 1 && state.distance_m <= after - ROW - TURN + 1,
+      `pass 1 at ${state.distance_m} m, the tractor ${before - ROW - TURN} to ${after - ROW - TURN} m in`);
+    // Drive pass 1 to its end, press Pass end with the link up, and read the record.
+    await at((2 * ROW + TURN) / SPEED + 0.5);
+    await dip.getByRole("button", { name: "Pass end" }).click();
+    await dip.locator("#press", { hasText: "Pass end confirmed — pass 2" }).waitFor();
+    const stays = await dip.evaluate(async (id) => (await fetch(`/api/v1/jobs/${id}/as-applied`)).json(), DIP_JOB);
+    const pass0 = stays.filter((s) => s.pass === 0), pass1 = stays.filter((s) => s.pass === 1);
+    const end0 = Math.max(...pass0.map((s) => s.to_m));
+    assert.ok(Math.abs(end0 - pressedEnd) <= 1, `pass 0 is recorded to ${end0} m, its end was pressed at ${pressedEnd} m`);
+    assert.equal(pass0[0].from_m, 0, "pass 0 is recorded from its start");
+    // Pass 1 is column 2, driven back, recorded from where its Pass start reached the
+    // bridge (the controller put nothing down before: the cells there show as missed) to
+    // its end.
+    assert.ok(pass1.length > 0 && pass1.every((s) => s.n === 2), JSON.stringify(pass1));
+    const from1 = Math.min(...pass1.map((s) => s.from_m));
+    const arrived = start.distance_m + start.late_m;
+    assert.ok(Math.abs(from1 - arrived) <= 1.5, `pass 1 is recorded from ${from1} m; its start reached the bridge ${arrived} m in`);
+    assert.ok(Math.abs(Math.max(...pass1.map((s) => s.to_m)) - ROW) <= 1, "to its end");
+    console.log(`  dead spot: pass end placed at ${m1(end.distance_m)} m (pressed at ${m1(pressedEnd)} m), pass start at ${m1(start.distance_m)} m (pressed at ${m1(pressedStart1 - ROW - TURN)} m); "${words}"`);
+  } finally {
+    stop = true;
+    await counter;
+    bridge.stdin.end();
+    await new Promise((r) => { bridge.on("exit", r); setTimeout(r, 30000); });
+    bridge.kill();
+    await dip.close();
+  }
 });
 
 await step("a cab page signed out elsewhere stops and says to sign in again", async () => {

@@ -7,6 +7,7 @@
 
 pub mod contract;
 pub mod relay;
+pub mod tractor;
 
 use reqwest::{Method, StatusCode};
 use serde_json::Value;

@@ -72,6 +72,24 @@ async fn the_pages_work_in_a_browser() {
             0.038,
         )
         .await;
+    // A short strip for the dead spot: 80 m rows of two cells, a bridge on the implement
+    // (protocol 2) whose counter the browser test prints itself, no slip.
+    let dip_field = json!({"name": "Dip strip", "cell_length_m": 40, "cell_width_m": 3.6,
+        "cells_along": 2, "cells_across": 2});
+    let dip_cells: Vec<_> = (1..=2)
+        .flat_map(|m| (1..=2).map(move |n| json!({"m": m, "n": n, "rate": 100 * m + 10 * n})))
+        .collect();
+    let mut dip_implement = paper_implement();
+    dip_implement["name"] = json!("2BFJ-6 (dip)");
+    let dip_job = server
+        .seed_job_with(
+            "dip-bridge",
+            dip_field,
+            json!({"unit": "kg/ha", "default_rate": 0, "cells": dip_cells}),
+            dip_implement,
+            0.0,
+        )
+        .await;
     // A bridge with nothing attached: the browser starts a job on it from the form.
     let (_, free_token) = server.device("field-bridge").await;
     let shots = std::env::var("WG_SHOTS")
@@ -97,6 +115,8 @@ async fn the_pages_work_in_a_browser() {
                 .env("WG_FREE_DEVICE_TOKEN", free_token)
                 .env("WG_BOOM_JOB", boom_job.job_id.to_string())
                 .env("WG_BOOM_TOKEN", boom_job.device_token)
+                .env("WG_DIP_JOB", dip_job.job_id.to_string())
+                .env("WG_DIP_TOKEN", dip_job.device_token)
                 .env("WG_SHOTS", shots)
                 .output()
                 .expect("node runs")

@@ -21,16 +21,14 @@ use reqwest::Method;
 use serde_json::Value;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
-use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
-use tokio::process::{Child, ChildStdin};
+use tokio::io::AsyncWriteExt;
 use tokio::time::Instant;
 use wheelgrid_core::job::Job;
 use wheelgrid_core::simulate::{Drive, Emitted, Simulator, Step};
 use wheelgrid_core::units::Key;
 use wheelgrid_tests::relay::{Link, Relay, until};
-use wheelgrid_tests::{
-    Seeded, Server, bridge_command, isoxml_read, on_postgres, pyshp_read, send, strip_job,
-};
+use wheelgrid_tests::tractor::{Commands, holds, line, start_bridge};
+use wheelgrid_tests::{Seeded, Server, isoxml_read, on_postgres, pyshp_read, send, strip_job};
 
 /// When the dead spot begins and ends, seconds into the pass.
 const DIP: (u64, u64) = (30, 70);
@@ -61,76 +59,6 @@ fn tractor() -> Vec<Step> {
     Simulator::new(&implement, drive).collect()
 }
 
-/// A step as the microcontroller prints it (its clock starts a second before the drive).
-fn line(step: &Step) -> String {
-    let t = step.t_ms + 1_000;
-    match step.emitted {
-        Emitted::Sample(counts) => {
-            let c = |i: usize| counts.0[i].map_or(0, |c| c.0);
-            format!("S {t} {} {}\n", c(0), c(1))
-        }
-        Emitted::Key(key) => format!("K {t} {}\n", key.as_str()),
-    }
-}
-
-/// One bridge process: its standard input (the counter), and what it gives the
-/// controller, with when, into `commands`.
-struct Bridge {
-    child: Child,
-    stdin: Option<ChildStdin>,
-}
-
-fn start_bridge(
-    seeded: &Seeded,
-    relay: &Relay,
-    spool: &std::path::Path,
-    protocol: &str,
-    commands: &Arc<Mutex<Vec<(Instant, Value)>>>,
-) -> Bridge {
-    let spool = spool.to_str().expect("path");
-    let args = [
-        "--server",
-        relay.url.as_str(),
-        "--spool",
-        spool,
-        "--max-backoff",
-        "1",
-        "--drain-timeout",
-        "120",
-        "--protocol",
-        protocol,
-        "stdin",
-    ];
-    let mut command = bridge_command(&seeded.device_token, &args);
-    command.stdin(std::process::Stdio::piped());
-    let mut child = command.spawn().expect("the bridge starts");
-    let stdin = child.stdin.take();
-    let stdout = child.stdout.take().expect("stdout");
-    let commands = commands.clone();
-    tokio::spawn(async move {
-        let mut lines = BufReader::new(stdout).lines();
-        while let Ok(Some(line)) = lines.next_line().await {
-            if let Ok(command) = serde_json::from_str::<Value>(&line) {
-                commands
-                    .lock()
-                    .expect("commands")
-                    .push((Instant::now(), command));
-            }
-        }
-    });
-    let stderr = child.stderr.take().expect("stderr");
-    tokio::spawn(async move {
-        let mut lines = BufReader::new(stderr).lines();
-        while let Ok(Some(line)) = lines.next_line().await {
-            eprintln!("bridge: {line}");
-        }
-    });
-    Bridge {
-        child,
-        stdin: Some(stdin.expect("stdin")),
-    }
-}
-
 /// What a drive through the dead spot came to.
 struct Drove {
     steps: Vec<Step>,
@@ -146,19 +74,13 @@ struct Drove {
 async fn drive(server: &Server, seeded: &Seeded, protocol: &str, outage: Outage) -> Drove {
     let relay = Relay::start(&server.base).await;
     let spool = tempfile::tempdir().expect("spool");
-    let commands = Arc::new(Mutex::new(Vec::new()));
-    let mut bridge = start_bridge(seeded, &relay, spool.path(), protocol, &commands);
+    let commands: Commands = Arc::new(Mutex::new(Vec::new()));
+    let token = seeded.device_token.as_str();
+    let mut bridge = start_bridge(token, &relay.url, spool.path(), protocol, &commands);
     // The driver waits at the headland until the cab says the bridge has the job.
     let job_id = seeded.job_id;
     assert!(
-        until(Duration::from_secs(20), || {
-            commands
-                .lock()
-                .expect("commands")
-                .iter()
-                .any(|(_, c)| c["job_id"] == job_id)
-        })
-        .await,
+        until(Duration::from_secs(20), || holds(&commands, job_id)).await,
         "the bridge never had job {job_id}"
     );
     let steps = tractor();
@@ -190,11 +112,11 @@ async fn drive(server: &Server, seeded: &Seeded, protocol: &str, outage: Outage)
             killed = Some(Instant::now());
             bridge.child.start_kill().expect("kill -9");
             let _ = bridge.child.wait().await;
-            bridge = start_bridge(seeded, &relay, spool.path(), protocol, &commands);
+            bridge = start_bridge(token, &relay.url, spool.path(), protocol, &commands);
         }
         let stdin = bridge.stdin.as_mut().expect("stdin");
         stdin
-            .write_all(line(step).as_bytes())
+            .write_all(line(step, 1_000).as_bytes())
             .await
             .expect("the bridge reads its counter");
     }

@@ -10,6 +10,28 @@ document.addEventListener("DOMContentLoaded", () => {
   // The job's phase as the feed last showed it; the cab keys follow it (see `arrange`).
   let confirmed = null;
   let arrange = () => {};
+  // The server's clock against this page's steady one (`performance.now()`): each state
+  // is stamped `at_ms` as the server sends it and read a little later, so the largest
+  // `at_ms - now` seen is the closest to the truth (short of it by the fastest delivery).
+  let serverMinusPage = null;
+  const heard = (atMs) => {
+    const offset = atMs - performance.now();
+    if (serverMinusPage === null || offset > serverMinusPage) serverMinusPage = offset;
+  };
+  const serverNow = () => (serverMinusPage === null ? null : performance.now() + serverMinusPage);
+
+  // The bridge's link in words. A protocol-2 bridge runs the job itself: out of reach,
+  // it meters on and only this view is behind. A protocol-1 bridge's controller holds
+  // the last rate it was sent.
+  function bridgeWords(b) {
+    if (b.online) return "bridge online";
+    const now = serverNow();
+    const since = b.last_seen_ms && now ? Math.max(0, Math.round((now - b.last_seen_ms) / 1000)) : null;
+    const quiet = since === null ? "" : ` for ${since < 120 ? `${since} s` : `${Math.round(since / 60)} min`}`;
+    if (b.protocol === 2) return `bridge out of reach${quiet}: it meters on by itself from its copy of the job; these figures are as old and catch up when the link is back`;
+    if (b.protocol === 1) return `bridge out of reach${quiet}: its controller holds the last rate it was sent`;
+    return b.connected ? "bridge connected, silent" : "bridge offline";
+  }
 
   function interpolate(points, s) {
     if (!points || !points.length) return null;
@@ -39,7 +61,8 @@ document.addEventListener("DOMContentLoaded", () => {
     text("speed", `${wg.number(state.speed_m_s, 2)} m/s`);
     text("flow", `${wg.number(state.flow_kg_min, 2)} kg/min`);
     text("worked", `${wg.number(state.area_ha, 3)} ha, ${wg.number(state.amount_kg)} kg`);
-    text("bridge", state.bridge.online ? "bridge online" : state.bridge.connected ? "bridge connected, silent" : "bridge offline");
+    text("bridge", bridgeWords(state.bridge));
+    document.body.dataset.bridge = state.bridge.online ? "online" : "out-of-reach";
     const band = uncertainty(state);
     text("band", band === null ? "no calibration" : `± ${wg.number(band, 2)} m`);
     if (state.sections?.length) {
@@ -89,11 +112,14 @@ document.addEventListener("DOMContentLoaded", () => {
     const drawWorked = () => {
       const ctx = worked.getContext("2d");
       ctx.clearRect(0, 0, worked.width, worked.height);
+      const held = wgMap.hatch(worked);
       for (const s of stays) {
         const part = wgMap.sectionPart(data.sections, s.section);
-        wgMap.fillShape(worked, v, wgMap.swath(v, s.pass, direction(s.pass), s.from_m, s.to_m, data.working_width_m, part), wgMap.WORKED);
+        const shape = wgMap.swath(v, s.pass, direction(s.pass), s.from_m, s.to_m, data.working_width_m, part);
+        wgMap.fillShape(worked, v, shape, s.commanded === false ? held : wgMap.WORKED);
       }
       mapCanvas.dataset.worked = String(stays.length);
+      mapCanvas.dataset.notCommanded = String(stays.filter((s) => s.commanded === false).length);
     };
     const redrawBase = () => {
       v = wgMap.drawGrid(base, data.grid, data.rates, zoom, center, data.origin);
@@ -186,11 +212,14 @@ document.addEventListener("DOMContentLoaded", () => {
       if (!result.ok) return;
       const { min, max } = wgMap.rateRange(data.rates);
       const body = document.querySelector("#stays tbody");
+      const held = wgMap.hatch(reportCanvas);
       for (const s of result.data) {
         const shape = wgMap.swath(v, s.pass, direction(s.pass), s.from_m, s.to_m, data.working_width_m, wgMap.sectionPart(data.sections, s.section));
         wgMap.fillShape(reportCanvas, v, shape, wgMap.colour((s.rate - min) / (max - min || 1)), "rgba(0,0,0,.5)");
-        body.append(wg.element("tr", {}, ...[s.pass, s.m, s.n, wg.number(s.from_m), wg.number(s.to_m), wg.number(s.area_ha, 4), wg.number(s.rate), wg.number(s.amount_kg, 2), s.section === undefined ? "–" : s.section + 1]
-          .map((x) => wg.element("td", { text: String(x) }))));
+        if (s.commanded === false) wgMap.fillShape(reportCanvas, v, shape, held);
+        const row = wg.element("tr", { class: s.commanded === false ? "off" : "" }, ...[s.pass, s.m, s.n, wg.number(s.from_m), wg.number(s.to_m), wg.number(s.area_ha, 4), wg.number(s.rate), wg.number(s.amount_kg, 2), s.section === undefined ? "–" : s.section + 1, s.commanded === false ? "no: the rate it held" : "yes"]
+          .map((x) => wg.element("td", { text: String(x) })));
+        body.append(row);
       }
       const applied = wgMap.appliedByCell(result.data);
       wgMap.tooltip(reportCanvas, document.getElementById("map-tip"), () => ({ view: v, rates: data.rates, unit: data.unit, applied }));
@@ -222,6 +251,7 @@ document.addEventListener("DOMContentLoaded", () => {
     sourceOpened = performance.now();
     source.addEventListener("state", (event) => {
       const state = JSON.parse(event.data);
+      heard(state.at_ms);
       lastEvent = performance.now();
       broken = false;
       unreachable = false;
@@ -333,6 +363,11 @@ document.addEventListener("DOMContentLoaded", () => {
   // behind it, so the server applies keys in the order they were pressed, and a lost
   // `pass_end` cannot let a later key land on the wrong pass.
   //
+  // A press carries the moment it was made, on the server's clock (this page's, moved by
+  // the offset the feed measures): one that waited for the link counts where the
+  // implement was when it was pressed, and the answer says how late it came. One that
+  // waited more than two minutes is the driver's to keep or drop first.
+  //
   // An answer only confirms its press; the display follows the feed alone. The answer's
   // `seq` counts bridge messages, not office keys, so it cannot be ordered against the
   // feed's states, and a state shown from it could overwrite a newer one.
@@ -344,6 +379,28 @@ document.addEventListener("DOMContentLoaded", () => {
   const label = (key) => NAMES[key] || key;
   let outcome = null; // the last press's end: { kind, text }
   let wake = () => {};
+  const CONFIRM_AFTER_MS = 120000;
+  const ask = document.getElementById("press-ask");
+  // Asks whether to keep a press that waited long; answers true to keep it.
+  const keepOrDrop = (press) => new Promise((resolve) => {
+    const minutes = Math.floor((performance.now() - press.pressedAt) / 60000);
+    const seconds = Math.floor((performance.now() - press.pressedAt) / 1000) % 60;
+    document.getElementById("press-question").textContent =
+      `${label(press.key)} was pressed ${minutes} min ${seconds} s ago and has not reached the job yet. Keep it (it counts where you pressed it) or drop it?`;
+    ask.hidden = false;
+    const answer = (keep) => () => { ask.hidden = true; resolve(keep); };
+    document.getElementById("press-keep").onclick = answer(true);
+    document.getElementById("press-drop").onclick = answer(false);
+    buzz([200, 100, 200]);
+  });
+  // What became of a confirmed press, in words.
+  const confirmedWords = (press, view) => {
+    const p = view.press;
+    if (p && p.outcome === "ignored") return { kind: "error", text: `${label(press.key)} reached the job but was not used: ${p.reason}` };
+    const base = `${label(press.key)} confirmed — pass ${view.pass}`;
+    if (!p || (p.late_s < 1 && p.late_m < 0.5)) return { kind: "ok", text: base };
+    return { kind: "ok", text: `${base}; it reached the job ${wg.number(p.late_s, 0)} s late, ${wg.number(p.late_m, 0)} m on, and counts where you pressed it` };
+  };
 
   // The keys that fit the phase the job will be in once the presses still waiting are
   // applied: Pass start at the headland, Pass end during a pass; Pause or Resume; Marker
@@ -396,16 +453,27 @@ document.addEventListener("DOMContentLoaded", () => {
     press.sending = true;
     showPresses();
     while (!press.cancelled) {
+      if (!press.kept && ask && performance.now() - press.pressedAt > CONFIRM_AFTER_MS) {
+        if (!(await keepOrDrop(press))) {
+          const dropped = presses.length - 1;
+          presses.length = 0;
+          outcome = { kind: "error", text: `${label(press.key)} dropped${dropped ? ` (and the ${dropped} pressed after it)` : ""}` };
+          break;
+        }
+        press.kept = true;
+      }
       let result = null;
+      const body = { key: press.key, id: press.id };
+      if (serverMinusPage !== null) body.pressed_at_ms = Math.round(press.pressedAt + serverMinusPage);
       try {
-        result = await wg.api("POST", `/api/v1/jobs/${data.id}/keys`, { key: press.key, id: press.id }, undefined, AbortSignal.timeout(ATTEMPT_MS));
+        result = await wg.api("POST", `/api/v1/jobs/${data.id}/keys`, body, undefined, AbortSignal.timeout(ATTEMPT_MS));
       } catch {
         result = null;
       }
       if (press.cancelled) return;
       if (result && result.ok) {
         presses.shift();
-        outcome = { kind: "ok", text: `${label(press.key)} confirmed — pass ${result.data.pass}` };
+        outcome = confirmedWords(press, result.data);
         buzz([30, 60, 30]);
         break;
       }
@@ -421,8 +489,10 @@ document.addEventListener("DOMContentLoaded", () => {
         break;
       }
       press.tries++;
+      // A 503 says why (the server busy, or the bridge out of its reach).
       press.problem = !result ? "cannot reach the server"
-        : result.status === 503 || result.status === 429 ? "the server is busy" : `the server answered ${result.status}`;
+        : result.status === 503 ? (wg.errorOf(result).message || "the server is busy")
+        : result.status === 429 ? "the server is busy" : `the server answered ${result.status}`;
       showPresses();
       await nap(backoff(press.tries, result));
     }
@@ -452,7 +522,7 @@ document.addEventListener("DOMContentLoaded", () => {
 
   for (const button of buttons) {
     button.addEventListener("click", () => {
-      presses.push({ key: button.dataset.key, id: wg.uniqueId(), tries: 0 });
+      presses.push({ key: button.dataset.key, id: wg.uniqueId(), tries: 0, pressedAt: performance.now() });
       buzz(40);
       heldUntil = performance.now() + HOLD_MS;
       setTimeout(arrange, HOLD_MS + 10);

@@ -201,7 +201,7 @@ const wgMap = (() => {
         swatch.style.background = fill; // through the CSSOM: the policy allows no inline style attribute
         return wg.element("span", { class: "key" }, swatch, words);
       };
-      node.append(key(WORKED, "worked"), key(IMPLEMENT, "implement"));
+      node.append(key(WORKED, "worked"), key(HELD_KEY, "not commanded (the rate the controller held)"), key(IMPLEMENT, "implement"));
     }
     node.setAttribute("aria-label", `Prescribed rates from ${min} to ${max} ${unit}`);
   }
@@ -218,6 +218,22 @@ const wgMap = (() => {
     }
     const [a, b] = direction === "forward" ? [from, to] : [v.rows - to, v.rows - from];
     return [[x0, x0 * v.tan + a], [x1, x1 * v.tan + a], [x1, x1 * v.tan + b], [x0, x0 * v.tan + b]];
+  }
+
+  // Stays not commanded (the controller held another rate than the job's) are hatched in
+  // amber over whatever lies below, so the rate under them still shows.
+  const HELD_KEY = "repeating-linear-gradient(45deg, #e8590c 0 3px, transparent 3px 6px)";
+  function hatch(canvas) {
+    const tile = Object.assign(document.createElement("canvas"), { width: 8, height: 8 });
+    const t = tile.getContext("2d");
+    t.strokeStyle = "rgba(232,89,12,.9)";
+    t.lineWidth = 2;
+    t.beginPath();
+    t.moveTo(0, 8); t.lineTo(8, 0);
+    t.moveTo(-2, 2); t.lineTo(2, -2);
+    t.moveTo(6, 10); t.lineTo(10, 6);
+    t.stroke();
+    return canvas.getContext("2d").createPattern(tile, "repeat");
   }
 
   function fillShape(canvas, v, corners, fill, stroke, lineWidth = 3) {
@@ -276,5 +292,5 @@ const wgMap = (() => {
     return [sections.slice(0, i).reduce((a, b) => a + b, 0), sections[i]];
   }
 
-  return { drawGrid, legend, colour, cellCorners, swath, sectionPart, fillShape, view, fit, cellAt, rateRange, expandRuns, appliedByCell, tooltip, WORKED, IMPLEMENT };
+  return { drawGrid, legend, colour, cellCorners, swath, sectionPart, fillShape, hatch, view, fit, cellAt, rateRange, expandRuns, appliedByCell, tooltip, WORKED, IMPLEMENT };
 })();

@@ -772,11 +772,11 @@ impl LogDb {
         Ok(id.unwrap_or(0))
     }
 
-    /// A device's latest bridge entry: its boot and clock, for keys pressed from the
-    /// office.
+    /// A device's latest sample: its boot and clock, for keys pressed from the office (a
+    /// key's own clock may be earlier: one pressed on the cab page, entered late).
     pub fn latest_clock(&self, device_id: i64) -> LogResult<Option<(i64, u64)>> {
         self.row(
-            "SELECT boot_id, t_ms FROM device_log WHERE device_id = $1 AND seq IS NOT NULL \
+            "SELECT boot_id, t_ms FROM device_log WHERE device_id = $1 AND kind = 1 \
              ORDER BY id DESC LIMIT 1",
             &[device_id.into()],
         )?

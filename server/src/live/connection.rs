@@ -55,6 +55,7 @@ pub(crate) async fn run(state: AppState, device: DeviceRow, socket: WebSocket) {
     let session = Session::new(device.id, hub.epoch, Instant::now());
     let mut conn = Connection {
         state: state.clone(),
+        seen: registered.seen.clone(),
         hub: hub.clone(),
         link: link.clone(),
         session,
@@ -138,6 +139,8 @@ async fn write(
 
 struct Connection {
     state: AppState,
+    /// When the device was last heard, and what it speaks.
+    seen: Arc<super::Seen>,
     hub: Arc<Hub>,
     link: Arc<Link>,
     session: Session,
@@ -329,6 +332,9 @@ impl Connection {
                     };
                     let welcomed = opened.is_ok();
                     self.session.boot_opened(opened);
+                    if welcomed {
+                        self.seen.set_protocol(protocol);
+                    }
                     if welcomed && protocol == PROTOCOL_EDGE {
                         let edge = Edge::default();
                         *edge.holds.lock().unwrap_or_else(|e| e.into_inner()) = job;

@@ -604,8 +604,13 @@ impl Engine {
         errors: &mut Vec<ServerMessage>,
     ) -> Option<Press> {
         let device = self.devices.entry(device_id).or_default();
+        // The bridge's clock now: its newest message's, never a key's that was pressed
+        // earlier and entered late.
         if entry.seq.is_some() {
-            device.clock = Some((entry.boot_id, entry.t_ms));
+            device.clock = match device.clock {
+                Some((boot, t)) if boot == entry.boot_id => Some((boot, t.max(entry.t_ms))),
+                _ => Some((entry.boot_id, entry.t_ms)),
+            };
         }
         match device.attached {
             Some(Attached::Job(job_id)) => {

@@ -170,6 +170,8 @@ pub struct Seen {
     mono_ms: AtomicU64,
     /// Milliseconds since the Unix epoch.
     wall_ms: AtomicI64,
+    /// The protocol its latest hello asked for (0 before any).
+    protocol: AtomicU32,
 }
 
 impl Seen {
@@ -177,6 +179,11 @@ impl Seen {
     pub fn touch(&self, mono_ms: u64) {
         self.mono_ms.store(mono_ms.max(1), Ordering::Relaxed);
         self.wall_ms.store(crate::db::now_ms(), Ordering::Relaxed);
+    }
+
+    /// Its bridge's hello asked for `protocol`.
+    pub fn set_protocol(&self, protocol: u32) {
+        self.protocol.store(protocol, Ordering::Relaxed);
     }
 }
 
@@ -404,6 +411,10 @@ pub struct BridgeStatus {
     pub connected: bool,
     /// When the last frame arrived, ms since the epoch.
     pub last_seen_ms: Option<i64>,
+    /// The protocol it speaks: 2, a bridge that runs the job itself and meters on
+    /// through a dead link; 1, one whose controller holds the last rate it was sent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub protocol: Option<u32>,
 }
 
 /// A job in a list, and the head of its full view: what it is, not where it is.
@@ -770,6 +781,7 @@ impl Hub {
                     online: there.connected && quiet <= crate::state::duration_ms(OFFLINE_AFTER),
                     connected: there.connected,
                     last_seen_ms: there.last_seen_ms.or(here.last_seen_ms),
+                    protocol: here.protocol,
                 }
             }
             _ => here,
@@ -789,6 +801,9 @@ impl Hub {
                 && self.mono_ms().saturating_sub(mono) <= OFFLINE_AFTER.as_millis() as u64,
             connected,
             last_seen_ms: wall,
+            protocol: seen
+                .map(|s| s.protocol.load(Ordering::Relaxed))
+                .filter(|p| *p > 0),
         }
     }
 

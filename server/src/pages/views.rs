@@ -395,6 +395,10 @@ pub(super) struct AgronomyView {
     pub rows: Vec<CellRow>,
     /// Rows left out of the table (a big field).
     pub more_rows: usize,
+    /// Stays not commanded: how many.
+    pub not_commanded_count: usize,
+    /// Their area and product, in words.
+    pub not_commanded: String,
 }
 
 /// One worked cell in the report's table.
@@ -460,6 +464,8 @@ impl AgronomyView {
                 })
                 .collect(),
             more_rows: a.worked.len().saturating_sub(REPORT_ROWS),
+            not_commanded_count: a.not_commanded.0,
+            not_commanded: format!("{:.4} ha, {:.1} {p}", a.not_commanded.1, a.not_commanded.2),
         }
     }
 }
