@@ -4,7 +4,9 @@
 # Prints wheelgrid-load's report for: DEVICES bridges at HZ; the ingest ceiling (200
 # bridges as fast as acks allow) with the echo and storage baselines; bridges at 10 Hz
 # alone and beside heavy office work; and a ten-hour job (360,000 samples) recomputed
-# through the API. Each part runs on a server of its own with a fresh database.
+# through the API; and the real bridge's own command latency (read to sink) with the
+# server idle, under that office load, and the link down. Each part runs on a server of
+# its own with a fresh database.
 #
 # WHEELGRID_BENCH_DATABASES="sqlite postgres" runs the first three parts on each in turn,
 # in the same run: PostgreSQL on a throwaway cluster of tests/postgres/throwaway.sh with
@@ -17,7 +19,7 @@ devices=${1:-1000}
 hz=${2:-10}
 seconds=${3:-20}
 ulimit -n 65536 2>/dev/null || ulimit -n "$(ulimit -Hn)"
-cargo build --release --locked -p wheelgrid-server -p wheelgrid-bench
+cargo build --release --locked -p wheelgrid-server -p wheelgrid-bench -p wheelgrid-bridge
 dir=$(mktemp -d)
 pg_dir=$(mktemp -d)
 trap 'if [ -n "${pg:-}" ]; then bash tests/postgres/throwaway.sh stop "$pg_dir"; fi; rm -rf "$dir" "$pg_dir"' EXIT
@@ -102,6 +104,12 @@ for database in $databases; do
     kill $pids; wait $pids 2>/dev/null || true
   fi
 done
+
+echo "== the bridge's own command latency: the server idle, under office load, the link down"
+database=sqlite
+serve edge
+load edge --duration "${EDGE_SECONDS:-30}"
+stop
 
 echo "== a ten-hour job recomputed through the API"
 ./target/release/wheelgrid-load recompute --samples 360000

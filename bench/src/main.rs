@@ -7,9 +7,12 @@
 //!   through the server's log writer code (`storage`).
 //! - `office`: bridges at 10 Hz alone, then beside the heaviest office work (`office`).
 //! - `recompute`: a ten-hour job recomputed through the API (`recompute`).
+//! - `edge`: the real bridge's own command latency, read to sink, with the server idle,
+//!   under office load and out of reach (`edge`).
 #![warn(missing_docs)]
 
 mod api;
+mod edge;
 mod fleet;
 mod office;
 mod recompute;
@@ -62,6 +65,14 @@ enum Run {
         bridges: usize,
         /// Seconds of each half.
         #[arg(long, default_value_t = 20)]
+        duration: u64,
+    },
+    /// The real bridge program's command latency, from reading a sample to handing the
+    /// controller its command, with the server idle, under office load, and the link
+    /// down (a release `wheelgrid-bridge` beside this program).
+    Edge {
+        /// Seconds of each of the three stretches.
+        #[arg(long, default_value_t = 30)]
         duration: u64,
     },
     /// A ten-hour job (360,000 samples) recomputed through the API, on a server this
@@ -178,6 +189,7 @@ async fn main() -> anyhow::Result<()> {
         Run::Office { bridges, duration } => {
             office::run(&api(&cli)?, bridges, Duration::from_secs(duration)).await
         }
+        Run::Edge { duration } => edge::run(&api(&cli)?, Duration::from_secs(duration)).await,
         Run::Recompute { samples, repeats } => recompute::run(samples, repeats.max(1)).await,
     }
 }

@@ -107,42 +107,188 @@ async fn work(
     Ok(())
 }
 
+/// The heaviest office work there is, ready to run against a server: a million-cell
+/// field placed on Earth with a 12,000-vertex prescription and a running job on it, and a
+/// signed-in browser.
+pub struct OfficeLoad {
+    api: Api,
+    field: i64,
+    big_job: i64,
+    page: Arc<reqwest::cookie::Jar>,
+    upload_path: String,
+    geojson: String,
+}
+
+/// What one run of the office load did: requests answered (and 503s among them) by kind.
+pub struct OfficeDone(Vec<(&'static str, Arc<AtomicU64>, Arc<AtomicU64>)>);
+
+impl OfficeDone {
+    /// In words.
+    pub fn words(&self) -> String {
+        self.0
+            .iter()
+            .map(|(name, done, busy)| {
+                format!(
+                    "{} {name} ({} answered 503)",
+                    done.load(Ordering::Relaxed),
+                    busy.load(Ordering::Relaxed)
+                )
+            })
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+}
+
+impl OfficeLoad {
+    /// Sets the field, prescription, job and browser up.
+    pub async fn setup(api: &Api) -> anyhow::Result<OfficeLoad> {
+        let (cells_along, cells_across, l1, l2) = (1_000u32, 1_000u32, 5.0, 3.6);
+        let field = api
+            .call(
+                Method::POST,
+                "/api/v1/fields",
+                json!({"name": "office load", "cell_length_m": l1, "cell_width_m": l2,
+                "cells_along": cells_along, "cells_across": cells_across,
+                "origin": {"lat": ORIGIN.lat, "lon": ORIGIN.lon, "bearing_deg": ORIGIN.bearing_deg}}),
+            )
+            .await?;
+        let field = field["id"].as_i64().context("field id")?;
+        let geojson = polygon(f64::from(cells_across) * l2, f64::from(cells_along) * l1);
+        let upload_path = format!("/api/v1/fields/{field}/prescription?default_rate=150");
+        let started = Instant::now();
+        let answer = api
+            .put_raw(
+                &upload_path,
+                "application/geo+json",
+                geojson.clone().into_bytes(),
+            )
+            .await?;
+        println!(
+            "office setup: a {}-vertex GeoJSON polygon ({:.2} MB) placed on a {cells_along} x {cells_across}-cell field in {:.0} ms: \
+             {} cells, {} under the polygon",
+            VERTICES,
+            geojson.len() as f64 / 1e6,
+            started.elapsed().as_secs_f64() * 1000.0,
+            answer["summary"]["cells"],
+            answer["summary"]["explicit_cells"],
+        );
+        let implement = api.implement().await?;
+        let (device, _) = api.device("office load").await?;
+        let big_job = api.job("office load", field, implement, device).await?;
+        let page = browser(api).await?;
+        Ok(OfficeLoad {
+            api: api.clone(),
+            field,
+            big_job,
+            page,
+            upload_path,
+            geojson,
+        })
+    }
+
+    /// Starts the office workers for `duration`, on a runtime and threads of their own, so
+    /// reading their big answers never delays this process's own work; join the handle
+    /// for what they did.
+    pub fn start(&self, duration: Duration) -> std::thread::JoinHandle<anyhow::Result<OfficeDone>> {
+        let counters: Vec<(&'static str, Arc<AtomicU64>, Arc<AtomicU64>)> = [
+            "live map pages",
+            "report pages",
+            "prescription downloads",
+            "uploads",
+        ]
+        .into_iter()
+        .map(|name| {
+            (
+                name,
+                Arc::new(AtomicU64::new(0)),
+                Arc::new(AtomicU64::new(0)),
+            )
+        })
+        .collect();
+        let until = Instant::now() + duration;
+        let base = self.api.base().to_string();
+        let office_api = self.api.clone();
+        let (field, big_job) = (self.field, self.big_job);
+        let (page, upload_path, geojson) = (
+            self.page.clone(),
+            self.upload_path.clone(),
+            self.geojson.clone(),
+        );
+        std::thread::spawn(move || -> anyhow::Result<OfficeDone> {
+            let runtime = tokio::runtime::Builder::new_multi_thread()
+                .worker_threads(2)
+                .enable_all()
+                .build()?;
+            let jobs = counters
+                .iter()
+                .map(|(_, done, busy)| (done.clone(), busy.clone()))
+                .collect::<Vec<_>>();
+            runtime.block_on(async move {
+                let page = reqwest::Client::builder().cookie_provider(page).build()?;
+                let api = Api::new(office_api.base(), office_api.token());
+                let mut workers = tokio::task::JoinSet::new();
+                for i in 0..10usize {
+                    let kind = match i {
+                        0..6 => 0,
+                        6..8 => 1,
+                        8 => 2,
+                        _ => 3,
+                    };
+                    let (done, busy) = jobs[kind].clone();
+                    let (page, api, base, upload_path, geojson) = (
+                        page.clone(),
+                        api.clone(),
+                        base.clone(),
+                        upload_path.clone(),
+                        geojson.clone(),
+                    );
+                    workers.spawn(async move {
+                        match kind {
+                            0 => {
+                                work(until, done, busy, || {
+                                    page.get(format!("{base}/jobs/{big_job}"))
+                                })
+                                .await
+                            }
+                            1 => {
+                                work(until, done, busy, || {
+                                    page.get(format!("{base}/jobs/{big_job}/report"))
+                                })
+                                .await
+                            }
+                            2 => {
+                                work(until, done, busy, || {
+                                    api.request(
+                                        Method::GET,
+                                        &format!("/api/v1/fields/{field}/prescription"),
+                                    )
+                                })
+                                .await
+                            }
+                            _ => {
+                                work(until, done, busy, || {
+                                    api.request(Method::PUT, &upload_path)
+                                        .header("content-type", "application/geo+json")
+                                        .body(geojson.clone())
+                                })
+                                .await
+                            }
+                        }
+                    });
+                }
+                while let Some(done) = workers.join_next().await {
+                    done??;
+                }
+                anyhow::Ok(())
+            })?;
+            Ok(OfficeDone(counters))
+        })
+    }
+}
+
 /// Runs it and prints the report.
 pub async fn run(api: &Api, bridges: usize, duration: Duration) -> anyhow::Result<()> {
-    let (cells_along, cells_across, l1, l2) = (1_000u32, 1_000u32, 5.0, 3.6);
-    let field = api
-        .call(
-            Method::POST,
-            "/api/v1/fields",
-            json!({"name": "office load", "cell_length_m": l1, "cell_width_m": l2,
-            "cells_along": cells_along, "cells_across": cells_across,
-            "origin": {"lat": ORIGIN.lat, "lon": ORIGIN.lon, "bearing_deg": ORIGIN.bearing_deg}}),
-        )
-        .await?;
-    let field = field["id"].as_i64().context("field id")?;
-    let geojson = polygon(f64::from(cells_across) * l2, f64::from(cells_along) * l1);
-    let upload_path = format!("/api/v1/fields/{field}/prescription?default_rate=150");
-    let started = Instant::now();
-    let answer = api
-        .put_raw(
-            &upload_path,
-            "application/geo+json",
-            geojson.clone().into_bytes(),
-        )
-        .await?;
-    println!(
-        "office setup: a {}-vertex GeoJSON polygon ({:.2} MB) placed on a {cells_along} x {cells_across}-cell field in {:.0} ms: \
-         {} cells, {} under the polygon",
-        VERTICES,
-        geojson.len() as f64 / 1e6,
-        started.elapsed().as_secs_f64() * 1000.0,
-        answer["summary"]["cells"],
-        answer["summary"]["explicit_cells"],
-    );
-    let implement = api.implement().await?;
-    let (device, _) = api.device("office load").await?;
-    let big_job = api.job("office load", field, implement, device).await?;
-    let page = browser(api).await?;
+    let load = OfficeLoad::setup(api).await?;
     let (tokens, _) = api.fleet(bridges).await?;
     let tokens: Vec<Option<String>> = tokens.into_iter().map(Some).collect();
     let url = api.bridge_url();
@@ -151,114 +297,16 @@ pub async fn run(api: &Api, bridges: usize, duration: Duration) -> anyhow::Resul
         .await?
         .stream(10.0, duration)
         .await?;
-
-    let counters: Vec<(&str, Arc<AtomicU64>, Arc<AtomicU64>)> = [
-        "live map pages",
-        "report pages",
-        "prescription downloads",
-        "uploads",
-    ]
-    .into_iter()
-    .map(|name| {
-        (
-            name,
-            Arc::new(AtomicU64::new(0)),
-            Arc::new(AtomicU64::new(0)),
-        )
-    })
-    .collect();
     let bridges_connected = Bridges::connect(&url, &tokens, "office").await?;
-    let until = Instant::now() + duration;
-    // The office workers get a runtime of their own, so that reading their big answers
-    // never delays this process's bridges from reading their acks.
-    let base = api.base().to_string();
-    let office_api = api.clone();
-    let jobs = counters
-        .iter()
-        .map(|(_, done, busy)| (done.clone(), busy.clone()))
-        .collect::<Vec<_>>();
-    let office = std::thread::spawn(move || -> anyhow::Result<()> {
-        let runtime = tokio::runtime::Builder::new_multi_thread()
-            .worker_threads(2)
-            .enable_all()
-            .build()?;
-        runtime.block_on(async move {
-            let page = reqwest::Client::builder().cookie_provider(page).build()?;
-            let api = Api::new(office_api.base(), office_api.token());
-            let mut workers = tokio::task::JoinSet::new();
-            for i in 0..10usize {
-                let kind = match i {
-                    0..6 => 0,
-                    6..8 => 1,
-                    8 => 2,
-                    _ => 3,
-                };
-                let (done, busy) = jobs[kind].clone();
-                let (page, api, base, upload_path, geojson) = (
-                    page.clone(),
-                    api.clone(),
-                    base.clone(),
-                    upload_path.clone(),
-                    geojson.clone(),
-                );
-                workers.spawn(async move {
-                    match kind {
-                        0 => {
-                            work(until, done, busy, || {
-                                page.get(format!("{base}/jobs/{big_job}"))
-                            })
-                            .await
-                        }
-                        1 => {
-                            work(until, done, busy, || {
-                                page.get(format!("{base}/jobs/{big_job}/report"))
-                            })
-                            .await
-                        }
-                        2 => {
-                            work(until, done, busy, || {
-                                api.request(
-                                    Method::GET,
-                                    &format!("/api/v1/fields/{field}/prescription"),
-                                )
-                            })
-                            .await
-                        }
-                        _ => {
-                            work(until, done, busy, || {
-                                api.request(Method::PUT, &upload_path)
-                                    .header("content-type", "application/geo+json")
-                                    .body(geojson.clone())
-                            })
-                            .await
-                        }
-                    }
-                });
-            }
-            while let Some(done) = workers.join_next().await {
-                done??;
-            }
-            Ok(())
-        })
-    });
+    let office = load.start(duration);
     let mut with: Figures = bridges_connected.stream(10.0, duration).await?;
-    office
+    let office = office
         .join()
         .map_err(|_| anyhow::anyhow!("the office workers panicked"))??;
-    let office: Vec<String> = counters
-        .iter()
-        .map(|(name, done, busy)| {
-            format!(
-                "{} {name} ({} answered 503)",
-                done.load(Ordering::Relaxed),
-                busy.load(Ordering::Relaxed)
-            )
-        })
-        .collect();
     println!(
         "office work in {:.0} s: {}",
         duration.as_secs_f64(),
-        office.join(", ")
+        office.words()
     );
     let (p99_alone, p99_with) = (alone.ack.quantile(0.99), with.ack.quantile(0.99));
     println!(

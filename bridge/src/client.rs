@@ -156,7 +156,7 @@ pub struct Link {
     /// The edge's messages.
     pub messages: mpsc::UnboundedReceiver<FromEdge>,
     /// To the edge.
-    pub edge: std::sync::mpsc::Sender<ToEdge>,
+    pub edge: crate::edge::Inlet,
     /// The job the edge holds.
     pub claim: Arc<Mutex<Option<HeldJob>>>,
 }
@@ -299,7 +299,7 @@ struct Ends<'a> {
     spool: &'a mut Spool,
     readings: &'a mut mpsc::UnboundedReceiver<FromEdge>,
     source_done: &'a mut bool,
-    edge: &'a std::sync::mpsc::Sender<ToEdge>,
+    edge: &'a crate::edge::Inlet,
     claim: &'a Arc<Mutex<Option<HeldJob>>>,
     dip: Option<DipWindow>,
     /// The protocol hello asks for: the configured one, or 1 once a server said it

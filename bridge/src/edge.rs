@@ -25,7 +25,7 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tokio::sync::mpsc::UnboundedSender;
-use wheelgrid_core::edge::{JobFrame, OwnReader, Position};
+use wheelgrid_core::edge::{JobFrame, JobFrameError, OwnReader, Position};
 use wheelgrid_core::job::{Commanded, Job, stop_command};
 use wheelgrid_core::wire::{
     BridgeMessage, Command, Gave, HeldJob, JobNotice, KeyFrame, PROTOCOL_EDGE, PressRequest,
@@ -442,12 +442,15 @@ impl Edge {
     /// frame's last. On a job it cannot take, stops applying and says why. A new job
     /// (`fresh`) is kept on disk.
     fn adopt(&mut self, bytes: &[u8], fresh: bool) {
-        let taken = JobFrame::decode(bytes).and_then(|frame| {
-            let (job, reader) = frame.job()?;
-            Ok((frame, job, reader))
-        });
+        let taken = Taken::of(bytes);
+        self.adopt_taken(taken, bytes, fresh);
+    }
+
+    /// Takes up a job already read ([`Taken::of`]): feeds it the messages after its
+    /// frame's, keeps it on disk when `fresh`, and commands the sink from it.
+    fn adopt_taken(&mut self, taken: Result<Taken, JobFrameError>, bytes: &[u8], fresh: bool) {
         let (frame, mut job, mut reader) = match taken {
-            Ok(taken) => taken,
+            Ok(Taken { frame, job, reader }) => (frame, job, reader),
             Err(e) => {
                 self.stop(format!("{e}"));
                 return;
@@ -593,16 +596,112 @@ fn write_atomically(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Runs the edge on this thread until everything that tells it things is gone.
-pub fn run(mut edge: Edge, events: std::sync::mpsc::Receiver<ToEdge>) {
+/// A job frame read and its job built: the costly part of taking up a job (a
+/// 1,000 x 1,000-cell prescription takes a while to read), done before the edge is
+/// locked, so readings go on being commanded meanwhile.
+struct Taken {
+    frame: JobFrame,
+    job: Job,
+    reader: OwnReader,
+}
+
+impl Taken {
+    fn of(bytes: &[u8]) -> Result<Taken, JobFrameError> {
+        let frame = JobFrame::decode(bytes)?;
+        let (job, reader) = frame.job()?;
+        Ok(Taken { frame, job, reader })
+    }
+}
+
+/// The edge, shared by the thread that reads the counter and the edge's own thread.
+type Slot = Arc<Mutex<Option<Edge>>>;
+
+fn lock(slot: &Slot) -> std::sync::MutexGuard<'_, Option<Edge>> {
+    slot.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// The way into the edge, for the source and the link. A reading is fed to the job and
+/// commanded on the caller's own thread, the one that read it: handing it to another
+/// thread would leave it waiting for that thread to be woken, which on an idle machine
+/// (a virtual one above all) can take a millisecond or more. Everything else (a job, a
+/// notice, a press, the server's command) goes to the edge's thread ([`run`]), which
+/// reads a job before it locks the edge. Until the edge has started, readings wait in
+/// the same queue, in order.
+#[derive(Clone)]
+pub struct Inlet {
+    slot: Slot,
+    queue: std::sync::mpsc::Sender<ToEdge>,
+}
+
+/// The edge's side of an [`Inlet`], for [`run`].
+pub struct Outlet {
+    slot: Slot,
+    events: std::sync::mpsc::Receiver<ToEdge>,
+}
+
+/// A way into an edge that is yet to start, and the side [`run`] takes.
+pub fn inlet() -> (Inlet, Outlet) {
+    let slot = Slot::default();
+    let (queue, events) = std::sync::mpsc::channel();
+    (
+        Inlet {
+            slot: slot.clone(),
+            queue,
+        },
+        Outlet { slot, events },
+    )
+}
+
+impl Inlet {
+    /// Tells the edge `event`; false once the edge has stopped.
+    pub fn send(&self, event: ToEdge) -> bool {
+        if matches!(event, ToEdge::Reading(_)) {
+            let mut edge = lock(&self.slot);
+            if let Some(edge) = edge.as_mut() {
+                edge.handle(event);
+                return true;
+            }
+            // Not started yet (or stopped): queued, behind what came before it.
+            return self.queue.send(event).is_ok();
+        }
+        self.queue.send(event).is_ok()
+    }
+}
+
+/// Runs the edge on this thread until every [`Inlet`] is gone: first what was queued
+/// before it started, then each event as it comes, and a tick every 100 ms.
+pub fn run(edge: Edge, outlet: Outlet) {
     use std::sync::mpsc::RecvTimeoutError;
+    let Outlet { slot, events } = outlet;
+    {
+        let mut held = lock(&slot);
+        let mut edge = edge;
+        while let Ok(event) = events.try_recv() {
+            edge.handle(event);
+        }
+        *held = Some(edge);
+    }
     loop {
         match events.recv_timeout(Duration::from_millis(100)) {
-            Ok(event) => edge.handle(event),
+            Ok(ToEdge::Job(bytes)) => {
+                let taken = Taken::of(&bytes);
+                if let Some(edge) = lock(&slot).as_mut() {
+                    edge.adopt_taken(taken, &bytes, true);
+                }
+            }
+            Ok(event) => {
+                if let Some(edge) = lock(&slot).as_mut() {
+                    edge.handle(event);
+                }
+            }
             Err(RecvTimeoutError::Timeout) => {}
             Err(RecvTimeoutError::Disconnected) => break,
         }
-        edge.tick();
+        if let Some(edge) = lock(&slot).as_mut() {
+            edge.tick();
+        }
     }
-    edge.flush();
+    if let Some(mut edge) = lock(&slot).take() {
+        edge.flush();
+    }
 }

@@ -18,7 +18,7 @@ pub mod source;
 pub mod spool;
 
 use std::path::PathBuf;
-use std::sync::{Arc, Mutex, mpsc};
+use std::sync::{Arc, Mutex};
 use wheelgrid_core::wire::{PROTOCOL_EDGE, PROTOCOL_VERSION};
 
 /// A bridge, to run in this process ([`run`]): the program's `main` and the server's
@@ -35,9 +35,9 @@ pub struct Bridge {
     /// See `--latency-log`.
     pub latency_log: Option<PathBuf>,
     /// The edge's way in: the source sends its readings through clones of it.
-    pub to_edge: mpsc::Sender<edge::ToEdge>,
-    /// What the edge is told.
-    pub events: mpsc::Receiver<edge::ToEdge>,
+    pub to_edge: edge::Inlet,
+    /// The edge's side of it.
+    pub events: edge::Outlet,
     /// See [`edge::EdgeConfig::known`].
     pub known: Option<tokio::sync::watch::Sender<bool>>,
 }

@@ -5,8 +5,7 @@ use clap::{Parser, Subcommand};
 use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::{Duration, Instant};
-use tokio::sync::mpsc;
+use std::time::Duration;
 use wheelgrid_bridge::Bridge;
 use wheelgrid_bridge::client::{ClientConfig, CommandSink, Dip, StdoutJson};
 use wheelgrid_bridge::edge::ToEdge;
@@ -317,7 +316,7 @@ async fn stream(cli: Cli) -> anyhow::Result<()> {
         }
         None => Spool::in_memory(),
     };
-    let (tx, rx) = std::sync::mpsc::channel::<ToEdge>();
+    let (tx, rx) = wheelgrid_bridge::edge::inlet();
     let mut sink: Box<dyn CommandSink> = Box::new(StdoutJson);
     let mut dip = None;
     // A simulated or replayed tractor waits at the headland until its bridge knows its
@@ -363,14 +362,8 @@ async fn stream(cli: Cli) -> anyhow::Result<()> {
             sensors.clone()
         }
         Source::Stdin { ref sensors } => {
-            let (line_tx, line_rx) = mpsc::channel::<(String, Instant)>(1024);
-            tokio::spawn(async move {
-                let stdin = tokio::io::BufReader::new(tokio::io::stdin());
-                if let Err(e) = source::read_lines(stdin, line_tx).await {
-                    tracing::error!("stdin: {e:#}");
-                }
-            });
-            spawn_lines(line_rx, source::sensor_names(sensors), tx.clone())
+            let stdin = std::io::BufReader::new(std::io::stdin());
+            spawn_lines("stdin", stdin, source::sensor_names(sensors), tx.clone())?
         }
         Source::Serial {
             ref path,
@@ -383,26 +376,13 @@ async fn stream(cli: Cli) -> anyhow::Result<()> {
                 .with_context(|| format!("opening {path}"))?;
             let reader = port.try_clone().context("sharing the serial port")?;
             sink = Box::new(SerialSink(port));
-            let (line_tx, line_rx) = mpsc::channel::<(String, Instant)>(1024);
-            // The serial port is blocking; a thread reads it line by line.
-            std::thread::spawn(move || {
-                use std::io::BufRead;
-                for line in std::io::BufReader::new(reader).lines() {
-                    match line {
-                        Ok(l) => {
-                            if line_tx.blocking_send((l, Instant::now())).is_err() {
-                                break;
-                            }
-                        }
-                        Err(e) if e.kind() == std::io::ErrorKind::TimedOut => continue,
-                        Err(e) => {
-                            tracing::error!("serial port: {e}");
-                            break;
-                        }
-                    }
-                }
-            });
-            spawn_lines(line_rx, source::sensor_names(sensors), tx.clone())
+            let reader = std::io::BufReader::new(reader);
+            spawn_lines(
+                "serial port",
+                reader,
+                source::sensor_names(sensors),
+                tx.clone(),
+            )?
         }
     };
     let config = ClientConfig {
@@ -429,20 +409,25 @@ async fn stream(cli: Cli) -> anyhow::Result<()> {
     .await
 }
 
-/// Starts the line-protocol reader; answers the sensor names for hello.
+/// Starts the line-protocol reader of `input` (named `what` in errors) on a thread of
+/// its own; answers the sensor names for hello.
 fn spawn_lines(
-    lines: mpsc::Receiver<(String, Instant)>,
+    what: &'static str,
+    input: impl std::io::BufRead + Send + 'static,
     sensors: Vec<String>,
     out: source::Out,
-) -> Vec<String> {
+) -> anyhow::Result<Vec<String>> {
     let names = sensors.clone();
-    tokio::spawn(async move {
-        if let Err(e) = source::lines(lines, sensors, out.clone()).await {
-            tracing::error!("reading lines: {e:#}");
-        }
-        let _ = out.send(ToEdge::SourceEnded);
-    });
-    names
+    std::thread::Builder::new()
+        .name("counter".into())
+        .spawn(move || {
+            if let Err(e) = source::read_lines(input, sensors, &out) {
+                tracing::error!("{what}: {e}");
+            }
+            let _ = out.send(ToEdge::SourceEnded);
+        })
+        .context("starting the counter's reader")?;
+    Ok(names)
 }
 
 fn main() -> ExitCode {

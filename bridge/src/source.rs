@@ -4,14 +4,12 @@
 use crate::edge::{Read, ToEdge};
 use crate::line::{LineReader, Reading};
 use std::time::{Duration, Instant};
-use tokio::io::{AsyncBufRead, AsyncBufReadExt};
-use tokio::sync::mpsc;
 
 /// Where a source's readings go: the edge. Answers false once nobody listens.
-pub type Out = std::sync::mpsc::Sender<ToEdge>;
+pub type Out = crate::edge::Inlet;
 
 fn put(out: &Out, reading: Reading, at: Instant) -> bool {
-    out.send(ToEdge::Reading(Read { reading, at })).is_ok()
+    out.send(ToEdge::Reading(Read { reading, at }))
 }
 use wheelgrid_core::odometry::Implement;
 use wheelgrid_core::simulate::{Drive, Emitted, Simulator};
@@ -109,42 +107,42 @@ pub async fn replay(text: String, speedup: f64, out: Out) -> anyhow::Result<()> 
     Ok(())
 }
 
-/// Sends the readings of a line-protocol stream (a serial port or standard input, read
-/// line by line into `lines`). A bad line is reported on stderr and skipped: one garbled
-/// line on a noisy serial cable must not stop the tractor.
-pub async fn lines(
-    mut lines: mpsc::Receiver<(String, Instant)>,
+/// Sends the readings of a line-protocol stream (a serial port or standard input) until
+/// it ends. Runs on a thread of its own, blocking on each read: the moment a line is read
+/// it is parsed and handed to the edge, and this thread is back waiting on the counter,
+/// so the edge has the CPU at once (no async task in between that could hold it). A bad
+/// line is reported on stderr and skipped: one garbled line on a noisy serial cable must
+/// not stop the tractor. A read that times out (a serial port with no data) is waited
+/// out, keeping what was read of the line.
+pub fn read_lines(
+    mut input: impl std::io::BufRead,
     sensors: Vec<String>,
-    out: Out,
-) -> anyhow::Result<()> {
+    out: &Out,
+) -> std::io::Result<()> {
     let mut reader = LineReader::new(sensors);
-    while let Some((line, at)) = lines.recv().await {
-        match reader.read(&line) {
+    let mut line = Vec::new();
+    loop {
+        match input.read_until(b'\n', &mut line) {
+            Ok(0) => return Ok(()),
+            Ok(_) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::TimedOut => continue,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            Err(e) => return Err(e),
+        }
+        let at = Instant::now();
+        let text = String::from_utf8_lossy(&line);
+        match reader.read(text.trim_end_matches(['\n', '\r'])) {
             Ok(readings) => {
                 for r in readings {
-                    if !put(&out, r, at) {
+                    if !put(out, r, at) {
                         return Ok(());
                     }
                 }
             }
             Err(e) => tracing::warn!("{e}"),
         }
+        line.clear();
     }
-    Ok(())
-}
-
-/// Reads an async stream line by line into a channel for [`lines`].
-pub async fn read_lines(
-    input: impl AsyncBufRead + Unpin,
-    out: mpsc::Sender<(String, Instant)>,
-) -> anyhow::Result<()> {
-    let mut lines = input.lines();
-    while let Some(line) = lines.next_line().await? {
-        if out.send((line, Instant::now())).await.is_err() {
-            break;
-        }
-    }
-    Ok(())
 }
 
 /// The sensor names of a `--sensors` list with or without pulse counts

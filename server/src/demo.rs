@@ -224,7 +224,7 @@ pub(crate) async fn run(args: DemoArgs) -> anyhow::Result<()> {
         row_length_m: Some(f64::from(ALONG) * 40.0),
         ..Drive::default()
     };
-    let (tx, rx) = std::sync::mpsc::channel();
+    let (tx, rx) = wheelgrid_bridge::edge::inlet();
     let speedup = args.speedup;
     let source = tx.clone();
     let (known, waits) = tokio::sync::watch::channel(false);
