@@ -282,6 +282,40 @@ mod tests {
     }
 
     #[test]
+    fn a_million_cell_prescription_of_distinct_rates_fits_a_job_frame() {
+        let grid = GridSpec {
+            cell_length_m: 10.0,
+            cell_width_m: 3.6,
+            lean_deg: 0.0,
+            cells_along: 1_000,
+            cells_across: 1_000,
+        };
+        let checked = FieldGrid::new(grid).expect("grid");
+        // Rates that change from each cell to the next, as a fine soil map's would: no run
+        // of equal rates for the stored form to fold.
+        let rate = |m: u32, n: u32| 80.0 + f64::from((m * 7_919 + n * 104_729) % 2_000) / 10.0;
+        let cells: Vec<_> = checked.cells().map(|c| (c, rate(c.m, c.n))).collect();
+        let prescription =
+            Prescription::from_cells(&checked, "kg/ha", 0.0, cells, 5_000.0).expect("valid");
+        let mut sent = frame(&[]);
+        sent.setup.grid = grid;
+        sent.setup.marks_m.clear();
+        sent.prescription = prescription.to_stored();
+        let bytes = sent.encode();
+        assert!(
+            bytes.len() < MAX_JOB_BYTES / 4,
+            "{} bytes for a million cells",
+            bytes.len()
+        );
+        let (job, _) = JobFrame::decode(&bytes)
+            .expect("decode")
+            .job()
+            .expect("job");
+        let far = crate::units::CellIndex { m: 1_000, n: 1_000 };
+        assert_eq!(job.config().prescription.rate(far), Some(rate(1_000, 1_000)));
+    }
+
+    #[test]
     fn a_frame_of_another_format_or_not_gzip_is_refused_with_why() {
         let mut other = frame(&[]);
         other.format = 2;
