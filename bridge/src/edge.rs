@@ -2,11 +2,13 @@
 //! itself, from its own copy of the job, the moment it reads each reading, whatever the
 //! link does.
 //!
-//! The [`Edge`] runs on a thread of its own ([`run`]) and is the only one that talks to
-//! the controller's sink. Each reading becomes the bridge's next message (the edge gives
-//! boots and seqs), is fed to the job ([`wheelgrid_core::edge::OwnReader`]), and the
-//! command goes to the sink at once; only then does the message, carrying what the
-//! controller was given ([`Report`]), go on to the spool and the link. The job comes from
+//! The [`Edge`] is the only one that talks to the controller's sink. A reading is fed to
+//! it on the thread that read it ([`Inlet`]); jobs, notices and presses from the link go
+//! through a thread of its own ([`run`]), which also ticks. Each reading becomes the
+//! bridge's next message (the edge gives boots and seqs), is fed to the job
+//! ([`wheelgrid_core::edge::OwnReader`]), and the command goes to the sink at once; only
+//! then does the message, carrying what the controller was given ([`Report`]), go on to
+//! the spool and the link. The job comes from
 //! the server as a [`JobFrame`] and is kept on disk beside the spool (`job/job.bin`),
 //! with the messages after the frame's in the spool's file, so a bridge restarted in a
 //! dead spot takes its job up again before it reads anything.
