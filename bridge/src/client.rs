@@ -93,12 +93,12 @@ pub struct ClientConfig {
     pub dip: Option<Dip>,
 }
 
-/// A dead spot: from `at` after the bridge started, for `length`, open connections stall
-/// (nothing is read or written) and no new one is made; then the stalled one is given up
-/// and the bridge connects again.
+/// A dead spot: from `at` after the drive began (the source's first reading), for
+/// `length`, open connections stall (nothing is read or written) and no new one is made;
+/// then the stalled one is given up and the bridge connects again.
 #[derive(Debug, Clone, Copy)]
 pub struct Dip {
-    /// When it begins, after the bridge started.
+    /// When it begins, after the first reading.
     pub at: Duration,
     /// How long it lasts.
     pub length: Duration,
@@ -174,10 +174,46 @@ impl DipWindow {
     }
 }
 
+/// The dead spot asked for, placed once the drive begins.
+#[derive(Debug, Clone, Copy)]
+struct DeadSpot {
+    planned: Option<Dip>,
+    window: Option<DipWindow>,
+}
+
+impl DeadSpot {
+    /// A message was read: the first one places the window.
+    fn reading(&mut self) {
+        if self.window.is_none()
+            && let Some(d) = self.planned
+        {
+            let from = tokio::time::Instant::now() + d.at;
+            self.window = Some(DipWindow {
+                from,
+                until: from + d.length,
+            });
+        }
+    }
+
+    /// The window, while it has not ended.
+    fn ahead(&self) -> Option<DipWindow> {
+        self.window
+            .filter(|d| d.until > tokio::time::Instant::now())
+    }
+}
+
 /// Takes what the edge hands on: a message into the spool, what to keep, the end.
-fn take(spool: &mut Spool, item: Option<FromEdge>, source_done: &mut bool) -> anyhow::Result<()> {
+fn take(
+    spool: &mut Spool,
+    item: Option<FromEdge>,
+    source_done: &mut bool,
+    dip: &mut DeadSpot,
+) -> anyhow::Result<()> {
     match item {
-        Some(FromEdge::Message(p)) => spool.store(&p),
+        Some(FromEdge::Message(p)) => {
+            dip.reading();
+            spool.store(&p)
+        }
         Some(FromEdge::Retain(r)) => spool.retain(r),
         Some(FromEdge::SourceEnded) | None => {
             *source_done = true;
@@ -194,12 +230,11 @@ pub async fn run(config: ClientConfig, link: Link) -> anyhow::Result<()> {
         edge,
         claim,
     } = link;
-    let started = tokio::time::Instant::now();
     let mut protocol = config.protocol;
-    let dip = config.dip.map(|d| DipWindow {
-        from: started + d.at,
-        until: started + d.at + d.length,
-    });
+    let mut dip = DeadSpot {
+        planned: config.dip,
+        window: None,
+    };
     // Several servers, comma-separated: the next is tried whenever a connection fails.
     let urls = config
         .server
@@ -226,14 +261,14 @@ pub async fn run(config: ClientConfig, link: Link) -> anyhow::Result<()> {
                 spool.pending_len()
             );
         }
-        if let Some(dip) = dip
-            && dip.covers(tokio::time::Instant::now())
+        if let Some(window) = dip.ahead()
+            && window.covers(tokio::time::Instant::now())
         {
             tracing::warn!("in a dead spot: no link until it ends");
             loop {
                 tokio::select! {
-                    () = tokio::time::sleep_until(dip.until) => break,
-                    item = readings.recv(), if !source_done => take(&mut spool, item, &mut source_done)?,
+                    () = tokio::time::sleep_until(window.until) => break,
+                    item = readings.recv(), if !source_done => take(&mut spool, item, &mut source_done, &mut dip)?,
                 }
             }
         }
@@ -246,7 +281,7 @@ pub async fn run(config: ClientConfig, link: Link) -> anyhow::Result<()> {
                     source_done: &mut source_done,
                     edge: &edge,
                     claim: &claim,
-                    dip,
+                    dip: &mut dip,
                     protocol: &mut protocol,
                 };
                 match session(&config, socket, &mut ends, drain_deadline).await {
@@ -288,7 +323,7 @@ pub async fn run(config: ClientConfig, link: Link) -> anyhow::Result<()> {
         loop {
             tokio::select! {
                 () = tokio::time::sleep_until(until) => break,
-                item = readings.recv(), if !source_done => take(&mut spool, item, &mut source_done)?,
+                item = readings.recv(), if !source_done => take(&mut spool, item, &mut source_done, &mut dip)?,
             }
         }
     }
@@ -301,7 +336,7 @@ struct Ends<'a> {
     source_done: &'a mut bool,
     edge: &'a crate::edge::Inlet,
     claim: &'a Arc<Mutex<Option<HeldJob>>>,
-    dip: Option<DipWindow>,
+    dip: &'a mut DeadSpot,
     /// The protocol hello asks for: the configured one, or 1 once a server said it
     /// speaks no other.
     protocol: &'a mut u32,
@@ -408,10 +443,9 @@ async fn session(
     let mut check = tokio::time::interval(Duration::from_millis(200));
     // A job comes in binary frames, then a `job` notice naming its length.
     let mut job_bytes: Vec<u8> = Vec::new();
-    let dip_from = dip
-        .filter(|d| d.from > tokio::time::Instant::now())
-        .map(|d| d.from);
     loop {
+        // Placed by the drive's first reading, which may come during this session.
+        let dip_window = dip.ahead();
         let mut waiting = false;
         while sent - acked < WINDOW {
             let Some((seq, frame)) = spool
@@ -429,16 +463,16 @@ async fn session(
             sent = seq;
         }
         tokio::select! {
-            item = readings.recv(), if !**source_done => take(spool, item, source_done)?,
+            item = readings.recv(), if !**source_done => take(spool, item, source_done, dip)?,
             () = tokio::time::sleep_until(pace.next()), if waiting => {}
-            () = sleep_until_some(dip_from) => {
-                let until = dip.map_or_else(tokio::time::Instant::now, |d| d.until);
+            () = sleep_until_some(dip_window.map(|d| d.from)) => {
+                let until = dip_window.map_or_else(tokio::time::Instant::now, |d| d.until);
                 tracing::warn!("in a dead spot: the link is silent until it ends");
                 // Nothing read or written: the connection stalls, as in a field's dip.
                 loop {
                     tokio::select! {
                         () = tokio::time::sleep_until(until) => break,
-                        item = readings.recv(), if !**source_done => take(spool, item, source_done)?,
+                        item = readings.recv(), if !**source_done => take(spool, item, source_done, dip)?,
                     }
                 }
                 return Ok(Ended::Reconnect("out of the dead spot".into()));

@@ -312,7 +312,10 @@ mod tests {
             .job()
             .expect("job");
         let far = crate::units::CellIndex { m: 1_000, n: 1_000 };
-        assert_eq!(job.config().prescription.rate(far), Some(rate(1_000, 1_000)));
+        assert_eq!(
+            job.config().prescription.rate(far),
+            Some(rate(1_000, 1_000))
+        );
     }
 
     #[test]

@@ -11,7 +11,7 @@ use wheelgrid_core::job::{
     Warning,
 };
 use wheelgrid_core::limits::DEFAULT_MAX_RATE;
-use wheelgrid_core::odometry::{Implement, ImplementSpec, SectionSpec, SensorSpec};
+use wheelgrid_core::odometry::{Implement, ImplementSpec, SectionSpec};
 use wheelgrid_core::prescription::Prescription;
 use wheelgrid_core::simulate::{Drive, Simulator, Step};
 use wheelgrid_core::units::{Direction, Key};
@@ -27,6 +27,7 @@ fn grid(l1: f64, along: u32, across: u32) -> FieldGrid {
     .expect("valid grid")
 }
 
+/// The study's implement, positioned by its encoder.
 fn implement(delay_s: f64, sections: &[f64]) -> Implement {
     Implement::new(&ImplementSpec {
         metering_delay_s: delay_s,
@@ -34,19 +35,8 @@ fn implement(delay_s: f64, sections: &[f64]) -> Implement {
             .iter()
             .map(|&width_m| SectionSpec { width_m })
             .collect(),
-        working_width_m: 3.6,
-        wheel_diameter_m: 0.62,
-        sensors: vec![
-            SensorSpec {
-                name: "encoder".into(),
-                pulses_per_rev: 360,
-            },
-            SensorSpec {
-                name: "proximity".into(),
-                pulses_per_rev: 30,
-            },
-        ],
         primary_sensor: "encoder".into(),
+        ..ImplementSpec::study()
     })
     .expect("valid implement")
 }

@@ -72,17 +72,8 @@ async fn pump(
     loop {
         // Silent: read nothing (the sender's buffers fill and it stalls), until the link
         // opens again or goes down.
-        loop {
-            let now = *state.borrow_and_update();
-            match now {
-                Link::Open => break,
-                Link::Down => return,
-                Link::Silent => {
-                    if state.changed().await.is_err() {
-                        return;
-                    }
-                }
-            }
+        if !open(&mut state).await {
+            return;
         }
         let n = tokio::select! {
             read = from.read(&mut buf) => match read {
@@ -97,20 +88,28 @@ async fn pump(
             }
         };
         // What was read before the link went silent is held until it opens again.
-        loop {
-            let now = *state.borrow_and_update();
-            match now {
-                Link::Open => break,
-                Link::Down => return,
-                Link::Silent => {
-                    if state.changed().await.is_err() {
-                        return;
-                    }
-                }
-            }
+        if !open(&mut state).await {
+            return;
         }
         if to.write_all(&buf[..n]).await.is_err() {
             return;
+        }
+    }
+}
+
+/// Waits while the link is silent: true once it is open, false once it is down (or the
+/// relay is gone).
+async fn open(state: &mut watch::Receiver<Link>) -> bool {
+    loop {
+        let now = *state.borrow_and_update();
+        match now {
+            Link::Open => return true,
+            Link::Down => return false,
+            Link::Silent => {
+                if state.changed().await.is_err() {
+                    return false;
+                }
+            }
         }
     }
 }

@@ -34,6 +34,29 @@ pub struct Bridge {
     pub stdin: Option<ChildStdin>,
 }
 
+impl Bridge {
+    /// Prints `step` on the bridge's counter, its clock 1 s into the counter's.
+    pub async fn feed(&mut self, step: &Step) {
+        use tokio::io::AsyncWriteExt as _;
+        let stdin = self.stdin.as_mut().expect("the counter is connected");
+        stdin
+            .write_all(line(step, 1_000).as_bytes())
+            .await
+            .expect("the bridge reads its counter");
+    }
+
+    /// Stops the counter and waits for the bridge to drain its spool and exit, as it
+    /// must: within 3 minutes, and successfully.
+    pub async fn drain(mut self) {
+        drop(self.stdin.take());
+        let status = tokio::time::timeout(std::time::Duration::from_secs(180), self.child.wait())
+            .await
+            .expect("the bridge drains within 3 minutes")
+            .expect("exit");
+        assert!(status.success(), "the bridge exited with {status}");
+    }
+}
+
 /// Starts `wheelgrid-bridge ... stdin` with the device token, against `server`, its spool
 /// in `spool`, speaking `protocol`; what it gives the controller goes to `commands`, what
 /// it says on stderr to this test's output.

@@ -15,19 +15,19 @@
 //! view. A protocol-1 bridge (the old behaviour, kept) holds the rate it last heard
 //! through the dip, and its record says so: those stays are not commanded, in every
 //! export. These run in real time (about two minutes each), on SQLite only: they test the
-//! bridge and the record, not the database.
+//! bridge and the record, not the database. The last drives the simulator's own dead
+//! spot (`simulate --link-dip`, as the demo does), 20 times faster.
 
 use reqwest::Method;
 use serde_json::Value;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
-use tokio::io::AsyncWriteExt;
 use tokio::time::Instant;
 use wheelgrid_core::job::Job;
 use wheelgrid_core::simulate::{Drive, Emitted, Simulator, Step};
 use wheelgrid_core::units::Key;
 use wheelgrid_tests::relay::{Link, Relay, until};
-use wheelgrid_tests::tractor::{Commands, holds, line, start_bridge};
+use wheelgrid_tests::tractor::{Commands, holds, start_bridge};
 use wheelgrid_tests::{Seeded, Server, isoxml_read, on_postgres, pyshp_read, send, strip_job};
 
 /// When the dead spot begins and ends, seconds into the pass.
@@ -114,20 +114,11 @@ async fn drive(server: &Server, seeded: &Seeded, protocol: &str, outage: Outage)
             let _ = bridge.child.wait().await;
             bridge = start_bridge(token, &relay.url, spool.path(), protocol, &commands);
         }
-        let stdin = bridge.stdin.as_mut().expect("stdin");
-        stdin
-            .write_all(line(step, 1_000).as_bytes())
-            .await
-            .expect("the bridge reads its counter");
+        bridge.feed(step).await;
     }
     relay.set(Link::Open);
     // The counter stops: the bridge drains its spool and exits.
-    drop(bridge.stdin.take());
-    let status = tokio::time::timeout(Duration::from_secs(180), bridge.child.wait())
-        .await
-        .expect("the bridge drains within 3 minutes")
-        .expect("exit");
-    assert!(status.success(), "the bridge exited with {status}");
+    bridge.drain().await;
     let commands = commands.lock().expect("commands").clone();
     Drove {
         steps,
@@ -381,4 +372,92 @@ async fn a_protocol_1_bridge_in_the_dead_spot_is_recorded_as_not_commanded_in_ev
     let states = taskdata["control_states"].as_array().expect("states");
     let zeros = states.iter().filter(|s| s.as_i64() == Some(0)).count();
     assert_eq!(zeros, held.len(), "{taskdata}");
+}
+
+/// The simulator's own dead spot (`simulate --link-dip`, what `wheelgrid demo
+/// --link-dip` drives): the server hears nothing for the length of it, while the
+/// controller goes on being commanded from readings the server has not heard, and the
+/// record comes in whole once the link is back.
+#[tokio::test]
+async fn the_simulators_link_dip_silences_the_link_while_the_controller_is_commanded() {
+    if on_postgres() {
+        return;
+    }
+    let server = Server::start().await;
+    let seeded = server.seed_job(0.038).await;
+    // 20 times real time: the dip is 3 s, from 1 s after the drive's first reading.
+    let spool = tempfile::tempdir().expect("spool");
+    let mut args = wheelgrid_tests::strip_bridge_args(&server.base, spool.path(), 7, 20.0);
+    args.extend(["--link-dip", "60", "--link-dip-at", "20"].map(String::from));
+    let mut bridge = wheelgrid_tests::bridge_command(&seeded.device_token, &args)
+        .spawn()
+        .expect("the bridge starts");
+    let commands: Commands = Arc::default();
+    let stdout = bridge.stdout.take().expect("stdout");
+    let heard = commands.clone();
+    tokio::spawn(async move {
+        use tokio::io::AsyncBufReadExt as _;
+        let mut lines = tokio::io::BufReader::new(stdout).lines();
+        while let Ok(Some(line)) = lines.next_line().await {
+            if let Ok(command) = serde_json::from_str::<Value>(&line) {
+                heard
+                    .lock()
+                    .expect("commands")
+                    .push((Instant::now(), command));
+            }
+        }
+    });
+    // What the server has heard, as the job's `seq`, polled.
+    let path = format!("/api/v1/jobs/{}", seeded.job_id);
+    let mut seen: Vec<(Instant, u64)> = Vec::new();
+    let status = loop {
+        if let Some(status) = bridge.try_wait().expect("the bridge") {
+            break status;
+        }
+        let (_, state) = send(server.admin(Method::GET, &path)).await;
+        seen.push((Instant::now(), state["seq"].as_u64().unwrap_or(0)));
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    };
+    assert!(status.success(), "the bridge exited with {status}");
+    // The longest the server's seq stood still while messages were still to come, from
+    // the first poll that saw it to the last (so polling makes it look shorter, not
+    // longer).
+    let last = seen.last().expect("polled").1;
+    let (mut from, mut to, mut seq_then) = (seen[0].0, seen[0].0, 0);
+    let mut run = seen[0];
+    for &(at, seq) in &seen[1..] {
+        if seq != run.1 {
+            run = (at, seq);
+        } else if seq < last && at - run.0 > to - from {
+            (from, to, seq_then) = (run.0, at, seq);
+        }
+    }
+    let silent = to - from;
+    let commands = commands.lock().expect("commands").clone();
+    let during: Vec<&Value> = commands
+        .iter()
+        .filter(|(at, _)| *at > from && *at < to)
+        .map(|(_, c)| c)
+        .collect();
+    let ahead = during
+        .iter()
+        .filter(|c| c["seq"].as_u64().is_some_and(|s| s > seq_then))
+        .count();
+    println!(
+        "the server heard nothing for {:.1} s (at seq {seq_then}); meanwhile the controller \
+         got {} commands, {ahead} for readings the server had not heard",
+        silent.as_secs_f64(),
+        during.len()
+    );
+    // The dip is 3 s.
+    assert!(silent >= Duration::from_millis(2_000), "{silent:?}");
+    assert!(ahead >= 2, "{during:?}");
+    // Once the link was back the whole drive arrived: the record is the method's, all
+    // of it commanded.
+    let (_, stays) = record(&server, &seeded).await;
+    wheelgrid_tests::assert_same_stays(
+        &Value::Array(stays.clone()),
+        &wheelgrid_tests::expected_stays(wheelgrid_tests::strip_drive(7), 0.038),
+    );
+    assert!(stays.iter().all(|s| s["commanded"] == true), "{stays:?}");
 }

@@ -17,12 +17,11 @@ use reqwest::Method;
 use serde_json::{Value, json};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
-use tokio::io::AsyncWriteExt;
 use tokio::time::Instant;
 use wheelgrid_core::odometry::{Implement, ImplementSpec};
 use wheelgrid_core::simulate::{Drive, Simulator};
 use wheelgrid_tests::relay::{Link, Relay, until};
-use wheelgrid_tests::tractor::{Commands, holds, line, start_bridge};
+use wheelgrid_tests::tractor::{Commands, holds, start_bridge};
 use wheelgrid_tests::{Server, send};
 
 /// A small seeded generator (xorshift), so a failing run can be repeated.
@@ -199,22 +198,13 @@ async fn one_drive(seed: u64) {
                 }
             }
         }
-        let stdin = bridge.stdin.as_mut().expect("stdin");
-        stdin
-            .write_all(line(step, 1_000).as_bytes())
-            .await
-            .expect("the bridge reads its counter");
+        bridge.feed(step).await;
     }
     relay.set(Link::Open);
     while let Some(done) = presses.join_next().await {
         done.expect("a press");
     }
-    drop(bridge.stdin.take());
-    let status = tokio::time::timeout(Duration::from_secs(180), bridge.child.wait())
-        .await
-        .expect("the bridge drains within 3 minutes")
-        .expect("exit");
-    assert!(status.success(), "the bridge exited with {status}");
+    bridge.drain().await;
     let (_, device) = send(server.admin(
         Method::GET,
         &format!("/api/v1/devices/{}", seeded.device_id),
