@@ -80,6 +80,47 @@ impl CommandSink for Controller {
     }
 }
 
+/// What the demo says of the link: the server's view standing still while the bridge's
+/// controller is still commanded, and the view catching up.
+#[derive(Debug, Default)]
+struct Quiet {
+    /// The last seq the server's view included, when it changed, and the controller's
+    /// commands then.
+    seq: u64,
+    since: Option<(std::time::Instant, u64)>,
+    said: bool,
+}
+
+impl Quiet {
+    /// The view's seq now and the commands the controller has had; a line to print when
+    /// the view stood still for a second once the drive began while the controller was
+    /// commanded, or moved again after that.
+    fn heard(&mut self, seq: u64, commands: u64, scale: f64) -> Option<String> {
+        let now = std::time::Instant::now();
+        let Some((since, commands_then)) = self.since else {
+            self.since = Some((now, commands));
+            self.seq = seq;
+            return None;
+        };
+        let drive_s = (now - since).as_secs_f64() * scale;
+        if seq != self.seq {
+            self.seq = seq;
+            self.since = Some((now, commands));
+            return std::mem::take(&mut self.said).then(|| {
+                format!("the link is back after {drive_s:.0} s: the backlog brings the server's view up to date")
+            });
+        }
+        let more = commands - commands_then;
+        let stood = now - since >= Duration::from_secs(1);
+        (!self.said && seq > 0 && stood && more > 0).then(|| {
+            self.said = true;
+            format!(
+                "the server has heard nothing for {drive_s:.0} s; the bridge meters on from its copy of the job ({more} commands to the controller meanwhile)"
+            )
+        })
+    }
+}
+
 /// Runs the demo.
 pub(crate) async fn run(args: DemoArgs) -> anyhow::Result<()> {
     let dir = match &args.database_url {
@@ -269,11 +310,16 @@ pub(crate) async fn run(args: DemoArgs) -> anyhow::Result<()> {
         known: Some(known),
     }));
     let mut last_pass = u64::MAX;
+    let mut quiet = Quiet::default();
     loop {
         tokio::time::sleep(Duration::from_millis(250)).await;
         let state = api
             .call(Method::GET, &format!("/api/v1/jobs/{job_id}"), None)
             .await?;
+        let commands = controller.commands.load(Ordering::Relaxed);
+        if let Some(said) = quiet.heard(state["seq"].as_u64().unwrap_or(0), commands, scale) {
+            println!("  {said}");
+        }
         let pass = state["pass"].as_u64().unwrap_or(0);
         if pass != last_pass && state["phase"] == "applying" {
             last_pass = pass;
