@@ -677,12 +677,14 @@ await step("cab presses made in a dead spot count where they were pressed, and t
     const before = along(now());
     const state = await dip.evaluate(async (id) => (await fetch(`/api/v1/jobs/${id}`)).json(), DIP_JOB);
     const after = along(now());
-    // Both were placed where they were pressed, within a metre.
-    const [end, start] = ["pass_end", "pass_start"].map((k) => state.late_keys.find((l) => l.key === k));
+    // Both were placed where they were pressed, within a metre. The latest of each key:
+    // the first Pass start, pressed at the headland, may itself have reached the job a
+    // sample or two late (placed back where the tractor stood).
+    const [end, start] = ["pass_end", "pass_start"].map((k) => state.late_keys.findLast((l) => l.key === k));
     assert.ok(end && start, JSON.stringify(state.late_keys));
     assert.equal(end.pass, 0);
     assert.ok(Math.abs(end.distance_m - pressedEnd) <= 1, `pass end placed at ${end.distance_m} m, pressed at ${pressedEnd} m`);
-    assert.equal(start.pass, 1);
+    assert.equal(start.pass, 1, JSON.stringify(state.late_keys));
     assert.ok(Math.abs(start.distance_m - (pressedStart1 - ROW - TURN)) <= 1, `pass start placed at ${start.distance_m} m, pressed ${pressedStart1 - ROW - TURN} m into the pass`);
     assert.match(words, /late/);
     // The next pass runs on from where its Pass start was made: its distance is the tractor's.
