@@ -1,5 +1,5 @@
 //! The along-row position error at every cell boundary, from the seeded simulator whose
-//! slip varies along the row (field-accuracy.md section 5): the tables of
+//! slip varies along the row (docs/accuracy.md): the tables of
 //! `docs/accuracy.md`.
 //!
 //!     cargo run --release -p wheelgrid-core --example accuracy

@@ -1,4 +1,4 @@
-//! Zip archives from farm software, read with the limits formats.md sets: at most
+//! Zip archives from farm software, read with the limits docs/api.md sets: at most
 //! [`MAX_ENTRIES`] entries and [`MAX_UNPACKED_BYTES`] unpacked, no entry whose path
 //! leaves the archive. The sizes an archive declares are not trusted: every entry is
 //! read through a limit, so a bomb that lies about its sizes stops at the limit too.

@@ -1,4 +1,4 @@
-//! The as-applied record in the formats farm software takes back (formats.md): a zipped
+//! The as-applied record in the formats farm software takes back (docs/api.md): a zipped
 //! Shapefile polygon layer in WGS84, one polygon a stay. Pure: the stays and the ground
 //! each covered in, the file's bytes out.
 

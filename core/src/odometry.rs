@@ -8,7 +8,7 @@
 //! the reference reading of one sensor and turns each new reading into pulses: differences
 //! are taken modulo 2^32, and a difference that would mean more than
 //! [`MAX_PLAUSIBLE_SPEED_M_S`] since the previous accepted reading is rejected, leaving the
-//! reference where it was (bridge-protocol.md, "Rules the server applies").
+//! reference where it was (docs/bridge-protocol.md, "Rules the server applies").
 
 use crate::units::PulseCount;
 use crate::validate::{Checker, Invalid};
@@ -64,13 +64,13 @@ pub struct ImplementSpec {
     pub primary_sensor: String,
     /// The time from a rate command to the new rate on the ground (a spinner disc, an
     /// air boom), seconds; 0 when not given. Jobs then command each cell's rate this long
-    /// before the implement reaches it (field-accuracy.md section 3).
+    /// before the implement reaches it (docs/method.md section 8).
     #[serde(default)]
     #[cfg_attr(feature = "schema", schemars(range(min = 0.0, max = MAX_METERING_DELAY_S)))]
     pub metering_delay_s: f64,
     /// The sections of a boom or spreader, left to right in the driving direction,
     /// their widths summing to `working_width_m`; none when the implement meters as one
-    /// (field-accuracy.md section 4).
+    /// (docs/method.md section 9).
     #[serde(default)]
     pub sections: Vec<SectionSpec>,
 }

@@ -44,7 +44,7 @@ pub struct Drive {
     /// The random seed.
     pub seed: u64,
     /// Slip that varies with the place along the row (changing soil) instead of drifting
-    /// in time, when given (field-accuracy.md section 5).
+    /// in time, when given (docs/accuracy.md).
     pub slip_field: Option<SlipField>,
     /// Reference marks along the rows, metres from the start edge: the driver presses
     /// `marker` level with each, the first pass driving away from the start edge.

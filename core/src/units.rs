@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use std::fmt;
 
 /// A cumulative pulse count as a bridge reports it: unsigned 32-bit, wrapping to 0 after
-/// `u32::MAX` (bridge-protocol.md).
+/// `u32::MAX` (docs/bridge-protocol.md).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(transparent)]
 pub struct PulseCount(pub u32);

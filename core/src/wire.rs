@@ -277,7 +277,7 @@ pub struct Command {
     /// The product flow the rate implies at this speed, kg/min.
     pub flow_kg_min: f64,
     /// Each section's cell, rate and whether it meters, left to right in the driving
-    /// direction, when the implement has sections (field-accuracy.md section 4); the
+    /// direction, when the implement has sections (docs/method.md section 9); the
     /// fields above are then for a controller with one channel.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub sections: Vec<SectionState>,

@@ -1,5 +1,5 @@
 //! Reference marks, the segment coefficient and the pass check, look-ahead and sections
-//! (field-accuracy.md sections 1 to 4), driven by hand-made inputs whose ground truth the
+//! (docs/method.md sections 7 to 9), driven by hand-made inputs whose ground truth the
 //! test knows.
 
 use proptest::prelude::*;

@@ -1,4 +1,4 @@
-//! Several servers on one PostgreSQL database (docs/deploy.md, `../shared/spec/scale.md`).
+//! Several servers on one PostgreSQL database (docs/deploy.md).
 //!
 //! Each device is served by exactly one server at a time: the one holding its lease
 //! ([`crate::db::fleet`]), a session lock on the connection its log writer writes

@@ -1,4 +1,4 @@
-//! Farm-software formats (formats.md) against files written by an independent writer:
+//! Farm-software formats (docs/api.md) against files written by an independent writer:
 //! Shapefiles made by Python's pyshp (`tests/formats/write_shapefile.py`; `.ci/test`
 //! installs it), uploaded to the real server, the grid checked against the test's own
 //! geometry; and the bad inputs of the spec, each refused with where the problem is and

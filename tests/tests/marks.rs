@@ -1,5 +1,5 @@
-//! Field accuracy over the real bridge protocol (issue 13, field-accuracy.md sections 1
-//! to 4): a field takes reference marks and a job re-anchors at each marker press; an
+//! Field accuracy over the real bridge protocol (issue 13, docs/method.md sections 7
+//! to 9): a field takes reference marks and a job re-anchors at each marker press; an
 //! implement with a metering delay gets each cell's rate ahead of its boundary; a boom's
 //! sections each get the rate of the cell under their centre and their own record. Each
 //! is checked against the test's own arithmetic.

@@ -685,7 +685,7 @@ impl Machine {
     }
 
     /// With a metering delay, commands the rate of the place the implement will be at
-    /// when it lands: `speed x delay` ahead (field-accuracy.md section 3). Ahead of the
+    /// when it lands: `speed x delay` ahead (docs/method.md section 8). Ahead of the
     /// field's end, or of a refused cell, that is 0, so the product stops at the edge.
     fn command_ahead(&mut self, events: &mut Vec<Event>) {
         if self.config.accuracy.without_look_ahead {
@@ -943,7 +943,7 @@ impl Machine {
         }
     }
 
-    /// A `marker` press in a pass over a field with marks (field-accuracy.md section 1):
+    /// A `marker` press in a pass over a field with marks (docs/method.md section 7):
     /// re-anchors at the nearest mark ahead of the last anchor when it is within the
     /// capture window, or warns `mark_not_found`.
     fn anchor(&mut self, events: &mut Vec<Event>) {
@@ -1110,7 +1110,7 @@ impl Machine {
 
     /// Where channel `ch` is in the `k`-th cell of the current pass: the whole implement
     /// in the column under its outer edge (method.md section 2), a section in the column
-    /// under its centre (field-accuracy.md section 4; left to right in the driving
+    /// under its centre (docs/method.md section 9; left to right in the driving
     /// direction, so from the pass's low `x` forward and from its high `x` in reverse).
     /// All share the pass's `m`: the study's formula measures `S` from the start edge
     /// across the implement's whole width.

@@ -153,12 +153,12 @@ pub struct JobConfig {
     /// its `WHEELGRID_MAX_RATE`, [`crate::limits::DEFAULT_MAX_RATE`] unless configured;
     /// `f64::INFINITY` refuses only non-finite rates, and a NaN refuses every rate.
     pub max_rate: f64,
-    /// Reference marks and the pass check (field-accuracy.md sections 1 and 2).
+    /// Reference marks and the pass check (docs/method.md section 7).
     pub accuracy: Accuracy,
 }
 
 /// What a job knows of the field beyond its grid, to keep a long row in tolerance
-/// (field-accuracy.md sections 1 and 2). The default has no marks and no known residual:
+/// (docs/method.md section 7). The default has no marks and no known residual:
 /// the job then positions exactly as the study does, and only the pass check is added.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Accuracy {

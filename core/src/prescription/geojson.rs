@@ -63,7 +63,7 @@ pub(crate) struct Zone {
 pub(crate) enum Overlap {
     /// It is a problem naming both (GeoJSON: choosing would be a guess).
     MustAgree,
-    /// The later zone wins, and the cell is counted (Shapefile, formats.md).
+    /// The later zone wins, and the cell is counted (Shapefile, docs/api.md).
     LaterWins,
 }
 

@@ -1,4 +1,4 @@
-//! Prescriptions from ISO 11783-10 TaskData (ISOXML, formats.md): `TASKDATA.XML`, zipped
+//! Prescriptions from ISO 11783-10 TaskData (ISOXML, docs/api.md): `TASKDATA.XML`, zipped
 //! with its binary files or alone, version 3 or 4.
 //!
 //! The task read is the first one, or the one `task` names (`TSK1`). Its rates come from

@@ -1,4 +1,4 @@
-//! Prescriptions from a zipped ESRI Shapefile (formats.md): a polygon layer whose records
+//! Prescriptions from a zipped ESRI Shapefile (docs/api.md): a polygon layer whose records
 //! carry the rate, placed on the grid through the field's origin exactly as GeoJSON is
 //! (a cell takes the rate of the polygon that holds its centre; see
 //! [`crate::prescription::geojson`] for the scanline and the edge rule).
@@ -362,7 +362,7 @@ fn numeric_attributes(fields: &[shapefile::dbase::FieldInfo]) -> Vec<String> {
         .collect()
 }
 
-/// The attribute the rates are read from (see formats.md).
+/// The attribute the rates are read from (see docs/api.md, prescriptions).
 fn rate_attribute(numeric: &[String], asked: Option<&str>) -> Result<String, BadLines> {
     let listed = || {
         if numeric.is_empty() {
@@ -467,7 +467,8 @@ fn polygons(
 }
 
 /// Reads a zipped Shapefile prescription for `grid`, placed on Earth by `origin`, the
-/// rate from `rate_field` (or found, see formats.md), every rate at most `max_rate`.
+/// rate from `rate_field` (or found, see docs/api.md, prescriptions), every rate at most
+/// `max_rate`.
 pub fn parse_shapefile_zip(
     grid: &FieldGrid,
     origin: &Origin,

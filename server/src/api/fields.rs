@@ -41,7 +41,7 @@ pub(crate) struct FieldBody {
     pub origin: Option<Origin>,
     /// Reference marks along the rows, metres from the start edge, ascending: a pole or a
     /// crossing track the driver presses `marker` at, which re-anchors the position
-    /// (field-accuracy.md). None when not given.
+    /// (docs/method.md section 7). None when not given.
     #[serde(default)]
     #[schemars(length(max = wheelgrid_core::job::MAX_MARKS))]
     pub marks_m: Vec<f64>,
