@@ -1048,6 +1048,13 @@ impl Engine {
             .map(|s| s.name.clone())
             .collect();
         let revision = row.revision(replayed.job.config().max_rate);
+        // A protocol-2 bridge not heard since this server started still runs the job: a
+        // key pressed meanwhile waits for it rather than going into the log behind its
+        // back, where its own copy would never see it.
+        let device = self.devices.entry(device_id).or_default();
+        if device.protocol == 0 && replayed.edge {
+            device.protocol = PROTOCOL_EDGE;
+        }
         let live = Arc::new(Mutex::new(LiveJob {
             revision,
             row,

@@ -173,6 +173,10 @@ pub struct Replayed {
     pub last_id: i64,
     /// The ids of keys pressed from the office, so a retried press is applied once.
     pub press_ids: Vec<String>,
+    /// Whether the latest bridge message fed carried a report of what the controller got:
+    /// the bridge speaks protocol 2, so an office key must go through it, even before it
+    /// says hello to a server that has just started.
+    pub edge: bool,
 }
 
 /// A job fed every entry of its device's log from its first to `last` (to the end when
@@ -237,6 +241,7 @@ impl Replayed {
             last_seq: 0,
             last_id: row.first_log_id - 1,
             press_ids: Vec::new(),
+            edge: false,
         }
     }
 
@@ -251,6 +256,7 @@ impl Replayed {
             last_seq,
             last_id,
             press_ids,
+            edge,
         } = self;
         db.scan(device_id, *last_id + 1, last, |entry| {
             reader.read(entry, |input, control| {
@@ -258,6 +264,7 @@ impl Replayed {
             });
             if let Some(seq) = entry.seq {
                 *last_seq = seq;
+                *edge = entry.controller.is_some();
             }
             if let Some(id) = &entry.press_id {
                 press_ids.push(id.clone());
