@@ -20,6 +20,7 @@ pub mod archive;
 pub mod as_applied;
 pub mod calibration;
 pub mod calibration_live;
+pub mod cancel;
 pub mod correction;
 pub mod edge;
 pub mod grid;
