@@ -23,7 +23,7 @@ pub(crate) const HASHING_AT_ONCE: usize = 2;
 /// How long a sign-in waits for a turn to hash before it is answered 503.
 pub(crate) const HASHING_WAIT: Duration = Duration::from_secs(3);
 
-/// Password hashing, a few at a time, on the office threads: a fixed few threads, so the
+/// Password hashing, a few at a time, on threads of its own: a fixed few threads, so the
 /// memory each hash takes is reused, not kept once per blocking thread a flood started.
 #[derive(Debug, Clone)]
 pub(crate) struct Passwords {

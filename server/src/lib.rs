@@ -143,10 +143,13 @@ pub async fn start_on(
         db: db.clone(),
         config: Arc::new(config),
         hub: hub.clone(),
-        offload: offload.clone(),
+        offload,
         fleet,
         prescriptions: Arc::new(cache::PrescriptionCache::default()),
-        passwords: guard::Passwords::new(offload),
+        passwords: guard::Passwords::new(offload::Offload::start_named(
+            "hashing",
+            guard::HASHING_AT_ONCE,
+        )?),
         throttle: Arc::new(guard::Throttle::default()),
         login_signer: guard::LoginSigner::new()?,
     };

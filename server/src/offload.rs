@@ -10,14 +10,21 @@
 //! `Retry-After`, never queued without end.
 //!
 //! Each job has [`BUDGET`] to finish. Past it the request is answered 503 at once, and
-//! the job itself is stopped where it can be: the log connection a replay opens on its
-//! thread interrupts its statements once the budget is spent
-//! ([`crate::db::log::LogDb::reader_for`]), so a replay or export over a huge log gives
-//! its thread back. Work without SQL is bounded by the input limits instead (a plot's
-//! ticks, an upload's lines).
+//! the job itself is stopped where it can be: its [`Cancel`] flag is raised, which the
+//! core's costly loops (placing polygons, reading a TaskData grid) look at and stop on,
+//! and the log connection a replay opens on its thread interrupts its statements once the
+//! budget is spent ([`crate::db::log::LogDb::reader_for`]), so a replay or export over a
+//! huge log gives its thread back. Work without either is bounded by the input limits
+//! (a plot's ticks, an upload's lines). A job keeps its turn until it has really ended,
+//! stopped or not: later work waits for a free thread (at most [`WAIT`], then 503), never
+//! queues behind work that is still running after its answer went out.
+//!
+//! Password hashing has threads of its own ([`Offload::start_named`]), so office work at
+//! its budget never turns the right password away.
 
 use crate::error::{AppError, AppResult};
 use std::sync::Arc;
+use wheelgrid_core::cancel::Cancel;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
 use tokio::sync::{Semaphore, oneshot};
@@ -41,19 +48,25 @@ pub struct Offload {
 
 #[derive(Debug)]
 struct Inner {
-    running: Semaphore,
+    /// One permit a thread: a job holds it from before it is sent until it has ended.
+    running: Arc<Semaphore>,
     waiting: AtomicUsize,
     work: flume::Sender<Work>,
 }
 
 impl Offload {
-    /// Starts the threads.
+    /// Starts the office threads.
     pub fn start() -> anyhow::Result<Offload> {
+        Offload::start_named("office", WORKERS)
+    }
+
+    /// Starts `workers` threads named `name-0`, `name-1`, ... at the lowest priority.
+    pub fn start_named(name: &str, workers: usize) -> anyhow::Result<Offload> {
         let (work, queue) = flume::unbounded::<Work>();
-        for i in 0..WORKERS {
+        for i in 0..workers {
             let queue = queue.clone();
             std::thread::Builder::new()
-                .name(format!("office-{i}"))
+                .name(format!("{name}-{i}"))
                 .spawn(move || {
                     lower_priority();
                     while let Ok(job) = queue.recv() {
@@ -63,7 +76,7 @@ impl Offload {
         }
         Ok(Offload {
             inner: Arc::new(Inner {
-                running: Semaphore::new(WORKERS),
+                running: Arc::new(Semaphore::new(workers)),
                 waiting: AtomicUsize::new(0),
                 work,
             }),
@@ -90,25 +103,37 @@ impl Offload {
             inner.waiting.fetch_sub(1, Ordering::AcqRel);
             return Err(busy());
         }
-        let permit = tokio::time::timeout(WAIT, inner.running.acquire()).await;
+        let permit = tokio::time::timeout(WAIT, inner.running.clone().acquire_owned()).await;
         inner.waiting.fetch_sub(1, Ordering::AcqRel);
-        let _permit = match permit {
+        let permit = match permit {
             Ok(Ok(p)) => p,
             _ => return Err(busy()),
         };
+        let cancel = Cancel::new();
         let (tx, rx) = oneshot::channel();
-        let work: Box<dyn FnOnce() + Send> = Box::new(move || {
-            let _ = tx.send(f());
+        let flag = cancel.clone();
+        let work: Work = Box::new(move || {
+            let answer = flag.run(f);
+            // The turn ends with the work, not with the answer: a job past its budget
+            // still holds its thread until it returns.
+            drop(permit);
+            let _ = tx.send(answer);
         });
         inner
             .work
             .send(work)
             .map_err(|_| AppError::Internal(anyhow::anyhow!("the office threads have stopped")))?;
         match tokio::time::timeout(budget, rx).await {
+            // Work that saw the flag raised may have stopped half-way: its answer is not
+            // one, whatever it says.
+            Ok(_) if cancel.is_cancelled() => Err(over_budget(budget)),
             Ok(result) => {
                 result.map_err(|_| AppError::Internal(anyhow::anyhow!("office work panicked")))
             }
-            Err(_) => Err(over_budget(budget)),
+            Err(_) => {
+                cancel.cancel();
+                Err(over_budget(budget))
+            }
         }
     }
 }
@@ -162,6 +187,39 @@ mod tests {
             "{slow:?}"
         );
         assert!(started.elapsed() < Duration::from_millis(550));
+    }
+
+    #[tokio::test]
+    async fn work_past_its_budget_is_asked_to_stop_and_keeps_its_thread_until_it_does() {
+        let offload = Offload::start().expect("threads");
+        let (release, gate) = std::sync::mpsc::channel::<()>();
+        let stopped = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let seen = stopped.clone();
+        let answer = offload
+            .run_within(Duration::from_millis(100), move || {
+                // Work that ignores the flag until it is let go, then looks at it.
+                let _ = gate.recv();
+                seen.store(wheelgrid_core::cancel::requested(), Ordering::Release);
+            })
+            .await;
+        assert!(matches!(answer, Err(AppError::Busy(_))), "{answer:?}");
+        assert_eq!(
+            offload.inner.running.available_permits(),
+            WORKERS - 1,
+            "the answer went out, but the work still runs and holds its thread"
+        );
+        release.send(()).expect("the work waits");
+        for _ in 0..500 {
+            if offload.inner.running.available_permits() == WORKERS {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+        assert_eq!(offload.inner.running.available_permits(), WORKERS);
+        assert!(stopped.load(Ordering::Acquire), "the work saw its flag raised");
+        // And work within its budget is never asked to stop.
+        let calm = offload.run(wheelgrid_core::cancel::requested).await;
+        assert!(!calm.expect("runs"));
     }
 
     #[tokio::test]
