@@ -131,8 +131,17 @@ const MAX_GRID_CELLS: f64 = 1_000_000.0;
 /// reckoning from the wheel).
 pub fn taskdata_zip(job: &TaskRecord) -> std::io::Result<Vec<u8>> {
     use std::fmt::Write;
+    // Names and units are refused with control characters now, but a record kept from
+    // before may hold one, which XML 1.0 cannot carry even escaped.
     let esc = |s: &str| {
-        s.replace('&', "&amp;")
+        s.chars()
+            .map(|c| match c {
+                '\t' | '\n' | '\r' => c,
+                c if c.is_control() => '\u{FFFD}',
+                c => c,
+            })
+            .collect::<String>()
+            .replace('&', "&amp;")
             .replace('<', "&lt;")
             .replace('>', "&gt;")
             .replace('"', "&quot;")
@@ -269,4 +278,50 @@ pub fn taskdata_zip(job: &TaskRecord) -> std::io::Result<Vec<u8>> {
         ("TASKDATA/TLG00001.xml".into(), header.as_bytes().to_vec()),
         ("TASKDATA/TLG00001.bin".into(), log),
     ])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::{FieldGrid, GridSpec, Origin};
+
+    #[test]
+    fn a_control_character_kept_from_before_still_makes_well_formed_taskdata() {
+        let grid = FieldGrid::new(GridSpec {
+            cell_length_m: 40.0,
+            cell_width_m: 20.0,
+            lean_deg: 0.0,
+            cells_along: 2,
+            cells_across: 2,
+        })
+        .expect("grid");
+        let prescription = crate::prescription::Prescription::uniform(&grid, "kg/ha", 150.0, 1e3)
+            .expect("prescription");
+        let zip = taskdata_zip(&TaskRecord {
+            name: "spring\u{7} <top-dress>",
+            field_name: "North\u{1b}[31m 12",
+            grid: &grid,
+            origin: &Origin {
+                lat: 52.0,
+                lon: 5.0,
+                bearing_deg: 0.0,
+            },
+            prescription: &prescription,
+            stays: &[],
+            finished_ms: 1_700_000_000_000,
+        })
+        .expect("zip");
+        let entries = crate::archive::unzip(&zip).expect("unzips");
+        let xml = entries
+            .iter()
+            .find(|e| e.path == "TASKDATA/TASKDATA.XML")
+            .expect("TASKDATA.XML");
+        let text = std::str::from_utf8(&xml.bytes).expect("UTF-8");
+        let document = roxmltree::Document::parse(text).expect("well-formed XML");
+        let task = document
+            .descendants()
+            .find(|n| n.has_tag_name("TSK"))
+            .expect("a task");
+        assert_eq!(task.attribute("B"), Some("spring\u{FFFD} <top-dress>"));
+    }
 }

@@ -110,6 +110,25 @@ impl Checker {
     }
 }
 
+/// The first character of `text` that a name or unit must not hold, if any: a control
+/// character (which XML cannot carry, so a TaskData export of it would not be
+/// well-formed), or one that turns the direction of the text around it (U+061C, U+200E,
+/// U+200F, U+202A to U+202E, U+2066 to U+2069), which makes a name read as another.
+pub fn hidden_char(text: &str) -> Option<char> {
+    text.chars().find(|&c| {
+        c.is_control()
+            || matches!(c, '\u{061C}' | '\u{200E}' | '\u{200F}' | '\u{202A}'..='\u{202E}' | '\u{2066}'..='\u{2069}')
+    })
+}
+
+/// A refusal of `c` as [`hidden_char`] found it.
+pub fn hidden_char_problem(c: char) -> String {
+    format!(
+        "must not hold control or text-direction characters (found U+{:04X})",
+        u32::from(c)
+    )
+}
+
 /// A number as a message quotes it: as Rust writes it, except that a very large or very
 /// small magnitude is written with an exponent (`1.7e308`), since the plain form of such a
 /// number is hundreds of digits that no one can read.
@@ -172,6 +191,18 @@ impl BadLines {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn names_hold_no_control_or_direction_characters() {
+        assert_eq!(hidden_char("North 12 – Äcker"), None);
+        assert_eq!(hidden_char("a\u{7}b"), Some('\u{7}'));
+        assert_eq!(hidden_char("txt.\u{202E}exe"), Some('\u{202E}'));
+        assert_eq!(hidden_char("\u{2067}x"), Some('\u{2067}'));
+        assert_eq!(
+            hidden_char_problem('\u{202E}'),
+            "must not hold control or text-direction characters (found U+202E)"
+        );
+    }
 
     #[test]
     fn numbers_are_quoted_readably() {

@@ -24,10 +24,10 @@
 
 use crate::error::{AppError, AppResult};
 use std::sync::Arc;
-use wheelgrid_core::cancel::Cancel;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
 use tokio::sync::{Semaphore, oneshot};
+use wheelgrid_core::cancel::Cancel;
 
 /// Threads that run office work.
 pub(crate) const WORKERS: usize = 2;
@@ -216,7 +216,10 @@ mod tests {
             tokio::time::sleep(Duration::from_millis(10)).await;
         }
         assert_eq!(offload.inner.running.available_permits(), WORKERS);
-        assert!(stopped.load(Ordering::Acquire), "the work saw its flag raised");
+        assert!(
+            stopped.load(Ordering::Acquire),
+            "the work saw its flag raised"
+        );
         // And work within its budget is never asked to stop.
         let calm = offload.run(wheelgrid_core::cancel::requested).await;
         assert!(!calm.expect("runs"));

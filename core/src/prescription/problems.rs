@@ -80,10 +80,9 @@ pub(super) fn unit_problem(unit: &str) -> Option<String> {
         Some(format!(
             "must be at most {MAX_UNIT_CHARS} characters, found {chars}"
         ))
-    } else if product.is_empty()
-        || product.trim() != product
-        || product.chars().any(char::is_control)
-    {
+    } else if let Some(hidden) = crate::validate::hidden_char(unit) {
+        Some(crate::validate::hidden_char_problem(hidden))
+    } else if product.is_empty() || product.trim() != product {
         Some(format!(
             "must be a unit per hectare such as kg/ha or L/ha, found `{}`",
             shown(unit.as_bytes())

@@ -14,16 +14,19 @@ pub(crate) mod users;
 use crate::db::{self, Named};
 use crate::error::AppResult;
 use crate::state::AppState;
-use wheelgrid_core::validate::Checker;
+use wheelgrid_core::validate::{self, Checker};
 
 /// The longest name of a field, implement, device, token, calibration or job.
 pub(crate) const MAX_NAME_CHARS: usize = 100;
 
-/// Checks a name field (trimmed, 1 to [`MAX_NAME_CHARS`] characters).
+/// Checks a name field (trimmed, 1 to [`MAX_NAME_CHARS`] characters, none of them a
+/// control or text-direction character).
 pub(crate) fn check_name(c: &mut Checker, field: &str, name: &str) {
     let n = name.trim().chars().count();
     if n == 0 || n > MAX_NAME_CHARS {
         c.problem(field, format!("must be 1 to {MAX_NAME_CHARS} characters"));
+    } else if let Some(hidden) = validate::hidden_char(name) {
+        c.problem(field, validate::hidden_char_problem(hidden));
     }
 }
 
