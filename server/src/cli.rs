@@ -171,13 +171,27 @@ pub struct ServeArgs {
     /// A one-time password (a new user's, or after a reset) works for this many hours.
     #[arg(long, env = "WHEELGRID_ONE_TIME_HOURS", value_name = "HOURS",
           default_value_t = crate::state::DEFAULT_ONE_TIME_PASSWORD.as_secs_f64() / 3600.0,
-          value_parser = positive_number)]
+          value_parser = one_time_hours)]
     pub one_time_hours: f64,
 }
 
 /// A positive number of seconds as a duration; a huge one is as good as forever.
 fn seconds(s: f64) -> std::time::Duration {
     std::time::Duration::try_from_secs_f64(s).unwrap_or(std::time::Duration::MAX)
+}
+
+/// The longest a one-time password may work, hours: a month. It is a password someone
+/// else chose and sent along; one that works for years is a standing key.
+pub const MAX_ONE_TIME_HOURS: f64 = 720.0;
+
+fn one_time_hours(text: &str) -> Result<f64, String> {
+    let hours = positive_number(text)?;
+    if hours > MAX_ONE_TIME_HOURS {
+        return Err(format!(
+            "must be at most {MAX_ONE_TIME_HOURS} hours (30 days), got '{text}'"
+        ));
+    }
+    Ok(hours)
 }
 
 fn positive_number(text: &str) -> Result<f64, String> {
@@ -214,7 +228,7 @@ pub enum UserCommand {
         name: String,
         /// How many hours the one-time password works.
         #[arg(long, default_value_t = crate::state::DEFAULT_ONE_TIME_PASSWORD.as_secs_f64() / 3600.0,
-              value_parser = positive_number)]
+              value_parser = one_time_hours)]
         hours: f64,
         /// Where the database is.
         #[command(flatten)]

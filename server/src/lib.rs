@@ -73,6 +73,10 @@ pub fn router(state: AppState) -> Router {
 /// The shortest bootstrap token the server takes: it is an administrator's key.
 pub const MIN_BOOTSTRAP_CHARS: usize = 32;
 
+/// The fewest different characters a bootstrap token may hold. `aaaa...` holds one; 32
+/// random hex digits hold fewer than 8 about once in 30 million draws.
+pub const MIN_BOOTSTRAP_DISTINCT: usize = 8;
+
 /// `GET /healthz`: 200 once the database answers; `storage_full` says whether bridge
 /// messages are being refused for want of disk space.
 pub(crate) async fn health(State(state): State<AppState>) -> Result<Json<Health>, error::AppError> {
@@ -115,6 +119,12 @@ pub async fn start_on(
         anyhow::ensure!(
             token.chars().count() >= MIN_BOOTSTRAP_CHARS,
             "WHEELGRID_BOOTSTRAP_TOKEN must be at least {MIN_BOOTSTRAP_CHARS} characters: it is an administrator's key"
+        );
+        let distinct = token.chars().collect::<std::collections::BTreeSet<_>>().len();
+        anyhow::ensure!(
+            distinct >= MIN_BOOTSTRAP_DISTINCT,
+            "WHEELGRID_BOOTSTRAP_TOKEN has only {distinct} different characters: make it \
+             random, such as `openssl rand -hex 32` prints (it is an administrator's key)"
         );
         tracing::warn!(
             "WHEELGRID_BOOTSTRAP_TOKEN is set: it acts as an administrator; unset it once users exist"

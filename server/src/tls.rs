@@ -14,6 +14,7 @@ use std::sync::Arc;
 /// private key (PKCS#8, PKCS#1 or SEC1).
 pub fn load(cert: &Path, key: &Path) -> anyhow::Result<Arc<rustls::ServerConfig>> {
     let chain = wheelgrid_bridge::link::certificates(cert, "--tls-cert")?;
+    refuse_shared_key(key)?;
     let key = PrivateKeyDer::from_pem_file(key).with_context(|| {
         format!(
             "--tls-key: {} holds no PEM private key (expected -----BEGIN PRIVATE KEY-----)",
@@ -29,4 +30,24 @@ pub fn load(cert: &Path, key: &Path) -> anyhow::Result<Arc<rustls::ServerConfig>
         .context("--tls-key does not fit --tls-cert (or the key type is not supported)")?;
     config.alpn_protocols = vec![b"h2".to_vec(), b"http/1.1".to_vec()];
     Ok(Arc::new(config))
+}
+
+/// Refuses a key file that other users of the machine may read or write: whoever reads
+/// it can pose as this server to every tablet and bridge. `chmod 600` (or `640` with the
+/// key's group) is what a key wants.
+fn refuse_shared_key(key: &Path) -> anyhow::Result<()> {
+    use std::os::unix::fs::PermissionsExt;
+    let mode = std::fs::metadata(key)
+        .with_context(|| format!("--tls-key: cannot read {}", key.display()))?
+        .permissions()
+        .mode();
+    anyhow::ensure!(
+        mode & 0o007 == 0,
+        "--tls-key: {} may be read by every user of this machine (mode {:o}): \
+         make it its owner's alone with `chmod 600 {}`",
+        key.display(),
+        mode & 0o777,
+        key.display()
+    );
+    Ok(())
 }

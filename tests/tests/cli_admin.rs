@@ -165,3 +165,87 @@ async fn user_promote_makes_an_administrator_again() {
         stderr(&out)
     );
 }
+
+#[test]
+fn a_command_on_a_database_that_does_not_exist_changes_nothing() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let missing = dir.path().join("wheelgird.db");
+    let url = format!("sqlite://{}", missing.display());
+    let out = run(
+        "wheelgrid",
+        &["token", "create", "--user", "admin", "--database-url", &url],
+    );
+    assert!(!out.status.success(), "{}", stdout(&out));
+    assert!(
+        stderr(&out).contains("there is no database at"),
+        "{}",
+        stderr(&out)
+    );
+    assert!(!missing.exists(), "no empty database was made");
+}
+
+#[tokio::test]
+async fn a_one_time_password_works_a_month_at_most() {
+    let server = Server::start().await;
+    let out = run(
+        "wheelgrid",
+        &[
+            "user",
+            "reset-password",
+            "admin",
+            "--hours",
+            "100000000",
+            "--database-url",
+            &server.database_url(),
+        ],
+    );
+    assert!(!out.status.success(), "{}", stdout(&out));
+    assert!(
+        stderr(&out).contains("must be at most 720 hours"),
+        "{}",
+        stderr(&out)
+    );
+}
+
+/// `wheelgrid serve` with `env` on a fresh database: how it ended and what it said.
+fn serve_refused(env: &[(&str, &str)]) -> (bool, String) {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let out = std::process::Command::new(wheelgrid_tests::binary("wheelgrid"))
+        .arg("serve")
+        .env(
+            "WHEELGRID_DATABASE_URL",
+            format!("sqlite://{}", dir.path().join("w.db").display()),
+        )
+        .env("WHEELGRID_LISTEN", "127.0.0.1:0")
+        .env_remove("WHEELGRID_BOOTSTRAP_TOKEN")
+        .envs(env.iter().copied())
+        .stdin(std::process::Stdio::null())
+        .output()
+        .expect("the server runs");
+    (out.status.success(), stderr(&out))
+}
+
+#[test]
+fn the_server_refuses_a_bootstrap_token_of_one_character_and_a_key_others_can_read() {
+    let (ok, said) = serve_refused(&[("WHEELGRID_BOOTSTRAP_TOKEN", &"a".repeat(32))]);
+    assert!(!ok);
+    assert!(said.contains("has only 1 different characters"), "{said}");
+
+    let dir = tempfile::tempdir().expect("temp dir");
+    let made = rcgen::generate_simple_self_signed(vec!["localhost".into()]).expect("cert");
+    let (cert, key) = (dir.path().join("cert.pem"), dir.path().join("key.pem"));
+    std::fs::write(&cert, made.cert.pem()).expect("write cert");
+    std::fs::write(&key, made.key_pair.serialize_pem()).expect("write key");
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o644)).expect("chmod");
+    let (cert, key) = (cert.display().to_string(), key.display().to_string());
+    let (ok, said) = serve_refused(&[
+        ("WHEELGRID_TLS_CERT", cert.as_str()),
+        ("WHEELGRID_TLS_KEY", key.as_str()),
+    ]);
+    assert!(!ok);
+    assert!(
+        said.contains("may be read by every user of this machine (mode 644)"),
+        "{said}"
+    );
+}

@@ -706,6 +706,8 @@ fn self_signed() -> (tempfile::TempDir, String, String) {
     let key = dir.path().join("key.pem");
     std::fs::write(&cert, made.cert.pem()).expect("write cert");
     std::fs::write(&key, made.key_pair.serialize_pem()).expect("write key");
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o600)).expect("chmod key");
     let path = |p: &std::path::Path| p.to_str().expect("path").to_string();
     (dir, path(&cert), path(&key))
 }
