@@ -120,7 +120,10 @@ pub async fn start_on(
             token.chars().count() >= MIN_BOOTSTRAP_CHARS,
             "WHEELGRID_BOOTSTRAP_TOKEN must be at least {MIN_BOOTSTRAP_CHARS} characters: it is an administrator's key"
         );
-        let distinct = token.chars().collect::<std::collections::BTreeSet<_>>().len();
+        let distinct = token
+            .chars()
+            .collect::<std::collections::BTreeSet<_>>()
+            .len();
         anyhow::ensure!(
             distinct >= MIN_BOOTSTRAP_DISTINCT,
             "WHEELGRID_BOOTSTRAP_TOKEN has only {distinct} different characters: make it \

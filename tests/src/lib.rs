@@ -900,6 +900,35 @@ pub fn six_poles_args(server: &str) -> Vec<String> {
     .to_vec()
 }
 
+/// A zipped Shapefile written by pyshp from `spec` (see the script).
+pub fn pyshp(dir: &Path, name: &str, mut spec: Value) -> Vec<u8> {
+    let out = dir.join(format!("{name}.zip"));
+    spec["out"] = serde_json::json!(out.display().to_string());
+    spec["name"] = serde_json::json!(name);
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/formats/write_shapefile.py");
+    write_with("python3", script, &spec, "pyshp (.ci/test installs it)");
+    std::fs::read(out).expect("the zip")
+}
+
+/// Runs `program script` with `spec` as JSON on its standard input: an outside writer.
+pub fn write_with(program: &str, script: &str, spec: &Value, what: &str) {
+    use std::io::Write;
+    let mut child = std::process::Command::new(program)
+        .arg(script)
+        .stdin(std::process::Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("{program} runs, with {what}: {e}"));
+    let mut stdin = child.stdin.take().expect("stdin");
+    stdin
+        .write_all(spec.to_string().as_bytes())
+        .expect("spec written");
+    drop(stdin);
+    assert!(
+        child.wait().expect("it ends").success(),
+        "{what} wrote nothing"
+    );
+}
+
 /// What pyshp, an independent reader, reads of a zipped Shapefile (the format tests'
 /// `formats/read_shapefile.py`): its fields, records, totals, records not commanded.
 pub fn pyshp_read(dir: &Path, zip: &[u8]) -> Value {

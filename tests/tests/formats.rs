@@ -10,7 +10,7 @@ use std::path::Path;
 use std::time::Instant;
 use wheelgrid_core::grid::{FieldGrid, GridSpec, LocalPoint, Origin};
 use wheelgrid_core::units::CellIndex;
-use wheelgrid_tests::{Server, isoxml_read, north_12, pyshp_read, send};
+use wheelgrid_tests::{Server, isoxml_read, north_12, pyshp, pyshp_read, send, write_with};
 
 /// api.md's example field, [`north_12`] as the server stores it: 7 x 10 cells of 40 m x
 /// 20 m, rows bearing 12.5 degrees, at 43.83 N 125.35 E: UTM zone 51N.
@@ -50,35 +50,6 @@ fn square(origin: &Origin, centre: LocalPoint, half: f64) -> Vec<[f64; 2]> {
         )
     })
     .collect()
-}
-
-/// A zipped Shapefile written by pyshp from `spec` (see the script).
-fn pyshp(dir: &Path, name: &str, mut spec: Value) -> Vec<u8> {
-    let out = dir.join(format!("{name}.zip"));
-    spec["out"] = json!(out.display().to_string());
-    spec["name"] = json!(name);
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/formats/write_shapefile.py");
-    write_with("python3", script, &spec, "pyshp (.ci/test installs it)");
-    std::fs::read(out).expect("the zip")
-}
-
-/// Runs `program script` with `spec` as JSON on its standard input: an outside writer.
-fn write_with(program: &str, script: &str, spec: &Value, what: &str) {
-    use std::io::Write;
-    let mut child = std::process::Command::new(program)
-        .arg(script)
-        .stdin(std::process::Stdio::piped())
-        .spawn()
-        .unwrap_or_else(|e| panic!("{program} runs, with {what}: {e}"));
-    let mut stdin = child.stdin.take().expect("stdin");
-    stdin
-        .write_all(spec.to_string().as_bytes())
-        .expect("spec written");
-    drop(stdin);
-    assert!(
-        child.wait().expect("it ends").success(),
-        "{what} wrote nothing"
-    );
 }
 
 /// 65 MiB of zeros deflated into a zip by Python's zipfile (quick, where a debug build

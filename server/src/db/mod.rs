@@ -356,10 +356,7 @@ impl Db {
         let (url, file) = sqlite_url(url)?;
         // A command works on a server's database: a mistyped path must not become a new,
         // empty one that the command then reports success on.
-        if matches!(opening, Opening::Command)
-            && file.as_os_str() != ":memory:"
-            && !file.exists()
-        {
+        if matches!(opening, Opening::Command) && file.as_os_str() != ":memory:" && !file.exists() {
             anyhow::bail!(
                 "there is no database at {}: a command works on the database a server made \
                  (check --database / WHEELGRID_DATABASE_URL)",
