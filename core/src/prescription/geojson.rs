@@ -7,14 +7,25 @@
 //! Placement is a scanline over the grid's columns rather than a test of every centre
 //! against every polygon, which would cost cells times vertices (a 12,000-vertex polygon
 //! over a million cells took tens of seconds). The centres of column `n` lie on the line
-//! `x = (n - 0.5) w`, at `y = x tan(alpha) + (m - 0.5) l1`. Each ring edge adds its
-//! crossing with every column line it spans, by the half-open rule
-//! `(x0 <= x) != (x1 <= x)` so that a vertex on a line is counted once (or twice, where
-//! the ring only touches the line, which leaves the parity as it was). A column's
-//! crossings of one polygon, holes included, sorted and paired even-odd, are the `y`
-//! intervals inside it, and the cells whose centres fall in an interval are filled. The
-//! cost is the number of cells filled plus, per edge, the columns it spans; never cells
-//! times vertices.
+//! `x = (n - 0.5) w`, at `y = x tan(alpha) + (m - 0.5) l1`. The polygon's edges, holes
+//! included, are sorted by the first column they reach, and the columns are swept in
+//! order with a list of the edges active there: an edge joins at its first column and
+//! leaves after its last. Each active edge gives the column its crossing, by the
+//! half-open rule `(x0 <= x) != (x1 <= x)` so that a vertex on a line is counted once (or
+//! twice, where the ring only touches the line, which leaves the parity as it was). The
+//! column's crossings, sorted and paired even-odd, are the `y` intervals inside the
+//! polygon; the cells whose centres fall in an interval are filled, and the column's
+//! crossings are dropped before the next.
+//!
+//! What that costs (docs/security.md): memory, on top of the placement's arrays of a few
+//! bytes a cell, is the polygon's edges (40 bytes each) and one column's crossings and
+//! intervals, never a crossing of every column at once (holding those made a 20,000-vertex
+//! zig-zag ring over 1,000 columns take 790 MB; it now takes 8 MB, measured by
+//! `core/tests/placer_memory.rs`). Time is the cells filled plus, per edge, the columns
+//! it spans: never cells times vertices, but a zig-zag ring whose every edge spans the
+//! field costs edges times columns. Both that and many polygons over the same cells are
+//! what [`cancel::requested`] is for: it is read before each feature and each polygon,
+//! and before each column, and the work stops with [`cancel::STOPPED`].
 //!
 //! Decisions the contract leaves open:
 //!
@@ -37,6 +48,7 @@
 //!   one would be a guess. Overlaps of equal rate are fine.
 //! - A cell no polygon holds takes the default rate.
 
+use crate::cancel;
 use crate::grid::{FieldGrid, LatLon, LocalPoint, Origin};
 use crate::limits::above_ceiling;
 use crate::prescription::{MAX_PROBLEMS, Prescription};
@@ -141,6 +153,9 @@ pub fn parse_geojson(
     let mut problems = Vec::new();
     let mut zones: Vec<Zone> = Vec::new();
     for (i, feature) in features.iter().enumerate() {
+        if cancel::requested() {
+            return Err(BadLines::whole_file(cancel::STOPPED));
+        }
         let rate = feature.properties.as_ref().and_then(|p| p.get("rate"));
         let rate = match rate {
             Some(serde_json::Value::Number(n)) => {
@@ -250,17 +265,20 @@ pub(crate) fn zone_rate(r: f64, max_rate: f64) -> Result<f64, String> {
 
 /// The rate of every cell, in [`FieldGrid::cell_offset`] order, with the feature it came
 /// from: `None` where no polygon holds the centre. `cells_of(polygon, hold)` calls `hold`
-/// once for each cell whose centre `polygon` holds.
+/// once for each cell whose centre `polygon` holds, or stops.
 ///
 /// Features are taken in order; a cell already given a different rate by an earlier
 /// feature is, under [`Overlap::MustAgree`], a problem naming both (at most
-/// [`MAX_PROBLEMS`] are listed), and under [`Overlap::LaterWins`] the later rate.
+/// [`MAX_PROBLEMS`] are listed), and under [`Overlap::LaterWins`] the later rate. When
+/// [`cancel::requested`] says so, before a polygon or inside one, the only problem is
+/// [`cancel::STOPPED`].
 pub(crate) fn place(
     grid: &FieldGrid,
     zones: &[Zone],
     overlap: Overlap,
-    mut cells_of: impl FnMut(&Polygon<f64>, &mut dyn FnMut(CellIndex)),
+    mut cells_of: impl FnMut(&Polygon<f64>, &mut dyn FnMut(CellIndex)) -> Result<(), Stopped>,
 ) -> Result<Placed, Vec<LineProblem>> {
+    let stopped = || BadLines::whole_file(cancel::STOPPED).0;
     let mut rates: Vec<Option<(usize, f64)>> = vec![None; grid.cell_count()];
     let mut overlapped = 0;
     let mut held_twice = match overlap {
@@ -275,7 +293,10 @@ pub(crate) fn place(
         let i = zone.feature;
         let stamp = u32::try_from(i + 1).unwrap_or(u32::MAX);
         for polygon in &zone.shape {
-            cells_of(polygon, &mut |cell| {
+            if cancel::requested() {
+                return Err(stopped());
+            }
+            let placed = cells_of(polygon, &mut |cell| {
                 let Some(offset) = grid.cell_offset(cell) else {
                     return;
                 };
@@ -307,6 +328,9 @@ pub(crate) fn place(
                     None => rates[offset] = Some((i, zone.rate)),
                 }
             });
+            if placed == Err(Stopped) {
+                return Err(stopped());
+            }
         }
     }
     if problems.is_empty() {
@@ -316,80 +340,98 @@ pub(crate) fn place(
     }
 }
 
+/// Why a placement ended early: [`cancel::requested`] said so.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Stopped;
+
+/// One ring edge of the polygon being placed, with the first and last column of the
+/// field whose centre line it can cross or come within [`EDGE_TOLERANCE_M`] of.
+#[derive(Debug, Clone, Copy)]
+struct Edge {
+    a: Coord<f64>,
+    b: Coord<f64>,
+    first: u32,
+    last: u32,
+}
+
 /// The scanline's working space, kept between polygons so that an upload of many small
-/// polygons does not allocate for each.
+/// polygons does not allocate for each. It holds one polygon's edges and one column's
+/// crossings, never a crossing of every column at once (see the module documentation).
 #[derive(Debug, Default)]
 pub(crate) struct Scanline {
-    /// Per column of the polygon's span, the `y` of every crossing of a ring edge.
-    crossings: Vec<Vec<f64>>,
-    /// Per column of the span, the `y` intervals within [`EDGE_TOLERANCE_M`] of an edge.
-    near: Vec<Vec<(f64, f64)>>,
-    /// One column's intervals, merged before its cells are filled.
+    /// The polygon's edges that reach a column of the field, by their first column.
+    edges: Vec<Edge>,
+    /// The edges that reach the column being filled, as places in `edges`.
+    active: Vec<usize>,
+    /// The column's crossings of a ring edge, as `y`.
+    crossings: Vec<f64>,
+    /// The column's `y` intervals inside the polygon or within [`EDGE_TOLERANCE_M`] of
+    /// an edge, merged before its cells are filled.
     spans: Vec<(f64, f64)>,
 }
 
 impl Scanline {
     /// Calls `hold` once for every cell of `grid` whose centre `polygon` holds (see the
-    /// module documentation), column by column and up each column.
+    /// module documentation), column by column and up each column; or stops, between
+    /// two columns, when [`cancel::requested`] says so.
     pub(crate) fn cells_held(
         &mut self,
         grid: &FieldGrid,
         polygon: &Polygon<f64>,
         hold: &mut dyn FnMut(CellIndex),
-    ) {
-        let rings = || std::iter::once(polygon.exterior()).chain(polygon.interiors());
-        let (mut min_x, mut max_x) = (f64::INFINITY, f64::NEG_INFINITY);
-        for c in rings().flat_map(|ring| ring.coords()) {
-            min_x = min_x.min(c.x);
-            max_x = max_x.max(c.x);
-        }
-        let Some((first, last)) = columns_between(grid, min_x, max_x) else {
-            return;
-        };
-        let width = (last - first + 1) as usize;
-        // Only the slots of this span are used, so only they need clearing.
-        for slot in 0..width.min(self.crossings.len()) {
-            self.crossings[slot].clear();
-            self.near[slot].clear();
-        }
-        if self.crossings.len() < width {
-            self.crossings.resize_with(width, Vec::new);
-            self.near.resize_with(width, Vec::new);
-        }
-
-        for ring in rings() {
-            for edge in ring.lines() {
-                let (a, b) = (edge.start, edge.end);
-                let Some((lo, hi)) = columns_between(grid, a.x.min(b.x), a.x.max(b.x)) else {
-                    continue;
-                };
-                for n in lo.max(first)..=hi.min(last) {
-                    let x = grid.column_centre_x(n);
-                    let slot = (n - first) as usize;
-                    // The half-open rule: a vertex on the line belongs to the edge that
-                    // leaves it to the right, so it is counted once where the ring crosses
-                    // the line and twice or not at all where the ring only touches it.
-                    if (a.x <= x) != (b.x <= x) {
-                        let y = a.y + (x - a.x) * (b.y - a.y) / (b.x - a.x);
-                        self.crossings[slot].push(y);
-                    }
-                    if let Some(interval) = near_edge(a, b, x) {
-                        self.near[slot].push(interval);
-                    }
-                }
+    ) -> Result<(), Stopped> {
+        self.edges.clear();
+        self.active.clear();
+        let rings = std::iter::once(polygon.exterior()).chain(polygon.interiors());
+        for edge in rings.flat_map(|ring| ring.lines()) {
+            let (a, b) = (edge.start, edge.end);
+            if let Some((first, last)) = columns_between(grid, a.x.min(b.x), a.x.max(b.x)) {
+                self.edges.push(Edge { a, b, first, last });
             }
         }
-
+        self.edges.sort_unstable_by_key(|e| e.first);
+        let Some(first) = self.edges.first().map(|e| e.first) else {
+            return Ok(());
+        };
+        let last = self.edges.iter().map(|e| e.last).max().unwrap_or(first);
+        let mut next = 0;
         for n in first..=last {
-            let slot = (n - first) as usize;
-            let crossings = &mut self.crossings[slot];
-            crossings.sort_unstable_by(f64::total_cmp);
+            if cancel::requested() {
+                return Err(Stopped);
+            }
+            // The edges that start at this column join; those that ended before it leave.
+            while let Some(edge) = self.edges.get(next).filter(|e| e.first <= n) {
+                debug_assert!(edge.first == n);
+                self.active.push(next);
+                next += 1;
+            }
+            let edges = &self.edges;
+            self.active.retain(|&i| edges[i].last >= n);
+
+            let x = grid.column_centre_x(n);
+            self.crossings.clear();
             self.spans.clear();
+            for &i in &self.active {
+                let Edge { a, b, .. } = edges[i];
+                // The half-open rule: a vertex on the line belongs to the edge that
+                // leaves it to the right, so it is counted once where the ring crosses
+                // the line and twice or not at all where the ring only touches it.
+                if (a.x <= x) != (b.x <= x) {
+                    self.crossings
+                        .push(a.y + (x - a.x) * (b.y - a.y) / (b.x - a.x));
+                }
+                if let Some(interval) = near_edge(a, b, x) {
+                    self.spans.push(interval);
+                }
+            }
+            self.crossings.sort_unstable_by(f64::total_cmp);
             // A closed ring crosses a line an even number of times; a last crossing
             // without a partner could only come of a ring that is not closed.
-            self.spans
-                .extend(crossings.chunks_exact(2).map(|pair| (pair[0], pair[1])));
-            self.spans.extend_from_slice(&self.near[slot]);
+            self.spans.extend(
+                self.crossings
+                    .chunks_exact(2)
+                    .map(|pair| (pair[0], pair[1])),
+            );
             self.spans.sort_unstable_by(|p, q| p.0.total_cmp(&q.0));
             let mut open: Option<(f64, f64)> = None;
             for &(y0, y1) in &self.spans {
@@ -407,6 +449,7 @@ impl Scanline {
                 fill(grid, n, start, end, hold);
             }
         }
+        Ok(())
     }
 }
 
@@ -545,6 +588,7 @@ fn polygon(origin: &Origin, rings: &[Vec<Vec<f64>>]) -> Result<Polygon<f64>, Str
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::cancel::Cancel;
     use crate::grid::GridSpec;
     use crate::limits::DEFAULT_MAX_RATE;
     use geo::{BoundingRect, Distance, Euclidean, Point};
@@ -601,9 +645,11 @@ mod tests {
     /// The cells whose centres `polygon` holds, by the scanline.
     fn scanned(grid: &FieldGrid, polygon: &Polygon<f64>) -> BTreeSet<(u32, u32)> {
         let mut cells = BTreeSet::new();
-        Scanline::default().cells_held(grid, polygon, &mut |c| {
-            assert!(cells.insert((c.m, c.n)), "{c} held twice");
-        });
+        Scanline::default()
+            .cells_held(grid, polygon, &mut |c| {
+                assert!(cells.insert((c.m, c.n)), "{c} held twice");
+            })
+            .expect("not stopped");
         cells
     }
 
@@ -999,6 +1045,44 @@ mod tests {
         assert_eq!(p.explicit_cells(), grid.cell_count() - 1);
     }
 
+    #[test]
+    fn a_raised_flag_stops_the_scanline_within_the_column_it_is_filling() {
+        let g = lean_grid(4.0, 2.0, 0.0, 50, 40);
+        let everything = local(&rectangle(-1.0, -1.0, 81.0, 201.0), &[]);
+        let cancel = Cancel::new();
+        let mut held = 0;
+        let placed = cancel.run(|| {
+            Scanline::default().cells_held(&g, &everything, &mut |_| {
+                held += 1;
+                cancel.cancel();
+            })
+        });
+        assert_eq!(placed, Err(Stopped));
+        assert_eq!(held, 50, "one column of the 40, then stopped");
+        // Under a flag nobody raises, every cell.
+        let mut held = 0;
+        let placed = Cancel::new()
+            .run(|| Scanline::default().cells_held(&g, &everything, &mut |_| held += 1));
+        assert_eq!((placed, held), (Ok(()), 2_000));
+    }
+
+    #[test]
+    fn a_raised_flag_stops_a_costly_geojson_upload_and_a_lowered_one_places_it() {
+        // 200 squares over the whole field, each filling every cell.
+        let (grid, origin) = field();
+        let square = feature(&polygon(&origin, -5.0, -5.0, 65.0, 165.0), "180");
+        let text = collection(&vec![square; 200]);
+        let read = |cancel: &Cancel| {
+            cancel.run(|| parse_geojson(&grid, &origin, text.as_bytes(), "kg/ha", 0.0, MAX))
+        };
+        let raised = Cancel::new();
+        raised.cancel();
+        let err = read(&raised).expect_err("stopped");
+        assert_eq!(err, BadLines::whole_file(cancel::STOPPED));
+        let p = read(&Cancel::new()).expect("placed");
+        assert_eq!(p.explicit_cells(), grid.cell_count());
+    }
+
     /// A value in `0..1` per vertex, for jittering the angles of a star.
     fn unit() -> impl Strategy<Value = f64> {
         0.0f64..1.0
@@ -1166,7 +1250,7 @@ mod tests {
                 .collect();
             let mut scan = Scanline::default();
             let by_scanline = place(&g, &zones, Overlap::MustAgree, |p, hold| scan.cells_held(&g, p, hold)).map(|p| p.rates);
-            let by_oracle = place(&g, &zones, Overlap::MustAgree, |p, hold| brute_force(&g, p, hold)).map(|p| p.rates);
+            let by_oracle = place(&g, &zones, Overlap::MustAgree, |p, hold| { brute_force(&g, p, hold); Ok(()) }).map(|p| p.rates);
             prop_assert_eq!(by_scanline, by_oracle);
         }
     }
