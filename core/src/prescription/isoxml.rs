@@ -16,16 +16,43 @@
 //! the same factor) or DDI 11 (count per area, /m², read as count/ha). XML with a DTD or
 //! entities is refused (roxmltree's default), as is a grid whose size disagrees with its
 //! binary file. Problems name the element (`TSK[TSK1]/GRD`).
+//!
+//! What a file may cost (docs/security.md): the zip is read within the archive's limits
+//! ([`crate::archive`]); `TASKDATA.XML` may be at most [`MAX_XML_BYTES`] (8 MiB) and
+//! [`MAX_XML_NODES`] (1,000,000) nodes, both refused as too large before or while the
+//! tree is built, so the tree stays under some 70 MB for nodes and as much again for the
+//! attributes 8 MiB can hold; the treatment zones' polygons may have at most
+//! [`MAX_VERTICES`] points in all, as a Shapefile's. A type 1 grid reads each code's
+//! setpoint once, however many cells name it, so a grid costs its cells. The grid's
+//! cells, the zones and the placement look at [`cancel::requested`] (every
+//! 4,096 cells, each zone, each column) and stop with [`cancel::STOPPED`].
 
 use super::geojson::{Overlap, Zone, prescription_of_zones};
-use super::shapefile::{FormatError, Read, Source};
+use super::shapefile::{FormatError, MAX_VERTICES, Read, Source};
 use crate::archive::{Entry, unzip};
+use crate::cancel;
 use crate::grid::{FieldGrid, LatLon, Origin};
 use crate::limits::above_ceiling;
 use crate::prescription::Prescription;
 use crate::validate::{BadLines, number};
 use geo::{Coord, LineString, MultiPolygon, Polygon};
-use roxmltree::{Document, Node};
+use roxmltree::{Document, Node, ParsingOptions};
+
+/// The most bytes of `TASKDATA.XML` read, zipped or not: as much as an XML upload may be
+/// (docs/api.md). A task's rates are in its grid's binary file or in zone polygons of a
+/// few thousand points; 8 MiB holds some 180,000 points as farm software writes them.
+pub const MAX_XML_BYTES: usize = 8 << 20;
+
+/// The most XML nodes (elements, text between them, comments) the document may have.
+/// Most of a real TaskData's nodes are its polygons' points: a `PNT` is some 45 bytes
+/// and, written one a line, has a text node of white space beside it, so 8 MiB of them
+/// is about 370,000 nodes. A million leaves room for denser writers while keeping the
+/// tree roxmltree builds (some 70 bytes a node) under 70 MB, where 8 MiB of `<a/>`
+/// would be two million nodes.
+pub const MAX_XML_NODES: u32 = 1_000_000;
+
+/// How many grid cells are read between two looks at [`cancel::requested`].
+const CELLS_BETWEEN_LOOKS: usize = 4096;
 
 /// A setpoint DDI the reader takes: its number, the factor to the unit, the unit.
 const SETPOINTS: [(u16, f64, &str); 3] =
@@ -33,6 +60,10 @@ const SETPOINTS: [(u16, f64, &str); 3] =
 
 fn bad(message: impl Into<String>) -> FormatError {
     FormatError::Bad(BadLines::whole_file(message.into()))
+}
+
+fn stopped() -> FormatError {
+    bad(cancel::STOPPED)
 }
 
 fn attr<'a>(node: Node<'a, '_>, name: &str) -> Option<&'a str> {
@@ -75,15 +106,28 @@ fn setpoint_of(tzn: Node, path: &str) -> Result<Option<Setpoint>, FormatError> {
     Ok(None)
 }
 
-/// A zone's polygons (`PLN` of `LSG` rings of `PNT`s: C north, D east) in the local frame.
-fn zone_polygons(tzn: Node, origin: &Origin) -> MultiPolygon<f64> {
+/// A zone's polygons (`PLN` of `LSG` rings of `PNT`s: C north, D east) in the local frame,
+/// `path` naming the zone. `vertices` counts the points of the task's zones so far: past
+/// [`MAX_VERTICES`] the task is refused, naming the polygon where the count passed it.
+fn zone_polygons(
+    tzn: Node,
+    origin: &Origin,
+    path: &str,
+    vertices: &mut usize,
+) -> Result<MultiPolygon<f64>, FormatError> {
     let mut polygons = Vec::new();
-    for pln in tzn.children().filter(|c| c.has_tag_name("PLN")) {
+    for (p, pln) in tzn.children().filter(|c| c.has_tag_name("PLN")).enumerate() {
         let mut rings = Vec::new();
         for lsg in pln.children().filter(|c| c.has_tag_name("LSG")) {
-            let ring: Vec<Coord<f64>> = lsg
-                .children()
-                .filter(|c| c.has_tag_name("PNT"))
+            let points = lsg.children().filter(|c| c.has_tag_name("PNT"));
+            *vertices += points.clone().count();
+            if *vertices > MAX_VERTICES {
+                return Err(bad(format!(
+                    "{path}/PLN[{p}]: the task's treatment-zone polygons have more than \
+                     {MAX_VERTICES} points"
+                )));
+            }
+            let ring: Vec<Coord<f64>> = points
                 .filter_map(|p| {
                     let lat = attr(p, "C")?.trim().parse::<f64>().ok()?;
                     let lon = attr(p, "D")?.trim().parse::<f64>().ok()?;
@@ -101,7 +145,7 @@ fn zone_polygons(tzn: Node, origin: &Origin) -> MultiPolygon<f64> {
             polygons.push(Polygon::new(exterior, rings.collect()));
         }
     }
-    MultiPolygon(polygons)
+    Ok(MultiPolygon(polygons))
 }
 
 /// Reads a TaskData prescription for `grid`, placed on Earth by `origin`: a zip holding
@@ -133,6 +177,13 @@ pub fn parse_taskdata(
         })
         .ok_or_else(|| bad("the zip holds no TASKDATA/TASKDATA.XML"))?;
     let folder = xml_entry.path.rsplit_once('/').map_or("", |(f, _)| f);
+    if xml_entry.bytes.len() > MAX_XML_BYTES {
+        return Err(FormatError::TooLarge(format!(
+            "TASKDATA.XML is {} bytes; at most {} MiB of it is read",
+            xml_entry.bytes.len(),
+            MAX_XML_BYTES >> 20
+        )));
+    }
     let text = std::str::from_utf8(&xml_entry.bytes).map_err(|e| {
         bad(format!(
             "TASKDATA.XML is not UTF-8 (at byte {})",
@@ -140,8 +191,17 @@ pub fn parse_taskdata(
         ))
     })?;
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-    let doc = Document::parse(text)
-        .map_err(|e| bad(format!("TASKDATA.XML: {e} (a DTD or entities are refused)")))?;
+    let options = ParsingOptions {
+        nodes_limit: MAX_XML_NODES,
+        ..ParsingOptions::default()
+    };
+    let doc = Document::parse_with_options(text, options).map_err(|e| match e {
+        roxmltree::Error::NodesLimitReached => FormatError::TooLarge(format!(
+            "TASKDATA.XML has more than {MAX_XML_NODES} XML nodes (elements, the text between \
+             them, comments); a TaskData this large is not read"
+        )),
+        e => bad(format!("TASKDATA.XML: {e} (a DTD or entities are refused)")),
+    })?;
     let root = doc.root_element();
     if !root.has_tag_name("ISO11783_TaskData") {
         return Err(bad(format!(
@@ -192,7 +252,12 @@ pub fn parse_taskdata(
                 .map(|code| (code, z))
         })
         .collect();
-    let zone = |code: u8| zones.iter().find(|(c, _)| *c == code).map(|(_, z)| *z);
+    // The first zone of each code, found once: a grid names a zone a cell.
+    let mut by_code: [Option<Node>; 256] = [None; 256];
+    for &(code, z) in zones.iter().rev() {
+        by_code[usize::from(code)] = Some(z);
+    }
+    let zone = |code: u8| by_code[usize::from(code)];
     let zone_path = |code: u8| format!("{path}/TZN[{code}]");
     let check_rate = |value: f64, at: &str| -> Result<f64, FormatError> {
         if value < 0.0 || !value.is_finite() {
@@ -287,8 +352,13 @@ pub fn parse_taskdata(
             }
             let mut problems = Vec::new();
             let mut setpoint = zone_setpoint;
+            // Each code's setpoint, read from its zone the first time a cell names it.
+            let mut setpoints: [Option<Option<Setpoint>>; 256] = [None; 256];
             let mut cells = Vec::new();
-            for cell in grid.cells() {
+            for (k, cell) in grid.cells().enumerate() {
+                if k % CELLS_BETWEEN_LOOKS == 0 && cancel::requested() {
+                    return Err(stopped());
+                }
                 let centre = origin.to_lat_lon(grid.cell_centre(cell));
                 let row = ((centre.lat - min_lat) / d_lat).floor();
                 let column = ((centre.lon - min_lon) / d_lon).floor();
@@ -314,10 +384,17 @@ pub fn parse_taskdata(
                     }
                     None => {
                         let code = bin.bytes[offset];
-                        let found = zone(code)
-                            .map(|z| setpoint_of(z, &zone_path(code)))
-                            .transpose()?
-                            .flatten();
+                        let found = match setpoints[usize::from(code)] {
+                            Some(found) => found,
+                            None => {
+                                let found = zone(code)
+                                    .map(|z| setpoint_of(z, &zone_path(code)))
+                                    .transpose()?
+                                    .flatten();
+                                setpoints[usize::from(code)] = Some(found);
+                                found
+                            }
+                        };
                         match found {
                             Some(s) => {
                                 setpoint.get_or_insert(s);
@@ -366,11 +443,15 @@ pub fn parse_taskdata(
         None => {
             let mut placed_zones = Vec::new();
             let mut setpoint = None;
+            let mut vertices = 0;
             for (i, (code, z)) in zones.iter().enumerate() {
+                if cancel::requested() {
+                    return Err(stopped());
+                }
                 if Some(*code) == outside_code {
                     continue;
                 }
-                let shape = zone_polygons(*z, origin);
+                let shape = zone_polygons(*z, origin, &zone_path(*code), &mut vertices)?;
                 if shape.0.is_empty() {
                     continue;
                 }
@@ -438,6 +519,7 @@ pub fn parse_taskdata(
 mod tests {
     use super::*;
     use crate::archive::zip_files;
+    use crate::cancel::Cancel;
     use crate::grid::{GridSpec, LocalPoint};
     use crate::limits::DEFAULT_MAX_RATE;
 
@@ -527,6 +609,96 @@ mod tests {
         assert!(
             grid.cells()
                 .all(|c| seeds.prescription.rate(c) == Some(50_000.0))
+        );
+    }
+
+    /// Zone 1, over the whole field at 120 kg/ha, `copies` times.
+    fn zones_over_the_field(copies: usize) -> String {
+        let zone = r#"<TZN A="1"><PDV A="0006" B="12000"/><PLN A="2"><LSG A="1">
+            <PNT A="2" C="43.82" D="125.34"/><PNT A="2" C="43.82" D="125.36"/>
+            <PNT A="2" C="43.84" D="125.36"/><PNT A="2" C="43.84" D="125.34"/>
+            <PNT A="2" C="43.82" D="125.34"/></LSG></PLN></TZN>"#;
+        format!(
+            r#"<ISO11783_TaskData VersionMajor="4"><TSK A="TSK1">{}</TSK></ISO11783_TaskData>"#,
+            zone.repeat(copies)
+        )
+    }
+
+    #[test]
+    fn a_raised_flag_stops_a_grid_and_zones_and_a_lowered_one_reads_them() {
+        let (grid, origin) = field();
+        let grid_xml = r#"<ISO11783_TaskData VersionMajor="4"><TSK A="TSK1">
+            <TZN A="1"><PDV A="0006" B="12000"/></TZN>
+            <GRD A="43.0" B="125.0" C="1.0" D="1.0" E="2" F="2" G="GRD00001" I="1"/></TSK></ISO11783_TaskData>"#;
+        let grid_zip = zip_files(&[
+            ("TASKDATA/TASKDATA.XML".into(), grid_xml.as_bytes().to_vec()),
+            ("TASKDATA/GRD00001.bin".into(), vec![1; 4]),
+        ])
+        .expect("zip");
+        let zones_xml = zones_over_the_field(200);
+        let read = |cancel: &Cancel, bytes: &[u8], zipped: bool| {
+            cancel.run(|| parse_taskdata(&grid, &origin, bytes, zipped, None, DEFAULT_MAX_RATE))
+        };
+        let raised = Cancel::new();
+        raised.cancel();
+        for (what, bytes, zipped) in [
+            ("grid", grid_zip.as_slice(), true),
+            ("zones", zones_xml.as_bytes(), false),
+        ] {
+            let err = read(&raised, bytes, zipped).expect_err(what);
+            assert_eq!(err, stopped(), "{what}");
+            let read = read(&Cancel::new(), bytes, zipped).expect(what);
+            assert!(
+                grid.cells()
+                    .all(|c| read.prescription.rate(c) == Some(120.0)),
+                "{what}"
+            );
+        }
+    }
+
+    #[test]
+    fn an_xml_too_large_or_of_too_many_nodes_is_refused_before_it_is_read() {
+        let (grid, origin) = field();
+        let read = |xml: &[u8]| parse_taskdata(&grid, &origin, xml, false, None, DEFAULT_MAX_RATE);
+        let mut big = zones_over_the_field(1).into_bytes();
+        big.resize(MAX_XML_BYTES + 1, b' ');
+        let Err(FormatError::TooLarge(m)) = read(&big) else {
+            panic!("refused");
+        };
+        assert!(m.contains("at most 8 MiB"), "{m}");
+        let many = format!(
+            r#"<ISO11783_TaskData VersionMajor="4">{}</ISO11783_TaskData>"#,
+            "<a/>".repeat(MAX_XML_NODES as usize)
+        );
+        let Err(FormatError::TooLarge(m)) = read(many.as_bytes()) else {
+            panic!("refused");
+        };
+        assert!(m.contains("more than 1000000 XML nodes"), "{m}");
+    }
+
+    #[test]
+    fn zone_polygons_past_the_vertex_limit_are_refused_naming_the_polygon() {
+        let (_, origin) = field();
+        let xml = zones_over_the_field(1);
+        let doc = Document::parse(&xml).expect("xml");
+        let tzn = doc
+            .descendants()
+            .find(|n| n.has_tag_name("TZN"))
+            .expect("zone");
+        let mut vertices = MAX_VERTICES - 5;
+        let shape = zone_polygons(tzn, &origin, "TSK[TSK1]/TZN[1]", &mut vertices).expect("five");
+        assert_eq!((shape.0.len(), vertices), (1, MAX_VERTICES));
+        let mut vertices = MAX_VERTICES - 4;
+        let Err(FormatError::Bad(err)) =
+            zone_polygons(tzn, &origin, "TSK[TSK1]/TZN[1]", &mut vertices)
+        else {
+            panic!("refused");
+        };
+        assert!(
+            err.to_string().contains(
+                "TSK[TSK1]/TZN[1]/PLN[0]: the task's treatment-zone polygons have more than 1000000 points"
+            ),
+            "{err}"
         );
     }
 
