@@ -23,9 +23,17 @@
 //!   decided (`overlapping_cells`).
 //! - Problems name the record by its number in the file, from 1 (`record 3`), and the
 //!   attribute (`record 3, Tgt_Rate`).
+//!
+//! What a layer may cost (docs/security.md): the zip is read within the archive's limits
+//! ([`crate::archive`]), the layer may have at most [`MAX_VERTICES`] polygon vertices
+//! (checked from the `.shx` and the records' headers before a record is read), and the
+//! placement costs what GeoJSON's does. Reading the records and placing them look at
+//! [`cancel::requested`] (each record, each polygon, each column) and stop with
+//! [`cancel::STOPPED`].
 
 use super::geojson::{Overlap, Zone, prescription_of_zones, zone_rate};
 use crate::archive::{ArchiveError, Entry, unzip};
+use crate::cancel;
 use crate::grid::{FieldGrid, LatLon, LocalPoint, Origin};
 use crate::prescription::Prescription;
 use crate::validate::{BadLines, LineProblem};
@@ -499,6 +507,9 @@ pub fn parse_shapefile_zip(
     let mut zones = Vec::new();
     let mut vertices = 0;
     for (i, read) in reader.iter_shapes_and_records().enumerate() {
+        if cancel::requested() {
+            return Err(FormatError::Bad(BadLines::whole_file(cancel::STOPPED)));
+        }
         let record = i + 1;
         let (shape, fields) = match read {
             Ok(read) => read,
@@ -577,6 +588,63 @@ pub fn parse_shapefile_zip(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_raised_flag_stops_a_costly_layer_and_a_lowered_one_places_it() {
+        use crate::cancel::Cancel;
+        use crate::grid::{GridSpec, LocalPoint};
+        use crate::job::Stay;
+        let grid = FieldGrid::new(GridSpec {
+            cell_length_m: 4.0,
+            cell_width_m: 2.0,
+            lean_deg: 0.0,
+            cells_along: 40,
+            cells_across: 30,
+        })
+        .expect("grid");
+        let origin = Origin {
+            lat: 43.83,
+            lon: 125.35,
+            bearing_deg: 12.5,
+        };
+        // 300 records, each over the whole field at 150.
+        let corner = |x: f64, y: f64| origin.to_lat_lon(LocalPoint { x, y });
+        let stay = Stay {
+            pass: 1,
+            m: 1,
+            n: 1,
+            from_m: 0.0,
+            to_m: 40.0,
+            area_ha: 0.08,
+            rate: 150.0,
+            amount_kg: 12.0,
+            section: None,
+            commanded: true,
+        };
+        let over_the_field = [
+            corner(-5.0, -5.0),
+            corner(65.0, -5.0),
+            corner(65.0, 165.0),
+            corner(-5.0, 165.0),
+        ];
+        let stays = vec![(stay, over_the_field); 300];
+        let zip = crate::as_applied::shapefile_zip("zones", &stays, false).expect("zip");
+        let read = |cancel: &Cancel| {
+            cancel.run(|| {
+                parse_shapefile_zip(&grid, &origin, &zip, Some("rate"), "kg/ha", 0.0, 5000.0)
+            })
+        };
+        let raised = Cancel::new();
+        raised.cancel();
+        let err = read(&raised).expect_err("stopped");
+        assert_eq!(err, FormatError::Bad(BadLines::whole_file(cancel::STOPPED)));
+        let read = read(&Cancel::new()).expect("placed");
+        assert_eq!(read.source.overlapping_cells, grid.cell_count());
+        assert!(
+            grid.cells()
+                .all(|c| read.prescription.rate(c) == Some(150.0))
+        );
+    }
 
     #[test]
     fn a_prj_names_lon_lat_or_a_utm_zone_and_anything_else_is_named() {
