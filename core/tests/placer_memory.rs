@@ -11,12 +11,17 @@
 //! bytes for its parsed JSON and polygons, which are proportional to it. Nothing may
 //! grow with edges times columns, which is what a zig-zag ring across the whole field
 //! used to cost (every edge's crossing of every column held at once).
+//!
+//! A TaskData's XML is read into a tree first; at its limits (8 MiB, 1,000,000 nodes) the
+//! reading may hold at most [`TASKDATA_BOUND`] (160 MiB), whatever the XML is made of
+//! (measured: 76 MB for a million empty elements, 130 MB for 8 MiB of attributes).
 
 use peak_alloc::PeakAlloc;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, TestRunner};
 use wheelgrid_core::grid::{FieldGrid, GridSpec, LocalPoint, Origin};
 use wheelgrid_core::limits::DEFAULT_MAX_RATE;
+use wheelgrid_core::prescription::isoxml::{MAX_XML_BYTES, MAX_XML_NODES, parse_taskdata};
 use wheelgrid_core::prescription_geojson::parse_geojson;
 
 /// The system allocator, counting the bytes held now and the most held since a reset (a
@@ -117,8 +122,46 @@ fn placed_peak(grid: &FieldGrid, text: &str) -> usize {
     peak
 }
 
+/// The most a `TASKDATA.XML` within its limits may hold while it is read.
+const TASKDATA_BOUND: usize = 160 << 20;
+
+/// The peak of reading `xml` as a TaskData (which need not be one) for `grid`.
+fn taskdata_peak(grid: &FieldGrid, xml: &str) -> usize {
+    let (_, peak) =
+        peak_of(|| parse_taskdata(grid, &ORIGIN, xml.as_bytes(), false, None, DEFAULT_MAX_RATE));
+    peak
+}
+
 #[test]
 fn placing_polygons_holds_memory_bounded_by_the_cells_and_the_upload() {
+    // TaskData at its limits: as many empty elements as the nodes allow, as many as 8 MiB
+    // holds (refused at the nodes limit), and 8 MiB of attributes.
+    let grid = field(100, 1_000);
+    let wrap = |inner: String| {
+        format!(r#"<ISO11783_TaskData VersionMajor="4">{inner}</ISO11783_TaskData>"#)
+    };
+    let letters: String = ('b'..='z').map(|c| format!(" {c}=\"\"")).collect();
+    let attributes = format!("<a{letters}/>");
+    let cases = [
+        (
+            "nodes up to the limit",
+            wrap("<a/>".repeat(MAX_XML_NODES as usize - 2)),
+        ),
+        (
+            "8 MiB of empty elements",
+            wrap("<a/>".repeat(MAX_XML_BYTES / 4 - 20)),
+        ),
+        (
+            "8 MiB of attributes",
+            wrap(attributes.repeat(MAX_XML_BYTES / attributes.len() - 1)),
+        ),
+    ];
+    for (what, xml) in cases {
+        let peak = taskdata_peak(&grid, &xml);
+        eprintln!("TaskData, {what} ({} bytes): peak {peak} bytes", xml.len());
+        assert!(peak <= TASKDATA_BOUND, "{what}: peak {peak}");
+    }
+
     // The review's attack: a 20,000-vertex zig-zag ring on a 1,000-column field, which
     // as edges times columns times 8 bytes would be 160 MB.
     let grid = field(100, 1_000);

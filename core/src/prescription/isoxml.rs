@@ -20,8 +20,9 @@
 //! What a file may cost (docs/security.md): the zip is read within the archive's limits
 //! ([`crate::archive`]); `TASKDATA.XML` may be at most [`MAX_XML_BYTES`] (8 MiB) and
 //! [`MAX_XML_NODES`] (1,000,000) nodes, both refused as too large before or while the
-//! tree is built, so the tree stays under some 70 MB for nodes and as much again for the
-//! attributes 8 MiB can hold; the treatment zones' polygons may have at most
+//! tree is built, so reading it holds at most some 130 MB whatever it is made of
+//! (measured by `core/tests/placer_memory.rs`: 76 MB for a million empty elements,
+//! 130 MB for 8 MiB of attributes); the treatment zones' polygons may have at most
 //! [`MAX_VERTICES`] points in all, as a Shapefile's. A type 1 grid reads each code's
 //! setpoint once, however many cells name it, so a grid costs its cells. The grid's
 //! cells, the zones and the placement look at [`cancel::requested`] (every
@@ -47,8 +48,8 @@ pub const MAX_XML_BYTES: usize = 8 << 20;
 /// Most of a real TaskData's nodes are its polygons' points: a `PNT` is some 45 bytes
 /// and, written one a line, has a text node of white space beside it, so 8 MiB of them
 /// is about 370,000 nodes. A million leaves room for denser writers while keeping the
-/// tree roxmltree builds (some 70 bytes a node) under 70 MB, where 8 MiB of `<a/>`
-/// would be two million nodes.
+/// tree roxmltree builds (some 70 bytes a node) near 70 MB, where 8 MiB of `<a/>` would
+/// be two million nodes.
 pub const MAX_XML_NODES: u32 = 1_000_000;
 
 /// How many grid cells are read between two looks at [`cancel::requested`].
