@@ -147,8 +147,8 @@ pub async fn start_on(
         fleet,
         prescriptions: Arc::new(cache::PrescriptionCache::default()),
         passwords: guard::Passwords::new(offload),
-        throttle: Arc::new(guard::Throttle::default()),
-        login_signer: guard::LoginSigner::new()?,
+        throttle: guard::Throttle::new(db.clone()),
+        signer: guard::Signer::shared(&db).await?,
     };
     // What the running jobs and live runs are computed with, gathered here (it needs the
     // office's reads and the prescription cache) before the writer replays their logs.

@@ -97,10 +97,10 @@ pub struct AppState {
     pub prescriptions: Arc<PrescriptionCache>,
     /// Password hashing, a few at a time.
     pub(crate) passwords: crate::guard::Passwords,
-    /// Wrong passwords per address and account.
-    pub(crate) throttle: Arc<crate::guard::Throttle>,
-    /// Signs the sign-in form's CSRF tokens.
-    pub(crate) login_signer: crate::guard::LoginSigner,
+    /// Wrong passwords per address, account and device cookie, counted in the database.
+    pub(crate) throttle: crate::guard::Throttle,
+    /// Signs the sign-in form's tokens and the device cookies with the fleet's key.
+    pub(crate) signer: crate::guard::Signer,
 }
 
 /// A duration in whole milliseconds, saturating.

@@ -7,8 +7,8 @@ use crate::error::{AppError, AppResult};
 use crate::extract::{ApiJson, ClientAddr, Id};
 use crate::service::check_name;
 use crate::service::users::{
-    ONE_TIME_EXPIRED, PasswordBody, SignIn, UserView, change_password, issue_token, own_user,
-    session_cookie, set_one_time_password, sign_in, sign_out,
+    DEVICE_COOKIE, ONE_TIME_EXPIRED, PasswordBody, SignIn, UserView, change_password,
+    device_cookie, issue_token, own_user, session_cookie, set_one_time_password, sign_in, sign_out,
 };
 use crate::state::AppState;
 use axum::extract::State;
@@ -253,17 +253,28 @@ pub(crate) struct LoginBody {
 pub(crate) async fn login(
     State(state): State<AppState>,
     ClientAddr(from): ClientAddr,
+    headers: axum::http::HeaderMap,
     ApiJson(body): ApiJson<LoginBody>,
 ) -> AppResult<Response> {
-    let (secret, view) = match sign_in(&state, &body.username, &body.password, from).await? {
-        SignIn::Started(secret, view) => (secret, view),
+    let device = auth::cookie(&headers, &auth::cookie_name(&state.config, DEVICE_COOKIE));
+    let started = match sign_in(&state, &body.username, &body.password, from, device).await? {
+        SignIn::Started(started) => started,
         SignIn::Wrong => return Err(AppError::Unauthorized("wrong username or password".into())),
         SignIn::OneTimeExpired => return Err(AppError::Unauthorized(ONE_TIME_EXPIRED.into())),
     };
-    let cookie =
-        HeaderValue::from_str(&session_cookie(&state, &secret, SESSION_LIFETIME_MS / 1000))
-            .map_err(anyhow::Error::from)?;
-    Ok(([(header::SET_COOKIE, cookie)], Json(view)).into_response())
+    let cookie = |value: String| HeaderValue::from_str(&value).map_err(anyhow::Error::from);
+    let session = cookie(session_cookie(
+        &state,
+        &started.secret,
+        SESSION_LIFETIME_MS / 1000,
+    ))?;
+    let device = cookie(device_cookie(&state, &started.device_cookie))?;
+    // Appended, not inserted: a second `Set-Cookie` must not replace the first.
+    let cookies = axum::response::AppendHeaders([
+        (header::SET_COOKIE, session),
+        (header::SET_COOKIE, device),
+    ]);
+    Ok((cookies, Json(started.view)).into_response())
 }
 
 /// `DELETE /api/v1/session`: sign out.

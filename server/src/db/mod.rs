@@ -24,6 +24,7 @@ pub mod jobs;
 pub mod log;
 pub mod prescriptions;
 pub mod sessions;
+pub mod sign_in;
 pub mod tokens;
 pub mod users;
 

@@ -16,7 +16,8 @@ use crate::error::AppError;
 use crate::extract::ClientAddr;
 use crate::plot::{COLOURS, Level, Series, line_plot};
 use crate::service::users::{
-    PasswordBody, SignIn, change_password, session_cookie, sign_in, sign_out,
+    DEVICE_COOKIE, PasswordBody, SignIn, change_password, device_cookie, session_cookie, sign_in,
+    sign_out,
 };
 use crate::state::AppState;
 use askama::Template;
@@ -242,15 +243,20 @@ struct NextQuery {
 
 async fn login_form(State(state): State<AppState>, Query(q): Query<NextQuery>) -> PageResult {
     let csrf = state
-        .login_signer
-        .token(&new_secret("").map_err(AppError::Internal)?);
+        .signer
+        .form_token(&new_secret("").map_err(AppError::Internal)?, db::now_ms());
     let page = LoginPage {
         next: safe_next(q.next.as_deref()),
         error: q.error.clone(),
         csrf: csrf.clone(),
     };
     let mut response = html(page)?;
-    let cookie = auth::set_cookie(&state.config, LOGIN_CSRF_COOKIE, &csrf, 3600);
+    let cookie = auth::set_cookie(
+        &state.config,
+        LOGIN_CSRF_COOKIE,
+        &csrf,
+        crate::guard::FORM_LIFETIME_MS / 1000,
+    );
     if let Ok(v) = HeaderValue::from_str(&cookie) {
         response.headers_mut().append(header::SET_COOKIE, v);
     }
@@ -272,38 +278,54 @@ async fn login_submit(
     Form(form): Form<LoginForm>,
 ) -> PageResult {
     let next = safe_next(form.next.as_deref());
-    let planted = !state.login_signer.verify(&form.csrf);
+    let expired = || {
+        Redirect::to(&format!("/login?next={}&error=expired", urlencode(&next))).into_response()
+    };
+    let now = db::now_ms();
+    // Signed by this fleet within the hour, and the very token of this browser's cookie:
+    // a pair a stranger made up, or one fetched elsewhere and planted, is refused.
+    let nonce = state.signer.form_nonce(&form.csrf, now);
     let matches = cookie(
         &headers,
         &auth::cookie_name(&state.config, LOGIN_CSRF_COOKIE),
     )
     .is_some_and(|c| auth::same_secret(c, &form.csrf));
-    if planted || !matches {
-        return Ok(
-            Redirect::to(&format!("/login?next={}&error=expired", urlencode(&next)))
-                .into_response(),
-        );
+    let Some(nonce) = nonce.filter(|_| matches) else {
+        return Ok(expired());
+    };
+    // Each form signs in once, right password or wrong, on whichever server it reaches.
+    let expires = now + crate::guard::FORM_LIFETIME_MS;
+    if !db::sign_in::use_form(&state.db.write, &nonce, expires, now).await? {
+        return Ok(expired());
     }
     let refused = |code: &str| {
         Redirect::to(&format!("/login?next={}&error={code}", urlencode(&next))).into_response()
     };
-    let (secret, view) = match sign_in(&state, &form.username, &form.password, from).await {
-        Ok(SignIn::Started(secret, view)) => (secret, view),
+    let device = cookie(
+        &headers,
+        &auth::cookie_name(&state.config, DEVICE_COOKIE),
+    );
+    let started = match sign_in(&state, &form.username, &form.password, from, device).await {
+        Ok(SignIn::Started(started)) => started,
         Ok(SignIn::Wrong) => return Ok(refused("wrong")),
         Ok(SignIn::OneTimeExpired) => return Ok(refused("one-time-expired")),
         Err(AppError::TooManyTries { .. }) => return Ok(refused("throttled")),
         Err(AppError::Busy(_)) => return Ok(refused("busy")),
         Err(e) => return Err(e.into()),
     };
-    let target = if view.must_change_password {
+    let target = if started.view.must_change_password {
         "/password".to_string()
     } else {
         next
     };
-    Ok(redirect_with_cookie(
+    let mut response = redirect_with_cookie(
         &target,
-        &session_cookie(&state, &secret, SESSION_LIFETIME_MS / 1000),
-    ))
+        &session_cookie(&state, &started.secret, SESSION_LIFETIME_MS / 1000),
+    );
+    if let Ok(v) = HeaderValue::from_str(&device_cookie(&state, &started.device_cookie)) {
+        response.headers_mut().append(header::SET_COOKIE, v);
+    }
+    Ok(response)
 }
 
 #[derive(Debug, Deserialize)]

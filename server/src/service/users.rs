@@ -97,23 +97,48 @@ pub(crate) fn session_cookie(state: &AppState, secret: &str, max_age_s: i64) -> 
     auth::set_cookie(&state.config, SESSION_COOKIE, secret, max_age_s)
 }
 
-/// The throttle's keys for a sign-in: the address, the account from that address, and the
-/// account from anywhere.
-fn sign_in_keys(username: &str, from: Option<IpAddr>) -> [(String, Limit); 3] {
+/// The cookie that names the user who signed in from this browser before (the OWASP
+/// "device cookies" scheme, docs/security.md V6).
+pub(crate) const DEVICE_COOKIE: &str = "wheelgrid_device";
+
+/// The `Set-Cookie` value of a device cookie.
+pub(crate) fn device_cookie(state: &AppState, value: &str) -> String {
+    auth::set_cookie(
+        &state.config,
+        DEVICE_COOKIE,
+        value,
+        guard::DEVICE_COOKIE_LIFETIME_MS / 1000,
+    )
+}
+
+/// The throttle's subjects for a sign-in without a device cookie of its user: the
+/// address, the account from that address, and the account from anywhere.
+fn sign_in_subjects(username: &str, from: Option<IpAddr>) -> Vec<(String, Limit)> {
     let name = username.trim().to_lowercase();
     let addr = from.map_or("unknown".to_string(), |a| a.to_string());
-    [
+    vec![
         (format!("addr:{addr}"), guard::ADDRESS),
         (format!("user:{name}@{addr}"), guard::ACCOUNT),
         (format!("user:{name}"), guard::ACCOUNT_ANYWHERE),
     ]
 }
 
+/// A session started.
+#[derive(Debug)]
+pub(crate) struct Started {
+    /// Its secret, the session cookie's value.
+    pub secret: String,
+    /// What the API answers.
+    pub view: SessionView,
+    /// A new device cookie for the browser.
+    pub device_cookie: String,
+}
+
 /// How a sign-in went.
 #[derive(Debug)]
 pub(crate) enum SignIn {
-    /// A session: its secret (the cookie) and what the API answers.
-    Started(String, SessionView),
+    /// A session.
+    Started(Started),
     /// A wrong name or password.
     Wrong,
     /// The right one-time password, past its time: an administrator must set a new one.
@@ -124,23 +149,37 @@ pub(crate) enum SignIn {
 pub(crate) const ONE_TIME_EXPIRED: &str =
     "this one-time password has expired: ask an administrator to set a new one";
 
-/// Checks a user's password and starts a session. Too many wrong guesses from an address
-/// or at an account are 429 before any hashing.
+/// Checks a user's password and starts a session. Too many wrong guesses are 429 before
+/// any hashing: counted against `device` alone when it is a valid device cookie of the
+/// user named (the browser they signed in from before), else against the address and
+/// the account, so a stranger's guesses never hold up the user's own browser.
 pub(crate) async fn sign_in(
     state: &AppState,
     username: &str,
     password: &str,
     from: Option<IpAddr>,
+    device: Option<&str>,
 ) -> AppResult<SignIn> {
-    let keys = sign_in_keys(username, from);
-    let names: Vec<String> = keys.iter().map(|(k, _)| k.clone()).collect();
-    state.throttle.check(&names)?;
+    let now = db::now_ms();
     let user = db::users::by_username(&state.db.read, username).await?;
+    let device = device
+        .and_then(|c| state.signer.device(c, now))
+        .filter(|d| user.as_ref().is_some_and(|u| u.id == d.user_id));
+    let subjects = match &device {
+        Some(d) => vec![(format!("device:{}", d.nonce), guard::DEVICE)],
+        None => sign_in_subjects(username, from),
+    };
+    let names: Vec<String> = subjects.iter().map(|(k, _)| k.clone()).collect();
+    state.throttle.check(&names).await?;
     let right = match &user {
         Some(user) => {
             state
                 .passwords
-                .verify(password.to_string(), user.password_hash.clone())
+                .verify(
+                    password.to_string(),
+                    user.password_hash.clone(),
+                    device.is_some(),
+                )
                 .await?
         }
         None => {
@@ -150,14 +189,17 @@ pub(crate) async fn sign_in(
         }
     };
     let Some(user) = user.filter(|_| right) else {
-        tracing::warn!(username, from = ?from, "a wrong username or password");
-        for (key, limit) in &keys {
-            state.throttle.failed(key, *limit);
+        tracing::warn!(username, from = ?from, device = device.is_some(), "a wrong username or password");
+        for (subject, limit) in &subjects {
+            state.throttle.failed(subject, *limit).await?;
         }
         return Ok(SignIn::Wrong);
     };
-    for (key, _) in &keys[1..] {
-        state.throttle.succeeded(key);
+    // The address keeps its count: a right password for one name must not buy an address
+    // more guesses at others.
+    let skip = usize::from(device.is_none());
+    for (subject, _) in &subjects[skip..] {
+        state.throttle.succeeded(subject).await?;
     }
     if user.one_time_expired(db::now_ms()) {
         tracing::warn!(username, "a sign-in with an expired one-time password");
@@ -180,7 +222,14 @@ pub(crate) async fn sign_in(
         expires_ms: db::now_ms() + SESSION_LIFETIME_MS,
         must_change_password: user.must_change_password,
     };
-    Ok(SignIn::Started(secret, view))
+    let device_cookie = state
+        .signer
+        .device_cookie(user.id, &new_secret("")?, db::now_ms());
+    Ok(SignIn::Started(Started {
+        secret,
+        view,
+        device_cookie,
+    }))
 }
 
 /// A password change.
@@ -206,20 +255,24 @@ pub(crate) async fn change_password(
         .ok_or_else(|| AppError::not_found("user", user_id))?;
     // A stolen session must not be a way to guess the password it lacks.
     let key = format!("change:{user_id}");
-    state.throttle.check(std::slice::from_ref(&key))?;
+    state.throttle.check(std::slice::from_ref(&key)).await?;
     if !state
         .passwords
-        .verify(body.current_password.clone(), user.password_hash.clone())
+        .verify(
+            body.current_password.clone(),
+            user.password_hash.clone(),
+            false,
+        )
         .await?
     {
         tracing::warn!(user_id, "a wrong current password in a password change");
-        state.throttle.failed(&key, guard::ACCOUNT);
+        state.throttle.failed(&key, guard::ACCOUNT).await?;
         return Err(AppError::invalid_field(
             "current_password",
             "is not your current password",
         ));
     }
-    state.throttle.succeeded(&key);
+    state.throttle.succeeded(&key).await?;
     if user.one_time_expired(db::now_ms()) {
         return Err(AppError::invalid_field(
             "current_password",

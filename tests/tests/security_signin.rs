@@ -1,0 +1,337 @@
+//! Signing in against strangers (issue 24): guesses that must not keep the farmer out,
+//! several servers that must act as one, and sign-in forms that must not be replayed or
+//! planted. Each finding reproduced against the real server and shown to hold.
+
+use reqwest::{Method, StatusCode};
+use serde_json::json;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+use wheelgrid_tests::{Postgres, Server, send};
+
+const PASSWORD: &str = "tractor-oak-river-7";
+
+/// Adds a user with a one-time password.
+async fn user(server: &Server, name: &str, role: &str) {
+    let (status, body) = send(
+        server
+            .admin(Method::POST, "/api/v1/users")
+            .json(&json!({"username": name, "password": PASSWORD, "role": role})),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{body}");
+}
+
+/// A client that follows no redirects and keeps no cookies: the tests hand them over as
+/// a browser would, so that what is sent is seen.
+fn bare() -> reqwest::Client {
+    reqwest::Client::builder()
+        .redirect(reqwest::redirect::Policy::none())
+        .build()
+        .expect("client")
+}
+
+/// The `name=value` pair of the cookie an answer sets whose name ends in `name`.
+fn set_cookie(response: &reqwest::Response, name: &str) -> Option<String> {
+    response
+        .headers()
+        .get_all("set-cookie")
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .filter_map(|v| v.split(';').next())
+        .find(|pair| {
+            pair.split_once('=')
+                .is_some_and(|(k, _)| k.trim_start_matches("__Host-") == name)
+        })
+        .map(str::to_string)
+}
+
+/// What an API sign-in answered: its status and the device cookie it set, if any.
+struct Answer {
+    status: StatusCode,
+    device: Option<String>,
+    session: Option<String>,
+}
+
+/// Signs in through the API, sending `cookie` (a device cookie, say) and, behind a proxy,
+/// `X-Forwarded-For`.
+async fn api_sign_in(
+    client: &reqwest::Client,
+    server: &Server,
+    password: &str,
+    cookie: Option<&str>,
+    forwarded: Option<&str>,
+) -> Answer {
+    let mut request = client
+        .post(format!("{}/api/v1/session", server.base))
+        .json(&json!({"username": "farmer", "password": password}));
+    if let Some(cookie) = cookie {
+        request = request.header("cookie", cookie);
+    }
+    if let Some(from) = forwarded {
+        request = request.header("x-forwarded-for", from);
+    }
+    let response = request.send().await.expect("an answer");
+    Answer {
+        status: response.status(),
+        device: set_cookie(&response, "wheelgrid_device"),
+        session: set_cookie(&response, "wheelgrid_session"),
+    }
+}
+
+/// The sign-in page's CSRF cookie pair and the form's signed token.
+async fn login_form(client: &reqwest::Client, server: &Server) -> (String, String) {
+    let page = client
+        .get(format!("{}/login", server.base))
+        .send()
+        .await
+        .expect("answer");
+    assert_eq!(page.status(), StatusCode::OK);
+    let cookie = set_cookie(&page, "wheelgrid_login_csrf").expect("the form's cookie");
+    let html = page.text().await.expect("text");
+    let token = html
+        .split(r#"name="csrf" value=""#)
+        .nth(1)
+        .and_then(|rest| rest.split('"').next())
+        .expect("the form's token")
+        .to_string();
+    (cookie, token)
+}
+
+/// Posts the sign-in form with `cookies` and `csrf`; answers where it sent the browser
+/// and the session cookie it set, if any.
+async fn post_form(
+    client: &reqwest::Client,
+    server: &Server,
+    cookies: &str,
+    csrf: &str,
+    password: &str,
+    extra: &[(&str, &str)],
+) -> (String, Option<String>) {
+    let mut request = client
+        .post(format!("{}/login", server.base))
+        .header("cookie", cookies)
+        .form(&[
+            ("username", "farmer"),
+            ("password", password),
+            ("csrf", csrf),
+            ("next", "/fields"),
+        ]);
+    for (name, value) in extra {
+        request = request.header(*name, *value);
+    }
+    let response = request.send().await.expect("answer");
+    let location = response
+        .headers()
+        .get("location")
+        .map(|l| l.to_str().expect("text").to_string())
+        .unwrap_or_else(|| format!("status {}", response.status()));
+    (location, set_cookie(&response, "wheelgrid_session"))
+}
+
+/// Whose session a cookie is, by `GET /api/v1/me` (`None`: no session).
+async fn whose(server: &Server, cookie: &str) -> Option<String> {
+    let response = bare()
+        .get(format!("{}/api/v1/me", server.base))
+        .header("cookie", cookie)
+        .send()
+        .await
+        .expect("answer");
+    match response.status() {
+        StatusCode::OK => response.json::<serde_json::Value>().await.expect("json")["username"]
+            .as_str()
+            .map(str::to_string),
+        _ => None,
+    }
+}
+
+#[tokio::test]
+async fn a_stranger_guessing_for_five_minutes_never_keeps_the_user_with_a_device_cookie_out() {
+    let server = Server::start().await;
+    user(&server, "farmer", "operator").await;
+    let client = bare();
+    // The farmer signed in from this browser before: it holds a device cookie.
+    let first = api_sign_in(&client, &server, PASSWORD, None, None).await;
+    assert_eq!(first.status, StatusCode::OK);
+    let mut device = first.device.expect("a device cookie");
+    assert!(device.starts_with("wheelgrid_device=d."), "{device}");
+    // A stranger at the same address guesses wrong without pause for five minutes.
+    let stop = Arc::new(AtomicBool::new(false));
+    let (wrong, waited) = (Arc::new(AtomicU64::new(0)), Arc::new(AtomicU64::new(0)));
+    let stranger = {
+        let (stop, wrong, waited) = (stop.clone(), wrong.clone(), waited.clone());
+        let (client, base) = (bare(), server.base.clone());
+        tokio::spawn(async move {
+            let mut n = 0;
+            while !stop.load(Ordering::Relaxed) {
+                n += 1;
+                let status = client
+                    .post(format!("{base}/api/v1/session"))
+                    .json(&json!({"username": "farmer", "password": format!("guess-{n}")}))
+                    .send()
+                    .await
+                    .expect("an answer")
+                    .status();
+                match status {
+                    StatusCode::UNAUTHORIZED => wrong.fetch_add(1, Ordering::Relaxed),
+                    StatusCode::TOO_MANY_REQUESTS => waited.fetch_add(1, Ordering::Relaxed),
+                    other => panic!("a guess was answered {other}"),
+                };
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+        })
+    };
+    // Meanwhile the farmer signs in every 5 s, from the same address, with the cookie.
+    let started = Instant::now();
+    let mut signed_in = 0;
+    let mut tries = 0;
+    while started.elapsed() < Duration::from_secs(300) {
+        tokio::time::sleep(Duration::from_secs(5)).await;
+        tries += 1;
+        let answer = api_sign_in(&client, &server, PASSWORD, Some(&device), None).await;
+        assert_eq!(
+            answer.status,
+            StatusCode::OK,
+            "sign-in {tries} after {:?}, the stranger having guessed {} times",
+            started.elapsed(),
+            wrong.load(Ordering::Relaxed)
+        );
+        let session = answer.session.expect("a session cookie");
+        assert_eq!(whose(&server, &session).await.as_deref(), Some("farmer"));
+        signed_in += 1;
+        device = answer.device.expect("a fresh device cookie");
+    }
+    // Without the cookie, the farmer is held up like the stranger: the finding itself.
+    let without = api_sign_in(&client, &server, PASSWORD, None, None).await;
+    stop.store(true, Ordering::Relaxed);
+    stranger.await.expect("the stranger's task");
+    let (wrong, waited) = (wrong.load(Ordering::Relaxed), waited.load(Ordering::Relaxed));
+    println!(
+        "five minutes: the farmer signed in {signed_in} of {tries} times; the stranger made \
+         {wrong} wrong guesses and was told to wait {waited} times"
+    );
+    assert_eq!(signed_in, tries);
+    assert!(tries >= 50, "{tries}");
+    assert!(wrong >= 6 && waited > 0, "the stranger reached the lockout");
+    assert_eq!(
+        without.status,
+        StatusCode::TOO_MANY_REQUESTS,
+        "without a device cookie the account waits"
+    );
+}
+
+#[tokio::test]
+async fn a_device_cookie_that_guesses_wrong_too_often_is_locked_and_its_user_is_not() {
+    let server = Server::start().await;
+    user(&server, "farmer", "operator").await;
+    let client = bare();
+    let device = api_sign_in(&client, &server, PASSWORD, None, None)
+        .await
+        .device
+        .expect("a device cookie");
+    // A stolen or forgotten browser guessing with the cookie gets 5 free guesses, then
+    // waits: the right password too is then refused through this cookie.
+    for n in 0..5 {
+        let guess = format!("guess-{n}");
+        let wrong = api_sign_in(&client, &server, &guess, Some(&device), None).await;
+        assert_eq!(wrong.status, StatusCode::UNAUTHORIZED, "guess {n}");
+    }
+    let sixth = api_sign_in(&client, &server, "guess-5", Some(&device), None).await;
+    assert_eq!(sixth.status, StatusCode::UNAUTHORIZED);
+    let right = api_sign_in(&client, &server, PASSWORD, Some(&device), None).await;
+    assert_eq!(right.status, StatusCode::TOO_MANY_REQUESTS, "the cookie is locked");
+    // Its guesses were not counted against the account: the user signs in elsewhere.
+    let elsewhere = api_sign_in(&bare(), &server, PASSWORD, None, None).await;
+    assert_eq!(elsewhere.status, StatusCode::OK);
+    // A cookie changed by hand is no device cookie: it buys no budget of its own.
+    let forged = format!("{}0", device.trim_end_matches(|c| c != '.'));
+    let locked = api_sign_in(&client, &server, "guess-6", Some(&forged), None).await;
+    assert_eq!(locked.status, StatusCode::UNAUTHORIZED, "counted as anyone's");
+}
+
+#[tokio::test]
+async fn every_server_on_one_database_counts_the_same_wrong_guesses_and_takes_the_others_forms()
+{
+    let postgres = Postgres::start();
+    let url = postgres.database().await;
+    let (a, b) = tokio::join!(Server::start_on_database(&url), Server::start_on_database(&url));
+    user(&a, "farmer", "operator").await;
+    let client = bare();
+    // The sign-in page from server A, posted to server B (round robin, no stickiness).
+    let (cookie, csrf) = login_form(&client, &a).await;
+    let (location, session) = post_form(&client, &b, &cookie, &csrf, PASSWORD, &[]).await;
+    assert_eq!(location, "/password", "signed in on B with A's form");
+    let session = session.expect("a session cookie");
+    assert_eq!(whose(&a, &session).await.as_deref(), Some("farmer"));
+    // The form, once used on B, is used on A too.
+    let (location, _) = post_form(&client, &a, &cookie, &csrf, PASSWORD, &[]).await;
+    assert!(location.contains("error=expired"), "{location}");
+    // Six wrong guesses spread over both servers make the next wait on either.
+    for n in 0..6 {
+        let server = if n % 2 == 0 { &a } else { &b };
+        let guess = api_sign_in(&client, server, &format!("guess-{n}"), None, None).await;
+        assert_eq!(guess.status, StatusCode::UNAUTHORIZED, "guess {n}");
+    }
+    for server in [&a, &b] {
+        let right = api_sign_in(&client, server, PASSWORD, None, None).await;
+        assert_eq!(right.status, StatusCode::TOO_MANY_REQUESTS);
+    }
+}
+
+#[tokio::test]
+async fn a_flood_from_200_addresses_lets_the_user_with_a_device_cookie_in_every_time() {
+    let server = Server::start_with_env(&[("WHEELGRID_BEHIND_TLS_PROXY", "1")]).await;
+    user(&server, "farmer", "operator").await;
+    let client = bare();
+    let home = Some("10.1.1.1");
+    let first = api_sign_in(&client, &server, PASSWORD, None, home).await;
+    assert_eq!(first.status, StatusCode::OK);
+    let mut device = first.device.expect("a device cookie");
+    assert!(device.starts_with("__Host-wheelgrid_device="), "{device}");
+    // 200 addresses guess wrong at the farmer's account as fast as they are answered.
+    let stop = Arc::new(AtomicBool::new(false));
+    let guesses = Arc::new(AtomicU64::new(0));
+    let flood: Vec<_> = (0..200)
+        .map(|i| {
+            let (stop, guesses) = (stop.clone(), guesses.clone());
+            let (client, base) = (bare(), server.base.clone());
+            tokio::spawn(async move {
+                let from = format!("198.51.{}.{}", 100 + i / 100, i % 100);
+                while !stop.load(Ordering::Relaxed) {
+                    let _ = client
+                        .post(format!("{base}/api/v1/session"))
+                        .header("x-forwarded-for", &from)
+                        .json(&json!({"username": "farmer", "password": "a-wrong-guess"}))
+                        .send()
+                        .await;
+                    guesses.fetch_add(1, Ordering::Relaxed);
+                    tokio::time::sleep(Duration::from_millis(50)).await;
+                }
+            })
+        })
+        .collect();
+    tokio::time::sleep(Duration::from_secs(2)).await;
+    let (mut with_cookie, mut without) = (0, 0);
+    for _ in 0..10 {
+        let answer = api_sign_in(&client, &server, PASSWORD, Some(&device), home).await;
+        if answer.status == StatusCode::OK {
+            with_cookie += 1;
+            device = answer.device.expect("a fresh device cookie");
+        }
+        let plain = api_sign_in(&bare(), &server, PASSWORD, None, Some("10.1.1.2")).await;
+        if plain.status == StatusCode::OK {
+            without += 1;
+        }
+        tokio::time::sleep(Duration::from_millis(500)).await;
+    }
+    stop.store(true, Ordering::Relaxed);
+    for task in flood {
+        task.await.expect("a flood task");
+    }
+    println!(
+        "flood from 200 addresses ({} guesses): with the device cookie {with_cookie} of 10 \
+         signed in, without it {without} of 10",
+        guesses.load(Ordering::Relaxed)
+    );
+    assert_eq!(with_cookie, 10);
+}
