@@ -389,16 +389,24 @@ pub(crate) fn set_cookie(
     )
 }
 
-/// The value of one cookie.
+/// The value of one cookie; `None` when the request carries none of that name, or two.
+/// Two are a cookie tossed in beside ours (set for another path, or from a sibling host
+/// over plain HTTP), and which a browser sends first is its choice, not ours: picking
+/// either could sign the user into a stranger's session (docs/security.md, V7).
 pub(crate) fn cookie<'a>(headers: &'a HeaderMap, name: &str) -> Option<&'a str> {
-    headers
+    let mut values = headers
         .get_all(header::COOKIE)
         .iter()
         .filter_map(|v| v.to_str().ok())
         .flat_map(|v| v.split(';'))
         .filter_map(|pair| pair.trim().split_once('='))
-        .find(|(k, _)| *k == name)
-        .map(|(_, v)| v)
+        .filter(|(k, _)| *k == name)
+        .map(|(_, v)| v);
+    let first = values.next();
+    match values.next() {
+        Some(_) => None,
+        None => first,
+    }
 }
 
 /// Who sent these headers: an API token, the bootstrap token, or a session cookie.

@@ -97,6 +97,58 @@ pub(crate) fn forwarded_for(headers: &axum::http::HeaderMap) -> Option<IpAddr> {
         .and_then(|a| a.trim().parse().ok())
 }
 
+/// Middleware: 403 for a request that would change something (any method but GET, HEAD
+/// and OPTIONS) that a browser says comes from another site: `Sec-Fetch-Site` other than
+/// `same-origin` (or `none`, a user's own navigation), or an `Origin` that is not this
+/// very `Host`. `same-site` is refused too: a sibling host is where cookies are tossed
+/// from. A request with neither header is not a browser's (a script, the bridge, curl)
+/// and passes; every browser the pages support sends `Origin` on a form's POST
+/// (docs/security.md, V3/V4/V10).
+pub(crate) async fn check_origin(request: Request, next: Next) -> Response {
+    use axum::http::Method;
+    if matches!(
+        *request.method(),
+        Method::GET | Method::HEAD | Method::OPTIONS
+    ) {
+        return next.run(request).await;
+    }
+    if let Some(why) = cross_site(&request) {
+        tracing::warn!(why, path = request.uri().path(), "a cross-site request was refused");
+        let body = serde_json::json!({"error": {"code": "forbidden", "message": format!(
+            "a request that changes something must come from this site's own pages ({why})"
+        ), "details": []}});
+        return (StatusCode::FORBIDDEN, axum::Json(body)).into_response();
+    }
+    next.run(request).await
+}
+
+/// Why a request is another site's, if a browser said it is.
+fn cross_site(request: &Request) -> Option<String> {
+    let headers = request.headers();
+    if let Some(site) = headers.get("sec-fetch-site") {
+        let site = site.to_str().unwrap_or("?");
+        if !matches!(site, "same-origin" | "none") {
+            return Some(format!("Sec-Fetch-Site: {site}"));
+        }
+    }
+    let origin = headers.get(header::ORIGIN)?;
+    let origin = origin.to_str().unwrap_or("?").to_ascii_lowercase();
+    let host = headers
+        .get(header::HOST)
+        .and_then(|h| h.to_str().ok())
+        .map(str::to_string)
+        .or_else(|| request.uri().authority().map(|a| a.to_string()))
+        .unwrap_or_default()
+        .to_ascii_lowercase();
+    let authority = origin
+        .strip_prefix("https://")
+        .or_else(|| origin.strip_prefix("http://"));
+    match authority {
+        Some(authority) if !host.is_empty() && authority == host => None,
+        _ => Some(format!("Origin: {origin} for Host: {host}")),
+    }
+}
+
 /// Middleware: 421 for a `Host` that does not name this server.
 pub(crate) async fn check_host(
     State(allowed): State<AllowedHosts>,
@@ -156,6 +208,26 @@ pub(crate) async fn security_headers(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_browsers_cross_site_changes_are_told_from_its_own_and_from_scripts() {
+        let check = |headers: &[(&str, &str)]| {
+            let mut request = Request::builder().method("POST").uri("/login");
+            for (name, value) in headers {
+                request = request.header(*name, *value);
+            }
+            cross_site(&request.body(Body::empty()).unwrap()).is_none()
+        };
+        let host = ("host", "farm-pc:8080");
+        assert!(check(&[host]), "a script sends neither header");
+        assert!(check(&[host, ("origin", "http://farm-pc:8080"), ("sec-fetch-site", "same-origin")]));
+        assert!(check(&[host, ("origin", "https://FARM-PC:8080")]), "behind a TLS proxy");
+        assert!(!check(&[host, ("origin", "http://evil.example")]));
+        assert!(!check(&[host, ("origin", "http://farm-pc:8081")]));
+        assert!(!check(&[host, ("origin", "null")]));
+        assert!(!check(&[host, ("sec-fetch-site", "cross-site")]));
+        assert!(!check(&[host, ("sec-fetch-site", "same-site")]), "a sibling host");
+    }
 
     #[test]
     fn hosts_are_addresses_or_names_of_this_machine() {

@@ -279,6 +279,103 @@ async fn every_server_on_one_database_counts_the_same_wrong_guesses_and_takes_th
 }
 
 #[tokio::test]
+async fn a_sign_in_form_works_once_and_only_from_this_sites_own_pages() {
+    let server = Server::start().await;
+    user(&server, "farmer", "operator").await;
+    let client = bare();
+    // A wrong password spends the form: the same token then signs in nobody, right
+    // password or not — a token fetched once cannot be replayed into a victim's browser.
+    let (cookie, csrf) = login_form(&client, &server).await;
+    let (location, _) = post_form(&client, &server, &cookie, &csrf, "wrong-one", &[]).await;
+    assert!(location.contains("error=wrong"), "{location}");
+    let (location, session) = post_form(&client, &server, &cookie, &csrf, PASSWORD, &[]).await;
+    assert!(location.contains("error=expired"), "{location}");
+    assert!(session.is_none());
+    // Another site's page posting a form it fetched itself is refused, whatever it says.
+    let evil = [
+        [("origin", "http://evil.example"), ("sec-fetch-site", "cross-site")],
+        [("origin", "null"), ("sec-fetch-site", "cross-site")],
+        [("origin", &server.base), ("sec-fetch-site", "same-site")],
+    ];
+    for headers in &evil {
+        let (cookie, csrf) = login_form(&client, &server).await;
+        let (location, session) =
+            post_form(&client, &server, &cookie, &csrf, PASSWORD, headers).await;
+        assert_eq!(location, "status 403 Forbidden", "{headers:?}");
+        assert!(session.is_none());
+    }
+    let api = client
+        .post(format!("{}/api/v1/session", server.base))
+        .header("origin", "http://evil.example")
+        .json(&json!({"username": "farmer", "password": PASSWORD}))
+        .send()
+        .await
+        .expect("answer");
+    assert_eq!(api.status(), StatusCode::FORBIDDEN, "the API's sign-in too");
+    // The site's own page, as a browser posts it, signs in.
+    let (cookie, csrf) = login_form(&client, &server).await;
+    let own = [("origin", server.base.as_str()), ("sec-fetch-site", "same-origin")];
+    let (location, session) = post_form(&client, &server, &cookie, &csrf, PASSWORD, &own).await;
+    assert_eq!(location, "/password");
+    assert_eq!(
+        whose(&server, &session.expect("a session")).await.as_deref(),
+        Some("farmer")
+    );
+}
+
+#[tokio::test]
+async fn two_session_cookies_in_one_request_open_no_session() {
+    let server = Server::start().await;
+    user(&server, "farmer", "operator").await;
+    // A stranger signs in as themself and tosses their session cookie into the farmer's
+    // browser beside the farmer's own: which one a browser sends first is its choice.
+    let (status, body) = send(
+        server
+            .admin(Method::POST, "/api/v1/users")
+            .json(&json!({"username": "stranger", "password": PASSWORD, "role": "viewer"})),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{body}");
+    let session_of = |name: &'static str| {
+        let client = bare();
+        let base = server.base.clone();
+        async move {
+            let response = client
+                .post(format!("{base}/api/v1/session"))
+                .json(&json!({"username": name, "password": PASSWORD}))
+                .send()
+                .await
+                .expect("answer");
+            set_cookie(&response, "wheelgrid_session").expect("a session")
+        }
+    };
+    let farmers = session_of("farmer").await;
+    let strangers = session_of("stranger").await;
+    assert_eq!(whose(&server, &farmers).await.as_deref(), Some("farmer"));
+    assert_eq!(whose(&server, &strangers).await.as_deref(), Some("stranger"));
+    for both in [
+        format!("{strangers}; {farmers}"),
+        format!("{farmers}; {strangers}"),
+    ] {
+        assert_eq!(whose(&server, &both).await, None, "{both}");
+        let page = bare()
+            .get(format!("{}/fields", server.base))
+            .header("cookie", &both)
+            .send()
+            .await
+            .expect("answer");
+        assert_eq!(page.status(), StatusCode::SEE_OTHER);
+        assert!(
+            page.headers()["location"]
+                .to_str()
+                .expect("text")
+                .starts_with("/login"),
+            "the pages ask to sign in"
+        );
+    }
+}
+
+#[tokio::test]
 async fn a_flood_from_200_addresses_lets_the_user_with_a_device_cookie_in_every_time() {
     let server = Server::start_with_env(&[("WHEELGRID_BEHIND_TLS_PROXY", "1")]).await;
     user(&server, "farmer", "operator").await;
