@@ -133,6 +133,11 @@ pub struct ServeArgs {
     /// only the proxy reaches the server.
     #[arg(long, env = "WHEELGRID_BEHIND_TLS_PROXY", value_parser = clap::builder::BoolishValueParser::new())]
     pub behind_tls_proxy: bool,
+    /// Behind a TLS proxy: the proxies' addresses (comma-separated) whose X-Forwarded-For
+    /// is believed; by default only a proxy on this machine (loopback). A request from
+    /// any other peer counts as that peer's, whatever it forwards.
+    #[arg(long, env = "WHEELGRID_TRUSTED_PROXIES", value_name = "ADDRESSES", default_value = "")]
+    pub trusted_proxies: String,
     /// Serve HTTPS and WSS with this PEM certificate chain (leaf first); needs --tls-key.
     /// Cookies become Secure with the __Host- prefix and answers carry HSTS. Bridges then
     /// connect with --server https://NAME:PORT (and --ca-cert for a farm's own CA).
@@ -353,6 +358,17 @@ async fn serve(args: ServeArgs) -> anyhow::Result<()> {
                 .chain([listen_host]),
         ),
         behind_tls_proxy: args.behind_tls_proxy,
+        trusted_proxies: crate::edge::TrustedProxies::new(
+            args.trusted_proxies
+                .split(',')
+                .map(str::trim)
+                .filter(|a| !a.is_empty())
+                .map(|a| {
+                    a.parse()
+                        .map_err(|e| anyhow::anyhow!("WHEELGRID_TRUSTED_PROXIES: '{a}': {e}"))
+                })
+                .collect::<anyhow::Result<Vec<_>>>()?,
+        ),
         office_idle: seconds(args.idle_minutes * 60.0),
         cab_idle: seconds(args.cab_idle_minutes * 60.0),
         one_time_password: seconds(args.one_time_hours * 3600.0),

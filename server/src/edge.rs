@@ -85,9 +85,19 @@ fn machine_name() -> Option<String> {
         .filter(|n| !n.is_empty())
 }
 
-/// The client's address when a TLS proxy forwards the request: the last entry of
-/// `X-Forwarded-For`, the one the proxy itself appended.
-pub(crate) fn forwarded_for(headers: &axum::http::HeaderMap) -> Option<IpAddr> {
+/// The client's address: the TCP peer's, or, behind a TLS proxy and only when the peer is
+/// that proxy (`proxies`: loopback by default, `WHEELGRID_TRUSTED_PROXIES` when set), the
+/// last entry of `X-Forwarded-For` — the one the proxy itself appended; what came before
+/// it is whatever the client sent and proves nothing. A peer that is not a trusted proxy
+/// gets its own address whatever it sends (docs/security.md, V6).
+pub(crate) fn client_addr(
+    peer: IpAddr,
+    headers: &axum::http::HeaderMap,
+    proxies: Option<&TrustedProxies>,
+) -> IpAddr {
+    if !proxies.is_some_and(|p| p.trusts(peer)) {
+        return peer;
+    }
     headers
         .get_all("x-forwarded-for")
         .iter()
@@ -95,6 +105,35 @@ pub(crate) fn forwarded_for(headers: &axum::http::HeaderMap) -> Option<IpAddr> {
         .flat_map(|v| v.split(','))
         .last()
         .and_then(|a| a.trim().parse().ok())
+        .unwrap_or(peer)
+}
+
+/// The peers whose `X-Forwarded-For` is believed behind a TLS proxy.
+#[derive(Debug, Clone, Default)]
+pub struct TrustedProxies {
+    /// Empty: loopback addresses only (a proxy on this machine).
+    addresses: Arc<Vec<IpAddr>>,
+}
+
+impl TrustedProxies {
+    /// These addresses; none given means the loopback ones.
+    pub fn new(addresses: Vec<IpAddr>) -> TrustedProxies {
+        TrustedProxies {
+            addresses: Arc::new(addresses),
+        }
+    }
+
+    /// Whether `peer` is one (an IPv4 peer on an IPv6 socket counts as itself).
+    pub(crate) fn trusts(&self, peer: IpAddr) -> bool {
+        let peer = match peer {
+            IpAddr::V6(v6) => v6.to_ipv4_mapped().map_or(peer, IpAddr::V4),
+            v4 => v4,
+        };
+        match self.addresses.is_empty() {
+            true => peer.is_loopback(),
+            false => self.addresses.contains(&peer),
+        }
+    }
 }
 
 /// Middleware: 403 for a request that would change something (any method but GET, HEAD
@@ -208,6 +247,27 @@ pub(crate) async fn security_headers(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn only_a_trusted_proxys_forwarded_address_is_believed_and_only_its_own_entry() {
+        let mut headers = axum::http::HeaderMap::new();
+        headers.append("x-forwarded-for", "203.0.113.7, 10.0.0.5".parse().unwrap());
+        headers.append("x-forwarded-for", "10.0.0.6".parse().unwrap());
+        let loopback: IpAddr = "127.0.0.1".parse().unwrap();
+        let lan: IpAddr = "192.168.1.50".parse().unwrap();
+        let local = TrustedProxies::default();
+        // The proxy's own entry is the last one; the client's own claims before it count
+        // for nothing.
+        assert_eq!(client_addr(loopback, &headers, Some(&local)).to_string(), "10.0.0.6");
+        // A peer that is not the proxy is its own client, whatever it forwards.
+        assert_eq!(client_addr(lan, &headers, Some(&local)), lan);
+        assert_eq!(client_addr(loopback, &headers, None), loopback, "no proxy configured");
+        let haproxy = TrustedProxies::new(vec![lan]);
+        assert_eq!(client_addr(lan, &headers, Some(&haproxy)).to_string(), "10.0.0.6");
+        assert_eq!(client_addr(loopback, &headers, Some(&haproxy)), loopback);
+        let mapped: IpAddr = "::ffff:192.168.1.50".parse().unwrap();
+        assert!(haproxy.trusts(mapped));
+    }
 
     #[test]
     fn a_browsers_cross_site_changes_are_told_from_its_own_and_from_scripts() {

@@ -215,7 +215,10 @@ pub async fn serve(
     let hub = state.hub.clone();
     let fleet = state.fleet.clone();
     let stopping = hub.shutdown().clone();
-    let behind_proxy = state.config.behind_tls_proxy;
+    let proxies = state
+        .config
+        .behind_tls_proxy
+        .then(|| state.config.trusted_proxies.clone());
     let tls = state
         .config
         .tls
@@ -257,13 +260,11 @@ pub async fn serve(
         };
         // Acks and commands are small frames a bridge waits for; Nagle would hold them.
         let _ = tcp.set_nodelay(true);
+        let proxies = proxies.clone();
         let service = app.clone().map_request(
             move |mut request: axum::extract::Request<hyper::body::Incoming>| {
                 // Behind a TLS proxy the peer is the proxy; the client is what it forwards.
-                let client = match behind_proxy {
-                    true => edge::forwarded_for(request.headers()).unwrap_or(peer.ip()),
-                    false => peer.ip(),
-                };
+                let client = edge::client_addr(peer.ip(), request.headers(), proxies.as_ref());
                 request.extensions_mut().insert(axum::extract::ConnectInfo(
                     std::net::SocketAddr::new(client, peer.port()),
                 ));

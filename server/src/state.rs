@@ -37,6 +37,9 @@ pub struct ServerConfig {
     /// `__Host-` prefix, every answer carries HSTS, and throttles count the forwarded
     /// address.
     pub behind_tls_proxy: bool,
+    /// `WHEELGRID_TRUSTED_PROXIES`: behind a TLS proxy, the peers whose `X-Forwarded-For`
+    /// is believed (loopback when none is given); any other peer is its own client.
+    pub trusted_proxies: crate::edge::TrustedProxies,
     /// `--tls-cert`/`--tls-key`: the server itself serves HTTPS and WSS. Cookies and HSTS
     /// are then as behind a TLS proxy; addresses are the peers'.
     pub tls: Option<Arc<rustls::ServerConfig>>,
@@ -71,6 +74,7 @@ impl Default for ServerConfig {
             min_free_mb: DEFAULT_MIN_FREE_MB,
             allowed_hosts: crate::edge::AllowedHosts::new([]),
             behind_tls_proxy: false,
+            trusted_proxies: crate::edge::TrustedProxies::default(),
             tls: None,
             office_idle: DEFAULT_OFFICE_IDLE,
             cab_idle: DEFAULT_CAB_IDLE,

@@ -376,6 +376,33 @@ async fn two_session_cookies_in_one_request_open_no_session() {
 }
 
 #[tokio::test]
+async fn behind_a_proxy_a_peer_that_is_not_the_proxy_is_counted_as_itself() {
+    // The proxy is configured at another address: these requests, from 127.0.0.1, do not
+    // come through it, and what they put in X-Forwarded-For must not be believed.
+    let server = Server::start_with_env(&[
+        ("WHEELGRID_BEHIND_TLS_PROXY", "1"),
+        ("WHEELGRID_TRUSTED_PROXIES", "192.0.2.10"),
+    ])
+    .await;
+    let client = bare();
+    let guess = |i: usize| {
+        client
+            .post(format!("{}/api/v1/session", server.base))
+            .header("x-forwarded-for", format!("198.51.100.{i}"))
+            .json(&json!({"username": format!("name-{i}"), "password": "not-it-at-all"}))
+            .send()
+    };
+    // Eleven wrong guesses, each claiming another address: all are 127.0.0.1's, whose
+    // eleventh earned a wait.
+    for i in 0..11 {
+        let status = guess(i).await.expect("answer").status();
+        assert_eq!(status, StatusCode::UNAUTHORIZED, "guess {i}");
+    }
+    let status = guess(11).await.expect("answer").status();
+    assert_eq!(status, StatusCode::TOO_MANY_REQUESTS, "a made-up address buys no guesses");
+}
+
+#[tokio::test]
 async fn a_flood_from_200_addresses_lets_the_user_with_a_device_cookie_in_every_time() {
     let server = Server::start_with_env(&[("WHEELGRID_BEHIND_TLS_PROXY", "1")]).await;
     user(&server, "farmer", "operator").await;
