@@ -130,11 +130,15 @@ pub(crate) struct BrowserSession {
 /// sent): it then lasts the office's idle time after now, or the cab's for the cab page
 /// and its keys. Written at most every [`KEEP_ALIVE_STEP_MS`] (or a quarter of the idle
 /// time), so use costs no write per request. Tokens have no idle time.
+///
+/// An administrator's session keeps the office's idle time even on a cab page: the cab's
+/// hours are for a phone left in its holder, and a phone left with a session that can
+/// make users and devices is not to be left signed in that long (docs/security.md, V7).
 pub(crate) async fn keep_alive(state: &AppState, me: &Principal, cab: bool) -> AppResult<()> {
     let Some(session) = &me.session else {
         return Ok(());
     };
-    let idle = crate::state::duration_ms(match cab {
+    let idle = crate::state::duration_ms(match cab && me.role < Role::Admin {
         true => state.config.cab_idle,
         false => state.config.office_idle,
     });
