@@ -136,7 +136,12 @@ pub struct ServeArgs {
     /// Behind a TLS proxy: the proxies' addresses (comma-separated) whose X-Forwarded-For
     /// is believed; by default only a proxy on this machine (loopback). A request from
     /// any other peer counts as that peer's, whatever it forwards.
-    #[arg(long, env = "WHEELGRID_TRUSTED_PROXIES", value_name = "ADDRESSES", default_value = "")]
+    #[arg(
+        long,
+        env = "WHEELGRID_TRUSTED_PROXIES",
+        value_name = "ADDRESSES",
+        default_value = ""
+    )]
     pub trusted_proxies: String,
     /// Serve HTTPS and WSS with this PEM certificate chain (leaf first); needs --tls-key.
     /// Cookies become Secure with the __Host- prefix and answers carry HSTS. Bridges then

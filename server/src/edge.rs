@@ -152,7 +152,11 @@ pub(crate) async fn check_origin(request: Request, next: Next) -> Response {
         return next.run(request).await;
     }
     if let Some(why) = cross_site(&request) {
-        tracing::warn!(why, path = request.uri().path(), "a cross-site request was refused");
+        tracing::warn!(
+            why,
+            path = request.uri().path(),
+            "a cross-site request was refused"
+        );
         let body = serde_json::json!({"error": {"code": "forbidden", "message": format!(
             "a request that changes something must come from this site's own pages ({why})"
         ), "details": []}});
@@ -258,12 +262,22 @@ mod tests {
         let local = TrustedProxies::default();
         // The proxy's own entry is the last one; the client's own claims before it count
         // for nothing.
-        assert_eq!(client_addr(loopback, &headers, Some(&local)).to_string(), "10.0.0.6");
+        assert_eq!(
+            client_addr(loopback, &headers, Some(&local)).to_string(),
+            "10.0.0.6"
+        );
         // A peer that is not the proxy is its own client, whatever it forwards.
         assert_eq!(client_addr(lan, &headers, Some(&local)), lan);
-        assert_eq!(client_addr(loopback, &headers, None), loopback, "no proxy configured");
+        assert_eq!(
+            client_addr(loopback, &headers, None),
+            loopback,
+            "no proxy configured"
+        );
         let haproxy = TrustedProxies::new(vec![lan]);
-        assert_eq!(client_addr(lan, &headers, Some(&haproxy)).to_string(), "10.0.0.6");
+        assert_eq!(
+            client_addr(lan, &headers, Some(&haproxy)).to_string(),
+            "10.0.0.6"
+        );
         assert_eq!(client_addr(loopback, &headers, Some(&haproxy)), loopback);
         let mapped: IpAddr = "::ffff:192.168.1.50".parse().unwrap();
         assert!(haproxy.trusts(mapped));
@@ -280,13 +294,23 @@ mod tests {
         };
         let host = ("host", "farm-pc:8080");
         assert!(check(&[host]), "a script sends neither header");
-        assert!(check(&[host, ("origin", "http://farm-pc:8080"), ("sec-fetch-site", "same-origin")]));
-        assert!(check(&[host, ("origin", "https://FARM-PC:8080")]), "behind a TLS proxy");
+        assert!(check(&[
+            host,
+            ("origin", "http://farm-pc:8080"),
+            ("sec-fetch-site", "same-origin")
+        ]));
+        assert!(
+            check(&[host, ("origin", "https://FARM-PC:8080")]),
+            "behind a TLS proxy"
+        );
         assert!(!check(&[host, ("origin", "http://evil.example")]));
         assert!(!check(&[host, ("origin", "http://farm-pc:8081")]));
         assert!(!check(&[host, ("origin", "null")]));
         assert!(!check(&[host, ("sec-fetch-site", "cross-site")]));
-        assert!(!check(&[host, ("sec-fetch-site", "same-site")]), "a sibling host");
+        assert!(
+            !check(&[host, ("sec-fetch-site", "same-site")]),
+            "a sibling host"
+        );
     }
 
     #[test]

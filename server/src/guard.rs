@@ -94,8 +94,10 @@ impl Passwords {
 
     /// Hashes a new password when its turn comes.
     pub(crate) async fn hash(&self, password: String) -> AppResult<String> {
-        self.with_memory(false, move |memory| auth::hash_password_with(memory, &password))
-            .await
+        self.with_memory(false, move |memory| {
+            auth::hash_password_with(memory, &password)
+        })
+        .await
     }
 
     /// Checks a password against its stored hash when its turn comes; `trusted` (a
@@ -255,8 +257,16 @@ mod tests {
         let device = signer.device_cookie(42, "xyz", now);
         let seen = signer.device(&device, now + 1000).expect("valid");
         assert_eq!((seen.user_id, seen.nonce.as_str()), (42, "xyz"));
-        assert!(signer.device(&device.replace(".42.", ".43."), now).is_none());
-        assert!(signer.device(&device, now + DEVICE_COOKIE_LIFETIME_MS + 1).is_none());
+        assert!(
+            signer
+                .device(&device.replace(".42.", ".43."), now)
+                .is_none()
+        );
+        assert!(
+            signer
+                .device(&device, now + DEVICE_COOKIE_LIFETIME_MS + 1)
+                .is_none()
+        );
         // A form token is not a device cookie, nor the other way round.
         assert!(signer.device(&form, now).is_none());
         assert_eq!(signer.form_nonce(&device, now), None);
@@ -299,8 +309,8 @@ impl Signer {
     /// The signer of the fleet's key, made now if no server made it before.
     pub(crate) async fn shared(db: &crate::db::Db) -> anyhow::Result<Signer> {
         let fresh = auth::new_secret("")?;
-        let stored = crate::db::sign_in::key(&db.write, SIGNING_KEY, &fresh, crate::db::now_ms())
-            .await?;
+        let stored =
+            crate::db::sign_in::key(&db.write, SIGNING_KEY, &fresh, crate::db::now_ms()).await?;
         let digest = <sha2::Sha256 as sha2::Digest>::digest(stored.as_bytes());
         Ok(Signer::with_key(digest.into()))
     }

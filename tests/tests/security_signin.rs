@@ -205,7 +205,10 @@ async fn a_stranger_guessing_for_five_minutes_never_keeps_the_user_with_a_device
     let without = api_sign_in(&client, &server, PASSWORD, None, None).await;
     stop.store(true, Ordering::Relaxed);
     stranger.await.expect("the stranger's task");
-    let (wrong, waited) = (wrong.load(Ordering::Relaxed), waited.load(Ordering::Relaxed));
+    let (wrong, waited) = (
+        wrong.load(Ordering::Relaxed),
+        waited.load(Ordering::Relaxed),
+    );
     println!(
         "five minutes: the farmer signed in {signed_in} of {tries} times; the stranger made \
          {wrong} wrong guesses and was told to wait {waited} times"
@@ -239,22 +242,32 @@ async fn a_device_cookie_that_guesses_wrong_too_often_is_locked_and_its_user_is_
     let sixth = api_sign_in(&client, &server, "guess-5", Some(&device), None).await;
     assert_eq!(sixth.status, StatusCode::UNAUTHORIZED);
     let right = api_sign_in(&client, &server, PASSWORD, Some(&device), None).await;
-    assert_eq!(right.status, StatusCode::TOO_MANY_REQUESTS, "the cookie is locked");
+    assert_eq!(
+        right.status,
+        StatusCode::TOO_MANY_REQUESTS,
+        "the cookie is locked"
+    );
     // Its guesses were not counted against the account: the user signs in elsewhere.
     let elsewhere = api_sign_in(&bare(), &server, PASSWORD, None, None).await;
     assert_eq!(elsewhere.status, StatusCode::OK);
     // A cookie changed by hand is no device cookie: it buys no budget of its own.
     let forged = format!("{}0", device.trim_end_matches(|c| c != '.'));
     let locked = api_sign_in(&client, &server, "guess-6", Some(&forged), None).await;
-    assert_eq!(locked.status, StatusCode::UNAUTHORIZED, "counted as anyone's");
+    assert_eq!(
+        locked.status,
+        StatusCode::UNAUTHORIZED,
+        "counted as anyone's"
+    );
 }
 
 #[tokio::test]
-async fn every_server_on_one_database_counts_the_same_wrong_guesses_and_takes_the_others_forms()
-{
+async fn every_server_on_one_database_counts_the_same_wrong_guesses_and_takes_the_others_forms() {
     let postgres = Postgres::start();
     let url = postgres.database().await;
-    let (a, b) = tokio::join!(Server::start_on_database(&url), Server::start_on_database(&url));
+    let (a, b) = tokio::join!(
+        Server::start_on_database(&url),
+        Server::start_on_database(&url)
+    );
     user(&a, "farmer", "operator").await;
     let client = bare();
     // The sign-in page from server A, posted to server B (round robin, no stickiness).
@@ -293,7 +306,10 @@ async fn a_sign_in_form_works_once_and_only_from_this_sites_own_pages() {
     assert!(session.is_none());
     // Another site's page posting a form it fetched itself is refused, whatever it says.
     let evil = [
-        [("origin", "http://evil.example"), ("sec-fetch-site", "cross-site")],
+        [
+            ("origin", "http://evil.example"),
+            ("sec-fetch-site", "cross-site"),
+        ],
         [("origin", "null"), ("sec-fetch-site", "cross-site")],
         [("origin", &server.base), ("sec-fetch-site", "same-site")],
     ];
@@ -314,11 +330,16 @@ async fn a_sign_in_form_works_once_and_only_from_this_sites_own_pages() {
     assert_eq!(api.status(), StatusCode::FORBIDDEN, "the API's sign-in too");
     // The site's own page, as a browser posts it, signs in.
     let (cookie, csrf) = login_form(&client, &server).await;
-    let own = [("origin", server.base.as_str()), ("sec-fetch-site", "same-origin")];
+    let own = [
+        ("origin", server.base.as_str()),
+        ("sec-fetch-site", "same-origin"),
+    ];
     let (location, session) = post_form(&client, &server, &cookie, &csrf, PASSWORD, &own).await;
     assert_eq!(location, "/password");
     assert_eq!(
-        whose(&server, &session.expect("a session")).await.as_deref(),
+        whose(&server, &session.expect("a session"))
+            .await
+            .as_deref(),
         Some("farmer")
     );
 }
@@ -352,7 +373,10 @@ async fn two_session_cookies_in_one_request_open_no_session() {
     let farmers = session_of("farmer").await;
     let strangers = session_of("stranger").await;
     assert_eq!(whose(&server, &farmers).await.as_deref(), Some("farmer"));
-    assert_eq!(whose(&server, &strangers).await.as_deref(), Some("stranger"));
+    assert_eq!(
+        whose(&server, &strangers).await.as_deref(),
+        Some("stranger")
+    );
     for both in [
         format!("{strangers}; {farmers}"),
         format!("{farmers}; {strangers}"),
@@ -399,7 +423,11 @@ async fn behind_a_proxy_a_peer_that_is_not_the_proxy_is_counted_as_itself() {
         assert_eq!(status, StatusCode::UNAUTHORIZED, "guess {i}");
     }
     let status = guess(11).await.expect("answer").status();
-    assert_eq!(status, StatusCode::TOO_MANY_REQUESTS, "a made-up address buys no guesses");
+    assert_eq!(
+        status,
+        StatusCode::TOO_MANY_REQUESTS,
+        "a made-up address buys no guesses"
+    );
 }
 
 #[tokio::test]
@@ -488,5 +516,9 @@ async fn an_administrators_session_keeps_the_office_idle_time_on_a_cab_page() {
         );
         tokio::time::sleep(Duration::from_millis(250)).await;
     }
-    assert_eq!(me(&driver).await, StatusCode::OK, "the driver's keeps the cab's");
+    assert_eq!(
+        me(&driver).await,
+        StatusCode::OK,
+        "the driver's keeps the cab's"
+    );
 }

@@ -278,9 +278,8 @@ async fn login_submit(
     Form(form): Form<LoginForm>,
 ) -> PageResult {
     let next = safe_next(form.next.as_deref());
-    let expired = || {
-        Redirect::to(&format!("/login?next={}&error=expired", urlencode(&next))).into_response()
-    };
+    let expired =
+        || Redirect::to(&format!("/login?next={}&error=expired", urlencode(&next))).into_response();
     let now = db::now_ms();
     // Signed by this fleet within the hour, and the very token of this browser's cookie:
     // a pair a stranger made up, or one fetched elsewhere and planted, is refused.
@@ -301,10 +300,7 @@ async fn login_submit(
     let refused = |code: &str| {
         Redirect::to(&format!("/login?next={}&error={code}", urlencode(&next))).into_response()
     };
-    let device = cookie(
-        &headers,
-        &auth::cookie_name(&state.config, DEVICE_COOKIE),
-    );
+    let device = cookie(&headers, &auth::cookie_name(&state.config, DEVICE_COOKIE));
     let started = match sign_in(&state, &form.username, &form.password, from, device).await {
         Ok(SignIn::Started(started)) => started,
         Ok(SignIn::Wrong) => return Ok(refused("wrong")),
