@@ -490,26 +490,34 @@ async fn a_flood_from_200_addresses_lets_the_user_with_a_device_cookie_in_every_
 
 #[tokio::test]
 async fn an_administrators_session_keeps_the_office_idle_time_on_a_cab_page() {
-    // Two seconds for the office, an hour for the cab.
+    // Six seconds for the office, an hour for the cab.
     let server = Server::start_with_env(&[
-        ("WHEELGRID_IDLE_MINUTES", "0.0333"),
+        ("WHEELGRID_IDLE_MINUTES", "0.1"),
         ("WHEELGRID_CAB_IDLE_MINUTES", "60"),
     ])
     .await;
     let seeded = server.seed_job(0.038).await;
-    let (admin, _) = server.signed_in("boss", "admin").await;
-    let (driver, _) = server.signed_in("driver", "operator").await;
     let cab = format!("{}/jobs/{}/cab", server.base, seeded.job_id);
-    for client in [&admin, &driver] {
+    // Each opens the cab page right after signing in (and changing the one-time
+    // password), while the session is fresh.
+    let mut clients = Vec::new();
+    for (name, role) in [("driver", "operator"), ("boss", "admin")] {
+        let (client, _) = server.signed_in(name, role).await;
         let page = client.get(&cab).send().await.expect("answer");
-        assert!(page.url().path().ends_with("/cab"), "{}", page.url());
+        assert!(
+            page.url().path().ends_with("/cab"),
+            "{name}: {}",
+            page.url()
+        );
+        clients.push(client);
     }
+    let (driver, admin) = (&clients[0], &clients[1]);
     let me = |client: &reqwest::Client| {
         let request = client.get(format!("{}/api/v1/me", server.base)).send();
         async move { request.await.expect("answer").status() }
     };
     let opened = Instant::now();
-    while me(&admin).await == StatusCode::OK {
+    while me(admin).await == StatusCode::OK {
         assert!(
             opened.elapsed() < Duration::from_secs(60),
             "the administrator's session outlived the office's idle time by far"
@@ -517,7 +525,7 @@ async fn an_administrators_session_keeps_the_office_idle_time_on_a_cab_page() {
         tokio::time::sleep(Duration::from_millis(250)).await;
     }
     assert_eq!(
-        me(&driver).await,
+        me(driver).await,
         StatusCode::OK,
         "the driver's keeps the cab's"
     );
