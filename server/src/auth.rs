@@ -130,11 +130,15 @@ pub(crate) struct BrowserSession {
 /// sent): it then lasts the office's idle time after now, or the cab's for the cab page
 /// and its keys. Written at most every [`KEEP_ALIVE_STEP_MS`] (or a quarter of the idle
 /// time), so use costs no write per request. Tokens have no idle time.
+///
+/// An administrator's session keeps the office's idle time even on a cab page: the cab's
+/// hours are for a phone left in its holder, and a phone left with a session that can
+/// make users and devices is not to be left signed in that long (docs/security.md, V7).
 pub(crate) async fn keep_alive(state: &AppState, me: &Principal, cab: bool) -> AppResult<()> {
     let Some(session) = &me.session else {
         return Ok(());
     };
-    let idle = crate::state::duration_ms(match cab {
+    let idle = crate::state::duration_ms(match cab && me.role < Role::Admin {
         true => state.config.cab_idle,
         false => state.config.office_idle,
     });
@@ -389,16 +393,24 @@ pub(crate) fn set_cookie(
     )
 }
 
-/// The value of one cookie.
+/// The value of one cookie; `None` when the request carries none of that name, or two.
+/// Two are a cookie tossed in beside ours (set for another path, or from a sibling host
+/// over plain HTTP), and which a browser sends first is its choice, not ours: picking
+/// either could sign the user into a stranger's session (docs/security.md, V7).
 pub(crate) fn cookie<'a>(headers: &'a HeaderMap, name: &str) -> Option<&'a str> {
-    headers
+    let mut values = headers
         .get_all(header::COOKIE)
         .iter()
         .filter_map(|v| v.to_str().ok())
         .flat_map(|v| v.split(';'))
         .filter_map(|pair| pair.trim().split_once('='))
-        .find(|(k, _)| *k == name)
-        .map(|(_, v)| v)
+        .filter(|(k, _)| *k == name)
+        .map(|(_, v)| v);
+    let first = values.next();
+    match values.next() {
+        Some(_) => None,
+        None => first,
+    }
 }
 
 /// Who sent these headers: an API token, the bootstrap token, or a session cookie.

@@ -85,9 +85,19 @@ fn machine_name() -> Option<String> {
         .filter(|n| !n.is_empty())
 }
 
-/// The client's address when a TLS proxy forwards the request: the last entry of
-/// `X-Forwarded-For`, the one the proxy itself appended.
-pub(crate) fn forwarded_for(headers: &axum::http::HeaderMap) -> Option<IpAddr> {
+/// The client's address: the TCP peer's, or, behind a TLS proxy and only when the peer is
+/// that proxy (`proxies`: loopback by default, `WHEELGRID_TRUSTED_PROXIES` when set), the
+/// last entry of `X-Forwarded-For` — the one the proxy itself appended; what came before
+/// it is whatever the client sent and proves nothing. A peer that is not a trusted proxy
+/// gets its own address whatever it sends (docs/security.md, V6).
+pub(crate) fn client_addr(
+    peer: IpAddr,
+    headers: &axum::http::HeaderMap,
+    proxies: Option<&TrustedProxies>,
+) -> IpAddr {
+    if !proxies.is_some_and(|p| p.trusts(peer)) {
+        return peer;
+    }
     headers
         .get_all("x-forwarded-for")
         .iter()
@@ -95,6 +105,91 @@ pub(crate) fn forwarded_for(headers: &axum::http::HeaderMap) -> Option<IpAddr> {
         .flat_map(|v| v.split(','))
         .last()
         .and_then(|a| a.trim().parse().ok())
+        .unwrap_or(peer)
+}
+
+/// The peers whose `X-Forwarded-For` is believed behind a TLS proxy.
+#[derive(Debug, Clone, Default)]
+pub struct TrustedProxies {
+    /// Empty: loopback addresses only (a proxy on this machine).
+    addresses: Arc<Vec<IpAddr>>,
+}
+
+impl TrustedProxies {
+    /// These addresses; none given means the loopback ones.
+    pub fn new(addresses: Vec<IpAddr>) -> TrustedProxies {
+        TrustedProxies {
+            addresses: Arc::new(addresses),
+        }
+    }
+
+    /// Whether `peer` is one (an IPv4 peer on an IPv6 socket counts as itself).
+    pub(crate) fn trusts(&self, peer: IpAddr) -> bool {
+        let peer = match peer {
+            IpAddr::V6(v6) => v6.to_ipv4_mapped().map_or(peer, IpAddr::V4),
+            v4 => v4,
+        };
+        match self.addresses.is_empty() {
+            true => peer.is_loopback(),
+            false => self.addresses.contains(&peer),
+        }
+    }
+}
+
+/// Middleware: 403 for a request that would change something (any method but GET, HEAD
+/// and OPTIONS) that a browser says comes from another site: `Sec-Fetch-Site` other than
+/// `same-origin` (or `none`, a user's own navigation), or an `Origin` that is not this
+/// very `Host`. `same-site` is refused too: a sibling host is where cookies are tossed
+/// from. A request with neither header is not a browser's (a script, the bridge, curl)
+/// and passes; every browser the pages support sends `Origin` on a form's POST
+/// (docs/security.md, V3/V4/V10).
+pub(crate) async fn check_origin(request: Request, next: Next) -> Response {
+    use axum::http::Method;
+    if matches!(
+        *request.method(),
+        Method::GET | Method::HEAD | Method::OPTIONS
+    ) {
+        return next.run(request).await;
+    }
+    if let Some(why) = cross_site(&request) {
+        tracing::warn!(
+            why,
+            path = request.uri().path(),
+            "a cross-site request was refused"
+        );
+        let body = serde_json::json!({"error": {"code": "forbidden", "message": format!(
+            "a request that changes something must come from this site's own pages ({why})"
+        ), "details": []}});
+        return (StatusCode::FORBIDDEN, axum::Json(body)).into_response();
+    }
+    next.run(request).await
+}
+
+/// Why a request is another site's, if a browser said it is.
+fn cross_site(request: &Request) -> Option<String> {
+    let headers = request.headers();
+    if let Some(site) = headers.get("sec-fetch-site") {
+        let site = site.to_str().unwrap_or("?");
+        if !matches!(site, "same-origin" | "none") {
+            return Some(format!("Sec-Fetch-Site: {site}"));
+        }
+    }
+    let origin = headers.get(header::ORIGIN)?;
+    let origin = origin.to_str().unwrap_or("?").to_ascii_lowercase();
+    let host = headers
+        .get(header::HOST)
+        .and_then(|h| h.to_str().ok())
+        .map(str::to_string)
+        .or_else(|| request.uri().authority().map(|a| a.to_string()))
+        .unwrap_or_default()
+        .to_ascii_lowercase();
+    let authority = origin
+        .strip_prefix("https://")
+        .or_else(|| origin.strip_prefix("http://"));
+    match authority {
+        Some(authority) if !host.is_empty() && authority == host => None,
+        _ => Some(format!("Origin: {origin} for Host: {host}")),
+    }
 }
 
 /// Middleware: 421 for a `Host` that does not name this server.
@@ -156,6 +251,67 @@ pub(crate) async fn security_headers(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn only_a_trusted_proxys_forwarded_address_is_believed_and_only_its_own_entry() {
+        let mut headers = axum::http::HeaderMap::new();
+        headers.append("x-forwarded-for", "203.0.113.7, 10.0.0.5".parse().unwrap());
+        headers.append("x-forwarded-for", "10.0.0.6".parse().unwrap());
+        let loopback: IpAddr = "127.0.0.1".parse().unwrap();
+        let lan: IpAddr = "192.168.1.50".parse().unwrap();
+        let local = TrustedProxies::default();
+        // The proxy's own entry is the last one; the client's own claims before it count
+        // for nothing.
+        assert_eq!(
+            client_addr(loopback, &headers, Some(&local)).to_string(),
+            "10.0.0.6"
+        );
+        // A peer that is not the proxy is its own client, whatever it forwards.
+        assert_eq!(client_addr(lan, &headers, Some(&local)), lan);
+        assert_eq!(
+            client_addr(loopback, &headers, None),
+            loopback,
+            "no proxy configured"
+        );
+        let haproxy = TrustedProxies::new(vec![lan]);
+        assert_eq!(
+            client_addr(lan, &headers, Some(&haproxy)).to_string(),
+            "10.0.0.6"
+        );
+        assert_eq!(client_addr(loopback, &headers, Some(&haproxy)), loopback);
+        let mapped: IpAddr = "::ffff:192.168.1.50".parse().unwrap();
+        assert!(haproxy.trusts(mapped));
+    }
+
+    #[test]
+    fn a_browsers_cross_site_changes_are_told_from_its_own_and_from_scripts() {
+        let check = |headers: &[(&str, &str)]| {
+            let mut request = Request::builder().method("POST").uri("/login");
+            for (name, value) in headers {
+                request = request.header(*name, *value);
+            }
+            cross_site(&request.body(Body::empty()).unwrap()).is_none()
+        };
+        let host = ("host", "farm-pc:8080");
+        assert!(check(&[host]), "a script sends neither header");
+        assert!(check(&[
+            host,
+            ("origin", "http://farm-pc:8080"),
+            ("sec-fetch-site", "same-origin")
+        ]));
+        assert!(
+            check(&[host, ("origin", "https://FARM-PC:8080")]),
+            "behind a TLS proxy"
+        );
+        assert!(!check(&[host, ("origin", "http://evil.example")]));
+        assert!(!check(&[host, ("origin", "http://farm-pc:8081")]));
+        assert!(!check(&[host, ("origin", "null")]));
+        assert!(!check(&[host, ("sec-fetch-site", "cross-site")]));
+        assert!(
+            !check(&[host, ("sec-fetch-site", "same-site")]),
+            "a sibling host"
+        );
+    }
 
     #[test]
     fn hosts_are_addresses_or_names_of_this_machine() {

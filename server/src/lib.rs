@@ -54,6 +54,7 @@ pub fn router(state: AppState) -> Router {
         .fallback(api::not_found)
         .method_not_allowed_fallback(api::method_not_allowed)
         .layer(axum::extract::DefaultBodyLimit::disable())
+        .layer(axum::middleware::from_fn(edge::check_origin))
         .layer(TimeoutLayer::with_status_code(
             StatusCode::REQUEST_TIMEOUT,
             REQUEST_TIMEOUT,
@@ -159,12 +160,13 @@ pub async fn start_on(
         offload,
         fleet,
         prescriptions: Arc::new(cache::PrescriptionCache::default()),
+        // A thread for each turn: the strangers' and the one kept for device cookies.
         passwords: guard::Passwords::new(offload::Offload::start_named(
             "hashing",
-            guard::HASHING_AT_ONCE,
+            guard::HASHING_AT_ONCE + 1,
         )?),
-        throttle: Arc::new(guard::Throttle::default()),
-        login_signer: guard::LoginSigner::new()?,
+        throttle: guard::Throttle::new(db.clone()),
+        signer: guard::Signer::shared(&db).await?,
     };
     // What the running jobs and live runs are computed with, gathered here (it needs the
     // office's reads and the prescription cache) before the writer replays their logs.
@@ -230,7 +232,10 @@ pub async fn serve(
     let hub = state.hub.clone();
     let fleet = state.fleet.clone();
     let stopping = hub.shutdown().clone();
-    let behind_proxy = state.config.behind_tls_proxy;
+    let proxies = state
+        .config
+        .behind_tls_proxy
+        .then(|| state.config.trusted_proxies.clone());
     let tls = state
         .config
         .tls
@@ -272,13 +277,11 @@ pub async fn serve(
         };
         // Acks and commands are small frames a bridge waits for; Nagle would hold them.
         let _ = tcp.set_nodelay(true);
+        let proxies = proxies.clone();
         let service = app.clone().map_request(
             move |mut request: axum::extract::Request<hyper::body::Incoming>| {
                 // Behind a TLS proxy the peer is the proxy; the client is what it forwards.
-                let client = match behind_proxy {
-                    true => edge::forwarded_for(request.headers()).unwrap_or(peer.ip()),
-                    false => peer.ip(),
-                };
+                let client = edge::client_addr(peer.ip(), request.headers(), proxies.as_ref());
                 request.extensions_mut().insert(axum::extract::ConnectInfo(
                     std::net::SocketAddr::new(client, peer.port()),
                 ));
