@@ -6,6 +6,7 @@
 //! and either replaces the stored prescription in one statement or is rejected with
 //! every bad line, leaving the stored one as it was.
 
+use crate::cache::{self, Download};
 use crate::db;
 use crate::error::{AppError, AppResult};
 use crate::extract::{ApiQuery, Id, UPLOAD_LIMIT, read_body};
@@ -98,38 +99,31 @@ pub(crate) async fn put(
 }
 
 /// `GET /api/v1/fields/{id}/prescription`: the JSON upload form (what PUT accepts), or
-/// CSV with `?format=csv`.
+/// CSV with `?format=csv`. The bytes are the version's kept download, shared by every
+/// reader (`cache::download`).
 pub(crate) async fn get(
     State(state): State<AppState>,
     Id(id): Id,
     ApiQuery(query): ApiQuery<DownloadQuery>,
 ) -> AppResult<Response> {
-    let found = load(&state, id)
-        .await?
-        .ok_or_else(|| AppError::NotFound(format!("field {id} has no prescription")))?;
-    let csv = match query.format.as_deref() {
-        None | Some("json") => false,
-        Some("csv") => true,
+    let format = match query.format.as_deref() {
+        None | Some("json") => Download::Json,
+        Some("csv") => Download::Csv,
         Some(other) => {
             return Err(AppError::BadRequest(format!(
                 "format must be json or csv, not '{other}'"
             )));
         }
     };
-    // A million cells are 25 MB of JSON: written on an office thread.
-    let (content_type, body) = state
-        .offload
-        .run(move || -> AppResult<(&'static str, String)> {
-            Ok(if csv {
-                ("text/csv; charset=utf-8", found.to_csv())
-            } else {
-                (
-                    "application/json",
-                    serde_json::to_string(&*found).map_err(anyhow::Error::from)?,
-                )
-            })
-        })
-        .await??;
+    let field = fields::load(&state, id).await?;
+    let (version_id, found) = cache::current(&state, id, &field.grid()?)
+        .await?
+        .ok_or_else(|| AppError::NotFound(format!("field {id} has no prescription")))?;
+    let content_type = match format {
+        Download::Csv => "text/csv; charset=utf-8",
+        Download::Json => "application/json",
+    };
+    let body = cache::download(&state, version_id, found, format).await?;
     Ok(([(header::CONTENT_TYPE, content_type)], body).into_response())
 }
 
