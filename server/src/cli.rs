@@ -173,6 +173,28 @@ pub struct ServeArgs {
           default_value_t = crate::state::DEFAULT_ONE_TIME_PASSWORD.as_secs_f64() / 3600.0,
           value_parser = positive_number)]
     pub one_time_hours: f64,
+    /// The most connections served at once (also bounded by the open-files limit); the
+    /// last eighth only take bridges' WebSockets.
+    #[arg(long, env = "WHEELGRID_MAX_CONNECTIONS", default_value_t = crate::conn::DEFAULT_MAX_CONNECTIONS,
+          value_parser = at_least_two)]
+    pub max_connections: usize,
+    /// The most connections one client address holds at once (not applied behind a TLS
+    /// proxy, where every connection is the proxy's: limit them there).
+    #[arg(long, env = "WHEELGRID_CONNECTIONS_PER_ADDRESS", default_value_t = crate::conn::DEFAULT_PER_ADDRESS,
+          value_parser = positive_count)]
+    pub connections_per_address: usize,
+    /// A connection is closed after this many seconds, once its answers under way are sent.
+    #[arg(long, env = "WHEELGRID_CONNECTION_LIFETIME_SECS", value_name = "SECONDS",
+          default_value_t = crate::conn::DEFAULT_LIFETIME.as_secs_f64(), value_parser = positive_number)]
+    pub connection_lifetime_secs: f64,
+    /// A client that has not taken an answer this many seconds after it was ready is cut off.
+    #[arg(long, env = "WHEELGRID_SEND_DEADLINE_SECS", value_name = "SECONDS",
+          default_value_t = crate::conn::DEFAULT_SEND_DEADLINE.as_secs_f64(), value_parser = positive_number)]
+    pub send_deadline_secs: f64,
+    /// The most live feeds (a job's live map) one user holds open at once; past it, 429.
+    #[arg(long, env = "WHEELGRID_FEEDS_PER_USER", default_value_t = crate::conn::DEFAULT_FEEDS_PER_USER,
+          value_parser = positive_count)]
+    pub feeds_per_user: usize,
 }
 
 /// A positive number of seconds as a duration; a huge one is as good as forever.
@@ -184,6 +206,26 @@ fn positive_number(text: &str) -> Result<f64, String> {
     match text.parse::<f64>() {
         Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
         _ => Err(format!("must be a positive number, got '{text}'")),
+    }
+}
+
+/// A whole number of at least one.
+fn positive_count(text: &str) -> Result<usize, String> {
+    match text.parse::<usize>() {
+        Ok(v) if v > 0 => Ok(v),
+        _ => Err(format!(
+            "must be a whole number of at least 1, got '{text}'"
+        )),
+    }
+}
+
+/// A whole number of at least two (one slot for the office, one kept for bridges).
+fn at_least_two(text: &str) -> Result<usize, String> {
+    match text.parse::<usize>() {
+        Ok(v) if v > 1 => Ok(v),
+        _ => Err(format!(
+            "must be a whole number of at least 2, got '{text}'"
+        )),
     }
 }
 
@@ -357,6 +399,14 @@ async fn serve(args: ServeArgs) -> anyhow::Result<()> {
         cab_idle: seconds(args.cab_idle_minutes * 60.0),
         one_time_password: seconds(args.one_time_hours * 3600.0),
         standby: args.standby,
+        connections: crate::conn::Limits {
+            max_connections: args.max_connections,
+            per_address: args.connections_per_address,
+            lifetime: seconds(args.connection_lifetime_secs),
+            send_deadline: seconds(args.send_deadline_secs),
+            feeds_per_user: args.feeds_per_user,
+            ..crate::conn::Limits::default()
+        },
         tls: match (&args.tls_cert, &args.tls_key) {
             (Some(cert), Some(key)) => Some(crate::tls::load(cert, key)?),
             _ => None,

@@ -51,6 +51,9 @@ pub enum AppError {
         /// Seconds to wait (`Retry-After`).
         retry_after_s: u64,
     },
+    /// 429: the caller holds as many live feeds as one user may; close one first.
+    #[error("{0}")]
+    TooManyFeeds(String),
     /// 503: the server is too busy with other work to take this now; try again.
     #[error("{0}")]
     Busy(String),
@@ -108,11 +111,15 @@ impl AppError {
             }
             AppError::Invalid { .. } => (StatusCode::UNPROCESSABLE_ENTITY, "invalid"),
             AppError::TooManyTries { .. } => (StatusCode::TOO_MANY_REQUESTS, "too_many_tries"),
+            AppError::TooManyFeeds(_) => (StatusCode::TOO_MANY_REQUESTS, "too_many_feeds"),
             AppError::Busy(_) => (StatusCode::SERVICE_UNAVAILABLE, "busy"),
             AppError::Internal(_) => (StatusCode::INTERNAL_SERVER_ERROR, "internal"),
         }
     }
 }
+
+/// When a user past their live feeds may try again (`Retry-After`), seconds.
+const FEED_RETRY_S: u64 = 10;
 
 impl From<sqlx::Error> for AppError {
     fn from(e: sqlx::Error) -> AppError {
@@ -183,6 +190,7 @@ impl IntoResponse for AppError {
         let (status, code) = self.status_and_code();
         let retry_after = match &self {
             AppError::TooManyTries { retry_after_s, .. } => Some(*retry_after_s),
+            AppError::TooManyFeeds(_) => Some(FEED_RETRY_S),
             _ => None,
         };
         let (message, details) = match self {

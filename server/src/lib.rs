@@ -10,6 +10,7 @@ pub(crate) mod auth;
 pub(crate) mod cache;
 pub(crate) mod calibrate;
 pub mod cli;
+pub mod conn;
 pub mod db;
 pub(crate) mod demo;
 pub mod edge;
@@ -149,6 +150,7 @@ pub async fn start_on(
         passwords: guard::Passwords::new(offload),
         throttle: Arc::new(guard::Throttle::default()),
         login_signer: guard::LoginSigner::new()?,
+        feeds: Arc::default(),
     };
     // What the running jobs and live runs are computed with, gathered here (it needs the
     // office's reads and the prescription cache) before the writer replays their logs.
@@ -173,12 +175,11 @@ pub async fn start_on(
     Ok((state, first_password))
 }
 
-/// How long a client may take to send a request's headers, and how long a kept-alive
-/// connection may sit idle: a half-sent request or an idle socket is closed after it, so
-/// a stranger cannot hold the server's sockets.
+/// How long a client may take to send a request's headers, and how long a connection
+/// may go without starting a request (HTTP/1.1 kept alive or HTTP/2, whose PINGs do not
+/// count): a half-sent request or an idle socket is closed after it, so a stranger cannot
+/// hold the server's sockets.
 pub const HEADER_READ_TIMEOUT: Duration = Duration::from_secs(10);
-/// The most connections served at once, below the file-descriptor limit.
-pub const MAX_CONNECTIONS: usize = 4096;
 /// Descriptors kept back from connections: the database, its WAL, the log writer, the
 /// office threads' files.
 const RESERVED_DESCRIPTORS: u64 = 256;
@@ -186,20 +187,21 @@ const RESERVED_DESCRIPTORS: u64 = 256;
 const SHUTDOWN_GRACE: Duration = Duration::from_secs(20);
 
 /// Raises the soft limit on open files to the hard one, and answers how many connections
-/// fit under it: at most [`MAX_CONNECTIONS`].
-fn connection_cap() -> usize {
+/// fit under it: at most `most`.
+fn connection_cap(most: usize) -> usize {
     let limit = rlimit::increase_nofile_limit(u64::MAX).unwrap_or(1024);
     let room = limit.saturating_sub(RESERVED_DESCRIPTORS).max(64);
-    usize::try_from(room).map_or(MAX_CONNECTIONS, |r| r.min(MAX_CONNECTIONS))
+    usize::try_from(room).map_or(most, |r| r.min(most))
 }
 
 /// Serves until `shutdown` completes, then shuts down gracefully: bridges are closed
 /// with 1001 once their queued messages are stored and acked, live feeds end, the log
 /// writer drains its queue, and the database is closed.
 ///
-/// Each connection's request headers must arrive within [`HEADER_READ_TIMEOUT`] (also the
-/// idle limit of a kept-alive connection), and at most [`connection_cap`] connections are
-/// served at once; past that, new ones wait in the listen backlog.
+/// Each connection's request headers must arrive within [`HEADER_READ_TIMEOUT`], and
+/// connections are held within the [`conn::Limits`] of the configuration: slots per
+/// client address, a reserve only bridges' WebSockets take, a lifetime, an idle limit
+/// and a send deadline. A connection past its cap is closed at once.
 pub async fn serve(
     listener: TcpListener,
     state: AppState,
@@ -207,24 +209,25 @@ pub async fn serve(
 ) -> anyhow::Result<()> {
     use hyper_util::rt::{TokioExecutor, TokioIo, TokioTimer};
     use hyper_util::server::conn::auto::Builder;
-    use hyper_util::server::graceful::GracefulShutdown;
     use tokio_util::either::Either;
-    use tower::ServiceExt as _;
 
     let hub = state.hub.clone();
     let fleet = state.fleet.clone();
     let stopping = hub.shutdown().clone();
     let behind_proxy = state.config.behind_tls_proxy;
+    let limits = state.config.connections.clone();
     let tls = state
         .config
         .tls
         .clone()
         .map(tokio_rustls::TlsAcceptor::from);
     let app = router(state);
-    let cap = connection_cap();
-    tracing::info!(connections = cap, "serving");
-    let slots = Arc::new(tokio::sync::Semaphore::new(cap));
-    let graceful = GracefulShutdown::new();
+    let cap = connection_cap(limits.max_connections);
+    // Behind a TLS proxy every connection is the proxy's: the cap per address is its.
+    let per_address = (!behind_proxy).then_some(limits.per_address);
+    tracing::info!(connections = cap, per_address, "serving");
+    let admission = conn::Admission::new(cap, per_address);
+    let connections = tokio_util::task::TaskTracker::new();
     let mut builder = Builder::new(TokioExecutor::new());
     builder
         .http1()
@@ -238,10 +241,6 @@ pub async fn serve(
     let shutdown = std::pin::pin!(shutdown);
     let mut shutdown = shutdown;
     loop {
-        let slot = tokio::select! {
-            slot = slots.clone().acquire_owned() => slot?,
-            () = &mut shutdown => break,
-        };
         let (tcp, peer) = tokio::select! {
             accepted = listener.accept() => match accepted {
                 Ok(accepted) => accepted,
@@ -254,27 +253,43 @@ pub async fn serve(
             },
             () = &mut shutdown => break,
         };
+        // Past its address's share or the slots: closed now, so that it does not wait
+        // in the backlog ahead of a bridge.
+        let Some((ticket, admitted)) = admission.admit(peer.ip()) else {
+            tracing::debug!(%peer, "a connection past its cap was closed");
+            drop(tcp);
+            continue;
+        };
         // Acks and commands are small frames a bridge waits for; Nagle would hold them.
         let _ = tcp.set_nodelay(true);
-        let service = app.clone().map_request(
-            move |mut request: axum::extract::Request<hyper::body::Incoming>| {
-                // Behind a TLS proxy the peer is the proxy; the client is what it forwards.
-                let client = match behind_proxy {
-                    true => edge::forwarded_for(request.headers()).unwrap_or(peer.ip()),
-                    false => peer.ip(),
-                };
-                request.extensions_mut().insert(axum::extract::ConnectInfo(
-                    std::net::SocketAddr::new(client, peer.port()),
-                ));
-                request
-            },
-        );
+        let conn = conn::Conn::new();
+        let service = {
+            let app = app.clone();
+            let conn = conn.clone();
+            tower::service_fn(
+                move |mut request: axum::extract::Request<hyper::body::Incoming>| {
+                    // Behind a TLS proxy the peer is the proxy; the client is what it
+                    // forwards.
+                    let client = match behind_proxy {
+                        true => edge::forwarded_for(request.headers()).unwrap_or(peer.ip()),
+                        false => peer.ip(),
+                    };
+                    request.extensions_mut().insert(axum::extract::ConnectInfo(
+                        std::net::SocketAddr::new(client, peer.port()),
+                    ));
+                    let served = conn::serve_request(app.clone(), conn.clone(), admitted, request);
+                    async move { Ok::<_, std::convert::Infallible>(served.await) }
+                },
+            )
+        };
         let builder = builder.clone();
-        let watcher = graceful.watcher();
+        let stopping = stopping.clone();
         let tls = tls.clone();
+        let limits = limits.clone();
         // The TLS handshake happens here, off the accept loop, within the time the
         // request headers have: a client that stalls it only holds its own slot.
-        tokio::spawn(async move {
+        connections.spawn(async move {
+            let _ticket = ticket;
             let io = match tls {
                 None => Either::Right(tcp),
                 Some(tls) => match tokio::time::timeout(HEADER_READ_TIMEOUT, tls.accept(tcp)).await
@@ -290,19 +305,48 @@ pub async fn serve(
                     }
                 },
             };
+            let io = conn::Deadlined::new(io, conn.clone(), limits.send_deadline);
             let connection = builder.serve_connection_with_upgrades(
                 TokioIo::new(io),
                 hyper_util::service::TowerToHyperService::new(service),
             );
-            if let Err(e) = watcher.watch(connection.into_owned()).await {
-                tracing::debug!(error = %e, "a connection ended with an error");
+            let mut connection = std::pin::pin!(connection);
+            let mut closing = false;
+            loop {
+                let check = conn.next_check(&limits);
+                tokio::select! {
+                    ended = connection.as_mut() => {
+                        if let Err(e) = ended {
+                            tracing::debug!(error = %e, "a connection ended with an error");
+                        }
+                        break;
+                    }
+                    () = stopping.cancelled(), if !closing => {
+                        connection.as_mut().graceful_shutdown();
+                        closing = true;
+                    }
+                    () = conn.close.notified(), if !closing => {
+                        connection.as_mut().graceful_shutdown();
+                        closing = true;
+                    }
+                    () = tokio::time::sleep_until(check), if !closing => {
+                        // Not one whole request yet: nothing is under way to finish.
+                        if !conn.any_requests() {
+                            break;
+                        }
+                        if conn.spent(&limits) {
+                            connection.as_mut().graceful_shutdown();
+                            closing = true;
+                        }
+                    }
+                }
             }
-            drop(slot);
         });
     }
     drop(listener);
     stopping.cancel();
-    if tokio::time::timeout(SHUTDOWN_GRACE, graceful.shutdown())
+    connections.close();
+    if tokio::time::timeout(SHUTDOWN_GRACE, connections.wait())
         .await
         .is_err()
     {

@@ -49,6 +49,10 @@ pub struct ServerConfig {
     /// `WHEELGRID_STANDBY`: on PostgreSQL, wait for the server serving the database to
     /// stop (or die) and then take over, instead of giving up after a few seconds.
     pub standby: bool,
+    /// Who may hold connections and for how long (`WHEELGRID_MAX_CONNECTIONS`,
+    /// `WHEELGRID_CONNECTIONS_PER_ADDRESS`, `WHEELGRID_CONNECTION_LIFETIME_SECS`,
+    /// `WHEELGRID_SEND_DEADLINE_SECS`, `WHEELGRID_FEEDS_PER_USER`).
+    pub connections: crate::conn::Limits,
 }
 
 impl ServerConfig {
@@ -76,6 +80,7 @@ impl Default for ServerConfig {
             cab_idle: DEFAULT_CAB_IDLE,
             one_time_password: DEFAULT_ONE_TIME_PASSWORD,
             standby: false,
+            connections: crate::conn::Limits::default(),
         }
     }
 }
@@ -101,6 +106,8 @@ pub struct AppState {
     pub(crate) throttle: Arc<crate::guard::Throttle>,
     /// Signs the sign-in form's CSRF tokens.
     pub(crate) login_signer: crate::guard::LoginSigner,
+    /// Live feeds open, per user.
+    pub(crate) feeds: Arc<crate::conn::Feeds>,
 }
 
 /// A duration in whole milliseconds, saturating.

@@ -3,7 +3,7 @@
 
 use crate::auth::{self, Access, Role};
 use crate::db::{self, jobs::JobStatus};
-use crate::error::AppResult;
+use crate::error::{AppError, AppResult};
 use crate::extract::{ApiJson, ApiQuery, Id};
 use crate::live::{self, JobListItem, JobView};
 use crate::service::exports::{self, Format};
@@ -11,7 +11,7 @@ use crate::service::jobs::{self, load};
 pub(crate) use crate::service::jobs::{JobBody, KeyBody, RecomputeBody};
 use crate::state::AppState;
 use axum::Json;
-use axum::extract::State;
+use axum::extract::{Extension, State};
 use axum::http::{HeaderMap, Method, StatusCode, header};
 use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
@@ -130,6 +130,8 @@ struct Feed {
     done: bool,
     /// The last state sent (its seq and stays) and when.
     sent: Option<((u64, usize), Instant)>,
+    /// One of the few feeds its user may hold, given back when the feed ends.
+    _slot: crate::conn::FeedSlot,
 }
 
 impl Feed {
@@ -219,12 +221,21 @@ impl Feed {
 /// every change and at least once a second, coalesced so a slow viewer skips to the
 /// latest and never slows ingest. The feed re-checks its credential every two seconds
 /// (an `ended` event, then the end, when it no longer holds) and ends after ten minutes,
-/// when the browser reconnects.
+/// when the browser reconnects. A user holds at most `WHEELGRID_FEEDS_PER_USER` feeds at
+/// once (8 by default); one more is refused with 429 `too_many_feeds`, so one viewer's
+/// open tabs cannot take the server's connections (docs/security.md).
 pub(crate) async fn live(
     State(state): State<AppState>,
     Id(id): Id,
+    Extension(me): Extension<auth::Principal>,
     headers: HeaderMap,
 ) -> AppResult<Sse<impl Stream<Item = Result<Event, Infallible>>>> {
+    let most = state.config.connections.feeds_per_user;
+    let slot = state.feeds.open(&me.username, most).ok_or_else(|| {
+        AppError::TooManyFeeds(format!(
+            "you have {most} live feeds open, as many as one user may; close one (a tab with a live map) first"
+        ))
+    })?;
     let row = load(&state, id).await?;
     let first = live::job_view(&state, &row).await?;
     let now = Instant::now();
@@ -238,6 +249,7 @@ pub(crate) async fn live(
         checked: now,
         done: false,
         sent: None,
+        _slot: slot,
     };
     let events = stream::unfold(feed, |mut feed| async move {
         let event = feed.next().await?;
