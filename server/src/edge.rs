@@ -5,7 +5,9 @@
 //! `localhost`, the machine's own name, the name it listens on, or one of
 //! `WHEELGRID_ALLOWED_HOSTS`. Any other name is answered 421, so a page on some other
 //! site whose name an attacker points at the farm PC cannot reach the sign-in form. A
-//! request without a `Host` (not a browser's) passes.
+//! request must name exactly one host: one without a `Host` (an HTTP/1.0 client's) or
+//! with two, or whose `Host` is not text, is answered 400, since which name it meant is
+//! then the guess of whoever reads it next (docs/security.md).
 //!
 //! Every answer carries a Content Security Policy with no inline script and no framing,
 //! `nosniff`, a `same-origin` referrer policy, and — unless the route set its own —
@@ -97,28 +99,45 @@ pub(crate) fn forwarded_for(headers: &axum::http::HeaderMap) -> Option<IpAddr> {
         .and_then(|a| a.trim().parse().ok())
 }
 
-/// Middleware: 421 for a `Host` that does not name this server.
+/// Middleware: 400 for a request that does not name exactly one host, 421 for a `Host`
+/// that does not name this server.
 pub(crate) async fn check_host(
     State(allowed): State<AllowedHosts>,
     request: Request,
     next: Next,
 ) -> Response {
-    let host = request
-        .headers()
-        .get(header::HOST)
-        .and_then(|h| h.to_str().ok())
-        .map(str::to_string)
-        .or_else(|| request.uri().authority().map(|a| a.to_string()));
-    if let Some(host) = host
-        && !allowed.allows(&host)
-    {
-        tracing::warn!(host, "a request for another host name was refused");
-        let body = serde_json::json!({"error": {"code": "misdirected", "message": format!(
-            "this server does not answer to the name '{host}'; add it to WHEELGRID_ALLOWED_HOSTS if it is this server's"
-        ), "details": []}});
-        return (StatusCode::MISDIRECTED_REQUEST, axum::Json(body)).into_response();
+    let mut hosts = request.headers().get_all(header::HOST).iter();
+    let host = match (hosts.next(), hosts.next()) {
+        (Some(_), Some(_)) => return no_host("a request carries one Host header, not several"),
+        (Some(value), None) => match value.to_str() {
+            Ok(text) if !text.trim().is_empty() => text.to_string(),
+            _ => return no_host("the Host header must be the server's name or address"),
+        },
+        // HTTP/2 names the host in the request's authority.
+        (None, _) => match request.uri().authority() {
+            Some(authority) => authority.to_string(),
+            None => return no_host("a request must name the server in a Host header"),
+        },
+    };
+    // An absolute request line names a host too: both must name this server.
+    let authority = request.uri().authority().map(|a| a.to_string());
+    for name in std::iter::once(&host).chain(authority.as_ref()) {
+        if !allowed.allows(name) {
+            tracing::warn!(host = name, "a request for another host name was refused");
+            let body = serde_json::json!({"error": {"code": "misdirected", "message": format!(
+                "this server does not answer to the name '{name}'; add it to WHEELGRID_ALLOWED_HOSTS if it is this server's"
+            ), "details": []}});
+            return (StatusCode::MISDIRECTED_REQUEST, axum::Json(body)).into_response();
+        }
     }
     next.run(request).await
+}
+
+/// The answer to a request that names no single host.
+fn no_host(message: &str) -> Response {
+    let body =
+        serde_json::json!({"error": {"code": "bad_request", "message": message, "details": []}});
+    (StatusCode::BAD_REQUEST, axum::Json(body)).into_response()
 }
 
 /// Middleware: the security headers of every answer; `tls` adds HSTS (a year, for the

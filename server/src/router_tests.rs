@@ -43,6 +43,7 @@ impl App {
         let request = Request::builder()
             .method(method)
             .uri(path)
+            .header("host", "localhost")
             .body(Body::empty())
             .expect("a request");
         let response = self.router().oneshot(request).await.expect("infallible");

@@ -422,3 +422,82 @@ async fn a_reader_too_slow_for_the_send_deadline_is_cut_off() {
         .expect("the whole answer");
     assert_eq!(whole.len(), size);
 }
+
+/// Sends raw bytes on a fresh connection; answers the status line.
+async fn status_of(server: &Server, request: &[u8]) -> String {
+    let mut socket = connect_from(server, 1).await;
+    socket.write_all(request).await.expect("write");
+    let mut answer = Vec::new();
+    let mut buf = [0u8; 1024];
+    while !answer.windows(2).any(|w| w == b"\r\n") {
+        let n = tokio::time::timeout(Duration::from_secs(30), socket.read(&mut buf))
+            .await
+            .expect("an answer within 30 s")
+            .expect("read");
+        assert!(n > 0, "closed without an answer");
+        answer.extend_from_slice(&buf[..n]);
+    }
+    let text = String::from_utf8_lossy(&answer).to_string();
+    text.lines().next().unwrap_or_default().to_string()
+}
+
+#[tokio::test]
+async fn a_request_naming_no_single_host_is_refused() {
+    let server = Server::start().await;
+    for (what, request) in [
+        (
+            "no Host (HTTP/1.0)",
+            b"GET /healthz HTTP/1.0\r\n\r\n".to_vec(),
+        ),
+        (
+            "two Hosts",
+            b"GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\nHost: evil.example\r\n\r\n".to_vec(),
+        ),
+        (
+            "a Host that is not text",
+            b"GET /healthz HTTP/1.1\r\nHost: \xff\xfe.example\r\n\r\n".to_vec(),
+        ),
+    ] {
+        let status = status_of(&server, &request).await;
+        assert!(status.contains(" 400"), "{what}: {status}");
+    }
+    // An absolute request line names its host too, and it must be this server's.
+    let status = status_of(
+        &server,
+        b"GET http://evil.example/healthz HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n",
+    )
+    .await;
+    assert!(status.contains(" 421"), "{status}");
+    // HTTP/1.0 naming this server is answered.
+    let status = status_of(&server, b"GET /healthz HTTP/1.0\r\nHost: 127.0.0.1\r\n\r\n").await;
+    assert!(status.contains(" 200"), "{status}");
+}
+
+#[tokio::test]
+async fn a_bridge_that_never_says_hello_is_closed() {
+    use futures_util::StreamExt as _;
+    use tokio_tungstenite::tungstenite::Message;
+    let server = Server::start().await;
+    let (_, token) = server.device("silent").await;
+    let mut ws = server.ws(Some(&token)).await.expect("the upgrade");
+    let started = Instant::now();
+    let mut errors = Vec::new();
+    // Pings are answered (tungstenite pongs by itself), but no hello is sent.
+    let code = loop {
+        match tokio::time::timeout(Duration::from_secs(60), ws.next())
+            .await
+            .expect("closed within 60 s")
+        {
+            Some(Ok(Message::Text(text))) => {
+                let frame: serde_json::Value = serde_json::from_str(&text).expect("JSON");
+                errors.push(frame["code"].as_str().unwrap_or_default().to_string());
+            }
+            Some(Ok(Message::Close(frame))) => break frame.map(|f| u16::from(f.code)),
+            Some(Ok(_)) => continue,
+            Some(Err(_)) | None => break None,
+        }
+    };
+    assert_eq!(code, Some(1001));
+    assert_eq!(errors, ["not_hello"]);
+    println!("a hello-less bridge closed after {:?}", started.elapsed());
+}

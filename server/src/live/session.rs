@@ -36,6 +36,10 @@ use wheelgrid_core::wire::{
 pub(crate) const PING_EVERY: Duration = Duration::from_secs(15);
 /// A connection with no frame (pongs included) for this long is closed.
 pub(crate) const IDLE_AFTER: Duration = Duration::from_secs(60);
+/// A connection whose bridge has not said `hello` this long after connecting (or after
+/// its hello was refused) is closed: it would otherwise hold a socket for ever, pinged
+/// and ponging, without ever being a bridge.
+pub(crate) const HELLO_WITHIN: Duration = Duration::from_secs(10);
 /// More bad frames than this within [`FLOOD_WINDOW`] closes the connection.
 pub(crate) const FLOOD_LIMIT: usize = 100;
 /// The window of [`FLOOD_LIMIT`].
@@ -187,6 +191,8 @@ pub(crate) struct Session {
     bad_frames: VecDeque<Instant>,
     reported_names: HashSet<String>,
     last_frame: Instant,
+    /// While no hello is welcomed: by when one must come.
+    hello_by: Instant,
     next_ping: Instant,
     pace: Pace,
     gaps: Gaps,
@@ -207,6 +213,7 @@ impl Session {
             bad_frames: VecDeque::new(),
             reported_names: HashSet::new(),
             last_frame: now,
+            hello_by: now + HELLO_WITHIN,
             next_ping: now + PING_EVERY,
             pace: Pace {
                 tokens: READ_RATE,
@@ -245,6 +252,9 @@ impl Session {
     /// When [`Session::tick`] next has something to do.
     pub(crate) fn next_tick(&self) -> Instant {
         let mut at = (self.last_frame + IDLE_AFTER).min(self.next_ping);
+        if self.stage == Stage::AwaitingHello {
+            at = at.min(self.hello_by);
+        }
         if self.gaps.count > 0 {
             at = at.min(self.next_gap_report);
         }
@@ -616,6 +626,7 @@ impl Session {
             Err(BootRefused::Failed) => self.close(Close::StoreFailed),
             Err(BootRefused::Bad(message)) => {
                 self.stage = Stage::AwaitingHello;
+                self.hello_by = Instant::now() + HELLO_WITHIN;
                 self.error(None, ErrorCode::BadField, message);
             }
         }
@@ -659,6 +670,15 @@ impl Session {
             return;
         }
         if now.duration_since(self.last_frame) >= IDLE_AFTER {
+            self.close(Close::GoingAway);
+            return;
+        }
+        if self.stage == Stage::AwaitingHello && now >= self.hello_by {
+            self.error(
+                None,
+                ErrorCode::NotHello,
+                format!("no hello within {} s", HELLO_WITHIN.as_secs()),
+            );
             self.close(Close::GoingAway);
             return;
         }
@@ -1106,6 +1126,26 @@ mod tests {
         b.at(90_000);
         b.session.tick(b.now);
         assert_eq!(b.actions().last(), Some(&Action::Close(Close::GoingAway)));
+    }
+
+    #[test]
+    fn a_bridge_that_never_says_hello_is_closed_after_ten_seconds() {
+        let mut b = Bench::new();
+        assert_eq!(b.session.next_tick(), b.start + HELLO_WITHIN);
+        b.at(9_999);
+        b.session.on_control(b.now);
+        b.session.tick(b.now);
+        assert!(!b.session.is_closed(), "pongs are no hello");
+        b.at(10_000);
+        b.session.tick(b.now);
+        let actions = b.actions();
+        assert_eq!(errors(&actions), [(ErrorCode::NotHello, None)]);
+        assert_eq!(actions.last(), Some(&Action::Close(Close::GoingAway)));
+        // A welcomed bridge has no such deadline.
+        let mut b = Bench::open(0);
+        b.at(30_000);
+        b.session.tick(b.now);
+        assert!(!b.session.is_closed());
     }
 
     #[test]
