@@ -195,6 +195,15 @@ pub struct ServeArgs {
     #[arg(long, env = "WHEELGRID_FEEDS_PER_USER", default_value_t = crate::conn::DEFAULT_FEEDS_PER_USER,
           value_parser = positive_count)]
     pub feeds_per_user: usize,
+    /// Frames a second one device is read at once past its burst (a KiB a frame; a
+    /// bridge sends about 10 readings a second): a device past it is read more slowly.
+    #[arg(long, env = "WHEELGRID_DEVICE_FRAMES_PER_S", default_value_t = crate::conn::DEFAULT_DEVICE_FRAMES_PER_S,
+          value_parser = positive_number)]
+    pub device_frames_per_s: f64,
+    /// Frames one device may send ahead of --device-frames-per-s.
+    #[arg(long, env = "WHEELGRID_DEVICE_BURST_FRAMES", default_value_t = crate::conn::DEFAULT_DEVICE_BURST,
+          value_parser = positive_number)]
+    pub device_burst_frames: f64,
 }
 
 /// A positive number of seconds as a duration; a huge one is as good as forever.
@@ -405,6 +414,10 @@ async fn serve(args: ServeArgs) -> anyhow::Result<()> {
             lifetime: seconds(args.connection_lifetime_secs),
             send_deadline: seconds(args.send_deadline_secs),
             feeds_per_user: args.feeds_per_user,
+            device: crate::conn::DeviceQuota {
+                per_second: args.device_frames_per_s,
+                burst: args.device_burst_frames.max(1.0),
+            },
             ..crate::conn::Limits::default()
         },
         tls: match (&args.tls_cert, &args.tls_key) {

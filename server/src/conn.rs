@@ -51,6 +51,14 @@ pub const MAX_REQUESTS: u64 = 1000;
 pub const DEFAULT_SEND_DEADLINE: Duration = Duration::from_secs(120);
 /// The most live feeds one user holds open at once, by default.
 pub const DEFAULT_FEEDS_PER_USER: usize = 8;
+/// What one device may send, by default, in frames of up to 1 KiB (a larger frame
+/// counts one for each KiB begun): a second's worth is read at once up to the burst,
+/// then this many a second. A bridge sends about 10 readings a second.
+pub const DEFAULT_DEVICE_FRAMES_PER_S: f64 = 100.0;
+/// The burst of [`DEFAULT_DEVICE_FRAMES_PER_S`]: nearly three hours of a bridge's
+/// readings, so a bridge resending its spool after that long offline is read at the full
+/// pace (1,000 a second); a longer spool goes on at the sustained rate.
+pub const DEFAULT_DEVICE_BURST: f64 = 100_000.0;
 /// Answers are handed to the connection in pieces of this size, so a slow client holds
 /// the server's write buffer, never a copy of a whole answer.
 const ANSWER_PIECE: usize = 64 * 1024;
@@ -75,6 +83,35 @@ pub struct Limits {
     pub send_deadline: Duration,
     /// `WHEELGRID_FEEDS_PER_USER`: the most live feeds one user holds open.
     pub feeds_per_user: usize,
+    /// What one device may send.
+    pub device: DeviceQuota,
+}
+
+/// What one device may send, across its connections: a token bucket the bridge's reads
+/// wait on once it is empty, so a device past it is read more slowly (it waits for its
+/// acks, as the protocol has it) and cannot fill the disk every device's log is on.
+#[derive(Debug, Clone)]
+pub struct DeviceQuota {
+    /// `WHEELGRID_DEVICE_FRAMES_PER_S`: frames a second, sustained.
+    pub per_second: f64,
+    /// `WHEELGRID_DEVICE_BURST_FRAMES`: frames sent ahead of that.
+    pub burst: f64,
+}
+
+impl DeviceQuota {
+    /// What a frame of `bytes` costs: one for each KiB begun.
+    pub(crate) fn cost(bytes: usize) -> f64 {
+        (bytes.max(1).div_ceil(1024)) as f64
+    }
+}
+
+impl Default for DeviceQuota {
+    fn default() -> Self {
+        DeviceQuota {
+            per_second: DEFAULT_DEVICE_FRAMES_PER_S,
+            burst: DEFAULT_DEVICE_BURST,
+        }
+    }
 }
 
 impl Default for Limits {
@@ -86,6 +123,7 @@ impl Default for Limits {
             idle: crate::HEADER_READ_TIMEOUT,
             send_deadline: DEFAULT_SEND_DEADLINE,
             feeds_per_user: DEFAULT_FEEDS_PER_USER,
+            device: DeviceQuota::default(),
         }
     }
 }

@@ -275,6 +275,9 @@ impl Server {
     ) -> Server {
         let database = database_for(dir.path()).await;
         let mut command = tokio::process::Command::new(binary("wheelgrid"));
+        // Every test client is on 127.0.0.1, one address: the share of connections per
+        // address is lifted unless a test sets it (security_slots.rs tests it).
+        command.env("WHEELGRID_CONNECTIONS_PER_ADDRESS", "100000");
         command.envs(env.iter().copied());
         command
             .arg("serve")

@@ -501,3 +501,102 @@ async fn a_bridge_that_never_says_hello_is_closed() {
     assert_eq!(errors, ["not_hello"]);
     println!("a hello-less bridge closed after {:?}", started.elapsed());
 }
+
+/// Pulses of both of the study's sensors for `m` metres of wheel.
+fn pulses(m: f64, per_rev: u32) -> u32 {
+    (m / (std::f64::consts::PI * 0.62) * f64::from(per_rev)) as u32
+}
+
+#[tokio::test]
+async fn a_flooding_device_is_read_at_its_quota_while_another_is_commanded() {
+    use futures_util::{SinkExt as _, StreamExt as _};
+    use tokio_tungstenite::tungstenite::Message;
+    use wheelgrid_tests::ws::{hear, hear_type, hello, key, sample, say};
+    // 50 frames a second past a burst of 500 (the defaults are 100 and 36,000).
+    let server = Server::start_with_env(&[
+        ("WHEELGRID_DEVICE_FRAMES_PER_S", "50"),
+        ("WHEELGRID_DEVICE_BURST_FRAMES", "500"),
+    ])
+    .await;
+    let seeded = server.seed_job(0.0).await;
+    let (_, flood_token) = server.device("flood").await;
+    let mut flood = server.ws(Some(&flood_token)).await.expect("connect");
+    say(&mut flood, hello("flood")).await;
+    hear_type(&mut flood, "welcome").await;
+    let (mut tx, mut rx) = flood.split();
+    let started = Instant::now();
+    const FLOOD_FOR: Duration = Duration::from_secs(12);
+    // 400 frames a second: under the read pace (1000), so only the quota slows it.
+    let writer = tokio::spawn(async move {
+        let mut seq = 0u64;
+        while started.elapsed() < FLOOD_FOR {
+            for _ in 0..40 {
+                seq += 1;
+                let frame = sample(seq, seq, u32::try_from(seq).unwrap_or(0), 0).to_string();
+                if tx.send(Message::text(frame)).await.is_err() {
+                    return (seq, tx);
+                }
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+        (seq, tx)
+    });
+    let acks = tokio::spawn(async move {
+        let mut highest = 0u64;
+        let mut closed = None;
+        // What was read by a second after the flood ended (the rest is read on, slowly).
+        let until = started + FLOOD_FOR + Duration::from_secs(1);
+        while let Ok(Some(frame)) = tokio::time::timeout_at(until.into(), rx.next()).await {
+            match frame {
+                Ok(Message::Text(text)) => {
+                    let frame: serde_json::Value = serde_json::from_str(&text).expect("JSON");
+                    if frame["type"] == "ack" {
+                        highest = highest.max(frame["seq"].as_u64().unwrap_or(0));
+                    }
+                }
+                Ok(Message::Close(frame)) => {
+                    closed = Some(frame.map(|f| u16::from(f.code)));
+                    break;
+                }
+                Ok(_) => {}
+                Err(_) => break,
+            }
+        }
+        (highest, closed)
+    });
+    // Meanwhile the seeded job's bridge drives into cell 2 and is commanded there.
+    tokio::time::sleep(Duration::from_secs(4)).await;
+    let mut ws = server
+        .ws(Some(&seeded.device_token))
+        .await
+        .expect("connect");
+    say(&mut ws, hello("honest")).await;
+    hear_type(&mut ws, "welcome").await;
+    say(&mut ws, sample(1, 0, 0, 0)).await;
+    say(&mut ws, key(2, 0, "pass_start")).await;
+    say(
+        &mut ws,
+        sample(3, 16_000, pulses(41.0, 360), pulses(41.0, 30)),
+    )
+    .await;
+    let command = loop {
+        let frame = hear(&mut ws).await.expect("open");
+        if frame["type"] == "command" && frame["m"] == 2 {
+            break frame;
+        }
+    };
+    assert_eq!(command["seq"], 3, "{command}");
+    let (sent, _tx) = writer.await.expect("the flood");
+    let (acked, closed) = acks.await.expect("the acks");
+    println!(
+        "a flood of {sent} frames in {FLOOD_FOR:?}: {acked} read (quota 500 + 50/s); the other device commanded"
+    );
+    assert_eq!(closed, None, "throttled, not closed");
+    assert!(acked >= 500, "the burst was read ({acked})");
+    // 500 + 50 a second for the flood's 12 s and a second more is 1150; a generous margin
+    // for timers below what was sent (4800).
+    assert!(
+        acked < sent / 2,
+        "{acked} of {sent} frames read: the quota held nothing back"
+    );
+}

@@ -208,13 +208,18 @@ impl Connection {
         let mut asked_to_close = false;
         let timer = tokio::time::sleep(Duration::ZERO);
         tokio::pin!(timer);
+        let quota = self.state.config.connections.device.clone();
         loop {
             if let Some(why) = self.act().await {
                 return Some(why);
             }
             let now = Instant::now();
             let (readable, wake) = match self.session.may_read(now) {
-                Ok(()) => (true, self.session.next_tick()),
+                // Past its device's quota, a bridge is read more slowly, not closed.
+                Ok(()) => match seen.quota_wait(now, &quota) {
+                    None => (true, self.session.next_tick()),
+                    Some(at) => (false, at.min(self.session.next_tick())),
+                },
                 Err(Some(at)) => (false, at.min(self.session.next_tick())),
                 Err(None) => (false, self.session.next_tick()),
             };
@@ -237,6 +242,12 @@ impl Connection {
                 frame = stream.next(), if readable => {
                     let now = Instant::now();
                     seen.touch(self.hub.mono_ms());
+                    let bytes = match &frame {
+                        Some(Ok(Message::Text(text))) => text.len(),
+                        Some(Ok(Message::Binary(data))) => data.len(),
+                        _ => 1,
+                    };
+                    seen.charge(now, bytes, &quota);
                     match frame {
                         Some(Ok(Message::Text(text))) => {
                             self.session.on_text(now, text.as_str());

@@ -172,6 +172,9 @@ pub struct Seen {
     wall_ms: AtomicI64,
     /// The protocol its latest hello asked for (0 before any).
     protocol: AtomicU32,
+    /// What the device may still send at the read pace, and when that was counted
+    /// (`None`: a full bucket). Kept per device, across its reconnections.
+    quota: Mutex<Option<(f64, Instant)>>,
 }
 
 impl Seen {
@@ -184,6 +187,34 @@ impl Seen {
     /// Its bridge's hello asked for `protocol`.
     pub fn set_protocol(&self, protocol: u32) {
         self.protocol.store(protocol, Ordering::Relaxed);
+    }
+
+    /// What is left of the device's quota `now`.
+    fn quota_left(&self, now: Instant, quota: &crate::conn::DeviceQuota) -> f64 {
+        match *lock(&self.quota) {
+            None => quota.burst,
+            Some((left, at)) => {
+                let refill = now.saturating_duration_since(at).as_secs_f64() * quota.per_second;
+                (left + refill).min(quota.burst)
+            }
+        }
+    }
+
+    /// When the device's next frame may be read: `None` for now, else when its quota has
+    /// refilled enough for one.
+    pub(crate) fn quota_wait(
+        &self,
+        now: Instant,
+        quota: &crate::conn::DeviceQuota,
+    ) -> Option<Instant> {
+        let left = self.quota_left(now, quota);
+        (left < 1.0).then(|| now + Duration::from_secs_f64((1.0 - left) / quota.per_second))
+    }
+
+    /// A frame of `bytes` was read `now`: charged to the device's quota.
+    pub(crate) fn charge(&self, now: Instant, bytes: usize, quota: &crate::conn::DeviceQuota) {
+        let left = self.quota_left(now, quota);
+        *lock(&self.quota) = Some((left - crate::conn::DeviceQuota::cost(bytes), now));
     }
 }
 
@@ -1017,4 +1048,41 @@ pub(crate) async fn calibration_implement(
         .await?
         .ok_or_else(|| anyhow::anyhow!("no implement {}", row.implement_id))?;
     Ok(implement.implement()?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::conn::DeviceQuota;
+
+    #[test]
+    fn a_device_past_its_burst_is_read_at_its_quota() {
+        let quota = DeviceQuota {
+            per_second: 10.0,
+            burst: 3.0,
+        };
+        let seen = Seen::default();
+        let start = Instant::now();
+        for _ in 0..3 {
+            assert_eq!(seen.quota_wait(start, &quota), None, "the burst");
+            seen.charge(start, 200, &quota);
+        }
+        let wait = seen.quota_wait(start, &quota).expect("past the burst");
+        assert_eq!(
+            wait,
+            start + Duration::from_millis(100),
+            "one frame a tenth"
+        );
+        assert_eq!(seen.quota_wait(wait, &quota), None);
+        // A 16 KiB frame costs sixteen.
+        seen.charge(wait, 16 * 1024, &quota);
+        let wait = seen.quota_wait(wait, &quota).expect("in debt");
+        assert_eq!(wait, start + Duration::from_millis(1700));
+        // The quota refills up to its burst, no further.
+        let later = start + Duration::from_secs(60);
+        seen.charge(later, 1, &quota);
+        seen.charge(later, 1, &quota);
+        seen.charge(later, 1, &quota);
+        assert!(seen.quota_wait(later, &quota).is_some());
+    }
 }
