@@ -189,7 +189,7 @@ fn h2_frame(kind: u8, flags: u8, stream: u32, payload: &[u8]) -> Vec<u8> {
 }
 
 #[tokio::test]
-async fn an_http2_connection_answering_pings_is_closed_once_idle() {
+async fn an_http2_connection_sending_pings_is_closed_once_idle() {
     let server = Server::start().await;
     let mut socket = connect_from(&server, 1).await;
     // HTTP/2 without TLS (prior knowledge): the preface, empty settings, and one
