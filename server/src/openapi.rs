@@ -129,8 +129,11 @@ fn operation(route: &Route) -> Value {
     if route.body.is_some() {
         codes.extend(["413", "415", "422"]);
     }
-    // Routes that check a password: too many wrong ones wait (429, Retry-After).
-    if route.path.starts_with("/api/v1/session") && route.body.is_some() {
+    // Routes that check a password: too many wrong ones wait (429, Retry-After); a live
+    // feed past the user's few open ones (429 `too_many_feeds`).
+    if (route.path.starts_with("/api/v1/session") && route.body.is_some())
+        || route.path.ends_with("/live")
+    {
         codes.push("429");
     }
     codes.sort_unstable();
