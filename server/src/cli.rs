@@ -183,6 +183,37 @@ pub struct ServeArgs {
           default_value_t = crate::state::DEFAULT_ONE_TIME_PASSWORD.as_secs_f64() / 3600.0,
           value_parser = one_time_hours)]
     pub one_time_hours: f64,
+    /// The most connections served at once (also bounded by the open-files limit); the
+    /// last eighth only take bridges' WebSockets.
+    #[arg(long, env = "WHEELGRID_MAX_CONNECTIONS", default_value_t = crate::conn::DEFAULT_MAX_CONNECTIONS,
+          value_parser = at_least_two)]
+    pub max_connections: usize,
+    /// The most connections one client address holds at once (not applied behind a TLS
+    /// proxy, where every connection is the proxy's: limit them there).
+    #[arg(long, env = "WHEELGRID_CONNECTIONS_PER_ADDRESS", default_value_t = crate::conn::DEFAULT_PER_ADDRESS,
+          value_parser = positive_count)]
+    pub connections_per_address: usize,
+    /// A connection is closed after this many seconds, once its answers under way are sent.
+    #[arg(long, env = "WHEELGRID_CONNECTION_LIFETIME_SECS", value_name = "SECONDS",
+          default_value_t = crate::conn::DEFAULT_LIFETIME.as_secs_f64(), value_parser = positive_number)]
+    pub connection_lifetime_secs: f64,
+    /// A client that has not taken an answer this many seconds after it was ready is cut off.
+    #[arg(long, env = "WHEELGRID_SEND_DEADLINE_SECS", value_name = "SECONDS",
+          default_value_t = crate::conn::DEFAULT_SEND_DEADLINE.as_secs_f64(), value_parser = positive_number)]
+    pub send_deadline_secs: f64,
+    /// The most live feeds (a job's live map) one user holds open at once; past it, 429.
+    #[arg(long, env = "WHEELGRID_FEEDS_PER_USER", default_value_t = crate::conn::DEFAULT_FEEDS_PER_USER,
+          value_parser = positive_count)]
+    pub feeds_per_user: usize,
+    /// Frames a second one device is read at once past its burst (a KiB a frame; a
+    /// bridge sends about 10 readings a second): a device past it is read more slowly.
+    #[arg(long, env = "WHEELGRID_DEVICE_FRAMES_PER_S", default_value_t = crate::conn::DEFAULT_DEVICE_FRAMES_PER_S,
+          value_parser = positive_number)]
+    pub device_frames_per_s: f64,
+    /// Frames one device may send ahead of --device-frames-per-s.
+    #[arg(long, env = "WHEELGRID_DEVICE_BURST_FRAMES", default_value_t = crate::conn::DEFAULT_DEVICE_BURST,
+          value_parser = positive_number)]
+    pub device_burst_frames: f64,
 }
 
 /// A positive number of seconds as a duration; a huge one is as good as forever.
@@ -208,6 +239,26 @@ fn positive_number(text: &str) -> Result<f64, String> {
     match text.parse::<f64>() {
         Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
         _ => Err(format!("must be a positive number, got '{text}'")),
+    }
+}
+
+/// A whole number of at least one.
+fn positive_count(text: &str) -> Result<usize, String> {
+    match text.parse::<usize>() {
+        Ok(v) if v > 0 => Ok(v),
+        _ => Err(format!(
+            "must be a whole number of at least 1, got '{text}'"
+        )),
+    }
+}
+
+/// A whole number of at least two (one slot for the office, one kept for bridges).
+fn at_least_two(text: &str) -> Result<usize, String> {
+    match text.parse::<usize>() {
+        Ok(v) if v > 1 => Ok(v),
+        _ => Err(format!(
+            "must be a whole number of at least 2, got '{text}'"
+        )),
     }
 }
 
@@ -392,6 +443,18 @@ async fn serve(args: ServeArgs) -> anyhow::Result<()> {
         cab_idle: seconds(args.cab_idle_minutes * 60.0),
         one_time_password: seconds(args.one_time_hours * 3600.0),
         standby: args.standby,
+        connections: crate::conn::Limits {
+            max_connections: args.max_connections,
+            per_address: args.connections_per_address,
+            lifetime: seconds(args.connection_lifetime_secs),
+            send_deadline: seconds(args.send_deadline_secs),
+            feeds_per_user: args.feeds_per_user,
+            device: crate::conn::DeviceQuota {
+                per_second: args.device_frames_per_s,
+                burst: args.device_burst_frames.max(1.0),
+            },
+            ..crate::conn::Limits::default()
+        },
         tls: match (&args.tls_cert, &args.tls_key) {
             (Some(cert), Some(key)) => Some(crate::tls::load(cert, key)?),
             _ => None,
