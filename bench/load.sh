@@ -44,7 +44,9 @@ database_url() {
 serve() {
   local db_url=${2:-}
   [ -n "$db_url" ] || db_url=$(database_url "$1")
+  # Every bridge of the load connects from 127.0.0.1: one address, not one farm's share.
   WHEELGRID_BOOTSTRAP_TOKEN=$token WHEELGRID_LISTEN=127.0.0.1:0 WHEELGRID_LOG=warn \
+    WHEELGRID_CONNECTIONS_PER_ADDRESS=100000 \
     WHEELGRID_DATABASE_URL="$db_url" ./target/release/wheelgrid serve >"$dir/$1.out" 2>"$dir/$1.err" &
   pid=$!
   for _ in $(seq 100); do
