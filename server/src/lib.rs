@@ -293,8 +293,7 @@ pub async fn serve(
                 move |mut request: axum::extract::Request<hyper::body::Incoming>| {
                     // Behind a TLS proxy the peer is the proxy; the client is what it
                     // forwards.
-                    let client =
-                        edge::client_addr(peer.ip(), request.headers(), proxies.as_ref());
+                    let client = edge::client_addr(peer.ip(), request.headers(), proxies.as_ref());
                     request.extensions_mut().insert(axum::extract::ConnectInfo(
                         std::net::SocketAddr::new(client, peer.port()),
                     ));
