@@ -88,8 +88,9 @@ pub struct DemoArgs {
 /// Where the database is.
 #[derive(Debug, clap::Args)]
 pub struct DatabaseArgs {
-    /// The database: `sqlite://PATH` or a path for SQLite (created if missing), or
-    /// `postgres://USER[:PASSWORD]@HOST[:PORT]/DB` for PostgreSQL. Migrated on start.
+    /// The database: `sqlite://PATH` or a path for SQLite (`serve` creates a missing one;
+    /// the other commands refuse it), or `postgres://USER[:PASSWORD]@HOST[:PORT]/DB` for
+    /// PostgreSQL. Migrated on start.
     #[arg(
         long,
         env = "WHEELGRID_DATABASE_URL",
@@ -494,7 +495,7 @@ async fn backup(path: &std::path::Path, database: &DatabaseArgs) -> anyhow::Resu
         anyhow::bail!(crate::db::POSTGRES_BACKUP);
     }
     let text = path.to_str().context("the backup path must be UTF-8")?;
-    let db = crate::db::Db::open(&database.database_url).await?;
+    let db = crate::db::Db::open_existing(&database.database_url).await?;
     db.backup(text).await?;
     db.close().await;
     println!(
@@ -506,7 +507,7 @@ async fn backup(path: &std::path::Path, database: &DatabaseArgs) -> anyhow::Resu
 }
 
 async fn promote(name: &str, database: &DatabaseArgs) -> anyhow::Result<()> {
-    let db = crate::db::Db::open(&database.database_url).await?;
+    let db = crate::db::Db::open_existing(&database.database_url).await?;
     let found = crate::db::users::promote(&db.write, name).await?;
     db.close().await;
     anyhow::ensure!(found, "no user named '{name}'");
@@ -515,7 +516,7 @@ async fn promote(name: &str, database: &DatabaseArgs) -> anyhow::Result<()> {
 }
 
 async fn reset_password(name: &str, hours: f64, database: &DatabaseArgs) -> anyhow::Result<()> {
-    let db = crate::db::Db::open(&database.database_url).await?;
+    let db = crate::db::Db::open_existing(&database.database_url).await?;
     let user = crate::db::users::by_username(&db.read, name)
         .await?
         .with_context(|| format!("no user named '{name}'"))?;
@@ -533,7 +534,7 @@ async fn reset_password(name: &str, hours: f64, database: &DatabaseArgs) -> anyh
 }
 
 async fn create_token(user: &str, name: &str, database: &DatabaseArgs) -> anyhow::Result<()> {
-    let db = crate::db::Db::open(&database.database_url).await?;
+    let db = crate::db::Db::open_existing(&database.database_url).await?;
     let row = crate::db::users::by_username(&db.read, user)
         .await?
         .with_context(|| format!("no user named '{user}'"))?;

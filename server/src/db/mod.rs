@@ -339,12 +339,27 @@ impl ModePrivate for std::fs::OpenOptions {
 }
 
 impl Db {
-    /// Opens and migrates the database a server made (a SQLite file that does not exist
-    /// is refused, so a mistyped path is not taken for a new, empty database). Several
+    /// Opens (creating a SQLite file if needed) and migrates the database. Several
     /// servers may start together on one PostgreSQL database: its migrations run under a
     /// lock (an advisory lock that sqlx takes), one server at a time.
     pub async fn open(url: &str) -> anyhow::Result<Db> {
         Db::open_as(url, Opening::Command).await
+    }
+
+    /// [`Db::open`] for a command on the database a server made: a SQLite file that does
+    /// not exist is refused, so a mistyped path is not taken for a new, empty database
+    /// that the command then reports success on.
+    pub async fn open_existing(url: &str) -> anyhow::Result<Db> {
+        if !is_postgres(url) {
+            let (_, file) = sqlite_url(url)?;
+            anyhow::ensure!(
+                file.as_os_str() == ":memory:" || file.exists(),
+                "there is no database at {}: a command works on the database a server made \
+                 (check --database-url / WHEELGRID_DATABASE_URL)",
+                file.display()
+            );
+        }
+        Db::open(url).await
     }
 
     /// [`Db::open`] for `opening`: a server claims the database ([`Claim`]) before it
@@ -355,15 +370,6 @@ impl Db {
             return Db::open_postgres(url, opening).await;
         }
         let (url, file) = sqlite_url(url)?;
-        // A command works on a server's database: a mistyped path must not become a new,
-        // empty one that the command then reports success on.
-        if matches!(opening, Opening::Command) && file.as_os_str() != ":memory:" && !file.exists() {
-            anyhow::bail!(
-                "there is no database at {}: a command works on the database a server made \
-                 (check --database / WHEELGRID_DATABASE_URL)",
-                file.display()
-            );
-        }
         // Owner-only, before SQLite first opens it: its WAL and shared-memory files take
         // the database file's mode.
         if file.as_os_str() != ":memory:" {
