@@ -903,6 +903,54 @@ pub fn six_poles_args(server: &str) -> Vec<String> {
     .to_vec()
 }
 
+/// A process's resident memory now (`VmRSS`) and at its peak so far (`VmHWM`), kB, read
+/// from `/proc`: what the security tests measure a server's attacks by.
+pub fn memory_kb(pid: u32) -> (u64, u64) {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).expect("proc status");
+    let field = |name: &str| {
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix(name))
+            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+            .expect("a memory figure")
+    };
+    (field("VmRSS:"), field("VmHWM:"))
+}
+
+/// The `name=value` pair of the cookie `response` sets as `name` (or `__Host-name`).
+pub fn set_cookie(response: &reqwest::Response, name: &str) -> Option<String> {
+    response
+        .headers()
+        .get_all("set-cookie")
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .filter_map(|v| v.split(';').next())
+        .find(|pair| {
+            pair.split_once('=')
+                .is_some_and(|(k, _)| k.trim_start_matches("__Host-") == name)
+        })
+        .map(str::to_string)
+}
+
+/// The sign-in page's CSRF cookie pair and the form's signed token.
+pub async fn login_form(client: &reqwest::Client, server: &Server) -> (String, String) {
+    let page = client
+        .get(format!("{}/login", server.base))
+        .send()
+        .await
+        .expect("answer");
+    assert_eq!(page.status(), StatusCode::OK);
+    let cookie = set_cookie(&page, "wheelgrid_login_csrf").expect("the form's cookie");
+    let html = page.text().await.expect("text");
+    let token = html
+        .split(r#"name="csrf" value=""#)
+        .nth(1)
+        .and_then(|rest| rest.split('"').next())
+        .expect("the form's token")
+        .to_string();
+    (cookie, token)
+}
+
 /// A zipped Shapefile written by pyshp from `spec` (see the script).
 pub fn pyshp(dir: &Path, name: &str, mut spec: Value) -> Vec<u8> {
     let out = dir.join(format!("{name}.zip"));

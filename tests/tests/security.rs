@@ -4,7 +4,7 @@
 use reqwest::{Method, StatusCode};
 use serde_json::{Value, json};
 use std::time::{Duration, Instant};
-use wheelgrid_tests::{Server, send};
+use wheelgrid_tests::{Server, login_form, memory_kb, send};
 
 /// Adds a user with a one-time password.
 async fn user(server: &Server, name: &str, password: &str) {
@@ -32,16 +32,6 @@ async fn sign_in(server: &Server, name: &str, password: &str) -> (StatusCode, Va
     let status = response.status();
     let body = response.json().await.unwrap_or(Value::Null);
     (status, body, retry)
-}
-
-/// The server's peak resident memory so far, kB (`VmHWM`).
-fn peak_kb(pid: u32) -> u64 {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).expect("proc status");
-    status
-        .lines()
-        .find_map(|l| l.strip_prefix("VmHWM:"))
-        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
-        .expect("VmHWM")
 }
 
 #[tokio::test]
@@ -103,7 +93,7 @@ async fn a_stolen_session_cannot_guess_the_password_it_lacks() {
 async fn a_sign_in_flood_hashes_a_few_at_a_time_and_health_keeps_answering() {
     let server = Server::start().await;
     let pid = server.pid().expect("server pid");
-    let before = peak_kb(pid);
+    let before = memory_kb(pid).1;
     // 200 wrong sign-ins at once, each a different name so that no account throttle
     // steps in: every one would hash a password (19 MiB each) if nothing bounded them.
     // Unbounded, 64 of them took the server past 6 GB.
@@ -134,7 +124,7 @@ async fn a_sign_in_flood_hashes_a_few_at_a_time_and_health_keeps_answering() {
         let status = request.await.expect("task").expect("an answer");
         *answers.entry(status.as_u16()).or_insert(0) += 1;
     }
-    let grown_mb = peak_kb(pid).saturating_sub(before) / 1024;
+    let grown_mb = memory_kb(pid).1.saturating_sub(before) / 1024;
     println!(
         "flood of 200: answers {answers:?}; peak memory grew {grown_mb} MB; slowest /healthz {slowest:?}"
     );
@@ -525,30 +515,6 @@ async fn half_sent_requests_are_dropped_and_health_answers_meanwhile() {
         "300 half-sent requests dropped within {:?}",
         started.elapsed()
     );
-}
-
-/// The sign-in page's CSRF cookie pair and the form's signed token.
-async fn login_form(client: &reqwest::Client, server: &Server) -> (String, String) {
-    let page = client
-        .get(format!("{}/login", server.base))
-        .send()
-        .await
-        .expect("answer");
-    let cookie = page.headers()["set-cookie"]
-        .to_str()
-        .expect("text")
-        .split(';')
-        .next()
-        .expect("pair")
-        .to_string();
-    let html = page.text().await.expect("text");
-    let token = html
-        .split(r#"name="csrf" value=""#)
-        .nth(1)
-        .and_then(|rest| rest.split('"').next())
-        .expect("the form's token")
-        .to_string();
-    (cookie, token)
 }
 
 /// The sign-in form posted with a CSRF cookie and field.

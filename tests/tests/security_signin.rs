@@ -7,7 +7,7 @@ use serde_json::json;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
-use wheelgrid_tests::{Postgres, Server, send};
+use wheelgrid_tests::{Postgres, Server, login_form, on_postgres, send, set_cookie};
 
 const PASSWORD: &str = "tractor-oak-river-7";
 
@@ -29,21 +29,6 @@ fn bare() -> reqwest::Client {
         .redirect(reqwest::redirect::Policy::none())
         .build()
         .expect("client")
-}
-
-/// The `name=value` pair of the cookie an answer sets whose name ends in `name`.
-fn set_cookie(response: &reqwest::Response, name: &str) -> Option<String> {
-    response
-        .headers()
-        .get_all("set-cookie")
-        .iter()
-        .filter_map(|v| v.to_str().ok())
-        .filter_map(|v| v.split(';').next())
-        .find(|pair| {
-            pair.split_once('=')
-                .is_some_and(|(k, _)| k.trim_start_matches("__Host-") == name)
-        })
-        .map(str::to_string)
 }
 
 /// What an API sign-in answered: its status and the device cookie it set, if any.
@@ -77,25 +62,6 @@ async fn api_sign_in(
         device: set_cookie(&response, "wheelgrid_device"),
         session: set_cookie(&response, "wheelgrid_session"),
     }
-}
-
-/// The sign-in page's CSRF cookie pair and the form's signed token.
-async fn login_form(client: &reqwest::Client, server: &Server) -> (String, String) {
-    let page = client
-        .get(format!("{}/login", server.base))
-        .send()
-        .await
-        .expect("answer");
-    assert_eq!(page.status(), StatusCode::OK);
-    let cookie = set_cookie(&page, "wheelgrid_login_csrf").expect("the form's cookie");
-    let html = page.text().await.expect("text");
-    let token = html
-        .split(r#"name="csrf" value=""#)
-        .nth(1)
-        .and_then(|rest| rest.split('"').next())
-        .expect("the form's token")
-        .to_string();
-    (cookie, token)
 }
 
 /// Posts the sign-in form with `cookies` and `csrf`; answers where it sent the browser
@@ -146,8 +112,8 @@ async fn whose(server: &Server, cookie: &str) -> Option<String> {
 }
 
 /// How long the stranger guesses: five minutes, the review's attack, with
-/// `WHEELGRID_TEST_LOCKOUT_SECONDS=300`; 90 s by default, which keeps the suite within its
-/// time and still runs the lockout's waits past their one-minute cap.
+/// `WHEELGRID_TEST_LOCKOUT_SECONDS=300`; 90 s by default (on SQLite only), which keeps the
+/// suite within its time and still runs the lockout's waits past their one-minute cap.
 fn lockout_seconds() -> u64 {
     std::env::var("WHEELGRID_TEST_LOCKOUT_SECONDS")
         .ok()
@@ -157,6 +123,11 @@ fn lockout_seconds() -> u64 {
 
 #[tokio::test]
 async fn a_stranger_guessing_for_five_minutes_never_keeps_the_user_with_a_device_cookie_out() {
+    // Its length is paid once: the counts' rows on PostgreSQL are the two-server test's
+    // (and this one's, by hand: docs/security.md).
+    if on_postgres() {
+        return;
+    }
     let seconds = lockout_seconds();
     let server = Server::start().await;
     user(&server, "farmer", "operator").await;

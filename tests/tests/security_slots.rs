@@ -2,6 +2,8 @@
 //! reproduced against the real server and shown to hold it no longer. Clients on other
 //! machines are played by other loopback addresses (`127.0.0.N`), which Linux routes to
 //! this one.
+//!
+//! None of this touches the database, so the PostgreSQL pass of the suite skips it.
 
 use reqwest::{Method, StatusCode};
 use serde_json::json;
@@ -9,7 +11,7 @@ use std::net::{IpAddr, SocketAddr};
 use std::time::{Duration, Instant};
 use tokio::io::{AsyncReadExt as _, AsyncWriteExt as _};
 use tokio::net::TcpStream;
-use wheelgrid_tests::{BOOTSTRAP, Server, send};
+use wheelgrid_tests::{BOOTSTRAP, Server, memory_kb, on_postgres, send};
 
 /// The server's address.
 fn address(server: &Server) -> SocketAddr {
@@ -110,6 +112,9 @@ async fn welcomed(ws: &mut wheelgrid_tests::Ws) {
 
 #[tokio::test]
 async fn one_address_holds_its_share_and_bridges_reconnect_past_a_full_office() {
+    if on_postgres() {
+        return;
+    }
     // 64 slots, 8 of them the bridges'; 16 per address.
     let server = Server::start_with_env(&[
         ("WHEELGRID_MAX_CONNECTIONS", "64"),
@@ -161,6 +166,9 @@ async fn one_address_holds_its_share_and_bridges_reconnect_past_a_full_office() 
 
 #[tokio::test]
 async fn a_kept_alive_connection_trickling_requests_is_closed_after_its_lifetime() {
+    if on_postgres() {
+        return;
+    }
     let server = Server::start_with_env(&[("WHEELGRID_CONNECTION_LIFETIME_SECS", "3")]).await;
     let mut socket = connect_from(&server, 1).await;
     let started = Instant::now();
@@ -190,6 +198,9 @@ fn h2_frame(kind: u8, flags: u8, stream: u32, payload: &[u8]) -> Vec<u8> {
 
 #[tokio::test]
 async fn an_http2_connection_sending_pings_is_closed_once_idle() {
+    if on_postgres() {
+        return;
+    }
     let server = Server::start().await;
     let mut socket = connect_from(&server, 1).await;
     // HTTP/2 without TLS (prior knowledge): the preface, empty settings, and one
@@ -234,6 +245,9 @@ async fn an_http2_connection_sending_pings_is_closed_once_idle() {
 
 #[tokio::test]
 async fn a_user_holds_a_few_live_feeds_and_gets_them_back_when_closed() {
+    if on_postgres() {
+        return;
+    }
     let server = Server::start().await;
     let seeded = server.seed_job(0.0).await;
     let path = format!("/api/v1/jobs/{}/live", seeded.job_id);
@@ -272,19 +286,6 @@ async fn a_user_holds_a_few_live_feeds_and_gets_them_back_when_closed() {
     })
     .await;
     assert!(again, "a closed feed's slot came back");
-}
-
-/// The server's resident memory now (`VmRSS`) and at its peak (`VmHWM`), kB.
-fn memory_kb(pid: u32) -> (u64, u64) {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).expect("proc status");
-    let field = |name: &str| {
-        status
-            .lines()
-            .find_map(|l| l.strip_prefix(name))
-            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
-            .expect("a memory figure")
-    };
-    (field("VmRSS:"), field("VmHWM:"))
 }
 
 /// A field of 500 × 1000 cells with every cell's rate given: its prescription's JSON is
@@ -347,6 +348,9 @@ async fn slow_reader(server: &Server, from: u8, path: &str) -> TcpStream {
 
 #[tokio::test]
 async fn slow_readers_of_a_big_answer_share_one_copy_of_it() {
+    if on_postgres() {
+        return;
+    }
     let server = Server::start().await;
     let pid = server.pid().expect("the server runs");
     let (path, size) = big_prescription(&server).await;
@@ -376,6 +380,9 @@ async fn slow_readers_of_a_big_answer_share_one_copy_of_it() {
 
 #[tokio::test]
 async fn a_reader_too_slow_for_the_send_deadline_is_cut_off() {
+    if on_postgres() {
+        return;
+    }
     let server = Server::start_with_env(&[("WHEELGRID_SEND_DEADLINE_SECS", "5")]).await;
     let (path, size) = big_prescription(&server).await;
     let mut reader = slow_reader(&server, 2, &path).await;
@@ -443,6 +450,9 @@ async fn status_of(server: &Server, request: &[u8]) -> String {
 
 #[tokio::test]
 async fn a_request_naming_no_single_host_is_refused() {
+    if on_postgres() {
+        return;
+    }
     let server = Server::start().await;
     for (what, request) in [
         (
@@ -475,6 +485,9 @@ async fn a_request_naming_no_single_host_is_refused() {
 
 #[tokio::test]
 async fn a_bridge_that_never_says_hello_is_closed() {
+    if on_postgres() {
+        return;
+    }
     use futures_util::StreamExt as _;
     use tokio_tungstenite::tungstenite::Message;
     let server = Server::start().await;
@@ -509,6 +522,9 @@ fn pulses(m: f64, per_rev: u32) -> u32 {
 
 #[tokio::test]
 async fn a_flooding_device_is_read_at_its_quota_while_another_is_commanded() {
+    if on_postgres() {
+        return;
+    }
     use futures_util::{SinkExt as _, StreamExt as _};
     use tokio_tungstenite::tungstenite::Message;
     use wheelgrid_tests::ws::{hear, hear_type, hello, key, sample, say};

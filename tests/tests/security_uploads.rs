@@ -4,27 +4,20 @@
 //! cells need, not by what the file's shape multiplies; a file that would hold an office
 //! thread for hours is read at once, refused, or stopped at its budget with the thread
 //! given back; and the right password gets in meanwhile.
+//!
+//! The database only stores what these produce, so the PostgreSQL pass skips them.
 
 use reqwest::{Method, StatusCode};
 use serde_json::{Value, json};
 use std::path::Path;
 use std::time::{Duration, Instant};
 use wheelgrid_core::grid::{LocalPoint, Origin};
-use wheelgrid_tests::{Server, north_12, pyshp, send};
+use wheelgrid_tests::{Server, memory_kb, north_12, on_postgres, pyshp, send};
 
 /// The most a costly upload may grow the server's peak memory, MiB. The field's million
 /// cells take a few tens of MiB through the placer and the prescription; the review saw
 /// 875 MiB to 3 GiB for these files.
 const BOUND_MB: u64 = 256;
-
-fn peak_kb(pid: u32) -> u64 {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).expect("proc status");
-    status
-        .lines()
-        .find_map(|l| l.strip_prefix("VmHWM:"))
-        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
-        .expect("VmHWM")
-}
 
 /// A field of 1,000 x 1,000 cells of 1 m, due north from north_12's corner.
 async fn big_field(server: &Server) -> (i64, Origin) {
@@ -78,18 +71,24 @@ async fn put(
 
 /// How much `f`'s uploads grew the server's peak memory, MiB.
 fn grown_mb(server: &Server, before_kb: u64) -> u64 {
-    peak_kb(server.pid().expect("pid")).saturating_sub(before_kb) / 1024
+    memory_kb(server.pid().expect("pid"))
+        .1
+        .saturating_sub(before_kb)
+        / 1024
 }
 
 #[tokio::test]
 async fn a_zig_zag_polygon_costs_memory_by_cells_not_by_edges_times_columns() {
+    if on_postgres() {
+        return;
+    }
     let server = Server::start().await;
     let (field, origin) = big_field(&server).await;
     let geojson = json!({"type": "FeatureCollection", "features": [{"type": "Feature",
         "properties": {"rate": 120},
         "geometry": {"type": "Polygon", "coordinates": [zig_zag(&origin, 20_000)]}}]})
     .to_string();
-    let before = peak_kb(server.pid().expect("pid"));
+    let before = memory_kb(server.pid().expect("pid")).1;
     // The field page's preview, then the upload itself.
     for query in ["?dry_run=true", ""] {
         let (status, answer) = put(
@@ -116,6 +115,9 @@ async fn a_zig_zag_polygon_costs_memory_by_cells_not_by_edges_times_columns() {
 
 #[tokio::test]
 async fn a_zig_zag_shapefile_costs_memory_by_cells_not_by_edges_times_columns() {
+    if on_postgres() {
+        return;
+    }
     let server = Server::start().await;
     let (field, origin) = big_field(&server).await;
     let zip = pyshp(
@@ -124,7 +126,7 @@ async fn a_zig_zag_shapefile_costs_memory_by_cells_not_by_edges_times_columns() 
         json!({"prj": null, "fields": [["RATE", "N", 10, 2]],
             "records": [{"rings": [zig_zag(&origin, 20_000)], "values": [120.0]}]}),
     );
-    let before = peak_kb(server.pid().expect("pid"));
+    let before = memory_kb(server.pid().expect("pid")).1;
     let (status, answer) = put(&server, field, "", "application/zip", zip.clone()).await;
     assert_eq!(status, StatusCode::OK, "{answer}");
     let grown = grown_mb(&server, before);
@@ -159,11 +161,14 @@ fn python_taskdata_of_points(dir: &Path, elements: usize) -> Vec<u8> {
 
 #[tokio::test]
 async fn taskdata_of_millions_of_elements_is_refused_within_bounded_memory() {
+    if on_postgres() {
+        return;
+    }
     let server = Server::start().await;
     let (field, _) = big_field(&server).await;
     // 60 MiB of `<PNT/>` (within the 64 MiB a zip may unpack to): ten million elements.
     let zip = python_taskdata_of_points(server.dir.path(), 10_000_000);
-    let before = peak_kb(server.pid().expect("pid"));
+    let before = memory_kb(server.pid().expect("pid")).1;
     let (status, answer) = put(&server, field, "", "application/zip", zip.clone()).await;
     let grown = grown_mb(&server, before);
     println!(
@@ -184,6 +189,9 @@ async fn taskdata_of_millions_of_elements_is_refused_within_bounded_memory() {
 
 #[tokio::test]
 async fn a_type_1_grid_whose_zone_has_many_variables_is_read_at_once() {
+    if on_postgres() {
+        return;
+    }
     let server = Server::start().await;
     let (field, _) = big_field(&server).await;
     // Zone 1 lists 50,000 variables the reader does not take before its setpoint (DDI 6,
@@ -225,6 +233,9 @@ async fn field(server: &Server, body: &Value) -> i64 {
 
 #[tokio::test]
 async fn names_and_units_refuse_control_and_direction_characters() {
+    if on_postgres() {
+        return;
+    }
     let server = Server::start().await;
     // A right-to-left override makes "North 12\u{202E}21" read as another field's name;
     // a bell or an escape sequence is no part of a name, and XML cannot carry it.
@@ -290,6 +301,9 @@ fn squares_over_the_field(features: usize) -> String {
 
 #[tokio::test]
 async fn office_work_past_its_budget_stops_and_the_right_password_still_gets_in() {
+    if on_postgres() {
+        return;
+    }
     let server = Server::start().await;
     // 4 million cells, and 20,000 features (the most an upload may hold) over all of
     // them: 80 billion cells to place, hours of work if nothing stopped it.
