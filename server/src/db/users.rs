@@ -2,8 +2,58 @@
 
 use super::Pool;
 use super::now_ms;
-use crate::auth::Role;
+use serde::Serialize;
 use sqlx::FromRow;
+
+/// What a user may do, stored by its name in `users.role`. Ordered: each role may do everything the ones below it may.
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    PartialOrd,
+    Ord,
+    Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum Role {
+    /// Reads everything, changes nothing.
+    Viewer,
+    /// Also works fields, implements, prescriptions, calibrations and jobs.
+    Operator,
+    /// Also manages users and devices.
+    Admin,
+}
+
+impl Role {
+    /// The name stored and shown.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Role::Viewer => "viewer",
+            Role::Operator => "operator",
+            Role::Admin => "admin",
+        }
+    }
+
+    /// The role of a stored name.
+    pub fn from_name(name: &str) -> Option<Role> {
+        [Role::Viewer, Role::Operator, Role::Admin]
+            .into_iter()
+            .find(|r| r.as_str() == name)
+    }
+}
+
+/// How a stored role is read (`#[sqlx(try_from = "String")]`).
+impl TryFrom<String> for Role {
+    type Error = String;
+
+    fn try_from(name: String) -> Result<Role, String> {
+        Role::from_name(&name).ok_or_else(|| format!("unknown role '{name}'"))
+    }
+}
 
 /// A user row.
 #[derive(Debug, Clone, FromRow)]
