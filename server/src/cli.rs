@@ -349,7 +349,18 @@ impl From<StatisticArg> for Statistic {
 /// Runs a parsed command line; errors are printed to stderr and give exit code 1.
 pub fn run(cli: Cli) -> ExitCode {
     let result = match cli.command {
-        Command::Serve(args) => runtime().and_then(|rt| rt.block_on(serve(args))),
+        Command::Serve(args) => match runtime() {
+            Ok(rt) => {
+                let served = rt.block_on(serve(args));
+                // Nothing is left to wait for: a server that lost its claim stops at once.
+                rt.shutdown_background();
+                match served {
+                    Err(e) if e.is::<ClaimLost>() => return ExitCode::from(3),
+                    other => other,
+                }
+            }
+            Err(e) => Err(e),
+        },
         Command::Backup { path, database } => {
             runtime().and_then(|rt| rt.block_on(backup(&path, &database)))
         }
@@ -481,8 +492,19 @@ async fn serve(args: ServeArgs) -> anyhow::Result<()> {
     }
     println!("wheelgrid listening on {scheme}://{address}");
     tracing::info!(%address, database = %crate::db::redacted(&args.database.database_url), "serving");
-    crate::serve(listener, state, crate::shutdown_signal()).await
+    let lost = state.db.claim_lost.clone();
+    tokio::select! {
+        served = crate::serve(listener, state, crate::shutdown_signal()) => served,
+        () = lost.cancelled() => Err(ClaimLost.into()),
+    }
 }
+
+/// The server lost its claim on a PostgreSQL database (docs/deploy.md): another server
+/// may already serve its devices, so it stops at once, with exit code 3, for its
+/// supervisor to start it again.
+#[derive(Debug, thiserror::Error)]
+#[error("lost the connection that claims the database")]
+struct ClaimLost;
 
 async fn backup(path: &std::path::Path, database: &DatabaseArgs) -> anyhow::Result<()> {
     if path.exists() {

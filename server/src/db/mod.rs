@@ -36,6 +36,7 @@ use std::path::PathBuf;
 use std::str::FromStr;
 use std::sync::Arc;
 use std::time::Duration;
+use tokio_util::sync::CancellationToken;
 
 /// The pool every office query takes.
 pub type Pool = AnyPool;
@@ -156,10 +157,14 @@ pub type ClaimConnection = Arc<tokio::sync::Mutex<sqlx::PgConnection>>;
 /// Opens a server's claim connection to a PostgreSQL database: the connection its log
 /// writer writes through and holds its device leases on ([`fleet`]). Several servers
 /// serve one database at once, each its own devices. Should the connection fail, or not
-/// answer within seconds, this server stops at once (exit code 3): its leases are gone,
-/// and another server may already serve its devices. PostgreSQL probes an idle client
+/// answer within seconds, `lost` is cancelled and the server's `main` stops it at once
+/// (exit code 3): its leases are gone, and another server may already serve its devices. PostgreSQL probes an idle client
 /// every few seconds, so even a machine that vanished frees its leases within about 15 s.
-async fn claim_postgres(url: &str, standby: bool) -> anyhow::Result<ClaimConnection> {
+async fn claim_postgres(
+    url: &str,
+    standby: bool,
+    lost: CancellationToken,
+) -> anyhow::Result<ClaimConnection> {
     use sqlx::Connection as _;
     anyhow::ensure!(
         !standby,
@@ -196,7 +201,8 @@ async fn claim_postgres(url: &str, standby: bool) -> anyhow::Result<ClaimConnect
             let alive = tokio::time::timeout(CLAIM_PING * 3, conn.ping()).await;
             if !matches!(alive, Ok(Ok(()))) {
                 tracing::error!("lost the connection that claims the database: stopping");
-                std::process::exit(3);
+                lost.cancel();
+                return;
             }
         }
     });
@@ -240,6 +246,9 @@ pub struct Db {
     pub read: Pool,
     /// Which database, with what the log's connections need.
     pub backend: Backend,
+    /// Cancelled when a server's claim on a PostgreSQL database is lost: `main` then
+    /// stops the process, since another server may already serve its devices.
+    pub claim_lost: CancellationToken,
 }
 
 /// Whether `url` names a PostgreSQL database.
@@ -406,13 +415,17 @@ impl Db {
             write,
             read,
             backend: Backend::Sqlite { file, claim },
+            claim_lost: CancellationToken::new(),
         })
     }
 
     async fn open_postgres(url: &str, opening: Opening) -> anyhow::Result<Db> {
         let shown = redacted(url);
+        let claim_lost = CancellationToken::new();
         let claim = match opening {
-            Opening::Server { standby } => Some(claim_postgres(url, standby).await?),
+            Opening::Server { standby } => {
+                Some(claim_postgres(url, standby, claim_lost.clone()).await?)
+            }
             Opening::Command => None,
         };
         let pool = PgPoolOptions::new()
@@ -439,6 +452,7 @@ impl Db {
                 runtime: tokio::runtime::Handle::current(),
                 claim,
             },
+            claim_lost,
         })
     }
 
