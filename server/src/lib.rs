@@ -16,9 +16,9 @@ pub(crate) mod demo;
 pub mod edge;
 pub(crate) mod error;
 pub(crate) mod extract;
-pub(crate) mod fleet;
 pub(crate) mod guard;
 pub(crate) mod live;
+pub(crate) mod office;
 pub(crate) mod offload;
 pub(crate) mod openapi;
 pub(crate) mod pages;
@@ -146,11 +146,7 @@ pub async fn start_on(
         } else {
             None
         };
-    let fleet = match (db.postgres(), db.claim_pid().await?) {
-        (Some(pool), Some(pid)) => Some(fleet::Fleet::new(pool.clone(), pid)),
-        (Some(_), None) => anyhow::bail!("a server opens its database with Opening::Server"),
-        (None, _) => None,
-    };
+    let placement = office::placement::Placement::of(&db).await?;
     let (requests, queue) = flume::bounded(live::engine::QUEUE);
     let hub = Arc::new(live::Hub::new(db.clone(), requests));
     let offload = offload::Offload::start()?;
@@ -159,7 +155,7 @@ pub async fn start_on(
         config: Arc::new(config),
         hub: hub.clone(),
         offload,
-        fleet,
+        placement,
         prescriptions: Arc::new(cache::PrescriptionCache::default()),
         // A thread for each turn: the strangers' and the one kept for device cookies.
         passwords: guard::Passwords::new(offload::Offload::start_named(
@@ -173,9 +169,9 @@ pub async fn start_on(
     // What the running jobs and live runs are computed with, gathered here (it needs the
     // office's reads and the prescription cache) before the writer replays their logs.
     // On a database several servers share, each takes its devices up as it leases them.
-    let (jobs, runs) = match state.fleet {
-        None => live::running_on(&state, None).await?,
-        Some(_) => (Vec::new(), Vec::new()),
+    let (jobs, runs) = match state.placement.serves_all() {
+        true => service::jobs::running_on(&state, None).await?,
+        false => (Vec::new(), Vec::new()),
     };
     let engine_config = live::engine::EngineConfig {
         db: db.clone(),
@@ -189,7 +185,7 @@ pub async fn start_on(
         .name("log-writer".into())
         .spawn(move || engine.run(queue))?;
     live::engine::checkpoints(&db, state.hub.shutdown().clone())?;
-    fleet::start(&state);
+    state.placement.start(&state);
     Ok((state, first_password))
 }
 
@@ -230,7 +226,7 @@ pub async fn serve(
     use tokio_util::either::Either;
 
     let hub = state.hub.clone();
-    let fleet = state.fleet.clone();
+    let placement = state.placement.clone();
     let stopping = hub.shutdown().clone();
     let proxies = state
         .config
@@ -373,9 +369,7 @@ pub async fn serve(
         tracing::warn!("connections still open after the shutdown's grace; closing them");
     }
     hub.stop().await;
-    if let Some(fleet) = fleet {
-        fleet.stop();
-    }
+    placement.stop();
     Ok(())
 }
 

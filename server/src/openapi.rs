@@ -178,8 +178,8 @@ fn schemas() -> Map<String, Value> {
     generator.subschema_for::<wheelgrid_core::calibration::CapacityReport>();
     generator.subschema_for::<calibrations::AttachBody>();
     generator.subschema_for::<service::jobs::JobBody>();
-    generator.subschema_for::<crate::live::JobListItem>();
-    generator.subschema_for::<crate::live::JobView>();
+    generator.subschema_for::<crate::service::job_view::JobListItem>();
+    generator.subschema_for::<crate::service::job_view::JobView>();
     generator.subschema_for::<service::jobs::KeyBody>();
     generator.subschema_for::<service::jobs::RecomputeBody>();
     generator.subschema_for::<service::jobs::ArchiveBody>();

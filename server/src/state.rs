@@ -100,8 +100,8 @@ pub struct AppState {
     pub hub: Arc<Hub>,
     /// The threads for office work that costs CPU.
     pub offload: Offload,
-    /// This server's part among several on one PostgreSQL database (`None` on SQLite).
-    pub(crate) fleet: Option<Arc<crate::fleet::Fleet>>,
+    /// Where office work on a device is done: here, or on the server holding its lease.
+    pub(crate) placement: crate::office::placement::Placement,
     /// Prescription versions, parsed.
     pub prescriptions: Arc<PrescriptionCache>,
     /// Password hashing, a few at a time.

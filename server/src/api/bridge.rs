@@ -3,6 +3,7 @@
 use crate::auth;
 use crate::error::{AppError, AppResult};
 use crate::live::connection;
+use crate::live::job_frame::Framer;
 use crate::state::AppState;
 use axum::extract::State;
 use axum::extract::ws::WebSocketUpgrade;
@@ -23,14 +24,20 @@ pub(crate) async fn connect(
     let tracker = state.hub.connections().clone();
     let serve = move |socket| async move {
         // On a database several servers share, the device's lease comes here first.
-        if let Some(fleet) = state.fleet.clone()
-            && let Err(e) = fleet.take(&state, device.id, true).await
-        {
+        if let Err(e) = state.placement.bridge_arrives(&state, device.id).await {
             tracing::warn!(error = %e, device = device.id, "taking the device's lease");
             connection::refuse(socket, Close::StoreFailed).await;
             return;
         }
-        connection::run(state, device, socket).await;
+        let wiring = connection::Wiring {
+            framer: Framer {
+                hub: state.hub.clone(),
+                db: state.db.clone(),
+                offload: state.offload.clone(),
+            },
+            quota: state.config.connections.device.clone(),
+        };
+        connection::run(wiring, device, socket).await;
     };
     Ok(upgrade
         // Small buffers: at fleet scale, memory per connection is the cost that matters.

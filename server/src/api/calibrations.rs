@@ -3,7 +3,7 @@
 use crate::db::{self};
 use crate::error::{AppError, AppResult};
 use crate::extract::{ApiJson, ApiQuery, Id, Ids};
-use crate::fleet::{self, Office};
+use crate::office::{self, AttachRun, DetachRun};
 use crate::service::calibrations::{self, CalibrationBody, CalibrationView, load, runs, view};
 use crate::state::AppState;
 use axum::Json;
@@ -172,28 +172,8 @@ pub(crate) async fn attach(
     Id(id): Id,
     ApiJson(body): ApiJson<AttachBody>,
 ) -> AppResult<Json<CalibrationView>> {
-    load(&state, id).await?;
-    match db::devices::get(&state.db.read, body.device_id).await? {
-        None => {
-            return Err(AppError::invalid_field(
-                "device_id",
-                format!("no device with id {}", body.device_id),
-            ));
-        }
-        Some(d) if d.revoked_ms.is_some() => {
-            return Err(AppError::invalid_field(
-                "device_id",
-                format!("device {} is revoked", body.device_id),
-            ));
-        }
-        Some(_) => {}
-    }
-    let device_id = body.device_id;
-    let op = Office::Attach {
-        calibration_id: id,
-        device_id,
-    };
-    fleet::office::<()>(&state, device_id, op).await?;
+    let op = AttachRun::check(&state, id, body.device_id).await?;
+    office::run(&state, op).await?;
     Ok(Json(view(&state, id).await?))
 }
 
@@ -202,12 +182,7 @@ pub(crate) async fn detach(
     State(state): State<AppState>,
     Id(id): Id,
 ) -> AppResult<Json<CalibrationView>> {
-    load(&state, id).await?;
-    // The run's device, or none (the work itself then says it is not recording).
-    let device_id = db::calibrations::live_of(&state.db.read, id)
-        .await?
-        .map_or(0, |live| live.device_id);
-    let op = Office::Detach { calibration_id: id };
-    fleet::office::<()>(&state, device_id, op).await?;
+    let op = DetachRun::check(&state, id).await?;
+    office::run(&state, op).await?;
     Ok(Json(view(&state, id).await?))
 }

@@ -4,8 +4,8 @@ use crate::auth::{new_secret, token_hash};
 use crate::db::{self, devices::DeviceRow};
 use crate::error::{AppError, AppResult};
 use crate::extract::{ApiJson, Id};
-use crate::fleet::{self, Office};
 use crate::live::{Attached, BridgeStatus};
+use crate::office::{self, RevokeDevice};
 use crate::service::{check_name, check_unique_name};
 use crate::state::AppState;
 use axum::Json;
@@ -135,7 +135,7 @@ pub(crate) async fn rename(
 /// the device stays listed, revoked, so its log keeps a name. The log writer does it, so
 /// nothing the device sends after it is stored, however its connection raced it.
 pub(crate) async fn revoke(State(state): State<AppState>, Id(id): Id) -> AppResult<StatusCode> {
-    let existed: bool = fleet::office(&state, id, Office::Revoke { device_id: id }).await?;
+    let existed = office::run(&state, RevokeDevice { device_id: id }).await?;
     if !existed {
         return Err(AppError::not_found("device", id));
     }

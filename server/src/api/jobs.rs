@@ -5,8 +5,9 @@ use crate::auth::{self, Access, Role};
 use crate::db::{self, jobs::JobStatus};
 use crate::error::{AppError, AppResult};
 use crate::extract::{ApiJson, ApiQuery, Id};
-use crate::live::{self, JobListItem, JobView};
+use crate::office::{self, FinishJob, PressKey, RecomputeJob, StartJob};
 use crate::service::exports::{self, Format};
+use crate::service::job_view::{self, JobListItem, JobView};
 use crate::service::jobs::{self, load};
 pub(crate) use crate::service::jobs::{JobBody, KeyBody, RecomputeBody};
 use crate::state::AppState;
@@ -32,7 +33,9 @@ pub(crate) async fn create(
     State(state): State<AppState>,
     ApiJson(body): ApiJson<JobBody>,
 ) -> AppResult<(StatusCode, Json<JobView>)> {
-    Ok((StatusCode::CREATED, Json(jobs::start(&state, body).await?)))
+    let op = StartJob::check(&state, body).await?;
+    let id = office::run(&state, op).await?;
+    Ok((StatusCode::CREATED, Json(view(&state, id).await?)))
 }
 
 /// `GET /api/v1/jobs`
@@ -43,8 +46,12 @@ pub(crate) async fn list(State(state): State<AppState>) -> AppResult<Json<Vec<Jo
 
 /// `GET /api/v1/jobs/{id}`: the live state.
 pub(crate) async fn get(State(state): State<AppState>, Id(id): Id) -> AppResult<Json<JobView>> {
-    let row = load(&state, id).await?;
-    Ok(Json(live::job_view(&state, &row).await?))
+    Ok(Json(view(&state, id).await?))
+}
+
+/// Job `id`'s view.
+async fn view(state: &AppState, id: i64) -> AppResult<JobView> {
+    job_view::view(state, &load(state, id).await?).await
 }
 
 /// `POST /api/v1/jobs/{id}/keys`
@@ -53,12 +60,18 @@ pub(crate) async fn key(
     Id(id): Id,
     ApiJson(body): ApiJson<KeyBody>,
 ) -> AppResult<Json<JobView>> {
-    Ok(Json(jobs::press_key(&state, id, body).await?))
+    let op = PressKey::check(&state, id, body).await?;
+    let press = office::run(&state, op).await?;
+    let mut view = view(&state, id).await?;
+    view.press = Some(press);
+    Ok(Json(view))
 }
 
 /// `POST /api/v1/jobs/{id}/finish`: ends the job and detaches the device.
 pub(crate) async fn finish(State(state): State<AppState>, Id(id): Id) -> AppResult<Json<JobView>> {
-    Ok(Json(jobs::finish(&state, id).await?))
+    let op = FinishJob::check(&state, id).await?;
+    office::run(&state, op).await?;
+    Ok(Json(view(&state, id).await?))
 }
 
 /// `PUT /api/v1/jobs/{id}/archived`: archives a finished job or brings it back.
@@ -77,7 +90,9 @@ pub(crate) async fn recompute(
     Id(id): Id,
     ApiJson(body): ApiJson<RecomputeBody>,
 ) -> AppResult<Json<JobView>> {
-    Ok(Json(jobs::recompute(&state, id, body).await?))
+    let op = RecomputeJob::check(&state, id, body).await?;
+    office::run(&state, op).await?;
+    Ok(Json(view(&state, id).await?))
 }
 
 /// `GET /api/v1/jobs/{id}/as-applied`: every stay in a cell while applying, in order;
@@ -162,7 +177,7 @@ impl Feed {
             }
             // A job served by another server is looked at here every REMOTE_POLL, and
             // sent when its log moved on (or a heartbeat is due).
-            let remote = self.changes.is_none() && self.state.fleet.is_some();
+            let remote = self.changes.is_none() && self.state.placement.elsewhere();
             let changed = async {
                 match &mut self.changes {
                     Some(rx) => {
@@ -196,11 +211,11 @@ impl Feed {
                     );
                 }
             }
-            let view = match self.state.hub.running_view(self.id) {
+            let view = match job_view::running_view(&self.state, self.id) {
                 Some(view) => view,
                 None => {
                     let row = db::jobs::get(&self.state.db.read, self.id).await.ok()??;
-                    let view = live::job_view(&self.state, &row).await.ok()?;
+                    let view = job_view::view(&self.state, &row).await.ok()?;
                     self.done = view.job.state != JobStatus::Running;
                     view
                 }
@@ -237,7 +252,7 @@ pub(crate) async fn live(
         ))
     })?;
     let row = load(&state, id).await?;
-    let first = live::job_view(&state, &row).await?;
+    let first = job_view::view(&state, &row).await?;
     let now = Instant::now();
     let feed = Feed {
         changes: state.hub.subscribe_job(id),

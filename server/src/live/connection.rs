@@ -10,11 +10,11 @@
 //! waits on a slow socket and an ack and its command are one syscall.
 
 use super::engine::Request;
+use super::job_frame::Framer;
 use super::job_frame::{self, Offer};
 use super::session::{Action, BootRefused, Session};
 use super::{Hub, Link, Registered};
 use crate::db::devices::DeviceRow;
-use crate::state::AppState;
 use axum::extract::ws::{CloseFrame, Message, Utf8Bytes, WebSocket};
 use futures_util::{SinkExt, StreamExt};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -38,9 +38,18 @@ enum Outbound {
     Close(Close),
 }
 
+/// What a bridge's connection works with.
+#[derive(Debug, Clone)]
+pub(crate) struct Wiring {
+    /// Builds its job frames (protocol 2); its hub is the connection's.
+    pub framer: Framer,
+    /// What its device may send a second, past its burst.
+    pub quota: crate::conn::DeviceQuota,
+}
+
 /// Serves one bridge until it leaves, is replaced or revoked, or the server stops.
-pub(crate) async fn run(state: AppState, device: DeviceRow, socket: WebSocket) {
-    let hub = state.hub.clone();
+pub(crate) async fn run(wiring: Wiring, device: DeviceRow, socket: WebSocket) {
+    let hub = wiring.framer.hub.clone();
     let Some(registered) = hub.register(device.id) else {
         // Revoked while the upgrade was under way.
         refuse(socket, Close::Revoked).await;
@@ -54,7 +63,7 @@ pub(crate) async fn run(state: AppState, device: DeviceRow, socket: WebSocket) {
     let writer = tokio::spawn(write(sink, out_rx));
     let session = Session::new(device.id, hub.epoch, Instant::now());
     let mut conn = Connection {
-        state: state.clone(),
+        wiring,
         seen: registered.seen.clone(),
         hub: hub.clone(),
         link: link.clone(),
@@ -138,7 +147,7 @@ async fn write(
 }
 
 struct Connection {
-    state: AppState,
+    wiring: Wiring,
     /// When the device was last heard, and what it speaks.
     seen: Arc<super::Seen>,
     hub: Arc<Hub>,
@@ -168,10 +177,11 @@ impl Connection {
             return;
         };
         let number = edge.latest.fetch_add(1, Ordering::SeqCst) + 1;
-        let (state, out, device_id) = (self.state.clone(), self.out.clone(), self.link.device_id);
+        let framer = self.wiring.framer.clone();
+        let (out, device_id) = (self.out.clone(), self.link.device_id);
         tokio::spawn(async move {
             let holds = edge.holds.lock().unwrap_or_else(|e| e.into_inner()).clone();
-            match job_frame::offer(&state, device_id, holds.as_ref()).await {
+            match job_frame::offer(&framer, device_id, holds.as_ref()).await {
                 Ok(offer) => {
                     if edge.latest.load(Ordering::SeqCst) != number {
                         return;
@@ -208,7 +218,7 @@ impl Connection {
         let mut asked_to_close = false;
         let timer = tokio::time::sleep(Duration::ZERO);
         tokio::pin!(timer);
-        let quota = self.state.config.connections.device.clone();
+        let quota = self.wiring.quota.clone();
         loop {
             if let Some(why) = self.act().await {
                 return Some(why);

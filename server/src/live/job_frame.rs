@@ -8,12 +8,13 @@
 //! built on an office thread: a ten-hour job is 360,000 rows to read and a prescription
 //! may be megabytes to write.
 
-use super::Attached;
 use super::replay::LogReader;
+use super::{Attached, Hub, RunningHead};
+use crate::db::Db;
 use crate::db::jobs::JobRow;
 use crate::db::log::LogDb;
 use crate::error::{AppError, AppResult};
-use crate::state::AppState;
+use crate::offload::Offload;
 use axum::body::Bytes;
 use std::collections::HashMap;
 use wheelgrid_core::edge::{JOB_CHUNK_BYTES, JOB_FORMAT, JobFrame, Position};
@@ -47,9 +48,20 @@ impl Offer {
     }
 }
 
+/// What the job frames are built with.
+#[derive(Debug, Clone)]
+pub(crate) struct Framer {
+    /// Where the running jobs are.
+    pub hub: std::sync::Arc<Hub>,
+    /// The log they are read from.
+    pub db: Db,
+    /// The office threads that read it.
+    pub offload: Offload,
+}
+
 /// What to tell a device's bridge, which says it holds `holds`.
 pub(crate) async fn offer(
-    state: &AppState,
+    framer: &Framer,
     device_id: i64,
     holds: Option<&HeldJob>,
 ) -> AppResult<Offer> {
@@ -61,7 +73,7 @@ pub(crate) async fn offer(
             reason: Some(reason),
         })
     };
-    let Some(Attached::Job(job_id)) = state.hub.attached(device_id) else {
+    let Some(Attached::Job(job_id)) = framer.hub.attached(device_id) else {
         let reason = match holds {
             Some(held) => format!(
                 "job {} is not running any more: it was finished or detached in the office",
@@ -71,7 +83,14 @@ pub(crate) async fn offer(
         };
         return Ok(none(reason));
     };
-    let Some((row, revision, last_id)) = state.hub.running_head(job_id) else {
+    let Some(RunningHead {
+        row,
+        revision,
+        last_id,
+        prescription,
+        max_rate,
+    }) = framer.hub.running_head(job_id)
+    else {
         return Ok(none(format!(
             "job {job_id} is served by another server; reconnect"
         )));
@@ -85,10 +104,8 @@ pub(crate) async fn offer(
         }));
     }
     let setup = row.setup()?;
-    let prescription = crate::cache::job_prescription(state, &row, &setup).await?;
-    let max_rate = state.config.max_rate;
-    let db = state.db.clone();
-    let bytes = state
+    let db = framer.db.clone();
+    let bytes = framer
         .offload
         .run(move || {
             let db = db.log_reader(Some(crate::offload::BUDGET))?;

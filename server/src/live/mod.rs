@@ -26,13 +26,11 @@ pub(crate) mod job_frame;
 pub(crate) mod replay;
 pub(crate) mod session;
 
-use crate::db::{Db, fleet::DeviceState, jobs::JobRow, jobs::JobStatus};
+use crate::db::{Db, fleet::DeviceState, jobs::JobRow};
 use crate::error::{AppError, AppResult};
-use crate::state::AppState;
 use replay::JobSetup;
 use serde::Serialize;
-use serde_json::{Value, json};
-use std::collections::{BTreeMap, HashMap, HashSet};
+use std::collections::{HashMap, HashSet};
 use std::sync::atomic::{AtomicBool, AtomicI64, AtomicU32, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard, OnceLock};
 use std::time::{Duration, Instant};
@@ -41,7 +39,6 @@ use tokio_util::sync::CancellationToken;
 use tokio_util::task::TaskTracker;
 use wheelgrid_core::calibration::Run;
 use wheelgrid_core::calibration_live::LiveRun;
-use wheelgrid_core::grid::ColumnShare;
 use wheelgrid_core::job::{Event, Job, JobState, Stay, Warning};
 use wheelgrid_core::odometry::Implement;
 use wheelgrid_core::units::Key;
@@ -371,6 +368,22 @@ impl Press {
     }
 }
 
+/// What a job frame is built from: a running job's row, revision and place in the log,
+/// and the rates it meters.
+#[derive(Debug, Clone)]
+pub(crate) struct RunningHead {
+    /// The stored row.
+    pub row: JobRow,
+    /// Its revision ([`JobRow::revision`]).
+    pub revision: String,
+    /// The position of the last entry fed.
+    pub last_id: i64,
+    /// The prescription it meters.
+    pub prescription: Arc<wheelgrid_core::prescription::Prescription>,
+    /// The highest rate it meters.
+    pub max_rate: f64,
+}
+
 /// A finished job's final state and record.
 #[derive(Debug, Clone)]
 pub(crate) struct FinishedJob {
@@ -446,120 +459,6 @@ pub struct BridgeStatus {
     /// through a dead link; 1, one whose controller holds the last rate it was sent.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub protocol: Option<u32>,
-}
-
-/// A job in a list, and the head of its full view: what it is, not where it is.
-#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
-pub struct JobListItem {
-    /// Id.
-    pub id: i64,
-    /// Name.
-    pub name: String,
-    /// `running` or `finished`.
-    pub state: JobStatus,
-    /// Field.
-    pub field_id: i64,
-    /// Implement.
-    pub implement_id: i64,
-    /// Device.
-    pub device_id: i64,
-    /// Created, ms since the epoch.
-    pub created_ms: i64,
-    /// Finished, ms since the epoch.
-    pub finished_ms: Option<i64>,
-    /// Archived (kept whole, out of the list's way), ms since the epoch.
-    pub archived_ms: Option<i64>,
-}
-
-impl From<&JobRow> for JobListItem {
-    fn from(r: &JobRow) -> JobListItem {
-        JobListItem {
-            id: r.id,
-            name: r.name.clone(),
-            state: r.state,
-            field_id: r.field_id,
-            implement_id: r.implement_id,
-            device_id: r.device_id,
-            created_ms: r.created_ms,
-            finished_ms: r.finished_ms,
-            archived_ms: r.archived_ms,
-        }
-    }
-}
-
-/// A job as the API answers it: the contract's live state plus what a page needs.
-#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
-#[schemars(rename = "Job")]
-pub struct JobView {
-    /// Id, name, state, field, implement, device, created and finished.
-    #[serde(flatten)]
-    pub job: JobListItem,
-    /// The calibration its coefficients came from.
-    pub calibration_id: Option<i64>,
-    /// The coefficient `u` applied to each sensor.
-    pub coefficients: BTreeMap<String, f64>,
-    /// The core's live state: phase, pass, direction, applying, distances, cell, rate,
-    /// speed, flow, area and amount (its warnings are given below, with the server's).
-    #[serde(flatten)]
-    pub work: JobState,
-    /// The columns under the implement on this pass and their shares of its width.
-    pub span: Vec<ColumnShare>,
-    /// How many stays the as-applied record has.
-    pub stays: usize,
-    /// Warnings, one per code: `outside_field`, `seq_gap`, `implausible_count`,
-    /// `sensor_disagreement`, `key_ignored`, `rate_refused`, `bridge_offline`.
-    pub warnings: Vec<Value>,
-    /// The bridge's connection.
-    pub bridge: BridgeStatus,
-    /// The last bridge message the state includes.
-    pub seq: u64,
-    /// When the server built this state, ms since the epoch: a page shows a state older
-    /// than 2 s as stale.
-    pub at_ms: i64,
-    /// In the answer to a key press: what became of it.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub press: Option<Press>,
-}
-
-impl JobView {
-    /// The view of a job's state.
-    pub(crate) fn of(
-        row: &JobRow,
-        setup: &JobSetup,
-        s: &JobState,
-        stays: usize,
-        seq: u64,
-        bridge: BridgeStatus,
-    ) -> JobView {
-        let span = match setup.field_grid() {
-            Ok(grid) => grid.span(s.pass, setup.implement.working_width_m),
-            Err(_) => Vec::new(),
-        };
-        let mut work = s.clone();
-        let mut warnings: Vec<Value> = std::mem::take(&mut work.warnings)
-            .iter()
-            .map(|w| serde_json::to_value(w).unwrap_or(Value::Null))
-            .collect();
-        if row.state == JobStatus::Running && !bridge.online {
-            warnings.push(json!({
-                "code": "bridge_offline", "count": 1, "active": true,
-                "latest": {"code": "bridge_offline", "last_seen_ms": bridge.last_seen_ms}
-            }));
-        }
-        JobView {
-            job: JobListItem::from(row),
-            calibration_id: row.calibration_id,
-            coefficients: setup.coefficients.clone(),
-            work,
-            span,
-            stays,
-            warnings,
-            bridge,
-            seq,
-            at_ms: crate::db::now_ms(),
-            press: None,
-        }
-    }
 }
 
 pub(crate) use wheelgrid_core::job::{command_of, stop_command};
@@ -847,33 +746,25 @@ impl Hub {
         lock(&self.shared).jobs.get(&job_id).cloned()
     }
 
-    /// A running job's view, if it is running.
-    pub fn running_view(&self, job_id: i64) -> Option<JobView> {
+    /// What `f` makes of a running job, if it is running here.
+    pub(crate) fn running<T>(&self, job_id: i64, f: impl FnOnce(&LiveJob) -> T) -> Option<T> {
         let job = self.live_job(job_id)?;
         let live = lock(&job);
-        let bridge = self.device_status(live.row.device_id);
-        Some(JobView::of(
-            &live.row,
-            &live.setup,
-            &live.job.state(),
-            live.job.stays().len(),
-            live.last_seq,
-            bridge,
-        ))
+        Some(f(&live))
     }
 
-    /// A running job's as-applied record, if it is running.
-    pub fn running_stays(&self, job_id: i64) -> Option<Vec<Stay>> {
-        let job = self.live_job(job_id)?;
-        let stays = lock(&job).job.stays().to_vec();
-        Some(stays)
-    }
-
-    /// A running job's row, revision and place in the log, for a job frame.
-    pub(crate) fn running_head(&self, job_id: i64) -> Option<(JobRow, String, i64)> {
+    /// A running job's head, for a job frame.
+    pub(crate) fn running_head(&self, job_id: i64) -> Option<RunningHead> {
         let job = self.live_job(job_id)?;
         let live = lock(&job);
-        Some((live.row.clone(), live.revision.clone(), live.last_id))
+        let config = live.job.config();
+        Some(RunningHead {
+            row: live.row.clone(),
+            revision: live.revision.clone(),
+            last_id: live.last_id,
+            prescription: config.prescription.clone(),
+            max_rate: config.max_rate,
+        })
     }
 
     /// A running job's place in the log, for a recomputation to start from.
@@ -913,141 +804,6 @@ impl Hub {
             None => finished.remove(&job_id),
         };
     }
-}
-
-/// A finished job, computed from the log once (on an office thread) and kept.
-pub(crate) async fn finished(state: &AppState, row: &JobRow) -> AppResult<Arc<FinishedJob>> {
-    // Kept while its setup holds: another server may have recomputed it since.
-    if let Some(done) = state.hub.finished_cached(row.id)
-        && done.row.setup == row.setup
-    {
-        return Ok(done);
-    }
-    let setup = row.setup()?;
-    let prescription = crate::cache::job_prescription(state, row, &setup).await?;
-    let config = setup.config(&prescription, state.config.max_rate)?;
-    let replayed = replay::replay_offloaded(state, config, row, row.last_log_id).await?;
-    let mut job = replayed.job;
-    job.finish();
-    let done = Arc::new(FinishedJob {
-        row: row.clone(),
-        state: job.state(),
-        stays: job.stays().to_vec(),
-        setup,
-    });
-    state.hub.keep_finished(row.id, Some(done.clone()));
-    Ok(done)
-}
-
-/// Any job's view.
-pub(crate) async fn job_view(state: &AppState, row: &JobRow) -> AppResult<JobView> {
-    if row.state == JobStatus::Running {
-        if let Some(view) = state.hub.running_view(row.id) {
-            return Ok(view);
-        }
-        if let Some(fleet) = &state.fleet {
-            return fleet.running_view(state, row).await;
-        }
-    }
-    let done = finished(state, row).await?;
-    let bridge = state.hub.device_status(row.device_id);
-    let seq = 0;
-    // The finished record is kept whole, but archiving changes the row after it.
-    let kept = JobRow {
-        archived_ms: row.archived_ms,
-        ..done.row.clone()
-    };
-    Ok(JobView::of(
-        &kept,
-        &done.setup,
-        &done.state,
-        done.stays.len(),
-        seq,
-        bridge,
-    ))
-}
-
-/// Any job's as-applied record.
-pub(crate) async fn stays(state: &AppState, row: &JobRow) -> AppResult<Vec<Stay>> {
-    if row.state == JobStatus::Running {
-        if let Some(stays) = state.hub.running_stays(row.id) {
-            return Ok(stays);
-        }
-        if let Some(fleet) = &state.fleet {
-            return fleet.running_stays(state, row).await;
-        }
-    }
-    Ok(finished(state, row).await?.stays.clone())
-}
-
-/// The running jobs (with what each is computed with) and live calibration runs, of one
-/// device or of all: what a log writer takes up when it starts or takes a lease.
-pub(crate) async fn running_on(
-    state: &AppState,
-    device_id: Option<i64>,
-) -> AppResult<(
-    Vec<(JobRow, JobSetup, wheelgrid_core::job::JobConfig)>,
-    Vec<(crate::db::calibrations::LiveRow, Implement)>,
-)> {
-    let log = state.db.clone();
-    let (running, live_runs) = tokio::task::spawn_blocking(move || {
-        let reader = log.log_reader(None)?;
-        crate::db::log::LogResult::Ok((
-            crate::db::jobs::running_now(&reader, device_id)?,
-            crate::db::calibrations::live_now(&reader, device_id)?,
-        ))
-    })
-    .await
-    .map_err(anyhow::Error::from)??;
-    let mut jobs = Vec::new();
-    for row in running {
-        let setup = row.setup()?;
-        let prescription = crate::cache::job_prescription(state, &row, &setup).await?;
-        let config = setup.config(&prescription, state.config.max_rate)?;
-        jobs.push((row, setup, config));
-    }
-    let mut runs = Vec::new();
-    for live in live_runs {
-        let implement = calibration_implement(&state.db, live.calibration_id).await?;
-        runs.push((live, implement));
-    }
-    Ok((jobs, runs))
-}
-
-/// A calibration run being recorded live (by another server), read back from its
-/// device's log: the device, and the run so far.
-pub(crate) async fn replayed_run(
-    state: &AppState,
-    calibration_id: i64,
-) -> AppResult<Option<(i64, Run)>> {
-    let Some(live) = crate::db::calibrations::live_of(&state.db.read, calibration_id).await? else {
-        return Ok(None);
-    };
-    let implement = calibration_implement(&state.db, calibration_id).await?;
-    let db = state.db.clone();
-    let run = state
-        .offload
-        .run(move || {
-            let db = db.log_reader(Some(crate::offload::BUDGET))?;
-            let (run, _) = replay::replay_run(&db, live.device_id, &implement, live.first_log_id)?;
-            crate::db::log::LogResult::Ok(run.run())
-        })
-        .await??;
-    Ok(Some((live.device_id, run)))
-}
-
-/// The implement of a calibration's setup.
-pub(crate) async fn calibration_implement(
-    db: &Db,
-    calibration_id: i64,
-) -> anyhow::Result<Implement> {
-    let row = crate::db::calibrations::get(&db.read, calibration_id)
-        .await?
-        .ok_or_else(|| anyhow::anyhow!("no calibration {calibration_id}"))?;
-    let implement = crate::db::implements::get(&db.read, row.implement_id)
-        .await?
-        .ok_or_else(|| anyhow::anyhow!("no implement {}", row.implement_id))?;
-    Ok(implement.implement()?)
 }
 
 #[cfg(test)]

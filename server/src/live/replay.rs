@@ -4,7 +4,6 @@
 //! rebuilt from the log after a restart, or recomputed with another correction, is fed
 //! exactly what the live job was fed.
 
-use crate::AppState;
 use crate::db::jobs::JobRow;
 pub(crate) use crate::db::jobs::JobSetup;
 use crate::db::log::{Boot, Entry, Kind, LogDb, LogResult, SLOTS};
@@ -195,15 +194,15 @@ pub(crate) fn replay(
 /// [`replay`] on an office thread, from a read-only connection of its own: a long log
 /// never holds an async worker or the log writer.
 pub(crate) async fn replay_offloaded(
-    state: &AppState,
+    db: &crate::db::Db,
+    offload: &crate::offload::Offload,
     config: JobConfig,
     row: &JobRow,
     last: Option<i64>,
 ) -> AppResult<Replayed> {
-    let db = state.db.clone();
+    let db = db.clone();
     let row = row.clone();
-    state
-        .offload
+    offload
         .run(move || {
             let db = db.log_reader(Some(crate::offload::BUDGET))?;
             replay(&db, config, &row, last)

@@ -428,8 +428,8 @@ async fn dashboard(
 async fn progress(state: &AppState, id: i64) -> Result<String, PageError> {
     let row = crate::service::jobs::load(state, id).await?;
     let grid = row.setup()?.grid;
-    let view = crate::live::job_view(state, &row).await?;
-    let stays = crate::live::stays(state, &row).await?;
+    let view = crate::service::job_view::view(state, &row).await?;
+    let stays = crate::service::job_view::stays(state, &row).await?;
     let cells: std::collections::BTreeSet<(u32, u32)> = stays.iter().map(|s| (s.m, s.n)).collect();
     let w = &view.work;
     let phase = serde_json::to_value(w.phase)
@@ -906,8 +906,8 @@ async fn report_page(
 ) -> PageResult {
     let row = crate::service::jobs::load(&state, id).await?;
     let data = job_data(&state, &row).await?;
-    let view = crate::live::job_view(&state, &row).await?;
-    let stays = crate::live::stays(&state, &row).await?;
+    let view = crate::service::job_view::view(&state, &row).await?;
+    let stays = crate::service::job_view::stays(&state, &row).await?;
     let all = db::calibrations::list(&state.db.read).await?;
     let correction = correction_words(&row, &view, &all);
     let calibrations = all
@@ -938,7 +938,7 @@ async fn report_page(
 /// coefficient given, or none.
 fn correction_words(
     row: &db::jobs::JobRow,
-    view: &crate::live::JobView,
+    view: &crate::service::job_view::JobView,
     calibrations: &[db::calibrations::CalibrationRow],
 ) -> String {
     let each = view

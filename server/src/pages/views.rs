@@ -2,8 +2,9 @@
 #![allow(missing_docs)] // Page views are plain data for one template each.
 
 use crate::db::{self, jobs::JobStatus};
-use crate::live::{BridgeStatus, JobView};
+use crate::live::BridgeStatus;
 use crate::service::calibrations::CalibrationView;
+use crate::service::job_view::JobView;
 use askama::Template;
 use wheelgrid_core::calibration::PLAUSIBLE_DEVIATION;
 

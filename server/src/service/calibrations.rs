@@ -1,9 +1,10 @@
 //! Calibration and validation setups with their runs: what the API's answers, the
 //! calibration pages and jobs' coefficient policy all read.
 
+use crate::db::Db;
 use crate::db::{self, Corrupt, calibrations::CalibrationRow, calibrations::NewCalibration};
 use crate::error::{AppError, AppResult};
-use crate::live::engine::Request;
+use crate::live::replay;
 use crate::service::{check_name, check_unique_name};
 use crate::state::AppState;
 use serde::{Deserialize, Serialize};
@@ -12,6 +13,7 @@ use wheelgrid_core::calibration::{
     Calibration, CalibrationKind, CalibrationReport, CalibrationSpec, CapacityQuery, PoleReading,
     Run, Statistic,
 };
+use wheelgrid_core::odometry::Implement;
 use wheelgrid_core::validate::{Checker, Invalid};
 
 /// A setup as clients send it.
@@ -119,8 +121,7 @@ pub(crate) async fn view(state: &AppState, id: i64) -> AppResult<CalibrationView
     let live = match state.hub.live_run(id) {
         Some(here) => Some(here),
         // Recorded by another server (its device's): read back from the log.
-        None if state.fleet.is_some() => crate::live::replayed_run(state, id).await?,
-        None => None,
+        None => state.placement.live_run(state, id).await?,
     };
     let live = live.map(|(device_id, run)| LiveView {
         device_id,
@@ -259,32 +260,35 @@ pub(crate) async fn supported_rows_m(
         .collect())
 }
 
-/// Starts recording a calibration run live from a device, on this server, which serves
-/// the device.
-pub(crate) async fn attach_here(
+/// A calibration run being recorded live (by another server), read back from its
+/// device's log: the device, and the run so far.
+pub(crate) async fn replayed_run(
     state: &AppState,
     calibration_id: i64,
-    device_id: i64,
-) -> AppResult<()> {
-    let implement = crate::live::calibration_implement(&state.db, calibration_id).await?;
-    state
-        .hub
-        .ask(|reply| Request::AttachCalibration {
-            calibration_id,
-            device_id,
-            implement,
-            reply,
+) -> AppResult<Option<(i64, Run)>> {
+    let Some(live) = crate::db::calibrations::live_of(&state.db.read, calibration_id).await? else {
+        return Ok(None);
+    };
+    let implement = implement_of(&state.db, calibration_id).await?;
+    let db = state.db.clone();
+    let run = state
+        .offload
+        .run(move || {
+            let db = db.log_reader(Some(crate::offload::BUDGET))?;
+            let (run, _) = replay::replay_run(&db, live.device_id, &implement, live.first_log_id)?;
+            crate::db::log::LogResult::Ok(run.run())
         })
-        .await
+        .await??;
+    Ok(Some((live.device_id, run)))
 }
 
-/// Stops recording a live run and stores it, on this server, which serves its device.
-pub(crate) async fn detach_here(state: &AppState, calibration_id: i64) -> AppResult<()> {
-    state
-        .hub
-        .ask(|reply| Request::DetachCalibration {
-            calibration_id,
-            reply,
-        })
-        .await
+/// The implement of a calibration's setup.
+pub(crate) async fn implement_of(db: &Db, calibration_id: i64) -> anyhow::Result<Implement> {
+    let row = crate::db::calibrations::get(&db.read, calibration_id)
+        .await?
+        .ok_or_else(|| anyhow::anyhow!("no calibration {calibration_id}"))?;
+    let implement = crate::db::implements::get(&db.read, row.implement_id)
+        .await?
+        .ok_or_else(|| anyhow::anyhow!("no implement {}", row.implement_id))?;
+    Ok(implement.implement()?)
 }

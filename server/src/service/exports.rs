@@ -4,7 +4,6 @@
 
 use crate::db::jobs::JobSetup;
 use crate::error::{AppError, AppResult};
-use crate::live;
 use crate::service::jobs::load;
 use crate::state::AppState;
 use wheelgrid_core::grid::{FieldGrid, LocalPoint, Origin};
@@ -88,7 +87,7 @@ pub(crate) async fn as_applied(
         }
         (_, origin) => origin,
     };
-    let stays = live::stays(state, &row).await?;
+    let stays = crate::service::job_view::stays(state, &row).await?;
     let layer = name.trim_end_matches(".zip").to_string();
     let prescription = match format {
         Format::IsoXml => Some(crate::cache::job_prescription(state, &row, &setup).await?),

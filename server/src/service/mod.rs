@@ -7,6 +7,7 @@
 pub(crate) mod calibrations;
 pub(crate) mod exports;
 pub(crate) mod fields;
+pub(crate) mod job_view;
 pub(crate) mod jobs;
 pub(crate) mod prescriptions;
 pub(crate) mod users;

@@ -12,21 +12,21 @@
 //!   the leases of a server that died with its connection at once.
 //! - **Office work** (keys, start, finish, recompute, attach, detach, revoke): done here
 //!   when this server holds the device or can take its lease; otherwise handed to the
-//!   holder as a row in `fleet_requests`, which it does and answers ([`office`]).
+//!   holder as a row in `fleet_requests`, which it does and answers ([`Fleet::place`]).
 //! - **Views and live feeds.** A running job served elsewhere is replayed here from the
 //!   log, which holds everything the job was fed, and fed what the log gains on each
 //!   look: the same state, by construction, as the holder's. Each server publishes its
 //!   devices' connections each second for the others' lists.
 
+use super::{OfficeAnswer, OfficeOp};
 use crate::db::{self, fleet::DeviceState, jobs::JobRow};
 use crate::error::{AppError, AppResult};
 use crate::live::engine::Request;
-use crate::live::{self, JobView, lock, replay};
-use crate::service;
+use crate::live::{lock, replay};
+use crate::service::job_view::JobView;
 use crate::state::AppState;
-use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
-use serde_json::{Value, json};
+use serde_json::Value;
 use sqlx::postgres::PgPool;
 use std::collections::{HashMap, HashSet};
 use std::sync::{Arc, Mutex};
@@ -53,57 +53,10 @@ const SETTLE: Duration = Duration::from_secs(2);
 /// A replica nobody looked at for this long is dropped.
 const REPLICA_IDLE: Duration = Duration::from_secs(60);
 
-/// Office work that changes what a device drives, as handed between servers.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(tag = "op", rename_all = "snake_case")]
-pub(crate) enum Office {
-    /// Start a job (answers its id).
-    Start {
-        /// The request's body.
-        body: service::jobs::JobBody,
-    },
-    /// Press a key for a running job.
-    Key {
-        /// The job.
-        job_id: i64,
-        /// The request's body.
-        body: service::jobs::KeyBody,
-    },
-    /// Finish a running job.
-    Finish {
-        /// The job.
-        job_id: i64,
-    },
-    /// Recompute a job with other corrections.
-    Recompute {
-        /// The job.
-        job_id: i64,
-        /// The request's body.
-        body: service::jobs::RecomputeBody,
-    },
-    /// Record a calibration run live from a device.
-    Attach {
-        /// The calibration.
-        calibration_id: i64,
-        /// The device.
-        device_id: i64,
-    },
-    /// Stop recording a live calibration run.
-    Detach {
-        /// The calibration.
-        calibration_id: i64,
-    },
-    /// Revoke a device (answers whether it existed).
-    Revoke {
-        /// The device.
-        device_id: i64,
-    },
-}
-
 /// What another server answered: the result, or the error it gave, by its code.
 #[derive(Debug, Serialize, Deserialize)]
 enum Answer {
-    Done(Value),
+    Done(OfficeAnswer),
     Failed {
         code: String,
         message: String,
@@ -182,7 +135,7 @@ impl Fleet {
     /// asks that server to give it up and waits. The guard keeps the device this
     /// server's while it is held.
     pub(crate) async fn take(
-        &self,
+        self: &Arc<Self>,
         state: &AppState,
         device_id: i64,
         steal: bool,
@@ -286,12 +239,9 @@ impl Fleet {
     }
 
     /// Does the office work left for a device while no server held it.
-    fn sweep(&self, state: &AppState, device_id: i64) {
-        let state = state.clone();
+    fn sweep(self: &Arc<Self>, state: &AppState, device_id: i64) {
+        let (fleet, state) = (self.clone(), state.clone());
         tokio::spawn(async move {
-            let Some(fleet) = state.fleet.clone() else {
-                return;
-            };
             match db::fleet::untaken_for(&fleet.pool, device_id).await {
                 Ok(ids) => {
                     for id in ids {
@@ -304,7 +254,7 @@ impl Fleet {
     }
 
     /// Does a request another server handed over, if this server holds its device.
-    async fn serve_request(&self, state: &AppState, id: i64) {
+    async fn serve_request(self: &Arc<Self>, state: &AppState, id: i64) {
         let device_id = match db::fleet::untaken_device(&self.pool, id).await {
             Ok(Some(device_id)) => device_id,
             Ok(None) => return,
@@ -321,8 +271,8 @@ impl Fleet {
             return;
         }
         let answer = match db::fleet::take(&self.pool, id, &self.server, fresh_since()).await {
-            Ok(Some(text)) => match serde_json::from_str::<Office>(&text) {
-                Ok(op) => answer_of(perform(state, op).await),
+            Ok(Some(text)) => match serde_json::from_str::<OfficeOp>(&text) {
+                Ok(op) => answer_of(op.perform(state).await),
                 Err(e) => answer_of(Err(AppError::BadRequest(format!(
                     "a request from another server: {e}"
                 )))),
@@ -344,7 +294,12 @@ impl Fleet {
 
     /// Hands office work to the server holding the device and waits for its answer;
     /// does it here should that server go and the lease come free.
-    async fn forward(&self, state: &AppState, device_id: i64, op: Office) -> AppResult<Value> {
+    async fn forward(
+        self: &Arc<Self>,
+        state: &AppState,
+        device_id: i64,
+        op: OfficeOp,
+    ) -> AppResult<OfficeAnswer> {
         let text = serde_json::to_string(&op).map_err(anyhow::Error::from)?;
         let id = db::fleet::ask(&self.pool, device_id, &text).await?;
         let woken = Arc::new(Notify::new());
@@ -358,13 +313,13 @@ impl Fleet {
     }
 
     async fn wait(
-        &self,
+        self: &Arc<Self>,
         state: &AppState,
         device_id: i64,
         id: i64,
-        op: Office,
+        op: OfficeOp,
         woken: &Notify,
-    ) -> AppResult<Value> {
+    ) -> AppResult<OfficeAnswer> {
         db::fleet::notify(&self.pool, db::fleet::REQUEST, id).await?;
         let deadline = Instant::now() + ANSWER_WAIT;
         let mut recheck = Instant::now() + Duration::from_secs(1);
@@ -384,7 +339,7 @@ impl Fleet {
                             .await?
                             .is_some()
                         {
-                            let done = perform(state, op).await;
+                            let done = op.perform(state).await;
                             drop(held);
                             return done;
                         }
@@ -506,6 +461,41 @@ impl Fleet {
         Ok((r.setup.clone(), now))
     }
 
+    /// Starts this server's listener and publisher.
+    pub(crate) fn start(self: &Arc<Self>, state: &AppState) {
+        tokio::spawn(self.clone().listen(state.clone()));
+        tokio::spawn(self.clone().publish(state.clone()));
+    }
+
+    /// Does office work on a device where it is served: here when this server holds the
+    /// device or can take its lease; otherwise by the server that holds it.
+    pub(crate) async fn place(
+        self: &Arc<Self>,
+        state: &AppState,
+        op: OfficeOp,
+    ) -> AppResult<OfficeAnswer> {
+        let device_id = op.device_id();
+        // An unknown device (a revocation's) is refused by the work itself.
+        if db::devices::get(&state.db.read, device_id).await?.is_none() {
+            return op.perform(state).await;
+        }
+        // Done to the end even when the client goes away: a lease half taken, or a
+        // request handed over and never cleared, would outlive it.
+        let (fleet, state) = (self.clone(), state.clone());
+        tokio::spawn(async move {
+            match fleet.take(&state, device_id, false).await? {
+                Some(held) => {
+                    let done = op.perform(&state).await;
+                    drop(held);
+                    done
+                }
+                None => fleet.forward(&state, device_id, op).await,
+            }
+        })
+        .await
+        .map_err(|e| AppError::Internal(e.into()))?
+    }
+
     /// Stops listening to the other servers (the server has stopped).
     pub(crate) fn stop(&self) {
         self.stopped.cancel();
@@ -598,22 +588,13 @@ fn fresh_since() -> i64 {
     db::now_ms() - crate::state::duration_ms(ANSWER_WAIT)
 }
 
-/// Starts this server's listener and publisher.
-pub(crate) fn start(state: &AppState) {
-    let Some(fleet) = state.fleet.clone() else {
-        return;
-    };
-    tokio::spawn(fleet.clone().listen(state.clone()));
-    tokio::spawn(fleet.publish(state.clone()));
-}
-
 /// Takes up a device whose lease was just taken: its running job and live run, replayed
 /// here off the log writer's thread.
 async fn adopt(state: &AppState, device_id: i64) -> AppResult<()> {
-    let (jobs, runs) = live::running_on(state, Some(device_id)).await?;
+    let (jobs, runs) = crate::service::jobs::running_on(state, Some(device_id)).await?;
     let mut replayed = Vec::with_capacity(jobs.len());
     for (row, setup, config) in jobs {
-        let r = replay::replay_offloaded(state, config, &row, None).await?;
+        let r = replay::replay_offloaded(&state.db, &state.offload, config, &row, None).await?;
         replayed.push((row, setup, Box::new(r)));
     }
     state
@@ -627,67 +608,8 @@ async fn adopt(state: &AppState, device_id: i64) -> AppResult<()> {
         .await
 }
 
-/// Does office work on a device: here on SQLite, or when this server holds the device
-/// or can take its lease; otherwise by the server that holds it.
-pub(crate) async fn office<T: DeserializeOwned>(
-    state: &AppState,
-    device_id: i64,
-    op: Office,
-) -> AppResult<T> {
-    let done = match state.fleet.clone() {
-        // An unknown device is refused by the work itself, with the field named.
-        Some(fleet) if db::devices::get(&state.db.read, device_id).await?.is_some() => {
-            // Done to the end even when the client goes away: a lease half taken, or a
-            // request handed over and never cleared, would outlive it.
-            let state = state.clone();
-            tokio::spawn(async move {
-                match fleet.take(&state, device_id, false).await? {
-                    Some(held) => {
-                        let done = perform(&state, op).await;
-                        drop(held);
-                        done
-                    }
-                    None => fleet.forward(&state, device_id, op).await,
-                }
-            })
-            .await
-            .map_err(|e| AppError::Internal(e.into()))?
-        }
-        _ => perform(state, op).await,
-    }?;
-    serde_json::from_value(done).map_err(|e| AppError::Internal(e.into()))
-}
-
-/// Does office work here.
-async fn perform(state: &AppState, op: Office) -> AppResult<Value> {
-    use crate::service::{calibrations, jobs};
-    Ok(match op {
-        Office::Start { body } => json!(jobs::start_here(state, body).await?),
-        Office::Key { job_id, body } => json!(jobs::press_key_here(state, job_id, body).await?),
-        Office::Finish { job_id } => json!(jobs::finish_here(state, job_id).await?),
-        Office::Recompute { job_id, body } => {
-            json!(jobs::recompute_here(state, job_id, body).await?)
-        }
-        Office::Attach {
-            calibration_id,
-            device_id,
-        } => json!(calibrations::attach_here(state, calibration_id, device_id).await?),
-        Office::Detach { calibration_id } => {
-            json!(calibrations::detach_here(state, calibration_id).await?)
-        }
-        Office::Revoke { device_id } => {
-            json!(
-                state
-                    .hub
-                    .ask(|reply| Request::Revoke { device_id, reply })
-                    .await?
-            )
-        }
-    })
-}
-
 /// Work done here, as handed back to the server that asked.
-fn answer_of(done: AppResult<Value>) -> Answer {
+fn answer_of(done: AppResult<OfficeAnswer>) -> Answer {
     match done {
         Ok(value) => Answer::Done(value),
         Err(e) => {
@@ -713,7 +635,7 @@ fn answer_of(done: AppResult<Value>) -> Answer {
 }
 
 /// Another server's answer, as this server's.
-fn answered(text: &str) -> AppResult<Value> {
+fn answered(text: &str) -> AppResult<OfficeAnswer> {
     match serde_json::from_str::<Answer>(text).map_err(anyhow::Error::from)? {
         Answer::Done(value) => Ok(value),
         Answer::Failed {

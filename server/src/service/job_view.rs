@@ -1,0 +1,209 @@
+//! A job as the API and the pages show it: its view (what it is, where it is, the
+//! warnings), its as-applied record, running here, on another server or finished.
+
+use crate::db::jobs::{JobRow, JobStatus};
+use crate::error::AppResult;
+use crate::live::{BridgeStatus, FinishedJob, Press, replay};
+use crate::state::AppState;
+use replay::JobSetup;
+use serde::Serialize;
+use serde_json::{Value, json};
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use wheelgrid_core::grid::ColumnShare;
+use wheelgrid_core::job::{JobState, Stay};
+
+/// A job in a list, and the head of its full view: what it is, not where it is.
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+pub(crate) struct JobListItem {
+    /// Id.
+    pub id: i64,
+    /// Name.
+    pub name: String,
+    /// `running` or `finished`.
+    pub state: JobStatus,
+    /// Field.
+    pub field_id: i64,
+    /// Implement.
+    pub implement_id: i64,
+    /// Device.
+    pub device_id: i64,
+    /// Created, ms since the epoch.
+    pub created_ms: i64,
+    /// Finished, ms since the epoch.
+    pub finished_ms: Option<i64>,
+    /// Archived (kept whole, out of the list's way), ms since the epoch.
+    pub archived_ms: Option<i64>,
+}
+
+impl From<&JobRow> for JobListItem {
+    fn from(r: &JobRow) -> JobListItem {
+        JobListItem {
+            id: r.id,
+            name: r.name.clone(),
+            state: r.state,
+            field_id: r.field_id,
+            implement_id: r.implement_id,
+            device_id: r.device_id,
+            created_ms: r.created_ms,
+            finished_ms: r.finished_ms,
+            archived_ms: r.archived_ms,
+        }
+    }
+}
+
+/// A job as the API answers it: the contract's live state plus what a page needs.
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+#[schemars(rename = "Job")]
+pub(crate) struct JobView {
+    /// Id, name, state, field, implement, device, created and finished.
+    #[serde(flatten)]
+    pub job: JobListItem,
+    /// The calibration its coefficients came from.
+    pub calibration_id: Option<i64>,
+    /// The coefficient `u` applied to each sensor.
+    pub coefficients: BTreeMap<String, f64>,
+    /// The core's live state: phase, pass, direction, applying, distances, cell, rate,
+    /// speed, flow, area and amount (its warnings are given below, with the server's).
+    #[serde(flatten)]
+    pub work: JobState,
+    /// The columns under the implement on this pass and their shares of its width.
+    pub span: Vec<ColumnShare>,
+    /// How many stays the as-applied record has.
+    pub stays: usize,
+    /// Warnings, one per code: `outside_field`, `seq_gap`, `implausible_count`,
+    /// `sensor_disagreement`, `key_ignored`, `rate_refused`, `bridge_offline`.
+    pub warnings: Vec<Value>,
+    /// The bridge's connection.
+    pub bridge: BridgeStatus,
+    /// The last bridge message the state includes.
+    pub seq: u64,
+    /// When the server built this state, ms since the epoch: a page shows a state older
+    /// than 2 s as stale.
+    pub at_ms: i64,
+    /// In the answer to a key press: what became of it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub press: Option<Press>,
+}
+
+impl JobView {
+    /// The view of a job's state.
+    pub(crate) fn of(
+        row: &JobRow,
+        setup: &JobSetup,
+        s: &JobState,
+        stays: usize,
+        seq: u64,
+        bridge: BridgeStatus,
+    ) -> JobView {
+        let span = match setup.field_grid() {
+            Ok(grid) => grid.span(s.pass, setup.implement.working_width_m),
+            Err(_) => Vec::new(),
+        };
+        let mut work = s.clone();
+        let mut warnings: Vec<Value> = std::mem::take(&mut work.warnings)
+            .iter()
+            .map(|w| serde_json::to_value(w).unwrap_or(Value::Null))
+            .collect();
+        if row.state == JobStatus::Running && !bridge.online {
+            warnings.push(json!({
+                "code": "bridge_offline", "count": 1, "active": true,
+                "latest": {"code": "bridge_offline", "last_seen_ms": bridge.last_seen_ms}
+            }));
+        }
+        JobView {
+            job: JobListItem::from(row),
+            calibration_id: row.calibration_id,
+            coefficients: setup.coefficients.clone(),
+            work,
+            span,
+            stays,
+            warnings,
+            bridge,
+            seq,
+            at_ms: crate::db::now_ms(),
+            press: None,
+        }
+    }
+}
+
+/// A job running here: its view, if it is.
+pub(crate) fn running_view(state: &AppState, job_id: i64) -> Option<JobView> {
+    state.hub.running(job_id, |live| {
+        let bridge = state.hub.device_status(live.row.device_id);
+        JobView::of(
+            &live.row,
+            &live.setup,
+            &live.job.state(),
+            live.job.stays().len(),
+            live.last_seq,
+            bridge,
+        )
+    })
+}
+
+/// A finished job, computed from the log once (on an office thread) and kept.
+pub(crate) async fn finished(state: &AppState, row: &JobRow) -> AppResult<Arc<FinishedJob>> {
+    // Kept while its setup holds: another server may have recomputed it since.
+    if let Some(done) = state.hub.finished_cached(row.id)
+        && done.row.setup == row.setup
+    {
+        return Ok(done);
+    }
+    let setup = row.setup()?;
+    let prescription = crate::cache::job_prescription(state, row, &setup).await?;
+    let config = setup.config(&prescription, state.config.max_rate)?;
+    let replayed =
+        replay::replay_offloaded(&state.db, &state.offload, config, row, row.last_log_id).await?;
+    let mut job = replayed.job;
+    job.finish();
+    let done = Arc::new(FinishedJob {
+        row: row.clone(),
+        state: job.state(),
+        stays: job.stays().to_vec(),
+        setup,
+    });
+    state.hub.keep_finished(row.id, Some(done.clone()));
+    Ok(done)
+}
+
+/// Any job's view.
+pub(crate) async fn view(state: &AppState, row: &JobRow) -> AppResult<JobView> {
+    if row.state == JobStatus::Running {
+        if let Some(view) = running_view(state, row.id) {
+            return Ok(view);
+        }
+        if let Some(view) = state.placement.running_view(state, row).await? {
+            return Ok(view);
+        }
+    }
+    let done = finished(state, row).await?;
+    let bridge = state.hub.device_status(row.device_id);
+    let seq = 0;
+    // The finished record is kept whole, but archiving changes the row after it.
+    let kept = JobRow {
+        archived_ms: row.archived_ms,
+        ..done.row.clone()
+    };
+    Ok(JobView::of(
+        &kept,
+        &done.setup,
+        &done.state,
+        done.stays.len(),
+        seq,
+        bridge,
+    ))
+}
+
+/// Any job's as-applied record.
+pub(crate) async fn stays(state: &AppState, row: &JobRow) -> AppResult<Vec<Stay>> {
+    if row.state == JobStatus::Running {
+        if let Some(stays) = state.hub.running(row.id, |live| live.job.stays().to_vec()) {
+            return Ok(stays);
+        }
+        if let Some(stays) = state.placement.running_stays(state, row).await? {
+            return Ok(stays);
+        }
+    }
+    Ok(finished(state, row).await?.stays.clone())
+}
