@@ -17,6 +17,24 @@ const PACKAGES: &[&str] = &["core", "server", "bridge", "bench", "tests"];
 /// shrinks.
 const API_IMPORT_ALLOWED_FOR_NOW: &[&str] = &[];
 
+/// Files with a production function over [`MAX_FN_LINES`] lines, still to split. The walk
+/// fails if one no longer has one, so the list only shrinks.
+const LONG_FN_ALLOWED_FOR_NOW: &[&str] = &[
+    "bridge/src/client.rs",
+    "core/src/as_applied.rs",
+    "core/src/prescription/geojson.rs",
+    "core/src/prescription/isoxml.rs",
+    "server/src/demo.rs",
+    "server/src/plot.rs",
+];
+
+/// Files over [`MAX_FILE_LINES`] production lines, still to split; it only shrinks too.
+const LONG_FILE_ALLOWED_FOR_NOW: &[&str] = &[
+    "core/src/job/machine.rs",
+    "server/src/db/log.rs",
+    "server/src/live/engine.rs",
+];
+
 /// Files outside `server/src/db/` allowed to hold SQL. The load tool's storage baseline
 /// inserts the server's rows with plain prepared statements on purpose: it measures raw
 /// SQLite beside the server's own log writer code, so its SQL cannot live in `db/`.
@@ -358,9 +376,9 @@ fn check_static_state(path: &str, text: &str) -> Vec<Violation> {
     found
 }
 
-/// Whether the `{...}` group opening at `open` names `api` at its top level, as in
-/// `use crate::{api, db}`.
-fn group_names_api(code: &str, open: usize) -> bool {
+/// The first of `names` the `{...}` group opening at `open` names at its top level, as
+/// `api` in `use crate::{api, db}`.
+fn group_names<'a>(code: &str, open: usize, names: &[&'a str]) -> Option<&'a str> {
     let mut depth = 0;
     let mut item = String::new();
     for c in code[open..].chars() {
@@ -371,18 +389,37 @@ fn group_names_api(code: &str, open: usize) -> bool {
         }
         let item_ends = depth == 0 || (depth == 1 && matches!(c, ',' | '{'));
         if item_ends {
-            if words(&item).first().is_some_and(|&(_, w)| w == "api") {
-                return true;
+            let first = words(&item).first().map(|&(_, w)| w);
+            if let Some(name) = names.iter().find(|n| first == Some(**n)) {
+                return Some(name);
             }
             item.clear();
             if depth == 0 {
-                return false;
+                return None;
             }
         } else {
             item.push(c);
         }
     }
-    false
+    None
+}
+
+/// Where `code` reaches `root::name` for any of `names`, directly or in a `root::{...}`
+/// group, with the name reached.
+fn paths_to<'a>(code: &str, root: &str, names: &[&'a str]) -> Vec<(usize, &'a str)> {
+    let mut found = Vec::new();
+    for name in names {
+        let direct = format!("{root}::{name}");
+        found.extend(find_word(code, &direct).map(|at| (at, *name)));
+    }
+    let group = format!("{root}::{{");
+    for at in find_word(code, &group) {
+        if let Some(name) = group_names(code, at + group.len() - 1, names) {
+            found.push((at, name));
+        }
+    }
+    found.sort();
+    found
 }
 
 /// Rule `api-imports`: handlers are the API's edge, not a library: nothing in the server
@@ -403,13 +440,7 @@ fn check_api_imports(path: &str, text: &str) -> Vec<Violation> {
     let code = mask(text).code;
     let mut found = Vec::new();
     for root in ["crate", "super", "wheelgrid_server"] {
-        let direct = format!("{root}::api");
-        let group = format!("{root}::{{");
-        let direct = find_word(&code, &direct).collect::<Vec<_>>();
-        let grouped = find_word(&code, &group)
-            .filter(|&at| group_names_api(&code, at + group.len() - 1))
-            .collect::<Vec<_>>();
-        for at in direct.into_iter().chain(grouped) {
+        for (at, _) in paths_to(&code, root, &["api"]) {
             let message = "imports `api::` outside server/src/api/: what it needs belongs \
                            below the API (db::, core, a service)"
                 .to_string();
@@ -418,6 +449,208 @@ fn check_api_imports(path: &str, text: &str) -> Vec<Violation> {
     }
     found.sort_by_key(|v| v.line);
     found
+}
+
+/// What `server/src/db/` may reach of the rest of the server: nothing. It is the bottom
+/// of the server, below `auth`, the state, the services and the live side, which all
+/// use it.
+const ABOVE_DB: &[&str] = &[
+    "api",
+    "auth",
+    "cache",
+    "calibrate",
+    "cli",
+    "conn",
+    "demo",
+    "edge",
+    "error",
+    "extract",
+    "guard",
+    "live",
+    "office",
+    "offload",
+    "openapi",
+    "pages",
+    "plot",
+    "service",
+    "state",
+    "tls",
+];
+
+/// Rule `db-imports`: the database layer imports nothing above it (a stored name's enum,
+/// such as `Role`, lives beside its column). Its tests may.
+fn check_db_imports(path: &str, text: &str) -> Vec<Violation> {
+    if !path.starts_with("server/src/db/") {
+        return Vec::new();
+    }
+    let code = mask(production(text)).code;
+    paths_to(&code, "crate", ABOVE_DB)
+        .into_iter()
+        .map(|(at, name)| {
+            let message = format!(
+                "server/src/db/ reaches `crate::{name}`, which is above it: move what it \
+                 needs into db/ (or pass it in)"
+            );
+            violation(path, &code, at, "db-imports", message)
+        })
+        .collect()
+}
+
+/// What the live side may not see: the office's state, the prescription cache, the
+/// placement of office work, the services and the adapters above them.
+const ABOVE_LIVE: &[&str] = &["state", "cache", "office", "service", "api", "pages"];
+
+/// Rule `live-imports`: `server/src/live/` is given the hub, the database and the office
+/// threads; it never sees `AppState`, the cache, the fleet or the services.
+fn check_live_imports(path: &str, text: &str) -> Vec<Violation> {
+    if !path.starts_with("server/src/live/") {
+        return Vec::new();
+    }
+    let code = mask(text).code;
+    let mut found: Vec<Violation> = paths_to(&code, "crate", ABOVE_LIVE)
+        .into_iter()
+        .map(|(at, name)| {
+            let message = format!(
+                "the live side reaches `crate::{name}`: give it what it needs (the hub, the \
+                 database, the office threads) instead"
+            );
+            violation(path, &code, at, "live-imports", message)
+        })
+        .collect();
+    for word in ["AppState", "Fleet", "Placement"] {
+        for at in find_word(&code, word) {
+            let message = format!("the live side names `{word}`");
+            found.push(violation(path, &code, at, "live-imports", message));
+        }
+    }
+    found.sort_by_key(|v| v.line);
+    found
+}
+
+/// Where office work's placement (and the fleet behind it) may be named: its seam,
+/// `server/src/office/`, and the wiring that holds it.
+const PLACEMENT_SEAM: &[&str] = &["server/src/state.rs", "server/src/lib.rs"];
+
+/// Rule `placement`: the fleet and the placement type are named only inside the seam
+/// (`server/src/office/`) and the wiring (`state.rs`, `lib.rs`); everything else asks
+/// `state.placement`, never whether there is a fleet.
+fn check_placement(path: &str, text: &str) -> Vec<Violation> {
+    if !path.starts_with("server/src/")
+        || path.starts_with("server/src/office/")
+        || PLACEMENT_SEAM.contains(&path)
+    {
+        return Vec::new();
+    }
+    let code = mask(text).code;
+    let mut found = Vec::new();
+    for word in ["Fleet", "Placement", "office::fleet", "office::placement"] {
+        for at in find_word(&code, word) {
+            let message = format!(
+                "`{word}` outside the placement seam: ask `state.placement` (server/src/office/placement.rs)"
+            );
+            found.push(violation(path, &code, at, "placement", message));
+        }
+    }
+    found.sort_by_key(|v| v.line);
+    found
+}
+
+/// The longest production function, in lines, of the server, the core and the bridge.
+const MAX_FN_LINES: usize = 120;
+/// The longest production file, in lines before its tests.
+const MAX_FILE_LINES: usize = 1000;
+
+/// Whether `path` is production code of the server, the core or the bridge.
+fn is_production(path: &str) -> bool {
+    let in_scope = ["server/src/", "core/src/", "bridge/src/"]
+        .iter()
+        .any(|p| path.starts_with(p));
+    let name = path.rsplit('/').next().unwrap_or(path);
+    in_scope && name != "tests.rs" && !name.ends_with("_tests.rs")
+}
+
+/// A file's production part: what comes before its `#[cfg(test)]` module.
+fn production(text: &str) -> &str {
+    match text.find("\n#[cfg(test)]") {
+        Some(at) => &text[..at + 1],
+        None => text,
+    }
+}
+
+/// Each production function of `code` (masked) with where its `fn` is and how many lines
+/// it spans, from its `fn` to its closing brace.
+fn functions(code: &str) -> Vec<(usize, &str, usize)> {
+    let mut out = Vec::new();
+    for at in find_word(code, "fn") {
+        let rest = &code[at + 2..];
+        let name_len = rest.trim_start().find(|c: char| !is_ident(c)).unwrap_or(0);
+        let gap = rest.len() - rest.trim_start().len();
+        if name_len == 0 || gap == 0 {
+            continue; // `fn(` in a type
+        }
+        let name = &rest[gap..gap + name_len];
+        // The body opens at the first `{` outside the signature's brackets; a `;` first
+        // is a declaration without one.
+        let (mut depth, mut open) = (0i32, None);
+        for (i, c) in rest.char_indices() {
+            match c {
+                '(' | '[' => depth += 1,
+                ')' | ']' => depth -= 1,
+                ';' if depth == 0 => break,
+                '{' if depth == 0 => {
+                    open = Some(at + 2 + i);
+                    break;
+                }
+                _ => {}
+            }
+        }
+        let Some(open) = open else { continue };
+        let mut braces = 0i32;
+        let close = code[open..].char_indices().find_map(|(i, c)| {
+            match c {
+                '{' => braces += 1,
+                '}' => braces -= 1,
+                _ => {}
+            }
+            (braces == 0).then_some(open + i)
+        });
+        let Some(close) = close else { continue };
+        out.push((at, name, code[at..=close].matches('\n').count() + 1));
+    }
+    out
+}
+
+/// Rule `long-fn`: no production function over [`MAX_FN_LINES`] lines.
+fn check_long_fn(path: &str, text: &str) -> Vec<Violation> {
+    if !is_production(path) {
+        return Vec::new();
+    }
+    let code = mask(production(text)).code;
+    functions(&code)
+        .into_iter()
+        .filter(|&(_, _, lines)| lines > MAX_FN_LINES)
+        .map(|(at, name, lines)| {
+            let message = format!(
+                "`{name}` is {lines} lines (at most {MAX_FN_LINES}): split it where its parts have names"
+            );
+            violation(path, &code, at, "long-fn", message)
+        })
+        .collect()
+}
+
+/// Rule `long-file`: no production file over [`MAX_FILE_LINES`] lines before its tests.
+fn check_long_file(path: &str, text: &str) -> Vec<Violation> {
+    if !is_production(path) {
+        return Vec::new();
+    }
+    let lines = production(text).lines().count();
+    if lines <= MAX_FILE_LINES {
+        return Vec::new();
+    }
+    let message = format!(
+        "{lines} production lines (at most {MAX_FILE_LINES}): split it into modules whose parts have names"
+    );
+    vec![violation(path, text, 0, "long-file", message)]
 }
 
 /// Rule `module-doc`: every Rust file opens with a `//!` line saying what it is for.
@@ -453,11 +686,16 @@ fn rust_files(root: &Path, dir: &Path, out: &mut Vec<String>) {
 /// Checks `file` against every rule, leaving out the violations `allowed` (rule, files)
 /// expects, and reporting a file `allowed` lists that no longer breaks its rule.
 fn check_file(path: &str, text: &str, allowed: &[(&'static str, &[&str])]) -> Vec<Violation> {
-    let checks: [fn(&str, &str) -> Vec<Violation>; 5] = [
+    let checks: [fn(&str, &str) -> Vec<Violation>; 10] = [
         check_sql,
         check_core_io,
         check_static_state,
         check_api_imports,
+        check_db_imports,
+        check_live_imports,
+        check_placement,
+        check_long_fn,
+        check_long_file,
         check_module_doc,
     ];
     let mut found: Vec<Violation> = checks.iter().flat_map(|check| check(path, text)).collect();
@@ -501,6 +739,8 @@ fn the_tree_keeps_its_invariants() {
     let allowed: &[(&'static str, &[&str])] = &[
         ("api-imports", API_IMPORT_ALLOWED_FOR_NOW),
         ("sql", SQL_ALLOWED),
+        ("long-fn", LONG_FN_ALLOWED_FOR_NOW),
+        ("long-file", LONG_FILE_ALLOWED_FOR_NOW),
     ];
     for (_, list) in allowed {
         for file in *list {
@@ -629,6 +869,105 @@ use crate::api_client;
     assert!(check_api_imports("server/src/openapi.rs", text).is_empty());
     // The load tool has an `api` module of its own.
     assert!(check_api_imports("bench/src/office.rs", text).is_empty());
+}
+
+#[test]
+fn the_database_layer_reaching_above_it_is_found() {
+    let text = r#"//! Users.
+use crate::auth::Role;
+use super::Pool;
+use crate::{db::now_ms, state::AppState};
+/// Not `crate::auth` in a comment.
+fn f() { let _ = crate::db::now_ms(); }
+#[cfg(test)]
+mod tests { use crate::error::AppError; }
+"#;
+    let found = check_db_imports("server/src/db/users.rs", text);
+    assert_eq!(
+        lines(&found),
+        [
+            "server/src/db/users.rs:2 [db-imports]",
+            "server/src/db/users.rs:4 [db-imports]",
+        ]
+    );
+    assert!(found[1].message.contains("`crate::state`"), "{}", found[1]);
+    assert!(check_db_imports("server/src/auth.rs", text).is_empty());
+}
+
+#[test]
+fn the_live_side_seeing_the_state_cache_or_fleet_is_found() {
+    let text = r#"//! A connection.
+use crate::db::log::NewEntry;
+use crate::state::AppState;
+use crate::{conn, cache};
+fn f(p: &crate::office::placement::Placement) {}
+/// The `AppState` is not for here.
+fn g() {}
+"#;
+    let found = check_live_imports("server/src/live/connection.rs", text);
+    assert_eq!(
+        lines(&found),
+        [
+            "server/src/live/connection.rs:3 [live-imports]",
+            "server/src/live/connection.rs:3 [live-imports]",
+            "server/src/live/connection.rs:4 [live-imports]",
+            "server/src/live/connection.rs:5 [live-imports]",
+            "server/src/live/connection.rs:5 [live-imports]",
+        ]
+    );
+    assert!(check_live_imports("server/src/service/jobs.rs", text).is_empty());
+}
+
+#[test]
+fn the_fleet_named_outside_its_seam_is_found() {
+    let text = r#"//! Devices.
+use crate::office::{self, RevokeDevice};
+use crate::db::fleet::DeviceState;
+fn f(state: &AppState) {
+    if let crate::office::placement::Placement::Fleet(fleet) = &state.placement {}
+    let _ = state.placement.elsewhere();
+}
+"#;
+    let found = check_placement("server/src/api/devices.rs", text);
+    assert_eq!(
+        lines(&found),
+        [
+            "server/src/api/devices.rs:5 [placement]",
+            "server/src/api/devices.rs:5 [placement]",
+            "server/src/api/devices.rs:5 [placement]",
+        ]
+    );
+    assert!(check_placement("server/src/office/placement.rs", text).is_empty());
+    assert!(check_placement("server/src/lib.rs", text).is_empty());
+}
+
+#[test]
+fn long_functions_and_files_are_found_in_production_code_only() {
+    let body = "    let x = 1;\n".repeat(MAX_FN_LINES - 2);
+    let text = format!(
+        "//! Long.\nfn short(x: [u8; 2]) -> [u8; 2] {{ x }}\ntype F = fn(&str) -> bool;\n\
+         trait T {{ fn declared(&self); }}\nfn long() {{\n{body}    {{ \"}}\" }}\n}}\n\
+         fn exactly() {{\n{}}}\n#[cfg(test)]\nmod tests {{ fn long_test() {{\n{body}{body}}} }}\n",
+        "    let x = 1;\n".repeat(MAX_FN_LINES - 3),
+    );
+    let found = check_long_fn("server/src/live/engine.rs", &text);
+    assert_eq!(lines(&found), ["server/src/live/engine.rs:5 [long-fn]"]);
+    assert!(
+        found[0].message.contains("`long` is 121 lines"),
+        "{}",
+        found[0]
+    );
+    assert!(check_long_fn("tests/tests/harness.rs", &text).is_empty());
+    assert!(check_long_fn("server/src/live/engine/tests.rs", &text).is_empty());
+    let file = "//! Big.\n".to_string() + &"fn f() {}\n".repeat(MAX_FILE_LINES);
+    let found = check_long_file("core/src/job/machine.rs", &file);
+    assert_eq!(lines(&found), ["core/src/job/machine.rs:1 [long-file]"]);
+    let tested = "//! Fits.\n".to_string()
+        + &"fn f() {}\n".repeat(MAX_FILE_LINES - 1)
+        + "#[cfg(test)]\nmod tests {\n"
+        + &"fn t() {}\n".repeat(MAX_FILE_LINES)
+        + "}\n";
+    assert!(check_long_file("core/src/job/machine.rs", &tested).is_empty());
 }
 
 #[test]

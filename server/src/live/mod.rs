@@ -707,8 +707,9 @@ impl Hub {
         match shared.elsewhere.get(&device_id) {
             Some(there) if !here.connected => {
                 let quiet = crate::db::now_ms() - there.last_seen_ms.unwrap_or(0);
+                let offline_after = OFFLINE_AFTER.as_millis() as i64;
                 BridgeStatus {
-                    online: there.connected && quiet <= crate::state::duration_ms(OFFLINE_AFTER),
+                    online: there.connected && quiet <= offline_after,
                     connected: there.connected,
                     last_seen_ms: there.last_seen_ms.or(here.last_seen_ms),
                     protocol: here.protocol,
