@@ -43,7 +43,7 @@ pub(crate) struct DeviceView {
     /// Its connection now.
     pub bridge: BridgeStatus,
     /// What it drives: `{"job": id}` or `{"calibration": id}`, `null` when nothing.
-    pub attached: Option<serde_json::Value>,
+    pub attached: Option<AttachedView>,
     /// How many messages its log holds (in single answers, not lists).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub messages: Option<i64>,
@@ -52,11 +52,21 @@ pub(crate) struct DeviceView {
     pub warnings: Option<Vec<crate::db::log::DeviceWarning>>,
 }
 
+/// What a device drives, as its view shows it.
+#[derive(Debug, Clone, Copy, Serialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub(crate) enum AttachedView {
+    /// A running job, by id.
+    Job(i64),
+    /// A calibration run being recorded, by the calibration's id.
+    Calibration(i64),
+}
+
 impl DeviceView {
     fn of(state: &AppState, row: &DeviceRow, token: Option<String>) -> DeviceView {
         let attached = state.hub.attached(row.id).map(|a| match a {
-            Attached::Job(id) => serde_json::json!({ "job": id }),
-            Attached::Calibration(id) => serde_json::json!({ "calibration": id }),
+            Attached::Job(id) => AttachedView::Job(id),
+            Attached::Calibration(id) => AttachedView::Calibration(id),
         });
         let bridge = state.hub.device_status(row.id);
         DeviceView {

@@ -303,9 +303,9 @@ pub(crate) async fn me(Extension(me): Extension<Principal>) -> Json<MeView> {
     Json(MeView {
         user_id: me.user_id,
         via: if me.session.is_some() {
-            "session"
+            Via::Session
         } else {
-            "token"
+            Via::Token
         },
         username: me.username,
         role: me.role,
@@ -326,15 +326,15 @@ pub(crate) struct MeView {
     /// Whether they must choose a new password before anything else.
     must_change_password: bool,
     /// `session` (a signed-in browser) or `token` (an API token).
-    #[schemars(with = "Via")]
-    via: &'static str,
+    via: Via,
 }
 
 /// How a caller is signed in.
-#[derive(schemars::JsonSchema)]
+#[derive(Debug, Clone, Copy, Serialize, schemars::JsonSchema)]
 #[serde(rename_all = "lowercase")]
-#[allow(dead_code)]
 enum Via {
+    /// A signed-in browser.
     Session,
+    /// An API token.
     Token,
 }

@@ -39,6 +39,21 @@ pub struct CalibrationRow {
     pub created_ms: i64,
 }
 
+/// The name `calibrations.kind` stores a kind by.
+pub fn kind_name(kind: CalibrationKind) -> &'static str {
+    match kind {
+        CalibrationKind::Calibration => "calibration",
+        CalibrationKind::Validation => "validation",
+    }
+}
+
+/// The kind a stored name names.
+pub fn kind_of(name: &str) -> Option<CalibrationKind> {
+    [CalibrationKind::Calibration, CalibrationKind::Validation]
+        .into_iter()
+        .find(|k| kind_name(*k) == name)
+}
+
 /// A calibration as written.
 #[derive(Debug, Clone)]
 pub struct NewCalibration {
@@ -49,7 +64,7 @@ pub struct NewCalibration {
     /// `b`.
     pub pole_spacing_m: f64,
     /// Kind.
-    pub kind: String,
+    pub kind: CalibrationKind,
     /// JSON array.
     pub sensors: String,
     /// JSON object.
@@ -82,7 +97,7 @@ pub async fn insert(pool: &Pool, c: &NewCalibration) -> sqlx::Result<i64> {
     .bind(&c.name)
     .bind(c.implement_id)
     .bind(c.pole_spacing_m)
-    .bind(&c.kind)
+    .bind(kind_name(c.kind))
     .bind(&c.sensors)
     .bind(&c.coefficients)
     .bind(now_ms())
@@ -241,10 +256,8 @@ impl CalibrationRow {
         let corrupt = |what: &str, e: &dyn std::fmt::Display| {
             Corrupt::new("calibration", self.id, format!("{what}: {e}"))
         };
-        let kind = match self.kind.as_str() {
-            "validation" => CalibrationKind::Validation,
-            _ => CalibrationKind::Calibration,
-        };
+        let kind = kind_of(&self.kind)
+            .ok_or_else(|| corrupt("kind", &format!("unknown kind '{}'", self.kind)))?;
         let spec = CalibrationSpec {
             kind,
             pole_spacing_m: self.pole_spacing_m,

@@ -103,8 +103,8 @@ pub struct NewJob {
     pub calibration_id: Option<i64>,
     /// The coefficient given instead.
     pub coefficient: Option<f64>,
-    /// `forward` or `reverse`.
-    pub start_direction: String,
+    /// The first pass's direction.
+    pub start_direction: wheelgrid_core::units::Direction,
     /// Its setup's JSON.
     pub setup: String,
     /// The prescription version it is computed with.

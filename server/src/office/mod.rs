@@ -270,7 +270,7 @@ impl StartJob {
             device_id: self.device_id,
             calibration_id: self.calibration_id,
             coefficient: self.coefficient,
-            start_direction: self.setup.start_direction.as_str().to_string(),
+            start_direction: self.setup.start_direction,
             setup: serde_json::to_string(&self.setup).map_err(anyhow::Error::from)?,
             prescription_version_id: self.prescription_version_id,
             first_log_id: 0,

@@ -207,15 +207,11 @@ pub(crate) async fn create(state: &AppState, body: CalibrationBody) -> AppResult
         }
     }
     c.finish(())?;
-    let kind = match body.kind {
-        CalibrationKind::Calibration => "calibration",
-        CalibrationKind::Validation => "validation",
-    };
     let row = NewCalibration {
         name: body.name.trim().to_string(),
         implement_id: body.implement_id,
         pole_spacing_m: body.pole_spacing_m,
-        kind: kind.to_string(),
+        kind: body.kind,
         sensors: serde_json::to_string(&sensors).map_err(anyhow::Error::from)?,
         coefficients: serde_json::to_string(&body.coefficients).map_err(anyhow::Error::from)?,
     };

@@ -7,7 +7,6 @@ use crate::live::{BridgeStatus, FinishedJob, Press, replay};
 use crate::state::AppState;
 use replay::JobSetup;
 use serde::Serialize;
-use serde_json::{Value, json};
 use std::collections::BTreeMap;
 use std::sync::Arc;
 use wheelgrid_core::grid::ColumnShare;
@@ -73,7 +72,7 @@ pub(crate) struct JobView {
     pub stays: usize,
     /// Warnings, one per code: `outside_field`, `seq_gap`, `implausible_count`,
     /// `sensor_disagreement`, `key_ignored`, `rate_refused`, `bridge_offline`.
-    pub warnings: Vec<Value>,
+    pub warnings: Vec<JobWarning>,
     /// The bridge's connection.
     pub bridge: BridgeStatus,
     /// The last bridge message the state includes.
@@ -84,6 +83,41 @@ pub(crate) struct JobView {
     /// In the answer to a key press: what became of it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub press: Option<Press>,
+}
+
+/// A warning in a job's view: the core's, one per code, or the server's own.
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+#[serde(untagged)]
+pub(crate) enum JobWarning {
+    /// The job's, as the core summarises them.
+    Job(wheelgrid_core::job::WarningSummary),
+    /// The running job's bridge is not heard.
+    BridgeOffline(BridgeOffline),
+}
+
+/// The code of [`BridgeOffline`].
+const BRIDGE_OFFLINE: &str = "bridge_offline";
+
+/// A running job's bridge has not been heard for 5 s, shaped like the core's summaries.
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+pub(crate) struct BridgeOffline {
+    /// `bridge_offline`.
+    pub code: &'static str,
+    /// Always 1: it is the state now, not a count of events.
+    pub count: u64,
+    /// Always true.
+    pub active: bool,
+    /// Since when.
+    pub latest: OfflineSince,
+}
+
+/// When a bridge was last heard.
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+pub(crate) struct OfflineSince {
+    /// `bridge_offline`.
+    pub code: &'static str,
+    /// When the last frame arrived, ms since the epoch.
+    pub last_seen_ms: Option<i64>,
 }
 
 impl JobView {
@@ -101,14 +135,19 @@ impl JobView {
             Err(_) => Vec::new(),
         };
         let mut work = s.clone();
-        let mut warnings: Vec<Value> = std::mem::take(&mut work.warnings)
-            .iter()
-            .map(|w| serde_json::to_value(w).unwrap_or(Value::Null))
+        let mut warnings: Vec<JobWarning> = std::mem::take(&mut work.warnings)
+            .into_iter()
+            .map(JobWarning::Job)
             .collect();
         if row.state == JobStatus::Running && !bridge.online {
-            warnings.push(json!({
-                "code": "bridge_offline", "count": 1, "active": true,
-                "latest": {"code": "bridge_offline", "last_seen_ms": bridge.last_seen_ms}
+            warnings.push(JobWarning::BridgeOffline(BridgeOffline {
+                code: BRIDGE_OFFLINE,
+                count: 1,
+                active: true,
+                latest: OfflineSince {
+                    code: BRIDGE_OFFLINE,
+                    last_seen_ms: bridge.last_seen_ms,
+                },
             }));
         }
         JobView {
