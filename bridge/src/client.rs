@@ -374,6 +374,117 @@ async fn connect(
     Ok(socket)
 }
 
+/// Says hello on a new connection and waits for the welcome: answers the highest seq of
+/// `boot` the server has stored, or how the session ended before it began.
+async fn greet(
+    config: &ClientConfig,
+    socket: &mut Socket,
+    boot: &str,
+    claim: &Arc<Mutex<Option<HeldJob>>>,
+    edge: &crate::edge::Inlet,
+    protocol: &mut u32,
+) -> anyhow::Result<Result<u64, Ended>> {
+    let job = match *protocol {
+        PROTOCOL_EDGE => claim.lock().unwrap_or_else(|e| e.into_inner()).clone(),
+        _ => None,
+    };
+    let hello = BridgeMessage::Hello(Hello {
+        protocol: *protocol,
+        boot: boot.to_string(),
+        sensors: config.sensors.clone(),
+        job,
+    });
+    socket.send(Message::text(hello.to_json())).await?;
+    loop {
+        let frame = tokio::time::timeout(Duration::from_secs(10), socket.next())
+            .await
+            .map_err(|_| anyhow::anyhow!("no welcome within 10 s"))?;
+        match frame {
+            Some(Ok(Message::Text(text))) => match serde_json::from_str::<ServerMessage>(&text) {
+                Ok(ServerMessage::Welcome {
+                    last_seq, protocol, ..
+                }) => {
+                    let _ = edge.send(ToEdge::Protocol(protocol));
+                    return Ok(Ok(last_seq));
+                }
+                Ok(ServerMessage::Error(e))
+                    if e.code == ErrorCode::UnsupportedProtocol && *protocol == PROTOCOL_EDGE =>
+                {
+                    // A server from before the job on the implement: the rate comes from it.
+                    *protocol = PROTOCOL_VERSION;
+                    let _ = edge.send(ToEdge::Protocol(PROTOCOL_VERSION));
+                    return Ok(Err(Ended::Reconnect(format!("{e}; speaking protocol 1"))));
+                }
+                Ok(ServerMessage::Error(e)) => anyhow::bail!("the server refused hello: {e}"),
+                _ => continue,
+            },
+            Some(Ok(Message::Close(frame))) => {
+                return Ok(Err(Ended::Reconnect(format!(
+                    "closed before welcome: {frame:?}"
+                ))));
+            }
+            Some(Ok(_)) => continue,
+            Some(Err(e)) => return Err(e.into()),
+            None => anyhow::bail!("closed before welcome"),
+        }
+    }
+}
+
+/// What a session's messages from the server go to.
+struct Seen<'a> {
+    spool: &'a mut Spool,
+    boot: &'a str,
+    edge: &'a crate::edge::Inlet,
+    /// A job's binary frames so far, before the `job` notice naming their length.
+    job_bytes: &'a mut Vec<u8>,
+}
+
+impl Seen<'_> {
+    /// Takes one message from the server: acks move the window on (`acked`, `sent`),
+    /// commands, jobs, notices and presses go to the edge. Answers how the session
+    /// ends, when a message ends it.
+    fn message(
+        self,
+        message: ServerMessage,
+        acked: &mut u64,
+        sent: &mut u64,
+    ) -> anyhow::Result<Option<Ended>> {
+        match message {
+            ServerMessage::Ack { seq } => {
+                *acked = (*acked).max(seq);
+                *sent = (*sent).max(*acked);
+                self.spool.ack(self.boot, seq)?;
+            }
+            ServerMessage::Command(c) => {
+                let _ = self.edge.send(ToEdge::Command(c));
+            }
+            ServerMessage::Job(notice) => match notice.bytes {
+                Some(bytes) if bytes == self.job_bytes.len() as u64 => {
+                    let _ = self.edge.send(ToEdge::Job(std::mem::take(self.job_bytes)));
+                }
+                Some(bytes) => {
+                    tracing::warn!(
+                        "a job of {bytes} bytes came as {} bytes: dropped, it is sent again on reconnecting",
+                        self.job_bytes.len()
+                    );
+                    self.job_bytes.clear();
+                    return Ok(Some(Ended::Reconnect("a job came cut short".into())));
+                }
+                None => {
+                    self.job_bytes.clear();
+                    let _ = self.edge.send(ToEdge::Notice(notice));
+                }
+            },
+            ServerMessage::Press(press) => {
+                let _ = self.edge.send(ToEdge::Press(press));
+            }
+            ServerMessage::Error(e) => tracing::warn!("the server says: {e}"),
+            ServerMessage::Welcome { .. } => {}
+        }
+        Ok(None)
+    }
+}
+
 async fn session(
     config: &ClientConfig,
     mut socket: Socket,
@@ -390,49 +501,9 @@ async fn session(
         protocol,
     } = ends;
     let boot = spool.next_boot();
-    let job = match **protocol {
-        PROTOCOL_EDGE => claim.lock().unwrap_or_else(|e| e.into_inner()).clone(),
-        _ => None,
-    };
-    let hello = BridgeMessage::Hello(Hello {
-        protocol: **protocol,
-        boot: boot.clone(),
-        sensors: config.sensors.clone(),
-        job,
-    });
-    socket.send(Message::text(hello.to_json())).await?;
-    let last_seq = loop {
-        let frame = tokio::time::timeout(Duration::from_secs(10), socket.next())
-            .await
-            .map_err(|_| anyhow::anyhow!("no welcome within 10 s"))?;
-        match frame {
-            Some(Ok(Message::Text(text))) => match serde_json::from_str::<ServerMessage>(&text) {
-                Ok(ServerMessage::Welcome {
-                    last_seq, protocol, ..
-                }) => {
-                    let _ = edge.send(ToEdge::Protocol(protocol));
-                    break last_seq;
-                }
-                Ok(ServerMessage::Error(e))
-                    if e.code == ErrorCode::UnsupportedProtocol && **protocol == PROTOCOL_EDGE =>
-                {
-                    // A server from before the job on the implement: the rate comes from it.
-                    **protocol = PROTOCOL_VERSION;
-                    let _ = edge.send(ToEdge::Protocol(PROTOCOL_VERSION));
-                    return Ok(Ended::Reconnect(format!("{e}; speaking protocol 1")));
-                }
-                Ok(ServerMessage::Error(e)) => anyhow::bail!("the server refused hello: {e}"),
-                _ => continue,
-            },
-            Some(Ok(Message::Close(frame))) => {
-                return Ok(Ended::Reconnect(format!(
-                    "closed before welcome: {frame:?}"
-                )));
-            }
-            Some(Ok(_)) => continue,
-            Some(Err(e)) => return Err(e.into()),
-            None => anyhow::bail!("closed before welcome"),
-        }
+    let last_seq = match greet(config, &mut socket, &boot, claim, edge, protocol).await? {
+        Ok(last_seq) => last_seq,
+        Err(ended) => return Ok(ended),
     };
     spool.ack(&boot, last_seq)?;
     tracing::info!(boot, last_seq, pending = spool.pending_len(), "connected");
@@ -478,38 +549,14 @@ async fn session(
                 return Ok(Ended::Reconnect("out of the dead spot".into()));
             }
             frame = socket.next() => match frame {
-                Some(Ok(Message::Text(text))) => match serde_json::from_str::<ServerMessage>(&text) {
-                    Ok(ServerMessage::Ack { seq }) => {
-                        acked = acked.max(seq);
-                        sent = sent.max(acked);
-                        spool.ack(&boot, seq)?;
+                Some(Ok(Message::Text(text))) => {
+                    let server = serde_json::from_str::<ServerMessage>(&text);
+                    let Ok(message) = server else { continue };
+                    let seen = Seen { spool, boot: &boot, edge, job_bytes: &mut job_bytes };
+                    if let Some(ended) = seen.message(message, &mut acked, &mut sent)? {
+                        return Ok(ended);
                     }
-                    Ok(ServerMessage::Command(c)) => {
-                        let _ = edge.send(ToEdge::Command(c));
-                    }
-                    Ok(ServerMessage::Job(notice)) => match notice.bytes {
-                        Some(bytes) if bytes == job_bytes.len() as u64 => {
-                            let _ = edge.send(ToEdge::Job(std::mem::take(&mut job_bytes)));
-                        }
-                        Some(bytes) => {
-                            tracing::warn!(
-                                "a job of {bytes} bytes came as {} bytes: dropped, it is sent again on reconnecting",
-                                job_bytes.len()
-                            );
-                            job_bytes.clear();
-                            return Ok(Ended::Reconnect("a job came cut short".into()));
-                        }
-                        None => {
-                            job_bytes.clear();
-                            let _ = edge.send(ToEdge::Notice(notice));
-                        }
-                    },
-                    Ok(ServerMessage::Press(press)) => {
-                        let _ = edge.send(ToEdge::Press(press));
-                    }
-                    Ok(ServerMessage::Error(e)) => tracing::warn!("the server says: {e}"),
-                    Ok(ServerMessage::Welcome { .. }) | Err(_) => {}
-                },
+                }
                 Some(Ok(Message::Binary(bytes))) => {
                     if job_bytes.len() + bytes.len() > MAX_JOB_BYTES {
                         tracing::warn!("a job larger than {} MiB: refused", MAX_JOB_BYTES >> 20);

@@ -268,7 +268,7 @@ impl Connection {
                         Some(Ok(Message::Close(_))) | None => return None,
                         Some(Err(e)) => {
                             // A read error past the size limit is the one case worth a code.
-                            if e.to_string().contains("too long") {
+                            if too_long(e) {
                                 self.session.close_with(Close::FrameTooLarge);
                             } else {
                                 return None;
@@ -394,4 +394,13 @@ impl Connection {
             let _ = self.out.try_send(Outbound::Close(why));
         }
     }
+}
+
+/// Whether a read failed because the frame was past the WebSocket layer's size limit.
+fn too_long(e: axum::Error) -> bool {
+    use tokio_tungstenite::tungstenite::{Error, error::CapacityError};
+    matches!(
+        e.into_inner().downcast_ref::<Error>(),
+        Some(Error::Capacity(CapacityError::MessageTooLong { .. }))
+    )
 }
