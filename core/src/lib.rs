@@ -32,6 +32,7 @@ pub mod prescription;
 // GeoJSON prescriptions live in `prescription::geojson`; their old path keeps working.
 pub use prescription::geojson as prescription_geojson;
 pub mod simulate;
+pub mod taskdata;
 pub mod units;
 pub mod validate;
 pub mod wire;

@@ -223,7 +223,7 @@ fn prescriptions() {
         ),
         (
             "{\"type\":\"Feature\",\"properties\":{\"rate\":9000},\"geometry\":{\"type\":\"Polygon\",\"coordinates\":[[[125.35,43.83],[125.36,43.83],[125.36,43.84],[125.35,43.83]]]}}",
-            "features[0].properties.rate must be at most 5000 per ha, got 9000",
+            "features[0].properties.rate must be at most 5000 per ha, found 9000",
         ),
         (
             "{\"type\":\"Feature\",\"properties\":{\"rate\":1},\"geometry\":{\"type\":\"LineString\",\"coordinates\":[[125.35,43.83],[125.36,43.83]]}}",

@@ -9,8 +9,9 @@ use proptest::prelude::*;
 use wheelgrid_core::calibration::parse_runs_csv;
 use wheelgrid_core::grid::{FieldGrid, GridSpec, Origin};
 use wheelgrid_core::limits::DEFAULT_MAX_RATE;
+use wheelgrid_core::prescription::ReadError;
 use wheelgrid_core::prescription::isoxml::parse_taskdata;
-use wheelgrid_core::prescription::shapefile::{FormatError, parse_shapefile_zip};
+use wheelgrid_core::prescription::shapefile::parse_shapefile_zip;
 use wheelgrid_core::prescription::{parse_csv, parse_json};
 use wheelgrid_core::prescription_geojson::parse_geojson;
 use wheelgrid_core::wire::parse_bridge_frame;
@@ -118,8 +119,9 @@ proptest! {
         let zip = wheelgrid_core::archive::zip_files(&set).expect("zip");
         match parse_shapefile_zip(&g, &origin, &zip, Some("rate"), "kg/ha", 0.0, DEFAULT_MAX_RATE) {
             Ok(read) => prop_assert!(read.prescription.summary().cells == 70),
-            Err(FormatError::Bad(e)) => prop_assert!(!e.0.is_empty() && e.0.iter().all(|p| !p.message.is_empty())),
-            Err(FormatError::TooLarge(m)) => prop_assert!(!m.is_empty()),
+            Err(ReadError::Bad(e)) => prop_assert!(!e.0.is_empty() && e.0.iter().all(|p| !p.message.is_empty())),
+            Err(ReadError::TooLarge(m)) => prop_assert!(!m.is_empty()),
+            Err(ReadError::NoOrigin(format)) => prop_assert!(false, "no origin for {format:?}"),
         }
     }
 
@@ -129,7 +131,7 @@ proptest! {
         let origin = Origin { lat: 43.83, lon: 125.35, bearing_deg: 12.5 };
         let _ = parse_taskdata(&g, &origin, &bytes, false, None, DEFAULT_MAX_RATE);
         let _ = parse_taskdata(&g, &origin, &bytes, true, None, DEFAULT_MAX_RATE);
-        if let Err(FormatError::Bad(e)) = parse_taskdata(&g, &origin, &mutate(TASKDATA, &edits, cut), false, None, DEFAULT_MAX_RATE) {
+        if let Err(ReadError::Bad(e)) = parse_taskdata(&g, &origin, &mutate(TASKDATA, &edits, cut), false, None, DEFAULT_MAX_RATE) {
             prop_assert!(!e.0.is_empty() && e.0.iter().all(|p| !p.message.is_empty()));
         }
     }

@@ -4,7 +4,7 @@
 //! makes the [`Prescription`] only when no problem was found.
 
 use super::Prescription;
-use super::problems::{Problems, rate_problem, unit_problem};
+use super::problems::{Problems, RateAt, rate_rule, unit_problem};
 use crate::grid::FieldGrid;
 use crate::units::CellIndex;
 use crate::validate::BadLines;
@@ -106,11 +106,11 @@ impl<'g> Builder<'g> {
     }
 
     pub(super) fn set_default_rate(&mut self, line: Option<u64>, rate: f64) {
-        match rate_problem(rate, self.max_rate) {
-            Some(message) => self
+        match rate_rule(rate, self.max_rate) {
+            Ok(rate) => self.default_rate = rate,
+            Err(problem) => self
                 .problems
-                .add(line, Some("default_rate".to_string()), message),
-            None => self.default_rate = without_negative_zero(rate),
+                .push(RateAt::Default { line }.problem(problem)),
         }
     }
 
@@ -197,13 +197,14 @@ impl<'g> Builder<'g> {
     }
 
     fn rate(&mut self, at: Origin, rate: f64) -> Option<f64> {
-        match rate_problem(rate, self.max_rate) {
-            Some(message) => {
-                self.cell_problem(at, "rate", message);
-                None
-            }
-            None => Some(without_negative_zero(rate)),
-        }
+        rate_rule(rate, self.max_rate)
+            .map_err(|problem| {
+                let field = self.source.field(at, "rate");
+                let line = at.line;
+                self.problems
+                    .push(RateAt::Cell { field, line }.problem(problem));
+            })
+            .ok()
     }
 
     /// The prescription, or every problem found.
@@ -224,11 +225,6 @@ impl<'g> Builder<'g> {
                 .collect(),
         })
     }
-}
-
-/// `-0` as 0, so that a stored rate never prints as `-0`.
-fn without_negative_zero(rate: f64) -> f64 {
-    if rate == 0.0 { 0.0 } else { rate }
 }
 
 #[cfg(test)]

@@ -50,10 +50,10 @@
 
 use crate::cancel;
 use crate::grid::{FieldGrid, LatLon, LocalPoint, Origin};
-use crate::limits::above_ceiling;
+use crate::prescription::problems::{RateAt, rate_rule};
 use crate::prescription::{MAX_PROBLEMS, Prescription};
 use crate::units::CellIndex;
-use crate::validate::{BadLines, LineProblem, number};
+use crate::validate::{BadLines, LineProblem};
 use geo::{Coord, LineString, MultiPolygon, Polygon};
 
 /// The most features an upload may hold.
@@ -62,12 +62,33 @@ pub const MAX_FEATURES: usize = 20_000;
 /// How close to a polygon's edge, metres, a cell centre counts as on it, and so inside.
 pub const EDGE_TOLERANCE_M: f64 = 1e-9;
 
-/// One feature brought into the local frame: its place in the upload, its polygons and
+/// One zone brought into the local frame: what the upload calls it, its polygons and
 /// its rate.
 pub(crate) struct Zone {
-    pub feature: usize,
+    pub id: ZoneId,
     pub shape: MultiPolygon<f64>,
     pub rate: f64,
+}
+
+/// What an upload calls a zone, as a problem names it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub(crate) enum ZoneId {
+    /// A GeoJSON feature, by its place from 0: `features[3]`.
+    Feature(usize),
+    /// A Shapefile record, by its number from 1: `record 3`.
+    Record(usize),
+    /// A TaskData treatment zone, by its path: `TSK[TSK1]/TZN[2]`.
+    TreatmentZone(String),
+}
+
+impl std::fmt::Display for ZoneId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ZoneId::Feature(i) => write!(f, "features[{i}]"),
+            ZoneId::Record(record) => write!(f, "record {record}"),
+            ZoneId::TreatmentZone(path) => f.write_str(path),
+        }
+    }
 }
 
 /// What to do with a cell centre two zones of different rates hold.
@@ -79,8 +100,8 @@ pub(crate) enum Overlap {
     LaterWins,
 }
 
-/// Where each zone landed: every cell's rate and zone, and how many cells more than one
-/// zone held.
+/// Where each zone landed: every cell's rate and zone (its place in the list), and how
+/// many cells more than one zone held.
 pub(crate) struct Placed {
     pub rates: Vec<Option<(usize, f64)>>,
     pub overlapped: usize,
@@ -104,6 +125,41 @@ pub fn parse_geojson(
     default_rate: f64,
     max_rate: f64,
 ) -> Result<Prescription, BadLines> {
+    let features = features_of(text)?;
+    let mut problems = Vec::new();
+    let mut zones: Vec<Zone> = Vec::new();
+    for (i, feature) in features.iter().enumerate() {
+        if cancel::requested() {
+            return Err(BadLines::whole_file(cancel::STOPPED));
+        }
+        let rate = feature_rate(i, feature, max_rate).map_err(|p| problems.push(p));
+        match (feature_shape(origin, feature), rate) {
+            (Ok(shape), Ok(rate)) => zones.push(Zone {
+                id: ZoneId::Feature(i),
+                shape,
+                rate,
+            }),
+            (Err(message), _) => problems.push(problem(format!("features[{i}].geometry"), message)),
+            (Ok(_), Err(())) => {}
+        }
+    }
+    if !problems.is_empty() {
+        return Err(BadLines(problems));
+    }
+    prescription_of_zones(
+        grid,
+        &zones,
+        Overlap::MustAgree,
+        unit,
+        default_rate,
+        max_rate,
+    )
+    .map(|(p, _)| p)
+}
+
+/// The features of a GeoJSON upload: a `FeatureCollection` of at least one and at most
+/// [`MAX_FEATURES`], or a single `Feature`.
+fn features_of(text: &[u8]) -> Result<Vec<geojson::Feature>, BadLines> {
     let text = std::str::from_utf8(text).map_err(|e| {
         BadLines::whole_file(format!(
             "not UTF-8 text: the byte at offset {} is not UTF-8",
@@ -150,75 +206,40 @@ pub fn parse_geojson(
             features.len()
         )));
     }
-    let mut problems = Vec::new();
-    let mut zones: Vec<Zone> = Vec::new();
-    for (i, feature) in features.iter().enumerate() {
-        if cancel::requested() {
-            return Err(BadLines::whole_file(cancel::STOPPED));
-        }
-        let rate = feature.properties.as_ref().and_then(|p| p.get("rate"));
-        let rate = match rate {
-            Some(serde_json::Value::Number(n)) => {
-                match zone_rate(n.as_f64().unwrap_or(f64::NAN), max_rate) {
-                    Ok(r) => Some(r),
-                    Err(message) => {
-                        problems.push(problem(format!("features[{i}].properties.rate"), message));
-                        None
-                    }
-                }
-            }
-            Some(other) => {
-                problems.push(problem(
-                    format!("features[{i}].properties.rate"),
-                    format!("must be a number, got {other}"),
-                ));
-                None
-            }
-            None => {
-                problems.push(problem(
-                    format!("features[{i}].properties.rate"),
-                    "missing: every feature needs a numeric rate",
-                ));
-                None
-            }
-        };
-        let shape = match feature.geometry.as_ref().map(|g| &g.value) {
-            Some(geojson::Value::Polygon(rings)) => {
-                polygon(origin, rings).map(|p| MultiPolygon(vec![p]))
-            }
-            Some(geojson::Value::MultiPolygon(polygons)) => polygons
-                .iter()
-                .map(|rings| polygon(origin, rings))
-                .collect::<Result<Vec<_>, _>>()
-                .map(MultiPolygon),
-            Some(other) => Err(format!(
-                "must be a Polygon or MultiPolygon, got a {}",
-                other.type_name()
-            )),
-            None => Err("missing: every feature needs a polygon".to_string()),
-        };
-        match (shape, rate) {
-            (Ok(shape), Some(rate)) => zones.push(Zone {
-                feature: i,
-                shape,
-                rate,
-            }),
-            (Err(message), _) => problems.push(problem(format!("features[{i}].geometry"), message)),
-            (Ok(_), None) => {}
-        }
+    Ok(features)
+}
+
+/// The rate of feature `i`, by the rate rule, or what is wrong with it.
+fn feature_rate(i: usize, feature: &geojson::Feature, max_rate: f64) -> Result<f64, LineProblem> {
+    let field = || format!("features[{i}].properties.rate");
+    match feature.properties.as_ref().and_then(|p| p.get("rate")) {
+        Some(serde_json::Value::Number(n)) => rate_rule(n.as_f64().unwrap_or(f64::NAN), max_rate)
+            .map_err(|rate_problem| RateAt::Feature(i).problem(rate_problem)),
+        Some(other) => Err(problem(field(), format!("must be a number, got {other}"))),
+        None => Err(problem(
+            field(),
+            "missing: every feature needs a numeric rate",
+        )),
     }
-    if !problems.is_empty() {
-        return Err(BadLines(problems));
+}
+
+/// A feature's polygons in the local frame, or what is wrong with its geometry.
+fn feature_shape(origin: &Origin, feature: &geojson::Feature) -> Result<MultiPolygon<f64>, String> {
+    match feature.geometry.as_ref().map(|g| &g.value) {
+        Some(geojson::Value::Polygon(rings)) => {
+            polygon(origin, rings).map(|p| MultiPolygon(vec![p]))
+        }
+        Some(geojson::Value::MultiPolygon(polygons)) => polygons
+            .iter()
+            .map(|rings| polygon(origin, rings))
+            .collect::<Result<Vec<_>, _>>()
+            .map(MultiPolygon),
+        Some(other) => Err(format!(
+            "must be a Polygon or MultiPolygon, got a {}",
+            other.type_name()
+        )),
+        None => Err("missing: every feature needs a polygon".to_string()),
     }
-    prescription_of_zones(
-        grid,
-        &zones,
-        Overlap::MustAgree,
-        unit,
-        default_rate,
-        max_rate,
-    )
-    .map(|(p, _)| p)
 }
 
 /// The prescription `zones` give `grid` (each cell the rate of the zone holding its
@@ -245,30 +266,12 @@ pub(crate) fn prescription_of_zones(
     Ok((prescription, placed.overlapped))
 }
 
-/// A zone's rate checked: finite, not negative, at most `max_rate` (`-0` read as 0); or
-/// what is wrong with it.
-pub(crate) fn zone_rate(r: f64, max_rate: f64) -> Result<f64, String> {
-    if !r.is_finite() {
-        Err("must be a finite number".into())
-    } else if r < 0.0 {
-        Err(format!("must not be negative, got {}", number(r)))
-    } else if above_ceiling(r, max_rate) {
-        Err(format!(
-            "must be at most {} per ha, got {}",
-            number(max_rate),
-            number(r)
-        ))
-    } else {
-        Ok(if r == 0.0 { 0.0 } else { r })
-    }
-}
-
-/// The rate of every cell, in [`FieldGrid::cell_offset`] order, with the feature it came
-/// from: `None` where no polygon holds the centre. `cells_of(polygon, hold)` calls `hold`
+/// The rate of every cell, in [`FieldGrid::cell_offset`] order, with the zone it came
+/// from (its place in `zones`): `None` where no polygon holds the centre. `cells_of(polygon, hold)` calls `hold`
 /// once for each cell whose centre `polygon` holds, or stops.
 ///
-/// Features are taken in order; a cell already given a different rate by an earlier
-/// feature is, under [`Overlap::MustAgree`], a problem naming both (at most
+/// Zones are taken in order; a cell already given a different rate by an earlier
+/// zone is, under [`Overlap::MustAgree`], a problem naming both (at most
 /// [`MAX_PROBLEMS`] are listed), and under [`Overlap::LaterWins`] the later rate. When
 /// [`cancel::requested`] says so, before a polygon or inside one, the only problem is
 /// [`cancel::STOPPED`].
@@ -285,12 +288,11 @@ pub(crate) fn place(
         Overlap::LaterWins => vec![false; grid.cell_count()],
         Overlap::MustAgree => Vec::new(),
     };
-    // The last feature that held each cell, plus 1, so that a cell in two parts of one
+    // The last zone that held each cell, plus 1, so that a cell in two parts of one
     // MultiPolygon is counted, and reported, once.
-    let mut last_feature: Vec<u32> = vec![0; grid.cell_count()];
+    let mut last_zone: Vec<u32> = vec![0; grid.cell_count()];
     let mut problems = Vec::new();
-    for zone in zones {
-        let i = zone.feature;
+    for (i, zone) in zones.iter().enumerate() {
         let stamp = u32::try_from(i + 1).unwrap_or(u32::MAX);
         for polygon in &zone.shape {
             if cancel::requested() {
@@ -300,10 +302,10 @@ pub(crate) fn place(
                 let Some(offset) = grid.cell_offset(cell) else {
                     return;
                 };
-                if last_feature[offset] == stamp {
+                if last_zone[offset] == stamp {
                     return;
                 }
-                last_feature[offset] = stamp;
+                last_zone[offset] = stamp;
                 match rates[offset] {
                     Some(_) if overlap == Overlap::LaterWins => {
                         if !held_twice[offset] {
@@ -314,11 +316,12 @@ pub(crate) fn place(
                     }
                     Some((j, other)) if other != zone.rate => {
                         if problems.len() < MAX_PROBLEMS {
+                            let (earlier, later) = (&zones[j].id, &zone.id);
                             problems.push(problem(
-                                format!("features[{i}]"),
+                                later.to_string(),
                                 format!(
-                                    "the centre of cell ({}, {}) lies in features[{j}] (rate {other}) \
-                                     and features[{i}] (rate {}); overlapping polygons must agree",
+                                    "the centre of cell ({}, {}) lies in {earlier} (rate {other}) \
+                                     and {later} (rate {}); overlapping polygons must agree",
                                     cell.m, cell.n, zone.rate
                                 ),
                             ));
@@ -781,7 +784,10 @@ mod tests {
                 "features[4].properties.rate"
             ]
         );
-        assert_eq!(err.0[2].message, "must be at most 5000 per ha, got 5000.5");
+        assert_eq!(
+            err.0[2].message,
+            "must be at most 5000 per ha, found 5000.5"
+        );
         assert!(err.0[3].message.contains("Point"), "{}", err.0[3].message);
     }
 
@@ -823,7 +829,7 @@ mod tests {
                 MAX,
                 Some((
                     "features[0].properties.rate",
-                    "must be at most 5000 per ha, got 1e308",
+                    "must be at most 5000 per ha, found 1e308",
                 )),
             ),
             (
@@ -1246,7 +1252,7 @@ mod tests {
             let zones: Vec<Zone> = shapes
                 .into_iter()
                 .enumerate()
-                .map(|(feature, (parts, rate))| Zone { feature, shape: MultiPolygon(parts), rate })
+                .map(|(feature, (parts, rate))| Zone { id: ZoneId::Feature(feature), shape: MultiPolygon(parts), rate })
                 .collect();
             let mut scan = Scanline::default();
             let by_scanline = place(&g, &zones, Overlap::MustAgree, |p, hold| scan.cells_held(&g, p, hold)).map(|p| p.rates);

@@ -28,14 +28,20 @@
 //! cells, the zones and the placement look at [`cancel::requested`] (every
 //! 4,096 cells, each zone, each column) and stop with [`cancel::STOPPED`].
 
-use super::geojson::{Overlap, Zone, prescription_of_zones};
-use super::shapefile::{FormatError, MAX_VERTICES, Read, Source};
+use super::geojson::{Overlap, Zone, ZoneId, prescription_of_zones};
+use super::problems::{Problems, RateAt, rate_rule};
+use super::read::{Read, ReadError, Source, UploadFormat};
+use super::shapefile::MAX_VERTICES;
 use crate::archive::{Entry, unzip};
 use crate::cancel;
 use crate::grid::{FieldGrid, LatLon, Origin};
-use crate::limits::above_ceiling;
 use crate::prescription::Prescription;
-use crate::validate::{BadLines, number};
+use crate::taskdata::{
+    TASKDATA_PATH, TASKDATA_XML, ddi, grid as grd, line_string, point, polygon, root, task as tsk,
+    variable, zone as tzn,
+};
+use crate::units::CellIndex;
+use crate::validate::BadLines;
 use geo::{Coord, LineString, MultiPolygon, Polygon};
 use roxmltree::{Document, Node, ParsingOptions};
 
@@ -56,14 +62,17 @@ pub const MAX_XML_NODES: u32 = 1_000_000;
 const CELLS_BETWEEN_LOOKS: usize = 4096;
 
 /// A setpoint DDI the reader takes: its number, the factor to the unit, the unit.
-const SETPOINTS: [(u16, f64, &str); 3] =
-    [(6, 0.01, "kg/ha"), (1, 0.01, "l/ha"), (11, 1e4, "count/ha")];
+const SETPOINTS: [(u16, f64, &str); 3] = [
+    (ddi::SETPOINT_MASS_PER_AREA, 0.01, "kg/ha"),
+    (ddi::SETPOINT_VOLUME_PER_AREA, 0.01, "l/ha"),
+    (ddi::SETPOINT_COUNT_PER_AREA, 1e4, "count/ha"),
+];
 
-fn bad(message: impl Into<String>) -> FormatError {
-    FormatError::Bad(BadLines::whole_file(message.into()))
+fn bad(message: impl Into<String>) -> ReadError {
+    ReadError::Bad(BadLines::whole_file(message.into()))
 }
 
-fn stopped() -> FormatError {
+fn stopped() -> ReadError {
     bad(cancel::STOPPED)
 }
 
@@ -71,11 +80,21 @@ fn attr<'a>(node: Node<'a, '_>, name: &str) -> Option<&'a str> {
     node.attribute(name)
 }
 
-fn number_attr(node: Node, name: &str, path: &str) -> Result<f64, FormatError> {
+fn number_attr(node: Node, name: &str, path: &str) -> Result<f64, ReadError> {
     attr(node, name)
         .and_then(|v| v.trim().parse::<f64>().ok())
         .filter(|v| v.is_finite())
         .ok_or_else(|| bad(format!("{path}: attribute {name} must be a number")))
+}
+
+fn code_attr(node: Node, name: &str) -> Option<u8> {
+    attr(node, name).and_then(|v| v.trim().parse::<u8>().ok())
+}
+
+/// `value` by the rate rule, or the one problem naming `at`.
+fn checked_rate(value: f64, max_rate: f64, at: &str) -> Result<f64, ReadError> {
+    rate_rule(value, max_rate)
+        .map_err(|p| ReadError::Bad(BadLines(vec![RateAt::Element(at.into()).problem(p)])))
 }
 
 /// The setpoint of a treatment zone: its DDI's place among its variables, the factor,
@@ -89,12 +108,13 @@ struct Setpoint {
     value: f64,
 }
 
-fn setpoint_of(tzn: Node, path: &str) -> Result<Option<Setpoint>, FormatError> {
-    let variables: Vec<Node> = tzn.children().filter(|c| c.has_tag_name("PDV")).collect();
-    for (index, pdv) in variables.iter().enumerate() {
-        let ddi = attr(*pdv, "A").and_then(|d| u16::from_str_radix(d.trim(), 16).ok());
+fn setpoint_of(zone: Node, path: &str) -> Result<Option<Setpoint>, ReadError> {
+    let variables = zone.children().filter(|c| c.has_tag_name(variable::TAG));
+    for (index, pdv) in variables.enumerate() {
+        let ddi = attr(pdv, variable::DDI).and_then(ddi::parse);
         if let Some((ddi, factor, unit)) = SETPOINTS.iter().copied().find(|s| Some(s.0) == ddi) {
-            let value = number_attr(*pdv, "B", &format!("{path}/PDV[{index}]"))? * factor;
+            let at = format!("{path}/{}[{index}]", variable::TAG);
+            let value = number_attr(pdv, variable::VALUE, &at)? * factor;
             return Ok(Some(Setpoint {
                 index,
                 factor,
@@ -111,27 +131,29 @@ fn setpoint_of(tzn: Node, path: &str) -> Result<Option<Setpoint>, FormatError> {
 /// `path` naming the zone. `vertices` counts the points of the task's zones so far: past
 /// [`MAX_VERTICES`] the task is refused, naming the polygon where the count passed it.
 fn zone_polygons(
-    tzn: Node,
+    zone: Node,
     origin: &Origin,
     path: &str,
     vertices: &mut usize,
-) -> Result<MultiPolygon<f64>, FormatError> {
+) -> Result<MultiPolygon<f64>, ReadError> {
     let mut polygons = Vec::new();
-    for (p, pln) in tzn.children().filter(|c| c.has_tag_name("PLN")).enumerate() {
+    let plns = zone.children().filter(|c| c.has_tag_name(polygon::TAG));
+    for (p, pln) in plns.enumerate() {
         let mut rings = Vec::new();
-        for lsg in pln.children().filter(|c| c.has_tag_name("LSG")) {
-            let points = lsg.children().filter(|c| c.has_tag_name("PNT"));
+        for lsg in pln.children().filter(|c| c.has_tag_name(line_string::TAG)) {
+            let points = lsg.children().filter(|c| c.has_tag_name(point::TAG));
             *vertices += points.clone().count();
             if *vertices > MAX_VERTICES {
                 return Err(bad(format!(
-                    "{path}/PLN[{p}]: the task's treatment-zone polygons have more than \
-                     {MAX_VERTICES} points"
+                    "{path}/{}[{p}]: the task's treatment-zone polygons have more than \
+                     {MAX_VERTICES} points",
+                    polygon::TAG
                 )));
             }
             let ring: Vec<Coord<f64>> = points
                 .filter_map(|p| {
-                    let lat = attr(p, "C")?.trim().parse::<f64>().ok()?;
-                    let lon = attr(p, "D")?.trim().parse::<f64>().ok()?;
+                    let lat = attr(p, point::NORTH)?.trim().parse::<f64>().ok()?;
+                    let lon = attr(p, point::EAST)?.trim().parse::<f64>().ok()?;
                     let q = origin.to_local(LatLon { lat, lon });
                     Some(Coord { x: q.x, y: q.y })
                 })
@@ -159,33 +181,61 @@ pub fn parse_taskdata(
     zipped: bool,
     task: Option<&str>,
     max_rate: f64,
-) -> Result<Read, FormatError> {
+) -> Result<Read, ReadError> {
     let entries = if zipped {
         unzip(bytes)?
     } else {
         vec![Entry {
-            path: "TASKDATA.XML".into(),
+            path: TASKDATA_XML.into(),
             bytes: bytes.to_vec(),
         }]
     };
-    let xml_entry = entries
-        .iter()
-        .find(|e| e.path.eq_ignore_ascii_case("TASKDATA/TASKDATA.XML"))
-        .or_else(|| {
-            entries
-                .iter()
-                .find(|e| e.path.eq_ignore_ascii_case("TASKDATA.XML"))
-        })
-        .ok_or_else(|| bad("the zip holds no TASKDATA/TASKDATA.XML"))?;
-    let folder = xml_entry.path.rsplit_once('/').map_or("", |(f, _)| f);
-    if xml_entry.bytes.len() > MAX_XML_BYTES {
-        return Err(FormatError::TooLarge(format!(
+    let xml = document_entry(&entries)?;
+    let doc = document(&xml.bytes)?;
+    let task = Task::chosen(doc.root_element(), task)?;
+    let read = match task.node.children().find(|c| c.has_tag_name(grd::TAG)) {
+        Some(node) => {
+            let folder = xml.path.rsplit_once('/').map_or("", |(f, _)| f);
+            let layout = GridLayout::of(&task, node, &entries, folder)?;
+            layout.read(&task, grid, origin, max_rate)?
+        }
+        None => task.read_zones(grid, origin, max_rate)?,
+    };
+    let (prescription, setpoint, layer) = read;
+    Ok(Read {
+        format: UploadFormat::IsoXml,
+        prescription,
+        source: Some(Source {
+            format: UploadFormat::IsoXml.as_stored().into(),
+            layer,
+            attribute: format!("DDI {}", setpoint.ddi),
+            coordinates: "WGS84 longitude/latitude".into(),
+            unit: setpoint.unit.into(),
+            overlapping_cells: 0,
+        }),
+    })
+}
+
+/// The zip's `TASKDATA/TASKDATA.XML`, else its `TASKDATA.XML`, at most [`MAX_XML_BYTES`].
+fn document_entry(entries: &[Entry]) -> Result<&Entry, ReadError> {
+    let named = |name: &str| entries.iter().find(|e| e.path.eq_ignore_ascii_case(name));
+    let entry = named(TASKDATA_PATH)
+        .or_else(|| named(TASKDATA_XML))
+        .ok_or_else(|| bad(format!("the zip holds no {TASKDATA_PATH}")))?;
+    if entry.bytes.len() > MAX_XML_BYTES {
+        return Err(ReadError::TooLarge(format!(
             "TASKDATA.XML is {} bytes; at most {} MiB of it is read",
-            xml_entry.bytes.len(),
+            entry.bytes.len(),
             MAX_XML_BYTES >> 20
         )));
     }
-    let text = std::str::from_utf8(&xml_entry.bytes).map_err(|e| {
+    Ok(entry)
+}
+
+/// The document's tree, of at most [`MAX_XML_NODES`] nodes, with no DTD, its root a
+/// TaskData of version 3 or 4.
+fn document(bytes: &[u8]) -> Result<Document<'_>, ReadError> {
+    let text = std::str::from_utf8(bytes).map_err(|e| {
         bad(format!(
             "TASKDATA.XML is not UTF-8 (at byte {})",
             e.valid_up_to()
@@ -197,323 +247,375 @@ pub fn parse_taskdata(
         ..ParsingOptions::default()
     };
     let doc = Document::parse_with_options(text, options).map_err(|e| match e {
-        roxmltree::Error::NodesLimitReached => FormatError::TooLarge(format!(
+        roxmltree::Error::NodesLimitReached => ReadError::TooLarge(format!(
             "TASKDATA.XML has more than {MAX_XML_NODES} XML nodes (elements, the text between \
              them, comments); a TaskData this large is not read"
         )),
         e => bad(format!("TASKDATA.XML: {e} (a DTD or entities are refused)")),
     })?;
-    let root = doc.root_element();
-    if !root.has_tag_name("ISO11783_TaskData") {
+    let top = doc.root_element();
+    if !top.has_tag_name(root::TAG) {
         return Err(bad(format!(
-            "TASKDATA.XML: the root element is {}, not ISO11783_TaskData",
-            root.tag_name().name()
+            "TASKDATA.XML: the root element is {}, not {}",
+            top.tag_name().name(),
+            root::TAG
         )));
     }
-    match attr(root, "VersionMajor").map(str::trim) {
-        Some("3" | "4") => {}
-        other => {
-            return Err(bad(format!(
-                "ISO11783_TaskData: VersionMajor {} is not read (3 or 4 is)",
-                other.unwrap_or("missing")
-            )));
-        }
+    match attr(top, root::VERSION_MAJOR).map(str::trim) {
+        Some("3" | "4") => Ok(doc),
+        other => Err(bad(format!(
+            "{}: {} {} is not read (3 or 4 is)",
+            root::TAG,
+            root::VERSION_MAJOR,
+            other.unwrap_or("missing")
+        ))),
     }
-    let tasks: Vec<Node> = root.children().filter(|c| c.has_tag_name("TSK")).collect();
-    let tsk = match task {
-        Some(id) => tasks
-            .iter()
-            .find(|t| attr(**t, "A") == Some(id))
-            .copied()
-            .ok_or_else(|| {
-                let ids: Vec<&str> = tasks.iter().filter_map(|t| attr(*t, "A")).collect();
-                bad(format!(
-                    "?task={id} names no task; the file has {}",
-                    if ids.is_empty() {
+}
+
+/// The task read, and its treatment zones by code.
+struct Task<'a, 'input> {
+    node: Node<'a, 'input>,
+    id: String,
+    /// How problems name it: `TSK[TSK1]`.
+    path: String,
+    /// Its zones with a code, in order.
+    zones: Vec<(u8, Node<'a, 'input>)>,
+    /// The first zone of each code, found once: a grid names a zone a cell.
+    by_code: [Option<Node<'a, 'input>>; 256],
+    /// The code of the zone of centres outside the grid or every zone.
+    outside_code: Option<u8>,
+}
+
+impl<'a, 'input> Task<'a, 'input> {
+    /// The task `id` names, or the first.
+    fn chosen(top: Node<'a, 'input>, id: Option<&str>) -> Result<Self, ReadError> {
+        let tasks: Vec<Node> = top
+            .children()
+            .filter(|c| c.has_tag_name(tsk::TAG))
+            .collect();
+        let node = match id {
+            Some(id) => tasks
+                .iter()
+                .find(|t| attr(**t, tsk::ID) == Some(id))
+                .copied()
+                .ok_or_else(|| {
+                    let ids: Vec<&str> = tasks.iter().filter_map(|t| attr(*t, tsk::ID)).collect();
+                    let has = if ids.is_empty() {
                         "none".into()
                     } else {
                         ids.join(", ")
-                    }
-                ))
-            })?,
-        None => *tasks
-            .first()
-            .ok_or_else(|| bad("TASKDATA.XML holds no task (TSK)"))?,
-    };
-    let task_id = attr(tsk, "A").unwrap_or("?").to_string();
-    let path = format!("TSK[{task_id}]");
-    let zones: Vec<(u8, Node)> = tsk
-        .children()
-        .filter(|c| c.has_tag_name("TZN"))
-        .filter_map(|z| {
-            attr(z, "A")?
-                .trim()
-                .parse::<u8>()
-                .ok()
-                .map(|code| (code, z))
+                    };
+                    bad(format!("?task={id} names no task; the file has {has}"))
+                })?,
+            None => *tasks
+                .first()
+                .ok_or_else(|| bad("TASKDATA.XML holds no task (TSK)"))?,
+        };
+        let id = attr(node, tsk::ID).unwrap_or("?").to_string();
+        let zones: Vec<(u8, Node)> = node
+            .children()
+            .filter(|c| c.has_tag_name(tzn::TAG))
+            .filter_map(|z| Some((code_attr(z, tzn::CODE)?, z)))
+            .collect();
+        let mut by_code = [None; 256];
+        for &(code, z) in zones.iter().rev() {
+            by_code[usize::from(code)] = Some(z);
+        }
+        let outside_code = [tsk::OUT_OF_FIELD_ZONE, tsk::DEFAULT_ZONE]
+            .iter()
+            .find_map(|a| code_attr(node, a));
+        Ok(Task {
+            node,
+            path: format!("{}[{id}]", tsk::TAG),
+            id,
+            zones,
+            by_code,
+            outside_code,
         })
-        .collect();
-    // The first zone of each code, found once: a grid names a zone a cell.
-    let mut by_code: [Option<Node>; 256] = [None; 256];
-    for &(code, z) in zones.iter().rev() {
-        by_code[usize::from(code)] = Some(z);
     }
-    let zone = |code: u8| by_code[usize::from(code)];
-    let zone_path = |code: u8| format!("{path}/TZN[{code}]");
-    let check_rate = |value: f64, at: &str| -> Result<f64, FormatError> {
-        if value < 0.0 || !value.is_finite() {
-            Err(bad(format!("{at}: the rate {} is negative", number(value))))
-        } else if above_ceiling(value, max_rate) {
-            Err(bad(format!(
-                "{at}: the rate {} is above the ceiling of {} per ha",
-                number(value),
-                number(max_rate)
-            )))
+
+    fn zone(&self, code: u8) -> Option<Node<'a, 'input>> {
+        self.by_code[usize::from(code)]
+    }
+
+    fn zone_path(&self, code: u8) -> String {
+        format!("{}/{}[{code}]", self.path, tzn::TAG)
+    }
+
+    /// The setpoint of zone `code`, which must have one.
+    fn setpoint_of_zone(&self, zone: Node, code: u8) -> Result<Setpoint, ReadError> {
+        setpoint_of(zone, &self.zone_path(code))?.ok_or_else(|| {
+            bad(format!(
+                "{}: no process-data variable in DDI 6, 1 or 11",
+                self.zone_path(code)
+            ))
+        })
+    }
+
+    /// The setpoint of the out-of-field (or default) zone, when it has one.
+    fn outside_setpoint(&self) -> Result<Option<Setpoint>, ReadError> {
+        match self
+            .outside_code
+            .and_then(|code| Some((code, self.zone(code)?)))
+        {
+            Some((code, zone)) => setpoint_of(zone, &self.zone_path(code)),
+            None => Ok(None),
+        }
+    }
+
+    /// The prescription's default rate: the out-of-field zone's, else 0.
+    fn default_rate(&self, outside: Option<Setpoint>, max_rate: f64) -> Result<f64, ReadError> {
+        let at = format!("{} out-of-field zone", self.path);
+        checked_rate(outside.map_or(0.0, |s| s.value), max_rate, &at)
+    }
+
+    /// The prescription of the task's treatment-zone polygons, placed as GeoJSON is.
+    fn read_zones(
+        &self,
+        grid: &FieldGrid,
+        origin: &Origin,
+        max_rate: f64,
+    ) -> Result<(Prescription, Setpoint, String), ReadError> {
+        let mut placed = Vec::new();
+        let mut setpoint = None;
+        let mut vertices = 0;
+        for &(code, zone) in &self.zones {
+            if cancel::requested() {
+                return Err(stopped());
+            }
+            if Some(code) == self.outside_code {
+                continue;
+            }
+            let path = self.zone_path(code);
+            let shape = zone_polygons(zone, origin, &path, &mut vertices)?;
+            if shape.0.is_empty() {
+                continue;
+            }
+            let s = self.setpoint_of_zone(zone, code)?;
+            let rate = checked_rate(s.value, max_rate, &path)?;
+            setpoint.get_or_insert(s);
+            placed.push(Zone {
+                id: ZoneId::TreatmentZone(path),
+                shape,
+                rate,
+            });
+        }
+        let setpoint = setpoint.ok_or_else(|| {
+            bad(format!(
+                "{} has neither a grid (GRD) nor treatment zones with polygons",
+                self.path
+            ))
+        })?;
+        let default_rate = self.default_rate(self.outside_setpoint()?, max_rate)?;
+        let (p, _) = prescription_of_zones(
+            grid,
+            &placed,
+            Overlap::MustAgree,
+            setpoint.unit,
+            default_rate,
+            max_rate,
+        )?;
+        Ok((p, setpoint, format!("{} treatment zones", self.id)))
+    }
+}
+
+/// A task's grid (`GRD`) and its binary file, checked against each other.
+struct GridLayout<'e> {
+    /// How problems name it: `TSK[TSK1]/GRD`.
+    at: String,
+    /// `1` or `2`.
+    kind: &'static str,
+    min_lat: f64,
+    min_lon: f64,
+    d_lat: f64,
+    d_lon: f64,
+    columns: usize,
+    rows: usize,
+    /// Bytes a cell: 1 for type 1, 4 a variable for type 2.
+    width: usize,
+    /// For type 2, the setpoint of the zone whose variables the cells hold.
+    zone_setpoint: Option<Setpoint>,
+    bin: &'e [u8],
+}
+
+impl<'e> GridLayout<'e> {
+    fn of(task: &Task, node: Node, entries: &'e [Entry], folder: &str) -> Result<Self, ReadError> {
+        let at = format!("{}/{}", task.path, grd::TAG);
+        let number = |name| number_attr(node, name, &at);
+        let (min_lat, min_lon) = (number(grd::MIN_NORTH)?, number(grd::MIN_EAST)?);
+        let (d_lat, d_lon) = (number(grd::CELL_NORTH)?, number(grd::CELL_EAST)?);
+        let (columns, rows) = (number(grd::COLUMNS)?, number(grd::ROWS)?);
+        if !(d_lat > 0.0 && d_lon > 0.0 && columns >= 1.0 && rows >= 1.0 && columns * rows <= 64e6)
+        {
+            return Err(bad(format!(
+                "{at}: cell sizes must be positive and the grid 1 to 64,000,000 cells"
+            )));
+        }
+        let (columns, rows) = (columns as usize, rows as usize);
+        let file = attr(node, grd::FILE).unwrap_or("").trim();
+        let name = if folder.is_empty() {
+            format!("{file}.bin")
         } else {
-            Ok(value)
+            format!("{folder}/{file}.bin")
+        };
+        let bin = entries
+            .iter()
+            .find(|e| e.path.eq_ignore_ascii_case(&name))
+            .ok_or_else(|| bad(format!("{at}: its file {name} is not in the zip")))?;
+        let (kind, width, zone_setpoint) = match attr(node, grd::TYPE).map(str::trim) {
+            None | Some("1") => ("1", 1, None),
+            Some("2") => {
+                let (variables, setpoint) = Self::zone_of_type_2(task, node, &at)?;
+                ("2", 4 * variables, Some(setpoint))
+            }
+            Some(other) => {
+                return Err(bad(format!(
+                    "{at}: grid type {other} is not read (1 or 2 is)"
+                )));
+            }
+        };
+        let expected = columns * rows * width;
+        if bin.bytes.len() != expected {
+            return Err(bad(format!(
+                "{at}: a {columns} x {rows} grid of type {kind} needs {expected} bytes, its file {name} has {}",
+                bin.bytes.len()
+            )));
         }
-    };
-    // The value of centres outside the grid or every zone.
-    let outside_code = ["J", "H"]
-        .iter()
-        .find_map(|a| attr(tsk, a).and_then(|v| v.trim().parse::<u8>().ok()));
-    let default_setpoint = match outside_code {
-        Some(code) => match zone(code) {
-            Some(z) => setpoint_of(z, &zone_path(code))?,
-            None => None,
-        },
-        None => None,
-    };
-    let gridded = tsk.children().find(|c| c.has_tag_name("GRD"));
-    let (prescription, setpoint, layer) = match gridded {
-        Some(grd) => {
-            let at = format!("{path}/GRD");
-            let kind = attr(grd, "I").map(str::trim).unwrap_or("1");
-            let (min_lat, min_lon) = (number_attr(grd, "A", &at)?, number_attr(grd, "B", &at)?);
-            let (d_lat, d_lon) = (number_attr(grd, "C", &at)?, number_attr(grd, "D", &at)?);
-            let columns = number_attr(grd, "E", &at)?;
-            let rows = number_attr(grd, "F", &at)?;
-            if !(d_lat > 0.0
-                && d_lon > 0.0
-                && columns >= 1.0
-                && rows >= 1.0
-                && columns * rows <= 64e6)
-            {
-                return Err(bad(format!(
-                    "{at}: cell sizes must be positive and the grid 1 to 64,000,000 cells"
-                )));
+        Ok(GridLayout {
+            at,
+            kind,
+            min_lat,
+            min_lon,
+            d_lat,
+            d_lon,
+            columns,
+            rows,
+            width,
+            zone_setpoint,
+            bin: &bin.bytes,
+        })
+    }
+
+    /// How many variables the zone of a type 2 grid has, and its setpoint.
+    fn zone_of_type_2(task: &Task, node: Node, at: &str) -> Result<(usize, Setpoint), ReadError> {
+        let code = code_attr(node, grd::ZONE).ok_or_else(|| {
+            bad(format!(
+                "{at}: a type 2 grid needs its treatment zone code J"
+            ))
+        })?;
+        let zone = task.zone(code).ok_or_else(|| {
+            bad(format!(
+                "{at}: J names treatment zone {code}, which the task does not have"
+            ))
+        })?;
+        let count = zone
+            .children()
+            .filter(|c| c.has_tag_name(variable::TAG))
+            .count();
+        Ok((count, task.setpoint_of_zone(zone, code)?))
+    }
+
+    /// The grid cell, as row and column, that the field's `cell`'s centre falls in.
+    fn cell_under(
+        &self,
+        grid: &FieldGrid,
+        origin: &Origin,
+        cell: CellIndex,
+    ) -> Option<(usize, usize)> {
+        let centre = origin.to_lat_lon(grid.cell_centre(cell));
+        let row = ((centre.lat - self.min_lat) / self.d_lat).floor();
+        let column = ((centre.lon - self.min_lon) / self.d_lon).floor();
+        let inside = row >= 0.0
+            && column >= 0.0
+            && (row as usize) < self.rows
+            && (column as usize) < self.columns;
+        inside.then_some((row as usize, column as usize))
+    }
+
+    /// The prescription the grid gives the field: each cell the value of the grid cell
+    /// its centre falls in, the others the out-of-field zone's.
+    fn read(
+        &self,
+        task: &Task,
+        grid: &FieldGrid,
+        origin: &Origin,
+        max_rate: f64,
+    ) -> Result<(Prescription, Setpoint, String), ReadError> {
+        let mut problems = Problems::default();
+        let mut setpoint = self.zone_setpoint;
+        // Each code's setpoint, read from its zone the first time a cell names it.
+        let mut setpoints: [Option<Option<Setpoint>>; 256] = [None; 256];
+        let mut cells = Vec::new();
+        for (k, cell) in grid.cells().enumerate() {
+            if k % CELLS_BETWEEN_LOOKS == 0 && cancel::requested() {
+                return Err(stopped());
             }
-            let (columns, rows) = (columns as usize, rows as usize);
-            let file = attr(grd, "G").unwrap_or("").trim();
-            let name = if folder.is_empty() {
-                format!("{file}.bin")
-            } else {
-                format!("{folder}/{file}.bin")
+            let Some((row, column)) = self.cell_under(grid, origin, cell) else {
+                continue;
             };
-            let bin = entries
-                .iter()
-                .find(|e| e.path.eq_ignore_ascii_case(&name))
-                .ok_or_else(|| bad(format!("{at}: its file {name} is not in the zip")))?;
-            let (width, zone_setpoint) = match kind {
-                "1" => (1, None),
-                "2" => {
-                    let code = attr(grd, "J")
-                        .and_then(|v| v.trim().parse::<u8>().ok())
-                        .ok_or_else(|| {
-                            bad(format!(
-                                "{at}: a type 2 grid needs its treatment zone code J"
-                            ))
-                        })?;
-                    let z = zone(code).ok_or_else(|| {
-                        bad(format!(
-                            "{at}: J names treatment zone {code}, which the task does not have"
-                        ))
-                    })?;
-                    let count = z.children().filter(|c| c.has_tag_name("PDV")).count();
-                    let s = setpoint_of(z, &zone_path(code))?.ok_or_else(|| {
-                        bad(format!(
-                            "{}: no process-data variable in DDI 6, 1 or 11",
-                            zone_path(code)
-                        ))
-                    })?;
-                    (4 * count.max(1), Some(s))
+            let offset = (row * self.columns + column) * self.width;
+            let value = match self.zone_setpoint {
+                Some(s) => {
+                    let at = offset + 4 * s.index;
+                    let raw = i32::from_le_bytes([
+                        self.bin[at],
+                        self.bin[at + 1],
+                        self.bin[at + 2],
+                        self.bin[at + 3],
+                    ]);
+                    f64::from(raw) * s.factor
                 }
-                other => {
-                    return Err(bad(format!(
-                        "{at}: grid type {other} is not read (1 or 2 is)"
-                    )));
-                }
-            };
-            let expected = columns * rows * width;
-            if bin.bytes.len() != expected {
-                return Err(bad(format!(
-                    "{at}: a {columns} x {rows} grid of type {kind} needs {expected} bytes, its file {name} has {}",
-                    bin.bytes.len()
-                )));
-            }
-            let mut problems = Vec::new();
-            let mut setpoint = zone_setpoint;
-            // Each code's setpoint, read from its zone the first time a cell names it.
-            let mut setpoints: [Option<Option<Setpoint>>; 256] = [None; 256];
-            let mut cells = Vec::new();
-            for (k, cell) in grid.cells().enumerate() {
-                if k % CELLS_BETWEEN_LOOKS == 0 && cancel::requested() {
-                    return Err(stopped());
-                }
-                let centre = origin.to_lat_lon(grid.cell_centre(cell));
-                let row = ((centre.lat - min_lat) / d_lat).floor();
-                let column = ((centre.lon - min_lon) / d_lon).floor();
-                if !(row >= 0.0
-                    && column >= 0.0
-                    && (row as usize) < rows
-                    && (column as usize) < columns)
-                {
-                    continue;
-                }
-                let (row, column) = (row as usize, column as usize);
-                let offset = (row * columns + column) * width;
-                let value = match zone_setpoint {
-                    Some(s) => {
-                        let at = offset + 4 * s.index;
-                        let raw = i32::from_le_bytes([
-                            bin.bytes[at],
-                            bin.bytes[at + 1],
-                            bin.bytes[at + 2],
-                            bin.bytes[at + 3],
-                        ]);
-                        f64::from(raw) * s.factor
-                    }
-                    None => {
-                        let code = bin.bytes[offset];
-                        let found = match setpoints[usize::from(code)] {
-                            Some(found) => found,
-                            None => {
-                                let found = zone(code)
-                                    .map(|z| setpoint_of(z, &zone_path(code)))
-                                    .transpose()?
-                                    .flatten();
-                                setpoints[usize::from(code)] = Some(found);
-                                found
-                            }
-                        };
-                        match found {
-                            Some(s) => {
-                                setpoint.get_or_insert(s);
-                                s.value
-                            }
-                            None => {
-                                problems.push(format!("{at}: row {row} column {column} names treatment zone {code}, which has no setpoint the task can use"));
-                                continue;
-                            }
+                None => {
+                    let code = self.bin[offset];
+                    let found = match setpoints[usize::from(code)] {
+                        Some(found) => found,
+                        None => {
+                            let zone = task.zone(code);
+                            let found = zone
+                                .map(|z| setpoint_of(z, &task.zone_path(code)))
+                                .transpose()?
+                                .flatten();
+                            setpoints[usize::from(code)] = Some(found);
+                            found
                         }
-                    }
-                };
-                match check_rate(value, &format!("{at} row {row} column {column}")) {
-                    Ok(v) => cells.push((cell, v)),
-                    Err(FormatError::Bad(e)) => problems.extend(e.0.into_iter().map(|p| p.message)),
-                    Err(e) => return Err(e),
+                    };
+                    let Some(s) = found else {
+                        let message = format!(
+                            "{}: row {row} column {column} names treatment zone {code}, which has no setpoint the task can use",
+                            self.at
+                        );
+                        problems.add(None, None, message);
+                        continue;
+                    };
+                    setpoint.get_or_insert(s);
+                    s.value
                 }
-                if problems.len() >= super::MAX_PROBLEMS {
-                    break;
+            };
+            match rate_rule(value, max_rate) {
+                Ok(rate) => cells.push((cell, rate)),
+                Err(p) => {
+                    let at = format!("{} row {row} column {column}", self.at);
+                    problems.push(RateAt::Element(at).problem(p));
                 }
             }
-            if !problems.is_empty() {
-                return Err(FormatError::Bad(BadLines(
-                    problems
-                        .into_iter()
-                        .map(|m| crate::validate::LineProblem {
-                            line: None,
-                            field: None,
-                            message: m,
-                        })
-                        .collect(),
-                )));
+            if problems.is_full() {
+                break;
             }
-            let setpoint = setpoint.or(default_setpoint).ok_or_else(|| {
-                bad(format!(
-                    "{path}: no treatment zone has a setpoint in DDI 6, 1 or 11"
-                ))
-            })?;
-            let default_rate = check_rate(
-                default_setpoint.map_or(0.0, |s| s.value),
-                &format!("{path} out-of-field zone"),
-            )?;
-            let p = Prescription::from_cells(grid, setpoint.unit, default_rate, cells, max_rate)?;
-            (p, setpoint, format!("{task_id} grid type {kind}"))
         }
-        None => {
-            let mut placed_zones = Vec::new();
-            let mut setpoint = None;
-            let mut vertices = 0;
-            for (i, (code, z)) in zones.iter().enumerate() {
-                if cancel::requested() {
-                    return Err(stopped());
-                }
-                if Some(*code) == outside_code {
-                    continue;
-                }
-                let shape = zone_polygons(*z, origin, &zone_path(*code), &mut vertices)?;
-                if shape.0.is_empty() {
-                    continue;
-                }
-                let s = setpoint_of(*z, &zone_path(*code))?.ok_or_else(|| {
-                    bad(format!(
-                        "{}: no process-data variable in DDI 6, 1 or 11",
-                        zone_path(*code)
-                    ))
-                })?;
-                let rate = check_rate(s.value, &zone_path(*code))?;
-                setpoint.get_or_insert(s);
-                placed_zones.push(Zone {
-                    feature: i,
-                    shape,
-                    rate,
-                });
-            }
-            let setpoint = setpoint.ok_or_else(|| {
-                bad(format!(
-                    "{path} has neither a grid (GRD) nor treatment zones with polygons"
-                ))
-            })?;
-            let default_rate = check_rate(
-                default_setpoint.map_or(0.0, |s| s.value),
-                &format!("{path} out-of-field zone"),
-            )?;
-            // Overlap problems name zones by their place in the task, not GeoJSON features.
-            let (p, _) = prescription_of_zones(
-                grid,
-                &placed_zones,
-                Overlap::MustAgree,
-                setpoint.unit,
-                default_rate,
-                max_rate,
-            )
-            .map_err(|BadLines(problems)| {
-                FormatError::Bad(BadLines(
-                    problems
-                        .into_iter()
-                        .map(|mut p| {
-                            p.message = p.message.replace("features[", "zone [");
-                            p.field = None;
-                            p
-                        })
-                        .collect(),
-                ))
-            })?;
-            (p, setpoint, format!("{task_id} treatment zones"))
+        if !problems.is_empty() {
+            return Err(ReadError::Bad(problems.into_bad_lines()));
         }
-    };
-    Ok(Read {
-        prescription,
-        source: Source {
-            format: "isoxml".into(),
-            layer,
-            attribute: format!("DDI {}", setpoint.ddi),
-            coordinates: "WGS84 longitude/latitude".into(),
-            unit: setpoint.unit.into(),
-            overlapping_cells: 0,
-        },
-    })
+        let outside = task.outside_setpoint()?;
+        let setpoint = setpoint.or(outside).ok_or_else(|| {
+            bad(format!(
+                "{}: no treatment zone has a setpoint in DDI 6, 1 or 11",
+                task.path
+            ))
+        })?;
+        let default_rate = task.default_rate(outside, max_rate)?;
+        let p = Prescription::from_cells(grid, setpoint.unit, default_rate, cells, max_rate)?;
+        Ok((p, setpoint, format!("{} grid type {}", task.id, self.kind)))
+    }
 }
 
 #[cfg(test)]
@@ -541,15 +643,11 @@ mod tests {
         (grid, origin)
     }
 
-    fn read(xml: &str, files: &[(&str, Vec<u8>)]) -> Result<Read, FormatError> {
+    fn read(xml: &str, files: &[(&str, Vec<u8>)]) -> Result<Read, ReadError> {
         read_under(xml, files, DEFAULT_MAX_RATE)
     }
 
-    fn read_under(
-        xml: &str,
-        files: &[(&str, Vec<u8>)],
-        max_rate: f64,
-    ) -> Result<Read, FormatError> {
+    fn read_under(xml: &str, files: &[(&str, Vec<u8>)], max_rate: f64) -> Result<Read, ReadError> {
         let (grid, origin) = field();
         let mut all = vec![("TASKDATA/TASKDATA.XML".to_string(), xml.as_bytes().to_vec())];
         all.extend(files.iter().map(|(p, b)| (p.to_string(), b.clone())));
@@ -572,7 +670,7 @@ mod tests {
             middle - 1.0
         );
         let read = read(&xml, &[("TASKDATA/GRD00001.bin", vec![1, 2])]).expect("read");
-        assert_eq!(read.source.attribute, "DDI 6");
+        assert_eq!(read.source.as_ref().expect("a source").attribute, "DDI 6");
         assert_eq!(
             read.prescription.default_rate(),
             5.0,
@@ -663,7 +761,7 @@ mod tests {
         let read = |xml: &[u8]| parse_taskdata(&grid, &origin, xml, false, None, DEFAULT_MAX_RATE);
         let mut big = zones_over_the_field(1).into_bytes();
         big.resize(MAX_XML_BYTES + 1, b' ');
-        let Err(FormatError::TooLarge(m)) = read(&big) else {
+        let Err(ReadError::TooLarge(m)) = read(&big) else {
             panic!("refused");
         };
         assert!(m.contains("at most 8 MiB"), "{m}");
@@ -671,7 +769,7 @@ mod tests {
             r#"<ISO11783_TaskData VersionMajor="4">{}</ISO11783_TaskData>"#,
             "<a/>".repeat(MAX_XML_NODES as usize)
         );
-        let Err(FormatError::TooLarge(m)) = read(many.as_bytes()) else {
+        let Err(ReadError::TooLarge(m)) = read(many.as_bytes()) else {
             panic!("refused");
         };
         assert!(m.contains("more than 1000000 XML nodes"), "{m}");
@@ -690,7 +788,7 @@ mod tests {
         let shape = zone_polygons(tzn, &origin, "TSK[TSK1]/TZN[1]", &mut vertices).expect("five");
         assert_eq!((shape.0.len(), vertices), (1, MAX_VERTICES));
         let mut vertices = MAX_VERTICES - 4;
-        let Err(FormatError::Bad(err)) =
+        let Err(ReadError::Bad(err)) =
             zone_polygons(tzn, &origin, "TSK[TSK1]/TZN[1]", &mut vertices)
         else {
             panic!("refused");
@@ -708,12 +806,12 @@ mod tests {
         let xml = r#"<ISO11783_TaskData VersionMajor="4"><TSK A="TSK1"><TZN A="1"><PDV A="0006" B="0"/></TZN>
             <GRD A="43.0" B="125.0" C="1.0" D="1.0" E="1" F="1" G="GRD00001" I="2" J="1"/></TSK></ISO11783_TaskData>"#;
         let too_much = (1_000_000i32).to_le_bytes().to_vec();
-        let Err(FormatError::Bad(e)) = read(xml, &[("TASKDATA/GRD00001.bin", too_much)]) else {
+        let Err(ReadError::Bad(e)) = read(xml, &[("TASKDATA/GRD00001.bin", too_much)]) else {
             panic!("refused");
         };
         assert!(
             e.to_string()
-                .contains("TSK[TSK1]/GRD row 0 column 0: the rate 10000 is above the ceiling"),
+                .contains("TSK[TSK1]/GRD row 0 column 0: must be at most 5000 per ha, found 10000"),
             "{e}"
         );
     }

@@ -39,12 +39,14 @@
 //!   list of more cells than the field has stops being read at the first extra cell.
 //!
 //! The module is split by concern. This file holds the [`Prescription`] type, how it is
-//! made from a list of cells and what it answers. `builder` checks cells one by one
-//! against the grid and `problems` words what is wrong, alike for every format. `csv` and
-//! `json` read the two uploads that list cells (`json` over the scan in `json_scan`,
-//! which keeps the line of each value), and [`geojson`] the upload of polygons; `stored`
-//! is the compact form a prescription is kept in, and `summary` the figures a good upload
-//! answers.
+//! made from a list of cells and what it answers. [`read`] reads an upload in any
+//! [`UploadFormat`], answering a [`Read`] or a [`ReadError`]. `builder` checks cells one
+//! by one against the grid and `problems` words what is wrong, alike for every format,
+//! the rate rule ([`rate_rule`]) included. `csv` and `json` read the two uploads that
+//! list cells (`json` over the scan in `json_scan`, which keeps the line of each value),
+//! [`geojson`] the upload of polygons (and places every format's zones), [`shapefile`]
+//! and [`isoxml`] the farm-software formats; `stored` is the compact form a prescription
+//! is kept in, and `summary` the figures a good upload answers.
 
 mod builder;
 mod csv;
@@ -55,13 +57,15 @@ pub mod isoxml;
 mod json;
 mod json_scan;
 mod problems;
+mod read;
 pub mod shapefile;
 mod stored;
 mod summary;
 
 pub use builder::DEFAULT_UNIT;
 pub use json::parse_json;
-pub use problems::{MAX_PROBLEMS, MAX_UNIT_CHARS};
+pub use problems::{MAX_PROBLEMS, MAX_UNIT_CHARS, RateAt, RateProblem, rate_rule};
+pub use read::{Asked, Read, ReadError, Source, UploadFormat, read};
 // `self::` because the `csv` crate has the same name as the module.
 pub use self::csv::parse_csv;
 pub use summary::Summary;
@@ -69,7 +73,7 @@ pub use summary::Summary;
 use crate::grid::FieldGrid;
 use crate::units::CellIndex;
 use crate::validate::BadLines;
-use builder::{Builder, Origin, Source};
+use builder::{Builder, Origin};
 use serde::Serialize;
 
 /// A checked prescription: a rate for every cell of one field grid.
@@ -138,7 +142,7 @@ impl Prescription {
         cells: impl IntoIterator<Item = (CellIndex, f64)>,
         max_rate: f64,
     ) -> Result<Prescription, BadLines> {
-        let mut builder = Builder::new(grid, Source::List, max_rate);
+        let mut builder = Builder::new(grid, builder::Source::List, max_rate);
         builder.set_unit(None, unit);
         builder.set_default_rate(None, default_rate);
         for (index, (cell, rate)) in cells.into_iter().enumerate() {

@@ -1,6 +1,7 @@
 //! What is wrong with an upload, and how it is said: the list problems are collected in
 //! (capped at [`MAX_PROBLEMS`], in line order), the checks every format shares (a whole
-//! file's text, a rate, a unit) and how a message quotes a bad value.
+//! file's text, a unit, and the rate rule [`rate_rule`] with the place [`RateAt`] a
+//! problem names) and how a message quotes a bad value.
 
 use crate::limits::above_ceiling;
 use crate::validate::{BadLines, LineProblem, number};
@@ -53,20 +54,85 @@ pub(super) fn shown(raw: &[u8]) -> String {
     }
 }
 
-/// Why a rate cannot be used under the ceiling `max_rate`, if it cannot.
-pub(super) fn rate_problem(rate: f64, max_rate: f64) -> Option<String> {
+/// Why a rate cannot be used under a ceiling: the one rate rule every format's reader
+/// keeps, with its wording (a finite number, not negative, at most the ceiling).
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum RateProblem {
+    /// Infinite or not a number.
+    #[error("must be a finite number, found {}", number(*.0))]
+    NotFinite(f64),
+    /// Below 0.
+    #[error("must not be negative, found {}", number(*.0))]
+    Negative(f64),
+    /// Above the ceiling the caller chose (see [`crate::prescription`]).
+    #[error("must be at most {} per ha, found {}", number(*max_rate), number(*rate))]
+    AboveCeiling {
+        /// The rate given.
+        rate: f64,
+        /// The ceiling.
+        max_rate: f64,
+    },
+}
+
+/// The rate rule: `rate` as a prescription keeps it (`-0` as 0, so that it never prints
+/// as `-0`), or why it cannot be used under the ceiling `max_rate`.
+pub fn rate_rule(rate: f64, max_rate: f64) -> Result<f64, RateProblem> {
     if !rate.is_finite() {
-        Some(format!("must be a finite number, found {rate}"))
+        Err(RateProblem::NotFinite(rate))
     } else if rate < 0.0 {
-        Some(format!("must not be negative, found {}", number(rate)))
+        Err(RateProblem::Negative(rate))
     } else if above_ceiling(rate, max_rate) {
-        Some(format!(
-            "must be at most {} per ha, found {}",
-            number(max_rate),
-            number(rate)
-        ))
+        Err(RateProblem::AboveCeiling { rate, max_rate })
     } else {
-        None
+        Ok(if rate == 0.0 { 0.0 } else { rate })
+    }
+}
+
+/// Where an upload gave a rate, which decides how a problem with it names the place.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum RateAt {
+    /// The default rate: the query's `default_rate`, or a JSON upload's on its line.
+    Default {
+        /// The line of a JSON upload's key; `None` for the query's.
+        line: Option<u64>,
+    },
+    /// A listed cell's rate: a CSV line's `rate` column, or `cells[i].rate` of a JSON
+    /// upload or a list in code.
+    Cell {
+        /// The column or path.
+        field: String,
+        /// The line, when there is a file.
+        line: Option<u64>,
+    },
+    /// A GeoJSON feature's `properties.rate`, by its place in the upload from 0.
+    Feature(usize),
+    /// A Shapefile record, by its number in the file from 1, and the rate's attribute.
+    Record {
+        /// The record's number, from 1.
+        record: usize,
+        /// The attribute the rates are read from.
+        attribute: String,
+    },
+    /// A TaskData element: a treatment zone (`TSK[TSK1]/TZN[2]`), a grid cell
+    /// (`TSK[TSK1]/GRD row 0 column 3`).
+    Element(String),
+}
+
+impl RateAt {
+    /// A problem with the rate given here.
+    pub fn problem(self, problem: RateProblem) -> LineProblem {
+        let (line, field) = match self {
+            RateAt::Default { line } => (line, "default_rate".to_string()),
+            RateAt::Cell { field, line } => (line, field),
+            RateAt::Feature(i) => (None, format!("features[{i}].properties.rate")),
+            RateAt::Record { record, attribute } => (None, format!("record {record}, {attribute}")),
+            RateAt::Element(path) => (None, path),
+        };
+        LineProblem {
+            line,
+            field: Some(field),
+            message: problem.to_string(),
+        }
     }
 }
 
@@ -101,12 +167,16 @@ pub(super) struct Problems {
 
 impl Problems {
     pub(super) fn add(&mut self, line: Option<u64>, field: Option<String>, message: String) {
+        self.push(LineProblem {
+            line,
+            field,
+            message,
+        });
+    }
+
+    pub(super) fn push(&mut self, problem: LineProblem) {
         if self.kept.len() < MAX_PROBLEMS {
-            self.kept.push(LineProblem {
-                line,
-                field,
-                message,
-            });
+            self.kept.push(problem);
         } else {
             self.more += 1;
         }
@@ -114,6 +184,11 @@ impl Problems {
 
     pub(super) fn is_empty(&self) -> bool {
         self.kept.is_empty()
+    }
+
+    /// Whether [`MAX_PROBLEMS`] are kept, so that a reader may stop looking for more.
+    pub(super) fn is_full(&self) -> bool {
+        self.kept.len() >= MAX_PROBLEMS
     }
 
     /// Every problem as the answer to the upload.
@@ -211,6 +286,53 @@ mod tests {
             [(None, Some("cells")), (Some(2), Some("unit"))],
             "{problems:#?}"
         );
+    }
+
+    #[test]
+    fn the_rate_rule_says_one_thing_wherever_the_rate_was_given() {
+        let cases = [
+            (f64::NAN, "must be a finite number, found NaN"),
+            (f64::INFINITY, "must be a finite number, found inf"),
+            (-3.0, "must not be negative, found -3"),
+            (5000.5, "must be at most 5000 per ha, found 5000.5"),
+        ];
+        let places = [
+            (RateAt::Default { line: None }, None, "default_rate"),
+            (
+                RateAt::Cell {
+                    field: "cells[2].rate".into(),
+                    line: Some(4),
+                },
+                Some(4),
+                "cells[2].rate",
+            ),
+            (RateAt::Feature(1), None, "features[1].properties.rate"),
+            (
+                RateAt::Record {
+                    record: 3,
+                    attribute: "Tgt_Rate".into(),
+                },
+                None,
+                "record 3, Tgt_Rate",
+            ),
+            (
+                RateAt::Element("TSK[TSK1]/TZN[2]".into()),
+                None,
+                "TSK[TSK1]/TZN[2]",
+            ),
+        ];
+        for (rate, message) in cases {
+            let problem = rate_rule(rate, MAX).expect_err(message);
+            for (at, line, field) in places.clone() {
+                let got = at.problem(problem);
+                assert_eq!(
+                    (got.line, got.field.as_deref(), got.message.as_str()),
+                    (line, Some(field), message)
+                );
+            }
+        }
+        assert_eq!(rate_rule(5000.0, MAX), Ok(5000.0));
+        assert!(rate_rule(-0.0, MAX).is_ok_and(|r| r.is_sign_positive()));
     }
 
     #[test]

@@ -31,14 +31,14 @@
 //! [`cancel::requested`] (each record, each polygon, each column) and stop with
 //! [`cancel::STOPPED`].
 
-use super::geojson::{Overlap, Zone, prescription_of_zones, zone_rate};
-use crate::archive::{ArchiveError, Entry, unzip};
+use super::geojson::{Overlap, Zone, ZoneId, prescription_of_zones};
+use super::problems::{RateAt, rate_rule};
+use super::read::{Read, ReadError, Source, UploadFormat};
+use crate::archive::{Entry, unzip};
 use crate::cancel;
 use crate::grid::{FieldGrid, LatLon, LocalPoint, Origin};
-use crate::prescription::Prescription;
 use crate::validate::{BadLines, LineProblem};
 use geo::{Coord, LineString, MultiPolygon, Polygon};
-use serde::Serialize;
 use std::io::Cursor;
 
 /// The most polygon vertices a layer may have, all records together.
@@ -47,58 +47,6 @@ pub const MAX_VERTICES: usize = 1_000_000;
 /// Attribute names taken as the rate when no `rate_field` is given and there is more
 /// than one numeric attribute, in this order (compared without case).
 const RATE_NAMES: [&str; 3] = ["rate", "tgt_rate", "target"];
-
-/// Why an upload in one of the farm-software formats was not read.
-#[derive(Debug, Clone, PartialEq)]
-pub enum FormatError {
-    /// It unpacks to more than the archive limit (the API's 413).
-    TooLarge(String),
-    /// Everything wrong with it, each with where (the API's 422).
-    Bad(BadLines),
-}
-
-impl From<ArchiveError> for FormatError {
-    fn from(e: ArchiveError) -> Self {
-        match e {
-            ArchiveError::TooLarge(m) => FormatError::TooLarge(m),
-            ArchiveError::Bad(m) => FormatError::Bad(BadLines::whole_file(m)),
-        }
-    }
-}
-
-impl From<BadLines> for FormatError {
-    fn from(e: BadLines) -> Self {
-        FormatError::Bad(e)
-    }
-}
-
-/// Where an upload's rates came from, as the answer says it.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
-#[cfg_attr(feature = "schema", schemars(rename = "PrescriptionSource"))]
-pub struct Source {
-    /// `shapefile`.
-    pub format: String,
-    /// The layer (the `.shp`'s path in the zip).
-    pub layer: String,
-    /// The attribute the rates were read from.
-    pub attribute: String,
-    /// The coordinates the layer was in (`WGS84 longitude/latitude`, `UTM zone 33N`).
-    pub coordinates: String,
-    /// The rates' unit.
-    pub unit: String,
-    /// How many cells more than one polygon held (the later record's rate was taken).
-    pub overlapping_cells: usize,
-}
-
-/// A prescription read from a farm-software format, and where it came from.
-#[derive(Debug, Clone)]
-pub struct Read {
-    /// The rates on the field's grid.
-    pub prescription: Prescription,
-    /// Where they came from.
-    pub source: Source,
-}
 
 /// How the layer's coordinates become longitude and latitude.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -485,7 +433,7 @@ pub fn parse_shapefile_zip(
     unit: &str,
     default_rate: f64,
     max_rate: f64,
-) -> Result<Read, FormatError> {
+) -> Result<Read, ReadError> {
     let entries = unzip(bytes)?;
     let layer = layer_of(&entries)?;
     let coordinates =
@@ -508,7 +456,7 @@ pub fn parse_shapefile_zip(
     let mut vertices = 0;
     for (i, read) in reader.iter_shapes_and_records().enumerate() {
         if cancel::requested() {
-            return Err(FormatError::Bad(BadLines::whole_file(cancel::STOPPED)));
+            return Err(ReadError::Bad(BadLines::whole_file(cancel::STOPPED)));
         }
         let record = i + 1;
         let (shape, fields) = match read {
@@ -518,10 +466,11 @@ pub fn parse_shapefile_zip(
                 break;
             }
         };
-        let rate = match value_of(fields.get(&attribute)).map(|r| zone_rate(r, max_rate)) {
+        let rate = match value_of(fields.get(&attribute)).map(|r| rate_rule(r, max_rate)) {
             Some(Ok(r)) => Some(r),
-            Some(Err(message)) => {
-                problems.push(problem(record, Some(&attribute), message));
+            Some(Err(rate_problem)) => {
+                let attribute = attribute.clone();
+                problems.push(RateAt::Record { record, attribute }.problem(rate_problem));
                 None
             }
             None => {
@@ -537,14 +486,14 @@ pub fn parse_shapefile_zip(
             Ok((shape, n)) => {
                 vertices += n;
                 if vertices > MAX_VERTICES {
-                    return Err(FormatError::Bad(BadLines::whole_file(format!(
+                    return Err(ReadError::Bad(BadLines::whole_file(format!(
                         "the layer has more than {MAX_VERTICES} polygon vertices (passed at record \
                          {record})"
                     ))));
                 }
                 if let Some(rate) = rate {
                     zones.push(Zone {
-                        feature: i,
+                        id: ZoneId::Record(record),
                         shape,
                         rate,
                     });
@@ -557,10 +506,10 @@ pub fn parse_shapefile_zip(
         }
     }
     if !problems.is_empty() {
-        return Err(FormatError::Bad(BadLines(problems)));
+        return Err(ReadError::Bad(BadLines(problems)));
     }
     if zones.is_empty() {
-        return Err(FormatError::Bad(BadLines::whole_file(
+        return Err(ReadError::Bad(BadLines::whole_file(
             "the layer has no records",
         )));
     }
@@ -573,15 +522,16 @@ pub fn parse_shapefile_zip(
         max_rate,
     )?;
     Ok(Read {
+        format: UploadFormat::Shapefile,
         prescription,
-        source: Source {
-            format: "shapefile".into(),
+        source: Some(Source {
+            format: UploadFormat::Shapefile.as_stored().into(),
             layer: layer.shp.path.clone(),
             attribute,
             coordinates: coordinates.describe(),
             unit: unit.to_string(),
             overlapping_cells,
-        },
+        }),
     })
 }
 
@@ -637,9 +587,12 @@ mod tests {
         let raised = Cancel::new();
         raised.cancel();
         let err = read(&raised).expect_err("stopped");
-        assert_eq!(err, FormatError::Bad(BadLines::whole_file(cancel::STOPPED)));
+        assert_eq!(err, ReadError::Bad(BadLines::whole_file(cancel::STOPPED)));
         let read = read(&Cancel::new()).expect("placed");
-        assert_eq!(read.source.overlapping_cells, grid.cell_count());
+        assert_eq!(
+            read.source.expect("a source").overlapping_cells,
+            grid.cell_count()
+        );
         assert!(
             grid.cells()
                 .all(|c| read.prescription.rate(c) == Some(150.0))

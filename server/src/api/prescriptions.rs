@@ -1,10 +1,12 @@
 //! A field's prescription: `/api/v1/fields/{id}/prescription`.
 //!
 //! `PUT` takes CSV (`text/csv`, with `?unit=` and `?default_rate=` in the query), JSON
-//! (`application/json`) or GeoJSON (`application/geo+json`, for a field with an origin,
-//! with the same query parameters). An upload is checked whole against the field's grid
-//! and either replaces the stored prescription in one statement or is rejected with
-//! every bad line, leaving the stored one as it was.
+//! (`application/json`), and for a field with an origin GeoJSON (`application/geo+json`,
+//! with the same query parameters), a zipped Shapefile or TaskData (`application/zip`)
+//! or a `TASKDATA.XML` (`application/xml`): the media type names the core's
+//! [`UploadFormat`]. An upload is checked whole against the field's grid and either
+//! replaces the stored prescription in one statement or is rejected with every bad
+//! line, leaving the stored one as it was.
 
 use crate::cache::{self, Download};
 use crate::db;
@@ -19,7 +21,7 @@ use axum::extract::State;
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
-use wheelgrid_core::prescription::{DEFAULT_UNIT, Summary};
+use wheelgrid_core::prescription::{DEFAULT_UNIT, Summary, UploadFormat};
 
 /// Query parameters of an upload whose format carries no unit or default.
 #[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
@@ -46,19 +48,14 @@ pub(crate) struct DownloadQuery {
 }
 
 /// The format of an upload, from its media type (415 for any other).
-fn upload_format(headers: &HeaderMap) -> AppResult<&'static str> {
-    match media_type(headers).as_str() {
-        "text/csv" => Ok("csv"),
-        "application/json" => Ok("json"),
-        "application/geo+json" => Ok("geojson"),
-        "application/zip" | "application/x-zip-compressed" => Ok("zip"),
-        "application/xml" | "text/xml" => Ok("isoxml"),
-        other => Err(AppError::UnsupportedMediaType(format!(
-            "a prescription is text/csv, application/json, application/geo+json, \
-             application/zip (a Shapefile or ISOXML TaskData) or application/xml (a \
-             TASKDATA.XML) (got '{other}')"
-        ))),
-    }
+fn upload_format(headers: &HeaderMap) -> AppResult<UploadFormat> {
+    let media_type = media_type(headers);
+    UploadFormat::from_media_type(&media_type).ok_or_else(|| {
+        AppError::UnsupportedMediaType(format!(
+            "a prescription is {} (got '{media_type}')",
+            UploadFormat::MEDIA_TYPES
+        ))
+    })
 }
 
 fn media_type(headers: &HeaderMap) -> String {
