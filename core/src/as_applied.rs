@@ -1,10 +1,15 @@
 //! The as-applied record in the formats farm software takes back (docs/api.md): a zipped
-//! Shapefile polygon layer in WGS84, one polygon a stay. Pure: the stays and the ground
-//! each covered in, the file's bytes out.
+//! Shapefile polygon layer in WGS84, one polygon a stay, and ISO 11783-10 TaskData in the
+//! vocabulary of [`crate::taskdata`], which the prescription reader shares. Pure: the
+//! stays and the ground each covered in, the file's bytes out.
 
 use crate::archive::zip_files;
 use crate::grid::LatLon;
 use crate::job::Stay;
+use crate::taskdata::{
+    TASKDATA_PATH, ddi, device, device_element, grid as grd, line_string, partfield, point,
+    polygon, product, root, task, time_log, variable, zone,
+};
 use shapefile::dbase::{self, FieldValue, TableWriterBuilder};
 use shapefile::{Point, Polygon, PolygonRing};
 use std::io::Cursor;
@@ -121,6 +126,16 @@ pub struct TaskRecord<'a> {
 /// coarser until there are no more.
 const MAX_GRID_CELLS: f64 = 1_000_000.0;
 
+/// The ids the written TaskData gives its one partfield, product, device, device element,
+/// task, grid file and time log.
+const PARTFIELD_ID: &str = "PFD1";
+const PRODUCT_ID: &str = "PDT1";
+const DEVICE_ID: &str = "DVC1";
+const ELEMENT_ID: &str = "DET1";
+const TASK_ID: &str = "TSK1";
+const GRID_FILE: &str = "GRD00001";
+const TIME_LOG_FILE: &str = "TLG00001";
+
 /// A zip of `TASKDATA/TASKDATA.XML` (version 4) holding the job as a completed task: the
 /// partfield and its boundary, the product, the prescription as a type-2 grid in DDI 6
 /// (`GRD00001.bin`), and the record as a time log (`TLG00001.xml` and `.bin`): a record
@@ -130,121 +145,264 @@ const MAX_GRID_CELLS: f64 = 1_000_000.0;
 /// had another, the last it was given), its position status 6 (estimated: dead
 /// reckoning from the wheel).
 pub fn taskdata_zip(job: &TaskRecord) -> std::io::Result<Vec<u8>> {
-    use std::fmt::Write;
-    // Names and units are refused with control characters now, but a record kept from
-    // before may hold one, which XML 1.0 cannot carry even escaped.
-    let esc = |s: &str| {
-        s.chars()
-            .map(|c| match c {
-                '\t' | '\n' | '\r' => c,
-                c if c.is_control() => '\u{FFFD}',
-                c => c,
-            })
-            .collect::<String>()
-            .replace('&', "&amp;")
-            .replace('<', "&lt;")
-            .replace('>', "&gt;")
-            .replace('"', "&quot;")
-    };
     let outline: Vec<LatLon> = job
         .grid
         .outline()
         .iter()
         .map(|p| job.origin.to_lat_lon(*p))
         .collect();
-    let mut xml = String::new();
+    let grid = PrescriptionGrid::of(job, &outline);
+    let mut xml = Xml::new();
+    xml.open(
+        root::TAG,
+        &[
+            (root::VERSION_MAJOR, "4".into()),
+            (root::VERSION_MINOR, "3".into()),
+            (root::MANUFACTURER, "wheelgrid".into()),
+            (root::SOFTWARE_VERSION, env!("CARGO_PKG_VERSION").into()),
+            (root::TRANSFER_ORIGIN, "2".into()),
+        ],
+    );
+    partfield(&mut xml, job, &outline);
+    xml.empty(
+        product::TAG,
+        &[
+            (product::ID, PRODUCT_ID.into()),
+            (
+                product::DESIGNATOR,
+                format!("product ({})", job.prescription.unit()),
+            ),
+        ],
+    );
+    device(&mut xml);
+    task(&mut xml, job, &grid);
+    xml.close(root::TAG);
+    zip_files(&[
+        (TASKDATA_PATH.into(), xml.into_bytes()),
+        (format!("TASKDATA/{GRID_FILE}.bin"), grid.bin),
+        (format!("TASKDATA/{TIME_LOG_FILE}.xml"), time_log_header()),
+        (format!("TASKDATA/{TIME_LOG_FILE}.bin"), time_log(job)),
+    ])
+}
+
+/// The partfield and its boundary, `outline` on Earth.
+fn partfield(xml: &mut Xml, job: &TaskRecord, outline: &[LatLon]) {
     let area_m2 = (job.grid.area_ha() * 10_000.0).round();
-    let _ = write!(
-        xml,
-        "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<ISO11783_TaskData VersionMajor=\"4\" \
-         VersionMinor=\"3\" ManagementSoftwareManufacturer=\"wheelgrid\" \
-         ManagementSoftwareVersion=\"{}\" DataTransferOrigin=\"2\">\n",
-        env!("CARGO_PKG_VERSION")
+    xml.open(
+        partfield::TAG,
+        &[
+            (partfield::ID, PARTFIELD_ID.into()),
+            (partfield::DESIGNATOR, job.field_name.into()),
+            (partfield::AREA, area_m2.to_string()),
+        ],
     );
-    let _ = write!(
-        xml,
-        "  <PFD A=\"PFD1\" C=\"{}\" D=\"{area_m2}\">\n    <PLN A=\"1\">\n      <LSG A=\"1\">\n",
-        esc(job.field_name)
-    );
+    xml.open(polygon::TAG, &[(polygon::TYPE, "1".into())]);
+    xml.open(line_string::TAG, &[(line_string::TYPE, "1".into())]);
     for p in outline.iter().chain(outline.first()) {
-        let _ = writeln!(
-            xml,
-            "        <PNT A=\"2\" C=\"{:.9}\" D=\"{:.9}\"/>",
-            p.lat, p.lon
+        xml.empty(
+            point::TAG,
+            &[
+                (point::TYPE, "2".into()),
+                (point::NORTH, format!("{:.9}", p.lat)),
+                (point::EAST, format!("{:.9}", p.lon)),
+            ],
         );
     }
-    xml.push_str("      </LSG>\n    </PLN>\n  </PFD>\n");
-    let _ = writeln!(
-        xml,
-        "  <PDT A=\"PDT1\" B=\"product ({})\"/>",
-        esc(job.prescription.unit())
+    xml.close(line_string::TAG);
+    xml.close(polygon::TAG);
+    xml.close(partfield::TAG);
+}
+
+/// The one device, wheelgrid's implement, with its one element.
+fn device(xml: &mut Xml) {
+    xml.open(
+        device::TAG,
+        &[
+            (device::ID, DEVICE_ID.into()),
+            (device::DESIGNATOR, "wheelgrid".into()),
+            (device::CLIENT_NAME, "A00086000B0A0000".into()),
+            (device::STRUCTURE_LABEL, "00000000000000".into()),
+            (device::LOCALIZATION_LABEL, "FF000000006E6C".into()),
+        ],
     );
-    xml.push_str(
-        "  <DVC A=\"DVC1\" B=\"wheelgrid\" D=\"A00086000B0A0000\" F=\"00000000000000\" \
-         G=\"FF000000006E6C\">\n    <DET A=\"DET1\" B=\"1\" C=\"1\" D=\"implement\" E=\"0\" \
-         F=\"0\"/>\n  </DVC>\n",
+    xml.empty(
+        device_element::TAG,
+        &[
+            (device_element::ID, ELEMENT_ID.into()),
+            (device_element::OBJECT_ID, "1".into()),
+            (device_element::TYPE, "1".into()),
+            (device_element::DESIGNATOR, "implement".into()),
+            (device_element::NUMBER, "0".into()),
+            (device_element::PARENT, "0".into()),
+        ],
     );
-    // The prescription as a type-2 grid over the field's box on Earth: each grid cell
-    // the rate of the field cell under its centre, 0 outside the field.
-    let (lat0, lat1) = outline
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
-            (a.min(p.lat), b.max(p.lat))
-        });
-    let (lon0, lon1) = outline
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
-            (a.min(p.lon), b.max(p.lon))
-        });
-    let metres_per_deg_lat = 111_320.0;
-    let metres_per_deg_lon = 111_320.0 * job.origin.lat.to_radians().cos().max(1e-6);
-    let mut cell_m = job.grid.cell_length_m().min(job.grid.column_width_m()) / 2.0;
-    let size = |cell_m: f64| {
-        (
-            (((lon1 - lon0) * metres_per_deg_lon) / cell_m)
-                .ceil()
-                .max(1.0),
-            (((lat1 - lat0) * metres_per_deg_lat) / cell_m)
-                .ceil()
-                .max(1.0),
-        )
-    };
-    while size(cell_m).0 * size(cell_m).1 > MAX_GRID_CELLS {
-        cell_m *= 2.0;
+    xml.close(device::TAG);
+}
+
+/// The completed task: its zones (0 out of the field, 1 the grid's), its grid and its
+/// time log.
+fn task(xml: &mut Xml, job: &TaskRecord, grid: &PrescriptionGrid) {
+    xml.open(
+        task::TAG,
+        &[
+            (task::ID, TASK_ID.into()),
+            (task::DESIGNATOR, job.name.into()),
+            (task::PARTFIELD, PARTFIELD_ID.into()),
+            (task::STATUS, "4".into()),
+            (task::OUT_OF_FIELD_ZONE, "0".into()),
+        ],
+    );
+    for code in ["0", "1"] {
+        xml.open(zone::TAG, &[(zone::CODE, code.into())]);
+        xml.empty(
+            variable::TAG,
+            &[
+                (variable::DDI, ddi::hex(ddi::SETPOINT_MASS_PER_AREA)),
+                (variable::VALUE, "0".into()),
+                (variable::PRESENTATION, PRODUCT_ID.into()),
+            ],
+        );
+        xml.close(zone::TAG);
     }
-    let (columns, rows) = size(cell_m);
-    let (columns, rows) = (columns as usize, rows as usize);
-    let (d_lat, d_lon) = (cell_m / metres_per_deg_lat, cell_m / metres_per_deg_lon);
-    let mut grid_bin = Vec::with_capacity(columns * rows * 4);
-    for row in 0..rows {
-        for column in 0..columns {
-            let centre = LatLon {
-                lat: lat0 + (row as f64 + 0.5) * d_lat,
-                lon: lon0 + (column as f64 + 0.5) * d_lon,
-            };
-            let rate = job
-                .grid
-                .cell_under(job.origin.to_local(centre))
-                .and_then(|cell| job.prescription.rate(cell))
-                .unwrap_or(0.0);
-            // kg/ha to mg/m²: x 100.
-            grid_bin.extend_from_slice(&((rate * 100.0).round() as i32).to_le_bytes());
+    xml.empty(
+        grd::TAG,
+        &[
+            (grd::MIN_NORTH, format!("{:.9}", grid.lat0)),
+            (grd::MIN_EAST, format!("{:.9}", grid.lon0)),
+            (grd::CELL_NORTH, format!("{:.12}", grid.d_lat)),
+            (grd::CELL_EAST, format!("{:.12}", grid.d_lon)),
+            (grd::COLUMNS, grid.columns.to_string()),
+            (grd::ROWS, grid.rows.to_string()),
+            (grd::FILE, GRID_FILE.into()),
+            (grd::FILE_LENGTH, grid.bin.len().to_string()),
+            (grd::TYPE, "2".into()),
+            (grd::ZONE, "1".into()),
+        ],
+    );
+    xml.empty(
+        time_log::TAG,
+        &[
+            (time_log::FILE, TIME_LOG_FILE.into()),
+            (time_log::TYPE, "1".into()),
+        ],
+    );
+    xml.close(task::TAG);
+}
+
+/// The prescription as a type-2 grid over the field's box on Earth: each grid cell the
+/// rate of the field cell under its centre (mg/m², DDI 6), 0 outside the field.
+struct PrescriptionGrid {
+    lat0: f64,
+    lon0: f64,
+    d_lat: f64,
+    d_lon: f64,
+    columns: usize,
+    rows: usize,
+    bin: Vec<u8>,
+}
+
+impl PrescriptionGrid {
+    fn of(job: &TaskRecord, outline: &[LatLon]) -> Self {
+        let (lat0, lat1) = outline
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+                (a.min(p.lat), b.max(p.lat))
+            });
+        let (lon0, lon1) = outline
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+                (a.min(p.lon), b.max(p.lon))
+            });
+        let metres_per_deg_lat = 111_320.0;
+        let metres_per_deg_lon = 111_320.0 * job.origin.lat.to_radians().cos().max(1e-6);
+        let mut cell_m = job.grid.cell_length_m().min(job.grid.column_width_m()) / 2.0;
+        let size = |cell_m: f64| {
+            (
+                (((lon1 - lon0) * metres_per_deg_lon) / cell_m)
+                    .ceil()
+                    .max(1.0),
+                (((lat1 - lat0) * metres_per_deg_lat) / cell_m)
+                    .ceil()
+                    .max(1.0),
+            )
+        };
+        while size(cell_m).0 * size(cell_m).1 > MAX_GRID_CELLS {
+            cell_m *= 2.0;
+        }
+        let (columns, rows) = size(cell_m);
+        let (columns, rows) = (columns as usize, rows as usize);
+        let (d_lat, d_lon) = (cell_m / metres_per_deg_lat, cell_m / metres_per_deg_lon);
+        let mut bin = Vec::with_capacity(columns * rows * 4);
+        for row in 0..rows {
+            for column in 0..columns {
+                let centre = LatLon {
+                    lat: lat0 + (row as f64 + 0.5) * d_lat,
+                    lon: lon0 + (column as f64 + 0.5) * d_lon,
+                };
+                let rate = job
+                    .grid
+                    .cell_under(job.origin.to_local(centre))
+                    .and_then(|cell| job.prescription.rate(cell))
+                    .unwrap_or(0.0);
+                // kg/ha to mg/m²: x 100.
+                bin.extend_from_slice(&((rate * 100.0).round() as i32).to_le_bytes());
+            }
+        }
+        PrescriptionGrid {
+            lat0,
+            lon0,
+            d_lat,
+            d_lon,
+            columns,
+            rows,
+            bin,
         }
     }
-    let _ = write!(
-        xml,
-        "  <TSK A=\"TSK1\" B=\"{}\" E=\"PFD1\" G=\"4\" J=\"0\">\n    <TZN A=\"0\">\n      \
-         <PDV A=\"0006\" B=\"0\" E=\"PDT1\"/>\n    </TZN>\n    <TZN A=\"1\">\n      <PDV \
-         A=\"0006\" B=\"0\" E=\"PDT1\"/>\n    </TZN>\n    <GRD A=\"{lat0:.9}\" B=\"{lon0:.9}\" \
-         C=\"{d_lat:.12}\" D=\"{d_lon:.12}\" E=\"{columns}\" F=\"{rows}\" G=\"GRD00001\" \
-         H=\"{}\" I=\"2\" J=\"1\"/>\n    <TLG A=\"TLG00001\" C=\"1\"/>\n  </TSK>\n</ISO11783_TaskData>\n",
-        esc(job.name),
-        grid_bin.len()
+}
+
+/// The DDIs of a time-log record, in the order its values are written.
+const LOGGED: [u16; 4] = [
+    ddi::ACTUAL_MASS_PER_AREA,
+    ddi::TOTAL_MASS,
+    ddi::TOTAL_AREA,
+    ddi::PRESCRIPTION_CONTROL_STATE,
+];
+
+/// The time log's header: each record's time, position and [`LOGGED`] values.
+fn time_log_header() -> Vec<u8> {
+    let mut xml = Xml::new();
+    xml.open(
+        time_log::TIME,
+        &[
+            (time_log::TIME_START, String::new()),
+            (time_log::TIME_TYPE, "4".into()),
+        ],
     );
-    let header = "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<TIM A=\"\" D=\"4\">\n  <PTN A=\"\" \
-                  B=\"\" D=\"\"/>\n  <DLV A=\"0007\" B=\"\" C=\"DET1\"/>\n  <DLV A=\"0051\" B=\"\" \
-                  C=\"DET1\"/>\n  <DLV A=\"0074\" B=\"\" C=\"DET1\"/>\n  <DLV A=\"009E\" B=\"\" \
-                  C=\"DET1\"/>\n</TIM>\n";
+    let [north, east, status] = time_log::POSITION_FIELDS;
+    xml.empty(
+        time_log::POSITION,
+        &[
+            (north, String::new()),
+            (east, String::new()),
+            (status, String::new()),
+        ],
+    );
+    for logged in LOGGED {
+        xml.empty(
+            time_log::VALUE,
+            &[
+                (time_log::VALUE_DDI, ddi::hex(logged)),
+                (time_log::VALUE_VALUE, String::new()),
+                (time_log::VALUE_ELEMENT, ELEMENT_ID.into()),
+            ],
+        );
+    }
+    xml.close(time_log::TIME);
+    xml.into_bytes()
+}
+
+/// The time log's records: one a stay, at its end, as the header lists them.
+fn time_log(job: &TaskRecord) -> Vec<u8> {
     // The ISO clock: ms since midnight and days since 1980-01-01, UTC.
     let since_1980_ms = job.finished_ms - 315_532_800_000;
     let days = since_1980_ms
@@ -262,7 +420,7 @@ pub fn taskdata_zip(job: &TaskRecord) -> std::io::Result<Vec<u8>> {
         log.extend_from_slice(&((at.lon * 1e7).round() as i32).to_le_bytes());
         // Position status 6, estimated (dead reckoning): from the wheel, not a GNSS fix.
         log.push(6);
-        log.push(4);
+        log.push(LOGGED.len() as u8);
         let control = if stay.commanded { 1.0 } else { 0.0 };
         for (index, value) in [stay.rate * 100.0, amount_kg, area_m2, control]
             .iter()
@@ -272,12 +430,80 @@ pub fn taskdata_zip(job: &TaskRecord) -> std::io::Result<Vec<u8>> {
             log.extend_from_slice(&(value.round() as i32).to_le_bytes());
         }
     }
-    zip_files(&[
-        ("TASKDATA/TASKDATA.XML".into(), xml.into_bytes()),
-        ("TASKDATA/GRD00001.bin".into(), grid_bin),
-        ("TASKDATA/TLG00001.xml".into(), header.as_bytes().to_vec()),
-        ("TASKDATA/TLG00001.bin".into(), log),
-    ])
+    log
+}
+
+/// An XML document written element by element, indented two spaces a level, every
+/// attribute value escaped.
+struct Xml {
+    text: String,
+    depth: usize,
+}
+
+impl Xml {
+    fn new() -> Self {
+        Xml {
+            text: "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n".into(),
+            depth: 0,
+        }
+    }
+
+    fn start(&mut self, tag: &str, attributes: &[(&str, String)]) {
+        self.text.push_str(&"  ".repeat(self.depth));
+        self.text.push('<');
+        self.text.push_str(tag);
+        for (name, value) in attributes {
+            self.text.push(' ');
+            self.text.push_str(name);
+            self.text.push_str("=\"");
+            self.text.push_str(&escaped(value));
+            self.text.push('"');
+        }
+    }
+
+    /// `<tag ...>`, its children to follow.
+    fn open(&mut self, tag: &str, attributes: &[(&str, String)]) {
+        self.start(tag, attributes);
+        self.text.push_str(">\n");
+        self.depth += 1;
+    }
+
+    /// `<tag .../>`.
+    fn empty(&mut self, tag: &str, attributes: &[(&str, String)]) {
+        self.start(tag, attributes);
+        self.text.push_str("/>\n");
+    }
+
+    /// `</tag>`.
+    fn close(&mut self, tag: &str) {
+        self.depth = self.depth.saturating_sub(1);
+        self.text.push_str(&"  ".repeat(self.depth));
+        self.text.push_str("</");
+        self.text.push_str(tag);
+        self.text.push_str(">\n");
+    }
+
+    fn into_bytes(self) -> Vec<u8> {
+        self.text.into_bytes()
+    }
+}
+
+/// `value` as an attribute holds it. Names and units are refused with control
+/// characters now, but a record kept from before may hold one, which XML 1.0 cannot
+/// carry even escaped.
+fn escaped(value: &str) -> String {
+    value
+        .chars()
+        .map(|c| match c {
+            '\t' | '\n' | '\r' => c,
+            c if c.is_control() => '\u{FFFD}',
+            c => c,
+        })
+        .collect::<String>()
+        .replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
 }
 
 #[cfg(test)]
