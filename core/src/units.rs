@@ -60,6 +60,16 @@ impl Direction {
         }
     }
 
+    /// The direction of pass `pass` (from 0) of a job whose first pass ran `start`: each
+    /// turn at the headland flips it, so every other pass runs as the first.
+    pub fn of_pass(start: Direction, pass: u32) -> Direction {
+        if pass.is_multiple_of(2) {
+            start
+        } else {
+            start.flipped()
+        }
+    }
+
     /// The name used on the wire and in the API.
     pub fn as_str(self) -> &'static str {
         match self {
@@ -122,6 +132,25 @@ impl fmt::Display for Key {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_other_pass_runs_as_the_first() {
+        use Direction::{Forward, Reverse};
+        for (start, pass, expected) in [
+            (Forward, 0, Forward),
+            (Forward, 1, Reverse),
+            (Forward, 6, Forward),
+            (Reverse, 0, Reverse),
+            (Reverse, 3, Forward),
+            (Reverse, u32::MAX, Forward),
+        ] {
+            assert_eq!(
+                Direction::of_pass(start, pass),
+                expected,
+                "{start:?} {pass}"
+            );
+        }
+    }
 
     #[test]
     fn pulse_difference_wraps_modulo_2_pow_32() {

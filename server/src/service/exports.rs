@@ -246,8 +246,10 @@ fn stays_geojson(setup: &JobSetup, origin: Origin, stays: &[Stay]) -> AppResult<
 /// Where a stay ended: the middle of its swath's far edge.
 fn stay_end(grid: &FieldGrid, setup: &JobSetup, stay: &Stay) -> LocalPoint {
     let [a, b, c, d] = swath(grid, setup, stay);
-    let forward = (stay.pass.is_multiple_of(2)) == (setup.start_direction == Direction::Forward);
-    let (p, q) = if forward { (c, d) } else { (a, b) };
+    let (p, q) = match Direction::of_pass(setup.start_direction, stay.pass) {
+        Direction::Forward => (c, d),
+        Direction::Reverse => (a, b),
+    };
     LocalPoint {
         x: (p.x + q.x) / 2.0,
         y: (p.y + q.y) / 2.0,
@@ -259,11 +261,7 @@ fn stay_end(grid: &FieldGrid, setup: &JobSetup, stay: &Stay) -> LocalPoint {
 fn swath(grid: &FieldGrid, setup: &JobSetup, stay: &Stay) -> [LocalPoint; 4] {
     let d = setup.implement.working_width_m;
     let tan = grid.spec().lean_deg.to_radians().tan();
-    let direction = if stay.pass.is_multiple_of(2) {
-        setup.start_direction
-    } else {
-        setup.start_direction.flipped()
-    };
+    let direction = Direction::of_pass(setup.start_direction, stay.pass);
     let left = d * f64::from(stay.pass);
     let (x0, x1) = match stay.section {
         None => (left, left + d),
