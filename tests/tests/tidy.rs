@@ -20,9 +20,6 @@ const API_IMPORT_ALLOWED_FOR_NOW: &[&str] = &[];
 /// Files with a production function over [`MAX_FN_LINES`] lines, still to split. The walk
 /// fails if one no longer has one, so the list only shrinks.
 const LONG_FN_ALLOWED_FOR_NOW: &[&str] = &[
-    "core/src/as_applied.rs",
-    "core/src/prescription/geojson.rs",
-    "core/src/prescription/isoxml.rs",
     "server/src/demo.rs",
     "server/src/plot.rs",
 ];
