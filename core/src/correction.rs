@@ -1,7 +1,7 @@
 //! Turning a raw distance into the corrected distance used as `S`.
 //!
 //! Slip, soft soil, tyre load and the true rolling diameter make the raw distance wrong by
-//! a few percent (method.md section 4). A calibration measures that error either as the
+//! a few percent (docs/method.md section 4). A calibration measures that error either as the
 //! study's coefficient `u` (equation 4, `y'' = y' (1 - u)`) or as a least-squares scale `k`
 //! through the origin (`y'' = y' / k`, the exact inverse of `y' = k y`).
 

@@ -1,6 +1,6 @@
 //! The field grid, and which cell the implement is in.
 //!
-//! Transcribes method.md section 2. The origin `O` is a field corner, `y` runs along the
+//! Transcribes docs/method.md section 2. The origin `O` is a field corner, `y` runs along the
 //! rows (the direction of travel) and `x` across. The start edge leaves `O` at the lean
 //! `alpha` to the `x` axis, so one cell spans `w = l2 cos(alpha)` in `x`; column `n` covers
 //! `x` in `[(n-1)w, n w]` and in it cell `m` lies between `y = x tan(alpha) + (m-1) l1` and

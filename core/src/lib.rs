@@ -12,7 +12,7 @@
 //! always give the same outputs, which is what lets a job be recomputed from its log.
 //! The bridge wire protocol lives in [`wire`], converted to these types at the edge; what
 //! a bridge that runs its job itself is sent, and how it reads its own stream, in [`edge`].
-//! The limits every input respects (api.md) are the constants of [`limits`].
+//! The limits every input respects (docs/api.md) are the constants of [`limits`].
 #![warn(missing_docs)]
 
 pub mod agronomy;

@@ -1,6 +1,6 @@
 //! The limits every input respects, in one place.
 //!
-//! api.md ("Limits every input respects"): numbers outside what a farm can mean are refused,
+//! docs/api.md ("Limits every input respects"): numbers outside what a farm can mean are refused,
 //! naming the field, before anything is stored or commanded. The constants below are those
 //! limits, and every check that applies one takes it from here: [`crate::grid::FieldGrid::new`]
 //! (cell sizes, cell count), [`crate::calibration::Calibration::new`] and the run checks

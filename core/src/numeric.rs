@@ -1,7 +1,7 @@
 //! Rounding that does not flicker at a cell boundary.
 //!
-//! method.md: "compute `ceil` and `floor` so that a quotient within 1e-9 of a whole number
-//! counts as that number". A distance of 39.999999999999 m on 40 m cells is cell 1, not a
+//! docs/method.md section 2: a quotient within 1e-9 of a whole number counts as that
+//! number. A distance of 39.999999999999 m on 40 m cells is cell 1, not a
 //! rounding accident away from it.
 
 /// How close to a whole number a quotient must be to count as that number.

@@ -1,7 +1,7 @@
 //! From pulse counts to raw distance.
 //!
 //! A sensor turns with the ground wheel and gives `P` pulses a revolution; with wheel
-//! diameter `D` and `N` pulses the raw distance is `S = N pi D / P` (method.md equation 1).
+//! diameter `D` and `N` pulses the raw distance is `S = N pi D / P` (docs/method.md section 1).
 //! Several sensors may sit on the same wheel, each with its own `P`.
 //!
 //! Bridges report cumulative unsigned 32-bit counts since they booted. A [`Counter`] keeps
@@ -23,7 +23,7 @@ pub const MAX_PLAUSIBLE_SPEED_M_S: f64 = 20.0;
 
 /// The widest implement accepted, metres.
 pub const MAX_WORKING_WIDTH_M: f64 = 60.0;
-/// The longest metering delay an implement may declare, seconds (api.md's limit).
+/// The longest metering delay an implement may declare, seconds (docs/api.md's limit).
 pub const MAX_METERING_DELAY_S: f64 = 30.0;
 
 /// The most sections an implement may have (a boom with a nozzle valve every half metre

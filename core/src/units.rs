@@ -24,7 +24,7 @@ impl PulseCount {
 }
 
 /// A grid cell: `m` counts along the rows from the start edge, `n` across from the origin,
-/// both from 1 (method.md section 2).
+/// both from 1 (docs/method.md section 2).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 pub struct CellIndex {
     /// Along the rows, `1..=cells_along`.
@@ -79,7 +79,7 @@ impl Direction {
     }
 }
 
-/// A key the driver presses (method.md section 3).
+/// A key the driver presses (docs/method.md section 3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]

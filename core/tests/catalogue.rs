@@ -311,7 +311,7 @@ fn hand_logged_runs_without_their_columns() {
     );
 }
 
-/// The limits of api.md ("Limits every input respects"), each just past its edge: the
+/// The limits of docs/api.md ("Limits every input respects"), each just past its edge: the
 /// field named and a fragment of the words, which say the range and the value got.
 #[test]
 fn limits() {

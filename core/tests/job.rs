@@ -196,7 +196,7 @@ fn stays_split_exactly_at_cell_boundaries_and_carry_the_cells_rate() {
         stays.iter().map(|s| s.rate).collect::<Vec<_>>(),
         vec![101.0, 201.0, 301.0]
     );
-    // Area and amount: 40 m x 3.6 m is 0.0144 ha, at 101 kg/ha 1.4544 kg (api.md's example shape).
+    // Area and amount: 40 m x 3.6 m is 0.0144 ha, at 101 kg/ha 1.4544 kg (the example field of docs/api.md).
     assert!(close(stays[0].area_ha, 0.0144, TOL));
     assert!(close(stays[0].amount_kg, 101.0 * 0.0144, TOL));
 }

@@ -49,8 +49,9 @@ pub struct ServerConfig {
     pub cab_idle: Duration,
     /// `WHEELGRID_ONE_TIME_HOURS`: how long a one-time password works.
     pub one_time_password: Duration,
-    /// `WHEELGRID_STANDBY`: on PostgreSQL, wait for the server serving the database to
-    /// stop (or die) and then take over, instead of giving up after a few seconds.
+    /// `WHEELGRID_STANDBY`: on a SQLite file, wait for the server serving it to stop (or
+    /// die) and then take over, instead of giving up after a few seconds. Refused on
+    /// PostgreSQL, where every server serves at once.
     pub standby: bool,
     /// Who may hold connections and for how long (`WHEELGRID_MAX_CONNECTIONS`,
     /// `WHEELGRID_CONNECTIONS_PER_ADDRESS`, `WHEELGRID_CONNECTION_LIFETIME_SECS`,

@@ -542,7 +542,7 @@ pub fn paper_implement() -> Value {
         "primary_sensor":"proximity"})
 }
 
-/// api.md's example field.
+/// docs/api.md's example field.
 pub fn north_12() -> Value {
     serde_json::json!({"name":"North 12","cell_length_m":40,"cell_width_m":20,"lean_deg":0,
         "cells_along":7,"cells_across":10,"origin":{"lat":43.83,"lon":125.35,"bearing_deg":12.5}})

@@ -94,7 +94,7 @@ async fn the_papers_run_typed_in_gives_the_same_u_as_the_core() {
     assert_eq!(result["name"], "North 12, autumn");
     assert_eq!(result["runs"], 1);
 
-    // Capacity: uncorrected, 50 m rows at 40 m cells and 6 %; api.md's example shape.
+    // Capacity: uncorrected, 50 m rows at 40 m cells and 6 %; the example field of docs/api.md.
     let (status, cap) = send(server.admin(
         Method::GET,
         &format!(

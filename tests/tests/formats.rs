@@ -12,7 +12,7 @@ use wheelgrid_core::grid::{FieldGrid, GridSpec, LocalPoint, Origin};
 use wheelgrid_core::units::CellIndex;
 use wheelgrid_tests::{Server, isoxml_read, north_12, pyshp, pyshp_read, send, write_with};
 
-/// api.md's example field, [`north_12`] as the server stores it: 7 x 10 cells of 40 m x
+/// docs/api.md's example field, [`north_12`] as the server stores it: 7 x 10 cells of 40 m x
 /// 20 m, rows bearing 12.5 degrees, at 43.83 N 125.35 E: UTM zone 51N.
 fn north_12_grid() -> (FieldGrid, Origin) {
     let field = north_12();

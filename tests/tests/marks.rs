@@ -305,7 +305,7 @@ fn section_column(pass: u32, section: u32) -> u32 {
     } else {
         left_edge + 12.0 - centre_from_left
     };
-    // A centre on a column boundary is in the column to its left (method.md: a
+    // A centre on a column boundary is in the column to its left (docs/method.md: a
     // boundary belongs to the lower cell).
     (x / 6.0 - 1e-9).ceil() as u32
 }

@@ -6,7 +6,7 @@
 //! same record: the server keeps only the log and recomputes a job from it after a
 //! restart, or with another correction when the operator asks.
 //!
-//! The phases follow method.md section 3. A job starts [`Phase::Waiting`] at the
+//! The phases follow docs/method.md section 3. A job starts [`Phase::Waiting`] at the
 //! headland, not applying. `pass_start` begins a pass (distance from 0, applying);
 //! `pause` and `resume` stop and restart application within it while distance keeps
 //! counting; `pass_end` closes the pass, flips the direction and starts the turn, whose
@@ -14,7 +14,7 @@
 //! ignored with a warning rather than guessed at: a forgotten `pass_end` must not silently
 //! renumber the passes.
 //!
-//! A job fails closed on a rate it must not meter (api.md: no command ever carries a
+//! A job fails closed on a rate it must not meter (docs/api.md: no command ever carries a
 //! non-finite number, and no rate above the ceiling is commanded). When the implement
 //! enters a cell whose prescribed rate is not finite or is above [`JobConfig::max_rate`],
 //! the job does not apply there: the target rate goes to 0, the state says not applying,
@@ -247,7 +247,7 @@ pub const CAPTURE_MIN_M: f64 = 10.0;
 pub const CAPTURE_FRACTION: f64 = 0.1;
 /// A segment shorter than this re-anchors the position but keeps the coefficient in force.
 pub const MIN_SEGMENT_M: f64 = 100.0;
-/// A segment's coefficient is clamped to this size (api.md's limit on coefficients).
+/// A segment's coefficient is clamped to this size (docs/api.md's limit on coefficients).
 pub const SEGMENT_COEFFICIENT_LIMIT: f64 = 0.5;
 /// The pass check warns when a pass differs from the row by more than this fraction ...
 pub const PASS_LENGTH_FRACTION: f64 = 0.02;
@@ -600,7 +600,7 @@ pub struct JobState {
 }
 
 /// The product flow a rate implies: `rate (kg/ha) * d (m) * speed (m/s) * 60 / 10000`
-/// kg/min (method.md section 6).
+/// kg/min (docs/method.md section 6).
 pub fn flow_kg_min(rate: f64, working_width_m: f64, speed_m_s: f64) -> f64 {
     rate * working_width_m * speed_m_s * 60.0 / 10_000.0
 }

@@ -1,7 +1,7 @@
 //! Prescriptions from GeoJSON: polygons with a numeric `rate`, for a field placed on Earth.
 //!
 //! Each cell of the field takes the rate of the polygon that holds its centre
-//! (api.md). The polygons are brought into the field's local frame through its
+//! (docs/api.md). The polygons are brought into the field's local frame through its
 //! [`Origin`] (the exact inverse of placing cells on Earth), so every test is planar.
 //!
 //! Placement is a scanline over the grid's columns rather than a test of every centre
