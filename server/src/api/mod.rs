@@ -124,7 +124,7 @@ pub(crate) const ROUTES: &[Route] = &[
     route!(GET "/api/v1/fields/{id}" => fields::get, VIEW, "fields", "One field", None, 200, Some("Field")),
     route!(PUT "/api/v1/fields/{id}" => fields::update, WORK, "fields", "Replace a field (409 if its grid change would orphan a prescription)", Some("FieldInput"), 200, Some("Field")),
     route!(DELETE "/api/v1/fields/{id}" => fields::delete, WORK, "fields", "Remove a field and its prescription", None, 204, None),
-    route!(PUT "/api/v1/fields/{id}/prescription" => prescriptions::put, WORK, "prescriptions", "Upload a prescription: text/csv, application/json, application/geo+json or application/zip (a Shapefile)", Some("PrescriptionUpload"), 200, Some("PrescriptionAnswer"), query prescriptions::UploadQuery),
+    route!(PUT "/api/v1/fields/{id}/prescription" => prescriptions::put, WORK, "prescriptions", "Upload a prescription: text/csv, application/json, application/geo+json, application/zip (a Shapefile, or ISO 11783-10 TaskData) or application/xml (TASKDATA.XML)", Some("PrescriptionUpload"), 200, Some("PrescriptionAnswer"), query prescriptions::UploadQuery),
     route!(GET "/api/v1/fields/{id}/prescription" => prescriptions::get, VIEW, "prescriptions", "The prescription in its JSON upload form (?format=csv for CSV)", None, 200, Some("Prescription"), query prescriptions::DownloadQuery),
     route!(GET "/api/v1/fields/{id}/prescription/summary" => prescriptions::summary, VIEW, "prescriptions", "Cells, rates and total product of the prescription", None, 200, Some("PrescriptionSummary")),
     route!(DELETE "/api/v1/fields/{id}/prescription" => prescriptions::delete, WORK, "prescriptions", "Remove the prescription", None, 204, None),
@@ -148,7 +148,7 @@ pub(crate) const ROUTES: &[Route] = &[
     route!(GET "/api/v1/calibrations/{id}/capacity" => calibrations::capacity, VIEW, "calibrations", "The row length the calibration supports for a cell length and tolerance", None, 200, Some("Capacity"), query calibrations::CapacityParams),
     route!(POST "/api/v1/calibrations/{id}/attach" => calibrations::attach, WORK, "calibrations", "Record a run live: each marker key from the device is the next pole", Some("Attach"), 200, Some("Calibration")),
     route!(POST "/api/v1/calibrations/{id}/detach" => calibrations::detach, WORK, "calibrations", "End the live run and store it", None, 200, Some("Calibration")),
-    route!(GET "/api/v1/bridge" => bridge::connect, Access::Device, "bridge", "The bridge's WebSocket (protocol 1, docs/bridge-protocol.md)", None, 101, None),
+    route!(GET "/api/v1/bridge" => bridge::connect, Access::Device, "bridge", "The bridge's WebSocket (protocols 1 and 2, docs/bridge-protocol.md)", None, 101, None),
     route!(GET "/api/v1/jobs" => jobs::list, VIEW, "jobs", "List jobs", None, 200, Some("JobListItem[]")),
     route!(POST "/api/v1/jobs" => jobs::create, WORK, "jobs", "Start a job: attaches the device", Some("JobInput"), 201, Some("Job")),
     route!(GET "/api/v1/jobs/{id}" => jobs::get, VIEW, "jobs", "The job's live state", None, 200, Some("Job")),
@@ -156,8 +156,8 @@ pub(crate) const ROUTES: &[Route] = &[
     route!(POST "/api/v1/jobs/{id}/finish" => jobs::finish, WORK, "jobs", "End the job and detach the device", None, 200, Some("Job")),
     route!(PUT "/api/v1/jobs/{id}/archived" => jobs::archive, WORK, "jobs", "Archive a finished job (true) or bring it back (false); its record stays whole", Some("Archive"), 200, Some("Job")),
     route!(POST "/api/v1/jobs/{id}/recompute" => jobs::recompute, WORK, "jobs", "Recompute the as-applied record from the log with another coefficient or calibration", Some("Recompute"), 200, Some("Job")),
-    route!(GET "/api/v1/jobs/{id}/as-applied" => jobs::as_applied, VIEW, "jobs", "Each stay in a cell while applying (?format=csv or geojson)", None, 200, Some("Stay[]"), query jobs::FormatQuery),
-    route!(GET "/api/v1/jobs/{id}/live" => jobs::live, VIEW, "jobs", "Server-sent events: the job's state on every change", None, 200, None),
+    route!(GET "/api/v1/jobs/{id}/as-applied" => jobs::as_applied, VIEW, "jobs", "Each stay in a cell while applying (?format=csv, geojson, shapefile or isoxml)", None, 200, Some("Stay[]"), query jobs::FormatQuery),
+    route!(GET "/api/v1/jobs/{id}/live" => jobs::live, VIEW, "jobs", "Server-sent events: the job's state on every change and at least once a second; ends after 10 minutes", None, 200, None),
 ];
 
 /// The API's routes, each behind its access rule.
