@@ -32,6 +32,9 @@ mod leases;
 mod office;
 mod upkeep;
 
+#[cfg(test)]
+mod tests;
+
 pub(crate) use commands::Throttle;
 pub(crate) use upkeep::checkpoints;
 
