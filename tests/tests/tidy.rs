@@ -28,7 +28,6 @@ const LONG_FN_ALLOWED_FOR_NOW: &[&str] = &[
 const LONG_FILE_ALLOWED_FOR_NOW: &[&str] = &[
     "core/src/job/machine.rs",
     "server/src/db/log.rs",
-    "server/src/live/engine.rs",
 ];
 
 /// Files outside `server/src/db/` allowed to hold SQL. The load tool's storage baseline
