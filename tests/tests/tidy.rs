@@ -19,16 +19,10 @@ const API_IMPORT_ALLOWED_FOR_NOW: &[&str] = &[];
 
 /// Files with a production function over [`MAX_FN_LINES`] lines, still to split. The walk
 /// fails if one no longer has one, so the list only shrinks.
-const LONG_FN_ALLOWED_FOR_NOW: &[&str] = &[
-    "server/src/demo.rs",
-    "server/src/plot.rs",
-];
+const LONG_FN_ALLOWED_FOR_NOW: &[&str] = &["server/src/demo.rs", "server/src/plot.rs"];
 
 /// Files over [`MAX_FILE_LINES`] production lines, still to split; it only shrinks too.
-const LONG_FILE_ALLOWED_FOR_NOW: &[&str] = &[
-    "core/src/job/machine.rs",
-    "server/src/db/log.rs",
-];
+const LONG_FILE_ALLOWED_FOR_NOW: &[&str] = &["core/src/job/machine.rs", "server/src/db/log.rs"];
 
 /// Files outside `server/src/db/` allowed to hold SQL. The load tool's storage baseline
 /// inserts the server's rows with plain prepared statements on purpose: it measures raw

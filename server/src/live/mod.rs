@@ -408,8 +408,46 @@ pub(crate) struct LiveCalibration {
     pub run: LiveRun,
     /// Where the log reader is.
     pub reader: replay::LogReader,
-    /// Bumped on every pole, for live viewers.
-    pub feed: watch::Sender<u64>,
+}
+
+/// The devices this server serves: every one on a SQLite file; on a database several
+/// servers share, the ones whose lease it holds. Kept once, here: the log writer, which
+/// takes and ends the leases on its connection, is its only writer, and the placement
+/// of office work (`crate::office`) reads it.
+#[derive(Debug)]
+pub(crate) enum Served {
+    /// Every device (SQLite).
+    Every,
+    /// The devices leased (PostgreSQL).
+    Leased(Mutex<HashSet<i64>>),
+}
+
+impl Served {
+    /// Whether this server serves `device_id`.
+    pub(crate) fn serves(&self, device_id: i64) -> bool {
+        match self {
+            Served::Every => true,
+            Served::Leased(held) => lock(held).contains(&device_id),
+        }
+    }
+
+    /// The devices leased (none on SQLite, where no device is).
+    pub(crate) fn leased(&self) -> Vec<i64> {
+        match self {
+            Served::Every => Vec::new(),
+            Served::Leased(held) => lock(held).iter().copied().collect(),
+        }
+    }
+
+    /// The log writer took or ended `device_id`'s lease.
+    pub(crate) fn set_leased(&self, device_id: i64, leased: bool) {
+        if let Served::Leased(held) = self {
+            match leased {
+                true => lock(held).insert(device_id),
+                false => lock(held).remove(&device_id),
+            };
+        }
+    }
 }
 
 /// What the handlers may see of the live side, published by the log writer.
@@ -434,6 +472,8 @@ pub struct Hub {
     requests: flume::Sender<engine::Request>,
     shared: Mutex<Shared>,
     finished: Mutex<HashMap<i64, Arc<FinishedJob>>>,
+    /// The devices this server serves.
+    served: Served,
     /// Cancelled when the server shuts down.
     shutdown: CancellationToken,
     /// Every bridge connection's task, to wait for at shutdown.
@@ -495,9 +535,14 @@ impl Hub {
 
     /// A hub over `db`, with the sending end of its log writer's queue.
     pub fn new(db: Db, requests: flume::Sender<engine::Request>) -> Hub {
+        let served = match db.postgres() {
+            Some(_) => Served::Leased(Mutex::default()),
+            None => Served::Every,
+        };
         Hub {
             db,
             requests,
+            served,
             shared: Mutex::new(Shared::default()),
             finished: Mutex::new(HashMap::new()),
             shutdown: CancellationToken::new(),
@@ -507,6 +552,11 @@ impl Hub {
             epoch_wall_ms: crate::db::now_ms(),
             storage_full: AtomicBool::new(false),
         }
+    }
+
+    /// The devices this server serves.
+    pub(crate) fn served(&self) -> &Served {
+        &self.served
     }
 
     /// Milliseconds since the hub started.

@@ -28,7 +28,7 @@ use crate::state::AppState;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use sqlx::postgres::PgPool;
-use std::collections::{HashMap, HashSet};
+use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tokio::sync::{Notify, OwnedMutexGuard};
@@ -90,11 +90,10 @@ pub(crate) struct Fleet {
     /// Cancelled once the server has stopped: until then it gives devices up when asked,
     /// its bridges draining meanwhile.
     stopped: CancellationToken,
-    /// Per device: whether this server leases it, behind a lock that taking, giving up
-    /// and office work on the device take in turn.
-    leases: Mutex<HashMap<i64, Arc<tokio::sync::Mutex<bool>>>>,
-    /// The devices leased, for the listener and the publisher.
-    held: Mutex<HashSet<i64>>,
+    /// Per device, the lock that taking its lease, giving it up and office work on it
+    /// take in turn. Whether this server holds the lease is the hub's to say
+    /// (`Hub::served`), which the log writer keeps as it takes and ends leases.
+    leases: Mutex<HashMap<i64, Arc<tokio::sync::Mutex<()>>>>,
     /// Office work handed elsewhere, waiting for its answer.
     waiting: Mutex<HashMap<i64, Arc<Notify>>>,
     /// Per running job served elsewhere: its device and its replica.
@@ -116,18 +115,13 @@ impl Fleet {
             pool,
             stopped: CancellationToken::new(),
             leases: Mutex::new(HashMap::new()),
-            held: Mutex::new(HashSet::new()),
             waiting: Mutex::new(HashMap::new()),
             replicas: Mutex::new(HashMap::new()),
         })
     }
 
-    fn lease_lock(&self, device_id: i64) -> Arc<tokio::sync::Mutex<bool>> {
+    fn lease_lock(&self, device_id: i64) -> Arc<tokio::sync::Mutex<()>> {
         lock(&self.leases).entry(device_id).or_default().clone()
-    }
-
-    fn holds(&self, device_id: i64) -> bool {
-        lock(&self.held).contains(&device_id)
     }
 
     /// Takes a device's lease, adopting its running job and live run. Without `steal`,
@@ -139,9 +133,9 @@ impl Fleet {
         state: &AppState,
         device_id: i64,
         steal: bool,
-    ) -> AppResult<Option<OwnedMutexGuard<bool>>> {
-        let mut held = self.lease_lock(device_id).lock_owned().await;
-        if *held {
+    ) -> AppResult<Option<OwnedMutexGuard<()>>> {
+        let held = self.lease_lock(device_id).lock_owned().await;
+        if state.hub.served().serves(device_id) {
             return Ok(Some(held));
         }
         let started = Instant::now();
@@ -167,8 +161,6 @@ impl Fleet {
                             .await;
                         return Err(e);
                     }
-                    *held = true;
-                    lock(&self.held).insert(device_id);
                     self.forget_replicas(device_id);
                     tracing::info!(device_id, "took the device's lease");
                     self.sweep(state, device_id);
@@ -216,8 +208,8 @@ impl Fleet {
 
     /// Gives a device up, because its bridge connected to another server.
     async fn release(&self, state: &AppState, device_id: i64) {
-        let mut held = self.lease_lock(device_id).lock_owned().await;
-        if !*held {
+        let _held = self.lease_lock(device_id).lock_owned().await;
+        if !state.hub.served().serves(device_id) {
             return;
         }
         state.hub.replace(device_id);
@@ -229,8 +221,6 @@ impl Fleet {
             tracing::error!(error = %e, device_id, "giving the device up");
             return;
         }
-        *held = false;
-        lock(&self.held).remove(&device_id);
         self.forget_replicas(device_id);
         tracing::info!(device_id, "gave the device's lease up to another server");
         if let Err(e) = db::fleet::unpublish(&self.pool, &self.server, device_id).await {
@@ -263,11 +253,11 @@ impl Fleet {
                 return;
             }
         };
-        if !self.holds(device_id) {
+        if !state.hub.served().serves(device_id) {
             return;
         }
         let held = self.lease_lock(device_id).lock_owned().await;
-        if !*held {
+        if !state.hub.served().serves(device_id) {
             return;
         }
         let answer = match db::fleet::take(&self.pool, id, &self.server, fresh_since()).await {
@@ -531,7 +521,7 @@ impl Fleet {
                     continue;
                 };
                 match note.channel() {
-                    db::fleet::RELEASE if self.holds(id) => {
+                    db::fleet::RELEASE if state.hub.served().serves(id) => {
                         let (fleet, state) = (self.clone(), state.clone());
                         tokio::spawn(async move { fleet.release(&state, id).await });
                     }
@@ -559,8 +549,10 @@ impl Fleet {
                 () = tokio::time::sleep(PUBLISH_EVERY) => {}
                 () = shutdown.cancelled() => return,
             }
-            let held: Vec<i64> = lock(&self.held).iter().copied().collect();
-            let mine: Vec<DeviceState> = held
+            let mine: Vec<DeviceState> = state
+                .hub
+                .served()
+                .leased()
                 .into_iter()
                 .map(|device_id| state.hub.local_state(device_id))
                 .collect();

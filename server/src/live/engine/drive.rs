@@ -99,11 +99,9 @@ impl Engine {
                 {
                     live.reader.learn(boot, &b.sensors, &live.implement);
                 }
-                let (run, reader, feed) = (&mut live.run, &mut live.reader, &live.feed);
+                let (run, reader) = (&mut live.run, &mut live.reader);
                 reader.read(entry, |input, _| {
-                    if run.feed(input).is_some() {
-                        feed.send_modify(|v| *v += 1);
-                    }
+                    run.feed(input);
                 });
                 None
             }
@@ -313,7 +311,6 @@ impl Engine {
             implement,
             run,
             reader,
-            feed: watch::channel(0).0,
         }));
         self.calibrations.insert(calibration_id, live.clone());
         self.hub.publish_calibration(calibration_id, Some(live));

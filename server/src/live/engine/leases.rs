@@ -1,12 +1,13 @@
-//! Leases: on a database several servers share (`crate::fleet`), each server serves the
+//! Leases: on a database several servers share (docs/deploy.md), each server serves the
 //! devices it leases, takes a device up when it gets its lease and gives it up to
-//! another server. On SQLite this server serves every device.
+//! another server. On SQLite this server serves every device. Which devices it serves is
+//! kept once, in the hub's [`crate::live::Served`], which only this writer changes.
 
 use super::Engine;
 use crate::db::{self, jobs::JobRow};
 use crate::error::{AppError, AppResult};
 use crate::live::replay::{self, JobSetup};
-use crate::live::{Attached, lock};
+use crate::live::{Attached, Served, lock};
 use wheelgrid_core::odometry::Implement;
 use wheelgrid_core::wire::Close;
 
@@ -14,7 +15,7 @@ impl Engine {
     /// Whether this server serves a device: every one on SQLite, the leased ones on a
     /// database several servers share.
     pub(super) fn serves(&self, device_id: i64) -> bool {
-        !self.fleet || self.held.contains(&device_id)
+        self.hub.served().serves(device_id)
     }
 
     /// Takes a device's lease; answers whether this server holds it now.
@@ -23,9 +24,7 @@ impl Engine {
             return Ok(true);
         }
         let taken = db::fleet::try_lease(&self.db, device_id)?;
-        if taken {
-            self.held.insert(device_id);
-        }
+        self.hub.served().set_leased(device_id, taken);
         Ok(taken)
     }
 
@@ -55,7 +54,7 @@ impl Engine {
     /// Gives a device up to another server: its connection closed, its boots' last seqs
     /// kept, its job and run forgotten, its lease ended.
     pub(super) fn release(&mut self, device_id: i64) -> AppResult<()> {
-        if !self.fleet || !self.held.contains(&device_id) {
+        if !matches!(self.hub.served(), Served::Leased(_)) || !self.serves(device_id) {
             return Ok(());
         }
         if let Some(link) = self.devices.get(&device_id).and_then(|d| d.link.clone()) {
@@ -93,7 +92,7 @@ impl Engine {
         }
         self.devices.remove(&device_id);
         self.hub.publish_attached(device_id, None, None);
-        self.held.remove(&device_id);
+        self.hub.served().set_leased(device_id, false);
         db::fleet::end_lease(&self.db, device_id)?;
         Ok(())
     }

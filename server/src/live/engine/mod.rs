@@ -252,10 +252,6 @@ pub(crate) struct Engine {
     warnings: Vec<NewWarning>,
     storage_checked: Option<Instant>,
     storage_full: bool,
-    /// Whether the database has several servers, each serving the devices it leases.
-    fleet: bool,
-    /// The devices this server leases (with `fleet`).
-    held: HashSet<i64>,
     /// Presses sent to a protocol-2 bridge, by id, each answered once the bridge's
     /// message entering it is stored and fed.
     waiting: HashMap<String, Vec<oneshot::Sender<AppResult<Press>>>>,
@@ -283,11 +279,8 @@ impl Engine {
             warnings: Vec::new(),
             storage_checked: None,
             storage_full: false,
-            fleet: false,
-            held: HashSet::new(),
             waiting: HashMap::new(),
         };
-        engine.fleet = engine.config.db.postgres().is_some();
         for (row, setup, job_config) in jobs {
             let replayed = replay::replay(&engine.db, job_config, &row, None)?;
             engine.install_job(row, setup, replayed);

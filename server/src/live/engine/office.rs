@@ -288,7 +288,6 @@ impl Engine {
         self.calibrations.remove(&calibration_id);
         self.hub.publish_calibration(calibration_id, None);
         self.attach(device_id, None, None);
-        lock(&live).feed.send_modify(|v| *v += 1);
         Ok(())
     }
 

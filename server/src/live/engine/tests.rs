@@ -175,7 +175,7 @@ impl Bench {
             device_id: self.device_id,
             calibration_id: None,
             coefficient: None,
-            start_direction: "forward".into(),
+            start_direction: wheelgrid_core::units::Direction::Forward,
             setup: serde_json::to_string(&setup).expect("JSON"),
             prescription_version_id: self.version_id,
             first_log_id: 0,
