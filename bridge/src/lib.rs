@@ -7,7 +7,7 @@
 //! - [`edge`]: the job on the implement, and the one path to the controller;
 //! - [`spool`]: what is not yet acked, and the held job's messages, on disk;
 //! - [`client`]: the WebSocket session, resends and reconnects;
-//! - [`link`]: TLS, and when a plain link is allowed.
+//! - [`link`]: TLS (from `wheelgrid-tls`, shared with the server), and when a plain link is allowed.
 #![warn(missing_docs)]
 
 pub mod client;

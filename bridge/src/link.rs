@@ -9,8 +9,6 @@
 //! self-signed certificate.
 
 use anyhow::Context as _;
-use rustls::pki_types::CertificateDer;
-use rustls::pki_types::pem::PemObject as _;
 use std::net::IpAddr;
 use std::path::Path;
 use std::sync::Arc;
@@ -21,40 +19,18 @@ pub fn tls_config(ca_cert: Option<&Path>) -> anyhow::Result<Arc<rustls::ClientCo
     let mut roots = rustls::RootCertStore::empty();
     roots.extend(webpki_roots::TLS_SERVER_ROOTS.iter().cloned());
     if let Some(path) = ca_cert {
-        for cert in certificates(path, "--ca-cert")? {
+        for cert in wheelgrid_tls::certificates(path, "--ca-cert")? {
             roots
                 .add(cert)
                 .with_context(|| format!("--ca-cert: a certificate in {}", path.display()))?;
         }
     }
-    let config = rustls::ClientConfig::builder_with_provider(crypto_provider())
+    let config = rustls::ClientConfig::builder_with_provider(wheelgrid_tls::crypto_provider())
         .with_safe_default_protocol_versions()
         .context("TLS protocol versions")?
         .with_root_certificates(roots)
         .with_no_client_auth();
     Ok(Arc::new(config))
-}
-
-/// The certificates of a PEM file, at least one; errors name the `flag` that gave it.
-pub fn certificates(path: &Path, flag: &str) -> anyhow::Result<Vec<CertificateDer<'static>>> {
-    let certs = CertificateDer::pem_file_iter(path)
-        .with_context(|| format!("{flag}: reading {}", path.display()))?
-        .collect::<Result<Vec<_>, _>>()
-        .with_context(|| format!("{flag}: {} is not a PEM certificate", path.display()))?;
-    anyhow::ensure!(
-        !certs.is_empty(),
-        "{flag}: {} holds no certificate (expected -----BEGIN CERTIFICATE-----)",
-        path.display()
-    );
-    Ok(certs)
-}
-
-/// The cryptography of every TLS link, the server's and the bridge's: ring rather than
-/// aws-lc (which offers the post-quantum hybrid key exchange), as it builds without
-/// cmake on a farm PC or a Pi. X25519, P-256 and P-384 are offered.
-pub fn crypto_provider() -> Arc<rustls::crypto::CryptoProvider> {
-    #[allow(deprecated)]
-    Arc::new(rustls::crypto::ring::default_provider())
 }
 
 /// Refuses a plain `ws://` link to anything but this machine, unless `trusted`.

@@ -13,7 +13,7 @@ use std::sync::Arc;
 /// The server's TLS settings, from a PEM certificate chain (leaf first) and its PEM
 /// private key (PKCS#8, PKCS#1 or SEC1).
 pub fn load(cert: &Path, key: &Path) -> anyhow::Result<Arc<rustls::ServerConfig>> {
-    let chain = wheelgrid_bridge::link::certificates(cert, "--tls-cert")?;
+    let chain = wheelgrid_tls::certificates(cert, "--tls-cert")?;
     refuse_shared_key(key)?;
     let key = PrivateKeyDer::from_pem_file(key).with_context(|| {
         format!(
@@ -21,7 +21,7 @@ pub fn load(cert: &Path, key: &Path) -> anyhow::Result<Arc<rustls::ServerConfig>
             key.display()
         )
     })?;
-    let provider = wheelgrid_bridge::link::crypto_provider();
+    let provider = wheelgrid_tls::crypto_provider();
     let mut config = rustls::ServerConfig::builder_with_provider(provider)
         .with_safe_default_protocol_versions()
         .context("TLS protocol versions")?
