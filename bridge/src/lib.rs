@@ -7,7 +7,8 @@
 //! - [`edge`]: the job on the implement, and the one path to the controller;
 //! - [`spool`]: what is not yet acked, and the held job's messages, on disk;
 //! - [`client`]: the WebSocket session, resends and reconnects;
-//! - [`link`]: TLS (from `wheelgrid-tls`, shared with the server), and when a plain link is allowed.
+//! - [`link`]: TLS (its certificates read by `wheelgrid-tls`, as the server's are), and
+//!   when a plain link is allowed.
 #![warn(missing_docs)]
 
 pub mod client;
@@ -21,8 +22,8 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use wheelgrid_core::wire::{PROTOCOL_EDGE, PROTOCOL_VERSION};
 
-/// A bridge, to run in this process ([`run`]): the program's `main` and the server's
-/// demo both run one.
+/// A bridge, to run in this process ([`run`]): the program's `main` and `wheelgrid-demo`
+/// both run one.
 pub struct Bridge {
     /// Where and how to connect, and which protocol to speak.
     pub config: client::ClientConfig,

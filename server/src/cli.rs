@@ -53,36 +53,6 @@ pub enum Command {
     /// relative error u_i, corrected distance and remaining error; the coefficient u; the
     /// least-squares scale; and the longest row the calibration supports.
     Calibrate(CalibrateArgs),
-    /// Run the demo job: the server with a seeded farm, and a simulated tractor working
-    /// the field through a bridge over the real protocol on loopback.
-    Demo(DemoArgs),
-}
-
-/// Flags of `wheelgrid demo`.
-#[derive(Debug, clap::Args)]
-pub struct DemoArgs {
-    /// Address to listen on.
-    #[arg(long, default_value = "127.0.0.1:8080")]
-    pub listen: String,
-    /// The database (as `serve` takes it); a fresh SQLite file in a temporary folder when
-    /// not given. What the demo makes there (user, field, implement, bridge, job) is named
-    /// with the run's own tag, so it may run again on one database.
-    #[arg(long, env = "WHEELGRID_DATABASE_URL", hide_env_values = true)]
-    pub database_url: Option<String>,
-    /// How many times faster than real time the tractor drives (0: as fast as it can).
-    #[arg(long, default_value_t = 25.0)]
-    pub speedup: f64,
-    /// Random seed of the simulated tractor.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
-    /// Stop the server when the job is done instead of serving on.
-    #[arg(long)]
-    pub exit: bool,
-    /// Drive through a dead spot: the bridge's link goes silent for this many seconds of
-    /// the drive's clock, 30 s into it (the second pass), while the bridge goes on
-    /// applying from its own copy of the job; the live map says so.
-    #[arg(long, value_name = "SECONDS")]
-    pub link_dip: Option<f64>,
 }
 
 /// Where the database is.
@@ -373,10 +343,6 @@ pub fn run(cli: Cli) -> ExitCode {
                 },
         } => runtime().and_then(|rt| rt.block_on(reset_password(&name, hours, &database))),
         Command::Calibrate(args) => calibrate::run(&args),
-        Command::Demo(args) => runtime().and_then(|rt| {
-            init_logging_quiet();
-            rt.block_on(crate::demo::run(args))
-        }),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -396,15 +362,6 @@ fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
 fn init_logging() {
     let filter = tracing_subscriber::EnvFilter::try_from_env("WHEELGRID_LOG")
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,sqlx=warn,tower_http=warn"));
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .try_init();
-}
-
-fn init_logging_quiet() {
-    let filter = tracing_subscriber::EnvFilter::try_from_env("WHEELGRID_LOG")
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)

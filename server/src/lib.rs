@@ -2,7 +2,9 @@
 //!
 //! [`router`] builds the whole HTTP surface from an [`AppState`]; [`serve`] runs it on a
 //! listener the caller has already bound (tests bind port 0) until a shutdown signal. The
-//! binary `wheelgrid` only parses its command line ([`cli`]) and calls in here.
+//! binary `wheelgrid` only parses its command line ([`cli`]) and calls in here;
+//! `wheelgrid-demo`, a package above the server and the bridge, runs the server in its
+//! own process through [`start_on`], [`create_administrator`] and [`serve`].
 #![warn(missing_docs, unreachable_pub)]
 
 pub(crate) mod api;
@@ -12,7 +14,6 @@ pub(crate) mod calibrate;
 pub mod cli;
 pub mod conn;
 pub mod db;
-pub(crate) mod demo;
 pub mod edge;
 pub(crate) mod error;
 pub(crate) mod extract;
@@ -191,6 +192,27 @@ pub async fn start_on(
     live::engine::checkpoints(&db, state.hub.shutdown().clone())?;
     fleet::start(&state);
     Ok((state, first_password))
+}
+
+/// Creates an administrator `username` with `password` (not a one-time one), and an API
+/// token acting for it named `token_name`; answers the token, which is shown this once.
+///
+/// For a program that runs the server in its own process and drives it through the API,
+/// as `wheelgrid-demo` does: a served farm's users come from the first start and the
+/// API. Fails when the name is taken.
+pub async fn create_administrator(
+    db: &db::Db,
+    username: &str,
+    password: &str,
+    token_name: &str,
+) -> anyhow::Result<String> {
+    use anyhow::Context as _;
+    let hash = auth::hash_password(password.to_string()).await?;
+    let user = db::users::insert(&db.write, username, &hash, auth::Role::Admin, None)
+        .await?
+        .with_context(|| format!("creating the administrator {username}: the name is taken"))?;
+    let (_, token) = service::users::issue_token(db, user.id, token_name).await?;
+    Ok(token)
 }
 
 /// How long a client may take to send a request's headers, and how long a connection

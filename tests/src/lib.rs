@@ -143,10 +143,10 @@ pub fn workspace_root() -> PathBuf {
         .to_path_buf()
 }
 
-/// The path of one of the workspace's binaries, up to date: the first call for each
-/// binary in a test process runs `cargo build` for it (a no-op after `cargo test
-/// --workspace`, which built it), so running one test package alone never tests a stale
-/// binary.
+/// The path of one of the workspace's binaries (`wheelgrid`, `wheelgrid-bridge`,
+/// `wheelgrid-demo`, `wheelgrid-load`), up to date: the first call for each binary in a
+/// test process runs `cargo build` for it (a no-op after `cargo test --workspace`, which
+/// built it), so running one test package alone never tests a stale binary.
 pub fn binary(name: &str) -> PathBuf {
     static BUILT: std::sync::Mutex<Vec<String>> = std::sync::Mutex::new(Vec::new());
     let exe = std::env::current_exe().expect("the test's own path");

@@ -1,5 +1,5 @@
 //! Jobs from the office's side: creating, keys, finishing, the record's formats, the live
-//! feed, live calibration runs, graceful shutdown and `wheelgrid demo`.
+//! feed, live calibration runs, graceful shutdown and `wheelgrid-demo`.
 
 use futures_util::{SinkExt, StreamExt};
 use reqwest::{Method, StatusCode};
@@ -366,9 +366,8 @@ async fn the_demo_works_a_whole_field_and_again_on_the_same_database() {
     let database = wheelgrid_tests::database_for(dir.path()).await;
     for _ in 0..2 {
         let out = run(
-            "wheelgrid",
+            "wheelgrid-demo",
             &[
-                "demo",
                 "--listen",
                 "127.0.0.1:0",
                 "--speedup",

@@ -1,0 +1,123 @@
+//! What a farm sets up before its first job, made through the API: the demo field and
+//! its prescription, the study's implement and calibration run, a bridge device, and the
+//! running job that ties them together.
+
+use crate::api::Api;
+use anyhow::Context as _;
+use reqwest::Method;
+use serde_json::{Value, json};
+
+/// The study's calibration run, built in so the demo runs from anywhere.
+const PAPER_RUN_CSV: &str = include_str!("../../examples/paper-calibration.csv");
+
+/// Cells along the demo field's 280 m rows.
+pub(crate) const ALONG: u32 = 7;
+/// Columns across the demo field, each five passes of the 3.6 m implement.
+pub(crate) const ACROSS: u32 = 4;
+/// The demo field's reference marks: the driver presses marker level with each, and the
+/// live map shows the job re-anchoring there.
+pub(crate) const MARKS_M: [f64; 2] = [100.0, 200.0];
+
+/// What the drive needs of the seeded farm.
+pub(crate) struct Farm {
+    /// The running job.
+    pub(crate) job_id: i64,
+    /// The bridge device's token.
+    pub(crate) device_token: String,
+}
+
+/// Seeds the farm, every name carrying `tag`, and prints what was made.
+pub(crate) async fn seed(api: &Api, tag: &str) -> anyhow::Result<Farm> {
+    let (field_id, prescribed_kg) = field(api, tag).await?;
+    let implement_id = implement(api, tag).await?;
+    let calibration_id = calibration(api, tag, implement_id).await?;
+    let (device_id, device) = api
+        .create(
+            "/api/v1/devices",
+            json!({"name": format!("demo bridge {tag}")}),
+        )
+        .await?;
+    let device_token = device["token"]
+        .as_str()
+        .context("device token")?
+        .to_string();
+    let (job_id, job) = api
+        .create(
+            "/api/v1/jobs",
+            json!({"name": format!("Demo field {tag}, urea"), "field_id": field_id, "implement_id": implement_id,
+                "device_id": device_id, "calibration_id": calibration_id, "start_direction": "forward"}),
+        )
+        .await?;
+    println!(
+        "seeded: field {field_id} ({ALONG} x {ACROSS} cells, {prescribed_kg:.1} kg prescribed), implement {implement_id}, \
+         calibration {calibration_id} (u = {:.4} % proximity), device {device_id}, job {job_id}",
+        job["coefficients"]["proximity"].as_f64().unwrap_or(0.0) * 100.0
+    );
+    Ok(Farm {
+        job_id,
+        device_token,
+    })
+}
+
+/// The demo field and its prescription, rates rising towards the far corner (120 to
+/// 210 kg/ha); answers its id and the product prescribed.
+async fn field(api: &Api, tag: &str) -> anyhow::Result<(i64, f64)> {
+    let (field_id, _) = api
+        .create(
+            "/api/v1/fields",
+            json!({"name": format!("Demo field {tag}"), "cell_length_m": 40, "cell_width_m": 18, "lean_deg": 0,
+                "cells_along": ALONG, "cells_across": ACROSS, "marks_m": MARKS_M,
+                "origin": {"lat": 43.83, "lon": 125.35, "bearing_deg": 12.5}}),
+        )
+        .await?;
+    let cells: Vec<Value> = (1..=ALONG)
+        .flat_map(|m| {
+            (1..=ACROSS).map(move |n| json!({"m": m, "n": n, "rate": 100 + 10 * (m + n)}))
+        })
+        .collect();
+    let summary = api
+        .call(
+            Method::PUT,
+            &format!("/api/v1/fields/{field_id}/prescription"),
+            Some(json!({"unit": "kg/ha", "default_rate": 150, "cells": cells})),
+        )
+        .await?;
+    let prescribed_kg = summary["summary"]["total_product"].as_f64().unwrap_or(0.0);
+    Ok((field_id, prescribed_kg))
+}
+
+/// The study's implement, the 2BFJ-6 with an encoder and a proximity sensor.
+async fn implement(api: &Api, tag: &str) -> anyhow::Result<i64> {
+    let (implement_id, _) = api
+        .create(
+            "/api/v1/implements",
+            json!({"name": format!("2BFJ-6 (the study's) {tag}"),
+                "working_width_m": 3.6, "wheel_diameter_m": 0.62,
+                "sensors": [{"name": "encoder", "pulses_per_rev": 360}, {"name": "proximity", "pulses_per_rev": 30}],
+                "primary_sensor": "proximity"}),
+        )
+        .await?;
+    Ok(implement_id)
+}
+
+/// The study's calibration of the implement, poles every 25 m, with its runs.
+async fn calibration(api: &Api, tag: &str, implement_id: i64) -> anyhow::Result<i64> {
+    let (calibration_id, _) = api
+        .create(
+            "/api/v1/calibrations",
+            json!({"name": format!("The study's run, poles every 25 m {tag}"), "implement_id": implement_id,
+                "pole_spacing_m": 25, "kind": "calibration"}),
+        )
+        .await?;
+    let runs = wheelgrid_core::calibration::parse_runs_csv(PAPER_RUN_CSV, 25.0)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    for run in &runs {
+        api.call(
+            Method::POST,
+            &format!("/api/v1/calibrations/{calibration_id}/runs"),
+            Some(serde_json::to_value(run)?),
+        )
+        .await?;
+    }
+    Ok(calibration_id)
+}
