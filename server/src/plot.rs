@@ -82,31 +82,160 @@ pub(crate) fn line_plot(
     series: &[Series],
     levels: &[Level],
 ) -> String {
-    let xs = series
-        .iter()
-        .flat_map(|s| s.points.iter().map(|p| p.0))
-        .filter(|x| x.is_finite());
-    let ys = series
-        .iter()
-        .flat_map(|s| s.points.iter().map(|p| p.1))
-        .chain(levels.iter().map(|l| l.y))
-        .filter(|y| y.is_finite());
-    let (x_min, x_max) = xs.fold((0.0f64, f64::MIN), |(lo, hi), x| (lo.min(x), hi.max(x)));
-    let (y_min, y_max) = ys.fold((0.0f64, f64::MIN), |(lo, hi), y| (lo.min(y), hi.max(y)));
-    let x_max = if x_max > x_min { x_max } else { x_min + 1.0 };
-    let y_max = if y_max > y_min {
-        y_max * 1.1
-    } else {
-        y_min + 1.0
-    };
-    let x_step = tick_step(x_max - x_min);
-    let y_step = tick_step(y_max - y_min);
-    let x_hi = (x_max / x_step).ceil() * x_step;
-    let y_hi = (y_max / y_step).ceil() * y_step;
-    let y_lo = (y_min / y_step).floor() * y_step;
-    let px = |x: f64| LEFT + (x - x_min) / (x_hi - x_min) * (W - LEFT - RIGHT);
-    let py = |y: f64| H - BOTTOM - (y - y_lo) / (y_hi - y_lo) * (H - TOP - BOTTOM);
+    let frame = Frame::of(series, levels);
     let mut svg = String::new();
+    open(&mut svg, title, series);
+    frame.grid(&mut svg);
+    axis_labels(&mut svg, x_label, y_label);
+    for level in levels {
+        frame.level(&mut svg, level);
+    }
+    for (i, s) in series.iter().enumerate() {
+        frame.series(&mut svg, i, s);
+    }
+    svg.push_str("</svg>");
+    svg
+}
+
+/// What the plot's area spans, and its ticks: from 0 (or below, for a negative value)
+/// to past the largest value, with a tenth of headroom above.
+struct Frame {
+    x_min: f64,
+    x_hi: f64,
+    x_step: f64,
+    y_lo: f64,
+    y_hi: f64,
+    y_step: f64,
+}
+
+impl Frame {
+    /// The frame around every finite point of `series` and every level.
+    fn of(series: &[Series], levels: &[Level]) -> Frame {
+        let xs = series
+            .iter()
+            .flat_map(|s| s.points.iter().map(|p| p.0))
+            .filter(|x| x.is_finite());
+        let ys = series
+            .iter()
+            .flat_map(|s| s.points.iter().map(|p| p.1))
+            .chain(levels.iter().map(|l| l.y))
+            .filter(|y| y.is_finite());
+        let (x_min, x_max) = xs.fold((0.0f64, f64::MIN), |(lo, hi), x| (lo.min(x), hi.max(x)));
+        let (y_min, y_max) = ys.fold((0.0f64, f64::MIN), |(lo, hi), y| (lo.min(y), hi.max(y)));
+        let x_max = if x_max > x_min { x_max } else { x_min + 1.0 };
+        let y_max = if y_max > y_min {
+            y_max * 1.1
+        } else {
+            y_min + 1.0
+        };
+        let x_step = tick_step(x_max - x_min);
+        let y_step = tick_step(y_max - y_min);
+        Frame {
+            x_min,
+            x_hi: (x_max / x_step).ceil() * x_step,
+            x_step,
+            y_lo: (y_min / y_step).floor() * y_step,
+            y_hi: (y_max / y_step).ceil() * y_step,
+            y_step,
+        }
+    }
+
+    /// The SVG x of `x`.
+    fn px(&self, x: f64) -> f64 {
+        LEFT + (x - self.x_min) / (self.x_hi - self.x_min) * (W - LEFT - RIGHT)
+    }
+
+    /// The SVG y of `y`.
+    fn py(&self, y: f64) -> f64 {
+        H - BOTTOM - (y - self.y_lo) / (self.y_hi - self.y_lo) * (H - TOP - BOTTOM)
+    }
+
+    /// The grid lines and their tick labels, each way.
+    fn grid(&self, svg: &mut String) {
+        let (x_step, y_step) = (self.x_step, self.y_step);
+        // At most MAX_TICKS lines each way, whatever the numbers: a step lost in the
+        // rounding of a huge value must not loop for ever.
+        let x_first = (self.x_min / x_step).ceil() * x_step;
+        for x in (0..=MAX_TICKS)
+            .map(|i| x_first + f64::from(i) * x_step)
+            .take_while(|x| *x <= self.x_hi + x_step * 1e-9)
+        {
+            let _ = write!(
+                svg,
+                r##"<line x1="{0:.1}" y1="{TOP}" x2="{0:.1}" y2="{1:.1}" stroke="#eee"/><text x="{0:.1}" y="{2:.1}" text-anchor="middle">{3}</text>"##,
+                self.px(x),
+                H - BOTTOM,
+                H - BOTTOM + 16.0,
+                label(x, x_step)
+            );
+        }
+        for y in (0..=MAX_TICKS)
+            .map(|i| self.y_lo + f64::from(i) * y_step)
+            .take_while(|y| *y <= self.y_hi + y_step * 1e-9)
+        {
+            let _ = write!(
+                svg,
+                r##"<line x1="{LEFT}" y1="{0:.1}" x2="{1:.1}" y2="{0:.1}" stroke="#eee"/><text x="{2:.1}" y="{3:.1}" text-anchor="end">{4}</text>"##,
+                self.py(y),
+                W - RIGHT,
+                LEFT - 6.0,
+                self.py(y) + 4.0,
+                label(y, y_step)
+            );
+        }
+    }
+
+    /// A reference line, dashed, labelled at its right end.
+    fn level(&self, svg: &mut String, level: &Level) {
+        let _ = write!(
+            svg,
+            r##"<line x1="{LEFT}" y1="{0:.1}" x2="{1:.1}" y2="{0:.1}" stroke="#b00" stroke-dasharray="6 4"/><text x="{2:.1}" y="{3:.1}" text-anchor="end" fill="#b00">{4}</text>"##,
+            self.py(level.y),
+            W - RIGHT,
+            W - RIGHT - 4.0,
+            self.py(level.y) - 4.0,
+            escape(&level.label)
+        );
+    }
+
+    /// The `i`th series: its line, its points, and its entry in the legend.
+    fn series(&self, svg: &mut String, i: usize, s: &Series) {
+        let points: Vec<String> = s
+            .points
+            .iter()
+            .map(|&(x, y)| format!("{:.1},{:.1}", self.px(x), self.py(y)))
+            .collect();
+        let _ = write!(
+            svg,
+            r#"<polyline fill="none" stroke="{0}" stroke-width="2" points="{1}"/>"#,
+            s.colour,
+            points.join(" ")
+        );
+        for &(x, y) in &s.points {
+            let _ = write!(
+                svg,
+                r#"<circle cx="{:.1}" cy="{:.1}" r="3" fill="{}"/>"#,
+                self.px(x),
+                self.py(y),
+                s.colour
+            );
+        }
+        let _ = write!(
+            svg,
+            r#"<rect x="{0:.1}" y="{1:.1}" width="12" height="4" fill="{2}"/><text x="{3:.1}" y="{4:.1}">{5}</text>"#,
+            LEFT + 10.0,
+            TOP + 10.0 + 16.0 * i as f64,
+            s.colour,
+            LEFT + 28.0,
+            TOP + 15.0 + 16.0 * i as f64,
+            escape(&s.name)
+        );
+    }
+}
+
+/// The document's start: its title, a description listing every point for screen
+/// readers, and the plot area's box.
+fn open(svg: &mut String, title: &str, series: &[Series]) {
     let description: Vec<String> = series
         .iter()
         .map(|s| {
@@ -130,36 +259,10 @@ pub(crate) fn line_plot(
         W - LEFT - RIGHT,
         H - TOP - BOTTOM
     );
-    // At most MAX_TICKS lines each way, whatever the numbers: a step lost in the
-    // rounding of a huge value must not loop for ever.
-    let x_first = (x_min / x_step).ceil() * x_step;
-    for x in (0..=MAX_TICKS)
-        .map(|i| x_first + f64::from(i) * x_step)
-        .take_while(|x| *x <= x_hi + x_step * 1e-9)
-    {
-        let _ = write!(
-            svg,
-            r##"<line x1="{0:.1}" y1="{TOP}" x2="{0:.1}" y2="{1:.1}" stroke="#eee"/><text x="{0:.1}" y="{2:.1}" text-anchor="middle">{3}</text>"##,
-            px(x),
-            H - BOTTOM,
-            H - BOTTOM + 16.0,
-            label(x, x_step)
-        );
-    }
-    for y in (0..=MAX_TICKS)
-        .map(|i| y_lo + f64::from(i) * y_step)
-        .take_while(|y| *y <= y_hi + y_step * 1e-9)
-    {
-        let _ = write!(
-            svg,
-            r##"<line x1="{LEFT}" y1="{0:.1}" x2="{1:.1}" y2="{0:.1}" stroke="#eee"/><text x="{2:.1}" y="{3:.1}" text-anchor="end">{4}</text>"##,
-            py(y),
-            W - RIGHT,
-            LEFT - 6.0,
-            py(y) + 4.0,
-            label(y, y_step)
-        );
-    }
+}
+
+/// The axes' labels, x below the plot and y turned along its left side.
+fn axis_labels(svg: &mut String, x_label: &str, y_label: &str) {
     let _ = write!(
         svg,
         r#"<text x="{:.1}" y="{:.1}" text-anchor="middle">{}</text><text transform="translate(14 {:.1}) rotate(-90)" text-anchor="middle">{}</text>"#,
@@ -169,51 +272,6 @@ pub(crate) fn line_plot(
         TOP + (H - TOP - BOTTOM) / 2.0,
         escape(y_label)
     );
-    for level in levels {
-        let _ = write!(
-            svg,
-            r##"<line x1="{LEFT}" y1="{0:.1}" x2="{1:.1}" y2="{0:.1}" stroke="#b00" stroke-dasharray="6 4"/><text x="{2:.1}" y="{3:.1}" text-anchor="end" fill="#b00">{4}</text>"##,
-            py(level.y),
-            W - RIGHT,
-            W - RIGHT - 4.0,
-            py(level.y) - 4.0,
-            escape(&level.label)
-        );
-    }
-    for (i, s) in series.iter().enumerate() {
-        let points: Vec<String> = s
-            .points
-            .iter()
-            .map(|&(x, y)| format!("{:.1},{:.1}", px(x), py(y)))
-            .collect();
-        let _ = write!(
-            svg,
-            r#"<polyline fill="none" stroke="{0}" stroke-width="2" points="{1}"/>"#,
-            s.colour,
-            points.join(" ")
-        );
-        for &(x, y) in &s.points {
-            let _ = write!(
-                svg,
-                r#"<circle cx="{:.1}" cy="{:.1}" r="3" fill="{}"/>"#,
-                px(x),
-                py(y),
-                s.colour
-            );
-        }
-        let _ = write!(
-            svg,
-            r#"<rect x="{0:.1}" y="{1:.1}" width="12" height="4" fill="{2}"/><text x="{3:.1}" y="{4:.1}">{5}</text>"#,
-            LEFT + 10.0,
-            TOP + 10.0 + 16.0 * i as f64,
-            s.colour,
-            LEFT + 28.0,
-            TOP + 15.0 + 16.0 * i as f64,
-            escape(&s.name)
-        );
-    }
-    svg.push_str("</svg>");
-    svg
 }
 
 #[cfg(test)]
