@@ -247,41 +247,18 @@ pub async fn serve(
     state: AppState,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> anyhow::Result<()> {
-    use hyper_util::rt::{TokioExecutor, TokioIo, TokioTimer};
-    use hyper_util::server::conn::auto::Builder;
-    use tokio_util::either::Either;
-
     let hub = state.hub.clone();
     let fleet = state.fleet.clone();
     let stopping = hub.shutdown().clone();
-    let proxies = state
-        .config
-        .behind_tls_proxy
-        .then(|| state.config.trusted_proxies.clone());
-    let limits = state.config.connections.clone();
     let behind_proxy = state.config.behind_tls_proxy;
-    let tls = state
-        .config
-        .tls
-        .clone()
-        .map(tokio_rustls::TlsAcceptor::from);
-    let app = router(state);
+    let limits = state.config.connections.clone();
     let cap = connection_cap(limits.max_connections);
     // Behind a TLS proxy every connection is the proxy's: the cap per address is its.
     let per_address = (!behind_proxy).then_some(limits.per_address);
     tracing::info!(connections = cap, per_address, "serving");
     let admission = conn::Admission::new(cap, per_address);
     let connections = tokio_util::task::TaskTracker::new();
-    let mut builder = Builder::new(TokioExecutor::new());
-    builder
-        .http1()
-        .timer(TokioTimer::new())
-        .header_read_timeout(HEADER_READ_TIMEOUT);
-    builder
-        .http2()
-        .timer(TokioTimer::new())
-        .keep_alive_interval(HEADER_READ_TIMEOUT);
-    let builder = Arc::new(builder);
+    let shared = Arc::new(Serving::new(state));
     let shutdown = std::pin::pin!(shutdown);
     let mut shutdown = shutdown;
     loop {
@@ -306,83 +283,10 @@ pub async fn serve(
         };
         // Acks and commands are small frames a bridge waits for; Nagle would hold them.
         let _ = tcp.set_nodelay(true);
-        let proxies = proxies.clone();
-        let conn = conn::Conn::new();
-        let service = {
-            let app = app.clone();
-            let conn = conn.clone();
-            tower::service_fn(
-                move |mut request: axum::extract::Request<hyper::body::Incoming>| {
-                    // Behind a TLS proxy the peer is the proxy; the client is what it
-                    // forwards.
-                    let client = edge::client_addr(peer.ip(), request.headers(), proxies.as_ref());
-                    request.extensions_mut().insert(axum::extract::ConnectInfo(
-                        std::net::SocketAddr::new(client, peer.port()),
-                    ));
-                    let served = conn::serve_request(app.clone(), conn.clone(), admitted, request);
-                    async move { Ok::<_, std::convert::Infallible>(served.await) }
-                },
-            )
-        };
-        let builder = builder.clone();
-        let stopping = stopping.clone();
-        let tls = tls.clone();
-        let limits = limits.clone();
-        // The TLS handshake happens here, off the accept loop, within the time the
-        // request headers have: a client that stalls it only holds its own slot.
+        let shared = shared.clone();
         connections.spawn(async move {
             let _ticket = ticket;
-            let io = match tls {
-                None => Either::Right(tcp),
-                Some(tls) => match tokio::time::timeout(HEADER_READ_TIMEOUT, tls.accept(tcp)).await
-                {
-                    Ok(Ok(stream)) => Either::Left(stream),
-                    Ok(Err(e)) => {
-                        tracing::debug!(error = %e, %peer, "a TLS handshake failed");
-                        return;
-                    }
-                    Err(_) => {
-                        tracing::debug!(%peer, "a TLS handshake timed out");
-                        return;
-                    }
-                },
-            };
-            let io = conn::Deadlined::new(io, conn.clone(), limits.send_deadline);
-            let connection = builder.serve_connection_with_upgrades(
-                TokioIo::new(io),
-                hyper_util::service::TowerToHyperService::new(service),
-            );
-            let mut connection = std::pin::pin!(connection);
-            let mut closing = false;
-            loop {
-                let check = conn.next_check(&limits);
-                tokio::select! {
-                    ended = connection.as_mut() => {
-                        if let Err(e) = ended {
-                            tracing::debug!(error = %e, "a connection ended with an error");
-                        }
-                        break;
-                    }
-                    () = stopping.cancelled(), if !closing => {
-                        connection.as_mut().graceful_shutdown();
-                        closing = true;
-                    }
-                    () = conn.close.notified(), if !closing => {
-                        connection.as_mut().graceful_shutdown();
-                        closing = true;
-                    }
-                    () = tokio::time::sleep_until(check), if !closing => {
-                        // Not one whole request yet: nothing is under way to finish.
-                        if !conn.any_requests() {
-                            break;
-                        }
-                        if conn.spent(&limits) {
-                            connection.as_mut().graceful_shutdown();
-                            closing = true;
-                        }
-                    }
-                }
-            }
+            shared.connection(tcp, peer, admitted).await;
         });
     }
     drop(listener);
@@ -399,6 +303,131 @@ pub async fn serve(
         fleet.stop();
     }
     Ok(())
+}
+
+/// What every connection of a [`serve`] is served with.
+struct Serving {
+    app: Router,
+    /// Behind a TLS proxy, the proxies whose forwarded address is believed.
+    proxies: Option<edge::TrustedProxies>,
+    tls: Option<tokio_rustls::TlsAcceptor>,
+    builder: hyper_util::server::conn::auto::Builder<hyper_util::rt::TokioExecutor>,
+    limits: conn::Limits,
+    stopping: tokio_util::sync::CancellationToken,
+}
+
+impl Serving {
+    /// HTTP/1.1 and HTTP/2 with the header and keep-alive limits, for `state`'s router.
+    fn new(state: AppState) -> Serving {
+        use hyper_util::rt::{TokioExecutor, TokioTimer};
+        let mut builder = hyper_util::server::conn::auto::Builder::new(TokioExecutor::new());
+        builder
+            .http1()
+            .timer(TokioTimer::new())
+            .header_read_timeout(HEADER_READ_TIMEOUT);
+        builder
+            .http2()
+            .timer(TokioTimer::new())
+            .keep_alive_interval(HEADER_READ_TIMEOUT);
+        Serving {
+            proxies: state
+                .config
+                .behind_tls_proxy
+                .then(|| state.config.trusted_proxies.clone()),
+            tls: state
+                .config
+                .tls
+                .clone()
+                .map(tokio_rustls::TlsAcceptor::from),
+            limits: state.config.connections.clone(),
+            stopping: state.hub.shutdown().clone(),
+            app: router(state),
+            builder,
+        }
+    }
+
+    /// Serves one admitted connection to its end: its TLS handshake, if any, then its
+    /// requests, until it closes, the server stops, or it is spent or idle.
+    async fn connection(
+        &self,
+        tcp: tokio::net::TcpStream,
+        peer: std::net::SocketAddr,
+        admitted: conn::Admitted,
+    ) {
+        use hyper_util::rt::TokioIo;
+        use tokio_util::either::Either;
+        let conn = conn::Conn::new();
+        let service = {
+            let app = self.app.clone();
+            let conn = conn.clone();
+            let proxies = self.proxies.clone();
+            tower::service_fn(
+                move |mut request: axum::extract::Request<hyper::body::Incoming>| {
+                    // Behind a TLS proxy the peer is the proxy; the client is what it
+                    // forwards.
+                    let client = edge::client_addr(peer.ip(), request.headers(), proxies.as_ref());
+                    request.extensions_mut().insert(axum::extract::ConnectInfo(
+                        std::net::SocketAddr::new(client, peer.port()),
+                    ));
+                    let served = conn::serve_request(app.clone(), conn.clone(), admitted, request);
+                    async move { Ok::<_, std::convert::Infallible>(served.await) }
+                },
+            )
+        };
+        // The TLS handshake happens here, off the accept loop, within the time the
+        // request headers have: a client that stalls it only holds its own slot.
+        let io = match &self.tls {
+            None => Either::Right(tcp),
+            Some(tls) => match tokio::time::timeout(HEADER_READ_TIMEOUT, tls.accept(tcp)).await {
+                Ok(Ok(stream)) => Either::Left(stream),
+                Ok(Err(e)) => {
+                    tracing::debug!(error = %e, %peer, "a TLS handshake failed");
+                    return;
+                }
+                Err(_) => {
+                    tracing::debug!(%peer, "a TLS handshake timed out");
+                    return;
+                }
+            },
+        };
+        let limits = &self.limits;
+        let io = conn::Deadlined::new(io, conn.clone(), limits.send_deadline);
+        let connection = self.builder.serve_connection_with_upgrades(
+            TokioIo::new(io),
+            hyper_util::service::TowerToHyperService::new(service),
+        );
+        let mut connection = std::pin::pin!(connection);
+        let mut closing = false;
+        loop {
+            let check = conn.next_check(limits);
+            tokio::select! {
+                ended = connection.as_mut() => {
+                    if let Err(e) = ended {
+                        tracing::debug!(error = %e, "a connection ended with an error");
+                    }
+                    break;
+                }
+                () = self.stopping.cancelled(), if !closing => {
+                    connection.as_mut().graceful_shutdown();
+                    closing = true;
+                }
+                () = conn.close.notified(), if !closing => {
+                    connection.as_mut().graceful_shutdown();
+                    closing = true;
+                }
+                () = tokio::time::sleep_until(check), if !closing => {
+                    // Not one whole request yet: nothing is under way to finish.
+                    if !conn.any_requests() {
+                        break;
+                    }
+                    if conn.spent(limits) {
+                        connection.as_mut().graceful_shutdown();
+                        closing = true;
+                    }
+                }
+            }
+        }
+    }
 }
 
 /// Completes on Ctrl-C or SIGTERM.
