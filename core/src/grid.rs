@@ -432,11 +432,6 @@ impl FieldGrid {
     pub fn tan_lean(&self) -> f64 {
         self.tan_lean
     }
-
-    /// The corners of a cell on Earth, in the order of [`FieldGrid::cell_polygon`].
-    pub fn cell_polygon_lat_lon(&self, cell: CellIndex, origin: &Origin) -> [LatLon; 4] {
-        self.cell_polygon(cell).map(|p| origin.to_lat_lon(p))
-    }
 }
 
 #[cfg(test)]
