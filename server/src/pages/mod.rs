@@ -5,7 +5,9 @@
 //! one types, uploads and forms, which go through the same REST API as every other
 //! client (the session cookie plus the CSRF token from the page's `<meta name="csrf">`).
 //! Every page needs a signed-in session; a viewer sees everything and the pages offer
-//! them no control that would change anything.
+//! them no control that would change anything. `require_session` finds the session for
+//! every signed-in route, and each of their handlers starts from a [`Page`]: the state
+//! and who is signed in.
 
 mod assets;
 mod views;
@@ -21,12 +23,13 @@ use crate::service::users::{
 };
 use crate::state::AppState;
 use askama::Template;
-use axum::extract::{Form, Path, Query, Request, State};
+use axum::Router;
+use axum::extract::{Form, FromRequestParts, Path, Query, Request, State};
+use axum::http::request::Parts;
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::middleware::{Next, from_fn_with_state};
 use axum::response::{Html, IntoResponse, Redirect, Response};
 use axum::routing::{get, post};
-use axum::{Extension, Router};
 use serde::Deserialize;
 use views::*;
 use wheelgrid_core::calibration::{CapacityQuery, Statistic};
@@ -172,6 +175,36 @@ fn safe_next(next: Option<&str>) -> String {
     match next {
         Some(n) if fits(n) => n.to_string(),
         _ => "/".to_string(),
+    }
+}
+
+/// What every signed-in page's handler starts from: the server's state, and who is signed
+/// in (the principal [`require_session`] found for the request and put on it).
+struct Page {
+    state: AppState,
+    me: Principal,
+}
+
+impl FromRequestParts<AppState> for Page {
+    type Rejection = PageError;
+
+    async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Page, PageError> {
+        // Only a route behind require_session extracts a Page, and it always puts the
+        // principal there: missing, the route was mounted outside it.
+        let me = parts
+            .extensions
+            .get::<Principal>()
+            .cloned()
+            .ok_or_else(|| {
+                AppError::Internal(anyhow::anyhow!(
+                    "a page outside require_session: {}",
+                    parts.uri.path()
+                ))
+            })?;
+        Ok(Page {
+            state: state.clone(),
+            me,
+        })
     }
 }
 
@@ -329,11 +362,7 @@ struct CsrfForm {
     csrf: String,
 }
 
-async fn logout(
-    State(state): State<AppState>,
-    Extension(me): Extension<Principal>,
-    Form(form): Form<CsrfForm>,
-) -> PageResult {
+async fn logout(Page { state, me }: Page, Form(form): Form<CsrfForm>) -> PageResult {
     check_form_csrf(&me, &form.csrf)?;
     sign_out(&state, &me).await?;
     Ok(redirect_with_cookie(
@@ -361,7 +390,7 @@ fn password_page(me: &Principal, error: Option<String>, done: bool) -> PageResul
     })
 }
 
-async fn password_form(Extension(me): Extension<Principal>) -> PageResult {
+async fn password_form(Page { me, .. }: Page) -> PageResult {
     password_page(&me, None, false)
 }
 
@@ -372,11 +401,7 @@ struct PasswordForm {
     new_password: String,
 }
 
-async fn password_submit(
-    State(state): State<AppState>,
-    Extension(me): Extension<Principal>,
-    Form(form): Form<PasswordForm>,
-) -> PageResult {
+async fn password_submit(Page { state, me }: Page, Form(form): Form<PasswordForm>) -> PageResult {
     check_form_csrf(&me, &form.csrf)?;
     let body = PasswordBody {
         current_password: form.current_password,
@@ -395,10 +420,7 @@ async fn password_submit(
     }
 }
 
-async fn dashboard(
-    State(state): State<AppState>,
-    Extension(me): Extension<Principal>,
-) -> PageResult {
+async fn dashboard(Page { state, me }: Page) -> PageResult {
     let fields = db::fields::list(&state.db.read).await?;
     let implements = db::implements::list(&state.db.read).await?;
     let devices = device_rows(&state).await?;
@@ -466,10 +488,7 @@ async fn job_rows(state: &AppState, running_only: bool) -> Result<Vec<JobItem>, 
         .collect())
 }
 
-async fn fields_page(
-    State(state): State<AppState>,
-    Extension(me): Extension<Principal>,
-) -> PageResult {
+async fn fields_page(Page { state, me }: Page) -> PageResult {
     let fields = db::fields::list(&state.db.read).await?;
     html(FieldsPage {
         chrome: chrome(&me, "Fields"),
@@ -477,7 +496,7 @@ async fn fields_page(
     })
 }
 
-async fn field_new(Extension(me): Extension<Principal>) -> PageResult {
+async fn field_new(Page { me, .. }: Page) -> PageResult {
     if me.role < Role::Operator {
         return Err(AppError::Forbidden("a viewer cannot add fields".into()).into());
     }
@@ -487,11 +506,7 @@ async fn field_new(Extension(me): Extension<Principal>) -> PageResult {
     })
 }
 
-async fn field_edit(
-    State(state): State<AppState>,
-    Extension(me): Extension<Principal>,
-    Path(id): Path<i64>,
-) -> PageResult {
+async fn field_edit(Page { state, me }: Page, Path(id): Path<i64>) -> PageResult {
     if me.role < Role::Operator {
         return Err(AppError::Forbidden("a viewer cannot change fields".into()).into());
     }
@@ -504,11 +519,7 @@ async fn field_edit(
     })
 }
 
-async fn field_page(
-    State(state): State<AppState>,
-    Extension(me): Extension<Principal>,
-    Path(id): Path<i64>,
-) -> PageResult {
+async fn field_page(Page { state, me }: Page, Path(id): Path<i64>) -> PageResult {
     let field = db::fields::get(&state.db.read, id)
         .await?
         .ok_or_else(|| AppError::not_found("field", id))?;
@@ -530,10 +541,7 @@ async fn field_page(
     })
 }
 
-async fn implements_page(
-    State(state): State<AppState>,
-    Extension(me): Extension<Principal>,
-) -> PageResult {
+async fn implements_page(Page { state, me }: Page) -> PageResult {
     let implements = db::implements::list(&state.db.read).await?;
     html(ImplementsPage {
         chrome: chrome(&me, "Implements"),
@@ -542,11 +550,7 @@ async fn implements_page(
     })
 }
 
-async fn implement_page(
-    State(state): State<AppState>,
-    Extension(me): Extension<Principal>,
-    Path(id): Path<i64>,
-) -> PageResult {
+async fn implement_page(Page { state, me }: Page, Path(id): Path<i64>) -> PageResult {
     let implement = db::implements::get(&state.db.read, id)
         .await?
         .ok_or_else(|| AppError::not_found("implement", id))?;
@@ -558,10 +562,7 @@ async fn implement_page(
     })
 }
 
-async fn devices_page(
-    State(state): State<AppState>,
-    Extension(me): Extension<Principal>,
-) -> PageResult {
+async fn devices_page(Page { state, me }: Page) -> PageResult {
     let devices = device_rows(&state).await?;
     html(DevicesPage {
         chrome: chrome(&me, "Devices"),
@@ -569,10 +570,7 @@ async fn devices_page(
     })
 }
 
-async fn users_page(
-    State(state): State<AppState>,
-    Extension(me): Extension<Principal>,
-) -> PageResult {
+async fn users_page(Page { state, me }: Page) -> PageResult {
     if me.role < Role::Admin {
         return Err(AppError::Forbidden("only an administrator manages users".into()).into());
     }
@@ -584,10 +582,7 @@ async fn users_page(
     })
 }
 
-async fn tokens_page(
-    State(state): State<AppState>,
-    Extension(me): Extension<Principal>,
-) -> PageResult {
+async fn tokens_page(Page { state, me }: Page) -> PageResult {
     let tokens = match me.user_id {
         Some(user_id) => db::tokens::list_for_user(&state.db.read, user_id).await?,
         None => Vec::new(),
@@ -598,10 +593,7 @@ async fn tokens_page(
     })
 }
 
-async fn calibrations_page(
-    State(state): State<AppState>,
-    Extension(me): Extension<Principal>,
-) -> PageResult {
+async fn calibrations_page(Page { state, me }: Page) -> PageResult {
     let mut calibrations = Vec::new();
     for row in db::calibrations::list(&state.db.read).await? {
         let view = crate::service::calibrations::view(&state, row.id).await?;
@@ -615,11 +607,7 @@ async fn calibrations_page(
     })
 }
 
-async fn calibration_page(
-    State(state): State<AppState>,
-    Extension(me): Extension<Principal>,
-    Path(id): Path<i64>,
-) -> PageResult {
+async fn calibration_page(Page { state, me }: Page, Path(id): Path<i64>) -> PageResult {
     let view = crate::service::calibrations::view(&state, id).await?;
     let devices = device_rows(&state).await?;
     let data = script_json(&serde_json::json!({
@@ -748,10 +736,7 @@ async fn capacity_svg(
     )))
 }
 
-async fn jobs_page(
-    State(state): State<AppState>,
-    Extension(me): Extension<Principal>,
-) -> PageResult {
+async fn jobs_page(Page { state, me }: Page) -> PageResult {
     let jobs = job_rows(&state, false).await?;
     let fields = db::fields::list(&state.db.read).await?;
     let implements = db::implements::list(&state.db.read).await?;
@@ -866,11 +851,7 @@ fn job_data_text(d: &JobData) -> String {
     }))
 }
 
-async fn job_page(
-    State(state): State<AppState>,
-    Extension(me): Extension<Principal>,
-    Path(id): Path<i64>,
-) -> PageResult {
+async fn job_page(Page { state, me }: Page, Path(id): Path<i64>) -> PageResult {
     let row = crate::service::jobs::load(&state, id).await?;
     let data = job_data(&state, &row).await?;
     let chrome = chrome(&me, row.name.clone());
@@ -887,11 +868,7 @@ async fn job_page(
         .await?
 }
 
-async fn cab_page(
-    State(state): State<AppState>,
-    Extension(me): Extension<Principal>,
-    Path(id): Path<i64>,
-) -> PageResult {
+async fn cab_page(Page { state, me }: Page, Path(id): Path<i64>) -> PageResult {
     let row = crate::service::jobs::load(&state, id).await?;
     html(CabPage {
         chrome: chrome(&me, format!("Cab: {}", row.name)),
@@ -899,11 +876,7 @@ async fn cab_page(
     })
 }
 
-async fn report_page(
-    State(state): State<AppState>,
-    Extension(me): Extension<Principal>,
-    Path(id): Path<i64>,
-) -> PageResult {
+async fn report_page(Page { state, me }: Page, Path(id): Path<i64>) -> PageResult {
     let row = crate::service::jobs::load(&state, id).await?;
     let data = job_data(&state, &row).await?;
     let view = crate::live::job_view(&state, &row).await?;
