@@ -37,7 +37,7 @@ impl Machine {
     }
 
     /// Where channel `ch` is in the `k`-th cell of the current pass: the whole implement
-    /// in the column under its outer edge (method.md section 2), a section in the column
+    /// in the column under its outer edge (docs/method.md section 2), a section in the column
     /// under its centre (docs/method.md section 9; left to right in the driving
     /// direction, so from the pass's low `x` forward and from its high `x` in reverse).
     /// All share the pass's `m`: the study's formula measures `S` from the start edge
