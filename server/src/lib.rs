@@ -2,7 +2,9 @@
 //!
 //! [`router`] builds the whole HTTP surface from an [`AppState`]; [`serve`] runs it on a
 //! listener the caller has already bound (tests bind port 0) until a shutdown signal. The
-//! binary `wheelgrid` only parses its command line ([`cli`]) and calls in here.
+//! binary `wheelgrid` only parses its command line ([`cli`]) and calls in here;
+//! `wheelgrid-demo`, a package above the server and the bridge, runs the server in its
+//! own process through [`start_on`], [`create_administrator`] and [`serve`].
 #![warn(missing_docs, unreachable_pub)]
 
 pub(crate) mod api;
@@ -12,7 +14,6 @@ pub(crate) mod calibrate;
 pub mod cli;
 pub mod conn;
 pub mod db;
-pub(crate) mod demo;
 pub mod edge;
 pub(crate) mod error;
 pub(crate) mod extract;
@@ -189,6 +190,27 @@ pub async fn start_on(
     Ok((state, first_password))
 }
 
+/// Creates an administrator `username` with `password` (not a one-time one), and an API
+/// token acting for it named `token_name`; answers the token, which is shown this once.
+///
+/// For a program that runs the server in its own process and drives it through the API,
+/// as `wheelgrid-demo` does: a served farm's users come from the first start and the
+/// API. Fails when the name is taken.
+pub async fn create_administrator(
+    db: &db::Db,
+    username: &str,
+    password: &str,
+    token_name: &str,
+) -> anyhow::Result<String> {
+    use anyhow::Context as _;
+    let hash = auth::hash_password(password.to_string()).await?;
+    let user = db::users::insert(&db.write, username, &hash, auth::Role::Admin, None)
+        .await?
+        .with_context(|| format!("creating the administrator {username}: the name is taken"))?;
+    let (_, token) = service::users::issue_token(db, user.id, token_name).await?;
+    Ok(token)
+}
+
 /// How long a client may take to send a request's headers, and how long a connection
 /// may go without starting a request (HTTP/1.1 kept alive or HTTP/2, whose PINGs do not
 /// count): a half-sent request or an idle socket is closed after it, so a stranger cannot
@@ -221,41 +243,18 @@ pub async fn serve(
     state: AppState,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> anyhow::Result<()> {
-    use hyper_util::rt::{TokioExecutor, TokioIo, TokioTimer};
-    use hyper_util::server::conn::auto::Builder;
-    use tokio_util::either::Either;
-
     let hub = state.hub.clone();
     let placement = state.placement.clone();
     let stopping = hub.shutdown().clone();
-    let proxies = state
-        .config
-        .behind_tls_proxy
-        .then(|| state.config.trusted_proxies.clone());
-    let limits = state.config.connections.clone();
     let behind_proxy = state.config.behind_tls_proxy;
-    let tls = state
-        .config
-        .tls
-        .clone()
-        .map(tokio_rustls::TlsAcceptor::from);
-    let app = router(state);
+    let limits = state.config.connections.clone();
     let cap = connection_cap(limits.max_connections);
     // Behind a TLS proxy every connection is the proxy's: the cap per address is its.
     let per_address = (!behind_proxy).then_some(limits.per_address);
     tracing::info!(connections = cap, per_address, "serving");
     let admission = conn::Admission::new(cap, per_address);
     let connections = tokio_util::task::TaskTracker::new();
-    let mut builder = Builder::new(TokioExecutor::new());
-    builder
-        .http1()
-        .timer(TokioTimer::new())
-        .header_read_timeout(HEADER_READ_TIMEOUT);
-    builder
-        .http2()
-        .timer(TokioTimer::new())
-        .keep_alive_interval(HEADER_READ_TIMEOUT);
-    let builder = Arc::new(builder);
+    let shared = Arc::new(Serving::new(state));
     let shutdown = std::pin::pin!(shutdown);
     let mut shutdown = shutdown;
     loop {
@@ -280,83 +279,10 @@ pub async fn serve(
         };
         // Acks and commands are small frames a bridge waits for; Nagle would hold them.
         let _ = tcp.set_nodelay(true);
-        let proxies = proxies.clone();
-        let conn = conn::Conn::new();
-        let service = {
-            let app = app.clone();
-            let conn = conn.clone();
-            tower::service_fn(
-                move |mut request: axum::extract::Request<hyper::body::Incoming>| {
-                    // Behind a TLS proxy the peer is the proxy; the client is what it
-                    // forwards.
-                    let client = edge::client_addr(peer.ip(), request.headers(), proxies.as_ref());
-                    request.extensions_mut().insert(axum::extract::ConnectInfo(
-                        std::net::SocketAddr::new(client, peer.port()),
-                    ));
-                    let served = conn::serve_request(app.clone(), conn.clone(), admitted, request);
-                    async move { Ok::<_, std::convert::Infallible>(served.await) }
-                },
-            )
-        };
-        let builder = builder.clone();
-        let stopping = stopping.clone();
-        let tls = tls.clone();
-        let limits = limits.clone();
-        // The TLS handshake happens here, off the accept loop, within the time the
-        // request headers have: a client that stalls it only holds its own slot.
+        let shared = shared.clone();
         connections.spawn(async move {
             let _ticket = ticket;
-            let io = match tls {
-                None => Either::Right(tcp),
-                Some(tls) => match tokio::time::timeout(HEADER_READ_TIMEOUT, tls.accept(tcp)).await
-                {
-                    Ok(Ok(stream)) => Either::Left(stream),
-                    Ok(Err(e)) => {
-                        tracing::debug!(error = %e, %peer, "a TLS handshake failed");
-                        return;
-                    }
-                    Err(_) => {
-                        tracing::debug!(%peer, "a TLS handshake timed out");
-                        return;
-                    }
-                },
-            };
-            let io = conn::Deadlined::new(io, conn.clone(), limits.send_deadline);
-            let connection = builder.serve_connection_with_upgrades(
-                TokioIo::new(io),
-                hyper_util::service::TowerToHyperService::new(service),
-            );
-            let mut connection = std::pin::pin!(connection);
-            let mut closing = false;
-            loop {
-                let check = conn.next_check(&limits);
-                tokio::select! {
-                    ended = connection.as_mut() => {
-                        if let Err(e) = ended {
-                            tracing::debug!(error = %e, "a connection ended with an error");
-                        }
-                        break;
-                    }
-                    () = stopping.cancelled(), if !closing => {
-                        connection.as_mut().graceful_shutdown();
-                        closing = true;
-                    }
-                    () = conn.close.notified(), if !closing => {
-                        connection.as_mut().graceful_shutdown();
-                        closing = true;
-                    }
-                    () = tokio::time::sleep_until(check), if !closing => {
-                        // Not one whole request yet: nothing is under way to finish.
-                        if !conn.any_requests() {
-                            break;
-                        }
-                        if conn.spent(&limits) {
-                            connection.as_mut().graceful_shutdown();
-                            closing = true;
-                        }
-                    }
-                }
-            }
+            shared.connection(tcp, peer, admitted).await;
         });
     }
     drop(listener);
@@ -371,6 +297,131 @@ pub async fn serve(
     hub.stop().await;
     placement.stop();
     Ok(())
+}
+
+/// What every connection of a [`serve`] is served with.
+struct Serving {
+    app: Router,
+    /// Behind a TLS proxy, the proxies whose forwarded address is believed.
+    proxies: Option<edge::TrustedProxies>,
+    tls: Option<tokio_rustls::TlsAcceptor>,
+    builder: hyper_util::server::conn::auto::Builder<hyper_util::rt::TokioExecutor>,
+    limits: conn::Limits,
+    stopping: tokio_util::sync::CancellationToken,
+}
+
+impl Serving {
+    /// HTTP/1.1 and HTTP/2 with the header and keep-alive limits, for `state`'s router.
+    fn new(state: AppState) -> Serving {
+        use hyper_util::rt::{TokioExecutor, TokioTimer};
+        let mut builder = hyper_util::server::conn::auto::Builder::new(TokioExecutor::new());
+        builder
+            .http1()
+            .timer(TokioTimer::new())
+            .header_read_timeout(HEADER_READ_TIMEOUT);
+        builder
+            .http2()
+            .timer(TokioTimer::new())
+            .keep_alive_interval(HEADER_READ_TIMEOUT);
+        Serving {
+            proxies: state
+                .config
+                .behind_tls_proxy
+                .then(|| state.config.trusted_proxies.clone()),
+            tls: state
+                .config
+                .tls
+                .clone()
+                .map(tokio_rustls::TlsAcceptor::from),
+            limits: state.config.connections.clone(),
+            stopping: state.hub.shutdown().clone(),
+            app: router(state),
+            builder,
+        }
+    }
+
+    /// Serves one admitted connection to its end: its TLS handshake, if any, then its
+    /// requests, until it closes, the server stops, or it is spent or idle.
+    async fn connection(
+        &self,
+        tcp: tokio::net::TcpStream,
+        peer: std::net::SocketAddr,
+        admitted: conn::Admitted,
+    ) {
+        use hyper_util::rt::TokioIo;
+        use tokio_util::either::Either;
+        let conn = conn::Conn::new();
+        let service = {
+            let app = self.app.clone();
+            let conn = conn.clone();
+            let proxies = self.proxies.clone();
+            tower::service_fn(
+                move |mut request: axum::extract::Request<hyper::body::Incoming>| {
+                    // Behind a TLS proxy the peer is the proxy; the client is what it
+                    // forwards.
+                    let client = edge::client_addr(peer.ip(), request.headers(), proxies.as_ref());
+                    request.extensions_mut().insert(axum::extract::ConnectInfo(
+                        std::net::SocketAddr::new(client, peer.port()),
+                    ));
+                    let served = conn::serve_request(app.clone(), conn.clone(), admitted, request);
+                    async move { Ok::<_, std::convert::Infallible>(served.await) }
+                },
+            )
+        };
+        // The TLS handshake happens here, off the accept loop, within the time the
+        // request headers have: a client that stalls it only holds its own slot.
+        let io = match &self.tls {
+            None => Either::Right(tcp),
+            Some(tls) => match tokio::time::timeout(HEADER_READ_TIMEOUT, tls.accept(tcp)).await {
+                Ok(Ok(stream)) => Either::Left(stream),
+                Ok(Err(e)) => {
+                    tracing::debug!(error = %e, %peer, "a TLS handshake failed");
+                    return;
+                }
+                Err(_) => {
+                    tracing::debug!(%peer, "a TLS handshake timed out");
+                    return;
+                }
+            },
+        };
+        let limits = &self.limits;
+        let io = conn::Deadlined::new(io, conn.clone(), limits.send_deadline);
+        let connection = self.builder.serve_connection_with_upgrades(
+            TokioIo::new(io),
+            hyper_util::service::TowerToHyperService::new(service),
+        );
+        let mut connection = std::pin::pin!(connection);
+        let mut closing = false;
+        loop {
+            let check = conn.next_check(limits);
+            tokio::select! {
+                ended = connection.as_mut() => {
+                    if let Err(e) = ended {
+                        tracing::debug!(error = %e, "a connection ended with an error");
+                    }
+                    break;
+                }
+                () = self.stopping.cancelled(), if !closing => {
+                    connection.as_mut().graceful_shutdown();
+                    closing = true;
+                }
+                () = conn.close.notified(), if !closing => {
+                    connection.as_mut().graceful_shutdown();
+                    closing = true;
+                }
+                () = tokio::time::sleep_until(check), if !closing => {
+                    // Not one whole request yet: nothing is under way to finish.
+                    if !conn.any_requests() {
+                        break;
+                    }
+                    if conn.spent(limits) {
+                        connection.as_mut().graceful_shutdown();
+                        closing = true;
+                    }
+                }
+            }
+        }
+    }
 }
 
 /// Completes on Ctrl-C or SIGTERM.
