@@ -230,7 +230,7 @@ fn words(text: &str) -> Vec<(usize, &str)> {
 /// the programs. A string literal holding SQL's uppercase statement keywords is SQL;
 /// the house style writes SQL keywords in capitals, prose does not.
 fn check_sql(path: &str, text: &str) -> Vec<Violation> {
-    let in_scope = ["server/src/", "bench/src/", "bridge/src/"]
+    let in_scope = ["server/src/", "bench/src/", "bridge/src/", "demo/src/"]
         .iter()
         .any(|p| path.starts_with(p));
     if !in_scope || path.starts_with("server/src/db/") {
@@ -450,7 +450,6 @@ const ABOVE_DB: &[&str] = &[
     "calibrate",
     "cli",
     "conn",
-    "demo",
     "edge",
     "error",
     "extract",
@@ -549,11 +548,18 @@ const MAX_FN_LINES: usize = 120;
 /// The longest production file, in lines before its tests.
 const MAX_FILE_LINES: usize = 1000;
 
-/// Whether `path` is production code of the server, the core or the bridge.
+/// Whether `path` is production code of the server, the core, the bridge or the two
+/// small crates beside them (the TLS loading both use, and the demo above both).
 fn is_production(path: &str) -> bool {
-    let in_scope = ["server/src/", "core/src/", "bridge/src/"]
-        .iter()
-        .any(|p| path.starts_with(p));
+    let in_scope = [
+        "server/src/",
+        "core/src/",
+        "bridge/src/",
+        "tls/src/",
+        "demo/src/",
+    ]
+    .iter()
+    .any(|p| path.starts_with(p));
     let name = path.rsplit('/').next().unwrap_or(path);
     in_scope && name != "tests.rs" && !name.ends_with("_tests.rs")
 }
