@@ -4,7 +4,7 @@ use proptest::prelude::*;
 use wheelgrid_core::correction::Correction;
 use wheelgrid_core::grid::{FieldGrid, GridSpec};
 use wheelgrid_core::job::{
-    Event, Input, Job, JobConfig, KeyPress, Phase, Sample, Stay, Warning, flow_kg_min,
+    Event, Input, Job, JobConfig, KeyPress, Phase, Sample, Stay, Warning, WarningCode, flow_kg_min,
 };
 use wheelgrid_core::limits::DEFAULT_MAX_RATE;
 use wheelgrid_core::odometry::{Implement, ImplementSpec, SensorCounts, SensorSpec};
@@ -667,7 +667,7 @@ fn cleared_refused(events: &[Event]) -> usize {
             matches!(
                 e,
                 Event::Cleared {
-                    code: "rate_refused"
+                    code: WarningCode::RateRefused
                 }
             )
         })
@@ -704,7 +704,7 @@ fn a_cell_above_the_ceiling_is_not_applied_and_warns_once_per_entering() {
             matches!(
                 e,
                 Event::Cleared {
-                    code: "rate_refused"
+                    code: WarningCode::RateRefused
                 }
             )
         })
@@ -762,7 +762,7 @@ fn a_refused_warning_clears_when_the_pass_ends_in_the_cell() {
         matches!(
             e,
             Event::Cleared {
-                code: "rate_refused"
+                code: WarningCode::RateRefused
             }
         )
     });
@@ -798,8 +798,8 @@ fn leaving_the_field_from_a_refused_cell_clears_the_warning() {
     let order: Vec<&str> = events
         .iter()
         .filter_map(|e| match e {
-            Event::Warned(w) => Some(w.code()),
-            Event::Cleared { code } => Some(code),
+            Event::Warned(w) => Some(w.code().as_str()),
+            Event::Cleared { code } => Some(code.as_str()),
             _ => None,
         })
         .collect();
@@ -818,7 +818,7 @@ fn leaving_the_field_from_a_refused_cell_clears_the_warning() {
         matches!(
             e,
             Event::Cleared {
-                code: "rate_refused"
+                code: WarningCode::RateRefused
             }
         )
     });
@@ -1024,7 +1024,7 @@ fn pausing_and_resuming_in_a_refused_cell_enters_it_again() {
     let summary = &job.state().warnings[0];
     assert_eq!(
         (summary.code, summary.count, summary.active),
-        ("rate_refused", 2, false)
+        (WarningCode::RateRefused, 2, false)
     );
     assert_eq!(
         job.stays().iter().map(|s| s.m).collect::<Vec<_>>(),

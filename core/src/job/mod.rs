@@ -388,20 +388,78 @@ fn finite_or_null<S: Serializer>(value: &f64, serializer: S) -> Result<S::Ok, S:
     }
 }
 
-impl Warning {
-    /// The warning's code, as in the API.
-    pub fn code(&self) -> &'static str {
+/// The code of a [`Warning`], as the API and the device log name it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[serde(rename_all = "snake_case")]
+pub enum WarningCode {
+    /// [`Warning::OutsideField`].
+    OutsideField,
+    /// [`Warning::SeqGap`].
+    SeqGap,
+    /// [`Warning::ImplausibleCount`].
+    ImplausibleCount,
+    /// [`Warning::SensorDisagreement`].
+    SensorDisagreement,
+    /// [`Warning::KeyIgnored`].
+    KeyIgnored,
+    /// [`Warning::RateRefused`].
+    RateRefused,
+    /// [`Warning::MarkNotFound`].
+    MarkNotFound,
+    /// [`Warning::PositionUncertain`].
+    PositionUncertain,
+    /// [`Warning::PassLength`].
+    PassLength,
+    /// [`Warning::CommandDiverged`].
+    CommandDiverged,
+}
+
+impl WarningCode {
+    /// The name the API and the device log's `warnings.code` give it.
+    pub fn as_str(self) -> &'static str {
         match self {
-            Warning::OutsideField { .. } => "outside_field",
-            Warning::SeqGap { .. } => "seq_gap",
-            Warning::ImplausibleCount { .. } => "implausible_count",
-            Warning::SensorDisagreement { .. } => "sensor_disagreement",
-            Warning::KeyIgnored { .. } => "key_ignored",
-            Warning::RateRefused { .. } => "rate_refused",
-            Warning::MarkNotFound { .. } => "mark_not_found",
-            Warning::PositionUncertain { .. } => "position_uncertain",
-            Warning::PassLength { .. } => "pass_length",
-            Warning::CommandDiverged { .. } => "command_diverged",
+            WarningCode::OutsideField => "outside_field",
+            WarningCode::SeqGap => "seq_gap",
+            WarningCode::ImplausibleCount => "implausible_count",
+            WarningCode::SensorDisagreement => "sensor_disagreement",
+            WarningCode::KeyIgnored => "key_ignored",
+            WarningCode::RateRefused => "rate_refused",
+            WarningCode::MarkNotFound => "mark_not_found",
+            WarningCode::PositionUncertain => "position_uncertain",
+            WarningCode::PassLength => "pass_length",
+            WarningCode::CommandDiverged => "command_diverged",
+        }
+    }
+}
+
+/// A code is its API name: `code == "seq_gap"`.
+impl PartialEq<&str> for WarningCode {
+    fn eq(&self, name: &&str) -> bool {
+        self.as_str() == *name
+    }
+}
+
+impl std::fmt::Display for WarningCode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl Warning {
+    /// The warning's code.
+    pub fn code(&self) -> WarningCode {
+        match self {
+            Warning::OutsideField { .. } => WarningCode::OutsideField,
+            Warning::SeqGap { .. } => WarningCode::SeqGap,
+            Warning::ImplausibleCount { .. } => WarningCode::ImplausibleCount,
+            Warning::SensorDisagreement { .. } => WarningCode::SensorDisagreement,
+            Warning::KeyIgnored { .. } => WarningCode::KeyIgnored,
+            Warning::RateRefused { .. } => WarningCode::RateRefused,
+            Warning::MarkNotFound { .. } => WarningCode::MarkNotFound,
+            Warning::PositionUncertain { .. } => WarningCode::PositionUncertain,
+            Warning::PassLength { .. } => WarningCode::PassLength,
+            Warning::CommandDiverged { .. } => WarningCode::CommandDiverged,
         }
     }
 }
@@ -413,7 +471,7 @@ impl Warning {
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct WarningSummary {
     /// The code of [`WarningSummary::latest`].
-    pub code: &'static str,
+    pub code: WarningCode,
     /// How many times it was raised.
     pub count: u64,
     /// Whether the condition holds now (outside the field, sensors disagreeing, in a cell
@@ -531,7 +589,7 @@ pub enum Event {
     /// A standing warning's condition ended.
     Cleared {
         /// The code of the warning that cleared.
-        code: &'static str,
+        code: WarningCode,
     },
     /// The job finished.
     Finished,

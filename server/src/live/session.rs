@@ -27,6 +27,7 @@ use crate::db::log::{Counts, Kind, NewEntry, SLOTS};
 use std::collections::{HashSet, VecDeque};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
+use wheelgrid_core::job::WarningCode;
 use wheelgrid_core::wire::{
     BridgeMessage, Close, ErrorCode, FrameError, HeldJob, KeyFrame, MAX_FRAME_BYTES, MAX_SEQ,
     PROTOCOL_EDGE, PROTOCOL_VERSION, Report, SampleFrame, ServerMessage, parse_bridge_frame,
@@ -86,7 +87,7 @@ pub(crate) enum Action {
     /// Record a warning about the device through the log writer.
     Warn {
         /// `seq_gap`.
-        code: &'static str,
+        code: WarningCode,
         /// What happened.
         message: String,
     },
@@ -699,7 +700,7 @@ impl Session {
                 None => return,
             };
             self.actions.push_back(Action::Warn {
-                code: "seq_gap",
+                code: WarningCode::SeqGap,
                 message,
             });
             self.next_gap_report = now + GAP_REPORT_EVERY;
@@ -946,7 +947,7 @@ mod tests {
         assert_eq!(
             b.actions(),
             [Action::Warn {
-                code: "seq_gap",
+                code: WarningCode::SeqGap,
                 message: "2 gaps in the seq, 6 messages in all never arrived; the latest 6 to 8"
                     .into()
             }]
@@ -962,7 +963,7 @@ mod tests {
         assert_eq!(
             b.actions(),
             [Action::Warn {
-                code: "seq_gap",
+                code: WarningCode::SeqGap,
                 message: "messages 10 to 19 never arrived".into()
             }]
         );

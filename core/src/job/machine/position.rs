@@ -6,7 +6,7 @@
 use super::Machine;
 use crate::job::{
     CHECKPOINT_SPACING_M, DISAGREEMENT_CLEAR, DISAGREEMENT_RAISE, DISAGREEMENT_WINDOW_M, Event,
-    Phase, SPEED_WINDOW_MS, Sample, Warning,
+    Phase, SPEED_WINDOW_MS, Sample, Warning, WarningCode,
 };
 use crate::odometry::SensorId;
 use crate::units::Direction;
@@ -248,7 +248,7 @@ impl Machine {
             } else if check.disagreeing && difference.abs() <= DISAGREEMENT_CLEAR {
                 check.disagreeing = false;
                 if !self.cross_checks.iter().any(|c| c.disagreeing) {
-                    self.clear("sensor_disagreement", events);
+                    self.clear(WarningCode::SensorDisagreement, events);
                 }
             }
         }

@@ -2,7 +2,7 @@
 //! summary each warning keeps.
 
 use super::Machine;
-use crate::job::{Event, Warning, WarningSummary};
+use crate::job::{Event, Warning, WarningCode, WarningSummary};
 use crate::units::CellIndex;
 
 impl Machine {
@@ -24,7 +24,7 @@ impl Machine {
             }
             None if self.outside => {
                 self.outside = false;
-                self.clear("outside_field", events);
+                self.clear(WarningCode::OutsideField, events);
             }
             _ => {}
         }
@@ -50,7 +50,7 @@ impl Machine {
             }
             None if self.refused => {
                 self.refused = false;
-                self.clear("rate_refused", events);
+                self.clear(WarningCode::RateRefused, events);
             }
             None => {}
         }
@@ -74,7 +74,7 @@ impl Machine {
         events.push(Event::Warned(warning));
     }
 
-    pub(super) fn clear(&mut self, code: &'static str, events: &mut Vec<Event>) {
+    pub(super) fn clear(&mut self, code: WarningCode, events: &mut Vec<Event>) {
         if let Some(summary) = self.warnings.iter_mut().find(|w| w.code == code) {
             summary.active = false;
         }

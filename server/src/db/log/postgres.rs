@@ -160,7 +160,7 @@ pub(super) async fn append_postgres(
         .bind(entries.iter().map(|e| e.note.clone()).collect::<Vec<_>>())
         .bind(now)
         .bind(warnings.iter().map(|w| w.device_id).collect::<Vec<_>>())
-        .bind(warnings.iter().map(|w| w.code).collect::<Vec<_>>())
+        .bind(warnings.iter().map(|w| w.code.as_str()).collect::<Vec<_>>())
         .bind(
             warnings
                 .iter()

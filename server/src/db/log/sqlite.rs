@@ -191,7 +191,7 @@ pub(super) fn append_sqlite(
         }
         let mut warn = tx.prepare_cached(&numbered(INSERT_WARNING))?;
         for w in warnings {
-            warn.execute(params![w.device_id, w.code, w.message, now])?;
+            warn.execute(params![w.device_id, w.code.as_str(), w.message, now])?;
         }
     }
     tx.commit()?;

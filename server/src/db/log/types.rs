@@ -132,7 +132,7 @@ pub struct NewWarning {
     /// The device.
     pub device_id: i64,
     /// `seq_gap`.
-    pub code: &'static str,
+    pub code: wheelgrid_core::job::WarningCode,
     /// What happened.
     pub message: String,
 }

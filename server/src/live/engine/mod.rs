@@ -80,7 +80,7 @@ pub enum Request {
         /// The device.
         device_id: i64,
         /// `seq_gap`.
-        code: &'static str,
+        code: wheelgrid_core::job::WarningCode,
         /// What happened.
         message: String,
     },
