@@ -374,7 +374,7 @@ async fn a_protocol_1_bridge_in_the_dead_spot_is_recorded_as_not_commanded_in_ev
     assert_eq!(zeros, held.len(), "{taskdata}");
 }
 
-/// The simulator's own dead spot (`simulate --link-dip`, what `wheelgrid demo
+/// The simulator's own dead spot (`simulate --link-dip`, what `wheelgrid-demo
 /// --link-dip` drives): the server hears nothing for the length of it, while the
 /// controller goes on being commanded from readings the server has not heard, and the
 /// record comes in whole once the link is back.
