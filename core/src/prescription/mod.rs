@@ -41,8 +41,9 @@
 //! The module is split by concern. This file holds the [`Prescription`] type, how it is
 //! made from a list of cells and what it answers. [`read`] reads an upload in any
 //! [`UploadFormat`], answering a [`Read`] or a [`ReadError`]. `builder` checks cells one
-//! by one against the grid and `problems` words what is wrong, alike for every format,
-//! the rate rule ([`rate_rule`]) included. `csv` and `json` read the two uploads that
+//! by one against the grid; `problems` holds what every reader shares (the capped list
+//! of problems, the text and unit checks, and the one rate rule, [`rate_rule`], worded
+//! once); each reader words its own format's other problems. `csv` and `json` read the two uploads that
 //! list cells (`json` over the scan in `json_scan`, which keeps the line of each value),
 //! [`geojson`] the upload of polygons (and places every format's zones), [`shapefile`]
 //! and [`isoxml`] the farm-software formats; `stored` is the compact form a prescription

@@ -1,4 +1,4 @@
-//! What several servers on one PostgreSQL database tell each other (`crate::fleet`,
+//! What several servers on one PostgreSQL database tell each other (`crate::office::fleet`,
 //! docs/deploy.md). PostgreSQL only: a SQLite file has one server.
 //!
 //! A device's lease is a session advisory lock, `(LEASE_SPACE, device id)`, taken and

@@ -5,8 +5,10 @@
 //! or `postgresql://` selects PostgreSQL, `sqlite:` or a bare path SQLite. The office's
 //! queries go through sqlx's `Any` driver, so each is written once in SQL both read: `$1`
 //! placeholders, `BIGINT` and `DOUBLE PRECISION` columns, integers 0/1 for flags, text for
-//! JSON documents. Only the migrations differ (`migrations/sqlite`, `migrations/postgres`),
-//! and the device log's few statements on the live path ([`log`]).
+//! JSON documents. Written for one database only: the migrations (`migrations/sqlite`,
+//! `migrations/postgres`), the device log's batch inserts ([`log`]), SQLite's pragmas,
+//! checkpoints and `VACUUM INTO` backup, and the fleet's tables and locks ([`fleet`]),
+//! which only PostgreSQL has.
 //!
 //! On SQLite, writes go through a pool of exactly one connection — SQLite has one writer
 //! at a time anyway, and queueing in the pool is fairer than `SQLITE_BUSY` retries — while

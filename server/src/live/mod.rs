@@ -460,7 +460,7 @@ struct Shared {
     revoked: HashSet<i64>,
     seen: HashMap<i64, Arc<Seen>>,
     implements: HashMap<i64, watch::Sender<Option<Arc<[String]>>>>,
-    /// Devices other servers serve, as they last published them (`crate::fleet`).
+    /// Devices other servers serve, as they last published them (docs/deploy.md).
     elsewhere: HashMap<i64, DeviceState>,
 }
 

@@ -2,8 +2,9 @@
 //! (one server serves every device); or, on a PostgreSQL database several servers share
 //! (docs/deploy.md), on the server holding the device's lease, through the fleet. The
 //! leases, the requests servers hand each other and the replicas of jobs served
-//! elsewhere all live behind this seam; nothing outside `office/` and the wiring in
-//! `lib.rs` names the fleet.
+//! elsewhere all live behind this seam; nothing outside `office/` and the wiring
+//! (`state.rs`, `lib.rs`) names `Placement` or the fleet (below the seam, the log writer
+//! takes and ends the leases through `db::fleet`).
 
 use super::fleet::Fleet;
 use super::{OfficeAnswer, OfficeOp};

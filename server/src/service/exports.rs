@@ -1,5 +1,5 @@
-//! The as-applied record as a download: JSON, CSV, or GeoJSON or a zipped Shapefile with
-//! each stay's swath on the map. Written on an office thread: a long job's record is
+//! The as-applied record as a download: JSON, CSV, or GeoJSON, a zipped Shapefile or
+//! ISO 11783-10 TaskData with each stay's swath on the map. Written on an office thread: a long job's record is
 //! large.
 
 use crate::db::jobs::JobSetup;

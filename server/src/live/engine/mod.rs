@@ -176,7 +176,7 @@ pub enum Request {
         /// The answer: whether it existed.
         reply: oneshot::Sender<AppResult<bool>>,
     },
-    /// Take a device's lease, on a database several servers share (`crate::fleet`).
+    /// Take a device's lease, on a database several servers share (docs/deploy.md).
     Lease {
         /// The device.
         device_id: i64,
