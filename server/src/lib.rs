@@ -147,7 +147,7 @@ pub async fn start_on(
         } else {
             None
         };
-    let placement = office::placement::Placement::of(&db).await?;
+    let placement = office::Placement::of(&db).await?;
     let (requests, queue) = flume::bounded(live::engine::QUEUE);
     let hub = Arc::new(live::Hub::new(db.clone(), requests));
     let offload = offload::Offload::start()?;

@@ -102,7 +102,7 @@ pub struct AppState {
     /// The threads for office work that costs CPU.
     pub offload: Offload,
     /// Where office work on a device is done: here, or on the server holding its lease.
-    pub(crate) placement: crate::office::placement::Placement,
+    pub(crate) placement: crate::office::Placement,
     /// Prescription versions, parsed.
     pub prescriptions: Arc<PrescriptionCache>,
     /// Password hashing, a few at a time.

@@ -531,10 +531,10 @@ fn check_placement(path: &str, text: &str) -> Vec<Violation> {
     }
     let code = mask(text).code;
     let mut found = Vec::new();
-    for word in ["Fleet", "Placement", "office::fleet", "office::placement"] {
+    for word in ["Fleet", "Placement", "office::fleet"] {
         for at in find_word(&code, word) {
             let message = format!(
-                "`{word}` outside the placement seam: ask `state.placement` (server/src/office/placement.rs)"
+                "`{word}` outside the placement seam: ask `state.placement` (server/src/office/mod.rs)"
             );
             found.push(violation(path, &code, at, "placement", message));
         }
@@ -895,7 +895,7 @@ fn the_live_side_seeing_the_state_cache_or_fleet_is_found() {
 use crate::db::log::NewEntry;
 use crate::state::AppState;
 use crate::{conn, cache};
-fn f(p: &crate::office::placement::Placement) {}
+fn f(p: &crate::office::Placement) {}
 /// The `AppState` is not for here.
 fn g() {}
 "#;
@@ -919,7 +919,7 @@ fn the_fleet_named_outside_its_seam_is_found() {
 use crate::office::{self, RevokeDevice};
 use crate::db::fleet::DeviceState;
 fn f(state: &AppState) {
-    if let crate::office::placement::Placement::Fleet(fleet) = &state.placement {}
+    if let crate::office::Placement::Fleet(fleet) = &state.placement {}
     let _ = state.placement.elsewhere();
 }
 "#;
@@ -929,10 +929,9 @@ fn f(state: &AppState) {
         [
             "server/src/api/devices.rs:5 [placement]",
             "server/src/api/devices.rs:5 [placement]",
-            "server/src/api/devices.rs:5 [placement]",
         ]
     );
-    assert!(check_placement("server/src/office/placement.rs", text).is_empty());
+    assert!(check_placement("server/src/office/mod.rs", text).is_empty());
     assert!(check_placement("server/src/lib.rs", text).is_empty());
 }
 
