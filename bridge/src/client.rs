@@ -299,10 +299,11 @@ pub async fn run(config: ClientConfig, link: Link) -> anyhow::Result<()> {
             }
             Err(e) => {
                 let _ = edge.send(ToEdge::Unreachable);
-                let text = format!("{e:#}");
-                if text.contains("401") {
+                if refused_token(&e) {
                     anyhow::bail!("the server refused the device token (401): check --token");
                 }
+                let text = format!("{e:#}");
+                // Only words the warning: rustls carries webpki's reason as text here.
                 let hint = if text.contains("CaUsedAsEndEntity") {
                     " (the server's certificate is marked as an authority: make it with \
                      basicConstraints CA:FALSE, see docs/security.md)"
@@ -593,4 +594,11 @@ async fn session(
             }
         }
     }
+}
+
+/// Whether connecting failed because the server refused the device token: its answer
+/// to the upgrade was 401.
+fn refused_token(e: &anyhow::Error) -> bool {
+    use tokio_tungstenite::tungstenite::Error;
+    matches!(e.downcast_ref::<Error>(), Some(Error::Http(response)) if response.status() == 401)
 }

@@ -65,3 +65,28 @@ fn bad_flags_are_refused_with_the_flag_named() {
     assert_eq!(out.status.code(), Some(1));
     assert!(stderr(&out).contains("--sensors"), "{}", stderr(&out));
 }
+
+/// A bridge whose token the server does not know stops at once and says so, rather than
+/// retrying for ever.
+#[tokio::test]
+async fn a_bridge_with_a_token_the_server_refuses_stops_and_names_the_token() {
+    let server = wheelgrid_tests::Server::start().await;
+    let spool = tempfile::tempdir().expect("spool");
+    let args = wheelgrid_tests::strip_bridge_args(&server.base, spool.path(), 3, 40.0);
+    let bridge = wheelgrid_tests::bridge_command("wgd_not_a_token_of_this_server", &args)
+        .spawn()
+        .expect("the bridge starts");
+    let out = tokio::time::timeout(
+        std::time::Duration::from_secs(30),
+        bridge.wait_with_output(),
+    )
+    .await
+    .expect("the bridge stops within 30 s")
+    .expect("its output");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("the server refused the device token (401): check --token"),
+        "{stderr}"
+    );
+}
