@@ -185,10 +185,7 @@ impl SimulateArgs {
             let pulses_per_rev = p
                 .parse()
                 .with_context(|| format!("--sensors: '{p}' is not a whole number"))?;
-            sensors.push(SensorSpec {
-                name: name.to_string(),
-                pulses_per_rev,
-            });
+            sensors.push(SensorSpec::wheel(name, pulses_per_rev));
         }
         let primary_sensor = sensors.first().map(|s| s.name.clone()).unwrap_or_default();
         // The working width changes nothing a bridge sends; any valid one will do.

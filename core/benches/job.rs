@@ -58,6 +58,7 @@ fn ten_hour_job_of(spec: ImplementSpec) -> (JobConfig, Vec<Input>) {
         corrections: vec![Correction::Coefficient(0.038); 2],
         start_direction: Direction::Forward,
         max_rate: DEFAULT_MAX_RATE,
+        metering: Default::default(),
         accuracy: Default::default(),
     };
     (config, inputs)

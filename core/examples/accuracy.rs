@@ -137,6 +137,7 @@ fn run(
         corrections: vec![correction; implement.sensors().len()],
         start_direction: Direction::Forward,
         max_rate: DEFAULT_MAX_RATE,
+        metering: Default::default(),
         accuracy: Accuracy {
             marks_m: d.marks_m.clone(),
             row_length_m: Some(row_m),
@@ -211,6 +212,7 @@ fn landing_errors(look_ahead: bool, seed: u64, out: &mut Vec<f64>) {
         corrections: vec![Correction::Scale(1.038); delayed.sensors().len()],
         start_direction: Direction::Forward,
         max_rate: DEFAULT_MAX_RATE,
+        metering: Default::default(),
         accuracy: Accuracy {
             without_look_ahead: !look_ahead,
             ..Accuracy::default()

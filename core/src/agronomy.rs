@@ -143,6 +143,8 @@ mod tests {
             amount_kg: area_ha * rate,
             section: None,
             commanded: true,
+            measured_kg: None,
+            measured_rate: None,
         }
     }
 

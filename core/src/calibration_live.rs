@@ -56,7 +56,7 @@ impl LiveRun {
             Input::Key(k) if k.key == Key::Marker => {
                 let raw_m = self
                     .implement
-                    .sensor_ids()
+                    .wheel_ids()
                     .map(|id| {
                         (
                             self.implement.sensor(id).name.clone(),

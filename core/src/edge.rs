@@ -239,6 +239,8 @@ mod tests {
                 marks_m: vec![100.0],
                 row_length_m: None,
                 residual_per_m: 0.0,
+                kg_per_pulse: None,
+                off_rate: crate::job::DEFAULT_OFF_RATE,
             },
             prescription: prescription.to_stored(),
             max_rate: 5_000.0,

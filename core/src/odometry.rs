@@ -38,6 +38,30 @@ pub const MAX_WHEEL_DIAMETER_M: f64 = 5.0;
 /// The finest sensor accepted, pulses a revolution.
 pub const MAX_PULSES_PER_REV: u32 = 100_000;
 
+/// The plausibility bound of a meter sensor when it gives none, pulses a second.
+pub const DEFAULT_METER_PULSES_PER_S: u32 = 5_000;
+/// The highest plausibility bound a meter sensor may give, pulses a second.
+pub const MAX_METER_PULSES_PER_S: u32 = 1_000_000;
+
+/// What a sensor counts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[serde(rename_all = "snake_case")]
+pub enum SensorKind {
+    /// Ground distance: a sensor on the ground wheel.
+    #[default]
+    Wheel,
+    /// The metering drive: a shaft encoder on the feed roller or spinner drive, or a flow
+    /// meter's pulses (docs/method.md section 11).
+    Meter,
+}
+
+impl SensorKind {
+    fn is_wheel(&self) -> bool {
+        *self == SensorKind::Wheel
+    }
+}
+
 /// A sensor as a user describes it.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
@@ -45,9 +69,47 @@ pub struct SensorSpec {
     /// The name bridges use in `counts` (`encoder`, `proximity`).
     #[cfg_attr(feature = "schema", schemars(regex(pattern = r"^[a-z0-9_-]{1,32}$")))]
     pub name: String,
-    /// `P`: pulses a wheel revolution (an encoder's line count, a disc's pin count).
+    /// `P`: pulses a wheel revolution (an encoder's line count, a disc's pin count). A
+    /// meter needs none; the product per pulse comes from its catch tests.
+    #[serde(default)]
     #[cfg_attr(feature = "schema", schemars(range(min = 1, max = MAX_PULSES_PER_REV)))]
     pub pulses_per_rev: u32,
+    /// What it counts: the ground wheel (the default) or the metering drive.
+    #[serde(default, skip_serializing_if = "SensorKind::is_wheel")]
+    pub kind: SensorKind,
+    /// A meter's section (0-based, left to right), where the implement has sections and
+    /// the controller meters each.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub section: Option<u32>,
+    /// A meter's plausibility bound, pulses a second
+    /// ([`DEFAULT_METER_PULSES_PER_S`] when not given).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[cfg_attr(feature = "schema", schemars(range(min = 1, max = MAX_METER_PULSES_PER_S)))]
+    pub max_pulses_per_s: Option<u32>,
+}
+
+impl SensorSpec {
+    /// A sensor on the ground wheel giving `pulses_per_rev` pulses a revolution.
+    pub fn wheel(name: &str, pulses_per_rev: u32) -> SensorSpec {
+        SensorSpec {
+            name: name.into(),
+            pulses_per_rev,
+            kind: SensorKind::Wheel,
+            section: None,
+            max_pulses_per_s: None,
+        }
+    }
+
+    /// A meter sensor for the whole implement, with the default plausibility bound.
+    pub fn meter(name: &str) -> SensorSpec {
+        SensorSpec {
+            name: name.into(),
+            pulses_per_rev: 0,
+            kind: SensorKind::Meter,
+            section: None,
+            max_pulses_per_s: None,
+        }
+    }
 }
 
 /// An implement as a user describes it (the API's implement shape).
@@ -92,14 +154,8 @@ impl ImplementSpec {
             working_width_m: 3.6,
             wheel_diameter_m: 0.62,
             sensors: vec![
-                SensorSpec {
-                    name: "encoder".into(),
-                    pulses_per_rev: 360,
-                },
-                SensorSpec {
-                    name: "proximity".into(),
-                    pulses_per_rev: 30,
-                },
+                SensorSpec::wheel("encoder", 360),
+                SensorSpec::wheel("proximity", 30),
             ],
             primary_sensor: "proximity".into(),
             metering_delay_s: 0.0,
@@ -125,10 +181,25 @@ impl SensorId {
 pub struct Sensor {
     /// Its name.
     pub name: String,
-    /// `P`.
+    /// `P` (0 for a meter that gave none).
     pub pulses_per_rev: u32,
-    /// `pi D / P`: the distance one pulse stands for, metres.
+    /// `pi D / P`: the distance one pulse stands for, metres (0 for a meter: its pulses
+    /// are product, not distance).
     pub metres_per_pulse: f64,
+    /// What it counts.
+    pub kind: SensorKind,
+    /// A meter's section.
+    pub section: Option<u32>,
+    /// The most pulses a second it may plausibly give: for a wheel sensor, what
+    /// [`MAX_PLAUSIBLE_SPEED_M_S`] means in its pulses.
+    pub max_pulses_per_s: f64,
+}
+
+impl Sensor {
+    /// Whether it counts the metering drive.
+    pub fn is_meter(&self) -> bool {
+        self.kind == SensorKind::Meter
+    }
 }
 
 /// A checked implement. [`Implement::new`] is the only way to make one.
@@ -184,6 +255,67 @@ fn check_sections(c: &mut Checker, spec: &ImplementSpec) {
     }
 }
 
+/// Meters: at most one for the whole implement, or on an implement with sections one per
+/// section naming it; a bound of their own; a section or bound only on a meter.
+fn check_meters(c: &mut Checker, spec: &ImplementSpec) {
+    let sectioned = !spec.sections.is_empty();
+    for (i, s) in spec.sensors.iter().enumerate() {
+        let field = |f: &str| format!("sensors[{i}].{f}");
+        if s.kind == SensorKind::Wheel {
+            if s.section.is_some() {
+                c.problem(field("section"), "only a meter sensor has a section");
+            }
+            if s.max_pulses_per_s.is_some() {
+                c.problem(
+                    field("max_pulses_per_s"),
+                    "only a meter sensor has a bound of its own: a wheel sensor's is 20 m/s",
+                );
+            }
+            continue;
+        }
+        if let Some(bound) = s.max_pulses_per_s
+            && !(1..=MAX_METER_PULSES_PER_S).contains(&bound)
+        {
+            c.problem(
+                field("max_pulses_per_s"),
+                format!("must be between 1 and {MAX_METER_PULSES_PER_S}, got {bound}"),
+            );
+        }
+        match (s.section, sectioned) {
+            (Some(_), false) => c.problem(
+                field("section"),
+                "the implement has no sections: leave the meter's section out",
+            ),
+            (None, true) => c.problem(
+                field("section"),
+                "the implement has sections: name the section this meter meters",
+            ),
+            (Some(k), true) if k as usize >= spec.sections.len() => c.problem(
+                field("section"),
+                format!(
+                    "must be one of the implement's {} sections (0 to {}), got {k}",
+                    spec.sections.len(),
+                    spec.sections.len() - 1
+                ),
+            ),
+            _ => {}
+        }
+        let before = &spec.sensors[..i];
+        if before
+            .iter()
+            .any(|o| o.kind == SensorKind::Meter && o.section == s.section)
+        {
+            c.problem(
+                field("kind"),
+                match s.section {
+                    None => "the implement has a meter sensor already: at most one".to_string(),
+                    Some(k) => format!("section {k} has a meter sensor already: at most one"),
+                },
+            );
+        }
+    }
+}
+
 impl Implement {
     /// Checks an implement description, naming every bad field.
     pub fn new(spec: &ImplementSpec) -> Result<Implement, Invalid> {
@@ -217,22 +349,32 @@ impl Implement {
                     format!("'{}' is listed twice", s.name),
                 );
             }
-            if s.pulses_per_rev == 0 || s.pulses_per_rev > MAX_PULSES_PER_REV {
+            let meter = s.kind == SensorKind::Meter;
+            if (s.pulses_per_rev == 0 && !meter) || s.pulses_per_rev > MAX_PULSES_PER_REV {
                 c.problem(
                     format!("sensors[{i}].pulses_per_rev"),
                     format!("must be between 1 and {MAX_PULSES_PER_REV}"),
                 );
             }
         }
+        check_meters(&mut c, spec);
         let primary = spec
             .sensors
             .iter()
             .position(|s| s.name == spec.primary_sensor);
-        if primary.is_none() {
-            c.problem(
+        match primary.map(|i| spec.sensors[i].kind) {
+            None => c.problem(
                 "primary_sensor",
                 format!("'{}' is not one of the sensors", spec.primary_sensor),
-            );
+            ),
+            Some(SensorKind::Meter) => c.problem(
+                "primary_sensor",
+                format!(
+                    "'{}' is a meter sensor: the primary sensor must count the ground wheel",
+                    spec.primary_sensor
+                ),
+            ),
+            Some(SensorKind::Wheel) => {}
         }
         c.within_unit(
             "metering_delay_s",
@@ -251,10 +393,25 @@ impl Implement {
             sensors: spec
                 .sensors
                 .iter()
-                .map(|s| Sensor {
-                    name: s.name.clone(),
-                    pulses_per_rev: s.pulses_per_rev,
-                    metres_per_pulse: circumference / f64::from(s.pulses_per_rev.max(1)),
+                .map(|s| {
+                    let metres_per_pulse = match s.kind {
+                        SensorKind::Wheel => circumference / f64::from(s.pulses_per_rev.max(1)),
+                        SensorKind::Meter => 0.0,
+                    };
+                    let max_pulses_per_s = match s.kind {
+                        SensorKind::Wheel => MAX_PLAUSIBLE_SPEED_M_S / metres_per_pulse,
+                        SensorKind::Meter => {
+                            f64::from(s.max_pulses_per_s.unwrap_or(DEFAULT_METER_PULSES_PER_S))
+                        }
+                    };
+                    Sensor {
+                        name: s.name.clone(),
+                        pulses_per_rev: s.pulses_per_rev,
+                        metres_per_pulse,
+                        kind: s.kind,
+                        section: s.section,
+                        max_pulses_per_s,
+                    }
                 })
                 .collect(),
             primary: SensorId(primary.unwrap_or(0) as u8),
@@ -311,6 +468,24 @@ impl Implement {
         (0..self.sensors.len() as u8).map(SensorId)
     }
 
+    /// The ids of the sensors on the ground wheel: the ones that give distance.
+    pub fn wheel_ids(&self) -> impl Iterator<Item = SensorId> + '_ {
+        self.sensor_ids().filter(|&id| !self.sensor(id).is_meter())
+    }
+
+    /// The meter sensor of the whole implement (`section` `None`) or of one section.
+    pub fn meter(&self, section: Option<u32>) -> Option<SensorId> {
+        self.sensor_ids().find(|&id| {
+            let s = self.sensor(id);
+            s.is_meter() && s.section == section
+        })
+    }
+
+    /// Whether it has a meter sensor.
+    pub fn has_meter(&self) -> bool {
+        self.sensors.iter().any(Sensor::is_meter)
+    }
+
     /// Equation 1, `S = N pi D / P`, for one sensor.
     pub fn raw_distance_m(&self, id: SensorId, pulses: u64) -> f64 {
         pulses as f64 * self.sensor(id).metres_per_pulse
@@ -353,8 +528,9 @@ pub enum Reading {
     Implausible {
         /// The pulse difference, modulo 2^32.
         pulses: u32,
-        /// The speed it would mean, m/s (infinite when no time passed).
-        speed_m_s: f64,
+        /// What it would mean a second (infinite when no time passed): m/s from
+        /// [`Counter::read`], pulses from [`Counter::read_bounded`].
+        per_s: f64,
     },
 }
 
@@ -379,8 +555,22 @@ impl Counter {
         }
     }
 
-    /// Reads a new cumulative count taken at `t_ms`, for a sensor of `metres_per_pulse`.
+    /// Reads a new cumulative count taken at `t_ms`, for a wheel sensor of
+    /// `metres_per_pulse`.
     pub fn read(&mut self, count: PulseCount, t_ms: u64, metres_per_pulse: f64) -> Reading {
+        match self.read_bounded(count, t_ms, MAX_PLAUSIBLE_SPEED_M_S / metres_per_pulse) {
+            Reading::Implausible { pulses, per_s } => Reading::Implausible {
+                pulses,
+                per_s: per_s * metres_per_pulse,
+            },
+            reading => reading,
+        }
+    }
+
+    /// Reads a new cumulative count taken at `t_ms`, for a sensor that may give at most
+    /// `max_pulses_per_s` (a meter's own bound; a wheel sensor's is 20 m/s in its
+    /// pulses). A rejected reading says the rate it implied in pulses a second.
+    pub fn read_bounded(&mut self, count: PulseCount, t_ms: u64, max_pulses_per_s: f64) -> Reading {
         let Some((previous, previous_t_ms)) = self.reference else {
             self.reference = Some((count, t_ms));
             return Reading::Reference;
@@ -389,15 +579,14 @@ impl Counter {
         // A clock that stepped back within a boot gives no time for the distance to be
         // driven in; treating it as zero time makes any movement implausible.
         let seconds = t_ms.saturating_sub(previous_t_ms) as f64 / 1000.0;
-        let distance = f64::from(pulses) * metres_per_pulse;
         // One pulse of slack keeps the quantisation of coarse sensors from tripping the rule.
-        if distance - metres_per_pulse > MAX_PLAUSIBLE_SPEED_M_S * seconds {
-            let speed_m_s = if seconds > 0.0 {
-                distance / seconds
+        if f64::from(pulses) - 1.0 > max_pulses_per_s * seconds {
+            let per_s = if seconds > 0.0 {
+                f64::from(pulses) / seconds
             } else {
                 f64::INFINITY
             };
-            return Reading::Implausible { pulses, speed_m_s };
+            return Reading::Implausible { pulses, per_s };
         }
         self.reference = Some((count, t_ms.max(previous_t_ms)));
         Reading::Advanced(pulses)
@@ -425,7 +614,7 @@ impl Odometer {
     }
 
     /// Reads one sample's counts; answers, per sensor, the speed of a rejected
-    /// (implausible) reading.
+    /// (implausible) reading (for a meter, its pulses a second).
     pub fn read(
         &mut self,
         implement: &Implement,
@@ -437,11 +626,19 @@ impl Odometer {
             let Some(count) = counts.get(id) else {
                 continue;
             };
-            let metres_per_pulse = implement.sensor(id).metres_per_pulse;
-            match self.counters[id.index()].read(count, t_ms, metres_per_pulse) {
+            let sensor = implement.sensor(id);
+            match self.counters[id.index()].read_bounded(count, t_ms, sensor.max_pulses_per_s) {
                 Reading::Reference => {}
                 Reading::Advanced(pulses) => self.pulses[id.index()] += u64::from(pulses),
-                Reading::Implausible { speed_m_s, .. } => implausible[id.index()] = Some(speed_m_s),
+                Reading::Implausible { per_s, .. } => {
+                    // A wheel sensor's says the speed; a meter's its pulses a second.
+                    let metres_per_pulse = if sensor.is_meter() {
+                        1.0
+                    } else {
+                        sensor.metres_per_pulse
+                    };
+                    implausible[id.index()] = Some(per_s * metres_per_pulse);
+                }
             }
         }
         implausible
@@ -497,7 +694,10 @@ mod tests {
         c.read(PulseCount(100), 1000, mpp);
         // 20 m/s over 0.1 s is 2 m, about 31 pulses; 400 pulses is 26 m.
         match c.read(PulseCount(500), 1100, mpp) {
-            Reading::Implausible { pulses, speed_m_s } => {
+            Reading::Implausible {
+                pulses,
+                per_s: speed_m_s,
+            } => {
                 assert_eq!(pulses, 400);
                 assert!((speed_m_s - 260.0).abs() < 1e-9);
             }
@@ -574,18 +774,9 @@ mod tests {
             working_width_m: -1.0,
             wheel_diameter_m: 9.0,
             sensors: vec![
-                SensorSpec {
-                    name: "enc".into(),
-                    pulses_per_rev: 0,
-                },
-                SensorSpec {
-                    name: "enc".into(),
-                    pulses_per_rev: 30,
-                },
-                SensorSpec {
-                    name: "Bad Name".into(),
-                    pulses_per_rev: 30,
-                },
+                SensorSpec::wheel("enc", 0),
+                SensorSpec::wheel("enc", 30),
+                SensorSpec::wheel("Bad Name", 30),
             ],
             primary_sensor: "wheel".into(),
         })

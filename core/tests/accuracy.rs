@@ -36,10 +36,7 @@ fn sectioned_implement(width: f64, sections: &[f64], metering_delay_s: f64) -> I
             .collect(),
         working_width_m: width,
         wheel_diameter_m: 0.62,
-        sensors: vec![SensorSpec {
-            name: "encoder".into(),
-            pulses_per_rev: 360,
-        }],
+        sensors: vec![SensorSpec::wheel("encoder", 360)],
         primary_sensor: "encoder".into(),
     })
     .expect("valid implement")
@@ -85,6 +82,7 @@ fn grid_config(
         corrections: vec![correction],
         start_direction: start,
         max_rate: DEFAULT_MAX_RATE,
+        metering: Default::default(),
         accuracy: Accuracy {
             marks_m,
             ..Accuracy::default()

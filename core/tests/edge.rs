@@ -56,6 +56,7 @@ fn config(grid: FieldGrid, implement: Implement, marks_m: Vec<f64>) -> JobConfig
         corrections: vec![Correction::Coefficient(0.0366); 2],
         start_direction: Direction::Forward,
         max_rate: DEFAULT_MAX_RATE,
+        metering: Default::default(),
         accuracy: Accuracy {
             marks_m,
             ..Accuracy::default()

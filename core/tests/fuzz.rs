@@ -82,6 +82,8 @@ fn shapefile_set() -> Vec<(String, Vec<u8>)> {
                 amount_kg: 12.0,
                 section: None,
                 commanded: true,
+                measured_kg: None,
+                measured_rate: None,
             };
             (
                 stay,

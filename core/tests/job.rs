@@ -37,10 +37,7 @@ fn implement(width: f64, sensors: &[(&str, u32)], primary: &str) -> Implement {
         wheel_diameter_m: 0.62,
         sensors: sensors
             .iter()
-            .map(|&(name, p)| SensorSpec {
-                name: name.into(),
-                pulses_per_rev: p,
-            })
+            .map(|&(name, p)| SensorSpec::wheel(name, p))
             .collect(),
         primary_sensor: primary.into(),
     })
@@ -67,6 +64,7 @@ fn config(
         corrections: vec![correction; sensors],
         start_direction: start,
         max_rate: DEFAULT_MAX_RATE,
+        metering: Default::default(),
         accuracy: Default::default(),
     }
 }
@@ -893,6 +891,7 @@ fn a_refused_rate_serialises_as_json_without_nan() {
         sensor: "encoder".into(),
         seq: 4,
         speed_m_s: f64::INFINITY,
+        pulses_per_s: None,
     };
     let value = serde_json::to_value(&implausible).expect("serialises");
     assert_eq!(value["speed_m_s"], serde_json::Value::Null);

@@ -88,6 +88,11 @@ pub struct ServeArgs {
     #[arg(long, env = "WHEELGRID_MAX_RATE", default_value_t = wheelgrid_core::limits::DEFAULT_MAX_RATE,
           value_parser = positive_number)]
     pub max_rate: f64,
+    /// How far a meter's measured rate may differ from the commanded one, a fraction
+    /// (0.10 for 10 %), before a job warns `off_rate` (docs/method.md section 11).
+    #[arg(long, env = "WHEELGRID_OFF_RATE", default_value_t = wheelgrid_core::job::DEFAULT_OFF_RATE,
+          value_parser = off_rate_fraction)]
+    pub off_rate: f64,
     /// Below this much free space (MB) on the database's disk, bridge messages are refused
     /// with `storage_full` rather than stored, and the dashboard says so.
     #[arg(long, env = "WHEELGRID_MIN_FREE_MB", default_value_t = crate::state::DEFAULT_MIN_FREE_MB)]
@@ -210,6 +215,16 @@ fn positive_number(text: &str) -> Result<f64, String> {
     match text.parse::<f64>() {
         Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
         _ => Err(format!("must be a positive number, got '{text}'")),
+    }
+}
+
+/// An off-rate fraction: more than 0, at most 1 (100 %).
+fn off_rate_fraction(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 && v <= 1.0 => Ok(v),
+        _ => Err(format!(
+            "must be a fraction above 0 and at most 1 (0.10 for 10 %), got '{text}'"
+        )),
     }
 }
 
@@ -389,6 +404,7 @@ async fn serve(args: ServeArgs) -> anyhow::Result<()> {
     let config = crate::ServerConfig {
         bootstrap_token: args.bootstrap_token,
         max_rate: args.max_rate,
+        off_rate: args.off_rate,
         min_free_mb: args.min_free_mb,
         allowed_hosts: crate::edge::AllowedHosts::new(
             args.allowed_hosts

@@ -26,6 +26,9 @@ pub struct ServerConfig {
     pub bootstrap_token: Option<String>,
     /// `WHEELGRID_MAX_RATE`: the highest rate a prescription may give, per hectare.
     pub max_rate: f64,
+    /// `WHEELGRID_OFF_RATE`: how far a measured rate may differ from the commanded one
+    /// before a job warns `off_rate`, a fraction (docs/method.md section 11).
+    pub off_rate: f64,
     /// `WHEELGRID_MIN_FREE_MB`: below this much free space on the database's disk, bridge
     /// messages are refused (`storage_full`) rather than stored.
     pub min_free_mb: u64,
@@ -76,6 +79,7 @@ impl Default for ServerConfig {
         ServerConfig {
             bootstrap_token: None,
             max_rate: DEFAULT_MAX_RATE,
+            off_rate: wheelgrid_core::job::DEFAULT_OFF_RATE,
             min_free_mb: DEFAULT_MIN_FREE_MB,
             allowed_hosts: crate::edge::AllowedHosts::new([]),
             behind_tls_proxy: false,

@@ -753,6 +753,7 @@ pub fn strip_job(
         corrections: vec![Correction::Coefficient(coefficient); 2],
         start_direction: wheelgrid_core::units::Direction::Forward,
         max_rate: wheelgrid_core::limits::DEFAULT_MAX_RATE,
+        metering: Default::default(),
         accuracy: Default::default(),
     };
     (config, implement)

@@ -153,8 +153,81 @@ pub struct JobConfig {
     /// its `WHEELGRID_MAX_RATE`, [`crate::limits::DEFAULT_MAX_RATE`] unless configured;
     /// `f64::INFINITY` refuses only non-finite rates, and a NaN refuses every rate.
     pub max_rate: f64,
+    /// What the meter sensors' pulses are worth, and when the measured rate is off
+    /// (docs/method.md section 11).
+    pub metering: Metering,
     /// Reference marks and the pass check (docs/method.md section 7).
     pub accuracy: Accuracy,
+}
+
+/// The measured rate differs from the commanded one by more than this fraction (unless
+/// the server's `WHEELGRID_OFF_RATE` says otherwise) ...
+pub const DEFAULT_OFF_RATE: f64 = 0.10;
+/// ... over more than this much travel, for the job to warn `off_rate`.
+pub const OFF_RATE_MIN_M: f64 = 5.0;
+/// `meter_stopped`: no meter pulse for this long while applying.
+pub const METER_STOPPED_MS: u64 = 1_000;
+/// The most cells one `off_rate` warning names.
+pub const MAX_OFF_RATE_CELLS: usize = 64;
+/// The most off-rate stretches a job keeps (the warning's count goes on).
+pub const MAX_OFF_RATES: usize = 1_000;
+
+/// What the meter sensors' pulses are worth (docs/method.md section 11).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Metering {
+    /// Product per meter pulse, from the implement's catch tests, in the prescription's
+    /// unit of product (kg, or litres for a liquid). `None`: the job has no measured
+    /// figures, whether or not the implement has a meter.
+    pub kg_per_pulse: Option<f64>,
+    /// How far the measured rate may differ from the commanded one, a fraction.
+    pub off_rate: f64,
+}
+
+impl Default for Metering {
+    fn default() -> Metering {
+        Metering {
+            kg_per_pulse: None,
+            off_rate: DEFAULT_OFF_RATE,
+        }
+    }
+}
+
+/// Why the measured rate was off the commanded one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[serde(rename_all = "snake_case")]
+pub enum OffRateCause {
+    /// No meter pulses for a second while applying: an empty hopper, a broken drive.
+    MeterStopped,
+    /// Within the metering system's response time after a rate change.
+    MeterLag,
+    /// Steadily below: a wrong catch test, a worn roller, bridging product.
+    MeterLow,
+    /// Steadily above.
+    MeterHigh,
+}
+
+/// A stretch of a pass where the measured rate was off the commanded one.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+pub struct OffRate {
+    /// The pass.
+    pub pass: u32,
+    /// The section whose meter it was, when the implement meters each.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub section: Option<u32>,
+    /// Where it began, corrected metres into the pass.
+    pub from_m: f64,
+    /// Where it ended (so far, while it lasts).
+    pub to_m: f64,
+    /// The cells it crossed, `[m, n]`, in order (at most [`MAX_OFF_RATE_CELLS`]).
+    pub cells: Vec<[u32; 2]>,
+    /// Why, as far as can be told.
+    pub cause: OffRateCause,
+    /// The commanded rate over the stretch, per hectare.
+    pub rate: f64,
+    /// The measured rate over it.
+    pub measured_rate: f64,
 }
 
 /// What a job knows of the field beyond its grid, to keep a long row in tolerance
@@ -299,10 +372,18 @@ pub enum Warning {
         sensor: String,
         /// The sample.
         seq: u64,
-        /// The speed it implied, m/s (`null` for infinite).
+        /// The speed it implied, m/s (`null` for infinite, and for a meter).
         #[serde(serialize_with = "finite_or_null")]
         #[cfg_attr(feature = "schema", schemars(with = "Option<f64>"))]
         speed_m_s: f64,
+        /// For a meter sensor: the pulses a second it implied (`null` for infinite).
+        #[serde(
+            default,
+            skip_serializing_if = "Option::is_none",
+            serialize_with = "some_finite_or_null"
+        )]
+        #[cfg_attr(feature = "schema", schemars(with = "Option<f64>"))]
+        pulses_per_s: Option<f64>,
     },
     /// A sensor's distance differs from the primary's by more than 2 % over 20 m.
     SensorDisagreement {
@@ -361,6 +442,10 @@ pub enum Warning {
         /// The row's length.
         row_length_m: f64,
     },
+    /// The measured rate differed from the commanded one by more than the job's
+    /// off-rate fraction over more than [`OFF_RATE_MIN_M`] (for `meter_stopped`, as soon
+    /// as the meter has been still for [`METER_STOPPED_MS`]; standing while it is).
+    OffRate(OffRate),
     /// The bridge reports it commanded something other than this copy of the job
     /// computes for the same message: a bug, never a normal event. The record follows
     /// the bridge.
@@ -388,6 +473,14 @@ fn finite_or_null<S: Serializer>(value: &f64, serializer: S) -> Result<S::Ok, S:
     }
 }
 
+/// [`finite_or_null`] of an optional number that is there.
+fn some_finite_or_null<S: Serializer>(
+    value: &Option<f64>,
+    serializer: S,
+) -> Result<S::Ok, S::Error> {
+    finite_or_null(&value.unwrap_or(f64::NAN), serializer)
+}
+
 /// The code of a [`Warning`], as the API and the device log name it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
@@ -413,6 +506,8 @@ pub enum WarningCode {
     PassLength,
     /// [`Warning::CommandDiverged`].
     CommandDiverged,
+    /// [`Warning::OffRate`].
+    OffRate,
 }
 
 impl WarningCode {
@@ -429,6 +524,7 @@ impl WarningCode {
             WarningCode::PositionUncertain => "position_uncertain",
             WarningCode::PassLength => "pass_length",
             WarningCode::CommandDiverged => "command_diverged",
+            WarningCode::OffRate => "off_rate",
         }
     }
 }
@@ -460,6 +556,7 @@ impl Warning {
             Warning::PositionUncertain { .. } => WarningCode::PositionUncertain,
             Warning::PassLength { .. } => WarningCode::PassLength,
             Warning::CommandDiverged { .. } => WarningCode::CommandDiverged,
+            Warning::OffRate(_) => WarningCode::OffRate,
         }
     }
 }
@@ -510,6 +607,14 @@ pub struct Stay {
     /// protocol-1 bridge's backlog), or one that stood while a late key was placed back.
     /// `rate` and `amount_kg` are then the controller's, what was put down.
     pub commanded: bool,
+    /// What the meter measured in the stay: its pulses while the implement was in it
+    /// times the product per pulse (docs/method.md section 11). Absent, never 0, without
+    /// a meter and a catch test.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub measured_kg: Option<f64>,
+    /// `measured_kg / area_ha` (absent with `measured_kg`, or where the stay has no area).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub measured_rate: Option<f64>,
 }
 
 /// One section's part of the live state, and of the rate command.
@@ -627,6 +732,14 @@ pub struct JobState {
     pub area_ha: f64,
     /// Product applied so far.
     pub amount_kg: f64,
+    /// Product the meter measured so far, in the stays (absent without a meter and a
+    /// catch test).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measured_kg: Option<f64>,
+    /// The measured rate over the last [`OFF_RATE_MIN_M`] of the pass, while applying
+    /// (absent without a meter and a catch test, or before the pass has gone that far).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measured_rate: Option<f64>,
     /// Marks the current pass re-anchored at.
     pub anchors: u32,
     /// The primary sensor's coefficient in force now (`u`: `S = S_anchor + raw (1 - u)`).

@@ -1,6 +1,6 @@
 //! What a job is computed with, as it is stored with the job and sent to a bridge.
 
-use super::{Accuracy, JobConfig};
+use super::{Accuracy, JobConfig, Metering};
 use crate::correction::Correction;
 use crate::grid::{FieldGrid, GridSpec, Origin};
 use crate::odometry::{Implement, ImplementSpec};
@@ -36,6 +36,17 @@ pub struct JobSetup {
     /// The calibration's residual error per metre of the primary sensor (0: unknown).
     #[serde(default)]
     pub residual_per_m: f64,
+    /// Product per meter pulse from the implement's catch tests when the job started
+    /// (none: no meter, no test, or a job from before).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kg_per_pulse: Option<f64>,
+    /// The off-rate fraction the job warns beyond.
+    #[serde(default = "default_off_rate")]
+    pub off_rate: f64,
+}
+
+fn default_off_rate() -> f64 {
+    super::DEFAULT_OFF_RATE
 }
 
 /// Why a setup does not make a job.
@@ -68,6 +79,7 @@ impl JobSetup {
         let grid = self.field_grid()?;
         let implement =
             Implement::new(&self.implement).map_err(|e| SetupError::Implement(e.to_string()))?;
+        let has_meter = implement.has_meter();
         if !prescription.fits(&grid) {
             return Err(SetupError::Prescription);
         }
@@ -85,6 +97,10 @@ impl JobSetup {
             corrections,
             start_direction: self.start_direction,
             max_rate,
+            metering: Metering {
+                kg_per_pulse: self.kg_per_pulse.filter(|_| has_meter),
+                off_rate: self.off_rate,
+            },
             accuracy: Accuracy {
                 marks_m: self.marks_m.clone(),
                 row_length_m: self.row_length_m,

@@ -202,6 +202,18 @@ impl Job {
         self.machine.phase()
     }
 
+    /// The stretches where the measured rate was off the commanded one, oldest first
+    /// (at most [`super::MAX_OFF_RATES`]; the `off_rate` warning counts them all).
+    pub fn off_rates(&self) -> &[super::OffRate] {
+        &self.machine.off_rates
+    }
+
+    /// The metering system's response times this job measured, seconds: at each
+    /// commanded change, the time until the measured rate covered half of it (T50).
+    pub fn measured_delays_s(&self) -> Vec<f64> {
+        self.machine.measured_delays_s()
+    }
+
     /// The as-applied record so far: every closed stay, in order.
     pub fn stays(&self) -> &[Stay] {
         &self.machine.stays

@@ -570,6 +570,8 @@ mod tests {
             amount_kg: 12.0,
             section: None,
             commanded: true,
+            measured_kg: None,
+            measured_rate: None,
         };
         let over_the_field = [
             corner(-5.0, -5.0),

@@ -358,6 +358,8 @@ impl StartJob {
             marks_m: field.marks_m()?,
             row_length_m: field.row_length_m,
             residual_per_m,
+            kg_per_pulse: None,
+            off_rate: state.config.off_rate,
         };
         Ok(StartJob {
             name: body.name.trim().to_string(),

@@ -147,6 +147,7 @@ impl Machine {
     pub(super) fn close_stay(&mut self, events: &mut Vec<Event>) {
         let s = self.pass_distance_m();
         self.close_stay_at(s, events);
+        self.meters_idle(events);
     }
 
     pub(super) fn close_stay_at(&mut self, to_m: f64, events: &mut Vec<Event>) {
@@ -182,6 +183,7 @@ impl Machine {
             } in pieces
             {
                 let area_ha = (to_m - from_m).max(0.0) * width / 10_000.0;
+                let (measured_kg, measured_rate) = self.measured(ch, from_m, to_m, area_ha);
                 let stay = Stay {
                     pass: self.pass,
                     m: open.cell.m,
@@ -193,6 +195,8 @@ impl Machine {
                     amount_kg: rate * area_ha,
                     section,
                     commanded,
+                    measured_kg,
+                    measured_rate,
                 };
                 let figures = [
                     stay.from_m,
@@ -208,6 +212,9 @@ impl Machine {
                 }
                 self.area_ha += stay.area_ha;
                 self.amount_kg += stay.amount_kg;
+                if let (Some(kg), Some(watch)) = (measured_kg, self.channels[ch].meter.as_mut()) {
+                    watch.measured_kg += kg;
+                }
                 self.stays.push(stay);
                 events.push(Event::StayClosed(stay));
             }

@@ -2,6 +2,7 @@
 //! flows of rates on their way to the ground through the metering delay, the job's own
 //! and the controller's, from which a stay's pieces are cut.
 
+use super::meter::MeterWatch;
 use crate::odometry::Implement;
 use crate::units::CellIndex;
 use std::collections::VecDeque;
@@ -133,6 +134,8 @@ pub(super) struct Channel {
     pub(super) held_changes: Vec<(f64, Option<f64>)>,
     /// The rate look-ahead found for the cell it last looked at (`Machine::looked_ahead`).
     pub(super) ahead_rate: f64,
+    /// Its meter sensor, when it has one.
+    pub(super) meter: Option<Box<MeterWatch>>,
 }
 
 impl Channel {
@@ -148,6 +151,7 @@ impl Channel {
             stay_held: None,
             held_changes: Vec::new(),
             ahead_rate: 0.0,
+            meter: None,
         }
     }
 
@@ -158,6 +162,11 @@ impl Channel {
         for (i, &width_m) in implement.sections().iter().enumerate() {
             channels.push(Channel::new(Some(i as u32), left_m, width_m));
             left_m += width_m;
+        }
+        for channel in &mut channels {
+            channel.meter = implement
+                .meter(channel.section)
+                .map(|id| Box::new(MeterWatch::new(id)));
         }
         channels
     }

@@ -105,6 +105,14 @@ impl Machine {
             flow_kg_min: if commanded.applying { f.flow } else { 0.0 },
             area_ha: finite(f.area_ha),
             amount_kg: finite(f.amount_kg),
+            measured_kg: self
+                .measured_total_kg(f.distance_m)
+                .filter(|x| x.is_finite()),
+            measured_rate: self.channels[0]
+                .meter
+                .as_ref()
+                .and_then(|w| w.rate)
+                .filter(|x| x.is_finite() && commanded.applying),
             anchors: self.anchors,
             coefficient: finite(self.correction.coefficient()),
             uncertainty_m: finite(self.uncertainty_m()),

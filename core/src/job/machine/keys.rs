@@ -26,6 +26,7 @@ impl Machine {
                     channel.ideal.begin_pass();
                     channel.real.begin_pass();
                 }
+                self.meters_begin_pass();
                 events.push(Event::PassStarted {
                     pass: self.pass,
                     direction: self.direction,

@@ -19,11 +19,12 @@ mod cells;
 mod channel;
 mod figures;
 mod keys;
+mod meter;
 mod position;
 mod warnings;
 
 use super::control::{Commanded, Control};
-use super::{Event, Input, JobConfig, Phase, Stay, Warning, WarningSummary};
+use super::{Event, Input, JobConfig, OffRate, Phase, Stay, Warning, WarningSummary};
 use crate::correction::Correction;
 use crate::odometry::Odometer;
 use crate::units::{Direction, Key};
@@ -89,6 +90,8 @@ pub(super) struct Machine {
     area_ha: f64,
     amount_kg: f64,
     warnings: Vec<WarningSummary>,
+    /// The stretches where the measured rate was off, oldest first.
+    pub(super) off_rates: Vec<OffRate>,
     /// How many inputs were taken: the number of the one being taken.
     inputs: u64,
     /// What the rate controller has now.
@@ -132,6 +135,7 @@ impl Machine {
             area_ha: 0.0,
             amount_kg: 0.0,
             warnings: Vec::new(),
+            off_rates: Vec::new(),
             inputs: 0,
             controller,
             epochs: 0,
@@ -208,6 +212,7 @@ impl Machine {
                 self.inputs += 1;
                 self.epochs += 1;
                 self.odometer.new_epoch();
+                self.meters_boot();
                 self.last_seq = Some(0);
                 self.last_t_ms = 0;
                 self.speed_window.clear();
@@ -300,6 +305,7 @@ impl Machine {
             channel.held = held;
         }
         self.controller = real;
+        self.meters_commanded();
         checked
     }
 

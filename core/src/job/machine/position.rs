@@ -65,11 +65,13 @@ impl Machine {
         for id in self.config.implement.sensor_ids() {
             if let Some(speed_m_s) = implausible[id.index()] {
                 let sensor = self.config.implement.sensor(id).name.clone();
+                let meter = self.config.implement.sensor(id).is_meter();
                 self.warn(
                     Warning::ImplausibleCount {
                         sensor,
                         seq: sample.seq,
-                        speed_m_s,
+                        speed_m_s: if meter { f64::NAN } else { speed_m_s },
+                        pulses_per_s: meter.then_some(speed_m_s),
                     },
                     false,
                     events,
@@ -81,6 +83,7 @@ impl Machine {
         if self.delayed() {
             self.reach_ground(sample.t_ms);
         }
+        self.meters_sample(sample.t_ms);
         if self.phase == Phase::Applying {
             self.advance(events);
             self.check_uncertainty(events);
@@ -88,6 +91,10 @@ impl Machine {
                 self.command_ahead(events);
                 self.last_sample = Some((sample.t_ms, self.pass_distance_m()));
             }
+        }
+        if self.kg_per_pulse().is_some() {
+            self.meters_check(sample.t_ms, events);
+            self.meters_prune();
         }
     }
 
@@ -211,7 +218,7 @@ impl Machine {
         let primary = self.config.implement.primary();
         let p_now = self.corrected_total_m(primary);
         for id in self.config.implement.sensor_ids() {
-            if id == primary {
+            if id == primary || self.config.implement.sensor(id).is_meter() {
                 continue;
             }
             let o_now = self.corrected_total_m(id);

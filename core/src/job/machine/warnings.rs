@@ -74,6 +74,15 @@ impl Machine {
         events.push(Event::Warned(warning));
     }
 
+    /// Restates a standing warning's latest instance as it grows (a stopped meter's
+    /// stretch), without counting it again or telling anyone.
+    pub(super) fn restate(&mut self, warning: Warning) {
+        let code = warning.code();
+        if let Some(summary) = self.warnings.iter_mut().find(|w| w.code == code) {
+            summary.latest = warning;
+        }
+    }
+
     pub(super) fn clear(&mut self, code: WarningCode, events: &mut Vec<Event>) {
         if let Some(summary) = self.warnings.iter_mut().find(|w| w.code == code) {
             summary.active = false;

@@ -60,13 +60,18 @@ impl Engine {
                             sensor,
                             seq,
                             speed_m_s,
+                            pulses_per_s,
                         }) = event
                             && errors.len() < 64
                         {
+                            let implied = match pulses_per_s {
+                                Some(per_s) => format!("{per_s:.0} pulses a second"),
+                                None => format!("{speed_m_s:.0} m/s"),
+                            };
                             errors.push(ServerMessage::Error(FrameError::new(
                                 Some(seq),
                                 ErrorCode::ImplausibleCount,
-                                format!("{sensor}: the count implies {speed_m_s:.0} m/s; that reading was rejected"),
+                                format!("{sensor}: the count implies {implied}; that reading was rejected"),
                             )));
                         }
                     }

@@ -164,6 +164,8 @@ impl Bench {
             marks_m: Vec::new(),
             row_length_m: None,
             residual_per_m: 0.0,
+            kg_per_pulse: None,
+            off_rate: wheelgrid_core::job::DEFAULT_OFF_RATE,
         };
         let config = setup
             .config(&self.prescription, 5_000.0)
