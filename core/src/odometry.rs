@@ -794,4 +794,39 @@ mod tests {
             ]
         );
     }
+
+    #[test]
+    fn meters_are_checked_field_by_field() {
+        let mut spec = ImplementSpec::study();
+        spec.sensors.push(SensorSpec::meter("meter"));
+        let implement = Implement::new(&spec).expect("a meter on the study's implement");
+        let meter = implement.meter(None).expect("its meter");
+        assert!(implement.sensor(meter).is_meter());
+        assert_eq!(implement.sensor(meter).max_pulses_per_s, 5_000.0);
+        assert_eq!(implement.wheel_ids().count(), 2);
+
+        let mut bad = spec.clone();
+        bad.sensors.push(SensorSpec {
+            section: Some(0),
+            max_pulses_per_s: Some(0),
+            ..SensorSpec::meter("second")
+        });
+        bad.sensors[0].max_pulses_per_s = Some(10);
+        bad.primary_sensor = "meter".into();
+        let fields: Vec<String> = Implement::new(&bad)
+            .expect_err("bad meters")
+            .0
+            .iter()
+            .map(|p| p.field.clone())
+            .collect();
+        assert_eq!(
+            fields,
+            [
+                "sensors[0].max_pulses_per_s",
+                "sensors[3].max_pulses_per_s",
+                "sensors[3].section",
+                "primary_sensor",
+            ]
+        );
+    }
 }

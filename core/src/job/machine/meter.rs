@@ -26,9 +26,15 @@ const MAX_T50S: usize = 10_000;
 /// `meter_stopped` is raised only where the commanded flow means at least this many
 /// pulses in [`METER_STOPPED_MS`]: a meter turning slower than that is not seen to stop.
 const STOPPED_MIN_PULSES: f64 = 3.0;
-/// A stretch is `meter_lag` when it begins within this long of a commanded change, plus
-/// the time the last [`OFF_RATE_MIN_M`] took to drive.
-const LAG_MS: u64 = 4_000;
+/// A meter starting from still (a pass begins, a pause ends) is missed only when it has
+/// given no pulse this long after it was told to start (or the metering delay, when
+/// longer): its dead time and lag come first.
+const START_MS: u64 = 3_000;
+/// A stretch is `meter_lag` when it lies within twice the response time after a
+/// commanded change (and the window's travel): the meter follows, late. The response
+/// time is the job's median T50 once it has measured a few, else the implement's
+/// metering delay, or this many seconds when that is shorter.
+const LAG_S: f64 = 2.0;
 /// The most points a pass keeps; beyond it every other old point is dropped, which
 /// coarsens the split of a very long stay's pulses, never their sum.
 const MAX_POINTS: usize = 4_096;
@@ -60,7 +66,9 @@ struct Change {
 struct Run {
     from_m: f64,
     to_m: f64,
-    began_ms: u64,
+    /// Whether the measured rate was found off only within the response time of a
+    /// commanded change each time.
+    lagging: bool,
     from_pulses: f64,
     from_commanded_kg: f64,
     cells: Vec<[u32; 2]>,
@@ -86,8 +94,8 @@ pub(super) struct MeterWatch {
     stopped: Option<usize>,
     run: Option<Run>,
     change: Option<Change>,
-    /// The latest commanded change: when.
-    last_change_ms: Option<u64>,
+    /// The latest commanded change in this pass: where, metres into it.
+    last_change_s: Option<f64>,
     /// The measured rate over the last [`OFF_RATE_MIN_M`], when the pass has gone that far
     /// applying.
     pub(super) rate: Option<f64>,
@@ -109,7 +117,7 @@ impl MeterWatch {
             stopped: None,
             run: None,
             change: None,
-            last_change_ms: None,
+            last_change_s: None,
             rate: None,
             measured_kg: 0.0,
             delays_s: Vec::new(),
@@ -130,19 +138,44 @@ impl MeterWatch {
         }
     }
 
+    /// The product commanded since the pass began when the implement was `s` metres
+    /// into it (0 before the pass).
+    fn commanded_kg_at(&self, s: f64) -> f64 {
+        let i = self.points.partition_point(|p| p.s <= s);
+        match (i.checked_sub(1).map(|j| self.points[j]), self.points.get(i)) {
+            (Some(a), Some(b)) if b.s > a.s => {
+                a.commanded_kg + (b.commanded_kg - a.commanded_kg) * ((s - a.s) / (b.s - a.s))
+            }
+            (Some(a), _) => a.commanded_kg,
+            _ => 0.0,
+        }
+    }
+
+    /// The metering system's response time as this job knows it: the median of its
+    /// T50s once it has a few, else the implement's metering delay or [`LAG_S`].
+    fn response_s(&self, metering_delay_s: f64) -> f64 {
+        if self.delays_s.len() >= 3 {
+            let mut delays = self.delays_s.clone();
+            delays.sort_by(f64::total_cmp);
+            delays[delays.len() / 2]
+        } else {
+            metering_delay_s.max(LAG_S)
+        }
+    }
+
     /// The pass begins: its points start afresh.
     fn begin_pass(&mut self) {
         self.points.clear();
         self.applying_from = None;
         self.rate = None;
         self.run = None;
+        self.last_change_s = None;
     }
 
     /// A new boot epoch: its clock cannot be set against the last one's.
     pub(super) fn boot(&mut self) {
         self.recent.clear();
         self.change = None;
-        self.last_change_ms = None;
         self.last_pulse = None;
     }
 
@@ -173,7 +206,7 @@ impl MeterWatch {
 
     /// The T50 of the pending change, read at each recent moment half a window old:
     /// the first at which the measured rate has covered half the change.
-    fn read_t50(&mut self, now_ms: u64, width_m: f64) {
+    fn read_t50(&mut self, now_ms: u64, width_m: f64, kg_per_pulse: f64) {
         let Some(mut change) = self.change else {
             return;
         };
@@ -189,7 +222,10 @@ impl MeterWatch {
                 self.change = None;
                 return;
             }
-            let Some(rate) = self.windowed_rate(t, half, width_m) else {
+            let Some(rate) = self
+                .windowed_rate(t, half, width_m)
+                .map(|r| r * kg_per_pulse)
+            else {
                 continue;
             };
             let share = (rate - change.from) / (change.to - change.from);
@@ -245,6 +281,10 @@ struct At {
     kg_per_pulse: f64,
     speed_m_s: f64,
     off_rate: f64,
+    /// How long a meter starting from still may take to give its first pulse.
+    start_ms: u64,
+    /// The implement's metering delay, seconds.
+    metering_delay_s: f64,
 }
 
 /// What a sample found of a meter while its channel applies.
@@ -275,8 +315,12 @@ impl MeterWatch {
             .rev()
             .nth(1)
             .is_some_and(|p| now.pulses > p.pulses);
-        if moved || self.last_pulse.is_none() {
+        if moved {
             self.last_pulse = Some((at.t_ms, at.s));
+        } else if self.last_pulse.is_none() {
+            // The meter starts: it has its response time to turn before it is missed.
+            let allowance = at.start_ms.saturating_sub(METER_STOPPED_MS);
+            self.last_pulse = Some((at.t_ms + allowance, at.s));
         }
         let (since_ms, since_m) = self.last_pulse.expect("set above");
         if let Some(i) = self.stopped {
@@ -321,15 +365,20 @@ impl MeterWatch {
         if !(target > 0.0 && (measured / target - 1.0).abs() > at.off_rate) {
             return Checked::Back;
         }
+        // Lag: off within twice the response time (and the window's travel) of the
+        // latest commanded change.
+        let reach_m =
+            2.0 * self.response_s(at.metering_delay_s) * at.speed_m_s.max(0.0) + OFF_RATE_MIN_M;
         let run = self.run.get_or_insert_with(|| Run {
             from_m: start.s,
             to_m: at.s,
-            began_ms: at.t_ms,
+            lagging: true,
             from_pulses: start.pulses,
             from_commanded_kg: start.commanded_kg,
             cells: Vec::new(),
         });
         run.to_m = at.s;
+        run.lagging &= self.last_change_s.is_some_and(|c| at.s - c <= reach_m);
         if let Some(cell) = at.cell
             && run.cells.last() != Some(&cell)
             && run.cells.len() < MAX_OFF_RATE_CELLS
@@ -392,6 +441,7 @@ impl Machine {
     /// starts the wait for its T50.
     pub(super) fn meters_commanded(&mut self) {
         let t_ms = self.last_t_ms;
+        let s = self.pass_distance_m();
         let measured = self.kg_per_pulse().is_some();
         for ch in 0..self.channels.len() {
             let rate = self.controller.channel_value(ch);
@@ -403,7 +453,7 @@ impl Machine {
             }
             let (from, to) = (watch.commanded, rate);
             watch.commanded = rate;
-            watch.last_change_ms = Some(t_ms);
+            watch.last_change_s = Some(s);
             let big = (to - from).abs() >= T50_MIN_CHANGE * from.abs().max(to.abs());
             watch.change =
                 (measured && big && from.is_finite() && to.is_finite()).then_some(Change {
@@ -418,9 +468,9 @@ impl Machine {
     /// Reads every meter at a sample: before the stays are brought up to it, so that a
     /// stay closing at a boundary the sample crossed finds the pulses on both sides.
     pub(super) fn meters_sample(&mut self, t_ms: u64) {
-        if self.kg_per_pulse().is_none() {
+        let Some(kg_per_pulse) = self.kg_per_pulse() else {
             return;
-        }
+        };
         let s = self.pass_distance_m();
         let total_m = self.corrected_total_m(self.config.implement.primary());
         let in_pass = matches!(self.phase, Phase::Applying | Phase::Paused) && s.is_finite();
@@ -441,7 +491,7 @@ impl Machine {
                     watch.recent.pop_front();
                 }
             }
-            watch.read_t50(t_ms, width_m);
+            watch.read_t50(t_ms, width_m, kg_per_pulse);
             if !in_pass {
                 continue;
             }
@@ -493,6 +543,8 @@ impl Machine {
                 kg_per_pulse,
                 speed_m_s,
                 off_rate: self.config.metering.off_rate,
+                start_ms: self.delay_ms.max(START_MS),
+                metering_delay_s: self.config.implement.metering_delay_s(),
             };
             let watch = channel.meter.as_mut().expect("a meter");
             match watch.check(&at, self.off_rates.len()) {
@@ -517,7 +569,7 @@ impl Machine {
                         self.restate(Warning::OffRate(off));
                     }
                 }
-                Checked::Back => self.end_run(ch, speed_m_s, events),
+                Checked::Back => self.end_run(ch, events),
             }
         }
     }
@@ -525,8 +577,7 @@ impl Machine {
     /// Channel `ch` stopped applying (or its rate is 0): a standing `meter_stopped`
     /// clears, an off stretch ends, and its next applying starts afresh.
     pub(super) fn meter_idle(&mut self, ch: usize, events: &mut Vec<Event>) {
-        let speed_m_s = self.speed_m_s();
-        self.end_run(ch, speed_m_s, events);
+        self.end_run(ch, events);
         let Some(watch) = self.channels[ch].meter.as_mut() else {
             return;
         };
@@ -539,7 +590,7 @@ impl Machine {
     }
 
     /// Ends channel `ch`'s off stretch, warning of it when it was long enough.
-    fn end_run(&mut self, ch: usize, speed_m_s: f64, events: &mut Vec<Event>) {
+    fn end_run(&mut self, ch: usize, events: &mut Vec<Event>) {
         let Some(kg_per_pulse) = self.kg_per_pulse() else {
             return;
         };
@@ -556,21 +607,8 @@ impl Machine {
         let area_ha = (run.to_m - run.from_m) * width_m / 10_000.0;
         let end = watch.pulses_at(run.to_m);
         let measured_rate = (end - run.from_pulses).max(0.0) * kg_per_pulse / area_ha;
-        let end_kg = watch
-            .points
-            .iter()
-            .rev()
-            .find(|p| p.s <= run.to_m)
-            .map_or(run.from_commanded_kg, |p| p.commanded_kg);
-        let rate = (end_kg - run.from_commanded_kg) / area_ha;
-        let window_ms = if speed_m_s > 0.1 {
-            (OFF_RATE_MIN_M / speed_m_s * 1000.0) as u64
-        } else {
-            0
-        };
-        let lagging = watch
-            .last_change_ms
-            .is_some_and(|c| run.began_ms <= c + LAG_MS + window_ms);
+        let rate = (watch.commanded_kg_at(run.to_m) - run.from_commanded_kg) / area_ha;
+        let lagging = run.lagging;
         let cause = if lagging {
             OffRateCause::MeterLag
         } else if measured_rate < rate {

@@ -1,0 +1,411 @@
+//! The meter sensor in a job: measured figures per stay, off-rate stretches with their
+//! cause, a stopped meter, and the metering system's T50, against a metering drive
+//! modelled here (a dead time and a first-order lag after each command).
+
+use wheelgrid_core::grid::{FieldGrid, GridSpec};
+use wheelgrid_core::job::{
+    Input, Job, JobConfig, KeyPress, Metering, OffRateCause, Sample, Warning, WarningCode,
+};
+use wheelgrid_core::limits::DEFAULT_MAX_RATE;
+use wheelgrid_core::odometry::{Implement, ImplementSpec, SensorCounts, SensorSpec};
+use wheelgrid_core::prescription::Prescription;
+use wheelgrid_core::units::{Direction, Key};
+
+const WIDTH_M: f64 = 3.6;
+const WHEEL_M: f64 = 0.62;
+const ENCODER_PPR: u32 = 360;
+const SPEED_M_S: f64 = 2.5;
+const STEP_MS: u64 = 100;
+/// The drive's true product per pulse.
+const KG_PER_PULSE: f64 = 0.001;
+
+fn implement() -> Implement {
+    Implement::new(&ImplementSpec {
+        working_width_m: WIDTH_M,
+        wheel_diameter_m: WHEEL_M,
+        sensors: vec![
+            SensorSpec::wheel("encoder", ENCODER_PPR),
+            SensorSpec::meter("meter"),
+        ],
+        primary_sensor: "encoder".into(),
+        metering_delay_s: 0.0,
+        sections: Vec::new(),
+    })
+    .expect("valid implement")
+}
+
+/// Ten-metre cells whose rate alternates 100 and 200 kg/ha along the rows.
+fn config(kg_per_pulse: Option<f64>) -> JobConfig {
+    let grid = FieldGrid::new(GridSpec {
+        cell_length_m: 10.0,
+        cell_width_m: WIDTH_M,
+        lean_deg: 0.0,
+        cells_along: 20,
+        cells_across: 2,
+    })
+    .expect("grid");
+    let cells: Vec<_> = grid
+        .cells()
+        .map(|c| (c, if c.m % 2 == 0 { 200.0 } else { 100.0 }))
+        .collect();
+    let prescription =
+        Prescription::from_cells(&grid, "kg/ha", 0.0, cells, DEFAULT_MAX_RATE).expect("rates");
+    let implement = implement();
+    let sensors = implement.sensors().len();
+    JobConfig {
+        grid,
+        implement,
+        prescription: prescription.into(),
+        corrections: vec![Default::default(); sensors],
+        start_direction: Direction::Forward,
+        max_rate: DEFAULT_MAX_RATE,
+        metering: Metering {
+            kg_per_pulse,
+            ..Metering::default()
+        },
+        accuracy: Default::default(),
+    }
+}
+
+/// A metering drive: the flow it is told, `dead_s` later, approached with time constant
+/// `lag_s`; `gain` times the product it should put out (1 for a true catch test), and
+/// nothing once `hopper_kg` has gone out.
+struct Drive {
+    dead_s: f64,
+    lag_s: f64,
+    gain: f64,
+    hopper_kg: f64,
+    /// `(t_s, kg/s)` commanded, oldest first.
+    told: Vec<(f64, f64)>,
+    flow: f64,
+    out_kg: f64,
+    /// When the hopper ran empty.
+    empty_at_s: Option<f64>,
+}
+
+impl Drive {
+    fn new(dead_s: f64, lag_s: f64) -> Drive {
+        Drive {
+            dead_s,
+            lag_s,
+            gain: 1.0,
+            hopper_kg: f64::INFINITY,
+            told: vec![(0.0, 0.0)],
+            flow: 0.0,
+            out_kg: 0.0,
+            empty_at_s: None,
+        }
+    }
+
+    fn tell(&mut self, t_s: f64, kg_s: f64) {
+        if self.told.last().is_some_and(|&(_, f)| f != kg_s) {
+            self.told.push((t_s, kg_s));
+        }
+    }
+
+    /// Runs the drive from `t_s` for `dt_s` in fine steps.
+    fn run(&mut self, t_s: f64, dt_s: f64) {
+        let fine = 200;
+        let h = dt_s / f64::from(fine);
+        for i in 0..fine {
+            let t = t_s + h * f64::from(i);
+            let target = self
+                .told
+                .iter()
+                .rev()
+                .find(|&&(at, _)| at <= t - self.dead_s)
+                .map_or(0.0, |&(_, f)| f);
+            self.flow += (target - self.flow) * (h / self.lag_s);
+            if self.out_kg < self.hopper_kg {
+                self.out_kg += self.flow * self.gain * h;
+            } else if self.empty_at_s.is_none() {
+                self.empty_at_s = Some(t);
+            }
+        }
+    }
+
+    fn pulses(&self) -> u32 {
+        (self.out_kg.min(self.hopper_kg) / KG_PER_PULSE) as u32
+    }
+}
+
+/// What a drive over the field gave: the job, and the meter's pulses and the ground at
+/// each sample.
+struct Run {
+    job: Job,
+    /// `(t_s, pass, metres into the pass, meter pulses)` at every sample in a pass.
+    trace: Vec<(f64, u32, f64, u32)>,
+    /// `(t_s of the sample, the warning)` for every warning raised.
+    warned: Vec<(f64, Warning)>,
+    drive: Drive,
+}
+
+/// Drives `passes` passes of 200 m, 10 m of headland turn between them.
+fn run(config: JobConfig, mut drive: Drive, passes: u32) -> Run {
+    let mut job = Job::new(config);
+    let metres_per_pulse = std::f64::consts::PI * WHEEL_M / f64::from(ENCODER_PPR);
+    let (mut seq, mut t_s, mut ground_m) = (0u64, 0.0f64, 0.0f64);
+    let mut trace = Vec::new();
+    let mut warned = Vec::new();
+    let feed = |job: &mut Job, input: Input, t_s: f64, warned: &mut Vec<(f64, Warning)>| {
+        for event in job.feed(input) {
+            if let wheelgrid_core::job::Event::Warned(w) = event {
+                warned.push((t_s, w));
+            }
+        }
+    };
+    for pass in 0..passes {
+        seq += 1;
+        let t_ms = (t_s * 1000.0).round() as u64;
+        let press = KeyPress {
+            seq: Some(seq),
+            t_ms,
+            key: Key::PassStart,
+        };
+        feed(&mut job, Input::Key(press), t_s, &mut warned);
+        let pass_start_m = ground_m;
+        let mut ends = false;
+        while !ends {
+            drive.tell(t_s, job.state().flow_kg_min / 60.0);
+            drive.run(t_s, STEP_MS as f64 / 1000.0);
+            t_s += STEP_MS as f64 / 1000.0;
+            ground_m += SPEED_M_S * STEP_MS as f64 / 1000.0;
+            if ground_m - pass_start_m >= 200.0 {
+                ends = true;
+            }
+            seq += 1;
+            let counts = [(ground_m / metres_per_pulse) as u32, drive.pulses()];
+            let sample = Sample {
+                seq,
+                t_ms: (t_s * 1000.0).round() as u64,
+                counts: SensorCounts::from_slice(&counts),
+            };
+            feed(&mut job, Input::Sample(sample), t_s, &mut warned);
+            trace.push((t_s, pass, ground_m - pass_start_m, counts[1]));
+        }
+        seq += 1;
+        let press = KeyPress {
+            seq: Some(seq),
+            t_ms: (t_s * 1000.0).round() as u64,
+            key: Key::PassEnd,
+        };
+        feed(&mut job, Input::Key(press), t_s, &mut warned);
+        for _ in 0..40 {
+            drive.tell(t_s, job.state().flow_kg_min / 60.0);
+            drive.run(t_s, STEP_MS as f64 / 1000.0);
+            t_s += STEP_MS as f64 / 1000.0;
+            ground_m += 0.25;
+            seq += 1;
+            let counts = [(ground_m / metres_per_pulse) as u32, drive.pulses()];
+            let sample = Sample {
+                seq,
+                t_ms: (t_s * 1000.0).round() as u64,
+                counts: SensorCounts::from_slice(&counts),
+            };
+            feed(&mut job, Input::Sample(sample), t_s, &mut warned);
+        }
+    }
+    job.finish();
+    Run {
+        job,
+        trace,
+        warned,
+        drive,
+    }
+}
+
+/// The meter's pulses when the implement was `s` metres into `pass`, between samples.
+fn pulses_at(trace: &[(f64, u32, f64, u32)], pass: u32, s: f64) -> f64 {
+    let points: Vec<_> = trace.iter().filter(|p| p.1 == pass).collect();
+    let i = points.partition_point(|p| p.2 <= s);
+    match (i.checked_sub(1).map(|j| points[j]), points.get(i)) {
+        (Some(a), Some(b)) => f64::from(a.3) + f64::from(b.3 - a.3) * ((s - a.2) / (b.2 - a.2)),
+        (Some(a), None) => f64::from(a.3),
+        (None, Some(b)) => f64::from(b.3),
+        (None, None) => 0.0,
+    }
+}
+
+fn median(mut xs: Vec<f64>) -> f64 {
+    xs.sort_by(f64::total_cmp);
+    xs[xs.len() / 2]
+}
+
+#[test]
+fn every_stay_measures_the_pulses_the_meter_gave_in_it() {
+    let run = run(config(Some(KG_PER_PULSE)), Drive::new(1.5, 0.8), 2);
+    let stays = run.job.stays();
+    assert_eq!(stays.len(), 40, "two passes of 20 cells");
+    for stay in stays {
+        let pulses = pulses_at(&run.trace, stay.pass, stay.to_m)
+            - pulses_at(&run.trace, stay.pass, stay.from_m);
+        let truth = pulses * KG_PER_PULSE;
+        let kg = stay.measured_kg.expect("measured");
+        assert!(
+            (kg - truth).abs() <= (0.02 * truth).max(0.03),
+            "stay {stay:?}: measured {kg} kg, the meter gave {truth} kg"
+        );
+        let rate = stay.measured_rate.expect("a rate");
+        assert!((rate - kg / stay.area_ha).abs() < 1e-9);
+    }
+    let measured: f64 = stays.iter().filter_map(|s| s.measured_kg).sum();
+    let state = run.job.state();
+    assert!((state.measured_kg.expect("total") - measured).abs() < 1e-6);
+    // The meter lags each change, so over a pass it puts out less than commanded where
+    // the rate rose and more where it fell, but about the same in all.
+    assert!(
+        (measured / state.amount_kg - 1.0).abs() < 0.05,
+        "{measured} of {}",
+        state.amount_kg
+    );
+}
+
+#[test]
+fn the_t50_of_a_dead_time_and_a_lag_is_measured_at_each_change() {
+    let run = run(config(Some(KG_PER_PULSE)), Drive::new(1.5, 0.8), 2);
+    let delays = run.job.measured_delays_s();
+    assert!(delays.len() >= 30, "a change every cell: {delays:?}");
+    let t50 = median(delays.clone());
+    let truth = 1.5 + 0.8 * std::f64::consts::LN_2;
+    assert!(
+        (t50 - truth).abs() <= 0.25,
+        "T50 {t50} s against {truth} s: {delays:?}"
+    );
+}
+
+#[test]
+fn a_lagging_meter_is_off_rate_by_lag_and_a_wrong_catch_test_is_off_steadily() {
+    let lagging = run(config(Some(KG_PER_PULSE)), Drive::new(1.5, 0.8), 1);
+    let causes: Vec<_> = lagging.job.off_rates().iter().map(|o| o.cause).collect();
+    assert!(
+        !causes.is_empty() && causes.iter().all(|&c| c == OffRateCause::MeterLag),
+        "{causes:?}"
+    );
+    for off in lagging.job.off_rates() {
+        assert!(off.to_m - off.from_m > 5.0, "{off:?}");
+        assert!(!off.cells.is_empty());
+    }
+    // A catch test 20 % high: the meter seems to put out 20 % more everywhere.
+    let high = run(config(Some(KG_PER_PULSE * 1.2)), Drive::new(0.2, 0.1), 1);
+    let offs = high.job.off_rates();
+    assert!(!offs.is_empty());
+    // (Until the job has measured a T50 or two, the start of a pass is taken for lag.)
+    let later = offs.iter().filter(|o| o.to_m > 15.0);
+    assert!(
+        later.clone().all(|o| o.cause == OffRateCause::MeterHigh),
+        "{offs:?}"
+    );
+    let covered: f64 = later.map(|o| o.to_m - o.from_m).sum();
+    assert!(covered > 150.0, "{covered} m of 200 m off: {offs:?}");
+    // A true one, with a quick drive: off only just after the rate doubles or halves.
+    let quick = run(config(Some(KG_PER_PULSE)), Drive::new(0.2, 0.1), 1);
+    let offs = quick.job.off_rates();
+    assert!(
+        offs.iter().all(|o| o.cause == OffRateCause::MeterLag),
+        "{offs:?}"
+    );
+    // And with the rate steady it is never off.
+    let steady = {
+        let mut config = config(Some(KG_PER_PULSE));
+        let grid = config.grid.clone();
+        let cells: Vec<_> = grid.cells().map(|c| (c, 150.0)).collect();
+        config.prescription =
+            Prescription::from_cells(&grid, "kg/ha", 0.0, cells, DEFAULT_MAX_RATE)
+                .expect("rates")
+                .into();
+        run(config, Drive::new(1.5, 0.8), 2)
+    };
+    let offs: Vec<_> = steady
+        .job
+        .off_rates()
+        .iter()
+        .filter(|o| o.from_m > 20.0)
+        .collect();
+    assert!(offs.is_empty(), "{offs:?}");
+}
+
+#[test]
+fn a_hopper_running_empty_is_meter_stopped_within_a_second_and_clears_at_the_headland() {
+    let mut drive = Drive::new(1.5, 0.8);
+    // About half way down the first pass.
+    drive.hopper_kg = 3.5;
+    let run = run(config(Some(KG_PER_PULSE)), drive, 2);
+    let empty = run.drive.empty_at_s.expect("the hopper ran empty");
+    let (raised_s, warning) = run
+        .warned
+        .iter()
+        .find(|(_, w)| matches!(w, Warning::OffRate(o) if o.cause == OffRateCause::MeterStopped))
+        .expect("meter_stopped");
+    // The meter's last pulse came a little before the hopper emptied; a sample later
+    // than a second after it raised the warning.
+    assert!(
+        raised_s - empty <= 1.0 + STEP_MS as f64 / 1000.0 && *raised_s > empty,
+        "empty at {empty} s, raised at {raised_s} s"
+    );
+    let Warning::OffRate(off) = warning else {
+        unreachable!()
+    };
+    assert_eq!(off.pass, 0);
+    assert!(off.rate > 0.0 && off.measured_rate == 0.0);
+    // The stretch grew to the end of the pass, and the warning no longer stands.
+    let summary = run
+        .job
+        .state()
+        .warnings
+        .into_iter()
+        .find(|w| w.code == WarningCode::OffRate)
+        .expect("summary");
+    assert!(!summary.active);
+    let stopped: Vec<_> = run
+        .job
+        .off_rates()
+        .iter()
+        .filter(|o| o.cause == OffRateCause::MeterStopped)
+        .collect();
+    assert_eq!(stopped.len(), 2, "once a pass: {stopped:?}");
+    assert!(stopped[0].to_m > 195.0, "{:?}", stopped[0]);
+}
+
+#[test]
+fn without_a_catch_test_nothing_is_measured() {
+    let run = run(config(None), Drive::new(1.5, 0.8), 1);
+    assert!(
+        run.job
+            .stays()
+            .iter()
+            .all(|s| s.measured_kg.is_none() && s.measured_rate.is_none())
+    );
+    let state = run.job.state();
+    assert!(state.measured_kg.is_none() && state.measured_rate.is_none());
+    assert!(run.job.off_rates().is_empty() && run.job.measured_delays_s().is_empty());
+    let json = serde_json::to_value(run.job.stays()[0]).expect("json");
+    assert!(json.get("measured_kg").is_none(), "{json}");
+}
+
+#[test]
+fn a_meter_has_its_own_plausibility_bound() {
+    let mut job = Job::new(config(Some(KG_PER_PULSE)));
+    let sample = |seq, t_ms, meter| {
+        Input::Sample(Sample {
+            seq,
+            t_ms,
+            counts: SensorCounts::from_slice(&[0, meter]),
+        })
+    };
+    job.feed(sample(1, 0, 0));
+    // 400 pulses in 0.1 s is 4,000 a second: within the default 5,000.
+    assert!(job.feed(sample(2, 100, 400)).is_empty());
+    let events = job.feed(sample(3, 200, 400 + 600));
+    let Some(wheelgrid_core::job::Event::Warned(Warning::ImplausibleCount {
+        sensor,
+        pulses_per_s,
+        speed_m_s,
+        ..
+    })) = events.first()
+    else {
+        panic!("{events:?}");
+    };
+    assert_eq!(sensor, "meter");
+    assert_eq!(*pulses_per_s, Some(6_000.0));
+    assert!(speed_m_s.is_nan());
+}
