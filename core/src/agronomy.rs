@@ -24,6 +24,10 @@ pub struct CellOutcome {
     pub applied: f64,
     /// `applied / worked_ha`: the rate it got.
     pub applied_rate: f64,
+    /// The product the meter measured on it, where its stays were measured.
+    pub measured: Option<f64>,
+    /// `measured / worked_ha`.
+    pub measured_rate: Option<f64>,
 }
 
 /// A job's record judged against its prescription.
@@ -49,6 +53,9 @@ pub struct Agronomy {
     pub prescribed_worked: f64,
     /// Product applied.
     pub applied: f64,
+    /// Product the meter measured, when the job's stays were measured (docs/method.md
+    /// section 11).
+    pub measured: Option<f64>,
     /// Every cell worked, in (m, n) order.
     pub worked: Vec<CellOutcome>,
     /// The stays whose rate was not the job's command for their place (the controller
@@ -62,13 +69,17 @@ impl Agronomy {
     /// totals but has no cell of its own.
     pub fn of(prescription: &Prescription, stays: &[Stay]) -> Agronomy {
         let grid = prescription.grid();
-        let mut by_cell: Vec<Option<(f64, f64)>> = vec![None; grid.cell_count()];
+        let mut by_cell: Vec<Option<(f64, f64, Option<f64>)>> = vec![None; grid.cell_count()];
+        let mut measured: Option<f64> = None;
         let mut prescribed_worked = 0.0;
         let (mut worked_ha, mut applied) = (0.0, 0.0);
         let mut not_commanded = (0, 0.0, 0.0);
         for s in stays {
             worked_ha += s.area_ha;
             applied += s.amount_kg;
+            if let Some(kg) = s.measured_kg {
+                *measured.get_or_insert(0.0) += kg;
+            }
             if !s.commanded {
                 not_commanded.0 += 1;
                 not_commanded.1 += s.area_ha;
@@ -77,9 +88,12 @@ impl Agronomy {
             let cell = CellIndex { m: s.m, n: s.n };
             if let (Some(offset), Some(rate)) = (grid.cell_offset(cell), prescription.rate(cell)) {
                 prescribed_worked += rate * s.area_ha;
-                let entry = by_cell[offset].get_or_insert((0.0, 0.0));
+                let entry = by_cell[offset].get_or_insert((0.0, 0.0, None));
                 entry.0 += s.area_ha;
                 entry.1 += s.amount_kg;
+                if let Some(kg) = s.measured_kg {
+                    *entry.2.get_or_insert(0.0) += kg;
+                }
             }
         }
         let mut worked = Vec::new();
@@ -87,13 +101,15 @@ impl Agronomy {
         for (cell, got) in grid.cells().zip(&by_cell) {
             let rate = prescription.rate(cell).unwrap_or(0.0);
             match got {
-                Some((ha, amount)) => worked.push(CellOutcome {
+                Some((ha, amount, measured)) => worked.push(CellOutcome {
                     m: cell.m,
                     n: cell.n,
                     prescribed_rate: rate,
                     worked_ha: *ha,
                     applied: *amount,
                     applied_rate: if *ha > 0.0 { amount / ha } else { 0.0 },
+                    measured: *measured,
+                    measured_rate: measured.filter(|_| *ha > 0.0).map(|kg| kg / ha),
                 }),
                 None if rate > 0.0 => missed.push(cell),
                 None => {}
@@ -111,6 +127,7 @@ impl Agronomy {
             prescribed_field: summary.total_product,
             prescribed_worked,
             applied,
+            measured,
             worked,
             not_commanded,
         }

@@ -71,10 +71,19 @@ document.addEventListener("DOMContentLoaded", () => {
     if (data.grid?.marks_m?.length) {
       text("anchors", `${state.anchors} this pass; coefficient now ${wg.number(state.coefficient * 100, 2)} %`);
     }
+    text("measured", state.measured_rate === undefined ? (state.measured_kg === undefined ? "no meter, or no catch test" : "–") : `${wg.number(state.measured_rate)} ${state.unit} over the last 5 m; ${wg.number(state.measured_kg)} kg in all`);
+    // A stopped meter is the one warning that means no product is going out now: it is
+    // said loudly, first, in words a driver acts on.
+    const stopped = state.warnings.find((w) => w.code === "off_rate" && w.active && w.latest?.cause === "meter_stopped");
+    document.body.dataset.meter = stopped ? "stopped" : "";
     const list = document.getElementById("warnings");
     if (list) {
-      list.replaceChildren(...state.warnings.map((w) => wg.element("li", {
-        class: w.active ? "active" : "", text: `${w.code.replaceAll("_", " ")}${w.count > 1 ? ` (${w.count}×)` : ""}${w.active ? " — now" : ""}`,
+      const alarm = stopped ? [wg.element("li", {
+        class: "alarm", id: "meter-alarm", role: "alert",
+        text: `Meter stopped: no product is going out (pass ${stopped.latest.pass}, since ${wg.number(stopped.latest.from_m)} m). Check the hopper and the metering drive.`,
+      })] : [];
+      list.replaceChildren(...alarm, ...state.warnings.map((w) => wg.element("li", {
+        class: w.active ? "active" : "", text: `${w.code.replaceAll("_", " ")}${w.code === "off_rate" && w.latest?.cause ? ` (${w.latest.cause.replaceAll("_", " ")})` : ""}${w.count > 1 ? ` (${w.count}×)` : ""}${w.active ? " — now" : ""}`,
       })));
     }
     document.body.dataset.pass = String(state.pass);
@@ -113,11 +122,19 @@ document.addEventListener("DOMContentLoaded", () => {
       const ctx = worked.getContext("2d");
       ctx.clearRect(0, 0, worked.width, worked.height);
       const held = wgMap.hatch(worked);
+      // "prescribed": the grid's colours show through the worked stretches; "commanded"
+      // and "measured": each stretch in the colour of that rate, on the same scale.
+      const colouring = document.getElementById("colouring")?.value || "prescribed";
+      const { min, max } = wgMap.rateRange(data.rates);
       for (const s of stays) {
         const part = wgMap.sectionPart(data.sections, s.section);
         const shape = wgMap.swath(v, s.pass, direction(s.pass), s.from_m, s.to_m, data.working_width_m, part);
-        wgMap.fillShape(worked, v, shape, s.commanded === false ? held : wgMap.WORKED);
+        const rate = colouring === "measured" ? s.measured_rate : colouring === "commanded" ? s.rate : undefined;
+        const fill = rate === undefined ? wgMap.WORKED : wgMap.colour((rate - min) / (max - min || 1));
+        wgMap.fillShape(worked, v, shape, s.commanded === false ? held : fill);
       }
+      mapCanvas.dataset.colouring = colouring;
+      mapCanvas.dataset.measured = String(stays.filter((s) => s.measured_rate !== undefined).length);
       mapCanvas.dataset.worked = String(stays.length);
       mapCanvas.dataset.notCommanded = String(stays.filter((s) => s.commanded === false).length);
     };
@@ -127,6 +144,7 @@ document.addEventListener("DOMContentLoaded", () => {
       mapCanvas.dataset.numbered = base.dataset.numbered;
       drawWorked();
     };
+    document.getElementById("colouring")?.addEventListener("change", () => { drawWorked(); paint(); });
     const fetchStays = async () => {
       fetching = true;
       const result = await wg.api("GET", `/api/v1/jobs/${data.id}/as-applied`);
@@ -217,7 +235,7 @@ document.addEventListener("DOMContentLoaded", () => {
         const shape = wgMap.swath(v, s.pass, direction(s.pass), s.from_m, s.to_m, data.working_width_m, wgMap.sectionPart(data.sections, s.section));
         wgMap.fillShape(reportCanvas, v, shape, wgMap.colour((s.rate - min) / (max - min || 1)), "rgba(0,0,0,.5)");
         if (s.commanded === false) wgMap.fillShape(reportCanvas, v, shape, held);
-        const row = wg.element("tr", { class: s.commanded === false ? "off" : "" }, ...[s.pass, s.m, s.n, wg.number(s.from_m), wg.number(s.to_m), wg.number(s.area_ha, 4), wg.number(s.rate), wg.number(s.amount_kg, 2), s.section === undefined ? "–" : s.section + 1, s.commanded === false ? "no: the rate it held" : "yes"]
+        const row = wg.element("tr", { class: s.commanded === false ? "off" : "" }, ...[s.pass, s.m, s.n, wg.number(s.from_m), wg.number(s.to_m), wg.number(s.area_ha, 4), wg.number(s.rate), wg.number(s.amount_kg, 2), s.measured_kg === undefined ? "–" : wg.number(s.measured_kg, 2), s.measured_rate === undefined ? "–" : wg.number(s.measured_rate), s.section === undefined ? "–" : s.section + 1, s.commanded === false ? "no: the rate it held" : "yes"]
           .map((x) => wg.element("td", { text: String(x) })));
         body.append(row);
       }

@@ -169,6 +169,8 @@ pub const OFF_RATE_MIN_M: f64 = 5.0;
 pub const METER_STOPPED_MS: u64 = 1_000;
 /// The most cells one `off_rate` warning names.
 pub const MAX_OFF_RATE_CELLS: usize = 64;
+/// The most off-rate stretches the live state shows.
+pub const OFF_RATES_SHOWN: usize = 50;
 /// The most off-rate stretches a job keeps (the warning's count goes on).
 pub const MAX_OFF_RATES: usize = 1_000;
 
@@ -740,6 +742,17 @@ pub struct JobState {
     /// (absent without a meter and a catch test, or before the pass has gone that far).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub measured_rate: Option<f64>,
+    /// The latest [`OFF_RATES_SHOWN`] stretches where the measured rate was off, oldest
+    /// first (the `off_rate` warning counts them all).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub off_rates: Vec<OffRate>,
+    /// The median of the metering system's response times (T50) this job measured,
+    /// seconds (absent until it has measured one).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measured_delay_s: Option<f64>,
+    /// How many T50s that is the median of.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub measured_delay_changes: u64,
     /// Marks the current pass re-anchored at.
     pub anchors: u32,
     /// The primary sensor's coefficient in force now (`u`: `S = S_anchor + raw (1 - u)`).

@@ -890,6 +890,13 @@ async fn report_page(Page { state, me }: Page, Path(id): Path<i64>) -> PageResul
         .collect();
     let chrome = chrome(&me, format!("Report: {}", row.name));
     let job = JobItem::of(&row);
+    let off_rates = view.work.off_rates.iter().map(OffRateRow::of).collect();
+    let measured_delay = view.work.measured_delay_s.map(|t50| {
+        format!(
+            "{t50:.2} s, the median of {} commanded changes (T50: until the measured rate covered half of each)",
+            view.work.measured_delay_changes
+        )
+    });
     state
         .offload
         .run(move || {
@@ -899,6 +906,8 @@ async fn report_page(Page { state, me }: Page, Path(id): Path<i64>) -> PageResul
                 job,
                 totals: Totals::of(&view),
                 agronomy: AgronomyView::of(&agronomy),
+                off_rates,
+                measured_delay,
                 correction,
                 calibrations,
                 data: job_data_text(&data),

@@ -400,6 +400,54 @@ pub(super) struct AgronomyView {
     pub not_commanded_count: usize,
     /// Their area and product, in words.
     pub not_commanded: String,
+    /// What the meter measured, when the job's stays were measured: the product, and it
+    /// against the commanded (applied) and the prescribed.
+    pub measured: Option<MeasuredView>,
+}
+
+/// The meter's figures on a report.
+pub(super) struct MeasuredView {
+    pub product: String,
+    pub against_commanded: String,
+    pub against_prescribed: String,
+}
+
+/// One off-rate stretch on a report.
+pub(super) struct OffRateRow {
+    pub pass: u32,
+    pub section: String,
+    pub from_m: String,
+    pub to_m: String,
+    pub cells: String,
+    pub cause: &'static str,
+    pub rate: String,
+    pub measured_rate: String,
+}
+
+impl OffRateRow {
+    pub(super) fn of(o: &wheelgrid_core::job::OffRate) -> OffRateRow {
+        use wheelgrid_core::job::OffRateCause;
+        OffRateRow {
+            pass: o.pass,
+            section: o.section.map_or("–".into(), |k| k.to_string()),
+            from_m: format!("{:.1}", o.from_m),
+            to_m: format!("{:.1}", o.to_m),
+            cells: o
+                .cells
+                .iter()
+                .map(|[m, n]| format!("({m}, {n})"))
+                .collect::<Vec<_>>()
+                .join(" "),
+            cause: match o.cause {
+                OffRateCause::MeterStopped => "meter stopped: no pulses while applying (empty hopper, broken drive)",
+                OffRateCause::MeterLag => "meter lag: within the response time after a rate change",
+                OffRateCause::MeterLow => "meter low: steadily below (catch test, worn roller, bridging product)",
+                OffRateCause::MeterHigh => "meter high: steadily above (catch test, wrong setting)",
+            },
+            rate: format!("{:.1}", o.rate),
+            measured_rate: format!("{:.1}", o.measured_rate),
+        }
+    }
 }
 
 /// One worked cell in the report's table.
@@ -412,6 +460,8 @@ pub(super) struct CellRow {
     pub off: bool,
     pub worked: String,
     pub applied: String,
+    /// The measured rate, or a dash.
+    pub measured_rate: String,
 }
 
 /// How many worked cells the report lists, and missed cells it names.
@@ -462,11 +512,17 @@ impl AgronomyView {
                         && ((c.applied_rate - c.prescribed_rate) / c.prescribed_rate).abs() > 0.1,
                     worked: format!("{:.4}", c.worked_ha),
                     applied: format!("{:.2}", c.applied),
+                    measured_rate: c.measured_rate.map_or("–".into(), |r| format!("{r:.1}")),
                 })
                 .collect(),
             more_rows: a.worked.len().saturating_sub(REPORT_ROWS),
             not_commanded_count: a.not_commanded.0,
             not_commanded: format!("{:.4} ha, {:.1} {p}", a.not_commanded.1, a.not_commanded.2),
+            measured: a.measured.map(|kg| MeasuredView {
+                product: format!("{kg:.1} {p}"),
+                against_commanded: percent_off(kg, a.applied),
+                against_prescribed: percent_off(kg, a.prescribed_worked),
+            }),
         }
     }
 }
@@ -825,6 +881,10 @@ pub(super) struct ReportPage {
     pub job: JobItem,
     pub totals: Totals,
     pub agronomy: AgronomyView,
+    /// Where the measured rate was off, and why (the latest stretches).
+    pub off_rates: Vec<OffRateRow>,
+    /// The job's measured response time, in words, when it measured one.
+    pub measured_delay: Option<String>,
     /// The correction the job ran with, in words.
     pub correction: String,
     pub calibrations: Vec<CalibrationItem>,

@@ -90,6 +90,7 @@ impl Machine {
         let commanded = self.commanded_of(&f);
         let controller = (*self.controller != commanded).then(|| (*self.controller).clone());
         let finite = |x: f64| if x.is_finite() { x } else { 0.0 };
+        let delays = self.measured_delays_s();
         JobState {
             phase: self.phase,
             pass: self.pass,
@@ -113,6 +114,11 @@ impl Machine {
                 .as_ref()
                 .and_then(|w| w.rate)
                 .filter(|x| x.is_finite() && commanded.applying),
+            off_rates: self.off_rates
+                [self.off_rates.len().saturating_sub(crate::job::OFF_RATES_SHOWN)..]
+                .to_vec(),
+            measured_delay_changes: delays.len() as u64,
+            measured_delay_s: median(delays),
             anchors: self.anchors,
             coefficient: finite(self.correction.coefficient()),
             uncertainty_m: finite(self.uncertainty_m()),
@@ -137,4 +143,10 @@ struct Figures {
     amount_kg: f64,
     /// In a pass, applying, with every figure finite.
     in_pass: bool,
+}
+
+/// The median of `xs` (the upper one of an even count), if any.
+pub(in crate::job) fn median(mut xs: Vec<f64>) -> Option<f64> {
+    xs.sort_by(f64::total_cmp);
+    xs.get(xs.len() / 2).copied()
 }

@@ -154,12 +154,9 @@ impl MeterWatch {
     /// The metering system's response time as this job knows it: the median of its
     /// T50s once it has a few, else the implement's metering delay or [`LAG_S`].
     fn response_s(&self, metering_delay_s: f64) -> f64 {
-        if self.delays_s.len() >= 3 {
-            let mut delays = self.delays_s.clone();
-            delays.sort_by(f64::total_cmp);
-            delays[delays.len() / 2]
-        } else {
-            metering_delay_s.max(LAG_S)
+        match super::figures::median(self.delays_s.clone()) {
+            Some(median) if self.delays_s.len() >= 3 => median,
+            _ => metering_delay_s.max(LAG_S),
         }
     }
 
