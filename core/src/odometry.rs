@@ -52,7 +52,7 @@ pub enum SensorKind {
     #[default]
     Wheel,
     /// The metering drive: a shaft encoder on the feed roller or spinner drive, or a flow
-    /// meter's pulses (docs/method.md section 11).
+    /// meter's pulses (docs/method.md section 12).
     Meter,
 }
 

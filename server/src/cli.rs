@@ -89,7 +89,7 @@ pub struct ServeArgs {
           value_parser = positive_number)]
     pub max_rate: f64,
     /// How far a meter's measured rate may differ from the commanded one, a fraction
-    /// (0.10 for 10 %), before a job warns `off_rate` (docs/method.md section 11).
+    /// (0.10 for 10 %), before a job warns `off_rate` (docs/method.md section 12).
     #[arg(long, env = "WHEELGRID_OFF_RATE", default_value_t = wheelgrid_core::job::DEFAULT_OFF_RATE,
           value_parser = off_rate_fraction)]
     pub off_rate: f64,

@@ -27,7 +27,7 @@ pub struct ServerConfig {
     /// `WHEELGRID_MAX_RATE`: the highest rate a prescription may give, per hectare.
     pub max_rate: f64,
     /// `WHEELGRID_OFF_RATE`: how far a measured rate may differ from the commanded one
-    /// before a job warns `off_rate`, a fraction (docs/method.md section 11).
+    /// before a job warns `off_rate`, a fraction (docs/method.md section 12).
     pub off_rate: f64,
     /// `WHEELGRID_MIN_FREE_MB`: below this much free space on the database's disk, bridge
     /// messages are refused (`storage_full`) rather than stored.

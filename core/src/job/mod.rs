@@ -154,7 +154,7 @@ pub struct JobConfig {
     /// `f64::INFINITY` refuses only non-finite rates, and a NaN refuses every rate.
     pub max_rate: f64,
     /// What the meter sensors' pulses are worth, and when the measured rate is off
-    /// (docs/method.md section 11).
+    /// (docs/method.md section 12).
     pub metering: Metering,
     /// Reference marks and the pass check (docs/method.md section 7).
     pub accuracy: Accuracy,
@@ -174,7 +174,7 @@ pub const OFF_RATES_SHOWN: usize = 50;
 /// The most off-rate stretches a job keeps (the warning's count goes on).
 pub const MAX_OFF_RATES: usize = 1_000;
 
-/// What the meter sensors' pulses are worth (docs/method.md section 11).
+/// What the meter sensors' pulses are worth (docs/method.md section 12).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Metering {
     /// Product per meter pulse, from the implement's catch tests, in the prescription's
@@ -610,7 +610,7 @@ pub struct Stay {
     /// `rate` and `amount_kg` are then the controller's, what was put down.
     pub commanded: bool,
     /// What the meter measured in the stay: its pulses while the implement was in it
-    /// times the product per pulse (docs/method.md section 11). Absent, never 0, without
+    /// times the product per pulse (docs/method.md section 12). Absent, never 0, without
     /// a meter and a catch test.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub measured_kg: Option<f64>,

@@ -1,5 +1,5 @@
 //! The meter sensor: what the metering drive put out, beside what the controller was
-//! given (docs/method.md section 11). A metering channel with a meter keeps the points
+//! given (docs/method.md section 12). A metering channel with a meter keeps the points
 //! of its pass (where the implement was, the meter's pulses, the product commanded so
 //! far), from which a stay's pieces take their `measured_kg`, the last
 //! [`OFF_RATE_MIN_M`] gives the measured rate and says whether it is off, and each
