@@ -2,7 +2,8 @@
 //!
 //! The input is a ten-hour job at 10 Hz (360,000 samples) of the simulated tractor with
 //! both of the study's sensors, on a 50 x 180-cell field; the target is 5 million samples
-//! a second, which recomputes the whole job in under 100 ms. Run with
+//! a second, which recomputes the whole job in under 100 ms. The same job with a meter
+//! sensor and a catch test (`recompute_10h_10hz_meter`) holds the same target. Run with
 //! `cargo bench -p wheelgrid-core --bench job`.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
@@ -11,10 +12,10 @@ use wheelgrid_core::correction::Correction;
 use wheelgrid_core::grid::{FieldGrid, GridSpec};
 use wheelgrid_core::job::{Input, Job, JobConfig};
 use wheelgrid_core::limits::DEFAULT_MAX_RATE;
-use wheelgrid_core::odometry::{Implement, ImplementSpec, SectionSpec};
+use wheelgrid_core::odometry::{Implement, ImplementSpec, SectionSpec, SensorSpec};
 use wheelgrid_core::prescription::Prescription;
 use wheelgrid_core::simulate::{Drive, Simulator};
-use wheelgrid_core::units::Direction;
+use wheelgrid_core::units::{Direction, PulseCount};
 
 const TEN_HOURS_AT_10_HZ: usize = 360_000;
 
@@ -88,7 +89,49 @@ fn recompute(c: &mut Criterion) {
             black_box(job.stays().len())
         })
     });
+    // With a meter and a catch test: every stay measured, the last 5 m watched for an
+    // off rate, each commanded change timed. Its counts follow the ground at about
+    // 200 pulses a second, a flow that changes with the cell's rate.
+    let (mut config, wheel_inputs) = ten_hour_job();
+    let mut spec = ImplementSpec::study();
+    spec.sensors.push(SensorSpec::meter("meter"));
+    config.implement = Implement::new(&spec).expect("valid implement");
+    config.corrections.push(Correction::default());
+    config.metering.kg_per_pulse = Some(0.005);
+    let inputs = with_meter(&wheel_inputs);
+    group.bench_function("recompute_10h_10hz_meter", |b| {
+        b.iter(|| {
+            let job = Job::replay(config.clone(), inputs.iter().copied());
+            black_box(job.stays().len())
+        })
+    });
     group.finish();
+}
+
+/// `inputs` with a meter's count as the third sensor: pulses in proportion to the
+/// encoder's, at a ratio that changes every few seconds.
+fn with_meter(inputs: &[Input]) -> Vec<Input> {
+    let (mut meter, mut last) = (0u32, None::<u32>);
+    inputs
+        .iter()
+        .map(|&input| match input {
+            Input::Sample(mut sample) => {
+                if let Some(encoder) = sample.counts.0[0] {
+                    let moved = last.map_or(0, |l| encoder.0.wrapping_sub(l));
+                    last = Some(encoder.0);
+                    let ratio = 3 + (sample.t_ms / 4_000) % 3;
+                    meter = meter.wrapping_add(moved * ratio as u32 / 7);
+                }
+                sample.counts.0[2] = Some(PulseCount(meter));
+                Input::Sample(sample)
+            }
+            Input::Boot => {
+                (meter, last) = (0, None);
+                input
+            }
+            other => other,
+        })
+        .collect()
 }
 
 criterion_group!(benches, recompute);

@@ -439,9 +439,13 @@ impl OffRateRow {
                 .collect::<Vec<_>>()
                 .join(" "),
             cause: match o.cause {
-                OffRateCause::MeterStopped => "meter stopped: no pulses while applying (empty hopper, broken drive)",
+                OffRateCause::MeterStopped => {
+                    "meter stopped: no pulses while applying (empty hopper, broken drive)"
+                }
                 OffRateCause::MeterLag => "meter lag: within the response time after a rate change",
-                OffRateCause::MeterLow => "meter low: steadily below (catch test, worn roller, bridging product)",
+                OffRateCause::MeterLow => {
+                    "meter low: steadily below (catch test, worn roller, bridging product)"
+                }
                 OffRateCause::MeterHigh => "meter high: steadily above (catch test, wrong setting)",
             },
             rate: format!("{:.1}", o.rate),

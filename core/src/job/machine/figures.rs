@@ -114,8 +114,10 @@ impl Machine {
                 .as_ref()
                 .and_then(|w| w.rate)
                 .filter(|x| x.is_finite() && commanded.applying),
-            off_rates: self.off_rates
-                [self.off_rates.len().saturating_sub(crate::job::OFF_RATES_SHOWN)..]
+            off_rates: self.off_rates[self
+                .off_rates
+                .len()
+                .saturating_sub(crate::job::OFF_RATES_SHOWN)..]
                 .to_vec(),
             measured_delay_changes: delays.len() as u64,
             measured_delay_s: median(delays),
