@@ -272,3 +272,31 @@ impl JobRow {
         serde_json::from_str(&self.setup).map_err(|e| Corrupt::new("job", self.id, e))
     }
 }
+
+/// Stores the response times (T50s, seconds) a job measured, as a JSON array.
+pub async fn set_measured_delays(pool: &Pool, id: i64, delays: &str) -> sqlx::Result<()> {
+    sqlx::query("UPDATE jobs SET measured_delays = $1 WHERE id = $2")
+        .bind(delays)
+        .bind(id)
+        .execute(pool)
+        .await?;
+    Ok(())
+}
+
+/// The response times (JSON arrays) of an implement's latest `limit` finished jobs that
+/// measured any, newest finished first.
+pub async fn measured_delays(
+    pool: &Pool,
+    implement_id: i64,
+    limit: i64,
+) -> sqlx::Result<Vec<String>> {
+    sqlx::query_scalar(
+        "SELECT measured_delays FROM jobs WHERE implement_id = $1 AND state = 'finished' \
+         AND measured_delays IS NOT NULL AND measured_delays <> '[]' \
+         ORDER BY finished_ms DESC, id DESC LIMIT $2",
+    )
+    .bind(implement_id)
+    .bind(limit)
+    .fetch_all(pool)
+    .await
+}

@@ -18,6 +18,7 @@
 //! every query is exercised by a test on both databases.
 
 pub mod calibrations;
+pub mod catch_tests;
 pub mod devices;
 pub mod fields;
 pub mod fleet;

@@ -9,6 +9,7 @@ pub(crate) mod exports;
 pub(crate) mod fields;
 pub(crate) mod job_view;
 pub(crate) mod jobs;
+pub(crate) mod metering;
 pub(crate) mod prescriptions;
 pub(crate) mod users;
 
