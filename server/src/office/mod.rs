@@ -340,6 +340,10 @@ impl StartJob {
         let (Some(field), Some(spec)) = (field, spec) else {
             return Err(AppError::Internal(anyhow::anyhow!("checked above")));
         };
+        let kg_per_pulse = match &implement {
+            Some(implement) => crate::service::metering::kg_per_pulse(state, implement).await?,
+            None => None,
+        };
         let grid = field.grid()?;
         let (version_id, _) = crate::cache::current(state, field.id, &grid)
             .await?
@@ -358,7 +362,7 @@ impl StartJob {
             marks_m: field.marks_m()?,
             row_length_m: field.row_length_m,
             residual_per_m,
-            kg_per_pulse: None,
+            kg_per_pulse,
             off_rate: state.config.off_rate,
         };
         Ok(StartJob {
@@ -566,6 +570,9 @@ impl RecomputeJob {
     async fn perform(self, state: &AppState) -> AppResult<()> {
         let id = self.job_id;
         let row = load(state, id).await?;
+        // Only the corrections change: the rest of the frozen setup stays as the job
+        // started, its product per meter pulse too (a catch test made since is for the
+        // jobs started after it).
         let mut setup = row.setup()?;
         (setup.coefficients, setup.residual_per_m) = (self.coefficients, self.residual_per_m);
         let prescription = crate::cache::job_prescription(state, &row, &setup).await?;
