@@ -168,6 +168,8 @@ fn schemas() -> Map<String, Value> {
     generator.subschema_for::<service::prescriptions::UploadAnswer>();
     generator.subschema_for::<implements::ImplementBody>();
     generator.subschema_for::<implements::ImplementView>();
+    generator.subschema_for::<service::metering::CatchTestBody>();
+    generator.subschema_for::<implements::CatchTestView>();
     generator.subschema_for::<devices::DeviceBody>();
     generator.subschema_for::<devices::DeviceView>();
     generator.subschema_for::<service::calibrations::CalibrationBody>();
