@@ -493,14 +493,25 @@ impl FinishJob {
         })
     }
 
+    /// Finishes the job through the log writer and keeps the response times it measured
+    /// (read just before: the job is gone from the hub once finished, and what it
+    /// measured in the moment between is at most one more change).
     async fn perform(self, state: &AppState) -> AppResult<()> {
+        let delays = state
+            .hub
+            .running(self.job_id, |live| live.job.measured_delays_s());
         state
             .hub
             .ask(|reply| Request::FinishJob {
                 job_id: self.job_id,
                 reply,
             })
-            .await
+            .await?;
+        if let Some(delays) = delays {
+            let text = crate::service::metering::delays_json(&delays);
+            db::jobs::set_measured_delays(&state.db.write, self.job_id, &text).await?;
+        }
+        Ok(())
     }
 }
 
@@ -607,6 +618,8 @@ impl RecomputeJob {
             .await?;
         if let Some(mut done) = finished {
             done.job.finish();
+            let delays = crate::service::metering::delays_json(&done.job.measured_delays_s());
+            db::jobs::set_measured_delays(&state.db.write, id, &delays).await?;
             let finished = FinishedJob {
                 row: load(state, id).await?,
                 setup: kept,
