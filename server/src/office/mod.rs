@@ -340,6 +340,10 @@ impl StartJob {
         let (Some(field), Some(spec)) = (field, spec) else {
             return Err(AppError::Internal(anyhow::anyhow!("checked above")));
         };
+        let kg_per_pulse = match &implement {
+            Some(implement) => crate::service::metering::kg_per_pulse(state, implement).await?,
+            None => None,
+        };
         let grid = field.grid()?;
         let (version_id, _) = crate::cache::current(state, field.id, &grid)
             .await?
@@ -358,7 +362,7 @@ impl StartJob {
             marks_m: field.marks_m()?,
             row_length_m: field.row_length_m,
             residual_per_m,
-            kg_per_pulse: None,
+            kg_per_pulse,
             off_rate: state.config.off_rate,
         };
         Ok(StartJob {
@@ -489,14 +493,25 @@ impl FinishJob {
         })
     }
 
+    /// Finishes the job through the log writer and keeps the response times it measured
+    /// (read just before: the job is gone from the hub once finished, and what it
+    /// measured in the moment between is at most one more change).
     async fn perform(self, state: &AppState) -> AppResult<()> {
+        let delays = state
+            .hub
+            .running(self.job_id, |live| live.job.measured_delays_s());
         state
             .hub
             .ask(|reply| Request::FinishJob {
                 job_id: self.job_id,
                 reply,
             })
-            .await
+            .await?;
+        if let Some(delays) = delays {
+            let text = crate::service::metering::delays_json(&delays);
+            db::jobs::set_measured_delays(&state.db.write, self.job_id, &text).await?;
+        }
+        Ok(())
     }
 }
 
@@ -566,6 +581,9 @@ impl RecomputeJob {
     async fn perform(self, state: &AppState) -> AppResult<()> {
         let id = self.job_id;
         let row = load(state, id).await?;
+        // Only the corrections change: the rest of the frozen setup stays as the job
+        // started, its product per meter pulse too (a catch test made since is for the
+        // jobs started after it).
         let mut setup = row.setup()?;
         (setup.coefficients, setup.residual_per_m) = (self.coefficients, self.residual_per_m);
         let prescription = crate::cache::job_prescription(state, &row, &setup).await?;
@@ -600,6 +618,8 @@ impl RecomputeJob {
             .await?;
         if let Some(mut done) = finished {
             done.job.finish();
+            let delays = crate::service::metering::delays_json(&done.job.measured_delays_s());
+            db::jobs::set_measured_delays(&state.db.write, id, &delays).await?;
             let finished = FinishedJob {
                 row: load(state, id).await?,
                 setup: kept,
