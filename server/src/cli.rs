@@ -24,7 +24,7 @@ pub enum Command {
     /// On a first start with no users (and no bootstrap token), an administrator `admin`
     /// is created and its one-time password printed once; it must be changed at first
     /// sign-in.
-    Serve(ServeArgs),
+    Serve(Box<ServeArgs>),
     /// Write a consistent copy of the database to PATH, safely while the server runs.
     Backup {
         /// Where to write the copy; must not exist yet.
@@ -336,7 +336,7 @@ pub fn run(cli: Cli) -> ExitCode {
     let result = match cli.command {
         Command::Serve(args) => match runtime() {
             Ok(rt) => {
-                let served = rt.block_on(serve(args));
+                let served = rt.block_on(serve(*args));
                 // Nothing is left to wait for: a server that lost its claim stops at once.
                 rt.shutdown_background();
                 match served {
