@@ -29,14 +29,40 @@ const ATTRIBUTES: [(&str, u8, u8); 8] = [
     ("to_m", 12, 3),
 ];
 
+/// The measured figures' attributes, after `commanded` in a layer whose stays have them
+/// (dBase names have at most 10 characters): `meas_kg` is a stay's `measured_kg`,
+/// `meas_rate` its `measured_rate`. `meas_rate` is wider than `rate`: a sliver of a
+/// stay can measure a rate no controller is set to.
+const MEASURED_ATTRIBUTES: [(&str, u8, u8); 2] = [("meas_kg", 14, 4), ("meas_rate", 18, 3)];
+
+/// Whether any stay carries a measured figure: the job had a meter and a catch test.
+/// Only then do the exports carry the measured fields, so that a job without a meter
+/// shows none rather than zeros.
+pub fn has_measured<'a>(stays: impl IntoIterator<Item = &'a Stay>) -> bool {
+    stays
+        .into_iter()
+        .any(|s| s.measured_kg.is_some() || s.measured_rate.is_some())
+}
+
+/// `value` as a numeric attribute of `width` characters with `decimals` holds it; none
+/// (left blank) where it is absent, not finite or too long, which the writer would cut
+/// into another number.
+fn fitting(value: Option<f64>, width: u8, decimals: u8) -> Option<f64> {
+    value.filter(|v| {
+        v.is_finite() && format!("{v:.0$}", usize::from(decimals)).len() <= usize::from(width)
+    })
+}
+
 fn io_error(e: impl std::fmt::Display) -> std::io::Error {
     std::io::Error::other(e.to_string())
 }
 
 /// A zip of `name`.shp, .shx, .dbf and .prj: one polygon a stay, the ground it covered
 /// (`corners`, counter-clockwise on the map), with its `pass`, `m`, `n`, `section` (when
-/// `sectioned`), `rate`, `area_ha`, `amount_kg`, `from_m`, `to_m` and `commanded` (a
-/// logical: false where the controller had another rate than the job commanded there).
+/// `sectioned`), `rate`, `area_ha`, `amount_kg`, `from_m`, `to_m`, `commanded` (a
+/// logical: false where the controller had another rate than the job commanded there)
+/// and, when a stay has measured figures ([`has_measured`]), `meas_kg` and `meas_rate`
+/// (blank in a stay without them).
 pub fn shapefile_zip(
     name: &str,
     stays: &[(Stay, [LatLon; 4])],
@@ -58,6 +84,13 @@ pub fn shapefile_zip(
             table = table.add_numeric_field(field, width, decimals);
         }
         table = table.add_logical_field("commanded".try_into().map_err(io_error)?);
+        let measured = has_measured(stays.iter().map(|(stay, _)| stay));
+        if measured {
+            for (field, width, decimals) in MEASURED_ATTRIBUTES {
+                let field = field.try_into().map_err(io_error)?;
+                table = table.add_numeric_field(field, width, decimals);
+            }
+        }
         let mut writer = shapefile::Writer::new(
             shapefile::ShapeWriter::with_shx(&mut shp, &mut shx),
             table.build_with_dest(&mut dbf),
@@ -90,6 +123,16 @@ pub fn shapefile_zip(
                 "commanded".to_string(),
                 FieldValue::Logical(Some(stay.commanded)),
             );
+            if measured {
+                let [
+                    (kg, kg_width, kg_decimals),
+                    (rate, rate_width, rate_decimals),
+                ] = MEASURED_ATTRIBUTES;
+                let kg_value = fitting(stay.measured_kg, kg_width, kg_decimals);
+                let rate_value = fitting(stay.measured_rate, rate_width, rate_decimals);
+                record.insert(kg.to_string(), FieldValue::Numeric(kg_value));
+                record.insert(rate.to_string(), FieldValue::Numeric(rate_value));
+            }
             writer
                 .write_shape_and_record(&polygon, &record)
                 .map_err(io_error)?;
@@ -510,6 +553,104 @@ fn escaped(value: &str) -> String {
 mod tests {
     use super::*;
     use crate::grid::{FieldGrid, GridSpec, Origin};
+
+    /// A stay of pass 0 in cell (`m`, 1): 40 m of a 3.6 m swath at `rate`, with the
+    /// meter's figures given.
+    fn stay(m: u32, rate: f64, measured: (Option<f64>, Option<f64>)) -> Stay {
+        let area_ha = 40.0 * 3.6 / 10_000.0;
+        Stay {
+            pass: 0,
+            m,
+            n: 1,
+            from_m: f64::from(m - 1) * 40.0,
+            to_m: f64::from(m) * 40.0,
+            area_ha,
+            rate,
+            amount_kg: rate * area_ha,
+            section: None,
+            commanded: true,
+            measured_kg: measured.0,
+            measured_rate: measured.1,
+        }
+    }
+
+    fn square() -> [LatLon; 4] {
+        [(0.0, 0.0), (0.0, 1e-4), (1e-4, 1e-4), (1e-4, 0.0)].map(|(lat, lon)| LatLon {
+            lat: 52.0 + lat,
+            lon: 5.0 + lon,
+        })
+    }
+
+    /// The `.dbf` of a written layer: its attribute names and records.
+    fn dbf_of(stays: &[Stay]) -> (Vec<String>, Vec<dbase::Record>) {
+        let placed: Vec<_> = stays.iter().map(|s| (*s, square())).collect();
+        let zip = shapefile_zip("layer", &placed, false).expect("zip");
+        let entries = crate::archive::unzip(&zip).expect("unzips");
+        let dbf = entries
+            .iter()
+            .find(|e| e.path == "layer.dbf")
+            .expect("a .dbf");
+        let mut reader = dbase::Reader::new(Cursor::new(dbf.bytes.as_slice())).expect("reads");
+        let names = reader
+            .fields()
+            .iter()
+            .map(|f| f.name().to_string())
+            .collect();
+        (names, reader.read().expect("records"))
+    }
+
+    fn numeric(record: &dbase::Record, name: &str) -> Option<f64> {
+        match record.get(name) {
+            Some(FieldValue::Numeric(value)) => *value,
+            other => panic!("{name} is {other:?}"),
+        }
+    }
+
+    #[test]
+    fn a_layer_whose_stays_were_measured_carries_meas_kg_and_meas_rate() {
+        let (names, records) = dbf_of(&[
+            stay(1, 150.0, (Some(2.0304), Some(141.0))),
+            // A section without a meter beside one with: blank, not 0.
+            stay(2, 160.0, (None, None)),
+            // A sliver's rate too long for the attribute is left blank, not cut.
+            stay(3, 170.0, (Some(0.5), Some(1e20))),
+        ]);
+        assert_eq!(
+            names,
+            [
+                "pass",
+                "m",
+                "n",
+                "rate",
+                "area_ha",
+                "amount_kg",
+                "from_m",
+                "to_m",
+                "commanded",
+                "meas_kg",
+                "meas_rate"
+            ]
+        );
+        let read: Vec<_> = records
+            .iter()
+            .map(|r| (numeric(r, "meas_kg"), numeric(r, "meas_rate")))
+            .collect();
+        assert_eq!(
+            read,
+            [(Some(2.0304), Some(141.0)), (None, None), (Some(0.5), None)]
+        );
+        assert_eq!(numeric(&records[1], "rate"), Some(160.0));
+    }
+
+    #[test]
+    fn a_layer_without_measured_figures_has_no_measured_attribute() {
+        let (names, records) =
+            dbf_of(&[stay(1, 150.0, (None, None)), stay(2, 160.0, (None, None))]);
+        assert_eq!(records.len(), 2);
+        assert!(!names.iter().any(|n| n.starts_with("meas")), "{names:?}");
+        assert!(!has_measured(&[stay(1, 150.0, (None, None))]));
+        assert!(has_measured(&[stay(1, 150.0, (Some(0.0), None))]));
+    }
 
     #[test]
     fn a_control_character_kept_from_before_still_makes_well_formed_taskdata() {
