@@ -7,8 +7,8 @@ use crate::archive::zip_files;
 use crate::grid::LatLon;
 use crate::job::Stay;
 use crate::taskdata::{
-    TASKDATA_PATH, ddi, device, device_element, grid as grd, line_string, partfield, point,
-    polygon, product, root, task, time_log, variable, zone,
+    Quantity, TASKDATA_PATH, ddi, device, device_element, grid as grd, line_string, partfield,
+    point, polygon, product, root, task, time_log, variable, zone,
 };
 use shapefile::dbase::{self, FieldValue, TableWriterBuilder};
 use shapefile::{Point, Polygon, PolygonRing};
@@ -180,13 +180,16 @@ const GRID_FILE: &str = "GRD00001";
 const TIME_LOG_FILE: &str = "TLG00001";
 
 /// A zip of `TASKDATA/TASKDATA.XML` (version 4) holding the job as a completed task: the
-/// partfield and its boundary, the product, the prescription as a type-2 grid in DDI 6
-/// (`GRD00001.bin`), and the record as a time log (`TLG00001.xml` and `.bin`): a record
-/// a stay, at its end, with the actual rate (DDI 7, mg/m²), the running totals of
-/// product (DDI 81, kg) and area (DDI 116, m²), and the prescription control state (DDI
-/// 158: 1 where the rate was the job's command for the place, 0 where the controller
-/// had another, the last it was given), its position status 6 (estimated: dead
-/// reckoning from the wheel).
+/// partfield and its boundary, the product, the prescription as a type-2 grid in the
+/// setpoint DDI of its unit's [`Quantity`] (`GRD00001.bin`: DDI 6, mg/m², for a mass;
+/// DDI 1, 0.01 mm³/m², for litres), and the record as a time log (`TLG00001.xml` and
+/// `.bin`): a record a stay, at its end, with the rate the controller was set to (the
+/// setpoint DDI), the running totals of product (DDI 81, kg, or DDI 80, litres) and
+/// area (DDI 116, m²), the prescription control state (DDI 158: 1 where the rate was
+/// the job's command for the place, 0 where the controller had another, the last it
+/// was given), and, where the stay has a measured rate, that rate in the actual DDI
+/// (7, mg/m², or 2, 0.01 mm³/m²): a job without a meter logs no actual rate, as it
+/// measured none. Its position status is 6 (estimated: dead reckoning from the wheel).
 pub fn taskdata_zip(job: &TaskRecord) -> std::io::Result<Vec<u8>> {
     let outline: Vec<LatLon> = job
         .grid
@@ -194,7 +197,12 @@ pub fn taskdata_zip(job: &TaskRecord) -> std::io::Result<Vec<u8>> {
         .iter()
         .map(|p| job.origin.to_lat_lon(*p))
         .collect();
-    let grid = PrescriptionGrid::of(job, &outline);
+    let quantity = Quantity::of_unit(job.prescription.unit());
+    let grid = PrescriptionGrid::of(job, quantity, &outline);
+    let logged = Logged {
+        quantity,
+        measured: has_measured(job.stays.iter().map(|(s, _)| s)),
+    };
     let mut xml = Xml::new();
     xml.open(
         root::TAG,
@@ -218,13 +226,19 @@ pub fn taskdata_zip(job: &TaskRecord) -> std::io::Result<Vec<u8>> {
         ],
     );
     device(&mut xml);
-    task(&mut xml, job, &grid);
+    task(&mut xml, job, quantity, &grid);
     xml.close(root::TAG);
     zip_files(&[
         (TASKDATA_PATH.into(), xml.into_bytes()),
         (format!("TASKDATA/{GRID_FILE}.bin"), grid.bin),
-        (format!("TASKDATA/{TIME_LOG_FILE}.xml"), time_log_header()),
-        (format!("TASKDATA/{TIME_LOG_FILE}.bin"), time_log(job)),
+        (
+            format!("TASKDATA/{TIME_LOG_FILE}.xml"),
+            time_log_header(&logged),
+        ),
+        (
+            format!("TASKDATA/{TIME_LOG_FILE}.bin"),
+            time_log(job, &logged),
+        ),
     ])
 }
 
@@ -284,7 +298,7 @@ fn device(xml: &mut Xml) {
 
 /// The completed task: its zones (0 out of the field, 1 the grid's), its grid and its
 /// time log.
-fn task(xml: &mut Xml, job: &TaskRecord, grid: &PrescriptionGrid) {
+fn task(xml: &mut Xml, job: &TaskRecord, quantity: Quantity, grid: &PrescriptionGrid) {
     xml.open(
         task::TAG,
         &[
@@ -300,7 +314,7 @@ fn task(xml: &mut Xml, job: &TaskRecord, grid: &PrescriptionGrid) {
         xml.empty(
             variable::TAG,
             &[
-                (variable::DDI, ddi::hex(ddi::SETPOINT_MASS_PER_AREA)),
+                (variable::DDI, ddi::hex(quantity.setpoint_ddi())),
                 (variable::VALUE, "0".into()),
                 (variable::PRESENTATION, PRODUCT_ID.into()),
             ],
@@ -333,7 +347,8 @@ fn task(xml: &mut Xml, job: &TaskRecord, grid: &PrescriptionGrid) {
 }
 
 /// The prescription as a type-2 grid over the field's box on Earth: each grid cell the
-/// rate of the field cell under its centre (mg/m², DDI 6), 0 outside the field.
+/// rate of the field cell under its centre in its quantity's setpoint DDI, 0 outside
+/// the field.
 struct PrescriptionGrid {
     lat0: f64,
     lon0: f64,
@@ -345,7 +360,7 @@ struct PrescriptionGrid {
 }
 
 impl PrescriptionGrid {
-    fn of(job: &TaskRecord, outline: &[LatLon]) -> Self {
+    fn of(job: &TaskRecord, quantity: Quantity, outline: &[LatLon]) -> Self {
         let (lat0, lat1) = outline
             .iter()
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
@@ -387,8 +402,8 @@ impl PrescriptionGrid {
                     .cell_under(job.origin.to_local(centre))
                     .and_then(|cell| job.prescription.rate(cell))
                     .unwrap_or(0.0);
-                // kg/ha to mg/m²: x 100.
-                bin.extend_from_slice(&((rate * 100.0).round() as i32).to_le_bytes());
+                let value = rate * quantity.per_unit_per_ha();
+                bin.extend_from_slice(&(value.round() as i32).to_le_bytes());
             }
         }
         PrescriptionGrid {
@@ -403,16 +418,34 @@ impl PrescriptionGrid {
     }
 }
 
-/// The DDIs of a time-log record, in the order its values are written.
-const LOGGED: [u16; 4] = [
-    ddi::ACTUAL_MASS_PER_AREA,
-    ddi::TOTAL_MASS,
-    ddi::TOTAL_AREA,
-    ddi::PRESCRIPTION_CONTROL_STATE,
-];
+/// What each time-log record holds, in the order of the header's values: the setpoint
+/// rate, the running totals of product and area and the prescription control state,
+/// and the measured rate last, in a job with measured figures (a stay without one
+/// leaves it out of its record: a record lists the values it has).
+struct Logged {
+    quantity: Quantity,
+    measured: bool,
+}
 
-/// The time log's header: each record's time, position and [`LOGGED`] values.
-fn time_log_header() -> Vec<u8> {
+impl Logged {
+    /// The DDIs, in the header's order.
+    fn ddis(&self) -> Vec<u16> {
+        let q = self.quantity;
+        let mut ddis = vec![
+            q.setpoint_ddi(),
+            q.total_ddi(),
+            ddi::TOTAL_AREA,
+            ddi::PRESCRIPTION_CONTROL_STATE,
+        ];
+        if self.measured {
+            ddis.push(q.actual_ddi());
+        }
+        ddis
+    }
+}
+
+/// The time log's header: each record's time, position and [`Logged`] values.
+fn time_log_header(logged: &Logged) -> Vec<u8> {
     let mut xml = Xml::new();
     xml.open(
         time_log::TIME,
@@ -430,7 +463,7 @@ fn time_log_header() -> Vec<u8> {
             (status, String::new()),
         ],
     );
-    for logged in LOGGED {
+    for logged in logged.ddis() {
         xml.empty(
             time_log::VALUE,
             &[
@@ -444,15 +477,24 @@ fn time_log_header() -> Vec<u8> {
     xml.into_bytes()
 }
 
+/// A value as a time-log record holds it, a whole number of its DDI's resolution; none
+/// where it does not fit, which no reader could tell from a true figure if clamped.
+fn whole(value: f64) -> Option<i32> {
+    let value = value.round();
+    (value.is_finite() && value >= f64::from(i32::MIN) && value <= f64::from(i32::MAX))
+        .then_some(value as i32)
+}
+
 /// The time log's records: one a stay, at its end, as the header lists them.
-fn time_log(job: &TaskRecord) -> Vec<u8> {
+fn time_log(job: &TaskRecord, logged: &Logged) -> Vec<u8> {
     // The ISO clock: ms since midnight and days since 1980-01-01, UTC.
     let since_1980_ms = job.finished_ms - 315_532_800_000;
     let days = since_1980_ms
         .div_euclid(86_400_000)
         .clamp(0, i64::from(u16::MAX)) as u16;
     let ms = since_1980_ms.rem_euclid(86_400_000) as u32;
-    let mut log = Vec::with_capacity(job.stays.len() * 38);
+    let scale = logged.quantity.per_unit_per_ha();
+    let mut log = Vec::with_capacity(job.stays.len() * 43);
     let (mut amount_kg, mut area_m2) = (0.0, 0.0);
     for (stay, at) in job.stays {
         amount_kg += stay.amount_kg;
@@ -463,14 +505,22 @@ fn time_log(job: &TaskRecord) -> Vec<u8> {
         log.extend_from_slice(&((at.lon * 1e7).round() as i32).to_le_bytes());
         // Position status 6, estimated (dead reckoning): from the wheel, not a GNSS fix.
         log.push(6);
-        log.push(LOGGED.len() as u8);
         let control = if stay.commanded { 1.0 } else { 0.0 };
-        for (index, value) in [stay.rate * 100.0, amount_kg, area_m2, control]
+        // The figures a stay always has keep the clamped whole number they always had;
+        // the measured rate is there only when it is a true one.
+        let mut values: Vec<i32> = [stay.rate * scale, amount_kg, area_m2, control]
             .iter()
-            .enumerate()
+            .map(|v| v.round() as i32)
+            .collect();
+        if logged.measured
+            && let Some(measured) = stay.measured_rate.and_then(|r| whole(r * scale))
         {
+            values.push(measured);
+        }
+        log.push(values.len() as u8);
+        for (index, value) in values.iter().enumerate() {
             log.push(index as u8);
-            log.extend_from_slice(&(value.round() as i32).to_le_bytes());
+            log.extend_from_slice(&value.to_le_bytes());
         }
     }
     log
@@ -650,6 +700,125 @@ mod tests {
         assert!(!names.iter().any(|n| n.starts_with("meas")), "{names:?}");
         assert!(!has_measured(&[stay(1, 150.0, (None, None))]));
         assert!(has_measured(&[stay(1, 150.0, (Some(0.0), None))]));
+    }
+
+    /// The TaskData of a finished job of `stays` on a 2 x 2 field, its prescription
+    /// uniform in `unit`: its time log's header DDIs and its records' values by DDI.
+    fn time_log_of(unit: &str, stays: &[Stay]) -> (Vec<u16>, Vec<Vec<(u16, i32)>>, String, i32) {
+        let grid = FieldGrid::new(GridSpec {
+            cell_length_m: 40.0,
+            cell_width_m: 3.6,
+            lean_deg: 0.0,
+            cells_along: 2,
+            cells_across: 2,
+        })
+        .expect("grid");
+        let prescription =
+            crate::prescription::Prescription::uniform(&grid, unit, 150.0, 1e4).expect("ok");
+        let ends: Vec<_> = stays.iter().map(|s| (*s, square()[0])).collect();
+        let zip = taskdata_zip(&TaskRecord {
+            name: "spring",
+            field_name: "North 12",
+            grid: &grid,
+            origin: &Origin {
+                lat: 52.0,
+                lon: 5.0,
+                bearing_deg: 0.0,
+            },
+            prescription: &prescription,
+            stays: &ends,
+            finished_ms: 1_700_000_000_000,
+        })
+        .expect("zip");
+        let entries = crate::archive::unzip(&zip).expect("unzips");
+        let file = |path: &str| {
+            entries
+                .iter()
+                .find(|e| e.path == path)
+                .unwrap_or_else(|| panic!("{path}"))
+                .bytes
+                .clone()
+        };
+        let header = String::from_utf8(file("TASKDATA/TLG00001.xml")).expect("UTF-8");
+        let document = roxmltree::Document::parse(&header).expect("XML");
+        let ddis: Vec<u16> = document
+            .descendants()
+            .filter(|n| n.has_tag_name(time_log::VALUE))
+            .map(|n| ddi::parse(n.attribute(time_log::VALUE_DDI).expect("A")).expect("a DDI"))
+            .collect();
+        let bin = file("TASKDATA/TLG00001.bin");
+        let mut records = Vec::new();
+        let mut at = 0;
+        while at < bin.len() {
+            // Time (4 + 2), north and east (4 + 4), status (1), then the values.
+            at += 15;
+            let count = usize::from(bin[at]);
+            at += 1;
+            let mut values = Vec::new();
+            for _ in 0..count {
+                let index = usize::from(bin[at]);
+                let value = i32::from_le_bytes(bin[at + 1..at + 5].try_into().expect("4 bytes"));
+                values.push((ddis[index], value));
+                at += 5;
+            }
+            records.push(values);
+        }
+        let xml = String::from_utf8(file(TASKDATA_PATH)).expect("UTF-8");
+        let highest = file("TASKDATA/GRD00001.bin")
+            .chunks(4)
+            .map(|c| i32::from_le_bytes(c.try_into().expect("4 bytes")))
+            .max()
+            .expect("cells");
+        (ddis, records, xml, highest)
+    }
+
+    #[test]
+    fn the_time_log_carries_the_measured_rate_as_actual_and_the_commanded_as_setpoint() {
+        let stays = [
+            stay(1, 150.0, (Some(2.0304), Some(141.0))),
+            stay(2, 160.0, (None, None)),
+            stay(1, 150.0, (Some(9.0), Some(1e9))),
+        ];
+        let (ddis, records, xml, highest) = time_log_of("kg/ha", &stays);
+        assert_eq!(ddis, [6, 81, 116, 158, 7]);
+        // kg/ha in mg/m²: x 100. The second stay measured nothing and the third's rate
+        // does not fit the record: neither has an actual rate.
+        assert_eq!(
+            records[0],
+            [(6, 15_000), (81, 2), (116, 144), (158, 1), (7, 14_100)]
+        );
+        assert_eq!(records[1], [(6, 16_000), (81, 4), (116, 288), (158, 1)]);
+        assert_eq!(records[2], [(6, 15_000), (81, 7), (116, 432), (158, 1)]);
+        assert!(xml.contains(r#"<PDV A="0006""#), "{xml}");
+        assert_eq!(highest, 15_000, "the prescription's 150 kg/ha in mg/m²");
+    }
+
+    #[test]
+    fn a_job_without_measured_figures_logs_no_actual_rate() {
+        let stays = [stay(1, 150.0, (None, None)), stay(2, 160.0, (None, None))];
+        let (ddis, records, ..) = time_log_of("kg/ha", &stays);
+        assert_eq!(ddis, [6, 81, 116, 158]);
+        assert!(records.iter().all(|r| r.len() == 4), "{records:?}");
+    }
+
+    #[test]
+    fn litres_are_logged_in_the_volume_ddis_at_their_resolution() {
+        // 1 l/ha = 100 mm³/m², which DDIs 1 and 2 count in hundredths: 10,000.
+        let stays = [stay(1, 150.0, (Some(2.0), Some(138.9)))];
+        let (ddis, records, xml, highest) = time_log_of("L/ha", &stays);
+        assert_eq!(ddis, [1, 80, 116, 158, 2]);
+        assert_eq!(
+            records[0],
+            [
+                (1, 1_500_000),
+                (80, 2),
+                (116, 144),
+                (158, 1),
+                (2, 1_389_000)
+            ]
+        );
+        assert!(xml.contains(r#"<PDV A="0001""#), "{xml}");
+        assert_eq!(highest, 1_500_000, "the prescription's 150 l/ha");
     }
 
     #[test]

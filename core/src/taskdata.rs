@@ -201,17 +201,22 @@ pub mod time_log {
     pub const VALUE_ELEMENT: &str = "C";
 }
 
-/// The data dictionary identifiers (ISO 11783-11) read or written.
+/// The data dictionary identifiers (ISO 11783-11) read or written. Each says its unit
+/// and, where it is not 1, its resolution: the unit of the whole number a file holds.
 pub mod ddi {
-    /// Setpoint volume per area, mm³/m².
+    /// Setpoint volume per area, mm³/m², resolution 0.01.
     pub const SETPOINT_VOLUME_PER_AREA: u16 = 1;
+    /// Actual volume per area, mm³/m², resolution 0.01.
+    pub const ACTUAL_VOLUME_PER_AREA: u16 = 2;
     /// Setpoint mass per area, mg/m².
     pub const SETPOINT_MASS_PER_AREA: u16 = 6;
     /// Actual mass per area, mg/m².
     pub const ACTUAL_MASS_PER_AREA: u16 = 7;
-    /// Setpoint count per area, /m².
+    /// Setpoint count per area, /m², resolution 0.001.
     pub const SETPOINT_COUNT_PER_AREA: u16 = 11;
-    /// Total mass, kg.
+    /// Application total volume, L.
+    pub const TOTAL_VOLUME: u16 = 80;
+    /// Application total mass, kg.
     pub const TOTAL_MASS: u16 = 81;
     /// Total area, m².
     pub const TOTAL_AREA: u16 = 116;
@@ -229,9 +234,77 @@ pub mod ddi {
     }
 }
 
+/// What a rate per hectare is of, as the TaskData written for it says: the DDIs of its
+/// setpoint, its actual rate and its total, and its scale.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Quantity {
+    /// Mass (kg/ha, `kg N/ha`): DDIs 6 and 7 in mg/m², the total in DDI 81, kg.
+    Mass,
+    /// Volume (l/ha, L/ha): DDIs 1 and 2 in 0.01 mm³/m², the total in DDI 80, litres.
+    Volume,
+}
+
+impl Quantity {
+    /// What a prescription's `unit` is of: volume where the unit per hectare is litres
+    /// (`l/ha`, `L/ha`, `litres/ha`), mass otherwise, as TaskData has always been written.
+    pub fn of_unit(unit: &str) -> Quantity {
+        let per = unit.rsplit_once('/').map_or(unit, |(per, _)| per);
+        match per.trim().to_ascii_lowercase().as_str() {
+            "l" | "litre" | "litres" | "liter" | "liters" => Quantity::Volume,
+            _ => Quantity::Mass,
+        }
+    }
+
+    /// The DDI of the rate the controller was set to.
+    pub fn setpoint_ddi(self) -> u16 {
+        match self {
+            Quantity::Mass => ddi::SETPOINT_MASS_PER_AREA,
+            Quantity::Volume => ddi::SETPOINT_VOLUME_PER_AREA,
+        }
+    }
+
+    /// The DDI of the rate measured on the implement.
+    pub fn actual_ddi(self) -> u16 {
+        match self {
+            Quantity::Mass => ddi::ACTUAL_MASS_PER_AREA,
+            Quantity::Volume => ddi::ACTUAL_VOLUME_PER_AREA,
+        }
+    }
+
+    /// The DDI of the running total of product, in whole kg or litres.
+    pub fn total_ddi(self) -> u16 {
+        match self {
+            Quantity::Mass => ddi::TOTAL_MASS,
+            Quantity::Volume => ddi::TOTAL_VOLUME,
+        }
+    }
+
+    /// How many of the rate DDIs' whole units one unit per hectare is: 1 kg/ha is
+    /// 10^6 mg over 10^4 m², 100 mg/m²; 1 l/ha is 10^6 mm³ over 10^4 m², 100 mm³/m²,
+    /// which DDIs 1 and 2 count in hundredths.
+    pub fn per_unit_per_ha(self) -> f64 {
+        match self {
+            Quantity::Mass => 100.0,
+            Quantity::Volume => 10_000.0,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
-    use super::ddi;
+    use super::{Quantity, ddi};
+
+    #[test]
+    fn litres_per_hectare_are_volume_and_kilograms_mass() {
+        for unit in ["l/ha", "L/ha", " litres /ha", "Liters/ha"] {
+            assert_eq!(Quantity::of_unit(unit), Quantity::Volume, "{unit}");
+        }
+        for unit in ["kg/ha", "kg N/ha", "KG/HA"] {
+            assert_eq!(Quantity::of_unit(unit), Quantity::Mass, "{unit}");
+        }
+        assert_eq!(Quantity::Volume.actual_ddi(), ddi::ACTUAL_VOLUME_PER_AREA);
+        assert_eq!(Quantity::Mass.actual_ddi(), ddi::ACTUAL_MASS_PER_AREA);
+    }
 
     #[test]
     fn ddis_are_written_and_read_as_four_hexadecimal_digits() {
