@@ -170,9 +170,12 @@ pub(crate) fn download_name(field: &str, field_id: i64, at_ms: i64, what: &str) 
     format!("{slug}_{day}_{what}")
 }
 
-/// The record as CSV; a `section` column is added when the implement has sections, and
-/// every file ends with `commanded` (`false` where the controller had another rate than
-/// the job commanded for that place: what it was given last, while none reached it).
+/// The record as CSV; a `section` column is added when the implement has sections, then
+/// `commanded` (`false` where the controller had another rate than the job commanded
+/// for that place: what it was given last, while none reached it), and last, when a
+/// stay has measured figures (the job had a meter and a catch test), `measured_kg` and
+/// `measured_rate`, empty in a stay without them. A job without a meter has no such
+/// columns rather than columns of zeros, and the columns before keep their places.
 fn stays_csv(stays: &[Stay], sectioned: bool) -> anyhow::Result<String> {
     let mut out = csv::Writer::from_writer(Vec::new());
     let mut header = vec![
@@ -189,6 +192,10 @@ fn stays_csv(stays: &[Stay], sectioned: bool) -> anyhow::Result<String> {
         header.push("section");
     }
     header.push("commanded");
+    let measured = wheelgrid_core::as_applied::has_measured(stays);
+    if measured {
+        header.extend(["measured_kg", "measured_rate"]);
+    }
     out.write_record(&header)?;
     for s in stays {
         let mut record = vec![
@@ -205,6 +212,10 @@ fn stays_csv(stays: &[Stay], sectioned: bool) -> anyhow::Result<String> {
             record.push(s.section.map_or(String::new(), |i| i.to_string()));
         }
         record.push(s.commanded.to_string());
+        if measured {
+            record.push(s.measured_kg.map_or(String::new(), |kg| format!("{kg:.4}")));
+            record.push(s.measured_rate.map_or(String::new(), |r| format!("{r:.3}")));
+        }
         out.write_record(&record)?;
     }
     Ok(String::from_utf8(out.into_inner()?)?)
@@ -288,7 +299,48 @@ fn swath(grid: &FieldGrid, setup: &JobSetup, stay: &Stay) -> [LocalPoint; 4] {
 
 #[cfg(test)]
 mod tests {
-    use super::download_name;
+    use super::{download_name, stays_csv};
+    use wheelgrid_core::job::Stay;
+
+    fn stay(m: u32, measured: (Option<f64>, Option<f64>)) -> Stay {
+        Stay {
+            pass: 0,
+            m,
+            n: 1,
+            from_m: 0.0,
+            to_m: 40.0,
+            area_ha: 0.0144,
+            rate: 150.0,
+            amount_kg: 2.16,
+            section: None,
+            commanded: true,
+            measured_kg: measured.0,
+            measured_rate: measured.1,
+        }
+    }
+
+    #[test]
+    fn the_csv_ends_with_the_measured_figures_only_when_a_stay_has_them() {
+        let measured = stays_csv(
+            &[stay(1, (Some(2.0304), Some(141.0))), stay(2, (None, None))],
+            false,
+        )
+        .expect("csv");
+        let lines: Vec<&str> = measured.lines().collect();
+        assert_eq!(
+            lines,
+            [
+                "pass,m,n,from_m,to_m,area_ha,rate,amount_kg,commanded,measured_kg,measured_rate",
+                "0,1,1,0.000,40.000,0.014400,150,2.1600,true,2.0304,141.000",
+                "0,2,1,0.000,40.000,0.014400,150,2.1600,true,,",
+            ]
+        );
+        let unmetered = stays_csv(&[stay(1, (None, None))], false).expect("csv");
+        assert_eq!(
+            unmetered.lines().next(),
+            Some("pass,m,n,from_m,to_m,area_ha,rate,amount_kg,commanded")
+        );
+    }
 
     #[test]
     fn download_names_are_the_field_and_the_day_in_safe_characters() {
