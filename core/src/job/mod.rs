@@ -154,7 +154,7 @@ pub struct JobConfig {
     /// `f64::INFINITY` refuses only non-finite rates, and a NaN refuses every rate.
     pub max_rate: f64,
     /// What the meter sensors' pulses are worth, and when the measured rate is off
-    /// (docs/method.md section 11).
+    /// (docs/method.md section 12).
     pub metering: Metering,
     /// Reference marks and the pass check (docs/method.md section 7).
     pub accuracy: Accuracy,
@@ -169,10 +169,12 @@ pub const OFF_RATE_MIN_M: f64 = 5.0;
 pub const METER_STOPPED_MS: u64 = 1_000;
 /// The most cells one `off_rate` warning names.
 pub const MAX_OFF_RATE_CELLS: usize = 64;
+/// The most off-rate stretches the live state shows.
+pub const OFF_RATES_SHOWN: usize = 50;
 /// The most off-rate stretches a job keeps (the warning's count goes on).
 pub const MAX_OFF_RATES: usize = 1_000;
 
-/// What the meter sensors' pulses are worth (docs/method.md section 11).
+/// What the meter sensors' pulses are worth (docs/method.md section 12).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Metering {
     /// Product per meter pulse, from the implement's catch tests, in the prescription's
@@ -608,7 +610,7 @@ pub struct Stay {
     /// `rate` and `amount_kg` are then the controller's, what was put down.
     pub commanded: bool,
     /// What the meter measured in the stay: its pulses while the implement was in it
-    /// times the product per pulse (docs/method.md section 11). Absent, never 0, without
+    /// times the product per pulse (docs/method.md section 12). Absent, never 0, without
     /// a meter and a catch test.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub measured_kg: Option<f64>,
@@ -740,6 +742,17 @@ pub struct JobState {
     /// (absent without a meter and a catch test, or before the pass has gone that far).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub measured_rate: Option<f64>,
+    /// The latest [`OFF_RATES_SHOWN`] stretches where the measured rate was off, oldest
+    /// first (the `off_rate` warning counts them all).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub off_rates: Vec<OffRate>,
+    /// The median of the metering system's response times (T50) this job measured,
+    /// seconds (absent until it has measured one).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measured_delay_s: Option<f64>,
+    /// How many T50s that is the median of.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub measured_delay_changes: u64,
     /// Marks the current pass re-anchored at.
     pub anchors: u32,
     /// The primary sensor's coefficient in force now (`u`: `S = S_anchor + raw (1 - u)`).
