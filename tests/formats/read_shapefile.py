@@ -1,8 +1,9 @@
 """Reads a zipped Shapefile with pyshp, an independent reader, for the format tests.
 
 Prints one JSON object: the layer's attribute names, its record count, the sums of
-area_ha and amount_kg, how many records are not commanded (`commanded` false), its .prj
-and the bounding box of its shapes.
+area_ha and amount_kg, how many records are not commanded (`commanded` false), each
+record's measured figures (`meas_kg`, `meas_rate`; null where blank, and no list at all
+in a layer without them), its .prj and the bounding box of its shapes.
 """
 import io
 import json
@@ -26,6 +27,7 @@ with zipfile.ZipFile(sys.argv[1]) as z:
         "amount_kg": sum(r.record["amount_kg"] for r in records),
         "sections": sorted({r.record["section"] for r in records}) if "section" in fields else None,
         "not_commanded": sum(1 for r in records if r.record["commanded"] is False) if "commanded" in fields else None,
+        "measured": [[r.record["meas_kg"], r.record["meas_rate"]] for r in records] if "meas_kg" in fields else None,
         "prj": prj,
         "bbox": list(reader.bbox),
     }))

@@ -10,7 +10,10 @@ use std::path::Path;
 use std::time::Instant;
 use wheelgrid_core::grid::{FieldGrid, GridSpec, LocalPoint, Origin};
 use wheelgrid_core::units::CellIndex;
-use wheelgrid_tests::{Server, isoxml_read, north_12, pyshp, pyshp_read, send, write_with};
+use wheelgrid_tests::{
+    Server, isoxml_read, north_12, paper_implement, prescription, pyshp, pyshp_read, send,
+    write_with,
+};
 
 /// docs/api.md's example field, [`north_12`] as the server stores it: 7 x 10 cells of 40 m x
 /// 20 m, rows bearing 12.5 degrees, at 43.83 N 125.35 E: UTM zone 51N.
@@ -593,7 +596,8 @@ async fn the_as_applied_taskdata_opens_in_the_isoxml_package_with_the_records_to
         (read["total_m2"].as_f64().unwrap() - area_m2).abs() <= 0.5,
         "{read}"
     );
-    // The actual rates are the record's, in mg/m².
+    // The setpoint rates are the record's, in mg/m²: the job has no meter, so nothing is
+    // logged as an actual rate (a_job_without_a_meter_has_no_measured_figure_in_any_format).
     let mut rates: Vec<i64> = stays
         .iter()
         .map(|s| (s["rate"].as_f64().unwrap() * 100.0).round() as i64)
@@ -676,4 +680,297 @@ with zipfile.ZipFile(sys.argv[1], 'w', zipfile.ZIP_DEFLATED) as z:
         took.as_millis()
     );
     nothing_stored(&server, field).await;
+}
+
+/// The study's implement with a meter on its feed roller (docs/method.md section 12).
+fn metered_implement() -> Value {
+    let mut implement = paper_implement();
+    implement["sensors"]
+        .as_array_mut()
+        .expect("sensors")
+        .push(json!({"name": "meter", "kind": "meter"}));
+    implement
+}
+
+/// The meter's pulses a metre of ground at `distance_m` into `pass`: a rate that changes
+/// cell by cell and pass by pass, so a figure written into another stay's record shows.
+fn meter_pulses_per_m(pass: u32, distance_m: f64) -> f64 {
+    8.0 + 2.0 * (distance_m / 40.0).floor() + 3.0 * f64::from(pass)
+}
+
+/// Two passes of 200 m of the strip field as a file of frames for the bridge's `replay`,
+/// each sample's counts holding the meter's beside the wheel's: the meter turns with the
+/// ground while a pass is driven, and stands while turning.
+fn metered_frames(path: &Path) {
+    use wheelgrid_core::odometry::{Implement, ImplementSpec};
+    use wheelgrid_core::simulate::{Drive, Simulator};
+    let spec: ImplementSpec = serde_json::from_value(paper_implement()).expect("spec");
+    let implement = Implement::new(&spec).expect("implement");
+    let drive = Drive {
+        passes: 2,
+        pass_length_m: 200.0,
+        ..Drive::default()
+    };
+    let (mut pulses, mut last) = (0.0, (0, 0.0));
+    let mut text = String::new();
+    for step in Simulator::new(&implement, drive) {
+        let mut frame: Value =
+            serde_json::from_str(&step.to_frame(&implement).to_json()).expect("a frame");
+        if frame["type"] == "sample" {
+            if step.pass == last.0 && step.true_distance_m > last.1 {
+                pulses += (step.true_distance_m - last.1)
+                    * meter_pulses_per_m(step.pass, step.true_distance_m);
+            }
+            last = (step.pass, step.true_distance_m);
+            frame["counts"]["meter"] = json!(pulses as u32);
+        }
+        text.push_str(&frame.to_string());
+        text.push('\n');
+    }
+    std::fs::write(path, text).expect("frames written");
+}
+
+/// A job on the Strip field with a metered implement whose catch test gives 21 kg for
+/// 2,500 pulses, driven by the real bridge replaying [`metered_frames`] and finished:
+/// its id and its as-applied record.
+async fn metered_job(server: &Server) -> (i64, Vec<Value>) {
+    let field = json!({"name": "Strip", "cell_length_m": 40, "cell_width_m": 3.6, "cells_along": 7,
+        "cells_across": 2, "origin": {"lat": 43.83, "lon": 125.35, "bearing_deg": 12.5}});
+    let (status, field) = send(server.admin(Method::POST, "/api/v1/fields").json(&field)).await;
+    assert_eq!(status, StatusCode::CREATED, "{field}");
+    let field_id = field["id"].as_i64().expect("field id");
+    let (status, body) = send(
+        server
+            .admin(
+                Method::PUT,
+                &format!("/api/v1/fields/{field_id}/prescription"),
+            )
+            .json(&prescription()),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK, "{body}");
+    let (status, implement) = send(
+        server
+            .admin(Method::POST, "/api/v1/implements")
+            .json(&metered_implement()),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{implement}");
+    let implement_id = implement["id"].as_i64().expect("implement id");
+    // The catch test before the job: a job takes the product per pulse as it starts.
+    let (status, test) = send(
+        server
+            .admin(
+                Method::POST,
+                &format!("/api/v1/implements/{implement_id}/catch-tests"),
+            )
+            .json(&json!({"pulses": 2500, "kg": 21.0})),
+    )
+    .await;
+    assert!(status.is_success(), "the catch test: {status} {test}");
+    let (device_id, token) = server.device("cab-pi").await;
+    let job = json!({"name": "Strip urea", "field_id": field_id, "implement_id": implement_id,
+        "device_id": device_id, "coefficient": 0.038, "start_direction": "forward"});
+    let (status, job) = send(server.admin(Method::POST, "/api/v1/jobs").json(&job)).await;
+    assert_eq!(status, StatusCode::CREATED, "{job}");
+    let job_id = job["id"].as_i64().expect("job id");
+    let frames = server.dir.path().join("metered.jsonl");
+    metered_frames(&frames);
+    let frames = frames.display().to_string();
+    let args = [
+        "--server",
+        server.base.as_str(),
+        "replay",
+        frames.as_str(),
+        "--speedup",
+        "0",
+        "--sensors",
+        "encoder,proximity,meter",
+    ];
+    wheelgrid_tests::bridge_ran(&token, &args).await;
+    let path = format!("/api/v1/jobs/{job_id}/finish");
+    let (status, _) = send(server.admin(Method::POST, &path)).await;
+    assert_eq!(status, StatusCode::OK);
+    let path = format!("/api/v1/jobs/{job_id}/as-applied");
+    let (_, stays) = send(server.admin(Method::GET, &path)).await;
+    (job_id, stays.as_array().expect("stays").clone())
+}
+
+/// Job `job`'s as-applied record in `format`.
+async fn download(server: &Server, job: i64, format: &str) -> Vec<u8> {
+    let path = format!("/api/v1/jobs/{job}/as-applied?format={format}");
+    let response = server
+        .admin(Method::GET, &path)
+        .send()
+        .await
+        .expect("download");
+    assert_eq!(response.status(), StatusCode::OK, "{format}");
+    response.bytes().await.expect("bytes").to_vec()
+}
+
+/// Whether `a` and `b` agree to `within`.
+fn near(a: f64, b: f64, within: f64) -> bool {
+    (a - b).abs() <= within
+}
+
+/// A stay's measured figures in the JSON record.
+fn measured_of(stay: &Value) -> (f64, f64) {
+    (
+        stay["measured_kg"].as_f64().expect("measured_kg"),
+        stay["measured_rate"].as_f64().expect("measured_rate"),
+    )
+}
+
+#[tokio::test]
+async fn a_metered_job_carries_the_measured_figures_into_every_export() {
+    let server = Server::start().await;
+    let (job, stays) = metered_job(&server).await;
+    assert!(stays.len() > 5, "{stays:?}");
+    let measured: Vec<(f64, f64)> = stays.iter().map(measured_of).collect();
+    // The meter's figures, not the commanded ones under another name.
+    let differ = stays
+        .iter()
+        .zip(&measured)
+        .filter(|(s, m)| !near(s["amount_kg"].as_f64().unwrap(), m.0, 1e-3))
+        .count();
+    assert!(differ > stays.len() / 2, "{stays:?}");
+
+    // CSV: two last columns, to their decimals.
+    let csv = String::from_utf8(download(&server, job, "csv").await).expect("UTF-8");
+    let lines: Vec<&str> = csv.lines().collect();
+    assert!(
+        lines[0].ends_with(",commanded,measured_kg,measured_rate"),
+        "{}",
+        lines[0]
+    );
+    assert_eq!(lines.len(), stays.len() + 1);
+    for (i, (line, (kg, rate))) in lines[1..].iter().zip(&measured).enumerate() {
+        let cells: Vec<f64> = line
+            .rsplit(',')
+            .take(2)
+            .map(|c| c.parse().expect("a number"))
+            .collect();
+        assert!(near(cells[1], *kg, 5e-5), "stay {i}: {line} vs {kg}");
+        assert!(near(cells[0], *rate, 5e-4), "stay {i}: {line} vs {rate}");
+    }
+
+    // GeoJSON: properties, exactly the JSON's.
+    let geo: Value =
+        serde_json::from_slice(&download(&server, job, "geojson").await).expect("json");
+    let features = geo["features"].as_array().expect("features");
+    assert_eq!(features.len(), stays.len());
+    for (feature, stay) in features.iter().zip(&stays) {
+        for key in ["measured_kg", "measured_rate"] {
+            assert_eq!(feature["properties"][key], stay[key], "{feature}");
+        }
+    }
+
+    // Shapefile, read by pyshp: meas_kg and meas_rate, to the .dbf's decimals.
+    let read = pyshp_read(
+        server.dir.path(),
+        &download(&server, job, "shapefile").await,
+    );
+    let fields = read["fields"].as_array().expect("fields");
+    assert_eq!(
+        fields[fields.len() - 3..],
+        [json!("commanded"), json!("meas_kg"), json!("meas_rate")],
+        "{read}"
+    );
+    let from_dbf = read["measured"].as_array().expect("measured records");
+    assert_eq!(from_dbf.len(), stays.len());
+    for (i, (got, (kg, rate))) in from_dbf.iter().zip(&measured).enumerate() {
+        let (got_kg, got_rate) = (got[0].as_f64().expect("kg"), got[1].as_f64().expect("rate"));
+        assert!(near(got_kg, *kg, 5e-5), "stay {i}: {got} vs {kg}");
+        assert!(near(got_rate, *rate, 5e-4), "stay {i}: {got} vs {rate}");
+    }
+
+    // TaskData, read by the isoxml package: the actual rate in DDI 7, as its own data
+    // dictionary scales it, and the commanded rate still in the setpoint, DDI 6.
+    let read = isoxml_read(server.dir.path(), &download(&server, job, "isoxml").await);
+    assert_eq!(read["warnings"], json!([]), "{read}");
+    let actual = read["logged"]
+        .as_array()
+        .expect("logged")
+        .iter()
+        .find(|v| v["ddi"] == "0007")
+        .unwrap_or_else(|| panic!("no DDI 7 logged: {read}"));
+    assert_eq!(
+        actual["name"], "Actual Mass Per Area Application Rate",
+        "{actual}"
+    );
+    assert_eq!(actual["unit"], "mg/m²", "{actual}");
+    let mg_per_m2 = actual["scale"].as_f64().expect("scale");
+    let records = read["values"].as_array().expect("records");
+    assert_eq!(records.len(), stays.len());
+    for (i, (record, stay)) in records.iter().zip(&stays).enumerate() {
+        // 100 mg/m² = 1 kg/ha, logged in whole mg/m².
+        let kg_ha = record["0007"].as_f64().expect("an actual rate") * mg_per_m2 / 100.0;
+        assert!(
+            near(kg_ha, measured[i].1, 0.005 + 1e-9),
+            "stay {i}: {record} vs {stay}"
+        );
+        let setpoint = record["0006"].as_f64().expect("a setpoint") / 100.0;
+        assert_eq!(
+            setpoint,
+            stay["rate"].as_f64().unwrap(),
+            "stay {i}: {record}"
+        );
+    }
+}
+
+#[tokio::test]
+async fn a_job_without_a_meter_has_no_measured_figure_in_any_format() {
+    let server = Server::start().await;
+    let (seeded, stays) = finished_job(&server).await;
+    let job = seeded.job_id;
+    assert!(stays.len() > 5, "{stays:?}");
+    let measured = |v: &Value| {
+        v.as_object()
+            .expect("an object")
+            .keys()
+            .any(|k| k.starts_with("measured"))
+    };
+    assert!(!stays.iter().any(measured), "{stays:?}");
+    let csv = String::from_utf8(download(&server, job, "csv").await).expect("UTF-8");
+    assert_eq!(
+        csv.lines().next(),
+        Some("pass,m,n,from_m,to_m,area_ha,rate,amount_kg,commanded")
+    );
+    let geo: Value =
+        serde_json::from_slice(&download(&server, job, "geojson").await).expect("json");
+    let features = geo["features"].as_array().expect("features");
+    assert_eq!(features.len(), stays.len());
+    assert!(
+        !features.iter().any(|f| measured(&f["properties"])),
+        "{geo}"
+    );
+    let read = pyshp_read(
+        server.dir.path(),
+        &download(&server, job, "shapefile").await,
+    );
+    assert_eq!(read["measured"], Value::Null, "{read}");
+    let fields = read["fields"].as_array().expect("fields");
+    assert!(
+        !fields
+            .iter()
+            .any(|f| f.as_str().unwrap().starts_with("meas")),
+        "{read}"
+    );
+    // No actual rate logged, neither mass (DDI 7) nor volume (DDI 2); the setpoint is.
+    let read = isoxml_read(server.dir.path(), &download(&server, job, "isoxml").await);
+    let logged: Vec<&str> = read["logged"]
+        .as_array()
+        .expect("logged")
+        .iter()
+        .map(|v| v["ddi"].as_str().expect("a DDI"))
+        .collect();
+    assert_eq!(logged, ["0006", "0051", "0074", "009E"], "{read}");
+    let records = read["values"].as_array().expect("records");
+    assert_eq!(records.len(), stays.len());
+    assert!(
+        records
+            .iter()
+            .all(|r| r.get("0007").is_none() && r.get("0002").is_none()),
+        "{read}"
+    );
 }
