@@ -702,9 +702,21 @@ mod tests {
         assert!(has_measured(&[stay(1, 150.0, (Some(0.0), None))]));
     }
 
+    /// What a TaskData zip holds, as the tests look at it.
+    struct Written {
+        /// The time log header's DDIs, in order.
+        ddis: Vec<u16>,
+        /// Each record's values, by DDI.
+        records: Vec<Vec<(u16, i32)>>,
+        /// `TASKDATA.XML`.
+        xml: String,
+        /// The prescription grid's highest cell.
+        highest: i32,
+    }
+
     /// The TaskData of a finished job of `stays` on a 2 x 2 field, its prescription
-    /// uniform in `unit`: its time log's header DDIs and its records' values by DDI.
-    fn time_log_of(unit: &str, stays: &[Stay]) -> (Vec<u16>, Vec<Vec<(u16, i32)>>, String, i32) {
+    /// uniform in `unit`.
+    fn time_log_of(unit: &str, stays: &[Stay]) -> Written {
         let grid = FieldGrid::new(GridSpec {
             cell_length_m: 40.0,
             cell_width_m: 3.6,
@@ -769,7 +781,12 @@ mod tests {
             .map(|c| i32::from_le_bytes(c.try_into().expect("4 bytes")))
             .max()
             .expect("cells");
-        (ddis, records, xml, highest)
+        Written {
+            ddis,
+            records,
+            xml,
+            highest,
+        }
     }
 
     #[test]
@@ -779,7 +796,12 @@ mod tests {
             stay(2, 160.0, (None, None)),
             stay(1, 150.0, (Some(9.0), Some(1e9))),
         ];
-        let (ddis, records, xml, highest) = time_log_of("kg/ha", &stays);
+        let Written {
+            ddis,
+            records,
+            xml,
+            highest,
+        } = time_log_of("kg/ha", &stays);
         assert_eq!(ddis, [6, 81, 116, 158, 7]);
         // kg/ha in mg/m²: x 100. The second stay measured nothing and the third's rate
         // does not fit the record: neither has an actual rate.
@@ -796,7 +818,7 @@ mod tests {
     #[test]
     fn a_job_without_measured_figures_logs_no_actual_rate() {
         let stays = [stay(1, 150.0, (None, None)), stay(2, 160.0, (None, None))];
-        let (ddis, records, ..) = time_log_of("kg/ha", &stays);
+        let Written { ddis, records, .. } = time_log_of("kg/ha", &stays);
         assert_eq!(ddis, [6, 81, 116, 158]);
         assert!(records.iter().all(|r| r.len() == 4), "{records:?}");
     }
@@ -805,7 +827,12 @@ mod tests {
     fn litres_are_logged_in_the_volume_ddis_at_their_resolution() {
         // 1 l/ha = 100 mm³/m², which DDIs 1 and 2 count in hundredths: 10,000.
         let stays = [stay(1, 150.0, (Some(2.0), Some(138.9)))];
-        let (ddis, records, xml, highest) = time_log_of("L/ha", &stays);
+        let Written {
+            ddis,
+            records,
+            xml,
+            highest,
+        } = time_log_of("L/ha", &stays);
         assert_eq!(ddis, [1, 80, 116, 158, 2]);
         assert_eq!(
             records[0],
