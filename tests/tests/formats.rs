@@ -827,6 +827,15 @@ async fn a_metered_job_carries_the_measured_figures_into_every_export() {
     let (job, stays) = metered_job(&server).await;
     assert!(stays.len() > 5, "{stays:?}");
     let measured: Vec<(f64, f64)> = stays.iter().map(measured_of).collect();
+    println!(
+        "{} stays; commanded and measured kg/ha: {:?}",
+        stays.len(),
+        stays
+            .iter()
+            .zip(&measured)
+            .map(|(s, m)| (s["rate"].as_f64().unwrap(), (m.1 * 10.0).round() / 10.0))
+            .collect::<Vec<_>>()
+    );
     // The meter's figures, not the commanded ones under another name.
     let differ = stays
         .iter()
