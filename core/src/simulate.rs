@@ -8,6 +8,13 @@
 //! as a bridge that snapshots its counters on a key press does, so the key's position is
 //! exact. It is deterministic for a seed: randomness is a seeded ChaCha generator passed
 //! in, never a global one, so tests and benchmarks replay the same tractor.
+//!
+//! A meter sensor does not turn with the wheel: the tractor leaves its count out, and
+//! [`meter`]'s drive, told the controller's commands, gives it.
+
+pub mod meter;
+
+pub use meter::{Flow, MeterDrive, MeterSpec, MeterSpecError, commanded_flow};
 
 use crate::job::{Input, KeyPress, Sample};
 use crate::odometry::{Implement, MAX_SENSORS, SensorCounts};
@@ -105,7 +112,7 @@ impl Default for Drive {
 /// What the simulated bridge sends next.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Emitted {
-    /// Counts per sensor, in the implement's sensor order.
+    /// Counts per sensor, in the implement's sensor order (none for a meter sensor).
     Sample(SensorCounts),
     /// A key press.
     Key(Key),
@@ -196,7 +203,9 @@ enum Segment {
 #[derive(Debug, Clone)]
 pub struct Simulator {
     drive: Drive,
-    metres_per_pulse: Vec<f64>,
+    /// Per sensor, the metres of wheel one pulse stands for; `None` for a meter sensor,
+    /// whose pulses are product, not distance.
+    metres_per_pulse: Vec<Option<f64>>,
     rng: ChaCha8Rng,
     segment: Segment,
     /// Ground metres into the current segment.
@@ -225,7 +234,7 @@ impl Simulator {
             metres_per_pulse: implement
                 .sensors()
                 .iter()
-                .map(|s| s.metres_per_pulse)
+                .map(|s| (!s.is_meter()).then_some(s.metres_per_pulse))
                 .collect(),
             rng: ChaCha8Rng::seed_from_u64(drive.seed),
             segment: Segment::Pass(0),
@@ -267,6 +276,7 @@ impl Simulator {
     fn counts(&self) -> SensorCounts {
         let mut counts = SensorCounts::default();
         for (i, mpp) in self.metres_per_pulse.iter().enumerate() {
+            let Some(mpp) = mpp else { continue };
             let pulses = (self.wheel_m / mpp).floor() as u64;
             // Truncating to 32 bits is exactly the wrap of a bridge's counter.
             counts.0[i] = Some(PulseCount(
