@@ -10,7 +10,9 @@
 //! ```
 //!
 //! `t_ms` is the microcontroller's millisecond clock since it started (Arduino's
-//! `millis()`); counts are unsigned 32-bit and may wrap. If `t_ms` ever goes backwards the
+//! `millis()`); counts are unsigned 32-bit and may wrap. A meter sensor (a shaft encoder
+//! on the metering drive, a flow meter) is one more named counter: its name goes in
+//! `--sensors` where its count stands in the line, like a wheel sensor's. If `t_ms` ever goes backwards the
 //! microcontroller restarted, which the bridge treats as `R`. The bridge answers rate
 //! commands on the same port, one a line:
 //!
@@ -205,6 +207,25 @@ mod tests {
         assert_eq!(r.read("R").expect("ok"), [Reading::Reset]);
         // After R the clock may start again from 0 without a second reset.
         assert_eq!(r.read("S 0 0 0").expect("ok").len(), 1);
+    }
+
+    #[test]
+    fn a_meter_is_one_more_named_counter() {
+        let mut r = LineReader::new(vec!["encoder".into(), "meter".into(), "proximity".into()]);
+        assert_eq!(
+            r.read("S 100 360 4294967295 30").expect("ok"),
+            [Reading::Sample {
+                t_ms: 100,
+                counts: [
+                    ("encoder".into(), 360),
+                    ("meter".into(), u32::MAX),
+                    ("proximity".into(), 30)
+                ]
+                .into()
+            }]
+        );
+        let err = r.read("S 200 361 x 30").expect_err("not a count");
+        assert!(err.message.contains("of meter"), "{}", err.message);
     }
 
     #[test]

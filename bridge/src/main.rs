@@ -13,8 +13,8 @@ use wheelgrid_bridge::line::command_line;
 use wheelgrid_bridge::source;
 use wheelgrid_bridge::spool::Spool;
 use wheelgrid_core::odometry::{Implement, ImplementSpec, MAX_SENSORS, SensorSpec};
-use wheelgrid_core::simulate::{self, Drive, Simulator};
-use wheelgrid_core::wire::{Command, PROTOCOL_EDGE};
+use wheelgrid_core::simulate::{self, Drive, MeterDrive, MeterSpec, MeterSpecError, Simulator};
+use wheelgrid_core::wire::{BridgeMessage, Command, PROTOCOL_EDGE};
 
 /// The wheelgrid sensor bridge: streams wheel pulses and driver keys to the server,
 /// buffering through network loss, and commands the rate controller from its own copy of
@@ -74,8 +74,9 @@ struct Cli {
 #[derive(Debug, Subcommand)]
 enum Source {
     /// Simulate a tractor working a field: a slipping wheel with every sensor on it,
-    /// pass_start and pass_end at the headlands, and with --poles a marker at every pole.
-    Simulate(SimulateArgs),
+    /// pass_start and pass_end at the headlands, and with --poles a marker at every pole;
+    /// with --meter a metering drive that follows the rate commands.
+    Simulate(Box<SimulateArgs>),
     /// Send a file of frames (as `simulate --print` writes them), paced by their clocks.
     Replay {
         /// The file.
@@ -89,7 +90,8 @@ enum Source {
     },
     /// Read the line protocol from standard input (see docs/bridge.md).
     Stdin {
-        /// The sensors whose counts each S line holds, in order.
+        /// The sensors whose counts each S line holds, in order (a meter sensor is one
+        /// more name).
         #[arg(long, default_value = "encoder,proximity", value_delimiter = ',')]
         sensors: Vec<String>,
     },
@@ -100,7 +102,8 @@ enum Source {
         /// Baud rate.
         #[arg(long, default_value_t = 115_200)]
         baud: u32,
-        /// The sensors whose counts each S line holds, in order.
+        /// The sensors whose counts each S line holds, in order (a meter sensor is one
+        /// more name).
         #[arg(long, default_value = "encoder,proximity", value_delimiter = ',')]
         sensors: Vec<String>,
     },
@@ -173,6 +176,45 @@ struct SimulateArgs {
     /// The boot epoch named in hello with --print.
     #[arg(long, default_value = "sim")]
     boot: String,
+    /// Simulate a metering drive with a meter sensor of this name: the drive follows the
+    /// rate commands the controller gets and its meter's count goes into every sample
+    /// (and the name into hello). No meter without it.
+    #[arg(long, value_name = "NAME")]
+    meter: Option<String>,
+    /// The product one meter pulse truly stands for, kg (what a perfect catch test finds).
+    #[arg(long, value_name = "KG", default_value_t = 0.01, requires = "meter")]
+    meter_kg_per_pulse: f64,
+    /// The drive's dead time from a command to its flow starting to change, seconds of
+    /// the drive's clock.
+    #[arg(
+        long,
+        value_name = "SECONDS",
+        default_value_t = 1.5,
+        requires = "meter"
+    )]
+    meter_delay: f64,
+    /// The drive's first-order lag after the dead time (its time constant), seconds of the
+    /// drive's clock: a step is half way at delay + lag ln 2.
+    #[arg(
+        long,
+        value_name = "SECONDS",
+        default_value_t = 0.8,
+        requires = "meter"
+    )]
+    meter_lag: f64,
+    /// How far the delivered flow wanders from the command, as a fraction (its standard
+    /// deviation, drifting over about a second).
+    #[arg(
+        long,
+        value_name = "FRACTION",
+        default_value_t = 0.02,
+        requires = "meter"
+    )]
+    meter_noise: f64,
+    /// The product in the hopper, kg: once that much has gone out the meter stops, as on
+    /// an empty hopper. Without it the hopper never empties.
+    #[arg(long, value_name = "KG", requires = "meter")]
+    hopper_kg: Option<f64>,
 }
 
 impl SimulateArgs {
@@ -188,6 +230,13 @@ impl SimulateArgs {
             sensors.push(SensorSpec::wheel(name, pulses_per_rev));
         }
         let primary_sensor = sensors.first().map(|s| s.name.clone()).unwrap_or_default();
+        let wheel_sensors = sensors.len();
+        if let Some(name) = &self.meter {
+            if sensors.iter().any(|s| &s.name == name) {
+                bail!("--meter: '{name}' is one of --sensors already");
+            }
+            sensors.push(SensorSpec::meter(name));
+        }
         // The working width changes nothing a bridge sends; any valid one will do.
         let spec = ImplementSpec {
             metering_delay_s: 0.0,
@@ -197,7 +246,39 @@ impl SimulateArgs {
             sensors,
             primary_sensor,
         };
-        Implement::new(&spec).map_err(|e| anyhow::anyhow!("{e}"))
+        Implement::new(&spec).map_err(|e| {
+            // A problem with the meter's name is one with --meter, not with the sensors.
+            let meter = format!("sensors[{wheel_sensors}]");
+            match e.0.iter().find(|p| p.field.starts_with(&meter)) {
+                Some(p) => anyhow::anyhow!("--meter: {}", p.message),
+                None => anyhow::anyhow!("{e}"),
+            }
+        })
+    }
+
+    /// The simulated metering drive, when `--meter` asks for one.
+    fn meter_drive(&self) -> anyhow::Result<Option<MeterDrive>> {
+        if self.meter.is_none() {
+            return Ok(None);
+        }
+        let spec = MeterSpec {
+            kg_per_pulse: self.meter_kg_per_pulse,
+            delay_s: self.meter_delay,
+            lag_s: self.meter_lag,
+            noise: self.meter_noise,
+            hopper_kg: self.hopper_kg,
+            seed: self.seed,
+        };
+        MeterDrive::new(spec).map(Some).map_err(|e| {
+            let flag = match e {
+                MeterSpecError::KgPerPulse(_) => "--meter-kg-per-pulse",
+                MeterSpecError::Delay(_) => "--meter-delay",
+                MeterSpecError::Lag(_) => "--meter-lag",
+                MeterSpecError::Noise(_) => "--meter-noise",
+                MeterSpecError::Hopper(_) => "--hopper-kg",
+            };
+            anyhow::anyhow!("{flag}: {e}")
+        })
     }
 
     fn drive(&self) -> anyhow::Result<Drive> {
@@ -275,10 +356,18 @@ impl CommandSink for SerialSink {
 fn print_frames(args: &SimulateArgs) -> anyhow::Result<()> {
     let implement = args.implement()?;
     let drive = args.drive()?;
+    // No controller is commanded here, so a meter never turns: its count stays 0.
+    let mut meter = args.meter.clone().zip(args.meter_drive()?);
     let mut out = BufWriter::new(std::io::stdout().lock());
     writeln!(out, "{}", simulate::hello(&implement, &args.boot).to_json())?;
     for step in Simulator::new(&implement, drive) {
-        writeln!(out, "{}", step.to_frame(&implement).to_json())?;
+        let mut frame = step.to_frame(&implement);
+        if let (BridgeMessage::Sample(sample), Some((name, drive))) = (&mut frame, &mut meter) {
+            sample
+                .counts
+                .insert(name.clone(), drive.advance(step.t_ms).0);
+        }
+        writeln!(out, "{}", frame.to_json())?;
     }
     out.flush()?;
     Ok(())
@@ -324,6 +413,19 @@ async fn stream(cli: Cli) -> anyhow::Result<()> {
             let implement = args.implement()?;
             let drive = args.drive()?;
             dip = dip_of(args);
+            // The drive hears every command the controller gets, through a tap on its sink.
+            let meter = match (args.meter.clone(), args.meter_drive()?) {
+                (Some(name), Some(drive)) => {
+                    let (tap, commands) = source::MeterTap::new(sink);
+                    sink = Box::new(tap);
+                    Some(source::SimMeter {
+                        name,
+                        drive,
+                        commands,
+                    })
+                }
+                _ => None,
+            };
             // The simulated counters start from 0: a new boot epoch.
             spool.new_boot()?;
             let speedup = args.speedup;
@@ -332,7 +434,8 @@ async fn stream(cli: Cli) -> anyhow::Result<()> {
             let waits = waits.clone();
             tokio::spawn(async move {
                 source::wait_for_job(Some(waits)).await;
-                if let Err(e) = source::simulate(implement, drive, speedup, tx.clone()).await {
+                let run = source::simulate_metered(implement, drive, speedup, tx.clone(), meter);
+                if let Err(e) = run.await {
                     tracing::error!("simulator: {e:#}");
                 }
                 let _ = tx.send(ToEdge::SourceEnded);
