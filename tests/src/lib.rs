@@ -1019,6 +1019,89 @@ pub fn isoxml_read(dir: &Path, zip: &[u8]) -> Value {
     serde_json::from_slice(&out.stdout).expect("json")
 }
 
+/// The study's implement with a meter sensor, `meter`, for the whole implement.
+pub fn metered_implement() -> Value {
+    let mut implement = paper_implement();
+    implement["name"] = serde_json::json!("2BFJ-6 metered");
+    implement["sensors"]
+        .as_array_mut()
+        .expect("sensors")
+        .push(serde_json::json!({"name": "meter", "kind": "meter"}));
+    implement
+}
+
+/// One message of a device's log as the server stored it, with one sensor's count.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Logged {
+    /// Its seq.
+    pub seq: u64,
+    /// Its `t_ms`.
+    pub t_ms: u64,
+    /// The key, for a key.
+    pub key: Option<String>,
+    /// The sensor's count, for a sample that carried it.
+    pub count: Option<u32>,
+}
+
+impl Server {
+    /// [`Server::seed_job`] on [`metered_implement`].
+    pub async fn seed_metered_job(&self, coefficient: f64) -> Seeded {
+        let field = serde_json::json!({"name": "Strip", "cell_length_m": 40, "cell_width_m": 3.6, "cells_along": 7,
+            "cells_across": 2, "origin": {"lat": 43.83, "lon": 125.35, "bearing_deg": 12.5}});
+        self.seed_job_on(field, prescription(), metered_implement(), coefficient)
+            .await
+    }
+
+    /// The device's log, sample and key rows in order, each with the count it holds for
+    /// `sensor`. Read from the database: no API gives a log's raw counts, and the log is
+    /// the record jobs are computed from, so it is what the server received.
+    pub async fn logged(&self, device_id: i64, sensor: &str) -> Vec<Logged> {
+        use sqlx::Row;
+        sqlx::any::install_default_drivers();
+        let db = sqlx::AnyPool::connect(&self.database).await.expect("open");
+        let rows = sqlx::query(
+            "SELECT b.sensors, l.seq, l.t_ms, l.key, l.c0, l.c1, l.c2, l.c3, l.c4, l.c5, l.c6, l.c7 \
+             FROM device_log l JOIN device_boots b ON b.id = l.boot_id \
+             WHERE l.device_id = $1 AND l.kind IN (1, 2) ORDER BY l.id",
+        )
+        .bind(device_id)
+        .fetch_all(&db)
+        .await
+        .expect("the log");
+        db.close().await;
+        rows.iter()
+            .map(|row| {
+                let sensors: Vec<String> =
+                    serde_json::from_str(&row.get::<String, _>(0)).expect("a boot's sensors");
+                let count = sensors
+                    .iter()
+                    .position(|s| s == sensor)
+                    .and_then(|i| row.get::<Option<i64>, _>(4 + i))
+                    .map(|c| u32::try_from(c).expect("a 32-bit count"));
+                Logged {
+                    seq: row.get::<i64, _>(1) as u64,
+                    t_ms: row.get::<i64, _>(2) as u64,
+                    key: row.get(3),
+                    count,
+                }
+            })
+            .collect()
+    }
+}
+
+/// The rate commands a bridge wrote to standard output, in order.
+pub fn commands_of(out: &Output) -> Vec<wheelgrid_core::wire::Command> {
+    stdout(out)
+        .lines()
+        .filter_map(|line| {
+            match serde_json::from_str::<wheelgrid_core::wire::ServerMessage>(line) {
+                Ok(wheelgrid_core::wire::ServerMessage::Command(c)) => Some(c),
+                _ => None,
+            }
+        })
+        .collect()
+}
+
 /// Runs `wheelgrid-bridge` with arguments; the device token in its environment.
 pub fn bridge_command(
     token: &str,
