@@ -256,6 +256,25 @@ impl SimulateArgs {
         })
     }
 
+    /// The simulated metering drive, when `--meter` asks for one, and the controller's
+    /// `sink` with the drive listening in on it: the drive hears every command the
+    /// controller gets.
+    fn sim_meter(
+        &self,
+        sink: Box<dyn CommandSink>,
+    ) -> anyhow::Result<(Box<dyn CommandSink>, Option<source::SimMeter>)> {
+        let (Some(name), Some(drive)) = (self.meter.clone(), self.meter_drive()?) else {
+            return Ok((sink, None));
+        };
+        let (tap, commands) = source::MeterTap::new(sink);
+        let meter = source::SimMeter {
+            name,
+            drive,
+            commands,
+        };
+        Ok((Box::new(tap), Some(meter)))
+    }
+
     /// The simulated metering drive, when `--meter` asks for one.
     fn meter_drive(&self) -> anyhow::Result<Option<MeterDrive>> {
         if self.meter.is_none() {
@@ -413,19 +432,8 @@ async fn stream(cli: Cli) -> anyhow::Result<()> {
             let implement = args.implement()?;
             let drive = args.drive()?;
             dip = dip_of(args);
-            // The drive hears every command the controller gets, through a tap on its sink.
-            let meter = match (args.meter.clone(), args.meter_drive()?) {
-                (Some(name), Some(drive)) => {
-                    let (tap, commands) = source::MeterTap::new(sink);
-                    sink = Box::new(tap);
-                    Some(source::SimMeter {
-                        name,
-                        drive,
-                        commands,
-                    })
-                }
-                _ => None,
-            };
+            let (tapped, meter) = args.sim_meter(sink)?;
+            sink = tapped;
             // The simulated counters start from 0: a new boot epoch.
             spool.new_boot()?;
             let speedup = args.speedup;
