@@ -146,6 +146,16 @@ pub struct SectionSpec {
 }
 
 impl ImplementSpec {
+    /// The names of the sensors on the ground wheel, in order: the ones a calibration
+    /// measures and a job corrects (a meter counts product, not distance).
+    pub fn wheel_sensor_names(&self) -> Vec<String> {
+        self.sensors
+            .iter()
+            .filter(|s| s.kind == SensorKind::Wheel)
+            .map(|s| s.name.clone())
+            .collect()
+    }
+
     /// The study's implement: a 3.6 m applicator on a 0.62 m ground wheel carrying a
     /// 360-line encoder and a 30-pin proximity switch, positioned by the proximity
     /// switch (which the study recommends as the cheaper of two equally good sensors).

@@ -14,6 +14,7 @@ use wheelgrid_bridge::edge::ToEdge;
 use wheelgrid_bridge::spool::Spool;
 use wheelgrid_core::odometry::{Implement, ImplementSpec};
 use wheelgrid_core::simulate;
+use wheelgrid_core::simulate::meter::{MeterDrive, MeterSpec};
 use wheelgrid_core::wire::Command;
 
 /// Counts the commands the simulated rate controller is given.
@@ -61,9 +62,28 @@ pub(crate) fn start(args: &DemoArgs, base: &str, farm: &Farm) -> anyhow::Result<
     let speedup = args.speedup;
     let source = tx.clone();
     let (known, waits) = tokio::sync::watch::channel(false);
+    // The metering drive follows every command the controller gets, 1.5 s late and with
+    // a 0.8 s lag, and its meter counts into each sample.
+    let controller = Controller::default();
+    let (tap, commands) = wheelgrid_bridge::source::MeterTap::new(Box::new(controller.clone()));
+    let meter = wheelgrid_bridge::source::SimMeter {
+        name: "meter".into(),
+        drive: MeterDrive::new(MeterSpec {
+            seed: args.seed,
+            ..MeterSpec::default()
+        })?,
+        commands,
+    };
     tokio::spawn(async move {
         wheelgrid_bridge::source::wait_for_job(Some(waits)).await;
-        let _ = wheelgrid_bridge::source::simulate(implement, drive, speedup, source.clone()).await;
+        let _ = wheelgrid_bridge::source::simulate_metered(
+            implement,
+            drive,
+            speedup,
+            source.clone(),
+            Some(meter),
+        )
+        .await;
         let _ = source.send(ToEdge::SourceEnded);
     });
     let scale = if speedup > 0.0 { speedup } else { 1.0 };
@@ -79,7 +99,7 @@ pub(crate) fn start(args: &DemoArgs, base: &str, farm: &Farm) -> anyhow::Result<
     let config = ClientConfig {
         server: base.to_string(),
         token: farm.device_token.clone(),
-        sensors: vec!["encoder".into(), "proximity".into()],
+        sensors: vec!["encoder".into(), "proximity".into(), "meter".into()],
         drain_timeout: Duration::from_secs(60),
         max_backoff: Duration::from_secs(2),
         trusted_link: false,
@@ -89,12 +109,11 @@ pub(crate) fn start(args: &DemoArgs, base: &str, farm: &Farm) -> anyhow::Result<
     };
     let mut spool = Spool::in_memory();
     spool.new_boot()?;
-    let controller = Controller::default();
     let bridge = tokio::spawn(wheelgrid_bridge::run(wheelgrid_bridge::Bridge {
         config,
         spool,
         dir: None,
-        sink: Box::new(controller.clone()),
+        sink: Box::new(tap),
         latency_log: None,
         to_edge: tx,
         events: rx,
@@ -165,6 +184,17 @@ pub(crate) async fn report(api: &Api, job_id: i64, commands: u64) -> anyhow::Res
         done["area_ha"].as_f64().unwrap_or(0.0),
         done["amount_kg"].as_f64().unwrap_or(0.0),
     );
+    if let Some(measured) = done["measured_kg"].as_f64() {
+        let commanded = done["amount_kg"].as_f64().unwrap_or(0.0);
+        println!(
+            "the meter measured {measured:.1} kg against {commanded:.1} kg commanded ({:+.1} %); its response time (T50) {}",
+            (measured / commanded - 1.0) * 100.0,
+            done["measured_delay_s"].as_f64().map_or("not measured".into(), |t| format!(
+                "{t:.2} s over {} rate changes",
+                done["measured_delay_changes"]
+            ))
+        );
+    }
     if done["warnings"].as_array().is_some_and(|w| !w.is_empty()) {
         println!("warnings: {}", done["warnings"]);
     }

@@ -86,19 +86,32 @@ async fn field(api: &Api, tag: &str) -> anyhow::Result<(i64, f64)> {
     Ok((field_id, prescribed_kg))
 }
 
-/// The study's implement, the 2BFJ-6 with an encoder and a proximity sensor.
+/// The study's implement, the 2BFJ-6 with an encoder and a proximity sensor, and a meter
+/// on its feed roller with two catch tests (docs/method.md section 12).
 async fn implement(api: &Api, tag: &str) -> anyhow::Result<i64> {
     let (implement_id, _) = api
         .create(
             "/api/v1/implements",
             json!({"name": format!("2BFJ-6 (the study's) {tag}"),
                 "working_width_m": 3.6, "wheel_diameter_m": 0.62,
-                "sensors": [{"name": "encoder", "pulses_per_rev": 360}, {"name": "proximity", "pulses_per_rev": 30}],
+                "sensors": [{"name": "encoder", "pulses_per_rev": 360}, {"name": "proximity", "pulses_per_rev": 30},
+                    {"name": "meter", "kind": "meter"}],
                 "primary_sensor": "proximity"}),
         )
         .await?;
+    // The roller turned while the product was caught in a bucket and weighed, twice.
+    for (pulses, kg) in CATCH_TESTS {
+        api.create(
+            &format!("/api/v1/implements/{implement_id}/catch-tests"),
+            json!({"pulses": pulses, "kg": kg}),
+        )
+        .await?;
+    }
     Ok(implement_id)
 }
+
+/// The demo implement's catch tests: about the simulated drive's 0.01 kg a pulse.
+const CATCH_TESTS: [(u32, f64); 2] = [(2_500, 25.1), (2_480, 24.7)];
 
 /// The study's calibration of the implement, poles every 25 m, with its runs.
 async fn calibration(api: &Api, tag: &str, implement_id: i64) -> anyhow::Result<i64> {

@@ -386,5 +386,8 @@ async fn the_demo_works_a_whole_field_and_again_on_the_same_database() {
             text.contains("finished: 140 stays, 2.010 ha worked"),
             "{text}"
         );
+        // Its implement has a meter and a catch test: the report says what it measured.
+        assert!(text.contains("the meter measured"), "{text}");
+        assert!(text.contains("its response time (T50)"), "{text}");
     }
 }

@@ -20,6 +20,7 @@
 
 pub(crate) mod fleet;
 
+use wheelgrid_core::odometry::ImplementSpec;
 use crate::db::{self, Db, jobs::JobRow, jobs::JobStatus, jobs::NewJob};
 use crate::error::{AppError, AppResult};
 use crate::live::engine::Request;
@@ -320,7 +321,7 @@ impl StartJob {
         let spec = implement.as_ref().map(|i| i.spec()).transpose()?;
         let sensors: Vec<String> = spec
             .as_ref()
-            .map(|s| s.sensors.iter().map(|s| s.name.clone()).collect())
+            .map(ImplementSpec::wheel_sensor_names)
             .unwrap_or_default();
         let primary = spec
             .as_ref()
@@ -542,12 +543,7 @@ impl RecomputeJob {
     ) -> AppResult<RecomputeJob> {
         let row = load(state, job_id).await?;
         let setup = row.setup()?;
-        let sensors: Vec<String> = setup
-            .implement
-            .sensors
-            .iter()
-            .map(|s| s.name.clone())
-            .collect();
+        let sensors = setup.implement.wheel_sensor_names();
         let mut c = Checker::new();
         if body.coefficient.is_none() && body.calibration_id.is_none() {
             c.problem(

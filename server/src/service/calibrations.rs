@@ -186,7 +186,8 @@ pub(crate) async fn create(state: &AppState, body: CalibrationBody) -> AppResult
         }
     };
     let sensors: Vec<String> = match &implement {
-        Some(row) => row.spec()?.sensors.into_iter().map(|s| s.name).collect(),
+        // A meter counts product, not distance: a calibration is of the wheel's sensors.
+        Some(row) => row.spec()?.wheel_sensor_names(),
         None => body.coefficients.keys().cloned().collect(),
     };
     let spec = CalibrationSpec {
