@@ -172,6 +172,7 @@ fn schemas() -> Map<String, Value> {
     generator.subschema_for::<implements::CatchTestView>();
     generator.subschema_for::<devices::DeviceBody>();
     generator.subschema_for::<devices::DeviceView>();
+    generator.subschema_for::<devices::CountsView>();
     generator.subschema_for::<service::calibrations::CalibrationBody>();
     generator.subschema_for::<service::calibrations::RenameBody>();
     generator.subschema_for::<calibrations::CalibrationSummary>();

@@ -151,3 +151,56 @@ pub(crate) async fn revoke(State(state): State<AppState>, Id(id): Id) -> AppResu
     }
     Ok(StatusCode::NO_CONTENT)
 }
+
+/// A connected device's latest counts, as the API answers them.
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+#[schemars(rename = "DeviceCounts")]
+pub(crate) struct CountsView {
+    /// The device.
+    pub device_id: i64,
+    /// The bridge's boot the counts belong to: counts start again with a new boot, so
+    /// two readings make a difference only within one boot.
+    pub boot: String,
+    /// The bridge's clock at the sample, ms.
+    pub t_ms: i64,
+    /// When the server received it, ms since the epoch.
+    pub received_ms: i64,
+    /// The cumulative count of each sensor the sample gave (unsigned 32-bit: the
+    /// difference of two readings is taken modulo 2^32).
+    pub counts: std::collections::BTreeMap<String, i64>,
+}
+
+/// `GET /api/v1/devices/{id}/counts`: the latest sample's counts of a connected device,
+/// read from what its log holds (a catch test reads the meter's count at its start and
+/// at its end); 409 when it is not connected or has sent none.
+pub(crate) async fn counts(
+    State(state): State<AppState>,
+    Id(id): Id,
+) -> AppResult<Json<CountsView>> {
+    let row = db::devices::get(&state.db.read, id)
+        .await?
+        .ok_or_else(|| AppError::not_found("device", id))?;
+    if !state.hub.device_status(id).connected {
+        return Err(AppError::Conflict(format!(
+            "device {} ({}) is not connected: start its bridge first",
+            id, row.name
+        )));
+    }
+    let sample = db::devices::latest_sample(&state.db.read, id)
+        .await?
+        .ok_or_else(|| AppError::Conflict(format!("device {id} has sent no counts yet")))?;
+    let sensors: Vec<String> = serde_json::from_str(&sample.sensors)
+        .map_err(|e| db::Corrupt::new("device boot", id, e))?;
+    let counts = sensors
+        .into_iter()
+        .zip(sample.slots())
+        .filter_map(|(name, count)| Some((name, count?)))
+        .collect();
+    Ok(Json(CountsView {
+        device_id: id,
+        boot: sample.boot,
+        t_ms: sample.t_ms,
+        received_ms: sample.received_ms,
+        counts,
+    }))
+}

@@ -139,6 +139,7 @@ pub(crate) const ROUTES: &[Route] = &[
     route!(GET "/api/v1/devices" => devices::list, VIEW, "devices", "List devices (bridges)", None, 200, Some("Device[]")),
     route!(POST "/api/v1/devices" => devices::create, ADMIN, "devices", "Register a device; the answer holds its token, shown once", Some("NewDevice"), 201, Some("Device")),
     route!(GET "/api/v1/devices/{id}" => devices::get, VIEW, "devices", "One device", None, 200, Some("Device")),
+    route!(GET "/api/v1/devices/{id}/counts" => devices::counts, VIEW, "devices", "The latest cumulative counts of a connected device's sensors, by name (409 when not connected)", None, 200, Some("DeviceCounts")),
     route!(PUT "/api/v1/devices/{id}" => devices::rename, ADMIN, "devices", "Rename a device", Some("NewDevice"), 200, Some("Device")),
     route!(DELETE "/api/v1/devices/{id}" => devices::revoke, ADMIN, "devices", "Revoke a device's token", None, 204, None),
     route!(GET "/api/v1/calibrations" => calibrations::list, VIEW, "calibrations", "List calibration and validation setups", None, 200, Some("CalibrationListItem[]")),

@@ -93,3 +93,56 @@ pub fn is_revoked(db: &LogDb, id: i64) -> LogResult<bool> {
         None => Ok(true),
     }
 }
+
+/// A device's latest sample, with the boot it came in: slot `i` (`c0` to `c7`) holds the
+/// count of the boot's `sensors[i]`.
+#[derive(Debug, Clone, FromRow)]
+pub struct LatestSample {
+    /// The boot's name (counts start again with a new one).
+    pub boot: String,
+    /// The boot's sensors, a JSON array of names.
+    pub sensors: String,
+    /// The bridge's clock.
+    pub t_ms: i64,
+    /// When the server received it, ms since the epoch.
+    pub received_ms: i64,
+    /// Slot 0.
+    pub c0: Option<i64>,
+    /// Slot 1.
+    pub c1: Option<i64>,
+    /// Slot 2.
+    pub c2: Option<i64>,
+    /// Slot 3.
+    pub c3: Option<i64>,
+    /// Slot 4.
+    pub c4: Option<i64>,
+    /// Slot 5.
+    pub c5: Option<i64>,
+    /// Slot 6.
+    pub c6: Option<i64>,
+    /// Slot 7.
+    pub c7: Option<i64>,
+}
+
+impl LatestSample {
+    /// The counts, slot by slot.
+    pub fn slots(&self) -> [Option<i64>; 8] {
+        [
+            self.c0, self.c1, self.c2, self.c3, self.c4, self.c5, self.c6, self.c7,
+        ]
+    }
+}
+
+/// A device's latest stored sample (a read beside the log writer, which it never waits
+/// for: what the writer has committed).
+pub async fn latest_sample(pool: &Pool, device_id: i64) -> sqlx::Result<Option<LatestSample>> {
+    sqlx::query_as(
+        "SELECT b.name AS boot, b.sensors, l.t_ms, l.received_ms, \
+         l.c0, l.c1, l.c2, l.c3, l.c4, l.c5, l.c6, l.c7 \
+         FROM device_log l JOIN device_boots b ON b.id = l.boot_id \
+         WHERE l.device_id = $1 AND l.kind = 1 ORDER BY l.id DESC LIMIT 1",
+    )
+    .bind(device_id)
+    .fetch_optional(pool)
+    .await
+}
