@@ -160,6 +160,9 @@ pub(crate) struct SensorView {
     /// A meter's section, when it meters one.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub section: Option<u32>,
+    /// A meter's plausibility bound, pulses a second, when it gives one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_pulses_per_s: Option<u32>,
 }
 
 impl ImplementBody {
@@ -213,16 +216,10 @@ async fn view(state: &AppState, row: &ImplementRow) -> AppResult<ImplementView> 
         view.catch_test_unit = Some(f.unit);
         view.catch_tests = Some(f.tests);
         view.kg_per_pulse_spread = Some(f.spread);
-        if f.apart() {
+        if let Some(message) = f.apart_warning() {
             view.warnings.push(ImplementWarning {
                 code: ImplementWarningCode::CatchTestsApart,
-                message: format!(
-                    "the {} catch tests that count differ by {:.1} % (more than {} %): weigh again, \
-                     and remove the test that was off",
-                    f.tests,
-                    f.spread * 100.0,
-                    metering::TESTS_APART * 100.0
-                ),
+                message,
             });
         }
     }
@@ -236,6 +233,7 @@ async fn view(state: &AppState, row: &ImplementRow) -> AppResult<ImplementView> 
 impl ImplementRow {
     fn plain_view(&self) -> AppResult<ImplementView> {
         let implement = self.implement()?;
+        let spec = self.spec()?;
         Ok(ImplementView {
             id: self.id,
             name: self.name.clone(),
@@ -244,12 +242,14 @@ impl ImplementRow {
             sensors: implement
                 .sensors()
                 .iter()
-                .map(|s| SensorView {
+                .zip(&spec.sensors)
+                .map(|(s, given)| SensorView {
                     name: s.name.clone(),
                     pulses_per_rev: s.pulses_per_rev,
                     metres_per_pulse: s.metres_per_pulse,
                     kind: s.kind,
                     section: s.section,
+                    max_pulses_per_s: given.max_pulses_per_s,
                 })
                 .collect(),
             primary_sensor: self.primary_sensor.clone(),

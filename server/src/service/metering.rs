@@ -108,6 +108,19 @@ impl CatchFigures {
     pub(crate) fn apart(&self) -> bool {
         self.spread > TESTS_APART
     }
+
+    /// What the operator is told when they are.
+    pub(crate) fn apart_warning(&self) -> Option<String> {
+        self.apart().then(|| {
+            format!(
+                "the {} catch tests that count are {:.1} % apart (more than {} %): weigh again, \
+                 and remove the test that was off",
+                self.tests,
+                self.spread * 100.0,
+                TESTS_APART * 100.0
+            )
+        })
+    }
 }
 
 /// The figures of the tests counting for meter `meter`; `None` when none counts.
@@ -181,7 +194,7 @@ pub(crate) fn check(
     };
     let mut c = Checker::new();
     let pulses = body.pulses;
-    if !(pulses.is_finite() && pulses >= 1.0 && pulses <= MAX_PULSES && pulses.fract() == 0.0) {
+    if !((1.0..=MAX_PULSES).contains(&pulses) && pulses.fract() == 0.0) {
         c.problem(
             "pulses",
             "must be a whole number of pulses, 1 to 1000000000",
@@ -204,7 +217,7 @@ pub(crate) fn check(
     };
     if amount.is_nan() {
         // Told above.
-    } else if !(amount.is_finite() && amount > 0.0 && amount <= MAX_AMOUNT) {
+    } else if !(amount > 0.0 && amount <= MAX_AMOUNT) {
         c.problem(field, "must be more than 0 and at most 10000");
     } else if let Some(other) = tests
         .iter()
