@@ -43,6 +43,11 @@ const FILES: &[(&str, &str, &str)] = &[
         include_str!("../../../web/static/job.js"),
     ),
     (
+        "implement.js",
+        "text/javascript; charset=utf-8",
+        include_str!("../../../web/static/implement.js"),
+    ),
+    (
         "jobs.js",
         "text/javascript; charset=utf-8",
         include_str!("../../../web/static/jobs.js"),

@@ -10,6 +10,7 @@
 //! and who is signed in.
 
 mod assets;
+mod implement;
 mod views;
 
 use crate::auth::{self, Principal, Role, SESSION_LIFETIME_MS, cookie, new_secret};
@@ -244,7 +245,7 @@ pub(crate) fn router(state: &AppState) -> Router<AppState> {
         .route("/fields/{id}", get(field_page))
         .route("/fields/{id}/edit", get(field_edit))
         .route("/implements", get(implements_page))
-        .route("/implements/{id}", get(implement_page))
+        .route("/implements/{id}", get(implement::implement_page))
         .route("/devices", get(devices_page))
         .route("/users", get(users_page))
         .route("/tokens", get(tokens_page))
@@ -547,18 +548,6 @@ async fn implements_page(Page { state, me }: Page) -> PageResult {
         chrome: chrome(&me, "Implements"),
         implements: implements.iter().map(ImplementItem::of).collect(),
         form: ImplementForm::new_implement(),
-    })
-}
-
-async fn implement_page(Page { state, me }: Page, Path(id): Path<i64>) -> PageResult {
-    let implement = db::implements::get(&state.db.read, id)
-        .await?
-        .ok_or_else(|| AppError::not_found("implement", id))?;
-    html(ImplementPage {
-        chrome: chrome(&me, implement.name.clone()),
-        implement: ImplementItem::of(&implement),
-        form: ImplementForm::edit(&implement),
-        calibrations: implement.calibrations,
     })
 }
 

@@ -7,6 +7,7 @@ use crate::service::calibrations::CalibrationView;
 use crate::service::job_view::JobView;
 use askama::Template;
 use wheelgrid_core::calibration::PLAUSIBLE_DEVIATION;
+use wheelgrid_core::odometry::{SensorKind, SensorSpec};
 
 /// JSON for a `<script type="application/json">`, with `<` escaped so no value can end
 /// the script element.
@@ -14,7 +15,7 @@ pub(super) fn script_json(value: &serde_json::Value) -> String {
     value.to_string().replace('<', "\\u003c")
 }
 
-fn when(ms: Option<i64>) -> String {
+pub(super) fn when(ms: Option<i64>) -> String {
     match ms {
         None => "never".into(),
         Some(ms) => {
@@ -132,7 +133,10 @@ impl ImplementItem {
             wheel: format!("{} m", i.wheel_diameter_m),
             sensors: sensors
                 .iter()
-                .map(|s| format!("{} ({} pulses/rev)", s.name, s.pulses_per_rev))
+                .map(|s| match s.kind {
+                    SensorKind::Wheel => format!("{} ({} pulses/rev)", s.name, s.pulses_per_rev),
+                    SensorKind::Meter => format!("{} (the meter)", s.name),
+                })
                 .collect::<Vec<_>>()
                 .join(", "),
             primary: i.primary_sensor.clone(),
@@ -627,16 +631,6 @@ pub(super) struct ImplementsPage {
     pub form: ImplementForm,
 }
 
-#[derive(Template)]
-#[template(path = "implement.html")]
-pub(super) struct ImplementPage {
-    pub chrome: Chrome,
-    pub implement: ImplementItem,
-    pub form: ImplementForm,
-    /// Calibrations measured with its wheel and sensors: those cannot change.
-    pub calibrations: i64,
-}
-
 /// The implement form's values: a new implement's suggestions, or one being edited.
 pub(super) struct ImplementForm {
     pub api: String,
@@ -645,13 +639,51 @@ pub(super) struct ImplementForm {
     pub name: String,
     pub width: String,
     pub wheel: String,
-    /// Two sensor slots: name and pulses per revolution.
-    pub sensors: Vec<(String, String)>,
+    /// The sensor slots: the implement's, and one more while there is room.
+    pub sensors: Vec<SensorSlot>,
     pub primary: String,
     /// Seconds from a command to the rate on the ground.
     pub delay: String,
     /// The sections' widths, separated by spaces.
     pub sections: String,
+}
+
+/// One sensor of the implement form: what the API's sensor shape holds, as typed.
+#[derive(Debug, Clone)]
+pub(super) struct SensorSlot {
+    pub name: String,
+    pub pulses: String,
+    /// Whether it counts the metering drive rather than the ground wheel.
+    pub meter: bool,
+    /// A meter's section (0-based), kept as it is.
+    pub section: Option<u32>,
+    /// A meter's plausibility bound, kept as it is.
+    pub max_pulses_per_s: Option<u32>,
+}
+
+impl SensorSlot {
+    fn of(s: &SensorSpec) -> SensorSlot {
+        SensorSlot {
+            name: s.name.clone(),
+            pulses: match (s.kind, s.pulses_per_rev) {
+                (SensorKind::Meter, 0) => String::new(),
+                (_, p) => p.to_string(),
+            },
+            meter: s.kind == SensorKind::Meter,
+            section: s.section,
+            max_pulses_per_s: s.max_pulses_per_s,
+        }
+    }
+
+    fn empty() -> SensorSlot {
+        SensorSlot {
+            name: String::new(),
+            pulses: String::new(),
+            meter: false,
+            section: None,
+            max_pulses_per_s: None,
+        }
+    }
 }
 
 impl ImplementForm {
@@ -664,8 +696,9 @@ impl ImplementForm {
             width: "3.6".into(),
             wheel: "0.62".into(),
             sensors: vec![
-                ("encoder".into(), "360".into()),
-                ("proximity".into(), "30".into()),
+                SensorSlot::of(&SensorSpec::wheel("encoder", 360)),
+                SensorSlot::of(&SensorSpec::wheel("proximity", 30)),
+                SensorSlot::empty(),
             ],
             primary: "proximity".into(),
             delay: "0".into(),
@@ -674,13 +707,10 @@ impl ImplementForm {
     }
 
     pub(super) fn edit(i: &db::implements::ImplementRow) -> ImplementForm {
-        let specs: Vec<wheelgrid_core::odometry::SensorSpec> =
-            serde_json::from_str(&i.sensors).unwrap_or_default();
-        let mut sensors: Vec<(String, String)> = specs
-            .iter()
-            .map(|s| (s.name.clone(), s.pulses_per_rev.to_string()))
-            .collect();
-        sensors.resize(sensors.len().max(2), (String::new(), String::new()));
+        let specs: Vec<SensorSpec> = serde_json::from_str(&i.sensors).unwrap_or_default();
+        let mut sensors: Vec<SensorSlot> = specs.iter().map(SensorSlot::of).collect();
+        let slots = (sensors.len() + 1).clamp(2, wheelgrid_core::odometry::MAX_SENSORS);
+        sensors.resize_with(slots.max(sensors.len()), SensorSlot::empty);
         ImplementForm {
             api: format!("PUT /api/v1/implements/{}", i.id),
             then: "/implements".into(),
