@@ -141,8 +141,13 @@ async fn every_implement_rule_has_its_case() {
             vec!["primary_sensor"],
         ),
         (
-            with(paper_implement(), "sensors", json!([{"name": "encoder"}])),
-            vec!["sensors[0]"],
+            // A wheel sensor needs its pulses a revolution (a meter sensor does not).
+            with(
+                paper_implement(),
+                "sensors",
+                json!([{"name": "encoder"}, {"name": "proximity", "pulses_per_rev": 30}]),
+            ),
+            vec!["sensors[0].pulses_per_rev"],
         ),
     ];
     for (body, fields) in cases {
