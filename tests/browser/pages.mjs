@@ -480,6 +480,20 @@ await step("an implement's sections are typed in one box, and a boom's live map 
   assert.ok(stays.length > 0 && stays.every((s) => [0, 1, 2].includes(s.section)), "every stay is a section's");
 });
 
+await step("an implement with a meter takes a catch test on its page, and shows the product per pulse", async () => {
+  await page.goto(`${BASE}/implements`);
+  await page.getByLabel("Name", { exact: true }).fill("Spinner (catch test)");
+  await page.getByLabel("Sensor 3 name (optional)").fill("roller");
+  await page.getByLabel("Sensor 3 counts").selectOption("meter");
+  await page.getByRole("button", { name: "Add implement" }).click();
+  await page.getByRole("link", { name: "Spinner (catch test)" }).click();
+  await page.getByLabel(/^Pulses/).fill("2500");
+  await page.getByLabel(/^Product caught/).fill("21");
+  await page.getByRole("button", { name: "Record the catch test" }).click();
+  await page.locator("#catch-tests tbody tr").waitFor();
+  assert.match(await page.locator("#kg-per-pulse").textContent(), /^0\.008400 kg a pulse, the mean of 1 catch test/);
+});
+
 await step("pressing pass end on the cab page changes the pass", async () => {
   phone = await browser.newContext({ viewport: { width: 390, height: 844 }, isMobile: true, hasTouch: true });
   cab = await phone.newPage();
