@@ -71,8 +71,9 @@ pub struct SensorSpec {
     pub name: String,
     /// `P`: pulses a wheel revolution (an encoder's line count, a disc's pin count). A
     /// meter needs none; the product per pulse comes from its catch tests.
+    /// Required (1 to [`MAX_PULSES_PER_REV`]) for a wheel sensor.
     #[serde(default)]
-    #[cfg_attr(feature = "schema", schemars(range(min = 1, max = MAX_PULSES_PER_REV)))]
+    #[cfg_attr(feature = "schema", schemars(range(min = 0, max = MAX_PULSES_PER_REV)))]
     pub pulses_per_rev: u32,
     /// What it counts: the ground wheel (the default) or the metering drive.
     #[serde(default, skip_serializing_if = "SensorKind::is_wheel")]

@@ -189,10 +189,12 @@ pub(crate) async fn report(api: &Api, job_id: i64, commands: u64) -> anyhow::Res
         println!(
             "the meter measured {measured:.1} kg against {commanded:.1} kg commanded ({:+.1} %); its response time (T50) {}",
             (measured / commanded - 1.0) * 100.0,
-            done["measured_delay_s"].as_f64().map_or("not measured".into(), |t| format!(
-                "{t:.2} s over {} rate changes",
-                done["measured_delay_changes"]
-            ))
+            done["measured_delay_s"]
+                .as_f64()
+                .map_or("not measured".into(), |t| format!(
+                    "{t:.2} s over {} rate changes",
+                    done["measured_delay_changes"]
+                ))
         );
     }
     if done["warnings"].as_array().is_some_and(|w| !w.is_empty()) {

@@ -422,15 +422,12 @@ async fn a_job_started_after_a_catch_test_measures_with_it_and_its_delay_is_kept
     let (status, _) = post(&server, &format!("/api/v1/jobs/{job_id}/finish"), json!({})).await;
     assert_eq!(status, StatusCode::OK);
     // The roller followed each change a second late: the finished job kept the
-    // response times it measured, and the implement offers their median. (Within a
-    // second and a half, not closer: the core reads a T50 from the meter's rate in
-    // pulses against the commanded rate in kg, so today it finds some changes covered
-    // at once.)
+    // response times it measured, and the implement offers their median.
     let shown = get(&server, &format!("/api/v1/implements/{implement_id}")).await;
     let changes = shown["measured_delay_changes"].as_u64().unwrap_or(0);
     assert!(changes >= 5, "{shown}");
     let delay = shown["measured_delay_s"].as_f64().unwrap_or(f64::NAN);
-    assert!((0.0..=1.5).contains(&delay), "{shown}");
+    assert!((delay - 1.0).abs() <= 0.25, "{shown}");
 
     // The page offers it with one press where the implement's delay is another: the
     // button's body is the implement as it is, with the measured delay, and its meter
@@ -549,4 +546,49 @@ async fn the_implement_page_shows_the_meter_and_offers_a_catch_test_to_those_who
         .await
         .expect("answer");
     assert_eq!(response.status(), StatusCode::SEE_OTHER);
+}
+
+#[tokio::test]
+async fn a_meter_added_to_a_calibrated_implement_keeps_its_calibration_and_is_not_in_it() {
+    let server = Server::start().await;
+    let id = implement(&server, wheelgrid_tests::paper_implement()).await;
+    let (status, calibration) = post(
+        &server,
+        "/api/v1/calibrations",
+        json!({"name": "Poles",
+        "implement_id": id, "pole_spacing_m": 25, "kind": "calibration"}),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{calibration}");
+    let calibration_id = calibration["id"].as_i64().expect("id");
+    // The wheel's sensors are the calibration's; a meter is not among them.
+    let mut with_meter = wheelgrid_tests::paper_implement();
+    with_meter["sensors"]
+        .as_array_mut()
+        .expect("sensors")
+        .push(json!({"name": "roller", "kind": "meter"}));
+    let (status, changed) = send(
+        server
+            .admin(Method::PUT, &format!("/api/v1/implements/{id}"))
+            .json(&with_meter),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK, "{changed}");
+    let (status, run) = post(
+        &server,
+        &format!("/api/v1/calibrations/{calibration_id}/runs"),
+        wheelgrid_tests::paper_run(),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{run}");
+    // A wheel sensor changed is still refused.
+    let mut other_wheel = with_meter.clone();
+    other_wheel["sensors"][0]["pulses_per_rev"] = json!(500);
+    let (status, _) = send(
+        server
+            .admin(Method::PUT, &format!("/api/v1/implements/{id}"))
+            .json(&other_wheel),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CONFLICT);
 }

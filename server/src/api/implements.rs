@@ -309,8 +309,9 @@ pub(crate) async fn get(
     Ok(Json(view(&state, &load(&state, id).await?).await?))
 }
 
-/// `PUT /api/v1/implements/{id}`: changing the wheel or the sensors of an implement whose
-/// calibration runs were measured with them is a conflict; its name and width may change.
+/// `PUT /api/v1/implements/{id}`: changing the wheel or the wheel's sensors of an
+/// implement whose calibration runs were measured with them is a conflict; its name,
+/// width, delay, sections and meter may change.
 pub(crate) async fn update(
     State(state): State<AppState>,
     Id(id): Id,
@@ -319,8 +320,19 @@ pub(crate) async fn update(
     let existing = load(&state, id).await?;
     let row = body.check(unique_name(&state, &body.name, Some(id)).await?)?;
     let measured_with = existing.spec()?;
+    // A meter counts product, not distance: adding, changing or removing one leaves the
+    // calibrations' readings meaning what they meant.
+    let wheels = |sensors: &[SensorSpec]| -> Vec<SensorSpec> {
+        sensors
+            .iter()
+            .filter(|s| s.kind == SensorKind::Wheel)
+            .cloned()
+            .collect()
+    };
+    let new_sensors: Vec<SensorSpec> =
+        serde_json::from_str(&row.sensors).map_err(anyhow::Error::from)?;
     let changes_measurement = row.wheel_diameter_m != existing.wheel_diameter_m
-        || row.sensors != serde_json::to_string(&measured_with.sensors).unwrap_or_default();
+        || wheels(&new_sensors) != wheels(&measured_with.sensors);
     if existing.calibrations > 0 && changes_measurement {
         return Err(AppError::Conflict(format!(
             "implement {id} has {} calibration setup(s) measured with its current wheel and sensors; changing them \

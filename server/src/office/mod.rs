@@ -20,7 +20,6 @@
 
 pub(crate) mod fleet;
 
-use wheelgrid_core::odometry::ImplementSpec;
 use crate::db::{self, Db, jobs::JobRow, jobs::JobStatus, jobs::NewJob};
 use crate::error::{AppError, AppResult};
 use crate::live::engine::Request;
@@ -36,6 +35,7 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 use wheelgrid_core::calibration::Run;
 use wheelgrid_core::job::Stay;
+use wheelgrid_core::odometry::ImplementSpec;
 use wheelgrid_core::units::{Direction, Key};
 use wheelgrid_core::validate::Checker;
 
