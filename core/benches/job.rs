@@ -14,10 +14,13 @@ use wheelgrid_core::job::{Input, Job, JobConfig};
 use wheelgrid_core::limits::DEFAULT_MAX_RATE;
 use wheelgrid_core::odometry::{Implement, ImplementSpec, SectionSpec, SensorSpec};
 use wheelgrid_core::prescription::Prescription;
+use wheelgrid_core::simulate::meter::{Flow, MeterDrive, MeterSpec};
 use wheelgrid_core::simulate::{Drive, Simulator};
-use wheelgrid_core::units::{Direction, PulseCount};
+use wheelgrid_core::units::Direction;
 
 const TEN_HOURS_AT_10_HZ: usize = 360_000;
+/// The product a meter pulse stands for, kg.
+const KG_PER_PULSE: f64 = 0.005;
 
 fn ten_hour_job() -> (JobConfig, Vec<Input>) {
     ten_hour_job_of(ImplementSpec::study())
@@ -90,15 +93,14 @@ fn recompute(c: &mut Criterion) {
         })
     });
     // With a meter and a catch test: every stay measured, the last 5 m watched for an
-    // off rate, each commanded change timed. Its counts follow the ground at about
-    // 200 pulses a second, a flow that changes with the cell's rate.
+    // off rate, each commanded change timed.
     let (mut config, wheel_inputs) = ten_hour_job();
+    let inputs = with_meter(&config, &wheel_inputs);
     let mut spec = ImplementSpec::study();
     spec.sensors.push(SensorSpec::meter("meter"));
     config.implement = Implement::new(&spec).expect("valid implement");
     config.corrections.push(Correction::default());
-    config.metering.kg_per_pulse = Some(0.005);
-    let inputs = with_meter(&wheel_inputs);
+    config.metering.kg_per_pulse = Some(KG_PER_PULSE);
     group.bench_function("recompute_10h_10hz_meter", |b| {
         b.iter(|| {
             let job = Job::replay(config.clone(), inputs.iter().copied());
@@ -108,28 +110,34 @@ fn recompute(c: &mut Criterion) {
     group.finish();
 }
 
-/// `inputs` with a meter's count as the third sensor: pulses in proportion to the
-/// encoder's, at a ratio that changes every few seconds.
-fn with_meter(inputs: &[Input]) -> Vec<Input> {
-    let (mut meter, mut last) = (0u32, None::<u32>);
+/// `inputs` with a meter's count as the third sensor: the simulated metering drive
+/// (1.5 s dead time, 0.8 s lag, its few percent of wander) following the flow the job
+/// without a meter commands, as a controller's drive follows its commands.
+fn with_meter(config: &JobConfig, inputs: &[Input]) -> Vec<Input> {
+    let mut job = Job::new(config.clone());
+    let spec = MeterSpec {
+        kg_per_pulse: KG_PER_PULSE,
+        ..MeterSpec::default()
+    };
+    let mut drive = MeterDrive::new(spec).expect("a drive");
     inputs
         .iter()
-        .map(|&input| match input {
-            Input::Sample(mut sample) => {
-                if let Some(encoder) = sample.counts.0[0] {
-                    let moved = last.map_or(0, |l| encoder.0.wrapping_sub(l));
-                    last = Some(encoder.0);
-                    let ratio = 3 + (sample.t_ms / 4_000) % 3;
-                    meter = meter.wrapping_add(moved * ratio as u32 / 7);
+        .map(|&input| {
+            let input = match input {
+                Input::Sample(mut sample) => {
+                    sample.counts.0[2] = Some(drive.advance(sample.t_ms));
+                    Input::Sample(sample)
                 }
-                sample.counts.0[2] = Some(PulseCount(meter));
-                Input::Sample(sample)
-            }
-            Input::Boot => {
-                (meter, last) = (0, None);
-                input
-            }
-            other => other,
+                other => other,
+            };
+            job.feed(input);
+            let t_ms = match input {
+                Input::Sample(s) => s.t_ms,
+                Input::Key(k) => k.t_ms,
+                Input::Boot => 0,
+            };
+            drive.command(t_ms, Flow::kg_per_min(job.state().flow_kg_min));
+            input
         })
         .collect()
 }

@@ -9,6 +9,7 @@ use wheelgrid_core::job::{
 use wheelgrid_core::limits::DEFAULT_MAX_RATE;
 use wheelgrid_core::odometry::{Implement, ImplementSpec, SensorCounts, SensorSpec};
 use wheelgrid_core::prescription::Prescription;
+use wheelgrid_core::simulate::meter::{Flow, MeterDrive, MeterSpec};
 use wheelgrid_core::units::{Direction, Key};
 
 const WIDTH_M: f64 = 3.6;
@@ -67,65 +68,51 @@ fn config(kg_per_pulse: Option<f64>) -> JobConfig {
     }
 }
 
-/// A metering drive: the flow it is told, `dead_s` later, approached with time constant
-/// `lag_s`; `gain` times the product it should put out (1 for a true catch test), and
-/// nothing once `hopper_kg` has gone out.
+/// The simulated metering drive (the core's own, without its wander): the flow it is
+/// told, `dead_s` later, approached with time constant `lag_s`, and nothing once
+/// `hopper_kg` has gone out.
 struct Drive {
-    dead_s: f64,
-    lag_s: f64,
-    gain: f64,
-    hopper_kg: f64,
-    /// `(t_s, kg/s)` commanded, oldest first.
-    told: Vec<(f64, f64)>,
-    flow: f64,
-    out_kg: f64,
-    /// When the hopper ran empty.
+    drive: MeterDrive,
+    /// When the hopper ran empty, the first step's end it was found empty at.
     empty_at_s: Option<f64>,
 }
 
 impl Drive {
     fn new(dead_s: f64, lag_s: f64) -> Drive {
-        Drive {
-            dead_s,
+        Drive::with_hopper(dead_s, lag_s, None)
+    }
+
+    fn with_hopper(dead_s: f64, lag_s: f64, hopper_kg: Option<f64>) -> Drive {
+        let spec = MeterSpec {
+            kg_per_pulse: KG_PER_PULSE,
+            delay_s: dead_s,
             lag_s,
-            gain: 1.0,
-            hopper_kg: f64::INFINITY,
-            told: vec![(0.0, 0.0)],
-            flow: 0.0,
-            out_kg: 0.0,
+            noise: 0.0,
+            hopper_kg,
+            seed: 1,
+        };
+        Drive {
+            drive: MeterDrive::new(spec).expect("a drive"),
             empty_at_s: None,
         }
     }
 
     fn tell(&mut self, t_s: f64, kg_s: f64) {
-        if self.told.last().is_some_and(|&(_, f)| f != kg_s) {
-            self.told.push((t_s, kg_s));
-        }
+        self.drive
+            .command((t_s * 1000.0).round() as u64, Flow::kg_per_s(kg_s));
     }
 
-    /// Runs the drive from `t_s` for `dt_s` in fine steps.
+    /// Runs the drive from `t_s` for `dt_s`.
     fn run(&mut self, t_s: f64, dt_s: f64) {
-        let fine = 200;
-        let h = dt_s / f64::from(fine);
-        for i in 0..fine {
-            let t = t_s + h * f64::from(i);
-            let target = self
-                .told
-                .iter()
-                .rev()
-                .find(|&&(at, _)| at <= t - self.dead_s)
-                .map_or(0.0, |&(_, f)| f);
-            self.flow += (target - self.flow) * (h / self.lag_s);
-            if self.out_kg < self.hopper_kg {
-                self.out_kg += self.flow * self.gain * h;
-            } else if self.empty_at_s.is_none() {
-                self.empty_at_s = Some(t);
-            }
+        let end = t_s + dt_s;
+        self.drive.advance((end * 1000.0).round() as u64);
+        if self.drive.is_empty() && self.empty_at_s.is_none() {
+            self.empty_at_s = Some(end);
         }
     }
 
     fn pulses(&self) -> u32 {
-        (self.out_kg.min(self.hopper_kg) / KG_PER_PULSE) as u32
+        self.drive.count().0
     }
 }
 
@@ -326,9 +313,8 @@ fn a_lagging_meter_is_off_rate_by_lag_and_a_wrong_catch_test_is_off_steadily() {
 
 #[test]
 fn a_hopper_running_empty_is_meter_stopped_within_a_second_and_clears_at_the_headland() {
-    let mut drive = Drive::new(1.5, 0.8);
     // About half way down the first pass.
-    drive.hopper_kg = 3.5;
+    let drive = Drive::with_hopper(1.5, 0.8, Some(3.5));
     let run = run(config(Some(KG_PER_PULSE)), drive, 2);
     let empty = run.drive.empty_at_s.expect("the hopper ran empty");
     let (raised_s, warning) = run
@@ -336,10 +322,10 @@ fn a_hopper_running_empty_is_meter_stopped_within_a_second_and_clears_at_the_hea
         .iter()
         .find(|(_, w)| matches!(w, Warning::OffRate(o) if o.cause == OffRateCause::MeterStopped))
         .expect("meter_stopped");
-    // The meter's last pulse came a little before the hopper emptied; a sample later
-    // than a second after it raised the warning.
+    // The meter's last pulse came a little before the hopper emptied (found at the end
+    // of a step); a sample a second after it raised the warning.
     assert!(
-        raised_s - empty <= 1.0 + STEP_MS as f64 / 1000.0 && *raised_s > empty,
+        raised_s - empty <= 1.0 + STEP_MS as f64 / 1000.0 && *raised_s > empty - 0.1,
         "empty at {empty} s, raised at {raised_s} s"
     );
     let Warning::OffRate(off) = warning else {

@@ -10,6 +10,7 @@ use std::process::Stdio;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 use tokio::io::{AsyncBufReadExt, BufReader};
 use tokio_tungstenite::tungstenite::Message;
+use wheelgrid_core::simulate::meter::{Flow, MeterDrive, MeterSpec};
 use wheelgrid_tests::ws::{hear_type, say};
 use wheelgrid_tests::{Server, Ws, send, workspace_root};
 
@@ -21,58 +22,44 @@ const WHEEL_M: f64 = 0.62;
 const DEAD_S: f64 = 1.5;
 const LAG_S: f64 = 0.8;
 
-/// A metering drive: the flow it was told, `DEAD_S` later, approached with time constant
-/// `LAG_S`; nothing once the hopper is empty.
+/// The simulated metering drive (the core's own, without its wander): the flow it was
+/// told, `DEAD_S` later, approached with time constant `LAG_S`; nothing once the hopper
+/// is empty.
 struct Meter {
-    /// `(t_s, kg/s)` as commanded, oldest first.
-    told: Vec<(f64, f64)>,
-    flow: f64,
-    out_kg: f64,
-    hopper_kg: f64,
+    drive: MeterDrive,
 }
 
 impl Meter {
-    fn new(hopper_kg: f64) -> Meter {
-        Meter {
-            told: vec![(0.0, 0.0)],
-            flow: 0.0,
-            out_kg: 0.0,
+    fn new(hopper_kg: Option<f64>) -> Meter {
+        let spec = MeterSpec {
+            kg_per_pulse: KG_PER_PULSE,
+            delay_s: DEAD_S,
+            lag_s: LAG_S,
+            noise: 0.0,
             hopper_kg,
+            seed: 1,
+        };
+        Meter {
+            drive: MeterDrive::new(spec).expect("a drive"),
         }
     }
 
-    fn tell(&mut self, t_s: f64, command: &Value) {
-        let applying = command["applying"].as_bool().unwrap_or(false);
-        let kg_s = if applying {
-            command["flow_kg_min"].as_f64().unwrap_or(0.0) / 60.0
+    /// A command answering the sample of `t_ms`.
+    fn tell(&mut self, t_ms: u64, command: &Value) {
+        let kg_min = if command["applying"].as_bool().unwrap_or(false) {
+            command["flow_kg_min"].as_f64().unwrap_or(0.0)
         } else {
             0.0
         };
-        self.told.push((t_s, kg_s));
-    }
-
-    /// Runs from `t_s` for one step, in fine steps.
-    fn run(&mut self, t_s: f64) {
-        let h = STEP_MS as f64 / 1000.0 / 100.0;
-        for i in 0..100 {
-            let t = t_s + h * f64::from(i);
-            let target = self
-                .told
-                .iter()
-                .rev()
-                .find(|&&(at, _)| at <= t - DEAD_S)
-                .map_or(0.0, |&(_, f)| f);
-            self.flow += (target - self.flow) * (h / LAG_S);
-            self.out_kg = (self.out_kg + self.flow * h).min(self.hopper_kg);
-        }
+        self.drive.command(t_ms, Flow::kg_per_min(kg_min));
     }
 
     fn pulses(&self) -> u32 {
-        (self.out_kg / KG_PER_PULSE) as u32
+        self.drive.count().0
     }
 
     fn empty(&self) -> bool {
-        self.out_kg >= self.hopper_kg
+        self.drive.is_empty()
     }
 }
 
@@ -153,7 +140,12 @@ struct Bridge {
 }
 
 impl Bridge {
-    async fn connect(server: &Server, token: &str, hopper_kg: f64, real_time: bool) -> Bridge {
+    async fn connect(
+        server: &Server,
+        token: &str,
+        hopper_kg: Option<f64>,
+        real_time: bool,
+    ) -> Bridge {
         let mut ws = server.ws(Some(token)).await.expect("connects");
         say(
             &mut ws,
@@ -197,14 +189,14 @@ impl Bridge {
                 .rev()
                 .find(|&&(s, _)| s <= seq)
                 .map_or(self.t_ms, |&(_, t)| t);
-            self.meter.tell(at as f64 / 1000.0, &frame);
+            self.meter.tell(at, &frame);
         }
     }
 
     /// One sample's step: the meter runs, the implement moves on, the sample goes.
     async fn step(&mut self, pass: Option<(u32, f64)>, speed_m_s: f64) {
-        self.meter.run(self.t_ms as f64 / 1000.0);
         self.t_ms += STEP_MS;
+        self.meter.drive.advance(self.t_ms);
         self.ground_m += speed_m_s * STEP_MS as f64 / 1000.0;
         self.seq += 1;
         self.sent_at.push((self.seq, self.t_ms));
@@ -298,7 +290,7 @@ async fn a_meter_behind_the_commands_is_measured_stay_by_stay_and_its_delay_and_
     let job_path = format!("/api/v1/jobs/{}", seeded.job_id);
     // A pass of 120 m takes about 6.5 kg at these rates: the hopper runs dry half way
     // down the second.
-    let mut bridge = Bridge::connect(&server, &seeded.device_token, 9.5, false).await;
+    let mut bridge = Bridge::connect(&server, &seeded.device_token, Some(9.5), false).await;
     bridge.pass(0, 120.0, async |_, _| {}).await;
     let mut stopped_at: Option<u64> = None;
     let mut raised_at: Option<u64> = None;
@@ -420,7 +412,7 @@ async fn a_job_without_a_catch_test_measures_nothing() {
     let seeded = server
         .seed_job_on(field, rates, metered_implement(), 0.0)
         .await;
-    let mut bridge = Bridge::connect(&server, &seeded.device_token, f64::INFINITY, false).await;
+    let mut bridge = Bridge::connect(&server, &seeded.device_token, None, false).await;
     bridge.pass(0, 40.0, async |_, _| {}).await;
     let job_path = format!("/api/v1/jobs/{}", seeded.job_id);
     let job = get(&server, &job_path).await;
@@ -466,14 +458,13 @@ async fn a_stopped_meter_is_said_loudly_on_the_cab_page() {
     let mut lines = BufReader::new(page.stdout.take().expect("stdout")).lines();
     // The bridge keeps its clock while the page watches: applying at once, then the
     // hopper (1.2 kg, about 9 s of product) runs dry.
-    let mut bridge = Bridge::connect(&server, &seeded.device_token, f64::INFINITY, true).await;
+    let mut bridge = Bridge::connect(&server, &seeded.device_token, Some(1.2), true).await;
     let ready = tokio::time::timeout(Duration::from_secs(60), lines.next_line())
         .await
         .expect("the page within a minute")
         .expect("reads")
         .expect("a line");
     assert!(ready.contains("ready_ms"), "{ready}");
-    bridge.meter.hopper_kg = bridge.meter.out_kg + 1.2;
     let mut dry_ms: Option<u128> = None;
     bridge
         .pass(0, 60.0, async |b, _| {

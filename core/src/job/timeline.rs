@@ -344,11 +344,7 @@ impl Job {
         let from = (checkpoint.index - self.history.base) as usize;
         let steps: Vec<Step> = self.history.steps.drain(from..).collect();
         self.history.checkpoints.truncate(at + 1);
-        self.machine = Machine::restore(
-            checkpoint.machine,
-            checkpoint.stays_base,
-            &self.machine.stays,
-        );
+        self.machine = Machine::restore(checkpoint.machine, checkpoint.stays_base, &self.machine);
         // The steps before the press go again as they went; so do those after it.
         let mut again = Vec::new();
         let mut steps = steps.into_iter().peekable();

@@ -21,6 +21,9 @@ const T50_MAX_MS: u64 = 15_000;
 /// A change smaller than this fraction of the larger rate gives no T50: the meter's
 /// noise would be most of it.
 const T50_MIN_CHANGE: f64 = 0.2;
+/// The response time off-rate stretches are judged by is the median of this many of the
+/// latest T50s: the drive as it is now.
+const RESPONSE_OF: usize = 15;
 /// The most T50s one job keeps.
 const MAX_T50S: usize = 10_000;
 /// `meter_stopped` is raised only where the commanded flow means at least this many
@@ -103,6 +106,10 @@ pub(super) struct MeterWatch {
     pub(super) measured_kg: f64,
     /// The T50s measured, seconds.
     pub(super) delays_s: Vec<f64>,
+    /// The median of the latest [`RESPONSE_OF`] T50s, once there are three.
+    response_s: Option<f64>,
+    /// In a checkpoint's copy: how many of `delays_s` it stands for (it holds none).
+    kept_delays: usize,
 }
 
 impl MeterWatch {
@@ -121,6 +128,8 @@ impl MeterWatch {
             rate: None,
             measured_kg: 0.0,
             delays_s: Vec::new(),
+            response_s: None,
+            kept_delays: 0,
         }
     }
 
@@ -152,11 +161,21 @@ impl MeterWatch {
     }
 
     /// The metering system's response time as this job knows it: the median of its
-    /// T50s once it has a few, else the implement's metering delay or [`LAG_S`].
+    /// latest T50s once it has three, else the implement's metering delay or [`LAG_S`].
     fn response_s(&self, metering_delay_s: f64) -> f64 {
-        match super::figures::median(self.delays_s.clone()) {
-            Some(median) if self.delays_s.len() >= 3 => median,
-            _ => metering_delay_s.max(LAG_S),
+        self.response_s
+            .unwrap_or_else(|| metering_delay_s.max(LAG_S))
+    }
+
+    /// Keeps a T50 just measured, and the response time the latest of them make.
+    fn measured_t50(&mut self, t50_s: f64) {
+        if self.delays_s.len() < MAX_T50S {
+            self.delays_s.push(t50_s);
+        }
+        let n = self.delays_s.len();
+        if n >= 3 {
+            let latest = self.delays_s[n.saturating_sub(RESPONSE_OF)..].to_vec();
+            self.response_s = super::figures::median(latest);
         }
     }
 
@@ -233,10 +252,7 @@ impl MeterWatch {
                     }
                     _ => t as f64,
                 };
-                if self.delays_s.len() < MAX_T50S {
-                    self.delays_s
-                        .push(((crossed - change.t_ms as f64) / 1000.0).max(0.0));
-                }
+                self.measured_t50(((crossed - change.t_ms as f64) / 1000.0).max(0.0));
                 self.change = None;
                 return;
             }
@@ -408,6 +424,40 @@ impl Machine {
         let kg = (watch.pulses_at(to_m) - watch.pulses_at(from_m)).max(0.0) * kg_per_pulse;
         let rate = (area_ha > 0.0).then(|| kg / area_ha);
         (Some(kg), rate)
+    }
+
+    /// Takes every meter's T50s out, for a checkpoint's copy to be made without them.
+    pub(super) fn meters_take_delays(&mut self) -> Vec<Vec<f64>> {
+        self.channels
+            .iter_mut()
+            .map(|c| {
+                c.meter.as_mut().map_or_else(Vec::new, |w| {
+                    let delays = std::mem::take(&mut w.delays_s);
+                    w.kept_delays = delays.len();
+                    delays
+                })
+            })
+            .collect()
+    }
+
+    /// Gives the T50s [`Machine::meters_take_delays`] took back.
+    pub(super) fn meters_give_delays(&mut self, delays: Vec<Vec<f64>>) {
+        for (channel, delays) in self.channels.iter_mut().zip(delays) {
+            if let Some(watch) = channel.meter.as_mut() {
+                watch.delays_s = delays;
+            }
+        }
+    }
+
+    /// A checkpoint's copy takes its T50s back from `now`: the first of them, as many as
+    /// it had.
+    pub(super) fn meters_restore_delays(&mut self, now: &Machine) {
+        for (channel, later) in self.channels.iter_mut().zip(&now.channels) {
+            if let (Some(watch), Some(later)) = (channel.meter.as_mut(), later.meter.as_ref()) {
+                let kept = watch.kept_delays.min(later.delays_s.len());
+                watch.delays_s = later.delays_s[..kept].to_vec();
+            }
+        }
     }
 
     /// A pass begins: every meter's points start afresh.

@@ -92,6 +92,8 @@ pub(super) struct Machine {
     warnings: Vec<WarningSummary>,
     /// The stretches where the measured rate was off, oldest first.
     pub(super) off_rates: Vec<OffRate>,
+    /// In a checkpoint's copy: how many of `off_rates` it stands for (it holds none).
+    kept_off_rates: usize,
     /// How many inputs were taken: the number of the one being taken.
     inputs: u64,
     /// What the rate controller has now.
@@ -136,6 +138,7 @@ impl Machine {
             amount_kg: 0.0,
             warnings: Vec::new(),
             off_rates: Vec::new(),
+            kept_off_rates: 0,
             inputs: 0,
             controller,
             epochs: 0,
@@ -179,7 +182,8 @@ impl Machine {
     }
 
     /// A copy for a checkpoint: everything but the stays of passes before this one,
-    /// which nothing changes any more (`Machine::restore` takes them back).
+    /// which nothing changes any more, and the off-rate stretches and T50s, which only
+    /// grow (`Machine::restore` takes them back from the machine it restores beside).
     pub(super) fn checkpoint(&mut self) -> (Machine, usize) {
         let pass = self.pass;
         let base = self
@@ -188,17 +192,25 @@ impl Machine {
             .rposition(|s| s.pass != pass)
             .map_or(0, |i| i + 1);
         let stays = std::mem::take(&mut self.stays);
+        let off_rates = std::mem::take(&mut self.off_rates);
+        let delays = self.meters_take_delays();
         let mut copy = self.clone();
         copy.stays = stays[base..].to_vec();
+        copy.kept_off_rates = off_rates.len();
         self.stays = stays;
+        self.off_rates = off_rates;
+        self.meters_give_delays(delays);
         (copy, base)
     }
 
-    /// A checkpoint's copy made whole again with the first `base` stays of `now`.
-    pub(super) fn restore(mut copy: Machine, base: usize, now: &[Stay]) -> Machine {
+    /// A checkpoint's copy made whole again with the first `base` stays of `now`, and
+    /// its off-rate stretches and T50s as they were when the copy was made.
+    pub(super) fn restore(mut copy: Machine, base: usize, now: &Machine) -> Machine {
         let tail = std::mem::take(&mut copy.stays);
-        copy.stays = now[..base.min(now.len())].to_vec();
+        copy.stays = now.stays[..base.min(now.stays.len())].to_vec();
         copy.stays.extend(tail);
+        copy.off_rates = now.off_rates[..copy.kept_off_rates.min(now.off_rates.len())].to_vec();
+        copy.meters_restore_delays(now);
         copy
     }
 
