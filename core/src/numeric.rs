@@ -1,4 +1,4 @@
-//! Rounding that does not flicker at a cell boundary.
+//! Rounding that does not flicker at a cell boundary, and the median of a few figures.
 //!
 //! docs/method.md section 2: a quotient within 1e-9 of a whole number counts as that
 //! number. A distance of 39.999999999999 m on 40 m cells is cell 1, not a
@@ -25,6 +25,21 @@ pub fn floor_tolerant(x: f64) -> i64 {
     } else {
         x.floor() as i64
     }
+}
+
+/// The median of `values`: the middle one, or the mean of the two middle ones of an even
+/// count; `None` for none. NaNs sort last, as `f64::total_cmp` has them.
+pub fn median(mut values: Vec<f64>) -> Option<f64> {
+    let n = values.len();
+    if n == 0 {
+        return None;
+    }
+    values.sort_by(f64::total_cmp);
+    Some(if n % 2 == 1 {
+        values[n / 2]
+    } else {
+        (values[n / 2 - 1] + values[n / 2]) / 2.0
+    })
 }
 
 #[cfg(test)]

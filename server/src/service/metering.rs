@@ -264,22 +264,10 @@ pub(crate) async fn measured_delay(
             break;
         }
     }
-    Ok(median(delays).filter(|(_, n)| *n >= MIN_DELAY_CHANGES))
-}
-
-/// The median of `values` and how many there are (`None` for none).
-fn median(mut values: Vec<f64>) -> Option<(f64, usize)> {
-    let n = values.len();
-    if n == 0 {
-        return None;
-    }
-    values.sort_by(f64::total_cmp);
-    let middle = if n % 2 == 1 {
-        values[n / 2]
-    } else {
-        (values[n / 2 - 1] + values[n / 2]) / 2.0
-    };
-    Some((middle, n))
+    let n = delays.len();
+    Ok(wheelgrid_core::numeric::median(delays)
+        .map(|m| (m, n))
+        .filter(|(_, n)| *n >= MIN_DELAY_CHANGES))
 }
 
 /// The JSON a job's measured response times are stored as (rounded to the millisecond).
@@ -332,8 +320,9 @@ mod tests {
 
     #[test]
     fn the_median_of_odd_and_even_counts() {
-        assert_eq!(median(vec![3.0, 1.0, 2.0]), Some((2.0, 3)));
-        assert_eq!(median(vec![4.0, 1.0, 2.0, 3.0]), Some((2.5, 4)));
+        use wheelgrid_core::numeric::median;
+        assert_eq!(median(vec![3.0, 1.0, 2.0]), Some(2.0));
+        assert_eq!(median(vec![4.0, 1.0, 2.0, 3.0]), Some(2.5));
         assert_eq!(median(Vec::new()), None);
     }
 

@@ -120,7 +120,7 @@ impl Machine {
                 .saturating_sub(crate::job::OFF_RATES_SHOWN)..]
                 .to_vec(),
             measured_delay_changes: delays.len() as u64,
-            measured_delay_s: median(delays),
+            measured_delay_s: crate::numeric::median(delays),
             anchors: self.anchors,
             coefficient: finite(self.correction.coefficient()),
             uncertainty_m: finite(self.uncertainty_m()),
@@ -145,10 +145,4 @@ struct Figures {
     amount_kg: f64,
     /// In a pass, applying, with every figure finite.
     in_pass: bool,
-}
-
-/// The median of `xs` (the upper one of an even count), if any.
-pub(in crate::job) fn median(mut xs: Vec<f64>) -> Option<f64> {
-    xs.sort_by(f64::total_cmp);
-    xs.get(xs.len() / 2).copied()
 }

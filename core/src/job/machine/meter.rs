@@ -175,7 +175,7 @@ impl MeterWatch {
         let n = self.delays_s.len();
         if n >= 3 {
             let latest = self.delays_s[n.saturating_sub(RESPONSE_OF)..].to_vec();
-            self.response_s = super::figures::median(latest);
+            self.response_s = crate::numeric::median(latest);
         }
     }
 
