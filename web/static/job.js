@@ -72,6 +72,13 @@ document.addEventListener("DOMContentLoaded", () => {
       text("anchors", `${state.anchors} this pass; coefficient now ${wg.number(state.coefficient * 100, 2)} %`);
     }
     text("measured", state.measured_rate === undefined ? (state.measured_kg === undefined ? "no meter, or no catch test" : "–") : `${wg.number(state.measured_rate)} ${state.unit} over the last 5 m; ${wg.number(state.measured_kg)} kg in all`);
+    // The cab's status line: the measured rate, only for a job with a meter and a catch
+    // test, so a cab without one keeps its layout.
+    const cabMeasured = document.getElementById("cab-measured");
+    if (cabMeasured) {
+      cabMeasured.hidden = state.measured_kg === undefined;
+      cabMeasured.textContent = state.measured_rate === undefined ? " · meter –" : ` · measured ${wg.number(state.measured_rate)}`;
+    }
     // A stopped meter is the one warning that means no product is going out now: it is
     // said loudly, first, in words a driver acts on.
     const stopped = state.warnings.find((w) => w.code === "off_rate" && w.active && w.latest?.cause === "meter_stopped");
