@@ -29,23 +29,37 @@ const CELL_M: f64 = 40.0;
 const SEEDS: u64 = 8;
 const PASSES: u32 = 12;
 const MARK_SPACING_M: f64 = 200.0;
-/// A driver's press is within this many metres of the mark (0.2 s at 2.5 m/s).
+/// A driver's press is within this many metres of the mark (0.2 s at 2.5 m/s), and of
+/// the row's end.
 const MARK_ERROR_M: f64 = 0.5;
 
-fn field() -> SlipField {
-    SlipField {
-        amplitude: 0.01,
-        correlation_m: 150.0,
-        drift_per_pass: 0.15,
-    }
-}
+/// The two slip fields: the shorter waves of the first tables, and a second field,
+/// smoother and longer.
+const FIELDS: [(&str, SlipField); 2] = [
+    (
+        "wavelengths 105 m to 450 m",
+        SlipField {
+            amplitude: 0.01,
+            wavelengths_m: (105.0, 450.0),
+            drift_per_pass: 0.15,
+        },
+    ),
+    (
+        "wavelengths 250 m to 1.5 km",
+        SlipField {
+            amplitude: 0.01,
+            wavelengths_m: (250.0, 1500.0),
+            drift_per_pass: 0.15,
+        },
+    ),
+];
 
-fn drive(seed: u64, row_m: f64, marks: bool) -> Drive {
+fn drive(field: SlipField, seed: u64, row_m: f64, marks: bool) -> Drive {
     Drive {
         passes: PASSES,
         pass_length_m: row_m,
         slip: 0.038,
-        slip_field: Some(field()),
+        slip_field: Some(field),
         marks_m: if marks {
             (1..)
                 .map(|i| f64::from(i) * MARK_SPACING_M)
@@ -55,19 +69,21 @@ fn drive(seed: u64, row_m: f64, marks: bool) -> Drive {
             Vec::new()
         },
         mark_error_m: MARK_ERROR_M,
+        pass_end_error_m: MARK_ERROR_M,
         seed,
         ..Drive::default()
     }
 }
 
 /// The study's coefficient from a 150 m run from the start edge, poles every 25 m.
-fn calibrate(implement: &Implement, seed: u64) -> f64 {
+fn calibrate(implement: &Implement, field: SlipField, seed: u64) -> f64 {
     let run = Drive {
         passes: 1,
         pass_length_m: 150.0,
         pole_spacing_m: Some(25.0),
         marks_m: Vec::new(),
-        ..drive(seed, 150.0, false)
+        pass_end_error_m: 0.0,
+        ..drive(field, seed, 150.0, false)
     };
     let primary = implement.primary();
     let mut last_raw = 0.0;
@@ -99,37 +115,95 @@ fn field_grid(cells: u32) -> FieldGrid {
     .expect("grid")
 }
 
-/// What one way of positioning gives over every pass of every seed.
+/// A way of positioning.
+#[derive(Debug, Clone, Copy)]
+struct Way {
+    name: &'static str,
+    /// The single coefficient of a 150 m run (else none).
+    corrected: bool,
+    /// Marks every 200 m.
+    marks: bool,
+    /// The row's end as a mark and the slip profile (docs/method.md section 13).
+    learning: bool,
+}
+
+const WAYS: [Way; 5] = [
+    Way {
+        name: "no correction",
+        corrected: false,
+        marks: false,
+        learning: false,
+    },
+    Way {
+        name: "single coefficient (150 m run)",
+        corrected: true,
+        marks: false,
+        learning: false,
+    },
+    Way {
+        name: "+ marks every 200 m, each segment's slip for the next",
+        corrected: true,
+        marks: true,
+        learning: false,
+    },
+    Way {
+        name: "+ the row's end as a mark, slip profile",
+        corrected: true,
+        marks: false,
+        learning: true,
+    },
+    Way {
+        name: "+ marks every 200 m and the row's end, slip profile",
+        corrected: true,
+        marks: true,
+        learning: true,
+    },
+];
+
+/// What one way of positioning gives over every pass of every seed: the live boundary
+/// errors and the placed record's, each with its pass.
 #[derive(Default)]
 struct Tally {
-    errors: Vec<f64>,
+    errors: Vec<(u32, f64)>,
+    placed: Vec<(u32, f64)>,
     passes: usize,
     flagged: usize,
 }
 
-impl Tally {
-    fn quantile(&self, q: f64) -> f64 {
-        let mut sorted = self.errors.clone();
-        sorted.sort_by(f64::total_cmp);
-        let i = ((sorted.len() as f64 - 1.0) * q).round() as usize;
-        sorted.get(i).copied().unwrap_or(f64::NAN)
+/// p50, p95 and max of the errors of the passes `keep` takes.
+fn quantiles_of(errors: &[(u32, f64)], keep: impl Fn(u32) -> bool) -> (usize, f64, f64, f64) {
+    let mut sorted: Vec<f64> = errors.iter().filter(|e| keep(e.0)).map(|e| e.1).collect();
+    if sorted.is_empty() {
+        return (0, f64::NAN, f64::NAN, f64::NAN);
     }
+    let n = sorted.len();
+    let (p50, p95, max) = quantiles(&mut sorted);
+    (n, p50, p95, max)
 }
 
 fn run(
     implement: &Implement,
+    field: SlipField,
     row_m: f64,
-    correction: Correction,
-    marks: bool,
-    tally: &mut Tally,
+    way: Way,
     seed: u64,
+    tally: &mut Tally,
 ) {
+    let correction = if way.corrected {
+        Correction::Coefficient(calibrate(implement, field, seed))
+    } else {
+        Correction::NONE
+    };
     let cells = (row_m / CELL_M).ceil() as u32;
     let grid = field_grid(cells);
-    let prescription =
-        Prescription::from_cells(&grid, "kg/ha", 150.0, Vec::new(), DEFAULT_MAX_RATE)
-            .expect("prescription");
-    let d = drive(seed, row_m, marks);
+    // The rate changes at every boundary, so each one is where a rate change landed.
+    let rates: Vec<_> = grid
+        .cells()
+        .map(|c| (c, if c.m % 2 == 0 { 100.0 } else { 200.0 }))
+        .collect();
+    let prescription = Prescription::from_cells(&grid, "kg/ha", 150.0, rates, DEFAULT_MAX_RATE)
+        .expect("prescription");
+    let d = drive(field, seed, row_m, way.marks);
     let config = JobConfig {
         grid,
         implement: implement.clone(),
@@ -143,11 +217,14 @@ fn run(
             row_length_m: Some(row_m),
             residual_per_m: 0.0,
             without_look_ahead: false,
+            without_profile: !way.learning,
         },
     };
     let mut job = Job::new(config);
     let boundaries: Vec<f64> = (1..cells).map(|k| f64::from(k) * CELL_M).collect();
     let mut crossed = vec![false; boundaries.len()];
+    // Where each boundary truly was when the job crossed it: (pass, boundary, true place).
+    let mut truths: Vec<(u32, f64, f64)> = Vec::new();
     let mut prev: Option<(f64, f64)> = None;
     for step in Simulator::new(implement, d) {
         let events = job.feed(step.input());
@@ -177,11 +254,24 @@ fn run(
                 if !*done && s0 < *b && *b <= s {
                     *done = true;
                     let at = t0 + (b - s0) / (s - s0) * (t - t0);
-                    tally.errors.push((at - b).abs());
+                    tally.errors.push((step.pass, (at - b).abs()));
+                    truths.push((step.pass, *b, at));
                 }
             }
         }
         prev = Some((s, t));
+    }
+    // The placed record: the stay the job closed at each boundary, where the record
+    // places its end now, against where the implement truly was.
+    for (pass, b, at) in truths {
+        let placed = job
+            .stays()
+            .iter()
+            .find(|s| s.pass == pass && (s.to_m - b).abs() < 1e-9)
+            .and_then(|s| s.placed_to_m);
+        if let Some(placed) = placed {
+            tally.placed.push((pass, (placed - at).abs()));
+        }
     }
 }
 
@@ -235,37 +325,47 @@ fn quantiles(errors: &mut [f64]) -> (f64, f64, f64) {
 
 fn main() {
     let implement = Implement::new(&ImplementSpec::study()).expect("the study's implement");
-    println!(
-        "Boundary error, metres (|true place - boundary| when the job changes cell), {SEEDS} seeds x {PASSES} passes, 40 m cells; slip 3.8 % +- about 1 % along the row (correlation 150 m), drifting across passes; marks every {MARK_SPACING_M} m pressed within +-{MARK_ERROR_M} m.\n"
-    );
-    println!("| row | positioning | boundaries | p50 | p95 | max | passes the pass check flags |");
-    println!("|---|---|---:|---:|---:|---:|---:|");
-    for row_m in [250.0, 500.0, 1000.0] {
-        let ways: [(&str, bool, bool); 3] = [
-            ("no correction", false, false),
-            ("single coefficient (150 m run)", true, false),
-            ("single coefficient + marks every 200 m", true, true),
-        ];
-        for (name, corrected, marks) in ways {
-            let mut tally = Tally::default();
-            for seed in 1..=SEEDS {
-                let correction = if corrected {
-                    Correction::Coefficient(calibrate(&implement, seed))
-                } else {
-                    Correction::NONE
+    let mut first_pass = Vec::new();
+    for (field_name, field) in FIELDS {
+        println!(
+            "Boundary error, metres (|true place - boundary| when the job changes cell), {SEEDS} seeds x {PASSES} passes, 40 m cells; slip 3.8 % +- about 1 % along the row ({field_name}), drifting across passes; marks every {MARK_SPACING_M} m and the row's end pressed within +-{MARK_ERROR_M} m. Placed: the record's end of each stay closed at a boundary, placed after the fact, against the true place.\n"
+        );
+        println!(
+            "| row | positioning | boundaries | p50 | p95 | max | placed p50 | placed p95 | placed max | passes the pass check flags |"
+        );
+        println!("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+        for row_m in [250.0, 500.0, 1000.0] {
+            for way in WAYS {
+                let mut tally = Tally::default();
+                for seed in 1..=SEEDS {
+                    run(&implement, field, row_m, way, seed, &mut tally);
+                }
+                let (n, p50, p95, max) = quantiles_of(&tally.errors, |_| true);
+                let placed = match quantiles_of(&tally.placed, |_| true) {
+                    (0, ..) => "| — | — | —".to_string(),
+                    (_, a, b, c) => format!("| {a:.2} | {b:.2} | {c:.2}"),
                 };
-                run(&implement, row_m, correction, marks, &mut tally, seed);
+                println!(
+                    "| {row_m} m | {} | {n} | {p50:.2} | {p95:.2} | {max:.2} {placed} | {} of {} |",
+                    way.name, tally.flagged, tally.passes
+                );
+                if way.learning {
+                    let (_, _, first, _) = quantiles_of(&tally.errors, |p| p == 0);
+                    let (_, _, later, _) = quantiles_of(&tally.errors, |p| p > 0);
+                    first_pass.push(format!(
+                        "| {field_name} | {row_m} m | {} | {first:.2} | {later:.2} |",
+                        way.name
+                    ));
+                }
             }
-            println!(
-                "| {row_m} m | {name} | {} | {:.2} | {:.2} | {:.2} | {} of {} |",
-                tally.errors.len(),
-                tally.quantile(0.5),
-                tally.quantile(0.95),
-                tally.quantile(1.0),
-                tally.flagged,
-                tally.passes
-            );
         }
+        println!();
+    }
+    println!("The live p95 of the first pass (nothing learned yet) against the passes after it.\n");
+    println!("| field | row | positioning | p95, first pass | p95, passes 2 to {PASSES} |");
+    println!("|---|---|---|---:|---:|");
+    for line in first_pass {
+        println!("{line}");
     }
     println!(
         "\nWhere each new rate landed on the ground, metres from its boundary: a 2 s metering delay, 2.5 m/s +-5 %, samples at 10 Hz, {SEEDS} seeds x {PASSES} passes of 1,000 m.\n"

@@ -162,6 +162,8 @@ mod tests {
             commanded: true,
             measured_kg: None,
             measured_rate: None,
+            placed_from_m: None,
+            placed_to_m: None,
         }
     }
 

@@ -59,21 +59,24 @@ pub struct Drive {
     /// The driver's timing at a mark: each press lands uniformly within this many metres
     /// of it, either way.
     pub mark_error_m: f64,
+    /// The driver's timing at the row's end: each pass's `pass_end` lands uniformly
+    /// within this many metres of `pass_length_m`, either way (0: exactly there).
+    pub pass_end_error_m: f64,
     /// The field's row length, where the reverse passes start (the pass length when not
     /// given): a pass may end short of the far edge, and marks and soil are where they are.
     pub row_length_m: Option<f64>,
 }
 
-/// Slip as a smooth random function of the place along the row: a sum of sinusoids whose
-/// wavelengths lie around the correlation length, scaled so its standard deviation is
-/// `amplitude / 1.5` (about ±`amplitude` most of the row), their phases drifting a little
-/// from pass to pass.
+/// Slip as a smooth random function of the place along the row: a sum of eight sinusoids
+/// whose wavelengths lie uniformly between the two given, scaled so its standard
+/// deviation is `amplitude / 1.5` (about ±`amplitude` most of the row), their phases
+/// drifting a little from pass to pass.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SlipField {
     /// How far the slip strays from its mean, as a fraction (0.01 for a percent).
     pub amplitude: f64,
-    /// The length over which the slip stays alike, metres.
-    pub correlation_m: f64,
+    /// The shortest and the longest wavelength, metres.
+    pub wavelengths_m: (f64, f64),
     /// How far each component's phase moves from one pass to the next, radians.
     pub drift_per_pass: f64,
 }
@@ -104,6 +107,7 @@ impl Default for Drive {
             slip_field: None,
             marks_m: Vec::new(),
             mark_error_m: 0.0,
+            pass_end_error_m: 0.0,
             row_length_m: None,
         }
     }
@@ -222,6 +226,8 @@ pub struct Simulator {
     waves: Vec<Wave>,
     /// Where this pass's marker presses fall, ground metres into the pass, ascending.
     presses_m: VecDeque<f64>,
+    /// Where this pass's `pass_end` falls, ground metres into the pass.
+    end_m: f64,
     /// Randomness of the field and the presses, apart from the drive's own so that a drive
     /// without them is the same tractor as before.
     place_rng: ChaCha8Rng,
@@ -248,6 +254,7 @@ impl Simulator {
             queue: VecDeque::new(),
             waves: Vec::new(),
             presses_m: VecDeque::new(),
+            end_m: drive.pass_length_m,
             place_rng: ChaCha8Rng::seed_from_u64(drive.seed ^ 0x5eed_f1e1d),
             drive,
         };
@@ -256,7 +263,9 @@ impl Simulator {
                 .map(|_| Wave {
                     weight: sim.place_rng.random_range(0.5..1.0),
                     wavenumber: std::f64::consts::TAU
-                        / (field.correlation_m * sim.place_rng.random_range(0.7..3.0)),
+                        / sim
+                            .place_rng
+                            .random_range(field.wavelengths_m.0..field.wavelengths_m.1),
                     phase: sim.place_rng.random_range(0.0..std::f64::consts::TAU),
                     drift: field.drift_per_pass * sim.place_rng.random_range(-1.0..1.0),
                 })
@@ -339,7 +348,12 @@ impl Simulator {
     /// Where the driver will press `marker` in pass `pass`: level with each mark, off by
     /// their timing.
     fn plan_presses(&mut self, pass: u32) {
-        let length = self.drive.pass_length_m;
+        let end_e = self.drive.pass_end_error_m;
+        self.end_m = self.drive.pass_length_m;
+        if end_e > 0.0 {
+            self.end_m += self.place_rng.random_range(-end_e..=end_e);
+        }
+        let length = self.end_m;
         let row = self.row_length_m();
         let e = self.drive.mark_error_m;
         let mut presses: Vec<f64> = Vec::new();
@@ -367,7 +381,7 @@ impl Simulator {
     fn next_mark(&self) -> Option<(f64, Key)> {
         match self.segment {
             Segment::Pass(_) => {
-                let end = (self.drive.pass_length_m - self.into_segment_m, Key::PassEnd);
+                let end = (self.end_m - self.into_segment_m, Key::PassEnd);
                 let pole = self.drive.pole_spacing_m.map(|b| {
                     (
                         f64::from(self.next_pole) * b - self.into_segment_m,
@@ -622,7 +636,7 @@ mod tests {
             pass_length_m: 1000.0,
             slip_field: Some(SlipField {
                 amplitude: 0.01,
-                correlation_m: 150.0,
+                wavelengths_m: (105.0, 450.0),
                 drift_per_pass: 0.15,
             }),
             marks_m: vec![200.0, 400.0, 600.0, 800.0],

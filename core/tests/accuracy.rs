@@ -493,13 +493,17 @@ proptest! {
         let covered_to_last_mark: f64 = job
             .stays()
             .iter()
-            .map(|s| s.to_m.min(6.0 * CELL_M) - s.from_m.min(6.0 * CELL_M))
+            .map(|s| {
+                let (from_m, to_m) = s.placed_m();
+                to_m.min(6.0 * CELL_M) - from_m.min(6.0 * CELL_M)
+            })
             .sum();
         prop_assert!((covered_to_last_mark - 6.0 * CELL_M).abs() < 1e-6, "{}", covered_to_last_mark);
-        // Every stay's figures agree with its own length.
+        // Every stay's figures agree with its own placed length.
         for s in job.stays() {
-            prop_assert!(s.to_m >= s.from_m);
-            let area = (s.to_m - s.from_m) * WIDTH_M / 10_000.0;
+            let (from_m, to_m) = s.placed_m();
+            prop_assert!(to_m >= from_m);
+            let area = (to_m - from_m) * WIDTH_M / 10_000.0;
             prop_assert!((s.area_ha - area).abs() < 1e-12);
         }
     }

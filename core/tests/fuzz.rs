@@ -84,6 +84,8 @@ fn shapefile_set() -> Vec<(String, Vec<u8>)> {
                 commanded: true,
                 measured_kg: None,
                 measured_rate: None,
+                placed_from_m: None,
+                placed_to_m: None,
             };
             (
                 stay,

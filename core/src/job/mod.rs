@@ -249,6 +249,10 @@ pub struct Accuracy {
     /// delay: what a controller without look-ahead does, for comparison
     /// (docs/accuracy.md). Off by default: jobs look ahead.
     pub without_look_ahead: bool,
+    /// Position with the marks alone, as docs/method.md section 7 has it: no row end as a
+    /// mark and no slip profile, each segment's slip in force for the next, for comparison
+    /// (docs/accuracy.md). Off by default: jobs learn the field's slip (section 13).
+    pub without_profile: bool,
 }
 
 /// The most reference marks a field may carry.
@@ -328,6 +332,32 @@ pub const SEGMENT_COEFFICIENT_LIMIT: f64 = 0.5;
 pub const PASS_LENGTH_FRACTION: f64 = 0.02;
 /// ... and by more than this many metres.
 pub const PASS_LENGTH_MIN_M: f64 = 2.0;
+/// The slip profile is kept in bins this long along the row, at least (docs/method.md
+/// section 13) ...
+pub const PROFILE_BIN_M: f64 = 10.0;
+/// ... and in at most this many bins, however long the row.
+pub const MAX_PROFILE_BINS: usize = 1_000;
+/// The profile keeps what this many passes measured, the latest.
+pub const PROFILE_PASSES: usize = 6;
+
+/// The field's slip as the job has learned it, pass by pass (docs/method.md section 13):
+/// the slip `u` it corrects `pass` with at each place along the row, from what the
+/// passes before measured there.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+pub struct SlipProfile {
+    /// The pass these figures correct: the current one, or the next while turning.
+    pub pass: u32,
+    /// Each bin's length along the row, metres; the last may be shorter (the row's end).
+    pub bin_m: f64,
+    /// The row's length, metres.
+    pub row_length_m: f64,
+    /// The slip `u` (a fraction: 0.038 for 3.8 %) in each bin, from the start edge;
+    /// `null` where no earlier pass measured it (the correction in force applies there).
+    pub slip: Vec<Option<f64>>,
+    /// The passes it was learned from, oldest first.
+    pub passes: Vec<u32>,
+}
 
 impl JobConfig {
     /// The row length the pass check uses.
@@ -617,6 +647,25 @@ pub struct Stay {
     /// `measured_kg / area_ha` (absent with `measured_kg`, or where the stay has no area).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub measured_rate: Option<f64>,
+    /// Where the stay began, placed after the fact: once the pass met its next anchor (a
+    /// mark, or the row's end), the segment's slip spread along it by the profile
+    /// (docs/method.md section 13). Absent until then, and in a segment no anchor closed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub placed_from_m: Option<f64>,
+    /// Where it ended, placed after the fact (with `placed_from_m`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub placed_to_m: Option<f64>,
+}
+
+impl Stay {
+    /// Its extent along the pass as truly as the anchors allow: the placed one, or where
+    /// the job had it where no anchor placed it.
+    pub fn placed_m(&self) -> (f64, f64) {
+        (
+            self.placed_from_m.unwrap_or(self.from_m),
+            self.placed_to_m.unwrap_or(self.to_m),
+        )
+    }
 }
 
 /// One section's part of the live state, and of the rate command.
@@ -677,11 +726,13 @@ pub enum Event {
         /// Raw metres per sensor, in [`Implement::sensors`] order.
         raw_m: Vec<f64>,
     },
-    /// A `marker` press in a pass re-anchored the job at a mark.
+    /// A `marker` press in a pass re-anchored the job at a mark, or a `pass_end` at the
+    /// row's end (docs/method.md section 13).
     Anchored {
         /// The pass.
         pass: u32,
-        /// The mark, metres from the start edge.
+        /// The mark, metres from the start edge (the row's end: its length, or 0 for a
+        /// pass driven back to the start edge).
         mark_m: f64,
         /// The corrected distance into the pass before (where the job had placed the
         /// implement) and now (the mark's).
@@ -755,8 +806,13 @@ pub struct JobState {
     pub measured_delay_changes: u64,
     /// Marks the current pass re-anchored at.
     pub anchors: u32,
-    /// The primary sensor's coefficient in force now (`u`: `S = S_anchor + raw (1 - u)`).
+    /// The primary sensor's coefficient in force now, at this place (`u`: `S = S_anchor +
+    /// raw (1 - u)`; the slip profile's where it knows the place).
     pub coefficient: f64,
+    /// The field's slip as the job has learned it (absent until a pass has measured a
+    /// segment between two anchors).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub slip_profile: Option<Arc<SlipProfile>>,
     /// The estimated along-row position error now, metres: the residual per metre times
     /// the distance since the last anchor.
     pub uncertainty_m: f64,

@@ -106,6 +106,7 @@ impl JobSetup {
                 row_length_m: self.row_length_m,
                 residual_per_m: self.residual_per_m,
                 without_look_ahead: false,
+                without_profile: false,
             },
         })
     }

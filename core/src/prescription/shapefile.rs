@@ -572,6 +572,8 @@ mod tests {
             commanded: true,
             measured_kg: None,
             measured_rate: None,
+            placed_from_m: None,
+            placed_to_m: None,
         };
         let over_the_field = [
             corner(-5.0, -5.0),

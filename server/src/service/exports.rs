@@ -316,6 +316,8 @@ mod tests {
             commanded: true,
             measured_kg: measured.0,
             measured_rate: measured.1,
+            placed_from_m: None,
+            placed_to_m: None,
         }
     }
 

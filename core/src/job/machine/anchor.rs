@@ -1,10 +1,13 @@
-//! Re-anchoring at a field's reference marks (docs/method.md section 7): a `marker` press
-//! taken at the mark ahead, and the segment it measured rescaling the stays behind it.
+//! Re-anchoring at a field's reference marks (docs/method.md section 7) and at the row's
+//! end (section 13): a `marker` press taken at the mark ahead, a `pass_end` at a row
+//! length the field knows, and the segment each closes measured into the slip profile
+//! and placing the stays behind it.
 
 use super::Machine;
 use crate::correction::Correction;
 use crate::job::{
-    CAPTURE_FRACTION, CAPTURE_MIN_M, Event, MIN_SEGMENT_M, SEGMENT_COEFFICIENT_LIMIT, Warning,
+    CAPTURE_FRACTION, CAPTURE_MIN_M, Event, MIN_SEGMENT_M, PASS_LENGTH_FRACTION, PASS_LENGTH_MIN_M,
+    SEGMENT_COEFFICIENT_LIMIT, Warning,
 };
 use crate::numeric::floor_tolerant;
 
@@ -51,34 +54,19 @@ impl Machine {
             }
             return;
         };
-        let true_seg = s_mark - self.anchor_s;
-        let raw_seg = self.pass_raw_m() - self.anchor_raw_m;
-        let u_seg = ((raw_seg - true_seg) / true_seg)
-            .clamp(-SEGMENT_COEFFICIENT_LIMIT, SEGMENT_COEFFICIENT_LIMIT);
-        if since > 0.0 {
-            self.rescale_segment(true_seg / since);
-        }
-        self.anchor_s = s_mark;
-        self.anchor_raw_m = self.pass_raw_m();
+        let coefficient = self.close_segment(s_now, s_mark);
         if let Some((t, _)) = self.last_sample {
             self.last_sample = Some((t, s_mark));
         }
         // The mark may put the implement behind where look-ahead had got to.
         self.ahead_k = 0;
-        // A short segment re-anchors but measures nothing: the driver's timing at the two
-        // marks (half a metre either way) would swamp its coefficient.
-        if u_seg.is_finite() && true_seg >= MIN_SEGMENT_M {
-            // The exact inverse of what the segment measured (`raw = true (1 + u)`).
-            self.correction = Correction::Scale(1.0 + u_seg);
-            self.carried = Some(self.correction);
-        }
         self.anchors += 1;
         events.push(Event::Anchored {
             pass: self.pass,
             mark_m,
             from_m: s_now,
             to_m: s_mark,
-            coefficient: self.correction.coefficient(),
+            coefficient,
         });
         // The implement is where the mark is: if that is another cell than the one the
         // job had it in, the stay there ends here and the mark's cell begins. A mark on a
@@ -94,10 +82,75 @@ impl Machine {
         }
     }
 
-    /// Rescales the record of the segment since the last anchor by `ratio` about the
-    /// anchor, so that it ends where the mark is: the rates stay what was commanded, the
-    /// record says where they went.
-    pub(super) fn rescale_segment(&mut self, ratio: f64) {
+    /// The row's end as a mark (docs/method.md section 13): a `pass_end` at `s_now`
+    /// within the pass check's tolerance of the row length the field knows ends the
+    /// segment since the last anchor at the row's end.
+    pub(super) fn anchor_at_row_end(&mut self, s_now: f64, events: &mut Vec<Event>) {
+        let Some(row) = self
+            .config
+            .accuracy
+            .row_length_m
+            .filter(|_| !self.config.accuracy.without_profile)
+        else {
+            return;
+        };
+        let allowed = (PASS_LENGTH_FRACTION * row).max(PASS_LENGTH_MIN_M);
+        if !s_now.is_finite() || (s_now - row).abs() > allowed || row <= self.anchor_s {
+            return;
+        }
+        let coefficient = self.close_segment(s_now, row);
+        self.anchors += 1;
+        events.push(Event::Anchored {
+            pass: self.pass,
+            mark_m: self.pass_distance_of(row),
+            from_m: s_now,
+            to_m: row,
+            coefficient,
+        });
+    }
+
+    /// The segment since the last anchor ends at `s_true` metres into the pass, where the
+    /// job had it at `s_now`: its stays are placed, its slip (`u = (raw - true) / true`)
+    /// kept in the profile and put in force where the profile knows nothing, and the
+    /// reckoning starts again from there. A segment shorter than [`MIN_SEGMENT_M`]
+    /// places its stays but measures nothing: the driver's timing at its two ends (half a
+    /// metre either way) would swamp its slip. Answers the coefficient now in force.
+    fn close_segment(&mut self, s_now: f64, s_true: f64) -> f64 {
+        let since = s_now - self.anchor_s;
+        let true_seg = s_true - self.anchor_s;
+        let raw_seg = self.pass_raw_m() - self.anchor_raw_m;
+        let u_seg = ((raw_seg - true_seg) / true_seg)
+            .clamp(-SEGMENT_COEFFICIENT_LIMIT, SEGMENT_COEFFICIENT_LIMIT);
+        if since > 0.0 {
+            self.place_segment(true_seg / since);
+        }
+        if u_seg.is_finite() && true_seg >= MIN_SEGMENT_M {
+            // The exact inverse of what the segment measured (`raw = true (1 + u)`).
+            self.correction = Correction::Scale(1.0 + u_seg);
+            self.carried = Some(self.correction);
+            let (a, b) = (
+                self.pass_distance_of(self.anchor_s),
+                self.pass_distance_of(s_true),
+            );
+            if !self.config.accuracy.without_profile {
+                self.learned.add(self.pass, a, b, u_seg);
+            }
+        }
+        self.anchor_s = s_true;
+        self.anchor_raw_m = self.pass_raw_m();
+        self.reckoning
+            .anchor(self.anchor_raw_m, self.anchor_s, self.correction.factor());
+        self.correction.coefficient()
+    }
+
+    /// Places the record of the segment since the last anchor by `ratio` about the
+    /// anchor, so that it ends where the anchor is: the stays closed in it carry their
+    /// placed extents (and their area and amount become the placed ones'); the open stays
+    /// and the rates on their way to the ground move with it, so that what is recorded
+    /// from here on is in the anchor's reckoning. The rates stay what was commanded, the
+    /// record says where they went. The live reckoning already spread the profile's slip
+    /// along the segment, so one ratio spreads what the anchor showed the same way.
+    pub(super) fn place_segment(&mut self, ratio: f64) {
         let anchor = self.anchor_s;
         let moved = |x: f64| {
             if x > anchor {
@@ -112,7 +165,7 @@ impl Machine {
             if stay.pass != self.pass {
                 break;
             }
-            if stay.to_m <= anchor {
+            if stay.placed_to_m.is_some() {
                 continue;
             }
             let width = match stay.section {
@@ -121,10 +174,15 @@ impl Machine {
             };
             self.area_ha -= stay.area_ha;
             self.amount_kg -= stay.amount_kg;
-            stay.from_m = moved(stay.from_m);
-            stay.to_m = moved(stay.to_m);
-            stay.area_ha = (stay.to_m - stay.from_m).max(0.0) * width / 10_000.0;
+            let (from_m, to_m) = (moved(stay.from_m), moved(stay.to_m));
+            stay.placed_from_m = Some(from_m);
+            stay.placed_to_m = Some(to_m);
+            stay.area_ha = (to_m - from_m).max(0.0) * width / 10_000.0;
             stay.amount_kg = stay.rate * stay.area_ha;
+            stay.measured_rate = stay
+                .measured_kg
+                .filter(|_| stay.area_ha > 0.0)
+                .map(|kg| kg / stay.area_ha);
             self.area_ha += stay.area_ha;
             self.amount_kg += stay.amount_kg;
         }

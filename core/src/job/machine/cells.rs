@@ -197,6 +197,8 @@ impl Machine {
                     commanded,
                     measured_kg,
                     measured_rate,
+                    placed_from_m: None,
+                    placed_to_m: None,
                 };
                 let figures = [
                     stay.from_m,

@@ -2,8 +2,10 @@
 //! length when it ends.
 
 use super::Machine;
+use super::profile::Reckoning;
 use crate::job::{Event, PASS_LENGTH_FRACTION, PASS_LENGTH_MIN_M, Phase, Warning};
 use crate::units::Key;
+use std::sync::Arc;
 
 impl Machine {
     pub(super) fn key(&mut self, key: Key, events: &mut Vec<Event>) {
@@ -20,6 +22,8 @@ impl Machine {
                 self.correction = self
                     .carried
                     .unwrap_or_else(|| self.config.correction(primary));
+                self.reckoning = Reckoning::of_pass(&self.learned, self.pass, self.direction);
+                self.reckoning.anchor(0.0, 0.0, self.correction.factor());
                 self.last_sample = Some((self.last_t_ms, 0.0));
                 self.ahead_k = 0;
                 for channel in &mut self.channels {
@@ -46,6 +50,7 @@ impl Machine {
             (Key::PassEnd, Phase::Applying | Phase::Paused) => {
                 let distance_m = self.pass_distance_m();
                 self.close_stay(events);
+                self.anchor_at_row_end(distance_m, events);
                 self.stop(events);
                 self.set_outside(None, events);
                 self.set_refused(None, events);
@@ -57,6 +62,7 @@ impl Machine {
                 self.pass += 1;
                 self.direction = self.direction.flipped();
                 self.phase = Phase::Turning;
+                self.profile = self.learned.view(self.pass).map(Arc::new);
             }
             (Key::PassEnd, _) => {
                 self.warn(

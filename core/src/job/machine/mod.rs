@@ -21,14 +21,16 @@ mod figures;
 mod keys;
 mod meter;
 mod position;
+mod profile;
 mod warnings;
 
 use super::control::{Commanded, Control};
-use super::{Event, Input, JobConfig, OffRate, Phase, Stay, Warning, WarningSummary};
+use super::{Event, Input, JobConfig, OffRate, Phase, SlipProfile, Stay, Warning, WarningSummary};
 use crate::correction::Correction;
 use crate::odometry::Odometer;
 use crate::units::{Direction, Key};
 use channel::Channel;
+use profile::{Learned, Reckoning};
 use std::collections::VecDeque;
 use std::sync::Arc;
 
@@ -58,8 +60,15 @@ pub(super) struct Machine {
     /// How raw metres past the anchor are corrected: the calibration's until a segment
     /// is measured.
     correction: Correction,
-    /// What the last measured segment found, which the next pass starts with.
+    /// What the last measured segment found, which the next pass starts with where the
+    /// profile knows nothing.
     carried: Option<Correction>,
+    /// The slip the passes measured between their anchors (docs/method.md section 13).
+    learned: Learned,
+    /// How this pass's raw metres become metres into it, from its last anchor.
+    reckoning: Reckoning,
+    /// The profile as the state shows it, for the current pass (the next while turning).
+    profile: Option<Arc<SlipProfile>>,
     /// Anchors taken in this pass.
     anchors: u32,
     /// Whether this pass has warned `position_uncertain`.
@@ -119,6 +128,9 @@ impl Machine {
             anchor_raw_m: 0.0,
             correction: config.correction(config.implement.primary()),
             carried: None,
+            learned: Learned::new(config.row_length_m()),
+            reckoning: Reckoning::default(),
+            profile: None,
             anchors: 0,
             uncertain_warned: false,
             delay_ms: (config.implement.metering_delay_s() * 1000.0).round() as u64,

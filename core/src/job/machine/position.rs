@@ -32,14 +32,24 @@ impl Machine {
     }
 
     /// `S`: the corrected distance since the pass began — the last anchor's, plus the raw
-    /// metres since corrected by the factor in force (without marks: the calibration's,
-    /// from the pass start, as the study has it).
+    /// metres since, corrected at each place by the slip profile where it knows the place
+    /// and by the factor in force elsewhere (without marks and a profile: the
+    /// calibration's, from the pass start, as the study has it).
     pub(super) fn pass_distance_m(&self) -> f64 {
         match self.phase {
-            Phase::Applying | Phase::Paused => {
-                self.anchor_s + self.correction.apply(self.pass_raw_m() - self.anchor_raw_m)
-            }
+            Phase::Applying | Phase::Paused => self.reckoning.distance_m(self.pass_raw_m()),
             _ => 0.0,
+        }
+    }
+
+    /// The primary's coefficient in force here: the profile's where it knows the place.
+    pub(super) fn coefficient_now(&self) -> f64 {
+        match self.phase {
+            Phase::Applying | Phase::Paused => self
+                .reckoning
+                .slip_at(self.pass_raw_m())
+                .unwrap_or_else(|| self.correction.coefficient()),
+            _ => self.correction.coefficient(),
         }
     }
 
