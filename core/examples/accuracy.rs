@@ -30,8 +30,10 @@ const SEEDS: u64 = 8;
 const PASSES: u32 = 12;
 const MARK_SPACING_M: f64 = 200.0;
 /// A driver's press is within this many metres of the mark (0.2 s at 2.5 m/s), and of
-/// the row's end.
+/// the row's end ...
 const MARK_ERROR_M: f64 = 0.5;
+/// ... or, for a careful driver, of the mark within this many.
+const CAREFUL_MARK_ERROR_M: f64 = 0.3;
 
 /// The two slip fields: the shorter waves of the first tables, and a second field,
 /// smoother and longer.
@@ -54,7 +56,7 @@ const FIELDS: [(&str, SlipField); 2] = [
     ),
 ];
 
-fn drive(field: SlipField, seed: u64, row_m: f64, marks: bool) -> Drive {
+fn drive(field: SlipField, seed: u64, row_m: f64, marks: bool, mark_error_m: f64) -> Drive {
     Drive {
         passes: PASSES,
         pass_length_m: row_m,
@@ -68,7 +70,7 @@ fn drive(field: SlipField, seed: u64, row_m: f64, marks: bool) -> Drive {
         } else {
             Vec::new()
         },
-        mark_error_m: MARK_ERROR_M,
+        mark_error_m,
         pass_end_error_m: MARK_ERROR_M,
         seed,
         ..Drive::default()
@@ -83,7 +85,7 @@ fn calibrate(implement: &Implement, field: SlipField, seed: u64) -> f64 {
         pole_spacing_m: Some(25.0),
         marks_m: Vec::new(),
         pass_end_error_m: 0.0,
-        ..drive(field, seed, 150.0, false)
+        ..drive(field, seed, 150.0, false, 0.0)
     };
     let primary = implement.primary();
     let mut last_raw = 0.0;
@@ -125,38 +127,52 @@ struct Way {
     marks: bool,
     /// The row's end as a mark and the slip profile (docs/method.md section 13).
     learning: bool,
+    /// The driver's presses at the marks are within this many metres.
+    press_m: f64,
 }
 
-const WAYS: [Way; 5] = [
+const WAYS: [Way; 6] = [
     Way {
         name: "no correction",
         corrected: false,
         marks: false,
         learning: false,
+        press_m: MARK_ERROR_M,
     },
     Way {
         name: "single coefficient (150 m run)",
         corrected: true,
         marks: false,
         learning: false,
+        press_m: MARK_ERROR_M,
     },
     Way {
         name: "+ marks every 200 m, each segment's slip for the next",
         corrected: true,
         marks: true,
         learning: false,
+        press_m: MARK_ERROR_M,
     },
     Way {
         name: "+ the row's end as a mark, slip profile",
         corrected: true,
         marks: false,
         learning: true,
+        press_m: MARK_ERROR_M,
     },
     Way {
         name: "+ marks every 200 m and the row's end, slip profile",
         corrected: true,
         marks: true,
         learning: true,
+        press_m: MARK_ERROR_M,
+    },
+    Way {
+        name: "+ marks every 200 m pressed within 0.3 m, and the row's end, slip profile",
+        corrected: true,
+        marks: true,
+        learning: true,
+        press_m: CAREFUL_MARK_ERROR_M,
     },
 ];
 
@@ -203,7 +219,7 @@ fn run(
         .collect();
     let prescription = Prescription::from_cells(&grid, "kg/ha", 150.0, rates, DEFAULT_MAX_RATE)
         .expect("prescription");
-    let d = drive(field, seed, row_m, way.marks);
+    let d = drive(field, seed, row_m, way.marks, way.press_m);
     let config = JobConfig {
         grid,
         implement: implement.clone(),

@@ -81,19 +81,23 @@ impl Learned {
     /// The slip in each bin for pass `pass`: the mean of what the other passes measured
     /// there, each pass weighted `2^-(|pass - p| - 1)` (the next pass over 1, the one
     /// beyond 1/2, ...) times the share of the bin its segments cover. `None` where none
-    /// measured.
+    /// measured. Each pass's segments are drawn as a line through their middles, moved
+    /// segment by segment to keep each segment's own mean ([`Learned::shape`]).
     pub(super) fn slip_for(&self, pass: u32) -> Vec<Option<f64>> {
         let n = self.bins();
         let mut sum = vec![0.0; n];
         let mut weight = vec![0.0; n];
-        for s in self.segments.iter().filter(|s| s.pass != pass) {
-            let w = 0.5f64.powi(pass.abs_diff(s.pass).min(64) as i32 - 1);
-            let first = ((s.from_x / self.bin_m).floor() as usize).min(n);
-            let last = ((s.to_x / self.bin_m).ceil() as usize).min(n);
-            for i in first..last {
-                let (lo, hi) = self.bin(i);
-                let share = (s.to_x.min(hi) - s.from_x.max(lo)).max(0.0) / (hi - lo);
-                sum[i] += w * share * s.slip;
+        for p in self.passes().into_iter().filter(|&p| p != pass) {
+            let w = 0.5f64.powi(pass.abs_diff(p).min(64) as i32 - 1);
+            let mut segments: Vec<Measured> = self
+                .segments
+                .iter()
+                .filter(|s| s.pass == p)
+                .copied()
+                .collect();
+            segments.sort_by(|a, b| a.from_x.total_cmp(&b.from_x));
+            for (i, share, slip) in self.shape(&segments) {
+                sum[i] += w * share * slip;
                 weight[i] += w * share;
             }
         }
@@ -101,6 +105,54 @@ impl Learned {
             .zip(&weight)
             .map(|(&s, &w)| (w > 0.0).then(|| s / w))
             .collect()
+    }
+
+    /// One pass's segments, bin by bin: `(bin, share of it covered, slip)`. The slip
+    /// follows the line through the segments' middles (flat before the first and past
+    /// the last), plus each segment's own offset that keeps its mean what it measured: a
+    /// slip changing along the row is followed inside a segment, not stepped at its ends.
+    fn shape(&self, segments: &[Measured]) -> Vec<(usize, f64, f64)> {
+        let middles: Vec<(f64, f64)> = segments
+            .iter()
+            .map(|s| ((s.from_x + s.to_x) / 2.0, s.slip))
+            .collect();
+        let line = |x: f64| {
+            let i = middles.partition_point(|m| m.0 <= x);
+            match (i.checked_sub(1).map(|j| middles[j]), middles.get(i)) {
+                (Some(a), Some(b)) => a.1 + (b.1 - a.1) * (x - a.0) / (b.0 - a.0),
+                (Some(a), None) => a.1,
+                (None, Some(b)) => b.1,
+                (None, None) => 0.0,
+            }
+        };
+        let n = self.bins();
+        let mut out = Vec::new();
+        for s in segments {
+            let first = ((s.from_x / self.bin_m).floor() as usize).min(n);
+            let last = ((s.to_x / self.bin_m).ceil() as usize).min(n);
+            let start = out.len();
+            let (mut covered, mut integral) = (0.0, 0.0);
+            for i in first..last {
+                let (lo, hi) = self.bin(i);
+                let (a, b) = (s.from_x.max(lo), s.to_x.min(hi));
+                if b <= a {
+                    continue;
+                }
+                let slip = line((a + b) / 2.0);
+                covered += b - a;
+                integral += (b - a) * slip;
+                out.push((i, (b - a) / (hi - lo), slip));
+            }
+            let offset = if covered > 0.0 {
+                s.slip - integral / covered
+            } else {
+                0.0
+            };
+            for bin in &mut out[start..] {
+                bin.2 += offset;
+            }
+        }
+        out
     }
 
     /// The profile as the job shows it, for pass `pass`; `None` before anything is learned.
