@@ -3,19 +3,22 @@
 //! The input is a ten-hour job at 10 Hz (360,000 samples) of the simulated tractor with
 //! both of the study's sensors, on a 50 x 180-cell field; the target is 5 million samples
 //! a second, which recomputes the whole job in under 100 ms. The same job with a meter
-//! sensor and a catch test (`recompute_10h_10hz_meter`) holds the same target. Run with
+//! sensor and a catch test (`recompute_10h_10hz_meter`) holds the same target, and so
+//! does the same job over a field with marks every 100 m and its row length
+//! (`recompute_10h_10hz_profile`: every pass re-anchored five times, its slip learned into
+//! the profile and every sample reckoned through it). Run with
 //! `cargo bench -p wheelgrid-core --bench job`.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
 use wheelgrid_core::correction::Correction;
 use wheelgrid_core::grid::{FieldGrid, GridSpec};
-use wheelgrid_core::job::{Input, Job, JobConfig};
+use wheelgrid_core::job::{Accuracy, Input, Job, JobConfig};
 use wheelgrid_core::limits::DEFAULT_MAX_RATE;
 use wheelgrid_core::odometry::{Implement, ImplementSpec, SectionSpec, SensorSpec};
 use wheelgrid_core::prescription::Prescription;
 use wheelgrid_core::simulate::meter::{Flow, MeterDrive, MeterSpec};
-use wheelgrid_core::simulate::{Drive, Simulator};
+use wheelgrid_core::simulate::{Drive, Simulator, SlipField};
 use wheelgrid_core::units::Direction;
 
 const TEN_HOURS_AT_10_HZ: usize = 360_000;
@@ -27,6 +30,38 @@ fn ten_hour_job() -> (JobConfig, Vec<Input>) {
 }
 
 fn ten_hour_job_of(spec: ImplementSpec) -> (JobConfig, Vec<Input>) {
+    ten_hour_job_with(spec, Drive::default(), Accuracy::default())
+}
+
+/// The ten-hour job over a field whose 495 m rows carry a mark every 100 m, its slip
+/// varying along the row: the driver presses each mark within 0.3 m and `pass_end`
+/// within 0.5 m of the row's end.
+fn ten_hour_job_with_marks() -> (JobConfig, Vec<Input>) {
+    let marks_m = vec![100.0, 200.0, 300.0, 400.0];
+    let drive = Drive {
+        slip_field: Some(SlipField {
+            amplitude: 0.01,
+            wavelengths_m: (250.0, 1500.0),
+            drift_per_pass: 0.15,
+        }),
+        marks_m: marks_m.clone(),
+        mark_error_m: 0.3,
+        pass_end_error_m: 0.5,
+        ..Drive::default()
+    };
+    let accuracy = Accuracy {
+        marks_m,
+        row_length_m: Some(495.0),
+        ..Accuracy::default()
+    };
+    ten_hour_job_with(ImplementSpec::study(), drive, accuracy)
+}
+
+fn ten_hour_job_with(
+    spec: ImplementSpec,
+    drive: Drive,
+    accuracy: Accuracy,
+) -> (JobConfig, Vec<Input>) {
     let grid = FieldGrid::new(GridSpec {
         cell_length_m: 10.0,
         cell_width_m: 3.6,
@@ -45,7 +80,7 @@ fn ten_hour_job_of(spec: ImplementSpec) -> (JobConfig, Vec<Input>) {
     let drive = Drive {
         passes: 200,
         pass_length_m: 495.0,
-        ..Drive::default()
+        ..drive
     };
     let mut samples = 0;
     let inputs: Vec<Input> = Simulator::new(&implement, drive)
@@ -63,7 +98,7 @@ fn ten_hour_job_of(spec: ImplementSpec) -> (JobConfig, Vec<Input>) {
         start_direction: Direction::Forward,
         max_rate: DEFAULT_MAX_RATE,
         metering: Default::default(),
-        accuracy: Default::default(),
+        accuracy,
     };
     (config, inputs)
 }
@@ -102,6 +137,15 @@ fn recompute(c: &mut Criterion) {
     config.corrections.push(Correction::default());
     config.metering.kg_per_pulse = Some(KG_PER_PULSE);
     group.bench_function("recompute_10h_10hz_meter", |b| {
+        b.iter(|| {
+            let job = Job::replay(config.clone(), inputs.iter().copied());
+            black_box(job.stays().len())
+        })
+    });
+    // Re-anchored at every mark and the row's end, the slip learned into the profile and
+    // every sample reckoned through it.
+    let (config, inputs) = ten_hour_job_with_marks();
+    group.bench_function("recompute_10h_10hz_profile", |b| {
         b.iter(|| {
             let job = Job::replay(config.clone(), inputs.iter().copied());
             black_box(job.stays().len())

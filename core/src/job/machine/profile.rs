@@ -5,6 +5,7 @@
 
 use crate::job::{MAX_PROFILE_BINS, PROFILE_BIN_M, PROFILE_PASSES, SlipProfile};
 use crate::units::Direction;
+use std::cell::Cell;
 
 /// One segment a pass measured between two anchors, metres from the start edge.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -215,6 +216,9 @@ pub(super) struct Reckoning {
     stretches: Vec<(f64, Option<f64>)>,
     /// From the last anchor on, ascending.
     points: Vec<Point>,
+    /// The point the last look-up found: the implement moves on a little each sample, so
+    /// the next look-up starts there.
+    hint: Cell<usize>,
 }
 
 impl Reckoning {
@@ -223,6 +227,7 @@ impl Reckoning {
         Reckoning {
             stretches: learned.along_pass(pass, direction),
             points: Vec::new(),
+            hint: Cell::new(0),
         }
     }
 
@@ -230,6 +235,7 @@ impl Reckoning {
     /// into it, and `factor` corrects a raw metre where the profile knows nothing.
     pub(super) fn anchor(&mut self, raw_m: f64, s_m: f64, factor: f64) {
         self.points.clear();
+        self.hint.set(0);
         let mut at = Point {
             raw_m,
             s_m,
@@ -258,8 +264,21 @@ impl Reckoning {
 
     /// The point in force at `raw_m` raw metres into the pass.
     fn at(&self, raw_m: f64) -> Option<&Point> {
-        let i = self.points.partition_point(|p| p.raw_m <= raw_m);
-        self.points.get(i.saturating_sub(1))
+        let points = &self.points;
+        let hint = self.hint.get();
+        let holds = |i: usize| {
+            points.get(i).is_some_and(|p| p.raw_m <= raw_m)
+                && points.get(i + 1).is_none_or(|p| p.raw_m > raw_m)
+        };
+        let i = if holds(hint) {
+            hint
+        } else if holds(hint + 1) {
+            hint + 1
+        } else {
+            points.partition_point(|p| p.raw_m <= raw_m).saturating_sub(1)
+        };
+        self.hint.set(i);
+        points.get(i)
     }
 
     /// Metres into the pass at `raw_m` raw metres into it.
