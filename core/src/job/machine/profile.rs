@@ -275,7 +275,9 @@ impl Reckoning {
         } else if holds(hint + 1) {
             hint + 1
         } else {
-            points.partition_point(|p| p.raw_m <= raw_m).saturating_sub(1)
+            points
+                .partition_point(|p| p.raw_m <= raw_m)
+                .saturating_sub(1)
         };
         self.hint.set(i);
         points.get(i)
@@ -298,6 +300,37 @@ impl Reckoning {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::mem::size_of;
+
+    /// The heap a job's profile and reckoning hold, bytes.
+    fn heap_bytes(learned: &Learned, reckoning: &Reckoning, view: &SlipProfile) -> usize {
+        learned.segments.capacity() * size_of::<Measured>()
+            + reckoning.stretches.capacity() * size_of::<(f64, Option<f64>)>()
+            + reckoning.points.capacity() * size_of::<Point>()
+            + view.slip.capacity() * size_of::<Option<f64>>()
+            + view.passes.capacity() * size_of::<u32>()
+    }
+
+    #[test]
+    fn the_profile_of_a_1000_m_row_stays_small_however_many_passes() {
+        let mut learned = Learned::new(1000.0);
+        for pass in 0..200u32 {
+            for j in 0..5 {
+                let from = f64::from(j) * 200.0;
+                let wave = (f64::from(pass) * 0.1 + from / 300.0).sin();
+                learned.add(pass, from, from + 200.0, 0.038 + 0.01 * wave);
+            }
+        }
+        let mut reckoning = Reckoning::of_pass(&learned, 200, Direction::Reverse);
+        reckoning.anchor(0.0, 0.0, 0.96);
+        let view = learned.view(200).expect("a profile");
+        assert_eq!(view.slip.len(), 100);
+        assert!(view.slip.iter().all(Option::is_some));
+        assert_eq!(learned.segments.len(), 30);
+        let bytes = heap_bytes(&learned, &reckoning, &view);
+        println!("a 1,000 m row's profile and reckoning: {bytes} bytes");
+        assert!(bytes < 16 * 1024, "{bytes} bytes");
+    }
 
     #[test]
     fn nearer_passes_weigh_more_and_bins_take_their_share() {
