@@ -4,8 +4,9 @@
 
 use crate::DemoArgs;
 use crate::api::Api;
-use crate::farm::{ACROSS, ALONG, Farm, MARKS_M};
+use crate::farm::{ACROSS, Farm, MARKS_M, ROW_M};
 use reqwest::Method;
+use serde_json::Value;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
@@ -50,12 +51,13 @@ pub(crate) fn start(args: &DemoArgs, base: &str, farm: &Farm) -> anyhow::Result<
     let implement = Implement::new(&ImplementSpec::study()).map_err(|e| anyhow::anyhow!("{e}"))?;
     let drive = simulate::Drive {
         passes: ACROSS * 5,
-        pass_length_m: 279.0,
+        pass_length_m: ROW_M,
         seed: args.seed,
         // The driver presses marker at the field's reference marks, as on a long row.
         marks_m: MARKS_M.to_vec(),
         mark_error_m: 0.3,
-        row_length_m: Some(f64::from(ALONG) * 40.0),
+        pass_end_error_m: 0.3,
+        row_length_m: Some(ROW_M),
         ..simulate::Drive::default()
     };
     let (tx, rx) = wheelgrid_bridge::edge::inlet();
@@ -195,6 +197,37 @@ pub(crate) async fn report(api: &Api, job_id: i64, commands: u64) -> anyhow::Res
                     "{t:.2} s over {} rate changes",
                     done["measured_delay_changes"]
                 ))
+        );
+    }
+    if let Some(profile) = done["slip_profile"].as_object() {
+        let slips: Vec<f64> = profile["slip"]
+            .as_array()
+            .map(|s| s.iter().filter_map(Value::as_f64).collect())
+            .unwrap_or_default();
+        let (lo, hi) = slips
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(l, h), &u| (l.min(u), h.max(u)));
+        let passes = profile["passes"].as_array().map_or(0, Vec::len);
+        if !slips.is_empty() {
+            println!(
+                "the field's slip, learned from its last {passes} passes: {:.2} % to {:.2} % along the row",
+                lo * 100.0,
+                hi * 100.0
+            );
+        }
+    }
+    let moved: Vec<f64> = stays
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|s| Some((s["placed_to_m"].as_f64()? - s["to_m"].as_f64()?).abs()))
+        .collect();
+    if !moved.is_empty() {
+        println!(
+            "the record was placed after the fact: {} stays' ends moved {:.2} m on average, {:.2} m at most",
+            moved.len(),
+            moved.iter().sum::<f64>() / moved.len() as f64,
+            moved.iter().copied().fold(0.0, f64::max)
         );
     }
     if done["warnings"].as_array().is_some_and(|w| !w.is_empty()) {

@@ -17,6 +17,9 @@ pub(crate) const ACROSS: u32 = 4;
 /// The demo field's reference marks: the driver presses marker level with each, and the
 /// live map shows the job re-anchoring there.
 pub(crate) const MARKS_M: [f64; 2] = [100.0, 200.0];
+/// The demo field's rows end a metre inside its last cells: the row's end is a mark too,
+/// and the job learns the field's slip pass by pass (docs/method.md section 13).
+pub(crate) const ROW_M: f64 = 279.0;
 
 /// What the drive needs of the seeded farm.
 pub(crate) struct Farm {
@@ -66,7 +69,7 @@ async fn field(api: &Api, tag: &str) -> anyhow::Result<(i64, f64)> {
         .create(
             "/api/v1/fields",
             json!({"name": format!("Demo field {tag}"), "cell_length_m": 40, "cell_width_m": 18, "lean_deg": 0,
-                "cells_along": ALONG, "cells_across": ACROSS, "marks_m": MARKS_M,
+                "cells_along": ALONG, "cells_across": ACROSS, "marks_m": MARKS_M, "row_length_m": ROW_M,
                 "origin": {"lat": 43.83, "lon": 125.35, "bearing_deg": 12.5}}),
         )
         .await?;

@@ -380,10 +380,20 @@ async fn the_demo_works_a_whole_field_and_again_on_the_same_database() {
         assert!(out.status.success(), "{}", stderr(&out));
         let text = stdout(&out);
         assert!(text.contains("sign in as demo-"), "{text}");
-        // Twenty passes of seven cells, the whole 2.016 ha field but the last metre of each
-        // pass (2.009 ha of ground), the record re-anchored at the two marks of every pass.
+        // Twenty passes of seven cells over 279 m rows (2.009 ha of ground): the record
+        // re-anchored at the two marks and placed at the row's end of every pass covers
+        // exactly that, the driver's timing at the row's end apart.
         assert!(
-            text.contains("finished: 140 stays, 2.010 ha worked"),
+            text.contains("finished: 140 stays, 2.009 ha worked"),
+            "{text}"
+        );
+        // The field's slip is learned, and the record placed after the fact.
+        assert!(
+            text.contains("the field's slip, learned from its last 6 passes"),
+            "{text}"
+        );
+        assert!(
+            text.contains("the record was placed after the fact: 140 stays"),
             "{text}"
         );
         // Its implement has a meter and a catch test: the report says what it measured.
