@@ -744,3 +744,26 @@ proptest! {
         prop_assert_eq!(amount, amount_1);
     }
 }
+
+/// A row that ends inside the grid's last cell: a pass driven back starts at the row's
+/// end, so its first cell is the part of the last cell the row holds, and every
+/// boundary after it is where the grid has it.
+#[test]
+fn a_pass_driven_back_from_a_row_shorter_than_the_grid_meets_the_grids_boundaries() {
+    let mut config = config(5, vec![], Correction::NONE, Direction::Reverse);
+    config.accuracy.row_length_m = Some(185.0);
+    let mut t = Tractor::new();
+    t.press(Key::PassStart);
+    t.drive(185.0, |_| 0.0);
+    t.press(Key::PassEnd);
+    let job = Job::replay(config, t.inputs);
+    let stays = job.stays();
+    let cells: Vec<u32> = stays.iter().map(|s| s.m).collect();
+    assert_eq!(cells, [5, 4, 3, 2, 1], "{stays:?}");
+    // Cell 5 runs from 160 m to the row's end at 185 m: 25 m into the pass; each cell
+    // after it 40 m, to the start edge.
+    let ends: Vec<f64> = stays.iter().map(|s| s.to_m).collect();
+    for (end, expected) in ends.iter().zip([25.0, 65.0, 105.0, 145.0, 185.0]) {
+        assert!((end - expected).abs() < 0.01, "{ends:?}");
+    }
+}

@@ -71,7 +71,8 @@ impl Machine {
         // The implement is where the mark is: if that is another cell than the one the
         // job had it in, the stay there ends here and the mark's cell begins. A mark on a
         // boundary is the start of the cell ahead, which the implement is entering.
-        let k = (floor_tolerant(s_mark / self.config.grid.cell_length_m()) + 1).max(1);
+        let lead = self.grid_lead_m();
+        let k = (floor_tolerant((s_mark + lead) / self.config.grid.cell_length_m()) + 1).max(1);
         match self.k {
             Some(open_k) if open_k != k => {
                 self.close_stay_at(s_mark, events);

@@ -21,13 +21,13 @@ impl Machine {
             // A distance that is not a number says no cell; see the module documentation.
             return;
         }
-        let k_now = self.config.grid.cells_into_pass(s);
+        let k_now = self.cells_into_pass(s);
         let Some(mut k) = self.k else {
             self.enter(k_now, s, events);
             return;
         };
         while k < k_now {
-            let boundary = k as f64 * self.config.grid.cell_length_m();
+            let boundary = k as f64 * self.config.grid.cell_length_m() - self.grid_lead_m();
             self.close_stay_at(boundary, events);
             k += 1;
             if !self.enter(k, boundary, events) {

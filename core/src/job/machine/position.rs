@@ -59,6 +59,24 @@ impl Machine {
         self.config.accuracy.residual_per_m.abs() * since
     }
 
+    /// How far the grid's far edge lies behind the start of a pass driven back: a reverse
+    /// pass starts at the row's end, inside the grid's last cell when the row is not a
+    /// whole number of cells, and counts its cells from the grid's edge (0 forward).
+    pub(super) fn grid_lead_m(&self) -> f64 {
+        match self.direction {
+            Direction::Forward => 0.0,
+            Direction::Reverse => {
+                (self.config.grid.row_length_m() - self.config.row_length_m()).max(0.0)
+            }
+        }
+    }
+
+    /// The cells of the pass up to `s` metres into it, counted from the grid's edge the
+    /// pass starts at (`ceil((S + lead) / l1)`).
+    pub(super) fn cells_into_pass(&self, s: f64) -> i64 {
+        self.config.grid.cells_into_pass(s + self.grid_lead_m())
+    }
+
     /// The corrected distance into the current pass of a position along the row.
     pub(super) fn pass_distance_of(&self, position_m: f64) -> f64 {
         match self.direction {
@@ -157,7 +175,7 @@ impl Machine {
         let k = if self.outside || !ahead.is_finite() {
             None
         } else {
-            let k = self.config.grid.cells_into_pass(ahead).max(self.ahead_k);
+            let k = self.cells_into_pass(ahead).max(self.ahead_k);
             self.ahead_k = k;
             Some(k)
         };
