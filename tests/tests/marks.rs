@@ -184,17 +184,24 @@ async fn a_job_re_anchors_at_each_mark_over_the_real_protocol() {
         (at_mark["coefficient"].as_f64().unwrap() - u).abs() < 1e-9,
         "{at_mark}"
     );
-    // The record of the first 200 m ends at the mark.
+    // The record of the first 200 m is placed to end at the mark: each stay closed
+    // before it by 200 m over the 210 m the job had (its live extent, where the job had
+    // it, stays beside).
     let (_, stays) =
         send(server.admin(Method::GET, &format!("/api/v1/jobs/{id}/as-applied"))).await;
     let stays = stays.as_array().expect("stays").clone();
     assert!(!stays.is_empty());
-    assert!(
-        stays
-            .iter()
-            .all(|s| s["to_m"].as_f64().unwrap() <= 200.0 + 1e-9),
-        "{stays:?}"
-    );
+    let ratio = 200.0 / raw_first;
+    for s in &stays {
+        let placed = |live: &str, placed: &str| {
+            let (live, placed) = (s[live].as_f64().unwrap(), s[placed].as_f64());
+            placed.is_some_and(|p| (p - live * ratio).abs() < 1e-9 && p <= 200.0 + 1e-9)
+        };
+        assert!(
+            placed("from_m", "placed_from_m") && placed("to_m", "placed_to_m"),
+            "{s}"
+        );
+    }
     // Past the mark the segment's coefficient corrects: the next 200 m land within the
     // rounding of a pulse of the next mark, which then takes it exactly.
     bridge.drive(200.0).await;
@@ -450,7 +457,9 @@ async fn a_boom_with_marks_a_delay_and_three_sections_meters_each_sections_cell_
     // the row's end; in between it changes where the job believed the boundary was.
     // Before the mark that is raw (1 - 0.03) = 1.0185 x the ground, after it the ground
     // (the mark's segment measured the 5 % slip, and the record of the segment is
-    // rescaled to end at the mark).
+    // placed to end at the mark: its area is the placed extent's; past the mark, on a
+    // field without a row length, nothing places the record and it is where the job
+    // had it).
     let (_, stays) = send(server.admin(
         Method::GET,
         &format!("/api/v1/jobs/{}/as-applied", seeded.job_id),
@@ -476,7 +485,12 @@ async fn a_boom_with_marks_a_delay_and_three_sections_meters_each_sections_cell_
             let mut amount = 0.0;
             for s in &mine {
                 assert_eq!(s["n"], n, "{s}");
-                let length = s["to_m"].as_f64().unwrap() - s["from_m"].as_f64().unwrap();
+                let extent = |placed: &str, live: &str| {
+                    s[placed]
+                        .as_f64()
+                        .unwrap_or_else(|| s[live].as_f64().unwrap())
+                };
+                let length = extent("placed_to_m", "to_m") - extent("placed_from_m", "from_m");
                 let a = s["area_ha"].as_f64().unwrap();
                 assert!((a - length * 4.0 / 10_000.0).abs() < 1e-9, "{s}");
                 area += a;
