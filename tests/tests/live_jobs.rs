@@ -382,8 +382,12 @@ async fn the_demo_works_a_whole_field_and_again_on_the_same_database() {
         assert!(text.contains("sign in as demo-"), "{text}");
         // Twenty passes of seven cells, the whole 2.016 ha field but the last metre of each
         // pass (2.009 ha of ground), the record re-anchored at the two marks of every pass.
+        // No mark closes a pass's last stretch (the field gives no row length), so that is
+        // where the job had it: in a reverse pass reckoned through the slip the forward
+        // passes measured there (docs/method.md section 13), which lands on the ground's
+        // 2.009 ha where the last segment's slip alone made 2.010.
         assert!(
-            text.contains("finished: 140 stays, 2.010 ha worked"),
+            text.contains("finished: 140 stays, 2.009 ha worked"),
             "{text}"
         );
         // Its implement has a meter and a catch test: the report says what it measured.
