@@ -147,17 +147,55 @@ fn slip_here(bins: &[Option<f64>], forward: bool, s: f64) -> Option<f64> {
         .and_then(|(_, _, u)| u)
 }
 
-/// A protocol-1 bridge on a tractor whose wheel slips as [`slip_at`] says: where along
-/// the row it is, what its wheel has read, and its frames numbered.
-struct Tractor {
-    ws: wheelgrid_tests::Ws,
-    seq: u64,
-    /// Ground driven since the job began, for the clock: 2.5 m/s.
+/// The tractor's wheel, slipping as [`slip_at`] says: where along the row it is, what
+/// it has read, and the clock of its drive at 2.5 m/s.
+#[derive(Debug, Default)]
+struct Wheel {
+    /// Ground driven since the job began.
     ground_m: f64,
     /// Where along the row, metres from the start edge.
     x: f64,
     /// What the wheel has read since the job began, exactly.
     raw_m: f64,
+}
+
+impl Wheel {
+    fn t_ms(&self) -> u64 {
+        (self.ground_m / 2.5 * 1000.0).round() as u64
+    }
+
+    fn pulses(&self) -> u32 {
+        pulses(self.raw_m)
+    }
+
+    /// To `x` along the row.
+    fn roll_to(&mut self, x: f64) {
+        self.raw_m += raw_over(self.x, x);
+        self.ground_m += (x - self.x).abs();
+        self.x = x;
+    }
+
+    /// The steps to `x` along the row, `most_m` or less each.
+    fn stops(&self, x: f64, most_m: f64) -> Vec<f64> {
+        let from = self.x;
+        let steps = ((x - from).abs() / most_m).ceil().max(1.0);
+        (1..=steps as u32)
+            .map(|i| from + (x - from) * f64::from(i) / steps)
+            .collect()
+    }
+
+    /// A step of the headland turn: off the row, the wheel reading true.
+    fn turn(&mut self, metres: f64) {
+        self.raw_m += metres;
+        self.ground_m += metres;
+    }
+}
+
+/// A protocol-1 bridge on the tractor, its frames numbered.
+struct Tractor {
+    ws: wheelgrid_tests::Ws,
+    seq: u64,
+    wheel: Wheel,
     /// The pulses the bridge last sent, and when the pass began.
     pulses: u32,
     pass_start_pulses: u32,
@@ -174,9 +212,7 @@ impl Tractor {
         let mut tractor = Tractor {
             ws,
             seq: 0,
-            ground_m: 0.0,
-            x: 0.0,
-            raw_m: 0.0,
+            wheel: Wheel::default(),
             pulses: 0,
             pass_start_pulses: 0,
         };
@@ -184,19 +220,16 @@ impl Tractor {
         tractor
     }
 
-    fn t_ms(&self) -> u64 {
-        (self.ground_m / 2.5 * 1000.0).round() as u64
-    }
-
+    /// Sends a frame and waits for its ack: everything before it is in the job.
     async fn say(&mut self, frame: impl FnOnce(u64, u64) -> Value) {
         self.seq += 1;
-        let frame = frame(self.seq, self.t_ms());
+        let frame = frame(self.seq, self.wheel.t_ms());
         say(&mut self.ws, frame).await;
         while hear_type(&mut self.ws, "ack").await["seq"].as_u64() != Some(self.seq) {}
     }
 
     async fn send_sample(&mut self) {
-        self.pulses = pulses(self.raw_m);
+        self.pulses = self.wheel.pulses();
         let p = self.pulses;
         self.say(|seq, t| sample(seq, t, p * 12, p)).await;
     }
@@ -210,29 +243,24 @@ impl Tractor {
 
     /// One sample at `x` along the row.
     async fn step_to(&mut self, x: f64) {
-        self.raw_m += raw_over(self.x, x);
-        self.ground_m += (x - self.x).abs();
-        self.x = x;
+        self.wheel.roll_to(x);
         self.send_sample().await;
     }
 
     /// To `x` along the row, a sample every 10 m or less.
     async fn go_to(&mut self, x: f64) {
-        let from = self.x;
-        let steps = ((x - from).abs() / 10.0).ceil().max(1.0);
-        for i in 1..=steps as u32 {
-            self.step_to(from + (x - from) * f64::from(i) / steps).await;
+        for stop in self.wheel.stops(x, 10.0) {
+            self.step_to(stop).await;
         }
     }
 
-    /// The headland turn: 8 m off the row, the wheel reading true, back at `x`.
+    /// The headland turn, 8 m, to `x` on the row.
     async fn turn(&mut self, x: f64) {
         for _ in 0..2 {
-            self.raw_m += 4.0;
-            self.ground_m += 4.0;
+            self.wheel.turn(4.0);
             self.send_sample().await;
         }
-        self.x = x;
+        self.wheel.x = x;
     }
 
     /// The raw metres into the pass the job has from the last sample.
@@ -805,28 +833,28 @@ async fn the_stays_of_a_closed_segment_are_placed_between_its_anchors() {
     close(f(&view, "amount_kg"), amount, 1e-9, "the job's amount");
 }
 
-/// A microcontroller's counter on the tractor of [`Tractor`], printed in the line
-/// protocol: the whole drive written before the bridge reads it.
+/// A microcontroller's counter on the tractor, printed in the line protocol (its clock
+/// a second ahead of the drive's): the whole drive written before the bridge reads it.
 #[derive(Default)]
 struct Counter {
     lines: String,
-    ground_m: f64,
-    x: f64,
-    raw_m: f64,
+    wheel: Wheel,
     pulses: u32,
     pass_start_pulses: u32,
+    /// The pass under way, if any.
+    pass: Option<u32>,
+    passes: u32,
     /// Every sample's raw metres into pass 1.
     pass_1: Vec<f64>,
-    pass: Option<u32>,
 }
 
 impl Counter {
     fn t_ms(&self) -> u64 {
-        (self.ground_m / 2.5 * 1000.0).round() as u64 + 1_000
+        self.wheel.t_ms() + 1_000
     }
 
     fn sample(&mut self) {
-        self.pulses = pulses(self.raw_m);
+        self.pulses = self.wheel.pulses();
         let line = format!("S {} {} {}\n", self.t_ms(), self.pulses * 12, self.pulses);
         self.lines.push_str(&line);
         if self.pass == Some(1) {
@@ -838,9 +866,10 @@ impl Counter {
         match key {
             "pass_start" => {
                 self.pass_start_pulses = self.pulses;
-                self.pass = Some(self.pass.map_or(0, |p| p + 1));
+                self.pass = Some(self.passes);
+                self.passes += 1;
             }
-            "pass_end" => self.pass = self.pass.map(|p| p + 100),
+            "pass_end" => self.pass = None,
             _ => {}
         }
         let line = format!("K {} {key}\n", self.t_ms());
@@ -850,24 +879,18 @@ impl Counter {
     /// To `x` along the row, a sample every 2.5 m or less; answers the raw metres into
     /// the pass there.
     fn go_to(&mut self, x: f64) -> f64 {
-        let from = self.x;
-        let steps = ((x - from).abs() / 2.5).ceil().max(1.0);
-        for i in 1..=steps as u32 {
-            let next = from + (x - from) * f64::from(i) / steps;
-            self.raw_m += raw_over(self.x, next);
-            self.ground_m += (next - self.x).abs();
-            self.x = next;
+        for stop in self.wheel.stops(x, 2.5) {
+            self.wheel.roll_to(stop);
             self.sample();
         }
         self.pass_raw()
     }
 
+    /// The headland turn, 8 m, to `x` on the row.
     fn turn(&mut self, x: f64) {
-        self.raw_m += 8.0;
-        self.ground_m += 8.0;
-        self.pass = self.pass.map(|p| p - 100);
+        self.wheel.turn(8.0);
         self.sample();
-        self.x = x;
+        self.wheel.x = x;
     }
 
     fn pass_raw(&self) -> f64 {
