@@ -380,11 +380,12 @@ async fn the_demo_works_a_whole_field_and_again_on_the_same_database() {
         assert!(out.status.success(), "{}", stderr(&out));
         let text = stdout(&out);
         assert!(text.contains("sign in as demo-"), "{text}");
-        // Twenty passes of seven cells over 279 m rows (2.009 ha of ground): the record
+        // Twenty passes of seven cells over 279 m rows (2.0088 ha of ground): the record
         // re-anchored at the two marks and placed at the row's end of every pass covers
-        // exactly that, the driver's timing at the row's end apart.
+        // that but for the driver's timing at the row's end, which a pass driven back
+        // overshoots outside the field.
         assert!(
-            text.contains("finished: 140 stays, 2.009 ha worked"),
+            text.contains("finished: 140 stays, 2.008 ha worked"),
             "{text}"
         );
         // The field's slip is learned, and the record placed after the fact.
