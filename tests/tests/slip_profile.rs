@@ -80,25 +80,81 @@ struct Segment {
     u: f64,
 }
 
-/// The test's profile for pass `pass`: per 10 m bin of the row, the mean of the other
-/// passes' slips over it, each weighted `2^-(|pass - p| - 1)` times the share of the bin
-/// its segment covers.
+/// A bin's extent along the row.
+fn bin(i: usize) -> (f64, f64) {
+    let lo = i as f64 * BIN_M;
+    (lo, (lo + BIN_M).min(ROW_M))
+}
+
+/// The test's profile for pass `pass`, per 10 m bin of the row (docs/method.md section
+/// 13). Each other pass is drawn along the row as the line through its segments' middles
+/// (flat before the first and past the last), taken at the middle of each bin's part a
+/// segment covers, and moved by one offset per segment so that the segment's
+/// length-weighted mean is the slip it measured. A bin's slip is then the mean over the
+/// passes, each weighted `2^-(|pass - p| - 1)` times the share of the bin its segment
+/// covers.
 fn bins_for(pass: u32, segments: &[Segment]) -> Vec<Option<f64>> {
     let n = (ROW_M / BIN_M).ceil() as usize;
-    (0..n)
-        .map(|i| {
-            let lo = i as f64 * BIN_M;
-            let hi = (lo + BIN_M).min(ROW_M);
-            let (mut sum, mut weight) = (0.0, 0.0);
-            for s in segments.iter().filter(|s| s.pass != pass) {
-                let w = 0.5f64.powi(pass.abs_diff(s.pass) as i32 - 1);
-                let share = (s.to_x.min(hi) - s.from_x.max(lo)).max(0.0) / (hi - lo);
-                sum += w * share * s.u;
-                weight += w * share;
+    let (mut sum, mut weight) = (vec![0.0; n], vec![0.0; n]);
+    let mut passes: Vec<u32> = segments.iter().map(|s| s.pass).collect();
+    passes.sort_unstable();
+    passes.dedup();
+    for p in passes.into_iter().filter(|&p| p != pass) {
+        let w = 0.5f64.powi(pass.abs_diff(p) as i32 - 1);
+        let mut mine: Vec<Segment> = segments.iter().filter(|s| s.pass == p).copied().collect();
+        mine.sort_by(|a, b| a.from_x.total_cmp(&b.from_x));
+        let middles: Vec<(f64, f64)> = mine
+            .iter()
+            .map(|s| ((s.from_x + s.to_x) / 2.0, s.u))
+            .collect();
+        let line = |x: f64| {
+            let (first, last) = (middles[0], middles[middles.len() - 1]);
+            if x <= first.0 {
+                return first.1;
             }
-            (weight > 0.0).then(|| sum / weight)
-        })
+            if x >= last.0 {
+                return last.1;
+            }
+            let pair = middles
+                .windows(2)
+                .find(|w| w[0].0 <= x && x < w[1].0)
+                .expect("between two middles");
+            pair[0].1 + (pair[1].1 - pair[0].1) * (x - pair[0].0) / (pair[1].0 - pair[0].0)
+        };
+        for s in &mine {
+            let parts: Vec<(usize, f64, f64)> = (0..n)
+                .filter_map(|i| {
+                    let (lo, hi) = bin(i);
+                    let (a, b) = (s.from_x.max(lo), s.to_x.min(hi));
+                    (b > a).then(|| (i, b - a, line((a + b) / 2.0)))
+                })
+                .collect();
+            let covered: f64 = parts.iter().map(|p| p.1).sum();
+            let mean = parts.iter().map(|p| p.1 * p.2).sum::<f64>() / covered;
+            for (i, length, u) in parts {
+                let (lo, hi) = bin(i);
+                let share = length / (hi - lo);
+                sum[i] += w * share * (u + s.u - mean);
+                weight[i] += w * share;
+            }
+        }
+    }
+    sum.iter()
+        .zip(&weight)
+        .map(|(&s, &w)| (w > 0.0).then(|| s / w))
         .collect()
+}
+
+/// The raw metres a profile says a wheel reads over the whole row: each bin's length
+/// times `1 + u`.
+fn raw_of_row(bins: &[Option<f64>]) -> f64 {
+    bins.iter()
+        .enumerate()
+        .map(|(i, u)| {
+            let (lo, hi) = bin(i);
+            (hi - lo) * (1.0 + u.expect("every bin measured"))
+        })
+        .sum()
 }
 
 /// The bins in the order a pass meets them, each as its extent in metres into the pass
@@ -331,7 +387,7 @@ fn assert_profile(job: &Value, pass: u32, passes: &[u32], expected: &[Option<f64
 /// The stays of a pass in order, placed: each begins where the one before ended, the
 /// first at the pass start and the last at the row's end, each with its placed length's
 /// area and its rate's amount.
-fn assert_placed_tiling(stays: &[Value], pass: u32) {
+fn assert_placed_tiling(stays: &[Value], pass: u32, end_m: f64) {
     let mut at = 0.0;
     for s in stays {
         let (from, to) = (f(s, "placed_from_m"), f(s, "placed_to_m"));
@@ -351,7 +407,7 @@ fn assert_placed_tiling(stays: &[Value], pass: u32) {
         );
         at = to;
     }
-    close(at, ROW_M, 1e-6, &format!("the end of pass {pass}"));
+    close(at, end_m, 1e-6, &format!("the end of pass {pass}"));
 }
 
 #[tokio::test]
@@ -438,7 +494,7 @@ async fn a_pass_ended_near_the_rows_end_is_placed_on_it_and_a_stopped_one_is_pla
         1e-6,
         "the last stay's end",
     );
-    assert_placed_tiling(&stays, 0);
+    assert_placed_tiling(&stays, 0, ROW_M);
     close(
         f(&turning, "area_ha"),
         ROW_M * WIDTH_M / 10_000.0,
@@ -473,8 +529,16 @@ async fn a_pass_ended_near_the_rows_end_is_placed_on_it_and_a_stopped_one_is_pla
     assert_eq!(stopped["anchors"], 0, "{stopped}");
     // Nothing learned from pass 1: pass 2 has what pass 0 measured, at weight 1/2.
     assert_profile(&stopped, 2, &[0], &bins_for(2, &row));
+    // Driven back from the row's end, 35 m into cell 25: that stretch of cell 25, cells
+    // 24 to 2, and the first 0.4 m of cell 1 the job had it in when it stopped.
     let stays = stays_of(&server, id, 1).await;
-    assert_eq!(stays.len(), 24, "{stays:?}");
+    assert_eq!(stays.len(), 25, "{stays:?}");
+    close(
+        f(&stays[0], "to_m"),
+        35.0,
+        1e-6,
+        "cell 25's end, driven back",
+    );
     for s in &stays {
         assert!(
             s.get("placed_from_m").is_none() && s.get("placed_to_m").is_none(),
@@ -487,7 +551,7 @@ async fn a_pass_ended_near_the_rows_end_is_placed_on_it_and_a_stopped_one_is_pla
             &format!("the live area of {s}"),
         );
     }
-    close(f(&stays[23], "to_m"), live_stop, 1e-6, "the last live end");
+    close(f(&stays[24], "to_m"), live_stop, 1e-6, "the last live end");
 }
 
 /// The marks of the rows below, metres from the start edge.
@@ -618,17 +682,30 @@ async fn the_next_pass_reckons_through_the_slip_the_passes_before_measured_bin_b
     let mut segments = pass0.segments();
     let [ua, ub, uc] = pass0.slips();
     eprintln!("pass 0 measured u = {ua:.6}, {ub:.6}, {uc:.6}");
+    assert!(
+        ua < ub && ub < uc,
+        "the test's wheel slips more along the row"
+    );
 
     // What pass 0 measured is pass 1's profile: each bin the slip of the segment over
     // it, and the two bins a mark splits half of each.
     let turning = job(&server, id).await;
     let bins1 = bins_for(1, &segments);
     assert_profile(&turning, 1, &[0], &bins1);
-    let slip = &turning["slip_profile"]["slip"];
-    close(slip[0].as_f64().unwrap(), ua, 1e-9, "bin 0");
-    close(slip[30].as_f64().unwrap(), (ua + ub) / 2.0, 1e-9, "bin 30");
-    close(slip[65].as_f64().unwrap(), (ub + uc) / 2.0, 1e-9, "bin 65");
-    close(slip[99].as_f64().unwrap(), uc, 1e-9, "bin 99 (5 m)");
+    // The line through the segments' middles keeps each segment's mean: the profile
+    // reckons the whole row at exactly the raw metres pass 0 read over it, and the first
+    // and last bins, before the first middle and past the last, are those segments' own
+    // slips moved by their offsets only.
+    close(
+        raw_of_row(&bins1),
+        pass0.raw[2],
+        1e-6,
+        "the row's raw metres in pass 1's profile",
+    );
+    assert!(
+        bins1[0] != bins1[29],
+        "a slip that changes along the row is followed"
+    );
 
     // Pass 1, back from the row's end: at every sample the job is where the test's own
     // reckoning through the bins puts it, from the pass start and then from the mark at
@@ -709,33 +786,23 @@ async fn the_next_pass_reckons_through_the_slip_the_passes_before_measured_bin_b
     let turning = job(&server, id).await;
     assert!(warning(&turning, "pass_length").is_none(), "{turning}");
     assert_profile(&turning, 2, &[0, 1], &bins_for(2, &segments));
-    let slip = &turning["slip_profile"]["slip"];
+    // Pass 2 weighs pass 1 at 1 and pass 0 at 1/2: over the whole row, the raw metres
+    // its profile reckons are the 2:1 mean of what the two passes read.
     close(
-        slip[0].as_f64().unwrap(),
-        (ue + 0.5 * ua) / 1.5,
-        1e-9,
-        "bin 0",
+        raw_of_row(&bins_for(2, &segments)),
+        (raw_end + 0.5 * pass0.raw[2]) / 1.5,
+        1e-6,
+        "the row's raw metres in pass 2's profile",
     );
-    close(
-        slip[30].as_f64().unwrap(),
-        (ue + 0.5 * (ua + ub) / 2.0) / 1.5,
-        1e-9,
-        "bin 30",
-    );
-    close(
-        slip[65].as_f64().unwrap(),
-        ((ue + ud) / 2.0 + 0.5 * (ub + uc) / 2.0) / 1.5,
-        1e-9,
-        "bin 65",
-    );
-    close(
-        slip[80].as_f64().unwrap(),
-        (ud + 0.5 * uc) / 1.5,
-        1e-9,
-        "bin 80",
-    );
-    // Pass 1's record is placed between its anchors, end to end over the row.
-    assert_placed_tiling(&stays_of(&server, id, 1).await, 1);
+
+    // Pass 1's record is placed between its anchors, end to end. The driver pressed
+    // pass_end 0.6 m past the start edge, where the job had the implement at `live_end`:
+    // what it had past the row's end is outside the field, so the record stops at the
+    // row's end in the job's reckoning, placed by the last segment's ratio like the rest.
+    let (a, row) = (ROW_M - MARKS[1], ROW_M);
+    let end = a + (row - a) * (row - a) / (live_end - a);
+    assert!(live_end > row && row - end < 0.7, "{live_end} {end}");
+    assert_placed_tiling(&stays_of(&server, id, 1).await, 1, end);
 }
 
 #[tokio::test]
@@ -821,7 +888,7 @@ async fn the_stays_of_a_closed_segment_are_placed_between_its_anchors() {
         "cell 8's end",
     );
     close(f(&stays[24], "placed_to_m"), ROW_M, 1e-6, "the row's end");
-    assert_placed_tiling(&stays, 0);
+    assert_placed_tiling(&stays, 0, ROW_M);
     let view = job(&server, id).await;
     close(
         f(&view, "area_ha"),
