@@ -35,6 +35,55 @@ const ATTRIBUTES: [(&str, u8, u8); 8] = [
 /// stay can measure a rate no controller is set to.
 const MEASURED_ATTRIBUTES: [(&str, u8, u8); 2] = [("meas_kg", 14, 4), ("meas_rate", 18, 3)];
 
+/// The placed extents' attributes, last in a layer whose stays have them: `pl_from_m` is
+/// a stay's `placed_from_m`, `pl_to_m` its `placed_to_m` (dBase names have at most 10
+/// characters).
+const PLACED_ATTRIBUTES: [(&str, u8, u8); 2] = [("pl_from_m", 12, 3), ("pl_to_m", 12, 3)];
+
+/// Whether any stay carries a placed extent: a pass met an anchor after it (a reference
+/// mark, or the row's end on a field with a row length). Only then do the exports carry
+/// the placed fields, so that a job on a field without anchors shows none.
+pub fn has_placed<'a>(stays: impl IntoIterator<Item = &'a Stay>) -> bool {
+    stays
+        .into_iter()
+        .any(|s| s.placed_from_m.is_some() || s.placed_to_m.is_some())
+}
+
+/// How far placing the record after the fact moved it: over the stays that carry placed
+/// extents, the distance of each end from where the job had it live.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Moved {
+    /// The stays that carry placed extents.
+    pub stays: usize,
+    /// The mean `|placed - live|` over their ends (two a stay), metres.
+    pub mean_m: f64,
+    /// The largest, metres.
+    pub max_m: f64,
+}
+
+/// How far the anchors moved the record ([`Moved`]); `None` when no stay was placed.
+pub fn moved<'a>(stays: impl IntoIterator<Item = &'a Stay>) -> Option<Moved> {
+    let (mut count, mut sum, mut max) = (0usize, 0.0f64, 0.0f64);
+    for stay in stays {
+        if stay.placed_from_m.is_none() && stay.placed_to_m.is_none() {
+            continue;
+        }
+        let (from_m, to_m) = stay.placed_m();
+        for d in [(from_m - stay.from_m).abs(), (to_m - stay.to_m).abs()] {
+            if d.is_finite() {
+                sum += d;
+                max = max.max(d);
+            }
+        }
+        count += 1;
+    }
+    (count > 0).then(|| Moved {
+        stays: count,
+        mean_m: sum / (2 * count) as f64,
+        max_m: max,
+    })
+}
+
 /// Whether any stay carries a measured figure: the job had a meter and a catch test.
 /// Only then do the exports carry the measured fields, so that a job without a meter
 /// shows none rather than zeros.
@@ -60,9 +109,11 @@ fn io_error(e: impl std::fmt::Display) -> std::io::Error {
 /// A zip of `name`.shp, .shx, .dbf and .prj: one polygon a stay, the ground it covered
 /// (`corners`, counter-clockwise on the map), with its `pass`, `m`, `n`, `section` (when
 /// `sectioned`), `rate`, `area_ha`, `amount_kg`, `from_m`, `to_m`, `commanded` (a
-/// logical: false where the controller had another rate than the job commanded there)
-/// and, when a stay has measured figures ([`has_measured`]), `meas_kg` and `meas_rate`
-/// (blank in a stay without them).
+/// logical: false where the controller had another rate than the job commanded there),
+/// when a stay has measured figures ([`has_measured`]) `meas_kg` and `meas_rate`, and
+/// when a stay was placed after the fact ([`has_placed`]) `pl_from_m` and `pl_to_m`
+/// (each blank in a stay without them). `from_m` and `to_m` are where the job had the
+/// stay live; `corners` should be the placed extent's ground.
 pub fn shapefile_zip(
     name: &str,
     stays: &[(Stay, [LatLon; 4])],
@@ -87,6 +138,13 @@ pub fn shapefile_zip(
         let measured = has_measured(stays.iter().map(|(stay, _)| stay));
         if measured {
             for (field, width, decimals) in MEASURED_ATTRIBUTES {
+                let field = field.try_into().map_err(io_error)?;
+                table = table.add_numeric_field(field, width, decimals);
+            }
+        }
+        let placed = has_placed(stays.iter().map(|(stay, _)| stay));
+        if placed {
+            for (field, width, decimals) in PLACED_ATTRIBUTES {
                 let field = field.try_into().map_err(io_error)?;
                 table = table.add_numeric_field(field, width, decimals);
             }
@@ -133,6 +191,13 @@ pub fn shapefile_zip(
                 record.insert(kg.to_string(), FieldValue::Numeric(kg_value));
                 record.insert(rate.to_string(), FieldValue::Numeric(rate_value));
             }
+            if placed {
+                let [(from, width, decimals), (to, _, _)] = PLACED_ATTRIBUTES;
+                let from_value = fitting(stay.placed_from_m, width, decimals);
+                let to_value = fitting(stay.placed_to_m, width, decimals);
+                record.insert(from.to_string(), FieldValue::Numeric(from_value));
+                record.insert(to.to_string(), FieldValue::Numeric(to_value));
+            }
             writer
                 .write_shape_and_record(&polygon, &record)
                 .map_err(io_error)?;
@@ -158,7 +223,8 @@ pub struct TaskRecord<'a> {
     pub origin: &'a crate::grid::Origin,
     /// The prescription the job ran with.
     pub prescription: &'a crate::prescription::Prescription,
-    /// Every stay, with the place on Earth where it ended (the middle of its swath).
+    /// Every stay, with the place on Earth where it ended (the middle of its swath's far
+    /// edge, where it was placed after the fact when it was).
     pub stays: &'a [(Stay, LatLon)],
     /// When the job ended, ms since the Unix epoch: every time-log record carries it,
     /// as stays keep no clock of their own.
@@ -702,6 +768,44 @@ mod tests {
         assert!(!names.iter().any(|n| n.starts_with("meas")), "{names:?}");
         assert!(!has_measured(&[stay(1, 150.0, (None, None))]));
         assert!(has_measured(&[stay(1, 150.0, (Some(0.0), None))]));
+    }
+
+    #[test]
+    fn a_layer_whose_stays_were_placed_carries_their_placed_extents_last() {
+        let mut placed = stay(1, 150.0, (None, None));
+        (placed.placed_from_m, placed.placed_to_m) = (Some(1.25), Some(41.5));
+        let (names, records) = dbf_of(&[placed, stay(2, 160.0, (None, None))]);
+        assert_eq!(
+            names[names.len() - 3..],
+            ["commanded", "pl_from_m", "pl_to_m"]
+        );
+        let read: Vec<_> = records
+            .iter()
+            .map(|r| (numeric(r, "pl_from_m"), numeric(r, "pl_to_m")))
+            .collect();
+        // A stay no anchor placed is blank, not its live extent under another name.
+        assert_eq!(read, [(Some(1.25), Some(41.5)), (None, None)]);
+        assert_eq!(numeric(&records[0], "from_m"), Some(0.0));
+        let (names, _) = dbf_of(&[stay(1, 150.0, (None, None))]);
+        assert!(!names.iter().any(|n| n.starts_with("pl_")), "{names:?}");
+    }
+
+    #[test]
+    fn moved_is_over_the_placed_stays_ends_only() {
+        let live = stay(1, 150.0, (None, None));
+        assert_eq!(moved(&[live]), None);
+        let mut a = stay(1, 150.0, (None, None));
+        (a.placed_from_m, a.placed_to_m) = (Some(0.0), Some(41.0));
+        let mut b = stay(2, 150.0, (None, None));
+        (b.placed_from_m, b.placed_to_m) = (Some(41.0), Some(83.0));
+        assert_eq!(
+            moved(&[a, live, b]),
+            Some(Moved {
+                stays: 2,
+                mean_m: (0.0 + 1.0 + 1.0 + 3.0) / 4.0,
+                max_m: 3.0,
+            })
+        );
     }
 
     /// What a TaskData zip holds, as the tests look at it.

@@ -983,3 +983,191 @@ async fn a_job_without_a_meter_has_no_measured_figure_in_any_format() {
         "{read}"
     );
 }
+
+/// A strip of ten 40 m cells whose rows end at 396 m, inside the last cell, with a
+/// reference mark halfway: each pass anchors at the mark and at the row's end.
+fn anchored_strip() -> Value {
+    json!({"name": "Anchored strip", "cell_length_m": 40, "cell_width_m": 3.6,
+        "cells_along": 10, "cells_across": 2, "marks_m": [200], "row_length_m": 396,
+        "origin": {"lat": 43.83, "lon": 125.35, "bearing_deg": 12.5}})
+}
+
+/// A job on [`anchored_strip`], uncorrected (`u = 0`) on a wheel slipping 3.8 %, driven
+/// two passes of its 396 m rows by the real bridge's simulator (marker level with the
+/// mark, pass_end at the row's end) and finished, with its as-applied record.
+async fn anchored_job(server: &Server) -> (wheelgrid_tests::Seeded, Vec<Value>) {
+    let cells: Vec<Value> = (1..=10)
+        .flat_map(|m| (1..=2).map(move |n| json!({"m": m, "n": n, "rate": 100 * m + n})))
+        .collect();
+    let prescription = json!({"unit": "kg/ha", "default_rate": 0, "cells": cells});
+    let seeded = server
+        .seed_job_on(anchored_strip(), prescription, paper_implement(), 0.0)
+        .await;
+    let args = [
+        "--server",
+        server.base.as_str(),
+        "simulate",
+        "--passes",
+        "2",
+        "--pass-length",
+        "396",
+        "--row-length",
+        "396",
+        "--marks",
+        "200",
+        "--speedup",
+        "0",
+    ];
+    wheelgrid_tests::bridge_ran(&seeded.device_token, &args).await;
+    let (status, _) = send(server.admin(
+        Method::POST,
+        &format!("/api/v1/jobs/{}/finish", seeded.job_id),
+    ))
+    .await;
+    assert_eq!(status, StatusCode::OK);
+    let (_, stays) = send(server.admin(
+        Method::GET,
+        &format!("/api/v1/jobs/{}/as-applied", seeded.job_id),
+    ))
+    .await;
+    (seeded, stays.as_array().expect("stays").clone())
+}
+
+/// A stay's placed extent in the JSON record, when it has one.
+fn placed_of(stay: &Value) -> Option<(f64, f64)> {
+    Some((
+        stay["placed_from_m"].as_f64()?,
+        stay["placed_to_m"].as_f64()?,
+    ))
+}
+
+#[tokio::test]
+async fn a_placed_record_lands_where_the_anchors_put_it_with_reverse_passes_from_the_row_end() {
+    let server = Server::start().await;
+    let (seeded, stays) = anchored_job(&server).await;
+    let job = seeded.job_id;
+    let moved: Vec<(u64, f64)> = stays
+        .iter()
+        .filter_map(|s| {
+            let (from, to) = placed_of(s)?;
+            let live = (s["from_m"].as_f64()?, s["to_m"].as_f64()?);
+            Some((
+                s["pass"].as_u64()?,
+                (from - live.0).abs().max((to - live.1).abs()),
+            ))
+        })
+        .collect();
+    println!("{} stays, placed (pass, moved m): {moved:?}", stays.len());
+    // Both passes were placed, and the first by metres: the uncorrected wheel read
+    // 3.8 % long until the mark measured it, so the job had it up to 7.6 m ahead.
+    for pass in 0..2 {
+        assert!(moved.iter().any(|m| m.0 == pass), "pass {pass}: {stays:?}");
+    }
+    assert!(moved.iter().any(|m| m.1 > 2.0), "{moved:?}");
+
+    // GeoJSON: each polygon is the swath over the placed extent, a reverse pass counted
+    // back from the row's end at 396 m (not the grid's 400 m), on the test's own
+    // geometry: pass p's swath is x in [3.6 p, 3.6 (p + 1)], the rows lean not at all.
+    let origin: Origin =
+        serde_json::from_value(anchored_strip()["origin"].clone()).expect("origin");
+    let geo: Value =
+        serde_json::from_slice(&download(&server, job, "geojson").await).expect("json");
+    let features = geo["features"].as_array().expect("features");
+    assert_eq!(features.len(), stays.len());
+    let mut reverse_placed = 0;
+    for (feature, stay) in features.iter().zip(&stays) {
+        for key in ["placed_from_m", "placed_to_m", "from_m", "to_m"] {
+            assert_eq!(feature["properties"][key], stay[key], "{feature}");
+        }
+        let pass = stay["pass"].as_u64().expect("pass") as f64;
+        let (from, to) = placed_of(stay).unwrap_or((
+            stay["from_m"].as_f64().unwrap(),
+            stay["to_m"].as_f64().unwrap(),
+        ));
+        let (y0, y1) = if pass == 0.0 {
+            (from, to)
+        } else {
+            (396.0 - to, 396.0 - from)
+        };
+        if pass == 1.0 && placed_of(stay).is_some() {
+            reverse_placed += 1;
+        }
+        let (x0, x1) = (3.6 * pass, 3.6 * (pass + 1.0));
+        let expected: Vec<[f64; 2]> = [(x0, y0), (x1, y0), (x1, y1), (x0, y1), (x0, y0)]
+            .iter()
+            .map(|&(x, y)| {
+                let q = origin.to_lat_lon(LocalPoint { x, y });
+                [q.lon, q.lat]
+            })
+            .collect();
+        let ring: Vec<[f64; 2]> =
+            serde_json::from_value(feature["geometry"]["coordinates"][0].clone()).expect("a ring");
+        assert_eq!(ring.len(), 5, "{feature}");
+        for (got, want) in ring.iter().zip(&expected) {
+            // 1e-9 degrees is a tenth of a millimetre; the old 400 m was 4 m off.
+            assert!(
+                near(got[0], want[0], 1e-9) && near(got[1], want[1], 1e-9),
+                "{feature}: {got:?} vs {want:?}"
+            );
+        }
+    }
+    assert!(reverse_placed > 0, "{stays:?}");
+
+    // CSV: the placed extents last, to 3 decimals, empty where no anchor placed a stay.
+    let csv = String::from_utf8(download(&server, job, "csv").await).expect("UTF-8");
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(
+        lines[0],
+        "pass,m,n,from_m,to_m,area_ha,rate,amount_kg,commanded,placed_from_m,placed_to_m"
+    );
+    assert_eq!(lines.len(), stays.len() + 1);
+    for (line, stay) in lines[1..].iter().zip(&stays) {
+        let cells: Vec<&str> = line.split(',').collect();
+        match placed_of(stay) {
+            Some((from, to)) => {
+                let read: Vec<f64> = cells[9..]
+                    .iter()
+                    .map(|c| c.parse().expect("a number"))
+                    .collect();
+                assert!(
+                    near(read[0], from, 5e-4) && near(read[1], to, 5e-4),
+                    "{line} vs {stay}"
+                );
+            }
+            None => assert_eq!(cells[9..], ["", ""], "{line}"),
+        }
+    }
+
+    // Shapefile, read by pyshp: the placed extents as its last attributes, and its shapes
+    // over the same ground as the GeoJSON's.
+    let read = pyshp_read(
+        server.dir.path(),
+        &download(&server, job, "shapefile").await,
+    );
+    let fields = read["fields"].as_array().expect("fields");
+    assert_eq!(
+        fields[fields.len() - 3..],
+        [json!("commanded"), json!("pl_from_m"), json!("pl_to_m")],
+        "{read}"
+    );
+    let points: Vec<[f64; 2]> = features
+        .iter()
+        .flat_map(|f| {
+            serde_json::from_value::<Vec<[f64; 2]>>(f["geometry"]["coordinates"][0].clone())
+                .expect("a ring")
+        })
+        .collect();
+    let fold = |i: usize, pick: fn(f64, f64) -> f64| {
+        points.iter().map(|p| p[i]).reduce(pick).expect("points")
+    };
+    let bbox: Vec<f64> = serde_json::from_value(read["bbox"].clone()).expect("bbox");
+    let expected = [
+        fold(0, f64::min),
+        fold(1, f64::min),
+        fold(0, f64::max),
+        fold(1, f64::max),
+    ];
+    for (got, want) in bbox.iter().zip(expected) {
+        assert!(near(*got, want, 1e-9), "{bbox:?} vs {expected:?}");
+    }
+}

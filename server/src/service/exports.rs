@@ -1,5 +1,6 @@
 //! The as-applied record as a download: JSON, CSV, or GeoJSON, a zipped Shapefile or
-//! ISO 11783-10 TaskData with each stay's swath on the map. Written on an office thread: a long job's record is
+//! ISO 11783-10 TaskData with each stay's swath on the map, where the anchors placed it
+//! after the fact when they did. Written on an office thread: a long job's record is
 //! large.
 
 use crate::db::jobs::JobSetup;
@@ -175,7 +176,10 @@ pub(crate) fn download_name(field: &str, field_id: i64, at_ms: i64, what: &str) 
 /// for that place: what it was given last, while none reached it), and last, when a
 /// stay has measured figures (the job had a meter and a catch test), `measured_kg` and
 /// `measured_rate`, empty in a stay without them. A job without a meter has no such
-/// columns rather than columns of zeros, and the columns before keep their places.
+/// columns rather than columns of zeros, and the columns before keep their places. After
+/// them, when a stay was placed after the fact (a pass met an anchor after it),
+/// `placed_from_m` and `placed_to_m`, empty in a stay no anchor placed; `from_m` and
+/// `to_m` stay where the job had the stay live.
 fn stays_csv(stays: &[Stay], sectioned: bool) -> anyhow::Result<String> {
     let mut out = csv::Writer::from_writer(Vec::new());
     let mut header = vec![
@@ -196,6 +200,10 @@ fn stays_csv(stays: &[Stay], sectioned: bool) -> anyhow::Result<String> {
     if measured {
         header.extend(["measured_kg", "measured_rate"]);
     }
+    let placed = wheelgrid_core::as_applied::has_placed(stays);
+    if placed {
+        header.extend(["placed_from_m", "placed_to_m"]);
+    }
     out.write_record(&header)?;
     for s in stays {
         let mut record = vec![
@@ -215,6 +223,10 @@ fn stays_csv(stays: &[Stay], sectioned: bool) -> anyhow::Result<String> {
         if measured {
             record.push(s.measured_kg.map_or(String::new(), |kg| format!("{kg:.4}")));
             record.push(s.measured_rate.map_or(String::new(), |r| format!("{r:.3}")));
+        }
+        if placed {
+            record.push(s.placed_from_m.map_or(String::new(), |m| format!("{m:.3}")));
+            record.push(s.placed_to_m.map_or(String::new(), |m| format!("{m:.3}")));
         }
         out.write_record(&record)?;
     }
@@ -266,8 +278,15 @@ fn stay_end(grid: &FieldGrid, setup: &JobSetup, stay: &Stay) -> LocalPoint {
     }
 }
 
+/// The row length the job mapped its passes with: the field's when it gave one, else the
+/// grid's (`JobConfig::row_length_m`). A reverse pass starts at the row's end, so its
+/// metres into the pass count back from there.
+fn row_length_m(grid: &FieldGrid, setup: &JobSetup) -> f64 {
+    setup.row_length_m.unwrap_or_else(|| grid.row_length_m())
+}
+
 /// The ground a stay covered: the implement's swath (or its section's) over the stretch
-/// of its pass.
+/// of its pass, as truly as the anchors allow (its placed extent, where it was placed).
 fn swath(grid: &FieldGrid, setup: &JobSetup, stay: &Stay) -> [LocalPoint; 4] {
     let d = setup.implement.working_width_m;
     let tan = grid.spec().lean_deg.to_radians().tan();
@@ -287,12 +306,13 @@ fn swath(grid: &FieldGrid, setup: &JobSetup, stay: &Stay) -> [LocalPoint; 4] {
             }
         }
     };
+    let (from_m, to_m) = stay.placed_m();
     let (y0, y1) = match direction {
-        Direction::Forward => (stay.from_m, stay.to_m),
-        Direction::Reverse => (
-            grid.row_length_m() - stay.to_m,
-            grid.row_length_m() - stay.from_m,
-        ),
+        Direction::Forward => (from_m, to_m),
+        Direction::Reverse => {
+            let row = row_length_m(grid, setup);
+            (row - to_m, row - from_m)
+        }
     };
     [(x0, y0), (x1, y0), (x1, y1), (x0, y1)].map(|(x, y)| LocalPoint { x, y: x * tan + y })
 }
@@ -341,6 +361,22 @@ mod tests {
         assert_eq!(
             unmetered.lines().next(),
             Some("pass,m,n,from_m,to_m,area_ha,rate,amount_kg,commanded")
+        );
+    }
+
+    #[test]
+    fn the_csv_ends_with_the_placed_extents_only_when_a_stay_was_placed() {
+        let mut placed = stay(1, (Some(2.0304), Some(141.0)));
+        (placed.placed_from_m, placed.placed_to_m) = (Some(0.5), Some(41.25));
+        let csv = stays_csv(&[placed, stay(2, (None, None))], false).expect("csv");
+        let lines: Vec<&str> = csv.lines().collect();
+        assert_eq!(
+            lines,
+            [
+                "pass,m,n,from_m,to_m,area_ha,rate,amount_kg,commanded,measured_kg,measured_rate,placed_from_m,placed_to_m",
+                "0,1,1,0.000,40.000,0.014400,150,2.1600,true,2.0304,141.000,0.500,41.250",
+                "0,2,1,0.000,40.000,0.014400,150,2.1600,true,,,,",
+            ]
         );
     }
 
