@@ -2,7 +2,7 @@
 //! is offered nothing that would change anything.
 
 use reqwest::{Method, StatusCode, redirect};
-use serde_json::json;
+use serde_json::{Value, json};
 use wheelgrid_tests::{Server, send};
 
 fn browser() -> reqwest::Client {
@@ -193,4 +193,156 @@ async fn a_viewer_sees_everything_and_is_offered_no_change() {
             .expect("html")
             .contains("no field with id 99")
     );
+}
+
+/// A job on a strip of ten 40 m cells whose rows end at 396 m, with a reference mark
+/// halfway, started with a coefficient of 2 % given by hand, its wheel slipping 3.8 %:
+/// the real bridge's simulator drives two passes, pressing marker level with the mark and
+/// pass_end at the row's end. Answers the job's id.
+async fn anchored_job(server: &Server) -> i64 {
+    let field = json!({"name": "Anchored strip", "cell_length_m": 40, "cell_width_m": 3.6,
+        "cells_along": 10, "cells_across": 2, "marks_m": [200], "row_length_m": 396});
+    let prescription = json!({"unit": "kg/ha", "default_rate": 150, "cells": []});
+    let mut implement = wheelgrid_tests::paper_implement();
+    implement["name"] = json!("2BFJ-6 (anchored)");
+    let seeded = server
+        .seed_job_with("anchored-bridge", field, prescription, implement, 0.02)
+        .await;
+    let args = [
+        "--server",
+        server.base.as_str(),
+        "simulate",
+        "--passes",
+        "2",
+        "--pass-length",
+        "396",
+        "--row-length",
+        "396",
+        "--marks",
+        "200",
+        "--speedup",
+        "0",
+    ];
+    wheelgrid_tests::bridge_ran(&seeded.device_token, &args).await;
+    seeded.job_id
+}
+
+/// The text of the element with `id` in `html` (its first text, up to the next tag).
+fn text_of<'a>(html: &'a str, id: &str) -> &'a str {
+    html.split(&format!("id=\"{id}\""))
+        .nth(1)
+        .and_then(|s| s.split_once('>'))
+        .and_then(|(_, s)| s.split('<').next())
+        .unwrap_or_else(|| panic!("no #{id}"))
+}
+
+#[tokio::test]
+async fn the_report_draws_the_slip_learned_and_says_how_far_the_record_moved() {
+    let server = Server::start().await;
+    let (client, _) = server.signed_in("vera", "viewer").await;
+    let report = async |id: i64| {
+        let response = client
+            .get(format!("{}/jobs/{id}/report", server.base))
+            .send()
+            .await
+            .expect("answer");
+        assert_eq!(response.status(), StatusCode::OK);
+        response.text().await.expect("html")
+    };
+
+    // A field without anchors: nothing learned, nothing placed, and the report says why.
+    let plain = server.seed_job(0.038).await;
+    let html = report(plain.job_id).await;
+    assert!(!html.contains("<svg"), "no profile to draw");
+    assert_eq!(
+        text_of(&html, "slip-words"),
+        "No slip profile: no pass has yet measured a segment of at least 100 m between two anchors (reference marks, or a row length on the field, and this field has neither)."
+    );
+    assert_eq!(
+        text_of(&html, "placed"),
+        "None of the record was placed after the fact: the field has no reference marks and no row length, so no pass could meet an anchor to place it by."
+    );
+
+    // Two passes over a field with a mark and a row length.
+    let id = anchored_job(&server).await;
+    let (_, view) = send(server.admin(Method::GET, &format!("/api/v1/jobs/{id}"))).await;
+    let profile = &view["slip_profile"];
+    assert_eq!(profile["passes"], json!([0, 1]), "{view}");
+    let known: Vec<f64> = profile["slip"]
+        .as_array()
+        .expect("bins")
+        .iter()
+        .filter_map(Value::as_f64)
+        .collect();
+    assert!(!known.is_empty(), "{profile}");
+    let (lo, hi) = known
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(lo, hi), &u| (lo.min(u), hi.max(u)));
+    let html = report(id).await;
+    // The profile drawn inline, a step a bin, beside the coefficient given by hand as a
+    // flat dashed line.
+    let svg = html
+        .split("<svg")
+        .nth(1)
+        .and_then(|s| s.split("</svg>").next())
+        .expect("an inline svg");
+    assert!(svg.contains(r#"id="slip-plot""#), "{svg}");
+    let d = svg
+        .split(r#"class="profile" d=""#)
+        .nth(1)
+        .and_then(|s| s.split('"').next())
+        .expect("the profile's path");
+    assert!(
+        d.starts_with('M') && d.matches('H').count() == known.len(),
+        "{d}"
+    );
+    assert!(
+        svg.contains(r#"class="reference""#) && svg.contains("given 2.00 %"),
+        "{svg}"
+    );
+    assert!(svg.contains("metres from the start edge") && svg.contains("slip u (%)"));
+    let words = text_of(&html, "slip-words");
+    println!("{words}");
+    assert!(
+        words.starts_with(&format!(
+            "Learned from passes 0–1, in 10.0 m stretches from the start edge: {:.2} % to {:.2} % (what the job corrects pass 2 with",
+            lo * 100.0,
+            hi * 100.0
+        )),
+        "{words}"
+    );
+    assert!(
+        words.contains("Dashed: the coefficient given by hand, 2.00 %"),
+        "{words}"
+    );
+
+    // How far the record moved, against the test's own sums over the JSON record.
+    let (_, stays) =
+        send(server.admin(Method::GET, &format!("/api/v1/jobs/{id}/as-applied"))).await;
+    let ends: Vec<f64> = stays
+        .as_array()
+        .expect("stays")
+        .iter()
+        .filter(|s| s.get("placed_from_m").is_some())
+        .flat_map(|s| {
+            [("placed_from_m", "from_m"), ("placed_to_m", "to_m")].map(|(placed, live)| {
+                (s[placed].as_f64().unwrap() - s[live].as_f64().unwrap()).abs()
+            })
+        })
+        .collect();
+    assert!(ends.len() >= 4, "{stays}");
+    let mean = ends.iter().sum::<f64>() / ends.len() as f64;
+    let max = ends.iter().copied().fold(0.0, f64::max);
+    let placed = text_of(&html, "placed");
+    println!("{placed}");
+    assert!(
+        placed.starts_with(&format!(
+            "The record was placed after the fact: {} stays moved by {mean:.2} m on average, {max:.2} m at most",
+            ends.len() / 2
+        )),
+        "{placed}"
+    );
+    // The 1.8 % the given coefficient left uncorrected put the record metres out by the
+    // mark (1.8 % of 200 m is 3.6 m).
+    assert!(max > 2.0, "{placed}");
 }

@@ -11,6 +11,7 @@
 
 mod assets;
 mod implement;
+mod slip;
 mod views;
 
 use crate::auth::{self, Principal, Role, SESSION_LIFETIME_MS, cookie, new_secret};
@@ -872,6 +873,7 @@ async fn report_page(Page { state, me }: Page, Path(id): Path<i64>) -> PageResul
     let stays = crate::service::job_view::stays(&state, &row).await?;
     let all = db::calibrations::list(&state.db.read).await?;
     let correction = correction_words(&row, &view, &all);
+    let reference = slip_reference(&row, &view, &data.setup);
     let calibrations = all
         .into_iter()
         .filter(|c| c.implement_id == row.implement_id)
@@ -890,6 +892,15 @@ async fn report_page(Page { state, me }: Page, Path(id): Path<i64>) -> PageResul
         .offload
         .run(move || {
             let agronomy = wheelgrid_core::agronomy::Agronomy::of(&data.prescription, &stays);
+            let slip = slip::SlipView::of(
+                view.work.slip_profile.as_deref(),
+                &reference,
+                wheelgrid_core::as_applied::moved(&stays),
+                &slip::Anchors {
+                    marks: data.setup.marks_m.len(),
+                    row_length_m: data.setup.row_length_m,
+                },
+            );
             html(ReportPage {
                 chrome,
                 job,
@@ -898,11 +909,32 @@ async fn report_page(Page { state, me }: Page, Path(id): Path<i64>) -> PageResul
                 off_rates,
                 measured_delay,
                 correction,
+                slip,
                 calibrations,
                 data: job_data_text(&data),
             })
         })
         .await?
+}
+
+/// The coefficient a job's primary sensor was started with, which the report draws
+/// beside the slip profile the job learned: the calibration's, one given by hand, or none.
+fn slip_reference(
+    row: &db::jobs::JobRow,
+    view: &crate::service::job_view::JobView,
+    setup: &db::jobs::JobSetup,
+) -> slip::Reference {
+    let u = view
+        .coefficients
+        .get(&setup.implement.primary_sensor)
+        .copied()
+        .unwrap_or(0.0);
+    let (name, words) = match (row.calibration_id, row.coefficient) {
+        (Some(_), _) => ("calibration", "the calibration's coefficient"),
+        (None, Some(u)) if u != 0.0 => ("given", "the coefficient given by hand"),
+        _ => ("none", "no correction (u = 0)"),
+    };
+    slip::Reference { u, name, words }
 }
 
 /// The slip correction a job ran with, in words: the calibration by name, or the

@@ -921,6 +921,8 @@ pub(super) struct ReportPage {
     pub measured_delay: Option<String>,
     /// The correction the job ran with, in words.
     pub correction: String,
+    /// The slip the job learned along the row, and how far it moved the record.
+    pub slip: super::slip::SlipView,
     pub calibrations: Vec<CalibrationItem>,
     pub data: String,
 }
