@@ -50,6 +50,10 @@ document.addEventListener("DOMContentLoaded", () => {
     return state.anchors > 0 ? state.uncertainty_m : interpolate(data.band, state.distance_m);
   }
 
+  // A stay's extent along its pass as truly as the anchors allow: placed after the fact
+  // where a pass met its next anchor, else where the job had it live.
+  const placed = (s) => [s.placed_from_m ?? s.from_m, s.placed_to_m ?? s.to_m];
+
   function showState(state) {
     const cell = state.m ? `(${state.m}, ${state.n})` : state.phase === "applying" ? "outside the field" : "–";
     text("cell", cell);
@@ -135,7 +139,8 @@ document.addEventListener("DOMContentLoaded", () => {
       const { min, max } = wgMap.rateRange(data.rates);
       for (const s of stays) {
         const part = wgMap.sectionPart(data.sections, s.section);
-        const shape = wgMap.swath(v, s.pass, direction(s.pass), s.from_m, s.to_m, data.working_width_m, part);
+        const [from, to] = placed(s);
+        const shape = wgMap.swath(v, s.pass, direction(s.pass), from, to, data.working_width_m, part);
         const rate = colouring === "measured" ? s.measured_rate : colouring === "commanded" ? s.rate : undefined;
         const fill = rate === undefined ? wgMap.WORKED : wgMap.colour((rate - min) / (max - min || 1));
         wgMap.fillShape(worked, v, shape, s.commanded === false ? held : fill);
@@ -239,10 +244,11 @@ document.addEventListener("DOMContentLoaded", () => {
       const body = document.querySelector("#stays tbody");
       const held = wgMap.hatch(reportCanvas);
       for (const s of result.data) {
-        const shape = wgMap.swath(v, s.pass, direction(s.pass), s.from_m, s.to_m, data.working_width_m, wgMap.sectionPart(data.sections, s.section));
+        const [from, to] = placed(s);
+        const shape = wgMap.swath(v, s.pass, direction(s.pass), from, to, data.working_width_m, wgMap.sectionPart(data.sections, s.section));
         wgMap.fillShape(reportCanvas, v, shape, wgMap.colour((s.rate - min) / (max - min || 1)), "rgba(0,0,0,.5)");
         if (s.commanded === false) wgMap.fillShape(reportCanvas, v, shape, held);
-        const row = wg.element("tr", { class: s.commanded === false ? "off" : "" }, ...[s.pass, s.m, s.n, wg.number(s.from_m), wg.number(s.to_m), wg.number(s.area_ha, 4), wg.number(s.rate), wg.number(s.amount_kg, 2), s.measured_kg === undefined ? "–" : wg.number(s.measured_kg, 2), s.measured_rate === undefined ? "–" : wg.number(s.measured_rate), s.section === undefined ? "–" : s.section + 1, s.commanded === false ? "no: the rate it held" : "yes"]
+        const row = wg.element("tr", { class: s.commanded === false ? "off" : "" }, ...[s.pass, s.m, s.n, wg.number(s.from_m), wg.number(s.to_m), s.placed_from_m === undefined ? "–" : `${wg.number(from)}–${wg.number(to)}`, wg.number(s.area_ha, 4), wg.number(s.rate), wg.number(s.amount_kg, 2), s.measured_kg === undefined ? "–" : wg.number(s.measured_kg, 2), s.measured_rate === undefined ? "–" : wg.number(s.measured_rate), s.section === undefined ? "–" : s.section + 1, s.commanded === false ? "no: the rate it held" : "yes"]
           .map((x) => wg.element("td", { text: String(x) })));
         body.append(row);
       }

@@ -52,7 +52,9 @@ const wgMap = (() => {
     const c = center || { x: e.width / 2, y: (e.yMin + e.yMax) / 2 };
     const px = (x, y) => [canvas.width / 2 + (x - c.x) * scale, canvas.height / 2 - (y - c.y) * scale];
     const metres = (a, b) => ({ x: c.x + (a - canvas.width / 2) / scale, y: c.y - (b - canvas.height / 2) / scale });
-    return { grid, w: e.w, tan: e.tan, scale, px, metres, rows: e.rows, width: e.width, zoom, center: c, canvas };
+    // `rows` is where a reverse pass starts: the field's row length when it gives one (the
+    // row may end inside the last cell), as the job maps its passes, else the grid's.
+    return { grid, w: e.w, tan: e.tan, scale, px, metres, rows: grid.row_length_m || e.rows, width: e.width, zoom, center: c, canvas };
   }
 
   // The cell under a canvas pixel, or null outside the field.

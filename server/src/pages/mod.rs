@@ -815,11 +815,15 @@ async fn job_data(state: &AppState, row: &db::jobs::JobRow) -> Result<JobData, P
     })
 }
 
-/// A job's grid as the map draws it: its spec with the field's reference marks.
+/// A job's grid as the map draws it: its spec with the field's reference marks, and its
+/// row length when the field gives one (a reverse pass starts there).
 fn grid_with_marks(setup: &db::jobs::JobSetup) -> serde_json::Value {
     let mut grid = serde_json::to_value(setup.grid).unwrap_or_default();
     if let Some(object) = grid.as_object_mut() {
         object.insert("marks_m".into(), serde_json::json!(setup.marks_m));
+        if let Some(row) = setup.row_length_m {
+            object.insert("row_length_m".into(), serde_json::json!(row));
+        }
     }
     grid
 }
