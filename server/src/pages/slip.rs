@@ -74,7 +74,7 @@ impl SlipView {
                 let words = format!(
                     "Learned from {}, in {} m stretches from the start edge: {} to {} (what the job corrects pass {} with{gaps}). Dashed: {}, {}, one figure for the whole row.",
                     passes_words(&p.passes),
-                    number(p.bin_m, 1),
+                    metres(p.bin_m),
                     percent(lo),
                     percent(hi),
                     p.pass,
@@ -132,6 +132,15 @@ fn passes_words(passes: &[u32]) -> String {
                 .collect::<Vec<_>>()
                 .join(", ")
         ),
+    }
+}
+
+/// A length in metres as a person writes it: "10", or "12.5" where it is not whole.
+fn metres(v: f64) -> String {
+    if v.fract() == 0.0 {
+        number(v, 0)
+    } else {
+        number(v, 1)
     }
 }
 
@@ -349,7 +358,7 @@ mod tests {
         assert!(svg.contains("20–30 m: unknown") && svg.contains("30–36 m: 3.00 %"));
         assert!(
             view.words.starts_with(
-                "Learned from passes 0–1, in 10.0 m stretches from the start edge: 3.00 % to 5.00 %"
+                "Learned from passes 0–1, in 10 m stretches from the start edge: 3.00 % to 5.00 %"
             ),
             "{}",
             view.words
