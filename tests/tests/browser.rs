@@ -134,3 +134,70 @@ async fn the_pages_work_in_a_browser() {
     );
     assert!(out.contains(" passed, 0 failed"), "{out}");
 }
+
+/// The slip learned along the row on the live map and the report
+/// (`tests/browser/slip.mjs`): a job on a strip of ten 40 m cells whose rows end at
+/// 396 m, with a reference mark halfway, started with 2 % given by hand; the script
+/// drives it two passes with the real bridge's simulator while it watches.
+#[tokio::test]
+async fn the_live_map_draws_the_slip_learned_along_the_row() {
+    let browser_dir = workspace_root().join("tests/browser");
+    assert!(
+        browser_dir.join("node_modules/playwright-core").exists()
+            && std::path::Path::new("/usr/bin/chromium").exists(),
+        "the browser tests need Chromium and playwright-core: run `bash .ci/test`"
+    );
+    let server = Server::start().await;
+    let field = json!({"name": "Anchored strip", "cell_length_m": 40, "cell_width_m": 3.6,
+        "cells_along": 10, "cells_across": 2, "marks_m": [200], "row_length_m": 396});
+    let cells: Vec<_> = (1..=10)
+        .flat_map(|m| (1..=2).map(move |n| json!({"m": m, "n": n, "rate": 100 + 10 * m + n})))
+        .collect();
+    let seeded = server
+        .seed_job_on(
+            field,
+            json!({"unit": "kg/ha", "default_rate": 0, "cells": cells}),
+            paper_implement(),
+            0.02,
+        )
+        .await;
+    server.signed_in("agronomist", "viewer").await;
+    let shots = std::env::var("WG_SHOTS").ok();
+    let output = tokio::task::spawn_blocking({
+        let base = server.base.clone();
+        let bridge = binary("wheelgrid-bridge");
+        move || {
+            let mut command = Command::new("node");
+            command
+                .arg("slip.mjs")
+                .current_dir(browser_dir)
+                .env("WG_BASE", base)
+                .env("WG_USER", "agronomist")
+                .env("WG_PASS", "another-long-password")
+                .env("WG_JOB", seeded.job_id.to_string())
+                .env("WG_BRIDGE", bridge)
+                .env("WG_DEVICE_TOKEN", seeded.device_token);
+            if let Some(shots) = shots {
+                command.env("WG_SHOTS", shots);
+            }
+            command.output().expect("node runs")
+        }
+    })
+    .await
+    .expect("joined");
+    let out = String::from_utf8_lossy(&output.stdout);
+    let err = String::from_utf8_lossy(&output.stderr);
+    println!("{out}");
+    assert!(
+        output.status.success(),
+        "the slip in the browser:\n{out}\n{err}"
+    );
+    let seen: serde_json::Value = serde_json::from_str(out.lines().last().unwrap_or_default())
+        .unwrap_or_else(|e| panic!("{e}: {out}"));
+    // The band's pixel is the colour of the profile's first known bin.
+    assert_eq!(seen["band"]["pixel"], seen["band"]["want"], "{seen}");
+    assert!(
+        seen["band"]["bins"].as_u64().is_some_and(|n| n > 0),
+        "{seen}"
+    );
+}

@@ -50,6 +50,25 @@ document.addEventListener("DOMContentLoaded", () => {
     return state.anchors > 0 ? state.uncertainty_m : interpolate(data.band, state.distance_m);
   }
 
+  // The slip learned at the implement's place, when the job's profile knows it: the core
+  // then has its coefficient from there (`coefficient` is the one in force at this place).
+  function learnedHere(state) {
+    const p = state.slip_profile;
+    if (!p || p.pass !== state.pass || (state.phase !== "applying" && state.phase !== "paused")) return false;
+    const row = p.row_length_m;
+    const at = state.direction === "forward" ? state.distance_m : row - state.distance_m;
+    const bin = Math.min(Math.floor(Math.max(0, at) / p.bin_m), p.slip.length - 1);
+    return p.slip[bin] !== null && p.slip[bin] !== undefined;
+  }
+
+  // The coefficient in force now, in words: labelled as the slip learned at this place
+  // when the profile gave it.
+  function coefficientWords(state) {
+    const u = `${wg.number(state.coefficient * 100, 2)} %`;
+    if (learnedHere(state)) return `${u}: the slip learned at this place, from ${wgMap.passesWords(state.slip_profile.passes)}`;
+    return `${u}, in force now`;
+  }
+
   // A stay's extent along its pass as truly as the anchors allow: placed after the fact
   // where a pass met its next anchor, else where the job had it live.
   const placed = (s) => [s.placed_from_m ?? s.from_m, s.placed_to_m ?? s.to_m];
@@ -72,9 +91,9 @@ document.addEventListener("DOMContentLoaded", () => {
     if (state.sections?.length) {
       text("sections", state.sections.map((s, i) => `${i + 1}: ${s.applying ? wg.number(s.rate) : "off"}`).join(" · "));
     }
-    if (data.grid?.marks_m?.length) {
-      text("anchors", `${state.anchors} this pass; coefficient now ${wg.number(state.coefficient * 100, 2)} %`);
-    }
+    if (data.grid?.marks_m?.length) text("anchors", `${state.anchors} this pass`);
+    // The job page's alone: the cab page has no such line, nor the map's script.
+    if (document.getElementById("coefficient")) text("coefficient", coefficientWords(state));
     text("measured", state.measured_rate === undefined ? (state.measured_kg === undefined ? "no meter, or no catch test" : "–") : `${wg.number(state.measured_rate)} ${state.unit} over the last 5 m; ${wg.number(state.measured_kg)} kg in all`);
     // The cab's status line: the measured rate, only for a job with a meter and a catch
     // test, so a cab without one keeps its layout.
@@ -174,12 +193,24 @@ document.addEventListener("DOMContentLoaded", () => {
       const x = data.working_width_m * (state.pass + 0.5);
       return { x, y: y + x * v.tan };
     };
+    // The slip band beside the field and its legend, from the view's `slip_profile`; none
+    // until a pass has measured a segment between two anchors.
+    const slipLegend = document.getElementById("slip-legend");
+    let slipShown;
+    const showSlip = (profile) => {
+      const drawn = wgMap.slipBand(mapCanvas, v, profile);
+      mapCanvas.dataset.slipBins = String(drawn.bins);
+      mapCanvas.dataset.slipProbe = drawn.probe ? drawn.probe.join(",") : "";
+      const key = JSON.stringify(profile ?? null);
+      if (key !== slipShown) { slipShown = key; wgMap.slipLegend(slipLegend, profile); }
+    };
     const paint = () => {
       const ctx = mapCanvas.getContext("2d");
       ctx.clearRect(0, 0, mapCanvas.width, mapCanvas.height);
       ctx.drawImage(base, 0, 0);
       ctx.drawImage(worked, 0, 0);
       const state = last;
+      showSlip(state?.slip_profile);
       if (!state) return;
       if (state.m) wgMap.fillShape(mapCanvas, v, wgMap.cellCorners(v, state.m, state.n), null, wgMap.IMPLEMENT);
       if (state.phase === "applying" || state.phase === "paused") {

@@ -12,16 +12,23 @@ const wgMap = (() => {
   const IMPLEMENT = "#e8590c";
   // The reference marks along the rows.
   const MARK = "#7b2d8e";
+  // The slip learned along the row, from pale to dark blue: another quantity than the
+  // rates, so another hue, with the same steadily falling lightness.
+  const SLIP_RAMP = [[239, 243, 255], [189, 215, 238], [107, 174, 214], [49, 130, 189], [8, 81, 156]];
+  // A stretch of the row no pass has measured yet.
+  const SLIP_UNKNOWN = "#d5dad8";
 
-  function colour(t) {
+  function ramped(ramp, t) {
     if (!(t >= 0)) t = 0;
     if (t > 1) t = 1;
-    const x = t * (RAMP.length - 1);
-    const i = Math.min(Math.floor(x), RAMP.length - 2);
+    const x = t * (ramp.length - 1);
+    const i = Math.min(Math.floor(x), ramp.length - 2);
     const f = x - i;
-    const c = RAMP[i].map((v, k) => Math.round(v + (RAMP[i + 1][k] - v) * f));
+    const c = ramp[i].map((v, k) => Math.round(v + (ramp[i + 1][k] - v) * f));
     return `rgb(${c[0]},${c[1]},${c[2]})`;
   }
+  const colour = (t) => ramped(RAMP, t);
+  const slipColour = (t) => ramped(SLIP_RAMP, t);
 
   // The field's extent in metres: x across, y along the rows, the start edge leaning.
   function extent(grid) {
@@ -288,11 +295,79 @@ const wgMap = (() => {
     canvas.addEventListener("pointerleave", () => { tip.hidden = true; });
   }
 
+  // The passes a profile was learned from (ascending) in words: "pass 3", "passes 0–5",
+  // "passes 0, 2, 3".
+  function passesWords(passes) {
+    if (passes.length === 1) return `pass ${passes[0]}`;
+    const running = passes.every((p, i) => i === 0 || p === passes[i - 1] + 1);
+    return running ? `passes ${passes[0]}–${passes.at(-1)}` : `passes ${passes.join(", ")}`;
+  }
+
+  // The slip profile's known range: { min, max } of its bins' u, or null when it knows none.
+  function slipRange(profile) {
+    const known = (profile?.slip || []).filter((u) => u !== null && u !== undefined);
+    return known.length ? { min: Math.min(...known), max: Math.max(...known) } : null;
+  }
+
+  // The slip the job has learned along the row (the job view's `slip_profile`), as a thin
+  // band beside the field's start column (x < 0), each bin in its colour and an unknown
+  // one grey. It lies along the rows' axis, parallel to the cells, so a bin sits level
+  // with the cells it measured. Answers what it drew, for the legend and the tests:
+  // { bins (known), probe ([a, b], the pixel in the middle of the first known bin) }.
+  function slipBand(canvas, v, profile) {
+    const range = slipRange(profile);
+    if (!range) return { bins: 0, probe: null };
+    const ctx = canvas.getContext("2d");
+    const gap = 3 / v.scale, width = 8 / v.scale;
+    const x0 = -gap - width, x1 = -gap;
+    let probe = null, bins = 0;
+    profile.slip.forEach((u, i) => {
+      const lo = i * profile.bin_m, hi = Math.min((i + 1) * profile.bin_m, profile.row_length_m);
+      if (!(hi > lo)) return;
+      const known = u !== null && u !== undefined;
+      const fill = known ? slipColour((u - range.min) / (range.max - range.min || 1)) : SLIP_UNKNOWN;
+      fillShape(canvas, v, [[x0, x0 * v.tan + lo], [x1, x1 * v.tan + lo], [x1, x1 * v.tan + hi], [x0, x0 * v.tan + hi]], fill);
+      if (known) {
+        bins++;
+        if (!probe) {
+          const x = (x0 + x1) / 2;
+          probe = v.px(x, x * v.tan + (lo + hi) / 2).map(Math.round);
+        }
+      }
+    });
+    ctx.strokeStyle = "rgba(40,60,50,.6)";
+    ctx.lineWidth = 1;
+    path(ctx, v, [[x0, x0 * v.tan], [x1, x1 * v.tan], [x1, x1 * v.tan + profile.row_length_m], [x0, x0 * v.tan + profile.row_length_m]]);
+    ctx.stroke();
+    return { bins, probe };
+  }
+
+  // The band's legend: the slip's ramp from its lowest to its highest percent, and the
+  // grey of a stretch not measured; hidden without a profile.
+  function slipLegend(node, profile) {
+    if (!node) return;
+    const range = slipRange(profile);
+    node.hidden = !range;
+    if (!range) { node.replaceChildren(); return; }
+    const pct = (u) => `${wg.number(u * 100, 2)} %`;
+    const stops = SLIP_RAMP.map((c, i) => `rgb(${c}) ${(i / (SLIP_RAMP.length - 1)) * 100}%`).join(",");
+    const ramp = wg.element("span", { class: "ramp", "aria-hidden": "true" });
+    ramp.style.background = `linear-gradient(to right, ${stops})`;
+    const parts = [`slip learned along the row (the band left of the field) ${pct(range.min)}`, ramp, pct(range.max)];
+    if (profile.slip.some((u) => u === null || u === undefined)) {
+      const swatch = wg.element("span", { class: "swatch" });
+      swatch.style.background = SLIP_UNKNOWN;
+      parts.push(wg.element("span", { class: "key" }, swatch, "not measured yet"));
+    }
+    node.replaceChildren(...parts);
+    node.setAttribute("aria-label", `Slip learned along the row from ${pct(range.min)} to ${pct(range.max)}, from ${passesWords(profile.passes)}`);
+  }
+
   // Section `i` of widths `sections` as a swath's part: [metres from the left edge, width].
   function sectionPart(sections, i) {
     if (i === undefined || i === null || !sections || !sections[i]) return undefined;
     return [sections.slice(0, i).reduce((a, b) => a + b, 0), sections[i]];
   }
 
-  return { drawGrid, legend, colour, cellCorners, swath, sectionPart, fillShape, hatch, view, fit, cellAt, rateRange, expandRuns, appliedByCell, tooltip, WORKED, IMPLEMENT };
+  return { drawGrid, legend, colour, slipColour, slipRange, slipBand, slipLegend, passesWords, cellCorners, swath, sectionPart, fillShape, hatch, view, fit, cellAt, rateRange, expandRuns, appliedByCell, tooltip, WORKED, IMPLEMENT };
 })();
