@@ -187,29 +187,37 @@ fn escape(text: &str) -> String {
 /// the start edge (x, metres), a step a bin and a gap where it is unknown, with the
 /// reference coefficient as a dashed flat line.
 fn profile_svg(p: &SlipProfile, reference: &Reference) -> String {
-    let row = if p.row_length_m.is_finite() && p.row_length_m > 0.0 {
-        p.row_length_m
-    } else {
-        p.bin_m * p.slip.len() as f64
-    };
-    let values = p
-        .slip
-        .iter()
-        .flatten()
-        .map(|u| u * 100.0)
-        .chain(std::iter::once(reference.u * 100.0))
-        .filter(|v| v.is_finite());
-    let (lo, hi) = values.fold((0.0f64, 0.0f64), |(lo, hi), v| (lo.min(v), hi.max(v)));
-    let y_step = tick_step(hi - lo);
-    let (y_lo, y_hi) = (
-        (lo / y_step).floor() * y_step,
-        ((hi * 1.1 / y_step).ceil() * y_step).max(lo + y_step),
+    let frame = Frame::of(p, reference);
+    let mut svg = String::new();
+    let _ = write!(
+        svg,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" id="slip-plot" class="slip-plot" viewBox="0 0 {W} {H}" role="img" aria-labelledby="slip-plot-title" font-family="sans-serif" font-size="10"><title id="slip-plot-title">The slip learned along the row, in percent, against metres from the start edge</title><desc>{}; {} {:.2} %</desc>"#,
+        escape(&description(p, frame.row)),
+        escape(reference.words),
+        reference.u * 100.0
     );
-    let x_step = tick_step(row);
-    let px = |x: f64| LEFT + x.clamp(0.0, row) / row * (W - LEFT - RIGHT);
-    let py = |y: f64| H - BOTTOM - (y - y_lo) / (y_hi - y_lo) * (H - TOP - BOTTOM);
-    let description: Vec<String> = p
-        .slip
+    frame.grid(&mut svg);
+    // The reference: one figure for the whole row.
+    let y = frame.py(reference.u * 100.0);
+    let _ = write!(
+        svg,
+        r#"<line class="reference" x1="{LEFT}" y1="{y:.1}" x2="{0:.1}" y2="{y:.1}" stroke="{REFERENCE}" stroke-dasharray="5 3"/><text x="{0:.1}" y="{1:.1}" text-anchor="end" fill="{REFERENCE}">{2} {3:.2} %</text>"#,
+        W - RIGHT - 2.0,
+        y - 3.0,
+        escape(reference.name),
+        reference.u * 100.0
+    );
+    let _ = write!(
+        svg,
+        r#"<path class="profile" d="{}" fill="none" stroke="{PROFILE}" stroke-width="2"/></svg>"#,
+        frame.steps(p)
+    );
+    svg
+}
+
+/// Each bin's slip in words, for a screen reader: "0–10 m: 3.80 %; 10–20 m: unknown".
+fn description(p: &SlipProfile, row: f64) -> String {
+    p.slip
         .iter()
         .enumerate()
         .map(|(i, u)| {
@@ -220,97 +228,127 @@ fn profile_svg(p: &SlipProfile, reference: &Reference) -> String {
                 None => format!("{from:.0}–{to:.0} m: unknown"),
             }
         })
-        .collect();
-    let mut svg = String::new();
-    let _ = write!(
-        svg,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" id="slip-plot" class="slip-plot" viewBox="0 0 {W} {H}" role="img" aria-labelledby="slip-plot-title" font-family="sans-serif" font-size="10"><title id="slip-plot-title">The slip learned along the row, in percent, against metres from the start edge</title><desc>{}; {} {:.2} %</desc>"#,
-        escape(&description.join("; ")),
-        escape(reference.words),
-        reference.u * 100.0
-    );
-    let _ = write!(
-        svg,
-        r##"<rect x="{LEFT}" y="{TOP}" width="{}" height="{}" fill="#fff" stroke="#bbb"/>"##,
-        W - LEFT - RIGHT,
-        H - TOP - BOTTOM
-    );
-    // At most a few dozen ticks each way, whatever the numbers.
-    for i in 0..=40 {
-        let x = f64::from(i) * x_step;
-        if x > row + x_step * 1e-9 {
-            break;
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
+/// What the plot's area spans: the row along x, and y in percent from 0 (or below) to a
+/// little past the largest slip or the reference, in round ticks.
+struct Frame {
+    row: f64,
+    x_step: f64,
+    y_lo: f64,
+    y_hi: f64,
+    y_step: f64,
+}
+
+impl Frame {
+    fn of(p: &SlipProfile, reference: &Reference) -> Frame {
+        let row = if p.row_length_m.is_finite() && p.row_length_m > 0.0 {
+            p.row_length_m
+        } else {
+            p.bin_m * p.slip.len() as f64
+        };
+        let (lo, hi) = p
+            .slip
+            .iter()
+            .flatten()
+            .map(|u| u * 100.0)
+            .chain(std::iter::once(reference.u * 100.0))
+            .filter(|v| v.is_finite())
+            .fold((0.0f64, 0.0f64), |(lo, hi), v| (lo.min(v), hi.max(v)));
+        let y_step = tick_step(hi - lo);
+        Frame {
+            row,
+            x_step: tick_step(row),
+            y_lo: (lo / y_step).floor() * y_step,
+            y_hi: ((hi * 1.1 / y_step).ceil() * y_step).max(lo + y_step),
+            y_step,
+        }
+    }
+
+    /// The SVG x of `x` metres from the start edge.
+    fn px(&self, x: f64) -> f64 {
+        LEFT + x.clamp(0.0, self.row) / self.row * (W - LEFT - RIGHT)
+    }
+
+    /// The SVG y of `y` percent.
+    fn py(&self, y: f64) -> f64 {
+        H - BOTTOM - (y - self.y_lo) / (self.y_hi - self.y_lo) * (H - TOP - BOTTOM)
+    }
+
+    /// The plot's box, its grid lines with their ticks' labels, and the axes' names.
+    fn grid(&self, svg: &mut String) {
+        let _ = write!(
+            svg,
+            r##"<rect x="{LEFT}" y="{TOP}" width="{}" height="{}" fill="#fff" stroke="#bbb"/>"##,
+            W - LEFT - RIGHT,
+            H - TOP - BOTTOM
+        );
+        // At most a few dozen ticks each way, whatever the numbers.
+        let x_ticks = (0..=40)
+            .map(|i| f64::from(i) * self.x_step)
+            .take_while(|x| *x <= self.row + self.x_step * 1e-9);
+        for x in x_ticks {
+            let _ = write!(
+                svg,
+                r##"<line x1="{0:.1}" y1="{TOP}" x2="{0:.1}" y2="{1:.1}" stroke="#eee"/><text x="{0:.1}" y="{2:.1}" text-anchor="middle">{3}</text>"##,
+                self.px(x),
+                H - BOTTOM,
+                H - BOTTOM + 12.0,
+                number(x, 0)
+            );
+        }
+        let decimals = if self.y_step >= 1.0 {
+            0
+        } else {
+            (-self.y_step.log10().floor()) as usize
+        };
+        let y_ticks = (0..=40)
+            .map(|i| self.y_lo + f64::from(i) * self.y_step)
+            .take_while(|y| *y <= self.y_hi + self.y_step * 1e-9);
+        for y in y_ticks {
+            let _ = write!(
+                svg,
+                r##"<line x1="{LEFT}" y1="{0:.1}" x2="{1:.1}" y2="{0:.1}" stroke="#eee"/><text x="{2:.1}" y="{3:.1}" text-anchor="end">{4}</text>"##,
+                self.py(y),
+                W - RIGHT,
+                LEFT - 4.0,
+                self.py(y) + 3.0,
+                number(y, decimals)
+            );
         }
         let _ = write!(
             svg,
-            r##"<line x1="{0:.1}" y1="{TOP}" x2="{0:.1}" y2="{1:.1}" stroke="#eee"/><text x="{0:.1}" y="{2:.1}" text-anchor="middle">{3}</text>"##,
-            px(x),
-            H - BOTTOM,
-            H - BOTTOM + 12.0,
-            number(x, 0)
+            r#"<text x="{:.1}" y="{:.1}" text-anchor="middle">metres from the start edge</text><text transform="translate(10 {:.1}) rotate(-90)" text-anchor="middle">slip u (%)</text>"#,
+            LEFT + (W - LEFT - RIGHT) / 2.0,
+            H - 4.0,
+            TOP + (H - TOP - BOTTOM) / 2.0,
         );
     }
-    let decimals = if y_step >= 1.0 {
-        0
-    } else {
-        (-y_step.log10().floor()) as usize
-    };
-    for i in 0..=40 {
-        let y = y_lo + f64::from(i) * y_step;
-        if y > y_hi + y_step * 1e-9 {
-            break;
-        }
-        let _ = write!(
-            svg,
-            r##"<line x1="{LEFT}" y1="{0:.1}" x2="{1:.1}" y2="{0:.1}" stroke="#eee"/><text x="{2:.1}" y="{3:.1}" text-anchor="end">{4}</text>"##,
-            py(y),
-            W - RIGHT,
-            LEFT - 4.0,
-            py(y) + 3.0,
-            number(y, decimals)
-        );
-    }
-    let _ = write!(
-        svg,
-        r#"<text x="{:.1}" y="{:.1}" text-anchor="middle">metres from the start edge</text><text transform="translate(10 {:.1}) rotate(-90)" text-anchor="middle">slip u (%)</text>"#,
-        LEFT + (W - LEFT - RIGHT) / 2.0,
-        H - 4.0,
-        TOP + (H - TOP - BOTTOM) / 2.0,
-    );
-    // The reference: one figure for the whole row.
-    let _ = write!(
-        svg,
-        r#"<line class="reference" x1="{LEFT}" y1="{0:.1}" x2="{1:.1}" y2="{0:.1}" stroke="{REFERENCE}" stroke-dasharray="5 3"/><text x="{1:.1}" y="{2:.1}" text-anchor="end" fill="{REFERENCE}">{3} {4:.2} %</text>"#,
-        py(reference.u * 100.0),
-        W - RIGHT - 2.0,
-        py(reference.u * 100.0) - 3.0,
-        escape(reference.name),
-        reference.u * 100.0
-    );
-    // The profile: a step a bin, lifted where a bin is unknown.
-    let mut d = String::new();
-    let mut open = false;
-    for (i, u) in p.slip.iter().enumerate() {
-        let from = i as f64 * p.bin_m;
-        let to = (from + p.bin_m).min(row);
-        match u.filter(|u| u.is_finite()) {
-            Some(u) => {
-                let y = py(u * 100.0);
-                let _ = if open {
-                    write!(d, "V{y:.1}H{:.1}", px(to))
-                } else {
-                    write!(d, "M{:.1},{y:.1}H{:.1}", px(from), px(to))
-                };
-                open = true;
+
+    /// The profile's path: a step a bin, lifted where a bin is unknown.
+    fn steps(&self, p: &SlipProfile) -> String {
+        let mut d = String::new();
+        let mut open = false;
+        for (i, u) in p.slip.iter().enumerate() {
+            let from = i as f64 * p.bin_m;
+            let to = (from + p.bin_m).min(self.row);
+            match u.filter(|u| u.is_finite()) {
+                Some(u) => {
+                    let y = self.py(u * 100.0);
+                    let _ = if open {
+                        write!(d, "V{y:.1}H{:.1}", self.px(to))
+                    } else {
+                        write!(d, "M{:.1},{y:.1}H{:.1}", self.px(from), self.px(to))
+                    };
+                    open = true;
+                }
+                None => open = false,
             }
-            None => open = false,
         }
+        d
     }
-    let _ = write!(
-        svg,
-        r#"<path class="profile" d="{d}" fill="none" stroke="{PROFILE}" stroke-width="2"/></svg>"#
-    );
-    svg
 }
 
 #[cfg(test)]
