@@ -40,25 +40,25 @@ const BOTTOM: f64 = 48.0;
 
 /// Round tick spacing of about `span / 5`.
 fn tick_step(span: f64) -> f64 {
+    nice_step(span, 5.0)
+}
+
+/// A round spacing (1, 2 or 5 times a power of ten) of about `span / ticks`.
+pub(crate) fn nice_step(span: f64, ticks: f64) -> f64 {
     if !(span.is_finite() && span > 0.0) {
         return 1.0;
     }
-    let raw = span / 5.0;
+    let raw = span / ticks;
     let magnitude = 10f64.powf(raw.log10().floor());
-    let fraction = raw / magnitude;
-    let nice = if fraction <= 1.0 {
-        1.0
-    } else if fraction <= 2.0 {
-        2.0
-    } else if fraction <= 5.0 {
-        5.0
-    } else {
-        10.0
-    };
+    let nice = [1.0, 2.0, 5.0, 10.0]
+        .into_iter()
+        .find(|&f| raw / magnitude <= f)
+        .unwrap_or(10.0);
     nice * magnitude
 }
 
-fn escape(text: &str) -> String {
+/// `text` safe inside an SVG or HTML element or attribute.
+pub(crate) fn escape(text: &str) -> String {
     text.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")

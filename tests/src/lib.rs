@@ -835,6 +835,33 @@ pub async fn bridge_ran(token: &str, args: &[impl AsRef<std::ffi::OsStr>]) -> Ou
     out
 }
 
+/// Drives a seeded job with the real bridge's simulator: `passes` passes of
+/// `pass_length` metres (`--row-length` too, when the field declares one), pressing
+/// marker level with each of `marks`, as fast as it can.
+pub async fn simulate_passes(
+    server: &Server,
+    seeded: &Seeded,
+    passes: u32,
+    pass_length: f64,
+    marks: Option<&str>,
+) -> Output {
+    let (passes, length) = (passes.to_string(), pass_length.to_string());
+    let mut args = vec![
+        "--server",
+        server.base.as_str(),
+        "simulate",
+        "--passes",
+        &passes,
+        "--pass-length",
+        &length,
+    ];
+    if let Some(marks) = marks {
+        args.extend(["--row-length", &length, "--marks", marks]);
+    }
+    args.extend(["--speedup", "0"]);
+    bridge_ran(&seeded.device_token, &args).await
+}
+
 /// Waits (up to 5 minutes) for a bridge spawned with [`bridge_command`] to exit, and
 /// checks it exited well.
 pub async fn bridge_finished(bridge: tokio::task::JoinHandle<std::io::Result<Output>>) -> Output {

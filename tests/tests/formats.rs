@@ -355,18 +355,13 @@ async fn each_bad_shapefile_is_refused_saying_where_and_nothing_is_stored() {
 /// finished, with its as-applied record.
 async fn finished_job(server: &Server) -> (wheelgrid_tests::Seeded, Vec<Value>) {
     let seeded = server.seed_job(0.038).await;
-    let args = [
-        "--server",
-        server.base.as_str(),
-        "simulate",
-        "--passes",
-        "2",
-        "--pass-length",
-        "200",
-        "--speedup",
-        "0",
-    ];
-    wheelgrid_tests::bridge_ran(&seeded.device_token, &args).await;
+    wheelgrid_tests::simulate_passes(server, &seeded, 2, 200.0, None).await;
+    let stays = finished_record(server, &seeded).await;
+    (seeded, stays)
+}
+
+/// Finishes a job and answers its as-applied record.
+async fn finished_record(server: &Server, seeded: &wheelgrid_tests::Seeded) -> Vec<Value> {
     let (status, _) = send(server.admin(
         Method::POST,
         &format!("/api/v1/jobs/{}/finish", seeded.job_id),
@@ -378,7 +373,7 @@ async fn finished_job(server: &Server) -> (wheelgrid_tests::Seeded, Vec<Value>) 
         &format!("/api/v1/jobs/{}/as-applied", seeded.job_id),
     ))
     .await;
-    (seeded, stays.as_array().expect("stays").clone())
+    stays.as_array().expect("stays").clone()
 }
 
 /// What pyshp reads in a zipped Shapefile (see the script).
@@ -1003,34 +998,9 @@ async fn anchored_job(server: &Server) -> (wheelgrid_tests::Seeded, Vec<Value>) 
     let seeded = server
         .seed_job_on(anchored_strip(), prescription, paper_implement(), 0.0)
         .await;
-    let args = [
-        "--server",
-        server.base.as_str(),
-        "simulate",
-        "--passes",
-        "2",
-        "--pass-length",
-        "396",
-        "--row-length",
-        "396",
-        "--marks",
-        "200",
-        "--speedup",
-        "0",
-    ];
-    wheelgrid_tests::bridge_ran(&seeded.device_token, &args).await;
-    let (status, _) = send(server.admin(
-        Method::POST,
-        &format!("/api/v1/jobs/{}/finish", seeded.job_id),
-    ))
-    .await;
-    assert_eq!(status, StatusCode::OK);
-    let (_, stays) = send(server.admin(
-        Method::GET,
-        &format!("/api/v1/jobs/{}/as-applied", seeded.job_id),
-    ))
-    .await;
-    (seeded, stays.as_array().expect("stays").clone())
+    wheelgrid_tests::simulate_passes(server, &seeded, 2, 396.0, Some("200")).await;
+    let stays = finished_record(server, &seeded).await;
+    (seeded, stays)
 }
 
 /// A stay's placed extent in the JSON record, when it has one.

@@ -208,22 +208,7 @@ async fn anchored_job(server: &Server) -> i64 {
     let seeded = server
         .seed_job_with("anchored-bridge", field, prescription, implement, 0.02)
         .await;
-    let args = [
-        "--server",
-        server.base.as_str(),
-        "simulate",
-        "--passes",
-        "2",
-        "--pass-length",
-        "396",
-        "--row-length",
-        "396",
-        "--marks",
-        "200",
-        "--speedup",
-        "0",
-    ];
-    wheelgrid_tests::bridge_ran(&seeded.device_token, &args).await;
+    wheelgrid_tests::simulate_passes(server, &seeded, 2, 396.0, Some("200")).await;
     seeded.job_id
 }
 

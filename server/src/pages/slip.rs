@@ -164,23 +164,7 @@ const REFERENCE: &str = "#b00";
 
 /// A round tick spacing of about `span / 4`.
 fn tick_step(span: f64) -> f64 {
-    if !(span.is_finite() && span > 0.0) {
-        return 1.0;
-    }
-    let raw = span / 4.0;
-    let magnitude = 10f64.powf(raw.log10().floor());
-    let nice = [1.0, 2.0, 5.0, 10.0]
-        .into_iter()
-        .find(|&f| raw / magnitude <= f)
-        .unwrap_or(10.0);
-    nice * magnitude
-}
-
-fn escape(text: &str) -> String {
-    text.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
+    crate::plot::nice_step(span, 4.0)
 }
 
 /// The profile as an inline SVG: the slip in percent (y) in each bin along the row from
@@ -192,8 +176,8 @@ fn profile_svg(p: &SlipProfile, reference: &Reference) -> String {
     let _ = write!(
         svg,
         r#"<svg xmlns="http://www.w3.org/2000/svg" id="slip-plot" class="slip-plot" viewBox="0 0 {W} {H}" role="img" aria-labelledby="slip-plot-title" font-family="sans-serif" font-size="10"><title id="slip-plot-title">The slip learned along the row, in percent, against metres from the start edge</title><desc>{}; {} {:.2} %</desc>"#,
-        escape(&description(p, frame.row)),
-        escape(reference.words),
+        crate::plot::escape(&description(p, frame.row)),
+        crate::plot::escape(reference.words),
         reference.u * 100.0
     );
     frame.grid(&mut svg);
@@ -204,7 +188,7 @@ fn profile_svg(p: &SlipProfile, reference: &Reference) -> String {
         r#"<line class="reference" x1="{LEFT}" y1="{y:.1}" x2="{0:.1}" y2="{y:.1}" stroke="{REFERENCE}" stroke-dasharray="5 3"/><text x="{0:.1}" y="{1:.1}" text-anchor="end" fill="{REFERENCE}">{2} {3:.2} %</text>"#,
         W - RIGHT - 2.0,
         y - 3.0,
-        escape(reference.name),
+        crate::plot::escape(reference.name),
         reference.u * 100.0
     );
     let _ = write!(
