@@ -237,7 +237,18 @@ fn run(
         },
     };
     let mut job = Job::new(config);
-    let boundaries: Vec<f64> = (1..cells).map(|k| f64::from(k) * CELL_M).collect();
+    // The boundaries in metres into a pass: a pass driven back starts at the row's end,
+    // inside the grid's last cell when the row is not a whole number of cells.
+    let lead = f64::from(cells) * CELL_M - row_m;
+    let boundaries_of = |direction: Direction| -> Vec<f64> {
+        let lead = if direction == Direction::Reverse {
+            lead
+        } else {
+            0.0
+        };
+        (1..cells).map(|k| f64::from(k) * CELL_M - lead).collect()
+    };
+    let mut boundaries = boundaries_of(Direction::Forward);
     let mut crossed = vec![false; boundaries.len()];
     // Where each boundary truly was when the job crossed it: (pass, boundary, true place).
     let mut truths: Vec<(u32, f64, f64)> = Vec::new();
@@ -246,7 +257,8 @@ fn run(
         let events = job.feed(step.input());
         for e in &events {
             match e {
-                Event::PassStarted { .. } => {
+                Event::PassStarted { direction, .. } => {
+                    boundaries = boundaries_of(*direction);
                     crossed.iter_mut().for_each(|c| *c = false);
                     prev = None;
                 }
