@@ -526,3 +526,45 @@ async fn a_finished_job_is_archived_and_brought_back_but_a_running_one_is_not() 
     assert_eq!(status, StatusCode::OK, "{job}");
     assert_eq!(job["archived_ms"], Value::Null);
 }
+
+/// Fields without an origin or a row length, then fields with both, and each changed to
+/// the other: on PostgreSQL the office's statements must not keep the types of the
+/// first fields' NULLs (sqlx's Any driver binds a NULL double as a float4). More of each
+/// than the office pool has connections, so that some connection runs each statement
+/// first with NULLs and then with figures.
+#[tokio::test]
+async fn fields_with_and_without_their_optional_figures_follow_one_another() {
+    let server = Server::start().await;
+    let bare = json!({"name": "Bare", "cell_length_m": 40, "cell_width_m": 3.6,
+        "cells_along": 10, "cells_across": 2});
+    let mut full = bare.clone();
+    full["row_length_m"] = json!(396);
+    full["origin"] = json!({"lat": 52.1, "lon": 5.2, "bearing_deg": 12.5});
+    let named = |body: &Value, name: String| with(body.clone(), "name", json!(name));
+    let mut ids = Vec::new();
+    for i in 0..40 {
+        let body = if i < 20 { &bare } else { &full };
+        let (status, made) = send(
+            server
+                .admin(Method::POST, "/api/v1/fields")
+                .json(&named(body, format!("Field {i}"))),
+        )
+        .await;
+        assert_eq!(status, StatusCode::CREATED, "field {i}: {made}");
+        ids.push(made["id"].as_i64().expect("id"));
+    }
+    for (i, id) in ids.iter().enumerate() {
+        let body = if i < 20 { &full } else { &bare };
+        let (status, changed) = send(
+            server
+                .admin(Method::PUT, &format!("/api/v1/fields/{id}"))
+                .json(&named(body, format!("Changed {i}"))),
+        )
+        .await;
+        assert_eq!(status, StatusCode::OK, "field {i}: {changed}");
+    }
+    let (_, field) = send(server.admin(Method::GET, &format!("/api/v1/fields/{}", ids[0]))).await;
+    assert_eq!(field["row_length_m"], 396.0, "{field}");
+    let (_, field) = send(server.admin(Method::GET, &format!("/api/v1/fields/{}", ids[39]))).await;
+    assert_eq!(field["row_length_m"], 400.0, "{field}");
+}

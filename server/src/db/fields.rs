@@ -90,6 +90,8 @@ pub async fn insert(pool: &Pool, f: &NewField) -> sqlx::Result<i64> {
     .bind(marks_json(&f.marks_m))
     .bind(f.row_length_m)
     .bind(now)
+    // Not kept prepared: see `update`.
+    .persistent(false)
     .fetch_one(pool)
     .await
 }
@@ -129,6 +131,11 @@ pub async fn update(pool: &Pool, id: i64, f: &NewField) -> sqlx::Result<bool> {
     .bind(f.row_length_m)
     .bind(now_ms())
     .bind(id)
+    // Not kept prepared: sqlx's Any driver (0.8.6) binds a NULL double as a float4, so a
+    // statement first run without an origin or a row length and kept prepared on
+    // PostgreSQL then refuses a field with them ("incorrect binary data format in bind
+    // parameter"). Parsed afresh, each run declares the types it binds.
+    .persistent(false)
     .execute(pool)
     .await?;
     Ok(done.rows_affected() == 1)
