@@ -379,8 +379,10 @@ pub fn run(cli: Cli) -> ExitCode {
     }
 }
 
+/// The live world's runtime (`worlds`): the bridges' sessions and the accept loop.
 fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
     Ok(tokio::runtime::Builder::new_multi_thread()
+        .thread_name("live")
         .enable_all()
         .build()?)
 }

@@ -29,6 +29,7 @@ mod router_tests;
 pub(crate) mod service;
 pub(crate) mod state;
 pub mod tls;
+pub(crate) mod worlds;
 
 use axum::Json;
 use axum::Router;
@@ -152,6 +153,7 @@ pub async fn start_on(
     let hub = Arc::new(live::Hub::new(db.clone(), requests));
     let offload = offload::Offload::start()?;
     let state = AppState {
+        live: tokio::runtime::Handle::current(),
         db: db.clone(),
         config: Arc::new(config),
         hub: hub.clone(),
@@ -253,6 +255,9 @@ pub async fn serve(
     let per_address = (!behind_proxy).then_some(limits.per_address);
     tracing::info!(connections = cap, per_address, "serving");
     let admission = conn::Admission::new(cap, per_address);
+    // Accepted here, in the live world, so every socket is registered with its driver;
+    // served in the office world (`worlds`).
+    let office = worlds::office()?;
     let connections = tokio_util::task::TaskTracker::new();
     let shared = Arc::new(Serving::new(state));
     let shutdown = std::pin::pin!(shutdown);
@@ -280,10 +285,13 @@ pub async fn serve(
         // Acks and commands are small frames a bridge waits for; Nagle would hold them.
         let _ = tcp.set_nodelay(true);
         let shared = shared.clone();
-        connections.spawn(async move {
-            let _ticket = ticket;
-            shared.connection(tcp, peer, admitted).await;
-        });
+        connections.spawn_on(
+            async move {
+                let _ticket = ticket;
+                shared.connection(tcp, peer, admitted).await;
+            },
+            office,
+        );
     }
     drop(listener);
     stopping.cancel();

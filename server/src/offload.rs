@@ -3,8 +3,8 @@
 //! Parsing and checking an upload, placing polygons on a grid, drawing a big page or an
 //! export, replaying a job's log: none of it may hold an async worker, which the bridges'
 //! sockets share, nor compete on equal terms with the log writer. [`Offload`] runs such
-//! work on a few threads of its own at the lowest CPU priority (niceness 19, the
-//! batch policy), so under load the operating system gives the live path the cores
+//! work on a few threads of its own at the lowest CPU priority (the idle policy,
+//! `SCHED_IDLE`), so under load the operating system gives the live path the cores
 //! first and the office what is left. At most [`WORKERS`] jobs run at once and at most
 //! [`QUEUE`] wait, each for at most [`WAIT`]; past that the request is answered 503 with
 //! `Retry-After`, never queued without end.
@@ -155,14 +155,18 @@ fn busy() -> AppError {
     AppError::Busy("the server is busy with other office work; try again in a moment".to_string())
 }
 
-/// Lowers the calling thread to the least CPU priority a process may give itself.
+/// Lowers the calling thread to the least CPU priority a process may give itself: the
+/// idle policy (`SCHED_IDLE`), whose threads run on a core nothing else wants and give
+/// it up as soon as a thread of normal priority wakes. (Niceness 19 is not enough: the
+/// kernel's scheduler lets a thread finish its slice of a few milliseconds before a
+/// waking one of any priority gets the core, which is what a bridge's ack waited for.)
 /// Failing is harmless (some systems refuse), so it is only logged.
-fn lower_priority() {
+pub(crate) fn lower_priority() {
     use thread_priority::{
         NormalThreadSchedulePolicy, ThreadPriority, ThreadSchedulePolicy,
         set_thread_priority_and_policy, thread_native_id,
     };
-    let policy = ThreadSchedulePolicy::Normal(NormalThreadSchedulePolicy::Batch);
+    let policy = ThreadSchedulePolicy::Normal(NormalThreadSchedulePolicy::Idle);
     if let Err(e) = set_thread_priority_and_policy(thread_native_id(), ThreadPriority::Min, policy)
     {
         tracing::debug!(error = ?e, "could not lower the office threads' priority");

@@ -97,6 +97,8 @@ impl Default for ServerConfig {
 /// The server's shared state: cheap to clone.
 #[derive(Debug, Clone)]
 pub struct AppState {
+    /// The live world's runtime, which the bridges' sessions run on (`worlds`).
+    pub(crate) live: tokio::runtime::Handle,
     /// The database.
     pub db: Db,
     /// Settings.

@@ -22,6 +22,7 @@ pub(crate) async fn connect(
     let upgrade =
         upgrade.map_err(|e| AppError::BadRequest(format!("this endpoint is a WebSocket: {e}")))?;
     let tracker = state.hub.connections().clone();
+    let live = state.live.clone();
     let serve = move |socket| async move {
         // On a database several servers share, the device's lease comes here first.
         if let Err(e) = state.placement.bridge_arrives(&state, device.id).await {
@@ -48,5 +49,9 @@ pub(crate) async fn connect(
         // with 1009 and says why; larger ones are cut off by the WebSocket layer.
         .max_message_size(4 * MAX_FRAME_BYTES)
         .max_frame_size(4 * MAX_FRAME_BYTES)
-        .on_upgrade(move |socket| tracker.track_future(serve(socket))))
+        // The session runs in the live world from here on: this office thread only waits
+        // for it to end.
+        .on_upgrade(move |socket| async move {
+            let _ = live.spawn(tracker.track_future(serve(socket))).await;
+        }))
 }
