@@ -3,7 +3,7 @@
 # Usage: bash bench/load.sh [DEVICES] [HZ] [SECONDS]   (defaults 1000 10 20)
 # Prints wheelgrid-load's report for: DEVICES bridges at HZ; the ingest ceiling (200
 # bridges as fast as acks allow) with the echo and storage baselines; bridges at 10 Hz
-# alone and beside heavy office work; and a ten-hour job (360,000 samples) recomputed
+# alone and beside heavy office work (three rounds of each, OFFICE_ROUNDS); and a ten-hour job (360,000 samples) recomputed
 # through the API; and the real bridge's own command latency (read to sink) with the
 # server idle, under that office load, and the link down. Each part runs on a server of
 # its own with a fresh database.
@@ -89,7 +89,7 @@ for database in $databases; do
 
   echo "== $database: office work beside bridges at 10 Hz"
   serve "office_$database"
-  load office --bridges "${OFFICE_BRIDGES:-10}" --duration "$seconds"
+  load office --bridges "${OFFICE_BRIDGES:-10}" --duration "$seconds" --rounds "${OFFICE_ROUNDS:-3}"
   stop
 
   if [ "$database" = postgres ]; then

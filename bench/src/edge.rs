@@ -142,7 +142,7 @@ pub async fn run(api: &Api, duration: Duration) -> anyhow::Result<()> {
     for i in 0..phases.len() {
         let (from_step, from_sample) = (written.len(), samples);
         let office_run = match i {
-            1 => Some(office.start(duration)),
+            1 => Some(office.start(duration, &crate::office::all_work())),
             _ => None,
         };
         if i == 2 {

@@ -86,6 +86,16 @@ pub fn rss_kib(pid: u32) -> Option<u64> {
 type Socket =
     tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
 
+/// The sockets' buffers, on both ends: the server's own for a bridge (4 KiB each way).
+/// tungstenite's default read buffer is 128 KiB, and it clears the unused part on every
+/// read: with it, this client and the echo baseline spent a third of the machine's two
+/// cores in `memset` at 1,000 bridges, and the server's acks waited for a core.
+fn socket_config() -> tokio_tungstenite::tungstenite::protocol::WebSocketConfig {
+    tokio_tungstenite::tungstenite::protocol::WebSocketConfig::default()
+        .read_buffer_size(4 * 1024)
+        .write_buffer_size(4 * 1024)
+}
+
 async fn connect(url: &str, token: Option<&str>, boot: &str) -> anyhow::Result<Socket> {
     let mut request = url.into_client_request()?;
     if let Some(token) = token {
@@ -93,7 +103,8 @@ async fn connect(url: &str, token: Option<&str>, boot: &str) -> anyhow::Result<S
             .headers_mut()
             .insert("authorization", format!("Bearer {token}").parse()?);
     }
-    let (mut ws, _) = tokio_tungstenite::connect_async(request).await?;
+    let (mut ws, _) =
+        tokio_tungstenite::connect_async_with_config(request, Some(socket_config()), true).await?;
     let hello =
         json!({"type": "hello", "protocol": 1, "boot": boot, "sensors": ["encoder", "proximity"]});
     ws.send(Message::text(hello.to_string())).await?;
@@ -281,7 +292,9 @@ pub async fn echo_server() -> anyhow::Result<String> {
         while let Ok((tcp, _)) = listener.accept().await {
             let _ = tcp.set_nodelay(true);
             tokio::spawn(async move {
-                let Ok(mut ws) = tokio_tungstenite::accept_async(tcp).await else {
+                let Ok(mut ws) =
+                    tokio_tungstenite::accept_async_with_config(tcp, Some(socket_config())).await
+                else {
                     return;
                 };
                 while let Some(Ok(message)) = ws.next().await {

@@ -66,6 +66,18 @@ enum Run {
         /// Seconds of each half.
         #[arg(long, default_value_t = 20)]
         duration: u64,
+        /// How many times to measure alone, then with office work.
+        #[arg(long, default_value_t = 1)]
+        rounds: usize,
+        /// The office work, comma-separated: map (six viewers of the live map page),
+        /// report (two of the report page), download (the prescription), upload (the
+        /// polygon placed again).
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "map,report,download,upload"
+        )]
+        work: Vec<String>,
     },
     /// The real bridge program's command latency, from reading a sample to handing the
     /// controller its command, with the server idle, under office load, and the link
@@ -186,8 +198,20 @@ async fn main() -> anyhow::Result<()> {
             )
             .await
         }
-        Run::Office { bridges, duration } => {
-            office::run(&api(&cli)?, bridges, Duration::from_secs(duration)).await
+        Run::Office {
+            bridges,
+            duration,
+            rounds,
+            ref work,
+        } => {
+            office::run(
+                &api(&cli)?,
+                bridges,
+                Duration::from_secs(duration),
+                rounds.max(1),
+                work,
+            )
+            .await
         }
         Run::Edge { duration } => edge::run(&api(&cli)?, Duration::from_secs(duration)).await,
         Run::Recompute { samples, repeats } => recompute::run(samples, repeats.max(1)).await,

@@ -84,6 +84,24 @@ async fn browser(api: &Api) -> anyhow::Result<Arc<reqwest::cookie::Jar>> {
     Ok(jar)
 }
 
+/// The office's browsers and API clients are on other machines, the farm office's PC
+/// and the agronomist's: here they share this machine's two cores with the server and
+/// the bridges, so they run at the lowest CPU priority, as if elsewhere, and what they
+/// take from the server's bridges is what the server gives them. (Reading their big
+/// answers still costs the kernel's loopback copies, which no priority governs.)
+/// `WHEELGRID_LOAD_OFFICE_PRIORITY=normal` runs them at the bridges' priority instead.
+fn office_priority() {
+    use thread_priority::{
+        NormalThreadSchedulePolicy, ThreadPriority, ThreadSchedulePolicy,
+        set_thread_priority_and_policy, thread_native_id,
+    };
+    if std::env::var("WHEELGRID_LOAD_OFFICE_PRIORITY").is_ok_and(|p| p == "normal") {
+        return;
+    }
+    let policy = ThreadSchedulePolicy::Normal(NormalThreadSchedulePolicy::Idle);
+    let _ = set_thread_priority_and_policy(thread_native_id(), ThreadPriority::Min, policy);
+}
+
 /// One office worker's loop; answers the requests it completed and the 503s among them.
 async fn work(
     until: Instant,
@@ -117,6 +135,14 @@ pub struct OfficeLoad {
     page: Arc<reqwest::cookie::Jar>,
     upload_path: String,
     geojson: String,
+}
+
+/// The four kinds of office work, in the order of [`OfficeLoad::start`]'s counters.
+pub const KINDS: [&str; 4] = ["map", "report", "download", "upload"];
+
+/// Every kind of office work.
+pub fn all_work() -> Vec<String> {
+    KINDS.iter().map(|k| k.to_string()).collect()
 }
 
 /// What one run of the office load did: requests answered (and 503s among them) by kind.
@@ -188,8 +214,13 @@ impl OfficeLoad {
 
     /// Starts the office workers for `duration`, on a runtime and threads of their own, so
     /// reading their big answers never delays this process's own work; join the handle
-    /// for what they did.
-    pub fn start(&self, duration: Duration) -> std::thread::JoinHandle<anyhow::Result<OfficeDone>> {
+    /// for what they did. Only the kinds of work named in `kinds` (of [`KINDS`]) run.
+    pub fn start(
+        &self,
+        duration: Duration,
+        kinds: &[String],
+    ) -> std::thread::JoinHandle<anyhow::Result<OfficeDone>> {
+        let wanted: Vec<bool> = KINDS.iter().map(|k| kinds.iter().any(|w| w == k)).collect();
         let counters: Vec<(&'static str, Arc<AtomicU64>, Arc<AtomicU64>)> = [
             "live map pages",
             "report pages",
@@ -217,6 +248,7 @@ impl OfficeLoad {
         std::thread::spawn(move || -> anyhow::Result<OfficeDone> {
             let runtime = tokio::runtime::Builder::new_multi_thread()
                 .worker_threads(2)
+                .on_thread_start(office_priority)
                 .enable_all()
                 .build()?;
             let jobs = counters
@@ -234,6 +266,9 @@ impl OfficeLoad {
                         8 => 2,
                         _ => 3,
                     };
+                    if !wanted[kind] {
+                        continue;
+                    }
                     let (done, busy) = jobs[kind].clone();
                     let (page, api, base, upload_path, geojson) = (
                         page.clone(),
@@ -286,40 +321,64 @@ impl OfficeLoad {
     }
 }
 
-/// Runs it and prints the report.
-pub async fn run(api: &Api, bridges: usize, duration: Duration) -> anyhow::Result<()> {
+/// Runs it and prints the report: `rounds` times the bridges alone, then beside the
+/// office work named in `kinds`, each for `duration`, on the same connections' devices.
+pub async fn run(
+    api: &Api,
+    bridges: usize,
+    duration: Duration,
+    rounds: usize,
+    kinds: &[String],
+) -> anyhow::Result<()> {
+    if let Some(unknown) = kinds.iter().find(|w| !KINDS.contains(&w.as_str())) {
+        anyhow::bail!(
+            "--work {unknown}: the office work is one of {}",
+            KINDS.join(", ")
+        );
+    }
     let load = OfficeLoad::setup(api).await?;
     let (tokens, _) = api.fleet(bridges).await?;
     let tokens: Vec<Option<String>> = tokens.into_iter().map(Some).collect();
     let url = api.bridge_url();
-
-    let mut alone = Bridges::connect(&url, &tokens, "alone")
-        .await?
-        .stream(10.0, duration)
-        .await?;
-    let bridges_connected = Bridges::connect(&url, &tokens, "office").await?;
-    let office = load.start(duration);
-    let mut with: Figures = bridges_connected.stream(10.0, duration).await?;
-    let office = office
-        .join()
-        .map_err(|_| anyhow::anyhow!("the office workers panicked"))??;
-    println!(
-        "office work in {:.0} s: {}",
-        duration.as_secs_f64(),
-        office.words()
-    );
-    let (p99_alone, p99_with) = (alone.ack.quantile(0.99), with.ack.quantile(0.99));
-    println!(
-        "{}",
-        alone.report(&format!("{bridges} bridges at 10 Hz, alone"))
-    );
-    println!(
-        "{}",
-        with.report(&format!("{bridges} bridges at 10 Hz, with office work"))
-    );
-    println!(
-        "ack p99 with office work / without: {p99_with:.2} ms / {p99_alone:.2} ms = {:.2}x",
-        p99_with / p99_alone.max(1e-9)
-    );
+    println!("office work: {}", kinds.join(", "));
+    let mut ratios = Vec::new();
+    for round in 1..=rounds {
+        let mut alone = Bridges::connect(&url, &tokens, "alone")
+            .await?
+            .stream(10.0, duration)
+            .await?;
+        let bridges_connected = Bridges::connect(&url, &tokens, "office").await?;
+        let office = load.start(duration, kinds);
+        let mut with: Figures = bridges_connected.stream(10.0, duration).await?;
+        let office = office
+            .join()
+            .map_err(|_| anyhow::anyhow!("the office workers panicked"))??;
+        println!(
+            "round {round}: office work in {:.0} s: {}",
+            duration.as_secs_f64(),
+            office.words()
+        );
+        let (p99_alone, p99_with) = (alone.ack.quantile(0.99), with.ack.quantile(0.99));
+        println!(
+            "{}",
+            alone.report(&format!("{bridges} bridges at 10 Hz, alone"))
+        );
+        println!(
+            "{}",
+            with.report(&format!("{bridges} bridges at 10 Hz, with office work"))
+        );
+        let ratio = p99_with / p99_alone.max(1e-9);
+        println!(
+            "round {round}: ack p99 with office work / without: {p99_with:.2} ms / {p99_alone:.2} ms = {ratio:.2}x"
+        );
+        ratios.push((ratio, p99_with));
+    }
+    if rounds > 1 {
+        let worst = ratios.iter().map(|r| r.0).fold(0.0, f64::max);
+        let worst_p99 = ratios.iter().map(|r| r.1).fold(0.0, f64::max);
+        println!(
+            "over {rounds} rounds: worst ratio {worst:.2}x, worst p99 with office work {worst_p99:.2} ms"
+        );
+    }
     Ok(())
 }
