@@ -171,6 +171,36 @@ pub(crate) fn lower_priority() {
     {
         tracing::debug!(error = ?e, "could not lower the office threads' priority");
     }
+    off_the_first_core();
+}
+
+/// Keeps the calling thread off the first of the process's cores when it has others, so
+/// office work never holds every core: a bridge's ack always finds one it can run on at
+/// once. (The idle policy alone is not enough: the kernel counts a core running only
+/// idle-policy threads as free, places a waking thread there, and measured here, let it
+/// wait up to a tick of 4 ms while the other core sat idle.)
+fn off_the_first_core() {
+    #[cfg(target_os = "linux")]
+    {
+        use nix::sched::{CpuSet, sched_getaffinity, sched_setaffinity};
+        use nix::unistd::Pid;
+        let Ok(mine) = sched_getaffinity(Pid::from_raw(0)) else {
+            return;
+        };
+        let cores: Vec<usize> = (0..CpuSet::count())
+            .filter(|&i| mine.is_set(i).unwrap_or(false))
+            .collect();
+        let Some((_, rest)) = cores.split_first().filter(|(_, rest)| !rest.is_empty()) else {
+            return;
+        };
+        let mut office = CpuSet::new();
+        for &core in rest {
+            let _ = office.set(core);
+        }
+        if let Err(e) = sched_setaffinity(Pid::from_raw(0), &office) {
+            tracing::debug!(error = %e, "could not keep the office threads off the first core");
+        }
+    }
 }
 
 #[cfg(test)]
