@@ -14,13 +14,30 @@
 //! message only when its seq is above the highest its boot has stored
 //! (`live::engine`), which [`LogDb::open_boot`] reads back after a restart.
 //!
+//! Chunks (`log_chunks`, [`chunks`]): a ten-hour job's rows still cost some 0.5 µs each
+//! to read, which made a recompute or a restart's replay a few hundred milliseconds, so
+//! the log writer also keeps a compact copy. As [`LogDb::append`] stores a batch, it
+//! writes each entry ([`Entry::stored`], exactly what a scan reads) into its device's
+//! builder, and a builder of [`CHUNK_ENTRIES`] entries is stored as one blob in the
+//! batch's transaction, once a count of the rows in its range shows the chunk holds every
+//! one of them. The rows stay the record: a chunk is a copy, dropped whenever in doubt (a
+//! failed transaction drops the builders it touched, a count that differs drops the
+//! chunk, [`LogDb::forget_device`] drops one on request), and never read in place of rows
+//! it does not cover. [`LogDb::scan`] walks a device's chunks in id order, reading rows
+//! for what lies before, between or after them, and decoding each chunk's entries in the
+//! range asked for: the same entries in the same order as the rows alone would give.
+//!
 //! Its parts: [`types`] (what is stored and read, the same on both databases),
-//! [`sqlite`] (the `rusqlite` side) and [`postgres`] (the sqlx side); [`LogDb`] here runs
-//! each statement on the one its connection is.
+//! [`chunks`] (the chunks' encoding and builders), [`sqlite`] (the `rusqlite` side) and
+//! [`postgres`] (the sqlx side); [`LogDb`] here runs each statement on the one its
+//! connection is.
 
+mod chunks;
 mod postgres;
 mod sqlite;
 mod types;
+
+pub use chunks::CHUNK_ENTRIES;
 
 pub use types::{
     Boot, BootError, Counts, DeviceWarning, Entry, Kind, LogError, LogResult, NewEntry, NewWarning,
@@ -28,9 +45,12 @@ pub use types::{
 };
 
 use super::now_ms;
-use postgres::{Pg, append_postgres, postgres_query, postgres_row, scan_postgres};
+use chunks::{Builders, Chunk};
+use postgres::{
+    Pg, append_chunked, chunk_page_postgres, postgres_query, postgres_row, scan_postgres,
+};
 use rusqlite::Connection;
-use sqlite::{append_sqlite, numbered, scan_sqlite, sqlite_row};
+use sqlite::{append_sqlite, chunk_page_sqlite, numbered, scan_sqlite, sqlite_row};
 
 /// A connection to the log: read-write for the log writer, read-only for scans.
 #[derive(Debug)]
@@ -38,6 +58,41 @@ pub struct LogDb {
     conn: Conn,
     /// `insert_sample(i + 1)`, for each number of count columns (SQLite).
     sample_inserts: Vec<String>,
+    /// The log writer's chunks being written, one per device, each at most
+    /// [`CHUNK_ENTRIES`] entries (some 10 KB); empty on a reader.
+    builders: Builders,
+    /// When an office reader's scans stop, checked between chunks.
+    deadline: Option<std::time::Instant>,
+}
+
+/// How many chunks a scan loads at once: some 600 KB of samples.
+const CHUNK_PAGE_LEN: i64 = 64;
+
+/// How many rows a device has in a range of ids: a chunk must hold every one.
+const COUNT_RANGE: &str =
+    "SELECT COUNT(*) FROM device_log WHERE device_id = $1 AND id >= $2 AND id <= $3";
+
+/// A chunk stored, unless one starts at the same id already.
+const INSERT_CHUNK: &str = "INSERT INTO log_chunks (device_id, first_id, last_id, entries, data) \
+     VALUES ($1, $2, $3, $4, $5) ON CONFLICT DO NOTHING";
+
+/// Where a device's chunks that may hold an id begin: the last one starting at or before it.
+const CHUNK_START: &str =
+    "SELECT MAX(first_id) FROM log_chunks WHERE device_id = $1 AND first_id <= $2";
+
+/// A page of a device's chunks, by first id.
+const CHUNK_PAGE: &str = "SELECT first_id, last_id, entries, data FROM log_chunks \
+     WHERE device_id = $1 AND first_id >= $2 AND first_id <= $3 ORDER BY first_id LIMIT $4";
+
+/// What the chunks hold, over all devices.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ChunkStats {
+    /// How many chunks.
+    pub chunks: i64,
+    /// How many entries they hold.
+    pub entries: i64,
+    /// How many bytes their entries take.
+    pub bytes: i64,
 }
 
 /// The database under a [`LogDb`].
@@ -124,16 +179,50 @@ impl LogDb {
     }
 
     /// Stores a batch, and the warnings it raised, in one transaction: one fsync for all
-    /// of it. Answers each entry's position.
+    /// of it. Answers each entry's position. The entries join their devices' chunks, and
+    /// the chunks they fill are stored in the same transaction; when it fails, the
+    /// chunks being written of every device in the batch are dropped.
     pub fn append(&mut self, entries: &[NewEntry], warnings: &[NewWarning]) -> LogResult<Vec<i64>> {
         let now = now_ms();
         let sample_inserts = &self.sample_inserts;
-        match &mut self.conn {
-            Conn::Sqlite(conn) => Ok(append_sqlite(conn, sample_inserts, entries, warnings, now)?),
-            Conn::Postgres(pg) => {
-                pg.with(async |conn| append_postgres(conn, entries, warnings, now).await)
+        let builders = &mut self.builders;
+        let stored = match &mut self.conn {
+            Conn::Sqlite(conn) => {
+                append_sqlite(conn, sample_inserts, builders, entries, warnings, now)
+                    .map_err(LogError::from)
             }
+            Conn::Postgres(pg) => {
+                pg.with(async |conn| append_chunked(conn, builders, entries, warnings, now).await)
+            }
+        };
+        if stored.is_err() {
+            // None of the batch's rows are stored, so what its builders took of it is not.
+            self.builders.forget_batch(entries);
         }
+        stored
+    }
+
+    /// Drops a device's chunk being written, so the next entry this writer stores for it
+    /// begins a new one: for when another server may have stored the device's rows since
+    /// (its lease moved and came back). Its entries so far are read from their rows.
+    pub fn forget_device(&mut self, device_id: i64) {
+        self.builders.forget(device_id);
+    }
+
+    /// What the chunks hold, over all devices.
+    pub fn chunk_stats(&self) -> LogResult<ChunkStats> {
+        let row = self
+            .row(
+                "SELECT COUNT(*), CAST(COALESCE(SUM(entries), 0) AS BIGINT), \
+                 CAST(COALESCE(SUM(LENGTH(data)), 0) AS BIGINT) FROM log_chunks",
+                &[],
+            )?
+            .ok_or(LogError::Type(0, "a count"))?;
+        Ok(ChunkStats {
+            chunks: row.int(0)?,
+            entries: row.int(1)?,
+            bytes: row.int(2)?,
+        })
     }
 
     /// Opens a device's boot for a hello: the stored one with the hello's new sensor names
@@ -284,13 +373,14 @@ impl LogDb {
 
     /// Calls `f` with each of a device's entries from position `first` to `last` (both
     /// included; to the end when `None`), in order, streaming: memory stays flat however
-    /// long the job.
+    /// long the job. Where the device's chunks cover the range they are read, and its
+    /// rows elsewhere; a chunk that does not read back as stored is read from its rows.
     pub fn scan(
         &self,
         device_id: i64,
         first: i64,
         last: Option<i64>,
-        f: impl FnMut(&Entry),
+        mut f: impl FnMut(&Entry),
     ) -> LogResult<u64> {
         // Only the count columns the device's boots use are read: a ten-hour job is
         // 360,000 rows, and each column read costs on every one.
@@ -302,16 +392,72 @@ impl LogDb {
             .unwrap_or(0)
             .clamp(1, SLOTS);
         let counts: Vec<String> = (0..slots).map(|i| format!("c{i}")).collect();
-        let sql = format!(
+        let rows = format!(
             "SELECT {SCANNED}, {} FROM device_log WHERE device_id = $1 AND id >= $2 AND id <= $3 ORDER BY id",
             counts.join(", ")
         );
         let last = last.unwrap_or(i64::MAX);
+        let scan = Scan {
+            db: self,
+            device_id,
+            rows: &rows,
+            slots,
+        };
+        // The lowest id not read yet.
+        let mut next = first;
+        let mut n = 0;
+        let mut from = self
+            .row(CHUNK_START, &[device_id.into(), first.into()])?
+            .map(|r| r.opt_int(0))
+            .transpose()?
+            .flatten()
+            .unwrap_or(first);
+        let mut decoded = Vec::new();
+        while next <= last {
+            let page = self.chunk_page(device_id, from, last)?;
+            for chunk in &page {
+                if chunk.last_id < next {
+                    continue;
+                }
+                self.within_budget()?;
+                if chunk.first_id > next {
+                    n += scan.rows(next, chunk.first_id - 1, &mut f)?;
+                }
+                let to = chunk.last_id.min(last);
+                n += scan.chunk(chunk, next.max(chunk.first_id), to, &mut decoded, &mut f)?;
+                match to.checked_add(1) {
+                    Some(after) => next = after,
+                    None => return Ok(n),
+                }
+                if next > last {
+                    return Ok(n);
+                }
+            }
+            match page.last() {
+                Some(c) if page.len() as i64 == CHUNK_PAGE_LEN => from = c.first_id + 1,
+                _ => break,
+            }
+        }
+        if next <= last {
+            n += scan.rows(next, last, &mut f)?;
+        }
+        Ok(n)
+    }
+
+    /// Up to [`CHUNK_PAGE_LEN`] of a device's chunks from first id `from` to `last`.
+    fn chunk_page(&self, device_id: i64, from: i64, last: i64) -> LogResult<Vec<Chunk>> {
+        let page = (device_id, from, last, CHUNK_PAGE_LEN);
         match &self.conn {
-            Conn::Sqlite(conn) => Ok(scan_sqlite(conn, &sql, slots, (device_id, first, last), f)?),
-            Conn::Postgres(pg) => pg.with(async |conn| {
-                scan_postgres(conn, &sql, slots, (device_id, first, last), f).await
-            }),
+            Conn::Sqlite(conn) => Ok(chunk_page_sqlite(conn, page)?),
+            Conn::Postgres(pg) => pg.with(async |conn| chunk_page_postgres(conn, page).await),
+        }
+    }
+
+    /// Fails once an office reader's budget has run out.
+    fn within_budget(&self) -> LogResult<()> {
+        match self.deadline {
+            Some(deadline) if std::time::Instant::now() >= deadline => Err(LogError::Interrupted),
+            _ => Ok(()),
         }
     }
 
@@ -322,6 +468,57 @@ impl LogDb {
             conn.query_row("PRAGMA wal_checkpoint(PASSIVE)", [], |_| Ok(()))?;
         }
         Ok(())
+    }
+}
+
+/// One scan's way of reading a device's rows and chunks.
+struct Scan<'a> {
+    db: &'a LogDb,
+    device_id: i64,
+    /// The rows' query.
+    rows: &'a str,
+    /// How many count columns it reads.
+    slots: usize,
+}
+
+impl Scan<'_> {
+    /// Calls `f` with the device's rows from id `first` to `last`; answers how many.
+    fn rows(&self, first: i64, last: i64, f: &mut impl FnMut(&Entry)) -> LogResult<u64> {
+        let range = (self.device_id, first, last);
+        let (sql, slots) = (self.rows, self.slots);
+        match &self.db.conn {
+            Conn::Sqlite(conn) => Ok(scan_sqlite(conn, sql, slots, range, f)?),
+            Conn::Postgres(pg) => {
+                pg.with(async |conn| scan_postgres(conn, sql, slots, range, f).await)
+            }
+        }
+    }
+
+    /// Calls `f` with a chunk's entries from id `first` to `last`, or with the rows
+    /// there when the chunk does not read back; answers how many.
+    fn chunk(
+        &self,
+        chunk: &Chunk,
+        first: i64,
+        last: i64,
+        decoded: &mut Vec<Entry>,
+        f: &mut impl FnMut(&Entry),
+    ) -> LogResult<u64> {
+        if let Err(e) = chunks::decode(chunk, self.slots, decoded) {
+            tracing::warn!(
+                error = %e,
+                device_id = self.device_id,
+                first_id = chunk.first_id,
+                "a log chunk does not read back: its rows are read instead"
+            );
+            return self.rows(first, last, f);
+        }
+        let mut n = 0;
+        for e in decoded.iter().filter(|e| e.id >= first && e.id <= last) {
+            f(e);
+            n += 1;
+        }
+        Ok(n)
     }
 }
 
@@ -371,6 +568,9 @@ pub async fn warnings(
         .fetch_all(pool)
         .await
 }
+
+#[cfg(test)]
+mod chunk_tests;
 
 #[cfg(test)]
 mod tests {

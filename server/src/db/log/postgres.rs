@@ -1,9 +1,10 @@
 //! The log on PostgreSQL, through the server's sqlx pool driven from a synchronous
 //! thread: a batch stored in one statement of arrays, and a device's rows streamed.
 
+use super::chunks::{Builders, Chunk};
 use super::{
-    Conn, Entry, Kind, LogDb, LogError, LogResult, NewEntry, NewWarning, Row, SLOTS, Value,
-    seq_value,
+    CHUNK_PAGE, COUNT_RANGE, Conn, Entry, INSERT_CHUNK, Kind, LogDb, LogError, LogResult, NewEntry,
+    NewWarning, Row, SLOTS, Value, seq_value,
 };
 use std::time::Duration;
 use wheelgrid_core::units::Key;
@@ -105,14 +106,17 @@ impl LogDb {
         runtime: tokio::runtime::Handle,
         budget: Option<Duration>,
     ) -> LogDb {
+        let deadline = budget.map(|b| std::time::Instant::now() + b);
         LogDb {
             conn: Conn::Postgres(Pg {
                 pool,
                 runtime,
-                deadline: budget.map(|b| std::time::Instant::now() + b),
+                deadline,
                 claim: None,
             }),
             sample_inserts: Vec::new(),
+            builders: Builders::default(),
+            deadline,
         }
     }
 
@@ -127,7 +131,120 @@ impl LogDb {
     }
 }
 
-pub(super) async fn append_postgres(
+/// Stores a batch and its warnings, and the chunks its entries fill: in one statement
+/// when none can fill, else in one transaction with them (checked against the rows
+/// first, [`store_chunks_postgres`]).
+pub(super) async fn append_chunked(
+    conn: &mut sqlx::PgConnection,
+    builders: &mut Builders,
+    entries: &[NewEntry],
+    warnings: &[NewWarning],
+    now: i64,
+) -> LogResult<Vec<i64>> {
+    if !builders.fills(entries) {
+        let ids = append_postgres(conn, entries, warnings, now).await?;
+        // None fills (so none is stored outside a transaction); any would be dropped.
+        for chunk in builders.extend(entries, &ids) {
+            builders.forget(chunk.device_id);
+        }
+        return Ok(ids);
+    }
+    let mut tx = sqlx::Connection::begin(&mut *conn).await?;
+    let ids = append_postgres(&mut tx, entries, warnings, now).await?;
+    let full = builders.extend(entries, &ids);
+    store_chunks_postgres(&mut tx, full, builders).await?;
+    tx.commit().await?;
+    Ok(ids)
+}
+
+/// Stores filled chunks in the batch's transaction, each only if its device has exactly
+/// its entries' number of rows in its range (another server may have stored one of the
+/// device's rows between them, its lease having moved); a chunk that is not stored drops
+/// its device's builder. Each is stored under a savepoint, so a failure fails no row.
+async fn store_chunks_postgres(
+    tx: &mut sqlx::PgConnection,
+    full: Vec<Chunk>,
+    builders: &mut Builders,
+) -> LogResult<()> {
+    for chunk in full {
+        let mut savepoint = sqlx::Connection::begin(&mut *tx).await?;
+        let stored = async {
+            let rows: i64 = sqlx::query_scalar(COUNT_RANGE)
+                .bind(chunk.device_id)
+                .bind(chunk.first_id)
+                .bind(chunk.last_id)
+                .fetch_one(&mut *savepoint)
+                .await?;
+            if rows != i64::from(chunk.entries) {
+                tracing::debug!(
+                    device_id = chunk.device_id,
+                    rows,
+                    entries = chunk.entries,
+                    "a log chunk dropped: its rows are not all its entries"
+                );
+                return Ok::<_, sqlx::Error>(false);
+            }
+            let inserted = sqlx::query(INSERT_CHUNK)
+                .bind(chunk.device_id)
+                .bind(chunk.first_id)
+                .bind(chunk.last_id)
+                .bind(i64::from(chunk.entries))
+                .bind(&chunk.data)
+                .execute(&mut *savepoint)
+                .await?
+                .rows_affected();
+            if inserted == 0 {
+                tracing::debug!(
+                    device_id = chunk.device_id,
+                    "a log chunk dropped: one is stored there"
+                );
+            }
+            Ok(inserted == 1)
+        }
+        .await;
+        match stored {
+            Ok(true) => savepoint.commit().await?,
+            Ok(false) => {
+                savepoint.rollback().await?;
+                builders.forget(chunk.device_id);
+            }
+            Err(e) => {
+                tracing::warn!(error = %e, device_id = chunk.device_id, "storing a log chunk failed");
+                savepoint.rollback().await?;
+                builders.forget(chunk.device_id);
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Up to `limit` of a device's chunks, from first id `from` to `last`, in order.
+pub(super) async fn chunk_page_postgres(
+    conn: &mut sqlx::PgConnection,
+    (device_id, from, last, limit): (i64, i64, i64, i64),
+) -> LogResult<Vec<Chunk>> {
+    let rows: Vec<(i64, i64, i64, Vec<u8>)> = sqlx::query_as(CHUNK_PAGE)
+        .bind(device_id)
+        .bind(from)
+        .bind(last)
+        .bind(limit)
+        .fetch_all(&mut *conn)
+        .await?;
+    Ok(rows
+        .into_iter()
+        .map(|(first_id, last_id, entries, data)| Chunk {
+            device_id,
+            first_id,
+            last_id,
+            // A count that is no count reads as an empty chunk, which is refused.
+            entries: u32::try_from(entries).unwrap_or(0),
+            data,
+        })
+        .collect())
+}
+
+/// A batch of rows and the warnings it raised, in one statement ([`INSERT_BATCH`]).
+async fn append_postgres(
     conn: &mut sqlx::PgConnection,
     entries: &[NewEntry],
     warnings: &[NewWarning],

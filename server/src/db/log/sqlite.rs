@@ -2,7 +2,11 @@
 //! the checkpoints open, and a batch stored and a device's rows streamed with prepared
 //! statements.
 
-use super::{Conn, Entry, Kind, LogDb, NewEntry, NewWarning, Row, SLOTS, Value, seq_value};
+use super::chunks::{Builders, Chunk};
+use super::{
+    CHUNK_PAGE, COUNT_RANGE, Conn, Entry, INSERT_CHUNK, Kind, LogDb, NewEntry, NewWarning, Row,
+    SLOTS, Value, seq_value,
+};
 use rusqlite::{Connection, OpenFlags, params};
 use std::path::Path;
 use std::time::Duration;
@@ -76,6 +80,8 @@ impl LogDb {
         LogDb {
             conn: Conn::Sqlite(conn),
             sample_inserts: (1..=SLOTS).map(insert_sample).collect(),
+            builders: Builders::default(),
+            deadline: None,
         }
     }
 
@@ -116,8 +122,10 @@ impl LogDb {
     /// passed since it was opened, its statements are interrupted (SQLite's progress
     /// handler), failing with `OperationInterrupted`.
     pub fn reader_for(path: &Path, budget: Duration) -> rusqlite::Result<LogDb> {
-        let db = LogDb::reader(path)?;
+        let mut db = LogDb::reader(path)?;
         let deadline = std::time::Instant::now() + budget;
+        // Chunks are decoded between statements: the scan checks the deadline itself too.
+        db.deadline = Some(deadline);
         if let Conn::Sqlite(conn) = &db.conn {
             conn.progress_handler(10_000, Some(move || std::time::Instant::now() >= deadline));
         }
@@ -137,9 +145,12 @@ impl LogDb {
     }
 }
 
+/// Stores a batch and its warnings in one transaction, and the chunks its entries fill
+/// (checked against the rows first, [`store_chunks_sqlite`]).
 pub(super) fn append_sqlite(
     conn: &mut Connection,
     sample_inserts: &[String],
+    builders: &mut Builders,
     entries: &[NewEntry],
     warnings: &[NewWarning],
     now: i64,
@@ -189,6 +200,8 @@ pub(super) fn append_sqlite(
             insert.raw_execute()?;
             ids.push(tx.last_insert_rowid());
         }
+        let full = builders.extend(entries, &ids);
+        store_chunks_sqlite(&tx, full, builders);
         let mut warn = tx.prepare_cached(&numbered(INSERT_WARNING))?;
         for w in warnings {
             warn.execute(params![w.device_id, w.code.as_str(), w.message, now])?;
@@ -196,6 +209,73 @@ pub(super) fn append_sqlite(
     }
     tx.commit()?;
     Ok(ids)
+}
+
+/// Stores filled chunks in the batch's transaction, each only if its device has exactly
+/// its entries' number of rows in its range (another connection may have stored one of
+/// the device's rows between them); a chunk that is not stored drops its device's
+/// builder. A failure here fails no row: SQLite undoes the one statement.
+fn store_chunks_sqlite(tx: &rusqlite::Transaction, full: Vec<Chunk>, builders: &mut Builders) {
+    for chunk in full {
+        let stored = (|| -> rusqlite::Result<bool> {
+            let rows: i64 = tx.prepare_cached(&numbered(COUNT_RANGE))?.query_row(
+                params![chunk.device_id, chunk.first_id, chunk.last_id],
+                |r| r.get(0),
+            )?;
+            if rows != i64::from(chunk.entries) {
+                tracing::debug!(
+                    device_id = chunk.device_id,
+                    rows,
+                    entries = chunk.entries,
+                    "a log chunk dropped: its rows are not all its entries"
+                );
+                return Ok(false);
+            }
+            let inserted = tx
+                .prepare_cached(&numbered(INSERT_CHUNK))?
+                .execute(params![
+                    chunk.device_id,
+                    chunk.first_id,
+                    chunk.last_id,
+                    chunk.entries,
+                    chunk.data
+                ])?;
+            if inserted == 0 {
+                tracing::debug!(
+                    device_id = chunk.device_id,
+                    "a log chunk dropped: one is stored there"
+                );
+            }
+            Ok(inserted == 1)
+        })();
+        match stored {
+            Ok(true) => {}
+            Ok(false) => builders.forget(chunk.device_id),
+            Err(e) => {
+                tracing::warn!(error = %e, device_id = chunk.device_id, "storing a log chunk failed");
+                builders.forget(chunk.device_id);
+            }
+        }
+    }
+}
+
+/// Up to `limit` of a device's chunks, from first id `from` to `last`, in order.
+pub(super) fn chunk_page_sqlite(
+    conn: &Connection,
+    (device_id, from, last, limit): (i64, i64, i64, i64),
+) -> rusqlite::Result<Vec<Chunk>> {
+    let mut query = conn.prepare_cached(&numbered(CHUNK_PAGE))?;
+    let chunks = query.query_map(params![device_id, from, last, limit], |r| {
+        Ok(Chunk {
+            device_id,
+            first_id: r.get(0)?,
+            last_id: r.get(1)?,
+            // A count that is no count reads as an empty chunk, which is refused.
+            entries: u32::try_from(r.get::<_, i64>(2)?).unwrap_or(0),
+            data: r.get(3)?,
+        })
+    })?;
+    chunks.collect()
 }
 
 pub(super) fn scan_sqlite(

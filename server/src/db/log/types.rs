@@ -92,20 +92,24 @@ pub struct Entry {
 }
 
 impl Entry {
-    /// The entry a stored [`NewEntry`] became.
+    /// The entry a stored [`NewEntry`] became, exactly as [`super::LogDb::scan`] reads it
+    /// back: a key and a press id only on a key, counts only on a sample, a seq a row
+    /// cannot hold as none, a clock past `i64` as a row keeps it. (A scan also leaves out
+    /// counts in slots no boot of the device names, which a session never fills.)
     pub fn stored(id: i64, e: &NewEntry) -> Entry {
+        let key = e.kind == Kind::Key;
         Entry {
             id,
             boot_id: e.boot_id,
-            seq: e.seq,
-            t_ms: e.t_ms,
+            seq: super::seq_value(e.seq).map(|s| s as u64),
+            t_ms: (e.t_ms as i64).max(0) as u64,
             kind: e.kind,
-            key: e.key,
-            counts: e.counts,
-            press_id: match e.kind {
-                Kind::Key => e.note.clone(),
-                _ => None,
+            key: e.key.filter(|_| key),
+            counts: match e.kind {
+                Kind::Sample => e.counts,
+                _ => [None; SLOTS],
             },
+            press_id: e.note.clone().filter(|_| key),
             controller: e.controller.clone(),
         }
     }
