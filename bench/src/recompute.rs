@@ -149,6 +149,19 @@ pub async fn run(samples: usize, repeats: usize) -> anyhow::Result<()> {
             }
         }
         log.append(&batch, &[])?;
+        log.checkpoint()?;
+        let chunks = log.chunk_stats()?;
+        let file = std::fs::metadata(&path)?.len();
+        println!(
+            "the log: {messages} messages in a {:.1} MB database ({:.1} bytes a message); \
+             {} chunks hold {} of them in {:.1} MB ({:.2} bytes an entry)",
+            file as f64 / 1e6,
+            file as f64 / messages as f64,
+            chunks.chunks,
+            chunks.entries,
+            chunks.bytes as f64 / 1e6,
+            chunks.bytes as f64 / chunks.entries.max(1) as f64,
+        );
         Ok((messages, sampled))
     })
     .await??;
