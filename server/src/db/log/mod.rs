@@ -65,8 +65,9 @@ pub struct LogDb {
     deadline: Option<std::time::Instant>,
 }
 
-/// How many chunks a scan loads at once: some 600 KB of samples.
-const CHUNK_PAGE_LEN: i64 = 64;
+/// How many chunks a scan loads at once: some 600 KB of samples. The unit tests take two
+/// at a time, so their few chunks already span pages.
+const CHUNK_PAGE_LEN: i64 = if cfg!(test) { 2 } else { 64 };
 
 /// How many rows a device has in a range of ids: a chunk must hold every one.
 const COUNT_RANGE: &str =
@@ -76,13 +77,13 @@ const COUNT_RANGE: &str =
 const INSERT_CHUNK: &str = "INSERT INTO log_chunks (device_id, first_id, last_id, entries, data) \
      VALUES ($1, $2, $3, $4, $5) ON CONFLICT DO NOTHING";
 
-/// Where a device's chunks that may hold an id begin: the last one starting at or before it.
-const CHUNK_START: &str =
-    "SELECT MAX(first_id) FROM log_chunks WHERE device_id = $1 AND first_id <= $2";
-
-/// A page of a device's chunks, by first id.
+/// A page of a device's chunks, by first id: from the last one starting at or before
+/// `$2` (which may hold it) to those starting at `$3`. One statement, so a scan of a
+/// job's latest entries costs one round trip more than its rows alone.
 const CHUNK_PAGE: &str = "SELECT first_id, last_id, entries, data FROM log_chunks \
-     WHERE device_id = $1 AND first_id >= $2 AND first_id <= $3 ORDER BY first_id LIMIT $4";
+     WHERE device_id = $1 AND first_id <= $3 AND first_id >= COALESCE((SELECT first_id \
+     FROM log_chunks WHERE device_id = $1 AND first_id <= $2 ORDER BY first_id DESC LIMIT 1), $2) \
+     ORDER BY first_id LIMIT $4";
 
 /// What the chunks hold, over all devices.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -406,15 +407,11 @@ impl LogDb {
         // The lowest id not read yet.
         let mut next = first;
         let mut n = 0;
-        let mut from = self
-            .row(CHUNK_START, &[device_id.into(), first.into()])?
-            .map(|r| r.opt_int(0))
-            .transpose()?
-            .flatten()
-            .unwrap_or(first);
         let mut decoded = Vec::new();
         while next <= last {
-            let page = self.chunk_page(device_id, from, last)?;
+            // Each page but the first begins with the chunk read last, which is skipped:
+            // every other one moves `next` on, so the walk ends.
+            let page = self.chunk_page(device_id, next, last)?;
             for chunk in &page {
                 if chunk.last_id < next {
                     continue;
@@ -429,13 +426,9 @@ impl LogDb {
                     Some(after) => next = after,
                     None => return Ok(n),
                 }
-                if next > last {
-                    return Ok(n);
-                }
             }
-            match page.last() {
-                Some(c) if page.len() as i64 == CHUNK_PAGE_LEN => from = c.first_id + 1,
-                _ => break,
+            if (page.len() as i64) < CHUNK_PAGE_LEN {
+                break;
             }
         }
         if next <= last {
@@ -444,7 +437,8 @@ impl LogDb {
         Ok(n)
     }
 
-    /// Up to [`CHUNK_PAGE_LEN`] of a device's chunks from first id `from` to `last`.
+    /// Up to [`CHUNK_PAGE_LEN`] of a device's chunks that may hold ids from `from` to
+    /// `last`, in order.
     fn chunk_page(&self, device_id: i64, from: i64, last: i64) -> LogResult<Vec<Chunk>> {
         let page = (device_id, from, last, CHUNK_PAGE_LEN);
         match &self.conn {

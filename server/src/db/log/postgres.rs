@@ -218,7 +218,7 @@ async fn store_chunks_postgres(
     Ok(())
 }
 
-/// Up to `limit` of a device's chunks, from first id `from` to `last`, in order.
+/// Up to `limit` of a device's chunks that may hold ids from `from` to `last`, in order.
 pub(super) async fn chunk_page_postgres(
     conn: &mut sqlx::PgConnection,
     (device_id, from, last, limit): (i64, i64, i64, i64),

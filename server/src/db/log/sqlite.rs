@@ -259,7 +259,7 @@ fn store_chunks_sqlite(tx: &rusqlite::Transaction, full: Vec<Chunk>, builders: &
     }
 }
 
-/// Up to `limit` of a device's chunks, from first id `from` to `last`, in order.
+/// Up to `limit` of a device's chunks that may hold ids from `from` to `last`, in order.
 pub(super) fn chunk_page_sqlite(
     conn: &Connection,
     (device_id, from, last, limit): (i64, i64, i64, i64),
