@@ -18,21 +18,23 @@ struct Fresh {
     _dir: Option<tempfile::TempDir>,
 }
 
-/// A new database on the PostgreSQL server the tests run on, if any.
-async fn postgres_database() -> Option<String> {
+/// A new database on the PostgreSQL server the tests run on, if any, named after the
+/// test's temporary folder (which no other test shares).
+async fn postgres_database(dir: &std::path::Path) -> Option<String> {
     use sqlx::Connection as _;
     let server = std::env::var("WHEELGRID_TEST_POSTGRES").ok()?;
     let server = server.trim_end_matches('/');
     if server.is_empty() {
         return None;
     }
-    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
-    let name = format!(
-        "wg_log_{}_{}_{}",
-        std::process::id(),
-        NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
-        now_ms()
-    );
+    let folder: String = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default()
+        .chars()
+        .filter(char::is_ascii_alphanumeric)
+        .collect();
+    let name = format!("wg_log_{}_{folder}", std::process::id());
     let mut admin = sqlx::PgConnection::connect(&format!("{server}/postgres"))
         .await
         .expect("the test PostgreSQL server answers");
@@ -47,8 +49,9 @@ async fn postgres_database() -> Option<String> {
 async fn on_each_database(test: fn(&Fresh)) {
     let dir = tempfile::tempdir().expect("a temporary folder");
     let sqlite = format!("sqlite://{}", dir.path().join("log.db").display());
+    let postgres = postgres_database(dir.path()).await;
     let mut urls = vec![(sqlite, Some(dir))];
-    if let Some(url) = postgres_database().await {
+    if let Some(url) = postgres {
         urls.push((url, None));
     }
     for (url, dir) in urls {
