@@ -24,6 +24,11 @@ impl Engine {
             return Ok(true);
         }
         let taken = db::fleet::try_lease(&self.db, device_id)?;
+        if taken {
+            // Another server may have stored the device's messages while this one did not
+            // hold it: its chunk being written here no longer follows the rows.
+            self.db.forget_device(device_id);
+        }
         self.hub.served().set_leased(device_id, taken);
         Ok(taken)
     }
@@ -94,6 +99,7 @@ impl Engine {
         self.hub.publish_attached(device_id, None, None);
         self.hub.served().set_leased(device_id, false);
         db::fleet::end_lease(&self.db, device_id)?;
+        self.db.forget_device(device_id);
         Ok(())
     }
 
