@@ -154,6 +154,7 @@ pub async fn start_on(
     let offload = offload::Offload::start()?;
     let state = AppState {
         live: tokio::runtime::Handle::current(),
+        office: Arc::new(worlds::Office::start()?),
         db: db.clone(),
         config: Arc::new(config),
         hub: hub.clone(),
@@ -257,7 +258,11 @@ pub async fn serve(
     let admission = conn::Admission::new(cap, per_address);
     // Accepted here, in the live world, so every socket is registered with its driver;
     // served in the office world (`worlds`).
-    let office = worlds::office()?;
+    let office = state
+        .office
+        .handle()
+        .ok_or_else(|| anyhow::anyhow!("the office runtime has stopped"))?
+        .clone();
     let connections = tokio_util::task::TaskTracker::new();
     let shared = Arc::new(Serving::new(state));
     let shutdown = std::pin::pin!(shutdown);
@@ -290,7 +295,7 @@ pub async fn serve(
                 let _ticket = ticket;
                 shared.connection(tcp, peer, admitted).await;
             },
-            office,
+            &office,
         );
     }
     drop(listener);

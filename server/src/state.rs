@@ -99,6 +99,8 @@ impl Default for ServerConfig {
 pub struct AppState {
     /// The live world's runtime, which the bridges' sessions run on (`worlds`).
     pub(crate) live: tokio::runtime::Handle,
+    /// The office world's runtime, which serves every connection's HTTP (`worlds`).
+    pub(crate) office: Arc<crate::worlds::Office>,
     /// The database.
     pub db: Db,
     /// Settings.

@@ -5,7 +5,7 @@
 //! runs the bridges' WebSocket sessions, the leases and the upkeep, beside the log
 //! writer's own thread, all at normal priority.
 //!
-//! **The office world** is [`office`], a runtime of [`OFFICE_THREADS`] threads at the
+//! **The office world** is [`Office`], a runtime of [`OFFICE_THREADS`] threads at the
 //! lowest CPU priority the process may give (the idle policy, `SCHED_IDLE`), the same as
 //! the office work threads of [`crate::offload`]. Every connection's HTTP is served there:
 //! the TLS handshake, parsing requests, the pages, the API, live feeds, downloads and
@@ -19,7 +19,6 @@
 //! wakes the office's sockets (one readiness event, no work), and the database pools,
 //! whose connections are used from both.
 
-use std::sync::OnceLock;
 use tokio::runtime::{Handle, Runtime};
 
 /// Threads of the office runtime: as many as the build machine has cores, so office
@@ -27,32 +26,44 @@ use tokio::runtime::{Handle, Runtime};
 /// core the live world wants.
 pub(crate) const OFFICE_THREADS: usize = 2;
 
-/// The office runtime, started on first use and kept for the process's life: it holds no
-/// server's state, so every server of a process (the tests start many) shares it, and
-/// nothing registered with it outlives it.
-pub(crate) fn office() -> anyhow::Result<&'static Handle> {
-    static OFFICE: OnceLock<Runtime> = OnceLock::new();
-    if let Some(runtime) = OFFICE.get() {
-        return Ok(runtime.handle());
+/// The office runtime of one server ([`crate::AppState::office`]): stopped when the last
+/// of the server's state is dropped.
+#[derive(Debug)]
+pub(crate) struct Office {
+    runtime: Option<Runtime>,
+}
+
+impl Office {
+    /// Starts the office runtime's threads.
+    pub(crate) fn start() -> anyhow::Result<Office> {
+        let runtime = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(OFFICE_THREADS)
+            .thread_name("office-http")
+            .on_thread_start(crate::offload::lower_priority)
+            .enable_all()
+            .build()?;
+        Ok(Office {
+            runtime: Some(runtime),
+        })
     }
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(OFFICE_THREADS)
-        .thread_name("office-http")
-        .on_thread_start(crate::offload::lower_priority)
-        .enable_all()
-        .build()?;
-    // Two servers starting at once may both build one; the loser's is dropped here, on
-    // a thread of no runtime (a runtime may not be dropped inside another).
-    match OFFICE.set(runtime) {
-        Ok(()) => {}
-        Err(spare) => {
-            std::thread::spawn(move || drop(spare));
+
+    /// Where office work is spawned.
+    pub(crate) fn handle(&self) -> Option<&Handle> {
+        self.runtime.as_ref().map(Runtime::handle)
+    }
+}
+
+impl Drop for Office {
+    fn drop(&mut self) {
+        // The last of the state may go on one of the runtime's own threads, or inside
+        // another runtime, where a runtime may not be dropped: it is stopped on a thread
+        // of its own, without waiting for what it still runs.
+        if let Some(runtime) = self.runtime.take() {
+            let _ = std::thread::Builder::new()
+                .name("office-stop".into())
+                .spawn(move || runtime.shutdown_background());
         }
     }
-    OFFICE
-        .get()
-        .map(Runtime::handle)
-        .ok_or_else(|| anyhow::anyhow!("the office runtime did not start"))
 }
 
 #[cfg(test)]
@@ -62,10 +73,16 @@ mod tests {
     use std::time::{Duration, Instant};
     use tokio_tungstenite::tungstenite::Message;
 
-    /// A server on a fresh SQLite file and port 0, with a device: its address and token.
+    /// A server on a fresh SQLite file and port 0, with a device: its address, the device's
+    /// token and the server's office runtime.
     async fn served(
         dir: &std::path::Path,
-    ) -> (String, String, tokio_util::sync::CancellationToken) {
+    ) -> (
+        String,
+        String,
+        tokio::runtime::Handle,
+        tokio_util::sync::CancellationToken,
+    ) {
         let url = format!("sqlite://{}", dir.join("worlds.db").display());
         let config = ServerConfig {
             bootstrap_token: Some("worlds-test-token-0123456789abcdefghij".into()),
@@ -81,12 +98,13 @@ mod tests {
             .expect("port");
         let address = listener.local_addr().expect("address").to_string();
         let stop = tokio_util::sync::CancellationToken::new();
+        let office = state.office.handle().expect("running").clone();
         tokio::spawn(crate::serve(
             listener,
             state,
             stop.clone().cancelled_owned(),
         ));
-        (address, token.to_string(), stop)
+        (address, token.to_string(), office, stop)
     }
 
     /// The next frame of a type, as JSON.
@@ -109,7 +127,7 @@ mod tests {
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn a_connected_bridge_is_acked_while_every_office_thread_is_stuck() {
         let dir = tempfile::tempdir().expect("temp dir");
-        let (address, token, stop) = served(dir.path()).await;
+        let (address, token, office, stop) = served(dir.path()).await;
         let mut request =
             tokio_tungstenite::tungstenite::client::IntoClientRequest::into_client_request(
                 format!("ws://{address}/api/v1/bridge"),
@@ -127,7 +145,6 @@ mod tests {
         next_of(&mut ws, "welcome").await;
 
         // Every office thread busy with work that does not yield, for three seconds.
-        let office = super::office().expect("the office runtime");
         let stuck = Instant::now();
         for _ in 0..super::OFFICE_THREADS {
             office.spawn(async { std::thread::sleep(Duration::from_secs(3)) });
