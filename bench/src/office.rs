@@ -343,11 +343,13 @@ pub async fn run(
     println!("office work: {}", kinds.join(", "));
     let mut ratios = Vec::new();
     for round in 1..=rounds {
-        let mut alone = Bridges::connect(&url, &tokens, "alone")
+        // A boot of its own each time: the same boot's seqs from 1 again would be acked
+        // as resends, without being stored.
+        let mut alone = Bridges::connect(&url, &tokens, &format!("alone-{round}"))
             .await?
             .stream(10.0, duration)
             .await?;
-        let bridges_connected = Bridges::connect(&url, &tokens, "office").await?;
+        let bridges_connected = Bridges::connect(&url, &tokens, &format!("office-{round}")).await?;
         let office = load.start(duration, kinds);
         let mut with: Figures = bridges_connected.stream(10.0, duration).await?;
         let office = office
