@@ -3,10 +3,10 @@
 # Usage: bash bench/load.sh [DEVICES] [HZ] [SECONDS]   (defaults 1000 10 20)
 # Prints wheelgrid-load's report for: DEVICES bridges at HZ; the ingest ceiling (200
 # bridges as fast as acks allow) with the echo and storage baselines; bridges at 10 Hz
-# alone and beside heavy office work (three rounds of each, OFFICE_ROUNDS); and a ten-hour job (360,000 samples) recomputed
-# through the API; and the real bridge's own command latency (read to sink) with the
-# server idle, under that office load, and the link down. Each part runs on a server of
-# its own with a fresh database.
+# alone and beside heavy office work (three rounds of each, OFFICE_ROUNDS); a ten-hour
+# job (360,000 samples) recomputed through the API; and the real bridge's own command
+# latency (read to sink) with the server idle, under that office load, and the link
+# down. Each part runs on a server of its own with a fresh database.
 #
 # WHEELGRID_BENCH_DATABASES="sqlite postgres" runs the first three parts on each in turn,
 # in the same run: PostgreSQL on a throwaway cluster of tests/postgres/throwaway.sh with
