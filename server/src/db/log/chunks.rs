@@ -45,6 +45,24 @@ pub(super) struct Chunk {
     pub(super) data: Vec<u8>,
 }
 
+impl Chunk {
+    /// Whether `rows`, the device's rows in the chunk's range as the writer's transaction
+    /// counts them, are exactly its entries: when another writer stored rows there, they
+    /// are not, and the chunk is dropped (said at debug level).
+    pub(super) fn holds_all(&self, rows: i64) -> bool {
+        let all = rows == i64::from(self.entries);
+        if !all {
+            tracing::debug!(
+                device_id = self.device_id,
+                rows,
+                entries = self.entries,
+                "a log chunk dropped: its rows are not all its entries"
+            );
+        }
+        all
+    }
+}
+
 /// What both the writer and the reader of a chunk know of the entries before the next:
 /// each step is written as a change from it.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]

@@ -175,13 +175,7 @@ async fn store_chunks_postgres(
                 .bind(chunk.last_id)
                 .fetch_one(&mut *savepoint)
                 .await?;
-            if rows != i64::from(chunk.entries) {
-                tracing::debug!(
-                    device_id = chunk.device_id,
-                    rows,
-                    entries = chunk.entries,
-                    "a log chunk dropped: its rows are not all its entries"
-                );
+            if !chunk.holds_all(rows) {
                 return Ok::<_, sqlx::Error>(false);
             }
             let inserted = sqlx::query(INSERT_CHUNK)

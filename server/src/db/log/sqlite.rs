@@ -222,13 +222,7 @@ fn store_chunks_sqlite(tx: &rusqlite::Transaction, full: Vec<Chunk>, builders: &
                 params![chunk.device_id, chunk.first_id, chunk.last_id],
                 |r| r.get(0),
             )?;
-            if rows != i64::from(chunk.entries) {
-                tracing::debug!(
-                    device_id = chunk.device_id,
-                    rows,
-                    entries = chunk.entries,
-                    "a log chunk dropped: its rows are not all its entries"
-                );
+            if !chunk.holds_all(rows) {
                 return Ok(false);
             }
             let inserted = tx
