@@ -31,6 +31,9 @@ use wheelgrid_core::wire::Gave;
 pub struct LogReader {
     boot: Option<i64>,
     slots: HashMap<i64, [Option<SensorId>; SLOTS]>,
+    /// The boot read last and its sensors: a job reads one boot for thousands of
+    /// entries, so its sensors are not looked up for each.
+    current: Option<(i64, [Option<SensorId>; SLOTS])>,
     /// The job and revision whose reports are checked.
     job: Option<(i64, String)>,
     /// The last report read, and whether it is checked.
@@ -98,6 +101,19 @@ impl LogReader {
             *slot = implement.sensor_id(name);
         }
         self.slots.insert(boot_id, slots);
+        self.current = None;
+    }
+
+    /// Which of the implement's sensors each count of a boot is, if the reader knows.
+    fn sensors(&mut self, boot_id: i64) -> Option<[Option<SensorId>; SLOTS]> {
+        if let Some((current, slots)) = self.current
+            && current == boot_id
+        {
+            return Some(slots);
+        }
+        let slots = *self.slots.get(&boot_id)?;
+        self.current = Some((boot_id, slots));
+        Some(slots)
     }
 
     /// Learns every boot of a device.
@@ -126,7 +142,7 @@ impl LogReader {
         match entry.kind {
             Kind::Sample => {
                 let mut counts = SensorCounts::default();
-                if let Some(slots) = entry.boot_id.and_then(|b| self.slots.get(&b)) {
+                if let Some(slots) = entry.boot_id.and_then(|b| self.sensors(b)) {
                     for (slot, count) in slots.iter().zip(entry.counts) {
                         if let (Some(id), Some(count)) = (slot, count) {
                             counts.set(*id, PulseCount(count));
@@ -191,6 +207,23 @@ pub(crate) fn replay(
     Ok(replayed)
 }
 
+/// [`replay`] to the end of the log, read ahead from `ahead` on a thread of its own when
+/// the machine has a core to spare: the server's start replaying its running jobs.
+pub(crate) fn replay_ahead(
+    db: &LogDb,
+    ahead: impl FnOnce() -> LogResult<LogDb>,
+    config: JobConfig,
+    row: &JobRow,
+) -> LogResult<Replayed> {
+    let mut replayed = Replayed::new(config, row);
+    let cores = std::thread::available_parallelism().map_or(1, usize::from);
+    match cores {
+        1 => replayed.feed(db, row.device_id, None)?,
+        _ => replayed.feed_ahead(db, ahead()?, row.device_id)?,
+    }
+    Ok(replayed)
+}
+
 /// [`replay`] on an office thread, from a read-only connection of its own: a long log
 /// never holds an async worker or the log writer.
 pub(crate) async fn replay_offloaded(
@@ -247,8 +280,26 @@ impl Replayed {
     /// Feeds the job every entry after the last one fed, to `last` (to the end when
     /// `None`); boots opened since are learnt first.
     pub fn feed(&mut self, db: &LogDb, device_id: i64, last: Option<i64>) -> LogResult<()> {
-        self.reader
-            .learn_all(&db.boots(device_id)?, &self.job.config().implement);
+        self.feed_from(&db.boots(device_id)?, |first, f| {
+            db.scan(device_id, first, last, f)
+        })
+    }
+
+    /// [`Replayed::feed`] to the end of the log, read ahead on a thread of its own from
+    /// `ahead`, another connection to the log ([`LogDb::scan_ahead`]).
+    pub fn feed_ahead(&mut self, db: &LogDb, ahead: LogDb, device_id: i64) -> LogResult<()> {
+        self.feed_from(&db.boots(device_id)?, |first, f| {
+            LogDb::scan_ahead(ahead, device_id, first, None, f)
+        })
+    }
+
+    /// Feeds the job the entries `scan` reads from a position on, knowing `boots`.
+    fn feed_from(
+        &mut self,
+        boots: &[Boot],
+        scan: impl FnOnce(i64, &mut dyn FnMut(&Entry)) -> LogResult<u64>,
+    ) -> LogResult<()> {
+        self.reader.learn_all(boots, &self.job.config().implement);
         let Replayed {
             job,
             reader,
@@ -257,7 +308,7 @@ impl Replayed {
             press_ids,
             edge,
         } = self;
-        db.scan(device_id, *last_id + 1, last, |entry| {
+        scan(*last_id + 1, &mut |entry| {
             reader.read(entry, |input, control| {
                 job.feed_with(input, control);
             });

@@ -137,6 +137,17 @@ fn scanned(log: &LogDb, device_id: i64, first: i64, last: Option<i64>) -> Vec<En
     out
 }
 
+/// The same, read ahead on a thread of its own from another reader
+/// ([`LogDb::scan_ahead`]).
+fn scanned_ahead(db: &Db, device_id: i64, first: i64, last: Option<i64>) -> Vec<Entry> {
+    let mut out = Vec::new();
+    let reader = db.log_reader(None).expect("a reader");
+    let n = LogDb::scan_ahead(reader, device_id, first, last, |e| out.push(e.clone()))
+        .expect("the log reads");
+    assert_eq!(n as usize, out.len());
+    out
+}
+
 /// A device's chunks: first id, last id, entries.
 fn chunks_of(log: &LogDb, device_id: i64) -> Vec<(i64, i64, i64)> {
     log.rows(
@@ -262,6 +273,11 @@ async fn scans_read_the_same_with_and_without_chunks_at_any_range() {
         for &(first, last) in &ranges {
             assert_eq!(scanned(&reader, a, first, last), within(ea, first, last), "A {first}..{last:?}");
             assert_eq!(scanned(&reader, b, first, last), within(eb, first, last), "B {first}..{last:?}");
+            assert_eq!(
+                scanned_ahead(&fresh.db, a, first, last),
+                within(ea, first, last),
+                "A read ahead {first}..{last:?}"
+            );
         }
         // The chunks are what is read where they are: rows changed under them do not show.
         let (from, to) = (c0.0, c1.0 + 10);

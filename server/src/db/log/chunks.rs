@@ -106,12 +106,24 @@ impl<'a> Controller<'a> {
     }
 
     /// The stored value of a tag.
-    fn value(&self) -> Option<String> {
+    fn value(&self) -> Option<&'a str> {
         match self {
             Controller::Computed => None,
-            Controller::Held => Some("held".into()),
-            Controller::Unchanged => Some("unchanged".into()),
-            Controller::Text(text) => Some((*text).to_string()),
+            Controller::Held => Some("held"),
+            Controller::Unchanged => Some("unchanged"),
+            Controller::Text(text) => Some(text),
+        }
+    }
+
+    /// Puts the stored value of a tag in `slot`, in the string it holds when it has one.
+    fn store(&self, slot: &mut Option<String>) {
+        match (self.value(), slot) {
+            (None, slot) => *slot = None,
+            (Some(value), Some(text)) => {
+                text.clear();
+                text.push_str(value);
+            }
+            (Some(value), slot) => *slot = Some(value.to_string()),
         }
     }
 }
@@ -340,21 +352,31 @@ impl Track {
 /// Reads a chunk's entries into `out` (emptied first), in id order, with the counts of
 /// slots from `slots` on left out, as a scan of the rows reads only the slots the
 /// device's boots use. Fails on bytes that are not exactly the chunk it is stored as.
+///
+/// The entries are written over those `out` holds, so a scan that reads chunk after chunk
+/// into the same vector moves no entry and allocates nothing for a sample.
 pub(super) fn decode(chunk: &Chunk, slots: usize, out: &mut Vec<Entry>) -> Result<(), ChunkError> {
-    out.clear();
+    let entries = chunk.entries as usize;
+    // Every step takes a byte at least: a count past the bytes is not of this chunk.
+    if entries > chunk.data.len() {
+        return Err(ChunkError::Corrupt("more entries than bytes"));
+    }
+    out.resize_with(entries, blank);
     let mut track = Track {
         id: chunk.first_id.saturating_sub(1),
         ..Track::default()
     };
     let mut rest = chunk.data.as_slice();
-    for _ in 0..chunk.entries {
-        let (step, after) = postcard::take_from_bytes::<Step>(rest)?;
+    for e in out.iter_mut() {
+        let (step, after) = match sample_step(rest) {
+            Some(read) => read,
+            None => postcard::take_from_bytes::<Step>(rest)?,
+        };
         rest = after;
-        let e = track.entry(step)?;
+        track.read(step, e)?;
         let change = (e.t_ms as i64).wrapping_sub(track.t_ms);
         let seq = e.seq.map(|s| s as i64);
-        track.advance(&e, e.t_ms as i64, seq, change);
-        out.push(e);
+        track.advance(e, e.t_ms as i64, seq, change);
     }
     // An empty chunk is never stored: one read as empty would hide its range's rows.
     let in_range = out
@@ -363,17 +385,86 @@ pub(super) fn decode(chunk: &Chunk, slots: usize, out: &mut Vec<Entry>) -> Resul
     if !rest.is_empty() || !in_range {
         return Err(ChunkError::Corrupt("not the entries it is stored with"));
     }
-    for e in out.iter_mut().filter(|e| e.kind == Kind::Sample) {
-        for c in e.counts.iter_mut().skip(slots) {
-            *c = None;
+    if slots < SLOTS {
+        for e in out.iter_mut().filter(|e| e.kind == Kind::Sample) {
+            e.counts[slots..].fill(None);
         }
     }
     Ok(())
 }
 
+/// An entry to write a decoded one over.
+fn blank() -> Entry {
+    Entry {
+        id: 0,
+        boot_id: None,
+        seq: None,
+        t_ms: 0,
+        kind: Kind::Rejected,
+        key: None,
+        counts: [None; SLOTS],
+        press_id: None,
+        controller: None,
+    }
+}
+
+/// The next step when it is a [`Step::Sample`] written the way postcard writes one and
+/// its controller is a tag alone, read without serde (most of a chunk): `None` for
+/// anything else, which postcard then reads, so both read every step alike.
+fn sample_step(bytes: &[u8]) -> Option<(Step<'_>, &[u8])> {
+    let (&0, mut rest) = bytes.split_first()? else {
+        return None;
+    };
+    let rise = varint(&mut rest)?;
+    let t = zigzag(varint(&mut rest)?);
+    let seq = zigzag(varint(&mut rest)?);
+    let mut counts = Deltas {
+        len: usize::try_from(varint(&mut rest)?).ok()?,
+        ..Deltas::default()
+    };
+    for v in counts.values.get_mut(..counts.len)? {
+        *v = zigzag(varint(&mut rest)?);
+    }
+    let (tag, rest) = rest.split_first()?;
+    let controller = match tag {
+        0 => Controller::Computed,
+        1 => Controller::Held,
+        2 => Controller::Unchanged,
+        _ => return None,
+    };
+    let step = Step::Sample {
+        rise,
+        t,
+        seq,
+        counts,
+        controller,
+    };
+    Some((step, rest))
+}
+
+/// A varint of at most nine bytes (63 bits), as postcard writes an integer; `None` for a
+/// longer one, left to postcard.
+fn varint(bytes: &mut &[u8]) -> Option<u64> {
+    let mut value = 0u64;
+    for i in 0..9 {
+        let (&byte, rest) = bytes.split_first()?;
+        *bytes = rest;
+        value |= u64::from(byte & 0x7f) << (7 * i);
+        if byte & 0x80 == 0 {
+            return Some(value);
+        }
+    }
+    None
+}
+
+/// A signed integer from its zigzag varint, as postcard writes it.
+fn zigzag(n: u64) -> i64 {
+    ((n >> 1) as i64) ^ -((n & 1) as i64)
+}
+
 impl Track {
-    /// The entry a step written from here stands for.
-    fn entry(&self, step: Step) -> Result<Entry, ChunkError> {
+    /// Writes over `e` the entry a step written from here stands for.
+    fn read(&self, step: Step, e: &mut Entry) -> Result<(), ChunkError> {
         let (rise, t) = match &step {
             Step::Sample { rise, t, .. } | Step::Other { rise, t, .. } => (*rise, *t),
         };
@@ -400,17 +491,15 @@ impl Track {
                         u32::try_from(c).map_err(|_| ChunkError::Corrupt("a count past u32"))?,
                     );
                 }
-                Ok(Entry {
-                    id,
-                    boot_id: self.boot_id,
-                    seq: Some(unsigned(before.wrapping_add(seq))?),
-                    t_ms,
-                    kind: Kind::Sample,
-                    key: None,
-                    counts: whole,
-                    press_id: None,
-                    controller: controller.value(),
-                })
+                e.id = id;
+                e.boot_id = self.boot_id;
+                e.seq = Some(unsigned(before.wrapping_add(seq))?);
+                e.t_ms = t_ms;
+                e.kind = Kind::Sample;
+                e.key = None;
+                e.counts = whole;
+                e.press_id = None;
+                controller.store(&mut e.controller);
             }
             Step::Other {
                 kind,
@@ -421,20 +510,23 @@ impl Track {
                 press_id,
                 controller,
                 ..
-            } => Ok(Entry {
-                id,
-                boot_id,
-                seq: seq.map(unsigned).transpose()?,
-                t_ms,
-                kind: Kind::of_code(i64::from(kind)).ok_or(ChunkError::Corrupt("a kind"))?,
-                key: key
-                    .map(|k| Key::from_name(k).ok_or(ChunkError::Corrupt("a key")))
-                    .transpose()?,
-                counts,
-                press_id: press_id.map(str::to_string),
-                controller: controller.value(),
-            }),
+            } => {
+                *e = Entry {
+                    id,
+                    boot_id,
+                    seq: seq.map(unsigned).transpose()?,
+                    t_ms,
+                    kind: Kind::of_code(i64::from(kind)).ok_or(ChunkError::Corrupt("a kind"))?,
+                    key: key
+                        .map(|k| Key::from_name(k).ok_or(ChunkError::Corrupt("a key")))
+                        .transpose()?,
+                    counts,
+                    press_id: press_id.map(str::to_string),
+                    controller: controller.value().map(str::to_string),
+                }
+            }
         }
+        Ok(())
     }
 }
 
@@ -579,7 +671,28 @@ mod tests {
             prop_assert_eq!(chunk.entries as usize, written.len());
             let mut read = Vec::new();
             decode(&chunk, SLOTS, &mut read).expect("read");
-            prop_assert_eq!(read, written);
+            prop_assert_eq!(&read, &written);
+            // Read again over entries of another chunk, as a scan reuses its vector.
+            let mut again = stream(1500);
+            decode(&chunk, SLOTS, &mut again).expect("read over others");
+            prop_assert_eq!(again, written);
+        }
+
+        #[test]
+        fn a_sample_read_without_serde_is_read_as_postcard_reads_it(
+            bytes in proptest::collection::vec(
+                prop_oneof![0u8..4, 0x7eu8..0x82, any::<u8>()],
+                0..40,
+            ),
+        ) {
+            let mut bytes = bytes;
+            bytes.insert(0, 0);
+            if let Some((step, rest)) = sample_step(&bytes) {
+                let (by_serde, after) = postcard::take_from_bytes::<Step>(&bytes)
+                    .expect("postcard reads what the fast path reads");
+                prop_assert_eq!(format!("{step:?}"), format!("{by_serde:?}"));
+                prop_assert_eq!(rest.len(), after.len());
+            }
         }
 
         #[test]

@@ -437,6 +437,49 @@ impl LogDb {
         Ok(n)
     }
 
+    /// [`LogDb::scan`], with the reading and decoding done by `reader` (another
+    /// connection to the same log) on a thread of its own, a few hundred entries ahead of
+    /// `f`: for a long log on a machine with a core to spare, as the server's start
+    /// replaying its running jobs is.
+    pub fn scan_ahead(
+        reader: LogDb,
+        device_id: i64,
+        first: i64,
+        last: Option<i64>,
+        mut f: impl FnMut(&Entry),
+    ) -> LogResult<u64> {
+        /// Entries handed over at a time.
+        const BATCH: usize = 512;
+        let (ahead, batches) = std::sync::mpsc::sync_channel::<Vec<Entry>>(4);
+        let (recycle, spent) = std::sync::mpsc::channel::<Vec<Entry>>();
+        std::thread::scope(|scope| {
+            let reading = std::thread::Builder::new()
+                .name("log-ahead".into())
+                .spawn_scoped(scope, move || {
+                    let mut batch = Vec::with_capacity(BATCH);
+                    let read = reader.scan(device_id, first, last, |e| {
+                        batch.push(e.clone());
+                        if batch.len() == BATCH {
+                            let next = spent.try_recv().unwrap_or_default();
+                            // The consumer only goes when this thread has ended.
+                            let _ = ahead.send(std::mem::replace(&mut batch, next));
+                        }
+                    });
+                    let _ = ahead.send(batch);
+                    read
+                })
+                .map_err(|e| LogError::Thread(e.to_string()))?;
+            for mut batch in batches {
+                batch.iter().for_each(&mut f);
+                batch.clear();
+                let _ = recycle.send(batch);
+            }
+            reading
+                .join()
+                .map_err(|_| LogError::Thread("the log's reader panicked".into()))?
+        })
+    }
+
     /// Up to [`CHUNK_PAGE_LEN`] of a device's chunks that may hold ids from `from` to
     /// `last`, in order.
     fn chunk_page(&self, device_id: i64, from: i64, last: i64) -> LogResult<Vec<Chunk>> {

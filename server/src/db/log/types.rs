@@ -168,6 +168,10 @@ pub enum LogError {
     /// A column held another type than the statement's reader expected.
     #[error("log row: column {0} is not {1}")]
     Type(usize, &'static str),
+    /// The thread reading ahead of a replay could not start or failed
+    /// ([`super::LogDb::scan_ahead`]).
+    #[error("the log's reading thread: {0}")]
+    Thread(String),
 }
 
 impl From<rusqlite::types::FromSqlError> for LogError {

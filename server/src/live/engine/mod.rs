@@ -282,7 +282,8 @@ impl Engine {
             waiting: HashMap::new(),
         };
         for (row, setup, job_config) in jobs {
-            let replayed = replay::replay(&engine.db, job_config, &row, None)?;
+            let ahead = || engine.config.db.log_reader(None);
+            let replayed = replay::replay_ahead(&engine.db, ahead, job_config, &row)?;
             engine.install_job(row, setup, replayed);
         }
         for (live, implement) in runs {
