@@ -15,12 +15,15 @@
 //! view. A protocol-1 bridge (the old behaviour, kept) holds the rate it last heard
 //! through the dip, and its record says so: those stays are not commanded, in every
 //! export. These run in real time (about two minutes each), on SQLite only: they test the
-//! bridge and the record, not the database. The last drives the simulator's own dead
+//! bridge and the record, not the database. Their four drives run at once (see [`run`]):
+//! each waits on the clock, not on the machine. The last drives the simulator's own dead
 //! spot (`simulate --link-dip`, as the demo does), 20 times faster.
 
 use reqwest::Method;
 use serde_json::Value;
-use std::sync::{Arc, Mutex};
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, OnceLock};
+use std::thread::JoinHandle;
 use std::time::Duration;
 use tokio::time::Instant;
 use wheelgrid_core::job::Job;
@@ -37,7 +40,7 @@ const REFUSED_S: u64 = 60;
 /// When the bridge is killed in the dip, seconds into the pass.
 const KILL_AT_S: u64 = 50;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 enum Outage {
     /// Silent from 30 s to 70 s.
     Silent,
@@ -253,13 +256,73 @@ fn diverged(view: &Value) -> u64 {
         .sum()
 }
 
+/// The four real-time drives, each a test's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+enum Case {
+    Protocol2(Outage),
+    Protocol1,
+}
+
+const CASES: [Case; 4] = [
+    Case::Protocol2(Outage::Silent),
+    Case::Protocol2(Outage::Refused),
+    Case::Protocol2(Outage::SilentAndKilled),
+    Case::Protocol1,
+];
+
+/// Drives `case` and checks it. The four cases' drives spend their two minutes each
+/// waiting on the clock, and the harness runs two tests at a time: so the first of them
+/// to start starts all four, each on its own thread, runtime, server and bridge (as a
+/// test of its own would be), and each test waits for its own and fails with its
+/// failure. (A case run alone still drives all four, in the same time.)
+async fn run(case: Case) {
+    if on_postgres() {
+        return;
+    }
+    static STARTED: OnceLock<Mutex<HashMap<Case, JoinHandle<()>>>> = OnceLock::new();
+    let drives = STARTED.get_or_init(|| {
+        Mutex::new(HashMap::from(CASES.map(|c| {
+            let drive = std::thread::Builder::new()
+                .name(format!("{c:?}"))
+                .spawn(move || {
+                    tokio::runtime::Builder::new_current_thread()
+                        .enable_all()
+                        .build()
+                        .expect("a runtime")
+                        .block_on(check(c))
+                });
+            (c, drive.expect("a thread"))
+        })))
+    });
+    let drive = drives
+        .lock()
+        .expect("the drives")
+        .remove(&case)
+        .expect("each case is checked once");
+    let joined = tokio::task::spawn_blocking(move || drive.join());
+    if let Err(e) = joined.await.expect("joined") {
+        let said = e
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| e.downcast_ref::<&str>().copied())
+            .unwrap_or("a panic");
+        panic!("{case:?}: {said}");
+    }
+}
+
+async fn check(case: Case) {
+    let began = Instant::now();
+    match case {
+        Case::Protocol2(outage) => protocol_2_through(outage).await,
+        Case::Protocol1 => protocol_1_through_silence().await,
+    }
+    println!("{case:?}: driven and checked in {:.1?}", began.elapsed());
+}
+
 /// Drives the dead spot with a protocol-2 bridge and checks: the controller had the
 /// method's rate all along (a sample's travel at a boundary aside; with a kill, what the
 /// bridge's restart takes), and no stay claims a rate the controller did not have.
 async fn protocol_2_through(outage: Outage) {
-    if on_postgres() {
-        return;
-    }
     let server = Server::start().await;
     let seeded = server.seed_job(0.038).await;
     let drove = drive(&server, &seeded, "2", outage).await;
@@ -289,25 +352,26 @@ async fn protocol_2_through(outage: Outage) {
 
 #[tokio::test]
 async fn a_protocol_2_bridge_meters_the_cells_rates_through_a_40_s_dead_spot() {
-    protocol_2_through(Outage::Silent).await;
+    run(Case::Protocol2(Outage::Silent)).await;
 }
 
 #[tokio::test]
 async fn a_protocol_2_bridge_meters_on_through_a_minute_of_refused_connections() {
-    protocol_2_through(Outage::Refused).await;
+    run(Case::Protocol2(Outage::Refused)).await;
 }
 
 #[tokio::test]
 async fn a_protocol_2_bridge_killed_and_restarted_in_the_dead_spot_meters_on_from_its_disk() {
-    protocol_2_through(Outage::SilentAndKilled).await;
+    run(Case::Protocol2(Outage::SilentAndKilled)).await;
+}
+
+#[tokio::test]
+async fn a_protocol_1_bridge_in_the_dead_spot_is_recorded_as_not_commanded_in_every_export() {
+    run(Case::Protocol1).await;
 }
 
 /// A protocol-1 bridge holds the last rate it heard through the dip: the record says so.
-#[tokio::test]
-async fn a_protocol_1_bridge_in_the_dead_spot_is_recorded_as_not_commanded_in_every_export() {
-    if on_postgres() {
-        return;
-    }
+async fn protocol_1_through_silence() {
     let server = Server::start().await;
     let seeded = server.seed_job(0.038).await;
     let drove = drive(&server, &seeded, "1", Outage::Silent).await;
