@@ -46,13 +46,15 @@ page.on("console", (m) => { if (m.type() === "error" && !m.text().startsWith("Fa
 
 let passed = 0, failed = 0;
 async function step(name, body) {
+  const began = Date.now();
+  const took = () => `${((Date.now() - began) / 1000).toFixed(1)} s`;
   try {
     await body();
     passed++;
-    console.log(`ok - ${name}`);
+    console.log(`ok - ${name} (${took()})`);
   } catch (e) {
     failed++;
-    console.log(`FAILED - ${name}: ${e.stack || e}`);
+    console.log(`FAILED - ${name} (${took()}): ${e.stack || e}`);
   } finally {
     await page.screenshot({ path: `${SHOTS}/${String(passed + failed).padStart(2, "0")}-${name.replace(/\W+/g, "-")}.png`, fullPage: true }).catch(() => {});
   }
