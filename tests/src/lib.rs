@@ -163,6 +163,28 @@ pub fn binary(name: &str) -> PathBuf {
         command
             .args(["build", "--quiet", "--bin", name])
             .current_dir(workspace_root());
+        // What cargo set for this test (its package's name, version, manifest folder):
+        // build scripts that watch those (ring's does) would see them changed between
+        // this build and the `cargo test` around it, run again, and have each rebuild
+        // ring and everything over it (rustls, reqwest, the server).
+        for (key, _) in std::env::vars_os() {
+            let key = key.to_string_lossy();
+            if key.starts_with("CARGO_PKG_")
+                || key.starts_with("CARGO_BIN_")
+                || [
+                    "CARGO_MANIFEST_DIR",
+                    "CARGO_MANIFEST_PATH",
+                    "CARGO_MANIFEST_LINKS",
+                    "CARGO_CRATE_NAME",
+                    "CARGO_PRIMARY_PACKAGE",
+                    "CARGO_TARGET_TMPDIR",
+                    "OUT_DIR",
+                ]
+                .contains(&&*key)
+            {
+                command.env_remove(&*key);
+            }
+        }
         if dir.file_name().is_some_and(|p| p == "release") {
             command.arg("--release");
         }
