@@ -61,6 +61,56 @@ async fn both_databases_migrate_to_the_same_tables_and_columns() {
     );
 }
 
+/// PostgreSQL's log has no foreign keys (migrations/postgres/0007): what they promised is
+/// kept by refusing to delete a device or a boot at all, with or without its log.
+#[tokio::test]
+async fn on_postgresql_the_devices_and_boots_the_log_names_are_never_deleted() {
+    use wheelgrid_tests::ws::{hear_type, hello, sample, say};
+    let postgres = Postgres::start();
+    let server = Server::start_on_database(&postgres.database().await).await;
+    let (_, token) = server.device("cab-pi").await;
+    server.device("never connected").await;
+    let mut bridge = server.ws(Some(&token)).await.expect("connect");
+    say(&mut bridge, hello("b1")).await;
+    hear_type(&mut bridge, "welcome").await;
+    say(&mut bridge, sample(1, 100, 0, 0)).await;
+    hear_type(&mut bridge, "ack").await;
+
+    let mut conn = sqlx::PgConnection::connect(&server.database_url())
+        .await
+        .expect("open PostgreSQL");
+    for statement in [
+        "DELETE FROM device_boots",
+        "TRUNCATE device_boots CASCADE",
+        "DELETE FROM devices WHERE name = 'never connected'",
+        "DELETE FROM devices",
+        "TRUNCATE devices CASCADE",
+    ] {
+        let refused = sqlx::query(statement)
+            .execute(&mut conn)
+            .await
+            .expect_err(statement);
+        assert!(
+            refused.to_string().contains("the device log names rows of"),
+            "{statement}: {refused}"
+        );
+    }
+    let (rows, with_boot, with_device): (i64, i64, i64) = sqlx::query_as(
+        "SELECT count(*), count(b.id), count(v.id) FROM device_log l \
+         LEFT JOIN device_boots b ON b.id = l.boot_id LEFT JOIN devices v ON v.id = l.device_id",
+    )
+    .fetch_one(&mut conn)
+    .await
+    .expect("the log");
+    assert!(rows >= 1, "the acked sample is stored");
+    assert_eq!((with_boot, with_device), (rows, rows));
+    let (devices,): (i64,) = sqlx::query_as("SELECT count(*) FROM devices")
+        .fetch_one(&mut conn)
+        .await
+        .expect("the devices");
+    assert_eq!(devices, 2, "both devices are still there");
+}
+
 /// Three servers started together on one database.
 async fn three_servers(url: &str) -> (Server, Server, Server) {
     tokio::join!(
