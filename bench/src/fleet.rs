@@ -113,10 +113,12 @@ async fn connect(url: &str, token: Option<&str>, boot: &str) -> anyhow::Result<S
     Ok(ws)
 }
 
-/// Streams from one bridge until `until`, recording latencies into `figures`.
+/// Streams from one bridge until `until`, its first sample `phase` of a period after
+/// the start, recording latencies into `figures`.
 async fn stream(
     mut ws: Socket,
     hz: f64,
+    phase: f64,
     until: Instant,
     figures: Arc<Mutex<Figures>>,
 ) -> anyhow::Result<()> {
@@ -126,9 +128,7 @@ async fn stream(
     let mut last_command: Option<Value> = None;
     let mut local = Figures::default();
     let period = (hz > 0.0).then(|| Duration::from_secs_f64(1.0 / hz));
-    // Bridges start at different moments within a period, as a fleet would.
-    let mut next_send =
-        Instant::now() + period.map_or(Duration::ZERO, |p| p.mul_f64(rand_fraction(&ws)));
+    let mut next_send = Instant::now() + period.map_or(Duration::ZERO, |p| p.mul_f64(phase));
     loop {
         let now = Instant::now();
         let may_send = now < until
@@ -234,6 +234,9 @@ fn rand_fraction(ws: &Socket) -> f64 {
 /// Connected bridges, ready to stream.
 pub struct Bridges {
     sockets: Vec<Socket>,
+    /// When in its period each bridge sends, as a fraction of it: bridges start at
+    /// different moments, as a fleet would.
+    phases: Vec<f64>,
 }
 
 impl Bridges {
@@ -261,7 +264,21 @@ impl Bridges {
                     .with_context(|| format!("bridge {i}"))?,
             );
         }
-        Ok(Bridges { sockets })
+        let phases = sockets.iter().map(rand_fraction).collect();
+        Ok(Bridges { sockets, phases })
+    }
+
+    /// When in its period each bridge sends.
+    pub fn phases(&self) -> Vec<f64> {
+        self.phases.clone()
+    }
+
+    /// The same bridges, sending at `phases` instead: two measurements compared with each
+    /// other then meet the same coincidences of bridges sending together.
+    pub fn with_phases(mut self, phases: Vec<f64>) -> Bridges {
+        assert_eq!(phases.len(), self.sockets.len(), "a phase for each bridge");
+        self.phases = phases;
+        self
     }
 
     /// Streams from every bridge at `hz` (0: as fast as acks allow) for `duration`.
@@ -270,8 +287,8 @@ impl Bridges {
         let start = Instant::now();
         let until = start + duration;
         let mut tasks = tokio::task::JoinSet::new();
-        for ws in self.sockets {
-            tasks.spawn(stream(ws, hz, until, figures.clone()));
+        for (ws, phase) in self.sockets.into_iter().zip(self.phases) {
+            tasks.spawn(stream(ws, hz, phase, until, figures.clone()));
         }
         while let Some(done) = tasks.join_next().await {
             done??;

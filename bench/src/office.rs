@@ -7,7 +7,8 @@
 //! workers loop over the heaviest office requests there are — six viewers opening the
 //! big job's live map page, two opening its report page, one downloading the million-cell
 //! prescription, one uploading the polygon again — and reports the bridges' ack latency
-//! each time.
+//! each time. The bridges send at the same moments of their period in both halves of a
+//! round, so the two are compared on the same coincidences of bridges sending together.
 
 use crate::api::Api;
 use crate::fleet::{Bridges, Figures};
@@ -345,11 +346,15 @@ pub async fn run(
     for round in 1..=rounds {
         // A boot of its own each time: the same boot's seqs from 1 again would be acked
         // as resends, without being stored.
-        let mut alone = Bridges::connect(&url, &tokens, &format!("alone-{round}"))
+        let alone_connected = Bridges::connect(&url, &tokens, &format!("alone-{round}")).await?;
+        // The two halves send at the same moments: which bridges happen to send in the
+        // same millisecond, and so wait for one another's commit, is the same on both
+        // sides of the ratio (each round draws them anew).
+        let phases = alone_connected.phases();
+        let mut alone = alone_connected.stream(10.0, duration).await?;
+        let bridges_connected = Bridges::connect(&url, &tokens, &format!("office-{round}"))
             .await?
-            .stream(10.0, duration)
-            .await?;
-        let bridges_connected = Bridges::connect(&url, &tokens, &format!("office-{round}")).await?;
+            .with_phases(phases);
         let office = load.start(duration, kinds);
         let mut with: Figures = bridges_connected.stream(10.0, duration).await?;
         let office = office
