@@ -177,9 +177,11 @@ pub async fn start_on(
         true => service::jobs::running_on(&state, None).await?,
         false => (Vec::new(), Vec::new()),
     };
+    let wal = live::engine::WalRestart::default();
     let engine_config = live::engine::EngineConfig {
         db: db.clone(),
         min_free_bytes: state.config.min_free_mb.saturating_mul(1024 * 1024),
+        wal: wal.clone(),
     };
     let engine = tokio::task::spawn_blocking(move || {
         live::engine::Engine::start(hub, engine_config, jobs, runs)
@@ -188,7 +190,7 @@ pub async fn start_on(
     std::thread::Builder::new()
         .name("log-writer".into())
         .spawn(move || engine.run(queue))?;
-    live::engine::checkpoints(&db, state.hub.shutdown().clone())?;
+    live::engine::checkpoints(&db, state.hub.shutdown().clone(), wal)?;
     state.placement.start(&state);
     Ok((state, first_password))
 }

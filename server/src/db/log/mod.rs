@@ -498,13 +498,22 @@ impl LogDb {
         }
     }
 
-    /// Copies what the WAL holds back into the database, without blocking the writer,
-    /// and keeps the WAL file from growing without end. PostgreSQL does its own.
-    pub fn checkpoint(&self) -> LogResult<()> {
-        if let Conn::Sqlite(conn) = &self.conn {
-            conn.query_row("PRAGMA wal_checkpoint(PASSIVE)", [], |_| Ok(()))?;
+    /// Copies what the WAL holds back into the database, without blocking the writer or
+    /// waiting for readers. Answers the frames the WAL held when it copied every one of
+    /// them: the writer's next transaction may then start the WAL file again from its
+    /// beginning (see `live::engine::WalRestart`). PostgreSQL does its own.
+    pub fn checkpoint(&self) -> LogResult<Option<i64>> {
+        match &self.conn {
+            Conn::Sqlite(conn) => {
+                // (busy, frames in the WAL, frames copied into the database)
+                let (busy, frames, copied): (i64, i64, i64) =
+                    conn.query_row("PRAGMA wal_checkpoint(PASSIVE)", [], |r| {
+                        Ok((r.get(0)?, r.get(1)?, r.get(2)?))
+                    })?;
+                Ok((busy == 0 && frames > 0 && copied == frames).then_some(frames))
+            }
+            _ => Ok(None),
         }
-        Ok(())
     }
 }
 

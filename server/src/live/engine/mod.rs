@@ -36,7 +36,7 @@ mod upkeep;
 mod tests;
 
 pub(crate) use commands::Throttle;
-pub(crate) use upkeep::checkpoints;
+pub(crate) use upkeep::{WalRestart, checkpoints};
 
 use super::replay::{self, JobSetup};
 use super::session::{BootLeft, BootOpened, BootRefused};
@@ -217,6 +217,8 @@ pub(crate) struct EngineConfig {
     pub db: crate::db::Db,
     /// Below this many free bytes on its disk, nothing more is stored.
     pub min_free_bytes: u64,
+    /// When to let the WAL start again, shared with the checkpointer ([`checkpoints`]).
+    pub wal: WalRestart,
 }
 
 /// A boot the writer has opened.
@@ -316,6 +318,7 @@ impl Engine {
                 self.tick(now);
                 next_tick = now + TICK;
             }
+            self.config.wal.between_batches(&self.db);
             match queue.pop_front() {
                 None => {}
                 Some(Request::Stop { reply }) => {

@@ -98,6 +98,7 @@ impl Bench {
         let config = EngineConfig {
             db,
             min_free_bytes: 0,
+            wal: Default::default(),
         };
         let engine = Engine::start(hub, config, Vec::new(), Vec::new()).expect("the writer");
         let start = Instant::now();
