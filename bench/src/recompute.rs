@@ -113,17 +113,7 @@ pub async fn run(samples: usize, repeats: usize) -> anyhow::Result<()> {
                     for (slot, name) in counts.iter_mut().zip(&sensors) {
                         *slot = s.counts.get(name).copied();
                     }
-                    NewEntry {
-                        device_id: device,
-                        boot_id: Some(boot),
-                        seq: Some(s.seq),
-                        t_ms: s.t_ms,
-                        kind: Kind::Sample,
-                        key: None,
-                        counts,
-                        note: None,
-                        controller: None,
-                    }
+                    NewEntry::sample(device, boot, s.seq, s.t_ms, counts)
                 }
                 BridgeMessage::Key(k) => NewEntry {
                     device_id: device,

@@ -7,7 +7,7 @@
 
 use rusqlite::params;
 use std::time::Instant;
-use wheelgrid_server::db::log::{Kind, LogDb, NewEntry, SLOTS};
+use wheelgrid_server::db::log::{LogDb, NewEntry, SLOTS};
 use wheelgrid_server::db::{self, Db};
 
 /// Devices the rows are spread over, as a fleet's are.
@@ -41,17 +41,7 @@ fn entry(device_id: i64, boot_id: i64, seq: u64) -> NewEntry {
     let mut counts = [None; SLOTS];
     counts[0] = Some((seq * 36) as u32);
     counts[1] = Some((seq * 3) as u32);
-    NewEntry {
-        device_id,
-        boot_id: Some(boot_id),
-        seq: Some(seq),
-        t_ms: seq * 100,
-        kind: Kind::Sample,
-        key: None,
-        counts,
-        note: None,
-        controller: None,
-    }
+    NewEntry::sample(device_id, boot_id, seq, seq * 100, counts)
 }
 
 /// Inserts `rows` rows both ways in transactions of `batch`.

@@ -64,6 +64,23 @@ pub struct NewEntry {
     pub controller: Option<String>,
 }
 
+impl NewEntry {
+    /// A bridge's sample of `boot`, as a bridge sends it.
+    pub fn sample(device_id: i64, boot_id: i64, seq: u64, t_ms: u64, counts: Counts) -> NewEntry {
+        NewEntry {
+            device_id,
+            boot_id: Some(boot_id),
+            seq: Some(seq),
+            t_ms,
+            kind: Kind::Sample,
+            key: None,
+            counts,
+            note: None,
+            controller: None,
+        }
+    }
+}
+
 /// A stored message, as jobs read it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Entry {

@@ -6,7 +6,7 @@
 use super::*;
 use crate::db::fields::NewField;
 use crate::db::implements::NewImplement;
-use crate::db::log::{Kind, SLOTS};
+use crate::db::log::SLOTS;
 use crate::error::AppError;
 use crate::live::lock;
 use crate::live::session::BootRefused;
@@ -242,17 +242,7 @@ fn sample(device_id: i64, boot: i64, seq: u64) -> NewEntry {
     let mut counts = [None; SLOTS];
     counts[0] = Some(pulses(360.0));
     counts[1] = Some(pulses(30.0));
-    NewEntry {
-        device_id,
-        boot_id: Some(boot),
-        seq: Some(seq),
-        t_ms,
-        kind: Kind::Sample,
-        key: None,
-        counts,
-        note: None,
-        controller: None,
-    }
+    NewEntry::sample(device_id, boot, seq, t_ms, counts)
 }
 
 /// A command with its seq left out, to compare what two commands say.

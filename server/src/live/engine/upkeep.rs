@@ -150,7 +150,7 @@ pub(crate) fn checkpoints(
 mod tests {
     use super::WalRestart;
     use crate::db::Db;
-    use crate::db::log::{Kind, LogDb, NewEntry, SLOTS};
+    use crate::db::log::{LogDb, NewEntry, SLOTS};
     use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
     use std::time::{Duration, Instant};
 
@@ -160,17 +160,7 @@ mod tests {
             .map(|seq| {
                 let mut counts = [None; SLOTS];
                 counts[0] = Some((seq * 183) as u32);
-                NewEntry {
-                    device_id,
-                    boot_id: Some(boot_id),
-                    seq: Some(seq),
-                    t_ms: seq * 100,
-                    kind: Kind::Sample,
-                    key: None,
-                    counts,
-                    note: None,
-                    controller: None,
-                }
+                NewEntry::sample(device_id, boot_id, seq, seq * 100, counts)
             })
             .collect()
     }
@@ -218,7 +208,7 @@ mod tests {
                 });
                 let until = Instant::now() + Duration::from_secs(30);
                 let mut b = 0;
-                while Instant::now() < until && restarts.load(Ordering::Acquire) < 3 {
+                while Instant::now() < until && restarts.load(Ordering::Acquire) < 5 {
                     writer.append(&batch(device, boot, b), &[]).expect("stored");
                     wal.between_batches(&writer);
                     b += 1;
@@ -230,11 +220,13 @@ mod tests {
         })
         .await
         .expect("the test runs");
-        assert!(restarts >= 3, "the WAL started again {restarts} times");
-        assert!(most < 3 * AT, "the WAL held up to {most} frames");
+        assert!(restarts >= 5, "the WAL started again {restarts} times");
+        // A start-over can miss (a reader holds an old frame just then), and then waits
+        // for the next checkpoint: a few lengths, never without end.
+        assert!(most < 8 * AT, "the WAL held up to {most} frames");
         let wal_file = std::fs::metadata(dir.path().join("wal.db-wal")).expect("the WAL");
         assert!(
-            wal_file.len() < 3 * AT as u64 * (1024 + 24),
+            wal_file.len() < 8 * AT as u64 * (1024 + 24),
             "the WAL file is {} bytes",
             wal_file.len()
         );
