@@ -179,7 +179,8 @@ mod tests {
             .await
             .expect("a device")
             .id;
-        let (restarts, most) = tokio::task::spawn_blocking(move || {
+        let wal_path = dir.path().join("wal.db-wal");
+        let (restarts, most, wal_bytes) = tokio::task::spawn_blocking(move || {
             let mut writer = db.log_writer().expect("the writer");
             let boot = writer
                 .open_boot(device, "boot", &["encoder".to_string()])
@@ -215,7 +216,10 @@ mod tests {
                 }
                 done.store(true, Ordering::Release);
                 let most = watcher.join().expect("the checkpointer");
-                (restarts.load(Ordering::Acquire), most)
+                // Measured while the connections are open: the last one to close
+                // checkpoints and deletes the file.
+                let wal_bytes = std::fs::metadata(&wal_path).expect("the WAL").len();
+                (restarts.load(Ordering::Acquire), most, wal_bytes)
             })
         })
         .await
@@ -224,11 +228,9 @@ mod tests {
         // A start-over can miss (a reader holds an old frame just then), and then waits
         // for the next checkpoint: a few lengths, never without end.
         assert!(most < 8 * AT, "the WAL held up to {most} frames");
-        let wal_file = std::fs::metadata(dir.path().join("wal.db-wal")).expect("the WAL");
         assert!(
-            wal_file.len() < 8 * AT as u64 * (1024 + 24),
-            "the WAL file is {} bytes",
-            wal_file.len()
+            wal_bytes < 8 * AT as u64 * (1024 + 24),
+            "the WAL file is {wal_bytes} bytes"
         );
     }
 }
