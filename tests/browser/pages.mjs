@@ -883,6 +883,95 @@ await step("every page fits the office, a tablet and a phone without scrolling s
   await german.close();
 });
 
+// Chromium's own number boxes read "1,5" as 15 in an English browser: the pages' boxes
+// are text read by wg.readNumber, the same in every locale.
+await step("every number box reads 1,5 and 1.5 alike in de-DE and en-US, and refuses 1,500 in words", async () => {
+  for (const locale of ["de-DE", "en-US"]) {
+    const context = await browser.newContext({ locale, viewport: { width: 1280, height: 800 } });
+    const p = await context.newPage();
+    p.on("pageerror", (e) => problems.push(`${locale} page error: ${e.message}`));
+    await p.goto(`${BASE}/login`);
+    await p.getByLabel("Username").fill(USER);
+    await p.getByLabel("Password").fill(NEW_PASS);
+    await p.getByRole("button", { name: "Sign in" }).click();
+    await p.waitForURL(`${BASE}/`);
+    const get = (path) => p.evaluate(async (path) => (await fetch(path)).json(), path);
+    for (const separator of [",", "."]) {
+      const typed = (text) => text.replaceAll(".", separator);
+      const name = `Typed in ${locale} with "${separator}"`;
+      await p.goto(`${BASE}/implements`);
+      await p.getByLabel("Name", { exact: true }).fill(name);
+      await p.getByLabel(/Working width/).fill(typed("12.5"));
+      await p.getByLabel(/Ground wheel diameter/).fill(typed("0.62"));
+      await p.getByLabel(/Metering delay/).fill(typed("1.5"));
+      await p.getByLabel(/Section widths/).fill(typed("6.25 6.25"));
+      await p.getByRole("button", { name: "Add implement" }).click();
+      // The list shows what a job computes with: the delay and the sections.
+      const row = p.locator("tbody tr", { hasText: name });
+      await row.waitFor();
+      assert.match(await row.textContent(), /12\.5 m.*1\.5 s2: 6\.25 \+ 6\.25 m/);
+      const implement = (await get("/api/v1/implements")).find((i) => i.name === name);
+      assert.deepEqual([implement.working_width_m, implement.wheel_diameter_m, implement.metering_delay_s, implement.sections.map((s) => s.width_m)],
+        [12.5, 0.62, 1.5, [6.25, 6.25]], `${name}: ${JSON.stringify(implement)}`);
+
+      await p.goto(`${BASE}/fields/new`);
+      await p.getByLabel("Name").fill(name);
+      await p.getByLabel(/Cell length along the rows/).fill(typed("40.5"));
+      await p.getByLabel(/Cell width along the start edge/).fill(typed("3.6"));
+      await p.getByLabel(/Lean of the start edge/).fill(typed("-2.5"));
+      await p.getByLabel(/Cells along the rows/).fill("7");
+      await p.getByLabel(/Cells across/).fill("4");
+      await p.getByLabel(/Reference marks/).fill(typed("60.5 150"));
+      await p.getByLabel(/Row length, measured/).fill(typed("280.5"));
+      await p.getByLabel(/Latitude of corner O/).fill(typed("52.1"));
+      await p.getByLabel(/Longitude of corner O/).fill(typed("4.35"));
+      await p.getByLabel(/Bearing of the rows/).fill(typed("12.5"));
+      await p.getByRole("button", { name: "Create field" }).click();
+      await p.waitForURL(/\/fields\/\d+$/);
+      const field = await get(`/api/v1${new URL(p.url()).pathname}`);
+      assert.deepEqual([field.cell_length_m, field.cell_width_m, field.lean_deg, field.marks_m, field.row_length_m, field.origin],
+        [40.5, 3.6, -2.5, [60.5, 150], 280.5, { lat: 52.1, lon: 4.35, bearing_deg: 12.5 }], `${name}: ${JSON.stringify(field)}`);
+    }
+
+    // What two readers would read apart is refused under its box, and nothing is stored.
+    await p.goto(`${BASE}/fields/new`);
+    await p.getByLabel("Name").fill(`Ambiguous in ${locale}`);
+    await p.getByLabel(/Cell length along the rows/).fill("1,500");
+    await p.getByLabel(/Cell width along the start edge/).fill("3.6");
+    await p.getByLabel(/Cells along the rows/).fill("1.000");
+    await p.getByLabel(/Cells across/).fill("4");
+    await p.getByRole("button", { name: "Create field" }).click();
+    await p.locator("label:has(input[name=cell_length_m]) + .field-error",
+      { hasText: "“1,500” could be 1500 (with a thousands separator) or 1,5 (with a decimal comma): write 1500 for the first, 1,5 for the second" }).waitFor();
+    await p.locator("label:has(input[name=cells_along]) + .field-error", { hasText: "“1.000” is not a whole number as written" }).waitFor();
+    await p.locator("#flash .error", { hasText: "Cells along the rows" }).waitFor();
+    assert.match(p.url(), /\/fields\/new$/);
+    assert.equal((await get("/api/v1/fields")).filter((f) => f.name.startsWith("Ambiguous")).length, 0);
+
+    // Every number box of every page says so as soon as it is left.
+    const implements_ = await get("/api/v1/implements");
+    const calibration = new URL(calibrationUrl).pathname;
+    const paths = ["/fields/new", new URL(fieldUrl).pathname, "/implements", ...implements_.map((i) => `/implements/${i.id}`),
+      "/calibrations", calibration, "/jobs", `/jobs/${LIVE_JOB}/report`];
+    let boxes = 0;
+    for (const path of paths) {
+      await p.goto(`${BASE}${path}`);
+      const all = p.locator("input[data-type]:not([type=hidden]):not([disabled]):not([readonly])");
+      for (let i = 0; i < await all.count(); i++) {
+        const box = all.nth(i);
+        if (!(await box.isVisible())) continue;
+        await box.fill("2,500");
+        await box.press("Tab");
+        const note = await box.evaluate((e) => (e.closest("label") || e).nextElementSibling?.textContent || "");
+        assert.match(note, /^(number 1: )?“2,500” (could be 2500 \(with a thousands separator\)|is not a whole number as written).*2500/, `${path}: ${await box.getAttribute("name")} said "${note}"`);
+        boxes++;
+      }
+    }
+    console.log(`  ${locale}: ${boxes} number boxes on ${paths.length} pages refuse "2,500" in words`);
+    await context.close();
+  }
+});
+
 await step("what may be deleted goes, and what a job's record needs is refused in words", async () => {
   const accept = () => page.once("dialog", (dialog) => dialog.accept());
   // Strip carries a job: it stays, and the page says why.

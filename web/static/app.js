@@ -59,18 +59,26 @@ const wg = (() => {
   }
 
   // Builds the JSON body of a form: dotted names nest (origin.lat, sensors.0.name),
-  // data-type numbers parse (and "numbers", a list separated by spaces), empty optional
-  // fields are left out.
+  // data-type numbers are read as typed (and "numbers", a list separated by spaces),
+  // empty optional fields are left out. Answers the body and the problems of boxes
+  // whose number could not be read, each with the box's name as its field.
   function formBody(form) {
-    const body = {};
+    const body = {}, problems = [];
     for (const input of form.querySelectorAll("input[name], select[name]")) {
       if (input.type === "file" || input.disabled) continue;
       let value = input.value.trim();
       if (value === "") continue;
       const type = input.dataset.type;
-      if (type === "number") value = Number(value);
-      if (type === "integer") value = parseInt(value, 10);
-      if (type === "numbers") value = value.split(/[\s;]+/).filter(Boolean).map(parseNumber);
+      if (type === "number" || type === "integer") {
+        const read = readNumber(value, type === "integer");
+        if (read.problem) { problems.push({ field: input.name, message: read.problem }); continue; }
+        value = read.value;
+      }
+      if (type === "numbers") {
+        const items = value.split(/[\s;]+/).filter(Boolean).map((item) => readNumber(item));
+        items.forEach((r, i) => { if (r.problem) problems.push({ field: `${input.name}[${i}]`, message: r.problem }); });
+        value = items.map((r) => r.value);
+      }
       const path = input.name.split(".");
       let at = body;
       path.forEach((key, i) => {
@@ -81,7 +89,7 @@ const wg = (() => {
       });
     }
     if (Array.isArray(body.sensors)) body.sensors = body.sensors.filter((s) => s && s.name);
-    return body;
+    return { body, problems };
   }
 
   const transforms = {
@@ -121,21 +129,48 @@ const wg = (() => {
     return [...words.childNodes].filter((n) => n.nodeType === Node.TEXT_NODE).map((n) => n.textContent).join(" ").trim() || control.name;
   }
 
+  // A problem shown under its control, and read with the control's own help (null: the
+  // control's note goes).
+  function noteUnder(control, message) {
+    const at = control.closest("label") || control;
+    if (at.nextElementSibling && at.nextElementSibling.classList.contains("field-error")) at.nextElementSibling.remove();
+    control.dataset.help ??= control.getAttribute("aria-describedby") || "";
+    if (message === null) {
+      control.removeAttribute("aria-invalid");
+      if (control.dataset.help) control.setAttribute("aria-describedby", control.dataset.help);
+      else control.removeAttribute("aria-describedby");
+      return;
+    }
+    control.setAttribute("aria-invalid", "true");
+    const id = uniqueId();
+    at.after(element("span", { class: "field-error", id, text: message }));
+    control.setAttribute("aria-describedby", `${id} ${control.dataset.help}`.trim());
+  }
+
   // Each problem is shown under the control it is about, in the API's words without its
   // field path; the list at the top names the control by its label.
   function markInvalid(form, details) {
-    for (const i of form.querySelectorAll("[aria-invalid]")) i.removeAttribute("aria-invalid");
+    for (const control of form.querySelectorAll("[aria-invalid]")) noteUnder(control, null);
     for (const p of form.querySelectorAll(".field-error")) p.remove();
     return details.map((d) => {
       const control = controlOf(form, d.field);
       if (!control) return d;
-      control.setAttribute("aria-invalid", "true");
-      const id = uniqueId();
       const item = control.dataset.type === "numbers" && /\[(\d+)\](\.\w+)?$/.exec(d.field);
-      const note = element("span", { class: "field-error", id, text: item ? `number ${Number(item[1]) + 1}: ${d.message}` : d.message });
-      (control.closest("label") || control).after(note);
-      control.setAttribute("aria-describedby", id);
+      noteUnder(control, item ? `number ${Number(item[1]) + 1}: ${d.message}` : d.message);
       return { ...d, field: labelOf(control) };
+    });
+  }
+
+  // A number box says what it cannot read as soon as it is left, before any save (also
+  // the boxes a page adds later, such as a calibration run's rows).
+  function wireNumberBoxes() {
+    document.addEventListener("change", (event) => {
+      const box = event.target;
+      if (!(box instanceof HTMLInputElement) || !box.dataset.type) return;
+      const items = box.dataset.type === "numbers" ? box.value.split(/[\s;]+/).filter(Boolean) : [box.value];
+      const problems = items.map((t) => readNumber(t, box.dataset.type === "integer").problem);
+      const at = problems.findIndex(Boolean);
+      noteUnder(box, at < 0 ? null : box.dataset.type === "numbers" ? `number ${at + 1}: ${problems[at]}` : problems[at]);
     });
   }
 
@@ -145,7 +180,11 @@ const wg = (() => {
         event.preventDefault();
         if (form.dataset.confirm && !confirm(form.dataset.confirm)) return;
         const [method, path] = form.dataset.api.split(" ");
-        let body = formBody(form);
+        let { body, problems } = formBody(form);
+        if (problems.length) {
+          flash("error", "Not saved: correct what is marked.", markInvalid(form, problems));
+          return;
+        }
         if (form.dataset.transform) body = transforms[form.dataset.transform](body);
         const button = form.querySelector("button[type=submit]");
         if (button) button.disabled = true;
@@ -206,8 +245,38 @@ const wg = (() => {
     return formats.get(digits).format(v);
   }
 
-  // A number typed as a European keyboard gives it (26,12) or as an English one (26.12).
-  const parseNumber = (text) => Number(String(text).trim().replace(/^(-?\d+),(\d+)$/, "$1.$2"));
+  // A number as it is typed: with a decimal comma as a European keyboard gives it (26,12)
+  // or a decimal point as an English one does (26.12), read alike. What readers would
+  // read apart is refused in words: 1,500 is one and a half in Germany and fifteen
+  // hundred in England, so a separator before exactly three digits after one to three
+  // (not 0,500) is asked about, as is grouping (1.000.000, 1 000). A box of whole
+  // numbers takes no separator at all. Answers { value } (undefined for an empty box)
+  // or { problem }.
+  function readNumber(text, whole = false) {
+    const typed = String(text).trim();
+    if (typed === "") return { value: undefined };
+    const at = /^([+\-\u2212]?)(\d*)(?:([.,])(\d*))?$/.exec(typed);
+    if (!at || at[2] + (at[4] ?? "") === "") {
+      const grouped = /^[+\-\u2212]?\d{1,3}([.,'\s\u00a0\u202f]\d{3})+([.,]\d+)?$/.test(typed);
+      return { problem: grouped
+        ? `“${typed}” has a thousands separator: write the number without one, such as 1500 or 2.5 (2,5)`
+        : `“${typed}” is not a number: write it in digits with at most one decimal point or comma, such as 2.5 or 2,5` };
+    }
+    const [, sign, digits, separator, fraction = ""] = at;
+    if (whole && separator) {
+      return { problem: `“${typed}” is not a whole number as written: write it in digits without a point or comma, such as ${digits || "0"}${fraction.length === 3 ? fraction : ""}` };
+    }
+    if (separator && fraction.length === 3 && /^[1-9]\d{0,2}$/.test(digits)) {
+      const short = fraction.replace(/0+$/, "");
+      const kind = separator === "," ? "a decimal comma" : "a decimal point";
+      const decimal = short.length < 3 ? `${digits}${separator}${short || "0"}` : `${digits}${separator}${fraction}0`;
+      return { problem: `“${typed}” could be ${digits}${fraction} (with a thousands separator) or ${digits}${separator}${short || "0"} (with ${kind}): write ${digits}${fraction} for the first, ${decimal} for the second` };
+    }
+    const value = Number(`${sign === "" || sign === "+" ? "" : "-"}${digits || "0"}.${fraction || "0"}`);
+    if (!Number.isFinite(value) || (whole && !Number.isSafeInteger(value))) return { problem: `“${typed}” is too large a number` };
+    return { value };
+  }
+  const parseNumber = (text) => readNumber(text).value ?? NaN;
 
   // On a phone a table's rows become cards, each cell led by its column's heading: the
   // headings are copied onto the cells, also onto rows a page adds later.
@@ -234,6 +303,6 @@ const wg = (() => {
     }
   }
 
-  document.addEventListener("DOMContentLoaded", () => { localNumbers(); wireForms(); reflowTables(); });
-  return { api, flash, errorOf, element, pageData, number, parseNumber, refusal, uniqueId };
+  document.addEventListener("DOMContentLoaded", () => { localNumbers(); wireForms(); wireNumberBoxes(); reflowTables(); });
+  return { api, flash, errorOf, element, pageData, number, readNumber, parseNumber, refusal, uniqueId };
 })();

@@ -9,9 +9,9 @@ document.addEventListener("DOMContentLoaded", () => {
   if (table) {
     const addRow = () => {
       const pole = table.rows.length + 1;
-      const cells = [wg.element("td", {}, wg.element("input", { type: "number", min: "1", step: "1", value: String(pole), name: "pole", "aria-label": `pole of row ${pole}` }))];
+      const cells = [wg.element("td", {}, wg.element("input", { inputmode: "numeric", "data-type": "integer", value: String(pole), name: "pole", "aria-label": `pole of row ${pole}` }))];
       for (const s of data.sensors) {
-        cells.push(wg.element("td", {}, wg.element("input", { type: "number", step: "any", min: "0", name: s, "aria-label": `${s} raw distance at pole ${pole} (m)` })));
+        cells.push(wg.element("td", {}, wg.element("input", { inputmode: "decimal", "data-type": "number", name: s, "aria-label": `${s} raw distance at pole ${pole} (m)` })));
       }
       table.append(wg.element("tr", {}, ...cells));
     };
@@ -23,18 +23,23 @@ document.addEventListener("DOMContentLoaded", () => {
     const check = document.getElementById("run-check");
     const save = document.getElementById("save-run");
     let confirmed = null;
+    // The typed readings, and what could not be read, at its pole and sensor.
     const readingsOf = () => {
-      const readings = [];
+      const readings = [], unread = [];
       for (const row of table.rows) {
         const inputs = [...row.querySelectorAll("input")];
+        const pole = wg.readNumber(inputs[0].value, true);
         const raw_m = {};
         let filled = false;
         for (const input of inputs.slice(1)) {
-          if (input.value.trim() !== "") { raw_m[input.name] = wg.parseNumber(input.value); filled = true; }
+          const raw = wg.readNumber(input.value);
+          if (raw.problem) unread.push(`pole ${inputs[0].value.trim() || "?"}, ${input.name}: ${raw.problem}`);
+          else if (raw.value !== undefined) { raw_m[input.name] = raw.value; filled = true; }
         }
-        if (filled) readings.push({ pole: parseInt(inputs[0].value, 10), raw_m });
+        if (pole.problem) unread.push(`the pole of row ${row.sectionRowIndex + 1}: ${pole.problem}`);
+        else if (filled) readings.push({ pole: pole.value, raw_m });
       }
-      return readings;
+      return { readings, unread };
     };
     const implausible = (readings) => readings.flatMap((r) => Object.entries(r.raw_m).flatMap(([sensor, raw]) => {
       const truth = r.pole * data.pole_spacing_m;
@@ -48,7 +53,12 @@ document.addEventListener("DOMContentLoaded", () => {
     });
     document.getElementById("typed-run").addEventListener("submit", async (event) => {
       event.preventDefault();
-      const readings = readingsOf();
+      const { readings, unread } = readingsOf();
+      if (unread.length) {
+        check.replaceChildren(wg.element("p", { text: "Not saved:" }), wg.element("ul", {}, ...unread.map((text) => wg.element("li", { text }))));
+        check.hidden = false;
+        return;
+      }
       const odd = implausible(readings);
       const key = JSON.stringify(readings);
       if (odd.length && confirmed !== key) {
@@ -86,8 +96,8 @@ document.addEventListener("DOMContentLoaded", () => {
 
   const capacity = document.getElementById("capacity");
   const refresh = async () => {
-    const l1 = Number(capacity.elements.cell_length_m.value);
-    const tau = Number(capacity.elements.tolerance_percent.value) / 100;
+    const l1 = wg.parseNumber(capacity.elements.cell_length_m.value);
+    const tau = wg.parseNumber(capacity.elements.tolerance_percent.value) / 100;
     const statistic = capacity.elements.statistic.value;
     if (!(l1 > 0 && tau > 0 && tau < 1)) return;
     const q = new URLSearchParams({ cell_length_m: l1, tolerance: tau, statistic });

@@ -7,7 +7,7 @@ document.addEventListener("DOMContentLoaded", () => {
     const canvas = document.getElementById("grid-drawing");
     const caption = document.getElementById("grid-caption");
     const redraw = () => {
-      const get = (n) => Number(form.elements[n].value);
+      const get = (n) => wg.parseNumber(form.elements[n].value);
       const grid = { cell_length_m: get("cell_length_m"), cell_width_m: get("cell_width_m"), lean_deg: get("lean_deg"),
         cells_along: Math.floor(get("cells_along")), cells_across: Math.floor(get("cells_across")),
         marks_m: form.elements.marks_m.value.split(/[\s;]+/).filter(Boolean).map(wg.parseNumber).filter(Number.isFinite) };
@@ -128,8 +128,10 @@ document.addEventListener("DOMContentLoaded", () => {
       const kind = zipped ? "application/zip" : name.endsWith(".xml") ? "application/xml"
         : name.endsWith(".geojson") || /"FeatureCollection"|"Feature"/.test(text.slice(0, 2000))
           ? "application/geo+json" : name.endsWith(".json") ? "application/json" : "text/csv";
+      const rate = wg.readNumber(upload.elements.default_rate.value || "0");
+      if (rate.problem) { wg.flash("error", `Not checked: the rate of cells the file leaves out: ${rate.problem}`); return; }
       const q = new URLSearchParams(kind === "application/json" ? {}
-        : { unit: upload.elements.unit.value || "kg/ha", default_rate: wg.parseNumber(upload.elements.default_rate.value || "0") });
+        : { unit: upload.elements.unit.value || "kg/ha", default_rate: rate.value });
       const attribute = upload.elements.rate_field.value.trim();
       if (zipped && attribute) q.set("rate_field", attribute);
       const path = `/api/v1/fields/${data.id}/prescription?${q}`;

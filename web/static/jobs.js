@@ -23,7 +23,7 @@
 
   function explain() {
     rowWarning();
-    const uncorrected = !calibration.value && Number(coefficient.value || 0) === 0;
+    const uncorrected = !calibration.value && wg.parseNumber(coefficient.value || "0") === 0;
     if (calibration.value) {
       note.hidden = true;
     } else {

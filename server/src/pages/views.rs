@@ -117,6 +117,8 @@ pub(super) struct ImplementItem {
     pub primary: String,
     /// The metering delay in words.
     pub delay: String,
+    /// The metering delay as a list shows it: `1.5 s`, or `none`.
+    pub delay_short: String,
     /// The sections in words.
     pub sections: String,
 }
@@ -143,6 +145,10 @@ impl ImplementItem {
             delay: match i.metering_delay_s {
                 0.0 => "none: meters at once".into(),
                 d => format!("{d} s: each rate is commanded that long ahead"),
+            },
+            delay_short: match i.metering_delay_s {
+                0.0 => "none".into(),
+                d => format!("{d} s"),
             },
             sections: section_words(&i.sections),
         }
