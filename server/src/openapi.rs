@@ -185,6 +185,7 @@ fn schemas() -> Map<String, Value> {
     generator.subschema_for::<crate::service::job_view::JobView>();
     generator.subschema_for::<service::jobs::KeyBody>();
     generator.subschema_for::<service::jobs::RecomputeBody>();
+    generator.subschema_for::<service::jobs::RecomputePreview>();
     generator.subschema_for::<service::jobs::ArchiveBody>();
     generator.subschema_for::<wheelgrid_core::job::Stay>();
     let mut schemas = generator.take_definitions(true);

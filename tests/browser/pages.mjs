@@ -803,6 +803,42 @@ await step("the as-applied report shows totals and downloads", async () => {
   assert.ok(await workedPixels(page.locator("#live-map")) > 0, "a finished job's map shows its worked area");
 });
 
+await step("recompute starts from the job's correction, shows what would change, and replaces the record only when asked", async () => {
+  const job = () => page.evaluate(async (id) => (await fetch(`/api/v1/jobs/${id}`)).json(), LIVE_JOB);
+  const record = () => page.evaluate(async (id) => (await fetch(`/api/v1/jobs/${id}/as-applied`)).text(), LIVE_JOB);
+  const before = await record();
+  await page.goto(`${BASE}/jobs/${LIVE_JOB}/report`);
+  const form = page.locator("#recompute");
+  // The job ran with 3.8 % given by hand: that is where the form starts, not at u = 0.
+  assert.equal(await form.getByLabel("Calibration").inputValue(), "");
+  assert.equal(await form.getByLabel(/Or one slip coefficient/).inputValue(), "3.8");
+  const box = page.locator("#recompute-preview");
+  await page.getByRole("button", { name: "Show what would change" }).click();
+  await box.locator("#recompute-words", { hasText: "With u = 3.80 % no cell's product changes by more than 1 %" }).waitFor();
+  // Uncorrected: the difference, side by side, and nothing replaced until asked.
+  await form.getByLabel(/Or one slip coefficient/).fill("0");
+  assert.equal(await box.isHidden(), true, "a changed form hides the old preview");
+  await page.getByRole("button", { name: "Show what would change" }).click();
+  await box.locator("#recompute-words", { hasText: /^With u = 0\.00 % instead of 3\.80 %, \d+ cells? would get another amount of product/ }).waitFor();
+  const rows = await box.locator("tbody tr").allTextContents();
+  assert.match(rows[0], /^as it is3\.80 %/);
+  assert.match(rows[1], /^recomputed0\.00 %/);
+  await page.getByRole("button", { name: "Keep it as it is" }).click();
+  assert.equal(await box.isHidden(), true);
+  assert.equal(await record(), before, "keeping it changed the record");
+  assert.equal((await job()).coefficients.proximity, 0.038);
+  // Typed the European way and replaced: the job keeps 3.8 %, its record the same.
+  await form.getByLabel(/Or one slip coefficient/).fill("3,8");
+  await page.getByRole("button", { name: "Show what would change" }).click();
+  await box.locator("#recompute-words", { hasText: "no cell's product changes" }).waitFor();
+  const reloaded = page.waitForEvent("load");
+  await page.getByRole("button", { name: "Replace the record" }).click();
+  await reloaded;
+  await page.locator("#stays tbody tr").first().waitFor();
+  assert.equal((await job()).coefficients.proximity, 0.038);
+  assert.equal(await record(), before);
+});
+
 await step("a finished job is archived out of the list and brought back; a device and a calibration are renamed", async () => {
   await page.goto(`${BASE}/jobs`);
   await page.getByRole("button", { name: "Archive Cab job" }).click();

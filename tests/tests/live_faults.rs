@@ -2,7 +2,7 @@
 //! cut mid-pass. Every time, every acked message is stored exactly once and the job's
 //! record is exactly what the method gives for the drive.
 
-use reqwest::Method;
+use reqwest::{Method, StatusCode};
 use serde_json::Value;
 use std::time::Duration;
 use tokio::net::{TcpListener, TcpStream};
@@ -226,6 +226,33 @@ async fn recompute_gives_the_same_record_for_the_same_coefficient_and_another_fo
         assert_same_stays(&before, &expected_stays(strip_drive(7), 0.038));
         let path = format!("/api/v1/jobs/{}/recompute", seeded.job_id);
         let record = format!("/api/v1/jobs/{}/as-applied", seeded.job_id);
+        // The preview shows what would change and replaces nothing.
+        let preview = |coefficient: f64| {
+            send(
+                server
+                    .admin(Method::POST, &format!("{path}/preview"))
+                    .json(&serde_json::json!({ "coefficient": coefficient })),
+            )
+        };
+        let (status, same) = preview(0.038).await;
+        assert_eq!(status, StatusCode::OK, "{same}");
+        assert_eq!(same["cells_changed"], 0, "{same}");
+        assert_eq!(same["current"], same["recomputed"], "{same}");
+        let (_, uncorrected) = preview(0.0).await;
+        assert_eq!(
+            uncorrected["current"]["coefficient"], 0.038,
+            "{uncorrected}"
+        );
+        assert_eq!(
+            uncorrected["recomputed"]["coefficient"], 0.0,
+            "{uncorrected}"
+        );
+        assert!(
+            uncorrected["cells_changed"].as_u64() > Some(0),
+            "{uncorrected}"
+        );
+        let (_, still) = send(server.admin(Method::GET, &record)).await;
+        assert_eq!(still, before, "a preview replaced the record");
         let (status, _) = send(
             server
                 .admin(Method::POST, &path)
@@ -245,6 +272,18 @@ async fn recompute_gives_the_same_record_for_the_same_coefficient_and_another_fo
         assert_eq!(job["coefficients"]["proximity"], 0.0);
         let (_, other) = send(server.admin(Method::GET, &record)).await;
         assert_ne!(other, before);
+        // The preview told what the recompute then did.
+        let cells: std::collections::BTreeSet<_> = other
+            .as_array()
+            .expect("stays")
+            .iter()
+            .map(|s| (s["m"].as_u64(), s["n"].as_u64()))
+            .collect();
+        assert_eq!(
+            uncorrected["recomputed"]["cells_worked"],
+            cells.len(),
+            "{uncorrected}"
+        );
         let commanded_with = (protocol == "2").then_some(0.038);
         let expected = expected_stays_commanded(strip_drive(7), 0.0, commanded_with);
         assert_same_stays(&other, &expected);

@@ -174,18 +174,25 @@ const wg = (() => {
     });
   }
 
+  // A form's body for the API, transformed as the form says; or null, with what could
+  // not be read marked under its box and listed at the top.
+  function bodyOf(form) {
+    const { body, problems } = formBody(form);
+    if (problems.length) {
+      flash("error", "Not saved: correct what is marked.", markInvalid(form, problems));
+      return null;
+    }
+    return form.dataset.transform ? transforms[form.dataset.transform](body) : body;
+  }
+
   function wireForms() {
     for (const form of document.querySelectorAll("form[data-api]")) {
       form.addEventListener("submit", async (event) => {
         event.preventDefault();
         if (form.dataset.confirm && !confirm(form.dataset.confirm)) return;
         const [method, path] = form.dataset.api.split(" ");
-        let { body, problems } = formBody(form);
-        if (problems.length) {
-          flash("error", "Not saved: correct what is marked.", markInvalid(form, problems));
-          return;
-        }
-        if (form.dataset.transform) body = transforms[form.dataset.transform](body);
+        const body = bodyOf(form);
+        if (!body) return;
         const button = form.querySelector("button[type=submit]");
         if (button) button.disabled = true;
         const result = await api(method, path, body);
@@ -304,5 +311,5 @@ const wg = (() => {
   }
 
   document.addEventListener("DOMContentLoaded", () => { localNumbers(); wireForms(); wireNumberBoxes(); reflowTables(); });
-  return { api, flash, errorOf, element, pageData, number, readNumber, parseNumber, refusal, uniqueId };
+  return { api, flash, errorOf, element, pageData, bodyOf, markInvalid, number, readNumber, parseNumber, refusal, uniqueId };
 })();

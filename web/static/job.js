@@ -286,7 +286,53 @@ document.addEventListener("DOMContentLoaded", () => {
       const applied = wgMap.appliedByCell(result.data);
       wgMap.tooltip(reportCanvas, document.getElementById("map-tip"), () => ({ view: v, rates: data.rates, unit: data.unit, applied }));
     })();
+    wireRecompute();
     return;
+  }
+
+  // Recompute asks first: the record as it is and as it would be, side by side, and
+  // nothing replaced until "Replace the record" is pressed for those same figures.
+  function wireRecompute() {
+    const form = document.getElementById("recompute");
+    if (!form) return;
+    const box = document.getElementById("recompute-preview");
+    const replace = document.getElementById("recompute-replace");
+    let asked = null;
+    const hide = () => { box.hidden = true; asked = null; };
+    form.addEventListener("input", hide);
+    document.getElementById("recompute-keep").addEventListener("click", hide);
+    const u = (side) => `${wg.number(side.coefficient * 100, 2)} %`;
+    form.addEventListener("submit", async (event) => {
+      event.preventDefault();
+      const body = wg.bodyOf(form);
+      if (!body) return;
+      const result = await wg.api("POST", `/api/v1/jobs/${data.id}/recompute/preview`, body);
+      if (!result.ok) {
+        const e = wg.errorOf(result);
+        const marked = wg.markInvalid(form, e.details);
+        wg.flash("error", marked.length ? "Not recomputed: correct what is marked." : e.message, marked);
+        return;
+      }
+      const p = result.data;
+      const unit = p.product_unit;
+      const row = (name, side) => wg.element("tr", {}, ...[name, u(side), side.cells_worked, side.cells_off, side.cells_missed,
+        `${wg.number(side.applied, 1)} ${unit}`, `${wg.number(side.prescribed_worked, 1)} ${unit}`].map((x) => wg.element("td", { text: String(x) })));
+      box.querySelector("tbody").replaceChildren(row("as it is", p.current), row("recomputed", p.recomputed));
+      document.getElementById("recompute-words").textContent = p.cells_changed === 0
+        ? `With u = ${u(p.recomputed)} no cell's product changes by more than 1 %. Replace the record anyway?`
+        : `With u = ${u(p.recomputed)} instead of ${u(p.current)}, ${p.cells_changed} cell${p.cells_changed === 1 ? "" : "s"} would get another amount of product (more than 1 % apart). Replace the record with the recomputed one?`;
+      asked = body;
+      box.hidden = false;
+      box.scrollIntoView({ block: "nearest" });
+    });
+    replace.addEventListener("click", async () => {
+      if (!asked) return;
+      replace.disabled = true;
+      const result = await wg.api("POST", `/api/v1/jobs/${data.id}/recompute`, asked);
+      replace.disabled = false;
+      if (!result.ok) { wg.refusal(replace, wg.errorOf(result).message); return; }
+      location.href = `/jobs/${data.id}/report`;
+    });
   }
 
   // The feed, judged by this browser's own clock (the server's `at_ms` comes from a

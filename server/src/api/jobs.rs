@@ -8,7 +8,7 @@ use crate::extract::{ApiJson, ApiQuery, Id};
 use crate::office::{self, FinishJob, PressKey, RecomputeJob, StartJob};
 use crate::service::exports::{self, Format};
 use crate::service::job_view::{self, JobListItem, JobView};
-use crate::service::jobs::{self, load};
+use crate::service::jobs::{self, RecomputePreview, load};
 pub(crate) use crate::service::jobs::{JobBody, KeyBody, RecomputeBody};
 use crate::state::AppState;
 use axum::Json;
@@ -93,6 +93,17 @@ pub(crate) async fn recompute(
     let op = RecomputeJob::check(&state, id, body).await?;
     office::run(&state, op).await?;
     Ok(Json(view(&state, id).await?))
+}
+
+/// `POST /api/v1/jobs/{id}/recompute/preview`: what the recompute would change, stored
+/// nowhere.
+pub(crate) async fn recompute_preview(
+    State(state): State<AppState>,
+    Id(id): Id,
+    ApiJson(body): ApiJson<RecomputeBody>,
+) -> AppResult<Json<RecomputePreview>> {
+    let op = RecomputeJob::check(&state, id, body).await?;
+    Ok(Json(op.preview(&state).await?))
 }
 
 /// `GET /api/v1/jobs/{id}/as-applied`: every stay in a cell while applying, in order;

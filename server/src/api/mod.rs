@@ -160,6 +160,7 @@ pub(crate) const ROUTES: &[Route] = &[
     route!(POST "/api/v1/jobs/{id}/finish" => jobs::finish, WORK, "jobs", "End the job and detach the device", None, 200, Some("Job")),
     route!(PUT "/api/v1/jobs/{id}/archived" => jobs::archive, WORK, "jobs", "Archive a finished job (true) or bring it back (false); its record stays whole", Some("Archive"), 200, Some("Job")),
     route!(POST "/api/v1/jobs/{id}/recompute" => jobs::recompute, WORK, "jobs", "Recompute the as-applied record from the log with another coefficient or calibration", Some("Recompute"), 200, Some("Job")),
+    route!(POST "/api/v1/jobs/{id}/recompute/preview" => jobs::recompute_preview, WORK, "jobs", "What a recompute would change, the record as it is and as it would be; stores nothing", Some("Recompute"), 200, Some("RecomputePreview")),
     route!(GET "/api/v1/jobs/{id}/as-applied" => jobs::as_applied, VIEW, "jobs", "Each stay in a cell while applying (?format=csv, geojson, shapefile or isoxml)", None, 200, Some("Stay[]"), query jobs::FormatQuery),
     route!(GET "/api/v1/jobs/{id}/live" => jobs::live, VIEW, "jobs", "Server-sent events: the job's state on every change and at least once a second; ends after 10 minutes", None, 200, None),
 ];

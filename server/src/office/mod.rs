@@ -23,9 +23,12 @@ pub(crate) mod fleet;
 use crate::db::{self, Db, jobs::JobRow, jobs::JobStatus, jobs::NewJob};
 use crate::error::{AppError, AppResult};
 use crate::live::engine::Request;
-use crate::live::{FinishedJob, Press, replay};
+use crate::live::{FinishedJob, Press, replay, replay::Replayed};
 use crate::service::job_view::JobView;
-use crate::service::jobs::{JobBody, KeyBody, MAX_PRESS_ID_CHARS, RecomputeBody, coefficients};
+use crate::service::jobs::{
+    JobBody, KeyBody, MAX_PRESS_ID_CHARS, RecomputeBody, RecomputePreview, RecordSide,
+    coefficients, primary_coefficient,
+};
 use crate::service::{check_name, jobs::load};
 use crate::state::AppState;
 use fleet::Fleet;
@@ -572,19 +575,18 @@ impl RecomputeJob {
         })
     }
 
-    /// The replay runs on an office thread, up to where the running job is now; the log
-    /// writer feeds what came since and swaps it in.
-    async fn perform(self, state: &AppState) -> AppResult<()> {
-        let id = self.job_id;
-        let row = load(state, id).await?;
+    /// The job's log replayed with the other corrections (on an office thread), up to
+    /// where the running job is now, with the setup it ran with.
+    async fn replay(&self, state: &AppState, row: &JobRow) -> AppResult<(JobSetup, Replayed)> {
         // Only the corrections change: the rest of the frozen setup stays as the job
         // started, its product per meter pulse too (a catch test made since is for the
         // jobs started after it).
         let mut setup = row.setup()?;
-        (setup.coefficients, setup.residual_per_m) = (self.coefficients, self.residual_per_m);
-        let prescription = crate::cache::job_prescription(state, &row, &setup).await?;
+        (setup.coefficients, setup.residual_per_m) =
+            (self.coefficients.clone(), self.residual_per_m);
+        let prescription = crate::cache::job_prescription(state, row, &setup).await?;
         let config = setup.config(&prescription, state.config.max_rate)?;
-        let last = match state.hub.running_position(id) {
+        let last = match state.hub.running_position(row.id) {
             Some(position) => Some(position),
             None => row.last_log_id,
         };
@@ -596,6 +598,41 @@ impl RecomputeJob {
         };
         let replayed =
             replay::replay_offloaded(&state.db, &state.offload, config, &recomputed, last).await?;
+        Ok((setup, replayed))
+    }
+
+    /// What the recompute would change, stored nowhere: the record as it is and as it
+    /// would be, each judged against the job's prescription.
+    pub(crate) async fn preview(self, state: &AppState) -> AppResult<RecomputePreview> {
+        let row = load(state, self.job_id).await?;
+        let (setup, mut replayed) = self.replay(state, &row).await?;
+        if row.state == JobStatus::Finished {
+            replayed.job.finish();
+        }
+        let prescription = crate::cache::job_prescription(state, &row, &setup).await?;
+        let now = crate::service::job_view::stays(state, &row).await?;
+        let current = row.setup()?;
+        Ok(RecomputePreview::of(
+            &prescription,
+            RecordSide {
+                calibration_id: row.calibration_id,
+                coefficient: primary_coefficient(&current),
+                stays: &now,
+            },
+            RecordSide {
+                calibration_id: self.calibration_id,
+                coefficient: primary_coefficient(&setup),
+                stays: replayed.job.stays(),
+            },
+        ))
+    }
+
+    /// The replay runs on an office thread, up to where the running job is now; the log
+    /// writer feeds what came since and swaps it in.
+    async fn perform(self, state: &AppState) -> AppResult<()> {
+        let id = self.job_id;
+        let row = load(state, id).await?;
+        let (setup, replayed) = self.replay(state, &row).await?;
         let (replayed, finished) = match row.state {
             JobStatus::Running => (Some(Box::new(replayed)), None),
             JobStatus::Finished => (None, Some(replayed)),

@@ -885,6 +885,7 @@ async fn report_page(Page { state, me }: Page, Path(id): Path<i64>) -> PageResul
         .collect();
     let chrome = chrome(&me, format!("Report: {}", row.name));
     let job = JobItem::of(&row);
+    let recompute = RecomputeStart::of(&row);
     let off_rates = view.work.off_rates.iter().map(OffRateRow::of).collect();
     let measured_delay = view.work.measured_delay_s.map(|t50| {
         format!(
@@ -915,6 +916,7 @@ async fn report_page(Page { state, me }: Page, Path(id): Path<i64>) -> PageResul
                 correction,
                 slip,
                 calibrations,
+                recompute,
                 data: job_data_text(&data),
             })
         })

@@ -930,5 +930,28 @@ pub(super) struct ReportPage {
     /// The slip the job learned along the row, and how far it moved the record.
     pub slip: super::slip::SlipView,
     pub calibrations: Vec<CalibrationItem>,
+    /// The recompute form's starting point: the correction the job runs with.
+    pub recompute: RecomputeStart,
     pub data: String,
+}
+
+/// The correction a job runs with, as the recompute form starts from it.
+pub(super) struct RecomputeStart {
+    /// The job's calibration (0: none).
+    pub calibration_id: i64,
+    /// The coefficient given by hand, in percent, when there is no calibration.
+    pub coefficient_percent: String,
+}
+
+impl RecomputeStart {
+    pub(super) fn of(row: &db::jobs::JobRow) -> RecomputeStart {
+        RecomputeStart {
+            calibration_id: row.calibration_id.unwrap_or(0),
+            // Rounded to what a person types: 0.038 is 3.8 %, not 3.8000000000000003.
+            coefficient_percent: format!(
+                "{}",
+                (row.coefficient.unwrap_or(0.0) * 1e8).round() / 1e6
+            ),
+        }
+    }
 }

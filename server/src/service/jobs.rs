@@ -9,8 +9,11 @@ use crate::service::job_view::{self, JobView};
 use crate::state::AppState;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
+use wheelgrid_core::agronomy::Agronomy;
 use wheelgrid_core::calibration::MAX_COEFFICIENT;
+use wheelgrid_core::job::Stay;
 use wheelgrid_core::odometry::Implement;
+use wheelgrid_core::prescription::Prescription;
 use wheelgrid_core::units::{Direction, Key};
 use wheelgrid_core::validate::Checker;
 
@@ -95,6 +98,115 @@ pub(crate) struct RecomputeBody {
     /// A calibration whose coefficients to use.
     #[serde(default)]
     pub calibration_id: Option<i64>,
+}
+
+/// The coefficient of a job's primary sensor, the one that positions it.
+pub(crate) fn primary_coefficient(setup: &JobSetup) -> f64 {
+    setup
+        .coefficients
+        .get(&setup.implement.primary_sensor)
+        .copied()
+        .unwrap_or(0.0)
+}
+
+/// One side of a recompute's preview: a correction and the record it gives.
+pub(crate) struct RecordSide<'a> {
+    /// The calibration the coefficients came from.
+    pub calibration_id: Option<i64>,
+    /// The primary sensor's coefficient.
+    pub coefficient: f64,
+    /// The as-applied record.
+    pub stays: &'a [Stay],
+}
+
+/// A job's record under one correction, judged against its prescription.
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+pub(crate) struct RecordSummary {
+    /// The calibration the coefficients came from (none: a coefficient given).
+    pub calibration_id: Option<i64>,
+    /// The slip coefficient `u` of the sensor that positions the job.
+    pub coefficient: f64,
+    /// Cells worked at least once.
+    pub cells_worked: usize,
+    /// Cells due product that were never worked.
+    pub cells_missed: usize,
+    /// Cells worked whose rate was more than 10 % off their prescribed rate.
+    pub cells_off: usize,
+    /// The area worked, hectares.
+    pub worked_ha: f64,
+    /// The product applied, in the prescription's product unit.
+    pub applied: f64,
+    /// The product the prescription asks for on the area worked.
+    pub prescribed_worked: f64,
+}
+
+impl RecordSummary {
+    fn of(side: &RecordSide<'_>, agronomy: &Agronomy) -> RecordSummary {
+        RecordSummary {
+            calibration_id: side.calibration_id,
+            coefficient: side.coefficient,
+            cells_worked: agronomy.cells_worked,
+            cells_missed: agronomy.missed.len(),
+            cells_off: agronomy
+                .worked
+                .iter()
+                .filter(|c| {
+                    c.prescribed_rate > 0.0
+                        && ((c.applied_rate - c.prescribed_rate) / c.prescribed_rate).abs() > 0.1
+                })
+                .count(),
+            worked_ha: agronomy.worked_ha,
+            applied: agronomy.applied,
+            prescribed_worked: agronomy.prescribed_worked,
+        }
+    }
+}
+
+/// What a recompute would change, before it replaces anything: the record as it is and
+/// as it would be.
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+#[schemars(rename = "RecomputePreview")]
+pub(crate) struct RecomputePreview {
+    /// The record as it is.
+    pub current: RecordSummary,
+    /// The record recomputed.
+    pub recomputed: RecordSummary,
+    /// The product's unit (`kg`).
+    pub product_unit: String,
+    /// Cells whose product would change by more than 1 % (or that only one of the two
+    /// records worked).
+    pub cells_changed: usize,
+}
+
+impl RecomputePreview {
+    /// The two records, judged against `prescription`.
+    pub(crate) fn of(
+        prescription: &Prescription,
+        current: RecordSide<'_>,
+        recomputed: RecordSide<'_>,
+    ) -> RecomputePreview {
+        let (before, after) = (
+            Agronomy::of(prescription, current.stays),
+            Agronomy::of(prescription, recomputed.stays),
+        );
+        let product = |a: &Agronomy| -> BTreeMap<(u32, u32), f64> {
+            a.worked.iter().map(|c| ((c.m, c.n), c.applied)).collect()
+        };
+        let (was, will) = (product(&before), product(&after));
+        let changed = |cell: &(u32, u32)| match (was.get(cell), will.get(cell)) {
+            (Some(a), Some(b)) => (a - b).abs() > 0.01 * a.abs().max(b.abs()),
+            _ => true,
+        };
+        let cells_changed = was
+            .keys()
+            .chain(will.keys().filter(|c| !was.contains_key(*c)));
+        RecomputePreview {
+            product_unit: before.product_unit.clone(),
+            cells_changed: cells_changed.filter(|c| changed(c)).count(),
+            current: RecordSummary::of(&current, &before),
+            recomputed: RecordSummary::of(&recomputed, &after),
+        }
+    }
 }
 
 /// One job row, or 404.
