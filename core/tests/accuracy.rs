@@ -241,13 +241,15 @@ fn a_press_with_no_mark_in_the_window_is_ignored_and_names_the_nearest() {
             pass,
             mark_m,
             distance_m,
-        }) => Some((*pass, *mark_m, *distance_m)),
+            at_m,
+        }) => Some((*pass, *mark_m, *distance_m, *at_m)),
         _ => None,
     });
-    let (0, 200.0, distance) = found.expect("mark_not_found") else {
+    let (0, 200.0, distance, at) = found.expect("mark_not_found") else {
         panic!("{found:?}");
     };
     assert!(near(distance, 95.0), "{distance}");
+    assert!(near(at, 105.0), "the implement was placed at {at} m");
     let state = job.state();
     assert_eq!(state.anchors, 0);
     assert!(near(state.distance_m, 105.0));

@@ -626,6 +626,50 @@ await step("the cab keys fit a phone on its side", async () => {
   await cab.setViewportSize({ width: 390, height: 844 });
 });
 
+await step("every warning reads as a sentence on the cab page and the live map: what happened, where, what to do", async () => {
+  await cab.setViewportSize({ width: 390, height: 844 });
+  await cab.goto(`${link.url}/jobs/${CAB_JOB}/cab`);
+  await cab.locator("#feed", { hasText: /^Live$/ }).waitFor();
+  // Every kind a job raises, with the figures it carries, in the cab page's own words.
+  const said = await cab.evaluate(() => [
+    { code: "outside_field", pass: 2, m: 8, n: 3 },
+    { code: "seq_gap", after: 41, next: 45 },
+    { code: "implausible_count", sensor: "encoder", seq: 9, speed_m_s: 41.7 },
+    { code: "implausible_count", sensor: "meter", seq: 9, speed_m_s: null, pulses_per_s: 9000 },
+    { code: "sensor_disagreement", sensor: "encoder", difference: -0.031 },
+    { code: "key_ignored", key: "pause", reason: "not applying" },
+    { code: "rate_refused", pass: 1, m: 4, n: 2, rate: 9000 },
+    { code: "mark_not_found", pass: 3, mark_m: 100, distance_m: 12, at_m: 88 },
+    { code: "position_uncertain", pass: 4, uncertainty_m: 21.5 },
+    { code: "pass_length", pass: 0, distance_m: 425, row_length_m: 300 },
+    { code: "command_diverged", seq: 77, bridge: {}, server: {} },
+    { code: "off_rate", pass: 2, section: 1, from_m: 40, to_m: 62, cells: [[2, 3]], cause: "meter_low", rate: 150, measured_rate: 118 },
+    { code: "bridge_offline", last_seen_ms: Date.now() - 60000 },
+  ].map((w) => wgWarnings.sentence(w, "kg/ha")));
+  for (const sentence of said) {
+    assert.doesNotMatch(sentence, /_|undefined|NaN/, sentence);
+    assert.match(sentence, /^[A-Z].*[.?]$/, sentence);
+  }
+  assert.equal(said[7], "Marker ignored in pass 3: you were at 88 m by the count, and the nearest mark is at 100 m, 12 m away. Press Marker as you pass a mark; if you were at one, the slip correction is off.");
+  assert.equal(said[9], "Pass 0 measured 425 m, and the row is 300 m: was Pass end pressed late? If not, the wheel slipped more than the calibration says.");
+  assert.match(said[11], /^In pass 2, section 2, from 40 m to 62 m, the meter put out 118\.0 kg\/ha where 150\.0 was commanded: less than commanded\./);
+  // The job's own: a key that does not fit is said as a sentence on both pages.
+  const state = await cabJob();
+  const key = state.phase === "applying" ? "resume" : "pause";
+  await cab.evaluate(async ([id, key]) => {
+    const csrf = document.querySelector('meta[name="csrf"]').content;
+    await fetch(`/api/v1/jobs/${id}/keys`, { method: "POST", headers: { "Content-Type": "application/json", "X-CSRF-Token": csrf },
+      body: JSON.stringify({ key, id: `warning-${Date.now()}` }) });
+  }, [CAB_JOB, key]);
+  const words = key === "resume" ? /^Resume was ignored: not paused\.( \(\d+ times so far\))?$/ : /^Pause was ignored: not applying\.( \(\d+ times so far\))?$/;
+  await cab.locator("#warnings li[data-code=key_ignored]", { hasText: words }).waitFor();
+  await page.goto(`${BASE}/jobs/${CAB_JOB}`);
+  await page.locator("#warnings li[data-code=key_ignored]", { hasText: words }).waitFor();
+  for (const p of [cab, page]) {
+    for (const line of await p.locator("#warnings li").allTextContents()) assert.doesNotMatch(line, /_/, line);
+  }
+});
+
 await step("cab presses made in a dead spot count where they were pressed, and the page says how late they came", async () => {
   // The implement's bridge (protocol 2), reading the counter this step prints: 10 Hz, real
   // time, 2.5 m/s, no slip, on the study's wheel (0.62 m, 360 and 30 pulses a turn).

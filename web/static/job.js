@@ -112,8 +112,10 @@ document.addEventListener("DOMContentLoaded", () => {
         class: "alarm", id: "meter-alarm", role: "alert",
         text: `Meter stopped: no product is going out (pass ${stopped.latest.pass}, since ${wg.number(stopped.latest.from_m)} m). Check the hopper and the metering drive.`,
       })] : [];
-      list.replaceChildren(...alarm, ...state.warnings.map((w) => wg.element("li", {
-        class: w.active ? "active" : "", text: `${w.code.replaceAll("_", " ")}${w.code === "off_rate" && w.latest?.cause ? ` (${w.latest.cause.replaceAll("_", " ")})` : ""}${w.count > 1 ? ` (${w.count}×)` : ""}${w.active ? " — now" : ""}`,
+      // What holds now first: it is what the driver can still act on.
+      const ordered = [...state.warnings].sort((a, b) => Number(b.active) - Number(a.active));
+      list.replaceChildren(...alarm, ...ordered.map((w) => wg.element("li", {
+        class: w.active ? "active" : "", "data-code": w.code, text: wgWarnings.words(w, state.unit),
       })));
     }
     document.body.dataset.pass = String(state.pass);

@@ -456,6 +456,8 @@ pub enum Warning {
         mark_m: f64,
         /// How far the job placed the implement from it, metres.
         distance_m: f64,
+        /// Where the job placed the implement, metres from the start edge.
+        at_m: f64,
     },
     /// The along-row uncertainty passed half a cell length (once per pass).
     PositionUncertain {

@@ -38,6 +38,11 @@ const FILES: &[(&str, &str, &str)] = &[
         include_str!("../../../web/static/calibrations.js"),
     ),
     (
+        "warnings.js",
+        "text/javascript; charset=utf-8",
+        include_str!("../../../web/static/warnings.js"),
+    ),
+    (
         "job.js",
         "text/javascript; charset=utf-8",
         include_str!("../../../web/static/job.js"),

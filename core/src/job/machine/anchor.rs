@@ -42,11 +42,13 @@ impl Machine {
             if let Some((mark_m, s)) = nearest(true).or_else(|| nearest(false)) {
                 let pass = self.pass;
                 let distance_m = off(s);
+                let at_m = self.pass_distance_of(s_now);
                 self.warn(
                     Warning::MarkNotFound {
                         pass,
                         mark_m,
                         distance_m,
+                        at_m,
                     },
                     false,
                     events,
