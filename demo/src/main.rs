@@ -85,7 +85,7 @@ async fn run(args: DemoArgs) -> anyhow::Result<()> {
     let served = serve(&args).await?;
     let farm = farm::seed(&served.api, &served.tag).await?;
     println!(
-        "follow it: {base}/api/v1/jobs/{job} (live: {base}/api/v1/jobs/{job}/live)",
+        "watch it live: {base}/jobs/{job} (the driver's cab page: {base}/jobs/{job}/cab; the API: {base}/api/v1/jobs/{job})",
         base = served.api.base,
         job = farm.job_id
     );
@@ -93,6 +93,10 @@ async fn run(args: DemoArgs) -> anyhow::Result<()> {
     drive::follow(&served.api, farm.job_id, &drive).await?;
     let commands = drive.finish().await?;
     drive::report(&served.api, farm.job_id, commands).await?;
+    println!(
+        "the report: {}/jobs/{}/report",
+        served.api.base, farm.job_id
+    );
     if args.exit {
         let _ = served.stop.send(());
     } else {

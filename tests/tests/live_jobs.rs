@@ -380,6 +380,21 @@ async fn the_demo_works_a_whole_field_and_again_on_the_same_database() {
         assert!(out.status.success(), "{}", stderr(&out));
         let text = stdout(&out);
         assert!(text.contains("sign in as demo-"), "{text}");
+        // It points a newcomer at the pages, not at the API's JSON.
+        let page = |line: &str| {
+            text.lines()
+                .find_map(|l| l.strip_prefix(line))
+                .and_then(|rest| rest.split_whitespace().next())
+                .map(|url| url.trim_end_matches(';').to_string())
+        };
+        let live = page("watch it live: ").expect("the live page");
+        assert!(live.starts_with("http://127.0.0.1:"), "{text}");
+        assert!(live.contains("/jobs/") && !live.contains("/api/"), "{text}");
+        assert_eq!(
+            page("the report: "),
+            Some(format!("{live}/report")),
+            "{text}"
+        );
         // Twenty passes of seven cells over 279 m rows (2.0088 ha of ground): the record
         // re-anchored at the two marks and placed at the row's end of every pass covers
         // that but for the driver's timing at the row's end, which a pass driven back
