@@ -87,6 +87,39 @@ async fn an_unknown_api_path_answers_404_in_the_error_shape() {
 }
 
 #[tokio::test]
+async fn a_browser_asking_for_a_page_that_is_not_there_gets_a_page() {
+    let app = App::start().await;
+    let request = Request::builder()
+        .uri("/nope")
+        .header("host", "localhost")
+        .header("accept", "text/html,application/xhtml+xml,*/*;q=0.8")
+        .body(Body::empty())
+        .expect("a request");
+    let answer = app.router().oneshot(request).await.expect("infallible");
+    assert_eq!(answer.status(), StatusCode::NOT_FOUND);
+    assert!(
+        answer.headers()[header::CONTENT_TYPE]
+            .to_str()
+            .is_ok_and(|t| t.starts_with("text/html"))
+    );
+    let bytes = axum::body::to_bytes(answer.into_body(), usize::MAX)
+        .await
+        .expect("the body");
+    let page = String::from_utf8_lossy(&bytes);
+    assert!(page.contains(r#"<html lang="en">"#), "{page}");
+    assert!(
+        page.contains("<title>Error 404 · wheelgrid</title>"),
+        "{page}"
+    );
+    assert!(page.contains("There is no page at /nope"), "{page}");
+    // A script asking the same path, or the API for any path, gets the error shape.
+    let (status, body) = app.send(Method::GET, "/nope").await;
+    assert_eq!(status, StatusCode::NOT_FOUND);
+    assert_error(&body, "not_found", "GET /nope");
+    app.stop().await;
+}
+
+#[tokio::test]
 async fn a_method_a_path_does_not_take_answers_405_in_the_error_shape() {
     let app = App::start().await;
     for (method, path) in [
@@ -98,6 +131,24 @@ async fn a_method_a_path_does_not_take_answers_405_in_the_error_shape() {
         assert_eq!(status, StatusCode::METHOD_NOT_ALLOWED, "{what}: {body}");
         assert_error(&body, "method_not_allowed", &what);
     }
+    // It names the method the path takes: a prescription is PUT, not POST.
+    let request = Request::builder()
+        .method(Method::POST)
+        .uri("/api/v1/fields/7/prescription")
+        .header("host", "localhost")
+        .body(Body::empty())
+        .expect("a request");
+    let answer = app.router().oneshot(request).await.expect("infallible");
+    assert_eq!(answer.status(), StatusCode::METHOD_NOT_ALLOWED);
+    assert_eq!(answer.headers()[header::ALLOW], "PUT, GET, DELETE");
+    let bytes = axum::body::to_bytes(answer.into_body(), usize::MAX)
+        .await
+        .expect("the body");
+    let body: Value = serde_json::from_slice(&bytes).expect("JSON");
+    assert_eq!(
+        body["error"]["message"],
+        "/api/v1/fields/7/prescription takes PUT or GET or DELETE, not POST"
+    );
     app.stop().await;
 }
 

@@ -185,12 +185,42 @@ pub(crate) async fn not_found() -> AppError {
     AppError::NotFound("no such API route; GET /api/v1/openapi.json lists them".into())
 }
 
-/// The answer to a method a path does not take.
-pub(crate) async fn method_not_allowed() -> (axum::http::StatusCode, axum::Json<serde_json::Value>)
-{
-    (
-        axum::http::StatusCode::METHOD_NOT_ALLOWED,
-        axum::Json(serde_json::json!({"error": {"code": "method_not_allowed",
-            "message": "this path does not take that method; GET /api/v1/openapi.json lists them", "details": []}})),
-    )
+/// The answer to a method a path does not take: it names the methods the path takes,
+/// in words and in `Allow`.
+pub(crate) async fn method_not_allowed(
+    method: axum::http::Method,
+    uri: axum::http::Uri,
+) -> axum::response::Response {
+    use axum::response::IntoResponse;
+    let takes: Vec<&str> = ROUTES
+        .iter()
+        .filter(|r| same_path(r.path, uri.path()))
+        .map(|r| r.method.as_str())
+        .collect();
+    let message = match takes.as_slice() {
+        [] => format!("this path does not take {method}; GET /api/v1/openapi.json lists them"),
+        [one] => format!("{} takes {one}, not {method}", uri.path()),
+        many => format!("{} takes {}, not {method}", uri.path(), many.join(" or ")),
+    };
+    let body = serde_json::json!({"error": {"code": "method_not_allowed", "message": message, "details": []}});
+    let mut response =
+        (axum::http::StatusCode::METHOD_NOT_ALLOWED, axum::Json(body)).into_response();
+    if let Ok(allow) = axum::http::HeaderValue::from_str(&takes.join(", ")) {
+        response
+            .headers_mut()
+            .insert(axum::http::header::ALLOW, allow);
+    }
+    response
+}
+
+/// Whether a request's path is a route's pattern (`/api/v1/fields/{id}`).
+fn same_path(pattern: &str, path: &str) -> bool {
+    let (mut p, mut q) = (pattern.split('/'), path.split('/'));
+    loop {
+        match (p.next(), q.next()) {
+            (None, None) => return true,
+            (Some(a), Some(b)) if a == b || (a.starts_with('{') && !b.is_empty()) => {}
+            _ => return false,
+        }
+    }
 }

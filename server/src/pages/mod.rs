@@ -101,6 +101,25 @@ impl IntoResponse for PageError {
 
 type PageResult = Result<Response, PageError>;
 
+/// The answer to a path nothing serves: a page for a browser (it asks for HTML) outside
+/// the API, the API's error shape for everything else.
+pub(crate) async fn not_found(uri: axum::http::Uri, headers: HeaderMap) -> Response {
+    let browser = !uri.path().starts_with("/api/")
+        && headers
+            .get(header::ACCEPT)
+            .and_then(|v| v.to_str().ok())
+            .is_some_and(|accept| accept.contains("text/html"));
+    if browser {
+        PageError(AppError::NotFound(format!(
+            "There is no page at {}: the link may be old, or the address mistyped.",
+            uri.path()
+        )))
+        .into_response()
+    } else {
+        crate::api::not_found().await.into_response()
+    }
+}
+
 fn html(page: impl Template) -> PageResult {
     Ok(Html(page.render()?).into_response())
 }
@@ -135,7 +154,7 @@ async fn require_session(
         return e.into_response();
     }
     if principal.must_change_password && path != "/password" && path != "/logout" {
-        return Redirect::to("/password").into_response();
+        return Redirect::to(&password_then(&path)).into_response();
     }
     request.extensions_mut().insert(principal);
     next.run(request).await
@@ -345,7 +364,7 @@ async fn login_submit(
         Err(e) => return Err(e.into()),
     };
     let target = if started.view.must_change_password {
-        "/password".to_string()
+        password_then(&next)
     } else {
         next
     };
@@ -382,18 +401,28 @@ fn redirect_with_cookie(target: &str, cookie: &str) -> Response {
     response
 }
 
-/// The password page for `me`.
-fn password_page(me: &Principal, error: Option<String>, done: bool) -> PageResult {
+/// The password page, which leads on to `next` (a driver's cab page) once the password
+/// is changed.
+fn password_then(next: &str) -> String {
+    match next {
+        "/" => "/password".to_string(),
+        next => format!("/password?next={}", urlencode(next)),
+    }
+}
+
+/// The password page for `me`, leading on to `next`.
+fn password_page(me: &Principal, error: Option<String>, done: bool, next: String) -> PageResult {
     html(PasswordPage {
         must: me.must_change_password,
         error,
         done,
+        next,
         chrome: chrome(me, "Change password"),
     })
 }
 
-async fn password_form(Page { me, .. }: Page) -> PageResult {
-    password_page(&me, None, false)
+async fn password_form(Page { me, .. }: Page, Query(q): Query<NextQuery>) -> PageResult {
+    password_page(&me, None, false, safe_next(q.next.as_deref()))
 }
 
 #[derive(Debug, Deserialize)]
@@ -401,10 +430,12 @@ struct PasswordForm {
     csrf: String,
     current_password: String,
     new_password: String,
+    next: Option<String>,
 }
 
 async fn password_submit(Page { state, me }: Page, Form(form): Form<PasswordForm>) -> PageResult {
     check_form_csrf(&me, &form.csrf)?;
+    let next = safe_next(form.next.as_deref());
     let body = PasswordBody {
         current_password: form.current_password,
         new_password: form.new_password,
@@ -415,9 +446,9 @@ async fn password_submit(Page { state, me }: Page, Form(form): Form<PasswordForm
                 must_change_password: false,
                 ..me
             };
-            password_page(&me, None, true)
+            password_page(&me, None, true, next)
         }
-        Err(AppError::Invalid { message, .. }) => password_page(&me, Some(message), false),
+        Err(AppError::Invalid { message, .. }) => password_page(&me, Some(message), false, next),
         Err(e) => Err(e.into()),
     }
 }

@@ -580,6 +580,8 @@ pub(super) struct PasswordPage {
     pub must: bool,
     pub done: bool,
     pub error: Option<String>,
+    /// The page the user was on the way to (`/` for none).
+    pub next: String,
 }
 
 #[derive(Template)]
