@@ -151,6 +151,10 @@ pub struct LineProblem {
     pub field: Option<String>,
     /// What is wrong, in words for the user.
     pub message: String,
+    /// What the user may choose instead, when the problem is a choice the upload left
+    /// open (a Shapefile's numeric attributes, when none is plainly the rate).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub choices: Vec<String>,
 }
 
 /// Every bad line of one upload; never empty. Nothing of the upload is kept.
@@ -184,6 +188,7 @@ impl BadLines {
             line: None,
             field: None,
             message: message.into(),
+            choices: Vec::new(),
         }])
     }
 }

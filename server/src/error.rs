@@ -174,7 +174,11 @@ impl From<BadLines> for AppError {
         let count = e.0.len();
         let details =
             e.0.iter()
-                .map(|p| json!({ "line": p.line, "field": p.field, "message": p.message }))
+                .map(|p| match p.choices.as_slice() {
+                    [] => json!({ "line": p.line, "field": p.field, "message": p.message }),
+                    choices => json!({ "line": p.line, "field": p.field, "message": p.message,
+                        "choices": choices }),
+                })
                 .collect();
         let message = if count == 1 {
             "the upload has 1 problem; nothing was stored".to_string()

@@ -222,6 +222,20 @@ await step("a zipped Shapefile of zones, written by pyshp, is previewed with whe
   await page.locator("#preview-source", { hasText: "Read from zones.shp: rates from the attribute Tgt_Rate, coordinates in WGS84 longitude/latitude." }).waitFor();
   assert.match(await page.locator("#preview-summary").textContent(), /14 of 14 cells from the file; rates 135\.0–135\.0 kg\/ha/);
   await page.getByRole("button", { name: "Cancel" }).click();
+  // Two numeric attributes, neither named like a rate: the page offers both as choices.
+  const two = `${SHOTS}/two-rates.zip`;
+  const wroteTwo = spawnSync("python3", [new URL("../formats/write_shapefile.py", import.meta.url).pathname], {
+    input: JSON.stringify({ out: two, name: "two", prj: null, fields: [["N_kg", "N", 10, 2], ["P_kg", "N", 10, 2]], records: [{ rings: [ring], values: [135, 40] }] }),
+  });
+  assert.equal(wroteTwo.status, 0, String(wroteTwo.stderr));
+  await page.locator('input[type=file]').setInputFiles({ name: "two.zip", mimeType: "application/zip", buffer: readFileSync(two) });
+  await page.getByRole("button", { name: "Check the file" }).click();
+  await page.locator("#report", { hasText: "which attribute is the rate? its numeric attributes are N_kg, P_kg; choose one as the rate attribute" }).first().waitFor();
+  await page.locator("#rate-choices").getByRole("button", { name: "P_kg" }).click();
+  await page.locator("#preview-source", { hasText: "rates from the attribute P_kg" }).waitFor();
+  assert.match(await page.locator("#preview-summary").textContent(), /rates 40\.0–40\.0 kg\/ha/);
+  assert.equal(await page.locator("#rate-choices").count(), 0);
+  await page.getByRole("button", { name: "Cancel" }).click();
 });
 
 await step("typing the paper's run into a calibration gives its u", async () => {
@@ -501,17 +515,20 @@ await step("pressing pass end on the cab page changes the pass", async () => {
   cab = await phone.newPage();
   cab.on("pageerror", (e) => problems.push(`cab page error: ${e.message}`));
   cab.on("console", (m) => { if (m.type() === "error" && !m.text().startsWith("Failed to load resource")) problems.push(`cab console: ${m.text()}`); });
-  // The driver's first sign-in, on the phone: the one-time password is changed first.
-  await cab.goto(`${link.url}/login`);
+  // The driver's first sign-in, on the phone, from the cab page's link: the one-time
+  // password is changed first, and the page then leads back to the cab page.
+  await cab.goto(`${link.url}/jobs/${CAB_JOB}/cab`);
+  await cab.waitForURL(/\/login\?next=/);
   await cab.getByLabel("Username").fill(DRIVER);
   await cab.getByLabel("Password").fill("first-day-barley-1");
   await cab.getByRole("button", { name: "Sign in" }).click();
-  await cab.waitForURL(`${link.url}/password`);
+  await cab.waitForURL(`${link.url}/password?next=/jobs/${CAB_JOB}/cab`);
   await cab.getByLabel("Current password").fill("first-day-barley-1");
   await cab.getByLabel("New password").fill(DRIVER_PASS);
   await cab.getByRole("button", { name: "Change password" }).click();
   await cab.getByText("Your password is changed").waitFor();
-  await cab.goto(`${link.url}/jobs/${CAB_JOB}/cab`);
+  await cab.getByRole("link", { name: "Go on to the page you opened" }).click();
+  await cab.waitForURL(`${link.url}/jobs/${CAB_JOB}/cab`);
   await cab.locator("#feed", { hasText: /^Live$/ }).waitFor();
   assert.equal(await isStale(), false);
   // At the headland the one large key is Pass start; Pause and Marker do not fit yet.
@@ -1059,7 +1076,7 @@ await step("what may be deleted goes, and what a job's record needs is refused i
   await page.getByRole("link", { name: "Strip", exact: true }).click();
   accept();
   await page.getByRole("button", { name: "Delete field" }).click();
-  await page.locator("#flash .error", { hasText: "still used by a job" }).waitFor();
+  await page.locator("#flash .error", { hasText: "is in a job's record, and a job's record is kept whole (jobs are never deleted), so the field stays" }).waitFor();
   // The field set up in the browser has no job: it goes.
   await page.goto(`${BASE}/fields`);
   await page.getByRole("link", { name: "Browser field, east", exact: true }).click();
@@ -1075,7 +1092,7 @@ await step("what may be deleted goes, and what a job's record needs is refused i
   await page.goto(`${BASE}/implements`);
   accept();
   await page.getByRole("button", { name: "Delete" }).first().click();
-  await page.locator("#flash .error", { hasText: /implement \d+ (has|is still used)/ }).waitFor();
+  await page.locator("#flash .error", { hasText: /implement \d+ (has|is in a job's record)/ }).waitFor();
   // A job ran with the paper's run: it stays, and says so beside the button. The list shows its u.
   await page.goto(`${BASE}/calibrations`);
   const listed = page.locator("tbody tr", { hasText: "The paper's run" });

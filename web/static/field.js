@@ -80,6 +80,21 @@ document.addEventListener("DOMContentLoaded", () => {
     }
     table.append(body);
     report.append(table);
+    // A Shapefile whose rate attribute is not plain: its numeric attributes, offered
+    // as choices beside the box; a press fills it in and checks the file again.
+    const open = e.details.find((d) => d.field === "rate_field" && d.choices && d.choices.length);
+    if (open) {
+      const box = upload.elements.rate_field;
+      const choices = wg.element("p", { id: "rate-choices" }, "Choose the rate attribute: ");
+      for (const name of open.choices) {
+        const button = wg.element("button", { type: "button", class: "small secondary", text: name });
+        button.addEventListener("click", () => { box.value = name; upload.requestSubmit(); });
+        choices.append(button, " ");
+      }
+      document.getElementById("rate-choices")?.remove();
+      box.closest("label").after(choices);
+      box.setAttribute("aria-invalid", "true");
+    }
   }
 
   function showPreview(answer) {
@@ -136,6 +151,8 @@ document.addEventListener("DOMContentLoaded", () => {
       if (zipped && attribute) q.set("rate_field", attribute);
       const path = `/api/v1/fields/${data.id}/prescription?${q}`;
       report.replaceChildren();
+      document.getElementById("rate-choices")?.remove();
+      upload.elements.rate_field.removeAttribute("aria-invalid");
       pending = null;
       preview.hidden = true;
       const result = await wg.api("PUT", `${path}${q.size ? "&" : ""}dry_run=true`, text, kind);

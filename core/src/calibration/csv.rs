@@ -113,6 +113,7 @@ pub fn parse_runs_csv(text: &str, pole_spacing_m: f64) -> Result<Vec<Run>, BadLi
                         "pole {pole} does not come after pole {previous}{on_line}{in_run}; \
                          poles must increase within a run"
                     ),
+                    choices: Vec::new(),
                 });
                 continue;
             }
@@ -182,6 +183,7 @@ fn csv_problem(e: &csv::Error, lines: &LineNumbers) -> LineProblem {
         line: lines.of(e.position()),
         field: None,
         message: format!("cannot read this line as CSV: {e}"),
+        choices: Vec::new(),
     }
 }
 
@@ -204,6 +206,7 @@ impl Columns {
                 line,
                 field: field.map(str::to_owned),
                 message,
+                choices: Vec::new(),
             });
         };
         for (i, name) in header.iter().enumerate() {
@@ -266,6 +269,7 @@ impl Columns {
                      true_m into poles, got {} m",
                     number(pole_spacing_m)
                 ),
+                choices: Vec::new(),
             });
         }
         columns
@@ -293,6 +297,7 @@ impl Columns {
                     self.names.len(),
                     record.len()
                 ),
+                choices: Vec::new(),
             });
             return None;
         }
@@ -302,6 +307,7 @@ impl Columns {
                 line,
                 field: self.names.get(i).cloned(),
                 message,
+                choices: Vec::new(),
             });
         };
 
@@ -434,6 +440,7 @@ true_m,encoder_m,proximity_m
                 line: Some(3),
                 field: Some("encoder_m".to_owned()),
                 message: "must be at most 10000 m (10 km), got 12000 m".to_owned(),
+                choices: Vec::new(),
             }]
         );
         let err = parse_runs_csv("true_m,encoder_m\n25,26\n", 0.5).unwrap_err();
@@ -444,6 +451,7 @@ true_m,encoder_m,proximity_m
                 field: Some("pole_spacing_m".to_owned()),
                 message: "must be between 1 m and 1000 m to turn true_m into poles, got 0.5 m"
                     .to_owned(),
+                choices: Vec::new(),
             }]
         );
         // Numbered poles need no spacing, so a bad one does not matter to them.

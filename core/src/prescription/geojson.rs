@@ -112,6 +112,7 @@ fn problem(field: String, message: impl Into<String>) -> LineProblem {
         line: None,
         field: Some(field),
         message: message.into(),
+        choices: Vec::new(),
     }
 }
 
@@ -182,6 +183,7 @@ fn features_of(text: &[u8]) -> Result<Vec<geojson::Feature>, BadLines> {
             line: Some(e.line() as u64),
             field: None,
             message: format!("not JSON: {e}{hint}"),
+            choices: Vec::new(),
         }])
     })?;
     let geojson = geojson::GeoJson::from_json_value(value)

@@ -51,6 +51,7 @@ pub fn parse_json(grid: &FieldGrid, text: &[u8], max_rate: f64) -> Result<Prescr
             line: (error.line() > 0).then_some(error.line() as u64),
             field: None,
             message: format!("not valid JSON: {error}"),
+            choices: Vec::new(),
         }]));
     }
     let bytes = text.as_bytes();

@@ -132,6 +132,7 @@ impl RateAt {
             line,
             field: Some(field),
             message: problem.to_string(),
+            choices: Vec::new(),
         }
     }
 }
@@ -171,6 +172,7 @@ impl Problems {
             line,
             field,
             message,
+            choices: Vec::new(),
         });
     }
 
@@ -202,6 +204,7 @@ impl Problems {
                 line: None,
                 field: None,
                 message: format!("... and {} more problems not listed", self.more),
+                choices: Vec::new(),
             });
         }
         if self.kept.is_empty() {
@@ -210,6 +213,7 @@ impl Problems {
                 line: None,
                 field: None,
                 message: "the file could not be read".to_string(),
+                choices: Vec::new(),
             });
         }
         BadLines(self.kept)

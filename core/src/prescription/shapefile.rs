@@ -134,6 +134,7 @@ fn problem(record: usize, attribute: Option<&str>, message: impl Into<String>) -
             None => format!("record {record}"),
         }),
         message: message.into(),
+        choices: Vec::new(),
     }
 }
 
@@ -327,14 +328,23 @@ fn rate_attribute(numeric: &[String], asked: Option<&str>) -> Result<String, Bad
             format!("its numeric attributes are {}", numeric.join(", "))
         }
     };
+    // The problem with the attribute to read, offering the numeric ones to choose from.
+    let choose = |message: String| {
+        BadLines(vec![LineProblem {
+            line: None,
+            field: Some("rate_field".into()),
+            message,
+            choices: numeric.to_vec(),
+        }])
+    };
     if let Some(asked) = asked {
         return numeric
             .iter()
             .find(|n| n.eq_ignore_ascii_case(asked))
             .cloned()
             .ok_or_else(|| {
-                BadLines::whole_file(format!(
-                    "rate_field '{asked}' is not a numeric attribute of the layer: {}",
+                choose(format!(
+                    "the rate attribute '{asked}' is not a numeric attribute of the layer: {}",
                     listed()
                 ))
             });
@@ -347,8 +357,8 @@ fn rate_attribute(numeric: &[String], asked: Option<&str>) -> Result<String, Bad
             return Ok(found.clone());
         }
     }
-    Err(BadLines::whole_file(format!(
-        "which attribute is the rate? {}; name one with ?rate_field=",
+    Err(choose(format!(
+        "which attribute is the rate? {}; choose one as the rate attribute (rate_field)",
         listed()
     )))
 }

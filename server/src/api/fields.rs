@@ -209,7 +209,8 @@ pub(crate) async fn delete(State(state): State<AppState>, Id(id): Id) -> AppResu
         Ok(true) => Ok(StatusCode::NO_CONTENT),
         Ok(false) => Err(AppError::not_found("field", id)),
         Err(e) if db::is_foreign_key_violation(&e) => Err(AppError::Conflict(format!(
-            "field {id} is still used by a job; finish and delete the job first"
+            "field {id} is in a job's record, and a job's record is kept whole (jobs are never deleted), \
+             so the field stays; finished jobs can be archived out of the jobs list"
         ))),
         Err(e) => Err(e.into()),
     }

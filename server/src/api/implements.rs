@@ -359,7 +359,8 @@ pub(crate) async fn delete(State(state): State<AppState>, Id(id): Id) -> AppResu
         Ok(true) => Ok(StatusCode::NO_CONTENT),
         Ok(false) => Err(AppError::not_found("implement", id)),
         Err(e) if db::is_foreign_key_violation(&e) => Err(AppError::Conflict(format!(
-            "implement {id} is still used by a job or calibration"
+            "implement {id} is in a job's record, and a job's record is kept whole (jobs are never deleted), \
+             so the implement stays"
         ))),
         Err(e) => Err(e.into()),
     }
