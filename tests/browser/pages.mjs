@@ -1069,6 +1069,39 @@ await step("every number box reads 1,5 and 1.5 alike in de-DE and en-US, and ref
   }
 });
 
+// axe-core, the accessibility engine, run in the page on every kind of page: an
+// operator's, an administrator's, the driver's cab page, signed out, and an error.
+const AXE = readFileSync(new URL("./node_modules/axe-core/axe.min.js", import.meta.url), "utf8");
+async function axeScan(p, path) {
+  await p.goto(`${BASE}${path}`);
+  await p.waitForLoadState("networkidle").catch(() => {});
+  // Evaluated by the browser's debugger, which the pages' script-src 'self' does not bar.
+  await p.evaluate(AXE);
+  const found = await p.evaluate(async () => (await axe.run(document, { resultTypes: ["violations"] })).violations
+    .map((v) => ({ id: v.id, impact: v.impact, help: v.help, nodes: v.nodes.slice(0, 3).map((n) => n.target.join(" ")) })));
+  return found.map((v) => ({ path, ...v }));
+}
+
+await step("axe-core finds no serious or critical accessibility problem on any page", async () => {
+  const field = new URL(fieldUrl).pathname;
+  const implement = await page.evaluate(async () => (await (await fetch("/api/v1/implements")).json())[0].id);
+  const paths = ["/", "/fields", "/fields/new", field, `${field}/edit`, "/implements", `/implements/${implement}`, "/devices",
+    "/calibrations", new URL(calibrationUrl).pathname, "/jobs", `/jobs/${LIVE_JOB}`, `/jobs/${LIVE_JOB}/report`, "/tokens", "/password", "/nope"];
+  const found = [];
+  for (const path of paths) found.push(...await axeScan(page, path));
+  for (const path of ["/users", "/devices"]) found.push(...await axeScan(admin, path));
+  found.push(...await axeScan(page, `/jobs/${CAB_JOB}/cab`));
+  const signedOut = await browser.newPage();
+  found.push(...await axeScan(signedOut, "/login"));
+  await signedOut.close();
+  const scans = paths.length + 4;
+  const bad = found.filter((v) => v.impact === "serious" || v.impact === "critical");
+  const counts = ["critical", "serious", "moderate", "minor"].map((i) => `${found.filter((v) => v.impact === i).length} ${i}`).join(", ");
+  console.log(`  axe-core on ${scans} pages: ${counts}`);
+  for (const v of found.filter((v) => !bad.includes(v))) console.log(`  (${v.impact}) ${v.path}: ${v.id}: ${v.help} — ${v.nodes.join("; ")}`);
+  assert.deepEqual(bad.map((v) => `${v.path}: ${v.id} (${v.impact}): ${v.help} — ${v.nodes.join("; ")}`), []);
+});
+
 await step("what may be deleted goes, and what a job's record needs is refused in words", async () => {
   const accept = () => page.once("dialog", (dialog) => dialog.accept());
   // Strip carries a job: it stays, and the page says why.
