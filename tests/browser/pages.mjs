@@ -1160,6 +1160,11 @@ await step("a user makes an API token, shown once, that works until it is revoke
   await page.getByRole("link", { name: "Done" }).click();
   const row = page.locator("tbody tr", { hasText: "agronomy software" });
   assert.match(await row.textContent(), /in use/);
+  // When it was made: in words, and as a date and time in the browser's own zone.
+  const made = row.locator("time[data-ms]");
+  assert.match(await made.textContent(), /^\d+ s ago \(.*\d{4}.*\d{1,2}:\d{2}.*\)$/);
+  const at = Date.parse(await made.getAttribute("datetime"));
+  assert.ok(Math.abs(Date.now() - at) < 120000, `made at ${await made.getAttribute("datetime")}`);
   assert.doesNotMatch(await page.content(), new RegExp(token), "the secret is not shown again");
   page.once("dialog", (dialog) => dialog.accept());
   await row.getByRole("button", { name: "Revoke" }).click();

@@ -310,6 +310,18 @@ const wg = (() => {
     }
   }
 
-  document.addEventListener("DOMContentLoaded", () => { localNumbers(); wireForms(); wireNumberBoxes(); reflowTables(); });
+  // Moments the server wrote as "13 min ago" (time[data-ms]) also with their date and
+  // time in the reader's own zone: 13 min ago (24 Dec 2026, 14:02).
+  const moments = new Intl.DateTimeFormat(undefined, { dateStyle: "medium", timeStyle: "short" });
+  function localTimes() {
+    for (const e of document.querySelectorAll("time[data-ms]")) {
+      const at = new Date(Number(e.dataset.ms));
+      if (Number.isNaN(at.getTime())) continue;
+      e.setAttribute("datetime", at.toISOString());
+      e.textContent = `${e.textContent} (${moments.format(at)})`;
+    }
+  }
+
+  document.addEventListener("DOMContentLoaded", () => { localNumbers(); localTimes(); wireForms(); wireNumberBoxes(); reflowTables(); });
   return { api, flash, errorOf, element, pageData, bodyOf, markInvalid, number, readNumber, parseNumber, refusal, uniqueId };
 })();

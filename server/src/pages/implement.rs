@@ -59,7 +59,7 @@ pub(super) struct CatchTestItem {
     pub per_pulse: f64,
     /// Whether it counts toward the product per pulse.
     pub counts: bool,
-    pub made: String,
+    pub made: super::views::When,
 }
 
 /// The measured response time, and the change that makes it the metering delay.

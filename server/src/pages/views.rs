@@ -15,20 +15,33 @@ pub(super) fn script_json(value: &serde_json::Value) -> String {
     value.to_string().replace('<', "\\u003c")
 }
 
-pub(super) fn when(ms: Option<i64>) -> String {
-    match ms {
-        None => "never".into(),
-        Some(ms) => {
-            let age = (db::now_ms() - ms).max(0) / 1000;
-            match age {
-                0..=59 => format!("{age} s ago"),
-                60..=3599 => format!("{} min ago", age / 60),
-                3600..=86_399 => format!("{} h ago", age / 3600),
-                _ => format!("{} days ago", age / 86_400),
-            }
-        }
+/// A moment past, in words (`13 min ago`, `never`), written as a `<time>` that the pages'
+/// script gives the date and time in the reader's own zone beside the words.
+pub(super) fn when(ms: Option<i64>) -> When {
+    When(ms)
+}
+
+/// See [`when`].
+pub(super) struct When(Option<i64>);
+
+impl std::fmt::Display for When {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let Some(ms) = self.0 else {
+            return f.write_str("never");
+        };
+        let age = (db::now_ms() - ms).max(0) / 1000;
+        let words = match age {
+            0..=59 => format!("{age} s ago"),
+            60..=3599 => format!("{} min ago", age / 60),
+            3600..=86_399 => format!("{} h ago", age / 3600),
+            _ => format!("{} days ago", age / 86_400),
+        };
+        write!(f, r#"<time data-ms="{ms}">{words}</time>"#)
     }
 }
+
+/// Digits and fixed words only: nothing in it needs escaping.
+impl askama::filters::HtmlSafe for When {}
 
 /// How long until a moment still to come, in words: `in 5 min`, `in 72 h`, `in 4 days`.
 fn from_now(ms: i64) -> String {
@@ -176,7 +189,7 @@ pub(super) struct DeviceItem {
     pub name: String,
     pub revoked: bool,
     pub online: bool,
-    pub last_seen: String,
+    pub last_seen: When,
 }
 
 impl DeviceItem {
@@ -199,7 +212,7 @@ pub(super) struct JobItem {
     pub archived: bool,
     pub field_id: i64,
     pub device_id: i64,
-    pub started: String,
+    pub started: When,
     /// The field's and the device's names, where a list knows them.
     pub field: String,
     pub device: String,
@@ -318,7 +331,7 @@ pub(super) struct RunLine {
     pub id: i64,
     pub number: usize,
     pub source: String,
-    pub added: String,
+    pub added: When,
     pub poles: usize,
     pub worst: String,
     /// Further from the true distances than slip explains: likely a typing error.
@@ -819,7 +832,7 @@ pub(super) struct UserItem {
     pub password: String,
     /// A one-time password whose time is up: the row says to set a new one.
     pub password_expired: bool,
-    pub added: String,
+    pub added: When,
 }
 
 impl UserItem {
@@ -854,7 +867,7 @@ pub(super) struct TokenItem {
     pub id: i64,
     pub name: String,
     pub revoked: bool,
-    pub added: String,
+    pub added: When,
 }
 
 impl TokenItem {
