@@ -118,14 +118,15 @@ async fn sign_in_checks_its_csrf_cookie_and_a_stale_form_is_refused() {
         response.headers().get("set-cookie").is_none(),
         "no session for a forged form"
     );
-    // The real form does; the one-time password leads to the password page first.
+    // The real form does; the one-time password leads to the password page first, which
+    // then leads on to the page asked for.
     let client = sign_in(&server, "vera", "a-long-password-1").await;
     let response = client
         .get(format!("{}/fields", server.base))
         .send()
         .await
         .expect("answer");
-    assert_eq!(response.headers()["location"], "/password");
+    assert_eq!(response.headers()["location"], "/password?next=/fields");
     // Signing out needs the session's CSRF token.
     let response = client
         .post(format!("{}/logout", server.base))
