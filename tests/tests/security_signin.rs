@@ -255,7 +255,10 @@ async fn every_server_on_one_database_counts_the_same_wrong_guesses_and_takes_th
     // The sign-in page from server A, posted to server B (round robin, no stickiness).
     let (cookie, csrf) = login_form(&client, &a).await;
     let (location, session) = post_form(&client, &b, &cookie, &csrf, PASSWORD, &[]).await;
-    assert_eq!(location, "/password", "signed in on B with A's form");
+    assert_eq!(
+        location, "/password?next=/fields",
+        "signed in on B with A's form"
+    );
     let session = session.expect("a session cookie");
     assert_eq!(whose(&a, &session).await.as_deref(), Some("farmer"));
     // The form, once used on B, is used on A too.
@@ -317,7 +320,7 @@ async fn a_sign_in_form_works_once_and_only_from_this_sites_own_pages() {
         ("sec-fetch-site", "same-origin"),
     ];
     let (location, session) = post_form(&client, &server, &cookie, &csrf, PASSWORD, &own).await;
-    assert_eq!(location, "/password");
+    assert_eq!(location, "/password?next=/fields");
     assert_eq!(
         whose(&server, &session.expect("a session"))
             .await
