@@ -35,6 +35,7 @@ use axum::Json;
 use axum::Router;
 use axum::extract::State;
 use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
 use std::future::Future;
 use std::sync::Arc;
 use std::time::Duration;
@@ -54,7 +55,7 @@ pub fn router(state: AppState) -> Router {
     Router::new()
         .merge(api::router(&state))
         .merge(pages::router(&state))
-        .fallback(pages::not_found)
+        .fallback(not_found)
         .method_not_allowed_fallback(api::method_not_allowed)
         .layer(axum::extract::DefaultBodyLimit::disable())
         .layer(axum::middleware::from_fn(edge::check_origin))
@@ -72,6 +73,15 @@ pub fn router(state: AppState) -> Router {
         ))
         .layer(TraceLayer::new_for_http())
         .with_state(state)
+}
+
+/// The answer to a path nothing serves: a page for a browser, the API's error shape for
+/// everything else.
+async fn not_found(uri: axum::http::Uri, headers: axum::http::HeaderMap) -> Response {
+    match pages::missing_page(&uri, &headers) {
+        Some(page) => page,
+        None => api::not_found().await.into_response(),
+    }
 }
 
 /// The shortest bootstrap token the server takes: it is an administrator's key.

@@ -101,23 +101,21 @@ impl IntoResponse for PageError {
 
 type PageResult = Result<Response, PageError>;
 
-/// The answer to a path nothing serves: a page for a browser (it asks for HTML) outside
-/// the API, the API's error shape for everything else.
-pub(crate) async fn not_found(uri: axum::http::Uri, headers: HeaderMap) -> Response {
+/// The error page for a path nothing serves, when a browser asks it for HTML outside the
+/// API; `None` for everything else (the API's error shape answers it).
+pub(crate) fn missing_page(uri: &axum::http::Uri, headers: &HeaderMap) -> Option<Response> {
     let browser = !uri.path().starts_with("/api/")
         && headers
             .get(header::ACCEPT)
             .and_then(|v| v.to_str().ok())
             .is_some_and(|accept| accept.contains("text/html"));
-    if browser {
+    browser.then(|| {
         PageError(AppError::NotFound(format!(
             "There is no page at {}: the link may be old, or the address mistyped.",
             uri.path()
         )))
         .into_response()
-    } else {
-        crate::api::not_found().await.into_response()
-    }
+    })
 }
 
 fn html(page: impl Template) -> PageResult {
