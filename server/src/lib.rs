@@ -19,6 +19,7 @@ pub(crate) mod error;
 pub(crate) mod extract;
 pub(crate) mod guard;
 pub(crate) mod live;
+pub(crate) mod metrics;
 pub(crate) mod office;
 pub(crate) mod offload;
 pub(crate) mod openapi;

@@ -24,7 +24,7 @@
 
 use crate::error::{AppError, AppResult};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::time::Duration;
 use tokio::sync::{Semaphore, oneshot};
 use wheelgrid_core::cancel::Cancel;
@@ -51,7 +51,21 @@ struct Inner {
     /// One permit a thread: a job holds it from before it is sent until it has ended.
     running: Arc<Semaphore>,
     waiting: AtomicUsize,
+    /// Jobs answered 503 since the start.
+    refused: AtomicU64,
+    workers: usize,
     work: flume::Sender<Work>,
+}
+
+/// How much office work waits and runs, for `/metrics`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Depth {
+    /// Jobs waiting for a thread.
+    pub waiting: usize,
+    /// Jobs on a thread.
+    pub running: usize,
+    /// Jobs answered 503 since the start.
+    pub refused: u64,
 }
 
 impl Offload {
@@ -78,9 +92,21 @@ impl Offload {
             inner: Arc::new(Inner {
                 running: Arc::new(Semaphore::new(workers)),
                 waiting: AtomicUsize::new(0),
+                refused: AtomicU64::new(0),
+                workers,
                 work,
             }),
         })
+    }
+
+    /// How much office work waits and runs.
+    pub(crate) fn depth(&self) -> Depth {
+        let inner = &self.inner;
+        Depth {
+            waiting: inner.waiting.load(Ordering::Relaxed),
+            running: inner.workers - inner.running.available_permits(),
+            refused: inner.refused.load(Ordering::Relaxed),
+        }
     }
 
     /// Runs `f` on an office thread and answers its result; 503 when too much office
@@ -101,13 +127,17 @@ impl Offload {
         let inner = &self.inner;
         if inner.waiting.fetch_add(1, Ordering::AcqRel) >= QUEUE {
             inner.waiting.fetch_sub(1, Ordering::AcqRel);
+            inner.refused.fetch_add(1, Ordering::Relaxed);
             return Err(busy());
         }
         let permit = tokio::time::timeout(WAIT, inner.running.clone().acquire_owned()).await;
         inner.waiting.fetch_sub(1, Ordering::AcqRel);
         let permit = match permit {
             Ok(Ok(p)) => p,
-            _ => return Err(busy()),
+            _ => {
+                inner.refused.fetch_add(1, Ordering::Relaxed);
+                return Err(busy());
+            }
         };
         let cancel = Cancel::new();
         let (tx, rx) = oneshot::channel();

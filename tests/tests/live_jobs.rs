@@ -417,3 +417,102 @@ async fn the_demo_works_a_whole_field_and_again_on_the_same_database() {
         assert!(text.contains("its response time (T50)"), "{text}");
     }
 }
+
+/// One sample of `/metrics`: the value of the line `name` (a metric without labels).
+fn metric(text: &str, name: &str) -> Option<f64> {
+    text.lines()
+        .filter(|l| !l.starts_with('#'))
+        .find_map(|l| l.strip_prefix(name)?.strip_prefix(' ')?.parse().ok())
+}
+
+/// `GET /metrics` as a viewer's API token: its text, after checking the content type.
+async fn scrape(server: &Server, token: &str) -> String {
+    let answer = server
+        .as_token(Method::GET, "/metrics", token)
+        .send()
+        .await
+        .expect("scraped");
+    assert_eq!(answer.status(), StatusCode::OK);
+    let kind = answer.headers()[reqwest::header::CONTENT_TYPE].clone();
+    assert!(
+        kind.to_str()
+            .unwrap()
+            .starts_with("application/openmetrics-text"),
+        "{kind:?}"
+    );
+    answer.text().await.expect("text")
+}
+
+/// Whoever runs a fleet scrapes `/metrics` while a bridge streams: its connection, the
+/// running job, every message stored and acked, the ack latency and commit histograms,
+/// the queues and the disk. Scraping takes a viewer's credential.
+#[tokio::test]
+async fn metrics_are_scraped_while_a_bridge_streams() {
+    let server = Server::start().await;
+    let (status, _) = send(server.anonymous(Method::GET, "/metrics")).await;
+    assert_eq!(status, StatusCode::UNAUTHORIZED);
+    let viewer = server.user_token("prometheus", "viewer").await;
+    let seeded = server.seed_job(0.0).await;
+    let before = scrape(&server, &viewer).await;
+    assert!(before.ends_with("# EOF\n"), "{before}");
+    assert_eq!(metric(&before, "wheelgrid_jobs_running"), Some(1.0));
+    assert_eq!(metric(&before, "wheelgrid_bridges_connected"), Some(0.0));
+    assert_eq!(
+        metric(&before, "wheelgrid_messages_stored_total"),
+        Some(0.0)
+    );
+
+    let spool = tempfile::tempdir().expect("spool");
+    let args = wheelgrid_tests::strip_bridge_args(&server.base, spool.path(), 13, 20.0);
+    let bridge = bridge_command(&seeded.device_token, &args)
+        .spawn()
+        .expect("the bridge starts");
+    let bridge = tokio::spawn(bridge.wait_with_output());
+    let mut streaming = String::new();
+    let seen = wheelgrid_tests::eventually(Duration::from_secs(30), async || {
+        streaming = scrape(&server, &viewer).await;
+        metric(&streaming, "wheelgrid_bridges_connected") == Some(1.0)
+            && metric(&streaming, "wheelgrid_acks_total").is_some_and(|n| n > 0.0)
+    })
+    .await;
+    assert!(seen, "a streaming bridge shows in:\n{streaming}");
+    assert!(!bridge.is_finished(), "scraped while the bridge streamed");
+    wheelgrid_tests::bridge_finished(bridge).await;
+
+    let after = scrape(&server, &viewer).await;
+    let sent = wheelgrid_tests::message_count(wheelgrid_tests::strip_drive(13)) as f64;
+    assert_eq!(
+        metric(&after, "wheelgrid_messages_stored_total"),
+        Some(sent),
+        "every message the bridge sent, stored once:\n{after}"
+    );
+    let acked = metric(&after, "wheelgrid_ack_latency_seconds_count").expect("ack latency");
+    assert!(acked >= sent, "each message's ack timed: {acked} of {sent}");
+    let inf = metric(&after, "wheelgrid_ack_latency_seconds_bucket{le=\"+Inf\"}");
+    assert_eq!(inf, Some(acked));
+    let under_a_second = metric(&after, "wheelgrid_ack_latency_seconds_bucket{le=\"1.0\"}");
+    assert!(under_a_second.is_some_and(|n| n > 0.0), "{after}");
+    let commits = metric(&after, "wheelgrid_commit_seconds_count").expect("commits");
+    assert!(
+        commits >= 1.0 && commits <= sent,
+        "{commits} commits for {sent}"
+    );
+    assert!(metric(&after, "wheelgrid_acks_total").is_some_and(|n| n >= 1.0));
+    assert_eq!(metric(&after, "wheelgrid_commits_failed_total"), Some(0.0));
+    assert!(metric(&after, "wheelgrid_database_size_bytes").is_some_and(|b| b > 0.0));
+    assert!(metric(&after, "wheelgrid_storage_free_bytes").is_some_and(|b| b > 0.0));
+    assert_eq!(
+        metric(&after, "wheelgrid_storage_floor_bytes"),
+        Some(256.0 * 1024.0 * 1024.0)
+    );
+    assert_eq!(metric(&after, "wheelgrid_storage_full"), Some(0.0));
+    assert_eq!(metric(&after, "wheelgrid_office_queue_depth"), Some(0.0));
+    let gone = wheelgrid_tests::eventually(Duration::from_secs(10), async || {
+        metric(
+            &scrape(&server, &viewer).await,
+            "wheelgrid_bridges_connected",
+        ) == Some(0.0)
+    })
+    .await;
+    assert!(gone, "the bridge's connection closed");
+}

@@ -106,6 +106,7 @@ macro_rules! route {
 /// Every route of the API.
 pub(crate) const ROUTES: &[Route] = &[
     route!(GET "/healthz" => crate::health, Access::Public, "server", "200 once the database is ready", None, 200, Some("Health")),
+    route!(GET "/metrics" => crate::metrics::serve, VIEW, "server", "Bridges, acks, ack latency, commits, queues and storage in the Prometheus text format (OpenMetrics 1.0), for a fleet's monitoring (docs/deploy.md)", None, 200, None),
     route!(GET "/api/v1/openapi.json" => crate::openapi::serve, Access::Public, "server", "This document", None, 200, None),
     route!(POST "/api/v1/session" => users::login, Access::Public, "users", "Sign in; sets the session cookie", Some("Login"), 200, Some("Session")),
     route!(DELETE "/api/v1/session" => users::logout, Access::Anyone, "users", "Sign out", None, 204, None),

@@ -534,6 +534,26 @@ impl Db {
         Ok(())
     }
 
+    /// The database's size on disk: on SQLite the file and its WAL, on PostgreSQL
+    /// `pg_database_size`.
+    pub async fn size_bytes(&self) -> sqlx::Result<u64> {
+        match &self.backend {
+            Backend::Sqlite { file, .. } => {
+                let mut wal = file.clone().into_os_string();
+                wal.push("-wal");
+                let len = |p: &std::path::Path| std::fs::metadata(p).map_or(0, |m| m.len());
+                Ok(len(file) + len(std::path::Path::new(&wal)))
+            }
+            Backend::Postgres { pool, .. } => {
+                let (bytes,): (i64,) =
+                    sqlx::query_as("SELECT pg_database_size(current_database())")
+                        .fetch_one(pool)
+                        .await?;
+                Ok(u64::try_from(bytes).unwrap_or(0))
+            }
+        }
+    }
+
     /// Answers once the database does.
     pub async fn ping(&self) -> sqlx::Result<()> {
         sqlx::query("SELECT 1").execute(&self.read).await?;

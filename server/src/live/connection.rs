@@ -303,6 +303,9 @@ impl Connection {
         while let Some(action) = self.session.poll_action() {
             match action {
                 Action::Send(message) => {
+                    if matches!(message, ServerMessage::Ack { .. }) {
+                        self.hub.metrics.acks.inc();
+                    }
                     if self.out.try_send(Outbound::Message(message)).is_err() {
                         // The bridge does not read what it is sent.
                         return Some(Close::GoingAway);
@@ -319,6 +322,7 @@ impl Connection {
                         link: self.link.clone(),
                         entry,
                         fresh,
+                        queued: std::time::Instant::now(),
                     };
                     // The queue's bound is the backpressure: a bridge waits here.
                     if self.hub.requests().send_async(request).await.is_err() {

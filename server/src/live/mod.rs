@@ -484,6 +484,17 @@ pub struct Hub {
     /// The epoch, ms since the Unix epoch.
     epoch_wall_ms: i64,
     storage_full: AtomicBool,
+    /// What the live path counts, for `/metrics`.
+    pub(crate) metrics: crate::metrics::Metrics,
+}
+
+/// How much is live on this server, for `/metrics`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct LiveCounts {
+    /// Bridge connections open.
+    pub connected: usize,
+    /// Jobs running.
+    pub jobs: usize,
 }
 
 /// A device's connection status.
@@ -551,6 +562,16 @@ impl Hub {
             epoch: Instant::now(),
             epoch_wall_ms: crate::db::now_ms(),
             storage_full: AtomicBool::new(false),
+            metrics: crate::metrics::Metrics::default(),
+        }
+    }
+
+    /// How many connections and running jobs this server has.
+    pub(crate) fn counts(&self) -> LiveCounts {
+        let shared = lock(&self.shared);
+        LiveCounts {
+            connected: shared.connections.len(),
+            jobs: shared.jobs.len(),
         }
     }
 

@@ -67,6 +67,7 @@ impl Engine {
         let mut answers = Answers::default();
         let mut entries: Vec<NewEntry> = Vec::with_capacity(batch.len());
         let mut sources: Vec<(Arc<Link>, bool)> = Vec::with_capacity(batch.len());
+        let mut queued: Vec<Instant> = Vec::with_capacity(batch.len());
         for request in batch {
             match request {
                 Request::Warn {
@@ -78,7 +79,13 @@ impl Engine {
                     code,
                     message,
                 }),
-                Request::Log { link, entry, fresh } => {
+                Request::Log {
+                    link,
+                    entry,
+                    fresh,
+                    queued: at,
+                } => {
+                    queued.push(at);
                     if !self.serves(entry.device_id) {
                         // Given up to another server: the bridge resends there.
                         answers.of(&link).close = Some(Close::Replaced);
@@ -100,6 +107,7 @@ impl Engine {
                             continue;
                         };
                         if seq <= boot.last_seq {
+                            self.hub.metrics.resent.inc();
                             let answer = answers.of(&link);
                             answer.committed = answer.committed.max(boot.last_seq);
                             continue;
@@ -113,12 +121,13 @@ impl Engine {
             }
         }
         if entries.is_empty() && self.warnings.is_empty() {
-            deliver(answers);
+            self.deliver(answers, &queued);
             return;
         }
         let storing = Instant::now();
         let stored = self.db.append(&entries, &self.warnings);
         let took = storing.elapsed();
+        self.hub.metrics.commit.observe(took);
         if took > SLOW_COMMIT {
             tracing::warn!(
                 entries = entries.len(),
@@ -128,6 +137,7 @@ impl Engine {
         }
         match stored {
             Ok(ids) => {
+                self.hub.metrics.stored.inc_by(entries.len() as u64);
                 self.warnings.clear();
                 let mut touched = Touched::default();
                 for ((entry, id), (link, fresh)) in entries.iter().zip(ids).zip(&sources) {
@@ -148,6 +158,7 @@ impl Engine {
             }
             Err(e) => {
                 tracing::error!(error = %e, entries = entries.len(), "storing log entries failed");
+                self.hub.metrics.failed_commits.inc();
                 self.warnings.clear();
                 for (entry, (link, _)) in entries.iter().zip(&sources) {
                     // What the boots remember of this batch is not stored: forget them, so
@@ -159,7 +170,20 @@ impl Engine {
                 }
             }
         }
+        self.deliver(answers, &queued);
+    }
+
+    /// Leaves each connection its part of a batch's answer and wakes it; counts how long
+    /// each message, `queued` at those instants, waited for it.
+    fn deliver(&self, answers: Answers, queued: &[Instant]) {
         deliver(answers);
+        let now = Instant::now();
+        for at in queued {
+            self.hub
+                .metrics
+                .ack_latency
+                .observe(now.saturating_duration_since(*at));
+        }
     }
 }
 

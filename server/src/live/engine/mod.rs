@@ -74,6 +74,8 @@ pub enum Request {
         entry: NewEntry,
         /// Whether it arrived in time to command the controller (not from a backlog).
         fresh: bool,
+        /// When it was queued here, for the ack latency of `/metrics`.
+        queued: Instant,
     },
     /// Record a warning about a device, with the next batch.
     Warn {

@@ -211,6 +211,7 @@ impl Bench {
                 link: link.clone(),
                 entry: sample(self.device_id, boot, seq),
                 fresh: true,
+                queued: std::time::Instant::now(),
             })
             .collect();
         self.engine.store(self.now, batch);
