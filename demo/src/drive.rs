@@ -145,8 +145,10 @@ pub(crate) async fn follow(api: &Api, job_id: i64, drive: &Drive) -> anyhow::Res
         let pass = state["pass"].as_u64().unwrap_or(0);
         if pass != last_pass && state["phase"] == "applying" {
             last_pass = pass;
+            // Counted from 1, as the pages count passes (the API counts from 0).
             println!(
-                "  pass {pass:>2} {:<7} column {}: {:.2} ha, {:.1} kg so far",
+                "  pass {:>2} {:<7} column {}: {:.2} ha, {:.1} kg so far",
+                pass + 1,
                 state["direction"].as_str().unwrap_or(""),
                 state["n"].as_u64().unwrap_or(0),
                 state["area_ha"].as_f64().unwrap_or(0.0),

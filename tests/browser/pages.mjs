@@ -398,7 +398,30 @@ await step("the live map fits the field, zooms, numbers its cells and names the 
   assert.match(await tip.textContent(), /^Cell \(1, 1\) · prescribed 101\.0 kg\/ha · applied [\d.,]+ kg\/ha over [\d.,]+ ha$/);
   await page.locator("#legend").getByText("worked").waitFor();
   await page.locator("#bearing", { hasText: "the rows bear 12.5° from north" }).waitFor();
+  // Cell (1, 1) is worked, and its rate's colour shows between the worked area's lines.
+  const patch = await map.evaluate((c, [x, y]) => {
+    const k = c.width / c.getBoundingClientRect().width;
+    const d = c.getContext("2d").getImageData(Math.round((x - 6) * k), Math.round((y - 6) * k), Math.round(12 * k), Math.round(12 * k)).data;
+    let rate = 0, lines = 0, n = 0;
+    for (let i = 0; i < d.length; i += 4) {
+      n++;
+      if (d[i + 1] > d[i + 2] + 20) rate++;
+      if (d[i + 2] > d[i] + 40 && d[i + 2] > d[i + 1] + 20) lines++;
+    }
+    return { rate, lines, n };
+  }, [box.width / 2 - 4, box.height - 30]);
+  assert.ok(patch.lines > 0 && patch.rate > patch.n * 0.3, `the worked cell (1, 1) shows its rate between the lines: ${JSON.stringify(patch)}`);
   await page.screenshot({ path: `${SHOTS}/live-map.png`, fullPage: true });
+  // On an office screen the whole field, its start edge and the legend are in view.
+  await page.setViewportSize({ width: 1440, height: 900 });
+  await page.reload();
+  await page.locator("#legend").getByText("worked").waitFor();
+  for (const id of ["#live-map", "#legend"]) {
+    const b = await page.locator(id).boundingBox();
+    assert.ok(b.y + b.height <= 900, `${id} ends ${Math.round(b.y + b.height)} px down a 1440 x 900 screen`);
+  }
+  await page.screenshot({ path: `${SHOTS}/live-map-1440x900.png` });
+  await page.setViewportSize({ width: 1280, height: 800 });
   await page.goto(`${BASE}/`);
   assert.match(await page.locator(`.progress[data-job="${LIVE_JOB}"]`).textContent(), /^pass \d+, \w+ · \d+ of 14 cells · \d+\.\d{3} ha · \d+\.\d kg$/);
 });
@@ -488,7 +511,7 @@ await step("an implement's sections are typed in one box, and a boom's live map 
     await page.locator("#sections", { hasText: /^1: 110\.0 · 2: 110\.0 · 3: 120\.0$/ }).waitFor({ timeout: 40000 });
     await page.locator("#live-map[data-sections='on on on']").waitFor();
     // The pass ends at 100 m: its record is the sections'.
-    await page.locator("#pass", { hasText: /^1 / }).waitFor({ timeout: 40000 });
+    await page.locator("#pass", { hasText: /^2 / }).waitFor({ timeout: 40000 });
   } finally {
     bridge.kill();
   }
@@ -541,9 +564,9 @@ await step("pressing pass end on the cab page changes the pass", async () => {
   await cab.screenshot({ path: `${SHOTS}/cab-390x844.png` });
   const place = await next.boundingBox();
   await next.click();
-  await cab.locator("#pass", { hasText: "0 (forward)" }).waitFor();
+  await cab.locator("#pass", { hasText: "1 (forward)" }).waitFor();
   await cab.locator("#cell", { hasText: "(1, 1)" }).waitFor();
-  await cab.locator("#press", { hasText: "Pass start confirmed — pass 0" }).waitFor();
+  await cab.locator("#press", { hasText: "Pass start confirmed — pass 1" }).waitFor();
   // In the pass the same key, in the same place, is Pass end; Pause and Resume are one key.
   await cab.locator("#next-key:enabled", { hasText: "Pass end" }).waitFor();
   assert.deepEqual(await next.boundingBox(), place, "the key did not move");
@@ -559,8 +582,8 @@ await step("pressing pass end on the cab page changes the pass", async () => {
   await cab.locator("#press", { hasText: "Pass end — sending…" }).waitFor();
   assert.equal(await cab.getByRole("button", { name: "Pass end" }).getAttribute("data-press"), "sending");
   await cabShot("pending");
-  await cab.locator("#press", { hasText: "Pass end confirmed — pass 1" }).waitFor();
-  await cab.locator("#pass", { hasText: "1 (reverse)" }).waitFor();
+  await cab.locator("#press", { hasText: "Pass end confirmed — pass 1 done, pass 2 next" }).waitFor();
+  await cab.locator("#pass", { hasText: "2 (reverse)" }).waitFor();
   await cab.locator("#next-key:enabled", { hasText: "Pass start" }).waitFor();
   assert.equal(await next.getAttribute("data-press"), null);
   const fits = await cab.evaluate(() => document.documentElement.scrollHeight <= innerHeight && document.documentElement.scrollWidth <= innerWidth);
@@ -582,7 +605,7 @@ await step("cab presses made with the link down wait in order, say so, and count
   assert.equal(await isStale(), true, "the figures are marked old");
   await cabShot("unreachable");
   link.mend();
-  await cab.locator("#press", { hasText: "Pass end confirmed — pass 2" }).waitFor();
+  await cab.locator("#press", { hasText: "Pass end confirmed — pass 2 done, pass 3 next" }).waitFor();
   await cab.locator("#feed", { hasText: /^Live$/ }).waitFor();
   assert.equal(await isStale(), false);
   const after = await cabJob();
@@ -593,7 +616,7 @@ await step("cab presses made with the link down wait in order, say so, and count
 
 await step("a cab press whose answer is lost is sent again with its id and applied once", async () => {
   await cab.getByRole("button", { name: "Pass start" }).click();
-  await cab.locator("#press", { hasText: "Pass start confirmed — pass 2" }).waitFor();
+  await cab.locator("#press", { hasText: "Pass start confirmed — pass 3" }).waitFor();
   const before = await cabJob();
   const sent = [];
   await cab.route(keysUrl, async (route) => {
@@ -602,7 +625,7 @@ await step("a cab press whose answer is lost is sent again with its id and appli
     if (sent.length === 1) { await route.fetch(); await route.abort(); } else await route.continue();
   });
   await cab.getByRole("button", { name: "Pass end" }).click();
-  await cab.locator("#press", { hasText: "Pass end confirmed — pass 3" }).waitFor();
+  await cab.locator("#press", { hasText: "Pass end confirmed — pass 3 done, pass 4 next" }).waitFor();
   await cab.unroute(keysUrl);
   assert.equal(sent.length, 2, JSON.stringify(sent));
   assert.equal(sent[1].id, sent[0].id, "the retry carries the first attempt's id");
@@ -637,10 +660,38 @@ await step("the cab keys fit a phone on its side", async () => {
   // Keys pressed on its side work as upright.
   const pass = (await cabJob()).pass;
   await cab.locator("#next-key:enabled", { hasText: "Pass start" }).click();
-  await cab.locator("#press", { hasText: `Pass start confirmed — pass ${pass}` }).waitFor();
+  await cab.locator("#press", { hasText: `Pass start confirmed — pass ${pass + 1}` }).waitFor();
   await cab.locator("#next-key:enabled", { hasText: "Pass end" }).click();
-  await cab.locator("#press", { hasText: `Pass end confirmed — pass ${pass + 1}` }).waitFor();
+  await cab.locator("#press", { hasText: `Pass end confirmed — pass ${pass + 1} done, pass ${pass + 2} next` }).waitFor();
   await cab.setViewportSize({ width: 390, height: 844 });
+});
+
+await step("where the browser cannot keep the screen on (plain http), the cab page says so loudly and links to setting up https", async () => {
+  const context = await browser.newContext({ viewport: { width: 390, height: 844 }, isMobile: true, hasTouch: true, storageState: await phone.storageState() });
+  // What a cab page from a farm PC on plain http sees: no secure context, no screen wake lock.
+  await context.addInitScript(() => {
+    delete Navigator.prototype.wakeLock;
+    Object.defineProperty(window, "isSecureContext", { get: () => false });
+  });
+  const plain = await context.newPage();
+  await plain.goto(`${BASE}/jobs/${CAB_JOB}/cab`);
+  const awake = plain.locator('#awake[data-kind="sleeps"]');
+  await awake.waitFor();
+  assert.equal(await awake.textContent(), "The screen will sleep (plain http): set its timeout to never, or serve https.");
+  assert.equal(await awake.evaluate((e) => getComputedStyle(e).fontWeight), "700", "said in bold, in the warnings' red");
+  for (const [width, height] of [[390, 844], [844, 390]]) {
+    await plain.setViewportSize({ width, height });
+    const fits = await plain.evaluate(() => document.documentElement.scrollHeight <= innerHeight && document.documentElement.scrollWidth <= innerWidth);
+    assert.ok(fits, `the cab page still fits ${width} x ${height} without scrolling`);
+    const box = await awake.boundingBox();
+    assert.ok(box.y + box.height <= height, `the warning is in view at ${width} x ${height}: ${JSON.stringify(box)}`);
+  }
+  await plain.screenshot({ path: `${SHOTS}/cab-plain-http.png` });
+  await awake.getByRole("link", { name: "serve https" }).click();
+  await plain.waitForURL(`${BASE}/help/https`);
+  await plain.getByRole("heading", { name: "Keeping the cab's screen on: https" }).waitFor();
+  await plain.getByText("--tls-cert cert.pem --tls-key key.pem").waitFor();
+  await context.close();
 });
 
 await step("every warning reads as a sentence on the cab page and the live map: what happened, where, what to do", async () => {
@@ -667,9 +718,9 @@ await step("every warning reads as a sentence on the cab page and the live map: 
     assert.doesNotMatch(sentence, /_|undefined|NaN/, sentence);
     assert.match(sentence, /^[A-Z].*[.?]$/, sentence);
   }
-  assert.equal(said[7], "Marker ignored in pass 3: you were at 88 m by the count, and the nearest mark is at 100 m, 12 m away. Press Marker as you pass a mark; if you were at one, the slip correction is off.");
-  assert.equal(said[9], "Pass 0 measured 425 m, and the row is 300 m: was Pass end pressed late? If not, the wheel slipped more than the calibration says.");
-  assert.match(said[11], /^In pass 2, section 2, from 40 m to 62 m, the meter put out 118\.0 kg\/ha where 150\.0 was commanded: less than commanded\./);
+  assert.equal(said[7], "Marker ignored in pass 4: you were at 88 m by the count, and the nearest mark is at 100 m, 12 m away. Press Marker as you pass a mark; if you were at one, the slip correction is off.");
+  assert.equal(said[9], "Pass 1 measured 425 m, and the row is 300 m: was Pass end pressed late? If not, the wheel slipped more than the calibration says.");
+  assert.match(said[11], /^In pass 3, section 2, from 40 m to 62 m, the meter put out 118\.0 kg\/ha where 150\.0 was commanded: less than commanded\./);
   // The job's own: a key that does not fit is said as a sentence on both pages.
   const state = await cabJob();
   const key = state.phase === "applying" ? "resume" : "pause";
@@ -728,7 +779,7 @@ await step("cab presses made in a dead spot count where they were pressed, and t
     for (let i = 0; i < 100 && !holds; i++) await new Promise((r) => setTimeout(r, 100));
     assert.ok(holds, "the bridge holds the job");
     await dip.getByRole("button", { name: "Pass start" }).click();
-    await dip.locator("#press", { hasText: "Pass start confirmed — pass 0" }).waitFor();
+    await dip.locator("#press", { hasText: "Pass start confirmed — pass 1" }).waitFor();
     go = now();
     await dip.locator("#bridge", { hasText: "bridge online" }).waitFor();
     // 13 s on the phone's link goes: from here on the page hears nothing, says so, and
@@ -747,7 +798,7 @@ await step("cab presses made in a dead spot count where they were pressed, and t
     // 40 s after it went, the link is back: both are sent, in order, with when they were made.
     await at(53);
     link.mend();
-    const confirmed = dip.locator("#press", { hasText: /^Pass start confirmed — pass 1; it reached the job \d+ s late, \d+ m on, and counts where you pressed it$/ });
+    const confirmed = dip.locator("#press", { hasText: /^Pass start confirmed — pass 2; it reached the job \d+ s late, \d+ m on, and counts where you pressed it$/ });
     await confirmed.waitFor({ timeout: 15000 });
     const words = await confirmed.textContent();
     await dip.screenshot({ path: `${SHOTS}/cab-dead-spot-confirmed.png` });
@@ -772,7 +823,7 @@ await step("cab presses made in a dead spot count where they were pressed, and t
     // Drive pass 1 to its end, press Pass end with the link up, and read the record.
     await at((2 * ROW + TURN) / SPEED + 0.5);
     await dip.getByRole("button", { name: "Pass end" }).click();
-    await dip.locator("#press", { hasText: "Pass end confirmed — pass 2" }).waitFor();
+    await dip.locator("#press", { hasText: "Pass end confirmed — pass 2 done, pass 3 next" }).waitFor();
     const stays = await dip.evaluate(async (id) => (await fetch(`/api/v1/jobs/${id}/as-applied`)).json(), DIP_JOB);
     const pass0 = stays.filter((s) => s.pass === 0), pass1 = stays.filter((s) => s.pass === 1);
     const end0 = Math.max(...pass0.map((s) => s.to_m));
@@ -1086,7 +1137,7 @@ await step("axe-core finds no serious or critical accessibility problem on any p
   const field = new URL(fieldUrl).pathname;
   const implement = await page.evaluate(async () => (await (await fetch("/api/v1/implements")).json())[0].id);
   const paths = ["/", "/fields", "/fields/new", field, `${field}/edit`, "/implements", `/implements/${implement}`, "/devices",
-    "/calibrations", new URL(calibrationUrl).pathname, "/jobs", `/jobs/${LIVE_JOB}`, `/jobs/${LIVE_JOB}/report`, "/tokens", "/password", "/nope"];
+    "/calibrations", new URL(calibrationUrl).pathname, "/jobs", `/jobs/${LIVE_JOB}`, `/jobs/${LIVE_JOB}/report`, "/tokens", "/password", "/help/https", "/nope"];
   const found = [];
   for (const path of paths) found.push(...await axeScan(page, path));
   for (const path of ["/users", "/devices"]) found.push(...await axeScan(admin, path));

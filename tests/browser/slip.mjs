@@ -55,13 +55,13 @@ try {
   const learned = page.locator("#coefficient", { hasText: "the slip learned at this place" });
   await learned.waitFor({ timeout: 60_000 });
   const during = await learned.textContent();
-  assert.match(during, /^\d+\.\d{2} %: the slip learned at this place, from pass 0$/);
+  assert.match(during, /^\d+\.\d{2} %: the slip learned at this place, from pass 1$/);
   assert.equal(await ended, 0, "the bridge drove both passes");
 
   // Both passes measured: the band's colours are the view's profile, bin by bin.
   const view = await page.evaluate(async (id) => (await fetch(`/api/v1/jobs/${id}`)).json(), JOB);
   assert.deepEqual(view.slip_profile.passes, [0, 1]);
-  await page.waitForFunction((passes) => document.getElementById("slip-legend").getAttribute("aria-label")?.endsWith(passes), "passes 0–1");
+  await page.waitForFunction((passes) => document.getElementById("slip-legend").getAttribute("aria-label")?.endsWith(passes), "passes 1–2");
   const band = await page.evaluate((profile) => {
     const canvas = document.getElementById("live-map");
     const [a, b] = canvas.dataset.slipProbe.split(",").map(Number);

@@ -291,7 +291,7 @@ async fn the_report_draws_the_slip_learned_and_says_how_far_the_record_moved() {
     println!("{words}");
     assert!(
         words.starts_with(&format!(
-            "Learned from passes 0–1, in 10 m stretches from the start edge: {:.2} % to {:.2} % (what the job corrects pass 2 with",
+            "Learned from passes 1–2, in 10 m stretches from the start edge: {:.2} % to {:.2} % (what the job corrects pass 3 with",
             lo * 100.0,
             hi * 100.0
         )),

@@ -244,6 +244,9 @@ const wg = (() => {
     return node ? JSON.parse(node.textContent) : {};
   }
 
+  // A pass as people count it: the API counts passes from 0, the pages from 1.
+  const passNumber = (index) => index + 1;
+
   // Numbers as the reader's locale writes them (26.12 or 26,12), with `digits` decimals.
   const formats = new Map();
   function number(v, digits = 1) {
@@ -323,5 +326,5 @@ const wg = (() => {
   }
 
   document.addEventListener("DOMContentLoaded", () => { localNumbers(); localTimes(); wireForms(); wireNumberBoxes(); reflowTables(); });
-  return { api, flash, errorOf, element, pageData, bodyOf, markInvalid, number, readNumber, parseNumber, refusal, uniqueId };
+  return { api, flash, errorOf, element, pageData, bodyOf, markInvalid, number, passNumber, readNumber, parseNumber, refusal, uniqueId };
 })();

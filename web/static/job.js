@@ -78,7 +78,7 @@ document.addEventListener("DOMContentLoaded", () => {
     text("cell", cell);
     text("rate", state.applying ? `${wg.number(state.rate)} ${state.unit}` : "not applying");
     text("phase", { waiting: "at the headland, waiting", applying: "applying", paused: "paused", turning: "turning", finished: "finished" }[state.phase] || state.phase);
-    text("pass", `${state.pass} (${state.direction})`);
+    text("pass", `${wg.passNumber(state.pass)} (${state.direction})`);
     text("distance", `${wg.number(state.distance_m)} m`);
     text("raw", `${wg.number(state.raw_distance_m)} m`);
     text("speed", `${wg.number(state.speed_m_s, 2)} m/s`);
@@ -110,7 +110,7 @@ document.addEventListener("DOMContentLoaded", () => {
     if (list) {
       const alarm = stopped ? [wg.element("li", {
         class: "alarm", id: "meter-alarm", role: "alert",
-        text: `Meter stopped: no product is going out (pass ${stopped.latest.pass}, since ${wg.number(stopped.latest.from_m)} m). Check the hopper and the metering drive.`,
+        text: `Meter stopped: no product is going out (pass ${wg.passNumber(stopped.latest.pass)}, since ${wg.number(stopped.latest.from_m)} m). Check the hopper and the metering drive.`,
       })] : [];
       // What holds now first: it is what the driver can still act on.
       const ordered = [...state.warnings].sort((a, b) => Number(b.active) - Number(a.active));
@@ -149,13 +149,15 @@ document.addEventListener("DOMContentLoaded", () => {
     wgMap.legend(document.getElementById("legend"), data.rates, data.unit, true);
     const bearing = document.getElementById("bearing");
     if (bearing && data.origin) bearing.textContent = `North is up the arrow; the rows bear ${wg.number(data.origin.bearing_deg)}° from north.`;
+    wgMap.fitWindow(mapCanvas, mapCanvas.closest("figure").querySelector("figcaption"));
 
     const drawWorked = () => {
       const ctx = worked.getContext("2d");
       ctx.clearRect(0, 0, worked.width, worked.height);
       const held = wgMap.hatch(worked);
-      // "prescribed": the grid's colours show through the worked stretches; "commanded"
-      // and "measured": each stretch in the colour of that rate, on the same scale.
+      const lines = wgMap.worked(worked);
+      // "prescribed": the grid's colours show between the worked stretches' lines;
+      // "commanded" and "measured": each stretch in the colour of that rate, on the same scale.
       const colouring = document.getElementById("colouring")?.value || "prescribed";
       const { min, max } = wgMap.rateRange(data.rates);
       for (const s of stays) {
@@ -163,7 +165,7 @@ document.addEventListener("DOMContentLoaded", () => {
         const [from, to] = placed(s);
         const shape = wgMap.swath(v, s.pass, direction(s.pass), from, to, data.working_width_m, part);
         const rate = colouring === "measured" ? s.measured_rate : colouring === "commanded" ? s.rate : undefined;
-        const fill = rate === undefined ? wgMap.WORKED : wgMap.colour((rate - min) / (max - min || 1));
+        const fill = rate === undefined ? lines : wgMap.colour((rate - min) / (max - min || 1));
         wgMap.fillShape(worked, v, shape, s.commanded === false ? held : fill);
       }
       mapCanvas.dataset.colouring = colouring;
@@ -281,7 +283,7 @@ document.addEventListener("DOMContentLoaded", () => {
         const shape = wgMap.swath(v, s.pass, direction(s.pass), from, to, data.working_width_m, wgMap.sectionPart(data.sections, s.section));
         wgMap.fillShape(reportCanvas, v, shape, wgMap.colour((s.rate - min) / (max - min || 1)), "rgba(0,0,0,.5)");
         if (s.commanded === false) wgMap.fillShape(reportCanvas, v, shape, held);
-        const row = wg.element("tr", { class: s.commanded === false ? "off" : "" }, ...[s.pass, s.m, s.n, wg.number(s.from_m), wg.number(s.to_m), s.placed_from_m === undefined ? "–" : `${wg.number(from)}–${wg.number(to)}`, wg.number(s.area_ha, 4), wg.number(s.rate), wg.number(s.amount_kg, 2), s.measured_kg === undefined ? "–" : wg.number(s.measured_kg, 2), s.measured_rate === undefined ? "–" : wg.number(s.measured_rate), s.section === undefined ? "–" : s.section + 1, s.commanded === false ? "no: the rate it held" : "yes"]
+        const row = wg.element("tr", { class: s.commanded === false ? "off" : "" }, ...[wg.passNumber(s.pass), s.m, s.n, wg.number(s.from_m), wg.number(s.to_m), s.placed_from_m === undefined ? "–" : `${wg.number(from)}–${wg.number(to)}`, wg.number(s.area_ha, 4), wg.number(s.rate), wg.number(s.amount_kg, 2), s.measured_kg === undefined ? "–" : wg.number(s.measured_kg, 2), s.measured_rate === undefined ? "–" : wg.number(s.measured_rate), s.section === undefined ? "–" : s.section + 1, s.commanded === false ? "no: the rate it held" : "yes"]
           .map((x) => wg.element("td", { text: String(x) })));
         body.append(row);
       }
@@ -507,7 +509,10 @@ document.addEventListener("DOMContentLoaded", () => {
   const confirmedWords = (press, view) => {
     const p = view.press;
     if (p && p.outcome === "ignored") return { kind: "error", text: `${label(press.key)} reached the job but was not used: ${p.reason}` };
-    const base = `${label(press.key)} confirmed — pass ${view.pass}`;
+    // After Pass end the job is in the next pass already.
+    const pass = wg.passNumber(view.pass);
+    const where = press.key === "pass_end" ? `pass ${pass - 1} done, pass ${pass} next` : `pass ${pass}`;
+    const base = `${label(press.key)} confirmed — ${where}`;
     if (!p || (p.late_s < 1 && p.late_m < 0.5)) return { kind: "ok", text: base };
     return { kind: "ok", text: `${base}; it reached the job ${wg.number(p.late_s, 0)} s late, ${wg.number(p.late_m, 0)} m on, and counts where you pressed it` };
   };
@@ -669,16 +674,23 @@ document.addEventListener("DOMContentLoaded", () => {
   const awake = document.getElementById("awake");
   async function keepAwake() {
     if (!awake || over === "finished" || document.visibilityState !== "visible") return;
+    // Said so that a driver cannot miss it, with the way to https one link away.
+    const sleeps = (why) => {
+      awake.replaceChildren(`The screen will sleep (${why}): set its timeout to never, or `,
+        wg.element("a", { href: "/help/https", text: "serve https" }), ".");
+      awake.dataset.kind = "sleeps";
+    };
     if (!("wakeLock" in navigator)) {
-      awake.textContent = "This browser cannot keep the screen on here (it needs https): set the phone's screen timeout to never for the job.";
+      sleeps(window.isSecureContext ? "this browser cannot keep it on" : "plain http");
       return;
     }
     try {
       wakeLock = await navigator.wakeLock.request("screen");
       awake.textContent = "The screen stays on while the job runs.";
+      awake.dataset.kind = "on";
       wakeLock.addEventListener("release", () => { wakeLock = null; });
     } catch (e) {
-      awake.textContent = `The screen may sleep: ${e.message}`;
+      sleeps(`the browser refused: ${e.message}`);
     }
   }
   if (awake) {

@@ -7,8 +7,11 @@ const wgMap = (() => {
   // A colour ramp from pale yellow-green (low) to dark green-blue (high), readable in
   // grey for colour-blind users because its lightness falls steadily.
   const RAMP = [[255, 255, 204], [194, 230, 153], [120, 198, 121], [49, 163, 84], [0, 104, 55], [0, 69, 41]];
-  // What is drawn over the rates: the worked area and the implement.
-  const WORKED = "rgba(33,44,140,.55)";
+  // What is drawn over the rates: the worked area (thin blue lines, so the rates show
+  // between them: a veil hid them, and a finished job was one blue-grey block) and the
+  // implement.
+  const WORKED_INK = "rgb(33,44,140)";
+  const WORKED_KEY = `repeating-linear-gradient(-45deg, ${WORKED_INK} 0 2px, transparent 2px 6px)`;
   const IMPLEMENT = "#e8590c";
   // The reference marks along the rows.
   const MARK = "#7b2d8e";
@@ -210,7 +213,7 @@ const wgMap = (() => {
         swatch.style.background = fill; // through the CSSOM: the policy allows no inline style attribute
         return wg.element("span", { class: "key" }, swatch, words);
       };
-      node.append(key(WORKED, "worked"), key(HELD_KEY, "not commanded (the rate the controller held)"), key(IMPLEMENT, "implement"));
+      node.append(key(WORKED_KEY, "worked"), key(HELD_KEY, "not commanded (the rate the controller held)"), key(IMPLEMENT, "implement"));
     }
     node.setAttribute("aria-label", `Prescribed rates from ${min} to ${max} ${unit}`);
   }
@@ -243,6 +246,33 @@ const wgMap = (() => {
     t.moveTo(6, 10); t.lineTo(10, 6);
     t.stroke();
     return canvas.getContext("2d").createPattern(tile, "repeat");
+  }
+
+  // The worked area's lines, as a fill for `canvas`.
+  function worked(canvas) {
+    const tile = Object.assign(document.createElement("canvas"), { width: 6, height: 6 });
+    const t = tile.getContext("2d");
+    t.strokeStyle = WORKED_INK;
+    t.lineWidth = 1.5;
+    t.beginPath();
+    t.moveTo(0, 0); t.lineTo(6, 6);
+    t.moveTo(-3, 3); t.lineTo(3, 9);
+    t.moveTo(3, -3); t.lineTo(9, 3);
+    t.stroke();
+    return canvas.getContext("2d").createPattern(tile, "repeat");
+  }
+
+  // Keeps a drawn field within the window, with `below` (its legend) under it, so the
+  // whole field, its start edge and the legend are in view without scrolling; on a
+  // screen too low for that (a phone) the drawing keeps its panel's width.
+  function fitWindow(canvas, below) {
+    const place = () => {
+      const top = canvas.getBoundingClientRect().top + window.scrollY;
+      const room = window.innerHeight - top - (below ? below.getBoundingClientRect().height : 0) - 24;
+      canvas.style.maxWidth = room >= 240 ? `${Math.floor(room * canvas.width / canvas.height)}px` : "";
+    };
+    place();
+    window.addEventListener("resize", place);
   }
 
   function fillShape(canvas, v, corners, fill, stroke, lineWidth = 3) {
@@ -295,9 +325,10 @@ const wgMap = (() => {
     canvas.addEventListener("pointerleave", () => { tip.hidden = true; });
   }
 
-  // The passes a profile was learned from (ascending) in words: "pass 3", "passes 0–5",
-  // "passes 0, 2, 3".
-  function passesWords(passes) {
+  // The passes a profile was learned from (ascending, counted from 0) in words as people
+  // count them: "pass 4", "passes 1–6", "passes 1, 3, 4".
+  function passesWords(indices) {
+    const passes = indices.map(wg.passNumber);
     if (passes.length === 1) return `pass ${passes[0]}`;
     const running = passes.every((p, i) => i === 0 || p === passes[i - 1] + 1);
     return running ? `passes ${passes[0]}–${passes.at(-1)}` : `passes ${passes.join(", ")}`;
@@ -369,5 +400,5 @@ const wgMap = (() => {
     return [sections.slice(0, i).reduce((a, b) => a + b, 0), sections[i]];
   }
 
-  return { drawGrid, legend, colour, slipColour, slipRange, slipBand, slipLegend, passesWords, cellCorners, swath, sectionPart, fillShape, hatch, view, fit, cellAt, rateRange, expandRuns, appliedByCell, tooltip, WORKED, IMPLEMENT };
+  return { drawGrid, legend, colour, slipColour, slipRange, slipBand, slipLegend, passesWords, cellCorners, swath, sectionPart, fillShape, hatch, worked, view, fit, fitWindow, cellAt, rateRange, expandRuns, appliedByCell, tooltip, IMPLEMENT };
 })();

@@ -17,7 +17,7 @@ const wgWarnings = (() => {
   function sentence(w, unit) {
     switch (w.code) {
       case "outside_field":
-        return `Outside the field in pass ${w.pass} (cell ${w.m}, ${w.n} by the count): nothing is applied there. Drive back in, or press Pass end if the pass is over.`;
+        return `Outside the field in pass ${wg.passNumber(w.pass)} (cell ${w.m}, ${w.n} by the count): nothing is applied there. Drive back in, or press Pass end if the pass is over.`;
       case "seq_gap":
         return `The bridge's messages ${w.after + 1} to ${w.next - 1} never arrived: no distance is lost, but a key pressed then is. Check that the last keys did what you pressed.`;
       case "implausible_count":
@@ -29,17 +29,17 @@ const wgWarnings = (() => {
       case "key_ignored":
         return `${KEYS[w.key] || w.key} was ignored: ${w.reason}.`;
       case "rate_refused":
-        return `Cell ${w.m}, ${w.n} in pass ${w.pass} is prescribed ${w.rate === null ? "a rate that is not a number" : `${wg.number(w.rate)} ${unit}`}, more than this job may apply: nothing was applied there. Have the prescription checked.`;
+        return `Cell ${w.m}, ${w.n} in pass ${wg.passNumber(w.pass)} is prescribed ${w.rate === null ? "a rate that is not a number" : `${wg.number(w.rate)} ${unit}`}, more than this job may apply: nothing was applied there. Have the prescription checked.`;
       case "mark_not_found":
-        return `Marker ignored in pass ${w.pass}: you were at ${metres(w.at_m)} by the count, and the nearest mark is at ${metres(w.mark_m)}, ${metres(w.distance_m)} away. Press Marker as you pass a mark; if you were at one, the slip correction is off.`;
+        return `Marker ignored in pass ${wg.passNumber(w.pass)}: you were at ${metres(w.at_m)} by the count, and the nearest mark is at ${metres(w.mark_m)}, ${metres(w.distance_m)} away. Press Marker as you pass a mark; if you were at one, the slip correction is off.`;
       case "position_uncertain":
-        return `In pass ${w.pass} the position along the row may be off by up to ${metres(w.uncertainty_m)}, more than half a cell: rates may change a little early or late. Press Marker at the next mark, if the field has one.`;
+        return `In pass ${wg.passNumber(w.pass)} the position along the row may be off by up to ${metres(w.uncertainty_m)}, more than half a cell: rates may change a little early or late. Press Marker at the next mark, if the field has one.`;
       case "pass_length":
-        return `Pass ${w.pass} measured ${metres(w.distance_m)}, and the row is ${metres(w.row_length_m)}: was Pass end pressed ${w.distance_m > w.row_length_m ? "late" : "early"}? If not, the wheel slipped more than the calibration says.`;
+        return `Pass ${wg.passNumber(w.pass)} measured ${metres(w.distance_m)}, and the row is ${metres(w.row_length_m)}: was Pass end pressed ${w.distance_m > w.row_length_m ? "late" : "early"}? If not, the wheel slipped more than the calibration says.`;
       case "command_diverged":
         return `The bridge commanded something other than the server works out for message ${w.seq}; the record follows the bridge. This is a fault in wheelgrid: report it with the job's name.`;
       case "off_rate":
-        return `In pass ${w.pass}${w.section === undefined ? "" : `, section ${w.section + 1}`}, from ${metres(w.from_m)} to ${metres(w.to_m)}, the meter put out ${wg.number(w.measured_rate)} ${unit} where ${wg.number(w.rate)} was commanded: ${CAUSES[w.cause] || w.cause}.`;
+        return `In pass ${wg.passNumber(w.pass)}${w.section === undefined ? "" : `, section ${w.section + 1}`}, from ${metres(w.from_m)} to ${metres(w.to_m)}, the meter put out ${wg.number(w.measured_rate)} ${unit} where ${wg.number(w.rate)} was commanded: ${CAUSES[w.cause] || w.cause}.`;
       case "bridge_offline":
         return `The bridge has not been heard from ${w.last_seen_ms ? `since ${new Date(w.last_seen_ms).toLocaleTimeString()}` : "since the job started"}: this page cannot follow the job. Check the bridge's power and its link to the office.`;
       default:

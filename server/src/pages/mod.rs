@@ -267,6 +267,7 @@ pub(crate) fn router(state: &AppState) -> Router<AppState> {
         .route("/devices", get(devices_page))
         .route("/users", get(users_page))
         .route("/tokens", get(tokens_page))
+        .route("/help/https", get(help_https_page))
         .route("/calibrations", get(calibrations_page))
         .route("/calibrations/{id}", get(calibration_page))
         .route("/calibrations/{id}/errors.svg", get(errors_svg))
@@ -491,7 +492,7 @@ async fn progress(state: &AppState, id: i64) -> Result<String, PageError> {
         .unwrap_or_default();
     Ok(format!(
         "pass {}, {phase} · {} of {} cells · {:.3} ha · {:.1} {}",
-        w.pass,
+        views::pass_number(w.pass),
         cells.len(),
         u64::from(grid.cells_along) * u64::from(grid.cells_across),
         w.area_ha,
@@ -598,6 +599,13 @@ async fn users_page(Page { state, me }: Page) -> PageResult {
         chrome: chrome(&me, "Users"),
         users: users.iter().map(UserItem::of).collect(),
         one_time_for: duration_words(state.config.one_time_password),
+    })
+}
+
+async fn help_https_page(Page { state, me }: Page) -> PageResult {
+    html(HelpHttpsPage {
+        chrome: chrome(&me, "Keeping the cab's screen on: https"),
+        https: state.config.https(),
     })
 }
 

@@ -77,7 +77,7 @@ impl SlipView {
                     metres(p.bin_m),
                     percent(lo),
                     percent(hi),
-                    p.pass,
+                    super::views::pass_number(p.pass),
                     reference.words,
                     percent(reference.u),
                 );
@@ -117,9 +117,15 @@ impl SlipView {
     }
 }
 
-/// `passes` (ascending) as "pass 3", "passes 0–5" or "passes 0, 2 and 3".
-fn passes_words(passes: &[u32]) -> String {
-    match passes {
+/// `passes` (ascending, counted from 0) as people count them: "pass 4", "passes 1–6" or
+/// "passes 1, 3 and 4".
+fn passes_words(indices: &[u32]) -> String {
+    let passes: Vec<u32> = indices
+        .iter()
+        .copied()
+        .map(super::views::pass_number)
+        .collect();
+    match passes.as_slice() {
         [] => "no pass".into(),
         [one] => format!("pass {one}"),
         [first, .., last] if passes.windows(2).all(|w| w[1] == w[0] + 1) => {
@@ -380,7 +386,7 @@ mod tests {
         assert!(svg.contains("20–30 m: unknown") && svg.contains("30–36 m: 3.00 %"));
         assert!(
             view.words.starts_with(
-                "Learned from passes 0–1, in 10 m stretches from the start edge: 3.00 % to 5.00 %"
+                "Learned from passes 1–2, in 10 m stretches from the start edge: 3.00 % to 5.00 %"
             ),
             "{}",
             view.words
@@ -429,9 +435,9 @@ mod tests {
     }
 
     #[test]
-    fn passes_are_a_range_when_they_run_on_and_a_list_when_not() {
-        assert_eq!(passes_words(&[4]), "pass 4");
-        assert_eq!(passes_words(&[0, 1, 2]), "passes 0–2");
-        assert_eq!(passes_words(&[0, 2, 3]), "passes 0, 2 and 3");
+    fn passes_are_counted_from_1_as_a_range_when_they_run_on_and_a_list_when_not() {
+        assert_eq!(passes_words(&[4]), "pass 5");
+        assert_eq!(passes_words(&[0, 1, 2]), "passes 1–3");
+        assert_eq!(passes_words(&[0, 2, 3]), "passes 1, 3 and 4");
     }
 }

@@ -435,6 +435,11 @@ pub(super) struct MeasuredView {
     pub against_prescribed: String,
 }
 
+/// A pass as people count it: the API counts passes from 0, the pages from 1.
+pub(super) fn pass_number(index: u32) -> u32 {
+    index.saturating_add(1)
+}
+
 /// One off-rate stretch on a report.
 pub(super) struct OffRateRow {
     pub pass: u32,
@@ -451,8 +456,9 @@ impl OffRateRow {
     pub(super) fn of(o: &wheelgrid_core::job::OffRate) -> OffRateRow {
         use wheelgrid_core::job::OffRateCause;
         OffRateRow {
-            pass: o.pass,
-            section: o.section.map_or("–".into(), |k| k.to_string()),
+            pass: pass_number(o.pass),
+            // Sections are counted from the left, from 1, as on the live map.
+            section: o.section.map_or("–".into(), |k| (k + 1).to_string()),
             from_m: format!("{:.1}", o.from_m),
             to_m: format!("{:.1}", o.to_m),
             cells: o
@@ -853,6 +859,15 @@ impl UserItem {
             added: when(Some(u.created_ms)),
         }
     }
+}
+
+/// How to serve https, which the cab page's screen wake lock needs.
+#[derive(Template)]
+#[template(path = "help_https.html")]
+pub(super) struct HelpHttpsPage {
+    pub chrome: Chrome,
+    /// Whether this server is reached over https already.
+    pub https: bool,
 }
 
 #[derive(Template)]
