@@ -49,10 +49,14 @@ impl<T: DeserializeOwned, S: Send + Sync> FromRequest<S> for ApiJson<T> {
     }
 }
 
-/// Parses JSON text into `T`, as [`ApiJson`] does.
+/// Parses JSON text into `T`, as [`ApiJson`] does. A whole number written with a point
+/// (`572.0`) is taken where a whole number is asked for, as JSON Schema's `integer` (and
+/// so the OpenAPI document) allows.
 pub(crate) fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, AppError> {
-    let mut de = serde_json::Deserializer::from_slice(bytes);
-    let value = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+    let mut document: serde_json::Value = serde_json::from_slice(bytes)
+        .map_err(|e| AppError::BadRequest(format!("the body is not valid JSON: {e}")))?;
+    whole_numbers_as_integers(&mut document);
+    let value = serde_path_to_error::deserialize(document).map_err(|e| {
         let inner = e.inner();
         if inner.is_data() {
             let path = e.path().to_string();
@@ -66,9 +70,26 @@ pub(crate) fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, AppErro
             AppError::BadRequest(format!("the body is not valid JSON: {inner}"))
         }
     })?;
-    de.end()
-        .map_err(|e| AppError::BadRequest(format!("the body is not valid JSON: {e}")))?;
     Ok(value)
+}
+
+/// Rewrites every number with no fraction (`572.0`, `-3e2`) as the integer it is, where
+/// one holds it; a field of decimals takes either alike.
+fn whole_numbers_as_integers(value: &mut serde_json::Value) {
+    use serde_json::Value;
+    match value {
+        Value::Number(n) if n.is_f64() => {
+            let f = n.as_f64().unwrap_or(f64::NAN);
+            // Within ±2^53 every whole f64 is exactly the integer it prints as.
+            const EXACT: f64 = 9_007_199_254_740_992.0;
+            if f.fract() == 0.0 && f.abs() <= EXACT {
+                *value = Value::from(f as i64);
+            }
+        }
+        Value::Array(items) => items.iter_mut().for_each(whole_numbers_as_integers),
+        Value::Object(fields) => fields.values_mut().for_each(whole_numbers_as_integers),
+        _ => {}
+    }
 }
 
 /// serde's words for a value of the wrong shape, as a farmer would say them: "must be a
@@ -199,7 +220,37 @@ impl<T: DeserializeOwned, S: Send + Sync> FromRequestParts<S> for ApiQuery<T> {
 
 #[cfg(test)]
 mod tests {
-    use super::plain_words;
+    use super::{AppError, parse_json, plain_words};
+
+    #[test]
+    fn a_whole_number_written_with_a_point_is_a_whole_number() {
+        #[derive(Debug, serde::Deserialize)]
+        struct Body {
+            count: u32,
+            width: f64,
+            ids: Vec<i64>,
+        }
+        let body: Body = parse_json(br#"{"count": 572.0, "width": 2.0, "ids": [-3e2, 7]}"#)
+            .expect("whole numbers with a point are whole numbers");
+        assert_eq!(
+            (body.count, body.width, body.ids),
+            (572, 2.0, vec![-300, 7])
+        );
+        let half = parse_json::<Body>(br#"{"count": 1.5, "width": 2, "ids": []}"#);
+        match half {
+            Err(AppError::Invalid { message, .. }) => {
+                assert_eq!(
+                    message,
+                    "count: must be a whole number of 0 or more (got 1.5)"
+                )
+            }
+            other => panic!("{other:?}"),
+        }
+        assert!(matches!(
+            parse_json::<Body>(br#"{"count": 1} x"#),
+            Err(AppError::BadRequest(m)) if m.starts_with("the body is not valid JSON")
+        ));
+    }
 
     #[test]
     fn serde_shape_errors_read_as_plain_words() {

@@ -74,7 +74,9 @@ fn operation(route: &Route) -> Value {
     let mut parameters = Vec::new();
     for name in path_parameters(route.path) {
         parameters.push(
-            json!({"name": name, "in": "path", "required": true, "schema": {"type": "integer"}}),
+            // Ids are the database's positive 64-bit integers; past that, 400.
+            json!({"name": name, "in": "path", "required": true,
+                "schema": {"type": "integer", "format": "int64", "minimum": 1, "maximum": i64::MAX}}),
         );
     }
     if let Some(query) = route.query {
@@ -198,7 +200,44 @@ fn schemas() -> Map<String, Value> {
             "cells": {"type": "array", "items": {"type": "object", "required": ["m", "n", "rate"],
                 "properties": {"m": {"type": "integer"}, "n": {"type": "integer"}, "rate": {"type": "number"}}}}}}),
     );
+    for schema in schemas.values_mut() {
+        integer_bounds(schema);
+    }
     schemas
+}
+
+/// Gives every integer of a sized format (`uint32`, `int64`, ...) the bounds of its type,
+/// which schemars leaves out: past them the server answers 422, so the document says so.
+fn integer_bounds(schema: &mut Value) {
+    match schema {
+        Value::Object(map) => {
+            let bounds = match map.get("format").and_then(Value::as_str) {
+                Some("uint8") => Some((0, i128::from(u8::MAX))),
+                Some("uint16") => Some((0, i128::from(u16::MAX))),
+                Some("uint32") => Some((0, i128::from(u32::MAX))),
+                Some("uint64" | "uint") => Some((0, i128::from(u64::MAX))),
+                Some("int32") => Some((i128::from(i32::MIN), i128::from(i32::MAX))),
+                Some("int64" | "int") => Some((i128::from(i64::MIN), i128::from(i64::MAX))),
+                _ => None,
+            };
+            if let Some((min, max)) = bounds {
+                map.entry("minimum").or_insert_with(|| integer(min));
+                map.entry("maximum").or_insert_with(|| integer(max));
+            }
+            map.values_mut().for_each(integer_bounds);
+        }
+        Value::Array(items) => items.iter_mut().for_each(integer_bounds),
+        _ => {}
+    }
+}
+
+/// An integer of any 64-bit type as a JSON number.
+fn integer(v: i128) -> Value {
+    match (i64::try_from(v), u64::try_from(v)) {
+        (Ok(i), _) => json!(i),
+        (_, Ok(u)) => json!(u),
+        _ => Value::Null,
+    }
 }
 
 /// The whole document.
@@ -239,6 +278,47 @@ pub(crate) async fn serve() -> Json<Value> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_sized_integer_carries_its_types_bounds() {
+        fn visit(v: &Value, found: &mut Vec<(String, Value, Value)>) {
+            match v {
+                Value::Object(map) => {
+                    if let Some(format) = map.get("format").and_then(Value::as_str)
+                        && format.contains("int")
+                    {
+                        found.push((
+                            format.into(),
+                            map["minimum"].clone(),
+                            map["maximum"].clone(),
+                        ));
+                    }
+                    map.values().for_each(|v| visit(v, found));
+                }
+                Value::Array(items) => items.iter().for_each(|v| visit(v, found)),
+                _ => {}
+            }
+        }
+        let mut found = Vec::new();
+        visit(&document(), &mut found);
+        assert!(
+            found
+                .iter()
+                .any(|(f, _, max)| f == "uint32" && max == &json!(u32::MAX))
+        );
+        assert!(
+            found
+                .iter()
+                .any(|(f, min, _)| f == "int64" && min == &json!(1)),
+            "path ids"
+        );
+        for (format, min, max) in &found {
+            assert!(
+                min.is_number() && max.is_number(),
+                "{format}: {min} to {max}"
+            );
+        }
+    }
 
     #[test]
     fn every_schema_a_route_names_is_in_the_document() {

@@ -25,6 +25,7 @@ use std::time::{Duration, Instant};
 #[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 pub(crate) struct FormatQuery {
     /// `json` (default), `csv`, `geojson`, `shapefile` or `isoxml` (each a zip).
+    #[schemars(extend("enum" = ["json", "csv", "geojson", "shapefile", "isoxml"]))]
     pub format: Option<String>,
 }
 

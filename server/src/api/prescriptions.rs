@@ -44,6 +44,7 @@ pub(crate) struct UploadQuery {
 #[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 pub(crate) struct DownloadQuery {
     /// `json` (the default) or `csv`.
+    #[schemars(extend("enum" = ["json", "csv"]))]
     pub format: Option<String>,
 }
 

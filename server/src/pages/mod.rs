@@ -10,6 +10,7 @@
 //! and who is signed in.
 
 mod assets;
+mod help;
 mod implement;
 mod slip;
 mod views;
@@ -267,7 +268,7 @@ pub(crate) fn router(state: &AppState) -> Router<AppState> {
         .route("/devices", get(devices_page))
         .route("/users", get(users_page))
         .route("/tokens", get(tokens_page))
-        .route("/help/https", get(help_https_page))
+        .route("/help/https", get(help::https_page))
         .route("/calibrations", get(calibrations_page))
         .route("/calibrations/{id}", get(calibration_page))
         .route("/calibrations/{id}/errors.svg", get(errors_svg))
@@ -599,13 +600,6 @@ async fn users_page(Page { state, me }: Page) -> PageResult {
         chrome: chrome(&me, "Users"),
         users: users.iter().map(UserItem::of).collect(),
         one_time_for: duration_words(state.config.one_time_password),
-    })
-}
-
-async fn help_https_page(Page { state, me }: Page) -> PageResult {
-    html(HelpHttpsPage {
-        chrome: chrome(&me, "Keeping the cab's screen on: https"),
-        https: state.config.https(),
     })
 }
 

@@ -861,15 +861,6 @@ impl UserItem {
     }
 }
 
-/// How to serve https, which the cab page's screen wake lock needs.
-#[derive(Template)]
-#[template(path = "help_https.html")]
-pub(super) struct HelpHttpsPage {
-    pub chrome: Chrome,
-    /// Whether this server is reached over https already.
-    pub https: bool,
-}
-
 #[derive(Template)]
 #[template(path = "tokens.html")]
 pub(super) struct TokensPage {
