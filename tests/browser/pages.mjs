@@ -139,6 +139,8 @@ await step("setting up a field and seeing its drawing as one types", async () =>
   fieldUrl = page.url();
   await page.getByRole("heading", { name: "Browser field" }).waitFor();
   await page.getByText("reference marks at 60, 150 m").waitFor();
+  // The map is drawn once the page has asked for the field's prescription (none yet).
+  await page.locator('#rate-map[data-marks="2"]').waitFor({ timeout: 5000 }).catch(() => {});
   assert.equal(await page.locator("#rate-map").getAttribute("data-marks"), "2", "the field's map draws its marks");
 });
 
