@@ -500,7 +500,13 @@ async fn metrics_are_scraped_while_a_bridge_streams() {
     assert!(metric(&after, "wheelgrid_acks_total").is_some_and(|n| n >= 1.0));
     assert_eq!(metric(&after, "wheelgrid_commits_failed_total"), Some(0.0));
     assert!(metric(&after, "wheelgrid_database_size_bytes").is_some_and(|b| b > 0.0));
-    assert!(metric(&after, "wheelgrid_storage_free_bytes").is_some_and(|b| b > 0.0));
+    // The free space of the SQLite file's disk; PostgreSQL's disk is its server's to watch.
+    let free = metric(&after, "wheelgrid_storage_free_bytes");
+    if wheelgrid_tests::on_postgres() {
+        assert_eq!(free, None, "{after}");
+    } else {
+        assert!(free.is_some_and(|b| b > 0.0), "{after}");
+    }
     assert_eq!(
         metric(&after, "wheelgrid_storage_floor_bytes"),
         Some(256.0 * 1024.0 * 1024.0)
