@@ -532,7 +532,9 @@ await step("an implement with a meter takes a catch test on its page, and shows 
   await page.getByLabel(/^Product caught/).fill("21");
   await page.getByRole("button", { name: "Record the catch test" }).click();
   await page.locator("#catch-tests tbody tr").waitFor();
-  assert.match(await page.locator("#kg-per-pulse").textContent(), /^0\.008400 kg a pulse, the mean of 1 catch test/);
+  // The page writes the figure in the reader's locale once it has loaded.
+  await page.waitForFunction(() => document.readyState !== "loading");
+  assert.match(await page.locator("#kg-per-pulse").textContent(), /^0\.008400 kg a pulse, the mean of 1 catch test$/);
 });
 
 await step("pressing pass end on the cab page changes the pass", async () => {
@@ -970,7 +972,7 @@ await step("a finished job is archived out of the list and brought back; a devic
   await page.goto(`${BASE}/implements`);
   await page.getByRole("link", { name: "2BFJ-6", exact: true }).click();
   await page.getByRole("button", { name: "Save changes" }).waitFor();
-  assert.match(await page.locator(".notice").textContent(), /calibration setup\(s\) were measured with this wheel/);
+  assert.match(await page.locator(".notice").textContent(), /\d+ calibration setups? (was|were) measured with this wheel/);
 });
 
 await step("a 200 x 200-cell field draws smoothly", async () => {
