@@ -48,6 +48,8 @@ pub(crate) enum Download {
     Json,
     /// One line a cell.
     Csv,
+    /// Every cell's rate in few bytes, for drawing ([`Prescription::raster`]).
+    Raster,
 }
 
 impl PrescriptionCache {
@@ -118,6 +120,7 @@ pub(crate) async fn download(
             Ok(Bytes::from(match format {
                 Download::Csv => prescription.to_csv().into_bytes(),
                 Download::Json => serde_json::to_vec(&*prescription)?,
+                Download::Raster => serde_json::to_vec(&prescription.raster())?,
             }))
         })
         .await??;

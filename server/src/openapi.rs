@@ -168,6 +168,7 @@ fn schemas() -> Map<String, Value> {
     generator.subschema_for::<fields::FieldBody>();
     generator.subschema_for::<fields::FieldView>();
     generator.subschema_for::<service::prescriptions::UploadAnswer>();
+    generator.subschema_for::<wheelgrid_core::prescription::RateRaster>();
     generator.subschema_for::<implements::ImplementBody>();
     generator.subschema_for::<implements::ImplementView>();
     generator.subschema_for::<service::metering::CatchTestBody>();
@@ -190,6 +191,7 @@ fn schemas() -> Map<String, Value> {
     generator.subschema_for::<service::jobs::RecomputePreview>();
     generator.subschema_for::<service::jobs::ArchiveBody>();
     generator.subschema_for::<wheelgrid_core::job::Stay>();
+    generator.subschema_for::<crate::service::job_view::CellRecord>();
     let mut schemas = generator.take_definitions(true);
     // The JSON upload form is read by the prescription parser, not by serde: its shape
     // is the parser's, written out here.

@@ -975,17 +975,92 @@ await step("a finished job is archived out of the list and brought back; a devic
   assert.match(await page.locator(".notice").textContent(), /\d+ calibration setups? (was|were) measured with this wheel/);
 });
 
+// A field of a million cells (1,000 x 1,000 of 2 m: 400 ha) with a zone map of 1,600
+// zones: each page opens with its map drawn, and the time it takes is printed (the
+// figures in docs/benchmarks.md). The rates reach the pages as a RateRaster.
+await step("a 1,000 x 1,000-cell field opens its field page, live map and report, the implement marked", async () => {
+  const origin = { lat: 52.1, lon: 5.1, bearing_deg: 0 };
+  const bigField = await page.evaluate(async (origin) => {
+    const call = async (method, path, body, kind) => {
+      const r = await wg.api(method, path, body, kind);
+      if (!r.ok) throw new Error(`${method} ${path}: ${r.status} ${JSON.stringify(r.data)}`);
+      return r.data;
+    };
+    const field = await call("POST", "/api/v1/fields", { name: "Big field", cell_length_m: 2, cell_width_m: 2, cells_along: 1000, cells_across: 1000, origin });
+    // 40 x 40 square zones of 50 m, rates 80 to 200: metres east and north of O in degrees.
+    const east = 1 / (111320 * Math.cos(origin.lat * Math.PI / 180)), north = 1 / 110574;
+    const features = [];
+    for (let i = 0; i < 40; i++) for (let j = 0; j < 40; j++) {
+      const [x0, x1, y0, y1] = [i * 50, i * 50 + 50, j * 50, j * 50 + 50];
+      const ring = [[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]].map(([x, y]) => [origin.lon + x * east, origin.lat + y * north]);
+      features.push({ type: "Feature", properties: { rate: 80 + ((i * 7 + j * 13) % 121) }, geometry: { type: "Polygon", coordinates: [ring] } });
+    }
+    await call("PUT", `/api/v1/fields/${field.id}/prescription?default_rate=100`, JSON.stringify({ type: "FeatureCollection", features }), "application/geo+json");
+    return field.id;
+  }, origin);
+  // Devices are an administrator's to add.
+  await admin.goto(`${BASE}/devices`);
+  const device = await admin.evaluate(async () => (await wg.api("POST", "/api/v1/devices", { name: "big-field-bridge" })).data.id);
+  const made = await page.evaluate(async ([field, device]) => {
+    const implement = (await (await fetch("/api/v1/implements")).json())[0].id;
+    const job = await wg.api("POST", "/api/v1/jobs", { name: "Big field job", field_id: field, implement_id: implement, device_id: device, coefficient: 0.0339 });
+    if (!job.ok) throw new Error(`POST /api/v1/jobs: ${job.status} ${JSON.stringify(job.data)}`);
+    return { field, job: job.data.id };
+  }, [bigField, device]);
+  // From the start of the navigation to the map drawn, and the bytes the page fetched.
+  const open = async (path, drawn) => {
+    const start = Date.now();
+    await page.goto(`${BASE}${path}`);
+    await page.locator(drawn).waitFor();
+    const ms = Date.now() - start;
+    const bytes = await page.evaluate(() => [performance.getEntriesByType("navigation")[0], ...performance.getEntriesByType("resource")]
+      .reduce((sum, e) => sum + (e.encodedBodySize || 0), 0));
+    return `${ms} ms, ${(bytes / 1e6).toFixed(2)} MB`;
+  };
+  const field = await open(`/fields/${made.field}`, '#rate-map[data-cells="1000000"]');
+  assert.match(await page.locator("#legend").textContent(), /^prescribed 80 kg\/ha.*200 kg\/ha$/);
+  const live = await open(`/jobs/${made.job}`, "#live-map[data-zoom]");
+  // Waiting at the head of pass 1, at whole-field zoom: the marker, not a 1-pixel tick.
+  await page.locator("#live-map:not([data-implement=''])[data-implement]").waitFor();
+  const [a, b] = (await page.locator("#live-map").getAttribute("data-implement")).split(",").map(Number);
+  const pixel = await page.evaluate(([a, b]) => [...document.getElementById("live-map").getContext("2d").getImageData(a, b, 1, 1).data], [a, b]);
+  assert.deepEqual(pixel.slice(0, 3), [255, 255, 255], "the marker's hollow disc, between passes");
+  await page.getByRole("button", { name: "Go to the implement" }).click();
+  assert.ok(Number(await page.locator("#live-map").getAttribute("data-zoom")) > 1, "zoomed in");
+  const [x, y] = (await page.locator("#live-map").getAttribute("data-implement")).split(",").map(Number);
+  const [w, h] = await page.locator("#live-map").evaluate((c) => [c.width, c.height]);
+  assert.ok(Math.abs(x - w / 2) <= 1 && Math.abs(y - h / 2) <= 1, `the implement in the middle: ${x},${y} of ${w}x${h}`);
+  const report = await open(`/jobs/${made.job}/report`, '#report-map[data-cells="1000000"]');
+  console.log(`# a 1,000 x 1,000-cell field: field page ${field}; live map ${live}; report ${report}`);
+  // The worst case the format allows: a rate for every cell, 121 rates, packed a byte a
+  // cell; read and drawn as the pages do.
+  const worst = await page.evaluate(() => {
+    const grid = { cell_length_m: 2, cell_width_m: 2, lean_deg: 0, cells_along: 1000, cells_across: 1000 };
+    const packed = new Uint8Array(1e6).map((_, i) => (i * 7 + Math.floor(i / 1000) * 13) % 121);
+    let text = "";
+    for (let i = 0; i < packed.length; i += 8192) text += String.fromCharCode(...packed.subarray(i, i + 8192));
+    const raster = { cells_along: 1000, cells_across: 1000, values: Array.from({ length: 121 }, (_, i) => 80 + i), index: btoa(text), bytes: 1 };
+    const json = JSON.stringify(raster);
+    const canvas = document.getElementById("report-map");
+    const start = performance.now();
+    wgMap.drawGrid(canvas, grid, wgMap.rates(JSON.parse(json)));
+    return { ms: performance.now() - start, mb: json.length / 1e6 };
+  });
+  console.log(`# a rate for every one of 1,000,000 cells: ${worst.mb.toFixed(2)} MB, parsed and drawn in ${worst.ms.toFixed(0)} ms`);
+});
+
 await step("a 200 x 200-cell field draws smoothly", async () => {
   await page.goto(`${BASE}/fields/new`);
   await page.getByLabel(/Cells along the rows/).fill("200");
   await page.getByLabel(/Cells across/).fill("200");
-  // Draw it twenty times over, as the live map redraws its base layer at most once.
+  // Draw it twenty times over, as the live map redraws its base layer at most once; each
+  // time from the rates as the server sends them, so the first drawing's work is in it.
   const ms = await page.evaluate(() => {
     const canvas = document.getElementById("grid-drawing");
     const grid = { cell_length_m: 10, cell_width_m: 10, lean_deg: 5, cells_along: 200, cells_across: 200 };
-    const rates = Array.from({ length: 40000 }, (_, i) => 100 + (i % 97));
+    const runs = Array.from({ length: 40000 }, (_, i) => [1, 100 + (i % 97)]);
     const start = performance.now();
-    for (let i = 0; i < 20; i++) wgMap.drawGrid(canvas, grid, rates);
+    for (let i = 0; i < 20; i++) wgMap.drawGrid(canvas, grid, wgMap.ratesFromRuns(runs, grid));
     return (performance.now() - start) / 20;
   });
   assert.equal(await page.locator("#grid-drawing").getAttribute("data-cells"), "40000");

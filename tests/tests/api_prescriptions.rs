@@ -195,6 +195,66 @@ async fn csv_and_json_give_the_same_prescription_and_a_summary() {
 }
 
 #[tokio::test]
+async fn the_rates_for_drawing_are_every_cells_rate_in_few_bytes() {
+    use base64::Engine as _;
+    let server = Server::start().await;
+    let small = json!({"name":"Small","cell_length_m":40,"cell_width_m":20,"cells_along":2,"cells_across":3});
+    let a = field(&server, &small).await;
+    let path = format!("/api/v1/fields/{a}/prescription/rates");
+    let (status, none) = send(server.admin(Method::GET, &path)).await;
+    assert_eq!(status, StatusCode::NOT_FOUND, "{none}");
+    let (status, _) = upload(
+        &server,
+        a,
+        "text/csv",
+        "?default_rate=100",
+        "m,n,rate\n1,1,180\n2,3,60\n",
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK);
+    let (status, r) = send(server.admin(Method::GET, &path)).await;
+    assert_eq!(status, StatusCode::OK, "{r}");
+    assert_eq!(r["values"], json!([60.0, 100.0, 180.0]));
+    assert_eq!(
+        (
+            r["cells_along"].as_u64(),
+            r["cells_across"].as_u64(),
+            r["bytes"].as_u64()
+        ),
+        (Some(2), Some(3), Some(1))
+    );
+    let packed = base64::engine::general_purpose::STANDARD
+        .decode(r["index"].as_str().expect("index"))
+        .expect("base64");
+    // Row-major by m, then n: (1,1) 180, four at the default, (2,3) 60.
+    assert_eq!(packed, [2, 1, 1, 1, 1, 0]);
+
+    // A field of a million cells with one zone: a few runs, not megabytes.
+    let big = json!({"name":"Big","cell_length_m":2,"cell_width_m":2,"cells_along":1000,"cells_across":1000});
+    let b = field(&server, &big).await;
+    let mut csv = String::from("m,n,rate\n");
+    for n in 1..=1000 {
+        csv.push_str(&format!("1,{n},150\n"));
+    }
+    let (status, _) = upload(&server, b, "text/csv", "?default_rate=90", &csv).await;
+    assert_eq!(status, StatusCode::OK);
+    let response = server
+        .admin(
+            Method::GET,
+            &format!("/api/v1/fields/{b}/prescription/rates"),
+        )
+        .send()
+        .await
+        .expect("rates");
+    assert_eq!(response.headers()["content-type"], "application/json");
+    let text = response.text().await.expect("text");
+    assert!(text.len() < 200, "{} bytes: {text}", text.len());
+    let r: Value = serde_json::from_str(&text).expect("json");
+    assert_eq!(r["values"], json!([90.0, 150.0]));
+    assert_eq!(r["runs"], json!([[1000, 1], [999_000, 0]]));
+}
+
+#[tokio::test]
 async fn files_that_are_not_what_they_claim_are_rejected() {
     let server = Server::start().await;
     let id = field(&server, &north_12()).await;

@@ -266,6 +266,96 @@ async fn the_record_comes_as_json_csv_and_geojson_and_the_live_feed_streams() {
         Some(5)
     );
     assert_eq!(geo["features"][0]["properties"]["rate"], 101.0);
+
+    // One pass's stays alone, and the record cell by cell as the maps draw it.
+    let (_, second) = send(server.admin(Method::GET, &format!("{path}?pass=1"))).await;
+    let second = second.as_array().expect("stays").clone();
+    assert!(
+        !second.is_empty() && second.iter().all(|s| s["pass"] == 1),
+        "{second:?}"
+    );
+    assert_eq!(
+        second.len(),
+        stays.iter().filter(|s| s["pass"] == 1).count()
+    );
+    let (status, cells) = send(server.admin(Method::GET, &format!("{path}/cells"))).await;
+    assert_eq!(status, StatusCode::OK, "{cells}");
+    assert_eq!(cells["stays"], 14);
+    let (along, across) = (7, 2);
+    // The rates the job runs with, cell by cell: 100 m + n.
+    let (status, rates) = send(server.admin(
+        Method::GET,
+        &format!("/api/v1/jobs/{}/rates", seeded.job_id),
+    ))
+    .await;
+    assert_eq!(status, StatusCode::OK, "{rates}");
+    let rates = unpacked(&rates, along * across);
+    let want: Vec<Option<f64>> = (1..=along)
+        .flat_map(|m| (1..=across).map(move |n| Some((100 * m + n) as f64)))
+        .collect();
+    assert_eq!(rates, want);
+    let applied = unpacked(&cells["applied"], along * across);
+    let worked = unpacked(&cells["worked"], along * across);
+    let held = unpacked(&cells["held"], along * across);
+    for s in &stays {
+        let c = (s["m"].as_u64().expect("m") as usize - 1) * across
+            + s["n"].as_u64().expect("n") as usize
+            - 1;
+        let rate = s["amount_kg"].as_f64().expect("kg") / s["area_ha"].as_f64().expect("ha");
+        assert!(
+            (applied[c].expect("applied") - rate).abs() <= 0.005,
+            "cell {c}: {applied:?}"
+        );
+        assert!(worked[c].expect("worked") > 0.0);
+        assert_eq!(held[c], Some(0.0));
+    }
+    assert_eq!(
+        applied.iter().filter(|a| a.is_some()).count(),
+        14,
+        "{applied:?}"
+    );
+    let (_, first_pass) =
+        send(server.admin(Method::GET, &format!("{path}/cells?before_pass=1"))).await;
+    assert_eq!(first_pass["stays"].as_u64(), Some(14 - second.len() as u64));
+}
+
+/// Every cell's figure from a `RateRaster` (docs/api.md), `None` where it has none.
+fn unpacked(raster: &Value, cells: usize) -> Vec<Option<f64>> {
+    use base64::Engine as _;
+    let values: Vec<Option<f64>> = raster["values"]
+        .as_array()
+        .expect("values")
+        .iter()
+        .map(Value::as_f64)
+        .collect();
+    let index: Vec<usize> = match raster.get("runs") {
+        Some(runs) => runs
+            .as_array()
+            .expect("runs")
+            .iter()
+            .flat_map(|r| {
+                std::iter::repeat_n(
+                    r[1].as_u64().expect("i") as usize,
+                    r[0].as_u64().expect("n") as usize,
+                )
+            })
+            .collect(),
+        None => {
+            let bytes = raster["bytes"].as_u64().expect("bytes") as usize;
+            base64::engine::general_purpose::STANDARD
+                .decode(raster["index"].as_str().expect("index"))
+                .expect("base64")
+                .chunks(bytes)
+                .map(|b| {
+                    b.iter()
+                        .rev()
+                        .fold(0, |i, byte| i * 256 + usize::from(*byte))
+                })
+                .collect()
+        }
+    };
+    assert_eq!(index.len(), cells);
+    index.into_iter().map(|i| values[i]).collect()
 }
 
 #[tokio::test]

@@ -37,7 +37,8 @@ document.addEventListener("DOMContentLoaded", () => {
   wgMap.tooltip(canvas, document.getElementById("map-tip"), () => shown);
 
   async function showPrescription() {
-    const result = await wg.api("GET", `/api/v1/fields/${data.id}/prescription`);
+    const [result, summary] = await Promise.all([wg.api("GET", `/api/v1/fields/${data.id}/prescription/rates`),
+      wg.api("GET", `/api/v1/fields/${data.id}/prescription/summary`)]);
     if (!result.ok) {
       draw(null, "");
       document.getElementById("legend").textContent = "No prescription yet: upload one to colour the cells by rate.";
@@ -45,13 +46,9 @@ document.addEventListener("DOMContentLoaded", () => {
     }
     const p = result.data;
     document.getElementById("download").hidden = false;
-    const explicit = new Map(p.cells.map((c) => [`${c.m},${c.n}`, c.rate]));
-    const rates = [];
-    for (let m = 1; m <= grid.cells_along; m++)
-      for (let n = 1; n <= grid.cells_across; n++) rates.push(explicit.get(`${m},${n}`) ?? p.default_rate);
+    const rates = wgMap.rates(p);
     draw(rates, p.unit);
     wgMap.legend(document.getElementById("legend"), rates, p.unit);
-    const summary = await wg.api("GET", `/api/v1/fields/${data.id}/prescription/summary`);
     if (summary.ok) {
       const s = summary.data;
       document.getElementById("summary").textContent =
@@ -99,7 +96,7 @@ document.addEventListener("DOMContentLoaded", () => {
 
   function showPreview(answer) {
     const s = answer.summary;
-    const rates = wgMap.expandRuns(answer.rate_runs);
+    const rates = wgMap.ratesFromRuns(answer.rate_runs, grid);
     draw(rates, s.unit);
     wgMap.legend(document.getElementById("legend"), rates, s.unit);
     document.getElementById("summary").textContent = "Preview: not stored yet.";

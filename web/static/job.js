@@ -5,7 +5,9 @@
 document.addEventListener("DOMContentLoaded", () => {
   const cab = document.querySelector(".cab");
   const data = cab ? { id: Number(cab.dataset.job) } : wg.pageData();
-  if (data.rate_runs) data.rates = wgMap.expandRuns(data.rate_runs);
+  // The live map's and the report's rates, fetched once in few bytes (a RateRaster).
+  const ratesLoaded = cab ? Promise.resolve(false)
+    : wg.api("GET", `/api/v1/jobs/${data.id}/rates`).then((r) => { if (r.ok) data.rates = wgMap.rates(r.data); return r.ok; });
   const text = (id, value) => { const e = document.getElementById(id); if (e) e.textContent = value; };
   // The job's phase as the feed last showed it; the cab keys follow it (see `arrange`).
   let confirmed = null;
@@ -131,8 +133,11 @@ document.addEventListener("DOMContentLoaded", () => {
   // edge), so a big field costs one drawing, not one a second.
   const mapCanvas = document.getElementById("live-map");
   let drawLive = () => {};
+  let lastState = null; // the feed's last state
   const direction = (pass) => (pass % 2 === 0) === (data.start_direction === "forward") ? "forward" : "reverse";
-  if (mapCanvas) {
+  // The map waits for the rates; a state the feed brought meanwhile is drawn then.
+  if (mapCanvas) ratesLoaded.then((ok) => {
+    if (!ok) return;
     wgMap.fit(mapCanvas, data.grid);
     const layer = () => Object.assign(document.createElement("canvas"), { width: mapCanvas.width, height: mapCanvas.height });
     const base = layer();
@@ -140,12 +145,19 @@ document.addEventListener("DOMContentLoaded", () => {
     let v = null;
     let zoom = 1;
     let center = null;
+    // What was worked: the record cell by cell (a CellRecord) up to the pass running, and
+    // that pass's own stays exactly over it, so the implement's progress shows within a
+    // cell. A big job's record is fetched once a pass, its pass's stays as they grow.
+    let record = null;
+    let figures = null; // the record's figures, as drawn
+    let recordFor = null; // the pass the record stops before ("all" when finished)
     let stays = [];
     let staysCount = -1;
     let fetching = false;
+    let fetchingRecord = false;
     let last = null; // the last state drawn
     const follow = document.getElementById("follow");
-    const applied = () => wgMap.appliedByCell(stays);
+    const applied = () => wgMap.appliedAt(data.grid, figures, stays);
     wgMap.legend(document.getElementById("legend"), data.rates, data.unit, true);
     const bearing = document.getElementById("bearing");
     if (bearing && data.origin) bearing.textContent = `North is up the arrow; the rows bear ${wg.number(data.origin.bearing_deg)}° from north.`;
@@ -159,7 +171,8 @@ document.addEventListener("DOMContentLoaded", () => {
       // "prescribed": the grid's colours show between the worked stretches' lines;
       // "commanded" and "measured": each stretch in the colour of that rate, on the same scale.
       const colouring = document.getElementById("colouring")?.value || "prescribed";
-      const { min, max } = wgMap.rateRange(data.rates);
+      const { min, max } = data.rates;
+      figures = record ? wgMap.drawRecord(worked, v, record, colouring, data.rates) : null;
       for (const s of stays) {
         const part = wgMap.sectionPart(data.sections, s.section);
         const [from, to] = placed(s);
@@ -169,9 +182,7 @@ document.addEventListener("DOMContentLoaded", () => {
         wgMap.fillShape(worked, v, shape, s.commanded === false ? held : fill);
       }
       mapCanvas.dataset.colouring = colouring;
-      mapCanvas.dataset.measured = String(stays.filter((s) => s.measured_rate !== undefined).length);
-      mapCanvas.dataset.worked = String(stays.length);
-      mapCanvas.dataset.notCommanded = String(stays.filter((s) => s.commanded === false).length);
+      mapCanvas.dataset.worked = String((record ? record.stays : 0) + stays.length);
     };
     const redrawBase = () => {
       v = wgMap.drawGrid(base, data.grid, data.rates, zoom, center, data.origin);
@@ -180,19 +191,31 @@ document.addEventListener("DOMContentLoaded", () => {
       drawWorked();
     };
     document.getElementById("colouring")?.addEventListener("change", () => { drawWorked(); paint(); });
-    const fetchStays = async () => {
+    const fetchStays = async (pass) => {
       fetching = true;
-      const result = await wg.api("GET", `/api/v1/jobs/${data.id}/as-applied`);
+      const result = await wg.api("GET", `/api/v1/jobs/${data.id}/as-applied?pass=${pass}`);
       fetching = false;
       if (!result.ok) return;
       stays = result.data;
       drawWorked();
       paint();
     };
-    // Where the implement is, in field metres, while a pass runs.
+    const fetchRecord = async (before) => {
+      fetchingRecord = true;
+      const result = await wg.api("GET", `/api/v1/jobs/${data.id}/as-applied/cells${before === "all" ? "" : `?before_pass=${before}`}`);
+      fetchingRecord = false;
+      if (!result.ok) return;
+      record = result.data;
+      recordFor = before;
+      if (before === "all") stays = [];
+      drawWorked();
+      paint();
+    };
+    // Where the implement is, in field metres: on its pass while one runs, and at the
+    // head of the next one (where it turns, or waits to start) between passes.
     const implementAt = (state) => {
-      if (state.phase !== "applying" && state.phase !== "paused") return null;
-      const s = state.distance_m;
+      if (state.state === "finished" || state.phase === "finished") return null;
+      const s = state.phase === "applying" || state.phase === "paused" ? state.distance_m : 0;
       const y = state.direction === "forward" ? s : v.rows - s;
       const x = data.working_width_m * (state.pass + 0.5);
       return { x, y: y + x * v.tan };
@@ -233,12 +256,20 @@ document.addEventListener("DOMContentLoaded", () => {
         });
         mapCanvas.dataset.sections = (state.sections || []).map((x) => (x.applying ? "on" : "off")).join(" ");
       }
+      // A marker of the same size at every zoom, so the implement is found on a whole
+      // field of a thousand passes too: hollow between passes.
+      const at = implementAt(state);
+      mapCanvas.dataset.implement = at ? v.px(at.x, at.y).map(Math.round).join(",") : "";
+      if (at) wgMap.marker(mapCanvas, v, at, state.direction, state.phase === "applying" || state.phase === "paused");
     };
     drawLive = (state) => {
       last = state;
+      const finished = state.state === "finished";
+      const before = finished ? "all" : state.pass;
+      if (before !== recordFor && !fetchingRecord) fetchRecord(before);
       // A mark rescales the record of its segment without adding a stay: fetch it again.
       const version = `${state.stays}/${state.pass}/${state.anchors}`;
-      if (version !== staysCount && !fetching) { staysCount = version; fetchStays(); }
+      if (!finished && version !== staysCount && !fetching) { staysCount = version; fetchStays(state.pass); }
       const at = implementAt(state);
       if (zoom > 1 && follow && follow.checked && at) {
         const [a, b] = v.px(at.x, at.y);
@@ -261,34 +292,68 @@ document.addEventListener("DOMContentLoaded", () => {
     document.getElementById("zoom-in")?.addEventListener("click", () => zoomTo(2));
     document.getElementById("zoom-out")?.addEventListener("click", () => zoomTo(0.5));
     document.getElementById("zoom-fit")?.addEventListener("click", () => zoomTo(0));
+    // To the implement, close enough to see its pass, whatever it is doing.
+    document.getElementById("zoom-implement")?.addEventListener("click", () => {
+      const at = last && implementAt(last);
+      if (!at) return;
+      // Its swath at least 16 pixels wide.
+      zoom = Math.min(64, Math.max(zoom, 2, 16 / (v.scale / v.zoom * data.working_width_m)));
+      center = at;
+      redrawBase();
+      paint();
+    });
     follow?.addEventListener("change", () => { if (follow.checked && last) drawLive(last); });
     wgMap.tooltip(mapCanvas, document.getElementById("map-tip"), () => ({ view: v, rates: data.rates, unit: data.unit, applied: applied() }));
     redrawBase();
     paint();
-  }
+    if (lastState) drawLive(lastState);
+  });
 
   const reportCanvas = document.getElementById("report-map");
   if (reportCanvas) {
     (async () => {
+      if (!await ratesLoaded) return;
       wgMap.fit(reportCanvas, data.grid);
-      const v = wgMap.drawGrid(reportCanvas, data.grid, data.rates, 1, null, data.origin);
+      const plain = document.createElement("canvas");
+      Object.assign(plain, { width: reportCanvas.width, height: reportCanvas.height });
+      const v = wgMap.drawGrid(plain, data.grid, data.rates, 1, null, data.origin);
       wgMap.legend(document.getElementById("legend"), data.rates, data.unit);
-      const result = await wg.api("GET", `/api/v1/jobs/${data.id}/as-applied`);
-      if (!result.ok) return;
-      const { min, max } = wgMap.rateRange(data.rates);
+      const [cells, job] = await Promise.all([wg.api("GET", `/api/v1/jobs/${data.id}/as-applied/cells`), wg.api("GET", `/api/v1/jobs/${data.id}`)]);
+      if (!cells.ok || !job.ok) return;
+      // The map: each worked cell in the colour of the rate it got, the held ones hatched.
+      const drawn = document.createElement("canvas");
+      Object.assign(drawn, { width: reportCanvas.width, height: reportCanvas.height });
+      drawn.getContext("2d").drawImage(plain, 0, 0);
+      const figures = wgMap.drawRecord(drawn, v, cells.data, "commanded", data.rates);
+      // The stays a pass at a time (a big job has a million): the chosen pass's listed
+      // and outlined on the map.
+      const { min, max } = data.rates;
       const body = document.querySelector("#stays tbody");
-      const held = wgMap.hatch(reportCanvas);
-      for (const s of result.data) {
-        const [from, to] = placed(s);
-        const shape = wgMap.swath(v, s.pass, direction(s.pass), from, to, data.working_width_m, wgMap.sectionPart(data.sections, s.section));
-        wgMap.fillShape(reportCanvas, v, shape, wgMap.colour((s.rate - min) / (max - min || 1)), "rgba(0,0,0,.5)");
-        if (s.commanded === false) wgMap.fillShape(reportCanvas, v, shape, held);
-        const row = wg.element("tr", { class: s.commanded === false ? "off" : "" }, ...[wg.passNumber(s.pass), s.m, s.n, wg.number(s.from_m), wg.number(s.to_m), s.placed_from_m === undefined ? "–" : `${wg.number(from)}–${wg.number(to)}`, wg.number(s.area_ha, 4), wg.number(s.rate), wg.number(s.amount_kg, 2), s.measured_kg === undefined ? "–" : wg.number(s.measured_kg, 2), s.measured_rate === undefined ? "–" : wg.number(s.measured_rate), s.section === undefined ? "–" : s.section + 1, s.commanded === false ? "no: the rate it held" : "yes"]
-          .map((x) => wg.element("td", { text: String(x) })));
-        body.append(row);
-      }
-      const applied = wgMap.appliedByCell(result.data);
-      wgMap.tooltip(reportCanvas, document.getElementById("map-tip"), () => ({ view: v, rates: data.rates, unit: data.unit, applied }));
+      const choice = document.getElementById("stays-pass");
+      for (let p = 0; p <= job.data.pass; p++) choice.append(wg.element("option", { value: String(p), text: String(wg.passNumber(p)) }));
+      const showPass = async () => {
+        const pass = Number(choice.value);
+        const result = await wg.api("GET", `/api/v1/jobs/${data.id}/as-applied?pass=${pass}`);
+        if (!result.ok) return;
+        const ctx = reportCanvas.getContext("2d");
+        ctx.clearRect(0, 0, reportCanvas.width, reportCanvas.height);
+        ctx.drawImage(drawn, 0, 0);
+        const rows = [];
+        for (const s of result.data) {
+          const [from, to] = placed(s);
+          const shape = wgMap.swath(v, s.pass, direction(s.pass), from, to, data.working_width_m, wgMap.sectionPart(data.sections, s.section));
+          wgMap.fillShape(reportCanvas, v, shape, wgMap.colour((s.rate - min) / (max - min || 1)), "rgba(0,0,0,.5)");
+          rows.push(wg.element("tr", { class: s.commanded === false ? "off" : "" }, ...[wg.passNumber(s.pass), s.m, s.n, wg.number(s.from_m), wg.number(s.to_m), s.placed_from_m === undefined ? "–" : `${wg.number(from)}–${wg.number(to)}`, wg.number(s.area_ha, 4), wg.number(s.rate), wg.number(s.amount_kg, 2), s.measured_kg === undefined ? "–" : wg.number(s.measured_kg, 2), s.measured_rate === undefined ? "–" : wg.number(s.measured_rate), s.section === undefined ? "–" : s.section + 1, s.commanded === false ? "no: the rate it held" : "yes"]
+            .map((x) => wg.element("td", { text: String(x) }))));
+        }
+        body.replaceChildren(...rows);
+        document.getElementById("stays-count").textContent = `${result.data.length} stays in pass ${wg.passNumber(pass)}, ${cells.data.stays} in the record`;
+        reportCanvas.dataset.pass = String(pass);
+        reportCanvas.dataset.cells = plain.dataset.cells;
+      };
+      choice.addEventListener("change", showPass);
+      await showPass();
+      wgMap.tooltip(reportCanvas, document.getElementById("map-tip"), () => ({ view: v, rates: data.rates, unit: data.unit, applied: wgMap.appliedAt(data.grid, figures, null) }));
     })();
     wireRecompute();
     return;
@@ -368,6 +433,7 @@ document.addEventListener("DOMContentLoaded", () => {
       broken = false;
       unreachable = false;
       reconnects = 0;
+      lastState = state;
       showState(state);
       drawLive(state);
       // A finished job changes no more; the stream has ended and must not be reopened.

@@ -21,13 +21,17 @@ const wgMap = (() => {
   // A stretch of the row no pass has measured yet.
   const SLIP_UNKNOWN = "#d5dad8";
 
-  function ramped(ramp, t) {
+  // The ramp's colour at t in [0, 1], as [r, g, b].
+  function rampRgb(ramp, t) {
     if (!(t >= 0)) t = 0;
     if (t > 1) t = 1;
     const x = t * (ramp.length - 1);
     const i = Math.min(Math.floor(x), ramp.length - 2);
     const f = x - i;
-    const c = ramp[i].map((v, k) => Math.round(v + (ramp[i + 1][k] - v) * f));
+    return ramp[i].map((v, k) => Math.round(v + (ramp[i + 1][k] - v) * f));
+  }
+  function ramped(ramp, t) {
+    const c = rampRgb(ramp, t);
     return `rgb(${c[0]},${c[1]},${c[2]})`;
   }
   const colour = (t) => ramped(RAMP, t);
@@ -92,35 +96,36 @@ const wgMap = (() => {
   // Draws every cell, coloured by rate when rates (row-major by m, then n) are given, with
   // its number "m,n" once cells are large enough to read it. `origin` (the field's place
   // on Earth) adds a north arrow and the rows' bearing.
+  // `rates` is from `rates()` (or null for a field without a prescription). Cells under
+  // 6 pixels are drawn as one image; larger ones, only those in view, each outlined.
   function drawGrid(canvas, grid, rates, zoom = 1, center = null, origin = null) {
     const ctx = canvas.getContext("2d");
     ctx.clearRect(0, 0, canvas.width, canvas.height);
     const v = view(canvas, grid, zoom, center);
-    const range = rates ? rateRange(rates) : null;
     const cellPx = v.scale * Math.min(grid.cell_length_m, v.w);
     const thin = cellPx < 6;
     const numbered = cellPx >= 30;
-    const visible = (corners) => corners.some(([x, y]) => {
-      const [a, b] = v.px(x, y);
-      return a > -cellPx && a < canvas.width + cellPx && b > -cellPx && b < canvas.height + cellPx;
-    });
-    ctx.font = `${Math.min(14, Math.floor(cellPx / 3))}px system-ui, sans-serif`;
-    ctx.textAlign = "center";
-    ctx.textBaseline = "middle";
-    for (let m = 1; m <= grid.cells_along; m++) {
-      for (let n = 1; n <= grid.cells_across; n++) {
-        const corners = cellCorners(v, m, n);
-        if (zoom > 1 && !visible(corners)) continue;
-        path(ctx, v, corners);
-        const rate = rates ? rates[(m - 1) * grid.cells_across + (n - 1)] : null;
-        const t = rates ? (rate - range.min) / (range.max - range.min || 1) : 0;
-        ctx.fillStyle = rates ? colour(t) : "#eef5ec";
-        ctx.fill();
-        if (!thin) { ctx.strokeStyle = "rgba(40,60,50,.45)"; ctx.lineWidth = 1; ctx.stroke(); }
-        if (numbered) {
-          const [a, b] = v.px((n - 0.5) * v.w, (n - 0.5) * v.w * v.tan + (m - 0.5) * grid.cell_length_m);
-          ctx.fillStyle = t > 0.55 ? "#fff" : "#1c2321";
-          ctx.fillText(`${m},${n}`, a, b);
+    const spread = rates ? rates.max - rates.min || 1 : 1;
+    if (thin) {
+      if (rates) drawCells(ctx, v, rateImage(grid, rates));
+      else fillShape(canvas, v, [[0, 0], [v.width, v.width * v.tan], [v.width, v.width * v.tan + v.grid.cell_length_m * grid.cells_along], [0, v.grid.cell_length_m * grid.cells_along]], "#eef5ec");
+    } else {
+      const { m0, m1, n0, n1 } = visibleCells(v);
+      ctx.font = `${Math.min(14, Math.floor(cellPx / 3))}px system-ui, sans-serif`;
+      ctx.textAlign = "center";
+      ctx.textBaseline = "middle";
+      for (let m = m0; m <= m1; m++) {
+        for (let n = n0; n <= n1; n++) {
+          path(ctx, v, cellCorners(v, m, n));
+          const t = rates ? (rates.at((m - 1) * grid.cells_across + (n - 1)) - rates.min) / spread : 0;
+          ctx.fillStyle = rates ? colour(t) : "#eef5ec";
+          ctx.fill();
+          ctx.strokeStyle = "rgba(40,60,50,.45)"; ctx.lineWidth = 1; ctx.stroke();
+          if (numbered) {
+            const [a, b] = v.px((n - 0.5) * v.w, (n - 0.5) * v.w * v.tan + (m - 0.5) * grid.cell_length_m);
+            ctx.fillStyle = t > 0.55 ? "#fff" : "#1c2321";
+            ctx.fillText(`${m},${n}`, a, b);
+          }
         }
       }
     }
@@ -181,25 +186,133 @@ const wgMap = (() => {
     ctx.restore();
   }
 
-  // Every cell's rate from runs of equal rates ([[count, rate], ...], row-major by m, then
-  // n): how the job pages are sent a big field's rates, a few kilobytes for a zone map.
-  function expandRuns(runs) {
-    const rates = [];
-    for (const [count, rate] of runs) for (let i = 0; i < count; i++) rates.push(rate);
-    return rates;
+  // Every cell's rate, row-major by m, then n, as the server sends a field's rates for
+  // drawing (a RateRaster, docs/api.md): the distinct rates once (`values`, lowest
+  // first) and each cell's index into them, as runs or packed in base64. A million
+  // cells are a typed array of a million indices, not a million numbers to parse.
+  // Answers { values, index, min, max, at(cell offset) }.
+  function rates(raster) {
+    const values = raster.values;
+    const cells = raster.cells_along * raster.cells_across;
+    const Index = values.length <= 256 ? Uint8Array : values.length <= 65536 ? Uint16Array : Uint32Array;
+    let index;
+    if (raster.runs) {
+      index = new Index(cells);
+      let at = 0;
+      for (const [count, i] of raster.runs) { index.fill(i, at, at + count); at += count; }
+    } else {
+      const packed = Uint8Array.from(atob(raster.index), (c) => c.charCodeAt(0));
+      const bytes = raster.bytes;
+      index = new Index(cells);
+      for (let c = 0, o = 0; c < cells; c++, o += bytes) {
+        let i = 0;
+        for (let k = bytes - 1; k >= 0; k--) i = i * 256 + packed[o + k];
+        index[c] = i;
+      }
+    }
+    // A cell without a figure (not worked, in a record) has null, listed last.
+    const known = values.filter((v) => v !== null);
+    return { values, index, min: known[0], max: known[known.length - 1], at: (c) => values[index[c]] };
   }
 
-  function rateRange(rates) {
-    let min = Infinity, max = -Infinity;
-    for (const r of rates) { if (r < min) min = r; if (r > max) max = r; }
-    return { min, max };
+  // The same from runs of equal rates ([[count, rate], ...]), as an upload's preview
+  // answers them.
+  function ratesFromRuns(runs, grid) {
+    const values = [...new Set(runs.map(([, rate]) => rate))].sort((a, b) => a - b);
+    const position = new Map(values.map((v, i) => [v, i]));
+    return rates({ cells_along: grid.cells_along, cells_across: grid.cells_across, values, runs: runs.map(([count, rate]) => [count, position.get(rate)]) });
+  }
+
+  // The field's cells as one image, a pixel a cell coloured by rate: drawn through the
+  // grid's affine map it is the whole rate map in one call, however many cells. Kept on
+  // `r`, as its colours never change.
+  function rateImage(grid, r) {
+    if (!r.image) r.image = cellImage(grid, r, (v) => rampRgb(RAMP, (v - r.min) / (r.max - r.min || 1)));
+    return r.image;
+  }
+
+  // The cells of `r` as an image, a pixel a cell, each in `paint(figure)` ([r, g, b], or
+  // null for none); a cell without a figure is left clear.
+  function cellImage(grid, r, paint) {
+    const [across, along] = [grid.cells_across, grid.cells_along];
+    const image = Object.assign(document.createElement("canvas"), { width: across, height: along });
+    const ctx = image.getContext("2d");
+    const pixels = ctx.createImageData(across, along);
+    const palette = r.values.map((v) => (v === null ? null : paint(v)));
+    const out = pixels.data;
+    for (let c = 0; c < r.index.length; c++) {
+      const rgb = palette[r.index[c]];
+      if (!rgb) continue;
+      out[4 * c] = rgb[0]; out[4 * c + 1] = rgb[1]; out[4 * c + 2] = rgb[2]; out[4 * c + 3] = 255;
+    }
+    ctx.putImageData(pixels, 0, 0);
+    return image;
+  }
+
+  // Fills the cells an image (from `cellImage`) covers with `fill`, a colour or pattern,
+  // on `canvas` through view `v`; with `fill` null, in the image's own colours.
+  function fillCells(canvas, v, image, fill = null) {
+    const layer = Object.assign(document.createElement("canvas"), { width: canvas.width, height: canvas.height });
+    const ctx = layer.getContext("2d");
+    drawCells(ctx, v, image);
+    if (fill) {
+      ctx.globalCompositeOperation = "source-in";
+      ctx.fillStyle = fill;
+      ctx.fillRect(0, 0, layer.width, layer.height);
+    }
+    canvas.getContext("2d").drawImage(layer, 0, 0);
+  }
+
+  const OPAQUE = [0, 0, 0];
+  // The as-applied record cell by cell (a CellRecord, docs/api.md) over the rates: the
+  // worked cells' lines, or their commanded or measured rate in the rates' colours
+  // (`colouring`; `scale` the prescription's rates), and the held cells hatched.
+  // Answers the record's figures as `rates()`.
+  function drawRecord(canvas, v, record, colouring, scale) {
+    const grid = v.grid;
+    const area = rates(record.worked);
+    const held = rates(record.held);
+    fillCells(canvas, v, cellImage(grid, area, (x) => (x > 0 ? OPAQUE : null)), worked(canvas));
+    const shown = colouring === "commanded" ? record.applied : colouring === "measured" ? record.measured : null;
+    if (shown) {
+      const spread = scale.max - scale.min || 1;
+      fillCells(canvas, v, cellImage(grid, rates(shown), (x) => rampRgb(RAMP, (x - scale.min) / spread)));
+    }
+    fillCells(canvas, v, cellImage(grid, held, (x) => (x === 1 ? OPAQUE : null)), hatch(canvas));
+    return { worked: area, applied: rates(record.applied), measured: record.measured ? rates(record.measured) : null, held };
+  }
+
+  // Draws `image` (a pixel a cell, row m = 1 on top) over the cells through the view:
+  // pixel (n - 1, m - 1) lands on cell (m, n), the lean included.
+  function drawCells(ctx, v, image) {
+    const s = v.scale, c = v.center, l1 = v.grid.cell_length_m;
+    ctx.save();
+    ctx.imageSmoothingEnabled = false;
+    // x = n w, y = x tan + m l1 in metres; then to canvas pixels with y pointing up.
+    // The image's row 0 (m = 1) lands at the start edge, the canvas's bottom.
+    ctx.setTransform(v.w * s, -v.w * v.tan * s, 0, -l1 * s, v.canvas.width / 2 - c.x * s, v.canvas.height / 2 + c.y * s);
+    ctx.drawImage(image, 0, 0);
+    ctx.restore();
+  }
+
+  // The cells a view can show, as ranges of m and n (with a cell to spare), so a zoomed
+  // view walks only those.
+  function visibleCells(v) {
+    const corners = [[0, 0], [v.canvas.width, 0], [0, v.canvas.height], [v.canvas.width, v.canvas.height]].map(([a, b]) => v.metres(a, b));
+    const ns = corners.map(({ x }) => x / v.w);
+    const ms = corners.map(({ x, y }) => (y - x * v.tan) / v.grid.cell_length_m);
+    const clamp = (x, hi) => Math.max(1, Math.min(hi, x));
+    return {
+      m0: clamp(Math.floor(Math.min(...ms)), v.grid.cells_along), m1: clamp(Math.ceil(Math.max(...ms)) + 1, v.grid.cells_along),
+      n0: clamp(Math.floor(Math.min(...ns)), v.grid.cells_across), n1: clamp(Math.ceil(Math.max(...ns)) + 1, v.grid.cells_across),
+    };
   }
 
   // The rate ramp with its ends in the unit, and, on the job pages, what the worked area
   // and the implement look like.
   function legend(node, rates, unit, overlays = false) {
     if (!node) return;
-    const { min, max } = rateRange(rates);
+    const { min, max } = rates;
     const stops = RAMP.map((c, i) => `rgb(${c}) ${(i / (RAMP.length - 1)) * 100}%`).join(",");
     node.replaceChildren();
     const ramp = document.createElement("span");
@@ -275,6 +388,26 @@ const wgMap = (() => {
     window.addEventListener("resize", place);
   }
 
+  // The implement's marker at `at` (field metres): a disc 9 pixels across whatever the
+  // zoom, with a tick the way it drives (up the rows forward), filled while it applies.
+  function marker(canvas, v, at, direction, applying) {
+    const ctx = canvas.getContext("2d");
+    const [a, b] = v.px(at.x, at.y);
+    const up = direction === "forward" ? -1 : 1;
+    ctx.save();
+    ctx.lineWidth = 3;
+    ctx.strokeStyle = "#fff";
+    ctx.beginPath(); ctx.moveTo(a, b); ctx.lineTo(a, b + up * 16); ctx.stroke();
+    ctx.beginPath(); ctx.arc(a, b, 9, 0, 2 * Math.PI);
+    ctx.fillStyle = applying ? IMPLEMENT : "#fff";
+    ctx.fill(); ctx.stroke();
+    ctx.lineWidth = 2;
+    ctx.strokeStyle = "#000";
+    ctx.beginPath(); ctx.arc(a, b, 9, 0, 2 * Math.PI); ctx.stroke();
+    ctx.beginPath(); ctx.moveTo(a, b + up * 9); ctx.lineTo(a, b + up * 16); ctx.stroke();
+    ctx.restore();
+  }
+
   function fillShape(canvas, v, corners, fill, stroke, lineWidth = 3) {
     const ctx = canvas.getContext("2d");
     path(ctx, v, corners);
@@ -295,9 +428,26 @@ const wgMap = (() => {
     return cells;
   }
 
+  // What cell (m, n) got, { amount, area } or null where nothing was applied: from the
+  // record's figures (as `drawRecord` answers them, or null) and `stays` drawn over them
+  // exactly (a pass's, not in the figures).
+  function appliedAt(grid, figures, stays) {
+    const extra = appliedByCell(stays || []);
+    const cellHa = grid.cell_length_m * extent(grid).w / 10000;
+    return (m, n) => {
+      const c = (m - 1) * grid.cells_across + (n - 1);
+      let amount = 0, area = 0;
+      const share = figures ? figures.worked.at(c) : null;
+      if (share) { area = share * cellHa; amount = figures.applied.at(c) * area; }
+      const more = extra.get(`${m},${n}`);
+      if (more) { amount += more.amount; area += more.area; }
+      return area > 0 ? { amount, area } : null;
+    };
+  }
+
   // A tooltip over a canvas: the cell under the pointer, its prescribed rate and, where
   // it is known, what it got. `shown()` answers what the canvas shows now:
-  // { view, rates, unit, applied } (`applied` a Map from `appliedByCell`, or null).
+  // { view, rates, unit, applied } (`applied` from `appliedAt`, or null).
   function tooltip(canvas, tip, shown) {
     const show = (event) => {
       const box = canvas.getBoundingClientRect();
@@ -306,12 +456,12 @@ const wgMap = (() => {
       const { view: v, rates, unit, applied } = shown();
       const cell = v && cellAt(v, a, b);
       if (!cell) { tip.hidden = true; delete canvas.dataset.hover; return; }
-      const rate = rates ? rates[(cell.m - 1) * v.grid.cells_across + (cell.n - 1)] : null;
+      const rate = rates ? rates.at((cell.m - 1) * v.grid.cells_across + (cell.n - 1)) : null;
       const lines = [`Cell (${cell.m}, ${cell.n})`];
       if (rate !== null && rate !== undefined) lines.push(`prescribed ${wg.number(rate)} ${unit}`);
       if (applied) {
-        const got = applied.get(`${cell.m},${cell.n}`);
-        lines.push(got && got.area > 0 ? `applied ${wg.number(got.amount / got.area)} ${unit} over ${wg.number(got.area, 3)} ha` : "not worked yet");
+        const got = applied(cell.m, cell.n);
+        lines.push(got ? `applied ${wg.number(got.amount / got.area)} ${unit} over ${wg.number(got.area, 3)} ha` : "not worked yet");
       }
       tip.textContent = lines.join(" · ");
       tip.hidden = false;
@@ -400,5 +550,5 @@ const wgMap = (() => {
     return [sections.slice(0, i).reduce((a, b) => a + b, 0), sections[i]];
   }
 
-  return { drawGrid, legend, colour, slipColour, slipRange, slipBand, slipLegend, passesWords, cellCorners, swath, sectionPart, fillShape, hatch, worked, view, fit, fitWindow, cellAt, rateRange, expandRuns, appliedByCell, tooltip, IMPLEMENT };
+  return { drawGrid, legend, colour, slipColour, slipRange, slipBand, slipLegend, passesWords, cellCorners, swath, sectionPart, fillShape, marker, hatch, worked, drawRecord, view, fit, fitWindow, cellAt, rates, ratesFromRuns, appliedAt, tooltip, IMPLEMENT };
 })();

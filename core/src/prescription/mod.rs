@@ -69,7 +69,7 @@ pub use problems::{MAX_PROBLEMS, MAX_UNIT_CHARS, RateAt, RateProblem, rate_rule}
 pub use read::{Asked, Read, ReadError, Source, UploadFormat, read};
 // `self::` because the `csv` crate has the same name as the module.
 pub use self::csv::parse_csv;
-pub use summary::Summary;
+pub use summary::{RateRaster, Summary};
 
 use crate::grid::FieldGrid;
 use crate::units::CellIndex;

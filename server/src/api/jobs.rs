@@ -27,6 +27,8 @@ pub(crate) struct FormatQuery {
     /// `json` (default), `csv`, `geojson`, `shapefile` or `isoxml` (each a zip).
     #[schemars(extend("enum" = ["json", "csv", "geojson", "shapefile", "isoxml"]))]
     pub format: Option<String>,
+    /// Only the stays of this pass (counted from 0, as the record numbers them).
+    pub pass: Option<u32>,
 }
 
 /// `POST /api/v1/jobs`: attaches the device.
@@ -107,6 +109,45 @@ pub(crate) async fn recompute_preview(
     Ok(Json(op.preview(&state).await?))
 }
 
+/// `GET /api/v1/jobs/{id}/rates`: every cell's rate in the prescription version the job
+/// runs with, in few bytes (a `RateRaster`), what the live map and the report draw.
+pub(crate) async fn rates(State(state): State<AppState>, Id(id): Id) -> AppResult<Response> {
+    let row = load(&state, id).await?;
+    let version_id = row
+        .prescription_version_id
+        .ok_or_else(|| db::Corrupt::new("job", row.id, "names no prescription version"))?;
+    let prescription = crate::cache::job_prescription(&state, &row, &row.setup()?).await?;
+    let body = crate::cache::download(
+        &state,
+        version_id,
+        prescription,
+        crate::cache::Download::Raster,
+    )
+    .await?;
+    Ok(([(header::CONTENT_TYPE, "application/json")], body).into_response())
+}
+
+/// `GET /api/v1/jobs/{id}/as-applied/cells`: the record cell by cell in few bytes, what
+/// the live map and the report draw.
+pub(crate) async fn as_applied_cells(
+    State(state): State<AppState>,
+    Id(id): Id,
+    ApiQuery(query): ApiQuery<CellsQuery>,
+) -> AppResult<Json<job_view::CellRecord>> {
+    let row = load(&state, id).await?;
+    Ok(Json(
+        job_view::cell_record(&state, &row, query.before_pass).await?,
+    ))
+}
+
+/// Query parameters of the record cell by cell.
+#[derive(Debug, Deserialize, schemars::JsonSchema)]
+pub(crate) struct CellsQuery {
+    /// Only the stays of the passes before this one (counted from 0): the live map draws
+    /// the pass running from its own stays.
+    pub before_pass: Option<u32>,
+}
+
 /// `GET /api/v1/jobs/{id}/as-applied`: every stay in a cell while applying, in order;
 /// `?format=csv`, or `?format=geojson` for a field with an origin.
 pub(crate) async fn as_applied(
@@ -115,7 +156,7 @@ pub(crate) async fn as_applied(
     ApiQuery(query): ApiQuery<FormatQuery>,
 ) -> AppResult<Response> {
     let format = Format::parse(query.format.as_deref())?;
-    let (body, name) = exports::as_applied(&state, id, format).await?;
+    let (body, name) = exports::as_applied(&state, id, format, query.pass).await?;
     // The JSON opens in the browser, the others save; all under the name.
     let how = if format == Format::Json {
         "inline"

@@ -127,6 +127,7 @@ pub(crate) const ROUTES: &[Route] = &[
     route!(DELETE "/api/v1/fields/{id}" => fields::delete, WORK, "fields", "Remove a field and its prescription", None, 204, None),
     route!(PUT "/api/v1/fields/{id}/prescription" => prescriptions::put, WORK, "prescriptions", "Upload a prescription: text/csv, application/json, application/geo+json, application/zip (a Shapefile, or ISO 11783-10 TaskData) or application/xml (TASKDATA.XML)", Some("PrescriptionUpload"), 200, Some("PrescriptionAnswer"), query prescriptions::UploadQuery),
     route!(GET "/api/v1/fields/{id}/prescription" => prescriptions::get, VIEW, "prescriptions", "The prescription in its JSON upload form (?format=csv for CSV)", None, 200, Some("Prescription"), query prescriptions::DownloadQuery),
+    route!(GET "/api/v1/fields/{id}/prescription/rates" => prescriptions::rates, VIEW, "prescriptions", "Every cell's rate in few bytes, for drawing: the distinct rates and each cell's index into them", None, 200, Some("RateRaster")),
     route!(GET "/api/v1/fields/{id}/prescription/summary" => prescriptions::summary, VIEW, "prescriptions", "Cells, rates and total product of the prescription", None, 200, Some("PrescriptionSummary")),
     route!(DELETE "/api/v1/fields/{id}/prescription" => prescriptions::delete, WORK, "prescriptions", "Remove the prescription", None, 204, None),
     route!(GET "/api/v1/implements" => implements::list, VIEW, "implements", "List implements", None, 200, Some("Implement[]")),
@@ -162,7 +163,9 @@ pub(crate) const ROUTES: &[Route] = &[
     route!(PUT "/api/v1/jobs/{id}/archived" => jobs::archive, WORK, "jobs", "Archive a finished job (true) or bring it back (false); its record stays whole", Some("Archive"), 200, Some("Job")),
     route!(POST "/api/v1/jobs/{id}/recompute" => jobs::recompute, WORK, "jobs", "Recompute the as-applied record from the log with another coefficient or calibration", Some("Recompute"), 200, Some("Job")),
     route!(POST "/api/v1/jobs/{id}/recompute/preview" => jobs::recompute_preview, WORK, "jobs", "What a recompute would change, the record as it is and as it would be; stores nothing", Some("Recompute"), 200, Some("RecomputePreview")),
-    route!(GET "/api/v1/jobs/{id}/as-applied" => jobs::as_applied, VIEW, "jobs", "Each stay in a cell while applying (?format=csv, geojson, shapefile or isoxml)", None, 200, Some("Stay[]"), query jobs::FormatQuery),
+    route!(GET "/api/v1/jobs/{id}/rates" => jobs::rates, VIEW, "jobs", "Every cell's rate in the prescription version the job runs with, in few bytes, for drawing", None, 200, Some("RateRaster")),
+    route!(GET "/api/v1/jobs/{id}/as-applied/cells" => jobs::as_applied_cells, VIEW, "jobs", "The as-applied record cell by cell in few bytes, for drawing: area worked, product applied and measured per area, where the controller held another rate", None, 200, Some("CellRecord"), query jobs::CellsQuery),
+    route!(GET "/api/v1/jobs/{id}/as-applied" => jobs::as_applied, VIEW, "jobs", "Each stay in a cell while applying, or one pass's (?pass=); ?format=csv, geojson, shapefile or isoxml", None, 200, Some("Stay[]"), query jobs::FormatQuery),
     route!(GET "/api/v1/jobs/{id}/live" => jobs::live, VIEW, "jobs", "Server-sent events: the job's state on every change and at least once a second; ends after 10 minutes", None, 200, None),
 ];
 

@@ -119,10 +119,21 @@ pub(crate) async fn get(
         .ok_or_else(|| AppError::NotFound(format!("field {id} has no prescription")))?;
     let content_type = match format {
         Download::Csv => "text/csv; charset=utf-8",
-        Download::Json => "application/json",
+        Download::Json | Download::Raster => "application/json",
     };
     let body = cache::download(&state, version_id, found, format).await?;
     Ok(([(header::CONTENT_TYPE, content_type)], body).into_response())
+}
+
+/// `GET /api/v1/fields/{id}/prescription/rates`: every cell's rate in few bytes, what the
+/// field page draws (a `RateRaster`), kept per version like the downloads.
+pub(crate) async fn rates(State(state): State<AppState>, Id(id): Id) -> AppResult<Response> {
+    let field = fields::load(&state, id).await?;
+    let (version_id, found) = cache::current(&state, id, &field.grid()?)
+        .await?
+        .ok_or_else(|| AppError::NotFound(format!("field {id} has no prescription")))?;
+    let body = cache::download(&state, version_id, found, Download::Raster).await?;
+    Ok(([(header::CONTENT_TYPE, "application/json")], body).into_response())
 }
 
 /// `GET /api/v1/fields/{id}/prescription/summary`

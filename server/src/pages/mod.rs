@@ -807,9 +807,8 @@ async fn rows_data(
     Ok(serde_json::json!({"rows": rows, "supports": supports}).to_string())
 }
 
-/// What the job pages' scripts draw: the grid, every cell's rate, the uncertainty band.
-/// The rates are one number a cell; on a big field that is megabytes, so the caller
-/// builds it on an office thread with [`job_data_text`].
+/// What the job pages' scripts draw: the grid and the uncertainty band (they fetch the
+/// rates themselves, from `/api/v1/jobs/{id}/rates`).
 struct JobData {
     id: i64,
     setup: crate::live::replay::JobSetup,
@@ -861,7 +860,6 @@ fn grid_with_marks(setup: &db::jobs::JobSetup) -> serde_json::Value {
 
 fn job_data_text(d: &JobData) -> String {
     let grid = d.prescription.grid();
-    let rate_runs = d.prescription.rate_runs();
     script_json(&serde_json::json!({
         "id": d.id,
         "grid": grid_with_marks(&d.setup),
@@ -870,7 +868,6 @@ fn job_data_text(d: &JobData) -> String {
         "working_width_m": d.setup.implement.working_width_m,
         "sections": d.setup.implement.sections.iter().map(|s| s.width_m).collect::<Vec<_>>(),
         "start_direction": d.setup.start_direction,
-        "rate_runs": rate_runs,
         "unit": d.prescription.unit(),
         "band": d.band,
     }))
@@ -931,7 +928,7 @@ async fn report_page(Page { state, me }: Page, Path(id): Path<i64>) -> PageResul
             let slip = slip::SlipView::of(
                 view.work.slip_profile.as_deref(),
                 &reference,
-                wheelgrid_core::as_applied::moved(&stays),
+                wheelgrid_core::as_applied::moved(stays.iter()),
                 &slip::Anchors {
                     marks: data.setup.marks_m.len(),
                     row_length_m: data.setup.row_length_m,

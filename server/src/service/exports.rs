@@ -70,6 +70,7 @@ pub(crate) async fn as_applied(
     state: &AppState,
     id: i64,
     format: Format,
+    pass: Option<u32>,
 ) -> AppResult<(Vec<u8>, String)> {
     let row = load(state, id).await?;
     let field = crate::db::fields::get(&state.db.read, row.field_id).await?;
@@ -88,7 +89,10 @@ pub(crate) async fn as_applied(
         }
         (_, origin) => origin,
     };
-    let stays = crate::service::job_view::stays(state, &row).await?;
+    let stays = match pass {
+        Some(pass) => crate::service::job_view::stays_of_pass(state, &row, pass).await?,
+        None => crate::service::job_view::stays(state, &row).await?,
+    };
     let layer = name.trim_end_matches(".zip").to_string();
     let prescription = match format {
         Format::IsoXml => Some(crate::cache::job_prescription(state, &row, &setup).await?),
@@ -137,7 +141,7 @@ pub(crate) async fn as_applied(
                     )
                     .map_err(anyhow::Error::from)?
                 }
-                _ => serde_json::to_vec(&stays).map_err(anyhow::Error::from)?,
+                _ => serde_json::to_vec(&*stays).map_err(anyhow::Error::from)?,
             })
         })
         .await?

@@ -11,6 +11,7 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 use wheelgrid_core::grid::ColumnShare;
 use wheelgrid_core::job::{JobState, Stay};
+use wheelgrid_core::prescription::RateRaster;
 
 /// A job in a list, and the head of its full view: what it is, not where it is.
 #[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
@@ -234,15 +235,158 @@ pub(crate) async fn view(state: &AppState, row: &JobRow) -> AppResult<JobView> {
     ))
 }
 
-/// Any job's as-applied record.
-pub(crate) async fn stays(state: &AppState, row: &JobRow) -> AppResult<Vec<Stay>> {
-    if row.state == JobStatus::Running {
-        if let Some(stays) = state.hub.running(row.id, |live| live.job.stays().to_vec()) {
-            return Ok(stays);
-        }
-        if let Some(stays) = state.placement.running_stays(state, row).await? {
-            return Ok(stays);
+/// A job's as-applied record: a running job's copied, a finished job's the one kept
+/// (a 400 ha job's is a million stays, not to be copied for every reader).
+pub(crate) enum Record {
+    /// Copied from a running job.
+    Copied(Vec<Stay>),
+    /// A finished job's, shared.
+    Kept(Arc<FinishedJob>),
+}
+
+impl std::ops::Deref for Record {
+    type Target = [Stay];
+
+    fn deref(&self) -> &[Stay] {
+        match self {
+            Record::Copied(stays) => stays,
+            Record::Kept(done) => &done.stays,
         }
     }
-    Ok(finished(state, row).await?.stays.clone())
+}
+
+/// Any job's as-applied record.
+pub(crate) async fn stays(state: &AppState, row: &JobRow) -> AppResult<Record> {
+    if row.state == JobStatus::Running {
+        if let Some(stays) = state.hub.running(row.id, |live| live.job.stays().to_vec()) {
+            return Ok(Record::Copied(stays));
+        }
+        if let Some(stays) = state.placement.running_stays(state, row).await? {
+            return Ok(Record::Copied(stays));
+        }
+    }
+    Ok(Record::Kept(finished(state, row).await?))
+}
+
+/// The as-applied record cell by cell, in few bytes, for drawing a job of any size (its
+/// stays are some 280 bytes each in JSON: a finished 400 ha job is about a million).
+/// Each figure is a [`RateRaster`], `null` where no stay is.
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+pub(crate) struct CellRecord {
+    /// The stays the record holds.
+    pub stays: usize,
+    /// The area worked over the cell's area, to 0.01 (above 1 where passes overlapped).
+    pub worked: RateRaster,
+    /// The product applied over the area worked, in the prescription's unit, to 0.01.
+    pub applied: RateRaster,
+    /// What the meter measured over the area it measured, to 0.01; absent for a job
+    /// without a meter and a catch test.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub measured: Option<RateRaster>,
+    /// 1 where some stay was not commanded (the controller held another rate), else 0,
+    /// and `null` where no stay is.
+    pub held: RateRaster,
+}
+
+/// Job `row`'s [`CellRecord`], added up on an office thread; with `before_pass`, of the
+/// passes before that one alone.
+pub(crate) async fn cell_record(
+    state: &AppState,
+    row: &JobRow,
+    before_pass: Option<u32>,
+) -> AppResult<CellRecord> {
+    let setup = row.setup()?;
+    let grid = setup.field_grid()?;
+    let unit = crate::cache::job_prescription(state, row, &setup)
+        .await?
+        .unit()
+        .to_string();
+    let stays = stays(state, row).await?;
+    let record = state
+        .offload
+        .run(move || {
+            let cells = grid.cell_count();
+            let (mut area, mut amount) = (vec![0.0; cells], vec![0.0; cells]);
+            let (mut metered_area, mut measured) = (vec![0.0; cells], vec![0.0; cells]);
+            let mut held = vec![f64::NAN; cells];
+            let mut metered = false;
+            let mut counted = 0;
+            for s in stays
+                .iter()
+                .filter(|s| before_pass.is_none_or(|p| s.pass < p))
+            {
+                counted += 1;
+                let Some(c) = grid.cell_offset(wheelgrid_core::units::CellIndex { m: s.m, n: s.n })
+                else {
+                    continue;
+                };
+                area[c] += s.area_ha;
+                amount[c] += s.amount_kg;
+                if let Some(kg) = s.measured_kg {
+                    metered = true;
+                    metered_area[c] += s.area_ha;
+                    measured[c] += kg;
+                }
+                held[c] = if !s.commanded || held[c] == 1.0 {
+                    1.0
+                } else {
+                    0.0
+                };
+            }
+            let to_hundredths = |x: f64| (x * 100.0).round() / 100.0;
+            let per_area = |kg: &[f64], ha: &[f64]| -> Vec<f64> {
+                kg.iter()
+                    .zip(ha)
+                    .map(|(k, h)| {
+                        if *h > 0.0 {
+                            to_hundredths(k / h)
+                        } else {
+                            f64::NAN
+                        }
+                    })
+                    .collect()
+            };
+            let cell_ha = grid.cell_area_ha();
+            let worked: Vec<f64> = area
+                .iter()
+                .zip(&held)
+                .map(|(a, h)| {
+                    if h.is_nan() {
+                        f64::NAN
+                    } else {
+                        to_hundredths(a / cell_ha)
+                    }
+                })
+                .collect();
+            let spec = grid.spec();
+            let raster = |cells: &[f64], unit: &str| {
+                RateRaster::of(spec.cells_along, spec.cells_across, unit, cells)
+            };
+            CellRecord {
+                stays: counted,
+                worked: raster(&worked, ""),
+                applied: raster(&per_area(&amount, &area), &unit),
+                measured: metered.then(|| raster(&per_area(&measured, &metered_area), &unit)),
+                held: raster(&held, ""),
+            }
+        })
+        .await?;
+    Ok(record)
+}
+
+/// The stays of pass `pass` (counted from 0) alone, in order.
+pub(crate) async fn stays_of_pass(state: &AppState, row: &JobRow, pass: u32) -> AppResult<Record> {
+    let of_pass = |stays: &[Stay]| {
+        stays
+            .iter()
+            .filter(|s| s.pass == pass)
+            .cloned()
+            .collect::<Vec<_>>()
+    };
+    if row.state == JobStatus::Running
+        && let Some(stays) = state.hub.running(row.id, |live| of_pass(live.job.stays()))
+    {
+        return Ok(Record::Copied(stays));
+    }
+    Ok(Record::Copied(of_pass(&stays(state, row).await?)))
 }
