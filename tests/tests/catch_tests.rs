@@ -501,7 +501,7 @@ async fn the_implement_page_shows_the_meter_and_offers_a_catch_test_to_those_who
     };
     let viewer = page("viewer", "vera").await;
     assert!(viewer.contains("roller (the meter)"), "{viewer}");
-    assert!(viewer.contains("the mean of 2 catch test(s)"), "{viewer}");
+    assert!(viewer.contains("the mean of 2 catch tests,"), "{viewer}");
     assert!(
         viewer.contains("catch tests that count are 7.1 % apart"),
         "{viewer}"
