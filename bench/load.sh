@@ -4,9 +4,11 @@
 # Prints wheelgrid-load's report for: DEVICES bridges at HZ; the ingest ceiling (200
 # bridges as fast as acks allow) with the echo and storage baselines; bridges at 10 Hz
 # alone and beside heavy office work (three rounds of each, OFFICE_ROUNDS); a ten-hour
-# job (360,000 samples) recomputed through the API; and the real bridge's own command
+# job (360,000 samples) recomputed through the API; the real bridge's own command
 # latency (read to sink) with the server idle, under that office load, and the link
-# down. Each part runs on a server of its own with a fresh database.
+# down; and a finished 400 ha job's pages opened in headless Chromium (needs
+# tests/browser's node_modules, as the browser test does). Each part runs on a server
+# of its own with a fresh database.
 #
 # WHEELGRID_BENCH_DATABASES="sqlite postgres" runs the first three parts on each in turn,
 # in the same run: PostgreSQL on a throwaway cluster of tests/postgres/throwaway.sh with
@@ -115,3 +117,6 @@ stop
 
 echo "== a ten-hour job recomputed through the API"
 ./target/release/wheelgrid-load recompute --samples 360000
+
+echo "== a finished 400 ha job's field page, live map and report opened in headless Chromium"
+./target/release/wheelgrid-load pages --repeats 5

@@ -7,6 +7,7 @@
 //!   through the server's log writer code (`storage`).
 //! - `office`: bridges at 10 Hz alone, then beside the heaviest office work (`office`).
 //! - `recompute`: a ten-hour job recomputed through the API (`recompute`).
+//! - `pages`: a 400 ha job's field page, live map and report opened in a browser (`pages`).
 //! - `edge`: the real bridge's own command latency, read to sink, with the server idle,
 //!   under office load and out of reach (`edge`).
 #![warn(missing_docs)]
@@ -15,6 +16,7 @@ mod api;
 mod edge;
 mod fleet;
 mod office;
+mod pages;
 mod recompute;
 mod storage;
 
@@ -95,6 +97,13 @@ enum Run {
         samples: usize,
         /// Recomputations timed.
         #[arg(long, default_value_t = 7)]
+        repeats: usize,
+    },
+    /// A finished 400 ha job on a 1,000 x 1,000-cell field: its field page, live map and
+    /// report opened in headless Chromium, on a server this process starts.
+    Pages {
+        /// Times each page is opened.
+        #[arg(long, default_value_t = 5)]
         repeats: usize,
     },
 }
@@ -215,5 +224,6 @@ async fn main() -> anyhow::Result<()> {
         }
         Run::Edge { duration } => edge::run(&api(&cli)?, Duration::from_secs(duration)).await,
         Run::Recompute { samples, repeats } => recompute::run(samples, repeats.max(1)).await,
+        Run::Pages { repeats } => pages::run(repeats.max(1)).await,
     }
 }

@@ -51,7 +51,7 @@ fn polygon(width: f64, length: f64) -> String {
 }
 
 /// A signed-in browser: the cookie jar holding an operator's session.
-async fn browser(api: &Api) -> anyhow::Result<Arc<reqwest::cookie::Jar>> {
+pub(crate) async fn browser(api: &Api) -> anyhow::Result<Arc<reqwest::cookie::Jar>> {
     let (user, first, second) = (
         "office-load",
         "load-one-time-password",

@@ -20,13 +20,16 @@ use wheelgrid_server::{AppState, ServerConfig};
 
 const TOKEN: &str = "bench-bootstrap-token-0123456789abcdef";
 
-struct Running {
-    api: Api,
+/// A server in this process.
+pub(crate) struct Running {
+    /// Its API, as the bootstrap administrator.
+    pub api: Api,
     stop: CancellationToken,
     served: tokio::task::JoinHandle<anyhow::Result<()>>,
 }
 
-async fn serve(url: &str) -> anyhow::Result<(Running, f64)> {
+/// Starts a server on the database at `url`; answers it and how long its start took, ms.
+pub(crate) async fn serve(url: &str) -> anyhow::Result<(Running, f64)> {
     let config = ServerConfig {
         bootstrap_token: Some(TOKEN.into()),
         ..ServerConfig::default()
@@ -53,7 +56,8 @@ async fn serve(url: &str) -> anyhow::Result<(Running, f64)> {
 }
 
 impl Running {
-    async fn stop(self) -> anyhow::Result<()> {
+    /// Stops it.
+    pub(crate) async fn stop(self) -> anyhow::Result<()> {
         self.stop.cancel();
         self.served.await??;
         Ok(())
@@ -94,13 +98,62 @@ pub async fn run(samples: usize, repeats: usize) -> anyhow::Result<()> {
     server.stop().await?;
 
     // Ten hours of the simulated tractor, stored as the log writer stores a bridge's.
-    let study = Implement::new(&ImplementSpec::study())?;
     let drive = Drive {
         passes: 200,
         pass_length_m: 495.0,
         ..Drive::default()
     };
-    let written = tokio::task::spawn_blocking(move || -> anyhow::Result<(usize, usize)> {
+    let written = write_drive(path, device, drive, samples).await?;
+
+    let (server, restored_ms) = serve(&url).await?;
+    let mut times = Vec::new();
+    for i in 0..repeats {
+        let coefficient = if i % 2 == 0 { 0.0 } else { 0.038 };
+        let started = Instant::now();
+        server
+            .api
+            .call(
+                Method::POST,
+                &format!("/api/v1/jobs/{job}/recompute"),
+                json!({ "coefficient": coefficient }),
+            )
+            .await?;
+        times.push(started.elapsed().as_secs_f64() * 1000.0);
+    }
+    let state = server
+        .api
+        .call(
+            Method::GET,
+            &format!("/api/v1/jobs/{job}"),
+            serde_json::Value::Null,
+        )
+        .await?;
+    server.stop().await?;
+    times.sort_by(f64::total_cmp);
+    println!(
+        "recompute of a {}-sample job ({} messages, {} stays) through the API: median {:.1} ms, best {:.1} ms, worst {:.1} ms over {repeats}; \
+         the server's start with the job replayed: {restored_ms:.0} ms",
+        written.1,
+        written.0,
+        state["stays"],
+        times[times.len() / 2],
+        times[0],
+        times[times.len() - 1],
+    );
+    Ok(())
+}
+
+/// Writes the simulated tractor's `drive` (at most `samples` samples) into `device`'s
+/// log in the database at `path`, with the server's own log writer code, as a bridge's
+/// would be stored; answers the messages and samples written.
+pub(crate) async fn write_drive(
+    path: std::path::PathBuf,
+    device: i64,
+    drive: Drive,
+    samples: usize,
+) -> anyhow::Result<(usize, usize)> {
+    tokio::task::spawn_blocking(move || -> anyhow::Result<(usize, usize)> {
+        let study = Implement::new(&ImplementSpec::study())?;
         let mut log = LogDb::writer(&path)?;
         let sensors = vec!["encoder".to_string(), "proximity".to_string()];
         let boot = log.open_boot(device, "ten-hours", &sensors)?.id;
@@ -154,42 +207,5 @@ pub async fn run(samples: usize, repeats: usize) -> anyhow::Result<()> {
         );
         Ok((messages, sampled))
     })
-    .await??;
-
-    let (server, restored_ms) = serve(&url).await?;
-    let mut times = Vec::new();
-    for i in 0..repeats {
-        let coefficient = if i % 2 == 0 { 0.0 } else { 0.038 };
-        let started = Instant::now();
-        server
-            .api
-            .call(
-                Method::POST,
-                &format!("/api/v1/jobs/{job}/recompute"),
-                json!({ "coefficient": coefficient }),
-            )
-            .await?;
-        times.push(started.elapsed().as_secs_f64() * 1000.0);
-    }
-    let state = server
-        .api
-        .call(
-            Method::GET,
-            &format!("/api/v1/jobs/{job}"),
-            serde_json::Value::Null,
-        )
-        .await?;
-    server.stop().await?;
-    times.sort_by(f64::total_cmp);
-    println!(
-        "recompute of a {}-sample job ({} messages, {} stays) through the API: median {:.1} ms, best {:.1} ms, worst {:.1} ms over {repeats}; \
-         the server's start with the job replayed: {restored_ms:.0} ms",
-        written.1,
-        written.0,
-        state["stays"],
-        times[times.len() / 2],
-        times[0],
-        times[times.len() - 1],
-    );
-    Ok(())
+    .await?
 }

@@ -29,7 +29,8 @@ fn query_parameters(query: fn(&mut SchemaGenerator) -> Schema) -> Vec<Value> {
     let mut generator = SchemaSettings::draft2020_12()
         .with(|s| s.inline_subschemas = true)
         .into_generator();
-    let schema = query(&mut generator).to_value();
+    let mut schema = query(&mut generator).to_value();
+    integer_bounds(&mut schema);
     let required = schema["required"].as_array().cloned().unwrap_or_default();
     let Some(properties) = schema["properties"].as_object() else {
         return Vec::new();

@@ -272,13 +272,14 @@ const wgMap = (() => {
     const grid = v.grid;
     const area = rates(record.worked);
     const held = rates(record.held);
-    fillCells(canvas, v, cellImage(grid, area, (x) => (x > 0 ? OPAQUE : null)), worked(canvas));
+    // Every worked cell has a commanded rate, so its colour covers the lines: none drawn.
+    if (colouring !== "commanded") fillCells(canvas, v, cellImage(grid, area, (x) => (x > 0 ? OPAQUE : null)), worked(canvas));
     const shown = colouring === "commanded" ? record.applied : colouring === "measured" ? record.measured : null;
     if (shown) {
       const spread = scale.max - scale.min || 1;
       fillCells(canvas, v, cellImage(grid, rates(shown), (x) => rampRgb(RAMP, (x - scale.min) / spread)));
     }
-    fillCells(canvas, v, cellImage(grid, held, (x) => (x === 1 ? OPAQUE : null)), hatch(canvas));
+    if (held.max === 1) fillCells(canvas, v, cellImage(grid, held, (x) => (x === 1 ? OPAQUE : null)), hatch(canvas));
     return { worked: area, applied: rates(record.applied), measured: record.measured ? rates(record.measured) : null, held };
   }
 

@@ -9,9 +9,10 @@ use replay::JobSetup;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::sync::Arc;
-use wheelgrid_core::grid::ColumnShare;
+use wheelgrid_core::grid::{ColumnShare, FieldGrid};
 use wheelgrid_core::job::{JobState, Stay};
 use wheelgrid_core::prescription::RateRaster;
+use wheelgrid_core::units::CellIndex;
 
 /// A job in a list, and the head of its full view: what it is, not where it is.
 #[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
@@ -288,8 +289,10 @@ pub(crate) struct CellRecord {
     pub held: RateRaster,
 }
 
-/// Job `row`'s [`CellRecord`], added up on an office thread; with `before_pass`, of the
-/// passes before that one alone.
+/// Job `row`'s [`CellRecord`]; with `before_pass`, of the passes before that one alone.
+/// A running job's stays are added up where they are, under its lock, rather than
+/// copied out (a million of them would hold its next command up for longer); a
+/// finished job's on an office thread; the figures are written on one.
 pub(crate) async fn cell_record(
     state: &AppState,
     row: &JobRow,
@@ -301,77 +304,116 @@ pub(crate) async fn cell_record(
         .await?
         .unit()
         .to_string();
-    let stays = stays(state, row).await?;
-    let record = state
-        .offload
-        .run(move || {
-            let cells = grid.cell_count();
-            let (mut area, mut amount) = (vec![0.0; cells], vec![0.0; cells]);
-            let (mut metered_area, mut measured) = (vec![0.0; cells], vec![0.0; cells]);
-            let mut held = vec![f64::NAN; cells];
-            let mut metered = false;
-            let mut counted = 0;
-            for s in stays
-                .iter()
-                .filter(|s| before_pass.is_none_or(|p| s.pass < p))
-            {
-                counted += 1;
-                let Some(c) = grid.cell_offset(wheelgrid_core::units::CellIndex { m: s.m, n: s.n })
-                else {
-                    continue;
-                };
-                area[c] += s.area_ha;
-                amount[c] += s.amount_kg;
-                if let Some(kg) = s.measured_kg {
-                    metered = true;
-                    metered_area[c] += s.area_ha;
-                    measured[c] += kg;
-                }
-                held[c] = if !s.commanded || held[c] == 1.0 {
-                    1.0
-                } else {
-                    0.0
-                };
-            }
-            let to_hundredths = |x: f64| (x * 100.0).round() / 100.0;
-            let per_area = |kg: &[f64], ha: &[f64]| -> Vec<f64> {
-                kg.iter()
-                    .zip(ha)
-                    .map(|(k, h)| {
-                        if *h > 0.0 {
-                            to_hundredths(k / h)
-                        } else {
-                            f64::NAN
-                        }
-                    })
-                    .collect()
+    let live = (row.state == JobStatus::Running)
+        .then(|| {
+            state.hub.running(row.id, |live| {
+                Sums::of(&grid, live.job.stays(), before_pass)
+            })
+        })
+        .flatten();
+    let sums = match live {
+        Some(sums) => sums,
+        None => {
+            let stays = stays(state, row).await?;
+            let grid = grid.clone();
+            state
+                .offload
+                .run(move || Sums::of(&grid, &stays, before_pass))
+                .await?
+        }
+    };
+    state.offload.run(move || sums.record(&grid, &unit)).await
+}
+
+/// A record's stays added up cell by cell (offsets of [`FieldGrid::cell_offset`]).
+struct Sums {
+    stays: usize,
+    area_ha: Vec<f64>,
+    amount: Vec<f64>,
+    metered_ha: Vec<f64>,
+    measured: Vec<f64>,
+    /// 1 where a stay was not commanded, 0 where all were, NaN where none is.
+    held: Vec<f64>,
+    metered: bool,
+}
+
+impl Sums {
+    fn of(grid: &FieldGrid, stays: &[Stay], before_pass: Option<u32>) -> Sums {
+        let cells = grid.cell_count();
+        let mut sums = Sums {
+            stays: 0,
+            area_ha: vec![0.0; cells],
+            amount: vec![0.0; cells],
+            metered_ha: vec![0.0; cells],
+            measured: vec![0.0; cells],
+            held: vec![f64::NAN; cells],
+            metered: false,
+        };
+        for s in stays
+            .iter()
+            .filter(|s| before_pass.is_none_or(|p| s.pass < p))
+        {
+            sums.stays += 1;
+            let Some(c) = grid.cell_offset(CellIndex { m: s.m, n: s.n }) else {
+                continue;
             };
-            let cell_ha = grid.cell_area_ha();
-            let worked: Vec<f64> = area
-                .iter()
-                .zip(&held)
-                .map(|(a, h)| {
-                    if h.is_nan() {
-                        f64::NAN
+            sums.area_ha[c] += s.area_ha;
+            sums.amount[c] += s.amount_kg;
+            if let Some(kg) = s.measured_kg {
+                sums.metered = true;
+                sums.metered_ha[c] += s.area_ha;
+                sums.measured[c] += kg;
+            }
+            sums.held[c] = if !s.commanded || sums.held[c] == 1.0 {
+                1.0
+            } else {
+                0.0
+            };
+        }
+        sums
+    }
+
+    fn record(&self, grid: &FieldGrid, unit: &str) -> CellRecord {
+        let to_hundredths = |x: f64| (x * 100.0).round() / 100.0;
+        let per_area = |kg: &[f64], ha: &[f64]| -> Vec<f64> {
+            kg.iter()
+                .zip(ha)
+                .map(|(k, h)| {
+                    if *h > 0.0 {
+                        to_hundredths(k / h)
                     } else {
-                        to_hundredths(a / cell_ha)
+                        f64::NAN
                     }
                 })
-                .collect();
-            let spec = grid.spec();
-            let raster = |cells: &[f64], unit: &str| {
-                RateRaster::of(spec.cells_along, spec.cells_across, unit, cells)
-            };
-            CellRecord {
-                stays: counted,
-                worked: raster(&worked, ""),
-                applied: raster(&per_area(&amount, &area), &unit),
-                measured: metered.then(|| raster(&per_area(&measured, &metered_area), &unit)),
-                held: raster(&held, ""),
-            }
-        })
-        .await?;
-    Ok(record)
+                .collect()
+        };
+        let cell_ha = grid.cell_area_ha();
+        let worked: Vec<f64> = self
+            .area_ha
+            .iter()
+            .zip(&self.held)
+            .map(|(a, h)| {
+                if h.is_nan() {
+                    f64::NAN
+                } else {
+                    to_hundredths(a / cell_ha)
+                }
+            })
+            .collect();
+        let spec = grid.spec();
+        let raster = |cells: &[f64], unit: &str| {
+            RateRaster::of(spec.cells_along, spec.cells_across, unit, cells)
+        };
+        CellRecord {
+            stays: self.stays,
+            worked: raster(&worked, ""),
+            applied: raster(&per_area(&self.amount, &self.area_ha), unit),
+            measured: self
+                .metered
+                .then(|| raster(&per_area(&self.measured, &self.metered_ha), unit)),
+            held: raster(&self.held, ""),
+        }
+    }
 }
 
 /// The stays of pass `pass` (counted from 0) alone, in order.
