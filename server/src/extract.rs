@@ -55,6 +55,11 @@ impl<T: DeserializeOwned, S: Send + Sync> FromRequest<S> for ApiJson<T> {
 pub(crate) fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, AppError> {
     let mut document: serde_json::Value = serde_json::from_slice(bytes)
         .map_err(|e| AppError::BadRequest(format!("the body is not valid JSON: {e}")))?;
+    // Every body the API takes is an object; serde would also fill a struct from an
+    // array by position (`[]` for one whose fields may all be left out).
+    if !document.is_object() {
+        return Err(AppError::invalid_field("body", "must be a JSON object {…}"));
+    }
     whole_numbers_as_integers(&mut document);
     let value = serde_path_to_error::deserialize(document).map_err(|e| {
         let inner = e.inner();
@@ -250,6 +255,24 @@ mod tests {
             parse_json::<Body>(br#"{"count": 1} x"#),
             Err(AppError::BadRequest(m)) if m.starts_with("the body is not valid JSON")
         ));
+    }
+
+    #[test]
+    fn a_body_that_is_not_an_object_is_refused_even_where_every_field_may_be_left_out() {
+        #[derive(Debug, serde::Deserialize)]
+        struct Change {
+            #[allow(dead_code)]
+            name: Option<String>,
+        }
+        assert!(parse_json::<Change>(b"{}").is_ok());
+        for body in [&b"[]"[..], b"[\"x\"]", b"3", b"null", b"\"x\""] {
+            match parse_json::<Change>(body) {
+                Err(AppError::Invalid { message, .. }) => {
+                    assert_eq!(message, "body: must be a JSON object {…}")
+                }
+                other => panic!("{}: {other:?}", String::from_utf8_lossy(body)),
+            }
+        }
     }
 
     #[test]

@@ -154,6 +154,16 @@ async fn every_implement_rule_has_its_case() {
         check_invalid(&server, "/api/v1/implements", body, &fields).await;
     }
     check_invalid(&server, "/api/v1/devices", json!({"name": ""}), &["name"]).await;
+    // A body is an object: an array is not read by position as one.
+    check_invalid(&server, "/api/v1/devices", json!(["cab-pi"]), &["body"]).await;
+    let (status, answer) = send(
+        server
+            .admin(Method::PUT, "/api/v1/users/1")
+            .json(&json!([])),
+    )
+    .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{answer}");
+    assert_eq!(answer["error"]["details"][0]["field"], "body");
     // The first sensor is the primary one when none is named.
     let (status, made) = send(server.admin(Method::POST, "/api/v1/implements").json(&with(
         paper_implement(),
