@@ -69,6 +69,7 @@ impl Agronomy {
     /// totals but has no cell of its own.
     pub fn of(prescription: &Prescription, stays: &[Stay]) -> Agronomy {
         let grid = prescription.grid();
+        let unit = prescription.rate_unit();
         let mut by_cell: Vec<Option<(f64, f64, Option<f64>)>> = vec![None; grid.cell_count()];
         let mut measured: Option<f64> = None;
         let mut prescribed_worked = 0.0;
@@ -87,7 +88,7 @@ impl Agronomy {
             }
             let cell = CellIndex { m: s.m, n: s.n };
             if let (Some(offset), Some(rate)) = (grid.cell_offset(cell), prescription.rate(cell)) {
-                prescribed_worked += rate * s.area_ha;
+                prescribed_worked += unit.amount(rate, s.area_ha);
                 let entry = by_cell[offset].get_or_insert((0.0, 0.0, None));
                 entry.0 += s.area_ha;
                 entry.1 += s.amount_kg;
@@ -107,9 +108,15 @@ impl Agronomy {
                     prescribed_rate: rate,
                     worked_ha: *ha,
                     applied: *amount,
-                    applied_rate: if *ha > 0.0 { amount / ha } else { 0.0 },
+                    applied_rate: if *ha > 0.0 {
+                        unit.rate_of(*amount, *ha)
+                    } else {
+                        0.0
+                    },
                     measured: *measured,
-                    measured_rate: measured.filter(|_| *ha > 0.0).map(|kg| kg / ha),
+                    measured_rate: measured
+                        .filter(|_| *ha > 0.0)
+                        .map(|amount| unit.rate_of(amount, *ha)),
                 }),
                 None if rate > 0.0 => missed.push(cell),
                 None => {}

@@ -468,7 +468,8 @@ impl PrescriptionGrid {
                     .cell_under(job.origin.to_local(centre))
                     .and_then(|cell| job.prescription.rate(cell))
                     .unwrap_or(0.0);
-                let value = rate * quantity.per_unit_per_ha();
+                let value =
+                    job.prescription.rate_unit().metric_rate(rate) * quantity.per_unit_per_ha();
                 bin.extend_from_slice(&(value.round() as i32).to_le_bytes());
             }
         }
@@ -559,11 +560,13 @@ fn time_log(job: &TaskRecord, logged: &Logged) -> Vec<u8> {
         .div_euclid(86_400_000)
         .clamp(0, i64::from(u16::MAX)) as u16;
     let ms = since_1980_ms.rem_euclid(86_400_000) as u32;
-    let scale = logged.quantity.per_unit_per_ha();
+    // The DDIs are metric: a rate in lb/ac is written as the mg/m² it is.
+    let unit = job.prescription.rate_unit();
+    let scale = logged.quantity.per_unit_per_ha() * unit.metric_rate(1.0);
     let mut log = Vec::with_capacity(job.stays.len() * 43);
     let (mut amount_kg, mut area_m2) = (0.0, 0.0);
     for (stay, at) in job.stays {
-        amount_kg += stay.amount_kg;
+        amount_kg += unit.metric_amount(stay.amount_kg);
         area_m2 += stay.area_ha * 10_000.0;
         log.extend_from_slice(&ms.to_le_bytes());
         log.extend_from_slice(&days.to_le_bytes());

@@ -245,12 +245,13 @@ pub enum Quantity {
 }
 
 impl Quantity {
-    /// What a prescription's `unit` is of: volume where the unit per hectare is litres
-    /// (`l/ha`, `L/ha`, `litres/ha`), mass otherwise, as TaskData has always been written.
+    /// What a prescription's `unit` is of: volume where the unit per hectare or acre is
+    /// litres or US gallons (`l/ha`, `L/ha`, `litres/ha`, `gal/ac`), mass otherwise, as
+    /// TaskData has always been written.
     pub fn of_unit(unit: &str) -> Quantity {
         let per = unit.rsplit_once('/').map_or(unit, |(per, _)| per);
         match per.trim().to_ascii_lowercase().as_str() {
-            "l" | "litre" | "litres" | "liter" | "liters" => Quantity::Volume,
+            "l" | "litre" | "litres" | "liter" | "liters" | "gal" => Quantity::Volume,
             _ => Quantity::Mass,
         }
     }
@@ -296,7 +297,7 @@ mod tests {
 
     #[test]
     fn litres_per_hectare_are_volume_and_kilograms_mass() {
-        for unit in ["l/ha", "L/ha", " litres /ha", "Liters/ha"] {
+        for unit in ["l/ha", "L/ha", " litres /ha", "Liters/ha", "gal/ac"] {
             assert_eq!(Quantity::of_unit(unit), Quantity::Volume, "{unit}");
         }
         for unit in ["kg/ha", "kg N/ha", "KG/HA"] {

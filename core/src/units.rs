@@ -129,6 +129,84 @@ impl fmt::Display for Key {
     }
 }
 
+/// Hectares in an international acre (4,046.8564224 m², exactly).
+pub const HECTARES_PER_ACRE: f64 = 0.404_685_642_24;
+/// Kilograms in an avoirdupois pound, exactly.
+pub const KG_PER_LB: f64 = 0.453_592_37;
+/// Litres in a US gallon (231 cubic inches), exactly.
+pub const LITRES_PER_GALLON: f64 = 3.785_411_784;
+
+/// What a rate's unit means in figures: the area it is per (a hectare or an acre) and what
+/// one of its product units is in kilograms or litres (docs/method.md section 6). A
+/// prescription keeps its rates in its own unit, so `150` lb/ac is 150 in the upload, the
+/// pages, the record and every export; only the implement's flow and the meter, which are
+/// metric, see `metric_rate`. For `kg/ha` and `L/ha` every conversion is the identity.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RateUnit {
+    /// Hectares in the unit's area: 1 for `/ha`, [`HECTARES_PER_ACRE`] for `/ac`.
+    area_ha: f64,
+    /// Kilograms (or litres) in one product unit: [`KG_PER_LB`] for `lb`,
+    /// [`LITRES_PER_GALLON`] for `gal`, 1 for anything else (`kg`, `L`, `seeds`).
+    metric: f64,
+}
+
+impl RateUnit {
+    /// Kilograms (or litres, seeds) per hectare.
+    pub const METRIC: RateUnit = RateUnit {
+        area_ha: 1.0,
+        metric: 1.0,
+    };
+
+    /// The meaning of `unit`, `<product>/ha` or `<product>/ac` (an unknown area counts as
+    /// a hectare: a checked prescription has only these two).
+    pub fn of(unit: &str) -> RateUnit {
+        let (product, area) = unit.rsplit_once('/').unwrap_or((unit, "ha"));
+        let metric = match product {
+            "lb" | "lbs" => KG_PER_LB,
+            "gal" => LITRES_PER_GALLON,
+            _ => 1.0,
+        };
+        let area_ha = if area == "ac" { HECTARES_PER_ACRE } else { 1.0 };
+        RateUnit { area_ha, metric }
+    }
+
+    /// Whether `area` (what follows the `/` of a unit) is one a rate can be per.
+    pub fn is_area(area: &str) -> bool {
+        matches!(area, "ha" | "ac")
+    }
+
+    /// Whether the unit is per acre: the pages then give areas in acres too.
+    pub fn per_acre(self) -> bool {
+        self.area_ha == HECTARES_PER_ACRE
+    }
+
+    /// `area_ha` in the unit's area (acres for `lb/ac`).
+    pub fn area(self, area_ha: f64) -> f64 {
+        area_ha / self.area_ha
+    }
+
+    /// The product a rate puts on `area_ha`, in the unit's product (lb for `lb/ac`).
+    pub fn amount(self, rate: f64, area_ha: f64) -> f64 {
+        rate * self.area(area_ha)
+    }
+
+    /// The rate `amount` (of the unit's product) over `area_ha` is.
+    pub fn rate_of(self, amount: f64, area_ha: f64) -> f64 {
+        amount / self.area(area_ha)
+    }
+
+    /// `rate` in kilograms (or litres) per hectare: what the implement's flow and meter
+    /// work in.
+    pub fn metric_rate(self, rate: f64) -> f64 {
+        rate * self.metric / self.area_ha
+    }
+
+    /// `amount` of the unit's product in kilograms (or litres).
+    pub fn metric_amount(self, amount: f64) -> f64 {
+        amount * self.metric
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -176,5 +254,25 @@ mod tests {
             assert_eq!(Key::from_name(key.as_str()), Some(key));
         }
         assert_eq!(Key::from_name("PassStart"), None);
+    }
+
+    #[test]
+    fn a_rate_in_pounds_an_acre_converts_exactly_where_the_implement_needs_kilograms() {
+        let lb_ac = RateUnit::of("lb/ac");
+        // 1 lb/ac is 0.45359237 kg over 0.40468564224 ha: 1.12085116 kg/ha (1 gal/ac 9.35395623 L/ha).
+        assert!((lb_ac.metric_rate(1.0) - 1.120_851_156_6).abs() < 1e-9);
+        // 150 lb/ac over one acre is 150 lb, and 150 lb over it is 150 lb/ac again.
+        assert_eq!(lb_ac.amount(150.0, HECTARES_PER_ACRE), 150.0);
+        assert_eq!(lb_ac.rate_of(150.0, HECTARES_PER_ACRE), 150.0);
+        assert_eq!(lb_ac.metric_amount(1.0), KG_PER_LB);
+        let gal_ac = RateUnit::of("gal/ac");
+        assert!((gal_ac.metric_rate(1.0) - 9.353_956_229).abs() < 1e-9);
+        // Metric units and unknown products are left as they are, exactly.
+        for unit in ["kg/ha", "L/ha", "kg N/ha", "seeds/ha"] {
+            let u = RateUnit::of(unit);
+            assert_eq!(u, RateUnit::METRIC, "{unit}");
+            assert_eq!(u.amount(0.1, 0.3), 0.1 * 0.3, "{unit}");
+        }
+        assert_eq!(RateUnit::of("seeds/ac").metric_rate(HECTARES_PER_ACRE), 1.0);
     }
 }

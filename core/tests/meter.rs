@@ -37,6 +37,11 @@ fn implement() -> Implement {
 
 /// Ten-metre cells whose rate alternates 100 and 200 kg/ha along the rows.
 fn config(kg_per_pulse: Option<f64>) -> JobConfig {
+    config_in("kg/ha", 100.0, 200.0, kg_per_pulse)
+}
+
+/// Ten-metre cells whose rate alternates `low` and `high` `unit` along the rows.
+fn config_in(unit: &str, low: f64, high: f64, kg_per_pulse: Option<f64>) -> JobConfig {
     let grid = FieldGrid::new(GridSpec {
         cell_length_m: 10.0,
         cell_width_m: WIDTH_M,
@@ -47,10 +52,10 @@ fn config(kg_per_pulse: Option<f64>) -> JobConfig {
     .expect("grid");
     let cells: Vec<_> = grid
         .cells()
-        .map(|c| (c, if c.m % 2 == 0 { 200.0 } else { 100.0 }))
+        .map(|c| (c, if c.m % 2 == 0 { high } else { low }))
         .collect();
     let prescription =
-        Prescription::from_cells(&grid, "kg/ha", 0.0, cells, DEFAULT_MAX_RATE).expect("rates");
+        Prescription::from_cells(&grid, unit, 0.0, cells, DEFAULT_MAX_RATE).expect("rates");
     let implement = implement();
     let sensors = implement.sensors().len();
     JobConfig {
@@ -245,6 +250,66 @@ fn every_stay_measures_the_pulses_the_meter_gave_in_it() {
         "{measured} of {}",
         state.amount_kg
     );
+}
+
+#[test]
+fn a_job_in_pounds_an_acre_meters_and_records_what_the_same_job_in_kilograms_a_hectare_does() {
+    use wheelgrid_core::units::{HECTARES_PER_ACRE, KG_PER_LB};
+    let kg_ha = |lb_ac: f64| lb_ac * KG_PER_LB / HECTARES_PER_ACRE;
+    let pounds = run(
+        config_in("lb/ac", 90.0, 180.0, Some(KG_PER_PULSE)),
+        Drive::new(1.5, 0.8),
+        2,
+    );
+    let kilos = run(
+        config_in("kg/ha", kg_ha(90.0), kg_ha(180.0), Some(KG_PER_PULSE)),
+        Drive::new(1.5, 0.8),
+        2,
+    );
+    let (p, k) = (pounds.job.stays(), kilos.job.stays());
+    assert_eq!(p.len(), 40);
+    assert_eq!(p.len(), k.len());
+    let same = |a: f64, b: f64| (a - b).abs() <= 1e-9 * a.abs().max(b.abs()).max(1.0);
+    for (lb, kg) in p.iter().zip(k) {
+        // The rate stays as the prescription gave it, the product is in pounds.
+        assert!(lb.rate == 90.0 || lb.rate == 180.0, "{lb:?}");
+        assert!(
+            same(lb.amount_kg, lb.rate * lb.area_ha / HECTARES_PER_ACRE),
+            "{lb:?}"
+        );
+        assert!(
+            same(lb.amount_kg * KG_PER_LB, kg.amount_kg),
+            "{lb:?} {kg:?}"
+        );
+        // The controller was given the same flow, so the meter gave the same pulses.
+        let (lb_measured, kg_measured) = (lb.measured_kg.expect("lb"), kg.measured_kg.expect("kg"));
+        assert!(same(lb_measured * KG_PER_LB, kg_measured), "{lb:?} {kg:?}");
+        assert!(same(
+            kg_ha(lb.measured_rate.expect("a rate")),
+            kg.measured_rate.expect("a rate")
+        ));
+    }
+    let (lb_state, kg_state) = (pounds.job.state(), kilos.job.state());
+    assert!(same(lb_state.amount_kg * KG_PER_LB, kg_state.amount_kg));
+    // Off-rate stretches are told in the prescription's unit.
+    let offs = |run: &Run| -> Vec<(f64, f64)> {
+        run.warned
+            .iter()
+            .filter_map(|(_, w)| match w {
+                Warning::OffRate(off) => Some((off.rate, off.measured_rate)),
+                _ => None,
+            })
+            .collect()
+    };
+    let (lb_offs, kg_offs) = (offs(&pounds), offs(&kilos));
+    assert_eq!(lb_offs.len(), kg_offs.len());
+    assert!(
+        !lb_offs.is_empty(),
+        "the lagging meter is off after each change"
+    );
+    for ((lb_rate, lb_got), (kg_rate, kg_got)) in lb_offs.iter().zip(&kg_offs) {
+        assert!(same(kg_ha(*lb_rate), *kg_rate) && same(kg_ha(*lb_got), *kg_got));
+    }
 }
 
 #[test]

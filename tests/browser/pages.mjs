@@ -240,6 +240,20 @@ await step("a zipped Shapefile of zones, written by pyshp, is previewed with whe
   await page.getByRole("button", { name: "Cancel" }).click();
 });
 
+await step("a prescription in pounds an acre is previewed in pounds over acres", async () => {
+  await page.getByLabel("Unit (for CSV, GeoJSON and Shapefiles)").fill("lb/ac");
+  await page.locator('input[type=file]').setInputFiles({ name: "pounds.csv", mimeType: "text/csv",
+    buffer: Buffer.from("m,n,rate\n1,1,90.1\n7,2,150.5\n") });
+  await page.getByRole("button", { name: "Check the file" }).click();
+  await page.locator("#preview").getByText("Preview of pounds.csv — not stored yet").waitFor();
+  // 240.6 lb/ac over two cells of 40 m x 3.6 m (0.0356 ac each), on a 0.2016 ha strip.
+  assert.match(await page.locator("#preview-summary").textContent(),
+    /2 of 14 cells from the file; rates 0\.0–150\.5 lb\/ac, mean 17\.2; 8\.6 lb for the field's 0\.50 ac \(0\.20 ha\)\./);
+  await page.locator("#legend").getByText("lb/ac").first().waitFor();
+  await page.getByRole("button", { name: "Cancel" }).click();
+  await page.getByLabel("Unit (for CSV, GeoJSON and Shapefiles)").fill("kg/ha");
+});
+
 await step("typing the paper's run into a calibration gives its u", async () => {
   await page.goto(`${BASE}/calibrations`);
   await page.getByLabel("Name").fill("The paper's run");

@@ -636,6 +636,131 @@ async fn the_as_applied_taskdata_opens_in_the_isoxml_package_with_the_records_to
     );
 }
 
+/// Whether `a` and `b` are the same figure but for float rounding.
+fn same(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-9 * a.abs().max(b.abs()).max(1.0)
+}
+
+#[tokio::test]
+async fn a_prescription_in_pounds_an_acre_is_in_pounds_an_acre_in_the_record_and_every_export() {
+    use wheelgrid_core::units::{HECTARES_PER_ACRE, KG_PER_LB};
+    let server = Server::start().await;
+    // Rates with a tenth, which binary floating point does not hold exactly.
+    let rate = |m: u32, n: u32| f64::from(80 + 10 * m) + f64::from(n) / 10.0;
+    let cells: Vec<Value> = (1..=7)
+        .flat_map(|m| (1..=2).map(move |n| json!({"m": m, "n": n, "rate": rate(m, n)})))
+        .collect();
+    let upload = json!({"unit": "lb/ac", "default_rate": 0.0, "cells": cells});
+    let field = json!({"name": "Strip", "cell_length_m": 40, "cell_width_m": 3.6, "cells_along": 7,
+        "cells_across": 2, "origin": {"lat": 43.83, "lon": 125.35, "bearing_deg": 12.5}});
+    let seeded = server
+        .seed_job_on(field, upload.clone(), paper_implement(), 0.038)
+        .await;
+    let at = format!("/api/v1/fields/{}/prescription", seeded.field_id);
+    let (_, back) = send(server.admin(Method::GET, &at)).await;
+    assert_eq!(back, upload, "the upload form comes back as sent");
+    let csv = server
+        .admin(Method::GET, &format!("{at}?format=csv"))
+        .send()
+        .await;
+    let csv = csv.expect("csv").text().await.expect("text");
+    assert!(
+        csv.contains("\n1,1,90.1\n") && csv.contains("\n7,2,150.2\n"),
+        "{csv}"
+    );
+    let (_, summary) = send(server.admin(Method::GET, &format!("{at}/summary"))).await;
+    assert_eq!(
+        (summary["unit"].as_str(), summary["product_unit"].as_str()),
+        (Some("lb/ac"), Some("lb"))
+    );
+    let acres = 40.0 * 3.6 / 10_000.0 / HECTARES_PER_ACRE;
+    let pounds: f64 = (1..=7)
+        .flat_map(|m| (1..=2).map(move |n| rate(m, n)))
+        .sum::<f64>()
+        * acres;
+    assert!(
+        same(summary["total_product"].as_f64().unwrap(), pounds),
+        "{summary} against {pounds}"
+    );
+
+    wheelgrid_tests::simulate_passes(&server, &seeded, 2, 200.0, None).await;
+    let stays = finished_record(&server, &seeded).await;
+    assert!(stays.len() > 5, "{stays:?}");
+    let rates: Vec<f64> = stays.iter().map(|s| s["rate"].as_f64().unwrap()).collect();
+    for (stay, r) in stays.iter().zip(&rates) {
+        let (m, n) = (
+            stay["m"].as_u64().unwrap() as u32,
+            stay["n"].as_u64().unwrap() as u32,
+        );
+        assert_eq!(*r, rate(m, n), "the cell's rate, exactly: {stay}");
+        let area_ha = stay["area_ha"].as_f64().unwrap();
+        let amount = stay["amount_kg"].as_f64().unwrap();
+        assert!(
+            same(amount, r * area_ha / HECTARES_PER_ACRE),
+            "pounds, not kilograms: {stay}"
+        );
+    }
+    let job = seeded.job_id;
+    // CSV and GeoJSON carry each rate as the same number; the Shapefile to its 3 decimals.
+    let csv = String::from_utf8(download(&server, job, "csv").await).expect("text");
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let column = header
+        .iter()
+        .position(|c| *c == "rate")
+        .expect("a rate column");
+    let csv_rates: Vec<f64> = lines
+        .map(|l| l.split(',').nth(column).unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(csv_rates, rates);
+    let geojson: Value =
+        serde_json::from_slice(&download(&server, job, "geojson").await).expect("json");
+    let geo_rates: Vec<f64> = geojson["features"]
+        .as_array()
+        .expect("features")
+        .iter()
+        .map(|f| f["properties"]["rate"].as_f64().unwrap())
+        .collect();
+    assert_eq!(geo_rates, rates);
+    let shp = pyshp_read(
+        server.dir.path(),
+        &download(&server, job, "shapefile").await,
+    );
+    assert_eq!(shp["rates"], json!(rates), "{shp}");
+    // TaskData's DDIs are metric by the standard: the setpoints are the mg/m² each rate
+    // is, and the total is whole kilograms.
+    let read = isoxml_read(server.dir.path(), &download(&server, job, "isoxml").await);
+    assert_eq!(read["warnings"], json!([]), "{read}");
+    let mut mg: Vec<i64> = rates
+        .iter()
+        .map(|r| (r * KG_PER_LB / HECTARES_PER_ACRE * 100.0).round() as i64)
+        .collect();
+    mg.sort();
+    mg.dedup();
+    assert_eq!(read["rates"], json!(mg));
+    let pounds: f64 = stays.iter().map(|s| s["amount_kg"].as_f64().unwrap()).sum();
+    assert!(
+        (read["total_kg"].as_f64().unwrap() - pounds * KG_PER_LB).abs() <= 0.5,
+        "{read}"
+    );
+    // The record cell by cell is in lb/ac too, to its 0.01.
+    let (_, cells) =
+        send(server.admin(Method::GET, &format!("/api/v1/jobs/{job}/as-applied/cells"))).await;
+    assert_eq!(cells["applied"]["unit"], "lb/ac");
+    let values: Vec<f64> = cells["applied"]["values"]
+        .as_array()
+        .expect("values")
+        .iter()
+        .filter_map(Value::as_f64)
+        .collect();
+    for v in &values {
+        assert!(
+            rates.iter().any(|r| (r - v).abs() <= 0.005),
+            "{v} is no rate of {rates:?}"
+        );
+    }
+}
+
 #[tokio::test]
 async fn a_layer_past_a_million_vertices_is_refused_before_it_is_read() {
     let server = Server::start().await;

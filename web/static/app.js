@@ -247,6 +247,19 @@ const wg = (() => {
   // A pass as people count it: the API counts passes from 0, the pages from 1.
   const passNumber = (index) => index + 1;
 
+  // Hectares in the area a rate's unit is per: an acre (4,046.8564224 m²) for lb/ac and
+  // gal/ac, else a hectare.
+  const HA_PER_ACRE = 0.40468564224;
+  const unitArea = (unit) => (unit || "").endsWith("/ac") ? HA_PER_ACRE : 1;
+  // The product a rate's unit measures: the part before /ha or /ac (kg, L, lb, gal).
+  const productOf = (unit) => (unit || "").replace(/\/(ha|ac)$/, "");
+  // An area in hectares as the rate's unit counts it: acres (with the hectares beside)
+  // for a rate per acre.
+  function area(ha, unit, digits = 2) {
+    if (unitArea(unit) === 1) return `${number(ha, digits)} ha`;
+    return `${number(ha / HA_PER_ACRE, digits)} ac (${number(ha, digits)} ha)`;
+  }
+
   // Numbers as the reader's locale writes them (26.12 or 26,12), with `digits` decimals.
   const formats = new Map();
   function number(v, digits = 1) {
@@ -326,5 +339,5 @@ const wg = (() => {
   }
 
   document.addEventListener("DOMContentLoaded", () => { localNumbers(); localTimes(); wireForms(); wireNumberBoxes(); reflowTables(); });
-  return { api, flash, errorOf, element, pageData, bodyOf, markInvalid, number, passNumber, readNumber, parseNumber, refusal, uniqueId };
+  return { api, flash, errorOf, element, pageData, bodyOf, markInvalid, number, area, unitArea, productOf, passNumber, readNumber, parseNumber, refusal, uniqueId };
 })();

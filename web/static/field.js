@@ -109,7 +109,7 @@ document.addEventListener("DOMContentLoaded", () => {
       : "";
     document.getElementById("preview-summary").textContent =
       `${s.explicit_cells} of ${s.cells} cells from the file; rates ${wg.number(s.min_rate)}–${wg.number(s.max_rate)} ${s.unit}, ` +
-      `mean ${wg.number(s.mean_rate)}; ${wg.number(s.total_product)} ${s.product_unit} for the field's ${wg.number(s.area_ha, 2)} ha.`;
+      `mean ${wg.number(s.mean_rate)}; ${wg.number(s.total_product)} ${s.product_unit} for the field's ${wg.area(s.area_ha, s.unit)}.`;
     const note = document.getElementById("preview-default");
     note.className = left && s.default_rate === 0 ? "loud" : "";
     note.setAttribute("role", left && s.default_rate === 0 ? "alert" : "status");

@@ -85,7 +85,7 @@ document.addEventListener("DOMContentLoaded", () => {
     text("raw", `${wg.number(state.raw_distance_m)} m`);
     text("speed", `${wg.number(state.speed_m_s, 2)} m/s`);
     text("flow", `${wg.number(state.flow_kg_min, 2)} kg/min`);
-    text("worked", `${wg.number(state.area_ha, 3)} ha, ${wg.number(state.amount_kg)} kg`);
+    text("worked", `${wg.area(state.area_ha, state.unit, 3)}, ${wg.number(state.amount_kg)} ${wg.productOf(state.unit)}`);
     text("bridge", bridgeWords(state.bridge));
     document.body.dataset.bridge = state.bridge.online ? "online" : "out-of-reach";
     const band = uncertainty(state);
@@ -96,7 +96,7 @@ document.addEventListener("DOMContentLoaded", () => {
     if (data.grid?.marks_m?.length) text("anchors", `${state.anchors} this pass`);
     // The job page's alone: the cab page has no such line, nor the map's script.
     if (document.getElementById("coefficient")) text("coefficient", coefficientWords(state));
-    text("measured", state.measured_rate === undefined ? (state.measured_kg === undefined ? "no meter, or no catch test" : "–") : `${wg.number(state.measured_rate)} ${state.unit} over the last 5 m; ${wg.number(state.measured_kg)} kg in all`);
+    text("measured", state.measured_rate === undefined ? (state.measured_kg === undefined ? "no meter, or no catch test" : "–") : `${wg.number(state.measured_rate)} ${state.unit} over the last 5 m; ${wg.number(state.measured_kg)} ${wg.productOf(state.unit)} in all`);
     // The cab's status line: the measured rate, only for a job with a meter and a catch
     // test, so a cab without one keeps its layout.
     const cabMeasured = document.getElementById("cab-measured");
@@ -157,7 +157,7 @@ document.addEventListener("DOMContentLoaded", () => {
     let fetchingRecord = false;
     let last = null; // the last state drawn
     const follow = document.getElementById("follow");
-    const applied = () => wgMap.appliedAt(data.grid, figures, stays);
+    const applied = () => wgMap.appliedAt(data.grid, figures, stays, data.unit);
     wgMap.legend(document.getElementById("legend"), data.rates, data.unit, true);
     const bearing = document.getElementById("bearing");
     if (bearing && data.origin) bearing.textContent = `North is up the arrow; the rows bear ${wg.number(data.origin.bearing_deg)}° from north.`;
@@ -353,7 +353,7 @@ document.addEventListener("DOMContentLoaded", () => {
       };
       choice.addEventListener("change", showPass);
       await showPass();
-      wgMap.tooltip(reportCanvas, document.getElementById("map-tip"), () => ({ view: v, rates: data.rates, unit: data.unit, applied: wgMap.appliedAt(data.grid, figures, null) }));
+      wgMap.tooltip(reportCanvas, document.getElementById("map-tip"), () => ({ view: v, rates: data.rates, unit: data.unit, applied: wgMap.appliedAt(data.grid, figures, null, data.unit) }));
     })();
     wireRecompute();
     return;

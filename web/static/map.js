@@ -431,15 +431,17 @@ const wgMap = (() => {
 
   // What cell (m, n) got, { amount, area } or null where nothing was applied: from the
   // record's figures (as `drawRecord` answers them, or null) and `stays` drawn over them
-  // exactly (a pass's, not in the figures).
-  function appliedAt(grid, figures, stays) {
+  // exactly (a pass's, not in the figures). The amount is in the product of `unit`, the
+  // rates' unit (lb for lb/ac), the area in hectares.
+  function appliedAt(grid, figures, stays, unit) {
     const extra = appliedByCell(stays || []);
     const cellHa = grid.cell_length_m * extent(grid).w / 10000;
+    const per = wg.unitArea(unit);
     return (m, n) => {
       const c = (m - 1) * grid.cells_across + (n - 1);
       let amount = 0, area = 0;
       const share = figures ? figures.worked.at(c) : null;
-      if (share) { area = share * cellHa; amount = figures.applied.at(c) * area; }
+      if (share) { area = share * cellHa; amount = figures.applied.at(c) * area / per; }
       const more = extra.get(`${m},${n}`);
       if (more) { amount += more.amount; area += more.area; }
       return area > 0 ? { amount, area } : null;
@@ -462,7 +464,7 @@ const wgMap = (() => {
       if (rate !== null && rate !== undefined) lines.push(`prescribed ${wg.number(rate)} ${unit}`);
       if (applied) {
         const got = applied(cell.m, cell.n);
-        lines.push(got ? `applied ${wg.number(got.amount / got.area)} ${unit} over ${wg.number(got.area, 3)} ha` : "not worked yet");
+        lines.push(got ? `applied ${wg.number(got.amount * wg.unitArea(unit) / got.area)} ${unit} over ${wg.area(got.area, unit, 3)}` : "not worked yet");
       }
       tip.textContent = lines.join(" · ");
       tip.hidden = false;

@@ -255,12 +255,30 @@ mod tests {
     #[test]
     fn units_and_rates_are_normalised_and_checked() {
         let g = grid(3, 2);
-        for good in ["kg/ha", "L/ha", "seeds/ha", "kg N/ha", "1234567890123/ha"] {
+        for good in [
+            "kg/ha",
+            "L/ha",
+            "seeds/ha",
+            "kg N/ha",
+            "1234567890123/ha",
+            "lb/ac",
+            "gal/ac",
+        ] {
             let p =
                 Prescription::uniform(&g, good, 1.0, MAX).unwrap_or_else(|e| panic!("{good}: {e}"));
-            assert_eq!(p.product_unit(), good.trim_end_matches("/ha"));
+            let product = good.trim_end_matches("/ha").trim_end_matches("/ac");
+            assert_eq!(p.product_unit(), product);
         }
-        for bad in ["kg/HA", " kg/ha", "kg/ha ", "ha", "kg", "12345678901234/ha"] {
+        for bad in [
+            "kg/HA",
+            " kg/ha",
+            "kg/ha ",
+            "ha",
+            "kg",
+            "12345678901234/ha",
+            "lb/acre",
+            "/ac",
+        ] {
             assert!(
                 Prescription::uniform(&g, bad, 1.0, MAX).is_err(),
                 "{bad:?} accepted"

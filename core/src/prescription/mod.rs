@@ -33,8 +33,10 @@
 //! - JSON problems about `cells[i]` are reported on the line where that element starts;
 //!   top-level fields on the line of their key. A key repeated within one object is
 //!   rejected, since JSON readers disagree on which copy wins.
-//! - `unit`: at most [`MAX_UNIT_CHARS`] characters, ending in `/ha` after a non-empty
-//!   product unit without spaces at its ends (`kg/ha`, `L/ha`, `kg N/ha`).
+//! - `unit`: at most [`MAX_UNIT_CHARS`] characters, ending in `/ha` or `/ac` after a
+//!   non-empty product unit without spaces at its ends (`kg/ha`, `L/ha`, `kg N/ha`,
+//!   `lb/ac`, `gal/ac`). The rates stay in that unit; [`RateUnit`] converts them where
+//!   the implement needs kilograms or litres per hectare.
 //! - At most [`MAX_PROBLEMS`] problems are listed, then one line counts the rest; and a
 //!   list of more cells than the field has stops being read at the first extra cell.
 //!
@@ -72,7 +74,7 @@ pub use self::csv::parse_csv;
 pub use summary::{RateRaster, Summary};
 
 use crate::grid::FieldGrid;
-use crate::units::CellIndex;
+use crate::units::{CellIndex, RateUnit};
 use crate::validate::BadLines;
 use builder::{Builder, Origin};
 use serde::Serialize;
@@ -172,9 +174,16 @@ impl Prescription {
         &self.unit
     }
 
-    /// The unit of product, the part of the unit before `/ha` (`kg`).
+    /// The unit of product, the part of the unit before `/ha` or `/ac` (`kg`, `lb`).
     pub fn product_unit(&self) -> &str {
-        self.unit.strip_suffix("/ha").unwrap_or(&self.unit)
+        self.unit
+            .rsplit_once('/')
+            .map_or(&self.unit, |(product, _)| product)
+    }
+
+    /// What the unit means in figures: its area and its product in kilograms or litres.
+    pub fn rate_unit(&self) -> RateUnit {
+        RateUnit::of(&self.unit)
     }
 
     /// The rate of cells the prescription leaves out.

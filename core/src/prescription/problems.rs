@@ -140,9 +140,12 @@ impl RateAt {
 /// Why a unit cannot be used, if it cannot.
 pub(super) fn unit_problem(unit: &str) -> Option<String> {
     let chars = unit.chars().count();
-    let product = unit.strip_suffix("/ha").unwrap_or_default();
+    let product = unit
+        .rsplit_once('/')
+        .filter(|(_, area)| crate::units::RateUnit::is_area(area))
+        .map_or("", |(product, _)| product);
     if unit.is_empty() {
-        Some("must not be empty; use a unit per hectare such as kg/ha".to_string())
+        Some("must not be empty; use a unit per hectare or acre such as kg/ha or lb/ac".to_string())
     } else if chars > MAX_UNIT_CHARS {
         Some(format!(
             "must be at most {MAX_UNIT_CHARS} characters, found {chars}"
@@ -151,7 +154,7 @@ pub(super) fn unit_problem(unit: &str) -> Option<String> {
         Some(crate::validate::hidden_char_problem(hidden))
     } else if product.is_empty() || product.trim() != product {
         Some(format!(
-            "must be a unit per hectare such as kg/ha or L/ha, found `{}`",
+            "must be a unit per hectare or acre such as kg/ha, L/ha, lb/ac or gal/ac, found `{}`",
             shown(unit.as_bytes())
         ))
     } else {

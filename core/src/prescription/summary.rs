@@ -22,7 +22,7 @@ pub struct Summary {
     /// Product needed for the whole field, in `product_unit`: the sum over cells of rate
     /// times cell area.
     pub total_product: f64,
-    /// The unit of `total_product`: the part of `unit` before `/ha` (`kg`).
+    /// The unit of `total_product`: the part of `unit` before `/ha` or `/ac` (`kg`, `lb`).
     pub product_unit: String,
     /// The unit of the rates (`kg/ha`).
     pub unit: String,
@@ -47,7 +47,7 @@ impl Prescription {
             // A field has at least one cell, so this never divides by zero.
             mean_rate: sum / cells as f64,
             // Every cell has the same area, so the total is the sum of rates times it.
-            total_product: sum * cell_area_ha,
+            total_product: self.rate_unit().amount(sum, cell_area_ha),
             product_unit: self.product_unit().to_string(),
             unit: self.unit.clone(),
             default_rate: self.default_rate,

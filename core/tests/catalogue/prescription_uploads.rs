@@ -209,12 +209,12 @@ fn bad_json_is_rejected_with_every_path_named() {
         Json(b"{\"unit\":\"kg\",\"cells\":[]}"),
         &[(
             Some(1),
-            "unit: must be a unit per hectare such as kg/ha or L/ha, found `kg`",
+            "unit: must be a unit per hectare or acre such as kg/ha, L/ha, lb/ac or gal/ac, found `kg`",
         )],
     );
     check(
         Json(b"{\"unit\":\"/ha\",\"cells\":[]}"),
-        &[(Some(1), "unit: must be a unit per hectare")],
+        &[(Some(1), "unit: must be a unit per hectare or acre")],
     );
     check(
         Json(b"{\"unit\":\"\",\"cells\":[]}"),

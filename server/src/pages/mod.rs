@@ -498,7 +498,9 @@ async fn progress(state: &AppState, id: i64) -> Result<String, PageError> {
         u64::from(grid.cells_along) * u64::from(grid.cells_across),
         w.area_ha,
         w.amount_kg,
-        w.unit.strip_suffix("/ha").unwrap_or(&w.unit),
+        w.unit
+            .rsplit_once('/')
+            .map_or(w.unit.as_str(), |(product, _)| product),
     ))
 }
 

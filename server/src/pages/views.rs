@@ -8,6 +8,7 @@ use crate::service::job_view::JobView;
 use askama::Template;
 use wheelgrid_core::calibration::PLAUSIBLE_DEVIATION;
 use wheelgrid_core::odometry::{SensorKind, SensorSpec};
+use wheelgrid_core::units::{HECTARES_PER_ACRE, RateUnit};
 
 /// JSON for a `<script type="application/json">`, with `<` escaped so no value can end
 /// the script element.
@@ -501,6 +502,26 @@ pub(super) struct CellRow {
 const REPORT_ROWS: usize = 500;
 const REPORT_MISSED: usize = 30;
 
+/// An area as a rate in `unit` counts it: in acres, the hectares beside, for a rate per
+/// acre; in hectares otherwise.
+fn area_words(unit: &str, ha: f64) -> String {
+    part_words(unit, ha, None)
+}
+
+/// `part_ha` of `whole_ha` (or `part_ha` alone) as a rate in `unit` counts areas:
+/// `0.123 of 0.202 ha`, or in acres with the hectares beside.
+fn part_words(unit: &str, part_ha: f64, whole_ha: Option<f64>) -> String {
+    let say = |ha_each: f64, name: &str| match whole_ha {
+        Some(whole) => format!("{:.3} of {:.3} {name}", part_ha / ha_each, whole / ha_each),
+        None => format!("{:.3} {name}", part_ha / ha_each),
+    };
+    if RateUnit::of(unit).per_acre() {
+        format!("{} ({})", say(HECTARES_PER_ACRE, "ac"), say(1.0, "ha"))
+    } else {
+        say(1.0, "ha")
+    }
+}
+
 /// `(a - b) / b` as a signed percent, or a dash with nothing to compare with.
 fn percent_off(a: f64, b: f64) -> String {
     if b > 0.0 {
@@ -520,7 +541,7 @@ impl AgronomyView {
             prescribed_worked: format!("{:.1} {p}", a.prescribed_worked),
             applied: format!("{:.1} {p}", a.applied),
             difference: percent_off(a.applied, a.prescribed_worked),
-            worked_area: format!("{:.3} of {:.3} ha", a.worked_ha, a.field_ha),
+            worked_area: part_words(&a.unit, a.worked_ha, Some(a.field_ha)),
             coverage: format!("{:.1} %", a.coverage() * 100.0),
             cells: format!("{} of {}", a.cells_worked, a.cells),
             missed_count: a.missed.len(),
@@ -570,7 +591,7 @@ pub(super) struct Totals {
 impl Totals {
     pub(super) fn of(v: &JobView) -> Totals {
         Totals {
-            area: format!("{:.3} ha", v.work.area_ha),
+            area: area_words(&v.work.unit, v.work.area_ha),
             stays: v.stays,
             state: v.job.state.as_str().to_string(),
         }

@@ -12,7 +12,7 @@ use std::sync::Arc;
 use wheelgrid_core::grid::{ColumnShare, FieldGrid};
 use wheelgrid_core::job::{JobState, Stay};
 use wheelgrid_core::prescription::RateRaster;
-use wheelgrid_core::units::CellIndex;
+use wheelgrid_core::units::{CellIndex, RateUnit};
 
 /// A job in a list, and the head of its full view: what it is, not where it is.
 #[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
@@ -375,12 +375,14 @@ impl Sums {
 
     fn record(&self, grid: &FieldGrid, unit: &str) -> CellRecord {
         let to_hundredths = |x: f64| (x * 100.0).round() / 100.0;
-        let per_area = |kg: &[f64], ha: &[f64]| -> Vec<f64> {
-            kg.iter()
+        let rate_unit = RateUnit::of(unit);
+        let per_area = |amounts: &[f64], ha: &[f64]| -> Vec<f64> {
+            amounts
+                .iter()
                 .zip(ha)
-                .map(|(k, h)| {
+                .map(|(amount, h)| {
                     if *h > 0.0 {
-                        to_hundredths(k / h)
+                        to_hundredths(rate_unit.rate_of(*amount, *h))
                     } else {
                         f64::NAN
                     }

@@ -181,11 +181,11 @@ impl Machine {
             stay.placed_from_m = Some(from_m);
             stay.placed_to_m = Some(to_m);
             stay.area_ha = (to_m - from_m).max(0.0) * width / 10_000.0;
-            stay.amount_kg = stay.rate * stay.area_ha;
+            stay.amount_kg = self.unit.amount(stay.rate, stay.area_ha);
             stay.measured_rate = stay
                 .measured_kg
                 .filter(|_| stay.area_ha > 0.0)
-                .map(|kg| kg / stay.area_ha);
+                .map(|amount| self.unit.rate_of(amount, stay.area_ha));
             self.area_ha += stay.area_ha;
             self.amount_kg += stay.amount_kg;
         }

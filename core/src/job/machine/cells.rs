@@ -192,7 +192,7 @@ impl Machine {
                     to_m,
                     area_ha,
                     rate,
-                    amount_kg: rate * area_ha,
+                    amount_kg: self.unit.amount(rate, area_ha),
                     section,
                     commanded,
                     measured_kg,

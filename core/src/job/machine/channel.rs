@@ -4,7 +4,7 @@
 
 use super::meter::MeterWatch;
 use crate::odometry::Implement;
-use crate::units::CellIndex;
+use crate::units::{CellIndex, RateUnit};
 use std::collections::VecDeque;
 
 /// An open stay: where it began.
@@ -258,7 +258,7 @@ impl Channel {
     }
 
     /// The area and amount of the open stay up to `to_m`.
-    pub(super) fn open_totals(&self, to_m: f64, delayed: bool) -> (f64, f64) {
+    pub(super) fn open_totals(&self, to_m: f64, delayed: bool, unit: RateUnit) -> (f64, f64) {
         let Some(open) = self.open.filter(|o| !o.refused) else {
             return (0.0, 0.0);
         };
@@ -266,7 +266,7 @@ impl Channel {
         self.pieces(&open, to_m, delayed, |p| {
             let a = (p.to_m - p.from_m).max(0.0) * self.width_m / 10_000.0;
             area += a;
-            amount += p.rate * a;
+            amount += unit.amount(p.rate, a);
         });
         (area, amount)
     }

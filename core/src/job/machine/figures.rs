@@ -15,12 +15,12 @@ impl Machine {
         let speed_m_s = self.speed_m_s();
         let (open_area, open_amount) = (0..self.channels.len())
             .filter(|&ch| self.records(ch))
-            .map(|ch| self.channels[ch].open_totals(distance_m, self.delayed()))
+            .map(|ch| self.channels[ch].open_totals(distance_m, self.delayed(), self.unit))
             .fold((0.0, 0.0), |(area, amount), (a, b)| (area + a, amount + b));
         let area_ha = self.area_ha + open_area;
         let amount_kg = self.amount_kg + open_amount;
         let target = self.channels[0].ideal.target;
-        let flow = flow_kg_min(target, width, speed_m_s);
+        let flow = flow_kg_min(self.unit.metric_rate(target), width, speed_m_s);
         let all_finite = [
             raw_distance_m,
             distance_m,

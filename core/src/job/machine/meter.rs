@@ -403,9 +403,13 @@ impl MeterWatch {
 }
 
 impl Machine {
-    /// The product per pulse of the job's meters, when it has any measured figures.
+    /// What a pulse of the job's meters is worth in rate over area, when it has any
+    /// measured figures: the catch test's kilograms (or litres) a pulse in the
+    /// prescription's unit times hectares, so that pulses over hectares are a rate in
+    /// that unit (kilograms a pulse itself for `kg/ha`).
     pub(super) fn kg_per_pulse(&self) -> Option<f64> {
-        self.config.metering.kg_per_pulse
+        let kg = self.config.metering.kg_per_pulse?;
+        Some(kg / self.unit.metric_rate(1.0))
     }
 
     /// The stretch `from_m..to_m` of the open stay of channel `ch`: what its meter
@@ -421,9 +425,9 @@ impl Machine {
         else {
             return (None, None);
         };
-        let kg = (watch.pulses_at(to_m) - watch.pulses_at(from_m)).max(0.0) * kg_per_pulse;
-        let rate = (area_ha > 0.0).then(|| kg / area_ha);
-        (Some(kg), rate)
+        let per_area = (watch.pulses_at(to_m) - watch.pulses_at(from_m)).max(0.0) * kg_per_pulse;
+        let rate = (area_ha > 0.0).then(|| per_area / area_ha);
+        (Some(self.unit.amount(per_area, 1.0)), rate)
     }
 
     /// Takes every meter's T50s out, for a checkpoint's copy to be made without them.

@@ -28,7 +28,7 @@ use super::control::{Commanded, Control};
 use super::{Event, Input, JobConfig, OffRate, Phase, SlipProfile, Stay, Warning, WarningSummary};
 use crate::correction::Correction;
 use crate::odometry::Odometer;
-use crate::units::{Direction, Key};
+use crate::units::{Direction, Key, RateUnit};
 use channel::Channel;
 use profile::{Learned, Reckoning};
 use std::collections::VecDeque;
@@ -75,6 +75,8 @@ pub(super) struct Machine {
     uncertain_warned: bool,
     /// The metering delay, ms (0: the rate on the ground is the commanded one at once).
     delay_ms: u64,
+    /// What the prescription's unit is in kilograms (or litres) per hectare.
+    unit: RateUnit,
     /// The whole implement, then its sections.
     channels: Vec<Channel>,
     /// `ceil(S / l1)` of the cells the open stays are in, while any channel is inside.
@@ -134,6 +136,7 @@ impl Machine {
             anchors: 0,
             uncertain_warned: false,
             delay_ms: (config.implement.metering_delay_s() * 1000.0).round() as u64,
+            unit: config.prescription.rate_unit(),
             channels,
             k: None,
             last_sample: None,
