@@ -2,7 +2,8 @@
 //!
 //! Every constructor that checks outside input collects all its problems before it
 //! answers, so an operator fixing a form or an upload sees every mistake at once, not the
-//! first one. The server turns a [`Invalid`] into a 422 whose `details` list each problem.
+//! first one. The server turns a [`Invalid`] into a 422 whose `details` list each problem,
+//! or a 409 when every problem is a conflict with what is stored (a name in use).
 
 use std::fmt;
 
@@ -13,6 +14,9 @@ pub struct Problem {
     pub field: String,
     /// What is wrong with it, in words for the user.
     pub message: String,
+    /// Whether the value is good but taken: another stored row has it (HTTP's 409).
+    #[serde(skip)]
+    pub conflict: bool,
 }
 
 /// Every problem found in one input; never empty.
@@ -49,6 +53,16 @@ impl Checker {
         self.problems.push(Problem {
             field: field.into(),
             message: message.into(),
+            conflict: false,
+        });
+    }
+
+    /// Records that `field`'s value is good but taken by another stored row.
+    pub fn conflict(&mut self, field: impl Into<String>, message: impl Into<String>) {
+        self.problems.push(Problem {
+            field: field.into(),
+            message: message.into(),
+            conflict: true,
         });
     }
 

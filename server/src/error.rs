@@ -29,6 +29,15 @@ pub enum AppError {
     /// 409: it would conflict with what is stored.
     #[error("{0}")]
     Conflict(String),
+    /// 409: good input whose named fields conflict with what is stored (a name in use);
+    /// `details` names each, as for [`AppError::Invalid`].
+    #[error("{message}")]
+    Taken {
+        /// A summary.
+        message: String,
+        /// One entry per field in conflict.
+        details: Vec<Value>,
+    },
     /// 413: the body is larger than the route takes.
     #[error("{0}")]
     TooLarge(String),
@@ -75,6 +84,7 @@ impl AppError {
             "unauthorized" => AppError::Unauthorized(message),
             "forbidden" => AppError::Forbidden(message),
             "not_found" => AppError::NotFound(message),
+            "conflict" if !details.is_empty() => AppError::Taken { message, details },
             "conflict" => AppError::Conflict(message),
             "too_large" => AppError::TooLarge(message),
             "unsupported_media_type" => AppError::UnsupportedMediaType(message),
@@ -104,7 +114,7 @@ impl AppError {
             AppError::Unauthorized(_) => (StatusCode::UNAUTHORIZED, "unauthorized"),
             AppError::Forbidden(_) => (StatusCode::FORBIDDEN, "forbidden"),
             AppError::NotFound(_) => (StatusCode::NOT_FOUND, "not_found"),
-            AppError::Conflict(_) => (StatusCode::CONFLICT, "conflict"),
+            AppError::Conflict(_) | AppError::Taken { .. } => (StatusCode::CONFLICT, "conflict"),
             AppError::TooLarge(_) => (StatusCode::PAYLOAD_TOO_LARGE, "too_large"),
             AppError::UnsupportedMediaType(_) => {
                 (StatusCode::UNSUPPORTED_MEDIA_TYPE, "unsupported_media_type")
@@ -162,9 +172,12 @@ impl From<Invalid> for AppError {
             e.0.iter()
                 .map(|p| json!({ "field": p.field, "message": p.message }))
                 .collect();
-        AppError::Invalid {
-            message: e.to_string(),
-            details,
+        let message = e.to_string();
+        // Good input that only clashes with what is stored is a conflict, not invalid.
+        if e.0.iter().all(|p| p.conflict) {
+            AppError::Taken { message, details }
+        } else {
+            AppError::Invalid { message, details }
         }
     }
 }
@@ -205,7 +218,9 @@ impl IntoResponse for AppError {
                     Vec::new(),
                 )
             }
-            AppError::Invalid { message, details } => (message, details),
+            AppError::Invalid { message, details } | AppError::Taken { message, details } => {
+                (message, details)
+            }
             other => (other.to_string(), Vec::new()),
         };
         let body = ErrorBody {

@@ -375,11 +375,12 @@ async fn names_a_farmer_tells_apart_by_are_unique_and_can_be_changed() {
             d["message"].as_str().unwrap_or("").to_string(),
         )
     };
-    // A second field called "strip " (case and spaces aside) is refused naming the field.
+    // A second field called "strip " (case and spaces aside) is a conflict (409) with what
+    // is stored, naming the field.
     let mut field = north_12();
     field["name"] = json!("strip ");
     let (status, answer) = send(server.admin(Method::POST, "/api/v1/fields").json(&field)).await;
-    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{answer}");
+    assert_eq!(status, StatusCode::CONFLICT, "{answer}");
     assert_eq!(
         taken(&answer),
         (
@@ -387,6 +388,20 @@ async fn names_a_farmer_tells_apart_by_are_unique_and_can_be_changed() {
             "another field is already called “strip”: give this one a name that tells them apart"
                 .into()
         )
+    );
+    // A clash beside a bad figure is invalid input, answered 422 naming both.
+    field["cell_length_m"] = json!(-1);
+    let (status, answer) = send(server.admin(Method::POST, "/api/v1/fields").json(&field)).await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{answer}");
+    let named: Vec<&str> = answer["error"]["details"]
+        .as_array()
+        .expect("details")
+        .iter()
+        .filter_map(|d| d["field"].as_str())
+        .collect();
+    assert!(
+        named.contains(&"name") && named.contains(&"cell_length_m"),
+        "{answer}"
     );
     // Renaming a field to its own name is no clash; to another's is.
     let mut same = north_12();
@@ -407,7 +422,7 @@ async fn names_a_farmer_tells_apart_by_are_unique_and_can_be_changed() {
             .json(&same),
     )
     .await;
-    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert_eq!(status, StatusCode::CONFLICT);
 
     let (status, answer) = send(
         server
@@ -415,7 +430,7 @@ async fn names_a_farmer_tells_apart_by_are_unique_and_can_be_changed() {
             .json(&paper_implement()),
     )
     .await;
-    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{answer}");
+    assert_eq!(status, StatusCode::CONFLICT, "{answer}");
     assert!(
         taken(&answer)
             .1
@@ -429,7 +444,7 @@ async fn names_a_farmer_tells_apart_by_are_unique_and_can_be_changed() {
             .json(&json!({"name": "Cab-Pi"})),
     )
     .await;
-    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{answer}");
+    assert_eq!(status, StatusCode::CONFLICT, "{answer}");
     let device = format!("/api/v1/devices/{}", seeded.device_id);
     let (status, renamed) = send(
         server
@@ -473,7 +488,7 @@ async fn names_a_farmer_tells_apart_by_are_unique_and_can_be_changed() {
             .json(&cal),
     )
     .await;
-    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert_eq!(status, StatusCode::CONFLICT);
     let path = format!("/api/v1/calibrations/{}", first["id"]);
     let (status, renamed) = send(
         server

@@ -49,7 +49,7 @@ pub(crate) async fn check_unique_name(
             Named::Devices => "device",
             Named::Calibrations => "calibration setup",
         };
-        c.problem(
+        c.conflict(
             "name",
             format!(
                 "another {what} is already called “{}”: give this one a name that tells them apart",
