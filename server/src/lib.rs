@@ -18,6 +18,7 @@ pub mod edge;
 pub(crate) mod error;
 pub(crate) mod extract;
 pub(crate) mod guard;
+pub mod i18n;
 pub(crate) mod live;
 pub(crate) mod metrics;
 pub(crate) mod office;
@@ -60,6 +61,7 @@ pub fn router(state: AppState) -> Router {
         .method_not_allowed_fallback(api::method_not_allowed)
         .layer(axum::extract::DefaultBodyLimit::disable())
         .layer(axum::middleware::from_fn(edge::check_origin))
+        .layer(axum::middleware::from_fn(i18n::choose))
         .layer(TimeoutLayer::with_status_code(
             StatusCode::REQUEST_TIMEOUT,
             REQUEST_TIMEOUT,

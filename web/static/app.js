@@ -5,6 +5,25 @@
 const wg = (() => {
   const csrf = () => document.querySelector('meta[name="csrf"]')?.content || "";
 
+  // The page's words: the scripts' catalogue of the page's language (English under it),
+  // from /static/i18n/<lang>.js, read with Project Fluent's own library (docs/pages.md,
+  // "Languages").
+  const bundle = (() => {
+    const F = window.FluentBundle;
+    const b = new F.FluentBundle(window.WG_LANG || "en", { useIsolating: false });
+    for (const text of window.WG_MESSAGES || []) b.addResource(new F.FluentResource(text), { allowOverrides: true });
+    return b;
+  })();
+
+  // Message `id` in the page's language, with its variables: wg.t("saved"),
+  // wg.t("cells-worked", { count: 3, area: wg.number(0.2) }). Numbers the text shows are
+  // passed formatted (wg.number); a bare number is for choosing a plural form.
+  function t(id, args) {
+    const message = bundle.getMessage(id);
+    if (!message || !message.value) return id;
+    return bundle.formatPattern(message.value, args);
+  }
+
   // Answers { ok, status, data, headers }; rejects only when no answer came (a dropped
   // link, or `signal` aborted), which callers that retry tell apart from an answer.
   async function api(method, path, body, contentType, signal) {
@@ -339,5 +358,5 @@ const wg = (() => {
   }
 
   document.addEventListener("DOMContentLoaded", () => { localNumbers(); localTimes(); wireForms(); wireNumberBoxes(); reflowTables(); });
-  return { api, flash, errorOf, element, pageData, bodyOf, markInvalid, number, area, unitArea, productOf, passNumber, readNumber, parseNumber, refusal, uniqueId };
+  return { t, api, flash, errorOf, element, pageData, bodyOf, markInvalid, number, area, unitArea, productOf, passNumber, readNumber, parseNumber, refusal, uniqueId };
 })();

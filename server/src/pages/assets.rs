@@ -58,6 +58,16 @@ const FILES: &[(&str, &str, &str)] = &[
         include_str!("../../../web/static/jobs.js"),
     ),
     (
+        "language.js",
+        "text/javascript; charset=utf-8",
+        include_str!("../../../web/static/language.js"),
+    ),
+    (
+        "vendor/fluent-bundle.js",
+        "text/javascript; charset=utf-8",
+        include_str!("../../../web/static/vendor/fluent-bundle.js"),
+    ),
+    (
         "favicon.svg",
         "image/svg+xml",
         include_str!("../../../web/static/favicon.svg"),
@@ -66,6 +76,20 @@ const FILES: &[(&str, &str, &str)] = &[
 
 /// `GET /static/{file}`
 pub(super) async fn serve(Path(file): Path<String>) -> Response {
+    let catalogue = file
+        .strip_prefix("i18n/")
+        .and_then(|f| f.strip_suffix(".js"))
+        .and_then(crate::i18n::Lang::of_code);
+    if let Some(lang) = catalogue {
+        return (
+            [
+                (header::CONTENT_TYPE, "text/javascript; charset=utf-8"),
+                (header::CACHE_CONTROL, "no-cache"),
+            ],
+            crate::i18n::script(lang),
+        )
+            .into_response();
+    }
     match FILES.iter().find(|(name, _, _)| *name == file) {
         Some((_, kind, body)) => (
             [

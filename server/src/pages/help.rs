@@ -4,6 +4,8 @@
 
 use super::views::Chrome;
 use super::{Page, PageResult, chrome, html};
+#[allow(unused_imports)] // The templates call them: `{{ t("key") }}`.
+use crate::i18n::Words;
 use askama::Template;
 
 /// How to serve https, which the cab page's screen wake lock needs.

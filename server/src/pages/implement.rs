@@ -8,6 +8,8 @@ use super::views::{Chrome, DeviceItem, ImplementForm, ImplementItem, script_json
 use super::{Page, PageResult, chrome, device_rows, html};
 use crate::db::{self, catch_tests::CatchTestRow, implements::ImplementRow};
 use crate::error::AppError;
+#[allow(unused_imports)] // The templates call them: `{{ t("key") }}`.
+use crate::i18n::Words;
 use crate::service::metering;
 use askama::Template;
 use axum::extract::Path;

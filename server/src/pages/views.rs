@@ -2,6 +2,8 @@
 #![allow(missing_docs)] // Page views are plain data for one template each.
 
 use crate::db::{self, jobs::JobStatus};
+#[allow(unused_imports)] // The templates call them: `{{ t("key") }}`.
+use crate::i18n::Words;
 use crate::live::BridgeStatus;
 use crate::service::calibrations::CalibrationView;
 use crate::service::job_view::JobView;

@@ -1,0 +1,14 @@
+# What every office page shares: the header, its navigation and the language switch.
+skip-to-content = Skip to content
+nav-main = Main
+nav-dashboard = Dashboard
+nav-fields = Fields
+nav-implements = Implements
+nav-devices = Devices
+nav-calibration = Calibration
+nav-jobs = Jobs
+nav-users = Users
+nav-password = Password
+nav-tokens = API tokens
+sign-out = Sign out
+language = Language
