@@ -194,7 +194,13 @@ async fn bad_setups_runs_and_questions_name_every_field() {
     ];
     for (body, fields) in cases {
         let (status, answer) = setup(&server, body.clone()).await;
-        assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}: {answer}");
+        // An implement that is not there is a conflict with what is stored, not bad input.
+        let expected = if fields == ["implement_id"] {
+            StatusCode::CONFLICT
+        } else {
+            StatusCode::UNPROCESSABLE_ENTITY
+        };
+        assert_eq!(status, expected, "{body}: {answer}");
         let named: Vec<String> = answer["error"]["details"]
             .as_array()
             .expect("details")

@@ -24,17 +24,23 @@ async fn job_creation_checks_every_field_and_the_devices_availability() {
         b[k] = v;
         b
     };
+    // A reference to what is not stored is a conflict with it (409); a bad figure is 422.
+    let (conflict, invalid) = (StatusCode::CONFLICT, StatusCode::UNPROCESSABLE_ENTITY);
     let cases = [
-        (with("field_id", json!(99)), "field_id"),
-        (with("implement_id", json!(99)), "implement_id"),
-        (with("device_id", json!(99)), "device_id"),
-        (with("coefficient", json!(0.7)), "coefficient"),
-        (with("calibration_id", json!(99)), "calibration_id"),
-        (with("name", json!("")), "name"),
+        (with("field_id", json!(99)), "field_id", conflict),
+        (with("implement_id", json!(99)), "implement_id", conflict),
+        (with("device_id", json!(99)), "device_id", conflict),
+        (with("coefficient", json!(0.7)), "coefficient", invalid),
+        (
+            with("calibration_id", json!(99)),
+            "calibration_id",
+            conflict,
+        ),
+        (with("name", json!("")), "name", invalid),
     ];
-    for (body, field) in cases {
+    for (body, field, expected) in cases {
         let (status, answer) = post(&server, "/api/v1/jobs", body.clone()).await;
-        assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}: {answer}");
+        assert_eq!(status, expected, "{body}: {answer}");
         assert_eq!(
             answer["error"]["details"][0]["field"], field,
             "{body}: {answer}"

@@ -305,19 +305,19 @@ impl StartJob {
         check_name(&mut c, "name", &body.name);
         let field = db::fields::get(&state.db.read, body.field_id).await?;
         if field.is_none() {
-            c.problem("field_id", format!("no field with id {}", body.field_id));
+            c.conflict("field_id", format!("no field with id {}", body.field_id));
         }
         let implement = db::implements::get(&state.db.read, body.implement_id).await?;
         if implement.is_none() {
-            c.problem(
+            c.conflict(
                 "implement_id",
                 format!("no implement with id {}", body.implement_id),
             );
         }
         match db::devices::get(&state.db.read, body.device_id).await? {
-            None => c.problem("device_id", format!("no device with id {}", body.device_id)),
+            None => c.conflict("device_id", format!("no device with id {}", body.device_id)),
             Some(d) if d.revoked_ms.is_some() => {
-                c.problem("device_id", format!("device {} is revoked", body.device_id))
+                c.conflict("device_id", format!("device {} is revoked", body.device_id))
             }
             Some(_) => {}
         }

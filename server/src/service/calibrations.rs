@@ -178,7 +178,7 @@ pub(crate) async fn create(state: &AppState, body: CalibrationBody) -> AppResult
     let implement = match db::implements::get(&state.db.read, body.implement_id).await? {
         Some(row) => Some(row),
         None => {
-            c.problem(
+            c.conflict(
                 "implement_id",
                 format!("no implement with id {}", body.implement_id),
             );

@@ -248,11 +248,11 @@ pub(crate) async fn coefficients(
         }
         (None, Some(id)) => {
             let Some(row) = db::calibrations::get(&state.db.read, id).await? else {
-                c.problem("calibration_id", format!("no calibration with id {id}"));
+                c.conflict("calibration_id", format!("no calibration with id {id}"));
                 return unknown(BTreeMap::new());
             };
             if row.implement_id != implement_id {
-                c.problem(
+                c.conflict(
                     "calibration_id",
                     format!(
                         "calibration {id} was measured with implement {}, not {implement_id}",
