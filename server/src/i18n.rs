@@ -85,15 +85,8 @@ impl Lang {
     /// The language a request asks for: its cookie, else its `Accept-Language`, else
     /// English.
     pub fn of_request(headers: &HeaderMap) -> Lang {
-        let chosen = headers
-            .get_all(header::COOKIE)
-            .iter()
-            .filter_map(|v| v.to_str().ok())
-            .flat_map(|v| v.split(';'))
-            .filter_map(|pair| pair.trim().split_once('='))
-            .find(|(name, _)| *name == COOKIE)
-            .and_then(|(_, value)| Lang::of_tag(value));
-        chosen
+        crate::auth::cookie(headers, COOKIE)
+            .and_then(Lang::of_code)
             .or_else(|| {
                 headers
                     .get(header::ACCEPT_LANGUAGE)
@@ -137,6 +130,11 @@ pub(crate) async fn choose(request: Request, next: Next) -> Response {
     CURRENT.scope(lang, next.run(request)).await
 }
 
+/// Runs `f`, synchronous work for a request (on an office thread), in `lang`.
+pub fn within<T>(lang: Lang, f: impl FnOnce() -> T) -> T {
+    CURRENT.sync_scope(lang, f)
+}
+
 /// The language of the request being answered (English outside one).
 pub fn current() -> Lang {
     CURRENT.try_with(|l| *l).unwrap_or(Lang::En)
@@ -154,6 +152,15 @@ pub fn t_with(key: &str, args: &[(&str, FluentValue<'static>)]) -> String {
         .map(|(name, value)| (Cow::Owned(name.to_string()), value.clone()))
         .collect();
     CATALOGUES.lookup_with_args(&current().id(), key, &args)
+}
+
+/// Message `key` with its variables as text.
+pub fn ta(key: &str, args: &[(&str, &dyn Display)]) -> String {
+    let args: Vec<(&str, FluentValue<'static>)> = args
+        .iter()
+        .map(|(name, value)| (*name, FluentValue::from(value.to_string())))
+        .collect();
+    t_with(key, &args)
 }
 
 /// Message `key` with one variable, `name`, as text.
@@ -411,6 +418,11 @@ mod tests {
         let in_lang = |lang| CURRENT.scope(lang, async { t("nav-fields") });
         assert_eq!(in_lang(Lang::De).await, "Felder");
         assert_eq!(in_lang(Lang::Zh).await, "地块");
+        assert_eq!(tn("srv-days-ago", 3.0), "3 days ago");
+        let days = |lang, n: f64| CURRENT.scope(lang, async move { tn("srv-days-ago", n) });
+        assert_eq!(days(Lang::De, 1.0).await, "vor 1 Tag");
+        assert_eq!(days(Lang::De, 2.0).await, "vor 2 Tagen");
+        assert_eq!(days(Lang::Zh, 2.0).await, "2 天前");
         let script = script(Lang::De);
         assert!(script.starts_with("window.WG_LANG = \"de\";"), "{script}");
     }

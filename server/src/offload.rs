@@ -142,8 +142,10 @@ impl Offload {
         let cancel = Cancel::new();
         let (tx, rx) = oneshot::channel();
         let flag = cancel.clone();
+        // A page rendered here reads in the request's language.
+        let lang = crate::i18n::current();
         let work: Work = Box::new(move || {
-            let answer = flag.run(f);
+            let answer = crate::i18n::within(lang, || flag.run(f));
             // The turn ends with the work, not with the answer: a job past its budget
             // still holds its thread until it returns.
             drop(permit);

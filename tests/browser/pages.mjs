@@ -408,7 +408,8 @@ await step("the live map fits the field, zooms, numbers its cells and names the 
   await page.getByRole("button", { name: "Whole field" }).click();
   assert.equal(await map.getAttribute("data-zoom"), "1");
   // The first column's bottom cell: just left of the middle (the strip is centred), near the bottom.
-  await map.hover({ position: { x: box.width / 2 - 4, y: box.height - 30 } });
+  // The strip is 7.2 m wide on 280 m: a few pixels, so 2 px left of the middle.
+  await map.hover({ position: { x: box.width / 2 - 2, y: box.height - 30 } });
   const tip = page.locator("#map-tip");
   await tip.waitFor();
   assert.match(await tip.textContent(), /^Cell \(1, 1\) · prescribed 101\.0 kg\/ha · applied [\d.,]+ kg\/ha over [\d.,]+ ha$/);
@@ -1110,8 +1111,9 @@ await step("every page fits the office, a tablet and a phone without scrolling s
   const signedOut = await browser.newPage();
   await everySize(signedOut, "login", "/login");
   await signedOut.close();
-  // A German office reads decimal commas.
+  // A German office reads decimal commas (here with the words in English, as chosen).
   const german = await browser.newContext({ locale: "de-DE" });
+  await german.addCookies([{ name: "wg_lang", value: "en", url: BASE }]);
   const de = await german.newPage();
   await de.goto(`${BASE}/login`);
   await de.getByLabel("Username").fill(USER);
@@ -1124,11 +1126,59 @@ await step("every page fits the office, a tablet and a phone without scrolling s
   await german.close();
 });
 
+// German and Chinese farms read the pages in their language: the browser's by default,
+// switched in the header. Every page is screenshot in both, and none may show a message
+// the catalogue lacks.
+await step("the pages read in German and Chinese, as the browser asks, and switch back to English", async () => {
+  const field = new URL(fieldUrl).pathname;
+  const implement = await page.evaluate(async () => (await (await fetch("/api/v1/implements")).json())[0].id);
+  const pages = [["dashboard", "/"], ["fields", "/fields"], ["field-new", "/fields/new"], ["field", field],
+    ["implements", "/implements"], ["implement", `/implements/${implement}`], ["devices", "/devices"],
+    ["calibrations", "/calibrations"], ["calibration", new URL(calibrationUrl).pathname], ["jobs", "/jobs"],
+    ["job", `/jobs/${LIVE_JOB}`], ["cab", `/jobs/${LIVE_JOB}/cab`], ["report", `/jobs/${LIVE_JOB}/report`],
+    ["tokens", "/tokens"], ["password", "/password"]];
+  const words = { "de-DE": { lang: "de", fields: "Felder", signIn: "Anmelden" }, "zh-CN": { lang: "zh", fields: "地块", signIn: "登录" } };
+  mkdirSync(`${SHOTS}/languages`, { recursive: true });
+  for (const [locale, w] of Object.entries(words)) {
+    const context = await browser.newContext({ locale, viewport: { width: 1280, height: 800 } });
+    const p = await context.newPage();
+    p.on("pageerror", (e) => problems.push(`${locale} page error: ${e.message}`));
+    await p.goto(`${BASE}/login`);
+    assert.equal(await p.getAttribute("html", "lang"), w.lang);
+    await p.screenshot({ path: `${SHOTS}/languages/${w.lang}-login.png`, fullPage: true });
+    await p.locator("input[name=username]").fill(USER);
+    await p.locator("input[name=password]").fill(NEW_PASS);
+    await p.getByRole("button", { name: w.signIn }).click();
+    await p.waitForURL(`${BASE}/`);
+    for (const [name, path] of pages) {
+      await p.goto(`${BASE}${path}`);
+      await p.waitForLoadState("load");
+      await p.waitForTimeout(300);
+      assert.equal(await p.getAttribute("html", "lang"), w.lang, path);
+      const text = await p.locator("body").innerText();
+      assert.ok(!text.includes("Unknown localization key"), `${locale} ${path}: a message the catalogue lacks`);
+      await p.screenshot({ path: `${SHOTS}/languages/${w.lang}-${name}.png`, fullPage: true });
+    }
+    await p.goto(`${BASE}/fields`);
+    await p.locator("nav a", { hasText: w.fields }).waitFor();
+    // The switch in the header: English, kept for the next page.
+    await p.locator("#language select").selectOption("en");
+    await p.locator("nav a", { hasText: "Fields" }).waitFor();
+    assert.equal(await p.getAttribute("html", "lang"), "en");
+    await p.goto(`${BASE}/jobs`);
+    await p.getByRole("heading", { name: "Jobs" }).waitFor();
+    await context.close();
+  }
+});
+
 // Chromium's own number boxes read "1,5" as 15 in an English browser: the pages' boxes
 // are text read by wg.readNumber, the same in every locale.
 await step("every number box reads 1,5 and 1.5 alike in de-DE and en-US, and refuses 1,500 in words", async () => {
   for (const locale of ["de-DE", "en-US"]) {
     const context = await browser.newContext({ locale, viewport: { width: 1280, height: 800 } });
+    // The words in English, as a German who chose them reads them: the numbers are the
+    // browser's locale's either way.
+    await context.addCookies([{ name: "wg_lang", value: "en", url: BASE }]);
     const p = await context.newPage();
     p.on("pageerror", (e) => problems.push(`${locale} page error: ${e.message}`));
     await p.goto(`${BASE}/login`);

@@ -15,8 +15,8 @@ const wg = (() => {
     return b;
   })();
 
-  // Message `id` in the page's language, with its variables: wg.t("saved"),
-  // wg.t("cells-worked", { count: 3, area: wg.number(0.2) }). Numbers the text shows are
+  // Message `id` in the page's language, with its variables: wg.t("acct-js-saved"),
+  // wg.t("acct-js-item", { n: "2", message: "…" }). Numbers the text shows are
   // passed formatted (wg.number); a bare number is for choosing a plural form.
   function t(id, args) {
     const message = bundle.getMessage(id);
@@ -64,8 +64,8 @@ const wg = (() => {
     if (details && details.length) {
       const list = element("ul");
       for (const d of details) {
-        const where = [d.line ? `line ${d.line}` : null, d.field].filter(Boolean).join(", ");
-        list.append(element("li", { text: where ? `${where}: ${d.message}` : d.message }));
+        const where = [d.line ? wg.t("acct-js-line", { line: String(d.line) }) : null, d.field].filter(Boolean).join(", ");
+        list.append(element("li", { text: where ? wg.t("acct-js-where", { where, message: d.message }) : d.message }));
       }
       p.append(list);
     }
@@ -74,7 +74,7 @@ const wg = (() => {
 
   function errorOf(result) {
     const e = result.data && result.data.error;
-    return e ? { message: e.message, details: e.details || [] } : { message: `The server answered ${result.status}.`, details: [] };
+    return e ? { message: e.message, details: e.details || [] } : { message: wg.t("acct-js-server-answered", { status: String(result.status) }), details: [] };
   }
 
   // Builds the JSON body of a form: dotted names nest (origin.lat, sensors.0.name),
@@ -175,7 +175,7 @@ const wg = (() => {
       const control = controlOf(form, d.field);
       if (!control) return d;
       const item = control.dataset.type === "numbers" && /\[(\d+)\](\.\w+)?$/.exec(d.field);
-      noteUnder(control, item ? `number ${Number(item[1]) + 1}: ${d.message}` : d.message);
+      noteUnder(control, item ? wg.t("acct-js-item", { n: String(Number(item[1]) + 1), message: d.message }) : d.message);
       return { ...d, field: labelOf(control) };
     });
   }
@@ -189,7 +189,7 @@ const wg = (() => {
       const items = box.dataset.type === "numbers" ? box.value.split(/[\s;]+/).filter(Boolean) : [box.value];
       const problems = items.map((t) => readNumber(t, box.dataset.type === "integer").problem);
       const at = problems.findIndex(Boolean);
-      noteUnder(box, at < 0 ? null : box.dataset.type === "numbers" ? `number ${at + 1}: ${problems[at]}` : problems[at]);
+      noteUnder(box, at < 0 ? null : box.dataset.type === "numbers" ? wg.t("acct-js-item", { n: String(at + 1), message: problems[at] }) : problems[at]);
     });
   }
 
@@ -198,7 +198,7 @@ const wg = (() => {
   function bodyOf(form) {
     const { body, problems } = formBody(form);
     if (problems.length) {
-      flash("error", "Not saved: correct what is marked.", markInvalid(form, problems));
+      flash("error", wg.t("acct-js-not-saved"), markInvalid(form, problems));
       return null;
     }
     return form.dataset.transform ? transforms[form.dataset.transform](body) : body;
@@ -219,19 +219,19 @@ const wg = (() => {
         if (!result.ok) {
           const e = errorOf(result);
           const marked = markInvalid(form, e.details);
-          flash("error", marked.length ? "Not saved: correct what is marked." : e.message, marked);
+          flash("error", marked.length ? wg.t("acct-js-not-saved") : e.message, marked);
           return;
         }
         if (form.hasAttribute("data-show-token")) {
           document.getElementById("token-value").textContent = result.data.token;
           document.getElementById("token").hidden = false;
           form.hidden = true;
-          flash("ok", `Registered ${result.data.name}.`);
+          flash("ok", wg.t("acct-js-registered", { name: String(result.data.name) }));
           return;
         }
         const then = form.dataset.then;
         if (then) location.href = then.replace("{id}", result.data && result.data.id);
-        else flash("ok", "Saved.");
+        else flash("ok", wg.t("acct-js-saved"));
       });
     }
     for (const button of document.querySelectorAll("[data-api-click]")) {
@@ -300,22 +300,23 @@ const wg = (() => {
     const at = /^([+\-\u2212]?)(\d*)(?:([.,])(\d*))?$/.exec(typed);
     if (!at || at[2] + (at[4] ?? "") === "") {
       const grouped = /^[+\-\u2212]?\d{1,3}([.,'\s\u00a0\u202f]\d{3})+([.,]\d+)?$/.test(typed);
-      return { problem: grouped
-        ? `“${typed}” has a thousands separator: write the number without one, such as 1500 or 2.5 (2,5)`
-        : `“${typed}” is not a number: write it in digits with at most one decimal point or comma, such as 2.5 or 2,5` };
+      return { problem: grouped ? wg.t("acct-js-thousands-separator", { typed }) : wg.t("acct-js-not-a-number", { typed }) };
     }
     const [, sign, digits, separator, fraction = ""] = at;
     if (whole && separator) {
-      return { problem: `“${typed}” is not a whole number as written: write it in digits without a point or comma, such as ${digits || "0"}${fraction.length === 3 ? fraction : ""}` };
+      const example = `${digits || "0"}${fraction.length === 3 ? fraction : ""}`;
+      return { problem: wg.t("acct-js-not-whole", { typed, example }) };
     }
     if (separator && fraction.length === 3 && /^[1-9]\d{0,2}$/.test(digits)) {
       const short = fraction.replace(/0+$/, "");
-      const kind = separator === "," ? "a decimal comma" : "a decimal point";
       const decimal = short.length < 3 ? `${digits}${separator}${short || "0"}` : `${digits}${separator}${fraction}0`;
-      return { problem: `“${typed}” could be ${digits}${fraction} (with a thousands separator) or ${digits}${separator}${short || "0"} (with ${kind}): write ${digits}${fraction} for the first, ${decimal} for the second` };
+      return { problem: wg.t("acct-js-ambiguous", {
+        typed, thousands: `${digits}${fraction}`, short: `${digits}${separator}${short || "0"}`,
+        separator: separator === "," ? "comma" : "point", decimal,
+      }) };
     }
     const value = Number(`${sign === "" || sign === "+" ? "" : "-"}${digits || "0"}.${fraction || "0"}`);
-    if (!Number.isFinite(value) || (whole && !Number.isSafeInteger(value))) return { problem: `“${typed}” is too large a number` };
+    if (!Number.isFinite(value) || (whole && !Number.isSafeInteger(value))) return { problem: wg.t("acct-js-too-large", { typed }) };
     return { value };
   }
   const parseNumber = (text) => readNumber(text).value ?? NaN;

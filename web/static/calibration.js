@@ -9,9 +9,9 @@ document.addEventListener("DOMContentLoaded", () => {
   if (table) {
     const addRow = () => {
       const pole = table.rows.length + 1;
-      const cells = [wg.element("td", {}, wg.element("input", { inputmode: "numeric", "data-type": "integer", value: String(pole), name: "pole", "aria-label": `pole of row ${pole}` }))];
+      const cells = [wg.element("td", {}, wg.element("input", { inputmode: "numeric", "data-type": "integer", value: String(pole), name: "pole", "aria-label": wg.t("cal-js-pole-of-row", { row: String(pole) }) }))];
       for (const s of data.sensors) {
-        cells.push(wg.element("td", {}, wg.element("input", { inputmode: "decimal", "data-type": "number", name: s, "aria-label": `${s} raw distance at pole ${pole} (m)` })));
+        cells.push(wg.element("td", {}, wg.element("input", { inputmode: "decimal", "data-type": "number", name: s, "aria-label": wg.t("cal-js-raw-at-pole", { sensor: s, pole: String(pole) }) })));
       }
       table.append(wg.element("tr", {}, ...cells));
     };
@@ -33,10 +33,10 @@ document.addEventListener("DOMContentLoaded", () => {
         let filled = false;
         for (const input of inputs.slice(1)) {
           const raw = wg.readNumber(input.value);
-          if (raw.problem) unread.push(`pole ${inputs[0].value.trim() || "?"}, ${input.name}: ${raw.problem}`);
+          if (raw.problem) unread.push(wg.t("cal-js-unread", { pole: inputs[0].value.trim() || "?", sensor: input.name, problem: raw.problem }));
           else if (raw.value !== undefined) { raw_m[input.name] = raw.value; filled = true; }
         }
-        if (pole.problem) unread.push(`the pole of row ${row.sectionRowIndex + 1}: ${pole.problem}`);
+        if (pole.problem) unread.push(wg.t("cal-js-unread-pole", { row: String(row.sectionRowIndex + 1), problem: pole.problem }));
         else if (filled) readings.push({ pole: pole.value, raw_m });
       }
       return { readings, unread };
@@ -49,13 +49,13 @@ document.addEventListener("DOMContentLoaded", () => {
     table.addEventListener("input", () => {
       confirmed = null;
       check.hidden = true;
-      save.textContent = "Save the run";
+      save.textContent = wg.t("cal-js-save-run");
     });
     document.getElementById("typed-run").addEventListener("submit", async (event) => {
       event.preventDefault();
       const { readings, unread } = readingsOf();
       if (unread.length) {
-        check.replaceChildren(wg.element("p", { text: "Not saved:" }), wg.element("ul", {}, ...unread.map((text) => wg.element("li", { text }))));
+        check.replaceChildren(wg.element("p", { text: wg.t("cal-js-not-saved") }), wg.element("ul", {}, ...unread.map((text) => wg.element("li", { text }))));
         check.hidden = false;
         return;
       }
@@ -64,29 +64,32 @@ document.addEventListener("DOMContentLoaded", () => {
       if (odd.length && confirmed !== key) {
         confirmed = key;
         check.replaceChildren(
-          wg.element("p", { text: `${odd.length === 1 ? "This reading is" : "These readings are"} further from the pole than wheel slip explains (more than ${wg.number(data.plausible_deviation * 100, 0)} %). Check for a typing error:` }),
+          wg.element("p", { text: wg.t("cal-js-implausible", { count: odd.length, percent: wg.number(data.plausible_deviation * 100, 0) }) }),
           wg.element("ul", {}, ...odd.map((o) => wg.element("li", {
-            text: `pole ${o.pole}, ${o.sensor}: ${wg.number(o.raw, 2)} m read where the pole is at ${wg.number(o.truth, 2)} m (${wg.number(o.off * 100, 0)} % off)`,
+            text: wg.t("cal-js-implausible-reading", { pole: String(o.pole), sensor: o.sensor, raw: wg.number(o.raw, 2), truth: wg.number(o.truth, 2), off: wg.number(o.off * 100, 0) }),
           }))),
-          wg.element("p", { text: "Correct it, or press “Save anyway” to keep the run as typed." }),
+          wg.element("p", { text: wg.t("cal-js-correct-or-save") }),
         );
         check.hidden = false;
-        save.textContent = "Save anyway";
+        save.textContent = wg.t("cal-js-save-anyway");
         return;
       }
       const result = await wg.api("POST", `${base}/runs`, { readings });
       if (!result.ok) {
         // Beside the table, each problem at its pole and sensor in words.
         const e = wg.errorOf(result);
-        const where = (field) => {
+        const where = (field, message) => {
           const at = /readings\[(\d+)\](?:\.raw_m\.(\w+)|\.(pole))?/.exec(field || "");
-          if (!at) return "";
+          if (!at) return message;
           const reading = readings[Number(at[1])];
-          return `pole ${reading ? reading.pole : Number(at[1]) + 1}${at[2] ? `, ${at[2]}` : ""}: `;
+          const pole = String(reading ? reading.pole : Number(at[1]) + 1);
+          return at[2]
+            ? wg.t("cal-js-problem-at-sensor", { pole, sensor: at[2], message })
+            : wg.t("cal-js-problem-at-pole", { pole, message });
         };
-        check.replaceChildren(wg.element("p", { text: "Not saved:" }),
-          wg.element("ul", {}, ...e.details.map((d) => wg.element("li", { text: `${where(d.field)}${d.message}` }))));
-        if (!e.details.length) check.replaceChildren(wg.element("p", { text: `Not saved: ${e.message}` }));
+        check.replaceChildren(wg.element("p", { text: wg.t("cal-js-not-saved") }),
+          wg.element("ul", {}, ...e.details.map((d) => wg.element("li", { text: where(d.field, d.message) }))));
+        if (!e.details.length) check.replaceChildren(wg.element("p", { text: wg.t("cal-js-not-saved-because", { message: e.message }) }));
         check.hidden = false;
         return;
       }
@@ -105,9 +108,11 @@ document.addEventListener("DOMContentLoaded", () => {
     const result = await wg.api("GET", `${base}/capacity?${q}`);
     const out = document.getElementById("capacity-result");
     if (!result.ok) { out.textContent = wg.errorOf(result).message; return; }
-    const parts = Object.entries(result.data.sensors).map(([s, c]) => `${s}: ${wg.number(c.max_row_length_m, 0)} m`);
+    const parts = Object.entries(result.data.sensors).map(([s, c]) => wg.t("cal-js-capacity-sensor", { sensor: s, length: wg.number(c.max_row_length_m, 0) }));
     const allowed = Object.values(result.data.sensors)[0]?.allowed_error_m ?? tau * l1;
-    out.textContent = parts.length ? `Supported row length — ${parts.join(", ")} (allowed error ${wg.number(allowed, 2)} m)` : "No readings yet.";
+    out.textContent = parts.length
+      ? wg.t("cal-js-capacity", { sensors: parts.join(wg.t("cal-js-list-separator")), allowed: wg.number(allowed, 2) })
+      : wg.t("cal-js-no-readings");
   };
   capacity.addEventListener("input", refresh);
   refresh();
@@ -137,8 +142,12 @@ document.addEventListener("DOMContentLoaded", () => {
         if (readings.length !== shown) {
           shown = readings.length;
           list.replaceChildren(...readings.map((r) => wg.element("li", {
-            text: `pole ${r.pole} at ${r.pole * data.pole_spacing_m} m: ` +
-              Object.entries(r.raw_m).map(([s, v]) => `${s} ${wg.number(v, 2)} m`).join(", "),
+            text: wg.t("cal-js-live-pole", {
+              pole: String(r.pole),
+              distance: String(r.pole * data.pole_spacing_m),
+              readings: Object.entries(r.raw_m).map(([s, v]) => wg.t("cal-js-live-reading", { sensor: s, distance: wg.number(v, 2) }))
+                .join(wg.t("cal-js-list-separator")),
+            }),
           })));
           document.getElementById("errors-plot").src = `/calibrations/${data.id}/errors.svg?${shown}`;
         }

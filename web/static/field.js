@@ -13,13 +13,13 @@ document.addEventListener("DOMContentLoaded", () => {
         marks_m: form.elements.marks_m.value.split(/[\s;]+/).filter(Boolean).map(wg.parseNumber).filter(Number.isFinite) };
       const ok = grid.cell_length_m > 0 && grid.cell_width_m > 0 && Math.abs(grid.lean_deg) <= 80 &&
         grid.cells_along >= 1 && grid.cells_across >= 1 && grid.cells_along * grid.cells_across <= 1e6;
-      if (!ok) { caption.textContent = "Fill in a valid grid to see it drawn."; return; }
+      if (!ok) { caption.textContent = wg.t("field-fill-in-grid"); return; }
       wgMap.drawGrid(canvas, grid);
       const w = grid.cell_width_m * Math.cos(grid.lean_deg * Math.PI / 180);
       const ha = grid.cell_length_m * w * grid.cells_along * grid.cells_across / 10000;
-      const marks = grid.marks_m.length ? ` The dashed lines are the ${grid.marks_m.length} reference marks.` : "";
-      caption.textContent = `${grid.cells_along} × ${grid.cells_across} cells, rows ${grid.cell_length_m * grid.cells_along} m, ` +
-        `columns ${wg.number(w, 2)} m wide, ${wg.number(ha, 2)} ha. The red line is the start edge from corner O.${marks}`;
+      const marks = grid.marks_m.length ? wg.t("field-grid-caption-marks", { count: grid.marks_m.length }) : "";
+      caption.textContent = wg.t("field-grid-caption", { along: String(grid.cells_along), across: String(grid.cells_across),
+        length: String(grid.cell_length_m * grid.cells_along), width: wg.number(w, 2), area: wg.number(ha, 2) }) + marks;
     };
     form.addEventListener("input", redraw);
     redraw();
@@ -41,7 +41,7 @@ document.addEventListener("DOMContentLoaded", () => {
       wg.api("GET", `/api/v1/fields/${data.id}/prescription/summary`)]);
     if (!result.ok) {
       draw(null, "");
-      document.getElementById("legend").textContent = "No prescription yet: upload one to colour the cells by rate.";
+      document.getElementById("legend").textContent = wg.t("field-no-prescription-yet");
       return;
     }
     const p = result.data;
@@ -52,8 +52,9 @@ document.addEventListener("DOMContentLoaded", () => {
     if (summary.ok) {
       const s = summary.data;
       document.getElementById("summary").textContent =
-        `${s.cells} cells (${s.explicit_cells} given), ${wg.number(s.min_rate)}–${wg.number(s.max_rate)} ${s.unit}, mean ${wg.number(s.mean_rate)}, ` +
-        `${wg.number(s.total_product)} ${s.product_unit} for the field`;
+        wg.t("field-summary", { cells: String(s.cells), given: String(s.explicit_cells), min: wg.number(s.min_rate),
+          max: wg.number(s.max_rate), unit: s.unit, mean: wg.number(s.mean_rate), total: wg.number(s.total_product),
+          product_unit: s.product_unit });
     }
   }
 
@@ -68,8 +69,8 @@ document.addEventListener("DOMContentLoaded", () => {
   function showErrors(name, e) {
     report.append(wg.element("p", { class: "error", role: "alert", text: `${name}: ${e.message}` }));
     const table = wg.element("table", { class: "report-table" });
-    table.append(wg.element("thead", {}, wg.element("tr", {}, wg.element("th", { scope: "col", text: "line" }),
-      wg.element("th", { scope: "col", text: "column" }), wg.element("th", { scope: "col", text: "problem" }))));
+    table.append(wg.element("thead", {}, wg.element("tr", {}, wg.element("th", { scope: "col", text: wg.t("field-error-line") }),
+      wg.element("th", { scope: "col", text: wg.t("field-error-column") }), wg.element("th", { scope: "col", text: wg.t("field-error-problem") }))));
     const body = wg.element("tbody");
     for (const d of e.details) {
       body.append(wg.element("tr", {}, wg.element("td", { text: d.line ?? "–" }), wg.element("td", { text: d.field ?? "" }),
@@ -82,7 +83,7 @@ document.addEventListener("DOMContentLoaded", () => {
     const open = e.details.find((d) => d.field === "rate_field" && d.choices && d.choices.length);
     if (open) {
       const box = upload.elements.rate_field;
-      const choices = wg.element("p", { id: "rate-choices" }, "Choose the rate attribute: ");
+      const choices = wg.element("p", { id: "rate-choices" }, wg.t("field-choose-attribute") + " ");
       for (const name of open.choices) {
         const button = wg.element("button", { type: "button", class: "small secondary", text: name });
         button.addEventListener("click", () => { box.value = name; upload.requestSubmit(); });
@@ -99,25 +100,28 @@ document.addEventListener("DOMContentLoaded", () => {
     const rates = wgMap.ratesFromRuns(answer.rate_runs, grid);
     draw(rates, s.unit);
     wgMap.legend(document.getElementById("legend"), rates, s.unit);
-    document.getElementById("summary").textContent = "Preview: not stored yet.";
-    document.getElementById("preview-title").textContent = `Preview of ${pending.name} — not stored yet`;
+    document.getElementById("summary").textContent = wg.t("field-preview-not-stored");
+    document.getElementById("preview-title").textContent = wg.t("field-preview-title", { name: pending.name });
     const left = s.cells - s.explicit_cells;
     const from = answer.source;
     document.getElementById("preview-source").textContent = from
-      ? `Read from ${from.layer}: rates from the attribute ${from.attribute}, coordinates in ${from.coordinates}` +
-        (from.overlapping_cells ? `; ${from.overlapping_cells} cells lie under overlapping zones and take the later zone's rate.` : ".")
+      ? from.overlapping_cells
+        ? wg.t("field-preview-source-overlapping", { layer: from.layer, attribute: from.attribute,
+          coordinates: from.coordinates, cells: String(from.overlapping_cells) })
+        : wg.t("field-preview-source", { layer: from.layer, attribute: from.attribute, coordinates: from.coordinates })
       : "";
     document.getElementById("preview-summary").textContent =
-      `${s.explicit_cells} of ${s.cells} cells from the file; rates ${wg.number(s.min_rate)}–${wg.number(s.max_rate)} ${s.unit}, ` +
-      `mean ${wg.number(s.mean_rate)}; ${wg.number(s.total_product)} ${s.product_unit} for the field's ${wg.area(s.area_ha, s.unit)}.`;
+      wg.t("field-preview-summary", { given: String(s.explicit_cells), cells: String(s.cells), min: wg.number(s.min_rate),
+        max: wg.number(s.max_rate), unit: s.unit, mean: wg.number(s.mean_rate), total: wg.number(s.total_product),
+        product_unit: s.product_unit, area: wg.area(s.area_ha, s.unit) });
     const note = document.getElementById("preview-default");
     note.className = left && s.default_rate === 0 ? "loud" : "";
     note.setAttribute("role", left && s.default_rate === 0 ? "alert" : "status");
-    note.textContent = !left ? "The file gives a rate for every cell."
+    note.textContent = !left ? wg.t("field-every-cell-given")
       : s.default_rate === 0
-        ? `${left} cells the file leaves out get 0 ${s.unit}: no product at all there. If that is not meant, set “Rate of cells the file leaves out” and check the file again.`
-        : `${left} cells the file leaves out get the default ${wg.number(s.default_rate)} ${s.unit}.`;
-    document.getElementById("preview-store").textContent = data.has_prescription ? "Replace the current prescription" : "Store this prescription";
+        ? wg.t("field-left-out-zero", { cells: String(left), unit: s.unit })
+        : wg.t("field-left-out-default", { cells: String(left), rate: wg.number(s.default_rate), unit: s.unit });
+    document.getElementById("preview-store").textContent = data.has_prescription ? wg.t("field-replace-prescription") : wg.t("field-store-prescription");
     preview.hidden = false;
   }
 
@@ -141,7 +145,7 @@ document.addEventListener("DOMContentLoaded", () => {
         : name.endsWith(".geojson") || /"FeatureCollection"|"Feature"/.test(text.slice(0, 2000))
           ? "application/geo+json" : name.endsWith(".json") ? "application/json" : "text/csv";
       const rate = wg.readNumber(upload.elements.default_rate.value || "0");
-      if (rate.problem) { wg.flash("error", `Not checked: the rate of cells the file leaves out: ${rate.problem}`); return; }
+      if (rate.problem) { wg.flash("error", wg.t("field-not-checked-default-rate", { problem: rate.problem })); return; }
       const q = new URLSearchParams(kind === "application/json" ? {}
         : { unit: upload.elements.unit.value || "kg/ha", default_rate: rate.value });
       const attribute = upload.elements.rate_field.value.trim();
@@ -167,7 +171,7 @@ document.addEventListener("DOMContentLoaded", () => {
       preview.hidden = true;
       if (!result.ok) { showErrors(name, wg.errorOf(result)); return; }
       data.has_prescription = true;
-      report.append(wg.element("p", { class: "ok", role: "status", text: `${name} is stored: ${result.data.summary.cells} cells.` }));
+      report.append(wg.element("p", { class: "ok", role: "status", text: wg.t("field-stored", { name, cells: String(result.data.summary.cells) }) }));
       await showPrescription();
     });
   }

@@ -28,7 +28,7 @@ document.addEventListener("DOMContentLoaded", () => {
     if (!result.ok) throw new Error(wg.errorOf(result).message);
     const count = result.data.counts[data.meter_sensor];
     if (count === undefined) {
-      throw new Error(`the bridge sends no counts of ${data.meter_sensor}: name the meter in its sensors`);
+      throw new Error(wg.t("imp-js-no-counts", { sensor: String(data.meter_sensor) }));
     }
     return { boot: result.data.boot, count };
   }
@@ -44,16 +44,16 @@ document.addEventListener("DOMContentLoaded", () => {
   };
 
   start.addEventListener("click", async () => {
-    if (!device.value) { wg.refusal(start, "no device to count from: register the bridge first"); return; }
+    if (!device.value) { wg.refusal(start, wg.t("imp-js-no-device")); return; }
     try { from = await read(); } catch (e) { wg.refusal(start, e.message); return; }
     start.disabled = true;
     stop.disabled = false;
     device.disabled = true;
-    counted.textContent = "Counting: 0 pulses so far.";
+    counted.textContent = wg.t("imp-js-counting", { pulses: "0" });
     timer = setInterval(async () => {
       try {
         const now = await read();
-        if (from && now.boot === from.boot) counted.textContent = `Counting: ${since(now)} pulses so far.`;
+        if (from && now.boot === from.boot) counted.textContent = wg.t("imp-js-counting", { pulses: String(since(now)) });
       } catch { /* the next read, or Stop, says what is wrong */ }
     }, 1000);
   });
@@ -63,13 +63,13 @@ document.addEventListener("DOMContentLoaded", () => {
     try { now = await read(); } catch (e) { wg.refusal(stop, e.message); return; }
     if (now.boot !== from.boot) {
       idle();
-      wg.refusal(start, "the bridge restarted while counting, so its counts started again: count again");
+      wg.refusal(start, wg.t("imp-js-restarted"));
       return;
     }
     const n = since(now);
     idle();
     pulses.value = String(n);
-    counted.textContent = `${n} pulses counted: weigh what was caught and type it in.`;
+    counted.textContent = wg.t("imp-js-counted", { pulses: String(n) });
     amount.focus();
   });
 });

@@ -26,13 +26,13 @@ document.addEventListener("DOMContentLoaded", () => {
   // it meters on and only this view is behind. A protocol-1 bridge's controller holds
   // the last rate it was sent.
   function bridgeWords(b) {
-    if (b.online) return "bridge online";
+    if (b.online) return wg.t("job-bridge-online");
     const now = serverNow();
     const since = b.last_seen_ms && now ? Math.max(0, Math.round((now - b.last_seen_ms) / 1000)) : null;
-    const quiet = since === null ? "" : ` for ${since < 120 ? `${since} s` : `${Math.round(since / 60)} min`}`;
-    if (b.protocol === 2) return `bridge out of reach${quiet}: it meters on by itself from its copy of the job; these figures are as old and catch up when the link is back`;
-    if (b.protocol === 1) return `bridge out of reach${quiet}: its controller holds the last rate it was sent`;
-    return b.connected ? "bridge connected, silent" : "bridge offline";
+    const duration = since === null ? null : since < 120 ? `${since} s` : `${Math.round(since / 60)} min`;
+    if (b.protocol === 2) return duration === null ? wg.t("job-bridge-out-own") : wg.t("job-bridge-out-own-for", { duration });
+    if (b.protocol === 1) return duration === null ? wg.t("job-bridge-out-held") : wg.t("job-bridge-out-held-for", { duration });
+    return b.connected ? wg.t("job-bridge-silent") : wg.t("job-bridge-offline");
   }
 
   function interpolate(points, s) {
@@ -67,8 +67,8 @@ document.addEventListener("DOMContentLoaded", () => {
   // when the profile gave it.
   function coefficientWords(state) {
     const u = `${wg.number(state.coefficient * 100, 2)} %`;
-    if (learnedHere(state)) return `${u}: the slip learned at this place, from ${wgMap.passesWords(state.slip_profile.passes)}`;
-    return `${u}, in force now`;
+    if (learnedHere(state)) return wg.t("job-coefficient-learned", { coefficient: u, passes: wgMap.passesWords(state.slip_profile.passes) });
+    return wg.t("job-coefficient-now", { coefficient: u });
   }
 
   // A stay's extent along its pass as truly as the anchors allow: placed after the fact
@@ -76,33 +76,40 @@ document.addEventListener("DOMContentLoaded", () => {
   const placed = (s) => [s.placed_from_m ?? s.from_m, s.placed_to_m ?? s.to_m];
 
   function showState(state) {
-    const cell = state.m ? `(${state.m}, ${state.n})` : state.phase === "applying" ? "outside the field" : "–";
-    text("cell", cell);
-    text("rate", state.applying ? `${wg.number(state.rate)} ${state.unit}` : "not applying");
-    text("phase", { waiting: "at the headland, waiting", applying: "applying", paused: "paused", turning: "turning", finished: "finished" }[state.phase] || state.phase);
-    text("pass", `${wg.passNumber(state.pass)} (${state.direction})`);
+    // `cell` is also the page's data-cell, which stays in English; the line shows it in words.
+    const outside = !state.m && state.phase === "applying";
+    const cell = state.m ? `(${state.m}, ${state.n})` : outside ? "outside the field" : "–";
+    text("cell", outside ? wg.t("job-cell-outside") : cell);
+    text("rate", state.applying ? `${wg.number(state.rate)} ${state.unit}` : wg.t("job-not-applying"));
+    text("phase", {
+      waiting: wg.t("job-phase-waiting"), applying: wg.t("job-phase-applying"), paused: wg.t("job-phase-paused"),
+      turning: wg.t("job-phase-turning"), finished: wg.t("job-phase-finished"),
+    }[state.phase] || state.phase);
+    const way = { forward: wg.t("job-direction-forward"), reverse: wg.t("job-direction-reverse") }[state.direction] || state.direction;
+    text("pass", wg.t("job-pass-direction", { pass: String(wg.passNumber(state.pass)), direction: way }));
     text("distance", `${wg.number(state.distance_m)} m`);
     text("raw", `${wg.number(state.raw_distance_m)} m`);
     text("speed", `${wg.number(state.speed_m_s, 2)} m/s`);
     text("flow", `${wg.number(state.flow_kg_min, 2)} kg/min`);
-    text("worked", `${wg.area(state.area_ha, state.unit, 3)}, ${wg.number(state.amount_kg)} ${wg.productOf(state.unit)}`);
+    text("worked", wg.t("job-worked", { area: wg.area(state.area_ha, state.unit, 3), amount: wg.number(state.amount_kg), product: wg.productOf(state.unit) }));
     text("bridge", bridgeWords(state.bridge));
     document.body.dataset.bridge = state.bridge.online ? "online" : "out-of-reach";
     const band = uncertainty(state);
-    text("band", band === null ? "no calibration" : `± ${wg.number(band, 2)} m`);
+    text("band", band === null ? wg.t("job-no-calibration") : `± ${wg.number(band, 2)} m`);
     if (state.sections?.length) {
-      text("sections", state.sections.map((s, i) => `${i + 1}: ${s.applying ? wg.number(s.rate) : "off"}`).join(" · "));
+      text("sections", state.sections.map((s, i) => `${i + 1}: ${s.applying ? wg.number(s.rate) : wg.t("job-section-off")}`).join(" · "));
     }
-    if (data.grid?.marks_m?.length) text("anchors", `${state.anchors} this pass`);
+    if (data.grid?.marks_m?.length) text("anchors", wg.t("job-anchors-this-pass", { count: String(state.anchors) }));
     // The job page's alone: the cab page has no such line, nor the map's script.
     if (document.getElementById("coefficient")) text("coefficient", coefficientWords(state));
-    text("measured", state.measured_rate === undefined ? (state.measured_kg === undefined ? "no meter, or no catch test" : "–") : `${wg.number(state.measured_rate)} ${state.unit} over the last 5 m; ${wg.number(state.measured_kg)} ${wg.productOf(state.unit)} in all`);
+    text("measured", state.measured_rate === undefined ? (state.measured_kg === undefined ? wg.t("job-measured-none") : "–")
+      : wg.t("job-measured", { rate: wg.number(state.measured_rate), unit: state.unit, amount: wg.number(state.measured_kg), product: wg.productOf(state.unit) }));
     // The cab's status line: the measured rate, only for a job with a meter and a catch
     // test, so a cab without one keeps its layout.
     const cabMeasured = document.getElementById("cab-measured");
     if (cabMeasured) {
       cabMeasured.hidden = state.measured_kg === undefined;
-      cabMeasured.textContent = state.measured_rate === undefined ? " · meter –" : ` · measured ${wg.number(state.measured_rate)}`;
+      cabMeasured.textContent = " · " + (state.measured_rate === undefined ? wg.t("job-cab-meter-none") : wg.t("job-cab-measured", { rate: wg.number(state.measured_rate) }));
     }
     // A stopped meter is the one warning that means no product is going out now: it is
     // said loudly, first, in words a driver acts on.
@@ -112,7 +119,7 @@ document.addEventListener("DOMContentLoaded", () => {
     if (list) {
       const alarm = stopped ? [wg.element("li", {
         class: "alarm", id: "meter-alarm", role: "alert",
-        text: `Meter stopped: no product is going out (pass ${wg.passNumber(stopped.latest.pass)}, since ${wg.number(stopped.latest.from_m)} m). Check the hopper and the metering drive.`,
+        text: wg.t("job-meter-stopped", { pass: String(wg.passNumber(stopped.latest.pass)), from: wg.number(stopped.latest.from_m) }),
       })] : [];
       // What holds now first: it is what the driver can still act on.
       const ordered = [...state.warnings].sort((a, b) => Number(b.active) - Number(a.active));
@@ -160,7 +167,7 @@ document.addEventListener("DOMContentLoaded", () => {
     const applied = () => wgMap.appliedAt(data.grid, figures, stays, data.unit);
     wgMap.legend(document.getElementById("legend"), data.rates, data.unit, true);
     const bearing = document.getElementById("bearing");
-    if (bearing && data.origin) bearing.textContent = `North is up the arrow; the rows bear ${wg.number(data.origin.bearing_deg)}° from north.`;
+    if (bearing && data.origin) bearing.textContent = wg.t("job-bearing", { bearing: wg.number(data.origin.bearing_deg) });
     wgMap.fitWindow(mapCanvas, mapCanvas.closest("figure").querySelector("figcaption"));
 
     const drawWorked = () => {
@@ -343,11 +350,11 @@ document.addEventListener("DOMContentLoaded", () => {
           const [from, to] = placed(s);
           const shape = wgMap.swath(v, s.pass, direction(s.pass), from, to, data.working_width_m, wgMap.sectionPart(data.sections, s.section));
           wgMap.fillShape(reportCanvas, v, shape, wgMap.colour((s.rate - min) / (max - min || 1)), "rgba(0,0,0,.5)");
-          rows.push(wg.element("tr", { class: s.commanded === false ? "off" : "" }, ...[wg.passNumber(s.pass), s.m, s.n, wg.number(s.from_m), wg.number(s.to_m), s.placed_from_m === undefined ? "–" : `${wg.number(from)}–${wg.number(to)}`, wg.number(s.area_ha, 4), wg.number(s.rate), wg.number(s.amount_kg, 2), s.measured_kg === undefined ? "–" : wg.number(s.measured_kg, 2), s.measured_rate === undefined ? "–" : wg.number(s.measured_rate), s.section === undefined ? "–" : s.section + 1, s.commanded === false ? "no: the rate it held" : "yes"]
+          rows.push(wg.element("tr", { class: s.commanded === false ? "off" : "" }, ...[wg.passNumber(s.pass), s.m, s.n, wg.number(s.from_m), wg.number(s.to_m), s.placed_from_m === undefined ? "–" : `${wg.number(from)}–${wg.number(to)}`, wg.number(s.area_ha, 4), wg.number(s.rate), wg.number(s.amount_kg, 2), s.measured_kg === undefined ? "–" : wg.number(s.measured_kg, 2), s.measured_rate === undefined ? "–" : wg.number(s.measured_rate), s.section === undefined ? "–" : s.section + 1, s.commanded === false ? wg.t("job-stay-held") : wg.t("job-stay-commanded")]
             .map((x) => wg.element("td", { text: String(x) }))));
         }
         body.replaceChildren(...rows);
-        document.getElementById("stays-count").textContent = `${result.data.length} stays in pass ${wg.passNumber(pass)}, ${cells.data.stays} in the record`;
+        document.getElementById("stays-count").textContent = wg.t("job-stays-count", { count: String(result.data.length), pass: String(wg.passNumber(pass)), record: String(cells.data.stays) });
         reportCanvas.dataset.pass = String(pass);
         reportCanvas.dataset.cells = plain.dataset.cells;
       };
@@ -379,17 +386,17 @@ document.addEventListener("DOMContentLoaded", () => {
       if (!result.ok) {
         const e = wg.errorOf(result);
         const marked = wg.markInvalid(form, e.details);
-        wg.flash("error", marked.length ? "Not recomputed: correct what is marked." : e.message, marked);
+        wg.flash("error", marked.length ? wg.t("job-recompute-marked") : e.message, marked);
         return;
       }
       const p = result.data;
       const unit = p.product_unit;
       const row = (name, side) => wg.element("tr", {}, ...[name, u(side), side.cells_worked, side.cells_off, side.cells_missed,
         `${wg.number(side.applied, 1)} ${unit}`, `${wg.number(side.prescribed_worked, 1)} ${unit}`].map((x) => wg.element("td", { text: String(x) })));
-      box.querySelector("tbody").replaceChildren(row("as it is", p.current), row("recomputed", p.recomputed));
+      box.querySelector("tbody").replaceChildren(row(wg.t("job-recompute-current"), p.current), row(wg.t("job-recompute-recomputed"), p.recomputed));
       document.getElementById("recompute-words").textContent = p.cells_changed === 0
-        ? `With u = ${u(p.recomputed)} no cell's product changes by more than 1 %. Replace the record anyway?`
-        : `With u = ${u(p.recomputed)} instead of ${u(p.current)}, ${p.cells_changed} cell${p.cells_changed === 1 ? "" : "s"} would get another amount of product (more than 1 % apart). Replace the record with the recomputed one?`;
+        ? wg.t("job-recompute-same", { coefficient: u(p.recomputed) })
+        : wg.t("job-recompute-changed", { coefficient: u(p.recomputed), was: u(p.current), count: p.cells_changed, cells: String(p.cells_changed) });
       asked = body;
       box.hidden = false;
       box.scrollIntoView({ block: "nearest" });
@@ -520,19 +527,19 @@ document.addEventListener("DOMContentLoaded", () => {
       const count = wg.element("span", { class: "seconds", "aria-hidden": "true" });
       const next = encodeURIComponent(location.pathname + location.search);
       const words = {
-        live: ["Live"],
-        connecting: ["Connecting to the server…"],
-        stale: ["No news from the server", count, " — the figures below are old"],
-        unreachable: ["Cannot reach the server", count, " — the figures below are old"],
-        finished: ["The job is finished — these are its last figures"],
-        "signed-out": ["Signed out — ", wg.element("a", { href: `/login?next=${next}`, text: "sign in again" }), " to follow the job"],
+        live: [wg.t("job-feed-live")],
+        connecting: [wg.t("job-feed-connecting")],
+        stale: [wg.t("job-feed-stale"), count, wg.t("job-feed-old")],
+        unreachable: [wg.t("job-feed-unreachable"), count, wg.t("job-feed-old")],
+        finished: [wg.t("job-feed-finished")],
+        "signed-out": [wg.t("job-feed-signed-out"), wg.element("a", { href: `/login?next=${next}`, text: wg.t("job-feed-sign-in") }), wg.t("job-feed-to-follow")],
       }[kind];
       banner.dataset.kind = kind;
       banner.replaceChildren(wg.element("span", {}, ...words));
       if (figures) figures.classList.toggle("stale", kind !== "live" && kind !== "finished");
     }
     const count = banner.querySelector(".seconds");
-    if (count) count.textContent = since < 1000 ? "" : ` for ${seconds}`;
+    if (count) count.textContent = since < 1000 ? "" : wg.t("job-feed-for", { duration: seconds });
   }
 
   // Each key press gets an id chosen here and keeps it through every retry, so a press
@@ -553,7 +560,10 @@ document.addEventListener("DOMContentLoaded", () => {
   const pressLine = document.getElementById("press");
   const cancel = document.getElementById("press-cancel");
   const buttons = [...document.querySelectorAll("[data-key]")];
-  const NAMES = { pass_start: "Pass start", pass_end: "Pass end", pause: "Pause", resume: "Resume", marker: "Marker" };
+  const NAMES = {
+    pass_start: wg.t("job-key-pass-start"), pass_end: wg.t("job-key-pass-end"), pause: wg.t("job-key-pause"),
+    resume: wg.t("job-key-resume"), marker: wg.t("job-key-marker"),
+  };
   const label = (key) => NAMES[key] || key;
   let outcome = null; // the last press's end: { kind, text }
   let wake = () => {};
@@ -564,7 +574,7 @@ document.addEventListener("DOMContentLoaded", () => {
     const minutes = Math.floor((performance.now() - press.pressedAt) / 60000);
     const seconds = Math.floor((performance.now() - press.pressedAt) / 1000) % 60;
     document.getElementById("press-question").textContent =
-      `${label(press.key)} was pressed ${minutes} min ${seconds} s ago and has not reached the job yet. Keep it (it counts where you pressed it) or drop it?`;
+      wg.t("job-press-question", { key: label(press.key), minutes: String(minutes), seconds: String(seconds) });
     ask.hidden = false;
     const answer = (keep) => () => { ask.hidden = true; resolve(keep); };
     document.getElementById("press-keep").onclick = answer(true);
@@ -574,13 +584,15 @@ document.addEventListener("DOMContentLoaded", () => {
   // What became of a confirmed press, in words.
   const confirmedWords = (press, view) => {
     const p = view.press;
-    if (p && p.outcome === "ignored") return { kind: "error", text: `${label(press.key)} reached the job but was not used: ${p.reason}` };
+    const key = label(press.key);
+    if (p && p.outcome === "ignored") return { kind: "error", text: wg.t("job-press-ignored", { key, reason: String(p.reason) }) };
     // After Pass end the job is in the next pass already.
     const pass = wg.passNumber(view.pass);
-    const where = press.key === "pass_end" ? `pass ${pass - 1} done, pass ${pass} next` : `pass ${pass}`;
-    const base = `${label(press.key)} confirmed — ${where}`;
-    if (!p || (p.late_s < 1 && p.late_m < 0.5)) return { kind: "ok", text: base };
-    return { kind: "ok", text: `${base}; it reached the job ${wg.number(p.late_s, 0)} s late, ${wg.number(p.late_m, 0)} m on, and counts where you pressed it` };
+    const where = press.key === "pass_end"
+      ? wg.t("job-press-where-end", { done: String(pass - 1), next: String(pass) })
+      : wg.t("job-press-where", { pass: String(pass) });
+    if (!p || (p.late_s < 1 && p.late_m < 0.5)) return { kind: "ok", text: wg.t("job-press-confirmed", { key, where }) };
+    return { kind: "ok", text: wg.t("job-press-confirmed-late", { key, where, seconds: wg.number(p.late_s, 0), metres: wg.number(p.late_m, 0) }) };
   };
 
   // The keys that fit the phase the job will be in once the presses still waiting are
@@ -638,7 +650,9 @@ document.addEventListener("DOMContentLoaded", () => {
         if (!(await keepOrDrop(press))) {
           const dropped = presses.length - 1;
           presses.length = 0;
-          outcome = { kind: "error", text: `${label(press.key)} dropped${dropped ? ` (and the ${dropped} pressed after it)` : ""}` };
+          outcome = { kind: "error", text: dropped
+            ? wg.t("job-press-dropped-more", { key: label(press.key), count: String(dropped) })
+            : wg.t("job-press-dropped", { key: label(press.key) }) };
           break;
         }
         press.kept = true;
@@ -664,16 +678,18 @@ document.addEventListener("DOMContentLoaded", () => {
         const dropped = presses.length - 1;
         presses.length = 0;
         const e = wg.errorOf(result);
-        outcome = { kind: "error", text: `${label(press.key)} refused: ${e.message}${dropped ? ` (the ${dropped} queued after it were not sent)` : ""}` };
+        outcome = { kind: "error", text: dropped
+          ? wg.t("job-press-refused-more", { key: label(press.key), reason: e.message, count: String(dropped) })
+          : wg.t("job-press-refused", { key: label(press.key), reason: e.message }) };
         buzz(400);
         if (result.status === 401) end("signed-out");
         break;
       }
       press.tries++;
       // A 503 says why (the server busy, or the bridge out of its reach).
-      press.problem = !result ? "cannot reach the server"
-        : result.status === 503 ? (wg.errorOf(result).message || "the server is busy")
-        : result.status === 429 ? "the server is busy" : `the server answered ${result.status}`;
+      press.problem = !result ? wg.t("job-problem-unreachable")
+        : result.status === 503 ? (wg.errorOf(result).message || wg.t("job-problem-busy"))
+        : result.status === 429 ? wg.t("job-problem-busy") : wg.t("job-problem-status", { status: String(result.status) });
       showPresses();
       await nap(backoff(press.tries, result));
     }
@@ -695,10 +711,12 @@ document.addEventListener("DOMContentLoaded", () => {
       pressLine.textContent = outcome ? outcome.text : "";
       return;
     }
-    const doing = head.tries ? `${head.problem}, trying again (${head.tries + 1})…` : "sending…";
+    const doing = head.tries ? wg.t("job-press-retrying", { problem: head.problem, attempt: String(head.tries + 1) }) : wg.t("job-press-sending");
     const waiting = presses.slice(1).map((p) => label(p.key));
     pressLine.className = head.tries ? "error" : "pending";
-    pressLine.textContent = `${label(head.key)} — ${doing}${waiting.length ? ` Queued: ${waiting.join(", ")}.` : ""}`;
+    pressLine.textContent = waiting.length
+      ? wg.t("job-press-line-queued", { key: label(head.key), doing, queued: waiting.join(", ") })
+      : wg.t("job-press-line", { key: label(head.key), doing });
   }
 
   for (const button of buttons) {
@@ -720,7 +738,7 @@ document.addEventListener("DOMContentLoaded", () => {
       const head = presses[0];
       for (const p of presses) p.cancelled = true;
       presses.length = 0;
-      outcome = { kind: "error", text: `${label(head.key)} cancelled: it may have reached the server, check the pass before pressing again` };
+      outcome = { kind: "error", text: wg.t("job-press-cancelled", { key: label(head.key) }) };
       arrange();
     });
   }
@@ -742,21 +760,21 @@ document.addEventListener("DOMContentLoaded", () => {
     if (!awake || over === "finished" || document.visibilityState !== "visible") return;
     // Said so that a driver cannot miss it, with the way to https one link away.
     const sleeps = (why) => {
-      awake.replaceChildren(`The screen will sleep (${why}): set its timeout to never, or `,
-        wg.element("a", { href: "/help/https", text: "serve https" }), ".");
+      awake.replaceChildren(wg.t("job-awake-sleeps", { why }),
+        wg.element("a", { href: "/help/https", text: wg.t("job-awake-https") }), wg.t("job-awake-end"));
       awake.dataset.kind = "sleeps";
     };
     if (!("wakeLock" in navigator)) {
-      sleeps(window.isSecureContext ? "this browser cannot keep it on" : "plain http");
+      sleeps(window.isSecureContext ? wg.t("job-awake-no-api") : wg.t("job-awake-http"));
       return;
     }
     try {
       wakeLock = await navigator.wakeLock.request("screen");
-      awake.textContent = "The screen stays on while the job runs.";
+      awake.textContent = wg.t("job-awake-on");
       awake.dataset.kind = "on";
       wakeLock.addEventListener("release", () => { wakeLock = null; });
     } catch (e) {
-      sleeps(`the browser refused: ${e.message}`);
+      sleeps(wg.t("job-awake-refused", { reason: e.message }));
     }
   }
   if (awake) {

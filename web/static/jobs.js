@@ -17,7 +17,7 @@
     const supported = calibration.value ? (supports[calibration.value] || {})[field.value] : undefined;
     warning.hidden = !(row && supported !== undefined && row.row_m > supported + 1e-9);
     if (!warning.hidden) {
-      warning.textContent = `This field's rows are ${wg.number(row.row_m, 0)} m long; the calibration keeps cells of ${wg.number(row.cell_m, 0)} m within 6 % only up to ${wg.number(supported, 0)} m. Farther along a row the implement may be in the next cell: add runs past more poles, or expect the far cells to be less exact.`;
+      warning.textContent = wg.t("jobs-row-warning", { row: wg.number(row.row_m, 0), cell: wg.number(row.cell_m, 0), supported: wg.number(supported, 0) });
     }
   }
 
@@ -28,12 +28,12 @@
       note.hidden = true;
     } else {
       note.textContent = usable().length
-        ? "No calibration chosen: the job uses the coefficient below."
-        : "This implement has no calibration with a run yet: the job uses the coefficient below.";
-      if (uncorrected) note.textContent += " At 0 % the wheel's slip is not corrected.";
+        ? wg.t("jobs-note-no-calibration-chosen")
+        : wg.t("jobs-note-no-calibration-run");
+      if (uncorrected) note.textContent += " " + wg.t("jobs-note-uncorrected");
       note.hidden = false;
     }
-    if (uncorrected) form.dataset.confirm = "Start without any slip correction? Distances, and so cells, will be off by the wheel's slip (about 4 % in the study).";
+    if (uncorrected) form.dataset.confirm = wg.t("jobs-confirm-uncorrected");
     else delete form.dataset.confirm;
   }
 

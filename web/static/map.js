@@ -182,7 +182,7 @@ const wgMap = (() => {
     ctx.beginPath(); ctx.moveTo(0, -r); ctx.lineTo(6, r * 0.6); ctx.lineTo(0, r * 0.25); ctx.lineTo(-6, r * 0.6); ctx.closePath(); ctx.fill();
     ctx.font = "bold 12px system-ui, sans-serif";
     ctx.textAlign = "center";
-    ctx.fillText("N", 0, -r - 3);
+    ctx.fillText(wg.t("map-north"), 0, -r - 3);
     ctx.restore();
   }
 
@@ -320,16 +320,16 @@ const wgMap = (() => {
     ramp.className = "ramp";
     ramp.style.background = `linear-gradient(to right, ${stops})`;
     ramp.setAttribute("aria-hidden", "true");
-    node.append(`prescribed ${wg.number(min, 0)} ${unit}`, ramp, `${wg.number(max, 0)} ${unit}`);
+    node.append(wg.t("map-legend-prescribed", { rate: wg.number(min, 0), unit }), ramp, `${wg.number(max, 0)} ${unit}`);
     if (overlays) {
       const key = (fill, words) => {
         const swatch = wg.element("span", { class: "swatch" });
         swatch.style.background = fill; // through the CSSOM: the policy allows no inline style attribute
         return wg.element("span", { class: "key" }, swatch, words);
       };
-      node.append(key(WORKED_KEY, "worked"), key(HELD_KEY, "not commanded (the rate the controller held)"), key(IMPLEMENT, "implement"));
+      node.append(key(WORKED_KEY, wg.t("map-key-worked")), key(HELD_KEY, wg.t("map-key-held")), key(IMPLEMENT, wg.t("map-key-implement")));
     }
-    node.setAttribute("aria-label", `Prescribed rates from ${min} to ${max} ${unit}`);
+    node.setAttribute("aria-label", wg.t("map-legend-label", { min: String(min), max: String(max), unit }));
   }
 
   // The implement's swath on pass `pass` between corrected distances `from` and `to`;
@@ -460,11 +460,11 @@ const wgMap = (() => {
       const cell = v && cellAt(v, a, b);
       if (!cell) { tip.hidden = true; delete canvas.dataset.hover; return; }
       const rate = rates ? rates.at((cell.m - 1) * v.grid.cells_across + (cell.n - 1)) : null;
-      const lines = [`Cell (${cell.m}, ${cell.n})`];
-      if (rate !== null && rate !== undefined) lines.push(`prescribed ${wg.number(rate)} ${unit}`);
+      const lines = [wg.t("map-tip-cell", { m: String(cell.m), n: String(cell.n) })];
+      if (rate !== null && rate !== undefined) lines.push(wg.t("map-tip-prescribed", { rate: wg.number(rate), unit }));
       if (applied) {
         const got = applied(cell.m, cell.n);
-        lines.push(got ? `applied ${wg.number(got.amount * wg.unitArea(unit) / got.area)} ${unit} over ${wg.area(got.area, unit, 3)}` : "not worked yet");
+        lines.push(got ? wg.t("map-tip-applied", { rate: wg.number(got.amount * wg.unitArea(unit) / got.area), unit, area: wg.area(got.area, unit, 3) }) : wg.t("map-tip-not-worked"));
       }
       tip.textContent = lines.join(" · ");
       tip.hidden = false;
@@ -482,9 +482,11 @@ const wgMap = (() => {
   // count them: "pass 4", "passes 1–6", "passes 1, 3, 4".
   function passesWords(indices) {
     const passes = indices.map(wg.passNumber);
-    if (passes.length === 1) return `pass ${passes[0]}`;
+    if (passes.length === 1) return wg.t("map-pass", { pass: String(passes[0]) });
     const running = passes.every((p, i) => i === 0 || p === passes[i - 1] + 1);
-    return running ? `passes ${passes[0]}–${passes.at(-1)}` : `passes ${passes.join(", ")}`;
+    return running
+      ? wg.t("map-passes-run", { first: String(passes[0]), last: String(passes.at(-1)) })
+      : wg.t("map-passes-list", { passes: passes.join(wg.t("map-passes-separator")) });
   }
 
   // The slip profile's known range: { min, max } of its bins' u, or null when it knows none.
@@ -537,14 +539,14 @@ const wgMap = (() => {
     const stops = SLIP_RAMP.map((c, i) => `rgb(${c}) ${(i / (SLIP_RAMP.length - 1)) * 100}%`).join(",");
     const ramp = wg.element("span", { class: "ramp", "aria-hidden": "true" });
     ramp.style.background = `linear-gradient(to right, ${stops})`;
-    const parts = [`slip learned along the row (the band left of the field) ${pct(range.min)}`, ramp, pct(range.max)];
+    const parts = [wg.t("map-slip-legend", { min: pct(range.min) }), ramp, pct(range.max)];
     if (profile.slip.some((u) => u === null || u === undefined)) {
       const swatch = wg.element("span", { class: "swatch" });
       swatch.style.background = SLIP_UNKNOWN;
-      parts.push(wg.element("span", { class: "key" }, swatch, "not measured yet"));
+      parts.push(wg.element("span", { class: "key" }, swatch, wg.t("map-slip-unknown")));
     }
     node.replaceChildren(...parts);
-    node.setAttribute("aria-label", `Slip learned along the row from ${pct(range.min)} to ${pct(range.max)}, from ${passesWords(profile.passes)}`);
+    node.setAttribute("aria-label", wg.t("map-slip-label", { min: pct(range.min), max: pct(range.max), passes: passesWords(profile.passes) }));
   }
 
   // Section `i` of widths `sections` as a swath's part: [metres from the left edge, width].

@@ -4,55 +4,90 @@
 
 const wgWarnings = (() => {
   const metres = (x) => `${wg.number(x, 0)} m`;
-  const KEYS = { pass_start: "Pass start", pass_end: "Pass end", pause: "Pause", resume: "Resume", marker: "Marker" };
-  const CAUSES = {
-    meter_stopped: "the meter stopped. Check the hopper and the metering drive",
-    meter_lag: "the meter was slow to follow the new rate. If this happens at every change, the implement's metering delay is too short",
-    meter_low: "less than commanded. Check for a blockage or a hopper running empty, and that the catch test is up to date",
-    meter_high: "more than commanded. Check the meter's setting and that the catch test is up to date",
+  // The driver's keys and the causes of an off rate in words, or the code itself where
+  // none are known.
+  const KEYS = {
+    pass_start: () => wg.t("warn-key-pass-start"),
+    pass_end: () => wg.t("warn-key-pass-end"),
+    pause: () => wg.t("warn-key-pause"),
+    resume: () => wg.t("warn-key-resume"),
+    marker: () => wg.t("warn-key-marker"),
   };
+  const CAUSES = {
+    meter_stopped: () => wg.t("warn-cause-meter-stopped"),
+    meter_lag: () => wg.t("warn-cause-meter-lag"),
+    meter_low: () => wg.t("warn-cause-meter-low"),
+    meter_high: () => wg.t("warn-cause-meter-high"),
+  };
+  const named = (words, code) => (Object.hasOwn(words, code) ? words[code]() : code);
 
   // The sentence of one warning (`latest`, the instance the job keeps), in the job's
   // `unit`.
   function sentence(w, unit) {
+    const pass = String(wg.passNumber(w.pass));
+    const cell = { m: String(w.m), n: String(w.n) };
     switch (w.code) {
       case "outside_field":
-        return `Outside the field in pass ${wg.passNumber(w.pass)} (cell ${w.m}, ${w.n} by the count): nothing is applied there. Drive back in, or press Pass end if the pass is over.`;
+        return wg.t("warn-outside-field", { pass, ...cell });
       case "seq_gap":
-        return `The bridge's messages ${w.after + 1} to ${w.next - 1} never arrived: no distance is lost, but a key pressed then is. Check that the last keys did what you pressed.`;
-      case "implausible_count":
-        return w.pulses_per_s !== undefined
-          ? `The meter sensor ${w.sensor} counted ${w.pulses_per_s === null ? "impossibly many" : wg.number(w.pulses_per_s, 0)} pulses a second, faster than the meter turns: that reading was left out. Check the sensor and its cable.`
-          : `The sensor ${w.sensor} counted as if the implement went ${w.speed_m_s === null ? "impossibly fast" : `at ${wg.number(w.speed_m_s * 3.6, 0)} km/h`}: that reading was left out. Check the sensor and its cable.`;
-      case "sensor_disagreement":
-        return `The sensor ${w.sensor} measured ${w.difference === null ? "another" : `${wg.number(Math.abs(w.difference) * 100, 1)} % ${w.difference > 0 ? "more" : "less"}`} distance than the one that positions the job over the last 20 m: a wheel slipping or a sensor failing. Check both sensors.`;
+        return wg.t("warn-seq-gap", { from: String(w.after + 1), to: String(w.next - 1) });
+      case "implausible_count": {
+        const sensor = String(w.sensor);
+        if (w.pulses_per_s !== undefined) {
+          return w.pulses_per_s === null
+            ? wg.t("warn-implausible-pulses-unknown", { sensor })
+            : wg.t("warn-implausible-pulses", { sensor, pulses: wg.number(w.pulses_per_s, 0) });
+        }
+        return w.speed_m_s === null
+          ? wg.t("warn-implausible-speed-unknown", { sensor })
+          : wg.t("warn-implausible-speed", { sensor, speed: wg.number(w.speed_m_s * 3.6, 0) });
+      }
+      case "sensor_disagreement": {
+        const sensor = String(w.sensor);
+        if (w.difference === null) return wg.t("warn-sensor-disagreement-unknown", { sensor });
+        const percent = wg.number(Math.abs(w.difference) * 100, 1);
+        return wg.t(w.difference > 0 ? "warn-sensor-disagreement-more" : "warn-sensor-disagreement-less", { sensor, percent });
+      }
       case "key_ignored":
-        return `${KEYS[w.key] || w.key} was ignored: ${w.reason}.`;
+        // The reason is the server's own words.
+        return wg.t("warn-key-ignored", { key: String(named(KEYS, w.key)), reason: String(w.reason) });
       case "rate_refused":
-        return `Cell ${w.m}, ${w.n} in pass ${wg.passNumber(w.pass)} is prescribed ${w.rate === null ? "a rate that is not a number" : `${wg.number(w.rate)} ${unit}`}, more than this job may apply: nothing was applied there. Have the prescription checked.`;
+        return w.rate === null
+          ? wg.t("warn-rate-refused-not-number", { pass, ...cell })
+          : wg.t("warn-rate-refused", { pass, ...cell, rate: wg.number(w.rate), unit: String(unit) });
       case "mark_not_found":
-        return `Marker ignored in pass ${wg.passNumber(w.pass)}: you were at ${metres(w.at_m)} by the count, and the nearest mark is at ${metres(w.mark_m)}, ${metres(w.distance_m)} away. Press Marker as you pass a mark; if you were at one, the slip correction is off.`;
+        return wg.t("warn-mark-not-found", { pass, at: metres(w.at_m), mark: metres(w.mark_m), distance: metres(w.distance_m) });
       case "position_uncertain":
-        return `In pass ${wg.passNumber(w.pass)} the position along the row may be off by up to ${metres(w.uncertainty_m)}, more than half a cell: rates may change a little early or late. Press Marker at the next mark, if the field has one.`;
+        return wg.t("warn-position-uncertain", { pass, uncertainty: metres(w.uncertainty_m) });
       case "pass_length":
-        return `Pass ${wg.passNumber(w.pass)} measured ${metres(w.distance_m)}, and the row is ${metres(w.row_length_m)}: was Pass end pressed ${w.distance_m > w.row_length_m ? "late" : "early"}? If not, the wheel slipped more than the calibration says.`;
+        return wg.t(w.distance_m > w.row_length_m ? "warn-pass-length-late" : "warn-pass-length-early",
+          { pass, distance: metres(w.distance_m), row: metres(w.row_length_m) });
       case "command_diverged":
-        return `The bridge commanded something other than the server works out for message ${w.seq}; the record follows the bridge. This is a fault in wheelgrid: report it with the job's name.`;
-      case "off_rate":
-        return `In pass ${wg.passNumber(w.pass)}${w.section === undefined ? "" : `, section ${w.section + 1}`}, from ${metres(w.from_m)} to ${metres(w.to_m)}, the meter put out ${wg.number(w.measured_rate)} ${unit} where ${wg.number(w.rate)} was commanded: ${CAUSES[w.cause] || w.cause}.`;
+        return wg.t("warn-command-diverged", { seq: String(w.seq) });
+      case "off_rate": {
+        const args = {
+          pass, from: metres(w.from_m), to: metres(w.to_m), measured: wg.number(w.measured_rate),
+          unit: String(unit), rate: wg.number(w.rate), cause: String(named(CAUSES, w.cause)),
+        };
+        return w.section === undefined
+          ? wg.t("warn-off-rate", args)
+          : wg.t("warn-off-rate-section", { ...args, section: String(w.section + 1) });
+      }
       case "bridge_offline":
-        return `The bridge has not been heard from ${w.last_seen_ms ? `since ${new Date(w.last_seen_ms).toLocaleTimeString()}` : "since the job started"}: this page cannot follow the job. Check the bridge's power and its link to the office.`;
+        return w.last_seen_ms
+          ? wg.t("warn-bridge-offline", { time: new Date(w.last_seen_ms).toLocaleTimeString() })
+          : wg.t("warn-bridge-offline-since-start");
       default:
-        return `${w.code.replaceAll("_", " ")}.`;
+        return wg.t("warn-unknown", { code: w.code.replaceAll("_", " ") });
     }
   }
 
   // One summary of the job state's `warnings`: the sentence, whether it holds now, and
   // how often it came.
   function words(summary, unit) {
-    const now = summary.active ? "Now: " : "";
-    const times = summary.count > 1 ? ` (${summary.count} times so far)` : "";
-    return `${now}${sentence({ ...summary.latest, code: summary.code }, unit)}${times}`;
+    let text = sentence({ ...summary.latest, code: summary.code }, unit);
+    if (summary.count > 1) text = wg.t("warn-times", { sentence: text, count: String(summary.count) });
+    return summary.active ? wg.t("warn-now", { sentence: text }) : text;
   }
 
   return { sentence, words };

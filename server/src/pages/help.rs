@@ -20,7 +20,7 @@ struct HttpsPage {
 /// `GET /help/https`.
 pub(super) async fn https_page(Page { state, me }: Page) -> PageResult {
     html(HttpsPage {
-        chrome: chrome(&me, "Keeping the cab's screen on: https"),
+        chrome: chrome(&me, crate::i18n::t("srv-title-https")),
         https: state.config.https(),
     })
 }

@@ -19,6 +19,7 @@ use crate::auth::{self, Principal, Role, SESSION_LIFETIME_MS, cookie, new_secret
 use crate::db::{self, jobs::JobStatus};
 use crate::error::AppError;
 use crate::extract::ClientAddr;
+use crate::i18n::{t, t1, t2};
 use crate::plot::{COLOURS, Level, Series, line_plot};
 use crate::service::users::{
     DEVICE_COOKIE, PasswordBody, SignIn, change_password, device_cookie, session_cookie, sign_in,
@@ -82,10 +83,7 @@ impl IntoResponse for PageError {
             AppError::Unauthorized(_) => return Redirect::to("/login").into_response(),
             AppError::Internal(e) => {
                 tracing::error!(error = format!("{e:#}"), "page failed");
-                (
-                    StatusCode::INTERNAL_SERVER_ERROR,
-                    "Something went wrong on the server; its log has the cause.".into(),
-                )
+                (StatusCode::INTERNAL_SERVER_ERROR, t("srv-error-internal"))
             }
             other => (StatusCode::BAD_REQUEST, other.to_string()),
         };
@@ -111,11 +109,7 @@ pub(crate) fn missing_page(uri: &axum::http::Uri, headers: &HeaderMap) -> Option
             .and_then(|v| v.to_str().ok())
             .is_some_and(|accept| accept.contains("text/html"));
     browser.then(|| {
-        PageError(AppError::NotFound(format!(
-            "There is no page at {}: the link may be old, or the address mistyped.",
-            uri.path()
-        )))
-        .into_response()
+        PageError(AppError::NotFound(t1("srv-no-page", "path", uri.path()))).into_response()
     })
 }
 
@@ -417,7 +411,7 @@ fn password_page(me: &Principal, error: Option<String>, done: bool, next: String
         error,
         done,
         next,
-        chrome: chrome(me, "Change password"),
+        chrome: chrome(me, t("srv-title-password")),
     })
 }
 
@@ -468,7 +462,7 @@ async fn dashboard(Page { state, me }: Page) -> PageResult {
         .map(CalibrationItem::of)
         .collect();
     html(Dashboard {
-        chrome: chrome(&me, "Dashboard"),
+        chrome: chrome(&me, t("nav-dashboard")),
         storage_full: state.hub.storage_full(),
         fields: fields.iter().map(FieldItem::of).collect(),
         implements: implements.iter().map(ImplementItem::of).collect(),
@@ -526,7 +520,7 @@ async fn job_rows(state: &AppState, running_only: bool) -> Result<Vec<JobItem>, 
 async fn fields_page(Page { state, me }: Page) -> PageResult {
     let fields = db::fields::list(&state.db.read).await?;
     html(FieldsPage {
-        chrome: chrome(&me, "Fields"),
+        chrome: chrome(&me, t("nav-fields")),
         fields: fields.iter().map(FieldItem::of).collect(),
     })
 }
@@ -536,7 +530,7 @@ async fn field_new(Page { me, .. }: Page) -> PageResult {
         return Err(AppError::Forbidden("a viewer cannot add fields".into()).into());
     }
     html(FieldNewPage {
-        chrome: chrome(&me, "New field"),
+        chrome: chrome(&me, t("srv-title-new-field")),
         form: FieldForm::new_field(),
     })
 }
@@ -549,7 +543,7 @@ async fn field_edit(Page { state, me }: Page, Path(id): Path<i64>) -> PageResult
         .await?
         .ok_or_else(|| AppError::not_found("field", id))?;
     html(FieldNewPage {
-        chrome: chrome(&me, format!("Edit {}", field.name)),
+        chrome: chrome(&me, t1("srv-title-edit", "name", &field.name)),
         form: FieldForm::edit(&field),
     })
 }
@@ -579,7 +573,7 @@ async fn field_page(Page { state, me }: Page, Path(id): Path<i64>) -> PageResult
 async fn implements_page(Page { state, me }: Page) -> PageResult {
     let implements = db::implements::list(&state.db.read).await?;
     html(ImplementsPage {
-        chrome: chrome(&me, "Implements"),
+        chrome: chrome(&me, t("nav-implements")),
         implements: implements.iter().map(ImplementItem::of).collect(),
         form: ImplementForm::new_implement(),
     })
@@ -588,7 +582,7 @@ async fn implements_page(Page { state, me }: Page) -> PageResult {
 async fn devices_page(Page { state, me }: Page) -> PageResult {
     let devices = device_rows(&state).await?;
     html(DevicesPage {
-        chrome: chrome(&me, "Devices"),
+        chrome: chrome(&me, t("nav-devices")),
         devices,
     })
 }
@@ -599,7 +593,7 @@ async fn users_page(Page { state, me }: Page) -> PageResult {
     }
     let users = db::users::list(&state.db.read).await?;
     html(UsersPage {
-        chrome: chrome(&me, "Users"),
+        chrome: chrome(&me, t("nav-users")),
         users: users.iter().map(UserItem::of).collect(),
         one_time_for: duration_words(state.config.one_time_password),
     })
@@ -611,7 +605,7 @@ async fn tokens_page(Page { state, me }: Page) -> PageResult {
         None => Vec::new(),
     };
     html(TokensPage {
-        chrome: chrome(&me, "API tokens"),
+        chrome: chrome(&me, t("nav-tokens")),
         tokens: tokens.iter().map(TokenItem::of).collect(),
     })
 }
@@ -624,7 +618,7 @@ async fn calibrations_page(Page { state, me }: Page) -> PageResult {
     }
     let implements = db::implements::list(&state.db.read).await?;
     html(CalibrationsPage {
-        chrome: chrome(&me, "Calibration runs"),
+        chrome: chrome(&me, t("srv-title-calibrations")),
         calibrations,
         implements: implements.iter().map(ImplementItem::of).collect(),
     })
@@ -700,9 +694,9 @@ async fn errors_svg(State(state): State<AppState>, Path(id): Path<i64>) -> PageR
         })
         .collect();
     Ok(svg(line_plot(
-        "Relative error against distance",
-        "true distance (m)",
-        "relative error u_i (%)",
+        &t("srv-plot-relative-error"),
+        &t("srv-plot-true-distance"),
+        &t("srv-plot-relative-error-axis"),
         &series,
         &[],
     )))
@@ -751,9 +745,9 @@ async fn capacity_svg(
         ),
     };
     Ok(svg(line_plot(
-        "Remaining error against distance",
-        "true distance (m)",
-        "remaining error (m)",
+        &t("srv-plot-remaining-error"),
+        &t("srv-plot-true-distance"),
+        &t("srv-plot-remaining-error-axis"),
         &series,
         &[level],
     )))
@@ -767,7 +761,7 @@ async fn jobs_page(Page { state, me }: Page) -> PageResult {
     let calibrations = db::calibrations::list(&state.db.read).await?;
     let data = rows_data(&state, &fields, &calibrations).await?;
     html(JobsPage {
-        chrome: chrome(&me, "Jobs"),
+        chrome: chrome(&me, t("nav-jobs")),
         archived: jobs.iter().filter(|j| j.archived).count(),
         jobs,
         fields: fields.iter().map(FieldItem::of).collect(),
@@ -895,7 +889,7 @@ async fn job_page(Page { state, me }: Page, Path(id): Path<i64>) -> PageResult {
 async fn cab_page(Page { state, me }: Page, Path(id): Path<i64>) -> PageResult {
     let row = crate::service::jobs::load(&state, id).await?;
     html(CabPage {
-        chrome: chrome(&me, format!("Cab: {}", row.name)),
+        chrome: chrome(&me, t1("srv-title-cab", "name", &row.name)),
         job: JobItem::of(&row),
     })
 }
@@ -913,14 +907,17 @@ async fn report_page(Page { state, me }: Page, Path(id): Path<i64>) -> PageResul
         .filter(|c| c.implement_id == row.implement_id)
         .map(CalibrationItem::of)
         .collect();
-    let chrome = chrome(&me, format!("Report: {}", row.name));
+    let chrome = chrome(&me, t1("srv-title-report", "name", &row.name));
     let job = JobItem::of(&row);
     let recompute = RecomputeStart::of(&row);
     let off_rates = view.work.off_rates.iter().map(OffRateRow::of).collect();
     let measured_delay = view.work.measured_delay_s.map(|t50| {
-        format!(
-            "{t50:.2} s, the median of {} commanded changes (T50: until the measured rate covered half of each)",
-            view.work.measured_delay_changes
+        t2(
+            "srv-measured-delay",
+            "t50",
+            format!("{t50:.2}"),
+            "changes",
+            view.work.measured_delay_changes,
         )
     });
     state
@@ -966,11 +963,15 @@ fn slip_reference(
         .copied()
         .unwrap_or(0.0);
     let (name, words) = match (row.calibration_id, row.coefficient) {
-        (Some(_), _) => ("calibration", "the calibration's coefficient"),
-        (None, Some(u)) if u != 0.0 => ("given", "the coefficient given by hand"),
-        _ => ("none", "no correction (u = 0)"),
+        (Some(_), _) => ("calibration", "srv-reference-calibration"),
+        (None, Some(u)) if u != 0.0 => ("given", "srv-reference-given"),
+        _ => ("none", "srv-reference-none"),
     };
-    slip::Reference { u, name, words }
+    slip::Reference {
+        u,
+        name,
+        words: t(words),
+    }
 }
 
 /// The slip correction a job ran with, in words: the calibration by name, or the
@@ -988,10 +989,10 @@ fn correction_words(
         .join(", ");
     match (row.calibration_id, row.coefficient) {
         (Some(id), _) => match calibrations.iter().find(|c| c.id == id) {
-            Some(c) => format!("calibration “{}” ({each})", c.name),
-            None => format!("calibration {id} ({each})"),
+            Some(c) => t2("srv-correction-calibration", "name", &c.name, "each", &each),
+            None => t2("srv-correction-calibration-id", "id", id, "each", &each),
         },
-        (None, Some(u)) if u != 0.0 => format!("a coefficient given by hand ({each})"),
-        _ => "none: the wheel's slip was not corrected (u = 0)".into(),
+        (None, Some(u)) if u != 0.0 => t1("srv-correction-given", "each", &each),
+        _ => t("srv-correction-none"),
     }
 }

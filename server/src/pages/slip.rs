@@ -3,6 +3,7 @@
 //! anchors moved the record after the fact. Computed here so the template only lays it
 //! out, and drawn by the server so the report needs no script for it.
 
+use crate::i18n::{t, t1, t2, ta, tn};
 use std::fmt::Write as _;
 use wheelgrid_core::as_applied::Moved;
 use wheelgrid_core::job::{MIN_SEGMENT_M, SlipProfile};
@@ -29,16 +30,16 @@ impl Anchors {
     fn words(&self) -> Option<String> {
         let marks = match self.marks {
             0 => None,
-            1 => Some("a marker press at its reference mark".to_string()),
-            n => Some(format!("a marker press at one of its {n} reference marks")),
+            1 => Some(t("srv-anchor-mark")),
+            n => Some(tn("srv-anchor-marks", n as f64)),
         };
-        let row = self.row_length_m.map(|row| {
-            format!("a pass end within the pass check's tolerance of its row length, {row:.1} m")
-        });
+        let row = self
+            .row_length_m
+            .map(|row| t1("srv-anchor-row", "row", format!("{row:.1}")));
         match (marks, row) {
             (None, None) => None,
             (Some(a), None) | (None, Some(a)) => Some(a),
-            (Some(a), Some(b)) => Some(format!("{a} or {b}")),
+            (Some(a), Some(b)) => Some(t2("srv-anchor-either", "a", a, "b", b)),
         }
     }
 }
@@ -49,7 +50,7 @@ impl Anchors {
 pub(super) struct Reference {
     pub u: f64,
     pub name: &'static str,
-    pub words: &'static str,
+    pub words: String,
 }
 
 impl SlipView {
@@ -66,51 +67,47 @@ impl SlipView {
             Some(p) if !known.is_empty() => {
                 let lo = known.iter().copied().fold(f64::INFINITY, f64::min);
                 let hi = known.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                let gaps = if known.len() < p.slip.len() {
-                    "; no pass measured the stretches left blank, where the correction in force applies"
+                let key = if known.len() < p.slip.len() {
+                    "srv-slip-learned-gaps"
                 } else {
-                    ""
+                    "srv-slip-learned"
                 };
-                let words = format!(
-                    "Learned from {}, in {} m stretches from the start edge: {} to {} (what the job corrects pass {} with{gaps}). Dashed: {}, {}, one figure for the whole row.",
-                    passes_words(&p.passes),
-                    metres(p.bin_m),
-                    percent(lo),
-                    percent(hi),
-                    super::views::pass_number(p.pass),
-                    reference.words,
-                    percent(reference.u),
+                let words = ta(
+                    key,
+                    &[
+                        ("passes", &passes_words(&p.passes)),
+                        ("bin", &metres(p.bin_m)),
+                        ("low", &percent(lo)),
+                        ("high", &percent(hi)),
+                        ("pass", &super::views::pass_number(p.pass)),
+                        ("reference", &reference.words),
+                        ("u", &percent(reference.u)),
+                    ],
                 );
                 (Some(profile_svg(p, reference)), words)
             }
             _ => {
-                let neither = if anchors.words().is_none() {
-                    ", and this field has neither"
+                let key = if anchors.words().is_none() {
+                    "srv-slip-none-neither"
                 } else {
-                    ""
+                    "srv-slip-none"
                 };
-                let words = format!(
-                    "No slip profile: no pass has yet measured a segment of at least {} m between two anchors (reference marks, or a row length on the field{neither}).",
-                    number(MIN_SEGMENT_M, 0),
-                );
+                let words = t1(key, "segment", number(MIN_SEGMENT_M, 0));
                 (None, words)
             }
         };
         let moved = match moved {
-            Some(m) => format!(
-                "The record was placed after the fact: {} moved by {} m on average, {} m at most (each end against where the job had it live; the map and the downloads show it placed).",
-                match m.stays {
-                    1 => "1 stay".to_string(),
-                    n => format!("{n} stays"),
-                },
-                number(m.mean_m, 2),
-                number(m.max_m, 2),
+            Some(m) => ta(
+                "srv-placed",
+                &[
+                    ("stays", &tn("srv-stays", m.stays as f64)),
+                    ("mean", &number(m.mean_m, 2)),
+                    ("max", &number(m.max_m, 2)),
+                ],
             ),
             None => match anchors.words() {
-                None => "None of the record was placed after the fact: the field has no reference marks and no row length, so no pass could meet an anchor to place it by.".to_string(),
-                Some(offered) => format!(
-                    "None of the record was placed after the fact: no pass met an anchor ({offered})."
-                ),
+                None => t("srv-placed-none-field"),
+                Some(offered) => t1("srv-placed-none", "offered", offered),
             },
         };
         SlipView { svg, words, moved }
@@ -126,17 +123,20 @@ fn passes_words(indices: &[u32]) -> String {
         .map(super::views::pass_number)
         .collect();
     match passes.as_slice() {
-        [] => "no pass".into(),
-        [one] => format!("pass {one}"),
+        [] => t("srv-no-pass"),
+        [one] => t1("srv-pass", "pass", one),
         [first, .., last] if passes.windows(2).all(|w| w[1] == w[0] + 1) => {
-            format!("passes {first}–{last}")
+            t2("srv-passes-run", "first", first, "last", last)
         }
-        [init @ .., last] => format!(
-            "passes {} and {last}",
+        [init @ .., last] => t2(
+            "srv-passes-and",
+            "passes",
             init.iter()
                 .map(u32::to_string)
                 .collect::<Vec<_>>()
-                .join(", ")
+                .join(&t("srv-list-separator")),
+            "last",
+            last,
         ),
     }
 }
@@ -183,7 +183,7 @@ fn profile_svg(p: &SlipProfile, reference: &Reference) -> String {
         svg,
         r#"<svg xmlns="http://www.w3.org/2000/svg" id="slip-plot" class="slip-plot" viewBox="0 0 {W} {H}" role="img" aria-labelledby="slip-plot-title" font-family="sans-serif" font-size="10"><title id="slip-plot-title">The slip learned along the row, in percent, against metres from the start edge</title><desc>{}; {} {:.2} %</desc>"#,
         crate::plot::escape(&description(p, frame.row)),
-        crate::plot::escape(reference.words),
+        crate::plot::escape(&reference.words),
         reference.u * 100.0
     );
     frame.grid(&mut svg);
@@ -310,10 +310,12 @@ impl Frame {
         }
         let _ = write!(
             svg,
-            r#"<text x="{:.1}" y="{:.1}" text-anchor="middle">metres from the start edge</text><text transform="translate(10 {:.1}) rotate(-90)" text-anchor="middle">slip u (%)</text>"#,
+            r#"<text x="{:.1}" y="{:.1}" text-anchor="middle">{}</text><text transform="translate(10 {:.1}) rotate(-90)" text-anchor="middle">{}</text>"#,
             LEFT + (W - LEFT - RIGHT) / 2.0,
             H - 4.0,
+            crate::plot::escape(&t("srv-plot-from-start")),
             TOP + (H - TOP - BOTTOM) / 2.0,
+            crate::plot::escape(&t("srv-plot-slip")),
         );
     }
 
@@ -355,11 +357,13 @@ mod tests {
         }
     }
 
-    const CALIBRATION: Reference = Reference {
-        u: 0.038,
-        name: "calibration",
-        words: "the calibration's coefficient",
-    };
+    fn calibration() -> Reference {
+        Reference {
+            u: 0.038,
+            name: "calibration",
+            words: "the calibration's coefficient".into(),
+        }
+    }
 
     fn anchors(marks: usize, row_length_m: Option<f64>) -> Anchors {
         Anchors {
@@ -371,7 +375,7 @@ mod tests {
     #[test]
     fn a_profile_is_drawn_a_step_a_bin_with_gaps_and_the_calibration_flat() {
         let p = profile(vec![Some(0.05), Some(0.04), None, Some(0.03)], vec![0, 1]);
-        let view = SlipView::of(Some(&p), &CALIBRATION, None, &anchors(1, Some(36.0)));
+        let view = SlipView::of(Some(&p), &calibration(), None, &anchors(1, Some(36.0)));
         let svg = view.svg.expect("an svg");
         assert!(svg.starts_with("<svg") && svg.ends_with("</svg>"));
         // Two runs of known bins: two moves, the first with a rise between its steps.
@@ -396,7 +400,7 @@ mod tests {
 
     #[test]
     fn without_a_profile_it_says_no_pass_measured_a_segment_between_two_anchors() {
-        let view = SlipView::of(None, &CALIBRATION, None, &anchors(0, None));
+        let view = SlipView::of(None, &calibration(), None, &anchors(0, None));
         assert!(view.svg.is_none());
         assert!(
             view.words.contains(
@@ -410,7 +414,7 @@ mod tests {
             "{}",
             view.moved
         );
-        let with_marks = SlipView::of(None, &CALIBRATION, None, &anchors(3, Some(396.0)));
+        let with_marks = SlipView::of(None, &calibration(), None, &anchors(3, Some(396.0)));
         assert_eq!(
             with_marks.moved,
             "None of the record was placed after the fact: no pass met an anchor (a marker press at one of its 3 reference marks or a pass end within the pass check's tolerance of its row length, 396.0 m)."
@@ -424,7 +428,7 @@ mod tests {
             mean_m: 0.314,
             max_m: 1.4249,
         };
-        let view = SlipView::of(None, &CALIBRATION, Some(moved), &anchors(1, None));
+        let view = SlipView::of(None, &calibration(), Some(moved), &anchors(1, None));
         assert!(
             view.moved.starts_with(
                 "The record was placed after the fact: 118 stays moved by 0.31 m on average, 1.42 m at most"

@@ -4,6 +4,7 @@
 use crate::db::{self, jobs::JobStatus};
 #[allow(unused_imports)] // The templates call them: `{{ t("key") }}`.
 use crate::i18n::Words;
+use crate::i18n::{t, t1, ta, tn};
 use crate::live::BridgeStatus;
 use crate::service::calibrations::CalibrationView;
 use crate::service::job_view::JobView;
@@ -30,14 +31,14 @@ pub(super) struct When(Option<i64>);
 impl std::fmt::Display for When {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let Some(ms) = self.0 else {
-            return f.write_str("never");
+            return f.write_str(&t("srv-never"));
         };
         let age = (db::now_ms() - ms).max(0) / 1000;
         let words = match age {
-            0..=59 => format!("{age} s ago"),
-            60..=3599 => format!("{} min ago", age / 60),
-            3600..=86_399 => format!("{} h ago", age / 3600),
-            _ => format!("{} days ago", age / 86_400),
+            0..=59 => tn("srv-seconds-ago", age as f64),
+            60..=3599 => tn("srv-minutes-ago", (age / 60) as f64),
+            3600..=86_399 => tn("srv-hours-ago", (age / 3600) as f64),
+            _ => tn("srv-days-ago", (age / 86_400) as f64),
         };
         write!(f, r#"<time data-ms="{ms}">{words}</time>"#)
     }
@@ -50,10 +51,10 @@ impl askama::filters::HtmlSafe for When {}
 fn from_now(ms: i64) -> String {
     let left = (ms - db::now_ms()).max(0) / 1000;
     match left {
-        0..=59 => format!("in {left} s"),
-        60..=3599 => format!("in {} min", left / 60),
-        3600..=259_199 => format!("in {} h", left / 3600),
-        _ => format!("in {} days", left / 86_400),
+        0..=59 => tn("srv-in-seconds", left as f64),
+        60..=3599 => tn("srv-in-minutes", (left / 60) as f64),
+        3600..=259_199 => tn("srv-in-hours", (left / 3600) as f64),
+        _ => tn("srv-in-days", (left / 86_400) as f64),
     }
 }
 
@@ -93,9 +94,15 @@ impl FieldItem {
         FieldItem {
             id: f.id,
             name: f.name.clone(),
-            grid: format!(
-                "{} x {} cells of {} m x {} m, lean {}°",
-                f.cells_along, f.cells_across, f.cell_length_m, f.cell_width_m, f.lean_deg
+            grid: ta(
+                "srv-field-grid",
+                &[
+                    ("along", &f.cells_along),
+                    ("across", &f.cells_across),
+                    ("length", &f.cell_length_m),
+                    ("width", &f.cell_width_m),
+                    ("lean", &f.lean_deg),
+                ],
             ),
             cells: (f.cells_along * f.cells_across).to_string(),
             area: format!(
@@ -104,18 +111,26 @@ impl FieldItem {
             ),
             has_prescription: f.has_prescription,
             origin: match (f.origin_lat, f.origin_lon, f.origin_bearing_deg) {
-                (Some(lat), Some(lon), Some(b)) => format!("{lat:.5}, {lon:.5}, bearing {b}°"),
-                _ => "not placed on a map".into(),
+                (Some(lat), Some(lon), Some(b)) => ta(
+                    "srv-field-origin",
+                    &[
+                        ("lat", &format!("{lat:.5}")),
+                        ("lon", &format!("{lon:.5}")),
+                        ("bearing", &b),
+                    ],
+                ),
+                _ => t("srv-field-not-on-map"),
             },
             marks: match f.marks_m().unwrap_or_default().as_slice() {
-                [] => "no reference marks".into(),
-                marks => format!(
-                    "reference marks at {} m",
+                [] => t("srv-field-no-marks"),
+                marks => t1(
+                    "srv-field-marks",
+                    "marks",
                     marks
                         .iter()
                         .map(|m| m.to_string())
                         .collect::<Vec<_>>()
-                        .join(", ")
+                        .join(", "),
                 ),
             },
         }
@@ -152,18 +167,21 @@ impl ImplementItem {
             sensors: sensors
                 .iter()
                 .map(|s| match s.kind {
-                    SensorKind::Wheel => format!("{} ({} pulses/rev)", s.name, s.pulses_per_rev),
-                    SensorKind::Meter => format!("{} (the meter)", s.name),
+                    SensorKind::Wheel => ta(
+                        "srv-sensor-wheel",
+                        &[("name", &s.name), ("pulses", &s.pulses_per_rev)],
+                    ),
+                    SensorKind::Meter => t1("srv-sensor-meter", "name", &s.name),
                 })
                 .collect::<Vec<_>>()
                 .join(", "),
             primary: i.primary_sensor.clone(),
             delay: match i.metering_delay_s {
-                0.0 => "none: meters at once".into(),
-                d => format!("{d} s: each rate is commanded that long ahead"),
+                0.0 => t("srv-delay-none"),
+                d => t1("srv-delay-ahead", "seconds", d),
             },
             delay_short: match i.metering_delay_s {
-                0.0 => "none".into(),
+                0.0 => t("srv-none"),
                 d => format!("{d} s"),
             },
             sections: section_words(&i.sections),
@@ -181,7 +199,7 @@ fn section_widths(sections: &str) -> Vec<String> {
 /// An implement's sections in words.
 fn section_words(sections: &str) -> String {
     match section_widths(sections).as_slice() {
-        [] => "none: meters as one".into(),
+        [] => t("srv-sections-none"),
         widths => format!("{}: {} m", widths.len(), widths.join(" + ")),
     }
 }
@@ -276,7 +294,7 @@ impl CalibrationItem {
             .iter()
             .map(|(name, s)| match s.coefficient {
                 Some(u) => format!("{name} {:.4} %", u * 100.0),
-                None => format!("{name}: no run yet"),
+                None => t1("srv-no-run-yet", "name", name),
             })
             .collect();
         self.coefficients = each.join(", ");
@@ -351,7 +369,7 @@ impl CalibrationDetail {
                 name: name.clone(),
                 coefficient: s
                     .coefficient
-                    .map_or("not measured yet".into(), |u| format!("{:.4} %", u * 100.0)),
+                    .map_or(t("srv-not-measured-yet"), |u| format!("{:.4} %", u * 100.0)),
                 u_percent: s.coefficient.map(|u| u * 100.0),
                 least_squares: s
                     .least_squares_scale
@@ -390,9 +408,9 @@ impl CalibrationDetail {
                     id: r.id,
                     number: i + 1,
                     source: if r.source == "live" {
-                        "live, from marker keys".into()
+                        t("srv-run-live")
                     } else {
-                        "typed in".into()
+                        t("srv-run-typed")
                     },
                     added: when(Some(r.created_ms)),
                     poles: r.poles,
@@ -450,7 +468,7 @@ pub(super) struct OffRateRow {
     pub from_m: String,
     pub to_m: String,
     pub cells: String,
-    pub cause: &'static str,
+    pub cause: String,
     pub rate: String,
     pub measured_rate: String,
 }
@@ -470,16 +488,12 @@ impl OffRateRow {
                 .map(|[m, n]| format!("({m}, {n})"))
                 .collect::<Vec<_>>()
                 .join(" "),
-            cause: match o.cause {
-                OffRateCause::MeterStopped => {
-                    "meter stopped: no pulses while applying (empty hopper, broken drive)"
-                }
-                OffRateCause::MeterLag => "meter lag: within the response time after a rate change",
-                OffRateCause::MeterLow => {
-                    "meter low: steadily below (catch test, worn roller, bridging product)"
-                }
-                OffRateCause::MeterHigh => "meter high: steadily above (catch test, wrong setting)",
-            },
+            cause: t(match o.cause {
+                OffRateCause::MeterStopped => "srv-off-stopped",
+                OffRateCause::MeterLag => "srv-off-lag",
+                OffRateCause::MeterLow => "srv-off-low",
+                OffRateCause::MeterHigh => "srv-off-high",
+            }),
             rate: format!("{:.1}", o.rate),
             measured_rate: format!("{:.1}", o.measured_rate),
         }
@@ -681,7 +695,7 @@ impl FieldForm {
         FieldForm {
             api: "POST /api/v1/fields".into(),
             then: "/fields/{id}".into(),
-            submit: "Create field".into(),
+            submit: t("srv-create-field"),
             name: String::new(),
             cell_length_m: "40".into(),
             cell_width_m: "20".into(),
@@ -702,7 +716,7 @@ impl FieldForm {
         FieldForm {
             api: format!("PUT /api/v1/fields/{}", f.id),
             then: format!("/fields/{}", f.id),
-            submit: "Save changes".into(),
+            submit: t("srv-save-changes"),
             name: f.name.clone(),
             cell_length_m: f.cell_length_m.to_string(),
             cell_width_m: f.cell_width_m.to_string(),
@@ -801,7 +815,7 @@ impl ImplementForm {
         ImplementForm {
             api: "POST /api/v1/implements".into(),
             then: "/implements".into(),
-            submit: "Add implement".into(),
+            submit: t("srv-add-implement"),
             name: String::new(),
             width: "3.6".into(),
             wheel: "0.62".into(),
@@ -824,7 +838,7 @@ impl ImplementForm {
         ImplementForm {
             api: format!("PUT /api/v1/implements/{}", i.id),
             then: "/implements".into(),
-            submit: "Save changes".into(),
+            submit: t("srv-save-changes"),
             name: i.name.clone(),
             width: i.working_width_m.to_string(),
             wheel: i.wheel_diameter_m.to_string(),
@@ -871,12 +885,10 @@ impl UserItem {
             username: u.username.clone(),
             role: u.role.as_str(),
             password: match (u.must_change_password, u.one_time_until_ms) {
-                (false, _) => "set by the user".into(),
-                (true, _) if u.one_time_expired(db::now_ms()) => {
-                    "one-time, expired: set a new one".into()
-                }
-                (true, Some(until)) => format!("one-time, expires {}", from_now(until)),
-                (true, None) => "one-time, to be changed".into(),
+                (false, _) => t("srv-password-set"),
+                (true, _) if u.one_time_expired(db::now_ms()) => t("srv-password-expired"),
+                (true, Some(until)) => t1("srv-password-expires", "when", from_now(until)),
+                (true, None) => t("srv-password-one-time"),
             },
             password_expired: u.one_time_expired(db::now_ms()),
             added: when(Some(u.created_ms)),

@@ -1,0 +1,81 @@
+# Words the server writes into the pages: titles, lists and states.
+srv-never = 从未
+srv-seconds-ago = { $count } 秒前
+srv-minutes-ago = { $count } 分钟前
+srv-hours-ago = { $count } 小时前
+srv-days-ago = { $count } 天前
+srv-in-seconds = { $count } 秒后
+srv-in-minutes = { $count } 分钟后
+srv-in-hours = { $count } 小时后
+srv-in-days = { $count } 天后
+srv-field-grid = { $along } x { $across } 个网格，每格 { $length } m x { $width } m，倾角 { $lean }°
+srv-field-origin = { $lat }, { $lon }，方位角 { $bearing }°
+srv-field-not-on-map = 未定位到地图
+srv-field-no-marks = 无参考标记
+srv-field-marks = 参考标记位于 { $marks } m
+srv-sensor-wheel = { $name }（每转 { $pulses } 个脉冲）
+srv-sensor-meter = { $name }（排量传感器）
+srv-delay-none = 无：立即排肥
+srv-delay-ahead = { $seconds } 秒：每个施用量提前这么久下达
+srv-none = 无
+srv-sections-none = 无：整体排肥
+srv-no-run-yet = { $name }：尚无标定行驶
+srv-not-measured-yet = 尚未测定
+srv-run-live = 实时，来自标杆按键
+srv-run-typed = 手动输入
+srv-off-stopped = 排量传感器停止：施用时无脉冲（料箱空、传动损坏）
+srv-off-lag = 排量传感器滞后：在施用量变化后的响应时间内
+srv-off-low = 排量偏低：持续低于指令（排量校验、排肥轮磨损、肥料架桥）
+srv-off-high = 排量偏高：持续高于指令（排量校验、设置错误）
+srv-create-field = 创建地块
+srv-add-implement = 添加农具
+srv-save-changes = 保存更改
+srv-password-set = 由用户设置
+srv-password-expired = 一次性，已过期：请设置新密码
+srv-password-expires = 一次性，{ $when }过期
+srv-password-one-time = 一次性，需更改
+srv-title-password = 更改密码
+srv-title-new-field = 新建地块
+srv-title-calibrations = 标定行驶
+srv-title-edit = 编辑 { $name }
+srv-title-cab = 驾驶室：{ $name }
+srv-title-report = 报告：{ $name }
+srv-title-https = 保持驾驶室屏幕常亮：https
+
+## The report's slip profile and the record placed after the fact
+srv-anchor-mark = 在其参考标记处按下标杆键
+srv-anchor-marks = 在其 { $count } 个参考标记之一处按下标杆键
+srv-anchor-row = 在本趟检查容差内、于行长 { $row } m 处按下结束本趟
+srv-anchor-either = { $a }或{ $b }
+srv-slip-learned = 学习自{ $passes }，从起始边起每 { $bin } m 一段：{ $low } 至 { $high }（作业用它修正第 { $pass } 趟）。虚线：{ $reference }，{ $u }，整行一个数值。
+srv-slip-learned-gaps = 学习自{ $passes }，从起始边起每 { $bin } m 一段：{ $low } 至 { $high }（作业用它修正第 { $pass } 趟；空白段尚无任何一趟测量，那里使用当前生效的修正）。虚线：{ $reference }，{ $u }，整行一个数值。
+srv-slip-none = 无滑移曲线：尚无任何一趟在两个锚点（参考标记，或地块的行长）之间测得至少 { $segment } m 的一段。
+srv-slip-none-neither = 无滑移曲线：尚无任何一趟在两个锚点（参考标记，或地块的行长，而此地块两者都没有）之间测得至少 { $segment } m 的一段。
+srv-stays = { $count } 个记录段
+srv-placed = 记录已事后定位：{ $stays }平均移动 { $mean } m，最多 { $max } m（每一端相对于作业实时所在位置；地图和下载显示定位后的位置）。
+srv-placed-none-field = 记录中没有任何部分被事后定位：此地块既无参考标记也无行长，因此没有一趟能遇到锚点来定位。
+srv-placed-none = 记录中没有任何部分被事后定位：没有一趟遇到锚点（{ $offered }）。
+srv-no-pass = 无任何一趟
+srv-pass = 第 { $pass } 趟
+srv-passes-run = 第 { $first }–{ $last } 趟
+srv-passes-and = 第 { $passes } 和 { $last } 趟
+srv-list-separator = {"、"}
+srv-plot-from-start = 距起始边的米数
+srv-plot-slip = 滑移 u (%)
+srv-reference-calibration = 标定的系数
+srv-reference-given = 手动给定的系数
+srv-reference-none = 无修正（u = 0）
+srv-correction-calibration = 标定“{ $name }”（{ $each }）
+srv-correction-calibration-id = 标定 { $id }（{ $each }）
+srv-correction-given = 手动给定的系数（{ $each }）
+srv-correction-none = 无：车轮滑移未修正（u = 0）
+srv-measured-delay = { $t50 } 秒，{ $changes } 次指令变化的中位数（T50：直至实测施用量达到每次变化的一半）
+srv-plot-relative-error = 相对误差随距离变化
+srv-plot-true-distance = 真实距离 (m)
+srv-plot-relative-error-axis = 相对误差 u_i (%)
+srv-plot-remaining-error = 剩余误差随距离变化
+srv-plot-remaining-error-axis = 剩余误差 (m)
+
+## Error pages
+srv-error-internal = 服务器出错了；原因见其日志。
+srv-no-page = { $path } 处没有页面：链接可能已过时，或地址输入有误。
