@@ -206,7 +206,45 @@ fn schemas() -> Map<String, Value> {
     for schema in schemas.values_mut() {
         integer_bounds(schema);
     }
+    // An upload names no field beside these: the parser refuses any other.
+    schemas["Prescription"]["additionalProperties"] = json!(false);
+    schemas["Prescription"]["properties"]["cells"]["items"]["additionalProperties"] = json!(false);
+    for body in NAMED_BODIES {
+        if let Some(Value::Object(name)) = schemas
+            .get_mut(*body)
+            .and_then(|s| s.pointer_mut("/properties/name"))
+        {
+            // The pattern says the length too, counted as the server counts it.
+            name.remove("minLength");
+            name.remove("maxLength");
+            name.insert("pattern".into(), name_pattern().into());
+        }
+    }
     schemas
+}
+
+/// The bodies whose `name` is checked by `service::check_name`.
+const NAMED_BODIES: &[&str] = &[
+    "FieldInput",
+    "ImplementInput",
+    "NewDevice",
+    "CalibrationInput",
+    "CalibrationChange",
+    "JobInput",
+    "NewToken",
+];
+
+/// `service::check_name` as a pattern: 1 to `MAX_NAME_CHARS` characters once the spaces
+/// at its ends are trimmed, none of them a control or text-direction character
+/// (`validate::hidden_char`). The spaces trimmed are those that are not control
+/// characters themselves.
+fn name_pattern() -> String {
+    let hidden = r"\u0000-\u001F\u007F-\u009F\u061C\u200E\u200F\u202A-\u202E\u2066-\u2069";
+    let space = r" \u00A0\u1680\u2000-\u200A\u2028\u2029\u202F\u205F\u3000";
+    let middle = crate::service::MAX_NAME_CHARS - 2;
+    format!(
+        "^[{space}]*[^{space}{hidden}](?:[^{hidden}]{{0,{middle}}}[^{space}{hidden}])?[{space}]*$"
+    )
 }
 
 /// Gives every integer of a sized format (`uint32`, `int64`, ...) the bounds of its type,

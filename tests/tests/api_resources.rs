@@ -593,3 +593,48 @@ async fn fields_with_and_without_their_optional_figures_follow_one_another() {
     let (_, field) = send(server.admin(Method::GET, &format!("/api/v1/fields/{}", ids[39]))).await;
     assert_eq!(field["row_length_m"], 400.0, "{field}");
 }
+
+/// The document's pattern for a name takes exactly the names the server takes: an
+/// outside fuzzer generating names from it gets none refused.
+#[tokio::test]
+async fn the_documents_name_pattern_is_the_servers_name_rule() {
+    let server = Server::start().await;
+    let (_, document) = send(server.admin(Method::GET, "/api/v1/openapi.json")).await;
+    let name = document["components"]["schemas"]["FieldInput"]["properties"]["name"].clone();
+    let pattern = jsonschema::validator_for(&name).expect("a schema");
+    let cases = [
+        "North 12".to_string(),
+        "  spaced  ".into(),
+        "名字 Feld".into(),
+        "\u{00A0}x\u{3000}".into(),
+        "x".repeat(100),
+        format!("  {}  ", "y".repeat(100)),
+        String::new(),
+        "   ".into(),
+        "\tname".into(),
+        "a\u{0}b".into(),
+        "a\u{200E}b".into(),
+        "a\u{0085}".into(),
+        "z".repeat(101),
+    ];
+    let mut taken = 0;
+    for (i, case) in cases.iter().enumerate() {
+        let mut field = north_12();
+        field["name"] = json!(case);
+        // Names are unique: a field made is deleted before the next case.
+        let (status, answer) =
+            send(server.admin(Method::POST, "/api/v1/fields").json(&field)).await;
+        let documented = pattern.is_valid(&json!(case));
+        assert_eq!(
+            status == StatusCode::CREATED,
+            documented,
+            "case {i} {case:?}: the server answered {status} {answer}, the document says {documented}"
+        );
+        if documented {
+            taken += 1;
+            let id = answer["id"].as_i64().expect("id");
+            send(server.admin(Method::DELETE, &format!("/api/v1/fields/{id}"))).await;
+        }
+    }
+    assert_eq!(taken, 6, "the first six cases are names");
+}

@@ -363,10 +363,11 @@ async fn a_new_password_ends_the_old_ones_tokens_and_a_token_is_not_a_session() 
     .await;
     assert_eq!(status, StatusCode::OK);
     assert_eq!(me(second).await.0, StatusCode::UNAUTHORIZED);
-    // Signing out with a token is not signing out: 400, and the token still works.
+    // Signing out with a token is not signing out: a token has no session (404), and it
+    // still works.
     let third = server.user_token("driver", "operator").await;
     let (status, body) = send(server.as_token(Method::DELETE, "/api/v1/session", &third)).await;
-    assert_eq!(status, StatusCode::BAD_REQUEST, "{body}");
+    assert_eq!(status, StatusCode::NOT_FOUND, "{body}");
     assert_eq!(me(third).await.0, StatusCode::OK);
 }
 

@@ -295,12 +295,12 @@ pub(crate) async fn change_password(
     Ok(())
 }
 
-/// Ends the caller's session; a token is not one (400: revoke it instead).
+/// Ends the caller's session; a token has none to end (404: revoke the token instead).
 pub(crate) async fn sign_out(state: &AppState, me: &Principal) -> AppResult<()> {
     match &me.session {
         Some(session) => Ok(db::sessions::delete(&state.db.write, session.id).await?),
-        None => Err(AppError::BadRequest(
-            "an API token is not a session: revoke it with DELETE /api/v1/tokens/{id}".into(),
+        None => Err(AppError::NotFound(
+            "no session: an API token is not one; revoke it with DELETE /api/v1/tokens/{id}".into(),
         )),
     }
 }
