@@ -46,11 +46,14 @@ pub struct GridSpec {
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct Origin {
     /// Latitude of `O`, degrees north.
+    #[cfg_attr(feature = "schema", schemars(range(min = -89.0, max = 89.0)))]
     pub lat: f64,
     /// Longitude of `O`, degrees east.
+    #[cfg_attr(feature = "schema", schemars(range(min = -180.0, max = 180.0)))]
     pub lon: f64,
     /// Bearing of the `y` axis, degrees clockwise from north. `x` points 90 degrees
     /// clockwise from `y`.
+    #[cfg_attr(feature = "schema", schemars(range(min = -360.0, max = 360.0)))]
     pub bearing_deg: f64,
 }
 

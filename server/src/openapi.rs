@@ -126,7 +126,8 @@ fn operation(route: &Route) -> Value {
         // Signing in: a wrong name or password.
         codes.push("401");
     }
-    if route.path.contains("{id}") {
+    // An id that is not there; and a sign-out with an API token, which has no session.
+    if route.path.contains("{id}") || route.path == "/api/v1/session" {
         codes.push("404");
     }
     if route.body.is_some() {
@@ -199,9 +200,10 @@ fn schemas() -> Map<String, Value> {
     schemas.insert(
         "Prescription".into(),
         json!({"type": "object", "required": ["cells"], "properties": {
-            "unit": {"type": "string"}, "default_rate": {"type": "number"},
+            "unit": {"type": "string"}, "default_rate": {"type": "number", "minimum": 0},
             "cells": {"type": "array", "items": {"type": "object", "required": ["m", "n", "rate"],
-                "properties": {"m": {"type": "integer"}, "n": {"type": "integer"}, "rate": {"type": "number"}}}}}}),
+                "properties": {"m": {"type": "integer", "minimum": 1}, "n": {"type": "integer", "minimum": 1},
+                    "rate": {"type": "number", "minimum": 0}}}}}}),
     );
     for schema in schemas.values_mut() {
         integer_bounds(schema);

@@ -187,7 +187,8 @@ async fn an_implement_without_a_meter_takes_no_catch_test() {
         json!({"pulses": 2500, "kg": 21}),
     )
     .await;
-    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+    // A good test of an implement that has no meter yet: a conflict with what is stored.
+    assert_eq!(status, StatusCode::CONFLICT, "{body}");
     assert_eq!(fields_of(&body), ["kind"], "{body}");
     assert!(
         body["error"]["message"]

@@ -82,6 +82,7 @@ pub struct PoleReading {
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct Run {
     /// The readings in the order they were taken, poles increasing.
+    #[cfg_attr(feature = "schema", schemars(length(min = 1)))]
     pub readings: Vec<PoleReading>,
 }
 

@@ -183,7 +183,8 @@ pub(crate) fn check(
     body: &CatchTestBody,
 ) -> AppResult<NewCatchTest> {
     let Some(meter) = meter_key(&implement.spec()?) else {
-        return Err(AppError::Invalid {
+        // A good test of an implement that has no meter yet: a conflict with what is stored.
+        return Err(AppError::Taken {
             message: format!(
                 "kind: implement {} has no meter sensor; give one of its sensors \"kind\": \"meter\" first",
                 implement.id
