@@ -1298,15 +1298,20 @@ await step("axe-core finds no serious or critical accessibility problem on any p
 
 await step("what may be deleted goes, and what a job's record needs is refused in words", async () => {
   const accept = () => page.once("dialog", (dialog) => dialog.accept());
+  // A page's buttons act once its scripts have run: wait for them after each link.
+  const open = async (name) => {
+    await page.getByRole("link", { name, exact: true }).click();
+    await page.waitForLoadState("load");
+  };
   // Strip carries a job: it stays, and the page says why.
   await page.goto(`${BASE}/fields`);
-  await page.getByRole("link", { name: "Strip", exact: true }).click();
+  await open("Strip");
   accept();
   await page.getByRole("button", { name: "Delete field" }).click();
   await page.locator("#flash .error", { hasText: "is in a job's record, and a job's record is kept whole (jobs are never deleted), so the field stays" }).waitFor();
   // The field set up in the browser has no job: it goes.
   await page.goto(`${BASE}/fields`);
-  await page.getByRole("link", { name: "Browser field, east", exact: true }).click();
+  await open("Browser field, east");
   accept();
   await page.getByRole("button", { name: "Remove the prescription" }).click();
   await page.locator("#legend", { hasText: "No prescription yet" }).waitFor();
@@ -1324,13 +1329,13 @@ await step("what may be deleted goes, and what a job's record needs is refused i
   await page.goto(`${BASE}/calibrations`);
   const listed = page.locator("tbody tr", { hasText: "The paper's run" });
   assert.match(await listed.textContent(), /encoder 3\.8036 %, proximity 3\.8337 %/);
-  await page.getByRole("link", { name: "The paper's run", exact: true }).click();
+  await open("The paper's run");
   accept();
   await page.getByRole("button", { name: "Delete setup" }).click();
   await page.locator("button:has-text('Delete setup') + .refusal", { hasText: "is used by a job; it stays with the job's record" }).waitFor();
   // No job ran with the validation: it goes.
   await page.goto(`${BASE}/calibrations`);
-  await page.getByRole("link", { name: "Check at 3.39 %", exact: true }).click();
+  await open("Check at 3.39 %");
   accept();
   await page.getByRole("button", { name: "Delete setup" }).click();
   await page.waitForURL(`${BASE}/calibrations`);

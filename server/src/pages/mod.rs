@@ -227,6 +227,7 @@ fn chrome(p: &Principal, title: impl Into<String>) -> Chrome {
         title: title.into(),
         username: p.username.clone(),
         role: p.role.as_str().to_string(),
+        role_name: t(&format!("acct-role-{}", p.role.as_str())),
         csrf: p
             .session
             .as_ref()

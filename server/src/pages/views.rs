@@ -67,6 +67,8 @@ pub(super) struct Chrome {
     pub username: String,
     /// Their role.
     pub role: String,
+    /// Their role in the page's language.
+    pub role_name: String,
     /// The session's CSRF token, for forms and scripts.
     pub csrf: String,
     /// Whether they may change things (operator or admin).
@@ -528,7 +530,14 @@ fn area_words(unit: &str, ha: f64) -> String {
 /// `0.123 of 0.202 ha`, or in acres with the hectares beside.
 fn part_words(unit: &str, part_ha: f64, whole_ha: Option<f64>) -> String {
     let say = |ha_each: f64, name: &str| match whole_ha {
-        Some(whole) => format!("{:.3} of {:.3} {name}", part_ha / ha_each, whole / ha_each),
+        Some(whole) => ta(
+            "srv-area-of",
+            &[
+                ("part", &format!("{:.3}", part_ha / ha_each)),
+                ("whole", &format!("{:.3}", whole / ha_each)),
+                ("unit", &name),
+            ],
+        ),
         None => format!("{:.3} {name}", part_ha / ha_each),
     };
     if RateUnit::of(unit).per_acre() {
@@ -609,7 +618,7 @@ impl Totals {
         Totals {
             area: area_words(&v.work.unit, v.work.area_ha),
             stays: v.stays,
-            state: v.job.state.as_str().to_string(),
+            state: t(&format!("jobs-state-{}", v.job.state.as_str())),
         }
     }
 }

@@ -1,4 +1,5 @@
 # Words the server writes into the pages: titles, lists and states.
+srv-area-of = { $part } von { $whole } { $unit }
 srv-never = nie
 srv-seconds-ago = vor { $count } s
 srv-minutes-ago = vor { $count } min

@@ -1,4 +1,5 @@
 # Words the server writes into the pages: titles, lists and states.
+srv-area-of = { $part } of { $whole } { $unit }
 srv-never = never
 srv-seconds-ago = { $count } s ago
 srv-minutes-ago = { $count } min ago

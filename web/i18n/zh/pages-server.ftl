@@ -1,4 +1,5 @@
 # Words the server writes into the pages: titles, lists and states.
+srv-area-of = { $part } / { $whole } { $unit }
 srv-never = 从未
 srv-seconds-ago = { $count } 秒前
 srv-minutes-ago = { $count } 分钟前
