@@ -12,6 +12,7 @@
 mod assets;
 mod help;
 mod implement;
+mod report;
 mod slip;
 mod views;
 
@@ -34,6 +35,7 @@ use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::middleware::{Next, from_fn_with_state};
 use axum::response::{Html, IntoResponse, Redirect, Response};
 use axum::routing::{get, post};
+use report::{AgronomyView, OffRateRow, Totals, correction_words, slip_reference};
 use serde::Deserialize;
 use views::*;
 use wheelgrid_core::calibration::{CapacityQuery, Statistic};
@@ -949,51 +951,4 @@ async fn report_page(Page { state, me }: Page, Path(id): Path<i64>) -> PageResul
             })
         })
         .await?
-}
-
-/// The coefficient a job's primary sensor was started with, which the report draws
-/// beside the slip profile the job learned: the calibration's, one given by hand, or none.
-fn slip_reference(
-    row: &db::jobs::JobRow,
-    view: &crate::service::job_view::JobView,
-    setup: &db::jobs::JobSetup,
-) -> slip::Reference {
-    let u = view
-        .coefficients
-        .get(&setup.implement.primary_sensor)
-        .copied()
-        .unwrap_or(0.0);
-    let (name, words) = match (row.calibration_id, row.coefficient) {
-        (Some(_), _) => ("calibration", "srv-reference-calibration"),
-        (None, Some(u)) if u != 0.0 => ("given", "srv-reference-given"),
-        _ => ("none", "srv-reference-none"),
-    };
-    slip::Reference {
-        u,
-        name,
-        words: t(words),
-    }
-}
-
-/// The slip correction a job ran with, in words: the calibration by name, or the
-/// coefficient given, or none.
-fn correction_words(
-    row: &db::jobs::JobRow,
-    view: &crate::service::job_view::JobView,
-    calibrations: &[db::calibrations::CalibrationRow],
-) -> String {
-    let each = view
-        .coefficients
-        .iter()
-        .map(|(s, u)| format!("{s} u = {:.2} %", u * 100.0))
-        .collect::<Vec<_>>()
-        .join(", ");
-    match (row.calibration_id, row.coefficient) {
-        (Some(id), _) => match calibrations.iter().find(|c| c.id == id) {
-            Some(c) => t2("srv-correction-calibration", "name", &c.name, "each", &each),
-            None => t2("srv-correction-calibration-id", "id", id, "each", &each),
-        },
-        (None, Some(u)) if u != 0.0 => t1("srv-correction-given", "each", &each),
-        _ => t("srv-correction-none"),
-    }
 }

@@ -1,17 +1,16 @@
 //! What each page shows, ready to format: the templates only lay it out.
 #![allow(missing_docs)] // Page views are plain data for one template each.
 
+use super::report::{AgronomyView, OffRateRow, Totals};
 use crate::db::{self, jobs::JobStatus};
 #[allow(unused_imports)] // The templates call them: `{{ t("key") }}`.
 use crate::i18n::Words;
 use crate::i18n::{t, t1, ta, tn};
 use crate::live::BridgeStatus;
 use crate::service::calibrations::CalibrationView;
-use crate::service::job_view::JobView;
 use askama::Template;
 use wheelgrid_core::calibration::PLAUSIBLE_DEVIATION;
 use wheelgrid_core::odometry::{SensorKind, SensorSpec};
-use wheelgrid_core::units::{HECTARES_PER_ACRE, RateUnit};
 
 /// JSON for a `<script type="application/json">`, with `<` escaped so no value can end
 /// the script element.
@@ -424,203 +423,9 @@ impl CalibrationDetail {
     }
 }
 
-/// The agronomic summary on a report, formatted.
-pub(super) struct AgronomyView {
-    pub unit: String,
-    pub product_unit: String,
-    pub prescribed_field: String,
-    pub prescribed_worked: String,
-    pub applied: String,
-    /// Applied against prescribed on the area worked, signed percent.
-    pub difference: String,
-    pub worked_area: String,
-    pub coverage: String,
-    pub cells: String,
-    pub missed_count: usize,
-    /// The first missed cells, "(m, n)".
-    pub missed: String,
-    pub rows: Vec<CellRow>,
-    /// Rows left out of the table (a big field).
-    pub more_rows: usize,
-    /// Stays not commanded: how many.
-    pub not_commanded_count: usize,
-    /// Their area and product, in words.
-    pub not_commanded: String,
-    /// What the meter measured, when the job's stays were measured: the product, and it
-    /// against the commanded (applied) and the prescribed.
-    pub measured: Option<MeasuredView>,
-}
-
-/// The meter's figures on a report.
-pub(super) struct MeasuredView {
-    pub product: String,
-    pub against_commanded: String,
-    pub against_prescribed: String,
-}
-
 /// A pass as people count it: the API counts passes from 0, the pages from 1.
 pub(super) fn pass_number(index: u32) -> u32 {
     index.saturating_add(1)
-}
-
-/// One off-rate stretch on a report.
-pub(super) struct OffRateRow {
-    pub pass: u32,
-    pub section: String,
-    pub from_m: String,
-    pub to_m: String,
-    pub cells: String,
-    pub cause: String,
-    pub rate: String,
-    pub measured_rate: String,
-}
-
-impl OffRateRow {
-    pub(super) fn of(o: &wheelgrid_core::job::OffRate) -> OffRateRow {
-        use wheelgrid_core::job::OffRateCause;
-        OffRateRow {
-            pass: pass_number(o.pass),
-            // Sections are counted from the left, from 1, as on the live map.
-            section: o.section.map_or("–".into(), |k| (k + 1).to_string()),
-            from_m: format!("{:.1}", o.from_m),
-            to_m: format!("{:.1}", o.to_m),
-            cells: o
-                .cells
-                .iter()
-                .map(|[m, n]| format!("({m}, {n})"))
-                .collect::<Vec<_>>()
-                .join(" "),
-            cause: t(match o.cause {
-                OffRateCause::MeterStopped => "srv-off-stopped",
-                OffRateCause::MeterLag => "srv-off-lag",
-                OffRateCause::MeterLow => "srv-off-low",
-                OffRateCause::MeterHigh => "srv-off-high",
-            }),
-            rate: format!("{:.1}", o.rate),
-            measured_rate: format!("{:.1}", o.measured_rate),
-        }
-    }
-}
-
-/// One worked cell in the report's table.
-pub(super) struct CellRow {
-    pub m: u32,
-    pub n: u32,
-    pub prescribed: String,
-    pub applied_rate: String,
-    pub difference: String,
-    pub off: bool,
-    pub worked: String,
-    pub applied: String,
-    /// The measured rate, or a dash.
-    pub measured_rate: String,
-}
-
-/// How many worked cells the report lists, and missed cells it names.
-const REPORT_ROWS: usize = 500;
-const REPORT_MISSED: usize = 30;
-
-/// An area as a rate in `unit` counts it: in acres, the hectares beside, for a rate per
-/// acre; in hectares otherwise.
-fn area_words(unit: &str, ha: f64) -> String {
-    part_words(unit, ha, None)
-}
-
-/// `part_ha` of `whole_ha` (or `part_ha` alone) as a rate in `unit` counts areas:
-/// `0.123 of 0.202 ha`, or in acres with the hectares beside.
-fn part_words(unit: &str, part_ha: f64, whole_ha: Option<f64>) -> String {
-    let say = |ha_each: f64, name: &str| match whole_ha {
-        Some(whole) => ta(
-            "srv-area-of",
-            &[
-                ("part", &format!("{:.3}", part_ha / ha_each)),
-                ("whole", &format!("{:.3}", whole / ha_each)),
-                ("unit", &name),
-            ],
-        ),
-        None => format!("{:.3} {name}", part_ha / ha_each),
-    };
-    if RateUnit::of(unit).per_acre() {
-        format!("{} ({})", say(HECTARES_PER_ACRE, "ac"), say(1.0, "ha"))
-    } else {
-        say(1.0, "ha")
-    }
-}
-
-/// `(a - b) / b` as a signed percent, or a dash with nothing to compare with.
-fn percent_off(a: f64, b: f64) -> String {
-    if b > 0.0 {
-        format!("{:+.1} %", (a - b) / b * 100.0)
-    } else {
-        "–".into()
-    }
-}
-
-impl AgronomyView {
-    pub(super) fn of(a: &wheelgrid_core::agronomy::Agronomy) -> AgronomyView {
-        let p = &a.product_unit;
-        AgronomyView {
-            unit: a.unit.clone(),
-            product_unit: p.clone(),
-            prescribed_field: format!("{:.1} {p}", a.prescribed_field),
-            prescribed_worked: format!("{:.1} {p}", a.prescribed_worked),
-            applied: format!("{:.1} {p}", a.applied),
-            difference: percent_off(a.applied, a.prescribed_worked),
-            worked_area: part_words(&a.unit, a.worked_ha, Some(a.field_ha)),
-            coverage: format!("{:.1} %", a.coverage() * 100.0),
-            cells: format!("{} of {}", a.cells_worked, a.cells),
-            missed_count: a.missed.len(),
-            missed: a
-                .missed
-                .iter()
-                .take(REPORT_MISSED)
-                .map(|c| c.to_string())
-                .collect::<Vec<_>>()
-                .join(", "),
-            rows: a
-                .worked
-                .iter()
-                .take(REPORT_ROWS)
-                .map(|c| CellRow {
-                    m: c.m,
-                    n: c.n,
-                    prescribed: format!("{:.1}", c.prescribed_rate),
-                    applied_rate: format!("{:.1}", c.applied_rate),
-                    difference: percent_off(c.applied_rate, c.prescribed_rate),
-                    off: c.prescribed_rate > 0.0
-                        && ((c.applied_rate - c.prescribed_rate) / c.prescribed_rate).abs() > 0.1,
-                    worked: format!("{:.4}", c.worked_ha),
-                    applied: format!("{:.2}", c.applied),
-                    measured_rate: c.measured_rate.map_or("–".into(), |r| format!("{r:.1}")),
-                })
-                .collect(),
-            more_rows: a.worked.len().saturating_sub(REPORT_ROWS),
-            not_commanded_count: a.not_commanded.0,
-            not_commanded: format!("{:.4} ha, {:.1} {p}", a.not_commanded.1, a.not_commanded.2),
-            measured: a.measured.map(|kg| MeasuredView {
-                product: format!("{kg:.1} {p}"),
-                against_commanded: percent_off(kg, a.applied),
-                against_prescribed: percent_off(kg, a.prescribed_worked),
-            }),
-        }
-    }
-}
-
-/// A job's totals for its report.
-pub(super) struct Totals {
-    pub area: String,
-    pub stays: usize,
-    pub state: String,
-}
-
-impl Totals {
-    pub(super) fn of(v: &JobView) -> Totals {
-        Totals {
-            area: area_words(&v.work.unit, v.work.area_ha),
-            stays: v.stays,
-            state: t(&format!("jobs-state-{}", v.job.state.as_str())),
-        }
-    }
 }
 
 #[derive(Template)]
