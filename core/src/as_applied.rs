@@ -114,10 +114,14 @@ fn io_error(e: impl std::fmt::Display) -> std::io::Error {
 /// when a stay was placed after the fact ([`has_placed`]) `pl_from_m` and `pl_to_m`
 /// (each blank in a stay without them). `from_m` and `to_m` are where the job had the
 /// stay live; `corners` should be the placed extent's ground.
+///
+/// With a `note` (a line saying which sealed record the file is, and its chain head),
+/// the zip holds it as `<name>.txt` beside the layer.
 pub fn shapefile_zip(
     name: &str,
     stays: &[(Stay, [LatLon; 4])],
     sectioned: bool,
+    note: Option<&str>,
 ) -> std::io::Result<Vec<u8>> {
     let (mut shp, mut shx, mut dbf) = (
         Cursor::new(Vec::new()),
@@ -203,12 +207,16 @@ pub fn shapefile_zip(
                 .map_err(io_error)?;
         }
     }
-    zip_files(&[
+    let mut files = vec![
         (format!("{name}.shp"), shp.into_inner()),
         (format!("{name}.shx"), shx.into_inner()),
         (format!("{name}.dbf"), dbf.into_inner()),
         (format!("{name}.prj"), WGS84_PRJ.as_bytes().to_vec()),
-    ])
+    ];
+    if let Some(note) = note {
+        files.push((format!("{name}.txt"), format!("{note}\n").into_bytes()));
+    }
+    zip_files(&files)
 }
 
 /// A finished job as ISO 11783-10 TaskData wants it.
@@ -229,6 +237,9 @@ pub struct TaskRecord<'a> {
     /// When the job ended, ms since the Unix epoch: every time-log record carries it,
     /// as stays keep no clock of their own.
     pub finished_ms: i64,
+    /// A line saying which sealed record this is, and its chain head: written as a
+    /// comment at the top of `TASKDATA.XML`, which readers pass over.
+    pub note: Option<&'a str>,
 }
 
 /// The most cells of the prescription grid the TaskData carries: its cells are made
@@ -270,6 +281,9 @@ pub fn taskdata_zip(job: &TaskRecord) -> std::io::Result<Vec<u8>> {
         measured: has_measured(job.stays.iter().map(|(s, _)| s)),
     };
     let mut xml = Xml::new();
+    if let Some(note) = job.note {
+        xml.comment(note);
+    }
     xml.open(
         root::TAG,
         &[
@@ -636,6 +650,13 @@ impl Xml {
         self.text.push_str("/>\n");
     }
 
+    /// `<!-- text -->`, with any `--` (which a comment cannot hold) spaced apart.
+    fn comment(&mut self, text: &str) {
+        self.text.push_str("<!-- ");
+        self.text.push_str(&escaped(text).replace("--", "- -"));
+        self.text.push_str(" -->\n");
+    }
+
     /// `</tag>`.
     fn close(&mut self, tag: &str) {
         self.depth = self.depth.saturating_sub(1);
@@ -705,7 +726,7 @@ mod tests {
     /// The `.dbf` of a written layer: its attribute names and records.
     fn dbf_of(stays: &[Stay]) -> (Vec<String>, Vec<dbase::Record>) {
         let placed: Vec<_> = stays.iter().map(|s| (*s, square())).collect();
-        let zip = shapefile_zip("layer", &placed, false).expect("zip");
+        let zip = shapefile_zip("layer", &placed, false, None).expect("zip");
         let entries = crate::archive::unzip(&zip).expect("unzips");
         let dbf = entries
             .iter()
@@ -849,6 +870,7 @@ mod tests {
             prescription: &prescription,
             stays: &ends,
             finished_ms: 1_700_000_000_000,
+            note: None,
         })
         .expect("zip");
         let entries = crate::archive::unzip(&zip).expect("unzips");
@@ -981,6 +1003,7 @@ mod tests {
             prescription: &prescription,
             stays: &[],
             finished_ms: 1_700_000_000_000,
+            note: Some("wheelgrid sealed record: job 1, version 1, chain head 00ff -- end"),
         })
         .expect("zip");
         let entries = crate::archive::unzip(&zip).expect("unzips");
@@ -995,5 +1018,9 @@ mod tests {
             .find(|n| n.has_tag_name("TSK"))
             .expect("a task");
         assert_eq!(task.attribute("B"), Some("spring\u{FFFD} <top-dress>"));
+        // The note is a comment before the root, its `--` spaced apart.
+        assert!(text.contains(
+            "<!-- wheelgrid sealed record: job 1, version 1, chain head 00ff - - end -->\n<ISO11783_TaskData"
+        ));
     }
 }

@@ -98,7 +98,7 @@ fn shapefile_set() -> Vec<(String, Vec<u8>)> {
             )
         })
         .collect();
-    let zip = wheelgrid_core::as_applied::shapefile_zip("zones", &stays, false).expect("zip");
+    let zip = wheelgrid_core::as_applied::shapefile_zip("zones", &stays, false, None).expect("zip");
     wheelgrid_core::archive::unzip(&zip)
         .expect("entries")
         .into_iter()

@@ -53,6 +53,17 @@ pub enum Command {
     /// relative error u_i, corrected distance and remaining error; the coefficient u; the
     /// least-squares scale; and the longest row the calibration supports.
     Calibrate(CalibrateArgs),
+    /// Check every chain in the database: each device's log and each finished job's
+    /// sealed record, with the prescription and log entries its record names.
+    ///
+    /// Prints each break (which device or job, which entry, what does not hold) and exits
+    /// 1 if there is any; otherwise prints how many entries it checked and exits 0. Safe
+    /// while the server runs.
+    Verify {
+        /// Where the database is.
+        #[command(flatten)]
+        database: DatabaseArgs,
+    },
 }
 
 /// Where the database is.
@@ -369,6 +380,13 @@ pub fn run(cli: Cli) -> ExitCode {
                 },
         } => runtime().and_then(|rt| rt.block_on(reset_password(&name, hours, &database))),
         Command::Calibrate(args) => calibrate::run(&args),
+        Command::Verify { database } => {
+            match runtime().and_then(|rt| rt.block_on(verify(&database))) {
+                Ok(true) => Ok(()),
+                Ok(false) => return ExitCode::FAILURE,
+                Err(e) => Err(e),
+            }
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -501,6 +519,19 @@ async fn backup(path: &std::path::Path, database: &DatabaseArgs) -> anyhow::Resu
         path.display()
     );
     Ok(())
+}
+
+/// `wheelgrid verify`: answers whether every chain holds, having printed each break.
+async fn verify(database: &DatabaseArgs) -> anyhow::Result<bool> {
+    let db = crate::db::Db::open_existing(&database.database_url).await?;
+    let report = crate::verify::verify(&db).await;
+    db.close().await;
+    let report = report?;
+    for b in &report.breaks {
+        println!("break: {b}");
+    }
+    println!("{report}");
+    Ok(report.breaks.is_empty())
 }
 
 async fn promote(name: &str, database: &DatabaseArgs) -> anyhow::Result<()> {

@@ -31,6 +31,7 @@ mod router_tests;
 pub(crate) mod service;
 pub(crate) mod state;
 pub mod tls;
+pub mod verify;
 pub(crate) mod worlds;
 
 use axum::Json;
@@ -205,6 +206,7 @@ pub async fn start_on(
         .spawn(move || engine.run(queue))?;
     live::engine::checkpoints(&db, state.hub.shutdown().clone(), wal)?;
     state.placement.start(&state);
+    service::seal::sweep(&state);
     Ok((state, first_password))
 }
 

@@ -592,7 +592,7 @@ mod tests {
             corner(-5.0, 165.0),
         ];
         let stays = vec![(stay, over_the_field); 300];
-        let zip = crate::as_applied::shapefile_zip("zones", &stays, false).expect("zip");
+        let zip = crate::as_applied::shapefile_zip("zones", &stays, false, None).expect("zip");
         let read = |cancel: &Cancel| {
             cancel.run(|| {
                 parse_shapefile_zip(&grid, &origin, &zip, Some("rate"), "kg/ha", 0.0, 5000.0)

@@ -74,6 +74,7 @@ pub(crate) async fn key(
 pub(crate) async fn finish(State(state): State<AppState>, Id(id): Id) -> AppResult<Json<JobView>> {
     let op = FinishJob::check(&state, id).await?;
     office::run(&state, op).await?;
+    crate::service::seal::seal_soon(&state, id);
     Ok(Json(view(&state, id).await?))
 }
 
@@ -95,6 +96,7 @@ pub(crate) async fn recompute(
 ) -> AppResult<Json<JobView>> {
     let op = RecomputeJob::check(&state, id, body).await?;
     office::run(&state, op).await?;
+    crate::service::seal::seal_soon(&state, id);
     Ok(Json(view(&state, id).await?))
 }
 
@@ -148,6 +150,11 @@ pub(crate) struct CellsQuery {
     pub before_pass: Option<u32>,
 }
 
+/// The answer's header naming the finished job's sealed record's chain head.
+const CHAIN_HEAD: &str = "x-wheelgrid-chain-head";
+/// The header naming its version.
+const RECORD_VERSION: &str = "x-wheelgrid-record-version";
+
 /// `GET /api/v1/jobs/{id}/as-applied`: every stay in a cell while applying, in order;
 /// `?format=csv`, or `?format=geojson` for a field with an origin.
 pub(crate) async fn as_applied(
@@ -156,22 +163,34 @@ pub(crate) async fn as_applied(
     ApiQuery(query): ApiQuery<FormatQuery>,
 ) -> AppResult<Response> {
     let format = Format::parse(query.format.as_deref())?;
-    let (body, name) = exports::as_applied(&state, id, format, query.pass).await?;
+    let export = exports::as_applied(&state, id, format, query.pass).await?;
     // The JSON opens in the browser, the others save; all under the name.
     let how = if format == Format::Json {
         "inline"
     } else {
         "attachment"
     };
-    let disposition = format!("{how}; filename=\"{name}\"");
-    Ok((
+    let disposition = format!("{how}; filename=\"{}\"", export.name);
+    let mut response = (
         [
             (header::CONTENT_TYPE, format.content_type().to_string()),
             (header::CONTENT_DISPOSITION, disposition),
         ],
-        body,
+        export.body,
     )
-        .into_response())
+        .into_response();
+    if let Some(seal) = export.seal {
+        let headers = response.headers_mut();
+        for (name, value) in [
+            (CHAIN_HEAD, seal.head),
+            (RECORD_VERSION, seal.version.to_string()),
+        ] {
+            if let Ok(value) = header::HeaderValue::from_str(&value) {
+                headers.insert(name, value);
+            }
+        }
+    }
+    Ok(response)
 }
 
 /// A live feed ends after this long, and the browser reconnects (and is authenticated

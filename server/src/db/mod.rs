@@ -26,6 +26,7 @@ pub mod implements;
 pub mod jobs;
 pub mod log;
 pub mod prescriptions;
+pub mod seals;
 pub mod sessions;
 pub mod sign_in;
 pub mod tokens;

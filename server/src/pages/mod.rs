@@ -947,6 +947,7 @@ async fn report_page(Page { state, me }: Page, Path(id): Path<i64>) -> PageResul
                 slip,
                 calibrations,
                 recompute,
+                seal: view.seal.clone(),
                 data: job_data_text(&data),
             })
         })

@@ -189,6 +189,8 @@ pub(super) struct Totals {
     pub area: String,
     pub stays: usize,
     pub state: String,
+    /// Whether the job is finished (its record is then sealed).
+    pub finished: bool,
 }
 
 impl Totals {
@@ -197,6 +199,7 @@ impl Totals {
             area: area_words(&v.work.unit, v.work.area_ha),
             stays: v.stays,
             state: t(&format!("jobs-state-{}", v.job.state.as_str())),
+            finished: v.job.state == crate::db::jobs::JobStatus::Finished,
         }
     }
 }

@@ -802,6 +802,8 @@ pub(super) struct ReportPage {
     pub calibrations: Vec<CalibrationItem>,
     /// The recompute form's starting point: the correction the job runs with.
     pub recompute: RecomputeStart,
+    /// The finished job's sealed record: its version and chain head.
+    pub seal: Option<crate::service::seal::SealView>,
     pub data: String,
 }
 

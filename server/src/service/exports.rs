@@ -6,6 +6,7 @@
 use crate::db::jobs::JobSetup;
 use crate::error::{AppError, AppResult};
 use crate::service::jobs::load;
+use crate::service::seal::SealView;
 use crate::state::AppState;
 use wheelgrid_core::grid::{FieldGrid, LocalPoint, Origin};
 use wheelgrid_core::job::Stay;
@@ -63,16 +64,42 @@ impl Format {
     }
 }
 
+/// An export: the file, the name to save it under, and the sealed record it is of.
+pub(crate) struct Export {
+    /// The file.
+    pub body: Vec<u8>,
+    /// Its name.
+    pub name: String,
+    /// The finished job's sealed record, when the record is its latest sealed version.
+    pub seal: Option<SealView>,
+}
+
+/// The line an export carries to say which sealed record it is.
+pub(crate) fn seal_note(job_id: i64, seal: &SealView) -> String {
+    format!(
+        "wheelgrid sealed record: job {job_id}, version {}, chain head {}",
+        seal.version, seal.head
+    )
+}
+
 /// Job `id`'s as-applied record in `format`: every stay in a cell while applying, in
 /// order; and the name to save it under, after the field and the day the job started
-/// (`North-12_2026-04-02_as-applied.csv`).
+/// (`North-12_2026-04-02_as-applied.csv`). A finished job's export names its sealed
+/// record (docs/method.md, "The chain"): GeoJSON as the collection's `chain_head` and
+/// `record_version`, a Shapefile as a `.txt` beside the layer, TaskData as a comment
+/// atop `TASKDATA.XML`; CSV and JSON, whose shapes are fixed, only in the answer's
+/// headers ([`Export::seal`]).
 pub(crate) async fn as_applied(
     state: &AppState,
     id: i64,
     format: Format,
     pass: Option<u32>,
-) -> AppResult<(Vec<u8>, String)> {
+) -> AppResult<Export> {
     let row = load(state, id).await?;
+    let seal = crate::service::seal::view(state, &row)
+        .await?
+        .filter(|s| s.current);
+    let note = seal.as_ref().map(|s| seal_note(id, s));
     let field = crate::db::fields::get(&state.db.read, row.field_id).await?;
     let name = download_name(
         field.as_ref().map_or("", |f| f.name.as_str()),
@@ -101,6 +128,12 @@ pub(crate) async fn as_applied(
     let field_name = field.map(|f| f.name).unwrap_or_default();
     let finished_ms = row.finished_ms.unwrap_or_else(crate::db::now_ms);
     let job_name = row.name.clone();
+    let seal_members = seal.as_ref().map(|s| {
+        let mut members = serde_json::Map::new();
+        members.insert("chain_head".into(), s.head.clone().into());
+        members.insert("record_version".into(), s.version.into());
+        members
+    });
     state
         .offload
         .run(move || -> AppResult<Vec<u8>> {
@@ -108,7 +141,7 @@ pub(crate) async fn as_applied(
             Ok(match (format, origin) {
                 (Format::Csv, _) => stays_csv(&stays, sectioned)?.into_bytes(),
                 (Format::GeoJson, Some(origin)) => {
-                    stays_geojson(&setup, origin, &stays)?.into_bytes()
+                    stays_geojson(&setup, origin, &stays, seal_members)?.into_bytes()
                 }
                 (Format::Shapefile, Some(origin)) => {
                     let grid = setup.field_grid()?;
@@ -116,8 +149,13 @@ pub(crate) async fn as_applied(
                         .iter()
                         .map(|s| (*s, swath(&grid, &setup, s).map(|p| origin.to_lat_lon(p))))
                         .collect();
-                    wheelgrid_core::as_applied::shapefile_zip(&layer, &placed, sectioned)
-                        .map_err(anyhow::Error::from)?
+                    wheelgrid_core::as_applied::shapefile_zip(
+                        &layer,
+                        &placed,
+                        sectioned,
+                        note.as_deref(),
+                    )
+                    .map_err(anyhow::Error::from)?
                 }
                 (Format::IsoXml, Some(origin)) => {
                     let grid = setup.field_grid()?;
@@ -137,6 +175,7 @@ pub(crate) async fn as_applied(
                             prescription: &prescription,
                             stays: &ends,
                             finished_ms,
+                            note: note.as_deref(),
                         },
                     )
                     .map_err(anyhow::Error::from)?
@@ -145,7 +184,7 @@ pub(crate) async fn as_applied(
             })
         })
         .await?
-        .map(|body| (body, name))
+        .map(|body| Export { body, name, seal })
 }
 
 /// A file name from a field's name and a day: `North-12_2026-04-02_<what>`. Only ASCII
@@ -237,7 +276,12 @@ fn stays_csv(stays: &[Stay], sectioned: bool) -> anyhow::Result<String> {
     Ok(String::from_utf8(out.into_inner()?)?)
 }
 
-fn stays_geojson(setup: &JobSetup, origin: Origin, stays: &[Stay]) -> AppResult<String> {
+fn stays_geojson(
+    setup: &JobSetup,
+    origin: Origin,
+    stays: &[Stay],
+    members: Option<serde_json::Map<String, serde_json::Value>>,
+) -> AppResult<String> {
     let grid = setup.field_grid()?;
     let features = stays
         .iter()
@@ -264,7 +308,7 @@ fn stays_geojson(setup: &JobSetup, origin: Origin, stays: &[Stay]) -> AppResult<
     let collection = geojson::FeatureCollection {
         bbox: None,
         features,
-        foreign_members: None,
+        foreign_members: members,
     };
     Ok(collection.to_string())
 }

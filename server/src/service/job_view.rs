@@ -85,6 +85,10 @@ pub(crate) struct JobView {
     /// In the answer to a key press: what became of it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub press: Option<Press>,
+    /// A finished job's sealed record: its version and chain head (docs/method.md, "The
+    /// chain"); absent while running, and until the record is first sealed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seal: Option<crate::service::seal::SealView>,
 }
 
 /// A warning in a job's view: the core's, one per code, or the server's own.
@@ -164,6 +168,7 @@ impl JobView {
             seq,
             at_ms: crate::db::now_ms(),
             press: None,
+            seal: None,
         }
     }
 }
@@ -226,14 +231,16 @@ pub(crate) async fn view(state: &AppState, row: &JobRow) -> AppResult<JobView> {
         archived_ms: row.archived_ms,
         ..done.row.clone()
     };
-    Ok(JobView::of(
+    let mut view = JobView::of(
         &kept,
         &done.setup,
         &done.state,
         done.stays.len(),
         seq,
         bridge,
-    ))
+    );
+    view.seal = crate::service::seal::view(state, row).await?;
+    Ok(view)
 }
 
 /// A job's as-applied record: a running job's copied, a finished job's the one kept

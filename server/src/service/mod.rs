@@ -11,6 +11,7 @@ pub(crate) mod job_view;
 pub(crate) mod jobs;
 pub(crate) mod metering;
 pub(crate) mod prescriptions;
+pub(crate) mod seal;
 pub(crate) mod users;
 
 use crate::db::{self, Named};

@@ -94,6 +94,10 @@ jobs-cells-missed-some = { $count } mit vorgegebener Menge, aber nie bearbeitet:
 jobs-the-job = Der Auftrag
 jobs-slip-correction = Schlupfkorrektur
 jobs-stays-recorded = Erfasste Aufenthalte
+jobs-sealed-record = Versiegelter Nachweis
+jobs-sealed-version = Version { $version }, Kettenkopf
+jobs-sealing = Wird versiegelt (der Auftrag wurde gerade beendet oder neu berechnet): gleich neu laden
+jobs-not-sealed = Wird versiegelt, sobald der Auftrag beendet ist
 jobs-not-commanded = Nicht befohlen
 jobs-not-commanded-none = keine: Jeder Aufenthalt bekam die Ausbringmenge, die der Auftrag für ihn befohlen hat
 # $count: how many stays; $amount: their area and product, "0.0123 ha, 1.5 kg".

@@ -94,6 +94,10 @@ jobs-cells-missed-some = { $count } due product and never worked: { $cells }
 jobs-the-job = The job
 jobs-slip-correction = Slip correction
 jobs-stays-recorded = Stays recorded
+jobs-sealed-record = Sealed record
+jobs-sealed-version = Version { $version }, chain head
+jobs-sealing = Being sealed (the job was finished or recomputed just now): reload in a moment
+jobs-not-sealed = Sealed when the job finishes
 jobs-not-commanded = Not commanded
 jobs-not-commanded-none = none: every stay got the rate the job commanded for it
 # $count: how many stays; $amount: their area and product, "0.0123 ha, 1.5 kg".

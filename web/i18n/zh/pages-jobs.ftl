@@ -93,6 +93,10 @@ jobs-cells-missed-some = { $count } 个应施用但从未作业：{ $cells }
 jobs-the-job = 作业
 jobs-slip-correction = 滑移校正
 jobs-stays-recorded = 已记录的记录段
+jobs-sealed-record = 封存记录
+jobs-sealed-version = 第 { $version } 版，链头
+jobs-sealing = 正在封存（作业刚刚结束或重新计算）：请稍后刷新
+jobs-not-sealed = 作业结束时封存
 jobs-not-commanded = 未按指令
 jobs-not-commanded-none = 无：每个记录段都得到了作业为其指令的施用量
 # $count: how many stays; $amount: their area and product, "0.0123 ha, 1.5 kg".

@@ -28,10 +28,12 @@
 //! range asked for: the same entries in the same order as the rows alone would give.
 //!
 //! Its parts: [`types`] (what is stored and read, the same on both databases),
+//! [`chain`] (each row's hash, linking it to the device's row before),
 //! [`chunks`] (the chunks' encoding and builders), [`sqlite`] (the `rusqlite` side) and
 //! [`postgres`] (the sqlx side); [`LogDb`] here runs each statement on the one its
 //! connection is.
 
+pub mod chain;
 mod chunks;
 mod postgres;
 mod sqlite;
@@ -63,6 +65,8 @@ pub struct LogDb {
     builders: Builders,
     /// When an office reader's scans stop, checked between chunks.
     deadline: Option<std::time::Instant>,
+    /// The log writer's chain heads, each device's latest hash ([`chain`]).
+    heads: chain::Heads,
 }
 
 /// How many chunks a scan loads at once: some 600 KB of samples. The unit tests take two
@@ -183,31 +187,52 @@ impl LogDb {
     /// of it. Answers each entry's position. The entries join their devices' chunks, and
     /// the chunks they fill are stored in the same transaction; when it fails, the
     /// chunks being written of every device in the batch are dropped.
+    ///
+    /// Each row carries its hash in its device's chain ([`chain`]), linked to the head
+    /// this writer last stored for the device, or, for a device it has not stored for
+    /// yet, to the device's latest row, read first.
     pub fn append(&mut self, entries: &[NewEntry], warnings: &[NewWarning]) -> LogResult<Vec<i64>> {
         let now = now_ms();
+        for device_id in self.heads.unknown(entries) {
+            let head = self
+                .row(chain::HEAD, &[device_id.into()])?
+                .map(|r| r.opt_text(0))
+                .transpose()?
+                .flatten();
+            self.heads.learn(device_id, head);
+        }
+        let (hashes, heads) = self.heads.link_batch(entries, now);
+        let batch = (entries, hashes.as_slice());
         let sample_inserts = &self.sample_inserts;
         let builders = &mut self.builders;
         let stored = match &mut self.conn {
             Conn::Sqlite(conn) => {
-                append_sqlite(conn, sample_inserts, builders, entries, warnings, now)
+                append_sqlite(conn, sample_inserts, builders, batch, warnings, now)
                     .map_err(LogError::from)
             }
             Conn::Postgres(pg) => {
-                pg.with(async |conn| append_chunked(conn, builders, entries, warnings, now).await)
+                pg.with(async |conn| append_chunked(conn, builders, batch, warnings, now).await)
             }
         };
-        if stored.is_err() {
-            // None of the batch's rows are stored, so what its builders took of it is not.
-            self.builders.forget_batch(entries);
+        match &stored {
+            Ok(_) => self.heads.keep(heads),
+            Err(_) => {
+                // None of the batch's rows are stored, so what its builders took of it is
+                // not, and its devices' heads are read again.
+                self.builders.forget_batch(entries);
+                self.heads.forget(entries.iter().map(|e| e.device_id));
+            }
         }
         stored
     }
 
     /// Drops a device's chunk being written, so the next entry this writer stores for it
-    /// begins a new one: for when another server may have stored the device's rows since
-    /// (its lease moved and came back). Its entries so far are read from their rows.
+    /// begins a new one, and its chain head, read again before its next row: for when
+    /// another server may have stored the device's rows since (its lease moved and came
+    /// back). Its entries so far are read from their rows.
     pub fn forget_device(&mut self, device_id: i64) {
         self.builders.forget(device_id);
+        self.heads.forget([device_id]);
     }
 
     /// What the chunks hold, over all devices.

@@ -1,10 +1,11 @@
 //! The log on PostgreSQL, through the server's sqlx pool driven from a synchronous
 //! thread: a batch stored in one statement of arrays, and a device's rows streamed.
 
+use super::chain::Stored;
 use super::chunks::{Builders, Chunk};
 use super::{
     CHUNK_PAGE, COUNT_RANGE, Conn, Entry, INSERT_CHUNK, Kind, LogDb, LogError, LogResult, NewEntry,
-    NewWarning, Row, SLOTS, Value, seq_value,
+    NewWarning, Row, SLOTS, Value,
 };
 use std::time::Duration;
 use wheelgrid_core::units::Key;
@@ -90,12 +91,12 @@ pub(super) fn postgres_query<'q>(
 const INSERT_BATCH: &str = "WITH warned AS (INSERT INTO device_warnings (device_id, code, message, at_ms) \
      SELECT w.d, w.c, w.m, $16 FROM UNNEST($17::int8[], $18::text[], $19::text[]) AS w(d, c, m)) \
      INSERT INTO device_log (device_id, boot_id, seq, t_ms, kind, key, \
-     c0, c1, c2, c3, c4, c5, c6, c7, note, controller, received_ms) \
-     SELECT u.d, u.b, u.s, u.t, u.k, u.key, u.c0, u.c1, u.c2, u.c3, u.c4, u.c5, u.c6, u.c7, u.n, u.g, $16 \
+     c0, c1, c2, c3, c4, c5, c6, c7, note, controller, received_ms, hash) \
+     SELECT u.d, u.b, u.s, u.t, u.k, u.key, u.c0, u.c1, u.c2, u.c3, u.c4, u.c5, u.c6, u.c7, u.n, u.g, $16, u.h \
      FROM UNNEST($1::int8[], $2::int8[], $3::int8[], $4::int8[], $5::int8[], $6::text[], \
      $7::int8[], $8::int8[], $9::int8[], $10::int8[], $11::int8[], $12::int8[], $13::int8[], \
-     $14::int8[], $15::text[], $20::text[]) WITH ORDINALITY \
-     AS u(d, b, s, t, k, key, c0, c1, c2, c3, c4, c5, c6, c7, n, g, o) ORDER BY u.o RETURNING id";
+     $14::int8[], $15::text[], $20::text[], $21::text[]) WITH ORDINALITY \
+     AS u(d, b, s, t, k, key, c0, c1, c2, c3, c4, c5, c6, c7, n, g, h, o) ORDER BY u.o RETURNING id";
 
 impl LogDb {
     /// The log on PostgreSQL, through the server's pool; its statements run on `runtime`
@@ -117,6 +118,7 @@ impl LogDb {
             sample_inserts: Vec::new(),
             builders: Builders::default(),
             deadline,
+            heads: Default::default(),
         }
     }
 
@@ -137,12 +139,12 @@ impl LogDb {
 pub(super) async fn append_chunked(
     conn: &mut sqlx::PgConnection,
     builders: &mut Builders,
-    entries: &[NewEntry],
+    (entries, hashes): (&[NewEntry], &[String]),
     warnings: &[NewWarning],
     now: i64,
 ) -> LogResult<Vec<i64>> {
     if !builders.fills(entries) {
-        let ids = append_postgres(conn, entries, warnings, now).await?;
+        let ids = append_postgres(conn, (entries, hashes), warnings, now).await?;
         // None fills (so none is stored outside a transaction); any would be dropped.
         for chunk in builders.extend(entries, &ids) {
             builders.forget(chunk.device_id);
@@ -150,7 +152,7 @@ pub(super) async fn append_chunked(
         return Ok(ids);
     }
     let mut tx = sqlx::Connection::begin(&mut *conn).await?;
-    let ids = append_postgres(&mut tx, entries, warnings, now).await?;
+    let ids = append_postgres(&mut tx, (entries, hashes), warnings, now).await?;
     let full = builders.extend(entries, &ids);
     store_chunks_postgres(&mut tx, full, builders).await?;
     tx.commit().await?;
@@ -237,29 +239,28 @@ pub(super) async fn chunk_page_postgres(
         .collect())
 }
 
-/// A batch of rows and the warnings it raised, in one statement ([`INSERT_BATCH`]).
+/// A batch of rows with their hashes and the warnings it raised, in one statement
+/// ([`INSERT_BATCH`]). The rows are bound as [`Stored`] has them, as SQLite stores them.
 async fn append_postgres(
     conn: &mut sqlx::PgConnection,
-    entries: &[NewEntry],
+    (entries, hashes): (&[NewEntry], &[String]),
     warnings: &[NewWarning],
     now: i64,
 ) -> LogResult<Vec<i64>> {
-    let column = |f: &dyn Fn(&NewEntry) -> Option<i64>| -> Vec<Option<i64>> {
-        entries.iter().map(f).collect()
+    let rows: Vec<Stored> = entries.iter().map(|e| Stored::of(e, now)).collect();
+    let int =
+        |f: &dyn Fn(&Stored) -> Option<i64>| -> Vec<Option<i64>> { rows.iter().map(f).collect() };
+    let text = |f: &dyn Fn(&Stored) -> Option<String>| -> Vec<Option<String>> {
+        rows.iter().map(f).collect()
     };
-    let count = |slot: usize| column(&|e| e.counts[slot].map(i64::from));
+    let count = |slot: usize| int(&|r| r.counts[slot]);
     let mut ids: Vec<i64> = sqlx::query_scalar(INSERT_BATCH)
-        .bind(column(&|e| Some(e.device_id)))
-        .bind(column(&|e| e.boot_id))
-        .bind(column(&|e| seq_value(e.seq)))
-        .bind(column(&|e| Some(e.t_ms as i64)))
-        .bind(column(&|e| Some(e.kind.code())))
-        .bind(
-            entries
-                .iter()
-                .map(|e| e.key.map(|k| k.as_str().to_string()))
-                .collect::<Vec<_>>(),
-        )
+        .bind(int(&|r| Some(r.device_id)))
+        .bind(int(&|r| r.boot_id))
+        .bind(int(&|r| r.seq))
+        .bind(int(&|r| Some(r.t_ms)))
+        .bind(int(&|r| Some(r.kind)))
+        .bind(text(&|r| r.key.clone()))
         .bind(count(0))
         .bind(count(1))
         .bind(count(2))
@@ -268,7 +269,7 @@ async fn append_postgres(
         .bind(count(5))
         .bind(count(6))
         .bind(count(7))
-        .bind(entries.iter().map(|e| e.note.clone()).collect::<Vec<_>>())
+        .bind(text(&|r| r.note.clone()))
         .bind(now)
         .bind(warnings.iter().map(|w| w.device_id).collect::<Vec<_>>())
         .bind(warnings.iter().map(|w| w.code.as_str()).collect::<Vec<_>>())
@@ -278,12 +279,8 @@ async fn append_postgres(
                 .map(|w| w.message.as_str())
                 .collect::<Vec<_>>(),
         )
-        .bind(
-            entries
-                .iter()
-                .map(|e| e.controller.clone())
-                .collect::<Vec<_>>(),
-        )
+        .bind(text(&|r| r.controller.clone()))
+        .bind(hashes)
         .fetch_all(&mut *conn)
         .await?;
     // One statement draws its ids from the sequence in the order it inserts, which is the

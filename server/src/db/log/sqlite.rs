@@ -54,7 +54,7 @@ pub(super) fn sqlite_row(r: &rusqlite::Row, columns: usize) -> rusqlite::Result<
 
 /// The insert of a key or rejected frame.
 const INSERT_OTHER: &str = "INSERT INTO device_log (device_id, boot_id, seq, t_ms, kind, key, note, \
-     controller, received_ms) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)";
+     controller, received_ms, hash) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)";
 
 /// The insert of a sample whose counts fill the first `slots` columns: only those are
 /// bound (the rest stay NULL), as a plain program would write it.
@@ -62,12 +62,13 @@ fn insert_sample(slots: usize) -> String {
     let columns: Vec<String> = (0..slots).map(|i| format!("c{i}")).collect();
     let values: Vec<String> = (0..slots).map(|i| format!("?{}", i + 6)).collect();
     format!(
-        "INSERT INTO device_log (device_id, boot_id, seq, t_ms, kind, {}, controller, received_ms) \
-         VALUES (?1, ?2, ?3, ?4, ?5, {}, ?{}, ?{})",
+        "INSERT INTO device_log (device_id, boot_id, seq, t_ms, kind, {}, controller, received_ms, \
+         hash) VALUES (?1, ?2, ?3, ?4, ?5, {}, ?{}, ?{}, ?{})",
         columns.join(", "),
         values.join(", "),
         slots + 6,
-        slots + 7
+        slots + 7,
+        slots + 8
     )
 }
 
@@ -82,6 +83,7 @@ impl LogDb {
             sample_inserts: (1..=SLOTS).map(insert_sample).collect(),
             builders: Builders::default(),
             deadline: None,
+            heads: Default::default(),
         }
     }
 
@@ -145,13 +147,13 @@ impl LogDb {
     }
 }
 
-/// Stores a batch and its warnings in one transaction, and the chunks its entries fill
-/// (checked against the rows first, [`store_chunks_sqlite`]).
+/// Stores a batch with its rows' `hashes` and its warnings in one transaction, and the
+/// chunks its entries fill (checked against the rows first, [`store_chunks_sqlite`]).
 pub(super) fn append_sqlite(
     conn: &mut Connection,
     sample_inserts: &[String],
     builders: &mut Builders,
-    entries: &[NewEntry],
+    (entries, hashes): (&[NewEntry], &[String]),
     warnings: &[NewWarning],
     now: i64,
 ) -> rusqlite::Result<Vec<i64>> {
@@ -159,7 +161,7 @@ pub(super) fn append_sqlite(
     let mut ids = Vec::with_capacity(entries.len());
     {
         let mut statements: [Option<rusqlite::CachedStatement>; SLOTS + 1] = Default::default();
-        for e in entries {
+        for (e, hash) in entries.iter().zip(hashes) {
             let slots = e
                 .counts
                 .iter()
@@ -191,11 +193,13 @@ pub(super) fn append_sqlite(
                 }
                 insert.raw_bind_parameter(6 + slots, &e.controller)?;
                 insert.raw_bind_parameter(7 + slots, now)?;
+                insert.raw_bind_parameter(8 + slots, hash)?;
             } else {
                 insert.raw_bind_parameter(6, e.key.map(Key::as_str))?;
                 insert.raw_bind_parameter(7, &e.note)?;
                 insert.raw_bind_parameter(8, &e.controller)?;
                 insert.raw_bind_parameter(9, now)?;
+                insert.raw_bind_parameter(10, hash)?;
             }
             insert.raw_execute()?;
             ids.push(tx.last_insert_rowid());
