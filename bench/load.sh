@@ -89,6 +89,19 @@ for database in $databases; do
   load fleet --devices 200 --hz 0 --duration 10 --baselines
   stop
 
+  # What the chain costs the ingest path: the same ceiling on a server storing the log
+  # without it (a benchmark's switch only), then with it again, so drift shows.
+  for chain in without with; do
+    echo "== $database: ingest ceiling $chain the log's chain"
+    if [ "$chain" = without ]; then
+      WHEELGRID_UNCHAINED_LOG=true serve "ceiling_${chain}_$database"
+    else
+      serve "ceiling_${chain}_$database"
+    fi
+    load fleet --devices 200 --hz 0 --duration 10
+    stop
+  done
+
   echo "== $database: office work beside bridges at 10 Hz"
   serve "office_$database"
   load office --bridges "${OFFICE_BRIDGES:-10}" --duration "$seconds" --rounds "${OFFICE_ROUNDS:-3}"

@@ -173,10 +173,13 @@ async fn fleet_run(
         let storage = storage::measure(rows, 1024).await?;
         println!(
             "storage baseline ({rows} rows in transactions of 1024, the server's schema, WAL, synchronous=FULL): \
-             raw prepared inserts {:.0} rows/s; the server's log writer code {:.0} rows/s ({:.2} of raw)",
+             raw prepared inserts {:.0} rows/s; the server's log writer code {:.0} rows/s ({:.2} of raw); \
+             the same without the chain {:.0} rows/s (the chain costs {:.1} %)",
             storage.raw,
             storage.server,
-            storage.server / storage.raw
+            storage.server / storage.raw,
+            storage.unchained,
+            100.0 * (1.0 - storage.server / storage.unchained)
         );
         println!(
             "stored rows ratio, wheelgrid at this load / raw inserts: {:.2}",

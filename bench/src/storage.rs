@@ -3,7 +3,9 @@
 //! SQLite on this disk, with the server's settings: WAL, `synchronous=FULL`) and once
 //! through the server's own log writer code (`db::log::LogDb::append`), in transactions
 //! of the same size. The second against the first is what the server's storage layer
-//! costs; the server's ingest against the first is what everything else costs.
+//! costs; the server's ingest against the first is what everything else costs. A third
+//! run of the log writer code stores the rows without their chain (`LogDb::set_chained`):
+//! the second against it is what the chain costs.
 
 use rusqlite::params;
 use std::time::Instant;
@@ -20,6 +22,8 @@ pub struct Storage {
     pub raw: f64,
     /// `LogDb::append`.
     pub server: f64,
+    /// `LogDb::append` without the chain's hashes.
+    pub unchained: f64,
 }
 
 async fn scratch(
@@ -49,6 +53,7 @@ pub async fn measure(rows: u64, batch: usize) -> anyhow::Result<Storage> {
     let dir = tempfile::tempdir()?;
     let (raw_path, raw_devices) = scratch(dir.path(), "raw").await?;
     let (server_path, server_devices) = scratch(dir.path(), "server").await?;
+    let (unchained_path, unchained_devices) = scratch(dir.path(), "unchained").await?;
     tokio::task::spawn_blocking(move || -> anyhow::Result<Storage> {
         // Raw: one prepared statement, the server's columns and settings.
         let mut conn = rusqlite::Connection::open(&raw_path)?;
@@ -89,26 +94,44 @@ pub async fn measure(rows: u64, batch: usize) -> anyhow::Result<Storage> {
             tx.commit()?;
         }
         let raw = seq as f64 / started.elapsed().as_secs_f64();
-        // The server's own log writer code.
-        let mut log = LogDb::writer(&server_path)?;
-        let mut boots = Vec::new();
-        for &d in &server_devices {
-            boots.push(log.open_boot(d, "b", &["encoder".into(), "proximity".into()])?.id);
-        }
-        let started = Instant::now();
-        let mut seq = 0u64;
-        while seq < rows {
-            let entries: Vec<NewEntry> = (0..batch)
-                .map(|_| {
-                    seq += 1;
-                    let i = (seq % DEVICES as u64) as usize;
-                    entry(server_devices[i], boots[i], seq)
-                })
-                .collect();
-            log.append(&entries, &[])?;
-        }
-        let server = seq as f64 / started.elapsed().as_secs_f64();
-        Ok(Storage { raw, server })
+        // The server's own log writer code, with the chain and without.
+        let server = through_log_writer(&server_path, &server_devices, rows, batch, true)?;
+        let unchained =
+            through_log_writer(&unchained_path, &unchained_devices, rows, batch, false)?;
+        Ok(Storage {
+            raw,
+            server,
+            unchained,
+        })
     })
     .await?
+}
+
+/// Rows a second through `LogDb::append`, `chained` or not, in transactions of `batch`.
+fn through_log_writer(
+    path: &std::path::Path,
+    devices: &[i64],
+    rows: u64,
+    batch: usize,
+    chained: bool,
+) -> anyhow::Result<f64> {
+    let mut log = LogDb::writer(path)?;
+    log.set_chained(chained);
+    let mut boots = Vec::new();
+    for &d in devices {
+        boots.push(log.open_boot(d, "b", &["encoder".into(), "proximity".into()])?.id);
+    }
+    let started = Instant::now();
+    let mut seq = 0u64;
+    while seq < rows {
+        let entries: Vec<NewEntry> = (0..batch)
+            .map(|_| {
+                seq += 1;
+                let i = (seq % DEVICES as u64) as usize;
+                entry(devices[i], boots[i], seq)
+            })
+            .collect();
+        log.append(&entries, &[])?;
+    }
+    Ok(seq as f64 / started.elapsed().as_secs_f64())
 }

@@ -114,6 +114,12 @@ pub struct ServeArgs {
     /// stops DNS rebinding.
     #[arg(long, env = "WHEELGRID_ALLOWED_HOSTS", default_value = "")]
     pub allowed_hosts: String,
+    /// Stores the log without its chain: only for the benchmark that prices the chain
+    /// (docs/benchmarks.md, bench/load.sh). `wheelgrid verify` counts such rows as stored
+    /// outside the chain, and reports each one after a chained row of its device as a
+    /// break. Never for a farm's server, so not in `--help`.
+    #[arg(long, env = "WHEELGRID_UNCHAINED_LOG", hide = true)]
+    pub unchained_log: bool,
     /// A TLS proxy (Caddy, nginx) in front serves HTTPS and WSS and appends the client's
     /// address to X-Forwarded-For: cookies become Secure with the __Host- prefix, answers
     /// carry HSTS, and throttles count the forwarded address. Listen on 127.0.0.1 then, so
@@ -426,6 +432,7 @@ async fn serve(args: ServeArgs) -> anyhow::Result<()> {
         max_rate: args.max_rate,
         off_rate: args.off_rate,
         min_free_mb: args.min_free_mb,
+        unchained_log: args.unchained_log,
         allowed_hosts: crate::edge::AllowedHosts::new(
             args.allowed_hosts
                 .split(',')

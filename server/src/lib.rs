@@ -196,6 +196,7 @@ pub async fn start_on(
         db: db.clone(),
         min_free_bytes: state.config.min_free_mb.saturating_mul(1024 * 1024),
         wal: wal.clone(),
+        chained: !state.config.unchained_log,
     };
     let engine = tokio::task::spawn_blocking(move || {
         live::engine::Engine::start(hub, engine_config, jobs, runs)

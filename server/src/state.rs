@@ -32,6 +32,9 @@ pub struct ServerConfig {
     /// `WHEELGRID_MIN_FREE_MB`: below this much free space on the database's disk, bridge
     /// messages are refused (`storage_full`) rather than stored.
     pub min_free_mb: u64,
+    /// `WHEELGRID_UNCHAINED_LOG`: the log stored without its chain, for the benchmark
+    /// that prices it only.
+    pub unchained_log: bool,
     /// The host names requests may carry besides IP addresses (`WHEELGRID_ALLOWED_HOSTS`,
     /// the listen address's host, the machine's name, `localhost`).
     pub allowed_hosts: crate::edge::AllowedHosts,
@@ -81,6 +84,7 @@ impl Default for ServerConfig {
             max_rate: DEFAULT_MAX_RATE,
             off_rate: wheelgrid_core::job::DEFAULT_OFF_RATE,
             min_free_mb: DEFAULT_MIN_FREE_MB,
+            unchained_log: false,
             allowed_hosts: crate::edge::AllowedHosts::new([]),
             behind_tls_proxy: false,
             trusted_proxies: crate::edge::TrustedProxies::default(),

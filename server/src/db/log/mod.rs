@@ -67,6 +67,9 @@ pub struct LogDb {
     deadline: Option<std::time::Instant>,
     /// The log writer's chain heads, each device's latest hash ([`chain`]).
     heads: chain::Heads,
+    /// Whether rows are stored with their hashes: always, but in the benchmark that
+    /// prices the chain ([`LogDb::set_chained`]).
+    chained: bool,
 }
 
 /// How many chunks a scan loads at once: some 600 KB of samples. The unit tests take two
@@ -193,6 +196,9 @@ impl LogDb {
     /// yet, to the device's latest row, read first.
     pub fn append(&mut self, entries: &[NewEntry], warnings: &[NewWarning]) -> LogResult<Vec<i64>> {
         let now = now_ms();
+        if !self.chained {
+            return self.store(entries, &vec![None; entries.len()], warnings, now);
+        }
         for device_id in self.heads.unknown(entries) {
             let head = self
                 .row(chain::HEAD, &[device_id.into()])?
@@ -202,7 +208,25 @@ impl LogDb {
             self.heads.learn(device_id, head);
         }
         let (hashes, heads) = self.heads.link_batch(entries, now);
-        let batch = (entries, hashes.as_slice());
+        let hashes: Vec<Option<String>> = hashes.into_iter().map(Some).collect();
+        let stored = self.store(entries, &hashes, warnings, now);
+        match &stored {
+            Ok(_) => self.heads.keep(heads),
+            // Its devices' heads are read again.
+            Err(_) => self.heads.forget(entries.iter().map(|e| e.device_id)),
+        }
+        stored
+    }
+
+    /// Stores a batch with its rows' hashes ([`LogDb::append`]).
+    fn store(
+        &mut self,
+        entries: &[NewEntry],
+        hashes: &[Option<String>],
+        warnings: &[NewWarning],
+        now: i64,
+    ) -> LogResult<Vec<i64>> {
+        let batch = (entries, hashes);
         let sample_inserts = &self.sample_inserts;
         let builders = &mut self.builders;
         let stored = match &mut self.conn {
@@ -214,16 +238,18 @@ impl LogDb {
                 pg.with(async |conn| append_chunked(conn, builders, batch, warnings, now).await)
             }
         };
-        match &stored {
-            Ok(_) => self.heads.keep(heads),
-            Err(_) => {
-                // None of the batch's rows are stored, so what its builders took of it is
-                // not, and its devices' heads are read again.
-                self.builders.forget_batch(entries);
-                self.heads.forget(entries.iter().map(|e| e.device_id));
-            }
+        if stored.is_err() {
+            // None of the batch's rows are stored, so what its builders took of it is not.
+            self.builders.forget_batch(entries);
         }
         stored
+    }
+
+    /// Stores rows without their hashes when `chained` is false: only for the benchmark
+    /// that prices the chain (docs/benchmarks.md). `wheelgrid verify` reports every row
+    /// stored so after a chained one as a break.
+    pub fn set_chained(&mut self, chained: bool) {
+        self.chained = chained;
     }
 
     /// Drops a device's chunk being written, so the next entry this writer stores for it

@@ -119,6 +119,7 @@ impl LogDb {
             builders: Builders::default(),
             deadline,
             heads: Default::default(),
+            chained: true,
         }
     }
 
@@ -139,7 +140,7 @@ impl LogDb {
 pub(super) async fn append_chunked(
     conn: &mut sqlx::PgConnection,
     builders: &mut Builders,
-    (entries, hashes): (&[NewEntry], &[String]),
+    (entries, hashes): (&[NewEntry], &[Option<String>]),
     warnings: &[NewWarning],
     now: i64,
 ) -> LogResult<Vec<i64>> {
@@ -243,7 +244,7 @@ pub(super) async fn chunk_page_postgres(
 /// ([`INSERT_BATCH`]). The rows are bound as [`Stored`] has them, as SQLite stores them.
 async fn append_postgres(
     conn: &mut sqlx::PgConnection,
-    (entries, hashes): (&[NewEntry], &[String]),
+    (entries, hashes): (&[NewEntry], &[Option<String>]),
     warnings: &[NewWarning],
     now: i64,
 ) -> LogResult<Vec<i64>> {

@@ -84,6 +84,7 @@ impl LogDb {
             builders: Builders::default(),
             deadline: None,
             heads: Default::default(),
+            chained: true,
         }
     }
 
@@ -153,7 +154,7 @@ pub(super) fn append_sqlite(
     conn: &mut Connection,
     sample_inserts: &[String],
     builders: &mut Builders,
-    (entries, hashes): (&[NewEntry], &[String]),
+    (entries, hashes): (&[NewEntry], &[Option<String>]),
     warnings: &[NewWarning],
     now: i64,
 ) -> rusqlite::Result<Vec<i64>> {

@@ -221,6 +221,8 @@ pub(crate) struct EngineConfig {
     pub min_free_bytes: u64,
     /// When to let the WAL start again, shared with the checkpointer ([`checkpoints`]).
     pub wal: WalRestart,
+    /// Whether the log is stored with its chain (always, but in one benchmark).
+    pub chained: bool,
 }
 
 /// A boot the writer has opened.
@@ -270,7 +272,11 @@ impl Engine {
         jobs: Vec<(JobRow, JobSetup, JobConfig)>,
         runs: Vec<(db::calibrations::LiveRow, Implement)>,
     ) -> anyhow::Result<Engine> {
-        let db = config.db.log_writer()?;
+        let mut db = config.db.log_writer()?;
+        if !config.chained {
+            tracing::warn!("the log is stored without its chain, for a benchmark: wheelgrid verify reports each row so stored");
+            db.set_chained(false);
+        }
         let mut engine = Engine {
             hub,
             db,

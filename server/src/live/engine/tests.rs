@@ -99,6 +99,7 @@ impl Bench {
             db,
             min_free_bytes: 0,
             wal: Default::default(),
+            chained: true,
         };
         let engine = Engine::start(hub, config, Vec::new(), Vec::new()).expect("the writer");
         let start = Instant::now();
