@@ -119,7 +119,10 @@ fn through_log_writer(
     log.set_chained(chained);
     let mut boots = Vec::new();
     for &d in devices {
-        boots.push(log.open_boot(d, "b", &["encoder".into(), "proximity".into()])?.id);
+        boots.push(
+            log.open_boot(d, "b", &["encoder".into(), "proximity".into()])?
+                .id,
+        );
     }
     let started = Instant::now();
     let mut seq = 0u64;

@@ -2,9 +2,10 @@
 -- entry of a finished job's sealed record carries the SHA-256 of its content and of the
 -- hash before it, so a change made directly in the database shows (`wheelgrid verify`).
 --
--- `device_log.hash`: lowercase hex, over the row's content and the hash of the device's
--- row before it; NULL for rows stored before this migration (the chain begins after them).
-ALTER TABLE device_log ADD COLUMN hash TEXT;
+-- `device_log.hash`: the 32 bytes of SHA-256 over the row's content and the hash of the
+-- device's row before it (in hex); NULL for rows stored before this migration (the chain
+-- begins after them). Bytes, not hex, as it is on the live path: every row carries it.
+ALTER TABLE device_log ADD COLUMN hash BYTEA;
 
 -- A finished job's record, sealed: its stays in the record's order, then a `close` entry
 -- that names the job's setup, its prescription and its log, one version after another

@@ -10,8 +10,8 @@ use wheelgrid_core::simulate::Simulator;
 use wheelgrid_core::wire::BridgeMessage;
 use wheelgrid_tests::ws::{hear_type, hello, say};
 use wheelgrid_tests::{
-    Server, assert_same_stays, expected_stays, paper_implement, prescription, send, strip_drive,
-    workspace_root,
+    Server, assert_same_stays, eventually, expected_stays, paper_implement, prescription, run,
+    send, stdout, strip_drive, workspace_root,
 };
 
 /// A database with only the migrations before this schema, as the previous release left it.
@@ -127,6 +127,24 @@ async fn a_database_of_the_previous_schema_is_carried_over_whole() {
     // The prescription is the field's current version, unchanged.
     let (_, current) = send(server.admin(Method::GET, "/api/v1/fields/1/prescription")).await;
     assert_eq!(current, prescription_as_stored(), "{current}");
+    // The old rows were stored before the chain: verify counts them apart; the job's
+    // record, finished after the upgrade, is sealed and holds.
+    let sealed = eventually(std::time::Duration::from_secs(30), async || {
+        let (_, job) = send(server.admin(Method::GET, "/api/v1/jobs/1")).await;
+        job["seal"]["current"] == true
+    })
+    .await;
+    assert!(sealed, "the finished job is sealed");
+    let out = run(
+        "wheelgrid",
+        &["verify", "--database-url", &server.database_url()],
+    );
+    assert!(out.status.success(), "{}", stdout(&out));
+    assert!(
+        stdout(&out).contains(&format!("({last_seq} stored before the chain began)")),
+        "{}",
+        stdout(&out)
+    );
 }
 
 /// The canonical form of the seeded prescription, as GET answers it.

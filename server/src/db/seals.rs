@@ -289,16 +289,16 @@ pub async fn jobs_to_verify(pool: &Pool) -> sqlx::Result<Vec<(i64, String)>> {
     .await
 }
 
-/// The hash of device `device_id`'s log entry at `id`, or of the last before it.
+/// The hash of device `device_id`'s log entry at `id`, or of the last before it, in hex.
 pub async fn log_hash_at(pool: &Pool, device_id: i64, id: i64) -> sqlx::Result<Option<String>> {
-    let hash: Option<Option<String>> = sqlx::query_scalar(
+    let hash: Option<Option<Vec<u8>>> = sqlx::query_scalar(
         "SELECT hash FROM device_log WHERE device_id = $1 AND id <= $2 ORDER BY id DESC LIMIT 1",
     )
     .bind(device_id)
     .bind(id)
     .fetch_optional(pool)
     .await?;
-    Ok(hash.flatten())
+    Ok(hash.flatten().map(|h| super::log::chain::hex(&h)))
 }
 
 /// Every device, in order: each has a chain of its log.

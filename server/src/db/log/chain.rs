@@ -5,13 +5,13 @@
 //! A row's content is its columns as stored, written as one JSON array in the order
 //! [`COLUMNS`] names them, exactly as SQLite's `json_array()` writes them (integers,
 //! strings and nulls only): `[device_id,boot_id,seq,t_ms,kind,key,c0,…,c7,note,
-//! controller,received_ms]`. Its hash is `sha256(prev + "\n" + content)` in lowercase
-//! hex, where `prev` is the hash of the device's row before it, or empty for the first
+//! controller,received_ms]`. Its hash is `sha256(prev + "\n" + content)`, stored as its
+//! 32 bytes, where `prev` is the hash of the device's row before it in lowercase hex, or empty for the first
 //! row of a device's chain (its first row, or its first after rows stored before the
 //! chain began, which have none). So, by hand:
 //!
 //! ```text
-//! sqlite3 wheelgrid.db "SELECT hash, json_array(device_id, boot_id, seq, t_ms, kind, key, \
+//! sqlite3 wheelgrid.db "SELECT lower(hex(hash)), json_array(device_id, boot_id, seq, t_ms, kind, key, \
 //!   c0, c1, c2, c3, c4, c5, c6, c7, note, controller, received_ms) FROM device_log \
 //!   WHERE device_id = 1 ORDER BY id"
 //! printf '%s\n%s' "$hash_of_the_row_before" "$content" | sha256sum
@@ -20,7 +20,6 @@
 use super::{Kind, NewEntry, SLOTS, seq_value};
 use sha2::{Digest, Sha256};
 use std::collections::HashMap;
-use std::fmt::Write as _;
 
 /// The columns a row's content holds, in its order.
 pub const COLUMNS: &str = "device_id, boot_id, seq, t_ms, kind, key, c0, c1, c2, c3, c4, c5, \
@@ -55,6 +54,60 @@ pub struct Stored {
 impl Stored {
     /// What the log writer stores of `e` at `now`.
     pub fn of(e: &NewEntry, now: i64) -> Stored {
+        let r = Columns::of(e, now);
+        Stored {
+            device_id: r.device_id,
+            boot_id: r.boot_id,
+            seq: r.seq,
+            t_ms: r.t_ms,
+            kind: r.kind,
+            key: r.key.map(str::to_string),
+            counts: r.counts,
+            note: r.note.map(str::to_string),
+            controller: r.controller.map(str::to_string),
+            received_ms: r.received_ms,
+        }
+    }
+
+    /// Its content, the JSON array the hash covers.
+    pub fn content(&self) -> String {
+        let mut out = Vec::with_capacity(96);
+        Columns {
+            device_id: self.device_id,
+            boot_id: self.boot_id,
+            seq: self.seq,
+            t_ms: self.t_ms,
+            kind: self.kind,
+            key: self.key.as_deref(),
+            counts: self.counts,
+            note: self.note.as_deref(),
+            controller: self.controller.as_deref(),
+            received_ms: self.received_ms,
+        }
+        .write(&mut out);
+        String::from_utf8_lossy(&out).into_owned()
+    }
+}
+
+/// A row's columns as stored, borrowed: what the writer hashes without copying a text.
+#[derive(Debug, Clone, Copy)]
+struct Columns<'a> {
+    device_id: i64,
+    boot_id: Option<i64>,
+    seq: Option<i64>,
+    t_ms: i64,
+    kind: i64,
+    key: Option<&'a str>,
+    counts: [Option<i64>; SLOTS],
+    note: Option<&'a str>,
+    controller: Option<&'a str>,
+    received_ms: i64,
+}
+
+impl<'a> Columns<'a> {
+    /// What the log writer stores of `e` at `now` (a key and a note only on a key or a
+    /// rejected frame, counts only on a sample).
+    fn of(e: &'a NewEntry, now: i64) -> Columns<'a> {
         let sample = e.kind == Kind::Sample;
         let mut counts = [None; SLOTS];
         if sample {
@@ -62,99 +115,110 @@ impl Stored {
                 *to = from.map(i64::from);
             }
         }
-        Stored {
+        Columns {
             device_id: e.device_id,
             boot_id: e.boot_id,
             seq: seq_value(e.seq),
             t_ms: e.t_ms as i64,
             kind: e.kind.code(),
-            key: e.key.filter(|_| !sample).map(|k| k.as_str().to_string()),
+            key: e.key.filter(|_| !sample).map(|k| k.as_str()),
             counts,
-            note: e.note.clone().filter(|_| !sample),
-            controller: e.controller.clone(),
+            note: e.note.as_deref().filter(|_| !sample),
+            controller: e.controller.as_deref(),
             received_ms: now,
         }
     }
 
-    /// Its content, the JSON array the hash covers.
-    pub fn content(&self) -> String {
-        let mut out = String::with_capacity(96);
-        out.push('[');
-        let mut items = Items(&mut out);
-        items.int(Some(self.device_id));
-        items.int(self.boot_id);
-        items.int(self.seq);
-        items.int(Some(self.t_ms));
-        items.int(Some(self.kind));
-        items.text(self.key.as_deref());
+    /// Writes the content into `out`: `[a,b,…]`, as SQLite's `json_array()` writes it.
+    fn write(&self, out: &mut Vec<u8>) {
+        out.clear();
+        out.push(b'[');
+        let mut ints = itoa::Buffer::new();
+        let mut int = |out: &mut Vec<u8>, v: Option<i64>| match v {
+            Some(v) => out.extend_from_slice(ints.format(v).as_bytes()),
+            None => out.extend_from_slice(b"null"),
+        };
+        // serde_json escapes a string as SQLite's json_quote does: `"` and `\`, and
+        // control characters as \b \t \n \f \r or \u00xx.
+        let text = |out: &mut Vec<u8>, v: Option<&str>| match v {
+            Some(v) => {
+                if serde_json::to_writer(&mut *out, v).is_err() {
+                    out.extend_from_slice(b"null");
+                }
+            }
+            None => out.extend_from_slice(b"null"),
+        };
+        int(out, Some(self.device_id));
+        out.push(b',');
+        int(out, self.boot_id);
+        out.push(b',');
+        int(out, self.seq);
+        out.push(b',');
+        int(out, Some(self.t_ms));
+        out.push(b',');
+        int(out, Some(self.kind));
+        out.push(b',');
+        text(out, self.key);
         for c in self.counts {
-            items.int(c);
+            out.push(b',');
+            int(out, c);
         }
-        items.text(self.note.as_deref());
-        items.text(self.controller.as_deref());
-        items.int(Some(self.received_ms));
-        out.push(']');
-        out
+        out.push(b',');
+        text(out, self.note);
+        out.push(b',');
+        text(out, self.controller);
+        out.push(b',');
+        int(out, Some(self.received_ms));
+        out.push(b']');
     }
 }
 
-/// Writes the items of a JSON array, a comma before each but the first.
-struct Items<'a>(&'a mut String);
+/// A hash as stored: 64 lowercase hex digits.
+pub type Hex = [u8; 64];
 
-impl Items<'_> {
-    fn comma(&mut self) {
-        if !self.0.ends_with('[') {
-            self.0.push(',');
-        }
+/// The hex digits of `bytes`, into `out` (twice its length).
+fn hex_into(bytes: &[u8], out: &mut [u8]) {
+    const DIGITS: &[u8; 16] = b"0123456789abcdef";
+    for (b, pair) in bytes.iter().zip(out.chunks_exact_mut(2)) {
+        pair[0] = DIGITS[usize::from(b >> 4)];
+        pair[1] = DIGITS[usize::from(b & 15)];
     }
+}
 
-    fn int(&mut self, v: Option<i64>) {
-        self.comma();
-        match v {
-            Some(v) => {
-                let _ = write!(self.0, "{v}");
-            }
-            None => self.0.push_str("null"),
-        }
-    }
+/// A hash's 32 bytes, as a log row stores it.
+pub type Hash = [u8; 32];
 
-    fn text(&mut self, v: Option<&str>) {
-        self.comma();
-        match v {
-            // serde_json escapes a string as SQLite's json_quote does: `"` and `\`, and
-            // control characters as \b \t \n \f \r or \u00xx.
-            Some(v) => self
-                .0
-                .push_str(&serde_json::to_string(v).unwrap_or_default()),
-            None => self.0.push_str("null"),
-        }
-    }
+/// `sha256(prev + "\n" + content)`, `prev` in hex.
+fn link_bytes(prev: Option<&[u8]>, content: &[u8]) -> Hash {
+    let mut hasher = Sha256::new();
+    hasher.update(prev.unwrap_or(b""));
+    hasher.update(b"\n");
+    hasher.update(content);
+    hasher.finalize().into()
 }
 
 /// `sha256(prev + "\n" + content)` in lowercase hex: an entry's hash after `prev` (empty
 /// for the first of a chain).
 pub fn link(prev: Option<&str>, content: &str) -> String {
-    let mut hasher = Sha256::new();
-    hasher.update(prev.unwrap_or("").as_bytes());
-    hasher.update(b"\n");
-    hasher.update(content.as_bytes());
-    hex(&hasher.finalize())
+    hex(&link_bytes(prev.map(str::as_bytes), content.as_bytes()))
 }
 
 /// Lowercase hex.
 pub fn hex(bytes: &[u8]) -> String {
-    let mut out = String::with_capacity(bytes.len() * 2);
-    for b in bytes {
-        let _ = write!(out, "{b:02x}");
-    }
-    out
+    let mut out = vec![0u8; bytes.len() * 2];
+    hex_into(bytes, &mut out);
+    String::from_utf8_lossy(&out).into_owned()
 }
 
 /// The log writer's chain heads: each device's latest hash, as it stored it. A device not
 /// here is read from the database before its next row is stored (at start, and after
 /// [`Heads::forget`]: a failed batch, or another server having stored its rows).
 #[derive(Debug, Default)]
-pub(super) struct Heads(HashMap<i64, Option<String>>);
+pub(super) struct Heads {
+    heads: HashMap<i64, Option<Hex>>,
+    /// The content being hashed, kept between rows.
+    content: Vec<u8>,
+}
 
 impl Heads {
     /// The devices of `entries` whose head is not known.
@@ -162,61 +226,99 @@ impl Heads {
         let mut out: Vec<i64> = entries
             .iter()
             .map(|e| e.device_id)
-            .filter(|d| !self.0.contains_key(d))
+            .filter(|d| !self.heads.contains_key(d))
             .collect();
         out.sort_unstable();
         out.dedup();
         out
     }
 
-    /// Takes a device's head as read from the database.
-    pub(super) fn learn(&mut self, device_id: i64, hash: Option<String>) {
-        self.0.insert(device_id, hash);
+    /// Takes a device's head as read from the database (a hash that is not 32 bytes was
+    /// changed there: the chain goes on from none, and `verify` reports the break).
+    pub(super) fn learn(&mut self, device_id: i64, hash: Option<Vec<u8>>) {
+        let head = hash
+            .and_then(|h| Hash::try_from(h.as_slice()).ok())
+            .map(|h| {
+                let mut hex = [0u8; 64];
+                hex_into(&h, &mut hex);
+                hex
+            });
+        self.heads.insert(device_id, head);
     }
 
     /// Each entry's hash, stored at `now`, and the heads they leave, not yet kept: the
     /// batch may fail. Every device of `entries` must be known ([`Heads::unknown`]).
     pub(super) fn link_batch(
-        &self,
+        &mut self,
         entries: &[NewEntry],
         now: i64,
-    ) -> (Vec<String>, Vec<(i64, String)>) {
-        let mut moved: Vec<(i64, String)> = Vec::new();
+    ) -> (Vec<Option<Hash>>, HashMap<i64, Hex>) {
+        let mut moved: HashMap<i64, Hex> = HashMap::new();
         let mut hashes = Vec::with_capacity(entries.len());
         for e in entries {
-            let prev = match moved.iter().rev().find(|(d, _)| *d == e.device_id) {
-                Some((_, h)) => Some(h.as_str()),
-                None => self.0.get(&e.device_id).and_then(Option::as_deref),
+            let prev = match moved.get(&e.device_id) {
+                Some(h) => Some(*h),
+                None => self.heads.get(&e.device_id).copied().flatten(),
             };
-            let hash = link(prev, &Stored::of(e, now).content());
-            match moved.iter_mut().find(|(d, _)| *d == e.device_id) {
-                Some(slot) => slot.1 = hash.clone(),
-                None => moved.push((e.device_id, hash.clone())),
-            }
-            hashes.push(hash);
+            Columns::of(e, now).write(&mut self.content);
+            let hash = link_bytes(prev.as_ref().map(|h| &h[..]), &self.content);
+            let mut hex = [0u8; 64];
+            hex_into(&hash, &mut hex);
+            moved.insert(e.device_id, hex);
+            hashes.push(Some(hash));
         }
         (hashes, moved)
     }
 
     /// Keeps the heads a stored batch left.
-    pub(super) fn keep(&mut self, moved: Vec<(i64, String)>) {
+    pub(super) fn keep(&mut self, moved: HashMap<i64, Hex>) {
         for (device_id, hash) in moved {
-            self.0.insert(device_id, Some(hash));
+            self.heads.insert(device_id, Some(hash));
         }
     }
 
     /// Drops what is known of `devices`, read again before their next rows.
     pub(super) fn forget(&mut self, devices: impl IntoIterator<Item = i64>) {
         for d in devices {
-            self.0.remove(&d);
+            self.heads.remove(&d);
         }
     }
 }
 
-/// The hash of a device's latest row (`None` when it has none, or the row was stored
-/// before the chain began).
-pub(super) const HEAD: &str =
-    "SELECT hash FROM device_log WHERE device_id = $1 ORDER BY id DESC LIMIT 1";
+/// The hash of a device's latest row in hex (`None` when it has none, or the row was
+/// stored before the chain began), on the database of `db`.
+pub(super) fn head(db: &super::LogDb, device_id: i64) -> super::LogResult<Option<Vec<u8>>> {
+    let sql = format!(
+        "SELECT {} FROM device_log WHERE device_id = $1 ORDER BY id DESC LIMIT 1",
+        hex_column(db)
+    );
+    let hex = db
+        .row(&sql, &[device_id.into()])?
+        .map(|r| r.opt_text(0))
+        .transpose()?
+        .flatten();
+    Ok(hex.and_then(|h| from_hex(&h)))
+}
+
+/// `hash` as lowercase hex, in the SQL of `db`'s database.
+fn hex_column(db: &super::LogDb) -> &'static str {
+    if db.is_postgres() {
+        "encode(hash, 'hex')"
+    } else {
+        "NULLIF(lower(hex(hash)), '')"
+    }
+}
+
+/// The bytes of lowercase or uppercase hex digits.
+fn from_hex(hex: &str) -> Option<Vec<u8>> {
+    if !hex.len().is_multiple_of(2) {
+        return None;
+    }
+    (0..hex.len())
+        .step_by(2)
+        .map(|i| u8::from_str_radix(hex.get(i..i + 2)?, 16).ok())
+        .collect()
+}
 
 /// How many rows [`walk`] reads at a time.
 const WALK_PAGE: i64 = 10_000;
@@ -229,8 +331,9 @@ pub fn walk(
     mut f: impl FnMut(i64, Option<&Stored>, Option<&str>),
 ) -> super::LogResult<u64> {
     let sql = format!(
-        "SELECT id, {COLUMNS}, hash FROM device_log WHERE device_id = $1 AND id > $2 \
-         ORDER BY id LIMIT $3"
+        "SELECT id, {COLUMNS}, {} FROM device_log WHERE device_id = $1 AND id > $2 \
+         ORDER BY id LIMIT $3",
+        hex_column(db)
     );
     let (mut after, mut n) = (i64::MIN, 0);
     loop {
@@ -321,26 +424,38 @@ mod tests {
     fn a_batch_links_each_devices_rows_after_its_head() {
         let mut heads = Heads::default();
         let e = |d, seq| NewEntry::sample(d, 1, seq, seq * 100, [Some(seq as u32); SLOTS]);
+        let content = |e: &NewEntry| Stored::of(e, 9).content();
         let batch = [e(1, 1), e(2, 1), e(1, 2)];
         assert_eq!(heads.unknown(&batch), vec![1, 2]);
-        heads.learn(1, Some("f".repeat(64)));
+        heads.learn(1, Some(vec![0xff; 32]));
         heads.learn(2, None);
         let (hashes, moved) = heads.link_batch(&batch, 9);
-        let first = link(Some(&"f".repeat(64)), &Stored::of(&batch[0], 9).content());
+        let hashes: Vec<String> = hashes
+            .into_iter()
+            .map(|h| hex(&h.expect("chained")))
+            .collect();
+        let first = link(Some(&"f".repeat(64)), &content(&batch[0]));
         assert_eq!(hashes[0], first);
-        assert_eq!(hashes[1], link(None, &Stored::of(&batch[1], 9).content()));
-        assert_eq!(
-            hashes[2],
-            link(Some(&first), &Stored::of(&batch[2], 9).content())
-        );
+        assert_eq!(hashes[1], link(None, &content(&batch[1])));
+        assert_eq!(hashes[2], link(Some(&first), &content(&batch[2])));
+        // Nothing is kept until the batch is stored.
+        let (again, _) = heads.link_batch(&batch[..1], 9);
+        assert_eq!(again[0].map(|h| hex(&h)), Some(first.clone()));
         heads.keep(moved);
         assert!(heads.unknown(&batch).is_empty());
         let (next, _) = heads.link_batch(&[e(1, 3)], 9);
         assert_eq!(
-            next[0],
-            link(Some(&hashes[2]), &Stored::of(&e(1, 3), 9).content())
+            next[0].map(|h| hex(&h)),
+            Some(link(Some(&hashes[2]), &content(&e(1, 3))))
         );
         heads.forget([1]);
         assert_eq!(heads.unknown(&batch), vec![1]);
+        // A stored hash that is not one starts the chain again.
+        heads.learn(1, Some(b"not a hash".to_vec()));
+        let (fresh, _) = heads.link_batch(&batch[..1], 9);
+        assert_eq!(
+            fresh[0].map(|h| hex(&h)),
+            Some(link(None, &content(&batch[0])))
+        );
     }
 }

@@ -120,6 +120,11 @@ pub(super) fn seq_value(seq: Option<u64>) -> Option<i64> {
 }
 
 impl LogDb {
+    /// Whether this is the log on PostgreSQL.
+    pub(super) fn is_postgres(&self) -> bool {
+        matches!(self.conn, Conn::Postgres(_))
+    }
+
     /// Runs one statement (with `$1` placeholders); answers how many rows it changed.
     pub fn execute(&self, sql: &str, params: &[Value]) -> LogResult<u64> {
         match &self.conn {
@@ -200,15 +205,10 @@ impl LogDb {
             return self.store(entries, &vec![None; entries.len()], warnings, now);
         }
         for device_id in self.heads.unknown(entries) {
-            let head = self
-                .row(chain::HEAD, &[device_id.into()])?
-                .map(|r| r.opt_text(0))
-                .transpose()?
-                .flatten();
+            let head = chain::head(self, device_id)?;
             self.heads.learn(device_id, head);
         }
         let (hashes, heads) = self.heads.link_batch(entries, now);
-        let hashes: Vec<Option<String>> = hashes.into_iter().map(Some).collect();
         let stored = self.store(entries, &hashes, warnings, now);
         match &stored {
             Ok(_) => self.heads.keep(heads),
@@ -222,7 +222,7 @@ impl LogDb {
     fn store(
         &mut self,
         entries: &[NewEntry],
-        hashes: &[Option<String>],
+        hashes: &[Option<chain::Hash>],
         warnings: &[NewWarning],
         now: i64,
     ) -> LogResult<Vec<i64>> {

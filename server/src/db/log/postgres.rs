@@ -95,7 +95,7 @@ const INSERT_BATCH: &str = "WITH warned AS (INSERT INTO device_warnings (device_
      SELECT u.d, u.b, u.s, u.t, u.k, u.key, u.c0, u.c1, u.c2, u.c3, u.c4, u.c5, u.c6, u.c7, u.n, u.g, $16, u.h \
      FROM UNNEST($1::int8[], $2::int8[], $3::int8[], $4::int8[], $5::int8[], $6::text[], \
      $7::int8[], $8::int8[], $9::int8[], $10::int8[], $11::int8[], $12::int8[], $13::int8[], \
-     $14::int8[], $15::text[], $20::text[], $21::text[]) WITH ORDINALITY \
+     $14::int8[], $15::text[], $20::text[], $21::bytea[]) WITH ORDINALITY \
      AS u(d, b, s, t, k, key, c0, c1, c2, c3, c4, c5, c6, c7, n, g, h, o) ORDER BY u.o RETURNING id";
 
 impl LogDb {
@@ -140,7 +140,7 @@ impl LogDb {
 pub(super) async fn append_chunked(
     conn: &mut sqlx::PgConnection,
     builders: &mut Builders,
-    (entries, hashes): (&[NewEntry], &[Option<String>]),
+    (entries, hashes): (&[NewEntry], &[Option<super::chain::Hash>]),
     warnings: &[NewWarning],
     now: i64,
 ) -> LogResult<Vec<i64>> {
@@ -244,7 +244,7 @@ pub(super) async fn chunk_page_postgres(
 /// ([`INSERT_BATCH`]). The rows are bound as [`Stored`] has them, as SQLite stores them.
 async fn append_postgres(
     conn: &mut sqlx::PgConnection,
-    (entries, hashes): (&[NewEntry], &[Option<String>]),
+    (entries, hashes): (&[NewEntry], &[Option<super::chain::Hash>]),
     warnings: &[NewWarning],
     now: i64,
 ) -> LogResult<Vec<i64>> {
@@ -281,7 +281,12 @@ async fn append_postgres(
                 .collect::<Vec<_>>(),
         )
         .bind(text(&|r| r.controller.clone()))
-        .bind(hashes)
+        .bind(
+            hashes
+                .iter()
+                .map(|h| h.map(|h| h.to_vec()))
+                .collect::<Vec<_>>(),
+        )
         .fetch_all(&mut *conn)
         .await?;
     // One statement draws its ids from the sequence in the order it inserts, which is the

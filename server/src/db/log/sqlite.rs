@@ -154,7 +154,7 @@ pub(super) fn append_sqlite(
     conn: &mut Connection,
     sample_inserts: &[String],
     builders: &mut Builders,
-    (entries, hashes): (&[NewEntry], &[Option<String>]),
+    (entries, hashes): (&[NewEntry], &[Option<super::chain::Hash>]),
     warnings: &[NewWarning],
     now: i64,
 ) -> rusqlite::Result<Vec<i64>> {
@@ -194,13 +194,13 @@ pub(super) fn append_sqlite(
                 }
                 insert.raw_bind_parameter(6 + slots, &e.controller)?;
                 insert.raw_bind_parameter(7 + slots, now)?;
-                insert.raw_bind_parameter(8 + slots, hash)?;
+                insert.raw_bind_parameter(8 + slots, hash.as_ref().map(|h| &h[..]))?;
             } else {
                 insert.raw_bind_parameter(6, e.key.map(Key::as_str))?;
                 insert.raw_bind_parameter(7, &e.note)?;
                 insert.raw_bind_parameter(8, &e.controller)?;
                 insert.raw_bind_parameter(9, now)?;
-                insert.raw_bind_parameter(10, hash)?;
+                insert.raw_bind_parameter(10, hash.as_ref().map(|h| &h[..]))?;
             }
             insert.raw_execute()?;
             ids.push(tx.last_insert_rowid());

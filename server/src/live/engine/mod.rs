@@ -274,7 +274,9 @@ impl Engine {
     ) -> anyhow::Result<Engine> {
         let mut db = config.db.log_writer()?;
         if !config.chained {
-            tracing::warn!("the log is stored without its chain, for a benchmark: wheelgrid verify reports each row so stored");
+            tracing::warn!(
+                "the log is stored without its chain, for a benchmark: wheelgrid verify reports each row so stored"
+            );
             db.set_chained(false);
         }
         let mut engine = Engine {
