@@ -127,6 +127,27 @@ pub async fn run(repeats: usize) -> anyhow::Result<()> {
         done["stays"],
         done["area_ha"].as_f64().unwrap_or(0.0),
     );
+    // The record is sealed after the finish has answered, as office work; the pages are
+    // timed once it is, and the seal's time is its own figure.
+    let sealing = Instant::now();
+    loop {
+        let view = api
+            .call(Method::GET, &format!("/api/v1/jobs/{job}"), Value::Null)
+            .await?;
+        if view["seal"]["current"] == true {
+            println!(
+                "pages: the finished job's record sealed ({} stays and a close, each hashed) {:.1} s after the finish answered",
+                done["stays"],
+                sealing.elapsed().as_secs_f64()
+            );
+            break;
+        }
+        anyhow::ensure!(
+            sealing.elapsed().as_secs() < 600,
+            "the record was not sealed in 10 minutes"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(200)).await;
+    }
 
     // What each page asks the server for, timed over HTTP (the first time, then the best
     // of `repeats`), and its size.

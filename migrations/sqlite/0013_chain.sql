@@ -10,7 +10,8 @@ ALTER TABLE device_log ADD COLUMN hash BLOB;
 -- A finished job's record, sealed: its stays in the record's order, then a `close` entry
 -- that names the job's setup, its prescription and its log, one version after another
 -- (finishing seals version 1; each recompute seals the next). Entries are only ever
--- added: no route deletes or changes one.
+-- added: no route deletes or changes one. (On SQLite the rows live in their key's tree,
+-- without a rowid: a 400 ha job seals a million of them.)
 CREATE TABLE job_seals (
     job_id BIGINT NOT NULL REFERENCES jobs (id),
     entry BIGINT NOT NULL,
@@ -33,4 +34,4 @@ CREATE TABLE job_seals (
     summary TEXT,
     hash TEXT NOT NULL,
     PRIMARY KEY (job_id, entry)
-);
+) WITHOUT ROWID;

@@ -474,6 +474,18 @@ impl Db {
         }
     }
 
+    /// A connection of its own for office work that writes in bulk, as sealing a job's
+    /// record does: on SQLite a writer like the log writer's (prepared statements, short
+    /// transactions), on PostgreSQL the pool.
+    pub fn bulk_writer(&self) -> log::LogResult<log::LogDb> {
+        match &self.backend {
+            Backend::Sqlite { file, .. } => Ok(log::LogDb::writer(file)?),
+            Backend::Postgres { pool, runtime, .. } => {
+                Ok(log::LogDb::postgres(pool.clone(), runtime.clone(), None))
+            }
+        }
+    }
+
     /// A connection for reading the log, optionally with a time budget
     /// ([`log::LogDb::reader_for`]).
     pub fn log_reader(&self, budget: Option<Duration>) -> log::LogResult<log::LogDb> {

@@ -4,6 +4,7 @@
 //! only added; nothing here changes or deletes one.
 
 use super::Pool;
+use super::log::{LogDb, LogResult, Value};
 use sqlx::Row as _;
 
 /// What an entry is.
@@ -122,58 +123,73 @@ const WIDTH: usize = 20;
 /// How many entries one statement inserts.
 const PER_STATEMENT: usize = 100;
 
-/// Stores `entries` (all of one job, following its last) in one transaction. Answers
-/// `false`, storing none, when another writer stored one of their places first (another
-/// server sealing the same job).
-pub async fn append(pool: &Pool, entries: &[SealEntry]) -> sqlx::Result<bool> {
-    let mut tx = pool.begin().await?;
-    for part in entries.chunks(PER_STATEMENT) {
-        let rows: Vec<String> = (0..part.len())
-            .map(|i| {
-                let marks: Vec<String> =
-                    (1..=WIDTH).map(|j| format!("${}", i * WIDTH + j)).collect();
-                format!("({})", marks.join(", "))
-            })
-            .collect();
-        let sql = format!(
-            "INSERT INTO job_seals ({COLUMNS}) VALUES {} ON CONFLICT DO NOTHING",
-            rows.join(", ")
-        );
-        // Parsed each time: sqlx's Any driver types a NULL double as a float4, which a
-        // statement kept prepared on PostgreSQL refuses for the next, non-NULL one.
-        let mut query = sqlx::query(&sql).persistent(false);
-        for e in part {
-            let s = e.stay.as_ref();
-            query = query
-                .bind(e.job_id)
-                .bind(e.entry)
-                .bind(e.version)
-                .bind(e.kind.as_str())
-                .bind(s.map(|s| s.pass))
-                .bind(s.map(|s| s.m))
-                .bind(s.map(|s| s.n))
-                .bind(s.and_then(|s| s.section))
-                .bind(s.map(|s| s.from_m))
-                .bind(s.map(|s| s.to_m))
-                .bind(s.map(|s| s.area_ha))
-                .bind(s.map(|s| s.rate))
-                .bind(s.map(|s| s.amount_kg))
-                .bind(s.map(|s| s.commanded))
-                .bind(s.and_then(|s| s.measured_kg))
-                .bind(s.and_then(|s| s.measured_rate))
-                .bind(s.and_then(|s| s.placed_from_m))
-                .bind(s.and_then(|s| s.placed_to_m))
-                .bind(e.summary.clone())
-                .bind(e.hash.clone());
-        }
-        let stored = query.execute(&mut *tx).await?.rows_affected();
-        if stored != part.len() as u64 {
-            tx.rollback().await?;
-            return Ok(false);
-        }
+/// The insert of `rows` entries.
+fn insert(rows: usize) -> String {
+    let rows: Vec<String> = (0..rows)
+        .map(|i| {
+            let marks: Vec<String> = (1..=WIDTH).map(|j| format!("${}", i * WIDTH + j)).collect();
+            format!("({})", marks.join(", "))
+        })
+        .collect();
+    format!(
+        "INSERT INTO job_seals ({COLUMNS}) VALUES {}",
+        rows.join(", ")
+    )
+}
+
+/// An entry's columns as bound.
+fn values(e: &SealEntry, out: &mut Vec<Value>) {
+    let s = e.stay.as_ref();
+    out.extend([
+        Value::Int(Some(e.job_id)),
+        Value::Int(Some(e.entry)),
+        Value::Int(Some(e.version)),
+        Value::Text(Some(e.kind.as_str().to_string())),
+        Value::Int(s.map(|s| s.pass)),
+        Value::Int(s.map(|s| s.m)),
+        Value::Int(s.map(|s| s.n)),
+        Value::Int(s.and_then(|s| s.section)),
+        Value::Real(s.map(|s| s.from_m)),
+        Value::Real(s.map(|s| s.to_m)),
+        Value::Real(s.map(|s| s.area_ha)),
+        Value::Real(s.map(|s| s.rate)),
+        Value::Real(s.map(|s| s.amount_kg)),
+        Value::Int(s.map(|s| s.commanded)),
+        Value::Real(s.and_then(|s| s.measured_kg)),
+        Value::Real(s.and_then(|s| s.measured_rate)),
+        Value::Real(s.and_then(|s| s.placed_from_m)),
+        Value::Real(s.and_then(|s| s.placed_to_m)),
+        Value::Text(e.summary.clone()),
+        Value::Text(Some(e.hash.clone())),
+    ]);
+}
+
+/// Stores `entries` (all of one job, following its last) in one transaction, through a
+/// connection of their own ([`super::Db::bulk_writer`]): prepared statements of a hundred
+/// rows, so a few hundred entries hold SQLite's write lock for a millisecond or two,
+/// never long enough to keep the log writer waiting. Answers `false`, storing none, when
+/// one of their places is taken (another server sealing the same job).
+pub fn append(db: &mut LogDb, entries: &[SealEntry]) -> LogResult<bool> {
+    let full = insert(PER_STATEMENT);
+    let rest = insert(entries.len() % PER_STATEMENT);
+    let statements: Vec<(&str, Vec<Value>)> = entries
+        .chunks(PER_STATEMENT)
+        .map(|part| {
+            let mut bound = Vec::with_capacity(part.len() * WIDTH);
+            part.iter().for_each(|e| values(e, &mut bound));
+            let sql = if part.len() == PER_STATEMENT {
+                &full
+            } else {
+                &rest
+            };
+            (sql.as_str(), bound)
+        })
+        .collect();
+    match db.in_transaction(&statements) {
+        Ok(()) => Ok(true),
+        Err(e) if e.is_unique_violation() => Ok(false),
+        Err(e) => Err(e),
     }
-    tx.commit().await?;
-    Ok(true)
 }
 
 /// Up to `limit` of a job's entries after entry `after`, in order.

@@ -205,6 +205,9 @@ pub(crate) async fn seal(state: &AppState, job_id: i64, occasion: Occasion) -> A
     };
     let done = job_view::finished(state, &row).await?;
     let stays = &done.stays;
+    let summary = summary(state, &row, stays).await?;
+    let text = serde_json::to_string(&summary).map_err(anyhow::Error::from)?;
+    let mut writer = Some(state.db.bulk_writer()?);
     let mut next = entry;
     let mut batch = Vec::with_capacity(PER_TRANSACTION);
     let mut push = |batch: &mut Vec<SealEntry>, kind, stay, summary| {
@@ -222,24 +225,47 @@ pub(crate) async fn seal(state: &AppState, job_id: i64, occasion: Occasion) -> A
         next += 1;
         batch.push(e);
     };
-    for s in stays.iter().skip(stored) {
+    let pending = stays.len().saturating_sub(stored);
+    for (i, s) in stays.iter().skip(stored).enumerate() {
         push(&mut batch, SealKind::Stay, Some(sealed_stay(s)), None);
-        if batch.len() == PER_TRANSACTION {
-            if !seals::append(&state.db.write, &batch).await? {
-                return Ok(Sealed::Raced);
-            }
-            batch.clear();
+        if i + 1 == pending {
+            push(&mut batch, SealKind::Close, None, Some(text.clone()));
+        }
+        let full = batch.len() >= PER_TRANSACTION || i + 1 == pending;
+        if full && !store(state, &mut writer, std::mem::take(&mut batch)).await? {
+            return Ok(Sealed::Raced);
         }
     }
-    let summary = summary(state, &row, stays).await?;
-    let text = serde_json::to_string(&summary).map_err(anyhow::Error::from)?;
-    push(&mut batch, SealKind::Close, None, Some(text));
-    let head = batch.last().map(|e| e.hash.clone()).unwrap_or_default();
-    if !seals::append(&state.db.write, &batch).await? {
-        return Ok(Sealed::Raced);
+    if pending == 0 {
+        push(&mut batch, SealKind::Close, None, Some(text));
+        if !store(state, &mut writer, std::mem::take(&mut batch)).await? {
+            return Ok(Sealed::Raced);
+        }
     }
+    let head = prev.unwrap_or_default();
     tracing::info!(job_id, version, stays = stays.len(), head = %head, "a job's record sealed");
     Ok(Sealed::Version(version, head))
+}
+
+/// Stores `batch` through `writer` on an office thread (the connection goes there and
+/// back); answers whether it was stored (`false`: another server stored its places).
+async fn store(
+    state: &AppState,
+    writer: &mut Option<crate::db::log::LogDb>,
+    batch: Vec<SealEntry>,
+) -> AppResult<bool> {
+    let Some(mut db) = writer.take() else {
+        return Err(anyhow::anyhow!("the sealing connection was lost").into());
+    };
+    let (db, stored) = state
+        .offload
+        .run(move || {
+            let stored = seals::append(&mut db, &batch);
+            (db, stored)
+        })
+        .await?;
+    *writer = Some(db);
+    Ok(stored?)
 }
 
 /// Seals `job_id` after the request that changed it, as office work of its own: a

@@ -208,6 +208,18 @@ impl LogError {
             _ => false,
         }
     }
+
+    /// Whether a statement broke a unique key: a row with its key is stored already.
+    pub fn is_unique_violation(&self) -> bool {
+        match self {
+            LogError::Sqlite(rusqlite::Error::SqliteFailure(e, _)) => {
+                e.extended_code == rusqlite::ffi::SQLITE_CONSTRAINT_PRIMARYKEY
+                    || e.extended_code == rusqlite::ffi::SQLITE_CONSTRAINT_UNIQUE
+            }
+            LogError::Postgres(sqlx::Error::Database(e)) => e.code().as_deref() == Some("23505"),
+            _ => false,
+        }
+    }
 }
 
 /// What the log's connection answers.
