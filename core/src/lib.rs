@@ -27,6 +27,7 @@ pub mod grid;
 pub mod job;
 pub mod limits;
 pub mod numeric;
+pub mod nutrients;
 pub mod odometry;
 pub mod prescription;
 // GeoJSON prescriptions live in `prescription::geojson`; their old path keeps working.
