@@ -6,6 +6,7 @@
 use crate::archive::zip_files;
 use crate::grid::LatLon;
 use crate::job::Stay;
+use crate::nutrients::Nutrients;
 use crate::taskdata::{
     Quantity, TASKDATA_PATH, ddi, device, device_element, grid as grd, line_string, partfield,
     point, polygon, product, root, task, time_log, variable, zone,
@@ -119,6 +120,32 @@ pub fn shapefile_zip(
     stays: &[(Stay, [LatLon; 4])],
     sectioned: bool,
 ) -> std::io::Result<Vec<u8>> {
+    shapefile_zip_with(name, stays, sectioned, None)
+}
+
+/// The numeric attributes of a stay's nutrients (dBase names have at most 10
+/// characters): kg and kg a hectare of N, P2O5, K2O and S.
+pub const NUTRIENT_ATTRIBUTES: [(&str, u8, u8); 8] = [
+    ("n_kg", 14, 4),
+    ("n_kg_ha", 12, 3),
+    ("p2o5_kg", 14, 4),
+    ("p2o5_kg_ha", 12, 3),
+    ("k2o_kg", 14, 4),
+    ("k2o_kg_ha", 12, 3),
+    ("s_kg", 14, 4),
+    ("s_kg_ha", 12, 3),
+];
+
+/// [`shapefile_zip`], and with `nutrients` (one a stay, in order: a job that names a
+/// product) the attributes of [`NUTRIENT_ATTRIBUTES`] last, then the character attribute
+/// `nutr_from` (`measured` or `commanded`); a stay whose nutrients are `None` has them
+/// blank.
+pub fn shapefile_zip_with(
+    name: &str,
+    stays: &[(Stay, [LatLon; 4])],
+    sectioned: bool,
+    nutrients: Option<&[Option<Nutrients>]>,
+) -> std::io::Result<Vec<u8>> {
     let (mut shp, mut shx, mut dbf) = (
         Cursor::new(Vec::new()),
         Cursor::new(Vec::new()),
@@ -149,11 +176,18 @@ pub fn shapefile_zip(
                 table = table.add_numeric_field(field, width, decimals);
             }
         }
+        if nutrients.is_some() {
+            for (field, width, decimals) in NUTRIENT_ATTRIBUTES {
+                let field = field.try_into().map_err(io_error)?;
+                table = table.add_numeric_field(field, width, decimals);
+            }
+            table = table.add_character_field("nutr_from".try_into().map_err(io_error)?, 9);
+        }
         let mut writer = shapefile::Writer::new(
             shapefile::ShapeWriter::with_shx(&mut shp, &mut shx),
             table.build_with_dest(&mut dbf),
         );
-        for (stay, corners) in stays {
+        for (i, (stay, corners)) in stays.iter().enumerate() {
             // An outer ring runs clockwise in a Shapefile, closed on its first point.
             let mut ring: Vec<Point> = corners
                 .iter()
@@ -197,6 +231,29 @@ pub fn shapefile_zip(
                 let to_value = fitting(stay.placed_to_m, width, decimals);
                 record.insert(from.to_string(), FieldValue::Numeric(from_value));
                 record.insert(to.to_string(), FieldValue::Numeric(to_value));
+            }
+            if let Some(all) = nutrients {
+                let n = all.get(i).copied().flatten();
+                let figures = n.map(|n| {
+                    [
+                        n.n_kg,
+                        n.n_kg_ha,
+                        n.p2o5_kg,
+                        n.p2o5_kg_ha,
+                        n.k2o_kg,
+                        n.k2o_kg_ha,
+                        n.s_kg,
+                        n.s_kg_ha,
+                    ]
+                });
+                for (k, (field, width, decimals)) in NUTRIENT_ATTRIBUTES.iter().enumerate() {
+                    let value = fitting(figures.map(|f| f[k]), *width, *decimals);
+                    record.insert(field.to_string(), FieldValue::Numeric(value));
+                }
+                record.insert(
+                    "nutr_from".to_string(),
+                    FieldValue::Character(n.map(|n| n.from.as_str().to_string())),
+                );
             }
             writer
                 .write_shape_and_record(&polygon, &record)

@@ -404,7 +404,10 @@ mod tests {
         t.add(0.5, 100.0, None);
         assert_eq!(t.source(), Source::Commanded);
         t.add(0.5, 100.0, Some(90.0));
-        assert_eq!((t.area_ha, t.amount, t.source()), (1.0, 190.0, Source::Measured));
+        assert_eq!(
+            (t.area_ha, t.amount, t.source()),
+            (1.0, 190.0, Source::Measured)
+        );
     }
 
     proptest! {

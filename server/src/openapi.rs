@@ -194,6 +194,12 @@ fn schemas() -> Map<String, Value> {
     generator.subschema_for::<service::jobs::ArchiveBody>();
     generator.subschema_for::<wheelgrid_core::job::Stay>();
     generator.subschema_for::<crate::service::job_view::CellRecord>();
+    generator.subschema_for::<service::products::ProductBody>();
+    generator.subschema_for::<service::products::ProductView>();
+    generator.subschema_for::<service::notes::NotesBody>();
+    generator.subschema_for::<service::notes::NotesView>();
+    generator.subschema_for::<service::records::Application>();
+    generator.subschema_for::<crate::api::records::SettingsBody>();
     let mut schemas = generator.take_definitions(true);
     // The JSON upload form is read by the prescription parser, not by serde: its shape
     // is the parser's, written out here.
@@ -234,6 +240,7 @@ const NAMED_BODIES: &[&str] = &[
     "CalibrationChange",
     "JobInput",
     "NewToken",
+    "ProductInput",
 ];
 
 /// `service::check_name` as a pattern: 1 to `MAX_NAME_CHARS` characters once the spaces

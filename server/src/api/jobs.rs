@@ -36,8 +36,12 @@ pub(crate) async fn create(
     State(state): State<AppState>,
     ApiJson(body): ApiJson<JobBody>,
 ) -> AppResult<(StatusCode, Json<JobView>)> {
+    let product_id = body.product_id;
     let op = StartJob::check(&state, body).await?;
     let id = office::run(&state, op).await?;
+    if product_id.is_some() {
+        db::products::set_for_job(&state.db.write, id, product_id).await?;
+    }
     Ok((StatusCode::CREATED, Json(view(&state, id).await?)))
 }
 
@@ -265,7 +269,12 @@ impl Feed {
                 }
             }
             let view = match job_view::running_view(&self.state, self.id) {
-                Some(view) => view,
+                Some(view) => match db::jobs::get(&self.state.db.read, self.id).await {
+                    Ok(Some(row)) => job_view::with_records(&self.state, &row, view.clone())
+                        .await
+                        .unwrap_or(view),
+                    _ => view,
+                },
                 None => {
                     let row = db::jobs::get(&self.state.db.read, self.id).await.ok()??;
                     let view = job_view::view(&self.state, &row).await.ok()?;

@@ -12,6 +12,8 @@ pub(crate) mod fields;
 pub(crate) mod implements;
 pub(crate) mod jobs;
 pub(crate) mod prescriptions;
+pub(crate) mod products;
+pub(crate) mod records;
 pub(crate) mod users;
 
 use crate::auth::{Access, Role, authorize_layer};
@@ -138,6 +140,11 @@ pub(crate) const ROUTES: &[Route] = &[
     route!(GET "/api/v1/implements/{id}/catch-tests" => implements::catch_tests, VIEW, "implements", "The implement's catch tests, oldest first, each saying whether it counts toward kg_per_pulse", None, 200, Some("CatchTest[]")),
     route!(POST "/api/v1/implements/{id}/catch-tests" => implements::add_catch_test, WORK, "implements", "Record a catch test: the meter's pulses and the product caught (kg or litres)", Some("CatchTestInput"), 201, Some("CatchTest")),
     route!(DELETE "/api/v1/implements/{id}/catch-tests/{test}" => implements::delete_catch_test, WORK, "implements", "Remove a catch test", None, 204, None),
+    route!(GET "/api/v1/products" => products::list, VIEW, "products", "List products (fertilisers) with their nutrient contents", None, 200, Some("Product[]")),
+    route!(POST "/api/v1/products" => products::create, WORK, "products", "Add a product: its N, P2O5, K2O and S in percent of mass, solid or liquid (with its density)", Some("ProductInput"), 201, Some("Product")),
+    route!(GET "/api/v1/products/{id}" => products::get, VIEW, "products", "One product", None, 200, Some("Product")),
+    route!(PUT "/api/v1/products/{id}" => products::update, WORK, "products", "Replace a product (409 for other contents once a job used it: its name may change)", Some("ProductInput"), 200, Some("Product")),
+    route!(DELETE "/api/v1/products/{id}" => products::delete, WORK, "products", "Remove a product no job used (409 naming the job otherwise)", None, 204, None),
     route!(GET "/api/v1/devices" => devices::list, VIEW, "devices", "List devices (bridges)", None, 200, Some("Device[]")),
     route!(POST "/api/v1/devices" => devices::create, ADMIN, "devices", "Register a device; the answer holds its token, shown once", Some("NewDevice"), 201, Some("Device")),
     route!(GET "/api/v1/devices/{id}" => devices::get, VIEW, "devices", "One device", None, 200, Some("Device")),
@@ -166,6 +173,11 @@ pub(crate) const ROUTES: &[Route] = &[
     route!(GET "/api/v1/jobs/{id}/rates" => jobs::rates, VIEW, "jobs", "Every cell's rate in the prescription version the job runs with, in few bytes, for drawing", None, 200, Some("RateRaster")),
     route!(GET "/api/v1/jobs/{id}/as-applied/cells" => jobs::as_applied_cells, VIEW, "jobs", "The as-applied record cell by cell in few bytes, for drawing: area worked, product applied and measured per area, where the controller held another rate", None, 200, Some("CellRecord"), query jobs::CellsQuery),
     route!(GET "/api/v1/jobs/{id}/as-applied" => jobs::as_applied, VIEW, "jobs", "Each stay in a cell while applying, or one pass's (?pass=); ?format=csv, geojson, shapefile or isoxml", None, 200, Some("Stay[]"), query jobs::FormatQuery),
+    route!(GET "/api/v1/jobs/{id}/notes" => records::notes, VIEW, "jobs", "Every version of the job's notes, newest first, with who wrote it and when", None, 200, Some("Notes[]")),
+    route!(PUT "/api/v1/jobs/{id}/notes" => records::put_notes, WORK, "jobs", "A new version of the job's notes (up to 4,000 characters), running or finished; every version is kept", Some("NotesInput"), 200, Some("Notes")),
+    route!(GET "/api/v1/records" => records::list, VIEW, "records", "The application record: each finished job (archived too) whose finish day is in from..to, with field, area, product, amount, nutrients and notes; ?format=csv or Accept: text/csv for CSV", None, 200, Some("Application[]"), query crate::service::records::RecordsQuery),
+    route!(GET "/api/v1/settings" => records::settings, VIEW, "server", "The farm's settings: its name, printed on the application record", None, 200, Some("Settings")),
+    route!(PUT "/api/v1/settings" => records::put_settings, ADMIN, "server", "Change the farm's settings", Some("Settings"), 200, Some("Settings")),
     route!(GET "/api/v1/jobs/{id}/live" => jobs::live, VIEW, "jobs", "Server-sent events: the job's state on every change and at least once a second; ends after 10 minutes", None, 200, None),
 ];
 

@@ -300,3 +300,65 @@ pub async fn measured_delays(
     .fetch_all(pool)
     .await
 }
+
+/// Which jobs a list or a record asks for: of one field, and in a span of time.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct JobFilter {
+    /// Only the jobs on this field.
+    pub field_id: Option<i64>,
+    /// Only jobs at or after this time (ms since the epoch): started, or for finished
+    /// only, finished.
+    pub from_ms: Option<i64>,
+    /// Only jobs before this time.
+    pub until_ms: Option<i64>,
+    /// Only finished jobs, by the time they finished (else every job, by when it started).
+    pub finished: bool,
+}
+
+/// The jobs `filter` asks for: every job newest first, or the finished ones by the time
+/// they finished, oldest first (archived too: archiving hides a job from lists, and a
+/// record must still show it).
+pub async fn list_where(pool: &Pool, filter: &JobFilter) -> sqlx::Result<Vec<JobRow>> {
+    let at = if filter.finished {
+        "finished_ms"
+    } else {
+        "created_ms"
+    };
+    let mut clauses = Vec::new();
+    let mut n = 0;
+    let mut next = || {
+        n += 1;
+        n
+    };
+    if filter.finished {
+        clauses.push("state = 'finished'".to_string());
+    }
+    if filter.field_id.is_some() {
+        clauses.push(format!("field_id = ${}", next()));
+    }
+    if filter.from_ms.is_some() {
+        clauses.push(format!("{at} >= ${}", next()));
+    }
+    if filter.until_ms.is_some() {
+        clauses.push(format!("{at} < ${}", next()));
+    }
+    let condition = if clauses.is_empty() {
+        String::new()
+    } else {
+        format!(" WHERE {}", clauses.join(" AND "))
+    };
+    let order = if filter.finished {
+        "finished_ms, id"
+    } else {
+        "id DESC"
+    };
+    let sql = format!("SELECT {COLUMNS} FROM jobs{condition} ORDER BY {order}");
+    let mut query = sqlx::query_as(&sql);
+    for value in [filter.field_id, filter.from_ms, filter.until_ms]
+        .into_iter()
+        .flatten()
+    {
+        query = query.bind(value);
+    }
+    query.fetch_all(pool).await
+}

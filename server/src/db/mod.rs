@@ -25,8 +25,12 @@ pub mod fleet;
 pub mod implements;
 pub mod jobs;
 pub mod log;
+pub mod notes;
 pub mod prescriptions;
+pub mod products;
+pub mod records;
 pub mod sessions;
+pub mod settings;
 pub mod sign_in;
 pub mod tokens;
 pub mod users;
@@ -589,6 +593,8 @@ pub enum Named {
     Devices,
     /// Calibration and validation setups.
     Calibrations,
+    /// Products.
+    Products,
 }
 
 /// Whether a row of `table` other than `except` is called `name`, ignoring case and
@@ -604,6 +610,7 @@ pub async fn name_taken(
         Named::Implements => ("implements", ""),
         Named::Devices => ("devices", " AND revoked_ms IS NULL"),
         Named::Calibrations => ("calibrations", ""),
+        Named::Products => ("products", ""),
     };
     let count: i64 = sqlx::query_scalar(&format!(
         "SELECT COUNT(*) FROM {table} WHERE LOWER(TRIM(name)) = LOWER(TRIM($1)) AND id <> $2{only}"

@@ -340,6 +340,8 @@ impl StartJob {
             body.calibration_id,
         )
         .await?;
+        let product =
+            crate::service::products::check_for_job(state, &mut c, body.product_id).await?;
         c.finish(())?;
         let (Some(field), Some(spec)) = (field, spec) else {
             return Err(AppError::Internal(anyhow::anyhow!("checked above")));
@@ -349,7 +351,7 @@ impl StartJob {
             None => None,
         };
         let grid = field.grid()?;
-        let (version_id, _) = crate::cache::current(state, field.id, &grid)
+        let (version_id, prescription) = crate::cache::current(state, field.id, &grid)
             .await?
             .ok_or_else(|| {
                 AppError::Conflict(format!(
@@ -357,6 +359,9 @@ impl StartJob {
                     field.id
                 ))
             })?;
+        if let Some(product) = &product {
+            crate::service::products::check_unit(product, prescription.unit())?;
+        }
         let setup = JobSetup {
             grid: *grid.spec(),
             origin: field.origin(),

@@ -9,6 +9,7 @@ use crate::service::jobs::load;
 use crate::state::AppState;
 use wheelgrid_core::grid::{FieldGrid, LocalPoint, Origin};
 use wheelgrid_core::job::Stay;
+use wheelgrid_core::nutrients::Nutrients;
 use wheelgrid_core::units::Direction;
 
 /// A format the record can be downloaded in.
@@ -98,6 +99,7 @@ pub(crate) async fn as_applied(
         Format::IsoXml => Some(crate::cache::job_prescription(state, &row, &setup).await?),
         _ => None,
     };
+    let spread = crate::service::products::spread_of(state, &row).await?;
     let field_name = field.map(|f| f.name).unwrap_or_default();
     let finished_ms = row.finished_ms.unwrap_or_else(crate::db::now_ms);
     let job_name = row.name.clone();
@@ -105,10 +107,15 @@ pub(crate) async fn as_applied(
         .offload
         .run(move || -> AppResult<Vec<u8>> {
             let sectioned = !setup.implement.sections.is_empty();
+            // With a product, each stay's nutrients, in the stays' order.
+            let nutrients: Option<Vec<Option<Nutrients>>> = spread
+                .as_ref()
+                .map(|spread| stays.iter().map(|s| spread.of_stay(s)).collect());
+            let nutrients = nutrients.as_deref();
             Ok(match (format, origin) {
-                (Format::Csv, _) => stays_csv(&stays, sectioned)?.into_bytes(),
+                (Format::Csv, _) => stays_csv(&stays, sectioned, nutrients)?.into_bytes(),
                 (Format::GeoJson, Some(origin)) => {
-                    stays_geojson(&setup, origin, &stays)?.into_bytes()
+                    stays_geojson(&setup, origin, &stays, nutrients)?.into_bytes()
                 }
                 (Format::Shapefile, Some(origin)) => {
                     let grid = setup.field_grid()?;
@@ -116,8 +123,10 @@ pub(crate) async fn as_applied(
                         .iter()
                         .map(|s| (*s, swath(&grid, &setup, s).map(|p| origin.to_lat_lon(p))))
                         .collect();
-                    wheelgrid_core::as_applied::shapefile_zip(&layer, &placed, sectioned)
-                        .map_err(anyhow::Error::from)?
+                    wheelgrid_core::as_applied::shapefile_zip_with(
+                        &layer, &placed, sectioned, nutrients,
+                    )
+                    .map_err(anyhow::Error::from)?
                 }
                 (Format::IsoXml, Some(origin)) => {
                     let grid = setup.field_grid()?;
@@ -141,12 +150,46 @@ pub(crate) async fn as_applied(
                     )
                     .map_err(anyhow::Error::from)?
                 }
-                _ => serde_json::to_vec(&*stays).map_err(anyhow::Error::from)?,
+                _ => match nutrients {
+                    Some(nutrients) => {
+                        let with: Vec<StayWithNutrients<'_>> = stays
+                            .iter()
+                            .zip(nutrients)
+                            .map(|(stay, nutrients)| StayWithNutrients {
+                                stay,
+                                nutrients: *nutrients,
+                            })
+                            .collect();
+                        serde_json::to_vec(&with).map_err(anyhow::Error::from)?
+                    }
+                    None => serde_json::to_vec(&*stays).map_err(anyhow::Error::from)?,
+                },
             })
         })
         .await?
         .map(|body| (body, name))
 }
+
+/// A stay as the JSON record gives it for a job with a product: with its nutrients.
+#[derive(serde::Serialize)]
+struct StayWithNutrients<'a> {
+    #[serde(flatten)]
+    stay: &'a Stay,
+    nutrients: Option<Nutrients>,
+}
+
+/// The CSV columns of a stay's nutrients, last, for a job with a product.
+const NUTRIENT_COLUMNS: [&str; 9] = [
+    "n_kg",
+    "n_kg_ha",
+    "p2o5_kg",
+    "p2o5_kg_ha",
+    "k2o_kg",
+    "k2o_kg_ha",
+    "s_kg",
+    "s_kg_ha",
+    "nutrients_from",
+];
 
 /// A file name from a field's name and a day: `North-12_2026-04-02_<what>`. Only ASCII
 /// letters, digits, `-` and `_` are kept (any other run of characters becomes one `-`), so
@@ -183,8 +226,14 @@ pub(crate) fn download_name(field: &str, field_id: i64, at_ms: i64, what: &str) 
 /// columns rather than columns of zeros, and the columns before keep their places. After
 /// them, when a stay was placed after the fact (a pass met an anchor after it),
 /// `placed_from_m` and `placed_to_m`, empty in a stay no anchor placed; `from_m` and
-/// `to_m` stay where the job had the stay live.
-fn stays_csv(stays: &[Stay], sectioned: bool) -> anyhow::Result<String> {
+/// `to_m` stay where the job had the stay live. Last, for a job with a product
+/// (`nutrients`, one a stay), the stay's nutrients in kg and kg/ha and where its amount
+/// came from (`measured` or `commanded`).
+fn stays_csv(
+    stays: &[Stay],
+    sectioned: bool,
+    nutrients: Option<&[Option<Nutrients>]>,
+) -> anyhow::Result<String> {
     let mut out = csv::Writer::from_writer(Vec::new());
     let mut header = vec![
         "pass",
@@ -208,8 +257,11 @@ fn stays_csv(stays: &[Stay], sectioned: bool) -> anyhow::Result<String> {
     if placed {
         header.extend(["placed_from_m", "placed_to_m"]);
     }
+    if nutrients.is_some() {
+        header.extend(NUTRIENT_COLUMNS);
+    }
     out.write_record(&header)?;
-    for s in stays {
+    for (i, s) in stays.iter().enumerate() {
         let mut record = vec![
             s.pass.to_string(),
             s.m.to_string(),
@@ -232,16 +284,42 @@ fn stays_csv(stays: &[Stay], sectioned: bool) -> anyhow::Result<String> {
             record.push(s.placed_from_m.map_or(String::new(), |m| format!("{m:.3}")));
             record.push(s.placed_to_m.map_or(String::new(), |m| format!("{m:.3}")));
         }
+        if let Some(all) = nutrients {
+            match all.get(i).copied().flatten() {
+                Some(n) => {
+                    for (value, decimals) in [
+                        (n.n_kg, 4),
+                        (n.n_kg_ha, 3),
+                        (n.p2o5_kg, 4),
+                        (n.p2o5_kg_ha, 3),
+                        (n.k2o_kg, 4),
+                        (n.k2o_kg_ha, 3),
+                        (n.s_kg, 4),
+                        (n.s_kg_ha, 3),
+                    ] {
+                        record.push(format!("{value:.decimals$}"));
+                    }
+                    record.push(n.from.as_str().to_string());
+                }
+                None => record.extend(std::iter::repeat_n(String::new(), NUTRIENT_COLUMNS.len())),
+            }
+        }
         out.write_record(&record)?;
     }
     Ok(String::from_utf8(out.into_inner()?)?)
 }
 
-fn stays_geojson(setup: &JobSetup, origin: Origin, stays: &[Stay]) -> AppResult<String> {
+fn stays_geojson(
+    setup: &JobSetup,
+    origin: Origin,
+    stays: &[Stay],
+    nutrients: Option<&[Option<Nutrients>]>,
+) -> AppResult<String> {
     let grid = setup.field_grid()?;
     let features = stays
         .iter()
-        .map(|s| {
+        .enumerate()
+        .map(|(i, s)| {
             let mut ring: Vec<Vec<f64>> = swath(&grid, setup, s)
                 .iter()
                 .map(|p| {
@@ -250,10 +328,17 @@ fn stays_geojson(setup: &JobSetup, origin: Origin, stays: &[Stay]) -> AppResult<
                 })
                 .collect();
             ring.push(ring[0].clone());
-            let properties = match serde_json::to_value(s) {
+            let mut properties = match serde_json::to_value(s) {
                 Ok(serde_json::Value::Object(map)) => Some(map),
                 _ => None,
             };
+            if let (Some(map), Some(all)) = (properties.as_mut(), nutrients) {
+                let n = all.get(i).copied().flatten();
+                map.insert(
+                    "nutrients".into(),
+                    serde_json::to_value(n).unwrap_or_default(),
+                );
+            }
             geojson::Feature {
                 geometry: Some(geojson::Geometry::new(geojson::Value::Polygon(vec![ring]))),
                 properties,
@@ -350,6 +435,7 @@ mod tests {
         let measured = stays_csv(
             &[stay(1, (Some(2.0304), Some(141.0))), stay(2, (None, None))],
             false,
+            None,
         )
         .expect("csv");
         let lines: Vec<&str> = measured.lines().collect();
@@ -361,7 +447,7 @@ mod tests {
                 "0,2,1,0.000,40.000,0.014400,150,2.1600,true,,",
             ]
         );
-        let unmetered = stays_csv(&[stay(1, (None, None))], false).expect("csv");
+        let unmetered = stays_csv(&[stay(1, (None, None))], false, None).expect("csv");
         assert_eq!(
             unmetered.lines().next(),
             Some("pass,m,n,from_m,to_m,area_ha,rate,amount_kg,commanded")
@@ -372,7 +458,7 @@ mod tests {
     fn the_csv_ends_with_the_placed_extents_only_when_a_stay_was_placed() {
         let mut placed = stay(1, (Some(2.0304), Some(141.0)));
         (placed.placed_from_m, placed.placed_to_m) = (Some(0.5), Some(41.25));
-        let csv = stays_csv(&[placed, stay(2, (None, None))], false).expect("csv");
+        let csv = stays_csv(&[placed, stay(2, (None, None))], false, None).expect("csv");
         let lines: Vec<&str> = csv.lines().collect();
         assert_eq!(
             lines,

@@ -85,6 +85,16 @@ pub(crate) struct JobView {
     /// In the answer to a key press: what became of it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub press: Option<Press>,
+    /// The product the job spreads (`null`: it names none).
+    pub product_id: Option<i64>,
+    /// That product's name and contents.
+    pub product: Option<crate::service::products::JobProduct>,
+    /// The nutrients applied so far, in all and per hectare worked: from what the meter
+    /// measured when the job measures, else from what was commanded (`null` without a
+    /// product).
+    pub nutrients: Option<wheelgrid_core::nutrients::Nutrients>,
+    /// The latest version of the job's notes: text, who, when (`null`: none written).
+    pub notes: Option<crate::service::notes::NotesView>,
 }
 
 /// A warning in a job's view: the core's, one per code, or the server's own.
@@ -164,6 +174,10 @@ impl JobView {
             seq,
             at_ms: crate::db::now_ms(),
             press: None,
+            product_id: None,
+            product: None,
+            nutrients: None,
+            notes: None,
         }
     }
 }
@@ -208,8 +222,37 @@ pub(crate) async fn finished(state: &AppState, row: &JobRow) -> AppResult<Arc<Fi
     Ok(done)
 }
 
-/// Any job's view.
+/// Any job's view, with its product, nutrients and notes.
 pub(crate) async fn view(state: &AppState, row: &JobRow) -> AppResult<JobView> {
+    let view = bare_view(state, row).await?;
+    with_records(state, row, view).await
+}
+
+/// A job's view with what the database adds to its state: the product it spreads, the
+/// nutrients applied (a finished job's from its record's totals, a running job's from
+/// its live totals) and the latest notes.
+pub(crate) async fn with_records(
+    state: &AppState,
+    row: &JobRow,
+    mut view: JobView,
+) -> AppResult<JobView> {
+    use crate::service::products;
+    if let Some(spread) = products::spread_of(state, row).await? {
+        let totals = if view.job.state == JobStatus::Finished {
+            products::totals(state, row).await?
+        } else {
+            products::totals_of_state(&view.work)
+        };
+        view.product_id = Some(spread.product.id);
+        view.nutrients = spread.of_totals(&totals);
+        view.product = Some(products::JobProduct::from(&spread.product));
+    }
+    view.notes = crate::service::notes::latest(state, row.id).await?;
+    Ok(view)
+}
+
+/// Any job's view, as its state alone gives it.
+async fn bare_view(state: &AppState, row: &JobRow) -> AppResult<JobView> {
     if row.state == JobStatus::Running {
         if let Some(view) = running_view(state, row.id) {
             return Ok(view);

@@ -40,6 +40,10 @@ pub(crate) struct JobBody {
     /// The first pass's direction, `forward` when not given.
     #[serde(default)]
     pub start_direction: Option<Direction>,
+    /// The product it spreads (optional), whose contents give the record's nutrients. A
+    /// prescription per volume needs a liquid product with its density.
+    #[serde(default)]
+    pub product_id: Option<i64>,
 }
 
 /// A key pressed from the office or a cab page.

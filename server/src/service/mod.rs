@@ -10,7 +10,10 @@ pub(crate) mod fields;
 pub(crate) mod job_view;
 pub(crate) mod jobs;
 pub(crate) mod metering;
+pub(crate) mod notes;
 pub(crate) mod prescriptions;
+pub(crate) mod products;
+pub(crate) mod records;
 pub(crate) mod users;
 
 use crate::db::{self, Named};
@@ -48,6 +51,7 @@ pub(crate) async fn check_unique_name(
             Named::Implements => "implement",
             Named::Devices => "device",
             Named::Calibrations => "calibration setup",
+            Named::Products => "product",
         };
         c.conflict(
             "name",
