@@ -40,3 +40,17 @@ CREATE TABLE settings (
     value TEXT NOT NULL,
     updated_ms BIGINT NOT NULL
 );
+
+-- What a finished job's record adds up to (the area worked, the product: measured where
+-- a stay was), kept once added up so that the application record of a year does not
+-- replay every job's log on every request. `revision` is the job's (its setup, its
+-- prescription version, the rate ceiling): a recompute makes the row stale, and it is
+-- added up again. A cache: the record itself is the log's.
+CREATE TABLE job_totals (
+    job_id BIGINT PRIMARY KEY REFERENCES jobs (id),
+    revision TEXT NOT NULL,
+    area_ha DOUBLE PRECISION NOT NULL,
+    amount DOUBLE PRECISION NOT NULL,
+    measured BIGINT NOT NULL CHECK (measured IN (0, 1)),
+    computed_ms BIGINT NOT NULL
+);
