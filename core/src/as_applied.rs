@@ -233,27 +233,7 @@ pub fn shapefile_zip_with(
                 record.insert(to.to_string(), FieldValue::Numeric(to_value));
             }
             if let Some(all) = nutrients {
-                let n = all.get(i).copied().flatten();
-                let figures = n.map(|n| {
-                    [
-                        n.n_kg,
-                        n.n_kg_ha,
-                        n.p2o5_kg,
-                        n.p2o5_kg_ha,
-                        n.k2o_kg,
-                        n.k2o_kg_ha,
-                        n.s_kg,
-                        n.s_kg_ha,
-                    ]
-                });
-                for (k, (field, width, decimals)) in NUTRIENT_ATTRIBUTES.iter().enumerate() {
-                    let value = fitting(figures.map(|f| f[k]), *width, *decimals);
-                    record.insert(field.to_string(), FieldValue::Numeric(value));
-                }
-                record.insert(
-                    "nutr_from".to_string(),
-                    FieldValue::Character(n.map(|n| n.from.as_str().to_string())),
-                );
+                put_nutrients(&mut record, all.get(i).copied().flatten());
             }
             writer
                 .write_shape_and_record(&polygon, &record)
@@ -266,6 +246,31 @@ pub fn shapefile_zip_with(
         (format!("{name}.dbf"), dbf.into_inner()),
         (format!("{name}.prj"), WGS84_PRJ.as_bytes().to_vec()),
     ])
+}
+
+/// A stay's nutrients as the attributes of [`NUTRIENT_ATTRIBUTES`] and `nutr_from`,
+/// blank where it has none.
+fn put_nutrients(record: &mut dbase::Record, n: Option<Nutrients>) {
+    let figures = n.map(|n| {
+        [
+            n.n_kg,
+            n.n_kg_ha,
+            n.p2o5_kg,
+            n.p2o5_kg_ha,
+            n.k2o_kg,
+            n.k2o_kg_ha,
+            n.s_kg,
+            n.s_kg_ha,
+        ]
+    });
+    for (k, (field, width, decimals)) in NUTRIENT_ATTRIBUTES.iter().enumerate() {
+        let value = fitting(figures.map(|f| f[k]), *width, *decimals);
+        record.insert(field.to_string(), FieldValue::Numeric(value));
+    }
+    record.insert(
+        "nutr_from".to_string(),
+        FieldValue::Character(n.map(|n| n.from.as_str().to_string())),
+    );
 }
 
 /// A finished job as ISO 11783-10 TaskData wants it.

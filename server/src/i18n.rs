@@ -241,6 +241,7 @@ const SCRIPT_MESSAGES: &[[&str; 3]] = script_catalogues!(
     "js-job.ftl",
     "js-map.ftl",
     "js-warnings.ftl",
+    "js-notes.ftl",
 );
 
 /// `/static/i18n/<language>.js`: the scripts' catalogue, English then the language's own

@@ -12,6 +12,7 @@
 mod assets;
 mod help;
 mod implement;
+mod records;
 mod report;
 mod slip;
 mod views;
@@ -261,6 +262,9 @@ pub(crate) fn router(state: &AppState) -> Router<AppState> {
         .route("/fields/{id}", get(field_page))
         .route("/fields/{id}/edit", get(field_edit))
         .route("/implements", get(implements_page))
+        .route("/products", get(records::products_page))
+        .route("/products/{id}", get(records::product_page))
+        .route("/records", get(records::records_page))
         .route("/implements/{id}", get(implement::implement_page))
         .route("/devices", get(devices_page))
         .route("/users", get(users_page))
@@ -756,8 +760,9 @@ async fn capacity_svg(
     )))
 }
 
-async fn jobs_page(Page { state, me }: Page) -> PageResult {
-    let jobs = job_rows(&state, false).await?;
+async fn jobs_page(Page { state, me }: Page, Query(q): Query<records::JobsQuery>) -> PageResult {
+    let (jobs, filter) = records::filtered_jobs(&state, &q).await?;
+    let products = records::product_choices(&state).await?;
     let fields = db::fields::list(&state.db.read).await?;
     let implements = db::implements::list(&state.db.read).await?;
     let devices = device_rows(&state).await?;
@@ -771,6 +776,8 @@ async fn jobs_page(Page { state, me }: Page) -> PageResult {
         implements: implements.iter().map(ImplementItem::of).collect(),
         devices,
         calibrations: calibrations.into_iter().map(CalibrationItem::of).collect(),
+        products,
+        filter,
         data,
     })
 }
@@ -947,6 +954,9 @@ async fn report_page(Page { state, me }: Page, Path(id): Path<i64>) -> PageResul
                 slip,
                 calibrations,
                 recompute,
+                product: view.product.as_ref().map(records::product_words),
+                nutrients: view.nutrients.as_ref().map(records::NutrientsView::of),
+                notes: view.notes.as_ref().map(records::NotesLine::of),
                 data: job_data_text(&data),
             })
         })

@@ -764,6 +764,10 @@ pub(super) struct JobsPage {
     pub implements: Vec<ImplementItem>,
     pub devices: Vec<DeviceItem>,
     pub calibrations: Vec<CalibrationItem>,
+    /// The products a new job may name.
+    pub products: Vec<super::records::ProductItem>,
+    /// The list's filter, as the form shows it.
+    pub filter: super::records::JobsFilter,
     /// For the form's script: each field's row length and cell length, and the row length
     /// each calibration supports on each field.
     pub data: String,
@@ -802,6 +806,12 @@ pub(super) struct ReportPage {
     pub calibrations: Vec<CalibrationItem>,
     /// The recompute form's starting point: the correction the job runs with.
     pub recompute: RecomputeStart,
+    /// The product the job spread, with its contents, in words.
+    pub product: Option<String>,
+    /// The nutrients it applied (with a product).
+    pub nutrients: Option<super::records::NutrientsView>,
+    /// The latest version of its notes.
+    pub notes: Option<super::records::NotesLine>,
     pub data: String,
 }
 
