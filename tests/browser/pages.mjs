@@ -886,6 +886,29 @@ await step("a cab page signed out elsewhere stops and says to sign in again", as
   await cab.locator("#feed", { hasText: /^Live$/ }).waitFor();
 });
 
+await step("the cab page's Note key opens a big box over the keys and saves the note in one press", async () => {
+  const keysAt = await cab.locator("#next-key").boundingBox();
+  const open = cab.getByRole("button", { name: "Note" });
+  const key = await open.boundingBox();
+  assert.ok(key.height >= 44, `the Note key is ${key.height} px high, too small for a glove`);
+  await open.click();
+  const box = cab.getByRole("dialog", { name: "Notes on the job" }).locator("textarea");
+  await box.waitFor();
+  const size = await box.boundingBox();
+  assert.ok(size.height >= 120 && size.width >= 300, `the note box is ${size.width} x ${size.height} px`);
+  await box.fill("Dry, 12 °C, wind W\nDriver: Hans");
+  const save = cab.getByRole("button", { name: "Save note" });
+  assert.ok((await save.boundingBox()).height >= 50, "Save is a big key");
+  await save.click();
+  await cab.getByText(/^Saved \(by /).waitFor();
+  await cabShot("note");
+  await cab.getByRole("dialog").waitFor({ state: "hidden" });
+  assert.deepEqual(await cab.locator("#next-key").boundingBox(), keysAt, "the keys did not move");
+  const notes = await cab.evaluate(async (id) => (await fetch(`/api/v1/jobs/${id}/notes`)).json(), CAB_JOB);
+  assert.equal(notes[0].text, "Dry, 12 °C, wind W\nDriver: Hans");
+  assert.equal(notes[0].user_name, DRIVER);
+});
+
 await step("a job is finished from its live map, and then the cab keys are disabled while its figures stand as its last", async () => {
   await page.goto(`${BASE}/jobs/${CAB_JOB}`);
   page.once("dialog", (dialog) => dialog.accept());
@@ -932,6 +955,85 @@ await step("the as-applied report shows totals and downloads", async () => {
   await page.locator("#feed", { hasText: "The job is finished" }).waitFor();
   await page.waitForFunction(() => Number(document.getElementById("live-map").dataset.worked) > 0);
   assert.ok(await workedPixels(page.locator("#live-map")) > 0, "a finished job's map shows its worked area");
+});
+
+await step("products are listed, added, edited and deleted on their page, and offered to a new job", async () => {
+  await page.goto(`${BASE}/`);
+  await page.locator("nav").getByRole("link", { name: "Products" }).click();
+  await page.waitForURL(`${BASE}/products`);
+  const add = async (name, n, s) => {
+    await page.getByLabel("Name", { exact: true }).fill(name);
+    await page.getByLabel(/^Nitrogen/).fill(n);
+    await page.getByLabel(/^Sulphur/).fill(s);
+    await page.getByRole("button", { name: "Add product" }).click();
+    await page.locator("tbody tr", { hasText: name }).waitFor();
+  };
+  await add("CAN 27", "27", "4");
+  // A sum over 100 % is refused under its box, nothing stored.
+  await page.getByLabel("Name", { exact: true }).fill("Too rich");
+  await page.getByLabel(/^Nitrogen/).fill("80");
+  await page.getByLabel(/^Phosphate/).fill("40");
+  await page.getByRole("button", { name: "Add product" }).click();
+  await page.locator(".field-error", { hasText: "add up to 120 %" }).waitFor();
+  await page.goto(`${BASE}/products`);
+  await add("Spare", "10", "0");
+  assert.match(await page.locator("tbody tr", { hasText: "CAN 27" }).textContent(), /27 N · 0 P₂O₅ · 0 K₂O · 4 S/);
+  await page.locator("tbody tr", { hasText: "CAN 27" }).getByRole("link", { name: "CAN 27" }).click();
+  await page.getByLabel("Name", { exact: true }).fill("CAN 27 (KAS)");
+  await page.getByRole("button", { name: "Save product" }).click();
+  await page.waitForURL(`${BASE}/products`);
+  await page.locator("tbody tr", { hasText: "CAN 27 (KAS)" }).waitFor();
+  page.once("dialog", (dialog) => dialog.accept());
+  await page.locator("tbody tr", { hasText: "Spare" }).getByRole("button", { name: "Delete" }).click();
+  await page.waitForFunction(() => ![...document.querySelectorAll("tbody tr")].some((r) => r.textContent.includes("Spare")));
+  await page.goto(`${BASE}/jobs`);
+  const options = await page.getByLabel("Product", { exact: true }).locator("option").allTextContents();
+  assert.ok(options.some((o) => o.startsWith("CAN 27 (KAS)")), `the job form offers the product: ${options}`);
+  mkdirSync(`${SHOTS}/pages`, { recursive: true });
+  await page.goto(`${BASE}/products`);
+  await page.screenshot({ path: `${SHOTS}/pages/products.png`, fullPage: true });
+});
+
+await step("the jobs list filters by field and day", async () => {
+  await page.goto(`${BASE}/jobs`);
+  const all = await page.locator("table").first().locator("tbody tr").count();
+  await page.locator("#jobs-filter").getByLabel("Field").selectOption({ label: "Cab field" });
+  await page.locator("#jobs-filter").getByRole("button", { name: "Filter" }).click();
+  await page.waitForURL(/field_id=/);
+  const rows = page.locator("table").first().locator("tbody tr");
+  assert.ok(await rows.count() < all, "fewer jobs on one field");
+  for (const row of await rows.all()) assert.match(await row.textContent(), /Cab field/);
+  await page.goto(`${BASE}/jobs?from=2000-01-01&to=2000-12-31`);
+  assert.equal(await page.locator("table").first().locator("tbody tr").count(), 0, "no job started in 2000");
+});
+
+await step("the application record prints on A4 upright: the farm's name on top, one application a block, no navigation", async () => {
+  await admin.goto(`${BASE}/records`);
+  await admin.getByLabel("Farm name").fill("Hof Sonnenfeld");
+  await admin.getByRole("button", { name: "Save the name" }).click();
+  await admin.locator("#farm-name", { hasText: "Hof Sonnenfeld" }).waitFor();
+  const print = await browser.newPage({ viewport: { width: 794, height: 1123 } });
+  print.on("pageerror", (e) => problems.push(`print page error: ${e.message}`));
+  await print.goto(`${BASE}/login`);
+  await print.getByLabel("Username").fill(USER);
+  await print.getByLabel("Password").fill(NEW_PASS);
+  await print.getByRole("button", { name: "Sign in" }).click();
+  await print.waitForURL(`${BASE}/`);
+  await print.goto(`${BASE}/records`);
+  assert.ok(await print.locator("article.application").count() >= 1, "the finished jobs are listed");
+  assert.equal(await print.locator("#farm-name").textContent(), "Hof Sonnenfeld");
+  await print.emulateMedia({ media: "print" });
+  assert.equal(await print.locator("header.top nav").isVisible(), false, "no navigation on paper");
+  assert.equal(await print.locator("form").first().isVisible(), false, "no forms on paper");
+  assert.equal(await print.locator("#farm-name").isVisible(), true);
+  const width = await print.evaluate(() => document.documentElement.scrollWidth);
+  assert.ok(width <= 794, `the record is ${width} px wide, more than A4 upright at 96 dpi`);
+  const avoid = await print.evaluate(() => getComputedStyle(document.querySelector("article.application")).breakInside);
+  assert.equal(avoid, "avoid");
+  mkdirSync(`${SHOTS}/pages`, { recursive: true });
+  await print.screenshot({ path: `${SHOTS}/pages/records-print-a4.png`, fullPage: true });
+  await print.pdf({ path: `${SHOTS}/pages/records.pdf`, format: "A4" }).catch(() => {});
+  await print.close();
 });
 
 await step("recompute starts from the job's correction, shows what would change, and replaces the record only when asked", async () => {
@@ -1103,7 +1205,8 @@ await step("every page fits the office, a tablet and a phone without scrolling s
   const pages = [["dashboard", "/"], ["fields", "/fields"], ["field-new", "/fields/new"], ["field", field],
     ["field-edit", `${field}/edit`], ["implements", "/implements"], ["devices", "/devices"],
     ["calibrations", "/calibrations"], ["calibration", new URL(calibrationUrl).pathname], ["jobs", "/jobs"],
-    ["job", `/jobs/${LIVE_JOB}`], ["report", `/jobs/${LIVE_JOB}/report`], ["tokens", "/tokens"], ["password", "/password"]];
+    ["job", `/jobs/${LIVE_JOB}`], ["report", `/jobs/${LIVE_JOB}/report`], ["tokens", "/tokens"], ["password", "/password"],
+    ["products", "/products"], ["records", "/records"]];
   for (const [name, path] of pages) await everySize(page, name, path);
   const implement = await page.evaluate(async () => (await (await fetch("/api/v1/implements")).json())[0].id);
   await everySize(page, "implement", `/implements/${implement}`);
@@ -1136,7 +1239,7 @@ await step("the pages read in German and Chinese, as the browser asks, and switc
     ["implements", "/implements"], ["implement", `/implements/${implement}`], ["devices", "/devices"],
     ["calibrations", "/calibrations"], ["calibration", new URL(calibrationUrl).pathname], ["jobs", "/jobs"],
     ["job", `/jobs/${LIVE_JOB}`], ["cab", `/jobs/${LIVE_JOB}/cab`], ["report", `/jobs/${LIVE_JOB}/report`],
-    ["tokens", "/tokens"], ["password", "/password"]];
+    ["tokens", "/tokens"], ["password", "/password"], ["products", "/products"], ["records", "/records"]];
   const words = { "de-DE": { lang: "de", fields: "Felder", signIn: "Anmelden" }, "zh-CN": { lang: "zh", fields: "地块", signIn: "登录" } };
   mkdirSync(`${SHOTS}/languages`, { recursive: true });
   for (const [locale, w] of Object.entries(words)) {
@@ -1280,7 +1383,7 @@ await step("axe-core finds no serious or critical accessibility problem on any p
   const field = new URL(fieldUrl).pathname;
   const implement = await page.evaluate(async () => (await (await fetch("/api/v1/implements")).json())[0].id);
   const paths = ["/", "/fields", "/fields/new", field, `${field}/edit`, "/implements", `/implements/${implement}`, "/devices",
-    "/calibrations", new URL(calibrationUrl).pathname, "/jobs", `/jobs/${LIVE_JOB}`, `/jobs/${LIVE_JOB}/report`, "/tokens", "/password", "/help/https", "/nope"];
+    "/calibrations", new URL(calibrationUrl).pathname, "/jobs", `/jobs/${LIVE_JOB}`, `/jobs/${LIVE_JOB}/report`, "/tokens", "/password", "/help/https", "/nope", "/products", "/records"];
   const found = [];
   for (const path of paths) found.push(...await axeScan(page, path));
   for (const path of ["/users", "/devices"]) found.push(...await axeScan(admin, path));

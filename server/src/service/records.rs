@@ -177,16 +177,13 @@ pub(crate) async fn applications(state: &AppState, span: &Span) -> AppResult<Vec
         finished: true,
     };
     let rows = db::jobs::list_where(&state.db.read, &filter).await?;
-    let mut fields = BTreeMap::new();
+    let fields: BTreeMap<i64, String> = db::fields::list(&state.db.read)
+        .await?
+        .into_iter()
+        .map(|f| (f.id, f.name))
+        .collect();
     let mut out = Vec::with_capacity(rows.len());
     for row in &rows {
-        if !fields.contains_key(&row.field_id) {
-            let name = db::fields::get(&state.db.read, row.field_id)
-                .await?
-                .map(|f| f.name)
-                .unwrap_or_default();
-            fields.insert(row.field_id, name);
-        }
         let field = fields.get(&row.field_id).cloned().unwrap_or_default();
         out.push(application(state, row, field).await?);
     }
