@@ -188,6 +188,14 @@ pub(crate) async fn report(api: &Api, job_id: i64, commands: u64) -> anyhow::Res
         done["area_ha"].as_f64().unwrap_or(0.0),
         done["amount_kg"].as_f64().unwrap_or(0.0),
     );
+    if let Some(n) = done["nutrients"].as_object() {
+        println!(
+            "nitrogen applied: {:.1} kg N, {:.1} kg N/ha ({}); the application record: GET /api/v1/records, /records",
+            n["n_kg"].as_f64().unwrap_or(0.0),
+            n["n_kg_ha"].as_f64().unwrap_or(0.0),
+            n["from"].as_str().unwrap_or("?"),
+        );
+    }
     if let Some(measured) = done["measured_kg"].as_f64() {
         let commanded = done["amount_kg"].as_f64().unwrap_or(0.0);
         println!(

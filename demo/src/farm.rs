@@ -1,6 +1,6 @@
 //! What a farm sets up before its first job, made through the API: the demo field and
-//! its prescription, the study's implement and calibration run, a bridge device, and the
-//! running job that ties them together.
+//! its prescription, the study's implement and calibration run, a bridge device, the
+//! product (urea), and the running job that ties them together, with a note.
 
 use crate::api::Api;
 use anyhow::Context as _;
@@ -44,16 +44,33 @@ pub(crate) async fn seed(api: &Api, tag: &str) -> anyhow::Result<Farm> {
         .as_str()
         .context("device token")?
         .to_string();
+    // The product it spreads, so the record gives the nitrogen applied.
+    let (product_id, _) = api
+        .create(
+            "/api/v1/products",
+            json!({"name": format!("Urea 46 {tag}"), "n_percent": 46, "p2o5_percent": 0,
+                "k2o_percent": 0, "s_percent": 0}),
+        )
+        .await?;
     let (job_id, job) = api
         .create(
             "/api/v1/jobs",
             json!({"name": format!("Demo field {tag}, urea"), "field_id": field_id, "implement_id": implement_id,
-                "device_id": device_id, "calibration_id": calibration_id, "start_direction": "forward"}),
+                "device_id": device_id, "calibration_id": calibration_id, "start_direction": "forward",
+                "product_id": product_id}),
         )
         .await?;
+    // What a driver notes before setting off; the report shows the latest version.
+    api.call(
+        Method::PUT,
+        &format!("/api/v1/jobs/{job_id}/notes"),
+        Some(json!({"text": "Dry, 12 °C, wind W 3 m/s; winter wheat at tillering (BBCH 25). Driver: demo."})),
+    )
+    .await?;
     println!(
         "seeded: field {field_id} ({ALONG} x {ACROSS} cells, {prescribed_kg:.1} kg prescribed), implement {implement_id}, \
-         calibration {calibration_id} (u = {:.4} % proximity), device {device_id}, job {job_id}",
+         calibration {calibration_id} (u = {:.4} % proximity), device {device_id}, product {product_id} (urea, 46 % N), \
+         job {job_id} with a note",
         job["coefficients"]["proximity"].as_f64().unwrap_or(0.0) * 100.0
     );
     Ok(Farm {

@@ -217,6 +217,18 @@ fn schemas() -> Map<String, Value> {
     // An upload names no field beside these: the parser refuses any other.
     schemas["Prescription"]["additionalProperties"] = json!(false);
     schemas["Prescription"]["properties"]["cells"]["items"]["additionalProperties"] = json!(false);
+    // The record of a job with a product gives each stay its nutrients (the exports add
+    // them beside the core's stay).
+    if let Some(Value::Object(stay)) = schemas
+        .get_mut("Stay")
+        .and_then(|s| s.get_mut("properties"))
+    {
+        stay.insert(
+            "nutrients".into(),
+            json!({"description": "For a job with a product: the stay's nutrients, from its measured amount where it has one, else its commanded one",
+                "anyOf": [{"$ref": "#/components/schemas/Nutrients"}, {"type": "null"}]}),
+        );
+    }
     for body in NAMED_BODIES {
         if let Some(Value::Object(name)) = schemas
             .get_mut(*body)

@@ -58,6 +58,16 @@ const FILES: &[(&str, &str, &str)] = &[
         include_str!("../../../web/static/jobs.js"),
     ),
     (
+        "notes.js",
+        "text/javascript; charset=utf-8",
+        include_str!("../../../web/static/notes.js"),
+    ),
+    (
+        "records.js",
+        "text/javascript; charset=utf-8",
+        include_str!("../../../web/static/records.js"),
+    ),
+    (
         "language.js",
         "text/javascript; charset=utf-8",
         include_str!("../../../web/static/language.js"),
