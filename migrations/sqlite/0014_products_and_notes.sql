@@ -41,7 +41,7 @@ CREATE TABLE settings (
 );
 
 -- What a finished job's record adds up to (the area worked, the product: measured where
--- a stay was), kept once added up so that the application record of a year does not
+-- a stay was, in the product of its prescription's `unit`), kept once added up so that the application record of a year does not
 -- replay every job's log on every request. `revision` is the job's (its setup, its
 -- prescription version, the rate ceiling): a recompute makes the row stale, and it is
 -- added up again. A cache: the record itself is the log's.
@@ -51,5 +51,6 @@ CREATE TABLE job_totals (
     area_ha DOUBLE PRECISION NOT NULL,
     amount DOUBLE PRECISION NOT NULL,
     measured BIGINT NOT NULL CHECK (measured IN (0, 1)),
+    unit TEXT NOT NULL,
     computed_ms BIGINT NOT NULL
 );

@@ -619,6 +619,36 @@ async fn a_job_with_a_product_gives_its_nutrients_in_every_record_commanded_and_
             .starts_with("text/csv")
     );
 
+    // A recompute with another coefficient changes the area worked, and the record's
+    // totals, kept since the first read, follow it.
+    let (status, body) = send(
+        server
+            .admin(Method::POST, &format!("/api/v1/jobs/{job_id}/recompute"))
+            .json(&json!({"coefficient": 0.05})),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK, "{body}");
+    let recomputed = get(
+        &server,
+        &format!("/api/v1/records?from={from}&to={to}&field_id={north}"),
+    )
+    .await;
+    let (before, after) = (
+        can_entry["area_ha"].as_f64().unwrap(),
+        recomputed[0]["area_ha"].as_f64().unwrap(),
+    );
+    // The pass counted 42 m over a 40 m field: 5 % less is about 39.9 m worked (the
+    // encoder's whole pulses make it a few millimetres less).
+    assert!(
+        after < before && (after / before - 39.9 / 40.0).abs() < 1e-3,
+        "the recompute shortened the record: {before} ha, then {after} ha"
+    );
+    assert!(close(
+        recomputed[0]["nutrients"]["n_kg"].as_f64().unwrap(),
+        54.0 * after
+    ));
+    let record = get(&server, &format!("/api/v1/records?from={from}&to={to}")).await;
+
     // Filtered by field and by day; archived jobs stay in the record.
     let (status, _) = send(
         server

@@ -237,11 +237,19 @@ pub(crate) async fn with_records(
     mut view: JobView,
 ) -> AppResult<JobView> {
     use crate::service::products;
-    if let Some(spread) = products::spread_of(state, row).await? {
-        let totals = if view.job.state == JobStatus::Finished {
-            products::totals(state, row).await?
-        } else {
-            products::totals_of_state(&view.work)
+    let finished = if view.job.state == JobStatus::Finished {
+        Some(products::record_totals(state, row).await?)
+    } else {
+        None
+    };
+    let spread = match &finished {
+        Some((_, unit)) => products::spread_with(state, row, unit).await?,
+        None => products::spread_of(state, row).await?,
+    };
+    if let Some(spread) = spread {
+        let totals = match finished {
+            Some((totals, _)) => totals,
+            None => products::totals_of_state(&view.work),
         };
         view.product_id = Some(spread.product.id);
         view.nutrients = spread.of_totals(&totals);

@@ -299,19 +299,39 @@ impl Spread {
 
 /// The product job `row` spreads, if it names one, with the unit its amounts are in.
 pub(crate) async fn spread_of(state: &AppState, row: &JobRow) -> AppResult<Option<Spread>> {
+    if db::products::of_job(&state.db.read, row.id)
+        .await?
+        .is_none()
+    {
+        return Ok(None);
+    }
+    let unit = unit_of(state, row).await?;
+    spread_with(state, row, &unit).await
+}
+
+/// The product job `row` spreads, its amounts in the product of `unit`.
+pub(crate) async fn spread_with(
+    state: &AppState,
+    row: &JobRow,
+    unit: &str,
+) -> AppResult<Option<Spread>> {
     let Some(product) = db::products::of_job(&state.db.read, row.id).await? else {
         return Ok(None);
     };
-    let setup = row.setup()?;
-    let unit = crate::cache::job_prescription(state, row, &setup)
-        .await?
-        .unit()
-        .to_string();
     Ok(Some(Spread {
         contents: product.contents()?,
         product,
-        unit,
+        unit: unit.to_string(),
     }))
+}
+
+/// The unit of the prescription version job `row` runs with.
+async fn unit_of(state: &AppState, row: &JobRow) -> AppResult<String> {
+    let setup = row.setup()?;
+    Ok(crate::cache::job_prescription(state, row, &setup)
+        .await?
+        .unit()
+        .to_string())
 }
 
 /// A record's totals from its stays: the area worked and the product, measured where a
@@ -334,22 +354,21 @@ pub(crate) fn totals_of_state(s: &JobState) -> Totals {
     }
 }
 
-/// A job's totals: a finished job's from its record's stays, kept in the database once
-/// added up (by the job's revision, so a recompute adds them up again) so that a year's
-/// application record does not replay every job on every request; a running job's from
-/// its live state.
-pub(crate) async fn totals(state: &AppState, row: &JobRow) -> AppResult<Totals> {
+/// A finished job's totals and its prescription's unit: from its record's stays, kept
+/// in the database once added up (by the job's revision, so a recompute adds them up
+/// again), so that a year's application record neither replays every job nor reads
+/// every prescription on every request.
+pub(crate) async fn record_totals(state: &AppState, row: &JobRow) -> AppResult<(Totals, String)> {
     let revision = row.revision(state.config.max_rate);
-    if row.state == JobStatus::Finished
-        && let Some(kept) = db::records::totals(&state.db.read, row.id, &revision).await?
-    {
+    let finished = row.state == JobStatus::Finished;
+    if finished && let Some(kept) = db::records::totals(&state.db.read, row.id, &revision).await? {
         return Ok(kept);
     }
+    let unit = unit_of(state, row).await?;
     let stays = crate::service::job_view::stays(state, row).await?;
-    let finished = row.state == JobStatus::Finished;
     let t = state.offload.run(move || totals_of(&stays)).await?;
     if finished {
-        db::records::keep_totals(&state.db.write, row.id, &revision, &t).await?;
+        db::records::keep_totals(&state.db.write, row.id, &revision, &t, &unit).await?;
     }
-    Ok(t)
+    Ok((t, unit))
 }

@@ -192,18 +192,8 @@ pub(crate) async fn applications(state: &AppState, span: &Span) -> AppResult<Vec
 
 /// One finished job's entry.
 async fn application(state: &AppState, row: &JobRow, field: String) -> AppResult<Application> {
-    let totals = products::totals(state, row).await?;
-    let spread = products::spread_of(state, row).await?;
-    let unit = match &spread {
-        Some(s) => s.unit.clone(),
-        None => {
-            let setup = row.setup()?;
-            crate::cache::job_prescription(state, row, &setup)
-                .await?
-                .unit()
-                .to_string()
-        }
-    };
+    let (totals, unit) = products::record_totals(state, row).await?;
+    let spread = products::spread_with(state, row, &unit).await?;
     let product_unit = unit.rsplit_once('/').map_or(unit.as_str(), |(p, _)| p);
     let amount_kg = match &spread {
         Some(s) => s.kg_factor().map(|f| totals.amount * f),
