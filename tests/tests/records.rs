@@ -675,6 +675,19 @@ async fn a_job_with_a_product_gives_its_nutrients_in_every_record_commanded_and_
     let again = get(&server, &format!("/api/v1/records?from={from}&to={to}")).await;
     assert_eq!(again, record_with_archived(&record, job_id));
 
+    // The jobs list filters by field and by the days the jobs started.
+    let listed = get(&server, &format!("/api/v1/jobs?field_id={north}")).await;
+    assert_eq!(listed.as_array().map(Vec::len), Some(1), "{listed}");
+    assert_eq!(listed[0]["id"], job_id);
+    let listed = get(&server, &format!("/api/v1/jobs?from={from}&to={to}")).await;
+    assert_eq!(listed.as_array().map(Vec::len), Some(3), "{listed}");
+    let listed = get(&server, "/api/v1/jobs?from=2000-01-01&to=2000-12-31").await;
+    assert_eq!(listed, json!([]));
+    let (status, body) =
+        send(server.admin(Method::GET, "/api/v1/jobs?from=yesterday&field_id=x")).await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+    assert_eq!(fields_of(&body), ["from", "field_id"]);
+
     // Bad queries are refused naming the parameter.
     for (query, field) in [
         ("to=2026-12-31".to_string(), "from"),

@@ -45,9 +45,14 @@ pub(crate) async fn create(
     Ok((StatusCode::CREATED, Json(view(&state, id).await?)))
 }
 
-/// `GET /api/v1/jobs`
-pub(crate) async fn list(State(state): State<AppState>) -> AppResult<Json<Vec<JobListItem>>> {
-    let rows = db::jobs::list(&state.db.read).await?;
+/// `GET /api/v1/jobs[?field_id=3&from=2026-04-01&to=2026-04-30]`: newest first, of one
+/// field and started in a span of days when asked.
+pub(crate) async fn list(
+    State(state): State<AppState>,
+    ApiQuery(query): ApiQuery<crate::service::records::JobsQuery>,
+) -> AppResult<Json<Vec<JobListItem>>> {
+    let (filter, _, _) = query.filter()?;
+    let rows = db::jobs::list_where(&state.db.read, &filter).await?;
     Ok(Json(rows.iter().map(JobListItem::from).collect()))
 }
 

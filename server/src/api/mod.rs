@@ -162,7 +162,7 @@ pub(crate) const ROUTES: &[Route] = &[
     route!(POST "/api/v1/calibrations/{id}/attach" => calibrations::attach, WORK, "calibrations", "Record a run live: each marker key from the device is the next pole", Some("Attach"), 200, Some("Calibration")),
     route!(POST "/api/v1/calibrations/{id}/detach" => calibrations::detach, WORK, "calibrations", "End the live run and store it", None, 200, Some("Calibration")),
     route!(GET "/api/v1/bridge" => bridge::connect, Access::Device, "bridge", "The bridge's WebSocket (protocols 1 and 2, docs/bridge-protocol.md)", None, 101, None),
-    route!(GET "/api/v1/jobs" => jobs::list, VIEW, "jobs", "List jobs", None, 200, Some("JobListItem[]")),
+    route!(GET "/api/v1/jobs" => jobs::list, VIEW, "jobs", "List jobs, newest first; ?field_id= and ?from=, ?to= (the days they started, UTC) filter them", None, 200, Some("JobListItem[]"), query crate::service::records::JobsQuery),
     route!(POST "/api/v1/jobs" => jobs::create, WORK, "jobs", "Start a job: attaches the device", Some("JobInput"), 201, Some("Job")),
     route!(GET "/api/v1/jobs/{id}" => jobs::get, VIEW, "jobs", "The job's live state", None, 200, Some("Job")),
     route!(POST "/api/v1/jobs/{id}/keys" => jobs::key, WORK, "jobs", "Press a key from the office or a cab page", Some("KeyPress"), 200, Some("Job")),

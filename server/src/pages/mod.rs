@@ -760,7 +760,10 @@ async fn capacity_svg(
     )))
 }
 
-async fn jobs_page(Page { state, me }: Page, Query(q): Query<records::JobsQuery>) -> PageResult {
+async fn jobs_page(
+    Page { state, me }: Page,
+    Query(q): Query<crate::service::records::JobsQuery>,
+) -> PageResult {
     let (jobs, filter) = records::filtered_jobs(&state, &q).await?;
     let products = records::product_choices(&state).await?;
     let fields = db::fields::list(&state.db.read).await?;

@@ -314,15 +314,6 @@ pub(super) async fn records_page(
     })
 }
 
-/// The jobs list's filter, as the page's form sends it: a field, and the days the jobs
-/// started in (UTC), each optional.
-#[derive(Debug, Clone, Default, serde::Deserialize)]
-pub(super) struct JobsQuery {
-    pub field_id: Option<String>,
-    pub from: Option<String>,
-    pub to: Option<String>,
-}
-
 /// The filter as the form shows it again.
 pub(super) struct JobsFilter {
     pub field_id: i64,
@@ -336,38 +327,10 @@ pub(super) struct JobsFilter {
 /// naming it.
 pub(super) async fn filtered_jobs(
     state: &crate::state::AppState,
-    q: &JobsQuery,
+    q: &records::JobsQuery,
 ) -> Result<(Vec<super::views::JobItem>, JobsFilter), PageError> {
-    let mut c = wheelgrid_core::validate::Checker::new();
-    let mut day = |name: &str, text: &Option<String>| match text.as_deref().map(str::trim) {
-        None | Some("") => None,
-        Some(t) => {
-            let day = records::parse_day(t);
-            if day.is_none() {
-                c.problem(name, format!("must be a day written YYYY-MM-DD, not '{t}'"));
-            }
-            day
-        }
-    };
-    let (from, to) = (day("from", &q.from), day("to", &q.to));
-    let field_id = match q.field_id.as_deref().map(str::trim) {
-        None | Some("") => None,
-        Some(t) => match t.parse::<i64>() {
-            Ok(id) if id > 0 => Some(id),
-            _ => {
-                c.problem("field_id", format!("must be a field's id, not '{t}'"));
-                None
-            }
-        },
-    };
-    c.finish(()).map_err(AppError::from)?;
-    let ms = |d: time::Date| d.midnight().assume_utc().unix_timestamp() * 1000;
-    let filter = db::jobs::JobFilter {
-        field_id,
-        from_ms: from.map(ms),
-        until_ms: to.map(|d| ms(d.next_day().unwrap_or(d))),
-        finished: false,
-    };
+    let (filter, from, to) = q.filter()?;
+    let field_id = filter.field_id;
     let rows = db::jobs::list_where(&state.db.read, &filter).await?;
     let fields = db::fields::list(&state.db.read).await?;
     let devices = db::devices::list(&state.db.read).await?;

@@ -129,6 +129,57 @@ impl RecordsQuery {
     }
 }
 
+/// The jobs list's filter (`GET /api/v1/jobs`, the jobs page): a field, and the days
+/// the jobs started in (UTC), each optional.
+#[derive(Debug, Clone, Default, Deserialize, schemars::JsonSchema)]
+pub(crate) struct JobsQuery {
+    /// Only the jobs on this field.
+    #[schemars(extend("pattern" = "^[0-9]+$"))]
+    pub field_id: Option<String>,
+    /// Only jobs started on or after this day, `YYYY-MM-DD` (UTC).
+    #[schemars(extend("format" = "date"))]
+    pub from: Option<String>,
+    /// Only jobs started on or before this day, `YYYY-MM-DD` (UTC).
+    #[schemars(extend("format" = "date"))]
+    pub to: Option<String>,
+}
+
+impl JobsQuery {
+    /// The filter asked for, with its days as given back; 422 naming each bad parameter.
+    pub(crate) fn filter(&self) -> AppResult<(JobFilter, Option<time::Date>, Option<time::Date>)> {
+        let mut c = Checker::new();
+        let mut day = |name: &str, text: &Option<String>| match text.as_deref().map(str::trim) {
+            None | Some("") => None,
+            Some(t) => {
+                let day = parse_day(t);
+                if day.is_none() {
+                    c.problem(name, format!("must be a day written YYYY-MM-DD, not '{t}'"));
+                }
+                day
+            }
+        };
+        let (from, to) = (day("from", &self.from), day("to", &self.to));
+        let field_id = match self.field_id.as_deref().map(str::trim) {
+            None | Some("") => None,
+            Some(t) => match t.parse::<i64>() {
+                Ok(id) if id > 0 => Some(id),
+                _ => {
+                    c.problem("field_id", format!("must be a field's id, not '{t}'"));
+                    None
+                }
+            },
+        };
+        c.finish(())?;
+        let filter = JobFilter {
+            field_id,
+            from_ms: from.map(start_ms),
+            until_ms: to.map(|d| start_ms(d.next_day().unwrap_or(d))),
+            finished: false,
+        };
+        Ok((filter, from, to))
+    }
+}
+
 /// One application: a finished job as the record lists it.
 #[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
 #[schemars(rename = "Application")]
