@@ -413,6 +413,26 @@ async fn a_job_with_a_product_gives_its_nutrients_in_every_record_commanded_and_
     );
     assert_eq!(view["product"]["n_percent"], 27.0);
 
+    // The report page says the same.
+    let (client, _) = server.signed_in("rita", "viewer").await;
+    let page = |path: String| {
+        let client = client.clone();
+        async move {
+            let response = client.get(path).send().await.expect("a page");
+            (response.status(), response.text().await.expect("html"))
+        }
+    };
+    let (status, report) = page(format!("{}/jobs/{job_id}/report", server.base)).await;
+    assert_eq!(status, StatusCode::OK);
+    let n_line = format!(
+        r#"<dd id="nutrient-n">54.0 kg/ha ({:.1} kg)</dd>"#,
+        54.0 * area
+    );
+    assert!(report.contains(&n_line), "{n_line} in the report");
+    assert!(report.contains(r#"<dd id="nutrient-s">8.0 kg/ha"#));
+    assert!(report.contains(r#"<dd id="nutrients-from">as commanded</dd>"#));
+    assert!(report.contains("CAN 27 — 27 N · 0 P₂O₅ · 0 K₂O · 4 S (%)"));
+
     // Every stay of the JSON record, and the same in CSV, GeoJSON and the Shapefile.
     let stays = get(&server, &format!("/api/v1/jobs/{job_id}/as-applied")).await;
     let stays = stays.as_array().expect("stays");
@@ -648,6 +668,25 @@ async fn a_job_with_a_product_gives_its_nutrients_in_every_record_commanded_and_
         54.0 * after
     ));
     let record = get(&server, &format!("/api/v1/records?from={from}&to={to}")).await;
+
+    // The printable record, and a bad span refused on the page too.
+    let (status, printable) = page(format!("{}/records?from={from}&to={to}", server.base)).await;
+    assert_eq!(status, StatusCode::OK);
+    assert_eq!(
+        printable.matches(r#"<article class="application""#).count(),
+        3
+    );
+    assert!(printable.contains(r#"<p class="farm" id="farm-name">wheelgrid</p>"#));
+    assert!(
+        printable.contains(r#"<dd class="n">35.8 kg/ha"#),
+        "the UAN job's nitrogen"
+    );
+    let (status, _) = page(format!(
+        "{}/records?from=2026-12-31&to=2026-01-01",
+        server.base
+    ))
+    .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
 
     // Filtered by field and by day; archived jobs stay in the record.
     let (status, _) = send(
