@@ -348,12 +348,15 @@ await step("a job started from the form runs with the preselected calibration, d
   await page.locator("#row-warning", { hasText: "rows are 280 m long" }).waitFor();
   await page.getByLabel("Device", { exact: true }).selectOption({ label: "field-bridge" });
   assert.match(await page.getByLabel("Correction from a calibration").evaluate((s) => s.options[s.selectedIndex].textContent), /^The paper's run/);
+  await page.getByLabel("Product", { exact: true }).selectOption({ label: "Urea 46 (46 N · 0 P₂O₅ · 0 K₂O · 0 S (%))" });
   await page.getByRole("button", { name: "Start" }).click();
   await page.waitForURL(/\/jobs\/\d+$/);
   await page.getByRole("heading", { name: "Strip, spring urea" }).waitFor();
   const job = await page.evaluate(async (id) => (await fetch(`/api/v1/jobs/${id}`)).json(), page.url().split("/").pop());
   assert.ok(job.calibration_id > 0, "the job runs with the calibration");
   assert.ok(Math.abs(job.coefficients.encoder - 0.038036) < 1e-6, JSON.stringify(job.coefficients));
+  assert.equal(job.product.name, "Urea 46", "the job spreads the product chosen");
+  assert.equal(job.nutrients.from, "commanded");
   const bridge = spawn(BRIDGE, ["--server", BASE, "simulate", "--passes", "1", "--pass-length", "100", "--speedup", "20"],
     { env: { ...process.env, WHEELGRID_DEVICE_TOKEN: FREE_DEVICE_TOKEN, WHEELGRID_LOG: "warn" }, stdio: ["ignore", "ignore", "inherit"] });
   try {

@@ -90,6 +90,11 @@ async fn the_pages_work_in_a_browser() {
             0.0,
         )
         .await;
+    // The product the job started from the form spreads.
+    let (status, _) = send(server.admin(Method::POST, "/api/v1/products").json(&json!({
+        "name": "Urea 46", "n_percent": 46, "p2o5_percent": 0, "k2o_percent": 0, "s_percent": 0})))
+    .await;
+    assert_eq!(status, StatusCode::CREATED);
     // A bridge with nothing attached: the browser starts a job on it from the form.
     let (_, free_token) = server.device("field-bridge").await;
     let shots = std::env::var("WG_SHOTS")

@@ -350,7 +350,7 @@ document.addEventListener("DOMContentLoaded", () => {
           const [from, to] = placed(s);
           const shape = wgMap.swath(v, s.pass, direction(s.pass), from, to, data.working_width_m, wgMap.sectionPart(data.sections, s.section));
           wgMap.fillShape(reportCanvas, v, shape, wgMap.colour((s.rate - min) / (max - min || 1)), "rgba(0,0,0,.5)");
-          rows.push(wg.element("tr", { class: s.commanded === false ? "off" : "" }, ...[wg.passNumber(s.pass), s.m, s.n, wg.number(s.from_m), wg.number(s.to_m), s.placed_from_m === undefined ? "–" : `${wg.number(from)}–${wg.number(to)}`, wg.number(s.area_ha, 4), wg.number(s.rate), wg.number(s.amount_kg, 2), s.measured_kg === undefined ? "–" : wg.number(s.measured_kg, 2), s.measured_rate === undefined ? "–" : wg.number(s.measured_rate), s.section === undefined ? "–" : s.section + 1, s.commanded === false ? wg.t("job-stay-held") : wg.t("job-stay-commanded")]
+          rows.push(wg.element("tr", { class: s.commanded === false ? "off" : "" }, ...[wg.passNumber(s.pass), s.m, s.n, wg.number(s.from_m), wg.number(s.to_m), s.placed_from_m === undefined ? "–" : `${wg.number(from)}–${wg.number(to)}`, wg.number(s.area_ha, 4), wg.number(s.rate), wg.number(s.amount_kg, 2), s.measured_kg === undefined ? "–" : wg.number(s.measured_kg, 2), s.measured_rate === undefined ? "–" : wg.number(s.measured_rate), s.section === undefined ? "–" : s.section + 1, s.commanded === false ? wg.t("job-stay-held") : wg.t("job-stay-commanded"), s.nutrients ? wg.number(s.nutrients.n_kg_ha) : "–"]
             .map((x) => wg.element("td", { text: String(x) }))));
         }
         body.replaceChildren(...rows);
