@@ -299,14 +299,14 @@ impl Spread {
 
 /// The product job `row` spreads, if it names one, with the unit its amounts are in.
 pub(crate) async fn spread_of(state: &AppState, row: &JobRow) -> AppResult<Option<Spread>> {
-    if db::products::of_job(&state.db.read, row.id)
-        .await?
-        .is_none()
-    {
+    let Some(product) = db::products::of_job(&state.db.read, row.id).await? else {
         return Ok(None);
-    }
-    let unit = unit_of(state, row).await?;
-    spread_with(state, row, &unit).await
+    };
+    Ok(Some(Spread {
+        contents: product.contents()?,
+        product,
+        unit: unit_of(state, row).await?,
+    }))
 }
 
 /// The product job `row` spreads, its amounts in the product of `unit`.

@@ -55,7 +55,6 @@ rec-amount = Ausgebrachtes Produkt
 rec-from-measured = vom Dosiersensor gemessen
 rec-from-commanded = wie vorgegeben
 rec-source = Mengen
-rec-col-n = N ausgebracht
 rec-nutrients = Ausgebrachte Nährstoffe
 rec-notes = Notizen
 rec-no-notes = Noch keine Notizen.

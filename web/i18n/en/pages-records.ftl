@@ -55,7 +55,6 @@ rec-amount = Product applied
 rec-from-measured = measured by the meter
 rec-from-commanded = as commanded
 rec-source = Amounts
-rec-col-n = N applied
 rec-nutrients = Nutrients applied
 rec-notes = Notes
 rec-no-notes = No notes yet.

@@ -55,7 +55,6 @@ rec-amount = 施用量
 rec-from-measured = 由排肥传感器测得
 rec-from-commanded = 按指令
 rec-source = 用量来源
-rec-col-n = 施氮量
 rec-nutrients = 施用的养分
 rec-notes = 备注
 rec-no-notes = 尚无备注。
