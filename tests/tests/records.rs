@@ -358,6 +358,26 @@ async fn products_are_checked_named_uniquely_and_kept_once_a_job_used_them() {
     .await;
     assert_eq!(status, StatusCode::OK, "{body}");
     assert_eq!(body["jobs"], 1);
+    // Solids, then liquids, more of each than the office has connections: on PostgreSQL
+    // no statement may keep the type of the solids' NULL density (see `db::products`).
+    for form in ["solid", "liquid"] {
+        for i in 0..20 {
+            let mut body = json!({"name": format!("{form} {i}"), "n_percent": 10, "p2o5_percent": 0,
+                "k2o_percent": 0, "s_percent": 0, "form": form});
+            if form == "liquid" {
+                body["density_kg_l"] = json!(1.2);
+            }
+            let made = post(&server, "/api/v1/products", body.clone()).await;
+            body["name"] = json!(format!("{form} {i} renamed"));
+            let (status, changed) = send(
+                server
+                    .admin(Method::PUT, &format!("/api/v1/products/{}", made["id"]))
+                    .json(&body),
+            )
+            .await;
+            assert_eq!(status, StatusCode::OK, "{changed}");
+        }
+    }
     // An unused one goes.
     let spare = post(
         &server,

@@ -60,6 +60,9 @@ pub async fn insert(pool: &Pool, p: &NewProduct) -> sqlx::Result<i64> {
     .bind(c.form.as_str())
     .bind(c.density_kg_l)
     .bind(now_ms())
+    // Not kept prepared, as `fields::update`: sqlx's Any driver binds a solid's NULL
+    // density as a float4, and a statement kept prepared from it would refuse a liquid's.
+    .persistent(false)
     .fetch_one(pool)
     .await
 }
@@ -95,6 +98,8 @@ pub async fn update(pool: &Pool, id: i64, p: &NewProduct) -> sqlx::Result<bool> 
     .bind(c.density_kg_l)
     .bind(now_ms())
     .bind(id)
+    // Not kept prepared: a NULL density's type would stick (see `insert`).
+    .persistent(false)
     .execute(pool)
     .await?;
     Ok(done.rows_affected() == 1)
@@ -123,6 +128,8 @@ pub async fn set_for_job(pool: &Pool, job_id: i64, product_id: Option<i64>) -> s
     sqlx::query("UPDATE jobs SET product_id = $1 WHERE id = $2")
         .bind(product_id)
         .bind(job_id)
+        // Not kept prepared: a NULL's type would stick (see `insert`).
+        .persistent(false)
         .execute(pool)
         .await?;
     Ok(())
