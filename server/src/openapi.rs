@@ -194,6 +194,12 @@ fn schemas() -> Map<String, Value> {
     generator.subschema_for::<service::jobs::ArchiveBody>();
     generator.subschema_for::<wheelgrid_core::job::Stay>();
     generator.subschema_for::<crate::service::job_view::CellRecord>();
+    generator.subschema_for::<service::products::ProductBody>();
+    generator.subschema_for::<service::products::ProductView>();
+    generator.subschema_for::<service::notes::NotesBody>();
+    generator.subschema_for::<service::notes::NotesView>();
+    generator.subschema_for::<service::records::Application>();
+    generator.subschema_for::<crate::api::records::SettingsBody>();
     let mut schemas = generator.take_definitions(true);
     // The JSON upload form is read by the prescription parser, not by serde: its shape
     // is the parser's, written out here.
@@ -211,6 +217,18 @@ fn schemas() -> Map<String, Value> {
     // An upload names no field beside these: the parser refuses any other.
     schemas["Prescription"]["additionalProperties"] = json!(false);
     schemas["Prescription"]["properties"]["cells"]["items"]["additionalProperties"] = json!(false);
+    // The record of a job with a product gives each stay its nutrients (the exports add
+    // them beside the core's stay).
+    if let Some(Value::Object(stay)) = schemas
+        .get_mut("Stay")
+        .and_then(|s| s.get_mut("properties"))
+    {
+        stay.insert(
+            "nutrients".into(),
+            json!({"description": "For a job with a product: the stay's nutrients, from its measured amount where it has one, else its commanded one",
+                "anyOf": [{"$ref": "#/components/schemas/Nutrients"}, {"type": "null"}]}),
+        );
+    }
     for body in NAMED_BODIES {
         if let Some(Value::Object(name)) = schemas
             .get_mut(*body)
@@ -234,6 +252,7 @@ const NAMED_BODIES: &[&str] = &[
     "CalibrationChange",
     "JobInput",
     "NewToken",
+    "ProductInput",
 ];
 
 /// `service::check_name` as a pattern: 1 to `MAX_NAME_CHARS` characters once the spaces

@@ -141,6 +141,7 @@ fn described(s: &Stored) -> String {
 async fn check_job(db: &Db, job_id: i64, state: &str, report: &mut Report) -> anyhow::Result<()> {
     report.jobs += 1;
     let row = db::jobs::get(&db.read, job_id).await?;
+    let product = db::products::of_job(&db.read, job_id).await?.map(|p| p.id);
     let mut prev: Option<String> = None;
     let (mut expected, mut stays, mut last): (i64, u64, Option<SealEntry>) = (1, 0, None);
     let mut last_close: Option<Summary> = None;
@@ -223,11 +224,12 @@ async fn check_job(db: &Db, job_id: i64, state: &str, report: &mut Report) -> an
             || summary.device_id != row.device_id
             || summary.first_log_id != row.first_log_id
             || summary.last_log_id != row.last_log_id
-            || summary.prescription_version_id != row.prescription_version_id)
+            || summary.prescription_version_id != row.prescription_version_id
+            || summary.product_id != product)
     {
         report.breaks.push(format!(
-            "{at}: its row in jobs (setup, coefficients, field, implement, device, log range or \
-             prescription) is not the one its latest sealed record names"
+            "{at}: its row in jobs (setup, coefficients, field, implement, device, log range, \
+             prescription or product) is not the one its latest sealed record names"
         ));
     }
     Ok(())
@@ -253,6 +255,15 @@ async fn check_close(
             report.breaks.push(format!(
                 "{at}: prescription version {version} is not the document the record was \
                  computed with (its rates or zones were changed)"
+            ));
+        }
+    }
+    if let Some(product) = summary.product_id {
+        let row = db::products::get(&db.read, product).await?;
+        if row.as_ref().map(crate::service::seal::product_sha256) != summary.product_sha256 {
+            report.breaks.push(format!(
+                "{at}: product {product}'s contents are not the ones the record's nutrients \
+                 were computed with"
             ));
         }
     }

@@ -319,3 +319,67 @@ async fn a_recompute_seals_the_next_version_after_the_first_and_the_report_and_e
         assert!(inside, "{format}: the file carries the chain head");
     }
 }
+
+#[tokio::test]
+async fn a_sealed_record_names_its_products_contents_and_verify_finds_them_changed() {
+    let server = Server::start().await;
+    let seeded = server.seed_job(0.0339).await;
+    // The seeded job ends unworked; the next on the same device spreads CAN 27.
+    let (status, body) = send(server.admin(
+        Method::POST,
+        &format!("/api/v1/jobs/{}/finish", seeded.job_id),
+    ))
+    .await;
+    assert!(status.is_success(), "{body}");
+    let (status, product) = send(server.admin(Method::POST, "/api/v1/products").json(
+        &serde_json::json!({"name": "CAN 27", "n_percent": 27, "p2o5_percent": 0,
+                "k2o_percent": 0, "s_percent": 4}),
+    ))
+    .await;
+    assert!(status.is_success(), "{product}");
+    let product = product["id"].as_i64().expect("product id");
+    let (status, job) = send(
+        server
+            .admin(Method::POST, "/api/v1/jobs")
+            .json(&serde_json::json!({
+        "name": "Strip CAN", "field_id": seeded.field_id, "implement_id": seeded.implement_id,
+        "device_id": seeded.device_id, "coefficient": 0.0339, "product_id": product})),
+    )
+    .await;
+    assert!(status.is_success(), "{job}");
+    let job = job["id"].as_i64().expect("job id");
+    let seeded = wheelgrid_tests::Seeded {
+        job_id: job,
+        ..seeded
+    };
+    simulate_passes(&server, &seeded, 1, 270.0, None).await;
+    let (status, body) =
+        send(server.admin(Method::POST, &format!("/api/v1/jobs/{job}/finish"))).await;
+    assert!(status.is_success(), "{body}");
+    assert_eq!(body["product_id"], product, "{body}");
+    sealed(&server, job, 1).await;
+    let (passed, printed) = verify(&server);
+    assert!(passed, "{printed}");
+
+    tamper(
+        &server,
+        &format!("UPDATE products SET n_percent = 28 WHERE id = {product}"),
+    )
+    .await;
+    let (passed, printed) = verify(&server);
+    assert!(!passed, "{printed}");
+    let found = breaks(&printed);
+    assert!(
+        found.len() == 1
+            && found[0].contains(&format!("job {job}, sealed record version 1"))
+            && found[0].contains(&format!("product {product}'s contents")),
+        "{printed}"
+    );
+    tamper(
+        &server,
+        &format!("UPDATE products SET n_percent = 27 WHERE id = {product}"),
+    )
+    .await;
+    let (passed, printed) = verify(&server);
+    assert!(passed, "{printed}");
+}

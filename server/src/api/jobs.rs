@@ -41,9 +41,14 @@ pub(crate) async fn create(
     Ok((StatusCode::CREATED, Json(view(&state, id).await?)))
 }
 
-/// `GET /api/v1/jobs`
-pub(crate) async fn list(State(state): State<AppState>) -> AppResult<Json<Vec<JobListItem>>> {
-    let rows = db::jobs::list(&state.db.read).await?;
+/// `GET /api/v1/jobs[?field_id=3&from=2026-04-01&to=2026-04-30]`: newest first, of one
+/// field and started in a span of days when asked.
+pub(crate) async fn list(
+    State(state): State<AppState>,
+    ApiQuery(query): ApiQuery<crate::service::records::JobsQuery>,
+) -> AppResult<Json<Vec<JobListItem>>> {
+    let (filter, _, _) = query.filter()?;
+    let rows = db::jobs::list_where(&state.db.read, &filter).await?;
     Ok(Json(rows.iter().map(JobListItem::from).collect()))
 }
 
@@ -284,7 +289,12 @@ impl Feed {
                 }
             }
             let view = match job_view::running_view(&self.state, self.id) {
-                Some(view) => view,
+                Some(view) => match db::jobs::get(&self.state.db.read, self.id).await {
+                    Ok(Some(row)) => job_view::with_records(&self.state, &row, view.clone())
+                        .await
+                        .unwrap_or(view),
+                    _ => view,
+                },
                 None => {
                     let row = db::jobs::get(&self.state.db.read, self.id).await.ok()??;
                     let view = job_view::view(&self.state, &row).await.ok()?;

@@ -111,6 +111,9 @@ pub struct NewJob {
     pub prescription_version_id: i64,
     /// The first log entry it reads.
     pub first_log_id: i64,
+    /// The product it spreads, stored with it (never in a second statement a crash could
+    /// fall between).
+    pub product_id: Option<i64>,
 }
 
 const COLUMNS: &str = "id, name, field_id, implement_id, device_id, calibration_id, coefficient, start_direction, \
@@ -142,8 +145,8 @@ pub fn insert(db: &LogDb, j: &NewJob) -> LogResult<JobRow> {
     let stored = db.row(
         &format!(
             "INSERT INTO jobs (name, field_id, implement_id, device_id, calibration_id, coefficient, start_direction, \
-             state, setup, prescription_version_id, first_log_id, created_ms) \
-             VALUES ($1, $2, $3, $4, $5, $6, $7, 'running', $8, $9, $10, $11) RETURNING {COLUMNS}"
+             state, setup, prescription_version_id, first_log_id, created_ms, product_id) \
+             VALUES ($1, $2, $3, $4, $5, $6, $7, 'running', $8, $9, $10, $11, $12) RETURNING {COLUMNS}"
         ),
         &[
             j.name.as_str().into(),
@@ -157,6 +160,7 @@ pub fn insert(db: &LogDb, j: &NewJob) -> LogResult<JobRow> {
             j.prescription_version_id.into(),
             j.first_log_id.into(),
             now_ms().into(),
+            j.product_id.into(),
         ],
     )?;
     row(&stored.ok_or(LogError::Type(0, "the new job"))?)
@@ -299,4 +303,66 @@ pub async fn measured_delays(
     .bind(limit)
     .fetch_all(pool)
     .await
+}
+
+/// Which jobs a list or a record asks for: of one field, and in a span of time.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct JobFilter {
+    /// Only the jobs on this field.
+    pub field_id: Option<i64>,
+    /// Only jobs at or after this time (ms since the epoch): started, or for finished
+    /// only, finished.
+    pub from_ms: Option<i64>,
+    /// Only jobs before this time.
+    pub until_ms: Option<i64>,
+    /// Only finished jobs, by the time they finished (else every job, by when it started).
+    pub finished: bool,
+}
+
+/// The jobs `filter` asks for: every job newest first, or the finished ones by the time
+/// they finished, oldest first (archived too: archiving hides a job from lists, and a
+/// record must still show it).
+pub async fn list_where(pool: &Pool, filter: &JobFilter) -> sqlx::Result<Vec<JobRow>> {
+    let at = if filter.finished {
+        "finished_ms"
+    } else {
+        "created_ms"
+    };
+    let mut clauses = Vec::new();
+    let mut n = 0;
+    let mut next = || {
+        n += 1;
+        n
+    };
+    if filter.finished {
+        clauses.push("state = 'finished'".to_string());
+    }
+    if filter.field_id.is_some() {
+        clauses.push(format!("field_id = ${}", next()));
+    }
+    if filter.from_ms.is_some() {
+        clauses.push(format!("{at} >= ${}", next()));
+    }
+    if filter.until_ms.is_some() {
+        clauses.push(format!("{at} < ${}", next()));
+    }
+    let condition = if clauses.is_empty() {
+        String::new()
+    } else {
+        format!(" WHERE {}", clauses.join(" AND "))
+    };
+    let order = if filter.finished {
+        "finished_ms, id"
+    } else {
+        "id DESC"
+    };
+    let sql = format!("SELECT {COLUMNS} FROM jobs{condition} ORDER BY {order}");
+    let mut query = sqlx::query_as(&sql);
+    for value in [filter.field_id, filter.from_ms, filter.until_ms]
+        .into_iter()
+        .flatten()
+    {
+        query = query.bind(value);
+    }
+    query.fetch_all(pool).await
 }

@@ -295,6 +295,9 @@ pub(crate) struct StartJob {
     pub setup: JobSetup,
     /// The field's prescription version it meters.
     pub prescription_version_id: i64,
+    /// The product it spreads.
+    #[serde(default)]
+    pub product_id: Option<i64>,
 }
 
 impl StartJob {
@@ -340,6 +343,8 @@ impl StartJob {
             body.calibration_id,
         )
         .await?;
+        let product =
+            crate::service::products::check_for_job(state, &mut c, body.product_id).await?;
         c.finish(())?;
         let (Some(field), Some(spec)) = (field, spec) else {
             return Err(AppError::Internal(anyhow::anyhow!("checked above")));
@@ -349,7 +354,7 @@ impl StartJob {
             None => None,
         };
         let grid = field.grid()?;
-        let (version_id, _) = crate::cache::current(state, field.id, &grid)
+        let (version_id, prescription) = crate::cache::current(state, field.id, &grid)
             .await?
             .ok_or_else(|| {
                 AppError::Conflict(format!(
@@ -357,6 +362,9 @@ impl StartJob {
                     field.id
                 ))
             })?;
+        if let Some(product) = &product {
+            crate::service::products::check_unit(product, prescription.unit())?;
+        }
         let setup = JobSetup {
             grid: *grid.spec(),
             origin: field.origin(),
@@ -378,6 +386,7 @@ impl StartJob {
             coefficient: body.coefficient,
             setup,
             prescription_version_id: version_id,
+            product_id: body.product_id,
         })
     }
 
@@ -398,6 +407,7 @@ impl StartJob {
             setup: serde_json::to_string(&self.setup).map_err(anyhow::Error::from)?,
             prescription_version_id: self.prescription_version_id,
             first_log_id: 0,
+            product_id: self.product_id,
         };
         let row = state
             .hub

@@ -89,6 +89,16 @@ pub(crate) struct JobView {
     /// chain"); absent while running, and until the record is first sealed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub seal: Option<crate::service::seal::SealView>,
+    /// The product the job spreads (`null`: it names none).
+    pub product_id: Option<i64>,
+    /// That product's name and contents.
+    pub product: Option<crate::service::products::JobProduct>,
+    /// The nutrients applied so far, in all and per hectare worked: from what the meter
+    /// measured when the job measures, else from what was commanded (`null` without a
+    /// product).
+    pub nutrients: Option<wheelgrid_core::nutrients::Nutrients>,
+    /// The latest version of the job's notes: text, who, when (`null`: none written).
+    pub notes: Option<crate::service::notes::NotesView>,
 }
 
 /// A warning in a job's view: the core's, one per code, or the server's own.
@@ -169,6 +179,10 @@ impl JobView {
             at_ms: crate::db::now_ms(),
             press: None,
             seal: None,
+            product_id: None,
+            product: None,
+            nutrients: None,
+            notes: None,
         }
     }
 }
@@ -213,8 +227,45 @@ pub(crate) async fn finished(state: &AppState, row: &JobRow) -> AppResult<Arc<Fi
     Ok(done)
 }
 
-/// Any job's view.
+/// Any job's view, with its product, nutrients and notes.
 pub(crate) async fn view(state: &AppState, row: &JobRow) -> AppResult<JobView> {
+    let view = bare_view(state, row).await?;
+    with_records(state, row, view).await
+}
+
+/// A job's view with what the database adds to its state: the product it spreads, the
+/// nutrients applied (a finished job's from its record's totals, a running job's from
+/// its live totals) and the latest notes.
+pub(crate) async fn with_records(
+    state: &AppState,
+    row: &JobRow,
+    mut view: JobView,
+) -> AppResult<JobView> {
+    use crate::service::products;
+    let finished = if view.job.state == JobStatus::Finished {
+        Some(products::record_totals(state, row).await?)
+    } else {
+        None
+    };
+    let spread = match &finished {
+        Some((_, unit)) => products::spread_with(state, row, unit).await?,
+        None => products::spread_of(state, row).await?,
+    };
+    if let Some(spread) = spread {
+        let totals = match finished {
+            Some((totals, _)) => totals,
+            None => products::totals_of_state(&view.work),
+        };
+        view.product_id = Some(spread.product.id);
+        view.nutrients = spread.of_totals(&totals);
+        view.product = Some(products::JobProduct::from(&spread.product));
+    }
+    view.notes = crate::service::notes::latest(state, row.id).await?;
+    Ok(view)
+}
+
+/// Any job's view, as its state alone gives it.
+async fn bare_view(state: &AppState, row: &JobRow) -> AppResult<JobView> {
     if row.state == JobStatus::Running {
         if let Some(view) = running_view(state, row.id) {
             return Ok(view);

@@ -48,6 +48,12 @@ pub(crate) struct Summary {
     pub prescription_version_id: Option<i64>,
     /// SHA-256 of that version's document as stored.
     pub prescription_sha256: Option<String>,
+    /// The product the job spread, whose contents its nutrients are computed from.
+    #[serde(default)]
+    pub product_id: Option<i64>,
+    /// SHA-256 of that product's contents ([`product_sha256`]).
+    #[serde(default)]
+    pub product_sha256: Option<String>,
     /// The first log entry of the job.
     pub first_log_id: i64,
     /// The last.
@@ -96,6 +102,22 @@ pub(crate) fn sha256_hex(text: &str) -> String {
     chain::hex(&Sha256::digest(text.as_bytes()))
 }
 
+/// SHA-256 of a product's contents (not its name, which may change): the JSON
+/// `{"n_percent":..,"p2o5_percent":..,"k2o_percent":..,"s_percent":..,"form":..,
+/// "density_kg_l":..}`. The server refuses to change the contents of a product a job
+/// used, so a change shows as a break.
+pub(crate) fn product_sha256(p: &db::products::ProductRow) -> String {
+    let contents = serde_json::json!({
+        "n_percent": p.n_percent,
+        "p2o5_percent": p.p2o5_percent,
+        "k2o_percent": p.k2o_percent,
+        "s_percent": p.s_percent,
+        "form": p.form,
+        "density_kg_l": p.density_kg_l,
+    });
+    sha256_hex(&contents.to_string())
+}
+
 /// A stay's figures as sealed.
 pub(crate) fn sealed_stay(s: &Stay) -> SealedStay {
     SealedStay {
@@ -125,6 +147,7 @@ pub(crate) async fn summary(state: &AppState, row: &JobRow, stays: &[Stay]) -> A
             .map(|v| sha256_hex(&v.document)),
         None => None,
     };
+    let product = db::products::of_job(&state.db.read, row.id).await?;
     let log_head = match row.last_log_id {
         Some(last) => seals::log_hash_at(&state.db.read, row.device_id, last).await?,
         None => None,
@@ -140,6 +163,8 @@ pub(crate) async fn summary(state: &AppState, row: &JobRow, stays: &[Stay]) -> A
         setup_sha256: sha256_hex(&row.setup),
         prescription_version_id: row.prescription_version_id,
         prescription_sha256,
+        product_id: product.as_ref().map(|p| p.id),
+        product_sha256: product.as_ref().map(product_sha256),
         first_log_id: row.first_log_id,
         last_log_id: row.last_log_id,
         log_head,

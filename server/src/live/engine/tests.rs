@@ -183,6 +183,7 @@ impl Bench {
             setup: serde_json::to_string(&setup).expect("JSON"),
             prescription_version_id: self.version_id,
             first_log_id: 0,
+            product_id: None,
         };
         let row = self.ask(|reply| Request::StartJob {
             job,
