@@ -675,6 +675,21 @@ impl Server {
     }
 }
 
+/// Waits (up to a minute) for finished job `job`'s view to show sealed record `version`
+/// as its record, which the server seals after the finish has answered; answers the
+/// view's `seal`.
+pub async fn sealed(server: &Server, job: i64, version: i64) -> Value {
+    let mut seal = Value::Null;
+    let done = eventually(Duration::from_secs(60), async || {
+        let (_, view) = send(server.admin(Method::GET, &format!("/api/v1/jobs/{job}"))).await;
+        seal = view["seal"].clone();
+        seal["version"] == version && seal["current"] == true
+    })
+    .await;
+    assert!(done, "job {job} sealed as version {version}: {seal}");
+    seal
+}
+
 /// What [`Server::seed_job`] made.
 #[derive(Debug, Clone)]
 pub struct Seeded {

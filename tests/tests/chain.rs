@@ -6,8 +6,7 @@
 
 use reqwest::Method;
 use serde_json::Value;
-use std::time::Duration;
-use wheelgrid_tests::{Server, eventually, run, send, simulate_passes, stderr, stdout};
+use wheelgrid_tests::{Server, run, sealed, send, simulate_passes, stderr, stdout};
 
 /// `wheelgrid verify` on `server`'s database: whether it passed, and what it printed.
 fn verify(server: &Server) -> (bool, String) {
@@ -53,19 +52,6 @@ async fn scalar(server: &Server, sql: &str) -> i64 {
     let v: i64 = sqlx::query_scalar(sql).fetch_one(&db).await.expect(sql);
     db.close().await;
     v
-}
-
-/// Waits for job `job`'s view to show sealed record `version` as its record; answers it.
-async fn sealed(server: &Server, job: i64, version: i64) -> Value {
-    let mut seal = Value::Null;
-    let done = eventually(Duration::from_secs(60), async || {
-        let (_, view) = send(server.admin(Method::GET, &format!("/api/v1/jobs/{job}"))).await;
-        seal = view["seal"].clone();
-        seal["version"] == version && seal["current"] == true
-    })
-    .await;
-    assert!(done, "job {job} sealed as version {version}: {seal}");
-    seal
 }
 
 #[tokio::test]

@@ -112,12 +112,15 @@ async fn junk_sensor_names_are_refused_and_leave_the_log_its_size() {
         let pool = sqlx::SqlitePool::connect(&format!("{url}?mode=ro"))
             .await
             .expect("open");
-        let n: i64 = sqlx::query_scalar("PRAGMA page_count")
-            .fetch_one(&pool)
-            .await
-            .expect("page_count");
+        // The server makes its pages 1 KiB (db::Db::open): counted, not assumed.
+        let n: i64 = sqlx::query_scalar(
+            "SELECT page_count * page_size FROM pragma_page_count(), pragma_page_size()",
+        )
+        .fetch_one(&pool)
+        .await
+        .expect("page_count");
         pool.close().await;
-        n * 4096
+        n
     };
     say(&mut ws, sample(1, 0, 0, 0)).await;
     acked(&mut ws, 1).await;

@@ -164,6 +164,8 @@ async fn drive_and_finish(server: &Server, job_id: i64, device_id: i64, token: &
     let (status, body) =
         send(server.admin(Method::POST, &format!("/api/v1/jobs/{job_id}/finish"))).await;
     assert_eq!(status, StatusCode::OK, "{body}");
+    // The record is sealed after the finish answers; the application record names it.
+    wheelgrid_tests::sealed(server, job_id, 1).await;
 }
 
 /// Starts a job; answers `(job_id, device_id, device token)`.
@@ -604,6 +606,14 @@ async fn a_job_with_a_product_gives_its_nutrients_in_every_record_commanded_and_
     ));
     assert_eq!(can_entry["nutrients"]["from"], "commanded");
     assert_eq!(can_entry["notes"], Value::Null);
+    // Each entry names the job's sealed record, as its view does.
+    let (_, can_view) =
+        wheelgrid_tests::send(server.admin(Method::GET, &format!("/api/v1/jobs/{job_id}"))).await;
+    assert_eq!(
+        can_entry["chain_head"], can_view["seal"]["head"],
+        "{can_entry}"
+    );
+    assert_eq!(can_entry["record_version"], 1);
     let uan_entry = entries
         .iter()
         .find(|e| e["job_id"] == uan_job)

@@ -209,6 +209,9 @@ pub(super) struct ApplicationBlock {
     pub nutrients: Option<NutrientsView>,
     pub notes: Option<NotesLine>,
     pub archived: bool,
+    /// The sealed record's chain head, printed so the paper can be matched to the
+    /// database.
+    pub chain_head: Option<String>,
 }
 
 impl ApplicationBlock {
@@ -238,6 +241,7 @@ impl ApplicationBlock {
             ),
             nutrients: a.nutrients.as_ref().map(NutrientsView::of),
             notes: a.notes_by.as_ref().map(NotesLine::of),
+            chain_head: a.chain_head.clone(),
             archived: a.archived,
         }
     }

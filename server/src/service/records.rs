@@ -217,6 +217,11 @@ pub(crate) struct Application {
     pub archived: bool,
     /// Finished, ms since the epoch.
     pub finished_ms: i64,
+    /// The chain head of the job's sealed record (docs/method.md section 15), by which a
+    /// printed record is matched to the database; `null` while it is being sealed.
+    pub chain_head: Option<String>,
+    /// The version of the sealed record that head is of.
+    pub record_version: Option<i64>,
 }
 
 /// The record of `span`: each finished job whose finish day is in it, oldest first.
@@ -253,6 +258,9 @@ async fn application(state: &AppState, row: &JobRow, field: String) -> AppResult
             .then(|| RateUnit::of(&unit).metric_amount(totals.amount)),
     };
     let notes = crate::service::notes::latest(state, row.id).await?;
+    let seal = crate::service::seal::view(state, row)
+        .await?
+        .filter(|s| s.current);
     let finished_ms = row.finished_ms.unwrap_or(row.created_ms);
     Ok(Application {
         job_id: row.id,
@@ -271,6 +279,8 @@ async fn application(state: &AppState, row: &JobRow, field: String) -> AppResult
         notes_by: notes,
         archived: row.archived_ms.is_some(),
         finished_ms,
+        record_version: seal.as_ref().map(|s| s.version),
+        chain_head: seal.map(|s| s.head),
     })
 }
 
@@ -299,6 +309,7 @@ pub(crate) fn csv(applications: &[Application]) -> anyhow::Result<Vec<u8>> {
         "s_kg_ha",
         "notes",
         "archived",
+        "chain_head",
     ])?;
     for a in applications {
         let n = a.nutrients.as_ref();
@@ -326,6 +337,7 @@ pub(crate) fn csv(applications: &[Application]) -> anyhow::Result<Vec<u8>> {
             figure(|n| n.s_kg_ha),
             a.notes.as_deref().map_or(String::new(), spreadsheet_safe),
             a.archived.to_string(),
+            a.chain_head.clone().unwrap_or_default(),
         ])?;
     }
     Ok(out.into_inner()?)
