@@ -1466,8 +1466,11 @@ await step("a user makes an API token, shown once, that works until it is revoke
   await page.getByRole("link", { name: "Done" }).click();
   const row = page.locator("tbody tr", { hasText: "agronomy software" });
   assert.match(await row.textContent(), /in use/);
-  // When it was made: in words, and as a date and time in the browser's own zone.
-  const made = row.locator("time[data-ms]");
+  // When it was made: in words, and as a date and time in the browser's own zone. The
+  // "Done" link reloads this same address, so wait for the page's script to add the date
+  // rather than read the words the server wrote before it ran.
+  const made = row.locator("time[data-ms]", { hasText: /\(/ });
+  await made.waitFor();
   assert.match(await made.textContent(), /^\d+ s ago \(.*\d{4}.*\d{1,2}:\d{2}.*\)$/);
   const at = Date.parse(await made.getAttribute("datetime"));
   assert.ok(Math.abs(Date.now() - at) < 120000, `made at ${await made.getAttribute("datetime")}`);
