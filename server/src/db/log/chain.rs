@@ -19,7 +19,7 @@
 
 use super::{Kind, NewEntry, SLOTS, seq_value};
 use sha2::{Digest, Sha256};
-use std::collections::HashMap;
+use rustc_hash::FxHashMap;
 
 /// The columns a row's content holds, in its order.
 pub const COLUMNS: &str = "device_id, boot_id, seq, t_ms, kind, key, c0, c1, c2, c3, c4, c5, \
@@ -215,7 +215,9 @@ pub fn hex(bytes: &[u8]) -> String {
 /// [`Heads::forget`]: a failed batch, or another server having stored its rows).
 #[derive(Debug, Default)]
 pub(super) struct Heads {
-    heads: HashMap<i64, Option<Hex>>,
+    /// By device id: a few multiplications a lookup, where the default hasher's keyed
+    /// SipHash was a share of the chain's price on the live path.
+    heads: FxHashMap<i64, Option<Hex>>,
     /// The content being hashed, kept between rows.
     content: Vec<u8>,
 }
@@ -246,35 +248,21 @@ impl Heads {
         self.heads.insert(device_id, head);
     }
 
-    /// Each entry's hash, stored at `now`, and the heads they leave, not yet kept: the
-    /// batch may fail. Every device of `entries` must be known ([`Heads::unknown`]).
-    pub(super) fn link_batch(
-        &mut self,
-        entries: &[NewEntry],
-        now: i64,
-    ) -> (Vec<Option<Hash>>, HashMap<i64, Hex>) {
-        let mut moved: HashMap<i64, Hex> = HashMap::new();
+    /// Each entry's hash, stored at `now`, each device's head moved on to its last entry.
+    /// The batch may yet fail: then [`Heads::forget`] its devices, whose heads are read
+    /// again. Every device of `entries` must be known ([`Heads::unknown`]).
+    pub(super) fn link_batch(&mut self, entries: &[NewEntry], now: i64) -> Vec<Option<Hash>> {
         let mut hashes = Vec::with_capacity(entries.len());
         for e in entries {
-            let prev = match moved.get(&e.device_id) {
-                Some(h) => Some(*h),
-                None => self.heads.get(&e.device_id).copied().flatten(),
-            };
+            let head = self.heads.entry(e.device_id).or_default();
             Columns::of(e, now).write(&mut self.content);
-            let hash = link_bytes(prev.as_ref().map(|h| &h[..]), &self.content);
+            let hash = link_bytes(head.as_ref().map(|h| &h[..]), &self.content);
             let mut hex = [0u8; 64];
             hex_into(&hash, &mut hex);
-            moved.insert(e.device_id, hex);
+            *head = Some(hex);
             hashes.push(Some(hash));
         }
-        (hashes, moved)
-    }
-
-    /// Keeps the heads a stored batch left.
-    pub(super) fn keep(&mut self, moved: HashMap<i64, Hex>) {
-        for (device_id, hash) in moved {
-            self.heads.insert(device_id, Some(hash));
-        }
+        hashes
     }
 
     /// Drops what is known of `devices`, read again before their next rows.
@@ -429,8 +417,8 @@ mod tests {
         assert_eq!(heads.unknown(&batch), vec![1, 2]);
         heads.learn(1, Some(vec![0xff; 32]));
         heads.learn(2, None);
-        let (hashes, moved) = heads.link_batch(&batch, 9);
-        let hashes: Vec<String> = hashes
+        let hashes: Vec<String> = heads
+            .link_batch(&batch, 9)
             .into_iter()
             .map(|h| hex(&h.expect("chained")))
             .collect();
@@ -438,12 +426,9 @@ mod tests {
         assert_eq!(hashes[0], first);
         assert_eq!(hashes[1], link(None, &content(&batch[1])));
         assert_eq!(hashes[2], link(Some(&first), &content(&batch[2])));
-        // Nothing is kept until the batch is stored.
-        let (again, _) = heads.link_batch(&batch[..1], 9);
-        assert_eq!(again[0].map(|h| hex(&h)), Some(first.clone()));
-        heads.keep(moved);
+        // The heads moved on to the batch's last rows.
         assert!(heads.unknown(&batch).is_empty());
-        let (next, _) = heads.link_batch(&[e(1, 3)], 9);
+        let next = heads.link_batch(&[e(1, 3)], 9);
         assert_eq!(
             next[0].map(|h| hex(&h)),
             Some(link(Some(&hashes[2]), &content(&e(1, 3))))
@@ -452,7 +437,7 @@ mod tests {
         assert_eq!(heads.unknown(&batch), vec![1]);
         // A stored hash that is not one starts the chain again.
         heads.learn(1, Some(b"not a hash".to_vec()));
-        let (fresh, _) = heads.link_batch(&batch[..1], 9);
+        let fresh = heads.link_batch(&batch[..1], 9);
         assert_eq!(
             fresh[0].map(|h| hex(&h)),
             Some(link(None, &content(&batch[0])))

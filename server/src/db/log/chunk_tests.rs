@@ -339,6 +339,15 @@ async fn a_failed_batch_drops_the_chunks_it_touched_and_the_next_begins_after_it
         );
         let chunks = chunks_of(&log, device);
         assert_eq!(chunks, [(after[0].id, after[1_023].id, 1_024)]);
+        // The chain goes on from the last row stored, not from the failed batch's.
+        let mut prev: Option<String> = None;
+        let walked = chain::walk(&log, device, |id, stored, hash| {
+            let want = chain::link(prev.as_deref(), &stored.expect("its columns").content());
+            assert_eq!(hash, Some(want.as_str()), "row {id}");
+            prev = Some(want);
+        })
+        .expect("the chain reads");
+        assert_eq!(walked, 2_100);
         expected.extend(after);
         let reader = fresh.db.log_reader(None).expect("a reader");
         assert_eq!(scanned(&reader, device, 0, None), expected);

@@ -208,12 +208,11 @@ impl LogDb {
             let head = chain::head(self, device_id)?;
             self.heads.learn(device_id, head);
         }
-        let (hashes, heads) = self.heads.link_batch(entries, now);
+        let hashes = self.heads.link_batch(entries, now);
         let stored = self.store(entries, &hashes, warnings, now);
-        match &stored {
-            Ok(_) => self.heads.keep(heads),
-            // Its devices' heads are read again.
-            Err(_) => self.heads.forget(entries.iter().map(|e| e.device_id)),
+        if stored.is_err() {
+            // Its devices' heads moved on to rows that are not stored: read them again.
+            self.heads.forget(entries.iter().map(|e| e.device_id));
         }
         stored
     }
