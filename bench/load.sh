@@ -10,6 +10,9 @@
 # tests/browser's node_modules, as the browser test does). Each part runs on a server
 # of its own with a fresh database.
 #
+# The ceiling runs again without and with the log's chain, CHAIN_PAIRS times in turn (3),
+# and prints each pair's cost and their median.
+#
 # WHEELGRID_BENCH_DATABASES="sqlite postgres" runs the first three parts on each in turn,
 # in the same run: PostgreSQL on a throwaway cluster of tests/postgres/throwaway.sh with
 # fsync on, on this machine (so it shares the two cores with the server and the load);
@@ -74,6 +77,11 @@ load() {
   WHEELGRID_TOKEN=$token ./target/release/wheelgrid-load --server "$url" --server-pid "$pid" "$@"
 }
 
+# The rate the ceiling run $1 ("without" or "with" the chain) reached, in msg/s.
+rate() {
+  grep -o '= [0-9]* msg/s' "$dir/chain_$1.txt" | head -1 | tr -dc 0-9
+}
+
 stop() {
   kill "$pid"; wait "$pid" 2>/dev/null || true
 }
@@ -90,17 +98,26 @@ for database in $databases; do
   stop
 
   # What the chain costs the ingest path: the same ceiling on a server storing the log
-  # without it (a benchmark's switch only), then with it again, so drift shows.
-  for chain in without with; do
-    echo "== $database: ingest ceiling $chain the log's chain"
-    if [ "$chain" = without ]; then
-      WHEELGRID_UNCHAINED_LOG=true serve "ceiling_${chain}_$database"
-    else
-      serve "ceiling_${chain}_$database"
-    fi
-    load fleet --devices 200 --hz 0 --duration 10
-    stop
+  # without it (a benchmark's switch only), then with it, CHAIN_PAIRS times in turn (3),
+  # so drift shows and no one pair decides; each pair's cost, and their median.
+  costs=""
+  for pair in $(seq "${CHAIN_PAIRS:-3}"); do
+    for chain in without with; do
+      echo "== $database: ingest ceiling $chain the log's chain (pair $pair)"
+      if [ "$chain" = without ]; then
+        WHEELGRID_UNCHAINED_LOG=true serve "ceiling_${chain}_${pair}_$database"
+      else
+        serve "ceiling_${chain}_${pair}_$database"
+      fi
+      load fleet --devices 200 --hz 0 --duration 10 | tee "$dir/chain_$chain.txt"
+      stop
+    done
+    cost=$(awk -v a="$(rate without)" -v b="$(rate with)" 'BEGIN { printf "%.1f", 100 * (1 - b / a) }')
+    echo "the chain's price, pair $pair: $(rate without) msg/s without, $(rate with) with: $cost %"
+    costs="$costs $cost"
   done
+  echo "the chain's price on $database, median of the pairs:" \
+    "$(printf '%s\n' $costs | sort -g | awk '{ v[NR] = $1 } END { print (NR % 2 ? v[(NR + 1) / 2] : (v[NR / 2] + v[NR / 2 + 1]) / 2) }') %"
 
   echo "== $database: office work beside bridges at 10 Hz"
   serve "office_$database"

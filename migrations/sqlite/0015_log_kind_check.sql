@@ -5,8 +5,8 @@
 -- allocations) was about a sixth of the writer's time at the ingest ceiling
 -- (docs/benchmarks.md). SQLite cannot change a table's checks, so the table is built
 -- again: same columns in the same order, same rows and ids, same index. On a big log this
--- takes a while once, at the first start after the upgrade (about a second for every
--- million rows).
+-- takes a while once, at the first start after the upgrade: 3.5 s for 2 million rows
+-- (190 MB) on the benchmarks' machine.
 CREATE TABLE device_log_v15 (
     id INTEGER PRIMARY KEY,
     device_id INTEGER NOT NULL REFERENCES devices (id),
