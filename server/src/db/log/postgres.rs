@@ -281,12 +281,7 @@ async fn append_postgres(
                 .collect::<Vec<_>>(),
         )
         .bind(text(&|r| r.controller.clone()))
-        .bind(
-            hashes
-                .iter()
-                .map(|h| h.map(|h| h.to_vec()))
-                .collect::<Vec<_>>(),
-        )
+        .bind(hashes.iter().map(|h| h.as_ref()).collect::<Vec<_>>())
         .fetch_all(&mut *conn)
         .await?;
     // One statement draws its ids from the sequence in the order it inserts, which is the
