@@ -18,8 +18,8 @@
 //! ```
 
 use super::{Kind, NewEntry, SLOTS, seq_value};
-use sha2::{Digest, Sha256};
 use rustc_hash::FxHashMap;
+use sha2::{Digest, Sha256};
 
 /// The columns a row's content holds, in its order.
 pub const COLUMNS: &str = "device_id, boot_id, seq, t_ms, kind, key, c0, c1, c2, c3, c4, c5, \
