@@ -11,7 +11,8 @@
 # of its own with a fresh database.
 #
 # The ceiling runs again without and with the log's chain, CHAIN_PAIRS times in turn (3),
-# and prints each pair's cost and their median.
+# and prints each pair's cost (in the ceiling and in the server's CPU time a message) and
+# their medians.
 #
 # WHEELGRID_BENCH_DATABASES="sqlite postgres" runs the first three parts on each in turn,
 # in the same run: PostgreSQL on a throwaway cluster of tests/postgres/throwaway.sh with
@@ -82,6 +83,16 @@ rate() {
   grep -o '= [0-9]* msg/s' "$dir/chain_$1.txt" | head -1 | tr -dc 0-9
 }
 
+# The server's CPU time a message acked in the ceiling run $1, in microseconds.
+cpu() {
+  grep -o '[0-9.]* us a message' "$dir/chain_$1.txt" | head -1 | tr -dc 0-9.
+}
+
+# The median of the numbers given.
+median() {
+  printf '%s\n' "$@" | sort -g | awk '{ v[NR] = $1 } END { print (NR % 2 ? v[(NR + 1) / 2] : (v[NR / 2] + v[NR / 2 + 1]) / 2) }'
+}
+
 stop() {
   kill "$pid"; wait "$pid" 2>/dev/null || true
 }
@@ -100,7 +111,7 @@ for database in $databases; do
   # What the chain costs the ingest path: the same ceiling on a server storing the log
   # without it (a benchmark's switch only), then with it, CHAIN_PAIRS times in turn (3),
   # so drift shows and no one pair decides; each pair's cost, and their median.
-  costs=""
+  costs=""; mores=""
   for pair in $(seq "${CHAIN_PAIRS:-3}"); do
     for chain in without with; do
       echo "== $database: ingest ceiling $chain the log's chain (pair $pair)"
@@ -113,11 +124,13 @@ for database in $databases; do
       stop
     done
     cost=$(awk -v a="$(rate without)" -v b="$(rate with)" 'BEGIN { printf "%.1f", 100 * (1 - b / a) }')
-    echo "the chain's price, pair $pair: $(rate without) msg/s without, $(rate with) with: $cost %"
-    costs="$costs $cost"
+    more=$(awk -v a="$(cpu without)" -v b="$(cpu with)" 'BEGIN { printf "%.1f", 100 * (b / a - 1) }')
+    echo "the chain's price, pair $pair: $(rate without) msg/s without, $(rate with) with: $cost %;" \
+      "the server's CPU a message $(cpu without) us without, $(cpu with) with: $more % more"
+    costs="$costs $cost"; mores="$mores $more"
   done
-  echo "the chain's price on $database, median of the pairs:" \
-    "$(printf '%s\n' $costs | sort -g | awk '{ v[NR] = $1 } END { print (NR % 2 ? v[(NR + 1) / 2] : (v[NR / 2] + v[NR / 2 + 1]) / 2) }') %"
+  echo "the chain's price on $database, median of the pairs: $(median $costs) % of the ceiling," \
+    "$(median $mores) % more CPU a message"
 
   echo "== $database: office work beside bridges at 10 Hz"
   serve "office_$database"

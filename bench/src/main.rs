@@ -138,12 +138,23 @@ async fn fleet_run(
         (Some(a), Some(b)) => Some((b as f64 - a as f64) / devices as f64),
         _ => None,
     };
+    let cpu_before = pid.and_then(fleet::cpu_seconds);
     let mut server = bridges.stream(hz, duration).await?;
+    let cpu = match (cpu_before, pid.and_then(fleet::cpu_seconds)) {
+        (Some(a), Some(b)) => Some(b - a),
+        _ => None,
+    };
     println!(
         "load: {devices} bridges at {hz} Hz for {} s",
         duration.as_secs()
     );
     println!("{}", server.report("wheelgrid"));
+    if let Some(cpu) = cpu {
+        println!(
+            "server CPU: {cpu:.2} s (user and system) over the run: {:.2} us a message acked",
+            1e6 * cpu / server.acked.max(1) as f64
+        );
+    }
     if hz > 0.0 {
         let offered = devices as f64 * hz * duration.as_secs_f64();
         println!(
