@@ -351,16 +351,18 @@ async fn a_boom_with_marks_a_delay_and_three_sections_meters_each_sections_cell_
     );
     let mut ws = connect(&server, &seeded).await;
     let (mut seq, mut t_ms, mut raw_m) = (0u64, 0u64, 0.0f64);
-    // Every command heard, with the ground position of the message it answers.
+    // Every command heard, with the pass and ground position of the message it answers
+    // (the tick repeats the last command each second, so a command may answer any
+    // message sent, the pass_end included).
     let mut commands: Vec<(u32, f64, Value)> = Vec::new();
     let mut ground_at = std::collections::BTreeMap::new();
     seq += 1;
     say(&mut ws, sample(seq, t_ms, 0, 0)).await;
-    ground_at.insert(seq, 0.0);
+    ground_at.insert(seq, (0, 0.0));
     for pass in 0..2u32 {
         seq += 1;
         say(&mut ws, key(seq, t_ms, "pass_start")).await;
-        ground_at.insert(seq, 0.0);
+        ground_at.insert(seq, (pass, 0.0));
         // 2.5 m/s over the ground, a sample every 0.2 s, each metre read as 1.05 m.
         for step in 1..=800u32 {
             let ground = f64::from(step) * 0.5;
@@ -369,17 +371,17 @@ async fn a_boom_with_marks_a_delay_and_three_sections_meters_each_sections_cell_
             seq += 1;
             let p = pulses(raw_m);
             say(&mut ws, sample(seq, t_ms, p * 12, p)).await;
-            ground_at.insert(seq, ground);
+            ground_at.insert(seq, (pass, ground));
             if pass == 0 && step == 400 {
                 seq += 1;
                 say(&mut ws, key(seq, t_ms, "marker")).await;
-                ground_at.insert(seq, ground);
+                ground_at.insert(seq, (pass, ground));
             }
             loop {
                 let frame = wheelgrid_tests::ws::hear(&mut ws).await.expect("a frame");
                 if frame["type"] == "command" {
-                    let at = ground_at[&frame["seq"].as_u64().expect("seq")];
-                    commands.push((pass, at, frame));
+                    let (of_pass, at) = ground_at[&frame["seq"].as_u64().expect("seq")];
+                    commands.push((of_pass, at, frame));
                 } else if frame["type"] == "ack" && frame["seq"] == seq {
                     break;
                 }
@@ -387,6 +389,7 @@ async fn a_boom_with_marks_a_delay_and_three_sections_meters_each_sections_cell_
         }
         seq += 1;
         say(&mut ws, key(seq, t_ms, "pass_end")).await;
+        ground_at.insert(seq, (pass, 400.0));
         while hear_type(&mut ws, "ack").await["seq"].as_u64() != Some(seq) {}
     }
     let job = job(&server, seeded.job_id).await;
