@@ -120,6 +120,12 @@ pub struct ServeArgs {
     /// break. Never for a farm's server, so not in `--help`.
     #[arg(long, env = "WHEELGRID_UNCHAINED_LOG", hide = true)]
     pub unchained_log: bool,
+    /// How the log writer, which every bridge's ack waits for, is scheduled: `realtime`
+    /// runs it under the real-time policy where the system allows it (root, CAP_SYS_NICE
+    /// or LimitRTPRIO=1), so office work never holds a core it wakes on; `normal` runs it
+    /// as any other program's threads.
+    #[arg(long, env = "WHEELGRID_LIVE_PRIORITY", value_enum, default_value_t = crate::worlds::LivePriority::Realtime)]
+    pub live_priority: crate::worlds::LivePriority,
     /// A TLS proxy (Caddy, nginx) in front serves HTTPS and WSS and appends the client's
     /// address to X-Forwarded-For: cookies become Secure with the __Host- prefix, answers
     /// carry HSTS, and throttles count the forwarded address. Listen on 127.0.0.1 then, so
@@ -433,6 +439,7 @@ async fn serve(args: ServeArgs) -> anyhow::Result<()> {
         off_rate: args.off_rate,
         min_free_mb: args.min_free_mb,
         unchained_log: args.unchained_log,
+        live_priority: args.live_priority,
         allowed_hosts: crate::edge::AllowedHosts::new(
             args.allowed_hosts
                 .split(',')

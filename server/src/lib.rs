@@ -33,6 +33,7 @@ pub(crate) mod state;
 pub mod tls;
 pub mod verify;
 pub(crate) mod worlds;
+pub use worlds::{LivePriority, REALTIME_PRIORITY, realtime};
 
 use axum::Json;
 use axum::Router;
@@ -202,9 +203,13 @@ pub async fn start_on(
         live::engine::Engine::start(hub, engine_config, jobs, runs)
     })
     .await??;
+    let priority = state.config.live_priority;
     std::thread::Builder::new()
         .name("log-writer".into())
-        .spawn(move || engine.run(queue))?;
+        .spawn(move || {
+            worlds::raise(priority);
+            engine.run(queue)
+        })?;
     live::engine::checkpoints(&db, state.hub.shutdown().clone(), wal)?;
     state.placement.start(&state);
     service::seal::sweep(&state);

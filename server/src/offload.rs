@@ -82,7 +82,7 @@ impl Offload {
             std::thread::Builder::new()
                 .name(format!("{name}-{i}"))
                 .spawn(move || {
-                    lower_priority();
+                    crate::worlds::lower_priority();
                     while let Ok(job) = queue.recv() {
                         job();
                     }
@@ -185,54 +185,6 @@ pub(crate) fn over_budget(budget: Duration) -> AppError {
 
 fn busy() -> AppError {
     AppError::Busy("the server is busy with other office work; try again in a moment".to_string())
-}
-
-/// Lowers the calling thread to the least CPU priority a process may give itself: the
-/// idle policy (`SCHED_IDLE`), whose threads run on a core nothing else wants and give
-/// it up as soon as a thread of normal priority wakes. (Niceness 19 is not enough: the
-/// kernel's scheduler lets a thread finish its slice of a few milliseconds before a
-/// waking one of any priority gets the core, which is what a bridge's ack waited for.)
-/// Failing is harmless (some systems refuse), so it is only logged.
-pub(crate) fn lower_priority() {
-    use thread_priority::{
-        NormalThreadSchedulePolicy, ThreadPriority, ThreadSchedulePolicy,
-        set_thread_priority_and_policy, thread_native_id,
-    };
-    let policy = ThreadSchedulePolicy::Normal(NormalThreadSchedulePolicy::Idle);
-    if let Err(e) = set_thread_priority_and_policy(thread_native_id(), ThreadPriority::Min, policy)
-    {
-        tracing::debug!(error = ?e, "could not lower the office threads' priority");
-    }
-    off_the_first_core();
-}
-
-/// Keeps the calling thread off the first of the process's cores when it has others, so
-/// office work never holds every core: a bridge's ack always finds one it can run on at
-/// once. (The idle policy alone is not enough: the kernel counts a core running only
-/// idle-policy threads as free, places a waking thread there, and measured here, let it
-/// wait up to a tick of 4 ms while the other core sat idle.)
-fn off_the_first_core() {
-    #[cfg(target_os = "linux")]
-    {
-        use nix::sched::{CpuSet, sched_getaffinity, sched_setaffinity};
-        use nix::unistd::Pid;
-        let Ok(mine) = sched_getaffinity(Pid::from_raw(0)) else {
-            return;
-        };
-        let cores: Vec<usize> = (0..CpuSet::count())
-            .filter(|&i| mine.is_set(i).unwrap_or(false))
-            .collect();
-        let Some((_, rest)) = cores.split_first().filter(|(_, rest)| !rest.is_empty()) else {
-            return;
-        };
-        let mut office = CpuSet::new();
-        for &core in rest {
-            let _ = office.set(core);
-        }
-        if let Err(e) = sched_setaffinity(Pid::from_raw(0), &office) {
-            tracing::debug!(error = %e, "could not keep the office threads off the first core");
-        }
-    }
 }
 
 #[cfg(test)]

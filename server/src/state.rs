@@ -35,6 +35,8 @@ pub struct ServerConfig {
     /// `WHEELGRID_UNCHAINED_LOG`: the log stored without its chain, for the benchmark
     /// that prices it only.
     pub unchained_log: bool,
+    /// `WHEELGRID_LIVE_PRIORITY`: how the log writer is scheduled.
+    pub live_priority: crate::worlds::LivePriority,
     /// The host names requests may carry besides IP addresses (`WHEELGRID_ALLOWED_HOSTS`,
     /// the listen address's host, the machine's name, `localhost`).
     pub allowed_hosts: crate::edge::AllowedHosts,
@@ -85,6 +87,7 @@ impl Default for ServerConfig {
             off_rate: wheelgrid_core::job::DEFAULT_OFF_RATE,
             min_free_mb: DEFAULT_MIN_FREE_MB,
             unchained_log: false,
+            live_priority: crate::worlds::LivePriority::Realtime,
             allowed_hosts: crate::edge::AllowedHosts::new([]),
             behind_tls_proxy: false,
             trusted_proxies: crate::edge::TrustedProxies::default(),

@@ -3,7 +3,8 @@
 //! **The live world** is the runtime the server is started on (the binary's, or a test's):
 //! it accepts every connection, so every socket is registered with its I/O driver; it
 //! runs the bridges' WebSocket sessions, the leases and the upkeep, beside the log
-//! writer's own thread, all at normal priority.
+//! writer's own thread. The runtime's workers run at normal priority, the log writer
+//! under the real-time policy ([`LivePriority`]) where the system allows it.
 //!
 //! **The office world** is [`Office`], a runtime of [`OFFICE_THREADS`] threads at the
 //! lowest CPU priority the process may give (the idle policy, `SCHED_IDLE`), the same as
@@ -15,10 +16,19 @@
 //! load the operating system gives the live world the cores first and the office what
 //! is left, however many office requests are under way.
 //!
+//! Why the log writer is real-time: the idle policy alone does not keep the office out of
+//! its way. Measured, its wake-ups waited behind office threads busy in their own code
+//! until the next timer tick, up to 4.5 ms (which fits the kernel's fair scheduler
+//! holding back a woken thread that has run more than its share, as a log writer that
+//! has just committed a batch has). A real-time thread is run the moment it wakes. The runtime's workers stay at normal priority: raised too, they
+//! answered each frame alone and took twice the CPU a message at the ingest ceiling
+//! (docs/benchmarks.md, "The log writer at real-time priority").
+//!
 //! What stays shared, and why, is in docs/benchmarks.md: the live world's I/O driver
 //! wakes the office's sockets (one readiness event, no work), and the database pools,
 //! whose connections are used from both.
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use tokio::runtime::{Handle, Runtime};
 
 /// Threads of the office runtime: as many as the build machine has cores, so office
@@ -39,7 +49,7 @@ impl Office {
         let runtime = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(OFFICE_THREADS)
             .thread_name("office-http")
-            .on_thread_start(crate::offload::lower_priority)
+            .on_thread_start(lower_priority)
             .enable_all()
             .build()?;
         Ok(Office {
@@ -66,8 +76,153 @@ impl Drop for Office {
     }
 }
 
+/// How the log writer is scheduled (`WHEELGRID_LIVE_PRIORITY`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum LivePriority {
+    /// The real-time policy (`SCHED_FIFO`) at [`REALTIME_PRIORITY`], where the system
+    /// allows it (root, `CAP_SYS_NICE`, or an `RLIMIT_RTPRIO` of at least 1:
+    /// `LimitRTPRIO=1` under systemd); else normal priority, with a warning once.
+    #[default]
+    Realtime,
+    /// Normal priority, as any other program's threads.
+    Normal,
+}
+
+/// The real-time priority the log writer runs at: the lowest there is.
+pub const REALTIME_PRIORITY: i32 = 1;
+
+/// Puts the calling thread under the real-time policy (`SCHED_FIFO`) at `priority`, with
+/// `SCHED_RESET_ON_FORK`: a thread it starts (a blocking pool's, a database
+/// connection's) begins at normal priority, so only the threads meant to be real-time
+/// are. Fails where the system refuses it (no privilege) or has no such policy.
+pub fn realtime(priority: i32) -> std::io::Result<()> {
+    #[cfg(target_os = "linux")]
+    {
+        let param = libc::sched_param {
+            sched_priority: priority,
+        };
+        // SAFETY: a plain system call on the calling thread (pid 0) with a parameter
+        // that lives on this stack for the call; it reads nothing else of this process.
+        #[allow(unsafe_code)]
+        let done = unsafe {
+            libc::sched_setscheduler(0, libc::SCHED_FIFO | libc::SCHED_RESET_ON_FORK, &param)
+        };
+        if done == 0 {
+            Ok(())
+        } else {
+            Err(std::io::Error::last_os_error())
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        let _ = priority;
+        Err(std::io::ErrorKind::Unsupported.into())
+    }
+}
+
+/// Raises the calling thread (the log writer) to [`REALTIME_PRIORITY`] when `live` asks
+/// for it; the first refusal in the process is logged, the thread runs on at normal
+/// priority.
+pub(crate) fn raise(live: LivePriority) {
+    static WARNED: AtomicBool = AtomicBool::new(false);
+    if live == LivePriority::Realtime
+        && let Err(e) = realtime(REALTIME_PRIORITY)
+        && !WARNED.swap(true, Ordering::Relaxed)
+    {
+        tracing::warn!(
+            error = %e,
+            "the log writer runs at normal priority, as the system refused it a real-time one: \
+             office work may then delay bridges' acks by a few milliseconds (docs/deploy.md, \
+             \"CPU priority\")"
+        );
+    }
+}
+
+/// Lowers the calling thread to the least CPU priority a process may give itself: the
+/// idle policy (`SCHED_IDLE`), whose threads run on a core nothing else wants and give
+/// it up as soon as a thread of normal priority wakes. (Niceness 19 is not enough: the
+/// kernel's scheduler lets a thread finish its slice of a few milliseconds before a
+/// waking one of any priority gets the core, which is what a bridge's ack waited for.)
+/// Failing is harmless (some systems refuse), so it is only logged.
+pub(crate) fn lower_priority() {
+    use thread_priority::{
+        NormalThreadSchedulePolicy, ThreadPriority, ThreadSchedulePolicy,
+        set_thread_priority_and_policy, thread_native_id,
+    };
+    let policy = ThreadSchedulePolicy::Normal(NormalThreadSchedulePolicy::Idle);
+    if let Err(e) = set_thread_priority_and_policy(thread_native_id(), ThreadPriority::Min, policy)
+    {
+        tracing::debug!(error = ?e, "could not lower the office threads' priority");
+    }
+    off_the_first_core();
+}
+
+/// Keeps the calling thread off the first of the process's cores when it has others, so
+/// office work never holds every core: a bridge's ack always finds one it can run on at
+/// once. (The idle policy alone is not enough: the kernel counts a core running only
+/// idle-policy threads as free, places a waking thread there, and measured here, let it
+/// wait up to a tick of 4 ms while the other core sat idle.)
+fn off_the_first_core() {
+    #[cfg(target_os = "linux")]
+    {
+        use nix::sched::{CpuSet, sched_getaffinity, sched_setaffinity};
+        use nix::unistd::Pid;
+        let Ok(mine) = sched_getaffinity(Pid::from_raw(0)) else {
+            return;
+        };
+        let cores: Vec<usize> = (0..CpuSet::count())
+            .filter(|&i| mine.is_set(i).unwrap_or(false))
+            .collect();
+        let Some((_, rest)) = cores.split_first().filter(|(_, rest)| !rest.is_empty()) else {
+            return;
+        };
+        let mut office = CpuSet::new();
+        for &core in rest {
+            let _ = office.set(core);
+        }
+        if let Err(e) = sched_setaffinity(Pid::from_raw(0), &office) {
+            tracing::debug!(error = %e, "could not keep the office threads off the first core");
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
+    /// The calling thread's scheduling policy and real-time priority, as the kernel
+    /// reports them (`/proc/thread-self/stat`, fields 41 and 40).
+    fn scheduled() -> (u32, u32) {
+        let stat = std::fs::read_to_string("/proc/thread-self/stat").expect("stat");
+        let fields: Vec<&str> = stat
+            .rsplit_once(')')
+            .expect("comm")
+            .1
+            .split_whitespace()
+            .collect();
+        (
+            fields[38].parse().expect("policy"),
+            fields[37].parse().expect("priority"),
+        )
+    }
+
+    #[test]
+    fn a_real_time_thread_starts_its_own_threads_at_normal_priority() {
+        std::thread::spawn(|| match super::realtime(super::REALTIME_PRIORITY) {
+            // Without the privilege the thread is refused and stays as it was.
+            Err(e) => {
+                assert_eq!(e.kind(), std::io::ErrorKind::PermissionDenied, "{e}");
+                assert_eq!(scheduled(), (0, 0));
+            }
+            Ok(()) => {
+                // SCHED_FIFO at the writer's priority; what it starts is SCHED_OTHER.
+                assert_eq!(scheduled(), (1, 1));
+                let child = std::thread::spawn(scheduled).join().expect("joins");
+                assert_eq!(child, (0, 0));
+            }
+        })
+        .join()
+        .expect("joins");
+    }
+
     use crate::{AppState, ServerConfig};
     use futures_util::{SinkExt as _, StreamExt as _};
     use std::time::{Duration, Instant};

@@ -1,5 +1,6 @@
 //! `wheelgrid-load` in short form: every part runs and reports every figure. The real
 //! measurements are in docs/benchmarks.md, made with release builds by bench/load.sh.
+//! And the server's threads at the priorities those measurements rely on.
 
 use std::process::Output;
 use wheelgrid_tests::{BOOTSTRAP, Server, binary};
@@ -103,4 +104,61 @@ async fn the_recompute_run_times_a_job_through_the_api() {
         text.contains("the server's start with the job replayed"),
         "{text}"
     );
+}
+
+/// Each thread of process `pid` named `name`: its scheduling policy and real-time
+/// priority, as the kernel reports them (`/proc/PID/task/TID/stat`, fields 41 and 40).
+fn threads_named(pid: u32, name: &str) -> Vec<(u32, u32)> {
+    let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).expect("the server's threads");
+    tasks
+        .filter_map(|t| {
+            let dir = t.ok()?.path();
+            let comm = std::fs::read_to_string(dir.join("comm")).ok()?;
+            (comm.trim_end() == name).then_some(())?;
+            let stat = std::fs::read_to_string(dir.join("stat")).ok()?;
+            let fields: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
+            Some((fields[38].parse().ok()?, fields[37].parse().ok()?))
+        })
+        .collect()
+}
+
+#[tokio::test]
+async fn the_log_writer_runs_real_time_where_allowed_and_the_office_at_the_idle_policy() {
+    let server = Server::start().await;
+    // A page served and a bridge's welcome heard: both worlds' threads have run.
+    let (status, _) =
+        wheelgrid_tests::send(server.admin(reqwest::Method::GET, "/api/v1/fields")).await;
+    assert_eq!(status, 200);
+    let seeded = server.seed_job(0.03).await;
+    let mut ws = server
+        .ws(Some(&seeded.device_token))
+        .await
+        .expect("connects");
+    wheelgrid_tests::ws::say(&mut ws, wheelgrid_tests::ws::hello("b1")).await;
+    wheelgrid_tests::ws::hear_type(&mut ws, "welcome").await;
+    let pid = server.pid().expect("a process");
+    // Whether this machine lets a process take a real-time policy (CI runs as root).
+    let allowed = std::thread::spawn(|| wheelgrid_server::realtime(1).is_ok())
+        .join()
+        .expect("joins");
+    let (fifo, other, idle) = (1, 0, 5);
+    let writer = threads_named(pid, "log-writer");
+    let live = threads_named(pid, "live");
+    let office = threads_named(pid, "office-http");
+    assert_eq!(office, vec![(idle, 0); 2], "the office's HTTP threads");
+    // The runtime's workers stay at normal priority: raised too, they cost the ingest
+    // ceiling (docs/benchmarks.md).
+    assert!(live.iter().all(|&t| t == (other, 0)), "{live:?}");
+    if allowed {
+        assert_eq!(writer, vec![(fifo, 1)], "the log writer");
+    } else {
+        assert_eq!(writer, vec![(other, 0)], "the log writer, refused");
+    }
+    // And set to normal, nothing is raised.
+    let normal = Server::start_with_env(&[("WHEELGRID_LIVE_PRIORITY", "normal")]).await;
+    let (status, _) =
+        wheelgrid_tests::send(normal.admin(reqwest::Method::GET, "/api/v1/fields")).await;
+    assert_eq!(status, 200);
+    let pid = normal.pid().expect("a process");
+    assert_eq!(threads_named(pid, "log-writer"), vec![(other, 0)]);
 }
