@@ -103,6 +103,24 @@ fn office_priority() {
     let _ = set_thread_priority_and_policy(thread_native_id(), ThreadPriority::Min, policy);
 }
 
+/// The bridges of the office part are machines of their own too, the implements': this
+/// process's runtime workers, which run them, are raised to the real-time priority of the
+/// server's log writer the first time each goes idle (through `on_thread_park`), so a
+/// bridge woken here does not wait behind this process's own office workers for the core.
+/// `WHEELGRID_LOAD_BRIDGE_PRIORITY=normal` leaves them at normal priority.
+pub fn bridges_priority() -> impl Fn() + Send + Sync + 'static {
+    let raise = std::env::var("WHEELGRID_LOAD_BRIDGE_PRIORITY").map_or(true, |p| p != "normal");
+    move || {
+        thread_local! {
+            static RAISED: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+        }
+        if raise && !RAISED.replace(true) {
+            // Refused without the privilege: the bridges then run at normal priority.
+            let _ = wheelgrid_server::realtime(wheelgrid_server::REALTIME_PRIORITY);
+        }
+    }
+}
+
 /// One office worker's loop; answers the requests it completed and the 503s among them.
 async fn work(
     until: Instant,
