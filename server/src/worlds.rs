@@ -28,7 +28,6 @@
 //! wakes the office's sockets (one readiness event, no work), and the database pools,
 //! whose connections are used from both.
 
-use std::sync::atomic::{AtomicBool, Ordering};
 use tokio::runtime::{Handle, Runtime};
 
 /// Threads of the office runtime: as many as the build machine has cores, so office
@@ -81,7 +80,7 @@ impl Drop for Office {
 pub enum LivePriority {
     /// The real-time policy (`SCHED_FIFO`) at [`REALTIME_PRIORITY`], where the system
     /// allows it (root, `CAP_SYS_NICE`, or an `RLIMIT_RTPRIO` of at least 1:
-    /// `LimitRTPRIO=1` under systemd); else normal priority, with a warning once.
+    /// `LimitRTPRIO=1` under systemd); else normal priority, with a warning at the start.
     #[default]
     Realtime,
     /// Normal priority, as any other program's threads.
@@ -120,14 +119,11 @@ pub fn realtime(priority: i32) -> std::io::Result<()> {
     }
 }
 
-/// Raises the calling thread (the log writer) to [`REALTIME_PRIORITY`] when `live` asks
-/// for it; the first refusal in the process is logged, the thread runs on at normal
-/// priority.
+/// Raises the calling thread (the log writer, one a server) to [`REALTIME_PRIORITY`] when
+/// `live` asks for it; a refusal is logged, and the thread runs on at normal priority.
 pub(crate) fn raise(live: LivePriority) {
-    static WARNED: AtomicBool = AtomicBool::new(false);
     if live == LivePriority::Realtime
         && let Err(e) = realtime(REALTIME_PRIORITY)
-        && !WARNED.swap(true, Ordering::Relaxed)
     {
         tracing::warn!(
             error = %e,
