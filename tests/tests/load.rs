@@ -145,7 +145,9 @@ async fn the_log_writer_runs_real_time_where_allowed_and_the_office_at_the_idle_
     let writer = threads_named(pid, "log-writer");
     let live = threads_named(pid, "live");
     let office = threads_named(pid, "office-http");
-    assert_eq!(office, vec![(idle, 0); 2], "the office's HTTP threads");
+    // Its workers, and any blocking thread its runtime started (they share the name).
+    assert!(!office.is_empty(), "no office threads");
+    assert!(office.iter().all(|&t| t == (idle, 0)), "{office:?}");
     // The runtime's workers stay at normal priority: raised too, they cost the ingest
     // ceiling (docs/benchmarks.md).
     assert!(live.iter().all(|&t| t == (other, 0)), "{live:?}");
