@@ -678,6 +678,10 @@ async fn a_job_with_a_product_gives_its_nutrients_in_every_record_commanded_and_
     )
     .await;
     assert_eq!(status, StatusCode::OK, "{body}");
+    // The recomputed record is sealed after the answer, as version 2: until then the
+    // entry's chain head is null (docs/api.md), so wait before taking the record the later
+    // reads are compared with.
+    wheelgrid_tests::sealed(&server, job_id, 2).await;
     let recomputed = get(
         &server,
         &format!("/api/v1/records?from={from}&to={to}&field_id={north}"),
