@@ -43,6 +43,10 @@ pub const DEFAULT_METER_PULSES_PER_S: u32 = 5_000;
 /// The highest plausibility bound a meter sensor may give, pulses a second.
 pub const MAX_METER_PULSES_PER_S: u32 = 1_000_000;
 
+/// A sensor's name as a pattern: 1 to 32 of `a`-`z`, `0`-`9`, `_` and `-` (the names
+/// bridges send in `counts`), as [`Implement::new`] checks it.
+pub const SENSOR_NAME_PATTERN: &str = "^[a-z0-9_-]{1,32}$";
+
 /// What a sensor counts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
@@ -62,12 +66,20 @@ impl SensorKind {
     }
 }
 
-/// A sensor as a user describes it.
+/// A sensor as a user describes it. Its schema says the cross-field rule too: a wheel
+/// sensor (any `kind` but `meter`) needs its `pulses_per_rev`, 1 or more.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[cfg_attr(
+    feature = "schema",
+    schemars(extend(
+        "if" = {"required": ["kind"], "properties": {"kind": {"const": "meter"}}},
+        "else" = {"required": ["pulses_per_rev"], "properties": {"pulses_per_rev": {"minimum": 1}}}
+    ))
+)]
 pub struct SensorSpec {
     /// The name bridges use in `counts` (`encoder`, `proximity`).
-    #[cfg_attr(feature = "schema", schemars(regex(pattern = r"^[a-z0-9_-]{1,32}$")))]
+    #[cfg_attr(feature = "schema", schemars(regex(pattern = SENSOR_NAME_PATTERN)))]
     pub name: String,
     /// `P`: pulses a wheel revolution (an encoder's line count, a disc's pin count). A
     /// meter needs none; the product per pulse comes from its catch tests.

@@ -38,6 +38,11 @@ fn query_parameters(query: fn(&mut SchemaGenerator) -> Schema) -> Vec<Value> {
     properties
         .iter()
         .map(|(name, property)| {
+            let mut property = property.clone();
+            // A query's value is text or absent, never `null` (a tool would send the word).
+            if let Some(Value::Array(types)) = property.get_mut("type") {
+                types.retain(|t| t != "null");
+            }
             let mut parameter = json!({"name": name, "in": "query",
                 "required": required.contains(&json!(name)), "schema": property});
             if let Some(description) = property.get("description") {
@@ -46,6 +51,19 @@ fn query_parameters(query: fn(&mut SchemaGenerator) -> Schema) -> Vec<Value> {
             parameter
         })
         .collect()
+}
+
+/// The media type and body schema of an answer in `?format=` `format`, JSON aside.
+fn format_media(format: &str) -> Option<(&'static str, Value)> {
+    match format {
+        "csv" => Some(("text/csv", json!({"type": "string"}))),
+        "geojson" => Some(("application/geo+json", json!({"type": "object"}))),
+        "shapefile" | "isoxml" => Some((
+            "application/zip",
+            json!({"type": "string", "format": "binary"}),
+        )),
+        _ => None,
+    }
 }
 
 fn operation(route: &Route) -> Value {
@@ -84,7 +102,7 @@ fn operation(route: &Route) -> Value {
         parameters.extend(query_parameters(query));
     }
     if !parameters.is_empty() {
-        op.insert("parameters".into(), Value::Array(parameters));
+        op.insert("parameters".into(), Value::Array(parameters.clone()));
     }
     if let Some(body) = route.body {
         let content = if body == "PrescriptionUpload" {
@@ -105,12 +123,24 @@ fn operation(route: &Route) -> Value {
     }
     let (status, answer) = route.answer;
     let mut responses = Map::new();
-    let ok = match answer {
+    let mut ok = match answer {
         Some(schema) => {
             json!({"description": "success", "content": {"application/json": {"schema": schema_ref(schema)}}})
         }
         None => json!({"description": "success"}),
     };
+    // A `?format=` other than JSON answers in its own media type.
+    let formats = parameters
+        .iter()
+        .find(|p| p["name"] == "format")
+        .and_then(|p| p["schema"]["enum"].as_array())
+        .cloned()
+        .unwrap_or_default();
+    for format in formats.iter().filter_map(Value::as_str) {
+        if let Some((media, schema)) = format_media(format) {
+            ok["content"][media] = json!({"schema": schema});
+        }
+    }
     responses.insert(status.to_string(), ok);
     let error = json!({"description": "error", "content": {"application/json": {"schema": schema_ref("Error")}}});
     // Every answer but success is an `Error`: a bad query or body (400), a credential
@@ -206,13 +236,14 @@ fn schemas() -> Map<String, Value> {
     schemas.insert(
         "Prescription".into(),
         json!({"type": "object", "required": ["cells"], "properties": {
-            "unit": {"type": "string"}, "default_rate": {"type": "number", "minimum": 0},
+            "unit": {"type": "string", "pattern": unit_pattern()}, "default_rate": {"type": "number", "minimum": 0},
             "cells": {"type": "array", "items": {"type": "object", "required": ["m", "n", "rate"],
                 "properties": {"m": {"type": "integer", "minimum": 1}, "n": {"type": "integer", "minimum": 1},
                     "rate": {"type": "number", "minimum": 0}}}}}}),
     );
     for schema in schemas.values_mut() {
         integer_bounds(schema);
+        tuples_as_items(schema);
     }
     // An upload names no field beside these: the parser refuses any other.
     schemas["Prescription"]["additionalProperties"] = json!(false);
@@ -229,10 +260,11 @@ fn schemas() -> Map<String, Value> {
                 "anyOf": [{"$ref": "#/components/schemas/Nutrients"}, {"type": "null"}]}),
         );
     }
-    for body in NAMED_BODIES {
+    for (body, property) in NAMED_BODIES {
         if let Some(Value::Object(name)) = schemas
             .get_mut(*body)
-            .and_then(|s| s.pointer_mut("/properties/name"))
+            .and_then(|s| s.get_mut("properties"))
+            .and_then(|p| p.get_mut(*property))
         {
             // The pattern says the length too, counted as the server counts it.
             name.remove("minLength");
@@ -243,16 +275,17 @@ fn schemas() -> Map<String, Value> {
     schemas
 }
 
-/// The bodies whose `name` is checked by `service::check_name`.
-const NAMED_BODIES: &[&str] = &[
-    "FieldInput",
-    "ImplementInput",
-    "NewDevice",
-    "CalibrationInput",
-    "CalibrationChange",
-    "JobInput",
-    "NewToken",
-    "ProductInput",
+/// The bodies, and their property, checked by `service::check_name`.
+const NAMED_BODIES: &[(&str, &str)] = &[
+    ("FieldInput", "name"),
+    ("ImplementInput", "name"),
+    ("NewDevice", "name"),
+    ("CalibrationInput", "name"),
+    ("CalibrationChange", "name"),
+    ("JobInput", "name"),
+    ("NewToken", "name"),
+    ("ProductInput", "name"),
+    ("Settings", "farm_name"),
 ];
 
 /// `service::check_name` as a pattern: 1 to `MAX_NAME_CHARS` characters once the spaces
@@ -260,13 +293,26 @@ const NAMED_BODIES: &[&str] = &[
 /// (`validate::hidden_char`). The spaces trimmed are those that are not control
 /// characters themselves.
 fn name_pattern() -> String {
-    let hidden = r"\u0000-\u001F\u007F-\u009F\u061C\u200E\u200F\u202A-\u202E\u2066-\u2069";
-    let space = r" \u00A0\u1680\u2000-\u200A\u2028\u2029\u202F\u205F\u3000";
     let middle = crate::service::MAX_NAME_CHARS - 2;
     format!(
-        "^[{space}]*[^{space}{hidden}](?:[^{hidden}]{{0,{middle}}}[^{space}{hidden}])?[{space}]*$"
+        "^[{SPACE}]*[^{SPACE}{HIDDEN}](?:[^{HIDDEN}]{{0,{middle}}}[^{SPACE}{HIDDEN}])?[{SPACE}]*$"
     )
 }
+
+/// A rate's unit as the prescription reader takes it (docs/api.md, "Prescriptions"): a
+/// product unit without spaces at its ends or hidden characters, then `/ha` or `/ac`, at
+/// most `MAX_UNIT_CHARS` characters in all.
+pub(crate) fn unit_pattern() -> String {
+    let middle = wheelgrid_core::prescription::MAX_UNIT_CHARS - "/ha".len() - 2;
+    format!("^[^{SPACE}{HIDDEN}](?:[^{HIDDEN}]{{0,{middle}}}[^{SPACE}{HIDDEN}])?/(?:ha|ac)$")
+}
+
+/// The control and text-direction characters `validate::hidden_char` refuses, as a
+/// pattern's character range.
+const HIDDEN: &str = r"\u0000-\u001F\u007F-\u009F\u061C\u200E\u200F\u202A-\u202E\u2066-\u2069";
+
+/// The spaces Rust's `trim` takes from a text's ends that are not [`HIDDEN`] already.
+const SPACE: &str = r" \u00A0\u1680\u2000-\u200A\u2028\u2029\u202F\u205F\u3000";
 
 /// Gives every integer of a sized format (`uint32`, `int64`, ...) the bounds of its type,
 /// which schemars leaves out: past them the server answers 422, so the document says so.
@@ -289,6 +335,22 @@ fn integer_bounds(schema: &mut Value) {
             map.values_mut().for_each(integer_bounds);
         }
         Value::Array(items) => items.iter_mut().for_each(integer_bounds),
+        _ => {}
+    }
+}
+
+/// Writes a tuple's `prefixItems` (JSON Schema 2020-12) as `items` any of them: some
+/// OpenAPI tools read `prefixItems` as the older drafts' `items` array and refuse the
+/// document. The tuples here are pairs of whole numbers, whose bounds stay.
+fn tuples_as_items(schema: &mut Value) {
+    match schema {
+        Value::Object(map) => {
+            if let Some(prefix) = map.remove("prefixItems") {
+                map.insert("items".into(), json!({"anyOf": prefix}));
+            }
+            map.values_mut().for_each(tuples_as_items);
+        }
+        Value::Array(items) => items.iter_mut().for_each(tuples_as_items),
         _ => {}
     }
 }

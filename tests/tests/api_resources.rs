@@ -638,3 +638,414 @@ async fn the_documents_name_pattern_is_the_servers_name_rule() {
     }
     assert_eq!(taken, 6, "the first six cases are names");
 }
+
+/// A validator for the document's schema `name`, its references resolved in the document
+/// and its formats checked, as an outside fuzzer reads them.
+fn documented(document: &Value, name: &str) -> jsonschema::Validator {
+    let root = json!({"$ref": format!("#/components/schemas/{name}"),
+        "components": document["components"].clone()});
+    jsonschema::options()
+        .should_validate_formats(true)
+        .build(&root)
+        .expect("a schema")
+}
+
+/// Whether the server's answer agrees with the document: what the document allows is
+/// never 422 (a 409 for something not stored is the state, not the shape), and what it
+/// refuses is 422.
+fn agrees(documented: bool, status: StatusCode) -> bool {
+    documented == (status != StatusCode::UNPROCESSABLE_ENTITY)
+}
+
+/// The rules across a body's fields that a schema can state are in the document, and
+/// hold case by case against the server: a wheel sensor's pulses a revolution, a
+/// coefficient or a calibration, and a rate's unit. An outside fuzzer generating bodies
+/// from the document gets none of these refused.
+#[tokio::test]
+async fn the_documents_cross_field_rules_are_the_servers() {
+    let server = Server::start().await;
+    let (_, document) = send(server.admin(Method::GET, "/api/v1/openapi.json")).await;
+
+    // A wheel sensor needs its pulses; a meter does not.
+    let implement = documented(&document, "ImplementInput");
+    let wheel = json!({"name": "encoder", "pulses_per_rev": 360});
+    let encoder = Some("encoder");
+    let sensors = [
+        (json!([wheel]), encoder, true),
+        (
+            json!([wheel, {"name": "feed", "kind": "meter"}]),
+            encoder,
+            true,
+        ),
+        (
+            json!([wheel, {"name": "feed", "kind": "meter", "pulses_per_rev": 0}]),
+            encoder,
+            true,
+        ),
+        (json!([{"name": "encoder"}]), encoder, false),
+        (
+            json!([{"name": "encoder", "pulses_per_rev": 0}]),
+            encoder,
+            false,
+        ),
+        (
+            json!([{"name": "encoder", "kind": "wheel"}]),
+            encoder,
+            false,
+        ),
+        (
+            json!([wheel, {"name": "proximity", "kind": "wheel", "pulses_per_rev": 0}]),
+            encoder,
+            false,
+        ),
+        // Without a primary sensor named, the first wheel sensor positions it; a meter
+        // alone cannot.
+        (
+            json!([{"name": "feed", "kind": "meter"}, wheel]),
+            None,
+            true,
+        ),
+        (json!([{"name": "feed", "kind": "meter"}]), None, false),
+    ];
+    let mut made = 0;
+    for (i, (sensors, primary, valid)) in sensors.into_iter().enumerate() {
+        let body = json!({"name": format!("implement {i}"), "working_width_m": 3.6,
+            "wheel_diameter_m": 0.62, "sensors": sensors, "primary_sensor": primary});
+        assert_eq!(implement.is_valid(&body), valid, "case {i}: {body}");
+        let (status, answer) =
+            send(server.admin(Method::POST, "/api/v1/implements").json(&body)).await;
+        assert!(
+            agrees(valid, status),
+            "sensor case {i}: the server answered {status} {answer}"
+        );
+        if status == StatusCode::CREATED {
+            made += 1;
+            assert_eq!(answer["primary_sensor"], "encoder", "{answer}");
+        }
+    }
+    assert_eq!(made, 4, "the four good implements are made");
+
+    // A recompute takes exactly one of a coefficient and a calibration; a new job at
+    // most one.
+    let seeded = server.seed_job(0.0).await;
+    let (_, calibration) = send(
+        server
+            .admin(Method::POST, "/api/v1/calibrations")
+            .json(&json!({
+        "name": "autumn", "implement_id": seeded.implement_id, "pole_spacing_m": 25,
+        "kind": "calibration"})),
+    )
+    .await;
+    let calibration = calibration["id"].as_i64().expect("calibration id");
+    let (status, run) = send(
+        server
+            .admin(
+                Method::POST,
+                &format!("/api/v1/calibrations/{calibration}/runs"),
+            )
+            .json(&wheelgrid_tests::paper_run()),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{run}");
+    let corrections = [
+        (json!({"coefficient": 0.01}), true, true),
+        (json!({"calibration_id": calibration}), true, true),
+        (
+            json!({"coefficient": null, "calibration_id": calibration}),
+            true,
+            true,
+        ),
+        (
+            json!({"coefficient": 0.01, "calibration_id": null}),
+            true,
+            true,
+        ),
+        (
+            json!({"coefficient": 0.01, "calibration_id": calibration}),
+            false,
+            false,
+        ),
+        (json!({}), false, true),
+        (
+            json!({"coefficient": null, "calibration_id": null}),
+            false,
+            true,
+        ),
+    ];
+    let recompute = documented(&document, "Recompute");
+    let job = documented(&document, "JobInput");
+    let path = format!("/api/v1/jobs/{}/recompute", seeded.job_id);
+    for (i, (correction, for_recompute, for_job)) in corrections.into_iter().enumerate() {
+        assert_eq!(recompute.is_valid(&correction), for_recompute, "case {i}");
+        let (status, answer) = send(server.admin(Method::POST, &path).json(&correction)).await;
+        assert!(
+            agrees(for_recompute, status),
+            "recompute case {i} {correction}: the server answered {status} {answer}"
+        );
+        let mut body = json!({"name": format!("job {i}"), "field_id": seeded.field_id,
+            "implement_id": seeded.implement_id, "device_id": seeded.device_id});
+        body.as_object_mut()
+            .unwrap()
+            .extend(correction.as_object().unwrap().clone());
+        assert_eq!(job.is_valid(&body), for_job, "case {i}");
+        let (status, answer) = send(server.admin(Method::POST, "/api/v1/jobs").json(&body)).await;
+        assert!(
+            agrees(for_job, status),
+            "job case {i} {body}: the server answered {status} {answer}"
+        );
+    }
+
+    // A rate's unit, in the query and in the JSON form.
+    let query = document["paths"]["/api/v1/fields/{id}/prescription"]["put"]["parameters"]
+        .as_array()
+        .and_then(|p| p.iter().find(|p| p["name"] == "unit"))
+        .expect("the unit parameter")["schema"]
+        .clone();
+    let query = jsonschema::validator_for(&query).expect("a schema");
+    let upload = documented(&document, "Prescription");
+    let units = [
+        ("kg/ha", true),
+        ("lb/ac", true),
+        ("kg N/ha", true),
+        ("名/ha", true),
+        ("kg//ha", true),
+        ("abcdefghijklm/ha", true),
+        ("abcdefghijklmn/ha", false),
+        ("", false),
+        ("/ha", false),
+        (" kg/ha", false),
+        ("kg /ha", false),
+        ("kg\u{1}/ha", false),
+        ("kg\u{202E}/ha", false),
+        ("kg/acre", false),
+        ("L/HA", false),
+    ];
+    let field = seeded.field_id;
+    for (i, (unit, valid)) in units.into_iter().enumerate() {
+        assert_eq!(
+            query.is_valid(&json!(unit)),
+            valid,
+            "unit case {i} {unit:?}"
+        );
+        let (status, answer) = send(
+            server
+                .admin(
+                    Method::PUT,
+                    &format!("/api/v1/fields/{field}/prescription?dry_run=true"),
+                )
+                .query(&[("unit", unit)])
+                .header("content-type", "text/csv")
+                .body("m,n,rate\n1,1,180\n"),
+        )
+        .await;
+        assert!(
+            agrees(valid, status),
+            "unit case {i} {unit:?} in the query: the server answered {status} {answer}"
+        );
+        let body = json!({"unit": unit, "cells": [{"m": 1, "n": 1, "rate": 180}]});
+        assert_eq!(upload.is_valid(&body), valid, "unit case {i} {unit:?}");
+        let (status, answer) = send(
+            server
+                .admin(
+                    Method::PUT,
+                    &format!("/api/v1/fields/{field}/prescription?dry_run=true"),
+                )
+                .json(&body),
+        )
+        .await;
+        assert!(
+            agrees(valid, status),
+            "unit case {i} {unit:?} in the upload: the server answered {status} {answer}"
+        );
+    }
+}
+
+/// A query's parameters, name and value.
+type Query<'a> = &'a [(&'a str, &'a str)];
+
+/// Whether a query of `pairs` fits the operation's documented parameters: each one given
+/// matches its schema, and each required one is given.
+fn query_documented(document: &Value, path: &str, pairs: Query) -> bool {
+    let parameters = document["paths"][path]["get"]["parameters"]
+        .as_array()
+        .expect("parameters");
+    parameters.iter().all(|p| {
+        let given = pairs.iter().find(|(name, _)| p["name"] == *name);
+        match given {
+            Some((_, value)) => jsonschema::options()
+                .should_validate_formats(true)
+                .build(&p["schema"])
+                .expect("a schema")
+                .is_valid(&json!(value)),
+            None => p["required"] != true,
+        }
+    })
+}
+
+/// More of the rules the document states, case by case against the server: a product's
+/// density, a calibration's coefficients, a job's notes, the farm's name, and the record's
+/// and the jobs list's queries.
+#[tokio::test]
+async fn the_documents_body_and_query_rules_are_the_servers() {
+    let server = Server::start().await;
+    let (_, document) = send(server.admin(Method::GET, "/api/v1/openapi.json")).await;
+    let seeded = server.seed_job(0.0).await;
+    let check = async |schema: &str, method: Method, path: &str, body: Value, valid: bool| {
+        assert_eq!(
+            documented(&document, schema).is_valid(&body),
+            valid,
+            "{schema}: {body}"
+        );
+        let (status, answer) = send(server.admin(method, path).json(&body)).await;
+        assert!(
+            agrees(valid, status),
+            "{schema} {body}: the server answered {status} {answer}"
+        );
+    };
+
+    // A liquid needs its density; a solid has none.
+    let densities = [
+        (json!({}), true),
+        (json!({"form": "solid", "density_kg_l": null}), true),
+        (json!({"form": "liquid", "density_kg_l": 1.32}), true),
+        (json!({"form": "solid", "density_kg_l": 1.3}), false),
+        (json!({"density_kg_l": 1.3}), false),
+        (json!({"form": "liquid"}), false),
+        (json!({"form": "liquid", "density_kg_l": null}), false),
+    ];
+    for (i, (extra, valid)) in densities.into_iter().enumerate() {
+        let mut body = json!({"name": format!("product {i}"), "n_percent": 28,
+            "p2o5_percent": 0, "k2o_percent": 0, "s_percent": 0});
+        body.as_object_mut()
+            .unwrap()
+            .extend(extra.as_object().unwrap().clone());
+        check(
+            "ProductInput",
+            Method::POST,
+            "/api/v1/products",
+            body,
+            valid,
+        )
+        .await;
+    }
+
+    // A calibration measures its coefficients; a validation gives each within ±0.5.
+    let coefficients = [
+        ("calibration", json!({}), true),
+        ("calibration", json!({"encoder": 0.01}), false),
+        (
+            "validation",
+            json!({"encoder": 0.01, "proximity": 0.02}),
+            true,
+        ),
+        (
+            "validation",
+            json!({"encoder": 0.7, "proximity": 0.02}),
+            false,
+        ),
+        (
+            "validation",
+            json!({"encoder": 0.01, "Proximity": 0.02}),
+            false,
+        ),
+    ];
+    for (i, (kind, coefficients, valid)) in coefficients.into_iter().enumerate() {
+        let body = json!({"name": format!("run {i}"), "implement_id": seeded.implement_id,
+            "pole_spacing_m": 25, "kind": kind, "coefficients": coefficients});
+        check(
+            "CalibrationInput",
+            Method::POST,
+            "/api/v1/calibrations",
+            body,
+            valid,
+        )
+        .await;
+    }
+
+    // Notes keep newlines and tabs, no other control character; the farm's name none.
+    let notes = format!("/api/v1/jobs/{}/notes", seeded.job_id);
+    for (text, valid) in [
+        ("wet headland\n\tpass 3 slow", true),
+        ("", true),
+        ("a\r\nb", true),
+        ("a\rb", false),
+        ("a\u{0095}b", false),
+    ] {
+        check(
+            "NotesInput",
+            Method::PUT,
+            &notes,
+            json!({"text": text}),
+            valid,
+        )
+        .await;
+    }
+    for (name, valid) in [("Hof Müller", true), ("  ", false), ("a\u{e}b", false)] {
+        let body = json!({"farm_name": name});
+        check("Settings", Method::PUT, "/api/v1/settings", body, valid).await;
+    }
+
+    // The record needs its days; the jobs list takes each filter empty, as its page's
+    // form sends it.
+    let queries: [(&str, Query, bool); 11] = [
+        (
+            "/api/v1/records",
+            &[("from", "2026-01-01"), ("to", "2026-12-31")],
+            true,
+        ),
+        (
+            "/api/v1/records",
+            &[
+                ("from", "2026-01-01"),
+                ("to", "2026-12-31"),
+                ("field_id", "007"),
+            ],
+            true,
+        ),
+        ("/api/v1/records", &[("from", "2026-01-01")], false),
+        (
+            "/api/v1/records",
+            &[("from", "2026-01-01"), ("to", "")],
+            false,
+        ),
+        (
+            "/api/v1/records",
+            &[("from", "2026-01-01"), ("to", "null")],
+            false,
+        ),
+        (
+            "/api/v1/records",
+            &[
+                ("from", "2026-01-01"),
+                ("to", "2026-12-31"),
+                ("field_id", "0"),
+            ],
+            false,
+        ),
+        (
+            "/api/v1/jobs",
+            &[("from", ""), ("to", ""), ("field_id", "")],
+            true,
+        ),
+        (
+            "/api/v1/jobs",
+            &[("to", "2026-12-31"), ("field_id", "1")],
+            true,
+        ),
+        ("/api/v1/jobs", &[("to", "2026-13-01")], false),
+        ("/api/v1/jobs", &[("field_id", "00")], false),
+        ("/api/v1/jobs", &[("field_id", "x1")], false),
+    ];
+    for (path, pairs, valid) in queries {
+        assert_eq!(
+            query_documented(&document, path, pairs),
+            valid,
+            "{path} {pairs:?}"
+        );
+        let (status, answer) = send(server.admin(Method::GET, path).query(pairs)).await;
+        assert!(
+            agrees(valid, status),
+            "{path} {pairs:?}: the server answered {status} {answer}"
+        );
+    }
+}

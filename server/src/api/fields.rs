@@ -43,13 +43,20 @@ pub(crate) struct FieldBody {
     /// crossing track the driver presses `marker` at, which re-anchors the position
     /// (docs/method.md section 7). None when not given.
     #[serde(default)]
-    #[schemars(length(max = wheelgrid_core::job::MAX_MARKS))]
+    #[schemars(length(max = wheelgrid_core::job::MAX_MARKS),
+        extend("items" = {"type": "number", "exclusiveMinimum": 0, "exclusiveMaximum": LONGEST_ROW_M}))]
     pub marks_m: Vec<f64>,
     /// The row's true length when it is not `Mmax l1` (its end in the last cell), for the
     /// pass check.
     #[serde(default)]
+    #[schemars(extend("exclusiveMinimum" = 0, "maximum" = LONGEST_ROW_M))]
     pub row_length_m: Option<f64>,
 }
+
+/// The longest row a grid can have, metres: what the document can say of a mark or a
+/// row's length without the grid's own figures (the server checks them against those).
+const LONGEST_ROW_M: f64 =
+    wheelgrid_core::grid::MAX_CELLS_PER_SIDE as f64 * wheelgrid_core::limits::MAX_CELL_SIZE_M;
 
 /// A field as the API answers it.
 #[derive(Debug, Clone, Serialize, schemars::JsonSchema)]

@@ -28,10 +28,12 @@ pub(crate) struct ImplementBody {
     /// `D`.
     #[schemars(range(max = wheelgrid_core::odometry::MAX_WHEEL_DIAMETER_M), extend("exclusiveMinimum" = 0))]
     pub wheel_diameter_m: f64,
-    /// The sensors on the wheel.
-    #[schemars(length(min = 1, max = wheelgrid_core::odometry::MAX_SENSORS))]
+    /// The sensors: one at least on the ground wheel, and meters beside them.
+    #[schemars(length(min = 1, max = wheelgrid_core::odometry::MAX_SENSORS),
+        extend("contains" = {"not": {"required": ["kind"], "properties": {"kind": {"const": "meter"}}}}))]
     pub sensors: Vec<SensorSpec>,
-    /// The sensor that positions the implement; the first sensor when not given.
+    /// The sensor that positions the implement (a wheel sensor); the first wheel sensor
+    /// when not given.
     #[serde(default)]
     pub primary_sensor: Option<String>,
     /// Seconds from a rate command to the rate on the ground (0 to 30; 0 when not
@@ -176,7 +178,10 @@ impl ImplementBody {
             primary_sensor: self
                 .primary_sensor
                 .clone()
-                .or_else(|| self.sensors.first().map(|s| s.name.clone()))
+                .or_else(|| {
+                    let wheel = self.sensors.iter().find(|s| s.kind == SensorKind::Wheel);
+                    wheel.or(self.sensors.first()).map(|s| s.name.clone())
+                })
                 .unwrap_or_default(),
         }
     }

@@ -27,6 +27,7 @@ use wheelgrid_core::prescription::{DEFAULT_UNIT, Summary, UploadFormat};
 #[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 pub(crate) struct UploadQuery {
     /// The rates' unit, `kg/ha` when not given.
+    #[schemars(extend("pattern" = crate::openapi::unit_pattern()))]
     pub unit: Option<String>,
     /// The rate of cells the upload leaves out, 0 when not given.
     pub default_rate: Option<f64>,

@@ -16,9 +16,13 @@ use wheelgrid_core::calibration::{
 use wheelgrid_core::odometry::Implement;
 use wheelgrid_core::validate::{Checker, Invalid};
 
-/// A setup as clients send it.
+/// A setup as clients send it. A calibration measures its own coefficients, so only a
+/// validation gives them; the schema says so.
 #[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
-#[schemars(rename = "CalibrationInput")]
+#[schemars(rename = "CalibrationInput", extend(
+    "if" = {"required": ["kind"], "properties": {"kind": {"const": "calibration"}}},
+    "then" = {"properties": {"coefficients": {"maxProperties": 0}}}
+))]
 pub(crate) struct CalibrationBody {
     /// What the operator calls it.
     #[schemars(length(min = 1, max = crate::service::MAX_NAME_CHARS))]
@@ -32,6 +36,12 @@ pub(crate) struct CalibrationBody {
     pub kind: CalibrationKind,
     /// For a validation, `u` per sensor.
     #[serde(default)]
+    #[schemars(extend(
+        "propertyNames" = {"pattern": wheelgrid_core::odometry::SENSOR_NAME_PATTERN},
+        "additionalProperties" = {"type": "number",
+            "exclusiveMinimum": -wheelgrid_core::calibration::MAX_COEFFICIENT,
+            "exclusiveMaximum": wheelgrid_core::calibration::MAX_COEFFICIENT}
+    ))]
     pub coefficients: BTreeMap<String, f64>,
 }
 

@@ -18,8 +18,13 @@ use wheelgrid_core::units::{Direction, Key};
 use wheelgrid_core::validate::Checker;
 
 /// A new job.
+///
+/// A coefficient and a calibration given together are refused; the schema says so.
 #[derive(Debug, Clone, Serialize, Deserialize, schemars::JsonSchema)]
-#[schemars(rename = "JobInput")]
+#[schemars(rename = "JobInput", extend("not" = {
+    "required": ["coefficient", "calibration_id"],
+    "properties": {"coefficient": {"type": "number"}, "calibration_id": {"type": "integer"}}
+}))]
 pub(crate) struct JobBody {
     /// Name.
     #[schemars(length(min = 1, max = crate::service::MAX_NAME_CHARS))]
@@ -91,9 +96,13 @@ pub(crate) async fn archive(state: &AppState, id: i64, body: ArchiveBody) -> App
     job_view::view(state, &row).await
 }
 
-/// Another correction to recompute with.
+/// Another correction to recompute with: a coefficient or a calibration, exactly one of
+/// them, as the schema says.
 #[derive(Debug, Clone, Serialize, Deserialize, schemars::JsonSchema)]
-#[schemars(rename = "Recompute")]
+#[schemars(rename = "Recompute", extend("oneOf" = [
+    {"required": ["coefficient"], "properties": {"coefficient": {"type": "number"}}},
+    {"required": ["calibration_id"], "properties": {"calibration_id": {"type": "integer"}}}
+]))]
 pub(crate) struct RecomputeBody {
     /// A coefficient for every sensor.
     #[serde(default)]

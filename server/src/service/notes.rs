@@ -14,9 +14,9 @@ pub(crate) const MAX_NOTE_CHARS: usize = 4000;
 #[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[schemars(rename = "NotesInput")]
 pub(crate) struct NotesBody {
-    /// The whole text (up to 4,000 characters; newlines and tabs allowed, no other
-    /// control character). It replaces the latest version, which is kept.
-    #[schemars(length(max = MAX_NOTE_CHARS))]
+    /// The whole text (up to 4,000 characters; newlines, as `\n` or `\r\n`, and tabs
+    /// allowed, no other control character). It replaces the latest version, which is kept.
+    #[schemars(length(max = MAX_NOTE_CHARS), extend("pattern" = "^(?:[^\\u0000-\\u0008\\u000B-\\u001F\\u007F-\\u009F]|\\r\\n)*$"))]
     pub text: String,
 }
 

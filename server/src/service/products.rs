@@ -12,8 +12,14 @@ use wheelgrid_core::nutrients::{self, Contents, Form, Nutrients, Source, Totals}
 use wheelgrid_core::validate::{Checker, Invalid};
 
 /// A product as clients send it.
+///
+/// A liquid needs its density and a solid has none; the schema says so.
 #[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
-#[schemars(rename = "ProductInput")]
+#[schemars(rename = "ProductInput", extend(
+    "if" = {"required": ["form"], "properties": {"form": {"const": "liquid"}}},
+    "then" = {"required": ["density_kg_l"], "properties": {"density_kg_l": {"type": "number"}}},
+    "else" = {"properties": {"density_kg_l": {"type": "null"}}}
+))]
 pub(crate) struct ProductBody {
     /// What the farm calls it (`CAN 27`).
     #[schemars(length(min = 1, max = crate::service::MAX_NAME_CHARS))]

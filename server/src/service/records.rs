@@ -27,6 +27,7 @@ pub(crate) const DEFAULT_FARM_NAME: &str = "wheelgrid";
 /// The query of the application record, each parameter read as text so that a bad one
 /// is 422 naming it.
 #[derive(Debug, Clone, Default, Deserialize, schemars::JsonSchema)]
+#[schemars(extend("required" = ["from", "to"]))]
 pub(crate) struct RecordsQuery {
     /// The first day, `YYYY-MM-DD` (UTC), required.
     #[schemars(extend("format" = "date"))]
@@ -35,7 +36,7 @@ pub(crate) struct RecordsQuery {
     #[schemars(extend("format" = "date"))]
     pub to: Option<String>,
     /// Only the jobs on this field.
-    #[schemars(extend("pattern" = "^[0-9]+$"))]
+    #[schemars(extend("pattern" = ID_PATTERN))]
     pub field_id: Option<String>,
     /// `json` (default) or `csv` (or ask with `Accept: text/csv`).
     #[schemars(extend("enum" = ["json", "csv"]))]
@@ -133,16 +134,20 @@ impl RecordsQuery {
 /// the jobs started in (UTC), each optional.
 #[derive(Debug, Clone, Default, Deserialize, schemars::JsonSchema)]
 pub(crate) struct JobsQuery {
-    /// Only the jobs on this field.
-    #[schemars(extend("pattern" = "^[0-9]+$"))]
+    /// Only the jobs on this field (empty: every field, as the jobs page's form sends it).
+    #[schemars(extend("pattern" = ID_PATTERN))]
     pub field_id: Option<String>,
-    /// Only jobs started on or after this day, `YYYY-MM-DD` (UTC).
-    #[schemars(extend("format" = "date"))]
+    /// Only jobs started on or after this day, `YYYY-MM-DD` (UTC); empty for any.
+    #[schemars(extend("anyOf" = [{"format": "date"}, {"maxLength": 0}]))]
     pub from: Option<String>,
-    /// Only jobs started on or before this day, `YYYY-MM-DD` (UTC).
-    #[schemars(extend("format" = "date"))]
+    /// Only jobs started on or before this day, `YYYY-MM-DD` (UTC); empty for any.
+    #[schemars(extend("anyOf" = [{"format": "date"}, {"maxLength": 0}]))]
     pub to: Option<String>,
 }
+
+/// A field's id in a query as the document states it: a whole number from 1, up to 18
+/// digits, or empty for none.
+const ID_PATTERN: &str = "^(0*[1-9][0-9]{0,17})?$";
 
 impl JobsQuery {
     /// The filter asked for, with its days as given back; 422 naming each bad parameter.
