@@ -66,15 +66,17 @@ impl SensorKind {
     }
 }
 
-/// A sensor as a user describes it. Its schema says the cross-field rule too: a wheel
-/// sensor (any `kind` but `meter`) needs its `pulses_per_rev`, 1 or more.
+/// A sensor as a user describes it. Its schema says the rules across its fields too: a
+/// wheel sensor (any `kind` but `meter`) needs its `pulses_per_rev`, 1 or more, and has
+/// no `section` or `max_pulses_per_s` (a meter's).
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[cfg_attr(
     feature = "schema",
     schemars(extend(
         "if" = {"required": ["kind"], "properties": {"kind": {"const": "meter"}}},
-        "else" = {"required": ["pulses_per_rev"], "properties": {"pulses_per_rev": {"minimum": 1}}}
+        "else" = {"required": ["pulses_per_rev"], "properties": {"pulses_per_rev": {"minimum": 1},
+            "section": {"type": "null"}, "max_pulses_per_s": {"type": "null"}}}
     ))
 )]
 pub struct SensorSpec {

@@ -99,6 +99,16 @@ impl AppError {
         AppError::NotFound(format!("no {what} with id {id}"))
     }
 
+    /// A 409 naming one field: its value is good, but what is stored forbids it (a
+    /// device that is not there, or revoked).
+    pub fn conflict_field(field: &str, message: impl Into<String>) -> AppError {
+        let message = message.into();
+        AppError::Taken {
+            message: format!("{field}: {message}"),
+            details: vec![json!({ "field": field, "message": message })],
+        }
+    }
+
     /// A 422 naming one field.
     pub fn invalid_field(field: &str, message: impl Into<String>) -> AppError {
         let message = message.into();

@@ -107,11 +107,11 @@ fn operation(route: &Route) -> Value {
     if let Some(body) = route.body {
         let content = if body == "PrescriptionUpload" {
             json!({
-                "text/csv": {"schema": {"type": "string", "description": "header m,n,rate then one cell a line"}},
+                "text/csv": {"schema": {"type": "string", "minLength": 1, "description": "header m,n,rate then one cell a line"}},
                 "application/json": {"schema": schema_ref("Prescription")},
                 "application/geo+json": {"schema": {"type": "object", "description": "FeatureCollection of polygons with a numeric rate property"}},
-                "application/zip": {"schema": {"type": "string", "format": "binary", "description": "a zipped Shapefile: one polygon layer (.shp, .shx, .dbf, and .prj when present) in WGS84 longitude/latitude or a WGS84 UTM zone, the rate a numeric attribute (?rate_field=); or ISO 11783-10 TaskData: TASKDATA/TASKDATA.XML with its binary files (?task=)"}},
-                "application/xml": {"schema": {"type": "string", "description": "an ISO 11783-10 TASKDATA.XML, version 3 or 4, its task's treatment zones as polygons"}}
+                "application/zip": {"schema": {"type": "string", "format": "binary", "minLength": 1, "description": "a zipped Shapefile: one polygon layer (.shp, .shx, .dbf, and .prj when present) in WGS84 longitude/latitude or a WGS84 UTM zone, the rate a numeric attribute (?rate_field=); or ISO 11783-10 TaskData: TASKDATA/TASKDATA.XML with its binary files (?task=)"}},
+                "application/xml": {"schema": {"type": "string", "minLength": 1, "description": "an ISO 11783-10 TASKDATA.XML, version 3 or 4, its task's treatment zones as polygons"}}
             })
         } else {
             json!({"application/json": {"schema": schema_ref(body)}})

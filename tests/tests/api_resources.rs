@@ -985,6 +985,105 @@ async fn the_documents_body_and_query_rules_are_the_servers() {
         check("Settings", Method::PUT, "/api/v1/settings", body, valid).await;
     }
 
+    // A catch test gives whole pulses and the product in kg or in litres, not both.
+    let metered = json!({"name": "metered", "working_width_m": 3.6, "wheel_diameter_m": 0.62,
+        "sensors": [{"name": "encoder", "pulses_per_rev": 360}, {"name": "roller", "kind": "meter"}]});
+    let (status, metered) = send(
+        server
+            .admin(Method::POST, "/api/v1/implements")
+            .json(&metered),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{metered}");
+    let catch_tests = format!("/api/v1/implements/{}/catch-tests", metered["id"]);
+    for (body, valid) in [
+        (json!({"pulses": 2500, "kg": 21.0}), true),
+        (json!({"pulses": 2500.0, "litres": 16.0, "kg": null}), true),
+        (json!({"pulses": 2500.5, "kg": 21.0}), false),
+        (json!({"pulses": 2500}), false),
+        (json!({"pulses": 2500, "kg": 21.0, "litres": 16.0}), false),
+    ] {
+        check("CatchTestInput", Method::POST, &catch_tests, body, valid).await;
+    }
+    // A wheel sensor has no section or bound of its own.
+    for (sensor, valid) in [
+        (
+            json!({"name": "encoder", "pulses_per_rev": 360, "section": null}),
+            true,
+        ),
+        (
+            json!({"name": "encoder", "pulses_per_rev": 360, "section": 0}),
+            false,
+        ),
+        (
+            json!({"name": "encoder", "pulses_per_rev": 360, "max_pulses_per_s": 500}),
+            false,
+        ),
+    ] {
+        let body = json!({"name": format!("wheel {sensor}"), "working_width_m": 3.6,
+            "wheel_diameter_m": 0.62, "sensors": [sensor]});
+        check(
+            "ImplementInput",
+            Method::POST,
+            "/api/v1/implements",
+            body,
+            valid,
+        )
+        .await;
+    }
+    // Poles count from 1.
+    let (_, calibration) = send(
+        server
+            .admin(Method::POST, "/api/v1/calibrations")
+            .json(&json!({
+        "name": "poles", "implement_id": seeded.implement_id, "pole_spacing_m": 25,
+        "kind": "calibration"})),
+    )
+    .await;
+    let runs = format!("/api/v1/calibrations/{}/runs", calibration["id"]);
+    for (pole, valid) in [(1, true), (0, false)] {
+        let body =
+            json!({"readings": [{"pole": pole, "raw_m": {"encoder": 26.0, "proximity": 26.1}}]});
+        check("Run", Method::POST, &runs, body, valid).await;
+    }
+    // A revoked device is a state, not a shape: 409 for a job or a live calibration run.
+    let (device, _) = server.device("revoked").await;
+    let (status, _) =
+        send(server.admin(Method::DELETE, &format!("/api/v1/devices/{device}"))).await;
+    assert_eq!(status, StatusCode::NO_CONTENT);
+    let (status, answer) = send(
+        server
+            .admin(
+                Method::POST,
+                &format!("/api/v1/calibrations/{}/attach", calibration["id"]),
+            )
+            .json(&json!({"device_id": device})),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CONFLICT, "{answer}");
+    assert_eq!(answer["error"]["details"][0]["field"], "device_id");
+    let job = json!({"name": "on a revoked device", "field_id": seeded.field_id,
+        "implement_id": seeded.implement_id, "device_id": device});
+    let (status, answer) = send(server.admin(Method::POST, "/api/v1/jobs").json(&job)).await;
+    assert_eq!(status, StatusCode::CONFLICT, "{answer}");
+    assert_eq!(answer["error"]["details"][0]["field"], "device_id");
+    // An upload is not empty.
+    let upload = format!(
+        "/api/v1/fields/{}/prescription?dry_run=true",
+        seeded.field_id
+    );
+    let (status, answer) = send(
+        server
+            .admin(Method::PUT, &upload)
+            .header("content-type", "text/csv")
+            .body(""),
+    )
+    .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{answer}");
+    let csv = &document["paths"]["/api/v1/fields/{id}/prescription"]["put"]["requestBody"]["content"]
+        ["text/csv"]["schema"];
+    assert!(!jsonschema::validator_for(csv).unwrap().is_valid(&json!("")));
+
     // The record needs its days; the jobs list takes each filter empty, as its page's
     // form sends it.
     let queries: [(&str, Query, bool); 11] = [

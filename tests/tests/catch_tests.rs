@@ -98,9 +98,10 @@ async fn catch_tests_are_recorded_listed_and_removed_and_the_mean_follows() {
     assert_eq!(after["catch_tests"], 2);
     assert_eq!(after["warnings"], json!([]), "{after}");
 
-    // A liquid's tests are in litres, never mixed with kg.
+    // A liquid's tests are in litres, never mixed with kg: a conflict with the tests
+    // stored.
     let (status, body) = post(&server, &path, json!({"pulses": 1000, "litres": 8.4})).await;
-    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+    assert_eq!(status, StatusCode::CONFLICT, "{body}");
     assert_eq!(fields_of(&body), ["litres"]);
 
     // An unknown implement, or another implement's test, is not there.

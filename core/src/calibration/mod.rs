@@ -72,6 +72,7 @@ pub enum CalibrationKind {
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct PoleReading {
     /// The pole's number, from 1. Numbers may skip a pole that fell or was not set.
+    #[cfg_attr(feature = "schema", schemars(range(min = 1)))]
     pub pole: u32,
     /// Raw distance from the start of the run, metres, by sensor name.
     pub raw_m: BTreeMap<String, f64>,

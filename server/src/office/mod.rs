@@ -686,8 +686,8 @@ pub(crate) struct AttachRun {
 }
 
 impl AttachRun {
-    /// Checks that calibration `calibration_id` (404) and the device `device_id` (422)
-    /// exist, and the device is not revoked.
+    /// Checks that calibration `calibration_id` (404) and the device `device_id` (409)
+    /// exist, and the device is not revoked (409).
     pub(crate) async fn check(
         state: &AppState,
         calibration_id: i64,
@@ -704,7 +704,7 @@ impl AttachRun {
                 });
             }
         };
-        Err(AppError::invalid_field("device_id", problem))
+        Err(AppError::conflict_field("device_id", problem))
     }
 
     async fn perform(self, state: &AppState) -> AppResult<()> {

@@ -56,10 +56,13 @@ impl CatchUnit {
 /// A catch test as clients send it: the meter's pulses, and the product caught in
 /// exactly one of `kg` or `litres`.
 #[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
-#[schemars(rename = "CatchTestInput")]
+#[schemars(rename = "CatchTestInput", extend("oneOf" = [
+    {"required": ["kg"], "properties": {"kg": {"type": "number"}, "litres": {"type": "null"}}},
+    {"required": ["litres"], "properties": {"litres": {"type": "number"}, "kg": {"type": "null"}}}
+]))]
 pub(crate) struct CatchTestBody {
     /// The meter's pulses while product was caught: a whole number, 1 to 10^9.
-    #[schemars(range(min = 1, max = 1_000_000_000))]
+    #[schemars(range(min = 1, max = 1_000_000_000), extend("type" = "integer"))]
     pub pulses: f64,
     /// The product caught, kg (more than 0, at most 10,000).
     #[serde(default)]
@@ -224,7 +227,8 @@ pub(crate) fn check(
         .iter()
         .find(|t| counts(Some(&meter), t) && t.unit != unit.as_str())
     {
-        c.problem(
+        // A good test beside stored tests in the other unit: a conflict with what is stored.
+        c.conflict(
             field,
             format!(
                 "this implement's catch tests are in {}: record this one in {} too, or remove them first",

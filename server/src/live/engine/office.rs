@@ -31,7 +31,7 @@ impl Engine {
         self.leased(job.device_id)?;
         self.busy(job.device_id)?;
         if self.revoked.contains(&job.device_id) {
-            return Err(AppError::invalid_field(
+            return Err(AppError::conflict_field(
                 "device_id",
                 format!("device {} is revoked", job.device_id),
             ));
