@@ -156,7 +156,8 @@ pub struct ImplementSpec {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct SectionSpec {
-    /// Its width, metres.
+    /// Its width, metres (more than 0).
+    #[cfg_attr(feature = "schema", schemars(extend("exclusiveMinimum" = 0)))]
     pub width_m: f64,
 }
 

@@ -20,9 +20,10 @@
 //! its way. Measured, its wake-ups waited behind office threads busy in their own code
 //! until the next timer tick, up to 4.5 ms (which fits the kernel's fair scheduler
 //! holding back a woken thread that has run more than its share, as a log writer that
-//! has just committed a batch has). A real-time thread is run the moment it wakes. The runtime's workers stay at normal priority: raised too, they
-//! answered each frame alone and took twice the CPU a message at the ingest ceiling
-//! (docs/benchmarks.md, "The log writer at real-time priority").
+//! has just committed a batch has). A real-time thread is run the moment it wakes. The
+//! runtime's workers stay at normal priority: raised too, they answered each frame alone
+//! and took twice the CPU a message at the ingest ceiling (docs/benchmarks.md, "The log
+//! writer at real-time priority").
 //!
 //! What stays shared, and why, is in docs/benchmarks.md: the live world's I/O driver
 //! wakes the office's sockets (one readiness event, no work), and the database pools,

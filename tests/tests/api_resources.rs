@@ -1031,6 +1031,26 @@ async fn the_documents_body_and_query_rules_are_the_servers() {
         )
         .await;
     }
+    // A section is wider than 0.
+    for (widths, valid) in [(json!([1.8, 1.8]), true), (json!([0.0, 3.6]), false)] {
+        let sections: Vec<Value> = widths
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|w| json!({"width_m": w}))
+            .collect();
+        let body = json!({"name": format!("sections {widths}"), "working_width_m": 3.6,
+            "wheel_diameter_m": 0.62, "sensors": [{"name": "encoder", "pulses_per_rev": 360}],
+            "sections": sections});
+        check(
+            "ImplementInput",
+            Method::POST,
+            "/api/v1/implements",
+            body,
+            valid,
+        )
+        .await;
+    }
     // Poles count from 1.
     let (_, calibration) = send(
         server
@@ -1067,6 +1087,20 @@ async fn the_documents_body_and_query_rules_are_the_servers() {
     let (status, answer) = send(server.admin(Method::POST, "/api/v1/jobs").json(&job)).await;
     assert_eq!(status, StatusCode::CONFLICT, "{answer}");
     assert_eq!(answer["error"]["details"][0]["field"], "device_id");
+    // So is a calibration that has measured no coefficient yet.
+    let (_, empty) = send(
+        server
+            .admin(Method::POST, "/api/v1/calibrations")
+            .json(&json!({
+        "name": "not driven yet", "implement_id": seeded.implement_id, "pole_spacing_m": 25,
+        "kind": "calibration"})),
+    )
+    .await;
+    let path = format!("/api/v1/jobs/{}/recompute", seeded.job_id);
+    let body = json!({"calibration_id": empty["id"]});
+    let (status, answer) = send(server.admin(Method::POST, &path).json(&body)).await;
+    assert_eq!(status, StatusCode::CONFLICT, "{answer}");
+    assert_eq!(answer["error"]["details"][0]["field"], "calibration_id");
     // An upload is not empty.
     let upload = format!(
         "/api/v1/fields/{}/prescription?dry_run=true",

@@ -277,8 +277,10 @@ pub(crate) async fn coefficients(
             let report = calibrations::view(state, id).await?.report;
             let mut out = BTreeMap::new();
             for sensor in sensors {
+                // What the stored runs give: a conflict with what is stored, as the body
+                // itself is good.
                 match report.sensors.get(sensor).and_then(|s| s.coefficient) {
-                    Some(u) if !u.is_finite() || u.abs() >= MAX_COEFFICIENT => c.problem(
+                    Some(u) if !u.is_finite() || u.abs() >= MAX_COEFFICIENT => c.conflict(
                         "calibration_id",
                         format!(
                             "calibration {id} gives {sensor} a coefficient of {}, outside ±{MAX_COEFFICIENT}: \
@@ -289,7 +291,7 @@ pub(crate) async fn coefficients(
                     Some(u) => {
                         out.insert(sensor.clone(), u);
                     }
-                    None => c.problem(
+                    None => c.conflict(
                         "calibration_id",
                         format!("calibration {id} has no coefficient for {sensor} yet: add a run"),
                     ),
