@@ -650,6 +650,20 @@ fn documented(document: &Value, name: &str) -> jsonschema::Validator {
         .expect("a schema")
 }
 
+/// A calibration (not a validation) of `implement` made through the API; answers its id.
+async fn calibration(server: &Server, implement: i64, name: &str) -> i64 {
+    let body = json!({"name": name, "implement_id": implement, "pole_spacing_m": 25,
+        "kind": "calibration"});
+    let (status, made) = send(
+        server
+            .admin(Method::POST, "/api/v1/calibrations")
+            .json(&body),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{made}");
+    made["id"].as_i64().expect("calibration id")
+}
+
 /// Whether the server's answer agrees with the document: what the document allows is
 /// never 422 (a 409 for something not stored is the state, not the shape), and what it
 /// refuses is 422.
@@ -728,30 +742,19 @@ async fn the_documents_cross_field_rules_are_the_servers() {
     // A recompute takes exactly one of a coefficient and a calibration; a new job at
     // most one.
     let seeded = server.seed_job(0.0).await;
-    let (_, calibration) = send(
-        server
-            .admin(Method::POST, "/api/v1/calibrations")
-            .json(&json!({
-        "name": "autumn", "implement_id": seeded.implement_id, "pole_spacing_m": 25,
-        "kind": "calibration"})),
-    )
-    .await;
-    let calibration = calibration["id"].as_i64().expect("calibration id");
+    let autumn = calibration(&server, seeded.implement_id, "autumn").await;
     let (status, run) = send(
         server
-            .admin(
-                Method::POST,
-                &format!("/api/v1/calibrations/{calibration}/runs"),
-            )
+            .admin(Method::POST, &format!("/api/v1/calibrations/{autumn}/runs"))
             .json(&wheelgrid_tests::paper_run()),
     )
     .await;
     assert_eq!(status, StatusCode::CREATED, "{run}");
     let corrections = [
         (json!({"coefficient": 0.01}), true, true),
-        (json!({"calibration_id": calibration}), true, true),
+        (json!({"calibration_id": autumn}), true, true),
         (
-            json!({"coefficient": null, "calibration_id": calibration}),
+            json!({"coefficient": null, "calibration_id": autumn}),
             true,
             true,
         ),
@@ -761,7 +764,7 @@ async fn the_documents_cross_field_rules_are_the_servers() {
             true,
         ),
         (
-            json!({"coefficient": 0.01, "calibration_id": calibration}),
+            json!({"coefficient": 0.01, "calibration_id": autumn}),
             false,
             false,
         ),
@@ -1005,43 +1008,40 @@ async fn the_documents_body_and_query_rules_are_the_servers() {
     ] {
         check("CatchTestInput", Method::POST, &catch_tests, body, valid).await;
     }
-    // A wheel sensor has no section or bound of its own.
-    for (sensor, valid) in [
+    // A wheel sensor has no section or bound of its own; a section is wider than 0.
+    let encoder = json!({"name": "encoder", "pulses_per_rev": 360});
+    let sections = |widths: &[f64]| {
+        json!(
+            widths
+                .iter()
+                .map(|w| json!({"width_m": w}))
+                .collect::<Vec<_>>()
+        )
+    };
+    for (i, (sensor, sections, valid)) in [
         (
             json!({"name": "encoder", "pulses_per_rev": 360, "section": null}),
+            json!([]),
             true,
         ),
         (
             json!({"name": "encoder", "pulses_per_rev": 360, "section": 0}),
+            json!([]),
             false,
         ),
         (
             json!({"name": "encoder", "pulses_per_rev": 360, "max_pulses_per_s": 500}),
+            json!([]),
             false,
         ),
-    ] {
-        let body = json!({"name": format!("wheel {sensor}"), "working_width_m": 3.6,
-            "wheel_diameter_m": 0.62, "sensors": [sensor]});
-        check(
-            "ImplementInput",
-            Method::POST,
-            "/api/v1/implements",
-            body,
-            valid,
-        )
-        .await;
-    }
-    // A section is wider than 0.
-    for (widths, valid) in [(json!([1.8, 1.8]), true), (json!([0.0, 3.6]), false)] {
-        let sections: Vec<Value> = widths
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|w| json!({"width_m": w}))
-            .collect();
-        let body = json!({"name": format!("sections {widths}"), "working_width_m": 3.6,
-            "wheel_diameter_m": 0.62, "sensors": [{"name": "encoder", "pulses_per_rev": 360}],
-            "sections": sections});
+        (encoder.clone(), sections(&[1.8, 1.8]), true),
+        (encoder, sections(&[0.0, 3.6]), false),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let body = json!({"name": format!("implement {i}"), "working_width_m": 3.6,
+            "wheel_diameter_m": 0.62, "sensors": [sensor], "sections": sections});
         check(
             "ImplementInput",
             Method::POST,
@@ -1052,15 +1052,8 @@ async fn the_documents_body_and_query_rules_are_the_servers() {
         .await;
     }
     // Poles count from 1.
-    let (_, calibration) = send(
-        server
-            .admin(Method::POST, "/api/v1/calibrations")
-            .json(&json!({
-        "name": "poles", "implement_id": seeded.implement_id, "pole_spacing_m": 25,
-        "kind": "calibration"})),
-    )
-    .await;
-    let runs = format!("/api/v1/calibrations/{}/runs", calibration["id"]);
+    let poles = calibration(&server, seeded.implement_id, "poles").await;
+    let runs = format!("/api/v1/calibrations/{poles}/runs");
     for (pole, valid) in [(1, true), (0, false)] {
         let body =
             json!({"readings": [{"pole": pole, "raw_m": {"encoder": 26.0, "proximity": 26.1}}]});
@@ -1075,7 +1068,7 @@ async fn the_documents_body_and_query_rules_are_the_servers() {
         server
             .admin(
                 Method::POST,
-                &format!("/api/v1/calibrations/{}/attach", calibration["id"]),
+                &format!("/api/v1/calibrations/{poles}/attach"),
             )
             .json(&json!({"device_id": device})),
     )
@@ -1088,16 +1081,9 @@ async fn the_documents_body_and_query_rules_are_the_servers() {
     assert_eq!(status, StatusCode::CONFLICT, "{answer}");
     assert_eq!(answer["error"]["details"][0]["field"], "device_id");
     // So is a calibration that has measured no coefficient yet.
-    let (_, empty) = send(
-        server
-            .admin(Method::POST, "/api/v1/calibrations")
-            .json(&json!({
-        "name": "not driven yet", "implement_id": seeded.implement_id, "pole_spacing_m": 25,
-        "kind": "calibration"})),
-    )
-    .await;
+    let empty = calibration(&server, seeded.implement_id, "not driven yet").await;
     let path = format!("/api/v1/jobs/{}/recompute", seeded.job_id);
-    let body = json!({"calibration_id": empty["id"]});
+    let body = json!({"calibration_id": empty});
     let (status, answer) = send(server.admin(Method::POST, &path).json(&body)).await;
     assert_eq!(status, StatusCode::CONFLICT, "{answer}");
     assert_eq!(answer["error"]["details"][0]["field"], "calibration_id");
