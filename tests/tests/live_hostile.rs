@@ -509,7 +509,8 @@ async fn absurd_numbers_are_refused_before_anything_is_stored_or_commanded() {
             .json(&json!({"calibration_id": cal})),
     )
     .await;
-    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+    // The body is good; the stored runs give a coefficient no job may use: a conflict.
+    assert_eq!(status, StatusCode::CONFLICT, "{body}");
     assert_eq!(
         body["error"]["details"][0]["field"], "calibration_id",
         "{body}"
@@ -524,7 +525,7 @@ async fn absurd_numbers_are_refused_before_anything_is_stored_or_commanded() {
         "name": "typo", "field_id": seeded.field_id, "implement_id": seeded.implement_id,
         "device_id": seeded.device_id, "calibration_id": cal})))
     .await;
-    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+    assert_eq!(status, StatusCode::CONFLICT, "{body}");
     assert!(
         body["error"]["message"]
             .as_str()
