@@ -160,14 +160,12 @@ impl RateUnit {
     /// The meaning of `unit`, `<product>/ha` or `<product>/ac` (an unknown area counts as
     /// a hectare: a checked prescription has only these two).
     pub fn of(unit: &str) -> RateUnit {
-        let (product, area) = unit.rsplit_once('/').unwrap_or((unit, "ha"));
-        let metric = match product {
-            "lb" | "lbs" => KG_PER_LB,
-            "gal" => LITRES_PER_GALLON,
-            _ => 1.0,
-        };
+        let (product, area) = split(unit);
         let area_ha = if area == "ac" { HECTARES_PER_ACRE } else { 1.0 };
-        RateUnit { area_ha, metric }
+        RateUnit {
+            area_ha,
+            metric: Measure::of(product).metric,
+        }
     }
 
     /// Whether `area` (what follows the `/` of a unit) is one a rate can be per.
@@ -204,6 +202,178 @@ impl RateUnit {
     /// `amount` of the unit's product in kilograms (or litres).
     pub fn metric_amount(self, amount: f64) -> f64 {
         amount * self.metric
+    }
+}
+
+/// A unit's product and area: `("lb", "ac")` for `lb/ac` (an area left out counts as a
+/// hectare).
+fn split(unit: &str) -> (&str, &str) {
+    unit.rsplit_once('/').unwrap_or((unit, "ha"))
+}
+
+/// What a rate's product measures.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Kind {
+    /// A mass: `kg`, `lb`, also of one nutrient (`kg N`).
+    Mass,
+    /// A volume: `L`, `gal`.
+    Volume,
+    /// Anything else (`seeds`, `名`), counted as it is.
+    Count,
+}
+
+/// A product unit read: its kind, what one of it is in kilograms or litres, and what
+/// follows the mass's name (` N` for `kg N`).
+struct Measure<'a> {
+    kind: Kind,
+    metric: f64,
+    rest: &'a str,
+}
+
+impl Measure<'_> {
+    fn of(product: &str) -> Measure<'_> {
+        let (head, rest) = match product.find(' ') {
+            Some(at) => product.split_at(at),
+            None => (product, ""),
+        };
+        let (kind, metric) = match head {
+            "kg" => (Kind::Mass, 1.0),
+            "lb" | "lbs" => (Kind::Mass, KG_PER_LB),
+            "L" | "l" | "litres" | "liters" if rest.is_empty() => (Kind::Volume, 1.0),
+            "gal" if rest.is_empty() => (Kind::Volume, LITRES_PER_GALLON),
+            _ => (Kind::Count, 1.0),
+        };
+        match kind {
+            Kind::Count => Measure {
+                kind,
+                metric,
+                rest: product,
+            },
+            _ => Measure { kind, metric, rest },
+        }
+    }
+}
+
+/// The units a user reads the pages' figures in (docs/pages.md, "Units"): each
+/// prescription's own (the default), metric, or US customary. Only what the pages show
+/// converts; the API, the record and every export keep a prescription's own unit, so
+/// what was uploaded comes back exactly.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[serde(rename_all = "snake_case")]
+pub enum Units {
+    /// Each prescription's rates in its own unit, as uploaded.
+    #[default]
+    AsGiven,
+    /// Kilograms, litres and hectares.
+    Metric,
+    /// Pounds, US gallons and acres.
+    Us,
+}
+
+impl Units {
+    /// Every choice, in the order the pages offer them.
+    pub const ALL: [Units; 3] = [Units::AsGiven, Units::Metric, Units::Us];
+
+    /// The name used in the API and the database.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Units::AsGiven => "as_given",
+            Units::Metric => "metric",
+            Units::Us => "us",
+        }
+    }
+
+    /// The choice with this name, if any.
+    pub fn from_name(name: &str) -> Option<Units> {
+        Units::ALL.into_iter().find(|u| u.as_str() == name)
+    }
+
+    /// How a rate in `unit` reads in these units: `kg/ha` reads as `lb/ac` in US units,
+    /// by exact factors; a product that is neither a mass nor a volume (`seeds/ha`) keeps
+    /// its name and converts its area only.
+    pub fn shown(self, unit: &str) -> Shown {
+        let (product, area) = split(unit);
+        let given = RateUnit::of(unit);
+        let measure = Measure::of(product);
+        let (name, metric, area_ha) = match self {
+            Units::AsGiven => (product.to_string(), measure.metric, given.area_ha),
+            Units::Metric | Units::Us => {
+                let us = self == Units::Us;
+                let (head, metric) = match (measure.kind, us) {
+                    (Kind::Mass, false) => ("kg", 1.0),
+                    (Kind::Mass, true) => ("lb", KG_PER_LB),
+                    (Kind::Volume, false) => ("L", 1.0),
+                    (Kind::Volume, true) => ("gal", LITRES_PER_GALLON),
+                    (Kind::Count, _) => ("", 1.0),
+                };
+                let area_ha = if us { HECTARES_PER_ACRE } else { 1.0 };
+                (format!("{head}{}", measure.rest), metric, area_ha)
+            }
+        };
+        let area_name = match self {
+            Units::AsGiven => area,
+            Units::Metric => "ha",
+            Units::Us => "ac",
+        };
+        Shown {
+            unit: format!("{name}/{area_name}"),
+            amount: measure.metric / metric,
+            rate: measure.metric / metric * area_ha / given.area_ha,
+            per_acre: area_ha == HECTARES_PER_ACRE,
+            product: name,
+        }
+    }
+
+    /// A mass in kilograms as these units show it: pounds in US units.
+    pub fn mass(self, kg: f64) -> (f64, &'static str) {
+        match self {
+            Units::Us => (kg / KG_PER_LB, "lb"),
+            _ => (kg, "kg"),
+        }
+    }
+
+    /// A mass per hectare in kilograms as these units show it: pounds an acre in US units.
+    pub fn mass_rate(self, kg_ha: f64) -> (f64, &'static str) {
+        match self {
+            Units::Us => (kg_ha / KG_PER_LB * HECTARES_PER_ACRE, "lb/ac"),
+            _ => (kg_ha, "kg/ha"),
+        }
+    }
+}
+
+/// How a stored choice is read (the server's `#[sqlx(try_from = "String")]`).
+impl TryFrom<String> for Units {
+    type Error = String;
+
+    fn try_from(name: String) -> Result<Units, String> {
+        Units::from_name(&name).ok_or_else(|| format!("unknown units '{name}'"))
+    }
+}
+
+/// A rate's unit as a reader sees it ([`Units::shown`]): its name, its product's, and the
+/// exact factors from the prescription's own unit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Shown {
+    /// The unit shown: `lb/ac`.
+    pub unit: String,
+    /// Its product: `lb`.
+    pub product: String,
+    /// Whether areas read in acres (the hectares beside).
+    pub per_acre: bool,
+    rate: f64,
+    amount: f64,
+}
+
+impl Shown {
+    /// A rate in the prescription's unit, in the shown one.
+    pub fn rate(&self, rate: f64) -> f64 {
+        rate * self.rate
+    }
+
+    /// An amount of the prescription's product, in the shown product.
+    pub fn amount(&self, amount: f64) -> f64 {
+        amount * self.amount
     }
 }
 
@@ -274,5 +444,103 @@ mod tests {
             assert_eq!(u.amount(0.1, 0.3), 0.1 * 0.3, "{unit}");
         }
         assert_eq!(RateUnit::of("seeds/ac").metric_rate(HECTARES_PER_ACRE), 1.0);
+    }
+    #[test]
+    fn each_users_units_convert_a_rate_exactly_and_keep_what_is_neither_mass_nor_volume() {
+        let cases = [
+            // (units, unit, shown, rate factor, amount factor, per acre)
+            (Units::AsGiven, "kg/ha", "kg/ha", 1.0, 1.0, false),
+            (Units::AsGiven, "lb/ac", "lb/ac", 1.0, 1.0, true),
+            (Units::Metric, "kg/ha", "kg/ha", 1.0, 1.0, false),
+            (
+                Units::Metric,
+                "lb/ac",
+                "kg/ha",
+                KG_PER_LB / HECTARES_PER_ACRE,
+                KG_PER_LB,
+                false,
+            ),
+            (
+                Units::Metric,
+                "gal/ac",
+                "L/ha",
+                LITRES_PER_GALLON / HECTARES_PER_ACRE,
+                LITRES_PER_GALLON,
+                false,
+            ),
+            (
+                Units::Us,
+                "kg/ha",
+                "lb/ac",
+                HECTARES_PER_ACRE / KG_PER_LB,
+                1.0 / KG_PER_LB,
+                true,
+            ),
+            (
+                Units::Us,
+                "L/ha",
+                "gal/ac",
+                HECTARES_PER_ACRE / LITRES_PER_GALLON,
+                1.0 / LITRES_PER_GALLON,
+                true,
+            ),
+            (
+                Units::Us,
+                "kg N/ha",
+                "lb N/ac",
+                HECTARES_PER_ACRE / KG_PER_LB,
+                1.0 / KG_PER_LB,
+                true,
+            ),
+            (
+                Units::Metric,
+                "lb N/ac",
+                "kg N/ha",
+                KG_PER_LB / HECTARES_PER_ACRE,
+                KG_PER_LB,
+                false,
+            ),
+            (
+                Units::Us,
+                "seeds/ha",
+                "seeds/ac",
+                HECTARES_PER_ACRE,
+                1.0,
+                true,
+            ),
+            (
+                Units::Metric,
+                "seeds/ac",
+                "seeds/ha",
+                1.0 / HECTARES_PER_ACRE,
+                1.0,
+                false,
+            ),
+            (Units::Us, "lb/ac", "lb/ac", 1.0, 1.0, true),
+        ];
+        for (units, unit, shown, rate, amount, per_acre) in cases {
+            let s = units.shown(unit);
+            assert_eq!(s.unit, shown, "{units:?} {unit}");
+            assert!(
+                (s.rate(1.0) - rate).abs() < 1e-12,
+                "{units:?} {unit}: {}",
+                s.rate(1.0)
+            );
+            assert!((s.amount(1.0) - amount).abs() < 1e-12, "{units:?} {unit}");
+            assert_eq!(s.per_acre, per_acre, "{units:?} {unit}");
+            assert!(
+                s.unit.starts_with(&format!("{}/", s.product)),
+                "{units:?} {unit}"
+            );
+        }
+        // 150 kg/ha is 133.83 lb/ac, and back again.
+        let there = Units::Us.shown("kg/ha").rate(150.0);
+        assert!((there - 133.826_868_2).abs() < 1e-6, "{there}");
+        assert!((Units::Metric.shown("lb/ac").rate(there) - 150.0).abs() < 1e-9);
+        assert_eq!(Units::Us.mass(KG_PER_LB), (1.0, "lb"));
+        assert_eq!(Units::Metric.mass_rate(54.0), (54.0, "kg/ha"));
+        for u in Units::ALL {
+            assert_eq!(Units::from_name(u.as_str()), Some(u));
+        }
     }
 }
