@@ -26,6 +26,7 @@ use base64::Engine as _;
 use rand::TryRngCore as _;
 use serde::Serialize;
 use sha2::{Digest, Sha256};
+use wheelgrid_core::units::Units;
 
 /// The cookie that carries a browser session.
 pub(crate) const SESSION_COOKIE: &str = "wheelgrid_session";
@@ -62,6 +63,8 @@ pub(crate) struct Principal {
     pub role: Role,
     /// Whether they signed in with a one-time password not yet changed.
     pub must_change_password: bool,
+    /// The units they read the pages' figures in.
+    pub units: Units,
     /// The session, when the credential was the session cookie.
     #[serde(skip)]
     pub session: Option<BrowserSession>,
@@ -131,6 +134,7 @@ impl Principal {
             username: user.username.clone(),
             role,
             must_change_password: user.must_change_password,
+            units: user.units,
             session,
         })
     }
@@ -376,6 +380,7 @@ pub(crate) async fn authenticate(state: &AppState, headers: &HeaderMap) -> AppRe
                 username: "bootstrap".into(),
                 role: Role::Admin,
                 must_change_password: false,
+                units: Units::AsGiven,
                 session: None,
             });
         }

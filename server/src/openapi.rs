@@ -192,6 +192,7 @@ fn schemas() -> Map<String, Value> {
     generator.subschema_for::<service::users::SessionView>();
     generator.subschema_for::<service::users::PasswordBody>();
     generator.subschema_for::<users::MeView>();
+    generator.subschema_for::<users::MeChangeBody>();
     generator.subschema_for::<service::users::UserView>();
     generator.subschema_for::<users::NewUserBody>();
     generator.subschema_for::<users::UserChangeBody>();

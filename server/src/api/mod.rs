@@ -114,6 +114,7 @@ pub(crate) const ROUTES: &[Route] = &[
     route!(DELETE "/api/v1/session" => users::logout, Access::Anyone, "users", "Sign out", None, 204, None),
     route!(POST "/api/v1/session/password" => users::password, Access::Anyone, "users", "Change one's own password", Some("PasswordChange"), 204, None),
     route!(GET "/api/v1/me" => users::me, Access::Anyone, "users", "Who the credential belongs to", None, 200, Some("Me")),
+    route!(PUT "/api/v1/me" => users::update_me, Access::Anyone, "users", "Change one's own settings: the units the pages show", Some("MeChange"), 200, Some("Me")),
     route!(GET "/api/v1/users" => users::list, ADMIN, "users", "List users", None, 200, Some("User[]")),
     route!(POST "/api/v1/users" => users::create, ADMIN, "users", "Add a user with a one-time password", Some("NewUser"), 201, Some("User")),
     route!(GET "/api/v1/users/{id}" => users::get, ADMIN, "users", "One user", None, 200, Some("User")),

@@ -16,6 +16,7 @@ use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use axum::{Extension, Json};
 use serde::{Deserialize, Serialize};
+use wheelgrid_core::units::Units;
 use wheelgrid_core::validate::Checker;
 
 /// A new user.
@@ -300,6 +301,10 @@ pub(crate) async fn password(
 
 /// `GET /api/v1/me`: who the credential belongs to.
 pub(crate) async fn me(Extension(me): Extension<Principal>) -> Json<MeView> {
+    me_view(me)
+}
+
+fn me_view(me: Principal) -> Json<MeView> {
     Json(MeView {
         user_id: me.user_id,
         via: if me.session.is_some() {
@@ -310,7 +315,39 @@ pub(crate) async fn me(Extension(me): Extension<Principal>) -> Json<MeView> {
         username: me.username,
         role: me.role,
         must_change_password: me.must_change_password,
+        units: me.units,
     })
+}
+
+/// A change to one's own settings.
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
+#[schemars(rename = "MeChange")]
+pub(crate) struct MeChangeBody {
+    /// The units the pages show figures in: `as_given` (each prescription's own, as
+    /// uploaded), `metric` (kg, L, ha) or `us` (lb, US gal, ac). The API, the record and
+    /// the exports keep each prescription's own unit whatever this says.
+    pub units: Units,
+}
+
+/// `PUT /api/v1/me`: one's own settings (the units the pages show). 409 for the bootstrap
+/// token, which belongs to no user.
+pub(crate) async fn update_me(
+    State(state): State<AppState>,
+    Extension(me): Extension<Principal>,
+    ApiJson(body): ApiJson<MeChangeBody>,
+) -> AppResult<Json<MeView>> {
+    let Some(id) = me.user_id else {
+        return Err(AppError::Conflict(
+            "the bootstrap token belongs to no user, so it has no settings".into(),
+        ));
+    };
+    if !db::users::set_units(&state.db.write, id, body.units).await? {
+        return Err(AppError::not_found("user", id));
+    }
+    Ok(me_view(Principal {
+        units: body.units,
+        ..me
+    }))
 }
 
 /// Who a credential belongs to.
@@ -325,6 +362,8 @@ pub(crate) struct MeView {
     role: Role,
     /// Whether they must choose a new password before anything else.
     must_change_password: bool,
+    /// The units the pages show them figures in (`PUT /api/v1/me` changes it).
+    units: Units,
     /// `session` (a signed-in browser) or `token` (an API token).
     via: Via,
 }

@@ -4,6 +4,7 @@ use super::Pool;
 use super::now_ms;
 use serde::Serialize;
 use sqlx::FromRow;
+use wheelgrid_core::units::Units;
 
 /// What a user may do, stored by its name in `users.role`. Ordered: each role may do everything the ones below it may.
 #[derive(
@@ -74,6 +75,9 @@ pub struct UserRow {
     pub one_time_until_ms: Option<i64>,
     /// When it was made.
     pub created_ms: i64,
+    /// The units they read the pages' figures in.
+    #[sqlx(try_from = "String")]
+    pub units: Units,
 }
 
 impl UserRow {
@@ -83,12 +87,12 @@ impl UserRow {
     }
 }
 
-const COLUMNS: &str =
-    "id, username, password_hash, role, must_change_password, one_time_until_ms, created_ms";
+const COLUMNS: &str = "id, username, password_hash, role, must_change_password, \
+     one_time_until_ms, created_ms, units";
 
 /// The user's columns as `u.` of a join (sessions, tokens).
 pub(super) const JOINED_COLUMNS: &str = "u.id, u.username, u.password_hash, u.role, \
-     u.must_change_password, u.one_time_until_ms, u.created_ms";
+     u.must_change_password, u.one_time_until_ms, u.created_ms, u.units";
 
 /// How many users there are.
 pub async fn count(pool: &Pool) -> sqlx::Result<i64> {
@@ -180,6 +184,16 @@ async fn lock_administrators(pool: &Pool) -> sqlx::Result<sqlx::Transaction<'sta
         .execute(&mut *tx)
         .await?;
     Ok(tx)
+}
+
+/// Sets the units a user reads the pages in; answers whether the user exists.
+pub async fn set_units(pool: &Pool, id: i64, units: Units) -> sqlx::Result<bool> {
+    let done = sqlx::query("UPDATE users SET units = $1 WHERE id = $2")
+        .bind(units.as_str())
+        .bind(id)
+        .execute(pool)
+        .await?;
+    Ok(done.rows_affected() == 1)
 }
 
 /// Makes a user an administrator, by name (the command line's way back when none is
