@@ -23,6 +23,7 @@ use std::borrow::Cow;
 use std::collections::HashMap;
 use std::fmt::Display;
 use unic_langid::LanguageIdentifier;
+use wheelgrid_core::units::Units;
 
 static_loader! {
     static CATALOGUES = {
@@ -216,6 +217,11 @@ pub trait Words {
     /// Every language, for the switch.
     fn langs(&self) -> [Lang; 3] {
         Lang::ALL
+    }
+
+    /// Every choice of units with its words, for the header's units switch.
+    fn unit_choices(&self) -> [(Units, String); 3] {
+        Units::ALL.map(|u| (u, t(&format!("units-{}", u.as_str()))))
     }
 }
 

@@ -961,6 +961,41 @@ await step("the as-applied report shows totals and downloads", async () => {
   assert.ok(await workedPixels(page.locator("#live-map")) > 0, "a finished job's map shows its worked area");
 });
 
+await step("a user who reads US units sees pounds and acres on the field page, the live map and the report; the record keeps kg/ha", async () => {
+  const job = await page.evaluate(async (id) => (await fetch(`/api/v1/jobs/${id}`)).json(), LIVE_JOB);
+  const summary = async () => {
+    await page.goto(`${BASE}/fields/${job.field_id}`);
+    await page.locator("#summary", { hasText: "for the field" }).waitFor();
+    return page.locator("#summary").textContent();
+  };
+  const choose = (units) => Promise.all([page.waitForNavigation(), page.locator("#units select").selectOption(units)]);
+  const before = /–([\d.]+) kg\/ha, mean ([\d.]+), ([\d.]+) kg for the field/.exec(await summary());
+  assert.ok(before, "the field's prescription in its own kg/ha");
+  await choose("us");
+  assert.equal(await page.getAttribute('meta[name="units"]', "content"), "us");
+  const after = /–([\d.]+) lb\/ac, mean ([\d.]+), ([\d.]+) lb for the field/.exec(await summary());
+  assert.ok(after, await page.locator("#summary").textContent());
+  // 1 kg/ha is 0.40468564224 / 0.45359237 lb/ac, exactly; the page rounds to 0.1.
+  const perAcre = 0.40468564224 / 0.45359237;
+  for (const i of [1, 2]) assert.ok(Math.abs(Number(after[i]) - Number(before[i]) * perAcre) <= 0.06, `${after[i]} lb/ac against ${before[i]} kg/ha`);
+  assert.ok(Math.abs(Number(after[3]) - Number(before[3]) / 0.45359237) <= 0.06 / 0.45359237 + 0.06, `${after[3]} lb against ${before[3]} kg`);
+  await page.locator("#legend").getByText("lb/ac").first().waitFor();
+  // The live map's legend and the report's figures, in pounds over acres.
+  await page.goto(`${BASE}/jobs/${LIVE_JOB}`);
+  await page.locator("#legend").getByText("lb/ac").first().waitFor();
+  await page.goto(`${BASE}/jobs/${LIVE_JOB}/report`);
+  await page.locator("#stays tbody tr").first().waitFor();
+  assert.match(await page.locator("#total-amount").textContent(), /^\d+\.\d lb$/);
+  assert.match(await page.locator("#total-area").textContent(), /^\d+\.\d{3} ac \(\d+\.\d{3} ha\)$/);
+  const shownRate = Number(await page.locator("#stays tbody tr").first().locator("td").nth(7).textContent());
+  const stays = await page.evaluate(async (id) => (await fetch(`/api/v1/jobs/${id}/as-applied?pass=0`)).json(), LIVE_JOB);
+  assert.ok(Math.abs(shownRate - stays[0].rate * perAcre) <= 0.06, `the first stay: ${shownRate} lb/ac shown, ${stays[0].rate} kg/ha stored`);
+  await page.screenshot({ path: `${SHOTS}/units-us-report.png`, fullPage: true });
+  // Back to each prescription's own units: kg/ha again.
+  await choose("as_given");
+  assert.ok(/–[\d.]+ kg\/ha/.test(await summary()));
+});
+
 await step("products are listed, added, edited and deleted on their page, and offered to a new job", async () => {
   await page.goto(`${BASE}/`);
   await page.locator("nav").getByRole("link", { name: "Products" }).click();

@@ -332,3 +332,128 @@ async fn the_report_draws_the_slip_learned_and_says_how_far_the_record_moved() {
     // mark (1.8 % of 200 m is 3.6 m).
     assert!(max > 2.0, "{placed}");
 }
+
+/// The first number in `text`: `12.3` of "12.3 lb (5.6 kg)".
+fn first_number(text: &str) -> f64 {
+    let start = text.find(|c: char| c.is_ascii_digit()).expect("a number");
+    let rest = &text[start..];
+    let end = rest
+        .find(|c: char| !(c.is_ascii_digit() || c == '.'))
+        .unwrap_or(rest.len());
+    rest[..end].parse().expect("a number")
+}
+
+#[tokio::test]
+async fn each_user_reads_the_pages_in_their_own_units_and_the_record_keeps_the_prescriptions() {
+    const KG_PER_LB: f64 = 0.453_592_37;
+    const HA_PER_ACRE: f64 = 0.404_685_642_24;
+    let server = Server::start().await;
+    let seeded = server.seed_job(0.038).await;
+    wheelgrid_tests::simulate_passes(&server, &seeded, 2, 280.0, None).await;
+    let id = seeded.job_id;
+    let (una, csrf) = server.signed_in("una", "viewer").await;
+    let (vic, _) = server.signed_in("vic", "viewer").await;
+    let page = async |client: &reqwest::Client, path: &str| {
+        let response = client
+            .get(format!("{}{path}", server.base))
+            .send()
+            .await
+            .expect("answer");
+        assert_eq!(response.status(), StatusCode::OK, "{path}");
+        response.text().await.expect("html")
+    };
+    let export = async || {
+        let response = server
+            .admin(
+                Method::GET,
+                &format!("/api/v1/jobs/{id}/as-applied?format=csv"),
+            )
+            .send()
+            .await
+            .expect("csv");
+        response.text().await.expect("csv")
+    };
+    let csv_before = export().await;
+    assert!(csv_before.lines().count() > 10, "{csv_before}");
+
+    // Every user starts in each prescription's own units: this one is kg/ha.
+    let (status, me) = send(una.get(format!("{}/api/v1/me", server.base))).await;
+    assert_eq!(
+        (status, me["units"].clone()),
+        (StatusCode::OK, json!("as_given")),
+        "{me}"
+    );
+    let metric = page(&una, &format!("/jobs/{id}/report")).await;
+    let kg = text_of(&metric, "total-amount");
+    assert!(kg.ends_with(" kg"), "{kg}");
+    let ha = text_of(&metric, "total-area");
+    assert!(ha.ends_with(" ha") && !ha.contains("ac"), "{ha}");
+    assert!(
+        metric.contains("N <small>(kg/ha)</small>"),
+        "the stays' nutrient column"
+    );
+
+    // A choice that is not one is refused, naming the field; a good one is kept.
+    let put = |units: &str| {
+        una.put(format!("{}/api/v1/me", server.base))
+            .header("x-csrf-token", &csrf)
+            .json(&json!({ "units": units }))
+    };
+    let (status, body) = send(put("imperial")).await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+    assert!(body.to_string().contains("units"), "{body}");
+    let (status, me) = send(put("us")).await;
+    assert_eq!(
+        (status, me["units"].clone()),
+        (StatusCode::OK, json!("us")),
+        "{me}"
+    );
+    // Without the session's CSRF token the change is refused.
+    let (status, _) = send(
+        una.put(format!("{}/api/v1/me", server.base))
+            .json(&json!({"units": "metric"})),
+    )
+    .await;
+    assert_eq!(status, StatusCode::FORBIDDEN);
+
+    // Now her report reads in pounds and acres, converted exactly from the same figures.
+    let us = page(&una, &format!("/jobs/{id}/report")).await;
+    let lb = text_of(&us, "total-amount");
+    assert!(lb.ends_with(" lb"), "{lb}");
+    let (lb, kg) = (first_number(lb), first_number(kg));
+    assert!(
+        (lb - kg / KG_PER_LB).abs() <= 0.05 / KG_PER_LB + 0.05,
+        "{lb} lb against {kg} kg"
+    );
+    let ac = text_of(&us, "total-area");
+    let (acres, hectares) = (first_number(ac), first_number(ha));
+    assert!(ac.contains(" ac (") && ac.ends_with(" ha)"), "{ac}");
+    assert!(
+        (acres - hectares / HA_PER_ACRE).abs() <= 0.0006 / HA_PER_ACRE + 0.0005,
+        "{ac}"
+    );
+    assert!(us.contains("N <small>(lb/ac)</small>"));
+    assert!(
+        us.contains(r#"<meta name="units" content="us">"#),
+        "the scripts read it"
+    );
+    let fields = page(&una, "/fields").await;
+    assert!(fields.contains(" ac ("), "the fields list gives acres");
+
+    // Another user still reads kilograms, and the record, the API and the exports keep
+    // the prescription's own unit whatever anyone reads.
+    let other = page(&vic, &format!("/jobs/{id}/report")).await;
+    assert!(text_of(&other, "total-amount").ends_with(" kg"));
+    assert_eq!(export().await, csv_before);
+    let (_, view) = send(server.admin(Method::GET, &format!("/api/v1/jobs/{id}"))).await;
+    assert_eq!(view["unit"], json!("kg/ha"), "{view}");
+
+    // The bootstrap token is no user and has no settings.
+    let (status, body) = send(
+        server
+            .admin(Method::PUT, "/api/v1/me")
+            .json(&json!({"units": "us"})),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CONFLICT, "{body}");
+}

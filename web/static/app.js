@@ -270,14 +270,60 @@ const wg = (() => {
   // gal/ac, else a hectare.
   const HA_PER_ACRE = 0.40468564224;
   const unitArea = (unit) => (unit || "").endsWith("/ac") ? HA_PER_ACRE : 1;
-  // The product a rate's unit measures: the part before /ha or /ac (kg, L, lb, gal).
-  const productOf = (unit) => (unit || "").replace(/\/(ha|ac)$/, "");
-  // An area in hectares as the rate's unit counts it: acres (with the hectares beside)
-  // for a rate per acre.
+  const KG_PER_LB = 0.45359237, LITRES_PER_GALLON = 3.785411784;
+
+  // The units the signed-in user reads figures in (docs/pages.md, "Units"): `as_given`
+  // (each prescription's own), `metric` or `us`, from the header's switch.
+  const units = document.querySelector('meta[name="units"]')?.content || "as_given";
+
+  // A product unit read, as core::units reads it: a mass (kg, lb, also of a nutrient:
+  // "kg N"), a volume (L, gal) or a count (seeds), what one is in kg or litres, and what
+  // follows the mass's name (" N").
+  function measure(product) {
+    const at = product.indexOf(" ");
+    const head = at < 0 ? product : product.slice(0, at), rest = at < 0 ? "" : product.slice(at);
+    if (head === "kg") return { kind: "mass", metric: 1, rest };
+    if (head === "lb" || head === "lbs") return { kind: "mass", metric: KG_PER_LB, rest };
+    if (!rest && ["L", "l", "litres", "liters"].includes(head)) return { kind: "volume", metric: 1, rest };
+    if (!rest && head === "gal") return { kind: "volume", metric: LITRES_PER_GALLON, rest };
+    return { kind: "count", metric: 1, rest: product };
+  }
+
+  // How a rate in `unit` reads in the user's units, by exact factors as on the server
+  // (core::units::Units::shown): { unit, product, perAcre, rate(v), amount(v) }, where
+  // `rate` and `amount` take figures in the prescription's own unit and its product.
+  // A count (seeds/ha) keeps its name and converts its area only.
+  function shown(unit) {
+    const given = unit || "kg/ha";
+    const slash = given.lastIndexOf("/");
+    const product = slash < 0 ? given : given.slice(0, slash), own = slash < 0 ? "ha" : given.slice(slash + 1);
+    const givenHa = own === "ac" ? HA_PER_ACRE : 1;
+    const m = measure(product);
+    if (units !== "metric" && units !== "us") {
+      return { unit: given, product, perAcre: givenHa !== 1, rate: scale(1), amount: scale(1) };
+    }
+    const us = units === "us";
+    const [head, metric] = { mass: us ? ["lb", KG_PER_LB] : ["kg", 1], volume: us ? ["gal", LITRES_PER_GALLON] : ["L", 1], count: ["", 1] }[m.kind];
+    const areaHa = us ? HA_PER_ACRE : 1, name = head + m.rest, f = m.metric / metric;
+    return { unit: `${name}/${us ? "ac" : "ha"}`, product: name, perAcre: us, rate: scale(f * areaHa / givenHa), amount: scale(f) };
+  }
+  // Multiplies by `f`, leaving a figure not known (null) not known.
+  const scale = (f) => (v) => (v === null || v === undefined ? v : v * f);
+  // The product a rate's unit measures, as the user reads it (kg, L, lb, gal).
+  const productOf = (unit) => shown(unit).product;
+  // An area in hectares as the user reads areas beside a rate in `unit`: acres (with the
+  // hectares beside) for a rate per acre.
   function area(ha, unit, digits = 2) {
-    if (unitArea(unit) === 1) return `${number(ha, digits)} ha`;
+    if (!shown(unit).perAcre) return `${number(ha, digits)} ha`;
     return `${number(ha / HA_PER_ACRE, digits)} ac (${number(ha, digits)} ha)`;
   }
+  // A nutrient's kg/ha as the user reads it: lb/ac in US units.
+  const nutrientRate = (kgHa) => (units === "us" ? kgHa / KG_PER_LB * HA_PER_ACRE : kgHa);
+  const nutrientRateUnit = units === "us" ? "lb/ac" : "kg/ha";
+  // A rate in `unit` as the user reads it, with its unit: "133.8 lb/ac".
+  const rate = (v, unit, digits = 1) => `${number(shown(unit).rate(v), digits)} ${shown(unit).unit}`;
+  // An amount of the product of `unit`, as the user reads it: "12.5 lb".
+  const amount = (v, unit, digits = 1) => `${number(shown(unit).amount(v), digits)} ${shown(unit).product}`;
 
   // Numbers as the reader's locale writes them (26.12 or 26,12), with `digits` decimals.
   const formats = new Map();
@@ -359,5 +405,5 @@ const wg = (() => {
   }
 
   document.addEventListener("DOMContentLoaded", () => { localNumbers(); localTimes(); wireForms(); wireNumberBoxes(); reflowTables(); });
-  return { t, api, flash, errorOf, element, pageData, bodyOf, markInvalid, number, area, unitArea, productOf, passNumber, readNumber, parseNumber, refusal, uniqueId };
+  return { t, api, flash, errorOf, element, pageData, bodyOf, markInvalid, number, area, unitArea, productOf, shown, rate, amount, nutrientRate, nutrientRateUnit, passNumber, readNumber, parseNumber, refusal, uniqueId };
 })();

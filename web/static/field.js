@@ -52,10 +52,15 @@ document.addEventListener("DOMContentLoaded", () => {
     if (summary.ok) {
       const s = summary.data;
       document.getElementById("summary").textContent =
-        wg.t("field-summary", { cells: String(s.cells), given: String(s.explicit_cells), min: wg.number(s.min_rate),
-          max: wg.number(s.max_rate), unit: s.unit, mean: wg.number(s.mean_rate), total: wg.number(s.total_product),
-          product_unit: s.product_unit });
+        wg.t("field-summary", { cells: String(s.cells), given: String(s.explicit_cells), ...figures(s) });
     }
+  }
+
+  // A prescription's summary figures as the user reads them (their units).
+  function figures(s) {
+    const u = wg.shown(s.unit);
+    return { min: wg.number(u.rate(s.min_rate)), max: wg.number(u.rate(s.max_rate)), unit: u.unit,
+      mean: wg.number(u.rate(s.mean_rate)), total: wg.number(u.amount(s.total_product)), product_unit: u.product };
   }
 
   // An upload is checked first (a dry run) and shown as a preview: the rate map, the
@@ -111,16 +116,15 @@ document.addEventListener("DOMContentLoaded", () => {
         : wg.t("field-preview-source", { layer: from.layer, attribute: from.attribute, coordinates: from.coordinates })
       : "";
     document.getElementById("preview-summary").textContent =
-      wg.t("field-preview-summary", { given: String(s.explicit_cells), cells: String(s.cells), min: wg.number(s.min_rate),
-        max: wg.number(s.max_rate), unit: s.unit, mean: wg.number(s.mean_rate), total: wg.number(s.total_product),
-        product_unit: s.product_unit, area: wg.area(s.area_ha, s.unit) });
+      wg.t("field-preview-summary", { given: String(s.explicit_cells), cells: String(s.cells), ...figures(s),
+        area: wg.area(s.area_ha, s.unit) });
     const note = document.getElementById("preview-default");
     note.className = left && s.default_rate === 0 ? "loud" : "";
     note.setAttribute("role", left && s.default_rate === 0 ? "alert" : "status");
     note.textContent = !left ? wg.t("field-every-cell-given")
       : s.default_rate === 0
-        ? wg.t("field-left-out-zero", { cells: String(left), unit: s.unit })
-        : wg.t("field-left-out-default", { cells: String(left), rate: wg.number(s.default_rate), unit: s.unit });
+        ? wg.t("field-left-out-zero", { cells: String(left), unit: wg.shown(s.unit).unit })
+        : wg.t("field-left-out-default", { cells: String(left), rate: wg.number(wg.shown(s.unit).rate(s.default_rate)), unit: wg.shown(s.unit).unit });
     document.getElementById("preview-store").textContent = data.has_prescription ? wg.t("field-replace-prescription") : wg.t("field-store-prescription");
     preview.hidden = false;
   }

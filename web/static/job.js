@@ -80,7 +80,9 @@ document.addEventListener("DOMContentLoaded", () => {
     const outside = !state.m && state.phase === "applying";
     const cell = state.m ? `(${state.m}, ${state.n})` : outside ? "outside the field" : "–";
     text("cell", outside ? wg.t("job-cell-outside") : cell);
-    text("rate", state.applying ? `${wg.number(state.rate)} ${state.unit}` : wg.t("job-not-applying"));
+    // Rates and amounts in the user's units (the flow is the implement's, metric).
+    const u = wg.shown(state.unit);
+    text("rate", state.applying ? wg.rate(state.rate, state.unit) : wg.t("job-not-applying"));
     text("phase", {
       waiting: wg.t("job-phase-waiting"), applying: wg.t("job-phase-applying"), paused: wg.t("job-phase-paused"),
       turning: wg.t("job-phase-turning"), finished: wg.t("job-phase-finished"),
@@ -91,25 +93,25 @@ document.addEventListener("DOMContentLoaded", () => {
     text("raw", `${wg.number(state.raw_distance_m)} m`);
     text("speed", `${wg.number(state.speed_m_s, 2)} m/s`);
     text("flow", `${wg.number(state.flow_kg_min, 2)} kg/min`);
-    text("worked", wg.t("job-worked", { area: wg.area(state.area_ha, state.unit, 3), amount: wg.number(state.amount_kg), product: wg.productOf(state.unit) }));
+    text("worked", wg.t("job-worked", { area: wg.area(state.area_ha, state.unit, 3), amount: wg.number(u.amount(state.amount_kg)), product: u.product }));
     text("bridge", bridgeWords(state.bridge));
     document.body.dataset.bridge = state.bridge.online ? "online" : "out-of-reach";
     const band = uncertainty(state);
     text("band", band === null ? wg.t("job-no-calibration") : `± ${wg.number(band, 2)} m`);
     if (state.sections?.length) {
-      text("sections", state.sections.map((s, i) => `${i + 1}: ${s.applying ? wg.number(s.rate) : wg.t("job-section-off")}`).join(" · "));
+      text("sections", state.sections.map((s, i) => `${i + 1}: ${s.applying ? wg.number(u.rate(s.rate)) : wg.t("job-section-off")}`).join(" · "));
     }
     if (data.grid?.marks_m?.length) text("anchors", wg.t("job-anchors-this-pass", { count: String(state.anchors) }));
     // The job page's alone: the cab page has no such line, nor the map's script.
     if (document.getElementById("coefficient")) text("coefficient", coefficientWords(state));
     text("measured", state.measured_rate === undefined ? (state.measured_kg === undefined ? wg.t("job-measured-none") : "–")
-      : wg.t("job-measured", { rate: wg.number(state.measured_rate), unit: state.unit, amount: wg.number(state.measured_kg), product: wg.productOf(state.unit) }));
+      : wg.t("job-measured", { rate: wg.number(u.rate(state.measured_rate)), unit: u.unit, amount: wg.number(u.amount(state.measured_kg)), product: u.product }));
     // The cab's status line: the measured rate, only for a job with a meter and a catch
     // test, so a cab without one keeps its layout.
     const cabMeasured = document.getElementById("cab-measured");
     if (cabMeasured) {
       cabMeasured.hidden = state.measured_kg === undefined;
-      cabMeasured.textContent = " · " + (state.measured_rate === undefined ? wg.t("job-cab-meter-none") : wg.t("job-cab-measured", { rate: wg.number(state.measured_rate) }));
+      cabMeasured.textContent = " · " + (state.measured_rate === undefined ? wg.t("job-cab-meter-none") : wg.t("job-cab-measured", { rate: wg.number(u.rate(state.measured_rate)) }));
     }
     // A stopped meter is the one warning that means no product is going out now: it is
     // said loudly, first, in words a driver acts on.
@@ -346,11 +348,12 @@ document.addEventListener("DOMContentLoaded", () => {
         ctx.clearRect(0, 0, reportCanvas.width, reportCanvas.height);
         ctx.drawImage(drawn, 0, 0);
         const rows = [];
+        const u = wg.shown(data.unit);
         for (const s of result.data) {
           const [from, to] = placed(s);
           const shape = wgMap.swath(v, s.pass, direction(s.pass), from, to, data.working_width_m, wgMap.sectionPart(data.sections, s.section));
           wgMap.fillShape(reportCanvas, v, shape, wgMap.colour((s.rate - min) / (max - min || 1)), "rgba(0,0,0,.5)");
-          rows.push(wg.element("tr", { class: s.commanded === false ? "off" : "" }, ...[wg.passNumber(s.pass), s.m, s.n, wg.number(s.from_m), wg.number(s.to_m), s.placed_from_m === undefined ? "–" : `${wg.number(from)}–${wg.number(to)}`, wg.number(s.area_ha, 4), wg.number(s.rate), wg.number(s.amount_kg, 2), s.measured_kg === undefined ? "–" : wg.number(s.measured_kg, 2), s.measured_rate === undefined ? "–" : wg.number(s.measured_rate), s.section === undefined ? "–" : s.section + 1, s.commanded === false ? wg.t("job-stay-held") : wg.t("job-stay-commanded"), s.nutrients ? wg.number(s.nutrients.n_kg_ha) : "–"]
+          rows.push(wg.element("tr", { class: s.commanded === false ? "off" : "" }, ...[wg.passNumber(s.pass), s.m, s.n, wg.number(s.from_m), wg.number(s.to_m), s.placed_from_m === undefined ? "–" : `${wg.number(from)}–${wg.number(to)}`, wg.number(s.area_ha, 4), wg.number(u.rate(s.rate)), wg.number(u.amount(s.amount_kg), 2), s.measured_kg === undefined ? "–" : wg.number(u.amount(s.measured_kg), 2), s.measured_rate === undefined ? "–" : wg.number(u.rate(s.measured_rate)), s.section === undefined ? "–" : s.section + 1, s.commanded === false ? wg.t("job-stay-held") : wg.t("job-stay-commanded"), s.nutrients ? wg.number(wg.nutrientRate(s.nutrients.n_kg_ha)) : "–"]
             .map((x) => wg.element("td", { text: String(x) }))));
         }
         body.replaceChildren(...rows);
@@ -390,9 +393,8 @@ document.addEventListener("DOMContentLoaded", () => {
         return;
       }
       const p = result.data;
-      const unit = p.product_unit;
       const row = (name, side) => wg.element("tr", {}, ...[name, u(side), side.cells_worked, side.cells_off, side.cells_missed,
-        `${wg.number(side.applied, 1)} ${unit}`, `${wg.number(side.prescribed_worked, 1)} ${unit}`].map((x) => wg.element("td", { text: String(x) })));
+        wg.amount(side.applied, data.unit), wg.amount(side.prescribed_worked, data.unit)].map((x) => wg.element("td", { text: String(x) })));
       box.querySelector("tbody").replaceChildren(row(wg.t("job-recompute-current"), p.current), row(wg.t("job-recompute-recomputed"), p.recomputed));
       document.getElementById("recompute-words").textContent = p.cells_changed === 0
         ? wg.t("job-recompute-same", { coefficient: u(p.recomputed) })

@@ -320,7 +320,9 @@ const wgMap = (() => {
     ramp.className = "ramp";
     ramp.style.background = `linear-gradient(to right, ${stops})`;
     ramp.setAttribute("aria-hidden", "true");
-    node.append(wg.t("map-legend-prescribed", { rate: wg.number(min, 0), unit }), ramp, `${wg.number(max, 0)} ${unit}`);
+    // The colours follow the rates as stored; the words are in the user's units.
+    const u = wg.shown(unit);
+    node.append(wg.t("map-legend-prescribed", { rate: wg.number(u.rate(min), 0), unit: u.unit }), ramp, `${wg.number(u.rate(max), 0)} ${u.unit}`);
     if (overlays) {
       const key = (fill, words) => {
         const swatch = wg.element("span", { class: "swatch" });
@@ -329,7 +331,7 @@ const wgMap = (() => {
       };
       node.append(key(WORKED_KEY, wg.t("map-key-worked")), key(HELD_KEY, wg.t("map-key-held")), key(IMPLEMENT, wg.t("map-key-implement")));
     }
-    node.setAttribute("aria-label", wg.t("map-legend-label", { min: String(min), max: String(max), unit }));
+    node.setAttribute("aria-label", wg.t("map-legend-label", { min: String(u.rate(min)), max: String(u.rate(max)), unit: u.unit }));
   }
 
   // The implement's swath on pass `pass` between corrected distances `from` and `to`;
@@ -461,10 +463,11 @@ const wgMap = (() => {
       if (!cell) { tip.hidden = true; delete canvas.dataset.hover; return; }
       const rate = rates ? rates.at((cell.m - 1) * v.grid.cells_across + (cell.n - 1)) : null;
       const lines = [wg.t("map-tip-cell", { m: String(cell.m), n: String(cell.n) })];
-      if (rate !== null && rate !== undefined) lines.push(wg.t("map-tip-prescribed", { rate: wg.number(rate), unit }));
+      const u = wg.shown(unit);
+      if (rate !== null && rate !== undefined) lines.push(wg.t("map-tip-prescribed", { rate: wg.number(u.rate(rate)), unit: u.unit }));
       if (applied) {
         const got = applied(cell.m, cell.n);
-        lines.push(got ? wg.t("map-tip-applied", { rate: wg.number(got.amount * wg.unitArea(unit) / got.area), unit, area: wg.area(got.area, unit, 3) }) : wg.t("map-tip-not-worked"));
+        lines.push(got ? wg.t("map-tip-applied", { rate: wg.number(u.rate(got.amount * wg.unitArea(unit) / got.area)), unit: u.unit, area: wg.area(got.area, unit, 3) }) : wg.t("map-tip-not-worked"));
       }
       tip.textContent = lines.join(" · ");
       tip.hidden = false;

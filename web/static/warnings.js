@@ -21,9 +21,11 @@ const wgWarnings = (() => {
   };
   const named = (words, code) => (Object.hasOwn(words, code) ? words[code]() : code);
 
-  // The sentence of one warning (`latest`, the instance the job keeps), in the job's
-  // `unit`.
-  function sentence(w, unit) {
+  // The sentence of one warning (`latest`, the instance the job keeps), its rates in
+  // the job's `unit` as the user reads it (their units).
+  function sentence(w, given) {
+    const u = wg.shown(given);
+    const unit = u.unit;
     const pass = String(wg.passNumber(w.pass));
     const cell = { m: String(w.m), n: String(w.n) };
     switch (w.code) {
@@ -54,7 +56,7 @@ const wgWarnings = (() => {
       case "rate_refused":
         return w.rate === null
           ? wg.t("warn-rate-refused-not-number", { pass, ...cell })
-          : wg.t("warn-rate-refused", { pass, ...cell, rate: wg.number(w.rate), unit: String(unit) });
+          : wg.t("warn-rate-refused", { pass, ...cell, rate: wg.number(u.rate(w.rate)), unit: String(unit) });
       case "mark_not_found":
         return wg.t("warn-mark-not-found", { pass, at: metres(w.at_m), mark: metres(w.mark_m), distance: metres(w.distance_m) });
       case "position_uncertain":
@@ -66,8 +68,8 @@ const wgWarnings = (() => {
         return wg.t("warn-command-diverged", { seq: String(w.seq) });
       case "off_rate": {
         const args = {
-          pass, from: metres(w.from_m), to: metres(w.to_m), measured: wg.number(w.measured_rate),
-          unit: String(unit), rate: wg.number(w.rate), cause: String(named(CAUSES, w.cause)),
+          pass, from: metres(w.from_m), to: metres(w.to_m), measured: wg.number(u.rate(w.measured_rate)),
+          unit: String(unit), rate: wg.number(u.rate(w.rate)), cause: String(named(CAUSES, w.cause)),
         };
         return w.section === undefined
           ? wg.t("warn-off-rate", args)

@@ -40,6 +40,7 @@ use report::{AgronomyView, OffRateRow, Totals, correction_words, slip_reference}
 use serde::Deserialize;
 use views::*;
 use wheelgrid_core::calibration::{CapacityQuery, Statistic};
+use wheelgrid_core::units::Units;
 
 /// The cookie that carries the sign-in form's CSRF token (double submit: the form holds
 /// the same value).
@@ -238,6 +239,7 @@ fn chrome(p: &Principal, title: impl Into<String>) -> Chrome {
             .unwrap_or_default(),
         can_write: p.role >= Role::Operator,
         is_admin: p.role == Role::Admin,
+        units: p.units,
     }
 }
 
@@ -460,7 +462,7 @@ async fn dashboard(Page { state, me }: Page) -> PageResult {
     let devices = device_rows(&state).await?;
     let mut jobs = job_rows(&state, true).await?;
     for job in &mut jobs {
-        job.progress = progress(&state, job.id).await?;
+        job.progress = progress(&state, job.id, me.units).await?;
     }
     let calibrations = db::calibrations::list(&state.db.read)
         .await?
@@ -471,7 +473,7 @@ async fn dashboard(Page { state, me }: Page) -> PageResult {
     html(Dashboard {
         chrome: chrome(&me, t("nav-dashboard")),
         storage_full: state.hub.storage_full(),
-        fields: fields.iter().map(FieldItem::of).collect(),
+        fields: fields.iter().map(|f| FieldItem::of(f, me.units)).collect(),
         implements: implements.iter().map(ImplementItem::of).collect(),
         devices,
         jobs,
@@ -480,8 +482,8 @@ async fn dashboard(Page { state, me }: Page) -> PageResult {
 }
 
 /// A running job's progress in a line: its pass and phase, the cells worked of the field's,
-/// the area and the product.
-async fn progress(state: &AppState, id: i64) -> Result<String, PageError> {
+/// the area and the product, in the reader's `units`.
+async fn progress(state: &AppState, id: i64, units: Units) -> Result<String, PageError> {
     let row = crate::service::jobs::load(state, id).await?;
     let grid = row.setup()?.grid;
     let view = crate::service::job_view::view(state, &row).await?;
@@ -492,16 +494,15 @@ async fn progress(state: &AppState, id: i64) -> Result<String, PageError> {
         .ok()
         .and_then(|v| v.as_str().map(String::from))
         .unwrap_or_default();
+    let shown = units.shown(&w.unit);
     Ok(format!(
-        "pass {}, {phase} · {} of {} cells · {:.3} ha · {:.1} {}",
+        "pass {}, {phase} · {} of {} cells · {} · {:.1} {}",
         views::pass_number(w.pass),
         cells.len(),
         u64::from(grid.cells_along) * u64::from(grid.cells_across),
-        w.area_ha,
-        w.amount_kg,
-        w.unit
-            .rsplit_once('/')
-            .map_or(w.unit.as_str(), |(product, _)| product),
+        report::area_words(&shown, w.area_ha),
+        shown.amount(w.amount_kg),
+        shown.product,
     ))
 }
 
@@ -528,7 +529,7 @@ async fn fields_page(Page { state, me }: Page) -> PageResult {
     let fields = db::fields::list(&state.db.read).await?;
     html(FieldsPage {
         chrome: chrome(&me, t("nav-fields")),
-        fields: fields.iter().map(FieldItem::of).collect(),
+        fields: fields.iter().map(|f| FieldItem::of(f, me.units)).collect(),
     })
 }
 
@@ -572,7 +573,7 @@ async fn field_page(Page { state, me }: Page, Path(id): Path<i64>) -> PageResult
     }));
     html(FieldPage {
         chrome: chrome(&me, field.name.clone()),
-        field: FieldItem::of(&field),
+        field: FieldItem::of(&field, me.units),
         data,
     })
 }
@@ -775,7 +776,7 @@ async fn jobs_page(
         chrome: chrome(&me, t("nav-jobs")),
         archived: jobs.iter().filter(|j| j.archived).count(),
         jobs,
-        fields: fields.iter().map(FieldItem::of).collect(),
+        fields: fields.iter().map(|f| FieldItem::of(f, me.units)).collect(),
         implements: implements.iter().map(ImplementItem::of).collect(),
         devices,
         calibrations: calibrations.into_iter().map(CalibrationItem::of).collect(),
@@ -923,7 +924,14 @@ async fn report_page(Page { state, me }: Page, Path(id): Path<i64>) -> PageResul
     let chrome = chrome(&me, t1("srv-title-report", "name", &row.name));
     let job = JobItem::of(&row);
     let recompute = RecomputeStart::of(&row);
-    let off_rates = view.work.off_rates.iter().map(OffRateRow::of).collect();
+    let units = me.units;
+    let shown = units.shown(&view.work.unit);
+    let off_rates = view
+        .work
+        .off_rates
+        .iter()
+        .map(|o| OffRateRow::of(o, &shown))
+        .collect();
     let measured_delay = view.work.measured_delay_s.map(|t50| {
         t2(
             "srv-measured-delay",
@@ -949,8 +957,8 @@ async fn report_page(Page { state, me }: Page, Path(id): Path<i64>) -> PageResul
             html(ReportPage {
                 chrome,
                 job,
-                totals: Totals::of(&view),
-                agronomy: AgronomyView::of(&agronomy),
+                totals: Totals::of(&view, units),
+                agronomy: AgronomyView::of(&agronomy, units),
                 off_rates,
                 measured_delay,
                 correction,
@@ -959,7 +967,10 @@ async fn report_page(Page { state, me }: Page, Path(id): Path<i64>) -> PageResul
                 recompute,
                 seal: view.seal.clone(),
                 product: view.product.as_ref().map(records::product_words),
-                nutrients: view.nutrients.as_ref().map(records::NutrientsView::of),
+                nutrients: view
+                    .nutrients
+                    .as_ref()
+                    .map(|n| records::NutrientsView::of(n, units)),
                 notes: view.notes.as_ref().map(records::NotesLine::of),
                 data: job_data_text(&data),
             })

@@ -12,6 +12,7 @@ use crate::service::records::{self, Application, RecordsQuery};
 use askama::Template;
 use axum::extract::{Path, Query};
 use wheelgrid_core::nutrients::{Form, Nutrients, Source};
+use wheelgrid_core::units::Units;
 
 /// A product in the list, its contents in words.
 pub(super) struct ProductItem {
@@ -130,7 +131,8 @@ pub(super) async fn product_page(Page { state, me }: Page, Path(id): Path<i64>) 
 
 /// Nutrients in words for the pages: per hectare and in all.
 pub(super) struct NutrientsView {
-    /// `54.0 kg/ha (97.2 kg)` for each of N, P2O5, K2O, S.
+    /// `54.0 kg/ha (97.2 kg)` for each of N, P2O5, K2O, S (in pounds an acre and pounds
+    /// for a reader of US units).
     pub n: String,
     pub p2o5: String,
     pub k2o: String,
@@ -140,8 +142,11 @@ pub(super) struct NutrientsView {
 }
 
 impl NutrientsView {
-    pub(super) fn of(n: &Nutrients) -> NutrientsView {
-        let each = |per_ha: f64, kg: f64| format!("{per_ha:.1} kg/ha ({kg:.1} kg)");
+    pub(super) fn of(n: &Nutrients, units: Units) -> NutrientsView {
+        let each = |per_ha: f64, kg: f64| {
+            let ((rate, per), (mass, of)) = (units.mass_rate(per_ha), units.mass(kg));
+            format!("{rate:.1} {per} ({mass:.1} {of})")
+        };
         NutrientsView {
             n: each(n.n_kg_ha, n.n_kg),
             p2o5: each(n.p2o5_kg_ha, n.p2o5_kg),
@@ -215,31 +220,35 @@ pub(super) struct ApplicationBlock {
 }
 
 impl ApplicationBlock {
-    fn of(a: &Application) -> ApplicationBlock {
+    /// The application as a reader of `units` reads it: the amount in their product
+    /// (with the kilograms beside, which a record in most countries must give), the area
+    /// in acres for US units.
+    fn of(a: &Application, units: Units) -> ApplicationBlock {
+        let shown = units.shown(&format!("{}/ha", a.unit));
         let kg = a
             .amount_kg
-            .filter(|_| a.unit != "kg")
+            .filter(|_| shown.product != "kg")
             .map_or(String::new(), |kg| format!(" ({kg:.1} kg)"));
         ApplicationBlock {
             job_id: a.job_id,
             job: a.job.clone(),
             day: a.day.clone(),
             field: a.field.clone(),
-            area: format!("{:.3} ha", a.area_ha),
+            area: super::report::area_words(&shown, a.area_ha),
             product: a
                 .product
                 .as_ref()
                 .map_or_else(|| t("rec-no-product"), product_words),
             amount: format!(
                 "{:.1} {}{kg} · {}",
-                a.amount,
-                a.unit,
+                shown.amount(a.amount),
+                shown.product,
                 t(match a.amount_from {
                     Source::Measured => "rec-from-measured",
                     Source::Commanded => "rec-from-commanded",
                 })
             ),
-            nutrients: a.nutrients.as_ref().map(NutrientsView::of),
+            nutrients: a.nutrients.as_ref().map(|n| NutrientsView::of(n, units)),
             notes: a.notes_by.as_ref().map(NotesLine::of),
             chain_head: a.chain_head.clone(),
             archived: a.archived,
@@ -313,7 +322,10 @@ pub(super) async fn records_page(
         field_query: span
             .field_id
             .map_or(String::new(), |id| format!("&field_id={id}")),
-        applications: applications.iter().map(ApplicationBlock::of).collect(),
+        applications: applications
+            .iter()
+            .map(|a| ApplicationBlock::of(a, me.units))
+            .collect(),
         printed: utc_minute(db::now_ms()),
     })
 }

@@ -1,16 +1,19 @@
 //! What the as-applied report shows, formatted: the agronomic summary, the meter's
-//! figures, the off-rate stretches, the cells and the totals, in the rate's units.
+//! figures, the off-rate stretches, the cells and the totals, in the reader's units
+//! (docs/pages.md, "Units"): the prescription's own unless they chose metric or US.
 
 use super::views::pass_number;
 use crate::db;
 use crate::i18n::{t, t1, t2, ta};
 use crate::service::job_view::JobView;
-use wheelgrid_core::units::{HECTARES_PER_ACRE, RateUnit};
+use wheelgrid_core::units::{HECTARES_PER_ACRE, Shown, Units};
 
 /// The agronomic summary on a report, formatted.
 pub(super) struct AgronomyView {
     pub unit: String,
     pub product_unit: String,
+    /// What a nutrient's rate is given in: `kg/ha`, or `lb/ac` in US units.
+    pub nutrient_unit: &'static str,
     pub prescribed_field: String,
     pub prescribed_worked: String,
     pub applied: String,
@@ -54,7 +57,7 @@ pub(super) struct OffRateRow {
 }
 
 impl OffRateRow {
-    pub(super) fn of(o: &wheelgrid_core::job::OffRate) -> OffRateRow {
+    pub(super) fn of(o: &wheelgrid_core::job::OffRate, shown: &Shown) -> OffRateRow {
         use wheelgrid_core::job::OffRateCause;
         OffRateRow {
             pass: pass_number(o.pass),
@@ -74,8 +77,8 @@ impl OffRateRow {
                 OffRateCause::MeterLow => "srv-off-low",
                 OffRateCause::MeterHigh => "srv-off-high",
             }),
-            rate: format!("{:.1}", o.rate),
-            measured_rate: format!("{:.1}", o.measured_rate),
+            rate: format!("{:.1}", shown.rate(o.rate)),
+            measured_rate: format!("{:.1}", shown.rate(o.measured_rate)),
         }
     }
 }
@@ -98,15 +101,15 @@ pub(super) struct CellRow {
 const REPORT_ROWS: usize = 500;
 const REPORT_MISSED: usize = 30;
 
-/// An area as a rate in `unit` counts it: in acres, the hectares beside, for a rate per
-/// acre; in hectares otherwise.
-fn area_words(unit: &str, ha: f64) -> String {
-    part_words(unit, ha, None)
+/// An area as a reader of rates `shown` counts it: in acres, the hectares beside, for a
+/// rate per acre; in hectares otherwise.
+pub(super) fn area_words(shown: &Shown, ha: f64) -> String {
+    part_words(shown, ha, None)
 }
 
-/// `part_ha` of `whole_ha` (or `part_ha` alone) as a rate in `unit` counts areas:
-/// `0.123 of 0.202 ha`, or in acres with the hectares beside.
-fn part_words(unit: &str, part_ha: f64, whole_ha: Option<f64>) -> String {
+/// `part_ha` of `whole_ha` (or `part_ha` alone) as a reader of rates `shown` counts
+/// areas: `0.123 of 0.202 ha`, or in acres with the hectares beside.
+fn part_words(shown: &Shown, part_ha: f64, whole_ha: Option<f64>) -> String {
     let say = |ha_each: f64, name: &str| match whole_ha {
         Some(whole) => ta(
             "srv-area-of",
@@ -118,7 +121,7 @@ fn part_words(unit: &str, part_ha: f64, whole_ha: Option<f64>) -> String {
         ),
         None => format!("{:.3} {name}", part_ha / ha_each),
     };
-    if RateUnit::of(unit).per_acre() {
+    if shown.per_acre {
         format!("{} ({})", say(HECTARES_PER_ACRE, "ac"), say(1.0, "ha"))
     } else {
         say(1.0, "ha")
@@ -135,16 +138,18 @@ fn percent_off(a: f64, b: f64) -> String {
 }
 
 impl AgronomyView {
-    pub(super) fn of(a: &wheelgrid_core::agronomy::Agronomy) -> AgronomyView {
-        let p = &a.product_unit;
+    pub(super) fn of(a: &wheelgrid_core::agronomy::Agronomy, units: Units) -> AgronomyView {
+        let s = units.shown(&a.unit);
+        let p = &s.product;
         AgronomyView {
-            unit: a.unit.clone(),
+            unit: s.unit.clone(),
             product_unit: p.clone(),
-            prescribed_field: format!("{:.1} {p}", a.prescribed_field),
-            prescribed_worked: format!("{:.1} {p}", a.prescribed_worked),
-            applied: format!("{:.1} {p}", a.applied),
+            nutrient_unit: units.mass_rate(0.0).1,
+            prescribed_field: format!("{:.1} {p}", s.amount(a.prescribed_field)),
+            prescribed_worked: format!("{:.1} {p}", s.amount(a.prescribed_worked)),
+            applied: format!("{:.1} {p}", s.amount(a.applied)),
             difference: percent_off(a.applied, a.prescribed_worked),
-            worked_area: part_words(&a.unit, a.worked_ha, Some(a.field_ha)),
+            worked_area: part_words(&s, a.worked_ha, Some(a.field_ha)),
             coverage: format!("{:.1} %", a.coverage() * 100.0),
             cells: format!("{} of {}", a.cells_worked, a.cells),
             missed_count: a.missed.len(),
@@ -162,21 +167,27 @@ impl AgronomyView {
                 .map(|c| CellRow {
                     m: c.m,
                     n: c.n,
-                    prescribed: format!("{:.1}", c.prescribed_rate),
-                    applied_rate: format!("{:.1}", c.applied_rate),
+                    prescribed: format!("{:.1}", s.rate(c.prescribed_rate)),
+                    applied_rate: format!("{:.1}", s.rate(c.applied_rate)),
                     difference: percent_off(c.applied_rate, c.prescribed_rate),
                     off: c.prescribed_rate > 0.0
                         && ((c.applied_rate - c.prescribed_rate) / c.prescribed_rate).abs() > 0.1,
                     worked: format!("{:.4}", c.worked_ha),
-                    applied: format!("{:.2}", c.applied),
-                    measured_rate: c.measured_rate.map_or("–".into(), |r| format!("{r:.1}")),
+                    applied: format!("{:.2}", s.amount(c.applied)),
+                    measured_rate: c
+                        .measured_rate
+                        .map_or("–".into(), |r| format!("{:.1}", s.rate(r))),
                 })
                 .collect(),
             more_rows: a.worked.len().saturating_sub(REPORT_ROWS),
             not_commanded_count: a.not_commanded.0,
-            not_commanded: format!("{:.4} ha, {:.1} {p}", a.not_commanded.1, a.not_commanded.2),
+            not_commanded: format!(
+                "{:.4} ha, {:.1} {p}",
+                a.not_commanded.1,
+                s.amount(a.not_commanded.2)
+            ),
             measured: a.measured.map(|kg| MeasuredView {
-                product: format!("{kg:.1} {p}"),
+                product: format!("{:.1} {p}", s.amount(kg)),
                 against_commanded: percent_off(kg, a.applied),
                 against_prescribed: percent_off(kg, a.prescribed_worked),
             }),
@@ -194,9 +205,9 @@ pub(super) struct Totals {
 }
 
 impl Totals {
-    pub(super) fn of(v: &JobView) -> Totals {
+    pub(super) fn of(v: &JobView, units: Units) -> Totals {
         Totals {
-            area: area_words(&v.work.unit, v.work.area_ha),
+            area: area_words(&units.shown(&v.work.unit), v.work.area_ha),
             stays: v.stays,
             state: t(&format!("jobs-state-{}", v.job.state.as_str())),
             finished: v.job.state == crate::db::jobs::JobStatus::Finished,

@@ -11,6 +11,7 @@ use crate::service::calibrations::CalibrationView;
 use askama::Template;
 use wheelgrid_core::calibration::PLAUSIBLE_DEVIATION;
 use wheelgrid_core::odometry::{SensorKind, SensorSpec};
+use wheelgrid_core::units::{HECTARES_PER_ACRE, Units};
 
 /// JSON for a `<script type="application/json">`, with `<` escaped so no value can end
 /// the script element.
@@ -74,6 +75,8 @@ pub(super) struct Chrome {
     pub can_write: bool,
     /// Whether they manage users and devices.
     pub is_admin: bool,
+    /// The units they read figures in.
+    pub units: wheelgrid_core::units::Units,
 }
 
 /// A field in a list.
@@ -90,7 +93,9 @@ pub(super) struct FieldItem {
 }
 
 impl FieldItem {
-    pub(super) fn of(f: &db::fields::FieldRow) -> FieldItem {
+    /// The field as a reader of `units` reads it: its area in acres (the hectares beside)
+    /// in US units.
+    pub(super) fn of(f: &db::fields::FieldRow, units: Units) -> FieldItem {
         let w = f.cell_width_m * f.lean_deg.to_radians().cos();
         FieldItem {
             id: f.id,
@@ -106,10 +111,13 @@ impl FieldItem {
                 ],
             ),
             cells: (f.cells_along * f.cells_across).to_string(),
-            area: format!(
-                "{:.2} ha",
-                f.cell_length_m * w * (f.cells_along * f.cells_across) as f64 / 10_000.0
-            ),
+            area: {
+                let ha = f.cell_length_m * w * (f.cells_along * f.cells_across) as f64 / 10_000.0;
+                match units {
+                    Units::Us => format!("{:.2} ac ({ha:.2} ha)", ha / HECTARES_PER_ACRE),
+                    _ => format!("{ha:.2} ha"),
+                }
+            },
             has_prescription: f.has_prescription,
             origin: match (f.origin_lat, f.origin_lon, f.origin_bearing_deg) {
                 (Some(lat), Some(lon), Some(b)) => ta(

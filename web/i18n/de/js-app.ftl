@@ -8,6 +8,8 @@ acct-js-server-answered = Der Server antwortete mit { $status }.
 acct-js-item = Zahl { $n }: { $message }
 acct-js-not-saved = Nicht gespeichert: Korrigieren Sie, was markiert ist.
 acct-js-registered = { $name } registriert.
+# The header's units switch could not reach the server.
+acct-js-no-answer = Keine Antwort vom Server: Prüfen Sie die Verbindung und versuchen Sie es noch einmal.
 acct-js-saved = Gespeichert.
 # Numbers that cannot be read as typed; $typed is the text in the box.
 acct-js-thousands-separator = „{ $typed }“ enthält ein Tausendertrennzeichen: Schreiben Sie die Zahl ohne, etwa 1500 oder 2.5 (2,5)

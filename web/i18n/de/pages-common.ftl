@@ -12,3 +12,8 @@ nav-password = Passwort
 nav-tokens = API-Tokens
 sign-out = Abmelden
 language = Sprache
+# The header's choice of the units the pages show rates, amounts and areas in.
+units = Einheiten
+units-as_given = Einheiten wie hochgeladen
+units-metric = Metrisch (kg, L, ha)
+units-us = US (lb, gal, ac)

@@ -8,6 +8,8 @@ acct-js-server-answered = The server answered { $status }.
 acct-js-item = number { $n }: { $message }
 acct-js-not-saved = Not saved: correct what is marked.
 acct-js-registered = Registered { $name }.
+# The header's units switch could not reach the server.
+acct-js-no-answer = No answer from the server: check the connection and try again.
 acct-js-saved = Saved.
 # Numbers that cannot be read as typed; $typed is the text in the box.
 acct-js-thousands-separator = “{ $typed }” has a thousands separator: write the number without one, such as 1500 or 2.5 (2,5)

@@ -12,3 +12,8 @@ nav-password = Password
 nav-tokens = API tokens
 sign-out = Sign out
 language = Language
+# The header's choice of the units the pages show rates, amounts and areas in.
+units = Units
+units-as_given = Units as uploaded
+units-metric = Metric (kg, L, ha)
+units-us = US (lb, gal, ac)

@@ -8,6 +8,8 @@ acct-js-server-answered = 服务器返回 { $status }。
 acct-js-item = 第 { $n } 个数：{ $message }
 acct-js-not-saved = 未保存：请更正标出的内容。
 acct-js-registered = 已注册 { $name }。
+# The header's units switch could not reach the server.
+acct-js-no-answer = 服务器没有应答：请检查网络连接后重试。
 acct-js-saved = 已保存。
 # Numbers that cannot be read as typed; $typed is the text in the box.
 acct-js-thousands-separator = “{ $typed }”含有千位分隔符：请不带分隔符书写，例如 1500 或 2.5（2,5）

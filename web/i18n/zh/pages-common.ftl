@@ -12,3 +12,8 @@ nav-password = 密码
 nav-tokens = API 令牌
 sign-out = 退出登录
 language = 语言
+# The header's choice of the units the pages show rates, amounts and areas in.
+units = 单位
+units-as_given = 按上传的单位
+units-metric = 公制（kg、L、ha）
+units-us = 美制（lb、gal、ac）
