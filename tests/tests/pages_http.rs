@@ -448,6 +448,45 @@ async fn each_user_reads_the_pages_in_their_own_units_and_the_record_keeps_the_p
     let (_, view) = send(server.admin(Method::GET, &format!("/api/v1/jobs/{id}"))).await;
     assert_eq!(view["unit"], json!("kg/ha"), "{view}");
 
+    // The application record's page, once the job is finished: the amount in pounds (the
+    // kilograms beside, which a record must give) and the area in acres for her, in
+    // kilograms for him; the record's JSON as stored.
+    let (status, _) = send(server.admin(Method::POST, &format!("/api/v1/jobs/{id}/finish"))).await;
+    assert_eq!(status, StatusCode::OK);
+    wheelgrid_tests::sealed(&server, id, 1).await;
+    let span = "from=2020-01-01&to=2029-12-31";
+    let block = |html: &str, class: &str| {
+        let after = html
+            .split(&format!("id=\"application-{id}\""))
+            .nth(1)
+            .expect("the job's block");
+        after
+            .split(&format!("class=\"{class}\">"))
+            .nth(1)
+            .and_then(|s| s.split('<').next())
+            .expect("its figure")
+            .to_string()
+    };
+    let hers = page(&una, &format!("/records?{span}")).await;
+    let his = page(&vic, &format!("/records?{span}")).await;
+    let (her_amount, his_amount) = (block(&hers, "amount"), block(&his, "amount"));
+    assert!(
+        her_amount.contains(" lb (") && her_amount.contains(" kg) ·"),
+        "{her_amount}"
+    );
+    assert!(his_amount.contains(" kg ·"), "{his_amount}");
+    assert!(block(&hers, "area").contains(" ac ("), "{hers}");
+    assert!(block(&his, "area").ends_with(" ha"), "{his}");
+    let (lb, kg) = (first_number(&her_amount), first_number(&his_amount));
+    assert!(
+        (lb - kg / KG_PER_LB).abs() <= 0.05 / KG_PER_LB + 0.05,
+        "{lb} lb, {kg} kg"
+    );
+    let (status, record) =
+        send(server.admin(Method::GET, &format!("/api/v1/records?{span}"))).await;
+    assert_eq!(status, StatusCode::OK);
+    assert_eq!(record[0]["unit"], json!("kg"), "{record}");
+
     // The bootstrap token is no user and has no settings.
     let (status, body) = send(
         server
