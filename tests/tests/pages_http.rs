@@ -213,6 +213,17 @@ async fn anchored_job(server: &Server) -> i64 {
     seeded.job_id
 }
 
+/// Page `path` as `client` sees it, which must answer 200.
+async fn page(server: &Server, client: &reqwest::Client, path: &str) -> String {
+    let response = client
+        .get(format!("{}{path}", server.base))
+        .send()
+        .await
+        .expect("answer");
+    assert_eq!(response.status(), StatusCode::OK, "{path}");
+    response.text().await.expect("html")
+}
+
 /// The text of the element with `id` in `html` (its first text, up to the next tag).
 fn text_of<'a>(html: &'a str, id: &str) -> &'a str {
     html.split(&format!("id=\"{id}\""))
@@ -226,15 +237,7 @@ fn text_of<'a>(html: &'a str, id: &str) -> &'a str {
 async fn the_report_draws_the_slip_learned_and_says_how_far_the_record_moved() {
     let server = Server::start().await;
     let (client, _) = server.signed_in("vera", "viewer").await;
-    let report = async |id: i64| {
-        let response = client
-            .get(format!("{}/jobs/{id}/report", server.base))
-            .send()
-            .await
-            .expect("answer");
-        assert_eq!(response.status(), StatusCode::OK);
-        response.text().await.expect("html")
-    };
+    let report = async |id: i64| page(&server, &client, &format!("/jobs/{id}/report")).await;
 
     // A field without anchors: nothing learned, nothing placed, and the report says why.
     let plain = server.seed_job(0.038).await;
@@ -353,15 +356,7 @@ async fn each_user_reads_the_pages_in_their_own_units_and_the_record_keeps_the_p
     let id = seeded.job_id;
     let (una, csrf) = server.signed_in("una", "viewer").await;
     let (vic, _) = server.signed_in("vic", "viewer").await;
-    let page = async |client: &reqwest::Client, path: &str| {
-        let response = client
-            .get(format!("{}{path}", server.base))
-            .send()
-            .await
-            .expect("answer");
-        assert_eq!(response.status(), StatusCode::OK, "{path}");
-        response.text().await.expect("html")
-    };
+    let page = async |client: &reqwest::Client, path: &str| page(&server, client, path).await;
     let export = async || {
         let response = server
             .admin(
