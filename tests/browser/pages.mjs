@@ -28,6 +28,7 @@ const BOOM_JOB = env("WG_BOOM_JOB");
 const BOOM_TOKEN = env("WG_BOOM_TOKEN");
 const DIP_JOB = env("WG_DIP_JOB");
 const DIP_TOKEN = env("WG_DIP_TOKEN");
+const LONG_JOB = env("WG_LONG_JOB");
 const SHOTS = process.env.WG_SHOTS || "screenshots";
 mkdirSync(SHOTS, { recursive: true });
 
@@ -959,6 +960,23 @@ await step("the as-applied report shows totals and downloads", async () => {
   await page.locator("#feed", { hasText: "The job is finished" }).waitFor();
   await page.waitForFunction(() => Number(document.getElementById("live-map").dataset.worked) > 0);
   assert.ok(await workedPixels(page.locator("#live-map")) > 0, "a finished job's map shows its worked area");
+});
+
+await step("the report lists a long pass's first 200 stays and the rest when asked, and outlines all of them", async () => {
+  const stays = await page.evaluate(async (id) => (await fetch(`/api/v1/jobs/${id}/as-applied?pass=0`)).json(), LONG_JOB);
+  assert.ok(stays.length > 200, `${stays.length} stays in the pass`);
+  await page.goto(`${BASE}/jobs/${LONG_JOB}/report`);
+  await page.locator("#report-map[data-pass='0']").waitFor();
+  assert.equal(await page.locator("#stays tbody tr").count(), 200);
+  assert.match(await page.locator("#stays-count").textContent(), new RegExp(`^${stays.length} stays in pass 1, \\d+ in the record$`));
+  await page.getByRole("button", { name: `Show the other ${stays.length - 200} stays of this pass` }).click();
+  assert.equal(await page.locator("#stays tbody tr").count(), stays.length);
+  assert.equal(await page.locator("#stays tbody tr").last().locator("td").nth(1).textContent(), String(stays.at(-1).m));
+  assert.ok(await page.locator("#stays-more").isHidden());
+  // A short pass lists all its stays and offers nothing more.
+  await page.goto(`${BASE}/jobs/${LIVE_JOB}/report`);
+  await page.locator("#stays tbody tr").first().waitFor();
+  assert.ok(await page.locator("#stays-more").isHidden());
 });
 
 await step("a user who reads US units sees pounds and acres on the field page, the live map and the report; the record keeps kg/ha", async () => {

@@ -90,6 +90,22 @@ async fn the_pages_work_in_a_browser() {
             0.0,
         )
         .await;
+    // A 300 m row of 1 m cells driven once: a pass of about 300 stays, more than the
+    // report's table lists before it is asked for the rest.
+    let long_field = json!({"name": "Long strip", "cell_length_m": 1, "cell_width_m": 3.6,
+        "cells_along": 300, "cells_across": 1});
+    let mut long_implement = paper_implement();
+    long_implement["name"] = json!("2BFJ-6 (long strip)");
+    let long_job = server
+        .seed_job_with(
+            "long-bridge",
+            long_field,
+            json!({"unit": "kg/ha", "default_rate": 120, "cells": []}),
+            long_implement,
+            0.0,
+        )
+        .await;
+    wheelgrid_tests::simulate_passes(&server, &long_job, 1, 300.0, None).await;
     // The product the job started from the form spreads.
     let (status, _) = send(server.admin(Method::POST, "/api/v1/products").json(&json!({
         "name": "Urea 46", "n_percent": 46, "p2o5_percent": 0, "k2o_percent": 0, "s_percent": 0})))
@@ -122,6 +138,7 @@ async fn the_pages_work_in_a_browser() {
                 .env("WG_BOOM_TOKEN", boom_job.device_token)
                 .env("WG_DIP_JOB", dip_job.job_id.to_string())
                 .env("WG_DIP_TOKEN", dip_job.device_token)
+                .env("WG_LONG_JOB", long_job.job_id.to_string())
                 .env("WG_SHOTS", shots)
                 .output()
                 .expect("node runs")

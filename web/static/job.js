@@ -319,6 +319,7 @@ document.addEventListener("DOMContentLoaded", () => {
   });
 
   const reportCanvas = document.getElementById("report-map");
+  const STAYS_LISTED = 200;
   if (reportCanvas) {
     (async () => {
       if (!await ratesLoaded) return;
@@ -339,6 +340,7 @@ document.addEventListener("DOMContentLoaded", () => {
       const { min, max } = data.rates;
       const body = document.querySelector("#stays tbody");
       const choice = document.getElementById("stays-pass");
+      const more = document.getElementById("stays-more");
       for (let p = 0; p <= job.data.pass; p++) choice.append(wg.element("option", { value: String(p), text: String(wg.passNumber(p)) }));
       const showPass = async () => {
         const pass = Number(choice.value);
@@ -347,16 +349,24 @@ document.addEventListener("DOMContentLoaded", () => {
         const ctx = reportCanvas.getContext("2d");
         ctx.clearRect(0, 0, reportCanvas.width, reportCanvas.height);
         ctx.drawImage(drawn, 0, 0);
-        const rows = [];
         const u = wg.shown(data.unit);
+        const row = (s) => {
+          const [from, to] = placed(s);
+          return wg.element("tr", { class: s.commanded === false ? "off" : "" }, ...[wg.passNumber(s.pass), s.m, s.n, wg.number(s.from_m), wg.number(s.to_m), s.placed_from_m === undefined ? "–" : `${wg.number(from)}–${wg.number(to)}`, wg.number(s.area_ha, 4), wg.number(u.rate(s.rate)), wg.number(u.amount(s.amount_kg), 2), s.measured_kg === undefined ? "–" : wg.number(u.amount(s.measured_kg), 2), s.measured_rate === undefined ? "–" : wg.number(u.rate(s.measured_rate)), s.section === undefined ? "–" : s.section + 1, s.commanded === false ? wg.t("job-stay-held") : wg.t("job-stay-commanded"), s.nutrients ? wg.number(wg.nutrientRate(s.nutrients.n_kg_ha)) : "–"]
+            .map((x) => wg.element("td", { text: String(x) })));
+        };
         for (const s of result.data) {
           const [from, to] = placed(s);
           const shape = wgMap.swath(v, s.pass, direction(s.pass), from, to, data.working_width_m, wgMap.sectionPart(data.sections, s.section));
           wgMap.fillShape(reportCanvas, v, shape, wgMap.colour((s.rate - min) / (max - min || 1)), "rgba(0,0,0,.5)");
-          rows.push(wg.element("tr", { class: s.commanded === false ? "off" : "" }, ...[wg.passNumber(s.pass), s.m, s.n, wg.number(s.from_m), wg.number(s.to_m), s.placed_from_m === undefined ? "–" : `${wg.number(from)}–${wg.number(to)}`, wg.number(s.area_ha, 4), wg.number(u.rate(s.rate)), wg.number(u.amount(s.amount_kg), 2), s.measured_kg === undefined ? "–" : wg.number(u.amount(s.measured_kg), 2), s.measured_rate === undefined ? "–" : wg.number(u.rate(s.measured_rate)), s.section === undefined ? "–" : s.section + 1, s.commanded === false ? wg.t("job-stay-held") : wg.t("job-stay-commanded"), s.nutrients ? wg.number(wg.nutrientRate(s.nutrients.n_kg_ha)) : "–"]
-            .map((x) => wg.element("td", { text: String(x) }))));
         }
-        body.replaceChildren(...rows);
+        // The map outlines the whole pass; the table lists its first STAYS_LISTED stays
+        // and the rest on request: a long row of a big field has a thousand, whose table
+        // was most of the report's time in the browser (docs/benchmarks.md).
+        body.replaceChildren(...result.data.slice(0, STAYS_LISTED).map(row));
+        more.hidden = result.data.length <= STAYS_LISTED;
+        more.textContent = wg.t("job-stays-more", { count: String(result.data.length - STAYS_LISTED) });
+        more.onclick = () => { body.append(...result.data.slice(STAYS_LISTED).map(row)); more.hidden = true; };
         document.getElementById("stays-count").textContent = wg.t("job-stays-count", { count: String(result.data.length), pass: String(wg.passNumber(pass)), record: String(cells.data.stays) });
         reportCanvas.dataset.pass = String(pass);
         reportCanvas.dataset.cells = plain.dataset.cells;

@@ -45,6 +45,8 @@ job-bearing = Norden ist oben in Pfeilrichtung; die Reihen verlaufen in { $beari
 job-stay-held = nein: die gehaltene Ausbringmenge
 job-stay-commanded = ja
 job-stays-count = Aufenthalte in Überfahrt { $pass }: { $count }, in der Aufzeichnung: { $record }
+# The report lists a pass's first 200 stays; this button lists the rest.
+job-stays-more = Die übrigen { $count } Aufenthalte dieser Überfahrt zeigen
 
 ## Recomputing the record. $coefficient and $was are "2.50 %"; $cells is $count as shown.
 job-recompute-marked = Nicht neu berechnet: bitte das Markierte korrigieren.

@@ -45,6 +45,8 @@ job-bearing = North is up the arrow; the rows bear { $bearing }° from north.
 job-stay-held = no: the rate it held
 job-stay-commanded = yes
 job-stays-count = { $count } stays in pass { $pass }, { $record } in the record
+# The report lists a pass's first 200 stays; this button lists the rest.
+job-stays-more = Show the other { $count } stays of this pass
 
 ## Recomputing the record. $coefficient and $was are "2.50 %"; $cells is $count as shown.
 job-recompute-marked = Not recomputed: correct what is marked.

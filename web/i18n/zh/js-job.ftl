@@ -45,6 +45,8 @@ job-bearing = 箭头方向为北；作业行方向为北偏 { $bearing }°。
 job-stay-held = 否：保持的施用量
 job-stay-commanded = 是
 job-stays-count = 第 { $pass } 趟 { $count } 个记录段，记录中共 { $record } 个
+# The report lists a pass's first 200 stays; this button lists the rest.
+job-stays-more = 显示本趟其余 { $count } 个记录段
 
 ## Recomputing the record. $coefficient and $was are "2.50 %"; $cells is $count as shown.
 job-recompute-marked = 未重新计算：请更正标出的内容。
