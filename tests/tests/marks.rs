@@ -355,7 +355,9 @@ async fn a_boom_with_marks_a_delay_and_three_sections_meters_each_sections_cell_
     // (the tick repeats the last command each second, so a command may answer any
     // message sent, the pass_end included).
     let mut commands: Vec<(u32, f64, Value)> = Vec::new();
-    let mut ground_at = std::collections::BTreeMap::new();
+    // The once-a-second command can go out before the first sample is taken: it then
+    // answers no message yet, seq 0, at the start of pass 0 (CI on PostgreSQL met it).
+    let mut ground_at = std::collections::BTreeMap::from([(0, (0, 0.0))]);
     seq += 1;
     say(&mut ws, sample(seq, t_ms, 0, 0)).await;
     ground_at.insert(seq, (0, 0.0));
